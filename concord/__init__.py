@@ -1,0 +1,1 @@
+"""The ``concord`` command: the top floor that wires mission, sitl and gcs together."""

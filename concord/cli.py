@@ -1,0 +1,161 @@
+"""``concord``: one command, a subcommand per job.
+
+This is the top floor: it may wire ``mission``, ``sitl`` and ``gcs`` together, and it
+owns the terminal and the files a command writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from mission.conditions import check_mission
+from mission.ideal import IdealRun, simulate_ideal
+from mission.missionfile import Mission, MissionError, load_mission
+
+
+def _load(path: str) -> Mission | None:
+    try:
+        return load_mission(path)
+    except MissionError as error:
+        print(f"concord: invalid mission: {error}", file=sys.stderr)
+        return None
+
+
+def _mission_check(args: argparse.Namespace) -> int:
+    mission = _load(args.file)
+    if mission is None:
+        return 2
+    conditions = check_mission(mission)
+    print(f"{mission.name} ({mission.protocol}, {len(mission.agents)} agents)")
+    for condition in conditions:
+        print(condition.line())
+    return 0 if all(c.holds for c in conditions) else 1
+
+
+def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
+    """Time series as CSV, plus the summary, into ``out``."""
+    out.mkdir(parents=True, exist_ok=True)
+    ids = run.mission.ids
+    with open(out / "positions.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s"] + [f"{axis}_{i}_m" for i in ids for axis in ("x", "y")])
+        for t, p in zip(run.times, run.positions):
+            w.writerow([f"{t:.6f}"] + [f"{v:.6f}" for v in p.reshape(-1)])
+    for name, rows in (("samples.csv", run.samples), ("events.csv", run.events)):
+        if rows:
+            keys = list(dict.fromkeys(k for row in rows for k in row))
+            with open(out / name, "w", newline="") as f:
+                w = csv.DictWriter(f, fieldnames=keys)
+                w.writeheader()
+                w.writerows(rows)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def _print_summary(summary: dict, conditions: list) -> None:
+    ttc = summary["time_to_consensus_s"]
+    print(f"{summary['name']} ({summary['protocol']}, ideal agents, {summary['duration_s']:g} s simulated)")
+    verdict = f"yes, from t = {ttc:.1f} s" if ttc is not None else "no"
+    print(
+        f"consensus: {verdict}; spread at the end {summary['max_pairwise_distance_m']:.4f} m "
+        f"(tolerance {summary['tolerance_m']:g} m)"
+    )
+    ix, iy = summary["initial_average"]
+    fx, fy = summary["final_average"]
+    print(f"average position: initial ({ix:.3f}, {iy:.3f}) m, final ({fx:.3f}, {fy:.3f}) m")
+    checks = summary.get("event_checks")
+    print("agent   final x   final y  broadcasts" + ("  checks" if checks else ""))
+    for agent, (x, y) in summary["final"].items():
+        row = f"{agent:>5} {x:9.3f} {y:9.3f} {summary['broadcasts'][agent]:11d}"
+        print(row + (f" {checks[agent]:7d}" if checks else ""))
+    for condition in conditions:
+        print(condition.line())
+
+
+def _mission_simulate(args: argparse.Namespace) -> int:
+    if not args.ideal:
+        print(
+            "concord: vehicles in the loop are not built yet; "
+            "run `concord mission simulate FILE --ideal` for the ideal agents",
+            file=sys.stderr,
+        )
+        return 2
+    mission = _load(args.file)
+    if mission is None:
+        return 2
+    conditions = check_mission(mission)
+    run = simulate_ideal(mission)
+    summary = run.summary()
+    summary["conditions"] = [c.as_dict() for c in conditions]
+    if args.out:
+        try:
+            _write_series(run, Path(args.out), summary)
+        except OSError as error:
+            print(f"concord: cannot write {args.out}: {error}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps(summary, ensure_ascii=False))
+    else:
+        _print_summary(summary, conditions)
+    return 0
+
+
+def _up(args: argparse.Namespace) -> int:
+    print(
+        "concord: `concord up` (the ground station with its fleet) is not built yet; "
+        "try `concord mission simulate mission/examples/ch4-event-triggered.toml --ideal`",
+        file=sys.stderr,
+    )
+    return 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``concord`` argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="concord",
+        description="Cooperative multi-vehicle missions on a MAVLink SITL fleet.",
+    )
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    mission = commands.add_parser(
+        "mission", help="check and simulate consensus mission files", description="Consensus mission files."
+    )
+    mission_commands = mission.add_subparsers(dest="mission_command", metavar="ACTION", required=True)
+
+    check = mission_commands.add_parser(
+        "check",
+        help="print the thesis's convergence conditions for a mission",
+        description="Print each convergence condition with its numbers and ✓/✗. "
+        "Exit 0 if all hold, 1 if any fails, 2 if the file is invalid.",
+    )
+    check.add_argument("file", metavar="FILE", help="mission file (TOML)")
+    check.set_defaults(run=_mission_check)
+
+    simulate = mission_commands.add_parser(
+        "simulate",
+        help="run a mission in simulated time",
+        description="Run a mission in simulated time and report whether consensus was reached.",
+    )
+    simulate.add_argument("file", metavar="FILE", help="mission file (TOML)")
+    simulate.add_argument(
+        "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
+    )
+    simulate.add_argument("--json", action="store_true", help="print one JSON object")
+    simulate.add_argument("--out", metavar="DIR", help="write the time series as CSV into DIR")
+    simulate.set_defaults(run=_mission_simulate)
+
+    up = commands.add_parser(
+        "up", help="bring up a fleet and the ground station (not built yet)", description="Not built yet."
+    )
+    up.set_defaults(run=_up)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``concord`` command; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    return args.run(args)

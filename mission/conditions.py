@@ -1,0 +1,293 @@
+"""The thesis's convergence conditions as checkers that show their numbers.
+
+Each checker returns a :class:`Condition`: where it comes from, what it asks, the
+numbers behind the verdict, and the verdict. :func:`check_mission` runs every
+condition the mission's protocol rests on.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.dwell import fleet_dwell_bound, neighbour_averages
+from mission.event_triggered import delay_condition, rendezvous_margin
+from mission.graphs import Graph
+from mission.linear_agents import Qbot, axis_models
+from mission.missionfile import Mission
+from mission.sampling import (
+    GainPolicy,
+    alpha_bounds,
+    gamma_interval,
+    second_order_h,
+    second_order_matrix,
+)
+from mission.schedules import TopologySchedule
+
+TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One condition, its verdict and the numbers behind it."""
+
+    source: str  #: where in the thesis, e.g. "Theorem 4.1 (4.11)"
+    statement: str  #: what it asks, in words
+    holds: bool
+    detail: str  #: the numbers, for a person
+    numbers: dict[str, Any] = field(default_factory=dict)
+
+    def line(self) -> str:
+        """One line: mark, source, statement and numbers."""
+        return f"{'✓' if self.holds else '✗'} {self.source}: {self.statement} — {self.detail}"
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready form."""
+        return {
+            "source": self.source,
+            "statement": self.statement,
+            "holds": self.holds,
+            "detail": self.detail,
+            "numbers": self.numbers,
+        }
+
+
+def _graph_list(schedule: TopologySchedule) -> list[tuple[int, Graph]]:
+    return [(i, schedule.graphs[i]) for i in schedule.possible_indices()]
+
+
+def spanning_tree_always(schedule: TopologySchedule, source: str) -> Condition:
+    """Every graph the schedule can put in force has a directed spanning tree."""
+    roots = {i: g.spanning_tree_root() for i, g in _graph_list(schedule)}
+    missing = [i for i, r in roots.items() if r is None]
+    detail = ", ".join(f"G{i}: {'none' if r is None else f'root {r}'}" for i, r in roots.items())
+    return Condition(
+        source,
+        "a directed spanning tree at every sampling instant",
+        not missing,
+        detail,
+        {"roots": {str(i): r for i, r in roots.items()}, "without_tree": missing},
+    )
+
+
+def held_for_two_samples(schedule: TopologySchedule) -> Condition:
+    """Theorem 3.2: a graph switched in at t_{k+1} stays for t_{k+2} and t_{k+3}."""
+    switches = schedule.can_switch()
+    holds = not switches or schedule.switch_every >= 3
+    detail = (
+        f"each graph held {schedule.switch_every} samples (needs ≥ 3)"
+        if switches
+        else "the graph never switches"
+    )
+    return Condition(
+        "Theorem 3.2",
+        "a switched graph is held for the next two samples",
+        holds,
+        detail,
+        {"switch_every": schedule.switch_every, "switches": switches},
+    )
+
+
+def first_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condition:
+    """Lemma 3.1: 0 < β_k < 1 / (λ_i m_k h Σ_j a_ij) for every m_k ∈ Γ and graph (λ_i = 1)."""
+    cases = [
+        (m, i, policy.first_order(g.laplacian(), m))
+        for m in policy.multiples
+        for i, g in _graph_list(schedule)
+    ]
+    worst = min(cases, key=lambda c: c[2].beta_bound - c[2].beta)
+    gains = worst[2]
+    holds = all(0 < c[2].beta < c[2].beta_bound for c in cases)
+    mode = "auto" if policy.beta is None else "given"
+    return Condition(
+        "Lemma 3.1",
+        "β_k keeps Ψ_k stochastic with a positive diagonal",
+        holds,
+        f"β ({mode}) = {gains.beta:.4g} < bound {gains.beta_bound:.4g} at m_k = {worst[0]}, G{worst[1]}",
+        {"beta": gains.beta, "beta_bound": gains.beta_bound, "m": worst[0], "graph": worst[1]},
+    )
+
+
+def second_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condition:
+    """Lemma 3.5 with (3.16)–(3.17): Ψ_k1, Ψ_k2 ≥ 0 with positive diagonals and H_k stochastic.
+
+    Evaluated numerically from (3.11)–(3.13) for every m_{k−2}, m_{k−1}, m_k ∈ Γ and
+    every pair of graphs G(t_{k−1}), G(t_k), with the gains the policy would pick (ρ = 1).
+    """
+    h = policy.h_s
+    graphs = _graph_list(schedule)
+    worst_diag, worst_entry, worst_row, worst_case = np.inf, np.inf, 0.0, None
+    for m2, m1, m in itertools.product(policy.multiples, repeat=3):
+        for (ip, gp), (ik, gk) in itertools.product(graphs, repeat=2):
+            lp, lk = gp.laplacian(), gk.laplacian()
+            prev = policy.second_order(lp, m2, m1)
+            now = policy.second_order(lk, m1, m)
+            if abs(prev.alpha * m1 * h - 2.0) < 1e-9:
+                worst_diag, worst_case = -np.inf, (m2, m1, m, ip, ik)
+                continue
+            psi1, psi2, h_k = second_order_h(
+                second_order_matrix(lp, prev.alpha, prev.beta, m1 * h),
+                second_order_matrix(lk, now.alpha, now.beta, m * h),
+            )
+            diag = min(np.diag(psi1).min(), np.diag(psi2).min())
+            if diag < worst_diag:
+                worst_diag, worst_case = diag, (m2, m1, m, ip, ik)
+            worst_entry = min(worst_entry, psi1.min(), psi2.min())
+            worst_row = max(worst_row, np.abs(h_k.sum(axis=1) - 1.0).max())
+    holds = worst_diag > 0 and worst_entry >= -1e-12 and worst_row < 1e-9
+    low, high = gamma_interval(policy.multiples)
+    mode = "auto" if policy.alpha is None else "given"
+    m_lo, m_hi = min(policy.multiples), max(policy.multiples)
+    a_lo, a_hi = alpha_bounds(m_lo, m_hi, h)
+    detail = (
+        f"min diagonal of Ψ_k1, Ψ_k2 = {worst_diag:.4g} at (m_k−2, m_k−1, m_k, G_k−1, G_k) = "
+        f"{worst_case}, min entry {worst_entry:.3g}, |row sum − 1| ≤ {worst_row:.1e}; "
+        f"α ({mode}), γ = αm_kh ∈ ({low:g}, {high:.4g}) needed, "
+        f"(3.16) at m_k−1 = {m_lo}, m_k = {m_hi}: {a_lo:.4g} < α < {a_hi:.4g}"
+    )
+    return Condition(
+        "Lemma 3.5 (3.16)–(3.17)",
+        "α_k, β_k keep H_k stochastic with Ψ_k1, Ψ_k2 ≥ 0 and positive diagonals",
+        bool(holds),
+        detail,
+        {
+            "min_diagonal": float(worst_diag),
+            "min_entry": float(worst_entry),
+            "max_row_sum_error": float(worst_row),
+            "worst_case": list(worst_case) if worst_case else None,
+            "gamma_interval": [low, high],
+            "gamma": policy.gamma if policy.alpha is None else None,
+        },
+    )
+
+
+def undirected_connected(schedule: TopologySchedule) -> Condition:
+    """Theorem 4.1: the communication graph is undirected and connected."""
+    graphs = _graph_list(schedule)
+    undirected = all(g.is_undirected() for _, g in graphs)
+    connected = all(g.is_connected() for _, g in graphs)
+    fixed = len({g for _, g in graphs}) == 1
+    detail = f"undirected: {'yes' if undirected else 'no'}, connected: {'yes' if connected else 'no'}"
+    if undirected:
+        detail += ", λ2 = " + ", ".join(f"{g.lambda_2():.4g}" for _, g in graphs)
+    if not fixed:
+        detail += "; the theorem is for one fixed graph"
+    return Condition(
+        "Theorem 4.1",
+        "the graph is undirected and connected",
+        undirected and connected and fixed,
+        detail,
+        {"undirected": undirected, "connected": connected, "fixed": fixed},
+    )
+
+
+def rendezvous_bound(schedule: TopologySchedule, h_s: float, sigma: float) -> Condition:
+    """(4.11): 2h + 3σ/2 < 1/λ_N."""
+    graphs = [g for _, g in _graph_list(schedule)]
+    if not all(g.is_undirected() for g in graphs):
+        return Condition("Theorem 4.1 (4.11)", "2h + 3σ/2 < 1/λN", False, "λN needs an undirected graph")
+    lam = max(g.lambda_max() for g in graphs)
+    left, right = rendezvous_margin(h_s, sigma, lam)
+    return Condition(
+        "Theorem 4.1 (4.11)",
+        "2h + 3σ/2 < 1/λN",
+        left < right,
+        f"2·{h_s:g} + 1.5·{sigma:g} = {left:.4g} {'<' if left < right else '≥'} 1/{lam:.4g} = {right:.4g}",
+        {"left": left, "right": right, "lambda_max": lam},
+    )
+
+
+def delay_bound(starts_s: dict[int, float], max_delay_s: float, h_s: float) -> Condition:
+    """Theorem 4.1: t_k^i + τ_k^i < (k + 1) h for all i, k, i.e. t_0^i + τ_max < h (so τ < h)."""
+    latest = max(starts_s, key=starts_s.get)
+    holds = all(delay_condition(s, max_delay_s, h_s) for s in starts_s.values())
+    return Condition(
+        "Theorem 4.1",
+        "delays bounded: t_0^i + τ < h for every agent",
+        holds,
+        f"latest start t_0^{latest} = {starts_s[latest]:g} s, τ ≤ {max_delay_s:g} s: "
+        f"{starts_s[latest] + max_delay_s:.4g} {'<' if holds else '≥'} h = {h_s:g} s",
+        {"latest_start_s": starts_s[latest], "max_delay_s": max_delay_s, "h_s": h_s},
+    )
+
+
+def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Condition:
+    """Theorem 5.1 at k = 0: the dwell time is at least T_0 of (5.32) for every graph.
+
+    The fleet starts at rest, so ‖X_i − X̄_i‖ = ‖x̃_i − x̄_i‖ per axis. T_k depends on the
+    state at t_k; ``mission simulate`` reports it at every k.
+    """
+    positions = np.array([[a.x, a.y] for a in mission.agents])
+    models = [axis_models(a.kind) for a in mission.agents]
+    rotation = (
+        Qbot().max_rotation_time_s(mission.dwell.rotate_speed_mps)
+        if any(a.kind == "rover" for a in mission.agents)
+        else 0.0
+    )
+    worst, worst_graph = 0.0, None
+    for i, g in _graph_list(schedule):
+        bound = fleet_dwell_bound(g, models, positions, None, rotation)
+        if worst_graph is None or bound > worst:
+            worst, worst_graph = bound, i
+    period = mission.dwell.period_s
+    return Condition(
+        "Theorem 5.1 (5.32)",
+        "dwell time ≥ T_k (at k = 0, fleet at rest)",
+        period >= worst,
+        f"dwell {period:g} s {'≥' if period >= worst else '<'} T_0 = {worst:.3g} s (G{worst_graph}, "
+        f"incl. {rotation:.3g} s to turn 90°)",
+        {"dwell_s": period, "bound_s": worst, "graph": worst_graph, "rotation_s": rotation},
+    )
+
+
+def robots_reach_targets(mission: Mission, schedule: TopologySchedule) -> Condition:
+    """Section 6.3.2 at k = 0: t_{k+1} − t_k > Tr_i + ‖x̄_i − x̃_i‖ / v̄ for every robot."""
+    positions = np.array([[a.x, a.y] for a in mission.agents])
+    robots = [n for n, a in enumerate(mission.agents) if a.kind == "rover"]
+    speed = mission.dwell.rotate_speed_mps
+    rotation = Qbot().max_rotation_time_s(speed)
+    need = 0.0
+    for _, g in _graph_list(schedule):
+        distance = np.linalg.norm(neighbour_averages(g, positions) - positions, axis=1)
+        if robots:
+            need = max(need, rotation + float(distance[robots].max()) / speed)
+    period = mission.dwell.period_s
+    return Condition(
+        "Section 6.3.2",
+        "robots reach their targets within the dwell (k = 0)",
+        period > need,
+        f"dwell {period:g} s {'>' if period > need else '≤'} {need:.3g} s "
+        f"(turn {rotation:.3g} s + run at v̄ = {speed:g} m/s)",
+        {"dwell_s": period, "needed_s": need},
+    )
+
+
+def check_mission(mission: Mission) -> list[Condition]:
+    """Every condition the mission's protocol needs, in the order the thesis states them."""
+    schedule = mission.schedule()
+    protocol = mission.protocol
+    if protocol == "sampled-first-order":
+        s = mission.sampling
+        policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
+        return [spanning_tree_always(schedule, "Theorem 3.1"), first_order_gains(policy, schedule)]
+    if protocol == "sampled-second-order":
+        s = mission.sampling
+        policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
+        return [
+            spanning_tree_always(schedule, "Theorem 3.2"),
+            held_for_two_samples(schedule),
+            second_order_gains(policy, schedule),
+        ]
+    if protocol == "event-triggered":
+        e = mission.event
+        return [
+            undirected_connected(schedule),
+            rendezvous_bound(schedule, e.h_s, e.sigma),
+            delay_bound({a.id: a.start_s for a in mission.agents}, e.max_delay_s, e.h_s),
+        ]
+    if protocol == "heterogeneous-lqr":
+        return [spanning_tree_always(schedule, "Theorem 5.1"), initial_dwell_bound(mission, schedule)]
+    return [spanning_tree_always(schedule, "Theorem 6.1"), robots_reach_targets(mission, schedule)]

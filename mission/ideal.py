@@ -1,0 +1,331 @@
+"""Missions run on ideal agents: each chapter's linear agent model, no vehicle dynamics.
+
+- sampled-first-order: integrators under (3.2), so Ψ_k has λ_k = I (3.3);
+- sampled-second-order: double integrators under (3.8), Π̂_k of (3.9);
+- event-triggered: integrators under (4.2), (4.7) with the trigger (4.5), (4.10) and the
+  network model's delays and losses, simulated event by event (exact between events);
+- heterogeneous-lqr: the linear models (5.17) under their LQR laws (5.19), exact by
+  matrix exponential, with T_k of (5.32) evaluated at every t_k;
+- heterogeneous-ismc: agents reach their targets (6.6) by t_{k+1} (Theorem 6.1); in
+  between they are drawn moving straight at constant speed.
+
+Everything runs in simulated time; the same mission and seed give the same run.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.linalg import expm
+
+from mission.dwell import fleet_dwell_bound, neighbour_averages
+from mission.event_triggered import EventTrigger, check_instants, event_control
+from mission.linear_agents import Qbot, axis_models
+from mission.missionfile import Mission
+from mission.network import NetworkModel
+from mission.sampling import GainPolicy
+
+#: Spacing of the recorded time series, seconds (intervals are split evenly).
+RECORD_STEP_S = 0.1
+
+
+@dataclass
+class IdealRun:
+    """What an ideal run produced: the time series and the protocol's own records."""
+
+    mission: Mission
+    times: np.ndarray  #: (T,) seconds
+    positions: np.ndarray  #: (T, N, 2) metres, arena frame
+    samples: list[dict[str, Any]] = field(default_factory=list)  #: one per t_k
+    events: list[dict[str, Any]] = field(default_factory=list)  #: checks, broadcasts, deliveries
+    broadcasts: dict[int, int] = field(default_factory=dict)
+    event_checks: dict[int, int] | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def spread(self) -> np.ndarray:
+        """max_ij ‖x_i − x_j‖ at every recorded time, metres."""
+        diff = self.positions[:, :, None, :] - self.positions[:, None, :, :]
+        return np.linalg.norm(diff, axis=-1).max(axis=(1, 2))
+
+    def time_to_consensus(self) -> float | None:
+        """First time after which the spread stays below the mission's tolerance."""
+        above = np.flatnonzero(self.spread() >= self.mission.tolerance_m)
+        if len(above) == 0:
+            return 0.0
+        if above[-1] == len(self.times) - 1:
+            return None
+        return float(self.times[above[-1] + 1])
+
+    def summary(self) -> dict[str, Any]:
+        """The JSON summary of ``concord mission simulate``."""
+        ids = self.mission.ids
+        ttc = self.time_to_consensus()
+        out: dict[str, Any] = {
+            "name": self.mission.name,
+            "protocol": self.mission.protocol,
+            "model": "ideal",
+            "duration_s": float(self.times[-1]),
+            "reached": ttc is not None,
+            "time_to_consensus_s": ttc,
+            "tolerance_m": self.mission.tolerance_m,
+            "initial_average": [float(v) for v in self.positions[0].mean(axis=0)],
+            "final_average": [float(v) for v in self.positions[-1].mean(axis=0)],
+            "final": {str(i): [float(v) for v in p] for i, p in zip(ids, self.positions[-1])},
+            "max_pairwise_distance_m": float(self.spread()[-1]),
+            "samples": len(self.samples),
+            "broadcasts": {str(i): n for i, n in self.broadcasts.items()},
+        }
+        if self.event_checks is not None:
+            out["event_checks"] = {str(i): n for i, n in self.event_checks.items()}
+        out.update(self.extra)
+        return out
+
+
+class _Recorder:
+    """Collects positions at evenly split instants of each interval."""
+
+    def __init__(self) -> None:
+        self.times: list[np.ndarray] = []
+        self.positions: list[np.ndarray] = []
+
+    @staticmethod
+    def offsets(dt_s: float) -> np.ndarray:
+        n = max(1, int(np.ceil(dt_s / RECORD_STEP_S - 1e-9)))
+        return np.arange(n) * (dt_s / n)
+
+    def add(self, t0_s: float, offsets: np.ndarray, positions: np.ndarray) -> None:
+        self.times.append(t0_s + offsets)
+        self.positions.append(positions)
+
+    def finish(self, t_s: float, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.add(t_s, np.zeros(1), positions[None])
+        return np.concatenate(self.times), np.concatenate(self.positions)
+
+
+def _initial_positions(mission: Mission) -> np.ndarray:
+    return np.array([[a.x, a.y] for a in mission.agents], dtype=float)
+
+
+def _sampling_periods(mission: Mission):
+    """m_k drawn uniformly from Γ with a generator of its own (seeded by the mission)."""
+    rng = np.random.default_rng([mission.seed, 3])
+    multiples = mission.sampling.multiples
+    while True:
+        yield int(multiples[rng.integers(len(multiples))])
+
+
+def _run_sampled(mission: Mission, second_order: bool) -> IdealRun:
+    s = mission.sampling
+    policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
+    schedule = mission.schedule()
+    x = _initial_positions(mission)
+    v = np.zeros_like(x)
+    rec, samples = _Recorder(), []
+    t, m_prev = 0.0, None
+    periods = _sampling_periods(mission)
+    for k in itertools.count():
+        if t >= mission.duration_s - 1e-9:
+            break
+        m = next(periods)
+        dt = m * s.h_s
+        graph_index = schedule.index(k)
+        lap = schedule.graphs[graph_index].laplacian()
+        if second_order:
+            gains = policy.second_order(lap, m if m_prev is None else m_prev, m)
+            u = -gains.alpha * v - gains.beta * (lap @ x)
+        else:
+            gains = policy.first_order(lap, m)
+            u = -gains.beta * (lap @ x)
+        tau = rec.offsets(dt)[:, None, None]
+        rec.add(t, tau[:, 0, 0], x + tau * v + 0.5 * tau**2 * u if second_order else x + tau * u)
+        samples.append(
+            {"k": k, "t_s": t, "m": m, "graph": graph_index, "beta": gains.beta, "alpha": gains.alpha}
+        )
+        x = x + dt * v + 0.5 * dt**2 * u if second_order else x + dt * u
+        v = v + dt * u if second_order else v
+        t, m_prev = t + dt, m
+    times, positions = rec.finish(t, x)
+    n = len(samples)
+    return IdealRun(mission, times, positions, samples, broadcasts={i: n for i in mission.ids})
+
+
+def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
+    schedule = mission.schedule()
+    period = mission.dwell.period_s
+    x = _initial_positions(mission)
+    models = [axis_models(a.kind) for a in mission.agents]
+    states = [[np.eye(m.order)[0] * x[n, ax] for ax, m in enumerate(pair)] for n, pair in enumerate(models)]
+    rotation = (
+        Qbot().max_rotation_time_s(mission.dwell.rotate_speed_mps)
+        if any(a.kind == "rover" for a in mission.agents)
+        else 0.0
+    )
+    offsets = _Recorder.offsets(period)
+    propagators: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def propagator(model) -> tuple[np.ndarray, np.ndarray]:
+        """e^{Â δ} for one recording step δ and e^{Â T} for the whole dwell T (5.20)."""
+        if id(model) not in propagators:
+            delta = offsets[1] if len(offsets) > 1 else period
+            propagators[id(model)] = (expm(model.closed_loop * delta), expm(model.closed_loop * period))
+        return propagators[id(model)]
+
+    rec, samples, bounds = _Recorder(), [], []
+    t = 0.0
+    for k in itertools.count():
+        if t >= mission.duration_s - 1e-9:
+            break
+        graph_index = schedule.index(k)
+        graph = schedule.graphs[graph_index]
+        targets = neighbour_averages(graph, x)
+        sample = {"k": k, "t_s": t, "graph": graph_index}
+        if reach_target:
+            frac = (offsets / period)[:, None, None]
+            rec.add(t, offsets, x + frac * (targets - x))
+            x = targets
+        else:
+            bound = fleet_dwell_bound(graph, models, x, states, rotation)
+            bounds.append(bound)
+            sample["dwell_bound_s"] = bound
+            track = np.empty((len(offsets), len(models), 2))
+            for n, pair in enumerate(models):
+                for ax, model in enumerate(pair):
+                    step, whole = propagator(model)
+                    goal = np.zeros(model.order)
+                    goal[0] = targets[n, ax]
+                    err = states[n][ax] - goal
+                    for j in range(len(offsets)):
+                        track[j, n, ax] = goal[0] + err[0]
+                        err = step @ err
+                    states[n][ax] = goal + whole @ (states[n][ax] - goal)
+                    x[n, ax] = states[n][ax][0]
+            rec.add(t, offsets, track)
+        samples.append(sample)
+        t += period
+    times, positions = rec.finish(t, x)
+    run = IdealRun(mission, times, positions, samples, broadcasts={i: len(samples) for i in mission.ids})
+    if bounds:
+        run.extra["dwell_bound_max_s"] = max(bounds)
+        run.extra["dwell_bound_held"] = bool(period >= max(bounds))
+    return run
+
+
+def _run_event_triggered(mission: Mission) -> IdealRun:
+    e = mission.event
+    graph = mission.schedule().graph(0)
+    ids = mission.ids
+    n = len(ids)
+    a = graph.adjacency
+    network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, seed=mission.seed)
+    x = _initial_positions(mission)
+    seen = np.zeros((n, n, 2))  # seen[i, j]: the x̂_j agent i holds (x̂_i for j = i)
+    received = np.zeros((n, n), dtype=bool)
+    started = np.zeros(n, dtype=bool)
+    triggers: list[EventTrigger | None] = [None] * n
+    broadcasts = dict.fromkeys(ids, 0)
+    checks = dict.fromkeys(ids, 0)
+    axis_triggers = {i: [0, 0] for i in ids}
+    lost = 0
+    events: list[dict[str, Any]] = []
+    order = itertools.count()
+    queue: list[tuple[float, int, int, str, Any]] = []
+    duration = mission.duration_s
+
+    def push(t_s: float, priority: int, kind: str, payload: Any) -> None:
+        if t_s <= duration + 1e-9:
+            heapq.heappush(queue, (t_s, priority, next(order), kind, payload))
+
+    for idx, agent in enumerate(mission.agents):
+        push(agent.start_s, 1, "start", idx)
+        for c in check_instants(agent.start_s, e.h_s, duration):
+            push(float(c), 1, "check", idx)
+    for r in np.arange(0.0, duration, RECORD_STEP_S):
+        push(float(r), 2, "record", None)
+
+    def controls() -> np.ndarray:
+        active = a * (received & received.T)
+        u = np.zeros((n, 2))
+        for i in range(n):
+            u[i] = event_control(seen[i, i], seen[i], active[i])
+        return u
+
+    def send(idx: int, t_s: float, axes: np.ndarray) -> None:
+        nonlocal lost
+        b = network.broadcast(ids[idx], t_s, graph)
+        value = np.where(axes, x[idx], np.nan)
+        push(b.sent_s + b.delay_s, 0, "deliver", (idx, idx, value, axes))
+        for d in b.deliveries:
+            push(d.arrival_s, 0, "deliver", (graph.index(d.receiver), idx, value, axes))
+        lost += len(b.lost)
+        broadcasts[ids[idx]] += 1
+        events.append({"t_s": t_s, "agent": ids[idx], "kind": "broadcast", "x": axes[0], "y": axes[1],
+                       "value_x": x[idx, 0], "value_y": x[idx, 1], "delay_s": b.delay_s})
+
+    t = 0.0
+    u = np.zeros((n, 2))
+    rec_t: list[float] = []
+    rec_x: list[np.ndarray] = []
+    while queue:
+        t_next, _, _, kind, payload = heapq.heappop(queue)
+        dt = t_next - t
+        if dt > 0:
+            x += dt * u
+            for i, trig in enumerate(triggers):
+                if trig is not None:
+                    trig.accumulate(u[i], dt)
+            t = t_next
+        if kind == "record":
+            rec_t.append(t)
+            rec_x.append(x.copy())
+            continue
+        if kind == "start":
+            idx = payload
+            started[idx] = True
+            triggers[idx] = EventTrigger(e.h_s, e.sigma, x[idx].copy())
+            send(idx, t, np.array([True, True]))
+        elif kind == "check":
+            idx = payload
+            checks[ids[idx]] += 1
+            fired = triggers[idx].check(x[idx])
+            events.append({"t_s": t, "agent": ids[idx], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])})
+            for ax in np.flatnonzero(fired):
+                axis_triggers[ids[idx]][ax] += 1
+            if fired.any():
+                send(idx, t, fired)
+        else:
+            receiver, sender, value, axes = payload
+            seen[receiver, sender] = np.where(axes, value, seen[receiver, sender])
+            received[receiver, sender] = True
+            if receiver == sender:
+                triggers[sender].delivered(axes)
+            events.append({"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
+                           "x": bool(axes[0]), "y": bool(axes[1])})
+        u = controls()
+    if t < duration:
+        x += (duration - t) * u
+        t = duration
+    rec_t.append(t)
+    rec_x.append(x.copy())
+    run = IdealRun(
+        mission, np.array(rec_t), np.array(rec_x), events=events, broadcasts=broadcasts, event_checks=checks
+    )
+    run.extra["periodic_broadcasts"] = {str(i): checks[i] + 1 for i in ids}
+    run.extra["axis_triggers"] = {str(i): {"x": v[0], "y": v[1]} for i, v in axis_triggers.items()}
+    run.extra["lost_deliveries"] = lost
+    return run
+
+
+def simulate_ideal(mission: Mission) -> IdealRun:
+    """Run ``mission`` on ideal agents for its whole duration."""
+    protocol = mission.protocol
+    if protocol == "sampled-first-order":
+        return _run_sampled(mission, second_order=False)
+    if protocol == "sampled-second-order":
+        return _run_sampled(mission, second_order=True)
+    if protocol == "event-triggered":
+        return _run_event_triggered(mission)
+    return _run_dwell(mission, reach_target=protocol == "heterogeneous-ismc")

@@ -1,0 +1,119 @@
+"""The agents' linear models along one ground axis and their LQR laws (Sections 5.3, 5.4).
+
+These are the models the consensus analysis of Chapter 5 is built on (5.17): the
+ground robot as a double integrator (5.6), the Qball-X4 along x and y as the
+five-state chain position → velocity → attitude → attitude rate → actuator (5.15).
+The vehicles themselves (nonlinear dynamics, Rotate&Run) live in ``sitl``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import control
+import numpy as np
+
+G_MPS2 = 9.81
+
+
+@dataclass(frozen=True)
+class QballX4:
+    """Qball-X4 parameters (Sections 5.7, 6.4.1): SI units."""
+
+    mass_kg: float = 1.4
+    arm_m: float = 0.2  #: l, actuator to centre of mass
+    ixx_kgm2: float = 0.03
+    iyy_kgm2: float = 0.03
+    izz_kgm2: float = 0.04
+    thrust_gain_n: float = 120.0  #: K_m (5.12)
+    yaw_gain_nm: float = 4.0  #: K_n (5.13)
+    actuator_bandwidth_rps: float = 15.0  #: ω (5.12)
+
+
+@dataclass(frozen=True)
+class Qbot:
+    """Qbot ground robot (Sections 2.3, 3.5): a 0.34 m disc, wheels |v| ≤ 0.5 m/s."""
+
+    diameter_m: float = 0.34
+    max_wheel_speed_mps: float = 0.5
+
+    def max_rotation_time_s(self, rotate_speed_mps: float) -> float:
+        """Time to turn in place by 90°, the most Rotate&Run ever turns.
+
+        The wheels travel a quarter of the circle of diameter d: π d / (4 v̄). (The thesis
+        writes this time as π / (2 v̄) in (5.30)–(5.32), leaving out the radius.)
+        """
+        return np.pi * self.diameter_m / (4.0 * rotate_speed_mps)
+
+
+@dataclass(frozen=True)
+class AxisModel:
+    """One axis of one agent: Ẋ = A X + B u with u = −K (X − X̄) (5.19).
+
+    The first state is the position along the axis.
+    """
+
+    a: np.ndarray
+    b: np.ndarray
+    k: np.ndarray
+
+    @property
+    def closed_loop(self) -> np.ndarray:
+        """Â = A − B R⁻¹ Bᵀ P = A − B K (5.20)."""
+        return self.a - self.b @ self.k
+
+    @property
+    def order(self) -> int:
+        """m_i, the number of states."""
+        return self.a.shape[0]
+
+
+#: LQR weights. The thesis gives Q_1 = diag{1, 0}, R_1 = 1 for the robot (5.7) (printed
+#: with four entries for a two-state model) and leaves the quadrotor's "proper Q, R"
+#: open; the same choice, weight on position only, is used for the quadrotor.
+ROBOT_Q = np.diag([1.0, 0.0])
+ROBOT_R = np.array([[1.0]])
+QUAD_Q = np.diag([1.0, 0.0, 0.0, 0.0, 0.0])
+QUAD_R = np.array([[1.0]])
+
+
+def _lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> AxisModel:
+    k, _, _ = control.lqr(a, b, q, r)
+    return AxisModel(a=a, b=b, k=np.asarray(k, dtype=float))
+
+
+@lru_cache(maxsize=None)
+def robot_axis() -> AxisModel:
+    """The robot along x or y: A_1 = [[0, 1], [0, 0]], B_1 = [0, 1]ᵀ (5.6) under LQR (5.7)."""
+    return _lqr(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), ROBOT_Q, ROBOT_R)
+
+
+@lru_cache(maxsize=None)
+def quad_axis(axis: str, params: QballX4 = QballX4()) -> AxisModel:
+    """The Qball-X4 along ``x`` (A_2) or ``y`` (Ā_2) of (5.15) under LQR (5.19).
+
+    X = [position, velocity, attitude (pitch θ for x, roll φ for y), its rate, actuator
+    state]; ẍ = g θ and ÿ = −g φ (5.11); B_2 = [0, 0, 0, 0, ω]ᵀ.
+    """
+    if axis not in ("x", "y"):
+        raise ValueError("axis is 'x' or 'y'")
+    sign, inertia = (1.0, params.iyy_kgm2) if axis == "x" else (-1.0, params.ixx_kgm2)
+    w = params.actuator_bandwidth_rps
+    a = np.zeros((5, 5))
+    a[0, 1] = 1.0
+    a[1, 2] = sign * G_MPS2
+    a[2, 3] = 1.0
+    a[3, 4] = 2.0 * params.thrust_gain_n * params.arm_m / inertia
+    a[4, 4] = -w
+    b = np.array([[0.0], [0.0], [0.0], [0.0], [w]])
+    return _lqr(a, b, QUAD_Q, QUAD_R)
+
+
+def axis_models(kind: str) -> tuple[AxisModel, AxisModel]:
+    """The (x, y) axis models of an agent of ``kind`` (``rover`` or ``quad``)."""
+    if kind == "rover":
+        return robot_axis(), robot_axis()
+    if kind == "quad":
+        return quad_axis("x"), quad_axis("y")
+    raise ValueError(f"unknown agent kind {kind!r}")

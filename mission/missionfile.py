@@ -1,0 +1,579 @@
+"""Loading and validating TOML mission files.
+
+A mission file names a consensus protocol, its parameters ([sampling], [dwell] or
+[event]), the agents taking part ([[agents]]) and the topology schedule they
+communicate over ([topology] with [[topology.graphs]]). Every problem with a file is
+reported as one :class:`MissionError` naming the offending field, e.g.
+``mission.toml: topology.graphs[0].edges[1]: agent 7 is not in [[agents]]``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import operator
+import os
+import re
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+
+from mission.graphs import TOLERANCE, Graph
+from mission.schedules import SCHEDULES, TopologySchedule
+
+PROTOCOLS = (
+    "sampled-first-order",
+    "sampled-second-order",
+    "event-triggered",
+    "heterogeneous-lqr",
+    "heterogeneous-ismc",
+)
+KINDS = ("rover", "quad")
+
+#: The protocols that need each protocol-specific section; every other protocol rejects it.
+_SECTION_PROTOCOLS = {
+    "sampling": ("sampled-first-order", "sampled-second-order"),
+    "dwell": ("heterogeneous-lqr", "heterogeneous-ismc"),
+    "event": ("event-triggered",),
+}
+_MAX_AGENT_ID = 255  # agent ids double as MAVLink system ids
+_MAX_ROTATE_SPEED_MPS = 0.5
+
+
+class MissionError(Exception):
+    """A mission file that cannot be used; ``str()`` is ``f"{source}: {field}: {problem}"``."""
+
+    def __init__(self, source: str, field: str, problem: str) -> None:
+        super().__init__(source, field, problem)
+        self.source = source
+        self.field = field
+        self.problem = problem
+
+    def __str__(self) -> str:
+        return f"{self.source}: {self.field}: {self.problem}"
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """One ``[[agents]]`` entry; ``id`` is also the agent's MAVLink system id."""
+
+    id: int
+    kind: str
+    x: float
+    y: float
+    heading_rad: float = 0.0
+    start_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class SamplingSpec:
+    """``[sampling]``: base period h and multiples m_k; ``None`` gains mean "auto"."""
+
+    h_s: float
+    multiples: tuple[int, ...]
+    beta: float | None
+    alpha: float | None
+
+
+@dataclass(frozen=True)
+class DwellSpec:
+    """``[dwell]``: dwell period of the heterogeneous protocols."""
+
+    period_s: float
+    rotate_speed_mps: float = 0.2
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    """``[event]``: sampling period, trigger parameter and delay bounds."""
+
+    h_s: float
+    sigma: float
+    max_delay_s: float
+    min_delay_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class NetworkSpec:
+    """``[network]``: simulated link properties."""
+
+    loss_probability: float = 0.0
+
+
+@dataclass(frozen=True)
+class TopologySpec:
+    """``[topology]``: the graphs and how the schedule switches between them."""
+
+    schedule: str
+    switch_every: int
+    graphs: tuple[Graph, ...]
+    transition: tuple[tuple[float, ...], ...] | None = None
+    initial: int = 0
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A validated mission file."""
+
+    name: str
+    protocol: str
+    duration_s: float
+    seed: int
+    tolerance_m: float
+    agents: tuple[AgentSpec, ...]
+    topology: TopologySpec
+    sampling: SamplingSpec | None = None
+    dwell: DwellSpec | None = None
+    event: EventSpec | None = None
+    network: NetworkSpec = NetworkSpec()
+    description: str = ""
+    source: str = "<string>"
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        """Agent ids in file order, the order every graph uses."""
+        return tuple(agent.id for agent in self.agents)
+
+    def schedule(self) -> TopologySchedule:
+        """A fresh topology schedule, seeded with the mission seed."""
+        t = self.topology
+        return TopologySchedule(
+            t.schedule,
+            t.graphs,
+            t.switch_every,
+            seed=self.seed,
+            transition=np.array(t.transition) if t.transition is not None else None,
+            initial=t.initial,
+        )
+
+    def agent(self, id: int) -> AgentSpec:
+        """The agent with this id (KeyError if there is none)."""
+        for agent in self.agents:
+            if agent.id == id:
+                return agent
+        raise KeyError(id)
+
+
+def load_mission(path: str | os.PathLike) -> Mission:
+    """Read and validate the mission file at ``path``."""
+    source = os.fsdecode(path)
+    try:
+        with open(path, "rb") as f:
+            data = f.read()
+    except OSError as e:
+        raise MissionError(source, "file", f"cannot read: {e}") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise MissionError(source, "file", f"not UTF-8 text: {e}") from None
+    return parse_mission(text, source)
+
+
+def parse_mission(text: str, source: str = "<string>") -> Mission:
+    """Validate the mission file contents ``text``; ``source`` names it in errors."""
+    try:
+        data = tomllib.loads(text)
+    except ValueError as e:  # TOMLDecodeError, or an integer too long to convert
+        raise MissionError(source, "syntax", _one_line(str(e))) from None
+    except RecursionError:
+        raise MissionError(source, "syntax", "arrays or tables nested too deeply") from None
+    try:
+        return _mission(_Table(data), source)
+    except _Invalid as e:
+        raise MissionError(source, e.field, e.problem) from None
+
+
+# --- reading -----------------------------------------------------------------
+
+
+class _Invalid(Exception):
+    """A problem at ``field``; parse_mission adds the source."""
+
+    def __init__(self, field: str, problem: str) -> None:
+        super().__init__(field, problem)
+        self.field = field
+        self.problem = problem
+
+
+_REQUIRED = object()
+_Spec = TypeVar("_Spec")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split())
+
+
+def _key(name: str) -> str:
+    """A key as TOML would spell it in a dotted path."""
+    return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
+
+
+def _describe(value: Any) -> str:
+    """What a TOML value is, for "expected ..., got ..." messages."""
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, int):
+        return f"integer {_short(str(value))}"
+    if isinstance(value, float):
+        return f"float {value!r}"
+    if isinstance(value, str):
+        return f"string {_short(json.dumps(value, ensure_ascii=False))}"
+    if isinstance(value, list):
+        return f"array of {len(value)}"
+    if isinstance(value, dict):
+        return "table"
+    return f"{type(value).__name__} {value}"  # TOML dates and times
+
+
+def _short(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+_BOUNDS = (
+    ("gt", operator.gt, ">"),
+    ("ge", operator.ge, ">="),
+    ("lt", operator.lt, "<"),
+    ("le", operator.le, "<="),
+)
+
+
+def _check_bounds(value: float, field: str, **bounds: float) -> None:
+    """Fail unless ``value`` satisfies every bound (keywords ``gt``, ``ge``, ``lt``, ``le``)."""
+    for name, holds, symbol in _BOUNDS:
+        if name in bounds and not holds(value, bounds[name]):
+            raise _Invalid(field, f"must be {symbol} {bounds[name]}, got {_short(repr(value))}")
+
+
+def _number(value: Any, field: str, **bounds: float) -> float:
+    """A finite number (integers accepted, booleans not) within ``bounds``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Invalid(field, f"expected a number, got {_describe(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not math.isfinite(number):
+        raise _Invalid(field, f"expected a finite number, got {_describe(value)}")
+    _check_bounds(number, field, **bounds)
+    return number
+
+
+def _number_or_auto(value: Any, field: str, **bounds: float) -> float | None:
+    """A number, or ``None`` for ``"auto"``."""
+    if value == "auto":
+        return None
+    if isinstance(value, str):
+        raise _Invalid(field, f'expected "auto" or a number, got {_describe(value)}')
+    return _number(value, field, **bounds)
+
+
+def _integer(value: Any, field: str, **bounds: int) -> int:
+    """An integer (not a float or a boolean) within ``bounds``."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _Invalid(field, f"expected an integer, got {_describe(value)}")
+    _check_bounds(value, field, **bounds)
+    return value
+
+
+def _string(value: Any, field: str, choices: tuple[str, ...] = ()) -> str:
+    """A string, one of ``choices`` if given."""
+    if not isinstance(value, str):
+        raise _Invalid(field, f"expected a string, got {_describe(value)}")
+    if choices and value not in choices:
+        raise _Invalid(field, f"must be one of {', '.join(choices)}; got {_describe(value)}")
+    return value
+
+
+def _boolean(value: Any, field: str) -> bool:
+    if not isinstance(value, bool):
+        raise _Invalid(field, f"expected a boolean, got {_describe(value)}")
+    return value
+
+
+def _array(value: Any, field: str) -> list[tuple[str, Any]]:
+    """An array as ``(field path, item)`` pairs."""
+    if not isinstance(value, list):
+        raise _Invalid(field, f"expected an array, got {_describe(value)}")
+    return [(f"{field}[{n}]", item) for n, item in enumerate(value)]
+
+
+def _table(value: Any, field: str) -> _Table:
+    if not isinstance(value, dict):
+        raise _Invalid(field, f"expected a table, got {_describe(value)}")
+    return _Table(value, field)
+
+
+class _Table:
+    """A TOML table that knows its path and which of its keys have been read.
+
+    The accessors take the key, an optional default (returned as is when the key is
+    absent; without one the key is required) and the bounds or choices for the value.
+    """
+
+    def __init__(self, data: dict[str, Any], path: str = "") -> None:
+        self._data = data
+        self.path = path
+        self._used: list[str] = []
+
+    def field(self, name: str) -> str:
+        """The dotted path of ``name`` in this table."""
+        return f"{self.path}.{_key(name)}" if self.path else _key(name)
+
+    def has(self, name: str) -> bool:
+        return name in self._data
+
+    def read(self, name: str, default: Any, check: Callable[..., Any], **options: Any) -> Any:
+        """``check(value, field path, **options)`` of the value of ``name``, or ``default``."""
+        self._used.append(name)
+        if name in self._data:
+            return check(self._data[name], self.field(name), **options)
+        if default is _REQUIRED:
+            raise _Invalid(self.field(name), "missing")
+        return default
+
+    def number(self, name: str, default: Any = _REQUIRED, **bounds: float) -> float:
+        return self.read(name, default, _number, **bounds)
+
+    def number_or_auto(self, name: str, **bounds: float) -> float | None:
+        """A number, or ``None`` for ``"auto"`` (also the default)."""
+        return self.read(name, None, _number_or_auto, **bounds)
+
+    def integer(self, name: str, default: Any = _REQUIRED, **bounds: int) -> int:
+        return self.read(name, default, _integer, **bounds)
+
+    def string(self, name: str, default: Any = _REQUIRED, choices: tuple[str, ...] = ()) -> str:
+        return self.read(name, default, _string, choices=choices)
+
+    def boolean(self, name: str, default: bool) -> bool:
+        return self.read(name, default, _boolean)
+
+    def array(self, name: str) -> list[tuple[str, Any]]:
+        """A required array as ``(field path, item)`` pairs."""
+        return self.read(name, _REQUIRED, _array)
+
+    def table(self, name: str, required: bool = True) -> _Table | None:
+        """A sub-table ``[name]``; ``None`` if it is absent and not required."""
+        return self.read(name, _REQUIRED if required else None, _table)
+
+    def tables(self, name: str, at_least: int) -> list[_Table]:
+        """A required array of tables ``[[name]]`` with at least ``at_least`` entries."""
+
+        def check(value: Any, field: str) -> list[_Table]:
+            if not isinstance(value, list):
+                raise _Invalid(
+                    field, f"expected an array of tables [[{name}]], got {_describe(value)}"
+                )
+            if len(value) < at_least:
+                raise _Invalid(field, f"at least {at_least} needed, got {len(value)}")
+            return [_table(item, item_field) for item_field, item in _array(value, field)]
+
+        return self.read(name, _REQUIRED, check)
+
+    def reject(self, name: str, problem: str) -> None:
+        """Fail with ``problem`` if ``name`` is present."""
+        if name in self._data:
+            raise _Invalid(self.field(name), problem)
+
+    def done(self) -> None:
+        """Fail on the first key that no accessor has read."""
+        for name, value in self._data.items():
+            if name not in self._used:
+                kind = "section" if isinstance(value, dict) else "field"
+                allowed = ", ".join(dict.fromkeys(self._used))
+                raise _Invalid(self.field(name), f"unknown {kind} (allowed here: {allowed})")
+
+
+# --- the mission file --------------------------------------------------------
+
+
+def _mission(top: _Table, source: str) -> Mission:
+    name = top.string("name")
+    if not name.strip():
+        raise _Invalid(top.field("name"), "must not be empty")
+    description = top.string("description", "")
+    protocol = top.string("protocol", choices=PROTOCOLS)
+    duration_s = top.number("duration_s", gt=0)
+    seed = top.integer("seed", 0, ge=0)
+    tolerance_m = top.number("tolerance_m", gt=0)
+
+    sampling = _section(top, "sampling", protocol, lambda t: _sampling(t, protocol))
+    dwell = _section(top, "dwell", protocol, _dwell)
+    event = _section(top, "event", protocol, _event)
+    network_table = top.table("network", required=False)
+    network = _network(network_table) if network_table is not None else NetworkSpec()
+
+    agents = _agents(top.tables("agents", at_least=2), event)
+    topology = _topology(top.table("topology"), tuple(agent.id for agent in agents))
+    top.done()
+    return Mission(
+        name=name,
+        protocol=protocol,
+        duration_s=duration_s,
+        seed=seed,
+        tolerance_m=tolerance_m,
+        agents=agents,
+        topology=topology,
+        sampling=sampling,
+        dwell=dwell,
+        event=event,
+        network=network,
+        description=description,
+        source=source,
+    )
+
+
+def _section(
+    top: _Table, name: str, protocol: str, parse: Callable[[_Table], _Spec]
+) -> _Spec | None:
+    """The protocol-specific section ``name``: required by its protocols, rejected by the rest."""
+    if protocol not in _SECTION_PROTOCOLS[name]:
+        top.reject(name, f"not used by protocol {protocol}")
+        return None
+    if not top.has(name):
+        raise _Invalid(name, f"missing (protocol {protocol} needs [{name}])")
+    return parse(top.table(name))
+
+
+def _sampling(t: _Table, protocol: str) -> SamplingSpec:
+    h_s = t.number("h_s", gt=0)
+    items = t.array("multiples")
+    if not items:
+        raise _Invalid(t.field("multiples"), "must not be empty")
+    multiples = tuple(_integer(value, field, ge=1) for field, value in items)
+    beta = t.number_or_auto("beta", gt=0)
+    if protocol == "sampled-second-order":
+        alpha = t.number_or_auto("alpha", gt=0)
+    else:
+        t.reject("alpha", "only used by protocol sampled-second-order")
+        alpha = None
+    t.done()
+    return SamplingSpec(h_s, multiples, beta, alpha)
+
+
+def _dwell(t: _Table) -> DwellSpec:
+    spec = DwellSpec(
+        period_s=t.number("period_s", gt=0),
+        rotate_speed_mps=t.number("rotate_speed_mps", 0.2, gt=0, le=_MAX_ROTATE_SPEED_MPS),
+    )
+    t.done()
+    return spec
+
+
+def _event(t: _Table) -> EventSpec:
+    h_s = t.number("h_s", gt=0)
+    sigma = t.number("sigma", gt=0)
+    max_delay_s = t.number("max_delay_s", ge=0)
+    min_delay_s = t.number("min_delay_s", 0.0, ge=0)
+    if min_delay_s > max_delay_s:
+        raise _Invalid(
+            t.field("min_delay_s"), f"must be <= max_delay_s ({max_delay_s!r}), got {min_delay_s!r}"
+        )
+    t.done()
+    return EventSpec(h_s, sigma, max_delay_s, min_delay_s)
+
+
+def _network(t: _Table) -> NetworkSpec:
+    spec = NetworkSpec(loss_probability=t.number("loss_probability", 0.0, ge=0, lt=1))
+    t.done()
+    return spec
+
+
+def _agents(tables: list[_Table], event: EventSpec | None) -> tuple[AgentSpec, ...]:
+    """The agents; only an event-triggered mission (``event`` given) may stagger start times."""
+    agents: list[AgentSpec] = []
+    first_with_id: dict[int, str] = {}
+    for t in tables:
+        agent_id = t.integer("id", ge=1, le=_MAX_AGENT_ID)
+        if agent_id in first_with_id:
+            raise _Invalid(
+                t.field("id"), f"duplicate id {agent_id} (also {first_with_id[agent_id]})"
+            )
+        first_with_id[agent_id] = t.path
+        kind = t.string("kind", choices=KINDS)
+        x = t.number("x")
+        y = t.number("y")
+        heading_rad = math.radians(t.number("heading_deg", 0.0))
+        start_s = t.number("start_s", 0.0, ge=0)
+        if event is not None and start_s >= event.h_s:
+            raise _Invalid(
+                t.field("start_s"), f"must be < event.h_s ({event.h_s!r}), got {start_s!r}"
+            )
+        if event is None and start_s != 0:
+            raise _Invalid(t.field("start_s"), "only used by protocol event-triggered")
+        t.done()
+        agents.append(AgentSpec(agent_id, kind, x, y, heading_rad, start_s))
+    return tuple(agents)
+
+
+def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:
+    schedule = t.string("schedule", choices=SCHEDULES)
+    switch_every = t.integer("switch_every", 1, ge=1)
+    graphs = tuple(_graph(g, ids) for g in t.tables("graphs", at_least=1))
+    if schedule == "fixed" and len(graphs) != 1:
+        raise _Invalid(
+            t.field("graphs"), f"schedule fixed takes exactly 1 graph, got {len(graphs)}"
+        )
+    transition = None
+    initial = 0
+    if schedule == "markov":
+        transition = t.read("transition", _REQUIRED, _transition, n=len(graphs))
+        initial = t.integer("initial", 0, ge=0, le=len(graphs) - 1)
+    else:
+        t.reject("transition", "only used by schedule markov")
+        t.reject("initial", "only used by schedule markov")
+    t.done()
+    return TopologySpec(schedule, switch_every, graphs, transition, initial)
+
+
+def _transition(value: Any, field: str, n: int) -> tuple[tuple[float, ...], ...]:
+    """An n×n row-stochastic matrix."""
+    rows = _array(value, field)
+    if len(rows) != n:
+        raise _Invalid(field, f"expected {n} rows (one per graph), got {len(rows)}")
+    matrix = []
+    for row_field, row in rows:
+        entries = _array(row, row_field)
+        if len(entries) != n:
+            raise _Invalid(row_field, f"expected {n} entries (one per graph), got {len(entries)}")
+        probabilities = tuple(_number(p, p_field, ge=0) for p_field, p in entries)
+        if abs(sum(probabilities) - 1.0) > TOLERANCE:
+            raise _Invalid(row_field, f"must sum to 1, sums to {sum(probabilities)!r}")
+        matrix.append(probabilities)
+    return tuple(matrix)
+
+
+def _graph(t: _Table, ids: tuple[int, ...]) -> Graph:
+    undirected = t.boolean("undirected", False)
+    edges = []
+    first_edge: dict[tuple[int, int], str] = {}  # (from, to) -> the edge that gave it
+    for field, edge in t.array("edges"):
+        j, i, weight = _edge(edge, field, ids)
+        for pair in [(j, i), (i, j)] if undirected else [(j, i)]:
+            if pair in first_edge:
+                via = " with undirected = true" if undirected else ""
+                raise _Invalid(
+                    field, f"edge {pair[0]} -> {pair[1]} given twice{via} (also {first_edge[pair]})"
+                )
+            first_edge[pair] = field
+        edges.append((j, i, weight))
+    t.done()
+    return Graph.from_edges(ids, edges, undirected)
+
+
+def _edge(value: Any, field: str, ids: tuple[int, ...]) -> tuple[int, int, float]:
+    """``[from j, to i]`` or ``[from j, to i, weight a_ij]`` between known agents."""
+    if not isinstance(value, list) or len(value) not in (2, 3):
+        raise _Invalid(field, f"expected [from, to] or [from, to, weight], got {_describe(value)}")
+    j = _integer(value[0], f"{field}[0]")
+    i = _integer(value[1], f"{field}[1]")
+    weight = _number(value[2], f"{field}[2]", gt=0) if len(value) == 3 else 1.0
+    for agent in (j, i):
+        if agent not in ids:
+            raise _Invalid(field, f"agent {_short(str(agent))} is not in [[agents]]")
+    if i == j:
+        raise _Invalid(field, f"self-loop {j} -> {i}")
+    return j, i, weight

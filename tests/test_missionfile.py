@@ -1,0 +1,692 @@
+"""Tests of mission/missionfile.py: loading and validating TOML mission files."""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import operator
+import pickle
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mission.graphs import Graph
+from mission.missionfile import (
+    KINDS,
+    PROTOCOLS,
+    AgentSpec,
+    DwellSpec,
+    EventSpec,
+    Mission,
+    MissionError,
+    NetworkSpec,
+    SamplingSpec,
+    load_mission,
+    parse_mission,
+)
+from mission.schedules import SCHEDULES, TopologySchedule
+
+# --- one valid file per protocol --------------------------------------------
+
+EVENT_TRIGGERED = """
+name = "ch4-event-triggered-rendezvous"
+description = "four rovers meet"
+protocol = "event-triggered"
+duration_s = 600.0
+seed = 1
+tolerance_m = 0.05
+
+[[agents]]
+id = 4
+kind = "rover"
+x = -1
+y = 1.2
+heading_deg = 90.0
+start_s = 0.5
+
+[[agents]]
+id = 2
+kind = "rover"
+x = 1.0
+y = -1.0
+start_s = 3.9
+
+[[agents]]
+id = 7
+kind = "quad"
+x = 0.0
+y = 0.0
+
+[event]
+h_s = 4.0
+sigma = 2.4
+max_delay_s = 0.6
+min_delay_s = 0.1
+
+[network]
+loss_probability = 0.25
+
+[topology]
+schedule = "fixed"
+
+[[topology.graphs]]
+undirected = true
+edges = [[4, 2, 0.025], [2, 7]]
+"""
+
+SAMPLED_FIRST_ORDER = """
+name = "ch3-first-order"
+protocol = "sampled-first-order"
+duration_s = 120
+tolerance_m = 0.01
+
+[[agents]]
+id = 1
+kind = "rover"
+x = 0
+y = 0
+
+[[agents]]
+id = 2
+kind = "rover"
+x = 1
+y = 0
+
+[sampling]
+h_s = 0.5
+multiples = [2, 3, 4]
+beta = "auto"
+
+[topology]
+schedule = "cycle"
+switch_every = 3
+
+[[topology.graphs]]
+edges = [[1, 2]]
+
+[[topology.graphs]]
+edges = [[2, 1, 0.5]]
+"""
+
+SAMPLED_SECOND_ORDER = """
+name = "ch3-second-order"
+protocol = "sampled-second-order"
+duration_s = 60.0
+seed = 9
+tolerance_m = 0.02
+
+[[agents]]
+id = 10
+kind = "quad"
+x = 0.5
+y = 0.5
+
+[[agents]]
+id = 20
+kind = "quad"
+x = -0.5
+y = 0.5
+
+[sampling]
+h_s = 0.1
+multiples = [1]
+beta = 0.8
+alpha = 2
+
+[topology]
+schedule = "random"
+
+[[topology.graphs]]
+edges = [[10, 20], [20, 10]]
+
+[[topology.graphs]]
+edges = []
+"""
+
+HETEROGENEOUS_LQR = """
+name = "ch5-lqr"
+protocol = "heterogeneous-lqr"
+duration_s = 300.0
+tolerance_m = 0.05
+
+[[agents]]
+id = 1
+kind = "rover"
+x = 0.0
+y = 0.0
+
+[[agents]]
+id = 2
+kind = "quad"
+x = 2.0
+y = 0.0
+
+[dwell]
+period_s = 5.0
+rotate_speed_mps = 0.5
+
+[topology]
+schedule = "fixed"
+
+[[topology.graphs]]
+undirected = true
+edges = [[1, 2]]
+"""
+
+HETEROGENEOUS_ISMC = """
+name = "ch6-ismc"
+protocol = "heterogeneous-ismc"
+duration_s = 300.0
+seed = 5
+tolerance_m = 0.05
+
+[[agents]]
+id = 1
+kind = "rover"
+x = 0.0
+y = 0.0
+
+[[agents]]
+id = 2
+kind = "rover"
+x = 2.0
+y = 0.0
+
+[dwell]
+period_s = 2.5
+
+[topology]
+schedule = "markov"
+transition = [[0.0, 1.0], [0.3, 0.7]]
+initial = 1
+
+[[topology.graphs]]
+edges = [[1, 2]]
+
+[[topology.graphs]]
+edges = [[2, 1]]
+"""
+
+VALID = {
+    "event-triggered": EVENT_TRIGGERED,
+    "sampled-first-order": SAMPLED_FIRST_ORDER,
+    "sampled-second-order": SAMPLED_SECOND_ORDER,
+    "heterogeneous-lqr": HETEROGENEOUS_LQR,
+    "heterogeneous-ismc": HETEROGENEOUS_ISMC,
+}
+
+
+@pytest.mark.parametrize("protocol", PROTOCOLS)
+def test_every_protocol_has_a_valid_file(protocol):
+    mission = parse_mission(VALID[protocol], source=f"{protocol}.toml")
+    assert mission.protocol == protocol
+    assert mission.source == f"{protocol}.toml"
+    assert isinstance(mission.schedule(), TopologySchedule)
+    assert all(g.ids == mission.ids for g in mission.topology.graphs)
+    assert all(agent.kind in KINDS for agent in mission.agents)
+    assert mission.topology.schedule in SCHEDULES
+
+
+def test_event_triggered_values():
+    m = parse_mission(EVENT_TRIGGERED)
+    assert m.name == "ch4-event-triggered-rendezvous"
+    assert m.description == "four rovers meet"
+    assert (m.duration_s, m.seed, m.tolerance_m) == (600.0, 1, 0.05)
+    assert m.source == "<string>"
+    assert m.ids == (4, 2, 7)
+    assert m.agents[0] == AgentSpec(
+        id=4, kind="rover", x=-1.0, y=1.2, heading_rad=math.pi / 2, start_s=0.5
+    )
+    assert isinstance(m.agents[0].x, float)
+    assert m.agent(7) == AgentSpec(id=7, kind="quad", x=0.0, y=0.0)
+    assert m.agent(2).start_s == 3.9
+    with pytest.raises(KeyError):
+        m.agent(3)
+    assert m.event == EventSpec(h_s=4.0, sigma=2.4, max_delay_s=0.6, min_delay_s=0.1)
+    assert m.network == NetworkSpec(loss_probability=0.25)
+    assert (m.sampling, m.dwell) == (None, None)
+    (graph,) = m.topology.graphs
+    # undirected doubles the edges; a missing weight is 1
+    assert sorted(graph.edges()) == [(2, 4, 0.025), (2, 7, 1.0), (4, 2, 0.025), (7, 2, 1.0)]
+    schedule = m.schedule()
+    assert schedule.kind == "fixed"
+    assert schedule.graph(0) == graph and schedule.graph(100) == graph
+
+
+def test_sampled_first_order_values():
+    m = parse_mission(SAMPLED_FIRST_ORDER)
+    assert m.seed == 0 and m.description == ""
+    assert m.duration_s == 120.0 and isinstance(m.duration_s, float)
+    assert m.sampling == SamplingSpec(h_s=0.5, multiples=(2, 3, 4), beta=None, alpha=None)
+    assert m.network == NetworkSpec()
+    assert m.event is None
+    assert m.topology.switch_every == 3
+    a, b = m.topology.graphs
+    assert a == Graph.from_edges((1, 2), [(1, 2)])
+    assert b.edges() == [(2, 1, 0.5)]
+    schedule = m.schedule()
+    assert [schedule.index(k) for k in range(7)] == [0, 0, 0, 1, 1, 1, 0]
+    assert schedule.graph(4) == b
+
+
+def test_sampled_second_order_values():
+    m = parse_mission(SAMPLED_SECOND_ORDER)
+    assert m.ids == (10, 20)
+    assert m.sampling == SamplingSpec(h_s=0.1, multiples=(1,), beta=0.8, alpha=2.0)
+    assert m.topology.graphs[1].edges() == []
+    schedule = m.schedule()
+    assert schedule.kind == "random" and schedule.seed == 9
+    # the schedule is deterministic for the mission seed
+    again = m.schedule()
+    assert [schedule.index(k) for k in range(20)] == [again.index(k) for k in range(20)]
+
+
+def test_second_order_alpha_defaults_to_auto():
+    text = SAMPLED_SECOND_ORDER.replace("alpha = 2\n", "")
+    assert parse_mission(text).sampling.alpha is None
+
+
+def test_heterogeneous_lqr_values():
+    m = parse_mission(HETEROGENEOUS_LQR)
+    assert m.dwell == DwellSpec(period_s=5.0, rotate_speed_mps=0.5)
+    assert m.agent(2).kind == "quad"
+    assert m.topology.graphs[0].is_undirected()
+
+
+def test_heterogeneous_ismc_values():
+    m = parse_mission(HETEROGENEOUS_ISMC)
+    assert m.dwell == DwellSpec(period_s=2.5, rotate_speed_mps=0.2)
+    assert m.topology.transition == ((0.0, 1.0), (0.3, 0.7))
+    assert m.topology.initial == 1
+    schedule = m.schedule()
+    assert schedule.kind == "markov"
+    np.testing.assert_array_equal(schedule.transition, [[0.0, 1.0], [0.3, 0.7]])
+    assert schedule.graph(0) == m.topology.graphs[1]
+    # from graph 1 the chain may stay or move to 0; from 0 it always moves to 1
+    indices = [schedule.index(k) for k in range(50)]
+    assert all(b == 1 for a, b in zip(indices, indices[1:]) if a == 0)
+
+
+def test_mission_is_frozen():
+    m = parse_mission(HETEROGENEOUS_LQR)
+    assert isinstance(m, Mission)
+    with pytest.raises(AttributeError):
+        m.name = "other"  # type: ignore[misc]
+
+
+# --- invalid files ----------------------------------------------------------
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string (also usable as a quoted key)."""
+    out = []
+    for c in text:
+        if c in '"\\':
+            out.append("\\" + c)
+        elif ord(c) < 0x20 or c == "\x7f":
+            out.append(f"\\u{ord(c):04x}")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
+
+
+def toml_value(value) -> str:
+    """A Python value as TOML, tables written inline (naive, for tests only)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)  # nan, inf and -inf are spelled the same in TOML
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return toml_string(value)
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    return "{" + ", ".join(f"{toml_string(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
+
+
+def toml_document(data: dict) -> str:
+    return "".join(f"{toml_string(k)} = {toml_value(v)}\n" for k, v in data.items())
+
+
+BASE = {
+    "name": "base",
+    "protocol": "event-triggered",
+    "duration_s": 60.0,
+    "tolerance_m": 0.05,
+    "agents": [
+        {"id": 1, "kind": "rover", "x": 0.0, "y": 0.0},
+        {"id": 2, "kind": "rover", "x": 1.0, "y": 0.0},
+        {"id": 3, "kind": "quad", "x": 0.0, "y": 1.0},
+    ],
+    "event": {"h_s": 4.0, "sigma": 2.4, "max_delay_s": 0.6},
+    "topology": {"schedule": "fixed", "graphs": [{"edges": [[1, 2], [2, 3]]}]},
+}
+DELETE = object()
+SAMPLED = {"protocol": "sampled-first-order", "event": DELETE, "sampling": {"h_s": 0.5, "multiples": [2]}}
+SECOND_ORDER = SAMPLED | {"protocol": "sampled-second-order"}
+DWELL = {"protocol": "heterogeneous-ismc", "event": DELETE, "dwell": {"period_s": 1}}
+MARKOV = {
+    "topology.schedule": "markov",
+    "topology.graphs": [{"edges": [[1, 2]]}, {"edges": [[2, 3]]}],
+    "topology.transition": [[0.5, 0.5], [0.5, 0.5]],
+}
+EDGES = "topology.graphs.0.edges"
+
+
+def item(container, key: str):
+    """``container[key]``, with ``key`` read as an index into an array."""
+    return container[int(key) if isinstance(container, list) else key]
+
+
+def change(data: dict, path: str, value) -> None:
+    """Set the value at a dotted ``path`` such as ``"agents.0.kind"``, or remove it with DELETE."""
+    *parents, last = path.split(".")
+    parent = functools.reduce(item, parents, data)
+    key = int(last) if isinstance(parent, list) else last
+    if value is DELETE:
+        del parent[key]
+    else:
+        parent[key] = copy.deepcopy(value)
+
+
+def mutated(changes: dict) -> dict:
+    """BASE with ``changes`` ({dotted path: new value or DELETE}) applied in order."""
+    data = copy.deepcopy(BASE)
+    for path, value in changes.items():
+        change(data, path, value)
+    return data
+
+
+def test_base_is_valid():
+    assert parse_mission(toml_document(BASE)).ids == (1, 2, 3)
+    assert parse_mission(toml_document(mutated(SAMPLED))).sampling.multiples == (2,)
+    assert parse_mission(toml_document(mutated(SECOND_ORDER))).sampling.alpha is None
+    assert parse_mission(toml_document(mutated(DWELL))).dwell.period_s == 1.0
+    assert parse_mission(toml_document(mutated(MARKOV))).topology.schedule == "markov"
+
+
+def case(name: str, changes: dict, field: str, problem: str):
+    return pytest.param(changes, field, problem, id=name)
+
+
+INVALID = [
+    # missing required fields
+    case("missing-name", {"name": DELETE}, "name", "missing"),
+    case("missing-kind", {"agents.1.kind": DELETE}, "agents[1].kind", "missing"),
+    case("missing-topology", {"topology": DELETE}, "topology", "missing"),
+    case("missing-edges", {EDGES: DELETE}, "topology.graphs[0].edges", "missing"),
+    case("missing-h", {"event.h_s": DELETE}, "event.h_s", "missing"),
+    case("missing-transition", {"topology.schedule": "markov", "topology.graphs": MARKOV["topology.graphs"]},
+         "topology.transition", "missing"),
+    case("empty-name", {"name": " "}, "name", "must not be empty"),
+    # unknown fields and sections
+    case("unknown-top", {"colour": "red"}, "colour", "unknown field"),
+    case("unknown-section", {"lidar": {"range": 5}}, "lidar", "unknown section"),
+    case("unknown-agent-field", {"agents.0.colour": "red"}, "agents[0].colour", "unknown field"),
+    case("unknown-event", {"event.gain": 1}, "event.gain", "unknown field"),
+    case("unknown-network", {"network": {"latency": 1}}, "network.latency", "unknown field"),
+    case("unknown-topology", {"topology.period": 1}, "topology.period", "unknown field"),
+    case("unknown-graph", {"topology.graphs.0.name": "g"}, "topology.graphs[0].name", "unknown field"),
+    case("unknown-sampling", SAMPLED | {"sampling.gamma": 1}, "sampling.gamma", "unknown field"),
+    case("unknown-dwell", DWELL | {"dwell.x": 1}, "dwell.x", "unknown field"),
+    case("odd-key", {"a b\nc": 1}, '"a b\\nc"', "unknown field"),
+    # wrong types
+    case("string-number", {"duration_s": "ten"}, "duration_s", 'expected a number, got string "ten"'),
+    case("bool-number", {"agents.0.x": True}, "agents[0].x", "expected a number, got boolean true"),
+    case("bool-integer", {"agents.0.id": True}, "agents[0].id", "expected an integer, got boolean true"),
+    case("float-id", {"agents.0.id": 1.0}, "agents[0].id", "expected an integer, got float 1.0"),
+    case("float-seed", {"seed": 1.5}, "seed", "expected an integer"),
+    case("float-multiple", SAMPLED | {"sampling.multiples": [2, 2.5]}, "sampling.multiples[1]",
+         "expected an integer"),
+    case("float-switch", {"topology.switch_every": 2.0}, "topology.switch_every", "expected an integer"),
+    case("float-initial", MARKOV | {"topology.initial": 1.0}, "topology.initial", "expected an integer"),
+    case("nan", {"duration_s": math.nan}, "duration_s", "finite"),
+    case("inf", {"agents.2.y": math.inf}, "agents[2].y", "finite"),
+    case("huge-int", {"tolerance_m": 10**400}, "tolerance_m", "finite"),
+    case("int-string", {"name": 5}, "name", "expected a string, got integer 5"),
+    case("int-boolean", {"topology.graphs.0.undirected": 1}, "topology.graphs[0].undirected",
+         "expected a boolean"),
+    case("beta-word", SAMPLED | {"sampling.beta": "automatic"}, "sampling.beta",
+         'expected "auto" or a number'),
+    case("agents-number", {"agents": 3}, "agents", "expected an array of tables"),
+    case("agents-table", {"agents": {"id": 1}}, "agents", "expected an array of tables"),
+    case("agents-items", {"agents": [1, 2]}, "agents[0]", "expected a table"),
+    case("topology-string", {"topology": "x"}, "topology", "expected a table"),
+    case("graphs-table", {"topology.graphs": {}}, "topology.graphs", "expected an array of tables"),
+    case("edges-table", {EDGES: {}}, "topology.graphs[0].edges", "expected an array"),
+    case("event-array", {"event": [1]}, "event", "expected a table"),
+    case("transition-string", MARKOV | {"topology.transition": "uniform"}, "topology.transition",
+         "expected an array"),
+    case("transition-row", MARKOV | {"topology.transition": [1, 0]}, "topology.transition[0]",
+         "expected an array"),
+    # out of range
+    case("zero-duration", {"duration_s": 0}, "duration_s", "must be > 0"),
+    case("negative-tolerance", {"tolerance_m": -0.1}, "tolerance_m", "must be > 0"),
+    case("negative-seed", {"seed": -1}, "seed", "must be >= 0"),
+    case("id-zero", {"agents.1.id": 0}, "agents[1].id", "must be >= 1"),
+    case("id-256", {"agents.1.id": 256}, "agents[1].id", "must be <= 255"),
+    case("negative-start", {"agents.0.start_s": -1}, "agents[0].start_s", "must be >= 0"),
+    case("late-start", {"agents.0.start_s": 4.0}, "agents[0].start_s", "must be < event.h_s (4.0)"),
+    case("zero-h", {"event.h_s": 0}, "event.h_s", "must be > 0"),
+    case("zero-sigma", {"event.sigma": 0.0}, "event.sigma", "must be > 0"),
+    case("negative-delay", {"event.max_delay_s": -0.1}, "event.max_delay_s", "must be >= 0"),
+    case("min-over-max", {"event.min_delay_s": 0.7}, "event.min_delay_s", "must be <= max_delay_s (0.6)"),
+    case("loss-one", {"network": {"loss_probability": 1}}, "network.loss_probability", "must be < 1"),
+    case("loss-negative", {"network": {"loss_probability": -0.5}}, "network.loss_probability",
+         "must be >= 0"),
+    case("rotate-fast", DWELL | {"dwell.rotate_speed_mps": 0.6}, "dwell.rotate_speed_mps", "must be <= 0.5"),
+    case("zero-period", DWELL | {"dwell.period_s": 0}, "dwell.period_s", "must be > 0"),
+    case("zero-sampling-h", SAMPLED | {"sampling.h_s": 0}, "sampling.h_s", "must be > 0"),
+    case("zero-multiple", SAMPLED | {"sampling.multiples": [1, 0]}, "sampling.multiples[1]", "must be >= 1"),
+    case("empty-multiples", SAMPLED | {"sampling.multiples": []}, "sampling.multiples", "must not be empty"),
+    case("negative-beta", SAMPLED | {"sampling.beta": -1}, "sampling.beta", "must be > 0"),
+    case("zero-alpha", SECOND_ORDER | {"sampling.alpha": 0}, "sampling.alpha", "must be > 0"),
+    case("switch-zero", {"topology.switch_every": 0}, "topology.switch_every", "must be >= 1"),
+    case("initial-out", MARKOV | {"topology.initial": 2}, "topology.initial", "must be <= 1"),
+    case("one-agent", {"agents": BASE["agents"][:1]}, "agents", "at least 2"),
+    case("no-graphs", {"topology.graphs": []}, "topology.graphs", "at least 1"),
+    case("fixed-two-graphs", {"topology.graphs": [{"edges": []}, {"edges": []}]}, "topology.graphs",
+         "exactly 1 graph"),
+    case("transition-rows", MARKOV | {"topology.transition": [[1.0, 0.0]]}, "topology.transition",
+         "expected 2 rows"),
+    case("transition-columns", MARKOV | {"topology.transition": [[1.0], [1.0]]}, "topology.transition[0]",
+         "expected 2 entries"),
+    case("transition-sum", MARKOV | {"topology.transition": [[0.5, 0.5], [0.5, 0.4]]},
+         "topology.transition[1]", "must sum to 1"),
+    case("transition-negative", MARKOV | {"topology.transition": [[1.5, -0.5], [0.5, 0.5]]},
+         "topology.transition[0][1]", "must be >= 0"),
+    # agents and edges
+    case("duplicate-id", {"agents.2.id": 1}, "agents[2].id", "duplicate id 1 (also agents[0])"),
+    case("edge-unknown-agent", {EDGES: [[1, 2], [7, 1]]}, "topology.graphs[0].edges[1]",
+         "agent 7 is not in [[agents]]"),
+    case("self-loop", {EDGES: [[2, 2]]}, "topology.graphs[0].edges[0]", "self-loop"),
+    case("duplicate-edge", {EDGES: [[1, 2], [2, 3, 0.5], [1, 2, 3.0]]}, "topology.graphs[0].edges[2]",
+         "edge 1 -> 2 given twice"),
+    case("duplicate-undirected", {"topology.graphs.0": {"undirected": True, "edges": [[1, 2], [2, 1]]}},
+         "topology.graphs[0].edges[1]", "with undirected = true"),
+    case("zero-weight", {EDGES: [[1, 2, 0]]}, "topology.graphs[0].edges[0][2]", "must be > 0"),
+    case("short-edge", {EDGES: [[1]]}, "topology.graphs[0].edges[0]",
+         "expected [from, to] or [from, to, weight]"),
+    case("long-edge", {EDGES: [[1, 2, 1, 1]]}, "topology.graphs[0].edges[0]", "expected [from, to]"),
+    case("string-edge", {EDGES: ["1-2"]}, "topology.graphs[0].edges[0]", "expected [from, to]"),
+    case("string-endpoint", {EDGES: [[1, "2"]]}, "topology.graphs[0].edges[0][1]", "expected an integer"),
+    case("string-weight", {EDGES: [[1, 2, "w"]]}, "topology.graphs[0].edges[0][2]", "expected a number"),
+    # sections and the protocol
+    case("needs-event", {"event": DELETE}, "event", "missing (protocol event-triggered needs [event])"),
+    case("needs-sampling", {"protocol": "sampled-second-order", "event": DELETE}, "sampling",
+         "missing (protocol sampled-second-order needs [sampling])"),
+    case("needs-dwell", {"protocol": "heterogeneous-lqr", "event": DELETE}, "dwell", "needs [dwell]"),
+    case("unused-sampling", {"sampling": {"h_s": 1, "multiples": [1]}}, "sampling",
+         "not used by protocol event-triggered"),
+    case("unused-dwell", SAMPLED | {"dwell": {"period_s": 1}}, "dwell",
+         "not used by protocol sampled-first-order"),
+    case("unused-event", DWELL | {"event": BASE["event"]}, "event",
+         "not used by protocol heterogeneous-ismc"),
+    case("first-order-alpha", SAMPLED | {"sampling.alpha": "auto"}, "sampling.alpha",
+         "only used by protocol sampled-second-order"),
+    case("start-not-event", SAMPLED | {"agents.1.start_s": 0.5}, "agents[1].start_s",
+         "only used by protocol event-triggered"),
+    case("transition-not-markov", {"topology.transition": [[1.0]]}, "topology.transition",
+         "only used by schedule markov"),
+    case("initial-not-markov", {"topology.initial": 0}, "topology.initial", "only used by schedule markov"),
+    # values from a fixed list name the allowed ones
+    case("bad-protocol", {"protocol": "gossip"}, "protocol", "must be one of " + ", ".join(PROTOCOLS)),
+    case("bad-kind", {"agents.0.kind": "car"}, "agents[0].kind", "must be one of rover, quad"),
+    case("bad-schedule", {"topology.schedule": "often"}, "topology.schedule",
+         "must be one of fixed, cycle, random, markov"),
+]
+
+
+@pytest.mark.parametrize(("changes", "field", "problem"), INVALID)
+def test_invalid_file(changes, field, problem):
+    with pytest.raises(MissionError) as caught:
+        parse_mission(toml_document(mutated(changes)), source="case.toml")
+    error = caught.value
+    assert (error.source, error.field) == ("case.toml", field)
+    assert problem in error.problem
+    assert str(error) == f"case.toml: {field}: {error.problem}"
+    assert "\n" not in str(error)
+
+
+def test_start_s_zero_is_allowed_for_any_protocol():
+    mission = parse_mission(toml_document(mutated(SAMPLED | {"agents.1.start_s": 0})))
+    assert mission.agents[1].start_s == 0.0
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ("name = ", "syntax"),
+        ("a = " + "[" * 5000 + "]" * 5000, "syntax"),
+        ("a = " + "1" * 5000, "syntax"),
+        ("[event]\n[event]\n", "syntax"),
+        ("", "name"),
+        ("name = 1979-05-27", "name"),
+    ],
+    ids=["incomplete", "deep-nesting", "long-integer", "table-twice", "empty", "date"],
+)
+def test_malformed_toml(text, field):
+    with pytest.raises(MissionError) as caught:
+        parse_mission(text, source="m.toml")
+    assert caught.value.field == field
+    assert str(caught.value).startswith(f"m.toml: {field}: ")
+
+
+def test_mission_error_pickles():
+    error = MissionError("m.toml", "name", "missing")
+    again = pickle.loads(pickle.dumps(error))
+    assert (again.source, again.field, again.problem) == ("m.toml", "name", "missing")
+    assert str(again) == "m.toml: name: missing"
+
+
+# --- load_mission -----------------------------------------------------------
+
+
+def test_load_mission(tmp_path):
+    path = tmp_path / "mission.toml"
+    path.write_text(HETEROGENEOUS_ISMC, encoding="utf-8")
+    mission = load_mission(path)
+    assert mission.source == str(path)
+    assert mission.name == "ch6-ismc"
+    assert load_mission(str(path)).source == str(path)
+
+
+def test_load_missing_file(tmp_path):
+    path = tmp_path / "missing.toml"
+    with pytest.raises(MissionError) as caught:
+        load_mission(path)
+    assert caught.value.field == "file"
+    assert str(caught.value).startswith(f"{path}: file: cannot read: [Errno 2] No such file or directory")
+
+
+def test_load_directory(tmp_path):
+    with pytest.raises(MissionError) as caught:
+        load_mission(tmp_path)
+    assert caught.value.field == "file"
+
+
+def test_load_syntax_error(tmp_path):
+    path = tmp_path / "mission.toml"
+    path.write_text('name = "x"\nprotocol = "event-triggered"\nseed 1\n', encoding="utf-8")
+    with pytest.raises(MissionError) as caught:
+        load_mission(path)
+    expected = "Expected '=' after a key in a key/value pair (at line 3, column 6)"
+    assert str(caught.value) == f"{path}: syntax: {expected}"
+
+
+def test_load_not_utf8(tmp_path):
+    path = tmp_path / "mission.toml"
+    path.write_bytes(b'name = "\xff"\n')
+    with pytest.raises(MissionError) as caught:
+        load_mission(path)
+    assert caught.value.field == "file"
+    assert "UTF-8" in caught.value.problem
+
+
+# --- nothing but MissionError escapes ---------------------------------------
+
+
+def parses_or_mission_error(text: str) -> None:
+    try:
+        assert isinstance(parse_mission(text, source="fuzz.toml"), Mission)
+    except MissionError as error:
+        assert str(error).startswith("fuzz.toml: ")
+        assert "\n" not in str(error)
+
+
+FIELD_NAMES = sorted(
+    {"name", "description", "protocol", "duration_s", "seed", "tolerance_m", "agents", "id", "kind", "x", "y",
+     "heading_deg", "start_s", "sampling", "h_s", "multiples", "beta", "alpha", "dwell", "period_s",
+     "rotate_speed_mps", "event", "sigma", "max_delay_s", "min_delay_s", "network", "loss_probability",
+     "topology", "schedule", "switch_every", "transition", "initial", "graphs", "undirected", "edges"}
+)
+scalars = (
+    st.booleans()
+    | st.integers(min_value=-(2**63), max_value=2**63 - 1)
+    | st.integers(min_value=-3, max_value=300)
+    | st.floats()
+    | st.text(max_size=5)
+    | st.sampled_from(PROTOCOLS + KINDS + SCHEDULES + ("auto",))
+)
+values = st.recursive(
+    scalars,
+    lambda inner: st.lists(inner, max_size=4)
+    | st.dictionaries(st.sampled_from(FIELD_NAMES) | st.text(max_size=3), inner, max_size=4),
+    max_leaves=12,
+)
+# dotted paths into BASE (and the sections other protocols use) that a mutation replaces or removes
+PATHS = [
+    "name", "protocol", "duration_s", "seed", "agents", "agents.0", "agents.1.id", "agents.0.x",
+    "agents.2.kind", "agents.0.start_s", "event", "event.h_s", "event.max_delay_s", "sampling", "dwell",
+    "network", "topology", "topology.schedule", "topology.graphs", "topology.graphs.0", EDGES, EDGES + ".0",
+    "topology.graphs.0.undirected", "topology.transition", "extra",
+]
+FAST = settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+
+
+@FAST
+@given(st.text())
+def test_arbitrary_text_raises_only_mission_error(text):
+    parses_or_mission_error(text)
+
+
+@FAST
+@given(st.dictionaries(st.sampled_from(FIELD_NAMES) | st.text(max_size=3), values, max_size=8))
+def test_arbitrary_tables_raise_only_mission_error(data):
+    parses_or_mission_error(toml_document(data))
+
+
+@FAST
+@given(st.dictionaries(st.sampled_from(PATHS), values | st.just(DELETE), min_size=1, max_size=3))
+def test_mutated_missions_raise_only_mission_error(changes):
+    data = copy.deepcopy(BASE)
+    for path, value in changes.items():
+        try:
+            change(data, path, value)
+        except (KeyError, IndexError, TypeError, ValueError):
+            pass  # an earlier change removed or replaced what the path leads through
+    parses_or_mission_error(toml_document(data))

@@ -1,0 +1,185 @@
+"""Chapter 3 protocols: (3.2)–(3.17), Lemmas 3.1 and 3.5, Theorems 3.1 and 3.2."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mission.graphs import Graph, is_sia, is_stochastic
+from mission.sampling import (
+    GainPolicy,
+    alpha_bounds,
+    disagreement,
+    first_order_beta_bound,
+    first_order_control,
+    first_order_matrix,
+    first_order_target,
+    gamma_interval,
+    second_order_beta_bounds,
+    second_order_control,
+    second_order_h,
+    second_order_matrix,
+    second_order_update,
+)
+from tests.strategies import spanning_tree_graphs
+
+MULTIPLES = st.lists(st.integers(1, 6), min_size=1, max_size=4).map(tuple)
+
+
+def test_first_order_control_by_hand():
+    own, nbrs, w = np.zeros(2), np.array([[1.0, 0.0], [0.0, 2.0]]), np.array([1.0, 0.5])
+    np.testing.assert_allclose(disagreement(own, nbrs, w), [-1.0, -1.0])
+    np.testing.assert_allclose(first_order_control(own, nbrs, w, 0.2), [0.2, 0.2])
+    np.testing.assert_allclose(first_order_target(own, nbrs, w, 0.2, 2.0), [0.4, 0.4])
+
+
+def test_first_order_agent_rule_matches_network_matrix():
+    g = Graph.from_edges([1, 2, 3], [(1, 2, 2.0), (2, 3, 1.0), (1, 3, 0.5)])
+    x = np.array([[0.0, 1.0], [2.0, -1.0], [1.0, 3.0]])
+    beta, period = 0.1, 1.5
+    psi = first_order_matrix(g.laplacian(), beta, period)
+    for n, agent in enumerate(g.ids):
+        nbrs = [g.index(j) for j in g.neighbours(agent)]
+        target = first_order_target(x[n], x[nbrs], g.adjacency[n, nbrs], beta, period)
+        np.testing.assert_allclose(target, psi[n] @ x)
+
+
+def test_lemma_3_1_bound_by_hand():
+    g = Graph.from_edges([1, 2, 3], [(1, 2, 2.0), (3, 2, 0.0 + 1.0)])
+    # max in-degree 3, period 1.5 s → β < 1/(1.5·3)
+    assert first_order_beta_bound(g.laplacian(), 1.5) == pytest.approx(1 / 4.5)
+    assert first_order_beta_bound(Graph.from_edges([1, 2], []).laplacian(), 1.0) == float("inf")
+
+
+def test_lemma_3_1_bound_is_sharp():
+    g = Graph.from_edges([1, 2], [(1, 2, 1.0)])
+    bound = first_order_beta_bound(g.laplacian(), 2.0)
+    assert np.diag(first_order_matrix(g.laplacian(), 0.999 * bound, 2.0)).min() > 0
+    assert np.diag(first_order_matrix(g.laplacian(), 1.001 * bound, 2.0)).min() < 0
+
+
+def test_rho_lambda_scales_rows():
+    g = Graph.from_edges([1, 2], [(1, 2, 1.0)])
+    psi = first_order_matrix(g.laplacian(), 0.2, 2.0, lam=np.array([1.0, 0.5]))
+    np.testing.assert_allclose(psi, [[1.0, 0.0], [0.2, 0.8]])
+
+
+def test_second_order_update_by_hand():
+    pos, vel = second_order_update(np.zeros(2), np.ones(2), np.full(2, 2.0), 0.5)
+    np.testing.assert_allclose(pos, [0.75, 0.75])
+    np.testing.assert_allclose(vel, [2.0, 2.0])
+    u = second_order_control(np.zeros(2), np.array([1.0, 0.0]), np.array([[1.0, 1.0]]), np.array([2.0]), 0.5, 0.1)
+    np.testing.assert_allclose(u, [-0.5 + 0.2, 0.2])
+
+
+def test_second_order_matrix_is_the_discretisation():
+    g = Graph.from_edges([1, 2, 3], [(1, 2, 1.0), (2, 3, 0.7), (3, 1, 0.2)])
+    lap = g.laplacian()
+    rng = np.random.default_rng(0)
+    x, v = rng.normal(size=3), rng.normal(size=3)
+    alpha, beta, period = 0.8, 0.05, 1.5
+    u = -alpha * v - beta * lap @ x
+    pos, vel = second_order_update(x, v, u, period)
+    np.testing.assert_allclose(second_order_matrix(lap, alpha, beta, period) @ np.r_[x, v], np.r_[pos, vel])
+
+
+def test_gamma_interval_and_alpha_bounds_by_hand():
+    assert gamma_interval((2, 3, 4)) == (1.0, 1.5)
+    low, high = alpha_bounds(2, 4, 0.5)
+    assert (low, high) == (0.5, 0.75)
+    # The upper bound as printed in (3.16), m_{k-1} / (m_k² h), lies below the lower one.
+    assert 2 / (4**2 * 0.5) < low
+
+
+def test_3_17_by_hand():
+    lap = Graph.from_edges([1, 2], [(1, 2, 1.0)]).laplacian()
+    b1, b2 = second_order_beta_bounds(lap, m_prev=2, m=4, h_s=0.5, gamma=1.25)
+    # β̂1 = 2[m_k(1−γ) + m_{k−1}] / (m_{k−1} (m_k h)² l_ii) = 2·1 / (2·4·1)
+    assert b1 == pytest.approx(0.25)
+    # β̂2 = −2(1−γ) / ((m_k h)² l_ii) = 0.5 / 4
+    assert b2 == pytest.approx(0.125)
+
+
+def test_auto_gains_respect_their_bounds():
+    lap = Graph.from_edges([1, 2, 3], [(1, 2), (2, 3)]).laplacian()
+    policy = GainPolicy(0.5, (2, 3, 4))
+    assert policy.gamma == pytest.approx(1.25)
+    g = policy.second_order(lap, 2, 4)
+    assert g.alpha == pytest.approx(1.25 / 2.0)
+    assert g.alpha_bounds[0] < g.alpha < g.alpha_bounds[1]
+    assert 0 < g.beta < g.beta_bound
+    f = policy.first_order(lap, 3)
+    assert f.beta == pytest.approx(0.5 * f.beta_bound)
+    assert GainPolicy(0.5, (2,), beta=0.3).first_order(lap, 2).beta == 0.3
+
+
+def _psd_checks(psi1, psi2, h_k):
+    assert np.diag(psi1).min() > 0 and np.diag(psi2).min() > 0
+    assert psi1.min() >= -1e-12 and psi2.min() >= -1e-12
+    assert is_stochastic(h_k, tol=1e-9)
+
+
+@given(
+    st.lists(spanning_tree_graphs(max_agents=5, weighted=False), min_size=1, max_size=3),
+    MULTIPLES,
+    st.floats(0.1, 1.0),
+    st.floats(0.2, 0.95),
+    st.integers(0, 2**16),
+)
+@settings(max_examples=40, deadline=None)
+def test_first_order_products_reach_consensus(graphs, multiples, h, fraction, seed):
+    """Lemma 3.1 and Theorem 3.1: Ψ_k stochastic with positive diagonal; products → 1cᵀ."""
+    n = graphs[0].size
+    graphs = [Graph(graphs[0].ids, g.adjacency[:n, :n]) if g.size >= n else None for g in graphs]
+    graphs = [g for g in graphs if g is not None and g.has_spanning_tree()] or [None]
+    if graphs[0] is None:
+        return
+    rng = np.random.default_rng(seed)
+    product = np.eye(n)
+    for k in range(400):
+        g = graphs[rng.integers(len(graphs))]
+        period = multiples[rng.integers(len(multiples))] * h
+        beta = fraction * first_order_beta_bound(g.laplacian(), period)
+        psi = first_order_matrix(g.laplacian(), beta, period)
+        assert is_stochastic(psi) and np.diag(psi).min() > 0
+        if k < len(graphs):
+            assert is_sia(psi, tol=1e-7)
+        product = psi @ product
+    assert np.ptp(product, axis=0).max() < 1e-6
+
+
+@given(
+    spanning_tree_graphs(max_agents=5, weighted=False),
+    spanning_tree_graphs(max_agents=5),
+    MULTIPLES,
+    st.floats(0.1, 1.0),
+    st.integers(0, 2**16),
+)
+@settings(max_examples=40, deadline=None)
+def test_second_order_h_stochastic_and_products_rank_one(g1, g2, multiples, h, seed):
+    """Lemma 3.5 and Theorem 3.2: with the auto gains H_k is stochastic; with every graph held
+    for three samples the products of H_k converge to rank one and positions agree."""
+    n = min(g1.size, g2.size)
+    graphs = [Graph(tuple(range(1, n + 1)), g.adjacency[:n, :n]) for g in (g1, g2)]
+    graphs = [g for g in graphs if g.has_spanning_tree()]
+    if not graphs:
+        return
+    policy = GainPolicy(h, multiples)
+    rng = np.random.default_rng(seed)
+    product = np.eye(2 * n)
+    state = np.r_[rng.normal(size=n), np.zeros(n)]
+    pi_prev, m_prev = None, None
+    for k in range(600):
+        g = graphs[(k // 3) % len(graphs)]
+        m = multiples[rng.integers(len(multiples))]
+        gains = policy.second_order(g.laplacian(), m if m_prev is None else m_prev, m)
+        pi = second_order_matrix(g.laplacian(), gains.alpha, gains.beta, m * h)
+        if pi_prev is not None:
+            psi1, psi2, h_k = second_order_h(pi_prev, pi)
+            _psd_checks(psi1, psi2, h_k)
+            product = h_k @ product
+        state = pi @ state
+        pi_prev, m_prev = pi, m
+    assert np.ptp(product, axis=0).max() < 1e-4
+    assert np.ptp(state[:n]) < 1e-4 * max(1.0, np.abs(state[:n]).max())
+    assert np.abs(state[n:]).max() < 1e-4
