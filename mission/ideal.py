@@ -23,7 +23,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mission.dwell import fleet_dwell_bound, neighbour_averages
-from mission.event_triggered import EventTrigger, check_instants, event_control
+from mission.event_triggered import EventTrigger, check_instants
 from mission.linear_agents import Qbot, axis_models
 from mission.missionfile import Mission
 from mission.network import NetworkModel
@@ -45,11 +45,18 @@ class IdealRun:
     broadcasts: dict[int, int] = field(default_factory=dict)
     event_checks: dict[int, int] | None = None
     extra: dict[str, Any] = field(default_factory=dict)
+    _spread: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def spread(self) -> np.ndarray:
         """max_ij ‖x_i − x_j‖ at every recorded time, metres."""
-        diff = self.positions[:, :, None, :] - self.positions[:, None, :, :]
-        return np.linalg.norm(diff, axis=-1).max(axis=(1, 2))
+        if self._spread is None:
+            chunks = []
+            for start in range(0, len(self.times), 256):
+                p = self.positions[start : start + 256]
+                diff = p[:, :, None, :] - p[:, None, :, :]
+                chunks.append(np.sqrt(np.square(diff).sum(axis=-1)).max(axis=(1, 2)))
+            self._spread = np.concatenate(chunks)
+        return self._spread
 
     def time_to_consensus(self) -> float | None:
         """First time after which the spread stays below the mission's tolerance."""
@@ -76,9 +83,10 @@ class IdealRun:
             "final_average": [float(v) for v in self.positions[-1].mean(axis=0)],
             "final": {str(i): [float(v) for v in p] for i, p in zip(ids, self.positions[-1])},
             "max_pairwise_distance_m": float(self.spread()[-1]),
-            "samples": len(self.samples),
             "broadcasts": {str(i): n for i, n in self.broadcasts.items()},
         }
+        if self.samples:
+            out["samples"] = len(self.samples)
         if self.event_checks is not None:
             out["event_checks"] = {str(i): n for i, n in self.event_checks.items()}
         out.update(self.extra)
@@ -247,11 +255,10 @@ def _run_event_triggered(mission: Mission) -> IdealRun:
         push(float(r), 2, "record", None)
 
     def controls() -> np.ndarray:
+        """(4.2), (4.7) for every agent from the values it holds: u_i = −Σ_j ã_ij (x̂_i − x̂_j)."""
         active = a * (received & received.T)
-        u = np.zeros((n, 2))
-        for i in range(n):
-            u[i] = event_control(seen[i, i], seen[i], active[i])
-        return u
+        own = seen[np.arange(n), np.arange(n)]
+        return -(active.sum(axis=1)[:, None] * own - np.einsum("ij,ijk->ik", active, seen))
 
     def send(idx: int, t_s: float, axes: np.ndarray) -> None:
         nonlocal lost

@@ -1,0 +1,129 @@
+"""The concord command: mission check and mission simulate, as a user runs them."""
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from concord.cli import main
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
+NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]
+CH4 = str(EXAMPLES / "ch4-event-triggered.toml")
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_check_every_example(capsys, name):
+    code, out, err = run(capsys, "mission", "check", str(EXAMPLES / f"{name}.toml"))
+    lines = out.strip().splitlines()
+    assert code == 0, out + err
+    assert len(lines) >= 3 and all(line.startswith("✓ ") for line in lines[1:])
+
+
+def test_check_prints_the_ch4_numbers(capsys):
+    code, out, _ = run(capsys, "mission", "check", CH4)
+    assert code == 0
+    assert "2·4 + 1.5·2.4 = 11.6 < 1/0.08536 = 11.72" in out
+    assert "3.6 < h = 4 s" in out
+
+
+def test_check_exits_1_when_a_condition_fails(capsys, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(Path(CH4).read_text().replace("sigma = 2.4", "sigma = 3.0"))
+    code, out, _ = run(capsys, "mission", "check", str(bad))
+    assert code == 1
+    assert "✗ Theorem 4.1 (4.11)" in out
+
+
+@pytest.mark.parametrize(
+    ("text", "field"),
+    [
+        ("name = ", "syntax"),
+        ('name = "x"\nprotocol = "telepathy"', "protocol"),
+        (Path(CH4).read_text().replace("[event]", "[sampling]"), "sampling"),
+        (Path(CH4).read_text().replace("[event]", "[unused]"), "event"),
+        (Path(CH4).read_text().replace("[1, 4, 0.025]", "[1, 9, 0.025]"), "topology.graphs[0].edges[1]"),
+        (Path(CH4).read_text().replace('kind = "rover"', 'kind = "boat"', 1), "agents[0].kind"),
+        (Path(CH4).read_text().replace("h_s = 4.0", 'h_s = "four"'), "event.h_s"),
+        ("colour = 1\n" + Path(CH4).read_text(), "colour"),
+    ],
+)
+@pytest.mark.parametrize("action", [["check"], ["simulate", "--ideal"]])
+def test_invalid_file_exit_2_names_file_and_field(capsys, tmp_path, text, field, action):
+    path = tmp_path / "mission.toml"
+    path.write_text(text)
+    code, out, err = run(capsys, "mission", action[0], str(path), *action[1:])
+    assert code == 2
+    assert out == ""
+    assert f"{path}: {field}" in err
+    assert "Traceback" not in err
+
+
+def test_missing_file(capsys, tmp_path):
+    code, _, err = run(capsys, "mission", "check", str(tmp_path / "nope.toml"))
+    assert code == 2 and "nope.toml: file: cannot read" in err
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_simulate_json_every_example(capsys, name):
+    code, out, _ = run(capsys, "mission", "simulate", str(EXAMPLES / f"{name}.toml"), "--ideal", "--json")
+    assert code == 0
+    summary = json.loads(out)
+    for key in ("reached", "time_to_consensus_s", "initial_average", "final", "max_pairwise_distance_m", "broadcasts"):
+        assert key in summary
+    assert summary["reached"] is True
+    assert ("event_checks" in summary) == (name == "ch4-event-triggered")
+    assert all(c["holds"] for c in summary["conditions"])
+
+
+def test_simulate_human_output_and_csv(capsys, tmp_path):
+    out_dir = tmp_path / "run"
+    code, out, _ = run(capsys, "mission", "simulate", CH4, "--ideal", "--out", str(out_dir))
+    assert code == 0
+    assert "consensus: yes" in out and "checks" in out
+    header = (out_dir / "positions.csv").read_text().splitlines()[0]
+    assert header == "t_s,x_1_m,y_1_m,x_2_m,y_2_m,x_3_m,y_3_m,x_4_m,y_4_m"
+    assert "broadcast" in (out_dir / "events.csv").read_text()
+    assert json.loads((out_dir / "summary.json").read_text())["reached"] is True
+
+
+def test_simulate_without_ideal_says_what_to_do(capsys):
+    code, out, err = run(capsys, "mission", "simulate", CH4)
+    assert code == 2 and "--ideal" in err and out == ""
+
+
+def test_bad_flags_are_usage_errors(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["mission", "simulate", CH4, "--speed"])
+    assert exit_info.value.code == 2
+    assert "unrecognized arguments" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["up"]]
+)
+def test_help_for_every_command(capsys, argv):
+    with pytest.raises(SystemExit) as exit_info:
+        main([*argv, "--help"])
+    assert exit_info.value.code == 0
+    assert "usage: concord" in capsys.readouterr().out
+
+
+def test_console_script_runs():
+    exe = shutil.which("concord", path=str(Path(sys.executable).parent))
+    assert exe, "the concord console script is installed beside the interpreter"
+    done = subprocess.run([exe, "--help"], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and "mission" in done.stdout and "up" in done.stdout
+    done = subprocess.run(
+        [sys.executable, "-m", "concord", "mission", "check", CH4], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 0 and done.stdout.count("✓") == 3

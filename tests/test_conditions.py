@@ -1,0 +1,110 @@
+"""The conditions checkers: each holds on the thesis's scenarios and fails when it should."""
+
+from pathlib import Path
+
+import pytest
+
+from mission.conditions import check_mission
+from mission.missionfile import parse_mission
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
+
+
+def example(name: str, *replacements: tuple[str, str]) -> str:
+    text = (EXAMPLES / f"{name}.toml").read_text()
+    for old, new in replacements:
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+def verdicts(text: str) -> dict[str, bool]:
+    return {f"{c.source}: {c.statement}": c.holds for c in check_mission(parse_mission(text))}
+
+
+def failing(text: str) -> list[str]:
+    return [c.source for c in check_mission(parse_mission(text)) if not c.holds]
+
+
+@pytest.mark.parametrize("name", [p.stem for p in sorted(EXAMPLES.glob("*.toml"))])
+def test_examples_satisfy_every_condition(name):
+    conditions = check_mission(parse_mission(example(name)))
+    assert conditions and all(c.holds for c in conditions), [c.line() for c in conditions]
+    for c in conditions:
+        assert c.line().startswith("✓ ")
+        assert c.as_dict()["holds"] is True
+
+
+def test_ch4_numbers():
+    conditions = check_mission(parse_mission(example("ch4-event-triggered")))
+    bound = next(c for c in conditions if "(4.11)" in c.source)
+    assert bound.numbers["left"] == pytest.approx(11.6)
+    assert bound.numbers["right"] == pytest.approx(11.7157, abs=1e-4)
+    assert bound.numbers["lambda_max"] == pytest.approx(0.0854, abs=5e-5)
+    assert "11.6 < 1/0.08536 = 11.72" in bound.line()
+    delay = next(c for c in conditions if "delays" in c.statement)
+    assert delay.numbers["latest_start_s"] == 3.0
+
+
+NO_TREE = ("edges = [[1, 2], [2, 3], [3, 4]]", "edges = [[1, 2], [3, 4]]")
+
+
+@pytest.mark.parametrize(
+    ("name", "replacements", "fails"),
+    [
+        # a graph without a spanning tree, for each synchronous protocol
+        ("ch3-first-order", [NO_TREE], ["Theorem 3.1"]),
+        ("ch3-second-order", [NO_TREE], ["Theorem 3.2"]),
+        ("ch5-lqr", [NO_TREE], ["Theorem 5.1"]),
+        ("ch6-ismc", [NO_TREE], ["Theorem 6.1"]),
+        # Theorem 3.2: switched graphs must be held for the next two samples
+        ("ch3-second-order", [("switch_every = 3", "switch_every = 2")], ["Theorem 3.2"]),
+        # Lemma 3.1: β above its bound
+        ("ch3-first-order", [('beta = "auto"', "beta = 0.3")], ["Lemma 3.1"]),
+        # Lemma 3.5: α too small (γ < 1), α too large, β too large
+        ("ch3-second-order", [('alpha = "auto"', "alpha = 0.4")], ["Lemma 3.5 (3.16)–(3.17)"]),
+        ("ch3-second-order", [('alpha = "auto"', "alpha = 5.0")], ["Lemma 3.5 (3.16)–(3.17)"]),
+        ("ch3-second-order", [('beta = "auto"', "beta = 0.5")], ["Lemma 3.5 (3.16)–(3.17)"]),
+        # Theorem 4.1: directed, disconnected; (4.11); delays
+        ("ch4-event-triggered", [("undirected = true", "undirected = false")], ["Theorem 4.1", "Theorem 4.1 (4.11)"]),
+        (
+            "ch4-event-triggered",
+            [("edges = [[1, 3, 0.025], [1, 4, 0.025], [2, 3, 0.025]]", "edges = [[1, 3, 0.025], [2, 4, 0.025]]")],
+            ["Theorem 4.1"],
+        ),
+        ("ch4-event-triggered", [("sigma = 2.4", "sigma = 2.5")], ["Theorem 4.1 (4.11)"]),
+        ("ch4-event-triggered", [("max_delay_s = 0.6", "max_delay_s = 1.0")], ["Theorem 4.1"]),
+        # Theorem 5.1: dwell shorter than T_0
+        ("ch5-lqr", [("period_s = 5.0", "period_s = 2.0")], ["Theorem 5.1 (5.32)"]),
+        # Section 6.3.2: robots too slow to reach their targets within the dwell
+        ("ch6-ismc", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.1")], ["Section 6.3.2"]),
+    ],
+)
+def test_condition_fails(name, replacements, fails):
+    assert failing(example(name, *replacements)) == fails
+
+
+def test_ch4_with_the_delay_just_inside_the_bound():
+    text = example("ch4-event-triggered", ("max_delay_s = 0.6", "max_delay_s = 0.99"))
+    assert failing(text) == []
+
+
+def test_switching_event_graph_is_outside_theorem_4_1():
+    text = example(
+        "ch4-event-triggered",
+        ('schedule = "fixed"', 'schedule = "cycle"'),
+    ) + '\n[[topology.graphs]]\nundirected = true\nedges = [[1, 2, 0.025], [2, 3, 0.025], [3, 4, 0.025]]\n'
+    conditions = check_mission(parse_mission(text))
+    first = conditions[0]
+    assert not first.holds and "fixed graph" in first.detail
+
+
+def test_fixed_graph_never_switches():
+    text = example(
+        "ch3-second-order",
+        ('schedule = "cycle"', 'schedule = "fixed"'),
+        ("switch_every = 3", "switch_every = 1"),
+    )
+    text = text[: text.index("[[topology.graphs]]          # rooted at 4")]
+    held = next(c for c in check_mission(parse_mission(text)) if "held" in c.statement)
+    assert held.holds and "never switches" in held.detail
