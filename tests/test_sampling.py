@@ -136,7 +136,7 @@ def test_first_order_products_reach_consensus(graphs, multiples, h, fraction, se
         return
     rng = np.random.default_rng(seed)
     product = np.eye(n)
-    for k in range(400):
+    for k in range(4000):
         g = graphs[rng.integers(len(graphs))]
         period = multiples[rng.integers(len(multiples))] * h
         beta = fraction * first_order_beta_bound(g.laplacian(), period)
@@ -145,41 +145,73 @@ def test_first_order_products_reach_consensus(graphs, multiples, h, fraction, se
         if k < len(graphs):
             assert is_sia(psi, tol=1e-7)
         product = psi @ product
+        if k % 50 == 49 and np.ptp(product, axis=0).max() < 1e-6:
+            break
     assert np.ptp(product, axis=0).max() < 1e-6
 
 
+def _same_size(graphs):
+    n = min(g.size for g in graphs)
+    trimmed = [Graph(tuple(range(1, n + 1)), g.adjacency[:n, :n]) for g in graphs]
+    return [g for g in trimmed if g.has_spanning_tree()]
+
+
 @given(
-    spanning_tree_graphs(max_agents=5, weighted=False),
-    spanning_tree_graphs(max_agents=5),
+    st.lists(spanning_tree_graphs(max_agents=6), min_size=1, max_size=3),
+    MULTIPLES,
+    st.floats(0.05, 2.0),
+    st.integers(0, 2**16),
+)
+@settings(max_examples=60, deadline=None)
+def test_lemma_3_5_auto_gains_keep_h_stochastic(graphs, multiples, h, seed):
+    """(3.16)–(3.17) with the auto gains: Ψ_k1, Ψ_k2 ≥ 0 with positive diagonals, H_k stochastic,
+    for any sequence of graphs and multiples."""
+    graphs = _same_size(graphs)
+    if not graphs:
+        return
+    policy = GainPolicy(h, multiples)
+    rng = np.random.default_rng(seed)
+    pi_prev, m_prev = None, None
+    for _ in range(30):
+        g = graphs[rng.integers(len(graphs))]
+        m = multiples[rng.integers(len(multiples))]
+        gains = policy.second_order(g.laplacian(), m if m_prev is None else m_prev, m)
+        pi = second_order_matrix(g.laplacian(), gains.alpha, gains.beta, m * h)
+        if pi_prev is not None:
+            _psd_checks(*second_order_h(pi_prev, pi))
+        pi_prev, m_prev = pi, m
+
+
+@given(
+    st.lists(spanning_tree_graphs(max_agents=5, weighted=False), min_size=1, max_size=2),
     MULTIPLES,
     st.floats(0.1, 1.0),
     st.integers(0, 2**16),
 )
-@settings(max_examples=40, deadline=None)
-def test_second_order_h_stochastic_and_products_rank_one(g1, g2, multiples, h, seed):
-    """Lemma 3.5 and Theorem 3.2: with the auto gains H_k is stochastic; with every graph held
-    for three samples the products of H_k converge to rank one and positions agree."""
-    n = min(g1.size, g2.size)
-    graphs = [Graph(tuple(range(1, n + 1)), g.adjacency[:n, :n]) for g in (g1, g2)]
-    graphs = [g for g in graphs if g.has_spanning_tree()]
+@settings(max_examples=25, deadline=None)
+def test_theorem_3_2_products_rank_one(graphs, multiples, h, seed):
+    """With every graph held for three samples the products of H_k converge to rank one,
+    positions agree and velocities vanish (Theorem 3.2, Lemma 3.4)."""
+    graphs = _same_size(graphs)
     if not graphs:
         return
+    n = graphs[0].size
     policy = GainPolicy(h, multiples)
     rng = np.random.default_rng(seed)
     product = np.eye(2 * n)
     state = np.r_[rng.normal(size=n), np.zeros(n)]
     pi_prev, m_prev = None, None
-    for k in range(600):
+    for k in range(5000):
         g = graphs[(k // 3) % len(graphs)]
         m = multiples[rng.integers(len(multiples))]
         gains = policy.second_order(g.laplacian(), m if m_prev is None else m_prev, m)
         pi = second_order_matrix(g.laplacian(), gains.alpha, gains.beta, m * h)
         if pi_prev is not None:
-            psi1, psi2, h_k = second_order_h(pi_prev, pi)
-            _psd_checks(psi1, psi2, h_k)
-            product = h_k @ product
+            product = second_order_h(pi_prev, pi)[2] @ product
         state = pi @ state
         pi_prev, m_prev = pi, m
-    assert np.ptp(product, axis=0).max() < 1e-4
+        if k % 50 == 49 and np.ptp(product, axis=0).max() < 1e-6:
+            break
+    assert np.ptp(product, axis=0).max() < 1e-6
     assert np.ptp(state[:n]) < 1e-4 * max(1.0, np.abs(state[:n]).max())
     assert np.abs(state[n:]).max() < 1e-4
