@@ -164,12 +164,6 @@ class Graph:
         keep = [n for n, agent in enumerate(self.ids) if agent not in gone]
         return Graph(tuple(self.ids[n] for n in keep), self.adjacency[np.ix_(keep, keep)])
 
-    def same_edges(self, other: Graph) -> bool:
-        """Whether both graphs have the same agents and the same non-zero pattern."""
-        return self.ids == other.ids and bool(
-            np.array_equal(self.adjacency > 0, other.adjacency > 0)
-        )
-
     def __eq__(self, other: object) -> bool:
         return (
             isinstance(other, Graph)
