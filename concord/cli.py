@@ -76,11 +76,12 @@ def _print_summary(summary: dict, conditions: list) -> None:
         print(condition.line())
 
 
-def _mission_simulate(args: argparse.Namespace) -> int:
+def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
+    """Load, check and run the mission of ``args``; an exit status if that cannot be done."""
     if not args.ideal:
         print(
             "concord: vehicles in the loop are not built yet; "
-            "run `concord mission simulate FILE --ideal` for the ideal agents",
+            f"run `concord mission {args.mission_command} FILE --ideal` for the ideal agents",
             file=sys.stderr,
         )
         return 2
@@ -91,6 +92,14 @@ def _mission_simulate(args: argparse.Namespace) -> int:
     run = simulate_ideal(mission)
     summary = run.summary()
     summary["conditions"] = [c.as_dict() for c in conditions]
+    return run, summary, conditions
+
+
+def _mission_simulate(args: argparse.Namespace) -> int:
+    result = _run_mission(args)
+    if isinstance(result, int):
+        return result
+    run, summary, conditions = result
     if args.out:
         try:
             _write_series(run, Path(args.out), summary)
@@ -101,6 +110,24 @@ def _mission_simulate(args: argparse.Namespace) -> int:
         print(json.dumps(summary, ensure_ascii=False))
     else:
         _print_summary(summary, conditions)
+    return 0
+
+
+def _mission_report(args: argparse.Namespace) -> int:
+    result = _run_mission(args)
+    if isinstance(result, int):
+        return result
+    run, summary, conditions = result
+    from concord.report import write_report  # matplotlib is slow to import: only when needed
+
+    try:
+        written = write_report(run, Path(args.out), summary, conditions)
+    except OSError as error:
+        print(f"concord: cannot write {args.out}: {error}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(path)
+    print(Path(args.out) / "summary.md")
     return 0
 
 
@@ -147,6 +174,19 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--json", action="store_true", help="print one JSON object")
     simulate.add_argument("--out", metavar="DIR", help="write the time series as CSV into DIR")
     simulate.set_defaults(run=_mission_simulate)
+
+    report = mission_commands.add_parser(
+        "report",
+        help="run a mission and write the thesis's figures as PNG with a summary.md",
+        description="Run a mission and write PNG figures (trajectories, positions, broadcasts, "
+        "wheel speeds, attitude, PWM duty) and summary.md into DIR.",
+    )
+    report.add_argument("file", metavar="FILE", help="mission file (TOML)")
+    report.add_argument("--out", metavar="DIR", required=True, help="folder for the figures")
+    report.add_argument(
+        "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
+    )
+    report.set_defaults(run=_mission_report)
 
     up = commands.add_parser(
         "up", help="bring up a fleet and the ground station (not built yet)", description="Not built yet."

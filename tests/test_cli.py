@@ -109,7 +109,7 @@ def test_bad_flags_are_usage_errors(capsys):
 
 
 @pytest.mark.parametrize(
-    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["up"]]
+    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["mission", "report"], ["up"]]
 )
 def test_help_for_every_command(capsys, argv):
     with pytest.raises(SystemExit) as exit_info:
@@ -127,3 +127,14 @@ def test_console_script_runs():
         [sys.executable, "-m", "concord", "mission", "check", CH4], capture_output=True, text=True, timeout=60
     )
     assert done.returncode == 0 and done.stdout.count("✓") == 3
+
+
+def test_report_writes_the_figures(capsys, tmp_path):
+    code, out, _ = run(capsys, "mission", "report", CH4, "--ideal", "--out", str(tmp_path))
+    assert code == 0
+    names = {Path(line).name for line in out.split()}
+    assert {"trajectories.png", "positions.png", "broadcasts.png", "summary.md"} <= names
+    for name in names:
+        assert (tmp_path / name).stat().st_size > 1000
+    text = (tmp_path / "summary.md").read_text()
+    assert "✓ Theorem 4.1 (4.11)" in text and '"reached": true' in text
