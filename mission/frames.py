@@ -1,0 +1,95 @@
+"""Frame conversions between the arena and MAVLink, owned here and nowhere else.
+
+- Arena frame: the thesis's x, y horizontal and z up, treated as ENU (x East, y North,
+  z Up); ground-robot heading θ anticlockwise from +x (Section 3.3.1).
+- Quadrotor body frame in the thesis: front-left-up (FLU).
+- MAVLink: local NED (x North, y East, z Down), body FRD, yaw clockwise from North;
+  global positions from an arena origin (latitude, longitude, altitude AMSL) by the
+  azimuthal equidistant projection PX4 uses for its local frame.
+
+Arrays may carry leading batch axes; the last axis holds the components.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+EARTH_RADIUS_M = 6371000.0  #: mean radius, as PX4's map projection
+
+
+def enu_to_ned(v: np.ndarray) -> np.ndarray:
+    """A vector in ENU as NED: (e, n, u) → (n, e, −u). Its own inverse."""
+    v = np.asarray(v, dtype=float)
+    return np.stack([v[..., 1], v[..., 0], -v[..., 2]], axis=-1)
+
+
+ned_to_enu = enu_to_ned
+
+
+def flu_to_frd(v: np.ndarray) -> np.ndarray:
+    """A body vector in FLU as FRD: (f, l, u) → (f, −l, −u). Its own inverse."""
+    v = np.asarray(v, dtype=float)
+    return np.stack([v[..., 0], -v[..., 1], -v[..., 2]], axis=-1)
+
+
+frd_to_flu = flu_to_frd
+
+
+def wrap_pi(angle: np.ndarray | float) -> np.ndarray | float:
+    """An angle in [−π, π)."""
+    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+
+
+def heading_to_yaw(heading_rad: np.ndarray | float) -> np.ndarray | float:
+    """Arena heading (anticlockwise from East) → MAVLink yaw (clockwise from North): π/2 − θ."""
+    return wrap_pi(np.pi / 2 - np.asarray(heading_rad))
+
+
+yaw_to_heading = heading_to_yaw  # the map is its own inverse
+
+
+def euler_flu_to_frd(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """Roll, pitch, yaw of an FLU body in ENU → the same attitude as FRD in NED.
+
+    The thesis's φ and θ are rotations about the body's front and left axes; in FRD/NED
+    the front axis is shared (roll keeps its sign) and left becomes right (pitch flips),
+    and the yaw angle becomes clockwise from North.
+    """
+    return float(roll), float(-pitch), float(heading_to_yaw(yaw))
+
+
+def euler_frd_to_flu(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
+    """Inverse of :func:`euler_flu_to_frd`."""
+    return float(roll), float(-pitch), float(yaw_to_heading(yaw))
+
+
+@dataclass(frozen=True)
+class GeoOrigin:
+    """Where the arena's origin is on Earth: degrees and metres above mean sea level."""
+
+    lat_deg: float = 47.397742  # PX4 SITL's default home, Zürich
+    lon_deg: float = 8.545594
+    alt_m: float = 488.0
+
+    def to_global(self, enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Arena ENU metres → latitude, longitude (degrees) and altitude AMSL (metres)."""
+        enu = np.asarray(enu_m, dtype=float)
+        x_n, y_e = enu[..., 1] / EARTH_RADIUS_M, enu[..., 0] / EARTH_RADIUS_M
+        lat0, lon0 = np.radians(self.lat_deg), np.radians(self.lon_deg)
+        c = np.hypot(x_n, y_e)
+        sinc = np.sinc(c / np.pi)  # sin(c)/c, 1 at the origin
+        lat = np.arcsin(np.cos(c) * np.sin(lat0) + x_n * sinc * np.cos(lat0))
+        lon = lon0 + np.arctan2(y_e * sinc, np.cos(lat0) * np.cos(c) - x_n * sinc * np.sin(lat0))
+        return np.degrees(lat), np.degrees(lon), self.alt_m + enu[..., 2]
+
+    def to_arena(self, lat_deg, lon_deg, alt_m) -> np.ndarray:
+        """Latitude, longitude (degrees) and altitude AMSL (metres) → arena ENU metres."""
+        lat, lon = np.radians(np.asarray(lat_deg, dtype=float)), np.radians(np.asarray(lon_deg, dtype=float))
+        lat0, lon0 = np.radians(self.lat_deg), np.radians(self.lon_deg)
+        cos_c = np.clip(np.sin(lat0) * np.sin(lat) + np.cos(lat0) * np.cos(lat) * np.cos(lon - lon0), -1, 1)
+        k = 1.0 / np.sinc(np.arccos(cos_c) / np.pi)  # c / sin(c)
+        north = k * (np.cos(lat0) * np.sin(lat) - np.sin(lat0) * np.cos(lat) * np.cos(lon - lon0)) * EARTH_RADIUS_M
+        east = k * np.cos(lat) * np.sin(lon - lon0) * EARTH_RADIUS_M
+        return np.stack([east, north, np.asarray(alt_m, dtype=float) - self.alt_m], axis=-1)
