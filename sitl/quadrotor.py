@@ -1,0 +1,537 @@
+"""The Qball-X4 plant: the nonlinear Newton–Euler rigid body (5.9)–(5.10) with the motor
+lag (5.12), a floor, payloads, external disturbances and the lab's sensors, batched over
+a fleet of n vehicles.
+
+Frames: the arena is ENU (x East, y North, z Up); the body frame is front-left-up (FLU),
+Euler angles φ (roll about x_B), θ (pitch about y_B), ψ (yaw about z), and
+R_BE = R_z(ψ) R_y(θ) R_x(φ) of (5.9) takes body vectors to the arena.
+
+State of one vehicle, ``STATE_SIZE`` = 16 numbers, SI units; a fleet is an (n, 16) array:
+
+====== ==========================================================================
+0:3    position of the centre of mass, ENU, m (``POS``)
+3:6    velocity of the centre of mass, ENU (world frame), m/s (``VEL``)
+6:9    Euler angles φ, θ, ψ, rad (``EULER``)
+9:12   body rates p, q, r about x_B, y_B, z_B, rad/s (``RATES``)
+12:16  motor states v_1..v_4 of (5.12): f_i = K_m v_i, v̇_i = ω (u_i − v_i) (``MOTORS``)
+====== ==========================================================================
+
+Velocity is kept in the world frame, so the ω_B × m v_B term of (5.10) (which only
+expresses m v̇ in rotating axes) does not appear; the gyroscopic ω_B × (I ω_B) does.
+Euler angles are singular at θ = ±π/2, far outside any flight here.
+
+Motors (Fig. 5.1) sit at distance l from the frame centre: 1 front (+x_B), 2 left
+(+y_B), 3 rear, 4 right; 1 and 3 spin clockwise and 2 and 4 counter-clockwise seen from
+above. About a centre of mass at (c_x, c_y) in the body frame the motors give
+
+    F = K_m Σ v_i,  τ_φ = K_m l (v_2 − v_4) − c_y F,  τ_θ = K_m l (v_3 − v_1) + c_x F,
+    τ_ψ = K_n (v_1 − v_2 + v_3 − v_4),
+
+so positive pitch tilts the thrust towards +x (ẍ ≈ g θ of (5.11)). Our reading of
+τ_ψ = 2 K_n u_ψ in (5.13): each motor's drag reacts on the body against its spin with
+K_n v_i (a clockwise rotor turns the body anticlockwise, +z), and the mixer puts ±u_ψ/2
+on every motor, so the steady torque is 4 K_n u_ψ/2 = 2 K_n u_ψ.
+
+PWM (Section 2.2.2): the duty cycle is limited to 5–10 % of the 20 ms period; we read the
+input of (5.12) as u_i = duty − 0.05 ∈ [0, 0.05], so one motor gives at most
+K_m · 0.05 = 6 N and the bare vehicle hovers at u = m g / (4 K_m) ≈ 0.0286, a duty of
+about 7.9 % (:func:`hover_duty`).
+
+The kernels are written one state component at a time, so that the same code runs on
+(n,) arrays for a fleet and on plain floats for one vehicle, where numpy's per-call
+overhead would cost more than the arithmetic (``tests/bench/bench_quadrotor.py``):
+:func:`ops_for` picks the elementwise functions, :func:`columns` and :func:`stack` convert.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from mission.linear_agents import G_MPS2, QballX4
+
+STATE_SIZE = 16
+POS, VEL, EULER, RATES, MOTORS = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 16)
+DUTY_MIN = 0.05  #: 1 ms of the 20 ms PWM period: zero throttle
+DUTY_MAX = 0.10  #: 2 ms: full throttle
+INPUT_MAX = DUTY_MAX - DUTY_MIN  #: u_i of (5.12) at full throttle
+PHYSICS_DT_S = 1e-3  #: RK4 step, s
+
+
+# --- floats or arrays -------------------------------------------------------------------
+
+
+def _clip_float(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else hi if v > hi else v
+
+
+@dataclass(frozen=True)
+class Ops:
+    """Elementwise functions for one vehicle's floats or a fleet's (n,) arrays."""
+
+    sin: Callable[[Any], Any]
+    cos: Callable[[Any], Any]
+    where: Callable[[Any, Any, Any], Any]
+    clip: Callable[[Any, Any, Any], Any]
+    abs: Callable[[Any], Any]
+    any: Callable[[Any], bool]
+
+
+SCALAR = Ops(math.sin, math.cos, lambda c, a, b: a if c else b, _clip_float, abs, bool)
+ARRAY = Ops(np.sin, np.cos, np.where, np.clip, np.abs, np.any)
+
+
+def ops_for(n: int) -> Ops:
+    """Floats for one vehicle, arrays for a fleet."""
+    return SCALAR if n == 1 else ARRAY
+
+
+def columns(a: np.ndarray) -> list:
+    """The k components of an (n, k) array: floats when n == 1, else (n,) arrays."""
+    return a[0].tolist() if a.shape[0] == 1 else list(a.T)
+
+
+def stack(cols: Sequence[Any], n: int) -> np.ndarray:
+    """The (n, k) array of k components: floats when n == 1, else arrays broadcastable to (n,)."""
+    if n == 1:
+        return np.array([cols], dtype=float)
+    return np.stack(np.broadcast_arrays(*cols, np.empty(n))[:-1], axis=1)
+
+
+def _shared(values: np.ndarray) -> Any:
+    """A per-vehicle constant as one float when the fleet shares it, else as (n,)."""
+    return float(values[0]) if np.all(values == values[0]) else values.copy()
+
+
+# --- motors and frames ------------------------------------------------------------------
+
+
+def motor_input(duty: Any, bias: Any = 0.0, ops: Ops = ARRAY) -> Any:
+    """u_i of (5.12) for a PWM duty cycle: duty − 0.05 (plus an actuator ``bias``), kept
+    in [0, 0.05], i.e. the duty limited to 5–10 %."""
+    return ops.clip(duty - DUTY_MIN + bias, 0.0, INPUT_MAX)
+
+
+def hover_duty(mass_kg: float, params: QballX4 = QballX4()) -> float:
+    """The duty on each of the four motors that holds ``mass_kg`` level: 0.05 + m g / (4 K_m)."""
+    return DUTY_MIN + mass_kg * G_MPS2 / (4.0 * params.thrust_gain_n)
+
+
+def _z_axis(sf, cf, st, ct, ss, cs):
+    """R_BE e_z of (5.9), the thrust direction, from the sines and cosines of φ, θ, ψ."""
+    return sf * ss + cf * cs * st, cf * st * ss - cs * sf, ct * cf
+
+
+def _body_to_world(sf, cf, st, ct, ss, cs, bx, by, bz):
+    """R_BE b of (5.9), from the sines and cosines of φ, θ, ψ."""
+    zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
+    return (
+        ct * cs * bx + (cs * st * sf - cf * ss) * by + zx * bz,
+        ct * ss * bx + (cf * cs + st * sf * ss) * by + zy * bz,
+        -st * bx + ct * sf * by + zz * bz,
+    )
+
+
+def euler_rates(sf, cf, st, ct, p, q, r):
+    """[φ̇, θ̇, ψ̇] = T_BE ω_B of (5.9)."""
+    w = q * sf + r * cf
+    return p + w * st / ct, q * cf - r * sf, w / ct
+
+
+def euler_trig(phi, theta, psi, ops: Ops):
+    """sin φ, cos φ, sin θ, cos θ, sin ψ, cos ψ, the arguments of the frame helpers."""
+    return ops.sin(phi), ops.cos(phi), ops.sin(theta), ops.cos(theta), ops.sin(psi), ops.cos(psi)
+
+
+def rotation_be(euler_rad: np.ndarray) -> np.ndarray:
+    """R_BE of (5.9) for Euler angles [..., (φ, θ, ψ)]: shape (..., 3, 3), body to arena."""
+    euler_rad = np.asarray(euler_rad, dtype=float)
+    trig = euler_trig(euler_rad[..., 0], euler_rad[..., 1], euler_rad[..., 2], ARRAY)
+    cols = [_body_to_world(*trig, *e) for e in np.eye(3)]
+    return np.stack([np.stack(c, axis=-1) for c in cols], axis=-1)
+
+
+def euler_rate_map(euler_rad: np.ndarray) -> np.ndarray:
+    """T_BE of (5.9) for Euler angles [..., (φ, θ, ψ)]: shape (..., 3, 3), [φ̇, θ̇, ψ̇] = T_BE ω_B."""
+    euler_rad = np.asarray(euler_rad, dtype=float)
+    sf, cf, st, ct, _, _ = euler_trig(euler_rad[..., 0], euler_rad[..., 1], euler_rad[..., 2], ARRAY)
+    cols = [euler_rates(sf, cf, st, ct, *e) for e in np.eye(3)]
+    return np.stack([np.stack(np.broadcast_arrays(*c), axis=-1) for c in cols], axis=-1)
+
+
+def _motor_wrench(v1, v2, v3, v4, cx, cy, params: QballX4):
+    """Thrust F and body torques τ_φ, τ_θ, τ_ψ of motor states v_i about a CoM at (c_x, c_y)."""
+    km, kl, kn = params.thrust_gain_n, params.thrust_gain_n * params.arm_m, params.yaw_gain_nm
+    f = km * (v1 + v2 + v3 + v4)
+    return f, kl * (v2 - v4) - cy * f, kl * (v3 - v1) + cx * f, kn * (v1 - v2 + v3 - v4)
+
+
+# --- mass properties --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass fixed to the vehicle, unknown to its controller (Section 6.4.1)."""
+
+    mass_kg: float = 0.0
+    offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: body FLU, from the frame centre
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass, centre of mass and inertia of each vehicle of a fleet with its payload."""
+
+    mass_kg: np.ndarray  #: (n,)
+    com_m: np.ndarray  #: (n, 3) centre of mass, body FLU, from the frame centre
+    inertia_kgm2: np.ndarray  #: (n, 3, 3) about the centre of mass, body axes
+
+    @classmethod
+    def of(cls, payloads: Sequence[Payload], params: QballX4 = QballX4()) -> MassProperties:
+        """The frame (its CoM at its centre, inertia diag(I_XX, I_YY, I_ZZ)) plus a point
+        payload each, combined by the parallel-axis theorem about the new centre of mass."""
+        m0 = params.mass_kg
+        i0 = np.diag([params.ixx_kgm2, params.iyy_kgm2, params.izz_kgm2])
+        mp = np.array([p.mass_kg for p in payloads], dtype=float)
+        rp = np.array([p.offset_m for p in payloads], dtype=float).reshape(-1, 3)
+        mass = m0 + mp
+        com = (mp / mass)[:, None] * rp
+
+        def point(m: np.ndarray, r: np.ndarray) -> np.ndarray:
+            rr = np.einsum("ni,ni->n", r, r)
+            return m[:, None, None] * (rr[:, None, None] * np.eye(3) - np.einsum("ni,nj->nij", r, r))
+
+        inertia = i0 + point(np.full_like(mass, m0), -com) + point(mp, rp - com)
+        return cls(mass, com, inertia)
+
+
+# --- external disturbances --------------------------------------------------------------
+
+
+class Wrench(Protocol):
+    """An external force (ENU, N) and torque (body, N·m) on each vehicle at time t: arrays
+    broadcastable to (n, 3)."""
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+@dataclass(frozen=True)
+class ConstantWrench:
+    """The same force and torque at all times."""
+
+    force_n: Any = (0.0, 0.0, 0.0)
+    torque_nm: Any = (0.0, 0.0, 0.0)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.force_n, dtype=float), np.asarray(self.torque_nm, dtype=float)
+
+
+@dataclass(frozen=True)
+class SinusoidalWrench:
+    """Force and torque amplitude · sin(2π f t + phase)."""
+
+    force_amplitude_n: Any = (0.0, 0.0, 0.0)
+    torque_amplitude_nm: Any = (0.0, 0.0, 0.0)
+    frequency_hz: float = 1.0
+    phase_rad: float = 0.0
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        s = math.sin(2.0 * math.pi * self.frequency_hz * t + self.phase_rad)
+        return s * np.asarray(self.force_amplitude_n, float), s * np.asarray(self.torque_amplitude_nm, float)
+
+
+class Gust:
+    """Turbulent force on each of n vehicles: on every ENU axis a sum of ``components``
+    sinusoids with frequencies in ``band_hz``, phases and amplitudes drawn per vehicle from
+    the seed (seed, vehicle index), scaled to an RMS of ``rms_force_n``. A pure function of t."""
+
+    def __init__(self, n: int, rms_force_n: float, seed: int = 0,
+                 band_hz: tuple[float, float] = (0.05, 2.0), components: int = 8) -> None:
+        shape = (components, 3)
+        draws = [np.random.default_rng([seed, i]) for i in range(n)]
+        self._omega = 2.0 * np.pi * np.stack([g.uniform(*band_hz, size=shape) for g in draws])
+        self._phase = np.stack([g.uniform(0.0, 2.0 * np.pi, size=shape) for g in draws])
+        weight = np.stack([g.rayleigh(size=shape) for g in draws])
+        # a sinusoid of amplitude a has a mean square of a²/2
+        self._amp = weight * rms_force_n * np.sqrt(2.0 / np.square(weight).sum(axis=1, keepdims=True))
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return (self._amp * np.sin(self._omega * t + self._phase)).sum(axis=1), np.zeros(3)
+
+
+# --- the plant --------------------------------------------------------------------------
+
+
+def _rigid_body_rates(mp: dict, params: QballX4, ops: Ops):
+    """ξ̇ of (5.9)–(5.10) for given motor thrust F and body torque τ: the derivatives of
+    velocity, Euler angles and body rates, with the per-vehicle constants bound."""
+    inv_m, g = mp["inv_mass"], G_MPS2
+    ixx, ixy, ixz, iyy, iyz, izz = mp["inertia"]
+    jxx, jxy, jxz, jyy, jyz, jzz = mp["inv_inertia"]
+    sin, cos = ops.sin, ops.cos
+
+    def rates(phi, th, psi, p, q, r, f, tx, ty, tz, fx, fy, fz):
+        sf, cf, st, ct, ss, cs = sin(phi), cos(phi), sin(th), cos(th), sin(psi), cos(psi)
+        zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
+        dphi, dth, dpsi = euler_rates(sf, cf, st, ct, p, q, r)
+        hx = ixx * p + ixy * q + ixz * r
+        hy = ixy * p + iyy * q + iyz * r
+        hz = ixz * p + iyz * q + izz * r
+        mx = tx - q * hz + r * hy  # τ − ω × (I ω)
+        my = ty - r * hx + p * hz
+        mz = tz - p * hy + q * hx
+        return (
+            (zx * f + fx) * inv_m, (zy * f + fy) * inv_m, (zz * f + fz) * inv_m - g,
+            dphi, dth, dpsi,
+            jxx * mx + jxy * my + jxz * mz, jxy * mx + jyy * my + jyz * mz, jxz * mx + jyz * my + jzz * mz,
+        )
+
+    return rates
+
+
+def _rk4(mp: dict, params: QballX4, dt: float, ops: Ops):
+    """One step of the 16-state model: RK4 for the rigid body; the motor states, linear
+    with u held over the step, are integrated exactly, v(τ) = u + (v − u) e^{−ωτ}, and so
+    is their wrench, which is linear in v."""
+    rates = _rigid_body_rates(mp, params, ops)
+    cx, cy = mp["com_x"], mp["com_y"]
+    w = params.actuator_bandwidth_rps
+    e_half, e_full = math.exp(-0.5 * w * dt), math.exp(-w * dt)
+    h2, h6 = 0.5 * dt, dt / 6.0
+
+    def step(s, u, ext):
+        x, y, z, vx, vy, vz, phi, th, psi, p, q, r, v1, v2, v3, v4 = s
+        u1, u2, u3, u4 = u
+        fx, fy, fz, ex, ey, ez = ext
+        fu, txu, tyu, tzu = _motor_wrench(u1, u2, u3, u4, cx, cy, params)
+        f0, tx0, ty0, tz0 = _motor_wrench(v1, v2, v3, v4, cx, cy, params)
+        txu, tyu, tzu, tx0, ty0, tz0 = txu + ex, tyu + ey, tzu + ez, tx0 + ex, ty0 + ey, tz0 + ez
+        dfh, dff = (f0 - fu) * e_half, (f0 - fu) * e_full
+        dxh, dyh, dzh = (tx0 - txu) * e_half, (ty0 - tyu) * e_half, (tz0 - tzu) * e_half
+        a1, b1, c1, d1, e1, g1, p1, q1, r1 = rates(phi, th, psi, p, q, r, f0, tx0, ty0, tz0, fx, fy, fz)
+        a2, b2, c2, d2, e2, g2, p2, q2, r2 = rates(
+            phi + h2 * d1, th + h2 * e1, psi + h2 * g1, p + h2 * p1, q + h2 * q1, r + h2 * r1,
+            fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz)
+        a3, b3, c3, d3, e3, g3, p3, q3, r3 = rates(
+            phi + h2 * d2, th + h2 * e2, psi + h2 * g2, p + h2 * p2, q + h2 * q2, r + h2 * r2,
+            fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz)
+        a4, b4, c4, d4, e4, g4, p4, q4, r4 = rates(
+            phi + dt * d3, th + dt * e3, psi + dt * g3, p + dt * p3, q + dt * q3, r + dt * r3,
+            fu + dff, txu + (tx0 - txu) * e_full, tyu + (ty0 - tyu) * e_full, tzu + (tz0 - tzu) * e_full,
+            fx, fy, fz)
+        # position: RK4 of ṗ = v with the stage velocities v + h/2 k1, v + h/2 k2, v + h k3
+        return [
+            x + dt * (vx + h6 * (a1 + a2 + a3)),
+            y + dt * (vy + h6 * (b1 + b2 + b3)),
+            z + dt * (vz + h6 * (c1 + c2 + c3)),
+            vx + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+            vy + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+            vz + h6 * (c1 + 2.0 * (c2 + c3) + c4),
+            phi + h6 * (d1 + 2.0 * (d2 + d3) + d4),
+            th + h6 * (e1 + 2.0 * (e2 + e3) + e4),
+            psi + h6 * (g1 + 2.0 * (g2 + g3) + g4),
+            p + h6 * (p1 + 2.0 * (p2 + p3) + p4),
+            q + h6 * (q1 + 2.0 * (q2 + q3) + q4),
+            r + h6 * (r1 + 2.0 * (r2 + r3) + r4),
+            u1 + (v1 - u1) * e_full,
+            u2 + (v2 - u2) * e_full,
+            u3 + (v3 - u3) * e_full,
+            u4 + (v4 - u4) * e_full,
+        ]
+
+    return step
+
+
+class Quadrotors:
+    """n Qball-X4s in the arena: the state ``x`` (n, 16) of the module docstring, advanced
+    together by :meth:`step`.
+
+    The floor z = 0 carries a landed vehicle: it rests level (φ = θ = 0, no velocity, no
+    body rates), does not slide, keeps its yaw, and lifts off when its thrust plus the
+    external vertical force exceeds its weight. A vehicle whose centre of mass would go
+    below z = 0 stops there and is landed. External wrenches are sampled once per step, at
+    its midpoint. ``input_bias`` (u units, (4,) or (n, 4)) is added to every motor's input
+    before the 0–0.05 limit: a purely matched disturbance of the actuators. ``pos_enu_m``
+    ((3,) or (n, 3)) places the centres of mass at the start, at rest, motors stopped.
+    """
+
+    def __init__(
+        self,
+        n: int = 1,
+        params: QballX4 = QballX4(),
+        payload: Payload | Sequence[Payload] = Payload(),
+        wrenches: Sequence[Wrench] = (),
+        input_bias: Any = 0.0,
+        pos_enu_m: Any = (0.0, 0.0, 0.0),
+        yaw_rad: Any = 0.0,
+    ) -> None:
+        self.n, self.params = n, params
+        payloads = [payload] * n if isinstance(payload, Payload) else list(payload)
+        if len(payloads) != n:
+            raise ValueError(f"{len(payloads)} payloads for {n} vehicles")
+        self.mass = MassProperties.of(payloads, params)
+        self.wrenches = tuple(wrenches)
+        self.input_bias = np.broadcast_to(np.asarray(input_bias, dtype=float), (n, 4)).copy()
+        self.ops = ops_for(n)
+        self.x = np.zeros((n, STATE_SIZE))
+        self.x[:, POS] = pos_enu_m
+        self.x[:, EULER.stop - 1] = yaw_rad
+        self.landed = self.x[:, 2] <= 0.0
+        self.x[self.landed, 2] = 0.0
+        inertia = self.mass.inertia_kgm2
+        inv = np.linalg.inv(inertia)
+        upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
+        self._mp = {
+            "inv_mass": _shared(1.0 / self.mass.mass_kg),
+            "inertia": [_shared(inertia[:, i, j]) for i, j in upper],
+            "inv_inertia": [_shared(inv[:, i, j]) for i, j in upper],
+            "com_x": _shared(self.mass.com_m[:, 0]),
+            "com_y": _shared(self.mass.com_m[:, 1]),
+            "com_z": _shared(self.mass.com_m[:, 2]),
+            "weight": _shared(self.mass.mass_kg * G_MPS2),
+        }
+        self._bias = [_shared(b) for b in self.input_bias.T]
+        self._steppers: dict[float, Callable] = {}
+
+    def inputs(self, duty: np.ndarray) -> list:
+        """The motor inputs u_i (5.12) for duties (n, 4), with the bias, as components."""
+        return [motor_input(d, b, self.ops) for d, b in zip(columns(np.asarray(duty, float)), self._bias)]
+
+    def external(self, t: float) -> list:
+        """The six components [F_x, F_y, F_z (ENU, N), τ_x, τ_y, τ_z (body, N·m)] at t."""
+        if not self.wrenches:
+            return [0.0] * 6
+        total = np.zeros((self.n, 6))
+        for wrench in self.wrenches:
+            force, torque = wrench(t)
+            total[:, :3] += force
+            total[:, 3:] += torque
+        return columns(total)
+
+    def step(self, t: float, duty: np.ndarray, dt: float = PHYSICS_DT_S, substeps: int = 1) -> None:
+        """Advance every vehicle from t by ``substeps`` RK4 steps of dt, duties (n, 4) held."""
+        if dt not in self._steppers:
+            self._steppers[dt] = _rk4(self._mp, self.params, dt, self.ops)
+        advance, ops = self._steppers[dt], self.ops
+        u = self.inputs(duty)
+        s = columns(self.x)
+        landed = bool(self.landed[0]) if self.n == 1 else self.landed
+        for k in range(substeps):
+            ext = self.external(t + (k + 0.5) * dt)
+            new = advance(s, u, ext)
+            if ops.any(landed | (new[2] < 0.0)):
+                new, landed = self._floor(s, new, landed, ext[2])
+            s = new
+        self.x = stack(s, self.n)
+        self.landed = np.atleast_1d(np.asarray(landed, dtype=bool)).copy()
+
+    def _floor(self, old: list, new: list, landed: Any, fz: Any) -> tuple[list, Any]:
+        """The step from ``old`` to ``new`` with the floor's contact applied, and who is landed."""
+        where, km = self.ops.where, self.params.thrust_gain_n
+        stay = landed & (km * (old[12] + old[13] + old[14] + old[15]) + fz <= self._mp["weight"])
+        rest = stay | (new[2] < 0.0)
+        x, y, yaw = (where(stay, old[i], new[i]) for i in (0, 1, 8))
+        z, vx, vy, vz, phi, theta, p, q, r = (where(rest, 0.0, new[i]) for i in (2, 3, 4, 5, 6, 7, 9, 10, 11))
+        return [x, y, z, vx, vy, vz, phi, theta, yaw, p, q, r, *new[12:]], rest
+
+    def derivative(self, t: float, x: np.ndarray, duty: np.ndarray) -> np.ndarray:
+        """ẋ = f(t, x, u) of the 16-state model (5.9)–(5.12) for states (n, 16), no floor."""
+        s = list(np.asarray(x, dtype=float).T)
+        u = self.inputs(duty)
+        ext = self.external(t)
+        f, tx, ty, tz = _motor_wrench(*s[12:16], self._mp["com_x"], self._mp["com_y"], self.params)
+        rates = _rigid_body_rates(self._mp, self.params, ARRAY)(
+            *s[6:12], f, tx + ext[3], ty + ext[4], tz + ext[5], *ext[:3])
+        w = self.params.actuator_bandwidth_rps
+        cols = [*s[3:6], *rates, *(w * (ui - vi) for ui, vi in zip(u, s[12:16]))]
+        return np.stack(np.broadcast_arrays(*cols, np.empty(self.n))[:-1], axis=1)
+
+    def frame_centre(self, x, y, z, phi, theta, psi) -> list:
+        """Where the frame centre (the markers) is for a CoM at (x, y, z): components, ENU, m."""
+        mp = self._mp
+        trig = euler_trig(phi, theta, psi, self.ops)
+        ox, oy, oz = _body_to_world(*trig, mp["com_x"], mp["com_y"], mp["com_z"])
+        return [x - ox, y - oy, z - oz]
+
+
+# --- sensors ----------------------------------------------------------------------------
+
+#: ω_c of the lab's velocity estimate s ω_c / (s + ω_c) of position (Fig. 2.11), rad/s
+#: (3.2 Hz): its 50 ms lag is small beside the ≈1.5 rad/s position loop, and it keeps
+#: the derivative of sub-millimetre noise at about a centimetre per second.
+VELOCITY_CUTOFF_RPS = 20.0
+
+
+@dataclass(frozen=True)
+class SensorNoise:
+    """Standard deviations of white noise on what the controller sees."""
+
+    position_m: float = 0.0  #: OptiTrack position, each axis
+    angle_rad: float = 0.0  #: roll, pitch, yaw estimates
+    rate_rps: float = 0.0  #: gyroscope, each axis
+
+
+#: What the lab gives: sub-millimetre OptiTrack, the IMU's filtered angles and its gyro.
+LAB_NOISE = SensorNoise(position_m=5e-4, angle_rad=2e-3, rate_rps=2e-3)
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """What a flight controller sees of each vehicle at time t (arrays (n, 3))."""
+
+    t_s: float
+    pos_enu_m: np.ndarray  #: the frame centre (where the markers are), not the CoM
+    vel_enu_mps: np.ndarray  #: the high-pass estimate of Fig. 2.11
+    euler_rad: np.ndarray  #: φ, θ, ψ
+    rates_rps: np.ndarray  #: gyroscope p, q, r
+
+
+class Sensors:
+    """OptiTrack position of the frame centre, its filtered derivative as velocity
+    (Fig. 2.11, discretised as y_k = a y_{k−1} + (1 − a)(x_k − x_{k−1})/T, a = e^{−ω_c T}),
+    Euler angles and body rates, each with optional white noise drawn per vehicle from the
+    seed (seed, vehicle index). Call :meth:`measure` at the controller's rate."""
+
+    BLOCK = 256  #: noise samples drawn at a time per vehicle
+
+    def __init__(self, n: int = 1, noise: SensorNoise = SensorNoise(), seed: int = 0,
+                 velocity_cutoff_rps: float = VELOCITY_CUTOFF_RPS) -> None:
+        self.n, self.noise, self.cutoff = n, noise, velocity_cutoff_rps
+        self._scale = np.repeat([noise.position_m, noise.angle_rad, noise.rate_rps], 3)
+        self._rngs = [np.random.default_rng([seed, i]) for i in range(n)] if self._scale.any() else []
+        self._block: list = []
+        self._t: float | None = None
+        self._last: list = []
+        self._vel: list = []
+
+    def _noise(self) -> list:
+        if not self._rngs:
+            return [0.0] * 9
+        if not self._block:
+            draws = np.stack([g.standard_normal((self.BLOCK, 9)) for g in self._rngs], axis=1) * self._scale
+            self._block = [columns(d) for d in draws[::-1]]
+        return self._block.pop()
+
+    def measure(self, t: float, quad: Quadrotors) -> Measurement:
+        """The measurement of every vehicle of ``quad`` at time t."""
+        x, y, z, _, _, _, phi, th, psi, p, q, r = columns(quad.x)[:12]
+        e = self._noise()
+        pos = [c + ec for c, ec in zip(quad.frame_centre(x, y, z, phi, th, psi), e)]
+        if self._t is None or t <= self._t:
+            vel = self._vel or [0.0, 0.0, 0.0]
+        else:
+            dt = t - self._t
+            a = math.exp(-self.cutoff * dt)
+            vel = [a * v + (1.0 - a) * (now - last) / dt for v, now, last in zip(self._vel, pos, self._last)]
+        self._t, self._last, self._vel = t, pos, vel
+        n = self.n
+        return Measurement(
+            t_s=t,
+            pos_enu_m=stack(pos, n),
+            vel_enu_mps=stack(vel, n),
+            euler_rad=stack([phi + e[3], th + e[4], psi + e[5]], n),
+            rates_rps=stack([p + e[6], q + e[7], r + e[8]], n),
+        )

@@ -1,0 +1,160 @@
+"""Flight controllers on the nonlinear plant: gains, hover, waypoints, landing, ISMC vs LQR."""
+
+import control
+import numpy as np
+import pytest
+
+from mission.linear_agents import G_MPS2, QballX4
+from sitl.flight import (
+    ALTITUDE_POLE_RPS,
+    FLY,
+    INNER_Q,
+    INNER_R,
+    LAND,
+    MAX_TILT_RAD,
+    OUTER_Q,
+    OUTER_R,
+    YAW_POLE_RPS,
+    FlightController,
+    Setpoint,
+    axis_gains,
+    pid_gains,
+)
+from sitl.flight_test import (
+    PAYLOAD_OFFSET_M,
+    START_ENU_M,
+    TARGET_ENU_M,
+    THESIS_TABLE_6_1,
+    run_flight_test,
+    simulate,
+    table,
+)
+from sitl.quadrotor import DUTY_MAX, DUTY_MIN, LAB_NOISE, Payload, Quadrotors, Sensors
+
+P = QballX4()
+
+
+def fly(law: str, setpoint, end_s: float, n: int = 1, seed: int = 1, **plant):
+    quad = Quadrotors(n, **plant)
+    log = simulate(quad, Sensors(n, LAB_NOISE, seed=seed), FlightController(n, law), setpoint, end_s)
+    return quad, log
+
+
+@pytest.fixture(scope="module")
+def rows():
+    return {row["case"]: row for row in table()}
+
+
+@pytest.mark.parametrize("axis, inertia, sign", [("x", P.iyy_kgm2, 1.0), ("y", P.ixx_kgm2, -1.0)])
+def test_lqr_gains_are_control_lqr_of_the_thesis_loops(axis, inertia, sign):
+    """Outer (A_x, B_x = [0, ±g]) and inner (A_θ, B_θ) of (5.14); all closed loops stable."""
+    w = P.actuator_bandwidth_rps
+    a_outer, b_outer = np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [sign * G_MPS2]])
+    a_inner = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 2 * P.thrust_gain_n * P.arm_m / inertia], [0.0, 0.0, -w]])
+    b_inner = np.array([[0.0], [0.0], [w]])
+    gains = axis_gains(axis)
+    np.testing.assert_allclose(gains.outer, control.lqr(a_outer, b_outer, OUTER_Q, OUTER_R)[0].ravel())
+    np.testing.assert_allclose(gains.inner, control.lqr(a_inner, b_inner, INNER_Q, INNER_R)[0].ravel())
+    assert np.linalg.eigvals(a_outer - b_outer @ gains.outer[None]).real.max() < -1.0
+    assert np.linalg.eigvals(a_inner - b_inner @ gains.inner[None]).real.max() < -5.0
+    assert np.linalg.eigvals(gains.closed_loop).real.max() < 0.0
+    step = np.abs(np.subtract(TARGET_ENU_M, START_ENU_M)).max()
+    assert abs(gains.outer[0]) * step < MAX_TILT_RAD  # the move asks for a tilt inside the limit
+
+
+def test_pid_poles_where_placed():
+    g = pid_gains()
+    bz = 4 * P.thrust_gain_n / P.mass_kg
+    np.testing.assert_allclose(np.roots([1, bz * g.kd_z, bz * g.kp_z, bz * g.ki_z]), -ALTITUDE_POLE_RPS, atol=1e-3)
+    by = 2 * P.yaw_gain_nm / P.izz_kgm2
+    np.testing.assert_allclose(np.roots([1, by * g.kd_yaw, by * g.kp_yaw]), -YAW_POLE_RPS, atol=1e-6)
+
+
+def test_unknown_law_is_refused():
+    with pytest.raises(ValueError):
+        FlightController(1, "pid")
+
+
+@pytest.mark.parametrize("law", ["lqr", "ismc"])
+def test_takeoff_and_hover_within_a_centimetre(law):
+    sp = Setpoint(np.array([0.5, -0.5, 0.3]), 0.0, FLY)
+    quad, log = fly(law, lambda t: sp, 8.0, pos_enu_m=(0.5, -0.5, 0.0))
+    late = log["t"] >= 4.0
+    err = log["pos"][late, 0] - sp.pos_enu_m
+    assert np.abs(err[:, 2]).max() < 0.01
+    assert np.linalg.norm(err[:, :2], axis=1).max() < 0.01
+    duty = log["duty"][late]
+    assert duty.min() > DUTY_MIN and duty.max() < DUTY_MAX
+
+
+@pytest.mark.parametrize("law", ["lqr", "ismc"])
+def test_waypoint_step_reaches_the_target_without_crazy_tilts(law):
+    result = run_flight_test(law)
+    assert result["hover_error_m"] < 0.01
+    np.testing.assert_allclose(result["final_pos_enu_m"], TARGET_ENU_M, atol=0.01)
+    assert result["max_tilt_rad"] < MAX_TILT_RAD + 0.03
+    assert DUTY_MIN <= result["duty_min"] and result["duty_max"] <= DUTY_MAX
+
+
+def test_waypoint_with_yaw_then_land_and_idle():
+    def plan(t):
+        if t < 5.0:
+            return Setpoint(np.array([0.0, 0.0, 0.5]), 0.0, FLY)
+        mode = FLY if t < 11.0 else LAND
+        return Setpoint(np.array([0.8, -0.4, 0.5]), 1.2, mode)
+
+    quad, log = fly("lqr", plan, 16.0)
+    k = np.searchsorted(log["t"], 10.9)
+    np.testing.assert_allclose(log["pos"][k, 0], [0.8, -0.4, 0.5], atol=0.01)
+    assert log["euler"][k, 0, 2] == pytest.approx(1.2, abs=0.01)
+    assert quad.landed[0]
+    np.testing.assert_allclose(quad.x[0, :2], [0.8, -0.4], atol=0.01)
+    np.testing.assert_array_equal(log["duty"][-100:], DUTY_MIN)
+
+
+def test_one_vehicle_and_a_fleet_fly_the_same():
+    def run(n):
+        sp = Setpoint(np.tile([0.5, 0.4, 0.3], (n, 1)), 0.3, FLY)
+        return fly("ismc", lambda t: sp, 3.0, n=n, seed=4, payload=Payload(0.17, PAYLOAD_OFFSET_M))[1]
+
+    one, three = run(1), run(3)
+    np.testing.assert_allclose(three["duty"][:, 0], one["duty"][:, 0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(three["sigma"][:, 0], one["sigma"][:, 0], rtol=0, atol=1e-12)
+
+
+def test_ismc_rejects_a_matched_disturbance_and_lqr_does_not():
+    """An offset on the actuator inputs of both pairs (u_θ, u_φ += 0.004, 0.8 % of the
+    range): it enters through B, ISMC keeps σ in its boundary layer and holds the point,
+    under LQR σ integrates the offset and the vehicle hovers off the point."""
+    d = 0.004
+    sp = Setpoint(np.array([0.0, 0.0, 0.3]), 0.0, FLY)
+    results = {}
+    for law in ("lqr", "ismc"):
+        _, log = fly(law, lambda t: sp, 8.0, input_bias=(-d, d, d, -d))
+        late = log["t"] >= 4.0
+        results[law] = (np.linalg.norm(log["pos"][late, 0, :2], axis=1).max(), np.abs(log["sigma"][late, 0]).max())
+    ismc_err, ismc_sigma = results["ismc"]
+    lqr_err, lqr_sigma = results["lqr"]
+    assert ismc_sigma < 3e-4  # a few δ: σ ≈ 0
+    assert lqr_sigma > 3.5 * d  # ∫ d over the 4 s since take-off and more
+    assert ismc_err < 0.01 < 0.05 < lqr_err
+
+
+def test_payload_displaces_lqr_and_not_ismc(rows):
+    """The payload's offset centre of mass is a constant torque offset, matched through p̂:
+    LQR hovers ~0.14 m off (towards the payload), ISMC on the point; ISMC tracks the
+    attitude reference better, as in the thesis's cases c and d."""
+    c, d = rows["c"], rows["d"]
+    assert c["hover_error_m"] > 0.1 and d["hover_error_m"] < 0.01
+    assert d["mse_y"] < c["mse_y"] and d["mse_theta"] < c["mse_theta"] and d["mse_phi"] < c["mse_phi"]
+    assert c["mse_y"] > rows["a"]["mse_y"]
+
+
+def test_table_rows_carry_the_thesis_values(rows):
+    assert list(rows) == ["a", "b", "c", "d"]
+    for case, row in rows.items():
+        thesis = tuple(row[f"thesis_mse_{k}"] for k in ("x", "y", "theta", "phi"))
+        assert thesis == THESIS_TABLE_6_1[case]
+        assert 0.0 < row["mse_theta"] < 0.01 and 0.0 < row["mse_x"] < 0.5
+    # without a payload ISMC has nothing to reject: it flies as the LQR does
+    assert rows["b"]["mse_x"] == pytest.approx(rows["a"]["mse_x"], rel=0.05)

@@ -1,0 +1,264 @@
+"""The Qball-X4 plant: frames, equilibria, invariants of the rigid body, floor, payload, sensors."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from mission.linear_agents import G_MPS2, QballX4, quad_axis
+from sitl.quadrotor import (
+    DUTY_MAX,
+    DUTY_MIN,
+    EULER,
+    MOTORS,
+    POS,
+    RATES,
+    VEL,
+    ConstantWrench,
+    Gust,
+    MassProperties,
+    Payload,
+    Quadrotors,
+    SensorNoise,
+    Sensors,
+    SinusoidalWrench,
+    euler_rate_map,
+    hover_duty,
+    motor_input,
+    rotation_be,
+)
+
+P = QballX4()
+PAYLOAD = Payload(0.17, (0.1414, -0.1414, -0.05))
+
+
+def spun_up(quad: Quadrotors, duty: np.ndarray) -> None:
+    """Set the motor states to the steady state of ``duty``."""
+    quad.x[:, MOTORS] = motor_input(np.asarray(duty, float)) + quad.input_bias
+
+
+def energy(quad: Quadrotors) -> np.ndarray:
+    """½ m |v|² + m g z + ½ ωᵀ I ω of each vehicle."""
+    m, inertia, x = quad.mass.mass_kg, quad.mass.inertia_kgm2, quad.x
+    w = x[:, RATES]
+    return 0.5 * m * (x[:, VEL] ** 2).sum(1) + m * G_MPS2 * x[:, 2] + 0.5 * np.einsum("ni,nij,nj->n", w, inertia, w)
+
+
+def world_angular_momentum(quad: Quadrotors) -> np.ndarray:
+    return np.einsum("nij,njk,nk->ni", rotation_be(quad.x[:, EULER]), quad.mass.inertia_kgm2, quad.x[:, RATES])
+
+
+def test_duty_map_and_hover_duty():
+    """u_i = duty − 0.05 ∈ [0, 0.05]: 6 N per motor at most, hover at ≈ 7.9 % duty."""
+    np.testing.assert_allclose(motor_input(np.array([0.0, 0.05, 0.075, 0.10, 0.2])), [0, 0, 0.025, 0.05, 0.05])
+    assert P.thrust_gain_n * motor_input(DUTY_MAX) == pytest.approx(6.0)
+    duty = hover_duty(P.mass_kg)
+    assert DUTY_MIN < duty < DUTY_MAX
+    assert duty - DUTY_MIN == pytest.approx(0.0286, abs=1e-4)
+    assert hover_duty(P.mass_kg + 0.17) < DUTY_MAX
+
+
+def test_hover_equilibrium_stays_put():
+    quad = Quadrotors(1, pos_enu_m=(0.5, -0.2, 1.0), yaw_rad=0.7)
+    duty = np.full((1, 4), hover_duty(P.mass_kg))
+    spun_up(quad, duty)
+    start = quad.x.copy()
+    for k in range(400):
+        quad.step(k * 5e-3, duty, substeps=5)
+    np.testing.assert_allclose(quad.x, start, atol=1e-9)
+
+
+def test_rotation_matrix_is_zyx_and_orthonormal():
+    rng = np.random.default_rng(3)
+    euler = rng.uniform([-1.0, -1.2, -np.pi], [1.0, 1.2, np.pi], size=(50, 3))
+    r = rotation_be(euler)
+    np.testing.assert_allclose(r, Rotation.from_euler("ZYX", euler[:, ::-1]).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(np.einsum("nji,njk->nik", r, r), np.broadcast_to(np.eye(3), r.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(r), 1.0)
+
+
+def test_euler_rate_map_integrates_the_body_rates():
+    """d/dt R_BE(Θ(t)) = R_BE [ω]× when Θ̇ = T_BE ω (5.9)."""
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        euler, w = rng.uniform(-1.0, 1.0, 3), rng.uniform(-2.0, 2.0, 3)
+        rate = euler_rate_map(euler) @ w
+        h = 1e-6
+        dr = (rotation_be(euler + h * rate) - rotation_be(euler - h * rate)) / (2 * h)
+        skew = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
+        np.testing.assert_allclose(dr, rotation_be(euler) @ skew, atol=1e-7)
+
+
+def test_linearisation_at_hover_is_the_thesis_model():
+    """The Jacobian of the full model at hover gives (5.11) and the chain A_2 of (5.15)."""
+    quad = Quadrotors(1, pos_enu_m=(0, 0, 1.0))
+    duty = np.full((1, 4), hover_duty(P.mass_kg))
+    spun_up(quad, duty)
+    x0 = quad.x.copy()
+    h = 1e-6
+
+    def partial(i: int) -> np.ndarray:
+        e = np.zeros((1, 16))
+        e[0, i] = h
+        return ((quad.derivative(0.0, x0 + e, duty) - quad.derivative(0.0, x0 - e, duty)) / (2 * h))[0]
+
+    np.testing.assert_allclose(quad.derivative(0.0, x0, duty), 0.0, atol=1e-12)
+    d_theta, d_phi = partial(7), partial(6)
+    assert d_theta[3] == pytest.approx(G_MPS2) and d_phi[4] == pytest.approx(-G_MPS2)
+    a2 = quad_axis("x").a
+    pitch_pair = partial(14) - partial(12)  # the pair's actuator state p: v_3 + p, v_1 − p
+    assert pitch_pair[10] == pytest.approx(a2[3, 4])
+    roll_pair = partial(13) - partial(15)
+    assert roll_pair[9] == pytest.approx(quad_axis("y").a[3, 4])
+    # u_ψ/2 on each motor by its spin gives τ_ψ = 2 K_n u_ψ (5.13); 1, 3 (clockwise) push +z
+    yaw = (partial(12) - partial(13) + partial(14) - partial(15)) / 2.0
+    assert yaw[11] == pytest.approx(2.0 * P.yaw_gain_nm / P.izz_kgm2)
+    assert (partial(12)[5] * P.mass_kg) == pytest.approx(P.thrust_gain_n)
+
+
+@pytest.mark.parametrize("payload", [Payload(), PAYLOAD])
+def test_energy_and_angular_momentum_conserved_with_motors_off(payload):
+    """Free flight, no drag, motors off: a ballistic tumble keeps energy and world-frame
+    angular momentum (torque-free rotation, ω × Iω included)."""
+    quad = Quadrotors(1, payload=payload, pos_enu_m=(0.0, 0.0, 20.0))
+    quad.x[0, VEL] = (1.0, -0.5, 2.0)
+    quad.x[0, EULER] = (0.2, -0.1, 0.5)
+    quad.x[0, RATES] = (0.6, -0.4, 3.0)
+    e0, l0 = energy(quad), world_angular_momentum(quad)
+    off = np.full((1, 4), DUTY_MIN)
+    for k in range(300):
+        quad.step(k * 5e-3, off, substeps=5)
+    assert not quad.landed[0]
+    np.testing.assert_allclose(energy(quad), e0, rtol=1e-9)
+    np.testing.assert_allclose(world_angular_momentum(quad), l0, rtol=1e-9, atol=1e-12)
+    assert np.abs(quad.x[0, 6:8]).max() < 1.0  # the spin about z_B stays far from θ = ±π/2
+
+
+def test_one_vehicle_and_a_fleet_run_the_same_arithmetic():
+    """Floats for one vehicle, arrays for a fleet: the same trajectory."""
+    rng = np.random.default_rng(5)
+    duties = rng.uniform(0.075, 0.085, size=(100, 4))
+    wind = [SinusoidalWrench((0.1, 0, 0), (0, 0.01, 0)), Gust(3, 0.2, seed=1)]
+    single = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(0, 0, 1.0), wrenches=[wind[0], Gust(1, 0.2, seed=1)])
+    fleet = Quadrotors(3, payload=[PAYLOAD, Payload(), PAYLOAD], pos_enu_m=(0, 0, 1.0), wrenches=wind)
+    for k, d in enumerate(duties):
+        single.step(k * 5e-3, d[None], substeps=5)
+        fleet.step(k * 5e-3, np.tile(d, (3, 1)), substeps=5)
+    np.testing.assert_allclose(fleet.x[0], single.x[0], rtol=1e-12, atol=1e-12)
+    assert not np.allclose(fleet.x[1], single.x[0])  # no payload
+    assert not np.allclose(fleet.x[2], single.x[0])  # its own gust
+
+
+def test_rk4_step_is_converged():
+    def fly(dt: float) -> np.ndarray:
+        quad = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(0, 0, 10.0))
+        duty = np.array([[0.0805, 0.0795, 0.0803, 0.0797]])
+        spun_up(quad, duty)
+        per = round(5e-3 / dt)
+        for k in range(200):
+            quad.step(k * 5e-3, duty, dt=dt, substeps=per)
+        assert not quad.landed[0]
+        return quad.x[0]
+
+    np.testing.assert_allclose(fly(1e-3), fly(2.5e-4), atol=1e-9)
+
+
+def test_floor_holds_a_landed_vehicle():
+    """Idle or below-weight thrust: it rests level and does not slide under a side force."""
+    quad = Quadrotors(2, pos_enu_m=[(0.3, 0.4, 0.0), (-1.0, 0.0, 0.0)], yaw_rad=0.3,
+                      wrenches=[ConstantWrench((2.0, -1.0, 0.0), (0.05, 0.0, 0.0))])
+    duty = np.array([[DUTY_MIN] * 4, [hover_duty(P.mass_kg) - 0.002] * 4])
+    for k in range(200):
+        quad.step(k * 5e-3, duty, substeps=5)
+    assert quad.landed.all()
+    np.testing.assert_array_equal(quad.x[:, POS], [(0.3, 0.4, 0.0), (-1.0, 0.0, 0.0)])
+    np.testing.assert_array_equal(quad.x[:, 3:8], 0.0)
+    np.testing.assert_array_equal(quad.x[:, 8], 0.3)
+
+
+def test_takeoff_when_thrust_exceeds_weight_and_touchdown():
+    quad = Quadrotors(1)
+    up = np.full((1, 4), hover_duty(P.mass_kg) + 0.005)
+    for k in range(150):
+        quad.step(k * 5e-3, up, substeps=5)
+    assert not quad.landed[0] and quad.x[0, 2] > 0.1
+    off = np.full((1, 4), DUTY_MIN)
+    for k in range(150, 450):
+        quad.step(k * 5e-3, off, substeps=5)
+    assert quad.landed[0]
+    assert quad.x[0, 2] == 0.0 and np.all(quad.x[0, 3:6] == 0.0)
+
+
+def test_payload_mass_properties():
+    """The centre of mass moves towards the payload; inertia by the parallel-axis theorem."""
+    mp = MassProperties.of([PAYLOAD])
+    m0, mp_kg, r = P.mass_kg, PAYLOAD.mass_kg, np.array(PAYLOAD.offset_m)
+    assert mp.mass_kg[0] == pytest.approx(m0 + mp_kg)
+    np.testing.assert_allclose(mp.com_m[0], mp_kg * r / (m0 + mp_kg))
+    c = mp.com_m[0]
+    # the inertia about the frame centre, moved to the CoM, is the same tensor
+    about_centre = np.diag([P.ixx_kgm2, P.iyy_kgm2, P.izz_kgm2]) + mp_kg * (r @ r * np.eye(3) - np.outer(r, r))
+    total = m0 + mp_kg
+    np.testing.assert_allclose(mp.inertia_kgm2[0], about_centre - total * (c @ c * np.eye(3) - np.outer(c, c)))
+    assert mp.inertia_kgm2[0, 0, 1] > 0.0  # mass at front-right: a product of inertia appears
+
+
+def test_payload_shifts_the_hover_duties():
+    """Statically, the motors nearer the payload (1 front and 4 right) carry more; the duties
+    that balance thrust and the three torques are inside 5–10 % and hold the vehicle still."""
+    quad = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(0, 0, 1.0))
+    c, m = quad.mass.com_m[0], quad.mass.mass_kg[0]
+    km, l, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
+    # F = m g, τ_φ = l K_m (v2 − v4) − c_y F = 0, τ_θ = l K_m (v3 − v1) + c_x F = 0, τ_ψ = 0
+    a = np.array([[km, km, km, km], [0, km * l, 0, -km * l], [-km * l, 0, km * l, 0], [kn, -kn, kn, -kn]])
+    f = m * G_MPS2
+    u = np.linalg.solve(a, [f, c[1] * f, -c[0] * f, 0.0])
+    duty = (DUTY_MIN + u)[None]
+    assert np.all((DUTY_MIN < duty) & (duty < DUTY_MAX))
+    assert duty[0, 0] > duty[0, 2] and duty[0, 3] > duty[0, 1]
+    assert duty.mean() > hover_duty(P.mass_kg)
+    spun_up(quad, duty)
+    start = quad.x.copy()
+    for k in range(200):
+        quad.step(k * 5e-3, duty, substeps=5)
+    np.testing.assert_allclose(quad.x, start, atol=1e-9)
+
+
+def test_gust_is_seeded_per_vehicle_with_its_rms():
+    gust = Gust(3, rms_force_n=0.5, seed=7)
+    same = Gust(1, rms_force_n=0.5, seed=7)
+    t = np.arange(0.0, 400.0, 0.05)
+    forces = np.array([gust(tk)[0] for tk in t])
+    np.testing.assert_allclose(np.array([same(tk)[0][0] for tk in t[:50]]), forces[:50, 0])
+    assert not np.allclose(forces[:, 0], forces[:, 1])
+    np.testing.assert_allclose(np.sqrt((forces**2).mean(axis=0)), 0.5, rtol=0.2)
+
+
+def test_velocity_estimate_is_the_filtered_derivative():
+    """A vehicle drifting at constant velocity: the high-pass estimate converges to it."""
+    quad = Quadrotors(1, pos_enu_m=(0, 0, 0.0))
+    sensors = Sensors(1)
+    vel = np.array([0.4, -0.2, 0.0])
+    for k in range(200):
+        t = k * 5e-3
+        quad.x[0, POS] = vel * t
+        meas = sensors.measure(t, quad)
+    np.testing.assert_allclose(meas.vel_enu_mps[0], vel, atol=1e-9)
+    np.testing.assert_allclose(meas.pos_enu_m[0], quad.x[0, POS])
+
+
+def test_sensor_noise_is_seeded_per_vehicle():
+    noise = SensorNoise(position_m=1e-3, angle_rad=1e-3, rate_rps=1e-3)
+    one, three = Sensors(1, noise, seed=2), Sensors(3, noise, seed=2)
+    q1, q3 = Quadrotors(1), Quadrotors(3)
+    for k in range(300):
+        m1, m3 = one.measure(k * 5e-3, q1), three.measure(k * 5e-3, q3)
+    np.testing.assert_array_equal(m1.euler_rad[0], m3.euler_rad[0])
+    assert not np.allclose(m3.rates_rps[0], m3.rates_rps[1])
+    other = Sensors(1, noise, seed=3).measure(0.0, q1)
+    assert not np.allclose(other.pos_enu_m, Sensors(1, noise, seed=2).measure(0.0, q1).pos_enu_m)
+
+
+def test_markers_are_at_the_frame_centre_not_the_centre_of_mass():
+    quad = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(1.0, 2.0, 0.5), yaw_rad=np.pi / 2)
+    meas = Sensors(1).measure(0.0, quad)
+    np.testing.assert_allclose(meas.pos_enu_m[0], quad.x[0, POS] - rotation_be(quad.x[0, EULER]) @ quad.mass.com_m[0])
