@@ -13,6 +13,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
+
 from mission.conditions import check_mission
 from mission.ideal import IdealRun, simulate_ideal
 from mission.missionfile import Mission, MissionError, load_mission
@@ -131,6 +133,68 @@ def _mission_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _offset(text: str) -> tuple[float, float, float]:
+    """``X,Y,Z`` in metres, for --payload-offset."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != 3 or not all(abs(v) <= 0.5 for v in values):
+        raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres within ±0.5, got {text!r}")
+    return values
+
+
+def _payload_mass(text: str) -> float:
+    """Payload mass in kg, for --payload-kg."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a mass between 0 and 1 kg, got {text!r}")
+    return value
+
+
+def _flight_test(args: argparse.Namespace) -> int:
+    from sitl.flight_test import PAYLOAD_OFFSET_M, run_flight_test, table
+
+    if args.table:
+        rows = table()
+        if args.json:
+            print(json.dumps(rows))
+            return 0
+        print("Table 6.1 (MSE from the move command on): ours / thesis's measured")
+        print("case  controller  payload    MSE_x            MSE_y            MSE_θ            MSE_φ")
+        for r in rows:
+            cells = "  ".join(
+                f"{r[f'mse_{k}']:.4f} / {r[f'thesis_mse_{k}']:.4f}" for k in ("x", "y", "theta", "phi")
+            )
+            print(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:5.2f} kg  {cells}")
+        return 0
+    offset = args.payload_offset if args.payload_offset is not None else PAYLOAD_OFFSET_M
+    result = run_flight_test(args.controller, args.payload_kg, offset, series=args.plot is not None)
+    series = result.pop("series", None)
+    if args.plot:
+        from concord.report import flight_test_figure
+
+        try:
+            flight_test_figure(series, Path(args.plot), f"{args.controller.upper()}, payload {args.payload_kg:g} kg")
+        except OSError as error:
+            print(f"concord: cannot write {args.plot}: {error}", file=sys.stderr)
+            return 2
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"flight test, {args.controller.upper()}, payload {args.payload_kg:g} kg at {offset} m")
+        for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
+            print(f"  {key:10} {result[key]:.5f}")
+        print(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
+              f"max tilt {np.degrees(result['max_tilt_rad']):.1f}°, hover error {result['hover_error_m']:.4f} m")
+        if args.plot:
+            print(f"  figure: {args.plot}")
+    return 0
+
+
 def _up(args: argparse.Namespace) -> int:
     print(
         "concord: `concord up` (the ground station with its fleet) is not built yet; "
@@ -187,6 +251,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
     )
     report.set_defaults(run=_mission_report)
+
+    flight = commands.add_parser(
+        "flight-test",
+        help="the Section 6.4.1 single-quadrotor waypoint test (Table 6.1)",
+        description="Hover at (−0.78, −0.65, 0.3), then go to (0.3, 0.3, 0.3); MSEs from the move on.",
+    )
+    flight.add_argument("--controller", choices=("lqr", "ismc"), default="ismc", help="flight controller")
+    flight.add_argument("--payload-kg", type=_payload_mass, default=0.0, metavar="M", help="payload mass, kg")
+    flight.add_argument(
+        "--payload-offset", type=_offset, metavar="X,Y,Z", help="payload position in the body frame (FLU), m"
+    )
+    flight.add_argument("--json", action="store_true", help="print one JSON object")
+    flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")
+    flight.add_argument("--table", action="store_true", help="run cases a–d beside Table 6.1")
+    flight.set_defaults(run=_flight_test)
 
     up = commands.add_parser(
         "up", help="bring up a fleet and the ground station (not built yet)", description="Not built yet."

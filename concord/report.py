@@ -145,3 +145,30 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in written]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return written
+
+
+def flight_test_figure(series: dict, path: Path, title: str) -> Path:
+    """x, y against the setpoint, θ, φ against their references and the four duties (Figs. 6.3–6.6)."""
+    t = series["t"]
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True)
+    pos, euler, ref, duty = series["pos"][:, 0], series["euler"][:, 0], series["attitude_ref"][:, 0], series["duty"][:, 0]
+    for axis, name in enumerate("xyz"):
+        axes[0].plot(t, pos[:, axis], label=name, color=f"C{axis}")
+    axes[0].set_ylabel("position (m)")
+    axes[1].plot(t, euler[:, 1], label="θ", color="C0")
+    axes[1].plot(t, ref[:, 0], "--", label="θ_d", color="C0")
+    axes[1].plot(t, euler[:, 0], label="φ", color="C1")
+    axes[1].plot(t, ref[:, 1], "--", label="φ_d", color="C1")
+    axes[1].set_ylabel("attitude (rad)")
+    for axis, name in enumerate(("σ_x", "σ_y")):
+        axes[2].plot(t, series["sigma"][:, 0, axis], lw=0.8, label=name)
+    axes[2].set_ylabel("σ (ISMC)")
+    for motor in range(4):
+        axes[3].plot(t, 100 * duty[:, motor], lw=0.8, label=f"motor {motor + 1}")
+    axes[3].set_ylabel("PWM duty (%)")
+    axes[3].set_xlabel("t (s)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=4)
+    axes[0].set_title(f"flight test: {title}")
+    return _save(fig, path)

@@ -109,7 +109,7 @@ def test_bad_flags_are_usage_errors(capsys):
 
 
 @pytest.mark.parametrize(
-    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["mission", "report"], ["up"]]
+    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["mission", "report"], ["flight-test"], ["up"]]
 )
 def test_help_for_every_command(capsys, argv):
     with pytest.raises(SystemExit) as exit_info:
@@ -138,3 +138,32 @@ def test_report_writes_the_figures(capsys, tmp_path):
         assert (tmp_path / name).stat().st_size > 1000
     text = (tmp_path / "summary.md").read_text()
     assert "✓ Theorem 4.1 (4.11)" in text and '"reached": true' in text
+
+
+def test_flight_test_json_and_plot(capsys, tmp_path):
+    png = tmp_path / "flight.png"
+    code, out, _ = run(capsys, "flight-test", "--controller", "lqr", "--json", "--plot", str(png))
+    assert code == 0
+    result = json.loads(out)
+    assert {"mse_x", "mse_y", "mse_theta", "mse_phi"} <= set(result)
+    assert 0.05 <= result["duty_min"] <= result["duty_max"] <= 0.10
+    assert png.stat().st_size > 10000
+
+
+def test_flight_test_table_beside_the_thesis(capsys):
+    code, out, _ = run(capsys, "flight-test", "--table", "--json")
+    assert code == 0
+    rows = json.loads(out)
+    assert [r["case"] for r in rows] == ["a", "b", "c", "d"]
+    assert rows[0]["thesis_mse_x"] == 0.1855 and rows[3]["thesis_mse_phi"] == 0.0040
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--payload-offset", "1,2"], ["--payload-offset", "a,b,c"], ["--payload-kg", "-1"], ["--controller", "pid"]],
+)
+def test_flight_test_bad_flags(capsys, argv):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["flight-test", *argv])
+    assert exit_info.value.code == 2
+    assert "error" in capsys.readouterr().err
