@@ -60,7 +60,8 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
 
 def _print_summary(summary: dict, conditions: list) -> None:
     ttc = summary["time_to_consensus_s"]
-    print(f"{summary['name']} ({summary['protocol']}, ideal agents, {summary['duration_s']:g} s simulated)")
+    model = "ideal agents" if summary["model"] == "ideal" else "vehicles in the loop"
+    print(f"{summary['name']} ({summary['protocol']}, {model}, {summary['duration_s']:g} s simulated)")
     verdict = f"yes, from t = {ttc:.1f} s" if ttc is not None else "no"
     print(
         f"consensus: {verdict}; spread at the end {summary['max_pairwise_distance_m']:.4f} m "
@@ -80,18 +81,16 @@ def _print_summary(summary: dict, conditions: list) -> None:
 
 def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
     """Load, check and run the mission of ``args``; an exit status if that cannot be done."""
-    if not args.ideal:
-        print(
-            "concord: vehicles in the loop are not built yet; "
-            f"run `concord mission {args.mission_command} FILE --ideal` for the ideal agents",
-            file=sys.stderr,
-        )
-        return 2
     mission = _load(args.file)
     if mission is None:
         return 2
     conditions = check_mission(mission)
-    run = simulate_ideal(mission)
+    if args.ideal:
+        run = simulate_ideal(mission)
+    else:
+        from sitl.fleet import simulate_fleet
+
+        run = simulate_fleet(mission)
     summary = run.summary()
     summary["conditions"] = [c.as_dict() for c in conditions]
     return run, summary, conditions

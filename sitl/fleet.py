@@ -1,0 +1,494 @@
+"""The in-process fleet: robots and quadrotors run a mission together on one clock.
+
+Vehicles of both kinds are stepped with their own dynamics and controllers, while the
+mission's protocol runs as the thesis distributes it: for the synchronous protocols
+(Ch. 3, 5, 6) the states are sampled at every t_k, the graph G(t_k) and the common gains
+are picked and each vehicle gets its target; in the event-triggered protocol (Ch. 4)
+every vehicle checks its own trigger every h from its own offset and the network model
+delivers its broadcasts with delays (and losses). Deterministic for a mission's seed;
+no sockets, no sleeps.
+
+Clock: quadrotors' physics at 1 kHz with their controller at 200 Hz; robots are
+controlled and stepped at 50 Hz (exact arcs). A mission with no quadrotor ticks at 50 Hz.
+
+Quadrotors first take off to their safety height (0.5 m; 0.3 m for heterogeneous-ismc,
+Sections 5.7 and 6.4.2); the mission clock t = 0 starts once all are there. A quadrotor
+in an integrator protocol (Ch. 3, 4) tracks the integrator the protocol describes, a
+setpoint moving from its sampled position with the protocol's input; in the dwell
+protocols (Ch. 5, 6) it flies to its target and hovers (5.19), (6.6).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.dwell import neighbour_averages
+from mission.event_triggered import EventTrigger, check_instants, event_control
+from mission.graphs import Graph
+from mission.ideal import RECORD_STEP_S, IdealRun
+from mission.linear_agents import Qbot
+from mission.missionfile import Mission
+from mission.network import NetworkModel
+from mission.sampling import GainPolicy, second_order_update
+from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
+from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
+from sitl.robot import (
+    DiffDrive,
+    FirstOrderRotateRun,
+    LqrRotateRun,
+    RotateCompensateRun,
+    RotateMoveStop,
+    RotateRunConfig,
+    SecondOrderRotateRun,
+    separate,
+)
+
+ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
+QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
+TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
+TAKEOFF_LIMIT_S = 20.0
+
+
+def safety_height_m(mission: Mission) -> float:
+    """Where quadrotors wait before the mission starts (Sections 5.7, 6.4.2)."""
+    return 0.3 if mission.protocol == "heterogeneous-ismc" else 0.5
+
+
+@dataclass
+class FleetRun(IdealRun):
+    """An :class:`~mission.ideal.IdealRun` with the vehicles' own series (NaN where an agent has none)."""
+
+    altitudes: np.ndarray | None = None  #: (T, N) m
+    wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s, robots
+    attitudes: np.ndarray | None = None  #: (T, N, 3) rad, quadrotors
+    attitude_refs: np.ndarray | None = None  #: (T, N, 2) θ_d, φ_d
+    duties: np.ndarray | None = None  #: (T, N, 4) %, quadrotors
+    limits: dict[str, Any] = field(default_factory=dict)
+
+    def consensus_at(self) -> np.ndarray:
+        """Whether the vehicles' consensus criterion holds at every recorded time.
+
+        Robots, which cannot overlap, are done when every robot's edge touches another's
+        within 5 cm (Section 3.5.1) and the robots touching form one group; quadrotors
+        when they are within the tolerance of the group: of the robots' centroid, inside
+        the robots' spread, or of each other when there is no robot.
+        """
+        kinds = np.array([a.kind for a in self.mission.agents])
+        robots, quads = kinds == "rover", kinds == "quad"
+        tol, d = self.mission.tolerance_m, Qbot().diameter_m
+        ok = np.ones(len(self.times), dtype=bool)
+        xy = self.positions
+        if robots.sum() > 1:
+            r = xy[:, robots]
+            dist = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1)
+            touching = dist <= d + TOUCH_SLACK_M
+            ok &= np.array([_connected(t) for t in touching])
+        if quads.any():
+            if robots.any():
+                centre = xy[:, robots].mean(axis=1)
+                reach = np.linalg.norm(xy[:, robots] - centre[:, None], axis=-1).max(axis=1) + tol
+                ok &= (np.linalg.norm(xy[:, quads] - centre[:, None], axis=-1) <= reach[:, None]).all(axis=1)
+            else:
+                q = xy[:, quads]
+                ok &= np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1).max(axis=(1, 2)) < tol
+        return ok
+
+    def time_to_consensus(self) -> float | None:
+        """First time after which the consensus criterion holds to the end."""
+        ok = self.consensus_at()
+        if not ok[-1]:
+            return None
+        failing = np.flatnonzero(~ok)
+        return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
+
+    def summary(self) -> dict[str, Any]:
+        """The ideal summary plus the physical limits observed and the model used."""
+        out = super().summary()
+        out["model"] = "vehicles"
+        out.update(self.limits)
+        return out
+
+
+def _connected(adjacency: np.ndarray) -> bool:
+    seen, frontier = {0}, [0]
+    while frontier:
+        i = frontier.pop()
+        for j in np.flatnonzero(adjacency[i]):
+            if int(j) not in seen:
+                seen.add(int(j))
+                frontier.append(int(j))
+    return len(seen) == len(adjacency)
+
+
+class _Fleet:
+    """The vehicles of one mission and their controllers."""
+
+    def __init__(self, mission: Mission) -> None:
+        self.mission = mission
+        kinds = [a.kind for a in mission.agents]
+        self.robots = np.array([k == "rover" for k in kinds])
+        self.quads = ~self.robots
+        self.n = len(kinds)
+        agents = mission.agents
+        self.pose = np.array([[a.x, a.y, a.heading_rad] for a in agents if a.kind == "rover"]).reshape(-1, 3)
+        self.wheels = (np.zeros(len(self.pose)), np.zeros(len(self.pose)))
+        self.drive = DiffDrive()
+        speed = mission.dwell.rotate_speed_mps if mission.dwell else 0.2
+        config = RotateRunConfig(rotate_speed_mps=speed, control_period_s=ROBOT_DT_S)
+        nr = len(self.pose)
+        self.robot_ctl = {
+            "sampled-first-order": lambda: FirstOrderRotateRun(nr, config),
+            "sampled-second-order": lambda: SecondOrderRotateRun(nr, config),
+            "event-triggered": lambda: RotateCompensateRun(nr, 1.0, config),
+            "heterogeneous-lqr": lambda: LqrRotateRun(nr, config),
+            "heterogeneous-ismc": lambda: RotateMoveStop(nr, config),
+        }[mission.protocol]()
+        nq = int(self.quads.sum())
+        self.nq = nq
+        if nq:
+            quad_agents = [a for a in agents if a.kind == "quad"]
+            self.quad = Quadrotors(
+                nq,
+                pos_enu_m=np.array([[a.x, a.y, 0.0] for a in quad_agents]),
+                yaw_rad=np.array([a.heading_rad for a in quad_agents]),
+            )
+            law = "ismc" if mission.protocol == "heterogeneous-ismc" else "lqr"
+            self.flight = FlightController(nq, law)
+            self.sensors = Sensors(nq, LAB_NOISE, seed=mission.seed)
+            self.quad_sp = np.array([[a.x, a.y, safety_height_m(mission)] for a in quad_agents])
+            self.quad_yaw = np.array([a.heading_rad for a in quad_agents])
+            self.meas = self.sensors.measure(0.0, self.quad)
+            self.duty = np.full((nq, 4), 0.05)
+        self.limits = {"max_wheel": 0.0, "duty_min": np.inf, "duty_max": -np.inf, "tilt": 0.0, "separation": np.inf}
+
+    def positions(self) -> np.ndarray:
+        """(N, 2) horizontal positions of every agent, in mission order."""
+        xy = np.empty((self.n, 2))
+        xy[self.robots] = self.pose[:, :2]
+        if self.nq:
+            xy[self.quads] = self.meas.pos_enu_m[:, :2]
+        return xy
+
+    def velocities(self) -> np.ndarray:
+        """(N, 2) horizontal velocities (what Algorithm 3.2 samples)."""
+        v = np.empty((self.n, 2))
+        v[self.robots] = self.drive.velocity(self.pose, self.wheels)
+        if self.nq:
+            v[self.quads] = self.meas.vel_enu_mps[:, :2]
+        return v
+
+    def fly(self, t: float) -> None:
+        """One 200 Hz quadrotor control tick and its 1 kHz physics."""
+        self.meas = self.sensors.measure(t, self.quad)
+        self.duty = self.flight.update(t, self.meas, Setpoint(self.quad_sp, self.quad_yaw, FLY))
+        self.quad.step(t, self.duty, substeps=round(QUAD_DT_S / PHYSICS_DT_S))
+        lim = self.limits
+        lim["duty_min"] = min(lim["duty_min"], float(self.duty.min()))
+        lim["duty_max"] = max(lim["duty_max"], float(self.duty.max()))
+        lim["tilt"] = max(lim["tilt"], float(np.abs(self.quad.x[:, 6:8]).max()))
+
+    def drive_robots(self, t: float) -> None:
+        """One 50 Hz robot control tick, the arc it drives, and the bumpers."""
+        if not len(self.pose):
+            return
+        command = self.robot_ctl.wheels(t, self.pose)
+        self.pose, self.wheels = self.drive.step(self.pose, command, ROBOT_DT_S, self.wheels)
+        self.pose[:, :2] = separate(self.pose[:, :2])
+        lim = self.limits
+        lim["max_wheel"] = max(lim["max_wheel"], float(np.abs(np.stack(self.wheels)).max(initial=0.0)))
+        if len(self.pose) > 1:
+            d = np.linalg.norm(self.pose[:, None, :2] - self.pose[None, :, :2], axis=-1)
+            lim["separation"] = min(lim["separation"], float(d[np.triu_indices(len(d), 1)].min()))
+
+    def takeoff(self) -> float:
+        """Fly every quadrotor to its safety height; returns how long it took, s."""
+        if not self.nq:
+            return 0.0
+        height = safety_height_m(self.mission)
+        t = 0.0
+        settled = 0.0
+        while t < TAKEOFF_LIMIT_S and settled < 1.0:
+            self.fly(t)
+            t += QUAD_DT_S
+            close = np.abs(self.meas.pos_enu_m[:, 2] - height).max() < 0.02
+            settled = settled + QUAD_DT_S if close else 0.0
+        return t
+
+
+class _Recorder:
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {k: [] for k in ("t", "xy", "z", "wheels", "att", "ref", "duty")}
+
+    def add(self, t: float, fleet: _Fleet) -> None:
+        n = fleet.n
+        r = self.rows
+        r["t"].append(t)
+        r["xy"].append(fleet.positions())
+        z, wheels = np.zeros(n), np.full((n, 2), np.nan)
+        att, ref, duty = np.full((n, 3), np.nan), np.full((n, 2), np.nan), np.full((n, 4), np.nan)
+        wheels[fleet.robots] = np.stack(fleet.wheels, axis=-1)
+        if fleet.nq:
+            z[fleet.quads] = fleet.meas.pos_enu_m[:, 2]
+            att[fleet.quads] = fleet.meas.euler_rad[:, [0, 1, 2]]
+            ref[fleet.quads] = np.asarray(fleet.flight.state.attitude_ref, dtype=float).reshape(2, -1).T[:, ::-1]
+            duty[fleet.quads] = 100.0 * fleet.duty
+        for key, value in zip(("z", "wheels", "att", "ref", "duty"), (z, wheels, att, ref, duty)):
+            r[key].append(value)
+
+
+def simulate_fleet(mission: Mission) -> FleetRun:
+    """Run ``mission`` with the vehicles in the loop for its whole duration."""
+    fleet = _Fleet(mission)
+    takeoff_s = fleet.takeoff()
+    protocol = _PROTOCOLS[mission.protocol](mission, fleet)
+    tick = QUAD_DT_S if fleet.nq else ROBOT_DT_S
+    robot_every = round(ROBOT_DT_S / tick)
+    record_every = round(RECORD_STEP_S / tick)
+    rec = _Recorder()
+    steps = int(np.ceil(mission.duration_s / tick - 1e-9))
+    for step in range(steps + 1):
+        t = step * tick
+        protocol.at(t)
+        if step % record_every == 0:
+            rec.add(t, fleet)
+        if step == steps:
+            break
+        protocol.advance(t, tick)
+        if fleet.nq:
+            fleet.fly(takeoff_s + t)
+        if step % robot_every == 0:
+            fleet.drive_robots(t)
+    r = {k: np.array(v) for k, v in rec.rows.items()}
+    lim = fleet.limits
+    limits: dict[str, Any] = {"takeoff_s": takeoff_s}
+    if fleet.robots.any():
+        limits["max_wheel_speed_mps"] = lim["max_wheel"]
+        if fleet.robots.sum() > 1:
+            limits["min_robot_separation_m"] = lim["separation"]
+    if fleet.nq:
+        limits["pwm_duty_range"] = [100.0 * lim["duty_min"], 100.0 * lim["duty_max"]]
+        limits["max_tilt_deg"] = float(np.degrees(lim["tilt"]))
+        limits["final_altitude_m"] = {
+            str(a.id): float(z) for a, z, q in zip(mission.agents, r["z"][-1], fleet.quads) if q
+        }
+    run = FleetRun(
+        mission,
+        r["t"],
+        r["xy"],
+        protocol.samples,
+        protocol.events,
+        protocol.broadcasts,
+        protocol.checks,
+        protocol.extra(),
+        altitudes=r["z"],
+        wheel_speeds=r["wheels"],
+        attitudes=r["att"],
+        attitude_refs=r["ref"],
+        duties=r["duty"],
+        limits=limits,
+    )
+    return run
+
+
+class _Protocol:
+    """How one protocol drives the fleet: ``at(t)`` acts at instants, ``advance`` moves setpoints."""
+
+    def __init__(self, mission: Mission, fleet: _Fleet) -> None:
+        self.mission, self.fleet = mission, fleet
+        self.samples: list[dict[str, Any]] = []
+        self.events: list[dict[str, Any]] = []
+        self.broadcasts = {i: 0 for i in mission.ids}
+        self.checks: dict[int, int] | None = None
+        self.schedule = mission.schedule()
+        self.next_t = 0.0
+        self.u = np.zeros((fleet.n, 2))  #: the protocol's input, for integrator setpoints
+
+    def at(self, t: float) -> None:
+        if t + 1e-9 >= self.next_t:
+            self.sample(len(self.samples), t)
+
+    def advance(self, t: float, dt: float) -> None:
+        f = self.fleet
+        if f.nq:
+            f.quad_sp[:, :2] += dt * self.u[f.quads]
+
+    def sample(self, k: int, t: float) -> None:  # pragma: no cover - every protocol has one
+        raise NotImplementedError
+
+    def extra(self) -> dict[str, Any]:
+        return {}
+
+    def _sampled(self, k: int, t: float, period: float, graph_index: int, **gains: Any) -> None:
+        self.samples.append({"k": k, "t_s": t, "graph": graph_index, **gains})
+        for i in self.broadcasts:
+            self.broadcasts[i] += 1
+        self.next_t = t + period
+
+
+class _Sampled(_Protocol):
+    """Chapter 3: non-uniform synchronous sampling, Rotate&Run first or second order."""
+
+    def __init__(self, mission: Mission, fleet: _Fleet, second_order: bool) -> None:
+        super().__init__(mission, fleet)
+        s = mission.sampling
+        self.policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
+        self.second_order = second_order
+        self.rng = np.random.default_rng([mission.seed, 3])
+        self.m_prev: int | None = None
+        self.accel = np.zeros((fleet.n, 2))
+
+    def sample(self, k: int, t: float) -> None:
+        f, s = self.fleet, self.mission.sampling
+        m = int(s.multiples[self.rng.integers(len(s.multiples))])
+        period = m * s.h_s
+        index = self.schedule.index(k)
+        lap = self.schedule.graphs[index].laplacian()
+        x = f.positions()
+        if self.second_order:
+            v = f.velocities()
+            gains = self.policy.second_order(lap, m if self.m_prev is None else self.m_prev, m)
+            u = -gains.alpha * v - gains.beta * (lap @ x)
+            _, v_next = second_order_update(x, v, u, period)
+            f.robot_ctl.update(t, t + period, f.pose, v_next[f.robots])
+            self.u, self.accel = v, u
+        else:
+            gains = self.policy.first_order(lap, m)
+            self.u = -gains.beta * (lap @ x)
+            f.robot_ctl.update(t, t + period, f.pose, (x + period * self.u)[f.robots])
+        if f.nq:
+            f.quad_sp[:, :2] = x[f.quads]
+        self.m_prev = m
+        self._sampled(k, t, period, index, m=m, beta=gains.beta, alpha=gains.alpha)
+
+    def advance(self, t: float, dt: float) -> None:
+        super().advance(t, dt)
+        if self.second_order:
+            self.u = self.u + dt * self.accel
+
+
+class _Dwell(_Protocol):
+    """Chapters 5 and 6: every agent heads for its neighbour average (5.18), (6.6) for a dwell."""
+
+    def sample(self, k: int, t: float) -> None:
+        f = self.fleet
+        period = self.mission.dwell.period_s
+        index = self.schedule.index(k)
+        targets = neighbour_averages(self.schedule.graphs[index], f.positions())
+        if isinstance(f.robot_ctl, LqrRotateRun):
+            f.robot_ctl.update(t, t + period, f.pose, targets[f.robots])
+        else:
+            f.robot_ctl.update(t, f.pose, targets[f.robots])
+        if f.nq:
+            f.quad_sp[:, :2] = targets[f.quads]
+        self._sampled(k, t, period, index)
+
+
+class _EventTriggered(_Protocol):
+    """Chapter 4: own clocks, own triggers, the network relays broadcasts; Alg. 4.1 on robots."""
+
+    def __init__(self, mission: Mission, fleet: _Fleet) -> None:
+        super().__init__(mission, fleet)
+        e = mission.event
+        self.graph: Graph = self.schedule.graph(0)
+        n = fleet.n
+        self.network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, mission.seed)
+        self.seen = np.zeros((n, n, 2))
+        self.received = np.zeros((n, n), dtype=bool)
+        self.triggers: list[EventTrigger | None] = [None] * n
+        self.checks = dict.fromkeys(mission.ids, 0)
+        self.lost = 0
+        self.queue: list[tuple[float, int, int, str, Any]] = []
+        self.order = itertools.count()
+        for idx, agent in enumerate(mission.agents):
+            self._push(agent.start_s, 1, "start", idx)
+            for c in check_instants(agent.start_s, e.h_s, mission.duration_s):
+                self._push(float(c), 1, "check", idx)
+
+    def _push(self, t: float, priority: int, kind: str, payload: Any) -> None:
+        heapq.heappush(self.queue, (t, priority, next(self.order), kind, payload))
+
+    def at(self, t: float) -> None:
+        changed = set()
+        while self.queue and self.queue[0][0] <= t + 1e-9:
+            _, _, _, kind, payload = heapq.heappop(self.queue)
+            changed |= self._handle(t, kind, payload)
+        if changed:
+            self._update(t, sorted(changed))
+
+    def _handle(self, t: float, kind: str, payload: Any) -> set[int]:
+        x = self.fleet.positions()
+        ids = self.mission.ids
+        if kind == "start":
+            self.triggers[payload] = EventTrigger(self.mission.event.h_s, self.mission.event.sigma, x[payload].copy())
+            self._send(t, payload, np.array([True, True]), x)
+            return set()
+        if kind == "check":
+            self.checks[ids[payload]] += 1
+            fired = self.triggers[payload].check(x[payload])
+            self.events.append({"t_s": t, "agent": ids[payload], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])})
+            if fired.any():
+                self._send(t, payload, fired, x)
+            return set()
+        receiver, sender, value, axes = payload
+        self.seen[receiver, sender] = np.where(axes, value, self.seen[receiver, sender])
+        self.received[receiver, sender] = True
+        if receiver == sender:
+            self.triggers[sender].delivered(axes)
+        self.events.append({"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
+                            "x": bool(axes[0]), "y": bool(axes[1])})
+        # Algorithm 4.1, step 6: an agent updates when it receives, or its broadcast is received.
+        return {receiver, sender}
+
+    def _send(self, t: float, idx: int, axes: np.ndarray, x: np.ndarray) -> None:
+        b = self.network.broadcast(self.mission.ids[idx], t, self.graph)
+        value = np.where(axes, x[idx], np.nan)
+        self._push(t + b.delay_s, 0, "deliver", (idx, idx, value, axes))
+        for d in b.deliveries:
+            self._push(d.arrival_s, 0, "deliver", (self.graph.index(d.receiver), idx, value, axes))
+        self.lost += len(b.lost)
+        self.broadcasts[self.mission.ids[idx]] += 1
+        self.events.append({"t_s": t, "agent": self.mission.ids[idx], "kind": "broadcast", "x": bool(axes[0]),
+                            "y": bool(axes[1]), "value_x": x[idx, 0], "value_y": x[idx, 1], "delay_s": b.delay_s})
+
+    def _update(self, t: float, agents: list[int]) -> None:
+        f = self.fleet
+        active = self.graph.adjacency * (self.received & self.received.T)
+        for i in agents:
+            self.u[i] = event_control(self.seen[i, i], self.seen[i], active[i])
+        robot_rows = np.cumsum(f.robots) - 1
+        which = [int(robot_rows[i]) for i in agents if f.robots[i]]
+        if which:
+            u_robots = np.zeros((len(f.pose), 2))
+            u_robots[:] = self.u[f.robots]
+            f.robot_ctl.update(t, f.pose, u_robots, which=np.array(which))
+        if f.nq:
+            x = f.positions()
+            for i in agents:
+                if f.quads[i]:
+                    f.quad_sp[np.cumsum(f.quads)[i] - 1, :2] = x[i]
+
+    def advance(self, t: float, dt: float) -> None:
+        super().advance(t, dt)
+        for i, trig in enumerate(self.triggers):
+            if trig is not None:
+                trig.accumulate(self.u[i], dt)
+
+    def extra(self) -> dict[str, Any]:
+        return {
+            "periodic_broadcasts": {str(i): c + 1 for i, c in self.checks.items()},
+            "lost_deliveries": self.lost,
+        }
+
+
+_PROTOCOLS = {
+    "sampled-first-order": lambda m, f: _Sampled(m, f, second_order=False),
+    "sampled-second-order": lambda m, f: _Sampled(m, f, second_order=True),
+    "event-triggered": _EventTriggered,
+    "heterogeneous-lqr": _Dwell,
+    "heterogeneous-ismc": _Dwell,
+}
