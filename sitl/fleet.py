@@ -64,6 +64,8 @@ class FleetRun(IdealRun):
     """An :class:`~mission.ideal.IdealRun` with the vehicles' own series (NaN where an agent has none)."""
 
     altitudes: np.ndarray | None = None  #: (T, N) m
+    velocities: np.ndarray | None = None  #: (T, N, 2) m/s, horizontal
+    headings: np.ndarray | None = None  #: (T, N) rad: robots' θ, quadrotors' yaw (ENU, from +x)
     wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s, robots
     attitudes: np.ndarray | None = None  #: (T, N, 3) rad, quadrotors
     attitude_refs: np.ndarray | None = None  #: (T, N, 2) θ_d, φ_d
@@ -222,21 +224,28 @@ class _Fleet:
 
 class _Recorder:
     def __init__(self) -> None:
-        self.rows: dict[str, list] = {k: [] for k in ("t", "xy", "z", "wheels", "att", "ref", "duty")}
+        self.rows: dict[str, list] = {
+            k: [] for k in ("t", "xy", "vel", "heading", "z", "wheels", "att", "ref", "duty")
+        }
 
     def add(self, t: float, fleet: _Fleet) -> None:
         n = fleet.n
         r = self.rows
         r["t"].append(t)
         r["xy"].append(fleet.positions())
+        r["vel"].append(fleet.velocities())
+        heading = np.empty(n)
+        heading[fleet.robots] = fleet.pose[:, 2]
         z, wheels = np.zeros(n), np.full((n, 2), np.nan)
         att, ref, duty = np.full((n, 3), np.nan), np.full((n, 2), np.nan), np.full((n, 4), np.nan)
         wheels[fleet.robots] = np.stack(fleet.wheels, axis=-1)
         if fleet.nq:
             z[fleet.quads] = fleet.meas.pos_enu_m[:, 2]
-            att[fleet.quads] = fleet.meas.euler_rad[:, [0, 1, 2]]
+            heading[fleet.quads] = fleet.meas.euler_rad[:, 2]
+            att[fleet.quads] = fleet.meas.euler_rad
             ref[fleet.quads] = np.asarray(fleet.flight.state.attitude_ref, dtype=float).reshape(2, -1).T[:, ::-1]
             duty[fleet.quads] = 100.0 * fleet.duty
+        r["heading"].append(heading)
         for key, value in zip(("z", "wheels", "att", "ref", "duty"), (z, wheels, att, ref, duty)):
             r[key].append(value)
 
@@ -286,6 +295,8 @@ def simulate_fleet(mission: Mission) -> FleetRun:
         protocol.checks,
         protocol.extra(),
         altitudes=r["z"],
+        velocities=r["vel"],
+        headings=r["heading"],
         wheel_speeds=r["wheels"],
         attitudes=r["att"],
         attitude_refs=r["ref"],

@@ -96,9 +96,13 @@ def test_simulate_human_output_and_csv(capsys, tmp_path):
     assert json.loads((out_dir / "summary.json").read_text())["reached"] is True
 
 
-def test_simulate_without_ideal_says_what_to_do(capsys):
-    code, out, err = run(capsys, "mission", "simulate", CH4)
-    assert code == 2 and "--ideal" in err and out == ""
+def test_simulate_with_vehicles_reports_the_limits(capsys):
+    code, out, _ = run(capsys, "mission", "simulate", str(EXAMPLES / "ch3-first-order.toml"), "--json")
+    assert code == 0
+    summary = json.loads(out)
+    assert summary["model"] == "vehicles" and summary["reached"] is True
+    assert summary["max_wheel_speed_mps"] <= 0.5
+    assert summary["min_robot_separation_m"] >= 0.339
 
 
 def test_bad_flags_are_usage_errors(capsys):

@@ -76,3 +76,12 @@ def test_robots_stay_put_while_the_quadrotor_takes_off():
     assert 0 < s["takeoff_s"] < 20.0
     start = np.array([[a.x, a.y] for a in run.mission.agents if a.kind == "rover"])
     np.testing.assert_allclose(run.positions[0, :3], start)
+
+
+def test_series_have_every_agent(runs):
+    run = runs["ch5-lqr"]
+    t = len(run.times)
+    assert run.velocities.shape == (t, 4, 2) and run.headings.shape == (t, 4)
+    assert np.isnan(run.wheel_speeds[:, 3]).all() and not np.isnan(run.wheel_speeds[:, :3]).any()
+    assert np.isnan(run.duties[:, :3]).all() and not np.isnan(run.duties[:, 3]).any()
+    assert {"k", "t_s", "graph"} <= set(run.samples[0])
