@@ -317,7 +317,9 @@ class _Protocol:
         self.checks: dict[int, int] | None = None
         self.schedule = mission.schedule()
         self.next_t = 0.0
-        self.u = np.zeros((fleet.n, 2))  #: the protocol's input, for integrator setpoints
+        #: how fast each quadrotor's setpoint moves: the protocol's input u_i for integrators,
+        #: the velocity of the double integrator for second order (then ``accel`` is u_i)
+        self.u = np.zeros((fleet.n, 2))
 
     def at(self, t: float) -> None:
         if t + 1e-9 >= self.next_t:
@@ -351,7 +353,7 @@ class _Sampled(_Protocol):
         self.second_order = second_order
         self.rng = np.random.default_rng([mission.seed, 3])
         self.m_prev: int | None = None
-        self.accel = np.zeros((fleet.n, 2))
+        self.accel = np.zeros((fleet.n, 2))  #: u_i of (3.8), second order
 
     def sample(self, k: int, t: float) -> None:
         f, s = self.fleet, self.mission.sampling
