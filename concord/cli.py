@@ -48,6 +48,8 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
         w.writerow(["t_s"] + [f"{axis}_{i}_m" for i in ids for axis in ("x", "y")])
         for t, p in zip(run.times, run.positions):
             w.writerow([f"{t:.6f}"] + [f"{v:.6f}" for v in p.reshape(-1)])
+    if getattr(run, "wheel_speeds", None) is not None:
+        _write_vehicle_series(run, out / "vehicles.csv")
     for name, rows in (("samples.csv", run.samples), ("events.csv", run.events)):
         if rows:
             keys = list(dict.fromkeys(k for row in rows for k in row))
@@ -58,15 +60,37 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
+def _write_vehicle_series(run, path: Path) -> None:
+    """Each vehicle's own series: robots' wheel speeds and heading, quadrotors' altitude,
+    attitude with references, and PWM duties (percent)."""
+    header, columns = ["t_s"], [run.times[:, None]]
+    for n, agent in enumerate(run.mission.agents):
+        i = agent.id
+        if agent.kind == "rover":
+            header += [f"v_l_{i}_mps", f"v_r_{i}_mps", f"heading_{i}_rad"]
+            columns += [run.wheel_speeds[:, n], run.headings[:, n, None]]
+        else:
+            header += [f"z_{i}_m", f"roll_{i}_rad", f"pitch_{i}_rad", f"yaw_{i}_rad", f"roll_ref_{i}_rad",
+                       f"pitch_ref_{i}_rad"] + [f"duty{m}_{i}_pct" for m in range(1, 5)]
+            columns += [run.altitudes[:, n, None], run.attitudes[:, n], run.attitude_refs[:, n], run.duties[:, n]]
+    table = np.hstack(columns)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(header)
+        w.writerows([[f"{v:.6g}" for v in row] for row in table])
+
+
 def _print_summary(summary: dict, conditions: list) -> None:
     ttc = summary["time_to_consensus_s"]
     model = "ideal agents" if summary["model"] == "ideal" else "vehicles in the loop"
     print(f"{summary['name']} ({summary['protocol']}, {model}, {summary['duration_s']:g} s simulated)")
     verdict = f"yes, from t = {ttc:.1f} s" if ttc is not None else "no"
-    print(
-        f"consensus: {verdict}; spread at the end {summary['max_pairwise_distance_m']:.4f} m "
-        f"(tolerance {summary['tolerance_m']:g} m)"
+    criterion = (
+        f"spread below {summary['tolerance_m']:g} m"
+        if summary["model"] == "ideal"
+        else "robots' edges touching within 5 cm, quadrotors over the robots"
     )
+    print(f"consensus ({criterion}): {verdict}; spread at the end {summary['max_pairwise_distance_m']:.4f} m")
     ix, iy = summary["initial_average"]
     fx, fy = summary["final_average"]
     print(f"average position: initial ({ix:.3f}, {iy:.3f}) m, final ({fx:.3f}, {fy:.3f}) m")

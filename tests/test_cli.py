@@ -89,7 +89,7 @@ def test_simulate_human_output_and_csv(capsys, tmp_path):
     out_dir = tmp_path / "run"
     code, out, _ = run(capsys, "mission", "simulate", CH4, "--ideal", "--out", str(out_dir))
     assert code == 0
-    assert "consensus: yes" in out and "checks" in out
+    assert "consensus (spread below 0.05 m): yes" in out and "checks" in out
     header = (out_dir / "positions.csv").read_text().splitlines()[0]
     assert header == "t_s,x_1_m,y_1_m,x_2_m,y_2_m,x_3_m,y_3_m,x_4_m,y_4_m"
     assert "broadcast" in (out_dir / "events.csv").read_text()
@@ -171,3 +171,10 @@ def test_flight_test_bad_flags(capsys, argv):
         main(["flight-test", *argv])
     assert exit_info.value.code == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_simulate_with_vehicles_writes_their_series(capsys, tmp_path):
+    code, out, _ = run(capsys, "mission", "simulate", str(EXAMPLES / "ch3-first-order.toml"), "--out", str(tmp_path))
+    assert code == 0 and "robots' edges touching" in out
+    header = (tmp_path / "vehicles.csv").read_text().splitlines()[0].split(",")
+    assert header[:4] == ["t_s", "v_l_1_mps", "v_r_1_mps", "heading_1_rad"]
