@@ -249,30 +249,32 @@ def build_parser() -> argparse.ArgumentParser:
     check.add_argument("file", metavar="FILE", help="mission file (TOML)")
     check.set_defaults(run=_mission_check)
 
-    simulate = mission_commands.add_parser(
+    def running(name: str, help: str, description: str) -> argparse.ArgumentParser:
+        """A mission subcommand that runs the mission: FILE and --ideal."""
+        sub = mission_commands.add_parser(name, help=help, description=description)
+        sub.add_argument("file", metavar="FILE", help="mission file (TOML)")
+        sub.add_argument(
+            "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
+        )
+        return sub
+
+    simulate = running(
         "simulate",
-        help="run a mission in simulated time",
-        description="Run a mission in simulated time and report whether consensus was reached.",
-    )
-    simulate.add_argument("file", metavar="FILE", help="mission file (TOML)")
-    simulate.add_argument(
-        "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
+        "run a mission in simulated time",
+        "Run a mission in simulated time, with the vehicles in the loop unless --ideal, "
+        "and report whether consensus was reached.",
     )
     simulate.add_argument("--json", action="store_true", help="print one JSON object")
     simulate.add_argument("--out", metavar="DIR", help="write the time series as CSV into DIR")
     simulate.set_defaults(run=_mission_simulate)
 
-    report = mission_commands.add_parser(
+    report = running(
         "report",
-        help="run a mission and write the thesis's figures as PNG with a summary.md",
-        description="Run a mission and write PNG figures (trajectories, positions, broadcasts, "
+        "run a mission and write the thesis's figures as PNG with a summary.md",
+        "Run a mission and write PNG figures (trajectories, positions, broadcasts, "
         "wheel speeds, attitude, PWM duty) and summary.md into DIR.",
     )
-    report.add_argument("file", metavar="FILE", help="mission file (TOML)")
     report.add_argument("--out", metavar="DIR", required=True, help="folder for the figures")
-    report.add_argument(
-        "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
-    )
     report.set_defaults(run=_mission_report)
 
     flight = commands.add_parser(
