@@ -1,0 +1,79 @@
+"""The Concord dialect: generated from its XML, ids of its own, round trips, ignored by others."""
+
+import glob
+import math
+import re
+from pathlib import Path
+
+import pymavlink
+import pytest
+from pymavlink.dialects.v20 import common
+
+from mission.dialect import concord
+from mission.dialect.generate import MODULE, generate
+
+CONCORD = {
+    "CONCORD_MISSION_SETUP": dict(
+        target_system=3, target_component=1, mission_id=7, protocol=concord.CONCORD_PROTOCOL_EVENT_TRIGGERED,
+        agent_count=4, h=4.0, sigma=2.4, start_offset=2.2, rotate_speed=0.2, safety_height=0.3,
+    ),
+    "CONCORD_SAMPLE_ROUND": dict(
+        target_system=3, target_component=1, mission_id=7, k=12, t_k=18000, t_next=19500, beta=0.125,
+        alpha=float("nan"), neighbour_count=2, graph=1, x=-1.0, y=1.25, vx=float("nan"), vy=float("nan"),
+    ),
+    "CONCORD_NEIGHBOUR_STATE": dict(
+        target_system=3, target_component=1, mission_id=7, k=12, neighbour=2, weight=0.025, x=0.5, y=-0.75,
+        vx=0.1, vy=-0.2,
+    ),
+    "CONCORD_BROADCAST": dict(
+        target_system=0, target_component=0, mission_id=7, sender=3, seq=41, t_sample=6200,
+        axes=concord.CONCORD_AXIS_X, x=0.8, y=float("nan"), weight=float("nan"),
+    ),
+    "CONCORD_STATUS": dict(
+        mission_id=7, state=concord.CONCORD_STATE_RUNNING, k=12, target_x=0.1, target_y=0.2, checks=30, broadcasts=28,
+    ),
+}
+
+
+def test_committed_module_matches_the_xml(tmp_path):
+    fresh = tmp_path / "concord.py"
+    generate(fresh)
+    assert fresh.read_text() == MODULE.read_text(), "run: python -m mission.dialect.generate"
+
+
+def test_ids_are_our_own():
+    ours = {m.id for m in concord.mavlink_map.values() if m.msgname.startswith("CONCORD_")}
+    assert ours == set(range(44000, 44005))
+    others = set()
+    for xml in glob.glob(str(Path(pymavlink.__file__).parent / "dialects" / "v20" / "*.xml")):
+        others |= {int(i) for i in re.findall(r'<message id="(\d+)"', Path(xml).read_text())}
+    assert not ours & others
+
+
+@pytest.mark.parametrize("name", sorted(CONCORD))
+def test_round_trip(name):
+    sender = concord.MAVLink(None, srcSystem=255, srcComponent=190)
+    fields = CONCORD[name]
+    msg = getattr(concord, f"MAVLink_{name.lower()}_message")(**fields)
+    frame = msg.pack(sender)
+    assert frame[0] == 0xFD  # MAVLink 2
+    parsed = concord.MAVLink(None).parse_char(frame)
+    assert parsed.get_type() == name
+    for key, value in fields.items():
+        got = getattr(parsed, key)
+        if isinstance(value, float) and math.isnan(value):
+            assert math.isnan(got)
+        else:
+            assert got == pytest.approx(value, rel=1e-6)
+
+
+def test_common_only_clients_skip_concord_frames():
+    """A client that knows only common.xml passes over Concord messages and reads what follows."""
+    sender = concord.MAVLink(None, srcSystem=3, srcComponent=1)
+    frames = concord.MAVLink_concord_status_message(**CONCORD["CONCORD_STATUS"]).pack(sender)
+    frames += common.MAVLink_heartbeat_message(2, 12, 129, 0, 4, 3).pack(sender)
+    client = common.MAVLink(None)
+    client.robust_parsing = True
+    received = [m.get_type() for m in client.parse_buffer(frames) or []]
+    assert "HEARTBEAT" in received
+    assert "CONCORD_STATUS" not in received
