@@ -28,6 +28,7 @@ from functools import lru_cache
 from typing import Any
 
 import control
+import numba
 import numpy as np
 
 from mission.linear_agents import G_MPS2, QballX4, quad_axis
@@ -35,11 +36,10 @@ from sitl.quadrotor import (
     DUTY_MIN,
     INPUT_MAX,
     Measurement,
-    columns,
+    _clip_float,
+    _kernel_array,
     euler_rates,
-    euler_trig,
     ops_for,
-    stack,
 )
 
 CONTROL_RATE_HZ = 200.0
@@ -137,13 +137,6 @@ class Setpoint:
     mode: Any = FLY  #: IDLE, FLY or LAND, or (n,) of them
 
 
-def _per_vehicle(v: Any, n: int) -> Any:
-    """A per-vehicle value as a float/int for one vehicle, else as an (n,) array."""
-    if n == 1:
-        return v if isinstance(v, (int, float)) else np.asarray(v).reshape(-1)[0].item()
-    return np.broadcast_to(np.asarray(v), (n,))
-
-
 @dataclass
 class FlightState:
     """What a :class:`FlightController` keeps between updates (per-vehicle components)."""
@@ -162,6 +155,135 @@ class FlightState:
     attitude_ref: Any = (0.0, 0.0)  #: θ_d, φ_d of the last update
 
 
+# --- the controller kernel ----------------------------------------------------------
+#
+# One numba kernel runs the update of every vehicle, for one vehicle and for a fleet alike.
+# It reads and writes the FlightState packed as rows (vehicles in columns): landed, z_ref,
+# alt_integral, then two rows (pitch/θ axis, roll/φ axis) for each field of _PAIRED.
+
+_PAIRED = ("euler_rates", "angular_accel", "p_hat", "p_hat0", "nominal", "integral", "sigma", "attitude_ref")
+_TUPLES = ("euler_rates", "attitude_ref")  #: paired fields kept as tuples, the others as lists
+_STATE_ROWS = 3 + 2 * len(_PAIRED)
+_EULER_RATES, _ACCEL, _P_HAT, _P_HAT0, _NOMINAL, _INTEGRAL, _SIGMA, _ATT_REF = range(3, _STATE_ROWS, 2)
+
+# Entries of the kernel's constants vector (FlightController._constants).
+_HOVER_U = 0  #: m g / (4 K_m)
+_KP_Z, _KI_Z, _KD_Z, _KP_YAW, _KD_YAW = 1, 2, 3, 4, 5  #: PidGains
+_OUTER_X, _OUTER_Y = 6, 8  #: K_o (2) of each axis
+_INNER_X, _INNER_Y = 10, 13  #: K_i (3) of each axis
+_P_PER_ACCEL = 16  #: p̂ per θ̈ and q̂ per φ̈ (2)
+_OMEGA, _RHO, _DELTA, _ISMC = 18, 19, 20, 21  #: ω, ρ, δ, 1 for the ISMC law (else 0)
+_GAINS_SIZE = 22
+
+
+@numba.njit(cache=True)
+def _axis(c, inner, att, att_d, rate, ph, ph_prev, ph0, uo_prev, s_int, restart, room, hold):
+    """The inner loop and the sliding variable (6.2) of one axis (its K_i at ``inner`` of the
+    constants ``c``): the pair input u, u_o as applied, ∫, σ and p̂(0)."""
+    w = c[_OMEGA]
+    uo = -(c[inner] * (att - att_d) + c[inner + 1] * rate + c[inner + 2] * ph)
+    s_int = 0.0 if restart else s_int + hold * (uo_prev - ph_prev)
+    ph0 = ph if restart else ph0
+    sig = (ph - ph0) / w - s_int
+    un = -c[_RHO] * sig / (abs(sig) + c[_DELTA]) if c[_ISMC] != 0.0 else 0.0  # (G B_X)⁻¹ = 1
+    u = _clip_float(uo + un, -room, room)
+    return u, u - un, s_int, sig, ph0  # u_o as applied: saturation is no disturbance to σ
+
+
+@numba.njit(cache=True)
+def _update(pos, vel, euler, rates, target, yaw_d, mode, prev, first, dt, c, state, duty):
+    """One update of every vehicle (the algorithm of :class:`FlightController`): measured
+    pos, vel, euler, rates (n, 3), setpoint positions (n, 3), yaws and modes (n,), the
+    packed state ``prev`` (_STATE_ROWS, n) → the new ``state`` and the duties (n, 4)."""
+    a = math.exp(-ANGULAR_ACCEL_CUTOFF_RPS * dt)
+    w = c[_OMEGA]
+    hold = (1.0 - math.exp(-w * dt)) / w  # ∫ of e^{−ω(t_k − τ)} over one held sample
+    limit = ALTITUDE_INTEGRAL_LIMIT / c[_KI_Z]
+    for i in range(pos.shape[0]):
+        x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
+        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        phi, th, psi = euler[i, 0], euler[i, 1], euler[i, 2]
+        p, q, r = rates[i, 0], rates[i, 1], rates[i, 2]
+        m = mode[i]
+        landed = m == LAND and (prev[0, i] != 0.0 or z < TOUCHDOWN_Z_M)
+        idle = m == IDLE or landed
+        sf, cf, s_th, c_th = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th)
+        s_psi, c_psi = math.sin(psi), math.cos(psi)
+        dphi, dth, dpsi = euler_rates(sf, cf, s_th, c_th, p, q, r)
+
+        # altitude PID on a rate-limited reference, thrust tilted by φ, θ (5.16)
+        z_target = LANDING_TARGET_Z_M if m == LAND else target[i, 2]
+        z_ref0 = z if idle or first else prev[1, i]
+        z_ref = z_ref0 + _clip_float(z_target - z_ref0, -DESCENT_RATE_MPS * dt, CLIMB_RATE_MPS * dt)
+        ez = z_ref - z
+        alt_integral = 0.0 if idle else _clip_float(prev[2, i] + ez * dt, -limit, limit)
+        u_th = (c[_HOVER_U] + c[_KP_Z] * ez + c[_KI_Z] * alt_integral
+                + c[_KD_Z] * ((z_ref - z_ref0) / dt - vz)) / (cf * c_th)
+
+        # outer loops in the heading frame: θ_d from forward, φ_d from left
+        ex, ey = x - target[i, 0], y - target[i, 1]
+        e_fwd, e_left = c_psi * ex + s_psi * ey, c_psi * ey - s_psi * ex
+        v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
+        theta_d = _clip_float(-(c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
+        phi_d = _clip_float(-(c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -MAX_TILT_RAD, MAX_TILT_RAD)
+
+        # p̂ from the filtered angular acceleration
+        last_th = dth if first else prev[_EULER_RATES, i]
+        last_phi = dphi if first else prev[_EULER_RATES + 1, i]
+        accel_th = prev[_ACCEL, i] * a + (1.0 - a) * (dth - last_th) / dt
+        accel_phi = prev[_ACCEL + 1, i] * a + (1.0 - a) * (dphi - last_phi) / dt
+        ph_th, ph_phi = c[_P_PER_ACCEL] * accel_th, c[_P_PER_ACCEL + 1] * accel_phi
+
+        # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs
+        u_th = _clip_float(u_th, 0.0, INPUT_MAX)
+        margin = 0.5 * INPUT_MAX - abs(u_th - 0.5 * INPUT_MAX)
+        e_yaw = (yaw_d[i] - psi + math.pi) % (2.0 * math.pi) - math.pi
+        half_u_psi = _clip_float(0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * dpsi), -0.5 * margin, 0.5 * margin)
+        room = margin - abs(half_u_psi)
+
+        # inner loops and the sliding variable (6.2), per axis
+        restart = idle or z < TOUCHDOWN_Z_M or first
+        u_theta, nom_th, int_th, sig_th, ph0_th = _axis(
+            c, _INNER_X, th, theta_d, dth, ph_th, prev[_P_HAT, i], prev[_P_HAT0, i],
+            prev[_NOMINAL, i], prev[_INTEGRAL, i], restart, room, hold)
+        u_phi, nom_phi, int_phi, sig_phi, ph0_phi = _axis(
+            c, _INNER_Y, phi, phi_d, dphi, ph_phi, prev[_P_HAT + 1, i], prev[_P_HAT0 + 1, i],
+            prev[_NOMINAL + 1, i], prev[_INTEGRAL + 1, i], restart, room, hold)
+        motors = (u_th - u_theta + half_u_psi, u_th + u_phi - half_u_psi,
+                  u_th + u_theta + half_u_psi, u_th - u_phi - half_u_psi)
+        for k in range(4):
+            duty[i, k] = DUTY_MIN if idle else DUTY_MIN + motors[k]
+
+        new = (1.0 if landed else 0.0, z_ref, alt_integral, dth, dphi, accel_th, accel_phi, ph_th, ph_phi,
+               ph0_th, ph0_phi, nom_th, nom_phi, int_th, int_phi, sig_th, sig_phi, theta_d, phi_d)
+        for k in range(_STATE_ROWS):
+            state[k, i] = new[k]
+
+
+def _pack(st: FlightState, n: int) -> np.ndarray:
+    """The fields of ``st`` (floats for one vehicle, (n,) arrays or floats for a fleet) as
+    the packed state (_STATE_ROWS, n)."""
+    values = [st.landed, st.z_ref, st.alt_integral]
+    for name in _PAIRED:
+        values.extend(getattr(st, name))
+    try:
+        packed = np.array(values, dtype=np.float64)
+    except ValueError:  # arrays and floats mixed
+        packed = np.empty((_STATE_ROWS, n))
+        for k, v in enumerate(values):
+            packed[k] = v
+    return _kernel_array(packed.reshape(_STATE_ROWS, -1), (_STATE_ROWS, n))
+
+
+def _per_vehicle(v: Any, n: int, cols: int = 0) -> np.ndarray:
+    """A setpoint's value for every vehicle as (n,) or (n, cols): for one vehicle the
+    first value (or row) given, for a fleet broadcast."""
+    a = np.asarray(v, dtype=np.float64)
+    if n == 1:
+        a = a.reshape(1, cols) if cols else a.reshape(-1)[:1]
+    return _kernel_array(a, (n, cols) if cols else (n,))
+
+
 class FlightController:
     """The flight controllers of n vehicles: ``update(t, measurement, setpoint)`` → duties (n, 4).
 
@@ -178,6 +300,10 @@ class FlightController:
     the collective thrust keeps priority, then yaw, and u_θ, u_φ get what is left; the
     integral of σ then takes u_o as applied (the applied pair input less u_n), so that
     saturation is not mistaken for a disturbance.
+
+    The update is one numba kernel over the vehicles (compiled on first use, cached in
+    ``__pycache__``); :attr:`state` holds floats for one vehicle and (n,) arrays for a
+    fleet, fresh objects after every update.
     """
 
     def __init__(self, n: int = 1, law: str = "lqr", params: QballX4 = QballX4(),
@@ -189,88 +315,39 @@ class FlightController:
         self.gains = (axis_gains("x", params), axis_gains("y", params))
         self.pid = pid_gains(params)
         self.state = FlightState()
-        two_kml = 2.0 * params.thrust_gain_n * params.arm_m
-        self._p_per_accel = (params.iyy_kgm2 / two_kml, params.ixx_kgm2 / two_kml)
-        self._hover_u = params.mass_kg * G_MPS2 / (4.0 * params.thrust_gain_n)
+        self._key: tuple | None = None
+        self._c = np.empty(_GAINS_SIZE)
+
+    def _constants(self) -> np.ndarray:
+        """The gains and constants of :func:`_update` (rebuilt if an attribute was replaced)."""
+        key = (self.law, self.params, self.rho, self.delta, self.gains, self.pid)
+        if self._key is None or any(a is not b for a, b in zip(key, self._key)):
+            gx, gy, pid = self.gains[0], self.gains[1], self.pid
+            two_kml = 2.0 * self.params.thrust_gain_n * self.params.arm_m
+            c = np.empty(_GAINS_SIZE)
+            c[_HOVER_U] = self.params.mass_kg * G_MPS2 / (4.0 * self.params.thrust_gain_n)
+            c[_KP_Z:_KP_YAW] = pid.kp_z, pid.ki_z, pid.kd_z
+            c[_KP_YAW:_OUTER_X] = pid.kp_yaw, pid.kd_yaw
+            c[_OUTER_X:_OUTER_Y], c[_OUTER_Y:_INNER_X] = gx.outer, gy.outer
+            c[_INNER_X:_INNER_Y], c[_INNER_Y:_P_PER_ACCEL] = gx.inner, gy.inner
+            c[_P_PER_ACCEL:_OMEGA] = self.params.iyy_kgm2 / two_kml, self.params.ixx_kgm2 / two_kml
+            c[_OMEGA], c[_RHO], c[_DELTA] = self.params.actuator_bandwidth_rps, self.rho, self.delta
+            c[_ISMC] = 1.0 if self.law == "ismc" else 0.0
+            self._key, self._c = key, c
+        return self._c
 
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
         """The duties (n, 4) for the measurement at time t and the setpoint."""
-        ops, st, n, pid = self.ops, self.state, self.n, self.pid
-        where, clip = ops.where, ops.clip
-        x, y, z = columns(meas.pos_enu_m)
-        vx, vy, vz = columns(meas.vel_enu_mps)
-        phi, th, psi = columns(meas.euler_rad)
-        p, q, r = columns(meas.rates_rps)
-        target_pos = np.asarray(sp.pos_enu_m, dtype=float)
-        xd, yd, zd = columns(target_pos.reshape(1, 3) if n == 1 else np.broadcast_to(target_pos, (n, 3)))
-        yaw_d, mode = _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n)
+        st, n = self.state, self.n
         first = st.t_s is None
-        dt = 1.0 / CONTROL_RATE_HZ if first or t <= st.t_s else t - st.t_s
-
-        landed = (mode == LAND) & (st.landed | (z < TOUCHDOWN_Z_M))
-        idle = (mode == IDLE) | landed
-        sf, cf, s_th, c_th, s_psi, c_psi = euler_trig(phi, th, psi, ops)
-        dphi, dth, dpsi = euler_rates(sf, cf, s_th, c_th, p, q, r)
-
-        # altitude PID on a rate-limited reference, thrust tilted by φ, θ (5.16)
-        target = where(mode == LAND, LANDING_TARGET_Z_M, zd)
-        z_ref0 = where(idle | first, z, st.z_ref)
-        z_ref = z_ref0 + clip(target - z_ref0, -DESCENT_RATE_MPS * dt, CLIMB_RATE_MPS * dt)
-        ez = z_ref - z
-        limit = ALTITUDE_INTEGRAL_LIMIT / pid.ki_z
-        alt_integral = where(idle, 0.0, clip(st.alt_integral + ez * dt, -limit, limit))
-        u_th = (self._hover_u + pid.kp_z * ez + pid.ki_z * alt_integral
-                + pid.kd_z * ((z_ref - z_ref0) / dt - vz)) / (cf * c_th)
-
-        # outer loops in the heading frame: θ_d from forward, φ_d from left
-        ex, ey = x - xd, y - yd
-        e_fwd, e_left = c_psi * ex + s_psi * ey, c_psi * ey - s_psi * ex
-        v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
-        gx, gy = self.gains
-        theta_d = clip(-(gx.outer[0] * e_fwd + gx.outer[1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
-        phi_d = clip(-(gy.outer[0] * e_left + gy.outer[1] * v_left), -MAX_TILT_RAD, MAX_TILT_RAD)
-
-        # p̂ from the filtered angular acceleration
-        a = math.exp(-ANGULAR_ACCEL_CUTOFF_RPS * dt)
-        rates_prev = (dth, dphi) if first else st.euler_rates
-        accel = [ai * a + (1.0 - a) * (now - last) / dt
-                 for ai, now, last in zip(st.angular_accel, (dth, dphi), rates_prev)]
-        p_hat = [k * acc for k, acc in zip(self._p_per_accel, accel)]
-
-        # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs
-        u_th = clip(u_th, 0.0, INPUT_MAX)
-        margin = 0.5 * INPUT_MAX - ops.abs(u_th - 0.5 * INPUT_MAX)
-        e_yaw = (yaw_d - psi + math.pi) % (2.0 * math.pi) - math.pi
-        half_u_psi = clip(0.5 * (pid.kp_yaw * e_yaw - pid.kd_yaw * dpsi), -0.5 * margin, 0.5 * margin)
-        room = margin - ops.abs(half_u_psi)
-
-        # inner loops and the sliding variable (6.2), per axis
-        w = self.params.actuator_bandwidth_rps
-        hold = (1.0 - math.exp(-w * dt)) / w  # ∫ of e^{−ω(t_k − τ)} over one held sample
-        restart = idle | (z < TOUCHDOWN_Z_M) | first
-        ismc = self.law == "ismc"
-        u_pair, nominal, integral, sigma, p_hat0 = [], [], [], [], []
-        for g, att, att_d, rate, ph, ph_prev, ph0, uo_prev, s_int in zip(
-                self.gains, (th, phi), (theta_d, phi_d), (dth, dphi), p_hat,
-                st.p_hat, st.p_hat0, st.nominal, st.integral):
-            ki = g.inner
-            uo = -(ki[0] * (att - att_d) + ki[1] * rate + ki[2] * ph)
-            s_int = where(restart, 0.0, s_int + hold * (uo_prev - ph_prev))
-            ph0 = where(restart, ph, ph0)
-            sig = (ph - ph0) / w - s_int
-            un = -self.rho * sig / (ops.abs(sig) + self.delta) if ismc else 0.0  # (G B_X)⁻¹ = 1
-            u = clip(uo + un, -room, room)
-            u_pair.append(u)
-            nominal.append(u - un)  # u_o as applied: saturation is no disturbance to σ
-            integral.append(s_int)
-            sigma.append(sig)
-            p_hat0.append(ph0)
-        u_theta, u_phi = u_pair
-        motors = (u_th - u_theta + half_u_psi, u_th + u_phi - half_u_psi,
-                  u_th + u_theta + half_u_psi, u_th - u_phi - half_u_psi)
-        duty = [where(idle, DUTY_MIN, DUTY_MIN + u) for u in motors]
-
-        st.t_s, st.landed, st.z_ref, st.alt_integral = t, landed, z_ref, alt_integral
-        st.euler_rates, st.angular_accel, st.p_hat, st.p_hat0 = (dth, dphi), accel, p_hat, p_hat0
-        st.nominal, st.integral, st.sigma, st.attitude_ref = nominal, integral, sigma, (theta_d, phi_d)
-        return stack(duty, n)
+        dt = 1.0 / CONTROL_RATE_HZ if first or t <= st.t_s else float(t - st.t_s)
+        state, duty = np.empty((_STATE_ROWS, n)), np.empty((n, 4))
+        _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
+                _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
+                _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
+                _pack(st, n), first, dt, self._constants(), state, duty)
+        v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
+        st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
+        for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):
+            setattr(st, name, tuple(v[k:k + 2]) if name in _TUPLES else v[k:k + 2])
+        return duty

@@ -37,10 +37,16 @@ input of (5.12) as u_i = duty − 0.05 ∈ [0, 0.05], so one motor gives at most
 K_m · 0.05 = 6 N and the bare vehicle hovers at u = m g / (4 K_m) ≈ 0.0286, a duty of
 about 7.9 % (:func:`hover_duty`).
 
-The kernels are written one state component at a time, so that the same code runs on
-(n,) arrays for a fleet and on plain floats for one vehicle, where numpy's per-call
-overhead would cost more than the arithmetic (``tests/bench/bench_quadrotor.py``):
-:func:`ops_for` picks the elementwise functions, :func:`columns` and :func:`stack` convert.
+The dynamics (:meth:`Quadrotors.step`, :meth:`Quadrotors.derivative`), the sensors
+(:meth:`Sensors.measure`) and the flight controllers (:mod:`sitl.flight`) are numba
+kernels that loop over the vehicles on plain float64 arrays, one implementation for one
+vehicle and for a fleet (numpy's per-call overhead would cost far more than the
+arithmetic, ``tests/bench/bench_quadrotor.py``); they are compiled on first use and
+cached in ``__pycache__``. The frame helpers are written one component at a time, so that
+the same code runs inside those kernels on floats and, in :func:`rotation_be`,
+:func:`euler_rate_map` and :meth:`Quadrotors.frame_centre`, on arrays: :func:`ops_for`
+picks the elementwise functions for one vehicle's floats or a fleet's (n,) arrays,
+:func:`columns` and :func:`stack` convert.
 """
 
 from __future__ import annotations
@@ -50,7 +56,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+import numba
 import numpy as np
+from numba.extending import register_jitable
 
 from mission.linear_agents import G_MPS2, QballX4
 
@@ -65,6 +73,7 @@ PHYSICS_DT_S = 1e-3  #: RK4 step, s
 # --- floats or arrays -------------------------------------------------------------------
 
 
+@register_jitable
 def _clip_float(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
@@ -121,11 +130,13 @@ def hover_duty(mass_kg: float, params: QballX4 = QballX4()) -> float:
     return DUTY_MIN + mass_kg * G_MPS2 / (4.0 * params.thrust_gain_n)
 
 
+@register_jitable
 def _z_axis(sf, cf, st, ct, ss, cs):
     """R_BE e_z of (5.9), the thrust direction, from the sines and cosines of φ, θ, ψ."""
     return sf * ss + cf * cs * st, cf * st * ss - cs * sf, ct * cf
 
 
+@register_jitable
 def _body_to_world(sf, cf, st, ct, ss, cs, bx, by, bz):
     """R_BE b of (5.9), from the sines and cosines of φ, θ, ψ."""
     zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
@@ -136,6 +147,7 @@ def _body_to_world(sf, cf, st, ct, ss, cs, bx, by, bz):
     )
 
 
+@register_jitable
 def euler_rates(sf, cf, st, ct, p, q, r):
     """[φ̇, θ̇, ψ̇] = T_BE ω_B of (5.9)."""
     w = q * sf + r * cf
@@ -161,13 +173,6 @@ def euler_rate_map(euler_rad: np.ndarray) -> np.ndarray:
     sf, cf, st, ct, _, _ = euler_trig(euler_rad[..., 0], euler_rad[..., 1], euler_rad[..., 2], ARRAY)
     cols = [euler_rates(sf, cf, st, ct, *e) for e in np.eye(3)]
     return np.stack([np.stack(np.broadcast_arrays(*c), axis=-1) for c in cols], axis=-1)
-
-
-def _motor_wrench(v1, v2, v3, v4, cx, cy, params: QballX4):
-    """Thrust F and body torques τ_φ, τ_θ, τ_ψ of motor states v_i about a CoM at (c_x, c_y)."""
-    km, kl, kn = params.thrust_gain_n, params.thrust_gain_n * params.arm_m, params.yaw_gain_nm
-    f = km * (v1 + v2 + v3 + v4)
-    return f, kl * (v2 - v4) - cy * f, kl * (v3 - v1) + cx * f, kn * (v1 - v2 + v3 - v4)
 
 
 # --- mass properties --------------------------------------------------------------------
@@ -263,86 +268,190 @@ class Gust:
 
 
 # --- the plant --------------------------------------------------------------------------
+#
+# The dynamics are one numba kernel on plain float64 arrays, for one vehicle and for a
+# fleet alike. Per-vehicle constants are the columns of a (n, _MP_SIZE) mass table; the
+# airframe's are a (5,) vector. Every array a kernel gets is a writable C-contiguous
+# float64 (or bool) array, so that each kernel compiles for one signature only.
+
+_INV_MASS, _INERTIA, _INV_INERTIA, _COM_X, _COM_Y, _WEIGHT = 0, 1, 7, 13, 14, 15
+_MP_SIZE = 16
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  #: I_xx, I_xy, I_xz, I_yy, I_yz, I_zz
+_KM, _KL, _KN, _OMEGA, _G = range(5)
 
 
-def _rigid_body_rates(mp: dict, params: QballX4, ops: Ops):
-    """ξ̇ of (5.9)–(5.10) for given motor thrust F and body torque τ: the derivatives of
-    velocity, Euler angles and body rates, with the per-vehicle constants bound."""
-    inv_m, g = mp["inv_mass"], G_MPS2
-    ixx, ixy, ixz, iyy, iyz, izz = mp["inertia"]
-    jxx, jxy, jxz, jyy, jyz, jzz = mp["inv_inertia"]
-    sin, cos = ops.sin, ops.cos
-
-    def rates(phi, th, psi, p, q, r, f, tx, ty, tz, fx, fy, fz):
-        sf, cf, st, ct, ss, cs = sin(phi), cos(phi), sin(th), cos(th), sin(psi), cos(psi)
-        zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
-        dphi, dth, dpsi = euler_rates(sf, cf, st, ct, p, q, r)
-        hx = ixx * p + ixy * q + ixz * r
-        hy = ixy * p + iyy * q + iyz * r
-        hz = ixz * p + iyz * q + izz * r
-        mx = tx - q * hz + r * hy  # τ − ω × (I ω)
-        my = ty - r * hx + p * hz
-        mz = tz - p * hy + q * hx
-        return (
-            (zx * f + fx) * inv_m, (zy * f + fy) * inv_m, (zz * f + fz) * inv_m - g,
-            dphi, dth, dpsi,
-            jxx * mx + jxy * my + jxz * mz, jxy * mx + jyy * my + jyz * mz, jxz * mx + jyz * my + jzz * mz,
-        )
-
-    return rates
+def _mass_table(mass: MassProperties) -> np.ndarray:
+    """The (n, _MP_SIZE) per-vehicle constants of the kernel: 1/m, the upper triangles of
+    I and I⁻¹, c_x, c_y and m g."""
+    n = len(mass.mass_kg)
+    inertia, inv = mass.inertia_kgm2, np.linalg.inv(mass.inertia_kgm2)
+    table = np.empty((n, _MP_SIZE))
+    table[:, _INV_MASS] = 1.0 / mass.mass_kg
+    for k, (i, j) in enumerate(_UPPER):
+        table[:, _INERTIA + k] = inertia[:, i, j]
+        table[:, _INV_INERTIA + k] = inv[:, i, j]
+    table[:, _COM_X], table[:, _COM_Y] = mass.com_m[:, 0], mass.com_m[:, 1]
+    table[:, _WEIGHT] = mass.mass_kg * G_MPS2
+    return table
 
 
-def _rk4(mp: dict, params: QballX4, dt: float, ops: Ops):
-    """One step of the 16-state model: RK4 for the rigid body; the motor states, linear
-    with u held over the step, are integrated exactly, v(τ) = u + (v − u) e^{−ωτ}, and so
-    is their wrench, which is linear in v."""
-    rates = _rigid_body_rates(mp, params, ops)
-    cx, cy = mp["com_x"], mp["com_y"]
-    w = params.actuator_bandwidth_rps
+def _plant_constants(params: QballX4) -> np.ndarray:
+    """K_m, K_m l, K_n, ω of (5.12) and g, the kernel's airframe constants."""
+    km = params.thrust_gain_n
+    return np.array([km, km * params.arm_m, params.yaw_gain_nm, params.actuator_bandwidth_rps, G_MPS2])
+
+
+@numba.njit(cache=True)
+def _rigid_body_rates(phi, th, psi, p, q, r, f, tx, ty, tz, fx, fy, fz, mp, g):
+    """ξ̇ of (5.9)–(5.10) for motor thrust F, body torque τ and external force (f_x, f_y,
+    f_z) (ENU): the derivatives of velocity, Euler angles and body rates of the vehicle
+    whose constants are the row ``mp`` of the mass table."""
+    inv_m = mp[_INV_MASS]
+    ixx, ixy, ixz, iyy, iyz, izz = mp[1], mp[2], mp[3], mp[4], mp[5], mp[6]  # _INERTIA
+    jxx, jxy, jxz, jyy, jyz, jzz = mp[7], mp[8], mp[9], mp[10], mp[11], mp[12]  # _INV_INERTIA
+    sf, cf, st, ct, ss, cs = math.sin(phi), math.cos(phi), math.sin(th), math.cos(th), math.sin(psi), math.cos(psi)
+    zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
+    dphi, dth, dpsi = euler_rates(sf, cf, st, ct, p, q, r)
+    hx = ixx * p + ixy * q + ixz * r
+    hy = ixy * p + iyy * q + iyz * r
+    hz = ixz * p + iyz * q + izz * r
+    mx = tx - q * hz + r * hy  # τ − ω × (I ω)
+    my = ty - r * hx + p * hz
+    mz = tz - p * hy + q * hx
+    return (
+        (zx * f + fx) * inv_m, (zy * f + fy) * inv_m, (zz * f + fz) * inv_m - g,
+        dphi, dth, dpsi,
+        jxx * mx + jxy * my + jxz * mz, jxy * mx + jyy * my + jyz * mz, jxz * mx + jyz * my + jzz * mz,
+    )
+
+
+@numba.njit(cache=True)
+def _motor_wrench(v1, v2, v3, v4, cx, cy, plant):
+    """Thrust F and body torques τ_φ, τ_θ, τ_ψ of motor states v_i about a CoM at (c_x, c_y)."""
+    kl = plant[_KL]
+    f = plant[_KM] * (v1 + v2 + v3 + v4)
+    return f, kl * (v2 - v4) - cy * f, kl * (v3 - v1) + cx * f, plant[_KN] * (v1 - v2 + v3 - v4)
+
+
+@numba.njit(cache=True)
+def _motor_inputs(duty, bias, i):
+    """u_i of (5.12) of vehicle i: :func:`motor_input` of its duties and bias."""
+    return (_clip_float(duty[i, 0] - DUTY_MIN + bias[i, 0], 0.0, INPUT_MAX),
+            _clip_float(duty[i, 1] - DUTY_MIN + bias[i, 1], 0.0, INPUT_MAX),
+            _clip_float(duty[i, 2] - DUTY_MIN + bias[i, 2], 0.0, INPUT_MAX),
+            _clip_float(duty[i, 3] - DUTY_MIN + bias[i, 3], 0.0, INPUT_MAX))
+
+
+@numba.njit(cache=True)
+def _rk4(s, u, ext, mp, plant, dt):
+    """One step of dt of the 16-state model for one vehicle, state ``s`` and inputs ``u``
+    (tuples), external wrench ``ext`` (f_x, f_y, f_z, τ_x, τ_y, τ_z): RK4 for the rigid
+    body; the motor states, linear with u held over the step, are integrated exactly,
+    v(τ) = u + (v − u) e^{−ωτ}, and so is their wrench, which is linear in v."""
+    x, y, z, vx, vy, vz, phi, th, psi, p, q, r, v1, v2, v3, v4 = s
+    u1, u2, u3, u4 = u
+    fx, fy, fz, ex, ey, ez = ext
+    cx, cy, g, w = mp[_COM_X], mp[_COM_Y], plant[_G], plant[_OMEGA]
     e_half, e_full = math.exp(-0.5 * w * dt), math.exp(-w * dt)
     h2, h6 = 0.5 * dt, dt / 6.0
+    fu, txu, tyu, tzu = _motor_wrench(u1, u2, u3, u4, cx, cy, plant)
+    f0, tx0, ty0, tz0 = _motor_wrench(v1, v2, v3, v4, cx, cy, plant)
+    txu, tyu, tzu, tx0, ty0, tz0 = txu + ex, tyu + ey, tzu + ez, tx0 + ex, ty0 + ey, tz0 + ez
+    dfh, dff = (f0 - fu) * e_half, (f0 - fu) * e_full
+    dxh, dyh, dzh = (tx0 - txu) * e_half, (ty0 - tyu) * e_half, (tz0 - tzu) * e_half
+    a1, b1, c1, d1, e1, g1, p1, q1, r1 = _rigid_body_rates(
+        phi, th, psi, p, q, r, f0, tx0, ty0, tz0, fx, fy, fz, mp, g)
+    a2, b2, c2, d2, e2, g2, p2, q2, r2 = _rigid_body_rates(
+        phi + h2 * d1, th + h2 * e1, psi + h2 * g1, p + h2 * p1, q + h2 * q1, r + h2 * r1,
+        fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz, mp, g)
+    a3, b3, c3, d3, e3, g3, p3, q3, r3 = _rigid_body_rates(
+        phi + h2 * d2, th + h2 * e2, psi + h2 * g2, p + h2 * p2, q + h2 * q2, r + h2 * r2,
+        fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz, mp, g)
+    a4, b4, c4, d4, e4, g4, p4, q4, r4 = _rigid_body_rates(
+        phi + dt * d3, th + dt * e3, psi + dt * g3, p + dt * p3, q + dt * q3, r + dt * r3,
+        fu + dff, txu + (tx0 - txu) * e_full, tyu + (ty0 - tyu) * e_full, tzu + (tz0 - tzu) * e_full,
+        fx, fy, fz, mp, g)
+    # position: RK4 of ṗ = v with the stage velocities v + h/2 k1, v + h/2 k2, v + h k3
+    return (
+        x + dt * (vx + h6 * (a1 + a2 + a3)),
+        y + dt * (vy + h6 * (b1 + b2 + b3)),
+        z + dt * (vz + h6 * (c1 + c2 + c3)),
+        vx + h6 * (a1 + 2.0 * (a2 + a3) + a4),
+        vy + h6 * (b1 + 2.0 * (b2 + b3) + b4),
+        vz + h6 * (c1 + 2.0 * (c2 + c3) + c4),
+        phi + h6 * (d1 + 2.0 * (d2 + d3) + d4),
+        th + h6 * (e1 + 2.0 * (e2 + e3) + e4),
+        psi + h6 * (g1 + 2.0 * (g2 + g3) + g4),
+        p + h6 * (p1 + 2.0 * (p2 + p3) + p4),
+        q + h6 * (q1 + 2.0 * (q2 + q3) + q4),
+        r + h6 * (r1 + 2.0 * (r2 + r3) + r4),
+        u1 + (v1 - u1) * e_full,
+        u2 + (v2 - u2) * e_full,
+        u3 + (v3 - u3) * e_full,
+        u4 + (v4 - u4) * e_full,
+    )
 
-    def step(s, u, ext):
-        x, y, z, vx, vy, vz, phi, th, psi, p, q, r, v1, v2, v3, v4 = s
-        u1, u2, u3, u4 = u
-        fx, fy, fz, ex, ey, ez = ext
-        fu, txu, tyu, tzu = _motor_wrench(u1, u2, u3, u4, cx, cy, params)
-        f0, tx0, ty0, tz0 = _motor_wrench(v1, v2, v3, v4, cx, cy, params)
-        txu, tyu, tzu, tx0, ty0, tz0 = txu + ex, tyu + ey, tzu + ez, tx0 + ex, ty0 + ey, tz0 + ez
-        dfh, dff = (f0 - fu) * e_half, (f0 - fu) * e_full
-        dxh, dyh, dzh = (tx0 - txu) * e_half, (ty0 - tyu) * e_half, (tz0 - tzu) * e_half
-        a1, b1, c1, d1, e1, g1, p1, q1, r1 = rates(phi, th, psi, p, q, r, f0, tx0, ty0, tz0, fx, fy, fz)
-        a2, b2, c2, d2, e2, g2, p2, q2, r2 = rates(
-            phi + h2 * d1, th + h2 * e1, psi + h2 * g1, p + h2 * p1, q + h2 * q1, r + h2 * r1,
-            fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz)
-        a3, b3, c3, d3, e3, g3, p3, q3, r3 = rates(
-            phi + h2 * d2, th + h2 * e2, psi + h2 * g2, p + h2 * p2, q + h2 * q2, r + h2 * r2,
-            fu + dfh, txu + dxh, tyu + dyh, tzu + dzh, fx, fy, fz)
-        a4, b4, c4, d4, e4, g4, p4, q4, r4 = rates(
-            phi + dt * d3, th + dt * e3, psi + dt * g3, p + dt * p3, q + dt * q3, r + dt * r3,
-            fu + dff, txu + (tx0 - txu) * e_full, tyu + (ty0 - tyu) * e_full, tzu + (tz0 - tzu) * e_full,
-            fx, fy, fz)
-        # position: RK4 of ṗ = v with the stage velocities v + h/2 k1, v + h/2 k2, v + h k3
-        return [
-            x + dt * (vx + h6 * (a1 + a2 + a3)),
-            y + dt * (vy + h6 * (b1 + b2 + b3)),
-            z + dt * (vz + h6 * (c1 + c2 + c3)),
-            vx + h6 * (a1 + 2.0 * (a2 + a3) + a4),
-            vy + h6 * (b1 + 2.0 * (b2 + b3) + b4),
-            vz + h6 * (c1 + 2.0 * (c2 + c3) + c4),
-            phi + h6 * (d1 + 2.0 * (d2 + d3) + d4),
-            th + h6 * (e1 + 2.0 * (e2 + e3) + e4),
-            psi + h6 * (g1 + 2.0 * (g2 + g3) + g4),
-            p + h6 * (p1 + 2.0 * (p2 + p3) + p4),
-            q + h6 * (q1 + 2.0 * (q2 + q3) + q4),
-            r + h6 * (r1 + 2.0 * (r2 + r3) + r4),
-            u1 + (v1 - u1) * e_full,
-            u2 + (v2 - u2) * e_full,
-            u3 + (v3 - u3) * e_full,
-            u4 + (v4 - u4) * e_full,
-        ]
 
-    return step
+@numba.njit(cache=True)
+def _advance(x, landed, duty, bias, mp, plant, ext, dt):
+    """Advance every vehicle by ext.shape[0] steps of dt, in place: states ``x`` (n, 16)
+    and floor contact ``landed`` (n,), duties (n, 4) held, input biases (n, 4), mass table
+    (n, _MP_SIZE), airframe constants, external wrench (steps, n, 6) of each step.
+
+    The floor: a landed vehicle whose motor thrust at the step's start plus the external
+    vertical force does not exceed its weight stays (x, y, yaw kept, the rest zeroed); one
+    whose centre of mass would go below z = 0 stops there, level and still, and is landed."""
+    for i in range(x.shape[0]):
+        m = mp[i]
+        u = _motor_inputs(duty, bias, i)
+        s = (x[i, 0], x[i, 1], x[i, 2], x[i, 3], x[i, 4], x[i, 5], x[i, 6], x[i, 7],
+             x[i, 8], x[i, 9], x[i, 10], x[i, 11], x[i, 12], x[i, 13], x[i, 14], x[i, 15])
+        down = landed[i]
+        for k in range(ext.shape[0]):
+            e = (ext[k, i, 0], ext[k, i, 1], ext[k, i, 2], ext[k, i, 3], ext[k, i, 4], ext[k, i, 5])
+            new = _rk4(s, u, e, m, plant, dt)
+            if down or new[2] < 0.0:
+                stay = down and plant[_KM] * (s[12] + s[13] + s[14] + s[15]) + e[2] <= m[_WEIGHT]
+                down = stay or new[2] < 0.0
+                if stay:
+                    new = (s[0], s[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, s[8], 0.0, 0.0, 0.0,
+                           new[12], new[13], new[14], new[15])
+                elif down:
+                    new = (new[0], new[1], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, new[8], 0.0, 0.0, 0.0,
+                           new[12], new[13], new[14], new[15])
+            s = new
+        for j in range(STATE_SIZE):
+            x[i, j] = s[j]
+        landed[i] = down
+
+
+@numba.njit(cache=True)
+def _derivative(x, duty, bias, mp, plant, ext, out):
+    """ẋ (n, 16) into ``out`` for states x (n, 16), duties (n, 4), external wrench (1, n, 6)."""
+    w = plant[_OMEGA]
+    for i in range(x.shape[0]):
+        m = mp[i]
+        e = ext[0, i]
+        u = _motor_inputs(duty, bias, i)
+        f, tx, ty, tz = _motor_wrench(x[i, 12], x[i, 13], x[i, 14], x[i, 15], m[_COM_X], m[_COM_Y], plant)
+        rates = _rigid_body_rates(x[i, 6], x[i, 7], x[i, 8], x[i, 9], x[i, 10], x[i, 11],
+                                  f, tx + e[3], ty + e[4], tz + e[5], e[0], e[1], e[2], m, plant[_G])
+        out[i, 0], out[i, 1], out[i, 2] = x[i, 3], x[i, 4], x[i, 5]
+        for j in range(9):
+            out[i, 3 + j] = rates[j]
+        for j in range(4):
+            out[i, 12 + j] = w * (u[j] - x[i, 12 + j])
+
+
+def _kernel_array(a: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` as a writable C-contiguous float64 array of ``shape`` (copied only if needed),
+    so that the kernels see one array type and compile once."""
+    a = np.asarray(a, dtype=np.float64)
+    if a.shape != shape:
+        a = np.broadcast_to(a, shape)
+    if not (a.flags.c_contiguous and a.flags.writeable):
+        a = np.array(a, order="C")
+    return a
 
 
 class Quadrotors:
@@ -381,79 +490,69 @@ class Quadrotors:
         self.x[:, EULER.stop - 1] = yaw_rad
         self.landed = self.x[:, 2] <= 0.0
         self.x[self.landed, 2] = 0.0
-        inertia = self.mass.inertia_kgm2
-        inv = np.linalg.inv(inertia)
-        upper = [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)]
-        self._mp = {
-            "inv_mass": _shared(1.0 / self.mass.mass_kg),
-            "inertia": [_shared(inertia[:, i, j]) for i, j in upper],
-            "inv_inertia": [_shared(inv[:, i, j]) for i, j in upper],
-            "com_x": _shared(self.mass.com_m[:, 0]),
-            "com_y": _shared(self.mass.com_m[:, 1]),
-            "com_z": _shared(self.mass.com_m[:, 2]),
-            "weight": _shared(self.mass.mass_kg * G_MPS2),
-        }
+        self._table = _mass_table(self.mass)
+        self._plant = _plant_constants(params)
+        self._bias_table = self.input_bias.copy()
         self._bias = [_shared(b) for b in self.input_bias.T]
-        self._steppers: dict[float, Callable] = {}
+        self._com = [_shared(c) for c in self.mass.com_m.T]
+        self._calm: dict[int, np.ndarray] = {}  #: zero wrenches (steps, n, 6) by steps
 
     def inputs(self, duty: np.ndarray) -> list:
         """The motor inputs u_i (5.12) for duties (n, 4), with the bias, as components."""
         return [motor_input(d, b, self.ops) for d, b in zip(columns(np.asarray(duty, float)), self._bias)]
+
+    def _wrench_at(self, t: float, out: np.ndarray) -> None:
+        """The sum of the external wrenches at t into ``out`` (n, 6), zeroed by the caller."""
+        for wrench in self.wrenches:
+            force, torque = wrench(t)
+            out[:, :3] += force
+            out[:, 3:] += torque
 
     def external(self, t: float) -> list:
         """The six components [F_x, F_y, F_z (ENU, N), τ_x, τ_y, τ_z (body, N·m)] at t."""
         if not self.wrenches:
             return [0.0] * 6
         total = np.zeros((self.n, 6))
-        for wrench in self.wrenches:
-            force, torque = wrench(t)
-            total[:, :3] += force
-            total[:, 3:] += torque
+        self._wrench_at(t, total)
         return columns(total)
+
+    def _external_steps(self, t: float, dt: float, substeps: int) -> np.ndarray:
+        """The external wrench (substeps, n, 6) at the midpoints of the steps from t."""
+        if not self.wrenches:
+            calm = self._calm.get(substeps)
+            if calm is None:
+                calm = self._calm[substeps] = np.zeros((substeps, self.n, 6))
+            return calm
+        total = np.zeros((substeps, self.n, 6))
+        for k in range(substeps):
+            self._wrench_at(t + (k + 0.5) * dt, total[k])
+        return total
 
     def step(self, t: float, duty: np.ndarray, dt: float = PHYSICS_DT_S, substeps: int = 1) -> None:
         """Advance every vehicle from t by ``substeps`` RK4 steps of dt, duties (n, 4) held."""
-        if dt not in self._steppers:
-            self._steppers[dt] = _rk4(self._mp, self.params, dt, self.ops)
-        advance, ops = self._steppers[dt], self.ops
-        u = self.inputs(duty)
-        s = columns(self.x)
-        landed = bool(self.landed[0]) if self.n == 1 else self.landed
-        for k in range(substeps):
-            ext = self.external(t + (k + 0.5) * dt)
-            new = advance(s, u, ext)
-            if ops.any(landed | (new[2] < 0.0)):
-                new, landed = self._floor(s, new, landed, ext[2])
-            s = new
-        self.x = stack(s, self.n)
-        self.landed = np.atleast_1d(np.asarray(landed, dtype=bool)).copy()
-
-    def _floor(self, old: list, new: list, landed: Any, fz: Any) -> tuple[list, Any]:
-        """The step from ``old`` to ``new`` with the floor's contact applied, and who is landed."""
-        where, km = self.ops.where, self.params.thrust_gain_n
-        stay = landed & (km * (old[12] + old[13] + old[14] + old[15]) + fz <= self._mp["weight"])
-        rest = stay | (new[2] < 0.0)
-        x, y, yaw = (where(stay, old[i], new[i]) for i in (0, 1, 8))
-        z, vx, vy, vz, phi, theta, p, q, r = (where(rest, 0.0, new[i]) for i in (2, 3, 4, 5, 6, 7, 9, 10, 11))
-        return [x, y, z, vx, vy, vz, phi, theta, yaw, p, q, r, *new[12:]], rest
+        n = self.n
+        x = np.array(self.x, dtype=np.float64, order="C")
+        landed = np.array(self.landed, dtype=np.bool_, order="C")
+        if x.shape != (n, STATE_SIZE) or landed.shape != (n,):
+            raise ValueError(f"state {x.shape} and landed {landed.shape} for {n} vehicles")
+        ext = self._external_steps(t, dt, int(substeps))
+        _advance(x, landed, _kernel_array(duty, (n, 4)), self._bias_table, self._table, self._plant, ext, float(dt))
+        self.x, self.landed = x, landed
 
     def derivative(self, t: float, x: np.ndarray, duty: np.ndarray) -> np.ndarray:
         """ẋ = f(t, x, u) of the 16-state model (5.9)–(5.12) for states (n, 16), no floor."""
-        s = list(np.asarray(x, dtype=float).T)
-        u = self.inputs(duty)
-        ext = self.external(t)
-        f, tx, ty, tz = _motor_wrench(*s[12:16], self._mp["com_x"], self._mp["com_y"], self.params)
-        rates = _rigid_body_rates(self._mp, self.params, ARRAY)(
-            *s[6:12], f, tx + ext[3], ty + ext[4], tz + ext[5], *ext[:3])
-        w = self.params.actuator_bandwidth_rps
-        cols = [*s[3:6], *rates, *(w * (ui - vi) for ui, vi in zip(u, s[12:16]))]
-        return np.stack(np.broadcast_arrays(*cols, np.empty(self.n))[:-1], axis=1)
+        n = self.n
+        ext = np.zeros((1, n, 6))
+        self._wrench_at(t, ext[0])
+        out = np.empty((n, STATE_SIZE))
+        _derivative(_kernel_array(x, (n, STATE_SIZE)), _kernel_array(duty, (n, 4)), self._bias_table,
+                    self._table, self._plant, ext, out)
+        return out
 
     def frame_centre(self, x, y, z, phi, theta, psi) -> list:
         """Where the frame centre (the markers) is for a CoM at (x, y, z): components, ENU, m."""
-        mp = self._mp
         trig = euler_trig(phi, theta, psi, self.ops)
-        ox, oy, oz = _body_to_world(*trig, mp["com_x"], mp["com_y"], mp["com_z"])
+        ox, oy, oz = _body_to_world(*trig, *self._com)
         return [x - ox, y - oy, z - oz]
 
 
@@ -489,6 +588,27 @@ class Measurement:
     rates_rps: np.ndarray  #: gyroscope p, q, r
 
 
+@numba.njit(cache=True)
+def _measure(x, com, noise, last, vel, a, dt, out):
+    """The measurement (4, n, 3) into ``out`` (frame centre, velocity estimate, Euler angles,
+    body rates) of states x (n, 16) with centres of mass ``com`` (n, 3) and noise (n, 9);
+    the filter's last positions and velocities (n, 3) are updated in place, the velocity
+    held when dt ≤ 0."""
+    for i in range(x.shape[0]):
+        phi, th, psi = x[i, 6], x[i, 7], x[i, 8]
+        ox, oy, oz = _body_to_world(math.sin(phi), math.cos(phi), math.sin(th), math.cos(th),
+                                    math.sin(psi), math.cos(psi), com[i, 0], com[i, 1], com[i, 2])
+        pos = (x[i, 0] - ox + noise[i, 0], x[i, 1] - oy + noise[i, 1], x[i, 2] - oz + noise[i, 2])
+        for j in range(3):
+            if dt > 0.0:
+                vel[i, j] = a * vel[i, j] + (1.0 - a) * (pos[j] - last[i, j]) / dt
+            last[i, j] = pos[j]
+            out[0, i, j] = pos[j]
+            out[1, i, j] = vel[i, j]
+            out[2, i, j] = x[i, 6 + j] + noise[i, 3 + j]
+            out[3, i, j] = x[i, 9 + j] + noise[i, 6 + j]
+
+
 class Sensors:
     """OptiTrack position of the frame centre, its filtered derivative as velocity
     (Fig. 2.11, discretised as y_k = a y_{k−1} + (1 − a)(x_k − x_{k−1})/T, a = e^{−ω_c T}),
@@ -502,36 +622,32 @@ class Sensors:
         self.n, self.noise, self.cutoff = n, noise, velocity_cutoff_rps
         self._scale = np.repeat([noise.position_m, noise.angle_rad, noise.rate_rps], 3)
         self._rngs = [np.random.default_rng([seed, i]) for i in range(n)] if self._scale.any() else []
-        self._block: list = []
+        self._calm = np.zeros((n, 9))
+        self._block = np.empty((0, n, 9))  #: noise samples (k, n, 9) drawn ahead...
+        self._next = 0  #: ...of which the first _next are used
         self._t: float | None = None
-        self._last: list = []
-        self._vel: list = []
+        self._last = np.zeros((n, 3))  #: the last measured positions
+        self._vel = np.zeros((n, 3))  #: the last velocity estimates
 
-    def _noise(self) -> list:
+    def _noise(self) -> np.ndarray:
+        """The next noise sample (n, 9): all zeros without noise."""
         if not self._rngs:
-            return [0.0] * 9
-        if not self._block:
-            draws = np.stack([g.standard_normal((self.BLOCK, 9)) for g in self._rngs], axis=1) * self._scale
-            self._block = [columns(d) for d in draws[::-1]]
-        return self._block.pop()
+            return self._calm
+        if self._next == len(self._block):
+            self._block = np.stack([g.standard_normal((self.BLOCK, 9)) for g in self._rngs], axis=1) * self._scale
+            self._next = 0
+        self._next += 1
+        return self._block[self._next - 1]
 
     def measure(self, t: float, quad: Quadrotors) -> Measurement:
         """The measurement of every vehicle of ``quad`` at time t."""
-        x, y, z, _, _, _, phi, th, psi, p, q, r = columns(quad.x)[:12]
-        e = self._noise()
-        pos = [c + ec for c, ec in zip(quad.frame_centre(x, y, z, phi, th, psi), e)]
-        if self._t is None or t <= self._t:
-            vel = self._vel or [0.0, 0.0, 0.0]
-        else:
-            dt = t - self._t
-            a = math.exp(-self.cutoff * dt)
-            vel = [a * v + (1.0 - a) * (now - last) / dt for v, now, last in zip(self._vel, pos, self._last)]
-        self._t, self._last, self._vel = t, pos, vel
         n = self.n
-        return Measurement(
-            t_s=t,
-            pos_enu_m=stack(pos, n),
-            vel_enu_mps=stack(vel, n),
-            euler_rad=stack([phi + e[3], th + e[4], psi + e[5]], n),
-            rates_rps=stack([p + e[6], q + e[7], r + e[8]], n),
-        )
+        x = _kernel_array(quad.x, (n, STATE_SIZE))
+        e = self._noise()
+        hold = self._t is None or t <= self._t
+        dt = 0.0 if hold else float(t - self._t)
+        a = 0.0 if hold else math.exp(-self.cutoff * dt)
+        out = np.empty((4, n, 3))
+        _measure(x, _kernel_array(quad.mass.com_m, (n, 3)), e, self._last, self._vel, a, dt, out)
+        self._t = t
+        return Measurement(t_s=t, pos_enu_m=out[0], vel_enu_mps=out[1], euler_rad=out[2], rates_rps=out[3])

@@ -8,6 +8,7 @@ from mission.linear_agents import G_MPS2, QballX4
 from sitl.flight import (
     ALTITUDE_POLE_RPS,
     FLY,
+    IDLE,
     INNER_Q,
     INNER_R,
     LAND,
@@ -158,3 +159,41 @@ def test_table_rows_carry_the_thesis_values(rows):
         assert 0.0 < row["mse_theta"] < 0.01 and 0.0 < row["mse_x"] < 0.5
     # without a payload ISMC has nothing to reject: it flies as the LQR does
     assert rows["b"]["mse_x"] == pytest.approx(rows["a"]["mse_x"], rel=0.05)
+
+
+# After 5 s of test_controller_reproduces_the_reference (columns: vehicles), from the numpy
+# controller the kernel replaced.
+REF_CONTROL = np.array([
+    [0.07786821576347785, 0.05, 0.07598171373739593],  # duty 1
+    [0.0816146759400721, 0.05, 0.07909371986884346],  # duty 2
+    [0.07589326682347448, 0.05, 0.07885008190848655],  # duty 3
+    [0.07432819551297591, 0.05, 0.07775114190220025],  # duty 4
+    [0.5, -0.0008513300198695582, 0.4],  # z_ref
+    [-0.011272720875460555, 0.0, -0.011274496641516826],  # alt_integral
+    [-2.6042731883174175e-07, 0.0, -2.3476194179700602e-05],  # sigma θ
+    [-2.917091837653917e-05, 0.0, -1.719299835961546e-05],  # sigma φ
+    [0.0001575813807971481, 0.0, -7.457876645141073e-06],  # integral θ
+    [-0.00014674978554255228, 0.0, -3.96575843204932e-06],  # integral φ
+    [-0.0020201996132185635, -0.00024458509023340806, -0.0044094459241386325],  # θ_d
+    [0.003940528581210908, 0.0027967863384043036, -0.002642758011120949],  # φ_d
+    [0.0, 1.0, 0.0],  # landed
+])
+
+
+
+def test_controller_reproduces_the_reference():
+    """Three vehicles from the floor with lab noise and an actuator bias: one flies to a
+    yaw near π, one flies and then lands (and idles), one idles and then takes off. The
+    kernel's duties and state are those of the controller it replaced."""
+    quad = Quadrotors(3, payload=[Payload(), Payload(0.17, PAYLOAD_OFFSET_M), Payload()],
+                      input_bias=(0.002, -0.001, 0.0, 0.001), pos_enu_m=[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
+    sensors, fc = Sensors(3, LAB_NOISE, seed=2), FlightController(3, "ismc")
+    target = np.array([[0.3, 0.2, 0.5], [1.2, -0.2, 0.6], [0.0, 1.0, 0.4]])
+    for k in range(1000):
+        t = k * 5e-3
+        mode = np.array([FLY, LAND if t >= 2.0 else FLY, FLY if t >= 0.5 else IDLE])
+        duty = fc.update(t, sensors.measure(t, quad), Setpoint(target, np.array([3.0, -0.5, 0.2]), mode))
+        quad.step(t, duty, substeps=5)
+    st = fc.state
+    got = np.vstack([duty.T, st.z_ref, st.alt_integral, *st.sigma, *st.integral, *st.attitude_ref, st.landed])
+    np.testing.assert_allclose(got, REF_CONTROL, rtol=0, atol=1e-12)

@@ -5,10 +5,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mission.linear_agents import G_MPS2, QballX4, quad_axis
+from sitl import flight, quadrotor
+from sitl.flight import FLY, FlightController, Setpoint
 from sitl.quadrotor import (
     DUTY_MAX,
     DUTY_MIN,
     EULER,
+    LAB_NOISE,
     MOTORS,
     POS,
     RATES,
@@ -262,3 +265,141 @@ def test_markers_are_at_the_frame_centre_not_the_centre_of_mass():
     quad = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(1.0, 2.0, 0.5), yaw_rad=np.pi / 2)
     meas = Sensors(1).measure(0.0, quad)
     np.testing.assert_allclose(meas.pos_enu_m[0], quad.x[0, POS] - rotation_be(quad.x[0, EULER]) @ quad.mass.com_m[0])
+
+
+# States at 1 s and 2 s (rows: vehicles) of the scenario of test_kernel_reproduces_the_reference,
+# and ẋ at a state near the first, recorded from the numpy plant this kernel replaced.
+REF_1S = np.array([
+    [0.24642285734266506, -0.35121452961679395, 1.0129967825977046, 0.12900298927231307, -0.14726635910987942,
+     0.02228154141820032, 0.031133452711189096, 0.01304371970455699, 0.2927354301277965, 0.05608284888866809,
+     0.02325869140883505, -0.013426281355361593, 0.03699964125000001, 0.027174108749999995,
+     0.027174108749999995, 0.03699964125000001],
+    [0.9905685375904084, 0.4679109302234982, 0.5637394602058179, -0.02070451899937704, -0.08294822486817159,
+     1.3959441751766757, 0.00736929234963551, 0.0036569200639729933, -0.8016423037304986, 0.03383273186909347,
+     0.01684854692801196, -0.007606261119243274, 0.03361248971785824, 0.033612489717858254, 0.03361248971785827,
+     0.033612489717858254],
+    [-0.3476294836877391, 0.1517463045085313, 1.5134168770871856, 0.14643740061861585, 0.15669676172622501,
+     0.022680308209268366, 0.03480602854097569, 0.017301907878574253, 1.9923965071496417, 0.0627189916074101,
+     0.03088422892376096, -0.014214213101259227, 0.02963437499999999, 0.03229125000000001, 0.031678125000000015,
+     0.02902125],
+])
+REF_2S = np.array([
+    [0.19974131954227606, -0.6489124980273283, 1.016085514370299, -0.9045254028548004, -0.4100595137743238,
+     -0.09838238717096355, -0.10704119794090731, -0.3875249840051641, 0.2979210760041268, -0.31842167636767227,
+     -0.8698760940782255, -0.002889301042264396, 0.03779964100527812, 0.026874108841770696, 0.02657410893354139,
+     0.037399641127639084],
+    [0.9728064321285541, 0.41472409862350684, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -0.8025057441268032, 0.0, 0.0, 0.0,
+     1.0282138602536449e-08, 1.0282138602536449e-08, 1.0282138602536468e-08, 1.0282138602536449e-08],
+    [-0.041691870834021545, 0.13559165817352214, 1.5097939725697787, 0.4735301157577206, -1.0061977183088926,
+     -0.14745035646898288, -0.16682231745967135, -0.4440623523202461, 2.0148397188443603, -0.4474805691388469,
+     -1.0055638783169891, -0.0029255646256539014, 0.03043437475527812, 0.03199125009177071, 0.03107812518354141,
+     0.029421249877639055],
+])
+REF_DERIVATIVE = np.array([
+    [0.12900298927231307, -0.14726635910987942, 0.02228154141820032, 0.19949614890147851, -0.2546141609203784,
+     0.2646898465035292, 0.055917239450696904, 0.023665359059531335, -0.012696848591447837, 0.1212539897190164,
+     0.16792667467115643, 0.018927576876460232, -0.11999461875000013, 0.012388368750000031, 0.04238836875000006,
+     -0.14249461875000013],
+    [-0.02070451899937704, -0.08294822486817159, 1.3959441751766757, -0.05243309433798091, -0.08211384841145872,
+     2.017173332976686, 0.03380537105942227, 0.01690414169206926, -0.007481943869602662, -0.09227426495711871,
+     -0.04624427175076409, 0.02077132119890778, -0.06918734576787364, -0.08418734576787386,
+     -0.05418734576787404, -0.09168734576787387],
+    [0.14643740061861585, 0.15669676172622501, 0.022680308209268366, 0.2315062377895856, 0.31330396720221565,
+     0.27542250112407807, 0.06249177994087863, 0.031360163734094754, -0.013132829322558742, -0.1727157268624718,
+     -0.09666448019076526, 0.0203757695746384, -0.009515624999999889, -0.06436875000000016,
+     -0.025171875000000246, -0.022818750000000027],
+])
+
+
+
+def _reference_fleet(which: list[int]) -> tuple[Quadrotors, np.ndarray, np.ndarray]:
+    """Vehicles 0 and 2 hover on duties that balance their payloads' offsets under a
+    sinusoidal wrench, then tilt; vehicle 1 takes off from the floor, stops its motors
+    at 1 s, falls and lands. Returns the plant after 2 s and the states at 1 s and 2 s."""
+    payloads = [PAYLOAD, Payload(), Payload(0.1, (-0.05, 0.08, 0.02))]
+    pos = [(0.2, -0.3, 1.0), (1.0, 0.5, 0.0), (-0.4, 0.1, 1.5)]
+    yaw = [0.3, -0.8, 2.0]
+    wrench = SinusoidalWrench((0.1, -0.05, 0.2), (0.01, 0.005, -0.003), 1.3, 0.4)
+    quad = Quadrotors(len(which), payload=[payloads[i] for i in which], wrenches=[wrench],
+                      pos_enu_m=np.array([pos[i] for i in which]), yaw_rad=np.array([yaw[i] for i in which]))
+    km, l, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
+    a = np.array([[km, km, km, km], [0, km * l, 0, -km * l], [-km * l, 0, km * l, 0], [kn, -kn, kn, -kn]])
+    hover = np.array([DUTY_MIN + np.linalg.solve(a, [m * G_MPS2, c[1] * m * G_MPS2, -c[0] * m * G_MPS2, 0.0])
+                      for m, c in zip(quad.mass.mass_kg, quad.mass.com_m)])
+    lifter = [k for k, i in enumerate(which) if i == 1]
+    airborne = [k for k, i in enumerate(which) if i != 1]
+    hover[lifter] += 0.005
+    quad.x[airborne, MOTORS] = motor_input(hover[airborne])
+    tilt = hover + np.array([0.0008, -0.0003, -0.0006, 0.0004])
+    tilt[lifter] = DUTY_MIN
+    states = []
+    for k in range(400):
+        quad.step(k * 5e-3, hover if k < 200 else tilt, substeps=5)
+        if k in (199, 399):
+            states.append(quad.x.copy())
+    return quad, states[0], states[1]
+
+
+def test_kernel_reproduces_the_reference():
+    """The numba kernel gives the trajectory of the plant it replaced, for a fleet and for
+    each vehicle alone, floor contact included; and the same ẋ."""
+    quad, at_1s, at_2s = _reference_fleet([0, 1, 2])
+    np.testing.assert_allclose(at_1s, REF_1S, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(at_2s, REF_2S, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(quad.landed, [False, True, False])
+    for i in range(3):
+        np.testing.assert_array_equal(_reference_fleet([i])[2][0], at_2s[i])
+    x = REF_1S.copy()
+    x[:, MOTORS] += 0.001
+    duty = np.array([[0.08, 0.079, 0.081, 0.0785]] * 3)
+    np.testing.assert_allclose(quad.derivative(0.37, x, duty), REF_DERIVATIVE, rtol=0, atol=1e-10)
+
+
+# [position, velocity estimate, Euler angles, rates] of test_measurement_reproduces_the_reference
+# after 300 samples, from the numpy sensors the kernel replaced.
+REF_MEASUREMENT = np.array([
+    [0.32849664875678175, -0.6008179889259542, 1.0816740640886573, 0.09569701790602148, -0.2163948906951314,
+     0.05313569345065915, 0.6498420843784638, -0.40139176029705037, 0.4485771983712066, 0.3991518355583411,
+     -0.2021545830671437, 0.10019634612719498],
+    [1.0001730692872117, 0.49944236914657364, 0.0011350796024552768, 0.0049525031051509995,
+     -0.010793535092807864, 0.0207538285802763, 0.0013942531337884573, -0.001487163462693414,
+     0.001169152884276337, -0.0016271739871573105, -0.004422407422961999, 0.0015164852139951137],
+])
+
+
+
+def test_measurement_reproduces_the_reference():
+    """Two vehicles (one with a payload) moving and turning at constant rates, lab noise
+    over more than one block of draws: the kernel measures what the numpy sensors did."""
+    quad = Quadrotors(2, payload=[PAYLOAD, Payload()], pos_enu_m=[(0.2, -0.3, 1.0), (1.0, 0.5, 0.0)],
+                      yaw_rad=[0.3, -0.8])
+    quad.x[:, 3:12] = [[0.1, -0.2, 0.05, 0.05, -0.1, 0.3, 0.4, -0.2, 0.1], [0.0] * 9]
+    sensors = Sensors(2, LAB_NOISE, seed=5)
+    for k in range(300):
+        quad.x[:, POS] += 5e-3 * quad.x[:, VEL]
+        quad.x[:, EULER] += 5e-3 * quad.x[:, RATES]
+        m = sensors.measure(k * 5e-3, quad)
+    got = np.concatenate([m.pos_enu_m, m.vel_enu_mps, m.euler_rad, m.rates_rps], axis=1)
+    np.testing.assert_allclose(got, REF_MEASUREMENT, rtol=0, atol=1e-12)
+
+
+def test_kernels_compile_once():
+    """Whatever the callers pass (ints, lists, broadcastable or read-only duties, other
+    state arrays, one vehicle or many), each kernel has a single compiled signature: the
+    first-call compile time is paid once."""
+    for n in (1, 3):
+        quad = Quadrotors(n, pos_enu_m=(0.0, 0.0, 1.0), wrenches=[ConstantWrench((0.0, 0.1, 0.0))])
+        sensors = Sensors(n, SensorNoise(position_m=1e-3))
+        duty = np.broadcast_to(np.full(4, hover_duty(P.mass_kg)), (n, 4))
+        quad.step(0, duty, dt=1, substeps=1)
+        quad.step(0.0, [0.08] * 4, substeps=2)
+        quad.x = np.asfortranarray(quad.x)
+        quad.step(0.01, duty[:, ::-1], substeps=5)
+        quad.derivative(0, quad.x.tolist(), [0.08, 0.08, 0.08, 0.08])
+        for t in (0, 1, 1):
+            sensors.measure(t, quad)
+        controller = FlightController(n, "ismc")
+        controller.update(0, sensors.measure(2, quad), Setpoint([0, 0, 1], 0, FLY))
+        controller.update(1, sensors.measure(3, quad), Setpoint(np.zeros((n, 3)), np.zeros(n), np.full(n, FLY)))
+    for kernel in (quadrotor._advance, quadrotor._derivative, quadrotor._measure, flight._update):
+        assert len(kernel.signatures) == 1, kernel.signatures

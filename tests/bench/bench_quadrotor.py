@@ -5,7 +5,10 @@
 - one quadrotor flying the Section 6.4.1 test with ISMC (1 kHz RK4 physics, 200 Hz
   control and sensors): simulated seconds per wall second, and the share of the plant;
 - a fleet of 50 and of 1000: wall time of one batched 1 ms physics step per vehicle, and
-  of one 200 Hz sensor + controller update per vehicle.
+  of one 200 Hz sensor + controller update per vehicle;
+- first: the first calls of the numba kernels in this process (plant, sensors,
+  controller): their compile time when ``sitl/__pycache__`` holds no compiled kernels
+  (delete its ``quadrotor.*.nb*`` and ``flight.*.nb*`` files), else the cache's load time.
 The machine is shared and noisy: each figure is the best of a few repeats.
 """
 
@@ -27,6 +30,15 @@ def best(fn, repeats: int = 3) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
+
+
+def first_calls() -> None:
+    start = time.perf_counter()
+    quad = Quadrotors(1)
+    quad.step(0.0, np.full((1, 4), 0.08), substeps=5)
+    quad.derivative(0.0, quad.x, np.full((1, 4), 0.08))
+    FlightController(1, "ismc").update(0.0, Sensors(1).measure(0.0, quad), Setpoint(np.zeros(3)))
+    print(f"first calls of the kernels (compile, or load from the cache): {time.perf_counter() - start:5.2f} s")
 
 
 def one_quadrotor() -> None:
@@ -70,6 +82,7 @@ def fleet(n: int) -> None:
 
 
 if __name__ == "__main__":
+    first_calls()
     one_quadrotor()
     for n in (50, 1000):
         fleet(n)
