@@ -94,6 +94,18 @@ def _print_summary(summary: dict, conditions: list) -> None:
     ix, iy = summary["initial_average"]
     fx, fy = summary["final_average"]
     print(f"average position: initial ({ix:.3f}, {iy:.3f}) m, final ({fx:.3f}, {fy:.3f}) m")
+    limits = []
+    if "max_wheel_speed_mps" in summary:
+        limits.append(f"wheels ≤ {summary['max_wheel_speed_mps']:.3f} m/s")
+    if "min_robot_separation_m" in summary:
+        limits.append(f"robots ≥ {summary['min_robot_separation_m']:.3f} m apart")
+    if "pwm_duty_range" in summary:
+        low, high = summary["pwm_duty_range"]
+        limits.append(f"PWM duty {low:.1f}–{high:.1f} %, tilt ≤ {summary['max_tilt_deg']:.1f}°")
+        heights = ", ".join(f"{z:.3f}" for z in summary["final_altitude_m"].values())
+        limits.append(f"quadrotors end at {heights} m")
+    if limits:
+        print("limits: " + "; ".join(limits))
     checks = summary.get("event_checks")
     print("agent   final x   final y  broadcasts" + ("  checks" if checks else ""))
     for agent, (x, y) in summary["final"].items():
