@@ -9,10 +9,14 @@ and ã_ij = a_ij only once i and j have each received the other's first broadcas
 
 from __future__ import annotations
 
+import heapq
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from mission.graphs import Graph
+from mission.network import NetworkModel
 from mission.sampling import disagreement
 
 
@@ -88,3 +92,135 @@ def delay_condition(start_s: float, max_delay_s: float, h_s: float) -> bool:
 def rendezvous_margin(h_s: float, sigma: float, lambda_max: float) -> tuple[float, float]:
     """Both sides of (4.11): (2h + 3σ/2, 1/λ_N)."""
     return 2.0 * h_s + 1.5 * sigma, (1.0 / lambda_max if lambda_max > 0 else float("inf"))
+
+
+class EventNetwork:
+    """The event-triggered protocol of a whole fleet: every agent's trigger, the broadcast
+    values each agent holds, the links, and the broadcasts in flight.
+
+    Pure bookkeeping in simulated time, shared by the ideal run and the vehicle fleet:
+    the caller advances the agents, feeds each agent's input to :meth:`accumulate`, and
+    calls :meth:`process` with the positions at the next event time. Agent i starts at
+    t_0^i by sampling and broadcasting both axes, then checks its trigger every h
+    (Algorithm 4.1, step 1); a broadcast reaches the sender's neighbours and the sender
+    itself (its own x̂_i) after the network's delay. ã_ij = a_ij once i and j have each
+    received the other's first broadcast (4.2). Events are recorded as dicts.
+
+    Parameters
+    ----------
+    graph
+        The fixed undirected graph of Theorem 4.1.
+    starts_s
+        t_0^i of every agent, in the graph's order.
+    h_s, sigma
+        The checking period and the trigger parameter of (4.5), (4.10).
+    network
+        Delays and losses.
+    until_s
+        No check or delivery after this time is scheduled.
+    """
+
+    def __init__(
+        self,
+        graph: Graph,
+        starts_s: list[float],
+        h_s: float,
+        sigma: float,
+        network: NetworkModel,
+        until_s: float,
+    ) -> None:
+        self.graph, self.h_s, self.sigma, self.network, self.until_s = graph, h_s, sigma, network, until_s
+        n = graph.size
+        self.seen = np.zeros((n, n, 2))  #: seen[i, j]: the x̂_j agent i holds (x̂_i for j = i)
+        self.received = np.zeros((n, n), dtype=bool)  #: i has had j's first broadcast
+        self.triggers: list[EventTrigger | None] = [None] * n
+        self.broadcasts = dict.fromkeys(graph.ids, 0)
+        self.checks = dict.fromkeys(graph.ids, 0)
+        self.axis_triggers = {i: [0, 0] for i in graph.ids}
+        self.lost = 0
+        self.events: list[dict] = []
+        self._queue: list[tuple[float, int, int, str, object]] = []
+        self._order = itertools.count()
+        for idx, start in enumerate(starts_s):
+            self._push(float(start), 1, "start", idx)
+            for c in check_instants(float(start), h_s, until_s):
+                self._push(float(c), 1, "check", idx)
+
+    def _push(self, t_s: float, priority: int, kind: str, payload: object) -> None:
+        if t_s <= self.until_s + 1e-9:
+            heapq.heappush(self._queue, (t_s, priority, next(self._order), kind, payload))
+
+    def next_time(self) -> float | None:
+        """When the next start, check or delivery happens (None: nothing left)."""
+        return self._queue[0][0] if self._queue else None
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """Every started agent's trigger integrates its input ``u`` (N, 2) held over ``dt_s``."""
+        for i, trigger in enumerate(self.triggers):
+            if trigger is not None:
+                trigger.accumulate(u[i], dt_s)
+
+    def process(self, t_s: float, positions: np.ndarray) -> set[int]:
+        """Handle everything due by ``t_s`` with the agents at ``positions`` (N, 2).
+
+        Returns the agents whose input changed: receivers, and senders whose broadcast
+        was delivered (Algorithm 4.1, step 6).
+        """
+        changed: set[int] = set()
+        ids = self.graph.ids
+        while self._queue and self._queue[0][0] <= t_s + 1e-9:
+            t, _, _, kind, payload = heapq.heappop(self._queue)
+            if kind == "start":
+                self.triggers[payload] = EventTrigger(self.h_s, self.sigma, positions[payload].copy())
+                self._send(t, payload, np.array([True, True]), positions)
+            elif kind == "check":
+                self.checks[ids[payload]] += 1
+                fired = self.triggers[payload].check(positions[payload])
+                self.events.append(
+                    {"t_s": t, "agent": ids[payload], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])}
+                )
+                for axis in np.flatnonzero(fired):
+                    self.axis_triggers[ids[payload]][axis] += 1
+                if fired.any():
+                    self._send(t, payload, fired, positions)
+            else:
+                receiver, sender, value, axes = payload
+                self.seen[receiver, sender] = np.where(axes, value, self.seen[receiver, sender])
+                self.received[receiver, sender] = True
+                if receiver == sender:
+                    self.triggers[sender].delivered(axes)
+                self.events.append(
+                    {"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
+                     "x": bool(axes[0]), "y": bool(axes[1])}
+                )
+                changed |= {receiver, sender}
+        return changed
+
+    def _send(self, t_s: float, idx: int, axes: np.ndarray, positions: np.ndarray) -> None:
+        ids = self.graph.ids
+        b = self.network.broadcast(ids[idx], t_s, self.graph)
+        value = np.where(axes, positions[idx], np.nan)
+        self._push(t_s + b.delay_s, 0, "deliver", (idx, idx, value, axes))
+        for d in b.deliveries:
+            self._push(d.arrival_s, 0, "deliver", (self.graph.index(d.receiver), idx, value, axes))
+        self.lost += len(b.lost)
+        self.broadcasts[ids[idx]] += 1
+        self.events.append(
+            {"t_s": t_s, "agent": ids[idx], "kind": "broadcast", "x": bool(axes[0]), "y": bool(axes[1]),
+             "value_x": float(positions[idx, 0]), "value_y": float(positions[idx, 1]), "delay_s": b.delay_s}
+        )
+
+    def controls(self) -> np.ndarray:
+        """(4.2), (4.7) for every agent from the values it holds: u_i = −Σ_j ã_ij (x̂_i − x̂_j), (N, 2)."""
+        n = self.graph.size
+        active = self.graph.adjacency * (self.received & self.received.T)
+        own = self.seen[np.arange(n), np.arange(n)]
+        return -(active.sum(axis=1)[:, None] * own - np.einsum("ij,ijk->ik", active, self.seen))
+
+    def summary(self) -> dict:
+        """Counts for a run's summary: per-axis triggers, periodic-sampling equivalent, losses."""
+        return {
+            "periodic_broadcasts": {str(i): c + 1 for i, c in self.checks.items()},
+            "axis_triggers": {str(i): {"x": v[0], "y": v[1]} for i, v in self.axis_triggers.items()},
+            "lost_deliveries": self.lost,
+        }

@@ -14,7 +14,6 @@ Everything runs in simulated time; the same mission and seed give the same run.
 
 from __future__ import annotations
 
-import heapq
 import itertools
 from dataclasses import dataclass, field
 from typing import Any
@@ -23,7 +22,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from mission.dwell import fleet_dwell_bound, neighbour_averages
-from mission.event_triggered import EventTrigger, check_instants
+from mission.event_triggered import EventNetwork
 from mission.linear_agents import Qbot, axis_models
 from mission.missionfile import Mission
 from mission.network import NetworkModel
@@ -224,105 +223,38 @@ def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
 
 def _run_event_triggered(mission: Mission) -> IdealRun:
     e = mission.event
-    graph = mission.schedule().graph(0)
-    ids = mission.ids
-    n = len(ids)
-    a = graph.adjacency
     network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, seed=mission.seed)
-    x = _initial_positions(mission)
-    seen = np.zeros((n, n, 2))  # seen[i, j]: the x̂_j agent i holds (x̂_i for j = i)
-    received = np.zeros((n, n), dtype=bool)
-    started = np.zeros(n, dtype=bool)
-    triggers: list[EventTrigger | None] = [None] * n
-    broadcasts = dict.fromkeys(ids, 0)
-    checks = dict.fromkeys(ids, 0)
-    axis_triggers = {i: [0, 0] for i in ids}
-    lost = 0
-    events: list[dict[str, Any]] = []
-    order = itertools.count()
-    queue: list[tuple[float, int, int, str, Any]] = []
-    duration = mission.duration_s
-
-    def push(t_s: float, priority: int, kind: str, payload: Any) -> None:
-        if t_s <= duration + 1e-9:
-            heapq.heappush(queue, (t_s, priority, next(order), kind, payload))
-
-    for idx, agent in enumerate(mission.agents):
-        push(agent.start_s, 1, "start", idx)
-        for c in check_instants(agent.start_s, e.h_s, duration):
-            push(float(c), 1, "check", idx)
-    for r in np.arange(0.0, duration, RECORD_STEP_S):
-        push(float(r), 2, "record", None)
-
-    def controls() -> np.ndarray:
-        """(4.2), (4.7) for every agent from the values it holds: u_i = −Σ_j ã_ij (x̂_i − x̂_j)."""
-        active = a * (received & received.T)
-        own = seen[np.arange(n), np.arange(n)]
-        return -(active.sum(axis=1)[:, None] * own - np.einsum("ij,ijk->ik", active, seen))
-
-    def send(idx: int, t_s: float, axes: np.ndarray) -> None:
-        nonlocal lost
-        b = network.broadcast(ids[idx], t_s, graph)
-        value = np.where(axes, x[idx], np.nan)
-        push(b.sent_s + b.delay_s, 0, "deliver", (idx, idx, value, axes))
-        for d in b.deliveries:
-            push(d.arrival_s, 0, "deliver", (graph.index(d.receiver), idx, value, axes))
-        lost += len(b.lost)
-        broadcasts[ids[idx]] += 1
-        events.append({"t_s": t_s, "agent": ids[idx], "kind": "broadcast", "x": axes[0], "y": axes[1],
-                       "value_x": x[idx, 0], "value_y": x[idx, 1], "delay_s": b.delay_s})
-
-    t = 0.0
-    u = np.zeros((n, 2))
-    rec_t: list[float] = []
-    rec_x: list[np.ndarray] = []
-    while queue:
-        t_next, _, _, kind, payload = heapq.heappop(queue)
-        dt = t_next - t
-        if dt > 0:
-            x += dt * u
-            for i, trig in enumerate(triggers):
-                if trig is not None:
-                    trig.accumulate(u[i], dt)
-            t = t_next
-        if kind == "record":
-            rec_t.append(t)
-            rec_x.append(x.copy())
-            continue
-        if kind == "start":
-            idx = payload
-            started[idx] = True
-            triggers[idx] = EventTrigger(e.h_s, e.sigma, x[idx].copy())
-            send(idx, t, np.array([True, True]))
-        elif kind == "check":
-            idx = payload
-            checks[ids[idx]] += 1
-            fired = triggers[idx].check(x[idx])
-            events.append({"t_s": t, "agent": ids[idx], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])})
-            for ax in np.flatnonzero(fired):
-                axis_triggers[ids[idx]][ax] += 1
-            if fired.any():
-                send(idx, t, fired)
-        else:
-            receiver, sender, value, axes = payload
-            seen[receiver, sender] = np.where(axes, value, seen[receiver, sender])
-            received[receiver, sender] = True
-            if receiver == sender:
-                triggers[sender].delivered(axes)
-            events.append({"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
-                           "x": bool(axes[0]), "y": bool(axes[1])})
-        u = controls()
-    if t < duration:
-        x += (duration - t) * u
-        t = duration
-    rec_t.append(t)
-    rec_x.append(x.copy())
-    run = IdealRun(
-        mission, np.array(rec_t), np.array(rec_x), events=events, broadcasts=broadcasts, event_checks=checks
+    net = EventNetwork(
+        mission.schedule().graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network, mission.duration_s
     )
-    run.extra["periodic_broadcasts"] = {str(i): checks[i] + 1 for i in ids}
-    run.extra["axis_triggers"] = {str(i): {"x": v[0], "y": v[1]} for i, v in axis_triggers.items()}
-    run.extra["lost_deliveries"] = lost
+    x = _initial_positions(mission)
+    u = np.zeros_like(x)
+    grid = np.arange(0.0, mission.duration_s, RECORD_STEP_S)
+    rec_x: list[np.ndarray] = []
+    t = 0.0
+    while True:
+        t_next = net.next_time()
+        done = t_next is None or t_next > mission.duration_s
+        t_next = mission.duration_s if done else t_next
+        # Between events every input is held: the agents move in straight lines.
+        rec_x.extend(x + (tau - t) * u for tau in grid[(grid >= t) & (grid < t_next)])
+        x = x + (t_next - t) * u
+        net.accumulate(u, t_next - t)
+        t = t_next
+        if done:
+            break
+        net.process(t, x)
+        u = net.controls()
+    times = np.append(grid[: len(rec_x)], t)
+    run = IdealRun(
+        mission,
+        times,
+        np.array([*rec_x, x]),
+        events=net.events,
+        broadcasts=net.broadcasts,
+        event_checks=net.checks,
+    )
+    run.extra.update(net.summary())
     return run
 
 

@@ -20,16 +20,13 @@ protocols (Ch. 5, 6) it flies to its target and hovers (5.19), (6.6).
 
 from __future__ import annotations
 
-import heapq
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from mission.dwell import neighbour_averages
-from mission.event_triggered import EventTrigger, check_instants, event_control
-from mission.graphs import Graph
+from mission.event_triggered import EventNetwork
 from mission.ideal import RECORD_STEP_S, IdealRun
 from mission.linear_agents import Qbot
 from mission.missionfile import Mission
@@ -407,95 +404,34 @@ class _EventTriggered(_Protocol):
     def __init__(self, mission: Mission, fleet: _Fleet) -> None:
         super().__init__(mission, fleet)
         e = mission.event
-        self.graph: Graph = self.schedule.graph(0)
-        n = fleet.n
-        self.network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, mission.seed)
-        self.seen = np.zeros((n, n, 2))
-        self.received = np.zeros((n, n), dtype=bool)
-        self.triggers: list[EventTrigger | None] = [None] * n
-        self.checks = dict.fromkeys(mission.ids, 0)
-        self.lost = 0
-        self.queue: list[tuple[float, int, int, str, Any]] = []
-        self.order = itertools.count()
-        for idx, agent in enumerate(mission.agents):
-            self._push(agent.start_s, 1, "start", idx)
-            for c in check_instants(agent.start_s, e.h_s, mission.duration_s):
-                self._push(float(c), 1, "check", idx)
-
-    def _push(self, t: float, priority: int, kind: str, payload: Any) -> None:
-        heapq.heappush(self.queue, (t, priority, next(self.order), kind, payload))
+        network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, mission.seed)
+        self.net = EventNetwork(
+            self.schedule.graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network, mission.duration_s
+        )
+        self.events, self.broadcasts, self.checks = self.net.events, self.net.broadcasts, self.net.checks
+        self.robot_row = np.cumsum(fleet.robots) - 1
+        self.quad_row = np.cumsum(fleet.quads) - 1
 
     def at(self, t: float) -> None:
-        changed = set()
-        while self.queue and self.queue[0][0] <= t + 1e-9:
-            _, _, _, kind, payload = heapq.heappop(self.queue)
-            changed |= self._handle(t, kind, payload)
-        if changed:
-            self._update(t, sorted(changed))
-
-    def _handle(self, t: float, kind: str, payload: Any) -> set[int]:
-        x = self.fleet.positions()
-        ids = self.mission.ids
-        if kind == "start":
-            self.triggers[payload] = EventTrigger(self.mission.event.h_s, self.mission.event.sigma, x[payload].copy())
-            self._send(t, payload, np.array([True, True]), x)
-            return set()
-        if kind == "check":
-            self.checks[ids[payload]] += 1
-            fired = self.triggers[payload].check(x[payload])
-            self.events.append({"t_s": t, "agent": ids[payload], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])})
-            if fired.any():
-                self._send(t, payload, fired, x)
-            return set()
-        receiver, sender, value, axes = payload
-        self.seen[receiver, sender] = np.where(axes, value, self.seen[receiver, sender])
-        self.received[receiver, sender] = True
-        if receiver == sender:
-            self.triggers[sender].delivered(axes)
-        self.events.append({"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
-                            "x": bool(axes[0]), "y": bool(axes[1])})
-        # Algorithm 4.1, step 6: an agent updates when it receives, or its broadcast is received.
-        return {receiver, sender}
-
-    def _send(self, t: float, idx: int, axes: np.ndarray, x: np.ndarray) -> None:
-        b = self.network.broadcast(self.mission.ids[idx], t, self.graph)
-        value = np.where(axes, x[idx], np.nan)
-        self._push(t + b.delay_s, 0, "deliver", (idx, idx, value, axes))
-        for d in b.deliveries:
-            self._push(d.arrival_s, 0, "deliver", (self.graph.index(d.receiver), idx, value, axes))
-        self.lost += len(b.lost)
-        self.broadcasts[self.mission.ids[idx]] += 1
-        self.events.append({"t_s": t, "agent": self.mission.ids[idx], "kind": "broadcast", "x": bool(axes[0]),
-                            "y": bool(axes[1]), "value_x": x[idx, 0], "value_y": x[idx, 1], "delay_s": b.delay_s})
-
-    def _update(self, t: float, agents: list[int]) -> None:
         f = self.fleet
-        active = self.graph.adjacency * (self.received & self.received.T)
-        for i in agents:
-            self.u[i] = event_control(self.seen[i, i], self.seen[i], active[i])
-        robot_rows = np.cumsum(f.robots) - 1
-        which = [int(robot_rows[i]) for i in agents if f.robots[i]]
-        if which:
-            u_robots = np.zeros((len(f.pose), 2))
-            u_robots[:] = self.u[f.robots]
-            f.robot_ctl.update(t, f.pose, u_robots, which=np.array(which))
-        if f.nq:
-            x = f.positions()
-            for i in agents:
-                if f.quads[i]:
-                    f.quad_sp[np.cumsum(f.quads)[i] - 1, :2] = x[i]
+        changed = sorted(self.net.process(t, f.positions()))
+        if not changed:
+            return
+        self.u = self.net.controls()
+        robots = [int(self.robot_row[i]) for i in changed if f.robots[i]]
+        if robots:
+            f.robot_ctl.update(t, f.pose, self.u[f.robots], which=np.array(robots))
+        x = f.positions()
+        for i in changed:
+            if f.quads[i]:
+                f.quad_sp[self.quad_row[i], :2] = x[i]
 
     def advance(self, t: float, dt: float) -> None:
         super().advance(t, dt)
-        for i, trig in enumerate(self.triggers):
-            if trig is not None:
-                trig.accumulate(self.u[i], dt)
+        self.net.accumulate(self.u, dt)
 
     def extra(self) -> dict[str, Any]:
-        return {
-            "periodic_broadcasts": {str(i): c + 1 for i, c in self.checks.items()},
-            "lost_deliveries": self.lost,
-        }
+        return self.net.summary()
 
 
 _PROTOCOLS = {

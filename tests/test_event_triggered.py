@@ -69,3 +69,28 @@ def test_theorem_4_1_numbers_for_the_thesis_experiment():
     assert delay_condition(3.0, 0.6, 4.0)
     assert not delay_condition(3.5, 0.6, 4.0)
     assert rendezvous_margin(4.0, 2.4, 0.0)[1] == float("inf")
+
+
+def test_event_network_controls_are_each_agents_own_rule():
+    """The network's vectorised (4.2) equals what every agent computes from the values it holds."""
+    from mission.event_triggered import EventNetwork
+    from mission.graphs import Graph
+    from mission.network import NetworkModel
+
+    graph = Graph.from_edges([1, 2, 3, 4], [(1, 3, 0.025), (1, 4, 0.025), (2, 3, 0.025)], undirected=True)
+    net = EventNetwork(graph, [0.0, 1.0, 2.2, 3.0], 4.0, 2.4, NetworkModel(0.6, seed=3), until_s=40.0)
+    x = np.array([[-1.0, 1.2], [1.1, 0.9], [0.8, -1.1], [-1.2, -0.7]])
+    u = np.zeros_like(x)
+    t = 0.0
+    while (t_next := net.next_time()) is not None:
+        x = x + (t_next - t) * u
+        net.accumulate(u, t_next - t)
+        t = t_next
+        net.process(t, x)
+        u = net.controls()
+        active = graph.adjacency * (net.received & net.received.T)
+        for i in range(4):
+            np.testing.assert_allclose(u[i], event_control(net.seen[i, i], net.seen[i], active[i]), atol=1e-15)
+    assert all(net.broadcasts[i] >= 1 for i in graph.ids)
+    assert sum(e["kind"] == "delivery" for e in net.events) > 0
+    np.testing.assert_allclose(x.mean(axis=0), [-0.075, 0.075], atol=1e-12)
