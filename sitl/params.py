@@ -1,0 +1,167 @@
+"""A vehicle's parameters: definitions, the MAVLink parameter encoding, persistence.
+
+Parameters follow the MAVLink parameter protocol as PX4 speaks it: names of at most 16
+characters, REAL32 or INT32 values, and INT32 values carried *bytewise* in the float of
+PARAM_VALUE / PARAM_SET (the four bytes of the int reinterpreted as a float), which is
+what MAVSDK and QGroundControl expect from a PX4 autopilot. Values persist in a state
+folder as JSON written atomically (a temporary file, then a rename), so a vehicle killed
+mid-write reloads either the old or the new set.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import struct
+import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common
+
+REAL32 = common.MAV_PARAM_TYPE_REAL32
+INT32 = common.MAV_PARAM_TYPE_INT32
+NAME_LENGTH = 16  #: PARAM_VALUE.param_id
+
+
+class ParamError(ValueError):
+    """A parameter that does not exist, or a value it cannot take."""
+
+
+@dataclass(frozen=True)
+class ParamDef:
+    """One parameter: its MAVLink name and type, default, range and meaning (with units)."""
+
+    name: str
+    default: float
+    kind: int = REAL32  #: REAL32 or INT32
+    minimum: float = -math.inf
+    maximum: float = math.inf
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if not 0 < len(self.name) <= NAME_LENGTH or not self.name.isascii():
+            raise ValueError(f"parameter names are 1–{NAME_LENGTH} ASCII characters: {self.name!r}")
+        if self.kind not in (REAL32, INT32):
+            raise ValueError("parameter kind is REAL32 or INT32")
+        self.check(self.default)
+
+    def check(self, value: float) -> float:
+        """``value`` as this parameter stores it, or ParamError if it cannot take it."""
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise ParamError(f"{self.name}: expected a finite number, got {value!r}")
+        if self.kind == INT32:
+            if value != int(value) or not -(2**31) <= value < 2**31:
+                raise ParamError(f"{self.name}: expected a 32-bit integer, got {value!r}")
+            value = int(value)
+        else:
+            value = struct.unpack("<f", struct.pack("<f", float(value)))[0]  # as REAL32 holds it
+        if not self.minimum <= value <= self.maximum:
+            raise ParamError(f"{self.name}: {value!r} is outside [{self.minimum:g}, {self.maximum:g}]")
+        return value
+
+
+def encode(value: float, kind: int) -> float:
+    """The float that carries ``value`` in PARAM_VALUE/PARAM_SET: INT32 bytewise (PX4)."""
+    if kind == INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def decode(carried: float, kind: int) -> float:
+    """The value a PARAM_SET's float carries, for a parameter of ``kind``."""
+    if kind == INT32:
+        return struct.unpack("<i", struct.pack("<f", carried))[0]
+    return float(carried)
+
+
+class ParamStore:
+    """The parameters of one vehicle, in a fixed order (PARAM_VALUE's param_index).
+
+    ``state_dir`` (optional) is where they persist: ``params.json`` is read when the
+    store is made and rewritten atomically after every accepted change. Unknown names or
+    unusable values in the file are skipped (reported by :attr:`load_problems`), never fatal.
+    """
+
+    FILE = "params.json"
+
+    def __init__(self, definitions: Iterable[ParamDef], state_dir: str | os.PathLike | None = None) -> None:
+        self.definitions = {d.name: d for d in definitions}
+        self.order = list(self.definitions)
+        self.values = {name: d.check(d.default) for name, d in self.definitions.items()}
+        self.path = Path(state_dir) / self.FILE if state_dir is not None else None
+        self.load_problems: list[str] = []
+        if self.path is not None and self.path.exists():
+            self._load()
+
+    def _load(self) -> None:
+        try:
+            saved = json.loads(self.path.read_text())
+            if not isinstance(saved, dict):
+                raise ValueError("not a JSON object")
+        except (OSError, ValueError) as error:
+            self.load_problems.append(f"{self.path}: {error}")
+            return
+        for name, value in saved.items():
+            try:
+                self.values[name] = self._definition(name).check(value)
+            except ParamError as error:
+                self.load_problems.append(str(error))
+
+    def _definition(self, name: str) -> ParamDef:
+        if name not in self.definitions:
+            raise ParamError(f"no parameter {name!r}")
+        return self.definitions[name]
+
+    def __len__(self) -> int:
+        return len(self.order)
+
+    def get(self, name: str) -> float:
+        """The value of ``name`` (ParamError if there is no such parameter)."""
+        self._definition(name)
+        return self.values[name]
+
+    def index(self, name: str) -> int:
+        """param_index of ``name``."""
+        self._definition(name)
+        return self.order.index(name)
+
+    def name_at(self, index: int) -> str:
+        """The name at param_index ``index`` (ParamError when out of range)."""
+        if not 0 <= index < len(self.order):
+            raise ParamError(f"no parameter at index {index}")
+        return self.order[index]
+
+    def set(self, name: str, value: float) -> float:
+        """Set and persist ``name``; returns the stored value. Nothing changes on ParamError."""
+        stored = self._definition(name).check(value)
+        values = {**self.values, name: stored}
+        self._save(values)
+        self.values = values
+        return stored
+
+    def set_carried(self, name: str, carried: float) -> float:
+        """Set ``name`` from the float a PARAM_SET carries (INT32 decoded bytewise)."""
+        return self.set(name, decode(carried, self._definition(name).kind))
+
+    def carried(self, name: str) -> tuple[float, int]:
+        """(param_value, param_type) for PARAM_VALUE."""
+        d = self._definition(name)
+        return encode(self.values[name], d.kind), d.kind
+
+    def _save(self, values: dict[str, float]) -> None:
+        if self.path is None:
+            return
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".params-", dir=self.path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(values, f, indent=1, sort_keys=True)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise

@@ -1,0 +1,88 @@
+"""Vehicle parameters: PX4's int-in-float encoding, validation, atomic persistence."""
+
+import json
+import math
+import struct
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from pymavlink.dialects.v20 import common
+
+from sitl.params import INT32, REAL32, ParamDef, ParamError, ParamStore, decode, encode
+
+DEFS = [
+    ParamDef("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.2, 100.0, "take-off altitude, m"),
+    ParamDef("COM_DL_LOSS_T", 5, INT32, 1, 300, "GCS link loss time-out, s"),
+    ParamDef("BAT_LOW_THR", 10.8, REAL32, 9.0, 12.6, "low battery warning, V"),
+]
+
+
+def test_int32_travels_bytewise_in_the_float():
+    carried = encode(5, INT32)
+    assert struct.pack("<f", carried) == struct.pack("<i", 5)
+    assert decode(carried, INT32) == 5
+    assert encode(2.5, REAL32) == 2.5 and decode(2.5, REAL32) == 2.5
+
+
+@given(st.integers(-(2**31), 2**31 - 1))
+def test_int32_round_trip_through_a_mavlink_frame(value):
+    msg = common.MAVLink_param_value_message(b"COM_DL_LOSS_T", encode(value, INT32), INT32, 3, 1)
+    frame = msg.pack(common.MAVLink(None, srcSystem=1, srcComponent=1))
+    parsed = common.MAVLink(None).parse_char(frame)
+    assert decode(parsed.param_value, INT32) == value or math.isnan(parsed.param_value)
+
+
+def test_definitions_are_checked():
+    with pytest.raises(ValueError):
+        ParamDef("A_NAME_LONGER_THAN_16", 0.0)
+    with pytest.raises(ParamError):
+        ParamDef("X", 5.0, REAL32, 0.0, 1.0)
+    with pytest.raises(ValueError):
+        ParamDef("X", 0.0, 99)
+
+
+def test_get_set_index_and_errors():
+    store = ParamStore(DEFS)
+    assert len(store) == 3 and store.get("COM_DL_LOSS_T") == 5
+    assert store.index("BAT_LOW_THR") == 2 and store.name_at(0) == "MIS_TAKEOFF_ALT"
+    assert store.set("MIS_TAKEOFF_ALT", 1) == 1.0
+    assert store.set("BAT_LOW_THR", 10.9) == pytest.approx(10.9, rel=1e-7)  # held as REAL32
+    for name, value in [("MIS_TAKEOFF_ALT", 500.0), ("COM_DL_LOSS_T", 2.5), ("COM_DL_LOSS_T", float("nan")),
+                        ("NOPE", 1.0), ("MIS_TAKEOFF_ALT", True)]:
+        with pytest.raises(ParamError):
+            store.set(name, value)
+    assert store.get("MIS_TAKEOFF_ALT") == 1.0 and store.get("COM_DL_LOSS_T") == 5
+    with pytest.raises(ParamError):
+        store.name_at(3)
+    assert store.set_carried("COM_DL_LOSS_T", encode(9, INT32)) == 9
+    assert store.carried("COM_DL_LOSS_T") == (encode(9, INT32), INT32)
+
+
+def test_values_survive_a_restart_and_writes_are_atomic(tmp_path):
+    store = ParamStore(DEFS, tmp_path)
+    store.set("COM_DL_LOSS_T", 12)
+    store.set("MIS_TAKEOFF_ALT", 1.5)
+    assert json.loads((tmp_path / "params.json").read_text())["COM_DL_LOSS_T"] == 12
+    assert [p.name for p in tmp_path.iterdir()] == ["params.json"]  # no temporary left behind
+    again = ParamStore(DEFS, tmp_path)
+    assert again.get("COM_DL_LOSS_T") == 12 and again.get("MIS_TAKEOFF_ALT") == 1.5
+    assert again.load_problems == []
+
+
+def test_a_bad_state_file_is_reported_not_fatal(tmp_path):
+    (tmp_path / "params.json").write_text('{"COM_DL_LOSS_T": 1000, "GONE": 1, "MIS_TAKEOFF_ALT": 3.0}')
+    store = ParamStore(DEFS, tmp_path)
+    assert store.get("COM_DL_LOSS_T") == 5 and store.get("MIS_TAKEOFF_ALT") == 3.0
+    assert len(store.load_problems) == 2
+    (tmp_path / "params.json").write_text("{not json")
+    broken = ParamStore(DEFS, tmp_path)
+    assert broken.get("MIS_TAKEOFF_ALT") == 2.5 and len(broken.load_problems) == 1
+
+
+def test_a_failed_write_changes_nothing(tmp_path):
+    (tmp_path / "state").write_text("a file where the folder should be")
+    store = ParamStore(DEFS, tmp_path / "state")
+    with pytest.raises(OSError):
+        store.set("COM_DL_LOSS_T", 7)
+    assert store.get("COM_DL_LOSS_T") == 5
