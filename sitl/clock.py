@@ -1,0 +1,69 @@
+"""Simulated time for a vehicle process: the one place that reads the wall clock.
+
+A :class:`SimClock` runs simulated time at ``speedup`` × the wall clock and paces a
+fixed-step loop: :meth:`wait_s` says how long to sleep before the next step is due, and
+a step that starts later than due is counted (and the lateness recorded), so a vehicle
+that cannot keep up says so instead of drifting silently. Simulated time never jumps:
+a late loop runs its steps back to back until it has caught up.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+
+@dataclass
+class SimClock:
+    """Simulated seconds at ``speedup`` × the wall clock, advanced in steps of ``dt_s``.
+
+    Parameters
+    ----------
+    dt_s
+        The simulated length of one step, s.
+    speedup
+        Simulated seconds per wall second (> 0).
+    wall
+        The wall clock, seconds (monotonic); tests pass a fake one.
+    late_tolerance_s
+        A step counts as late when it starts more than this many *wall* seconds after
+        it was due.
+    """
+
+    dt_s: float
+    speedup: float = 1.0
+    wall: Callable[[], float] = time.monotonic
+    late_tolerance_s: float = 0.002
+    steps: int = 0  #: steps taken
+    late_steps: int = 0  #: steps that started late
+    worst_lateness_s: float = 0.0  #: the latest start seen, wall seconds
+    _origin: float = field(default=0.0, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.dt_s <= 0 or self.speedup <= 0:
+            raise ValueError("dt_s and speedup must be positive")
+        self._origin = self.wall()
+
+    @property
+    def now_s(self) -> float:
+        """Simulated time of the next step, s."""
+        return self.steps * self.dt_s
+
+    def due_wall_s(self) -> float:
+        """When (wall clock) the next step is due."""
+        return self._origin + self.now_s / self.speedup
+
+    def wait_s(self) -> float:
+        """Wall seconds to sleep before the next step (0 when it is due or overdue)."""
+        return max(0.0, self.due_wall_s() - self.wall())
+
+    def tick(self) -> float:
+        """Take the next step: returns its simulated time and records whether it was late."""
+        lateness = self.wall() - self.due_wall_s()
+        if lateness > self.late_tolerance_s:
+            self.late_steps += 1
+        self.worst_lateness_s = max(self.worst_lateness_s, lateness)
+        t = self.now_s
+        self.steps += 1
+        return t
