@@ -27,6 +27,7 @@ import numpy as np
 
 from mission.dwell import neighbour_averages
 from mission.event_triggered import EventNetwork
+from mission.graphs import Graph
 from mission.ideal import RECORD_STEP_S, IdealRun
 from mission.linear_agents import Qbot
 from mission.missionfile import Mission
@@ -85,8 +86,9 @@ class FleetRun(IdealRun):
         if robots.sum() > 1:
             r = xy[:, robots]
             dist = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1)
-            touching = dist <= d + TOUCH_SLACK_M
-            ok &= np.array([_connected(t) for t in touching])
+            touching = (dist <= d + TOUCH_SLACK_M) & ~np.eye(r.shape[1], dtype=bool)
+            ids = tuple(range(r.shape[1]))
+            ok &= np.array([Graph(ids, t.astype(float)).is_connected() for t in touching])
         if quads.any():
             if robots.any():
                 centre = xy[:, robots].mean(axis=1)
@@ -111,17 +113,6 @@ class FleetRun(IdealRun):
         out["model"] = "vehicles"
         out.update(self.limits)
         return out
-
-
-def _connected(adjacency: np.ndarray) -> bool:
-    seen, frontier = {0}, [0]
-    while frontier:
-        i = frontier.pop()
-        for j in np.flatnonzero(adjacency[i]):
-            if int(j) not in seen:
-                seen.add(int(j))
-                frontier.append(int(j))
-    return len(seen) == len(adjacency)
 
 
 class _Fleet:
@@ -414,14 +405,14 @@ class _EventTriggered(_Protocol):
 
     def at(self, t: float) -> None:
         f = self.fleet
-        changed = sorted(self.net.process(t, f.positions()))
+        x = f.positions()
+        changed = sorted(self.net.process(t, x))
         if not changed:
             return
         self.u = self.net.controls()
         robots = [int(self.robot_row[i]) for i in changed if f.robots[i]]
         if robots:
             f.robot_ctl.update(t, f.pose, self.u[f.robots], which=np.array(robots))
-        x = f.positions()
         for i in changed:
             if f.quads[i]:
                 f.quad_sp[self.quad_row[i], :2] = x[i]

@@ -25,12 +25,17 @@ def test_int32_travels_bytewise_in_the_float():
     assert encode(2.5, REAL32) == 2.5 and decode(2.5, REAL32) == 2.5
 
 
-@given(st.integers(-(2**31), 2**31 - 1))
+def _not_nan_bits(value: int) -> bool:
+    """Ints whose four bytes do not spell a NaN float, which a float path may not keep bit-exact."""
+    return not math.isnan(struct.unpack("<f", struct.pack("<i", value))[0])
+
+
+@given(st.integers(-(2**31), 2**31 - 1).filter(_not_nan_bits))
 def test_int32_round_trip_through_a_mavlink_frame(value):
     msg = common.MAVLink_param_value_message(b"COM_DL_LOSS_T", encode(value, INT32), INT32, 3, 1)
     frame = msg.pack(common.MAVLink(None, srcSystem=1, srcComponent=1))
     parsed = common.MAVLink(None).parse_char(frame)
-    assert decode(parsed.param_value, INT32) == value or math.isnan(parsed.param_value)
+    assert decode(parsed.param_value, INT32) == value
 
 
 def test_definitions_are_checked():

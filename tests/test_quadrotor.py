@@ -60,14 +60,19 @@ def test_duty_map_and_hover_duty():
     assert hover_duty(P.mass_kg + 0.17) < DUTY_MAX
 
 
+def assert_stays_put(quad, duty, samples):
+    """With its motors spun up to ``duty``, the vehicle does not move over ``samples`` 5 ms samples."""
+    spun_up(quad, duty)
+    start = quad.x.copy()
+    for k in range(samples):
+        quad.step(k * 5e-3, duty, substeps=5)
+    np.testing.assert_allclose(quad.x, start, atol=1e-9)
+
+
 def test_hover_equilibrium_stays_put():
     quad = Quadrotors(1, pos_enu_m=(0.5, -0.2, 1.0), yaw_rad=0.7)
     duty = np.full((1, 4), hover_duty(P.mass_kg))
-    spun_up(quad, duty)
-    start = quad.x.copy()
-    for k in range(400):
-        quad.step(k * 5e-3, duty, substeps=5)
-    np.testing.assert_allclose(quad.x, start, atol=1e-9)
+    assert_stays_put(quad, duty, 400)
 
 
 def test_rotation_matrix_is_zyx_and_orthonormal():
@@ -219,11 +224,7 @@ def test_payload_shifts_the_hover_duties():
     assert np.all((DUTY_MIN < duty) & (duty < DUTY_MAX))
     assert duty[0, 0] > duty[0, 2] and duty[0, 3] > duty[0, 1]
     assert duty.mean() > hover_duty(P.mass_kg)
-    spun_up(quad, duty)
-    start = quad.x.copy()
-    for k in range(200):
-        quad.step(k * 5e-3, duty, substeps=5)
-    np.testing.assert_allclose(quad.x, start, atol=1e-9)
+    assert_stays_put(quad, duty, 200)
 
 
 def test_gust_is_seeded_per_vehicle_with_its_rms():
