@@ -1,0 +1,484 @@
+"""MAVLink mission items, their validation, and the vehicle side of the mission protocol.
+
+Pure: :class:`MissionTransfer` is fed decoded messages and the time and returns the messages
+to send (built with the caller's pymavlink ``MAVLink`` object); it never touches a socket.
+
+Supported, for :func:`check_items` (anything else is refused with the reason):
+
+- mission (MAV_MISSION_TYPE_MISSION): NAV_WAYPOINT 16, NAV_LOITER_UNLIM 17, NAV_LOITER_TIME 19,
+  NAV_RETURN_TO_LAUNCH 20, NAV_LAND 21, NAV_TAKEOFF 22, NAV_DELAY 93 (what MAVSDK sends for a
+  ``loiter_time_s``; only its delay form, param1 s), DO_JUMP 177 (param2 repeats, −1 for ever),
+  DO_CHANGE_SPEED 178 (param2 m/s, −1 no change, −2 default). No camera or gimbal items:
+  these vehicles carry neither. A ground rover refuses NAV_TAKEOFF and climb or descent
+  speeds, and ignores altitudes (its NAV_LAND is the autopilot's: stop and disarm).
+- fence (MAV_MISSION_TYPE_FENCE): NAV_FENCE_RETURN_POINT, NAV_FENCE_POLYGON_VERTEX_INCLUSION /
+  _EXCLUSION (param1 vertices, consecutive items), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
+  (param1 radius m); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
+  stored, and served back on download; the vehicle does not enforce fences or use rally points.
+- frames: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_INT 5, GLOBAL_RELATIVE_ALT_INT 6 for items
+  with a position; those and MISSION 2 for items without one (QGC and MAVSDK put DO_ items in
+  frame 2, MAVProxy in 0 or 3). NAV_TAKEOFF and NAV_LAND at lat = lon = 0 (or NaN in a legacy
+  MISSION_ITEM) mean "where the vehicle is".
+- a loop of DO_JUMPs that passes no NAV item would spin without time passing: refused.
+
+MAV_MISSION_TYPE_ALL (255) is accepted only by MISSION_CLEAR_ALL.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from mission.dialect import concord as mavlink
+
+MISSION, FENCE, RALLY = mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY
+ALL = mavlink.MAV_MISSION_TYPE_ALL
+TYPES = (MISSION, FENCE, RALLY)
+MAX_ITEMS = 1000  #: per mission type
+GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  #: x, y are latitude, longitude (× 1e7 in ITEM_INT)
+_FRAMES = frozenset({0, 3, 5, 6})
+_RELATIVE = frozenset({3, 6})
+WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY, JUMP, SPEED = 16, 17, 19, 20, 21, 22, 93, 177, 178
+RETURN_POINT, POLY_IN, POLY_OUT, CIRCLE_IN, CIRCLE_OUT, RALLY_POINT = 5000, 5001, 5002, 5003, 5004, 5100
+COMMANDS = {
+    MISSION: frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY, JUMP, SPEED}),
+    FENCE: frozenset({RETURN_POINT, POLY_IN, POLY_OUT, CIRCLE_IN, CIRCLE_OUT}),
+    RALLY: frozenset({RALLY_POINT}),
+}
+_NAV = frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY})  #: they take time
+_PLACED = frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, LAND, TAKEOFF}) | COMMANDS[FENCE] | COMMANDS[RALLY]
+_ALTITUDE = frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, TAKEOFF, RALLY_POINT})  #: z is used (quad)
+
+
+def command_name(command: int) -> str:
+    """``NAV_WAYPOINT`` for 16: the MAV_CMD name without its prefix, or ``command N``."""
+    entry = mavlink.enums["MAV_CMD"].get(command)
+    return entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {command}"
+
+
+class Rejection(str):
+    """Why items were refused (a str, for STATUSTEXT) carrying ``result``, the MAV_MISSION_RESULT."""
+
+    def __new__(cls, text: str, result: int = mavlink.MAV_MISSION_INVALID) -> Rejection:
+        self = super().__new__(cls, text)
+        self.result = result
+        return self
+
+
+def _e7(degrees: float) -> int | float:
+    return round(degrees * 1e7) if math.isfinite(degrees) else degrees
+
+
+def _int32(v: int | float) -> int:
+    return int(round(v)) if math.isfinite(v) and -(2**31) <= round(v) < 2**31 else 0
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as MISSION_ITEM_INT carries it: in global frames x, y are lat/lon × 1e7 (ints).
+
+    Other frames keep x, y as received. A legacy MISSION_ITEM's non-finite lat/lon stays a float
+    NaN (and becomes 0 in a MISSION_ITEM_INT).
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int = 0
+    autocontinue: int = 1
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    x: int | float = 0
+    y: int | float = 0
+    z: float = 0.0
+    mission_type: int = MISSION
+
+    @classmethod
+    def from_msg(cls, msg) -> MissionItem:
+        """From a decoded MISSION_ITEM_INT, or a legacy MISSION_ITEM (degrees → 1e7 ints)."""
+        x, y = msg.x, msg.y
+        if msg.get_type() == "MISSION_ITEM" and msg.frame in GLOBAL_FRAMES:
+            x, y = _e7(x), _e7(y)
+        return cls(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
+                   msg.param3, msg.param4, x, y, msg.z, getattr(msg, "mission_type", MISSION))
+
+    def _fields(self) -> tuple:
+        return (self.seq, self.frame, self.command, self.current, self.autocontinue,
+                self.param1, self.param2, self.param3, self.param4)
+
+    def to_msg(self, mav, target_system: int, target_component: int):
+        """This item as a MISSION_ITEM_INT for ``target_system``/``target_component``."""
+        return mav.mission_item_int_encode(target_system, target_component, *self._fields(),
+                                           _int32(self.x), _int32(self.y), self.z, self.mission_type)
+
+    def to_legacy_msg(self, mav, target_system: int, target_component: int):
+        """This item as a legacy MISSION_ITEM (float degrees in global frames)."""
+        scale = 1e-7 if self.frame in GLOBAL_FRAMES else 1.0
+        return mav.mission_item_encode(target_system, target_component, *self._fields(),
+                                       self.x * scale, self.y * scale, self.z, self.mission_type)
+
+    @property
+    def lat_deg(self) -> float:
+        """Latitude in degrees (global frames; NaN otherwise)."""
+        return self.x * 1e-7 if self.frame in GLOBAL_FRAMES else math.nan
+
+    @property
+    def lon_deg(self) -> float:
+        """Longitude in degrees (global frames; NaN otherwise)."""
+        return self.y * 1e-7 if self.frame in GLOBAL_FRAMES else math.nan
+
+    @property
+    def relative_alt(self) -> bool:
+        """z is above home (GLOBAL_RELATIVE_ALT frames), not above mean sea level."""
+        return self.frame in _RELATIVE
+
+    @property
+    def here(self) -> bool:
+        """A NAV_TAKEOFF or NAV_LAND at lat = lon = 0 (or NaN): where the vehicle is."""
+        unset = [not math.isfinite(v) or v == 0 for v in (self.x, self.y)]
+        return self.command in (TAKEOFF, LAND) and all(unset)
+
+
+def _number(v: float, what: str, low: float = -math.inf, nan_ok: bool = False) -> str | None:
+    if math.isnan(v):
+        return None if nan_ok else f"{what} is not a number"
+    return None if math.isfinite(v) and v >= low else f"{what} {v:g} is out of range"
+
+
+def _whole(v: float, low: int) -> bool:
+    return math.isfinite(v) and v == int(v) and v >= low
+
+
+def _check_item(it: MissionItem, kind: str) -> tuple[int, str] | None:
+    M, cmd = mavlink, it.command
+    if cmd not in COMMANDS[it.mission_type]:
+        return M.MAV_MISSION_UNSUPPORTED, "command not supported"
+    if kind == "rover" and cmd == TAKEOFF:
+        return M.MAV_MISSION_UNSUPPORTED, "takeoff not applicable to a ground rover"
+    if it.frame not in (_FRAMES if cmd in _PLACED else _FRAMES | {M.MAV_FRAME_MISSION}):
+        entry = M.enums["MAV_FRAME"].get(it.frame)
+        return M.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {entry.name if entry else it.frame} not supported"
+    if cmd in _PLACED and not it.here:
+        for v, limit, what, code in ((it.x, 90e7, "latitude", M.MAV_MISSION_INVALID_PARAM5_X),
+                                     (it.y, 180e7, "longitude", M.MAV_MISSION_INVALID_PARAM6_Y)):
+            if not (math.isfinite(v) and abs(v) <= limit):
+                return code, f"{what} {v * 1e-7:g} is not a valid coordinate"
+    if kind == "quad" and cmd in _ALTITUDE:
+        if (problem := _number(it.z, "altitude")) is not None:
+            return M.MAV_MISSION_INVALID_PARAM7, problem
+        if it.relative_alt and (it.z < 0 or (cmd == TAKEOFF and it.z <= 0)):
+            return M.MAV_MISSION_INVALID_PARAM7, f"altitude {it.z:g} m is not above home"
+    p1, p2 = it.param1, it.param2
+    checks = {
+        WAYPOINT: [(1, _number(p1, "hold time", 0, True)), (2, _number(p2, "acceptance radius", 0, True))],
+        LOITER_TIME: [(1, _number(p1, "loiter time", 0))],
+        DELAY: [(1, "waiting for a time of day is not supported" if p1 == -1 else _number(p1, "delay", 0))],
+        JUMP: [(2, None if _whole(p2, -1) else f"repeat count {p2:g} is not a whole number ≥ −1")],
+        SPEED: [(1, None if p1 in ((0, 1) if kind == "rover" else (0, 1, 2, 3)) else f"speed type {p1:g} not supported"),
+                (2, None if p2 in (-1, -2) else _number(p2, "speed", 0))],
+        POLY_IN: [(1, None if _whole(p1, 3) else f"vertex count {p1:g} is not a whole number ≥ 3")],
+        CIRCLE_IN: [(1, None if math.isfinite(p1) and p1 > 0 else f"radius {p1:g} is not positive")],
+    }
+    checks[POLY_OUT], checks[CIRCLE_OUT] = checks[POLY_IN], checks[CIRCLE_IN]
+    for n, problem in checks.get(cmd, []):
+        if problem is not None:
+            return getattr(M, f"MAV_MISSION_INVALID_PARAM{n}"), problem
+    if cmd in (WAYPOINT, LOITER_UNLIM, TAKEOFF, LAND) and math.isinf(it.param4):
+        return M.MAV_MISSION_INVALID_PARAM4, "yaw is not finite"
+    return None
+
+
+def _check_structure(items: Sequence[MissionItem]) -> Rejection | None:
+    n, i = len(items), 0
+    for k, it in enumerate(items):
+        if it.command == JUMP and not (_whole(it.param1, 0) and it.param1 < n):
+            return Rejection(f"item {k} (DO_JUMP): target {it.param1:g} is not an item of this mission",
+                             mavlink.MAV_MISSION_INVALID_PARAM1)
+    while i < n:  # a polygon of N vertices is N consecutive items of one command, each saying N
+        it = items[i]
+        count = int(it.param1) if it.command in (POLY_IN, POLY_OUT) else 1
+        if any(g.command != it.command or g.param1 != it.param1 for g in items[i:i + count]) or i + count > n:
+            return Rejection(f"item {i} ({command_name(it.command)}): a polygon of {count} vertices needs "
+                             f"{count} consecutive items", mavlink.MAV_MISSION_INVALID)
+        i += count
+    if (k := _spin(items)) is not None:
+        return Rejection(f"item {k} ({command_name(items[k].command)}): in a DO_JUMP loop with no "
+                         "navigation item", mavlink.MAV_MISSION_INVALID)
+    return None
+
+
+def _next(items: Sequence[MissionItem], i: int) -> list[int]:
+    """The non-NAV items executed right after non-NAV item i (its successor, a DO_JUMP's target)."""
+    nexts = [i + 1] + ([int(items[i].param1)] if items[i].command == JUMP else [])
+    return [j for j in nexts if j < len(items) and items[j].command not in _NAV]
+
+
+def _spin(items: Sequence[MissionItem]) -> int | None:
+    """An item on a cycle of DO_ items only (which would loop with no time passing), or None."""
+    state = [0] * len(items)  # 0 unseen, 1 on the depth-first stack, 2 done
+    for start, it in enumerate(items):
+        if state[start] or it.command in _NAV:
+            continue
+        state[start], stack = 1, [(start, iter(_next(items, start)))]
+        while stack:
+            i, nexts = stack[-1]
+            j = next(nexts, None)
+            if j is None:
+                state[i] = 2
+                stack.pop()
+            elif state[j] == 1:
+                return i
+            elif state[j] == 0:
+                state[j] = 1
+                stack.append((j, iter(_next(items, j))))
+    return None
+
+
+def check_items(items: Sequence[MissionItem], kind: str, mission_type: int = MISSION) -> Rejection | None:
+    """None if every item can be stored and executed by a ``kind`` ("quad" or "rover") vehicle.
+
+    Otherwise one line saying which item and why, as a :class:`Rejection` (a str) whose
+    ``result`` is the MAV_MISSION_RESULT for MISSION_ACK.
+    """
+    if kind not in ("quad", "rover"):
+        raise ValueError(f"vehicle kind is 'quad' or 'rover', not {kind!r}")
+    if mission_type not in TYPES:
+        return Rejection(f"mission type {mission_type} cannot be stored", mavlink.MAV_MISSION_UNSUPPORTED)
+    if len(items) > MAX_ITEMS:
+        return Rejection(f"{len(items)} items: at most {MAX_ITEMS} fit", mavlink.MAV_MISSION_NO_SPACE)
+    for i, it in enumerate(items):
+        if it.seq != i:
+            return Rejection(f"item {i} has seq {it.seq}: items are numbered 0, 1, 2, ...",
+                             mavlink.MAV_MISSION_INVALID_SEQUENCE)
+        if it.mission_type != mission_type:
+            return Rejection(f"item {i} is of mission type {it.mission_type}, not {mission_type}")
+        if (problem := _check_item(it, kind)) is not None:
+            return Rejection(f"item {i} ({command_name(it.command)}): {problem[1]}", problem[0])
+    return _check_structure(items)
+
+
+@dataclass
+class _Upload:
+    peer: tuple[int, int]
+    mission_type: int
+    count: int
+    sent_s: float  #: when the present request went out
+    legacy: bool = False  #: ask with MISSION_REQUEST (the peer answered a legacy MISSION_ITEM)
+    last_legacy: bool = False  #: the form of the request last sent
+    tries: int = 0  #: resends of the present request
+    items: list[MissionItem] = field(default_factory=list)
+
+
+@dataclass
+class _Download:
+    items: tuple[MissionItem, ...]  #: snapshot taken at MISSION_REQUEST_LIST
+    seen_s: float
+
+
+class MissionTransfer:
+    """The vehicle side of the MAVLink mission protocol, for missions, fences and rally points.
+
+    Feed it every mission-protocol message for this vehicle (:attr:`HANDLED`) with
+    :meth:`handle` and call :meth:`poll` every tick; both return the messages to send.
+
+    Upload: MISSION_COUNT → MISSION_REQUEST_INT seq 0; each next request only once the
+    expected item has arrived (a duplicate or out-of-order item is ignored and counted in
+    :attr:`ignored`: answering duplicates makes MAVSDK uploads time out); a repeated
+    MISSION_COUNT from the uploader restarts the upload. With no item for ``timeout_s`` the
+    request is sent again, up to ``retries`` times, alternately as MISSION_REQUEST so that
+    clients that only know the legacy protocol find it; then the upload is abandoned with
+    MISSION_ACK OPERATION_CANCELLED. A peer that answers with MISSION_ITEM is asked with
+    MISSION_REQUEST from then on; a MISSION_ACK UNSUPPORTED from it switches the form (as
+    PX4 does). When every item has arrived ``commit(mission_type, items)`` decides: None
+    accepts (MISSION_ACK ACCEPTED), a reason refuses (MISSION_ACK with the reason's
+    ``result`` if it is a :class:`Rejection`, else INVALID) and nothing is stored, so a failed
+    upload leaves the old mission in place. Count 0 commits an empty list (a clear). One
+    upload at a time per vehicle: another peer's MISSION_COUNT meanwhile is answered DENIED.
+
+    Download: MISSION_REQUEST_LIST → MISSION_COUNT of a snapshot of ``stored(mission_type)``;
+    MISSION_REQUEST_INT (MISSION_REQUEST) for a seq → that item as MISSION_ITEM_INT
+    (MISSION_ITEM); the client's MISSION_ACK ends it. A request without a REQUEST_LIST is
+    served from the present list. Sessions are kept per (peer system, component, mission
+    type), at most ``max_downloads``, and dropped after ``download_timeout_s`` of silence.
+
+    MISSION_CLEAR_ALL commits empty lists (all three types for MAV_MISSION_TYPE_ALL).
+    Out-of-range fields get their MISSION_ACK error: a count above ``max_items`` NO_SPACE, a
+    seq outside the list INVALID_SEQUENCE, an unknown mission type UNSUPPORTED. Messages for
+    another system or component are ignored. Refusals and time-outs also leave a
+    (MAV_SEVERITY, text) notice for STATUSTEXT (:meth:`drain_notices`).
+
+    ``t_s`` may be any clock in seconds, ``timeout_s`` in the same unit: with simulated time
+    at a speedup X, 0.25 s of wall time is ``timeout_s = 0.25 * X``.
+    """
+
+    HANDLED = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST",
+                         "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL"})
+
+    def __init__(
+        self,
+        mav,
+        commit: Callable[[int, list[MissionItem]], str | None],
+        stored: Callable[[int], Sequence[MissionItem]],
+        timeout_s: float = 0.25,
+        retries: int = 10,
+        max_items: int = MAX_ITEMS,
+        download_timeout_s: float = 5.0,
+        max_downloads: int = 16,
+    ) -> None:
+        self.mav, self.commit, self.stored = mav, commit, stored
+        self.timeout_s, self.retries, self.max_items = timeout_s, retries, max_items
+        self.download_timeout_s, self.max_downloads = download_timeout_s, max_downloads
+        self.upload: _Upload | None = None
+        self.downloads: dict[tuple[int, int, int], _Download] = {}
+        self.ignored = 0  #: messages that got no answer: duplicates, strays, other targets
+        self._legacy_peers: set[tuple[int, int]] = set()
+        self._done: tuple | None = None  # (peer, mission_type, last seq, result) of the last upload
+        self._notices: list[tuple[int, str]] = []
+
+    def drain_notices(self) -> list[tuple[int, str]]:
+        """(MAV_SEVERITY, text) of refusals and time-outs since the last call."""
+        notices, self._notices = self._notices, []
+        return notices
+
+    def handle(self, t_s: float, msg) -> list:
+        """The messages to send in answer to ``msg`` (any decoded message; others give [])."""
+        name = msg.get_type()
+        if name not in self.HANDLED:
+            return []
+        if msg.target_system not in (0, self.mav.srcSystem) or msg.target_component not in (
+                0, self.mav.srcComponent, mavlink.MAV_COMP_ID_MISSIONPLANNER):
+            self.ignored += 1
+            return []
+        peer = (msg.get_srcSystem(), msg.get_srcComponent())
+        if name in ("MISSION_ITEM", "MISSION_ITEM_INT"):
+            return self._on_item(t_s, msg, peer, name == "MISSION_ITEM")
+        if name in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
+            return self._on_request(t_s, msg, peer, name == "MISSION_REQUEST")
+        return getattr(self, f"_on_{name[8:].lower()}")(t_s, msg, peer)
+
+    def poll(self, t_s: float) -> list:
+        """Resend a request that got no answer, give up after ``retries``; expire downloads."""
+        out = []
+        up = self.upload
+        if up is not None and t_s - up.sent_s >= self.timeout_s:
+            if up.tries >= self.retries:
+                self.upload = None
+                self._notice(mavlink.MAV_SEVERITY_WARNING, f"mission upload timed out at item {len(up.items)} "
+                                                           f"of {up.count}; the old one is kept")
+                out.append(self._ack(up.peer, up.mission_type, mavlink.MAV_MISSION_OPERATION_CANCELLED))
+            else:
+                up.tries += 1
+                out.append(self._request(up, t_s, up.legacy != (up.tries % 2 == 1)))
+        for key in [k for k, d in self.downloads.items() if t_s - d.seen_s >= self.download_timeout_s]:
+            del self.downloads[key]
+        return out
+
+    # --- upload ---
+
+    def _on_count(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+        mt, up = msg.mission_type, self.upload
+        if up is not None and up.peer != peer:
+            self._notice(mavlink.MAV_SEVERITY_WARNING, "mission upload refused: another is in progress")
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_DENIED)]
+        self.upload = None
+        if mt not in TYPES:
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
+        if msg.count > self.max_items:
+            self._notice(mavlink.MAV_SEVERITY_WARNING, f"mission of {msg.count} items refused: at most "
+                                                       f"{self.max_items} fit")
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_NO_SPACE)]
+        if msg.count == 0:
+            return [self._commit(peer, mt, [])]
+        self.upload = _Upload(peer, mt, msg.count, t_s, legacy=peer in self._legacy_peers)
+        return [self._request(self.upload, t_s, self.upload.legacy)]
+
+    def _on_item(self, t_s: float, msg, peer: tuple[int, int], legacy: bool) -> list:
+        up, mt = self.upload, getattr(msg, "mission_type", MISSION)
+        if up is None or up.peer != peer or up.mission_type != mt or msg.seq != len(up.items):
+            if up is None and self._done is not None and self._done[:3] == (peer, mt, msg.seq):
+                return [self._ack(peer, mt, self._done[3])]  # our final ACK was lost: say it again
+            self.ignored += 1
+            return []
+        up.items.append(MissionItem.from_msg(msg))
+        up.legacy = legacy
+        (self._legacy_peers.add if legacy else self._legacy_peers.discard)(peer)
+        if len(up.items) < up.count:
+            up.tries = 0
+            return [self._request(up, t_s, legacy)]
+        self.upload = None
+        return [self._commit(peer, mt, up.items)]
+
+    def _on_ack(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+        up = self.upload
+        if up is not None and up.peer == peer and up.mission_type == msg.mission_type:
+            if msg.type == mavlink.MAV_MISSION_UNSUPPORTED and up.tries < self.retries:
+                up.tries += 1  # the peer wants the other request form
+                up.legacy = not up.last_legacy
+                return [self._request(up, t_s, up.legacy)]
+            if msg.type != mavlink.MAV_MISSION_ACCEPTED:  # the uploader gave up or cancelled
+                self.upload = None
+            return []
+        self.downloads.pop((*peer, msg.mission_type), None)
+        return []
+
+    def _on_clear_all(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+        mt = msg.mission_type
+        if mt != ALL and mt not in TYPES:
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
+        if self.upload is not None and self.upload.peer == peer and mt in (ALL, self.upload.mission_type):
+            self.upload = None
+        results = [self._commit(peer, t, [], ack=False) for t in (TYPES if mt == ALL else (mt,))]
+        return [self._ack(peer, mt, next((r for r in results if r), mavlink.MAV_MISSION_ACCEPTED))]
+
+    def _commit(self, peer: tuple[int, int], mission_type: int, items: list[MissionItem], ack: bool = True):
+        reason = self.commit(mission_type, list(items))
+        result = mavlink.MAV_MISSION_ACCEPTED
+        if reason is not None:
+            result = getattr(reason, "result", mavlink.MAV_MISSION_INVALID)
+            self._notice(mavlink.MAV_SEVERITY_WARNING, f"mission refused: {reason}")
+        if not ack:
+            return result
+        self._done = (peer, mission_type, len(items) - 1, result)
+        return self._ack(peer, mission_type, result)
+
+    # --- download ---
+
+    def _on_request_list(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+        mt = msg.mission_type
+        if mt not in TYPES:
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
+        self.downloads.pop((*peer, mt), None)
+        while len(self.downloads) >= self.max_downloads:
+            del self.downloads[next(iter(self.downloads))]  # the oldest session
+        items = tuple(self.stored(mt))
+        self.downloads[(*peer, mt)] = _Download(items, t_s)
+        return [self.mav.mission_count_encode(*peer, len(items), mt)]
+
+    def _on_request(self, t_s: float, msg, peer: tuple[int, int], legacy: bool) -> list:
+        mt = getattr(msg, "mission_type", MISSION)
+        if mt not in TYPES:
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
+        session = self.downloads.get((*peer, mt))
+        if session is not None:
+            session.seen_s = t_s
+        items = session.items if session is not None else tuple(self.stored(mt))
+        if not 0 <= msg.seq < len(items):
+            return [self._ack(peer, mt, mavlink.MAV_MISSION_INVALID_SEQUENCE)]
+        item = items[msg.seq]
+        return [(item.to_legacy_msg if legacy else item.to_msg)(self.mav, *peer)]
+
+    # --- helpers ---
+
+    def _request(self, up: _Upload, t_s: float, legacy: bool):
+        up.sent_s, up.last_legacy = t_s, legacy
+        encode = self.mav.mission_request_encode if legacy else self.mav.mission_request_int_encode
+        return encode(*up.peer, len(up.items), up.mission_type)
+
+    def _ack(self, peer: tuple[int, int], mission_type: int, result: int):
+        return self.mav.mission_ack_encode(*peer, result, mission_type)
+
+    def _notice(self, severity: int, text: str) -> None:
+        self._notices.append((severity, text))
