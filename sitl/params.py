@@ -57,10 +57,15 @@ class ParamDef:
                 raise ParamError(f"{self.name}: expected a 32-bit integer, got {value!r}")
             value = int(value)
         else:
-            value = struct.unpack("<f", struct.pack("<f", float(value)))[0]  # as REAL32 holds it
-        if not self.minimum <= value <= self.maximum:
+            value = _real32(value)  # as REAL32 holds it; so are the bounds, 0.3 ≤ 0.3 in float32
+        if not _real32(self.minimum) <= value <= _real32(self.maximum):
             raise ParamError(f"{self.name}: {value!r} is outside [{self.minimum:g}, {self.maximum:g}]")
         return value
+
+
+def _real32(value: float) -> float:
+    """``value`` rounded to the nearest float32 (infinities stay)."""
+    return value if math.isinf(value) else struct.unpack("<f", struct.pack("<f", float(value)))[0]
 
 
 def encode(value: float, kind: int) -> float:
