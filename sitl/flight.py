@@ -94,13 +94,29 @@ class AxisGains:
         return self.a - self.b @ self.composite[None, :]
 
 
+@dataclass(frozen=True)
+class Tuning:
+    """The weights and poles the flight controller's gains are designed from (the vehicle's
+    parameters); the defaults are the module's constants."""
+
+    outer_q_pos: float = float(OUTER_Q[0, 0])  #: weight on x − x_d, 1/m²
+    outer_q_vel: float = float(OUTER_Q[1, 1])  #: weight on ẋ, s²/m²
+    outer_r: float = float(OUTER_R[0, 0])  #: weight on θ_d, 1/rad²
+    inner_q_angle: float = float(INNER_Q[0, 0])  #: weight on θ − θ_d, 1/rad²
+    inner_r: float = float(INNER_R[0, 0])  #: weight on the pair input u_θ
+    altitude_pole_rps: float = ALTITUDE_POLE_RPS
+    yaw_pole_rps: float = YAW_POLE_RPS
+
+
 @lru_cache(maxsize=None)
-def axis_gains(axis: str, params: QballX4 = QballX4()) -> AxisGains:
+def axis_gains(axis: str, params: QballX4 = QballX4(), tuning: Tuning = Tuning()) -> AxisGains:
     """LQR gains of the outer (A_x, B_x) and inner (A_θ, B_θ) loops of (5.14) along ``x`` or ``y``."""
     model = quad_axis(axis, params)
     a, b = model.a, model.b
-    outer, _, _ = control.lqr(a[:2, :2], a[:2, 2:3], OUTER_Q, OUTER_R)
-    inner, _, _ = control.lqr(a[2:, 2:], b[2:], INNER_Q, INNER_R)
+    outer_q = np.diag([tuning.outer_q_pos, tuning.outer_q_vel])
+    inner_q = np.diag([tuning.inner_q_angle, 0.0, 0.0])
+    outer, _, _ = control.lqr(a[:2, :2], a[:2, 2:3], outer_q, [[tuning.outer_r]])
+    inner, _, _ = control.lqr(a[2:, 2:], b[2:], inner_q, [[tuning.inner_r]])
     return AxisGains(a, b, np.asarray(outer, float).ravel(), np.asarray(inner, float).ravel())
 
 
@@ -115,12 +131,12 @@ class PidGains:
     kd_yaw: float
 
 
-def pid_gains(params: QballX4 = QballX4()) -> PidGains:
+def pid_gains(params: QballX4 = QballX4(), tuning: Tuning = Tuning()) -> PidGains:
     """Pole placement on z̈ = (4 K_m / m) u_th (5.14c) and ψ̈ = (2 K_n / I_ZZ) u_ψ (5.13),
     the motor lag (15 rad/s) left out: (s + λ)³ for the PID, (s + λ)² for the PD."""
     bz = 4.0 * params.thrust_gain_n / params.mass_kg
     by = 2.0 * params.yaw_gain_nm / params.izz_kgm2
-    lz, ly = ALTITUDE_POLE_RPS, YAW_POLE_RPS
+    lz, ly = tuning.altitude_pole_rps, tuning.yaw_pole_rps
     return PidGains(3.0 * lz**2 / bz, lz**3 / bz, 3.0 * lz / bz, ly**2 / by, 2.0 * ly / by)
 
 
@@ -307,16 +323,21 @@ class FlightController:
     """
 
     def __init__(self, n: int = 1, law: str = "lqr", params: QballX4 = QballX4(),
-                 rho: float = ISMC_RHO, delta: float = ISMC_DELTA) -> None:
+                 rho: float = ISMC_RHO, delta: float = ISMC_DELTA, tuning: Tuning = Tuning()) -> None:
         if law not in ("lqr", "ismc"):
             raise ValueError("law is 'lqr' or 'ismc'")
         self.n, self.law, self.params, self.rho, self.delta = n, law, params, rho, delta
         self.ops = ops_for(n)
-        self.gains = (axis_gains("x", params), axis_gains("y", params))
-        self.pid = pid_gains(params)
+        self.retune(tuning)
         self.state = FlightState()
         self._key: tuple | None = None
         self._c = np.empty(_GAINS_SIZE)
+
+    def retune(self, tuning: Tuning) -> None:
+        """Redesign the gains from ``tuning`` (takes effect at the next update)."""
+        self.tuning = tuning
+        self.gains = (axis_gains("x", self.params, tuning), axis_gains("y", self.params, tuning))
+        self.pid = pid_gains(self.params, tuning)
 
     def _constants(self) -> np.ndarray:
         """The gains and constants of :func:`_update` (rebuilt if an attribute was replaced)."""

@@ -455,12 +455,19 @@ class RotateMoveStop(RotateRun):
     """
 
     def update(
-        self, t_k: float, pose: np.ndarray, target: np.ndarray, which: np.ndarray | None = None
+        self,
+        t_k: float,
+        pose: np.ndarray,
+        target: np.ndarray,
+        which: np.ndarray | None = None,
+        speed_mps: float | None = None,
     ) -> None:
-        """Head for x̄_i(t_k) of (6.6), ``target`` (N, 2)."""
+        """Head for x̄_i(t_k) of (6.6), ``target`` (N, 2), running at ``speed_mps`` (v̄ if None;
+        the autopilot's go-to uses its cruise speed)."""
         offset = np.reshape(target, (self.n, 2)) - np.reshape(pose, (self.n, 3))[:, :2]
         length = np.hypot(offset[:, 0], offset[:, 1])
-        self._plan(t_k, pose, offset, self.config.rotate_speed_mps, which, limit_m=length)
+        speed = self.config.rotate_speed_mps if speed_mps is None else speed_mps
+        self._plan(t_k, pose, offset, speed, which, limit_m=length)
 
 
 # --- Bumpers ----------------------------------------------------------------------------
