@@ -1,0 +1,1004 @@
+"""The autopilot of one vehicle: modes, arming, commands, missions, failsafes, parameters.
+
+A pure state machine over simulated time: the process calls :meth:`Autopilot.tick` once
+per control tick with the simulated time, and hands it every command, setpoint and
+heartbeat the MAVLink face decodes; it never reads a clock or touches a socket. It looks
+like PX4 to clients (modes, command semantics, parameter names where PX4 has one, see
+:func:`build_params`) and drives a :mod:`sitl.vehicle` backend.
+
+Guidance: every mode reduces to one of three actions — fly to a target, land at a point,
+or stand idle — and a quadrotor flies to its target through a *carrot*, a setpoint that
+moves towards the target at the cruise speed horizontally and the climb/descent rate
+vertically, so that a goto far away never asks the LQR outer loop for a large step. A
+robot is given the target itself (rotate–move–stop at the cruise speed).
+
+Choices where PX4 and the issue leave room, by mode:
+
+- POSITION has no sticks here (no RC in simulation): it holds where it is, like PX4's
+  Position mode with centred sticks. MANUAL is refused for the same reason.
+- TAKEOFF climbs above the point where it is to ``MIS_TAKEOFF_ALT`` above home (or the
+  AMSL altitude a NAV_TAKEOFF command gives), then switches to HOLD. A robot answers
+  TAKEOFF UNSUPPORTED: there is no altitude to take off to.
+- LAND descends and disarms ``COM_DISARM_LAND`` s after touchdown; a robot stops and
+  disarms at once (it is on the ground already).
+- RETURN climbs to ``RTL_RETURN_ALT`` (if lower), flies home and lands; a robot drives
+  home and stops there.
+- MISSION runs the stored items from the current one (:meth:`_begin_item`); a quadrotor
+  armed on the ground first takes off to the first item's altitude. At the end it holds
+  (mission_state COMPLETE), or has landed if the mission ends with a landing.
+- OFFBOARD needs a setpoint no older than ``COM_OF_LOSS_T`` to enter; losing them holds.
+- CONSENSUS is the vehicle's side of a consensus mission (:attr:`consensus`).
+
+Failsafes: below ``BAT_FS_V`` (latched) a quadrotor lands and a robot holds; with no GCS
+heartbeat for ``COM_DL_LOSS_T`` s — counted only once a GCS has been seen and while
+armed — a quadrotor holds, and lands after ``COM_DLL_HOLD_T`` more seconds; a robot holds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw
+from pymavlink.dialects.v20 import common as mav
+from sitl.autopilot_types import (
+    ACCEPTED,
+    Command,
+    Event,
+    ItemReached,
+    MissionChanged,
+    Mode,
+    Result,
+    StatusText,
+    Telemetry,
+    denied,
+    failed,
+    unsupported,
+)
+from sitl.battery import Battery
+from sitl.missionplan import MissionItem, check_items
+from sitl.params import INT32, ParamDef, ParamStore
+
+FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
+ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
+GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
+RELATIVE_FRAMES = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+NAV_COMMANDS = {
+    mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
+    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF,
+}
+
+
+def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
+    """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one."""
+    from sitl.battery import pack_for  # the pack presets of Section 2.2.3
+
+    pack = pack_for(kind)
+    common = [
+        ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=10.0, description="Waypoint acceptance radius, m"),
+        ParamDef("COM_DL_LOSS_T", 5.0, minimum=1.0, maximum=3600.0, description="GCS link loss timeout, s"),
+        ParamDef("COM_OF_LOSS_T", 1.0, minimum=0.1, maximum=60.0, description="Offboard setpoint loss timeout, s"),
+        ParamDef("BAT1_CAPACITY", pack.capacity_mah, minimum=1.0, maximum=100000.0,
+                 description="Battery capacity, mAh"),
+        ParamDef("BAT1_N_CELLS", pack.cells, kind=INT32, minimum=1, maximum=14,
+                 description="Cells in series (BATTERY_STATUS carries 14)"),
+        ParamDef("BAT_WARN_V", pack.warn_v, minimum=0.0, maximum=100.0, description="Low-battery warning, V"),
+        ParamDef("BAT_FS_V", pack.failsafe_v, minimum=0.0, maximum=100.0, description="Battery failsafe, V"),
+    ]
+    if kind == "rover":
+        return common + [
+            ParamDef("GND_SPEED_TRIM", 0.3, minimum=0.01, maximum=0.5, description="Cruise speed, m/s"),
+            ParamDef("RR_ROT_SPEED", 0.2, minimum=0.01, maximum=0.5,
+                     description="Wheel speed turning in place (v-bar), m/s"),
+            ParamDef("RR_HEAD_TOL", 2.0, minimum=1.0, maximum=30.0, description="Heading tolerance (epsilon), deg"),
+        ]
+    from sitl.flight import CLIMB_RATE_MPS, ISMC_DELTA, ISMC_RHO, Tuning
+
+    t = Tuning()
+    return common + [
+        ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=3.0, description="Takeoff altitude above home, m"),
+        ParamDef("RTL_RETURN_ALT", 1.0, minimum=0.2, maximum=3.0, description="Return altitude above home, m"),
+        ParamDef("MPC_XY_CRUISE", 1.0, minimum=0.05, maximum=2.0, description="Cruise speed, m/s"),
+        ParamDef("MPC_Z_VEL_MAX_UP", CLIMB_RATE_MPS, minimum=0.05, maximum=CLIMB_RATE_MPS,
+                 description="Climb rate, m/s"),
+        ParamDef("COM_DISARM_LAND", 2.0, minimum=0.0, maximum=20.0, description="Disarm after landing, s"),
+        ParamDef("COM_DISARM_PRFLT", 10.0, minimum=0.0, maximum=3600.0,
+                 description="Disarm when armed without takeoff, s (0: never)"),
+        ParamDef("COM_DLL_HOLD_T", 10.0, minimum=0.0, maximum=3600.0,
+                 description="Hold this long after GCS link loss before landing, s"),
+        ParamDef("FLT_LAW", 1 if controller == "ismc" else 0, kind=INT32, minimum=0, maximum=1,
+                 description="Attitude law: 0 LQR, 1 ISMC (changes on the ground)"),
+        ParamDef("ISMC_RHO", ISMC_RHO, minimum=0.0, maximum=0.05, description="ISMC gain rho (6.7), u units"),
+        ParamDef("ISMC_DELTA", ISMC_DELTA, minimum=1e-6, maximum=1.0, description="ISMC boundary delta (6.7)"),
+        ParamDef("LQR_OUT_Q_POS", t.outer_q_pos, minimum=1e-3, maximum=1e3, description="Outer LQR Q, position"),
+        ParamDef("LQR_OUT_Q_VEL", t.outer_q_vel, minimum=0.0, maximum=1e3, description="Outer LQR Q, velocity"),
+        ParamDef("LQR_OUT_R", t.outer_r, minimum=1e-2, maximum=1e4, description="Outer LQR R"),
+        ParamDef("LQR_IN_Q_ANG", t.inner_q_angle, minimum=1.0, maximum=1e5, description="Inner LQR Q, angle"),
+        ParamDef("LQR_IN_R", t.inner_r, minimum=1.0, maximum=1e7, description="Inner LQR R"),
+        ParamDef("ALT_POLE", t.altitude_pole_rps, minimum=0.5, maximum=6.0, description="Altitude PID pole, rad/s"),
+        ParamDef("YAW_POLE", t.yaw_pole_rps, minimum=0.5, maximum=8.0, description="Yaw PD pole, rad/s"),
+    ]
+
+
+class Autopilot:
+    """One vehicle's autopilot; see the module docstring for what each mode does.
+
+    Parameters
+    ----------
+    kind
+        "quad" or "rover".
+    start
+        (x, y, heading_rad) in the arena frame: where it boots, and its first home.
+    origin
+        Where the arena's origin is on Earth (``--home``).
+    controller
+        The quadrotor's attitude law at boot, "ismc" or "lqr" (``FLT_LAW`` afterwards).
+    state_dir
+        Where parameters persist (None: nowhere).
+    overrides
+        Parameter values to apply at start (``--param``), as PARAM_SET would.
+    """
+
+    def __init__(self, kind: str, start=(0.0, 0.0, 0.0), origin: GeoOrigin = GeoOrigin(),
+                 controller: str = "ismc", state_dir=None, overrides: dict[str, float] | None = None,
+                 seed: int = 0) -> None:
+        if kind not in ("quad", "rover"):
+            raise ValueError("kind is 'quad' or 'rover'")
+        self.kind, self.origin = kind, origin
+        self.params = ParamStore(build_params(kind, controller), state_dir)
+        for name, value in (overrides or {}).items():
+            self.params.set(name, value)
+        x, y, heading = (float(v) for v in start)
+        if kind == "quad":
+            from sitl.vehicle import QuadVehicle
+
+            self.vehicle: Any = QuadVehicle((x, y, 0.0), heading, self._law(), self._tuning(), seed)
+        else:
+            from sitl.vehicle import RoverVehicle
+
+            self.vehicle = RoverVehicle((x, y, 0.0), heading, self._rover_config())
+        self.dt_s = self.vehicle.dt_s
+        self.battery = self._new_battery()
+        self.t_s = 0.0
+        self.armed = False
+        self.mode = Mode.HOLD
+        self.home_enu_m = np.array([x, y, 0.0])
+        self.missions: dict[int, list[MissionItem]] = {
+            mav.MAV_MISSION_TYPE_MISSION: [], mav.MAV_MISSION_TYPE_FENCE: [], mav.MAV_MISSION_TYPE_RALLY: []
+        }
+        self.mission_seq = 0
+        self.mission_state = mav.MISSION_STATE_NO_MISSION
+        self._jumps: dict[int, int] = {}  #: DO_JUMP seq → jumps left
+        self._item_started_s: float | None = None
+        self._item_reached_s: float | None = None
+        self._events: list[Event] = []
+        self._action = "idle"  #: "fly", "land" or "idle"
+        self._target = np.array([x, y, 0.0])
+        self._carrot = self._target.copy()
+        self._yaw = heading
+        self._speed = self._cruise()
+        self._phase: str | None = None  #: takeoff / return / mission sub-steps
+        self._took_off = False
+        self._touchdown_s: float | None = None
+        self._armed_s = 0.0
+        self._gcs_seen_s: float | None = None
+        self._link_lost_s: float | None = None
+        self._offboard_s: float | None = None
+        self._offboard_target: np.ndarray | None = None
+        self._offboard_velocity: np.ndarray | None = None
+        self._battery_warned = False
+        self.failsafe: str | None = None
+        self._tuning_key = self._tuning_tuple()
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
+        self._offboard_yaw: float | None = None
+        #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
+        #: ``outbox()``, ``tick(t)``, ``ready`` and ``start(t)`` (:mod:`sitl.consensus`)
+        self.consensus: Any = None
+        self.concord_ignored = 0
+
+    # --- parameters -------------------------------------------------------------------
+
+    def _p(self, name: str) -> float:
+        return self.params.values[name]
+
+    def _cruise(self) -> float:
+        return self._p("MPC_XY_CRUISE" if self.kind == "quad" else "GND_SPEED_TRIM")
+
+    def _law(self) -> str:
+        return "ismc" if self._p("FLT_LAW") == 1 else "lqr"
+
+    def _tuning(self):
+        from sitl.flight import Tuning
+
+        p = self._p
+        return Tuning(p("LQR_OUT_Q_POS"), p("LQR_OUT_Q_VEL"), p("LQR_OUT_R"), p("LQR_IN_Q_ANG"), p("LQR_IN_R"),
+                      p("ALT_POLE"), p("YAW_POLE"))
+
+    def _tuning_tuple(self) -> tuple:
+        names = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
+                 "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE") if self.kind == "quad" else (
+                 "RR_ROT_SPEED", "RR_HEAD_TOL")
+        return tuple(self._p(n) for n in names) + (self._p("BAT1_CAPACITY"), self._p("BAT1_N_CELLS"),
+                                                   self._p("BAT_WARN_V"), self._p("BAT_FS_V"))
+
+    def _rover_config(self):
+        from sitl.robot import RotateRunConfig
+        from sitl.vehicle import ROVER_DT_S
+
+        return RotateRunConfig(rotate_speed_mps=self._p("RR_ROT_SPEED"),
+                               heading_tol_rad=math.radians(self._p("RR_HEAD_TOL")), control_period_s=ROVER_DT_S)
+
+    def _new_battery(self) -> Battery:
+        from sitl.battery import pack_for
+
+        return Battery(pack_for(self.kind), capacity_mah=self._p("BAT1_CAPACITY"), cells=int(self._p("BAT1_N_CELLS")),
+                       warn_v=self._p("BAT_WARN_V"), failsafe_v=self._p("BAT_FS_V"))
+
+    def _apply_params(self) -> None:
+        """Carry parameter changes into the controller and the battery (checked every tick, cheap)."""
+        key = self._tuning_tuple()
+        if key == self._tuning_key:
+            return
+        old, self._tuning_key = self._tuning_key, key
+        if self.kind == "quad":
+            flight = self.vehicle.flight
+            flight.rho, flight.delta = self._p("ISMC_RHO"), self._p("ISMC_DELTA")
+            if self._law() != flight.law:
+                if self.vehicle.on_ground:
+                    flight.law = self._law()
+                else:
+                    self._say(mav.MAV_SEVERITY_WARNING, "FLT_LAW changes once landed")
+            flight.retune(self._tuning())
+        else:
+            config = self._rover_config()
+            self.vehicle.config = config
+        if old[-4:] != key[-4:]:
+            self.battery.reconfigure(capacity_mah=self._p("BAT1_CAPACITY"), cells=int(self._p("BAT1_N_CELLS")),
+                                     warn_v=self._p("BAT_WARN_V"), failsafe_v=self._p("BAT_FS_V"))
+
+    # --- events ---------------------------------------------------------------------
+
+    def _say(self, severity: int, text: str) -> None:
+        self._events.append(StatusText(severity, text))
+
+    def drain_events(self) -> list[Event]:
+        """Events since the last call (STATUSTEXT, MISSION_ITEM_REACHED, MISSION_CURRENT now)."""
+        events, self._events = self._events, []
+        return events
+
+    # --- state ------------------------------------------------------------------------
+
+    @property
+    def flying(self) -> bool:
+        """A quadrotor off the floor (never true for a robot)."""
+        return self.kind == "quad" and not self.vehicle.on_ground
+
+    def landed_state(self) -> int:
+        """MAV_LANDED_STATE as PX4 reports it (a robot is always on the ground)."""
+        climbing = self._action == "fly" and self._phase in ("takeoff", "mission-takeoff")
+        if self.kind == "rover" or not self.armed:
+            return mav.MAV_LANDED_STATE_ON_GROUND
+        if self.vehicle.on_ground:
+            return mav.MAV_LANDED_STATE_TAKEOFF if self._action == "fly" else mav.MAV_LANDED_STATE_ON_GROUND
+        if self._action == "land":
+            return mav.MAV_LANDED_STATE_LANDING
+        return mav.MAV_LANDED_STATE_TAKEOFF if climbing else mav.MAV_LANDED_STATE_IN_AIR
+
+    def sensors_ok(self) -> bool:
+        """The simulated sensors are always there and healthy."""
+        return True
+
+    def prearm_problem(self) -> str | None:
+        """Why arming would be refused now, or None."""
+        if not self.sensors_ok():
+            return "sensors not healthy"
+        if self.battery.failsafe or self.battery.state.voltage_v < self._p("BAT_WARN_V"):
+            return f"battery low ({self.battery.state.voltage_v:.1f} V)"
+        if self.flying:
+            return "not on the ground"
+        return self._mode_problem(self.mode)
+
+    def telemetry(self) -> Telemetry:
+        """A snapshot of everything the face streams."""
+        v = self.vehicle
+        quad = self.kind == "quad"
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        return Telemetry(
+            time_s=self.t_s,
+            pos_enu_m=np.array(v.pos_enu_m, float),
+            vel_enu_mps=np.array(v.vel_enu_mps, float),
+            euler_flu_rad=np.array(v.euler_flu_rad, float),
+            rates_flu_rps=np.array(v.rates_flu_rps, float),
+            armed=self.armed,
+            mode=self.mode,
+            landed_state=self.landed_state(),
+            home_enu_m=self.home_enu_m.copy(),
+            battery=self.battery.state,
+            servo_pwm_us=v.servo_pwm_us if quad else None,
+            throttle_pct=100.0 * v.throttle,
+            mission_seq=self.mission_seq,
+            mission_total=len(items),
+            mission_state=self.mission_state,
+            sensors_ok=self.sensors_ok(),
+            prearm_ok=self.armed or self.prearm_problem() is None,
+            failsafe=self.failsafe,
+        )
+
+    # --- inputs -----------------------------------------------------------------------
+
+    def gcs_heartbeat(self, t_s: float) -> None:
+        """A HEARTBEAT from a ground station arrived."""
+        if self._link_lost_s is not None:
+            self._say(mav.MAV_SEVERITY_INFO, "GCS link regained")
+            self._link_lost_s = None
+            if self.failsafe == "gcs link":
+                self.failsafe = None
+        self._gcs_seen_s = t_s
+
+    def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
+        from North, clockwise), any of them None when its type_mask bits say ignore."""
+        self._offboard_s = t_s
+        # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
+        self._offboard_target = None if pos_ned_m is None else enu_to_ned(np.asarray(pos_ned_m, float))
+        self._offboard_velocity = None if vel_ned_mps is None else enu_to_ned(np.asarray(vel_ned_mps, float))
+        if yaw_rad is not None and math.isfinite(yaw_rad):
+            self._offboard_yaw = float(heading_to_yaw(yaw_rad))  # the map is its own inverse too
+        else:
+            self._offboard_yaw = None
+
+    def on_concord(self, t_s: float, msg) -> None:
+        """A Concord dialect message for this vehicle, for its consensus side."""
+        if self.consensus is None:
+            self.concord_ignored += 1
+            return
+        self.consensus.handle(t_s, msg)
+
+    def concord_outbox(self) -> list:
+        """Concord messages the consensus side wants sent to the ground station."""
+        return [] if self.consensus is None else self.consensus.outbox()
+
+    # --- commands ---------------------------------------------------------------------
+
+    def command(self, t_s: float, cmd: Command) -> Result:
+        """Carry out a COMMAND_LONG / COMMAND_INT; the result is what COMMAND_ACK says."""
+        handler = self._COMMANDS.get(cmd.command)
+        if handler is None:
+            return unsupported(f"command {cmd.command} not supported")
+        if any(math.isinf(p) for p in cmd.params):
+            return failed("parameters out of range")
+        return handler(self, t_s, cmd)
+
+    def _cmd_set_mode(self, t_s: float, cmd: Command) -> Result:
+        base, main, sub = cmd.params[:3]
+        if not int(base) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return unsupported("only PX4 custom modes are supported")
+        if not (math.isfinite(main) and math.isfinite(sub)):
+            return failed("mode parameters are not numbers")
+        mode = Mode.from_custom(int(main), int(sub))
+        if mode is None:
+            return unsupported(f"no mode {int(main)}/{int(sub)}")
+        return self.set_mode(t_s, mode)
+
+    def _cmd_arm(self, t_s: float, cmd: Command) -> Result:
+        arm, force = cmd.params[0], cmd.params[1] == FORCE_DISARM
+        if arm == 1.0:
+            return self.arm(t_s)
+        if arm == 0.0:
+            return self.disarm(t_s, force)
+        return failed("param1 is 1 (arm) or 0 (disarm)")
+
+    def _cmd_takeoff(self, t_s: float, cmd: Command) -> Result:
+        if self.kind == "rover":
+            return unsupported("takeoff: not applicable to a ground rover")
+        alt = cmd.params[6]
+        rel = self._p("MIS_TAKEOFF_ALT") if math.isnan(alt) else alt - self.origin.alt_m - self.home_enu_m[2]
+        if not 0.1 <= rel <= 10.0:
+            return failed(f"takeoff altitude {rel:.1f} m above home is out of range")
+        if not self.armed:
+            return denied("takeoff: arm first")
+        if self.battery.failsafe:
+            return denied("takeoff: battery failsafe")
+        self._takeoff_alt = rel
+        return self._enter(t_s, Mode.TAKEOFF)
+
+    def _cmd_land(self, t_s: float, cmd: Command) -> Result:
+        return self.set_mode(t_s, Mode.LAND)
+
+    def _cmd_rtl(self, t_s: float, cmd: Command) -> Result:
+        return self.set_mode(t_s, Mode.RETURN)
+
+    def _cmd_loiter(self, t_s: float, cmd: Command) -> Result:
+        return self.set_mode(t_s, Mode.HOLD)
+
+    def _cmd_reposition(self, t_s: float, cmd: Command) -> Result:
+        if not self.armed:
+            return denied("reposition: not armed")
+        if self.kind == "quad" and not self.flying:
+            return denied("reposition: take off first")
+        try:
+            target = self._command_position(cmd)
+        except ValueError as error:
+            return failed(f"reposition: {error}")
+        result = self.set_mode(t_s, Mode.HOLD)
+        if not result.accepted:
+            return result
+        speed = cmd.params[0]
+        if math.isfinite(speed) and speed > 0:
+            self._speed = min(speed, self._speed_limit())
+        yaw = cmd.params[3]
+        if math.isfinite(yaw):
+            self._yaw = float(heading_to_yaw(yaw))
+        self._fly(target)
+        return ACCEPTED
+
+    def _cmd_change_speed(self, t_s: float, cmd: Command) -> Result:
+        speed = cmd.params[1]
+        if speed == -1.0:
+            return ACCEPTED
+        if not (math.isfinite(speed) and speed > 0):
+            return failed("speed must be positive")
+        self._speed = min(speed, self._speed_limit())
+        return ACCEPTED
+
+    def _cmd_set_home(self, t_s: float, cmd: Command) -> Result:
+        if cmd.params[0] == 1.0:
+            self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)
+            return ACCEPTED
+        try:
+            self.home_enu_m = self._command_position(cmd)
+        except ValueError as error:
+            return failed(f"set home: {error}")
+        return ACCEPTED
+
+    def _cmd_mission_current(self, t_s: float, cmd: Command) -> Result:
+        return self.set_current(t_s, int(cmd.params[0]) if math.isfinite(cmd.params[0]) else -1)
+
+    def _cmd_mission_start(self, t_s: float, cmd: Command) -> Result:
+        first = cmd.params[0]
+        if math.isfinite(first) and first > 0:
+            result = self.set_current(t_s, int(first))
+            if not result.accepted:
+                return result
+        return self.set_mode(t_s, Mode.MISSION)
+
+    def _cmd_storage(self, t_s: float, cmd: Command) -> Result:
+        if cmd.params[0] in (0.0, 1.0):
+            return ACCEPTED  # parameters are written at every change and read at start
+        return unsupported("only parameter storage is handled")
+
+    _COMMANDS: dict[int, Callable[[Autopilot, float, Command], Result]] = {
+        mav.MAV_CMD_DO_SET_MODE: _cmd_set_mode,
+        mav.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm,
+        mav.MAV_CMD_NAV_TAKEOFF: _cmd_takeoff,
+        mav.MAV_CMD_NAV_LAND: _cmd_land,
+        mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: _cmd_rtl,
+        mav.MAV_CMD_NAV_LOITER_UNLIM: _cmd_loiter,
+        mav.MAV_CMD_DO_REPOSITION: _cmd_reposition,
+        mav.MAV_CMD_DO_CHANGE_SPEED: _cmd_change_speed,
+        mav.MAV_CMD_DO_SET_HOME: _cmd_set_home,
+        mav.MAV_CMD_DO_SET_MISSION_CURRENT: _cmd_mission_current,
+        mav.MAV_CMD_MISSION_START: _cmd_mission_start,
+        mav.MAV_CMD_PREFLIGHT_STORAGE: _cmd_storage,
+    }
+
+    def _command_position(self, cmd: Command) -> np.ndarray:
+        """The arena point of a command's x/y/z (lat, lon, alt): NaN (or 0, 0 from
+        COMMAND_INT) keeps the present horizontal position, NaN altitude the present one."""
+        here = np.array(self.vehicle.pos_enu_m, float)
+        lat, lon, alt = cmd.params[4], cmd.params[5], cmd.params[6]
+        if cmd.is_int:
+            if lat == 0 and lon == 0:
+                lat = lon = math.nan
+            else:
+                lat, lon = lat / 1e7, lon / 1e7
+        target = here.copy()
+        if math.isfinite(lat) and math.isfinite(lon):
+            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
+                raise ValueError("latitude/longitude out of range")
+            target[:2] = self.origin.to_arena(lat, lon, self.origin.alt_m)[:2]
+        if math.isfinite(alt) and self.kind == "quad":
+            relative = cmd.frame in RELATIVE_FRAMES
+            target[2] = alt + self.home_enu_m[2] if relative else alt - self.origin.alt_m
+        if self.kind == "rover":
+            target[2] = 0.0
+        if np.linalg.norm(target[:2] - here[:2]) > 10000.0:
+            raise ValueError("target more than 10 km away")
+        return target
+
+    # --- arming and modes -------------------------------------------------------------
+
+    def arm(self, t_s: float) -> Result:
+        """Arm after the pre-arm checks; home is set where it arms (as PX4 does)."""
+        if self.armed:
+            return ACCEPTED
+        problem = self.prearm_problem()
+        if problem is not None:
+            return denied(f"Arming denied: {problem}")
+        self.armed, self._armed_s, self._took_off = True, t_s, False
+        self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)
+        self.home_enu_m[2] = 0.0 if self.kind == "rover" else self.home_enu_m[2]
+        self._say(mav.MAV_SEVERITY_INFO, "Armed")
+        self._enter(t_s, self.mode)
+        return ACCEPTED
+
+    def disarm(self, t_s: float, force: bool = False, why: str = "") -> Result:
+        """Disarm; a flying quadrotor only when forced (it falls)."""
+        if not self.armed:
+            return ACCEPTED
+        if self.flying and not force:
+            return denied("Disarming denied: in the air (force with 21196)")
+        self.armed = False
+        self._action = "idle"
+        if self.kind == "rover":
+            self.vehicle.stop()
+        self._say(mav.MAV_SEVERITY_INFO, f"Disarmed{': ' + why if why else ''}")
+        return ACCEPTED
+
+    def _mode_problem(self, mode: Mode) -> str | None:
+        """Why ``mode`` cannot be entered now, or None."""
+        if mode is Mode.MANUAL:
+            return "no manual control input in simulation"
+        if mode is Mode.TAKEOFF:
+            if self.kind == "rover":
+                return "takeoff: not applicable to a ground rover"
+        if mode is Mode.MISSION and not self.missions[mav.MAV_MISSION_TYPE_MISSION]:
+            return "no mission"
+        if mode is Mode.OFFBOARD and not self._offboard_fresh(self.t_s):
+            return "no offboard setpoints"
+        if mode is Mode.CONSENSUS and (self.consensus is None or not self.consensus.ready):
+            return "no consensus mission set up"
+        return None
+
+    def set_mode(self, t_s: float, mode: Mode | None) -> Result:
+        """Switch to ``mode`` if it can be entered now."""
+        if mode is None:
+            return unsupported("unknown mode")
+        if mode is self.mode:
+            return ACCEPTED
+        if self.failsafe == "battery" and mode not in (Mode.LAND, Mode.HOLD if self.kind == "rover" else Mode.LAND):
+            return denied(f"{mode.label}: battery failsafe")
+        problem = self._mode_problem(mode)
+        if problem is not None:
+            return denied(f"{mode.label}: {problem}")
+        if mode is Mode.TAKEOFF and not self.armed:
+            return denied("TAKEOFF: arm first")
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == "quad" else 0.0
+        return self._enter(t_s, mode)
+
+    def _enter(self, t_s: float, mode: Mode) -> Result:
+        """Start ``mode`` from the present state (also re-plans after arming)."""
+        if self.mode is Mode.MISSION and mode is not Mode.MISSION and self.mission_state == mav.MISSION_STATE_ACTIVE:
+            self._set_mission_state(mav.MISSION_STATE_PAUSED)
+        if self.mode is Mode.CONSENSUS and mode is not Mode.CONSENSUS and self.consensus is not None:
+            self.consensus.pause(t_s)
+        self.mode, self._phase = mode, None
+        self._speed = self._cruise()
+        here = np.array(self.vehicle.pos_enu_m, float)
+        if self.kind == "rover" and mode is not Mode.CONSENSUS:
+            self.vehicle.stop()
+        if mode in (Mode.HOLD, Mode.POSITION):
+            self._hold(here)
+        elif mode is Mode.TAKEOFF:
+            self._phase = "takeoff"
+            self._fly(np.array([here[0], here[1], self.home_enu_m[2] + self._takeoff_alt]))
+        elif mode is Mode.LAND:
+            self._land(here)
+            if self.kind == "rover" and self.armed:
+                self.disarm(t_s, why="landed")  # a robot is on the ground already
+        elif mode is Mode.RETURN:
+            self._phase = "climb"
+        elif mode is Mode.MISSION:
+            self._start_mission(t_s)
+        elif mode is Mode.OFFBOARD:
+            self._hold(here)
+        elif mode is Mode.CONSENSUS:
+            self._hold(here)
+            self.consensus.start(t_s)
+        return ACCEPTED
+
+    # --- guidance ---------------------------------------------------------------------
+
+    def _speed_limit(self) -> float:
+        return 2.0 if self.kind == "quad" else 0.5
+
+    def _fly(self, target: np.ndarray) -> None:
+        if self._action != "fly":
+            self._carrot = np.array(self.vehicle.pos_enu_m, float)
+            if self.kind == "quad" and self.vehicle.on_ground:
+                self._carrot[2] = 0.0
+        self._action, self._target = "fly", np.asarray(target, float).copy()
+
+    def _hold(self, here: np.ndarray) -> None:
+        """Hold where it is: hover, stand still, or sit on the floor if it has not taken off."""
+        if self.kind == "rover" or self.vehicle.on_ground:
+            self._action = "idle"
+            self._target = here.copy()
+            return
+        self._fly(here)
+
+    def _land(self, here: np.ndarray) -> None:
+        self._action, self._target = "land", here.copy()
+        self._touchdown_s = None
+
+    def fly_to(self, target_enu_m, speed_mps: float | None = None) -> None:
+        """Head for ``target_enu_m`` at ``speed_mps`` (the cruise speed if None): what a
+        consensus mission's quadrotor side calls at its ticks."""
+        if speed_mps is not None:
+            self._speed = float(speed_mps)
+        self._fly(np.asarray(target_enu_m, float))
+
+    def _arrived(self, radius: float | None = None) -> bool:
+        ok = radius is not None and math.isfinite(radius) and radius > 0
+        r = radius if ok else self._p("NAV_ACC_RAD")
+        pos = np.asarray(self.vehicle.pos_enu_m, float)
+        flat = np.linalg.norm(pos[:2] - self._target[:2]) <= r
+        if self.kind == "rover":
+            return bool(flat and not self.vehicle.moving)
+        carrot_there = np.allclose(self._carrot, self._target, atol=1e-6)
+        return bool(flat and carrot_there and abs(pos[2] - self._target[2]) <= ARRIVE_Z_M)
+
+    def _guide(self, t_s: float) -> None:
+        """Turn the action into the vehicle's command for this tick."""
+        v = self.vehicle
+        if self.kind == "rover":
+            if self.armed and self.mode is Mode.CONSENSUS:
+                return  # the consensus scheme has the wheels
+            if self.armed and self._action == "fly":
+                v.goto(t_s, self._target[:2], self._speed)
+            else:
+                v.stop()
+            return
+        from sitl.flight import FLY, IDLE, LAND
+
+        if not self.armed or self._action == "idle":
+            v.command(IDLE, self._target, self._yaw)
+            return
+        if self._action == "land":
+            v.command(LAND, self._target, self._yaw)
+            return
+        step = self._target - self._carrot
+        flat = np.linalg.norm(step[:2])
+        reach = self._speed * self.dt_s
+        if flat > reach:
+            step[:2] *= reach / flat
+        climb = self._p("MPC_Z_VEL_MAX_UP") * self.dt_s
+        step[2] = float(np.clip(step[2], -climb, climb))
+        self._carrot = self._carrot + step
+        v.command(FLY, self._carrot, self._yaw)
+
+    # --- the tick ---------------------------------------------------------------------
+
+    def tick(self, t_s: float) -> None:
+        """One control tick at simulated time ``t_s``."""
+        self.t_s = t_s
+        self._apply_params()
+        self._failsafes(t_s)
+        if self.armed:
+            self._progress(t_s)
+        self._guide(t_s)
+        self.vehicle.step(t_s)
+        self._drain_battery()
+        if self.armed:
+            self._after_step(t_s)
+
+    def _drain_battery(self) -> None:
+        from sitl.battery import quad_current_a, rover_current_a
+
+        v = self.vehicle
+        if self.kind == "quad":
+            current = quad_current_a(v.motor_inputs if self.armed else np.zeros(4))
+        else:
+            current = rover_current_a(v.wheel_abs_mps)
+        self.battery.step(self.dt_s, current)
+
+    def _after_step(self, t_s: float) -> None:
+        """Take-off, touchdown and auto-disarm bookkeeping once the vehicle has moved."""
+        if self.kind == "rover":
+            return
+        v = self.vehicle
+        if not v.on_ground:
+            self._took_off = True
+        if self._action == "land" and v.touched_down:
+            if self._touchdown_s is None:
+                self._touchdown_s = t_s
+                self._say(mav.MAV_SEVERITY_INFO, "Landing detected")
+            if t_s - self._touchdown_s >= self._p("COM_DISARM_LAND"):
+                self.disarm(t_s, why="landed")
+                self._landed_done(t_s)
+        wait = self._p("COM_DISARM_PRFLT")
+        if self.armed and not self._took_off and self._action == "idle" and wait > 0 and t_s - self._armed_s > wait:
+            self.disarm(t_s, why="no takeoff")
+
+    def _landed_done(self, t_s: float) -> None:
+        """After a landing's disarm: a mission that ended with it is complete."""
+        if self.mode is Mode.MISSION and self.mission_state == mav.MISSION_STATE_ACTIVE:
+            self._events.append(ItemReached(self.mission_seq))
+            self._finish_mission()
+
+    def _progress(self, t_s: float) -> None:
+        """Advance the phases of TAKEOFF, RETURN, MISSION, OFFBOARD and CONSENSUS."""
+        mode = self.mode
+        if mode is Mode.TAKEOFF and self._phase == "takeoff" and self._arrived():
+            self._say(mav.MAV_SEVERITY_INFO, "Takeoff complete")
+            self._enter(t_s, Mode.HOLD)
+        elif mode is Mode.RETURN:
+            self._return_step(t_s)
+        elif mode is Mode.MISSION:
+            self._mission_step(t_s)
+        elif mode is Mode.OFFBOARD:
+            self._offboard_step(t_s)
+        elif mode is Mode.CONSENSUS and self.consensus is not None:
+            self.consensus.tick(t_s, self)
+
+    def _return_step(self, t_s: float) -> bool:
+        """One tick of return-to-launch; True once it is home and down (or stopped)."""
+        here = np.array(self.vehicle.pos_enu_m, float)
+        if self.kind == "rover":
+            if self._phase == "climb":
+                self._phase = "return"
+                self._fly(self.home_enu_m)
+            if self._phase == "return" and self._arrived():
+                self._phase = "home"
+                self._action = "idle"
+                self._say(mav.MAV_SEVERITY_INFO, "Returned home")
+            return self._phase == "home"
+        if self._phase == "climb":
+            if not self.flying and self._action != "fly":
+                self._phase = "land"  # on the ground at RTL: nothing to climb to, land (disarm)
+                self._land(here)
+                return False
+            alt = max(here[2], self.home_enu_m[2] + self._p("RTL_RETURN_ALT"))
+            self._phase = "climbing"
+            self._fly(np.array([here[0], here[1], alt]))
+        if self._phase == "climbing" and self._arrived():
+            self._phase = "return"
+            self._fly(np.array([self.home_enu_m[0], self.home_enu_m[1], self._target[2]]))
+        if self._phase == "return" and self._arrived():
+            self._phase = "land"
+            self._land(self._target)
+        return self._phase == "land" and not self.armed
+
+    def _offboard_step(self, t_s: float) -> None:
+        if not self._offboard_fresh(t_s):
+            self._say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
+            self._enter(t_s, Mode.HOLD)
+            return
+        target = self._offboard_target
+        if target is None and self._offboard_velocity is not None:
+            target = np.array(self.vehicle.pos_enu_m, float) + self._offboard_velocity * 1.0
+        if target is not None:
+            if self.kind == "rover":
+                target = np.array([target[0], target[1], 0.0])
+            self._fly(target)
+        if self._offboard_yaw is not None:
+            self._yaw = self._offboard_yaw
+
+    def _offboard_fresh(self, t_s: float) -> bool:
+        return self._offboard_s is not None and t_s - self._offboard_s <= self._p("COM_OF_LOSS_T")
+
+    # --- failsafes --------------------------------------------------------------------
+
+    def _failsafes(self, t_s: float) -> None:
+        battery = self.battery
+        if battery.warning and not self._battery_warned:
+            self._battery_warned = True
+            self._say(mav.MAV_SEVERITY_WARNING, f"Low battery: {battery.state.voltage_v:.1f} V")
+        if battery.failsafe and self.failsafe != "battery" and self.armed:
+            self.failsafe = "battery"
+            if self.kind == "quad":
+                self._say(mav.MAV_SEVERITY_CRITICAL, "Battery failsafe: landing")
+                self._enter(t_s, Mode.LAND)
+            else:
+                self._say(mav.MAV_SEVERITY_CRITICAL, "Battery failsafe: holding")
+                self._enter(t_s, Mode.HOLD)
+        if self._gcs_seen_s is None or not self.armed:
+            return
+        silent = t_s - self._gcs_seen_s
+        if self._link_lost_s is None and silent > self._p("COM_DL_LOSS_T"):
+            self._link_lost_s = t_s
+            if self.failsafe is None:
+                self.failsafe = "gcs link"
+                self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link lost: holding")
+                if self.mode is not Mode.LAND:
+                    self._enter(t_s, Mode.HOLD)
+        if (self.failsafe == "gcs link" and self.kind == "quad" and self.mode is Mode.HOLD and self.flying
+                and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
+            self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
+            self._enter(t_s, Mode.LAND)
+
+    # --- missions ---------------------------------------------------------------------
+
+    def replace_mission(self, mission_type: int, items: list[MissionItem]) -> str | None:
+        """Store an uploaded mission (fence, rally) whole, or say why not (nothing changes)."""
+        if mission_type not in self.missions:
+            return f"mission type {mission_type} not supported"
+        problem = check_items(items, self.kind, mission_type)
+        if problem is not None:
+            return problem
+        self.missions[mission_type] = list(items)
+        if mission_type == mav.MAV_MISSION_TYPE_MISSION:
+            self._jumps = {}
+            self.mission_seq = 0
+            self._set_mission_state(mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION)
+            if self.mode is Mode.MISSION:
+                self._enter(self.t_s, Mode.HOLD) if not items else self._start_mission(self.t_s)
+        return None
+
+    def clear_mission(self, mission_type: int) -> None:
+        """MISSION_CLEAR_ALL for one type (or MAV_MISSION_TYPE_ALL)."""
+        types = list(self.missions) if mission_type == mav.MAV_MISSION_TYPE_ALL else [mission_type]
+        for kind in types:
+            if kind in self.missions:
+                self.replace_mission(kind, [])
+
+    def set_current(self, t_s: float, seq: int) -> Result:
+        """Make ``seq`` the current mission item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT)."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if not 0 <= seq < len(items):
+            return failed(f"no mission item {seq}")
+        self.mission_seq = seq
+        self._jumps = {}
+        if self.mission_state == mav.MISSION_STATE_COMPLETE:
+            self.mission_state = mav.MISSION_STATE_NOT_STARTED
+        self._events.append(MissionChanged())
+        if self.mode is Mode.MISSION and self.armed:
+            self._set_mission_state(mav.MISSION_STATE_ACTIVE)
+            self._begin_item(t_s)
+        return ACCEPTED
+
+    def _set_mission_state(self, state: int) -> None:
+        if state != self.mission_state:
+            self.mission_state = state
+            self._events.append(MissionChanged())
+
+    def _start_mission(self, t_s: float) -> None:
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if self.mission_state == mav.MISSION_STATE_COMPLETE:
+            self.mission_seq = 0
+            self._jumps = {}
+        self._hold(np.array(self.vehicle.pos_enu_m, float))
+        if not self.armed or not items:
+            return
+        self._set_mission_state(mav.MISSION_STATE_ACTIVE)
+        if self.kind == "quad" and not self.flying:
+            self._phase = "mission-takeoff"
+            alt = self._first_altitude(items)
+            here = np.array(self.vehicle.pos_enu_m, float)
+            self._fly(np.array([here[0], here[1], self.home_enu_m[2] + alt]))
+            return
+        self._begin_item(t_s)
+
+    def _first_altitude(self, items: list[MissionItem]) -> float:
+        """The altitude above home to take off to before a mission: its first
+        navigation item's, at least ``MIS_TAKEOFF_ALT``."""
+        for item in items[self.mission_seq:]:
+            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                return max(self._p("MIS_TAKEOFF_ALT"), self._item_position(item)[2] - self.home_enu_m[2])
+        return self._p("MIS_TAKEOFF_ALT")
+
+    def _item_position(self, item: MissionItem) -> np.ndarray:
+        """The arena point of a mission item (lat/lon 0, 0 means where the vehicle is)."""
+        here = np.array(self.vehicle.pos_enu_m, float)
+        target = here.copy()
+        frame = item.frame
+        if not item.here:
+            target[:2] = self.origin.to_arena(item.x / 1e7, item.y / 1e7, self.origin.alt_m)[:2]
+        if self.kind == "quad":
+            if frame in RELATIVE_FRAMES:
+                target[2] = item.z + self.home_enu_m[2]
+            elif frame in GLOBAL_FRAMES:
+                target[2] = item.z - self.origin.alt_m
+        else:
+            target[2] = 0.0
+        return target
+
+    def _begin_item(self, t_s: float) -> None:
+        """Start the current item; DO items act at once and the mission moves on."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        for _ in range(4 * len(items) + 1):  # DO_JUMP loops end: each jump has a count
+            if self.mission_seq >= len(items):
+                self._finish_mission()
+                return
+            item = items[self.mission_seq]
+            self._item_started_s, self._item_reached_s = t_s, None
+            self._events.append(MissionChanged())
+            c = item.command
+            if c == mav.MAV_CMD_DO_CHANGE_SPEED:
+                if item.param2 > 0:
+                    self._speed = min(item.param2, self._speed_limit())
+                elif item.param2 == -2:
+                    self._speed = self._cruise()
+                self.mission_seq += 1
+            elif c == mav.MAV_CMD_DO_JUMP:
+                left = self._jumps.get(item.seq, int(item.param2))
+                if left == 0:
+                    self.mission_seq += 1
+                    continue
+                if left > 0:
+                    self._jumps[item.seq] = left - 1
+                self.mission_seq = int(item.param1)
+            elif c == mav.MAV_CMD_NAV_LAND:
+                target = self._item_position(item)
+                here = np.array(self.vehicle.pos_enu_m, float)
+                if self.kind == "rover":
+                    self._action = "idle"
+                elif np.linalg.norm(target[:2] - here[:2]) > self._p("NAV_ACC_RAD"):
+                    self._phase = "approach"  # fly over the landing point first, as PX4 does
+                    self._fly(np.array([target[0], target[1], here[2]]))
+                else:
+                    self._land(here)
+                return
+            elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                self._phase = "climb"
+                return
+            elif c == mav.MAV_CMD_NAV_TAKEOFF:
+                target = self._item_position(item)
+                here = np.array(self.vehicle.pos_enu_m, float)
+                self._fly(np.array([here[0], here[1], target[2]]) if item.here else target)
+                return
+            elif c == mav.MAV_CMD_NAV_DELAY:
+                self._hold(np.array(self.vehicle.pos_enu_m, float))
+                return
+            else:  # waypoints and loiters
+                self._fly(self._item_position(item))
+                if c == mav.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
+                    self._yaw = float(heading_to_yaw(math.radians(item.param4)))
+                return
+        self._say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
+        self._finish_mission()
+
+    def _mission_step(self, t_s: float) -> None:
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if self.mission_state != mav.MISSION_STATE_ACTIVE:
+            return
+        if self._phase == "mission-takeoff":
+            if self._arrived():
+                self._phase = None
+                self._begin_item(t_s)
+            return
+        if self.mission_seq >= len(items):
+            return
+        item = items[self.mission_seq]
+        c = item.command
+        if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if self._return_step(t_s) or (self.kind == "rover" and self._phase == "home"):
+                self._reached(t_s, item)
+            return
+        if c == mav.MAV_CMD_NAV_LAND:
+            if self.kind == "rover":
+                self.disarm(t_s, why="landed")
+                self._reached(t_s, item)
+            elif self._phase == "approach" and self._arrived():
+                self._phase = None
+                self._land(self._target)
+            return  # a quadrotor's landing completes in _after_step, at its disarm
+        if c == mav.MAV_CMD_NAV_LOITER_UNLIM:
+            return
+        radius = item.param2 if c == mav.MAV_CMD_NAV_WAYPOINT else None
+        if self._item_reached_s is None:
+            if not self._arrived(radius):
+                return
+            self._item_reached_s = t_s
+            self._events.append(ItemReached(item.seq))
+        hold = item.param1 if c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY) else 0.0
+        if t_s - self._item_reached_s >= (hold if math.isfinite(hold) else 0.0):
+            self.mission_seq += 1
+            self._begin_item(t_s)
+
+    def _reached(self, t_s: float, item: MissionItem) -> None:
+        self._events.append(ItemReached(item.seq))
+        self.mission_seq += 1
+        self._begin_item(t_s)
+
+    def _finish_mission(self) -> None:
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        self.mission_seq = max(0, len(items) - 1) if items else 0
+        self._set_mission_state(mav.MISSION_STATE_COMPLETE)
+        self._say(mav.MAV_SEVERITY_INFO, "Mission finished")
+        if self.armed and self._action == "fly":
+            self._hold(np.array(self.vehicle.pos_enu_m, float))
+

@@ -1,0 +1,200 @@
+"""One vehicle's model and its low-level controller, stepped at the vehicle's control tick.
+
+These are the backends an :class:`~sitl.autopilot.Autopilot` drives: it decides *where*
+the vehicle should be (a setpoint, or a consensus scheme's plan) and the backend turns
+that into motor duties or wheel speeds and advances the physics. Pure: time is passed in.
+
+- :class:`QuadVehicle`: the nonlinear Qball-X4 plant (:mod:`sitl.quadrotor`, 1 kHz RK4)
+  with the lab's sensors and the LQR or ISMC flight controller (:mod:`sitl.flight`) at
+  200 Hz.
+- :class:`RoverVehicle`: the Qbot's differential drive (:mod:`sitl.robot`, exact arcs)
+  under a Rotate&Run scheme at 50 Hz; going to a point uses Chapter 6's rotate–move–stop
+  (nose or tail first, never turning more than 90°, Section 3.3.1), at the speed asked.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl.flight import CONTROL_RATE_HZ, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
+from sitl.quadrotor import DUTY_MIN, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors, motor_input
+from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
+
+PWM_PERIOD_US = 20000.0  #: 50 Hz PWM (Section 2.2.2): duty 5–10 % is 1000–2000 µs
+ROVER_DT_S = 0.02
+
+
+class QuadVehicle:
+    """One Qball-X4 and its flight controller.
+
+    ``command(mode, pos_enu_m, yaw_rad)`` sets what the controller flies to (FLY, LAND or
+    IDLE of :mod:`sitl.flight`); ``step(t_s)`` runs one 200 Hz control update and the
+    physics up to the next one. Positions are the measured frame centre (ENU, m).
+    """
+
+    kind = "quad"
+    dt_s = 1.0 / CONTROL_RATE_HZ
+
+    def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: str = "ismc",
+                 tuning: Tuning = Tuning(), seed: int = 0) -> None:
+        self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
+        self.sensors = Sensors(1, LAB_NOISE, seed=seed)
+        self.flight = FlightController(1, law, tuning=tuning)
+        self.meas = self.sensors.measure(0.0, self.plant)
+        self.duty = np.full((1, 4), DUTY_MIN)
+        self._substeps = round(self.dt_s / PHYSICS_DT_S)
+        self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
+
+    def command(self, mode: int, pos_enu_m, yaw_rad: float) -> None:
+        """What to do from the next step on: FLY to ``pos_enu_m`` facing ``yaw_rad``, LAND
+        below it, or IDLE (motors at 5 %)."""
+        self.setpoint = Setpoint(np.asarray(pos_enu_m, float), float(yaw_rad), mode)
+
+    def step(self, t_s: float) -> None:
+        """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
+        self.meas = self.sensors.measure(t_s, self.plant)
+        self.duty = self.flight.update(t_s, self.meas, self.setpoint)
+        self.plant.step(t_s, self.duty, substeps=self._substeps)
+
+    @property
+    def pos_enu_m(self) -> np.ndarray:
+        """Measured position (3,), m."""
+        return self.meas.pos_enu_m[0]
+
+    @property
+    def vel_enu_mps(self) -> np.ndarray:
+        """Estimated velocity (3,), m/s."""
+        return self.meas.vel_enu_mps[0]
+
+    @property
+    def euler_flu_rad(self) -> np.ndarray:
+        """Roll, pitch, yaw (3,), rad (yaw from +x, anticlockwise)."""
+        return self.meas.euler_rad[0]
+
+    @property
+    def rates_flu_rps(self) -> np.ndarray:
+        """Gyroscope p, q, r (3,), rad/s."""
+        return self.meas.rates_rps[0]
+
+    @property
+    def on_ground(self) -> bool:
+        """Resting on the floor."""
+        return bool(self.plant.landed[0])
+
+    @property
+    def touched_down(self) -> bool:
+        """A LAND command has put it down (its motors idle)."""
+        return bool(self.flight.state.landed)
+
+    @property
+    def motor_inputs(self) -> np.ndarray:
+        """u_i = duty − 0.05 ∈ [0, 0.05] of (5.12), (4,): what the battery model loads."""
+        return np.asarray(motor_input(self.duty[0]), float)
+
+    @property
+    def servo_pwm_us(self) -> tuple[int, ...]:
+        """The four motors' PWM pulse widths, µs (1000–2000)."""
+        return tuple(int(round(d * PWM_PERIOD_US)) for d in self.duty[0])
+
+    @property
+    def throttle(self) -> float:
+        """Mean motor input over its range, 0..1."""
+        return float(np.mean(self.motor_inputs) / 0.05)
+
+
+class RoverVehicle:
+    """One Qbot: its pose, wheels, and the Rotate&Run scheme in charge.
+
+    ``goto(t, target, speed)`` plans a rotate–move–stop towards a point; ``stop()`` ends
+    any plan; a consensus mission installs its own scheme with ``use(scheme)`` and
+    updates it directly. ``step(t_s)`` asks the scheme for wheel speeds and drives the
+    arc of one tick.
+    """
+
+    kind = "rover"
+    dt_s = ROVER_DT_S
+
+    def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0,
+                 config: RotateRunConfig = RotateRunConfig(control_period_s=ROVER_DT_S)) -> None:
+        self.pose = np.array([[pos_enu_m[0], pos_enu_m[1], heading_rad]], float)
+        self.wheel_speeds = (np.zeros(1), np.zeros(1))
+        self.drive = DiffDrive()
+        self.config = config
+        self.scheme: RotateRun = RotateMoveStop(1, config)
+        self._goal: tuple[float, float, float] | None = None
+
+    def use(self, scheme: RotateRun) -> None:
+        """Hand the wheels to ``scheme`` (a consensus mission's Rotate&Run)."""
+        self.scheme, self._goal = scheme, None
+
+    def goto(self, t_s: float, target_xy, speed_mps: float) -> None:
+        """Rotate towards ``target_xy`` (m) and run there at ``speed_mps``; a repeated
+        call with the same goal keeps the plan it has."""
+        speed = float(np.clip(speed_mps, 1e-3, self.drive.robot.max_wheel_speed_mps))
+        goal = (float(target_xy[0]), float(target_xy[1]), speed)
+        if goal == self._goal and isinstance(self.scheme, RotateMoveStop):
+            return
+        if not isinstance(self.scheme, RotateMoveStop):
+            self.scheme = RotateMoveStop(1, self.config)
+        self.scheme.update(t_s, self.pose, np.array([goal[:2]]), speed_mps=speed)
+        self._goal = goal
+
+    def stop(self) -> None:
+        """Stand still until the next plan."""
+        if self._goal is None and isinstance(self.scheme, RotateMoveStop) and self.scheme.done.all():
+            return
+        self.scheme, self._goal = RotateMoveStop(1, self.config), None
+
+    def step(self, t_s: float) -> None:
+        """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick."""
+        command = self.scheme.wheels(t_s, self.pose)
+        self.pose, self.wheel_speeds = self.drive.step(self.pose, command, self.dt_s, self.wheel_speeds)
+
+    @property
+    def pos_enu_m(self) -> np.ndarray:
+        """Position (3,), m; z is 0."""
+        return np.array([self.pose[0, 0], self.pose[0, 1], 0.0])
+
+    @property
+    def vel_enu_mps(self) -> np.ndarray:
+        """Velocity (3,), m/s."""
+        v = self.drive.velocity(self.pose, self.wheel_speeds)[0]
+        return np.array([v[0], v[1], 0.0])
+
+    @property
+    def euler_flu_rad(self) -> np.ndarray:
+        """Level; yaw is the heading θ (from +x, anticlockwise), rad."""
+        return np.array([0.0, 0.0, self.pose[0, 2]])
+
+    @property
+    def rates_flu_rps(self) -> np.ndarray:
+        """Yaw rate from the wheel difference, rad/s."""
+        v_l, v_r = (float(w[0]) for w in self.wheel_speeds)
+        return np.array([0.0, 0.0, (v_r - v_l) / self.drive.wheel_base_m])
+
+    @property
+    def heading_rad(self) -> float:
+        """θ, rad."""
+        return float(self.pose[0, 2])
+
+    @property
+    def moving(self) -> bool:
+        """Whether either wheel turns."""
+        return any(abs(float(w[0])) > 1e-9 for w in self.wheel_speeds)
+
+    @property
+    def wheel_abs_mps(self) -> float:
+        """|v_l| + |v_r|, m/s: what the battery model loads."""
+        return sum(abs(float(w[0])) for w in self.wheel_speeds)
+
+    @property
+    def throttle(self) -> float:
+        """Mean wheel speed over its limit, 0..1."""
+        return self.wheel_abs_mps / (2.0 * self.drive.robot.max_wheel_speed_mps)
+
+
+def distance_m(a, b) -> float:
+    """Euclidean distance of two points, m."""
+    return float(math.dist(tuple(a), tuple(b)))

@@ -1,0 +1,230 @@
+"""The autopilot as a pure state machine: commands, modes, missions and failsafes in sim time."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mission.frames import GeoOrigin
+from pymavlink.dialects.v20 import common as mav
+from sitl.autopilot import Autopilot
+from sitl.autopilot_types import Command, ItemReached, Mode, StatusText
+from sitl.missionplan import MissionItem
+
+NAN = math.nan
+ORIGIN = GeoOrigin()
+
+
+def cmd(command: int, *params: float, frame: int = 0, is_int: bool = False) -> Command:
+    padded = tuple(params) + (NAN,) * (7 - len(params))
+    return Command(command, padded, frame, is_int)
+
+
+def run(ap: Autopilot, seconds: float, until=None) -> float:
+    """Tick ``ap`` for ``seconds`` of sim time (or until ``until(ap)``); returns the time used."""
+    start = ap.t_s + (ap.dt_s if ap.t_s or ap.armed else 0.0)
+    steps = int(round(seconds / ap.dt_s))
+    for k in range(steps):
+        ap.tick(start + k * ap.dt_s)
+        if until is not None and until(ap):
+            return (k + 1) * ap.dt_s
+    return seconds
+
+
+def latlon(x: float, y: float) -> tuple[int, int]:
+    lat, lon, _ = ORIGIN.to_global(np.array([x, y, 0.0]))
+    return int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7))
+
+
+def item(seq: int, command: int, x: float = 0.0, y: float = 0.0, z: float = 1.0, p1=0.0, p2=0.0, p3=0.0,
+         p4=NAN, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, at_enu=True) -> MissionItem:
+    lat, lon = latlon(x, y) if at_enu and (x or y) else (0, 0)
+    return MissionItem(seq=seq, frame=frame, command=command, current=0, autocontinue=1, param1=p1, param2=p2,
+                       param3=p3, param4=p4, x=lat, y=lon, z=z, mission_type=mav.MAV_MISSION_TYPE_MISSION)
+
+
+def texts(ap: Autopilot) -> list[str]:
+    return [e.text for e in ap.drain_events() if isinstance(e, StatusText)]
+
+
+@pytest.fixture
+def quad() -> Autopilot:
+    return Autopilot("quad", start=(0.5, -0.5, 0.0), origin=ORIGIN)
+
+
+@pytest.fixture
+def rover() -> Autopilot:
+    return Autopilot("rover", start=(0.0, 0.0, 0.0), origin=ORIGIN)
+
+
+def airborne(ap: Autopilot, alt: float = 1.0) -> None:
+    ap.params.set("MIS_TAKEOFF_ALT", alt)
+    assert ap.command(0.0, cmd(400, 1)).accepted
+    assert ap.command(0.0, cmd(22)).accepted
+    used = run(ap, 20.0, until=lambda a: a.mode is Mode.HOLD)
+    assert ap.mode is Mode.HOLD, f"still {ap.mode} after {used} s"
+
+
+def test_quad_arms_takes_off_to_the_parameter_and_holds(quad):
+    assert quad.command(0.0, cmd(22)).code == mav.MAV_RESULT_DENIED  # not armed
+    airborne(quad, 1.0)
+    run(quad, 3.0)
+    tel = quad.telemetry()
+    assert tel.pos_enu_m[2] == pytest.approx(1.0, abs=0.1)
+    assert np.allclose(tel.pos_enu_m[:2], (0.5, -0.5), atol=0.1)
+    assert tel.landed_state == mav.MAV_LANDED_STATE_IN_AIR and tel.armed
+
+
+def test_disarm_in_the_air_is_denied_unless_forced(quad):
+    airborne(quad)
+    assert quad.command(quad.t_s, cmd(400, 0)).code == mav.MAV_RESULT_DENIED
+    assert quad.command(quad.t_s, cmd(400, 0, 21196)).accepted and not quad.armed
+
+
+def test_reposition_goes_to_a_global_point(quad):
+    airborne(quad)
+    lat, lon = latlon(2.5, 1.0)
+    result = quad.command(quad.t_s, cmd(192, -1, 0, 0, NAN, lat, lon, ORIGIN.alt_m + 1.2, is_int=True))
+    assert result.accepted and quad.mode is Mode.HOLD
+    run(quad, 15.0)
+    assert np.allclose(quad.telemetry().pos_enu_m, (2.5, 1.0, 1.2), atol=0.1)
+
+
+def test_land_touches_down_and_disarms(quad):
+    airborne(quad)
+    assert quad.command(quad.t_s, cmd(21)).accepted and quad.mode is Mode.LAND
+    run(quad, 15.0, until=lambda a: not a.armed)
+    assert not quad.armed and quad.vehicle.on_ground
+    assert quad.telemetry().landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+
+
+def test_return_to_launch_flies_home_and_lands(quad):
+    airborne(quad)
+    quad.command(quad.t_s, cmd(192, -1, 0, 0, NAN, *latlon(2.0, 1.5), ORIGIN.alt_m + 1.0, is_int=True))
+    run(quad, 10.0)
+    assert quad.command(quad.t_s, cmd(20)).accepted and quad.mode is Mode.RETURN
+    run(quad, 40.0, until=lambda a: not a.armed)
+    assert not quad.armed
+    assert np.allclose(quad.telemetry().pos_enu_m[:2], (0.5, -0.5), atol=0.15)
+
+
+def test_a_mission_runs_to_the_end_with_speed_jump_and_loiter(quad):
+    items = [
+        item(0, mav.MAV_CMD_NAV_WAYPOINT, 1.5, -0.5, 1.0),
+        item(1, mav.MAV_CMD_DO_CHANGE_SPEED, p1=1, p2=0.5, frame=mav.MAV_FRAME_MISSION, z=0),
+        item(2, mav.MAV_CMD_NAV_WAYPOINT, 1.5, 0.5, 1.0),
+        item(3, mav.MAV_CMD_NAV_LOITER_TIME, 0.5, 0.5, 1.0, p1=2.0),
+        item(4, mav.MAV_CMD_DO_JUMP, p1=0, p2=1, frame=mav.MAV_FRAME_MISSION, z=0),
+        item(5, mav.MAV_CMD_NAV_LAND, z=0),
+    ]
+    assert quad.replace_mission(mav.MAV_MISSION_TYPE_MISSION, items) is None
+    assert quad.mission_state == mav.MISSION_STATE_NOT_STARTED
+    assert quad.command(0.0, cmd(400, 1)).accepted
+    assert quad.set_mode(0.0, Mode.MISSION).accepted
+    reached: list[int] = []
+
+    def done(ap):
+        reached.extend(e.seq for e in ap.drain_events() if isinstance(e, ItemReached))
+        return ap.mission_state == mav.MISSION_STATE_COMPLETE
+
+    run(quad, 120.0, until=done)
+    assert quad.mission_state == mav.MISSION_STATE_COMPLETE
+    assert reached == [0, 2, 3, 0, 2, 3, 5]  # the jump repeats 0–3 once
+    assert not quad.armed and quad.vehicle.on_ground
+    assert np.allclose(quad.telemetry().pos_enu_m[:2], (0.5, 0.5), atol=0.2)
+
+
+def test_a_failed_upload_keeps_the_old_mission(quad):
+    good = [item(0, mav.MAV_CMD_NAV_WAYPOINT, 1.0, 0.0)]
+    assert quad.replace_mission(mav.MAV_MISSION_TYPE_MISSION, good) is None
+    bad = [item(0, mav.MAV_CMD_NAV_WAYPOINT, 1.0, 0.0), item(1, 12345)]
+    assert quad.replace_mission(mav.MAV_MISSION_TYPE_MISSION, bad) is not None
+    assert quad.missions[mav.MAV_MISSION_TYPE_MISSION] == good
+
+
+def test_offboard_needs_setpoints_follows_them_and_holds_when_they_stop(quad):
+    airborne(quad)
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).code == mav.MAV_RESULT_DENIED
+    # NED: 1 m north (+y arena), 0.5 m east of the origin, 1 m up
+    quad.offboard_setpoint(quad.t_s, (1.0, 0.5, -1.0), 0.0, None)
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).accepted
+    for _ in range(60):
+        quad.offboard_setpoint(quad.t_s, (1.0, 0.5, -1.0), 0.0, None)
+        run(quad, 0.1)
+    assert np.allclose(quad.telemetry().pos_enu_m, (0.5, 1.0, 1.0), atol=0.1)
+    run(quad, 2.0)
+    assert quad.mode is Mode.HOLD
+    assert any("Offboard" in t for t in texts(quad))
+
+
+def test_battery_failsafe_lands_the_quad(quad):
+    quad.params.set("BAT1_CAPACITY", 30.0)  # mAh: a couple of minutes at hover
+    airborne(quad)
+    run(quad, 300.0, until=lambda a: a.failsafe == "battery")
+    assert quad.failsafe == "battery" and quad.mode is Mode.LAND
+    assert quad.set_mode(quad.t_s, Mode.HOLD).code == mav.MAV_RESULT_DENIED
+    run(quad, 20.0, until=lambda a: not a.armed)
+    assert not quad.armed
+    assert quad.command(quad.t_s, cmd(400, 1)).code == mav.MAV_RESULT_DENIED
+
+
+def test_gcs_link_loss_holds_then_lands_the_quad(quad):
+    quad.gcs_heartbeat(0.0)
+    airborne(quad)
+    quad.gcs_heartbeat(quad.t_s)
+    quad.command(quad.t_s, cmd(192, -1, 0, 0, NAN, *latlon(1.5, -0.5), ORIGIN.alt_m + 1.0, is_int=True))
+    run(quad, 6.0)
+    assert quad.failsafe == "gcs link" and quad.mode is Mode.HOLD
+    run(quad, 12.0)
+    assert quad.mode is Mode.LAND
+    quad.gcs_heartbeat(quad.t_s)
+    assert quad.failsafe is None
+
+
+def test_commands_with_bad_parameters_fail_and_unknown_ones_are_unsupported(quad):
+    assert quad.command(0.0, cmd(400, 7)).code == mav.MAV_RESULT_FAILED
+    assert quad.command(0.0, cmd(176, 1, math.inf, 0)).code == mav.MAV_RESULT_FAILED
+    assert quad.command(0.0, cmd(176, 1, 99, 0)).code == mav.MAV_RESULT_UNSUPPORTED
+    assert quad.command(0.0, cmd(31337)).code == mav.MAV_RESULT_UNSUPPORTED
+    assert quad.set_mode(0.0, Mode.MANUAL).code == mav.MAV_RESULT_DENIED
+
+
+def test_the_attitude_law_changes_only_on_the_ground(quad):
+    quad.params.set("FLT_LAW", 0)
+    run(quad, 0.05)
+    assert quad.vehicle.flight.law == "lqr"
+    airborne(quad)
+    quad.params.set("FLT_LAW", 1)
+    run(quad, 0.05)
+    assert quad.vehicle.flight.law == "lqr"
+    assert any("FLT_LAW" in t for t in texts(quad))
+
+
+def test_rover_refuses_takeoff_honestly(rover):
+    assert rover.command(0.0, cmd(22)).code == mav.MAV_RESULT_UNSUPPORTED
+    assert rover.set_mode(0.0, Mode.TAKEOFF).code == mav.MAV_RESULT_DENIED
+    bad = [item(0, mav.MAV_CMD_NAV_TAKEOFF)]
+    assert "rover" in rover.replace_mission(mav.MAV_MISSION_TYPE_MISSION, bad)
+
+
+def test_rover_drives_to_a_point_runs_a_mission_and_returns(rover):
+    assert rover.command(0.0, cmd(400, 1)).accepted
+    lat, lon = latlon(1.0, 1.0)
+    assert rover.command(0.0, cmd(192, -1, 0, 0, NAN, lat, lon, 0.0, is_int=True)).accepted
+    run(rover, 20.0)
+    assert np.allclose(rover.telemetry().pos_enu_m[:2], (1.0, 1.0), atol=0.2)
+    items = [item(0, mav.MAV_CMD_NAV_WAYPOINT, 2.0, 1.0, 0.0), item(1, mav.MAV_CMD_NAV_WAYPOINT, 2.0, 0.0, 0.0)]
+    rover.replace_mission(mav.MAV_MISSION_TYPE_MISSION, items)
+    assert rover.set_mode(rover.t_s, Mode.MISSION).accepted
+    run(rover, 40.0, until=lambda a: a.mission_state == mav.MISSION_STATE_COMPLETE)
+    assert rover.mission_state == mav.MISSION_STATE_COMPLETE
+    assert np.allclose(rover.telemetry().pos_enu_m[:2], (2.0, 0.0), atol=0.2)
+    assert rover.set_mode(rover.t_s, Mode.RETURN).accepted
+    run(rover, 40.0)
+    assert np.allclose(rover.telemetry().pos_enu_m[:2], (0.0, 0.0), atol=0.2)  # home is where it armed
+    assert rover.command(rover.t_s, cmd(21)).accepted
+    run(rover, 0.1)
+    assert not rover.armed
+    assert max(abs(w[0]) for w in rover.vehicle.wheel_speeds) <= 0.5
