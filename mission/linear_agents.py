@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import lru_cache
 
-import control
 import numpy as np
 
 G_MPS2 = 9.81
@@ -78,9 +77,20 @@ QUAD_Q = np.diag([1.0, 0.0, 0.0, 0.0, 0.0])
 QUAD_R = np.array([[1.0]])
 
 
+def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The LQR gain K = R⁻¹ Bᵀ P of ẋ = A x + B u, P the stabilising solution of the
+    continuous Riccati equation (scipy's solver: the same K as ``control.lqr``, without
+    loading python-control's ≈ 100 MB into every vehicle process)."""
+    from scipy.linalg import solve_continuous_are
+
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    q, r = np.atleast_2d(np.asarray(q, float)), np.atleast_2d(np.asarray(r, float))
+    p = solve_continuous_are(a, b, q, r)
+    return np.linalg.solve(r, b.T @ p)
+
+
 def _lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> AxisModel:
-    k, _, _ = control.lqr(a, b, q, r)
-    return AxisModel(a=a, b=b, k=np.asarray(k, dtype=float))
+    return AxisModel(a=a, b=b, k=lqr_gain(a, b, q, r))
 
 
 @lru_cache(maxsize=None)

@@ -27,11 +27,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
-import control
 import numba
 import numpy as np
 
-from mission.linear_agents import G_MPS2, QballX4, quad_axis
+from mission.linear_agents import G_MPS2, QballX4, lqr_gain, quad_axis
 from sitl.quadrotor import (
     DUTY_MIN,
     INPUT_MAX,
@@ -75,7 +74,7 @@ IDLE, FLY, LAND = 0, 1, 2  #: setpoint modes: motors at 5 %, fly to the setpoint
 
 @dataclass(frozen=True)
 class AxisGains:
-    """The inner–outer LQR of one horizontal axis, from ``control.lqr``."""
+    """The inner–outer LQR of one horizontal axis (:func:`mission.linear_agents.lqr_gain`)."""
 
     a: np.ndarray  #: A_2 (x) or Ā_2 (y) of (5.15)
     b: np.ndarray  #: B_2 = [0, 0, 0, 0, ω]ᵀ
@@ -115,8 +114,8 @@ def axis_gains(axis: str, params: QballX4 = QballX4(), tuning: Tuning = Tuning()
     a, b = model.a, model.b
     outer_q = np.diag([tuning.outer_q_pos, tuning.outer_q_vel])
     inner_q = np.diag([tuning.inner_q_angle, 0.0, 0.0])
-    outer, _, _ = control.lqr(a[:2, :2], a[:2, 2:3], outer_q, [[tuning.outer_r]])
-    inner, _, _ = control.lqr(a[2:, 2:], b[2:], inner_q, [[tuning.inner_r]])
+    outer = lqr_gain(a[:2, :2], a[:2, 2:3], outer_q, [[tuning.outer_r]])
+    inner = lqr_gain(a[2:, 2:], b[2:], inner_q, [[tuning.inner_r]])
     return AxisGains(a, b, np.asarray(outer, float).ravel(), np.asarray(inner, float).ravel())
 
 

@@ -22,8 +22,6 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.spatial import cKDTree
 
 from mission.frames import wrap_pi
 from mission.linear_agents import AxisModel, Qbot, robot_axis
@@ -508,6 +506,9 @@ def separate(
     n = len(p)
     if n < 2:
         return p
+    from scipy.sparse import csr_matrix  # here: a lone robot's process never needs scipy
+    from scipy.spatial import cKDTree
+
     margin = 0.1 * diameter_m
     for _ in range(n):
         pairs = cKDTree(p).query_pairs(diameter_m + margin, output_type="ndarray")

@@ -18,12 +18,11 @@ import math
 
 import numpy as np
 
-from sitl.flight import CONTROL_RATE_HZ, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
-from sitl.quadrotor import DUTY_MIN, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors, motor_input
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
 PWM_PERIOD_US = 20000.0  #: 50 Hz PWM (Section 2.2.2): duty 5–10 % is 1000–2000 µs
 ROVER_DT_S = 0.02
+QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 
 
 class QuadVehicle:
@@ -35,13 +34,19 @@ class QuadVehicle:
     """
 
     kind = "quad"
-    dt_s = 1.0 / CONTROL_RATE_HZ
+    dt_s = QUAD_DT_S
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: str = "ismc",
-                 tuning: Tuning = Tuning(), seed: int = 0) -> None:
+                 tuning=None, seed: int = 0) -> None:
+        # Imported here so that a robot's process never loads numba and python-control
+        # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
+        from sitl.flight import IDLE, FlightController, Setpoint, Tuning
+        from sitl.quadrotor import DUTY_MIN, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors, motor_input
+
+        self._setpoint_type, self._motor_input = Setpoint, motor_input
         self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
-        self.flight = FlightController(1, law, tuning=tuning)
+        self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
         self.meas = self.sensors.measure(0.0, self.plant)
         self.duty = np.full((1, 4), DUTY_MIN)
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
@@ -50,7 +55,7 @@ class QuadVehicle:
     def command(self, mode: int, pos_enu_m, yaw_rad: float) -> None:
         """What to do from the next step on: FLY to ``pos_enu_m`` facing ``yaw_rad``, LAND
         below it, or IDLE (motors at 5 %)."""
-        self.setpoint = Setpoint(np.asarray(pos_enu_m, float), float(yaw_rad), mode)
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), mode)
 
     def step(self, t_s: float) -> None:
         """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
@@ -91,7 +96,7 @@ class QuadVehicle:
     @property
     def motor_inputs(self) -> np.ndarray:
         """u_i = duty − 0.05 ∈ [0, 0.05] of (5.12), (4,): what the battery model loads."""
-        return np.asarray(motor_input(self.duty[0]), float)
+        return np.asarray(self._motor_input(self.duty[0]), float)
 
     @property
     def servo_pwm_us(self) -> tuple[int, ...]:

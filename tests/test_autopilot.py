@@ -228,3 +228,10 @@ def test_rover_drives_to_a_point_runs_a_mission_and_returns(rover):
     run(rover, 0.1)
     assert not rover.armed
     assert max(abs(w[0]) for w in rover.vehicle.wheel_speeds) <= 0.5
+
+
+def test_the_quad_backend_ticks_at_the_flight_controllers_rate():
+    from sitl.flight import CONTROL_RATE_HZ
+    from sitl.vehicle import QuadVehicle
+
+    assert QuadVehicle.dt_s == pytest.approx(1.0 / CONTROL_RATE_HZ)
