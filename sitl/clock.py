@@ -14,6 +14,10 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 
+LATENESS_BIN_S = 1e-4  #: width of a bin of :attr:`SimClock.lateness_histogram`
+LATENESS_BINS = 1000  #: 0–100 ms in 0.1 ms bins, then one bin for the rest
+
+
 @dataclass
 class SimClock:
     """Simulated seconds at ``speedup`` × the wall clock, advanced in steps of ``dt_s``.
@@ -39,6 +43,8 @@ class SimClock:
     late_steps: int = 0  #: steps that started late
     worst_lateness_s: float = 0.0  #: the latest start seen, wall seconds
     _origin: float = field(default=0.0, init=False, repr=False)
+    #: how many steps started 0–0.1 ms, 0.1–0.2 ms, … late (the last bin: LATENESS_BINS × 0.1 ms or more)
+    lateness_histogram: list[int] = field(default_factory=lambda: [0] * (LATENESS_BINS + 1), repr=False)
 
     def __post_init__(self) -> None:
         if self.dt_s <= 0 or self.speedup <= 0:
@@ -64,6 +70,19 @@ class SimClock:
         if lateness > self.late_tolerance_s:
             self.late_steps += 1
         self.worst_lateness_s = max(self.worst_lateness_s, lateness)
+        self.lateness_histogram[min(LATENESS_BINS, max(0, int(lateness / LATENESS_BIN_S)))] += 1
         t = self.now_s
         self.steps += 1
         return t
+
+    def lateness_quantile_s(self, q: float) -> float:
+        """The ``q`` quantile (0–1) of how late steps started, wall seconds, to the next
+        0.1 ms bin edge (early steps count as on time)."""
+        if self.steps == 0:
+            return 0.0
+        rank, seen = q * self.steps, 0
+        for i, count in enumerate(self.lateness_histogram):
+            seen += count
+            if seen >= rank:
+                return (i + 1) * LATENESS_BIN_S
+        return (LATENESS_BINS + 1) * LATENESS_BIN_S

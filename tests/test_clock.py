@@ -41,3 +41,14 @@ def test_invalid_clock():
         SimClock(dt_s=0.0)
     with pytest.raises(ValueError):
         SimClock(dt_s=0.01, speedup=-1.0)
+
+
+def test_the_lateness_quantiles_come_from_the_histogram():
+    now = [0.0]
+    clock = SimClock(dt_s=0.01, wall=lambda: now[0])
+    for k in range(100):
+        now[0] = k * 0.01 + (0.005 if k % 10 == 0 else 0.0)  # every tenth step 5 ms late
+        clock.tick()
+    assert clock.lateness_quantile_s(0.5) == pytest.approx(1e-4)
+    assert clock.lateness_quantile_s(0.95) == pytest.approx(5.1e-3)
+    assert clock.late_steps == 10
