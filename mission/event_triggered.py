@@ -5,6 +5,10 @@ afterwards checks its integral-type trigger every h on its own clock, per axis
 (4.5), (4.10). Between deliveries its control is held (4.2), (4.7):
 u_i(t) = −Σ_j ã_ij(t) (x̂_i(t) − x̂_j(t)), with x̂ the latest *delivered* broadcasts
 and ã_ij = a_ij only once i and j have each received the other's first broadcast.
+
+:class:`EventAgent` is one agent's side of all this — what a vehicle computes for itself
+(:mod:`sitl.consensus`); :class:`EventNetwork` runs every agent's :class:`EventAgent`
+together with the network model for the ideal run and the in-process fleet.
 """
 
 from __future__ import annotations
@@ -94,9 +98,111 @@ def rendezvous_margin(h_s: float, sigma: float, lambda_max: float) -> tuple[floa
     return 2.0 * h_s + 1.5 * sigma, (1.0 / lambda_max if lambda_max > 0 else float("inf"))
 
 
+class EventAgent:
+    """One agent's side of the event-triggered protocol: its trigger, the broadcast values
+    it holds and its control (4.2), (4.7) — what a vehicle computes for itself.
+
+    Agent i samples and broadcasts both axes at t_0^i (:meth:`start`, Algorithm 4.1
+    step 1), then evaluates its trigger every h (:meth:`check`). Its own held value x̂_i
+    switches when its broadcast is delivered (:meth:`own_delivered`, the sender's x̂_i
+    switches at t + τ as the receivers' do, which keeps the average invariant (4.4));
+    a neighbour's x̂_j when that neighbour's broadcast arrives (:meth:`receive`, with
+    a_ij). ã_ij = a_ij once i and j have each received the other's first broadcast (4.2):
+    i knows it holds x̂_j; that j holds x̂_i it learns either from whoever delivers
+    (:meth:`acknowledged`, ``confirm_by_echo=False``: the network model, which knows
+    every delivery) or, as a vehicle must, from the delivery of its own first broadcast
+    (``confirm_by_echo=True``): the network delivers a broadcast to the sender and to its
+    neighbours after the same τ (Section 4.3.2), so from t_0^i + τ_0^i on every
+    neighbour holds x̂_i — the thesis's ã_ij = a_ij for t ≥ max{t_0^i + τ_0^i,
+    t_0^j + τ_0^j}. The two agree unless a first broadcast is lost.
+
+    Neighbours are keyed by any hashable id (indices in :class:`EventNetwork`, system
+    ids on a vehicle); sums run over them in sorted order.
+    """
+
+    def __init__(self, h_s: float, sigma: float, confirm_by_echo: bool = True) -> None:
+        self.h_s, self.sigma = h_s, sigma
+        self.trigger: EventTrigger | None = None  #: None until t_0^i
+        self.own_hat = np.zeros(2)  #: x̂_i, 0 before its first delivery (4.2)
+        self.hats: dict = {}  #: x̂_j of every neighbour heard from
+        self.weights: dict = {}  #: a_ij of the same neighbours
+        self.delivered_once = False  #: t ≥ t_0^i + τ_0^i
+        self.heard_by: set | None = None if confirm_by_echo else set()  #: who holds x̂_i (None: by echo)
+        self.checks = 0  #: trigger checks so far
+        self.broadcasts = 0  #: broadcasts so far, the one at t_0^i included
+        self.axis_triggers = [0, 0]  #: how often each axis fired
+
+    @property
+    def started(self) -> bool:
+        """Whether t_0^i has passed."""
+        return self.trigger is not None
+
+    def start(self, position: np.ndarray) -> np.ndarray:
+        """t_0^i: sample ``position`` on both axes; returns the axes to broadcast (both)."""
+        self.trigger = EventTrigger(self.h_s, self.sigma, np.array(position, dtype=float))
+        self.broadcasts += 1
+        return np.array([True, True])
+
+    def check(self, position: np.ndarray) -> np.ndarray:
+        """A check instant t_0^i + k h: (4.5), (4.10) at ``position``; returns the axes that
+        fired (to broadcast, with the values :attr:`sample` now holds)."""
+        self.checks += 1
+        fired = self.trigger.check(position)
+        for axis in np.flatnonzero(fired):
+            self.axis_triggers[axis] += 1
+        if fired.any():
+            self.broadcasts += 1
+        return fired
+
+    @property
+    def sample(self) -> np.ndarray:
+        """x_i at the last event, per axis: the values of the latest broadcast."""
+        return self.trigger.broadcast.copy()
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """The trigger integrates this agent's input ``u`` (2,) held over ``dt_s`` (once started)."""
+        if self.trigger is not None:
+            self.trigger.accumulate(u, dt_s)
+
+    def own_delivered(self, value: np.ndarray, axes: np.ndarray) -> None:
+        """Its own broadcast of ``value`` on ``axes`` has been delivered: x̂_i switches and
+        those axes' trigger windows open."""
+        axes = np.asarray(axes, dtype=bool)
+        self.own_hat = np.where(axes, value, self.own_hat)
+        if self.trigger is not None:
+            self.trigger.delivered(axes)
+        self.delivered_once = True
+
+    def receive(self, sender, value: np.ndarray, axes: np.ndarray, weight: float) -> None:
+        """Neighbour ``sender``'s broadcast of ``value`` on ``axes`` arrived, a_ij = ``weight``."""
+        held = self.hats.get(sender, np.zeros(2))
+        self.hats[sender] = np.where(np.asarray(axes, dtype=bool), value, held)
+        self.weights[sender] = float(weight)
+
+    def acknowledged(self, receiver) -> None:
+        """``receiver`` now holds x̂_i (only with ``confirm_by_echo=False``)."""
+        if self.heard_by is not None:
+            self.heard_by.add(receiver)
+
+    def linked(self, neighbour) -> bool:
+        """ã_ij > 0: each of i and j has received the other's first broadcast."""
+        if neighbour not in self.hats:
+            return False
+        return self.delivered_once if self.heard_by is None else neighbour in self.heard_by
+
+    def control(self) -> np.ndarray:
+        """u_i = −Σ_j ã_ij (x̂_i − x̂_j) (4.2), (4.7) from the values it holds, m/s."""
+        linked = [j for j in sorted(self.hats) if self.linked(j)]
+        if not linked:
+            return np.zeros(2)
+        return event_control(
+            self.own_hat, np.array([self.hats[j] for j in linked]), np.array([self.weights[j] for j in linked])
+        )
+
+
 class EventNetwork:
-    """The event-triggered protocol of a whole fleet: every agent's trigger, the broadcast
-    values each agent holds, the links, and the broadcasts in flight.
+    """The event-triggered protocol of a whole fleet: every agent's :class:`EventAgent`
+    and the broadcasts in flight between them.
 
     Pure bookkeeping in simulated time, shared by the ideal run and the vehicle fleet:
     the caller advances the agents, feeds each agent's input to :meth:`accumulate`, and
@@ -104,7 +210,8 @@ class EventNetwork:
     t_0^i by sampling and broadcasting both axes, then checks its trigger every h
     (Algorithm 4.1, step 1); a broadcast reaches the sender's neighbours and the sender
     itself (its own x̂_i) after the network's delay. ã_ij = a_ij once i and j have each
-    received the other's first broadcast (4.2). Events are recorded as dicts.
+    received the other's first broadcast (4.2); the network knows every delivery and
+    tells the sender (:meth:`EventAgent.acknowledged`). Events are recorded as dicts.
 
     Parameters
     ----------
@@ -130,13 +237,11 @@ class EventNetwork:
         until_s: float,
     ) -> None:
         self.graph, self.h_s, self.sigma, self.network, self.until_s = graph, h_s, sigma, network, until_s
-        n = graph.size
-        self.seen = np.zeros((n, n, 2))  #: seen[i, j]: the x̂_j agent i holds (x̂_i for j = i)
-        self.received = np.zeros((n, n), dtype=bool)  #: i has had j's first broadcast
-        self.triggers: list[EventTrigger | None] = [None] * n
+        #: each agent's own side, in the graph's order (neighbours keyed by index)
+        self.agents = [EventAgent(h_s, sigma, confirm_by_echo=False) for _ in graph.ids]
         self.broadcasts = dict.fromkeys(graph.ids, 0)
         self.checks = dict.fromkeys(graph.ids, 0)
-        self.axis_triggers = {i: [0, 0] for i in graph.ids}
+        self.axis_triggers = {i: agent.axis_triggers for i, agent in zip(graph.ids, self.agents)}
         self.lost = 0
         self.events: list[dict] = []
         self._queue: list[tuple[float, int, int, str, object]] = []
@@ -145,6 +250,32 @@ class EventNetwork:
             self._push(float(start), 1, "start", idx)
             for c in check_instants(float(start), h_s, until_s):
                 self._push(float(c), 1, "check", idx)
+
+    @property
+    def seen(self) -> np.ndarray:
+        """seen[i, j]: the x̂_j agent i holds (x̂_i for j = i; 0 before any), (N, N, 2)."""
+        n = self.graph.size
+        out = np.zeros((n, n, 2))
+        for i, agent in enumerate(self.agents):
+            out[i, i] = agent.own_hat
+            for j, value in agent.hats.items():
+                out[i, j] = value
+        return out
+
+    @property
+    def received(self) -> np.ndarray:
+        """received[i, j]: agent i has had j's first broadcast (j = i: its own was delivered), (N, N)."""
+        n = self.graph.size
+        out = np.zeros((n, n), dtype=bool)
+        for i, agent in enumerate(self.agents):
+            out[i, i] = agent.delivered_once
+            out[i, list(agent.hats)] = True
+        return out
+
+    @property
+    def triggers(self) -> list[EventTrigger | None]:
+        """Every agent's trigger (None before its t_0^i)."""
+        return [agent.trigger for agent in self.agents]
 
     def _push(self, t_s: float, priority: int, kind: str, payload: object) -> None:
         if t_s <= self.until_s + 1e-9:
@@ -156,9 +287,8 @@ class EventNetwork:
 
     def accumulate(self, u: np.ndarray, dt_s: float) -> None:
         """Every started agent's trigger integrates its input ``u`` (N, 2) held over ``dt_s``."""
-        for i, trigger in enumerate(self.triggers):
-            if trigger is not None:
-                trigger.accumulate(u[i], dt_s)
+        for i, agent in enumerate(self.agents):
+            agent.accumulate(u[i], dt_s)
 
     def process(self, t_s: float, positions: np.ndarray) -> set[int]:
         """Handle everything due by ``t_s`` with the agents at ``positions`` (N, 2).
@@ -171,24 +301,23 @@ class EventNetwork:
         while self._queue and self._queue[0][0] <= t_s + 1e-9:
             t, _, _, kind, payload = heapq.heappop(self._queue)
             if kind == "start":
-                self.triggers[payload] = EventTrigger(self.h_s, self.sigma, positions[payload].copy())
-                self._send(t, payload, np.array([True, True]), positions)
+                self._send(t, payload, self.agents[payload].start(positions[payload]), positions)
             elif kind == "check":
-                self.checks[ids[payload]] += 1
-                fired = self.triggers[payload].check(positions[payload])
+                agent = self.agents[payload]
+                fired = agent.check(positions[payload])
+                self.checks[ids[payload]] = agent.checks
                 self.events.append(
                     {"t_s": t, "agent": ids[payload], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])}
                 )
-                for axis in np.flatnonzero(fired):
-                    self.axis_triggers[ids[payload]][axis] += 1
                 if fired.any():
                     self._send(t, payload, fired, positions)
             else:
                 receiver, sender, value, axes = payload
-                self.seen[receiver, sender] = np.where(axes, value, self.seen[receiver, sender])
-                self.received[receiver, sender] = True
                 if receiver == sender:
-                    self.triggers[sender].delivered(axes)
+                    self.agents[sender].own_delivered(value, axes)
+                else:
+                    self.agents[receiver].receive(sender, value, axes, self.graph.adjacency[receiver, sender])
+                    self.agents[sender].acknowledged(receiver)
                 self.events.append(
                     {"t_s": t, "agent": ids[receiver], "kind": "delivery", "from": ids[sender],
                      "x": bool(axes[0]), "y": bool(axes[1])}
@@ -204,7 +333,7 @@ class EventNetwork:
         for d in b.deliveries:
             self._push(d.arrival_s, 0, "deliver", (self.graph.index(d.receiver), idx, value, axes))
         self.lost += len(b.lost)
-        self.broadcasts[ids[idx]] += 1
+        self.broadcasts[ids[idx]] = self.agents[idx].broadcasts
         self.events.append(
             {"t_s": t_s, "agent": ids[idx], "kind": "broadcast", "x": bool(axes[0]), "y": bool(axes[1]),
              "value_x": float(positions[idx, 0]), "value_y": float(positions[idx, 1]), "delay_s": b.delay_s}
@@ -212,10 +341,7 @@ class EventNetwork:
 
     def controls(self) -> np.ndarray:
         """(4.2), (4.7) for every agent from the values it holds: u_i = −Σ_j ã_ij (x̂_i − x̂_j), (N, 2)."""
-        n = self.graph.size
-        active = self.graph.adjacency * (self.received & self.received.T)
-        own = self.seen[np.arange(n), np.arange(n)]
-        return -(active.sum(axis=1)[:, None] * own - np.einsum("ij,ijk->ik", active, self.seen))
+        return np.array([agent.control() for agent in self.agents]).reshape(-1, 2)
 
     def summary(self) -> dict:
         """Counts for a run's summary: per-axis triggers, periodic-sampling equivalent, losses."""

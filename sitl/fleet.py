@@ -35,16 +35,8 @@ from mission.network import NetworkModel
 from mission.sampling import GainPolicy, second_order_update
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
-from sitl.robot import (
-    DiffDrive,
-    FirstOrderRotateRun,
-    LqrRotateRun,
-    RotateCompensateRun,
-    RotateMoveStop,
-    RotateRunConfig,
-    SecondOrderRotateRun,
-    separate,
-)
+from sitl.protocol_schemes import plan_robots, robot_scheme
+from sitl.robot import DiffDrive, RotateRunConfig, separate
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
@@ -131,13 +123,7 @@ class _Fleet:
         speed = mission.dwell.rotate_speed_mps if mission.dwell else 0.2
         config = RotateRunConfig(rotate_speed_mps=speed, control_period_s=ROBOT_DT_S)
         nr = len(self.pose)
-        self.robot_ctl = {
-            "sampled-first-order": lambda: FirstOrderRotateRun(nr, config),
-            "sampled-second-order": lambda: SecondOrderRotateRun(nr, config),
-            "event-triggered": lambda: RotateCompensateRun(nr, 1.0, config),
-            "heterogeneous-lqr": lambda: LqrRotateRun(nr, config),
-            "heterogeneous-ismc": lambda: RotateMoveStop(nr, config),
-        }[mission.protocol]()
+        self.robot_ctl = robot_scheme(mission.protocol, nr, config)
         nq = int(self.quads.sum())
         self.nq = nq
         if nq:
@@ -355,12 +341,12 @@ class _Sampled(_Protocol):
             gains = self.policy.second_order(lap, m if self.m_prev is None else self.m_prev, m)
             u = -gains.alpha * v - gains.beta * (lap @ x)
             _, v_next = second_order_update(x, v, u, period)
-            f.robot_ctl.update(t, t + period, f.pose, v_next[f.robots])
+            plan_robots(f.robot_ctl, t, t + period, f.pose, v_next[f.robots])
             self.u, self.accel = v, u
         else:
             gains = self.policy.first_order(lap, m)
             self.u = -gains.beta * (lap @ x)
-            f.robot_ctl.update(t, t + period, f.pose, (x + period * self.u)[f.robots])
+            plan_robots(f.robot_ctl, t, t + period, f.pose, (x + period * self.u)[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = x[f.quads]
         self.m_prev = m
@@ -380,10 +366,7 @@ class _Dwell(_Protocol):
         period = self.mission.dwell.period_s
         index = self.schedule.index(k)
         targets = neighbour_averages(self.schedule.graphs[index], f.positions())
-        if isinstance(f.robot_ctl, LqrRotateRun):
-            f.robot_ctl.update(t, t + period, f.pose, targets[f.robots])
-        else:
-            f.robot_ctl.update(t, f.pose, targets[f.robots])
+        plan_robots(f.robot_ctl, t, t + period, f.pose, targets[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = targets[f.quads]
         self._sampled(k, t, period, index)
@@ -412,7 +395,7 @@ class _EventTriggered(_Protocol):
         self.u = self.net.controls()
         robots = [int(self.robot_row[i]) for i in changed if f.robots[i]]
         if robots:
-            f.robot_ctl.update(t, f.pose, self.u[f.robots], which=np.array(robots))
+            plan_robots(f.robot_ctl, t, None, f.pose, self.u[f.robots], which=np.array(robots))
         for i in changed:
             if f.quads[i]:
                 f.quad_sp[self.quad_row[i], :2] = x[i]
