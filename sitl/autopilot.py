@@ -58,6 +58,7 @@ from sitl.autopilot_types import (
     failed,
     unsupported,
 )
+from mission.dialect.concord import CONCORD_STATE_READY
 from sitl.battery import Battery
 from sitl.missionplan import MissionItem, check_items
 from sitl.params import INT32, ParamDef, ParamStore
@@ -195,7 +196,8 @@ class Autopilot:
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
         self._offboard_yaw: float | None = None
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
-        #: ``outbox()``, ``tick(t)``, ``ready`` and ``start(t)`` (:mod:`sitl.consensus`)
+        #: ``outbox(t)``, ``tick(t, autopilot)``, ``start(t)``, ``pause(t)`` and ``ready``
+        #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
         self.consensus: Any = None
         self.concord_ignored = 0
 
@@ -359,7 +361,7 @@ class Autopilot:
 
     def concord_outbox(self) -> list:
         """Concord messages the consensus side wants sent to the ground station."""
-        return [] if self.consensus is None else self.consensus.outbox()
+        return [] if self.consensus is None else self.consensus.outbox(self.t_s)
 
     # --- commands ---------------------------------------------------------------------
 
@@ -558,14 +560,16 @@ class Autopilot:
         if mode is None:
             return unsupported("unknown mode")
         if mode is self.mode:
+            if mode is Mode.CONSENSUS and self.consensus.state == CONCORD_STATE_READY:
+                self.consensus.start(t_s)  # a new consensus mission loaded while in the mode
             return ACCEPTED
         if self.failsafe == "battery" and mode not in (Mode.LAND, Mode.HOLD if self.kind == "rover" else Mode.LAND):
             return denied(f"{mode.label}: battery failsafe")
         problem = self._mode_problem(mode)
         if problem is not None:
             return denied(f"{mode.label}: {problem}")
-        if mode is Mode.TAKEOFF and not self.armed:
-            return denied("TAKEOFF: arm first")
+        if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:
+            return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == "quad" else 0.0
         return self._enter(t_s, mode)
 

@@ -7,6 +7,7 @@ import pkgutil
 import pytest
 
 import concord
+import gcs
 import mission
 import sitl
 
@@ -14,7 +15,7 @@ GENERATED = ("mission.dialect.concord",)
 
 
 def _modules():
-    for pkg in (mission, sitl, concord):
+    for pkg in (mission, sitl, gcs, concord):
         for info in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
             if info.name not in GENERATED and not info.name.endswith("__main__"):
                 yield info.name

@@ -1,0 +1,770 @@
+"""The vehicle's side of a consensus mission: what the autopilot's CONSENSUS mode runs.
+
+Pure: no sockets, no clocks; the autopilot passes the simulated time into every call.
+The thesis's distributed structure is kept (DESIGN.md, "Consensus missions"): the
+coordinator in the ground station (GCS) samples and relays, and each vehicle computes
+its own control from what it received and executes it with its own controller —
+robots with the protocol's Rotate&Run scheme (:mod:`sitl.protocol_schemes`, the same
+choice as :mod:`sitl.fleet`), quadrotors by flying (``Autopilot.fly_to``) at the
+mission's safety height.
+
+The autopilot's side (:class:`~sitl.autopilot.Autopilot`): ``handle(t, msg)`` for every
+Concord message for it, ``outbox()`` every tick, ``tick(t, autopilot)`` every control tick
+while in CONSENSUS and armed, ``start(t)`` when CONSENSUS is entered (allowed while
+:attr:`VehicleConsensus.ready`), ``pause(t)`` when it is left. :func:`install` makes one
+and hands it to an autopilot.
+
+Message flow (the spec the GCS follows; conventions in :mod:`mission.dialect.protocols`)
+-------------------------------------------------------------------------------------
+Set-up. GCS → vehicle ``CONCORD_MISSION_SETUP`` (target = the vehicle, a fresh non-zero
+``mission_id``, ``protocol``, ``agent_count``; ``h`` = h (sampled: the smallest period;
+event-triggered: the checking period; heterogeneous: the dwell time), ``sigma`` (event-
+triggered), ``start_offset`` = its own t_0^i (event-triggered), ``rotate_speed`` = v̄
+(robots), ``safety_height`` (quadrotors)). The vehicle loads it (state READY) and
+answers ``CONCORD_STATUS``. A setup replaces the one loaded, except while RUNNING or
+PAUSED with the same ``mission_id`` (a repeat: ignored, answered). A setup that cannot
+be used (unknown protocol, a NaN, a non-positive h, ...) changes nothing and is answered.
+
+Start. The GCS arms the vehicles, takes the quadrotors off (a quadrotor still on the
+ground climbs to its safety height when the mode starts) and switches each to the
+CONSENSUS mode (DO_SET_MODE 4/10): the vehicle goes RUNNING. A quadrotor goes to its
+safety height above where it is and holds there until its first plan. Entering the mode
+is the event-triggered mission's start (its clock's 0), so the GCS enters it on every
+vehicle at once, armed. A setup that replaces a mission while the vehicle is in
+CONSENSUS leaves it READY and holding: the GCS switches it out (HOLD) and back in to start.
+
+Synchronous protocols (Ch. 3, 5, 6). At every t_k the GCS sends each vehicle
+``CONCORD_SAMPLE_ROUND`` (``k``, ``t_k``, ``t_next`` = t_{k+1}, ``beta`` = β_k, ``alpha``
+= α_k, ``neighbour_count`` = |N_i(t_k)|, ``graph``, and the vehicle's *own* sampled
+x_i(t_k), y_i(t_k) and, second order, v_i(t_k)), then one ``CONCORD_NEIGHBOUR_STATE`` per
+neighbour j ∈ N_i(t_k) (same ``k``; ``neighbour`` = j's system id, ``weight`` = a_ij(t_k)
+> 0 — checked but unused by the heterogeneous protocols, whose average (5.18) counts
+neighbours — and x_j, y_j(t_k)). They may come in any order and repeated; a round
+executes once its header and all its neighbours are in; a header with a newer k drops
+older incomplete rounds; messages for a k already executed are ignored. Each round is
+executed from its receipt for t_{k+1} − t_k: the vehicle maps mission time to its own
+by the offset it sees when the round's header arrives (t_k ↦ receipt), so the GCS's
+clock and the vehicles' need not agree and a late round still gets its whole period.
+STATUS.k is the last k executed.
+
+Event-triggered protocol (Ch. 4). The vehicle's mission clock starts when CONSENSUS is
+entered; at t_0^i and at every t_0^i + k h it samples / checks its trigger (4.5),
+(4.10) and, when it fires, sends ``CONCORD_BROADCAST`` (``target_system`` 0 = to the
+network, ``sender`` = itself, ``seq`` counting its broadcasts, ``t_sample`` its mission
+time in ms, ``axes`` the bits of the axes that fired, x, y (NaN on the others),
+``weight`` NaN). The GCS, as the network, forwards it to each neighbour j after the
+mission's delay (``target_system`` = j, ``weight`` = a_ji) and echoes it back to the
+sender (``target_system`` = ``sender``) *when it is delivered*: the echo is when the
+sender's own x̂_i switches (:class:`~mission.event_triggered.EventAgent`), and from the
+echo of its first broadcast on it counts every neighbour as holding x̂_i (the network
+delivers to all after the same τ): ã_ij = a_ij once that echo and j's first broadcast are
+both in, the thesis's t ≥ max{t_0^i + τ_0^i, t_0^j + τ_0^j} of (4.2). Forwarded
+broadcasts update x̂_j (an older ``seq`` than the one held: ignored). The control (4.2),
+u_i = −Σ_j ã_ij (x̂_i − x̂_j), changes at every delivery and is executed by
+Rotate&Compensate&Run (Algorithm 4.1) on a robot, by a setpoint moving with u_i from
+where the quadrotor is on a quadrotor; the trigger integrates u_i² in between. Checks
+and deliveries act at the first control tick at or after their instant. STATUS.k and
+STATUS.checks are the check count, STATUS.broadcasts the broadcasts.
+
+Status. ``CONCORD_STATUS`` (mission_id, state, k, target, checks, broadcasts) at 2 Hz of
+simulated time in every state, and at once on every state change and in answer to
+every setup. The target is where its controller is heading: the segment end or target
+of the round, for a quadrotor its setpoint's end; event-triggered, x_i + h u_i from
+where it was when its control last changed. NaN before any.
+
+Pause, resume. Leaving CONSENSUS (to HOLD, say) pauses: robots stop (the autopilot
+stops them), quadrotors hover (HOLD). Entering it again resumes. Synchronous: the GCS
+owns the clock, which a pause does not stop; a resumed vehicle goes on with the round in
+progress until its t_{k+1} (robots along their plan, quadrotors to where the setpoint
+is by then) or waits for the next round. Event-triggered: the vehicle's mission clock
+stops while paused, so its check instants t_0^i + k h and its trigger's integral
+resume where they were; a robot re-plans its Rotate&Compensate&Run from where it stands.
+
+Done, abort. ``CONCORD_MISSION_SETUP`` with protocol 0 (see
+:mod:`mission.dialect.protocols`): ``agent_count`` = CONCORD_STATE_DONE → DONE, anything
+else → ABORTED; the vehicle holds (robots stand, quadrotors hover; it stays in the
+CONSENSUS mode until the GCS changes it — and lands the quadrotors). A new setup leaves
+DONE or ABORTED; to run it the GCS leaves and re-enters CONSENSUS.
+
+Robustness. Nothing a message carries raises: messages for another system or mission,
+NaN/inf fields, unknown protocols, too many neighbours, weights ≤ 0, stale or repeated
+k, unknown echoes are counted in :attr:`VehicleConsensus.problems` and ignored.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+import operator
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mavlink
+from mission.dialect.protocols import MISSION_END, PROTOCOL_NAMES, SYNCHRONOUS
+from mission.dwell import neighbour_average
+from mission.event_triggered import EventAgent
+from mission.sampling import first_order_control, first_order_target, second_order_control, second_order_update
+from sitl.protocol_schemes import plan_robots, robot_scheme
+
+IDLE = mavlink.CONCORD_STATE_IDLE
+READY = mavlink.CONCORD_STATE_READY
+RUNNING = mavlink.CONCORD_STATE_RUNNING
+PAUSED = mavlink.CONCORD_STATE_PAUSED
+DONE = mavlink.CONCORD_STATE_DONE
+ABORTED = mavlink.CONCORD_STATE_ABORTED
+STATE_NAMES = {IDLE: "IDLE", READY: "READY", RUNNING: "RUNNING", PAUSED: "PAUSED", DONE: "DONE", ABORTED: "ABORTED"}
+
+STATUS_PERIOD_S = 0.5  #: CONCORD_STATUS at 2 Hz of simulated time
+MIN_PERIOD_S = 0.01  #: shortest h or dwell accepted, s
+MAX_PERIOD_S = 3600.0  #: longest h, dwell or t_{k+1} − t_k accepted, s
+MAX_SAFETY_HEIGHT_M = 10.0
+MAX_PENDING_ROUNDS = 8  #: incomplete rounds kept at once (the oldest go first)
+MAX_ROTATE_SPEED_MPS = 0.5  #: the Qbot's wheel limit (Section 2.3)
+EPS_S = 1e-9
+
+
+@dataclass(frozen=True)
+class Setup:
+    """This vehicle's part of a consensus mission, from CONCORD_MISSION_SETUP."""
+
+    mission_id: int
+    protocol: str  #: the mission file's name of the protocol
+    agent_count: int
+    h_s: float  #: h (sampled, event-triggered) or the dwell time (heterogeneous), s
+    sigma: float  #: σ of (4.5) (event-triggered; NaN otherwise)
+    start_offset_s: float  #: t_0^i (event-triggered), s
+    rotate_speed_mps: float  #: v̄ (robots; NaN for quadrotors)
+    safety_height_m: float  #: where a quadrotor flies (NaN for robots), m
+
+    @property
+    def synchronous(self) -> bool:
+        """Whether the GCS owns the sampling clock (Ch. 3, 5, 6)."""
+        return self.protocol in SYNCHRONOUS
+
+
+@dataclass
+class _Round:
+    """One sampling round being assembled: the header and the neighbours' states."""
+
+    k: int
+    received_s: float | None = None  #: when its header arrived (t_k maps here)
+    period_s: float = 0.0  #: t_{k+1} − t_k
+    beta: float = math.nan
+    alpha: float = math.nan
+    count: int = -1  #: |N_i(t_k)|; −1 until the header is in
+    own: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    own_vel: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    neighbours: dict[int, tuple[float, np.ndarray]] = field(default_factory=dict)  #: j → (a_ij, x_j)
+
+    @property
+    def complete(self) -> bool:
+        return self.count >= 0 and len(self.neighbours) == self.count
+
+
+@dataclass(frozen=True)
+class _Setpoint:
+    """A quadrotor's horizontal setpoint, x0 + τ v0 + τ²/2 a for τ = t − start ∈ [0, end − start]
+    (the double integrator of (3.6): (3.3) with a = 0, a fixed target with v0 = a = 0)."""
+
+    start_s: float
+    end_s: float
+    x0: np.ndarray
+    v0: np.ndarray
+    a: np.ndarray
+
+    def at(self, t_s: float) -> tuple[np.ndarray, float]:
+        """The setpoint at ``t_s`` and how fast it moves then, m/s."""
+        tau = float(np.clip(t_s - self.start_s, 0.0, self.end_s - self.start_s))
+        position, velocity = second_order_update(self.x0, self.v0, self.a, tau)
+        moving = t_s < self.end_s
+        return position, float(np.hypot(*velocity)) if moving else 0.0
+
+
+def _finite(*values: Any) -> bool:
+    """Every value is a real, finite number."""
+    try:
+        return all(math.isfinite(float(v)) for v in values)
+    except (TypeError, ValueError):
+        return False
+
+
+def _int(value: Any, default: int = -1) -> int:
+    """An integer field (numpy's too), ``default`` if it is not one."""
+    if isinstance(value, (bool, np.bool_)):
+        return default
+    try:
+        return operator.index(value)
+    except TypeError:
+        pass
+    if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
+        return int(value)
+    return default
+
+
+def _float(value: Any) -> float:
+    """A float field (NaN if it is not a number)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+class VehicleConsensus:
+    """One vehicle's side of a consensus mission (see the module docstring for the flow).
+
+    Parameters
+    ----------
+    system_id
+        The vehicle's MAVLink system id: the ``target_system`` of its messages and the
+        ``sender`` of its broadcasts.
+    kind
+        "quad" or "rover".
+    time_source
+        Where :meth:`outbox` reads the simulated time when it is not given one (for
+        example ``lambda: autopilot.t_s``); None: the latest time of any call.
+    """
+
+    def __init__(self, system_id: int, kind: str, time_source: Callable[[], float] | None = None) -> None:
+        if kind not in ("quad", "rover"):
+            raise ValueError("kind is 'quad' or 'rover'")
+        if not 1 <= int(system_id) <= 255:
+            raise ValueError("system_id must lie in 1..255")
+        self.system_id, self.kind = int(system_id), kind
+        self.time_source = time_source
+        self.state = IDLE
+        self.setup: Setup | None = None
+        #: what was ignored and why: "other_system", "other_mission", "bad_field", ...
+        self.problems: Counter[str] = Counter()
+        self.k: int | None = None  #: last round executed (synchronous)
+        self.target: np.ndarray | None = None  #: where the controller is heading, (2,) m
+        self.agent: EventAgent | None = None  #: event-triggered: this agent's trigger and x̂
+        self._now = 0.0
+        self._outbox: list = []
+        self._next_status_s: float | None = None
+        self._reset_run()
+
+    def _reset_run(self) -> None:
+        """Forget everything about the run in progress (a new setup)."""
+        self.k, self.target = None, None
+        self._rounds: dict[int, _Round] = {}
+        self._pending: _Round | None = None  #: complete, waiting for a tick
+        self._newest_complete = -1
+        self._scheme = None
+        self._setpoint: _Setpoint | None = None
+        self._hold_xy: np.ndarray | None = None
+        self.agent = None
+        if self.setup is not None and not self.setup.synchronous:
+            self.agent = EventAgent(self.setup.h_s, self.setup.sigma)
+        self._clock_base: float | None = None  #: sim time at mission time 0 (event-triggered)
+        self._paused_tau: float | None = None
+        self._integrated_tau = 0.0
+        self._next_check_tau = math.inf
+        self._u = np.zeros(2)
+        self._replan = False
+        self._seq = 0
+        self._unechoed: dict[int, tuple[np.ndarray, np.ndarray]] = {}  #: seq → (value, axes)
+        self._last_seq: dict[int, int] = {}  #: neighbour → latest seq applied
+
+    # --- the autopilot's interface ------------------------------------------------------
+
+    @property
+    def ready(self) -> bool:
+        """Whether CONSENSUS may be entered (or armed in): a mission loaded and not over —
+        READY, PAUSED, or RUNNING (the autopilot re-enters its mode when it arms in it)."""
+        return self.state in (READY, RUNNING, PAUSED)
+
+    @property
+    def state_name(self) -> str:
+        """The state as a word (IDLE, READY, RUNNING, PAUSED, DONE, ABORTED)."""
+        return STATE_NAMES[self.state]
+
+    def handle(self, t_s: float, msg: Any) -> None:
+        """A Concord message for this vehicle arrived at sim time ``t_s``; never raises on its content."""
+        self._now = max(self._now, float(t_s))
+        name = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
+        handler = {
+            "CONCORD_MISSION_SETUP": self._on_setup,
+            "CONCORD_SAMPLE_ROUND": self._on_round,
+            "CONCORD_NEIGHBOUR_STATE": self._on_neighbour,
+            "CONCORD_BROADCAST": self._on_broadcast,
+        }.get(name)
+        if handler is None:
+            self.problems["unknown_message"] += 1
+            return
+        handler(float(t_s), msg)
+
+    def start(self, t_s: float) -> None:
+        """CONSENSUS entered: READY → RUNNING (the mission clock starts), PAUSED → RUNNING (resume)."""
+        self._now = max(self._now, float(t_s))
+        if self.state == RUNNING:
+            return  # the autopilot re-enters its mode when it is armed in it
+        if self.state not in (READY, PAUSED):
+            self.problems["start_not_ready"] += 1
+            return
+        if self.agent is not None:
+            if self.state == READY:
+                self._clock_base = t_s
+                self._next_check_tau = self.setup.start_offset_s
+            else:
+                self._clock_base = t_s - self._paused_tau
+            self._paused_tau = None
+            self._replan = True
+        self._hold_xy = None
+        self._set_state(RUNNING)
+
+    def pause(self, t_s: float) -> None:
+        """CONSENSUS left: RUNNING → PAUSED; the event-triggered mission clock stops."""
+        self._now = max(self._now, float(t_s))
+        if self.state != RUNNING:
+            return
+        if self.agent is not None:
+            tau = self.mission_time(t_s)
+            self._integrate_to(tau)
+            self._paused_tau = tau
+        self._set_state(PAUSED)
+
+    def mission_time(self, t_s: float) -> float:
+        """The event-triggered mission clock at sim time ``t_s``, s (0 before the start)."""
+        if self._clock_base is None:
+            return 0.0
+        if self._paused_tau is not None:
+            return self._paused_tau
+        return max(0.0, t_s - self._clock_base)
+
+    def outbox(self, t_s: float | None = None) -> list:
+        """The Concord messages to send to the GCS now: broadcasts, and CONCORD_STATUS at 2 Hz
+        and on change. ``t_s`` is the sim time (None: from ``time_source``, else the latest seen)."""
+        if t_s is None:
+            t_s = self.time_source() if self.time_source is not None else self._now
+        self._now = max(self._now, float(t_s))
+        if self._next_status_s is None or t_s + EPS_S >= self._next_status_s:
+            self._queue_status()
+        out, self._outbox = self._outbox, []
+        return out
+
+    def tick(self, t_s: float, autopilot: Any) -> None:
+        """One control tick in CONSENSUS (armed): run the protocol and drive the vehicle."""
+        self._now = max(self._now, float(t_s))
+        if self.state != RUNNING or self.setup is None:
+            self._hold(t_s, autopilot)
+            return
+        if self.kind == "rover":
+            self._ensure_scheme(autopilot)
+        if self.setup.synchronous:
+            self._tick_synchronous(t_s, autopilot)
+        else:
+            self._tick_event(t_s, autopilot)
+        if self.kind == "quad":
+            self._fly(t_s, autopilot)
+
+    # --- status -------------------------------------------------------------------------
+
+    def status(self) -> Any:
+        """CONCORD_STATUS for the present state."""
+        event = self.agent is not None
+        target = self.target if self.target is not None else (math.nan, math.nan)
+        if event:
+            k, checks, broadcasts = self.agent.checks, self.agent.checks, self.agent.broadcasts
+        else:
+            k, checks, broadcasts = (self.k if self.k is not None else 0), 0, 0
+        return mavlink.MAVLink_concord_status_message(
+            mission_id=self.setup.mission_id if self.setup is not None else 0,
+            state=self.state,
+            k=k & 0xFFFFFFFF,
+            target_x=float(target[0]),
+            target_y=float(target[1]),
+            checks=checks & 0xFFFFFFFF,
+            broadcasts=broadcasts & 0xFFFFFFFF,
+        )
+
+    def _queue_status(self) -> None:
+        self._outbox.append(self.status())
+        self._next_status_s = self._now + STATUS_PERIOD_S
+
+    def _set_state(self, state: int) -> None:
+        if state != self.state:
+            self.state = state
+            self._queue_status()
+
+    # --- set-up ---------------------------------------------------------------------------
+
+    def _on_setup(self, t_s: float, msg: Any) -> None:
+        target = _int(getattr(msg, "target_system", None))
+        protocol = _int(getattr(msg, "protocol", None))
+        mission_id = _int(getattr(msg, "mission_id", None))
+        if protocol == MISSION_END:
+            if target not in (0, self.system_id):
+                self.problems["other_system"] += 1
+                return
+            state = self.state
+            self._on_end(mission_id, _int(getattr(msg, "agent_count", None)))
+            if self.state == state:  # a change has been answered already
+                self._queue_status()
+            return
+        if target != self.system_id:
+            self.problems["other_system"] += 1
+            return
+        setup = self._parse_setup(msg, mission_id, protocol)
+        if setup is not None:
+            same = self.setup is not None and setup.mission_id == self.setup.mission_id
+            if same and self.state in (RUNNING, PAUSED):
+                self.problems["duplicate_setup"] += 1
+            else:
+                self.setup = setup
+                self._reset_run()
+                self.state = READY
+        self._queue_status()
+
+    def _parse_setup(self, msg: Any, mission_id: int, protocol: int) -> Setup | None:
+        """The setup a message carries, or None (counted) when it cannot be used."""
+        name = PROTOCOL_NAMES.get(protocol)
+        if name is None:
+            self.problems["unknown_protocol"] += 1
+            return None
+        count = _int(getattr(msg, "agent_count", None))
+        h, sigma = _float(getattr(msg, "h", None)), _float(getattr(msg, "sigma", None))
+        offset = _float(getattr(msg, "start_offset", None))
+        rotate, height = _float(getattr(msg, "rotate_speed", None)), _float(getattr(msg, "safety_height", None))
+        ok = mission_id > 0 and 1 <= count <= 255 and _finite(h) and MIN_PERIOD_S <= h <= MAX_PERIOD_S
+        if name == "event-triggered":
+            ok = ok and _finite(sigma, offset) and sigma > 0.0 and 0.0 <= offset <= MAX_PERIOD_S
+        if self.kind == "rover":
+            ok = ok and _finite(rotate) and 0.0 < rotate <= MAX_ROTATE_SPEED_MPS
+        else:
+            ok = ok and _finite(height) and 0.0 < height <= MAX_SAFETY_HEIGHT_M
+        if not ok:
+            self.problems["bad_setup"] += 1
+            return None
+        event = name == "event-triggered"
+        return Setup(
+            mission_id=mission_id,
+            protocol=name,
+            agent_count=count,
+            h_s=h,
+            sigma=sigma if event else math.nan,
+            start_offset_s=offset if event else 0.0,
+            rotate_speed_mps=rotate if self.kind == "rover" else math.nan,
+            safety_height_m=height if self.kind == "quad" else math.nan,
+        )
+
+    def _on_end(self, mission_id: int, final: int) -> None:
+        """Protocol 0: the mission is done (``final`` = DONE) or aborted (anything else)."""
+        if self.setup is None:
+            self.problems["no_mission"] += 1
+            return
+        if mission_id not in (0, self.setup.mission_id):
+            self.problems["other_mission"] += 1
+            return
+        if self.state in (DONE, ABORTED):
+            self.problems["duplicate_end"] += 1
+            return
+        if self.agent is not None and self.state == RUNNING:
+            self._integrate_to(self.mission_time(self._now))
+            self._paused_tau = self.mission_time(self._now)  # the mission clock stops
+        self._pending, self._rounds = None, {}
+        self._hold_xy = None
+        self._set_state(DONE if final == DONE else ABORTED)
+
+    # --- synchronous rounds ----------------------------------------------------------------
+
+    def _round_checks(self, msg: Any) -> int | None:
+        """The k of a round message that is for us and our synchronous mission, else None (counted)."""
+        if _int(getattr(msg, "target_system", None)) != self.system_id:
+            self.problems["other_system"] += 1
+            return None
+        if self.setup is None:
+            self.problems["no_mission"] += 1
+            return None
+        if _int(getattr(msg, "mission_id", None)) != self.setup.mission_id:
+            self.problems["other_mission"] += 1
+            return None
+        if not self.setup.synchronous:
+            self.problems["wrong_protocol"] += 1
+            return None
+        if self.state not in (READY, RUNNING, PAUSED):
+            self.problems["not_running"] += 1
+            return None
+        k = _int(getattr(msg, "k", None))
+        if k < 0:
+            self.problems["bad_field"] += 1
+            return None
+        if k < self._newest_complete:
+            self.problems["stale_k"] += 1
+            return None
+        if k == self._newest_complete:
+            self.problems["duplicate"] += 1
+            return None
+        return k
+
+    def _round(self, k: int) -> _Round:
+        rnd = self._rounds.get(k)
+        if rnd is None:
+            rnd = self._rounds[k] = _Round(k)
+            while len(self._rounds) > MAX_PENDING_ROUNDS:
+                del self._rounds[min(self._rounds)]
+                self.problems["overflow"] += 1
+        return rnd
+
+    def _on_round(self, t_s: float, msg: Any) -> None:
+        k = self._round_checks(msg)
+        if k is None:
+            return
+        protocol = self.setup.protocol
+        t_k, t_next = _int(getattr(msg, "t_k", None)), _int(getattr(msg, "t_next", None))
+        beta, alpha = _float(getattr(msg, "beta", None)), _float(getattr(msg, "alpha", None))
+        own = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
+        vel = np.array([_float(getattr(msg, "vx", None)), _float(getattr(msg, "vy", None))])
+        count = _int(getattr(msg, "neighbour_count", None))
+        ok = _finite(*own) and t_k >= 0 and 0 < t_next - t_k <= MAX_PERIOD_S * 1000.0
+        if protocol.startswith("sampled-"):
+            ok = ok and _finite(beta)
+        if protocol == "sampled-second-order":
+            ok = ok and _finite(alpha, *vel)
+        if not ok:
+            self.problems["bad_field"] += 1
+            return
+        if not 0 <= count < self.setup.agent_count:
+            self.problems["too_many_neighbours"] += 1
+            return
+        rnd = self._round(k)
+        if rnd.count >= 0:
+            self.problems["duplicate"] += 1
+            return
+        rnd.received_s, rnd.period_s, rnd.count = t_s, (t_next - t_k) / 1000.0, count
+        rnd.beta, rnd.alpha, rnd.own, rnd.own_vel = beta, alpha, own, vel
+        for older in [j for j in self._rounds if j < k]:
+            del self._rounds[older]
+            self.problems["superseded"] += 1
+        self._maybe_complete(rnd)
+
+    def _on_neighbour(self, t_s: float, msg: Any) -> None:
+        k = self._round_checks(msg)
+        if k is None:
+            return
+        j = _int(getattr(msg, "neighbour", None))
+        weight = _float(getattr(msg, "weight", None))
+        position = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
+        if j == self.system_id:
+            self.problems["self_neighbour"] += 1
+            return
+        if not 1 <= j <= 255 or not _finite(*position):
+            self.problems["bad_field"] += 1
+            return
+        if not (_finite(weight) and weight > 0.0):
+            self.problems["bad_weight"] += 1
+            return
+        rnd = self._round(k)
+        if j in rnd.neighbours:
+            self.problems["duplicate"] += 1
+            return
+        rnd.neighbours[j] = (weight, position)
+        self._maybe_complete(rnd)
+
+    def _maybe_complete(self, rnd: _Round) -> None:
+        if rnd.count >= 0 and len(rnd.neighbours) > rnd.count:
+            self.problems["neighbour_mismatch"] += 1
+            del self._rounds[rnd.k]
+            return
+        if not rnd.complete:
+            return
+        if self._pending is not None:
+            self.problems["superseded"] += 1
+        self._pending = rnd
+        self._newest_complete = rnd.k
+        for k in [j for j in self._rounds if j <= rnd.k]:
+            del self._rounds[k]
+
+    def _tick_synchronous(self, t_s: float, autopilot: Any) -> None:
+        rnd, self._pending = self._pending, None
+        if rnd is None:
+            return
+        end = rnd.received_s + rnd.period_s
+        if end <= t_s:
+            self.problems["expired"] += 1
+            return
+        self._execute(rnd, end, autopilot)
+
+    def _execute(self, rnd: _Round, end_s: float, autopilot: Any) -> None:
+        """Compute u_i from the round and hand it to this vehicle's controller until t_{k+1}."""
+        setup, start, period = self.setup, rnd.received_s, rnd.period_s
+        ids = sorted(rnd.neighbours)
+        weights = np.array([rnd.neighbours[j][0] for j in ids])
+        positions = np.array([rnd.neighbours[j][1] for j in ids]).reshape(-1, 2)
+        own = rnd.own
+        zero = np.zeros(2)
+        if setup.protocol == "sampled-first-order":
+            u = first_order_control(own, positions, weights, rnd.beta)  # (3.2)
+            target = first_order_target(own, positions, weights, rnd.beta, period)  # (3.3)
+            command, setpoint = target, _Setpoint(start, end_s, own, u, zero)
+        elif setup.protocol == "sampled-second-order":
+            u = second_order_control(own, rnd.own_vel, positions, weights, rnd.alpha, rnd.beta)  # (3.8)
+            target, v_next = second_order_update(own, rnd.own_vel, u, period)  # (3.6), (3.9)
+            command, setpoint = v_next, _Setpoint(start, end_s, own, rnd.own_vel, u)
+        else:
+            target = neighbour_average(own, positions)  # (5.18), (6.6)
+            command, setpoint = target, _Setpoint(start, end_s, target, zero, zero)
+        self.k, self.target = rnd.k, np.asarray(target, dtype=float)
+        if self.kind == "rover":
+            plan_robots(self._scheme, start, end_s, autopilot.vehicle.pose, command[None, :])
+        else:
+            self._setpoint = setpoint
+
+    # --- event-triggered ---------------------------------------------------------------------
+
+    def _on_broadcast(self, t_s: float, msg: Any) -> None:
+        if _int(getattr(msg, "target_system", None)) != self.system_id:
+            self.problems["other_system"] += 1
+            return
+        if self.setup is None:
+            self.problems["no_mission"] += 1
+            return
+        if _int(getattr(msg, "mission_id", None)) != self.setup.mission_id:
+            self.problems["other_mission"] += 1
+            return
+        if self.agent is None:
+            self.problems["wrong_protocol"] += 1
+            return
+        if self.state not in (READY, RUNNING, PAUSED):
+            self.problems["not_running"] += 1
+            return
+        sender, seq = _int(getattr(msg, "sender", None)), _int(getattr(msg, "seq", None))
+        axes_bits = _int(getattr(msg, "axes", None))
+        axes = np.array([bool(axes_bits & mavlink.CONCORD_AXIS_X), bool(axes_bits & mavlink.CONCORD_AXIS_Y)])
+        if not 1 <= sender <= 255 or not 0 <= seq <= 0xFFFF or axes_bits < 0 or not axes.any():
+            self.problems["bad_field"] += 1
+            return
+        tau = self.mission_time(t_s)
+        if sender == self.system_id:
+            echo = self._unechoed.pop(seq, None)
+            if echo is None:
+                self.problems["unknown_echo"] += 1
+                return
+            self._integrate_to(tau)
+            self.agent.own_delivered(*echo)
+        else:
+            value = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
+            weight = _float(getattr(msg, "weight", None))
+            if not _finite(*value[axes]):
+                self.problems["bad_field"] += 1
+                return
+            if not (_finite(weight) and weight > 0.0):
+                self.problems["bad_weight"] += 1
+                return
+            last = self._last_seq.get(sender)
+            if last is not None and not 0 < (seq - last) % 0x10000 < 0x8000:
+                self.problems["stale_broadcast" if seq != last else "duplicate"] += 1
+                return
+            self._last_seq[sender] = seq
+            self._integrate_to(tau)
+            self.agent.receive(sender, np.where(axes, value, 0.0), axes, weight)
+        self._u = self.agent.control()
+        self._replan = True
+
+    def _integrate_to(self, tau: float) -> None:
+        """The trigger integrates the held u_i up to mission time ``tau``."""
+        if self.agent is not None and tau > self._integrated_tau:
+            self.agent.accumulate(self._u, tau - self._integrated_tau)
+            self._integrated_tau = tau
+
+    def _tick_event(self, t_s: float, autopilot: Any) -> None:
+        agent, setup = self.agent, self.setup
+        tau = self.mission_time(t_s)
+        position = np.array(autopilot.vehicle.pos_enu_m[:2], dtype=float)
+        while tau + EPS_S >= self._next_check_tau:
+            at = self._next_check_tau
+            self._next_check_tau = at + setup.h_s
+            if agent.started and tau - at > setup.h_s:  # not ticked for a while (disarmed): skip
+                self.problems["missed_check"] += 1
+                continue
+            self._integrate_to(at)
+            if not agent.started:
+                self._send(at, agent.start(position))  # t_0^i: Algorithm 4.1, step 1
+            else:
+                if self._unechoed:
+                    self.problems["echo_missing"] += len(self._unechoed)
+                    self._unechoed.clear()
+                fired = agent.check(position)  # (4.5), (4.10)
+                if fired.any():
+                    self._send(at, fired)
+        self._integrate_to(tau)
+        if self._replan:
+            self._replan = False
+            self.target = position + setup.h_s * self._u
+            if self.kind == "rover":
+                plan_robots(self._scheme, t_s, None, autopilot.vehicle.pose, self._u[None, :])  # Alg. 4.1
+            else:
+                zero = np.zeros(2)
+                self._setpoint = _Setpoint(t_s, math.inf, position, self._u, zero)
+
+    def _send(self, tau: float, axes: np.ndarray) -> None:
+        """CONCORD_BROADCAST of the agent's sample on ``axes`` to the network."""
+        value = np.where(axes, self.agent.sample, np.nan)
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFFFF
+        self._unechoed[seq] = (value, axes.copy())
+        bits = (mavlink.CONCORD_AXIS_X if axes[0] else 0) | (mavlink.CONCORD_AXIS_Y if axes[1] else 0)
+        self._outbox.append(
+            mavlink.MAVLink_concord_broadcast_message(
+                target_system=0,
+                target_component=0,
+                mission_id=self.setup.mission_id,
+                sender=self.system_id,
+                seq=seq,
+                t_sample=int(round(tau * 1000.0)) & 0xFFFFFFFF,
+                axes=bits,
+                x=float(value[0]),
+                y=float(value[1]),
+                weight=math.nan,
+            )
+        )
+
+    # --- driving --------------------------------------------------------------------------
+
+    def _ensure_scheme(self, autopilot: Any) -> None:
+        """The robot's wheels belong to this mission's scheme while RUNNING."""
+        vehicle = autopilot.vehicle
+        if self._scheme is None:
+            try:
+                config = dataclasses.replace(vehicle.config, rotate_speed_mps=self.setup.rotate_speed_mps,
+                                             control_period_s=vehicle.dt_s)
+            except ValueError:  # v̄ too fast for the vehicle's ε: keep its own v̄
+                self.problems["rotate_speed_refused"] += 1
+                config = dataclasses.replace(vehicle.config, control_period_s=vehicle.dt_s)
+            self._scheme = robot_scheme(self.setup.protocol, 1, config)
+        if vehicle.scheme is not self._scheme:
+            vehicle.use(self._scheme)
+
+    def _fly(self, t_s: float, autopilot: Any) -> None:
+        """A quadrotor flies to its setpoint at the safety height (or holds where it started)."""
+        cruise = float(autopilot.params.values.get("MPC_XY_CRUISE", 1.0))
+        if self._setpoint is None:
+            self._hold(t_s, autopilot)
+            return
+        position, speed = self._setpoint.at(t_s)
+        autopilot.fly_to((position[0], position[1], self.setup.safety_height_m), max(cruise, speed))
+
+    def _hold(self, t_s: float, autopilot: Any) -> None:
+        """Not executing (or nothing to execute yet): robots stand, quadrotors hover."""
+        if self.kind == "rover":
+            autopilot.vehicle.stop()
+            return
+        if self._hold_xy is None:
+            self._hold_xy = np.array(autopilot.vehicle.pos_enu_m[:2], dtype=float)
+        height = self.setup.safety_height_m if self.setup is not None else math.nan
+        if not math.isfinite(height):
+            height = float(autopilot.vehicle.pos_enu_m[2])
+        cruise = float(autopilot.params.values.get("MPC_XY_CRUISE", 1.0))
+        autopilot.fly_to((self._hold_xy[0], self._hold_xy[1], height), cruise)
+
+
+def install(autopilot: Any, system_id: int) -> VehicleConsensus:
+    """A :class:`VehicleConsensus` for ``autopilot`` (as ``autopilot.consensus``), whose outbox
+    reads the autopilot's sim time for its 2 Hz status."""
+    consensus = VehicleConsensus(system_id, autopilot.kind, time_source=lambda: autopilot.t_s)
+    autopilot.consensus = consensus
+    return consensus
