@@ -12,12 +12,17 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mission.conditions import check_mission
-from mission.ideal import IdealRun, simulate_ideal
 from mission.missionfile import Mission, MissionError, load_mission
+
+if TYPE_CHECKING:
+    from mission.ideal import IdealRun
+
+# The mission commands import the consensus analysis (scipy) in their handlers, so that
+# `concord sitl`, which every vehicle process runs, starts without it.
 
 
 def _load(path: str) -> Mission | None:
@@ -32,6 +37,8 @@ def _mission_check(args: argparse.Namespace) -> int:
     mission = _load(args.file)
     if mission is None:
         return 2
+    from mission.conditions import check_mission
+
     conditions = check_mission(mission)
     print(f"{mission.name} ({mission.protocol}, {len(mission.agents)} agents)")
     for condition in conditions:
@@ -120,6 +127,9 @@ def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
     mission = _load(args.file)
     if mission is None:
         return 2
+    from mission.conditions import check_mission
+    from mission.ideal import simulate_ideal
+
     conditions = check_mission(mission)
     if args.ideal:
         run = simulate_ideal(mission)
@@ -303,6 +313,14 @@ def build_parser() -> argparse.ArgumentParser:
     flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")
     flight.add_argument("--table", action="store_true", help="run cases a–d beside Table 6.1")
     flight.set_defaults(run=_flight_test)
+
+    from concord.fleet import add_fleet_parser  # `concord fleet up`
+
+    add_fleet_parser(commands)
+
+    from sitl.process import add_parser as add_sitl_parser  # `concord sitl`: one vehicle process
+
+    add_sitl_parser(commands)
 
     up = commands.add_parser(
         "up", help="bring up a fleet and the ground station (not built yet)", description="Not built yet."

@@ -1,0 +1,202 @@
+"""``concord fleet up``: start a fleet of vehicle processes and keep it up until told to stop.
+
+Plans the fleet with :class:`gcs.launcher.FleetSpec` (``--quads N --rovers M`` on a grid,
+or ``--mission FILE``), starts it with :class:`gcs.launcher.Fleet`, prints the endpoint
+table, and waits for Ctrl-C, SIGTERM or SIGHUP, then stops every vehicle and exits 0.
+A vehicle that dies while the fleet is up is reported (which one, its exit status and
+the end of its stderr) and the others keep running, as a ground station expects of a
+fleet that loses one member; when none is left it exits 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+
+from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table, parse_param
+from mission import ports
+
+_PROG = "concord fleet up"
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (``PROG: error: ...``), exit 2."""
+
+    def error(self, message: str) -> None:
+        """Print ``message`` as one line and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, but an unrecognised argument is an error here (one line), not
+        left for the top-level parser to report with its usage."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+
+def _count(text: str) -> int:
+    """A vehicle count for --quads / --rovers."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= ports.MAX_VEHICLES:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {ports.MAX_VEHICLES}, got {text!r}")
+    return value
+
+
+def _speedup(text: str) -> float:
+    """A positive, finite speed-up factor for --speedup."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (math.isfinite(value) and 0 < value <= 1000):
+        raise argparse.ArgumentTypeError(f"expected a number above 0 and at most 1000, got {text!r}")
+    return value
+
+
+def _param(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` for --param."""
+    try:
+        return parse_param(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
+    """Add ``concord fleet`` (with its action ``up``) to the ``concord`` subcommands."""
+    fleet = commands.add_parser(
+        "fleet", help="start a fleet of SITL vehicle processes", description="SITL vehicle fleets."
+    )
+    actions = fleet.add_subparsers(
+        dest="fleet_command", metavar="ACTION", required=True, parser_class=OneLineParser
+    )
+    up = actions.add_parser(
+        "up",
+        help="start vehicles, print their endpoints, stop them all on Ctrl-C",
+        description="Start a fleet of `concord sitl` vehicle processes with distinct system ids "
+        "and ports, print the endpoint table, and run until Ctrl-C, SIGTERM or SIGHUP, which stop "
+        "every vehicle. A vehicle that dies meanwhile is reported and the others keep running.",
+    )
+    up.add_argument("--quads", type=_count, default=0, metavar="N", help="number of quadrotors")
+    up.add_argument("--rovers", type=_count, default=0, metavar="M", help="number of ground robots")
+    up.add_argument(
+        "--mission", metavar="FILE", help="one vehicle per [[agents]] entry (system id = agent id), instead of counts"
+    )
+    up.add_argument("--speedup", type=_speedup, default=1.0, metavar="X", help="simulated seconds per wall second")
+    up.add_argument("--state-dir", metavar="DIR", help="keep each vehicle's parameters in DIR/vehicle-<sysid>")
+    up.add_argument(
+        "--param",
+        type=_param,
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="set a parameter on every vehicle (repeatable)",
+    )
+    up.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits) for all")
+    up.set_defaults(run=fleet_up)
+
+
+def _fail(message: str) -> int:
+    """Print a one-line error and return exit status 2."""
+    print(f"{_PROG}: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _plan(args: argparse.Namespace) -> FleetSpec | int:
+    """The fleet plan of ``args``, or exit status 2 after saying what is wrong."""
+    common = {
+        "speedup": args.speedup,
+        "params": dict(args.param),
+        "state_dir": args.state_dir,
+        "signing_key": args.signing_key,
+    }
+    if args.signing_key is not None and not os.path.isfile(args.signing_key):
+        return _fail(f"--signing-key: no such file: {args.signing_key}")
+    try:
+        if args.mission is not None:
+            if args.quads or args.rovers:
+                return _fail("give either --mission FILE or --quads/--rovers, not both")
+            from mission.missionfile import MissionError, load_mission
+
+            try:
+                mission = load_mission(args.mission)
+            except MissionError as error:
+                return _fail(f"invalid mission: {error}")
+            return FleetSpec.from_mission(mission, **common)
+        if args.quads + args.rovers == 0:
+            return _fail("no vehicles: give --quads N and/or --rovers M, or --mission FILE")
+        return FleetSpec.from_counts(args.quads, args.rovers, **common)
+    except FleetError as error:
+        return _fail(str(error))
+
+
+def fleet_up(args: argparse.Namespace) -> int:
+    """Run ``concord fleet up``; returns the exit status (0 after a clean stop)."""
+    spec = _plan(args)
+    if isinstance(spec, int):
+        return spec
+    stop = threading.Event()
+    starting = True
+
+    def on_signal(signum: int, frame) -> None:
+        stop.set()
+        if starting:
+            raise KeyboardInterrupt
+
+    def on_exit(v: Vehicle) -> None:
+        left = len(fleet.running)
+        tail = v.stderr_tail(1)
+        print(
+            f"{_PROG}: vehicle {v.describe()} exited with status {v.returncode}; "
+            f"{left} of {len(fleet)} still running" + (f" (its stderr ends: {tail})" if tail else ""),
+            file=sys.stderr,
+            flush=True,
+        )
+
+    handled = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
+    previous = {s: signal.signal(s, on_signal) for s in handled}
+    fleet = Fleet(spec, on_exit=on_exit)
+    try:
+        print(f"starting {len(spec)} vehicle{'s' if len(spec) != 1 else ''} ...", flush=True)
+        try:
+            fleet.start()
+        except FleetStartError as error:
+            print(f"{_PROG}: {error}", file=sys.stderr)
+            return 1
+        except KeyboardInterrupt:
+            fleet.stop()
+            print("interrupted while starting; every vehicle stopped", flush=True)
+            return 0
+        starting = False
+        for line in endpoint_table(fleet.vehicles):
+            print(line)
+        first = fleet.vehicles[0]
+        print(f"MAVSDK:    await mavsdk.add_any_connection(\"{first.api_url}\")")
+        print(f"pymavlink: mavutil.mavlink_connection(\"{first.mavutil_url}\", source_system=255)")
+        print(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{ports.GCS_PORT}; listen there "
+              f"(mavproxy.py --master={first.gcs_url})")
+        print(
+            f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s "
+            f"at {spec.vehicles[0].speedup:g}x; Ctrl-C stops them all",
+            flush=True,
+        )
+        while not stop.wait(0.5):
+            if not fleet.running:
+                print(f"{_PROG}: every vehicle has exited", file=sys.stderr)
+                return 1
+        print(f"stopping {len(fleet.running)} vehicles ...", flush=True)
+        fleet.stop()
+        print("stopped", flush=True)
+        return 0
+    finally:
+        starting = False
+        fleet.stop()
+        for s, handler in previous.items():
+            signal.signal(s, handler)

@@ -1,0 +1,964 @@
+"""The fleet launcher: plans a fleet's ports and system ids and runs its vehicle processes.
+
+The ground station never imports the vehicles: it starts each one by its command line,
+``python -m concord sitl {quad,rover} --instance=N --sysid=S ...``, and talks to it only
+over MAVLink. This module
+
+- plans a fleet (:class:`FleetSpec`): one :class:`VehicleSpec` per vehicle with its kind,
+  instance, system id, start pose, controller and links, by the rule of
+  :mod:`mission.ports` (GCS link to UDP 14550 for all, API link of instance N to
+  14540 + N stepping over 14550, system id N + 1 stepping over 245), or from a mission
+  file (system id = agent id, instance = the agent's index); a plan with a clash is
+  refused with a :class:`FleetError` saying which;
+- runs it (:class:`Fleet`): starts every process at once, waits for each one's ready line,
+  drains their output so no pipe fills, and stops them all (SIGTERM, then SIGKILL after
+  ``stop_timeout_s``). No vehicle outlives the launcher: on Linux each child asks the
+  kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``, so even ``kill -9`` of the
+  launcher stops the fleet), and an ``atexit`` hook stops fleets still running at exit.
+
+Example::
+
+    from gcs.launcher import Fleet, FleetSpec
+
+    with Fleet(FleetSpec.from_counts(quads=2, rovers=1, speedup=5.0)) as fleet:
+        for v in fleet.vehicles:
+            print(v.sysid, v.kind, v.api_url)  # udpin://127.0.0.1:14540 ... for MAVSDK
+"""
+
+from __future__ import annotations
+
+import argparse
+import atexit
+import ctypes
+import math
+import os
+import selectors
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+import weakref
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from pathlib import Path
+from queue import SimpleQueue
+from typing import TYPE_CHECKING
+
+from mission import ports
+
+if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
+    from mission.missionfile import Mission
+
+KINDS = ("quad", "rover")
+CONTROLLERS = ("ismc", "lqr")
+#: The ready line a vehicle prints to stdout once its sockets are open starts with this
+#: and contains the word ``ready``.
+READY_PREFIX = "concord sitl "
+#: Environment variable that replaces the vehicle command prefix (split like a shell
+#: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
+COMMAND_ENV = "CONCORD_SITL_COMMAND"
+DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
+_TAIL_LINES = 40  # lines of each vehicle's stdout and stderr kept for error messages
+_MAX_PARTIAL = 1 << 16  # longest unterminated output kept, bytes
+
+
+class FleetError(Exception):
+    """A fleet that cannot be planned or started; ``str()`` says why, in one line
+    (a start failure adds the vehicle's stderr tail on the following lines)."""
+
+
+class FleetStartError(FleetError):
+    """A vehicle exited or did not get ready in time; every other vehicle was stopped."""
+
+
+def default_command() -> list[str]:
+    """The vehicle command prefix: ``$CONCORD_SITL_COMMAND`` if set, else
+    ``[sys.executable, "-m", "concord", "sitl"]`` (works without ``concord`` on PATH)."""
+    override = os.environ.get(COMMAND_ENV, "").strip()
+    if override:
+        return shlex.split(override)
+    return [sys.executable, "-m", "concord", "sitl"]
+
+
+def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
+    """The URL a client opens to talk to a vehicle whose link is ``vehicle_url``.
+
+    A vehicle sending to ``udpout:HOST:PORT`` is reached by listening there:
+    ``udpin://HOST:PORT`` for MAVSDK (``style="mavsdk"``), ``udpin:HOST:PORT`` for
+    pymavlink's ``mavutil.mavlink_connection`` (``style="mavutil"``); a vehicle listening
+    on ``udpin:HOST:PORT`` is reached by sending there (``udpout``).
+    """
+    scheme, host, port = _split_url(vehicle_url)
+    peer = {"udpout": "udpin", "udpin": "udpout", "udp": "udpout"}.get(scheme, scheme)
+    if style == "mavsdk":
+        return f"{peer}://{host}:{port}"
+    if style == "mavutil":
+        return f"{peer}:{host}:{port}"
+    raise ValueError(f"style must be 'mavsdk' or 'mavutil', got {style!r}")
+
+
+def _split_url(url: str) -> tuple[str, str, int]:
+    """``udpout:HOST:PORT`` (or ``udpout://HOST:PORT``) → (scheme, host, port)."""
+    scheme, sep, rest = url.partition(":")
+    rest = rest.removeprefix("//")
+    host, _, port = rest.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ValueError(f"expected a link like udpout:127.0.0.1:14550, got {url!r}")
+    return scheme, host, int(port)
+
+
+def _format_number(value: float) -> str:
+    """A number as the command line carries it: ints without a point, floats exactly."""
+    if isinstance(value, bool):
+        raise TypeError(f"expected a number, got {value!r}")
+    if isinstance(value, int) or (isinstance(value, float) and value.is_integer() and abs(value) < 1e15):
+        return str(int(value))
+    return repr(float(value))
+
+
+def _parse_number(text: str) -> int | float:
+    """The inverse of :func:`_format_number`."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle process of a fleet plan: everything its command line says.
+
+    ``x_m``, ``y_m`` and ``heading_rad`` are the start pose in the arena frame (ENU,
+    heading anticlockwise from +x); ``gcs_url`` and ``api_url`` are the vehicle's side of
+    its two links (``udpout:HOST:PORT``: the vehicle sends there, a client listens);
+    ``api_url`` defaults to :func:`mission.ports.api_url` of the instance. ``params`` are
+    parameter overrides (``--param NAME=VALUE``); ``controller`` ``None`` leaves the
+    vehicle's default; ``home`` is the arena origin as (lat°, lon°, alt m AMSL) or
+    ``None`` for the vehicle's default.
+    """
+
+    kind: str
+    instance: int
+    sysid: int
+    x_m: float = 0.0
+    y_m: float = 0.0
+    heading_rad: float = 0.0
+    controller: str | None = None
+    gcs_url: str = ports.gcs_url()
+    api_url: str = ""
+    speedup: float = 1.0
+    home: tuple[float, float, float] | None = None
+    params: Mapping[str, float] = field(default_factory=dict)
+    state_dir: str | None = None
+    signing_key: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.api_url:
+            object.__setattr__(self, "api_url", ports.api_url(self.instance))
+        object.__setattr__(self, "params", dict(self.params))
+
+    @property
+    def api_port(self) -> int:
+        """UDP port of the API link."""
+        return _split_url(self.api_url)[2]
+
+    @property
+    def gcs_port(self) -> int:
+        """UDP port of the GCS link."""
+        return _split_url(self.gcs_url)[2]
+
+    def argv(self) -> list[str]:
+        """The arguments after ``concord sitl``: kind first, then every option as
+        ``--name=value`` (so a negative start or latitude is not read as an option)."""
+        heading_deg = math.degrees(self.heading_rad)
+        args = [
+            self.kind,
+            f"--instance={self.instance}",
+            f"--sysid={self.sysid}",
+            f"--gcs-url={self.gcs_url}",
+            f"--api-url={self.api_url}",
+            f"--speedup={_format_number(self.speedup)}",
+            f"--start={_format_number(self.x_m)},{_format_number(self.y_m)},{_format_number(heading_deg)}",
+        ]
+        if self.home is not None:
+            args.append("--home=" + ",".join(_format_number(v) for v in self.home))
+        if self.controller is not None:
+            args.append(f"--controller={self.controller}")
+        if self.state_dir is not None:
+            args.append(f"--state-dir={self.state_dir}")
+        if self.signing_key is not None:
+            args.append(f"--signing-key={self.signing_key}")
+        for name, value in self.params.items():
+            args.append(f"--param={name}={_format_number(value)}")
+        return args
+
+    @classmethod
+    def from_argv(cls, argv: Sequence[str]) -> VehicleSpec:
+        """Read back what :meth:`argv` wrote (any ``concord sitl`` argument list)."""
+        try:
+            ns = _ARGV_PARSER.parse_args(list(argv))
+            start = [float(v) for v in ns.start.split(",")] if ns.start else [0.0, 0.0]
+            if len(start) not in (2, 3):
+                raise ValueError(f"--start: expected X,Y[,HEADING_DEG], got {ns.start!r}")
+            home = tuple(float(v) for v in ns.home.split(",")) if ns.home else None
+            if home is not None and len(home) != 3:
+                raise ValueError(f"--home: expected LAT,LON,ALT, got {ns.home!r}")
+            params = {}
+            for item in ns.param:
+                name, sep, value = item.partition("=")
+                if not sep:
+                    raise ValueError(f"--param: expected NAME=VALUE, got {item!r}")
+                params[name] = _parse_number(value)
+        except (argparse.ArgumentError, ValueError) as error:
+            raise FleetError(f"not a concord sitl command line: {error}") from None
+        instance = ns.instance
+        return cls(
+            kind=ns.kind,
+            instance=instance,
+            sysid=ns.sysid if ns.sysid is not None else ports.default_sysid(instance),
+            x_m=start[0],
+            y_m=start[1],
+            heading_rad=math.radians(start[2]) if len(start) == 3 else 0.0,
+            controller=ns.controller,
+            gcs_url=ns.gcs_url,
+            api_url=ns.api_url or ports.api_url(instance),
+            speedup=ns.speedup,
+            home=home,
+            params=params,
+            state_dir=ns.state_dir,
+            signing_key=ns.signing_key,
+        )
+
+
+def _argv_parser() -> argparse.ArgumentParser:
+    """A parser for ``concord sitl``'s arguments, for :meth:`VehicleSpec.from_argv`."""
+    p = argparse.ArgumentParser(prog="concord sitl", add_help=False, exit_on_error=False)
+    p.add_argument("kind", choices=KINDS)
+    p.add_argument("--instance", type=int, default=0)
+    p.add_argument("--sysid", type=int)
+    p.add_argument("--gcs-url", default=ports.gcs_url())
+    p.add_argument("--api-url")
+    p.add_argument("--speedup", type=float, default=1.0)
+    p.add_argument("--home")
+    p.add_argument("--start")
+    p.add_argument("--controller", choices=CONTROLLERS)
+    p.add_argument("--state-dir")
+    p.add_argument("--signing-key")
+    p.add_argument("--param", action="append", default=[])
+    return p
+
+
+_ARGV_PARSER = _argv_parser()
+
+
+def plan_problems(vehicles: Sequence[VehicleSpec]) -> list[str]:
+    """Everything wrong with a fleet plan, one sentence each (empty if none): too many
+    vehicles, a bad or reserved system id, a duplicate system id, instance or API port,
+    an API port equal to a GCS port, a bad kind, controller or speedup."""
+    problems = []
+    if not vehicles:
+        problems.append("a fleet needs at least one vehicle")
+    if len(vehicles) > ports.MAX_VEHICLES:
+        problems.append(f"{len(vehicles)} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
+    seen: dict[str, dict[int, int]] = {"system id": {}, "instance": {}, "API port": {}}
+    gcs_ports = set()
+    for v in vehicles:
+        try:
+            gcs_ports.add(v.gcs_port)
+        except ValueError as error:
+            problems.append(f"system id {v.sysid}: GCS link: {error}")
+    for v in vehicles:
+        who = f"system id {v.sysid}"
+        if v.kind not in KINDS:
+            problems.append(f"{who}: kind must be quad or rover, got {v.kind!r}")
+        if v.controller not in (None, *CONTROLLERS):
+            problems.append(f"{who}: controller must be ismc or lqr, got {v.controller!r}")
+        if not (math.isfinite(v.speedup) and v.speedup > 0):
+            problems.append(f"{who}: speedup must be a positive number, got {v.speedup!r}")
+        why = ports.sysid_problem(v.sysid)
+        if why:
+            problems.append(f"{who}: {why}")
+        if v.instance < 0:
+            problems.append(f"{who}: instance must be ≥ 0, got {v.instance}")
+        try:
+            port = v.api_port
+        except ValueError as error:
+            problems.append(f"{who}: API link: {error}")
+            port = None
+        if port is not None and port in gcs_ports:
+            problems.append(f"{who}: API port {port} is the GCS port")
+        for what, key in (("system id", v.sysid), ("instance", v.instance), ("API port", port)):
+            if key is None:
+                continue
+            if key in seen[what]:
+                problems.append(f"duplicate {what} {key} (system ids {seen[what][key]} and {v.sysid})")
+            else:
+                seen[what][key] = v.sysid
+    return problems
+
+
+def grid_layout(n: int, spacing_m: float = DEFAULT_SPACING_M) -> list[tuple[float, float]]:
+    """``n`` start positions (x, y) in metres on a square-ish grid centred on the arena
+    origin, ``spacing_m`` apart, filled row by row from the top left."""
+    if n <= 0:
+        return []
+    cols = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    return [
+        (round((c - (cols - 1) / 2) * spacing_m, 9), round(((rows - 1) / 2 - r) * spacing_m, 9))
+        for r in range(rows)
+        for c in range(cols)
+    ][:n]
+
+
+@dataclass(frozen=True)
+class FleetSpec:
+    """A checked fleet plan: its vehicles, in instance order. Construction raises
+    :class:`FleetError` listing every problem :func:`plan_problems` finds."""
+
+    vehicles: tuple[VehicleSpec, ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        problems = plan_problems(self.vehicles)
+        if problems:
+            raise FleetError("; ".join(problems))
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    @classmethod
+    def from_counts(
+        cls,
+        quads: int = 0,
+        rovers: int = 0,
+        *,
+        speedup: float = 1.0,
+        params: Mapping[str, float] | None = None,
+        state_dir: str | os.PathLike | None = None,
+        signing_key: str | os.PathLike | None = None,
+        controller: str | None = None,
+        home: tuple[float, float, float] | None = None,
+        spacing_m: float = DEFAULT_SPACING_M,
+    ) -> FleetSpec:
+        """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
+        default system ids and ports of :mod:`mission.ports`, laid out on a
+        :func:`grid_layout` ``spacing_m`` apart, all facing +x. ``state_dir`` gets one
+        sub-folder per vehicle (``vehicle-<sysid>``); ``controller`` applies to quads."""
+        if quads < 0 or rovers < 0:
+            raise FleetError(f"vehicle counts must be ≥ 0, got {quads} quads and {rovers} rovers")
+        n = quads + rovers
+        if n > ports.MAX_VEHICLES:
+            raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
+        kinds = ["quad"] * quads + ["rover"] * rovers
+        vehicles = []
+        for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
+            sysid = ports.default_sysid(instance)
+            vehicles.append(
+                VehicleSpec(
+                    kind=kind,
+                    instance=instance,
+                    sysid=sysid,
+                    x_m=x,
+                    y_m=y,
+                    controller=controller if kind == "quad" else None,
+                    speedup=speedup,
+                    home=home,
+                    params=dict(params or {}),
+                    state_dir=_vehicle_dir(state_dir, sysid),
+                    signing_key=os.fspath(signing_key) if signing_key is not None else None,
+                )
+            )
+        return cls(tuple(vehicles))
+
+    @classmethod
+    def from_mission(
+        cls,
+        mission: Mission,
+        *,
+        speedup: float = 1.0,
+        params: Mapping[str, float] | None = None,
+        state_dir: str | os.PathLike | None = None,
+        signing_key: str | os.PathLike | None = None,
+        home: tuple[float, float, float] | None = None,
+    ) -> FleetSpec:
+        """One vehicle per ``[[agents]]`` entry: system id = agent id, instance = the
+        agent's index in the file, kind, start position and heading from the file; quads
+        fly ISMC under protocol ``heterogeneous-ismc``, LQR under ``heterogeneous-lqr``
+        (the vehicle's own default is ISMC) and their default otherwise."""
+        if len(mission.agents) > ports.MAX_VEHICLES:
+            raise FleetError(
+                f"{mission.source}: {len(mission.agents)} agents: a fleet holds at most {ports.MAX_VEHICLES}"
+            )
+        for index, agent in enumerate(mission.agents):
+            why = ports.sysid_problem(agent.id)
+            if why:
+                raise FleetError(f"{mission.source}: agents[{index}].id: {why}")
+        controller = _MISSION_CONTROLLERS.get(mission.protocol)
+        vehicles = [
+            VehicleSpec(
+                kind=agent.kind,
+                instance=index,
+                sysid=agent.id,
+                x_m=agent.x,
+                y_m=agent.y,
+                heading_rad=agent.heading_rad,
+                controller=controller if agent.kind == "quad" else None,
+                speedup=speedup,
+                home=home,
+                params=dict(params or {}),
+                state_dir=_vehicle_dir(state_dir, agent.id),
+                signing_key=os.fspath(signing_key) if signing_key is not None else None,
+            )
+            for index, agent in enumerate(mission.agents)
+        ]
+        return cls(tuple(vehicles))
+
+
+#: The quadrotor flight controller each protocol's chapter flies (Ch. 5 LQR, Ch. 6 ISMC).
+_MISSION_CONTROLLERS = {"heterogeneous-lqr": "lqr", "heterogeneous-ismc": "ismc"}
+
+
+def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:
+    """A vehicle's own state folder under the fleet's, or ``None``."""
+    return None if state_dir is None else os.path.join(os.fspath(state_dir), f"vehicle-{sysid}")
+
+
+# --- running ----------------------------------------------------------------------
+
+
+class Vehicle:
+    """A running (or finished) vehicle process of a :class:`Fleet` and its endpoints.
+
+    ``api_url`` is what a MAVSDK script connects to (``udpin://127.0.0.1:14540``),
+    ``mavutil_url`` the same for pymavlink (``udpin:127.0.0.1:14540``), ``gcs_url`` what a
+    ground station listens on (``udpin:127.0.0.1:14550``, shared by the whole fleet).
+    """
+
+    def __init__(self, spec: VehicleSpec) -> None:
+        self.spec = spec
+        self.process: subprocess.Popen | None = None
+        self.ready_line: str | None = None  #: the vehicle's ready line, once printed
+        self.stdout: deque[str] = deque(maxlen=_TAIL_LINES)  #: last lines of its stdout
+        self.stderr: deque[str] = deque(maxlen=_TAIL_LINES)  #: last lines of its stderr
+        self.started_at: float | None = None  #: monotonic time of the spawn
+        self.ready_at: float | None = None  #: monotonic time of the ready line
+        self.exit_seen = False  #: the fleet has noticed that the process ended
+        self.open_streams = 2  #: its stdout and stderr until the reader sees their ends
+        self._exited_at: float | None = None  # monotonic time its exit was first seen
+
+    def _finished(self, now: float) -> bool:
+        """Exited, and its output read to the end (or it has been gone for 1 s, in case
+        a grandchild holds its pipes open)."""
+        if self.returncode is None:
+            return False
+        if self._exited_at is None:
+            self._exited_at = now
+        return self.open_streams == 0 or now - self._exited_at > 1.0
+
+    def __repr__(self) -> str:
+        state = "ready" if self.ready_line else "starting"
+        if self.returncode is not None:
+            state = f"exited {self.returncode}"
+        return f"<Vehicle {self.kind} sysid={self.sysid} api={self.api_port} pid={self.pid} {state}>"
+
+    @property
+    def sysid(self) -> int:
+        """MAVLink system id."""
+        return self.spec.sysid
+
+    @property
+    def kind(self) -> str:
+        """``"quad"`` or ``"rover"``."""
+        return self.spec.kind
+
+    @property
+    def instance(self) -> int:
+        """Instance number (the port plan's N)."""
+        return self.spec.instance
+
+    @property
+    def api_port(self) -> int:
+        """UDP port of its API link."""
+        return self.spec.api_port
+
+    @property
+    def api_url(self) -> str:
+        """MAVSDK connection URL of its API link, e.g. ``udpin://127.0.0.1:14540``."""
+        return client_url(self.spec.api_url, "mavsdk")
+
+    @property
+    def mavutil_url(self) -> str:
+        """pymavlink connection string of its API link, e.g. ``udpin:127.0.0.1:14540``."""
+        return client_url(self.spec.api_url, "mavutil")
+
+    @property
+    def gcs_url(self) -> str:
+        """pymavlink connection string a ground station listens on, e.g. ``udpin:127.0.0.1:14550``."""
+        return client_url(self.spec.gcs_url, "mavutil")
+
+    @property
+    def pid(self) -> int | None:
+        """Process id, once started."""
+        return self.process.pid if self.process is not None else None
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit status (negative: killed by that signal), ``None`` while it runs."""
+        return self.process.poll() if self.process is not None else None
+
+    @property
+    def running(self) -> bool:
+        """Started and not yet exited."""
+        return self.process is not None and self.returncode is None
+
+    def stderr_tail(self, lines: int = 10) -> str:
+        """The last ``lines`` lines it wrote to stderr."""
+        return "\n".join(list(self.stderr)[-lines:])
+
+    def describe(self) -> str:
+        """``system id 3 (rover, instance 2, pid 1234)``, for messages."""
+        return f"system id {self.sysid} ({self.kind}, instance {self.instance}, pid {self.pid})"
+
+
+class _Spawner:
+    """One long-lived thread that forks every vehicle process.
+
+    Linux's ``PR_SET_PDEATHSIG`` fires when the *thread* that forked a child ends, not
+    the process; forking from a thread that lives as long as the launcher keeps a fleet
+    started from a short-lived worker thread (a Textual worker, say) from being killed
+    when that worker returns.
+    """
+
+    def __init__(self) -> None:
+        self._queue: SimpleQueue = SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The spawner thread, once started."""
+        return self._thread
+
+    def call(self, fn: Callable[[], object]) -> object:
+        """Run ``fn`` on the spawner thread and return its result (or raise its error)."""
+        with self._lock:
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._loop, name="concord-spawner", daemon=True)
+                self._thread.start()
+        future: Future = Future()
+        self._queue.put((fn, future))
+        return future.result()
+
+    def _loop(self) -> None:
+        while True:
+            fn, future = self._queue.get()
+            try:
+                future.set_result(fn())
+            except BaseException as error:  # handed to the caller
+                future.set_exception(error)
+
+
+_SPAWNER = _Spawner()
+
+
+def _death_signal_hook() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that makes the child get SIGTERM when its parent dies (Linux),
+    or ``None`` where there is no ``prctl``. libc is looked up here, before any fork."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
+    prctl.restype = ctypes.c_int
+    parent = os.getpid()
+    pr_set_pdeathsig = 1
+
+    def hook() -> None:
+        prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before prctl took effect
+            os._exit(1)
+
+    return hook
+
+
+_RUNNING: weakref.WeakSet[Fleet] = weakref.WeakSet()
+
+
+@atexit.register
+def _stop_running_fleets() -> None:
+    """Stop every fleet still running when the interpreter exits."""
+    for fleet in list(_RUNNING):
+        fleet.stop()
+
+
+def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment a vehicle runs in: ``base`` (default ``os.environ``) without
+    ``PYTHONDONTWRITEBYTECODE``, so each vehicle writes and reuses its ``.pyc`` files."""
+    env = dict(os.environ if base is None else base)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def default_ready_timeout_s(n: int) -> float:
+    """How long a fleet of ``n`` vehicles may take to get ready by default, s: room for
+    every process's imports on a small machine (they start at once and share the CPUs)."""
+    return 20.0 + 1.0 * n
+
+
+class Fleet:
+    """The processes of a :class:`FleetSpec`, started together and stopped together.
+
+    Parameters
+    ----------
+    spec
+        The plan.
+    command
+        The program prefix before each :meth:`VehicleSpec.argv`; default
+        :func:`default_command` (``python -m concord sitl``). Tests pass a fake vehicle.
+    ready_timeout_s
+        How long :meth:`start` waits for every ready line (default
+        :func:`default_ready_timeout_s`).
+    stop_timeout_s
+        How long :meth:`stop` waits after SIGTERM before it sends SIGKILL.
+    on_exit
+        Called (from the fleet's reader thread) with each vehicle that exits on its own
+        after the fleet was ready; the others keep running.
+    env
+        Extra environment variables for the vehicles (on top of :func:`child_environment`).
+
+    Use as a context manager (``with Fleet(spec) as fleet:`` starts, and stops on
+    leaving), or call :meth:`start` and :meth:`stop`.
+    """
+
+    def __init__(
+        self,
+        spec: FleetSpec,
+        *,
+        command: Sequence[str] | None = None,
+        ready_timeout_s: float | None = None,
+        stop_timeout_s: float = 2.0,
+        on_exit: Callable[[Vehicle], None] | None = None,
+        env: Mapping[str, str] | None = None,
+    ) -> None:
+        self.spec = spec
+        self.command = list(command) if command is not None else default_command()
+        self.ready_timeout_s = ready_timeout_s if ready_timeout_s is not None else default_ready_timeout_s(len(spec))
+        self.stop_timeout_s = stop_timeout_s
+        self.on_exit = on_exit
+        self.env = dict(env or {})
+        self.vehicles = [Vehicle(v) for v in spec.vehicles]  #: in plan order
+        self.start_s: float | None = None  #: wall seconds from the first spawn to the last ready line
+        self._changed = threading.Condition()
+        self._selector: selectors.BaseSelector | None = None
+        self._reader: threading.Thread | None = None
+        self._started = False
+        self._stopping = False
+        self._stopped = False
+
+    def __enter__(self) -> Fleet:
+        if not self._started:
+            self.start()
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.stop()
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    def by_sysid(self, sysid: int) -> Vehicle:
+        """The vehicle with this system id (KeyError if none)."""
+        for v in self.vehicles:
+            if v.sysid == sysid:
+                return v
+        raise KeyError(sysid)
+
+    @property
+    def running(self) -> list[Vehicle]:
+        """The vehicles whose processes are still running."""
+        return [v for v in self.vehicles if v.running]
+
+    def start(self) -> Fleet:
+        """Start every vehicle at once and wait until each has printed its ready line.
+
+        Raises :class:`FleetStartError` (after stopping all the others) if a vehicle
+        cannot be started, exits, or is not ready within ``ready_timeout_s``.
+        """
+        if self._started:
+            raise RuntimeError("a Fleet starts once")
+        self._started = True
+        env = child_environment()
+        env.update(self.env)
+        for v in self.vehicles:
+            if v.spec.state_dir is not None:
+                Path(v.spec.state_dir).mkdir(parents=True, exist_ok=True)
+        _RUNNING.add(self)
+        t0 = time.monotonic()
+        try:
+            _SPAWNER.call(lambda: self._spawn_all(env))
+        except OSError as error:
+            self.stop()
+            raise FleetStartError(f"cannot start {shlex.join(self.command)}: {error}") from None
+        except BaseException:
+            self.stop()
+            raise
+        self._reader = threading.Thread(target=self._read, name="concord-fleet-reader", daemon=True)
+        self._reader.start()
+        try:
+            self._wait_ready(t0 + self.ready_timeout_s)
+        except BaseException:
+            self.stop()
+            raise
+        self.start_s = time.monotonic() - t0
+        return self
+
+    def _spawn_all(self, env: dict[str, str]) -> None:
+        """Fork every vehicle (on the spawner thread) and register its pipes."""
+        hook = _death_signal_hook()
+        self._selector = selectors.DefaultSelector()
+        for v in self.vehicles:
+            v.started_at = time.monotonic()
+            v.process = subprocess.Popen(
+                [*self.command, *v.spec.argv()],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                env=env,
+                preexec_fn=hook,
+                process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops them
+                close_fds=True,
+            )
+            for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
+                os.set_blocking(stream.fileno(), False)
+                self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
+
+    def _wait_ready(self, deadline: float) -> None:
+        """Block until every vehicle is ready; raise FleetStartError on an exit or the deadline."""
+        with self._changed:
+            while True:
+                now = time.monotonic()
+                for v in self.vehicles:
+                    if v._finished(now):  # its stderr has been read: the message can show it
+                        code = v.returncode
+                        when = "right after it was ready" if v.ready_line else "before it was ready"
+                        raise FleetStartError(_failure(v, f"exited with status {code} {when}", self.command))
+                waiting = [v for v in self.vehicles if v.ready_line is None]
+                if not waiting:
+                    return
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    ids = ", ".join(str(v.sysid) for v in waiting[:20]) + (" ..." if len(waiting) > 20 else "")
+                    raise FleetStartError(
+                        _failure(
+                            waiting[0],
+                            f"not ready after {self.ready_timeout_s:g} s ({len(waiting)} of "
+                            f"{len(self.vehicles)} vehicles waiting: system ids {ids})",
+                            self.command,
+                        )
+                    )
+                self._changed.wait(min(left, 0.1))
+
+    def _read(self) -> None:
+        """The reader thread: drain every child's stdout and stderr, spot ready lines,
+        and notice vehicles that exit."""
+        try:
+            self._drain()
+        finally:
+            with self._changed:
+                self._changed.notify_all()
+
+    def _drain(self) -> None:
+        """The reader thread's loop, until every pipe is at its end or closed."""
+        selector = self._selector
+        last_poll = 0.0
+        while selector.get_map() is not None and selector.get_map():
+            try:
+                events = selector.select(timeout=0.1)
+            except (OSError, ValueError):  # closed under us by stop()
+                break
+            changed = False
+            for key, _ in events:
+                v, lines, partial = key.data
+                try:
+                    chunk = os.read(key.fd, 65536)
+                except BlockingIOError:
+                    continue
+                except OSError:
+                    chunk = b""
+                if not chunk:
+                    v.open_streams -= 1
+                    try:
+                        selector.unregister(key.fileobj)
+                    except (KeyError, ValueError, OSError):
+                        pass
+                    if partial:
+                        lines.append(partial.decode("utf-8", "replace"))
+                    changed = True
+                    continue
+                partial += chunk
+                *complete, rest = partial.split(b"\n")
+                partial[:] = rest[-_MAX_PARTIAL:]
+                for raw in complete:
+                    line = raw.decode("utf-8", "replace").rstrip("\r")
+                    lines.append(line)
+                    if lines is v.stdout and v.ready_line is None and _is_ready(line):
+                        v.ready_line = line
+                        v.ready_at = time.monotonic()
+                        changed = True
+            now = time.monotonic()
+            if now - last_poll >= 0.2 or changed:
+                last_poll = now
+                changed |= self._notice_exits()
+            if changed:
+                with self._changed:
+                    self._changed.notify_all()
+        self._notice_exits()
+
+    def _notice_exits(self) -> bool:
+        """Mark vehicles whose processes ended; tell ``on_exit`` about unexpected ones."""
+        changed = False
+        now = time.monotonic()
+        for v in self.vehicles:
+            if v.exit_seen or v.process is None or not v._finished(now):
+                continue
+            v.exit_seen = True
+            changed = True
+            if self.on_exit is not None and not self._stopping and v.ready_line is not None:
+                try:
+                    self.on_exit(v)
+                except Exception:  # a faulty callback must not stop the draining
+                    pass
+        return changed
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until every vehicle has exited (True) or ``timeout_s`` passes (False)."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        with self._changed:
+            while self.running:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._changed.wait(0.2 if left is None else min(left, 0.2))
+        return True
+
+    def stop(self) -> None:
+        """Stop every vehicle: SIGTERM to all, up to ``stop_timeout_s`` for them to exit,
+        then SIGKILL to any left. Safe to call more than once, from any thread."""
+        if self._stopped:
+            return
+        self._stopping = True
+        if self._started and threading.current_thread() is not _SPAWNER.thread:
+            _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
+        started = [v for v in self.vehicles if v.process is not None]
+        for v in started:
+            _signal(v.process, signal.SIGTERM)
+        deadline = time.monotonic() + self.stop_timeout_s
+        for v in started:
+            try:
+                v.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for v in started:
+            if v.process.poll() is None:
+                _signal(v.process, signal.SIGKILL)
+        for v in started:
+            try:
+                v.process.wait(5.0)
+            except subprocess.TimeoutExpired:  # unkillable (D state): nothing more to do
+                pass
+        if self._reader is not None and self._reader is not threading.current_thread():
+            self._reader.join(2.0)
+        for v in started:
+            for stream in (v.process.stdout, v.process.stderr):
+                try:
+                    stream.close()
+                except OSError:
+                    pass
+        if self._selector is not None:
+            self._selector.close()
+        self._stopped = True
+        _RUNNING.discard(self)
+
+
+def _signal(process: subprocess.Popen, sig: int) -> None:
+    """Send ``sig`` to ``process`` unless it has already been reaped."""
+    try:
+        process.send_signal(sig)
+    except (ProcessLookupError, OSError):
+        pass
+
+
+def _is_ready(line: str) -> bool:
+    """Whether a stdout line is a vehicle's ready line."""
+    return line.startswith(READY_PREFIX) and "ready" in line[len(READY_PREFIX):]
+
+
+def _failure(v: Vehicle, what: str, command: Sequence[str]) -> str:
+    """A start failure's message: which vehicle, what happened, its command and stderr tail."""
+    tail = v.stderr_tail()
+    text = f"vehicle {v.describe()} {what}"
+    text += f"\n  command: {shlex.join([*command, *v.spec.argv()])}"
+    if tail:
+        text += "\n  its stderr ends:\n" + "\n".join(f"    {line}" for line in tail.splitlines())
+    else:
+        text += "\n  (nothing on its stderr)"
+    return text
+
+
+def start_fleet(spec: FleetSpec, **kwargs) -> Fleet:
+    """Start ``spec`` as a :class:`Fleet` (keyword arguments as for Fleet) and return it."""
+    return Fleet(spec, **kwargs).start()
+
+
+def endpoint_table(vehicles: Iterable[Vehicle]) -> list[str]:
+    """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
+    rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
+    for v in vehicles:
+        s = v.spec
+        start = f"{s.x_m:6.2f}, {s.y_m:6.2f}, {math.degrees(s.heading_rad):5.0f}°"
+        rows.append(f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
+    return rows
+
+
+def parse_param(text: str) -> tuple[str, float]:
+    """``NAME=VALUE`` (a PX4-style parameter name, a number) → (NAME, value); ValueError says why."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ValueError(f"expected NAME=VALUE, got {text!r}")
+    if len(name) > 16 or not all(c.isalnum() or c == "_" for c in name):
+        raise ValueError(f"parameter names are up to 16 letters, digits or _, got {name!r}")
+    try:
+        number = _parse_number(value.strip())
+    except ValueError:
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    if isinstance(number, float) and not math.isfinite(number):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    return name, number
+
+
+__all__ = [
+    "COMMAND_ENV",
+    "Fleet",
+    "FleetError",
+    "FleetSpec",
+    "FleetStartError",
+    "Vehicle",
+    "VehicleSpec",
+    "child_environment",
+    "client_url",
+    "default_command",
+    "default_ready_timeout_s",
+    "endpoint_table",
+    "grid_layout",
+    "parse_param",
+    "plan_problems",
+    "start_fleet",
+]

@@ -1,0 +1,61 @@
+"""The fleet's port and system-id plan, shared by the vehicles and the ground station.
+
+Both ends need the same rule (a vehicle's ``concord sitl`` defaults and the launcher's
+fleet plan), and :mod:`sitl` and :mod:`gcs` may not import each other, so it lives here.
+
+- GCS link: every vehicle sends to UDP :data:`GCS_PORT` (14550) on loopback, where a
+  ground station listens, as QGroundControl and MAVProxy do.
+- API link of instance N (for MAVSDK or pymavlink scripts): UDP 14540 + N as in PX4,
+  except that the sequence steps over 14550, so no API port is ever the GCS port:
+  ``api_port(N) = 14540 + N`` for N < 10, else ``14541 + N``.
+- System id of instance N: N + 1 as in PX4, except that it steps over 245, MAVSDK's own
+  system id (a vehicle with it would be taken for the script talking to it). 255 is the
+  ground stations' id (QGroundControl, MAVProxy, pymavlink's default) and is never a
+  vehicle's. So a fleet of up to :data:`MAX_VEHICLES` (250) gets ids 1..244, 246..251.
+"""
+
+from __future__ import annotations
+
+LOOPBACK = "127.0.0.1"
+GCS_PORT = 14550  #: where the ground station listens (QGroundControl's default)
+API_BASE_PORT = 14540  #: PX4's first offboard-API port (MAVSDK's default)
+MAX_VEHICLES = 250  #: the most vehicles one fleet plan holds
+MIN_SYSID, MAX_SYSID = 1, 254  #: vehicle system ids; 0 is broadcast, 255 a GCS
+#: System ids no vehicle may have, and why.
+RESERVED_SYSIDS = {
+    245: "245 is MAVSDK's own system id (ground-station scripts)",
+    255: "255 is the ground station's system id (QGroundControl, MAVProxy, pymavlink)",
+}
+
+
+def api_port(instance: int) -> int:
+    """UDP port of instance ``instance``'s API link: 14540 + N, stepping over 14550."""
+    if instance < 0:
+        raise ValueError(f"instance must be ≥ 0, got {instance}")
+    return API_BASE_PORT + instance if API_BASE_PORT + instance < GCS_PORT else API_BASE_PORT + 1 + instance
+
+
+def default_sysid(instance: int) -> int:
+    """System id of instance ``instance``: N + 1 as in PX4, stepping over 245 (MAVSDK's)."""
+    if instance < 0:
+        raise ValueError(f"instance must be ≥ 0, got {instance}")
+    return instance + 1 if instance + 1 < 245 else instance + 2
+
+
+def sysid_problem(sysid: int) -> str | None:
+    """Why ``sysid`` cannot be a vehicle's system id, or ``None`` if it can."""
+    if sysid in RESERVED_SYSIDS:
+        return RESERVED_SYSIDS[sysid]
+    if not MIN_SYSID <= sysid <= MAX_SYSID:
+        return f"a vehicle's system id must be within {MIN_SYSID}..{MAX_SYSID}, got {sysid}"
+    return None
+
+
+def gcs_url(host: str = LOOPBACK, port: int = GCS_PORT) -> str:
+    """The vehicle side of the GCS link, in pymavlink's form: ``udpout:HOST:PORT``."""
+    return f"udpout:{host}:{port}"
+
+
+def api_url(instance: int, host: str = LOOPBACK) -> str:
+    """The vehicle side of instance ``instance``'s API link: ``udpout:HOST:api_port(N)``."""
+    return f"udpout:{host}:{api_port(instance)}"

@@ -1,0 +1,673 @@
+"""The MAVLink face of one vehicle: what PX4 clients (MAVSDK, MAVProxy, pymavlink, QGC) see.
+
+A :class:`Face` sits between an autopilot (any object with the API of
+:class:`sitl.autopilot.Autopilot`) and its links (any objects with ``write(bytes)``; the
+process gives it :class:`sitl.link.UdpLink` s). It is driven by simulated time: the
+process hands it each datagram with :meth:`Face.receive` and calls :meth:`Face.tick`
+after every control tick. It owns, per link, a pymavlink codec of the Concord dialect
+(its own sequence numbers and signing state; system id ours, component 1) and the
+stream schedule; the parameter and mission protocols keep their per-link state in
+:mod:`sitl.face_params` and :mod:`sitl.face_missions`.
+
+What it does, in PX4's manner (DESIGN.md, "The MAVLink face"):
+
+- Streams (:mod:`sitl.face_streams`, default rates in ``DEFAULT_RATES_HZ``), per link,
+  changed by SET_MESSAGE_INTERVAL; REQUEST_MESSAGE for any message it can produce;
+  AUTOPILOT_VERSION; an extra HEARTBEAT at the next tick after an accepted command that
+  changed the mode, arming or system status, so a client sees it without waiting for the
+  next second. HOME_POSITION also goes out at once when home moves.
+- Commands for our system id (component 1 or 0; only REQUEST_AUTOPILOT_CAPABILITIES and
+  REQUEST_PROTOCOL_VERSION may be broadcast, as in PX4) go to ``autopilot.command``
+  unless the face answers them itself (message intervals and requests); every one gets a
+  COMMAND_ACK to its sender and, when not accepted, a STATUSTEXT with the reason.
+  Messages for other system ids are ignored (MAVSDK sends everything to every peer).
+- Parameters from ``autopilot.params`` with PX4's bytewise INT32 encoding
+  (:mod:`sitl.face_params`); missions via :class:`sitl.missionplan.MissionTransfer`
+  (:mod:`sitl.face_missions`); TIMESYNC; PING; the Concord dialect (ids 44000–44099) to
+  ``autopilot.on_concord``, its outbox to the GCS link.
+- Signing (``signing_key``): outgoing frames are signed on every link (link id = link
+  index, timestamps from the wall clock, so a restarted vehicle never goes back in time);
+  incoming frames are acted on only when correctly signed, except HEARTBEAT. The codec
+  checks the signature *before* it records a stream's timestamp, so forged frames cannot
+  lock out a real sender.
+- Robustness: garbage, bad CRCs, unknown ids, truncated frames, rejected signatures and
+  datagrams packed with more than :data:`MAX_FRAMES_PER_DATAGRAM` frames are counted in
+  :attr:`Face.counters` (with the kernel's drops, ``dropped``); a datagram is parsed on its
+  own (a cut-off frame never swallows the next datagram); a handler that raises is
+  counted and reported by a rate-limited STATUSTEXT; nothing escapes :meth:`receive` or
+  :meth:`tick`. Text the face itself sends on bad input is rate limited
+  (:data:`COMPLAINT_BURST`, then :data:`COMPLAINTS_PER_S`).
+
+Reporting: SYS_STATUS carries ``errors_comm`` (frames rejected), ``drop_rate_comm``
+(rejected share over the last period, c%), ``errors_count1`` late control steps,
+``errors_count2`` signature rejections, ``errors_count3`` handler errors and
+``errors_count4`` datagrams the kernel dropped, all saturating at 65535, and ``load``
+the process's CPU share (set by :mod:`sitl.process`); a STATUSTEXT (info) sums up new link
+errors at most every :data:`REPORT_PERIOD_S`, and one (warning) reports new late steps at
+most every :data:`LATE_WARN_PERIOD_S` (simulated seconds).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mavlink
+from mission.frames import enu_to_ned
+from sitl.autopilot_types import Command, ItemReached, MissionChanged, Mode, Result, StatusText
+from sitl.face_streams import DEFAULT_RATES_HZ, QUAD_ONLY, Builders
+from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
+from sitl.face_params import ParamProtocol
+
+M = mavlink
+EPS_S = 1e-9
+COMPONENT = 1  #: our component id (MAV_COMP_ID_AUTOPILOT1)
+MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
+STATUSTEXT_LEN = 50
+REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
+LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
+COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
+SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs from 2015-01-01
+BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
+UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
+CONCORD_IDS = range(44000, 44100)
+MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
+#: counters every face has (see :attr:`Face.counters`)
+COUNTERS = (
+    "rx_datagrams", "rx_frames", "garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated",
+    "oversize", "dropped", "not_for_us", "unhandled", "handler_error", "stream_error", "telemetry_error",
+    "tx_frames",
+)
+#: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
+#: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
+REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
+
+
+class _Codec(mavlink.MAVLink):
+    """pymavlink's codec, checking a signature before remembering its stream's timestamp."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803
+        """Whether a signed frame's signature and timestamp are good (pymavlink's rules)."""
+        h = hashlib.sha256(self.signing.secret_key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        return super().check_signature(msgbuf, srcSystem, srcComponent)
+
+
+def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
+    return msg_id in UNSIGNED_OK
+
+
+class _Link:
+    """One link's codec and per-link state."""
+
+    def __init__(self, index: int, transport: Any, sysid: int, name: str) -> None:
+        self.index, self.transport, self.name = index, transport, name
+        self.codec = _Codec(transport, sysid, COMPONENT)
+        self.codec.robust_parsing = True
+        self.intervals: dict[int, float | None] = {}  #: msg id → interval s (None: off)
+        self.due: dict[int, float] = {}  #: msg id → next sim time (enabled streams only)
+
+
+def _chunks(text: str) -> list[bytes]:
+    """STATUSTEXT chunks of at most 50 bytes, split between characters; a text that fills
+    its last chunk exactly gets an empty terminating chunk (MAVLink's rule)."""
+    chunks, current = [], b""
+    for ch in text:
+        b = ch.encode("utf-8")
+        if len(current) + len(b) > STATUSTEXT_LEN:
+            chunks.append(current)
+            current = b""
+        current += b
+    chunks.append(current)
+    if len(chunks) > 1 and len(chunks[-1]) == STATUSTEXT_LEN:
+        chunks.append(b"")
+    return chunks
+
+
+class Face:
+    """The MAVLink endpoint of one vehicle (see the module docstring).
+
+    Parameters
+    ----------
+    autopilot
+        Anything with :class:`sitl.autopilot.Autopilot`'s API (``kind``, ``params``,
+        ``origin``, ``command``, ``set_mode``, ``telemetry``, ...).
+    sysid
+        Our system id.
+    links
+        Objects with ``write(bytes)``; link 0 is the GCS link unless ``gcs_link`` says otherwise.
+    names
+        What each link is called in reports (default "GCS", "API", ...).
+    signing_key
+        The 32-byte MAVLink 2 signing secret, or None for no signing.
+    wall_time
+        Unix time in seconds (signing timestamps, SYSTEM_TIME); tests pass a fake one.
+    gcs_link
+        Index of the link that carries the Concord dialect's outbox.
+    speedup
+        Simulated seconds per wall second: the mission protocol's time-outs are wall time.
+    """
+
+    def __init__(self, autopilot: Any, sysid: int, links: Sequence[Any], *, names: Sequence[str] | None = None,
+                 signing_key: bytes | None = None, wall_time: Callable[[], float] = time.time,
+                 gcs_link: int = 0, speedup: float = 1.0) -> None:
+        self.autopilot, self.sysid, self.wall_time = autopilot, sysid, wall_time
+        names = list(names) if names else ["GCS", "API"][: len(links)]
+        names += [f"link{i}" for i in range(len(names), len(links))]
+        self.links = [_Link(i, tr, sysid, names[i]) for i, tr in enumerate(links)]
+        self.gcs = self.links[gcs_link]
+        self.builders = Builders(autopilot.kind, sysid, autopilot.origin)
+        self.builders.wall_time = wall_time
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted
+        self.signing_key = signing_key
+        self.t_s = 0.0
+        self._next_due = 0.0
+        self._busy = False  #: param queues, mission transfers or a heartbeat check need ticks
+        self._heartbeat_check = False
+        self._last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
+        self._tel: Any = None  #: this tick's telemetry snapshot
+        self._good_tel: Any = None  #: the last snapshot the autopilot gave
+        self._last_home: np.ndarray | None = None
+        self._statustext_id = 0
+        self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
+        self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
+        self._report_t = -math.inf
+        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, -math.inf
+        self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
+        for link in self.links:
+            for mid in self.builders.ids():
+                self._set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
+            if signing_key is not None:
+                s = link.codec.signing
+                s.secret_key, s.link_id, s.sign_outgoing = bytes(signing_key), link.index, True
+                s.allow_unsigned_callback = _allow_unsigned
+        self._refresh_signing()
+        self._handlers = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
+            M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
+            M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
+            M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
+            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
+            M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
+            M.MAVLINK_MSG_ID_PING: self._on_ping,
+            M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
+        }
+        self._own_commands = {
+            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
+            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
+            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
+            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_capabilities,
+            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._cmd_protocol_version,
+        }
+        self.params = ParamProtocol(self)
+        self.missions = MissionProtocol(self, speedup)
+        self._handlers.update(self.params.handlers())
+        self._handlers.update(self.missions.handlers())
+
+    # --- the two entry points -----------------------------------------------------------
+
+    def receive(self, link_index: int, data: bytes, t_s: float) -> None:
+        """Handle one datagram that arrived on link ``link_index`` (sim time ``t_s``)."""
+        link = self.links[link_index]
+        codec = link.codec
+        c = self.counters
+        c["rx_datagrams"] += 1
+        if self.signing_key is not None:
+            self._refresh_signing()
+        frames = 0
+        try:
+            msg = codec.parse_char(data)
+            while msg is not None:
+                self._accept(link, msg, t_s)
+                frames += 1
+                if frames >= MAX_FRAMES_PER_DATAGRAM:
+                    c["oversize"] += 1
+                    break
+                msg = codec.parse_char(b"")
+        except Exception:  # pymavlink should not raise with robust_parsing; never let it escape
+            c["bad_frame"] += 1
+        if codec.buf_len() > 0:  # never join datagrams: the rest of this one is dropped
+            if frames < MAX_FRAMES_PER_DATAGRAM:
+                c["truncated"] += 1  # a frame cut short at the datagram's end
+            codec.buf, codec.buf_index = bytearray(), 0
+            codec.expected_length = mavlink.HEADER_LEN_V1 + 2
+
+    def tick(self, t_s: float) -> None:
+        """After the autopilot's tick at ``t_s``: due streams, events, the Concord outbox,
+        parameter-list and mission-protocol work, and the periodic reports."""
+        self.t_s = t_s
+        self._tel = None
+        try:
+            if t_s + EPS_S >= self._next_due:
+                self._run_streams(t_s)
+            events = self.autopilot.drain_events()
+            if events:
+                self._events(events, t_s)
+            outbox = self.autopilot.concord_outbox()
+            for msg in outbox:
+                self.send(self.gcs, msg)
+            if self._busy:
+                self._work(t_s)
+        except Exception as error:
+            self.counters["stream_error"] += 1
+            self.complain(t_s, M.MAV_SEVERITY_ERROR, f"face: {type(error).__name__}: {error}")
+
+    # --- reports --------------------------------------------------------------------------
+
+    def note_lateness(self, t_s: float, late_steps: int, worst_lateness_s: float) -> None:
+        """The process's count of late control steps (SYS_STATUS errors_count1, and a
+        STATUSTEXT warning at most every LATE_WARN_PERIOD_S while it grows)."""
+        self._late_steps, self._late_worst_s = late_steps, worst_lateness_s
+        if late_steps > self._late_reported and t_s - self._late_t >= LATE_WARN_PERIOD_S:
+            self._late_t, self._late_reported = t_s, late_steps
+            self.statustext(M.MAV_SEVERITY_WARNING,
+                            f"Falling behind: {late_steps} late steps, worst {worst_lateness_s * 1000:.1f} ms")
+
+    def rejected(self) -> int:
+        """Frames and datagrams rejected so far (everything in REJECTED)."""
+        c = self.counters
+        c["dropped"] = sum(getattr(link.transport, "dropped", 0) for link in self.links)
+        return sum(c[k] for k in REJECTED)
+
+    def _report(self, t_s: float) -> None:
+        if t_s - self._report_t < REPORT_PERIOD_S:
+            return
+        c = self.counters
+        new = {k: c[k] - v for k, v in self._reported.items() if c[k] > v}
+        if not new:
+            return
+        self._report_t = t_s
+        self._reported = {k: c[k] for k in self._reported}
+        self.statustext(M.MAV_SEVERITY_INFO, "Link errors: " + ", ".join(f"{k} +{v}" for k, v in new.items()))
+
+    def _update_health(self) -> None:
+        h, c = self.builders.health, self.counters
+        rejected = self.rejected()
+        frames = c["rx_frames"] + rejected
+        base_frames, base_rejected = self._rate_base
+        h.drop_rate_comm = int(10000 * (rejected - base_rejected) / max(1, frames - base_frames))
+        self._rate_base = (frames, rejected)
+        h.errors_comm, h.bad_signature, h.handler_errors = rejected, c["bad_signature"], c["handler_error"]
+        h.late_steps, h.dropped = self._late_steps, c["dropped"]
+
+    # --- sending ------------------------------------------------------------------------
+
+    def send(self, link: _Link, msg: Any) -> None:
+        """Send ``msg`` on ``link`` (a message that cannot be packed is counted, not raised)."""
+        try:
+            link.codec.send(msg)
+            self.counters["tx_frames"] += 1
+        except Exception:
+            self.counters["stream_error"] += 1
+
+    def send_all(self, msg: Any) -> None:
+        """Send ``msg`` on every link."""
+        for link in self.links:
+            self.send(link, msg)
+
+    def _refresh_signing(self) -> None:
+        if self.signing_key is None:
+            return
+        now = int((self.wall_time() - SIGNING_EPOCH_UNIX_S) * 1e5)
+        for link in self.links:
+            s = link.codec.signing
+            if now > s.timestamp:
+                s.timestamp = now
+
+    def statustext(self, severity: int, text: str, link: _Link | None = None) -> None:
+        """A STATUSTEXT on every link (or on ``link``), in 50-byte chunks when longer."""
+        chunks = _chunks(text)
+        ident = 0
+        if len(chunks) > 1:
+            self._statustext_id = self._statustext_id % 65535 + 1
+            ident = self._statustext_id
+        for seq, chunk in enumerate(chunks):
+            msg = M.MAVLink_statustext_message(severity, chunk, ident, seq)
+            if link is None:
+                self.send_all(msg)
+            else:
+                self.send(link, msg)
+
+    def complain(self, t_s: float, severity: int, text: str) -> None:
+        """A STATUSTEXT from the face itself, rate limited (a flood of bad input must not
+        become a flood of text)."""
+        self._tokens = min(COMPLAINT_BURST, self._tokens + (t_s - self._tokens_t) * COMPLAINTS_PER_S)
+        self._tokens_t = t_s
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            self.statustext(severity, text)
+
+    # --- streams ------------------------------------------------------------------------
+
+    def telemetry(self, t_s: float) -> Any:
+        """The autopilot's telemetry, fetched at most once per tick (and per message handled).
+        If the autopilot fails to give one, the last good snapshot stands in (counted as
+        ``telemetry_error`` and reported), so HEARTBEAT and the streams keep going."""
+        if self._tel is None:
+            try:
+                self._tel = self._good_tel = self.autopilot.telemetry()
+            except Exception as error:
+                self.counters["telemetry_error"] += 1
+                if self._good_tel is None:
+                    raise
+                self.complain(t_s, M.MAV_SEVERITY_CRITICAL, f"telemetry: {type(error).__name__}: {error}")
+                self._tel = self._good_tel
+        return self._tel
+
+    def build(self, msg_id: int, t_s: float) -> Any:
+        """Message ``msg_id`` now (None when there is nothing to say, e.g. no home yet)."""
+        if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
+            self._update_health()
+        msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
+        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+            self._last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
+        return msg
+
+    def warm_up(self) -> None:
+        """Build every message once without sending it, so first-call costs (imports,
+        caches) are paid before the clock starts, not by the first control steps."""
+        for mid in self.builders.ids():
+            try:
+                self.build(mid, 0.0)
+            except Exception:
+                self.counters["stream_error"] += 1
+        self._tel = None
+
+    def _set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
+        interval = None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
+        if msg_id in QUAD_ONLY and self.autopilot.kind != "quad":
+            interval = None
+        link.intervals[msg_id] = interval
+        if interval is None:
+            link.due.pop(msg_id, None)
+        else:
+            link.due[msg_id] = t_s
+            self._next_due = min(self._next_due, t_s)
+
+    def _run_streams(self, t_s: float) -> None:
+        built: dict[int, Any] = {}
+        soonest = math.inf
+        for link in self.links:
+            due = link.due
+            for mid, when in due.items():
+                if when <= t_s + EPS_S:
+                    if mid in built:
+                        msg = built[mid]
+                    else:
+                        try:
+                            msg = built[mid] = self.build(mid, t_s)
+                        except Exception:
+                            msg = built[mid] = None
+                            self.counters["stream_error"] += 1
+                    if msg is not None:
+                        self.send(link, msg)
+                    interval = link.intervals[mid]
+                    when += interval
+                    if when <= t_s + EPS_S:
+                        when = t_s + interval
+                    due[mid] = when
+                if when < soonest:
+                    soonest = when
+        self._next_due = soonest
+        self._home_changed(t_s)
+        self._report(t_s)
+
+    def _home_changed(self, t_s: float) -> None:
+        home = self.telemetry(t_s).home_enu_m
+        if home is None or (self._last_home is not None and np.array_equal(home, self._last_home)):
+            return
+        first = self._last_home is None
+        self._last_home = np.array(home, float)
+        if not first:  # a new home: tell every link now (the first goes out with the stream)
+            msg = self.build(M.MAVLINK_MSG_ID_HOME_POSITION, t_s)
+            if msg is not None:
+                self.send_all(msg)
+
+    def heartbeat_now(self, t_s: float) -> None:
+        """At the next tick, send a HEARTBEAT on every link if the mode, arming or system
+        status changed since the last one (after an accepted command)."""
+        self._heartbeat_check = True
+        self._busy = True
+
+    def _heartbeat_if_changed(self, t_s: float) -> None:
+        self._heartbeat_check = False
+        before = self._last_heartbeat
+        msg = self.build(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
+        if self._last_heartbeat != before:
+            self.send_all(msg)
+
+    def _events(self, events: list, t_s: float) -> None:
+        mission_changed = False
+        for event in events:
+            if isinstance(event, StatusText):
+                self.statustext(event.severity, event.text)
+            elif isinstance(event, ItemReached):
+                self.send_all(M.MAVLink_mission_item_reached_message(max(0, min(65535, int(event.seq)))))
+            elif isinstance(event, MissionChanged):
+                mission_changed = True
+        if mission_changed:
+            self.send_all(self.build(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))
+
+    def _work(self, t_s: float) -> None:
+        busy = False
+        if self._heartbeat_check:
+            self._heartbeat_if_changed(t_s)
+        busy = self.params.tick(t_s)
+        busy = self.missions.tick(t_s) or busy
+        self._busy = busy
+
+    def wake(self) -> None:
+        """Make the next ticks do queued work (parameter lists, mission transfers)."""
+        self._busy = True
+
+    # --- incoming -----------------------------------------------------------------------
+
+    def _accept(self, link: _Link, msg: Any, t_s: float) -> None:
+        c = self.counters
+        mid = msg.get_msgId()
+        if mid < 0:
+            if mid == M.MAVLINK_MSG_ID_BAD_DATA:
+                reason = str(getattr(msg, "reason", ""))
+                if reason.startswith("Bad prefix"):
+                    c["garbage"] += 1
+                elif "CRC" in reason:
+                    c["bad_crc"] += 1
+                elif "signature" in reason:
+                    c["bad_signature"] += 1
+                else:
+                    c["bad_frame"] += 1
+            else:
+                c["unknown_id"] += 1
+            return
+        c["rx_frames"] += 1
+        self._tel = None  # the state may have changed since the last snapshot
+        handler = self._handlers.get(mid)
+        if handler is None:
+            if mid in CONCORD_IDS:
+                handler = self._on_concord
+            else:
+                c["unhandled"] += 1
+                return
+        try:
+            handler(link, msg, t_s)
+        except Exception as error:
+            c["handler_error"] += 1
+            self.complain(t_s, M.MAV_SEVERITY_ERROR, f"{msg.get_type()}: {type(error).__name__}: {error}")
+
+    def for_us(self, msg: Any, components=(0, COMPONENT)) -> bool:
+        """Whether a targeted message is addressed to this vehicle (others are counted)."""
+        if msg.target_system == self.sysid and msg.target_component in components:
+            return True
+        self.counters["not_for_us"] += 1
+        return False
+
+    def _on_heartbeat(self, link: _Link, msg: Any, t_s: float) -> None:
+        if msg.type == M.MAV_TYPE_GCS:
+            self.autopilot.gcs_heartbeat(t_s)
+
+    def _on_timesync(self, link: _Link, msg: Any, t_s: float) -> None:
+        if msg.tc1 == 0:
+            self.send(link, M.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))
+
+    def _on_ping(self, link: _Link, msg: Any, t_s: float) -> None:
+        if msg.target_system == 0 and msg.target_component == 0:
+            self.send(link, M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                                    msg.get_srcComponent()))
+
+    def _on_concord(self, link: _Link, msg: Any, t_s: float) -> None:
+        if getattr(msg, "target_system", 0) in (0, self.sysid):
+            self.autopilot.on_concord(t_s, msg)
+        else:
+            self.counters["not_for_us"] += 1
+
+    # --- commands -----------------------------------------------------------------------
+
+    def _command_for_us(self, msg: Any) -> bool:
+        if msg.command in BROADCAST_COMMANDS and msg.target_system == 0:
+            return True
+        return self.for_us(msg)
+
+    def _on_command_long(self, link: _Link, msg: Any, t_s: float) -> None:
+        if self._command_for_us(msg):
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+            self._command(link, msg, Command(msg.command, params), t_s)
+
+    def _on_command_int(self, link: _Link, msg: Any, t_s: float) -> None:
+        if self._command_for_us(msg):
+            params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
+            self._command(link, msg, Command(msg.command, params, msg.frame, True), t_s)
+
+    def _command(self, link: _Link, msg: Any, cmd: Command, t_s: float) -> None:
+        own = self._own_commands.get(cmd.command)
+        try:
+            result = own(link, cmd, t_s) if own is not None else self.autopilot.command(t_s, cmd)
+        except Exception as error:
+            self.counters["handler_error"] += 1
+            result = Result(M.MAV_RESULT_FAILED, f"command {cmd.command}: {type(error).__name__}: {error}")
+        self.answer(link, msg, cmd.command, result, t_s)
+
+    def answer(self, link: _Link, msg: Any, command: int, result: Result, t_s: float) -> None:
+        """COMMAND_ACK for ``msg`` to its sender; the reason as a STATUSTEXT when refused."""
+        self.send(link, M.MAVLink_command_ack_message(command, result.code, 0, 0, msg.get_srcSystem(),
+                                                       msg.get_srcComponent()))
+        if result.code == M.MAV_RESULT_ACCEPTED:
+            self.heartbeat_now(t_s)
+        elif result.reason:
+            severity = M.MAV_SEVERITY_INFO if result.code == M.MAV_RESULT_UNSUPPORTED else M.MAV_SEVERITY_WARNING
+            self.complain(t_s, severity, result.reason)
+
+    def _on_set_mode(self, link: _Link, msg: Any, t_s: float) -> None:
+        if msg.target_system != self.sysid:
+            self.counters["not_for_us"] += 1
+            return
+        if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            result = Result(M.MAV_RESULT_UNSUPPORTED, "SET_MODE: only PX4 custom modes are supported")
+        else:
+            result = self.autopilot.set_mode(t_s, Mode.from_custom_mode(msg.custom_mode))
+        self.answer(link, msg, M.MAV_CMD_DO_SET_MODE, result, t_s)
+
+    @staticmethod
+    def _message_id(value: float) -> int | None:
+        if not math.isfinite(value) or value != int(value) or not 0 <= value < 2**24:
+            return None
+        return int(value)
+
+    def _cmd_set_interval(self, link: _Link, cmd: Command, t_s: float) -> Result:
+        mid, interval_us = self._message_id(cmd.params[0]), cmd.params[1]
+        if mid is None or not math.isfinite(interval_us):
+            return Result(M.MAV_RESULT_DENIED, "SET_MESSAGE_INTERVAL: bad message id or interval")
+        if not self.builders.can_build(mid):
+            return Result(M.MAV_RESULT_UNSUPPORTED, f"SET_MESSAGE_INTERVAL: message {mid} not available")
+        if interval_us < 0:
+            rate = None
+        elif interval_us == 0:
+            rate = DEFAULT_RATES_HZ.get(mid, 0.0)
+        else:
+            rate = 1e6 / interval_us
+        self._set_rate(link, mid, rate, t_s)
+        return Result(M.MAV_RESULT_ACCEPTED)
+
+    def _interval_us(self, link: _Link, mid: int) -> int:
+        if not self.builders.can_build(mid):
+            return 0
+        interval = link.intervals.get(mid)
+        return -1 if interval is None else int(round(interval * 1e6))
+
+    def _cmd_get_interval(self, link: _Link, cmd: Command, t_s: float) -> Result:
+        return self._message_interval(link, cmd.params[0])
+
+    def _message_interval(self, link: _Link, which: float) -> Result:
+        mid = self._message_id(which)
+        if mid is None:
+            return Result(M.MAV_RESULT_DENIED, "MESSAGE_INTERVAL: bad message id")
+        self.send(link, M.MAVLink_message_interval_message(mid, self._interval_us(link, mid)))
+        return Result(M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_request_message(self, link: _Link, cmd: Command, t_s: float) -> Result:
+        mid = self._message_id(cmd.params[0])
+        if mid is None:
+            return Result(M.MAV_RESULT_DENIED, "REQUEST_MESSAGE: bad message id")
+        if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
+            return self._message_interval(link, cmd.params[1])
+        if not self.builders.can_build(mid):
+            return Result(M.MAV_RESULT_UNSUPPORTED, f"REQUEST_MESSAGE: message {mid} not available")
+        msg = self.build(mid, t_s)
+        if msg is None:
+            return Result(M.MAV_RESULT_FAILED, f"REQUEST_MESSAGE: no {M.mavlink_map[mid].msgname} yet")
+        self.send(link, msg)
+        return Result(M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_capabilities(self, link: _Link, cmd: Command, t_s: float) -> Result:
+        self.send(link, self.build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, t_s))
+        return Result(M.MAV_RESULT_ACCEPTED)
+
+    def _cmd_protocol_version(self, link: _Link, cmd: Command, t_s: float) -> Result:
+        return Result(M.MAV_RESULT_UNSUPPORTED, "PROTOCOL_VERSION is not in this MAVLink dialect")
+
+    # --- offboard -----------------------------------------------------------------------
+
+    def _on_setpoint(self, link: _Link, msg: Any, t_s: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`)."""
+        if not self.for_us(msg):
+            return
+        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
+            frame = msg.coordinate_frame
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: frame {frame} not supported, only LOCAL_NED")
+            return
+        mask = msg.type_mask
+        pos_used = [not mask & (M.POSITION_TARGET_TYPEMASK_X_IGNORE << i) for i in range(3)]
+        vel_used = [not mask & (M.POSITION_TARGET_TYPEMASK_VX_IGNORE << i) for i in range(3)]
+        yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
+        pos_in, vel_in = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+        bad = [what for what, values, used, limit in (("position", pos_in, pos_used, MAX_SETPOINT_M),
+                                                       ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS))
+               if any(u and not (math.isfinite(v) and abs(v) <= limit) for v, u in zip(values, used))]
+        if yaw is not None and not math.isfinite(yaw):
+            bad.append("yaw")
+        if bad:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
+            return
+        pos = vel = None
+        if any(pos_used):  # an ignored axis keeps where the vehicle is on it
+            here = enu_to_ned(self.telemetry(t_s).pos_enu_m) if not all(pos_used) else pos_in
+            pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
+        if any(vel_used):  # an ignored axis asks for no motion along it
+            vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
+        self.autopilot.offboard_setpoint(t_s, pos, yaw, vel)
+
+    # --- missions (the protocol itself is in sitl.face_missions) -------------------------
+
+    def _on_mission_set_current(self, link: _Link, msg: Any, t_s: float) -> None:
+        if not self.for_us(msg, MISSION_COMPONENTS):
+            return
+        result = self.autopilot.set_current(t_s, msg.seq)
+        if not result.accepted and result.reason:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, result.reason)
+        self.send(link, self.build(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))

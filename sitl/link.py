@@ -1,0 +1,170 @@
+"""The UDP links of a vehicle process, in pymavlink's URL forms.
+
+- ``udpout:HOST:PORT``: a socket bound to an ephemeral port (on loopback when HOST is a
+  loopback address, else on every interface), sending to HOST:PORT and receiving from
+  whoever answers. A peer that writes to us from another address is answered too (as
+  PX4 and MAVProxy do), up to :data:`MAX_EXTRA_PEERS` of them, each forgotten after
+  :data:`PEER_EXPIRY_S` of silence.
+- ``udpin:HOST:PORT``: a socket bound to HOST:PORT, sending to the last peer heard from
+  (nothing until one has spoken).
+
+A link only moves datagrams; the MAVLink codec is :mod:`sitl.face`'s. On Linux the
+kernel's count of datagrams dropped because the receive queue was full (a flood) is read
+from each datagram's ``SO_RXQ_OVFL`` ancillary data into :attr:`UdpLink.dropped`.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import socket
+import struct
+import time
+from collections.abc import Callable
+
+MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
+PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
+MAX_DATAGRAM = 65535
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
+_ANC_SIZE = socket.CMSG_SPACE(4)
+
+
+class LinkError(ValueError):
+    """A link URL that cannot be used (bad form, or the socket cannot be opened)."""
+
+
+def parse_url(url: str) -> tuple[str, str, int]:
+    """``udpout:HOST:PORT`` or ``udpin:HOST:PORT`` → (mode, host, port); LinkError if not."""
+    parts = url.strip().split(":")
+    if len(parts) != 3 or parts[0] not in ("udpout", "udpin"):
+        raise LinkError(f"expected udpout:HOST:PORT or udpin:HOST:PORT, got {url!r}")
+    mode, host, port_text = parts
+    if mode == "udpout" and host in ("", "0.0.0.0"):
+        raise LinkError(f"udpout needs a host to send to, got {url!r}")
+    host = host or "0.0.0.0"
+    try:
+        port = int(port_text)
+    except ValueError:
+        port = -1
+    if not (0 < port < 65536):
+        raise LinkError(f"port must be 1..65535 in {url!r}")
+    return mode, host, port
+
+
+def _is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+class UdpLink:
+    """One UDP link (see the module docstring). Non-blocking; :meth:`fileno` for select.
+
+    Parameters
+    ----------
+    url
+        ``udpout:HOST:PORT`` or ``udpin:HOST:PORT``.
+    name
+        What the link is called in messages ("GCS", "API").
+    clock
+        Wall clock (monotonic seconds) for peer expiry; tests pass a fake one.
+    """
+
+    def __init__(self, url: str, name: str = "UDP", clock: Callable[[], float] = time.monotonic) -> None:
+        self.url, self.name, self._clock = url, name, clock
+        self.mode, host, port = parse_url(url)
+        try:
+            address = (socket.gethostbyname(host), port)
+        except OSError as error:
+            raise LinkError(f"{name} link {url}: cannot resolve {host!r}: {error}") from None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.mode == "udpout":
+                self.sock.bind(("127.0.0.1" if _is_loopback(host) else "0.0.0.0", 0))
+            else:  # no SO_REUSEADDR: two vehicles must not share a port without noticing
+                self.sock.bind(address)
+        except OSError as error:
+            self.sock.close()
+            raise LinkError(f"{name} link {url}: {error.strerror or error}") from None
+        self.sock.setblocking(False)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+            self._ancillary = True
+        except OSError:
+            self._ancillary = False
+        self.target: tuple[str, int] | None = address if self.mode == "udpout" else None
+        self._extra: dict[tuple[str, int], float] = {}  #: peer → when last heard (udpout)
+        self._last_peer: tuple[str, int] | None = None  #: udpin
+        self._destinations: list[tuple[str, int]] = [self.target] if self.target else []
+        self.dropped = 0  #: datagrams the kernel dropped (receive queue full)
+        self.send_errors = 0  #: sendto failures (e.g. no route)
+        self.received = 0  #: datagrams received
+        self.sent = 0  #: datagrams sent
+
+    def fileno(self) -> int:
+        """The socket's file descriptor (for ``select``)."""
+        return self.sock.fileno()
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """Where the socket is bound."""
+        return self.sock.getsockname()
+
+    def recv(self) -> bytes | None:
+        """One pending datagram, or None when there is none (never blocks)."""
+        try:
+            if self._ancillary:
+                data, ancdata, _flags, peer = self.sock.recvmsg(MAX_DATAGRAM, _ANC_SIZE)
+                for level, kind, value in ancdata:
+                    if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                        self.dropped = struct.unpack("I", value[:4])[0]
+            else:
+                data, peer = self.sock.recvfrom(MAX_DATAGRAM)
+        except (BlockingIOError, InterruptedError):
+            return None
+        except OSError:  # e.g. ECONNREFUSED surfacing from an earlier send
+            return None
+        self.received += 1
+        self._heard(peer)
+        return data
+
+    def _heard(self, peer: tuple[str, int]) -> None:
+        if self.mode == "udpin":
+            if peer != self._last_peer:
+                self._last_peer = peer
+                self._destinations = [peer]
+            return
+        if peer == self.target:
+            return
+        now = self._clock()
+        known = peer in self._extra
+        self._extra[peer] = now
+        if known:
+            return
+        for old, seen in list(self._extra.items()):
+            if now - seen > PEER_EXPIRY_S:
+                del self._extra[old]
+        while len(self._extra) > MAX_EXTRA_PEERS:
+            del self._extra[min(self._extra, key=self._extra.get)]
+        self._destinations = [self.target, *self._extra]
+
+    def peers(self) -> list[tuple[str, int]]:
+        """Where :meth:`send` sends now."""
+        return list(self._destinations)
+
+    def send(self, data: bytes) -> None:
+        """Send one datagram to every peer (errors are counted, never raised)."""
+        for peer in self._destinations:
+            try:
+                self.sock.sendto(data, peer)
+                self.sent += 1
+            except OSError:
+                self.send_errors += 1
+
+    def write(self, data: bytes) -> None:
+        """Same as :meth:`send` (the file-like method a pymavlink codec calls)."""
+        self.send(data)
+
+    def close(self) -> None:
+        """Close the socket."""
+        self.sock.close()

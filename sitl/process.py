@@ -1,0 +1,422 @@
+"""``concord sitl``: one vehicle as a process — its arguments, its main loop, its signals.
+
+::
+
+    concord sitl {quad,rover} [--instance N] [--sysid S] [--gcs-url URL] [--api-url URL]
+                 [--speedup X] [--home LAT,LON,ALT] [--start X,Y[,HEADING_DEG]]
+                 [--controller {ismc,lqr}] [--state-dir DIR] [--signing-key FILE]
+                 [--param NAME=VALUE ...]
+
+Defaults follow PX4 SITL and :mod:`mission.ports`: system id N + 1 (stepping over 245),
+GCS link ``udpout:127.0.0.1:14550``, API link ``udpout:127.0.0.1:api_port(N)``
+(14540 + N, stepping over 14550), home at :class:`~mission.frames.GeoOrigin`'s default,
+start at the arena origin facing +x. Once the sockets are open and the autopilot is
+built it prints one line, ending in ``ready``, and flushes; then it runs until SIGINT,
+SIGTERM or SIGHUP (exit 0 within a fraction of a second, after one summary line) or until
+its parent process goes away (checked every second; launchers also set PR_SET_PDEATHSIG,
+and the process asks for it itself). A bad flag or value is one line on stderr and exit 2.
+
+The loop: a :class:`~sitl.clock.SimClock` paces the autopilot's fixed control tick at
+the speedup. Each pass waits in ``select`` on both sockets until the next step is due
+(at most :data:`MAX_WAIT_S`), reads what arrived (at most :data:`RX_BURST` datagrams
+per link per pass, and fewer once a step is due, so a flood cannot stall the control
+loop: the kernel drops the excess, which is counted), then runs every step that is due,
+``autopilot.tick(t)`` then ``face.tick(t)``, and the next one too if it is due within one
+step period (at most :data:`AHEAD_MAX_S`): steps come in pairs, which halves the
+wake-ups (a quarter less CPU at 1×) at the price of running up to one step early.
+Before the clock starts, every message is built once and the garbage collector's
+generations are frozen, so first-call costs and full collections of the libraries'
+objects do not make the first steps late. Late steps are reported to the face
+(SYS_STATUS errors_count1 and a STATUSTEXT warning), with the worst and the p99
+lateness in the exit summary. SYS_STATUS.load is the process's CPU share.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import math
+import os
+import select
+import signal
+import sys
+import time
+import traceback
+from pathlib import Path
+
+from mission import ports
+from sitl.link import LinkError, UdpLink, parse_url
+
+KINDS = ("quad", "rover")
+CONTROLLERS = ("ismc", "lqr")
+MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
+RX_BURST = 64  #: datagrams read per link per pass at most
+RX_MIN = 8  #: datagrams read per link per pass even when a step is due
+STEP_BURST = 200  #: steps run back to back before looking at the sockets again
+AHEAD_MAX_S = 0.02  #: a step may run this much (wall) before it is due, at most one step early
+MAX_SPEEDUP = 1000.0
+PROG = "concord sitl"
+
+
+class UsageError(Exception):
+    """A bad argument value (one line on stderr, exit 2)."""
+
+
+# --- argument types (each raises ArgumentTypeError with one readable sentence) ----------
+
+
+def _numbers(text: str, sizes: tuple[int, ...], what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) not in sizes or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
+    return values
+
+
+def _instance(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= 65535 - ports.api_port(0) - 1:
+        raise argparse.ArgumentTypeError(f"expected an instance number ≥ 0, got {text!r}")
+    return n
+
+
+def _sysid(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a system id, got {text!r}") from None
+    problem = ports.sysid_problem(n)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
+    return n
+
+
+def _url(text: str) -> str:
+    try:
+        parse_url(text)
+    except LinkError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return text
+
+
+def _speedup(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not 0 < x <= MAX_SPEEDUP:
+        raise argparse.ArgumentTypeError(f"expected a speedup in (0, {MAX_SPEEDUP:g}], got {text!r}")
+    return x
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    lat, lon, alt = _numbers(text, (3,), "LAT,LON,ALT (degrees, degrees, metres AMSL)")
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
+        raise argparse.ArgumentTypeError(f"latitude, longitude or altitude out of range in {text!r}")
+    return lat, lon, alt
+
+
+def _start(text: str) -> tuple[float, float, float]:
+    values = _numbers(text, (2, 3), "X,Y[,HEADING_DEG] (metres, metres, degrees)")
+    if not all(abs(v) <= 100000 for v in values[:2]):
+        raise argparse.ArgumentTypeError(f"start position out of range in {text!r}")
+    return values[0], values[1], math.radians(values[2]) if len(values) == 3 else 0.0
+
+
+def _param(text: str) -> tuple[str, float]:
+    name, sep, value = text.partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not name or not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"expected NAME=VALUE with a number, got {text!r}")
+    return name.strip(), number
+
+
+def _error(parser: argparse.ArgumentParser):
+    def error(message: str):
+        print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
+        raise SystemExit(2)
+
+    return error
+
+
+def _strict(parser: argparse.ArgumentParser):
+    """parse_known_args that refuses leftovers itself, so they too are one line."""
+    original = parser.parse_known_args
+
+    def parse_known_args(args=None, namespace=None):
+        ns, extras = original(args, namespace)
+        if extras:
+            parser.error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns, extras
+
+    return parse_known_args
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``concord sitl``'s arguments to ``parser`` (errors become one line, exit 2)."""
+    parser.error = _error(parser)  # type: ignore[method-assign]
+    parser.parse_known_args = _strict(parser)  # type: ignore[method-assign]
+    parser.add_argument("kind", choices=KINDS, help="quadrotor (Qball-X4) or ground robot (Qbot)")
+    parser.add_argument("--instance", type=_instance, default=0, metavar="N",
+                        help="instance number: default system id N + 1, API port 14540 + N (default 0)")
+    parser.add_argument("--sysid", type=_sysid, metavar="S", help="MAVLink system id (default N + 1)")
+    parser.add_argument("--gcs-url", type=_url, metavar="URL",
+                        help=f"GCS link, udpout:HOST:PORT or udpin:HOST:PORT (default {ports.gcs_url()})")
+    parser.add_argument("--api-url", type=_url, metavar="URL",
+                        help="API link for MAVSDK/pymavlink (default udpout:127.0.0.1:14540+N, skipping 14550)")
+    parser.add_argument("--speedup", type=_speedup, default=1.0, metavar="X",
+                        help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--home", type=_home, metavar="LAT,LON,ALT",
+                        help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
+    parser.add_argument("--start", type=_start, default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
+                        help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
+    parser.add_argument("--controller", choices=CONTROLLERS, default="ismc",
+                        help="quadrotor attitude law at boot (default ismc)")
+    parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
+    parser.add_argument("--signing-key", metavar="FILE",
+                        help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
+    parser.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
+                        help="set a parameter at start, as a PARAM_SET would (repeatable)")
+    return parser
+
+
+def add_parser(commands) -> argparse.ArgumentParser:
+    """Add the ``sitl`` sub-command to an ``add_subparsers()`` object; it runs :func:`run`."""
+    parser = commands.add_parser(
+        "sitl", help="run one vehicle as a MAVLink SITL process (PX4-like)",
+        description="Run one simulated quadrotor or ground robot with a PX4-like MAVLink face. "
+        "Prints one line ending in 'ready' once it is; stops on SIGINT/SIGTERM.")
+    add_arguments(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+def read_signing_key(path: str) -> bytes:
+    """The 32-byte secret in ``path`` (64 hex digits, surrounding whitespace allowed)."""
+    try:
+        text = Path(path).read_text(encoding="ascii", errors="replace").strip()
+    except OSError as error:
+        raise UsageError(f"--signing-key: cannot read {path}: {error.strerror or error}") from None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(text) != 64 or len(key) != 32:
+        raise UsageError(f"--signing-key: {path} must hold the 32-byte secret as 64 hex digits")
+    return key
+
+
+def _state_dir(path: str | None) -> str | None:
+    if path is None:
+        return None
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as error:
+        raise UsageError(f"--state-dir: cannot create {path}: {error.strerror or error}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise UsageError(f"--state-dir: {path} is not writable")
+    return path
+
+
+def _ask_for_pdeathsig() -> None:
+    """Have the kernel send SIGTERM when the parent dies (Linux; elsewhere nothing)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+class Vehicle:
+    """A built vehicle process: autopilot, face, links, clock; :meth:`run` is the main loop."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.kind = args.kind
+        self.sysid = args.sysid if args.sysid is not None else ports.default_sysid(args.instance)
+        if ports.sysid_problem(self.sysid):
+            raise UsageError(f"--instance {args.instance} gives system id {self.sysid}: "
+                             f"{ports.sysid_problem(self.sysid)}; pass --sysid")
+        self.gcs_url = args.gcs_url or ports.gcs_url()
+        self.api_url = args.api_url or ports.api_url(args.instance)
+        if self.gcs_url == self.api_url:
+            raise UsageError(f"the GCS and API links are the same ({self.gcs_url})")
+        self.speedup = args.speedup
+        key = read_signing_key(args.signing_key) if args.signing_key else None
+        state_dir = _state_dir(args.state_dir)
+        overrides = dict(args.param)
+        self.links: list[UdpLink] = []
+        try:
+            self.links = [UdpLink(self.gcs_url, "GCS"), UdpLink(self.api_url, "API")]
+        except LinkError as error:
+            self.close()
+            raise UsageError(str(error)) from None
+        from mission.frames import GeoOrigin
+        from sitl.autopilot import Autopilot
+        from sitl.params import ParamError
+
+        origin = GeoOrigin(*args.home) if args.home else GeoOrigin()
+        try:
+            self.autopilot = Autopilot(args.kind, start=args.start, origin=origin, controller=args.controller,
+                                       state_dir=state_dir, overrides=overrides)
+        except ParamError as error:
+            self.close()
+            raise UsageError(f"--param: {error}") from None
+        except ValueError as error:
+            self.close()
+            raise UsageError(str(error)) from None
+        from sitl.consensus import install
+        from sitl.face import Face
+
+        install(self.autopilot, self.sysid)
+
+        self.face = Face(self.autopilot, self.sysid, self.links, names=["GCS", "API"], signing_key=key,
+                         speedup=self.speedup)
+        for problem in getattr(self.autopilot.params, "load_problems", []):
+            self.face.statustext(4, f"params: {problem}"[:200])
+        self.stop_reason: str | None = None
+        self.autopilot_errors = 0
+        self.wall_s = 0.0
+
+    def ready_line(self) -> str:
+        """What it prints once ready (a launcher waits for the word ``ready``)."""
+        return (f"{PROG} {self.kind}: system {self.sysid}, GCS {self.gcs_url}, API {self.api_url}, "
+                f"{self.speedup:g}x, ready")
+
+    def stop(self, reason: str) -> None:
+        """Ask the loop to end (from a signal handler, for instance)."""
+        if self.stop_reason is None:
+            self.stop_reason = reason
+
+    def run(self) -> None:
+        """The main loop (see the module docstring) until :meth:`stop` is called."""
+        from sitl.clock import SimClock
+
+        ap, face, links = self.autopilot, self.face, self.links
+        face.warm_up()
+        gc.collect()
+        gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
+        clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
+        ahead = min(AHEAD_MAX_S, ap.dt_s / self.speedup)  # so steps come in pairs: half the wake-ups
+        fds = [link.fileno() for link in links]
+        by_fd = {fd: i for i, fd in enumerate(fds)}
+        wall, cpu = time.monotonic, time.process_time
+        start_wall = wall()
+        next_check, cpu_mark, wall_mark = start_wall + 1.0, cpu(), start_wall
+        parent = os.getppid()
+        late_seen = 0
+        while self.stop_reason is None:
+            wait = clock.wait_s()
+            ready, _, _ = select.select(fds, [], [], min(wait, MAX_WAIT_S) if wait > 0 else 0.0)
+            for fd in ready:
+                index = by_fd[fd]
+                link = links[index]
+                for n in range(RX_BURST):
+                    if n >= RX_MIN and clock.wait_s() <= 0.0:
+                        break
+                    data = link.recv()
+                    if data is None:
+                        break
+                    face.receive(index, data, clock.now_s)
+            steps = 0
+            while steps < STEP_BURST and clock.wait_s() <= (ahead if steps else 0.0):
+                t = clock.tick()
+                try:
+                    ap.tick(t)
+                except Exception as error:
+                    self._autopilot_error(t, error)
+                face.tick(t)
+                steps += 1
+            if clock.late_steps != late_seen:
+                late_seen = clock.late_steps
+                face.note_lateness(clock.now_s, late_seen, clock.worst_lateness_s)
+            now = wall()
+            if now >= next_check:
+                used = cpu()
+                face.builders.health.load_permille = int(1000 * (used - cpu_mark) / max(1e-9, now - wall_mark))
+                cpu_mark, wall_mark, next_check = used, now, now + 1.0
+                if os.getppid() != parent:
+                    self.stop("parent exited")
+        self.wall_s = wall() - start_wall
+
+    def _autopilot_error(self, t_s: float, error: Exception) -> None:
+        self.autopilot_errors += 1
+        if self.autopilot_errors == 1:
+            traceback.print_exc(file=sys.stderr)
+            sys.stderr.flush()
+        self.face.complain(t_s, 2, f"autopilot: {type(error).__name__}: {error}")  # MAV_SEVERITY_CRITICAL
+
+    def summary(self) -> str:
+        """The one line printed at exit: times, steps, lateness, link counters."""
+        rejected = self.face.rejected()  # (brings the kernel's drop counts in)
+        c, clock = self.face.counters, getattr(self, "clock", None)
+        sim = clock.now_s if clock else 0.0
+        steps, late = (clock.steps, clock.late_steps) if clock else (0, 0)
+        worst = clock.worst_lateness_s * 1000 if clock else 0.0
+        p99 = clock.lateness_quantile_s(0.99) * 1000 if clock else 0.0
+        from sitl.face import REJECTED
+
+        kinds = ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in REJECTED)
+        return (f"{PROG} {self.kind}: system {self.sysid} stopped ({self.stop_reason}) after {sim:.1f} s simulated "
+                f"in {self.wall_s:.1f} s; {steps} steps, {late} late (worst {worst:.1f} ms, p99 {p99:.1f} ms); "
+                f"received {c['rx_frames']} frames, rejected {rejected} ({kinds}); handler errors "
+                f"{c['handler_error']}, autopilot errors {self.autopilot_errors}")
+
+    def close(self) -> None:
+        """Close the sockets."""
+        for link in self.links:
+            link.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
+    _ask_for_pdeathsig()
+    early: list[str] = []  # a signal while the vehicle is being built (imports take a second)
+    vehicle: Vehicle | None = None
+
+    def on_signal(signum, frame):
+        name = signal.Signals(signum).name
+        vehicle.stop(name) if vehicle is not None else early.append(name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
+    try:
+        vehicle = Vehicle(args)
+    except UsageError as error:
+        print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
+        return 2
+    if early:
+        vehicle.stop(early[0])
+    try:
+        try:
+            print(vehicle.ready_line(), flush=True)
+        except (OSError, ValueError):
+            pass
+        vehicle.run()
+    finally:
+        vehicle.close()
+    try:
+        print(vehicle.summary(), flush=True)
+    except (OSError, ValueError):  # stdout gone with the launcher
+        pass
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.process ...``: the same as ``concord sitl ...``."""
+    parser = add_arguments(argparse.ArgumentParser(prog=PROG))
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

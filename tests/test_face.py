@@ -1,0 +1,845 @@
+"""The MAVLink face of one vehicle (sitl.face), against a small fake autopilot.
+
+The face is fed datagrams built by a pymavlink codec of the Concord dialect (system 255,
+component 190, like a ground station) and writes into in-memory links, so these tests
+need no sockets; :class:`sitl.link.UdpLink` has its own tests over loopback at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import socket
+import struct
+import time
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from mission.dialect import concord as M
+from mission.frames import GeoOrigin
+from sitl.autopilot_types import (
+    ACCEPTED,
+    BatteryState,
+    Command,
+    ItemReached,
+    MissionChanged,
+    Mode,
+    Result,
+    StatusText,
+    Telemetry,
+    denied,
+    unsupported,
+)
+from sitl.face import MAX_FRAMES_PER_DATAGRAM, Face
+from sitl.face_streams import DEFAULT_RATES_HZ
+from sitl.link import LinkError, UdpLink, parse_url
+from sitl.missionplan import check_items
+from sitl.params import INT32, ParamDef, ParamStore, encode
+
+SYSID = 3
+DT = 0.005
+KEY = bytes(range(32))
+
+
+class FakeAutopilot:
+    """The autopilot API the face uses, with just enough behaviour to check the face."""
+
+    def __init__(self, kind: str = "quad") -> None:
+        self.kind = kind
+        self.dt_s = DT if kind == "quad" else 0.02
+        self.origin = GeoOrigin()
+        self.params = ParamStore([
+            ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=3.0, description="m"),
+            ParamDef("BAT1_N_CELLS", 3, kind=INT32, minimum=1, maximum=16, description="cells"),
+            ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=10.0, description="m"),
+        ])
+        self.missions = {M.MAV_MISSION_TYPE_MISSION: [], M.MAV_MISSION_TYPE_FENCE: [], M.MAV_MISSION_TYPE_RALLY: []}
+        self.armed, self.mode = False, Mode.HOLD
+        self.commands: list[Command] = []
+        self.setpoints: list[tuple] = []
+        self.gcs_beats: list[float] = []
+        self.concord_in: list = []
+        self.outbox: list = []
+        self.events: list = []
+        self.ticks = 0
+        self.pos = np.array([1.0, 2.0, 3.0])
+        self.vel = np.array([0.5, -0.25, 0.1])
+        self.euler = np.array([0.0, 0.0, 0.0])
+        self.home: np.ndarray | None = np.zeros(3)
+        self.sensors_ok = True
+        self.mission_seq = 0
+        self.telemetry_calls = 0
+
+    def tick(self, t_s: float) -> None:
+        self.ticks += 1
+
+    def command(self, t_s: float, cmd: Command) -> Result:
+        self.commands.append(cmd)
+        if cmd.command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if cmd.params[0] == 1 and self.mode is Mode.MANUAL:
+                return denied("Arming denied: manual")
+            self.armed = cmd.params[0] == 1
+            return ACCEPTED
+        if cmd.command == M.MAV_CMD_DO_SET_MODE:
+            return self.set_mode(t_s, Mode.from_custom(int(cmd.params[1]), int(cmd.params[2])))
+        if cmd.command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return self.set_current(t_s, int(cmd.params[0]))
+        return unsupported(f"command {cmd.command} not supported")
+
+    def set_mode(self, t_s: float, mode: Mode | None) -> Result:
+        if mode is None:
+            return unsupported("unknown mode")
+        self.mode = mode
+        return ACCEPTED
+
+    def offboard_setpoint(self, t_s, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> None:
+        self.setpoints.append((pos_ned_m, yaw_rad, vel_ned_mps))
+
+    def gcs_heartbeat(self, t_s: float) -> None:
+        self.gcs_beats.append(t_s)
+
+    def telemetry(self) -> Telemetry:
+        self.telemetry_calls += 1
+        items = self.missions[M.MAV_MISSION_TYPE_MISSION]
+        return Telemetry(
+            time_s=0.0, pos_enu_m=self.pos.copy(), vel_enu_mps=self.vel.copy(), euler_flu_rad=self.euler.copy(),
+            rates_flu_rps=np.array([0.1, 0.2, 0.3]), armed=self.armed, mode=self.mode,
+            landed_state=M.MAV_LANDED_STATE_ON_GROUND, home_enu_m=None if self.home is None else self.home.copy(),
+            battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
+            servo_pwm_us=(1500, 1510, 1520, 1530) if self.kind == "quad" else None, throttle_pct=58.0,
+            mission_seq=self.mission_seq, mission_total=len(items), mission_state=M.MISSION_STATE_NOT_STARTED,
+            sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None)
+
+    def drain_events(self) -> list:
+        events, self.events = self.events, []
+        return events
+
+    def replace_mission(self, mission_type: int, items) -> str | None:
+        problem = check_items(items, self.kind, mission_type)
+        if problem is None:
+            self.missions[mission_type] = list(items)
+        return problem
+
+    def clear_mission(self, mission_type: int) -> None:
+        self.missions[mission_type] = []
+
+    def set_current(self, t_s: float, seq: int) -> Result:
+        if not 0 <= seq < len(self.missions[M.MAV_MISSION_TYPE_MISSION]):
+            return Result(M.MAV_RESULT_FAILED, f"no mission item {seq}")
+        self.mission_seq = seq
+        return ACCEPTED
+
+    def on_concord(self, t_s: float, msg) -> None:
+        self.concord_in.append(msg)
+
+    def concord_outbox(self) -> list:
+        out, self.outbox = self.outbox, []
+        return out
+
+
+class Memory:
+    """A link that keeps what the face writes."""
+
+    def __init__(self) -> None:
+        self.out: list[bytes] = []
+
+    def write(self, data: bytes) -> None:
+        self.out.append(data)
+
+
+class Rig:
+    """A face on two memory links, a fake autopilot and a ground-station codec."""
+
+    def __init__(self, kind: str = "quad", signing_key: bytes | None = None, speedup: float = 1.0) -> None:
+        self.ap = FakeAutopilot(kind)
+        self.links = [Memory(), Memory()]
+        self.face = Face(self.ap, SYSID, self.links, signing_key=signing_key, speedup=speedup)
+        self.gcs = M.MAVLink(None, 255, 190)
+        self.parser = [M.MAVLink(None, 255, 190), M.MAVLink(None, 255, 190)]
+        for p in self.parser:
+            p.robust_parsing = True
+        self.t = 0.0
+        self.step = 0
+
+    def frame(self, msg) -> bytes:
+        return msg.pack(self.gcs)
+
+    def send(self, msg, link: int = 0) -> None:
+        self.face.receive(link, msg if isinstance(msg, bytes) else self.frame(msg), self.t)
+
+    def run(self, seconds: float) -> None:
+        for _ in range(int(round(seconds / self.ap.dt_s))):
+            self.t = self.step * self.ap.dt_s
+            self.ap.tick(self.t)
+            self.face.tick(self.t)
+            self.step += 1
+        self.t = self.step * self.ap.dt_s
+
+    def received(self, link: int = 0, kind: str | None = None) -> list:
+        """Messages the face wrote on ``link`` since the last call (of type ``kind`` only, if given)."""
+        out = []
+        for data in self.links[link].out:
+            msg = self.parser[link].parse_char(data)
+            if msg is not None:
+                out.append(msg)
+        self.links[link].out.clear()
+        return [m for m in out if kind is None or m.get_type() == kind]
+
+
+def long(target: int, command: int, *params: float, component: int = 1):
+    p = list(params) + [0.0] * (7 - len(params))
+    return M.MAVLink_command_long_message(target, component, command, 0, *p)
+
+
+def acks(msgs) -> list:
+    return [m for m in msgs if m.get_type() == "COMMAND_ACK"]
+
+
+# --- heartbeat and streams ------------------------------------------------------------
+
+
+def test_heartbeat_says_px4_vehicle_from_component_1_on_both_links():
+    rig = Rig("quad")
+    rig.run(DT)
+    for link in (0, 1):
+        (hb,) = rig.received(link, "HEARTBEAT")
+        assert (hb.type, hb.autopilot) == (M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4)
+        assert hb.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED and not hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+        assert hb.custom_mode == Mode.HOLD.custom_mode and hb.system_status == M.MAV_STATE_STANDBY
+        assert (hb.get_srcSystem(), hb.get_srcComponent()) == (SYSID, 1)
+    rover = Rig("rover")
+    rover.run(0.02)
+    assert rover.received(0, "HEARTBEAT")[0].type == M.MAV_TYPE_GROUND_ROVER
+
+
+def test_default_stream_rates_in_sim_time():
+    rig = Rig("quad")
+    rig.run(10.0)
+    counts = Counter(m.get_type() for m in rig.received(0))
+    expected = {M.mavlink_map[mid].msgname: round(10 * hz) for mid, hz in DEFAULT_RATES_HZ.items() if hz}
+    assert counts == Counter(expected)
+    for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT",
+                 "EXTENDED_SYS_STATE", "BATTERY_STATUS", "VFR_HUD", "HOME_POSITION", "SERVO_OUTPUT_RAW",
+                 "MISSION_CURRENT"):
+        assert counts[name] >= 5, name
+    rover = Rig("rover")
+    rover.run(3.0)
+    assert "SERVO_OUTPUT_RAW" not in Counter(m.get_type() for m in rover.received(0))
+
+
+def test_telemetry_is_fetched_only_when_a_stream_is_due():
+    rig = Rig("quad")
+    rig.run(10.0)
+    fastest = max(DEFAULT_RATES_HZ.values())
+    assert rig.ap.telemetry_calls <= 10 * fastest + 20  # the fastest stream sets the pace, not the 200 Hz tick
+
+
+def test_frames_are_converted_to_ned_and_global():
+    rig = Rig("quad")
+    rig.ap.euler = np.array([0.1, 0.2, 0.0])  # heading 0: facing East (+x)
+    rig.run(DT)
+    msgs = rig.received(0)
+    get = {m.get_type(): m for m in msgs}
+    att, lpos, gpos = get["ATTITUDE"], get["LOCAL_POSITION_NED"], get["GLOBAL_POSITION_INT"]
+    assert att.roll == pytest.approx(0.1) and att.pitch == pytest.approx(-0.2)
+    assert att.yaw == pytest.approx(math.pi / 2)  # East is yaw +90° in NED
+    assert (att.rollspeed, att.pitchspeed, att.yawspeed) == pytest.approx((0.1, -0.2, -0.3))
+    assert (lpos.x, lpos.y, lpos.z) == pytest.approx((2.0, 1.0, -3.0))
+    assert (lpos.vx, lpos.vy, lpos.vz) == pytest.approx((-0.25, 0.5, -0.1))
+    lat, lon, alt = GeoOrigin().to_global(np.array([1.0, 2.0, 3.0]))
+    assert gpos.lat == round(float(lat) * 1e7) and gpos.lon == round(float(lon) * 1e7)
+    assert gpos.alt == 491000 and gpos.relative_alt == 3000 and gpos.hdg == 9000
+    assert (gpos.vx, gpos.vy, gpos.vz) == (-25, 50, -10)
+    q = get["ATTITUDE_QUATERNION"]
+    assert q.q1**2 + q.q2**2 + q.q3**2 + q.q4**2 == pytest.approx(1.0)
+    gps = get["GPS_RAW_INT"]
+    assert gps.fix_type == M.GPS_FIX_TYPE_3D_FIX and gps.satellites_visible >= 8
+    servo = get["SERVO_OUTPUT_RAW"]
+    assert (servo.servo1_raw, servo.servo4_raw) == (1500, 1530)
+    bat = get["BATTERY_STATUS"]
+    assert list(bat.voltages[:4]) == [4100, 4100, 4100, 65535] and bat.current_battery == 450
+
+
+def test_sys_status_health_follows_sensors_ok():
+    rig = Rig("quad")
+    rig.run(DT)
+    (ok,) = rig.received(0, "SYS_STATUS")
+    need = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG \
+        | M.MAV_SYS_STATUS_SENSOR_GPS
+    assert ok.onboard_control_sensors_present & need == need and ok.onboard_control_sensors_health & need == need
+    assert ok.onboard_control_sensors_health & M.MAV_SYS_STATUS_PREARM_CHECK
+    assert ok.voltage_battery == 12300 and ok.battery_remaining == 80
+    rig.ap.sensors_ok = False
+    rig.run(1.0)
+    (bad,) = rig.received(0, "SYS_STATUS")
+    assert bad.onboard_control_sensors_health & need == 0
+
+
+def test_new_home_is_sent_at_once():
+    rig = Rig("quad")
+    rig.run(0.1)
+    rig.received(0)
+    rig.ap.home = np.array([5.0, 0.0, 0.0])
+    rig.run(0.1)
+    homes = rig.received(0, "HOME_POSITION")
+    assert len(homes) == 1 and homes[0].y == pytest.approx(5.0)
+
+
+def test_set_message_interval_per_link_and_get_message_interval():
+    rig = Rig("quad")
+    rig.run(DT)
+    rig.received(0), rig.received(1)
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 500000))
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT, -1))
+    rig.send(long(SYSID, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE))
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT))
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000))
+    msgs = rig.received(0)
+    assert [a.result for a in acks(msgs)] == [0, 0, 0, 0, M.MAV_RESULT_UNSUPPORTED]
+    intervals = {m.message_id: m.interval_us for m in msgs if m.get_type() == "MESSAGE_INTERVAL"}
+    assert intervals == {M.MAVLINK_MSG_ID_ATTITUDE: 500000, M.MAVLINK_MSG_ID_GPS_RAW_INT: -1}
+    rig.run(10.0)
+    counts = Counter(m.get_type() for m in rig.received(0))
+    assert counts["ATTITUDE"] == 20 and counts["GPS_RAW_INT"] == 0
+    other = Counter(m.get_type() for m in rig.received(1))
+    default = DEFAULT_RATES_HZ[M.MAVLINK_MSG_ID_ATTITUDE]
+    assert other["ATTITUDE"] == 10 * default and other["GPS_RAW_INT"] == 10 * DEFAULT_RATES_HZ[24]
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 0))  # back to the default
+    rig.run(1.0)
+    assert Counter(m.get_type() for m in rig.received(0))["ATTITUDE"] == default
+
+
+def test_request_message_sends_it_once_or_says_unsupported():
+    rig = Rig("quad")
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION))
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION))
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, 12345))
+    msgs = rig.received(0)
+    (version,) = [m for m in msgs if m.get_type() == "AUTOPILOT_VERSION"]
+    for cap in (M.MAV_PROTOCOL_CAPABILITY_MISSION_INT, M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE,
+                M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT, M.MAV_PROTOCOL_CAPABILITY_MAVLINK2):
+        assert version.capabilities & cap
+    assert version.uid & 0xFF == SYSID
+    assert [m.get_type() for m in msgs].count("HOME_POSITION") == 1
+    assert [a.result for a in acks(msgs)] == [0, 0, M.MAV_RESULT_UNSUPPORTED]
+    rig.ap.home = None
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION))
+    assert acks(rig.received(0))[0].result == M.MAV_RESULT_FAILED
+    rig.send(long(0, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1))  # broadcast is fine for this one
+    assert "AUTOPILOT_VERSION" in [m.get_type() for m in rig.received(0)]
+
+
+# --- commands -------------------------------------------------------------------------
+
+
+def test_commands_for_us_are_acked_to_the_sender_others_ignored():
+    rig = Rig("quad")
+    rig.send(long(SYSID + 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    rig.send(long(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))  # PX4 does not arm on a broadcast
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, component=42))
+    assert rig.received(0) == [] and not rig.ap.armed and rig.face.counters["not_for_us"] == 3
+    rig.run(0.5)
+    rig.received(0)
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    (ack,) = acks(rig.received(0))
+    assert (ack.command, ack.result, ack.target_system, ack.target_component) == (400, 0, 255, 190)
+    assert rig.ap.armed
+    rig.run(DT)  # an accepted command that changes the state brings the next HEARTBEAT forward
+    (hb,) = rig.received(0, "HEARTBEAT")
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED and hb.system_status == M.MAV_STATE_ACTIVE
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))  # armed already: no news, no extra HEARTBEAT
+    rig.run(DT)
+    assert rig.received(0, "HEARTBEAT") == []
+
+
+def test_refused_command_gets_its_reason_as_statustext():
+    rig = Rig("quad")
+    rig.ap.mode = Mode.MANUAL
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    msgs = rig.received(0)
+    assert acks(msgs)[0].result == M.MAV_RESULT_DENIED
+    assert [m.text for m in msgs if m.get_type() == "STATUSTEXT"] == ["Arming denied: manual"]
+    rig.send(long(SYSID, 31337))
+    msgs = rig.received(0)
+    assert acks(msgs)[0].result == M.MAV_RESULT_UNSUPPORTED and "31337" in msgs[-1].text
+
+
+def test_command_int_keeps_x_y_as_received_and_set_mode_both_ways():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_command_int_message(SYSID, 1, 0, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 1, 0, 0.5,
+                                           473977420, 85455940, 500.0))
+    cmd = rig.ap.commands[-1]
+    assert cmd.is_int and cmd.frame == 0 and cmd.params[4:] == (473977420.0, 85455940.0, 500.0)
+    assert cmd.params[3] == pytest.approx(0.5)
+    rig.send(long(SYSID, M.MAV_CMD_DO_SET_MODE, 129, 4, 4))
+    assert rig.ap.mode is Mode.MISSION
+    rig.received(0)
+    rig.send(M.MAVLink_set_mode_message(SYSID, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Mode.RETURN.custom_mode))
+    assert rig.ap.mode is Mode.RETURN
+    (ack,) = acks(rig.received(0))
+    assert (ack.command, ack.result) == (M.MAV_CMD_DO_SET_MODE, 0)
+
+
+def test_offboard_setpoints_decode_type_mask():
+    rig = Rig("quad")
+
+    def setpoint(mask, frame=M.MAV_FRAME_LOCAL_NED, x=1.0, yaw=0.5):
+        return M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, frame, mask, x, 2.0, -3.0, 0.1, 0.2,
+                                                               0.3, 0, 0, 0, yaw, 0)
+
+    rig.send(setpoint(2552))  # MAVSDK's position + yaw
+    pos, yaw, vel = rig.ap.setpoints[-1]
+    assert list(pos) == [1.0, 2.0, -3.0] and yaw == pytest.approx(0.5) and vel is None
+    rig.send(setpoint(0b0000_1111_1100_0111))  # velocity + yaw
+    pos, yaw, vel = rig.ap.setpoints[-1]
+    assert pos is None and list(vel) == pytest.approx([0.1, 0.2, 0.3])
+    rig.send(setpoint(2552 | 1024))  # yaw ignored too
+    assert rig.ap.setpoints[-1][1] is None
+    rig.ap.pos = np.array([7.0, 8.0, 5.0])
+    rig.send(setpoint(2552 | 4))  # z ignored: it stays at its height (NED z −5)
+    pos, _, _ = rig.ap.setpoints[-1]
+    assert list(pos) == [1.0, 2.0, -5.0]
+    rig.send(setpoint(0b0000_1111_1100_0111 | 16))  # vy ignored: no motion along it
+    assert list(rig.ap.setpoints[-1][2]) == pytest.approx([0.1, 0.0, 0.3])
+    n = len(rig.ap.setpoints)
+    rig.send(setpoint(2552, frame=M.MAV_FRAME_BODY_NED))
+    rig.send(setpoint(2552, x=math.nan))
+    rig.send(setpoint(2552, x=1e6))
+    rig.send(setpoint(2552 | 1, x=math.nan))  # an ignored NaN is fine
+    assert len(rig.ap.setpoints) == n + 1
+    assert all(np.isfinite(rig.ap.setpoints[-1][0]))
+    assert len(rig.received(0, "STATUSTEXT")) == 3
+
+
+# --- parameters -----------------------------------------------------------------------
+
+
+def test_param_list_is_spread_over_ticks_with_count_and_index():
+    rig = Rig("quad")
+    rig.run(DT)
+    rig.received(0)
+    rig.send(M.MAVLink_param_request_list_message(SYSID, 1))
+    assert rig.received(0, "PARAM_VALUE") == []
+    rig.run(5 * DT)
+    values = rig.received(0, "PARAM_VALUE")
+    assert [v.param_index for v in values] == [0, 1, 2] and {v.param_count for v in values} == {3}
+    cells = values[1]
+    assert cells.param_id == "BAT1_N_CELLS" and cells.param_type == INT32 and cells.param_value == encode(3, INT32)
+    assert rig.received(1, "PARAM_VALUE") == []
+
+
+def test_param_read_by_name_and_index():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_param_request_read_message(SYSID, 1, b"NAV_ACC_RAD", -1))
+    rig.send(M.MAVLink_param_request_read_message(SYSID, 1, b"", 0))
+    rig.send(M.MAVLink_param_request_read_message(SYSID, 1, b"NO_SUCH", -1))
+    rig.send(M.MAVLink_param_request_read_message(SYSID, 1, b"", 99))
+    values = rig.received(0, "PARAM_VALUE")
+    assert [(v.param_id, v.param_index) for v in values] == [("NAV_ACC_RAD", 2), ("MIS_TAKEOFF_ALT", 0)]
+    assert values[0].param_value == pytest.approx(0.2)
+
+
+def test_param_set_echoes_the_stored_value_on_every_link():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", 2.5, M.MAV_PARAM_TYPE_REAL32))
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"BAT1_N_CELLS", encode(6, INT32), INT32))  # PX4 bytewise
+    assert rig.ap.params.get("MIS_TAKEOFF_ALT") == 2.5 and rig.ap.params.get("BAT1_N_CELLS") == 6
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"BAT1_N_CELLS", 4.0, M.MAV_PARAM_TYPE_REAL32))  # pymavlink's way
+    assert rig.ap.params.get("BAT1_N_CELLS") == 4
+    for link in (0, 1):
+        echoes = rig.received(link, "PARAM_VALUE")
+        assert [e.param_id for e in echoes] == ["MIS_TAKEOFF_ALT", "BAT1_N_CELLS", "BAT1_N_CELLS"]
+        assert echoes[-1].param_value == encode(4, INT32)
+
+
+def test_param_set_bad_name_gives_no_value_bad_value_gives_the_old_one():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"NO_SUCH", 1.0, M.MAV_PARAM_TYPE_REAL32))
+    msgs = rig.received(0)
+    assert [m.get_type() for m in msgs] == ["STATUSTEXT"] and "NO_SUCH" in msgs[0].text
+    for value in (99.0, math.nan):
+        rig.send(M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", value, M.MAV_PARAM_TYPE_REAL32))
+    msgs = rig.received(0)
+    assert [m.param_value for m in msgs if m.get_type() == "PARAM_VALUE"] == [1.0, 1.0]
+    assert sum(m.get_type() == "STATUSTEXT" for m in msgs) == 2
+    assert rig.ap.params.get("MIS_TAKEOFF_ALT") == 1.0
+
+
+# --- missions -------------------------------------------------------------------------
+
+
+def _items(n: int) -> list:
+    return [M.MAVLink_mission_item_int_message(SYSID, 1, i, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                                               M.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0.5, 0, math.nan,
+                                               473977420 + 100 * i, 85455940, 1.0) for i in range(n)]
+
+
+def _upload(rig: Rig, items: list) -> list:
+    """Upload ``items``; the messages that answered the last one."""
+    rig.send(M.MAVLink_mission_count_message(SYSID, 1, len(items)))
+    for item in items:
+        (request,) = rig.received(0, "MISSION_REQUEST_INT")
+        assert request.seq == item.seq
+        rig.send(item)
+    return rig.received(0)
+
+
+def test_mission_upload_download_clear_and_set_current():
+    rig = Rig("quad")
+    (ack,) = _upload(rig, _items(3))
+    assert ack.type == M.MAV_MISSION_ACCEPTED and (ack.target_system, ack.target_component) == (255, 190)
+    assert len(rig.ap.missions[M.MAV_MISSION_TYPE_MISSION]) == 3
+    rig.send(M.MAVLink_mission_request_list_message(SYSID, 1))
+    (count,) = rig.received(0, "MISSION_COUNT")
+    assert count.count == 3
+    rig.send(M.MAVLink_mission_request_int_message(SYSID, 1, 2))
+    (item,) = rig.received(0, "MISSION_ITEM_INT")
+    assert (item.seq, item.x) == (2, 473977620)
+    rig.send(M.MAVLink_mission_ack_message(SYSID, 1, 0))
+    rig.send(M.MAVLink_mission_set_current_message(SYSID, 1, 1))
+    (current,) = rig.received(0, "MISSION_CURRENT")
+    assert (current.seq, current.total) == (1, 3)
+    rig.send(M.MAVLink_mission_clear_all_message(SYSID, 1))
+    assert rig.received(0, "MISSION_ACK")[0].type == M.MAV_MISSION_ACCEPTED
+    assert rig.ap.missions[M.MAV_MISSION_TYPE_MISSION] == []
+
+
+def test_a_refused_upload_keeps_the_old_mission_and_says_why():
+    rig = Rig("rover")
+    _upload(rig, _items(2))
+    bad = _items(2)
+    bad[1] = M.MAVLink_mission_item_int_message(SYSID, 1, 1, 6, M.MAV_CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, 0, 0, 0, 1.0)
+    answer = _upload(rig, bad)
+    (ack,) = [m for m in answer if m.get_type() == "MISSION_ACK"]
+    assert ack.type == M.MAV_MISSION_UNSUPPORTED
+    assert len(rig.ap.missions[M.MAV_MISSION_TYPE_MISSION]) == 2
+    text = "".join(m.text for m in answer if m.get_type() == "STATUSTEXT")
+    assert "not applicable to a ground rover" in text
+
+
+def test_mission_request_is_resent_in_wall_time_whatever_the_speedup():
+    rig = Rig("quad", speedup=10.0)
+    rig.send(M.MAVLink_mission_count_message(SYSID, 1, 2))
+    assert len(rig.received(0, "MISSION_REQUEST_INT")) == 1
+    rig.run(1.0)  # 0.1 s of wall time: no resend yet
+    assert rig.received(0, "MISSION_REQUEST_INT") == []
+    rig.run(2.0)  # 0.3 s of wall time: asked again
+    again = [m for m in rig.received(0) if m.get_type() in ("MISSION_REQUEST", "MISSION_REQUEST_INT")]
+    assert len(again) == 1 and again[0].seq == 0
+
+
+def test_mission_events_become_messages():
+    rig = Rig("quad")
+    rig.ap.events = [ItemReached(2), MissionChanged(), MissionChanged(), StatusText(M.MAV_SEVERITY_INFO, "x" * 120)]
+    rig.run(DT)
+    msgs = rig.received(0)
+    assert [m.seq for m in msgs if m.get_type() == "MISSION_ITEM_REACHED"] == [2]
+    assert sum(m.get_type() == "MISSION_CURRENT" for m in msgs) == 2  # the event's, and the 1 Hz stream's
+    texts = [m for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert [len(m.text) for m in texts] == [50, 50, 20] and [m.chunk_seq for m in texts] == [0, 1, 2]
+    assert len({m.id for m in texts}) == 1 and texts[0].id != 0
+
+
+# --- time, ping, concord --------------------------------------------------------------
+
+
+def test_timesync_and_ping_answers():
+    rig = Rig("quad")
+    rig.run(1.0)
+    rig.received(0)
+    rig.send(M.MAVLink_timesync_message(0, 123456789))
+    rig.send(M.MAVLink_timesync_message(5, 6))  # an answer, not a request
+    rig.send(M.MAVLink_ping_message(42, 7, 0, 0))
+    rig.send(M.MAVLink_ping_message(42, 8, SYSID, 1))  # someone's reply to our ping: ignored
+    msgs = rig.received(0)
+    (ts,) = [m for m in msgs if m.get_type() == "TIMESYNC"]
+    assert ts.ts1 == 123456789 and ts.tc1 == pytest.approx(1e9, rel=1e-3)
+    (ping,) = [m for m in msgs if m.get_type() == "PING"]
+    assert (ping.time_usec, ping.seq, ping.target_system, ping.target_component) == (42, 7, 255, 190)
+
+
+def test_gcs_heartbeat_reaches_the_autopilot_other_heartbeats_do_not():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3), link=1)
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 0, 3))
+    assert len(rig.ap.gcs_beats) == 1
+
+
+def test_concord_messages_in_and_out():
+    rig = Rig("quad")
+    setup = M.MAVLink_concord_mission_setup_message(SYSID, 1, 7, 3, 4, 4.0, 2.4, 0.0, 0.2, 0.5)
+    rig.send(setup)
+    rig.send(M.MAVLink_concord_mission_setup_message(SYSID + 1, 1, 7, 3, 4, 4.0, 2.4, 0.0, 0.2, 0.5))
+    rig.send(M.MAVLink_concord_broadcast_message(0, 0, 7, 1, 1, 100, 3, 0.5, 0.5, 1.0))
+    assert [m.get_type() for m in rig.ap.concord_in] == ["CONCORD_MISSION_SETUP", "CONCORD_BROADCAST"]
+    rig.ap.outbox = [M.MAVLink_concord_status_message(7, 2, 0, 0.0, 0.0, 0, 0)]
+    rig.run(DT)
+    assert len(rig.received(0, "CONCORD_STATUS")) == 1 and rig.received(1, "CONCORD_STATUS") == []
+
+
+# --- signing --------------------------------------------------------------------------
+
+
+def _signed_gcs(link_id: int = 0) -> M.MAVLink:
+    gcs = M.MAVLink(None, 255, 190)
+    gcs.signing.secret_key, gcs.signing.sign_outgoing, gcs.signing.link_id = KEY, True, link_id
+    gcs.signing.timestamp = int((time.time() - 1420070400) * 1e5)
+    return gcs
+
+
+def test_signing_unsigned_command_does_nothing_signed_one_works():
+    rig = Rig("quad", signing_key=KEY)
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    assert not rig.ap.armed and rig.face.counters["bad_signature"] == 1 and acks(rig.received(0)) == []
+    wrong = M.MAVLink(None, 255, 190)
+    wrong.signing.secret_key, wrong.signing.sign_outgoing = bytes(32), True
+    wrong.signing.timestamp = 2**40
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).pack(wrong))
+    assert not rig.ap.armed and rig.face.counters["bad_signature"] == 2
+    # the forged frame's huge timestamp must not lock the real sender out
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).pack(_signed_gcs()))
+    assert rig.ap.armed and acks(rig.received(0))[0].result == 0
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))  # unsigned HEARTBEAT is fine
+    assert len(rig.ap.gcs_beats) == 1
+
+
+def test_signing_outgoing_frames_are_signed_and_verify():
+    rig = Rig("quad", signing_key=KEY)
+    rig.run(DT)
+    raw = rig.links[1].out[0]
+    assert raw[0] == 0xFD and raw[2] & M.MAVLINK_IFLAG_SIGNED and raw[-13] == 1  # link id of the API link
+    checker = _signed_gcs()
+    msg = checker.parse_char(raw)
+    assert msg is not None and msg._signed
+
+
+# --- robustness -----------------------------------------------------------------------
+
+
+def test_bad_input_is_counted_by_kind():
+    rig = Rig("quad")
+    good = rig.frame(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+    rig.send(b"\x00\x01garbage")
+    rig.send(good[:-3] + bytes([good[-3] ^ 0xFF]) + good[-2:])  # payload changed: bad CRC
+    rig.send(good[:8])  # truncated
+    unknown = bytearray(good)
+    unknown[7:10] = (43210).to_bytes(3, "little")
+    rig.send(bytes(unknown))
+    rig.send(good)  # and the good frame still works after all that
+    c = rig.face.counters
+    assert (c["garbage"], c["bad_crc"], c["truncated"], c["unknown_id"]) == (1, 1, 1, 1)
+    assert len(acks(rig.received(0))) == 1
+
+
+def test_a_datagram_packed_with_frames_is_cut_at_the_cap():
+    rig = Rig("quad")
+    beat = rig.frame(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
+    rig.send(beat * 100)
+    assert len(rig.ap.gcs_beats) == MAX_FRAMES_PER_DATAGRAM and rig.face.counters["oversize"] == 1
+    assert rig.face.counters["truncated"] == 0
+    rig.send(beat)  # the next datagram starts clean
+    assert len(rig.ap.gcs_beats) == MAX_FRAMES_PER_DATAGRAM + 1
+
+
+def test_a_handler_that_raises_is_counted_and_the_next_message_handled():
+    rig = Rig("quad")
+
+    def boom(t_s):
+        raise RuntimeError("boom")
+
+    rig.ap.gcs_heartbeat = boom
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    assert rig.face.counters["handler_error"] == 1 and rig.ap.armed
+    assert any("boom" in m.text for m in rig.received(0, "STATUSTEXT"))
+
+
+def test_heartbeats_go_on_when_the_autopilot_cannot_give_telemetry():
+    rig = Rig("quad")
+    rig.run(1.0)
+    rig.received(0)
+
+    def broken():
+        raise ValueError("cannot convert float NaN to integer")
+
+    rig.ap.telemetry = broken
+    rig.run(3.0)
+    msgs = rig.received(0)
+    assert sum(m.get_type() == "HEARTBEAT" for m in msgs) == 3 and rig.face.counters["telemetry_error"] > 0
+    assert any("telemetry: ValueError" in m.text for m in msgs if m.get_type() == "STATUSTEXT")
+
+
+def test_complaints_are_rate_limited():
+    rig = Rig("quad")
+    for _ in range(100):
+        rig.send(M.MAVLink_param_set_message(SYSID, 1, b"NO_SUCH", 1.0, 9))
+    assert len(rig.received(0, "STATUSTEXT")) == 5
+
+
+def test_lateness_and_link_errors_are_reported():
+    rig = Rig("quad")
+    rig.face.note_lateness(0.0, 12, 0.0034)
+    rig.send(b"\x01\x02\x03")
+    rig.run(1.0)
+    msgs = rig.received(0)
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("12 late steps" in t and "3.4 ms" in t for t in texts)
+    assert any(t.startswith("Link errors") and "garbage +1" in t for t in texts)
+    status = [m for m in msgs if m.get_type() == "SYS_STATUS"][-1]
+    assert status.errors_count1 == 12 and status.errors_comm == 1
+
+
+_TEMPLATES = [
+    long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+    long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 1000),
+    long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, 148),
+    M.MAVLink_command_int_message(SYSID, 1, 0, 192, 0, 0, -1, 1, 0, 0, 1, 2, 3),
+    M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", 2.0, 9),
+    M.MAVLink_param_request_read_message(SYSID, 1, b"", 1),
+    M.MAVLink_param_request_list_message(SYSID, 1),
+    M.MAVLink_mission_count_message(SYSID, 1, 3),
+    _items(1)[0],
+    M.MAVLink_mission_request_int_message(SYSID, 1, 0),
+    M.MAVLink_mission_request_list_message(SYSID, 1),
+    M.MAVLink_mission_set_current_message(SYSID, 1, 0),
+    M.MAVLink_set_mode_message(SYSID, 1, Mode.MISSION.custom_mode),
+    M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, 1, 2552, 1, 2, -3, 0, 0, 0, 0, 0, 0, 0, 0),
+    M.MAVLink_timesync_message(0, 1),
+    M.MAVLink_ping_message(1, 2, 0, 0),
+    M.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3),
+    M.MAVLink_concord_sample_round_message(SYSID, 1, 1, 2, 3, 4, 0.5, 0.5, 1, 0, 0, 0, 0, 0),
+]
+
+
+def _reframe(payload: bytes, template, seed: int) -> bytes:
+    """A frame of ``template``'s id carrying ``payload``, with a valid CRC (so it reaches the handler)."""
+    cls = M.mavlink_map[template.get_msgId()]
+    payload = (payload + bytes(cls.unpacker.size))[: cls.unpacker.size]
+    header = struct.pack("<BBBBBBBHB", 0xFD, len(payload), 0, 0, seed & 0xFF, 255, 190,
+                         cls.id & 0xFFFF, cls.id >> 16)
+    crc = M.x25crc(header[1:] + payload)
+    crc.accumulate(struct.pack("B", cls.crc_extra))
+    return header + payload + struct.pack("<H", crc.crc)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.one_of(
+    st.binary(max_size=300),
+    st.tuples(st.integers(0, len(_TEMPLATES) - 1), st.binary(min_size=1, max_size=80), st.integers(0, 255)),
+    st.tuples(st.integers(0, len(_TEMPLATES) - 1), st.integers(0, 400), st.integers(0, 255)),
+), max_size=30))
+def test_fuzz_random_and_mutated_frames_never_raise(inputs):
+    rig = Rig("quad")
+    for item in inputs:
+        if isinstance(item, bytes):
+            data = item
+        elif isinstance(item[1], bytes):
+            data = _reframe(item[1], _TEMPLATES[item[0]], item[2])
+        else:
+            frame = bytearray(rig.frame(_TEMPLATES[item[0]]))
+            frame[item[1] % len(frame)] = item[2]
+            data = bytes(frame)
+        rig.face.receive(item[2] % 2 if not isinstance(item, bytes) else 0, data, rig.t)
+        rig.run(DT)
+    rig.run(1.0)
+    assert rig.face.counters["handler_error"] == 0
+    assert rig.face.counters["stream_error"] == 0
+    assert rig.received(0, "HEARTBEAT")
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+    assert acks(rig.received(0))
+
+
+def test_a_flood_of_valid_commands_is_cheap_per_message():
+    rig = Rig("quad")
+    frames = [rig.frame(_TEMPLATES[i % len(_TEMPLATES)]) for i in range(2000)]
+    t0 = time.perf_counter()
+    for data in frames:
+        rig.face.receive(0, data, 0.0)
+    per_frame = (time.perf_counter() - t0) / len(frames)
+    assert per_frame < 1e-3
+
+
+# --- UDP links over loopback ----------------------------------------------------------
+
+
+def test_parse_url():
+    assert parse_url("udpout:127.0.0.1:14550") == ("udpout", "127.0.0.1", 14550)
+    assert parse_url("udpin::14540") == ("udpin", "0.0.0.0", 14540)
+    for bad in ("tcp:127.0.0.1:5760", "udpout:127.0.0.1", "udpout:127.0.0.1:0", "udpout::14550", "udpin:x:y"):
+        with pytest.raises(LinkError):
+            parse_url(bad)
+
+
+def _listener() -> socket.socket:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    s.settimeout(2.0)
+    return s
+
+
+def test_udpout_sends_to_target_and_answers_other_peers():
+    gcs, other = _listener(), _listener()
+    link = UdpLink(f"udpout:127.0.0.1:{gcs.getsockname()[1]}", "GCS")
+    try:
+        assert link.local_address[0] == "127.0.0.1"
+        link.send(b"one")
+        data, vehicle = gcs.recvfrom(100)
+        assert data == b"one"
+        other.sendto(b"hello", vehicle)
+        deadline = time.monotonic() + 2
+        while link.recv() is None and time.monotonic() < deadline:
+            time.sleep(0.001)
+        link.send(b"two")
+        assert gcs.recvfrom(100)[0] == b"two" and other.recvfrom(100)[0] == b"two"
+        assert len(link.peers()) == 2
+    finally:
+        link.close(), gcs.close(), other.close()
+
+
+def test_udpin_answers_the_last_peer():
+    probe = _listener()
+    port = probe.getsockname()[1]
+    probe.close()
+    link = UdpLink(f"udpin:127.0.0.1:{port}", "API")
+    client = _listener()
+    try:
+        link.send(b"nobody yet")  # no peer: dropped silently
+        client.sendto(b"hi", ("127.0.0.1", port))
+        deadline = time.monotonic() + 2
+        while (data := link.recv()) is None and time.monotonic() < deadline:
+            time.sleep(0.001)
+        assert data == b"hi"
+        link.send(b"back")
+        assert client.recvfrom(100)[0] == b"back"
+    finally:
+        link.close(), client.close()
+
+
+def test_face_over_real_sockets_with_pymavlink():
+    from pymavlink import mavutil
+
+    probe = _listener()
+    port = probe.getsockname()[1]
+    probe.close()
+    client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="common")
+    link = UdpLink(f"udpout:127.0.0.1:{port}", "GCS")
+    ap = FakeAutopilot("quad")
+    face = Face(ap, SYSID, [link, Memory()])
+    try:
+        face.tick(0.0)
+        hb = client.recv_match(type="HEARTBEAT", blocking=True, timeout=2)
+        assert hb is not None and hb.get_srcSystem() == SYSID
+        client.mav.command_long_send(SYSID, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+        deadline = time.monotonic() + 2
+        while not ap.armed and time.monotonic() < deadline:
+            data = link.recv()
+            if data is not None:
+                face.receive(0, data, 0.0)
+        ack = client.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        assert ap.armed and ack.result == 0
+    finally:
+        link.close()
+        client.close()

@@ -1,0 +1,613 @@
+"""The fleet launcher (gcs.launcher), `concord fleet up` and the sitl_fleet fixture.
+
+Most tests run a fake vehicle (tests/fake_vehicle.py) that starts in milliseconds; the
+last ones start real `concord sitl` processes on loopback when that command exists.
+"""
+
+import dataclasses
+import math
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs.launcher import (
+    Fleet,
+    FleetError,
+    FleetSpec,
+    FleetStartError,
+    VehicleSpec,
+    child_environment,
+    client_url,
+    grid_layout,
+    parse_param,
+    plan_problems,
+)
+from mission import ports
+from mission.missionfile import parse_mission
+
+ROOT = Path(__file__).resolve().parents[1]
+FAKE = [sys.executable, str(ROOT / "tests" / "fake_vehicle.py")]
+EXAMPLES = ROOT / "mission" / "examples"
+
+
+def gone(pid: int) -> bool:
+    """Whether process ``pid`` has ended (a zombie waiting for its reaper counts)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return True
+    return state in ("Z", "X")
+
+
+def all_gone(pids, timeout_s: float = 5.0) -> bool:
+    """Wait up to ``timeout_s`` for every pid to end."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(gone(p) for p in pids):
+            return True
+        time.sleep(0.05)
+    return all(gone(p) for p in pids)
+
+
+@pytest.fixture
+def fake_env(monkeypatch):
+    """Set $FAKE_VEHICLE for the fake vehicles started by the test."""
+
+    def set_(value: str) -> None:
+        monkeypatch.setenv("FAKE_VEHICLE", value)
+
+    monkeypatch.delenv("FAKE_VEHICLE", raising=False)
+    return set_
+
+
+# --- the port plan ------------------------------------------------------------------
+
+
+def test_port_rule_matches_px4_and_steps_over_the_gcs_port():
+    assert [ports.api_port(n) for n in (0, 1, 9, 10, 11)] == [14540, 14541, 14549, 14551, 14552]
+    assert ports.default_sysid(0) == 1 and ports.default_sysid(243) == 244 and ports.default_sysid(244) == 246
+    assert ports.api_url(3) == "udpout:127.0.0.1:14543" and ports.gcs_url() == "udpout:127.0.0.1:14550"
+    with pytest.raises(ValueError):
+        ports.api_port(-1)
+
+
+@given(st.integers(0, ports.MAX_VEHICLES - 1), st.integers(0, ports.MAX_VEHICLES - 1))
+def test_no_two_instances_share_a_port_or_a_sysid(a, b):
+    assert ports.api_port(a) != ports.GCS_PORT
+    assert ports.sysid_problem(ports.default_sysid(a)) is None
+    assert ports.api_port(a) < 65536
+    if a != b:
+        assert ports.api_port(a) != ports.api_port(b)
+        assert ports.default_sysid(a) != ports.default_sysid(b)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, ports.MAX_VEHICLES), st.data())
+def test_any_fleet_up_to_250_plans_without_collisions(n, data):
+    quads = data.draw(st.integers(0, n))
+    if n == 0:
+        with pytest.raises(FleetError, match="at least one vehicle"):
+            FleetSpec.from_counts(0, 0)
+        return
+    spec = FleetSpec.from_counts(quads, n - quads)
+    vs = spec.vehicles
+    assert [v.kind for v in vs] == ["quad"] * quads + ["rover"] * (n - quads)
+    assert [v.instance for v in vs] == list(range(n))
+    assert len({v.sysid for v in vs}) == n and all(ports.sysid_problem(v.sysid) is None for v in vs)
+    assert len({v.api_port for v in vs}) == n and ports.GCS_PORT not in {v.api_port for v in vs}
+    assert {v.gcs_port for v in vs} == {ports.GCS_PORT}
+    assert plan_problems(vs) == []
+
+
+def test_more_than_250_vehicles_are_refused():
+    with pytest.raises(FleetError, match="251 vehicles: a fleet holds at most 250"):
+        FleetSpec.from_counts(200, 51)
+
+
+@pytest.mark.parametrize("n", [1, 2, 4, 5, 50, 250])
+def test_grid_starts_are_spread_out_and_centred(n):
+    points = grid_layout(n)
+    assert len(points) == n
+    closest = min(
+        (math.dist(p, q) for i, p in enumerate(points) for q in points[i + 1 :]), default=1.5
+    )
+    assert closest == pytest.approx(1.5)
+    cols = math.ceil(math.sqrt(n))
+    assert max(abs(x) for x, _ in points) <= 1.5 * (cols - 1) / 2 + 1e-9
+
+
+def vehicle(**kw):
+    """A VehicleSpec with defaults for the fields a test does not care about."""
+    base = {"kind": "quad", "instance": 0, "sysid": 1}
+    base.update(kw)
+    return VehicleSpec(**base)
+
+
+@pytest.mark.parametrize(
+    ("vehicles", "problem"),
+    [
+        ([vehicle(), vehicle(instance=1, sysid=1)], "duplicate system id 1"),
+        ([vehicle(sysid=245)], "245 is MAVSDK's own system id"),
+        ([vehicle(sysid=255)], "255 is the ground station's system id"),
+        ([vehicle(sysid=0)], "within 1..254, got 0"),
+        ([vehicle(), vehicle(instance=0, sysid=2, api_url="udpout:127.0.0.1:14541")], "duplicate instance 0"),
+        ([vehicle(), vehicle(instance=1, sysid=2, api_url="udpout:127.0.0.1:14540")], "duplicate API port 14540"),
+        ([vehicle(api_url="udpout:127.0.0.1:14550")], "API port 14550 is the GCS port"),
+        ([vehicle(api_url="14540")], "API link: expected a link like udpout"),
+        ([vehicle(kind="boat")], "kind must be quad or rover"),
+        ([vehicle(speedup=0.0)], "speedup must be a positive number"),
+        ([], "at least one vehicle"),
+    ],
+)
+def test_bad_plans_are_refused_saying_why(vehicles, problem):
+    assert any(problem in p for p in plan_problems(vehicles)), plan_problems(vehicles)
+    with pytest.raises(FleetError, match=problem.replace(".", r"\.")):
+        FleetSpec(tuple(vehicles))
+
+
+def test_mission_fleet_takes_ids_kinds_and_starts_from_the_file():
+    mission = parse_mission((EXAMPLES / "ch6-ismc.toml").read_text(), "ch6-ismc.toml")
+    spec = FleetSpec.from_mission(mission, speedup=10.0, state_dir="/tmp/s")
+    assert [(v.sysid, v.instance, v.kind) for v in spec.vehicles] == [
+        (a.id, i, a.kind) for i, a in enumerate(mission.agents)
+    ]
+    assert [(v.x_m, v.y_m, v.heading_rad) for v in spec.vehicles] == [(a.x, a.y, a.heading_rad) for a in mission.agents]
+    assert [v.controller for v in spec.vehicles] == [None, None, None, "ismc"]
+    assert [v.api_port for v in spec.vehicles] == [14540, 14541, 14542, 14543]
+    assert spec.vehicles[3].state_dir == "/tmp/s/vehicle-4"
+    lqr = parse_mission((EXAMPLES / "ch5-lqr.toml").read_text())
+    assert [v.controller for v in FleetSpec.from_mission(lqr).vehicles] == [None, None, None, "lqr"]
+    ch4 = parse_mission((EXAMPLES / "ch4-event-triggered.toml").read_text())
+    assert {v.controller for v in FleetSpec.from_mission(ch4).vehicles} == {None}
+
+
+def test_mission_with_a_reserved_id_is_refused_naming_the_agent():
+    mission = parse_mission((EXAMPLES / "ch6-ismc.toml").read_text(), "m.toml")
+    agents = mission.agents[:3] + (dataclasses.replace(mission.agents[3], id=245),)
+    mission = dataclasses.replace(mission, agents=agents)
+    with pytest.raises(FleetError, match=r"m\.toml: agents\[3\]\.id: 245 is MAVSDK's own system id"):
+        FleetSpec.from_mission(mission)
+
+
+# --- command lines ------------------------------------------------------------------
+
+finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+specs = st.builds(
+    VehicleSpec,
+    kind=st.sampled_from(["quad", "rover"]),
+    instance=st.integers(0, 249),
+    sysid=st.integers(1, 254),
+    x_m=finite,
+    y_m=finite,
+    heading_rad=st.floats(-math.pi, math.pi),
+    controller=st.sampled_from([None, "ismc", "lqr"]),
+    speedup=st.floats(0.01, 1000),
+    home=st.none() | st.tuples(st.floats(-90, 90), st.floats(-180, 180), st.floats(-100, 5000)),
+    params=st.dictionaries(
+        st.text("ABCDEFGHIJKLMNOPQRSTUVWXYZ_0123456789", min_size=1, max_size=16),
+        st.integers(-(2**31), 2**31) | finite,
+        max_size=4,
+    ),
+    state_dir=st.none() | st.just("/tmp/state dir/vehicle-1"),
+    signing_key=st.none() | st.just("/tmp/key.hex"),
+)
+
+
+@settings(max_examples=300)
+@given(specs)
+def test_argv_round_trip(spec):
+    args = spec.argv()
+    assert args[0] == spec.kind
+    assert all(a.startswith("--") and "=" in a for a in args[1:])  # no value can pass for an option
+    back = VehicleSpec.from_argv(args)
+    assert back.heading_rad == pytest.approx(spec.heading_rad, abs=1e-12)
+    assert back.params == spec.params
+    assert VehicleSpec(**{**back.__dict__, "heading_rad": spec.heading_rad}) == spec
+
+
+def test_argv_reads_like_the_concord_sitl_usage():
+    spec = vehicle(kind="rover", instance=2, sysid=7, x_m=-1.5, y_m=0.25, heading_rad=math.pi / 2,
+                   params={"COM_DL_LOSS_T": 60, "MIS_TAKEOFF_ALT": 1.5}, speedup=5.0)
+    assert spec.argv() == [
+        "rover", "--instance=2", "--sysid=7", "--gcs-url=udpout:127.0.0.1:14550",
+        "--api-url=udpout:127.0.0.1:14542", "--speedup=5", "--start=-1.5,0.25,90",
+        "--param=COM_DL_LOSS_T=60", "--param=MIS_TAKEOFF_ALT=1.5",
+    ]  # fmt: skip
+
+
+def test_from_argv_applies_the_concord_sitl_defaults_and_rejects_nonsense():
+    spec = VehicleSpec.from_argv(["quad", "--instance", "11"])
+    assert (spec.sysid, spec.api_port, spec.gcs_port) == (12, 14552, 14550)
+    for bad in (["boat"], ["quad", "--start=1"], ["quad", "--param=X"], ["quad", "--speedup=fast"]):
+        with pytest.raises(FleetError, match="not a concord sitl command line"):
+            VehicleSpec.from_argv(bad)
+
+
+def test_client_urls():
+    assert client_url("udpout:127.0.0.1:14541") == "udpin://127.0.0.1:14541"
+    assert client_url("udpout:127.0.0.1:14541", "mavutil") == "udpin:127.0.0.1:14541"
+    assert client_url("udpin:0.0.0.0:14541", "mavutil") == "udpout:0.0.0.0:14541"
+
+
+def test_parse_param():
+    assert parse_param("COM_DL_LOSS_T=60") == ("COM_DL_LOSS_T", 60)
+    assert parse_param("MIS_TAKEOFF_ALT=-1.5") == ("MIS_TAKEOFF_ALT", -1.5)
+    for bad in ("X", "=1", "X=", "X=one", "X=nan", "A-B=1", "ABCDEFGHIJKLMNOPQ=1"):
+        with pytest.raises(ValueError):
+            parse_param(bad)
+
+
+def test_children_write_bytecode():
+    env = child_environment({"PYTHONDONTWRITEBYTECODE": "1", "PATH": "/bin"})
+    assert env == {"PATH": "/bin"}
+
+
+# --- running fake fleets ------------------------------------------------------------
+
+
+@pytest.mark.timeout(30)
+def test_start_and_stop(fake_env):
+    fake_env("")
+    fleet = Fleet(FleetSpec.from_counts(2, 2, speedup=5), command=FAKE, ready_timeout_s=20)
+    with fleet:
+        assert [v.sysid for v in fleet.vehicles] == [1, 2, 3, 4]
+        assert all(v.running and "ready" in v.ready_line for v in fleet.vehicles)
+        assert fleet.vehicles[2].ready_line.startswith("concord sitl rover: system 3,")
+        assert "5x" in fleet.vehicles[0].ready_line
+        assert fleet.by_sysid(4).api_url == "udpin://127.0.0.1:14543"
+        assert fleet.by_sysid(4).mavutil_url == "udpin:127.0.0.1:14543"
+        pids = [v.pid for v in fleet.vehicles]
+        t0 = time.monotonic()
+    assert time.monotonic() - t0 < 2.0
+    assert [v.returncode for v in fleet.vehicles] == [0, 0, 0, 0]  # SIGTERM, clean exit
+    assert all_gone(pids)
+    fleet.stop()  # twice is fine
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_that_fails_stops_the_others_and_shows_its_stderr(fake_env):
+    fake_env("fail=3,delay=0.3")
+    fleet = Fleet(FleetSpec.from_counts(4, 1), command=FAKE, ready_timeout_s=20)
+    with pytest.raises(FleetStartError) as info:
+        fleet.start()
+    message = str(info.value)
+    assert message.startswith("vehicle system id 3 (quad, instance 2, pid ")
+    assert "exited with status 3 before it was ready" in message
+    assert "fake failure of system 3" in message and "--sysid=3" in message
+    assert all(v.returncode is not None for v in fleet.vehicles)
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_that_never_gets_ready_times_out(fake_env):
+    fake_env("hang=2")
+    fleet = Fleet(FleetSpec.from_counts(0, 3), command=FAKE, ready_timeout_s=1.5)
+    t0 = time.monotonic()
+    with pytest.raises(FleetStartError, match=r"system id 2 .* not ready after 1.5 s \(1 of 3 vehicles waiting"):
+        fleet.start()
+    assert time.monotonic() - t0 < 4.5
+    assert all_gone([v.pid for v in fleet.vehicles])
+
+
+@pytest.mark.timeout(30)
+def test_a_missing_program_is_a_clear_error():
+    fleet = Fleet(FleetSpec.from_counts(1, 0), command=["/nonexistent/concord-sitl"])
+    with pytest.raises(FleetStartError, match="cannot start /nonexistent/concord-sitl"):
+        fleet.start()
+
+
+@pytest.mark.timeout(60)
+def test_chatty_vehicles_never_block_on_a_full_pipe(fake_env):
+    fake_env("spam=1000000")  # 1 MB on each of stdout and stderr, far beyond a pipe's 64 kB
+    with Fleet(FleetSpec.from_counts(2, 1), command=FAKE, ready_timeout_s=40) as fleet:
+        assert all(v.ready_line for v in fleet.vehicles)
+        assert len(fleet.vehicles[0].stderr) == 40  # a bounded tail is kept
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_that_ignores_sigterm_is_killed(fake_env):
+    fake_env("ignore_term")
+    fleet = Fleet(FleetSpec.from_counts(1, 1), command=FAKE, stop_timeout_s=0.5).start()
+    t0 = time.monotonic()
+    fleet.stop()
+    assert time.monotonic() - t0 < 2.0
+    assert [v.returncode for v in fleet.vehicles] == [-signal.SIGKILL] * 2
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_that_dies_is_reported_and_the_others_keep_running(fake_env):
+    fake_env("die=2:0.3")
+    died = []
+    with Fleet(FleetSpec.from_counts(3, 0), command=FAKE, on_exit=died.append) as fleet:
+        deadline = time.monotonic() + 5
+        while not died and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert [v.sysid for v in died] == [2] and died[0].returncode == 1
+        assert "dying as asked" in died[0].stderr_tail()
+        assert [v.sysid for v in fleet.running] == [1, 3]
+    assert len(died) == 1  # the stop itself is not reported
+
+
+@pytest.mark.timeout(30)
+def test_a_fleet_started_from_a_short_lived_thread_survives_the_thread(fake_env):
+    """PR_SET_PDEATHSIG fires when the forking *thread* ends; the launcher forks from its own."""
+    fake_env("")
+    box = []
+    worker = threading.Thread(target=lambda: box.append(Fleet(FleetSpec.from_counts(1, 1), command=FAKE).start()))
+    worker.start()
+    worker.join()
+    fleet = box[0]
+    time.sleep(0.5)
+    assert [v.returncode for v in fleet.vehicles] == [None, None]
+    fleet.stop()
+
+
+LAUNCHER = textwrap.dedent(
+    """
+    import sys, time
+    from gcs.launcher import Fleet, FleetSpec
+    fleet = Fleet(FleetSpec.from_counts(3, 2), command=sys.argv[1:]).start()
+    print(" ".join(str(v.pid) for v in fleet.vehicles), flush=True)
+    time.sleep(60)
+    """
+)
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("how", ["SIGKILL", "exit"])
+def test_no_orphans_when_the_launcher_is_killed_or_exits(fake_env, how):
+    fake_env("")
+    script = LAUNCHER if how == "SIGKILL" else LAUNCHER.replace("time.sleep(60)", "sys.exit(0)")
+    launcher = subprocess.Popen([sys.executable, "-c", script, *FAKE], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    pids = [int(p) for p in launcher.stdout.readline().split()]
+    assert len(pids) == 5 and not any(gone(p) for p in pids)
+    if how == "SIGKILL":
+        launcher.kill()
+    launcher.wait(10)
+    assert all_gone(pids, 5.0), [p for p in pids if not gone(p)]
+
+
+# --- concord fleet up ---------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        ([], "no vehicles"),
+        (["--quads", "-1"], "argument --quads: expected a whole number from 0 to 250"),
+        (["--quads", "two"], "argument --quads"),
+        (["--quads", "200", "--rovers", "51"], "251 vehicles: a fleet holds at most 250"),
+        (["--quads", "1", "--speedup", "0"], "argument --speedup"),
+        (["--quads", "1", "--speedup", "nan"], "argument --speedup"),
+        (["--quads", "1", "--param", "COM_DL_LOSS_T"], "argument --param: expected NAME=VALUE"),
+        (["--quads", "1", "--param", "X=abc"], "X: expected a number"),
+        (["--quads", "1", "--signing-key", "/nonexistent/key"], "--signing-key: no such file"),
+        (["--quads", "1", "--colour", "red"], "unrecognized arguments: --colour red"),
+        (["--mission", "/nonexistent.toml"], "invalid mission: /nonexistent.toml: file: cannot read"),
+        (["--mission", str(EXAMPLES / "ch6-ismc.toml"), "--quads", "1"], "either --mission FILE or --quads"),
+    ],
+)
+def test_fleet_up_bad_flags_exit_2_with_one_line(capsys, argv, message):
+    from concord.cli import main
+
+    try:
+        code = main(["fleet", "up", *argv])
+    except SystemExit as exit_:
+        code = exit_.code
+    out, err = capsys.readouterr()
+    assert code == 2, err
+    assert out == ""
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith("concord fleet up: error: ") and message in err
+
+
+def test_fleet_up_bad_flags_as_a_user_runs_them():
+    result = subprocess.run(
+        [sys.executable, "-m", "concord", "fleet", "up", "--rovers", "1", "--speedup", "-2"],
+        capture_output=True, text=True, cwd=ROOT, timeout=30, env=child_environment(),
+    )  # fmt: skip
+    assert (result.returncode, result.stdout) == (2, "")
+    assert result.stderr == (
+        "concord fleet up: error: argument --speedup: expected a number above 0 and at most 1000, got '-2'\n"
+    )
+
+
+def test_fleet_up_invalid_mission_file_names_the_field(tmp_path, capsys):
+    from concord.cli import main
+
+    bad = tmp_path / "bad.toml"
+    bad.write_text((EXAMPLES / "ch6-ismc.toml").read_text().replace('kind = "quad"', 'kind = "boat"'))
+    assert main(["fleet", "up", "--mission", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "agents[3].kind" in err
+
+
+def fleet_up(*argv, env=None):
+    """Start `concord fleet up` with the fake vehicle; read up to its 'ready' line."""
+    env = {**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE), **(env or {})}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "concord", "fleet", "up", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=env,
+    )
+    lines = []
+    for line in proc.stdout:
+        lines.append(line.rstrip("\n"))
+        if " ready in " in line:
+            break
+    return proc, lines
+
+
+def table_pids(lines):
+    """The pid column of the endpoint table."""
+    rows = [line.split() for line in lines]
+    return [int(r[-1]) for r in rows if r and r[0].isdigit() and r[-1].isdigit()]
+
+
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
+    proc, lines = fleet_up("--quads", "2", "--rovers", "1", "--speedup", "4", "--param", "COM_DL_LOSS_T=60")
+    assert lines[0] == "starting 3 vehicles ..."
+    assert lines[1].split()[:2] == ["sysid", "kind"]
+    rows = [line.split() for line in lines[2:5]]
+    assert [(r[0], r[1]) for r in rows] == [("1", "quad"), ("2", "quad"), ("3", "rover")]
+    assert "udpin://127.0.0.1:14542" in lines[4] and "udpin:127.0.0.1:14550" in lines[4]
+    assert lines[5] == 'MAVSDK:    await mavsdk.add_any_connection("udpin://127.0.0.1:14540")'
+    assert "3 vehicles ready in" in lines[-1] and "at 4x; Ctrl-C stops them all" in lines[-1]
+    pids = table_pids(lines)
+    assert len(pids) == 3 and not any(gone(p) for p in pids)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0, err
+    assert out.splitlines()[-2:] == ["stopping 3 vehicles ...", "stopped"]
+    assert all_gone(pids, 1.0)
+
+
+@pytest.mark.timeout(30)
+def test_fleet_up_killed_leaves_no_vehicle_behind():
+    proc, lines = fleet_up("--mission", str(EXAMPLES / "ch6-ismc.toml"))
+    pids = table_pids(lines)
+    assert [line.split()[0] for line in lines[2:6]] == ["1", "2", "3", "4"] and len(pids) == 4
+    proc.kill()
+    proc.communicate(timeout=10)
+    assert all_gone(pids, 5.0)
+
+
+@pytest.mark.timeout(30)
+def test_fleet_up_reports_a_dead_vehicle_and_keeps_the_rest():
+    proc, lines = fleet_up("--rovers", "3", env={"FAKE_VEHICLE": "die=2:0.2"})
+    pids = table_pids(lines)
+    time.sleep(1.0)
+    assert [gone(p) for p in pids] == [False, True, False]
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=10)
+    assert proc.returncode == 0
+    assert "vehicle system id 2 (rover, instance 1, pid" in err and "exited with status 1; 2 of 3 still running" in err
+    assert "dying as asked" in err
+    assert out.splitlines()[-2] == "stopping 2 vehicles ..."
+
+
+@pytest.mark.timeout(30)
+def test_fleet_up_exits_1_when_a_vehicle_fails_to_start():
+    env = {**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE), "FAKE_VEHICLE": "fail=1"}
+    result = subprocess.run(
+        [sys.executable, "-m", "concord", "fleet", "up", "--quads", "2"],
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=20,
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "concord fleet up: vehicle system id 1 (quad, instance 0" in result.stderr
+    assert "fake failure of system 1" in result.stderr
+
+
+# --- the pytest plugin --------------------------------------------------------------
+
+
+@pytest.mark.timeout(30)
+def test_sitl_fleet_fixture_with_the_fake_vehicle(sitl_fleet, fake_env, tmp_path):
+    fake_env("")
+    fleet = sitl_fleet(quads=1, rovers=2, speedup=5.0, params={"COM_DL_LOSS_T": 60}, command=FAKE,
+                       state_dir=tmp_path)  # fmt: skip
+    assert [(v.sysid, v.kind) for v in fleet.vehicles] == [(1, "quad"), (2, "rover"), (3, "rover")]
+    assert (tmp_path / "vehicle-3").is_dir()
+    other = sitl_fleet(mission=EXAMPLES / "ch6-ismc.toml", command=FAKE)  # ports clash with the first: fine for fakes
+    assert [v.sysid for v in other.vehicles] == [1, 2, 3, 4]
+    assert "--controller=ismc" in other.vehicles[3].spec.argv()
+
+
+def test_the_plugin_is_registered():
+    from importlib.metadata import entry_points
+
+    assert [e.value for e in entry_points(group="pytest11") if e.name == "concord"] == ["gcs.pytest_plugin"]
+
+
+# --- real vehicles ------------------------------------------------------------------
+
+
+def _have_sitl() -> bool:
+    """Whether `concord sitl` exists yet."""
+    result = subprocess.run(
+        [sys.executable, "-m", "concord", "sitl", "--help"], capture_output=True, cwd=ROOT, timeout=60,
+        env=child_environment(),
+    )
+    return result.returncode == 0
+
+
+needs_sitl = pytest.mark.skipif(not _have_sitl(), reason="`concord sitl` does not exist yet")
+
+
+@needs_sitl
+@pytest.mark.timeout(90)
+def test_real_quad_and_rover_send_heartbeats_on_their_api_ports(sitl_fleet):
+    from pymavlink import mavutil
+
+    fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60})
+    for v in fleet.vehicles:
+        link = mavutil.mavlink_connection(v.mavutil_url, source_system=255, dialect="common")
+        try:
+            beat = link.wait_heartbeat(timeout=15)
+            assert beat is not None, f"no heartbeat from {v.describe()} on {v.mavutil_url}"
+            assert beat.get_srcSystem() == v.sysid
+            assert beat.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
+        finally:
+            link.close()
+    assert all(v.running for v in fleet.vehicles)
+
+
+@needs_sitl
+@pytest.mark.timeout(60)
+def test_real_vehicle_accepts_every_flag_the_launcher_writes(tmp_path):
+    spec = FleetSpec.from_counts(
+        1, 1, speedup=2.0, state_dir=tmp_path, home=(43.07, -89.4, 270.0), controller="lqr", spacing_m=2.0
+    )
+    with Fleet(spec, ready_timeout_s=45) as fleet:
+        assert all(v.running for v in fleet.vehicles)
+        assert fleet.vehicles[0].ready_line.startswith("concord sitl quad")
+
+
+@needs_sitl
+@pytest.mark.timeout(90)
+def test_real_fleet_up_from_a_mission_reaches_the_gcs_port_and_stops_on_ctrl_c():
+    from pymavlink import mavutil
+
+    gcs_link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports.GCS_PORT}", source_system=255, dialect="common")
+    proc = None
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "concord", "fleet", "up", "--mission", str(EXAMPLES / "ch6-ismc.toml"),
+             "--speedup", "5"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
+        )  # fmt: skip
+        lines = []
+        for line in proc.stdout:
+            lines.append(line)
+            if " ready in " in line:
+                break
+        assert " ready in " in lines[-1], "".join(lines) + proc.stderr.read()
+        pids = table_pids(lines)
+        kinds = {}
+        deadline = time.monotonic() + 20
+        while len(kinds) < 4 and time.monotonic() < deadline:
+            beat = gcs_link.recv_match(type="HEARTBEAT", blocking=True, timeout=1)
+            if beat is not None:
+                kinds[beat.get_srcSystem()] = beat.type
+        rover, quad = mavutil.mavlink.MAV_TYPE_GROUND_ROVER, mavutil.mavlink.MAV_TYPE_QUADROTOR
+        assert kinds == {1: rover, 2: rover, 3: rover, 4: quad}
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=15)
+        assert proc.returncode == 0, err
+        assert all_gone(pids, 1.0)
+    finally:
+        gcs_link.close()
+        if proc is not None and proc.poll() is None:
+            proc.kill()
