@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw
-from pymavlink.dialects.v20 import common as mav
+from mission.dialect import concord as mav
 from sitl.autopilot_types import (
     ACCEPTED,
     Command,
@@ -63,6 +63,8 @@ from sitl.battery import Battery
 from sitl.missionplan import MissionItem, check_items
 from sitl.params import INT32, ParamDef, ParamStore
 
+MAX_DISTANCE_M = 10000.0  #: setpoints farther from the origin are refused
+MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
@@ -71,6 +73,18 @@ NAV_COMMANDS = {
     mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
     mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF,
 }
+
+
+def _sane(vector, limit: float):
+    """``vector`` as a (3,) float array if all finite and within ``limit``; None if None;
+    False if it is unusable."""
+    if vector is None:
+        return None
+    try:
+        v = np.asarray(vector, float).reshape(3)
+    except (TypeError, ValueError):
+        return False
+    return v if np.isfinite(v).all() and np.abs(v).max() <= limit else False
 
 
 def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
@@ -342,11 +356,15 @@ class Autopilot:
 
     def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> None:
         """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
-        from North, clockwise), any of them None when its type_mask bits say ignore."""
+        from North, clockwise), any of them None when its type_mask bits say ignore. A
+        setpoint with a non-finite value, or beyond 10 km or 100 m/s, is ignored whole."""
+        pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
+        if pos is False or vel is False:
+            return
         self._offboard_s = t_s
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
-        self._offboard_target = None if pos_ned_m is None else enu_to_ned(np.asarray(pos_ned_m, float))
-        self._offboard_velocity = None if vel_ned_mps is None else enu_to_ned(np.asarray(vel_ned_mps, float))
+        self._offboard_target = None if pos is None else enu_to_ned(pos)
+        self._offboard_velocity = None if vel is None else enu_to_ned(vel)
         if yaw_rad is not None and math.isfinite(yaw_rad):
             self._offboard_yaw = float(heading_to_yaw(yaw_rad))  # the map is its own inverse too
         else:
@@ -376,6 +394,8 @@ class Autopilot:
 
     def _cmd_set_mode(self, t_s: float, cmd: Command) -> Result:
         base, main, sub = cmd.params[:3]
+        if math.isnan(base):
+            return failed("mode parameters are not numbers")
         if not int(base) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return unsupported("only PX4 custom modes are supported")
         if not (math.isfinite(main) and math.isfinite(sub)):
@@ -630,10 +650,14 @@ class Autopilot:
 
     def fly_to(self, target_enu_m, speed_mps: float | None = None) -> None:
         """Head for ``target_enu_m`` at ``speed_mps`` (the cruise speed if None): what a
-        consensus mission's quadrotor side calls at its ticks."""
-        if speed_mps is not None:
+        consensus mission's quadrotor side calls at its ticks. A non-finite or far-away
+        target (> 10 km) is ignored."""
+        target = _sane(target_enu_m, MAX_DISTANCE_M)
+        if target is None or target is False:
+            return
+        if speed_mps is not None and math.isfinite(speed_mps) and speed_mps > 0:
             self._speed = float(speed_mps)
-        self._fly(np.asarray(target_enu_m, float))
+        self._fly(target)
 
     def _arrived(self, radius: float | None = None) -> bool:
         ok = radius is not None and math.isfinite(radius) and radius > 0

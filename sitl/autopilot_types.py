@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pymavlink.dialects.v20 import common as mavlink
+from mission.dialect import concord as mavlink
 from sitl.battery import BatteryState
 
 

@@ -98,7 +98,6 @@ import math
 import numbers
 import operator
 from collections import Counter
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -224,18 +223,14 @@ class VehicleConsensus:
         ``sender`` of its broadcasts.
     kind
         "quad" or "rover".
-    time_source
-        Where :meth:`outbox` reads the simulated time when it is not given one (for
-        example ``lambda: autopilot.t_s``); None: the latest time of any call.
     """
 
-    def __init__(self, system_id: int, kind: str, time_source: Callable[[], float] | None = None) -> None:
+    def __init__(self, system_id: int, kind: str) -> None:
         if kind not in ("quad", "rover"):
             raise ValueError("kind is 'quad' or 'rover'")
         if not 1 <= int(system_id) <= 255:
             raise ValueError("system_id must lie in 1..255")
         self.system_id, self.kind = int(system_id), kind
-        self.time_source = time_source
         self.state = IDLE
         self.setup: Setup | None = None
         #: what was ignored and why: "other_system", "other_mission", "bad_field", ...
@@ -336,11 +331,9 @@ class VehicleConsensus:
             return self._paused_tau
         return max(0.0, t_s - self._clock_base)
 
-    def outbox(self, t_s: float | None = None) -> list:
-        """The Concord messages to send to the GCS now: broadcasts, and CONCORD_STATUS at 2 Hz
-        and on change. ``t_s`` is the sim time (None: from ``time_source``, else the latest seen)."""
-        if t_s is None:
-            t_s = self.time_source() if self.time_source is not None else self._now
+    def outbox(self, t_s: float) -> list:
+        """The Concord messages to send to the GCS at sim time ``t_s``: broadcasts, and
+        CONCORD_STATUS at 2 Hz and on change."""
         self._now = max(self._now, float(t_s))
         if self._next_status_s is None or t_s + EPS_S >= self._next_status_s:
             self._queue_status()
@@ -763,8 +756,7 @@ class VehicleConsensus:
 
 
 def install(autopilot: Any, system_id: int) -> VehicleConsensus:
-    """A :class:`VehicleConsensus` for ``autopilot`` (as ``autopilot.consensus``), whose outbox
-    reads the autopilot's sim time for its 2 Hz status."""
-    consensus = VehicleConsensus(system_id, autopilot.kind, time_source=lambda: autopilot.t_s)
+    """A :class:`VehicleConsensus` for ``autopilot``, installed as ``autopilot.consensus``."""
+    consensus = VehicleConsensus(system_id, autopilot.kind)
     autopilot.consensus = consensus
     return consensus

@@ -19,7 +19,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from pymavlink.dialects.v20 import common
+from mission.dialect import concord as common
 
 REAL32 = common.MAV_PARAM_TYPE_REAL32
 INT32 = common.MAV_PARAM_TYPE_INT32
@@ -164,8 +164,9 @@ class ParamStore:
         try:
             with os.fdopen(fd, "w") as f:
                 json.dump(values, f, indent=1, sort_keys=True)
-                f.flush()
-                os.fsync(f.fileno())
+            # No fsync: the rename alone is atomic for a process killed at any point (kill -9),
+            # which is what a vehicle must survive; an fsync would stall the control loop ≈ 1 ms
+            # per PARAM_SET, and a power cut is not a simulated vehicle's concern.
             os.replace(tmp, self.path)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)

@@ -235,3 +235,16 @@ def test_the_quad_backend_ticks_at_the_flight_controllers_rate():
     from sitl.vehicle import QuadVehicle
 
     assert QuadVehicle.dt_s == pytest.approx(1.0 / CONTROL_RATE_HZ)
+
+
+def test_unusable_setpoints_are_ignored(quad):
+    airborne(quad)
+    here = quad.telemetry().pos_enu_m
+    for bad in ((NAN, 0.0, -1.0), (math.inf, 0.0, 0.0), (1e9, 0.0, -1.0)):
+        quad.offboard_setpoint(quad.t_s, bad, 0.0, None)
+        quad.fly_to(bad)
+    quad.offboard_setpoint(quad.t_s, (1.0, 2.0), 0.0, None)  # not three numbers
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).code == mav.MAV_RESULT_DENIED  # none was taken
+    run(quad, 2.0)
+    assert np.isfinite(quad.telemetry().pos_enu_m).all()
+    assert np.linalg.norm(quad.telemetry().pos_enu_m - here) < 0.15
