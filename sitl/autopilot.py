@@ -207,6 +207,7 @@ class Autopilot:
         self._battery_warned = False
         self.failsafe: str | None = None
         self._tuning_key = self._tuning_tuple()
+        self._values_seen = self.params.values
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
         self._offboard_yaw: float | None = None
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
@@ -254,7 +255,11 @@ class Autopilot:
                        warn_v=self._p("BAT_WARN_V"), failsafe_v=self._p("BAT_FS_V"))
 
     def _apply_params(self) -> None:
-        """Carry parameter changes into the controller and the battery (checked every tick, cheap)."""
+        """Carry parameter changes into the controller and the battery (checked every tick:
+        ParamStore replaces its ``values`` dict at every set, so an unchanged one is skipped)."""
+        if self.params.values is self._values_seen:
+            return
+        self._values_seen = self.params.values
         key = self._tuning_tuple()
         if key == self._tuning_key:
             return
@@ -688,14 +693,14 @@ class Autopilot:
         if self._action == "land":
             v.command(LAND, self._target, self._yaw)
             return
-        step = self._target - self._carrot
-        flat = np.linalg.norm(step[:2])
-        reach = self._speed * self.dt_s
+        # floats, not numpy: three numbers at 200 Hz
+        (cx, cy, cz), (tx, ty, tz) = self._carrot.tolist(), self._target.tolist()
+        dx, dy = tx - cx, ty - cy
+        flat, reach = math.hypot(dx, dy), self._speed * self.dt_s
         if flat > reach:
-            step[:2] *= reach / flat
+            dx, dy = dx * reach / flat, dy * reach / flat
         climb = self._p("MPC_Z_VEL_MAX_UP") * self.dt_s
-        step[2] = float(np.clip(step[2], -climb, climb))
-        self._carrot = self._carrot + step
+        self._carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
         v.command(FLY, self._carrot, self._yaw)
 
     # --- the tick ---------------------------------------------------------------------

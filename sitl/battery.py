@@ -39,6 +39,7 @@ flat middle of the LiPo curve) and the failsafe after about 12 min, with 5 % lef
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -69,8 +70,16 @@ class Chemistry:
             raise ValueError("a discharge curve increases strictly with the state of charge")
 
     def open_circuit_cell_v(self, soc: float) -> float:
-        """Rest voltage of one cell at state of charge ``soc`` (clipped to 0..1), V."""
-        return float(np.interp(soc, self.soc, self.cell_v))
+        """Rest voltage of one cell at state of charge ``soc`` (clipped to 0..1), V.
+
+        Interpolated with floats (``bisect``), not numpy: it runs at every control tick."""
+        xs, ys = self.soc, self.cell_v
+        if soc <= 0.0:
+            return ys[0]
+        if soc >= 1.0:
+            return ys[-1]
+        i = bisect.bisect_right(xs, soc)
+        return ys[i - 1] + (ys[i] - ys[i - 1]) * (soc - xs[i - 1]) / (xs[i] - xs[i - 1])
 
 
 #: LiPo rest voltage per cell (ours, after the common hobby tables): 4.20 V full, a flat
@@ -166,8 +175,10 @@ def quad_current_a(
     efficiency taken constant). u_i is clipped to [0, 0.05]; u_hover = m g / (4 K_m) of the
     bare vehicle, so a payload, which needs more thrust, draws more current.
     """
-    u = np.clip(np.asarray(inputs, dtype=float), 0.0, _INPUT_MAX)
-    return float(avionics_a + hover_motor_a * np.sum((u / _HOVER_INPUT) ** 1.5))
+    total = 0.0
+    for u in inputs:  # floats, not numpy: four values at every control tick
+        total += (min(max(float(u), 0.0), _INPUT_MAX) / _HOVER_INPUT) ** 1.5
+    return avionics_a + hover_motor_a * total
 
 
 def rover_current_a(
@@ -237,6 +248,8 @@ class Battery:
             raise ValueError(f"filter_s must not be negative, got {filter_s!r}")
         self.pack = pack
         self.filter_s = float(filter_s)
+        self._decay_dt: float | None = None
+        self._decay = (1.0, 1.0)
         self.ambient_c = float(ambient_c)
         self.reconfigure(capacity_mah=capacity_mah, cells=cells, warn_v=warn_v, failsafe_v=failsafe_v)
         self.reset(soc)
@@ -269,6 +282,7 @@ class Battery:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"battery {what} voltage must be a number ≥ 0 V, got {v!r}")
         self.pack, self.warn_v, self.failsafe_v = pack, float(warn), float(fs)
+        self._decay_dt = None  # the thermal constants may have changed with the pack
 
     def reset(self, soc: float = 1.0) -> None:
         """A freshly charged (or ``soc``-charged) pack at ambient temperature; latches cleared."""
@@ -303,11 +317,19 @@ class Battery:
         self.consumed_mah += self.current_a * dt_s / 3.6
         r, pack = self.pack.resistance_ohm, self.pack
         t_inf = self.ambient_c + self.current_a**2 * r * pack.thermal_resistance_k_per_w
-        tau = pack.thermal_resistance_k_per_w * pack.heat_capacity_j_per_k
-        self.temperature_c = t_inf + (self.temperature_c - t_inf) * math.exp(-dt_s / tau)
-        keep = math.exp(-dt_s / self.filter_s) if self.filter_s > 0.0 else 0.0
-        self.filtered_v = self.voltage_v + (self.filtered_v - self.voltage_v) * keep
+        heat_keep, filter_keep = self._decays(dt_s)
+        self.temperature_c = t_inf + (self.temperature_c - t_inf) * heat_keep
+        v = self.voltage_v
+        self.filtered_v = v + (self.filtered_v - v) * filter_keep
         self._judge()
+
+    def _decays(self, dt_s: float) -> tuple[float, float]:
+        """exp(−dt/τ) of the thermal model and of the voltage filter (cached: dt is the tick)."""
+        if self._decay_dt != dt_s:
+            tau = self.pack.thermal_resistance_k_per_w * self.pack.heat_capacity_j_per_k
+            keep = math.exp(-dt_s / self.filter_s) if self.filter_s > 0.0 else 0.0
+            self._decay_dt, self._decay = dt_s, (math.exp(-dt_s / tau), keep)
+        return self._decay
 
     def _judge(self) -> None:
         v = self.filtered_v

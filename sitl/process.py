@@ -21,9 +21,13 @@ the speedup. Each pass waits in ``select`` on both sockets until the next step i
 (at most :data:`MAX_WAIT_S`), reads what arrived (at most :data:`RX_BURST` datagrams
 per link per pass, and fewer once a step is due, so a flood cannot stall the control
 loop: the kernel drops the excess, which is counted), then runs every step that is due,
-``autopilot.tick(t)`` then ``face.tick(t)``, and the next one too if it is due within one
-step period (at most :data:`AHEAD_MAX_S`): steps come in pairs, which halves the
-wake-ups (a quarter less CPU at 1×) at the price of running up to one step early.
+``autopilot.tick(t)`` then ``face.tick(t)``, and the ones after it that are due within
+:data:`AHEAD_S` (wall): steps come in batches, up to 40 ms early. A process that wakes
+for every 5 ms step pays a cold start (caches, branch predictors) each time — measured
+here, a quad's tick costs 270 µs of CPU when woken every 10 ms against 50 µs back to
+back — so batching is what keeps a vehicle at 1× near 2–3 % of a core instead of 6–8 %.
+Commands are still answered as soon as they arrive (``select`` wakes for them); only
+the telemetry comes in bunches.
 Before the clock starts, every message is built once and the garbage collector's
 generations are frozen, so first-call costs and full collections of the libraries'
 objects do not make the first steps late. Late steps are reported to the face
@@ -53,7 +57,7 @@ MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at 
 RX_BURST = 64  #: datagrams read per link per pass at most
 RX_MIN = 8  #: datagrams read per link per pass even when a step is due
 STEP_BURST = 200  #: steps run back to back before looking at the sockets again
-AHEAD_MAX_S = 0.02  #: a step may run this much (wall) before it is due, at most one step early
+AHEAD_S = 0.04  #: steps due within this much wall time run in the same pass, early
 MAX_SPEEDUP = 1000.0
 PROG = "concord sitl"
 
@@ -307,7 +311,7 @@ class Vehicle:
         gc.collect()
         gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
         clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
-        ahead = min(AHEAD_MAX_S, ap.dt_s / self.speedup)  # so steps come in pairs: half the wake-ups
+        ahead = AHEAD_S
         fds = [link.fileno() for link in links]
         by_fd = {fd: i for i, fd in enumerate(fds)}
         wall, cpu = time.monotonic, time.process_time

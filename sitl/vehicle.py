@@ -41,9 +41,9 @@ class QuadVehicle:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import IDLE, FlightController, Setpoint, Tuning
-        from sitl.quadrotor import DUTY_MIN, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors, motor_input
+        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
 
-        self._setpoint_type, self._motor_input = Setpoint, motor_input
+        self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
         self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
@@ -94,9 +94,9 @@ class QuadVehicle:
         return bool(self.flight.state.landed)
 
     @property
-    def motor_inputs(self) -> np.ndarray:
+    def motor_inputs(self) -> list[float]:
         """u_i = duty − 0.05 ∈ [0, 0.05] of (5.12), (4,): what the battery model loads."""
-        return np.asarray(self._motor_input(self.duty[0]), float)
+        return [min(max(d - self._duty_min, 0.0), self._input_max) for d in self.duty[0].tolist()]  # floats: 200 Hz
 
     @property
     def servo_pwm_us(self) -> tuple[int, ...]:
@@ -106,7 +106,7 @@ class QuadVehicle:
     @property
     def throttle(self) -> float:
         """Mean motor input over its range, 0..1."""
-        return float(np.mean(self.motor_inputs) / 0.05)
+        return sum(self.motor_inputs) / (4 * self._input_max)
 
 
 class RoverVehicle:
@@ -153,7 +153,10 @@ class RoverVehicle:
         self.scheme, self._goal = RotateMoveStop(1, self.config), None
 
     def step(self, t_s: float) -> None:
-        """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick."""
+        """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick (nothing
+        to compute for a robot standing still with no plan: the common case, kept cheap)."""
+        if self.scheme.done.all() and not self.moving:
+            return
         command = self.scheme.wheels(t_s, self.pose)
         self.pose, self.wheel_speeds = self.drive.step(self.pose, command, self.dt_s, self.wheel_speeds)
 
