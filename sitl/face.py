@@ -71,6 +71,7 @@ MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are d
 STATUSTEXT_LEN = 50
 REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
 LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
+LATE_WARN_SHARE = 0.01  #: ...and only when more than this share of the period's steps were late
 COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
 SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs from 2015-01-01
 BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
@@ -179,7 +180,7 @@ class Face:
         self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
         self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
         self._report_t = -math.inf
-        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, -math.inf
+        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, 0.0
         self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
         for link in self.links:
             for mid in self.builders.ids():
@@ -262,11 +263,18 @@ class Face:
     # --- reports --------------------------------------------------------------------------
 
     def note_lateness(self, t_s: float, late_steps: int, worst_lateness_s: float) -> None:
-        """The process's count of late control steps (SYS_STATUS errors_count1, and a
-        STATUSTEXT warning at most every LATE_WARN_PERIOD_S while it grows)."""
+        """The process's count of late control steps (SYS_STATUS errors_count1, always), and a
+        STATUSTEXT warning at most every LATE_WARN_PERIOD_S when more than LATE_WARN_SHARE of
+        the steps since the last one were late: a sustained shortfall, not the odd hiccup of
+        a busy machine (which the counter still shows)."""
         self._late_steps, self._late_worst_s = late_steps, worst_lateness_s
-        if late_steps > self._late_reported and t_s - self._late_t >= LATE_WARN_PERIOD_S:
-            self._late_t, self._late_reported = t_s, late_steps
+        elapsed = t_s - self._late_t
+        steps = elapsed / self.autopilot.dt_s
+        new = late_steps - self._late_reported
+        if elapsed < LATE_WARN_PERIOD_S:
+            return
+        self._late_t, self._late_reported = t_s, late_steps
+        if new > LATE_WARN_SHARE * steps:
             self.statustext(M.MAV_SEVERITY_WARNING,
                             f"Falling behind: {late_steps} late steps, worst {worst_lateness_s * 1000:.1f} ms")
 

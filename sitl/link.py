@@ -25,6 +25,7 @@ MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
 MAX_DATAGRAM = 65535
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
+RECEIVE_BUFFER_BYTES = 1 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _ANC_SIZE = socket.CMSG_SPACE(4)
 
 
@@ -87,6 +88,10 @@ class UdpLink:
             self.sock.close()
             raise LinkError(f"{name} link {url}: {error.strerror or error}") from None
         self.sock.setblocking(False)
+        try:  # room for a client's burst (a few hundred PARAM_SETs) between two control passes
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
+        except OSError:
+            pass
         try:
             self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
             self._ancillary = True

@@ -681,15 +681,17 @@ def test_complaints_are_rate_limited():
 
 def test_lateness_and_link_errors_are_reported():
     rig = Rig("quad")
-    rig.face.note_lateness(0.0, 12, 0.0034)
+    rig.face.note_lateness(1.0, 3, 0.0034)  # the odd late step: counted, not announced
+    rig.face.note_lateness(6.0, 12, 0.0034)  # 9 of 1000 steps in 5 s: still under 1 %
+    rig.face.note_lateness(11.0, 40, 0.0034)  # 28 of 1000: falling behind
     rig.send(b"\x01\x02\x03")
     rig.run(1.0)
     msgs = rig.received(0)
     texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
-    assert any("12 late steps" in t and "3.4 ms" in t for t in texts)
+    assert [t for t in texts if "late steps" in t] == ["Falling behind: 40 late steps, worst 3.4 ms"]
     assert any(t.startswith("Link errors") and "garbage +1" in t for t in texts)
     status = [m for m in msgs if m.get_type() == "SYS_STATUS"][-1]
-    assert status.errors_count1 == 12 and status.errors_comm == 1
+    assert status.errors_count1 == 40 and status.errors_comm == 1
 
 
 _TEMPLATES = [
