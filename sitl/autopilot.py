@@ -44,13 +44,13 @@ import numpy as np
 
 from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw
 from mission.dialect import concord as mav
+from mission.modes import Mode
 from sitl.autopilot_types import (
     ACCEPTED,
     Command,
     Event,
     ItemReached,
     MissionChanged,
-    Mode,
     Result,
     StatusText,
     Telemetry,

@@ -59,7 +59,8 @@ import numpy as np
 
 from mission.dialect import concord as mavlink
 from mission.frames import enu_to_ned
-from sitl.autopilot_types import Command, ItemReached, MissionChanged, Mode, Result, StatusText
+from mission.modes import Mode
+from sitl.autopilot_types import Command, ItemReached, MissionChanged, Result, StatusText
 from sitl.face_streams import DEFAULT_RATES_HZ, QUAD_ONLY, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol

@@ -18,7 +18,8 @@ from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd
-from sitl.autopilot_types import Mode, Telemetry
+from mission.modes import Mode
+from sitl.autopilot_types import Telemetry
 
 M = mavlink
 #: message id → default rate, Hz of simulated time (0: only on request).

@@ -25,11 +25,10 @@ from typing import Any
 
 import numpy as np
 
+from mission.criteria import in_consensus, safety_height_m
 from mission.dwell import neighbour_averages
 from mission.event_triggered import EventNetwork
-from mission.graphs import Graph
 from mission.ideal import RECORD_STEP_S, IdealRun
-from mission.linear_agents import Qbot
 from mission.missionfile import Mission
 from mission.network import NetworkModel
 from mission.sampling import GainPolicy, second_order_update
@@ -40,13 +39,7 @@ from sitl.robot import DiffDrive, RotateRunConfig, separate
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
-TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
 TAKEOFF_LIMIT_S = 20.0
-
-
-def safety_height_m(mission: Mission) -> float:
-    """Where quadrotors wait before the mission starts (Sections 5.7, 6.4.2)."""
-    return 0.3 if mission.protocol == "heterogeneous-ismc" else 0.5
 
 
 @dataclass
@@ -63,33 +56,9 @@ class FleetRun(IdealRun):
     limits: dict[str, Any] = field(default_factory=dict)
 
     def consensus_at(self) -> np.ndarray:
-        """Whether the vehicles' consensus criterion holds at every recorded time.
-
-        Robots, which cannot overlap, are done when every robot's edge touches another's
-        within 5 cm (Section 3.5.1) and the robots touching form one group; quadrotors
-        when they are within the tolerance of the group: of the robots' centroid, inside
-        the robots' spread, or of each other when there is no robot.
-        """
-        kinds = np.array([a.kind for a in self.mission.agents])
-        robots, quads = kinds == "rover", kinds == "quad"
-        tol, d = self.mission.tolerance_m, Qbot().diameter_m
-        ok = np.ones(len(self.times), dtype=bool)
-        xy = self.positions
-        if robots.sum() > 1:
-            r = xy[:, robots]
-            dist = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1)
-            touching = (dist <= d + TOUCH_SLACK_M) & ~np.eye(r.shape[1], dtype=bool)
-            ids = tuple(range(r.shape[1]))
-            ok &= np.array([Graph(ids, t.astype(float)).is_connected() for t in touching])
-        if quads.any():
-            if robots.any():
-                centre = xy[:, robots].mean(axis=1)
-                reach = np.linalg.norm(xy[:, robots] - centre[:, None], axis=-1).max(axis=1) + tol
-                ok &= (np.linalg.norm(xy[:, quads] - centre[:, None], axis=-1) <= reach[:, None]).all(axis=1)
-            else:
-                q = xy[:, quads]
-                ok &= np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1).max(axis=(1, 2)) < tol
-        return ok
+        """Whether :func:`mission.criteria.in_consensus` holds at every recorded time."""
+        kinds = [a.kind for a in self.mission.agents]
+        return in_consensus(kinds, self.positions, self.mission.tolerance_m)
 
     def time_to_consensus(self) -> float | None:
         """First time after which the consensus criterion holds to the end."""
@@ -136,7 +105,7 @@ class _Fleet:
             law = "ismc" if mission.protocol == "heterogeneous-ismc" else "lqr"
             self.flight = FlightController(nq, law)
             self.sensors = Sensors(nq, LAB_NOISE, seed=mission.seed)
-            self.quad_sp = np.array([[a.x, a.y, safety_height_m(mission)] for a in quad_agents])
+            self.quad_sp = np.array([[a.x, a.y, safety_height_m(mission.protocol)] for a in quad_agents])
             self.quad_yaw = np.array([a.heading_rad for a in quad_agents])
             self.meas = self.sensors.measure(0.0, self.quad)
             self.duty = np.full((nq, 4), 0.05)
@@ -185,7 +154,7 @@ class _Fleet:
         """Fly every quadrotor to its safety height; returns how long it took, s."""
         if not self.nq:
             return 0.0
-        height = safety_height_m(self.mission)
+        height = safety_height_m(self.mission.protocol)
         t = 0.0
         settled = 0.0
         while t < TAKEOFF_LIMIT_S and settled < 1.0:

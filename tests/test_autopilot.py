@@ -10,7 +10,8 @@ import pytest
 from mission.frames import GeoOrigin
 from pymavlink.dialects.v20 import common as mav
 from sitl.autopilot import Autopilot
-from sitl.autopilot_types import Command, ItemReached, Mode, StatusText
+from mission.modes import Mode
+from sitl.autopilot_types import Command, ItemReached, StatusText
 from sitl.missionplan import MissionItem
 
 NAN = math.nan

@@ -20,7 +20,7 @@ from mission.event_triggered import EventAgent
 from mission.missionfile import PROTOCOLS
 from mission.sampling import second_order_control, second_order_update
 from sitl.autopilot import Autopilot
-from sitl.autopilot_types import Mode
+from mission.modes import Mode
 from sitl.consensus import ABORTED, DONE, IDLE, PAUSED, READY, RUNNING, VehicleConsensus, install
 from sitl.robot import LqrRotateRun, RotateRunConfig, simulate
 
@@ -488,7 +488,8 @@ def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
     from pathlib import Path
 
     from mission.missionfile import load_mission
-    from sitl.fleet import safety_height_m, simulate_fleet
+    from mission.criteria import safety_height_m
+    from sitl.fleet import simulate_fleet
 
     mission = load_mission(Path(__file__).resolve().parents[1] / "mission" / "examples" / "ch5-lqr.toml")
     mission = dataclasses.replace(mission, duration_s=60.0)
@@ -496,7 +497,7 @@ def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
     for a in mission.agents:
         rigs[a.id].start_mission(setup_msg(a.id, mission.protocol, mission_id=42, agents=len(rigs),
                                            h=mission.dwell.period_s, rotate=mission.dwell.rotate_speed_mps,
-                                           height=safety_height_m(mission)))
+                                           height=safety_height_m(mission.protocol)))
     dt = min(r.ap.dt_s for r in rigs.values())
     takeoff_s, period = 4.0, mission.dwell.period_s
     schedule = mission.schedule()
@@ -533,4 +534,4 @@ def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
     # robots do not bump into each other across processes, so the meeting point may differ a little
     assert np.linalg.norm(final.mean(axis=0) - fleet.positions[-1].mean(axis=0)) < 0.34
     quad = rigs[4].ap.telemetry().pos_enu_m
-    assert quad[2] == pytest.approx(safety_height_m(mission), abs=0.03)
+    assert quad[2] == pytest.approx(safety_height_m(mission.protocol), abs=0.03)

@@ -20,13 +20,13 @@ from hypothesis import strategies as st
 
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin
+from mission.modes import Mode
 from sitl.autopilot_types import (
     ACCEPTED,
     BatteryState,
     Command,
     ItemReached,
     MissionChanged,
-    Mode,
     Result,
     StatusText,
     Telemetry,

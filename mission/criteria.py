@@ -1,0 +1,51 @@
+"""When a fleet of vehicles has reached consensus, and where quadrotors wait: the
+simulator's criterion, which the ground station applies to the live fleet too.
+
+Robots, which cannot overlap, are done when every robot's edge touches another's within
+:data:`TOUCH_SLACK_M` (Section 3.5.1) and the robots touching form one group; quadrotors
+when they are within the mission's tolerance of the group: inside the robots' spread
+around their centroid (plus the tolerance), or of each other when there is no robot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mission.graphs import Graph
+from mission.linear_agents import Qbot
+
+TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
+
+
+def safety_height_m(protocol: str) -> float:
+    """Where quadrotors fly in a mission of ``protocol`` (Sections 5.7, 6.4.2), m."""
+    return 0.3 if protocol == "heterogeneous-ismc" else 0.5
+
+
+def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """Whether the criterion holds for agents of ``kinds`` ("rover"/"quad") at horizontal
+    ``positions`` (T, N, 2) m (or (N, 2) for one instant: then a 0-d array)."""
+    xy = np.asarray(positions, dtype=float)
+    single = xy.ndim == 2
+    xy = xy[None] if single else xy
+    kinds = np.asarray(kinds)
+    robots, quads = kinds == "rover", kinds == "quad"
+    d = Qbot().diameter_m
+    ok = np.ones(len(xy), dtype=bool)
+    if robots.sum() > 1:
+        r = xy[:, robots]
+        dist = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1)
+        touching = (dist <= d + TOUCH_SLACK_M) & ~np.eye(r.shape[1], dtype=bool)
+        ids = tuple(range(r.shape[1]))
+        ok &= np.array([Graph(ids, t.astype(float)).is_connected() for t in touching])
+    if quads.any():
+        if robots.any():
+            centre = xy[:, robots].mean(axis=1)
+            reach = np.linalg.norm(xy[:, robots] - centre[:, None], axis=-1).max(axis=1) + tolerance_m
+            ok &= (np.linalg.norm(xy[:, quads] - centre[:, None], axis=-1) <= reach[:, None]).all(axis=1)
+        else:
+            q = xy[:, quads]
+            ok &= np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1).max(axis=(1, 2)) < tolerance_m
+    return ok[0] if single else ok
