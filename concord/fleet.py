@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 
-from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table, parse_param
+from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table, parse_param
 from mission import ports
 
 _PROG = "concord fleet up"
@@ -61,6 +61,19 @@ def _speedup(text: str) -> float:
     return value
 
 
+def _port_choice(text: str) -> int | str:
+    """A UDP port number or ``free`` for --gcs-port / --api-ports."""
+    if text == FREE:
+        return FREE
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 0 < value < 65536:
+        raise argparse.ArgumentTypeError(f"expected a UDP port (1 to 65535) or {FREE!r}, got {text!r}")
+    return value
+
+
 def _param(text: str) -> tuple[str, float]:
     """``NAME=VALUE`` for --param."""
     try:
@@ -100,6 +113,21 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         help="set a parameter on every vehicle (repeatable)",
     )
     up.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits) for all")
+    up.add_argument(
+        "--gcs-port",
+        type=_port_choice,
+        default=ports.GCS_PORT,
+        metavar="PORT|free",
+        help=f"UDP port every vehicle's GCS link sends to (default {ports.GCS_PORT}); free: pick a free one",
+    )
+    up.add_argument(
+        "--api-ports",
+        type=_port_choice,
+        default=None,
+        metavar="BASE|free",
+        help=f"API link of instance N to BASE + N, skipping the GCS port (default {ports.API_BASE_PORT}); "
+        "free: pick free ones",
+    )
     up.set_defaults(run=fleet_up)
 
 
@@ -116,6 +144,8 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
         "params": dict(args.param),
         "state_dir": args.state_dir,
         "signing_key": args.signing_key,
+        "gcs_port": args.gcs_port,
+        "api_ports": args.api_ports,
     }
     if args.signing_key is not None and not os.path.isfile(args.signing_key):
         return _fail(f"--signing-key: no such file: {args.signing_key}")
@@ -180,7 +210,7 @@ def fleet_up(args: argparse.Namespace) -> int:
         first = fleet.vehicles[0]
         print(f"MAVSDK:    await mavsdk.add_any_connection(\"{first.api_url}\")")
         print(f"pymavlink: mavutil.mavlink_connection(\"{first.mavutil_url}\", source_system=255)")
-        print(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{ports.GCS_PORT}; listen there "
+        print(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{first.gcs_port}; listen there "
               f"(mavproxy.py --master={first.gcs_url})")
         print(
             f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s "

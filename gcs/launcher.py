@@ -9,7 +9,11 @@ over MAVLink. This module
   :mod:`mission.ports` (GCS link to UDP 14550 for all, API link of instance N to
   14540 + N stepping over 14550, system id N + 1 stepping over 245), or from a mission
   file (system id = agent id, instance = the agent's index); a plan with a clash is
-  refused with a :class:`FleetError` saying which;
+  refused with a :class:`FleetError` saying which. The ports are a choice
+  (``gcs_port=``, ``api_ports=``): PX4's by default, from another first port, or
+  ``"free"``: loopback UDP ports nobody holds, from a range below the ephemeral ports
+  that depends on this process's pid (:func:`free_udp_ports`), so that a fleet runs
+  beside QGroundControl, a PX4 SITL or another test run;
 - runs it (:class:`Fleet`): starts every process at once, waits for each one's ready line,
   drains their output so no pipe fills, and stops them all (SIGTERM, then SIGKILL after
   ``stop_timeout_s``). No vehicle outlives the launcher: on Linux each child asks the
@@ -23,6 +27,8 @@ Example::
     with Fleet(FleetSpec.from_counts(quads=2, rovers=1, speedup=5.0)) as fleet:
         for v in fleet.vehicles:
             print(v.sysid, v.kind, v.api_url)  # udpin://127.0.0.1:14540 ... for MAVSDK
+
+    spec = FleetSpec.from_counts(2, 1, gcs_port="free", api_ports="free")  # away from 14540/14550
 """
 
 from __future__ import annotations
@@ -30,11 +36,13 @@ from __future__ import annotations
 import argparse
 import atexit
 import ctypes
+import itertools
 import math
 import os
 import selectors
 import shlex
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -46,7 +54,7 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 from queue import SimpleQueue
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal, Union
 
 from mission import ports
 
@@ -62,6 +70,15 @@ READY_PREFIX = "concord sitl "
 #: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
 COMMAND_ENV = "CONCORD_SITL_COMMAND"
 DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
+FREE = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
+#: A port choice for :meth:`FleetSpec.from_counts` / :meth:`FleetSpec.from_mission`: a port
+#: number (the GCS port, or the first API port), or :data:`FREE`.
+PortChoice = Union[int, Literal["free"]]
+#: Where :func:`free_udp_ports` looks: above PX4's and QGroundControl's ports (14540..14560)
+#: and below the ephemeral ports the kernel hands out to clients (Linux 32768..,
+#: macOS and Windows 49152..), so a port picked here is not taken a moment later by
+#: some client's socket.
+FREE_PORT_RANGE = (20000, 32768)
 _TAIL_LINES = 40  # lines of each vehicle's stdout and stderr kept for error messages
 _MAX_PARTIAL = 1 << 16  # longest unterminated output kept, bytes
 
@@ -126,6 +143,66 @@ def _parse_number(text: str) -> int | float:
         return int(text)
     except ValueError:
         return float(text)
+
+
+_free_port_counter = itertools.count()
+
+
+def _udp_port_free(host: str, port: int) -> bool:
+    """Whether a UDP socket can bind ``host:port`` now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def free_udp_ports(n: int, host: str = ports.LOOPBACK) -> list[int]:
+    """``n`` distinct UDP ports on ``host`` that nobody holds right now.
+
+    They come from :data:`FREE_PORT_RANGE`, walked from a start derived from this
+    process's pid, and each call goes on where the last one stopped, so two fleets of one
+    process never get the same port (until the range wraps) and two processes are
+    unlikely to; every port is checked free by binding it. Nothing is held afterwards
+    (a vehicle's link sends to a port, its client binds it), so a port is free when
+    picked, not reserved. :class:`FleetError` if the range has fewer than ``n`` free ports.
+    """
+    if n <= 0:
+        return []
+    low, high = FREE_PORT_RANGE
+    span = high - low
+    start = (os.getpid() * 7919) % span
+    found: list[int] = []
+    for _ in range(span):
+        port = low + (start + next(_free_port_counter)) % span
+        if port not in found and _udp_port_free(host, port):
+            found.append(port)
+            if len(found) == n:
+                return found
+    raise FleetError(f"fewer than {n} free UDP ports on {host} in {low}..{high - 1}")
+
+
+def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> tuple[str, list[str]]:
+    """The vehicle side of a fleet's links for :class:`FleetSpec`: one GCS URL for all,
+    and ``n`` API URLs by instance (see :meth:`FleetSpec.from_counts` for the choices)."""
+    for what, choice in (("gcs_port", gcs_port), ("api_ports", api_ports)):
+        ok = choice == FREE or (isinstance(choice, int) and not isinstance(choice, bool) and 0 < choice < 65536)
+        if not (ok or (what == "api_ports" and choice is None)):
+            raise FleetError(f"{what} must be a UDP port number or {FREE!r}, got {choice!r}")
+    wanted = (gcs_port == FREE) + (n if api_ports == FREE else 0)
+    picked = free_udp_ports(wanted) if wanted else []
+    gcs = picked.pop(0) if gcs_port == FREE else int(gcs_port)
+    if api_ports == FREE:
+        api = [p for p in picked if p != gcs]
+        if len(api) < n:  # the GCS port given was among those picked
+            api += [p for p in free_udp_ports(2) if p != gcs][: n - len(api)]
+    else:
+        base = ports.API_BASE_PORT if api_ports is None else int(api_ports)
+        api = [ports.api_port(i, base, gcs) for i in range(n)]
+        if api and api[-1] > 65535:
+            raise FleetError(f"{n} API ports from {base} do not fit below 65536")
+    return ports.gcs_url(port=gcs), [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
 
 
 @dataclass(frozen=True)
@@ -344,16 +421,32 @@ class FleetSpec:
         controller: str | None = None,
         home: tuple[float, float, float] | None = None,
         spacing_m: float = DEFAULT_SPACING_M,
+        gcs_port: PortChoice = ports.GCS_PORT,
+        api_ports: PortChoice | None = None,
     ) -> FleetSpec:
         """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
-        default system ids and ports of :mod:`mission.ports`, laid out on a
-        :func:`grid_layout` ``spacing_m`` apart, all facing +x. ``state_dir`` gets one
-        sub-folder per vehicle (``vehicle-<sysid>``); ``controller`` applies to quads."""
+        default system ids of :mod:`mission.ports`, laid out on a :func:`grid_layout`
+        ``spacing_m`` apart, all facing +x. ``state_dir`` gets one sub-folder per vehicle
+        (``vehicle-<sysid>``); ``controller`` applies to quads.
+
+        The ports, on loopback:
+
+        - ``gcs_port``: where every vehicle sends its GCS link (one port for the fleet,
+          where a ground station listens): a number (default 14550, QGroundControl's),
+          or ``"free"`` for one :func:`free_udp_ports` picks;
+        - ``api_ports``: the API links, one port a vehicle: ``None`` for PX4's plan
+          (14540 + N), a number B for B + N, both stepping over the GCS port, or
+          ``"free"`` for ports :func:`free_udp_ports` picks (in instance order).
+
+        ``gcs_port="free", api_ports="free"`` keeps clear of a QGroundControl, a PX4
+        SITL or another fleet on this machine.
+        """
         if quads < 0 or rovers < 0:
             raise FleetError(f"vehicle counts must be ≥ 0, got {quads} quads and {rovers} rovers")
         n = quads + rovers
         if n > ports.MAX_VEHICLES:
             raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
+        gcs_url, api_urls = _plan_ports(n, gcs_port, api_ports)
         kinds = ["quad"] * quads + ["rover"] * rovers
         vehicles = []
         for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
@@ -366,6 +459,8 @@ class FleetSpec:
                     x_m=x,
                     y_m=y,
                     controller=controller if kind == "quad" else None,
+                    gcs_url=gcs_url,
+                    api_url=api_urls[instance],
                     speedup=speedup,
                     home=home,
                     params=dict(params or {}),
@@ -385,11 +480,14 @@ class FleetSpec:
         state_dir: str | os.PathLike | None = None,
         signing_key: str | os.PathLike | None = None,
         home: tuple[float, float, float] | None = None,
+        gcs_port: PortChoice = ports.GCS_PORT,
+        api_ports: PortChoice | None = None,
     ) -> FleetSpec:
         """One vehicle per ``[[agents]]`` entry: system id = agent id, instance = the
         agent's index in the file, kind, start position and heading from the file; quads
         fly ISMC under protocol ``heterogeneous-ismc``, LQR under ``heterogeneous-lqr``
-        (the vehicle's own default is ISMC) and their default otherwise."""
+        (the vehicle's own default is ISMC) and their default otherwise. ``gcs_port`` and
+        ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance)."""
         if len(mission.agents) > ports.MAX_VEHICLES:
             raise FleetError(
                 f"{mission.source}: {len(mission.agents)} agents: a fleet holds at most {ports.MAX_VEHICLES}"
@@ -399,6 +497,7 @@ class FleetSpec:
             if why:
                 raise FleetError(f"{mission.source}: agents[{index}].id: {why}")
         controller = _MISSION_CONTROLLERS.get(mission.protocol)
+        gcs_url, api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
         vehicles = [
             VehicleSpec(
                 kind=agent.kind,
@@ -408,6 +507,8 @@ class FleetSpec:
                 y_m=agent.y,
                 heading_rad=agent.heading_rad,
                 controller=controller if agent.kind == "quad" else None,
+                gcs_url=gcs_url,
+                api_url=api_urls[index],
                 speedup=speedup,
                 home=home,
                 params=dict(params or {}),
@@ -434,9 +535,17 @@ def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:
 class Vehicle:
     """A running (or finished) vehicle process of a :class:`Fleet` and its endpoints.
 
-    ``api_url`` is what a MAVSDK script connects to (``udpin://127.0.0.1:14540``),
-    ``mavutil_url`` the same for pymavlink (``udpin:127.0.0.1:14540``), ``gcs_url`` what a
-    ground station listens on (``udpin:127.0.0.1:14550``, shared by the whole fleet).
+    What a client opens for each of the vehicle's two links (the vehicle sends to both,
+    so a client listens, ``udpin``):
+
+    - API link, this vehicle's own port (``api_port``): ``api_url`` for MAVSDK
+      (``udpin://127.0.0.1:14540``), ``mavutil_url`` for pymavlink (``udpin:127.0.0.1:14540``);
+    - GCS link (``gcs_port``): ``gcs_mavsdk_url`` for MAVSDK (``udpin://127.0.0.1:14550``),
+      ``gcs_url`` for pymavlink and MAVProxy's ``--master`` (``udpin:127.0.0.1:14550``).
+
+    The GCS port is shared by the whole fleet: a client listening there hears every
+    vehicle, and pymavlink sends what it writes to every vehicle it has heard (each
+    ignores commands whose target system is not its own).
     """
 
     def __init__(self, spec: VehicleSpec) -> None:
@@ -497,9 +606,21 @@ class Vehicle:
         return client_url(self.spec.api_url, "mavutil")
 
     @property
+    def gcs_port(self) -> int:
+        """UDP port of its GCS link (the fleet's, shared by every vehicle)."""
+        return self.spec.gcs_port
+
+    @property
     def gcs_url(self) -> str:
-        """pymavlink connection string a ground station listens on, e.g. ``udpin:127.0.0.1:14550``."""
+        """pymavlink connection string (and MAVProxy ``--master``) a ground station listens
+        on for the GCS link, e.g. ``udpin:127.0.0.1:14550``; it hears the whole fleet."""
         return client_url(self.spec.gcs_url, "mavutil")
+
+    @property
+    def gcs_mavsdk_url(self) -> str:
+        """MAVSDK connection URL of the GCS link, e.g. ``udpin://127.0.0.1:14550`` (it hears
+        the whole fleet: MAVSDK 4's ``Mavsdk.get_systems()`` lists every vehicle)."""
+        return client_url(self.spec.gcs_url, "mavsdk")
 
     @property
     def pid(self) -> int | None:
@@ -950,6 +1071,9 @@ __all__ = [
     "FleetError",
     "FleetSpec",
     "FleetStartError",
+    "FREE",
+    "FREE_PORT_RANGE",
+    "PortChoice",
     "Vehicle",
     "VehicleSpec",
     "child_environment",
@@ -957,6 +1081,7 @@ __all__ = [
     "default_command",
     "default_ready_timeout_s",
     "endpoint_table",
+    "free_udp_ports",
     "grid_layout",
     "parse_param",
     "plan_problems",

@@ -8,17 +8,19 @@ Concord installed can use it::
 
     @pytest.mark.timeout(60)
     def test_quad_and_rover_beat(sitl_fleet):
-        fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60})
+        fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60}, ports="free")
         for vehicle in fleet.vehicles:
             link = mavutil.mavlink_connection(vehicle.mavutil_url, source_system=255)
             assert link.wait_heartbeat(timeout=10).get_srcSystem() == vehicle.sysid
             link.close()
         # vehicle.api_url is the MAVSDK URL: await mavsdk.add_any_connection(vehicle.api_url)
 
-``sitl_fleet(...)`` returns a started :class:`gcs.launcher.Fleet` (its ``vehicles`` have
-``sysid``, ``kind``, ``api_port``, ``api_url`` for MAVSDK, ``mavutil_url`` for pymavlink);
-every fleet a test started is stopped at teardown. The fleets of one test share the
-default ports, so a test starts one fleet at a time unless it plans ports itself.
+``sitl_fleet(...)`` returns a started :class:`gcs.launcher.Fleet` whose ``vehicles``
+(:class:`gcs.launcher.Vehicle`) carry what a client needs for both links: ``sysid``,
+``kind``, ``api_port``, ``api_url`` (MAVSDK) and ``mavutil_url`` (pymavlink) for the
+vehicle's own API link, and ``gcs_port``, ``gcs_mavsdk_url`` and ``gcs_url`` (pymavlink,
+MAVProxy) for the GCS link the whole fleet shares. Every fleet a test started is stopped
+at teardown.
 """
 
 from __future__ import annotations
@@ -28,11 +30,14 @@ from collections.abc import Callable, Mapping, Sequence
 
 import pytest
 
-from gcs.launcher import Fleet, FleetSpec, default_ready_timeout_s
+from gcs.launcher import FREE, Fleet, FleetSpec, default_ready_timeout_s
+from mission import ports as port_plan
 
 #: Least hard limit on a fleet's start in tests, s (a vehicle not ready by then fails it);
 #: large fleets get :func:`gcs.launcher.default_ready_timeout_s` if that is longer.
 START_TIMEOUT_S = 60.0
+#: The ``ports=`` choices of ``sitl_fleet``: (GCS port, API ports) for FleetSpec.
+PORT_CHOICES = {"default": (port_plan.GCS_PORT, None), "free": (FREE, FREE)}
 
 
 @pytest.fixture
@@ -40,8 +45,8 @@ def sitl_fleet() -> Callable[..., Fleet]:
     """A factory that starts a fleet of ``concord sitl`` processes; all stop at teardown.
 
     ``sitl_fleet(quads=1, rovers=0, *, speedup=1.0, params=None, mission=None,
-    signing_key=None, state_dir=None, controller=None, command=None,
-    start_timeout_s=None)``:
+    signing_key=None, state_dir=None, controller=None, ports="default", spec=None,
+    command=None, start_timeout_s=None)``:
 
     - ``quads``/``rovers``: vehicle counts (instances 0.. with system ids 1.., on a grid),
       or ``mission``: a :class:`mission.missionfile.Mission` or a mission file path (one
@@ -49,9 +54,23 @@ def sitl_fleet() -> Callable[..., Fleet]:
     - ``speedup``, ``params`` (``{"NAME": value}`` for every vehicle), ``signing_key``
       (key file path), ``state_dir`` (one sub-folder per vehicle), ``controller``
       (``"ismc"``/``"lqr"`` for quads): passed to every vehicle;
+    - ``ports``: ``"default"`` is PX4's plan (GCS link to UDP 14550, API link of instance N
+      to 14540 + N), what a QGroundControl or MAVSDK script on this machine expects, so
+      it clashes with a QGroundControl or PX4 SITL already running and two such fleets
+      cannot run at once. ``"free"`` picks loopback ports that are free and unlikely to
+      be picked by a parallel test run (:func:`gcs.launcher.free_udp_ports`), one GCS
+      port for the fleet and one API port a vehicle: tests should use it, and read the
+      ports from the vehicles (``vehicle.gcs_url``, ``vehicle.mavutil_url``, ...);
+    - ``spec``: a :class:`gcs.launcher.FleetSpec` planned by hand (for example
+      ``FleetSpec.from_counts(..., gcs_port="free", api_ports="free")`` with one
+      vehicle's system id replaced), instead of every planning argument above;
     - ``command``: the vehicle program prefix (default ``python -m concord sitl``);
     - ``start_timeout_s``: the start fails (with the vehicle's stderr) if any vehicle is
       not ready by then (default 60 s, or 20 s + 1 s a vehicle if longer).
+
+    Remember that sim time drives the vehicles' timeouts: at ``speedup`` X a client's
+    1 Hz heartbeat is X simulated seconds apart, so raise ``COM_DL_LOSS_T`` (and, for
+    quads armed on the ground, ``COM_DISARM_PRFLT``) accordingly.
     """
     fleets: list[Fleet] = []
 
@@ -65,18 +84,29 @@ def sitl_fleet() -> Callable[..., Fleet]:
         signing_key: str | os.PathLike | None = None,
         state_dir: str | os.PathLike | None = None,
         controller: str | None = None,
+        ports: str = "default",
+        spec: FleetSpec | None = None,
         command: Sequence[str] | None = None,
         start_timeout_s: float | None = None,
     ) -> Fleet:
-        common = {"speedup": speedup, "params": params, "state_dir": state_dir, "signing_key": signing_key}
-        if mission is not None:
-            if isinstance(mission, (str, os.PathLike)):
-                from mission.missionfile import load_mission
-
-                mission = load_mission(mission)
-            spec = FleetSpec.from_mission(mission, **common)
+        if ports not in PORT_CHOICES:
+            raise ValueError(f"ports must be one of {sorted(PORT_CHOICES)}, got {ports!r}")
+        if spec is not None:
+            planned = (mission, params, signing_key, state_dir, controller)
+            if any(v is not None for v in planned) or speedup != 1.0 or ports != "default":
+                raise TypeError("sitl_fleet(spec=...) takes the plan as it is: plan the vehicles in the spec")
         else:
-            spec = FleetSpec.from_counts(quads, rovers, controller=controller, **common)
+            gcs_port, api_ports = PORT_CHOICES[ports]
+            common = {"speedup": speedup, "params": params, "state_dir": state_dir, "signing_key": signing_key,
+                      "gcs_port": gcs_port, "api_ports": api_ports}
+            if mission is not None:
+                if isinstance(mission, (str, os.PathLike)):
+                    from mission.missionfile import load_mission
+
+                    mission = load_mission(mission)
+                spec = FleetSpec.from_mission(mission, **common)
+            else:
+                spec = FleetSpec.from_counts(quads, rovers, controller=controller, **common)
         if start_timeout_s is None:
             start_timeout_s = max(START_TIMEOUT_S, default_ready_timeout_s(len(spec)))
         fleet = Fleet(spec, command=command, ready_timeout_s=start_timeout_s)

@@ -7,7 +7,9 @@ fleet plan), and :mod:`sitl` and :mod:`gcs` may not import each other, so it liv
   ground station listens, as QGroundControl and MAVProxy do.
 - API link of instance N (for MAVSDK or pymavlink scripts): UDP 14540 + N as in PX4,
   except that the sequence steps over 14550, so no API port is ever the GCS port:
-  ``api_port(N) = 14540 + N`` for N < 10, else ``14541 + N``.
+  ``api_port(N) = 14540 + N`` for N < 10, else ``14541 + N``. The same rule with another
+  first port or GCS port (``api_port(N, base, gcs_port)``) plans a fleet away from
+  PX4's ports; picking ports that are free right now is I/O and lives in the launcher.
 - System id of instance N: N + 1 as in PX4, except that it steps over 245, MAVSDK's own
   system id (a vehicle with it would be taken for the script talking to it). 255 is the
   ground stations' id (QGroundControl, MAVProxy, pymavlink's default) and is never a
@@ -28,11 +30,13 @@ RESERVED_SYSIDS = {
 }
 
 
-def api_port(instance: int) -> int:
-    """UDP port of instance ``instance``'s API link: 14540 + N, stepping over 14550."""
+def api_port(instance: int, base: int = API_BASE_PORT, gcs_port: int = GCS_PORT) -> int:
+    """UDP port of instance ``instance``'s API link: ``base`` + N (14540 + N), stepping
+    over ``gcs_port`` (14550) when the sequence reaches it."""
     if instance < 0:
         raise ValueError(f"instance must be ≥ 0, got {instance}")
-    return API_BASE_PORT + instance if API_BASE_PORT + instance < GCS_PORT else API_BASE_PORT + 1 + instance
+    port = base + instance
+    return port + 1 if base <= gcs_port <= port else port
 
 
 def default_sysid(instance: int) -> int:

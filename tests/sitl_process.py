@@ -1,183 +1,138 @@
-"""Real ``concord sitl`` vehicle processes for the integration tests (MAVProxy, pymavlink, fuzz).
+"""One real ``concord sitl`` vehicle for an integration test, and pymavlink client helpers.
 
-:class:`SitlProcess` starts one vehicle on loopback with both of its links sending
-(``udpout``) to two ports of its own, picked from a range derived from this process's
-pid and checked free, so tests never touch PX4's 14540/14550 nor each other. A client
-listens on :attr:`SitlProcess.gcs_client_url` / :attr:`SitlProcess.api_client_url`
-(``udpin:127.0.0.1:PORT``, pymavlink's form). The ``sitl_vehicle`` fixture is a factory
-that stops (SIGTERM, then SIGKILL) every vehicle it started at teardown.
+The ``sitl_vehicle`` fixture is the plugin's ``sitl_fleet`` (:mod:`gcs.pytest_plugin`) with
+one vehicle on free loopback ports (``ports="free"``: never PX4's 14540/14550, nor another
+test's), and with :data:`TEST_PARAMS` on top of the test's own parameters. Its handle
+(:class:`SitlVehicle`) names the two links' client URLs in pymavlink's form,
+``gcs_client_url`` and ``api_client_url`` (``udpin:127.0.0.1:PORT``), and stops, kills and
+restarts the process; the fleet stops it at teardown in any case.
 
-The child runs without ``PYTHONDONTWRITEBYTECODE`` (so the big generated dialect is
-imported from its ``.pyc``); its stdout and stderr are drained by a thread into
-:attr:`SitlProcess.output`, so a failing test can show them.
+The helpers below it (:func:`connect`, :func:`wait_for`, :func:`read_param`,
+:func:`set_param`, :func:`command`, :func:`int_bits`, :func:`int_carried`) are what the
+tests' pymavlink ground stations share.
 """
 
 from __future__ import annotations
 
-import itertools
+import dataclasses
 import os
 import signal
-import socket
 import struct
 import subprocess
-import sys
-import threading
 import time
-from collections import deque
-from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
 
-ROOT = Path(__file__).resolve().parents[1]
-READY_TIMEOUT_S = 30.0
-_PORT_LOW, _PORT_SPAN = 20000, 30000  # 20000..49999: above PX4's ports, below the ephemeral range
-_ports = itertools.count()
+from gcs.launcher import FREE, Fleet, FleetSpec, Vehicle
 
-#: parameters every test vehicle gets (by kind): sim time runs X times faster, so a client's
-#: 1 Hz heartbeat is X sim seconds apart, and an armed quad on the ground would disarm itself
-QUIET_PARAMS = {"quad": {"COM_DL_LOSS_T": 3600, "COM_DISARM_PRFLT": 3600}, "rover": {"COM_DL_LOSS_T": 3600}}
-
-
-def _free(port: int) -> bool:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    try:
-        s.bind(("127.0.0.1", port))
-        return True
-    except OSError:
-        return False
-    finally:
-        s.close()
+#: Parameters every test vehicle gets, by kind. Sim time runs X times faster than the wall
+#: clock, so a client's 1 Hz heartbeat is X simulated seconds apart (the GCS-link failsafe
+#: would fire), and a quad armed on the ground for a while would disarm itself
+#: (a rover has no COM_DISARM_PRFLT: it would refuse the flag).
+TEST_PARAMS = {"quad": {"COM_DL_LOSS_T": 3600, "COM_DISARM_PRFLT": 3600}, "rover": {"COM_DL_LOSS_T": 3600}}
 
 
-def free_ports(n: int) -> list[int]:
-    """``n`` UDP ports on loopback, from a pid-derived range, free when asked."""
-    base = _PORT_LOW + (os.getpid() * 37) % _PORT_SPAN
-    found: list[int] = []
-    while len(found) < n:
-        port = _PORT_LOW + (base - _PORT_LOW + next(_ports)) % _PORT_SPAN
-        if port not in (14540, 14550) and _free(port):
-            found.append(port)
-    return found
+class SitlVehicle:
+    """One started vehicle of the ``sitl_vehicle`` fixture: a one-vehicle :class:`Fleet`.
 
+    Anything else is the launcher's :class:`gcs.launcher.Vehicle` (``sysid``, ``kind``,
+    ``api_port``, ``gcs_port``, ``api_url`` for MAVSDK, ``running``, ``process``,
+    ``ready_line``, ``stdout``, ``stderr``, ``spec``, ...).
+    """
 
-def child_env() -> dict[str, str]:
-    """This environment without PYTHONDONTWRITEBYTECODE, with the repo importable."""
-    env = dict(os.environ)
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH", "")) if p)
-    return env
+    def __init__(self, fleet: Fleet, again) -> None:
+        self.fleet = fleet
+        self.vehicle: Vehicle = fleet.vehicles[0]
+        self.stop_s: float | None = None  #: wall seconds from the stop signal to the exit
+        self._again = again
 
-
-class SitlProcess:
-    """One ``concord sitl`` process (see the module docstring); :meth:`start` it."""
-
-    def __init__(self, kind: str = "quad", *, speedup: float = 2.0, params: dict | None = None,
-                 state_dir: str | os.PathLike | None = None, signing_key: str | os.PathLike | None = None,
-                 sysid: int = 1, ports: tuple[int, int] | None = None) -> None:
-        self.kind, self.speedup, self.sysid = kind, speedup, sysid
-        self.params = {**QUIET_PARAMS[kind], **(params or {})}
-        self.state_dir, self.signing_key = state_dir, signing_key
-        self.gcs_port, self.api_port = ports or free_ports(2)
-        self.process: subprocess.Popen | None = None
-        self.output: deque[str] = deque(maxlen=400)
-        self._ready = threading.Event()
-        self.ready_line = ""
+    def __getattr__(self, name: str):
+        if name in ("fleet", "vehicle"):  # not set yet: no recursion
+            raise AttributeError(name)
+        return getattr(self.vehicle, name)
 
     @property
     def gcs_client_url(self) -> str:
         """Where a GCS listens for this vehicle's GCS link (pymavlink URL)."""
-        return f"udpin:127.0.0.1:{self.gcs_port}"
+        return self.vehicle.gcs_url
 
     @property
     def api_client_url(self) -> str:
         """Where an API client listens for this vehicle's API link (pymavlink URL)."""
-        return f"udpin:127.0.0.1:{self.api_port}"
+        return self.vehicle.mavutil_url
 
-    def argv(self) -> list[str]:
-        """The vehicle's command line."""
-        argv = [sys.executable, "-m", "concord", "sitl", self.kind, "--sysid", str(self.sysid),
-                "--gcs-url", f"udpout:127.0.0.1:{self.gcs_port}", "--api-url", f"udpout:127.0.0.1:{self.api_port}",
-                "--speedup", f"{self.speedup:g}"]
-        if self.state_dir is not None:
-            argv += ["--state-dir", str(self.state_dir)]
-        if self.signing_key is not None:
-            argv += ["--signing-key", str(self.signing_key)]
-        for name, value in self.params.items():
-            argv += ["--param", f"{name}={value}"]
-        return argv
-
-    def start(self, timeout_s: float = READY_TIMEOUT_S) -> SitlProcess:
-        """Start the process and wait for its ready line (fails the test if it does not come)."""
-        self._ready.clear()
-        self.ready_line = ""
-        self.process = subprocess.Popen(self.argv(), cwd=ROOT, env=child_env(), stdin=subprocess.DEVNULL,
-                                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1)
-        threading.Thread(target=self._drain, args=(self.process,), daemon=True).start()
-        if not self._ready.wait(timeout_s):
-            self.kill()
-            pytest.fail(f"vehicle not ready in {timeout_s} s:\n{self.tail()}")
-        if self.process.poll() is not None:
-            pytest.fail(f"vehicle exited with {self.process.returncode}:\n{self.tail()}")
-        return self
-
-    def _drain(self, process: subprocess.Popen) -> None:
-        for line in process.stdout:
-            line = line.rstrip("\n")
-            self.output.append(line)
-            if "ready" in line and not self._ready.is_set():
-                self.ready_line = line
-                self._ready.set()
-        self._ready.set()  # exited: let start() see it
+    @property
+    def output(self) -> list[str]:
+        """The last lines it printed: stdout's, then stderr's."""
+        return [*self.vehicle.stdout, *self.vehicle.stderr]
 
     def tail(self, lines: int = 40) -> str:
-        """The last lines the vehicle printed (stdout and stderr)."""
-        return "\n".join(list(self.output)[-lines:])
+        """The last lines the vehicle printed (stdout, then stderr)."""
+        return "\n".join(list(self.vehicle.stdout)[-lines:] + ["--- stderr:"] + list(self.vehicle.stderr)[-lines:])
 
-    def running(self) -> bool:
-        """Whether the process is alive."""
-        return self.process is not None and self.process.poll() is None
-
-    def stop(self, timeout_s: float = 5.0) -> int | None:
-        """SIGTERM and wait (SIGKILL after ``timeout_s``); the exit status."""
-        p = self.process
-        if p is None:
-            return None
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
+    def stop(self, sig: int = signal.SIGTERM, timeout_s: float = 5.0) -> int | None:
+        """Send ``sig`` (SIGTERM, or SIGINT as a terminal's Ctrl-C), wait up to ``timeout_s``
+        for the exit (timed in :attr:`stop_s`), then let the fleet reap it (SIGKILL if it
+        is still there) and read its output to the end; the exit status."""
+        process = self.vehicle.process
+        t0 = time.monotonic()
+        if process.poll() is None:
+            process.send_signal(sig)
             try:
-                p.wait(timeout_s)
+                process.wait(timeout_s)
             except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
-        time.sleep(0.05)  # let the drain thread read the summary line
-        return p.returncode
+                pass
+        self.stop_s = time.monotonic() - t0
+        self.fleet.stop()
+        return self.vehicle.returncode
 
     def kill(self) -> None:
-        """SIGKILL (``kill -9``) and reap."""
-        p = self.process
-        if p is not None and p.poll() is None:
-            p.kill()
-            p.wait(5)
+        """SIGKILL (``kill -9``), reap, and read its output to the end."""
+        process = self.vehicle.process
+        if process.poll() is None:
+            process.kill()
+            process.wait(5)
+        self.fleet.stop()
+
+    def restart(self) -> SitlVehicle:
+        """Stop it if it runs, and start the same plan again (same ports, system id,
+        parameters, state directory): the new process's handle."""
+        self.stop()
+        return self._again(self.fleet.spec)
 
     def summary(self) -> str:
         """The vehicle's exit summary line ("... stopped (...) ..."), or "" before it stops."""
-        return next((line for line in reversed(self.output) if " stopped (" in line), "")
+        return next((line for line in reversed(self.vehicle.stdout) if " stopped (" in line), "")
 
 
 @pytest.fixture
-def sitl_vehicle():
-    """Factory: ``sitl_vehicle(kind, **SitlProcess options)`` → a started vehicle; all stop at teardown."""
-    started: list[SitlProcess] = []
+def sitl_vehicle(sitl_fleet):
+    """Factory: ``sitl_vehicle(kind="quad", *, speedup=2.0, params=None, state_dir=None,
+    signing_key=None, **fields)`` → a started :class:`SitlVehicle`.
 
-    def start(kind: str = "quad", **options) -> SitlProcess:
-        vehicle = SitlProcess(kind, **options)
-        started.append(vehicle)
-        return vehicle.start()
+    ``sitl_fleet`` with one vehicle of ``kind`` on free ports; its parameters are
+    :data:`TEST_PARAMS` updated with ``params``; ``state_dir`` is the fleet's (the
+    vehicle keeps its files in ``state_dir/vehicle-<sysid>``); ``fields`` replace the
+    planned :class:`gcs.launcher.VehicleSpec`'s (``sysid=7``, ``instance=4``, ``x_m``,
+    ``y_m``, ``heading_rad``, ``controller``, ...). Every vehicle stops at teardown.
+    """
 
-    yield start
-    for vehicle in started:
-        vehicle.stop()
+    def start(kind: str = "quad", *, speedup: float = 2.0, params: dict | None = None,
+              state_dir: str | os.PathLike | None = None, signing_key: str | os.PathLike | None = None,
+              **fields) -> SitlVehicle:
+        spec = FleetSpec.from_counts(
+            int(kind == "quad"), int(kind == "rover"), speedup=speedup, params={**TEST_PARAMS[kind], **(params or {})},
+            state_dir=state_dir, signing_key=signing_key, gcs_port=FREE, api_ports=FREE,
+        )
+        if fields:
+            spec = FleetSpec((dataclasses.replace(spec.vehicles[0], **fields),))
+        return again(spec)
+
+    def again(spec: FleetSpec) -> SitlVehicle:
+        return SitlVehicle(sitl_fleet(spec=spec), again)
+
+    return start
 
 
 # --- pymavlink client helpers ------------------------------------------------------------

@@ -19,6 +19,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs.launcher import (
+    FREE_PORT_RANGE,
     Fleet,
     FleetError,
     FleetSpec,
@@ -26,6 +27,7 @@ from gcs.launcher import (
     VehicleSpec,
     child_environment,
     client_url,
+    free_udp_ports,
     grid_layout,
     parse_param,
     plan_problems,
@@ -105,6 +107,72 @@ def test_any_fleet_up_to_250_plans_without_collisions(n, data):
     assert len({v.api_port for v in vs}) == n and ports.GCS_PORT not in {v.api_port for v in vs}
     assert {v.gcs_port for v in vs} == {ports.GCS_PORT}
     assert plan_problems(vs) == []
+
+
+def test_the_port_rule_with_another_first_port_or_gcs_port():
+    assert [ports.api_port(n, 20000, 20002) for n in range(4)] == [20000, 20001, 20003, 20004]
+    assert [ports.api_port(n, 20000, 14550) for n in range(3)] == [20000, 20001, 20002]  # GCS port below
+    spec = FleetSpec.from_counts(12, 0, gcs_port=14545)
+    assert [v.api_port for v in spec.vehicles] == [*range(14540, 14545), *range(14546, 14553)]
+    assert {v.gcs_url for v in spec.vehicles} == {"udpout:127.0.0.1:14545"}
+    spec = FleetSpec.from_counts(1, 2, api_ports=30000)
+    assert [v.api_url for v in spec.vehicles] == [f"udpout:127.0.0.1:{30000 + n}" for n in range(3)]
+    assert {v.gcs_port for v in spec.vehicles} == {ports.GCS_PORT}
+
+
+def _bindable(port: int) -> bool:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def test_free_ports_are_free_distinct_and_away_from_px4s():
+    import socket
+
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("127.0.0.1", 0))
+    try:
+        first = FleetSpec.from_counts(3, 2, gcs_port="free", api_ports="free")
+        second = FleetSpec.from_counts(1, 0, gcs_port="free", api_ports="free")
+        low, high = FREE_PORT_RANGE
+        for spec in (first, second):
+            used = {v.api_port for v in spec.vehicles} | {v.gcs_port for v in spec.vehicles}
+            assert len({v.gcs_port for v in spec.vehicles}) == 1  # one GCS port for the fleet
+            assert len(used) == len(spec) + 1 and all(low <= p < high for p in used)
+            assert all(_bindable(p) for p in used)
+            assert plan_problems(spec.vehicles) == []
+        ports_of = [{v.api_port for v in s.vehicles} | {s.vehicles[0].gcs_port} for s in (first, second)]
+        assert not ports_of[0] & ports_of[1]  # one process never hands out a port twice
+        assert taken.getsockname()[1] not in free_udp_ports(200)
+    finally:
+        taken.close()
+    assert free_udp_ports(0) == []
+    given_gcs = FleetSpec.from_counts(0, 3, gcs_port=14550, api_ports="free")
+    assert {v.gcs_port for v in given_gcs.vehicles} == {14550}
+    assert len({v.api_port for v in given_gcs.vehicles}) == 3
+    fixed_api = FleetSpec.from_counts(2, 0, gcs_port="free")
+    assert [v.api_port for v in fixed_api.vehicles] == [14540, 14541]
+    mission = parse_mission((EXAMPLES / "ch6-ismc.toml").read_text(), "ch6-ismc.toml")
+    from_file = FleetSpec.from_mission(mission, gcs_port="free", api_ports="free")
+    assert len({v.api_port for v in from_file.vehicles} | {from_file.vehicles[0].gcs_port}) == 5
+    assert ports.GCS_PORT not in {v.gcs_port for v in from_file.vehicles}
+
+
+@pytest.mark.parametrize(("choice", "message"), [
+    ({"gcs_port": "any"}, "gcs_port must be a UDP port number or 'free', got 'any'"),
+    ({"gcs_port": None}, "gcs_port must be"),
+    ({"gcs_port": 70000}, "gcs_port must be"),
+    ({"api_ports": True}, "api_ports must be"),
+    ({"api_ports": 65534}, "3 API ports from 65534 do not fit below 65536"),
+])  # fmt: skip
+def test_bad_port_choices_are_refused(choice, message):
+    with pytest.raises(FleetError, match=message):
+        FleetSpec.from_counts(2, 1, **choice)
 
 
 def test_more_than_250_vehicles_are_refused():
@@ -264,6 +332,9 @@ def test_start_and_stop(fake_env):
         assert "5x" in fleet.vehicles[0].ready_line
         assert fleet.by_sysid(4).api_url == "udpin://127.0.0.1:14543"
         assert fleet.by_sysid(4).mavutil_url == "udpin:127.0.0.1:14543"
+        assert fleet.by_sysid(4).gcs_url == "udpin:127.0.0.1:14550"
+        assert fleet.by_sysid(4).gcs_mavsdk_url == "udpin://127.0.0.1:14550"
+        assert (fleet.by_sysid(4).api_port, fleet.by_sysid(4).gcs_port) == (14543, 14550)
         pids = [v.pid for v in fleet.vehicles]
         t0 = time.monotonic()
     assert time.monotonic() - t0 < 2.0
@@ -392,6 +463,9 @@ def test_no_orphans_when_the_launcher_is_killed_or_exits(fake_env, how):
         (["--quads", "1", "--colour", "red"], "unrecognized arguments: --colour red"),
         (["--mission", "/nonexistent.toml"], "invalid mission: /nonexistent.toml: file: cannot read"),
         (["--mission", str(EXAMPLES / "ch6-ismc.toml"), "--quads", "1"], "either --mission FILE or --quads"),
+        (["--quads", "1", "--gcs-port", "0"], "argument --gcs-port: expected a UDP port (1 to 65535) or 'free'"),
+        (["--quads", "1", "--api-ports", "any"], "argument --api-ports: expected a UDP port"),
+        (["--quads", "3", "--api-ports", "65534"], "3 API ports from 65534 do not fit below 65536"),
     ],
 )
 def test_fleet_up_bad_flags_exit_2_with_one_line(capsys, argv, message):
@@ -475,6 +549,21 @@ def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
 
 
 @pytest.mark.timeout(30)
+def test_fleet_up_on_ports_of_ones_choice():
+    proc, lines = fleet_up("--quads", "1", "--rovers", "1", "--gcs-port", "free", "--api-ports", "24000")
+    try:
+        rows = [line.split() for line in lines[2:4]]
+        gcs = rows[0][-2]
+        assert gcs.startswith("udpin:127.0.0.1:") and gcs != "udpin:127.0.0.1:14550" and rows[1][-2] == gcs
+        assert [r[-3] for r in rows] == ["udpin://127.0.0.1:24000", "udpin://127.0.0.1:24001"]
+        assert f"every vehicle sends to UDP 127.0.0.1:{gcs.rsplit(':', 1)[1]}" in lines[6]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=10)
+    assert proc.returncode == 0
+
+
+@pytest.mark.timeout(30)
 def test_fleet_up_killed_leaves_no_vehicle_behind():
     proc, lines = fleet_up("--mission", str(EXAMPLES / "ch6-ismc.toml"))
     pids = table_pids(lines)
@@ -523,6 +612,26 @@ def test_sitl_fleet_fixture_with_the_fake_vehicle(sitl_fleet, fake_env, tmp_path
     other = sitl_fleet(mission=EXAMPLES / "ch6-ismc.toml", command=FAKE)  # ports clash with the first: fine for fakes
     assert [v.sysid for v in other.vehicles] == [1, 2, 3, 4]
     assert "--controller=ismc" in other.vehicles[3].spec.argv()
+    assert {v.gcs_port for v in fleet.vehicles + other.vehicles} == {ports.GCS_PORT}
+    assert [v.api_port for v in other.vehicles] == [14540, 14541, 14542, 14543]  # PX4's, by default
+
+
+@pytest.mark.timeout(30)
+def test_sitl_fleet_free_ports_and_a_spec_of_ones_own(sitl_fleet, fake_env):
+    fake_env("")
+    a = sitl_fleet(quads=2, ports="free", command=FAKE)
+    b = sitl_fleet(mission=EXAMPLES / "ch6-ismc.toml", ports="free", command=FAKE)
+    used = [v.api_port for v in a.vehicles + b.vehicles] + [a.vehicles[0].gcs_port, b.vehicles[0].gcs_port]
+    assert len(set(used)) == len(used) and ports.GCS_PORT not in used and ports.API_BASE_PORT not in used
+    assert f"GCS udpout:127.0.0.1:{b.vehicles[2].gcs_port}, API udpout:127.0.0.1:{b.vehicles[2].api_port}" in (
+        b.vehicles[2].ready_line)
+    planned = FleetSpec((dataclasses.replace(FleetSpec.from_counts(0, 1).vehicles[0], sysid=9),))
+    c = sitl_fleet(spec=planned, command=FAKE)
+    assert c.spec is planned and c.vehicles[0].ready_line.startswith("concord sitl rover: system 9,")
+    with pytest.raises(ValueError, match="ports must be one of"):
+        sitl_fleet(ports="px4")
+    with pytest.raises(TypeError, match="takes the plan as it is"):
+        sitl_fleet(spec=planned, speedup=2.0)
 
 
 def test_the_plugin_is_registered():
@@ -551,7 +660,7 @@ needs_sitl = pytest.mark.skipif(not _have_sitl(), reason="`concord sitl` does no
 def test_real_quad_and_rover_send_heartbeats_on_their_api_ports(sitl_fleet):
     from pymavlink import mavutil
 
-    fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60})
+    fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60}, ports="free")
     for v in fleet.vehicles:
         link = mavutil.mavlink_connection(v.mavutil_url, source_system=255, dialect="common")
         try:
@@ -568,7 +677,8 @@ def test_real_quad_and_rover_send_heartbeats_on_their_api_ports(sitl_fleet):
 @pytest.mark.timeout(60)
 def test_real_vehicle_accepts_every_flag_the_launcher_writes(tmp_path):
     spec = FleetSpec.from_counts(
-        1, 1, speedup=2.0, state_dir=tmp_path, home=(43.07, -89.4, 270.0), controller="lqr", spacing_m=2.0
+        1, 1, speedup=2.0, state_dir=tmp_path, home=(43.07, -89.4, 270.0), controller="lqr", spacing_m=2.0,
+        gcs_port="free", api_ports="free",
     )
     with Fleet(spec, ready_timeout_s=45) as fleet:
         assert all(v.running for v in fleet.vehicles)
@@ -580,12 +690,13 @@ def test_real_vehicle_accepts_every_flag_the_launcher_writes(tmp_path):
 def test_real_fleet_up_from_a_mission_reaches_the_gcs_port_and_stops_on_ctrl_c():
     from pymavlink import mavutil
 
-    gcs_link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{ports.GCS_PORT}", source_system=255, dialect="common")
+    (gcs_port,) = free_udp_ports(1)  # (not PX4's 14550: a QGroundControl may be running)
+    gcs_link = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="common")
     proc = None
     try:
         proc = subprocess.Popen(
             [sys.executable, "-m", "concord", "fleet", "up", "--mission", str(EXAMPLES / "ch6-ismc.toml"),
-             "--speedup", "5"],
+             "--speedup", "5", f"--gcs-port={gcs_port}", "--api-ports=free"],
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
         )  # fmt: skip
         lines = []

@@ -28,7 +28,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from tests.sitl_process import child_env, connect, int_bits, read_param, sitl_vehicle, wait_for  # noqa: F401
+from gcs.launcher import child_environment
+from tests.sitl_process import connect, int_bits, read_param, sitl_vehicle, wait_for  # noqa: F401
 
 HERE = Path(__file__).resolve().parent
 MAVPROXY = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) or shutil.which("mavproxy.py")
@@ -46,8 +47,8 @@ class MAVProxy:
         argv = [MAVPROXY, f"--master={master}", "--source-system=255", f"--state-basedir={workdir}",
                 f"--default-modules={MODULES}"]
         argv += [f"--load-module={m}" for m in load]
-        env = child_env()
-        env["PYTHONPATH"] = os.pathsep.join((str(HERE), env["PYTHONPATH"]))
+        env = child_environment()  # (writes its .pyc files)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (str(HERE), env.get("PYTHONPATH", "")) if p)
         env["HOME"] = str(workdir)  # no ~/.mavinit.scr or ~/.mavproxy of the user's
         env.pop("DISPLAY", None)
         self.process = subprocess.Popen(argv, cwd=workdir, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,

@@ -1,6 +1,6 @@
 """Issue 4 acceptance: MAVSDK-Python scripts fly real ``concord sitl`` processes on loopback.
 
-Three scripts, each against its own vehicle process on private ports:
+Three scripts, each against its own vehicle process on free ports (``sitl_vehicle``):
 
 - the native ``mavsdk.asyncio`` API (MAVSDK-Python 4.x) flies a quadrotor through health,
   home, takeoff altitude, arm, takeoff, goto, a four-item mission, offboard, return, land;
@@ -10,14 +10,14 @@ Three scripts, each against its own vehicle process on private ports:
 
 Sim time drives the vehicles' timeouts while MAVSDK's heartbeats come at 1 Hz wall time,
 so the GCS-link failsafe and the no-takeoff auto-disarm are pushed out of the way with
-parameters. Every wait is bounded, and each test has a hard ``pytest.mark.timeout``.
+parameters (``tests.sitl_process.TEST_PARAMS``). Every wait is bounded, and each test has
+a hard ``pytest.mark.timeout``.
 """
 
 from __future__ import annotations
 
 import asyncio
 import math
-import os
 import socket
 import time
 
@@ -25,54 +25,19 @@ import pytest
 
 pytest.importorskip("mavsdk.asyncio")  # the native API of MAVSDK-Python 4.x
 
-from gcs.launcher import Fleet, FleetSpec, VehicleSpec  # noqa: E402
+from tests.sitl_process import sitl_vehicle  # noqa: E402, F401  (a fixture)
 
 #: simulated seconds per wall second, per kind (the robot's 50 Hz loop is cheap)
 SPEEDUP = {"quad": 4.0, "rover": 5.0}
-#: per kind: the robot has no auto-disarm before takeoff
-PARAMS = {"quad": {"COM_DL_LOSS_T": 3600, "COM_DISARM_PRFLT": 3600}, "rover": {"COM_DL_LOSS_T": 3600}}
 #: metres per degree of latitude (and of longitude at the default home, 47.4° N)
 M_PER_DEG_LAT = 111_320.0
 
 
-def _free_udp_port(start: int) -> int:
-    for port in range(start, start + 400, 2):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as a, \
-                socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as b:
-            try:
-                a.bind(("127.0.0.1", port))
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free UDP port pair")
-
-
 def _free_tcp_port() -> int:
+    """A TCP port for mavsdk_server's gRPC (the kernel picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-_next_port = [20000 + 20 * (os.getpid() % 1400)]
-
-
-@pytest.fixture
-def vehicle():
-    fleets = []
-
-    def start(kind: str):
-        port = _free_udp_port(_next_port[0])
-        _next_port[0] = port + 2
-        spec = VehicleSpec(kind=kind, instance=0, sysid=1, api_url=f"udpout:127.0.0.1:{port}",
-                           gcs_url=f"udpout:127.0.0.1:{port + 1}", speedup=SPEEDUP[kind], params=PARAMS[kind])
-        fleet = Fleet(FleetSpec((spec,)), ready_timeout_s=30.0)
-        fleets.append(fleet)
-        return fleet.start().vehicles[0]
-
-    yield start
-    for fleet in fleets:
-        fleet.stop()
 
 
 # --- geometry --------------------------------------------------------------------------
@@ -228,14 +193,14 @@ async def fly_native(url: str, kind: str) -> None:
 
 
 @pytest.mark.timeout(90)
-def test_mavsdk_native_quad_flies_the_whole_script(vehicle):
-    v = vehicle("quad")
+def test_mavsdk_native_quad_flies_the_whole_script(sitl_vehicle):
+    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"])
     asyncio.run(asyncio.wait_for(fly_native(v.api_url, "quad"), 80.0))
 
 
 @pytest.mark.timeout(90)
-def test_mavsdk_native_rover_drives_the_whole_script(vehicle):
-    v = vehicle("rover")
+def test_mavsdk_native_rover_drives_the_whole_script(sitl_vehicle):
+    v = sitl_vehicle("rover", speedup=SPEEDUP["rover"])
     asyncio.run(asyncio.wait_for(fly_native(v.api_url, "rover"), 80.0))
 
 
@@ -310,7 +275,7 @@ async def fly_classic(url: str, grpc_port: int) -> None:
 
 @pytest.mark.timeout(90)
 @pytest.mark.filterwarnings("ignore:path is deprecated:DeprecationWarning")  # mavsdk_grpc's own
-def test_mavsdk_classic_system_api_flies_a_quad(vehicle):
+def test_mavsdk_classic_system_api_flies_a_quad(sitl_vehicle):
     pytest.importorskip("mavsdk_grpc")
-    v = vehicle("quad")
+    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"])
     asyncio.run(asyncio.wait_for(fly_classic(v.api_url, _free_tcp_port()), 80.0))

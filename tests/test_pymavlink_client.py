@@ -17,7 +17,6 @@ from pymavlink import mavutil, mavwp
 
 from mission.frames import GeoOrigin
 from tests.sitl_process import (  # noqa: F401  (sitl_vehicle is the fixture)
-    SitlProcess,
     command,
     connect,
     int_bits,
@@ -121,33 +120,27 @@ def test_param_set_survives_kill_9_and_restart(sitl_vehicle, tmp_path):
     vehicle.kill()  # kill -9: no clean shutdown, no chance to save anything late
     assert vehicle.process.returncode == -9
     conn.close()
-    again = SitlProcess("quad", speedup=2.0, state_dir=state)
-    again.start()
-    try:
-        conn = connect(again.gcs_client_url)
-        assert read_param(conn, "MIS_TAKEOFF_ALT").param_value == pytest.approx(2.25)
-        assert int_bits(read_param(conn, "FLT_LAW").param_value) == 0
-        assert read_param(conn, "NAV_ACC_RAD").param_value == pytest.approx(0.2)  # untouched default
-        # a burst of sets cut by kill -9 part-way: the restarted vehicle has one of the values
-        # (the files are replaced atomically), never a broken file
-        sent = [round(0.5 + 0.05 * i, 2) for i in range(40)]
-        for value in sent:
-            conn.param_set_send("MIS_TAKEOFF_ALT", value, REAL32)
-        time.sleep(0.05)
-        again.kill()
-        conn.close()
-    finally:
-        again.stop()
-    third = SitlProcess("quad", speedup=2.0, state_dir=state)
-    third.start()
-    try:
-        conn = connect(third.gcs_client_url)
-        value = read_param(conn, "MIS_TAKEOFF_ALT").param_value
-        assert round(value, 2) in [2.25, *sent], value
-        assert int_bits(read_param(conn, "FLT_LAW").param_value) == 0
-        conn.close()
-    finally:
-        third.stop()
+    again = vehicle.restart()  # the same command line: same --state-dir, ports and system id
+    conn = connect(again.gcs_client_url)
+    assert read_param(conn, "MIS_TAKEOFF_ALT").param_value == pytest.approx(2.25)
+    assert int_bits(read_param(conn, "FLT_LAW").param_value) == 0
+    assert read_param(conn, "NAV_ACC_RAD").param_value == pytest.approx(0.2)  # untouched default
+    # a burst of sets cut by kill -9 part-way: the restarted vehicle has one of the values
+    # (the files are replaced atomically), never a broken file
+    sent = [round(0.5 + 0.05 * i, 2) for i in range(40)]
+    for value in sent:
+        conn.param_set_send("MIS_TAKEOFF_ALT", value, REAL32)
+    time.sleep(0.05)
+    again.kill()
+    assert again.process.returncode == -9
+    conn.close()
+    third = again.restart()
+    conn = connect(third.gcs_client_url)
+    value = read_param(conn, "MIS_TAKEOFF_ALT").param_value
+    assert round(value, 2) in [2.25, *sent], value
+    assert int_bits(read_param(conn, "FLT_LAW").param_value) == 0
+    conn.close()
+    third.stop()
     assert not any("params:" in line for line in third.output), third.tail()  # no load problems
 
 

@@ -1,12 +1,16 @@
 """``concord sitl`` as a real process on loopback: ready line, heartbeats, commands,
 signing, parameters, signals, bad flags, and a parent that dies.
 
-Every test listens on ports the kernel picks (never 14540/14550) and has a hard timeout.
+The vehicles are started by the ``sitl_vehicle`` fixture (the plugin's ``sitl_fleet`` on
+free ports, never 14540/14550); the tests of bad flags and of a dying parent run the
+command themselves, since the command line and the process tree are what they test.
+Every test has a hard timeout.
 """
 
 from __future__ import annotations
 
-import os
+import argparse
+import math
 import re
 import signal
 import socket
@@ -19,168 +23,160 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
+from gcs.launcher import child_environment
+from tests.sitl_process import sitl_vehicle  # noqa: F401  (a fixture)
+
 ROOT = Path(__file__).resolve().parents[1]
 READY = re.compile(r"^concord sitl (quad|rover): system (\d+), GCS (\S+), API (\S+), ([\d.]+)x, ready$")
 KEY_HEX = "00112233445566778899aabbccddeeff00112233445566778899aabbccddeeff"
 
 
-def _env() -> dict:
-    env = dict(os.environ)
-    env.pop("PYTHONDONTWRITEBYTECODE", None)  # let the vehicle's .pyc files be written (start-up time)
-    return env
-
-
-def _listen() -> mavutil.mavfile:
-    """A pymavlink ground station on a free loopback port."""
-    conn = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=255, source_component=190,
-                                      dialect="common")
-    return conn
+def _listen(url: str = "udpin:127.0.0.1:0") -> mavutil.mavfile:
+    """A pymavlink ground station (system 255, component 190) listening at ``url``."""
+    return mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
 
 
 def _port(conn) -> int:
     return conn.port.getsockname()[1]
 
 
-class Vehicle:
-    """A ``python -m concord sitl`` child with a GCS and an API listener of its own."""
+def _heartbeat(conn, timeout: float = 10.0):
+    return conn.recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
 
-    def __init__(self, kind: str = "rover", *extra: str, speedup: float = 5.0) -> None:
-        self.gcs, self.api = _listen(), _listen()
-        self.argv = [sys.executable, "-m", "concord", "sitl", kind, f"--gcs-url=udpout:127.0.0.1:{_port(self.gcs)}",
-                     f"--api-url=udpout:127.0.0.1:{_port(self.api)}", f"--speedup={speedup:g}", *extra]
-        self.t0 = time.monotonic()
-        self.proc = subprocess.Popen(self.argv, cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True)
-        self.ready = self.proc.stdout.readline().rstrip("\n")
-        self.ready_s = time.monotonic() - self.t0
 
-    def heartbeat(self, conn=None, timeout: float = 10.0):
-        return (conn or self.gcs).recv_match(type="HEARTBEAT", blocking=True, timeout=timeout)
-
-    def wait(self, conn, kind: str, timeout: float = 5.0, **fields):
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            msg = conn.recv_match(type=kind, blocking=True, timeout=deadline - time.monotonic())
-            if msg is not None and all(getattr(msg, k) == v for k, v in fields.items()):
-                return msg
-        return None
-
-    def stop(self, sig: int = signal.SIGTERM) -> tuple[int, str, str, float]:
-        t = time.monotonic()
-        self.proc.send_signal(sig)
-        out, err = self.proc.communicate(timeout=10)
-        return self.proc.returncode, out, err, time.monotonic() - t
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.communicate()
-        self.gcs.close()
-        self.api.close()
+def _wait(conn, kind: str, timeout: float = 5.0, **fields):
+    """The first ``kind`` message whose ``fields`` have the given values, or None."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=kind, blocking=True, timeout=deadline - time.monotonic())
+        if msg is not None and all(getattr(msg, k) == v for k, v in fields.items()):
+            return msg
+    return None
 
 
 @pytest.fixture
-def vehicles():
-    made: list[Vehicle] = []
+def listen():
+    """Factory: ``listen(url)`` → a :func:`_listen` ground station, closed at teardown."""
+    made: list = []
 
-    def make(*args, **kwargs) -> Vehicle:
-        v = Vehicle(*args, **kwargs)
-        made.append(v)
-        return v
+    def make(url: str) -> mavutil.mavfile:
+        made.append(_listen(url))
+        return made[-1]
 
     yield make
-    for v in made:
-        v.close()
+    for conn in made:
+        conn.close()
 
 
 def _run(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "concord", "sitl", *args], cwd=ROOT, env=_env(), text=True,
-                          capture_output=True, timeout=timeout)
+    return subprocess.run([sys.executable, "-m", "concord", "sitl", *args], cwd=ROOT, env=child_environment(),
+                          text=True, capture_output=True, timeout=timeout)
+
+
+def test_instance_gives_the_default_system_id_and_ports():
+    from sitl import process
+
+    args = process.add_arguments(argparse.ArgumentParser(prog=process.PROG)).parse_args(["rover", "--instance=4"])
+    vehicle = process.Vehicle(args)  # opens its sockets (sending nothing) and builds the autopilot
+    try:
+        assert vehicle.ready_line() == (
+            "concord sitl rover: system 5, GCS udpout:127.0.0.1:14550, API udpout:127.0.0.1:14544, 1x, ready")
+    finally:
+        vehicle.close()
 
 
 @pytest.mark.timeout(60)
-def test_rover_ready_line_heartbeats_and_clean_stop(vehicles):
-    v = vehicles("rover", "--instance=4")
-    m = READY.match(v.ready)
-    assert m, v.ready
-    assert m.groups() == ("rover", "5", f"udpout:127.0.0.1:{_port(v.gcs)}", f"udpout:127.0.0.1:{_port(v.api)}", "5")
-    for conn in (v.gcs, v.api):
-        hb = v.heartbeat(conn)
+def test_rover_ready_line_heartbeats_and_clean_stop(sitl_vehicle, listen):
+    v = sitl_vehicle("rover", speedup=5.0, instance=4, sysid=5)
+    gcs, api = listen(v.gcs_client_url), listen(v.api_client_url)
+    m = READY.match(v.ready_line)
+    assert m, v.ready_line
+    assert m.groups() == ("rover", "5", f"udpout:127.0.0.1:{v.gcs_port}", f"udpout:127.0.0.1:{v.api_port}", "5")
+    for conn in (gcs, api):
+        hb = _heartbeat(conn)
         assert hb is not None and hb.get_srcSystem() == 5 and hb.get_srcComponent() == 1
         assert (hb.type, hb.autopilot) == (mavutil.mavlink.MAV_TYPE_GROUND_ROVER, mavutil.mavlink.MAV_AUTOPILOT_PX4)
-    assert v.wait(v.gcs, "GLOBAL_POSITION_INT") is not None
-    code, out, err, took = v.stop()
-    assert code == 0 and took < 1.0, (err, took)
-    (summary,) = out.strip().splitlines()
+    assert _wait(gcs, "GLOBAL_POSITION_INT") is not None
+    code = v.stop()
+    err = "\n".join(v.stderr)
+    assert code == 0 and v.stop_s < 1.0, (err, v.stop_s)
+    ready, summary = v.stdout  # nothing else on stdout
+    assert ready == v.ready_line
     assert summary.startswith("concord sitl rover: system 5 stopped (SIGTERM)") and "late" in summary
     assert "Traceback" not in err
 
 
 @pytest.mark.timeout(60)
-def test_quad_answers_commands_and_sigint_stops_it(vehicles):
-    v = vehicles("quad", "--sysid=7", "--start=1,2,90")
-    assert READY.match(v.ready), v.ready
-    hb = v.heartbeat()
+def test_quad_answers_commands_and_sigint_stops_it(sitl_vehicle, listen):
+    v = sitl_vehicle("quad", speedup=5.0, sysid=7, x_m=1.0, y_m=2.0, heading_rad=math.radians(90))
+    gcs, api = listen(v.gcs_client_url), listen(v.api_client_url)
+    assert READY.match(v.ready_line), v.ready_line
+    assert "--start=1,2,90" in v.spec.argv()
+    hb = _heartbeat(gcs)
     assert hb.type == mavutil.mavlink.MAV_TYPE_QUADROTOR and hb.get_srcSystem() == 7
-    assert v.heartbeat(v.api) is not None  # (a udpin listener answers whoever spoke last)
-    v.api.mav.command_long_send(7, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
-    version = v.wait(v.api, "AUTOPILOT_VERSION")
+    assert _heartbeat(api) is not None  # (a udpin listener answers whoever spoke last)
+    api.mav.command_long_send(7, 1, mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0)
+    version = _wait(api, "AUTOPILOT_VERSION")
     assert version is not None and version.capabilities & mavutil.mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-    ack = v.wait(v.api, "COMMAND_ACK", command=mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE)
+    ack = _wait(api, "COMMAND_ACK", command=mavutil.mavlink.MAV_CMD_REQUEST_MESSAGE)
     assert ack.result == 0 and (ack.target_system, ack.target_component) == (255, 190)
-    pos = v.wait(v.api, "LOCAL_POSITION_NED")
+    pos = _wait(api, "LOCAL_POSITION_NED")
     assert (pos.x, pos.y) == pytest.approx((2.0, 1.0), abs=0.05)  # --start is ENU: x East, y North
-    att = v.wait(v.api, "ATTITUDE")
+    att = _wait(api, "ATTITUDE")
     assert abs(att.yaw) < 0.05  # heading 90° (facing +y, North) is yaw 0
-    code, out, err, took = v.stop(signal.SIGINT)
-    assert code == 0 and took < 1.0 and "stopped (SIGINT)" in out
+    code = v.stop(signal.SIGINT)
+    assert code == 0 and v.stop_s < 1.0 and "stopped (SIGINT)" in v.summary()
 
 
 @pytest.mark.timeout(60)
-def test_param_flag_and_param_protocol(vehicles, tmp_path):
-    v = vehicles("rover", "--param=NAV_ACC_RAD=0.5", f"--state-dir={tmp_path}")
-    assert READY.match(v.ready), v.ready
-    v.heartbeat()
-    v.gcs.mav.param_request_read_send(1, 1, b"NAV_ACC_RAD", -1)
-    value = v.wait(v.gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD")
+def test_param_flag_and_param_protocol(sitl_vehicle, listen, tmp_path):
+    v = sitl_vehicle("rover", speedup=5.0, params={"NAV_ACC_RAD": 0.5}, state_dir=tmp_path)
+    assert "--param=NAV_ACC_RAD=0.5" in v.spec.argv()
+    gcs = listen(v.gcs_client_url)
+    assert READY.match(v.ready_line), v.ready_line
+    _heartbeat(gcs)
+    gcs.mav.param_request_read_send(1, 1, b"NAV_ACC_RAD", -1)
+    value = _wait(gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD")
     assert value.param_value == pytest.approx(0.5)
-    v.gcs.mav.param_set_send(1, 1, b"NAV_ACC_RAD", 0.75, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-    echo = v.wait(v.gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD")
+    gcs.mav.param_set_send(1, 1, b"NAV_ACC_RAD", 0.75, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+    echo = _wait(gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD")
     assert echo.param_value == pytest.approx(0.75)
-    v.proc.kill()  # kill -9: the value was written when it was set
-    v.proc.communicate()
-    again = vehicles("rover", f"--state-dir={tmp_path}")
-    again.heartbeat()
-    again.gcs.mav.param_request_read_send(1, 1, b"NAV_ACC_RAD", -1)
-    assert again.wait(again.gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD").param_value == pytest.approx(0.75)
+    v.kill()  # kill -9: the value was written when it was set
+    again = sitl_vehicle("rover", speedup=5.0, state_dir=tmp_path)  # without the --param
+    gcs = listen(again.gcs_client_url)
+    _heartbeat(gcs)
+    gcs.mav.param_request_read_send(1, 1, b"NAV_ACC_RAD", -1)
+    assert _wait(gcs, "PARAM_VALUE", param_id="NAV_ACC_RAD").param_value == pytest.approx(0.75)
 
 
 @pytest.mark.timeout(60)
-def test_signing_unsigned_command_changes_nothing_signed_one_works(vehicles, tmp_path):
+def test_signing_unsigned_command_changes_nothing_signed_one_works(sitl_vehicle, listen, tmp_path):
     key_file = tmp_path / "key"
     key_file.write_text(KEY_HEX + "\n")
-    v = vehicles("rover", f"--signing-key={key_file}")
-    assert READY.match(v.ready), v.ready
-    hb = v.heartbeat()
+    v = sitl_vehicle("rover", speedup=5.0, signing_key=key_file)
+    gcs = listen(v.gcs_client_url)
+    assert READY.match(v.ready_line), v.ready_line
+    hb = _heartbeat(gcs)
     assert hb is not None and hb._signed is False  # the listener has no key: it cannot check, but reads it
     arm = mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM
-    v.gcs.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
-    assert v.wait(v.gcs, "COMMAND_ACK", timeout=1.5) is None
-    hb = v.heartbeat()
+    gcs.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
+    assert _wait(gcs, "COMMAND_ACK", timeout=1.5) is None
+    hb = _heartbeat(gcs)
     assert not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-    v.gcs.setup_signing(bytes.fromhex(KEY_HEX), sign_outgoing=True, link_id=3)
-    v.gcs.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
-    ack = v.wait(v.gcs, "COMMAND_ACK", command=arm)
+    gcs.setup_signing(bytes.fromhex(KEY_HEX), sign_outgoing=True, link_id=3)
+    gcs.mav.command_long_send(1, 1, arm, 0, 1, 0, 0, 0, 0, 0, 0)
+    ack = _wait(gcs, "COMMAND_ACK", command=arm)
     assert ack is not None and ack.result == 0 and ack._signed
-    code, out, _, _ = v.stop()
-    assert code == 0 and "bad signature 1" in out
+    code = v.stop()
+    assert code == 0 and "bad signature 1" in v.summary()
 
 
 @pytest.mark.timeout(60)
-def test_a_flood_neither_stalls_the_loop_nor_silences_the_vehicle(vehicles):
-    v = vehicles("rover", speedup=2.0)
-    v.heartbeat()
-    (address,) = v.gcs.clients  # where the vehicle sends from
+def test_a_flood_neither_stalls_the_loop_nor_silences_the_vehicle(sitl_vehicle, listen):
+    v = sitl_vehicle("rover", speedup=2.0)
+    gcs = listen(v.gcs_client_url)
+    _heartbeat(gcs)
+    (address,) = gcs.clients  # where the vehicle sends from
     mav = mavutil.mavlink.MAVLink(None, 255, 190)
     frames = [mavutil.mavlink.MAVLink_command_long_message(1, 1, 400, 0, 0, 0, 0, 0, 0, 0, 0).pack(mav),
               mavutil.mavlink.MAVLink_param_request_read_message(1, 1, b"NAV_ACC_RAD", -1).pack(mav),
@@ -191,12 +187,12 @@ def test_a_flood_neither_stalls_the_loop_nor_silences_the_vehicle(vehicles):
         for _ in range(200):
             sock.sendto(frames[sent % 3], address)
             sent += 1
-        while (msg := v.gcs.recv_match(blocking=False)) is not None:
+        while (msg := gcs.recv_match(blocking=False)) is not None:
             beats += msg.get_type() == "HEARTBEAT"
     sock.close()
     assert beats >= 4  # 2 Hz of heartbeats (1 Hz sim at 2×) kept coming through the flood
-    code, out, _, _ = v.stop()
-    summary = out.strip().splitlines()[-1]
+    code = v.stop()
+    summary = v.summary()
     sim, wall = (float(x) for x in re.search(r"after ([\d.]+) s simulated in ([\d.]+) s", summary).groups())
     assert code == 0 and sim >= 0.9 * 2.0 * wall, summary  # sim time kept its pace
     assert "garbage 0," not in summary, summary
@@ -245,7 +241,8 @@ def test_the_vehicle_exits_when_its_parent_is_killed(tmp_path):
         print(child.pid, flush=True)
         time.sleep(60)
     """)
-    parent = subprocess.Popen([sys.executable, "-c", wrapper], cwd=ROOT, env=_env(), stdout=subprocess.PIPE, text=True)
+    parent = subprocess.Popen([sys.executable, "-c", wrapper], cwd=ROOT, env=child_environment(),
+                              stdout=subprocess.PIPE, text=True)
     try:
         child = int(parent.stdout.readline())
         assert gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
