@@ -118,16 +118,11 @@ class _Link:
 
 
 def _chunks(text: str) -> list[bytes]:
-    """STATUSTEXT chunks of at most 50 bytes, split between characters; a text that fills
-    its last chunk exactly gets an empty terminating chunk (MAVLink's rule)."""
-    chunks, current = [], b""
-    for ch in text:
-        b = ch.encode("utf-8")
-        if len(current) + len(b) > STATUSTEXT_LEN:
-            chunks.append(current)
-            current = b""
-        current += b
-    chunks.append(current)
+    """STATUSTEXT chunks of exactly 50 bytes but the last (a receiver takes a shorter one
+    for the end, so a multi-byte character may straddle two chunks: receivers join the
+    bytes); a text that fills its last chunk exactly gets an empty terminating chunk."""
+    data = text.encode("utf-8")
+    chunks = [data[i:i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)] or [b""]
     if len(chunks) > 1 and len(chunks[-1]) == STATUSTEXT_LEN:
         chunks.append(b"")
     return chunks

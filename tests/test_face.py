@@ -845,3 +845,15 @@ def test_face_over_real_sockets_with_pymavlink():
     finally:
         link.close()
         client.close()
+
+
+def test_long_non_ascii_texts_are_split_at_50_bytes_and_join_back():
+    rig = Rig("quad")
+    text = "Schwebeflug über Zürich: Höhe gehalten, Bahn frei — ψ ≈ 0°"  # 64 bytes in UTF-8
+    rig.ap.events = [StatusText(M.MAV_SEVERITY_INFO, text)]
+    rig.run(DT)
+    chunks = [m for m in rig.received(0) if m.get_type() == "STATUSTEXT"]
+    frames = [bytes(m.get_msgbuf()) for m in chunks]
+    raw = [f[10:10 + f[1]][1:51].rstrip(b"\0") for f in frames]  # MAVLink 2 header, severity, text[50]
+    assert [len(r) for r in raw][:-1] == [50] * (len(raw) - 1)
+    assert b"".join(raw).decode("utf-8") == text
