@@ -1,0 +1,554 @@
+"""The fleet model: what the ground station knows of each vehicle, from its messages.
+
+Pure: :meth:`FleetModel.update` takes every message a :class:`gcs.link.GcsLink` accepted,
+with the system id it came from and the time ``now`` (whatever clock the caller runs,
+usually the link's monotonic ``now``), and updates that vehicle's :class:`VehicleState`.
+Nothing here reads a clock or touches a socket, and nothing a message carries raises (a
+message whose handling fails is counted in :attr:`FleetModel.errors`).
+
+Frames (DESIGN.md, "Frames, units, conventions"; every conversion by :mod:`mission.frames`):
+the state is in the arena frame — positions and velocities ENU in metres, attitude as
+roll, pitch, yaw of the body FLU in ENU, and the heading anticlockwise from +x (East),
+the thesis's θ — converted from MAVLink's local NED, body FRD and yaw clockwise from
+North.
+
+What comes from where:
+
+- HEARTBEAT (from the autopilot, i.e. ``autopilot`` ≠ MAV_AUTOPILOT_INVALID): kind
+  (MAV_TYPE 2 → ``"quad"``, 10 → ``"rover"``), mode (:meth:`mission.modes.Mode.from_custom_mode`
+  when base_mode says custom mode), armed (base_mode's SAFETY_ARMED), system status;
+- SYS_STATUS: battery voltage, current and remaining charge, sensor health, pre-arm,
+  load, link errors; BATTERY_STATUS: cell voltages, consumed charge, temperature, and
+  the remaining charge too;
+- LOCAL_POSITION_NED: position and velocity; ATTITUDE: attitude, heading, body rates;
+  GLOBAL_POSITION_INT: latitude, longitude, altitudes (and, with an ``origin`` and no
+  LOCAL_POSITION_NED yet, the position; with no ATTITUDE yet, the heading);
+  HOME_POSITION: home in the arena frame;
+- EXTENDED_SYS_STATE: landed state; MISSION_CURRENT: mission seq, total, state;
+  CONCORD_STATUS: the consensus state (:class:`ConsensusStatus`); COMMAND_ACK: the last
+  answer to each command (:class:`CommandAck`);
+- STATUSTEXT: the history (:class:`StatusText`, newest last), multi-chunk texts joined
+  by their ``id`` (a text whose chunks stop coming is kept as far as it got, marked
+  with "…", once it is :data:`CHUNK_TIMEOUT_S` old, at the vehicle's next STATUSTEXT or at
+  :meth:`FleetModel.flush_texts`);
+- SERVO_OUTPUT_RAW: PWM widths (µs);
+- ``time_boot_ms`` (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME): the
+  vehicle's own (simulated) clock, :attr:`VehicleState.time_boot_s`; a jump back by more
+  than :data:`REBOOT_JUMP_S` counts a reboot (a restarted vehicle process).
+
+History for plots and trails: each vehicle's :attr:`VehicleState.history`, a bounded
+ring buffer (:class:`Series`) of t, boot_s, x, y, z, heading, roll, pitch and the first
+four PWM widths, one row per LOCAL_POSITION_NED that comes at least
+``history_period_s`` of vehicle time after the last row (so the same density at any
+speedup), the other columns as last received.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mavlink
+from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
+from mission.modes import Mode
+
+M = mavlink
+KINDS = {M.MAV_TYPE_QUADROTOR: "quad", M.MAV_TYPE_GROUND_ROVER: "rover"}  #: MAV_TYPE → kind
+HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
+HISTORY_PERIOD_S = 0.1  #: default vehicle-time spacing of history rows
+STATUSTEXT_LEN = 200  #: default texts kept per vehicle
+FLEET_TEXTS_LEN = 1000  #: texts kept fleet-wide (:attr:`FleetModel.texts`)
+CHUNK_TIMEOUT_S = 2.0  #: a multi-chunk STATUSTEXT not finished after this is kept as it is
+MAX_PENDING_TEXTS = 8  #: unfinished multi-chunk texts held per vehicle
+REBOOT_JUMP_S = 1.0  #: time_boot going back by more than this is a reboot
+STATUSTEXT_CHARS = 50
+SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
+CONCORD_STATE_NAMES = {
+    M.CONCORD_STATE_IDLE: "IDLE", M.CONCORD_STATE_READY: "READY", M.CONCORD_STATE_RUNNING: "RUNNING",
+    M.CONCORD_STATE_PAUSED: "PAUSED", M.CONCORD_STATE_DONE: "DONE", M.CONCORD_STATE_ABORTED: "ABORTED",
+}
+_UINT16_UNKNOWN = 65535
+_MODES: dict[int, Mode | None] = {}  #: custom_mode → Mode (Mode.from_custom_mode walks the enum)
+_MISSING = object()
+_PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
+
+
+class Series:
+    """A bounded ring buffer of rows of floats, one column per name in :attr:`COLUMNS`.
+
+    Appending is O(1) and, once full, drops the oldest row; :meth:`column` and
+    :meth:`arrays` return copies in time order (oldest first).
+    """
+
+    #: t: the ``now`` of the update; boot_s: the vehicle's clock; x, y, z: arena ENU, m;
+    #: heading, roll, pitch: rad (FLU/ENU); pwm1..pwm4: the first servo outputs, µs.
+    COLUMNS = ("t", "boot_s", "x", "y", "z", "heading", "roll", "pitch", "pwm1", "pwm2", "pwm3", "pwm4")
+
+    def __init__(self, capacity: int = HISTORY_LEN) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be ≥ 1, got {capacity}")
+        self.capacity = int(capacity)
+        self._data = np.full((self.capacity, len(self.COLUMNS)), np.nan)
+        self._next = 0
+        self._count = 0
+        self._index = {name: j for j, name in enumerate(self.COLUMNS)}
+
+    def __len__(self) -> int:
+        return self._count
+
+    def append(self, row: tuple[float, ...]) -> None:
+        """Add one row (a value per column, in :attr:`COLUMNS` order)."""
+        self._data[self._next] = row
+        self._next = (self._next + 1) % self.capacity
+        if self._count < self.capacity:
+            self._count += 1
+
+    def _ordered(self, data: np.ndarray) -> np.ndarray:
+        if self._count < self.capacity:
+            return data[: self._count].copy()
+        return np.concatenate((data[self._next :], data[: self._next]))
+
+    def column(self, name: str) -> np.ndarray:
+        """One column, oldest first (a copy). KeyError for an unknown name."""
+        return self._ordered(self._data[:, self._index[name]])
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Every column by name, oldest first (copies)."""
+        table = self._ordered(self._data)
+        return {name: table[:, j] for name, j in self._index.items()}
+
+    def last(self) -> dict[str, float] | None:
+        """The newest row by column name, or None when empty."""
+        if not self._count:
+            return None
+        row = self._data[(self._next - 1) % self.capacity]
+        return {name: float(row[j]) for name, j in self._index.items()}
+
+    def clear(self) -> None:
+        """Forget every row."""
+        self._data[:] = np.nan
+        self._next = self._count = 0
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """One STATUSTEXT (all its chunks joined): when it came (``time``: the update's ``now``;
+    ``time_boot_s``: the vehicle's clock then, or None), MAV_SEVERITY (0 emergency .. 7
+    debug), and the text."""
+
+    time: float
+    severity: int
+    text: str
+    time_boot_s: float | None = None
+
+    @property
+    def severity_name(self) -> str:
+        """``"WARNING"``, ``"INFO"``, ... (``"SEVERITY_9"`` for a value MAVLink does not define)."""
+        return SEVERITY_NAMES[self.severity] if 0 <= self.severity < len(SEVERITY_NAMES) else f"SEVERITY_{self.severity}"
+
+
+@dataclass(frozen=True, slots=True)
+class ConsensusStatus:
+    """A vehicle's last CONCORD_STATUS: its consensus mission, state, last k (or check
+    count), the target its controller heads for (arena x, y in m; NaN before any),
+    trigger checks and broadcasts so far, and when it came (``time``)."""
+
+    mission_id: int
+    state: int
+    k: int
+    target_enu_m: tuple[float, float]
+    checks: int
+    broadcasts: int
+    time: float
+
+    @property
+    def state_name(self) -> str:
+        """``"RUNNING"``, ``"DONE"``, ... (CONCORD_STATE)."""
+        return CONCORD_STATE_NAMES.get(self.state, f"STATE_{self.state}")
+
+
+@dataclass(frozen=True, slots=True)
+class CommandAck:
+    """A COMMAND_ACK: the command, MAV_RESULT, progress, and when it came."""
+
+    command: int
+    result: int
+    progress: int
+    time: float
+
+    @property
+    def accepted(self) -> bool:
+        """MAV_RESULT_ACCEPTED."""
+        return self.result == M.MAV_RESULT_ACCEPTED
+
+
+def _nan3() -> np.ndarray:
+    return np.full(3, np.nan)
+
+
+@dataclass(slots=True, eq=False)
+class VehicleState:
+    """What the ground station knows of one vehicle (see the module docstring for the
+    message each field comes from). Unknown numbers are NaN, unknown values None."""
+
+    sysid: int
+    first_update: float  #: ``now`` of its first message
+    last_update: float  #: ``now`` of its last message
+    kind: str | None = None  #: "quad", "rover", or None (no HEARTBEAT yet, or another MAV_TYPE)
+    mav_type: int | None = None
+    autopilot: int | None = None  #: MAV_AUTOPILOT (12: PX4)
+    mode: Mode | None = None
+    custom_mode: int = 0
+    base_mode: int = 0
+    armed: bool = False
+    system_status: int | None = None  #: MAV_STATE
+    last_heartbeat: float | None = None  #: ``now`` of its last HEARTBEAT
+    battery_v: float = math.nan
+    battery_pct: float = math.nan  #: remaining charge, %
+    battery_a: float = math.nan  #: current drawn, A
+    battery_consumed_mah: float = math.nan
+    battery_temp_c: float = math.nan
+    battery_cells_v: tuple[float, ...] = ()
+    sensors_ok: bool | None = None  #: every present and enabled sensor healthy (SYS_STATUS)
+    prearm_ok: bool | None = None  #: SYS_STATUS's pre-arm check bit, if it reports one
+    load_pct: float = math.nan  #: the vehicle's CPU load, %
+    comm_errors: int = 0  #: SYS_STATUS errors_comm: frames the vehicle rejected
+    comm_drop_pct: float = math.nan  #: SYS_STATUS drop_rate_comm, %
+    pos_enu_m: np.ndarray = field(default_factory=_nan3)  #: arena position (x, y, z), m
+    vel_enu_mps: np.ndarray = field(default_factory=_nan3)  #: arena velocity, m/s
+    position_time: float | None = None  #: ``now`` of the last position
+    heading_rad: float = math.nan  #: anticlockwise from +x (East), in [−π, π)
+    attitude: tuple[float, float, float] = (math.nan, math.nan, math.nan)  #: roll, pitch, yaw: FLU in ENU, rad
+    rates_flu_rps: np.ndarray = field(default_factory=_nan3)  #: body rates about front, left, up, rad/s
+    global_position: tuple[float, float, float, float] | None = None  #: lat °, lon °, alt AMSL m, above home m
+    home_enu_m: np.ndarray | None = None
+    landed_state: int | None = None  #: MAV_LANDED_STATE
+    mission_seq: int | None = None
+    mission_total: int | None = None
+    mission_state: int | None = None  #: MISSION_STATE (5: complete)
+    consensus: ConsensusStatus | None = None
+    pwm_us: tuple[int, ...] = ()  #: SERVO_OUTPUT_RAW servo1..servo8, µs
+    statustexts: deque[StatusText] = field(default_factory=lambda: deque(maxlen=STATUSTEXT_LEN))
+    acks: dict[int, CommandAck] = field(default_factory=dict)  #: command id → its last COMMAND_ACK
+    time_boot_s: float | None = None  #: the vehicle's own clock (simulated time), s
+    reboots: int = 0  #: times its clock went back (a restarted vehicle)
+    messages: int = 0  #: messages taken in
+    last_seen: dict[str, float] = field(default_factory=dict)  #: message type → ``now`` it last came
+    history: Series = field(default_factory=Series)
+
+    @property
+    def failsafe(self) -> bool:
+        """Its HEARTBEAT says CRITICAL or EMERGENCY (PX4: a failsafe is active)."""
+        return self.system_status in (M.MAV_STATE_CRITICAL, M.MAV_STATE_EMERGENCY)
+
+    @property
+    def in_air(self) -> bool | None:
+        """From EXTENDED_SYS_STATE: in the air, taking off or landing (None: not reported)."""
+        if self.landed_state is None or self.landed_state == M.MAV_LANDED_STATE_UNDEFINED:
+            return None
+        return self.landed_state != M.MAV_LANDED_STATE_ON_GROUND
+
+    @property
+    def mode_label(self) -> str:
+        """The mode's label (``"LOITER"``, ``"CONSENSUS"``, ...), or ``"?"``."""
+        return self.mode.label if self.mode is not None else "?"
+
+    def age_s(self, now: float) -> float:
+        """Seconds since its last message."""
+        return now - self.last_update
+
+
+class _Pending:
+    """The chunks of a multi-chunk STATUSTEXT so far."""
+
+    __slots__ = ("time", "boot_s", "severity", "parts")
+
+    def __init__(self, time: float, boot_s: float | None, severity: int) -> None:
+        self.time, self.boot_s, self.severity = time, boot_s, severity
+        self.parts: dict[int, bytes] = {}
+
+    def text(self, complete: bool) -> str:
+        out, last = [], max(self.parts)
+        for seq in range(last + 1):
+            out.append(self.parts.get(seq, "…".encode()))
+        joined = b"".join(out).decode("utf-8", "replace")
+        return joined if complete else joined + "…"
+
+
+def _statustext_bytes(msg: Any) -> bytes:
+    """The text field's raw bytes (pymavlink turns them into a str lossily)."""
+    buf = getattr(msg, "_msgbuf", None)
+    if buf is not None and len(buf) > 3:
+        header = 10 if buf[0] == 0xFD else 6
+        mlen = buf[1]
+        payload = bytes(buf[header : header + mlen])
+        return payload[1 : 1 + STATUSTEXT_CHARS].rstrip(b"\0")
+    text = msg.text
+    raw = text if isinstance(text, (bytes, bytearray)) else str(text).encode("utf-8")
+    return bytes(raw).rstrip(b"\0")
+
+
+class FleetModel:
+    """Every vehicle's :class:`VehicleState`, kept up to date by :meth:`update`.
+
+    Parameters
+    ----------
+    origin
+        The arena origin on Earth, to place a vehicle from GLOBAL_POSITION_INT until it
+        sends LOCAL_POSITION_NED (None: positions only from LOCAL_POSITION_NED).
+    history_len
+        Rows of history per vehicle.
+    history_period_s
+        Least vehicle time between two history rows.
+    statustext_len
+        Texts kept per vehicle.
+    """
+
+    def __init__(self, *, origin: GeoOrigin | None = None, history_len: int = HISTORY_LEN,
+                 history_period_s: float = HISTORY_PERIOD_S, statustext_len: int = STATUSTEXT_LEN) -> None:
+        self.origin = origin
+        self.history_len = int(history_len)
+        self.history_period_s = float(history_period_s)
+        self.statustext_len = int(statustext_len)
+        self.vehicles: dict[int, VehicleState] = {}  #: system id → its state
+        self.texts: deque[tuple[int, StatusText]] = deque(maxlen=FLEET_TEXTS_LEN)  #: (sysid, text), fleet-wide
+        self.errors = 0  #: messages whose handling raised (counted, never raised)
+        self._pending: dict[int, dict[int, _Pending]] = {}  #: sysid → STATUSTEXT id → chunks so far
+        self._local: set[int] = set()  #: vehicles that sent LOCAL_POSITION_NED
+        self._attitude: set[int] = set()  #: ... and ATTITUDE
+        self._history_boot: dict[int, float] = {}  #: vehicle → boot time of its last history row
+        self._handlers: dict[int, Callable[[VehicleState, Any, float], None]] = {
+            M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
+            M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
+            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
+            M.MAVLINK_MSG_ID_ATTITUDE: self._attitude_msg,
+            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
+            M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
+            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            M.MAVLINK_MSG_ID_CONCORD_STATUS: self._concord_status,
+            M.MAVLINK_MSG_ID_STATUSTEXT: self._statustext,
+            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output,
+            M.MAVLINK_MSG_ID_COMMAND_ACK: self._command_ack,
+            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+        }
+
+    def update(self, sysid: int, msg: Any, now: float) -> None:
+        """Take one message from vehicle ``sysid``, received at ``now``."""
+        v = self.vehicles.get(sysid)
+        if v is None:
+            v = self.vehicles[sysid] = VehicleState(
+                sysid=sysid, first_update=now, last_update=now, history=Series(self.history_len),
+                statustexts=deque(maxlen=self.statustext_len))
+        v.last_update = now
+        v.messages += 1
+        try:
+            v.last_seen[msg.get_type()] = now
+            handler = self._handlers.get(msg.get_msgId())
+            if handler is not None:
+                handler(v, msg, now)
+        except Exception:  # a message with nonsense in it must never stop the ground station
+            self.errors += 1
+
+    def flush_texts(self, now: float) -> None:
+        """Keep every unfinished multi-chunk STATUSTEXT older than CHUNK_TIMEOUT_S as far as
+        it got (call it now and then, e.g. once a second)."""
+        for sysid, pending in self._pending.items():
+            v = self.vehicles.get(sysid)
+            for key in [k for k, p in pending.items() if now - p.time > CHUNK_TIMEOUT_S]:
+                part = pending.pop(key)
+                if v is not None:
+                    self._emit(v, part, complete=False)
+
+    def get(self, sysid: int) -> VehicleState | None:
+        """Vehicle ``sysid``'s state, or None if nothing came from it."""
+        return self.vehicles.get(sysid)
+
+    def remove(self, sysid: int) -> None:
+        """Forget vehicle ``sysid`` entirely."""
+        self.vehicles.pop(sysid, None)
+        self._pending.pop(sysid, None)
+        self._local.discard(sysid)
+        self._attitude.discard(sysid)
+        self._history_boot.pop(sysid, None)
+
+    def positions(self, sysids: list[int] | None = None) -> np.ndarray:
+        """The arena positions (n, 3) of ``sysids`` (default: every vehicle, in
+        :attr:`vehicles` order); NaN rows for unknown ones."""
+        ids = list(self.vehicles) if sysids is None else sysids
+        out = np.full((len(ids), 3), np.nan)
+        for row, sysid in enumerate(ids):
+            v = self.vehicles.get(sysid)
+            if v is not None:
+                out[row] = v.pos_enu_m
+        return out
+
+    # --- per message -------------------------------------------------------------------------
+
+    def _boot(self, v: VehicleState, time_boot_ms: int) -> None:
+        t = time_boot_ms / 1000.0
+        old = v.time_boot_s
+        if old is None or t >= old:
+            v.time_boot_s = t
+        elif t < old - REBOOT_JUMP_S:
+            v.reboots += 1
+            v.time_boot_s = t
+            self._history_boot.pop(v.sysid, None)
+
+    def _heartbeat(self, v: VehicleState, msg: Any, now: float) -> None:
+        if msg.autopilot == M.MAV_AUTOPILOT_INVALID:  # a GCS, a camera, ...: not the vehicle's state
+            return
+        v.mav_type, v.autopilot = msg.type, msg.autopilot
+        v.kind = KINDS.get(msg.type)
+        v.base_mode, v.custom_mode = msg.base_mode, msg.custom_mode
+        if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            custom = msg.custom_mode
+            mode = _MODES.get(custom, _MISSING)
+            if mode is _MISSING:
+                mode = Mode.from_custom_mode(custom)
+                if len(_MODES) < 1024:
+                    _MODES[custom] = mode
+            v.mode = mode
+        else:
+            v.mode = None
+        v.armed = bool(msg.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+        v.system_status = msg.system_status
+        v.last_heartbeat = now
+
+    def _sys_status(self, v: VehicleState, msg: Any, now: float) -> None:
+        if msg.voltage_battery != _UINT16_UNKNOWN:
+            v.battery_v = msg.voltage_battery / 1000.0
+        if msg.battery_remaining >= 0:
+            v.battery_pct = float(msg.battery_remaining)
+        if msg.current_battery >= 0:
+            v.battery_a = msg.current_battery / 100.0
+        present, enabled, health = (msg.onboard_control_sensors_present, msg.onboard_control_sensors_enabled,
+                                    msg.onboard_control_sensors_health)
+        checked = present & enabled & ~_PREARM
+        v.sensors_ok = (health & checked) == checked
+        v.prearm_ok = bool(health & _PREARM) if present & _PREARM else None
+        v.load_pct = msg.load / 10.0
+        v.comm_errors = msg.errors_comm
+        v.comm_drop_pct = msg.drop_rate_comm / 100.0
+
+    def _battery_status(self, v: VehicleState, msg: Any, now: float) -> None:
+        cells = [c for c in msg.voltages if c != _UINT16_UNKNOWN]
+        cells += [c for c in (getattr(msg, "voltages_ext", None) or ()) if c not in (0, _UINT16_UNKNOWN)]
+        v.battery_cells_v = tuple(c / 1000.0 for c in cells)
+        if math.isnan(v.battery_v) and cells:
+            v.battery_v = sum(cells) / 1000.0
+        if msg.battery_remaining >= 0:
+            v.battery_pct = float(msg.battery_remaining)
+        if msg.current_battery >= 0:
+            v.battery_a = msg.current_battery / 100.0
+        if msg.current_consumed >= 0:
+            v.battery_consumed_mah = float(msg.current_consumed)
+        if msg.temperature != 32767:
+            v.battery_temp_c = msg.temperature / 100.0
+
+    def _local_position(self, v: VehicleState, msg: Any, now: float) -> None:
+        self._boot(v, msg.time_boot_ms)
+        v.pos_enu_m = ned_to_enu(np.array((msg.x, msg.y, msg.z)))
+        v.vel_enu_mps = ned_to_enu(np.array((msg.vx, msg.vy, msg.vz)))
+        v.position_time = now
+        self._local.add(v.sysid)
+        self._record(v, now)
+
+    def _record(self, v: VehicleState, now: float) -> None:
+        """A history row, if the vehicle's clock moved on by history_period_s since the last."""
+        boot = v.time_boot_s if v.time_boot_s is not None else now
+        last = self._history_boot.get(v.sysid)
+        if last is not None and boot - last < self.history_period_s - 1e-9:
+            return
+        self._history_boot[v.sysid] = boot
+        pwm = (v.pwm_us + (0, 0, 0, 0))[:4] if v.pwm_us else (math.nan,) * 4
+        x, y, z = v.pos_enu_m
+        roll, pitch, _ = v.attitude
+        v.history.append((now, boot, x, y, z, v.heading_rad, roll, pitch, *pwm))
+
+    def _attitude_msg(self, v: VehicleState, msg: Any, now: float) -> None:
+        self._boot(v, msg.time_boot_ms)
+        v.attitude = euler_frd_to_flu(msg.roll, msg.pitch, msg.yaw)
+        v.heading_rad = v.attitude[2]
+        v.rates_flu_rps = frd_to_flu(np.array((msg.rollspeed, msg.pitchspeed, msg.yawspeed)))
+        self._attitude.add(v.sysid)
+
+    def _global_position(self, v: VehicleState, msg: Any, now: float) -> None:
+        self._boot(v, msg.time_boot_ms)
+        lat, lon, alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
+        v.global_position = (lat, lon, alt, msg.relative_alt / 1000.0)
+        if self.origin is not None and v.sysid not in self._local:
+            v.pos_enu_m = np.asarray(self.origin.to_arena(lat, lon, alt), dtype=float)
+            v.vel_enu_mps = ned_to_enu(np.array((msg.vx, msg.vy, msg.vz)) / 100.0)
+            v.position_time = now
+        if v.sysid not in self._attitude and msg.hdg != _UINT16_UNKNOWN:
+            v.heading_rad = float(yaw_to_heading(math.radians(msg.hdg / 100.0)))
+
+    def _home_position(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.home_enu_m = ned_to_enu(np.array((msg.x, msg.y, msg.z)))
+
+    def _extended_sys_state(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.landed_state = msg.landed_state
+
+    def _mission_current(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.mission_seq = msg.seq
+        v.mission_total = getattr(msg, "total", None)
+        v.mission_state = getattr(msg, "mission_state", None)
+
+    def _concord_status(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.consensus = ConsensusStatus(msg.mission_id, msg.state, msg.k, (float(msg.target_x), float(msg.target_y)),
+                                      msg.checks, msg.broadcasts, now)
+
+    def _servo_output(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.pwm_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw,
+                    msg.servo5_raw, msg.servo6_raw, msg.servo7_raw, msg.servo8_raw)
+
+    def _command_ack(self, v: VehicleState, msg: Any, now: float) -> None:
+        v.acks[msg.command] = CommandAck(msg.command, msg.result, getattr(msg, "progress", 0) or 0, now)
+
+    def _system_time(self, v: VehicleState, msg: Any, now: float) -> None:
+        self._boot(v, msg.time_boot_ms)
+
+    def _statustext(self, v: VehicleState, msg: Any, now: float) -> None:
+        raw = _statustext_bytes(msg)
+        ident = getattr(msg, "id", 0) or 0
+        pending = self._pending.setdefault(v.sysid, {})
+        for key in [k for k, p in pending.items() if now - p.time > CHUNK_TIMEOUT_S]:
+            self._emit(v, pending.pop(key), complete=False)
+        if ident == 0:
+            self._add_text(v, StatusText(now, msg.severity, raw.decode("utf-8", "replace"), v.time_boot_s))
+            return
+        part = pending.get(ident)
+        if part is None:
+            if len(pending) >= MAX_PENDING_TEXTS:
+                oldest = min(pending, key=lambda k: pending[k].time)
+                self._emit(v, pending.pop(oldest), complete=False)
+            part = pending[ident] = _Pending(now, v.time_boot_s, msg.severity)
+        part.parts[getattr(msg, "chunk_seq", 0) or 0] = raw
+        if len(raw) < STATUSTEXT_CHARS:  # the last chunk (MAVLink: shorter than 50, maybe empty)
+            del pending[ident]
+            self._emit(v, part, complete=True)
+
+    def _emit(self, v: VehicleState, part: _Pending, complete: bool) -> None:
+        self._add_text(v, StatusText(part.time, part.severity, part.text(complete), part.boot_s))
+
+    def _add_text(self, v: VehicleState, text: StatusText) -> None:
+        v.statustexts.append(text)
+        self.texts.append((v.sysid, text))
+
+
+__all__ = [
+    "CommandAck",
+    "ConsensusStatus",
+    "FleetModel",
+    "KINDS",
+    "Series",
+    "StatusText",
+    "VehicleState",
+]

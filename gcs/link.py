@@ -1,0 +1,812 @@
+"""The ground station's MAVLink link: one UDP socket serving a whole fleet.
+
+A :class:`GcsLink` listens where QGroundControl does (``udpin:127.0.0.1:14550`` by
+default) and serves every vehicle that sends there, told apart by system id. It speaks
+MAVLink 2 with the Concord dialect (:mod:`mission.dialect.concord`), as system 255,
+component 190 (MAV_COMP_ID_MISSIONPLANNER, what QGroundControl uses). It never blocks:
+the socket is non-blocking, :meth:`GcsLink.poll` reads at most ``max_datagrams``
+datagrams a call, and a send that would block is dropped and counted. Nothing a peer
+sends raises: whatever cannot be used is counted in :attr:`GcsLink.counters`.
+
+Time is passed in: :meth:`~GcsLink.poll` and :meth:`~GcsLink.tick` take ``now``
+(seconds of a monotonic clock, the same one for both); the methods that send without
+being given a time read the ``wall`` clock given to the constructor. Call ``poll`` every
+10–20 ms (or when the socket is readable; polling on a period takes the datagrams in
+batches and costs about half the CPU at light traffic, see tests/bench/bench_gcs_link.py)
+and again at once while :attr:`~GcsLink.more` is set, and ``tick`` at least a few times
+a second. A link is not thread-safe: use it from one thread.
+
+Receiving
+    Each source address has its own parser (a pymavlink codec and the tail of a frame
+    cut at the end of a datagram), so frames from different vehicles never mix, and a
+    frame split across two datagrams of one sender is joined. Garbage, bad CRCs, cut-off
+    frames and unknown message ids are counted and skipped: after a bad frame the parser
+    looks for the next start marker from the byte after the bad one's, so it loses at
+    most that frame. Accepted frames are returned by ``poll`` as ``(sysid, message)``
+    and, with a tlog, written to it. Frames carrying our own system id (an echo) are
+    counted and dropped.
+
+Vehicles
+    A system id becomes known with its first accepted frame (a ``"new"``
+    :class:`LinkEvent` at the next ``tick``); replies go to the address it last sent
+    from (a restarted vehicle that sends from a new port is followed at once, and its
+    sequence tracking starts afresh). Each has a :class:`LinkStats` in
+    :attr:`GcsLink.stats`: message rate over the last :data:`RATE_WINDOW_S`, loss from
+    MAVLink sequence numbers per (system, component) over the same window and in total,
+    last-heartbeat age. A vehicle is flagged lost when no HEARTBEAT has come for
+    ``lost_after_s`` (default 3 s; counted from its first frame if it never sent one),
+    and recovered at the first HEARTBEAT after that (``"lost"`` / ``"recovered"``
+    events).
+
+Loss from sequence numbers
+    For each (system, component), a frame whose ``seq`` is ahead of the one expected
+    by d counts d frames lost; one that is 1..:data:`LATE_WINDOW` behind is a frame
+    that came late (reordered), which takes one back from the lost count; one with the
+    last ``seq`` again is a duplicate. The tracking restarts when the vehicle's address
+    changes and when it is flagged lost (the count of frames missed during an outage is
+    not knowable from an 8-bit counter).
+
+Our heartbeat
+    A HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE) every
+    ``heartbeat_period_s`` (default 1 s) to every known vehicle, and one at once to each
+    new vehicle. A ``udpout:HOST:PORT`` link also sends it to HOST:PORT before anything
+    is heard, so a vehicle that listens learns where we are. Remember that a vehicle at
+    speedup X sees a 1 s wall period as X simulated seconds (its ``COM_DL_LOSS_T``).
+
+Signing (MAVLink 2, ``signing_key``: the fleet's 32-byte secret)
+    Everything we send is signed (link id 0, timestamps from the Unix clock, so a
+    restarted ground station never goes back in time). What we accept: only frames
+    correctly signed with the key, HEARTBEAT included. A GCS must not let a frame it
+    cannot authenticate make a vehicle appear, keep a lost link looking alive, or move
+    the fleet model (which the coordinator samples and relays to other vehicles), so
+    unsigned frames and frames with a bad signature, an old timestamp (a replay) or a
+    timestamp from more than a minute before our clock (pymavlink's rule) are dropped
+    and counted: ``counters["unsigned"]`` and ``counters["bad_signature"]`` in total,
+    and per claimed system id in :attr:`GcsLink.unverified`, so the app can say "system
+    7 sends unsigned frames" (a vehicle started without the key). The signature is
+    checked before a stream's timestamp is recorded (a forged frame cannot lock a real
+    sender out), and the replay timestamps are shared by every source address (a replay
+    from another port is rejected too).
+
+Traffic log
+    ``tlog=`` (a path, a binary file, or a :class:`gcs.runlog.TlogWriter`) records every
+    accepted frame and every frame sent, stamped with Unix time (``now`` plus the offset
+    between the Unix clock and the monotonic one, measured at construction), in the
+    format pymavlink's ``mavlogdump.py`` reads.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import socket
+import struct
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Any, BinaryIO
+
+from gcs.runlog import TlogWriter
+from mission import ports
+from mission.dialect import concord as mavlink
+from mission.modes import Mode
+
+M = mavlink
+DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
+GCS_SYSTEM_ID = 255  #: ground stations' system id (QGroundControl, MAVProxy)
+GCS_COMPONENT_ID = 190  #: MAV_COMP_ID_MISSIONPLANNER
+AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
+LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
+HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
+RATE_WINDOW_S = 5.0  #: message rate and loss are measured over this much recent time
+_SNAPSHOT_S = 0.5  #: how often tick() records a vehicle's counts for the window
+MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
+MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
+LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
+MAX_DATAGRAM = 65535
+RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
+SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs from 2015-01-01
+_NEW_STREAM_SLACK = 6000 * 1000  #: a new signed stream may be 1 minute behind our clock (10 µs units)
+_TLOG_FLUSH_S = 1.0
+_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
+_ANC_SIZE = socket.CMSG_SPACE(4)
+_SIGN_TS = struct.Struct("<IH")
+_V2, _V1 = 0xFD, 0xFE
+
+#: every counter in :attr:`GcsLink.counters`
+COUNTERS = (
+    "rx_datagrams",  # datagrams read
+    "rx_bytes",
+    "rx_frames",  # frames accepted (returned by poll)
+    "garbage",  # runs of bytes that are not a frame
+    "garbage_bytes",
+    "bad_crc",
+    "bad_frame",  # bad length, bad header, system id 0, undecodable payload
+    "unknown_id",  # a well-formed frame of a message this dialect does not know
+    "unsigned",  # with a key: frames without a signature
+    "bad_signature",  # with a key: wrong signature, replayed or stale timestamp
+    "own",  # frames carrying our own system id (an echo)
+    "split_frames",  # datagrams that ended inside a frame (its start kept for the next one)
+    "recv_errors",  # errors reading the socket (e.g. ECONNREFUSED from an earlier send)
+    "kernel_dropped",  # datagrams the kernel dropped because the receive queue was full
+    "full_polls",  # polls that stopped at max_datagrams with more waiting
+    "peers_evicted",  # source-address parsers dropped (more than MAX_PEERS)
+    "tx_frames",
+    "tx_errors",  # sends that failed or would have blocked (dropped)
+    "unroutable",  # sends to a system id never heard from
+    "pack_errors",  # messages that could not be packed
+)
+
+
+class LinkError(ValueError):
+    """A listen address that cannot be used (bad form, or the socket cannot be opened)."""
+
+
+@dataclass(frozen=True)
+class LinkEvent:
+    """Something that happened to a vehicle's link, from :meth:`GcsLink.tick`.
+
+    ``kind`` is ``"new"`` (first frame from this system id), ``"lost"`` (no HEARTBEAT
+    for ``lost_after_s``) or ``"recovered"`` (a HEARTBEAT after being lost); ``time`` the
+    ``now`` of the tick that noticed it; ``detail`` a phrase for the event log.
+    """
+
+    kind: str
+    sysid: int
+    time: float
+    detail: str = ""
+
+
+@dataclass(slots=True)
+class LinkStats:
+    """One vehicle's link as the ground station sees it (updated by poll and tick).
+
+    Times are the monotonic ``now`` passed to :meth:`GcsLink.poll`/:meth:`GcsLink.tick`.
+    ``rate_hz``, ``loss_pct``, ``last_heartbeat_age_s`` and ``lost`` are brought up to
+    date by :meth:`GcsLink.tick`; the counters by every frame.
+    """
+
+    sysid: int
+    address: tuple[str, int]  #: where it last sent from; replies go there
+    first_seen: float
+    last_heard: float  #: its last accepted frame
+    last_heartbeat: float | None = None  #: its last HEARTBEAT (None: none yet)
+    frames: int = 0  #: frames accepted in total
+    heartbeats: int = 0
+    lost_frames: int = 0  #: frames missed by sequence numbers, in total
+    late_frames: int = 0  #: frames that came after a later one (reordered)
+    duplicates: int = 0  #: frames repeating the last sequence number
+    tx_frames: int = 0  #: frames sent to it
+    address_changes: int = 0  #: times it began sending from another address (a restart, or two with one id)
+    rate_hz: float = 0.0  #: frames per second over the last RATE_WINDOW_S
+    loss_pct: float = 0.0  #: lost / (lost + received) over the last RATE_WINDOW_S, %
+    last_heartbeat_age_s: float = math.inf  #: since its last HEARTBEAT (inf: none yet)
+    lost: bool = False  #: flagged lost (no HEARTBEAT for lost_after_s)
+    lost_count: int = 0  #: times it was flagged lost
+    mav_type: int | None = None  #: HEARTBEAT.type of its autopilot
+    base_mode: int = 0  #: its last HEARTBEAT's base_mode (set_mode keeps the armed bit)
+
+    @property
+    def total_loss_pct(self) -> float:
+        """Lost / (lost + received) since it was first heard, %."""
+        total = self.frames + self.lost_frames
+        return 100.0 * self.lost_frames / total if total else 0.0
+
+
+class _Codec(mavlink.MAVLink):
+    """pymavlink's codec, checking a signature before its timestamp, so a forged frame
+    cannot move a stream's timestamp (pymavlink records the timestamp first)."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803
+        """Whether a signed frame is ours: signature, then timestamp (no replay, not stale)."""
+        s = self.signing
+        h = hashlib.sha256(s.secret_key)
+        h.update(msgbuf[:-6])
+        if h.digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        tlow, thigh = _SIGN_TS.unpack(msgbuf[-12:-6])
+        stamp = tlow + (thigh << 32)
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        last = s.stream_timestamps.get(key)
+        if last is not None:
+            if stamp <= last:
+                return False
+        elif stamp + _NEW_STREAM_SLACK < s.timestamp:
+            return False
+        s.stream_timestamps[key] = stamp
+        if stamp > s.timestamp:
+            s.timestamp = stamp
+        return True
+
+
+class _Peer:
+    """A source address: its parser (codec, the start of a split frame) and send sequence."""
+
+    __slots__ = ("address", "codec", "pending", "last_heard")
+
+    def __init__(self, address: tuple[str, int], codec: _Codec, now: float) -> None:
+        self.address = address
+        self.codec = codec
+        self.pending = b""
+        self.last_heard = now
+
+
+class _Vehicle:
+    """A known system id: its stats, its peer and its sequence and window bookkeeping."""
+
+    __slots__ = ("stats", "peer", "seqs", "snaps", "announced")
+
+    def __init__(self, stats: LinkStats, peer: _Peer) -> None:
+        self.stats = stats
+        self.peer = peer
+        self.seqs: dict[int, int] = {}  #: component id → last sequence number
+        self.snaps: deque[tuple[float, int, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
+        self.announced = False  #: its "new" event has been returned
+
+
+def parse_listen(url: str) -> tuple[str, str, int]:
+    """``udpin:HOST:PORT`` (also ``udpin://HOST:PORT``, ``udp:HOST:PORT`` or
+    ``HOST:PORT``: listen there; port 0 for any free one) or ``udpout:HOST:PORT`` (an
+    ephemeral port, first talking to HOST:PORT) → (mode, host, port). LinkError if it
+    is neither."""
+    text = url.strip()
+    scheme, sep, rest = text.partition(":")
+    if scheme in ("udpin", "udp", "udpout") and sep:
+        rest = rest.removeprefix("//")
+    else:
+        scheme, rest = "udpin", text
+    mode = "udpout" if scheme == "udpout" else "udpin"
+    host, sep, port_text = rest.rpartition(":")
+    lowest = 1 if mode == "udpout" else 0  # udpin port 0: the kernel picks a free one
+    if not sep or ":" in host or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
+        raise LinkError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
+    if mode == "udpout" and host in ("", "0.0.0.0"):
+        raise LinkError(f"udpout needs a host to send to, got {url!r}")
+    return mode, host or "0.0.0.0", int(port_text)
+
+
+def _next_magic(buf: bytes | bytearray, start: int) -> int:
+    """Index of the next MAVLink start marker at or after ``start``, or len(buf)."""
+    a = buf.find(b"\xfd", start)
+    b = buf.find(b"\xfe", start)
+    if a < 0:
+        return len(buf) if b < 0 else b
+    return a if b < 0 or a < b else b
+
+
+class GcsLink:
+    """The ground station's UDP link to many vehicles (see the module docstring).
+
+    Parameters
+    ----------
+    listen
+        ``udpin:HOST:PORT`` (default ``udpin:127.0.0.1:14550``; port 0 picks a free one,
+        see :attr:`address`) or ``udpout:HOST:PORT``.
+    signing_key
+        The fleet's 32-byte MAVLink 2 signing secret, or None (no signing: signed and
+        unsigned frames are accepted alike).
+    system_id, component_id
+        Ours (255, 190).
+    lost_after_s
+        A vehicle without a HEARTBEAT for longer than this is flagged lost.
+    tlog
+        Where to record the traffic: None, a path, a binary file object or a
+        :class:`gcs.runlog.TlogWriter`; a path is opened (and closed by :meth:`close`)
+        here, a file or writer given is flushed but left open.
+    wall
+        The monotonic clock (s) read by the methods that are not given ``now``
+        (:meth:`send` and the helpers built on it).
+    unix_time
+        The Unix clock (s): read at construction for the tlog's stamps (``now`` plus the
+        offset between the two clocks then) and, when signing, at every poll and tick for
+        the signing timestamps.
+    heartbeat_period_s
+        Our HEARTBEAT's period.
+    max_datagrams
+        The most datagrams one :meth:`poll` reads.
+    """
+
+    def __init__(self, listen: str = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
+                 system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
+                 lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
+                 wall: Callable[[], float] = time.monotonic, unix_time: Callable[[], float] = time.time,
+                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS) -> None:
+        if signing_key is not None and len(bytes(signing_key)) != 32:
+            raise ValueError(f"a MAVLink 2 signing key is 32 bytes, got {len(bytes(signing_key))}")
+        if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
+            raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
+        self.listen = listen
+        self.mode, host, port = parse_listen(listen)
+        self.system_id, self.component_id = int(system_id), int(component_id)
+        self.lost_after_s = float(lost_after_s)
+        self.heartbeat_period_s = float(heartbeat_period_s)
+        self.max_datagrams = int(max_datagrams)
+        self.signing_key = bytes(signing_key) if signing_key is not None else None
+        self._wall, self._unix = wall, unix_time
+        self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
+        try:
+            target = (socket.gethostbyname(host), port)
+        except OSError as error:
+            raise LinkError(f"{listen}: cannot resolve {host!r}: {error}") from None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.mode == "udpin":
+                self.sock.bind(target)
+            else:
+                self.sock.bind(("127.0.0.1" if target[0].startswith("127.") else "0.0.0.0", 0))
+        except OSError as error:
+            self.sock.close()
+            raise LinkError(f"{listen}: {error.strerror or error}") from None
+        self.sock.setblocking(False)
+        for option, value in ((socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES), (socket.SO_SNDBUF, 1 << 20)):
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, option, value)
+            except OSError:
+                pass
+        #: the receive queue the kernel granted, bytes (Linux: capped by net.core.rmem_max; it
+        #: holds about this / 1000 datagrams of telemetry, i.e. how long a poll may be late)
+        self.receive_buffer_bytes = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+            self._ancillary = True
+        except OSError:
+            self._ancillary = False
+        self._targets: list[tuple[str, int]] = [target] if self.mode == "udpout" else []
+        self._signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
+        if self.signing_key is not None:
+            self._signing.secret_key = self.signing_key
+            self._signing.sign_outgoing = True
+            self._signing.link_id = 0
+            self._refresh_signing()
+        self._peers: dict[tuple[str, int], _Peer] = {}
+        self._vehicles: dict[int, _Vehicle] = {}
+        self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
+        self.unverified: dict[int, int] = {}  #: claimed system id → frames rejected by signing
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
+        self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
+        self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
+        self._rate_snaps: deque[tuple[float, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
+        self._next_heartbeat: float | None = None
+        self._tlog_flushed = -math.inf
+        if tlog is None or isinstance(tlog, TlogWriter):
+            self.tlog, self._owns_tlog = tlog, False
+        elif isinstance(tlog, (str, os.PathLike)):
+            self.tlog, self._owns_tlog = TlogWriter(tlog), True
+        else:
+            self.tlog, self._owns_tlog = TlogWriter(tlog, owns=False), True
+        self._heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      M.MAV_STATE_ACTIVE, 3)
+        self.closed = False
+
+    # --- the socket ----------------------------------------------------------------------
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Where the socket is bound (host, port): a port 0 in ``listen`` shows here."""
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        """The socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        """Close the socket, and the tlog if this link opened it (else flush it). Safe twice."""
+        if self.closed:
+            return
+        self.closed = True
+        self.sock.close()
+        if self.tlog is not None:
+            if self._owns_tlog:
+                self.tlog.close()
+            else:
+                self.tlog.flush()
+
+    def __enter__(self) -> GcsLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- receiving -----------------------------------------------------------------------
+
+    def poll(self, now: float) -> list[tuple[int, Any]]:
+        """Every message accepted since the last call, as (system id, message), reading at
+        most ``max_datagrams`` datagrams (:attr:`more` says whether it stopped there).
+        Never blocks, never raises for anything a peer sent."""
+        out: list[tuple[int, Any]] = []
+        if self.closed:
+            return out
+        if self.signing_key is not None:
+            self._refresh_signing()
+        sock, c, peers = self.sock, self.counters, self._peers
+        unix = now + self._unix_offset
+        ancillary = self._ancillary
+        self.more = False
+        for _ in range(self.max_datagrams):
+            try:
+                if ancillary:
+                    data, anc, _flags, address = sock.recvmsg(MAX_DATAGRAM, _ANC_SIZE)
+                    if anc:
+                        self._overflow(anc)
+                else:
+                    data, address = sock.recvfrom(MAX_DATAGRAM)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # ECONNREFUSED and the like from an earlier send: keep reading
+                c["recv_errors"] += 1
+                continue
+            c["rx_datagrams"] += 1
+            c["rx_bytes"] += len(data)
+            peer = peers.get(address)
+            if peer is None:
+                peer = self._new_peer(address, now)
+            peer.last_heard = now
+            self._datagram(peer, data, now, unix, out)
+        else:
+            self.more = True
+            c["full_polls"] += 1
+        return out
+
+    def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, Any]]:
+        """Handle one datagram as if it had come from ``address`` (what :meth:`poll`
+        does with each one; for tests and for feeding recorded traffic)."""
+        out: list[tuple[int, Any]] = []
+        c = self.counters
+        c["rx_datagrams"] += 1
+        c["rx_bytes"] += len(data)
+        peer = self._peers.get(address) or self._new_peer(address, now)
+        peer.last_heard = now
+        self._datagram(peer, bytes(data), now, now + self._unix_offset, out)
+        return out
+
+    def _overflow(self, anc: list) -> None:
+        for level, kind, value in anc:
+            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
+                self.counters["kernel_dropped"] = struct.unpack("I", value[:4])[0]
+
+    def _new_peer(self, address: tuple[str, int], now: float) -> _Peer:
+        peers = self._peers
+        if len(peers) >= MAX_PEERS:
+            in_use = {id(v.peer) for v in self._vehicles.values()}
+            idle = [p for p in peers.values() if id(p) not in in_use] or list(peers.values())
+            oldest = min(idle, key=lambda p: p.last_heard)
+            del peers[oldest.address]
+            self.counters["peers_evicted"] += 1
+        codec = _Codec(None, self.system_id, self.component_id)
+        codec.signing = self._signing
+        peer = peers[address] = _Peer(address, codec, now)
+        return peer
+
+    def _datagram(self, peer: _Peer, data: bytes, now: float, unix: float, out: list) -> None:
+        """Split one datagram (after the kept start of a split frame) into frames and accept them."""
+        c = self.counters
+        if peer.pending:
+            buf = peer.pending + data
+            peer.pending = b""
+        else:
+            buf = data
+        n, i = len(buf), 0
+        while i < n:
+            magic = buf[i]
+            if magic == _V2:
+                size = buf[i + 1] + (25 if buf[i + 2] & 0x01 else 12) if n - i >= 3 else n + 1
+            elif magic == _V1:
+                size = buf[i + 1] + 8 if n - i >= 2 else n + 1
+            else:
+                j = _next_magic(buf, i + 1)
+                c["garbage"] += 1
+                c["garbage_bytes"] += j - i
+                i = j
+                continue
+            if i + size > n:  # cut off: the rest of a split frame, unless a real one follows
+                j = self._tail(peer, buf, i, now, unix, out)
+                if j < 0:
+                    peer.pending = bytes(buf[i:])
+                    c["split_frames"] += 1
+                    return
+                i = j
+                continue
+            if self._frame(peer, bytearray(buf[i : i + size]), now, unix, out):
+                i += size
+            else:  # not a frame after all: look for one from the next byte
+                i = _next_magic(buf, i + 1)
+
+    def _tail(self, peer: _Peer, buf: bytes, i: int, now: float, unix: float, out: list) -> int:
+        """At ``i`` a frame starts that the buffer cuts off (fewer than 280 bytes remain):
+        if a complete, real frame starts after it, the start at ``i`` was garbage: count
+        it, take that frame, and return the index after it; else -1 (keep the tail)."""
+        n, k = len(buf), i
+        while True:
+            k = _next_magic(buf, k + 1)
+            if k >= n:
+                return -1
+            if buf[k] == _V2:
+                size = buf[k + 1] + (25 if buf[k + 2] & 0x01 else 12) if n - k >= 3 else n + 1
+            else:
+                size = buf[k + 1] + 8 if n - k >= 2 else n + 1
+            if k + size <= n and self._frame(peer, bytearray(buf[k : k + size]), now, unix, out):
+                self.counters["garbage"] += 1
+                self.counters["garbage_bytes"] += k - i
+                return k + size
+
+    def _frame(self, peer: _Peer, frame: bytearray, now: float, unix: float, out: list) -> bool:
+        """Decode one candidate frame and, if good, accept it. True if it was a real frame
+        (its CRC checked out), whether accepted or refused by signing or as an echo; False
+        if it was not one (bad CRC, bad length, an id we cannot check: look again from the
+        next byte)."""
+        c = self.counters
+        try:
+            msg = peer.codec.decode(frame)
+        except mavlink.MAVError as error:
+            if "signature" in error.message:  # CRC good: a real frame, but not one of ours
+                v2 = frame[0] == _V2
+                c["bad_signature" if v2 and frame[2] & 0x01 else "unsigned"] += 1
+                claimed = frame[5] if v2 else frame[3]
+                self.unverified[claimed] = self.unverified.get(claimed, 0) + 1
+                return True
+            c["bad_crc" if "CRC" in error.message else "bad_frame"] += 1
+            return False
+        except Exception:  # a payload pymavlink cannot unpack: count it, never raise
+            c["bad_frame"] += 1
+            return False
+        header = msg._header
+        mid = header.msgId
+        if mid < 0:  # unknown id: its CRC cannot be checked, so it may not be a frame at all
+            c["unknown_id"] += 1
+            return False
+        sysid = header.srcSystem
+        if sysid == self.system_id:
+            c["own"] += 1
+            return True
+        if sysid == 0:
+            c["bad_frame"] += 1
+            return True
+        c["rx_frames"] += 1
+        v = self._vehicles.get(sysid)
+        if v is None:
+            v = self._new_vehicle(sysid, peer, now)
+        elif v.peer is not peer:
+            self._moved(v, peer)
+        st = v.stats
+        seqs = v.seqs
+        compid, seq = header.srcComponent, header.seq
+        last = seqs.get(compid)
+        if last is None:
+            seqs[compid] = seq
+        else:
+            gap = (seq - last - 1) & 0xFF
+            if gap == 0:
+                seqs[compid] = seq
+            elif gap == 0xFF:
+                st.duplicates += 1
+            elif gap >= 0x100 - LATE_WINDOW:
+                st.late_frames += 1
+                if st.lost_frames > 0:
+                    st.lost_frames -= 1
+            else:
+                st.lost_frames += gap
+                seqs[compid] = seq
+        st.frames += 1
+        st.last_heard = now
+        if mid == 0:
+            st.heartbeats += 1
+            st.last_heartbeat = now
+            if msg.autopilot != M.MAV_AUTOPILOT_INVALID:
+                st.mav_type, st.base_mode = msg.type, msg.base_mode
+        if self.tlog is not None:
+            self.tlog.write(frame, unix)
+        out.append((sysid, msg))
+        return True
+
+    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> _Vehicle:
+        st = LinkStats(sysid=sysid, address=peer.address, first_seen=now, last_heard=now)
+        v = self._vehicles[sysid] = _Vehicle(st, peer)
+        v.snaps.append((now, 0, 0))
+        self.stats[sysid] = st
+        return v
+
+    def _moved(self, v: _Vehicle, peer: _Peer) -> None:
+        """A known system id now sends from another address: follow it, restart seq tracking."""
+        v.peer = peer
+        v.stats.address = peer.address
+        v.stats.address_changes += 1
+        v.seqs.clear()
+
+    # --- the clock: heartbeats, lost links, rates -------------------------------------------
+
+    def tick(self, now: float) -> list[LinkEvent]:
+        """Bring the statistics up to date, flag lost and recovered links, and send our
+        HEARTBEAT when due; the events since the last tick, in the order noticed."""
+        events: list[LinkEvent] = []
+        if self.closed:
+            return events
+        if self.signing_key is not None:
+            self._refresh_signing()
+        lost_after = self.lost_after_s
+        for v in self._vehicles.values():
+            st = v.stats
+            if not v.announced:
+                v.announced = True
+                events.append(LinkEvent("new", st.sysid, now, f"first heard from {_where(st.address)}"))
+                self._send_peer(v.peer, self._heartbeat, now, (v,))
+            if st.last_heartbeat is None:
+                st.last_heartbeat_age_s = math.inf
+                silent = now - st.first_seen
+            else:
+                silent = st.last_heartbeat_age_s = max(0.0, now - st.last_heartbeat)
+            if not st.lost and silent > lost_after:
+                st.lost = True
+                st.lost_count += 1
+                v.seqs.clear()
+                what = "no HEARTBEAT yet" if st.last_heartbeat is None else "no HEARTBEAT"
+                events.append(LinkEvent("lost", st.sysid, now, f"{what} for {silent:.1f} s"))
+            elif st.lost and st.last_heartbeat is not None and silent <= lost_after:
+                st.lost = False
+                events.append(LinkEvent("recovered", st.sysid, now, f"HEARTBEAT from {_where(st.address)}"))
+            self._window(v, now)
+        self._overall_rate(now)
+        due = self._next_heartbeat
+        if due is None or now >= due:
+            self._send_heartbeats(now)
+            due = (now if due is None else due) + self.heartbeat_period_s
+            self._next_heartbeat = due if due > now else now + self.heartbeat_period_s
+        if self.tlog is not None and now - self._tlog_flushed >= _TLOG_FLUSH_S:
+            self._tlog_flushed = now
+            self.tlog.flush()
+        return events
+
+    def _window(self, v: _Vehicle, now: float) -> None:
+        """Rate and loss over the last RATE_WINDOW_S from the snapshots, then a new one when due."""
+        st, snaps = v.stats, v.snaps
+        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
+            snaps.popleft()
+        t0, frames0, lost0 = snaps[0]
+        span = now - t0
+        frames, lost = st.frames - frames0, st.lost_frames - lost0
+        st.rate_hz = frames / span if span >= _SNAPSHOT_S else 0.0
+        st.loss_pct = 100.0 * max(0, lost) / (frames + lost) if frames + lost > 0 and lost > 0 else 0.0
+        if now - snaps[-1][0] >= _SNAPSHOT_S:
+            snaps.append((now, st.frames, st.lost_frames))
+
+    def _overall_rate(self, now: float) -> None:
+        snaps, frames = self._rate_snaps, self.counters["rx_frames"]
+        if not snaps:
+            snaps.append((now, frames))
+        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
+            snaps.popleft()
+        span = now - snaps[0][0]
+        self.rate_hz = (frames - snaps[0][1]) / span if span >= _SNAPSHOT_S else 0.0
+        if now - snaps[-1][0] >= _SNAPSHOT_S:
+            snaps.append((now, frames))
+
+    def _send_heartbeats(self, now: float) -> None:
+        self.send_all(self._heartbeat, now=now)
+        if self.mode == "udpout":
+            known = {v.peer.address for v in self._vehicles.values()}
+            for target in self._targets:
+                if target not in known:
+                    peer = self._peers.get(target) or self._new_peer(target, now)
+                    self._send_peer(peer, self._heartbeat, now, ())
+
+    # --- sending ---------------------------------------------------------------------------
+
+    def _refresh_signing(self) -> None:
+        stamp = int((self._unix() - SIGNING_EPOCH_UNIX_S) * 1e5)
+        if stamp > self._signing.timestamp:
+            self._signing.timestamp = stamp
+
+    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_Vehicle]) -> bool:
+        codec = peer.codec
+        try:
+            frame = msg.pack(codec)
+        except Exception:
+            self.counters["pack_errors"] += 1
+            return False
+        codec.seq = (codec.seq + 1) & 0xFF
+        try:
+            self.sock.sendto(frame, peer.address)
+        except OSError:  # would block (send buffer full), no route, closed: dropped
+            self.counters["tx_errors"] += 1
+            return False
+        self.counters["tx_frames"] += 1
+        for v in vehicles:
+            v.stats.tx_frames += 1
+        if self.tlog is not None:
+            self.tlog.write(frame, now + self._unix_offset)
+        return True
+
+    def send(self, sysid: int, msg: Any, *, now: float | None = None) -> bool:
+        """Send ``msg`` (a :mod:`mission.dialect.concord` message object) to vehicle
+        ``sysid`` at the address it last sent from. False if it was not sent: a system id
+        never heard from (``counters["unroutable"]``), a message that cannot be packed, or
+        a send that would block (both counted). ``now`` stamps the tlog (default: ``wall``)."""
+        if self.closed:
+            return False
+        v = self._vehicles.get(sysid)
+        if v is None:
+            self.counters["unroutable"] += 1
+            return False
+        return self._send_peer(v.peer, msg, self._wall() if now is None else now, (v,))
+
+    def send_all(self, msg: Any, *, now: float | None = None) -> int:
+        """Send ``msg`` to every known vehicle, lost ones included (once per address, when
+        several system ids share one, e.g. behind a router); how many sends succeeded."""
+        if self.closed:
+            return 0
+        now = self._wall() if now is None else now
+        by_peer: dict[int, tuple[_Peer, list[_Vehicle]]] = {}
+        for v in self._vehicles.values():
+            by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
+        return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())
+
+    def command(self, sysid: int, command_id: int, *params: float, confirmation: int = 0,
+                component: int = AUTOPILOT_COMPONENT) -> bool:
+        """COMMAND_LONG ``command_id`` with ``params`` (up to 7; the rest 0) to vehicle
+        ``sysid``'s component 1. The COMMAND_ACK comes back through :meth:`poll`;
+        resending with ``confirmation`` + 1 when none comes is the caller's (MAVLink's
+        command protocol). False if not sent (see :meth:`send`)."""
+        if len(params) > 7:
+            raise ValueError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        msg = M.MAVLink_command_long_message(sysid, component, int(command_id), int(confirmation) & 0xFF, *p)
+        return self.send(sysid, msg)
+
+    def set_mode(self, sysid: int, mode: Mode) -> bool:
+        """DO_SET_MODE to PX4 mode ``mode`` (p1 = custom mode enabled, plus the armed flag
+        when its last HEARTBEAT said armed, as MAVSDK sends it; p2 = main, p3 = sub)."""
+        main, sub = mode.value
+        st = self.stats.get(sysid)
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if st is not None and st.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        return self.command(sysid, M.MAV_CMD_DO_SET_MODE, base, main, sub)
+
+    def arm(self, sysid: int) -> bool:
+        """COMPONENT_ARM_DISARM with p1 = 1."""
+        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    def disarm(self, sysid: int, force: bool = False) -> bool:
+        """COMPONENT_ARM_DISARM with p1 = 0 (p2 = 21196 to force it in the air)."""
+        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+
+    def takeoff(self, sysid: int, altitude_amsl_m: float = math.nan) -> bool:
+        """NAV_TAKEOFF as MAVSDK sends it: every parameter NaN, so the vehicle climbs to its
+        ``MIS_TAKEOFF_ALT``, unless ``altitude_amsl_m`` is given (p7)."""
+        nan = math.nan
+        return self.command(sysid, M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, altitude_amsl_m)
+
+    def land(self, sysid: int) -> bool:
+        """NAV_LAND where it is."""
+        nan = math.nan
+        return self.command(sysid, M.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
+
+    # --- views -------------------------------------------------------------------------------
+
+    @property
+    def sysids(self) -> list[int]:
+        """The known system ids, in the order first heard."""
+        return list(self._vehicles)
+
+    def forget(self, sysid: int) -> None:
+        """Drop a vehicle (its stats, its place in our heartbeats); it is "new" again if it
+        sends anything."""
+        self._vehicles.pop(sysid, None)
+        self.stats.pop(sysid, None)
+
+
+def _where(address: tuple[str, int]) -> str:
+    return f"{address[0]}:{address[1]}"
+
+
+__all__ = [
+    "AUTOPILOT_COMPONENT",
+    "COUNTERS",
+    "DEFAULT_LISTEN",
+    "GcsLink",
+    "LinkError",
+    "LinkEvent",
+    "LinkStats",
+    "parse_listen",
+]

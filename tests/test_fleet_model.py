@@ -1,0 +1,341 @@
+"""The fleet model (gcs.fleet_model): each vehicle's state from its MAVLink messages.
+
+The messages go through a real pack/decode cycle (what a GcsLink hands over); the states
+they describe are built in the arena frame and converted to MAVLink's with
+mission.frames, so each test checks the way back. The last test runs real vehicles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs.fleet_model import CHUNK_TIMEOUT_S, FleetModel, Series, StatusText
+from gcs.launcher import FREE, Fleet, FleetSpec
+from gcs.link import GcsLink
+from mission.dialect import concord as M
+from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, wrap_pi
+from mission.modes import Mode
+
+UNKNOWN16 = 65535
+
+
+class Vehicle:
+    """Packs messages as one vehicle and hands them, decoded, to a model."""
+
+    def __init__(self, model: FleetModel, sysid: int = 1) -> None:
+        self.model, self.sysid = model, sysid
+        self.codec = M.MAVLink(None, sysid, 1)
+        self.reader = M.MAVLink(None, 255, 190)
+
+    def send(self, msg, now: float = 0.0) -> None:
+        """One message, through the wire format."""
+        buf = msg.pack(self.codec)
+        self.codec.seq = (self.codec.seq + 1) & 0xFF
+        self.model.update(self.sysid, self.reader.decode(bytearray(buf)), now)
+
+    def heartbeat(self, mav_type=M.MAV_TYPE_QUADROTOR, mode: Mode | None = Mode.HOLD, armed=False,
+                  status=M.MAV_STATE_STANDBY, autopilot=M.MAV_AUTOPILOT_PX4, now: float = 0.0) -> None:
+        """A PX4-like HEARTBEAT."""
+        base = (M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED if mode is not None else 0) | (128 if armed else 0)
+        custom = mode.custom_mode if mode is not None else 0
+        self.send(M.MAVLink_heartbeat_message(mav_type, autopilot, base, custom, status, 3), now)
+
+    def pose(self, pos_enu, vel_enu, euler_flu, t_s: float, now: float = 0.0) -> None:
+        """LOCAL_POSITION_NED and ATTITUDE of an arena-frame state, as the vehicle's face builds them."""
+        ms = int(t_s * 1000)
+        p, v = enu_to_ned(np.asarray(pos_enu)), enu_to_ned(np.asarray(vel_enu))
+        r, pi, y = euler_flu_to_frd(*euler_flu)
+        rates = flu_to_frd(np.array([0.1, 0.2, 0.3]))
+        self.send(M.MAVLink_attitude_message(ms, r, pi, y, *rates), now)
+        self.send(M.MAVLink_local_position_ned_message(ms, *p, *v), now)
+
+
+@pytest.fixture
+def model():
+    """An empty model."""
+    return FleetModel()
+
+
+def test_heartbeat_gives_kind_mode_and_armed(model):
+    quad, rover, other = Vehicle(model, 1), Vehicle(model, 2), Vehicle(model, 3)
+    quad.heartbeat(M.MAV_TYPE_QUADROTOR, Mode.CONSENSUS, armed=True, status=M.MAV_STATE_ACTIVE)
+    rover.heartbeat(M.MAV_TYPE_GROUND_ROVER, Mode.HOLD)
+    other.heartbeat(M.MAV_TYPE_FIXED_WING, None)
+    q, r, o = model.vehicles[1], model.vehicles[2], model.vehicles[3]
+    assert (q.kind, q.mode, q.armed, q.mode_label, q.failsafe) == ("quad", Mode.CONSENSUS, True, "CONSENSUS", False)
+    assert (r.kind, r.mode, r.armed) == ("rover", Mode.HOLD, False)
+    assert (o.kind, o.mode, o.mav_type, o.mode_label) == (None, None, M.MAV_TYPE_FIXED_WING, "?")
+    quad.heartbeat(status=M.MAV_STATE_CRITICAL, now=1.0)
+    assert q.failsafe and q.last_heartbeat == 1.0 and not q.armed
+
+
+def test_a_heartbeat_that_is_not_an_autopilots_changes_nothing(model):
+    v = Vehicle(model, 1)
+    v.heartbeat(M.MAV_TYPE_QUADROTOR, Mode.MISSION, armed=True)
+    v.heartbeat(M.MAV_TYPE_GCS, None, autopilot=M.MAV_AUTOPILOT_INVALID)  # e.g. a camera or a GCS
+    s = model.vehicles[1]
+    assert (s.kind, s.mode, s.armed) == ("quad", Mode.MISSION, True)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-50, 50), min_size=3, max_size=3), st.lists(st.floats(-5, 5), min_size=3, max_size=3),
+       st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi))
+def test_position_velocity_and_attitude_come_back_in_the_arena_frame(pos, vel, roll, pitch, heading):
+    model = FleetModel()
+    Vehicle(model).pose(pos, vel, (roll, pitch, heading), t_s=12.5)
+    v = model.vehicles[1]
+    assert v.pos_enu_m == pytest.approx(pos, abs=1e-4)
+    assert v.vel_enu_mps == pytest.approx(vel, abs=1e-5)
+    assert v.attitude[:2] == pytest.approx((roll, pitch), abs=1e-6)
+    assert abs(wrap_pi(v.heading_rad - heading)) < 1e-6
+    assert v.attitude[2] == v.heading_rad
+    assert v.rates_flu_rps == pytest.approx([0.1, 0.2, 0.3], abs=1e-6)
+    assert v.time_boot_s == 12.5
+
+
+def test_heading_is_anticlockwise_from_east(model):
+    # a robot facing North (+y): MAVLink yaw 0; facing East: yaw π/2 clockwise
+    v = Vehicle(model)
+    v.send(M.MAVLink_attitude_message(0, 0, 0, 0.0, 0, 0, 0))
+    assert model.vehicles[1].heading_rad == pytest.approx(math.pi / 2)
+    v.send(M.MAVLink_attitude_message(0, 0, 0, math.pi / 2, 0, 0, 0))
+    assert model.vehicles[1].heading_rad == pytest.approx(0.0, abs=1e-6)
+
+
+def test_global_position_and_home(model):
+    origin = GeoOrigin()
+    model = FleetModel(origin=origin)
+    v = Vehicle(model)
+    lat, lon, alt = origin.to_global(np.array([3.0, -4.0, 1.5]))
+    yaw_cdeg = 9000  # East: heading 0
+    v.send(M.MAVLink_global_position_int_message(5000, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                                                 int(float(alt) * 1000), 1500, 10, 20, -30, yaw_cdeg))
+    s = model.vehicles[1]
+    assert s.global_position == pytest.approx((float(lat), float(lon), float(alt), 1.5), abs=1e-6)
+    assert s.pos_enu_m == pytest.approx([3.0, -4.0, 1.5], abs=0.02)  # no LOCAL_POSITION_NED yet: from the origin
+    assert s.vel_enu_mps == pytest.approx([0.2, 0.1, 0.3])
+    assert s.heading_rad == pytest.approx(0.0, abs=1e-6)
+    v.pose([1, 1, 1], [0, 0, 0], (0, 0, 2.0), t_s=6)
+    v.send(M.MAVLink_global_position_int_message(7000, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert s.pos_enu_m == pytest.approx([1, 1, 1], abs=1e-6)  # LOCAL_POSITION_NED wins once it came
+    assert s.heading_rad == pytest.approx(2.0)  # and ATTITUDE for the heading
+    assert s.time_boot_s == 7.0
+    v.send(M.MAVLink_home_position_message(0, 0, 0, 1.0, 2.0, -0.5, [1, 0, 0, 0], 0, 0, 0, 0))
+    assert s.home_enu_m == pytest.approx([2.0, 1.0, 0.5])
+
+
+def test_battery_from_sys_status_and_battery_status(model):
+    v = Vehicle(model)
+    present = M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_GPS | M.MAV_SYS_STATUS_PREARM_CHECK
+    v.send(M.MAVLink_sys_status_message(present, present, present & ~M.MAV_SYS_STATUS_PREARM_CHECK, 123, 11100, 250,
+                                        87, 150, 7, 0, 0, 0, 0))
+    s = model.vehicles[1]
+    assert (s.battery_v, s.battery_a, s.battery_pct, s.load_pct) == pytest.approx((11.1, 2.5, 87, 12.3))
+    assert (s.sensors_ok, s.prearm_ok, s.comm_errors, s.comm_drop_pct) == (True, False, 7, pytest.approx(1.5))
+    v.send(M.MAVLink_battery_status_message(0, 0, 0, 2512, [4100, 4000, 4050] + [UNKNOWN16] * 7, 300, 420, -1, 80,
+                                            0, 1, [0, 0, 0, 0], 0, 0))
+    assert s.battery_cells_v == pytest.approx((4.1, 4.0, 4.05))
+    assert (s.battery_pct, s.battery_a, s.battery_consumed_mah, s.battery_temp_c) == pytest.approx((80, 3, 420, 25.12))
+    assert s.battery_v == pytest.approx(11.1)  # SYS_STATUS's own
+    # unknown values stay unknown
+    other = Vehicle(model, 2)
+    other.send(M.MAVLink_sys_status_message(0, 0, 0, 0, UNKNOWN16, -1, -1, 0, 0, 0, 0, 0, 0))
+    t = model.vehicles[2]
+    assert math.isnan(t.battery_v) and math.isnan(t.battery_pct) and math.isnan(t.battery_a)
+    other.send(M.MAVLink_battery_status_message(0, 0, 0, 32767, [3900, 3900] + [UNKNOWN16] * 8, -1, -1, -1, -1,
+                                                0, 0, [0] * 4, 0, 0))
+    assert t.battery_v == pytest.approx(7.8) and math.isnan(t.battery_temp_c) and math.isnan(t.battery_pct)
+
+
+def test_landed_mission_consensus_pwm_and_acks(model):
+    v = Vehicle(model)
+    v.send(M.MAVLink_extended_sys_state_message(0, M.MAV_LANDED_STATE_IN_AIR))
+    v.send(M.MAVLink_mission_current_message(2, 5, 3, 1))
+    v.send(M.MAVLink_concord_status_message(42, M.CONCORD_STATE_RUNNING, 7, 1.5, -0.5, 3, 2), now=4.0)
+    v.send(M.MAVLink_servo_output_raw_message(0, 0, 1500, 1510, 1520, 1530, 0, 0, 0, 0))
+    v.send(M.MAVLink_command_ack_message(400, 0, 0, 0, 255, 190), now=5.0)
+    s = model.vehicles[1]
+    assert s.landed_state == M.MAV_LANDED_STATE_IN_AIR and s.in_air is True
+    assert (s.mission_seq, s.mission_total, s.mission_state) == (2, 5, 3)
+    c = s.consensus
+    assert (c.mission_id, c.state_name, c.k, c.target_enu_m, c.checks, c.broadcasts, c.time) == (
+        42, "RUNNING", 7, (1.5, -0.5), 3, 2, 4.0)
+    assert s.pwm_us[:4] == (1500, 1510, 1520, 1530)
+    assert s.acks[400].accepted and s.acks[400].time == 5.0
+    assert set(s.last_seen) >= {"EXTENDED_SYS_STATE", "CONCORD_STATUS", "COMMAND_ACK"}
+
+
+def test_statustext_history_with_severity_and_time(model):
+    v = Vehicle(model)
+    v.send(M.MAVLink_attitude_message(2500, 0, 0, 0, 0, 0, 0))
+    v.send(M.MAVLink_statustext_message(M.MAV_SEVERITY_WARNING, b"Battery low", 0, 0), now=3.0)
+    (text,) = model.vehicles[1].statustexts
+    assert text == StatusText(3.0, M.MAV_SEVERITY_WARNING, "Battery low", 2.5)
+    assert text.severity_name == "WARNING"
+    assert model.texts[-1] == (1, text)
+
+
+def test_a_long_statustext_is_joined_from_its_chunks_even_split_inside_a_character(model):
+    v = Vehicle(model)
+    long = "Préflight check failed: " + "é" * 40 + " — end"
+    raw = long.encode()
+    # MAVLink's rule: 50-byte chunks (a character may straddle two), the last one shorter
+    chunks = [raw[i : i + 50] for i in range(0, len(raw), 50)]
+    assert len(chunks) > 1 and len(chunks[-1]) < 50
+    assert any(c[-1] & 0xC0 == 0xC0 for c in chunks[:-1])  # some chunk ends inside a character
+    for seq, chunk in enumerate(chunks):
+        v.send(M.MAVLink_statustext_message(M.MAV_SEVERITY_CRITICAL, chunk, 77, seq), now=1.0)
+        if seq < len(chunks) - 1:
+            assert not model.vehicles[1].statustexts
+    (text,) = model.vehicles[1].statustexts
+    assert text.text == long and text.severity == M.MAV_SEVERITY_CRITICAL
+
+
+def test_a_text_that_fills_its_last_chunk_ends_with_an_empty_one(model):
+    v = Vehicle(model)
+    for seq, chunk in enumerate((b"a" * 50, b"b" * 50, b"")):
+        v.send(M.MAVLink_statustext_message(6, chunk, 9, seq), now=2.0)
+    assert [t.text for t in model.vehicles[1].statustexts] == ["a" * 50 + "b" * 50]
+
+
+def test_an_unfinished_chunked_text_is_kept_as_far_as_it_got(model):
+    v = Vehicle(model)
+    v.send(M.MAVLink_statustext_message(4, b"x" * 50, 5, 0), now=1.0)
+    model.flush_texts(1.0 + CHUNK_TIMEOUT_S / 2)
+    assert not model.vehicles[1].statustexts
+    model.flush_texts(1.0 + CHUNK_TIMEOUT_S + 0.1)
+    (text,) = model.vehicles[1].statustexts
+    assert text.text == "x" * 50 + "…"
+
+
+def test_history_rows_follow_the_vehicles_clock(model):
+    model = FleetModel(history_len=50, history_period_s=0.1)
+    v = Vehicle(model)
+    v.send(M.MAVLink_servo_output_raw_message(0, 0, 1100, 1200, 1300, 1400, 0, 0, 0, 0))
+    for k in range(200):  # 200 Hz of vehicle time: one row in 20
+        t = k * 0.005
+        v.pose([t, 2 * t, 0.5], [1, 2, 0], (0.01, 0.02, 0.5), t_s=t, now=100 + t / 5)
+    h = model.vehicles[1].history
+    assert len(h) == 10
+    cols = h.arrays()
+    assert cols["boot_s"] == pytest.approx(np.arange(10) * 0.1, abs=1e-9)
+    assert cols["x"] == pytest.approx(cols["boot_s"], abs=1e-4)
+    assert cols["y"] == pytest.approx(2 * cols["boot_s"], abs=1e-4)
+    assert cols["t"] == pytest.approx(100 + cols["boot_s"] / 5)
+    assert set(cols["pwm3"]) == {1300.0}
+    assert cols["heading"] == pytest.approx(0.5) and cols["pitch"] == pytest.approx(0.02)
+    assert h.last()["x"] == pytest.approx(0.9, abs=1e-4)
+
+
+def test_series_is_a_bounded_ring_in_time_order():
+    s = Series(capacity=4)
+    assert len(s) == 0 and s.last() is None and len(s.column("x")) == 0
+    width = len(Series.COLUMNS)
+    for k in range(10):
+        s.append((k,) * width)
+        assert len(s) == min(k + 1, 4)
+        assert list(s.column("t")) == list(range(max(0, k - 3), k + 1))
+    s.clear()
+    assert len(s) == 0
+    with pytest.raises(KeyError):
+        s.column("nope")
+    with pytest.raises(ValueError):
+        Series(0)
+
+
+def test_a_restarted_vehicle_counts_a_reboot(model):
+    v = Vehicle(model)
+    v.pose([0, 0, 0], [0, 0, 0], (0, 0, 0), t_s=50.0)
+    v.send(M.MAVLink_attitude_message(49_900, 0, 0, 0, 0, 0, 0))  # slightly older: not a reboot
+    assert model.vehicles[1].time_boot_s == 50.0 and model.vehicles[1].reboots == 0
+    v.pose([0, 0, 0], [0, 0, 0], (0, 0, 0), t_s=0.2)
+    assert model.vehicles[1].time_boot_s == 0.2 and model.vehicles[1].reboots == 1
+
+
+def test_nonsense_in_a_message_is_counted_never_raised(model):
+    class Odd:
+        def get_type(self):
+            return "ATTITUDE"
+
+        def get_msgId(self):  # noqa: N802 (pymavlink's name)
+            return M.MAVLINK_MSG_ID_ATTITUDE
+
+    model.update(1, Odd(), 0.0)  # no fields at all
+    assert model.errors == 1 and 1 in model.vehicles
+    v = Vehicle(model, 2)
+    v.send(M.MAVLink_local_position_ned_message(0, math.nan, math.inf, 0, 0, 0, 0))
+    assert math.isnan(model.vehicles[2].pos_enu_m[1])
+
+
+def test_positions_and_remove(model):
+    Vehicle(model, 1).pose([1, 2, 3], [0, 0, 0], (0, 0, 0), 1.0)
+    Vehicle(model, 2).pose([4, 5, 6], [0, 0, 0], (0, 0, 0), 1.0)
+    assert model.positions() == pytest.approx(np.array([[1, 2, 3], [4, 5, 6]]), abs=1e-5)
+    out = model.positions([2, 9])
+    assert out[0] == pytest.approx([4, 5, 6], abs=1e-5) and np.isnan(out[1]).all()
+    model.remove(1)
+    assert list(model.vehicles) == [2] and model.get(1) is None
+
+
+# --- real vehicles ------------------------------------------------------------------------
+
+
+@pytest.mark.timeout(120)
+def test_the_model_of_a_real_fleet_follows_a_driven_rover():
+    spec = FleetSpec.from_counts(1, 1, speedup=5.0, gcs_port=FREE, api_ports=FREE)
+    params = {"quad": {"COM_DL_LOSS_T": 600, "COM_DISARM_PRFLT": 600}, "rover": {"COM_DL_LOSS_T": 600}}
+    spec = FleetSpec(tuple(dataclasses.replace(v, params=params[v.kind]) for v in spec.vehicles))
+    quad, rover = spec.vehicles
+    link = GcsLink(f"udpin:127.0.0.1:{quad.gcs_port}")
+    model = FleetModel()
+    fleet = Fleet(spec, ready_timeout_s=60)
+
+    def pump(seconds, until):
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            now = time.monotonic()
+            for sysid, msg in link.poll(now):
+                model.update(sysid, msg, now)
+            link.tick(now)
+            if until():
+                return True
+            time.sleep(0.01)
+        return False
+
+    try:
+        fleet.start()
+        assert pump(20, lambda: all((v := model.get(s.sysid)) is not None and v.kind and v.landed_state is not None
+                                    and len(v.history) > 2 for s in spec.vehicles))
+        q, r = model.vehicles[quad.sysid], model.vehicles[rover.sysid]
+        assert (q.kind, r.kind) == ("quad", "rover")
+        assert q.in_air is False and not q.armed and not r.armed
+        assert q.pos_enu_m[:2] == pytest.approx([quad.x_m, quad.y_m], abs=0.05)
+        assert r.pos_enu_m[:2] == pytest.approx([rover.x_m, rover.y_m], abs=0.05)
+        assert len(q.pwm_us) == 8 and not r.pwm_us  # only the quad reports servo outputs
+        # drive the rover 1 m East (DO_REPOSITION, as MAVSDK's goto_location sends it)
+        link.arm(rover.sysid)
+        assert pump(10, lambda: r.armed)
+        assert r.acks[M.MAV_CMD_COMPONENT_ARM_DISARM].accepted
+        goal = np.array([rover.x_m + 1.0, rover.y_m, 0.0])
+        lat, lon, alt = GeoOrigin().to_global(goal)  # the vehicles' default arena origin
+        link.send(rover.sysid, M.MAVLink_command_int_message(
+            rover.sysid, 1, M.MAV_FRAME_GLOBAL, M.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
+            int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt)))
+        assert pump(30, lambda: np.hypot(*(r.pos_enu_m[:2] - goal[:2])) < 0.1)
+        assert abs(wrap_pi(r.heading_rad - 0.0)) < 0.2 or abs(wrap_pi(r.heading_rad - math.pi)) < 0.2  # along x
+        xs = r.history.column("x")
+        assert xs[0] == pytest.approx(rover.x_m, abs=0.05) and xs[-1] == pytest.approx(goal[0], abs=0.1)
+        assert np.all(np.diff(r.history.column("boot_s")) > 0)
+        boot = r.time_boot_s
+        assert pump(5, lambda: r.time_boot_s > boot + 2.0)  # its clock runs at the speedup
+        assert model.errors == 0
+    finally:
+        fleet.stop()
+        link.close()
