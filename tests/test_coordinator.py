@@ -1,0 +1,553 @@
+"""gcs.coordinator: the ground station's side of a consensus mission, against vehicles in the test.
+
+The vehicles are real :class:`sitl.autopilot.Autopilot` objects with their consensus side
+(:func:`sitl.consensus.install`) behind their MAVLink face (:class:`sitl.face.Face`), whose
+GCS link is an in-memory pipe: every message either way is packed to MAVLink 2 bytes by
+the Concord dialect's codec and parsed back, as over UDP. Simulated time is ticked
+deterministically; like the vehicle processes, the vehicles run ahead of the ground
+station in batches (40 ms of wall time). The coordinator reads the vehicles' states from
+a fleet model fed with every message the ground station receives.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from gcs.coordinator import FINAL_STATES, ConditionsFailed, Coordinator, CoordinatorError, Timeouts
+from gcs.fleet_model import FleetModel
+from mission.criteria import safety_height_m
+from mission.dialect import concord as M
+from mission.ideal import simulate_ideal
+from mission.missionfile import load_mission, parse_mission
+from mission.modes import Mode
+from sitl.autopilot import Autopilot
+from sitl.consensus import ABORTED, PAUSED, RUNNING, install
+from sitl.face import Face
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
+GCS_STEP_S = 0.02  #: the ground station's step, wall seconds (50 Hz)
+BATCH_S = 0.04  #: vehicles run up to this much wall time ahead, in batches
+
+
+def example(name: str, **changes):
+    """An example mission, with fields replaced."""
+    mission = load_mission(EXAMPLES / f"{name}.toml")
+    return dataclasses.replace(mission, **changes) if changes else mission
+
+
+# --- the link: in memory ------------------------------------------------------------------------
+
+
+class _Pipe:
+    """A vehicle's GCS transport: what its face writes goes to the ground station."""
+
+    def __init__(self, world: World, sysid: int) -> None:
+        self.world, self.sysid = world, sysid
+
+    def write(self, data: bytes) -> None:
+        self.world.from_vehicle(self.sysid, bytes(data))
+
+
+class MemoryLink:
+    """The coordinator's link (the seam of gcs.link.GcsLink) over in-memory MAVLink bytes."""
+
+    def __init__(self, world: World) -> None:
+        self.world = world
+        self._to: int | None = None
+        self.codec = M.MAVLink(self, srcSystem=255, srcComponent=190)
+        self.stats = {i: SimpleNamespace(lost=False) for i in world.vehicles}
+        self.sent: list[tuple[float, int, object]] = []  #: (sim time, sysid, message) as sent
+        self._heartbeat_due = 0.0
+
+    def write(self, data: bytes) -> None:
+        self.world.to_vehicle(self._to, bytes(data))
+
+    def send(self, sysid: int, msg) -> None:
+        self.sent.append((self.world.t, sysid, msg))
+        self._to = sysid
+        self.codec.send(msg)
+
+    def send_all(self, msg) -> None:
+        for sysid in self.world.vehicles:
+            self.send(sysid, msg)
+
+    def command(self, sysid: int, command: int, *params: float) -> None:
+        p = (list(params) + [0.0] * 7)[:7]
+        self.send(sysid, M.MAVLink_command_long_message(sysid, 1, command, 0, *p))
+
+    def set_mode(self, sysid: int, mode: Mode) -> None:
+        main, sub = mode.value
+        self.command(sysid, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+
+    def tick(self, now: float) -> None:
+        """The ground station's HEARTBEAT at 1 Hz of *simulated* time: the vehicles' GCS-loss
+        failsafe (COM_DL_LOSS_T, 5 s) counts simulated seconds, so at 1 Hz of wall time a
+        fleet at a speedup over 5 would hold for lost link between heartbeats."""
+        if now >= self._heartbeat_due:
+            self._heartbeat_due = now + 1.0 / self.world.speedup
+            self.send_all(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
+
+    def of(self, kind: str, sysid: int | None = None) -> list[tuple[float, int, object]]:
+        """What was sent of one message type (to one vehicle)."""
+        return [(t, i, m) for t, i, m in self.sent if m.get_type() == kind and (sysid is None or i == sysid)]
+
+
+class World:
+    """The mission's vehicles and the ground station (link, model, coordinator) on one sim clock."""
+
+    def __init__(self, mission, speedup: float = 1.0, absent=(), **options) -> None:
+        self.mission, self.speedup = mission, speedup
+        self.t = 0.0  #: the ground station's sim time (wall × speedup)
+        self.vehicles: dict[int, SimpleNamespace] = {}
+        for a in mission.agents:
+            if a.id in absent:
+                continue
+            ap = Autopilot(a.kind, start=(a.x, a.y, a.heading_rad))
+            consensus = install(ap, a.id)
+            face = Face(ap, a.id, [_Pipe(self, a.id)], names=["GCS"])
+            self.vehicles[a.id] = SimpleNamespace(ap=ap, consensus=consensus, face=face, steps=0,
+                                                  parser=M.MAVLink(None), inbound=M.MAVLink(None), forwarded=[])
+        self.cut: set[int] = set()  #: vehicles whose link is down (both ways)
+        self.inbox: list[tuple[int, object]] = []
+        self.link = MemoryLink(self)
+        self.model = FleetModel()
+        self.coordinator = Coordinator(mission, self.link, self.model, speedup=speedup, mission_id=4242, **options)
+
+    @property
+    def now(self) -> float:
+        """The ground station's wall time."""
+        return self.t / self.speedup
+
+    @property
+    def tau(self) -> float | None:
+        """Mission time now."""
+        return self.coordinator.mission_time(self.now)
+
+    def to_vehicle(self, sysid: int, data: bytes) -> None:
+        v = self.vehicles.get(sysid)
+        if v is None or sysid in self.cut:
+            return
+        t = v.steps * v.ap.dt_s
+        msg = v.inbound.parse_char(data)
+        if msg is not None and msg.get_type() == "CONCORD_BROADCAST":
+            v.forwarded.append((t, msg))  # when (its sim time) a forward or echo reached it
+        v.face.receive(0, data, t)
+
+    def from_vehicle(self, sysid: int, data: bytes) -> None:
+        v = self.vehicles[sysid]
+        msg = v.parser.parse_char(data)
+        if msg is not None and sysid not in self.cut:
+            self.inbox.append((sysid, msg))
+
+    def _tick_vehicles(self, t_s: float) -> None:
+        for v in self.vehicles.values():
+            dt = v.ap.dt_s
+            if (v.steps + 1) * dt > t_s + 1e-9:
+                continue
+            until = t_s + BATCH_S * self.speedup  # a batch: what is due within 40 ms of wall, early
+            while (v.steps + 1) * dt <= until + 1e-9:
+                v.steps += 1
+                t = v.steps * dt
+                v.ap.tick(t)
+                v.face.tick(t)
+
+    def run(self, seconds: float, until=None) -> None:
+        """Run for ``seconds`` of sim time or until ``until()`` holds."""
+        end = self.t + seconds
+        c = self.coordinator
+        while self.t < end - 1e-9:
+            self.t += GCS_STEP_S * self.speedup
+            self._tick_vehicles(self.t)
+            now = self.now
+            inbox, self.inbox = self.inbox, []
+            for sysid, msg in inbox:
+                self.model.update(sysid, msg, now)
+                c.handle(sysid, msg, now)
+            self.link.tick(now)
+            c.step(now)
+            if until is not None and until():
+                return
+
+    def run_until_state(self, state: str, limit_s: float) -> None:
+        """Run until the coordinator is in ``state`` (fail after ``limit_s``)."""
+        self.run(limit_s, until=lambda: self.coordinator.state in (state, *FINAL_STATES))
+        assert self.coordinator.state == state, (self.coordinator.state, self.coordinator.error, self.log())
+
+    def log(self) -> list[str]:
+        """The coordinator's log as lines."""
+        return [e.line() for e in self.coordinator.events]
+
+    def xy(self, sysid: int) -> np.ndarray:
+        """A vehicle's true horizontal position."""
+        return np.array(self.vehicles[sysid].ap.telemetry().pos_enu_m[:2])
+
+    def z(self, sysid: int) -> float:
+        """A vehicle's true height."""
+        return float(self.vehicles[sysid].ap.telemetry().pos_enu_m[2])
+
+
+def started(mission, **options) -> World:
+    """A world whose mission has been prepared and started (running, mission time ≈ 0)."""
+    world = World(mission, **options)
+    world.coordinator.start(world.now)
+    world.run_until_state("running", 30.0)
+    return world
+
+
+# --- Chapter 5 end to end ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("speedup", [1.0, 10.0])
+def test_ch5_mission_reaches_consensus_close_to_the_fleet_simulator(speedup):
+    """ch5-lqr (three robots, one LQR quadrotor, random graphs, dwell 5 s): prepared, started,
+    sampled every 5 s with sitl.fleet's graphs, and done by the simulator's criterion, the
+    vehicles end within a robot's size (0.34 m) of where `concord mission simulate` has them then."""
+    from sitl.fleet import simulate_fleet
+
+    mission = example("ch5-lqr", duration_s=60.0)
+    world = World(mission, speedup=speedup)
+    c = world.coordinator
+    assert c.state == "idle" and all(cond.holds for cond in c.conditions)
+    c.prepare(world.now)
+    world.run_until_state("ready", 30.0)
+    height = safety_height_m(mission.protocol)
+    assert world.z(4) == pytest.approx(height, abs=0.1)
+    assert all(v.ap.armed for v in world.vehicles.values())
+    takeoff = world.link.of("COMMAND_LONG", 4)
+    takeoff = [m for _, _, m in takeoff if m.command == M.MAV_CMD_NAV_TAKEOFF]
+    assert len(takeoff) == 1 and takeoff[0].param7 == pytest.approx(world.vehicles[4].ap.origin.alt_m + height)
+    c.start(world.now)
+    world.run_until_state("running", 5.0)
+    setups = world.link.of("CONCORD_MISSION_SETUP")
+    assert {i for _, i, _ in setups} == set(mission.ids)
+    assert all(m.mission_id == 4242 and m.h == 5.0 and m.agent_count == 4 for _, _, m in setups)
+    world.run_until_state("done", mission.duration_s)
+
+    fleet = simulate_fleet(mission)
+    assert c.reached_at < mission.duration_s
+    # the same graphs at the same instants
+    assert [s["graph"] for s in c.samples] == [s["graph"] for s in fleet.samples[: len(c.samples)]]
+    assert [s["t_s"] for s in c.samples] == pytest.approx([5.0 * k for k in range(len(c.samples))])
+    for k in (1, 2, 3):  # before the robots meet, the samples follow the simulator's to centimetres
+        row = np.argmin(np.abs(fleet.times - 5.0 * k))
+        sampled = np.array([c.samples[k]["positions"][str(i)] for i in mission.ids])
+        assert np.abs(sampled - fleet.positions[row]).max() < 0.05
+    # Compared at the instant the coordinator declared consensus: the simulator's robots stop
+    # touching, 0.34 m apart, and keep jostling (their group drifts on after consensus, 0.4 m
+    # by 120 s), while separate vehicles do not bump into each other and meet closer.
+    final = c.positions()
+    centre = fleet.positions[np.argmin(np.abs(fleet.times - c.reached_at))].mean(axis=0)
+    assert np.linalg.norm(final.mean(axis=0) - centre) < 0.15
+    assert np.linalg.norm(final - centre, axis=1).max() < 0.34
+    for v in world.vehicles.values():  # the end of the mission was confirmed; everyone holds
+        assert v.consensus.state_name == "DONE" and v.ap.mode is Mode.HOLD and not v.consensus.problems
+    assert world.z(4) == pytest.approx(height, abs=0.1)  # done: the quadrotor hovers
+
+    summary = c.summary()
+    fleet_summary = fleet.summary()
+    absent = {"max_wheel_speed_mps", "pwm_duty_range"}  # not in the telemetry
+    assert set(fleet_summary) - absent <= set(summary)
+    assert summary["reached"] and summary["model"] == "mavlink" and summary["samples"] == len(c.samples)
+    assert summary["broadcasts"] == {str(i): len(c.samples) for i in mission.ids}
+    assert summary["time_to_consensus_s"] <= c.reached_at
+    assert summary["final_altitude_m"]["4"] == pytest.approx(height, abs=0.1)
+    record = c.record()
+    assert len(record["times"]) == len(record["positions"]) > 100 and record["override"] is False
+    json.dumps(summary, allow_nan=False)
+    json.dumps(record, allow_nan=False)
+
+
+# --- Chapter 4: the network ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("speedup", [1.0, 10.0])
+def test_ch4_broadcasts_are_forwarded_to_neighbours_after_a_delay_and_echoed(speedup):
+    """Each CONCORD_BROADCAST (target 0) goes on to each neighbour j with a_ji after one delay
+    τ ∈ [0, 0.6] s drawn for it, and back to its sender then; the vehicles link up (4.2)."""
+    mission = example("ch4-event-triggered", duration_s=60.0)
+    world = started(mission, speedup=speedup)
+    c = world.coordinator
+    setups = {i: m for _, i, m in world.link.of("CONCORD_MISSION_SETUP")}
+    assert {i: m.start_offset for i, m in setups.items()} == {a.id: a.start_s for a in mission.agents}
+    assert all(m.sigma == pytest.approx(2.4) and m.h == 4.0 for m in setups.values())
+    world.run(13.0)
+    graph = mission.schedule().graph(0)
+    broadcasts = [e for e in c.protocol_events if e["kind"] == "broadcast"]
+    deliveries = [e for e in c.protocol_events if e["kind"] == "delivery"]
+    assert {e["agent"] for e in broadcasts} == set(mission.ids)
+    assert len(deliveries) >= 4 and all(0.0 <= e["delay_s"] <= 0.6 for e in broadcasts)
+    forwards = world.link.of("CONCORD_BROADCAST")
+    for b in broadcasts:
+        if b["t_s"] + b["delay_s"] > world.tau - 0.1:
+            continue  # still in flight
+        sent = [(t, i, m) for t, i, m in forwards if m.sender == b["agent"] and m.seq == b["seq"]]
+        receivers = {i: m for _, i, m in sent}
+        expected = {b["agent"]} | {j for j in mission.ids if j != b["agent"] and b["agent"] in graph.neighbours(j)}
+        assert set(receivers) == expected
+        for j, m in receivers.items():
+            assert m.target_system == j and m.mission_id == 4242
+            if j == b["agent"]:
+                assert math.isnan(m.weight)  # the echo
+            else:
+                assert m.weight == graph.adjacency[graph.index(j), graph.index(b["agent"])]
+        for e in deliveries:
+            if e["from"] == b["agent"] and e["seq"] == b["seq"]:
+                assert e["t_s"] == pytest.approx(max(b["received_s"], b["t_s"] + b["delay_s"]))
+    # on the vehicles' own clocks, each arrives the drawn τ after it was sampled, give or take
+    # the ground station's step and the vehicles' batches
+    delay = {(b["agent"], b["seq"]): b["delay_s"] for b in broadcasts}
+    slack = (GCS_STEP_S + BATCH_S) * world.speedup + 0.02
+    seen = 0
+    for v in world.vehicles.values():
+        for t, m in v.forwarded:
+            if m.get_type() == "CONCORD_BROADCAST":
+                late = v.consensus.mission_time(t) - m.t_sample / 1000.0
+                assert abs(late - delay[m.sender, m.seq]) <= slack, (late, delay[m.sender, m.seq])
+                seen += 1
+    assert seen == len(deliveries)
+    # what each vehicle holds: its own first sample (echoed) and its neighbours' (forwarded)
+    for i, v in world.vehicles.items():
+        agent = v.consensus.agent
+        assert agent.delivered_once and set(agent.hats) == set(graph.neighbours(i))
+        assert all(agent.linked(j) for j in graph.neighbours(i))
+        assert not v.consensus.problems, v.consensus.problems
+    assert c.summary()["event_checks"] == {str(i): v.consensus.agent.checks for i, v in world.vehicles.items()}
+    checks = [e for e in c.run().events if e["kind"] == "check"]
+    assert {e["agent"] for e in checks} == set(mission.ids)
+    json.dumps(c.record(), allow_nan=False)
+
+
+def test_ch4_network_losses_are_drawn_from_the_mission_and_not_forwarded():
+    """With loss_probability 0.5 some forwards are lost (counted); echoes never are."""
+    mission = example("ch4-event-triggered", duration_s=60.0)
+    mission = dataclasses.replace(mission, network=dataclasses.replace(mission.network, loss_probability=0.5))
+    world = started(mission)
+    world.run(6.0)
+    c = world.coordinator
+    broadcasts = [e for e in c.protocol_events if e["kind"] == "broadcast"]
+    lost = sum(len(b["lost"]) for b in broadcasts)
+    assert lost > 0 and c.summary()["lost_deliveries"] == lost
+    for b in broadcasts:
+        if b["t_s"] + b["delay_s"] < world.tau - 0.1:
+            to = {i for _, i, m in world.link.of("CONCORD_BROADCAST") if m.sender == b["agent"] and m.seq == b["seq"]}
+            assert b["agent"] in to and not to & set(b["lost"])
+
+
+# --- the operator's actions -----------------------------------------------------------------------------
+
+
+def test_pause_resume_and_abort():
+    """Pause: every vehicle HOLDs (robots stand, the quadrotor hovers); resume: CONSENSUS again;
+    abort: ABORTED on every vehicle, robots hold, the quadrotor hovers, then lands."""
+    mission = example("ch5-lqr", duration_s=60.0)
+    world = started(mission)
+    c = world.coordinator
+    world.run(6.5)  # round 1 (t = 5 s) under way: the robots are moving
+    c.pause(world.now)
+    world.run(0.5)
+    assert c.state == "paused"
+    assert all(v.ap.mode is Mode.HOLD and v.consensus.state == PAUSED for v in world.vehicles.values())
+    before = {i: world.xy(i) for i in world.vehicles}
+    world.run(2.0)
+    for i in (1, 2, 3):
+        assert np.linalg.norm(world.xy(i) - before[i]) < 0.02
+    assert world.z(4) == pytest.approx(safety_height_m(mission.protocol), abs=0.1)
+    with pytest.raises(CoordinatorError):
+        c.pause(world.now)
+    c.resume(world.now)
+    world.run(2.0)
+    assert c.state == "running"
+    assert all(v.ap.mode is Mode.CONSENSUS and v.consensus.state == RUNNING for v in world.vehicles.values())
+    assert c.k is not None and c.k >= 2  # the clock went on while paused
+    c.abort(world.now)
+    world.run(1.0)
+    assert c.state == "aborted"
+    assert all(v.consensus.state == ABORTED for v in world.vehicles.values())
+    assert all(world.vehicles[i].ap.mode is Mode.HOLD for i in (1, 2, 3))
+    assert world.vehicles[4].ap.mode is Mode.HOLD and world.z(4) > 0.3  # hovering first
+    world.run(8.0)
+    quad = world.vehicles[4].ap
+    assert quad.mode is Mode.LAND and world.z(4) < 0.05 and not quad.armed
+    assert any("abort" in line for line in world.log())
+
+
+# --- drop-outs --------------------------------------------------------------------------------------------
+
+
+def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
+    """Robot 2's link goes down for 10 s: it is lost within 3 s and left out of the rounds (with a
+    warning for G0, which has no spanning tree without it); its own failsafe holds it; when it
+    is back it is switched to CONSENSUS again, takes part in the next round, and the mission
+    still reaches consensus."""
+    mission = example("ch5-lqr", duration_s=90.0)
+    world = started(mission)
+    c = world.coordinator
+    world.run(12.0)
+    world.cut.add(2)
+    cut_at = world.tau
+    world.run(3.5)
+    assert c.lost == {2}
+    assert any("vehicle 2 lost" in line for line in world.log())
+    world.run(6.5)  # through t = 20 s, where G0 (the chain 1 → 2 → 3 → 4) is drawn
+    assert world.vehicles[2].consensus.state == PAUSED  # its GCS-loss failsafe (HOLD)
+    world.cut.discard(2)
+    back_at = world.tau
+    world.run(4.0)
+    assert not c.lost and any("vehicle 2 is back" in line for line in world.log())
+    assert world.vehicles[2].ap.mode is Mode.CONSENSUS and world.vehicles[2].consensus.state == RUNNING
+    during = [s for s in c.samples if cut_at + 3.0 < s["sampled_s"] < back_at]
+    assert during and all(s["agents"] == [1, 3, 4] for s in during)
+    assert any(s["graph"] == 0 for s in during)
+    assert any("no directed spanning tree" in line and "G0" in line for line in world.log())
+    world.run_until_state("done", 60.0)
+    after = [s for s in c.samples if s["sampled_s"] > back_at + 1.0]
+    assert after and all(s["agents"] == [1, 2, 3, 4] for s in after)
+    assert c.summary()["reached"]
+
+
+# --- preparing and starting: time-outs and conditions ---------------------------------------------------
+
+
+def test_a_vehicle_that_never_answers_fails_the_preparation_with_a_clear_error():
+    mission = example("ch5-lqr")
+    world = World(mission, absent=(3,), timeouts=Timeouts(arm_wall_s=2.0))
+    world.coordinator.prepare(world.now)
+    world.run(4.0)
+    c = world.coordinator
+    assert c.state == "failed"
+    assert "vehicle 3 (rover) not armed within 2 s: never heard from" in c.error
+    assert world.log()[-1].endswith(c.error)
+
+
+def test_failing_conditions_block_the_start_unless_overridden():
+    """ch4 with τ_max = 1.5 s: t_0^4 + τ_max ≥ h breaks Theorem 4.1's delay bound."""
+    text = (EXAMPLES / "ch4-event-triggered.toml").read_text().replace("max_delay_s = 0.6", "max_delay_s = 1.5")
+    mission = parse_mission(text, "ch4-slow.toml")
+    recorder = SimpleNamespace(sent=[], send=lambda *a: recorder.sent.append(a), send_all=lambda *a: None,
+                               command=lambda *a: recorder.sent.append(a), set_mode=lambda *a: None)
+    model = SimpleNamespace(vehicles={})
+    blocked = Coordinator(mission, recorder, model)
+    assert any(not cond.holds for cond in blocked.conditions)
+    with pytest.raises(ConditionsFailed, match="conditions fail"):
+        blocked.start(0.0)
+    assert blocked.state == "idle" and not recorder.sent
+    assert any(e.level == "error" and "no override" in e.text for e in blocked.events)
+
+    world = World(mission, override=True)
+    c = world.coordinator
+    c.start(world.now)
+    assert c.state == "preparing" and c.override_used
+    world.run_until_state("running", 20.0)
+    world.run(1.0)
+    assert any("override" in line for line in world.log())
+    assert c.record()["override"] is True and c.summary()["override"] is True
+    assert c.summary()["conditions"] == [cond.as_dict() for cond in c.conditions]
+
+
+# --- the synchronous protocols' choices, without vehicles -------------------------------------------------
+
+
+class _Still:
+    """A model of vehicles that stand where the mission puts them, always fresh; a link that
+    records, arms and answers every setup READY at once."""
+
+    def __init__(self, mission) -> None:
+        self.mission = mission
+        self.vehicles = {
+            a.id: SimpleNamespace(pos_enu_m=np.array([a.x, a.y, safety_height_m(mission.protocol) if a.kind == "quad"
+                                                      else 0.0]), vel_enu_mps=np.array([0.01 * a.id, -0.02, 0.0]),
+                                  armed=False, mode=Mode.HOLD, last_update=0.0)
+            for a in mission.agents
+        }
+        self.sent: list = []
+        self.coordinator = None
+
+    def send(self, sysid, msg):
+        self.sent.append((sysid, msg))
+        if msg.get_type() == "CONCORD_MISSION_SETUP" and msg.protocol:
+            status = M.MAVLink_concord_status_message(msg.mission_id, M.CONCORD_STATE_READY, 0, 0, 0, 0, 0)
+            self.coordinator.handle(sysid, status, 0.0)
+
+    def send_all(self, msg):
+        for sysid in self.vehicles:
+            self.send(sysid, msg)
+
+    def command(self, sysid, command, *params):
+        if command == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            self.vehicles[sysid].armed = True
+
+    def set_mode(self, sysid, mode):
+        self.vehicles[sysid].mode = mode
+
+    def step(self, now):
+        for vs in self.vehicles.values():
+            vs.last_update = now
+        self.coordinator.step(now)
+
+
+@pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order"])
+def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
+    """m_k from the generator seeded [seed, 3], G(t_k) from the schedule, β_k (and α_k) from
+    GainPolicy: the same sequence as mission.ideal (and so sitl.fleet); each vehicle gets its
+    own sample, |N_i| neighbour states with a_ij, and t_{k+1}."""
+    mission = example(name)
+    still = _Still(mission)
+    c = Coordinator(mission, still, still, speedup=4.0, mission_id=7)
+    still.coordinator = c
+    c.start(0.0)
+    still.step(0.0)  # armed now: the setups go out, answered READY at once
+    still.step(0.0)  # and CONSENSUS
+    assert c.state == "running", c.events
+    now = 0.0
+    while c.mission_time(now) < 40.0:
+        now += 0.01
+        still.step(now)
+    ideal = simulate_ideal(mission).samples
+    assert len(c.samples) > 5
+    for mine, theirs in zip(c.samples, ideal):
+        assert (mine["k"], mine["m"], mine["graph"]) == (theirs["k"], theirs["m"], theirs["graph"])
+        assert mine["t_s"] == pytest.approx(theirs["t_s"]) and mine["beta"] == pytest.approx(theirs["beta"])
+        if theirs["alpha"] is not None:
+            assert mine["alpha"] == pytest.approx(theirs["alpha"])
+    second = name.endswith("second-order")
+    last = c.samples[-1]
+    graph = mission.schedule().graph(last["k"])
+    for i in mission.ids:
+        rounds = [m for j, m in still.sent if j == i and m.get_type() == "CONCORD_SAMPLE_ROUND" and m.k == last["k"]]
+        states = [m for j, m in still.sent if j == i and m.get_type() == "CONCORD_NEIGHBOUR_STATE"
+                  and m.k == last["k"]]
+        (header,) = rounds
+        a = mission.agent(i)
+        assert header.neighbour_count == len(states) == len(graph.neighbours(i))
+        assert (header.x, header.y) == pytest.approx((a.x, a.y))
+        assert header.t_next - header.t_k == round(last["m"] * mission.sampling.h_s * 1000)
+        assert math.isnan(header.vx) != second
+        for m in states:
+            assert m.weight == graph.adjacency[graph.index(i), graph.index(m.neighbour)] > 0
+            assert (m.x, m.y) == pytest.approx((mission.agent(m.neighbour).x, mission.agent(m.neighbour).y))
+
+
+def test_mission_time_runs_at_the_speedup_and_the_coordinator_never_imports_the_vehicles():
+    mission = example("ch3-first-order")
+    still = _Still(mission)
+    c = Coordinator(mission, still, still, speedup=10.0)
+    still.coordinator = c
+    assert c.mission_time(5.0) is None and 0 < c.mission_id < 2**32
+    c.start(100.0)
+    still.step(100.0)
+    still.step(100.0)
+    assert c.state == "running" and c.mission_time(100.0) == 0.0
+    assert c.mission_time(100.5) == pytest.approx(5.0)
+    with pytest.raises(ValueError):
+        Coordinator(mission, still, still, speedup=0.0)
+    code = "import sys, gcs.coordinator; sys.exit(any(m == 'sitl' or m.startswith('sitl.') for m in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0
