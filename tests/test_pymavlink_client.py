@@ -9,8 +9,10 @@ MAVLink 2 signing: unsigned commands do nothing, signed ones work.
 
 from __future__ import annotations
 
+import json
 import math
 import time
+from pathlib import Path
 
 import pytest
 from pymavlink import mavutil, mavwp
@@ -141,7 +143,8 @@ def test_param_set_survives_kill_9_and_restart(sitl_vehicle, tmp_path):
     assert int_bits(read_param(conn, "FLT_LAW").param_value) == 0
     conn.close()
     third.stop()
-    assert not any("params:" in line for line in third.output), third.tail()  # no load problems
+    saved = json.loads((Path(state) / f"vehicle-{third.sysid}" / "params.json").read_text())  # whole, valid
+    assert round(saved["MIS_TAKEOFF_ALT"], 2) == round(value, 2)
 
 
 # --- missions -----------------------------------------------------------------------------
