@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from concord.args import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
 
 if TYPE_CHECKING:
@@ -240,22 +241,13 @@ def _flight_test(args: argparse.Namespace) -> int:
     return 0
 
 
-def _up(args: argparse.Namespace) -> int:
-    print(
-        "concord: `concord up` (the ground station with its fleet) is not built yet; "
-        "try `concord mission simulate mission/examples/ch4-event-triggered.toml --ideal`",
-        file=sys.stderr,
-    )
-    return 2
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``concord`` argument parser with every subcommand."""
     parser = argparse.ArgumentParser(
         prog="concord",
         description="Cooperative multi-vehicle missions on a MAVLink SITL fleet.",
     )
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=OneLineParser)
 
     mission = commands.add_parser(
         "mission", help="check and simulate consensus mission files", description="Consensus mission files."
@@ -322,10 +314,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sitl_parser(commands)
 
-    up = commands.add_parser(
-        "up", help="bring up a fleet and the ground station (not built yet)", description="Not built yet."
-    )
-    up.set_defaults(run=_up)
+    from concord.up import add_up_parser  # `concord up`: a fleet and the ground station, headless for now
+
+    add_up_parser(commands)
     return parser
 
 

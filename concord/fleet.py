@@ -17,26 +17,11 @@ import signal
 import sys
 import threading
 
+from concord.args import OneLineParser, port_choice_arg, speedup_arg
 from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table, parse_param
 from mission import ports
 
 _PROG = "concord fleet up"
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr (``PROG: error: ...``), exit 2."""
-
-    def error(self, message: str) -> None:
-        """Print ``message`` as one line and exit 2."""
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-    def parse_known_args(self, args=None, namespace=None):
-        """As argparse's, but an unrecognised argument is an error here (one line), not
-        left for the top-level parser to report with its usage."""
-        namespace, extras = super().parse_known_args(args, namespace)
-        if extras:
-            self.error(f"unrecognized arguments: {' '.join(extras)}")
-        return namespace, extras
 
 
 def _count(text: str) -> int:
@@ -47,30 +32,6 @@ def _count(text: str) -> int:
         value = -1
     if not 0 <= value <= ports.MAX_VEHICLES:
         raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {ports.MAX_VEHICLES}, got {text!r}")
-    return value
-
-
-def _speedup(text: str) -> float:
-    """A positive, finite speed-up factor for --speedup."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = -1.0
-    if not (math.isfinite(value) and 0 < value <= 1000):
-        raise argparse.ArgumentTypeError(f"expected a number above 0 and at most 1000, got {text!r}")
-    return value
-
-
-def _port_choice(text: str) -> int | str:
-    """A UDP port number or ``free`` for --gcs-port / --api-ports."""
-    if text == FREE:
-        return FREE
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 0 < value < 65536:
-        raise argparse.ArgumentTypeError(f"expected a UDP port (1 to 65535) or {FREE!r}, got {text!r}")
     return value
 
 
@@ -102,7 +63,7 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
     up.add_argument(
         "--mission", metavar="FILE", help="one vehicle per [[agents]] entry (system id = agent id), instead of counts"
     )
-    up.add_argument("--speedup", type=_speedup, default=1.0, metavar="X", help="simulated seconds per wall second")
+    up.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X", help="simulated seconds per wall second")
     up.add_argument("--state-dir", metavar="DIR", help="keep each vehicle's parameters in DIR/vehicle-<sysid>")
     up.add_argument(
         "--param",
@@ -115,14 +76,14 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
     up.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits) for all")
     up.add_argument(
         "--gcs-port",
-        type=_port_choice,
+        type=port_choice_arg,
         default=ports.GCS_PORT,
         metavar="PORT|free",
         help=f"UDP port every vehicle's GCS link sends to (default {ports.GCS_PORT}); free: pick a free one",
     )
     up.add_argument(
         "--api-ports",
-        type=_port_choice,
+        type=port_choice_arg,
         default=None,
         metavar="BASE|free",
         help=f"API link of instance N to BASE + N, skipping the GCS port (default {ports.API_BASE_PORT}); "

@@ -179,6 +179,7 @@ def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
             f.write(text)
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes it 0600; the run's other files follow the umask
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -332,3 +333,10 @@ __all__ = [
     "utc_iso",
     "write_json_atomic",
 ]
+
+
+def _umask() -> int:
+    """The process's umask (reading it means setting it, so it is set straight back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -1,0 +1,49 @@
+"""Argument parsing the ``concord`` sub-commands share: one-line errors and the value
+types of their common flags."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from gcs.launcher import FREE
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr (``PROG: error: ...``), exit 2."""
+
+    def error(self, message: str) -> None:
+        """Print ``message`` as one line and exit 2."""
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse's, but an unrecognised argument is an error here (one line), not
+        left for the top-level parser to report with its usage."""
+        namespace, extras = super().parse_known_args(args, namespace)
+        if extras:
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace, extras
+
+
+def speedup_arg(text: str) -> float:
+    """A positive, finite speed-up factor for --speedup."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = -1.0
+    if not (math.isfinite(value) and 0 < value <= 1000):
+        raise argparse.ArgumentTypeError(f"expected a number above 0 and at most 1000, got {text!r}")
+    return value
+
+
+def port_choice_arg(text: str) -> int | str:
+    """A UDP port number or ``free`` for --gcs-port / --api-ports."""
+    if text == FREE:
+        return FREE
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 0 < value < 65536:
+        raise argparse.ArgumentTypeError(f"expected a UDP port (1 to 65535) or {FREE!r}, got {text!r}")
+    return value

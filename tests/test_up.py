@@ -1,0 +1,215 @@
+"""``concord up --headless``: real vehicle processes on loopback, the ground station, a run folder.
+
+End to end as a user runs it (a subprocess of the ``concord`` command, free ports, hard
+time-outs): the embedded default mission (Chapter 6's fleet) at 10x reaches consensus,
+the run folder holds what issue 5 asks for, the final positions agree with ``concord
+mission simulate`` to within a robot's size, SIGTERM stops every process, and bad flags
+are one line with exit status 2.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from concord.cli import main
+from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLES = ROOT / "mission" / "examples"
+BIN = Path(sys.executable).parent
+ROBOT_DIAMETER_M = 0.34
+FREE = ["--gcs-port", "free", "--api-ports", "free"]
+FIXED_MISSION = [str(EXAMPLES / "ch3-first-order.toml")]  #: four robots: the quickest to start
+
+
+def concord(*argv: str) -> list[str]:
+    """The command line of ``concord ARGV`` (this interpreter, no PATH needed)."""
+    return [sys.executable, "-m", "concord", *argv]
+
+
+def vehicles_of(gcs_port: int) -> list[int]:
+    """Pids of the vehicle processes sending to ``gcs_port`` (from /proc)."""
+    mark = f"--gcs-url=udpout:127.0.0.1:{gcs_port}".encode()
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                cmdline = (entry / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if mark in cmdline and b"sitl" in cmdline:
+                pids.append(int(entry.name))
+    return pids
+
+
+def run_folder(stdout: str) -> Path:
+    """The run folder named by the last line of ``concord up``'s output."""
+    lines = stdout.strip().splitlines()
+    assert lines, "concord up printed nothing"
+    folder = Path(lines[-1])
+    assert folder.is_dir(), f"the last line is not the run folder: {lines[-1]!r}"
+    return folder
+
+
+@pytest.mark.timeout(150)
+def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path):
+    """`concord up --headless --speedup 10` on the embedded default (ch6-ismc: three robots,
+    one ISMC quadrotor, random graphs with spanning trees, dwell 5 s) reaches consensus,
+    exits 0, prints the run folder last, leaves no process behind, and writes the tlog
+    (mavlogdump reads it), the mission, the conditions, summary.json with simulate's fields,
+    the events and the figures. Its final positions — taken when the coordinator declared
+    consensus — are each within a robot's size of the rendezvous point `concord mission
+    simulate` has at that instant (the centre of its agents), and the two centres within
+    0.15 m. Compared there, as tests/test_coordinator.py does: the simulator's robots are
+    discs that push each other, so after they meet its group jostles and drifts on (0.3–0.7 m
+    by 40 s, 0.9 m by 120 s), while separate vehicle processes do not collide and meet
+    closer; whether the coordinator declares consensus at t = 20.6 s or one round later
+    varies from run to run, and agent by agent the two agree to 0.18 m at 20.6 s but only to
+    0.40 m at 40 s."""
+    runs = tmp_path / "runs"
+    done = subprocess.run(concord("up", "--headless", "--speedup", "10", *FREE, "--runs-dir", str(runs)),
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    folder = run_folder(done.stdout)
+    assert folder.parent == runs
+    info = json.loads((folder / "run.json").read_text())
+    assert info["default_mission"] is True and vehicles_of(info["gcs_port"]) == []
+    assert "consensus reached at t = " in done.stdout.splitlines()[-2]
+    assert "Traceback" not in done.stderr
+
+    # the mission, the conditions, the events
+    assert default_mission_path().name == DEFAULT_MISSION
+    assert (folder / "mission.toml").read_bytes() == default_mission_path().read_bytes()
+    conditions = json.loads((folder / "conditions.json").read_text())
+    assert conditions and all(c["holds"] for c in conditions)
+    events = (folder / "events.log").read_text()
+    assert "started: every vehicle to CONSENSUS" in events and "consensus: the criterion has held" in events
+
+    # the tlog: pymavlink's mavlogdump reads every vehicle's HEARTBEAT and ours
+    dump = subprocess.run([sys.executable, str(BIN / "mavlogdump.py"), "--show-source", "--types", "HEARTBEAT",
+                           str(folder / "traffic.tlog")], capture_output=True, text=True, timeout=60)
+    assert dump.returncode == 0, dump.stderr
+    sources = {int(word.split("=")[1]) for word in dump.stdout.split() if word.startswith("srcSystem=")}
+    assert sources == {1, 2, 3, 4, 255}
+
+    # summary.json: reached, and the fields of `concord mission simulate --json`
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["reached"] is True and summary["state"] == "done" and summary["model"] == "mavlink"
+    sim_dir = tmp_path / "simulated"
+    simulated = subprocess.run(
+        concord("mission", "simulate", str(default_mission_path()), "--json", "--out", str(sim_dir)),
+        capture_output=True, text=True, timeout=60)
+    assert simulated.returncode == 0, simulated.stderr
+    reference = json.loads(simulated.stdout)
+    absent = {"max_wheel_speed_mps", "pwm_duty_range"}  # not in the vehicles' telemetry
+    assert set(reference) - absent <= set(summary)
+    assert summary["samples"] >= 2 and summary["broadcasts"] == {str(i): summary["samples"] for i in (1, 2, 3, 4)}
+    for name in ("trajectories.png", "positions.png", "summary.md"):
+        assert (folder / name).stat().st_size > 1000, name
+
+    # final positions against the simulator's at the instant consensus was declared
+    with open(sim_dir / "positions.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    series = np.array(rows[1:], dtype=float)
+    at = summary["reached_at_s"]
+    assert 0 < at < reference["duration_s"]
+    row = series[np.argmin(np.abs(series[:, 0] - at))]
+    ids = [str(i) for i in (1, 2, 3, 4)]
+    theirs = row[1:].reshape(len(ids), 2)
+    ours = np.array([summary["final"][i] for i in ids])
+    centre = theirs.mean(axis=0)
+    assert np.linalg.norm(ours.mean(axis=0) - centre) < 0.15
+    from_centre = np.linalg.norm(ours - centre, axis=1)
+    assert from_centre.max() < ROBOT_DIAMETER_M, dict(zip(ids, from_centre.round(3)))
+
+
+@pytest.mark.timeout(90)
+def test_sigterm_mid_mission_stops_every_vehicle_and_still_writes_the_run_folder(tmp_path):
+    """SIGTERM while the mission runs: every vehicle process stops, the run folder is written
+    (summary.json says not reached, interrupted) and its path is still the last line; exit 1.
+    Without --headless (no terminal app yet) it says so in its first line and runs headless."""
+    runs = tmp_path / "runs"
+    process = subprocess.Popen(
+        concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    lines = []
+    try:
+        deadline = time.monotonic() + 60
+        for line in process.stdout:
+            lines.append(line)
+            if "started: every vehicle to CONSENSUS" in line or time.monotonic() > deadline:
+                break
+        assert any("started:" in line for line in lines), "".join(lines)
+        assert lines[0].strip() == NO_APP_LINE
+        folder = sorted(runs.iterdir())[-1]
+        port = json.loads((folder / "run.json").read_text())["gcs_port"]
+        assert len(vehicles_of(port)) == 4
+        process.send_signal(signal.SIGTERM)
+        rest, err = process.communicate(timeout=40)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 1, err
+    assert run_folder(rest) == folder
+    assert vehicles_of(port) == []
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["reached"] is False and summary["interrupted"] is True
+    assert "interrupted" in rest and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["--speedup", "0"], "--speedup"),
+        (["--bogus"], "unrecognized arguments: --bogus"),
+        (["a.toml", "b.toml"], "unrecognized arguments: b.toml"),
+        (["--gcs-port", "seventy"], "--gcs-port"),
+        (["/no/such/mission.toml"], "invalid mission"),
+    ],
+)
+def test_bad_flags_and_missions_are_one_line_and_exit_2(capsys, argv, says):
+    """Bad flags or a missing mission file: one line on stderr naming the problem, exit 2."""
+    try:
+        code = main(["up", "--headless", *argv])
+    except SystemExit as exit_info:
+        code = exit_info.code
+    out, err = capsys.readouterr()
+    assert code == 2
+    assert out == "" and len(err.strip().splitlines()) == 1 and says in err, err
+
+
+def test_an_invalid_mission_file_is_one_line_naming_the_field(tmp_path):
+    """A mission file that does not validate: `concord up` (a real process) says which file
+    and field in one line, no traceback, exit 2, and starts nothing."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text((EXAMPLES / "ch6-ismc.toml").read_text().replace('kind = "quad"', 'kind = "blimp"'))
+    done = subprocess.run(concord("up", str(bad), "--headless", "--runs-dir", str(tmp_path / "runs")),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "bad.toml" in lines[0] and "agents[3].kind" in lines[0], done.stderr
+    assert not (tmp_path / "runs").exists()
+
+
+def test_the_embedded_default_is_the_chapter_6_fleet():
+    """The default mission: three robots and one ISMC quadrotor, a graph drawn at random at
+    every interaction instant from graphs that each have a spanning tree, dwell time 5 s."""
+    from mission.missionfile import load_mission
+
+    mission = load_mission(default_mission_path())
+    assert sorted(a.kind for a in mission.agents) == ["quad", "rover", "rover", "rover"]
+    assert mission.protocol == "heterogeneous-ismc" and mission.dwell.period_s == 5.0
+    assert mission.topology.schedule == "random"
+    assert all(g.has_spanning_tree() for g in mission.schedule().graphs)
+    assert os.path.isfile(default_mission_path())
