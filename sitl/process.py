@@ -22,11 +22,10 @@ the speedup. Each pass waits in ``select`` on both sockets until the next step i
 per link per pass, and fewer once a step is due, so a flood cannot stall the control
 loop: the kernel drops the excess, which is counted), then runs every step that is due,
 ``autopilot.tick(t)`` then ``face.tick(t)``, and the ones after it that are due within
-:data:`AHEAD_S` of wall time or :data:`AHEAD_SIM_S` of sim time, whichever is less: steps
-come in batches, up to 40 ms early at 1× (and never more than 50 ms of sim time ahead, so
-that at a speedup a consensus protocol's timing — Theorem 4.1's t_0 + τ < h — keeps its
-margin). A process that wakes
-for every 5 ms step pays a cold start (caches, branch predictors) each time — measured
+:data:`AHEAD_S` of wall time: steps come in batches, up to 40 ms early. In CONSENSUS mode a batch also stays within
+:data:`AHEAD_SIM_S` of sim time, so that at a speedup the protocol's timing (Theorem 4.1's
+t_0 + τ < h) keeps its margin; outside it, long batches spare a lone quadrotor at 50× the
+CPU of hundreds of wake-ups a second. A process that wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — measured
 here, a quad's tick costs 270 µs of CPU when woken every 10 ms against 50 µs back to
 back — so batching is what keeps a vehicle at 1× near 2–3 % of a core instead of 6–8 %.
 Commands are still answered as soon as they arrive (``select`` wakes for them); only
@@ -52,6 +51,7 @@ import traceback
 from pathlib import Path
 
 from mission import ports
+from mission.modes import Mode
 from sitl.link import LinkError, UdpLink, parse_url
 
 KINDS = ("quad", "rover")
@@ -61,7 +61,7 @@ RX_BURST = 64  #: datagrams read per link per pass at most
 RX_MIN = 8  #: datagrams read per link per pass even when a step is due
 STEP_BURST = 200  #: steps run back to back before looking at the sockets again
 AHEAD_S = 0.04  #: steps due within this much wall time run in the same pass, early...
-AHEAD_SIM_S = 0.05  #: ...but no more than this much sim time ahead
+AHEAD_SIM_S = 0.05  #: ...and, in CONSENSUS mode, no more than this much sim time ahead
 MAX_SPEEDUP = 1000.0
 PROG = "concord sitl"
 
@@ -315,7 +315,7 @@ class Vehicle:
         gc.collect()
         gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
         clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
-        ahead = min(AHEAD_S, AHEAD_SIM_S / self.speedup)
+        tight = min(AHEAD_S, AHEAD_SIM_S / self.speedup)
         fds = [link.fileno() for link in links]
         by_fd = {fd: i for i, fd in enumerate(fds)}
         wall, cpu = time.monotonic, time.process_time
@@ -337,6 +337,7 @@ class Vehicle:
                         break
                     face.receive(index, data, clock.now_s)
             steps = 0
+            ahead = tight if ap.mode is Mode.CONSENSUS else AHEAD_S
             while steps < STEP_BURST and clock.wait_s() <= (ahead if steps else 0.0):
                 t = clock.tick()
                 try:
