@@ -151,11 +151,11 @@ from typing import Any
 import numpy as np
 
 from mission.conditions import Condition, check_mission
-from mission.criteria import in_consensus, safety_height_m
+from mission.criteria import VehicleRun, in_consensus, safety_height_m
 from mission.dialect import concord as mavlink
 from mission.dialect.protocols import MISSION_END, PROTOCOL_IDS, SYNCHRONOUS
 from mission.graphs import Graph
-from mission.ideal import RECORD_STEP_S, IdealRun
+from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.modes import Mode
 from mission.network import NetworkModel
@@ -233,39 +233,11 @@ class CoordinatorEvent:
 
 
 @dataclass
-class CoordinatorRun(IdealRun):
-    """A coordinated run as an :class:`~mission.ideal.IdealRun` (what reports draw), with the
-    vehicles' series the telemetry gives (NaN where an agent has none) and consensus by the
-    simulator's criterion, as :class:`sitl.fleet.FleetRun` has it."""
+class CoordinatorRun(VehicleRun):
+    """A coordinated run as a :class:`~mission.criteria.VehicleRun`: the series the telemetry
+    gives, consensus by the simulator's criterion."""
 
-    altitudes: np.ndarray | None = None  #: (T, N) m
-    velocities: np.ndarray | None = None  #: (T, N, 2) m/s, horizontal
-    headings: np.ndarray | None = None  #: (T, N) rad (ENU, from +x)
-    attitudes: np.ndarray | None = None  #: (T, N, 3) rad: roll, pitch, yaw
-    limits: dict[str, Any] = field(default_factory=dict)
     model: str = "mavlink"
-
-    def consensus_at(self) -> np.ndarray:
-        """Whether :func:`mission.criteria.in_consensus` holds at every recorded time."""
-        kinds = [a.kind for a in self.mission.agents]
-        return in_consensus(kinds, self.positions, self.mission.tolerance_m)
-
-    def time_to_consensus(self) -> float | None:
-        """First recorded time after which the consensus criterion holds to the end."""
-        if len(self.times) == 0:
-            return None
-        ok = self.consensus_at()
-        if not ok[-1]:
-            return None
-        failing = np.flatnonzero(~ok)
-        return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
-
-    def summary(self) -> dict[str, Any]:
-        """:meth:`IdealRun.summary` with ``model`` and the limits seen in the telemetry."""
-        out = super().summary()
-        out["model"] = self.model
-        out.update(self.limits)
-        return out
 
 
 @dataclass

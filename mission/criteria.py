@@ -10,10 +10,13 @@ around their centroid (plus the tolerance), or of each other when there is no ro
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from mission.graphs import Graph
+from mission.ideal import IdealRun
 from mission.linear_agents import Qbot
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
@@ -49,3 +52,39 @@ def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float
             q = xy[:, quads]
             ok &= np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1).max(axis=(1, 2)) < tolerance_m
     return ok[0] if single else ok
+
+
+@dataclass
+class VehicleRun(IdealRun):
+    """A run with vehicles (in-process or over MAVLink): an :class:`~mission.ideal.IdealRun`
+    (what reports draw) with the vehicles' series (NaN where an agent has none), consensus
+    by :func:`in_consensus`, and the physical limits seen."""
+
+    altitudes: np.ndarray | None = None  #: (T, N) m
+    velocities: np.ndarray | None = None  #: (T, N, 2) m/s, horizontal
+    headings: np.ndarray | None = None  #: (T, N) rad: robots' θ, quadrotors' yaw (ENU, from +x)
+    attitudes: np.ndarray | None = None  #: (T, N, 3) rad: roll, pitch, yaw
+    limits: dict[str, Any] = field(default_factory=dict)
+    model: str = "vehicles"  #: what ran the agents, for the summary
+
+    def consensus_at(self) -> np.ndarray:
+        """Whether :func:`in_consensus` holds at every recorded time."""
+        kinds = [a.kind for a in self.mission.agents]
+        return in_consensus(kinds, self.positions, self.mission.tolerance_m)
+
+    def time_to_consensus(self) -> float | None:
+        """First recorded time after which the consensus criterion holds to the end."""
+        if len(self.times) == 0:
+            return None
+        ok = self.consensus_at()
+        if not ok[-1]:
+            return None
+        failing = np.flatnonzero(~ok)
+        return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
+
+    def summary(self) -> dict[str, Any]:
+        """The ideal summary plus the model used and the limits seen."""
+        out = super().summary()
+        out["model"] = self.model
+        out.update(self.limits)
+        return out

@@ -20,15 +20,15 @@ protocols (Ch. 5, 6) it flies to its target and hovers (5.19), (6.6).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from mission.criteria import in_consensus, safety_height_m
+from mission.criteria import VehicleRun, safety_height_m
 from mission.dwell import neighbour_averages
 from mission.event_triggered import EventNetwork
-from mission.ideal import RECORD_STEP_S, IdealRun
+from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.network import NetworkModel
 from mission.sampling import GainPolicy, second_order_update
@@ -43,37 +43,13 @@ TAKEOFF_LIMIT_S = 20.0
 
 
 @dataclass
-class FleetRun(IdealRun):
-    """An :class:`~mission.ideal.IdealRun` with the vehicles' own series (NaN where an agent has none)."""
+class FleetRun(VehicleRun):
+    """A :class:`~mission.criteria.VehicleRun` of the in-process fleet, with its robots' wheels
+    and its quadrotors' attitude references and PWM duties."""
 
-    altitudes: np.ndarray | None = None  #: (T, N) m
-    velocities: np.ndarray | None = None  #: (T, N, 2) m/s, horizontal
-    headings: np.ndarray | None = None  #: (T, N) rad: robots' θ, quadrotors' yaw (ENU, from +x)
     wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s, robots
-    attitudes: np.ndarray | None = None  #: (T, N, 3) rad, quadrotors
     attitude_refs: np.ndarray | None = None  #: (T, N, 2) θ_d, φ_d
     duties: np.ndarray | None = None  #: (T, N, 4) %, quadrotors
-    limits: dict[str, Any] = field(default_factory=dict)
-
-    def consensus_at(self) -> np.ndarray:
-        """Whether :func:`mission.criteria.in_consensus` holds at every recorded time."""
-        kinds = [a.kind for a in self.mission.agents]
-        return in_consensus(kinds, self.positions, self.mission.tolerance_m)
-
-    def time_to_consensus(self) -> float | None:
-        """First time after which the consensus criterion holds to the end."""
-        ok = self.consensus_at()
-        if not ok[-1]:
-            return None
-        failing = np.flatnonzero(~ok)
-        return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
-
-    def summary(self) -> dict[str, Any]:
-        """The ideal summary plus the physical limits observed and the model used."""
-        out = super().summary()
-        out["model"] = "vehicles"
-        out.update(self.limits)
-        return out
 
 
 class _Fleet:
