@@ -109,23 +109,13 @@ def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
     pymavlink's ``mavutil.mavlink_connection`` (``style="mavutil"``); a vehicle listening
     on ``udpin:HOST:PORT`` is reached by sending there (``udpout``).
     """
-    scheme, host, port = _split_url(vehicle_url)
+    scheme, host, port = ports.parse_link_url(vehicle_url)
     peer = {"udpout": "udpin", "udpin": "udpout", "udp": "udpout"}.get(scheme, scheme)
     if style == "mavsdk":
         return f"{peer}://{host}:{port}"
     if style == "mavutil":
         return f"{peer}:{host}:{port}"
     raise ValueError(f"style must be 'mavsdk' or 'mavutil', got {style!r}")
-
-
-def _split_url(url: str) -> tuple[str, str, int]:
-    """``udpout:HOST:PORT`` (or ``udpout://HOST:PORT``) → (scheme, host, port)."""
-    scheme, sep, rest = url.partition(":")
-    rest = rest.removeprefix("//")
-    host, _, port = rest.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
-        raise ValueError(f"expected a link like udpout:127.0.0.1:14550, got {url!r}")
-    return scheme, host, int(port)
 
 
 def _format_number(value: float) -> str:
@@ -241,12 +231,12 @@ class VehicleSpec:
     @property
     def api_port(self) -> int:
         """UDP port of the API link."""
-        return _split_url(self.api_url)[2]
+        return ports.parse_link_url(self.api_url)[2]
 
     @property
     def gcs_port(self) -> int:
         """UDP port of the GCS link."""
-        return _split_url(self.gcs_url)[2]
+        return ports.parse_link_url(self.gcs_url)[2]
 
     def argv(self) -> list[str]:
         """The arguments after ``concord sitl``: kind first, then every option as

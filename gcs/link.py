@@ -90,6 +90,7 @@ from typing import Any, BinaryIO
 
 from gcs.runlog import TlogWriter
 from mission import ports
+from mission.ports import parse_link_url
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
 
@@ -247,24 +248,11 @@ class _Vehicle:
 
 
 def parse_listen(url: str) -> tuple[str, str, int]:
-    """``udpin:HOST:PORT`` (also ``udpin://HOST:PORT``, ``udp:HOST:PORT`` or
-    ``HOST:PORT``: listen there; port 0 for any free one) or ``udpout:HOST:PORT`` (an
-    ephemeral port, first talking to HOST:PORT) → (mode, host, port). LinkError if it
-    is neither."""
-    text = url.strip()
-    scheme, sep, rest = text.partition(":")
-    if scheme in ("udpin", "udp", "udpout") and sep:
-        rest = rest.removeprefix("//")
-    else:
-        scheme, rest = "udpin", text
-    mode = "udpout" if scheme == "udpout" else "udpin"
-    host, sep, port_text = rest.rpartition(":")
-    lowest = 1 if mode == "udpout" else 0  # udpin port 0: the kernel picks a free one
-    if not sep or ":" in host or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
-        raise LinkError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
-    if mode == "udpout" and host in ("", "0.0.0.0"):
-        raise LinkError(f"udpout needs a host to send to, got {url!r}")
-    return mode, host or "0.0.0.0", int(port_text)
+    """:func:`mission.ports.parse_link_url`, with its error as a LinkError."""
+    try:
+        return parse_link_url(url)
+    except ValueError as error:
+        raise LinkError(str(error)) from None
 
 
 def _next_magic(buf: bytes | bytearray, start: int) -> int:

@@ -63,3 +63,25 @@ def gcs_url(host: str = LOOPBACK, port: int = GCS_PORT) -> str:
 def api_url(instance: int, host: str = LOOPBACK) -> str:
     """The vehicle side of instance ``instance``'s API link: ``udpout:HOST:api_port(N)``."""
     return f"udpout:{host}:{api_port(instance)}"
+
+
+def parse_link_url(url: str) -> tuple[str, str, int]:
+    """A link as both ends write it → (mode, host, port); ValueError (one line) if it is not one.
+
+    ``udpin:HOST:PORT`` (also ``udpin://HOST:PORT``, ``udp:HOST:PORT`` or bare ``HOST:PORT``)
+    listens there (port 0: any free one; an empty host: every address); ``udpout:HOST:PORT``
+    sends to HOST:PORT from an ephemeral port (it needs a host and a port)."""
+    text = url.strip()
+    scheme, sep, rest = text.partition(":")
+    if scheme in ("udpin", "udp", "udpout") and sep:
+        rest = rest.removeprefix("//")
+    else:
+        scheme, rest = "udpin", text
+    mode = "udpout" if scheme == "udpout" else "udpin"
+    host, sep, port_text = rest.rpartition(":")
+    lowest = 1 if mode == "udpout" else 0
+    if not sep or ":" in host or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
+        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
+    if mode == "udpout" and host in ("", "0.0.0.0"):
+        raise ValueError(f"udpout needs a host to send to, got {url!r}")
+    return mode, host or "0.0.0.0", int(port_text)

@@ -21,6 +21,8 @@ import struct
 import time
 from collections.abc import Callable
 
+from mission.ports import parse_link_url
+
 MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
 MAX_DATAGRAM = 65535
@@ -34,21 +36,11 @@ class LinkError(ValueError):
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
-    """``udpout:HOST:PORT`` or ``udpin:HOST:PORT`` → (mode, host, port); LinkError if not."""
-    parts = url.strip().split(":")
-    if len(parts) != 3 or parts[0] not in ("udpout", "udpin"):
-        raise LinkError(f"expected udpout:HOST:PORT or udpin:HOST:PORT, got {url!r}")
-    mode, host, port_text = parts
-    if mode == "udpout" and host in ("", "0.0.0.0"):
-        raise LinkError(f"udpout needs a host to send to, got {url!r}")
-    host = host or "0.0.0.0"
+    """:func:`mission.ports.parse_link_url`, with its error as a LinkError."""
     try:
-        port = int(port_text)
-    except ValueError:
-        port = -1
-    if not (0 < port < 65536):
-        raise LinkError(f"port must be 1..65535 in {url!r}")
-    return mode, host, port
+        return parse_link_url(url)
+    except ValueError as error:
+        raise LinkError(str(error)) from None
 
 
 def _is_loopback(host: str) -> bool:

@@ -209,7 +209,7 @@ def vehicle(**kw):
         ([vehicle(), vehicle(instance=0, sysid=2, api_url="udpout:127.0.0.1:14541")], "duplicate instance 0"),
         ([vehicle(), vehicle(instance=1, sysid=2, api_url="udpout:127.0.0.1:14540")], "duplicate API port 14540"),
         ([vehicle(api_url="udpout:127.0.0.1:14550")], "API port 14550 is the GCS port"),
-        ([vehicle(api_url="14540")], "API link: expected a link like udpout"),
+        ([vehicle(api_url="14540")], "API link: expected udpin:HOST:PORT or udpout:HOST:PORT"),
         ([vehicle(kind="boat")], "kind must be quad or rover"),
         ([vehicle(speedup=0.0)], "speedup must be a positive number"),
         ([], "at least one vehicle"),
