@@ -1,0 +1,185 @@
+"""The arena drawn as characters: a grid of cells, each a character and a Rich style,
+filled in layers (the graph's edges, robots' discs, trails, targets, the agents) and
+turned into a :class:`rich.text.Text`.
+
+A terminal cell is about twice as tall as it is wide, so a row spans twice the metres of a
+column (:func:`fit_scale`); a robot's disc (0.34 m) is drawn to that scale once it covers
+at least two columns, and as a point below that.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+from rich.text import Text
+
+from gcs.app.snapshot import ROBOT_DIAMETER_M, FleetSnapshot, VehicleRow
+
+CELL_ASPECT = 2.0  #: a cell's height over its width
+MARGIN_M = 0.3  #: space around what is drawn when the map fits itself to the fleet
+#: heading glyphs, anticlockwise from +x (East) in steps of 45°
+ARROWS = "→↗↑↖←↙↓↘"
+STYLES = {
+    "rover": "bold cyan", "quad": "bold magenta", None: "bold white", "lost": "bold red",
+    "edge": "yellow", "trail": "dim", "target": "bold green", "disc": "cyan", "axis": "dim",
+}
+
+
+class Canvas:
+    """A ``width`` × ``height`` grid of cells over the arena rectangle ``bounds_m``
+    (x_min, x_max, y_min, y_max); (x, y) in metres maps to a column and row (+y up)."""
+
+    def __init__(self, width: int, height: int, bounds_m: tuple[float, float, float, float]) -> None:
+        self.width, self.height = max(1, width), max(1, height)
+        self.x0, self.x1, self.y0, self.y1 = bounds_m
+        self.chars = [[" "] * self.width for _ in range(self.height)]
+        self.styles: list[list[str]] = [[""] * self.width for _ in range(self.height)]
+
+    @property
+    def m_per_col(self) -> float:
+        """Metres a column spans."""
+        return (self.x1 - self.x0) / self.width
+
+    def cell(self, x: float, y: float) -> tuple[int, int] | None:
+        """(column, row) of the point, or None off the grid or not finite."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return None
+        col = int((x - self.x0) / (self.x1 - self.x0) * self.width)
+        row = int((self.y1 - y) / (self.y1 - self.y0) * self.height)
+        if 0 <= col < self.width and 0 <= row < self.height:
+            return col, row
+        return None
+
+    def put(self, col: int, row: int, char: str, style: str = "") -> None:
+        """Set one cell (ignored off the grid)."""
+        if 0 <= col < self.width and 0 <= row < self.height:
+            self.chars[row][col] = char
+            self.styles[row][col] = style
+
+    def text_at(self, col: int, row: int, text: str, style: str = "") -> None:
+        """Write ``text`` from a cell rightwards."""
+        for n, char in enumerate(text):
+            self.put(col + n, row, char, style)
+
+    def line(self, a: tuple[float, float], b: tuple[float, float], char: str, style: str = "") -> None:
+        """A straight line of ``char`` between two points (clipped to the grid)."""
+        steps = 2 * max(self.width, self.height)
+        if not all(math.isfinite(v) for v in (*a, *b)):
+            return
+        for n in range(steps + 1):
+            f = n / steps
+            c = self.cell(a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+            if c is not None:
+                self.put(*c, char, style)
+
+    def disc(self, centre: tuple[float, float], radius_m: float, char: str, style: str = "") -> None:
+        """Fill the cells whose centres are within ``radius_m`` of ``centre``."""
+        cx, cy = centre
+        if not (math.isfinite(cx) and math.isfinite(cy)):
+            return
+        dx = (self.x1 - self.x0) / self.width
+        dy = (self.y1 - self.y0) / self.height
+        for row in range(self.height):
+            y = self.y1 - (row + 0.5) * dy
+            for col in range(self.width):
+                x = self.x0 + (col + 0.5) * dx
+                if (x - cx) ** 2 + (y - cy) ** 2 <= radius_m ** 2:
+                    self.put(col, row, char, style)
+
+    def to_text(self) -> Text:
+        """The grid as Rich text, one line a row."""
+        text = Text(no_wrap=True, overflow="crop")
+        for row in range(self.height):
+            for char, style in zip(self.chars[row], self.styles[row]):
+                text.append(char, style or None)
+            if row < self.height - 1:
+                text.append("\n")
+        return text
+
+
+def fit_scale(points: Iterable[tuple[float, float]], width: int, height: int,
+              bounds_m: tuple[float, float, float, float] | None = None) -> tuple[float, float, float, float]:
+    """The rectangle (x_min, x_max, y_min, y_max) to draw on a ``width`` × ``height`` grid:
+    ``bounds_m`` (or the points' extent plus :data:`MARGIN_M`) grown in one direction so
+    that a metre is as long across as it is up (a row spans :data:`CELL_ASPECT` columns)."""
+    if bounds_m is not None:
+        x0, x1, y0, y1 = bounds_m
+    else:
+        finite = [(x, y) for x, y in points if math.isfinite(x) and math.isfinite(y)]
+        if not finite:
+            finite = [(0.0, 0.0)]
+        xs, ys = [p[0] for p in finite], [p[1] for p in finite]
+        x0, x1 = min(xs) - MARGIN_M, max(xs) + MARGIN_M
+        y0, y1 = min(ys) - MARGIN_M, max(ys) + MARGIN_M
+    width, height = max(1, width), max(1, height)
+    span_x, span_y = max(x1 - x0, 1e-6), max(y1 - y0, 1e-6)
+    per_col = max(span_x / width, span_y / (height * CELL_ASPECT))
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    half_x, half_y = per_col * width / 2, per_col * CELL_ASPECT * height / 2
+    return (cx - half_x, cx + half_x, cy - half_y, cy + half_y)
+
+
+def heading_glyph(heading_rad: float) -> str:
+    """The arrow nearest a heading (anticlockwise from +x); ● when it is not known."""
+    if not math.isfinite(heading_rad):
+        return "●"
+    return ARROWS[round(heading_rad / (math.pi / 4)) % 8]
+
+
+def _style(v: VehicleRow) -> str:
+    return STYLES["lost"] if v.lost else STYLES.get(v.kind, STYLES[None])
+
+
+def draw_arena(snapshot: FleetSnapshot, width: int, height: int) -> Canvas:
+    """The arena for ``snapshot`` on a ``width`` × ``height`` grid: robots' discs to scale
+    (when a disc covers two columns or more), the edges of the graph in force (·), every
+    trail (.), every target (+) and each agent as its heading arrow and its id; the last
+    row is a scale bar."""
+    map_h = max(1, height - 1)
+    points = [v.xy for v in snapshot.vehicles]
+    for v in snapshot.vehicles:
+        points += list(v.trail_xy_m)
+        if v.target_xy_m is not None:
+            points.append(v.target_xy_m)
+    bounds = fit_scale(points, width, map_h, snapshot.arena_m)
+    canvas = Canvas(width, map_h, bounds)
+    at = {v.sysid: v.xy for v in snapshot.vehicles}
+    for j, i in snapshot.mission.edges:
+        if j in at and i in at:
+            canvas.line(at[j], at[i], "·", STYLES["edge"])
+    discs = False
+    for v in snapshot.vehicles:
+        if v.diameter_m and v.diameter_m / canvas.m_per_col >= 2:
+            canvas.disc(v.xy, v.diameter_m / 2, "░", STYLES["disc"])
+            discs = True
+    for v in snapshot.vehicles:
+        for p in v.trail_xy_m:
+            c = canvas.cell(*p)
+            if c is not None:
+                canvas.put(*c, ".", STYLES["trail"])
+    for v in snapshot.vehicles:
+        if v.target_xy_m is not None:
+            c = canvas.cell(*v.target_xy_m)
+            if c is not None:
+                canvas.put(*c, "+", STYLES["target"])
+    for v in snapshot.vehicles:
+        c = canvas.cell(*v.xy)
+        if c is not None:
+            canvas.text_at(c[0], c[1], heading_glyph(v.heading_rad) + str(v.sysid), _style(v))
+    full = Canvas(width, height, bounds)
+    full.chars[:map_h], full.styles[:map_h] = canvas.chars, canvas.styles
+    bar_m = _nice_length(canvas.m_per_col * width / 5)
+    cols = max(1, round(bar_m / canvas.m_per_col))
+    disc = f"░ robot Ø {ROBOT_DIAMETER_M:g} m  " if discs else ""
+    legend = f"├{'─' * max(0, cols - 2)}┤ {bar_m:g} m   {disc}· edge  + target  . trail"
+    full.text_at(0, height - 1, legend[:width], STYLES["axis"])
+    return full
+
+
+def _nice_length(m: float) -> float:
+    """1, 2 or 5 × a power of ten, at most ``m`` (and positive)."""
+    if not (math.isfinite(m) and m > 0):
+        return 1.0
+    power = 10 ** math.floor(math.log10(m))
+    return max(f * power for f in (1, 2, 5) if f * power <= m)

@@ -1,0 +1,142 @@
+"""What the app shows, as plain immutable data: one :class:`FleetSnapshot` per refresh.
+
+A snapshot is a copy made by the service (on its own thread, under its own lock), so the UI
+never touches the live link, fleet model or coordinator. Every field carries its unit; positions
+are in the arena frame (ENU, metres), times in seconds. :meth:`FleetSnapshot.as_dict` and
+:meth:`FleetSnapshot.from_dict` give a JSON-ready form (what :class:`~gcs.app.service.RecordedService`
+plays back).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+ROBOT_DIAMETER_M = 0.34  #: a Qbot's footprint (Section 3.5.1), drawn to scale on the map
+
+
+@dataclass(frozen=True)
+class VehicleRow:
+    """One vehicle: what the fleet model and the link know of it."""
+
+    sysid: int
+    kind: str | None = None  #: "rover", "quad" or None (not heard yet)
+    mode: str = "-"  #: the PX4 mode's label
+    armed: bool = False
+    battery_pct: float = math.nan  #: remaining charge, %
+    battery_v: float = math.nan
+    pos_enu_m: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    heading_rad: float = math.nan  #: anticlockwise from +x (East)
+    link_age_s: float = math.inf  #: since its last HEARTBEAT
+    loss_pct: float = 0.0  #: frames lost over the link's rate window, %
+    rate_hz: float = 0.0  #: frames per second
+    lost: bool = False  #: flagged lost by the link
+    consensus_state: str | None = None  #: its CONCORD_STATUS state name
+    consensus_k: int | None = None  #: the sample index it last reported
+    target_xy_m: tuple[float, float] | None = None  #: where it is heading now (its consensus target)
+    trail_xy_m: tuple[tuple[float, float], ...] = ()  #: its recent positions, oldest first
+    diameter_m: float | None = None  #: footprint to draw to scale (robots), None: a point
+
+    @property
+    def xy(self) -> tuple[float, float]:
+        """Horizontal position (x, y), m."""
+        return (self.pos_enu_m[0], self.pos_enu_m[1])
+
+
+@dataclass(frozen=True)
+class ConditionRow:
+    """One convergence condition of the mission, its verdict and its numbers."""
+
+    source: str  #: where in the thesis, e.g. "Theorem 4.1 (4.11)"
+    statement: str
+    holds: bool
+    detail: str  #: the numbers, for a person
+
+    @property
+    def mark(self) -> str:
+        """✓ or ✗."""
+        return "✓" if self.holds else "✗"
+
+
+@dataclass(frozen=True)
+class EventRow:
+    """One entry of the coordinator's log; ``seq`` numbers them from 0, oldest first."""
+
+    seq: int
+    level: str  #: "info", "warning" or "error"
+    text: str
+    wall_s: float | None = None
+    mission_s: float | None = None
+    sysid: int | None = None
+
+    def line(self) -> str:
+        """One line: mission time (or a dash), the vehicle if any, and the text."""
+        when = f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
+        who = f"[{self.sysid}] " if self.sysid is not None else ""
+        return f"{when}  {who}{self.text}"
+
+
+@dataclass(frozen=True)
+class MissionSnapshot:
+    """The coordinator: the mission, where the protocol is, and how far the fleet agrees."""
+
+    name: str = ""
+    protocol: str = ""
+    state: str = "idle"  #: idle, preparing, ready, starting, running, paused, done, expired, failed, aborted
+    synchronous: bool = True
+    mission_s: float | None = None  #: mission time, None before the start
+    duration_s: float | None = None
+    k: int | None = None  #: the last sample sent (synchronous)
+    t_k: float | None = None  #: its time, mission s
+    next_sample_s: float | None = None  #: mission seconds to t_{k+1}
+    graph_index: int | None = None  #: which graph of the schedule is in force
+    graph_count: int | None = None  #: how many the schedule has
+    edges: tuple[tuple[int, int], ...] = ()  #: (j, i): j's state reaches i, in the graph in force
+    conditions: tuple[ConditionRow, ...] = ()
+    disagreement_m: float = math.nan  #: max ‖x_i − x_j‖ now
+    disagreement_history: tuple[float, ...] = ()  #: the same over time, oldest first
+    broadcasts: int = 0  #: sent so far, all agents
+    periodic_broadcasts: int = 0  #: what periodic sampling would have sent by now
+    override_used: bool = False  #: started although a condition fails
+    reached_at_s: float | None = None  #: mission time consensus was declared
+    error: str | None = None
+
+
+@dataclass(frozen=True)
+class FleetSnapshot:
+    """Everything one refresh of the app draws."""
+
+    wall_s: float = 0.0  #: the service's clock when the copy was made
+    vehicles: tuple[VehicleRow, ...] = ()
+    mission: MissionSnapshot = field(default_factory=MissionSnapshot)
+    events: tuple[EventRow, ...] = ()  #: the most recent events, oldest first
+    arena_m: tuple[float, float, float, float] | None = None  #: x_min, x_max, y_min, y_max (None: fit)
+
+    def vehicle(self, sysid: int) -> VehicleRow | None:
+        """The row of ``sysid``, or None."""
+        return next((v for v in self.vehicles if v.sysid == sysid), None)
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready form (NaN and infinity stay floats; use ``allow_nan``)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FleetSnapshot:
+        """The snapshot :meth:`as_dict` gave (lists become tuples)."""
+        m = dict(data.get("mission") or {})
+        m["edges"] = tuple(tuple(e) for e in m.get("edges", ()))
+        m["conditions"] = tuple(ConditionRow(**c) for c in m.get("conditions", ()))
+        m["disagreement_history"] = tuple(m.get("disagreement_history", ()))
+        vehicles = []
+        for v in data.get("vehicles", ()):
+            v = dict(v)
+            v["pos_enu_m"] = tuple(v.get("pos_enu_m", (math.nan,) * 3))
+            if v.get("target_xy_m") is not None:
+                v["target_xy_m"] = tuple(v["target_xy_m"])
+            v["trail_xy_m"] = tuple(tuple(p) for p in v.get("trail_xy_m", ()))
+            vehicles.append(VehicleRow(**v))
+        arena = data.get("arena_m")
+        return cls(wall_s=float(data.get("wall_s", 0.0)), vehicles=tuple(vehicles),
+                   mission=MissionSnapshot(**m), events=tuple(EventRow(**e) for e in data.get("events", ())),
+                   arena_m=tuple(arena) if arena is not None else None)

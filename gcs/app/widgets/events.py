@@ -1,0 +1,30 @@
+"""The event log: the coordinator's events as they come, newest last."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.widgets import RichLog
+
+from gcs.app.snapshot import EventRow, FleetSnapshot
+
+LEVEL_STYLES = {"info": "", "warning": "yellow", "error": "bold red"}
+
+
+class EventLog(RichLog):
+    """Appends the snapshot's events it has not shown yet (by their ``seq``)."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(wrap=True, markup=False, **kwargs)
+        self.last_seq = -1  #: the newest event written
+
+    def show(self, snapshot: FleetSnapshot) -> None:
+        """Write the new events."""
+        for event in snapshot.events:
+            if event.seq > self.last_seq:
+                self.write(self.format(event))
+                self.last_seq = event.seq
+
+    @staticmethod
+    def format(event: EventRow) -> Text:
+        """One event as a styled line."""
+        return Text(event.line(), style=LEVEL_STYLES.get(event.level, ""))
