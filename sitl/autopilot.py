@@ -59,12 +59,15 @@ from sitl.autopilot_types import (
     unsupported,
 )
 from mission.dialect.concord import CONCORD_STATE_READY
-from sitl.battery import Battery
+from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
 from sitl.missionplan import MissionItem, check_items
 from sitl.params import INT32, ParamDef, ParamStore
+from sitl.robot import RotateRunConfig
+from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
 
 MAX_DISTANCE_M = 10000.0  #: setpoints farther from the origin are refused
 MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
@@ -89,8 +92,6 @@ def _sane(vector, limit: float):
 
 def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
     """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one."""
-    from sitl.battery import pack_for  # the pack presets of Section 2.2.3
-
     pack = pack_for(kind)
     common = [
         ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=10.0, description="Waypoint acceptance radius, m"),
@@ -168,12 +169,8 @@ class Autopilot:
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
         if kind == "quad":
-            from sitl.vehicle import QuadVehicle
-
             self.vehicle: Any = QuadVehicle((x, y, 0.0), heading, self._law(), self._tuning(), seed)
         else:
-            from sitl.vehicle import RoverVehicle
-
             self.vehicle = RoverVehicle((x, y, 0.0), heading, self._rover_config())
         self.dt_s = self.vehicle.dt_s
         self.battery = self._new_battery()
@@ -242,15 +239,10 @@ class Autopilot:
                                                    self._p("BAT_WARN_V"), self._p("BAT_FS_V"))
 
     def _rover_config(self):
-        from sitl.robot import RotateRunConfig
-        from sitl.vehicle import ROVER_DT_S
-
         return RotateRunConfig(rotate_speed_mps=self._p("RR_ROT_SPEED"),
                                heading_tol_rad=math.radians(self._p("RR_HEAD_TOL")), control_period_s=ROVER_DT_S)
 
     def _new_battery(self) -> Battery:
-        from sitl.battery import pack_for
-
         return Battery(pack_for(self.kind), capacity_mah=self._p("BAT1_CAPACITY"), cells=int(self._p("BAT1_N_CELLS")),
                        warn_v=self._p("BAT_WARN_V"), failsafe_v=self._p("BAT_FS_V"))
 
@@ -685,13 +677,11 @@ class Autopilot:
             else:
                 v.stop()
             return
-        from sitl.flight import FLY, IDLE, LAND
-
         if not self.armed or self._action == "idle":
-            v.command(IDLE, self._target, self._yaw)
+            v.idle(self._target, self._yaw)
             return
         if self._action == "land":
-            v.command(LAND, self._target, self._yaw)
+            v.land(self._target, self._yaw)
             return
         # floats, not numpy: three numbers at 200 Hz
         (cx, cy, cz), (tx, ty, tz) = self._carrot.tolist(), self._target.tolist()
@@ -701,7 +691,7 @@ class Autopilot:
             dx, dy = dx * reach / flat, dy * reach / flat
         climb = self._p("MPC_Z_VEL_MAX_UP") * self.dt_s
         self._carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
-        v.command(FLY, self._carrot, self._yaw)
+        v.fly(self._carrot, self._yaw)
 
     # --- the tick ---------------------------------------------------------------------
 
@@ -719,11 +709,9 @@ class Autopilot:
             self._after_step(t_s)
 
     def _drain_battery(self) -> None:
-        from sitl.battery import quad_current_a, rover_current_a
-
         v = self.vehicle
         if self.kind == "quad":
-            current = quad_current_a(v.motor_inputs if self.armed else np.zeros(4))
+            current = quad_current_a(v.motor_inputs if self.armed else _MOTORS_OFF)
         else:
             current = rover_current_a(v.wheel_abs_mps)
         self.battery.step(self.dt_s, current)

@@ -28,8 +28,8 @@ QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 class QuadVehicle:
     """One Qball-X4 and its flight controller.
 
-    ``command(mode, pos_enu_m, yaw_rad)`` sets what the controller flies to (FLY, LAND or
-    IDLE of :mod:`sitl.flight`); ``step(t_s)`` runs one 200 Hz control update and the
+    ``fly``, ``land`` and ``idle`` set what the controller does from the next step on;
+    ``step(t_s)`` runs one 200 Hz control update and the
     physics up to the next one. Positions are the measured frame centre (ENU, m).
     """
 
@@ -40,10 +40,11 @@ class QuadVehicle:
                  tuning=None, seed: int = 0) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
-        from sitl.flight import IDLE, FlightController, Setpoint, Tuning
+        from sitl.flight import FLY, IDLE, LAND, FlightController, Setpoint, Tuning
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
 
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
+        self._modes = (FLY, LAND, IDLE)
         self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
@@ -52,10 +53,17 @@ class QuadVehicle:
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
         self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
 
-    def command(self, mode: int, pos_enu_m, yaw_rad: float) -> None:
-        """What to do from the next step on: FLY to ``pos_enu_m`` facing ``yaw_rad``, LAND
-        below it, or IDLE (motors at 5 %)."""
-        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), mode)
+    def fly(self, pos_enu_m, yaw_rad: float) -> None:
+        """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``."""
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0])
+
+    def land(self, pos_enu_m, yaw_rad: float) -> None:
+        """Land below ``pos_enu_m`` facing ``yaw_rad``; the motors idle once down."""
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[1])
+
+    def idle(self, pos_enu_m, yaw_rad: float) -> None:
+        """Motors at 5 % duty (disarmed, or sitting on the floor)."""
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[2])
 
     def step(self, t_s: float) -> None:
         """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
