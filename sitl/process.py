@@ -25,9 +25,10 @@ loop: the kernel drops the excess, which is counted), then runs every step that 
 :data:`AHEAD_S` of wall time: steps come in batches, up to 40 ms early. In CONSENSUS mode a batch also stays within
 :data:`AHEAD_SIM_S` of sim time, so that at a speedup the protocol's timing (Theorem 4.1's
 t_0 + τ < h) keeps its margin; outside it, long batches spare a lone quadrotor at 50× the
-CPU of hundreds of wake-ups a second. A process that wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — measured
-here, a quad's tick costs 270 µs of CPU when woken every 10 ms against 50 µs back to
-back — so batching is what keeps a vehicle at 1× near 2–3 % of a core instead of 6–8 %.
+CPU of hundreds of wake-ups a second. A process that wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — a quad's
+tick costs about five times the CPU when woken every 10 ms as back to back
+(``tests/bench/bench_sitl.py``, ``wake_cost``) — so batching is what keeps a vehicle at
+1× near 2–3 % of a core instead of 6–8 %.
 Commands are still answered as soon as they arrive (``select`` wakes for them); only
 the telemetry comes in bunches.
 Before the clock starts, every message is built once and the garbage collector's

@@ -55,6 +55,50 @@ def sitl_command(kind: str, api: int, gcs: int, *extra: str) -> list[str]:
             f"--gcs-url=udpout:127.0.0.1:{gcs}", *extra]
 
 
+class _Sink:
+    def write(self, data: bytes) -> None:
+        pass
+
+
+def wake_cost(kind: str = "quad") -> None:
+    """CPU per control tick of one in-process autopilot + face (no sockets), stepped back to
+    back and woken every 10 ms for two steps: the cold-start cost that made sitl.process
+    batch its steps."""
+    import math
+    import select
+
+    from sitl.autopilot import Autopilot
+    from sitl.autopilot_types import Command
+    from sitl.consensus import install
+    from sitl.face import Face
+
+    ap = Autopilot(kind, overrides={"COM_DL_LOSS_T": 3600})
+    install(ap, 1)
+    face = Face(ap, 1, [_Sink(), _Sink()], names=["GCS", "API"])
+    face.warm_up()
+    ap.command(0.0, Command(400, (1, 0, 0, 0, 0, 0, 0)))
+    if kind == "quad":
+        ap.command(0.0, Command(22, (math.nan,) * 7))
+    t = 0.0
+
+    def run(wakes: int, sleep_s: float, steps: int) -> float:
+        nonlocal t
+        c0 = time.process_time()
+        for _ in range(wakes):
+            if sleep_s:
+                select.select([], [], [], sleep_s)
+            for _ in range(steps):
+                ap.tick(t)
+                face.tick(t)
+                t += ap.dt_s
+        return 1e6 * (time.process_time() - c0) / (wakes * steps)
+
+    run(200, 0.0, 2)
+    hot, paced = run(2000, 0.0, 2), run(200, 0.01, 2)
+    print(f"{kind} tick (autopilot + face, in process): {hot:.0f} µs of CPU back to back, "
+          f"{paced:.0f} µs woken every 10 ms ({paced / hot:.1f}×)")
+
+
 def first_heartbeat_s(kind: str, trials: int) -> list[float]:
     """Wall seconds from spawning a vehicle to its first HEARTBEAT on the API port."""
     times = []
@@ -186,6 +230,8 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="shorter runs, fewer sizes")
     args = parser.parse_args()
     wall = 5.0 if args.quick else 20.0
+    wake_cost("quad")
+    wake_cost("rover")
     for kind in ("rover", "quad"):
         times = first_heartbeat_s(kind, 3 if args.quick else 5)
         print(f"{kind}: first heartbeat after {statistics.median(times):.2f} s (median of {len(times)}, "
