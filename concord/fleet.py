@@ -18,8 +18,9 @@ import sys
 import threading
 
 from concord.args import OneLineParser, port_choice_arg, speedup_arg
-from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table, parse_param
+from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
 from mission import ports
+from mission.vehicle_args import parse_param
 
 _PROG = "concord fleet up"
 

@@ -63,6 +63,7 @@ from typing import Any, TextIO
 
 from concord.args import port_choice_arg, speedup_arg
 from mission import ports
+from mission.vehicle_args import read_signing_key
 
 _PROG = "concord up"
 #: the embedded default mission: the file in ``mission/examples`` (package data)
@@ -127,16 +128,6 @@ def _fail(message: str, code: int = 2) -> int:
     return code
 
 
-def _read_key(path: str) -> bytes | None:
-    """The 32-byte secret of a signing key file (64 hex digits), or None if it is not one."""
-    try:
-        text = Path(path).read_text(encoding="ascii", errors="replace").strip()
-        key = bytes.fromhex(text)
-    except (OSError, ValueError):
-        return None
-    return key if len(key) == 32 else None
-
-
 def up_command(args: argparse.Namespace) -> int:
     """Run ``concord up``; returns the exit status (0 only if consensus was reached)."""
     from mission.missionfile import MissionError, load_mission
@@ -148,9 +139,10 @@ def up_command(args: argparse.Namespace) -> int:
         return _fail(f"invalid mission: {error}")
     key = None
     if args.signing_key is not None:
-        key = _read_key(args.signing_key)
-        if key is None:
-            return _fail(f"--signing-key: {args.signing_key} must be a readable file holding 64 hex digits")
+        try:
+            key = read_signing_key(args.signing_key)
+        except ValueError as error:
+            return _fail(f"--signing-key: {error}")
     runs_dir = Path(args.runs_dir)
     if runs_dir.exists() and not runs_dir.is_dir():
         return _fail(f"--runs-dir: {runs_dir} is not a folder")

@@ -57,6 +57,7 @@ from queue import SimpleQueue
 from typing import TYPE_CHECKING, Literal, Union
 
 from mission import ports
+from mission.vehicle_args import parse_number
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
     from mission.missionfile import Mission
@@ -119,20 +120,13 @@ def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
 
 
 def _format_number(value: float) -> str:
-    """A number as the command line carries it: ints without a point, floats exactly."""
+    """A number as the command line carries it: ints without a point, floats exactly
+    (:func:`mission.vehicle_args.parse_number` reads it back)."""
     if isinstance(value, bool):
         raise TypeError(f"expected a number, got {value!r}")
     if isinstance(value, int) or (isinstance(value, float) and value.is_integer() and abs(value) < 1e15):
         return str(int(value))
     return repr(float(value))
-
-
-def _parse_number(text: str) -> int | float:
-    """The inverse of :func:`_format_number`."""
-    try:
-        return int(text)
-    except ValueError:
-        return float(text)
 
 
 _free_port_counter = itertools.count()
@@ -279,7 +273,7 @@ class VehicleSpec:
                 name, sep, value = item.partition("=")
                 if not sep:
                     raise ValueError(f"--param: expected NAME=VALUE, got {item!r}")
-                params[name] = _parse_number(value)
+                params[name] = parse_number(value)
         except (argparse.ArgumentError, ValueError) as error:
             raise FleetError(f"not a concord sitl command line: {error}") from None
         instance = ns.instance
@@ -1038,23 +1032,6 @@ def endpoint_table(vehicles: Iterable[Vehicle]) -> list[str]:
     return rows
 
 
-def parse_param(text: str) -> tuple[str, float]:
-    """``NAME=VALUE`` (a PX4-style parameter name, a number) → (NAME, value); ValueError says why."""
-    name, sep, value = text.partition("=")
-    name = name.strip()
-    if not sep or not name:
-        raise ValueError(f"expected NAME=VALUE, got {text!r}")
-    if len(name) > 16 or not all(c.isalnum() or c == "_" for c in name):
-        raise ValueError(f"parameter names are up to 16 letters, digits or _, got {name!r}")
-    try:
-        number = _parse_number(value.strip())
-    except ValueError:
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
-    if isinstance(number, float) and not math.isfinite(number):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
-    return name, number
-
-
 __all__ = [
     "COMMAND_ENV",
     "Fleet",
@@ -1073,7 +1050,6 @@ __all__ = [
     "endpoint_table",
     "free_udp_ports",
     "grid_layout",
-    "parse_param",
     "plan_problems",
     "start_fleet",
 ]

@@ -53,6 +53,8 @@ from pathlib import Path
 
 from mission import ports
 from mission.modes import Mode
+from mission.vehicle_args import parse_param
+from mission.vehicle_args import read_signing_key as _read_signing_key
 from sitl.link import LinkError, UdpLink, parse_url
 
 KINDS = ("quad", "rover")
@@ -138,14 +140,10 @@ def _start(text: str) -> tuple[float, float, float]:
 
 
 def _param(text: str) -> tuple[str, float]:
-    name, sep, value = text.partition("=")
     try:
-        number = float(value)
-    except ValueError:
-        number = math.nan
-    if not sep or not name or not math.isfinite(number):
-        raise argparse.ArgumentTypeError(f"expected NAME=VALUE with a number, got {text!r}")
-    return name.strip(), number
+        return parse_param(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _error(parser: argparse.ArgumentParser):
@@ -209,18 +207,11 @@ def add_parser(commands) -> argparse.ArgumentParser:
 
 
 def read_signing_key(path: str) -> bytes:
-    """The 32-byte secret in ``path`` (64 hex digits, surrounding whitespace allowed)."""
+    """:func:`mission.vehicle_args.read_signing_key`, its error a UsageError."""
     try:
-        text = Path(path).read_text(encoding="ascii", errors="replace").strip()
-    except OSError as error:
-        raise UsageError(f"--signing-key: cannot read {path}: {error.strerror or error}") from None
-    try:
-        key = bytes.fromhex(text)
-    except ValueError:
-        key = b""
-    if len(text) != 64 or len(key) != 32:
-        raise UsageError(f"--signing-key: {path} must hold the 32-byte secret as 64 hex digits")
-    return key
+        return _read_signing_key(path)
+    except ValueError as error:
+        raise UsageError(f"--signing-key: {error}") from None
 
 
 def _state_dir(path: str | None) -> str | None:

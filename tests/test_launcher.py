@@ -29,11 +29,11 @@ from gcs.launcher import (
     client_url,
     free_udp_ports,
     grid_layout,
-    parse_param,
     plan_problems,
 )
 from mission import ports
 from mission.missionfile import parse_mission
+from mission.vehicle_args import parse_param
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = [sys.executable, str(ROOT / "tests" / "fake_vehicle.py")]

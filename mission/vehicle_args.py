@@ -1,0 +1,52 @@
+"""Values both ends write for a vehicle process: ``--param NAME=VALUE`` (the launcher
+builds it, the vehicle reads it) and the signing-key file (the vehicle and the ground
+station read the same one)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+PARAM_NAME_LENGTH = 16  #: MAVLink's param_id
+
+
+def parse_number(text: str) -> int | float:
+    """An int if ``text`` is one, else a float (ValueError if neither)."""
+    try:
+        return int(text)
+    except ValueError:
+        return float(text)
+
+
+def parse_param(text: str) -> tuple[str, int | float]:
+    """``NAME=VALUE`` (a PX4-style parameter name, a finite number) → (NAME, value);
+    ValueError (one line) says why not."""
+    name, sep, value = text.partition("=")
+    name = name.strip()
+    if not sep or not name:
+        raise ValueError(f"expected NAME=VALUE, got {text!r}")
+    if len(name) > PARAM_NAME_LENGTH or not all(c.isalnum() or c == "_" for c in name):
+        raise ValueError(f"parameter names are up to {PARAM_NAME_LENGTH} letters, digits or _, got {name!r}")
+    try:
+        number = parse_number(value.strip())
+    except ValueError:
+        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+    if isinstance(number, float) and not math.isfinite(number):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    return name, number
+
+
+def read_signing_key(path: str) -> bytes:
+    """The 32-byte MAVLink 2 signing secret in ``path`` (64 hex digits, surrounding
+    whitespace allowed); ValueError (one line) if it cannot be read or is not one."""
+    try:
+        text = Path(path).read_text(encoding="ascii", errors="replace").strip()
+    except OSError as error:
+        raise ValueError(f"cannot read {path}: {error.strerror or error}") from None
+    try:
+        key = bytes.fromhex(text)
+    except ValueError:
+        key = b""
+    if len(text) != 64 or len(key) != 32:
+        raise ValueError(f"{path} must hold the 32-byte secret as 64 hex digits")
+    return key
