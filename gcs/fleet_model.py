@@ -31,21 +31,28 @@ What comes from where:
   by their ``id`` (a text whose chunks stop coming is kept as far as it got, marked
   with "…", once it is :data:`CHUNK_TIMEOUT_S` old, at the vehicle's next STATUSTEXT or at
   :meth:`FleetModel.flush_texts`);
-- SERVO_OUTPUT_RAW: PWM widths (µs);
+- SERVO_OUTPUT_RAW: PWM widths (µs); for a rover also its wheel speeds, servo1 left and
+  servo2 right (:func:`mission.actuators.pwm_us_to_wheel_speed`; a width of 0, "unused",
+  is unknown);
+- PARAM_VALUE (from the autopilot, component 1): the parameters, their MAV_PARAM_TYPE and
+  the vehicle's param_count; integer types arrive bytewise in the float, as PX4 sends them
+  (:func:`gcs.link.param_from_bytes`, read from the frame's own bytes), and are stored as
+  the integer's value;
 - ``time_boot_ms`` (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME): the
   vehicle's own (simulated) clock, :attr:`VehicleState.time_boot_s`; a jump back by more
   than :data:`REBOOT_JUMP_S` counts a reboot (a restarted vehicle process).
 
 History for plots and trails: each vehicle's :attr:`VehicleState.history`, a bounded
-ring buffer (:class:`Series`) of t, boot_s, x, y, z, heading, roll, pitch and the first
-four PWM widths, one row per LOCAL_POSITION_NED that comes at least
-``history_period_s`` of vehicle time after the last row (so the same density at any
-speedup), the other columns as last received.
+ring buffer (:class:`Series`) of t, boot_s, x, y, z, heading, roll, pitch, the first
+four PWM widths and a rover's wheel speeds, one row per LOCAL_POSITION_NED that comes
+at least ``history_period_s`` of vehicle time after the last row (so the same density
+at any speedup), the other columns as last received.
 """
 
 from __future__ import annotations
 
 import math
+import struct
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -53,6 +60,8 @@ from typing import Any
 
 import numpy as np
 
+from gcs.link import AUTOPILOT_COMPONENT, param_from_bytes
+from mission.actuators import pwm_us_to_wheel_speed
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
 from mission.modes import Mode
@@ -86,8 +95,10 @@ class Series:
     """
 
     #: t: the ``now`` of the update; boot_s: the vehicle's clock; x, y, z: arena ENU, m;
-    #: heading, roll, pitch: rad (FLU/ENU); pwm1..pwm4: the first servo outputs, µs.
-    COLUMNS = ("t", "boot_s", "x", "y", "z", "heading", "roll", "pitch", "pwm1", "pwm2", "pwm3", "pwm4")
+    #: heading, roll, pitch: rad (FLU/ENU); pwm1..pwm4: the first servo outputs, µs;
+    #: wheel_l, wheel_r: a rover's wheel speeds, m/s (NaN for a quad).
+    COLUMNS = ("t", "boot_s", "x", "y", "z", "heading", "roll", "pitch", "pwm1", "pwm2", "pwm3", "pwm4",
+               "wheel_l", "wheel_r")
 
     def __init__(self, capacity: int = HISTORY_LEN) -> None:
         if capacity < 1:
@@ -233,6 +244,10 @@ class VehicleState:
     mission_state: int | None = None  #: MISSION_STATE (5: complete)
     consensus: ConsensusStatus | None = None
     pwm_us: tuple[int, ...] = ()  #: SERVO_OUTPUT_RAW servo1..servo8, µs
+    wheel_mps: tuple[float, float] = (math.nan, math.nan)  #: a rover's (left, right) wheel speeds, m/s
+    params: dict[str, float] = field(default_factory=dict)  #: parameter name → value (an integer's as its value)
+    param_types: dict[str, int] = field(default_factory=dict)  #: parameter name → MAV_PARAM_TYPE
+    params_total: int | None = None  #: param_count of the last PARAM_VALUE (None: none yet)
     statustexts: deque[StatusText] = field(default_factory=lambda: deque(maxlen=STATUSTEXT_LEN))
     acks: dict[int, CommandAck] = field(default_factory=dict)  #: command id → its last COMMAND_ACK
     time_boot_s: float | None = None  #: the vehicle's own clock (simulated time), s
@@ -280,13 +295,25 @@ class _Pending:
         return joined if complete else joined + "…"
 
 
+def _payload(msg: Any) -> bytes | None:
+    """The payload as it came in the frame (MAVLink 2 may have cut its trailing zeros), or
+    None for a message not decoded from a frame."""
+    buf = getattr(msg, "_msgbuf", None)
+    if buf is None or len(buf) <= 3:
+        return None
+    header = 10 if buf[0] == 0xFD else 6
+    return bytes(buf[header : header + buf[1]])
+
+
+def _wheel_mps(pwm_us: int) -> float:
+    """The wheel speed a rover's servo output carries, m/s (NaN for 0: unused)."""
+    return float(pwm_us_to_wheel_speed(pwm_us)) if pwm_us else math.nan
+
+
 def _statustext_bytes(msg: Any) -> bytes:
     """The text field's raw bytes (pymavlink turns them into a str lossily)."""
-    buf = getattr(msg, "_msgbuf", None)
-    if buf is not None and len(buf) > 3:
-        header = 10 if buf[0] == 0xFD else 6
-        mlen = buf[1]
-        payload = bytes(buf[header : header + mlen])
+    payload = _payload(msg)
+    if payload is not None:
         return payload[1 : 1 + STATUSTEXT_CHARS].rstrip(b"\0")
     text = msg.text
     raw = text if isinstance(text, (bytes, bytearray)) else str(text).encode("utf-8")
@@ -337,6 +364,7 @@ class FleetModel:
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output,
             M.MAVLINK_MSG_ID_COMMAND_ACK: self._command_ack,
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
+            M.MAVLINK_MSG_ID_PARAM_VALUE: self._param_value,
         }
 
     def update(self, sysid: int, msg: Any, now: float) -> None:
@@ -470,7 +498,7 @@ class FleetModel:
         pwm = (v.pwm_us + (0, 0, 0, 0))[:4] if v.pwm_us else (math.nan,) * 4
         x, y, z = v.pos_enu_m
         roll, pitch, _ = v.attitude
-        v.history.append((now, boot, x, y, z, v.heading_rad, roll, pitch, *pwm))
+        v.history.append((now, boot, x, y, z, v.heading_rad, roll, pitch, *pwm, *v.wheel_mps))
 
     def _attitude_msg(self, v: VehicleState, msg: Any, now: float) -> None:
         self._boot(v, msg.time_boot_ms)
@@ -508,6 +536,18 @@ class FleetModel:
     def _servo_output(self, v: VehicleState, msg: Any, now: float) -> None:
         v.pwm_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw,
                     msg.servo5_raw, msg.servo6_raw, msg.servo7_raw, msg.servo8_raw)
+        if v.kind == "rover":
+            v.wheel_mps = (_wheel_mps(msg.servo1_raw), _wheel_mps(msg.servo2_raw))
+
+    def _param_value(self, v: VehicleState, msg: Any, now: float) -> None:
+        name = msg.param_id
+        if msg.get_srcComponent() != AUTOPILOT_COMPONENT or not name:
+            return
+        payload = _payload(msg)
+        raw = payload[:4].ljust(4, b"\0") if payload is not None else struct.pack("<f", msg.param_value)
+        v.params[name] = param_from_bytes(raw, msg.param_type)
+        v.param_types[name] = msg.param_type
+        v.params_total = msg.param_count
 
     def _command_ack(self, v: VehicleState, msg: Any, now: float) -> None:
         v.acks[msg.command] = CommandAck(msg.command, msg.result, getattr(msg, "progress", 0) or 0, now)

@@ -61,7 +61,7 @@ from mission.dialect import concord as mavlink
 from mission.frames import enu_to_ned
 from mission.modes import Mode
 from sitl.autopilot_types import Command, ItemReached, MissionChanged, Result, StatusText
-from sitl.face_streams import DEFAULT_RATES_HZ, QUAD_ONLY, Builders
+from sitl.face_streams import DEFAULT_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
 
@@ -386,8 +386,6 @@ class Face:
 
     def _set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
         interval = None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
-        if msg_id in QUAD_ONLY and self.autopilot.kind != "quad":
-            interval = None
         link.intervals[msg_id] = interval
         if interval is None:
             link.due.pop(msg_id, None)

@@ -18,9 +18,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin
 from mission.modes import Mode
+from sitl.autopilot import Autopilot
 from sitl.autopilot_types import (
     ACCEPTED,
     BatteryState,
@@ -38,6 +40,7 @@ from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.link import LinkError, UdpLink, parse_url
 from sitl.missionplan import check_items
 from sitl.params import INT32, ParamDef, ParamStore, encode
+from sitl.robot import DiffDrive
 
 SYSID = 3
 DT = 0.005
@@ -68,6 +71,7 @@ class FakeAutopilot:
         self.pos = np.array([1.0, 2.0, 3.0])
         self.vel = np.array([0.5, -0.25, 0.1])
         self.euler = np.array([0.0, 0.0, 0.0])
+        self.rates = np.array([0.1, 0.2, 0.3])
         self.home: np.ndarray | None = np.zeros(3)
         self.sensors_ok = True
         self.mission_seq = 0
@@ -106,7 +110,7 @@ class FakeAutopilot:
         items = self.missions[M.MAV_MISSION_TYPE_MISSION]
         return Telemetry(
             time_s=0.0, pos_enu_m=self.pos.copy(), vel_enu_mps=self.vel.copy(), euler_flu_rad=self.euler.copy(),
-            rates_flu_rps=np.array([0.1, 0.2, 0.3]), armed=self.armed, mode=self.mode,
+            rates_flu_rps=self.rates.copy(), armed=self.armed, mode=self.mode,
             landed_state=M.MAV_LANDED_STATE_ON_GROUND, home_enu_m=None if self.home is None else self.home.copy(),
             battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
             servo_pwm_us=(1500, 1510, 1520, 1530) if self.kind == "quad" else None, throttle_pct=58.0,
@@ -226,8 +230,8 @@ def test_default_stream_rates_in_sim_time():
                  "MISSION_CURRENT"):
         assert counts[name] >= 5, name
     rover = Rig("rover")
-    rover.run(3.0)
-    assert "SERVO_OUTPUT_RAW" not in Counter(m.get_type() for m in rover.received(0))
+    rover.run(10.0)
+    assert Counter(m.get_type() for m in rover.received(0)) == Counter(expected)  # the same streams
 
 
 def test_telemetry_is_fetched_only_when_a_stream_is_due():
@@ -330,6 +334,67 @@ def test_request_message_sends_it_once_or_says_unsupported():
     assert acks(rig.received(0))[0].result == M.MAV_RESULT_FAILED
     rig.send(long(0, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1))  # broadcast is fine for this one
     assert "AUTOPILOT_VERSION" in [m.get_type() for m in rig.received(0)]
+
+
+@pytest.mark.parametrize("kind", ["quad", "rover"])
+def test_servo_output_raw_interval_and_request_for_both_kinds(kind):
+    rig = Rig(kind)
+    servo = M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW
+    rig.send(long(SYSID, M.MAV_CMD_GET_MESSAGE_INTERVAL, servo))
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, servo, 50000))  # 20 Hz
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, servo))
+    msgs = rig.received(0)
+    assert [a.result for a in acks(msgs)] == [0, 0, 0]
+    assert [m.interval_us for m in msgs if m.get_type() == "MESSAGE_INTERVAL"] == [200000]
+    assert len([m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"]) == 1
+    rig.run(2.0)
+    assert len(rig.received(0, "SERVO_OUTPUT_RAW")) == 40
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, servo, -1))
+    rig.run(2.0)
+    assert not rig.received(0, "SERVO_OUTPUT_RAW") and len(rig.received(1, "SERVO_OUTPUT_RAW")) == 20
+
+
+def _wheels_back(servo) -> tuple[float, float]:
+    assert (servo.servo3_raw, servo.servo8_raw, servo.port) == (0, 0, 0)  # only the two wheels
+    return pwm_us_to_wheel_speed(servo.servo1_raw), pwm_us_to_wheel_speed(servo.servo2_raw)
+
+
+RESOLUTION_MPS = WHEEL_FULL_SCALE_MPS / 500  #: 1 µs of PWM
+
+
+@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi))
+def test_a_rovers_servo_outputs_are_its_wheel_speeds(left, right, heading):
+    rig = Rig("rover")
+    d = DiffDrive().wheel_base_m
+    forward = 0.5 * (left + right)
+    rig.ap.euler = np.array([0.0, 0.0, heading])
+    rig.ap.vel = np.array([forward * math.cos(heading), forward * math.sin(heading), 0.0])
+    rig.ap.rates = np.array([0.0, 0.0, (right - left) / d])
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW))
+    (servo,) = rig.received(0, "SERVO_OUTPUT_RAW")
+    assert _wheels_back(servo) == pytest.approx((left, right), abs=RESOLUTION_MPS / 2 + 1e-9)
+
+
+def test_a_driven_rovers_servo_outputs_follow_its_wheels():
+    ap = Autopilot("rover", start=(0.0, 0.0, 0.0))
+    link = Memory()
+    face = Face(ap, SYSID, [link])
+    parser = M.MAVLink(None, 255, 190)
+    assert ap.arm(0.0).accepted
+    ap.fly_to((-0.5, 1.0, 0.0), speed_mps=0.4)  # turns left (nose first), then runs
+    seen = set()
+    for step in range(int(6.0 / ap.dt_s)):
+        t = step * ap.dt_s
+        ap.tick(t)
+        face.tick(t)
+        msgs = [m for m in map(parser.parse_char, link.out) if m is not None]
+        link.out.clear()
+        for servo in (m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"):
+            actual = tuple(float(w[0]) for w in ap.vehicle.wheel_speeds)
+            assert _wheels_back(servo) == pytest.approx(actual, abs=RESOLUTION_MPS / 2 + 1e-9)
+            seen.add("turning" if actual[0] == -actual[1] != 0 else "running" if actual[0] == actual[1] != 0 else "")
+    assert {"turning", "running"} <= seen
 
 
 # --- commands -------------------------------------------------------------------------

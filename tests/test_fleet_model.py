@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from gcs.fleet_model import CHUNK_TIMEOUT_S, FleetModel, Series, StatusText
 from gcs.launcher import FREE, Fleet, FleetSpec
-from gcs.link import GcsLink
+from gcs.link import GcsLink, param_bytes
+from mission.actuators import wheel_speed_to_pwm_us
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, wrap_pi
 from mission.modes import Mode
@@ -36,9 +37,20 @@ class Vehicle:
 
     def send(self, msg, now: float = 0.0) -> None:
         """One message, through the wire format."""
-        buf = msg.pack(self.codec)
+        self.send_frame(msg.pack(self.codec), now)
+
+    def send_frame(self, buf: bytes, now: float = 0.0) -> None:
+        """One packed frame, decoded as a GcsLink would."""
         self.codec.seq = (self.codec.seq + 1) & 0xFF
         self.model.update(self.sysid, self.reader.decode(bytearray(buf)), now)
+
+    def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> None:
+        """PARAM_VALUE with param_value's four bytes exactly as a PX4 sends them (integers
+        bytewise: no trip through a Python float, which would change a signalling NaN)."""
+        msg = M.MAVLink_param_value_message(name.encode(), 0.0, param_type, count, index)
+        payload = param_bytes(value, param_type) + msg.unpacker.pack(0.0, count, index, msg._param_id_raw,
+                                                                     param_type)[4:]
+        self.send_frame(msg._pack(self.codec, msg.crc_extra, payload))
 
     def heartbeat(self, mav_type=M.MAV_TYPE_QUADROTOR, mode: Mode | None = Mode.HOLD, armed=False,
                   status=M.MAV_STATE_STANDBY, autopilot=M.MAV_AUTOPILOT_PX4, now: float = 0.0) -> None:
@@ -170,6 +182,63 @@ def test_landed_mission_consensus_pwm_and_acks(model):
     assert s.pwm_us[:4] == (1500, 1510, 1520, 1530)
     assert s.acks[400].accepted and s.acks[400].time == 5.0
     assert set(s.last_seen) >= {"EXTENDED_SYS_STATE", "CONCORD_STATUS", "COMMAND_ACK"}
+
+
+def test_param_values_real_and_bytewise_integers(model):
+    v = Vehicle(model)
+    v.heartbeat()
+    s = model.vehicles[1]
+    assert s.params == {} and s.param_types == {} and s.params_total is None
+    cases = [
+        ("MIS_TAKEOFF_ALT", 1.25, M.MAV_PARAM_TYPE_REAL32),
+        ("BAT1_N_CELLS", 3, M.MAV_PARAM_TYPE_INT32),
+        ("NEG_ONE", -1, M.MAV_PARAM_TYPE_INT32),  # all bits set: a quiet NaN as a float
+        ("SNAN_BITS", 0x7F800001, M.MAV_PARAM_TYPE_INT32),  # a signalling NaN as a float
+        ("BIG", 2**32 - 1, M.MAV_PARAM_TYPE_UINT32),
+        ("SMALL", -300, M.MAV_PARAM_TYPE_INT16),
+        ("WORD", 65000, M.MAV_PARAM_TYPE_UINT16),
+        ("TINY", -5, M.MAV_PARAM_TYPE_INT8),
+        ("BYTE", 200, M.MAV_PARAM_TYPE_UINT8),
+        ("ZERO", 0, M.MAV_PARAM_TYPE_INT32),  # MAVLink 2 cuts the zeros off the payload's end
+    ]
+    for index, (name, value, kind) in enumerate(cases):
+        v.param_value(name, value, kind, len(cases), index)
+    assert s.params == {name: value for name, value, _ in cases}
+    assert all(isinstance(x, float) for x in s.params.values())
+    assert s.param_types == {name: kind for name, _, kind in cases}
+    assert s.params_total == len(cases) == len(s.params)
+    # an echo changes one value; another component's parameters are not the autopilot's
+    v.send(M.MAVLink_param_value_message(b"MIS_TAKEOFF_ALT", 2.0, M.MAV_PARAM_TYPE_REAL32, len(cases), 0))
+    camera = M.MAVLink(None, 1, 100)
+    v.send_frame(M.MAVLink_param_value_message(b"CAM_MODE", 1.0, M.MAV_PARAM_TYPE_REAL32, 1, 0).pack(camera))
+    assert s.params["MIS_TAKEOFF_ALT"] == 2.0 and "CAM_MODE" not in s.params and s.params_total == len(cases)
+    assert model.errors == 0
+
+
+@given(st.integers(-(2**31), 2**31 - 1))
+def test_every_int32_comes_back_from_its_bytes(value):
+    model = FleetModel()
+    Vehicle(model).param_value("P", value, M.MAV_PARAM_TYPE_INT32, 1, 0)
+    assert model.vehicles[1].params["P"] == value
+
+
+def test_a_rovers_wheel_speeds_from_its_servo_outputs(model):
+    rover, quad = Vehicle(model, 1), Vehicle(model, 2)
+    rover.heartbeat(M.MAV_TYPE_GROUND_ROVER)
+    quad.heartbeat(M.MAV_TYPE_QUADROTOR)
+    r, q = model.vehicles[1], model.vehicles[2]
+    assert all(math.isnan(w) for w in r.wheel_mps)
+    left, right = (int(round(float(wheel_speed_to_pwm_us(x)))) for x in (-0.2, 0.35))
+    rover.send(M.MAVLink_servo_output_raw_message(0, 0, left, right, 0, 0, 0, 0, 0, 0))
+    quad.send(M.MAVLink_servo_output_raw_message(0, 0, 1500, 1510, 1520, 1530, 0, 0, 0, 0))
+    assert r.wheel_mps == pytest.approx((-0.2, 0.35)) and r.pwm_us[:3] == (left, right, 0)
+    assert all(math.isnan(w) for w in q.wheel_mps)
+    rover.pose([0, 0, 0], [0, 0, 0], (0, 0, 0), t_s=1.0)
+    quad.pose([0, 0, 1], [0, 0, 0], (0, 0, 0), t_s=1.0)
+    assert (r.history.last()["wheel_l"], r.history.last()["wheel_r"]) == pytest.approx((-0.2, 0.35))
+    assert math.isnan(q.history.last()["wheel_l"]) and math.isnan(q.history.last()["wheel_r"])
+    rover.send(M.MAVLink_servo_output_raw_message(0, 0, 0, 1500, 0, 0, 0, 0, 0, 0))  # 0: unused
+    assert math.isnan(r.wheel_mps[0]) and r.wheel_mps[1] == 0.0
 
 
 def test_statustext_history_with_severity_and_time(model):
@@ -318,7 +387,8 @@ def test_the_model_of_a_real_fleet_follows_a_driven_rover():
         assert q.in_air is False and not q.armed and not r.armed
         assert q.pos_enu_m[:2] == pytest.approx([quad.x_m, quad.y_m], abs=0.05)
         assert r.pos_enu_m[:2] == pytest.approx([rover.x_m, rover.y_m], abs=0.05)
-        assert len(q.pwm_us) == 8 and not r.pwm_us  # only the quad reports servo outputs
+        assert len(q.pwm_us) == 8 and r.pwm_us[:3] == (1500, 1500, 0)  # the rover's: its wheels, standing
+        assert r.wheel_mps == (0.0, 0.0) and all(math.isnan(w) for w in q.wheel_mps)
         # drive the rover 1 m East (DO_REPOSITION, as MAVSDK's goto_location sends it)
         link.arm(rover.sysid)
         assert pump(10, lambda: r.armed)
@@ -332,6 +402,10 @@ def test_the_model_of_a_real_fleet_follows_a_driven_rover():
         assert abs(wrap_pi(r.heading_rad - 0.0)) < 0.2 or abs(wrap_pi(r.heading_rad - math.pi)) < 0.2  # along x
         xs = r.history.column("x")
         assert xs[0] == pytest.approx(rover.x_m, abs=0.05) and xs[-1] == pytest.approx(goal[0], abs=0.1)
+        wheels = np.column_stack([r.history.column("wheel_l"), r.history.column("wheel_r")])
+        wheels = wheels[~np.isnan(wheels).any(axis=1)]  # rows before its first SERVO_OUTPUT_RAW
+        assert len(wheels) > 10 and np.all(np.abs(wheels) <= 0.5) and np.abs(wheels).max() > 0.1  # it ran
+        assert np.isnan(q.history.column("wheel_l")).all()
         assert np.all(np.diff(r.history.column("boot_s")) > 0)
         boot = r.time_boot_s
         assert pump(5, lambda: r.time_boot_s > boot + 2.0)  # its clock runs at the speedup

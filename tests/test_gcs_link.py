@@ -12,6 +12,7 @@ import json
 import math
 import os
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -27,11 +28,14 @@ from gcs.link import (
     GcsLink,
     LinkError,
     LinkEvent,
+    param_bytes,
+    param_from_bytes,
     parse_listen,
 )
 from gcs.runlog import RunFolder, TlogWriter, read_tlog
 from mission.dialect import concord as M
 from mission.modes import Mode
+from sitl.autopilot import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
 MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"
@@ -399,6 +403,50 @@ def test_command_and_set_mode_and_the_helpers(peers):
         link.command(1, 400, *range(8))
 
 
+def test_param_list_request_and_param_sets_as_px4_expects(peers):
+    link, socks = peers
+    int32, real32 = M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32
+    assert link.request_params(1)
+    assert link.set_param(1, "GND_SPEED_TRIM", 0.25)
+    assert link.set_param(1, "BAT1_N_CELLS", 4, int32)
+    assert link.set_param(1, "SYS_X", 0x7F800001, int32)  # a signalling NaN's bits go out unchanged
+    assert link.set_param(1, "SYS_U8", 200, M.MAV_PARAM_TYPE_UINT8)
+    assert not link.set_param(99, "BAT1_N_CELLS", 4, int32) and link.counters["unroutable"] == 1
+    msgs = [m for m in drain(socks[0], 0.2) if m.get_type() != "HEARTBEAT"]
+    request, *sets = msgs
+    assert request.get_type() == "PARAM_REQUEST_LIST"
+    assert (request.target_system, request.target_component) == (1, 1)
+    assert [(m.get_type(), m.target_system, m.target_component) for m in sets] == [("PARAM_SET", 1, 1)] * 4
+    assert [(m.param_id, m.param_type) for m in sets] == [
+        ("GND_SPEED_TRIM", real32), ("BAT1_N_CELLS", int32), ("SYS_X", int32), ("SYS_U8", M.MAV_PARAM_TYPE_UINT8)]
+    assert sets[0].param_value == 0.25
+    raw = [bytes(m._msgbuf[10:14]) for m in sets[1:]]  # param_value's bytes, as sent
+    assert raw == [struct.pack("<i", 4), struct.pack("<i", 0x7F800001), bytes([200, 0, 0, 0])]
+    for bad, error in [(("BAT1_N_CELLS", 1.5, int32), "whole number"), (("BAT1_N_CELLS", 2**31, int32), "INT32"),
+                       (("GND_SPEED_TRIM", math.nan), "finite"), (("GND_SPEED_TRIM", 1e39), "REAL32"),
+                       (("A_NAME_OF_17_CHAR", 1.0), "16 ASCII"), (("", 1.0), "16 ASCII")]:
+        with pytest.raises(ValueError, match=error):
+            link.set_param(1, *bad)
+
+
+#: integer MAV_PARAM_TYPE → the values it holds
+INT_RANGES = {
+    M.MAV_PARAM_TYPE_UINT8: (0, 2**8 - 1), M.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),
+    M.MAV_PARAM_TYPE_UINT16: (0, 2**16 - 1), M.MAV_PARAM_TYPE_INT16: (-(2**15), 2**15 - 1),
+    M.MAV_PARAM_TYPE_UINT32: (0, 2**32 - 1), M.MAV_PARAM_TYPE_INT32: (-(2**31), 2**31 - 1),
+}
+
+
+@given(st.sampled_from(sorted(INT_RANGES)), st.data())
+def test_integer_parameters_round_trip_through_their_bytes(param_type, data):
+    lo, hi = INT_RANGES[param_type]
+    value = data.draw(st.integers(lo, hi))
+    raw = param_bytes(value, param_type)
+    assert len(raw) == 4 and param_from_bytes(raw, param_type) == value
+    with pytest.raises(ValueError):
+        param_bytes(hi + 1, param_type)
+
+
 def test_send_to_an_unknown_system_is_counted_not_raised(peers):
     link, _ = peers
     assert not link.send(99, M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
@@ -760,3 +808,38 @@ def test_a_signed_fleet_talks_to_a_link_with_the_key_and_an_unsigned_vehicle_is_
         fleet.stop()
         link.close()
 
+
+
+@pytest.mark.timeout(120)
+def test_a_real_vehicles_parameters_are_listed_and_set():
+    fleet = _fleet(0, 1)
+    rover = fleet.spec.vehicles[0]
+    link = GcsLink(f"udpin:127.0.0.1:{rover.gcs_port}")
+    station = Station(link)
+    try:
+        fleet.start()
+        assert station.pump(20, lambda: rover.sysid in station.model.vehicles)
+        v = station.model.vehicles[rover.sysid]
+        assert v.params_total is None
+        assert link.request_params(rover.sysid)
+        assert station.pump(10, lambda: v.params_total is not None and len(v.params) == v.params_total)
+        defaults = {d.name: d for d in build_params("rover")}
+        assert set(v.params) == set(defaults) and v.params_total == len(defaults)
+        assert v.param_types == {name: d.kind for name, d in defaults.items()}
+        cells = defaults["BAT1_N_CELLS"].default
+        assert v.params["BAT1_N_CELLS"] == cells and v.params["COM_DL_LOSS_T"] == PARAMS["rover"]["COM_DL_LOSS_T"]
+        assert v.params["GND_SPEED_TRIM"] == pytest.approx(defaults["GND_SPEED_TRIM"].default, rel=1e-6)
+        # an INT32 (bytewise) and a REAL32: the PARAM_VALUE echo says they changed
+        assert link.set_param(rover.sysid, "BAT1_N_CELLS", cells + 1, M.MAV_PARAM_TYPE_INT32)
+        assert link.set_param(rover.sysid, "GND_SPEED_TRIM", 0.25)
+        assert station.pump(10, lambda: v.params["BAT1_N_CELLS"] == cells + 1
+                            and v.params["GND_SPEED_TRIM"] == pytest.approx(0.25, rel=1e-6))
+        assert v.param_types["BAT1_N_CELLS"] == M.MAV_PARAM_TYPE_INT32 and len(v.params) == v.params_total
+        # a value the vehicle refuses: the old one echoed, and the reason as a STATUSTEXT
+        assert link.set_param(rover.sysid, "BAT1_N_CELLS", 99, M.MAV_PARAM_TYPE_INT32)
+        assert station.pump(10, lambda: any("BAT1_N_CELLS" in t.text for t in v.statustexts))
+        assert v.params["BAT1_N_CELLS"] == cells + 1
+        assert station.model.errors == 0
+    finally:
+        fleet.stop()
+        link.close()

@@ -1,0 +1,33 @@
+"""The Qbot's wheel speeds as servo PWM widths: how SERVO_OUTPUT_RAW carries them.
+
+A rover's servo1 is its left wheel and servo2 its right (the vehicle sends them, the
+ground station reads them back): 1500 µs is standing still, 1000 µs and 2000 µs are
+full speed backward and forward, :data:`WHEEL_FULL_SCALE_MPS`, the Qbot's wheel limit
+(Section 2.3), linear in between. Both functions take floats or numpy arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mission.linear_agents import Qbot
+
+WHEEL_FULL_SCALE_MPS = Qbot().max_wheel_speed_mps  #: |v| ≤ 0.5 m/s: the speed at 1000 / 2000 µs
+PWM_NEUTRAL_US = 1500.0  #: a wheel standing still
+PWM_HALF_RANGE_US = 500.0  #: from standing still to full speed
+PWM_MIN_US, PWM_MAX_US = PWM_NEUTRAL_US - PWM_HALF_RANGE_US, PWM_NEUTRAL_US + PWM_HALF_RANGE_US
+
+
+def wheel_speed_to_pwm_us(v_mps):
+    """The PWM width, µs, that carries wheel speed ``v_mps`` (m/s, forward positive):
+    1500 + 500 v / :data:`WHEEL_FULL_SCALE_MPS`, clipped to 1000..2000 (NaN stays NaN)."""
+    return np.clip(PWM_NEUTRAL_US + PWM_HALF_RANGE_US * np.asarray(v_mps, dtype=float) / WHEEL_FULL_SCALE_MPS,
+                   PWM_MIN_US, PWM_MAX_US)
+
+
+def pwm_us_to_wheel_speed(pwm_us):
+    """The wheel speed, m/s, a PWM width ``pwm_us`` (µs) carries: the inverse of
+    :func:`wheel_speed_to_pwm_us`, with widths outside 1000..2000 read as the nearest end
+    (so at most full speed either way; NaN stays NaN)."""
+    pwm = np.clip(np.asarray(pwm_us, dtype=float), PWM_MIN_US, PWM_MAX_US)
+    return (pwm - PWM_NEUTRAL_US) * (WHEEL_FULL_SCALE_MPS / PWM_HALF_RANGE_US)

@@ -1,0 +1,59 @@
+"""Wheel speeds as servo PWM widths (mission.actuators), both ways."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed, wheel_speed_to_pwm_us
+from sitl.vehicle import RoverVehicle
+
+
+def test_full_scale_is_the_simulated_qbots_wheel_limit():
+    assert WHEEL_FULL_SCALE_MPS == RoverVehicle().drive.robot.max_wheel_speed_mps == 0.5
+
+
+def test_neutral_full_scale_and_clipping():
+    assert wheel_speed_to_pwm_us(0.0) == 1500.0
+    assert wheel_speed_to_pwm_us(WHEEL_FULL_SCALE_MPS) == 2000.0
+    assert wheel_speed_to_pwm_us(-WHEEL_FULL_SCALE_MPS) == 1000.0
+    assert wheel_speed_to_pwm_us(0.1) == pytest.approx(1600.0)
+    assert wheel_speed_to_pwm_us(3.0) == 2000.0 and wheel_speed_to_pwm_us(-3.0) == 1000.0
+    assert pwm_us_to_wheel_speed(1500) == 0.0 and pwm_us_to_wheel_speed(1750) == pytest.approx(0.25)
+    assert pwm_us_to_wheel_speed(2500) == WHEEL_FULL_SCALE_MPS and pwm_us_to_wheel_speed(0) == -WHEEL_FULL_SCALE_MPS
+    assert math.isnan(wheel_speed_to_pwm_us(math.nan)) and math.isnan(pwm_us_to_wheel_speed(math.nan))
+    assert isinstance(wheel_speed_to_pwm_us(0.2), float) and isinstance(pwm_us_to_wheel_speed(1200), float)
+
+
+def test_arrays_elementwise():
+    v = np.array([[-1.0, -0.25, 0.0], [0.25, 0.5, 1.0]])
+    pwm = wheel_speed_to_pwm_us(v)
+    assert pwm.shape == v.shape
+    assert pwm == pytest.approx(np.array([[1000, 1250, 1500], [1750, 2000, 2000]]))
+    assert pwm_us_to_wheel_speed(pwm) == pytest.approx(np.clip(v, -0.5, 0.5))
+    assert wheel_speed_to_pwm_us([0.5, -0.5]) == pytest.approx([2000, 1000])
+
+
+@given(st.floats(-WHEEL_FULL_SCALE_MPS, WHEEL_FULL_SCALE_MPS))
+def test_speed_to_pwm_and_back(v):
+    pwm = wheel_speed_to_pwm_us(v)
+    assert 1000.0 <= pwm <= 2000.0
+    assert pwm_us_to_wheel_speed(pwm) == pytest.approx(v, abs=1e-12)
+    # what the wire carries is whole microseconds: 1 µs is 1 mm/s
+    assert abs(pwm_us_to_wheel_speed(round(pwm)) - v) <= 0.5 * WHEEL_FULL_SCALE_MPS / 500 + 1e-12
+
+
+@given(st.floats(1000.0, 2000.0))
+def test_pwm_to_speed_and_back(pwm):
+    assert wheel_speed_to_pwm_us(pwm_us_to_wheel_speed(pwm)) == pytest.approx(pwm, abs=1e-9)
+
+
+@given(st.floats(-10, 10), st.floats(-10, 10))
+def test_monotonic_and_clipped(a, b):
+    lo, hi = sorted((a, b))
+    assert wheel_speed_to_pwm_us(lo) <= wheel_speed_to_pwm_us(hi)
+    assert abs(pwm_us_to_wheel_speed(wheel_speed_to_pwm_us(a))) <= WHEEL_FULL_SCALE_MPS
