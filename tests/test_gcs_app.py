@@ -8,16 +8,18 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-from dataclasses import replace
+import time
+from dataclasses import asdict, replace
 
 import pytest
 from textual.widgets import TabbedContent
 
 from gcs.app import FakeService, FleetService, FleetSnapshot, RecordedService, make_app
 from gcs.app.canvas import CELL_ASPECT, draw_arena, fit_scale, heading_glyph
-from gcs.app.service import ServiceError, demo_snapshot
-from gcs.app.snapshot import EventRow, MissionSnapshot, VehicleRow
-from gcs.app.widgets import EventLog, FleetTable
+from gcs.app.service import ACTIONS, ServiceError, demo_series, demo_snapshot
+from gcs.app.snapshot import EventRow, MissionSnapshot, SeriesData, VehicleRow
+from gcs.app.widgets import EventLog, FleetTable, ModePicker, ParamEditor
+from gcs.app.widgets.dialogs import parse_value
 
 SIZES = [(80, 24), (200, 50)]
 
@@ -28,8 +30,10 @@ def screen_text(app) -> str:
 
 
 def drive(service, size, script, refresh_hz: float = 20.0):
-    """Run ``script(app, pilot)`` (a coroutine function) in the app over ``service``."""
+    """Run ``script(app, pilot)`` (a coroutine function) in the app over ``service`` (without
+    animations: the pilot would wait for each to end)."""
     app = make_app(service, refresh_hz=refresh_hz)
+    app.animation_level = "none"
 
     async def main():
         async with app.run_test(size=size) as pilot:
@@ -43,7 +47,7 @@ def drive(service, size, script, refresh_hz: float = 20.0):
 async def view(app, pilot, key: str) -> str:
     """Press a view's key and return the screen."""
     await pilot.press(key)
-    await pilot.pause(0.1)
+    await pilot.pause()
     return screen_text(app)
 
 
@@ -110,7 +114,7 @@ def test_event_log_shows_events_and_appends_new_ones_once(size):
         assert "58.20  [4] vehicle 4 lost" in text
         new = EventRow(6, "info", "vehicle 4 recovered", mission_s=60.1, sysid=4)
         service.current = replace(service.current, events=service.current.events + (new,))
-        await pilot.pause(0.3)  # several refreshes
+        await pilot.pause(0.15)  # several refreshes
         assert "vehicle 4 recovered" in screen_text(app)
         assert len(app.query_one(EventLog).lines) == 7
     drive(service, size, script)
@@ -123,11 +127,11 @@ def test_views_follow_new_snapshots():
         rows = list(service.current.vehicles)
         rows[0] = replace(rows[0], battery_pct=42.0, mode="Hold")
         service.current = replace(service.current, vehicles=tuple(rows))
-        await pilot.pause(0.3)
+        await pilot.pause(0.15)
         text = screen_text(app)
         assert "42%" in text and "Hold" in text
         service.current = replace(service.current, vehicles=tuple(rows[1:]))
-        await pilot.pause(0.3)
+        await pilot.pause(0.15)
         assert "42%" not in screen_text(app)
     drive(service, (80, 24), script)
 
@@ -156,7 +160,8 @@ def test_keys_call_the_service(size):
 def test_view_keys_switch_tabs():
     async def script(app, pilot):
         tabs = app.query_one(TabbedContent)
-        for key, tab in (("2", "map"), ("3", "mission"), ("4", "events"), ("1", "fleet")):
+        for key, tab in (("2", "map"), ("3", "mission"), ("4", "events"), ("5", "plots"), ("6", "vehicle"),
+                         ("1", "fleet")):
             await pilot.press(key)
             await pilot.pause()
             assert tabs.active == tab
@@ -171,33 +176,52 @@ def test_q_quits():
     drive(FakeService(), (80, 24), script)
 
 
-@pytest.mark.parametrize("command, call", [("Start mission", ("start",)), ("Abort mission", ("abort",)),
-                                           ("Pause or resume", ("pause",)), ("Arm vehicle", ("arm", 1)),
-                                           ("Land vehicle", ("land", 1)), ("Disarm vehicle", ("disarm", 1))])
-def test_command_palette_runs_each_action(command, call):
+def test_command_palette_runs_an_action():
     service = FakeService()
 
     async def script(app, pilot):
         await pilot.press("ctrl+p")
         await pilot.pause()
-        await pilot.press(*command)
-        await pilot.pause(0.5)
-        await pilot.press("enter")
-        await pilot.pause(0.2)
-    drive(service, (80, 24), script)
-    assert service.calls == [call]
-
-
-def test_command_palette_switches_views():
-    async def script(app, pilot):
-        await pilot.press("ctrl+p")
+        await pilot.press(*"Return to")
         await pilot.pause()
-        await pilot.press(*"Show map view")
-        await pilot.pause(0.5)
         await pilot.press("enter")
-        await pilot.pause(0.2)
-        assert app.query_one(TabbedContent).active == "map"
-    drive(FakeService(), (80, 24), script)
+        await pilot.pause()
+    drive(service, (80, 24), script)
+    assert service.calls == [("rtl", 1)]
+
+
+def test_command_palette_offers_every_action_and_view():
+    service = FakeService()
+    actions = [("Start mission", ("start",)), ("Override: start mission anyway", ("start", True)),
+               ("Pause or resume mission", ("pause",)), ("Abort mission", ("abort",)), ("Arm vehicle", ("arm", 1)),
+               ("Disarm vehicle", ("disarm", 1)), ("Take off", ("takeoff", 1)), ("Land vehicle", ("land", 1)),
+               ("Return to launch", ("rtl", 1)), ("Request parameters", ("fetch_params", 1))]
+
+    async def script(app, pilot):
+        commands = {c.title: c.callback for c in app.get_system_commands(app.screen)}
+        for title, _ in actions:
+            commands[title]()
+        for title, dialog in (("Set mode", ModePicker), ("Edit parameter", ParamEditor)):
+            commands[title]()
+            await pilot.pause()
+            assert isinstance(app.screen, dialog), title
+            await pilot.press("escape")
+        commands["Next vehicle"]()
+        await pilot.pause()
+        assert app.selected == 2
+        commands["Previous vehicle"]()
+        await pilot.pause()
+        assert app.selected == 1
+        commands["Replay faster"]()
+        commands["Replay slower"]()
+        await pilot.pause()
+        assert [n.message for n in app._notifications][-2:] == ["not a recording: no replay speed"] * 2
+        for tab, title in (("plots", "Plots"), ("vehicle", "Vehicle")):
+            commands[f"Show {title.lower()} view"]()
+            await pilot.pause()
+            assert app.query_one(TabbedContent).active == tab
+    drive(service, (80, 24), script)
+    assert service.calls == [call for _, call in actions]
 
 
 def test_a_refused_action_is_shown_not_raised():
@@ -205,7 +229,7 @@ def test_a_refused_action_is_shown_not_raised():
 
     async def script(app, pilot):
         await pilot.press("s")
-        await pilot.pause(0.2)
+        await pilot.pause()
         assert [n.message for n in app._notifications] == ["cannot start now"]
         assert app.is_running
     drive(service, (80, 24), script)
@@ -219,7 +243,7 @@ class _Broken(FakeService):
 
 def test_a_failing_snapshot_is_reported_once():
     async def script(app, pilot):
-        await pilot.pause(0.3)
+        await pilot.pause(0.2)  # several refreshes
         assert app.is_running
         assert len(app._notifications) == 1
     drive(_Broken(), (80, 24), script)
@@ -236,9 +260,8 @@ HALF_KNOWN = FleetSnapshot(
 @pytest.mark.parametrize("snapshot", [EMPTY, HALF_KNOWN, demo_snapshot()], ids=["empty", "half-known", "demo"])
 def test_nothing_raises_at_80x24(snapshot):
     async def script(app, pilot):
-        for key in "1234":
-            await view(app, pilot, key)
-        await pilot.press("s", "p", "p", "a", "m", "d", "l")
+        await pilot.press(*"2345", "right_square_bracket", "6", "r", "enter", "escape", "o", "escape")
+        await pilot.press("s", "p", "m", "t")
         await pilot.pause()
     drive(FakeService(snapshot), (80, 24), script)
 
@@ -246,6 +269,8 @@ def test_nothing_raises_at_80x24(snapshot):
 def test_the_services_meet_the_interface():
     assert isinstance(FakeService(), FleetService)
     assert isinstance(RecordedService([(0.0, EMPTY)]), FleetService)
+    for name in ACTIONS:
+        assert all(callable(getattr(cls, name)) for cls in (FleetService, FakeService, RecordedService)), name
 
 
 def _recording():
@@ -294,14 +319,14 @@ def test_app_over_a_recording_and_its_pause_key():
         text = await view(app, pilot, "3")
         assert "k = 0" in text
         now[0] = 4.5
-        await pilot.pause(0.3)
+        await pilot.pause(0.15)
         assert "k = 4" in screen_text(app)
         await pilot.press("p")
         now[0] = 8.5
-        await pilot.pause(0.3)
+        await pilot.pause(0.15)
         assert "k = 4" in screen_text(app) and "paused" in screen_text(app)
         await pilot.press("p")
-        await pilot.pause(0.3)
+        await pilot.pause()
     drive(rec, (80, 24), script)
     assert rec.calls == [("pause",), ("resume",)]
 
@@ -332,3 +357,283 @@ def test_fleet_table_selected_sysid_and_failures():
     assert FleetTable().selected_sysid is None
     with pytest.raises(ServiceError):
         FakeService(fail=["land"]).land(1)
+
+
+# --- the plots view -------------------------------------------------------------------------
+
+
+async def _step_to(app, pilot, sysid: int) -> None:
+    """Press ] until vehicle ``sysid`` is selected."""
+    while app.selected != sysid:
+        await pilot.press("right_square_bracket")
+        await pilot.pause()
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_plots_view_charts_a_robot_then_a_quadrotor(size):
+    async def script(app, pilot):
+        text = await view(app, pilot, "5")
+        for part in ("vehicle 1 (rover) · x(t), y(t): every vehicle", "x(t), m  ━ 1 ━ 2 ━ 3 ━ 4", "1.49┤",
+                     "-1.85┤", "y(t), m", "1.95┤", "-1.34┤", "wheel speed, m/s  ━ left ━ right", "0.048┤",
+                     "0.0 s", "61.5 s"):
+            assert part in text, part
+        assert "roll and pitch" not in text and any("⠁" <= c <= "⣿" for c in text)  # braille dots
+        await _step_to(app, pilot, 4)  # redrawn from the same series
+        text = screen_text(app)
+        for part in ("vehicle 4 (quad)", "x(t), m", "roll and pitch, °  ━ roll ━ pitch", "2.29┤", "-2.29┤"):
+            assert part in text, part
+        assert "wheel speed" not in text
+        if size == (80, 24):  # four charts need more than a screen: they scroll
+            await pilot.press("end")
+            await pilot.pause()
+            text = screen_text(app)
+        for part in ("motor duty, (PWM − 1000 µs) / 1000 µs  ━ m1 ━ m2 ━ m3 ━ m4", "0.490┤",
+                     "0.410┤"):
+            assert part in text, part
+    drive(FakeService(), size, script)
+
+
+def test_series_are_read_only_while_the_plots_are_shown_at_most_twice_a_second():
+    service = FakeService()
+
+    async def script(app, pilot):
+        await pilot.pause(0.2)
+        assert service.series_calls == 0
+        began = time.monotonic()
+        await view(app, pilot, "5")
+        await pilot.pause(0.8)
+        assert 2 <= service.series_calls <= 1 + 2 * (time.monotonic() - began)
+        await view(app, pilot, "1")
+        seen = service.series_calls
+        await pilot.pause(0.2)
+        assert service.series_calls == seen
+    drive(service, (80, 24), script)
+
+
+def test_plots_view_without_series_says_so():
+    async def script(app, pilot):
+        assert "no history yet" in await view(app, pilot, "5")
+        assert "no data" in screen_text(app)
+    drive(FakeService(EMPTY), (80, 24), script)
+
+
+# --- the vehicle view -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_vehicle_view_shows_the_selected_vehicle_and_its_parameters(size):
+    service = FakeService()
+
+    async def script(app, pilot):
+        await pilot.press("r")  # the fleet view: not bound
+        text = await view(app, pilot, "6")
+        for part in ("vehicle   1 · rover", "mode      Offboard", "armed     yes", "in air    no", "failsafe  no",
+                     "battery   87% · 12.10 V", "position  -0.60 -0.46 +0.00 m", "velocity  +0.10 +0.06 +0.00 m/s",
+                     "roll +0.0° pitch +0.0° yaw +28.6°", "link      48.0 Hz · loss 0.0%", "heard     0.2 s ago",
+                     "consensus RUNNING k12", "INFO offboard control on", "parameters: 10 of 10 received",
+                     "r requests all · Enter edits", "name", "value"):
+            assert part in text, part
+        assert "BAT1_CAPACITY   5000" in text and "RR_ROT_SPEED    0.2" in text
+        await pilot.press("right_square_bracket")
+        await pilot.pause()
+        assert "parameters: 4 of 10 received" in screen_text(app) and app.selected == 2
+        await pilot.press("right_square_bracket")
+        await pilot.pause()
+        text = screen_text(app)
+        assert "vehicle   3 · rover" in text and "no parameters yet" in text and "no messages" in text
+        await pilot.press("right_square_bracket")
+        await pilot.pause()
+        text = screen_text(app)
+        for part in ("vehicle   4 · quad", "in air    yes", "failsafe  YES", "heard     3.9 s ago · LOST",
+                     "roll +2.0° pitch -1.5° yaw -135.2°", "WARNING low battery: 11.4 V",
+                     "CRITICAL offboard setpoints lost: holding", "parameters: 12 of 16 received"):
+            assert part in text, part
+        assert "[] Vehicle" in text and "r Params" in text  # the footer names the keys
+        await pilot.press("right_square_bracket")  # wraps round
+        await pilot.pause()
+        assert app.selected == 1 and app.fleet_table.selected_sysid == 1
+        await pilot.press("left_square_bracket", "r")
+        await pilot.pause()
+        assert app.selected == 4
+    drive(service, size, script)
+    assert service.calls == [("fetch_params", 4)]
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_enter_on_a_parameter_edits_it(size):
+    service = FakeService()
+
+    async def script(app, pilot):
+        await view(app, pilot, "6")
+        await pilot.press("down", "enter")  # BAT1_N_CELLS
+        await pilot.pause()
+        assert isinstance(app.screen, ParamEditor)
+        text = screen_text(app)
+        assert "vehicle 1: BAT1_N_CELLS = 3" in text and "Enter sets · Escape cancels" in text
+        await pilot.press("x", "enter")  # the input's text was selected: typing replaces it
+        await pilot.pause()
+        assert isinstance(app.screen, ParamEditor) and "not a number: 'x'" in screen_text(app)
+        await pilot.press("ctrl+u", "4", "enter")
+        await pilot.pause()
+        assert not isinstance(app.screen, ParamEditor)
+        assert "BAT1_N_CELLS    4" in screen_text(app)  # the vehicle's echo
+        await pilot.press("enter", "escape")  # cancelled
+        await pilot.pause()
+        assert not isinstance(app.screen, ParamEditor)
+        service.fail.add("set_param")
+        await pilot.press("up", "enter", "ctrl+u", "7", "enter")  # refused
+        await pilot.pause()
+        assert [n.message for n in app._notifications] == ["cannot set_param now"]
+    drive(service, size, script)
+    assert service.calls == [("set_param", 1, "BAT1_N_CELLS", 4.0), ("set_param", 1, "BAT1_CAPACITY", 7.0)]
+
+
+def test_parse_value():
+    assert parse_value(" 1e-3 ") == 0.001 and parse_value("-4") == -4.0
+    for text, message in (("abc", "not a number: 'abc'"), ("", "not a number: ''"), ("nan", "not a finite number")):
+        with pytest.raises(ValueError, match=message):
+            parse_value(text)
+
+
+# --- the mode picker and the new keys ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_mode_picker_sets_the_mode_picked(size):
+    service = FakeService()
+
+    async def script(app, pilot):
+        await pilot.press("o")
+        await pilot.pause()
+        assert isinstance(app.screen, ModePicker)
+        text = screen_text(app)
+        assert "vehicle 1: mode" in text and "Enter picks · Escape cancels" in text
+        for label in ("MANUAL", "POSCTL", "TAKEOFF", "LOITER", "MISSION", "RTL", "LAND", "OFFBOARD", "CONSENSUS"):
+            assert label in text
+        await pilot.press("s", "q")  # the app's keys wait while the picker is open
+        await pilot.press("up", "enter")  # from OFFBOARD, its current mode
+        await pilot.pause()
+        assert not isinstance(app.screen, ModePicker)
+        assert "1   rover  LAND" in screen_text(app)
+        await pilot.press("o", "escape")
+        await pilot.pause()
+        assert not isinstance(app.screen, ModePicker)
+    drive(service, size, script)
+    assert service.calls == [("set_mode", 1, "LAND")]
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_takeoff_rtl_start_with_override_and_speed_keys(size):
+    snap = demo_snapshot()
+    service = FakeService(replace(snap, mission=replace(snap.mission, state="ready")))
+
+    async def script(app, pilot):
+        await pilot.press("down", "down", "down", "t", "h")  # vehicle 4, the quadrotor
+        await pilot.press("s")
+        await pilot.pause()
+        assert list(app._notifications)[-1].message == (
+            "not started: the mission's conditions fail (Lemma 6.3 (6.20)); shift+S starts anyway (recorded)")
+        text = await view(app, pilot, "3")
+        assert "state ready" in text and "override" not in text
+        await pilot.press("S", "plus")
+        await pilot.pause()
+        text = screen_text(app)
+        assert "state running" in text and "override" in text
+        assert list(app._notifications)[-1].message == "not a recording: no replay speed"
+    drive(service, size, script)
+    assert service.calls == [("takeoff", 4), ("rtl", 4), ("start",), ("start", True)]
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_speed_keys_on_a_recording(size):
+    now = [0.0]
+    rec = RecordedService(_recording(), clock=lambda: now[0])
+
+    async def script(app, pilot):
+        assert "ch6-ismc · running · replay ×1" in screen_text(app)
+        await pilot.press("plus", "plus")
+        await pilot.pause()
+        assert rec.speed == 4.0 and "replay ×4" in screen_text(app)
+        now[0] = 1.0  # 4 recorded seconds
+        assert "k = 4" in await view(app, pilot, "3")
+        await pilot.press("minus", "minus", "minus", "minus")
+        await pilot.pause()
+        assert rec.speed == 0.25 and "replay ×1/4" in screen_text(app)
+    drive(rec, size, script)
+
+
+def test_recorded_service_speed_keeps_the_position():
+    now = [0.0]
+    rec = RecordedService(_recording(), clock=lambda: now[0])
+    now[0] = 2.0
+    rec.faster()
+    assert rec.speed == 2.0 and rec.position_s() == pytest.approx(2.0)
+    now[0] = 3.0
+    assert rec.position_s() == pytest.approx(4.0)
+    rec.pause()
+    rec.slower()
+    rec.slower()
+    now[0] = 10.0
+    assert rec.speed == 0.5 and rec.position_s() == pytest.approx(4.0)
+    rec.resume()
+    now[0] = 12.0
+    assert rec.position_s() == pytest.approx(5.0)
+    for _ in range(12):
+        rec.faster()
+    assert rec.speed == 64.0
+    for _ in range(12):
+        rec.slower()
+    assert rec.speed == 1 / 16
+    assert rec.calls == [("pause",), ("resume",)]
+
+
+# --- snapshots and series as data -------------------------------------------------------------
+
+
+def _json(data):
+    return json.dumps(asdict(data), allow_nan=True)
+
+
+def test_new_snapshot_fields_round_trip():
+    snap = demo_snapshot()
+    back = FleetSnapshot.from_dict(json.loads(json.dumps(snap.as_dict(), allow_nan=True)))
+    assert back == snap
+    quad = back.vehicle(4)
+    assert quad.attitude_rad == (0.035, -0.026, -2.36) and quad.in_air and quad.failsafe
+    assert quad.params_total == 16 and len(quad.params) == 12 and quad.params[0] == ("BAT1_CAPACITY", 5000.0)
+    assert quad.texts[-1] == "CRITICAL offboard setpoints lost: holding"
+    assert FleetSnapshot.from_dict({"vehicles": [{"sysid": 3}]}).vehicles[0].params == ()
+    for series in demo_series(snap, 20):
+        again = SeriesData.from_dict(json.loads(_json(series)))
+        assert _json(again) == _json(series) and isinstance(again.pwm_us, tuple)
+
+
+def test_demo_series_and_thinning():
+    series = {s.sysid: s for s in demo_series(demo_snapshot(), 50)}
+    assert sorted(series) == [1, 2, 3, 4]
+    rover, quad = series[1], series[4]
+    assert len(rover.t_s) == 50 and rover.t_s[-1] == 61.5 and (rover.x_m[-1], rover.y_m[-1]) == (-0.6, -0.46)
+    assert rover.pwm_us == () and all(math.isnan(r) for r in rover.roll_rad)
+    assert len(quad.pwm_us) == 4 and all(len(c) == 50 for c in quad.pwm_us)
+    assert all(math.isnan(w) for w in quad.wheel_left_mps)
+    thin = quad.thinned(7)
+    assert len(thin.t_s) == 7 and thin.t_s[0] == 0.0 and thin.t_s[-1] == 61.5 and len(thin.pwm_us[2]) == 7
+    assert quad.thinned(100) is quad
+    assert demo_series(EMPTY) == () and demo_series(HALF_KNOWN) == ()
+
+
+def test_recorded_series_from_json_and_in_the_plots(tmp_path):
+    frames = _recording()
+    path = tmp_path / "recording.json"
+    rows = [{"t_s": t, "snapshot": s.as_dict(), "series": [asdict(x) for x in demo_series(s, 30)]}
+            for t, s in frames]
+    path.write_text(json.dumps(rows, allow_nan=True))
+    now = [0.0]
+    rec = RecordedService.from_json(path, clock=lambda: now[0])
+    assert [len(s.t_s) for s in rec.series()] == [30] * 4 and len(rec.series(10)[0].t_s) == 10
+    assert RecordedService(frames).series() == ()
+
+    async def script(app, pilot):
+        text = await view(app, pilot, "5")
+        assert "vehicle 1 (rover)" in text and "x(t), m" in text and "60.0 s" in text  # the recorded series
+    drive(rec, (80, 24), script)

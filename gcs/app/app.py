@@ -1,8 +1,10 @@
-"""The app: four views in tabs, a timer that reads the service's snapshots, and the key
-bindings (every one also in the command palette) that call the service's actions."""
+"""The app: six views in tabs, a timer that reads the service's snapshots (and, while the
+plots are shown, its series), and the key bindings (every one also in the command palette)
+that call the service's actions."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterable
 
 from textual.app import App, ComposeResult, SystemCommand
@@ -10,14 +12,24 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import Footer, Header, TabbedContent, TabPane
 
-from gcs.app.messages import SnapshotReady, VehicleSelected
+from gcs.app.messages import ParamEditRequested, SnapshotReady, VehicleSelected
 from gcs.app.service import FleetService, ServiceError
 from gcs.app.snapshot import FleetSnapshot
-from gcs.app.widgets import ArenaMap, EventLog, FleetTable, MissionPanel
+from gcs.app.widgets import (
+    ArenaMap, EventLog, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
+)
 
 REFRESH_HZ = 8.0  #: snapshots read per second
+SERIES_HZ = 2.0  #: series read per second at most (only while the plots are shown)
+SERIES_POINTS = 200  #: rows asked for per vehicle
 #: the views: tab id, title, key
-VIEWS = (("fleet", "Fleet", "1"), ("map", "Map", "2"), ("mission", "Mission", "3"), ("events", "Events", "4"))
+VIEWS = (("fleet", "Fleet", "1"), ("map", "Map", "2"), ("mission", "Mission", "3"), ("events", "Events", "4"),
+         ("plots", "Plots", "5"), ("vehicle", "Vehicle", "6"))
+
+
+def speed_text(speed: float) -> str:
+    """A replay speed for people: ×4, ×1, ×1/8."""
+    return f"×{speed:g}" if speed >= 1 else f"×1/{1 / speed:g}"
 
 
 class ConcordApp(App):
@@ -31,11 +43,17 @@ class ConcordApp(App):
     """
     BINDINGS = [
         Binding("s", "start", "Start"),
+        Binding("S", "start_override", "Start anyway", show=False),
         Binding("p", "pause_resume", "Pause/resume"),
         Binding("a", "abort", "Abort"),
         Binding("m", "arm", "Arm", show=False),
         Binding("d", "disarm", "Disarm", show=False),
+        Binding("t", "takeoff", "Takeoff", show=False),
         Binding("l", "land", "Land", show=False),
+        Binding("h", "rtl", "Return to launch", show=False),
+        Binding("o", "pick_mode", "Mode", show=False),
+        Binding("plus", "replay('faster')", "Faster", show=False),
+        Binding("minus", "replay('slower')", "Slower", show=False),
         *[Binding(key, f"view('{tab}')", title, show=False) for tab, title, key in VIEWS],
         Binding("q", "quit", "Quit"),
     ]
@@ -46,14 +64,17 @@ class ConcordApp(App):
         self.refresh_hz = float(refresh_hz)
         self.snapshot = FleetSnapshot()  #: the last snapshot drawn
         self.selected: int | None = None  #: the vehicle the vehicle actions apply to
-        self._snapshot_failed = False
+        self._failing: set[str] = set()  #: service reads that failed (reported once)
+        self._series_at = -float("inf")  #: monotonic time of the last series read
+        self.tabs = TabbedContent(initial="fleet")
         self.fleet_table, self.arena = FleetTable(id="fleet-table"), ArenaMap(id="arena")
         self.mission_panel, self.event_log = MissionPanel(id="mission-panel"), EventLog(id="event-log")
+        self.plots, self.vehicle_view = PlotsView(id="plots-view"), VehicleView(id="vehicle-view")
 
     def compose(self) -> ComposeResult:
-        """Header, the four views in tabs, footer."""
+        """Header, the views in tabs, footer."""
         yield Header()
-        with TabbedContent(initial="fleet"):
+        with self.tabs:
             for (tab, title, key), widget in zip(VIEWS, self.views):
                 with TabPane(f"{key} {title}", id=tab):
                     yield widget
@@ -61,9 +82,9 @@ class ConcordApp(App):
 
     @property
     def views(self) -> tuple:
-        """The four views, in tab order (held here: another screen, the command palette,
-        may be on top when a snapshot comes)."""
-        return (self.fleet_table, self.arena, self.mission_panel, self.event_log)
+        """The views, in tab order (held here: another screen, a dialog or the command
+        palette, may be on top when a snapshot comes)."""
+        return (self.fleet_table, self.arena, self.mission_panel, self.event_log, self.plots, self.vehicle_view)
 
     def on_mount(self) -> None:
         """Draw the first snapshot and start the refresh timer."""
@@ -71,39 +92,67 @@ class ConcordApp(App):
         self.set_interval(1.0 / self.refresh_hz, self.poll)
         self.fleet_table.focus()
 
-    # --- snapshots ----------------------------------------------------------------------------
+    # --- snapshots and series -----------------------------------------------------------------
+
+    def _read(self, name: str, *args: object):
+        """``service.<name>(*args)``, or None when it raises (reported once, until it works)."""
+        try:
+            value = getattr(self.service, name)(*args)
+        except Exception as error:  # noqa: BLE001 - the UI must outlive a broken service
+            if name not in self._failing:
+                self.notify(f"no {name}: {error}", severity="error")
+            self._failing.add(name)
+            return None
+        self._failing.discard(name)
+        return value
 
     def poll(self) -> None:
-        """Read a snapshot and post it (a failing service is reported once, not raised)."""
-        try:
-            snapshot = self.service.snapshot()
-        except Exception as error:  # noqa: BLE001 - the UI must outlive a broken service
-            if not self._snapshot_failed:
-                self.notify(f"no snapshot: {error}", severity="error")
-            self._snapshot_failed = True
+        """Read a snapshot and post it; read the series too when they are due."""
+        snapshot = self._read("snapshot")
+        if snapshot is not None:
+            self.post_message(SnapshotReady(snapshot))
+        self.poll_series()
+
+    def poll_series(self) -> None:
+        """Read the series for the plots view, only while it is shown and at most
+        :data:`SERIES_HZ` times a second."""
+        now = time.monotonic()
+        if self.tabs.active != "plots" or now - self._series_at < 1.0 / SERIES_HZ:
             return
-        self._snapshot_failed = False
-        self.post_message(SnapshotReady(snapshot))
+        self._series_at = now
+        series = self._read("series", SERIES_POINTS)
+        if series is not None:
+            self.plots.show_series(series)
 
     def on_snapshot_ready(self, message: SnapshotReady) -> None:
-        """Hand the snapshot to every view."""
-        snap = self.snapshot = message.snapshot
-        m = snap.mission
-        self.sub_title = f"{m.name or 'no mission'} · {m.state}"
-        for widget in self.views:
+        """Hand the snapshot to every view (unless it is the one they show)."""
+        snap = message.snapshot
+        speed = getattr(self.service, "speed", None)
+        replay = f" · replay {speed_text(speed)}" if speed is not None else ""
+        self.sub_title = f"{snap.mission.name or 'no mission'} · {snap.mission.state}{replay}"
+        if snap is self.snapshot:
+            return
+        self.snapshot = snap
+        for widget in (self.fleet_table, self.arena, self.mission_panel, self.event_log, self.vehicle_view):
             widget.show(snap)
-        if self.selected is None:
-            self.selected = self.fleet_table.selected_sysid
+        if self.selected is None and self.fleet_table.selected_sysid is not None:
+            self._select(self.fleet_table.selected_sysid)
+
+    def _select(self, sysid: int) -> None:
+        """Make ``sysid`` the vehicle the actions and the vehicle's views apply to."""
+        self.selected = sysid
+        self.plots.select(sysid)
+        self.vehicle_view.select(sysid)
 
     def on_vehicle_selected(self, message: VehicleSelected) -> None:
-        """Remember the vehicle for the vehicle actions."""
-        self.selected = message.sysid
+        """Remember the vehicle for the vehicle actions and views."""
+        self._select(message.sysid)
 
     # --- actions ------------------------------------------------------------------------------
 
-    def _call(self, name: str, *args: int) -> None:
+    def _call(self, name: str, *args: object, **kwargs: object) -> None:
         try:
-            getattr(self.service, name)(*args)
+            getattr(self.service, name)(*args, **kwargs)
         except ServiceError as error:
             self.notify(str(error), severity="warning")
             return
@@ -113,6 +162,10 @@ class ConcordApp(App):
         """Start the mission."""
         self._call("start")
 
+    def action_start_override(self) -> None:
+        """Start the mission although a condition fails (the override is recorded)."""
+        self._call("start", override=True)
+
     def action_pause_resume(self) -> None:
         """Pause a running mission, resume a paused one."""
         self._call("resume" if self.snapshot.mission.state == "paused" else "pause")
@@ -121,11 +174,23 @@ class ConcordApp(App):
         """Abort the mission."""
         self._call("abort")
 
-    def _vehicle(self, name: str) -> None:
+    def _target(self) -> int | None:
+        """The selected vehicle, or None (and a notice) when there is none."""
         if self.selected is None:
             self.notify("no vehicle selected", severity="warning")
-            return
-        self._call(name, self.selected)
+        return self.selected
+
+    def _vehicle(self, name: str) -> None:
+        if (sysid := self._target()) is not None:
+            self._call(name, sysid)
+
+    def _dialog(self, dialog: Screen, name: str, *args: object) -> None:
+        """Open ``dialog``; its result, unless None (cancelled), is the last argument of
+        the service's action ``name``."""
+        def done(result: object) -> None:
+            if result is not None:
+                self._call(name, *args, result)
+        self.push_screen(dialog, done)
 
     def action_arm(self) -> None:
         """Arm the selected vehicle."""
@@ -135,28 +200,95 @@ class ConcordApp(App):
         """Disarm the selected vehicle."""
         self._vehicle("disarm")
 
+    def action_takeoff(self) -> None:
+        """Take the selected quadrotor off."""
+        self._vehicle("takeoff")
+
     def action_land(self) -> None:
         """Land the selected vehicle."""
         self._vehicle("land")
 
+    def action_rtl(self) -> None:
+        """Return the selected vehicle to its launch point."""
+        self._vehicle("rtl")
+
+    def action_fetch_params(self) -> None:
+        """Ask the selected vehicle for all its parameters."""
+        self._vehicle("fetch_params")
+
+    def action_pick_mode(self) -> None:
+        """Open the mode picker for the selected vehicle; the mode picked is set."""
+        if (sysid := self._target()) is not None:
+            row = self.snapshot.vehicle(sysid)
+            self._dialog(ModePicker(sysid, row.mode if row is not None else None), "set_mode", sysid)
+
+    def edit_param(self, sysid: int, name: str, value: float) -> None:
+        """Open the editor of one parameter; the value entered is set."""
+        self._dialog(ParamEditor(sysid, name, value), "set_param", sysid, name)
+
+    def on_param_edit_requested(self, message: ParamEditRequested) -> None:
+        """Enter on a parameter's row: edit it."""
+        self.edit_param(message.sysid, message.name, message.value)
+
+    def action_edit_param(self) -> None:
+        """Edit the parameter under the vehicle view's cursor."""
+        param = self.vehicle_view.highlighted_param
+        if param is None or self.selected is None:
+            self.notify("no parameter to edit (the vehicle view lists them; r requests them)",
+                        severity="warning")
+        else:
+            self.edit_param(self.selected, *param)
+
+    def action_step_vehicle(self, delta: int) -> None:
+        """Select the next (``delta`` 1) or previous (−1) vehicle of the fleet table."""
+        self.fleet_table.step(delta)
+
+    def action_replay(self, name: str) -> None:
+        """``faster`` or ``slower``: change a replay's speed (other services have none)."""
+        change = getattr(self.service, name, None)
+        if change is None:
+            self.notify("not a recording: no replay speed", severity="warning")
+            return
+        change()
+        self.notify(f"replay speed {speed_text(self.service.speed)}")
+        self.poll()
+
     def action_view(self, tab: str) -> None:
-        """Show one view (and focus it, so its keys — the fleet table's arrows — work)."""
-        self.screen_stack[0].query_one(TabbedContent).active = tab
+        """Show one view (and focus it, so its keys — the tables' arrows — work)."""
+        self.tabs.active = tab
         self.views[[v[0] for v in VIEWS].index(tab)].focus()
+        self.poll_series()
 
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
         """Textual's own commands, then every action and view of the app."""
         yield from super().get_system_commands(screen)
-        yield SystemCommand("Start mission", "Start the mission (key s)", self.action_start)
-        yield SystemCommand("Pause or resume mission", "Pause a running mission, resume a paused one (key p)",
-                            self.action_pause_resume)
-        yield SystemCommand("Abort mission", "Robots hold, quadrotors hover then land (key a)", self.action_abort)
-        yield SystemCommand("Arm vehicle", "Arm the selected vehicle (key m)", self.action_arm)
-        yield SystemCommand("Disarm vehicle", "Disarm the selected vehicle (key d)", self.action_disarm)
-        yield SystemCommand("Land vehicle", "Land the selected vehicle (key l)", self.action_land)
-        for tab, title, key in VIEWS:
-            yield SystemCommand(f"Show {title.lower()} view", f"Switch to the {title.lower()} view (key {key})",
-                                lambda tab=tab: self.action_view(tab))
+        for title, help_text, callback in (
+            ("Start mission", "Start the mission (key s)", self.action_start),
+            ("Override: start mission anyway", "Start although a condition fails, recorded (key S)",
+             self.action_start_override),
+            ("Pause or resume mission", "Pause a running mission, resume a paused one (key p)",
+             self.action_pause_resume),
+            ("Abort mission", "Robots hold, quadrotors hover then land (key a)", self.action_abort),
+            ("Arm vehicle", "Arm the selected vehicle (key m)", self.action_arm),
+            ("Disarm vehicle", "Disarm the selected vehicle (key d)", self.action_disarm),
+            ("Take off", "Take the selected quadrotor off (key t)", self.action_takeoff),
+            ("Land vehicle", "Land the selected vehicle (key l)", self.action_land),
+            ("Return to launch", "Send the selected vehicle home (key h)", self.action_rtl),
+            ("Set mode", "Pick the selected vehicle's mode (key o)", self.action_pick_mode),
+            ("Request parameters", "Ask the selected vehicle for all its parameters (key r, vehicle view)",
+             self.action_fetch_params),
+            ("Edit parameter", "Edit the parameter under the cursor (Enter, vehicle view)",
+             self.action_edit_param),
+            ("Previous vehicle", "Select the previous vehicle (key [, plots and vehicle views)",
+             lambda: self.action_step_vehicle(-1)),
+            ("Next vehicle", "Select the next vehicle (key ], plots and vehicle views)",
+             lambda: self.action_step_vehicle(1)),
+            ("Replay faster", "Play a recording twice as fast (key +)", lambda: self.action_replay("faster")),
+            ("Replay slower", "Play a recording half as fast (key -)", lambda: self.action_replay("slower")),
+            *((f"Show {title.lower()} view", f"Switch to the {title.lower()} view (key {key})",
+               lambda tab=tab: self.action_view(tab)) for tab, title, key in VIEWS),
+        ):
+            yield SystemCommand(title, help_text, callback)
 
 
 def make_app(service: FleetService, *, refresh_hz: float = REFRESH_HZ) -> ConcordApp:

@@ -1,16 +1,19 @@
-"""The arena drawn as characters: a grid of cells, each a character and a Rich style,
-filled in layers (the graph's edges, robots' discs, trails, targets, the agents) and
-turned into a :class:`rich.text.Text`.
+"""Pictures drawn as characters: a grid of cells, each a character and a Rich style, turned
+into a :class:`rich.text.Text`. Two pictures use it: the arena (:func:`draw_arena`) and the
+line charts of the plots view (:func:`draw_chart`).
 
+The arena is filled in layers (the graph's edges, robots' discs, trails, targets, the agents).
 A terminal cell is about twice as tall as it is wide, so a row spans twice the metres of a
 column (:func:`fit_scale`); a robot's disc (0.34 m) is drawn to that scale once it covers
-at least two columns, and as a point below that.
+at least two columns, and as a point below that. A chart draws its lines in braille dots,
+2 × 4 to a cell, between a labelled value axis and a labelled time axis.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 from rich.text import Text
 
@@ -28,9 +31,11 @@ STYLES = {
 
 class Canvas:
     """A ``width`` × ``height`` grid of cells over the arena rectangle ``bounds_m``
-    (x_min, x_max, y_min, y_max); (x, y) in metres maps to a column and row (+y up)."""
+    (x_min, x_max, y_min, y_max); (x, y) in metres maps to a column and row (+y up). A chart
+    places its cells itself and leaves ``bounds_m`` at its default."""
 
-    def __init__(self, width: int, height: int, bounds_m: tuple[float, float, float, float]) -> None:
+    def __init__(self, width: int, height: int,
+                 bounds_m: tuple[float, float, float, float] = (0.0, 1.0, 0.0, 1.0)) -> None:
         self.width, self.height = max(1, width), max(1, height)
         self.x0, self.x1, self.y0, self.y1 = bounds_m
         self.chars = [[" "] * self.width for _ in range(self.height)]
@@ -91,8 +96,12 @@ class Canvas:
         """The grid as Rich text, one line a row."""
         text = Text(no_wrap=True, overflow="crop")
         for row in range(self.height):
-            for char, style in zip(self.chars[row], self.styles[row]):
-                text.append(char, style or None)
+            styles = self.styles[row]
+            start = 0
+            for col in range(1, self.width + 1):  # one span per run of cells of one style
+                if col == self.width or styles[col] != styles[start]:
+                    text.append("".join(self.chars[row][start:col]), styles[start] or None)
+                    start = col
             if row < self.height - 1:
                 text.append("\n")
         return text
@@ -183,3 +192,90 @@ def _nice_length(m: float) -> float:
         return 1.0
     power = 10 ** math.floor(math.log10(m))
     return max(f * power for f in (1, 2, 5) if f * power <= m)
+
+
+#: a braille cell's dot bits, by dot row (top first) and dot column
+BRAILLE_BITS = ((0x01, 0x08), (0x02, 0x10), (0x04, 0x20), (0x40, 0x80))
+#: the colours of a chart's lines, in turn
+TRACE_STYLES = ("cyan", "magenta", "green", "yellow", "bright_blue", "red", "bright_white", "bright_green")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """One line of a chart: its legend label, its Rich style and its points (t, value);
+    a non-finite value breaks the line."""
+
+    label: str
+    style: str
+    t: Sequence[float]
+    v: Sequence[float]
+
+
+def _runs(trace: Trace) -> list[list[tuple[float, float]]]:
+    """The trace's unbroken stretches of finite points."""
+    runs: list[list[tuple[float, float]]] = [[]]
+    for t, v in zip(trace.t, trace.v):
+        if math.isfinite(t) and math.isfinite(v):
+            runs[-1].append((t, v))
+        elif runs[-1]:
+            runs.append([])
+    return [run for run in runs if run]
+
+
+def _tick(value: float, span: float) -> str:
+    """A value-axis label with as many decimals as the axis's span calls for."""
+    decimals = min(3, max(0, 2 - math.floor(math.log10(span)))) if span > 0 else 2
+    return f"{value:.{decimals}f}"
+
+
+def draw_chart(title: str, traces: Sequence[Trace], width: int, height: int) -> Canvas:
+    """A line chart on a ``width`` × ``height`` grid: ``title`` (its unit in it) and a legend on
+    the first row, the value axis with its range on the left, the time axis with its range (s)
+    on the last row, and each trace in braille dots between (the last drawn wins a shared cell)."""
+    canvas = Canvas(width, height)
+    canvas.text_at(0, 0, title, "bold")
+    col = len(title) + 2
+    for trace in traces:
+        canvas.text_at(col, 0, "━", trace.style)
+        canvas.text_at(col + 1, 0, f" {trace.label}")
+        col += len(trace.label) + 3
+    runs = [(trace.style, run) for trace in traces for run in _runs(trace)]
+    rows = canvas.height - 2
+    if rows < 1 or not runs:
+        canvas.text_at(2, min(1, canvas.height - 1), "no data", STYLES["axis"])
+        return canvas
+    ts = [t for _, run in runs for t, _ in run]
+    vs = [v for _, run in runs for _, v in run]
+    t0, t1, v0, v1 = min(ts), max(ts), min(vs), max(vs)
+    if v1 - v0 < 1e-9:
+        pad = max(abs(v0) * 0.05, 1e-3)
+        v0, v1 = v0 - pad, v1 + pad
+    # the value axis: the range at the top and bottom rows (and the middle row's value)
+    labelled = {0: v1, rows - 1: v0}
+    if rows >= 5:
+        labelled[rows // 2] = v1 - (4 * (rows // 2) + 1.5) / (4 * rows - 1) * (v1 - v0)
+    labels = {row: _tick(v, v1 - v0) for row, v in labelled.items()}
+    gutter = max(len(text) for text in labels.values()) + 1
+    for row in range(rows):
+        text = labels.get(row)
+        canvas.text_at(0, 1 + row, f"{text or '':>{gutter - 1}}{'┤' if text else '│'}", STYLES["axis"])
+    # the time axis: its range
+    plot_cols = max(1, canvas.width - gutter)
+    canvas.text_at(gutter - 1, 1 + rows, "└" + "─" * plot_cols, STYLES["axis"])
+    canvas.text_at(gutter, 1 + rows, f" {t0:.1f} s ", STYLES["axis"])
+    end = f" {t1:.1f} s"
+    canvas.text_at(max(gutter, canvas.width - len(end)), 1 + rows, end, STYLES["axis"])
+    # the lines: straight between points, in dots of a (2 plot_cols) × (4 rows) grid
+    dot_cols, dot_rows, t_span = 2 * plot_cols, 4 * rows, max(t1 - t0, 1e-9)
+    bits = [[0] * plot_cols for _ in range(rows)]
+    for style, run in runs:
+        dots = [((t - t0) / t_span * (dot_cols - 1), (v1 - v) / (v1 - v0) * (dot_rows - 1)) for t, v in run]
+        for a, b in zip(dots, dots[1:] or dots):
+            steps = max(1, math.ceil(max(abs(b[0] - a[0]), abs(b[1] - a[1]))))
+            for n in range(steps + 1):
+                x = round(a[0] + n / steps * (b[0] - a[0]))
+                y = round(a[1] + n / steps * (b[1] - a[1]))
+                row, col = y // 4, x // 2
+                bits[row][col] |= BRAILLE_BITS[y % 4][x % 2]
+                canvas.put(gutter + col, 1 + row, chr(0x2800 + bits[row][col]), style)
+    return canvas

@@ -2,7 +2,8 @@
 
 The timer posts :class:`SnapshotReady` with each new snapshot; a newer one replaces one
 not yet handled (coalesced), so a slow redraw never builds a queue. Views post
-:class:`VehicleSelected` when the operator picks a vehicle.
+:class:`VehicleSelected` when the operator picks a vehicle and :class:`ParamEditRequested`
+when they ask to edit a parameter.
 """
 
 from __future__ import annotations
@@ -30,3 +31,11 @@ class VehicleSelected(Message):
     def __init__(self, sysid: int) -> None:
         super().__init__()
         self.sysid = sysid
+
+
+class ParamEditRequested(Message):
+    """The operator asked to edit one of a vehicle's parameters (Enter on its row)."""
+
+    def __init__(self, sysid: int, name: str, value: float) -> None:
+        super().__init__()
+        self.sysid, self.name, self.value = sysid, name, value

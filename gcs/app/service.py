@@ -7,9 +7,10 @@ service queues the action for its own worker thread (which owns the link, the fl
 the coordinator) and the outcome shows up in a later snapshot (state, events). An action that
 cannot be taken now may raise :class:`ServiceError`; the app shows its message.
 
-Two services here need no vehicles: :class:`FakeService` (a fixed, editable snapshot and a
-record of every call, for tests) and :class:`RecordedService` (snapshots recorded with their
-times, played back on an injected clock, with pause and resume).
+Two services here need no vehicles: :class:`FakeService` (a fixed, editable snapshot, a demo
+history for the plots and a record of every call, for tests) and :class:`RecordedService`
+(snapshots recorded with their times, played back on an injected clock, with pause, resume
+and a playback speed).
 """
 
 from __future__ import annotations
@@ -23,28 +24,43 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from gcs.app.snapshot import (
-    ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, VehicleRow,
+    ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
 )
+from mission.modes import Mode
 
 #: the actions a service takes, by the name the app calls them with
-ACTIONS = ("start", "pause", "resume", "abort", "arm", "disarm", "land")
+ACTIONS = ("start", "pause", "resume", "abort", "arm", "disarm", "land", "takeoff", "rtl", "set_mode",
+           "fetch_params", "set_param")
 
 
 class ServiceError(Exception):
     """An action the service cannot take now (its message is shown to the operator)."""
 
 
+def refused_start_message(sources: Sequence[str]) -> str:
+    """The message of a start refused because the conditions at ``sources`` fail."""
+    return (f"not started: the mission's conditions fail ({', '.join(sources)}); "
+            "shift+S starts anyway (recorded)")
+
+
 @runtime_checkable
 class FleetService(Protocol):
-    """What the app needs of the ground station: snapshots in, actions out, nothing blocking."""
+    """What the app needs of the ground station: snapshots in, actions out, nothing blocking.
+    A replay may also offer ``faster()``, ``slower()`` and ``speed`` (the app checks)."""
 
     def snapshot(self) -> FleetSnapshot:
         """A consistent copy of the fleet, the link and the coordinator now (cheap: called
         from the UI thread several times a second)."""
         ...
 
-    def start(self) -> None:
-        """Start the mission (preparing the fleet first if it is not ready)."""
+    def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:
+        """Every vehicle's history, at most ``max_points`` rows each (the app asks only while
+        the plots are shown, at most twice a second)."""
+        ...
+
+    def start(self, override: bool = False) -> None:
+        """Start the mission (preparing the fleet first if it is not ready); with failing
+        conditions only with ``override`` (recorded), else :class:`ServiceError`."""
         ...
 
     def pause(self) -> None:
@@ -71,6 +87,41 @@ class FleetService(Protocol):
         """Land one vehicle (a robot stops)."""
         ...
 
+    def takeoff(self, sysid: int) -> None:
+        """Take one quadrotor off."""
+        ...
+
+    def rtl(self, sysid: int) -> None:
+        """Return one vehicle to its launch point."""
+        ...
+
+    def set_mode(self, sysid: int, label: str) -> None:
+        """Put one vehicle in a mode (a :class:`mission.modes.Mode` label)."""
+        ...
+
+    def fetch_params(self, sysid: int) -> None:
+        """Ask one vehicle for all its parameters (they arrive in later snapshots)."""
+        ...
+
+    def set_param(self, sysid: int, name: str, value: float) -> None:
+        """Set one of a vehicle's parameters."""
+        ...
+
+
+#: parameters our robots and quadrotors have (sitl/autopilot.py), with plausible values
+_COMMON_PARAMS = {"BAT1_CAPACITY": 5000.0, "BAT1_N_CELLS": 3.0, "BAT_FS_V": 10.5, "BAT_WARN_V": 11.1,
+                  "COM_DL_LOSS_T": 5.0, "COM_OF_LOSS_T": 1.0, "NAV_ACC_RAD": 0.2}
+_ROVER_PARAMS = {**_COMMON_PARAMS, "GND_SPEED_TRIM": 0.3, "RR_HEAD_TOL": 2.0, "RR_ROT_SPEED": 0.2}
+_QUAD_PARAMS = {**_COMMON_PARAMS, "MIS_TAKEOFF_ALT": 1.0, "RTL_RETURN_ALT": 1.0, "MPC_XY_CRUISE": 1.0,
+                "COM_DISARM_LAND": 2.0, "FLT_LAW": 1.0, "ISMC_RHO": 0.02, "ISMC_DELTA": 0.05,
+                "ALT_POLE": 2.0, "YAW_POLE": 3.0}
+
+
+def _received(params: dict[str, float], count: int) -> dict:
+    """VehicleRow's parameter fields after the first ``count`` PARAM_VALUEs of ``params``."""
+    return {"params_total": len(params) if count else None,
+            "params": tuple(sorted(list(params.items())[:count]))}
+
 
 def demo_snapshot() -> FleetSnapshot:
     """A Chapter 6-like fleet mid-mission (three robots, one quadrotor), for tests and demos."""
@@ -83,16 +134,24 @@ def demo_snapshot() -> FleetSnapshot:
     vehicles = (
         VehicleRow(1, "rover", "Offboard", True, 87.0, 12.1, (-0.6, -0.46, 0.0), 0.5, 0.21, 0.0, 48.0,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
-                   trail_xy_m=trails[1], diameter_m=ROBOT_DIAMETER_M),
+                   trail_xy_m=trails[1], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, 0.5),
+                   vel_enu_mps=(0.104, 0.058, 0.0), texts=("INFO armed", "INFO offboard control on"),
+                   in_air=False, **_received(_ROVER_PARAMS, len(_ROVER_PARAMS))),
         VehicleRow(2, "rover", "Offboard", True, 81.0, 11.9, (0.6, -0.48, 0.0), 2.6, 0.35, 1.2, 47.5,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
-                   trail_xy_m=trails[2], diameter_m=ROBOT_DIAMETER_M),
+                   trail_xy_m=trails[2], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, 2.6),
+                   vel_enu_mps=(-0.128, 0.077, 0.0), texts=("INFO armed",), in_air=False,
+                   **_received(_ROVER_PARAMS, 4)),
         VehicleRow(3, "rover", "Offboard", True, 90.0, 12.2, (0.2, 0.7, 0.0), -1.57, 0.12, 0.0, 49.0,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
-                   trail_xy_m=trails[3], diameter_m=ROBOT_DIAMETER_M),
+                   trail_xy_m=trails[3], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, -1.57),
+                   vel_enu_mps=(0.0, -0.1, 0.0), in_air=False),
         VehicleRow(4, "quad", "Offboard", True, 64.0, 11.4, (0.48, 0.48, 0.3), -2.36, 3.9, 4.0, 0.0,
                    lost=True, consensus_state="RUNNING", consensus_k=11, target_xy_m=(0.1, 0.0),
-                   trail_xy_m=trails[4]),
+                   trail_xy_m=trails[4], attitude_rad=(0.035, -0.026, -2.36), vel_enu_mps=(-0.06, -0.06, 0.0),
+                   texts=("INFO takeoff complete", "WARNING low battery: 11.4 V",
+                          "CRITICAL offboard setpoints lost: holding"),
+                   in_air=True, failsafe=True, **_received(_QUAD_PARAMS, 12)),
     )
     conditions = (
         ConditionRow("Theorem 6.1 (6.12)", "dwell time above the bound", True, "τ_d = 5.00 s ≥ 1.84 s"),
@@ -118,44 +177,99 @@ def demo_snapshot() -> FleetSnapshot:
                          arena_m=(-2.0, 2.0, -2.0, 2.0))
 
 
+DEMO_TAU_S = 60.0  #: the demo histories' time constant, s
+
+
+def demo_series(snapshot: FleetSnapshot, max_points: int = 200) -> tuple[SeriesData, ...]:
+    """A plausible history, ``max_points`` rows from mission time 0 to now (60 s before the
+    start), for each vehicle of ``snapshot`` whose position is known: an exponential approach
+    to its target that ends where it is, wheel speeds for robots, a hover's small roll, pitch
+    and motor commands for quadrotors."""
+    end = snapshot.mission.mission_s or DEMO_TAU_S
+    n = max(2, max_points)
+    t = tuple(end * i / (n - 1) for i in range(n))
+    nan = (math.nan,) * n
+    out = []
+    for v in snapshot.vehicles:
+        if not all(math.isfinite(p) for p in v.pos_enu_m):
+            continue
+        (px, py, pz), (cx, cy) = v.pos_enu_m, v.target_xy_m or (0.0, 0.0)
+        decay = [math.exp((end - s) / DEMO_TAU_S) for s in t]
+        speed = [math.hypot(px - cx, py - cy) / DEMO_TAU_S * d for d in decay]
+        turn = [0.01 * math.sin(0.4 * s + v.sysid) for s in t]
+        rover, quad = v.kind == "rover", v.kind == "quad"
+        out.append(SeriesData(
+            v.sysid, v.kind, t,
+            x_m=tuple(cx + (px - cx) * d for d in decay), y_m=tuple(cy + (py - cy) * d for d in decay),
+            z_m=tuple(pz * min(1.0, s / 5.0) for s in t) if quad else (pz,) * n,
+            roll_rad=tuple(0.04 * math.sin(0.3 * s) for s in t) if quad else nan,
+            pitch_rad=tuple(0.03 * math.cos(0.2 * s) for s in t) if quad else nan,
+            wheel_left_mps=tuple(a - b for a, b in zip(speed, turn)) if rover else nan,
+            wheel_right_mps=tuple(a + b for a, b in zip(speed, turn)) if rover else nan,
+            pwm_us=tuple(tuple(1450.0 + 40.0 * math.sin(0.3 * s + k * math.pi / 2) for s in t)
+                         for k in range(4)) if quad else ()))
+    return tuple(out)
+
+
 class FakeService:
-    """A service that serves ``snapshot`` (settable) and records every action in ``calls``
-    as ``(name, *args)``; the mission actions also move its state as a coordinator would,
-    so the app's display follows. ``fail`` names actions that raise :class:`ServiceError`."""
+    """A service that serves ``current`` (settable) and :func:`demo_series` of it, and records
+    every action in ``calls`` as ``(name, *args)`` (``("start", True)`` with the override); the
+    actions also change the snapshot as a coordinator and the vehicles would, so the app's
+    display follows. ``fail`` names actions that raise :class:`ServiceError`."""
 
     def __init__(self, snapshot: FleetSnapshot | None = None, *, fail: Sequence[str] = ()) -> None:
         self.current = snapshot if snapshot is not None else demo_snapshot()
         self.calls: list[tuple] = []
         self.fail = set(fail)
         self.snapshots = 0  #: times snapshot() was called
+        self.series_calls = 0  #: times series() was called
 
     def snapshot(self) -> FleetSnapshot:
         """The current snapshot."""
         self.snapshots += 1
         return self.current
 
-    def _act(self, name: str, *args: int, state: str | None = None) -> None:
+    def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:
+        """:func:`demo_series` of the current snapshot."""
+        self.series_calls += 1
+        return demo_series(self.current, max_points)
+
+    def _act(self, name: str, *args: object) -> None:
         self.calls.append((name, *args))
         if name in self.fail:
             raise ServiceError(f"cannot {name} now")
-        if state is not None:
-            self.current = replace(self.current, mission=replace(self.current.mission, state=state))
 
-    def start(self) -> None:
-        """Record it; the mission runs."""
-        self._act("start", state="running")
+    def _mission(self, **changes: object) -> None:
+        self.current = replace(self.current, mission=replace(self.current.mission, **changes))
+
+    def _vehicle(self, sysid: int, **changes: object) -> None:
+        rows = tuple(replace(v, **changes) if v.sysid == sysid else v for v in self.current.vehicles)
+        self.current = replace(self.current, vehicles=rows)
+
+    def start(self, override: bool = False) -> None:
+        """Record it; the mission runs, unless a condition fails and there is no override
+        (now or before)."""
+        self._act("start", *((True,) if override else ()))
+        m = self.current.mission
+        failing = [c.source for c in m.conditions if not c.holds]
+        if failing and not (override or m.override_used):
+            raise ServiceError(refused_start_message(failing))
+        self._mission(state="running", override_used=m.override_used or bool(failing))
 
     def pause(self) -> None:
         """Record it; the mission is paused."""
-        self._act("pause", state="paused")
+        self._act("pause")
+        self._mission(state="paused")
 
     def resume(self) -> None:
         """Record it; the mission runs."""
-        self._act("resume", state="running")
+        self._act("resume")
+        self._mission(state="running")
 
     def abort(self) -> None:
         """Record it; the mission is aborted."""
-        self._act("abort", state="aborted")
+        self._act("abort")
+        self._mission(state="aborted")
 
     def arm(self, sysid: int) -> None:
         """Record it."""
@@ -169,24 +283,55 @@ class FakeService:
         """Record it."""
         self._act("land", sysid)
 
+    def takeoff(self, sysid: int) -> None:
+        """Record it."""
+        self._act("takeoff", sysid)
+
+    def rtl(self, sysid: int) -> None:
+        """Record it."""
+        self._act("rtl", sysid)
+
+    def set_mode(self, sysid: int, label: str) -> None:
+        """Record it; the vehicle is in that mode (ServiceError for an unknown label)."""
+        self._act("set_mode", sysid, label)
+        mode = Mode.from_label(label)
+        if mode is None:
+            raise ServiceError(f"no mode {label!r}")
+        self._vehicle(sysid, mode=mode.label)
+
+    def fetch_params(self, sysid: int) -> None:
+        """Record it."""
+        self._act("fetch_params", sysid)
+
+    def set_param(self, sysid: int, name: str, value: float) -> None:
+        """Record it; the vehicle echoes the new value."""
+        self._act("set_param", sysid, name, value)
+        row = self.current.vehicle(sysid)
+        if row is not None:
+            self._vehicle(sysid, params=tuple(sorted({**dict(row.params), name: float(value)}.items())))
+
 
 class RecordedService:
-    """Plays back recorded snapshots: ``frames`` are ``(t_s, snapshot)`` with ``t_s`` the
-    seconds since the recording began, in order. ``clock`` (default ``time.monotonic``) is
-    read for the playback position, at ``speed`` recorded seconds per clock second.
+    """Plays back recorded snapshots: ``frames`` are ``(t_s, snapshot)`` or ``(t_s, snapshot,
+    series)`` with ``t_s`` the seconds since the recording began. ``clock`` (default
+    ``time.monotonic``) is read for the playback position, at ``speed`` recorded seconds per
+    clock second (:meth:`faster` and :meth:`slower` change it).
 
     ``start`` plays from the beginning, ``pause``/``resume`` stop and continue the playback,
     ``abort`` jumps to the end; vehicle actions do nothing to a recording and are recorded
     in ``calls`` like every action.
     """
 
-    def __init__(self, frames: Sequence[tuple[float, FleetSnapshot]], *, speed: float = 1.0,
+    SPEEDS = (1 / 16, 64.0)  #: the slowest and fastest playback
+
+    def __init__(self, frames: Sequence[tuple], *, speed: float = 1.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
         if not frames:
             raise ValueError("a recording needs at least one frame")
         if not (math.isfinite(speed) and speed > 0):
             raise ValueError("speed must be a positive number")
-        self.frames = sorted(frames, key=lambda f: f[0])
+        self.frames = sorted(((float(f[0]), f[1], tuple(f[2]) if len(f) > 2 else ()) for f in frames),
+                             key=lambda f: f[0])
         self.speed, self.clock = float(speed), clock
         self.calls: list[tuple] = []
         self._base = clock()  #: clock time of position 0
@@ -194,10 +339,12 @@ class RecordedService:
 
     @classmethod
     def from_json(cls, path: str | Path, **kwargs) -> RecordedService:
-        """A recording from a JSON file: a list of ``{"t_s": ..., "snapshot": {...}}``, the
-        snapshots as :meth:`FleetSnapshot.as_dict` writes them."""
+        """A recording from a JSON file: a list of ``{"t_s": ..., "snapshot": {...}}`` (and
+        optionally ``"series": [...]``), as :meth:`FleetSnapshot.as_dict` and
+        :func:`dataclasses.asdict` write them."""
         rows = json.loads(Path(path).read_text(encoding="utf-8"))
-        return cls([(float(r["t_s"]), FleetSnapshot.from_dict(r["snapshot"])) for r in rows], **kwargs)
+        return cls([(float(r["t_s"]), FleetSnapshot.from_dict(r["snapshot"]),
+                     tuple(SeriesData.from_dict(s) for s in r.get("series", ()))) for r in rows], **kwargs)
 
     @property
     def duration_s(self) -> float:
@@ -210,22 +357,46 @@ class RecordedService:
             return self._paused_at
         return min(self.duration_s, self.speed * (self.clock() - self._base))
 
-    def snapshot(self) -> FleetSnapshot:
-        """The last frame at or before the playback position (its mission state reads
-        "paused" while the playback is paused, so the app offers resume)."""
+    def _frame(self) -> tuple[float, FleetSnapshot, tuple[SeriesData, ...]]:
+        """The last frame at or before the playback position."""
         t = self.frames[0][0] + self.position_s()
-        chosen = self.frames[0][1]
-        for t_s, snap in self.frames:
-            if t_s > t:
+        chosen = self.frames[0]
+        for frame in self.frames:
+            if frame[0] > t:
                 break
-            chosen = snap
+            chosen = frame
+        return chosen
+
+    def snapshot(self) -> FleetSnapshot:
+        """The frame's snapshot (its mission state reads "paused" while the playback is
+        paused, so the app offers resume)."""
+        chosen = self._frame()[1]
         if self._paused_at is not None and self._paused_at < self.duration_s:
             chosen = replace(chosen, mission=replace(chosen.mission, state="paused"))
         return chosen
 
-    def start(self) -> None:
-        """Play from the beginning."""
-        self.calls.append(("start",))
+    def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:
+        """The frame's recorded series (none if the recording has none)."""
+        return tuple(s.thinned(max_points) for s in self._frame()[2])
+
+    def _set_speed(self, speed: float) -> None:
+        """Play at ``speed`` (within :attr:`SPEEDS`) from where the playback is."""
+        speed = min(max(speed, self.SPEEDS[0]), self.SPEEDS[1])
+        if self._paused_at is None:
+            self._base = self.clock() - self.position_s() / speed
+        self.speed = speed
+
+    def faster(self) -> None:
+        """Play twice as fast (at most 64×)."""
+        self._set_speed(self.speed * 2)
+
+    def slower(self) -> None:
+        """Play half as fast (at least 1/16×)."""
+        self._set_speed(self.speed / 2)
+
+    def start(self, override: bool = False) -> None:
+        """Play from the beginning (``override`` means nothing to a recording)."""
+        self.calls.append(("start", *((True,) if override else ())))
         self._base, self._paused_at = self.clock(), None
 
     def pause(self) -> None:
@@ -246,14 +417,38 @@ class RecordedService:
         self.calls.append(("abort",))
         self._paused_at = self.duration_s
 
+    def _ignore(self, name: str, *args: object) -> None:
+        """A vehicle action: nothing to do in a recording but record it in ``calls``."""
+        self.calls.append((name, *args))
+
     def arm(self, sysid: int) -> None:
-        """Nothing to do in a recording (recorded in ``calls``)."""
-        self.calls.append(("arm", sysid))
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("arm", sysid)
 
     def disarm(self, sysid: int) -> None:
-        """Nothing to do in a recording (recorded in ``calls``)."""
-        self.calls.append(("disarm", sysid))
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("disarm", sysid)
 
     def land(self, sysid: int) -> None:
-        """Nothing to do in a recording (recorded in ``calls``)."""
-        self.calls.append(("land", sysid))
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("land", sysid)
+
+    def takeoff(self, sysid: int) -> None:
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("takeoff", sysid)
+
+    def rtl(self, sysid: int) -> None:
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("rtl", sysid)
+
+    def set_mode(self, sysid: int, label: str) -> None:
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("set_mode", sysid, label)
+
+    def fetch_params(self, sysid: int) -> None:
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("fetch_params", sysid)
+
+    def set_param(self, sysid: int, name: str, value: float) -> None:
+        """Recorded in ``calls``, nothing else."""
+        self._ignore("set_param", sysid, name, value)

@@ -1,4 +1,5 @@
-"""What the app shows, as plain immutable data: one :class:`FleetSnapshot` per refresh.
+"""What the app shows, as plain immutable data: one :class:`FleetSnapshot` per refresh, and
+one :class:`SeriesData` per vehicle for the plots.
 
 A snapshot is a copy made by the service (on its own thread, under its own lock), so the UI
 never touches the live link, fleet model or coordinator. Every field carries its unit; positions
@@ -10,7 +11,7 @@ plays back).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 ROBOT_DIAMETER_M = 0.34  #: a Qbot's footprint (Section 3.5.1), drawn to scale on the map
@@ -37,11 +38,63 @@ class VehicleRow:
     target_xy_m: tuple[float, float] | None = None  #: where it is heading now (its consensus target)
     trail_xy_m: tuple[tuple[float, float], ...] = ()  #: its recent positions, oldest first
     diameter_m: float | None = None  #: footprint to draw to scale (robots), None: a point
+    attitude_rad: tuple[float, float, float] = (math.nan, math.nan, math.nan)  #: roll, pitch, yaw (FLU in ENU)
+    vel_enu_mps: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    texts: tuple[str, ...] = ()  #: recent STATUSTEXTs, newest last, each "SEVERITY text"
+    params_total: int | None = None  #: PARAM_VALUE's param_count, None before any PARAM_VALUE
+    params: tuple[tuple[str, float], ...] = ()  #: (name, value) received so far, sorted by name
+    in_air: bool | None = None
+    failsafe: bool = False
 
     @property
     def xy(self) -> tuple[float, float]:
         """Horizontal position (x, y), m."""
         return (self.pos_enu_m[0], self.pos_enu_m[1])
+
+
+#: the columns of :class:`SeriesData` as long as its time axis, besides ``pwm_us``
+_SERIES_COLUMNS = ("t_s", "x_m", "y_m", "z_m", "roll_rad", "pitch_rad", "wheel_left_mps", "wheel_right_mps")
+
+
+@dataclass(frozen=True)
+class SeriesData:
+    """One vehicle's history, for the plots: every column as long as ``t_s`` (NaN where
+    unknown); ``pwm_us`` has one column per motor channel (none for robots)."""
+
+    sysid: int
+    kind: str | None
+    t_s: tuple[float, ...]  #: mission (or vehicle) time, s, ascending
+    x_m: tuple[float, ...]
+    y_m: tuple[float, ...]
+    z_m: tuple[float, ...]
+    roll_rad: tuple[float, ...]
+    pitch_rad: tuple[float, ...]
+    wheel_left_mps: tuple[float, ...]
+    wheel_right_mps: tuple[float, ...]
+    pwm_us: tuple[tuple[float, ...], ...] = ()
+
+    def thinned(self, max_points: int) -> SeriesData:
+        """The same history at most ``max_points`` rows long (evenly spaced rows, the last kept)."""
+        n = len(self.t_s)
+        if n <= max_points:
+            return self
+        step = (n - 1) / max(1, max_points - 1)
+        keep = sorted({n - 1 - round(i * step) for i in range(max(1, max_points))})
+
+        def pick(column: tuple[float, ...]) -> tuple[float, ...]:
+            return tuple(column[i] for i in keep)
+
+        return replace(self, **{name: pick(getattr(self, name)) for name in _SERIES_COLUMNS},
+                       pwm_us=tuple(pick(c) for c in self.pwm_us))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SeriesData:
+        """The series :func:`dataclasses.asdict` gave (lists become tuples)."""
+        d = dict(data)
+        for name in _SERIES_COLUMNS:
+            d[name] = tuple(d.get(name, ()))
+        d["pwm_us"] = tuple(tuple(c) for c in d.get("pwm_us", ()))
+        return cls(**d)
 
 
 @dataclass(frozen=True)
@@ -131,7 +184,10 @@ class FleetSnapshot:
         vehicles = []
         for v in data.get("vehicles", ()):
             v = dict(v)
-            v["pos_enu_m"] = tuple(v.get("pos_enu_m", (math.nan,) * 3))
+            for name in ("pos_enu_m", "attitude_rad", "vel_enu_mps"):
+                v[name] = tuple(v.get(name, (math.nan,) * 3))
+            v["texts"] = tuple(v.get("texts", ()))
+            v["params"] = tuple(tuple(p) for p in v.get("params", ()))
             if v.get("target_xy_m") is not None:
                 v["target_xy_m"] = tuple(v["target_xy_m"])
             v["trail_xy_m"] = tuple(tuple(p) for p in v.get("trail_xy_m", ()))

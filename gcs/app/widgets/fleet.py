@@ -12,7 +12,8 @@ from gcs.app.snapshot import FleetSnapshot, VehicleRow
 COLUMNS = ("id", "kind", "mode", "arm", "batt", "x,y,z m", "hdg°", "link", "loss", "consensus")
 
 
-def _num(value: float, fmt: str, unit: str = "") -> str:
+def number(value: float, fmt: str, unit: str = "") -> str:
+    """``value`` formatted, with its unit; a dash when it is not finite."""
     return f"{value:{fmt}}{unit}" if math.isfinite(value) else "-"
 
 
@@ -20,13 +21,13 @@ def row_cells(v: VehicleRow) -> tuple[str, ...]:
     """The table's cells for one vehicle (see :data:`COLUMNS`)."""
     x, y, z = v.pos_enu_m
     pos = "-" if not math.isfinite(x) else f"{x:+.2f},{y:+.2f},{z:.1f}"
-    heading = _num(math.degrees(v.heading_rad), ".0f") if math.isfinite(v.heading_rad) else "-"
-    link = "LOST" if v.lost else _num(v.link_age_s, ".1f", "s")
+    heading = number(math.degrees(v.heading_rad), ".0f")
+    link = "LOST" if v.lost else number(v.link_age_s, ".1f", "s")
     consensus = v.consensus_state or "-"
     if v.consensus_k is not None:
         consensus += f" k{v.consensus_k}"
     return (str(v.sysid), v.kind or "?", v.mode, "yes" if v.armed else "no",
-            _num(v.battery_pct, ".0f", "%"), pos, heading, link, _num(v.loss_pct, ".1f", "%"), consensus)
+            number(v.battery_pct, ".0f", "%"), pos, heading, link, number(v.loss_pct, ".1f", "%"), consensus)
 
 
 class FleetTable(DataTable):
@@ -65,6 +66,11 @@ class FleetTable(DataTable):
                     if new != was:
                         self.update_cell(str(sysid), name, new)
             self._shown[sysid] = cells
+
+    def step(self, delta: int) -> None:
+        """Move the cursor ``delta`` rows, wrapping round (selecting another vehicle)."""
+        if self.row_count:
+            self.move_cursor(row=(self.cursor_row + delta) % self.row_count)
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
         """Say which vehicle is selected."""
