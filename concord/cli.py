@@ -314,9 +314,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sitl_parser(commands)
 
-    from concord.up import add_up_parser  # `concord up`: a fleet and the ground station, headless for now
+    from concord.up import add_up_parser  # `concord up`: a fleet and the ground station
 
     add_up_parser(commands)
+
+    from concord.attach import add_gcs_parser  # `concord gcs`: the ground station on running vehicles
+
+    add_gcs_parser(commands)
     return parser
 
 

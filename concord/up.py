@@ -29,9 +29,10 @@ BASE|free`` as for ``concord fleet up``):
    PNG figures and ``summary.md`` of ``concord mission report`` (:mod:`concord.report` on
    :meth:`Coordinator.run`).
 
-Output: progress lines on stdout — the coordinator's events (state changes, warnings,
-lost and recovered vehicles; a vehicle's STATUSTEXT warning that only repeats an earlier
-one with other numbers within :data:`REPEAT_QUIET_S` goes to events.log alone), a status
+Output: progress lines on stdout — the station's event log (:class:`gcs.station.Station`:
+the coordinator's events, state changes, warnings, lost and recovered vehicles; a
+vehicle's STATUSTEXT warning that only repeats an earlier one with other numbers within
+:data:`gcs.station.REPEAT_QUIET_S` is left out), each also in events.log, a status
 line at each sample k of a synchronous protocol (at most every :data:`MIN_STATUS_GAP_S`
 wall seconds) and every :data:`PROGRESS_EVERY_S` wall seconds (k, t_k and the graph, or
 the broadcasts so far against periodic sampling; the disagreement max‖x_i − x_j‖), and
@@ -44,8 +45,13 @@ The heartbeat. The vehicles count their GCS-loss failsafe (``COM_DL_LOSS_T``, 5 
 simulated time, so the link's own HEARTBEAT goes out every ``1 / speedup`` wall seconds
 (``GcsLink(heartbeat_period_s=...)``): once a simulated second at any speedup.
 
-Without ``--headless`` the terminal app would open; it is not built yet, so ``concord up``
-says so in one line and does the headless run.
+Without ``--headless`` the terminal app (:mod:`gcs.app`) opens on the same session
+(:func:`run_app`): the mission loaded and its conditions shown with ✓/✗ while the fleet
+comes up, then the operator starts it with ``s`` (``shift+S`` when a condition fails: the
+override is recorded), can pause, resume, abort and act on single vehicles, and quits with
+``q``, which stops every process and writes the run folder; the verdict and the folder's
+path are printed after the app has closed, and the exit status is the headless run's.
+Not on a terminal (stdin or stdout not a tty), it says so in one line and runs headless.
 """
 
 from __future__ import annotations
@@ -70,17 +76,13 @@ _PROG = "concord up"
 DEFAULT_MISSION = "ch6-ismc.toml"
 DEFAULT_RUNS_DIR = "runs"
 PROGRESS_EVERY_S = 2.0  #: wall seconds between status lines while preparing or running
-#: a vehicle's event that repeats one printed less than this many wall seconds ago but for
-#: its numbers (a vehicle's "Falling behind: 54 late steps" every few seconds) goes only to
-#: the events log, not to stdout
-REPEAT_QUIET_S = 10.0
 MIN_STATUS_GAP_S = 0.25  #: a new sample k gets its status line, but at most this often (wall s)
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
 LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of the mission
 #: wall seconds allowed on top of the mission's duration (at the speedup) for bringing the
 #: fleet up and preparing it; the coordinator's own time-outs come first
 SLACK_WALL_S = 120.0
-NO_APP_LINE = "concord up: the terminal app is not available yet; running headless (as with --headless)"
+NO_APP_LINE = "concord up: not on a terminal; running headless (as with --headless)"
 
 
 def default_mission_path() -> Path:
@@ -92,21 +94,21 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
     """Add ``concord up`` to the ``concord`` subcommands; its errors are one line, exit 2."""
     up = commands.add_parser(
         "up",
-        help="bring up a fleet and run a consensus mission from the ground station (headless for now)",
+        help="bring up a fleet and run a consensus mission from the ground station (the terminal app, or --headless)",
         description="Start one vehicle process per agent of MISSION (default: the embedded "
         f"Chapter 6 mission, mission/examples/{DEFAULT_MISSION}), prepare them, run the mission "
         "from the ground station until consensus or its duration, stop every process, and write "
         "a run folder (tlog, mission, conditions, summary.json, events, figures). Prints progress "
-        "and, last, the run folder's path. Exit 0 only if consensus was reached. The terminal app "
-        "is not built yet: without --headless it says so and runs headless.",
+        "and, last, the run folder's path. Exit 0 only if consensus was reached. Without --headless "
+        "the terminal app opens with the mission loaded and checked: s starts it, q quits.",
     )
     up.add_argument("mission", nargs="?", metavar="MISSION.toml",
                     help=f"mission file (default: the embedded {DEFAULT_MISSION})")
     up.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X",
                     help="simulated seconds per wall second (default 1)")
     up.add_argument("--headless", action="store_true",
-                    help="no terminal app: progress lines, the run folder's path last (the app is "
-                    "not built yet, so this is what runs either way)")
+                    help="no terminal app: run the mission to its end with progress lines, the run "
+                    "folder's path last")
     up.add_argument("--runs-dir", default=DEFAULT_RUNS_DIR, metavar="DIR",
                     help=f"where the run folder DIR/<UTC timestamp>/ is made (default ./{DEFAULT_RUNS_DIR})")
     up.add_argument("--override", action="store_true",
@@ -128,30 +130,91 @@ def _fail(message: str, code: int = 2) -> int:
     return code
 
 
-def up_command(args: argparse.Namespace) -> int:
-    """Run ``concord up``; returns the exit status (0 only if consensus was reached)."""
+def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Any, bytes | None, Path]:
+    """What a session needs from the command line, checked: the mission at ``path`` (None:
+    none), the signing key of ``--signing-key`` and the ``--runs-dir`` folder. ValueError
+    with the message for the operator when one is bad."""
     from mission.missionfile import MissionError, load_mission
 
-    path = Path(args.mission) if args.mission is not None else default_mission_path()
-    try:
-        mission = load_mission(path)
-    except MissionError as error:
-        return _fail(f"invalid mission: {error}")
+    mission = None
+    if path is not None:
+        try:
+            mission = load_mission(path)
+        except MissionError as error:
+            raise ValueError(f"invalid mission: {error}") from None
     key = None
     if args.signing_key is not None:
         try:
             key = read_signing_key(args.signing_key)
         except ValueError as error:
-            return _fail(f"--signing-key: {error}")
+            raise ValueError(f"--signing-key: {error}") from None
     runs_dir = Path(args.runs_dir)
     if runs_dir.exists() and not runs_dir.is_dir():
-        return _fail(f"--runs-dir: {runs_dir} is not a folder")
-    if not args.headless:
+        raise ValueError(f"--runs-dir: {runs_dir} is not a folder")
+    return mission, key, runs_dir
+
+
+def on_terminal() -> bool:
+    """Whether stdin and stdout are a terminal (where the app can run)."""
+    return sys.stdin.isatty() and sys.stdout.isatty()
+
+
+def up_command(args: argparse.Namespace) -> int:
+    """Run ``concord up``; returns the exit status (0 only if consensus was reached)."""
+    path = Path(args.mission) if args.mission is not None else default_mission_path()
+    try:
+        mission, key, runs_dir = session_inputs(args, path)
+    except ValueError as error:
+        return _fail(str(error))
+    headless = args.headless
+    if not headless and not on_terminal():
         print(NO_APP_LINE, flush=True)
+        headless = True
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
-                      signing_key=key, default=args.mission is None)
-    return session.run()
+                      signing_key=key, default=args.mission is None, app=not headless)
+    return session.run() if headless else run_app(session)
+
+
+def run_app(session: Session) -> int:
+    """Run ``session`` under the terminal app: the mission loaded and checked, the fleet
+    brought up on the app's worker thread, the mission started by the operator; quitting
+    the app stops every process and writes the run folder, whose path is printed last
+    (after the verdict). SIGTERM and SIGHUP quit the app as q does."""
+    from gcs.app import make_app
+    from gcs.live import LiveService
+
+    code = session.open()
+    if code is not None:
+        session._finish()
+        if session.folder is not None:
+            print(session.folder.path, flush=True)
+        return code
+    service = LiveService(session)
+    app = make_app(service)
+    previous = {}
+    for s in (signal.SIGTERM, signal.SIGHUP):
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            previous[s] = signal.signal(s, lambda signum, frame: app.exit())
+    try:
+        app.run()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        print("concord up: stopping the fleet and writing the run folder", flush=True)
+        service.close()
+    if session.coordinator is not None:
+        print(verdict_line(session.coordinator), flush=True)
+    print(session.folder.path, flush=True)
+    return session.code if session.code is not None else 1
+
+
+def progress_line(row: Any) -> str:
+    """An event of the station's log as a progress line: its mission time (once the
+    mission has started), its level unless info, its text."""
+    when = f"{row.mission_s:8.2f} " if row.mission_s is not None else ""
+    level = f"{row.level}: " if row.level != "info" else ""
+    return f"{when}{level}{row.text}"
 
 
 def status_line(coordinator: Any, model: Any, now: float) -> str | None:
@@ -214,7 +277,10 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
 
 class Session:
     """One ``concord up`` run: the run folder, the link, the fleet, the model, the
-    coordinator and the loop that drives them (see the module docstring).
+    coordinator and the loop that drives them (see the module docstring). Headless,
+    :meth:`run` does it all; under the app, :meth:`open` makes the folder, the link and the
+    coordinator, and the app's :class:`gcs.live.LiveService` runs :meth:`begin` (start the
+    fleet), :meth:`tick` and :meth:`end` (stop it, write the folder) on its worker thread.
 
     Parameters
     ----------
@@ -234,42 +300,61 @@ class Session:
         Whether the mission is the embedded default (said in the output and ``run.json``).
     out
         Where progress lines go (stdout).
+    app
+        Under the app: nothing is printed (the app shows the event log; events.log has it).
+    listen
+        Attach to vehicles already running (``concord gcs``): listen there and start no
+        fleet; ``mission`` may then be None (no coordinator).
+    command
+        The command, for ``run.json``.
     """
 
-    def __init__(self, mission: Any, mission_path: Path, *, speedup: float = 1.0,
+    def __init__(self, mission: Any, mission_path: Path | None, *, speedup: float = 1.0,
                  runs_dir: Path = Path(DEFAULT_RUNS_DIR), override: bool = False,
                  gcs_port: int | str = ports.GCS_PORT, api_ports: int | str | None = None,
                  signing_key_file: str | None = None, signing_key: bytes | None = None,
-                 default: bool = False, out: TextIO | None = None) -> None:
-        self.mission, self.mission_path = mission, Path(mission_path)
+                 default: bool = False, out: TextIO | None = None, app: bool = False,
+                 listen: str | None = None, command: str = "concord up") -> None:
+        self.mission = mission
+        self.mission_path = Path(mission_path) if mission_path is not None else None
+        self.listen, self.command = listen, command
         self.speedup, self.runs_dir, self.override = float(speedup), Path(runs_dir), override
         self.gcs_port, self.api_ports = gcs_port, api_ports
         self.signing_key_file, self.signing_key = signing_key_file, signing_key
-        self.default = default
+        self.default, self.app = default, app
         self.out = out if out is not None else sys.stdout
-        self.fleet = self.link = self.model = self.coordinator = self.folder = None
+        self.spec = self.fleet = self.link = self.model = self.coordinator = self.folder = self.station = None
         self.interrupted = False
+        self.code: int | None = None  #: the exit status, once the run has ended
         self._exits: SimpleQueue = SimpleQueue()
         self._shown_events = 0
         self._next_status = 0.0
         self._last_status = -math.inf
         self._last_k: int | None = None
-        self._repeats: dict[tuple, float] = {}  #: an event's text without its numbers → when last printed
-        self._quieted = 0
         self._stopping_processes = False
         self._processes_stopped = False
         self._signals_seen = 0
 
     # --- output ------------------------------------------------------------------------------
 
-    def say(self, text: str, *, log: bool = True) -> None:
-        """Print one progress line (and append it to the run folder's events log)."""
-        print(text, file=self.out, flush=True)
-        if log and self.folder is not None:
-            self.folder.log_event(text)
+    def say(self, text: str, *, level: str = "info") -> None:
+        """Log one progress line in the station's event log (printed at once, headless, and
+        appended to the run folder's events log)."""
+        if self.station is None:
+            if not self.app:
+                print(text, file=self.out, flush=True)
+            if self.folder is not None:
+                self.folder.log_event(text)
+            return
+        self.station.note(time.monotonic(), text, level=level)
+        self._emit_events(time.monotonic())
 
     def warn(self, text: str) -> None:
-        """Print a problem as one line on stderr (and append it to the events log)."""
+        """A problem: one line on stderr (headless) or a warning in the app's event log,
+        and in the events log either way."""
+        if self.app:
+            self.say(text, level="warning")
+            return
         print(f"{_PROG}: {text}", file=sys.stderr, flush=True)
         if self.folder is not None:
             self.folder.log_event(text)
@@ -300,8 +385,8 @@ class Session:
     # --- the run -----------------------------------------------------------------------------
 
     def run(self) -> int:
-        """Do the whole run; the exit status. The run folder's path is the last line printed
-        (when a folder was made)."""
+        """Do the whole run headless; the exit status. The run folder's path is the last
+        line printed (when a folder was made)."""
         previous = self._install_signals()
         try:
             return self._run()
@@ -310,56 +395,21 @@ class Session:
                 signal.signal(s, handler)
 
     def _run(self) -> int:
-        from gcs.coordinator import ConditionsFailed, Coordinator
-        from gcs.fleet_model import FleetModel
-        from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError
-        from gcs.link import GcsLink, LinkError
-        from gcs.runlog import RunFolder
+        from gcs.coordinator import ConditionsFailed
+        from gcs.launcher import FleetStartError
 
-        m = self.mission
         try:
-            spec = FleetSpec.from_mission(m, speedup=self.speedup, gcs_port=self.gcs_port, api_ports=self.api_ports,
-                                          signing_key=self.signing_key_file)
-        except FleetError as error:
-            return _fail(str(error))
-        gcs_port = spec.vehicles[0].gcs_port
-        self.model = FleetModel()
-        try:
-            try:
-                self.folder = RunFolder.create(self.runs_dir, self.mission_path, info={
-                    "command": "concord up", "argv": sys.argv[1:], "speedup": self.speedup,
-                    "default_mission": self.default, "gcs_port": gcs_port,
-                    "vehicles": [{"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles],
-                })
-            except OSError as error:
-                return _fail(f"cannot make a run folder in {self.runs_dir}: {error}", 1)
-            listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
-            try:
-                self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
-                                    heartbeat_period_s=1.0 / self.speedup)
-            except LinkError as error:
-                self.warn(f"cannot listen on the GCS port: {error} (another ground station? try --gcs-port free)")
-                return 1
-            self.coordinator = Coordinator(m, self.link, self.model, speedup=self.speedup, override=self.override)
-            which = "the embedded default mission " if self.default else ""
-            self.say(f"{which}{m.name} ({m.protocol}, {len(m.agents)} agents, {m.duration_s:g} s) "
-                     f"from {self.mission_path}")
-            for condition in self.coordinator.conditions:
-                self.say(condition.line())
-            self.folder.write_json("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+            code = self.open()
+            if code is not None:
+                return code
             if self.coordinator.failing_conditions() and not self.override:
                 self.say("not started: the mission's conditions fail (--override runs it anyway)")
                 return 1
-            self.fleet = Fleet(spec, on_exit=self._exits.put)
-            kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
-            self.say(f"starting {len(spec)} vehicle processes ({kinds}) at {self.speedup:g}x; "
-                     f"ground station on udp {ports.LOOPBACK}:{gcs_port}")
             try:
-                self.fleet.start()
+                self._start_fleet()
             except FleetStartError as error:
                 self.warn(str(error))
                 return 1
-            self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
             try:
                 self._drive()
             except ConditionsFailed as error:  # prepare() checks them again (checked above already)
@@ -368,7 +418,105 @@ class Session:
             self.interrupted = True
         finally:
             code = self._finish()
+            if self.folder is not None:
+                print(self.folder.path, file=self.out, flush=True)
         return code
+
+    def open(self) -> int | None:
+        """Make the run folder, the link (on the fleet's GCS port, or ``listen``, with the
+        tlog), the coordinator (when there is a mission) and the station, and say the
+        mission and its conditions; None when all is ready, else the exit status (the
+        reason said)."""
+        from gcs.coordinator import Coordinator
+        from gcs.fleet_model import FleetModel
+        from gcs.launcher import FleetError, FleetSpec
+        from gcs.link import GcsLink, LinkError
+        from gcs.runlog import RunFolder
+        from gcs.station import Station
+
+        m = self.mission
+        info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
+                                "app": self.app}
+        if self.listen is None:
+            try:
+                self.spec = spec = FleetSpec.from_mission(m, speedup=self.speedup, gcs_port=self.gcs_port,
+                                                          api_ports=self.api_ports,
+                                                          signing_key=self.signing_key_file)
+            except FleetError as error:
+                return _fail(str(error))
+            gcs_port = spec.vehicles[0].gcs_port
+            listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
+            info.update(default_mission=self.default, gcs_port=gcs_port, vehicles=[
+                {"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles])
+        else:
+            listen = info["listen"] = self.listen
+        self.model = FleetModel()
+        try:
+            self.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info)
+        except OSError as error:
+            return _fail(f"cannot make a run folder in {self.runs_dir}: {error}", 1)
+        try:
+            self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
+                                heartbeat_period_s=1.0 / self.speedup)
+        except LinkError as error:
+            self.app = False  # no app opens for this run: say why on stderr
+            hint = "try --gcs-port free" if self.listen is None else "try another --listen"
+            self.warn(f"cannot listen on {listen}: {error} (another ground station? {hint})")
+            return 1
+        if m is not None:
+            self.coordinator = Coordinator(m, self.link, self.model, speedup=self.speedup, override=self.override)
+        self.station = Station(self.link, self.model, self.coordinator, mission=m)
+        if m is None:
+            self.say(f"listening on {listen} for vehicles; no mission loaded")
+            return None
+        which = "the embedded default mission " if self.default else ""
+        self.say(f"{which}{m.name} ({m.protocol}, {len(m.agents)} agents, {m.duration_s:g} s) "
+                 f"from {self.mission_path}")
+        for condition in self.coordinator.conditions:
+            self.say(condition.line(), level="info" if condition.holds else "warning")
+        self.folder.write_json("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+        return None
+
+    def _start_fleet(self) -> None:
+        """Start one vehicle process per agent and wait for their ready lines."""
+        from gcs.launcher import Fleet
+
+        spec = self.spec
+        self.fleet = Fleet(spec, on_exit=self._exits.put)
+        kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
+        self.say(f"starting {len(spec)} vehicle processes ({kinds}) at {self.speedup:g}x; "
+                 f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+        self.fleet.start()
+        self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
+
+    def begin(self) -> None:
+        """Under the app: start the fleet unless attached to running vehicles (a failure is
+        said; the app stays open)."""
+        from gcs.launcher import FleetStartError
+
+        if self.listen is None:
+            try:
+                self._start_fleet()
+            except FleetStartError as error:
+                self.warn(str(error))
+        if self.coordinator is None:
+            return
+        if self.coordinator.failing_conditions() and not self.override:
+            self.say("the mission's conditions fail: s refuses to start it, shift+S starts it anyway (recorded)",
+                     level="warning")
+        else:
+            self.say("ready: press s to start the mission")
+
+    def tick(self) -> None:
+        """Under the app: one pass of the loop (wait at most a step, take in, step)."""
+        now = self._wait()
+        self._pump(now)
+        self.station.step(now)
+        self._report(now)
+
+    def end(self) -> None:
+        """Under the app, when it quits: stop every process and write the run folder."""
+        self.code = self._finish()
 
     def _drive(self) -> None:
         """Prepare, start and run the mission to its end, then let the vehicles confirm it."""
@@ -382,10 +530,8 @@ class Session:
         c.start(now)
         self._report(now)
         while c.state not in FINAL_STATES:
-            now = self._wait()
-            self._pump(now)
-            c.step(now)
-            self._report(now)
+            self.tick()
+            now = time.monotonic()
             if c.state in FINAL_STATES:
                 break
             if not self.fleet.running:
@@ -398,10 +544,7 @@ class Session:
                 break
         end = time.monotonic() + LINGER_S
         while time.monotonic() < end and self.fleet.running and not self._settled():
-            now = self._wait()
-            self._pump(now)
-            c.step(now)
-            self._report(now)
+            self.tick()
 
     def _settled(self) -> bool:
         """Every vehicle has confirmed the end of the mission and shows the mode asked for."""
@@ -409,36 +552,14 @@ class Session:
                    for v in self.coordinator.vehicles.values())
 
     def _wait(self) -> float:
-        """Wait for the link's socket to be readable, at most :data:`STEP_S` (less when a
-        sample or a delivery, or our heartbeat, is due sooner); the time then."""
-        import select
-
-        now = time.monotonic()
-        timeout = min(STEP_S, max(0.001, self.link.heartbeat_period_s / 2))
-        due = self.coordinator.next_due()
-        if due is not None:
-            timeout = max(0.0, min(timeout, due - now))
-        try:
-            select.select([self.link.fileno()], [], [], timeout)
-        except InterruptedError:
-            pass
+        """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
+        self.station.wait(time.monotonic(), STEP_S)
         return time.monotonic()
 
     def _pump(self, now: float) -> None:
-        """Take in everything received, tick the link, and report its events and the
-        processes that exited."""
-        link, model, c = self.link, self.model, self.coordinator
-        while True:
-            for sysid, msg in link.poll(now):
-                model.update(sysid, msg, now)
-                c.handle(sysid, msg, now)
-            if not link.more:
-                break
-        for event in link.tick(now):
-            agent = {a.id: a for a in self.mission.agents}.get(event.sysid)
-            who = f"vehicle {event.sysid} ({agent.kind})" if agent else f"system {event.sysid} (not in the mission)"
-            what = {"new": "heard on the GCS link", "lost": "link lost", "recovered": "link recovered"}[event.kind]
-            self.say(f"{who}: {what}" + (f", {event.detail}" if event.detail else ""))
+        """Take in everything received and tick the link (the station logs its events), and
+        say which processes exited."""
+        self.station.pump(now)
         while True:
             try:
                 v = self._exits.get_nowait()
@@ -446,31 +567,32 @@ class Session:
                 break
             tail = v.stderr_tail(1)
             self.say(f"vehicle {v.describe()} exited with status {v.returncode}"
-                     + (f" (its stderr ends: {tail})" if tail else ""))
+                     + (f" (its stderr ends: {tail})" if tail else ""), level="warning")
+
+    def _emit_events(self, now: float) -> None:
+        """Append the station's new events to events.log and, headless, print them."""
+        for row in self.station.events[self._shown_events:]:
+            line = progress_line(row)
+            if self.folder is not None:
+                self.folder.log_event(line)
+            if not self.app:
+                print(line, file=self.out, flush=True)
+        self._shown_events = len(self.station.events)
 
     def _report(self, now: float) -> None:
-        """Print the coordinator's new events, and a status line when one is due."""
+        """Emit the new events, and (headless) a status line when one is due."""
         c = self.coordinator
-        for event in c.events[self._shown_events:]:
-            line = event.line().strip()
-            key = (event.sysid, event.level, "".join(ch for ch in event.text if not ch.isdigit()))
-            last = self._repeats.get(key)
-            relayed = event.level == "warning" and event.text.startswith(f"vehicle {event.sysid}: ")
-            if relayed and last is not None and now - last < REPEAT_QUIET_S:
-                if self.folder is not None:  # said again within the window: the log has it, stdout not
-                    self.folder.log_event(line)
-                self._quieted += 1
-                continue
-            self._repeats[key] = now
-            self.say(line)
-        self._shown_events = len(c.events)
+        self._emit_events(now)
+        if self.app:
+            return
         new_sample = c.synchronous and c.k is not None and c.k != self._last_k
         if now >= self._next_status or (new_sample and now - self._last_status >= MIN_STATUS_GAP_S):
             line = status_line(c, self.model, now)
             if line is not None:
                 self._next_status, self._last_status = now + PROGRESS_EVERY_S, now
                 self._last_k = c.k
-                self.say(line)
+                print(line, file=self.out, flush=True)
+                self.folder.log_event(line)
 
     # --- the end -----------------------------------------------------------------------------
 
@@ -488,11 +610,10 @@ class Session:
         c = self.coordinator
         if self.folder is None:
             return 1
-        reached = False
+        reached = c is None  # attached without a mission: nothing to reach
         try:
             if c is not None:
-                if self._shown_events < len(c.events):
-                    self._report(time.monotonic())
+                self._emit_events(time.monotonic())
                 if self.interrupted:
                     self.say("interrupted: every vehicle process stopped")
                 reached = c.reached_at is not None
@@ -502,7 +623,6 @@ class Session:
             self.say("interrupted again: the run folder may be incomplete")
         finally:
             self.folder.close()
-            print(self.folder.path, file=self.out, flush=True)
         return 0 if reached else 1
 
     def _write_results(self) -> None:

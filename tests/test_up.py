@@ -137,7 +137,7 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
 def test_sigterm_mid_mission_stops_every_vehicle_and_still_writes_the_run_folder(tmp_path):
     """SIGTERM while the mission runs: every vehicle process stops, the run folder is written
     (summary.json says not reached, interrupted) and its path is still the last line; exit 1.
-    Without --headless (no terminal app yet) it says so in its first line and runs headless."""
+    Without --headless and not on a terminal it says so in its first line and runs headless."""
     runs = tmp_path / "runs"
     process = subprocess.Popen(
         concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)),

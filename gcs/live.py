@@ -1,0 +1,228 @@
+"""The live :class:`~gcs.app.service.FleetService`: a :class:`gcs.station.Station` driven on
+its own worker thread, so the app's thread never touches a socket, the fleet model or the
+coordinator.
+
+The worker runs a *driver* (``concord up``'s session, or ``concord gcs``'s plain loop):
+``driver.begin()`` once (bring the fleet up: may take seconds), then ``driver.tick()`` in
+a loop (wait on the socket at most a step, pump, step), and ``driver.end()`` when the
+service is closed (stop the processes it started, write the run folder). ``driver.station``
+is the station. Between ticks the worker runs the operator's actions in the order they
+came and, every :data:`SNAPSHOT_EVERY_S`, copies a snapshot for the app under a lock; the
+plots' series only while the app has asked for them in the last :data:`SERIES_WANTED_S`.
+
+An action is handed to the worker and waited for up to :data:`ACTION_WAIT_S`: a refusal
+(:class:`~gcs.station.StationError`) comes back to the app as a
+:class:`~gcs.app.service.ServiceError` with its message; one still queued then (the
+worker busy bringing the fleet up) runs later and any refusal goes to the event log.
+An exception in a tick is logged as an error event and the loop goes on.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from concurrent.futures import TimeoutError as FutureTimeout
+from queue import Empty, SimpleQueue
+from typing import Any, Protocol
+
+from gcs.app.service import ServiceError
+from gcs.app.snapshot import FleetSnapshot, SeriesData
+from gcs.station import Station, StationError
+
+SNAPSHOT_EVERY_S = 0.1  #: wall seconds between snapshots
+SERIES_EVERY_S = 0.5  #: wall seconds between series, while they are wanted
+SERIES_WANTED_S = 2.0  #: series are made for this long after the app last asked
+ACTION_WAIT_S = 0.3  #: how long an action call waits for the worker's verdict
+ERROR_QUIET_S = 5.0  #: a repeated tick error is logged at most this often
+
+
+class Driver(Protocol):
+    """What the worker runs: a station and the loop around it."""
+
+    station: Station
+
+    def begin(self) -> None:
+        """Bring up what the run needs (on the worker thread)."""
+
+    def tick(self) -> None:
+        """One pass of the loop: wait at most a step, take in, step."""
+
+    def end(self) -> None:
+        """Stop what :meth:`begin` started and write what the run leaves."""
+
+
+class LiveService:
+    """A :class:`~gcs.app.service.FleetService` over a driver run on a worker thread
+    (started by the constructor; :meth:`close` stops it and returns once ``driver.end()``
+    has run)."""
+
+    def __init__(self, driver: Driver, *, clock: Callable[[], float] = time.monotonic) -> None:
+        self.driver, self.clock = driver, clock
+        self._actions: SimpleQueue = SimpleQueue()
+        self._lock = threading.Lock()
+        self._snapshot = driver.station.snapshot(clock())
+        self._series: tuple[SeriesData, ...] = ()
+        self._series_wanted = -float("inf")
+        self._stop = threading.Event()
+        self.done = threading.Event()  #: set once the worker has ended the driver
+        self._thread = threading.Thread(target=self._work, name="concord-gcs", daemon=True)
+        self._thread.start()
+
+    # --- the worker --------------------------------------------------------------------------
+
+    def _work(self) -> None:
+        station = self.driver.station
+        try:
+            self._guarded(self.driver.begin)
+            next_snapshot = next_series = 0.0
+            last_error = -float("inf")
+            while not self._stop.is_set():
+                try:
+                    self.driver.tick()
+                except Exception as error:  # noqa: BLE001 - the station must outlive one bad pass
+                    now = self.clock()
+                    if now - last_error >= ERROR_QUIET_S:
+                        station.note(now, f"ground station error: {type(error).__name__}: {error}", level="error")
+                        last_error = now
+                self._run_actions()
+                now = self.clock()
+                if now >= next_series and now - self._series_wanted < SERIES_WANTED_S:
+                    series = station.series(now)
+                    with self._lock:
+                        self._series = series
+                    next_series = now + SERIES_EVERY_S
+                if now >= next_snapshot:
+                    snapshot = station.snapshot(now)
+                    with self._lock:
+                        self._snapshot = snapshot
+                    next_snapshot = now + SNAPSHOT_EVERY_S
+        finally:
+            self._run_actions(cancel=True)
+            self._guarded(self.driver.end)
+            self.done.set()
+
+    def _guarded(self, call: Callable[[], None]) -> None:
+        try:
+            call()
+        except Exception as error:  # noqa: BLE001 - logged for the operator, the app goes on
+            self.driver.station.note(self.clock(), f"{type(error).__name__}: {error}", level="error")
+
+    def _run_actions(self, cancel: bool = False) -> None:
+        """Run the queued actions; the snapshot is made again before their callers hear
+        back, so the app's redraw after an action shows what it did."""
+        outcomes = []
+        while True:
+            try:
+                call, future = self._actions.get_nowait()
+            except Empty:
+                break
+            if cancel:
+                outcomes.append((future, ServiceError("the ground station is closing")))
+                continue
+            try:
+                call(self.clock())
+            except StationError as error:
+                outcomes.append((future, ServiceError(str(error))))
+            except Exception as error:  # noqa: BLE001 - reported, never raised in the worker
+                outcomes.append((future, ServiceError(f"{type(error).__name__}: {error}")))
+            else:
+                outcomes.append((future, None))
+        if not outcomes:
+            return
+        if not cancel:
+            snapshot = self.driver.station.snapshot(self.clock())
+            with self._lock:
+                self._snapshot = snapshot
+        for future, error in outcomes:
+            if error is None:
+                future.set_result(None)
+            else:
+                future.set_exception(error)
+
+    def _do(self, call: Callable[[float], None]) -> None:
+        """Hand ``call(now)`` to the worker and wait briefly for its verdict."""
+        if self.done.is_set() or self._stop.is_set():
+            raise ServiceError("the ground station is closing")
+        future: Future = Future()
+        self._actions.put((call, future))
+        try:
+            future.result(timeout=ACTION_WAIT_S)
+        except FutureTimeout:
+            future.add_done_callback(self._late)
+
+    def _late(self, future: Future) -> None:
+        error = future.exception()
+        if error is not None:
+            self.driver.station.note(self.clock(), str(error), level="warning")
+
+    def close(self, timeout: float | None = None) -> None:
+        """Stop the worker; returns once it has ended the driver (or ``timeout`` passed)."""
+        self._stop.set()
+        self._thread.join(timeout)
+
+    # --- the FleetService --------------------------------------------------------------------
+
+    def snapshot(self) -> FleetSnapshot:
+        """The worker's latest snapshot."""
+        with self._lock:
+            return self._snapshot
+
+    def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:
+        """The worker's latest series (it makes them while they are asked for)."""
+        self._series_wanted = self.clock()
+        with self._lock:
+            return self._series
+
+    def start(self, override: bool = False) -> None:
+        """Start the mission (with ``override`` although its conditions fail)."""
+        self._do(lambda now: self.driver.station.start(now, override))
+
+    def pause(self) -> None:
+        """Pause the mission."""
+        self._do(self.driver.station.pause)
+
+    def resume(self) -> None:
+        """Resume the mission."""
+        self._do(self.driver.station.resume)
+
+    def abort(self) -> None:
+        """Abort the mission."""
+        self._do(self.driver.station.abort)
+
+    def _vehicle(self, name: str, sysid: int, *args: Any) -> None:
+        method = getattr(self.driver.station, name)
+        self._do(lambda now: method(now, sysid, *args))
+
+    def arm(self, sysid: int) -> None:
+        """Arm a vehicle."""
+        self._vehicle("arm", sysid)
+
+    def disarm(self, sysid: int) -> None:
+        """Disarm a vehicle."""
+        self._vehicle("disarm", sysid)
+
+    def land(self, sysid: int) -> None:
+        """Land a vehicle."""
+        self._vehicle("land", sysid)
+
+    def takeoff(self, sysid: int) -> None:
+        """Take a quadrotor off."""
+        self._vehicle("takeoff", sysid)
+
+    def rtl(self, sysid: int) -> None:
+        """Return a vehicle to launch."""
+        self._vehicle("rtl", sysid)
+
+    def set_mode(self, sysid: int, label: str) -> None:
+        """Put a vehicle in a mode."""
+        self._vehicle("set_mode", sysid, label)
+
+    def fetch_params(self, sysid: int) -> None:
+        """Ask a vehicle for its parameters."""
+        self._vehicle("fetch_params", sysid)
+
+    def set_param(self, sysid: int, name: str, value: float) -> None:
+        """Set one of a vehicle's parameters."""
+        self._vehicle("set_param", sysid, name, value)

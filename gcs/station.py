@@ -1,0 +1,341 @@
+"""The ground station in one object: the link, the fleet model, the coordinator (when a
+mission is loaded) and one event log, driven by a caller's loop and read as snapshots.
+
+:class:`Station` is what ``concord up`` (headless or under the app), ``concord gcs`` and
+tests drive: :meth:`~Station.pump` takes in everything the link received and ticks it,
+:meth:`~Station.step` steps the coordinator, :meth:`~Station.wait` waits on the link's
+socket for at most the loop's step; :meth:`~Station.snapshot` and :meth:`~Station.series`
+copy what the app shows (:mod:`gcs.app.snapshot`). The operator's actions (:meth:`~Station.arm`,
+:meth:`~Station.start`, :meth:`~Station.set_param`, ...) take the time ``now`` first and raise
+:class:`StationError` with a message for the operator when they cannot be taken.
+
+The event log (:attr:`Station.events`, :class:`~gcs.app.snapshot.EventRow`) holds, in the
+order they happened: the coordinator's events, the link's (a vehicle heard, lost,
+recovered), the operator's actions and whatever the caller notes (:meth:`~Station.note`:
+a vehicle process that exited, the fleet started).
+
+Nothing here reads a clock: ``now`` is the caller's monotonic wall time, as for the link.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+from collections import deque
+from typing import Any
+
+import numpy as np
+
+from gcs.app.service import refused_start_message
+from gcs.app.snapshot import (
+    ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
+)
+from gcs.coordinator import CoordinatorError
+from mission.dialect import concord as mavlink
+from mission.modes import Mode
+
+M = mavlink
+STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
+SNAPSHOT_EVENTS = 200  #: the most recent events a snapshot carries
+TRAIL_POINTS = 100  #: points of a trail on the map, at most
+TRAIL_ROWS = 600  #: history rows a trail covers (a minute of vehicle time at 10 Hz)
+TEXTS_SHOWN = 20  #: STATUSTEXTs a vehicle row carries
+#: a vehicle's warning that repeats one logged less than this many wall seconds ago but for
+#: its numbers ("Falling behind: 54 late steps" every few seconds) is left out of the log
+REPEAT_QUIET_S = 10.0
+DISAGREEMENT_EVERY_S = 0.25  #: wall seconds between samples of the disagreement's history
+DISAGREEMENT_LEN = 240  #: samples of it kept
+
+
+class StationError(Exception):
+    """An action the station cannot take now; the message is for the operator."""
+
+
+def link_event_text(kind: str, sysid: int, detail: str, mission: Any = None) -> str:
+    """One line for a :class:`gcs.link.LinkEvent`, naming the vehicle's kind when the
+    mission has it."""
+    agent = {a.id: a for a in mission.agents}.get(sysid) if mission is not None else None
+    if agent is not None:
+        who = f"vehicle {sysid} ({agent.kind})"
+    else:
+        who = f"system {sysid}" + (" (not in the mission)" if mission is not None else "")
+    what = {"new": "heard on the GCS link", "lost": "link lost", "recovered": "link recovered"}[kind]
+    return f"{who}: {what}" + (f", {detail}" if detail else "")
+
+
+def _thin(values: np.ndarray, points: int) -> np.ndarray:
+    """At most ``points`` evenly spaced rows of ``values``, always keeping the last."""
+    if len(values) <= points:
+        return values
+    index = np.linspace(0, len(values) - 1, points).round().astype(int)
+    return values[index]
+
+
+def _floats(values: np.ndarray) -> tuple[float, ...]:
+    return tuple(float(v) for v in values)
+
+
+class Station:
+    """A link, a fleet model and, optionally, a coordinator, with one event log (see the
+    module docstring). ``mission`` defaults to the coordinator's."""
+
+    def __init__(self, link: Any, model: Any, coordinator: Any = None, *, mission: Any = None) -> None:
+        self.link, self.model, self.coordinator = link, model, coordinator
+        self.mission = mission if mission is not None else getattr(coordinator, "mission", None)
+        self.events: list[EventRow] = []
+        self._merged = 0  #: coordinator events already in the log
+        self._repeats: dict[tuple, float] = {}  #: a vehicle's warning without its numbers → when last logged
+        self.quieted = 0  #: vehicles' warnings left out as repeats
+        self._disagreement: deque[float] = deque(maxlen=DISAGREEMENT_LEN)
+        self._next_disagreement = -math.inf
+
+    # --- the loop ----------------------------------------------------------------------------
+
+    def note(self, now: float | None, text: str, *, level: str = "info", sysid: int | None = None) -> EventRow:
+        """Add an event to the log (after the coordinator's so far); the row."""
+        self._merge()
+        c = self.coordinator
+        tau = c.mission_time(now) if c is not None and now is not None else None
+        row = EventRow(len(self.events), level, text, now, tau, sysid)
+        self.events.append(row)
+        return row
+
+    def _merge(self) -> None:
+        """Copy the coordinator's new events into the log, but for a vehicle's warning that
+        repeats one logged less than :data:`REPEAT_QUIET_S` ago with other numbers (counted
+        in :attr:`quieted`; the tlog has every STATUSTEXT)."""
+        c = self.coordinator
+        if c is None:
+            return
+        for e in c.events[self._merged:]:
+            if e.level == "warning" and e.sysid is not None and e.text.startswith(f"vehicle {e.sysid}: "):
+                key = (e.sysid, "".join(ch for ch in e.text if not ch.isdigit()))
+                last = self._repeats.get(key)
+                if last is not None and e.wall_s is not None and e.wall_s - last < REPEAT_QUIET_S:
+                    self.quieted += 1
+                    continue
+                if e.wall_s is not None:
+                    self._repeats[key] = e.wall_s
+            self.events.append(EventRow(len(self.events), e.level, e.text, e.wall_s, e.mission_s, e.sysid))
+        self._merged = len(c.events)
+
+    def pump(self, now: float) -> None:
+        """Take in everything received (fleet model, coordinator), tick the link, and log
+        its events."""
+        link, model, c = self.link, self.model, self.coordinator
+        while True:
+            for sysid, msg in link.poll(now):
+                model.update(sysid, msg, now)
+                if c is not None:
+                    c.handle(sysid, msg, now)
+            if not link.more:
+                break
+        for event in link.tick(now):
+            level = "warning" if event.kind == "lost" else "info"
+            self.note(now, link_event_text(event.kind, event.sysid, event.detail, self.mission),
+                      level=level, sysid=event.sysid)
+        self._merge()
+
+    def step(self, now: float) -> None:
+        """Step the coordinator (if any) and sample the disagreement for its history."""
+        c = self.coordinator
+        if c is None:
+            return
+        c.step(now)
+        self._merge()
+        if c.state in ("running", "paused") and now >= self._next_disagreement:
+            spread = c.disagreement()
+            if math.isfinite(spread):
+                self._disagreement.append(spread)
+            self._next_disagreement = now + DISAGREEMENT_EVERY_S
+
+    def wait(self, now: float, step_s: float = STEP_S) -> None:
+        """Wait until the link's socket is readable, at most ``step_s`` (less when a sample,
+        a delivery or our heartbeat is due sooner)."""
+        timeout = min(step_s, max(0.001, self.link.heartbeat_period_s / 2))
+        due = self.coordinator.next_due() if self.coordinator is not None else None
+        if due is not None:
+            timeout = max(0.0, min(timeout, due - now))
+        try:
+            select.select([self.link.fileno()], [], [], timeout)
+        except InterruptedError:
+            pass
+
+    # --- what the app shows ------------------------------------------------------------------
+
+    def sysids(self) -> list[int]:
+        """The mission's vehicles (in its order), then any other system heard."""
+        ids = list(self.mission.ids) if self.mission is not None else []
+        return ids + sorted(set(self.model.vehicles) - set(ids))
+
+    def _row(self, sysid: int, now: float) -> VehicleRow:
+        v = self.model.vehicles.get(sysid)
+        st = self.link.stats.get(sysid)
+        link = {} if st is None else {"link_age_s": now - st.last_heartbeat if st.last_heartbeat is not None
+                                      else math.inf, "loss_pct": st.loss_pct, "rate_hz": st.rate_hz,
+                                      "lost": st.lost}
+        agent = {a.id: a for a in self.mission.agents}.get(sysid) if self.mission is not None else None
+        kind = (v.kind if v is not None else None) or (agent.kind if agent is not None else None)
+        diameter = ROBOT_DIAMETER_M if kind == "rover" else None
+        if v is None:
+            return VehicleRow(sysid, kind, diameter_m=diameter, **link)
+        h = v.history
+        xy = np.column_stack((h.column("x"), h.column("y")))[-TRAIL_ROWS:] if len(h) else np.empty((0, 2))
+        trail = tuple((float(x), float(y)) for x, y in _thin(xy[np.isfinite(xy).all(axis=1)], TRAIL_POINTS))
+        c = v.consensus
+        target = None
+        if c is not None and all(math.isfinite(t) for t in c.target_enu_m):
+            target = (float(c.target_enu_m[0]), float(c.target_enu_m[1]))
+        texts = tuple(f"{t.severity_name} {t.text}" for t in list(v.statustexts)[-TEXTS_SHOWN:])
+        return VehicleRow(
+            sysid, kind, mode=v.mode_label if v.mode is not None else "-", armed=v.armed,
+            battery_pct=v.battery_pct, battery_v=v.battery_v, pos_enu_m=tuple(float(p) for p in v.pos_enu_m),
+            heading_rad=v.heading_rad, consensus_state=c.state_name if c is not None else None,
+            consensus_k=c.k if c is not None else None, target_xy_m=target, trail_xy_m=trail,
+            diameter_m=diameter, attitude_rad=tuple(float(a) for a in v.attitude),
+            vel_enu_mps=tuple(float(u) for u in v.vel_enu_mps), texts=texts, params_total=v.params_total,
+            params=tuple(sorted(v.params.items())), in_air=v.in_air, failsafe=v.failsafe, **link)
+
+    def _mission(self, now: float) -> MissionSnapshot:
+        c, m = self.coordinator, self.mission
+        if c is None:
+            return MissionSnapshot()
+        g = c.graph
+        edges = tuple((g.ids[j], g.ids[i]) for i, j in zip(*np.nonzero(g.adjacency)))
+        conditions = tuple(ConditionRow(x.source, x.statement, x.holds, x.detail) for x in c.conditions)
+        tau = c.mission_time(now)
+        return MissionSnapshot(
+            name=m.name, protocol=m.protocol, state=c.state, synchronous=c.synchronous, mission_s=tau,
+            duration_s=m.duration_s, k=c.k, t_k=c.t_k, next_sample_s=c.time_to_next_sample(now),
+            graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=edges, conditions=conditions,
+            disagreement_m=c.disagreement(), disagreement_history=tuple(self._disagreement),
+            broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.periodic_broadcasts().values()),
+            override_used=c.override_used, reached_at_s=c.reached_at, error=c.error)
+
+    def snapshot(self, now: float) -> FleetSnapshot:
+        """A copy of everything the app draws, at wall time ``now``."""
+        self._merge()
+        return FleetSnapshot(wall_s=now, vehicles=tuple(self._row(i, now) for i in self.sysids()),
+                             mission=self._mission(now), events=tuple(self.events[-SNAPSHOT_EVENTS:]))
+
+    def series(self, now: float, max_points: int = 200) -> tuple[SeriesData, ...]:
+        """Every vehicle's history for the plots, at most ``max_points`` rows each. The time
+        axis is mission time once the mission has started (each row's wall time at the
+        speedup, counted back from now: exact but for pauses), else the vehicle's clock."""
+        c = self.coordinator
+        tau_now = c.mission_time(now) if c is not None else None
+        out = []
+        for sysid in self.sysids():
+            v = self.model.vehicles.get(sysid)
+            if v is None or not len(v.history):
+                continue
+            a = v.history.arrays()
+            keep = _thin(np.arange(len(a["t"])), max_points)
+            t = tau_now - c.speedup * (now - a["t"][keep]) if tau_now is not None else a["boot_s"][keep]
+            pwm = tuple(_floats(a[f"pwm{n}"][keep]) for n in range(1, 5)) if v.kind == "quad" else ()
+            out.append(SeriesData(
+                sysid=sysid, kind=v.kind, t_s=_floats(t), x_m=_floats(a["x"][keep]), y_m=_floats(a["y"][keep]),
+                z_m=_floats(a["z"][keep]), roll_rad=_floats(a["roll"][keep]), pitch_rad=_floats(a["pitch"][keep]),
+                wheel_left_mps=_floats(a["wheel_l"][keep]), wheel_right_mps=_floats(a["wheel_r"][keep]),
+                pwm_us=pwm))
+        return tuple(out)
+
+    # --- the operator's actions --------------------------------------------------------------
+
+    def _coordinator(self) -> Any:
+        if self.coordinator is None:
+            raise StationError("no mission is loaded (concord gcs --mission FILE loads one)")
+        return self.coordinator
+
+    def _mission_action(self, now: float, name: str) -> None:
+        try:
+            getattr(self._coordinator(), name)(now)
+        except CoordinatorError as error:
+            raise StationError(str(error)) from None
+        self._merge()
+
+    def start(self, now: float, override: bool = False) -> None:
+        """Start the mission (preparing the fleet first). With failing conditions it starts
+        only with ``override``, which the coordinator records."""
+        c = self._coordinator()
+        failing = c.failing_conditions()
+        if failing and not (override or c.override):
+            raise StationError(refused_start_message([x.source for x in failing]))
+        if override and not c.override:
+            c.override = True
+            self.note(now, "operator: override, starting although conditions fail", level="warning")
+        self._mission_action(now, "start")
+
+    def pause(self, now: float) -> None:
+        """Pause the mission: robots hold, quadrotors hover."""
+        self._mission_action(now, "pause")
+
+    def resume(self, now: float) -> None:
+        """Resume a paused mission."""
+        self._mission_action(now, "resume")
+
+    def abort(self, now: float) -> None:
+        """Abort the mission: robots hold, quadrotors hover then land."""
+        self._mission_action(now, "abort")
+
+    def _vehicle(self, sysid: int) -> Any:
+        if sysid not in self.link.stats:
+            raise StationError(f"vehicle {sysid} has not been heard on the link")
+        return self.model.vehicles.get(sysid)
+
+    def _send(self, now: float, sysid: int, what: str, sent: bool) -> None:
+        if not sent:
+            raise StationError(f"{what}: could not send to vehicle {sysid}")
+        self.note(now, f"operator: {what}", sysid=sysid)
+
+    def arm(self, now: float, sysid: int) -> None:
+        """Arm one vehicle."""
+        self._vehicle(sysid)
+        self._send(now, sysid, "arm", self.link.arm(sysid))
+
+    def disarm(self, now: float, sysid: int) -> None:
+        """Disarm one vehicle (refused by a quadrotor in the air, as PX4 does)."""
+        self._vehicle(sysid)
+        self._send(now, sysid, "disarm", self.link.disarm(sysid))
+
+    def land(self, now: float, sysid: int) -> None:
+        """Land one vehicle where it is (a robot stops)."""
+        self._vehicle(sysid)
+        self._send(now, sysid, "land", self.link.land(sysid))
+
+    def takeoff(self, now: float, sysid: int) -> None:
+        """Take one quadrotor off to its takeoff altitude (``MIS_TAKEOFF_ALT``)."""
+        v = self._vehicle(sysid)
+        if v is not None and v.kind == "rover":
+            raise StationError(f"vehicle {sysid} is a ground robot: it does not take off")
+        self._send(now, sysid, "takeoff", self.link.takeoff(sysid))
+
+    def rtl(self, now: float, sysid: int) -> None:
+        """Return one vehicle to its launch point (PX4's RTL mode)."""
+        self.set_mode(now, sysid, Mode.RETURN.label)
+
+    def set_mode(self, now: float, sysid: int, label: str) -> None:
+        """Put one vehicle in the PX4 mode called ``label`` (``"LOITER"``, ``"RTL"``, ...)."""
+        self._vehicle(sysid)
+        mode = Mode.from_label(label)
+        if mode is None:
+            raise StationError(f"no mode {label!r}: one of {', '.join(m.label for m in Mode)}")
+        self._send(now, sysid, f"mode {mode.label}", self.link.set_mode(sysid, mode))
+
+    def fetch_params(self, now: float, sysid: int) -> None:
+        """Ask one vehicle for all its parameters (they arrive as PARAM_VALUEs)."""
+        self._vehicle(sysid)
+        self._send(now, sysid, "request parameters", self.link.request_params(sysid))
+
+    def set_param(self, now: float, sysid: int, name: str, value: float) -> None:
+        """Set one parameter, known from the vehicle's list, to ``value`` (sent with the
+        type the vehicle reported for it; the vehicle answers with its PARAM_VALUE)."""
+        v = self._vehicle(sysid)
+        known = v.param_types if v is not None else {}
+        if name not in known:
+            raise StationError(f"vehicle {sysid} has not reported a parameter {name!r} (r fetches the list)")
+        try:
+            sent = self.link.set_param(sysid, name, value, known[name])
+        except ValueError as error:  # not a number of the parameter's type
+            raise StationError(f"{name}: {error}") from None
+        self._send(now, sysid, f"set {name} = {value:g}", sent)
