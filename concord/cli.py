@@ -321,6 +321,10 @@ def build_parser() -> argparse.ArgumentParser:
     from concord.attach import add_gcs_parser  # `concord gcs`: the ground station on running vehicles
 
     add_gcs_parser(commands)
+
+    from concord.replay import add_replay_parser  # `concord replay`: a run folder played back in the app
+
+    add_replay_parser(commands)
     return parser
 
 

@@ -1,0 +1,494 @@
+"""A run folder played back: its recorded traffic and records as the app's snapshots.
+
+:func:`load_run` reads a run folder (:mod:`gcs.runlog`) and returns a :class:`Replay`:
+one ``(t_s, FleetSnapshot, series)`` frame every ``frame_every_s`` of recorded time, what
+:class:`gcs.app.service.RecordedService` plays back (``concord replay``).
+
+The vehicles. The vehicles' frames of ``traffic.tlog`` (those from system 255, the ground
+station's own, are skipped) go, at their recorded times, into a real
+:class:`gcs.fleet_model.FleetModel`, and a real :class:`gcs.station.Station` (no
+coordinator) makes each snapshot's vehicle rows and, every ``series_every_s``, the plots'
+series. The link beside them is :class:`_ReplayLink`, not a :class:`gcs.link.GcsLink`:
+a GcsLink needs a socket, and its ``tick()`` — which is what keeps the statistics the
+station reads (rate, loss, lost) up to date — sends our HEARTBEAT to every vehicle it has
+heard; a replay must never send. The stand-in decodes the frames with the dialect's
+pymavlink parser and keeps those statistics (:class:`gcs.link.LinkStats`) the same way
+over the same window.
+
+The mission, when the folder has ``mission.toml``: name, protocol and duration from it;
+the conditions from ``conditions.json``; the coordinator's state, mission time, k, t_k,
+the graph, the broadcasts, the override, the error and the time consensus was declared
+from ``events.log``, ``record.json`` and ``summary.json``. The mission clock is
+rebuilt as the coordinator runs it: 0 at its "started" event, ``speedup`` mission
+seconds per recorded second (``run.json``), stopped while paused for the event-triggered
+protocol, frozen at the end; where 0 falls is read from the events' mission times (each
+line after the start carries one, written just after it happened, so the earliest start
+they imply is the closest). The disagreement is max‖x_i − x_j‖ over the mission's agents'
+positions in the fleet model at each frame. The events are ``events.log``'s lines, each
+shown from its time (``concord up``'s periodic status lines are left out: they repeat
+what the mission view shows).
+
+A folder with a ``traffic.tlog`` and nothing else (``concord gcs`` without a mission)
+replays its vehicles alone. A missing ``traffic.tlog``, one with no vehicle's frame (and
+no events either), or a file that cannot be read or parsed is a :class:`ReplayError`
+naming it; a last line of ``events.log`` cut short by a crash is left out.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from bisect import bisect_right
+from collections import deque
+from dataclasses import dataclass, replace
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData
+from gcs.link import GCS_SYSTEM_ID, LATE_WINDOW, LOST_AFTER_S, RATE_WINDOW_S, LinkStats
+from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
+from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station
+from mission.dialect import concord as mavlink
+from mission.dialect.protocols import SYNCHRONOUS
+
+RECORD_NAME = "record.json"
+FRAME_EVERY_S = 0.25  #: default simulated seconds between frames (recorded seconds × the run's speedup)
+SERIES_EVERY_S = 2.0  #: default simulated seconds between the plots' series
+SERIES_POINTS = 200  #: rows of each vehicle's series, at most
+_MIN_RATE_SPAN_S = 0.5  #: a rate is measured over at least this long
+
+#: the coordinator's events that change its state (texts of gcs/coordinator.py's log)
+_STATE_EVENTS = (
+    (re.compile(r"preparing \d+ vehicles for "), "preparing"),
+    (re.compile(r"ready: every vehicle armed"), "ready"),
+    (re.compile(r"loading mission \d+ on every vehicle"), "starting"),
+    (re.compile(r"started: every vehicle to CONSENSUS"), "running"),
+    (re.compile(r"paused: every vehicle to HOLD"), "paused"),
+    (re.compile(r"resumed: every vehicle to CONSENSUS"), "running"),
+    (re.compile(r"mission done: "), "done"),
+    (re.compile(r"mission ended \(consensus not reached\)"), "expired"),
+    (re.compile(r"mission aborted: "), "aborted"),
+)
+_FINAL = frozenset({"done", "expired", "aborted", "failed"})
+#: a line of events.log: time, then as concord.up.progress_line writes an event — the
+#: mission time once started, the level unless info, the text
+_LINE = re.compile(r"(?P<when>\S+)  (?:(?P<tau> *-?\d+\.\d\d) )?(?:(?P<level>warning|error): )?(?P<text>.*)")
+#: concord up's periodic status lines (concord.up.status_line); "t = " ones carry mission time
+_STATUS = re.compile(r"t = +(?P<tau>-?\d+\.\d+) s  |preparing: |starting: loading the mission")
+_WHO = re.compile(r"(?:vehicle|quadrotor|system) (\d+)\b")
+
+
+class ReplayError(Exception):
+    """A run folder that cannot be replayed; the message names the file and the problem."""
+
+
+@dataclass(frozen=True)
+class Replay:
+    """A loaded run: ``frames`` as :class:`~gcs.app.service.RecordedService` takes them,
+    ``(t_s, snapshot, series)`` with ``t_s`` recorded seconds from the first, and the mission
+    (None if the folder has none)."""
+
+    folder: Path
+    frames: tuple[tuple[float, FleetSnapshot, tuple[SeriesData, ...]], ...]
+    mission: Any = None
+
+    @property
+    def duration_s(self) -> float:
+        """Recorded seconds from the first frame to the last."""
+        return self.frames[-1][0] - self.frames[0][0]
+
+    @property
+    def vehicles(self) -> tuple[tuple[int, str | None], ...]:
+        """(sysid, kind) of every vehicle the last frame shows."""
+        return tuple((v.sysid, v.kind) for v in self.frames[-1][1].vehicles)
+
+
+@dataclass(frozen=True)
+class _Line:
+    """One line of events.log."""
+
+    unix_s: float
+    mission_s: float | None
+    level: str
+    text: str
+    status: bool  #: one of concord up's status lines, not an event
+
+
+class _ReplayLink:
+    """What :class:`gcs.station.Station` reads of a link (``stats``), from recorded frames:
+    :meth:`receive` decodes one, :meth:`tick` brings rates, losses and the lost flags up to
+    date, as :class:`gcs.link.GcsLink` does, without a socket and without sending."""
+
+    def __init__(self, lost_after_s: float = LOST_AFTER_S) -> None:
+        self.lost_after_s = float(lost_after_s)
+        self.stats: dict[int, LinkStats] = {}
+        self.bad_frames = 0  #: frames that did not decode
+        self._codec = mavlink.MAVLink(None)
+        self._seqs: dict[tuple[int, int], int] = {}  #: (sysid, compid) → last seq
+        self._window: dict[int, deque[tuple[float, int]]] = {}  #: sysid → (time, frames lost before it)
+
+    def receive(self, frame: bytes, now: float) -> tuple[int, Any] | None:
+        """Decode one recorded frame and count it; (sysid, message), or None if it does not decode."""
+        try:
+            msg = self._codec.decode(bytearray(frame))
+        except Exception:  # noqa: BLE001 (a damaged recording: count it, never raise)
+            self.bad_frames += 1
+            return None
+        header = msg.get_header()
+        sysid = header.srcSystem
+        st = self.stats.get(sysid)
+        if st is None:
+            st = self.stats[sysid] = LinkStats(sysid=sysid, address=("replay", 0), first_seen=now, last_heard=now)
+            self._window[sysid] = deque()
+        key = (sysid, header.srcComponent)
+        last = self._seqs.get(key)
+        gap = 0 if last is None else (header.seq - last - 1) & 0xFF
+        if gap < 0x100 - LATE_WINDOW:  # ahead (by gap frames lost) or next; else late or a duplicate
+            self._seqs[key] = header.seq
+        else:
+            gap = 0
+        st.lost_frames += gap
+        st.frames += 1
+        st.last_heard = now
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            st.heartbeats += 1
+            st.last_heartbeat = now
+        self._window[sysid].append((now, gap))
+        return sysid, msg
+
+    def tick(self, now: float) -> None:
+        """Rates and losses over the last RATE_WINDOW_S, heartbeat ages and lost flags at ``now``."""
+        for sysid, st in self.stats.items():
+            window = self._window[sysid]
+            while window and now - window[0][0] > RATE_WINDOW_S:
+                window.popleft()
+            span = min(RATE_WINDOW_S, now - st.first_seen)
+            frames, lost = len(window), sum(g for _, g in window)
+            st.rate_hz = frames / span if span >= _MIN_RATE_SPAN_S else 0.0
+            st.loss_pct = 100.0 * lost / (frames + lost) if lost else 0.0
+            since = st.first_seen if st.last_heartbeat is None else st.last_heartbeat
+            st.last_heartbeat_age_s = math.inf if st.last_heartbeat is None else now - st.last_heartbeat
+            st.lost = now - since > self.lost_after_s
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON in ``path``, or None if there is no such file."""
+    if not path.exists():
+        return None
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ReplayError(f"{path}: cannot be read as JSON: {error}") from None
+
+
+def _unix(stamp: str) -> float:
+    """A UTC ISO time as runlog.utc_iso writes it, as Unix time."""
+    return datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc).timestamp()
+
+
+def _read_events(path: Path) -> list[_Line]:
+    """The lines of events.log (none if there is no such file); a last line cut short by a
+    crash is left out, any other that is not ``<UTC ISO time>  <text>`` is an error."""
+    if not path.exists():
+        return []
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ReplayError(f"{path}: cannot be read: {error}") from None
+    lines = text.split("\n")
+    out = []
+    for n, line in enumerate(lines, 1):
+        if not line:
+            continue
+        m = _LINE.fullmatch(line)
+        try:
+            unix = _unix(m["when"]) if m is not None else None
+        except ValueError:
+            unix = None
+        if unix is None:
+            if n == len(lines):  # no newline after it: cut short
+                continue
+            raise ReplayError(f"{path}: line {n} is not '<UTC ISO time>  <text>': {line[:60]!r}")
+        status = _STATUS.match(m["text"])
+        tau = m["tau"] if m["tau"] is not None else (status["tau"] if status is not None else None)
+        out.append(_Line(unix, float(tau) if tau is not None else None, m["level"] or "info", m["text"],
+                         status is not None))
+    return out
+
+
+def _load_mission(path: Path) -> Any:
+    """The mission file's Mission, or None if there is no such file."""
+    from mission.missionfile import MissionError, load_mission
+
+    if not path.exists():
+        return None
+    try:
+        return load_mission(path)
+    except MissionError as error:
+        raise ReplayError(f"invalid mission: {error}") from None
+
+
+class _Timeline:
+    """The coordinator's state and clock over recorded (Unix) time, rebuilt from the event
+    lines and the record (see the module docstring)."""
+
+    def __init__(self, mission: Any, lines: list[_Line], record: dict, summary: dict, speedup: float) -> None:
+        self.speedup = speedup
+        self.synchronous = mission.protocol in SYNCHRONOUS
+        self.reached_at = summary.get("reached_at_s")
+        self.error = record.get("error")
+        self.changes: list[tuple[float, str]] = []  #: (unix, state)
+        for line in lines:
+            if line.status:
+                continue
+            for pattern, state in _STATE_EVENTS:
+                if pattern.match(line.text):
+                    self.changes.append((line.unix_s, state))
+                    break
+            else:
+                if self.error and line.level == "error" and line.text == self.error:
+                    self.changes.append((line.unix_s, "failed"))
+        self._change_times = [u for u, _ in self.changes]
+        starts = [u for u, s in self.changes if s == "running"]
+        ends = [u for u, s in self.changes if s in _FINAL]
+        pauses = [u for u, s in self.changes if s == "paused"]
+        self.start_u = self.end_u = None
+        self.pauses: list[tuple[float, float]] = []  #: (from, to) unix, when the clock stops
+        self.frozen: float | None = None
+        if not starts:
+            return
+        first = starts[0]
+        self.end_u = next((u for u in ends if u >= first), None)
+        clock_stops = pauses[0] if pauses and not self.synchronous else math.inf
+        limit = min(clock_stops, self.end_u if self.end_u is not None else math.inf)
+        implied = [line.unix_s - line.mission_s / speedup for line in lines
+                   if line.mission_s is not None and first <= line.unix_s < limit]
+        self.start_u = min([first, *implied])
+        if not self.synchronous:
+            resumes = iter(u for u, s in self.changes if s == "running" and u > first)
+            for u in pauses:
+                self.pauses.append((u, next((r for r in resumes if r > u), math.inf)))
+        times = record.get("times") or []
+        if self.end_u is not None:
+            self.frozen = float(times[-1]) if times else self._clock(self.end_u)
+
+    def state(self, unix: float) -> str:
+        """The coordinator's state at ``unix``."""
+        i = bisect_right(self._change_times, unix)
+        return self.changes[i - 1][1] if i else "idle"
+
+    def _clock(self, unix: float) -> float:
+        stopped = sum(max(0.0, min(unix, b) - a) for a, b in self.pauses if a < unix)
+        return max(0.0, self.speedup * (unix - self.start_u - stopped))
+
+    def mission_time(self, unix: float) -> float | None:
+        """Mission time at ``unix`` (None before the start)."""
+        if self.start_u is None or unix < self.start_u:
+            return None
+        if self.end_u is not None and unix >= self.end_u:
+            return self.frozen
+        return self._clock(unix)
+
+
+class _MissionView:
+    """The mission part of each snapshot at a recorded time (see the module docstring)."""
+
+    def __init__(self, mission: Any, timeline: _Timeline, record: dict, conditions: list) -> None:
+        self.mission, self.timeline = mission, timeline
+        self.samples = sorted(record.get("samples") or [], key=lambda s: s["sampled_s"])
+        self._sampled = [float(s["sampled_s"]) for s in self.samples]
+        events = record.get("protocol_events") or []
+        self._broadcasts = sorted(float(e["received_s"]) for e in events if e.get("kind") == "broadcast")
+        self._checks = sorted(float(e["t_s"]) for e in events if e.get("kind") == "check")
+        self.override = bool(record.get("override", False))
+        self.conditions = tuple(ConditionRow(str(c["source"]), str(c["statement"]), bool(c["holds"]),
+                                             str(c.get("detail", ""))) for c in conditions)
+        self.history: deque[float] = deque(maxlen=DISAGREEMENT_LEN)
+        #: the graph before the first sample, and the event-triggered protocol's (as the coordinator has it)
+        self.initial_edges = _edges(mission.schedule().graph(0))
+
+    def _period(self, sample: dict) -> float:
+        m = self.mission
+        if sample.get("m") is not None and m.sampling is not None:
+            return sample["m"] * m.sampling.h_s
+        return m.dwell.period_s if m.dwell is not None else math.nan
+
+    def at(self, unix: float, spread: float) -> MissionSnapshot:
+        """The mission at ``unix``, with the disagreement ``spread`` now."""
+        m, tl = self.mission, self.timeline
+        state, tau = tl.state(unix), tl.mission_time(unix)
+        if state in ("running", "paused") and math.isfinite(spread):
+            self.history.append(spread)
+        graphs = m.topology.graphs
+        out = MissionSnapshot(
+            name=m.name, protocol=m.protocol, state=state, synchronous=tl.synchronous, mission_s=tau,
+            duration_s=m.duration_s, graph_index=0, graph_count=len(graphs), edges=self.initial_edges,
+            conditions=self.conditions,
+            disagreement_m=spread, disagreement_history=tuple(self.history), override_used=self.override,
+            reached_at_s=tl.reached_at if state == "done" else None,
+            error=tl.error if state == "failed" else None)
+        if tau is None:
+            return out
+        if not tl.synchronous:
+            return replace(out, broadcasts=bisect_right(self._broadcasts, tau),
+                           periodic_broadcasts=bisect_right(self._checks, tau) + len(m.agents))
+        n = bisect_right(self._sampled, tau)
+        if n == 0:
+            return out
+        s = self.samples[n - 1]
+        index = int(s["graph"])
+        present = set(s.get("agents", m.ids))
+        graph = graphs[index]
+        gone = [i for i in graph.ids if i not in present]
+        graph = graph.without(gone) if gone else graph
+        sent = sum(len(x.get("agents", ())) for x in self.samples[:n])
+        t_k = float(s["t_s"])
+        due = t_k + self._period(s) - tau if state in ("running", "paused") else None
+        return replace(out, k=int(s["k"]), t_k=t_k, graph_index=index,
+                       edges=_edges(graph), broadcasts=sent, periodic_broadcasts=sent,
+                       next_sample_s=max(0.0, due) if due is not None and math.isfinite(due) else None)
+
+
+def _edges(graph: Any) -> tuple[tuple[int, int], ...]:
+    """(j, i) for each edge: j's state reaches i."""
+    return tuple((j, i) for j, i, _ in graph.edges())
+
+
+def _spread(model: Any, ids: tuple[int, ...]) -> float:
+    """max‖x_i − x_j‖ over those of ``ids`` whose position is known, m (NaN with fewer than two)."""
+    xy = model.positions(list(ids))[:, :2]
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    if len(xy) < 2:
+        return math.nan
+    return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
+
+
+def _event_rows(lines: list[_Line], t0: float) -> list[EventRow]:
+    """The events of ``lines`` as the app's rows, their wall time in recorded seconds from ``t0``."""
+    rows = []
+    for line in lines:
+        if line.status:
+            continue
+        who = _WHO.match(line.text)
+        rows.append(EventRow(len(rows), line.level, line.text, line.unix_s - t0, line.mission_s,
+                             int(who[1]) if who is not None else None))
+    return rows
+
+
+def _source_system(frame: bytes) -> int:
+    """The frame's system id, from its header (MAVLink 2 or 1)."""
+    return frame[5] if frame[0] == 0xFD else frame[3]
+
+
+def load_run(folder: str | Path, frame_every_s: float | None = None,
+             series_every_s: float | None = None) -> Replay:
+    """Read the run folder ``folder`` and make its frames, one every ``frame_every_s``
+    recorded seconds (series every ``series_every_s``) from the first frame or event to
+    the last (see the module docstring); by default every :data:`FRAME_EVERY_S` (and
+    :data:`SERIES_EVERY_S`) of simulated time, so a run made at a speedup gets as many
+    frames per simulated second as one at 1x. :class:`ReplayError` if it cannot be replayed."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ReplayError(f"{folder}: not a folder")
+    tlog = folder / TLOG_NAME
+    if not tlog.is_file():
+        raise ReplayError(f"{folder}: no {TLOG_NAME} (not a run folder?)")
+    try:
+        frames = [(u, f) for u, f in read_tlog(tlog) if _source_system(f) != GCS_SYSTEM_ID]
+    except OSError as error:
+        raise ReplayError(f"{tlog}: cannot be read: {error}") from None
+    lines = _read_events(folder / EVENTS_NAME)
+    if not frames and not lines:
+        raise ReplayError(f"{tlog}: no frames from any vehicle, and no events")
+    mission = _load_mission(folder / MISSION_NAME)
+    record = _read_json(folder / RECORD_NAME) or {}
+    summary = _read_json(folder / SUMMARY_NAME) or {}
+    run = _read_json(folder / RUN_NAME) or {}
+    conditions = _read_json(folder / CONDITIONS_NAME) or []
+    for name, value, kind in ((RECORD_NAME, record, dict), (SUMMARY_NAME, summary, dict), (RUN_NAME, run, dict),
+                              (CONDITIONS_NAME, conditions, list)):
+        if not isinstance(value, kind):
+            raise ReplayError(f"{folder / name}: expected a JSON {'object' if kind is dict else 'list'}")
+    given = run.get("speedup") or record.get("speedup") or summary.get("speedup") or 1.0
+    try:
+        speedup = float(given)
+    except (TypeError, ValueError):
+        speedup = math.nan
+    if not (math.isfinite(speedup) and speedup > 0):
+        raise ReplayError(f"{folder / RUN_NAME}: speedup {given!r} is not a positive number")
+    frame_every_s = FRAME_EVERY_S / speedup if frame_every_s is None else float(frame_every_s)
+    series_every_s = SERIES_EVERY_S / speedup if series_every_s is None else float(series_every_s)
+    if not (frame_every_s > 0 and series_every_s > 0):
+        raise ValueError("frame_every_s and series_every_s must be positive")
+    try:
+        view = None
+        if mission is not None:
+            view = _MissionView(mission, _Timeline(mission, lines, record, summary, speedup), record, conditions)
+        return _frames(folder, frames, lines, mission, view, frame_every_s, series_every_s)
+    except (KeyError, TypeError, ValueError, IndexError) as error:
+        raise ReplayError(f"{folder}: the records do not fit together ({type(error).__name__}: {error})") from None
+
+
+def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line], mission: Any,
+            view: _MissionView | None, frame_every_s: float, series_every_s: float) -> Replay:
+    """Feed the frames through the model at their times and take the snapshots."""
+    from gcs.fleet_model import FleetModel
+
+    times = [u for u, _ in frames] + [line.unix_s for line in lines]
+    t0, t1 = min(times), max(times)
+    link, model = _ReplayLink(), FleetModel()
+    station = Station(link, model, mission=mission)
+    events = _event_rows(lines, t0)
+    event_times = [line.unix_s for line in lines if not line.status]
+    start = view.timeline.start_u if view is not None else None
+    offsets: dict[int, float] = {}  #: vehicle → mission time − its own clock (once the mission started)
+    out = []
+    fed, series, next_series = 0, (), -math.inf
+    grid = [*np.arange(0.0, t1 - t0, frame_every_s), t1 - t0]
+    for n, now in enumerate(grid):
+        now = float(now)
+        unix = t0 + now
+        while fed < len(frames) and frames[fed][0] <= unix:
+            got = link.receive(frames[fed][1], frames[fed][0] - t0)
+            if got is not None:
+                model.update(got[0], got[1], frames[fed][0] - t0)
+            fed += 1
+        link.tick(now)
+        snap = station.snapshot(now)
+        if view is not None:
+            snap = replace(snap, mission=view.at(unix, _spread(model, mission.ids)))
+        snap = replace(snap, events=tuple(events[:bisect_right(event_times, unix)][-SNAPSHOT_EVENTS:]))
+        if now >= next_series or n == len(grid) - 1:
+            series = _series(station, model, now, None if start is None else start - t0,
+                             view.timeline.speedup if view is not None else 1.0, offsets)
+            next_series = now + series_every_s
+        out.append((now, snap, series))
+    return Replay(folder, tuple(out), mission)
+
+
+def _series(station: Station, model: Any, now: float, start: float | None, speedup: float,
+            offsets: dict[int, float]) -> tuple[SeriesData, ...]:
+    """The station's series at ``now``, on mission time once the mission has started (at
+    ``start``, recorded s): each vehicle's own clock shifted by where it stood then (the
+    station without a coordinator gives the vehicles' clocks). ``offsets`` keeps the shifts."""
+    got = station.series(now, SERIES_POINTS)
+    if start is None or now < start:
+        return got
+    out = []
+    for s in got:
+        if s.sysid not in offsets:
+            h = model.vehicles[s.sysid].history
+            t, boot = h.column("t"), h.column("boot_s")
+            i = int(np.searchsorted(t, start))
+            if i < len(t) and math.isfinite(boot[i]):
+                offsets[s.sysid] = speedup * (t[i] - start) - float(boot[i])
+        shift = offsets.get(s.sysid)
+        out.append(s if shift is None else replace(s, t_s=tuple(x + shift for x in s.t_s)))
+    return tuple(out)
+
+
+__all__ = ["FRAME_EVERY_S", "Replay", "ReplayError", "load_run"]
