@@ -12,10 +12,12 @@ import time
 from dataclasses import asdict, replace
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from textual.widgets import TabbedContent
 
 from gcs.app import FakeService, FleetService, FleetSnapshot, RecordedService, make_app
-from gcs.app.canvas import CELL_ASPECT, draw_arena, fit_scale, heading_glyph
+from gcs.app.canvas import CELL_ASPECT, Canvas, draw_arena, fit_scale, heading_glyph
 from gcs.app.service import ACTIONS, ServiceError, demo_series, demo_snapshot
 from gcs.app.snapshot import EventRow, MissionSnapshot, SeriesData, VehicleRow
 from gcs.app.widgets import EventLog, FleetTable, ModePicker, ParamEditor
@@ -58,9 +60,9 @@ def test_fleet_view_lists_every_vehicle(size):
         assert app.query_one(TabbedContent).active == "fleet"
         for column in ("id", "kind", "mode", "arm", "batt", "x,y,z m", "hdg°", "link", "loss", "consensus"):
             assert column in text
-        for line in ("1   rover  Offboard  yes  87%   -0.60,-0.46,0.0  29    0.2s  0.0%  RUNNING k12",
-                     "4   quad   Offboard  yes  64%   +0.48,+0.48,0.3  -135  LOST  4.0%  RUNNING k11"):
-            assert line in text
+        for line in ("  1 rover Offboard  yes  87% -0.60,-0.46,0.0   29  0.2s  0.0% RUNNING k12",
+                     "  4 quad  Offboard  yes  64% +0.48,+0.48,0.3 -135  LOST  4.0% RUNNING k11"):
+            assert line in text  # every column, at 80 columns too
     drive(FakeService(), size, script)
 
 
@@ -348,6 +350,19 @@ def test_discs_drawn_only_when_the_zoom_allows():
     assert "→1" in draw_arena(far, 60, 20).to_text().plain
 
 
+@settings(max_examples=60, deadline=None)
+@given(cx=st.floats(-3, 3), cy=st.floats(-3, 3), radius=st.floats(0.01, 2.0),
+       width=st.integers(1, 60), height=st.integers(1, 30))
+def test_a_disc_fills_exactly_the_cells_whose_centres_it_covers(cx, cy, radius, width, height):
+    canvas = Canvas(width, height, (-2.0, 2.0, -1.0, 1.0))
+    canvas.disc((cx, cy), radius, "o")
+    dx, dy = 4.0 / width, 2.0 / height
+    expected = {(row, col) for row in range(height) for col in range(width)
+                if (-2.0 + (col + 0.5) * dx - cx) ** 2 + (1.0 - (row + 0.5) * dy - cy) ** 2 <= radius ** 2}
+    filled = {(row, col) for row in range(height) for col in range(width) if canvas.chars[row][col] == "o"}
+    assert filled == expected
+
+
 def test_heading_glyphs():
     assert [heading_glyph(a * math.pi / 4) for a in range(8)] == list("→↗↑↖←↙↓↘")
     assert heading_glyph(-math.pi / 2) == "↓" and heading_glyph(math.nan) == "●"
@@ -514,7 +529,7 @@ def test_mode_picker_sets_the_mode_picked(size):
         await pilot.press("up", "enter")  # from OFFBOARD, its current mode
         await pilot.pause()
         assert not isinstance(app.screen, ModePicker)
-        assert "1   rover  LAND" in screen_text(app)
+        assert "  1 rover LAND" in screen_text(app)
         await pilot.press("o", "escape")
         await pilot.pause()
         assert not isinstance(app.screen, ModePicker)

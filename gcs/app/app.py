@@ -20,6 +20,7 @@ from gcs.app.widgets import (
 )
 
 REFRESH_HZ = 8.0  #: snapshots read per second
+HIDDEN_REFRESH_S = 1.0  #: the views not shown get a new snapshot this often (the shown one every refresh)
 SERIES_HZ = 2.0  #: series read per second at most (only while the plots are shown)
 SERIES_POINTS = 200  #: rows asked for per vehicle
 #: the views: tab id, title, key
@@ -66,6 +67,8 @@ class ConcordApp(App):
         self.selected: int | None = None  #: the vehicle the vehicle actions apply to
         self._failing: set[str] = set()  #: service reads that failed (reported once)
         self._series_at = -float("inf")  #: monotonic time of the last series read
+        self._hidden_at = -float("inf")  #: monotonic time the hidden views were last given a snapshot
+        self._shown: dict[int, FleetSnapshot] = {}  #: id(view) → the snapshot it shows
         self.tabs = TabbedContent(initial="fleet")
         self.fleet_table, self.arena = FleetTable(id="fleet-table"), ArenaMap(id="arena")
         self.mission_panel, self.event_log = MissionPanel(id="mission-panel"), EventLog(id="event-log")
@@ -125,7 +128,8 @@ class ConcordApp(App):
             self.plots.show_series(series)
 
     def on_snapshot_ready(self, message: SnapshotReady) -> None:
-        """Hand the snapshot to every view (unless it is the one they show)."""
+        """Hand the snapshot to the view shown, and to the hidden ones once every
+        :data:`HIDDEN_REFRESH_S` (a view shows the latest when its tab is picked)."""
         snap = message.snapshot
         speed = getattr(self.service, "speed", None)
         replay = f" · replay {speed_text(speed)}" if speed is not None else ""
@@ -133,10 +137,21 @@ class ConcordApp(App):
         if snap is self.snapshot:
             return
         self.snapshot = snap
-        for widget in (self.fleet_table, self.arena, self.mission_panel, self.event_log, self.vehicle_view):
-            widget.show(snap)
+        now = time.monotonic()
+        everyone = now - self._hidden_at >= HIDDEN_REFRESH_S
+        if everyone:
+            self._hidden_at = now
+        active = self.tabs.active
+        for (tab, _, _), widget in zip(VIEWS, self.views):
+            if widget is not self.plots and (everyone or tab == active):
+                self._show(widget, snap)
         if self.selected is None and self.fleet_table.selected_sysid is not None:
             self._select(self.fleet_table.selected_sysid)
+
+    def _show(self, widget, snap: FleetSnapshot) -> None:
+        if self._shown.get(id(widget)) is not snap:
+            self._shown[id(widget)] = snap
+            widget.show(snap)
 
     def _select(self, sysid: int) -> None:
         """Make ``sysid`` the vehicle the actions and the vehicle's views apply to."""
@@ -256,8 +271,18 @@ class ConcordApp(App):
     def action_view(self, tab: str) -> None:
         """Show one view (and focus it, so its keys — the tables' arrows — work)."""
         self.tabs.active = tab
+        self._view_shown(tab)
         self.views[[v[0] for v in VIEWS].index(tab)].focus()
-        self.poll_series()
+
+    def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
+        """A tab picked by key or mouse: its view draws the latest snapshot at once."""
+        self._view_shown(event.pane.id)
+
+    def _view_shown(self, tab: str | None) -> None:
+        if tab == "plots":
+            self.poll_series()
+        elif tab in [v[0] for v in VIEWS]:
+            self._show(self.views[[v[0] for v in VIEWS].index(tab)], self.snapshot)
 
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
         """Textual's own commands, then every action and view of the app."""

@@ -69,9 +69,11 @@ class Canvas:
 
     def line(self, a: tuple[float, float], b: tuple[float, float], char: str, style: str = "") -> None:
         """A straight line of ``char`` between two points (clipped to the grid)."""
-        steps = 2 * max(self.width, self.height)
         if not all(math.isfinite(v) for v in (*a, *b)):
             return
+        cols = abs(b[0] - a[0]) / (self.x1 - self.x0) * self.width
+        rows = abs(b[1] - a[1]) / (self.y1 - self.y0) * self.height
+        steps = max(1, min(2 * max(self.width, self.height), math.ceil(2 * max(cols, rows))))
         for n in range(steps + 1):
             f = n / steps
             c = self.cell(a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
@@ -85,9 +87,13 @@ class Canvas:
             return
         dx = (self.x1 - self.x0) / self.width
         dy = (self.y1 - self.y0) / self.height
-        for row in range(self.height):
+        rows = range(max(0, math.floor((self.y1 - cy - radius_m) / dy)),
+                     min(self.height, math.ceil((self.y1 - cy + radius_m) / dy) + 1))
+        cols = range(max(0, math.floor((cx - radius_m - self.x0) / dx)),
+                     min(self.width, math.ceil((cx + radius_m - self.x0) / dx) + 1))
+        for row in rows:  # the cells of the disc's bounding box
             y = self.y1 - (row + 0.5) * dy
-            for col in range(self.width):
+            for col in cols:
                 x = self.x0 + (col + 0.5) * dx
                 if (x - cx) ** 2 + (y - cy) ** 2 <= radius_m ** 2:
                     self.put(col, row, char, style)

@@ -4,12 +4,19 @@ from __future__ import annotations
 
 import math
 
-from textual.widgets import DataTable
+from rich.segment import Segment
+from textual import events
+from textual.binding import Binding
+from textual.geometry import Size
+from textual.scroll_view import ScrollView
+from textual.strip import Strip
 
 from gcs.app.messages import VehicleSelected
 from gcs.app.snapshot import FleetSnapshot, VehicleRow
 
-COLUMNS = ("id", "kind", "mode", "arm", "batt", "x,y,z m", "hdg°", "link", "loss", "consensus")
+#: the columns: title, width (characters) and alignment
+COLUMNS = (("id", 3, ">"), ("kind", 5, "<"), ("mode", 9, "<"), ("arm", 3, "<"), ("batt", 4, ">"),
+           ("x,y,z m", 15, "<"), ("hdg°", 4, ">"), ("link", 5, ">"), ("loss", 5, ">"), ("consensus", 11, "<"))
 
 
 def number(value: float, fmt: str, unit: str = "") -> str:
@@ -30,49 +37,129 @@ def row_cells(v: VehicleRow) -> tuple[str, ...]:
             number(v.battery_pct, ".0f", "%"), pos, heading, link, number(v.loss_pct, ".1f", "%"), consensus)
 
 
-class FleetTable(DataTable):
+def line(cells: tuple[str, ...]) -> str:
+    """The cells as one line, each padded to its column (a longer one pushes the rest)."""
+    return " ".join(f"{cell:{align}{width}}" for cell, (_, width, align) in zip(cells, COLUMNS)).rstrip()
+
+
+HEADER = line(tuple(title for title, _, _ in COLUMNS))
+
+
+class FleetTable(ScrollView, can_focus=True):
     """Every vehicle: id, kind, mode, armed, battery, position, heading, link age, loss and
-    consensus state; the cursor row is the vehicle the vehicle actions apply to."""
+    consensus state, a line each under a header; the cursor row is the vehicle the vehicle
+    actions apply to (arrows, page keys, home/end, a click).
+
+    Drawn line by line (Textual's line API) from one cached strip per row, remade only
+    when the row's text changes: a DataTable renders each visible cell again on any
+    update, which made a table of 50 vehicles cost most of a core at 8 refreshes a second."""
+
+    COMPONENT_CLASSES = {"fleet-table--header", "fleet-table--cursor", "fleet-table--even", "fleet-table--lost"}
+    DEFAULT_CSS = """
+    FleetTable { height: 1fr; }
+    FleetTable > .fleet-table--header { text-style: bold; background: $panel; }
+    FleetTable > .fleet-table--cursor { background: $accent 40%; text-style: bold; }
+    FleetTable:focus > .fleet-table--cursor { background: $accent; color: $text; }
+    FleetTable > .fleet-table--even { background: $surface-lighten-1 30%; }
+    FleetTable > .fleet-table--lost { color: $error; }
+    """
+    BINDINGS = [
+        Binding("up", "move(-1)", "Up", show=False), Binding("down", "move(1)", "Down", show=False),
+        Binding("pageup", "page(-1)", show=False), Binding("pagedown", "page(1)", show=False),
+        Binding("home", "to(0)", show=False), Binding("end", "to(-1)", show=False),
+    ]
 
     def __init__(self, **kwargs) -> None:
-        super().__init__(cursor_type="row", zebra_stripes=True, **kwargs)
-        self._shown: dict[int, tuple[str, ...]] = {}
-
-    def on_mount(self) -> None:
-        """Add the columns."""
-        for name in COLUMNS:
-            self.add_column(name, key=name)
+        super().__init__(**kwargs)
+        self._rows: list[tuple[int, str, bool]] = []  #: (sysid, line, lost), in the snapshot's order
+        self._strips: dict[tuple, Strip] = {}  #: (line, lost, role, width) → its strip
+        self.cursor = 0  #: index of the selected row
 
     @property
     def selected_sysid(self) -> int | None:
         """The system id under the cursor, or None with no rows."""
-        if not self.row_count:
-            return None
-        key = self.coordinate_to_cell_key(self.cursor_coordinate).row_key
-        return int(key.value)
+        return self._rows[self.cursor][0] if self._rows else None
 
     def show(self, snapshot: FleetSnapshot) -> None:
-        """Bring the rows up to date (changed cells only, the cursor kept)."""
-        wanted = {v.sysid: row_cells(v) for v in snapshot.vehicles}
-        for sysid in [s for s in self._shown if s not in wanted]:
-            self.remove_row(str(sysid))
-            del self._shown[sysid]
-        for sysid, cells in wanted.items():
-            old = self._shown.get(sysid)
-            if old is None:
-                self.add_row(*cells, key=str(sysid))
-            elif old != cells:
-                for name, new, was in zip(COLUMNS, cells, old):
-                    if new != was:
-                        self.update_cell(str(sysid), name, new)
-            self._shown[sysid] = cells
+        """Bring the rows up to date, the cursor kept on its vehicle."""
+        rows = [(v.sysid, line(row_cells(v)), v.lost) for v in snapshot.vehicles]
+        if rows == self._rows:
+            return
+        selected = self.selected_sysid
+        self._rows = rows
+        ids = [r[0] for r in rows]
+        self.cursor = ids.index(selected) if selected in ids else min(self.cursor, max(0, len(rows) - 1))
+        if len(self._strips) > 8 * len(rows) + 64:  # forget the strips of lines long gone
+            self._strips.clear()
+        self.virtual_size = Size(max([len(HEADER)] + [len(r[1]) for r in rows]), len(rows) + 1)
+        self.refresh()
+        if self.selected_sysid is not None and self.selected_sysid != selected:
+            self.post_message(VehicleSelected(self.selected_sysid))
+
+    def _strip(self, text: str, role: str, lost: bool, width: int) -> Strip:
+        key = (text, lost, role, width)
+        strip = self._strips.get(key)
+        if strip is None:
+            style = self.get_component_rich_style(f"fleet-table--{role}") if role else self.rich_style
+            if lost:
+                style += self.get_component_rich_style("fleet-table--lost", partial=True)
+            strip = self._strips[key] = Strip([Segment(text.ljust(width), style)])
+        return strip
+
+    def render_line(self, y: int) -> Strip:
+        """The header on the first line, then the rows from the scroll position."""
+        width = max(self.size.width, self.virtual_size.width)
+        scroll_x = int(self.scroll_offset.x)
+        if y == 0:
+            strip = self._strip(HEADER, "header", False, width)
+        else:
+            index = int(self.scroll_offset.y) + y - 1
+            if index >= len(self._rows):
+                return Strip.blank(self.size.width, self.rich_style)
+            _, text, lost = self._rows[index]
+            role = "cursor" if index == self.cursor else ("even" if index % 2 else "")
+            strip = self._strip(text, role, lost, width)
+        return strip.crop(scroll_x, scroll_x + self.size.width)
+
+    def notify_style_update(self) -> None:
+        """The theme changed: draw the rows again in its colours."""
+        super().notify_style_update()
+        self._strips.clear()
+
+    def _set_cursor(self, index: int) -> None:
+        if not self._rows:
+            return
+        index = max(0, min(len(self._rows) - 1, index))
+        moved = index != self.cursor
+        self.cursor = index
+        visible = max(1, self.size.height - 1)  # rows under the header
+        top = int(self.scroll_offset.y)
+        if index < top:
+            self.scroll_to(y=index, animate=False)
+        elif index >= top + visible:
+            self.scroll_to(y=index - visible + 1, animate=False)
+        self.refresh()
+        if moved:
+            self.post_message(VehicleSelected(self._rows[index][0]))
+
+    def action_move(self, delta: int) -> None:
+        """Move the cursor up or down a row."""
+        self._set_cursor(self.cursor + delta)
+
+    def action_page(self, direction: int) -> None:
+        """Move the cursor a screen up or down."""
+        self._set_cursor(self.cursor + direction * max(1, self.size.height - 1))
+
+    def action_to(self, index: int) -> None:
+        """The first row (0) or the last (-1)."""
+        self._set_cursor(index % len(self._rows) if self._rows else 0)
 
     def step(self, delta: int) -> None:
         """Move the cursor ``delta`` rows, wrapping round (selecting another vehicle)."""
-        if self.row_count:
-            self.move_cursor(row=(self.cursor_row + delta) % self.row_count)
+        if self._rows:
+            self._set_cursor((self.cursor + delta) % len(self._rows))
 
-    def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
-        """Say which vehicle is selected."""
-        if event.row_key is not None and event.row_key.value is not None:
-            self.post_message(VehicleSelected(int(event.row_key.value)))
+    def on_click(self, event: events.Click) -> None:
+        """A click on a row selects its vehicle."""
+        if event.y >= 1:
+            self._set_cursor(int(self.scroll_offset.y) + event.y - 1)
