@@ -36,6 +36,8 @@ from mission.modes import Mode
 
 M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
+MIN_PASS_S = 0.005  #: the shortest loop pass, simulated s: what comes in sooner waits for the next batch
+TICK_S = 0.02  #: the link is ticked (statistics, lost links, our heartbeat) at most this often
 SNAPSHOT_EVENTS = 200  #: the most recent events a snapshot carries
 TRAIL_POINTS = 100  #: points of a trail on the map, at most
 TRAIL_ROWS = 600  #: history rows a trail covers (a minute of vehicle time at 10 Hz)
@@ -88,6 +90,8 @@ class Station:
         self.quieted = 0  #: vehicles' warnings left out as repeats
         self._disagreement: deque[float] = deque(maxlen=DISAGREEMENT_LEN)
         self._next_disagreement = -math.inf
+        self._next_tick = -math.inf
+        self._last_wait = -math.inf  #: when the last pass began waiting
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -120,8 +124,9 @@ class Station:
         self._merged = len(c.events)
 
     def pump(self, now: float) -> None:
-        """Take in everything received (fleet model, coordinator), tick the link, and log
-        its events."""
+        """Take in everything received (fleet model, coordinator) and, at most every
+        :data:`TICK_S`, tick the link and log its events (a tick walks every vehicle's
+        statistics: once per datagram, it cost a 50-vehicle station a third of a core)."""
         link, model, c = self.link, self.model, self.coordinator
         while True:
             for sysid, msg in link.poll(now):
@@ -130,11 +135,13 @@ class Station:
                     c.handle(sysid, msg, now)
             if not link.more:
                 break
+        if now < self._next_tick:
+            return
+        self._next_tick = now + TICK_S
         for event in link.tick(now):
             level = "warning" if event.kind == "lost" else "info"
             self.note(now, link_event_text(event.kind, event.sysid, event.detail, self.mission),
                       level=level, sysid=event.sysid)
-        self._merge()
 
     def step(self, now: float) -> None:
         """Step the coordinator (if any) and sample the disagreement for its history."""
@@ -151,15 +158,24 @@ class Station:
 
     def wait(self, now: float, step_s: float = STEP_S) -> None:
         """Wait until the link's socket is readable, at most ``step_s`` (less when a sample,
-        a delivery or our heartbeat is due sooner)."""
+        a delivery or our heartbeat is due sooner); but a pass that follows the last one
+        within :data:`MIN_PASS_S` of simulated time (at the coordinator's speedup) waits out
+        the rest of it first, so that a busy link is read in batches rather than a datagram
+        a pass."""
         timeout = min(step_s, max(0.001, self.link.heartbeat_period_s / 2))
         due = self.coordinator.next_due() if self.coordinator is not None else None
         if due is not None:
             timeout = max(0.0, min(timeout, due - now))
+        speedup = self.coordinator.speedup if self.coordinator is not None else 1.0
+        rest = min(timeout, self._last_wait + MIN_PASS_S / speedup - now)
         try:
-            select.select([self.link.fileno()], [], [], timeout)
+            if rest > 0:
+                select.select([], [], [], rest)
+                timeout -= rest
+            select.select([self.link.fileno()], [], [], max(0.0, timeout))
         except InterruptedError:
             pass
+        self._last_wait = now + max(0.0, rest)
 
     # --- what the app shows ------------------------------------------------------------------
 

@@ -1,0 +1,173 @@
+"""Benchmark: the ground station with its app, as ``concord gcs`` runs it, over 10, 30 and 50 vehicles.
+
+    .venv/bin/python tests/bench/bench_gcs_app.py [--vehicles 10,30,50] [--seconds 10]
+        [--rate-per-vehicle 50] [--real] [--speedup 1]
+
+It prints numbers; it asserts nothing. For each fleet size, the whole ground station of
+``concord gcs`` runs in this process: :class:`concord.up.Session` attached to a UDP port
+(its run folder and tlog in a temporary folder), its :class:`gcs.live.LiveService` worker
+thread, and the Textual app under ``run_test`` at 200×50, refreshing at its default rate.
+The vehicles are either synthetic senders (one socket each, the telemetry mix of
+``bench_gcs_link.telemetry_cycle`` at ``--rate-per-vehicle`` frames/s each — a vehicle's
+default streams are about 50/s) or, with ``--real``, real ``concord sitl`` processes
+(half quads) at ``--speedup``. While they send, a key is pressed every 0.25 s (cycling
+through the views) and the time from the press to the redraw that follows is measured
+(from posting the key to the first frame composed for the driver after the view changed).
+Reported:
+
+- ingested frames/s and loss (by count for synthetic senders, by sequence numbers, and
+  kernel drops);
+- the GCS process's CPU (every thread: the worker, the app, the tlog) as % of one core;
+- key-press-to-redraw latency, median and worst (issue 5's target: < 100 ms at 50);
+- one snapshot's build time on the worker (what the worker spends 10 times a second).
+
+Issue 5's other targets are in ``bench_gcs_link.py``: ≥ 20 000 frames/s ingested on one
+core (its part 2) and a sample broadcast reaching 50 vehicles within 5 ms (its part 4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import multiprocessing as mp
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_gcs_link import sender  # noqa: E402
+
+from concord.up import Session  # noqa: E402
+from gcs.app import make_app  # noqa: E402
+from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
+from gcs.live import LiveService  # noqa: E402
+
+from textual.widgets import TabbedContent  # noqa: E402
+
+from gcs.app.app import VIEWS  # noqa: E402
+
+VIEW_KEYS = [(key, tab) for tab, _, key in VIEWS]  #: each view's key and tab id, pressed in turn
+PRESS_EVERY_S = 0.25
+
+
+async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]]:
+    """Wait until ``n`` vehicles show, then press a view's key every PRESS_EVERY_S for
+    ``seconds``; (view, press-to-redraw time in s) of each press: from posting the key to
+    the first frame the app hands its driver (``App._display``) after the view changed."""
+    frames: list[float] = []
+    display = app._display
+
+    def timed(screen, renderable):
+        frames.append(time.perf_counter())
+        display(screen, renderable)
+
+    latencies = []
+    async with app.run_test(size=(200, 50)) as pilot:
+        app._display = timed
+        tabs = app.query_one(TabbedContent)
+        deadline = time.monotonic() + 60
+        while len(service.snapshot().vehicles) < n and time.monotonic() < deadline:
+            await pilot.pause(0.1)
+        end = time.monotonic() + seconds
+        i = 0
+        while time.monotonic() < end:
+            key, tab = VIEW_KEYS[i % len(VIEW_KEYS)]
+            t0 = time.perf_counter()
+            app.simulate_key(key)
+            while tabs.active != tab and time.perf_counter() - t0 < 5:
+                await asyncio.sleep(0.0005)
+            switched = time.perf_counter()
+            while not (frames and frames[-1] >= switched) and time.perf_counter() - t0 < 5:
+                await asyncio.sleep(0.0005)
+            latencies.append((tab, frames[-1] - t0))
+            i += 1
+            await asyncio.sleep(PRESS_EVERY_S)
+        await pilot.press("q")
+    return latencies
+
+
+def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float) -> None:
+    """One fleet size: start the vehicles, run the ground station and its app, print a line."""
+    with tempfile.TemporaryDirectory() as runs:
+        fleet = proc = ours = None
+        if real:
+            quads = n // 2
+            spec = FleetSpec.from_counts(quads, n - quads, speedup=speedup, gcs_port=FREE, api_ports=FREE)
+            port = spec.vehicles[0].gcs_port
+            fleet = Fleet(spec, ready_timeout_s=180)
+        else:
+            import socket
+
+            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            probe.bind(("127.0.0.1", 0))
+            port = probe.getsockname()[1]
+            probe.close()
+        session = Session(None, None, speedup=speedup, runs_dir=Path(runs), app=True,
+                          listen=f"udpin:127.0.0.1:{port}", command="bench_gcs_app")
+        assert session.open() is None
+        if real:
+            fleet.start()
+        else:
+            ctx = mp.get_context("fork")
+            ours, theirs = ctx.Pipe()
+            proc = ctx.Process(target=sender, args=(("127.0.0.1", port), n, rate_per_vehicle * n,
+                                                     seconds + 65, False, theirs), daemon=True)
+            proc.start()
+            assert ours.recv() == "ready"
+            ours.send("go")
+        service = LiveService(session)
+        app = make_app(service)
+        link = session.link
+        before = dict(link.counters), time.process_time(), time.perf_counter()
+        try:
+            latencies = asyncio.run(_drive(app, service, seconds, n))
+            counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
+            seq_lost = sum(s.lost_frames for s in link.stats.values())
+            station = session.station
+            t0 = time.perf_counter()
+            for _ in range(20):
+                station.snapshot(time.monotonic())
+            snap_ms = 1000 * (time.perf_counter() - t0) / 20
+        finally:
+            service.close(timeout=30)
+            if fleet is not None:
+                fleet.stop()
+            if proc is not None:
+                proc.terminate()
+                proc.join(5)
+    span = wall - before[2]
+    frames = counters["rx_frames"] - before[0]["rx_frames"]
+    kernel = counters["kernel_dropped"] - before[0]["kernel_dropped"]
+    lat = sorted(1000 * x for _, x in latencies)
+    by_view = {tab: max(1000 * x for t, x in latencies if t == tab) for tab in dict.fromkeys(t for t, _ in latencies)}
+    print(f"{n:4d} {'real' if real else 'synthetic':9} {frames / span:10,.0f} {seq_lost:8d} {kernel:7d} "
+          f"{100 * (cpu - before[1]) / span:7.1f}% {statistics.median(lat):9.1f} {lat[-1]:8.1f} "
+          f"{len(lat):6d} {snap_ms:9.2f}   worst by view: "
+          + " ".join(f"{tab} {ms:.0f}" for tab, ms in by_view.items()), flush=True)
+
+
+def main() -> None:
+    """Parse the options and measure each fleet size."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vehicles", default="10,30,50", help="fleet sizes, comma-separated")
+    parser.add_argument("--seconds", type=float, default=10.0, help="seconds of key presses per size")
+    parser.add_argument("--rate-per-vehicle", type=float, default=50.0, help="synthetic frames/s per vehicle")
+    parser.add_argument("--real", action="store_true", help="real concord sitl processes (half quads)")
+    parser.add_argument("--speedup", type=float, default=1.0, help="the real vehicles' speedup")
+    args = parser.parse_args()
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs; app at 200x50, a key every "
+          f"{PRESS_EVERY_S} s for {args.seconds:g} s")
+    print(f"{'n':>4} {'vehicles':9} {'frames/s':>10} {'seq lost':>8} {'kernel':>7} {'GCS CPU':>8} "
+          f"{'key→draw':>9} {'worst':>8} {'keys':>6} {'snap ms':>9}")
+    print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8}")
+    for n in (int(x) for x in args.vehicles.split(",")):
+        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup)
+
+
+if __name__ == "__main__":
+    main()
