@@ -21,18 +21,21 @@ one core with 50 vehicles, with zero loss. Three parts:
 3. With ``--real N``: N real ``concord sitl`` vehicles (half quads) at ``--speedup``
    reporting into the link, their real telemetry; the same numbers.
 4. Sending: one synchronous sample round (a CONCORD_SAMPLE_ROUND and three
-   CONCORD_NEIGHBOUR_STATE to each vehicle), from the first send to the last ``sendto``
-   (issue 5's target: a broadcast reaching all 50 vehicles within 5 ms).
+   CONCORD_NEIGHBOUR_STATE to each vehicle), from the first send to the last ``sendto``,
+   and to the last datagram's arrival at the last vehicle's socket, as the kernel stamps
+   it (issue 5's target: a broadcast reaching all 50 vehicles within 5 ms).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import multiprocessing as mp
 import os
 import select
 import socket
 import statistics
+import struct
 import sys
 import time
 from pathlib import Path
@@ -280,11 +283,33 @@ def bench_udp(n: int, rates: list[float], seconds: float, signed: bool, model: b
 # --- 4. sending ----------------------------------------------------------------------------------
 
 
+#: SO_TIMESTAMPNS (Linux): the kernel stamps each datagram with its arrival (CLOCK_REALTIME)
+SO_TIMESTAMPNS = getattr(socket, "SO_TIMESTAMPNS", 35)
+
+
+def _arrivals(sink: socket.socket) -> list[float]:
+    """Empty ``sink``; the kernel's arrival time of each datagram, Unix s."""
+    sink.setblocking(False)
+    times = []
+    try:
+        while True:
+            _, ancillary, _, _ = sink.recvmsg(512, 64)
+            for level, kind, data in ancillary:
+                if level == socket.SOL_SOCKET and kind == SO_TIMESTAMPNS:
+                    sec, nsec = struct.unpack("qq", data[:16])
+                    times.append(sec + nsec * 1e-9)
+    except BlockingIOError:
+        pass
+    return times
+
+
 def bench_send(n: int, neighbours: int = 3, rounds: int = 50) -> None:
     """One synchronous sample round to ``n`` vehicles: a CONCORD_SAMPLE_ROUND and ``neighbours``
-    CONCORD_NEIGHBOUR_STATE each, from the first send to the last sendto."""
+    CONCORD_NEIGHBOUR_STATE each, from the first send to the last ``sendto``, and to the
+    last datagram's arrival in the last vehicle's socket (the kernel's receive timestamp)."""
     print(f"4. sending a sample round to {n} vehicles (1 + {neighbours} messages each), {rounds} rounds")
-    print(f"   {'':28} {'round ms (median)':>18} {'worst ms':>9} {'µs/message':>11}")
+    print(f"   {'':28} {'sent ms (median)':>17} {'worst ms':>9} {'all received ms':>16} {'worst ms':>9} "
+          f"{'µs/message':>11}")
     for label, key, tlog in (("unsigned", None, False), ("unsigned, with a tlog", None, True),
                              ("signed, with a tlog", KEY, True)):
         sinks = []
@@ -293,12 +318,13 @@ def bench_send(n: int, neighbours: int = 3, rounds: int = 50) -> None:
             sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             sink.bind(("127.0.0.1", 0))
             sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            sink.setsockopt(socket.SOL_SOCKET, SO_TIMESTAMPNS, 1)
             sinks.append(sink)
             codec = _codec(i + 1, key is not None)
             link.receive(bytes(telemetry_cycle()[0].pack(codec)), sink.getsockname(), 0.0)
-        times = []
+        sent, received = [], []
         for k in range(rounds):
-            t0 = time.perf_counter()
+            t0_unix, t0 = time.time(), time.perf_counter()
             for i in range(1, n + 1):
                 link.send(i, M.MAVLink_concord_sample_round_message(i, 1, 7, k, 1000 * k, 1000 * k + 500, 0.5,
                                                                      float("nan"), neighbours, 0, 1.0, 2.0,
@@ -307,16 +333,13 @@ def bench_send(n: int, neighbours: int = 3, rounds: int = 50) -> None:
                     link.send(i, M.MAVLink_concord_neighbour_state_message(i, 1, 7, k, (i + j) % n + 1, 1.0, 3.0,
                                                                             4.0, float("nan"), float("nan")),
                               now=0.0)
-            times.append(time.perf_counter() - t0)
-            for sink in sinks:  # empty the queues between rounds
-                sink.setblocking(False)
-                try:
-                    while sink.recv(512):
-                        pass
-                except BlockingIOError:
-                    pass
-        med = statistics.median(times)
-        print(f"   {label:28} {1000 * med:18.2f} {1000 * max(times):9.2f} {1e6 * med / (n * (1 + neighbours)):11.1f}")
+            sent.append(time.perf_counter() - t0)
+            time.sleep(0.002)  # let the last datagrams land
+            last = [max(_arrivals(sink), default=math.nan) for sink in sinks]
+            received.append(max(last) - t0_unix)
+        med = statistics.median(sent)
+        print(f"   {label:28} {1000 * med:17.2f} {1000 * max(sent):9.2f} {1000 * statistics.median(received):16.2f} "
+              f"{1000 * max(received):9.2f} {1e6 * med / (n * (1 + neighbours)):11.1f}")
         link.close()
         for sink in sinks:
             sink.close()
