@@ -133,6 +133,42 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     assert from_centre.max() < ROBOT_DIAMETER_M, dict(zip(ids, from_centre.round(3)))
 
 
+def simulated_at(mission: Path, at_s: float, out: Path) -> dict[str, np.ndarray]:
+    """``concord mission simulate``'s positions of each agent at mission time ``at_s``."""
+    done = subprocess.run(concord("mission", "simulate", str(mission), "--json", "--out", str(out)),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    with open(out / "positions.csv", newline="") as f:
+        rows = list(csv.reader(f))
+    series = np.array(rows[1:], dtype=float)
+    row = series[np.argmin(np.abs(series[:, 0] - at_s))]
+    ids = [name.split("_")[1] for name in rows[0][1::2]]  # x_<id>_m, y_<id>_m, ...
+    return {i: row[1 + 2 * n: 3 + 2 * n] for n, i in enumerate(ids)}
+
+
+@pytest.mark.timeout(150)
+@pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order", "ch4-event-triggered", "ch5-lqr"])
+def test_every_example_mission_headless_reaches_consensus_where_the_simulator_does(name, tmp_path):
+    """The other example missions (the default has its own test above) at 10x: consensus
+    reached, exit 0, and each agent within a robot's size of where `concord mission
+    simulate` has it at the instant the coordinator declared consensus (measured: 0.07 m
+    for ch4 to 0.25 m for ch5's double integrators), the two groups' centres within 0.25 m."""
+    mission = EXAMPLES / f"{name}.toml"
+    done = subprocess.run(concord("up", "--headless", "--speedup", "10", str(mission), *FREE,
+                                  "--runs-dir", str(tmp_path / "runs")),
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stdout + done.stderr
+    summary = json.loads((run_folder(done.stdout) / "summary.json").read_text())
+    assert summary["reached"] is True
+    theirs = simulated_at(mission, summary["reached_at_s"], tmp_path / "simulated")
+    ours = {i: np.array(p) for i, p in summary["final"].items()}
+    assert set(ours) == set(theirs)
+    apart = {i: round(float(np.linalg.norm(ours[i] - theirs[i])), 3) for i in ours}
+    assert max(apart.values()) < ROBOT_DIAMETER_M, apart
+    centres = np.mean(list(ours.values()), axis=0) - np.mean(list(theirs.values()), axis=0)
+    assert np.linalg.norm(centres) < 0.25
+
+
 @pytest.mark.timeout(90)
 def test_sigterm_mid_mission_stops_every_vehicle_and_still_writes_the_run_folder(tmp_path):
     """SIGTERM while the mission runs: every vehicle process stops, the run folder is written
