@@ -652,3 +652,10 @@ def test_recorded_series_from_json_and_in_the_plots(tmp_path):
         text = await view(app, pilot, "5")
         assert "vehicle 1 (rover)" in text and "x(t), m" in text and "60.0 s" in text  # the recorded series
     drive(rec, (80, 24), script)
+
+
+def test_numbers_that_round_to_zero_show_no_sign():
+    from gcs.app.widgets.fleet import number
+
+    assert [number(v, ".0f") for v in (-0.3, -0.0, 0.4, -1.2)] == ["0", "0", "0", "-1"]
+    assert number(-0.004, "+.2f") == "+0.00" and number(float("nan"), ".1f", " m") == "-"

@@ -20,14 +20,20 @@ COLUMNS = (("id", 3, ">"), ("kind", 5, "<"), ("mode", 9, "<"), ("arm", 3, "<"), 
 
 
 def number(value: float, fmt: str, unit: str = "") -> str:
-    """``value`` formatted, with its unit; a dash when it is not finite."""
-    return f"{value:{fmt}}{unit}" if math.isfinite(value) else "-"
+    """``value`` formatted, with its unit; a dash when it is not finite (and never "-0":
+    what rounds to zero shows as zero)."""
+    if not math.isfinite(value):
+        return "-"
+    text = f"{value:{fmt}}"
+    if text.startswith("-") and float(text) == 0.0:
+        text = f"{0.0:{fmt}}"
+    return text + unit
 
 
 def row_cells(v: VehicleRow) -> tuple[str, ...]:
     """The table's cells for one vehicle (see :data:`COLUMNS`)."""
     x, y, z = v.pos_enu_m
-    pos = "-" if not math.isfinite(x) else f"{x:+.2f},{y:+.2f},{z:.1f}"
+    pos = "-" if not math.isfinite(x) else f"{number(x, '+.2f')},{number(y, '+.2f')},{number(z, '.1f')}"
     heading = number(math.degrees(v.heading_rad), ".0f")
     link = "LOST" if v.lost else number(v.link_age_s, ".1f", "s")
     consensus = v.consensus_state or "-"
