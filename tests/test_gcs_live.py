@@ -106,7 +106,7 @@ def test_the_app_runs_a_mission_on_real_vehicles(live):
             await pilot.pause(0.3)
             text = screen_text(app)
             for sysid in (1, 2, 3, 4):
-                assert f"{sysid}   rover" in text, text
+                assert f"  {sysid} rover" in text, text
             await pilot.press("3")
             await pilot.pause(0.3)
             text = screen_text(app)

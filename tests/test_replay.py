@@ -139,7 +139,7 @@ def test_the_app_plays_the_run_back_at_80x24(replay):
     async def script(app, pilot):
         text = await view(app, pilot, "1")
         for sysid in ROBOTS:
-            assert f" {sysid}   rover " in text
+            assert f"  {sysid} rover " in text
         text = await view(app, pilot, "2")
         for v in replay.frames[-1][1].vehicles:  # heading arrow + id
             assert f"{heading_glyph(v.heading_rad)}{v.sysid}" in text
