@@ -598,8 +598,8 @@ class Coordinator:
             raise ConditionsFailed(failing)
         if not self.override_used:
             self.override_used = True
-            self._log(now, "warning", "override: running although "
-                      + ", ".join(c.source for c in failing) + " fail")
+            self._log(now, "warning", "override: running although conditions fail: "
+                      + ", ".join(c.source for c in failing))
 
     def _log(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
         tau = self.mission_time(now) if now is not None else None

@@ -277,9 +277,8 @@ class Station:
         failing = c.failing_conditions()
         if failing and not (override or c.override):
             raise StationError(refused_start_message([x.source for x in failing]))
-        if override and not c.override:
-            c.override = True
-            self.note(now, "operator: override, starting although conditions fail", level="warning")
+        if override:
+            c.override = True  # the coordinator logs and records it when it starts
         self._mission_action(now, "start")
 
     def pause(self, now: float) -> None:
