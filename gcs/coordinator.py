@@ -150,6 +150,7 @@ from typing import Any
 
 import numpy as np
 
+from mission.actuators import pwm_us_to_duty_pct
 from mission.conditions import Condition, check_mission
 from mission.criteria import VehicleRun, in_consensus, safety_height_m
 from mission.dialect import concord as mavlink
@@ -178,6 +179,9 @@ HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_P
 LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
 TARGET_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1
 EPS_S = 1e-9
+#: what :meth:`Coordinator.run` records each RECORD_STEP_S: mission time, then per vehicle its
+#: position, altitude, velocity, heading, attitude, wheel speeds (robots) and PWM duties (quadrotors)
+ROW_KEYS = ("t", "xy", "z", "vel", "heading", "att", "wheels", "duty")
 
 
 class CoordinatorError(Exception):
@@ -360,7 +364,7 @@ class Coordinator:
         self._holding_since: float | None = None
         self._no_tree_warned: set = set()
         self._record_next = 0.0
-        self._rows: dict[str, list] = {k: [] for k in ("t", "xy", "z", "vel", "heading", "att")}
+        self._rows: dict[str, list] = {k: [] for k in ROW_KEYS}
         self._takeoff_started: float | None = None
         self._takeoff_s: float | None = None
         if self.synchronous:
@@ -1098,6 +1102,7 @@ class Coordinator:
         n = len(self.vehicles)
         xy, z = np.full((n, 2), np.nan), np.full(n, np.nan)
         vel, heading, att = np.full((n, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
+        wheels, duty = np.full((n, 2), np.nan), np.full((n, 4), np.nan)
         for v in self.vehicles.values():
             vs = self._state_of(v.sysid)
             if vs is None:
@@ -1116,7 +1121,13 @@ class Coordinator:
                 att[v.index] = np.asarray(a, dtype=float).reshape(3)
             except (TypeError, ValueError):
                 pass
-        for key, value in zip(("t", "xy", "z", "vel", "heading", "att"), (tau, xy, z, vel, heading, att)):
+            if v.kind == "rover":
+                wheels[v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
+            else:
+                pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
+                if len(pwm) == 4:
+                    duty[v.index] = pwm_us_to_duty_pct(pwm)
+        for key, value in zip(ROW_KEYS, (tau, xy, z, vel, heading, att, wheels, duty)):
             self._rows[key].append(value)
 
     def _check_events(self) -> list[dict[str, Any]]:
@@ -1142,7 +1153,8 @@ class Coordinator:
         arrays = {
             "xy": np.array(r["xy"]).reshape(-1, n, 2), "z": np.array(r["z"]).reshape(-1, n),
             "vel": np.array(r["vel"]).reshape(-1, n, 2), "heading": np.array(r["heading"]).reshape(-1, n),
-            "att": np.array(r["att"]).reshape(-1, n, 3),
+            "att": np.array(r["att"]).reshape(-1, n, 3), "wheels": np.array(r["wheels"]).reshape(-1, n, 2),
+            "duty": np.array(r["duty"]).reshape(-1, n, 4),
         }
         events = sorted(self.protocol_events + self._check_events(), key=lambda e: e["t_s"])
         extra: dict[str, Any] = {}
@@ -1157,7 +1169,7 @@ class Coordinator:
         return CoordinatorRun(
             self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
             altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
-            limits=self._limits(arrays),
+            wheel_speeds=arrays["wheels"], duties=arrays["duty"], limits=self._limits(arrays),
         )
 
     def _limits(self, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -1168,6 +1180,12 @@ class Coordinator:
         if self._takeoff_s is not None:
             out["takeoff_s"] = self._takeoff_s
         xy = arrays["xy"]
+        wheels = np.abs(arrays["wheels"][:, robots])
+        if robots.any() and np.isfinite(wheels).any():
+            out["max_wheel_speed_mps"] = float(np.nanmax(wheels))
+        duty = arrays["duty"][:, quads]
+        if quads.any() and np.isfinite(duty).any():
+            out["pwm_duty_range"] = [float(np.nanmin(duty)), float(np.nanmax(duty))]
         if robots.sum() > 1 and len(xy):
             r = xy[:, robots]
             d = np.linalg.norm(r[:, :, None] - r[:, None], axis=-1)

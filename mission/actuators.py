@@ -1,9 +1,12 @@
-"""The Qbot's wheel speeds as servo PWM widths: how SERVO_OUTPUT_RAW carries them.
+"""What SERVO_OUTPUT_RAW carries: the Qbot's wheel speeds and the Qball-X4's motor duties
+as servo PWM widths.
 
 A rover's servo1 is its left wheel and servo2 its right (the vehicle sends them, the
 ground station reads them back): 1500 µs is standing still, 1000 µs and 2000 µs are
 full speed backward and forward, :data:`WHEEL_FULL_SCALE_MPS`, the Qbot's wheel limit
-(Section 2.3), linear in between. Both functions take floats or numpy arrays.
+(Section 2.3), linear in between. A quadrotor's servo1..4 are its motors' pulses of the
+50 Hz PWM (Section 2.2.2, (5.12)): width = duty × :data:`PWM_PERIOD_US`, so a duty of
+5–10 % is 1000–2000 µs. The functions take floats or numpy arrays.
 """
 
 from __future__ import annotations
@@ -16,6 +19,14 @@ WHEEL_FULL_SCALE_MPS = Qbot().max_wheel_speed_mps  #: |v| ≤ 0.5 m/s: the speed
 PWM_NEUTRAL_US = 1500.0  #: a wheel standing still
 PWM_HALF_RANGE_US = 500.0  #: from standing still to full speed
 PWM_MIN_US, PWM_MAX_US = PWM_NEUTRAL_US - PWM_HALF_RANGE_US, PWM_NEUTRAL_US + PWM_HALF_RANGE_US
+PWM_PERIOD_US = 20000.0  #: the motors' 50 Hz PWM period
+
+
+def pwm_us_to_duty_pct(pwm_us):
+    """A motor's duty, %, from its pulse width ``pwm_us`` (µs): 100 × width / period (NaN
+    stays NaN; 0 µs, MAVLink's unused output, is NaN too)."""
+    pwm = np.asarray(pwm_us, dtype=float)
+    return np.where(pwm > 0, 100.0 * pwm / PWM_PERIOD_US, np.nan)
 
 
 def wheel_speed_to_pwm_us(v_mps):

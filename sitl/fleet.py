@@ -44,12 +44,10 @@ TAKEOFF_LIMIT_S = 20.0
 
 @dataclass
 class FleetRun(VehicleRun):
-    """A :class:`~mission.criteria.VehicleRun` of the in-process fleet, with its robots' wheels
-    and its quadrotors' attitude references and PWM duties."""
+    """A :class:`~mission.criteria.VehicleRun` of the in-process fleet, with its quadrotors'
+    attitude references."""
 
-    wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s, robots
     attitude_refs: np.ndarray | None = None  #: (T, N, 2) θ_d, φ_d
-    duties: np.ndarray | None = None  #: (T, N, 4) %, quadrotors
 
 
 class _Fleet:

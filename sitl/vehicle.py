@@ -18,9 +18,9 @@ import math
 
 import numpy as np
 
+from mission.actuators import PWM_PERIOD_US
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
-PWM_PERIOD_US = 20000.0  #: 50 Hz PWM (Section 2.2.2): duty 5–10 % is 1000–2000 µs
 ROVER_DT_S = 0.02
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 

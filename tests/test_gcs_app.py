@@ -402,8 +402,7 @@ def test_plots_view_charts_a_robot_then_a_quadrotor(size):
             await pilot.press("end")
             await pilot.pause()
             text = screen_text(app)
-        for part in ("motor duty, (PWM − 1000 µs) / 1000 µs  ━ m1 ━ m2 ━ m3 ━ m4", "0.490┤",
-                     "0.410┤"):
+        for part in ("PWM duty, %  ━ m1 ━ m2 ━ m3 ━ m4", "7.450┤", "7.050┤"):  # 1490 and 1410 µs of 20 ms
             assert part in text, part
     drive(FakeService(), size, script)
 

@@ -111,10 +111,12 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
         capture_output=True, text=True, timeout=60)
     assert simulated.returncode == 0, simulated.stderr
     reference = json.loads(simulated.stdout)
-    absent = {"max_wheel_speed_mps", "pwm_duty_range"}  # not in the vehicles' telemetry
-    assert set(reference) - absent <= set(summary)
+    assert set(reference) <= set(summary)
+    assert 0 < summary["max_wheel_speed_mps"] <= 0.5  # the Qbot's limit (SERVO_OUTPUT_RAW)
+    low, high = summary["pwm_duty_range"]  # the quadrotor's motors: 5–10 % (1000–2000 µs of 20 ms)
+    assert 5.0 <= low < high <= 10.0
     assert summary["samples"] >= 2 and summary["broadcasts"] == {str(i): summary["samples"] for i in (1, 2, 3, 4)}
-    for name in ("trajectories.png", "positions.png", "summary.md"):
+    for name in ("trajectories.png", "positions.png", "wheels.png", "pwm.png", "attitude.png", "summary.md"):
         assert (folder / name).stat().st_size > 1000, name
 
     # final positions against the simulator's at the instant consensus was declared

@@ -1,5 +1,5 @@
 """The plots view: every vehicle's x(t) and y(t) overlaid, then the selected vehicle's wheel
-speeds (robot) or roll, pitch and motor duty (quadrotor), each a braille line chart
+speeds (robot) or roll, pitch and PWM duty (quadrotor), each a braille line chart
 (:func:`gcs.app.canvas.draw_chart`) drawn from the service's series."""
 
 from __future__ import annotations
@@ -16,11 +16,12 @@ from textual.widgets import Static
 from gcs.app.canvas import TRACE_STYLES, Trace, draw_chart
 from gcs.app.snapshot import SeriesData
 from gcs.app.widgets.vehicle import STEP_BINDINGS
+from mission.actuators import pwm_us_to_duty_pct
 
 CHART_MIN_ROWS = 6  #: a chart's height at least (title, 4 rows of dots, the time axis)
 #: the charts, in order: key, title (with the unit)
 CHARTS = (("x", "x(t), m"), ("y", "y(t), m"), ("wheels", "wheel speed, m/s"),
-          ("attitude", "roll and pitch, °"), ("duty", "motor duty, (PWM − 1000 µs) / 1000 µs"))
+          ("attitude", "roll and pitch, °"), ("duty", "PWM duty, %"))
 
 
 def _style(n: int) -> str:
@@ -41,7 +42,7 @@ def chart_traces(series: Sequence[SeriesData], sysid: int | None) -> dict[str, t
     if s is not None and s.kind == "quad":
         traces["attitude"] = (Trace("roll", _style(0), s.t_s, tuple(map(math.degrees, s.roll_rad))),
                               Trace("pitch", _style(1), s.t_s, tuple(map(math.degrees, s.pitch_rad))))
-        traces["duty"] = tuple(Trace(f"m{n + 1}", _style(n), s.t_s, tuple((p - 1000.0) / 1000.0 for p in pwm))
+        traces["duty"] = tuple(Trace(f"m{n + 1}", _style(n), s.t_s, tuple(pwm_us_to_duty_pct(pwm).tolist()))
                                for n, pwm in enumerate(s.pwm_us))
     return traces
 
