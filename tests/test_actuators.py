@@ -57,3 +57,11 @@ def test_monotonic_and_clipped(a, b):
     lo, hi = sorted((a, b))
     assert wheel_speed_to_pwm_us(lo) <= wheel_speed_to_pwm_us(hi)
     assert abs(pwm_us_to_wheel_speed(wheel_speed_to_pwm_us(a))) <= WHEEL_FULL_SCALE_MPS
+
+
+def test_a_motor_pulse_width_is_its_duty_of_the_50_hz_period():
+    from mission.actuators import PWM_PERIOD_US, pwm_us_to_duty_pct
+
+    assert PWM_PERIOD_US == 20000.0
+    assert np.allclose(pwm_us_to_duty_pct([1000, 1500, 2000]), [5.0, 7.5, 10.0])  # (5.12): 5–10 %
+    assert np.isnan(pwm_us_to_duty_pct(0)) and np.isnan(pwm_us_to_duty_pct(np.nan))  # unused, unknown
