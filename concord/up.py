@@ -201,10 +201,15 @@ def run_app(session: Session) -> int:
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-        print("concord up: stopping the fleet and writing the run folder", flush=True)
+        c = session.coordinator
+        from gcs.coordinator import FINAL_STATES
+
+        session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
+        what = "the fleet" if session.listen is None else "the ground station"
+        print(f"{session.command}: stopping {what} and writing the run folder", flush=True)
         service.close()
     if session.coordinator is not None:
-        print(verdict_line(session.coordinator), flush=True)
+        print(verdict_line(session.coordinator, session.interrupted), flush=True)
     print(session.folder.path, flush=True)
     return session.code if session.code is not None else 1
 
@@ -615,7 +620,8 @@ class Session:
             if c is not None:
                 self._emit_events(time.monotonic())
                 if self.interrupted:
-                    self.say("interrupted: every vehicle process stopped")
+                    self.say("interrupted: every vehicle process stopped" if self.listen is None
+                             else "interrupted: the ground station stopped (the vehicles run on)")
                 reached = c.reached_at is not None
                 self._write_results()
                 self.say(verdict_line(c, self.interrupted))
