@@ -40,9 +40,9 @@ from tests.test_gcs_app import screen_text
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "examples" / "ch3-first-order.toml"  #: four robots: the quickest to start
 SPEEDUP = 10.0  #: for the attached fleet (its GCS-loss failsafe in half a wall second)
-#: the four-robot mission reaches consensus in about 13 simulated seconds: slow enough to
-#: pause it (and to lose a robot mid-mission) by hand
-MISSION_SPEEDUP = {"app": 2.0, "kill": 1.0}
+#: the four-robot mission reaches consensus in about 13 simulated seconds: at 1x slow enough
+#: to pause and abort it (and to lose a robot mid-mission) by hand
+MISSION_SPEEDUP = 1.0
 
 
 def wait_for(predicate, timeout_s: float, what: str, step_s: float = 0.05):
@@ -69,11 +69,10 @@ async def until(pilot, predicate, timeout_s: float, what: str):
 
 
 @pytest.fixture
-def live(request, tmp_path):
-    """A ``concord up`` session for the four-robot mission (at the speedup the test's
-    ``live`` parameter names in :data:`MISSION_SPEEDUP`), opened, under a LiveService (the
-    fleet starts on its worker); closed at teardown."""
-    session = Session(load_mission(MISSION), MISSION, speedup=MISSION_SPEEDUP[request.param],
+def live(tmp_path):
+    """A ``concord up`` session for the four-robot mission at :data:`MISSION_SPEEDUP`,
+    opened, under a LiveService (the fleet starts on its worker); closed at teardown."""
+    session = Session(load_mission(MISSION), MISSION, speedup=MISSION_SPEEDUP,
                       runs_dir=tmp_path / "runs",
                       gcs_port="free", api_ports="free", app=True)
     assert session.open() is None
@@ -94,7 +93,6 @@ def heard(service, n: int) -> bool:
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("live", ["app"], indirect=True)
 def test_the_app_runs_a_mission_on_real_vehicles(live):
     session, service = live
     app = make_app(service, refresh_hz=10.0)
@@ -129,7 +127,7 @@ def test_the_app_runs_a_mission_on_real_vehicles(live):
             text = screen_text(app)
             assert "x(t), m" in text and "wheel speed, m/s" in text, text
             await pilot.press("a")
-            await until(pilot, lambda: mission_state(service) in ("aborted", "done"), 20, "aborted")
+            await until(pilot, lambda: mission_state(service) == "aborted", 20, "aborted")
             await pilot.press("4")
             await pilot.pause(0.3)
             assert "abort" in screen_text(app).lower()
@@ -190,7 +188,6 @@ async def vehicle_actions(app, pilot, service) -> None:
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("live", ["kill"], indirect=True)
 def test_a_robot_killed_mid_mission_is_shown_lost_and_the_mission_goes_on(live):
     session, service = live
     wait_for(lambda: heard(service, 4), 60, "the four robots")
