@@ -654,9 +654,15 @@ class Session:
             summary["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped",
                                                                   "bad_crc", "tx_errors")}
         folder.write_json("summary.json", summary)
-        events = [e.as_dict() for e in c.events]
         if recorded:
-            folder.write_json("record.json", c.record())
+            record = c.record()
+        else:
+            record = {"mission": self.mission.name, "state": c.state, "states": list(c.states), "error": c.error,
+                      "events": [e.as_dict() for e in c.events]}
+        # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
+        record["clock"] = {"monotonic_s": time.monotonic(), "unix_s": time.time()}
+        folder.write_json("record.json", record)
+        if recorded:
             from concord.report import write_report
 
             try:
@@ -665,9 +671,6 @@ class Session:
                 self.warn(f"the figures could not be written: {error}")
             else:
                 self.say("figures: " + ", ".join(p.name for p in written))
-        else:
-            folder.write_json("record.json", {"mission": self.mission.name, "state": c.state, "error": c.error,
-                                              "events": events})
 
 
 __all__ = ["DEFAULT_MISSION", "Session", "add_up_parser", "default_mission_path", "status_line", "up_command",

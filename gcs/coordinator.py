@@ -334,6 +334,8 @@ class Coordinator:
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
         self.state = "idle"
+        #: every change of state after idle: wall time (the caller's ``now``), mission time, state
+        self.states: list[dict[str, Any]] = []
         self.error: str | None = None  #: why the run failed (state ``failed``)
         #: the log, oldest first
         self.events: list[CoordinatorEvent] = []
@@ -469,7 +471,8 @@ class Coordinator:
         if self.state != "idle":
             raise CoordinatorError(f"prepare: the coordinator is {self.state}, not idle")
         self._check_conditions(now)
-        self.state, self._stage_since = "preparing", now
+        self._enter(now, "preparing")
+        self._stage_since = now
         self._log(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
                   f"({self.mission.protocol}, mission id {self.mission_id})")
         for v in self.vehicles.values():
@@ -499,9 +502,9 @@ class Coordinator:
         """Every vehicle to HOLD: robots stop, quadrotors hover (the vehicles go PAUSED)."""
         if self.state != "running":
             raise CoordinatorError(f"pause: the coordinator is {self.state}, not running")
-        self.state = "paused"
         if not self.synchronous:
             self._paused_wall = now
+        self._enter(now, "paused")
         self._holding_since = None
         for v in self._present():
             self._set_mode(v, Mode.HOLD, now)
@@ -514,7 +517,7 @@ class Coordinator:
         if self._paused_wall is not None:
             self._clock_base += now - self._paused_wall
             self._paused_wall = None
-        self.state = "running"
+        self._enter(now, "running")
         for v in self._present():
             self._set_mode(v, Mode.CONSENSUS, now)
         self._log(now, "info", "resumed: every vehicle to CONSENSUS")
@@ -605,12 +608,18 @@ class Coordinator:
             self._log(now, "warning", "override: running although conditions fail: "
                       + ", ".join(c.source for c in failing))
 
+    def _enter(self, now: float, state: str) -> None:
+        """Change state, and record when (wall and mission time) in :attr:`states`."""
+        self.state = state
+        self.states.append({"wall_s": now, "t_s": self.mission_time(now), "state": state})
+
     def _log(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
         tau = self.mission_time(now) if now is not None else None
         self.events.append(CoordinatorEvent(now, tau, level, text, sysid))
 
     def _fail(self, now: float, text: str) -> None:
-        self.state, self.error = "failed", text
+        self.error = text
+        self._enter(now, "failed")
         self._log(now, "error", text)
 
     # --- preparing -----------------------------------------------------------------------------
@@ -709,7 +718,7 @@ class Coordinator:
         if not waiting:
             if self._takeoff_started is not None:
                 self._takeoff_s = self.speedup * (now - self._takeoff_started)
-            self.state = "ready"
+            self._enter(now, "ready")
             self._log(now, "info", "ready: every vehicle armed"
                       + (f", quadrotors at {height:g} m" if any(v.kind == "quad" for v in self.vehicles.values())
                          else ""))
@@ -751,7 +760,8 @@ class Coordinator:
 
     def _begin_start(self, now: float) -> None:
         self._check_conditions(now)
-        self.state, self._stage_since = "starting", now
+        self._enter(now, "starting")
+        self._stage_since = now
         self._setups_sent = True
         for v in self.vehicles.values():
             v.sent.pop("setup", None)
@@ -776,7 +786,7 @@ class Coordinator:
                            f"{self.timeouts.ready_wall_s:g} s ({said}; {self._why(v)})")
             return
         self._clock_base = now
-        self.state = "running"
+        self._enter(now, "running")
         self._record_next = 0.0
         for v in self.vehicles.values():
             self._set_mode(v, Mode.CONSENSUS, now)
@@ -1056,7 +1066,7 @@ class Coordinator:
         self._frozen = self.mission_time(now)
         if self.state in ("running", "paused") and self._frozen is not None:
             self._record(now, force=True)
-        self.state = state
+        self._enter(now, state)
         for v in self.vehicles.values():
             v.need_setup = False
             if final is not None:
@@ -1225,7 +1235,8 @@ class Coordinator:
 
     def record(self) -> dict[str, Any]:
         """Everything about the run, JSON-ready: the mission, the conditions, the override,
-        the times and positions, the samples, the protocol's events, broadcasts and the log."""
+        the state changes, the times and positions, the samples, the protocol's events,
+        broadcasts and the log."""
         run = self.run()
         return {
             "mission": self.mission.name,
@@ -1234,6 +1245,7 @@ class Coordinator:
             "mission_id": self.mission_id,
             "speedup": self.speedup,
             "state": self.state,
+            "states": list(self.states),
             "error": self.error,
             "override": self.override_used,
             "conditions": [c.as_dict() for c in self.conditions],

@@ -18,12 +18,12 @@ over the same window.
 The mission, when the folder has ``mission.toml``: name, protocol and duration from it;
 the conditions from ``conditions.json``; the coordinator's state, mission time, k, t_k,
 the graph, the broadcasts, the override, the error and the time consensus was declared
-from ``events.log``, ``record.json`` and ``summary.json``. The mission clock is
-rebuilt as the coordinator runs it: 0 at its "started" event, ``speedup`` mission
-seconds per recorded second (``run.json``), stopped while paused for the event-triggered
-protocol, frozen at the end; where 0 falls is read from the events' mission times (each
-line after the start carries one, written just after it happened, so the earliest start
-they imply is the closest). The disagreement is max‖x_i − x_j‖ over the mission's agents'
+from ``record.json`` and ``summary.json``. The state and the mission clock come from
+the coordinator's own record of its state changes (``states``: the wall and mission time
+of each), put on the tlog's clock by ``record.json``'s ``clock`` (a monotonic and a Unix
+reading taken together); between changes the clock runs at ``speedup`` mission seconds
+per recorded second (``run.json``) while running, and while paused for the synchronous
+protocols. The disagreement is max‖x_i − x_j‖ over the mission's agents'
 positions in the fleet model at each frame. The events are ``events.log``'s lines, each
 shown from its time (``concord up``'s periodic status lines are left out: they repeat
 what the mission view shows).
@@ -62,18 +62,6 @@ SERIES_POINTS = 200  #: rows of each vehicle's series, at most
 _MIN_RATE_SPAN_S = 0.5  #: a rate is measured over at least this long
 
 #: the coordinator's events that change its state (texts of gcs/coordinator.py's log)
-_STATE_EVENTS = (
-    (re.compile(r"preparing \d+ vehicles for "), "preparing"),
-    (re.compile(r"ready: every vehicle armed"), "ready"),
-    (re.compile(r"loading mission \d+ on every vehicle"), "starting"),
-    (re.compile(r"started: every vehicle to CONSENSUS"), "running"),
-    (re.compile(r"paused: every vehicle to HOLD"), "paused"),
-    (re.compile(r"resumed: every vehicle to CONSENSUS"), "running"),
-    (re.compile(r"mission done: "), "done"),
-    (re.compile(r"mission ended \(consensus not reached\)"), "expired"),
-    (re.compile(r"mission aborted: "), "aborted"),
-)
-_FINAL = frozenset({"done", "expired", "aborted", "failed"})
 #: a line of events.log: time, then as concord.up.progress_line writes an event — the
 #: mission time once started, the level unless info, the text
 _LINE = re.compile(r"(?P<when>\S+)  (?:(?P<tau> *-?\d+\.\d\d) )?(?:(?P<level>warning|error): )?(?P<text>.*)")
@@ -233,65 +221,48 @@ def _load_mission(path: Path) -> Any:
 
 
 class _Timeline:
-    """The coordinator's state and clock over recorded (Unix) time, rebuilt from the event
-    lines and the record (see the module docstring)."""
+    """The coordinator's state and clock over recorded (Unix) time, from the state changes
+    it recorded (``record.json``'s ``states``: wall time, mission time and state of each) put
+    on the tlog's clock by the pair of readings in ``record.json``'s ``clock``."""
 
-    def __init__(self, mission: Any, lines: list[_Line], record: dict, summary: dict, speedup: float) -> None:
+    def __init__(self, mission: Any, record: dict, summary: dict, speedup: float) -> None:
         self.speedup = speedup
         self.synchronous = mission.protocol in SYNCHRONOUS
         self.reached_at = summary.get("reached_at_s")
         self.error = record.get("error")
-        self.changes: list[tuple[float, str]] = []  #: (unix, state)
-        for line in lines:
-            if line.status:
-                continue
-            for pattern, state in _STATE_EVENTS:
-                if pattern.match(line.text):
-                    self.changes.append((line.unix_s, state))
-                    break
-            else:
-                if self.error and line.level == "error" and line.text == self.error:
-                    self.changes.append((line.unix_s, "failed"))
-        self._change_times = [u for u, _ in self.changes]
-        starts = [u for u, s in self.changes if s == "running"]
-        ends = [u for u, s in self.changes if s in _FINAL]
-        pauses = [u for u, s in self.changes if s == "paused"]
-        self.start_u = self.end_u = None
-        self.pauses: list[tuple[float, float]] = []  #: (from, to) unix, when the clock stops
-        self.frozen: float | None = None
-        if not starts:
-            return
-        first = starts[0]
-        self.end_u = next((u for u in ends if u >= first), None)
-        clock_stops = pauses[0] if pauses and not self.synchronous else math.inf
-        limit = min(clock_stops, self.end_u if self.end_u is not None else math.inf)
-        implied = [line.unix_s - line.mission_s / speedup for line in lines
-                   if line.mission_s is not None and first <= line.unix_s < limit]
-        self.start_u = min([first, *implied])
-        if not self.synchronous:
-            resumes = iter(u for u, s in self.changes if s == "running" and u > first)
-            for u in pauses:
-                self.pauses.append((u, next((r for r in resumes if r > u), math.inf)))
-        times = record.get("times") or []
-        if self.end_u is not None:
-            self.frozen = float(times[-1]) if times else self._clock(self.end_u)
+        clock = record.get("clock") or {}
+        states = record.get("states") or []
+        try:
+            offset = float(clock["unix_s"]) - float(clock["monotonic_s"]) if states else 0.0
+            #: (unix, mission time or None, state), in order
+            self.changes = [(float(c["wall_s"]) + offset, None if c["t_s"] is None else float(c["t_s"]),
+                             str(c["state"])) for c in states]
+        except (KeyError, TypeError, ValueError) as error:
+            raise ReplayError(f"{RECORD_NAME}: its states or clock are not what concord up writes ({error})") from None
+        self._times = [u for u, _, _ in self.changes]
+        #: when mission time 0 was (Unix), None if the mission never ran
+        self.start_u = next((u - tau / speedup for u, tau, state in self.changes
+                             if state == "running" and tau is not None), None)
+
+    def _last(self, unix: float) -> tuple[float, float | None, str] | None:
+        i = bisect_right(self._times, unix)
+        return self.changes[i - 1] if i else None
 
     def state(self, unix: float) -> str:
         """The coordinator's state at ``unix``."""
-        i = bisect_right(self._change_times, unix)
-        return self.changes[i - 1][1] if i else "idle"
-
-    def _clock(self, unix: float) -> float:
-        stopped = sum(max(0.0, min(unix, b) - a) for a, b in self.pauses if a < unix)
-        return max(0.0, self.speedup * (unix - self.start_u - stopped))
+        last = self._last(unix)
+        return last[2] if last is not None else "idle"
 
     def mission_time(self, unix: float) -> float | None:
-        """Mission time at ``unix`` (None before the start)."""
-        if self.start_u is None or unix < self.start_u:
+        """Mission time at ``unix`` (None before the start): it runs while running, and while
+        paused for the synchronous protocols (the event-triggered clock stops), and stays
+        where the run ended."""
+        last = self._last(unix)
+        if last is None or last[1] is None:
             return None
-        if self.end_u is not None and unix >= self.end_u:
-            return self.frozen
-        return self._clock(unix)
+        u, tau, state = last
+        runs = state == "running" or (state == "paused" and self.synchronous)
+        return tau + self.speedup * (unix - u) if runs else tau
 
 
 class _MissionView:
@@ -427,7 +398,7 @@ def load_run(folder: str | Path, frame_every_s: float | None = None,
     try:
         view = None
         if mission is not None:
-            view = _MissionView(mission, _Timeline(mission, lines, record, summary, speedup), record, conditions)
+            view = _MissionView(mission, _Timeline(mission, record, summary, speedup), record, conditions)
         return _frames(folder, frames, lines, mission, view, frame_every_s, series_every_s)
     except (KeyError, TypeError, ValueError, IndexError) as error:
         raise ReplayError(f"{folder}: the records do not fit together ({type(error).__name__}: {error})") from None

@@ -378,6 +378,14 @@ def test_pause_resume_and_abort():
     quad = world.vehicles[4].ap
     assert quad.mode is Mode.LAND and world.z(4) < 0.05 and not quad.armed
     assert any("abort" in line for line in world.log())
+    states = c.record()["states"]  # every change, with its wall and mission time
+    assert [s["state"] for s in states] == ["preparing", "ready", "starting", "running", "paused", "running",
+                                            "aborted"]
+    assert [s["t_s"] for s in states[:3]] == [None, None, None] and states[3]["t_s"] == 0.0
+    assert states[4]["t_s"] == pytest.approx(6.5, abs=0.1)  # paused 6.5 s in, resumed 2.5 s later:
+    assert states[5]["t_s"] == pytest.approx(9.0, abs=0.1)  # the synchronous clock runs on
+    walls = [s["wall_s"] for s in states]
+    assert walls == sorted(walls)
 
 
 # --- drop-outs --------------------------------------------------------------------------------------------
