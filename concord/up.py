@@ -603,6 +603,8 @@ class Session:
 
     def _finish(self) -> int:
         """Stop every process, close the link, write the run folder; the exit status."""
+        if self.interrupted and self.coordinator is not None:
+            self.coordinator.stop_clock(time.monotonic())
         self._stopping_processes = True
         try:
             if self.fleet is not None:

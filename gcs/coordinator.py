@@ -537,6 +537,12 @@ class Coordinator:
             if v.kind == "quad" and not v.lost:
                 v.land_at = now + hover_wall
 
+    def stop_clock(self, now: float) -> None:
+        """The ground station stops running the mission (the operator quit, a signal): the
+        mission clock stays where it is now; the state and the vehicles are left as they are."""
+        if self._frozen is None and self._clock_base is not None:
+            self._frozen = self.mission_time(now)
+
     def land(self, now: float) -> None:
         """Land every quadrotor where it is (LAND), e.g. after the mission is done."""
         for v in self.vehicles.values():

@@ -559,3 +559,14 @@ def test_mission_time_runs_at_the_speedup_and_the_coordinator_never_imports_the_
         Coordinator(mission, still, still, speedup=0.0)
     code = "import sys, gcs.coordinator; sys.exit(any(m == 'sitl' or m.startswith('sitl.') for m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_stopping_the_clock_freezes_mission_time_and_nothing_else():
+    """What concord up does when it is interrupted mid-mission: the times it logs while it
+    writes the run folder stay at the moment it stopped."""
+    world = started(example("ch3-first-order"))
+    c = world.coordinator
+    world.run(2.0)
+    before = c.mission_time(world.now)
+    c.stop_clock(world.now)
+    assert c.mission_time(world.now + 5.0) == before and c.state == "running"
