@@ -149,8 +149,9 @@ def sender(address, n: int, rate: float, seconds: float, signed: bool, conn) -> 
         s.close()
 
 
-class Station:
-    """The ground station's loop: poll, model update, tick every TICK_S. ``loop="select"``
+class Loop:
+    """A bare ground-station loop (no coordinator, unlike gcs.station.Station): poll, model
+    update, tick every TICK_S. ``loop="select"``
     wakes whenever the socket is readable (one datagram at a time when the traffic is
     light); ``loop="periodic"`` polls every POLL_S, taking what queued up in a batch."""
 
@@ -259,7 +260,7 @@ def bench_udp(n: int, rates: list[float], seconds: float, signed: bool, model: b
     ctx = mp.get_context("fork")
     for loop, rate in [(loop, rate) for loop in loops for rate in rates]:
         link = GcsLink("udpin:127.0.0.1:0", signing_key=KEY if signed else None, max_datagrams=4096)
-        station = Station(link, model=model, loop=loop)
+        station = Loop(link, model=model, loop=loop)
         ours, theirs = ctx.Pipe()
         proc = ctx.Process(target=sender, args=(link.address, n, rate, seconds, signed, theirs), daemon=True)
         proc.start()
@@ -354,7 +355,7 @@ def bench_real(n: int, speedup: float, seconds: float, loop: str) -> None:
     spec = FleetSpec.from_counts(quads, n - quads, speedup=speedup, gcs_port=FREE, api_ports=FREE)
     port = spec.vehicles[0].gcs_port
     link = GcsLink(f"udpin:127.0.0.1:{port}", max_datagrams=4096)
-    station = Station(link, loop=loop)
+    station = Loop(link, loop=loop)
     with Fleet(spec, ready_timeout_s=120):
         station.run(60, stop=lambda: len(link.stats) == n and all(s.frames > 100 for s in link.stats.values()))
         before = station.messages, {k: (s.frames, s.lost_frames) for k, s in link.stats.items()}
