@@ -324,7 +324,9 @@ class GcsLink:
     ----------
     listen
         ``udpin:HOST:PORT`` (default ``udpin:127.0.0.1:14550``; port 0 picks a free one,
-        see :attr:`address`) or ``udpout:HOST:PORT``.
+        see :attr:`address`) or ``udpout:HOST:PORT``; None for a link without a socket,
+        for recorded traffic: frames come only through :meth:`receive`, :meth:`tick`
+        keeps the statistics, and nothing is ever sent.
     signing_key
         The fleet's 32-byte MAVLink 2 signing secret, or None (no signing: signed and
         unsigned frames are accepted alike).
@@ -349,7 +351,7 @@ class GcsLink:
         The most datagrams one :meth:`poll` reads.
     """
 
-    def __init__(self, listen: str = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
+    def __init__(self, listen: str | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
                  system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
                  lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
                  wall: Callable[[], float] = time.monotonic, unix_time: Callable[[], float] = time.time,
@@ -359,7 +361,7 @@ class GcsLink:
         if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
             raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
         self.listen = listen
-        self.mode, host, port = parse_listen(listen)
+        self.mode, host, port = parse_listen(listen) if listen is not None else (None, None, None)
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
@@ -367,34 +369,11 @@ class GcsLink:
         self.signing_key = bytes(signing_key) if signing_key is not None else None
         self._wall, self._unix = wall, unix_time
         self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
-        try:
-            target = (socket.gethostbyname(host), port)
-        except OSError as error:
-            raise LinkError(f"{listen}: cannot resolve {host!r}: {error}") from None
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            if self.mode == "udpin":
-                self.sock.bind(target)
-            else:
-                self.sock.bind(("127.0.0.1" if target[0].startswith("127.") else "0.0.0.0", 0))
-        except OSError as error:
-            self.sock.close()
-            raise LinkError(f"{listen}: {error.strerror or error}") from None
-        self.sock.setblocking(False)
-        for option, value in ((socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES), (socket.SO_SNDBUF, 1 << 20)):
-            try:
-                self.sock.setsockopt(socket.SOL_SOCKET, option, value)
-            except OSError:
-                pass
-        #: the receive queue the kernel granted, bytes (Linux: capped by net.core.rmem_max; it
-        #: holds about this / 1000 datagrams of telemetry, i.e. how long a poll may be late)
-        self.receive_buffer_bytes = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-            self._ancillary = True
-        except OSError:
-            self._ancillary = False
-        self._targets: list[tuple[str, int]] = [target] if self.mode == "udpout" else []
+        if listen is None:  # no socket: frames come by receive(), nothing is sent
+            self.sock, self._ancillary, self._targets = None, False, []
+            self.receive_buffer_bytes = 0
+        else:
+            self._open(listen, host, port)
         self._signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
         if self.signing_key is not None:
             self._signing.secret_key = self.signing_key
@@ -423,21 +402,59 @@ class GcsLink:
 
     # --- the socket ----------------------------------------------------------------------
 
+    def _open(self, listen: str, host: str, port: int) -> None:
+        """Open and bind the socket for ``listen``."""
+        try:
+            target = (socket.gethostbyname(host), port)
+        except OSError as error:
+            raise LinkError(f"{listen}: cannot resolve {host!r}: {error}") from None
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            if self.mode == "udpin":
+                self.sock.bind(target)
+            else:
+                self.sock.bind(("127.0.0.1" if target[0].startswith("127.") else "0.0.0.0", 0))
+        except OSError as error:
+            self.sock.close()
+            raise LinkError(f"{listen}: {error.strerror or error}") from None
+        self.sock.setblocking(False)
+        for option, value in ((socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES), (socket.SO_SNDBUF, 1 << 20)):
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, option, value)
+            except OSError:
+                pass
+        #: the receive queue the kernel granted, bytes (Linux: capped by net.core.rmem_max; it
+        #: holds about this / 1000 datagrams of telemetry, i.e. how long a poll may be late)
+        self.receive_buffer_bytes = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
+            self._ancillary = True
+        except OSError:
+            self._ancillary = False
+        self._targets = [target] if self.mode == "udpout" else []
+
+
     @property
     def address(self) -> tuple[str, int]:
         """Where the socket is bound (host, port): a port 0 in ``listen`` shows here."""
-        return self.sock.getsockname()
+        return self._socket().getsockname()
 
     def fileno(self) -> int:
         """The socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
-        return self.sock.fileno()
+        return self._socket().fileno()
+
+    def _socket(self) -> socket.socket:
+        if self.sock is None:
+            raise LinkError("this link has no socket (made with listen=None, for recorded traffic)")
+        return self.sock
 
     def close(self) -> None:
         """Close the socket, and the tlog if this link opened it (else flush it). Safe twice."""
         if self.closed:
             return
         self.closed = True
-        self.sock.close()
+        if self.sock is not None:
+            self.sock.close()
         if self.tlog is not None:
             if self._owns_tlog:
                 self.tlog.close()
@@ -457,7 +474,7 @@ class GcsLink:
         most ``max_datagrams`` datagrams (:attr:`more` says whether it stopped there).
         Never blocks, never raises for anything a peer sent."""
         out: list[tuple[int, Any]] = []
-        if self.closed:
+        if self.closed or self.sock is None:
             return out
         if self.signing_key is not None:
             self._refresh_signing()
@@ -739,6 +756,8 @@ class GcsLink:
             self._signing.timestamp = stamp
 
     def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_Vehicle]) -> bool:
+        if self.sock is None:  # a link for recorded traffic never sends
+            return False
         codec = peer.codec
         try:
             frame = msg.pack(codec)

@@ -8,12 +8,10 @@ The vehicles. The vehicles' frames of ``traffic.tlog`` (those from system 255, t
 station's own, are skipped) go, at their recorded times, into a real
 :class:`gcs.fleet_model.FleetModel`, and a real :class:`gcs.station.Station` (no
 coordinator) makes each snapshot's vehicle rows and, every ``series_every_s``, the plots'
-series. The link beside them is :class:`_ReplayLink`, not a :class:`gcs.link.GcsLink`:
-a GcsLink needs a socket, and its ``tick()`` — which is what keeps the statistics the
-station reads (rate, loss, lost) up to date — sends our HEARTBEAT to every vehicle it has
-heard; a replay must never send. The stand-in decodes the frames with the dialect's
-pymavlink parser and keeps those statistics (:class:`gcs.link.LinkStats`) the same way
-over the same window.
+series. The frames reach the model through a :class:`gcs.link.GcsLink` made without a
+socket (``listen=None``): its :meth:`~gcs.link.GcsLink.receive` decodes them as the live
+link does and its ``tick`` keeps the statistics the station reads (rate, loss, lost), and
+it never sends.
 
 The mission, when the folder has ``mission.toml``: name, protocol and duration from it;
 the conditions from ``conditions.json``; the coordinator's state, mission time, k, t_k,
@@ -49,17 +47,15 @@ from typing import Any
 import numpy as np
 
 from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData
-from gcs.link import GCS_SYSTEM_ID, LATE_WINDOW, LOST_AFTER_S, RATE_WINDOW_S, LinkStats
+from gcs.link import GCS_SYSTEM_ID, GcsLink
 from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
 from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station
-from mission.dialect import concord as mavlink
 from mission.dialect.protocols import SYNCHRONOUS
 
 RECORD_NAME = "record.json"
 FRAME_EVERY_S = 0.25  #: default simulated seconds between frames (recorded seconds × the run's speedup)
 SERIES_EVERY_S = 2.0  #: default simulated seconds between the plots' series
 SERIES_POINTS = 200  #: rows of each vehicle's series, at most
-_MIN_RATE_SPAN_S = 0.5  #: a rate is measured over at least this long
 
 #: the coordinator's events that change its state (texts of gcs/coordinator.py's log)
 #: a line of events.log: time, then as concord.up.progress_line writes an event — the
@@ -104,63 +100,6 @@ class _Line:
     level: str
     text: str
     status: bool  #: one of concord up's status lines, not an event
-
-
-class _ReplayLink:
-    """What :class:`gcs.station.Station` reads of a link (``stats``), from recorded frames:
-    :meth:`receive` decodes one, :meth:`tick` brings rates, losses and the lost flags up to
-    date, as :class:`gcs.link.GcsLink` does, without a socket and without sending."""
-
-    def __init__(self, lost_after_s: float = LOST_AFTER_S) -> None:
-        self.lost_after_s = float(lost_after_s)
-        self.stats: dict[int, LinkStats] = {}
-        self.bad_frames = 0  #: frames that did not decode
-        self._codec = mavlink.MAVLink(None)
-        self._seqs: dict[tuple[int, int], int] = {}  #: (sysid, compid) → last seq
-        self._window: dict[int, deque[tuple[float, int]]] = {}  #: sysid → (time, frames lost before it)
-
-    def receive(self, frame: bytes, now: float) -> tuple[int, Any] | None:
-        """Decode one recorded frame and count it; (sysid, message), or None if it does not decode."""
-        try:
-            msg = self._codec.decode(bytearray(frame))
-        except Exception:  # noqa: BLE001 (a damaged recording: count it, never raise)
-            self.bad_frames += 1
-            return None
-        header = msg.get_header()
-        sysid = header.srcSystem
-        st = self.stats.get(sysid)
-        if st is None:
-            st = self.stats[sysid] = LinkStats(sysid=sysid, address=("replay", 0), first_seen=now, last_heard=now)
-            self._window[sysid] = deque()
-        key = (sysid, header.srcComponent)
-        last = self._seqs.get(key)
-        gap = 0 if last is None else (header.seq - last - 1) & 0xFF
-        if gap < 0x100 - LATE_WINDOW:  # ahead (by gap frames lost) or next; else late or a duplicate
-            self._seqs[key] = header.seq
-        else:
-            gap = 0
-        st.lost_frames += gap
-        st.frames += 1
-        st.last_heard = now
-        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
-            st.heartbeats += 1
-            st.last_heartbeat = now
-        self._window[sysid].append((now, gap))
-        return sysid, msg
-
-    def tick(self, now: float) -> None:
-        """Rates and losses over the last RATE_WINDOW_S, heartbeat ages and lost flags at ``now``."""
-        for sysid, st in self.stats.items():
-            window = self._window[sysid]
-            while window and now - window[0][0] > RATE_WINDOW_S:
-                window.popleft()
-            span = min(RATE_WINDOW_S, now - st.first_seen)
-            frames, lost = len(window), sum(g for _, g in window)
-            st.rate_hz = frames / span if span >= _MIN_RATE_SPAN_S else 0.0
-            st.loss_pct = 100.0 * lost / (frames + lost) if lost else 0.0
-            since = st.first_seen if st.last_heartbeat is None else st.last_heartbeat
-            st.last_heartbeat_age_s = math.inf if st.last_heartbeat is None else now - st.last_heartbeat
-            st.lost = now - since > self.lost_after_s
 
 
 def _read_json(path: Path) -> Any:
@@ -411,7 +350,7 @@ def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line],
 
     times = [u for u, _ in frames] + [line.unix_s for line in lines]
     t0, t1 = min(times), max(times)
-    link, model = _ReplayLink(), FleetModel()
+    link, model = GcsLink(None), FleetModel()
     station = Station(link, model, mission=mission)
     events = _event_rows(lines, t0)
     event_times = [line.unix_s for line in lines if not line.status]
@@ -424,9 +363,9 @@ def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line],
         now = float(now)
         unix = t0 + now
         while fed < len(frames) and frames[fed][0] <= unix:
-            got = link.receive(frames[fed][1], frames[fed][0] - t0)
-            if got is not None:
-                model.update(got[0], got[1], frames[fed][0] - t0)
+            at, frame = frames[fed][0] - t0, frames[fed][1]
+            for sysid, msg in link.receive(frame, ("tlog", _source_system(frame)), at):
+                model.update(sysid, msg, at)
             fed += 1
         link.tick(now)
         snap = station.snapshot(now)
