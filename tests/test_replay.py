@@ -134,16 +134,22 @@ def test_broken_folders_are_one_clear_error(run_dir, tmp_path):
 def test_the_app_plays_the_run_back_at_80x24(replay):
     now = [0.0]
     service = RecordedService(replay.frames, clock=lambda: now[0])
-    now[0] = replay.duration_s + 1.0  # at the end
 
     async def script(app, pilot):
         text = await view(app, pilot, "1")
         for sysid in ROBOTS:
             assert f"  {sysid} rover " in text
+        # the map as the mission starts: at the end the robots have met, and one's label
+        # may cover another's on 80 columns
+        t_s, start, _ = next(f for f in replay.frames if f[1].mission.state == "running")
+        now[0] = t_s - replay.frames[0][0]
+        await pilot.pause(0.3)
         text = await view(app, pilot, "2")
-        for v in replay.frames[-1][1].vehicles:  # heading arrow + id
+        for v in start.vehicles:  # heading arrow + id
             assert f"{heading_glyph(v.heading_rad)}{v.sysid}" in text
         assert "robot Ø 0.34 m" in text
+        now[0] = replay.duration_s + 1.0  # at the end
+        await pilot.pause(0.3)
         text = await view(app, pilot, "3")
         for part in ("ch3-first-order", "sampled-first-order", "done", "✓ Theorem 3.1", "✓ Lemma 3.1",
                      "graph G"):
