@@ -53,14 +53,14 @@ class StationError(Exception):
     """An action the station cannot take now; the message is for the operator."""
 
 
-def link_event_text(kind: str, sysid: int, detail: str, mission: Any = None) -> str:
+def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, Any] | None = None) -> str:
     """One line for a :class:`gcs.link.LinkEvent`, naming the vehicle's kind when the
-    mission has it."""
-    agent = {a.id: a for a in mission.agents}.get(sysid) if mission is not None else None
+    mission's ``agents`` (id → agent; None: no mission) have it."""
+    agent = agents.get(sysid) if agents is not None else None
     if agent is not None:
         who = f"vehicle {sysid} ({agent.kind})"
     else:
-        who = f"system {sysid}" + (" (not in the mission)" if mission is not None else "")
+        who = f"system {sysid}" + (" (not in the mission)" if agents is not None else "")
     what = {"new": "heard on the GCS link", "lost": "link lost", "recovered": "link recovered"}[kind]
     return f"{who}: {what}" + (f", {detail}" if detail else "")
 
@@ -84,6 +84,8 @@ class Station:
     def __init__(self, link: Any, model: Any, coordinator: Any = None, *, mission: Any = None) -> None:
         self.link, self.model, self.coordinator = link, model, coordinator
         self.mission = mission if mission is not None else getattr(coordinator, "mission", None)
+        #: the mission's agents by id (None without a mission)
+        self.agents = {a.id: a for a in self.mission.agents} if self.mission is not None else None
         self.events: list[EventRow] = []
         self._merged = 0  #: coordinator events already in the log
         self._repeats: dict[tuple, float] = {}  #: a vehicle's warning without its numbers → when last logged
@@ -140,7 +142,7 @@ class Station:
         self._next_tick = now + TICK_S
         for event in link.tick(now):
             level = "warning" if event.kind == "lost" else "info"
-            self.note(now, link_event_text(event.kind, event.sysid, event.detail, self.mission),
+            self.note(now, link_event_text(event.kind, event.sysid, event.detail, self.agents),
                       level=level, sysid=event.sysid)
 
     def step(self, now: float) -> None:
@@ -187,10 +189,9 @@ class Station:
     def _row(self, sysid: int, now: float) -> VehicleRow:
         v = self.model.vehicles.get(sysid)
         st = self.link.stats.get(sysid)
-        link = {} if st is None else {"link_age_s": now - st.last_heartbeat if st.last_heartbeat is not None
-                                      else math.inf, "loss_pct": st.loss_pct, "rate_hz": st.rate_hz,
-                                      "lost": st.lost}
-        agent = {a.id: a for a in self.mission.agents}.get(sysid) if self.mission is not None else None
+        link = {} if st is None else {"link_age_s": st.last_heartbeat_age_s, "loss_pct": st.loss_pct,
+                                      "rate_hz": st.rate_hz, "lost": st.lost}
+        agent = self.agents.get(sysid) if self.agents is not None else None
         kind = (v.kind if v is not None else None) or (agent.kind if agent is not None else None)
         diameter = ROBOT_DIAMETER_M if kind == "rover" else None
         if v is None:
