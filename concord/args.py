@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from gcs.launcher import FREE
 
@@ -23,6 +24,12 @@ class OneLineParser(argparse.ArgumentParser):
         if extras:
             self.error(f"unrecognized arguments: {' '.join(extras)}")
         return namespace, extras
+
+
+def fail(prog: str, message: str, code: int = 2) -> int:
+    """Print ``PROG: error: MESSAGE`` as one line on stderr; ``code``, the exit status."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    return code
 
 
 def speedup_arg(text: str) -> float:

@@ -14,11 +14,10 @@ losing its heartbeat, go into their GCS-loss failsafe.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-from concord.args import speedup_arg
-from concord.up import DEFAULT_RUNS_DIR, Session, on_terminal, run_app, session_inputs
+from concord.args import fail
+from concord.up import Session, add_session_arguments, on_terminal, run_app, session_inputs
 
 _PROG = "concord gcs"
 
@@ -37,20 +36,10 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
     gcs.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ADDR",
                      help=f"where to listen, udpin:HOST:PORT (default {DEFAULT_LISTEN})")
     gcs.add_argument("--mission", metavar="FILE.toml", help="a consensus mission to run on the vehicles")
-    gcs.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X",
-                     help="the fleet's simulated seconds per wall second (default 1)")
-    gcs.add_argument("--override", action="store_true",
-                     help="allow the mission to start even if its conditions fail (recorded)")
-    gcs.add_argument("--signing-key", metavar="FILE", help="the fleet's MAVLink 2 signing key file (64 hex digits)")
-    gcs.add_argument("--runs-dir", default=DEFAULT_RUNS_DIR, metavar="DIR",
-                     help=f"where the run folder DIR/<UTC timestamp>/ is made (default ./{DEFAULT_RUNS_DIR})")
+    add_session_arguments(gcs)
     gcs.set_defaults(run=gcs_command)
     return gcs
 
-
-def _fail(message: str) -> int:
-    print(f"{_PROG}: error: {message}", file=sys.stderr)
-    return 2
 
 
 def gcs_command(args: argparse.Namespace) -> int:
@@ -61,14 +50,14 @@ def gcs_command(args: argparse.Namespace) -> int:
     try:
         parse_listen(args.listen)
     except LinkError as error:
-        return _fail(f"--listen: {error}")
+        return fail(_PROG, f"--listen: {error}")
     path = Path(args.mission) if args.mission is not None else None
     try:
         mission, key, runs_dir = session_inputs(args, path)
     except ValueError as error:
-        return _fail(str(error))
+        return fail(_PROG, str(error))
     if not on_terminal():
-        return _fail("the terminal app needs a terminal (stdin and stdout); "
+        return fail(_PROG, "the terminal app needs a terminal (stdin and stdout); "
                      "for a headless run use concord up --headless")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       signing_key=key, app=True, listen=args.listen, command=_PROG)

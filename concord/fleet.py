@@ -17,7 +17,7 @@ import signal
 import sys
 import threading
 
-from concord.args import OneLineParser, port_choice_arg, speedup_arg
+from concord.args import OneLineParser, fail, port_choice_arg, speedup_arg
 from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
 from mission import ports
 from mission.vehicle_args import parse_param
@@ -93,11 +93,6 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
     up.set_defaults(run=fleet_up)
 
 
-def _fail(message: str) -> int:
-    """Print a one-line error and return exit status 2."""
-    print(f"{_PROG}: error: {message}", file=sys.stderr)
-    return 2
-
 
 def _plan(args: argparse.Namespace) -> FleetSpec | int:
     """The fleet plan of ``args``, or exit status 2 after saying what is wrong."""
@@ -110,23 +105,23 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
         "api_ports": args.api_ports,
     }
     if args.signing_key is not None and not os.path.isfile(args.signing_key):
-        return _fail(f"--signing-key: no such file: {args.signing_key}")
+        return fail(_PROG, f"--signing-key: no such file: {args.signing_key}")
     try:
         if args.mission is not None:
             if args.quads or args.rovers:
-                return _fail("give either --mission FILE or --quads/--rovers, not both")
+                return fail(_PROG, "give either --mission FILE or --quads/--rovers, not both")
             from mission.missionfile import MissionError, load_mission
 
             try:
                 mission = load_mission(args.mission)
             except MissionError as error:
-                return _fail(f"invalid mission: {error}")
+                return fail(_PROG, f"invalid mission: {error}")
             return FleetSpec.from_mission(mission, **common)
         if args.quads + args.rovers == 0:
-            return _fail("no vehicles: give --quads N and/or --rovers M, or --mission FILE")
+            return fail(_PROG, "no vehicles: give --quads N and/or --rovers M, or --mission FILE")
         return FleetSpec.from_counts(args.quads, args.rovers, **common)
     except FleetError as error:
-        return _fail(str(error))
+        return fail(_PROG, str(error))
 
 
 def fleet_up(args: argparse.Namespace) -> int:

@@ -17,6 +17,8 @@ import math
 import sys
 from pathlib import Path
 
+from concord.args import fail
+
 _PROG = "concord replay"
 
 
@@ -50,10 +52,6 @@ def add_replay_parser(commands: argparse._SubParsersAction) -> argparse.Argument
     return replay
 
 
-def _fail(message: str) -> int:
-    print(f"{_PROG}: error: {message}", file=sys.stderr)
-    return 2
-
 
 def describe(replay) -> str:
     """One line: the mission (if any), the vehicles, how long the recording is."""
@@ -78,10 +76,10 @@ def replay_command(args: argparse.Namespace) -> int:
     try:
         replay = load_run(Path(args.run_dir))
     except ReplayError as error:
-        return _fail(str(error))
+        return fail(_PROG, str(error))
     print(describe(replay), flush=True)
     if not (sys.stdin.isatty() and sys.stdout.isatty()):
-        return _fail("the terminal app needs a terminal (stdin and stdout)")
+        return fail(_PROG, "the terminal app needs a terminal (stdin and stdout)")
     make_app(RecordedService(replay.frames, speed=args.speed)).run()
     return 0
 

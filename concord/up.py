@@ -67,7 +67,7 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any, TextIO
 
-from concord.args import port_choice_arg, speedup_arg
+from concord.args import fail, port_choice_arg, speedup_arg
 from mission import ports
 from mission.vehicle_args import read_signing_key
 
@@ -104,17 +104,10 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
     )
     up.add_argument("mission", nargs="?", metavar="MISSION.toml",
                     help=f"mission file (default: the embedded {DEFAULT_MISSION})")
-    up.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X",
-                    help="simulated seconds per wall second (default 1)")
     up.add_argument("--headless", action="store_true",
                     help="no terminal app: run the mission to its end with progress lines, the run "
                     "folder's path last")
-    up.add_argument("--runs-dir", default=DEFAULT_RUNS_DIR, metavar="DIR",
-                    help=f"where the run folder DIR/<UTC timestamp>/ is made (default ./{DEFAULT_RUNS_DIR})")
-    up.add_argument("--override", action="store_true",
-                    help="run the mission even if its convergence conditions fail (recorded)")
-    up.add_argument("--signing-key", metavar="FILE",
-                    help="MAVLink 2 signing key file (64 hex digits) for the vehicles and the ground station")
+    add_session_arguments(up)
     up.add_argument("--gcs-port", type=port_choice_arg, default=ports.GCS_PORT, metavar="PORT|free",
                     help=f"UDP port the ground station listens on and every vehicle sends to "
                     f"(default {ports.GCS_PORT}); free: pick a free one")
@@ -124,10 +117,18 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
     return up
 
 
-def _fail(message: str, code: int = 2) -> int:
-    """Print a one-line error and return ``code``."""
-    print(f"{_PROG}: error: {message}", file=sys.stderr)
-    return code
+
+def add_session_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags every ground-station session takes (``concord up``, ``concord gcs``):
+    --speedup, --runs-dir, --override, --signing-key; :func:`session_inputs` reads them."""
+    parser.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X",
+                        help="simulated seconds per wall second, the vehicles' (default 1)")
+    parser.add_argument("--runs-dir", default=DEFAULT_RUNS_DIR, metavar="DIR",
+                        help=f"where the run folder DIR/<UTC timestamp>/ is made (default ./{DEFAULT_RUNS_DIR})")
+    parser.add_argument("--override", action="store_true",
+                        help="run the mission even if its convergence conditions fail (recorded)")
+    parser.add_argument("--signing-key", metavar="FILE",
+                        help="MAVLink 2 signing key file (64 hex digits) of the vehicles and the ground station")
 
 
 def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Any, bytes | None, Path]:
@@ -165,7 +166,7 @@ def up_command(args: argparse.Namespace) -> int:
     try:
         mission, key, runs_dir = session_inputs(args, path)
     except ValueError as error:
-        return _fail(str(error))
+        return fail(_PROG, str(error))
     headless = args.headless
     if not headless and not on_terminal():
         print(NO_APP_LINE, flush=True)
@@ -360,7 +361,7 @@ class Session:
         if self.app:
             self.say(text, level="warning")
             return
-        print(f"{_PROG}: {text}", file=sys.stderr, flush=True)
+        print(f"{self.command}: {text}", file=sys.stderr, flush=True)
         if self.folder is not None:
             self.folder.log_event(text)
 
@@ -448,7 +449,7 @@ class Session:
                                                           api_ports=self.api_ports,
                                                           signing_key=self.signing_key_file)
             except FleetError as error:
-                return _fail(str(error))
+                return fail(self.command, str(error))
             gcs_port = spec.vehicles[0].gcs_port
             listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
             info.update(default_mission=self.default, gcs_port=gcs_port, vehicles=[
@@ -459,7 +460,7 @@ class Session:
         try:
             self.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info)
         except OSError as error:
-            return _fail(f"cannot make a run folder in {self.runs_dir}: {error}", 1)
+            return fail(self.command, f"cannot make a run folder in {self.runs_dir}: {error}", 1)
         try:
             self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
                                 heartbeat_period_s=1.0 / self.speedup)
