@@ -183,6 +183,7 @@ def run_app(session: Session) -> int:
     the app stops every process and writes the run folder, whose path is printed last
     (after the verdict). SIGTERM and SIGHUP quit the app as q does."""
     from gcs.app import make_app
+    from gcs.coordinator import FINAL_STATES
     from gcs.live import LiveService
 
     code = session.open()
@@ -203,8 +204,6 @@ def run_app(session: Session) -> int:
         for s, handler in previous.items():
             signal.signal(s, handler)
         c = session.coordinator
-        from gcs.coordinator import FINAL_STATES
-
         session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
         what = "the fleet" if session.listen is None else "the ground station"
         print(f"{session.command}: stopping {what} and writing the run folder", flush=True)
@@ -352,8 +351,9 @@ class Session:
             if self.folder is not None:
                 self.folder.log_event(text)
             return
-        self.station.note(time.monotonic(), text, level=level)
-        self._emit_events(time.monotonic())
+        now = time.monotonic()
+        self.station.note(now, text, level=level)
+        self._emit_events(now)
 
     def warn(self, text: str) -> None:
         """A problem: one line on stderr (headless) or a warning in the app's event log,

@@ -32,6 +32,7 @@ from pymavlink import mavutil
 
 from concord.up import Session
 from gcs.app import make_app
+from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
 from mission.missionfile import load_mission
@@ -170,6 +171,7 @@ async def vehicle_actions(app, pilot, service) -> None:
     await until(pilot, lambda: dict(row(service, 2).params)[name] == int(value) + 1, 10, f"{name} set")
     await pilot.press("o")  # the mode picker
     await pilot.pause(0.2)
+    assert isinstance(app.screen, ModePicker) and "vehicle 2: mode" in screen_text(app)
     labels = [line.strip() for line in screen_text(app).splitlines()]
     assert any("RTL" in line for line in labels)
     await pilot.press("escape", "h")  # return to launch

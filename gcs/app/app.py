@@ -26,6 +26,7 @@ SERIES_POINTS = 200  #: rows asked for per vehicle
 #: the views: tab id, title, key
 VIEWS = (("fleet", "Fleet", "1"), ("map", "Map", "2"), ("mission", "Mission", "3"), ("events", "Events", "4"),
          ("plots", "Plots", "5"), ("vehicle", "Vehicle", "6"))
+TABS = tuple(tab for tab, _, _ in VIEWS)  #: the tab ids, in order
 
 
 def speed_text(speed: float) -> str:
@@ -142,7 +143,7 @@ class ConcordApp(App):
         if everyone:
             self._hidden_at = now
         active = self.tabs.active
-        for (tab, _, _), widget in zip(VIEWS, self.views):
+        for tab, widget in zip(TABS, self.views):
             if widget is not self.plots and (everyone or tab == active):
                 self._show(widget, snap)
         if self.selected is None and self.fleet_table.selected_sysid is not None:
@@ -272,7 +273,7 @@ class ConcordApp(App):
         """Show one view (and focus it, so its keys — the tables' arrows — work)."""
         self.tabs.active = tab
         self._view_shown(tab)
-        self.views[[v[0] for v in VIEWS].index(tab)].focus()
+        self.views[TABS.index(tab)].focus()
 
     def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
         """A tab picked by key or mouse: its view draws the latest snapshot at once."""
@@ -281,8 +282,8 @@ class ConcordApp(App):
     def _view_shown(self, tab: str | None) -> None:
         if tab == "plots":
             self.poll_series()
-        elif tab in [v[0] for v in VIEWS]:
-            self._show(self.views[[v[0] for v in VIEWS].index(tab)], self.snapshot)
+        elif tab in TABS:
+            self._show(self.views[TABS.index(tab)], self.snapshot)
 
     def get_system_commands(self, screen: Screen) -> Iterable[SystemCommand]:
         """Textual's own commands, then every action and view of the app."""
