@@ -21,6 +21,9 @@ Reported:
 - key-press-to-redraw latency, median and worst (issue 5's target: < 100 ms at 50);
 - one snapshot's build time on the worker (what the worker spends 10 times a second).
 
+With ``--no-app`` the worker runs alone (no keys, no app): its CPU is what the station's
+loop costs.
+
 Issue 5's other targets are in ``bench_gcs_link.py``: ≥ 20 000 frames/s ingested on one
 core (its part 2) and a sample broadcast reaching 50 vehicles within 5 ms (its part 4).
 """
@@ -91,7 +94,17 @@ async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]
     return latencies
 
 
-def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float) -> None:
+def _without_app(service, seconds: float, n: int) -> list[tuple[str, float]]:
+    """Wait until ``n`` vehicles show, then let the worker run alone for ``seconds``."""
+    deadline = time.monotonic() + 60
+    while len(service.snapshot().vehicles) < n and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(seconds)
+    return []
+
+
+def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float,
+            app: bool = True) -> None:
     """One fleet size: start the vehicles, run the ground station and its app, print a line."""
     with tempfile.TemporaryDirectory() as runs:
         fleet = proc = ours = None
@@ -121,11 +134,11 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
             assert ours.recv() == "ready"
             ours.send("go")
         service = LiveService(session)
-        app = make_app(service)
         link = session.link
         before = dict(link.counters), time.process_time(), time.perf_counter()
         try:
-            latencies = asyncio.run(_drive(app, service, seconds, n))
+            latencies = asyncio.run(_drive(make_app(service), service, seconds, n)) if app else \
+                _without_app(service, seconds, n)
             counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
             seq_lost = sum(s.lost_frames for s in link.stats.values())
             station = session.station
@@ -145,10 +158,12 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
     kernel = counters["kernel_dropped"] - before[0]["kernel_dropped"]
     lat = sorted(1000 * x for _, x in latencies)
     by_view = {tab: max(1000 * x for t, x in latencies if t == tab) for tab in dict.fromkeys(t for t, _ in latencies)}
+    keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
+            else f"{'-':>9} {'-':>8} {'-':>6}")
     print(f"{n:4d} {'real' if real else 'synthetic':9} {frames / span:10,.0f} {seq_lost:8d} {kernel:7d} "
-          f"{100 * (cpu - before[1]) / span:7.1f}% {statistics.median(lat):9.1f} {lat[-1]:8.1f} "
-          f"{len(lat):6d} {snap_ms:9.2f}   worst by view: "
-          + " ".join(f"{tab} {ms:.0f}" for tab, ms in by_view.items()), flush=True)
+          f"{100 * (cpu - before[1]) / span:7.1f}% {keys} {snap_ms:9.2f}"
+          + ("   worst by view: " + " ".join(f"{tab} {ms:.0f}" for tab, ms in by_view.items()) if lat else ""),
+          flush=True)
 
 
 def main() -> None:
@@ -159,6 +174,8 @@ def main() -> None:
     parser.add_argument("--rate-per-vehicle", type=float, default=50.0, help="synthetic frames/s per vehicle")
     parser.add_argument("--real", action="store_true", help="real concord sitl processes (half quads)")
     parser.add_argument("--speedup", type=float, default=1.0, help="the real vehicles' speedup")
+    parser.add_argument("--no-app", action="store_true",
+                        help="the session and its LiveService worker alone: what the worker costs")
     args = parser.parse_args()
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs; app at 200x50, a key every "
           f"{PRESS_EVERY_S} s for {args.seconds:g} s")
@@ -166,7 +183,7 @@ def main() -> None:
           f"{'key→draw':>9} {'worst':>8} {'keys':>6} {'snap ms':>9}")
     print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8}")
     for n in (int(x) for x in args.vehicles.split(",")):
-        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup)
+        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app)
 
 
 if __name__ == "__main__":
