@@ -15,7 +15,7 @@ import math
 import os
 import signal
 import sys
-import threading
+import time
 
 from concord.args import OneLineParser, fail, port_choice_arg, speedup_arg
 from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
@@ -23,6 +23,7 @@ from mission import ports
 from mission.vehicle_args import parse_param
 
 _PROG = "concord fleet up"
+_WATCH_S = 0.1  # how often the launcher looks for a stop signal or an empty fleet, s
 
 
 def _count(text: str) -> int:
@@ -129,11 +130,13 @@ def fleet_up(args: argparse.Namespace) -> int:
     spec = _plan(args)
     if isinstance(spec, int):
         return spec
-    stop = threading.Event()
+    stop_signals: list[int] = []
     starting = True
 
     def on_signal(signum: int, frame) -> None:
-        stop.set()
+        # Only a list append here: a handler that takes a lock (Event.set) can run while
+        # the main thread holds that same lock, and then never returns.
+        stop_signals.append(signum)
         if starting:
             raise KeyboardInterrupt
 
@@ -174,10 +177,11 @@ def fleet_up(args: argparse.Namespace) -> int:
             f"at {spec.vehicles[0].speedup:g}x; Ctrl-C stops them all",
             flush=True,
         )
-        while not stop.wait(0.5):
+        while not stop_signals:
             if not fleet.running:
                 print(f"{_PROG}: every vehicle has exited", file=sys.stderr)
                 return 1
+            time.sleep(_WATCH_S)
         print(f"stopping {len(fleet.running)} vehicles ...", flush=True)
         fleet.stop()
         print("stopped", flush=True)

@@ -504,8 +504,9 @@ def test_fleet_up_invalid_mission_file_names_the_field(tmp_path, capsys):
 
 
 def fleet_up(*argv, env=None):
-    """Start `concord fleet up` with the fake vehicle; read up to its 'ready' line."""
-    env = {**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE), **(env or {})}
+    """Start `concord fleet up` with the fake vehicle; read up to its 'ready' line.
+    Its faulthandler is on, so :func:`finish` can show where a hung launcher is stuck."""
+    env = {**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE), "PYTHONFAULTHANDLER": "1", **(env or {})}
     proc = subprocess.Popen(
         [sys.executable, "-m", "concord", "fleet", "up", *argv],
         stdout=subprocess.PIPE,
@@ -520,6 +521,17 @@ def fleet_up(*argv, env=None):
         if " ready in " in line:
             break
     return proc, lines
+
+
+def finish(proc, timeout_s: float = 10.0):
+    """``proc.communicate()``; if the launcher has not ended in ``timeout_s``, fail with
+    the stack of each of its threads (SIGABRT makes its faulthandler print them)."""
+    try:
+        return proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        out, err = proc.communicate(timeout=10)
+        pytest.fail(f"concord fleet up still running {timeout_s:g} s after the signal; its stderr:\n{err}")
 
 
 def table_pids(lines):
@@ -542,7 +554,7 @@ def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
     pids = table_pids(lines)
     assert len(pids) == 3 and not any(gone(p) for p in pids)
     proc.send_signal(sig)
-    out, err = proc.communicate(timeout=10)
+    out, err = finish(proc)
     assert proc.returncode == 0, err
     assert out.splitlines()[-2:] == ["stopping 3 vehicles ...", "stopped"]
     assert all_gone(pids, 1.0)
@@ -559,7 +571,7 @@ def test_fleet_up_on_ports_of_ones_choice():
         assert f"every vehicle sends to UDP 127.0.0.1:{gcs.rsplit(':', 1)[1]}" in lines[6]
     finally:
         proc.send_signal(signal.SIGINT)
-        proc.communicate(timeout=10)
+        finish(proc)
     assert proc.returncode == 0
 
 
@@ -580,7 +592,7 @@ def test_fleet_up_reports_a_dead_vehicle_and_keeps_the_rest():
     time.sleep(1.0)
     assert [gone(p) for p in pids] == [False, True, False]
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=10)
+    out, err = finish(proc)
     assert proc.returncode == 0
     assert "vehicle system id 2 (rover, instance 1, pid" in err and "exited with status 1; 2 of 3 still running" in err
     assert "dying as asked" in err
