@@ -558,6 +558,17 @@ def test_takeoff_rtl_start_with_override_and_speed_keys(size):
     assert service.calls == [("takeoff", 4), ("rtl", 4), ("start",), ("start", True)]
 
 
+def test_shift_s_as_a_key_code_starts_anyway_too():
+    snap = demo_snapshot()
+    service = FakeService(replace(snap, mission=replace(snap.mission, state="ready")))
+
+    async def script(app, pilot):
+        await pilot.press("shift+s")
+        await pilot.pause()
+    drive(service, SIZES[0], script)
+    assert service.calls == [("start", True)]
+
+
 @pytest.mark.parametrize("size", SIZES)
 def test_speed_keys_on_a_recording(size):
     now = [0.0]

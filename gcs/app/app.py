@@ -45,7 +45,8 @@ class ConcordApp(App):
     """
     BINDINGS = [
         Binding("s", "start", "Start"),
-        Binding("S", "start_override", "Start anyway", show=False),
+        # "S" from most terminals; "shift+s" from one that reports every key as an escape code
+        Binding("S,shift+s", "start_override", "Start anyway", show=False),
         Binding("p", "pause_resume", "Pause/resume"),
         Binding("a", "abort", "Abort"),
         Binding("m", "arm", "Arm", show=False),
