@@ -11,14 +11,13 @@ fleet that loses one member; when none is left it exits 1.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import sys
 import time
 
 from concord.args import OneLineParser, fail, port_choice_arg, speedup_arg
-from gcs.launcher import FREE, Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
+from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
 from mission import ports
 from mission.vehicle_args import parse_param
 

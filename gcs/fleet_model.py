@@ -36,7 +36,7 @@ What comes from where:
   is unknown);
 - PARAM_VALUE (from the autopilot, component 1): the parameters, their MAV_PARAM_TYPE and
   the vehicle's param_count; integer types arrive bytewise in the float, as PX4 sends them
-  (:func:`gcs.link.param_from_bytes`, read from the frame's own bytes), and are stored as
+  (:mod:`mission.param_encoding`, read from the frame's own bytes), and are stored as
   the integer's value;
 - ``time_boot_ms`` (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME): the
   vehicle's own (simulated) clock, :attr:`VehicleState.time_boot_s`; a jump back by more
@@ -52,7 +52,6 @@ at any speedup), the other columns as last received.
 from __future__ import annotations
 
 import math
-import struct
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -60,11 +59,13 @@ from typing import Any
 
 import numpy as np
 
-from gcs.link import AUTOPILOT_COMPONENT, param_from_bytes
+from gcs.link import AUTOPILOT_COMPONENT
 from mission.actuators import pwm_us_to_wheel_speed
 from mission.dialect import concord as mavlink
+from mission.dialect import frame_payload
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
 from mission.modes import Mode
+from mission.param_encoding import carried_bytes, param_from_bytes
 
 M = mavlink
 KINDS = {M.MAV_TYPE_QUADROTOR: "quad", M.MAV_TYPE_GROUND_ROVER: "rover"}  #: MAV_TYPE → kind
@@ -295,16 +296,6 @@ class _Pending:
         return joined if complete else joined + "…"
 
 
-def _payload(msg: Any) -> bytes | None:
-    """The payload as it came in the frame (MAVLink 2 may have cut its trailing zeros), or
-    None for a message not decoded from a frame."""
-    buf = getattr(msg, "_msgbuf", None)
-    if buf is None or len(buf) <= 3:
-        return None
-    header = 10 if buf[0] == 0xFD else 6
-    return bytes(buf[header : header + buf[1]])
-
-
 def _wheel_mps(pwm_us: int) -> float:
     """The wheel speed a rover's servo output carries, m/s (NaN for 0: unused)."""
     return float(pwm_us_to_wheel_speed(pwm_us)) if pwm_us else math.nan
@@ -312,7 +303,7 @@ def _wheel_mps(pwm_us: int) -> float:
 
 def _statustext_bytes(msg: Any) -> bytes:
     """The text field's raw bytes (pymavlink turns them into a str lossily)."""
-    payload = _payload(msg)
+    payload = frame_payload(msg)
     if payload is not None:
         return payload[1 : 1 + STATUSTEXT_CHARS].rstrip(b"\0")
     text = msg.text
@@ -543,9 +534,7 @@ class FleetModel:
         name = msg.param_id
         if msg.get_srcComponent() != AUTOPILOT_COMPONENT or not name:
             return
-        payload = _payload(msg)
-        raw = payload[:4].ljust(4, b"\0") if payload is not None else struct.pack("<f", msg.param_value)
-        v.params[name] = param_from_bytes(raw, msg.param_type)
+        v.params[name] = param_from_bytes(carried_bytes(msg), msg.param_type)
         v.param_types[name] = msg.param_type
         v.params_total = msg.param_count
 

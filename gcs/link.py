@@ -93,6 +93,7 @@ from mission import ports
 from mission.ports import parse_link_url
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
+from mission.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
 
 M = mavlink
 DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
@@ -114,12 +115,6 @@ _TLOG_FLUSH_S = 1.0
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 _ANC_SIZE = socket.CMSG_SPACE(4)
 _SIGN_TS = struct.Struct("<IH")
-#: the integer MAV_PARAM_TYPEs carried bytewise in param_value (PX4), and their struct formats
-INT_PARAM_FORMATS = {
-    M.MAV_PARAM_TYPE_UINT8: "<B", M.MAV_PARAM_TYPE_INT8: "<b", M.MAV_PARAM_TYPE_UINT16: "<H",
-    M.MAV_PARAM_TYPE_INT16: "<h", M.MAV_PARAM_TYPE_UINT32: "<I", M.MAV_PARAM_TYPE_INT32: "<i",
-}
-PARAM_NAME_CHARS = 16  #: PARAM_SET / PARAM_VALUE param_id
 _V2, _V1 = 0xFD, 0xFE
 
 #: every counter in :attr:`GcsLink.counters`
@@ -251,53 +246,6 @@ class _Vehicle:
         self.seqs: dict[int, int] = {}  #: component id → last sequence number
         self.snaps: deque[tuple[float, int, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
         self.announced = False  #: its "new" event has been returned
-
-
-def param_bytes(value: float, param_type: int) -> bytes:
-    """The four bytes of param_value that carry ``value`` as a parameter of MAV_PARAM_TYPE
-    ``param_type``: an integer type's value bytewise (little-endian, zero-padded, as PX4
-    and our vehicles read it), any other type's as a float32. ValueError (with the reason)
-    for a value the type cannot hold."""
-    if not math.isfinite(value):
-        raise ValueError(f"a parameter value must be a finite number, got {value}")
-    form = INT_PARAM_FORMATS.get(param_type)
-    try:
-        if form is None:
-            return struct.pack("<f", value)
-        if value != int(value):
-            raise ValueError(f"{value:g} is not a whole number")
-        return struct.pack(form, int(value)).ljust(4, b"\0")
-    except (struct.error, OverflowError):
-        raise ValueError(f"{value:g} does not fit a parameter of type {_param_type_name(param_type)}") from None
-
-
-def param_from_bytes(raw: bytes, param_type: int) -> float:
-    """The value the four bytes of param_value carry for MAV_PARAM_TYPE ``param_type``
-    (the inverse of :func:`param_bytes`)."""
-    form = INT_PARAM_FORMATS.get(param_type)
-    if form is None:
-        return struct.unpack("<f", raw[:4])[0]
-    return float(struct.unpack(form, raw[: struct.calcsize(form)])[0])
-
-
-def _param_type_name(param_type: int) -> str:
-    entry = M.enums["MAV_PARAM_TYPE"].get(param_type)
-    return entry.name.removeprefix("MAV_PARAM_TYPE_") if entry is not None else str(param_type)
-
-
-class _ParamSet(M.MAVLink_param_set_message):
-    """PARAM_SET whose param_value goes out as the four bytes given: through a Python float
-    an integer whose bits spell a signalling NaN would come out changed."""
-
-    def __init__(self, target_system: int, name: str, raw: bytes, param_type: int) -> None:
-        super().__init__(target_system, AUTOPILOT_COMPONENT, name.encode("ascii"), 0.0, param_type)
-        self.raw = raw
-
-    def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
-        """The frame, with :attr:`raw` as param_value."""
-        payload = self.raw + self.unpacker.pack(0.0, self.target_system, self.target_component, self._param_id_raw,
-                                                self.param_type)[4:]
-        return self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1)
 
 
 def parse_listen(url: str) -> tuple[str, str, int]:
@@ -850,13 +798,13 @@ class GcsLink:
 
     def set_param(self, sysid: int, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> bool:
         """PARAM_SET ``name`` = ``value`` on vehicle ``sysid``'s autopilot, an integer
-        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:func:`param_bytes`).
+        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:mod:`mission.param_encoding`).
         The vehicle answers with a PARAM_VALUE of the value it kept. ValueError for a name
         longer than 16 ASCII characters or a value the type cannot hold; False if not sent
         (see :meth:`send`)."""
         if not 0 < len(name) <= PARAM_NAME_CHARS or not name.isascii():
             raise ValueError(f"a parameter name is 1–{PARAM_NAME_CHARS} ASCII characters, got {name!r}")
-        return self.send(sysid, _ParamSet(sysid, name, param_bytes(value, param_type), param_type))
+        return self.send(sysid, ParamSet(sysid, AUTOPILOT_COMPONENT, name, param_bytes(value, param_type), param_type))
 
     # --- views -------------------------------------------------------------------------------
 
@@ -881,11 +829,8 @@ __all__ = [
     "COUNTERS",
     "DEFAULT_LISTEN",
     "GcsLink",
-    "INT_PARAM_FORMATS",
     "LinkError",
     "LinkEvent",
     "LinkStats",
-    "param_bytes",
-    "param_from_bytes",
     "parse_listen",
 ]

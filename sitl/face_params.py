@@ -1,7 +1,7 @@
 """The face's side of the parameter protocol, served from ``autopilot.params``.
 
 As PX4 speaks it: INT32 values carried bytewise in the float of PARAM_VALUE / PARAM_SET
-(:mod:`sitl.params`); messages must name our system id (component 1 or 0).
+(:mod:`mission.param_encoding`); messages must name our system id (component 1 or 0).
 
 - PARAM_REQUEST_LIST: every PARAM_VALUE (with param_count and param_index) on that
   link, :data:`PARAM_BURST` per tick, so a list never delays a control step.
@@ -20,6 +20,7 @@ from collections import deque
 from typing import Any
 
 from mission.dialect import concord as mavlink
+from mission.param_encoding import ParamValue, carried_bytes
 from sitl.params import INT32, REAL32, ParamError
 
 M = mavlink
@@ -50,8 +51,8 @@ class ParamProtocol:
     def value(self, name: str) -> Any:
         """PARAM_VALUE of parameter ``name``."""
         params = self.face.autopilot.params
-        carried, kind = params.carried(name)
-        return M.MAVLink_param_value_message(name.encode("ascii"), carried, kind, len(params), params.index(name))
+        raw, kind = params.carried(name)
+        return ParamValue(name, raw, kind, len(params), params.index(name))
 
     def tick(self, t_s: float) -> bool:
         """Send the next few PARAM_VALUEs of each list; True while some are left."""
@@ -98,7 +99,7 @@ class ParamProtocol:
             if definition.kind == INT32 and msg.param_type == REAL32:
                 params.set(name, msg.param_value)
             else:
-                params.set_carried(name, msg.param_value)
+                params.set_carried(name, carried_bytes(msg))
         except ParamError as error:
             face.complain(t_s, M.MAV_SEVERITY_WARNING, str(error))
         except OSError as error:

@@ -2,8 +2,9 @@
 
 Parameters follow the MAVLink parameter protocol as PX4 speaks it: names of at most 16
 characters, REAL32 or INT32 values, and INT32 values carried *bytewise* in the float of
-PARAM_VALUE / PARAM_SET (the four bytes of the int reinterpreted as a float), which is
-what MAVSDK and QGroundControl expect from a PX4 autopilot. Values persist in a state
+PARAM_VALUE / PARAM_SET (the four bytes of the int reinterpreted as a float, see
+:mod:`mission.param_encoding`), which is what MAVSDK and QGroundControl expect from a PX4
+autopilot. Values persist in a state
 folder as JSON written atomically (a temporary file, then a rename), so a vehicle killed
 mid-write reloads either the old or the new set.
 """
@@ -20,10 +21,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mission.dialect import concord as common
+from mission.param_encoding import PARAM_NAME_CHARS, param_bytes, param_from_bytes
 
 REAL32 = common.MAV_PARAM_TYPE_REAL32
 INT32 = common.MAV_PARAM_TYPE_INT32
-NAME_LENGTH = 16  #: PARAM_VALUE.param_id
 
 
 class ParamError(ValueError):
@@ -42,8 +43,8 @@ class ParamDef:
     description: str = ""
 
     def __post_init__(self) -> None:
-        if not 0 < len(self.name) <= NAME_LENGTH or not self.name.isascii():
-            raise ValueError(f"parameter names are 1–{NAME_LENGTH} ASCII characters: {self.name!r}")
+        if not 0 < len(self.name) <= PARAM_NAME_CHARS or not self.name.isascii():
+            raise ValueError(f"parameter names are 1–{PARAM_NAME_CHARS} ASCII characters: {self.name!r}")
         if self.kind not in (REAL32, INT32):
             raise ValueError("parameter kind is REAL32 or INT32")
         self.check(self.default)
@@ -56,6 +57,8 @@ class ParamDef:
             if value != int(value) or not -(2**31) <= value < 2**31:
                 raise ParamError(f"{self.name}: expected a 32-bit integer, got {value!r}")
             value = int(value)
+        elif abs(value) > _REAL32_MAX:
+            raise ParamError(f"{self.name}: {value!r} is beyond a 32-bit float's ±{_REAL32_MAX:.7g}")
         else:
             value = _real32(value)  # as REAL32 holds it; so are the bounds, 0.3 ≤ 0.3 in float32
         if not _real32(self.minimum) <= value <= _real32(self.maximum):
@@ -63,23 +66,12 @@ class ParamDef:
         return value
 
 
+_REAL32_MAX = struct.unpack("<f", b"\xff\xff\x7f\x7f")[0]  #: the largest finite float32
+
+
 def _real32(value: float) -> float:
     """``value`` rounded to the nearest float32 (infinities stay)."""
     return value if math.isinf(value) else struct.unpack("<f", struct.pack("<f", float(value)))[0]
-
-
-def encode(value: float, kind: int) -> float:
-    """The float that carries ``value`` in PARAM_VALUE/PARAM_SET: INT32 bytewise (PX4)."""
-    if kind == INT32:
-        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
-    return float(value)
-
-
-def decode(carried: float, kind: int) -> float:
-    """The value a PARAM_SET's float carries, for a parameter of ``kind``."""
-    if kind == INT32:
-        return struct.unpack("<i", struct.pack("<f", carried))[0]
-    return float(carried)
 
 
 class ParamStore:
@@ -147,14 +139,14 @@ class ParamStore:
         self.values = values
         return stored
 
-    def set_carried(self, name: str, carried: float) -> float:
-        """Set ``name`` from the float a PARAM_SET carries (INT32 decoded bytewise)."""
-        return self.set(name, decode(carried, self._definition(name).kind))
+    def set_carried(self, name: str, raw: bytes) -> float:
+        """Set ``name`` from the four bytes of a PARAM_SET's param_value (INT32 bytewise)."""
+        return self.set(name, param_from_bytes(raw, self._definition(name).kind))
 
-    def carried(self, name: str) -> tuple[float, int]:
-        """(param_value, param_type) for PARAM_VALUE."""
+    def carried(self, name: str) -> tuple[bytes, int]:
+        """(param_value's four bytes, param_type) for PARAM_VALUE."""
         d = self._definition(name)
-        return encode(self.values[name], d.kind), d.kind
+        return param_bytes(self.values[name], d.kind), d.kind
 
     def _save(self, values: dict[str, float]) -> None:
         if self.path is None:

@@ -49,7 +49,6 @@ import signal
 import sys
 import time
 import traceback
-from pathlib import Path
 
 from mission import ports
 from mission.modes import Mode

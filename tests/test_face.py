@@ -22,6 +22,7 @@ from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin
 from mission.modes import Mode
+from mission.param_encoding import ParamSet, carried_bytes, param_bytes
 from sitl.autopilot import Autopilot
 from sitl.autopilot_types import (
     ACCEPTED,
@@ -39,7 +40,7 @@ from sitl.face import MAX_FRAMES_PER_DATAGRAM, Face
 from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.link import LinkError, UdpLink, parse_url
 from sitl.missionplan import check_items
-from sitl.params import INT32, ParamDef, ParamStore, encode
+from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import DiffDrive
 
 SYSID = 3
@@ -492,7 +493,7 @@ def test_param_list_is_spread_over_ticks_with_count_and_index():
     values = rig.received(0, "PARAM_VALUE")
     assert [v.param_index for v in values] == [0, 1, 2] and {v.param_count for v in values} == {3}
     cells = values[1]
-    assert cells.param_id == "BAT1_N_CELLS" and cells.param_type == INT32 and cells.param_value == encode(3, INT32)
+    assert cells.param_id == "BAT1_N_CELLS" and cells.param_type == INT32 and carried_bytes(cells) == param_bytes(3, INT32)
     assert rig.received(1, "PARAM_VALUE") == []
 
 
@@ -510,14 +511,14 @@ def test_param_read_by_name_and_index():
 def test_param_set_echoes_the_stored_value_on_every_link():
     rig = Rig("quad")
     rig.send(M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", 2.5, M.MAV_PARAM_TYPE_REAL32))
-    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"BAT1_N_CELLS", encode(6, INT32), INT32))  # PX4 bytewise
+    rig.send(ParamSet(SYSID, 1, "BAT1_N_CELLS", param_bytes(6, INT32), INT32))  # PX4 bytewise
     assert rig.ap.params.get("MIS_TAKEOFF_ALT") == 2.5 and rig.ap.params.get("BAT1_N_CELLS") == 6
     rig.send(M.MAVLink_param_set_message(SYSID, 1, b"BAT1_N_CELLS", 4.0, M.MAV_PARAM_TYPE_REAL32))  # pymavlink's way
     assert rig.ap.params.get("BAT1_N_CELLS") == 4
     for link in (0, 1):
         echoes = rig.received(link, "PARAM_VALUE")
         assert [e.param_id for e in echoes] == ["MIS_TAKEOFF_ALT", "BAT1_N_CELLS", "BAT1_N_CELLS"]
-        assert echoes[-1].param_value == encode(4, INT32)
+        assert carried_bytes(echoes[-1]) == param_bytes(4, INT32)
 
 
 def test_param_set_bad_name_gives_no_value_bad_value_gives_the_old_one():

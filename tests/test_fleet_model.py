@@ -18,11 +18,12 @@ from hypothesis import strategies as st
 
 from gcs.fleet_model import CHUNK_TIMEOUT_S, FleetModel, Series, StatusText
 from gcs.launcher import FREE, Fleet, FleetSpec
-from gcs.link import GcsLink, param_bytes
+from gcs.link import GcsLink
 from mission.actuators import wheel_speed_to_pwm_us
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, wrap_pi
 from mission.modes import Mode
+from mission.param_encoding import ParamValue, param_bytes
 
 UNKNOWN16 = 65535
 
@@ -47,10 +48,7 @@ class Vehicle:
     def param_value(self, name: str, value: float, param_type: int, count: int, index: int) -> None:
         """PARAM_VALUE with param_value's four bytes exactly as a PX4 sends them (integers
         bytewise: no trip through a Python float, which would change a signalling NaN)."""
-        msg = M.MAVLink_param_value_message(name.encode(), 0.0, param_type, count, index)
-        payload = param_bytes(value, param_type) + msg.unpacker.pack(0.0, count, index, msg._param_id_raw,
-                                                                     param_type)[4:]
-        self.send_frame(msg._pack(self.codec, msg.crc_extra, payload))
+        self.send(ParamValue(name, param_bytes(value, param_type), param_type, count, index))
 
     def heartbeat(self, mav_type=M.MAV_TYPE_QUADROTOR, mode: Mode | None = Mode.HOLD, armed=False,
                   status=M.MAV_STATE_STANDBY, autopilot=M.MAV_AUTOPILOT_PX4, now: float = 0.0) -> None:

@@ -28,8 +28,6 @@ from gcs.link import (
     GcsLink,
     LinkError,
     LinkEvent,
-    param_bytes,
-    param_from_bytes,
     parse_listen,
 )
 from gcs.runlog import RunFolder, TlogWriter, read_tlog
@@ -427,24 +425,6 @@ def test_param_list_request_and_param_sets_as_px4_expects(peers):
                        (("A_NAME_OF_17_CHAR", 1.0), "16 ASCII"), (("", 1.0), "16 ASCII")]:
         with pytest.raises(ValueError, match=error):
             link.set_param(1, *bad)
-
-
-#: integer MAV_PARAM_TYPE → the values it holds
-INT_RANGES = {
-    M.MAV_PARAM_TYPE_UINT8: (0, 2**8 - 1), M.MAV_PARAM_TYPE_INT8: (-(2**7), 2**7 - 1),
-    M.MAV_PARAM_TYPE_UINT16: (0, 2**16 - 1), M.MAV_PARAM_TYPE_INT16: (-(2**15), 2**15 - 1),
-    M.MAV_PARAM_TYPE_UINT32: (0, 2**32 - 1), M.MAV_PARAM_TYPE_INT32: (-(2**31), 2**31 - 1),
-}
-
-
-@given(st.sampled_from(sorted(INT_RANGES)), st.data())
-def test_integer_parameters_round_trip_through_their_bytes(param_type, data):
-    lo, hi = INT_RANGES[param_type]
-    value = data.draw(st.integers(lo, hi))
-    raw = param_bytes(value, param_type)
-    assert len(raw) == 4 and param_from_bytes(raw, param_type) == value
-    with pytest.raises(ValueError):
-        param_bytes(hi + 1, param_type)
 
 
 def test_send_to_an_unknown_system_is_counted_not_raised(peers):

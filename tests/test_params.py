@@ -1,41 +1,17 @@
-"""Vehicle parameters: PX4's int-in-float encoding, validation, atomic persistence."""
+"""Vehicle parameters: validation and atomic persistence (the encoding: test_param_encoding)."""
 
 import json
-import math
-import struct
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
-from pymavlink.dialects.v20 import common
 
-from sitl.params import INT32, REAL32, ParamDef, ParamError, ParamStore, decode, encode
+from mission.param_encoding import param_bytes
+from sitl.params import INT32, REAL32, ParamDef, ParamError, ParamStore
 
 DEFS = [
     ParamDef("MIS_TAKEOFF_ALT", 2.5, REAL32, 0.2, 100.0, "take-off altitude, m"),
     ParamDef("COM_DL_LOSS_T", 5, INT32, 1, 300, "GCS link loss time-out, s"),
     ParamDef("BAT_LOW_THR", 10.8, REAL32, 9.0, 12.6, "low battery warning, V"),
 ]
-
-
-def test_int32_travels_bytewise_in_the_float():
-    carried = encode(5, INT32)
-    assert struct.pack("<f", carried) == struct.pack("<i", 5)
-    assert decode(carried, INT32) == 5
-    assert encode(2.5, REAL32) == 2.5 and decode(2.5, REAL32) == 2.5
-
-
-def _not_nan_bits(value: int) -> bool:
-    """Ints whose four bytes do not spell a NaN float, which a float path may not keep bit-exact."""
-    return not math.isnan(struct.unpack("<f", struct.pack("<i", value))[0])
-
-
-@given(st.integers(-(2**31), 2**31 - 1).filter(_not_nan_bits))
-def test_int32_round_trip_through_a_mavlink_frame(value):
-    msg = common.MAVLink_param_value_message(b"COM_DL_LOSS_T", encode(value, INT32), INT32, 3, 1)
-    frame = msg.pack(common.MAVLink(None, srcSystem=1, srcComponent=1))
-    parsed = common.MAVLink(None).parse_char(frame)
-    assert decode(parsed.param_value, INT32) == value
 
 
 def test_definitions_are_checked():
@@ -54,14 +30,14 @@ def test_get_set_index_and_errors():
     assert store.set("MIS_TAKEOFF_ALT", 1) == 1.0
     assert store.set("BAT_LOW_THR", 10.9) == pytest.approx(10.9, rel=1e-7)  # held as REAL32
     for name, value in [("MIS_TAKEOFF_ALT", 500.0), ("COM_DL_LOSS_T", 2.5), ("COM_DL_LOSS_T", float("nan")),
-                        ("NOPE", 1.0), ("MIS_TAKEOFF_ALT", True)]:
+                        ("NOPE", 1.0), ("MIS_TAKEOFF_ALT", True), ("MIS_TAKEOFF_ALT", 1e39)]:
         with pytest.raises(ParamError):
             store.set(name, value)
     assert store.get("MIS_TAKEOFF_ALT") == 1.0 and store.get("COM_DL_LOSS_T") == 5
     with pytest.raises(ParamError):
         store.name_at(3)
-    assert store.set_carried("COM_DL_LOSS_T", encode(9, INT32)) == 9
-    assert store.carried("COM_DL_LOSS_T") == (encode(9, INT32), INT32)
+    assert store.set_carried("COM_DL_LOSS_T", param_bytes(9, INT32)) == 9
+    assert store.carried("COM_DL_LOSS_T") == (b"\x09\0\0\0", INT32)
 
 
 def test_values_survive_a_restart_and_writes_are_atomic(tmp_path):
