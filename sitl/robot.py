@@ -132,6 +132,18 @@ class Aim:
     quadrant: np.ndarray  #: 1–4 of the body frame (x', y'), 0 for no direction
 
 
+def unit_directions(direction: np.ndarray) -> np.ndarray:
+    """``direction`` (…, 2) scaled to unit length; zero stays zero. Divided by its larger
+    component first, so that a vector of subnormal components (a target 1e-320 m away)
+    keeps its angle instead of underflowing in the products."""
+    direction = np.asarray(direction, dtype=float)
+    scale = np.abs(direction).max(axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        scaled = np.where(scale > 0.0, direction / scale, 0.0)
+        norm = np.hypot(scaled[..., :1], scaled[..., 1:])
+        return np.where(norm > 0.0, scaled / norm, 0.0)
+
+
 def aim(pose: np.ndarray, direction: np.ndarray) -> Aim:
     """Nose or tail towards ``direction`` (N, 2), turning at most 90°.
 
@@ -143,7 +155,7 @@ def aim(pose: np.ndarray, direction: np.ndarray) -> Aim:
     direction keeps the heading (quadrant 0, Rd = 0, Md = 1).
     """
     pose = np.asarray(pose, dtype=float)
-    direction = np.asarray(direction, dtype=float)
+    direction = unit_directions(direction)
     theta = pose[..., 2]
     dx, dy = direction[..., 0], direction[..., 1]
     ahead = np.cos(theta) * dx + np.sin(theta) * dy
@@ -251,8 +263,7 @@ class RotateRun:
         length = np.hypot(direction[:, 0], direction[:, 1])
         self.theta_d[mask], self.rd[mask], self.md[mask] = goal.theta_d, goal.rd, goal.md
         self.quadrant[mask] = goal.quadrant
-        unit = np.divide(direction, length[:, None], out=np.zeros_like(direction), where=length[:, None] > 0)
-        self.direction[mask] = unit
+        self.direction[mask] = unit_directions(direction)
         self.start[mask] = pose[:, :2]
         self.updated_at[mask] = t_s
         self.until[mask] = np.broadcast_to(until_s, (self.n,))[mask]

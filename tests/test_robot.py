@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
@@ -427,6 +427,10 @@ POSES = st.lists(st.tuples(st.floats(-2, 2), st.floats(-2, 2), HEADINGS), min_si
 OFFSETS = st.lists(st.tuples(st.floats(0.0, 4.0), st.floats(-np.pi, np.pi)), min_size=4, max_size=4)
 
 
+@example(FirstOrderRotateRun, [(0, 0, 0), (0, 0, -2.125), (0, 0, 0), (0, 0, 0)],  # a turn of 89.5°
+         [(0, 0), (1.0, -0.5625), (0, 0), (0, 0)], 0.5, 0.03125, 1.0, 0.0)
+@example(FirstOrderRotateRun, [(0, 0, 0), (0, 0, 0), (0, 0, 0), (0, 0, -2.25)],  # a target 5e-324 m away
+         [(0, 0), (0, 0), (0, 0), (5e-324, 2.5)], 0.5, 0.125, 1.0, 0.0)
 @settings(max_examples=40, deadline=None)
 @given(
     st.sampled_from(SCHEMES),
@@ -455,7 +459,9 @@ def test_wheel_limits_and_rotation_bound_hold(kind, poses, offsets, vbar, eps, p
     if lag == 0.0:
         headings = np.array([pose[:, 2]] + [t.pose[:, 2] for t in ticks])
         turned = np.abs(wrap_pi(np.diff(headings, axis=0))).sum(axis=0)
-        assert np.all(turned <= np.pi / 2 + 1e-9)
+        # the plan turns ≤ π/2; the last tick may carry it past θ_d, by at most ε (the turn
+        # stops once |θ − θ_d| ≤ ε, and a tick turns ≤ 2ε)
+        assert np.all(turned <= np.pi / 2 + eps + 1e-9)
 
 
 def test_config_is_checked():
