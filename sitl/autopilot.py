@@ -317,7 +317,6 @@ class Autopilot:
     def telemetry(self) -> Telemetry:
         """A snapshot of everything the face streams."""
         v = self.vehicle
-        quad = self.kind == "quad"
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
         return Telemetry(
             time_s=self.t_s,
@@ -330,7 +329,7 @@ class Autopilot:
             landed_state=self.landed_state(),
             home_enu_m=self.home_enu_m.copy(),
             battery=self.battery.state,
-            servo_pwm_us=v.servo_pwm_us if quad else None,
+            servo_pwm_us=v.servo_pwm_us,
             throttle_pct=100.0 * v.throttle,
             mission_seq=self.mission_seq,
             mission_total=len(items),

@@ -73,7 +73,7 @@ class Telemetry:
     landed_state: int  #: MAV_LANDED_STATE
     home_enu_m: np.ndarray | None
     battery: BatteryState
-    servo_pwm_us: tuple[int, ...] | None  #: the quad's four motors; None for the robot
+    servo_pwm_us: tuple[int, ...]  #: µs: the quad's four motors, the robot's two wheels (left, right)
     throttle_pct: float
     mission_seq: int
     mission_total: int

@@ -16,12 +16,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from mission.actuators import wheel_speed_to_pwm_us
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd
 from mission.modes import Mode
 from sitl.autopilot_types import Telemetry
-from sitl.robot import DiffDrive
 
 M = mavlink
 #: message id → default rate, Hz of simulated time (0: only on request).
@@ -43,7 +41,6 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
 }
-WHEEL_BASE_M = DiffDrive().wheel_base_m  #: b of the simulated Qbot, m
 
 #: Sensors we claim (present and enabled); healthy when Telemetry.sensors_ok.
 SENSORS = (
@@ -93,16 +90,6 @@ def deg360(rad: float) -> float:
     """An angle in degrees within [0, 360)."""
     d = math.degrees(rad) % 360.0
     return 0.0 if d >= 360.0 else d
-
-
-def wheel_speeds_mps(tel: Telemetry) -> tuple[float, float]:
-    """A robot's (left, right) wheel speeds, m/s, from its telemetry: its forward speed v
-    (the velocity along the heading θ) and yaw rate ω are those of the wheels, so
-    v_l, v_r = v ∓ ω b / 2 with b the wheel base (:class:`sitl.robot.DiffDrive`)."""
-    theta = float(tel.euler_flu_rad[2])
-    v = float(tel.vel_enu_mps[0]) * math.cos(theta) + float(tel.vel_enu_mps[1]) * math.sin(theta)
-    half = 0.5 * float(tel.rates_flu_rps[2]) * WHEEL_BASE_M
-    return v - half, v + half
 
 
 def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
@@ -322,11 +309,7 @@ class Builders:
     def servo_output_raw(self, tel: Telemetry, t_s: float):
         """SERVO_OUTPUT_RAW, µs: the quad's four motors; the robot's wheels, servo1 left and
         servo2 right (:func:`mission.actuators.wheel_speed_to_pwm_us`); the rest 0 (unused)."""
-        if self.kind == "quad":
-            widths = tel.servo_pwm_us or ()
-        else:
-            widths = wheel_speed_to_pwm_us(wheel_speeds_mps(tel)).tolist()
-        pwm = [clip_int(v, 0, UINT16_MAX) for v in widths][:16]
+        pwm = [clip_int(v, 0, UINT16_MAX) for v in tel.servo_pwm_us][:16]
         pwm += [0] * (16 - len(pwm))
         return M.MAVLink_servo_output_raw_message(self._us(t_s) & 0xFFFFFFFF, 0, *pwm)
 

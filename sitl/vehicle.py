@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from mission.actuators import PWM_PERIOD_US
+from mission.actuators import PWM_PERIOD_US, wheel_speed_to_pwm_us
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
 ROVER_DT_S = 0.02
@@ -189,6 +189,12 @@ class RoverVehicle:
         """Yaw rate from the wheel difference, rad/s."""
         v_l, v_r = (float(w[0]) for w in self.wheel_speeds)
         return np.array([0.0, 0.0, (v_r - v_l) / self.drive.wheel_base_m])
+
+    @property
+    def servo_pwm_us(self) -> tuple[int, ...]:
+        """The wheels' PWM pulse widths (left, right), µs: 1500 stands still, 1000 and 2000
+        are full speed back and forth (:func:`mission.actuators.wheel_speed_to_pwm_us`)."""
+        return tuple(int(round(w)) for w in wheel_speed_to_pwm_us([float(w[0]) for w in self.wheel_speeds]))
 
     @property
     def heading_rad(self) -> float:

@@ -65,3 +65,12 @@ def test_a_motor_pulse_width_is_its_duty_of_the_50_hz_period():
     assert PWM_PERIOD_US == 20000.0
     assert np.allclose(pwm_us_to_duty_pct([1000, 1500, 2000]), [5.0, 7.5, 10.0])  # (5.12): 5–10 %
     assert np.isnan(pwm_us_to_duty_pct(0)) and np.isnan(pwm_us_to_duty_pct(np.nan))  # unused, unknown
+
+
+@given(st.floats(-WHEEL_FULL_SCALE_MPS, WHEEL_FULL_SCALE_MPS), st.floats(-WHEEL_FULL_SCALE_MPS, WHEEL_FULL_SCALE_MPS))
+def test_a_rovers_servo_widths_are_its_own_wheels(left, right):
+    rover = RoverVehicle()
+    rover.wheel_speeds = (np.array([left]), np.array([right]))
+    widths = rover.servo_pwm_us
+    assert len(widths) == 2 and all(isinstance(w, int) for w in widths)
+    assert pwm_us_to_wheel_speed(np.array(widths)) == pytest.approx([left, right], abs=0.5 * WHEEL_FULL_SCALE_MPS / 500)

@@ -41,7 +41,6 @@ from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.link import LinkError, UdpLink, parse_url
 from sitl.missionplan import check_items
 from sitl.params import INT32, ParamDef, ParamStore
-from sitl.robot import DiffDrive
 
 SYSID = 3
 DT = 0.005
@@ -73,6 +72,7 @@ class FakeAutopilot:
         self.vel = np.array([0.5, -0.25, 0.1])
         self.euler = np.array([0.0, 0.0, 0.0])
         self.rates = np.array([0.1, 0.2, 0.3])
+        self.servo = (1500, 1510, 1520, 1530) if kind == "quad" else (1500, 1500)
         self.home: np.ndarray | None = np.zeros(3)
         self.sensors_ok = True
         self.mission_seq = 0
@@ -114,7 +114,7 @@ class FakeAutopilot:
             rates_flu_rps=self.rates.copy(), armed=self.armed, mode=self.mode,
             landed_state=M.MAV_LANDED_STATE_ON_GROUND, home_enu_m=None if self.home is None else self.home.copy(),
             battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
-            servo_pwm_us=(1500, 1510, 1520, 1530) if self.kind == "quad" else None, throttle_pct=58.0,
+            servo_pwm_us=self.servo, throttle_pct=58.0,
             mission_seq=self.mission_seq, mission_total=len(items), mission_state=M.MISSION_STATE_NOT_STARTED,
             sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None)
 
@@ -363,18 +363,13 @@ def _wheels_back(servo) -> tuple[float, float]:
 RESOLUTION_MPS = WHEEL_FULL_SCALE_MPS / 500  #: 1 µs of PWM
 
 
-@settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(st.floats(-0.5, 0.5), st.floats(-0.5, 0.5), st.floats(-math.pi, math.pi))
-def test_a_rovers_servo_outputs_are_its_wheel_speeds(left, right, heading):
+def test_a_rovers_servo_outputs_are_its_two_wheels():
     rig = Rig("rover")
-    d = DiffDrive().wheel_base_m
-    forward = 0.5 * (left + right)
-    rig.ap.euler = np.array([0.0, 0.0, heading])
-    rig.ap.vel = np.array([forward * math.cos(heading), forward * math.sin(heading), 0.0])
-    rig.ap.rates = np.array([0.0, 0.0, (right - left) / d])
+    rig.ap.servo = (1250, 2000)
     rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW))
     (servo,) = rig.received(0, "SERVO_OUTPUT_RAW")
-    assert _wheels_back(servo) == pytest.approx((left, right), abs=RESOLUTION_MPS / 2 + 1e-9)
+    assert (servo.servo1_raw, servo.servo2_raw) == (1250, 2000)
+    assert _wheels_back(servo) == pytest.approx((-0.25, 0.5))
 
 
 def test_a_driven_rovers_servo_outputs_follow_its_wheels():
