@@ -803,7 +803,11 @@ class Fleet:
         env.update(self.env)
         for v in self.vehicles:
             if v.spec.state_dir is not None:
-                Path(v.spec.state_dir).mkdir(parents=True, exist_ok=True)
+                try:
+                    Path(v.spec.state_dir).mkdir(parents=True, exist_ok=True)
+                except OSError as error:
+                    raise FleetStartError(f"cannot make the state folder {v.spec.state_dir}: "
+                                          f"{error.strerror or error}") from None
         _RUNNING.add(self)
         t0 = time.monotonic()
         try:

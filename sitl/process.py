@@ -90,8 +90,9 @@ def _instance(text: str) -> int:
         n = int(text)
     except ValueError:
         n = -1
-    if not 0 <= n <= 65535 - ports.api_port(0) - 1:
-        raise argparse.ArgumentTypeError(f"expected an instance number ≥ 0, got {text!r}")
+    most = 65535 - ports.api_port(0) - 1  # its default API port must be a UDP port
+    if not 0 <= n <= most:
+        raise argparse.ArgumentTypeError(f"expected an instance number from 0 to {most}, got {text!r}")
     return n
 
 

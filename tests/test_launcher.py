@@ -599,6 +599,18 @@ def test_fleet_up_reports_a_dead_vehicle_and_keeps_the_rest():
     assert out.splitlines()[-2] == "stopping 2 vehicles ..."
 
 
+def test_fleet_up_exits_1_when_it_cannot_make_the_state_folder(tmp_path):
+    (tmp_path / "file").write_text("")
+    result = subprocess.run(
+        [sys.executable, "-m", "concord", "fleet", "up", "--quads", "1", "--state-dir", str(tmp_path / "file")],
+        capture_output=True, text=True, cwd=ROOT, timeout=20,
+        env={**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE)},
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert result.stderr.splitlines() == [
+        f"concord fleet up: cannot make the state folder {tmp_path / 'file' / 'vehicle-1'}: Not a directory"]
+
+
 @pytest.mark.timeout(30)
 def test_fleet_up_exits_1_when_a_vehicle_fails_to_start():
     env = {**child_environment(), "CONCORD_SITL_COMMAND": " ".join(FAKE), "FAKE_VEHICLE": "fail=1"}

@@ -211,6 +211,8 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path):
         ["rover", "--param=NAV_ACC_RAD"], ["rover", "--param=NO_SUCH_PARAM=1", "--gcs-url=udpout:127.0.0.1:9",
                                             "--api-url=udpout:127.0.0.1:10"],
         ["rover", "--gcs-url=udpin:192.0.2.1:9"],  # an address this machine does not have
+        ["rover", "--param=NAV_ACC_RAD=1e39"],  # beyond a float32
+        ["rover", "--instance=99999"],  # its API port would be beyond 65535
     ]
     for args in cases:
         result = _run(*args)
