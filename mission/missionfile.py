@@ -41,6 +41,11 @@ _SECTION_PROTOCOLS = {
 }
 _MAX_AGENT_ID = 255  # agent ids double as MAVLink system ids
 _MAX_ROTATE_SPEED_MPS = 0.5
+# Upper bounds of our choosing, so that a typo (1e308) is refused with its field instead of
+# overflowing a simulation: an hour of mission time (the thesis's experiments last ≤ 2 min)
+# and an arena 2 km across.
+_MAX_TIME_S = 3600.0
+_MAX_COORDINATE_M = 1000.0
 
 
 class MissionError(Exception):
@@ -396,9 +401,9 @@ def _mission(top: _Table, source: str) -> Mission:
         raise _Invalid(top.field("name"), "must not be empty")
     description = top.string("description", "")
     protocol = top.string("protocol", choices=PROTOCOLS)
-    duration_s = top.number("duration_s", gt=0)
+    duration_s = top.number("duration_s", gt=0, le=_MAX_TIME_S)
     seed = top.integer("seed", 0, ge=0)
-    tolerance_m = top.number("tolerance_m", gt=0)
+    tolerance_m = top.number("tolerance_m", gt=0, le=_MAX_COORDINATE_M)
 
     sampling = _section(top, "sampling", protocol, lambda t: _sampling(t, protocol))
     dwell = _section(top, "dwell", protocol, _dwell)
@@ -439,11 +444,14 @@ def _section(
 
 
 def _sampling(t: _Table, protocol: str) -> SamplingSpec:
-    h_s = t.number("h_s", gt=0)
+    h_s = t.number("h_s", gt=0, le=_MAX_TIME_S)
     items = t.array("multiples")
     if not items:
         raise _Invalid(t.field("multiples"), "must not be empty")
     multiples = tuple(_integer(value, field, ge=1) for field, value in items)
+    for (field, _), m in zip(items, multiples):
+        if h_s * m > _MAX_TIME_S:
+            raise _Invalid(field, f"h_s · {m} = {h_s * m:g} s is beyond {_MAX_TIME_S:g} s")
     beta = t.number_or_auto("beta", gt=0)
     if protocol == "sampled-second-order":
         alpha = t.number_or_auto("alpha", gt=0)
@@ -456,7 +464,7 @@ def _sampling(t: _Table, protocol: str) -> SamplingSpec:
 
 def _dwell(t: _Table) -> DwellSpec:
     spec = DwellSpec(
-        period_s=t.number("period_s", gt=0),
+        period_s=t.number("period_s", gt=0, le=_MAX_TIME_S),
         rotate_speed_mps=t.number("rotate_speed_mps", 0.2, gt=0, le=_MAX_ROTATE_SPEED_MPS),
     )
     t.done()
@@ -464,9 +472,9 @@ def _dwell(t: _Table) -> DwellSpec:
 
 
 def _event(t: _Table) -> EventSpec:
-    h_s = t.number("h_s", gt=0)
+    h_s = t.number("h_s", gt=0, le=_MAX_TIME_S)
     sigma = t.number("sigma", gt=0)
-    max_delay_s = t.number("max_delay_s", ge=0)
+    max_delay_s = t.number("max_delay_s", ge=0, le=_MAX_TIME_S)
     min_delay_s = t.number("min_delay_s", 0.0, ge=0)
     if min_delay_s > max_delay_s:
         raise _Invalid(
@@ -494,8 +502,8 @@ def _agents(tables: list[_Table], event: EventSpec | None) -> tuple[AgentSpec, .
             )
         first_with_id[agent_id] = t.path
         kind = t.string("kind", choices=KINDS)
-        x = t.number("x")
-        y = t.number("y")
+        x = t.number("x", ge=-_MAX_COORDINATE_M, le=_MAX_COORDINATE_M)
+        y = t.number("y", ge=-_MAX_COORDINATE_M, le=_MAX_COORDINATE_M)
         heading_rad = math.radians(t.number("heading_deg", 0.0))
         start_s = t.number("start_s", 0.0, ge=0)
         if event is not None and start_s >= event.h_s:
