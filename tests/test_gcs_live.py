@@ -15,15 +15,11 @@ on real vehicle processes on loopback at a speedup.
 from __future__ import annotations
 
 import asyncio
-import fcntl
 import json
 import os
-import pty
 import signal
-import struct
 import subprocess
 import sys
-import termios
 import time
 from pathlib import Path
 
@@ -36,6 +32,7 @@ from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
 from mission.missionfile import load_mission
+from tests.terminal import pty_app, read_terminal
 from tests.test_gcs_app import screen_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -215,43 +212,18 @@ def test_a_robot_killed_mid_mission_is_shown_lost_and_the_mission_goes_on(live):
     assert "vehicle 4 (rover): link lost" in events and "exited with status -9" in events
 
 
-def _pty_app(argv: list[str], cols: int = 80, rows: int = 24) -> tuple[int, int]:
-    """Start ``argv`` on a new pseudo-terminal of ``cols`` × ``rows``; (pid, master fd)."""
-    pid, fd = pty.fork()
-    if pid == 0:  # the child: the app on the terminal
-        os.execv(argv[0], argv)
-    fcntl.ioctl(fd, termios.TIOCSWINSZ, struct.pack("HHHH", rows, cols, 0, 0))
-    return pid, fd
-
-
-def _read(fd: int, timeout_s: float) -> bytes:
-    """What the terminal printed within ``timeout_s``."""
-    import select
-
-    out = b""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([fd], [], [], 0.05)
-        if ready:
-            try:
-                out += os.read(fd, 65536)
-            except OSError:
-                break
-    return out
-
-
 @pytest.mark.timeout(120)
 def test_concord_gcs_attaches_and_killing_it_puts_the_vehicle_in_failsafe(sitl_fleet, tmp_path):
     fleet = sitl_fleet(quads=0, rovers=1, speedup=SPEEDUP, ports="free")
     vehicle = fleet.vehicles[0]
     argv = [sys.executable, "-m", "concord", "gcs", "--listen", f"udpin:127.0.0.1:{vehicle.gcs_port}",
             "--speedup", str(SPEEDUP), "--runs-dir", str(tmp_path / "runs")]
-    pid, fd = _pty_app(argv)
+    pid, fd = pty_app(argv)
     try:
         screen = b""
         deadline = time.monotonic() + 40
         while b"IDLE k0" not in screen and time.monotonic() < deadline:  # its row in the fleet table
-            screen += _read(fd, 0.5)
+            screen += read_terminal(fd, 0.5)
         assert b"IDLE k0" in screen, screen[-2000:]
         os.write(fd, b"m")  # arm the selected (the only) vehicle
         time.sleep(1.0)

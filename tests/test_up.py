@@ -23,6 +23,7 @@ import pytest
 
 from concord.cli import main
 from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
+from tests.terminal import pty_app, read_terminal
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -204,6 +205,36 @@ def test_sigterm_mid_mission_stops_every_vehicle_and_still_writes_the_run_folder
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["reached"] is False and summary["interrupted"] is True
     assert "interrupted" in rest and "Traceback" not in err
+
+
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_under_the_app_stops_every_vehicle_and_writes_the_run_folder(tmp_path, sig):
+    """On a terminal, SIGTERM or SIGHUP (the terminal closed) quits the app as q does."""
+    runs = tmp_path / "runs"
+    pid, fd = pty_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)))
+    try:
+        screen = b""
+        deadline = time.monotonic() + 60
+        while screen.count(b"IDLE k0") < 4 and time.monotonic() < deadline:  # every robot's row
+            screen += read_terminal(fd, 0.5)
+        assert screen.count(b"IDLE k0") >= 4, screen[-2000:]
+        folder = sorted(runs.iterdir())[-1]
+        port = json.loads((folder / "run.json").read_text())["gcs_port"]
+        assert len(vehicles_of(port)) == 4
+        os.kill(pid, sig)
+        rest = read_terminal(fd, 40).decode("utf-8", "replace")
+        _, status = os.waitpid(pid, 0)
+        pid = None
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        os.close(fd)
+    assert os.waitstatus_to_exitcode(status) == 1, rest[-2000:]  # consensus not reached
+    assert "stopping the fleet and writing the run folder" in rest and "Traceback" not in rest
+    assert str(folder) in rest and (folder / "summary.json").is_file()
+    assert vehicles_of(port) == []
 
 
 @pytest.mark.parametrize(
