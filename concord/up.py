@@ -57,6 +57,7 @@ Not on a terminal (stdin or stdout not a tty), it says so in one line and runs h
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import signal
@@ -177,6 +178,15 @@ def up_command(args: argparse.Namespace) -> int:
     return session.run() if headless else run_app(session)
 
 
+def freeze_long_lived() -> None:
+    """Collect, then move every object alive now (the libraries', the session's) out of the
+    garbage collector's sight: a full collection under the app then scans only what came
+    later. At 50 vehicles a full collection stalled the app for 80–111 ms (median), and
+    35–39 ms so (``tests/bench/bench_gcs_app.py`` with and without ``--no-freeze``)."""
+    gc.collect()
+    gc.freeze()
+
+
 def run_app(session: Session) -> int:
     """Run ``session`` under the terminal app: the mission loaded and checked, the fleet
     brought up on the app's worker thread, the mission started by the operator; quitting
@@ -198,6 +208,7 @@ def run_app(session: Session) -> int:
     for s in (signal.SIGTERM, signal.SIGHUP):
         if signal.getsignal(s) is not signal.SIG_IGN:
             previous[s] = signal.signal(s, lambda signum, frame: app.exit())
+    freeze_long_lived()
     try:
         app.run()
     finally:

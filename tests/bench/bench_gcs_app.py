@@ -1,7 +1,7 @@
 """Benchmark: the ground station with its app, as ``concord gcs`` runs it, over 10, 30 and 50 vehicles.
 
     .venv/bin/python tests/bench/bench_gcs_app.py [--vehicles 10,30,50] [--seconds 10]
-        [--rate-per-vehicle 50] [--real] [--speedup 1]
+        [--rate-per-vehicle 50] [--real] [--speedup 1] [--no-app] [--no-freeze]
 
 It prints numbers; it asserts nothing. For each fleet size, the whole ground station of
 ``concord gcs`` runs in this process: :class:`concord.up.Session` attached to a UDP port
@@ -19,7 +19,11 @@ Reported:
   kernel drops);
 - the GCS process's CPU (every thread: the worker, the app, the tlog) as % of one core;
 - key-press-to-redraw latency, median and worst (issue 5's target: < 100 ms at 50);
-- one snapshot's build time on the worker (what the worker spends 10 times a second).
+- one snapshot's build time on the worker (what the worker spends 10 times a second);
+- the full (generation 2) garbage collections while the keys were pressed, their count
+  and median and longest pause: each stalls the app. The objects alive when the app
+  starts are frozen first, as ``concord up`` and ``concord gcs`` do
+  (:func:`concord.up.freeze_long_lived`); ``--no-freeze`` leaves them.
 
 With ``--no-app`` the worker runs alone (no keys, no app): its CPU is what the station's
 loop costs.
@@ -32,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import multiprocessing as mp
 import os
 import statistics
@@ -45,7 +50,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_gcs_link import sender  # noqa: E402
 
-from concord.up import Session  # noqa: E402
+from concord.up import Session, freeze_long_lived  # noqa: E402
 from gcs.app import make_app  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.live import LiveService  # noqa: E402
@@ -103,8 +108,29 @@ def _without_app(service, seconds: float, n: int) -> list[tuple[str, float]]:
     return []
 
 
+class FullCollections:
+    """The pauses of generation-2 collections, s, while :attr:`on`."""
+
+    def __init__(self) -> None:
+        self.pauses: list[float] = []
+        self.on = False
+        self._start = 0.0
+        gc.callbacks.append(self._callback)
+
+    def _callback(self, phase: str, info: dict) -> None:
+        if info["generation"] != 2 or not self.on:
+            return
+        if phase == "start":
+            self._start = time.perf_counter()
+        else:
+            self.pauses.append(time.perf_counter() - self._start)
+
+
+FULL = FullCollections()
+
+
 def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float,
-            app: bool = True) -> None:
+            app: bool = True, freeze: bool = True) -> None:
     """One fleet size: start the vehicles, run the ground station and its app, print a line."""
     with tempfile.TemporaryDirectory() as runs:
         fleet = proc = ours = None
@@ -135,11 +161,16 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
             ours.send("go")
         service = LiveService(session)
         link = session.link
+        if freeze:
+            freeze_long_lived()
+        FULL.pauses.clear()
+        FULL.on = True
         before = dict(link.counters), time.process_time(), time.perf_counter()
         try:
             latencies = asyncio.run(_drive(make_app(service), service, seconds, n)) if app else \
                 _without_app(service, seconds, n)
             counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
+            FULL.on = False
             seq_lost = sum(s.lost_frames for s in link.stats.values())
             station = session.station
             t0 = time.perf_counter()
@@ -153,6 +184,8 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
             if proc is not None:
                 proc.terminate()
                 proc.join(5)
+            if freeze:
+                gc.unfreeze()
     span = wall - before[2]
     frames = counters["rx_frames"] - before[0]["rx_frames"]
     kernel = counters["kernel_dropped"] - before[0]["kernel_dropped"]
@@ -160,8 +193,10 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
     by_view = {tab: max(1000 * x for t, x in latencies if t == tab) for tab in dict.fromkeys(t for t, _ in latencies)}
     keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
             else f"{'-':>9} {'-':>8} {'-':>6}")
+    pauses = sorted(1000 * x for x in FULL.pauses)
+    full = f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses else f"{0:4d} {'-':>7} {'-':>6}"
     print(f"{n:4d} {'real' if real else 'synthetic':9} {frames / span:10,.0f} {seq_lost:8d} {kernel:7d} "
-          f"{100 * (cpu - before[1]) / span:7.1f}% {keys} {snap_ms:9.2f}"
+          f"{100 * (cpu - before[1]) / span:7.1f}% {keys} {snap_ms:9.2f} {full}"
           + ("   worst by view: " + " ".join(f"{tab} {ms:.0f}" for tab, ms in by_view.items()) if lat else ""),
           flush=True)
 
@@ -176,14 +211,18 @@ def main() -> None:
     parser.add_argument("--speedup", type=float, default=1.0, help="the real vehicles' speedup")
     parser.add_argument("--no-app", action="store_true",
                         help="the session and its LiveService worker alone: what the worker costs")
+    parser.add_argument("--no-freeze", action="store_true",
+                        help="leave the objects alive at the start in the garbage collector's sight")
     args = parser.parse_args()
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs; app at 200x50, a key every "
           f"{PRESS_EVERY_S} s for {args.seconds:g} s")
     print(f"{'n':>4} {'vehicles':9} {'frames/s':>10} {'seq lost':>8} {'kernel':>7} {'GCS CPU':>8} "
-          f"{'key→draw':>9} {'worst':>8} {'keys':>6} {'snap ms':>9}")
-    print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8}")
+          f"{'key→draw':>9} {'worst':>8} {'keys':>6} {'snap ms':>9} {'gen2 pauses':>19}")
+    print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8} {'':>6} {'':>9} "
+          f"{'n':>4} {'ms med':>7} {'max':>6}")
     for n in (int(x) for x in args.vehicles.split(",")):
-        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app)
+        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app,
+                freeze=not args.no_freeze)
 
 
 if __name__ == "__main__":
