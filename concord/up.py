@@ -57,12 +57,14 @@ Not on a terminal (stdin or stdout not a tty), it says so in one line and runs h
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import math
 import os
 import signal
 import sys
 import time
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from queue import Empty, SimpleQueue
@@ -204,25 +206,62 @@ def run_app(session: Session) -> int:
         return code
     service = LiveService(session)
     app = make_app(service)
-    previous = {}
-    for s in (signal.SIGTERM, signal.SIGHUP):
-        if signal.getsignal(s) is not signal.SIG_IGN:
-            previous[s] = signal.signal(s, lambda signum, frame: app.exit())
     freeze_long_lived()
+    with _signals_do(lambda: app.exit(), (signal.SIGTERM, signal.SIGHUP)):
+        try:
+            app.run()
+        finally:
+            c = session.coordinator
+            session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
+    seen: list[int] = []  # SIGINT, SIGTERM, SIGHUP from here on: counted, never raised
+    with _signals_do(lambda: seen.append(1), (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)):
+        if not _close(session, service, seen):
+            os._exit(1)  # the worker still writes: a normal exit would finalize the interpreter under it
+        if session.coordinator is not None:
+            print(verdict_line(session.coordinator, session.interrupted), flush=True)
+        print(session.folder.path, flush=True)
+    return session.code if session.code is not None else 1
+
+
+_CLOSE_POLL_S = 0.1  #: how often the app's closing looks for a signal, s
+
+
+@contextlib.contextmanager
+def _signals_do(action: Callable[[], None], signals: tuple[int, ...]):
+    """Within the block, each of ``signals`` calls ``action`` (a signal ignored when the
+    block is entered, SIGHUP under nohup say, stays ignored)."""
+    previous = {}
+    for s in signals:
+        if signal.getsignal(s) is not signal.SIG_IGN:
+            previous[s] = signal.signal(s, lambda signum, frame: action())
     try:
-        app.run()
+        yield
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
-        c = session.coordinator
-        session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
-        what = "the fleet" if session.listen is None else "the ground station"
-        print(f"{session.command}: stopping {what} and writing the run folder", flush=True)
-        service.close()
-    if session.coordinator is not None:
-        print(verdict_line(session.coordinator, session.interrupted), flush=True)
-    print(session.folder.path, flush=True)
-    return session.code if session.code is not None else 1
+
+
+def _close(session: Session, service: Any, signals: list[int]) -> bool:
+    """Wait while the app's worker stops every process and writes the run folder. A first
+    Ctrl-C (or SIGTERM, SIGHUP; ``signals`` counts them) says it is still at it; a second
+    gives up waiting (False).
+
+    The signals are counted, not raised: an interrupted ``Thread.join`` (Python 3.11) can
+    mark the worker as ended while it still runs, and the interpreter would then be torn
+    down under it (a segmentation fault while it drew the figures)."""
+    what = "the fleet" if session.listen is None else "the ground station"
+    print(f"{session.command}: stopping {what} and writing the run folder", flush=True)
+    said = len(signals)
+    while not service.close(timeout=_CLOSE_POLL_S):
+        if len(signals) > said:
+            said = len(signals)
+            if said > 1:
+                print(f"{session.command}: left before the run folder was complete: {session.folder.path}",
+                      flush=True)
+                return False
+            print(f"{session.command}: still stopping {what} and writing the run folder "
+                  "(interrupt again to leave it unfinished)", flush=True)
+    return True
 
 
 def progress_line(row: Any) -> str:

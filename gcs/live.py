@@ -157,10 +157,12 @@ class LiveService:
         if error is not None:
             self.driver.station.note(self.clock(), str(error), level="warning")
 
-    def close(self, timeout: float | None = None) -> None:
-        """Stop the worker; returns once it has ended the driver (or ``timeout`` passed)."""
+    def close(self, timeout: float | None = None) -> bool:
+        """Stop the worker; returns once it has ended the driver (True) or ``timeout`` has
+        passed (False)."""
         self._stop.set()
         self._thread.join(timeout)
+        return not self._thread.is_alive()
 
     # --- the FleetService --------------------------------------------------------------------
 

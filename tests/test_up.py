@@ -237,6 +237,45 @@ def test_a_signal_under_the_app_stops_every_vehicle_and_writes_the_run_folder(tm
     assert vehicles_of(port) == []
 
 
+def _wait_for(fd: int, text: bytes, timeout_s: float) -> bytes:
+    """The terminal's output up to ``text`` (AssertionError if it does not come)."""
+    out = b""
+    deadline = time.monotonic() + timeout_s
+    while text not in out and time.monotonic() < deadline:
+        out += read_terminal(fd, 0.2)
+    assert text in out, out[-2000:]
+    return out
+
+
+@pytest.mark.timeout(120)
+def test_ctrl_c_while_the_app_closes_waits_for_the_run_folder(tmp_path):
+    """q, then Ctrl-C while the fleet stops and the folder is written: it says it is still
+    at it, finishes the folder (figures too) and exits as it would have."""
+    runs = tmp_path / "runs"
+    pid, fd = pty_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)))
+    try:
+        _wait_for(fd, b"IDLE k0", 60)
+        os.write(fd, b"s")
+        _wait_for(fd, b"RUN", 30)  # a robot's consensus column
+        os.write(fd, b"q")
+        _wait_for(fd, b"stopping the fleet and writing the run folder", 30)
+        os.kill(pid, signal.SIGINT)
+        rest = read_terminal(fd, 60).decode("utf-8", "replace")
+        _, status = os.waitpid(pid, 0)
+        pid = None
+    finally:
+        if pid is not None:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+        os.close(fd)
+    assert "still stopping the fleet" in rest and "Traceback" not in rest, rest[-2000:]
+    assert os.waitstatus_to_exitcode(status) == 1, rest[-2000:]  # interrupted: consensus not reached
+    folder = sorted(runs.iterdir())[-1]
+    assert str(folder) in rest
+    assert json.loads((folder / "summary.json").read_text())["interrupted"] is True
+    assert all((folder / name).is_file() for name in ("trajectories.png", "positions.png", "wheels.png"))
+
+
 @pytest.mark.parametrize(
     ("argv", "says"),
     [
