@@ -205,14 +205,14 @@ def run_app(session: Session) -> int:
             print(session.folder.path, flush=True)
         return code
     service = LiveService(session)
-    app = make_app(service)
+    quit_signals = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
+    app = make_app(service, quit_signals=quit_signals)  # SIGHUP under nohup stays ignored
     freeze_long_lived()
-    with _signals_do(lambda: app.exit(), (signal.SIGTERM, signal.SIGHUP)):
-        try:
-            app.run()
-        finally:
-            c = session.coordinator
-            session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
+    try:
+        app.run()
+    finally:
+        c = session.coordinator
+        session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
     seen: list[int] = []  # SIGINT, SIGTERM, SIGHUP from here on: counted, never raised
     with _signals_do(lambda: seen.append(1), (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)):
         if not _close(session, service, seen):
@@ -229,7 +229,7 @@ _CLOSE_POLL_S = 0.1  #: how often the app's closing looks for a signal, s
 @contextlib.contextmanager
 def _signals_do(action: Callable[[], None], signals: tuple[int, ...]):
     """Within the block, each of ``signals`` calls ``action`` (a signal ignored when the
-    block is entered, SIGHUP under nohup say, stays ignored)."""
+    block is entered, SIGHUP under nohup say, stays ignored); then they are as before."""
     previous = {}
     for s in signals:
         if signal.getsignal(s) is not signal.SIG_IGN:

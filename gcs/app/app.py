@@ -4,6 +4,7 @@ that call the service's actions."""
 
 from __future__ import annotations
 
+import asyncio
 import time
 from collections.abc import Iterable
 
@@ -61,10 +62,12 @@ class ConcordApp(App):
         Binding("q", "quit", "Quit"),
     ]
 
-    def __init__(self, service: FleetService, *, refresh_hz: float = REFRESH_HZ) -> None:
+    def __init__(self, service: FleetService, *, refresh_hz: float = REFRESH_HZ,
+                 quit_signals: Iterable[int] = ()) -> None:
         super().__init__()
         self.service = service
         self.refresh_hz = float(refresh_hz)
+        self.quit_signals = tuple(quit_signals)  #: signals that quit the app as q does
         self.snapshot = FleetSnapshot()  #: the last snapshot drawn
         self.selected: int | None = None  #: the vehicle the vehicle actions apply to
         self._failing: set[str] = set()  #: service reads that failed (reported once)
@@ -92,7 +95,11 @@ class ConcordApp(App):
         return (self.fleet_table, self.arena, self.mission_panel, self.event_log, self.plots, self.vehicle_view)
 
     def on_mount(self) -> None:
-        """Draw the first snapshot and start the refresh timer."""
+        """Draw the first snapshot, start the refresh timer, and quit on :attr:`quit_signals`
+        (through the event loop, so the handler runs between its callbacks)."""
+        loop = asyncio.get_running_loop()
+        for signum in self.quit_signals:
+            loop.add_signal_handler(signum, self.exit)
         self.poll()
         self.set_interval(1.0 / self.refresh_hz, self.poll)
         self.fleet_table.focus()
@@ -318,6 +325,7 @@ class ConcordApp(App):
             yield SystemCommand(title, help_text, callback)
 
 
-def make_app(service: FleetService, *, refresh_hz: float = REFRESH_HZ) -> ConcordApp:
-    """The app over ``service``, reading a snapshot ``refresh_hz`` times a second."""
-    return ConcordApp(service, refresh_hz=refresh_hz)
+def make_app(service: FleetService, *, refresh_hz: float = REFRESH_HZ, quit_signals: Iterable[int] = ()) -> ConcordApp:
+    """The app over ``service``, reading a snapshot ``refresh_hz`` times a second and
+    quitting on any of ``quit_signals``."""
+    return ConcordApp(service, refresh_hz=refresh_hz, quit_signals=quit_signals)
