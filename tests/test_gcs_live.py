@@ -32,7 +32,7 @@ from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
 from mission.missionfile import load_mission
-from tests.terminal import pty_app, read_terminal
+from tests.terminal import terminal_app
 from tests.test_gcs_app import screen_text
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -218,34 +218,22 @@ def test_concord_gcs_attaches_and_killing_it_puts_the_vehicle_in_failsafe(sitl_f
     vehicle = fleet.vehicles[0]
     argv = [sys.executable, "-m", "concord", "gcs", "--listen", f"udpin:127.0.0.1:{vehicle.gcs_port}",
             "--speedup", str(SPEEDUP), "--runs-dir", str(tmp_path / "runs")]
-    pid, fd = pty_app(argv)
-    try:
-        screen = b""
-        deadline = time.monotonic() + 40
-        while b"IDLE k0" not in screen and time.monotonic() < deadline:  # its row in the fleet table
-            screen += read_terminal(fd, 0.5)
-        assert b"IDLE k0" in screen, screen[-2000:]
-        os.write(fd, b"m")  # arm the selected (the only) vehicle
+    with terminal_app(argv) as app:
+        app.wait_for(b"IDLE k0", 40)  # its row in the fleet table
+        app.type(b"m")  # arm the selected (the only) vehicle
         time.sleep(1.0)
-        os.kill(pid, signal.SIGKILL)  # the ground station dies: no more heartbeats
-        os.waitpid(pid, 0)
-        pid = None
-        listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{vehicle.gcs_port}", source_system=254)
-        texts = []
-        deadline = time.monotonic() + 20
-        while time.monotonic() < deadline and not any("GCS link lost" in t for t in texts):
-            msg = listener.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
-            if msg is not None:
-                texts.append(msg.text)
-        assert any("GCS link lost" in t for t in texts), texts
-        heartbeat = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
-        assert heartbeat.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED, "armed by the app's m"
-        listener.close()
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        os.close(fd)
+        app.kill()  # the ground station dies: no more heartbeats
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{vehicle.gcs_port}", source_system=254)
+    texts = []
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and not any("GCS link lost" in t for t in texts):
+        msg = listener.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+        if msg is not None:
+            texts.append(msg.text)
+    assert any("GCS link lost" in t for t in texts), texts
+    heartbeat = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=5)
+    assert heartbeat.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED, "armed by the app's m"
+    listener.close()
 
 
 @pytest.mark.parametrize(

@@ -23,7 +23,7 @@ import pytest
 
 from concord.cli import main
 from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
-from tests.terminal import pty_app, read_terminal
+from tests.terminal import terminal_app
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -212,39 +212,17 @@ def test_sigterm_mid_mission_stops_every_vehicle_and_still_writes_the_run_folder
 def test_a_signal_under_the_app_stops_every_vehicle_and_writes_the_run_folder(tmp_path, sig):
     """On a terminal, SIGTERM or SIGHUP (the terminal closed) quits the app as q does."""
     runs = tmp_path / "runs"
-    pid, fd = pty_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)))
-    try:
-        screen = b""
-        deadline = time.monotonic() + 60
-        while screen.count(b"IDLE k0") < 4 and time.monotonic() < deadline:  # every robot's row
-            screen += read_terminal(fd, 0.5)
-        assert screen.count(b"IDLE k0") >= 4, screen[-2000:]
+    with terminal_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs))) as app:
+        app.wait_for(b"IDLE k0", 60, count=4)  # every robot's row
         folder = sorted(runs.iterdir())[-1]
         port = json.loads((folder / "run.json").read_text())["gcs_port"]
         assert len(vehicles_of(port)) == 4
-        os.kill(pid, sig)
-        rest = read_terminal(fd, 40).decode("utf-8", "replace")
-        _, status = os.waitpid(pid, 0)
-        pid = None
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        os.close(fd)
-    assert os.waitstatus_to_exitcode(status) == 1, rest[-2000:]  # consensus not reached
+        os.kill(app.pid, sig)
+        rest, code = app.finish(40)
+    assert code == 1, rest[-2000:]  # consensus not reached
     assert "stopping the fleet and writing the run folder" in rest and "Traceback" not in rest
     assert str(folder) in rest and (folder / "summary.json").is_file()
     assert vehicles_of(port) == []
-
-
-def _wait_for(fd: int, text: bytes, timeout_s: float) -> bytes:
-    """The terminal's output up to ``text`` (AssertionError if it does not come)."""
-    out = b""
-    deadline = time.monotonic() + timeout_s
-    while text not in out and time.monotonic() < deadline:
-        out += read_terminal(fd, 0.2)
-    assert text in out, out[-2000:]
-    return out
 
 
 @pytest.mark.timeout(120)
@@ -252,24 +230,16 @@ def test_ctrl_c_while_the_app_closes_waits_for_the_run_folder(tmp_path):
     """q, then Ctrl-C while the fleet stops and the folder is written: it says it is still
     at it, finishes the folder (figures too) and exits as it would have."""
     runs = tmp_path / "runs"
-    pid, fd = pty_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs)))
-    try:
-        _wait_for(fd, b"IDLE k0", 60)
-        os.write(fd, b"s")
-        _wait_for(fd, b"RUN", 30)  # a robot's consensus column
-        os.write(fd, b"q")
-        _wait_for(fd, b"stopping the fleet and writing the run folder", 30)
-        os.kill(pid, signal.SIGINT)
-        rest = read_terminal(fd, 60).decode("utf-8", "replace")
-        _, status = os.waitpid(pid, 0)
-        pid = None
-    finally:
-        if pid is not None:
-            os.kill(pid, signal.SIGKILL)
-            os.waitpid(pid, 0)
-        os.close(fd)
+    with terminal_app(concord("up", "--speedup", "2", *FIXED_MISSION, *FREE, "--runs-dir", str(runs))) as app:
+        app.wait_for(b"IDLE k0", 60)
+        app.type(b"s")
+        app.wait_for(b"RUN", 30)  # a robot's consensus column
+        app.type(b"q")
+        app.wait_for(b"stopping the fleet and writing the run folder", 30)
+        os.kill(app.pid, signal.SIGINT)
+        rest, code = app.finish(60)
     assert "still stopping the fleet" in rest and "Traceback" not in rest, rest[-2000:]
-    assert os.waitstatus_to_exitcode(status) == 1, rest[-2000:]  # interrupted: consensus not reached
+    assert code == 1, rest[-2000:]  # interrupted: consensus not reached
     folder = sorted(runs.iterdir())[-1]
     assert str(folder) in rest
     assert json.loads((folder / "summary.json").read_text())["interrupted"] is True
