@@ -152,7 +152,7 @@ import numpy as np
 
 from mission.actuators import pwm_us_to_duty_pct
 from mission.conditions import Condition, check_mission
-from mission.criteria import VehicleRun, in_consensus, safety_height_m
+from mission.criteria import VehicleRun, in_consensus, max_pairwise_distance, safety_height_m
 from mission.dialect import concord as mavlink
 from mission.dialect.protocols import MISSION_END, PROTOCOL_IDS, SYNCHRONOUS
 from mission.graphs import Graph
@@ -450,10 +450,7 @@ class Coordinator:
 
     def disagreement(self) -> float:
         """max ‖x_i − x_j‖ over the vehicles present, m (NaN with fewer than two)."""
-        xy = self.positions()[[v.index for v in self._present()]]
-        if len(xy) < 2:
-            return math.nan
-        return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
+        return max_pairwise_distance(self.positions()[[v.index for v in self._present()]])
 
     def periodic_broadcasts(self) -> dict[int, int]:
         """What periodic sampling would have sent per agent by now: one per check plus the

@@ -50,6 +50,7 @@ from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnaps
 from gcs.link import GCS_SYSTEM_ID, GcsLink
 from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
 from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station
+from mission.criteria import max_pairwise_distance
 from mission.dialect.protocols import SYNCHRONOUS
 
 RECORD_NAME = "record.json"
@@ -271,10 +272,7 @@ def _edges(graph: Any) -> tuple[tuple[int, int], ...]:
 def _spread(model: Any, ids: tuple[int, ...]) -> float:
     """max‖x_i − x_j‖ over those of ``ids`` whose position is known, m (NaN with fewer than two)."""
     xy = model.positions(list(ids))[:, :2]
-    xy = xy[np.isfinite(xy).all(axis=1)]
-    if len(xy) < 2:
-        return math.nan
-    return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
+    return max_pairwise_distance(xy[np.isfinite(xy).all(axis=1)])
 
 
 def _event_rows(lines: list[_Line], t0: float) -> list[EventRow]:

@@ -22,6 +22,15 @@ from mission.linear_agents import Qbot
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
 
 
+def max_pairwise_distance(xy: np.ndarray) -> float:
+    """The disagreement max_ij ‖x_i − x_j‖ of the positions ``xy`` (N, d), m; NaN for fewer
+    than two."""
+    xy = np.asarray(xy, dtype=float)
+    if len(xy) < 2:
+        return float("nan")
+    return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
+
+
 def safety_height_m(protocol: str) -> float:
     """Where quadrotors fly in a mission of ``protocol`` (Sections 5.7, 6.4.2), m."""
     return 0.3 if protocol == "heterogeneous-ismc" else 0.5

@@ -25,3 +25,11 @@ def test_quadrotors_alone_must_be_within_the_tolerance_of_each_other():
 def test_quadrotors_wait_lower_in_the_ismc_missions():
     assert safety_height_m("heterogeneous-ismc") == 0.3
     assert safety_height_m("heterogeneous-lqr") == 0.5
+
+
+def test_max_pairwise_distance_is_the_widest_pair():
+    from mission.criteria import max_pairwise_distance
+
+    assert max_pairwise_distance(np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 1.0]])) == 5.0
+    assert np.isnan(max_pairwise_distance(np.array([[1.0, 2.0]])))
+    assert np.isnan(max_pairwise_distance(np.empty((0, 2))))
