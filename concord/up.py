@@ -80,7 +80,6 @@ DEFAULT_MISSION = "ch6-ismc.toml"
 DEFAULT_RUNS_DIR = "runs"
 PROGRESS_EVERY_S = 2.0  #: wall seconds between status lines while preparing or running
 MIN_STATUS_GAP_S = 0.25  #: a new sample k gets its status line, but at most this often (wall s)
-STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
 LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of the mission
 #: wall seconds allowed on top of the mission's duration (at the speedup) for bringing the
 #: fleet up and preparing it; the coordinator's own time-outs come first
@@ -609,7 +608,7 @@ class Session:
 
     def _wait(self) -> float:
         """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
-        self.station.wait(time.monotonic(), STEP_S)
+        self.station.wait(time.monotonic())
         return time.monotonic()
 
     def _pump(self, now: float) -> None:

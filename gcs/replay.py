@@ -49,7 +49,7 @@ import numpy as np
 from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData
 from gcs.link import GCS_SYSTEM_ID, GcsLink
 from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
-from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station
+from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station, graph_edges
 from mission.criteria import max_pairwise_distance
 from mission.dialect.protocols import SYNCHRONOUS
 
@@ -220,7 +220,7 @@ class _MissionView:
                                              str(c.get("detail", ""))) for c in conditions)
         self.history: deque[float] = deque(maxlen=DISAGREEMENT_LEN)
         #: the graph before the first sample, and the event-triggered protocol's (as the coordinator has it)
-        self.initial_edges = _edges(mission.schedule().graph(0))
+        self.initial_edges = graph_edges(mission.schedule().graph(0))
 
     def _period(self, sample: dict) -> float:
         m = self.mission
@@ -260,13 +260,8 @@ class _MissionView:
         t_k = float(s["t_s"])
         due = t_k + self._period(s) - tau if state in ("running", "paused") else None
         return replace(out, k=int(s["k"]), t_k=t_k, graph_index=index,
-                       edges=_edges(graph), broadcasts=sent, periodic_broadcasts=sent,
+                       edges=graph_edges(graph), broadcasts=sent, periodic_broadcasts=sent,
                        next_sample_s=max(0.0, due) if due is not None and math.isfinite(due) else None)
-
-
-def _edges(graph: Any) -> tuple[tuple[int, int], ...]:
-    """(j, i) for each edge: j's state reaches i."""
-    return tuple((j, i) for j, i, _ in graph.edges())
 
 
 def _spread(model: Any, ids: tuple[int, ...]) -> float:

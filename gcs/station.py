@@ -65,6 +65,11 @@ def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, Any] |
     return f"{who}: {what}" + (f", {detail}" if detail else "")
 
 
+def graph_edges(graph: Any) -> tuple[tuple[int, int], ...]:
+    """(j, i) for each edge of ``graph``: j's state reaches i (what the map draws)."""
+    return tuple((j, i) for j, i, _ in graph.edges())
+
+
 def _thin(values: np.ndarray, points: int) -> np.ndarray:
     """At most ``points`` evenly spaced rows of ``values``, always keeping the last."""
     if len(values) <= points:
@@ -186,7 +191,7 @@ class Station:
         ids = list(self.mission.ids) if self.mission is not None else []
         return ids + sorted(set(self.model.vehicles) - set(ids))
 
-    def _row(self, sysid: int, now: float) -> VehicleRow:
+    def _row(self, sysid: int) -> VehicleRow:
         v = self.model.vehicles.get(sysid)
         st = self.link.stats.get(sysid)
         link = {} if st is None else {"link_age_s": st.last_heartbeat_age_s, "loss_pct": st.loss_pct,
@@ -217,22 +222,20 @@ class Station:
         c, m = self.coordinator, self.mission
         if c is None:
             return MissionSnapshot()
-        g = c.graph
-        edges = tuple((g.ids[j], g.ids[i]) for i, j in zip(*np.nonzero(g.adjacency)))
         conditions = tuple(ConditionRow(x.source, x.statement, x.holds, x.detail) for x in c.conditions)
         tau = c.mission_time(now)
         return MissionSnapshot(
             name=m.name, protocol=m.protocol, state=c.state, synchronous=c.synchronous, mission_s=tau,
             duration_s=m.duration_s, k=c.k, t_k=c.t_k, next_sample_s=c.time_to_next_sample(now),
-            graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=edges, conditions=conditions,
-            disagreement_m=c.disagreement(), disagreement_history=tuple(self._disagreement),
+            graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=graph_edges(c.graph),
+            conditions=conditions, disagreement_m=c.disagreement(), disagreement_history=tuple(self._disagreement),
             broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.periodic_broadcasts().values()),
             override_used=c.override_used, reached_at_s=c.reached_at, error=c.error)
 
     def snapshot(self, now: float) -> FleetSnapshot:
         """A copy of everything the app draws, at wall time ``now``."""
         self._merge()
-        return FleetSnapshot(wall_s=now, vehicles=tuple(self._row(i, now) for i in self.sysids()),
+        return FleetSnapshot(wall_s=now, vehicles=tuple(self._row(i) for i in self.sysids()),
                              mission=self._mission(now), events=tuple(self.events[-SNAPSHOT_EVENTS:]))
 
     def series(self, now: float, max_points: int = 200) -> tuple[SeriesData, ...]:
