@@ -213,7 +213,7 @@ def run_app(session: Session) -> int:
         c = session.coordinator
         session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
     seen: list[int] = []  # SIGINT, SIGTERM, SIGHUP from here on: counted, never raised
-    with _signals_do(lambda: seen.append(1), (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)):
+    with _handling(lambda signum, frame: seen.append(signum)):
         if not _close(session, service, seen):
             os._exit(1)  # the worker still writes: a normal exit would finalize the interpreter under it
         if session.coordinator is not None:
@@ -225,19 +225,27 @@ def run_app(session: Session) -> int:
 _CLOSE_POLL_S = 0.1  #: how often the app's closing looks for a signal, s
 
 
+#: what stops a run (SIGHUP: the terminal closed)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
 @contextlib.contextmanager
-def _signals_do(action: Callable[[], None], signals: tuple[int, ...]):
-    """Within the block, each of ``signals`` calls ``action`` (a signal ignored when the
-    block is entered, SIGHUP under nohup say, stays ignored); then they are as before."""
+def _handling(handler: Callable[[int, Any], None], signals: tuple[int, ...] = STOP_SIGNALS):
+    """Within the block, ``handler`` handles each of ``signals``; then they are as before.
+    A signal ignored when the block is entered (SIGHUP under nohup) stays ignored, and off
+    the main thread (a test's thread) nothing changes."""
     previous = {}
-    for s in signals:
-        if signal.getsignal(s) is not signal.SIG_IGN:
-            previous[s] = signal.signal(s, lambda signum, frame: action())
+    try:
+        for s in signals:
+            if signal.getsignal(s) is not signal.SIG_IGN:
+                previous[s] = signal.signal(s, handler)
+    except ValueError:  # not the main thread
+        pass
     try:
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        for s, old in previous.items():
+            signal.signal(s, old)
 
 
 def _close(session: Session, service: Any, signals: list[int]) -> bool:
@@ -395,14 +403,18 @@ class Session:
         """Log one progress line in the station's event log (printed at once, headless, and
         appended to the run folder's events log)."""
         if self.station is None:
-            if not self.app:
-                print(text, file=self.out, flush=True)
-            if self.folder is not None:
-                self.folder.log_event(text)
+            self._output(text)
             return
         now = time.monotonic()
         self.station.note(now, text, level=level)
         self._emit_events(now)
+
+    def _output(self, line: str) -> None:
+        """One progress line: printed (headless) and appended to the run folder's events log."""
+        if not self.app:
+            print(line, file=self.out, flush=True)
+        if self.folder is not None:
+            self.folder.log_event(line)
 
     def warn(self, text: str) -> None:
         """A problem: one line on stderr (headless) or a warning in the app's event log,
@@ -425,29 +437,13 @@ class Session:
         if self._signals_seen == 1 or self._processes_stopped:
             raise KeyboardInterrupt
 
-    def _install_signals(self) -> dict:
-        handled = [signal.SIGINT, signal.SIGTERM] + ([signal.SIGHUP] if hasattr(signal, "SIGHUP") else [])
-        previous = {}
-        for s in handled:
-            try:
-                if signal.getsignal(s) is signal.SIG_IGN:  # e.g. SIGHUP under nohup: keep ignoring it
-                    continue
-                previous[s] = signal.signal(s, self._on_signal)
-            except ValueError:  # not the main thread (called from a test's thread): leave them
-                break
-        return previous
-
     # --- the run -----------------------------------------------------------------------------
 
     def run(self) -> int:
         """Do the whole run headless; the exit status. The run folder's path is the last
         line printed (when a folder was made)."""
-        previous = self._install_signals()
-        try:
+        with _handling(self._on_signal):
             return self._run()
-        finally:
-            for s, handler in previous.items():
-                signal.signal(s, handler)
 
     def _run(self) -> int:
         from gcs.coordinator import ConditionsFailed
@@ -627,11 +623,7 @@ class Session:
     def _emit_events(self, now: float) -> None:
         """Append the station's new events to events.log and, headless, print them."""
         for row in self.station.events[self._shown_events:]:
-            line = progress_line(row)
-            if self.folder is not None:
-                self.folder.log_event(line)
-            if not self.app:
-                print(line, file=self.out, flush=True)
+            self._output(progress_line(row))
         self._shown_events = len(self.station.events)
 
     def _report(self, now: float) -> None:
@@ -646,8 +638,7 @@ class Session:
             if line is not None:
                 self._next_status, self._last_status = now + PROGRESS_EVERY_S, now
                 self._last_k = c.k
-                print(line, file=self.out, flush=True)
-                self.folder.log_event(line)
+                self._output(line)
 
     # --- the end -----------------------------------------------------------------------------
 
