@@ -32,15 +32,22 @@ def fail(prog: str, message: str, code: int = 2) -> int:
     return code
 
 
-def speedup_arg(text: str) -> float:
-    """A positive, finite speed-up factor for --speedup."""
+def number_in(text: str, low: float, high: float, *, above_low: bool = False) -> float:
+    """``text`` as a number in [low, high] (above ``low`` with ``above_low``), for a flag's
+    type; ArgumentTypeError (NaN and junk included) saying the range otherwise."""
     try:
         value = float(text)
     except ValueError:
-        value = -1.0
-    if not (math.isfinite(value) and 0 < value <= 1000):
-        raise argparse.ArgumentTypeError(f"expected a number above 0 and at most 1000, got {text!r}")
+        value = math.nan
+    if not ((low < value if above_low else low <= value) and value <= high):
+        expected = f"above {low:g} and at most {high:g}" if above_low else f"from {low:g} to {high:g}"
+        raise argparse.ArgumentTypeError(f"expected a number {expected}, got {text!r}")
     return value
+
+
+def speedup_arg(text: str) -> float:
+    """A positive, finite speed-up factor for --speedup (at most 1000)."""
+    return number_in(text, 0.0, 1000.0, above_low=True)
 
 
 def port_choice_arg(text: str) -> int | str:

@@ -13,11 +13,10 @@ read, a bad ``--speed``, or no terminal.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
-from concord.args import fail
+from concord.args import fail, number_in
 
 _PROG = "concord replay"
 
@@ -26,14 +25,7 @@ def speed_arg(text: str) -> float:
     """A playback speed for --speed: recorded seconds per second, within RecordedService.SPEEDS."""
     from gcs.app.service import RecordedService
 
-    low, high = RecordedService.SPEEDS
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not low <= value <= high:
-        raise argparse.ArgumentTypeError(f"expected a number from {low:g} to {high:g}, got {text!r}")
-    return value
+    return number_in(text, *RecordedService.SPEEDS)
 
 
 def add_replay_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
