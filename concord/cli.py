@@ -314,6 +314,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sitl_parser(commands)
 
+    from sitl.world import add_parser as add_world_parser  # `concord world`: a fleet's clock and arena
+
+    add_world_parser(commands)
+
     from concord.up import add_up_parser  # `concord up`: a fleet and the ground station
 
     add_up_parser(commands)

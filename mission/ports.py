@@ -21,6 +21,7 @@ from __future__ import annotations
 LOOPBACK = "127.0.0.1"
 GCS_PORT = 14550  #: where the ground station listens (QGroundControl's default)
 API_BASE_PORT = 14540  #: PX4's first offboard-API port (MAVSDK's default)
+WORLD_PORT = 4560  #: where a fleet's world listens (the port PX4 SITL's simulator link uses)
 MAX_VEHICLES = 250  #: the most vehicles one fleet plan holds
 MIN_SYSID, MAX_SYSID = 1, 254  #: vehicle system ids; 0 is broadcast, 255 a GCS
 #: System ids no vehicle may have, and why.
@@ -53,6 +54,11 @@ def sysid_problem(sysid: int) -> str | None:
     if not MIN_SYSID <= sysid <= MAX_SYSID:
         return f"a vehicle's system id must be within {MIN_SYSID}..{MAX_SYSID}, got {sysid}"
     return None
+
+
+def world_url(host: str = LOOPBACK, port: int = WORLD_PORT) -> str:
+    """A participant's side of the world link, in pymavlink's form: ``udpout:HOST:PORT``."""
+    return f"udpout:{host}:{port}"
 
 
 def gcs_url(host: str = LOOPBACK, port: int = GCS_PORT) -> str:

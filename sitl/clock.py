@@ -86,3 +86,47 @@ class SimClock:
             if seen >= rank:
                 return (i + 1) * LATENESS_BIN_S
         return (LATENESS_BINS + 1) * LATENESS_BIN_S
+
+
+@dataclass
+class GrantedClock:
+    """Simulated time in a world's lockstep: steps of ``dt_us`` run only as far as the world
+    grants, never against the wall clock, so no step is ever late (the interface of
+    :class:`SimClock` that a process's summary reads)."""
+
+    dt_us: int
+    steps: int = 0  #: steps taken
+    jumped_us: int = 0  #: simulated time skipped to catch up with the world after a drop-out
+    late_steps: int = 0  #: always 0: a granted step cannot be late
+    worst_lateness_s: float = 0.0
+
+    @property
+    def now_s(self) -> float:
+        """Simulated time of the next step, s."""
+        return self.now_us / 1e6
+
+    @property
+    def now_us(self) -> int:
+        """Simulated time of the next step, us."""
+        return self.steps * self.dt_us + self.jumped_us
+
+    def due_before(self, until_us: int) -> bool:
+        """Whether the next step starts before ``until_us``."""
+        return self.now_us < until_us
+
+    def tick(self) -> float:
+        """Take the next step: its simulated time, s."""
+        t = self.now_s
+        self.steps += 1
+        return t
+
+    def catch_up(self, start_us: int) -> None:
+        """Skip ahead to the first step at or after ``start_us`` (a grant that starts later
+        than this clock: it was dropped from the barrier and rejoins)."""
+        behind = start_us - self.now_us
+        if behind > 0:
+            self.jumped_us += -(-behind // self.dt_us) * self.dt_us
+
+    def lateness_quantile_s(self, q: float) -> float:
+        """Always 0 (see :attr:`late_steps`)."""
+        return 0.0

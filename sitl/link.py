@@ -97,6 +97,10 @@ class UdpLink:
         self.send_errors = 0  #: sendto failures (e.g. no route)
         self.received = 0  #: datagrams received
         self.sent = 0  #: datagrams sent
+        #: datagrams sent to / received from the peer a udpout link was made for (udpin: any
+        #: peer): what a world's lockstep counts between a vehicle and its ground station
+        self.sent_to_target = 0
+        self.received_from_target = 0
 
     def fileno(self) -> int:
         """The socket's file descriptor (for ``select``)."""
@@ -122,6 +126,8 @@ class UdpLink:
         except OSError:  # e.g. ECONNREFUSED surfacing from an earlier send
             return None
         self.received += 1
+        if self.mode == "udpin" or peer == self.target:
+            self.received_from_target += 1
         self._heard(peer)
         return data
 
@@ -155,6 +161,8 @@ class UdpLink:
             try:
                 self.sock.sendto(data, peer)
                 self.sent += 1
+                if self.mode == "udpin" or peer == self.target:
+                    self.sent_to_target += 1
             except OSError:
                 self.send_errors += 1
 

@@ -65,6 +65,9 @@ STEP_BURST = 200  #: steps run back to back before looking at the sockets again
 AHEAD_S = 0.04  #: steps due within this much wall time run in the same pass, early...
 AHEAD_SIM_S = 0.05  #: ...and, in CONSENSUS mode, no more than this much sim time ahead
 MAX_SPEEDUP = 1000.0
+RESEND_S = 0.5  #: lockstep: wall seconds before a JOIN or REACHED that got no grant is sent again
+FLOW_WAIT_S = 0.5  #: lockstep: wall seconds a grant waits for the ground station's datagrams it counts
+FLOW_POLL_S = 0.002  #: lockstep: how often a waiting grant looks for them again
 PROG = "concord sitl"
 
 
@@ -148,7 +151,7 @@ def _param(text: str) -> tuple[str, float]:
 
 def _error(parser: argparse.ArgumentParser):
     def error(message: str):
-        print(f"{PROG}: error: {message}", file=sys.stderr, flush=True)
+        print(f"{parser.prog}: error: {message}", file=sys.stderr, flush=True)
         raise SystemExit(2)
 
     return error
@@ -192,6 +195,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
     parser.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                         help="set a parameter at start, as a PARAM_SET would (repeatable)")
+    parser.add_argument("--world", type=_url, metavar="URL",
+                        help="run in lockstep with this world (udpout:HOST:PORT): its clock and arena; "
+                        "without it the vehicle free-runs at --speedup")
     return parser
 
 
@@ -251,13 +257,18 @@ class Vehicle:
         self.api_url = args.api_url or ports.api_url(args.instance)
         if self.gcs_url == self.api_url:
             raise UsageError(f"the GCS and API links are the same ({self.gcs_url})")
+        self.world_url = getattr(args, "world", None)
+        if self.world_url is not None and self.world_url in (self.gcs_url, self.api_url):
+            raise UsageError(f"the world's link is also a MAVLink link ({self.world_url})")
         self.speedup = args.speedup
         key = read_signing_key(args.signing_key) if args.signing_key else None
         state_dir = _state_dir(args.state_dir)
         overrides = dict(args.param)
         self.links: list[UdpLink] = []
+        self.world: UdpLink | None = None
         try:
             self.links = [UdpLink(self.gcs_url, "GCS"), UdpLink(self.api_url, "API")]
+            self.world = UdpLink(self.world_url, "world") if self.world_url else None
         except LinkError as error:
             self.close()
             raise UsageError(str(error)) from None
@@ -286,12 +297,14 @@ class Vehicle:
             self.face.statustext(4, f"params: {problem}"[:200])
         self.stop_reason: str | None = None
         self.autopilot_errors = 0
+        self.world_joined = False  #: a world's first grant has come
+        self.flow_timeouts = 0  #: grants run without every datagram they counted (lost on the way)
         self.wall_s = 0.0
 
     def ready_line(self) -> str:
         """What it prints once ready (a launcher waits for the word ``ready``)."""
-        return (f"{PROG} {self.kind}: system {self.sysid}, GCS {self.gcs_url}, API {self.api_url}, "
-                f"{self.speedup:g}x, ready")
+        pace = f"lockstep with {self.world_url}" if self.world_url else f"{self.speedup:g}x"
+        return f"{PROG} {self.kind}: system {self.sysid}, GCS {self.gcs_url}, API {self.api_url}, {pace}, ready"
 
     def stop(self, reason: str) -> None:
         """Ask the loop to end (from a signal handler, for instance)."""
@@ -300,12 +313,27 @@ class Vehicle:
 
     def run(self) -> None:
         """The main loop (see the module docstring) until :meth:`stop` is called."""
+        self.face.warm_up()
+        gc.collect()
+        gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
+        if self.world is not None:
+            self._run_lockstep()
+        else:
+            self._run_free()
+
+    def _step(self, t: float) -> None:
+        """One control step at simulated time ``t``: the autopilot, then the face."""
+        try:
+            self.autopilot.tick(t)
+        except Exception as error:
+            self._autopilot_error(t, error)
+        self.face.tick(t)
+
+    def _run_free(self) -> None:
+        """Free-running: the steps paced by the wall clock at the speedup."""
         from sitl.clock import SimClock
 
         ap, face, links = self.autopilot, self.face, self.links
-        face.warm_up()
-        gc.collect()
-        gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
         clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
         tight = min(AHEAD_S, AHEAD_SIM_S / self.speedup)
         fds = [link.fileno() for link in links]
@@ -331,12 +359,7 @@ class Vehicle:
             steps = 0
             ahead = tight if ap.mode is Mode.CONSENSUS else AHEAD_S
             while steps < STEP_BURST and clock.wait_s() <= (ahead if steps else 0.0):
-                t = clock.tick()
-                try:
-                    ap.tick(t)
-                except Exception as error:
-                    self._autopilot_error(t, error)
-                face.tick(t)
+                self._step(clock.tick())
                 steps += 1
             if clock.late_steps != late_seen:
                 late_seen = clock.late_steps
@@ -349,6 +372,80 @@ class Vehicle:
                 if os.getppid() != parent:
                     self.stop("parent exited")
         self.wall_s = wall() - start_wall
+
+    def _run_lockstep(self) -> None:
+        """In a world's lockstep (see :mod:`mission.lockstep`): join, then for every grant
+        take the ground station's datagrams it counts (waiting for them at most
+        :data:`FLOW_WAIT_S`) and the contact correction, handle everything that came in
+        at the grant's start, run every step before its end and report the pose there."""
+        from mission.dialect.world import ROLE_OF_KIND, Grant, Join, Reached, WorldCodec, to_s
+        from sitl.clock import GrantedClock
+
+        ap, face, links, world = self.autopilot, self.face, self.links, self.world
+        gcs = links[0]
+        codec = WorldCodec(self.sysid)
+        clock = self.clock = GrantedClock(dt_us=round(ap.dt_s * 1e6))
+        role = ROLE_OF_KIND[self.kind]
+        fds = [link.fileno() for link in links] + [world.fileno()]
+        wall = time.monotonic
+        start_wall = wall()
+        parent, next_check = os.getppid(), start_wall + 1.0
+        inbox: list[tuple[int, bytes]] = []
+        grant: Grant | None = None
+        granted_at = 0.0
+        reached_us = -1  #: the end of the last grant run
+        report: bytes | None = None  #: the last JOIN or REACHED, sent again while no grant comes
+        resend_at = 0.0
+        while self.stop_reason is None:
+            now = wall()
+            if grant is None and now >= resend_at:
+                if report is None or not self.world_joined:
+                    x, y, _ = ap.vehicle.pos_enu_m
+                    report = codec.pack(Join(self.sysid, role, clock.now_us, float(x), float(y), self._heading()))
+                world.send(report)
+                resend_at = now + RESEND_S
+            ready, _, _ = select.select(fds, [], [], MAX_WAIT_S if grant is None else FLOW_POLL_S)
+            for fd in ready:
+                if fd == fds[-1]:
+                    while (data := world.recv()) is not None:
+                        for item in codec.parse(data):
+                            if (isinstance(item, Grant) and item.target == self.sysid and not item.acting
+                                    and item.until_us > reached_us and grant is None):
+                                grant, granted_at, self.world_joined = item, wall(), True
+                    continue
+                index = fds.index(fd)
+                while (data := links[index].recv()) is not None:
+                    inbox.append((index, data))
+            now = wall()
+            if now >= next_check:
+                next_check = now + 1.0
+                if os.getppid() != parent:
+                    self.stop("parent exited")
+            if grant is None:
+                continue
+            if gcs.received_from_target < grant.expect and now - granted_at < FLOW_WAIT_S:
+                continue
+            if gcs.received_from_target < grant.expect:
+                self.flow_timeouts += 1
+            clock.catch_up(grant.time_us)
+            if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
+                ap.vehicle.pose[0, 0], ap.vehicle.pose[0, 1] = grant.x, grant.y
+            t_start = to_s(grant.time_us)
+            for index, data in inbox:
+                face.receive(index, data, t_start)
+            inbox.clear()
+            while clock.due_before(grant.until_us):
+                self._step(clock.tick())
+            (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
+            report = codec.pack(Reached(self.sysid, grant.until_us, 0, float(x), float(y), float(z),
+                                        self._heading(), float(vx), float(vy), gcs.sent_to_target))
+            world.send(report)
+            reached_us, grant, resend_at = grant.until_us, None, wall() + RESEND_S
+        self.wall_s = wall() - start_wall
+
+    def _heading(self) -> float:
+        """The vehicle's heading, rad anticlockwise from +x."""
+        return float(self.autopilot.vehicle.euler_flu_rad[2])
 
     def _autopilot_error(self, t_s: float, error: Exception) -> None:
         self.autopilot_errors += 1
@@ -371,12 +468,21 @@ class Vehicle:
         return (f"{PROG} {self.kind}: system {self.sysid} stopped ({self.stop_reason}) after {sim:.1f} s simulated "
                 f"in {self.wall_s:.1f} s; {steps} steps, {late} late (worst {worst:.1f} ms, p99 {p99:.1f} ms); "
                 f"received {c['rx_frames']} frames, rejected {rejected} ({kinds}); handler errors "
-                f"{c['handler_error']}, autopilot errors {self.autopilot_errors}")
+                f"{c['handler_error']}, autopilot errors {self.autopilot_errors}" + self._lockstep_summary())
+
+    def _lockstep_summary(self) -> str:
+        if self.world is None:
+            return ""
+        jumped = getattr(self.clock, "jumped_us", 0) / 1e6
+        return (f"; lockstep with {self.world_url}: skipped {jumped:.2f} s rejoining, "
+                f"{self.flow_timeouts} grants without all of the ground station's datagrams")
 
     def close(self) -> None:
         """Close the sockets."""
         for link in self.links:
             link.close()
+        if self.world is not None:
+            self.world.close()
 
 
 def run(args: argparse.Namespace) -> int:

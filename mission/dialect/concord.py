@@ -402,6 +402,18 @@ enums["CONCORD_STATE"][5] = EnumEntry("CONCORD_STATE_ABORTED", """Aborted: robot
 CONCORD_STATE_ENUM_END = 6
 enums["CONCORD_STATE"][6] = EnumEntry("CONCORD_STATE_ENUM_END", """""")
 
+# CONCORD_ROLE
+enums["CONCORD_ROLE"] = Enum()
+enums["CONCORD_ROLE"].bitmask = False
+CONCORD_ROLE_ROVER = 1
+enums["CONCORD_ROLE"][1] = EnumEntry("CONCORD_ROLE_ROVER", """A ground robot: a 0.34 m disc in the arena's contacts.""")
+CONCORD_ROLE_QUAD = 2
+enums["CONCORD_ROLE"][2] = EnumEntry("CONCORD_ROLE_QUAD", """A quadrotor: passes over robots once above the floor.""")
+CONCORD_ROLE_GROUND_STATION = 3
+enums["CONCORD_ROLE"][3] = EnumEntry("CONCORD_ROLE_GROUND_STATION", """The ground station: acts at each boundary on the vehicles' states there.""")
+CONCORD_ROLE_ENUM_END = 4
+enums["CONCORD_ROLE"][4] = EnumEntry("CONCORD_ROLE_ENUM_END", """""")
+
 # HL_FAILURE_FLAG
 enums["HL_FAILURE_FLAG"] = Enum()
 enums["HL_FAILURE_FLAG"].bitmask = True
@@ -6365,6 +6377,11 @@ MAVLINK_MSG_ID_CONCORD_SAMPLE_ROUND = 44001
 MAVLINK_MSG_ID_CONCORD_NEIGHBOUR_STATE = 44002
 MAVLINK_MSG_ID_CONCORD_BROADCAST = 44003
 MAVLINK_MSG_ID_CONCORD_STATUS = 44004
+MAVLINK_MSG_ID_CONCORD_WORLD_JOIN = 44005
+MAVLINK_MSG_ID_CONCORD_TIME_REACHED = 44006
+MAVLINK_MSG_ID_CONCORD_TIME_GRANT = 44007
+MAVLINK_MSG_ID_CONCORD_WORLD_STATE = 44008
+MAVLINK_MSG_ID_CONCORD_TIME_FLOW = 44009
 MAVLINK_MSG_ID_SYS_STATUS = 1
 MAVLINK_MSG_ID_SYSTEM_TIME = 2
 MAVLINK_MSG_ID_PING = 4
@@ -6820,6 +6837,238 @@ class MAVLink_concord_status_message(MAVLink_message):
 # Define name on the class for backwards compatibility (it is now msgname).
 # Done with setattr to hide the class variable from mypy.
 setattr(MAVLink_concord_status_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_concord_world_join_message(MAVLink_message):
+    """
+    Participant to world: take part in the world's lockstep (sent
+    until a CONCORD_TIME_GRANT answers, and again to rejoin).
+    """
+
+    id = MAVLINK_MSG_ID_CONCORD_WORLD_JOIN
+    msgname = "CONCORD_WORLD_JOIN"
+    fieldnames = ["time_us", "x", "y", "heading", "sysid", "role"]
+    ordered_fieldnames = ["time_us", "x", "y", "heading", "sysid", "role"]
+    fieldtypes = ["uint64_t", "double", "double", "double", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {"role": "CONCORD_ROLE"}
+    fieldunits_by_name: Dict[str, str] = {"time_us": "us", "x": "m", "y": "m", "heading": "rad"}
+    native_format = bytearray(b"<QdddBB")
+    orders = [0, 1, 2, 3, 4, 5]
+    lengths = [1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0]
+    crc_extra = 228
+    unpacker = struct.Struct("<QdddBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int):
+        MAVLink_message.__init__(self, MAVLink_concord_world_join_message.id, MAVLink_concord_world_join_message.msgname)
+        self._fieldnames = MAVLink_concord_world_join_message.fieldnames
+        self._instance_field = MAVLink_concord_world_join_message.instance_field
+        self._instance_offset = MAVLink_concord_world_join_message.instance_offset
+        self.time_us = time_us
+        self.x = x
+        self.y = y
+        self.heading = heading
+        self.sysid = sysid
+        self.role = role
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.heading, self.sysid, self.role), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_concord_world_join_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_concord_time_reached_message(MAVLink_message):
+    """
+    Participant to world: it has run up to time_us (the end of its
+    last grant) and waits.
+    """
+
+    id = MAVLINK_MSG_ID_CONCORD_TIME_REACHED
+    msgname = "CONCORD_TIME_REACHED"
+    fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid"]
+    ordered_fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid"]
+    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_us": "us", "next_us": "us", "x": "m", "y": "m", "z": "m", "heading": "rad", "vx": "m/s", "vy": "m/s"}
+    native_format = bytearray(b"<QQddddffIB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 223
+    unpacker = struct.Struct("<QQddddffIB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int):
+        MAVLink_message.__init__(self, MAVLink_concord_time_reached_message.id, MAVLink_concord_time_reached_message.msgname)
+        self._fieldnames = MAVLink_concord_time_reached_message.fieldnames
+        self._instance_field = MAVLink_concord_time_reached_message.instance_field
+        self._instance_offset = MAVLink_concord_time_reached_message.instance_offset
+        self.time_us = time_us
+        self.next_us = next_us
+        self.x = x
+        self.y = y
+        self.z = z
+        self.heading = heading
+        self.vx = vx
+        self.vy = vy
+        self.sent = sent
+        self.sysid = sysid
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.next_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.sysid), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_concord_time_reached_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_concord_time_grant_message(MAVLink_message):
+    """
+    World to participant: run from time_us to until_us. To a vehicle,
+    first take the datagrams its ground station sent (expect) and the
+    contact correction at time_us; to the ground station with until_us
+    = time_us, act at time_us on the CONCORD_WORLD_STATEs just sent
+    (states of them).
+    """
+
+    id = MAVLINK_MSG_ID_CONCORD_TIME_GRANT
+    msgname = "CONCORD_TIME_GRANT"
+    fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system"]
+    ordered_fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system"]
+    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "float", "uint32_t", "uint16_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {"time_us": "us", "until_us": "us", "x": "m", "y": "m"}
+    native_format = bytearray(b"<QQddfIHB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 23
+    unpacker = struct.Struct("<QQddfIHB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int):
+        MAVLink_message.__init__(self, MAVLink_concord_time_grant_message.id, MAVLink_concord_time_grant_message.msgname)
+        self._fieldnames = MAVLink_concord_time_grant_message.fieldnames
+        self._instance_field = MAVLink_concord_time_grant_message.instance_field
+        self._instance_offset = MAVLink_concord_time_grant_message.instance_offset
+        self.time_us = time_us
+        self.until_us = until_us
+        self.x = x
+        self.y = y
+        self.real_time_factor = real_time_factor
+        self.expect = expect
+        self.states = states
+        self.target_system = target_system
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.until_us, self.x, self.y, self.real_time_factor, self.expect, self.states, self.target_system), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_concord_time_grant_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_concord_world_state_message(MAVLink_message):
+    """
+    World to ground station: one vehicle's state at a boundary, after
+    contacts.
+    """
+
+    id = MAVLINK_MSG_ID_CONCORD_WORLD_STATE
+    msgname = "CONCORD_WORLD_STATE"
+    fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role"]
+    ordered_fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role"]
+    fieldtypes = ["uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {"role": "CONCORD_ROLE"}
+    fieldunits_by_name: Dict[str, str] = {"time_us": "us", "x": "m", "y": "m", "z": "m", "heading": "rad", "vx": "m/s", "vy": "m/s"}
+    native_format = bytearray(b"<QddddffIBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    crc_extra = 112
+    unpacker = struct.Struct("<QddddffIBBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int):
+        MAVLink_message.__init__(self, MAVLink_concord_world_state_message.id, MAVLink_concord_world_state_message.msgname)
+        self._fieldnames = MAVLink_concord_world_state_message.fieldnames
+        self._instance_field = MAVLink_concord_world_state_message.instance_field
+        self._instance_offset = MAVLink_concord_world_state_message.instance_offset
+        self.time_us = time_us
+        self.x = x
+        self.y = y
+        self.z = z
+        self.heading = heading
+        self.vx = vx
+        self.vy = vy
+        self.sent = sent
+        self.target_system = target_system
+        self.sysid = sysid
+        self.role = role
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.target_system, self.sysid, self.role), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_concord_world_state_message, "name", mavlink_msg_deprecated_name_property())
+
+
+class MAVLink_concord_time_flow_message(MAVLink_message):
+    """
+    Ground station to world, before its CONCORD_TIME_REACHED: how many
+    datagrams it has sent to one vehicle so far (only for vehicles it
+    sent to since the last).
+    """
+
+    id = MAVLINK_MSG_ID_CONCORD_TIME_FLOW
+    msgname = "CONCORD_TIME_FLOW"
+    fieldnames = ["sent", "sysid", "receiver"]
+    ordered_fieldnames = ["sent", "sysid", "receiver"]
+    fieldtypes = ["uint32_t", "uint8_t", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {}
+    fieldenums_by_name: Dict[str, str] = {}
+    fieldunits_by_name: Dict[str, str] = {}
+    native_format = bytearray(b"<IBB")
+    orders = [0, 1, 2]
+    lengths = [1, 1, 1]
+    array_lengths = [0, 0, 0]
+    crc_extra = 37
+    unpacker = struct.Struct("<IBB")
+    instance_field = None
+    instance_offset = -1
+
+    def __init__(self, sent: int, sysid: int, receiver: int):
+        MAVLink_message.__init__(self, MAVLink_concord_time_flow_message.id, MAVLink_concord_time_flow_message.msgname)
+        self._fieldnames = MAVLink_concord_time_flow_message.fieldnames
+        self._instance_field = MAVLink_concord_time_flow_message.instance_field
+        self._instance_offset = MAVLink_concord_time_flow_message.instance_offset
+        self.sent = sent
+        self.sysid = sysid
+        self.receiver = receiver
+
+    def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent, self.sysid, self.receiver), force_mavlink1=force_mavlink1)
+
+
+# Define name on the class for backwards compatibility (it is now msgname).
+# Done with setattr to hide the class variable from mypy.
+setattr(MAVLink_concord_time_flow_message, "name", mavlink_msg_deprecated_name_property())
 
 
 class MAVLink_sys_status_message(MAVLink_message):
@@ -16900,6 +17149,11 @@ mavlink_map: Dict[int, Type[MAVLink_message]] = {
     MAVLINK_MSG_ID_CONCORD_NEIGHBOUR_STATE: MAVLink_concord_neighbour_state_message,
     MAVLINK_MSG_ID_CONCORD_BROADCAST: MAVLink_concord_broadcast_message,
     MAVLINK_MSG_ID_CONCORD_STATUS: MAVLink_concord_status_message,
+    MAVLINK_MSG_ID_CONCORD_WORLD_JOIN: MAVLink_concord_world_join_message,
+    MAVLINK_MSG_ID_CONCORD_TIME_REACHED: MAVLink_concord_time_reached_message,
+    MAVLINK_MSG_ID_CONCORD_TIME_GRANT: MAVLink_concord_time_grant_message,
+    MAVLINK_MSG_ID_CONCORD_WORLD_STATE: MAVLink_concord_world_state_message,
+    MAVLINK_MSG_ID_CONCORD_TIME_FLOW: MAVLink_concord_time_flow_message,
     MAVLINK_MSG_ID_SYS_STATUS: MAVLink_sys_status_message,
     MAVLINK_MSG_ID_SYSTEM_TIME: MAVLink_system_time_message,
     MAVLINK_MSG_ID_PING: MAVLink_ping_message,
@@ -17703,6 +17957,180 @@ class MAVLink(object):
 
         """
         self.send(self.concord_status_encode(mission_id, state, k, target_x, target_y, checks, broadcasts), force_mavlink1=force_mavlink1)
+
+    def concord_world_join_encode(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int) -> MAVLink_concord_world_join_message:
+        """
+        Participant to world: take part in the world's lockstep (sent until a
+        CONCORD_TIME_GRANT answers, and again to rejoin).
+
+        time_us                   : Where the participant's simulated clock is. [us] (type:uint64_t)
+        x                         : Position, arena frame (vehicles). [m] (type:double)
+        y                         : Position, arena frame (vehicles). [m] (type:double)
+        heading                   : Heading anticlockwise from +x (vehicles). [rad] (type:double)
+        sysid                     : The participant's MAVLink system id. (type:uint8_t)
+        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+
+        """
+        return MAVLink_concord_world_join_message(time_us, x, y, heading, sysid, role)
+
+    def concord_world_join_send(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int, force_mavlink1: bool = False) -> None:
+        """
+        Participant to world: take part in the world's lockstep (sent until a
+        CONCORD_TIME_GRANT answers, and again to rejoin).
+
+        time_us                   : Where the participant's simulated clock is. [us] (type:uint64_t)
+        x                         : Position, arena frame (vehicles). [m] (type:double)
+        y                         : Position, arena frame (vehicles). [m] (type:double)
+        heading                   : Heading anticlockwise from +x (vehicles). [rad] (type:double)
+        sysid                     : The participant's MAVLink system id. (type:uint8_t)
+        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+
+        """
+        self.send(self.concord_world_join_encode(time_us, x, y, heading, sysid, role), force_mavlink1=force_mavlink1)
+
+    def concord_time_reached_encode(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int) -> MAVLink_concord_time_reached_message:
+        """
+        Participant to world: it has run up to time_us (the end of its last
+        grant) and waits.
+
+        time_us                   : Simulated time reached. [us] (type:uint64_t)
+        next_us                   : The earliest later instant it needs a boundary at (0: none). [us] (type:uint64_t)
+        x                         : Position at time_us, arena frame (vehicles). [m] (type:double)
+        y                         : Position at time_us, arena frame (vehicles). [m] (type:double)
+        z                         : Height at time_us (vehicles). [m] (type:double)
+        heading                   : Heading at time_us, anticlockwise from +x (vehicles). [rad] (type:double)
+        vx                        : Velocity along x (vehicles). [m/s] (type:float)
+        vy                        : Velocity along y (vehicles). [m/s] (type:float)
+        sent                      : Datagrams sent so far on its link to the world's ground station (vehicles). (type:uint32_t)
+        sysid                     : The participant's system id. (type:uint8_t)
+
+        """
+        return MAVLink_concord_time_reached_message(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid)
+
+    def concord_time_reached_send(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int, force_mavlink1: bool = False) -> None:
+        """
+        Participant to world: it has run up to time_us (the end of its last
+        grant) and waits.
+
+        time_us                   : Simulated time reached. [us] (type:uint64_t)
+        next_us                   : The earliest later instant it needs a boundary at (0: none). [us] (type:uint64_t)
+        x                         : Position at time_us, arena frame (vehicles). [m] (type:double)
+        y                         : Position at time_us, arena frame (vehicles). [m] (type:double)
+        z                         : Height at time_us (vehicles). [m] (type:double)
+        heading                   : Heading at time_us, anticlockwise from +x (vehicles). [rad] (type:double)
+        vx                        : Velocity along x (vehicles). [m/s] (type:float)
+        vy                        : Velocity along y (vehicles). [m/s] (type:float)
+        sent                      : Datagrams sent so far on its link to the world's ground station (vehicles). (type:uint32_t)
+        sysid                     : The participant's system id. (type:uint8_t)
+
+        """
+        self.send(self.concord_time_reached_encode(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid), force_mavlink1=force_mavlink1)
+
+    def concord_time_grant_encode(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int) -> MAVLink_concord_time_grant_message:
+        """
+        World to participant: run from time_us to until_us. To a vehicle,
+        first take the datagrams its ground station sent (expect) and
+        the contact correction at time_us; to the ground station with
+        until_us = time_us, act at time_us on the CONCORD_WORLD_STATEs
+        just sent (states of them).
+
+        time_us                   : Where the grant starts (the boundary the world is at). [us] (type:uint64_t)
+        until_us                  : How far the participant may run. [us] (type:uint64_t)
+        x                         : Robots: position at time_us after contacts (NaN: unchanged). [m] (type:double)
+        y                         : Robots: position at time_us after contacts (NaN: unchanged). [m] (type:double)
+        real_time_factor          : Simulated seconds per wall second lately. (type:float)
+        expect                    : Datagrams the ground station has sent to this participant so far: take them before running on. (type:uint32_t)
+        states                    : Ground station: how many CONCORD_WORLD_STATE came for time_us. (type:uint16_t)
+        target_system             : The participant. (type:uint8_t)
+
+        """
+        return MAVLink_concord_time_grant_message(time_us, until_us, x, y, real_time_factor, expect, states, target_system)
+
+    def concord_time_grant_send(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int, force_mavlink1: bool = False) -> None:
+        """
+        World to participant: run from time_us to until_us. To a vehicle,
+        first take the datagrams its ground station sent (expect) and
+        the contact correction at time_us; to the ground station with
+        until_us = time_us, act at time_us on the CONCORD_WORLD_STATEs
+        just sent (states of them).
+
+        time_us                   : Where the grant starts (the boundary the world is at). [us] (type:uint64_t)
+        until_us                  : How far the participant may run. [us] (type:uint64_t)
+        x                         : Robots: position at time_us after contacts (NaN: unchanged). [m] (type:double)
+        y                         : Robots: position at time_us after contacts (NaN: unchanged). [m] (type:double)
+        real_time_factor          : Simulated seconds per wall second lately. (type:float)
+        expect                    : Datagrams the ground station has sent to this participant so far: take them before running on. (type:uint32_t)
+        states                    : Ground station: how many CONCORD_WORLD_STATE came for time_us. (type:uint16_t)
+        target_system             : The participant. (type:uint8_t)
+
+        """
+        self.send(self.concord_time_grant_encode(time_us, until_us, x, y, real_time_factor, expect, states, target_system), force_mavlink1=force_mavlink1)
+
+    def concord_world_state_encode(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int) -> MAVLink_concord_world_state_message:
+        """
+        World to ground station: one vehicle's state at a boundary, after
+        contacts.
+
+        time_us                   : The boundary. [us] (type:uint64_t)
+        x                         : Position, arena frame. [m] (type:double)
+        y                         : Position, arena frame. [m] (type:double)
+        z                         : Height. [m] (type:double)
+        heading                   : Heading anticlockwise from +x. [rad] (type:double)
+        vx                        : Velocity along x. [m/s] (type:float)
+        vy                        : Velocity along y. [m/s] (type:float)
+        sent                      : Datagrams the vehicle has sent to the ground station so far: take them before acting. (type:uint32_t)
+        target_system             : The ground station. (type:uint8_t)
+        sysid                     : The vehicle. (type:uint8_t)
+        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+
+        """
+        return MAVLink_concord_world_state_message(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role)
+
+    def concord_world_state_send(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int, force_mavlink1: bool = False) -> None:
+        """
+        World to ground station: one vehicle's state at a boundary, after
+        contacts.
+
+        time_us                   : The boundary. [us] (type:uint64_t)
+        x                         : Position, arena frame. [m] (type:double)
+        y                         : Position, arena frame. [m] (type:double)
+        z                         : Height. [m] (type:double)
+        heading                   : Heading anticlockwise from +x. [rad] (type:double)
+        vx                        : Velocity along x. [m/s] (type:float)
+        vy                        : Velocity along y. [m/s] (type:float)
+        sent                      : Datagrams the vehicle has sent to the ground station so far: take them before acting. (type:uint32_t)
+        target_system             : The ground station. (type:uint8_t)
+        sysid                     : The vehicle. (type:uint8_t)
+        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+
+        """
+        self.send(self.concord_world_state_encode(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role), force_mavlink1=force_mavlink1)
+
+    def concord_time_flow_encode(self, sent: int, sysid: int, receiver: int) -> MAVLink_concord_time_flow_message:
+        """
+        Ground station to world, before its CONCORD_TIME_REACHED: how many
+        datagrams it has sent to one vehicle so far (only for vehicles
+        it sent to since the last).
+
+        sent                      : Datagrams sent to that vehicle so far. (type:uint32_t)
+        sysid                     : The ground station. (type:uint8_t)
+        receiver                  : The vehicle. (type:uint8_t)
+
+        """
+        return MAVLink_concord_time_flow_message(sent, sysid, receiver)
+
+    def concord_time_flow_send(self, sent: int, sysid: int, receiver: int, force_mavlink1: bool = False) -> None:
+        """
+        Ground station to world, before its CONCORD_TIME_REACHED: how many
+        datagrams it has sent to one vehicle so far (only for vehicles
+        it sent to since the last).
+
+        sent                      : Datagrams sent to that vehicle so far. (type:uint32_t)
+        sysid                     : The ground station. (type:uint8_t)
+        receiver                  : The vehicle. (type:uint8_t)
+
+        """
+        self.send(self.concord_time_flow_encode(sent, sysid, receiver), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

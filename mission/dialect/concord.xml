@@ -43,6 +43,12 @@
       <entry value="4" name="CONCORD_STATE_DONE"><description>Consensus reached, holding.</description></entry>
       <entry value="5" name="CONCORD_STATE_ABORTED"><description>Aborted: robots hold, quadrotors hover then land.</description></entry>
     </enum>
+    <enum name="CONCORD_ROLE">
+      <description>What a participant of a world is (CONCORD_WORLD_JOIN).</description>
+      <entry value="1" name="CONCORD_ROLE_ROVER"><description>A ground robot: a 0.34 m disc in the arena's contacts.</description></entry>
+      <entry value="2" name="CONCORD_ROLE_QUAD"><description>A quadrotor: passes over robots once above the floor.</description></entry>
+      <entry value="3" name="CONCORD_ROLE_GROUND_STATION"><description>The ground station: acts at each boundary on the vehicles' states there.</description></entry>
+    </enum>
   </enums>
   <messages>
     <message id="44000" name="CONCORD_MISSION_SETUP">
@@ -110,6 +116,59 @@
       <field type="float" name="target_y" units="m">Where its controller is heading, arena frame.</field>
       <field type="uint32_t" name="checks">Trigger checks so far (event-triggered).</field>
       <field type="uint32_t" name="broadcasts">Broadcasts so far.</field>
+    </message>
+    <message id="44005" name="CONCORD_WORLD_JOIN">
+      <description>Participant to world: take part in the world's lockstep (sent until a CONCORD_TIME_GRANT answers, and again to rejoin).</description>
+      <field type="uint64_t" name="time_us" units="us">Where the participant's simulated clock is.</field>
+      <field type="double" name="x" units="m">Position, arena frame (vehicles).</field>
+      <field type="double" name="y" units="m">Position, arena frame (vehicles).</field>
+      <field type="double" name="heading" units="rad">Heading anticlockwise from +x (vehicles).</field>
+      <field type="uint8_t" name="sysid">The participant's MAVLink system id.</field>
+      <field type="uint8_t" name="role" enum="CONCORD_ROLE">What it is.</field>
+    </message>
+    <message id="44006" name="CONCORD_TIME_REACHED">
+      <description>Participant to world: it has run up to time_us (the end of its last grant) and waits.</description>
+      <field type="uint64_t" name="time_us" units="us">Simulated time reached.</field>
+      <field type="uint64_t" name="next_us" units="us">The earliest later instant it needs a boundary at (0: none).</field>
+      <field type="double" name="x" units="m">Position at time_us, arena frame (vehicles).</field>
+      <field type="double" name="y" units="m">Position at time_us, arena frame (vehicles).</field>
+      <field type="double" name="z" units="m">Height at time_us (vehicles).</field>
+      <field type="double" name="heading" units="rad">Heading at time_us, anticlockwise from +x (vehicles).</field>
+      <field type="float" name="vx" units="m/s">Velocity along x (vehicles).</field>
+      <field type="float" name="vy" units="m/s">Velocity along y (vehicles).</field>
+      <field type="uint32_t" name="sent">Datagrams sent so far on its link to the world's ground station (vehicles).</field>
+      <field type="uint8_t" name="sysid">The participant's system id.</field>
+    </message>
+    <message id="44007" name="CONCORD_TIME_GRANT">
+      <description>World to participant: run from time_us to until_us. To a vehicle, first take the datagrams its ground station sent (expect) and the contact correction at time_us; to the ground station with until_us = time_us, act at time_us on the CONCORD_WORLD_STATEs just sent (states of them).</description>
+      <field type="uint64_t" name="time_us" units="us">Where the grant starts (the boundary the world is at).</field>
+      <field type="uint64_t" name="until_us" units="us">How far the participant may run.</field>
+      <field type="double" name="x" units="m">Robots: position at time_us after contacts (NaN: unchanged).</field>
+      <field type="double" name="y" units="m">Robots: position at time_us after contacts (NaN: unchanged).</field>
+      <field type="float" name="real_time_factor">Simulated seconds per wall second lately.</field>
+      <field type="uint32_t" name="expect">Datagrams the ground station has sent to this participant so far: take them before running on.</field>
+      <field type="uint16_t" name="states">Ground station: how many CONCORD_WORLD_STATE came for time_us.</field>
+      <field type="uint8_t" name="target_system">The participant.</field>
+    </message>
+    <message id="44008" name="CONCORD_WORLD_STATE">
+      <description>World to ground station: one vehicle's state at a boundary, after contacts.</description>
+      <field type="uint64_t" name="time_us" units="us">The boundary.</field>
+      <field type="double" name="x" units="m">Position, arena frame.</field>
+      <field type="double" name="y" units="m">Position, arena frame.</field>
+      <field type="double" name="z" units="m">Height.</field>
+      <field type="double" name="heading" units="rad">Heading anticlockwise from +x.</field>
+      <field type="float" name="vx" units="m/s">Velocity along x.</field>
+      <field type="float" name="vy" units="m/s">Velocity along y.</field>
+      <field type="uint32_t" name="sent">Datagrams the vehicle has sent to the ground station so far: take them before acting.</field>
+      <field type="uint8_t" name="target_system">The ground station.</field>
+      <field type="uint8_t" name="sysid">The vehicle.</field>
+      <field type="uint8_t" name="role" enum="CONCORD_ROLE">What it is.</field>
+    </message>
+    <message id="44009" name="CONCORD_TIME_FLOW">
+      <description>Ground station to world, before its CONCORD_TIME_REACHED: how many datagrams it has sent to one vehicle so far (only for vehicles it sent to since the last).</description>
+      <field type="uint32_t" name="sent">Datagrams sent to that vehicle so far.</field>
+      <field type="uint8_t" name="sysid">The ground station.</field>
+      <field type="uint8_t" name="receiver">The vehicle.</field>
     </message>
   </messages>
 </mavlink>

@@ -1,0 +1,275 @@
+"""The world's messages, typed: what a participant and the world say to each other.
+
+One owner for both ends (:mod:`mission.lockstep` in the world, the vehicles' and the
+ground station's lockstep loops): each message of the Concord dialect's world part has a
+frozen dataclass here, :meth:`message` builds the MAVLink message and :func:`decode`
+turns a received one into its dataclass after checking every field, so that a bad frame
+is refused with a reason (:class:`WorldMessageError`) instead of reaching the barrier.
+
+Times travel as whole microseconds of simulated time (``uint64``), so that every end
+computes boundaries in exact integer arithmetic; :func:`to_us` and :func:`to_s` convert.
+Positions are the arena frame's (ENU, metres), headings radians anticlockwise from +x.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from mission.dialect import concord as M
+
+ROVER = M.CONCORD_ROLE_ROVER
+QUAD = M.CONCORD_ROLE_QUAD
+GROUND_STATION = M.CONCORD_ROLE_GROUND_STATION
+ROLES = {ROVER: "rover", QUAD: "quad", GROUND_STATION: "ground station"}
+ROLE_OF_KIND = {"rover": ROVER, "quad": QUAD}
+WORLD_SYSTEM_ID = 255  #: the world's frames: system 255 ...
+WORLD_COMPONENT_ID = M.MAV_COMP_ID_SYSTEM_CONTROL  #: ... component 250
+MAX_TIME_US = 10**13  #: about 116 days of simulated time: anything later is a bad field
+MAX_POSITION_M = 1e6
+MAX_SPEED_MPS = 1e3
+
+
+class WorldMessageError(ValueError):
+    """A world message whose fields cannot be used; the text says which and why."""
+
+
+def to_us(t_s: float) -> int:
+    """Simulated seconds as whole microseconds (rounded to the nearest)."""
+    return int(round(t_s * 1e6))
+
+
+def to_s(t_us: int) -> float:
+    """Whole microseconds as simulated seconds."""
+    return t_us / 1e6
+
+
+def _time(name: str, value: Any) -> int:
+    if not isinstance(value, int) or not 0 <= value <= MAX_TIME_US:
+        raise WorldMessageError(f"{name} = {value!r} is not a time in 0..{MAX_TIME_US} us")
+    return value
+
+
+def _sysid(name: str, value: Any) -> int:
+    if not isinstance(value, int) or not 1 <= value <= 255:
+        raise WorldMessageError(f"{name} = {value!r} is not a system id (1..255)")
+    return value
+
+
+def _real(name: str, value: Any, bound: float, nan: bool = False) -> float:
+    value = float(value)
+    if math.isnan(value) and nan:
+        return value
+    if not (math.isfinite(value) and abs(value) <= bound):
+        raise WorldMessageError(f"{name} = {value!r} is not a finite number within ±{bound:g}")
+    return value
+
+
+def _count(name: str, value: Any) -> int:
+    if not isinstance(value, int) or not 0 <= value <= 0xFFFFFFFF:
+        raise WorldMessageError(f"{name} = {value!r} is not a count")
+    return value
+
+
+@dataclass(frozen=True)
+class Join:
+    """A participant asks to take part (again): CONCORD_WORLD_JOIN."""
+
+    sysid: int
+    role: int
+    time_us: int = 0
+    x: float = 0.0
+    y: float = 0.0
+    heading: float = 0.0
+
+    def message(self) -> Any:
+        return M.MAVLink_concord_world_join_message(self.time_us, self.x, self.y, self.heading, self.sysid,
+                                                    self.role)
+
+    @classmethod
+    def check(cls, msg: Any) -> Join:
+        if msg.role not in ROLES:
+            raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
+        return cls(_sysid("sysid", msg.sysid), msg.role, _time("time_us", msg.time_us),
+                   _real("x", msg.x, MAX_POSITION_M), _real("y", msg.y, MAX_POSITION_M),
+                   _real("heading", msg.heading, 100.0))
+
+
+@dataclass(frozen=True)
+class Reached:
+    """A participant has run to ``time_us`` and waits: CONCORD_TIME_REACHED."""
+
+    sysid: int
+    time_us: int
+    next_us: int = 0  #: the earliest later boundary it needs (0: none)
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    heading: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    sent: int = 0  #: datagrams sent to the world's ground station so far
+
+    def message(self) -> Any:
+        return M.MAVLink_concord_time_reached_message(self.time_us, self.next_us, self.x, self.y, self.z,
+                                                      self.heading, self.vx, self.vy, self.sent, self.sysid)
+
+    @classmethod
+    def check(cls, msg: Any) -> Reached:
+        p, v = MAX_POSITION_M, MAX_SPEED_MPS
+        return cls(_sysid("sysid", msg.sysid), _time("time_us", msg.time_us), _time("next_us", msg.next_us),
+                   _real("x", msg.x, p), _real("y", msg.y, p), _real("z", msg.z, p),
+                   _real("heading", msg.heading, 100.0), _real("vx", msg.vx, v), _real("vy", msg.vy, v),
+                   _count("sent", msg.sent))
+
+
+@dataclass(frozen=True)
+class Grant:
+    """The world lets a participant run from ``time_us`` to ``until_us``: CONCORD_TIME_GRANT.
+
+    To a vehicle: take the first ``expect`` datagrams of the ground station and, for a
+    robot, the position (x, y) its contacts left it at ``time_us`` (NaN: unchanged), then
+    run. To the ground station (``until_us`` = ``time_us``): act at ``time_us`` on the
+    ``states`` CONCORD_WORLD_STATE just sent."""
+
+    target: int
+    time_us: int
+    until_us: int
+    x: float = math.nan
+    y: float = math.nan
+    real_time_factor: float = math.nan
+    expect: int = 0
+    states: int = 0
+
+    @property
+    def acting(self) -> bool:
+        """A ground station's grant: act at ``time_us``."""
+        return self.until_us == self.time_us
+
+    def message(self) -> Any:
+        return M.MAVLink_concord_time_grant_message(self.time_us, self.until_us, self.x, self.y,
+                                                    self.real_time_factor, self.expect, self.states, self.target)
+
+    @classmethod
+    def check(cls, msg: Any) -> Grant:
+        start, until = _time("time_us", msg.time_us), _time("until_us", msg.until_us)
+        if until < start:
+            raise WorldMessageError(f"until_us {until} is before time_us {start}")
+        states = msg.states
+        return cls(_sysid("target_system", msg.target_system), start, until,
+                   _real("x", msg.x, MAX_POSITION_M, nan=True), _real("y", msg.y, MAX_POSITION_M, nan=True),
+                   _real("real_time_factor", msg.real_time_factor, 1e9, nan=True), _count("expect", msg.expect),
+                   states if isinstance(states, int) and 0 <= states <= 0xFFFF else _count("states", -1))
+
+
+@dataclass(frozen=True)
+class WorldState:
+    """One vehicle's state at a boundary, after contacts, for the ground station:
+    CONCORD_WORLD_STATE."""
+
+    target: int
+    sysid: int
+    role: int
+    time_us: int
+    x: float
+    y: float
+    z: float
+    heading: float
+    vx: float
+    vy: float
+    sent: int  #: datagrams it has sent to the ground station so far
+
+    def message(self) -> Any:
+        return M.MAVLink_concord_world_state_message(self.time_us, self.x, self.y, self.z, self.heading, self.vx,
+                                                     self.vy, self.sent, self.target, self.sysid, self.role)
+
+    @classmethod
+    def check(cls, msg: Any) -> WorldState:
+        if msg.role not in ROLES:
+            raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
+        p, v = MAX_POSITION_M, MAX_SPEED_MPS
+        return cls(_sysid("target_system", msg.target_system), _sysid("sysid", msg.sysid), msg.role,
+                   _time("time_us", msg.time_us), _real("x", msg.x, p), _real("y", msg.y, p),
+                   _real("z", msg.z, p), _real("heading", msg.heading, 100.0), _real("vx", msg.vx, v),
+                   _real("vy", msg.vy, v), _count("sent", msg.sent))
+
+
+@dataclass(frozen=True)
+class Flow:
+    """The ground station has sent ``sent`` datagrams to ``receiver`` so far: CONCORD_TIME_FLOW."""
+
+    sysid: int
+    receiver: int
+    sent: int
+
+    def message(self) -> Any:
+        return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
+
+    @classmethod
+    def check(cls, msg: Any) -> Flow:
+        return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
+
+
+_TYPES = {
+    "CONCORD_WORLD_JOIN": Join, "CONCORD_TIME_REACHED": Reached, "CONCORD_TIME_GRANT": Grant,
+    "CONCORD_WORLD_STATE": WorldState, "CONCORD_TIME_FLOW": Flow,
+}
+WorldMessage = Join | Reached | Grant | WorldState | Flow
+
+
+def decode(msg: Any) -> WorldMessage | None:
+    """The dataclass of a world message (None for any other message); raises
+    :class:`WorldMessageError` when a field cannot be used."""
+    kind = _TYPES.get(msg.get_type())
+    if kind is None:
+        return None
+    try:
+        return kind.check(msg)
+    except (TypeError, ValueError, AttributeError) as error:
+        if isinstance(error, WorldMessageError):
+            raise
+        raise WorldMessageError(f"{msg.get_type()}: {error}") from None
+
+
+class WorldCodec:
+    """Packs and parses world messages for one end of a world link (no socket)."""
+
+    def __init__(self, system_id: int, component_id: int = M.MAV_COMP_ID_AUTOPILOT1) -> None:
+        self._mav = M.MAVLink(None, system_id, component_id)
+        self._mav.robust_parsing = True
+        self.refused: dict[str, int] = {}  #: reason → frames refused
+
+    def pack(self, item: WorldMessage) -> bytes:
+        """One frame carrying ``item``."""
+        return item.message().pack(self._mav)
+
+    def parse(self, data: bytes) -> list[WorldMessage]:
+        """The world messages in one datagram, in order (a frame cut off at its end is not
+        kept for the next); anything else is counted in :attr:`refused` and skipped."""
+        out: list[WorldMessage] = []
+        mav = self._mav
+        mav.buf, mav.buf_index, mav.expected_length = bytearray(), 0, M.HEADER_LEN_V1 + 2  # one datagram alone
+        mav.have_prefix_error = False
+        try:
+            messages = mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - whatever a peer sent, never raise
+            self._refuse("not MAVLink")
+            return out
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self._refuse("bad data")
+                continue
+            try:
+                item = decode(msg)
+            except WorldMessageError as error:
+                self._refuse(str(error).split(" = ")[0])
+                continue
+            if item is None:
+                self._refuse(msg.get_type())
+            else:
+                out.append(item)
+        return out
+
+    def _refuse(self, why: str) -> None:
+        self.refused[why] = self.refused.get(why, 0) + 1

@@ -1,0 +1,322 @@
+"""The world's clock: one simulated time for every participant of a fleet, granted in steps.
+
+Conservative time management (HLA's time advance, FMI's master algorithm): nobody runs
+past the time the world grants, and the world grants more only once every participant
+has reached the last grant. Pure: the caller passes the wall time into every call and
+carries the messages (:mod:`mission.dialect.world`) to and from the participants.
+
+A boundary T goes in two phases:
+
+1. *Vehicles.* Each vehicle runs its own 1 kHz physics and 200 Hz control from the last
+   boundary up to T and reports CONCORD_TIME_REACHED (its pose at T and how many
+   datagrams it has sent to the ground station). When all are in, the world resolves
+   the robots' contacts at T (``resolve``: the same solver as the in-process fleet's)
+   and sends the ground station every vehicle's state at T.
+2. *Ground station.* It takes every datagram the vehicles sent it up to T, acts at T on
+   their states there (samples x_i(t_k), delivers at t + τ, sends commands) and reports
+   T reached with the next instant it needs a boundary at and, per vehicle, how many
+   datagrams it has sent it.
+
+Then the next boundary is T' = min(T + step, the earliest instant anybody asked for)
+and, once the pace allows, every vehicle is granted (T, T'] with its contact correction
+at T and the number of the ground station's datagrams to take before it runs. So a
+message sent at a boundary is handled at that boundary or the next one, never at a time
+that depends on arrival jitter or machine load.
+
+Pacing: the grant of (T, T'] goes out no earlier than ``T / speedup`` wall seconds
+after the start (``speedup`` None: as fast as the slowest participant allows). An
+overloaded machine slows simulated time; it never makes a step late.
+
+A barrier never hangs: a participant that has not reported ``timeout_s`` wall seconds
+after it was asked to is dropped (an event), and the rest go on. One that speaks again
+(a process resumed after SIGSTOP, a vehicle restarted) rejoins at the next boundary; if
+its clock is behind, its grant starts where the world is.
+
+Before the start, time holds at 0 until ``expected`` participants have joined.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mission.dialect.world import GROUND_STATION, ROLES, ROVER, Grant, Join, Reached, WorldState
+
+DEFAULT_STEP_US = 20_000  #: the longest grant, us of simulated time: the robots' control tick
+DEFAULT_TIMEOUT_S = 2.0  #: wall seconds a participant may take to report before it is dropped
+RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
+
+Resolve = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class LockstepEvent:
+    """Something the world's log should say: ``kind`` is "joined", "started", "dropped" or "rejoined"."""
+
+    kind: str
+    sysid: int | None
+    time_us: int
+    wall_s: float
+    detail: str = ""
+
+
+@dataclass
+class Participant:
+    """What the world knows of one participant."""
+
+    sysid: int
+    role: int
+    time_us: int = 0  #: the last time it reported reaching
+    x: float = 0.0
+    y: float = 0.0
+    z: float = 0.0
+    heading: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    sent: int = 0  #: datagrams it has sent to the ground station (vehicles)
+    expect: int = 0  #: datagrams the ground station has sent it (vehicles)
+    next_us: int = 0  #: the earliest later boundary it asked for (0: none)
+    active: bool = False  #: in the barrier now
+    reported: bool = False  #: has reported the boundary the world waits for
+    waiting: bool = False  #: asked to rejoin at the next boundary
+    drops: int = 0
+    correction: tuple[float, float] | None = field(default=None, repr=False)
+
+    @property
+    def vehicle(self) -> bool:
+        return self.role != GROUND_STATION
+
+    @property
+    def name(self) -> str:
+        return f"{ROLES[self.role]} {self.sysid}"
+
+
+class Lockstep:
+    """The barrier and the pace of one world (see the module docstring).
+
+    Parameters
+    ----------
+    expected
+        Participants to wait for before time starts (0: start with the first).
+    speedup
+        At most this many simulated seconds per wall second; None: as fast as possible.
+    step_us
+        The longest grant, us.
+    timeout_s
+        Wall seconds after which a participant that has not reported is dropped.
+    resolve
+        Contacts: (N, 2) robot centres → (N, 2) centres that do not overlap; None: no
+        contacts.
+    """
+
+    def __init__(self, expected: int = 0, speedup: float | None = 1.0, step_us: int = DEFAULT_STEP_US,
+                 timeout_s: float = DEFAULT_TIMEOUT_S, resolve: Resolve | None = None) -> None:
+        if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
+            raise ValueError("speedup must be a positive number or None")
+        if step_us < 1 or timeout_s <= 0 or expected < 0:
+            raise ValueError("step_us ≥ 1, timeout_s > 0 and expected ≥ 0")
+        self.expected, self.speedup, self.step_us = int(expected), speedup, int(step_us)
+        self.timeout_s, self.resolve = float(timeout_s), resolve
+        self.participants: dict[int, Participant] = {}
+        self.time_us = 0  #: the boundary the world is at
+        self.next_us = 0  #: the end of the grant in progress
+        self.phase = "joining"  #: joining → vehicles → station → pacing → vehicles ...
+        self.events: list[LockstepEvent] = []
+        self.boundaries = 0  #: boundaries completed
+        self.refused: dict[str, int] = {}  #: reports that made no sense, by reason
+        self._since = 0.0  #: wall time the current phase began
+        self._origin: float | None = None  #: wall time of simulated time 0 at the pace (moved on a stall)
+        self._rtf: deque[tuple[float, int]] = deque()
+        self.real_time_factor = math.nan
+
+    # --- input --------------------------------------------------------------------------------
+
+    def join(self, join: Join, wall_s: float) -> None:
+        """A participant asks to take part (its first JOIN, a repeat, or a rejoin)."""
+        p = self.participants.get(join.sysid)
+        if p is None:
+            p = self.participants[join.sysid] = Participant(join.sysid, join.role, join.time_us, join.x, join.y,
+                                                            heading=join.heading)
+            self._event("joined", p.sysid, wall_s, p.name)
+            if self.phase == "joining":
+                p.active = p.reported = True
+            else:
+                p.waiting = True
+            return
+        if p.role != join.role:
+            self._refuse("role changed")
+            return
+        if not p.active and not p.waiting:
+            p.waiting = True
+            p.time_us = join.time_us
+            if p.vehicle:
+                p.x, p.y, p.heading = join.x, join.y, join.heading
+
+    def reached(self, report: Reached, wall_s: float) -> None:
+        """A participant reports the end of its grant."""
+        p = self.participants.get(report.sysid)
+        if p is None:
+            self._refuse("not joined")
+            return
+        if not p.active:
+            if not p.waiting:  # dropped, and speaking again: it rejoins at the next boundary
+                p.waiting = True
+            self._take(p, report)
+            return
+        phase = "vehicles" if p.vehicle else "station"
+        if self.phase != phase or report.time_us != self.time_us:
+            self._refuse("not the boundary")
+            return
+        self._take(p, report)
+        p.reported = True
+
+    def flow(self, receiver: int, sent: int) -> None:
+        """The ground station has sent ``sent`` datagrams to vehicle ``receiver`` so far."""
+        p = self.participants.get(receiver)
+        if p is None or not p.vehicle:
+            self._refuse("flow to no vehicle")
+            return
+        p.expect = max(p.expect, sent)
+
+    def _take(self, p: Participant, r: Reached) -> None:
+        p.time_us, p.next_us = r.time_us, r.next_us
+        if p.vehicle:
+            p.x, p.y, p.z, p.heading, p.vx, p.vy, p.sent = r.x, r.y, r.z, r.heading, r.vx, r.vy, r.sent
+
+    # --- output -------------------------------------------------------------------------------
+
+    def poll(self, wall_s: float) -> list[Grant | WorldState]:
+        """What to send now (each item carries its receiver), after moving through every
+        phase that can complete at ``wall_s``."""
+        out: list[Grant | WorldState] = []
+        while True:
+            before = self.phase
+            if self.phase == "joining":
+                self._poll_joining(wall_s)
+            elif self.phase == "vehicles":
+                self._poll_vehicles(wall_s, out)
+            elif self.phase == "station":
+                self._poll_station(wall_s)
+            elif self.phase == "pacing":
+                self._poll_pacing(wall_s, out)
+            if self.phase == before:
+                return out
+
+    def wake_s(self, wall_s: float) -> float:
+        """Wall seconds until :meth:`poll` may have something new without new input."""
+        if self.phase in ("vehicles", "station"):
+            return max(0.0, self._since + self.timeout_s - wall_s)
+        if self.phase == "pacing":
+            return max(0.0, self._release_s() - wall_s)
+        return self.timeout_s
+
+    def _active(self, vehicles: bool) -> list[Participant]:
+        return [p for p in self.participants.values() if p.active and p.vehicle == vehicles]
+
+    def _poll_joining(self, wall_s: float) -> None:
+        joined = [p for p in self.participants.values() if p.active]
+        if not joined or len(joined) < self.expected:
+            return
+        self._origin = wall_s
+        self._event("started", None, wall_s, f"{len(joined)} participants")
+        self.time_us = 0
+        for p in joined:
+            p.time_us = 0
+        self._enter("vehicles", wall_s)
+
+    def _poll_vehicles(self, wall_s: float, out: list) -> None:
+        vehicles = self._active(True)
+        late = [p for p in vehicles if not p.reported]
+        if late:
+            if wall_s - self._since <= self.timeout_s:
+                return
+            for p in late:
+                self._drop(p, wall_s)
+            vehicles = self._active(True)
+        self._contacts(vehicles)
+        stations = self._active(False)
+        for station in stations:
+            for p in vehicles:
+                out.append(WorldState(station.sysid, p.sysid, p.role, self.time_us, p.x, p.y, p.z, p.heading,
+                                      p.vx, p.vy, p.sent))
+            out.append(Grant(station.sysid, self.time_us, self.time_us, real_time_factor=self.real_time_factor,
+                             states=len(vehicles)))
+            station.reported = False
+        self._enter("station", wall_s)
+
+    def _poll_station(self, wall_s: float) -> None:
+        late = [p for p in self._active(False) if not p.reported]
+        if late:
+            if wall_s - self._since <= self.timeout_s:
+                return
+            for p in late:
+                self._drop(p, wall_s)
+        asked = [p.next_us for p in self._active(False) + self._active(True) if p.next_us > self.time_us]
+        self.next_us = min([self.time_us + self.step_us, *asked])
+        self._enter("pacing", wall_s)
+
+    def _release_s(self) -> float:
+        if self.speedup is None or self._origin is None:
+            return -math.inf
+        return self._origin + self.time_us / 1e6 / self.speedup
+
+    def _poll_pacing(self, wall_s: float, out: list) -> None:
+        release = self._release_s()
+        if wall_s < release:
+            return
+        if self.speedup is not None and wall_s - release > self.timeout_s:  # a stall: do not race to catch up
+            self._origin = wall_s - self.time_us / 1e6 / self.speedup
+        self._measure(wall_s)
+        for p in self.participants.values():
+            if p.waiting:
+                p.waiting, p.active = False, True
+                p.time_us = min(p.time_us, self.time_us)
+                self._event("rejoined" if p.drops else "joined", p.sysid, wall_s, p.name)
+        for p in self._active(True):
+            x, y = p.correction if p.correction is not None else (math.nan, math.nan)
+            p.correction = None
+            out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, p.expect))
+            p.reported = False
+        self.boundaries += 1
+        self.time_us = self.next_us
+        self._enter("vehicles", wall_s)
+
+    def _contacts(self, vehicles: list[Participant]) -> None:
+        """Robots are discs that cannot overlap: resolve them at the boundary; the
+        corrections go out with the next grants. Quadrotors pass over them."""
+        if self.resolve is None:
+            return
+        discs = [p for p in vehicles if p.role == ROVER]
+        if len(discs) < 2:
+            return
+        xy = np.array([[p.x, p.y] for p in discs])
+        moved = self.resolve(xy)
+        for p, (x, y), (x0, y0) in zip(discs, moved, xy):
+            if x != x0 or y != y0:
+                p.x, p.y = float(x), float(y)
+                p.correction = (p.x, p.y)
+
+    def _measure(self, wall_s: float) -> None:
+        rtf = self._rtf
+        rtf.append((wall_s, self.time_us))
+        while len(rtf) > 2 and wall_s - rtf[1][0] >= RTF_WINDOW_S:
+            rtf.popleft()
+        if len(rtf) >= 2 and wall_s > rtf[0][0]:
+            self.real_time_factor = (self.time_us - rtf[0][1]) / 1e6 / (wall_s - rtf[0][0])
+
+    def _drop(self, p: Participant, wall_s: float) -> None:
+        p.active, p.drops = False, p.drops + 1
+        self._event("dropped", p.sysid, wall_s, f"{p.name}: no report for {self.timeout_s:g} s of wall time")
+
+    def _enter(self, phase: str, wall_s: float) -> None:
+        self.phase, self._since = phase, wall_s
+
+    def _event(self, kind: str, sysid: int | None, wall_s: float, detail: str = "") -> None:
+        self.events.append(LockstepEvent(kind, sysid, self.time_us, wall_s, detail))
+
+    def _refuse(self, why: str) -> None:
+        self.refused[why] = self.refused.get(why, 0) + 1

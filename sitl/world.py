@@ -1,0 +1,267 @@
+"""``concord world``: one fleet's simulated clock and arena, as a process.
+
+::
+
+    concord world [--listen udpin:HOST:PORT] [--speedup X|max] [--participants N]
+                  [--step-ms MS] [--timeout S]
+
+It listens on one UDP socket (default ``udpin:127.0.0.1:4560``, PX4 SITL's simulator
+port) for the Concord dialect's world messages (:mod:`mission.dialect.world`); vehicles
+join it with ``concord sitl ... --world udpout:HOST:PORT`` and the ground station with
+``concord up``/``concord gcs``. The barrier, the pace and the drop-outs are
+:class:`mission.lockstep.Lockstep`'s; the robots' contacts are resolved with
+:func:`sitl.robot.separate`, the bumpers of the in-process fleet. Nothing but the pace
+reads the wall clock. Participants are told apart by system id; what the world sends
+goes to the address each one last spoke from, so a world and its vehicles may be on
+different hosts.
+
+It prints one line ending in ``ready`` once listening, one line per participant joined,
+dropped or rejoined and, every ``--progress`` wall seconds while running, the simulated
+time and the real-time factor; it runs until SIGINT, SIGTERM or SIGHUP (exit 0 after a
+summary line) or until its parent process goes. A bad flag: one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import signal
+import socket
+import sys
+import time
+
+from mission import ports
+from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
+from mission.lockstep import DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
+from mission.ports import parse_link_url
+
+PROG = "concord world"
+MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)
+MAX_DATAGRAMS = 4096  #: datagrams read per pass at most
+PROGRESS_S = 5.0
+
+
+def _listen(text: str) -> tuple[str, int]:
+    try:
+        mode, host, port = parse_link_url(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    if mode != "udpin":
+        raise argparse.ArgumentTypeError(f"the world listens: expected udpin:HOST:PORT, got {text!r}")
+    return host, port
+
+
+def pace_arg(text: str) -> float | None:
+    """``max`` (None: as fast as the slowest participant allows) or a speedup in (0, 1000]."""
+    if text == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= 1000:
+        raise argparse.ArgumentTypeError(f"expected 'max' or a speedup above 0 and at most 1000, got {text!r}")
+    return value
+
+
+def _bounded(low: float, high: float, kind=float):
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = math.nan
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected a number from {low:g} to {high:g}, got {text!r}")
+        return value
+
+    return parse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """``concord world``'s arguments (errors become one line, exit 2)."""
+    from sitl.process import _error, _strict
+
+    parser.error = _error(parser)  # type: ignore[method-assign]
+    parser.parse_known_args = _strict(parser)  # type: ignore[method-assign]
+    parser.add_argument("--listen", type=_listen, default=(ports.LOOPBACK, ports.WORLD_PORT),
+                        metavar="udpin:HOST:PORT", help=f"where to listen (default udpin:127.0.0.1:{ports.WORLD_PORT})")
+    parser.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
+                        help="at most X simulated seconds per wall second, or max (default 1)")
+    parser.add_argument("--participants", type=_bounded(0, 1000, int), default=0, metavar="N",
+                        help="hold the clock at 0 until N participants have joined (default 0: the first)")
+    parser.add_argument("--step-ms", type=_bounded(1, 1000), default=DEFAULT_STEP_US / 1000, metavar="MS",
+                        help=f"the longest grant of simulated time (default {DEFAULT_STEP_US / 1000:g} ms)")
+    parser.add_argument("--timeout", type=_bounded(0.05, 600), default=DEFAULT_TIMEOUT_S, metavar="S",
+                        help=f"wall seconds before a silent participant is dropped (default {DEFAULT_TIMEOUT_S:g})")
+    parser.add_argument("--progress", type=_bounded(0, 3600), default=PROGRESS_S, metavar="S",
+                        help=f"wall seconds between progress lines, 0 for none (default {PROGRESS_S:g})")
+    return parser
+
+
+def add_parser(commands) -> argparse.ArgumentParser:
+    """Add the ``world`` sub-command to an ``add_subparsers()`` object; it runs :func:`run`."""
+    parser = commands.add_parser(
+        "world", help="run a fleet's world: one simulated clock (lockstep) and one arena (contacts)",
+        description="Run the world vehicles join with `concord sitl --world URL`: it grants simulated time "
+        "in lockstep and resolves the robots' contacts. Prints one line ending in 'ready'.")
+    add_arguments(parser)
+    parser.set_defaults(run=run)
+    return parser
+
+
+class World:
+    """The world's socket around a :class:`~mission.lockstep.Lockstep`; :meth:`run` is its loop."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        from sitl.robot import separate
+
+        host, port = args.listen
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((socket.gethostbyname(host), port))
+        except OSError as error:
+            self.sock.close()
+            raise OSError(f"cannot listen on udpin:{host}:{port}: {error.strerror or error}") from None
+        self.sock.setblocking(False)
+        for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, option, 1 << 21)
+            except OSError:
+                pass
+        self.url = f"udpin:{host}:{self.sock.getsockname()[1]}"
+        self.speedup = args.speedup
+        self.lockstep = Lockstep(args.participants, args.speedup, round(args.step_ms * 1000), args.timeout,
+                                 resolve=separate)
+        self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID)
+        self.addresses: dict[int, tuple[str, int]] = {}
+        self.progress_s = args.progress
+        self.stop_reason: str | None = None
+        self.wall_s = 0.0
+        self.send_errors = 0
+
+    def ready_line(self) -> str:
+        pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
+        wait = self.lockstep.expected
+        return f"{PROG}: {self.url}, {pace}, " + (f"waiting for {wait} participants, " if wait else "") + "ready"
+
+    def stop(self, reason: str) -> None:
+        if self.stop_reason is None:
+            self.stop_reason = reason
+
+    def run(self) -> None:
+        lockstep, sock, codec = self.lockstep, self.sock, self.codec
+        wall = time.monotonic
+        start = wall()
+        parent, next_check = os.getppid(), start + 1.0
+        next_progress = start + self.progress_s if self.progress_s else math.inf
+        said = 0
+        while self.stop_reason is None:
+            now = wall()
+            wait = min(MAX_WAIT_S, lockstep.wake_s(now))
+            ready, _, _ = select.select([sock], [], [], wait)
+            now = wall()
+            if ready:
+                for _ in range(MAX_DATAGRAMS):
+                    try:
+                        data, address = sock.recvfrom(65535)
+                    except (BlockingIOError, InterruptedError):
+                        break
+                    except OSError:
+                        continue
+                    for item in codec.parse(data):
+                        self._take(item, address, now)
+            for item in lockstep.poll(wall()):
+                address = self.addresses.get(item.target)
+                if address is None:
+                    continue
+                try:
+                    sock.sendto(codec.pack(item), address)
+                except OSError:
+                    self.send_errors += 1
+            for event in lockstep.events[said:]:
+                self._print(f"{PROG}: t = {to_s(event.time_us):.2f} s: {event.kind}"
+                            + (f": {event.detail}" if event.detail else ""))
+            said = len(lockstep.events)
+            if now >= next_progress:
+                next_progress = now + self.progress_s
+                if lockstep.phase != "joining":
+                    self._print(f"{PROG}: t = {to_s(lockstep.time_us):.2f} s, real-time factor "
+                                f"{lockstep.real_time_factor:.2f}, {len(self.addresses)} participants")
+            if now >= next_check:
+                next_check = now + 1.0
+                if os.getppid() != parent:
+                    self.stop("parent exited")
+        self.wall_s = wall() - start
+
+    def _take(self, item, address, now: float) -> None:
+        if isinstance(item, Join):
+            self.addresses[item.sysid] = address
+            self.lockstep.join(item, now)
+        elif isinstance(item, Reached):
+            if item.sysid in self.lockstep.participants:
+                self.addresses[item.sysid] = address
+            self.lockstep.reached(item, now)
+        elif isinstance(item, Flow):
+            self.lockstep.flow(item.receiver, item.sent)
+        else:
+            self.codec._refuse("not for the world")
+
+    @staticmethod
+    def _print(line: str) -> None:
+        try:
+            print(line, flush=True)
+        except (OSError, ValueError):
+            pass
+
+    def summary(self) -> str:
+        ls = self.lockstep
+        drops = sum(p.drops for p in ls.participants.values())
+        refused = sum(ls.refused.values()) + sum(self.codec.refused.values())
+        rate = to_s(ls.time_us) / self.wall_s if self.wall_s > 0 else math.nan
+        return (f"{PROG}: stopped ({self.stop_reason}) at t = {to_s(ls.time_us):.2f} s after {self.wall_s:.1f} s "
+                f"({rate:.2f}x overall); {ls.boundaries} boundaries, {len(ls.participants)} participants, "
+                f"{drops} drop-outs, {refused} messages refused")
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``concord world`` with parsed ``args``; its exit status."""
+    from sitl.process import _ask_for_pdeathsig
+
+    _ask_for_pdeathsig()
+    world: World | None = None
+    early: list[str] = []
+
+    def on_signal(signum, frame):
+        name = signal.Signals(signum).name
+        world.stop(name) if world is not None else early.append(name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
+    try:
+        world = World(args)
+    except OSError as error:
+        print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
+        return 2
+    if early:
+        world.stop(early[0])
+    try:
+        World._print(world.ready_line())
+        world.run()
+    finally:
+        world.close()
+    World._print(world.summary())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.world ...``: the same as ``concord world ...``."""
+    return run(add_arguments(argparse.ArgumentParser(prog=PROG)).parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

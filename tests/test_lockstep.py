@@ -1,0 +1,152 @@
+"""The world's barrier (mission.lockstep): nobody runs past a grant, every participant
+reaches a boundary before anyone goes on, contacts are resolved there, the pace holds,
+and a silent participant is dropped after the time-out, never hanging the rest."""
+
+import math
+
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mission.dialect.world import GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
+from mission.lockstep import Lockstep
+from sitl.robot import separate
+
+
+class Fleet:
+    """Scripted participants: vehicles that report every grant at once, in a given order."""
+
+    def __init__(self, lockstep, roles, station=False):
+        self.ls, self.roles = lockstep, roles
+        self.grants = {i: [] for i in roles}
+        self.acts, self.states = [], []
+        for i, role in roles.items():
+            lockstep.join(Join(i, role, 0, float(i), 0.0), 0.0)
+        if station:
+            lockstep.join(Join(200, GROUND_STATION), 0.0)
+
+    def run(self, wall, order=None, silent=(), next_us=0):
+        """Poll, then answer every grant (in ``order``); returns what was sent."""
+        out = self.ls.poll(wall)
+        for item in out:
+            if isinstance(item, WorldState):
+                self.states.append(item)
+            elif item.target == 200:
+                self.acts.append(item)
+            else:
+                self.grants[item.target].append(item)
+        for item in sorted((g for g in out if isinstance(g, Grant)), key=lambda g: (order or {}).get(g.target, 0)):
+            if item.target in silent:
+                continue
+            if item.target == 200:
+                self.ls.reached(Reached(200, item.time_us, next_us), wall)
+            else:
+                self.ls.reached(Reached(item.target, item.until_us, 0, float(item.target), 0.0), wall)
+        return out
+
+
+@given(st.integers(1, 6), st.permutations(range(1, 7)), st.booleans())
+def test_nobody_runs_past_a_boundary_before_everyone_reached_it(n, order, station):
+    ls = Lockstep(expected=n + station, speedup=None)
+    fleet = Fleet(ls, {i: ROVER if i % 2 else QUAD for i in range(1, n + 1)}, station)
+    for _ in range(20):
+        fleet.run(0.0, {i: k for k, i in enumerate(order)})
+    for i in range(1, n + 1):
+        grants = fleet.grants[i]
+        assert len(grants) >= 10
+        assert all(a.until_us == b.time_us for a, b in zip(grants, grants[1:]))  # contiguous
+        assert all(0 < g.until_us - g.time_us <= 20_000 for g in grants)
+    ends = [[g.until_us for g in fleet.grants[i]] for i in range(1, n + 1)]
+    assert all(e == ends[0] for e in ends)  # the same boundaries for all
+    if station:
+        assert [a.time_us for a in fleet.acts][:5] == [0, 20_000, 40_000, 60_000, 80_000]
+        assert all(a.states == n for a in fleet.acts)
+
+
+def test_time_holds_at_zero_until_everyone_expected_has_joined():
+    ls = Lockstep(expected=3, speedup=None)
+    ls.join(Join(1, ROVER), 0.0)
+    ls.join(Join(2, ROVER), 0.0)
+    assert ls.poll(100.0) == [] and ls.phase == "joining"
+    ls.join(Join(3, QUAD), 100.0)
+    assert {g.target for g in ls.poll(100.0)} == {1, 2, 3}
+
+
+def test_the_ground_station_acts_on_every_state_at_the_boundary_and_may_ask_for_one():
+    ls = Lockstep(expected=3, speedup=None)
+    fleet = Fleet(ls, {1: ROVER, 2: QUAD}, station=True)
+    fleet.run(0.0, next_us=5_000)  # acts at 0, asks for 5 ms
+    for _ in range(3):
+        fleet.run(0.0)
+    assert [g.until_us for g in fleet.grants[1]][:2] == [5_000, 25_000]
+    assert {(s.sysid, s.time_us) for s in fleet.states} >= {(1, 0), (2, 0), (1, 5_000), (2, 5_000)}
+
+
+def test_the_ground_station_counts_reach_the_vehicles_in_their_grants():
+    ls = Lockstep(expected=2, speedup=None)
+    fleet = Fleet(ls, {1: ROVER}, station=True)
+    fleet.run(0.0)
+    ls.flow(1, 7)
+    fleet.run(0.0)
+    assert [g.expect for g in fleet.grants[1]][-1] == 7
+
+
+def test_robots_are_pushed_apart_at_the_boundary_and_told_where_they_are():
+    ls = Lockstep(expected=3, speedup=None, resolve=separate)
+    for i, x in ((1, 0.0), (2, 0.1), (3, 0.05)):
+        ls.join(Join(i, ROVER if i < 3 else QUAD, 0, x, 0.0), 0.0)
+    grants = {g.target: g for g in ls.poll(0.0)}
+    x1, x2 = grants[1].x, grants[2].x
+    assert abs(abs(x2 - x1) - 0.34) < 1e-4 and grants[1].y == grants[2].y == 0.0
+    assert math.isnan(grants[3].x)  # a quadrotor passes over them
+
+
+def test_pacing_holds_simulated_time_to_the_speedup():
+    ls = Lockstep(expected=1, speedup=2.0)
+    fleet = Fleet(ls, {1: ROVER})
+    wall, granted = 0.0, []
+    while wall < 10.0:
+        granted += fleet.run(wall)
+        wall += 0.001
+    assert abs(granted[-1].until_us / 1e6 - 20.0) <= 0.04
+    assert abs(ls.real_time_factor - 2.0) < 0.05
+
+
+def test_a_silent_participant_is_dropped_after_the_timeout_and_rejoins_when_it_speaks():
+    ls = Lockstep(expected=2, speedup=None, timeout_s=1.0)
+    fleet = Fleet(ls, {1: ROVER, 2: ROVER})
+    fleet.run(0.0)
+    fleet.run(0.0, silent={2})  # 2 stops answering
+    assert fleet.run(0.5) == []  # the others wait ...
+    fleet.run(1.01)  # ... no longer than the time-out
+    assert ls.participants[2].active is False
+    assert [e.kind for e in ls.events].count("dropped") == 1
+    before = len(fleet.grants[1])
+    fleet.run(1.02)
+    assert len(fleet.grants[1]) > before  # the rest go on without it
+    stale = fleet.grants[2][-1]
+    ls.reached(Reached(2, stale.until_us, 0, 5.0, 0.0), 1.5)  # resumed: its late report
+    for _ in range(3):
+        fleet.run(1.6)
+    assert ls.participants[2].active and fleet.grants[2][-1].time_us > stale.until_us
+    assert [e.kind for e in ls.events].count("rejoined") == 1
+
+
+def test_reports_out_of_turn_are_refused_not_taken():
+    ls = Lockstep(expected=1, speedup=None)
+    fleet = Fleet(ls, {1: ROVER})
+    fleet.run(0.0)
+    ls.reached(Reached(1, 123, 0), 0.0)
+    ls.reached(Reached(9, 0, 0), 0.0)
+    assert ls.refused == {"not the boundary": 1, "not joined": 1}
+
+
+def test_a_stalled_pace_does_not_race_to_catch_up():
+    ls = Lockstep(expected=1, speedup=1.0, timeout_s=1.0)
+    fleet = Fleet(ls, {1: ROVER})
+    fleet.run(0.0)
+    fleet.run(0.02)
+    fleet.run(30.0)  # the machine stalled for half a minute
+    out = fleet.run(30.001)
+    assert out == []  # the next grant waits for its own pace, not one burst to 30 s
+    assert np.isclose(fleet.grants[1][-1].until_us / 1e6, 0.06)
