@@ -8,6 +8,7 @@ import math
 import sys
 
 from gcs.launcher import FREE
+from mission.vehicle_args import parse_pace
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -48,6 +49,14 @@ def number_in(text: str, low: float, high: float, *, above_low: bool = False) ->
 def speedup_arg(text: str) -> float:
     """A positive, finite speed-up factor for --speedup (at most 1000)."""
     return number_in(text, 0.0, 1000.0, above_low=True)
+
+
+def pace_arg(text: str) -> float | None:
+    """A fleet's pace for --speedup: ``max`` (None) or a speedup above 0 and at most 1000."""
+    try:
+        return parse_pace(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def port_choice_arg(text: str) -> int | str:

@@ -51,6 +51,8 @@ def gcs_command(args: argparse.Namespace) -> int:
         parse_listen(args.listen)
     except LinkError as error:
         return fail(_PROG, f"--listen: {error}")
+    if args.speedup is None:
+        return fail(_PROG, "--speedup max: the vehicles' own pace is a number here (their --speedup)")
     path = Path(args.mission) if args.mission is not None else None
     try:
         mission, key, runs_dir = session_inputs(args, path)

@@ -16,8 +16,8 @@ import signal
 import sys
 import time
 
-from concord.args import OneLineParser, fail, port_choice_arg, speedup_arg
-from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, Vehicle, endpoint_table
+from concord.args import OneLineParser, fail, pace_arg, port_choice_arg
+from gcs.launcher import ChildProcess, Fleet, FleetError, FleetSpec, FleetStartError, endpoint_table
 from mission import ports
 from mission.vehicle_args import parse_param
 
@@ -64,7 +64,13 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
     up.add_argument(
         "--mission", metavar="FILE", help="one vehicle per [[agents]] entry (system id = agent id), instead of counts"
     )
-    up.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X", help="simulated seconds per wall second")
+    up.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
+                    help="at most X simulated seconds per wall second, or max: as fast as the slowest vehicle "
+                    "allows (default 1)")
+    up.add_argument("--world-port", type=port_choice_arg, default=ports.WORLD_PORT, metavar="PORT|free",
+                    help=f"UDP port the fleet's world listens on (default {ports.WORLD_PORT}); free: pick a free one")
+    up.add_argument("--free-run", action="store_true",
+                    help="no world: each vehicle keeps its own clock at --speedup and robots do not collide")
     up.add_argument("--state-dir", metavar="DIR", help="keep each vehicle's parameters in DIR/vehicle-<sysid>")
     up.add_argument(
         "--param",
@@ -96,8 +102,10 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
 
 def _plan(args: argparse.Namespace) -> FleetSpec | int:
     """The fleet plan of ``args``, or exit status 2 after saying what is wrong."""
+    if args.free_run and args.speedup is None:
+        return fail(_PROG, "--speedup max needs the world: leave out --free-run")
     common = {
-        "speedup": args.speedup,
+        "speedup": args.speedup if args.speedup is not None else 1.0,
         "params": dict(args.param),
         "state_dir": args.state_dir,
         "signing_key": args.signing_key,
@@ -116,10 +124,12 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
                 mission = load_mission(args.mission)
             except MissionError as error:
                 return fail(_PROG, f"invalid mission: {error}")
-            return FleetSpec.from_mission(mission, **common)
-        if args.quads + args.rovers == 0:
+            spec = FleetSpec.from_mission(mission, **common)
+        elif args.quads + args.rovers == 0:
             return fail(_PROG, "no vehicles: give --quads N and/or --rovers M, or --mission FILE")
-        return FleetSpec.from_counts(args.quads, args.rovers, **common)
+        else:
+            spec = FleetSpec.from_counts(args.quads, args.rovers, **common)
+        return spec if args.free_run else spec.in_lockstep(speedup=args.speedup, port=args.world_port)
     except FleetError as error:
         return fail(_PROG, str(error))
 
@@ -139,7 +149,12 @@ def fleet_up(args: argparse.Namespace) -> int:
         if starting:
             raise KeyboardInterrupt
 
-    def on_exit(v: Vehicle) -> None:
+    def on_exit(v: ChildProcess) -> None:
+        if v is fleet.world:
+            print(f"{_PROG}: {v.describe()} exited with status {v.returncode}: the vehicles wait for it "
+                  "and stand still; stopping them", file=sys.stderr, flush=True)
+            stop_signals.append(0)
+            return
         left = len(fleet.running)
         tail = v.stderr_tail(1)
         print(
@@ -171,20 +186,23 @@ def fleet_up(args: argparse.Namespace) -> int:
         print(f"pymavlink: mavutil.mavlink_connection(\"{first.mavutil_url}\", source_system=255)")
         print(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{first.gcs_port}; listen there "
               f"(mavproxy.py --master={first.gcs_url})")
-        print(
-            f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s "
-            f"at {spec.vehicles[0].speedup:g}x; Ctrl-C stops them all",
-            flush=True,
-        )
+        if spec.world is not None:
+            pace = "as fast as possible" if spec.world.speedup is None else f"at most {spec.world.speedup:g}x"
+            print(f"World:     {fleet.world.url} (one clock, lockstep {pace}; robots collide)")
+            pace = "in lockstep, " + pace
+        else:
+            pace = f"free-running at {spec.vehicles[0].speedup:g}x"
+        print(f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s, {pace}; "
+              "Ctrl-C stops them all", flush=True)
         while not stop_signals:
-            if not fleet.running:
+            if not fleet.running or (fleet.world is not None and not fleet.world.running):
                 print(f"{_PROG}: every vehicle has exited", file=sys.stderr)
                 return 1
             time.sleep(_WATCH_S)
         print(f"stopping {len(fleet.running)} vehicles ...", flush=True)
         fleet.stop()
         print("stopped", flush=True)
-        return 0
+        return 1 if fleet.world is not None and fleet.world.returncode not in (0, None) and 0 in stop_signals else 0
     finally:
         starting = False
         fleet.stop()

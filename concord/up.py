@@ -70,7 +70,8 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any, TextIO
 
-from concord.args import fail, port_choice_arg, speedup_arg
+from concord.args import fail, pace_arg, port_choice_arg
+from gcs.launcher import FREE
 from mission import ports
 from mission.vehicle_args import read_signing_key
 
@@ -84,6 +85,8 @@ LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of
 #: wall seconds allowed on top of the mission's duration (at the speedup) for bringing the
 #: fleet up and preparing it; the coordinator's own time-outs come first
 SLACK_WALL_S = 120.0
+STATION_WAIT_S = 0.05  #: lockstep: the longest wait for the world's next act (wall s), so signals are seen
+JOIN_WALL_S = 60.0  #: lockstep: wall seconds the world may take to give the ground station its first act
 NO_APP_LINE = "concord up: not on a terminal; running headless (as with --headless)"
 
 
@@ -123,8 +126,9 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
 def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags every ground-station session takes (``concord up``, ``concord gcs``):
     --speedup, --runs-dir, --override, --signing-key; :func:`session_inputs` reads them."""
-    parser.add_argument("--speedup", type=speedup_arg, default=1.0, metavar="X",
-                        help="simulated seconds per wall second, the vehicles' (default 1)")
+    parser.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
+                        help="at most X simulated seconds per wall second, or max: as fast as the slowest "
+                        "participant allows (default 1)")
     parser.add_argument("--runs-dir", default=DEFAULT_RUNS_DIR, metavar="DIR",
                         help=f"where the run folder DIR/<UTC timestamp>/ is made (default ./{DEFAULT_RUNS_DIR})")
     parser.add_argument("--override", action="store_true",
@@ -380,7 +384,9 @@ class Session:
         self.mission = mission
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.command = listen, command
-        self.speedup, self.runs_dir, self.override = float(speedup), Path(runs_dir), override
+        #: at most this many simulated seconds per wall second; None: as fast as possible (lockstep only)
+        self.speedup = float(speedup) if speedup is not None else None
+        self.runs_dir, self.override = Path(runs_dir), override
         self.gcs_port, self.api_ports = gcs_port, api_ports
         self.signing_key_file, self.signing_key = signing_key_file, signing_key
         self.default, self.app = default, app
@@ -396,6 +402,11 @@ class Session:
         self._stopping_processes = False
         self._processes_stopped = False
         self._signals_seen = 0
+        #: the ground station's part in the fleet's world (None: attached, free-running)
+        self.lockstep: Any = None
+        self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
+        #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
+        self.mission_rtf: float | None = None
 
     # --- output ------------------------------------------------------------------------------
 
@@ -405,7 +416,7 @@ class Session:
         if self.station is None:
             self._output(text)
             return
-        now = time.monotonic()
+        now = self._now()
         self.station.note(now, text, level=level)
         self._emit_events(now)
 
@@ -490,9 +501,10 @@ class Session:
                                 "app": self.app}
         if self.listen is None:
             try:
-                self.spec = spec = FleetSpec.from_mission(m, speedup=self.speedup, gcs_port=self.gcs_port,
-                                                          api_ports=self.api_ports,
-                                                          signing_key=self.signing_key_file)
+                spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
+                                              api_ports=self.api_ports, signing_key=self.signing_key_file)
+                world_port = FREE if self.gcs_port == FREE else ports.WORLD_PORT
+                self.spec = spec = spec.in_lockstep(speedup=self.speedup, port=world_port, extra_participants=1)
             except FleetError as error:
                 return fail(self.command, str(error))
             gcs_port = spec.vehicles[0].gcs_port
@@ -507,16 +519,22 @@ class Session:
         except OSError as error:
             return fail(self.command, f"cannot make a run folder in {self.runs_dir}: {error}", 1)
         try:
+            # in lockstep the station's clock is simulated seconds: a heartbeat every one
             self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
-                                heartbeat_period_s=1.0 / self.speedup)
+                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number)
         except LinkError as error:
             self.app = False  # no app opens for this run: say why on stderr
             hint = "try --gcs-port free" if self.listen is None else "try another --listen"
             self.warn(f"cannot listen on {listen}: {error} (another ground station? {hint})")
             return 1
         if m is not None:
-            self.coordinator = Coordinator(m, self.link, self.model, speedup=self.speedup, override=self.override)
+            self.coordinator = Coordinator(m, self.link, self.model, speedup=1.0 if self.in_lockstep
+                                           else self.speedup_number, override=self.override)
         self.station = Station(self.link, self.model, self.coordinator, mission=m)
+        if self.in_lockstep:
+            from gcs.lockstep import LockstepStation
+
+            self.lockstep = LockstepStation(self.spec.world.url, self.station, time.monotonic)
         if m is None:
             self.say(f"listening on {listen} for vehicles; no mission loaded")
             return None
@@ -535,8 +553,9 @@ class Session:
         spec = self.spec
         self.fleet = Fleet(spec, on_exit=self._exits.put)
         kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
-        self.say(f"starting {len(spec)} vehicle processes ({kinds}) at {self.speedup:g}x; "
-                 f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+        pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
+        self.say(f"starting {len(spec)} vehicle processes ({kinds}) in lockstep with the world at "
+                 f"{spec.world.listen_url}, {pace}; ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
         self.fleet.start()
         self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
 
@@ -559,11 +578,38 @@ class Session:
             self.say("ready: press s to start the mission")
 
     def tick(self) -> None:
-        """Under the app: one pass of the loop (wait at most a step, take in, step)."""
+        """One pass of the loop: wait at most a step, take in, step (in lockstep: wait for
+        the world's next act, take in, step at its time, report to the world)."""
+        if self.lockstep is not None:
+            if not self.lockstep.wait(STATION_WAIT_S):
+                self._pump_exits()
+                return
+            now = self.lockstep.act()
+            self._pump_exits()
+            self.station.step(now)
+            self.lockstep.report()
+            self._report(now)
+            return
         now = self._wait()
         self._pump(now)
         self.station.step(now)
         self._report(now)
+
+    @property
+    def in_lockstep(self) -> bool:
+        """The fleet runs in a world and the station takes part (``concord up``)."""
+        return self.spec is not None and self.spec.world is not None
+
+    @property
+    def speedup_number(self) -> float:
+        """The speedup as a number: ``--speedup max`` counts as 1 where one is needed."""
+        return self.speedup if self.speedup is not None else 1.0
+
+    def _now(self) -> float:
+        """The station's ``now``: simulated seconds in lockstep, else the wall clock."""
+        if self.lockstep is not None:
+            return self.lockstep.now_s if self.lockstep.now_s is not None else 0.0
+        return time.monotonic()
 
     def end(self) -> None:
         """Under the app, when it quits: stop every process and write the run folder."""
@@ -574,23 +620,35 @@ class Session:
         from gcs.coordinator import FINAL_STATES
 
         c = self.coordinator
-        now = time.monotonic()
-        self._pump(now)
-        deadline = now + self.mission.duration_s / self.speedup + SLACK_WALL_S
+        if self.lockstep is not None:
+            joined = time.monotonic() + JOIN_WALL_S
+            while self.lockstep.now_s is None and time.monotonic() < joined:
+                self.tick()
+            if self.lockstep.now_s is None:
+                self.warn(f"the world gave the ground station no time within {JOIN_WALL_S:g} s")
+                return
+        now = self._now()
+        if self.lockstep is None:
+            self._pump(now)
+            slack = SLACK_WALL_S
+            deadline = now + self.mission.duration_s / self.speedup_number + slack
+        else:
+            slack = SLACK_WALL_S * self.speedup_number
+            deadline = now + self.mission.duration_s + slack
         c.prepare(now)
         c.start(now)
         self._report(now)
         while c.state not in FINAL_STATES:
             self.tick()
-            now = time.monotonic()
+            now = self._now()
             if c.state in FINAL_STATES:
                 break
-            if not self.fleet.running:
-                self.warn("every vehicle process has exited")
+            if not self.fleet.running or (self.fleet.world is not None and not self.fleet.world.running):
+                self.warn("every vehicle process has exited" if not self.fleet.running else "the world has exited")
                 c.abort(now)
                 return
             if now > deadline:
-                self.say(f"{SLACK_WALL_S:g} s of wall time over the mission's duration: aborting")
+                self.say(f"{slack:g} s over the mission's duration: aborting")
                 c.abort(now)
                 break
         end = time.monotonic() + LINGER_S
@@ -611,6 +669,10 @@ class Session:
         """Take in everything received and tick the link (the station logs its events), and
         say which processes exited."""
         self.station.pump(now)
+        self._pump_exits()
+
+    def _pump_exits(self) -> None:
+        """Say which processes exited."""
         while True:
             try:
                 v = self._exits.get_nowait()
@@ -633,10 +695,18 @@ class Session:
         if self.app:
             return
         new_sample = c.synchronous and c.k is not None and c.k != self._last_k
-        if now >= self._next_status or (new_sample and now - self._last_status >= MIN_STATUS_GAP_S):
+        wall = time.monotonic()
+        if self.lockstep is not None and c.state == "running":
+            if self._running_since is None:
+                self._running_since = (wall, now)
+            w0, t0 = self._running_since
+            self.mission_rtf = round((now - t0) / (wall - w0), 3) if wall > w0 else None
+        if wall >= self._next_status or (new_sample and wall - self._last_status >= MIN_STATUS_GAP_S):
             line = status_line(c, self.model, now)
             if line is not None:
-                self._next_status, self._last_status = now + PROGRESS_EVERY_S, now
+                if self.lockstep is not None and math.isfinite(self.lockstep.real_time_factor):
+                    line += f"  {self.lockstep.real_time_factor:.2f}x"
+                self._next_status, self._last_status = wall + PROGRESS_EVERY_S, wall
                 self._last_k = c.k
                 self._output(line)
 
@@ -645,7 +715,7 @@ class Session:
     def _finish(self) -> int:
         """Stop every process, close the link, write the run folder; the exit status."""
         if self.interrupted and self.coordinator is not None:
-            self.coordinator.stop_clock(time.monotonic())
+            self.coordinator.stop_clock(self._now())
         self._stopping_processes = True
         try:
             if self.fleet is not None:
@@ -661,7 +731,7 @@ class Session:
         reached = c is None  # attached without a mission: nothing to reach
         try:
             if c is not None:
-                self._emit_events(time.monotonic())
+                self._emit_events(self._now())
                 if self.interrupted:
                     self.say("interrupted: every vehicle process stopped" if self.listen is None
                              else "interrupted: the ground station stopped (the vehicles run on)")
@@ -693,6 +763,10 @@ class Session:
                 summary["error"] = c.error
         summary["reached_at_s"] = c.reached_at
         summary["interrupted"] = self.interrupted
+        summary["speedup"] = self.speedup if self.speedup is not None else "max"
+        summary["lockstep"] = self.lockstep is not None
+        if self.lockstep is not None:
+            summary["real_time_factor"] = self.mission_rtf
         if self.link is not None:
             summary["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped",
                                                                   "bad_crc", "tx_errors")}

@@ -375,6 +375,16 @@ class FleetModel:
         except Exception:  # a message with nonsense in it must never stop the ground station
             self.errors += 1
 
+    def set_truth(self, sysid: int, pos_enu_m: Any, vel_xy_mps: Any, now: float) -> None:
+        """A world's state of vehicle ``sysid`` at ``now`` (arena position; horizontal
+        velocity): exact where telemetry is float32 and up to a stream period old."""
+        v = self.vehicles.get(sysid)
+        if v is None:
+            return
+        v.pos_enu_m = np.array(pos_enu_m, dtype=float)
+        v.vel_enu_mps = np.array((vel_xy_mps[0], vel_xy_mps[1], v.vel_enu_mps[2]), dtype=float)
+        v.position_time = v.last_update = now
+
     def flush_texts(self, now: float) -> None:
         """Keep every unfinished multi-chunk STATUSTEXT older than CHUNK_TIMEOUT_S as far as
         it got (call it now and then, e.g. once a second)."""

@@ -51,7 +51,7 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from queue import SimpleQueue
 from typing import TYPE_CHECKING, Literal, Union
@@ -100,6 +100,11 @@ def default_command() -> list[str]:
     if override:
         return shlex.split(override)
     return [sys.executable, "-m", "concord", "sitl"]
+
+
+def default_world_command() -> list[str]:
+    """The world's command prefix: ``[sys.executable, "-m", "concord", "world"]``."""
+    return [sys.executable, "-m", "concord", "world"]
 
 
 def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
@@ -216,6 +221,7 @@ class VehicleSpec:
     params: Mapping[str, float] = field(default_factory=dict)
     state_dir: str | None = None
     signing_key: str | None = None
+    world_url: str | None = None  #: ``udpout:HOST:PORT`` of the world it runs in lockstep with (None: free-running)
 
     def __post_init__(self) -> None:
         if not self.api_url:
@@ -255,6 +261,8 @@ class VehicleSpec:
             args.append(f"--signing-key={self.signing_key}")
         for name, value in self.params.items():
             args.append(f"--param={name}={_format_number(value)}")
+        if self.world_url is not None:
+            args.append(f"--world={self.world_url}")
         return args
 
     @classmethod
@@ -292,6 +300,7 @@ class VehicleSpec:
             params=params,
             state_dir=ns.state_dir,
             signing_key=ns.signing_key,
+            world_url=ns.world,
         )
 
 
@@ -310,6 +319,7 @@ def _argv_parser() -> argparse.ArgumentParser:
     p.add_argument("--state-dir")
     p.add_argument("--signing-key")
     p.add_argument("--param", action="append", default=[])
+    p.add_argument("--world")
     return p
 
 
@@ -377,11 +387,52 @@ def grid_layout(n: int, spacing_m: float = DEFAULT_SPACING_M) -> list[tuple[floa
 
 
 @dataclass(frozen=True)
+class WorldSpec:
+    """The world of a lockstepped fleet (``concord world``): where it listens, its pace
+    (``speedup`` None: as fast as the slowest participant allows), how many participants
+    it holds time at 0 for, and its drop-out time-out (wall s)."""
+
+    port: int = ports.WORLD_PORT
+    speedup: float | None = 1.0
+    participants: int = 0
+    timeout_s: float | None = None
+
+    @property
+    def listen_url(self) -> str:
+        return f"udpin:{ports.LOOPBACK}:{self.port}"
+
+    @property
+    def url(self) -> str:
+        """What a participant passes as ``--world``."""
+        return ports.world_url(ports.LOOPBACK, self.port)
+
+    def argv(self) -> list[str]:
+        """The arguments after ``concord world``."""
+        pace = "max" if self.speedup is None else _format_number(self.speedup)
+        args = [f"--listen={self.listen_url}", f"--speedup={pace}", f"--participants={self.participants}",
+                "--progress=0"]
+        if self.timeout_s is not None:
+            args.append(f"--timeout={_format_number(self.timeout_s)}")
+        return args
+
+
+@dataclass(frozen=True)
 class FleetSpec:
-    """A checked fleet plan: its vehicles, in instance order. Construction raises
-    :class:`FleetError` listing every problem :func:`plan_problems` finds."""
+    """A checked fleet plan: its vehicles, in instance order, and its world if the fleet
+    runs in lockstep. Construction raises :class:`FleetError` listing every problem
+    :func:`plan_problems` finds."""
 
     vehicles: tuple[VehicleSpec, ...]
+    world: WorldSpec | None = None
+
+    def in_lockstep(self, *, speedup: float | None = 1.0, port: PortChoice = ports.WORLD_PORT,
+                    extra_participants: int = 0, timeout_s: float | None = None) -> FleetSpec:
+        """This plan with a world (``port`` a number or ``"free"``) that every vehicle joins;
+        time starts once they and ``extra_participants`` more (a ground station) have joined."""
+        chosen = free_udp_ports(1)[0] if port == FREE else int(port)
+        world = WorldSpec(chosen, speedup, len(self.vehicles) + extra_participants, timeout_s)
+        vehicles = [replace(v, world_url=world.url) for v in self.vehicles]
+        return FleetSpec(tuple(vehicles), world)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
@@ -516,24 +567,12 @@ def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:
 # --- running ----------------------------------------------------------------------
 
 
-class Vehicle:
-    """A running (or finished) vehicle process of a :class:`Fleet` and its endpoints.
+class ChildProcess:
+    """A process the launcher started: its pipes' last lines, its ready line, its exit."""
 
-    What a client opens for each of the vehicle's two links (the vehicle sends to both,
-    so a client listens, ``udpin``):
+    ready_prefix = ""  #: a stdout line that starts so and says ``ready`` is its ready line
 
-    - API link, this vehicle's own port (``api_port``): ``api_url`` for MAVSDK
-      (``udpin://127.0.0.1:14540``), ``mavutil_url`` for pymavlink (``udpin:127.0.0.1:14540``);
-    - GCS link (``gcs_port``): ``gcs_mavsdk_url`` for MAVSDK (``udpin://127.0.0.1:14550``),
-      ``gcs_url`` for pymavlink and MAVProxy's ``--master`` (``udpin:127.0.0.1:14550``).
-
-    The GCS port is shared by the whole fleet: a client listening there hears every
-    vehicle, and pymavlink sends what it writes to every vehicle it has heard (each
-    ignores commands whose target system is not its own).
-    """
-
-    def __init__(self, spec: VehicleSpec) -> None:
-        self.spec = spec
+    def __init__(self) -> None:
         self.process: subprocess.Popen | None = None
         self.ready_line: str | None = None  #: the vehicle's ready line, once printed
         self.stdout: deque[str] = deque(maxlen=_TAIL_LINES)  #: last lines of its stdout
@@ -552,6 +591,52 @@ class Vehicle:
         if self._exited_at is None:
             self._exited_at = now
         return self.open_streams == 0 or now - self._exited_at > 1.0
+
+    @property
+    def pid(self) -> int | None:
+        """Process id, once started."""
+        return self.process.pid if self.process is not None else None
+
+    @property
+    def returncode(self) -> int | None:
+        """Exit status (negative: killed by that signal), ``None`` while it runs."""
+        return self.process.poll() if self.process is not None else None
+
+    @property
+    def running(self) -> bool:
+        """Started and not yet exited."""
+        return self.process is not None and self.returncode is None
+
+    def stderr_tail(self, lines: int = 10) -> str:
+        """The last ``lines`` lines it wrote to stderr."""
+        return "\n".join(list(self.stderr)[-lines:])
+
+    def is_ready_line(self, line: str) -> bool:
+        """Whether a line of its stdout is its ready line."""
+        return line.startswith(self.ready_prefix) and "ready" in line[len(self.ready_prefix):]
+
+
+class Vehicle(ChildProcess):
+    """A running (or finished) vehicle process of a :class:`Fleet` and its endpoints.
+
+    What a client opens for each of the vehicle's two links (the vehicle sends to both,
+    so a client listens, ``udpin``):
+
+    - API link, this vehicle's own port (``api_port``): ``api_url`` for MAVSDK
+      (``udpin://127.0.0.1:14540``), ``mavutil_url`` for pymavlink (``udpin:127.0.0.1:14540``);
+    - GCS link (``gcs_port``): ``gcs_mavsdk_url`` for MAVSDK (``udpin://127.0.0.1:14550``),
+      ``gcs_url`` for pymavlink and MAVProxy's ``--master`` (``udpin:127.0.0.1:14550``).
+
+    The GCS port is shared by the whole fleet: a client listening there hears every
+    vehicle, and pymavlink sends what it writes to every vehicle it has heard (each
+    ignores commands whose target system is not its own).
+    """
+
+    ready_prefix = READY_PREFIX
+
+    def __init__(self, spec: VehicleSpec) -> None:
+        super().__init__()
+        self.spec = spec
 
     def __repr__(self) -> str:
         state = "ready" if self.ready_line else "starting"
@@ -606,28 +691,27 @@ class Vehicle:
         the whole fleet: MAVSDK 4's ``Mavsdk.get_systems()`` lists every vehicle)."""
         return client_url(self.spec.gcs_url, "mavsdk")
 
-    @property
-    def pid(self) -> int | None:
-        """Process id, once started."""
-        return self.process.pid if self.process is not None else None
-
-    @property
-    def returncode(self) -> int | None:
-        """Exit status (negative: killed by that signal), ``None`` while it runs."""
-        return self.process.poll() if self.process is not None else None
-
-    @property
-    def running(self) -> bool:
-        """Started and not yet exited."""
-        return self.process is not None and self.returncode is None
-
-    def stderr_tail(self, lines: int = 10) -> str:
-        """The last ``lines`` lines it wrote to stderr."""
-        return "\n".join(list(self.stderr)[-lines:])
-
     def describe(self) -> str:
         """``system id 3 (rover, instance 2, pid 1234)``, for messages."""
         return f"system id {self.sysid} ({self.kind}, instance {self.instance}, pid {self.pid})"
+
+
+class WorldProcess(ChildProcess):
+    """The running world (``concord world``) of a lockstepped :class:`Fleet`."""
+
+    ready_prefix = "concord world: "
+
+    def __init__(self, spec: WorldSpec) -> None:
+        super().__init__()
+        self.spec = spec
+
+    @property
+    def url(self) -> str:
+        """What a participant passes as ``--world`` (``udpout:127.0.0.1:PORT``)."""
+        return self.spec.url
+
+    def describe(self) -> str:
+        return f"the world ({self.spec.listen_url}, pid {self.pid})"
 
 
 class _Spawner:
@@ -751,14 +835,20 @@ class Fleet:
         stop_timeout_s: float = 2.0,
         on_exit: Callable[[Vehicle], None] | None = None,
         env: Mapping[str, str] | None = None,
+        world_command: Sequence[str] | None = None,
     ) -> None:
         self.spec = spec
         self.command = list(command) if command is not None else default_command()
+        #: the world's program prefix (``python -m concord world``), for a plan in lockstep
+        self.world_command = list(world_command) if world_command is not None else default_world_command()
         self.ready_timeout_s = ready_timeout_s if ready_timeout_s is not None else default_ready_timeout_s(len(spec))
         self.stop_timeout_s = stop_timeout_s
         self.on_exit = on_exit
         self.env = dict(env or {})
         self.vehicles = [Vehicle(v) for v in spec.vehicles]  #: in plan order
+        #: the world the vehicles run in lockstep with (None: they free-run)
+        self.world = WorldProcess(spec.world) if spec.world is not None else None
+        self._children: list[ChildProcess] = ([self.world] if self.world else []) + list(self.vehicles)
         self.start_s: float | None = None  #: wall seconds from the first spawn to the last ready line
         self._changed = threading.Condition()
         self._selector: selectors.BaseSelector | None = None
@@ -832,10 +922,11 @@ class Fleet:
         """Fork every vehicle (on the spawner thread) and register its pipes."""
         hook = _death_signal_hook()
         self._selector = selectors.DefaultSelector()
-        for v in self.vehicles:
+        for v in self._children:
             v.started_at = time.monotonic()
+            program = self.world_command if v is self.world else self.command
             v.process = subprocess.Popen(
-                [*self.command, *v.spec.argv()],
+                [*program, *v.spec.argv()],
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
@@ -853,11 +944,17 @@ class Fleet:
         with self._changed:
             while True:
                 now = time.monotonic()
-                for v in self.vehicles:
+                for v in self._children:
                     if v._finished(now):  # its stderr has been read: the message can show it
                         code = v.returncode
                         when = "right after it was ready" if v.ready_line else "before it was ready"
                         raise FleetStartError(_failure(v, f"exited with status {code} {when}", self.command))
+                if self.world is not None and self.world.ready_line is None:
+                    if deadline - time.monotonic() <= 0:
+                        raise FleetStartError(_failure(self.world, f"not ready after {self.ready_timeout_s:g} s",
+                                                       self.world_command))
+                    self._changed.wait(0.1)
+                    continue
                 waiting = [v for v in self.vehicles if v.ready_line is None]
                 if not waiting:
                     return
@@ -917,7 +1014,7 @@ class Fleet:
                 for raw in complete:
                     line = raw.decode("utf-8", "replace").rstrip("\r")
                     lines.append(line)
-                    if lines is v.stdout and v.ready_line is None and _is_ready(line):
+                    if lines is v.stdout and v.ready_line is None and v.is_ready_line(line):
                         v.ready_line = line
                         v.ready_at = time.monotonic()
                         changed = True
@@ -934,7 +1031,7 @@ class Fleet:
         """Mark vehicles whose processes ended; tell ``on_exit`` about unexpected ones."""
         changed = False
         now = time.monotonic()
-        for v in self.vehicles:
+        for v in self._children:
             if v.exit_seen or v.process is None or not v._finished(now):
                 continue
             v.exit_seen = True
@@ -965,7 +1062,7 @@ class Fleet:
         self._stopping = True
         if self._started and threading.current_thread() is not _SPAWNER.thread:
             _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
-        started = [v for v in self.vehicles if v.process is not None]
+        started = [v for v in self._children if v.process is not None]
         for v in started:
             _signal(v.process, signal.SIGTERM)
         deadline = time.monotonic() + self.stop_timeout_s
@@ -1004,15 +1101,10 @@ def _signal(process: subprocess.Popen, sig: int) -> None:
         pass
 
 
-def _is_ready(line: str) -> bool:
-    """Whether a stdout line is a vehicle's ready line."""
-    return line.startswith(READY_PREFIX) and "ready" in line[len(READY_PREFIX):]
-
-
-def _failure(v: Vehicle, what: str, command: Sequence[str]) -> str:
+def _failure(v: ChildProcess, what: str, command: Sequence[str]) -> str:
     """A start failure's message: which vehicle, what happened, its command and stderr tail."""
     tail = v.stderr_tail()
-    text = f"vehicle {v.describe()} {what}"
+    text = f"{'vehicle ' if isinstance(v, Vehicle) else ''}{v.describe()} {what}"
     text += f"\n  command: {shlex.join([*command, *v.spec.argv()])}"
     if tail:
         text += "\n  its stderr ends:\n" + "\n".join(f"    {line}" for line in tail.splitlines())

@@ -50,3 +50,21 @@ def read_signing_key(path: str) -> bytes:
     if len(text) != 64 or len(key) != 32:
         raise ValueError(f"{path} must hold the 32-byte secret as 64 hex digits")
     return key
+
+
+MAX_SPEEDUP = 1000.0  #: the highest speedup any command takes
+FASTEST = "max"  #: the pace word for "as fast as the slowest participant allows"
+
+
+def parse_pace(text: str) -> float | None:
+    """A world's pace: ``max`` (None: as fast as the slowest participant allows) or a
+    speedup above 0 and at most :data:`MAX_SPEEDUP`; ValueError saying so otherwise."""
+    if text.strip() == FASTEST:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= MAX_SPEEDUP:
+        raise ValueError(f"expected '{FASTEST}' or a speedup above 0 and at most {MAX_SPEEDUP:g}, got {text!r}")
+    return value

@@ -36,6 +36,7 @@ from mission import ports
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
 from mission.lockstep import DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.ports import parse_link_url
+from mission.vehicle_args import parse_pace
 
 PROG = "concord world"
 MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)
@@ -54,16 +55,11 @@ def _listen(text: str) -> tuple[str, int]:
 
 
 def pace_arg(text: str) -> float | None:
-    """``max`` (None: as fast as the slowest participant allows) or a speedup in (0, 1000]."""
-    if text == "max":
-        return None
+    """:func:`mission.vehicle_args.parse_pace` for ``--speedup``."""
     try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not 0 < value <= 1000:
-        raise argparse.ArgumentTypeError(f"expected 'max' or a speedup above 0 and at most 1000, got {text!r}")
-    return value
+        return parse_pace(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _bounded(low: float, high: float, kind=float):

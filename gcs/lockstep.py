@@ -1,0 +1,204 @@
+"""The ground station as a participant of a world's lockstep (:mod:`mission.lockstep`).
+
+In a world the ground station acts only at boundaries, on simulated time: the world
+sends it every vehicle's state at a boundary T (CONCORD_WORLD_STATE) and then a grant to
+act at T. It takes every datagram the vehicles sent it up to T (the states count them;
+it waits for the missing ones at most :data:`FLOW_WAIT_S` of wall time), feeds them to
+the link, the fleet model and the coordinator in an order that does not depend on how
+they arrived (by system id, each vehicle's in the order it sent them), writes the
+world's states over the model's positions (so a sample at t_k is x_i(t_k) exactly, not
+the last telemetry), steps the coordinator at T, and reports T reached with the next
+instant it needs a boundary at (a sample t_{k+1}, a delivery t + τ) and how many
+datagrams it has sent each vehicle, which the world passes on in their grants.
+
+So in lockstep the station's ``now`` is simulated seconds: the caller makes the
+coordinator with ``speedup = 1`` and the link with a heartbeat period of one simulated
+second. :class:`LockstepStation` is pure of clocks but the wall-time waits it is given.
+"""
+
+from __future__ import annotations
+
+import math
+import select
+import socket
+from typing import Any
+
+from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
+from mission.ports import parse_link_url
+
+FLOW_WAIT_S = 0.5  #: wall seconds an act waits for datagrams the vehicles' states count
+RESEND_S = 0.5  #: wall seconds before a JOIN or REACHED with no answer is sent again
+EPS_US = 1  #: a boundary asked for is rounded up to the next microsecond
+
+
+def _source(data: bytes) -> int | None:
+    """The system id of the first frame of a datagram (MAVLink 2 or 1), None if not a frame."""
+    if len(data) > 5 and data[0] == 0xFD:
+        return data[5]
+    if len(data) > 3 and data[0] == 0xFE:
+        return data[3]
+    return None
+
+
+class LockstepStation:
+    """A :class:`gcs.station.Station` driven by a world's grants (see the module docstring).
+
+    Parameters
+    ----------
+    world_url
+        ``udpout:HOST:PORT`` of the world.
+    station
+        The station (link, model, coordinator) to drive; its link's socket is read here.
+    wall
+        The monotonic wall clock for the waits (seconds).
+    """
+
+    def __init__(self, world_url: str, station: Any, wall: Any) -> None:
+        _, host, port = parse_link_url(world_url)
+        self.world_url, self.station, self._wall = world_url, station, wall
+        self.sysid = station.link.system_id
+        self.codec = WorldCodec(self.sysid, station.link.component_id)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
+        self.sock.setblocking(False)
+        self.world = (socket.gethostbyname(host), port)
+        self.now_s: float | None = None  #: the boundary last acted at, simulated s
+        self.real_time_factor = math.nan
+        self.joined = False
+        self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
+        self._states: dict[int, WorldState] = {}
+        self._grant: Grant | None = None
+        self._inbox: list[tuple[int, int, tuple[str, int], bytes]] = []  #: (sysid, arrival, address, data)
+        self._arrivals = 0
+        self._received: dict[int, int] = {}  #: datagrams taken in per vehicle (with the ones given up on)
+        self._flows: dict[int, int] = {}  #: datagrams sent per vehicle, as last told to the world
+        self._report: bytes = self.codec.pack(Join(self.sysid, GROUND_STATION))
+        self._resend_at = -math.inf
+        self._waiting_since: float | None = None
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def close(self) -> None:
+        self.sock.close()
+
+    # --- the loop ---------------------------------------------------------------------------
+
+    def wait(self, timeout_s: float) -> bool:
+        """Wait at most ``timeout_s`` wall seconds for an act to be due; True when it is
+        (then call :meth:`act`)."""
+        link_sock = self.station.link.sock
+        end = self._wall() + timeout_s
+        while True:
+            now = self._wall()
+            if self._grant is None and now >= self._resend_at:
+                self._send(self._report)
+                self._resend_at = now + RESEND_S
+            if self._due(now):
+                return True
+            left = end - now
+            if left <= 0:
+                return False
+            wait = min(left, 0.002 if self._grant is not None else RESEND_S)
+            try:
+                ready, _, _ = select.select([self.sock, link_sock], [], [], wait)
+            except InterruptedError:
+                continue
+            if link_sock in ready:
+                self._read_link(link_sock)
+            if self.sock in ready:
+                self._read_world()
+
+    def _due(self, now: float) -> bool:
+        grant = self._grant
+        if grant is None:
+            return False
+        missing = {s.sysid: s.sent - self._received.get(s.sysid, 0) for s in self._states.values()}
+        missing = {i: n for i, n in missing.items() if n > 0}
+        if not missing:
+            return True
+        if self._waiting_since is None:
+            self._waiting_since = now
+        if now - self._waiting_since < FLOW_WAIT_S:
+            return False
+        self.flow_timeouts += 1
+        for sysid, n in missing.items():  # lost on the way (or sent before we listened): go on
+            self._received[sysid] = self._received.get(sysid, 0) + n
+        return True
+
+    def act(self) -> float:
+        """Take in what came (in canonical order), the world's states, and return the
+        boundary's simulated time: the ``now`` to step the station at."""
+        grant, self._grant, self._waiting_since = self._grant, None, None
+        t = to_s(grant.time_us)
+        self.now_s, self.real_time_factor = t, grant.real_time_factor
+        station = self.station
+        link, model, c = station.link, station.model, station.coordinator
+        self._inbox.sort(key=lambda item: (item[0], item[1]))
+        for _, _, address, data in self._inbox:
+            for sysid, msg in link.receive(data, address, t):
+                model.update(sysid, msg, t)
+                if c is not None:
+                    c.handle(sysid, msg, t)
+        self._inbox.clear()
+        for state in sorted(self._states.values(), key=lambda s: s.sysid):
+            model.set_truth(state.sysid, (state.x, state.y, state.z), (state.vx, state.vy), t)
+        self._states.clear()
+        station.pump(t)  # nothing is left on the socket: this ticks the link and logs its events
+        return t
+
+    def report(self) -> None:
+        """After the station has stepped at the boundary: what it sent, and T reached."""
+        grant_us = round(self.now_s * 1e6)
+        stats = self.station.link.stats
+        for sysid, st in sorted(stats.items()):
+            if st.tx_frames != self._flows.get(sysid):
+                self._flows[sysid] = st.tx_frames
+                self._send(self.codec.pack(Flow(self.sysid, sysid, st.tx_frames)))
+        self._report = self.codec.pack(Reached(self.sysid, grant_us, self._next_us(grant_us)))
+        self._send(self._report)
+        self._resend_at = self._wall() + RESEND_S
+
+    def _next_us(self, now_us: int) -> int:
+        c = self.station.coordinator
+        due = c.next_due() if c is not None else None
+        if due is None or not math.isfinite(due):
+            return 0
+        due_us = math.ceil(due * 1e6)
+        return due_us if due_us > now_us else now_us + EPS_US
+
+    # --- sockets -------------------------------------------------------------------------------
+
+    def _send(self, data: bytes) -> None:
+        try:
+            self.sock.sendto(data, self.world)
+        except OSError:
+            pass
+
+    def _read_link(self, sock: socket.socket) -> None:
+        while True:
+            try:
+                data, address = sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            sysid = _source(data)
+            if sysid is not None:
+                self._received[sysid] = self._received.get(sysid, 0) + 1
+            self._arrivals += 1
+            self._inbox.append((sysid if sysid is not None else 256, self._arrivals, address, data))
+
+    def _read_world(self) -> None:
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                continue
+            for item in self.codec.parse(data):
+                if isinstance(item, WorldState) and item.target == self.sysid:
+                    self._states[item.sysid] = item
+                elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
+                    self._grant, self.joined = item, True
