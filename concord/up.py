@@ -118,6 +118,9 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
                     f"(default {ports.GCS_PORT}); free: pick a free one")
     up.add_argument("--api-ports", type=port_choice_arg, default=None, metavar="BASE|free",
                     help=f"API link of instance N to BASE + N (default {ports.API_BASE_PORT}); free: pick free ones")
+    up.add_argument("--lockstep", action="store_true",
+                    help="run the fleet in a world: one simulated clock the ground station takes part in, "
+                    "robots collide, and the same mission gives the same summary.json at any pace")
     up.set_defaults(run=up_command)
     return up
 
@@ -177,9 +180,11 @@ def up_command(args: argparse.Namespace) -> int:
     if not headless and not on_terminal():
         print(NO_APP_LINE, flush=True)
         headless = True
+    if args.speedup is None and not args.lockstep:
+        return fail("concord up", "--speedup max needs the world: add --lockstep")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
-                      signing_key=key, default=args.mission is None, app=not headless)
+                      signing_key=key, default=args.mission is None, app=not headless, lockstep=args.lockstep)
     return session.run() if headless else run_app(session)
 
 
@@ -380,10 +385,12 @@ class Session:
                  gcs_port: int | str = ports.GCS_PORT, api_ports: int | str | None = None,
                  signing_key_file: str | None = None, signing_key: bytes | None = None,
                  default: bool = False, out: TextIO | None = None, app: bool = False,
-                 listen: str | None = None, command: str = "concord up") -> None:
+                 listen: str | None = None, command: str = "concord up", lockstep: bool = False) -> None:
         self.mission = mission
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.command = listen, command
+        #: run the fleet in a world, the station taking part (``--lockstep``)
+        self.lockstep_wanted = bool(lockstep)
         #: at most this many simulated seconds per wall second; None: as fast as possible (lockstep only)
         self.speedup = float(speedup) if speedup is not None else None
         self.runs_dir, self.override = Path(runs_dir), override
@@ -503,8 +510,10 @@ class Session:
             try:
                 spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
                                               api_ports=self.api_ports, signing_key=self.signing_key_file)
-                world_port = FREE if self.gcs_port == FREE else ports.WORLD_PORT
-                self.spec = spec = spec.in_lockstep(speedup=self.speedup, port=world_port, extra_participants=1)
+                if self.lockstep_wanted:
+                    world_port = FREE if self.gcs_port == FREE else ports.WORLD_PORT
+                    spec = spec.in_lockstep(speedup=self.speedup, port=world_port, extra_participants=1)
+                self.spec = spec
             except FleetError as error:
                 return fail(self.command, str(error))
             gcs_port = spec.vehicles[0].gcs_port
@@ -553,9 +562,13 @@ class Session:
         spec = self.spec
         self.fleet = Fleet(spec, on_exit=self._exits.put)
         kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
-        pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
-        self.say(f"starting {len(spec)} vehicle processes ({kinds}) in lockstep with the world at "
-                 f"{spec.world.listen_url}, {pace}; ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+        if spec.world is not None:
+            pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
+            pace = f"in lockstep with the world at {spec.world.listen_url}, {pace}"
+        else:
+            pace = f"at {self.speedup:g}x"
+        self.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
+                 f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
         self.fleet.start()
         self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
 

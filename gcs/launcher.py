@@ -711,6 +711,7 @@ class WorldProcess(ChildProcess):
         return self.spec.url
 
     def describe(self) -> str:
+        """``the world (udpin:127.0.0.1:4560, pid 1234)``, for messages."""
         return f"the world ({self.spec.listen_url}, pid {self.pid})"
 
 

@@ -77,9 +77,11 @@ class LockstepStation:
         self._waiting_since: float | None = None
 
     def fileno(self) -> int:
+        """The world socket's file descriptor."""
         return self.sock.fileno()
 
     def close(self) -> None:
+        """Close the world socket."""
         self.sock.close()
 
     # --- the loop ---------------------------------------------------------------------------

@@ -138,15 +138,18 @@ class World:
         self.send_errors = 0
 
     def ready_line(self) -> str:
+        """What it prints once listening (ends in ``ready``)."""
         pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
         wait = self.lockstep.expected
         return f"{PROG}: {self.url}, {pace}, " + (f"waiting for {wait} participants, " if wait else "") + "ready"
 
     def stop(self, reason: str) -> None:
+        """Ask the loop to end (from a signal handler)."""
         if self.stop_reason is None:
             self.stop_reason = reason
 
     def run(self) -> None:
+        """The loop: read, hand to the barrier, send what it says, until stopped."""
         lockstep, sock, codec = self.lockstep, self.sock, self.codec
         wall = time.monotonic
         start = wall()
@@ -212,6 +215,7 @@ class World:
             pass
 
     def summary(self) -> str:
+        """The line printed at exit."""
         ls = self.lockstep
         drops = sum(p.drops for p in ls.participants.values())
         refused = sum(ls.refused.values()) + sum(self.codec.refused.values())
@@ -221,6 +225,7 @@ class World:
                 f"{drops} drop-outs, {refused} messages refused")
 
     def close(self) -> None:
+        """Close the socket."""
         self.sock.close()
 
 

@@ -550,8 +550,7 @@ def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
     assert [(r[0], r[1]) for r in rows] == [("1", "quad"), ("2", "quad"), ("3", "rover")]
     assert "udpin://127.0.0.1:14542" in lines[4] and "udpin:127.0.0.1:14550" in lines[4]
     assert lines[5] == 'MAVSDK:    await mavsdk.add_any_connection("udpin://127.0.0.1:14540")'
-    assert lines[-2] == "World:     udpout:127.0.0.1:4560 (one clock, lockstep at most 4x; robots collide)"
-    assert "3 vehicles ready in" in lines[-1] and "in lockstep, at most 4x; Ctrl-C stops them all" in lines[-1]
+    assert "3 vehicles ready in" in lines[-1] and "free-running at 4x; Ctrl-C stops them all" in lines[-1]
     pids = table_pids(lines)
     assert len(pids) == 3 and not any(gone(p) for p in pids)
     proc.send_signal(sig)

@@ -84,6 +84,7 @@ class Join:
     heading: float = 0.0
 
     def message(self) -> Any:
+        """The MAVLink message."""
         return M.MAVLink_concord_world_join_message(self.time_us, self.x, self.y, self.heading, self.sysid,
                                                     self.role)
 
@@ -112,6 +113,7 @@ class Reached:
     sent: int = 0  #: datagrams sent to the world's ground station so far
 
     def message(self) -> Any:
+        """The MAVLink message."""
         return M.MAVLink_concord_time_reached_message(self.time_us, self.next_us, self.x, self.y, self.z,
                                                       self.heading, self.vx, self.vy, self.sent, self.sysid)
 
@@ -148,6 +150,7 @@ class Grant:
         return self.until_us == self.time_us
 
     def message(self) -> Any:
+        """The MAVLink message."""
         return M.MAVLink_concord_time_grant_message(self.time_us, self.until_us, self.x, self.y,
                                                     self.real_time_factor, self.expect, self.states, self.target)
 
@@ -181,6 +184,7 @@ class WorldState:
     sent: int  #: datagrams it has sent to the ground station so far
 
     def message(self) -> Any:
+        """The MAVLink message."""
         return M.MAVLink_concord_world_state_message(self.time_us, self.x, self.y, self.z, self.heading, self.vx,
                                                      self.vy, self.sent, self.target, self.sysid, self.role)
 
@@ -204,6 +208,7 @@ class Flow:
     sent: int
 
     def message(self) -> Any:
+        """The MAVLink message."""
         return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
 
     @classmethod
