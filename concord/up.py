@@ -212,7 +212,7 @@ def run_app(session: Session) -> int:
         if session.folder is not None:
             print(session.folder.path, flush=True)
         return code
-    service = LiveService(session)
+    service = LiveService(session, clock=session.station_now)
     quit_signals = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
     app = make_app(service, quit_signals=quit_signals)  # SIGHUP under nohup stays ignored
     freeze_long_lived()
@@ -411,6 +411,7 @@ class Session:
         self._signals_seen = 0
         #: the ground station's part in the fleet's world (None: attached, free-running)
         self.lockstep: Any = None
+        self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
         self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
         #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
         self.mission_rtf: float | None = None
@@ -423,7 +424,7 @@ class Session:
         if self.station is None:
             self._output(text)
             return
-        now = self._now()
+        now = self.station_now()
         self.station.note(now, text, level=level)
         self._emit_events(now)
 
@@ -524,13 +525,14 @@ class Session:
             listen = info["listen"] = self.listen
         self.model = FleetModel()
         try:
-            self.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info)
+            self.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info, clock=self.unix_now)
         except OSError as error:
             return fail(self.command, f"cannot make a run folder in {self.runs_dir}: {error}", 1)
         try:
             # in lockstep the station's clock is simulated seconds: a heartbeat every one
             self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
-                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number)
+                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number,
+                                wall=self.station_now, unix_time=self.unix_now)
         except LinkError as error:
             self.app = False  # no app opens for this run: say why on stderr
             hint = "try --gcs-port free" if self.listen is None else "try another --listen"
@@ -618,11 +620,17 @@ class Session:
         """The speedup as a number: ``--speedup max`` counts as 1 where one is needed."""
         return self.speedup if self.speedup is not None else 1.0
 
-    def _now(self) -> float:
+    def station_now(self) -> float:
         """The station's ``now``: simulated seconds in lockstep, else the wall clock."""
-        if self.lockstep is not None:
-            return self.lockstep.now_s if self.lockstep.now_s is not None else 0.0
+        if self.in_lockstep:
+            return self.lockstep.now_s if self.lockstep is not None and self.lockstep.now_s is not None else 0.0
         return time.monotonic()
+
+    def unix_now(self) -> float:
+        """The run folder's clock (Unix seconds): in lockstep the Unix time the run began
+        plus simulated time, so the tlog, events.log and record.json share one timeline
+        with the station's ``now`` whatever the pace; else the wall clock."""
+        return self._unix0 + self.station_now() if self.in_lockstep else time.time()
 
     def end(self) -> None:
         """Under the app, when it quits: stop every process and write the run folder."""
@@ -640,7 +648,7 @@ class Session:
             if self.lockstep.now_s is None:
                 self.warn(f"the world gave the ground station no time within {JOIN_WALL_S:g} s")
                 return
-        now = self._now()
+        now = self.station_now()
         if self.lockstep is None:
             self._pump(now)
             slack = SLACK_WALL_S
@@ -653,7 +661,7 @@ class Session:
         self._report(now)
         while c.state not in FINAL_STATES:
             self.tick()
-            now = self._now()
+            now = self.station_now()
             if c.state in FINAL_STATES:
                 break
             if not self.fleet.running or (self.fleet.world is not None and not self.fleet.world.running):
@@ -728,7 +736,7 @@ class Session:
     def _finish(self) -> int:
         """Stop every process, close the link, write the run folder; the exit status."""
         if self.interrupted and self.coordinator is not None:
-            self.coordinator.stop_clock(self._now())
+            self.coordinator.stop_clock(self.station_now())
         self._stopping_processes = True
         try:
             if self.fleet is not None:
@@ -744,7 +752,7 @@ class Session:
         reached = c is None  # attached without a mission: nothing to reach
         try:
             if c is not None:
-                self._emit_events(self._now())
+                self._emit_events(self.station_now())
                 if self.interrupted:
                     self.say("interrupted: every vehicle process stopped" if self.listen is None
                              else "interrupted: the ground station stopped (the vehicles run on)")
@@ -790,7 +798,7 @@ class Session:
             record = {"mission": self.mission.name, "state": c.state, "states": list(c.states), "error": c.error,
                       "events": [e.as_dict() for e in c.events]}
         # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
-        record["clock"] = {"monotonic_s": time.monotonic(), "unix_s": time.time()}
+        record["clock"] = {"monotonic_s": self.station_now(), "unix_s": self.unix_now()}
         folder.write_json("record.json", record)
         if recorded:
             from concord.report import write_report

@@ -58,8 +58,11 @@ class LiveService:
     (started by the constructor; :meth:`close` stops it and returns once ``driver.end()``
     has run)."""
 
-    def __init__(self, driver: Driver, *, clock: Callable[[], float] = time.monotonic) -> None:
-        self.driver, self.clock = driver, clock
+    def __init__(self, driver: Driver, *, clock: Callable[[], float] = time.monotonic,
+                 wall: Callable[[], float] = time.monotonic) -> None:
+        #: ``clock`` is the station's ``now`` (simulated seconds in a world's lockstep);
+        #: ``wall`` paces the snapshots
+        self.driver, self.clock, self.wall = driver, clock, wall
         self._actions: SimpleQueue = SimpleQueue()
         self._lock = threading.Lock()
         self._snapshot = driver.station.snapshot(clock())
@@ -87,17 +90,17 @@ class LiveService:
                         station.note(now, f"ground station error: {type(error).__name__}: {error}", level="error")
                         last_error = now
                 self._run_actions()
-                now = self.clock()
-                if now >= next_series and now - self._series_wanted < SERIES_WANTED_S:
+                now, wall = self.clock(), self.wall()
+                if wall >= next_series and wall - self._series_wanted < SERIES_WANTED_S:
                     series = station.series(now)
                     with self._lock:
                         self._series = series
-                    next_series = now + SERIES_EVERY_S
-                if now >= next_snapshot:
+                    next_series = wall + SERIES_EVERY_S
+                if wall >= next_snapshot:
                     snapshot = station.snapshot(now)
                     with self._lock:
                         self._snapshot = snapshot
-                    next_snapshot = now + SNAPSHOT_EVERY_S
+                    next_snapshot = wall + SNAPSHOT_EVERY_S
         finally:
             self._run_actions(cancel=True)
             self._guarded(self.driver.end)
@@ -173,7 +176,7 @@ class LiveService:
 
     def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:
         """The worker's latest series (it makes them while they are asked for)."""
-        self._series_wanted = self.clock()
+        self._series_wanted = self.wall()
         with self._lock:
             return self._series
 

@@ -67,6 +67,7 @@ class LockstepStation:
         self.joined = False
         self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
         self._states: dict[int, WorldState] = {}
+        self._present: set[int] | None = None  #: the vehicles whose states the last act had
         self._grant: Grant | None = None
         self._inbox: list[tuple[int, int, tuple[str, int], bytes]] = []  #: (sysid, arrival, address, data)
         self._arrivals = 0
@@ -145,6 +146,14 @@ class LockstepStation:
         self._inbox.clear()
         for state in sorted(self._states.values(), key=lambda s: s.sysid):
             model.set_truth(state.sysid, (state.x, state.y, state.z), (state.vx, state.vy), t)
+        present = set(self._states)
+        if self._present is not None:
+            for sysid in sorted(self._present - present):
+                station.note(t, f"vehicle {sysid}: dropped from the world's lockstep (silent past its time-out)",
+                             level="warning", sysid=sysid)
+            for sysid in sorted(present - self._present):
+                station.note(t, f"vehicle {sysid}: in the world's lockstep again", sysid=sysid)
+        self._present = present
         self._states.clear()
         station.pump(t)  # nothing is left on the socket: this ticks the link and logs its events
         return t

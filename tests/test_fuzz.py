@@ -316,8 +316,9 @@ def test_fuzz_a_flying_quad(sitl_vehicle):
     assert len(watch.altitudes) >= 20
 
     # still answering, on the GCS link: a parameter, a command, and still hovering in Hold
-    msg = read_param(conn, "MIS_TAKEOFF_ALT")
-    assert msg is not None and msg.param_value == pytest.approx(ALT_M)
+    # (one the fuzz never sets: its PARAM_SETs of SAFE_PARAMS may land, as they should)
+    msg = read_param(conn, "COM_DISARM_LAND")
+    assert msg is not None and msg.param_value == pytest.approx(2.0)
     conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
                                0, 0, 0, 0, 0, 0)
     seen: dict[str, object] = {}

@@ -1,37 +1,133 @@
-"""A fleet in a world, on real processes: robots cannot overlap, and the same mission in
-lockstep gives the same summary.json at different paces."""
+"""A fleet in a world, on real processes (``concord up --lockstep``): robots cannot
+overlap, and the same mission gives the same summary.json at any pace, under a CPU hog on
+both cores, and with a vehicle paused (SIGSTOP) for less than the barrier's time-out; a
+vehicle killed mid-mission is dropped and the rest go on within 3 s of wall time."""
 
 import json
+import multiprocessing
+import os
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from gcs.launcher import child_environment
+from gcs.launcher import child_environment, free_udp_ports
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
+#: what may differ between two runs of one mission: the run's random id and the wall clock
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def lockstep_run(tmp_path, speedup):
-    runs = tmp_path / f"runs-{speedup}"
-    done = subprocess.run(
+def start(tmp_path, name, speedup="max"):
+    """``concord up --lockstep`` headless on its own ports; (process, GCS port)."""
+    gcs_port, api_base = free_udp_ports(2)
+    proc = subprocess.Popen(
         [sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--lockstep", "--speedup", speedup,
-         "--runs-dir", str(runs), "--gcs-port", "free", "--api-ports", "free"],
-        capture_output=True, text=True, cwd=ROOT, timeout=240, env=child_environment(),
+         "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
     )  # fmt: skip
-    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    folder = Path(done.stdout.splitlines()[-1])
-    return json.loads((folder / "summary.json").read_text())
+    return proc, gcs_port
+
+
+def finish(proc):
+    out, err = proc.communicate(timeout=240)
+    folder = Path(out.splitlines()[-1])
+    return proc.returncode, out, err, json.loads((folder / "summary.json").read_text()), folder
+
+
+def same(a, b):
+    return {k: v for k, v in a.items() if k not in WALL_FIELDS} == {k: v for k, v in b.items() if k not in WALL_FIELDS}
+
+
+def vehicle_pid(gcs_port, sysid):
+    found = subprocess.run(["pgrep", "-f", f"--sysid={sysid} --gcs-url=udpout:127.0.0.1:{gcs_port} "],
+                           capture_output=True, text=True).stdout.split()
+    assert len(found) == 1, found
+    return int(found[0])
+
+
+def wait_for_running(proc):
+    """Read progress lines until the mission runs; the lines read."""
+    lines = []
+    for line in proc.stdout:
+        lines.append(line)
+        if "started: every vehicle to CONSENSUS" in line:
+            return lines
+    raise AssertionError("the mission never started:\n" + "".join(lines))
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    proc, _ = start(tmp_path_factory.mktemp("lockstep"), "reference")
+    code, out, err, summary, _ = finish(proc)
+    assert code == 0, out[-2000:] + err[-2000:]
+    return summary
 
 
 @pytest.mark.timeout(300)
-def test_the_same_mission_in_lockstep_gives_the_same_summary_at_any_pace(tmp_path):
-    fast, paced = lockstep_run(tmp_path, "max"), lockstep_run(tmp_path, "10")
-    assert fast["lockstep"] and fast["reached"]
-    assert fast["min_robot_separation_m"] >= 0.32  # the world's contacts: robots' discs never overlap
-    assert fast["real_time_factor"] > 0 and fast["speedup"] == "max" and paced["speedup"] == 10
-    assert {k: v for k, v in fast.items() if k not in WALL_FIELDS} == \
-        {k: v for k, v in paced.items() if k not in WALL_FIELDS}
+def test_robots_never_overlap_and_the_pace_is_recorded(reference):
+    assert reference["lockstep"] and reference["reached"] and reference["state"] == "done"
+    assert reference["min_robot_separation_m"] >= 0.32  # the world's contacts: discs never overlap
+    assert reference["real_time_factor"] > 0 and reference["speedup"] == "max"
+
+
+@pytest.mark.timeout(300)
+def test_the_same_summary_at_10x(reference, tmp_path):
+    code, out, err, summary, _ = finish(start(tmp_path, "paced", "10")[0])
+    assert code == 0, err[-2000:]
+    assert summary["speedup"] == 10 and summary["real_time_factor"] <= 10.5
+    assert same(summary, reference)
+
+
+def _hog(seconds):
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pass
+
+
+@pytest.mark.timeout(300)
+def test_the_same_summary_with_a_cpu_hog_on_both_cores(reference, tmp_path):
+    hogs = [multiprocessing.Process(target=_hog, args=(60.0,), daemon=True) for _ in range(2)]
+    for hog in hogs:
+        hog.start()
+    try:
+        code, out, err, summary, _ = finish(start(tmp_path, "loaded")[0])
+    finally:
+        for hog in hogs:
+            hog.terminate()
+            hog.join(5)
+    assert code == 0, err[-2000:]
+    assert same(summary, reference)
+
+
+@pytest.mark.timeout(300)
+def test_a_vehicle_paused_for_less_than_the_timeout_changes_nothing(reference, tmp_path):
+    proc, gcs_port = start(tmp_path, "paused")
+    wait_for_running(proc)
+    pid = vehicle_pid(gcs_port, 2)
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(1.0)  # the world drops a participant after 2 s
+    os.kill(pid, signal.SIGCONT)
+    code, out, err, summary, _ = finish(proc)
+    assert code == 0, err[-2000:]
+    assert same(summary, reference)
+
+
+@pytest.mark.timeout(300)
+def test_a_vehicle_killed_mid_mission_is_dropped_and_the_rest_go_on(tmp_path):
+    proc, gcs_port = start(tmp_path, "killed")
+    wait_for_running(proc)
+    os.kill(vehicle_pid(gcs_port, 2), signal.SIGKILL)
+    killed = time.monotonic()
+    for line in proc.stdout:
+        if "vehicle 2: dropped from the world's lockstep" in line:
+            break
+    assert time.monotonic() - killed < 3.0  # the barrier's time-out (2 s) and a boundary
+    code, out, err, summary, folder = finish(proc)
+    assert 2 in summary["lost"]
+    log = (folder / "events.log").read_text()
+    assert "vehicle 2: dropped from the world's lockstep" in log and "vehicle 2 lost" in log
