@@ -512,8 +512,8 @@ class Session:
                 spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
                                               api_ports=self.api_ports, signing_key=self.signing_key_file)
                 if self.lockstep_wanted:
-                    world_port = FREE if self.gcs_port == FREE else ports.WORLD_PORT
-                    spec = spec.in_lockstep(speedup=self.speedup, port=world_port, extra_participants=1)
+                    # the world is concord up's own: a free port, never one a user's world holds
+                    spec = spec.in_lockstep(speedup=self.speedup, port=FREE, extra_participants=1)
                 self.spec = spec
             except FleetError as error:
                 return fail(self.command, str(error))

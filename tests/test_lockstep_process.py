@@ -44,7 +44,7 @@ def same(a, b):
 
 
 def vehicle_pid(gcs_port, sysid):
-    found = subprocess.run(["pgrep", "-f", f"--sysid={sysid} --gcs-url=udpout:127.0.0.1:{gcs_port} "],
+    found = subprocess.run(["pgrep", "-f", "--", f"--sysid={sysid} --gcs-url=udpout:127.0.0.1:{gcs_port} "],
                            capture_output=True, text=True).stdout.split()
     assert len(found) == 1, found
     return int(found[0])
