@@ -1,6 +1,6 @@
 """``concord gcs``: the terminal ground station attached to vehicles that are already running.
 
-``concord gcs [--listen ADDR] [--mission FILE.toml] [--speedup X] [--override]
+``concord gcs [--listen ADDR] [--mission FILE.toml] [--world URL] [--speedup X] [--override]
 [--signing-key FILE] [--runs-dir DIR]`` listens where QGroundControl does (default
 ``udpin:127.0.0.1:14550``), shows every vehicle that sends to it (started by ``concord
 fleet up``, or any MAVLink vehicle) and, with ``--mission``, runs that consensus mission on
@@ -8,7 +8,9 @@ them (its agents' ids are the system ids; ``--speedup`` must be the fleet's). It
 ``concord up``'s session (:class:`concord.up.Session`) without a fleet of its own: the same
 app, the same run folder (the tlog, the event log, and with a mission its conditions,
 summary and figures), and quitting stops nothing but the ground station — the vehicles,
-losing its heartbeat, go into their GCS-loss failsafe.
+losing its heartbeat, go into their GCS-loss failsafe. With ``--world`` it joins the
+fleet's world as ``concord up``'s station does (:mod:`gcs.lockstep`): from the next
+boundary on, time waits for it too; when it quits, the world drops it and goes on.
 """
 
 from __future__ import annotations
@@ -20,6 +22,18 @@ from concord.args import fail
 from concord.up import Session, add_session_arguments, on_terminal, run_app, session_inputs
 
 _PROG = "concord gcs"
+
+
+def _world_url(text: str) -> str:
+    from mission.ports import parse_link_url
+
+    try:
+        mode, _, _ = parse_link_url(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    if mode != "udpout":
+        raise argparse.ArgumentTypeError(f"expected udpout:HOST:PORT (where the world listens), got {text!r}")
+    return text
 
 
 def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -36,6 +50,9 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
     gcs.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ADDR",
                      help=f"where to listen, udpin:HOST:PORT (default {DEFAULT_LISTEN})")
     gcs.add_argument("--mission", metavar="FILE.toml", help="a consensus mission to run on the vehicles")
+    gcs.add_argument("--world", type=_world_url, metavar="udpout:HOST:PORT",
+                     help="join the vehicles' world (concord fleet up's, 4560 by default): the ground station "
+                     "then acts on its simulated clock, as concord up's does")
     add_session_arguments(gcs)
     gcs.set_defaults(run=gcs_command)
     return gcs
@@ -51,8 +68,9 @@ def gcs_command(args: argparse.Namespace) -> int:
         parse_listen(args.listen)
     except LinkError as error:
         return fail(_PROG, f"--listen: {error}")
-    if args.speedup is None:
-        return fail(_PROG, "--speedup max: the vehicles' own pace is a number here (their --speedup)")
+    if args.speedup is None and args.world is None:
+        return fail(_PROG, "--speedup max: the vehicles' own pace is a number here (their --speedup); "
+                    "in a world (--world) the world sets it")
     path = Path(args.mission) if args.mission is not None else None
     try:
         mission, key, runs_dir = session_inputs(args, path)
@@ -62,5 +80,5 @@ def gcs_command(args: argparse.Namespace) -> int:
         return fail(_PROG, "the terminal app needs a terminal (stdin and stdout); "
                      "for a headless run use concord up --headless")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
-                      signing_key=key, app=True, listen=args.listen, command=_PROG)
+                      signing_key=key, app=True, listen=args.listen, command=_PROG, world_url=args.world)
     return run_app(session)

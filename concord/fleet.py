@@ -69,9 +69,9 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
                     "allows (default 1)")
     up.add_argument("--world-port", type=port_choice_arg, default=ports.WORLD_PORT, metavar="PORT|free",
                     help=f"UDP port the fleet's world listens on (default {ports.WORLD_PORT}); free: pick a free one")
-    up.add_argument("--lockstep", action="store_true",
-                    help="run the fleet in a world: one simulated clock, robots collide (without it each vehicle "
-                    "keeps its own clock at --speedup)")
+    up.add_argument("--free-run", action="store_true",
+                    help="no world: each vehicle keeps its own clock at --speedup and robots do not collide "
+                    "(the default is one world in lockstep)")
     up.add_argument("--state-dir", metavar="DIR", help="keep each vehicle's parameters in DIR/vehicle-<sysid>")
     up.add_argument(
         "--param",
@@ -103,8 +103,8 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
 
 def _plan(args: argparse.Namespace) -> FleetSpec | int:
     """The fleet plan of ``args``, or exit status 2 after saying what is wrong."""
-    if not args.lockstep and args.speedup is None:
-        return fail(_PROG, "--speedup max needs the world: add --lockstep")
+    if args.free_run and args.speedup is None:
+        return fail(_PROG, "--speedup max needs the world: leave out --free-run")
     common = {
         "speedup": args.speedup if args.speedup is not None else 1.0,
         "params": dict(args.param),
@@ -130,7 +130,7 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
             return fail(_PROG, "no vehicles: give --quads N and/or --rovers M, or --mission FILE")
         else:
             spec = FleetSpec.from_counts(args.quads, args.rovers, **common)
-        return spec.in_lockstep(speedup=args.speedup, port=args.world_port) if args.lockstep else spec
+        return spec if args.free_run else spec.in_lockstep(speedup=args.speedup, port=args.world_port)
     except FleetError as error:
         return fail(_PROG, str(error))
 
@@ -189,7 +189,7 @@ def fleet_up(args: argparse.Namespace) -> int:
               f"(mavproxy.py --master={first.gcs_url})")
         if spec.world is not None:
             pace = "as fast as possible" if spec.world.speedup is None else f"at most {spec.world.speedup:g}x"
-            print(f"World:     {fleet.world.url} (one clock, lockstep {pace}; robots collide)")
+            print(f"World:     {fleet.world.url} (one clock, lockstep {pace}; robots collide; pid {fleet.world.pid})")
             pace = "in lockstep, " + pace
         else:
             pace = f"free-running at {spec.vehicles[0].speedup:g}x"

@@ -118,9 +118,9 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
                     f"(default {ports.GCS_PORT}); free: pick a free one")
     up.add_argument("--api-ports", type=port_choice_arg, default=None, metavar="BASE|free",
                     help=f"API link of instance N to BASE + N (default {ports.API_BASE_PORT}); free: pick free ones")
-    up.add_argument("--lockstep", action="store_true",
-                    help="run the fleet in a world: one simulated clock the ground station takes part in, "
-                    "robots collide, and the same mission gives the same summary.json at any pace")
+    up.add_argument("--free-run", action="store_true",
+                    help="no world: each vehicle keeps its own clock at --speedup, the ground station samples "
+                    "the latest telemetry and robots do not collide (the default is one world in lockstep)")
     up.set_defaults(run=up_command)
     return up
 
@@ -180,11 +180,11 @@ def up_command(args: argparse.Namespace) -> int:
     if not headless and not on_terminal():
         print(NO_APP_LINE, flush=True)
         headless = True
-    if args.speedup is None and not args.lockstep:
-        return fail("concord up", "--speedup max needs the world: add --lockstep")
+    if args.speedup is None and args.free_run:
+        return fail("concord up", "--speedup max needs the world: leave out --free-run")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
-                      signing_key=key, default=args.mission is None, app=not headless, lockstep=args.lockstep)
+                      signing_key=key, default=args.mission is None, app=not headless, lockstep=not args.free_run)
     return session.run() if headless else run_app(session)
 
 
@@ -385,12 +385,16 @@ class Session:
                  gcs_port: int | str = ports.GCS_PORT, api_ports: int | str | None = None,
                  signing_key_file: str | None = None, signing_key: bytes | None = None,
                  default: bool = False, out: TextIO | None = None, app: bool = False,
-                 listen: str | None = None, command: str = "concord up", lockstep: bool = False) -> None:
+                 listen: str | None = None, command: str = "concord up", lockstep: bool = False,
+                 world_url: str | None = None) -> None:
         self.mission = mission
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.command = listen, command
         #: run the fleet in a world, the station taking part (``--lockstep``)
         self.lockstep_wanted = bool(lockstep)
+        #: the world the station takes part in: the fleet's own (``concord up``) or one given
+        #: (``concord gcs --world``); None: free-running
+        self.world_url = world_url
         #: at most this many simulated seconds per wall second; None: as fast as possible (lockstep only)
         self.speedup = float(speedup) if speedup is not None else None
         self.runs_dir, self.override = Path(runs_dir), override
@@ -514,6 +518,7 @@ class Session:
                 if self.lockstep_wanted:
                     # the world is concord up's own: a free port, never one a user's world holds
                     spec = spec.in_lockstep(speedup=self.speedup, port=FREE, extra_participants=1)
+                    self.world_url = spec.world.url
                 self.spec = spec
             except FleetError as error:
                 return fail(self.command, str(error))
@@ -545,7 +550,7 @@ class Session:
         if self.in_lockstep:
             from gcs.lockstep import LockstepStation
 
-            self.lockstep = LockstepStation(self.spec.world.url, self.station, time.monotonic)
+            self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic)
         if m is None:
             self.say(f"listening on {listen} for vehicles; no mission loaded")
             return None
@@ -612,8 +617,8 @@ class Session:
 
     @property
     def in_lockstep(self) -> bool:
-        """The fleet runs in a world and the station takes part (``concord up``)."""
-        return self.spec is not None and self.spec.world is not None
+        """The station takes part in a world (``concord up``'s own, ``concord gcs --world``)."""
+        return self.world_url is not None
 
     @property
     def speedup_number(self) -> float:

@@ -46,7 +46,7 @@ def sitl_fleet() -> Callable[..., Fleet]:
 
     ``sitl_fleet(quads=1, rovers=0, *, speedup=1.0, params=None, mission=None,
     signing_key=None, state_dir=None, controller=None, ports="default", spec=None,
-    command=None, start_timeout_s=None)``:
+    command=None, start_timeout_s=None, lockstep=False)``:
 
     - ``quads``/``rovers``: vehicle counts (instances 0.. with system ids 1.., on a grid),
       or ``mission``: a :class:`mission.missionfile.Mission` or a mission file path (one
@@ -66,7 +66,10 @@ def sitl_fleet() -> Callable[..., Fleet]:
       vehicle's system id replaced), instead of every planning argument above;
     - ``command``: the vehicle program prefix (default ``python -m concord sitl``);
     - ``start_timeout_s``: the start fails (with the vehicle's stderr) if any vehicle is
-      not ready by then (default 60 s, or 20 s + 1 s a vehicle if longer).
+      not ready by then (default 60 s, or 20 s + 1 s a vehicle if longer);
+    - ``lockstep``: run the fleet in a world (``fleet.world``, on a free port): one
+      simulated clock at most ``speedup`` × wall time, robots that collide. A test's own
+      client is not a participant: it talks to the vehicles at the world's pace.
 
     Remember that sim time drives the vehicles' timeouts: at ``speedup`` X a client's
     1 Hz heartbeat is X simulated seconds apart, so raise ``COM_DL_LOSS_T`` (and, for
@@ -88,6 +91,7 @@ def sitl_fleet() -> Callable[..., Fleet]:
         spec: FleetSpec | None = None,
         command: Sequence[str] | None = None,
         start_timeout_s: float | None = None,
+        lockstep: bool = False,
     ) -> Fleet:
         if ports not in PORT_CHOICES:
             raise ValueError(f"ports must be one of {sorted(PORT_CHOICES)}, got {ports!r}")
@@ -107,6 +111,8 @@ def sitl_fleet() -> Callable[..., Fleet]:
                 spec = FleetSpec.from_mission(mission, **common)
             else:
                 spec = FleetSpec.from_counts(quads, rovers, controller=controller, **common)
+        if lockstep:
+            spec = spec.in_lockstep(speedup=spec.vehicles[0].speedup, port=FREE)
         if start_timeout_s is None:
             start_timeout_s = max(START_TIMEOUT_S, default_ready_timeout_s(len(spec)))
         fleet = Fleet(spec, command=command, ready_timeout_s=start_timeout_s)

@@ -107,12 +107,18 @@ def add_parser(commands) -> argparse.ArgumentParser:
     return parser
 
 
+def _separate(xy):
+    """:func:`sitl.robot.separate`, imported at the first contact check (scipy's k-d tree
+    costs a second of start-up that the ready line need not wait for)."""
+    from sitl.robot import separate
+
+    return separate(xy)
+
+
 class World:
     """The world's socket around a :class:`~mission.lockstep.Lockstep`; :meth:`run` is its loop."""
 
     def __init__(self, args: argparse.Namespace) -> None:
-        from sitl.robot import separate
-
         host, port = args.listen
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -129,7 +135,7 @@ class World:
         self.url = f"udpin:{host}:{self.sock.getsockname()[1]}"
         self.speedup = args.speedup
         self.lockstep = Lockstep(args.participants, args.speedup, round(args.step_ms * 1000), args.timeout,
-                                 resolve=separate)
+                                 resolve=_separate)
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID)
         self.addresses: dict[int, tuple[str, int]] = {}
         self.progress_s = args.progress

@@ -109,24 +109,27 @@ class SitlVehicle:
 @pytest.fixture
 def sitl_vehicle(sitl_fleet):
     """Factory: ``sitl_vehicle(kind="quad", *, speedup=2.0, params=None, state_dir=None,
-    signing_key=None, **fields)`` → a started :class:`SitlVehicle`.
+    signing_key=None, lockstep=False, **fields)`` → a started :class:`SitlVehicle`.
 
     ``sitl_fleet`` with one vehicle of ``kind`` on free ports; its parameters are
     :data:`TEST_PARAMS` updated with ``params``; ``state_dir`` is the fleet's (the
     vehicle keeps its files in ``state_dir/vehicle-<sysid>``); ``fields`` replace the
     planned :class:`gcs.launcher.VehicleSpec`'s (``sysid=7``, ``instance=4``, ``x_m``,
-    ``y_m``, ``heading_rad``, ``controller``, ...). Every vehicle stops at teardown.
+    ``y_m``, ``heading_rad``, ``controller``, ...). ``lockstep`` runs it in a world of its
+    own at most ``speedup`` × wall time. Every vehicle stops at teardown.
     """
 
     def start(kind: str = "quad", *, speedup: float = 2.0, params: dict | None = None,
               state_dir: str | os.PathLike | None = None, signing_key: str | os.PathLike | None = None,
-              **fields) -> SitlVehicle:
+              lockstep: bool = False, **fields) -> SitlVehicle:
         spec = FleetSpec.from_counts(
             int(kind == "quad"), int(kind == "rover"), speedup=speedup, params={**TEST_PARAMS[kind], **(params or {})},
             state_dir=state_dir, signing_key=signing_key, gcs_port=FREE, api_ports=FREE,
         )
         if fields:
             spec = FleetSpec((dataclasses.replace(spec.vehicles[0], **fields),))
+        if lockstep:
+            spec = spec.in_lockstep(speedup=speedup, port=FREE)
         return again(spec)
 
     def again(spec: FleetSpec) -> SitlVehicle:

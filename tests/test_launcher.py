@@ -534,6 +534,12 @@ def finish(proc, timeout_s: float = 10.0):
         pytest.fail(f"concord fleet up still running {timeout_s:g} s after the signal; its stderr:\n{err}")
 
 
+def world_pid(lines):
+    """The world's pid, from the World line."""
+    (line,) = [line for line in lines if line.startswith("World:")]
+    return int(line.rsplit("pid ", 1)[1].rstrip(")"))
+
+
 def table_pids(lines):
     """The pid column of the endpoint table."""
     rows = [line.split() for line in lines]
@@ -550,9 +556,11 @@ def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
     assert [(r[0], r[1]) for r in rows] == [("1", "quad"), ("2", "quad"), ("3", "rover")]
     assert "udpin://127.0.0.1:14542" in lines[4] and "udpin:127.0.0.1:14550" in lines[4]
     assert lines[5] == 'MAVSDK:    await mavsdk.add_any_connection("udpin://127.0.0.1:14540")'
-    assert "3 vehicles ready in" in lines[-1] and "free-running at 4x; Ctrl-C stops them all" in lines[-1]
+    assert lines[-2].startswith("World:     udpout:127.0.0.1:4560 (one clock, lockstep at most 4x; robots collide; pid ")
+    assert "3 vehicles ready in" in lines[-1] and "in lockstep, at most 4x; Ctrl-C stops them all" in lines[-1]
     pids = table_pids(lines)
     assert len(pids) == 3 and not any(gone(p) for p in pids)
+    pids.append(world_pid(lines))  # the world stops with them
     proc.send_signal(sig)
     out, err = finish(proc)
     assert proc.returncode == 0, err
@@ -580,16 +588,17 @@ def test_fleet_up_killed_leaves_no_vehicle_behind():
     proc, lines = fleet_up("--mission", str(EXAMPLES / "ch6-ismc.toml"))
     pids = table_pids(lines)
     assert [line.split()[0] for line in lines[2:6]] == ["1", "2", "3", "4"] and len(pids) == 4
+    world = world_pid(lines)
     proc.kill()
     proc.communicate(timeout=10)
-    assert all_gone(pids, 5.0)
+    assert all_gone(pids + [world], 5.0)
 
 
 @pytest.mark.timeout(30)
 def test_fleet_up_reports_a_dead_vehicle_and_keeps_the_rest():
-    proc, lines = fleet_up("--rovers", "3", env={"FAKE_VEHICLE": "die=2:0.2"})
+    proc, lines = fleet_up("--rovers", "3", env={"FAKE_VEHICLE": "die=2:1.0"})  # after the world is up
     pids = table_pids(lines)
-    time.sleep(1.0)
+    time.sleep(2.0)
     assert [gone(p) for p in pids] == [False, True, False]
     proc.send_signal(signal.SIGINT)
     out, err = finish(proc)

@@ -1,4 +1,4 @@
-"""A fleet in a world, on real processes (``concord up --lockstep``): robots cannot
+"""A fleet in a world, on real processes (``concord up``): robots cannot
 overlap, and the same mission gives the same summary.json at any pace, under a CPU hog on
 both cores, and with a vehicle paused (SIGSTOP) for less than the barrier's time-out; a
 vehicle killed mid-mission is dropped and the rest go on within 3 s of wall time."""
@@ -23,10 +23,10 @@ WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
 def start(tmp_path, name, speedup="max"):
-    """``concord up --lockstep`` headless on its own ports; (process, GCS port)."""
+    """``concord up`` (in lockstep, its default) headless on its own ports; (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--lockstep", "--speedup", speedup,
+        [sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
          "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
     )  # fmt: skip

@@ -192,15 +192,20 @@ async def fly_native(url: str, kind: str) -> None:
         assert distance_m(p.latitude_deg, p.longitude_deg, home.latitude_deg, home.longitude_deg) < 0.15
 
 
+LOCKSTEP = pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+
+
 @pytest.mark.timeout(90)
-def test_mavsdk_native_quad_flies_the_whole_script(sitl_vehicle):
-    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"])
+@LOCKSTEP
+def test_mavsdk_native_quad_flies_the_whole_script(sitl_vehicle, lockstep):
+    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"], lockstep=lockstep)
     asyncio.run(asyncio.wait_for(fly_native(v.api_url, "quad"), 80.0))
 
 
 @pytest.mark.timeout(90)
-def test_mavsdk_native_rover_drives_the_whole_script(sitl_vehicle):
-    v = sitl_vehicle("rover", speedup=SPEEDUP["rover"])
+@LOCKSTEP
+def test_mavsdk_native_rover_drives_the_whole_script(sitl_vehicle, lockstep):
+    v = sitl_vehicle("rover", speedup=SPEEDUP["rover"], lockstep=lockstep)
     asyncio.run(asyncio.wait_for(fly_native(v.api_url, "rover"), 80.0))
 
 
@@ -275,7 +280,8 @@ async def fly_classic(url: str, grpc_port: int) -> None:
 
 @pytest.mark.timeout(90)
 @pytest.mark.filterwarnings("ignore:path is deprecated:DeprecationWarning")  # mavsdk_grpc's own
-def test_mavsdk_classic_system_api_flies_a_quad(sitl_vehicle):
+@LOCKSTEP
+def test_mavsdk_classic_system_api_flies_a_quad(sitl_vehicle, lockstep):
     pytest.importorskip("mavsdk_grpc")
-    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"])
+    v = sitl_vehicle("quad", speedup=SPEEDUP["quad"], lockstep=lockstep)
     asyncio.run(asyncio.wait_for(fly_classic(v.api_url, _free_tcp_port()), 80.0))

@@ -41,8 +41,9 @@ ARMED = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("kind, mav_type", [("quad", mavutil.mavlink.MAV_TYPE_QUADROTOR),
                                             ("rover", mavutil.mavlink.MAV_TYPE_GROUND_ROVER)])
-def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_type):
-    vehicle = sitl_vehicle(kind, speedup=2.0, sysid=7)
+@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_type, lockstep):
+    vehicle = sitl_vehicle(kind, speedup=2.0, sysid=7, lockstep=lockstep)
     conn = connect(vehicle.gcs_client_url)
     hb = conn.messages["HEARTBEAT"]
     assert (hb.autopilot, hb.type, hb.get_srcSystem(), hb.get_srcComponent()) == (
@@ -66,8 +67,9 @@ def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_typ
 
 
 @pytest.mark.timeout(60)
-def test_param_fetch_all_read_and_set_with_px4_int_encoding(sitl_vehicle):
-    vehicle = sitl_vehicle("quad", speedup=2.0)
+@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+def test_param_fetch_all_read_and_set_with_px4_int_encoding(sitl_vehicle, lockstep):
+    vehicle = sitl_vehicle("quad", speedup=2.0, lockstep=lockstep)
     conn = connect(vehicle.gcs_client_url)
     conn.param_fetch_all()
     values: dict[str, object] = {}

@@ -69,14 +69,13 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     exits 0, prints the run folder last, leaves no process behind, and writes the tlog
     (mavlogdump reads it), the mission, the conditions, summary.json with simulate's fields,
     the events and the figures. Its final positions — taken when the coordinator declared
-    consensus — are each within a robot's size of the rendezvous point `concord mission
-    simulate` has at that instant (the centre of its agents), and the two centres within
-    0.25 m (seen up to 0.157 m when consensus is declared one round late). Compared there, as tests/test_coordinator.py does: the simulator's robots are
-    discs that push each other, so after they meet its group jostles and drifts on (0.3–0.7 m
-    by 40 s, 0.9 m by 120 s), while separate vehicle processes do not collide and meet
-    closer; whether the coordinator declares consensus at t = 20.6 s or one round later
-    varies from run to run, and agent by agent the two agree to 0.18 m at 20.6 s but only to
-    0.40 m at 40 s."""
+    consensus — agree agent by agent with `concord mission simulate`'s at that instant to
+    0.02 m (measured: 4 mm): in the fleet's world the robots collide with the simulator's
+    bumpers at the simulator's 20 ms ticks and every sample is x_i(t_k) exactly, so the
+    process run and the in-process one only differ by float32 on the wire. (Free-running,
+    with no contacts and the latest telemetry as the sample, they agreed to 0.18 m.) The
+    simulator's own "time to consensus" is another criterion (robots touching, held to the
+    end), so the comparison is at the coordinator's instant."""
     runs = tmp_path / "runs"
     done = subprocess.run(concord("up", "--headless", "--speedup", "10", *FREE, "--runs-dir", str(runs)),
                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
@@ -130,10 +129,9 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     ids = [str(i) for i in (1, 2, 3, 4)]
     theirs = row[1:].reshape(len(ids), 2)
     ours = np.array([summary["final"][i] for i in ids])
-    centre = theirs.mean(axis=0)
-    assert np.linalg.norm(ours.mean(axis=0) - centre) < 0.25
-    from_centre = np.linalg.norm(ours - centre, axis=1)
-    assert from_centre.max() < ROBOT_DIAMETER_M, dict(zip(ids, from_centre.round(3)))
+    apart = np.linalg.norm(ours - theirs, axis=1)
+    assert apart.max() < 0.02, dict(zip(ids, apart.round(4)))
+    assert summary["lockstep"] and summary["min_robot_separation_m"] >= 0.32
 
 
 def simulated_at(mission: Path, at_s: float, out: Path) -> dict[str, np.ndarray]:
