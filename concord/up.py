@@ -718,15 +718,15 @@ class Session:
         """Emit the new events, and (headless) a status line when one is due."""
         c = self.coordinator
         self._emit_events(now)
-        if self.app:
-            return
-        new_sample = c.synchronous and c.k is not None and c.k != self._last_k
         wall = time.monotonic()
-        if self.lockstep is not None and c.state == "running":
+        if self.lockstep is not None and c is not None and c.state == "running":
             if self._running_since is None:
                 self._running_since = (wall, now)
             w0, t0 = self._running_since
             self.mission_rtf = round((now - t0) / (wall - w0), 3) if wall > w0 else None
+        if self.app or c is None:
+            return
+        new_sample = c.synchronous and c.k is not None and c.k != self._last_k
         if wall >= self._next_status or (new_sample and wall - self._last_status >= MIN_STATUS_GAP_S):
             line = status_line(c, self.model, now)
             if line is not None:

@@ -136,6 +136,8 @@ class LockstepStation:
         t = to_s(grant.time_us)
         self.now_s, self.real_time_factor = t, grant.real_time_factor
         station = self.station
+        if math.isfinite(grant.real_time_factor):
+            station.real_time_factor = grant.real_time_factor
         link, model, c = station.link, station.model, station.coordinator
         self._inbox.sort(key=lambda item: (item[0], item[1]))
         for _, _, address, data in self._inbox:

@@ -99,6 +99,8 @@ class Station:
         self._next_disagreement = -math.inf
         self._next_tick = -math.inf
         self._last_wait = -math.inf  #: when the last pass began waiting
+        #: the world's real-time factor, when a :class:`gcs.lockstep.LockstepStation` drives it
+        self.real_time_factor: float | None = None
 
     # --- the loop ----------------------------------------------------------------------------
 
@@ -236,7 +238,8 @@ class Station:
         """A copy of everything the app draws, at wall time ``now``."""
         self._merge()
         return FleetSnapshot(wall_s=now, vehicles=tuple(self._row(i) for i in self.sysids()),
-                             mission=self._mission(now), events=tuple(self.events[-SNAPSHOT_EVENTS:]))
+                             mission=self._mission(now), events=tuple(self.events[-SNAPSHOT_EVENTS:]),
+                             real_time_factor=self.real_time_factor)
 
     def series(self, now: float, max_points: int = 200) -> tuple[SeriesData, ...]:
         """Every vehicle's history for the plots, at most ``max_points`` rows each. The time

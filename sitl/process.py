@@ -5,7 +5,7 @@
     concord sitl {quad,rover} [--instance N] [--sysid S] [--gcs-url URL] [--api-url URL]
                  [--speedup X] [--home LAT,LON,ALT] [--start X,Y[,HEADING_DEG]]
                  [--controller {ismc,lqr}] [--state-dir DIR] [--signing-key FILE]
-                 [--param NAME=VALUE ...]
+                 [--param NAME=VALUE ...] [--world udpout:HOST:PORT]
 
 Defaults follow PX4 SITL and :mod:`mission.ports`: system id N + 1 (stepping over 245),
 GCS link ``udpout:127.0.0.1:14550``, API link ``udpout:127.0.0.1:api_port(N)``
@@ -16,7 +16,14 @@ SIGTERM or SIGHUP (exit 0 within a fraction of a second, after one summary line)
 its parent process goes away (checked every second; launchers also set PR_SET_PDEATHSIG,
 and the process asks for it itself). A bad flag or value is one line on stderr and exit 2.
 
-The loop: a :class:`~sitl.clock.SimClock` paces the autopilot's fixed control tick at
+With ``--world`` the vehicle runs in that world's lockstep (:mod:`mission.lockstep`,
+:meth:`Vehicle._run_lockstep`): it joins, and then runs only as far as each grant says,
+its steps back to back with no wall clock (:class:`~sitl.clock.GrantedClock`); what
+came in on its links is handled at the grant's start, once the ground station's
+datagrams the grant counts are in; a robot takes the world's contact correction there.
+``--speedup`` then only scales the mission-transfer time-outs of outside clients.
+
+Free-running, the loop: a :class:`~sitl.clock.SimClock` paces the autopilot's fixed control tick at
 the speedup. Each pass waits in ``select`` on both sockets until the next step is due
 (at most :data:`MAX_WAIT_S`), reads what arrived (at most :data:`RX_BURST` datagrams
 per link per pass, and fewer once a step is due, so a flood cannot stall the control

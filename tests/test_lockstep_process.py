@@ -1,11 +1,13 @@
 """A fleet in a world, on real processes (``concord up``): robots cannot
 overlap, and the same mission gives the same summary.json at any pace, under a CPU hog on
-both cores, and with a vehicle paused (SIGSTOP) for less than the barrier's time-out; a
-vehicle killed mid-mission is dropped and the rest go on within 3 s of wall time."""
+both cores, on one core, and with a vehicle paused (SIGSTOP) for less than the barrier's
+time-out; a vehicle killed mid-mission is dropped and the rest go on within 3 s of wall
+time."""
 
 import json
 import multiprocessing
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -22,11 +24,12 @@ MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def start(tmp_path, name, speedup="max"):
-    """``concord up`` (in lockstep, its default) headless on its own ports; (process, GCS port)."""
+def start(tmp_path, name, speedup="max", prefix=()):
+    """``concord up`` (in lockstep, its default) headless on its own ports, after the
+    command ``prefix`` (such as taskset's); (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
+        [*prefix, sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
          "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
     )  # fmt: skip
@@ -100,6 +103,14 @@ def test_the_same_summary_with_a_cpu_hog_on_both_cores(reference, tmp_path):
         for hog in hogs:
             hog.terminate()
             hog.join(5)
+    assert code == 0, err[-2000:]
+    assert same(summary, reference)
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.skipif(shutil.which("taskset") is None, reason="needs taskset (util-linux)")
+def test_the_same_summary_on_one_core(reference, tmp_path):
+    code, out, err, summary, _ = finish(start(tmp_path, "one-core", prefix=("taskset", "-c", "0"))[0])
     assert code == 0, err[-2000:]
     assert same(summary, reference)
 

@@ -142,7 +142,8 @@ class ConcordApp(App):
         snap = message.snapshot
         speed = getattr(self.service, "speed", None)
         replay = f" · replay {speed_text(speed)}" if speed is not None else ""
-        self.sub_title = f"{snap.mission.name or 'no mission'} · {snap.mission.state}{replay}"
+        pace = f" · {snap.real_time_factor:.2f}x real time" if snap.real_time_factor is not None else ""
+        self.sub_title = f"{snap.mission.name or 'no mission'} · {snap.mission.state}{pace}{replay}"
         if snap is self.snapshot:
             return
         self.snapshot = snap

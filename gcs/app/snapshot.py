@@ -165,6 +165,8 @@ class FleetSnapshot:
     mission: MissionSnapshot = field(default_factory=MissionSnapshot)
     events: tuple[EventRow, ...] = ()  #: the most recent events, oldest first
     arena_m: tuple[float, float, float, float] | None = None  #: x_min, x_max, y_min, y_max (None: fit)
+    #: simulated seconds per wall second lately, in a world's lockstep (None: not in one)
+    real_time_factor: float | None = None
 
     def vehicle(self, sysid: int) -> VehicleRow | None:
         """The row of ``sysid``, or None."""
@@ -195,4 +197,5 @@ class FleetSnapshot:
         arena = data.get("arena_m")
         return cls(wall_s=float(data.get("wall_s", 0.0)), vehicles=tuple(vehicles),
                    mission=MissionSnapshot(**m), events=tuple(EventRow(**e) for e in data.get("events", ())),
-                   arena_m=tuple(arena) if arena is not None else None)
+                   arena_m=tuple(arena) if arena is not None else None,
+                   real_time_factor=data.get("real_time_factor"))

@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/bench/bench_lockstep.py [--sizes 4,20,50,100,200] [--seconds 10]
 
-For each size, half quadrotors (hovering on the ground, armed by nobody) and half robots,
+For each size, half quadrotors (the odd one too; on the ground, disarmed) and half robots,
 it starts the fleet twice with :class:`gcs.launcher.Fleet` and listens on its GCS port:
 
 - in lockstep with a world at ``--speedup max``: the simulated seconds the vehicles'
@@ -73,13 +73,13 @@ def measure(fleet: Fleet, seconds: float) -> dict:
 
 def run(n: int, seconds: float) -> None:
     """One size: lockstep at max, then free-running at the pace lockstep reached."""
-    spec = FleetSpec.from_counts(n // 2, n - n // 2, gcs_port="free", api_ports="free",
+    spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free",
                                  params={"COM_DISARM_PRFLT": 0})
     with Fleet(spec.in_lockstep(speedup=None, port="free"), ready_timeout_s=120) as fleet:
         ready_s = fleet.start_s
         lock = measure(fleet, seconds)
     pace = max(1.0, math.floor(lock["rtf"] * 10) / 10) if math.isfinite(lock["rtf"]) else 1.0
-    free_spec = FleetSpec.from_counts(n // 2, n - n // 2, speedup=pace, gcs_port="free", api_ports="free",
+    free_spec = FleetSpec.from_counts(n - n // 2, n // 2, speedup=pace, gcs_port="free", api_ports="free",
                                       params={"COM_DISARM_PRFLT": 0})
     with Fleet(free_spec, ready_timeout_s=120) as fleet:
         free = measure(fleet, seconds)
