@@ -27,6 +27,15 @@ Pacing: the grant of (T, T'] goes out no earlier than ``T / speedup`` wall secon
 after the start (``speedup`` None: as fast as the slowest participant allows). An
 overloaded machine slows simulated time; it never makes a step late.
 
+The step: ``step_us`` (20 ms, the robots' control tick, so contacts are resolved as
+often as the in-process fleet's bumpers are) while two robots could touch before the
+next boundary; longer, up to ``max_step_us``, while the closest two are farther apart
+than they can close in that time (each at most the Qbot's wheel limit, 0.5 m/s), when no
+contact can happen in between and checking for one would change nothing. The step is a
+function of the positions alone, so it is the same at every pace. A participant that
+needs finer boundaries asks for them (``next_us``: the ground station's samples and
+deliveries, an event-triggered vehicle's checks).
+
 A barrier never hangs: a participant that has not reported ``timeout_s`` wall seconds
 after it was asked to is dropped (an event), and the rest go on. One that speaks again
 (a process resumed after SIGSTOP, a vehicle restarted) rejoins at the next boundary; if
@@ -44,9 +53,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mission.linear_agents import Qbot
 from mission.dialect.world import GROUND_STATION, ROLES, ROVER, Grant, Join, Reached, WorldState
 
-DEFAULT_STEP_US = 20_000  #: the longest grant, us of simulated time: the robots' control tick
+DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
+DEFAULT_MAX_STEP_US = 100_000  #: the longest grant, us, when no two robots can meet within it
 DEFAULT_TIMEOUT_S = 2.0  #: wall seconds a participant may take to report before it is dropped
 RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
 
@@ -105,21 +116,29 @@ class Lockstep:
     speedup
         At most this many simulated seconds per wall second; None: as fast as possible.
     step_us
-        The longest grant, us.
+        The grant while robots may touch, us.
+    max_step_us
+        The longest grant, us, when no two robots can meet within it (None: ``step_us``).
     timeout_s
         Wall seconds after which a participant that has not reported is dropped.
     resolve
         Contacts: (N, 2) robot centres → (N, 2) centres that do not overlap; None: no
         contacts.
+    robot
+        The robots' size and wheel limit (:class:`mission.linear_agents.Qbot`).
     """
 
     def __init__(self, expected: int = 0, speedup: float | None = 1.0, step_us: int = DEFAULT_STEP_US,
-                 timeout_s: float = DEFAULT_TIMEOUT_S, resolve: Resolve | None = None) -> None:
+                 timeout_s: float = DEFAULT_TIMEOUT_S, resolve: Resolve | None = None,
+                 max_step_us: int | None = DEFAULT_MAX_STEP_US, robot=Qbot()) -> None:
         if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
             raise ValueError("speedup must be a positive number or None")
         if step_us < 1 or timeout_s <= 0 or expected < 0:
             raise ValueError("step_us ≥ 1, timeout_s > 0 and expected ≥ 0")
         self.expected, self.speedup, self.step_us = int(expected), speedup, int(step_us)
+        #: the longest grant, a whole number of steps
+        self.max_step_us = self.step_us * max(1, int(max_step_us) // self.step_us if max_step_us else 1)
+        self.robot = robot
         self.timeout_s, self.resolve = float(timeout_s), resolve
         self.participants: dict[int, Participant] = {}
         self.time_us = 0  #: the boundary the world is at
@@ -256,8 +275,24 @@ class Lockstep:
             for p in late:
                 self._drop(p, wall_s)
         asked = [p.next_us for p in self._active(False) + self._active(True) if p.next_us > self.time_us]
-        self.next_us = min([self.time_us + self.step_us, *asked])
+        self.next_us = min([self.time_us + self._step(), *asked])
         self._enter("pacing", wall_s)
+
+    def _step(self) -> int:
+        """The next grant's length: ``step_us`` while two robots could meet within a longer
+        one, else the longest whole number of ``step_us`` up to ``max_step_us`` in which the
+        closest two cannot close their gap (both at the wheel limit, head on)."""
+        if self.max_step_us == self.step_us:
+            return self.step_us
+        robots = [p for p in self.participants.values() if p.active and p.role == ROVER]
+        if len(robots) < 2:
+            return self.max_step_us
+        xy = np.array([[p.x, p.y] for p in robots])
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+        gap = float(d[np.triu_indices(len(robots), 1)].min()) - self.robot.diameter_m
+        closing_us = gap / (2.0 * self.robot.max_wheel_speed_mps) * 1e6
+        whole = int(closing_us // self.step_us) * self.step_us
+        return max(self.step_us, min(self.max_step_us, whole))
 
     def _release_s(self) -> float:
         if self.speedup is None or self._origin is None:

@@ -3,7 +3,7 @@
 ::
 
     concord world [--listen udpin:HOST:PORT] [--speedup X|max] [--participants N]
-                  [--step-ms MS] [--timeout S]
+                  [--step-ms MS] [--max-step-ms MS] [--timeout S] [--progress S]
 
 It listens on one UDP socket (default ``udpin:127.0.0.1:4560``, PX4 SITL's simulator
 port) for the Concord dialect's world messages (:mod:`mission.dialect.world`); vehicles
@@ -34,7 +34,7 @@ import time
 
 from mission import ports
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
-from mission.lockstep import DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
+from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.ports import parse_link_url
 from mission.vehicle_args import parse_pace
 
@@ -88,7 +88,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--participants", type=_bounded(0, 1000, int), default=0, metavar="N",
                         help="hold the clock at 0 until N participants have joined (default 0: the first)")
     parser.add_argument("--step-ms", type=_bounded(1, 1000), default=DEFAULT_STEP_US / 1000, metavar="MS",
-                        help=f"the longest grant of simulated time (default {DEFAULT_STEP_US / 1000:g} ms)")
+                        help="the grant of simulated time while robots may touch: how often contacts are "
+                        f"resolved (default {DEFAULT_STEP_US / 1000:g} ms)")
+    parser.add_argument("--max-step-ms", type=_bounded(1, 10000), default=DEFAULT_MAX_STEP_US / 1000, metavar="MS",
+                        help="the longest grant, while no two robots can meet within it "
+                        f"(default {DEFAULT_MAX_STEP_US / 1000:g} ms)")
     parser.add_argument("--timeout", type=_bounded(0.05, 600), default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall seconds before a silent participant is dropped (default {DEFAULT_TIMEOUT_S:g})")
     parser.add_argument("--progress", type=_bounded(0, 3600), default=PROGRESS_S, metavar="S",
@@ -135,7 +139,7 @@ class World:
         self.url = f"udpin:{host}:{self.sock.getsockname()[1]}"
         self.speedup = args.speedup
         self.lockstep = Lockstep(args.participants, args.speedup, round(args.step_ms * 1000), args.timeout,
-                                 resolve=_separate)
+                                 resolve=_separate, max_step_us=round(args.max_step_ms * 1000))
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID)
         self.addresses: dict[int, tuple[str, int]] = {}
         self.progress_s = args.progress

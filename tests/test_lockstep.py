@@ -47,7 +47,7 @@ class Fleet:
 
 @given(st.integers(1, 6), st.permutations(range(1, 7)), st.booleans())
 def test_nobody_runs_past_a_boundary_before_everyone_reached_it(n, order, station):
-    ls = Lockstep(expected=n + station, speedup=None)
+    ls = Lockstep(expected=n + station, speedup=None, max_step_us=None)
     fleet = Fleet(ls, {i: ROVER if i % 2 else QUAD for i in range(1, n + 1)}, station)
     for _ in range(20):
         fleet.run(0.0, {i: k for k, i in enumerate(order)})
@@ -73,7 +73,7 @@ def test_time_holds_at_zero_until_everyone_expected_has_joined():
 
 
 def test_the_ground_station_acts_on_every_state_at_the_boundary_and_may_ask_for_one():
-    ls = Lockstep(expected=3, speedup=None)
+    ls = Lockstep(expected=3, speedup=None, max_step_us=None)
     fleet = Fleet(ls, {1: ROVER, 2: QUAD}, station=True)
     fleet.run(0.0, next_us=5_000)  # acts at 0, asks for 5 ms
     for _ in range(3):
@@ -142,7 +142,7 @@ def test_reports_out_of_turn_are_refused_not_taken():
 
 
 def test_a_stalled_pace_does_not_race_to_catch_up():
-    ls = Lockstep(expected=1, speedup=1.0, timeout_s=1.0)
+    ls = Lockstep(expected=1, speedup=1.0, timeout_s=1.0, max_step_us=None)
     fleet = Fleet(ls, {1: ROVER})
     fleet.run(0.0)
     fleet.run(0.02)
@@ -150,3 +150,27 @@ def test_a_stalled_pace_does_not_race_to_catch_up():
     out = fleet.run(30.001)
     assert out == []  # the next grant waits for its own pace, not one burst to 30 s
     assert np.isclose(fleet.grants[1][-1].until_us / 1e6, 0.06)
+
+
+@given(st.floats(0.34, 2.0), st.integers(20_000, 500_000))
+def test_grants_grow_only_while_no_two_robots_can_meet_within_them(distance, max_step):
+    ls = Lockstep(expected=3, speedup=None, max_step_us=max_step)
+    ls.join(Join(1, ROVER, 0, 0.0, 0.0), 0.0)
+    ls.join(Join(2, ROVER, 0, distance, 0.0), 0.0)
+    ls.join(Join(3, QUAD, 0, 0.1, 0.0), 0.0)  # a quadrotor near them changes nothing
+    (grant, *_) = ls.poll(0.0)
+    step = grant.until_us - grant.time_us
+    assert 20_000 <= step <= max(max_step, 20_000) and step % 20_000 == 0
+    closing = 2 * 0.5 * step / 1e6  # both at the wheel limit, head on
+    assert step == 20_000 or distance - 0.34 >= closing - 1e-9  # no contact can happen inside a long grant
+    if distance - 0.34 >= 2 * 0.5 * max_step / 1e6:
+        assert step == max(1, max_step // 20_000) * 20_000  # the longest, a whole number of contact steps
+
+
+def test_a_lone_vehicle_gets_the_longest_grant_and_an_asked_boundary_cuts_it():
+    ls = Lockstep(expected=2, speedup=None, max_step_us=100_000)
+    fleet = Fleet(ls, {1: QUAD}, station=True)
+    fleet.run(0.0, next_us=30_000)
+    for _ in range(4):
+        fleet.run(0.0)
+    assert [g.until_us for g in fleet.grants[1]][:2] == [30_000, 130_000]
