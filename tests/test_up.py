@@ -70,12 +70,14 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     (mavlogdump reads it), the mission, the conditions, summary.json with simulate's fields,
     the events and the figures. Its final positions — taken when the coordinator declared
     consensus — agree agent by agent with `concord mission simulate`'s at that instant to
-    0.02 m (measured: 4 mm): in the fleet's world the robots collide with the simulator's
-    bumpers at the simulator's 20 ms ticks and every sample is x_i(t_k) exactly, so the
-    process run and the in-process one only differ by float32 on the wire. (Free-running,
-    with no contacts and the latest telemetry as the sample, they agreed to 0.18 m.) The
-    simulator's own "time to consensus" is another criterion (robots touching, held to the
-    end), so the comparison is at the coordinator's instant."""
+    half a robot's size: in the fleet's world the robots collide with the simulator's
+    bumpers and every sample is x_i(t_k) exactly. Measured: 4 mm with 20 ms grants
+    throughout, 8 cm with the world's longer grants while the robots are apart (the
+    take-off and the start then fall on other instants, and Rotate&Run's turn choices
+    amplify the difference); free-running, with no contacts and the latest telemetry as
+    the sample, 0.18 m. The run is deterministic, so this is one number, not a spread.
+    The simulator's own "time to consensus" is another criterion (robots touching, held
+    to the end), so the comparison is at the coordinator's instant."""
     runs = tmp_path / "runs"
     done = subprocess.run(concord("up", "--headless", "--speedup", "10", *FREE, "--runs-dir", str(runs)),
                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
@@ -130,7 +132,7 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     theirs = row[1:].reshape(len(ids), 2)
     ours = np.array([summary["final"][i] for i in ids])
     apart = np.linalg.norm(ours - theirs, axis=1)
-    assert apart.max() < 0.02, dict(zip(ids, apart.round(4)))
+    assert apart.max() < ROBOT_DIAMETER_M / 2, dict(zip(ids, apart.round(4)))
     assert summary["lockstep"] and summary["min_robot_separation_m"] >= 0.32
 
 

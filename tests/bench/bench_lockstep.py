@@ -74,13 +74,13 @@ def measure(fleet: Fleet, seconds: float) -> dict:
 def run(n: int, seconds: float) -> None:
     """One size: lockstep at max, then free-running at the pace lockstep reached."""
     spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free")
-    with Fleet(spec.in_lockstep(speedup=None, port="free"), ready_timeout_s=120) as fleet:
+    with Fleet(spec.in_lockstep(speedup=None, port="free"), ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
         ready_s = fleet.start_s
         lock = measure(fleet, seconds)
     pace = max(1.0, math.floor(lock["rtf"] * 10) / 10) if math.isfinite(lock["rtf"]) else 1.0
     free_spec = FleetSpec.from_counts(n - n // 2, n // 2, speedup=pace, gcs_port="free",
                                       api_ports="free")
-    with Fleet(free_spec, ready_timeout_s=120) as fleet:
+    with Fleet(free_spec, ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
         free = measure(fleet, seconds)
     print(f"{n:5d}  lockstep max: {lock['rtf']:6.2f}x ({lock['heard']} heard, ready in {ready_s:5.1f} s), "
           f"world {lock['world_cpu_pct']:5.1f} %, vehicles {lock['vehicles_cpu_pct']:6.1f} % | "
