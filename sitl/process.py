@@ -56,6 +56,8 @@ import signal
 import sys
 import time
 import traceback
+from collections.abc import Callable
+from typing import Any
 
 from mission import ports
 from mission.modes import Mode
@@ -501,38 +503,50 @@ class Vehicle:
             self.world.close()
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
+def say(line: str) -> None:
+    """Print one line and flush it; nothing if stdout has gone (with the launcher)."""
+    try:
+        print(line, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], ...]) -> int:
+    """Run a process's main object (a :class:`Vehicle`, a :class:`sitl.world.World`): ask
+    for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
+    comes while it is being built), print its ready line, run it, close it and print its
+    summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
+    ``refused``. The object has ``ready_line()``, ``run()``, ``stop(reason)``, ``close()``
+    and ``summary()``."""
     _ask_for_pdeathsig()
-    early: list[str] = []  # a signal while the vehicle is being built (imports take a second)
-    vehicle: Vehicle | None = None
+    early: list[str] = []  # a signal while it is being built (imports take a second)
+    built: Any = None
 
     def on_signal(signum, frame):
         name = signal.Signals(signum).name
-        vehicle.stop(name) if vehicle is not None else early.append(name)
+        built.stop(name) if built is not None else early.append(name)
 
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         signal.signal(sig, on_signal)
     try:
-        vehicle = Vehicle(args)
-    except UsageError as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
+        built = build()
+    except refused as error:
+        print(f"{prog}: error: {error}", file=sys.stderr, flush=True)
         return 2
     if early:
-        vehicle.stop(early[0])
+        built.stop(early[0])
     try:
-        try:
-            print(vehicle.ready_line(), flush=True)
-        except (OSError, ValueError):
-            pass
-        vehicle.run()
+        say(built.ready_line())
+        built.run()
     finally:
-        vehicle.close()
-    try:
-        print(vehicle.summary(), flush=True)
-    except (OSError, ValueError):  # stdout gone with the launcher
-        pass
+        built.close()
+    say(built.summary())
     return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
+    return serve(lambda: Vehicle(args), PROG, (UsageError,))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -27,9 +27,7 @@ import argparse
 import math
 import os
 import select
-import signal
 import socket
-import sys
 import time
 
 from mission import ports
@@ -37,6 +35,7 @@ from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Joi
 from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.ports import parse_link_url
 from mission.vehicle_args import parse_pace
+from sitl.process import _error, _strict, say, serve
 
 PROG = "concord world"
 MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)
@@ -77,8 +76,6 @@ def _bounded(low: float, high: float, kind=float):
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """``concord world``'s arguments (errors become one line, exit 2)."""
-    from sitl.process import _error, _strict
-
     parser.error = _error(parser)  # type: ignore[method-assign]
     parser.parse_known_args = _strict(parser)  # type: ignore[method-assign]
     parser.add_argument("--listen", type=_listen, default=(ports.LOOPBACK, ports.WORLD_PORT),
@@ -190,13 +187,13 @@ class World:
                 except OSError:
                     self.send_errors += 1
             for event in lockstep.events[said:]:
-                self._print(f"{PROG}: t = {to_s(event.time_us):.2f} s: {event.kind}"
+                say(f"{PROG}: t = {to_s(event.time_us):.2f} s: {event.kind}"
                             + (f": {event.detail}" if event.detail else ""))
             said = len(lockstep.events)
             if now >= next_progress:
                 next_progress = now + self.progress_s
                 if lockstep.phase != "joining":
-                    self._print(f"{PROG}: t = {to_s(lockstep.time_us):.2f} s, real-time factor "
+                    say(f"{PROG}: t = {to_s(lockstep.time_us):.2f} s, real-time factor "
                                 f"{lockstep.real_time_factor:.2f}, {len(self.addresses)} participants")
             if now >= next_check:
                 next_check = now + 1.0
@@ -217,13 +214,6 @@ class World:
         else:
             self.codec._refuse("not for the world")
 
-    @staticmethod
-    def _print(line: str) -> None:
-        try:
-            print(line, flush=True)
-        except (OSError, ValueError):
-            pass
-
     def summary(self) -> str:
         """The line printed at exit."""
         ls = self.lockstep
@@ -240,33 +230,8 @@ class World:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run ``concord world`` with parsed ``args``; its exit status."""
-    from sitl.process import _ask_for_pdeathsig
-
-    _ask_for_pdeathsig()
-    world: World | None = None
-    early: list[str] = []
-
-    def on_signal(signum, frame):
-        name = signal.Signals(signum).name
-        world.stop(name) if world is not None else early.append(name)
-
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, on_signal)
-    try:
-        world = World(args)
-    except OSError as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr, flush=True)
-        return 2
-    if early:
-        world.stop(early[0])
-    try:
-        World._print(world.ready_line())
-        world.run()
-    finally:
-        world.close()
-    World._print(world.summary())
-    return 0
+    """Run ``concord world`` with parsed ``args``; its exit status (2: it cannot listen)."""
+    return serve(lambda: World(args), PROG, (OSError,))
 
 
 def main(argv: list[str] | None = None) -> int:
