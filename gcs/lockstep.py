@@ -1,8 +1,9 @@
 """The ground station as a participant of a world's lockstep (:mod:`mission.lockstep`).
 
-In a world the ground station acts only at boundaries, on simulated time: the world
-sends it every vehicle's state at a boundary T (CONCORD_WORLD_STATE) and then a grant to
-act at T. It takes every datagram the vehicles sent it up to T (the states count them;
+In a world the ground station acts only at boundaries, on simulated time, and only at
+those it asks for (every 0.1 s, and at its samples and deliveries): the world sends it
+every vehicle's state at such a boundary T (CONCORD_WORLD_STATE) and then a grant to act
+at T. It takes every datagram the vehicles sent it up to T (the states count them;
 it waits for the missing ones at most :data:`FLOW_WAIT_S` of wall time), feeds them to
 the link, the fleet model and the coordinator in an order that does not depend on how
 they arrived (by system id, each vehicle's in the order it sent them), writes the
@@ -29,6 +30,7 @@ from mission.ports import parse_link_url
 FLOW_WAIT_S = 0.5  #: wall seconds an act waits for datagrams the vehicles' states count
 RESEND_S = 0.5  #: wall seconds before a JOIN or REACHED with no answer is sent again
 EPS_US = 1  #: a boundary asked for is rounded up to the next microsecond
+ACT_EVERY_US = 100_000  #: the station acts at least this often, us of simulated time
 
 
 def _source(data: bytes) -> int | None:
@@ -173,12 +175,15 @@ class LockstepStation:
         self._resend_at = self._wall() + RESEND_S
 
     def _next_us(self, now_us: int) -> int:
+        """When this station acts next: its coordinator's next sample or delivery, and at
+        least every :data:`ACT_EVERY_US` (telemetry, the consensus criterion, commands)."""
         c = self.station.coordinator
+        wanted = now_us + ACT_EVERY_US
         due = c.next_due() if c is not None else None
-        if due is None or not math.isfinite(due):
-            return 0
-        due_us = math.ceil(due * 1e6)
-        return due_us if due_us > now_us else now_us + EPS_US
+        if due is not None and math.isfinite(due):
+            due_us = math.ceil(due * 1e6)
+            wanted = min(wanted, due_us if due_us > now_us else now_us + EPS_US)
+        return wanted
 
     # --- sockets -------------------------------------------------------------------------------
 

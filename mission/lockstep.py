@@ -12,10 +12,11 @@ A boundary T goes in two phases:
    datagrams it has sent to the ground station). When all are in, the world resolves
    the robots' contacts at T (``resolve``: the same solver as the in-process fleet's)
    and sends the ground station every vehicle's state at T.
-2. *Ground station.* It takes every datagram the vehicles sent it up to T, acts at T on
-   their states there (samples x_i(t_k), delivers at t + τ, sends commands) and reports
-   T reached with the next instant it needs a boundary at and, per vehicle, how many
-   datagrams it has sent it.
+2. *Ground station*, at the boundaries it asked for (its ``next_us``; 0: every one). It
+   takes every datagram the vehicles sent it up to T, acts at T on their states there
+   (samples x_i(t_k), delivers at t + τ, sends commands) and reports T reached with the
+   next instant it needs to act at and, per vehicle, how many datagrams it has sent it.
+   At the other boundaries the vehicles go on at once.
 
 Then the next boundary is T' = min(T + step, the earliest instant anybody asked for)
 and, once the pace allows, every vehicle is granted (T, T'] with its contact correction
@@ -257,7 +258,7 @@ class Lockstep:
                 self._drop(p, wall_s)
             vehicles = self._active(True)
         self._contacts(vehicles)
-        stations = self._active(False)
+        stations = [p for p in self._active(False) if p.next_us <= self.time_us]  # those that asked to act here
         for station in stations:
             for p in vehicles:
                 out.append(WorldState(station.sysid, p.sysid, p.role, self.time_us, p.x, p.y, p.z, p.heading,

@@ -174,3 +174,13 @@ def test_a_lone_vehicle_gets_the_longest_grant_and_an_asked_boundary_cuts_it():
     for _ in range(4):
         fleet.run(0.0)
     assert [g.until_us for g in fleet.grants[1]][:2] == [30_000, 130_000]
+
+
+def test_the_ground_station_acts_only_at_the_boundaries_it_asks_for():
+    ls = Lockstep(expected=2, speedup=None, max_step_us=None)
+    fleet = Fleet(ls, {1: ROVER}, station=True)
+    for _ in range(12):
+        fleet.run(0.0, next_us=ls.time_us + 60_000)  # each act asks for the next one 60 ms on
+    acts = [a.time_us for a in fleet.acts]
+    assert acts[:3] == [0, 60_000, 120_000]
+    assert [g.until_us for g in fleet.grants[1]][:6] == [20_000, 40_000, 60_000, 80_000, 100_000, 120_000]
