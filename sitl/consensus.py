@@ -331,6 +331,14 @@ class VehicleConsensus:
             return self._paused_tau
         return max(0.0, t_s - self._clock_base)
 
+    def next_check_s(self) -> float | None:
+        """Event-triggered and running: the sim time of the next check t_0^i + k h (the
+        first sample, before it), when a broadcast may go out; None otherwise."""
+        if (self.agent is None or self.state != RUNNING or self._clock_base is None
+                or self._paused_tau is not None or not math.isfinite(self._next_check_tau)):
+            return None
+        return self._clock_base + self._next_check_tau
+
     def outbox(self, t_s: float) -> list:
         """The Concord messages to send to the GCS at sim time ``t_s``: broadcasts, and
         CONCORD_STATUS at 2 Hz and on change."""

@@ -388,7 +388,6 @@ class Vehicle:
         :data:`FLOW_WAIT_S`) and the contact correction, handle everything that came in
         at the grant's start, run every step before its end and report the pose there."""
         from mission.dialect.world import ROLE_OF_KIND, Grant, Join, Reached, WorldCodec, to_s
-        from mission.lockstep import DEFAULT_STEP_US
         from sitl.clock import GrantedClock
 
         ap, face, links, world = self.autopilot, self.face, self.links, self.world
@@ -447,19 +446,24 @@ class Vehicle:
             while clock.due_before(grant.until_us):
                 self._step(clock.tick())
             (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
-            fine = grant.until_us + DEFAULT_STEP_US if self._checking() else 0
-            report = codec.pack(Reached(self.sysid, grant.until_us, fine, float(x), float(y), float(z),
+            report = codec.pack(Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us),
+                                        float(x), float(y), float(z),
                                         self._heading(), float(vx), float(vy), gcs.sent_to_target))
             world.send(report)
             reached_us, grant, resend_at = grant.until_us, None, wall() + RESEND_S
         self.wall_s = wall() - start_wall
 
-    def _checking(self) -> bool:
-        """Running an event-triggered mission: its broadcasts, made at its own check
-        instants, should reach the ground station within one contact step (20 ms), so
-        the world is asked for boundaries that fine."""
+    def _next_boundary_us(self, now_us: int) -> int:
+        """The boundary to ask the world for (0: none): in an event-triggered mission, one
+        contact step (20 ms) after its next check, so that a broadcast made there reaches
+        the ground station within 20 ms (deliveries land at their t + τ when τ ≥ 20 ms)."""
+        from mission.lockstep import DEFAULT_STEP_US
+
         consensus = getattr(self.autopilot, "consensus", None)
-        return consensus is not None and consensus.agent is not None and consensus.state_name == "RUNNING"
+        check = consensus.next_check_s() if consensus is not None else None
+        if check is None:
+            return 0
+        return max(now_us + 1, math.ceil(check * 1e6) + DEFAULT_STEP_US)
 
     def _heading(self) -> float:
         """The vehicle's heading, rad anticlockwise from +x."""
