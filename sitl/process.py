@@ -127,6 +127,13 @@ def _url(text: str) -> str:
     return text
 
 
+def _world_url(text: str) -> str:
+    mode, _, _ = parse_url(_url(text))
+    if mode != "udpout":
+        raise argparse.ArgumentTypeError(f"the vehicle sends to its world: expected udpout:HOST:PORT, got {text!r}")
+    return text
+
+
 def _speedup(text: str) -> float:
     try:
         x = float(text)
@@ -204,7 +211,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
     parser.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
                         help="set a parameter at start, as a PARAM_SET would (repeatable)")
-    parser.add_argument("--world", type=_url, metavar="URL",
+    parser.add_argument("--world", type=_world_url, metavar="URL",
                         help="run in lockstep with this world (udpout:HOST:PORT): its clock and arena; "
                         "without it the vehicle free-runs at --speedup")
     return parser
