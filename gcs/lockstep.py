@@ -159,7 +159,7 @@ class LockstepStation:
                 station.note(t, f"vehicle {sysid}: in the world's lockstep again", sysid=sysid)
         self._present = present
         self._states.clear()
-        station.pump(t)  # nothing is left on the socket: this ticks the link and logs its events
+        station.tick_link(t)
         return t
 
     def report(self) -> None:

@@ -144,6 +144,13 @@ class Station:
                     c.handle(sysid, msg, now)
             if not link.more:
                 break
+        self.tick_link(now)
+
+    def tick_link(self, now: float) -> None:
+        """At most every :data:`TICK_S`, tick the link (statistics, lost links, our
+        heartbeat) and log its events; :meth:`pump` does it after taking in, and a caller
+        that feeds the link itself (:class:`gcs.lockstep.LockstepStation`) calls it alone."""
+        link = self.link
         if now < self._next_tick:
             return
         self._next_tick = now + TICK_S
