@@ -66,7 +66,6 @@ class LockstepStation:
         self.world = (socket.gethostbyname(host), port)
         self.now_s: float | None = None  #: the boundary last acted at, simulated s
         self.real_time_factor = math.nan
-        self.joined = False
         self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
         self._states: dict[int, WorldState] = {}
         self._present: set[int] | None = None  #: the vehicles whose states the last act had
@@ -219,4 +218,4 @@ class LockstepStation:
                 if isinstance(item, WorldState) and item.target == self.sysid:
                     self._states[item.sysid] = item
                 elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
-                    self._grant, self.joined = item, True
+                    self._grant = item

@@ -410,6 +410,7 @@ class Vehicle:
         grant: Grant | None = None
         granted_at = 0.0
         reached_us = -1  #: the end of the last grant run
+        given_up = 0  #: the ground station's datagrams waited for in vain (lost), so not again
         report: bytes | None = None  #: the last JOIN or REACHED, sent again while no grant comes
         resend_at = 0.0
         while self.stop_reason is None:
@@ -439,10 +440,12 @@ class Vehicle:
                     self.stop("parent exited")
             if grant is None:
                 continue
-            if gcs.received_from_target < grant.expect and now - granted_at < FLOW_WAIT_S:
+            missing = grant.expect - gcs.received_from_target - given_up
+            if missing > 0 and now - granted_at < FLOW_WAIT_S:
                 continue
-            if gcs.received_from_target < grant.expect:
+            if missing > 0:  # lost on the way: counted once, not waited for at every grant after
                 self.flow_timeouts += 1
+                given_up += missing
             clock.catch_up(grant.time_us)
             if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
                 ap.vehicle.pose[0, 0], ap.vehicle.pose[0, 1] = grant.x, grant.y
