@@ -70,17 +70,23 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
 
 def _write_vehicle_series(run, path: Path) -> None:
     """Each vehicle's own series: robots' wheel speeds and heading, quadrotors' altitude,
-    attitude with references, and PWM duties (percent)."""
+    attitude (with its references, when the run has them: the batched fleet) and PWM
+    duties (percent)."""
     header, columns = ["t_s"], [run.times[:, None]]
+    refs = getattr(run, "attitude_refs", None)
     for n, agent in enumerate(run.mission.agents):
         i = agent.id
         if agent.kind == "rover":
             header += [f"v_l_{i}_mps", f"v_r_{i}_mps", f"heading_{i}_rad"]
             columns += [run.wheel_speeds[:, n], run.headings[:, n, None]]
         else:
-            header += [f"z_{i}_m", f"roll_{i}_rad", f"pitch_{i}_rad", f"yaw_{i}_rad", f"roll_ref_{i}_rad",
-                       f"pitch_ref_{i}_rad"] + [f"duty{m}_{i}_pct" for m in range(1, 5)]
-            columns += [run.altitudes[:, n, None], run.attitudes[:, n], run.attitude_refs[:, n], run.duties[:, n]]
+            header += [f"z_{i}_m", f"roll_{i}_rad", f"pitch_{i}_rad", f"yaw_{i}_rad"]
+            columns += [run.altitudes[:, n, None], run.attitudes[:, n]]
+            if refs is not None:
+                header += [f"roll_ref_{i}_rad", f"pitch_ref_{i}_rad"]
+                columns.append(refs[:, n])
+            header += [f"duty{m}_{i}_pct" for m in range(1, 5)]
+            columns.append(run.duties[:, n])
     table = np.hstack(columns)
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
@@ -134,11 +140,22 @@ def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
     conditions = check_mission(mission)
     if args.ideal:
         run = simulate_ideal(mission)
-    else:
+        summary = run.summary()
+    elif args.batched:
         from sitl.fleet import simulate_fleet
 
         run = simulate_fleet(mission)
-    summary = run.summary()
+        summary = run.summary()
+    else:
+        from concord.simulate import simulate_vehicles
+        from gcs.launcher import FleetError
+
+        try:
+            fleet = simulate_vehicles(mission)
+        except FleetError as error:  # a fleet the processes could not be: say so, as concord up does
+            print(f"concord: {error} (--batched or --ideal simulate it all the same)", file=sys.stderr)
+            return 2
+        run, summary = fleet.coordinator.run(), fleet.summary()
     summary["conditions"] = [c.as_dict() for c in conditions]
     return run, summary, conditions
 
@@ -264,19 +281,25 @@ def build_parser() -> argparse.ArgumentParser:
     check.set_defaults(run=_mission_check)
 
     def running(name: str, help: str, description: str) -> argparse.ArgumentParser:
-        """A mission subcommand that runs the mission: FILE and --ideal."""
+        """A mission subcommand that runs the mission: FILE, and --ideal or --batched."""
         sub = mission_commands.add_parser(name, help=help, description=description)
         sub.add_argument("file", metavar="FILE", help="mission file (TOML)")
-        sub.add_argument(
+        how = sub.add_mutually_exclusive_group()
+        how.add_argument(
             "--ideal", action="store_true", help="use each chapter's ideal linear agents, no vehicle dynamics"
         )
+        how.add_argument(
+            "--batched", action="store_true",
+            help="the vehicles as one batch of numpy kernels for the whole mission duration (sitl.fleet), "
+            "instead of the vehicle processes' and the ground station's own code in one process")
         return sub
 
     simulate = running(
         "simulate",
         "run a mission in simulated time",
         "Run a mission in simulated time, with the vehicles in the loop unless --ideal, "
-        "and report whether consensus was reached.",
+        "and report whether consensus was reached. The vehicles and the ground station run "
+        "the code of `concord up` in one process and give its numbers.",
     )
     simulate.add_argument("--json", action="store_true", help="print one JSON object")
     simulate.add_argument("--out", metavar="DIR", help="write the time series as CSV into DIR")

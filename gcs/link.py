@@ -297,13 +297,17 @@ class GcsLink:
         Our HEARTBEAT's period.
     max_datagrams
         The most datagrams one :meth:`poll` reads.
+    send_datagram
+        For a link without a socket (``listen`` None) in a fleet simulated in one
+        process: what is sent goes to ``send_datagram(frame, address)``.
     """
 
     def __init__(self, listen: str | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
                  system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
                  lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
                  wall: Callable[[], float] = time.monotonic, unix_time: Callable[[], float] = time.time,
-                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS) -> None:
+                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS,
+                 send_datagram: Callable[[bytes, tuple[str, int]], None] | None = None) -> None:
         if signing_key is not None and len(bytes(signing_key)) != 32:
             raise ValueError(f"a MAVLink 2 signing key is 32 bytes, got {len(bytes(signing_key))}")
         if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
@@ -316,6 +320,7 @@ class GcsLink:
         self.max_datagrams = int(max_datagrams)
         self.signing_key = bytes(signing_key) if signing_key is not None else None
         self._wall, self._unix = wall, unix_time
+        self._send_datagram = send_datagram
         self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
         if listen is None:  # no socket: frames come by receive(), nothing is sent
             self.sock, self._ancillary, self._targets = None, False, []
@@ -704,7 +709,7 @@ class GcsLink:
             self._signing.timestamp = stamp
 
     def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_Vehicle]) -> bool:
-        if self.sock is None:  # a link for recorded traffic never sends
+        if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
         try:
@@ -714,7 +719,10 @@ class GcsLink:
             return False
         codec.seq = (codec.seq + 1) & 0xFF
         try:
-            self.sock.sendto(frame, peer.address)
+            if self.sock is None:
+                self._send_datagram(frame, peer.address)
+            else:
+                self.sock.sendto(frame, peer.address)
         except OSError:  # would block (send buffer full), no route, closed: dropped
             self.counters["tx_errors"] += 1
             return False

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import select
 import socket
+from collections.abc import Callable
 from typing import Any
 
 from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
@@ -48,22 +49,29 @@ class LockstepStation:
     Parameters
     ----------
     world_url
-        ``udpout:HOST:PORT`` of the world.
+        ``udpout:HOST:PORT`` of the world; None for a world in this process, which then
+        passes the datagrams in (:meth:`take_world`, :meth:`take_datagram`).
     station
         The station (link, model, coordinator) to drive; its link's socket is read here.
     wall
         The monotonic wall clock for the waits (seconds).
+    send
+        With no ``world_url``: where what is for the world goes.
     """
 
-    def __init__(self, world_url: str, station: Any, wall: Any) -> None:
-        _, host, port = parse_link_url(world_url)
+    def __init__(self, world_url: str | None, station: Any, wall: Any,
+                 send: Callable[[bytes], None] | None = None) -> None:
         self.world_url, self.station, self._wall = world_url, station, wall
         self.sysid = station.link.system_id
         self.codec = WorldCodec(self.sysid, station.link.component_id)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
-        self.sock.setblocking(False)
-        self.world = (socket.gethostbyname(host), port)
+        self.sock: socket.socket | None = None
+        self._send_to_world = send
+        if world_url is not None:
+            _, host, port = parse_link_url(world_url)
+            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
+            self.sock.setblocking(False)
+            self.world = (socket.gethostbyname(host), port)
         self.now_s: float | None = None  #: the boundary last acted at, simulated s
         self.real_time_factor = math.nan
         self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
@@ -84,7 +92,8 @@ class LockstepStation:
 
     def close(self) -> None:
         """Close the world socket."""
-        self.sock.close()
+        if self.sock is not None:
+            self.sock.close()
 
     # --- the loop ---------------------------------------------------------------------------
 
@@ -112,6 +121,15 @@ class LockstepStation:
                 self._read_link(link_sock)
             if self.sock in ready:
                 self._read_world()
+
+    def due(self, now: float) -> bool:
+        """Whether an act is due at wall time ``now``: the world's grant is in with every
+        datagram its states count (or :data:`FLOW_WAIT_S` has passed waiting for them)."""
+        return self._due(now)
+
+    def send_report(self) -> None:
+        """Send the JOIN, or the last REACHED, again (what :meth:`wait` does while no grant comes)."""
+        self._send(self._report)
 
     def _due(self, now: float) -> bool:
         grant = self._grant
@@ -187,10 +205,29 @@ class LockstepStation:
     # --- sockets -------------------------------------------------------------------------------
 
     def _send(self, data: bytes) -> None:
+        if self.sock is None:
+            self._send_to_world(data)
+            return
         try:
             self.sock.sendto(data, self.world)
         except OSError:
             pass
+
+    def take_datagram(self, address: tuple[str, int], data: bytes) -> None:
+        """A datagram a vehicle sent the station's link (from ``address``)."""
+        sysid = _source(data)
+        if sysid is not None:
+            self._received[sysid] = self._received.get(sysid, 0) + 1
+        self._arrivals += 1
+        self._inbox.append((sysid if sysid is not None else 256, self._arrivals, address, data))
+
+    def take_world(self, data: bytes) -> None:
+        """A datagram from the world."""
+        for item in self.codec.parse(data):
+            if isinstance(item, WorldState) and item.target == self.sysid:
+                self._states[item.sysid] = item
+            elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
+                self._grant = item
 
     def _read_link(self, sock: socket.socket) -> None:
         while True:
@@ -200,11 +237,7 @@ class LockstepStation:
                 return
             except OSError:
                 continue
-            sysid = _source(data)
-            if sysid is not None:
-                self._received[sysid] = self._received.get(sysid, 0) + 1
-            self._arrivals += 1
-            self._inbox.append((sysid if sysid is not None else 256, self._arrivals, address, data))
+            self.take_datagram(address, data)
 
     def _read_world(self) -> None:
         while True:
@@ -214,8 +247,4 @@ class LockstepStation:
                 return
             except OSError:
                 continue
-            for item in self.codec.parse(data):
-                if isinstance(item, WorldState) and item.target == self.sysid:
-                    self._states[item.sysid] = item
-                elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
-                    self._grant = item
+            self.take_world(data)

@@ -263,7 +263,10 @@ def _ask_for_pdeathsig() -> None:
 class Vehicle:
     """A built vehicle process: autopilot, face, links, clock; :meth:`run` is the main loop."""
 
-    def __init__(self, args: argparse.Namespace) -> None:
+    def __init__(self, args: argparse.Namespace, links: tuple[list[Any], Any] | None = None) -> None:
+        """``links``: the MAVLink links (GCS first) and the world's link already made (a
+        fleet in one process: :class:`sitl.link.MemoryLink`), instead of sockets for the
+        URLs of ``args``."""
         self.kind = args.kind
         self.sysid = args.sysid if args.sysid is not None else ports.default_sysid(args.instance)
         if ports.sysid_problem(self.sysid):
@@ -283,8 +286,11 @@ class Vehicle:
         self.links: list[UdpLink] = []
         self.world: UdpLink | None = None
         try:
-            self.links = [UdpLink(self.gcs_url, "GCS"), UdpLink(self.api_url, "API")]
-            self.world = UdpLink(self.world_url, "world") if self.world_url else None
+            if links is not None:
+                self.links, self.world = list(links[0]), links[1]
+            else:
+                self.links = [UdpLink(self.gcs_url, "GCS"), UdpLink(self.api_url, "API")]
+                self.world = UdpLink(self.world_url, "world") if self.world_url else None
         except LinkError as error:
             self.close()
             raise UsageError(str(error)) from None
@@ -307,7 +313,7 @@ class Vehicle:
 
         install(self.autopilot, self.sysid)
 
-        self.face = Face(self.autopilot, self.sysid, self.links, names=["GCS", "API"], signing_key=key,
+        self.face = Face(self.autopilot, self.sysid, self.links, names=["GCS", "API"][:len(self.links)], signing_key=key,
                          speedup=self.speedup)
         for problem in getattr(self.autopilot.params, "load_problems", []):
             self.face.statustext(4, f"params: {problem}"[:200])
@@ -389,50 +395,96 @@ class Vehicle:
                     self.stop("parent exited")
         self.wall_s = wall() - start_wall
 
-    def _run_lockstep(self) -> None:
-        """In a world's lockstep (see :mod:`mission.lockstep`): join, then for every grant
-        take the ground station's datagrams it counts (waiting for them at most
-        :data:`FLOW_WAIT_S`) and the contact correction, handle everything that came in
-        at the grant's start, run every step before its end and report the pose there."""
-        from mission.dialect.world import ROLE_OF_KIND, Grant, Join, Reached, WorldCodec, to_s
+    def start_lockstep(self) -> bytes:
+        """Make the granted clock; the JOIN to send the world (again until a grant comes)."""
+        from mission.dialect.world import ROLE_OF_KIND, Join, WorldCodec
         from sitl.clock import GrantedClock
 
-        ap, face, links, world = self.autopilot, self.face, self.links, self.world
+        self.codec = WorldCodec(self.sysid)
+        self.clock = GrantedClock(dt_us=round(self.autopilot.dt_s * 1e6))
+        self.station_taken = 0  #: the ground station's datagrams taken in (or given up on as lost)
+        x, y, _ = self.autopilot.vehicle.pos_enu_m
+        return self.codec.pack(Join(self.sysid, ROLE_OF_KIND[self.kind], self.clock.now_us, float(x), float(y),
+                                    self._heading()))
+
+    def run_grant(self, grant: Any, inbox: list[tuple[int, bytes, bool]]) -> bytes:
+        """Run one grant of the world's lockstep; the REACHED to send back.
+
+        ``inbox`` holds what came in on the links since the last grant, in arrival order,
+        as (link index, datagram, from the ground station). The ground station's
+        datagrams are taken up to the count the grant carries; those it sent after its
+        report stay in ``inbox`` for the next grant, so what a vehicle handles at a
+        boundary never depends on when a datagram arrived. Any the grant counts that are
+        missing are taken as lost (once). Then the contact correction, everything taken
+        handled at the grant's start, and every step before its end."""
+        from mission.dialect.world import Reached, to_s
+
+        ap, clock = self.autopilot, self.clock
+        wanted = grant.expect - self.station_taken
+        taken, kept = [], []
+        for item in inbox:
+            if item[2] and wanted <= 0:
+                kept.append(item)
+                continue
+            taken.append(item)
+            wanted -= item[2]
+        if wanted > 0:
+            self.flow_timeouts += 1
+        self.station_taken = max(self.station_taken, grant.expect)
+        inbox[:] = kept
+        clock.catch_up(grant.time_us)
+        if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
+            ap.vehicle.pose[0, 0], ap.vehicle.pose[0, 1] = grant.x, grant.y
+        t_start = to_s(grant.time_us)
+        for index, data, _ in taken:
+            self.face.receive(index, data, t_start)
+        while clock.due_before(grant.until_us):
+            self._step(clock.tick())
+        (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
+        return self.codec.pack(Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us),
+                                       float(x), float(y), float(z), self._heading(), float(vx), float(vy),
+                                       self.links[0].sent_to_target))
+
+    def _run_lockstep(self) -> None:
+        """In a world's lockstep (see :mod:`mission.lockstep`): join, then for every grant
+        wait (at most :data:`FLOW_WAIT_S`) for the ground station's datagrams it counts
+        and run it (:meth:`run_grant`)."""
+        from mission.dialect.world import Grant
+
+        links, world = self.links, self.world
         gcs = links[0]
-        codec = WorldCodec(self.sysid)
-        clock = self.clock = GrantedClock(dt_us=round(ap.dt_s * 1e6))
-        role = ROLE_OF_KIND[self.kind]
         fds = [link.fileno() for link in links] + [world.fileno()]
         wall = time.monotonic
         start_wall = wall()
         parent, next_check = os.getppid(), start_wall + 1.0
-        inbox: list[tuple[int, bytes]] = []
+        inbox: list[tuple[int, bytes, bool]] = []
         grant: Grant | None = None
         granted_at = 0.0
         reached_us = -1  #: the end of the last grant run
-        given_up = 0  #: the ground station's datagrams waited for in vain (lost), so not again
-        report: bytes | None = None  #: the last JOIN or REACHED, sent again while no grant comes
+        report = self.start_lockstep()  #: the JOIN, then the last REACHED: sent again while no grant comes
         resend_at = 0.0
         while self.stop_reason is None:
             now = wall()
             if grant is None and now >= resend_at:
-                if report is None or not self.world_joined:
-                    x, y, _ = ap.vehicle.pos_enu_m
-                    report = codec.pack(Join(self.sysid, role, clock.now_us, float(x), float(y), self._heading()))
                 world.send(report)
                 resend_at = now + RESEND_S
             ready, _, _ = select.select(fds, [], [], MAX_WAIT_S if grant is None else FLOW_POLL_S)
             for fd in ready:
                 if fd == fds[-1]:
                     while (data := world.recv()) is not None:
-                        for item in codec.parse(data):
+                        for item in self.codec.parse(data):
                             if (isinstance(item, Grant) and item.target == self.sysid and not item.acting
                                     and item.until_us > reached_us and grant is None):
                                 grant, granted_at, self.world_joined = item, wall(), True
                     continue
                 index = fds.index(fd)
-                while (data := links[index].recv()) is not None:
-                    inbox.append((index, data))
+                link = links[index]
+                while True:
+                    before = link.received_from_target
+                    data = link.recv()
+                    if data is None:
+                        break
+                    inbox.append((index, data, link is gcs and link.received_from_target > before))
             now = wall()
             if now >= next_check:
                 next_check = now + 1.0
@@ -440,25 +492,10 @@ class Vehicle:
                     self.stop("parent exited")
             if grant is None:
                 continue
-            missing = grant.expect - gcs.received_from_target - given_up
-            if missing > 0 and now - granted_at < FLOW_WAIT_S:
+            arrived = sum(item[2] for item in inbox)
+            if grant.expect - self.station_taken > arrived and now - granted_at < FLOW_WAIT_S:
                 continue
-            if missing > 0:  # lost on the way: counted once, not waited for at every grant after
-                self.flow_timeouts += 1
-                given_up += missing
-            clock.catch_up(grant.time_us)
-            if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
-                ap.vehicle.pose[0, 0], ap.vehicle.pose[0, 1] = grant.x, grant.y
-            t_start = to_s(grant.time_us)
-            for index, data in inbox:
-                face.receive(index, data, t_start)
-            inbox.clear()
-            while clock.due_before(grant.until_us):
-                self._step(clock.tick())
-            (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
-            report = codec.pack(Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us),
-                                        float(x), float(y), float(z),
-                                        self._heading(), float(vx), float(vy), gcs.sent_to_target))
+            report = self.run_grant(grant, inbox)
             world.send(report)
             reached_us, grant, resend_at = grant.until_us, None, wall() + RESEND_S
         self.wall_s = wall() - start_wall

@@ -116,6 +116,19 @@ def _separate(xy):
     return separate(xy)
 
 
+def hand(lockstep: Lockstep, item, wall_s: float) -> bool:
+    """Give ``lockstep`` a message a participant sent the world; False if it is not one for the world."""
+    if isinstance(item, Join):
+        lockstep.join(item, wall_s)
+    elif isinstance(item, Reached):
+        lockstep.reached(item, wall_s)
+    elif isinstance(item, Flow):
+        lockstep.flow(item.receiver, item.sent)
+    else:
+        return False
+    return True
+
+
 class World:
     """The world's socket around a :class:`~mission.lockstep.Lockstep`; :meth:`run` is its loop."""
 
@@ -202,16 +215,9 @@ class World:
         self.wall_s = wall() - start
 
     def _take(self, item, address, now: float) -> None:
-        if isinstance(item, Join):
+        if isinstance(item, Join) or (isinstance(item, Reached) and item.sysid in self.lockstep.participants):
             self.addresses[item.sysid] = address
-            self.lockstep.join(item, now)
-        elif isinstance(item, Reached):
-            if item.sysid in self.lockstep.participants:
-                self.addresses[item.sysid] = address
-            self.lockstep.reached(item, now)
-        elif isinstance(item, Flow):
-            self.lockstep.flow(item.receiver, item.sent)
-        else:
+        if not hand(self.lockstep, item, now):
             self.codec._refuse("not for the world")
 
     def summary(self) -> str:

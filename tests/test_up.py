@@ -2,9 +2,8 @@
 
 End to end as a user runs it (a subprocess of the ``concord`` command, free ports, hard
 time-outs): the embedded default mission (Chapter 6's fleet) at 10x reaches consensus,
-the run folder holds what issue 5 asks for, the final positions agree with ``concord
-mission simulate`` to within a robot's size, SIGTERM stops every process, and bad flags
-are one line with exit status 2.
+the run folder holds what issue 5 asks for, ``concord mission simulate`` gives the same
+summary, SIGTERM stops every process, and bad flags are one line with exit status 2.
 """
 
 from __future__ import annotations
@@ -28,7 +27,6 @@ from tests.terminal import terminal_app
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
 BIN = Path(sys.executable).parent
-ROBOT_DIAMETER_M = 0.34
 FREE = ["--gcs-port", "free", "--api-ports", "free"]
 FIXED_MISSION = [str(EXAMPLES / "ch3-first-order.toml")]  #: four robots: the quickest to start
 
@@ -62,22 +60,37 @@ def run_folder(stdout: str) -> Path:
     return folder
 
 
+#: summary.json fields of a run that say how it ran, not what happened
+HOW_IT_RAN = {"model", "mission_id", "speedup", "real_time_factor", "lockstep", "link", "interrupted"}
+
+
+def simulated(mission: Path, out: Path | None = None) -> dict:
+    """``concord mission simulate --json``'s summary of ``mission`` (its series in ``out``)."""
+    extra = ["--out", str(out)] if out is not None else []
+    done = subprocess.run(concord("mission", "simulate", str(mission), "--json", *extra),
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def assert_same_run(summary: dict, reference: dict) -> None:
+    """``concord up``'s summary.json and the simulator's say the same about the mission:
+    every field but :data:`HOW_IT_RAN` equal (final positions, times, samples, limits)."""
+    assert reference["model"] == "vehicles" and summary["model"] == "mavlink"
+    differ = {k: (summary.get(k), reference.get(k)) for k in (set(summary) | set(reference)) - HOW_IT_RAN
+              if summary.get(k) != reference.get(k)}
+    assert not differ, differ
+
+
 @pytest.mark.timeout(150)
 def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path):
     """`concord up --headless --speedup 10` on the embedded default (ch6-ismc: three robots,
     one ISMC quadrotor, random graphs with spanning trees, dwell 5 s) reaches consensus,
     exits 0, prints the run folder last, leaves no process behind, and writes the tlog
     (mavlogdump reads it), the mission, the conditions, summary.json with simulate's fields,
-    the events and the figures. Its final positions — taken when the coordinator declared
-    consensus — agree agent by agent with `concord mission simulate`'s at that instant to
-    half a robot's size: in the fleet's world the robots collide with the simulator's
-    bumpers and every sample is x_i(t_k) exactly. Measured: 4 mm with 20 ms grants
-    throughout, 8 cm with the world's longer grants while the robots are apart (the
-    take-off and the start then fall on other instants, and Rotate&Run's turn choices
-    amplify the difference); free-running, with no contacts and the latest telemetry as
-    the sample, 0.18 m. The run is deterministic, so this is one number, not a spread.
-    The simulator's own "time to consensus" is another criterion (robots touching, held
-    to the end), so the comparison is at the coordinator's instant."""
+    the events and the figures. `concord mission simulate` runs the same vehicle and
+    ground-station code in one process (:mod:`concord.simulate`), so its summary is the
+    run's: the same final positions to the last bit, the same instant of consensus."""
     runs = tmp_path / "runs"
     done = subprocess.run(concord("up", "--headless", "--speedup", "10", *FREE, "--runs-dir", str(runs)),
                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
@@ -104,58 +117,33 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     sources = {int(word.split("=")[1]) for word in dump.stdout.split() if word.startswith("srcSystem=")}
     assert sources == {1, 2, 3, 4, 255}
 
-    # summary.json: reached, and the fields of `concord mission simulate --json`
+    # summary.json: reached, the limits, the figures
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["reached"] is True and summary["state"] == "done" and summary["model"] == "mavlink"
-    sim_dir = tmp_path / "simulated"
-    simulated = subprocess.run(
-        concord("mission", "simulate", str(default_mission_path()), "--json", "--out", str(sim_dir)),
-        capture_output=True, text=True, timeout=60)
-    assert simulated.returncode == 0, simulated.stderr
-    reference = json.loads(simulated.stdout)
-    assert set(reference) <= set(summary)
     assert 0 < summary["max_wheel_speed_mps"] <= 0.5  # the Qbot's limit (SERVO_OUTPUT_RAW)
     low, high = summary["pwm_duty_range"]  # the quadrotor's motors: 5–10 % (1000–2000 µs of 20 ms)
     assert 5.0 <= low < high <= 10.0
     assert summary["samples"] >= 2 and summary["broadcasts"] == {str(i): summary["samples"] for i in (1, 2, 3, 4)}
     for name in ("trajectories.png", "positions.png", "wheels.png", "pwm.png", "attitude.png", "summary.md"):
         assert (folder / name).stat().st_size > 1000, name
-
-    # final positions against the simulator's at the instant consensus was declared
-    with open(sim_dir / "positions.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    series = np.array(rows[1:], dtype=float)
-    at = summary["reached_at_s"]
-    assert 0 < at < reference["duration_s"]
-    row = series[np.argmin(np.abs(series[:, 0] - at))]
-    ids = [str(i) for i in (1, 2, 3, 4)]
-    theirs = row[1:].reshape(len(ids), 2)
-    ours = np.array([summary["final"][i] for i in ids])
-    apart = np.linalg.norm(ours - theirs, axis=1)
-    assert apart.max() < ROBOT_DIAMETER_M / 2, dict(zip(ids, apart.round(4)))
     assert summary["lockstep"] and summary["min_robot_separation_m"] >= 0.32
 
-
-def simulated_at(mission: Path, at_s: float, out: Path) -> dict[str, np.ndarray]:
-    """``concord mission simulate``'s positions of each agent at mission time ``at_s``."""
-    done = subprocess.run(concord("mission", "simulate", str(mission), "--json", "--out", str(out)),
-                          capture_output=True, text=True, timeout=60)
-    assert done.returncode == 0, done.stderr
-    with open(out / "positions.csv", newline="") as f:
-        rows = list(csv.reader(f))
-    series = np.array(rows[1:], dtype=float)
-    row = series[np.argmin(np.abs(series[:, 0] - at_s))]
-    ids = [name.split("_")[1] for name in rows[0][1::2]]  # x_<id>_m, y_<id>_m, ...
-    return {i: row[1 + 2 * n: 3 + 2 * n] for n, i in enumerate(ids)}
+    # the simulator: the same run, and its series ends where the run's final positions are
+    reference = simulated(default_mission_path(), tmp_path / "simulated")
+    assert_same_run(summary, reference)
+    with open(tmp_path / "simulated" / "positions.csv", newline="") as f:
+        last = np.array(list(csv.reader(f))[-1], dtype=float)
+    assert last[0] == pytest.approx(summary["reached_at_s"], abs=1e-6)
+    final = np.array([summary["final"][str(i)] for i in (1, 2, 3, 4)]).reshape(-1)
+    assert np.abs(last[1:] - final).max() < 1e-6  # the CSV's 6 decimals
 
 
 @pytest.mark.timeout(150)
 @pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order", "ch4-event-triggered", "ch5-lqr"])
 def test_every_example_mission_headless_reaches_consensus_where_the_simulator_does(name, tmp_path):
     """The other example missions (the default has its own test above) at 10x: consensus
-    reached, exit 0, and each agent within a robot's size of where `concord mission
-    simulate` has it at the instant the coordinator declared consensus (measured: 0.07 m
-    for ch4 to 0.25 m for ch5's double integrators), the two groups' centres within 0.25 m."""
+    reached, exit 0, and `concord mission simulate`'s summary is the run's (final
+    positions, the instant of consensus, the samples or the broadcasts and deliveries)."""
     mission = EXAMPLES / f"{name}.toml"
     done = subprocess.run(concord("up", "--headless", "--speedup", "10", str(mission), *FREE,
                                   "--runs-dir", str(tmp_path / "runs")),
@@ -163,13 +151,7 @@ def test_every_example_mission_headless_reaches_consensus_where_the_simulator_do
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads((run_folder(done.stdout) / "summary.json").read_text())
     assert summary["reached"] is True
-    theirs = simulated_at(mission, summary["reached_at_s"], tmp_path / "simulated")
-    ours = {i: np.array(p) for i, p in summary["final"].items()}
-    assert set(ours) == set(theirs)
-    apart = {i: round(float(np.linalg.norm(ours[i] - theirs[i])), 3) for i in ours}
-    assert max(apart.values()) < ROBOT_DIAMETER_M, apart
-    centres = np.mean(list(ours.values()), axis=0) - np.mean(list(theirs.values()), axis=0)
-    assert np.linalg.norm(centres) < 0.25
+    assert_same_run(summary, simulated(mission))
 
 
 @pytest.mark.timeout(90)
