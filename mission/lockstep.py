@@ -20,7 +20,9 @@ A boundary T goes in two phases:
 
 Then the next boundary is T' = min(T + step, the earliest instant anybody asked for)
 and, once the pace allows, every vehicle is granted (T, T'] with its contact correction
-at T and the number of the ground station's datagrams to take before it runs. So a
+at T and the number of the ground station's datagrams to take before it runs (all that
+came, while no ground station takes part: a client on the GCS link is then outside the
+lockstep). So a
 message sent at a boundary is handled at that boundary or the next one, never at a time
 that depends on arrival jitter or machine load.
 
@@ -55,7 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mission.linear_agents import Qbot
-from mission.dialect.world import GROUND_STATION, ROLES, ROVER, Grant, Join, Reached, WorldState
+from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, ROLES, ROVER, Grant, Join, Reached, WorldState
 
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
 DEFAULT_MAX_STEP_US = 100_000  #: the longest grant, us, when no two robots can meet within it
@@ -312,10 +314,12 @@ class Lockstep:
                 p.waiting, p.active = False, True
                 p.time_us = min(p.time_us, self.time_us)
                 self._event("rejoined" if p.drops else "joined", p.sysid, wall_s, p.name)
+        station = bool(self._active(False))
         for p in self._active(True):
             x, y = p.correction if p.correction is not None else (math.nan, math.nan)
             p.correction = None
-            out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, p.expect))
+            expect = p.expect if station else EVERY_DATAGRAM
+            out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, expect))
             p.reported = False
         self.boundaries += 1
         self.time_us = self.next_us

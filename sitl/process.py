@@ -313,7 +313,8 @@ class Vehicle:
 
         install(self.autopilot, self.sysid)
 
-        self.face = Face(self.autopilot, self.sysid, self.links, names=["GCS", "API"][:len(self.links)], signing_key=key,
+        names = ["GCS", "API"][: len(self.links)]
+        self.face = Face(self.autopilot, self.sysid, self.links, names=names, signing_key=key,
                          speedup=self.speedup)
         for problem in getattr(self.autopilot.params, "load_problems", []):
             self.face.statustext(4, f"params: {problem}"[:200])
@@ -417,20 +418,22 @@ class Vehicle:
         boundary never depends on when a datagram arrived. Any the grant counts that are
         missing are taken as lost (once). Then the contact correction, everything taken
         handled at the grant's start, and every step before its end."""
-        from mission.dialect.world import Reached, to_s
+        from mission.dialect.world import EVERY_DATAGRAM, Reached, to_s
 
         ap, clock = self.autopilot, self.clock
-        wanted = grant.expect - self.station_taken
-        taken, kept = [], []
-        for item in inbox:
-            if item[2] and wanted <= 0:
-                kept.append(item)
-                continue
-            taken.append(item)
-            wanted -= item[2]
-        if wanted > 0:
-            self.flow_timeouts += 1
-        self.station_taken = max(self.station_taken, grant.expect)
+        taken, kept = inbox[:], []
+        if grant.expect != EVERY_DATAGRAM:
+            wanted = grant.expect - self.station_taken
+            taken = []
+            for item in inbox:
+                if item[2] and wanted <= 0:
+                    kept.append(item)
+                    continue
+                taken.append(item)
+                wanted -= item[2]
+            if wanted > 0:
+                self.flow_timeouts += 1
+            self.station_taken = max(self.station_taken, grant.expect)
         inbox[:] = kept
         clock.catch_up(grant.time_us)
         if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
@@ -449,7 +452,7 @@ class Vehicle:
         """In a world's lockstep (see :mod:`mission.lockstep`): join, then for every grant
         wait (at most :data:`FLOW_WAIT_S`) for the ground station's datagrams it counts
         and run it (:meth:`run_grant`)."""
-        from mission.dialect.world import Grant
+        from mission.dialect.world import EVERY_DATAGRAM, Grant
 
         links, world = self.links, self.world
         gcs = links[0]
@@ -493,7 +496,8 @@ class Vehicle:
             if grant is None:
                 continue
             arrived = sum(item[2] for item in inbox)
-            if grant.expect - self.station_taken > arrived and now - granted_at < FLOW_WAIT_S:
+            missing = grant.expect != EVERY_DATAGRAM and grant.expect - self.station_taken > arrived
+            if missing and now - granted_at < FLOW_WAIT_S:
                 continue
             report = self.run_grant(grant, inbox)
             world.send(report)

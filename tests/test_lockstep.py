@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mission.dialect.world import GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
+from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
 from mission.lockstep import Lockstep
 from sitl.robot import separate
 
@@ -89,6 +89,16 @@ def test_the_ground_station_counts_reach_the_vehicles_in_their_grants():
     ls.flow(1, 7)
     fleet.run(0.0)
     assert [g.expect for g in fleet.grants[1]][-1] == 7
+
+
+def test_without_a_ground_station_a_vehicle_takes_whatever_came_on_its_gcs_link():
+    """A client on the GCS link that is not a participant (a pymavlink script) sends no
+    counts: the grants say so, and the vehicle holds nothing back."""
+    ls = Lockstep(expected=1, speedup=None)
+    fleet = Fleet(ls, {1: ROVER})
+    for _ in range(3):
+        fleet.run(0.0)
+    assert {g.expect for g in fleet.grants[1]} == {EVERY_DATAGRAM}
 
 
 def test_robots_are_pushed_apart_at_the_boundary_and_told_where_they_are():

@@ -29,6 +29,9 @@ WORLD_COMPONENT_ID = M.MAV_COMP_ID_SYSTEM_CONTROL  #: ... component 250
 MAX_TIME_US = 10**13  #: about 116 days of simulated time: anything later is a bad field
 MAX_POSITION_M = 1e6
 MAX_SPEED_MPS = 1e3
+#: a vehicle's grant ``expect`` while no ground station takes part in the world: whatever
+#: came in on its GCS link (a client outside the lockstep, a pymavlink script) is taken
+EVERY_DATAGRAM = 0xFFFFFFFF
 
 
 class WorldMessageError(ValueError):
@@ -130,8 +133,8 @@ class Reached:
 class Grant:
     """The world lets a participant run from ``time_us`` to ``until_us``: CONCORD_TIME_GRANT.
 
-    To a vehicle: take the first ``expect`` datagrams of the ground station and, for a
-    robot, the position (x, y) its contacts left it at ``time_us`` (NaN: unchanged), then
+    To a vehicle: take the first ``expect`` datagrams of the ground station (all that
+    came, :data:`EVERY_DATAGRAM`, while none takes part) and, for a robot, the position (x, y) its contacts left it at ``time_us`` (NaN: unchanged), then
     run. To the ground station (``until_us`` = ``time_us``): act at ``time_us`` on the
     ``states`` CONCORD_WORLD_STATE just sent."""
 
