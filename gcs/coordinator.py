@@ -86,21 +86,21 @@ align the clocks, because nothing it sends needs them aligned:
 loop that wants to wake for it rather than at its next 50 Hz step.
 
 Synchronous protocols (Ch. 3, 5, 6). At each t_k the coordinator takes every vehicle's
-position (and velocity, second order) from the model, picks G(t_k) from the mission's
-schedule, m_k from its own generator seeded ``[seed, 3]`` and the common gains from
-:class:`mission.sampling.GainPolicy` exactly as :mod:`sitl.fleet` and :mod:`mission.ideal`
-do (β_k of Lemma 3.1 for (3.2)–(3.3); α_k, β_k of (3.16)–(3.17) for (3.8)–(3.9); none for
-the averages (5.18), (6.6)), and sends each vehicle CONCORD_SAMPLE_ROUND (k, t_k, t_{k+1},
-β_k, α_k, |N_i(t_k)|, the graph's index, its own sampled state) and one
-CONCORD_NEIGHBOUR_STATE per neighbour j ∈ N_i(t_k) with a_ij(t_k) and x_j(t_k).
+position (and velocity, second order) from the model, takes round k — G(t_k), m_k and
+the common gains over the vehicles present — from :class:`mission.rounds.Rounds`, as
+:mod:`sitl.fleet` and :mod:`mission.ideal` do (β_k of Lemma 3.1 for (3.2)–(3.3); α_k, β_k
+of (3.16)–(3.17) for (3.8)–(3.9); none for the averages (5.18), (6.6)), and sends each
+vehicle CONCORD_SAMPLE_ROUND (k, t_k, t_{k+1}, β_k, α_k, |N_i(t_k)|, the graph's index,
+its own sampled state) and one CONCORD_NEIGHBOUR_STATE per neighbour j ∈ N_i(t_k) with
+a_ij(t_k) and x_j(t_k). The messages are :mod:`mission.dialect.consensus`'s, which both
+ends build and check the same way.
 
 Event-triggered protocol (Ch. 4). The vehicles check (4.5), (4.10) on their own clocks
 and broadcast to the network (target 0); the coordinator *is* the network: for each
-CONCORD_BROADCAST it draws one delay τ and the losses from
-:class:`mission.network.NetworkModel` (seeded with the mission's seed, as
-:mod:`sitl.fleet` does) and, at arrival + τ, forwards it to each neighbour j of the
-sender (target j, weight a_ji) that was not lost and echoes it to the sender (target i),
-which is when the sender's own x̂_i switches (4.2).
+CONCORD_BROADCAST it draws one delay τ and the losses from the mission's
+:func:`mission.rounds.network_model`, as :mod:`sitl.fleet` does, and at arrival + τ
+forwards it to each neighbour j of the sender (target j, weight a_ji) that was not lost
+and echoes it to the sender (target i), which is when the sender's own x̂_i switches (4.2).
 
 Consensus. :func:`mission.criteria.in_consensus` on the model's positions of the
 vehicles present, evaluated at every step while running; consensus is declared when it
@@ -154,22 +154,20 @@ from mission.actuators import pwm_us_to_duty_pct
 from mission.conditions import Condition, check_mission
 from mission.criteria import VehicleRun, in_consensus, max_pairwise_distance, safety_height_m
 from mission.dialect import concord as mavlink
-from mission.dialect.protocols import MISSION_END, PROTOCOL_IDS, SYNCHRONOUS
+from mission.dialect import consensus as consensus_messages
+from mission.dialect.consensus import Broadcast, MissionEnd, MissionSetup, NeighbourState, SampleRound, Status
+from mission.dialect.protocols import SYNCHRONOUS
 from mission.graphs import Graph
 from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.modes import Mode
-from mission.network import NetworkModel
-from mission.sampling import GainPolicy
+from mission.rounds import Rounds, network_model
 
 M = mavlink
 STATES = ("idle", "preparing", "ready", "starting", "running", "paused", "done", "expired", "aborted", "failed")
 #: states a run does not leave
 FINAL_STATES = frozenset({"done", "expired", "aborted", "failed"})
-STATUS_NAMES = {
-    M.CONCORD_STATE_IDLE: "IDLE", M.CONCORD_STATE_READY: "READY", M.CONCORD_STATE_RUNNING: "RUNNING",
-    M.CONCORD_STATE_PAUSED: "PAUSED", M.CONCORD_STATE_DONE: "DONE", M.CONCORD_STATE_ABORTED: "ABORTED",
-}
+STATUS_NAMES = consensus_messages.STATES
 
 RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again
 MAX_ATTEMPTS = 5  #: times a mode change is sent before giving up with a warning
@@ -177,7 +175,6 @@ TAKEOFF_TOLERANCE_M = 0.1  #: a quadrotor this close to its safety height is up
 ABORT_HOVER_S = 2.0  #: mission seconds an aborted quadrotor hovers before it lands
 HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_POSITION before taking off
 LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
-TARGET_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1
 EPS_S = 1e-9
 #: what :meth:`Coordinator.run` records each RECORD_STEP_S: mission time, then per vehicle its
 #: position, altitude, velocity, heading, attitude, wheel speeds (robots) and PWM duties (quadrotors)
@@ -245,25 +242,13 @@ class CoordinatorRun(VehicleRun):
 
 
 @dataclass
-class _Status:
-    """A vehicle's last CONCORD_STATUS."""
-
-    mission_id: int
-    state: int
-    k: int
-    checks: int
-    broadcasts: int
-    target: tuple[float, float]
-
-
-@dataclass
 class _Vehicle:
     """What the coordinator keeps about one agent of the mission."""
 
     sysid: int
     kind: str
     index: int  #: position in the mission's agent list (every graph's order)
-    status: _Status | None = None
+    status: Status | None = None  #: its last CONCORD_STATUS
     home_amsl_m: float | None = None
     last_text: str = ""  #: its last STATUSTEXT
     refusals: dict[int, str] = field(default_factory=dict)  #: command id → MAV_RESULT name of the last refusal
@@ -354,6 +339,7 @@ class Coordinator:
         self.samples: list[dict[str, Any]] = []
         self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries (event-triggered)
         self.lost_deliveries = 0
+        self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_BROADCAST refused for a field (the first is logged)
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
         self.consensus_since: float | None = None  #: mission time from which the criterion held then
@@ -370,14 +356,10 @@ class Coordinator:
         self._takeoff_started: float | None = None
         self._takeoff_s: float | None = None
         if self.synchronous:
-            s = mission.sampling
-            self.policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha) if s is not None else None
-            self._rng = np.random.default_rng([mission.seed, 3])
-            self._m_prev: int | None = None
+            self.rounds = Rounds(mission)
         else:
-            e = mission.event
-            self.network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, mission.seed)
-            self._queue: list[tuple[float, int, int, Any]] = []
+            self.network = network_model(mission)
+            self._queue: list[tuple[float, int, Broadcast]] = []  #: (due, order, forward)
             self._order = itertools.count()
             self._seen_broadcasts: set[tuple[int, int, int]] = set()
             self._axis_triggers = {i: [0, 0] for i in mission.ids}
@@ -556,10 +538,18 @@ class Coordinator:
         if v is None:
             return
         kind = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
-        if kind == "CONCORD_STATUS":
-            self._on_status(v, msg, now)
-        elif kind == "CONCORD_BROADCAST":
-            self._on_broadcast(v, msg, now)
+        if kind in ("CONCORD_STATUS", "CONCORD_BROADCAST"):
+            try:
+                item = consensus_messages.decode(msg)
+            except consensus_messages.ConsensusMessageError as error:
+                self.bad_messages += 1
+                if self.bad_messages == 1:
+                    self._log(now, "warning", f"vehicle {sysid}: {kind} refused: {error}", sysid)
+                return
+            if isinstance(item, Status):
+                self._on_status(v, item, now)
+            else:
+                self._on_broadcast(v, item, now)
         elif kind == "COMMAND_ACK":
             result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
             if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
@@ -747,14 +737,12 @@ class Coordinator:
         else:
             h = m.event.h_s
         event = m.event is not None
-        return M.MAVLink_concord_mission_setup_message(
-            target_system=v.sysid, target_component=TARGET_COMPONENT, mission_id=self.mission_id,
-            protocol=PROTOCOL_IDS[m.protocol], agent_count=len(m.agents), h=float(h),
+        return MissionSetup(
+            v.sysid, self.mission_id, m.protocol, len(m.agents), float(h),
             sigma=float(m.event.sigma) if event else math.nan,
-            start_offset=float(m.agent(v.sysid).start_s) if event else 0.0,
-            rotate_speed=float(m.dwell.rotate_speed_mps if m.dwell is not None else 0.2),
-            safety_height=float(safety_height_m(m.protocol)),
-        )
+            start_offset_s=float(m.agent(v.sysid).start_s) if event else 0.0,
+            rotate_speed_mps=float(m.dwell.rotate_speed_mps if m.dwell is not None else 0.2),
+            safety_height_m=float(safety_height_m(m.protocol))).message()
 
     def _loaded(self, v: _Vehicle) -> bool:
         """Its last status is for this mission and says READY (or later)."""
@@ -892,34 +880,18 @@ class Coordinator:
 
     def _sample(self, now: float, tau: float) -> None:
         m = self.mission
-        k = 0 if self.k is None else self.k + 1
         t_k = self.next_t
-        if m.sampling is not None:
-            multiple = int(m.sampling.multiples[self._rng.integers(len(m.sampling.multiples))])
-            period = multiple * m.sampling.h_s
-        else:
-            multiple, period = None, m.dwell.period_s
-        index = self.schedule.index(k)
-        self.graph_index = index
-        self.full_graph = self.schedule.graphs[index]
         present = [v for v in self._present() if self._xy(v.sysid) is not None]
         missing = [v.sysid for v in self._present() if self._xy(v.sysid) is None]
+        r = self.rounds.next(t_k, among={v.sysid for v in present})
+        k, index, period = r.k, r.graph_index, r.period_s
         for sysid in missing:
             self._log(now, "warning", f"vehicle {sysid}: no position to sample at t_{k}", sysid)
-        graph = self._graph_among(self.full_graph, present)
-        self.graph = graph
+        self.graph_index, self.full_graph, self.graph = index, r.full_graph, r.graph
+        graph = r.graph
         self._warn_no_tree(now, graph, index)
-        beta = alpha = math.nan
-        if m.sampling is not None and present:
-            lap = graph.laplacian()
-            if m.protocol == "sampled-second-order":
-                gains = self.policy.second_order(lap, multiple if self._m_prev is None else self._m_prev, multiple)
-                alpha = float(gains.alpha)
-            else:
-                gains = self.policy.first_order(lap, multiple)
-            beta = float(gains.beta)
-        if multiple is not None:
-            self._m_prev = multiple
+        beta = r.beta if r.beta is not None else math.nan
+        alpha = r.alpha if r.alpha is not None else math.nan
         second = m.protocol == "sampled-second-order"
         xy = {v.sysid: self._xy(v.sysid) for v in present}
         vel = {v.sysid: self._velocity(v.sysid) if second else np.full(2, np.nan) for v in present}
@@ -928,20 +900,16 @@ class Coordinator:
             i = v.sysid
             neighbours = graph.neighbours(i)
             row = graph.index(i)
-            self.link.send(i, M.MAVLink_concord_sample_round_message(
-                target_system=i, target_component=TARGET_COMPONENT, mission_id=self.mission_id, k=k,
-                t_k=t_k_ms, t_next=t_next_ms, beta=beta, alpha=alpha, neighbour_count=len(neighbours),
-                graph=index & 0xFF, x=float(xy[i][0]), y=float(xy[i][1]), vx=float(vel[i][0]), vy=float(vel[i][1])))
+            self.link.send(i, SampleRound(
+                i, self.mission_id, k, t_k_ms, t_next_ms, beta, alpha, len(neighbours), index & 0xFF,
+                float(xy[i][0]), float(xy[i][1]), float(vel[i][0]), float(vel[i][1])).message())
             for j in neighbours:
-                self.link.send(i, M.MAVLink_concord_neighbour_state_message(
-                    target_system=i, target_component=TARGET_COMPONENT, mission_id=self.mission_id, k=k,
-                    neighbour=j, weight=float(graph.adjacency[row, graph.index(j)]), x=float(xy[j][0]),
-                    y=float(xy[j][1]), vx=float(vel[j][0]), vy=float(vel[j][1])))
+                self.link.send(i, NeighbourState(
+                    i, self.mission_id, k, j, float(graph.adjacency[row, graph.index(j)]), float(xy[j][0]),
+                    float(xy[j][1]), float(vel[j][0]), float(vel[j][1])).message())
             self.broadcasts[i] += 1
         self.samples.append({
-            "k": k, "t_s": t_k, "sampled_s": tau, "graph": index, "m": multiple,
-            "beta": None if math.isnan(beta) else beta, "alpha": None if math.isnan(alpha) else alpha,
-            "agents": [v.sysid for v in present],
+            **r.record(), "sampled_s": tau, "agents": [v.sysid for v in present],
             "positions": {str(i): [float(c) for c in p] for i, p in xy.items()},
         })
         self.k, self.t_k = k, t_k
@@ -957,66 +925,59 @@ class Coordinator:
 
     # --- event-triggered: the network ------------------------------------------------------------
 
-    def _on_broadcast(self, v: _Vehicle, msg: Any, now: float) -> None:
+    def _on_broadcast(self, v: _Vehicle, msg: Broadcast, now: float) -> None:
         if self.synchronous or self.state not in ("running", "paused") or v.lost:
             return
-        if int(getattr(msg, "target_system", -1)) != 0 or int(getattr(msg, "mission_id", -1)) != self.mission_id:
+        if msg.target != 0 or msg.mission_id != self.mission_id:
             return
-        if int(getattr(msg, "sender", -1)) != v.sysid:
+        if msg.sender != v.sysid:
             self._log(now, "warning", f"vehicle {v.sysid} broadcast as {msg.sender}: dropped", v.sysid)
             return
-        seq, t_sample = int(msg.seq), int(msg.t_sample)
-        key = (v.sysid, seq, t_sample)
+        key = (v.sysid, msg.seq, msg.t_sample_ms)
         if key in self._seen_broadcasts:
             return  # a duplicate datagram
         self._seen_broadcasts.add(key)
         tau = self.mission_time(now)
-        axes = int(msg.axes)
-        fired = (bool(axes & M.CONCORD_AXIS_X), bool(axes & M.CONCORD_AXIS_Y))
+        fired = (msg.x_fired, msg.y_fired)
         self.broadcasts[v.sysid] += 1
         start_ms = int(round(self.mission.agent(v.sysid).start_s * 1000.0))
-        if abs(t_sample - start_ms) > 1:  # a trigger, not the first sample at t_0^i
-            self._fired[v.sysid][t_sample] = fired
+        if abs(msg.t_sample_ms - start_ms) > 1:  # a trigger, not the first sample at t_0^i
+            self._fired[v.sysid][msg.t_sample_ms] = fired
             for axis in (0, 1):
                 self._axis_triggers[v.sysid][axis] += int(fired[axis])
         graph = self._graph_among(self.schedule.graph(0), self._present())
         # τ counts from the sample on the sender's clock, which agrees with mission time to
         # within a batch (a sample "from the future" or long past is counted from its arrival)
-        sampled = t_sample / 1000.0
+        sampled = msg.t_sample_ms / 1000.0
         if not tau - self.mission.event.h_s <= sampled <= tau + self.mission.event.h_s:
             sampled = tau
         b = self.network.broadcast(v.sysid, sampled, graph)
-        fields = {"mission_id": self.mission_id, "sender": v.sysid, "seq": seq, "t_sample": t_sample, "axes": axes,
-                  "x": float(msg.x), "y": float(msg.y)}
-        self._push(max(tau, sampled + b.delay_s), v.sysid, dict(fields, weight=math.nan))
+        self._push(max(tau, sampled + b.delay_s), msg.forwarded(v.sysid, math.nan))  # the echo
         row = graph.index(v.sysid)
         for d in b.deliveries:
             weight = float(graph.adjacency[graph.index(d.receiver), row])
-            self._push(max(tau, d.arrival_s), d.receiver, dict(fields, weight=weight))
+            self._push(max(tau, d.arrival_s), msg.forwarded(d.receiver, weight))
         self.lost_deliveries += len(b.lost)
         self.protocol_events.append({
             "t_s": sampled, "agent": v.sysid, "kind": "broadcast", "x": fired[0], "y": fired[1],
-            "value_x": fields["x"] if fired[0] else None, "value_y": fields["y"] if fired[1] else None,
-            "delay_s": b.delay_s, "seq": seq,
+            "value_x": msg.x if fired[0] else None, "value_y": msg.y if fired[1] else None,
+            "delay_s": b.delay_s, "seq": msg.seq,
             "received_s": tau, "lost": list(b.lost),
         })
 
-    def _push(self, due: float, receiver: int, fields: dict[str, Any]) -> None:
-        heapq.heappush(self._queue, (due, next(self._order), receiver, fields))
+    def _push(self, due: float, forward: Broadcast) -> None:
+        heapq.heappush(self._queue, (due, next(self._order), forward))
 
     def _deliver(self, now: float, tau: float) -> None:
         while self._queue and self._queue[0][0] <= tau + EPS_S:
-            due, _, receiver, fields = heapq.heappop(self._queue)
-            if self.vehicles[receiver].lost:
+            due, _, forward = heapq.heappop(self._queue)
+            if self.vehicles[forward.target].lost:
                 self.lost_deliveries += 1
                 continue
-            self.link.send(receiver, M.MAVLink_concord_broadcast_message(
-                target_system=receiver, target_component=TARGET_COMPONENT, **fields))
-            axes = fields["axes"]
+            self.link.send(forward.target, forward.message())
             self.protocol_events.append({
-                "t_s": due, "agent": receiver, "kind": "delivery", "from": fields["sender"],
-                "x": bool(axes & M.CONCORD_AXIS_X), "y": bool(axes & M.CONCORD_AXIS_Y), "seq": fields["seq"],
-                "sent_s": tau,
+                "t_s": due, "agent": forward.target, "kind": "delivery", "from": forward.sender,
+                "x": forward.x_fired, "y": forward.y_fired, "seq": forward.seq, "sent_s": tau,
             })
 
     def _checks(self, sysid: int) -> int:
@@ -1025,9 +986,7 @@ class Coordinator:
 
     # --- statuses, modes, the end ------------------------------------------------------------------
 
-    def _on_status(self, v: _Vehicle, msg: Any, now: float) -> None:
-        status = _Status(int(msg.mission_id), int(msg.state), int(msg.k), int(msg.checks), int(msg.broadcasts),
-                         (float(msg.target_x), float(msg.target_y)))
+    def _on_status(self, v: _Vehicle, status: Status, now: float) -> None:
         old, v.status = v.status, status
         ours = status.mission_id == self.mission_id
         if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
@@ -1094,10 +1053,7 @@ class Coordinator:
                 v.ended = None
                 continue
             if self._due(v, "end", now):
-                self.link.send(v.sysid, M.MAVLink_concord_mission_setup_message(
-                    target_system=v.sysid, target_component=TARGET_COMPONENT, mission_id=self.mission_id,
-                    protocol=MISSION_END, agent_count=v.ended, h=math.nan, sigma=math.nan, start_offset=math.nan,
-                    rotate_speed=math.nan, safety_height=math.nan))
+                self.link.send(v.sysid, MissionEnd(v.sysid, self.mission_id, v.ended == M.CONCORD_STATE_DONE).message())
                 v.sent.setdefault("end since", now)
                 if now - v.sent["end since"] > self.timeouts.ready_wall_s:
                     self._log(now, "warning", f"vehicle {v.sysid} did not confirm the end of the mission", v.sysid)

@@ -51,6 +51,7 @@ at any speedup), the other columns as last received.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Callable
@@ -63,6 +64,7 @@ from gcs.link import AUTOPILOT_COMPONENT
 from mission.actuators import pwm_us_to_wheel_speed
 from mission.dialect import concord as mavlink
 from mission.dialect import frame_payload
+from mission.dialect.consensus import ConsensusMessageError, Status
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
 from mission.modes import Mode
 from mission.param_encoding import carried_bytes, param_from_bytes
@@ -78,10 +80,6 @@ MAX_PENDING_TEXTS = 8  #: unfinished multi-chunk texts held per vehicle
 REBOOT_JUMP_S = 1.0  #: time_boot going back by more than this is a reboot
 STATUSTEXT_CHARS = 50
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
-CONCORD_STATE_NAMES = {
-    M.CONCORD_STATE_IDLE: "IDLE", M.CONCORD_STATE_READY: "READY", M.CONCORD_STATE_RUNNING: "RUNNING",
-    M.CONCORD_STATE_PAUSED: "PAUSED", M.CONCORD_STATE_DONE: "DONE", M.CONCORD_STATE_ABORTED: "ABORTED",
-}
 _UINT16_UNKNOWN = 65535
 _MODES: dict[int, Mode | None] = {}  #: custom_mode → Mode (Mode.from_custom_mode walks the enum)
 _MISSING = object()
@@ -164,24 +162,13 @@ class StatusText:
         return SEVERITY_NAMES[self.severity] if 0 <= self.severity < len(SEVERITY_NAMES) else f"SEVERITY_{self.severity}"
 
 
-@dataclass(frozen=True, slots=True)
-class ConsensusStatus:
-    """A vehicle's last CONCORD_STATUS: its consensus mission, state, last k (or check
-    count), the target its controller heads for (arena x, y in m; NaN before any),
-    trigger checks and broadcasts so far, and when it came (``time``)."""
+@dataclass(frozen=True)
+class ConsensusStatus(Status):
+    """A vehicle's last CONCORD_STATUS (:class:`mission.dialect.consensus.Status`: its
+    consensus mission, state, last k or check count, the target its controller heads for,
+    checks and broadcasts so far) and when it came (``time``)."""
 
-    mission_id: int
-    state: int
-    k: int
-    target_enu_m: tuple[float, float]
-    checks: int
-    broadcasts: int
-    time: float
-
-    @property
-    def state_name(self) -> str:
-        """``"RUNNING"``, ``"DONE"``, ... (CONCORD_STATE)."""
-        return CONCORD_STATE_NAMES.get(self.state, f"STATE_{self.state}")
+    time: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -531,8 +518,11 @@ class FleetModel:
         v.mission_state = getattr(msg, "mission_state", None)
 
     def _concord_status(self, v: VehicleState, msg: Any, now: float) -> None:
-        v.consensus = ConsensusStatus(msg.mission_id, msg.state, msg.k, (float(msg.target_x), float(msg.target_y)),
-                                      msg.checks, msg.broadcasts, now)
+        try:
+            status = Status.check(msg)
+        except ConsensusMessageError:
+            return
+        v.consensus = ConsensusStatus(**dataclasses.asdict(status), time=now)
 
     def _servo_output(self, v: VehicleState, msg: Any, now: float) -> None:
         v.pwm_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw,

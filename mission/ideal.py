@@ -14,7 +14,6 @@ Everything runs in simulated time; the same mission and seed give the same run.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -25,8 +24,7 @@ from mission.dwell import fleet_dwell_bound, neighbour_averages
 from mission.event_triggered import EventNetwork
 from mission.linear_agents import Qbot, axis_models
 from mission.missionfile import Mission
-from mission.network import NetworkModel
-from mission.sampling import GainPolicy
+from mission.rounds import Rounds, network_model
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
 RECORD_STEP_S = 0.1
@@ -117,51 +115,29 @@ def _initial_positions(mission: Mission) -> np.ndarray:
     return np.array([[a.x, a.y] for a in mission.agents], dtype=float)
 
 
-def _sampling_periods(mission: Mission):
-    """m_k drawn uniformly from Γ with a generator of its own (seeded by the mission)."""
-    rng = np.random.default_rng([mission.seed, 3])
-    multiples = mission.sampling.multiples
-    while True:
-        yield int(multiples[rng.integers(len(multiples))])
-
-
 def _run_sampled(mission: Mission, second_order: bool) -> IdealRun:
-    s = mission.sampling
-    policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
-    schedule = mission.schedule()
+    rounds = Rounds(mission)
     x = _initial_positions(mission)
     v = np.zeros_like(x)
     rec, samples = _Recorder(), []
-    t, m_prev = 0.0, None
-    periods = _sampling_periods(mission)
-    for k in itertools.count():
-        if t >= mission.duration_s - 1e-9:
-            break
-        m = next(periods)
-        dt = m * s.h_s
-        graph_index = schedule.index(k)
-        lap = schedule.graphs[graph_index].laplacian()
-        if second_order:
-            gains = policy.second_order(lap, m if m_prev is None else m_prev, m)
-            u = -gains.alpha * v - gains.beta * (lap @ x)
-        else:
-            gains = policy.first_order(lap, m)
-            u = -gains.beta * (lap @ x)
+    t = 0.0
+    while t < mission.duration_s - 1e-9:
+        r = rounds.next(t)
+        dt = r.period_s
+        lap = r.graph.laplacian()
+        u = -r.alpha * v - r.beta * (lap @ x) if second_order else -r.beta * (lap @ x)
         tau = rec.offsets(dt)[:, None, None]
         rec.add(t, tau[:, 0, 0], x + tau * v + 0.5 * tau**2 * u if second_order else x + tau * u)
-        samples.append(
-            {"k": k, "t_s": t, "m": m, "graph": graph_index, "beta": gains.beta, "alpha": gains.alpha}
-        )
+        samples.append(r.record())
         x = x + dt * v + 0.5 * dt**2 * u if second_order else x + dt * u
         v = v + dt * u if second_order else v
-        t, m_prev = t + dt, m
+        t += dt
     times, positions = rec.finish(t, x)
     n = len(samples)
     return IdealRun(mission, times, positions, samples, broadcasts={i: n for i in mission.ids})
 
 
 def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
-    schedule = mission.schedule()
     period = mission.dwell.period_s
     x = _initial_positions(mission)
     models = [axis_models(a.kind) for a in mission.agents]
@@ -182,14 +158,13 @@ def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
         return propagators[id(model)]
 
     rec, samples, bounds = _Recorder(), [], []
+    rounds = Rounds(mission)
     t = 0.0
-    for k in itertools.count():
-        if t >= mission.duration_s - 1e-9:
-            break
-        graph_index = schedule.index(k)
-        graph = schedule.graphs[graph_index]
+    while t < mission.duration_s - 1e-9:
+        r = rounds.next(t)
+        graph = r.graph
         targets = neighbour_averages(graph, x)
-        sample = {"k": k, "t_s": t, "graph": graph_index}
+        sample = r.record()
         if reach_target:
             frac = (offsets / period)[:, None, None]
             rec.add(t, offsets, x + frac * (targets - x))
@@ -223,7 +198,7 @@ def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
 
 def _run_event_triggered(mission: Mission) -> IdealRun:
     e = mission.event
-    network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, seed=mission.seed)
+    network = network_model(mission)
     net = EventNetwork(
         mission.schedule().graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network, mission.duration_s
     )

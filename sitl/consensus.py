@@ -86,17 +86,18 @@ else → ABORTED; the vehicle holds (robots stand, quadrotors hover; it stays in
 CONSENSUS mode until the GCS changes it — and lands the quadrotors). A new setup leaves
 DONE or ABORTED; to run it the GCS leaves and re-enters CONSENSUS.
 
-Robustness. Nothing a message carries raises: messages for another system or mission,
-NaN/inf fields, unknown protocols, too many neighbours, weights ≤ 0, stale or repeated
-k, unknown echoes are counted in :attr:`VehicleConsensus.problems` and ignored.
+Robustness. Nothing a message carries raises. Its fields are checked by the dialect's
+typed codec (:mod:`mission.dialect.consensus`, which the ground station builds them
+with): NaN/inf where a number is needed, unknown protocols, weights ≤ 0. Then what
+depends on this vehicle: messages for another system or mission, too many neighbours,
+stale or repeated k, unknown echoes. Either way the message is counted in
+:attr:`VehicleConsensus.problems` and ignored.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
-import operator
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
@@ -104,7 +105,9 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
-from mission.dialect.protocols import MISSION_END, PROTOCOL_NAMES, SYNCHRONOUS
+from mission.dialect.consensus import (
+    Broadcast, ConsensusMessageError, MissionEnd, MissionSetup, NeighbourState, SampleRound, STATES, Status, decode,
+)
 from mission.dwell import neighbour_average
 from mission.event_triggered import EventAgent
 from mission.sampling import first_order_control, first_order_target, second_order_control, second_order_update
@@ -116,34 +119,11 @@ RUNNING = mavlink.CONCORD_STATE_RUNNING
 PAUSED = mavlink.CONCORD_STATE_PAUSED
 DONE = mavlink.CONCORD_STATE_DONE
 ABORTED = mavlink.CONCORD_STATE_ABORTED
-STATE_NAMES = {IDLE: "IDLE", READY: "READY", RUNNING: "RUNNING", PAUSED: "PAUSED", DONE: "DONE", ABORTED: "ABORTED"}
+STATE_NAMES = STATES
 
 STATUS_PERIOD_S = 0.5  #: CONCORD_STATUS at 2 Hz of simulated time
-MIN_PERIOD_S = 0.01  #: shortest h or dwell accepted, s
-MAX_PERIOD_S = 3600.0  #: longest h, dwell or t_{k+1} − t_k accepted, s
-MAX_SAFETY_HEIGHT_M = 10.0
 MAX_PENDING_ROUNDS = 8  #: incomplete rounds kept at once (the oldest go first)
-MAX_ROTATE_SPEED_MPS = 0.5  #: the Qbot's wheel limit (Section 2.3)
 EPS_S = 1e-9
-
-
-@dataclass(frozen=True)
-class Setup:
-    """This vehicle's part of a consensus mission, from CONCORD_MISSION_SETUP."""
-
-    mission_id: int
-    protocol: str  #: the mission file's name of the protocol
-    agent_count: int
-    h_s: float  #: h (sampled, event-triggered) or the dwell time (heterogeneous), s
-    sigma: float  #: σ of (4.5) (event-triggered; NaN otherwise)
-    start_offset_s: float  #: t_0^i (event-triggered), s
-    rotate_speed_mps: float  #: v̄ (robots; NaN for quadrotors)
-    safety_height_m: float  #: where a quadrotor flies (NaN for robots), m
-
-    @property
-    def synchronous(self) -> bool:
-        """Whether the GCS owns the sampling clock (Ch. 3, 5, 6)."""
-        return self.protocol in SYNCHRONOUS
 
 
 @dataclass
@@ -184,35 +164,6 @@ class _Setpoint:
         return position, float(np.hypot(*velocity)) if moving else 0.0
 
 
-def _finite(*values: Any) -> bool:
-    """Every value is a real, finite number."""
-    try:
-        return all(math.isfinite(float(v)) for v in values)
-    except (TypeError, ValueError):
-        return False
-
-
-def _int(value: Any, default: int = -1) -> int:
-    """An integer field (numpy's too), ``default`` if it is not one."""
-    if isinstance(value, (bool, np.bool_)):
-        return default
-    try:
-        return operator.index(value)
-    except TypeError:
-        pass
-    if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-        return int(value)
-    return default
-
-
-def _float(value: Any) -> float:
-    """A float field (NaN if it is not a number)."""
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return math.nan
-
-
 class VehicleConsensus:
     """One vehicle's side of a consensus mission (see the module docstring for the flow).
 
@@ -232,7 +183,7 @@ class VehicleConsensus:
             raise ValueError("system_id must lie in 1..255")
         self.system_id, self.kind = int(system_id), kind
         self.state = IDLE
-        self.setup: Setup | None = None
+        self.setup: MissionSetup | None = None
         #: what was ignored and why: "other_system", "other_mission", "bad_field", ...
         self.problems: Counter[str] = Counter()
         self.k: int | None = None  #: last round executed (synchronous)
@@ -279,19 +230,26 @@ class VehicleConsensus:
         return STATE_NAMES[self.state]
 
     def handle(self, t_s: float, msg: Any) -> None:
-        """A Concord message for this vehicle arrived at sim time ``t_s``; never raises on its content."""
+        """A Concord message for this vehicle arrived at sim time ``t_s``; never raises on
+        its content. Its fields are checked first (:func:`mission.dialect.consensus.decode`);
+        one that cannot be used is counted in :attr:`problems` under the codec's reason."""
         self._now = max(self._now, float(t_s))
-        name = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
+        try:
+            item = decode(msg)
+        except ConsensusMessageError as error:
+            self.problems[error.problem] += 1
+            return
         handler = {
-            "CONCORD_MISSION_SETUP": self._on_setup,
-            "CONCORD_SAMPLE_ROUND": self._on_round,
-            "CONCORD_NEIGHBOUR_STATE": self._on_neighbour,
-            "CONCORD_BROADCAST": self._on_broadcast,
-        }.get(name)
+            MissionSetup: self._on_setup,
+            MissionEnd: self._on_end,
+            SampleRound: self._on_round,
+            NeighbourState: self._on_neighbour,
+            Broadcast: self._on_broadcast,
+        }.get(type(item))
         if handler is None:
             self.problems["unknown_message"] += 1
             return
-        handler(float(t_s), msg)
+        handler(float(t_s), item)
 
     def start(self, t_s: float) -> None:
         """CONSENSUS entered: READY → RUNNING (the mission clock starts), PAUSED → RUNNING (resume)."""
@@ -365,26 +323,18 @@ class VehicleConsensus:
 
     # --- status -------------------------------------------------------------------------
 
-    def status(self) -> Any:
+    def status(self) -> Status:
         """CONCORD_STATUS for the present state."""
-        event = self.agent is not None
         target = self.target if self.target is not None else (math.nan, math.nan)
-        if event:
+        if self.agent is not None:
             k, checks, broadcasts = self.agent.checks, self.agent.checks, self.agent.broadcasts
         else:
             k, checks, broadcasts = (self.k if self.k is not None else 0), 0, 0
-        return mavlink.MAVLink_concord_status_message(
-            mission_id=self.setup.mission_id if self.setup is not None else 0,
-            state=self.state,
-            k=k & 0xFFFFFFFF,
-            target_x=float(target[0]),
-            target_y=float(target[1]),
-            checks=checks & 0xFFFFFFFF,
-            broadcasts=broadcasts & 0xFFFFFFFF,
-        )
+        return Status(self.setup.mission_id if self.setup is not None else 0, self.state, k, float(target[0]),
+                      float(target[1]), checks, broadcasts)
 
     def _queue_status(self) -> None:
-        self._outbox.append(self.status())
+        self._outbox.append(self.status().message())
         self._next_status_s = self._now + STATUS_PERIOD_S
 
     def _set_state(self, state: int) -> None:
@@ -394,71 +344,36 @@ class VehicleConsensus:
 
     # --- set-up ---------------------------------------------------------------------------
 
-    def _on_setup(self, t_s: float, msg: Any) -> None:
-        target = _int(getattr(msg, "target_system", None))
-        protocol = _int(getattr(msg, "protocol", None))
-        mission_id = _int(getattr(msg, "mission_id", None))
-        if protocol == MISSION_END:
-            if target not in (0, self.system_id):
-                self.problems["other_system"] += 1
-                return
-            state = self.state
-            self._on_end(mission_id, _int(getattr(msg, "agent_count", None)))
-            if self.state == state:  # a change has been answered already
-                self._queue_status()
-            return
-        if target != self.system_id:
+    def _on_setup(self, t_s: float, setup: MissionSetup) -> None:
+        if setup.target != self.system_id:
             self.problems["other_system"] += 1
             return
-        setup = self._parse_setup(msg, mission_id, protocol)
-        if setup is not None:
-            same = self.setup is not None and setup.mission_id == self.setup.mission_id
-            if same and self.state in (RUNNING, PAUSED):
-                self.problems["duplicate_setup"] += 1
-            else:
-                self.setup = setup
-                self._reset_run()
-                self.state = READY
+        own = setup.rotate_speed_mps if self.kind == "rover" else setup.safety_height_m
+        if not math.isfinite(own):  # v̄ for a robot, the safety height for a quadrotor
+            self.problems["bad_setup"] += 1
+        elif self.setup is not None and setup.mission_id == self.setup.mission_id and self.state in (RUNNING, PAUSED):
+            self.problems["duplicate_setup"] += 1
+        else:
+            self.setup = setup
+            self._reset_run()
+            self.state = READY
         self._queue_status()
 
-    def _parse_setup(self, msg: Any, mission_id: int, protocol: int) -> Setup | None:
-        """The setup a message carries, or None (counted) when it cannot be used."""
-        name = PROTOCOL_NAMES.get(protocol)
-        if name is None:
-            self.problems["unknown_protocol"] += 1
-            return None
-        count = _int(getattr(msg, "agent_count", None))
-        h, sigma = _float(getattr(msg, "h", None)), _float(getattr(msg, "sigma", None))
-        offset = _float(getattr(msg, "start_offset", None))
-        rotate, height = _float(getattr(msg, "rotate_speed", None)), _float(getattr(msg, "safety_height", None))
-        ok = mission_id > 0 and 1 <= count <= 255 and _finite(h) and MIN_PERIOD_S <= h <= MAX_PERIOD_S
-        if name == "event-triggered":
-            ok = ok and _finite(sigma, offset) and sigma > 0.0 and 0.0 <= offset <= MAX_PERIOD_S
-        if self.kind == "rover":
-            ok = ok and _finite(rotate) and 0.0 < rotate <= MAX_ROTATE_SPEED_MPS
-        else:
-            ok = ok and _finite(height) and 0.0 < height <= MAX_SAFETY_HEIGHT_M
-        if not ok:
-            self.problems["bad_setup"] += 1
-            return None
-        event = name == "event-triggered"
-        return Setup(
-            mission_id=mission_id,
-            protocol=name,
-            agent_count=count,
-            h_s=h,
-            sigma=sigma if event else math.nan,
-            start_offset_s=offset if event else 0.0,
-            rotate_speed_mps=rotate if self.kind == "rover" else math.nan,
-            safety_height_m=height if self.kind == "quad" else math.nan,
-        )
+    def _on_end(self, t_s: float, end: MissionEnd) -> None:
+        """Protocol 0: the mission is done or aborted."""
+        if end.target not in (0, self.system_id):
+            self.problems["other_system"] += 1
+            return
+        state = self.state
+        self._end(end)
+        if self.state == state:  # a change has been answered already
+            self._queue_status()
 
-    def _on_end(self, mission_id: int, final: int) -> None:
-        """Protocol 0: the mission is done (``final`` = DONE) or aborted (anything else)."""
+    def _end(self, end: MissionEnd) -> None:
         if self.setup is None:
             self.problems["no_mission"] += 1
             return
-        if mission_id not in (0, self.setup.mission_id):
+        if end.mission_id not in (0, self.setup.mission_id):
             self.problems["other_mission"] += 1
             return
         if self.state in (DONE, ABORTED):
@@ -469,38 +384,29 @@ class VehicleConsensus:
             self._paused_tau = self.mission_time(self._now)  # the mission clock stops
         self._pending, self._rounds = None, {}
         self._hold_xy = None
-        self._set_state(DONE if final == DONE else ABORTED)
+        self._set_state(DONE if end.done else ABORTED)
 
     # --- synchronous rounds ----------------------------------------------------------------
 
-    def _round_checks(self, msg: Any) -> int | None:
-        """The k of a round message that is for us and our synchronous mission, else None (counted)."""
-        if _int(getattr(msg, "target_system", None)) != self.system_id:
+    def _round_checks(self, msg: SampleRound | NeighbourState) -> bool:
+        """Whether a round's message is for us, our synchronous mission and a new k (else counted)."""
+        if msg.target != self.system_id:
             self.problems["other_system"] += 1
-            return None
-        if self.setup is None:
+        elif self.setup is None:
             self.problems["no_mission"] += 1
-            return None
-        if _int(getattr(msg, "mission_id", None)) != self.setup.mission_id:
+        elif msg.mission_id != self.setup.mission_id:
             self.problems["other_mission"] += 1
-            return None
-        if not self.setup.synchronous:
+        elif not self.setup.synchronous:
             self.problems["wrong_protocol"] += 1
-            return None
-        if self.state not in (READY, RUNNING, PAUSED):
+        elif self.state not in (READY, RUNNING, PAUSED):
             self.problems["not_running"] += 1
-            return None
-        k = _int(getattr(msg, "k", None))
-        if k < 0:
-            self.problems["bad_field"] += 1
-            return None
-        if k < self._newest_complete:
+        elif msg.k < self._newest_complete:
             self.problems["stale_k"] += 1
-            return None
-        if k == self._newest_complete:
+        elif msg.k == self._newest_complete:
             self.problems["duplicate"] += 1
-            return None
-        return k
+        else:
+            return True
+        return False
 
     def _round(self, k: int) -> _Round:
         rnd = self._rounds.get(k)
@@ -511,59 +417,42 @@ class VehicleConsensus:
                 self.problems["overflow"] += 1
         return rnd
 
-    def _on_round(self, t_s: float, msg: Any) -> None:
-        k = self._round_checks(msg)
-        if k is None:
+    def _on_round(self, t_s: float, msg: SampleRound) -> None:
+        if not self._round_checks(msg):
             return
         protocol = self.setup.protocol
-        t_k, t_next = _int(getattr(msg, "t_k", None)), _int(getattr(msg, "t_next", None))
-        beta, alpha = _float(getattr(msg, "beta", None)), _float(getattr(msg, "alpha", None))
-        own = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
-        vel = np.array([_float(getattr(msg, "vx", None)), _float(getattr(msg, "vy", None))])
-        count = _int(getattr(msg, "neighbour_count", None))
-        ok = _finite(*own) and t_k >= 0 and 0 < t_next - t_k <= MAX_PERIOD_S * 1000.0
-        if protocol.startswith("sampled-"):
-            ok = ok and _finite(beta)
+        ok = not protocol.startswith("sampled-") or math.isfinite(msg.beta)
         if protocol == "sampled-second-order":
-            ok = ok and _finite(alpha, *vel)
+            ok = ok and all(math.isfinite(v) for v in (msg.alpha, msg.vx, msg.vy))
         if not ok:
             self.problems["bad_field"] += 1
             return
-        if not 0 <= count < self.setup.agent_count:
+        if not msg.neighbour_count < self.setup.agent_count:
             self.problems["too_many_neighbours"] += 1
             return
-        rnd = self._round(k)
+        rnd = self._round(msg.k)
         if rnd.count >= 0:
             self.problems["duplicate"] += 1
             return
-        rnd.received_s, rnd.period_s, rnd.count = t_s, (t_next - t_k) / 1000.0, count
-        rnd.beta, rnd.alpha, rnd.own, rnd.own_vel = beta, alpha, own, vel
-        for older in [j for j in self._rounds if j < k]:
+        rnd.received_s, rnd.period_s, rnd.count = t_s, msg.period_s, msg.neighbour_count
+        rnd.beta, rnd.alpha = msg.beta, msg.alpha
+        rnd.own, rnd.own_vel = np.array([msg.x, msg.y]), np.array([msg.vx, msg.vy])
+        for older in [j for j in self._rounds if j < msg.k]:
             del self._rounds[older]
             self.problems["superseded"] += 1
         self._maybe_complete(rnd)
 
-    def _on_neighbour(self, t_s: float, msg: Any) -> None:
-        k = self._round_checks(msg)
-        if k is None:
+    def _on_neighbour(self, t_s: float, msg: NeighbourState) -> None:
+        if not self._round_checks(msg):
             return
-        j = _int(getattr(msg, "neighbour", None))
-        weight = _float(getattr(msg, "weight", None))
-        position = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
-        if j == self.system_id:
+        if msg.neighbour == self.system_id:
             self.problems["self_neighbour"] += 1
             return
-        if not 1 <= j <= 255 or not _finite(*position):
-            self.problems["bad_field"] += 1
-            return
-        if not (_finite(weight) and weight > 0.0):
-            self.problems["bad_weight"] += 1
-            return
-        rnd = self._round(k)
-        if j in rnd.neighbours:
+        rnd = self._round(msg.k)
+        if msg.neighbour in rnd.neighbours:
             self.problems["duplicate"] += 1
             return
-        rnd.neighbours[j] = (weight, position)
+        rnd.neighbours[msg.neighbour] = (msg.weight, np.array([msg.x, msg.y]))
         self._maybe_complete(rnd)
 
     def _maybe_complete(self, rnd: _Round) -> None:
@@ -617,14 +506,14 @@ class VehicleConsensus:
 
     # --- event-triggered ---------------------------------------------------------------------
 
-    def _on_broadcast(self, t_s: float, msg: Any) -> None:
-        if _int(getattr(msg, "target_system", None)) != self.system_id:
+    def _on_broadcast(self, t_s: float, msg: Broadcast) -> None:
+        if msg.target != self.system_id:
             self.problems["other_system"] += 1
             return
         if self.setup is None:
             self.problems["no_mission"] += 1
             return
-        if _int(getattr(msg, "mission_id", None)) != self.setup.mission_id:
+        if msg.mission_id != self.setup.mission_id:
             self.problems["other_mission"] += 1
             return
         if self.agent is None:
@@ -633,36 +522,26 @@ class VehicleConsensus:
         if self.state not in (READY, RUNNING, PAUSED):
             self.problems["not_running"] += 1
             return
-        sender, seq = _int(getattr(msg, "sender", None)), _int(getattr(msg, "seq", None))
-        axes_bits = _int(getattr(msg, "axes", None))
-        axes = np.array([bool(axes_bits & mavlink.CONCORD_AXIS_X), bool(axes_bits & mavlink.CONCORD_AXIS_Y)])
-        if not 1 <= sender <= 255 or not 0 <= seq <= 0xFFFF or axes_bits < 0 or not axes.any():
-            self.problems["bad_field"] += 1
-            return
         tau = self.mission_time(t_s)
-        if sender == self.system_id:
-            echo = self._unechoed.pop(seq, None)
+        axes = np.array([msg.x_fired, msg.y_fired])
+        if msg.sender == self.system_id:
+            echo = self._unechoed.pop(msg.seq, None)
             if echo is None:
                 self.problems["unknown_echo"] += 1
                 return
             self._integrate_to(tau)
             self.agent.own_delivered(*echo)
         else:
-            value = np.array([_float(getattr(msg, "x", None)), _float(getattr(msg, "y", None))])
-            weight = _float(getattr(msg, "weight", None))
-            if not _finite(*value[axes]):
-                self.problems["bad_field"] += 1
-                return
-            if not (_finite(weight) and weight > 0.0):
+            if not math.isfinite(msg.weight):  # a forward carries a_ij > 0
                 self.problems["bad_weight"] += 1
                 return
-            last = self._last_seq.get(sender)
-            if last is not None and not 0 < (seq - last) % 0x10000 < 0x8000:
-                self.problems["stale_broadcast" if seq != last else "duplicate"] += 1
+            last = self._last_seq.get(msg.sender)
+            if last is not None and not 0 < (msg.seq - last) % 0x10000 < 0x8000:
+                self.problems["stale_broadcast" if msg.seq != last else "duplicate"] += 1
                 return
-            self._last_seq[sender] = seq
+            self._last_seq[msg.sender] = msg.seq
             self._integrate_to(tau)
-            self.agent.receive(sender, np.where(axes, value, 0.0), axes, weight)
+            self.agent.receive(msg.sender, np.where(axes, [msg.x, msg.y], 0.0), axes, msg.weight)
         self._u = self.agent.control()
         self._replan = True
 
@@ -708,21 +587,9 @@ class VehicleConsensus:
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFFFF
         self._unechoed[seq] = (value, axes.copy())
-        bits = (mavlink.CONCORD_AXIS_X if axes[0] else 0) | (mavlink.CONCORD_AXIS_Y if axes[1] else 0)
-        self._outbox.append(
-            mavlink.MAVLink_concord_broadcast_message(
-                target_system=0,
-                target_component=0,
-                mission_id=self.setup.mission_id,
-                sender=self.system_id,
-                seq=seq,
-                t_sample=int(round(tau * 1000.0)) & 0xFFFFFFFF,
-                axes=bits,
-                x=float(value[0]),
-                y=float(value[1]),
-                weight=math.nan,
-            )
-        )
+        self._outbox.append(Broadcast(0, self.setup.mission_id, self.system_id, seq,
+                                      int(round(tau * 1000.0)) & 0xFFFFFFFF, bool(axes[0]), bool(axes[1]),
+                                      float(value[0]), float(value[1])).message())
 
     # --- driving --------------------------------------------------------------------------
 

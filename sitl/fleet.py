@@ -30,8 +30,8 @@ from mission.dwell import neighbour_averages
 from mission.event_triggered import EventNetwork
 from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
-from mission.network import NetworkModel
-from mission.sampling import GainPolicy, second_order_update
+from mission.rounds import Round, Rounds, network_model
+from mission.sampling import second_order_update
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
 from sitl.protocol_schemes import plan_robots, robot_scheme
@@ -253,11 +253,11 @@ class _Protocol:
     def extra(self) -> dict[str, Any]:
         return {}
 
-    def _sampled(self, k: int, t: float, period: float, graph_index: int, **gains: Any) -> None:
-        self.samples.append({"k": k, "t_s": t, "graph": graph_index, **gains})
+    def _sampled(self, r: Round) -> None:
+        self.samples.append(r.record())
         for i in self.broadcasts:
             self.broadcasts[i] += 1
-        self.next_t = t + period
+        self.next_t = r.t_s + r.period_s
 
 
 class _Sampled(_Protocol):
@@ -265,35 +265,28 @@ class _Sampled(_Protocol):
 
     def __init__(self, mission: Mission, fleet: _Fleet, second_order: bool) -> None:
         super().__init__(mission, fleet)
-        s = mission.sampling
-        self.policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
+        self.rounds = Rounds(mission)
         self.second_order = second_order
-        self.rng = np.random.default_rng([mission.seed, 3])
-        self.m_prev: int | None = None
         self.accel = np.zeros((fleet.n, 2))  #: u_i of (3.8), second order
 
     def sample(self, k: int, t: float) -> None:
-        f, s = self.fleet, self.mission.sampling
-        m = int(s.multiples[self.rng.integers(len(s.multiples))])
-        period = m * s.h_s
-        index = self.schedule.index(k)
-        lap = self.schedule.graphs[index].laplacian()
+        f = self.fleet
+        r = self.rounds.next(t)
+        period = r.period_s
+        lap = r.graph.laplacian()
         x = f.positions()
         if self.second_order:
             v = f.velocities()
-            gains = self.policy.second_order(lap, m if self.m_prev is None else self.m_prev, m)
-            u = -gains.alpha * v - gains.beta * (lap @ x)
+            u = -r.alpha * v - r.beta * (lap @ x)
             _, v_next = second_order_update(x, v, u, period)
             plan_robots(f.robot_ctl, t, t + period, f.pose, v_next[f.robots])
             self.u, self.accel = v, u
         else:
-            gains = self.policy.first_order(lap, m)
-            self.u = -gains.beta * (lap @ x)
+            self.u = -r.beta * (lap @ x)
             plan_robots(f.robot_ctl, t, t + period, f.pose, (x + period * self.u)[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = x[f.quads]
-        self.m_prev = m
-        self._sampled(k, t, period, index, m=m, beta=gains.beta, alpha=gains.alpha)
+        self._sampled(r)
 
     def advance(self, t: float, dt: float) -> None:
         super().advance(t, dt)
@@ -304,15 +297,18 @@ class _Sampled(_Protocol):
 class _Dwell(_Protocol):
     """Chapters 5 and 6: every agent heads for its neighbour average (5.18), (6.6) for a dwell."""
 
+    def __init__(self, mission: Mission, fleet: _Fleet) -> None:
+        super().__init__(mission, fleet)
+        self.rounds = Rounds(mission)
+
     def sample(self, k: int, t: float) -> None:
         f = self.fleet
-        period = self.mission.dwell.period_s
-        index = self.schedule.index(k)
-        targets = neighbour_averages(self.schedule.graphs[index], f.positions())
-        plan_robots(f.robot_ctl, t, t + period, f.pose, targets[f.robots])
+        r = self.rounds.next(t)
+        targets = neighbour_averages(r.graph, f.positions())
+        plan_robots(f.robot_ctl, t, t + r.period_s, f.pose, targets[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = targets[f.quads]
-        self._sampled(k, t, period, index)
+        self._sampled(r)
 
 
 class _EventTriggered(_Protocol):
@@ -321,9 +317,9 @@ class _EventTriggered(_Protocol):
     def __init__(self, mission: Mission, fleet: _Fleet) -> None:
         super().__init__(mission, fleet)
         e = mission.event
-        network = NetworkModel(e.max_delay_s, e.min_delay_s, mission.network.loss_probability, mission.seed)
         self.net = EventNetwork(
-            self.schedule.graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network, mission.duration_s
+            self.schedule.graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network_model(mission),
+            mission.duration_s,
         )
         self.events, self.broadcasts, self.checks = self.net.events, self.net.broadcasts, self.net.checks
         self.robot_row = np.cumsum(fleet.robots) - 1

@@ -1,0 +1,92 @@
+"""The rounds of the synchronous protocols (mission.rounds): one owner for m_k, G(t_k) and the gains."""
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from mission.missionfile import load_mission
+from mission.rounds import Rounds, network_model
+from mission.sampling import first_order_beta_bound
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
+
+
+def rounds(name: str, n: int, **changes) -> list:
+    mission = load_mission(EXAMPLES / f"{name}.toml")
+    if changes:
+        mission = dataclasses.replace(mission, **changes)
+    r, out, t = Rounds(mission), [], 0.0
+    for _ in range(n):
+        out.append(r.next(t))
+        t += out[-1].period_s
+    return out
+
+
+def test_the_same_mission_draws_the_same_rounds_and_another_seed_others():
+    a, b = rounds("ch3-first-order", 40), rounds("ch3-first-order", 40)
+    assert [x.record() for x in a] == [x.record() for x in b]
+    other = rounds("ch3-first-order", 40, seed=7)
+    assert [x.multiple for x in a] != [x.multiple for x in other]
+
+
+def test_sampling_periods_are_drawn_from_gamma_and_first_order_gains_keep_lemma_3_1():
+    mission = load_mission(EXAMPLES / "ch3-first-order.toml")
+    s = mission.sampling
+    seen = set()
+    for k, r in enumerate(rounds("ch3-first-order", 200)):
+        assert r.k == k and r.multiple in s.multiples and r.period_s == pytest.approx(r.multiple * s.h_s)
+        assert r.graph is r.full_graph
+        np.testing.assert_array_equal(r.full_graph.adjacency, mission.schedule().graphs[r.graph_index].adjacency)
+        assert r.alpha is None
+        bound = first_order_beta_bound(r.graph.laplacian(), r.period_s)
+        assert r.beta == r.gains.beta and r.gains.beta_bound == bound
+        if s.beta is None:
+            assert 0 < r.beta < bound
+        seen.add(r.multiple)
+    assert seen == set(s.multiples)  # every m ∈ Γ comes up in 200 draws
+
+
+def test_second_order_gains_use_the_previous_and_the_present_multiple():
+    mission = load_mission(EXAMPLES / "ch3-second-order.toml")
+    policy_rounds = rounds("ch3-second-order", 30)
+    r = Rounds(mission)
+    for k, expected in enumerate(policy_rounds):
+        previous = policy_rounds[k - 1].multiple if k else expected.multiple
+        gains = r.policy.second_order(expected.graph.laplacian(), previous, expected.multiple)
+        assert expected.alpha == gains.alpha and expected.beta == gains.beta
+
+
+def test_dwell_rounds_have_the_dwell_time_and_no_gains():
+    mission = load_mission(EXAMPLES / "ch6-ismc.toml")
+    for k, r in enumerate(rounds("ch6-ismc", 20)):
+        assert r.multiple is None and r.gains is None and r.period_s == mission.dwell.period_s
+        assert r.t_s == pytest.approx(k * mission.dwell.period_s)
+        assert r.record() == {"k": k, "t_s": r.t_s, "graph": r.graph_index, "m": None, "beta": None, "alpha": None}
+
+
+@given(st.sets(st.sampled_from([1, 2, 3, 4]), max_size=4))
+def test_a_round_among_some_agents_is_over_their_graph_and_keeps_the_draws(present):
+    """Agents not taking part leave the graph and the gains, never the draws: the next
+    rounds are the ones the whole fleet would have had."""
+    mission = load_mission(EXAMPLES / "ch3-first-order.toml")
+    whole, some = Rounds(mission), Rounds(mission)
+    for t in (0.0, 1.0, 2.0):
+        a, b = whole.next(t), some.next(t, among=present)
+        assert (a.multiple, a.graph_index) == (b.multiple, b.graph_index)
+        assert set(b.graph.ids) == present
+        assert (b.gains is None) == (not present)
+
+
+def test_the_network_is_seeded_by_the_mission():
+    mission = load_mission(EXAMPLES / "ch4-event-triggered.toml")
+    graph = mission.schedule().graph(0)
+    models = [network_model(mission), network_model(mission)]
+    delays = [[model.broadcast(i, 0.0, graph).delay_s for i in mission.ids] for model in models]
+    assert delays[0] == delays[1]
+    e = mission.event
+    assert all(e.min_delay_s <= d <= e.max_delay_s for d in delays[0])
+    assert np.ptp(delays[0]) > 0
