@@ -193,6 +193,8 @@ def fleet_up(args: argparse.Namespace) -> int:
             pace = "in lockstep, " + pace
         else:
             pace = f"free-running at {spec.vehicles[0].speedup:g}x"
+        if fleet.fork_server is not None:
+            print(f"Forked:    from one fork server that loaded the vehicle code once (pid {fleet.fork_server.pid})")
         print(f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s, {pace}; "
               "Ctrl-C stops them all", flush=True)
         while not stop_signals:

@@ -1,8 +1,8 @@
 """The fleet launcher: plans a fleet's ports and system ids and runs its vehicle processes.
 
 The ground station never imports the vehicles: it starts each one by its command line,
-``python -m concord sitl {quad,rover} --instance=N --sysid=S ...``, and talks to it only
-over MAVLink. This module
+``python -m concord sitl {quad,rover} --instance=N --sysid=S ...`` (given to the fork
+server, or run as a program), and talks to it only over MAVLink. This module
 
 - plans a fleet (:class:`FleetSpec`): one :class:`VehicleSpec` per vehicle with its kind,
   instance, system id, start pose, controller and links, by the rule of
@@ -14,7 +14,10 @@ over MAVLink. This module
   ``"free"``: loopback UDP ports nobody holds, from a range below the ephemeral ports
   that depends on this process's pid (:func:`free_udp_ports`), so that a fleet runs
   beside QGroundControl, a PX4 SITL or another test run;
-- runs it (:class:`Fleet`): starts every process at once, waits for each one's ready line,
+- runs it (:class:`Fleet`): starts every process at once — with the default command,
+  forked from one :class:`ForkServer` (:mod:`sitl.forkserver`) that has imported and
+  compiled the vehicle code once, so a vehicle is ready in milliseconds and the fleet
+  shares those pages — waits for each one's ready line,
   drains their output so no pipe fills, and stops them all (SIGTERM, then SIGKILL after
   ``stop_timeout_s``). No vehicle outlives the launcher: on Linux each child asks the
   kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``, so even ``kill -9`` of the
@@ -37,8 +40,10 @@ import argparse
 import atexit
 import ctypes
 import itertools
+import json
 import math
 import os
+import select
 import selectors
 import shlex
 import signal
@@ -100,6 +105,11 @@ def default_command() -> list[str]:
     if override:
         return shlex.split(override)
     return [sys.executable, "-m", "concord", "sitl"]
+
+
+def default_fork_server_command() -> list[str]:
+    """The fork server's command prefix (:mod:`sitl.forkserver`; ``--fd=N`` follows)."""
+    return [sys.executable, "-m", "sitl.forkserver"]
 
 
 def default_world_command() -> list[str]:
@@ -715,6 +725,205 @@ class WorldProcess(ChildProcess):
         return f"the world ({self.spec.listen_url}, pid {self.pid})"
 
 
+class ForkedProcess:
+    """A vehicle a :class:`ForkServer` forked, with the part of :class:`subprocess.Popen`'s
+    interface the launcher and its users need: ``pid``, ``stdout``, ``stderr``,
+    ``returncode``, ``poll``, ``wait``, ``send_signal``, ``terminate``, ``kill``. It is the server's child, so its exit status comes from the server;
+    should the server be gone first, a child no longer there counts as ended by SIGTERM
+    (what the server's end sends it)."""
+
+    def __init__(self, server: ForkServer, pid: int, stdout, stderr) -> None:
+        self.pid, self.stdout, self.stderr = pid, stdout, stderr
+        self.returncode: int | None = None
+        self._server = server
+
+    def poll(self) -> int | None:
+        """The exit status, or None while it runs."""
+        if self.returncode is None:
+            self._server.pump()
+            if self.returncode is None and self._server.gone and not _exists(self.pid):
+                self.returncode = -signal.SIGTERM
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for its end; :class:`subprocess.TimeoutExpired` after ``timeout`` s."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                raise subprocess.TimeoutExpired(f"vehicle pid {self.pid}", timeout)
+            self._server.pump(0.05 if left is None else min(left, 0.05))
+        return self.returncode
+
+    def send_signal(self, sig: int) -> None:
+        """Send ``sig`` unless it has ended."""
+        if self.poll() is None:
+            try:
+                os.kill(self.pid, sig)
+            except ProcessLookupError:  # it has just ended: its status is on the way
+                pass
+
+    def terminate(self) -> None:
+        """SIGTERM."""
+        self.send_signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        """SIGKILL."""
+        self.send_signal(signal.SIGKILL)
+
+
+def _exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class ForkServer(ChildProcess):
+    """The fleet's fork server (:mod:`sitl.forkserver`): one process that has imported
+    and compiled what a vehicle runs, forking each vehicle from itself (see that module
+    for why and for the protocol). Made with :meth:`start` on the spawner thread; it
+    ends when :meth:`close` closes its socket (or when this process dies)."""
+
+    ready_prefix = "sitl.forkserver"
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.sock: socket.socket | None = None
+        self.gone = False  #: its socket is closed: no exit status will come any more
+        self._forked: dict[int, ForkedProcess] = {}
+        self._replies: deque[dict] = deque()
+        self._lock = threading.RLock()
+        self._ids = itertools.count()
+
+    def describe(self) -> str:
+        return f"the fork server (pid {self.pid})"
+
+    def start(self, command: Sequence[str], env: Mapping[str, str], preexec_fn, timeout_s: float) -> None:
+        """Start it (stderr piped, for :meth:`Fleet._read` to drain) and wait until it has loaded."""
+        ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        self.sock = ours
+        self.started_at = time.monotonic()
+        try:
+            self.process = subprocess.Popen(
+                [*command, f"--fd={theirs.fileno()}"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE, env=dict(env), preexec_fn=preexec_fn, process_group=0, close_fds=True,
+                pass_fds=(theirs.fileno(),))
+        finally:
+            theirs.close()
+        self.open_streams = 1
+        os.set_blocking(self.process.stderr.fileno(), False)
+        ready, _, _ = select.select([ours], [], [], timeout_s)
+        message = self._receive() if ready else None
+        if not message or not message.get("ready"):
+            try:
+                exited = self.process.wait(1.0) if message is None else None  # its end of the socket closed
+            except subprocess.TimeoutExpired:
+                exited = None
+            self.process.kill()
+            self.process.wait()
+            os.set_blocking(self.process.stderr.fileno(), True)
+            self.stderr.extend(self.process.stderr.read().decode("utf-8", "replace").splitlines())
+            what = (f"exited with status {exited} before it had loaded" if exited is not None
+                    else f"did not load within {timeout_s:g} s")
+            tail = f"; its stderr ends: {self.stderr_tail(3)}" if self.stderr else ""
+            raise OSError(f"the fork server ({shlex.join(command)}) {what}{tail}")
+        self.ready_at = time.monotonic()
+
+    def spawn(self, argv: Sequence[str]) -> ForkedProcess:
+        """Fork a vehicle running ``concord sitl ARGV``; its stdout and stderr are pipes to us."""
+        out_r, out_w = os.pipe()
+        err_r, err_w = os.pipe()
+        ident = next(self._ids)
+        try:
+            with self._lock:
+                socket.send_fds(self.sock, [json.dumps({"spawn": ident, "argv": list(argv)}).encode()],
+                                [out_w, err_w])
+        finally:
+            os.close(out_w)
+            os.close(err_w)
+        deadline = time.monotonic() + 10.0
+        while True:
+            reply = self._reply(ident)
+            if reply is not None:
+                break
+            if self.gone or time.monotonic() > deadline:
+                os.close(out_r)
+                os.close(err_r)
+                raise OSError("the fork server did not answer")
+            self.pump(0.05)
+        if "pid" not in reply:
+            os.close(out_r)
+            os.close(err_r)
+            raise OSError(f"the fork server could not fork: {reply.get('error')}")
+        child = ForkedProcess(self, int(reply["pid"]), open(out_r, "rb", buffering=0), open(err_r, "rb", buffering=0))
+        with self._lock:
+            self._forked[child.pid] = child
+        return child
+
+    def _reply(self, ident: int) -> dict | None:
+        with self._lock:
+            for reply in self._replies:
+                if reply.get("spawned") == ident:
+                    self._replies.remove(reply)
+                    return reply
+        return None
+
+    def _receive(self) -> dict | None:
+        """One message, or None at the socket's end."""
+        try:
+            data = self.sock.recv(1 << 16)
+        except (BlockingIOError, InterruptedError):
+            return {}
+        except OSError:
+            data = b""
+        if not data:
+            self.gone = True
+            return None
+        try:
+            return json.loads(data)
+        except ValueError:
+            return {}
+
+    def pump(self, timeout_s: float = 0.0) -> None:
+        """Take in what the server said (children's ends, answers), waiting at most ``timeout_s``."""
+        with self._lock:
+            if self.gone or self.sock is None:
+                return
+            ready, _, _ = select.select([self.sock], [], [], timeout_s)
+            while ready:
+                message = self._receive()
+                if message is None:
+                    return
+                if "exited" in message:
+                    child = self._forked.pop(int(message["exited"]), None)
+                    if child is not None:
+                        child.returncode = int(message["status"])
+                elif "spawned" in message:
+                    self._replies.append(message)
+                ready, _, _ = select.select([self.sock], [], [], 0)
+
+    def close(self, timeout_s: float) -> None:
+        """Close its socket, so it ends, and wait for it (SIGKILL after ``timeout_s``)."""
+        with self._lock:
+            if self.sock is not None:
+                self.sock.close()
+            self.gone = True
+        if self.process is None:
+            return
+        try:
+            self.process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            _signal(self.process, signal.SIGKILL)
+            try:
+                self.process.wait(5.0)
+            except subprocess.TimeoutExpired:
+                pass
+
+
 class _Spawner:
     """One long-lived thread that forks every vehicle process.
 
@@ -822,6 +1031,10 @@ class Fleet:
         after the fleet was ready; the others keep running.
     env
         Extra environment variables for the vehicles (on top of :func:`child_environment`).
+    fork_server
+        Fork the vehicles from one :class:`ForkServer` that has imported and compiled what
+        they run, instead of starting each one's interpreter (they are ready in
+        milliseconds and share those pages). Default: with the default command on Linux.
 
     Use as a context manager (``with Fleet(spec) as fleet:`` starts, and stops on
     leaving), or call :meth:`start` and :meth:`stop`.
@@ -837,9 +1050,14 @@ class Fleet:
         on_exit: Callable[[Vehicle], None] | None = None,
         env: Mapping[str, str] | None = None,
         world_command: Sequence[str] | None = None,
+        fork_server: bool | None = None,
     ) -> None:
         self.spec = spec
+        if fork_server is None:
+            fork_server = command is None and not os.environ.get(COMMAND_ENV, "").strip() and _can_fork()
         self.command = list(command) if command is not None else default_command()
+        #: the fork server the vehicles come from (made at :meth:`start`), if forked
+        self.fork_server: ForkServer | None = ForkServer() if fork_server else None
         #: the world's program prefix (``python -m concord world``), for a plan in lockstep
         self.world_command = list(world_command) if world_command is not None else default_world_command()
         self.ready_timeout_s = ready_timeout_s if ready_timeout_s is not None else default_ready_timeout_s(len(spec))
@@ -923,8 +1141,18 @@ class Fleet:
         """Fork every vehicle (on the spawner thread) and register its pipes."""
         hook = _death_signal_hook()
         self._selector = selectors.DefaultSelector()
+        server = self.fork_server
+        if server is not None:
+            server.start(default_fork_server_command(), env, hook, self.ready_timeout_s)
+            self._selector.register(server.process.stderr, selectors.EVENT_READ, (server, server.stderr, bytearray()))
         for v in self._children:
             v.started_at = time.monotonic()
+            if server is not None and v is not self.world:
+                v.process = server.spawn(v.spec.argv())
+                for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
+                    os.set_blocking(stream.fileno(), False)
+                    self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
+                continue
             program = self.world_command if v is self.world else self.command
             v.process = subprocess.Popen(
                 [*program, *v.spec.argv()],
@@ -1080,18 +1308,28 @@ class Fleet:
                 v.process.wait(5.0)
             except subprocess.TimeoutExpired:  # unkillable (D state): nothing more to do
                 pass
+        if self.fork_server is not None:  # after its children: it reports their ends
+            self.fork_server.close(self.stop_timeout_s)
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(2.0)
+        if self.fork_server is not None and self.fork_server.process is not None:
+            started.append(self.fork_server)
         for v in started:
             for stream in (v.process.stdout, v.process.stderr):
                 try:
-                    stream.close()
+                    if stream is not None:
+                        stream.close()
                 except OSError:
                     pass
         if self._selector is not None:
             self._selector.close()
         self._stopped = True
         _RUNNING.discard(self)
+
+
+def _can_fork() -> bool:
+    """Whether vehicles can come from a fork server here (Linux: fork and SCM_RIGHTS)."""
+    return sys.platform.startswith("linux") and hasattr(socket, "send_fds") and hasattr(socket, "SOCK_SEQPACKET")
 
 
 def _signal(process: subprocess.Popen, sig: int) -> None:
@@ -1135,6 +1373,7 @@ __all__ = [
     "FleetError",
     "FleetSpec",
     "FleetStartError",
+    "ForkServer",
     "FREE",
     "FREE_PORT_RANGE",
     "PortChoice",

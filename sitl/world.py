@@ -40,6 +40,7 @@ from sitl.process import _error, _strict, say, serve
 PROG = "concord world"
 MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)
 MAX_DATAGRAMS = 4096  #: datagrams read per pass at most
+MAX_DATAGRAM_BYTES = 8192  #: frames for one participant are sent together, up to this much a datagram
 PROGRESS_S = 5.0
 
 
@@ -114,6 +115,18 @@ def _separate(xy):
     from sitl.robot import separate
 
     return separate(xy)
+
+
+def batched(frames: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:
+    """``frames`` joined, in order, into datagrams of at most ``limit`` bytes (a frame
+    longer than that alone)."""
+    out: list[bytes] = []
+    for frame in frames:
+        if out and len(out[-1]) + len(frame) <= limit:
+            out[-1] += frame
+        else:
+            out.append(frame)
+    return out
 
 
 def hand(lockstep: Lockstep, item, wall_s: float) -> bool:
@@ -191,14 +204,17 @@ class World:
                         continue
                     for item in codec.parse(data):
                         self._take(item, address, now)
+            outgoing: dict[tuple[str, int], list[bytes]] = {}
             for item in lockstep.poll(wall()):
                 address = self.addresses.get(item.target)
-                if address is None:
-                    continue
-                try:
-                    sock.sendto(codec.pack(item), address)
-                except OSError:
-                    self.send_errors += 1
+                if address is not None:
+                    outgoing.setdefault(address, []).append(codec.pack(item))
+            for address, frames in outgoing.items():  # the station's states and grant: a few datagrams, not one each
+                for datagram in batched(frames):
+                    try:
+                        sock.sendto(datagram, address)
+                    except OSError:
+                        self.send_errors += 1
             for event in lockstep.events[said:]:
                 say(f"{PROG}: t = {to_s(event.time_us):.2f} s: {event.kind}"
                             + (f": {event.detail}" if event.detail else ""))

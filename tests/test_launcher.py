@@ -6,6 +6,7 @@ last ones start real `concord sitl` processes on loopback when that command exis
 
 import dataclasses
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -443,6 +444,62 @@ def test_no_orphans_when_the_launcher_is_killed_or_exits(fake_env, how):
         launcher.kill()
     launcher.wait(10)
     assert all_gone(pids, 5.0), [p for p in pids if not gone(p)]
+
+
+# --- the fork server -------------------------------------------------------------
+
+
+def _parent(pid: int) -> int:
+    return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+
+
+@pytest.mark.timeout(60)
+def test_real_vehicles_are_forked_from_one_server_and_their_ends_are_reported():
+    """With the default command the vehicles come from the fork server: its children,
+    each in its own process group; one killed is reported with its signal, the rest
+    run on; stopping the fleet ends them and the server."""
+    died = []
+    spec = FleetSpec.from_counts(1, 2, gcs_port="free", api_ports="free")
+    with Fleet(spec, on_exit=died.append) as fleet:
+        server = fleet.fork_server
+        assert server is not None and server.running
+        pids = [v.pid for v in fleet.vehicles]
+        assert all(_parent(p) == server.pid and os.getpgid(p) == p for p in pids)
+        assert all(v.ready_line.startswith("concord sitl ") for v in fleet.vehicles)
+        titles = [Path(f"/proc/{p}/cmdline").read_bytes().decode() for p in pids]  # what ps and pgrep show
+        assert all(f" -m concord sitl {v.kind} --instance={v.instance} --sysid={v.sysid} " in t
+                   for v, t in zip(fleet.vehicles, titles)), titles
+        os.kill(pids[1], signal.SIGKILL)
+        deadline = time.monotonic() + 5
+        while not died and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert [v.sysid for v in died] == [2] and died[0].returncode == -signal.SIGKILL
+        assert [v.sysid for v in fleet.running] == [1, 3]
+    assert all_gone(pids + [server.pid], 5.0)
+    assert [v.returncode for v in fleet.vehicles] == [0, -signal.SIGKILL, 0]  # the others stopped on SIGTERM
+
+
+@pytest.mark.timeout(60)
+def test_no_forked_vehicle_outlives_a_launcher_killed_outright():
+    script = LAUNCHER.replace("command=sys.argv[1:]", "").replace(
+        'print(" ".join(str(v.pid) for v in fleet.vehicles), flush=True)',
+        'print(" ".join(str(v.pid) for v in [*fleet.vehicles, fleet.fork_server]), flush=True)')
+    script = script.replace("FleetSpec.from_counts(3, 2)", "FleetSpec.from_counts(1, 1, gcs_port='free', api_ports='free')")
+    launcher = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=ROOT)
+    pids = [int(p) for p in launcher.stdout.readline().split()]
+    assert len(pids) == 3 and not any(gone(p) for p in pids)
+    launcher.kill()
+    launcher.wait(10)
+    assert all_gone(pids, 5.0), [p for p in pids if not gone(p)]
+
+
+def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
+    monkeypatch.setattr("gcs.launcher.default_fork_server_command",
+                        lambda: [sys.executable, "-c", "import sys; sys.exit('no vehicle code here')"])
+    fleet = Fleet(FleetSpec.from_counts(0, 1, gcs_port="free", api_ports="free"), ready_timeout_s=5)
+    with pytest.raises(FleetStartError, match="fork server"):
+        fleet.start()
+    assert fleet.running == []
 
 
 # --- concord fleet up ---------------------------------------------------------------

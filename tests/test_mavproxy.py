@@ -129,8 +129,9 @@ def vehicle_mode(api, name: str, timeout_s: float = 5.0):
 
 
 @pytest.mark.timeout(90)
-def test_mavproxy_sees_mode_changes_modes_arms_and_reads_and_sets_parameters(sitl_vehicle, mavproxy):
-    vehicle = sitl_vehicle("quad", speedup=2.0)
+@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+def test_mavproxy_sees_mode_changes_modes_arms_and_reads_and_sets_parameters(sitl_vehicle, mavproxy, lockstep):
+    vehicle = sitl_vehicle("quad", speedup=2.0, lockstep=lockstep)
     api = connect(vehicle.api_client_url)  # the independent witness
     mp = mavproxy(vehicle.gcs_client_url, load=("mavproxy_px4modes",))
     # it finds the vehicle, knows it is PX4 (the prompt is the mode's name) and fetches parameters

@@ -64,3 +64,17 @@ def test_garbage_and_other_messages_are_counted_not_raised():
     heartbeat = M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(M.MAVLink(None, 255, 190))
     assert codec.parse(b"\x00\xfd\xff garbage") == [] and codec.parse(heartbeat) == []
     assert codec.refused.get("HEARTBEAT") == 1 and sum(codec.refused.values()) >= 2
+
+
+def test_frames_for_one_participant_travel_together_in_order():
+    """The world sends a station its states and its grant in a few datagrams, not one each."""
+    from sitl.world import batched
+
+    codec = WorldCodec(255)
+    frames = [codec.pack(WorldState(200, i, ROVER, 0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)) for i in range(1, 201)]
+    frames.append(codec.pack(Grant(200, 0, 0, states=200)))
+    datagrams = batched(frames, limit=8192)
+    assert 1 < len(datagrams) < 5 and all(len(d) <= 8192 for d in datagrams)
+    items = [item for d in datagrams for item in WorldCodec(1).parse(d)]
+    assert [getattr(i, "sysid", None) for i in items[:-1]] == list(range(1, 201)) and isinstance(items[-1], Grant)
+    assert batched([b"x" * 10000], limit=8192) == [b"x" * 10000]
