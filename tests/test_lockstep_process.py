@@ -117,7 +117,9 @@ def test_the_same_summary_on_one_core(reference, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_a_vehicle_paused_for_less_than_the_timeout_changes_nothing(reference, tmp_path):
-    proc, gcs_port = start(tmp_path, "paused")
+    """At 2x (so with the runs at max and 10x, the lockstep test of ArduPilot's maintainers:
+    the same result at every speedup), robot 2 SIGSTOPped for 1 s, then SIGCONT."""
+    proc, gcs_port = start(tmp_path, "paused", "2")
     wait_for_running(proc)
     pid = vehicle_pid(gcs_port, 2)
     os.kill(pid, signal.SIGSTOP)

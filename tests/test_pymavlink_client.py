@@ -287,11 +287,12 @@ def signed(msg, key: bytes, link_id: int = 3) -> bytes:
 
 
 @pytest.mark.timeout(60)
-def test_signing_unsigned_arm_does_nothing_signed_arm_works(sitl_vehicle, tmp_path):
+@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+def test_signing_unsigned_arm_does_nothing_signed_arm_works(sitl_vehicle, tmp_path, lockstep):
     key = bytes(range(1, 33))
     key_file = tmp_path / "signing.key"
     key_file.write_text(key.hex() + "\n")
-    vehicle = sitl_vehicle("quad", speedup=2.0, signing_key=key_file)
+    vehicle = sitl_vehicle("quad", speedup=2.0, signing_key=key_file, lockstep=lockstep)
     conn = connect(vehicle.gcs_client_url)  # the vehicle's heartbeats (signed) come through
     hb = conn.messages["HEARTBEAT"]
     assert hb.get_header().incompat_flags & mavutil.mavlink.MAVLINK_IFLAG_SIGNED, "the vehicle signs what it sends"
