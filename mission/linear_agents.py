@@ -28,6 +28,10 @@ class QballX4:
     thrust_gain_n: float = 120.0  #: K_m (5.12)
     yaw_gain_nm: float = 4.0  #: K_n (5.13)
     actuator_bandwidth_rps: float = 15.0  #: ω (5.12)
+    #: the carbon-fibre cage round the crossbeam and its 10-inch propellers (Section 2.1),
+    #: as a disc on the floor. The thesis gives no size: ours is 2 (l + 0.127 m), the
+    #: propellers' reach, with a few centimetres of cage
+    cage_diameter_m: float = 0.7
 
 
 @dataclass(frozen=True)

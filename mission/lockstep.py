@@ -56,15 +56,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mission.linear_agents import Qbot
-from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, ROLES, ROVER, Grant, Join, Reached, WorldState
+from mission.linear_agents import QballX4, Qbot
+from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROLES, ROVER, Grant, Join, Reached, WorldState
 
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
 DEFAULT_MAX_STEP_US = 100_000  #: the longest grant, us, when no two robots can meet within it
 DEFAULT_TIMEOUT_S = 2.0  #: wall seconds a participant may take to report before it is dropped
 RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
 
-Resolve = Callable[[np.ndarray], np.ndarray]
+FLOOR_CONTACT_M = 0.1  #: a quadrotor lower than this is on the floor: its cage meets the robots
+Resolve = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -125,15 +126,17 @@ class Lockstep:
     timeout_s
         Wall seconds after which a participant that has not reported is dropped.
     resolve
-        Contacts: (N, 2) robot centres → (N, 2) centres that do not overlap; None: no
-        contacts.
+        Contacts: (N, 2) disc centres and their (N,) diameters → (N, 2) centres that do
+        not overlap; None: no contacts.
     robot
         The robots' size and wheel limit (:class:`mission.linear_agents.Qbot`).
+    quad
+        The quadrotors' cage (:class:`mission.linear_agents.QballX4`), a disc while on the floor.
     """
 
     def __init__(self, expected: int = 0, speedup: float | None = 1.0, step_us: int = DEFAULT_STEP_US,
                  timeout_s: float = DEFAULT_TIMEOUT_S, resolve: Resolve | None = None,
-                 max_step_us: int | None = DEFAULT_MAX_STEP_US, robot=Qbot()) -> None:
+                 max_step_us: int | None = DEFAULT_MAX_STEP_US, robot=Qbot(), quad=QballX4()) -> None:
         if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
             raise ValueError("speedup must be a positive number or None")
         if step_us < 1 or timeout_s <= 0 or expected < 0:
@@ -141,7 +144,7 @@ class Lockstep:
         self.expected, self.speedup, self.step_us = int(expected), speedup, int(step_us)
         #: the longest grant, a whole number of steps
         self.max_step_us = self.step_us * max(1, int(max_step_us) // self.step_us if max_step_us else 1)
-        self.robot = robot
+        self.robot, self.quad = robot, quad
         self.timeout_s, self.resolve = float(timeout_s), resolve
         self.participants: dict[int, Participant] = {}
         self.time_us = 0  #: the boundary the world is at
@@ -281,18 +284,26 @@ class Lockstep:
         self.next_us = min([self.time_us + self._step(), *asked])
         self._enter("pacing", wall_s)
 
+    def _discs(self, vehicles) -> tuple[list[Participant], np.ndarray]:
+        """The vehicles that are discs on the floor — robots, and quadrotors below
+        :data:`FLOOR_CONTACT_M` (above it they pass over) — and their diameters."""
+        discs = [p for p in vehicles if p.role == ROVER or (p.role == QUAD and p.z < FLOOR_CONTACT_M)]
+        sizes = [self.robot.diameter_m if p.role == ROVER else self.quad.cage_diameter_m for p in discs]
+        return discs, np.array(sizes)
+
     def _step(self) -> int:
-        """The next grant's length: ``step_us`` while two robots could meet within a longer
-        one, else the longest whole number of ``step_us`` up to ``max_step_us`` in which the
-        closest two cannot close their gap (both at the wheel limit, head on)."""
+        """The next grant's length: ``step_us`` while two discs on the floor could meet
+        within a longer one, else the longest whole number of ``step_us`` up to
+        ``max_step_us`` in which the closest two cannot close their gap (both at the
+        robots' wheel limit, head on)."""
         if self.max_step_us == self.step_us:
             return self.step_us
-        robots = [p for p in self.participants.values() if p.active and p.role == ROVER]
-        if len(robots) < 2:
+        discs, sizes = self._discs(p for p in self.participants.values() if p.active)
+        if len(discs) < 2:
             return self.max_step_us
-        xy = np.array([[p.x, p.y] for p in robots])
-        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
-        gap = float(d[np.triu_indices(len(robots), 1)].min()) - self.robot.diameter_m
+        xy = np.array([[p.x, p.y] for p in discs])
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) - 0.5 * (sizes[:, None] + sizes[None])
+        gap = float(d[np.triu_indices(len(discs), 1)].min())
         closing_us = gap / (2.0 * self.robot.max_wheel_speed_mps) * 1e6
         whole = int(closing_us // self.step_us) * self.step_us
         return max(self.step_us, min(self.max_step_us, whole))
@@ -326,15 +337,16 @@ class Lockstep:
         self._enter("vehicles", wall_s)
 
     def _contacts(self, vehicles: list[Participant]) -> None:
-        """Robots are discs that cannot overlap: resolve them at the boundary; the
-        corrections go out with the next grants. Quadrotors pass over them."""
+        """Robots, and quadrotors on the floor, are discs that cannot overlap: resolve
+        them at the boundary; the corrections go out with the next grants. Quadrotors in
+        the air pass over them."""
         if self.resolve is None:
             return
-        discs = [p for p in vehicles if p.role == ROVER]
+        discs, sizes = self._discs(vehicles)
         if len(discs) < 2:
             return
         xy = np.array([[p.x, p.y] for p in discs])
-        moved = self.resolve(xy)
+        moved = self.resolve(xy, sizes)
         for p, (x, y), (x0, y0) in zip(discs, moved, xy):
             if x != x0 or y != y0:
                 p.x, p.y = float(x), float(y)

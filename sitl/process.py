@@ -20,7 +20,8 @@ With ``--world`` the vehicle runs in that world's lockstep (:mod:`mission.lockst
 :meth:`Vehicle._run_lockstep`): it joins, and then runs only as far as each grant says,
 its steps back to back with no wall clock (:class:`~sitl.clock.GrantedClock`); what
 came in on its links is handled at the grant's start, once the ground station's
-datagrams the grant counts are in; a robot takes the world's contact correction there.
+datagrams the grant counts are in; a robot (or a quadrotor on the floor) takes the
+world's contact correction there.
 ``--speedup`` then only scales the mission-transfer time-outs of outside clients.
 
 Free-running, the loop: a :class:`~sitl.clock.SimClock` paces the autopilot's fixed control tick at
@@ -436,8 +437,8 @@ class Vehicle:
             self.station_taken = max(self.station_taken, grant.expect)
         inbox[:] = kept
         clock.catch_up(grant.time_us)
-        if self.kind == "rover" and math.isfinite(grant.x) and math.isfinite(grant.y):
-            ap.vehicle.pose[0, 0], ap.vehicle.pose[0, 1] = grant.x, grant.y
+        if math.isfinite(grant.x) and math.isfinite(grant.y):  # a robot, or a quadrotor on the floor, bumped
+            ap.vehicle.pushed_to(grant.x, grant.y)
         t_start = to_s(grant.time_us)
         for index, data, _ in taken:
             self.face.receive(index, data, t_start)

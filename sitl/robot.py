@@ -482,16 +482,20 @@ class RotateMoveStop(RotateRun):
 # --- Bumpers ----------------------------------------------------------------------------
 
 
+COINCIDENT_M = 1e-9  #: centres closer than this are pushed apart along +x
+
+
 def separate(
     positions: np.ndarray,
-    diameter_m: float = Qbot().diameter_m,
+    diameter_m: float | np.ndarray = Qbot().diameter_m,
     tol_m: float = 1e-5,
     max_sweeps: int = 200,
 ) -> np.ndarray:
     """Push overlapping discs apart: the stand-in for the Qbots' bumpers.
 
-    Every pair closer than ``diameter_m`` is pushed apart along the line of centres,
-    each disc by half the overlap (coincident centres along +x), all pairs at once;
+    Every pair closer than its discs' mean diameter is pushed apart along the line of centres,
+    each disc by half the overlap (coincident centres, closer than :data:`COINCIDENT_M`,
+    along +x), all pairs at once;
     sweeps repeat until no pair overlaps by more than ``tol_m``. Only positions move,
     so pushed robots keep their headings; there is no momentum and no friction: a robot
     driving into one at rest pushes both on at half its speed, and robots that meet
@@ -503,7 +507,8 @@ def separate(
     positions
         (N, 2) disc centres, m.
     diameter_m
-        Disc diameter, m.
+        Disc diameter, m: one for all, or (N,) one each (a quadrotor's cage on the floor
+        among the robots).
     tol_m
         Overlap left allowed, m.
     max_sweeps
@@ -520,14 +525,16 @@ def separate(
     from scipy.sparse import csr_matrix  # here: a lone robot's process never needs scipy
     from scipy.spatial import cKDTree
 
-    margin = 0.1 * diameter_m
+    sizes = np.broadcast_to(np.asarray(diameter_m, dtype=float), (n,))
+    largest = float(sizes.max())
     for _ in range(n):
-        pairs = cKDTree(p).query_pairs(diameter_m + margin, output_type="ndarray")
+        pairs = cKDTree(p).query_pairs(1.1 * largest, output_type="ndarray")
+        contact = 0.5 * (sizes[pairs[:, 0]] + sizes[pairs[:, 1]])
         incidence = None
         for _ in range(max_sweeps):
             delta = p[pairs[:, 1]] - p[pairs[:, 0]]
             dist = np.hypot(delta[:, 0], delta[:, 1])
-            overlap = diameter_m - dist
+            overlap = contact - dist
             if not len(pairs) or overlap.max() <= tol_m:
                 break
             if incidence is None:
@@ -535,7 +542,7 @@ def separate(
                 columns = np.tile(np.arange(len(pairs)), 2)
                 signs = np.repeat([-1.0, 1.0], len(pairs))
                 incidence = csr_matrix((signs, (pairs.T.ravel(), columns)), shape=(n, len(pairs)))
-            same = dist == 0.0
+            same = dist < COINCIDENT_M  # no direction to push along (a subnormal one overflows): along +x
             delta[same], dist[same] = (1.0, 0.0), 1.0
             p += incidence @ (delta * (0.5 * np.maximum(overlap, 0.0) / dist)[:, None])
         if incidence is None:

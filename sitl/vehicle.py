@@ -65,6 +65,10 @@ class QuadVehicle:
         """Motors at 5 % duty (disarmed, or sitting on the floor)."""
         self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[2])
 
+    def pushed_to(self, x: float, y: float) -> None:
+        """Its frame moved on the floor to (x, y) by a robot it met (the world's contacts)."""
+        self.plant.x[0, 0], self.plant.x[0, 1] = x, y
+
     def step(self, t_s: float) -> None:
         """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
         self.meas = self.sensors.measure(t_s, self.plant)
@@ -137,6 +141,10 @@ class RoverVehicle:
         self.config = config
         self.scheme: RotateRun = RotateMoveStop(1, config)
         self._goal: tuple[float, float, float] | None = None
+
+    def pushed_to(self, x: float, y: float) -> None:
+        """Its centre moved to (x, y) by the bumpers (the world's contacts); the heading stays."""
+        self.pose[0, 0], self.pose[0, 1] = x, y
 
     def use(self, scheme: RotateRun) -> None:
         """Hand the wheels to ``scheme`` (a consensus mission's Rotate&Run)."""

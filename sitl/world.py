@@ -9,8 +9,8 @@ It listens on one UDP socket (default ``udpin:127.0.0.1:4560``, PX4 SITL's simul
 port) for the Concord dialect's world messages (:mod:`mission.dialect.world`); vehicles
 join it with ``concord sitl ... --world udpout:HOST:PORT`` and the ground station with
 ``concord up``/``concord gcs``. The barrier, the pace and the drop-outs are
-:class:`mission.lockstep.Lockstep`'s; the robots' contacts are resolved with
-:func:`sitl.robot.separate`, the bumpers of the in-process fleet. Nothing but the pace
+:class:`mission.lockstep.Lockstep`'s; the contacts of the robots (and of quadrotors on the
+floor) are resolved with :func:`sitl.robot.separate`, the bumpers of the in-process fleet. Nothing but the pace
 reads the wall clock. Participants are told apart by system id; what the world sends
 goes to the address each one last spoke from, so a world and its vehicles may be on
 different hosts.
@@ -109,12 +109,12 @@ def add_parser(commands) -> argparse.ArgumentParser:
     return parser
 
 
-def _separate(xy):
+def _separate(xy, diameters):
     """:func:`sitl.robot.separate`, imported at the first contact check (scipy's k-d tree
     costs a second of start-up that the ready line need not wait for)."""
     from sitl.robot import separate
 
-    return separate(xy)
+    return separate(xy, diameters)
 
 
 def batched(frames: list[bytes], limit: int = MAX_DATAGRAM_BYTES) -> list[bytes]:

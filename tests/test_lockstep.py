@@ -9,7 +9,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
-from mission.lockstep import Lockstep
+from mission.linear_agents import QballX4, Qbot
+from mission.lockstep import FLOOR_CONTACT_M, Lockstep
 from sitl.robot import separate
 
 
@@ -102,13 +103,28 @@ def test_without_a_ground_station_a_vehicle_takes_whatever_came_on_its_gcs_link(
 
 
 def test_robots_are_pushed_apart_at_the_boundary_and_told_where_they_are():
-    ls = Lockstep(expected=3, speedup=None, resolve=separate)
-    for i, x in ((1, 0.0), (2, 0.1), (3, 0.05)):
-        ls.join(Join(i, ROVER if i < 3 else QUAD, 0, x, 0.0), 0.0)
+    ls = Lockstep(expected=2, speedup=None, resolve=separate)
+    for i, x in ((1, 0.0), (2, 0.1)):
+        ls.join(Join(i, ROVER, 0, x, 0.0), 0.0)
     grants = {g.target: g for g in ls.poll(0.0)}
     x1, x2 = grants[1].x, grants[2].x
     assert abs(abs(x2 - x1) - 0.34) < 1e-4 and grants[1].y == grants[2].y == 0.0
-    assert math.isnan(grants[3].x)  # a quadrotor passes over them
+
+
+def test_a_quadrotor_on_the_floor_is_its_cage_and_one_in_the_air_passes_over():
+    """Below FLOOR_CONTACT_M a quadrotor is a disc its cage wide (QballX4.cage_diameter_m)
+    that robots bump into; above it, it passes over them."""
+    ls = Lockstep(expected=2, speedup=None, resolve=separate)
+    ls.join(Join(1, ROVER, 0, 0.0, 0.0), 0.0)
+    ls.join(Join(2, QUAD, 0, 0.3, 0.0), 0.0)  # on the floor (a JOIN is at z = 0)
+    grants = {g.target: g for g in ls.poll(0.0)}
+    contact = 0.5 * (Qbot().diameter_m + QballX4().cage_diameter_m)
+    assert abs(grants[2].x - grants[1].x - contact) < 1e-4
+    end = grants[1].until_us
+    ls.reached(Reached(1, end, 0, 0.0, 0.0, 0.0), 0.0)
+    ls.reached(Reached(2, end, 0, 0.0, 0.0, FLOOR_CONTACT_M + 0.4), 0.0)  # right above the robot
+    grants = {g.target: g for g in ls.poll(0.0) if isinstance(g, Grant)}
+    assert math.isnan(grants[1].x) and math.isnan(grants[2].x)
 
 
 def test_pacing_holds_simulated_time_to_the_speedup():
@@ -167,7 +183,7 @@ def test_grants_grow_only_while_no_two_robots_can_meet_within_them(distance, max
     ls = Lockstep(expected=3, speedup=None, max_step_us=max_step)
     ls.join(Join(1, ROVER, 0, 0.0, 0.0), 0.0)
     ls.join(Join(2, ROVER, 0, distance, 0.0), 0.0)
-    ls.join(Join(3, QUAD, 0, 0.1, 0.0), 0.0)  # a quadrotor near them changes nothing
+    ls.join(Join(3, QUAD, 0, 100.0, 0.0), 0.0)  # a quadrotor on the floor far from them changes nothing
     (grant, *_) = ls.poll(0.0)
     step = grant.until_us - grant.time_us
     assert 20_000 <= step <= max(max_step, 20_000) and step % 20_000 == 0

@@ -533,6 +533,16 @@ def test_separate_handles_coincident_centres_and_leaves_its_input():
     np.testing.assert_allclose(separate(np.array([[0.0, 0.0], [1.0, 0.0]])), [[0.0, 0.0], [1.0, 0.0]])
 
 
+@given(st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1), st.sampled_from([0.34, 0.7])), min_size=2, max_size=12))
+@example([(0.0, 0.0, 0.34), (0.0, 2.225073858507e-311, 0.34)])  # a subnormal apart: once pushed by inf
+def test_discs_of_two_sizes_end_apart_by_their_mean_diameter(discs):
+    """Robots and a quadrotor's cage on the floor: every pair ends at least (d_i + d_j) / 2 apart."""
+    xy, sizes = np.array([d[:2] for d in discs]), np.array([d[2] for d in discs])
+    out = separate(xy, sizes)
+    gaps = np.linalg.norm(out[:, None] - out[None], axis=-1) - 0.5 * (sizes[:, None] + sizes[None])
+    assert gaps[np.triu_indices(len(xy), 1)].min() >= -1e-4
+
+
 @pytest.mark.parametrize("n", [6, 30])
 def test_a_crowd_driving_to_one_point_ends_touching_without_overlap(n):
     rng = np.random.default_rng(n)

@@ -28,9 +28,9 @@ def test_a_run_is_a_function_of_the_mission():
     assert a["min_robot_separation_m"] >= 0.32  # the world's contacts
 
 
-def _vehicle():
-    """A rover in lockstep with in-memory links; what it sends the world is kept."""
-    args = add_arguments(argparse.ArgumentParser()).parse_args(["rover", "--world", "udpout:127.0.0.1:4560"])
+def _vehicle(kind: str = "rover"):
+    """A vehicle in lockstep with in-memory links; what it sends the world is kept."""
+    args = add_arguments(argparse.ArgumentParser()).parse_args([kind, "--world", "udpout:127.0.0.1:4560"])
     sent: list[bytes] = []
     vehicle = Vehicle(args, links=([MemoryLink("GCS", lambda data: None)], MemoryLink("world", sent.append)))
     vehicle.start_lockstep()
@@ -87,3 +87,12 @@ def test_ideal_and_batched_exclude_each_other(capsys):
     with pytest.raises(SystemExit) as exit_info:
         main(["mission", "simulate", str(EXAMPLES / "ch3-first-order.toml"), "--ideal", "--batched"])
     assert exit_info.value.code == 2 and "not allowed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("kind", ["rover", "quad"])
+def test_a_vehicle_the_world_pushed_is_where_the_contact_left_it(kind):
+    """A robot, or a quadrotor on the floor (its cage), bumped at a boundary runs on from there."""
+    vehicle = _vehicle(kind)
+    codec = WorldCodec(1)
+    reached = codec.parse(vehicle.run_grant(Grant(1, 0, 20_000, x=0.8, y=-0.4, expect=EVERY_DATAGRAM), []))[0]
+    assert (reached.x, reached.y) == pytest.approx((0.8, -0.4), abs=0.01)  # at rest, disarmed: it stays

@@ -134,8 +134,9 @@ class Grant:
     """The world lets a participant run from ``time_us`` to ``until_us``: CONCORD_TIME_GRANT.
 
     To a vehicle: take the first ``expect`` datagrams of the ground station (all that
-    came, :data:`EVERY_DATAGRAM`, while none takes part) and, for a robot, the position (x, y) its contacts left it at ``time_us`` (NaN: unchanged), then
-    run. To the ground station (``until_us`` = ``time_us``): act at ``time_us`` on the
+    came, :data:`EVERY_DATAGRAM`, while none takes part) and, for a robot or a
+    quadrotor on the floor, the position (x, y) its contacts left it at ``time_us``
+    (NaN: unchanged), then run. To the ground station (``until_us`` = ``time_us``): act at ``time_us`` on the
     ``states`` CONCORD_WORLD_STATE just sent."""
 
     target: int
