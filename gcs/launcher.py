@@ -800,6 +800,7 @@ class ForkServer(ChildProcess):
         self._ids = itertools.count()
 
     def describe(self) -> str:
+        """``the fork server (pid 1234)``, for messages."""
         return f"the fork server (pid {self.pid})"
 
     def start(self, command: Sequence[str], env: Mapping[str, str], preexec_fn, timeout_s: float) -> None:

@@ -151,6 +151,7 @@ def serve(sock: socket.socket) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Load, then serve the launcher on the socket ``--fd`` until it closes; exit status 0."""
     parser = argparse.ArgumentParser(prog="python -m sitl.forkserver", description=__doc__.splitlines()[0])
     parser.add_argument("--fd", type=int, required=True, help="the inherited SOCK_SEQPACKET socket")
     args = parser.parse_args(argv)
