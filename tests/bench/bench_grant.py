@@ -1,0 +1,63 @@
+"""Benchmark: one vehicle's own compute, grant by grant with no sockets (prints numbers).
+
+    .venv/bin/python -m tests.bench.bench_grant [--seconds 10] [--profile]
+
+A quadrotor and a robot, each a :class:`sitl.process.Vehicle` on in-memory links
+(:class:`sitl.link.MemoryLink`, both MAVLink links streaming), on the ground and
+disarmed, run through :meth:`Vehicle.run_grant` in 100 ms grants: the simulated seconds
+per wall second of the vehicle code alone. Set beside ``bench_lockstep``'s lone quad
+(the same vehicle as a process in a world) it splits the vehicle's cost from the
+transport's. ``--profile`` prints the quadrotor's top functions by own time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import pstats
+import time
+
+from mission.dialect.world import EVERY_DATAGRAM, Grant
+from sitl.link import MemoryLink
+from sitl.process import Vehicle, add_arguments
+
+GRANT_US = 100_000
+
+
+def vehicle(kind: str) -> Vehicle:
+    args = add_arguments(argparse.ArgumentParser()).parse_args([kind, "--world", "udpout:127.0.0.1:4560"])
+    links = [MemoryLink("GCS", lambda data: None), MemoryLink("API", lambda data: None)]
+    v = Vehicle(args, links=(links, MemoryLink("world", lambda data: None)))
+    v.face.warm_up()
+    v.start_lockstep()
+    return v
+
+
+def run(v: Vehicle, seconds: float) -> None:
+    t = v.clock.now_us
+    for _ in range(round(seconds * 1e6 / GRANT_US)):
+        v.run_grant(Grant(v.sysid, t, t + GRANT_US, expect=EVERY_DATAGRAM), [])
+        t += GRANT_US
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per vehicle")
+    parser.add_argument("--profile", action="store_true", help="profile the quadrotor too")
+    args = parser.parse_args()
+    for kind in ("quad", "rover"):
+        v = vehicle(kind)
+        run(v, 1.0)  # warm
+        start = time.perf_counter()
+        run(v, args.seconds)
+        wall = time.perf_counter() - start
+        print(f"{kind:5}  {args.seconds / wall:7.1f}x real time  ({wall / args.seconds * 1000:.1f} ms of wall "
+              "time per simulated second)")
+        if kind == "quad" and args.profile:
+            profile = cProfile.Profile()
+            profile.runcall(run, v, min(args.seconds, 5.0))
+            pstats.Stats(profile).sort_stats("tottime").print_stats(20)
+
+
+if __name__ == "__main__":
+    main()
