@@ -545,7 +545,8 @@ class Session:
             return 1
         if m is not None:
             self.coordinator = Coordinator(m, self.link, self.model, speedup=1.0 if self.in_lockstep
-                                           else self.speedup_number, override=self.override)
+                                           else self.speedup_number, override=self.override,
+                                           wall=time.monotonic if self.in_lockstep else None)
         self.station = Station(self.link, self.model, self.coordinator, mission=m)
         if self.in_lockstep:
             from gcs.lockstep import LockstepStation
@@ -784,7 +785,7 @@ class Session:
                        "duration_s": self.mission.duration_s, "reached": False, "time_to_consensus_s": None,
                        "conditions": [x.as_dict() for x in c.conditions], "state": c.state,
                        "mission_id": c.mission_id, "speedup": self.speedup, "override": c.override_used,
-                       "lost": sorted(c.lost)}
+                       "lost": sorted(c.lost), "outages": [dict(o) for o in c.outages]}
             if c.error:
                 summary["error"] = c.error
         summary["reached_at_s"] = c.reached_at

@@ -125,7 +125,9 @@ graph (:meth:`mission.graphs.Graph.without`), with a warning event when what rem
 no directed spanning tree, and its rounds and forwards stop. When it is heard again it
 rejoins: it is given the setup again if it lost it, and switched back to CONSENSUS if it
 left it (a vehicle that lost the ground station has gone to HOLD by its failsafe). The
-consensus criterion counts the vehicles present.
+consensus criterion counts the vehicles present. Every loss is kept in
+:attr:`Coordinator.outages` (and the summary's ``outages``): when it was lost and
+recovered, in mission time, and for how many wall seconds.
 
 Record. :meth:`record` (JSON-ready) and :meth:`run` (a :class:`CoordinatorRun`, an
 :class:`~mission.ideal.IdealRun` that ``concord mission report`` can draw) hold the times
@@ -144,7 +146,7 @@ import heapq
 import itertools
 import math
 import secrets
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -301,11 +303,15 @@ class Coordinator:
         Wall seconds without an update after which a vehicle counts as lost.
     timeouts
         Time-outs of the preparing and starting stages.
+    wall
+        The monotonic wall clock (s) for the outages' wall durations, when ``now`` is not
+        wall time (a station in a world's lockstep, whose ``now`` is simulated); None:
+        ``now`` is.
     """
 
     def __init__(self, mission: Mission, link: Any, model: Any, *, speedup: float = 1.0, override: bool = False,
                  mission_id: int | None = None, lost_after_s: float = LOST_AFTER_S,
-                 timeouts: Timeouts = Timeouts()) -> None:
+                 timeouts: Timeouts = Timeouts(), wall: Callable[[], float] | None = None) -> None:
         if not (math.isfinite(speedup) and speedup > 0):
             raise ValueError("speedup must be a positive number")
         if mission_id is None:
@@ -316,6 +322,12 @@ class Coordinator:
         self.speedup, self.override = float(speedup), bool(override)
         self.mission_id = int(mission_id)
         self.lost_after_s, self.timeouts = float(lost_after_s), timeouts
+        self._wall = wall
+        #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
+        #: (mission time; None before the start, or while it is still lost) and ``wall_s``
+        #: (wall seconds it was away; None while it is)
+        self.outages: list[dict[str, Any]] = []
+        self._lost_wall: dict[int, float] = {}
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
         self.state = "idle"
@@ -818,8 +830,15 @@ class Coordinator:
             if lost and not v.lost:
                 v.lost, changed = True, True
                 self._log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
+                self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
+                                     "wall_s": None})
+                self._lost_wall[v.sysid] = self._wall() if self._wall is not None else now
             elif not lost and v.lost:
                 v.lost, changed = False, True
+                outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
+                wall = self._wall() if self._wall is not None else now
+                outage["recovered_s"] = self.mission_time(now)
+                outage["wall_s"] = round(wall - self._lost_wall.pop(v.sysid), 3)
                 self._log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
                 self._rejoin(v, now)
         if changed:
@@ -1173,7 +1192,8 @@ class Coordinator:
 
     def summary(self) -> dict[str, Any]:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
-        ``"mavlink"``), plus ``state``, ``mission_id``, ``speedup``, ``override`` and ``lost``."""
+        ``"mavlink"``), plus ``state``, ``mission_id``, ``speedup``, ``override``, ``lost``
+        (the vehicles lost at the end) and ``outages`` (every loss, :attr:`outages`)."""
         if not self._rows["t"]:
             raise CoordinatorError("summary: nothing recorded yet (the mission has not started)")
         out = self.run().summary()
@@ -1187,6 +1207,7 @@ class Coordinator:
             "speedup": self.speedup,
             "override": self.override_used,
             "lost": sorted(self.lost),
+            "outages": [dict(o) for o in self.outages],
         })
         if self.error:
             out["error"] = self.error
@@ -1213,5 +1234,6 @@ class Coordinator:
             "samples": run.samples,
             "protocol_events": run.events,
             "broadcasts": {str(i): n for i, n in run.broadcasts.items()},
+            "outages": [dict(o) for o in self.outages],
             "events": [e.as_dict() for e in self.events],
         }

@@ -419,7 +419,13 @@ def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
     world.run_until_state("done", 60.0)
     after = [s for s in c.samples if s["sampled_s"] > back_at + 1.0]
     assert after and all(s["agents"] == [1, 2, 3, 4] for s in after)
-    assert c.summary()["reached"]
+    summary = c.summary()
+    assert summary["reached"] and summary["lost"] == []  # not lost at the end ...
+    (outage,) = summary["outages"]  # ... but the outage is on record
+    assert outage["sysid"] == 2 and cut_at < outage["lost_s"] <= cut_at + 3.5
+    assert back_at <= outage["recovered_s"] < back_at + 1.0
+    assert outage["wall_s"] == pytest.approx((outage["recovered_s"] - outage["lost_s"]) / world.speedup, abs=0.2)
+    assert c.record()["outages"] == summary["outages"]
 
 
 # --- preparing and starting: time-outs and conditions ---------------------------------------------------

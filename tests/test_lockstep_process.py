@@ -142,5 +142,7 @@ def test_a_vehicle_killed_mid_mission_is_dropped_and_the_rest_go_on(tmp_path):
     assert time.monotonic() - killed < 3.0  # the barrier's time-out (2 s) and a boundary
     code, out, err, summary, folder = finish(proc)
     assert 2 in summary["lost"]
+    (outage,) = summary["outages"]  # lost, never recovered
+    assert outage["sysid"] == 2 and outage["lost_s"] > 0 and outage["recovered_s"] is None and outage["wall_s"] is None
     log = (folder / "events.log").read_text()
     assert "vehicle 2: dropped from the world's lockstep" in log and "vehicle 2 lost" in log
