@@ -173,6 +173,8 @@ class Face:
         self._good_tel: Any = None  #: the last snapshot the autopilot gave
         self._last_home: np.ndarray | None = None
         self._statustext_id = 0
+        self._notices: list[tuple[int, str]] = []  #: what :meth:`notice` was given
+        self._noticed: set[int] = set()  #: the links something has been heard on
         self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
         self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
         self._report_t = -math.inf
@@ -339,6 +341,15 @@ class Face:
             else:
                 self.send(link, msg)
 
+    def notice(self, severity: int, text: str) -> None:
+        """A STATUSTEXT that a ground station must get even if none listens yet (a problem
+        found at start-up): sent on each link when a frame is first heard on it, and at
+        once on the links already heard."""
+        self._notices.append((severity, text))
+        for link in self.links:
+            if link.index in self._noticed:
+                self.statustext(severity, text, link)
+
     def complain(self, t_s: float, severity: int, text: str) -> None:
         """A STATUSTEXT from the face itself, rate limited (a flood of bad input must not
         become a flood of text)."""
@@ -490,6 +501,10 @@ class Face:
             return
         c["rx_frames"] += 1
         self._tel = None  # the state may have changed since the last snapshot
+        if link.index not in self._noticed:
+            self._noticed.add(link.index)
+            for severity, text in self._notices:
+                self.statustext(severity, text, link)
         handler = self._handlers.get(mid)
         if handler is None:
             if mid in CONCORD_IDS:

@@ -16,6 +16,7 @@ import math
 import os
 import struct
 import tempfile
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -78,8 +79,12 @@ class ParamStore:
     """The parameters of one vehicle, in a fixed order (PARAM_VALUE's param_index).
 
     ``state_dir`` (optional) is where they persist: ``params.json`` is read when the
-    store is made and rewritten atomically after every accepted change. Unknown names or
-    unusable values in the file are skipped (reported by :attr:`load_problems`), never fatal.
+    store is made and rewritten atomically after every accepted change. A file that does
+    not parse or holds a value its parameter refuses (NaN, a string, out of range, a
+    directory in its place) is never taken in part: it is renamed
+    ``params.json.corrupt-<UTC time>`` and the store starts on the defaults. A name it
+    does not know (a parameter of another version) is skipped. Either way
+    :attr:`load_problems` says what and why, never fatal.
     """
 
     FILE = "params.json"
@@ -95,17 +100,34 @@ class ParamStore:
 
     def _load(self) -> None:
         try:
-            saved = json.loads(self.path.read_text())
+            saved = json.loads(self.path.read_bytes())
             if not isinstance(saved, dict):
                 raise ValueError("not a JSON object")
-        except (OSError, ValueError) as error:
-            self.load_problems.append(f"{self.path}: {error}")
+            loaded = {}
+            for name, value in saved.items():
+                if name not in self.definitions:
+                    self.load_problems.append(f"{self.path}: no parameter {name!r}: skipped")
+                    continue
+                try:
+                    loaded[name] = self.definitions[name].check(value)
+                except ParamError as error:
+                    raise ValueError(error) from None
+        except (OSError, ValueError) as error:  # UnicodeDecodeError is a ValueError too
+            self._set_aside(error)
             return
-        for name, value in saved.items():
-            try:
-                self.values[name] = self._definition(name).check(value)
-            except ParamError as error:
-                self.load_problems.append(str(error))
+        self.values.update(loaded)
+
+    def _set_aside(self, why: Exception) -> None:
+        """Rename the unusable file out of the way (kept for a look) and say so."""
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        aside = self.path.with_name(f"{self.FILE}.corrupt-{stamp}")
+        try:
+            os.replace(self.path, aside)
+            where = f"renamed {aside.name}"
+        except OSError as error:
+            where = f"could not be renamed ({error.strerror or error})"
+        detail = why.strerror if isinstance(why, OSError) and why.strerror else str(why)
+        self.load_problems.append(f"{self.path}: unusable ({detail}): {where}; starting on the defaults")
 
     def _definition(self, name: str) -> ParamDef:
         if name not in self.definitions:

@@ -318,7 +318,8 @@ class Vehicle:
         self.face = Face(self.autopilot, self.sysid, self.links, names=names, signing_key=key,
                          speedup=self.speedup)
         for problem in getattr(self.autopilot.params, "load_problems", []):
-            self.face.statustext(4, f"params: {problem}"[:200])
+            print(f"{PROG} {self.kind}: {problem}", file=sys.stderr, flush=True)
+            self.face.notice(4, f"params: {problem}"[:200])  # MAV_SEVERITY_WARNING
         self.stop_reason: str | None = None
         self.autopilot_errors = 0
         self.world_joined = False  #: a world's first grant has come

@@ -51,14 +51,38 @@ def test_values_survive_a_restart_and_writes_are_atomic(tmp_path):
     assert again.load_problems == []
 
 
-def test_a_bad_state_file_is_reported_not_fatal(tmp_path):
-    (tmp_path / "params.json").write_text('{"COM_DL_LOSS_T": 1000, "GONE": 1, "MIS_TAKEOFF_ALT": 3.0}')
+@pytest.mark.parametrize("content", [
+    b'{"MIS_TAKEOFF_ALT": 3.0',  # truncated
+    b'{"MIS_TAKEOFF_ALT": NaN}',
+    b'{"MIS_TAKEOFF_ALT": "high"}',
+    b'{"MIS_TAKEOFF_ALT": 1e300}',
+    b'{"COM_DL_LOSS_T": 1000, "MIS_TAKEOFF_ALT": 3.0}',  # one value out of range: none is taken
+    bytes(range(256)) * 2,  # random bytes
+    b"[1, 2]",
+    None,  # a directory where the file should be
+], ids=["truncated", "nan", "string", "1e300", "out-of-range", "bytes", "not-an-object", "directory"])
+def test_an_unusable_state_file_is_set_aside_and_the_store_starts_on_defaults(tmp_path, content):
+    path = tmp_path / "params.json"
+    if content is None:
+        path.mkdir()
+    else:
+        path.write_bytes(content)
     store = ParamStore(DEFS, tmp_path)
-    assert store.get("COM_DL_LOSS_T") == 5 and store.get("MIS_TAKEOFF_ALT") == 3.0
-    assert len(store.load_problems) == 2
-    (tmp_path / "params.json").write_text("{not json")
-    broken = ParamStore(DEFS, tmp_path)
-    assert broken.get("MIS_TAKEOFF_ALT") == 2.5 and len(broken.load_problems) == 1
+    assert store.values == {d.name: d.check(d.default) for d in DEFS}  # the defaults, as stored (float32)
+    (problem,) = store.load_problems
+    aside = [p.name for p in tmp_path.iterdir()]
+    assert len(aside) == 1 and aside[0].startswith("params.json.corrupt-") and aside[0] in problem
+    assert str(path) in problem and "starting on the defaults" in problem
+    store.set("MIS_TAKEOFF_ALT", 4.0)  # and it saves anew
+    assert json.loads(path.read_text())["MIS_TAKEOFF_ALT"] == 4.0
+
+
+def test_a_parameter_the_store_does_not_know_is_skipped_and_said(tmp_path):
+    (tmp_path / "params.json").write_text('{"GONE": 1, "MIS_TAKEOFF_ALT": 3.0}')
+    store = ParamStore(DEFS, tmp_path)
+    assert store.get("MIS_TAKEOFF_ALT") == 3.0
+    assert store.load_problems == [f"{tmp_path / 'params.json'}: no parameter 'GONE': skipped"]
+    assert [p.name for p in tmp_path.iterdir()] == ["params.json"]
 
 
 def test_a_failed_write_changes_nothing(tmp_path):

@@ -259,6 +259,25 @@ def test_mission_upload_with_mavwp_from_qgc_wpl_file_and_download(sitl_vehicle, 
     conn.close()
 
 
+@pytest.mark.timeout(60)
+def test_a_corrupt_parameter_file_is_set_aside_and_said_on_stderr_and_to_the_ground_station(sitl_vehicle, tmp_path):
+    """Issue 11: a params.json that does not hold usable values is renamed, the vehicle
+    starts on its defaults, says so on stderr, and tells the first ground station it hears."""
+    state = tmp_path / "state"
+    (state / "vehicle-1").mkdir(parents=True)
+    (state / "vehicle-1" / "params.json").write_text('{"MIS_TAKEOFF_ALT": NaN}')
+    vehicle = sitl_vehicle("quad", speedup=2.0, state_dir=state)
+    assert "unusable" in vehicle.tail() and "renamed params.json.corrupt-" in vehicle.tail()
+    assert sum(p.name.startswith("params.json.corrupt-") for p in (state / "vehicle-1").iterdir()) == 1
+    conn = connect(vehicle.gcs_client_url)
+    assert wait_for(conn, "STATUSTEXT", lambda m: "params:" in m.text, 2.0) is None  # nobody heard yet
+    conn.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    text = wait_for(conn, "STATUSTEXT", lambda m: m.text.startswith("params: "), 5.0)
+    assert text is not None and text.severity == mavutil.mavlink.MAV_SEVERITY_WARNING
+    assert read_param(conn, "MIS_TAKEOFF_ALT").param_value == pytest.approx(1.0)  # the default
+    conn.close()
+
+
 # --- signing --------------------------------------------------------------------------------
 
 
