@@ -27,9 +27,11 @@ What it does, in PX4's manner (DESIGN.md, "The MAVLink face"):
   ``autopilot.on_concord``, its outbox to the GCS link.
 - Signing (``signing_key``): outgoing frames are signed on every link (link id = link
   index, timestamps from the wall clock, so a restarted vehicle never goes back in time);
-  incoming frames are acted on only when correctly signed, except HEARTBEAT. The codec
-  checks the signature *before* it records a stream's timestamp, so forged frames cannot
-  lock out a real sender.
+  incoming frames are acted on only when correctly signed, except HEARTBEAT. An unsigned
+  HEARTBEAT is a client heard, but only a signed one counts as the ground station being
+  there: the GCS-loss failsafe listens to signed heartbeats alone (PX4 lets any heartbeat
+  hold it off; anyone can send one). The codec checks the signature *before* it records
+  a stream's timestamp, so forged frames cannot lock out a real sender.
 - Robustness: garbage, bad CRCs, unknown ids, truncated frames, rejected signatures and
   datagrams packed with more than :data:`MAX_FRAMES_PER_DATAGRAM` frames are counted in
   :attr:`Face.counters` (with the kernel's drops, ``dropped``); a datagram is parsed on its
@@ -526,7 +528,7 @@ class Face:
         return False
 
     def _on_heartbeat(self, link: _Link, msg: Any, t_s: float) -> None:
-        if msg.type == M.MAV_TYPE_GCS:
+        if msg.type == M.MAV_TYPE_GCS and (self.signing_key is None or msg.get_signed()):
             self.autopilot.gcs_heartbeat(t_s)
 
     def _on_timesync(self, link: _Link, msg: Any, t_s: float) -> None:

@@ -663,7 +663,15 @@ def test_signing_unsigned_command_does_nothing_signed_one_works():
     # the forged frame's huge timestamp must not lock the real sender out
     rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1).pack(_signed_gcs()))
     assert rig.ap.armed and acks(rig.received(0))[0].result == 0
-    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))  # unsigned HEARTBEAT is fine
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))  # an unsigned HEARTBEAT is taken ...
+    assert rig.ap.gcs_beats == [] and rig.face.counters["bad_signature"] == 2  # ... but is no ground station
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3).pack(_signed_gcs()))
+    assert len(rig.ap.gcs_beats) == 1  # a signed one is
+
+
+def test_without_a_key_any_ground_station_heartbeat_counts():
+    rig = Rig("quad")
+    rig.send(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, 8, 0, 0, 0, 3))
     assert len(rig.ap.gcs_beats) == 1
 
 
