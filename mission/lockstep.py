@@ -20,9 +20,10 @@ A boundary T goes in two phases:
 
 Then the next boundary is T' = min(T + step, the earliest instant anybody asked for)
 and, once the pace allows, every vehicle is granted (T, T'] with its contact correction
-at T and the number of the ground station's datagrams to take before it runs (all that
-came, while no ground station takes part: a client on the GCS link is then outside the
-lockstep). So a
+at T and the number of the ground station's datagrams to take before it runs. That
+count starts again from nothing (the grant says: take all that came, which is also what
+it says while no ground station takes part: a client on the GCS link is then outside
+the lockstep) when a station joins or comes back, and when a vehicle's process does. So a
 message sent at a boundary is handled at that boundary or the next one, never at a time
 that depends on arrival jitter or machine load.
 
@@ -93,7 +94,9 @@ class Participant:
     vx: float = 0.0
     vy: float = 0.0
     sent: int = 0  #: datagrams it has sent to the ground station (vehicles)
-    expect: int = 0  #: datagrams the ground station has sent it (vehicles)
+    expect: int = 0  #: datagrams the ground station has sent it, in the station's present session (vehicles)
+    base: int = 0  #: of those, the ones sent before the vehicle's count last started again
+    recount: bool = False  #: its next grant restarts its count: take everything (EVERY_DATAGRAM)
     next_us: int = 0  #: the earliest later boundary it asked for (0: none)
     active: bool = False  #: in the barrier now
     reported: bool = False  #: has reported the boundary the world waits for
@@ -171,15 +174,26 @@ class Lockstep:
                 p.active = p.reported = True
             else:
                 p.waiting = True
+                if not p.vehicle:
+                    self._new_station_session()
             return
         if p.role != join.role:
             self._refuse("role changed")
             return
-        if not p.active and not p.waiting:
+        if not p.active and not p.waiting:  # a JOIN after a drop: a process started again
             p.waiting = True
             p.time_us = join.time_us
             if p.vehicle:
                 p.x, p.y, p.heading = join.x, join.y, join.heading
+                p.recount = True  # its count of the station's datagrams starts from nothing
+            else:
+                self._new_station_session()
+
+    def _new_station_session(self) -> None:
+        """A ground station's process joins: its counts of what it sent start from 0."""
+        for p in self.participants.values():
+            if p.vehicle:
+                p.expect = p.base = 0
 
     def reached(self, report: Reached, wall_s: float) -> None:
         """A participant reports the end of its grant."""
@@ -325,11 +339,17 @@ class Lockstep:
                 p.waiting, p.active = False, True
                 p.time_us = min(p.time_us, self.time_us)
                 self._event("rejoined" if p.drops else "joined", p.sysid, wall_s, p.name)
+                if not p.vehicle:  # the vehicles' counts start again with the station's
+                    for v in self.participants.values():
+                        v.recount = v.vehicle
         station = bool(self._active(False))
         for p in self._active(True):
             x, y = p.correction if p.correction is not None else (math.nan, math.nan)
             p.correction = None
-            expect = p.expect if station else EVERY_DATAGRAM
+            if station and not p.recount:
+                expect = p.expect - p.base
+            else:  # no station to count (a client outside the lockstep), or a count starting again
+                expect, p.base, p.recount = EVERY_DATAGRAM, p.expect, False
             out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, expect))
             p.reported = False
         self.boundaries += 1

@@ -418,13 +418,16 @@ class Vehicle:
         datagrams are taken up to the count the grant carries; those it sent after its
         report stay in ``inbox`` for the next grant, so what a vehicle handles at a
         boundary never depends on when a datagram arrived. Any the grant counts that are
-        missing are taken as lost (once). Then the contact correction, everything taken
+        missing are taken as lost (once). A grant of :data:`EVERY_DATAGRAM` takes all and
+        starts the count again. Then the contact correction, everything taken
         handled at the grant's start, and every step before its end."""
         from mission.dialect.world import EVERY_DATAGRAM, Reached, to_s
 
         ap, clock = self.autopilot, self.clock
         taken, kept = inbox[:], []
-        if grant.expect != EVERY_DATAGRAM:
+        if grant.expect == EVERY_DATAGRAM:  # nothing to count against, or a count starting again
+            self.station_taken = 0
+        else:
             wanted = grant.expect - self.station_taken
             taken = []
             for item in inbox:

@@ -92,6 +92,57 @@ def test_the_ground_station_counts_reach_the_vehicles_in_their_grants():
     assert [g.expect for g in fleet.grants[1]][-1] == 7
 
 
+def test_a_ground_station_joining_a_running_world_restarts_the_vehicles_counts():
+    """``concord gcs --world`` on a running fleet, a second one after the first quit, or
+    the first resumed: the vehicles take what came once (EVERY_DATAGRAM) and count the
+    station's datagrams from there, so nothing it sends is held back for a count of an
+    earlier session."""
+    ls = Lockstep(expected=1, speedup=None, timeout_s=1.0)
+    fleet = Fleet(ls, {1: ROVER})
+    fleet.run(0.0)
+    assert fleet.grants[1][-1].expect == EVERY_DATAGRAM  # no station yet
+    ls.join(Join(200, GROUND_STATION), 0.0)
+    for _ in range(2):
+        fleet.run(0.0)
+    assert fleet.grants[1][-1].expect == EVERY_DATAGRAM  # the grant it became active at
+    ls.flow(1, 7)
+    fleet.run(0.0)
+    fleet.run(0.0)
+    assert fleet.grants[1][-1].expect == 7
+    for wall in (0.0, 0.5, 1.6, 1.7):
+        fleet.run(wall, silent={200})  # the station goes silent, is dropped ...
+    assert not ls.participants[200].active and fleet.grants[1][-1].expect == EVERY_DATAGRAM
+    ls.join(Join(200, GROUND_STATION), 2.0)  # ... and another station process takes its place
+    for _ in range(3):
+        fleet.run(2.1)
+    assert ls.participants[200].active
+    ls.flow(1, 3)  # its own count, from 0
+    fleet.run(2.1)
+    fleet.run(2.1)
+    assert fleet.grants[1][-1].expect == 3
+
+
+def test_a_vehicle_process_started_again_counts_the_stations_datagrams_afresh():
+    ls = Lockstep(expected=2, speedup=None, timeout_s=1.0)
+    fleet = Fleet(ls, {1: ROVER, 2: ROVER}, station=True)
+    fleet.run(0.0)
+    ls.flow(2, 40)
+    fleet.run(0.0)
+    fleet.run(0.0)
+    assert fleet.grants[2][-1].expect == 40
+    for wall in (0.0, 0.5, 1.6, 1.7):
+        fleet.run(wall, silent={2})
+    assert not ls.participants[2].active
+    ls.join(Join(2, ROVER, 0, 2.0, 0.0), 2.0)  # a new process of vehicle 2
+    for _ in range(3):
+        fleet.run(2.1)
+    assert EVERY_DATAGRAM in [g.expect for g in fleet.grants[2][-3:]]
+    ls.flow(2, 45)
+    fleet.run(2.1)
+    fleet.run(2.1)
+    assert fleet.grants[2][-1].expect == 5  # only what came after its count started again
+
+
 def test_without_a_ground_station_a_vehicle_takes_whatever_came_on_its_gcs_link():
     """A client on the GCS link that is not a participant (a pymavlink script) sends no
     counts: the grants say so, and the vehicle holds nothing back."""

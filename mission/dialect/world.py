@@ -29,8 +29,9 @@ WORLD_COMPONENT_ID = M.MAV_COMP_ID_SYSTEM_CONTROL  #: ... component 250
 MAX_TIME_US = 10**13  #: about 116 days of simulated time: anything later is a bad field
 MAX_POSITION_M = 1e6
 MAX_SPEED_MPS = 1e3
-#: a vehicle's grant ``expect`` while no ground station takes part in the world: whatever
-#: came in on its GCS link (a client outside the lockstep, a pymavlink script) is taken
+#: a vehicle's grant ``expect`` that takes whatever came in on its GCS link and starts its
+#: count of the ground station's datagrams again: while no ground station takes part (a
+#: client outside the lockstep, a pymavlink script), and once when one joins or returns
 EVERY_DATAGRAM = 0xFFFFFFFF
 
 
