@@ -28,9 +28,12 @@ Receiving
 
 Vehicles
     A system id becomes known with its first accepted frame (a ``"new"``
-    :class:`LinkEvent` at the next ``tick``); replies go to the address it last sent
-    from (a restarted vehicle that sends from a new port is followed at once, and its
-    sequence tracking starts afresh). Each has a :class:`LinkStats` in
+    :class:`LinkEvent` at the next ``tick``) and keeps the address it sent that from:
+    replies go there. A frame with its system id from another address is not its own
+    (counted ``foreign`` and dropped, not recorded) while that address still speaks; a
+    restarted vehicle, silent at its old address for ``lost_after_s``, is followed to the
+    new one on its :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row there with a plausible
+    sequence (a ``"moved"`` event), and its sequence tracking starts afresh. Each has a :class:`LinkStats` in
     :attr:`GcsLink.stats`: message rate over the last :data:`RATE_WINDOW_S`, loss from
     MAVLink sequence numbers per (system, component) over the same window and in total,
     last-heartbeat age. A vehicle is flagged lost when no HEARTBEAT has come for
@@ -101,6 +104,7 @@ GCS_SYSTEM_ID = 255  #: ground stations' system id (QGroundControl, MAVProxy)
 GCS_COMPONENT_ID = 190  #: MAV_COMP_ID_MISSIONPLANNER
 AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
 LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
+MOVE_HEARTBEATS = 2  #: HEARTBEATs in a row from a new address before a silent vehicle is followed there
 HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
 RATE_WINDOW_S = 5.0  #: message rate and loss are measured over this much recent time
 _SNAPSHOT_S = 0.5  #: how often tick() records a vehicle's counts for the window
@@ -130,6 +134,7 @@ COUNTERS = (
     "unsigned",  # with a key: frames without a signature
     "bad_signature",  # with a key: wrong signature, replayed or stale timestamp
     "own",  # frames carrying our own system id (an echo)
+    "foreign",  # frames with a known system id from another address while its own still speaks (dropped)
     "split_frames",  # datagrams that ended inside a frame (its start kept for the next one)
     "recv_errors",  # errors reading the socket (e.g. ECONNREFUSED from an earlier send)
     "kernel_dropped",  # datagrams the kernel dropped because the receive queue was full
@@ -151,8 +156,9 @@ class LinkEvent:
     """Something that happened to a vehicle's link, from :meth:`GcsLink.tick`.
 
     ``kind`` is ``"new"`` (first frame from this system id), ``"lost"`` (no HEARTBEAT
-    for ``lost_after_s``) or ``"recovered"`` (a HEARTBEAT after being lost); ``time`` the
-    ``now`` of the tick that noticed it; ``detail`` a phrase for the event log.
+    for ``lost_after_s``), ``"recovered"`` (a HEARTBEAT after being lost) or ``"moved"``
+    (followed to another address: a restarted vehicle); ``time`` the ``now`` of the tick
+    that noticed it (of the frame, for a move); ``detail`` a phrase for the event log.
     """
 
     kind: str
@@ -238,7 +244,7 @@ class _Peer:
 class _Vehicle:
     """A known system id: its stats, its peer and its sequence and window bookkeeping."""
 
-    __slots__ = ("stats", "peer", "seqs", "snaps", "announced")
+    __slots__ = ("stats", "peer", "seqs", "snaps", "announced", "candidate")
 
     def __init__(self, stats: LinkStats, peer: _Peer) -> None:
         self.stats = stats
@@ -246,6 +252,8 @@ class _Vehicle:
         self.seqs: dict[int, int] = {}  #: component id → last sequence number
         self.snaps: deque[tuple[float, int, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
         self.announced = False  #: its "new" event has been returned
+        #: another address it may be moving to: (peer, its last HEARTBEAT's seq, HEARTBEATs in a row)
+        self.candidate: tuple[_Peer, int, int] | None = None
 
 
 def parse_listen(url: str) -> tuple[str, str, int]:
@@ -335,6 +343,7 @@ class GcsLink:
             self._refresh_signing()
         self._peers: dict[tuple[str, int], _Peer] = {}
         self._vehicles: dict[int, _Vehicle] = {}
+        self._moves: list[LinkEvent] = []  #: vehicles followed to another address since the last tick
         self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
         self.unverified: dict[int, int] = {}  #: claimed system id → frames rejected by signing
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
@@ -574,12 +583,15 @@ class GcsLink:
         if sysid == 0:
             c["bad_frame"] += 1
             return True
-        c["rx_frames"] += 1
         v = self._vehicles.get(sysid)
         if v is None:
             v = self._new_vehicle(sysid, peer, now)
         elif v.peer is not peer:
-            self._moved(v, peer)
+            if not self._may_move(v, peer, mid, header.seq, now):
+                c["foreign"] += 1
+                return True
+            self._moved(v, peer, now)
+        c["rx_frames"] += 1
         st = v.stats
         seqs = v.seqs
         compid, seq = header.srcComponent, header.seq
@@ -618,19 +630,36 @@ class GcsLink:
         self.stats[sysid] = st
         return v
 
-    def _moved(self, v: _Vehicle, peer: _Peer) -> None:
+    def _may_move(self, v: _Vehicle, peer: _Peer, mid: int, seq: int, now: float) -> bool:
+        """Whether a known system id's frame from another address may move it there: only
+        once its address has been silent for ``lost_after_s`` (a restarted vehicle), and
+        only on the :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row from the new one with a
+        plausible sequence. Until then its frames are not the vehicle's: one forged frame
+        must not take the vehicle's commands and samples elsewhere."""
+        if now - v.stats.last_heard < self.lost_after_s or mid != 0:
+            return False
+        row = 1
+        if v.candidate is not None and v.candidate[0] is peer:
+            _, last, count = v.candidate
+            row = count + 1 if 0 < (seq - last) & 0xFF < 0x80 else 1
+        v.candidate = (peer, seq, row)
+        return row >= MOVE_HEARTBEATS
+
+    def _moved(self, v: _Vehicle, peer: _Peer, now: float) -> None:
         """A known system id now sends from another address: follow it, restart seq tracking."""
-        v.peer = peer
+        old = v.stats.address
+        v.peer, v.candidate = peer, None
         v.stats.address = peer.address
         v.stats.address_changes += 1
         v.seqs.clear()
+        self._moves.append(LinkEvent("moved", v.stats.sysid, now, f"from {_where(old)} to {_where(peer.address)}"))
 
     # --- the clock: heartbeats, lost links, rates -------------------------------------------
 
     def tick(self, now: float) -> list[LinkEvent]:
         """Bring the statistics up to date, flag lost and recovered links, and send our
         HEARTBEAT when due; the events since the last tick, in the order noticed."""
-        events: list[LinkEvent] = []
+        events, self._moves = self._moves, []
         if self.closed:
             return events
         if self.signing_key is not None:

@@ -61,7 +61,8 @@ def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, Any] |
         who = f"vehicle {sysid} ({agent.kind})"
     else:
         who = f"system {sysid}" + (" (not in the mission)" if agents is not None else "")
-    what = {"new": "heard on the GCS link", "lost": "link lost", "recovered": "link recovered"}[kind]
+    what = {"new": "heard on the GCS link", "lost": "link lost", "recovered": "link recovered",
+            "moved": "now sends from another address"}[kind]
     return f"{who}: {what}" + (f", {detail}" if detail else "")
 
 

@@ -326,16 +326,41 @@ def test_a_vehicle_that_never_sends_a_heartbeat_is_lost_after_its_first_frame():
     link.close()
 
 
-def test_a_restarted_vehicle_is_followed_to_its_new_address_without_counting_loss():
+def test_a_restarted_vehicle_is_followed_to_its_new_address_once_the_old_one_is_silent():
+    """Issue 11: a known system id keeps its address. A restarted vehicle, silent at the
+    old one for lost_after_s, is followed to the new one on its second HEARTBEAT in a
+    row there, with a "moved" event and no loss counted."""
     link = make_link()
     old, new = Sender(3), Sender(3)
     new.skip(77)
     for _ in range(5):
         link.receive(old.heartbeat(), A, 0.0)
     link.tick(0.0)
-    link.receive(new.heartbeat(), B, 0.5)
+    silent = link.lost_after_s + 0.1
+    assert link.receive(new.heartbeat(), B, silent) == []  # the first one from B: not yet
+    assert link.stats[3].address == A
+    (accepted,) = link.receive(new.heartbeat(), B, silent + 1.0)
+    assert accepted[0] == 3
     st_ = link.stats[3]
     assert st_.address == B and st_.address_changes == 1 and st_.lost_frames == 0
+    (moved,) = [e for e in link.tick(silent + 1.0) if e.kind == "moved"]
+    assert moved.sysid == 3 and str(B[1]) in moved.detail
+    link.close()
+
+
+def test_a_forged_frame_from_another_address_is_dropped_and_never_redirects_the_station():
+    """One forged frame with a vehicle's system id used to move the vehicle's address to
+    the forger's: the station's commands and samples then went to the forger."""
+    link = make_link()
+    vehicle, forger = Sender(4), Sender(4)
+    link.receive(vehicle.heartbeat(), A, 0.0)
+    forged = [forger.frame(M.MAVLink_statustext_message(4, b"forged", 0, 0)), forger.heartbeat(), forger.heartbeat()]
+    for t, frame in zip((0.5, 0.6, 0.7), forged):
+        assert link.receive(frame, B, t) == []
+    link.receive(vehicle.heartbeat(), A, 1.0)
+    st_ = link.stats[4]
+    assert st_.address == A and st_.address_changes == 0 and link.counters["foreign"] == 3
+    assert link.send(4, M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))  # still to the vehicle's own address
     link.close()
 
 
