@@ -5,8 +5,11 @@
   whoever answers. A peer that writes to us from another address is answered too (as
   PX4 and MAVProxy do), up to :data:`MAX_EXTRA_PEERS` of them, each forgotten after
   :data:`PEER_EXPIRY_S` of silence.
-- ``udpin:HOST:PORT``: a socket bound to HOST:PORT, sending to the last peer heard from
-  (nothing until one has spoken).
+- ``udpin:HOST:PORT``: a socket bound to HOST:PORT, sending to its peer: the first one
+  heard from (nothing until one has spoken). Another peer's datagrams are taken but
+  counted (:attr:`UdpLink.foreign`) and not answered while the peer speaks; once it has
+  been silent for :data:`PEER_SWITCH_S`, a new peer that sends twice in a row takes its
+  place (a restarted ground station), so one forged datagram cannot take the replies.
 
 A link only moves datagrams; the MAVLink codec is :mod:`sitl.face`'s. On Linux the
 kernel's count of datagrams dropped because the receive queue was full (a flood) is read
@@ -26,6 +29,7 @@ from mission.ports import parse_link_url
 
 MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
+PEER_SWITCH_S = 3.0  #: udpin: wall seconds its peer must be silent before another one takes its place
 MAX_DATAGRAM = 65535
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 RECEIVE_BUFFER_BYTES = 1 << 20  #: asked for; the kernel caps it at net.core.rmem_max
@@ -92,7 +96,10 @@ class UdpLink:
             self._ancillary = False
         self.target: tuple[str, int] | None = address if self.mode == "udpout" else None
         self._extra: dict[tuple[str, int], float] = {}  #: peer → when last heard (udpout)
-        self._last_peer: tuple[str, int] | None = None  #: udpin
+        self._last_peer: tuple[str, int] | None = None  #: udpin: its peer
+        self._peer_heard = 0.0  #: udpin: when its peer last spoke
+        self._candidate: tuple[tuple[str, int], int] | None = None  #: udpin: (another peer, datagrams in a row)
+        self.foreign = 0  #: udpin: datagrams from a peer other than its own (taken, not answered)
         self._destinations: list[tuple[str, int]] = [self.target] if self.target else []
         self.dropped = 0  #: datagrams the kernel dropped (receive queue full)
         self.send_errors = 0  #: sendto failures (e.g. no route)
@@ -127,16 +134,24 @@ class UdpLink:
         except OSError:  # e.g. ECONNREFUSED surfacing from an earlier send
             return None
         self.received += 1
-        if self.mode == "udpin" or peer == self.target:
-            self.received_from_target += 1
         self._heard(peer)
+        if peer == (self.target if self.mode == "udpout" else self._last_peer):
+            self.received_from_target += 1
         return data
 
     def _heard(self, peer: tuple[str, int]) -> None:
         if self.mode == "udpin":
-            if peer != self._last_peer:
-                self._last_peer = peer
+            now = self._clock()
+            if peer == self._last_peer:
+                self._peer_heard, self._candidate = now, None
+                return
+            row = self._candidate[1] + 1 if self._candidate is not None and self._candidate[0] == peer else 1
+            self._candidate = (peer, row)
+            if self._last_peer is None or (now - self._peer_heard >= PEER_SWITCH_S and row >= 2):
+                self._last_peer, self._peer_heard, self._candidate = peer, now, None
                 self._destinations = [peer]
+            else:
+                self.foreign += 1
             return
         if peer == self.target:
             return

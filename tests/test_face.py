@@ -38,7 +38,7 @@ from sitl.autopilot_types import (
 )
 from sitl.face import MAX_FRAMES_PER_DATAGRAM, Face
 from sitl.face_streams import DEFAULT_RATES_HZ
-from sitl.link import LinkError, UdpLink, parse_url
+from sitl.link import PEER_SWITCH_S, LinkError, UdpLink, parse_url
 from sitl.missionplan import check_items
 from sitl.params import INT32, ParamDef, ParamStore
 
@@ -887,6 +887,40 @@ def test_udpin_answers_the_last_peer():
         assert client.recvfrom(100)[0] == b"back"
     finally:
         link.close(), client.close()
+
+
+def _received(link, timeout_s: float = 2.0):
+    deadline = time.monotonic() + timeout_s
+    while (data := link.recv()) is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return data
+
+
+def test_udpin_keeps_its_peer_and_takes_another_only_after_silence():
+    """Issue 11: one forged datagram used to take every reply of a udpin link. Its peer is
+    kept while it speaks; a new one takes its place after PEER_SWITCH_S of silence and
+    two datagrams in a row (a restarted ground station)."""
+    probe = _listener()
+    port = probe.getsockname()[1]
+    probe.close()
+    now = [0.0]
+    link = UdpLink(f"udpin:127.0.0.1:{port}", "GCS", clock=lambda: now[0])
+    gcs, forger = _listener(), _listener()
+    try:
+        gcs.sendto(b"hello", ("127.0.0.1", port))
+        assert _received(link) == b"hello"
+        forger.sendto(b"forged", ("127.0.0.1", port))
+        assert _received(link) == b"forged"  # taken (a command may still be one) ...
+        link.send(b"reply")
+        assert gcs.recvfrom(100)[0] == b"reply" and link.foreign == 1  # ... but not answered
+        now[0] = PEER_SWITCH_S + 0.1  # the ground station has gone quiet
+        for k in range(2):
+            forger.sendto(b"again", ("127.0.0.1", port))
+            assert _received(link) == b"again"
+        link.send(b"to the new one")
+        assert forger.recvfrom(100)[0] == b"to the new one" and link.peers() == [forger.getsockname()]
+    finally:
+        link.close(), gcs.close(), forger.close()
 
 
 def test_face_over_real_sockets_with_pymavlink():
