@@ -108,7 +108,6 @@ class FleetInOneProcess:
             member = _Member(Vehicle(parser.parse_args(v.argv()), links=links))
             member.vehicle.face.warm_up()
             self.members[v.sysid] = self._by_address[address] = member
-        self.wall_s = 0.0  #: wall seconds :meth:`run` took
         self.real_time_factor: float | None = None  #: simulated seconds per wall second while the mission ran
 
     # --- the network --------------------------------------------------------------------------
@@ -158,7 +157,6 @@ class FleetInOneProcess:
         """Run the mission to its end as ``concord up`` does; ``self``."""
         from gcs.coordinator import FINAL_STATES
 
-        started = time.monotonic()
         for member in self.members.values():
             member.vehicle.world.send(member.vehicle.start_lockstep())
         self.participant.send_report()
@@ -180,7 +178,6 @@ class FleetInOneProcess:
         end = self.now_s + LINGER_S
         while self.now_s < end and not self._settled():
             self._act()
-        self.wall_s = time.monotonic() - started
         return self
 
     def _settled(self) -> bool:

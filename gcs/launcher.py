@@ -728,8 +728,9 @@ class WorldProcess(ChildProcess):
 class ForkedProcess:
     """A vehicle a :class:`ForkServer` forked, with the part of :class:`subprocess.Popen`'s
     interface the launcher and its users need: ``pid``, ``stdout``, ``stderr``,
-    ``returncode``, ``poll``, ``wait``, ``send_signal``, ``terminate``, ``kill``. It is the server's child, so its exit status comes from the server;
-    should the server be gone first, a child no longer there counts as ended by SIGTERM
+    ``returncode``, ``poll``, ``wait``, ``send_signal``, ``terminate``, ``kill``. It is
+    the server's child, so its exit status comes from the server; should the server be
+    gone first, a child no longer there counts as ended by SIGTERM
     (what the server's end sends it)."""
 
     def __init__(self, server: ForkServer, pid: int, stdout, stderr) -> None:
@@ -787,8 +788,6 @@ class ForkServer(ChildProcess):
     and compiled what a vehicle runs, forking each vehicle from itself (see that module
     for why and for the protocol). Made with :meth:`start` on the spawner thread; it
     ends when :meth:`close` closes its socket (or when this process dies)."""
-
-    ready_prefix = "sitl.forkserver"
 
     def __init__(self) -> None:
         super().__init__()

@@ -33,7 +33,8 @@ Vehicles
     (counted ``foreign`` and dropped, not recorded) while that address still speaks; a
     restarted vehicle, silent at its old address for ``lost_after_s``, is followed to the
     new one on its :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row there with a plausible
-    sequence (a ``"moved"`` event), and its sequence tracking starts afresh. Each has a :class:`LinkStats` in
+    sequence (a ``"moved"`` event), and its sequence tracking starts afresh. Each has a
+    :class:`LinkStats` in
     :attr:`GcsLink.stats`: message rate over the last :data:`RATE_WINDOW_S`, loss from
     MAVLink sequence numbers per (system, component) over the same window and in total,
     last-heartbeat age. A vehicle is flagged lost when no HEARTBEAT has come for

@@ -107,7 +107,7 @@ class LockstepStation:
             if self._grant is None and now >= self._resend_at:
                 self._send(self._report)
                 self._resend_at = now + RESEND_S
-            if self._due(now):
+            if self.due(now):
                 return True
             left = end - now
             if left <= 0:
@@ -122,16 +122,13 @@ class LockstepStation:
             if self.sock in ready:
                 self._read_world()
 
-    def due(self, now: float) -> bool:
-        """Whether an act is due at wall time ``now``: the world's grant is in with every
-        datagram its states count (or :data:`FLOW_WAIT_S` has passed waiting for them)."""
-        return self._due(now)
-
     def send_report(self) -> None:
         """Send the JOIN, or the last REACHED, again (what :meth:`wait` does while no grant comes)."""
         self._send(self._report)
 
-    def _due(self, now: float) -> bool:
+    def due(self, now: float) -> bool:
+        """Whether an act is due at wall time ``now``: the world's grant is in with every
+        datagram its states count (or :data:`FLOW_WAIT_S` has passed waiting for them)."""
         grant = self._grant
         if grant is None:
             return False

@@ -191,9 +191,12 @@ class Lockstep:
 
     def _new_station_session(self) -> None:
         """A ground station's process joins: its counts of what it sent start from 0."""
-        for p in self.participants.values():
-            if p.vehicle:
-                p.expect = p.base = 0
+        for p in self._vehicles():
+            p.expect = p.base = 0
+
+    def _vehicles(self) -> list[Participant]:
+        """Every vehicle that has joined, in the barrier or not."""
+        return [p for p in self.participants.values() if p.vehicle]
 
     def reached(self, report: Reached, wall_s: float) -> None:
         """A participant reports the end of its grant."""
@@ -340,8 +343,8 @@ class Lockstep:
                 p.time_us = min(p.time_us, self.time_us)
                 self._event("rejoined" if p.drops else "joined", p.sysid, wall_s, p.name)
                 if not p.vehicle:  # the vehicles' counts start again with the station's
-                    for v in self.participants.values():
-                        v.recount = v.vehicle
+                    for v in self._vehicles():
+                        v.recount = True
         station = bool(self._active(False))
         for p in self._active(True):
             x, y = p.correction if p.correction is not None else (math.nan, math.nan)

@@ -22,7 +22,6 @@ import ipaddress
 import socket
 import struct
 import time
-from collections import deque
 from collections.abc import Callable
 
 from mission.ports import parse_link_url
@@ -193,26 +192,13 @@ class UdpLink:
 
 class MemoryLink:
     """A link with no socket, for a fleet simulated in one process (an in-memory world):
-    what is sent goes to ``deliver``, what the network has for it is queued with
-    :meth:`put`. Everything on it counts as the target's (it has one peer)."""
+    what is sent goes to ``deliver``; what comes in is the world's to hand over (to
+    :meth:`sitl.process.Vehicle.run_grant`). Everything sent counts as the target's (it
+    has one peer)."""
 
     def __init__(self, name: str, deliver: Callable[[bytes], None]) -> None:
         self.name, self._deliver = name, deliver
-        self._queue: deque[bytes] = deque()
-        self.dropped = self.send_errors = 0
-        self.received = self.sent = self.sent_to_target = self.received_from_target = 0
-
-    def put(self, data: bytes) -> None:
-        """A datagram for this link (the network's side)."""
-        self._queue.append(data)
-
-    def recv(self) -> bytes | None:
-        """One pending datagram, or None."""
-        if not self._queue:
-            return None
-        self.received += 1
-        self.received_from_target += 1
-        return self._queue.popleft()
+        self.sent = self.sent_to_target = 0
 
     def send(self, data: bytes) -> None:
         """Send one datagram to the peer."""

@@ -322,7 +322,6 @@ class Vehicle:
             self.face.notice(4, f"params: {problem}"[:200])  # MAV_SEVERITY_WARNING
         self.stop_reason: str | None = None
         self.autopilot_errors = 0
-        self.world_joined = False  #: a world's first grant has come
         self.flow_timeouts = 0  #: grants run without every datagram they counted (lost on the way)
         self.wall_s = 0.0
 
@@ -424,12 +423,11 @@ class Vehicle:
         from mission.dialect.world import EVERY_DATAGRAM, Reached, to_s
 
         ap, clock = self.autopilot, self.clock
-        taken, kept = inbox[:], []
+        taken, kept = [], []
         if grant.expect == EVERY_DATAGRAM:  # nothing to count against, or a count starting again
-            self.station_taken = 0
+            taken, self.station_taken = list(inbox), 0
         else:
             wanted = grant.expect - self.station_taken
-            taken = []
             for item in inbox:
                 if item[2] and wanted <= 0:
                     kept.append(item)
@@ -483,7 +481,7 @@ class Vehicle:
                         for item in self.codec.parse(data):
                             if (isinstance(item, Grant) and item.target == self.sysid and not item.acting
                                     and item.until_us > reached_us and grant is None):
-                                grant, granted_at, self.world_joined = item, wall(), True
+                                grant, granted_at = item, wall()
                     continue
                 index = fds.index(fd)
                 link = links[index]

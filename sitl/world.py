@@ -9,9 +9,9 @@ It listens on one UDP socket (default ``udpin:127.0.0.1:4560``, PX4 SITL's simul
 port) for the Concord dialect's world messages (:mod:`mission.dialect.world`); vehicles
 join it with ``concord sitl ... --world udpout:HOST:PORT`` and the ground station with
 ``concord up``/``concord gcs``. The barrier, the pace and the drop-outs are
-:class:`mission.lockstep.Lockstep`'s; the contacts of the robots (and of quadrotors on the
-floor) are resolved with :func:`sitl.robot.separate`, the bumpers of the in-process fleet. Nothing but the pace
-reads the wall clock. Participants are told apart by system id; what the world sends
+:class:`mission.lockstep.Lockstep`'s; the contacts of the robots (and of quadrotors on
+the floor) are resolved with :func:`sitl.robot.separate`, the bumpers of the in-process
+fleet. Nothing but the pace reads the wall clock. Participants are told apart by system id; what the world sends
 goes to the address each one last spoke from, so a world and its vehicles may be on
 different hosts.
 
@@ -217,13 +217,13 @@ class World:
                         self.send_errors += 1
             for event in lockstep.events[said:]:
                 say(f"{PROG}: t = {to_s(event.time_us):.2f} s: {event.kind}"
-                            + (f": {event.detail}" if event.detail else ""))
+                    + (f": {event.detail}" if event.detail else ""))
             said = len(lockstep.events)
             if now >= next_progress:
                 next_progress = now + self.progress_s
                 if lockstep.phase != "joining":
                     say(f"{PROG}: t = {to_s(lockstep.time_us):.2f} s, real-time factor "
-                                f"{lockstep.real_time_factor:.2f}, {len(self.addresses)} participants")
+                        f"{lockstep.real_time_factor:.2f}, {len(self.addresses)} participants")
             if now >= next_check:
                 next_check = now + 1.0
                 if os.getppid() != parent:
