@@ -176,14 +176,9 @@ class FleetInOneProcess:
             wall = time.monotonic() - running_since[0]
             self.real_time_factor = round((self.now_s - running_since[1]) / wall, 3) if wall > 0 else None
         end = self.now_s + LINGER_S
-        while self.now_s < end and not self._settled():
+        while self.now_s < end and not c.settled:
             self._act()
         return self
-
-    def _settled(self) -> bool:
-        """Every vehicle has confirmed the end of the mission and shows the mode asked for."""
-        return all(v.ended is None and v.want_mode is None and v.land_at is None
-                   for v in self.coordinator.vehicles.values())
 
     def summary(self) -> dict[str, Any]:
         """``concord up``'s summary.json fields for this run, with ``model`` = ``"vehicles"``

@@ -679,13 +679,8 @@ class Session:
                 c.abort(now)
                 break
         end = time.monotonic() + LINGER_S
-        while time.monotonic() < end and self.fleet.running and not self._settled():
+        while time.monotonic() < end and self.fleet.running and not c.settled:
             self.tick()
-
-    def _settled(self) -> bool:
-        """Every vehicle has confirmed the end of the mission and shows the mode asked for."""
-        return all(v.ended is None and v.want_mode is None and v.land_at is None
-                   for v in self.coordinator.vehicles.values())
 
     def _wait(self) -> float:
         """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""

@@ -429,6 +429,12 @@ class Coordinator:
         return max(0.0, self.next_t - tau)
 
     @property
+    def settled(self) -> bool:
+        """Every vehicle has confirmed the end of the mission, shows the mode asked for and
+        has no landing pending (what a caller waits for after a final state)."""
+        return all(v.ended is None and v.want_mode is None and v.land_at is None for v in self.vehicles.values())
+
+    @property
     def lost(self) -> set[int]:
         """System ids of the mission's vehicles that are lost now."""
         return {i for i, v in self.vehicles.items() if v.lost}
@@ -832,18 +838,21 @@ class Coordinator:
                 self._log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
                 self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
                                      "wall_s": None})
-                self._lost_wall[v.sysid] = self._wall() if self._wall is not None else now
+                self._lost_wall[v.sysid] = self._wall_now(now)
             elif not lost and v.lost:
                 v.lost, changed = False, True
                 outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
-                wall = self._wall() if self._wall is not None else now
                 outage["recovered_s"] = self.mission_time(now)
-                outage["wall_s"] = round(wall - self._lost_wall.pop(v.sysid), 3)
+                outage["wall_s"] = round(self._wall_now(now) - self._lost_wall.pop(v.sysid), 3)
                 self._log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
                 self._rejoin(v, now)
         if changed:
             self.graph = self._graph_among(self.full_graph, self._present())
             self._warn_no_tree(now, self.graph, self.graph_index)
+
+    def _wall_now(self, now: float) -> float:
+        """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""
+        return self._wall() if self._wall is not None else now
 
     def _rejoin(self, v: _Vehicle, now: float) -> None:
         """A vehicle heard again: give it the mission again if it lost it, and the mode."""

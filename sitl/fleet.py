@@ -232,46 +232,55 @@ class _Protocol:
         self.events: list[dict[str, Any]] = []
         self.broadcasts = {i: 0 for i in mission.ids}
         self.checks: dict[int, int] | None = None
-        self.schedule = mission.schedule()
-        self.next_t = 0.0
         #: how fast each quadrotor's setpoint moves: the protocol's input u_i for integrators,
         #: the velocity of the double integrator for second order (then ``accel`` is u_i)
         self.u = np.zeros((fleet.n, 2))
 
-    def at(self, t: float) -> None:
-        if t + 1e-9 >= self.next_t:
-            self.sample(len(self.samples), t)
+    def at(self, t: float) -> None:  # pragma: no cover - every protocol has one
+        raise NotImplementedError
 
     def advance(self, t: float, dt: float) -> None:
         f = self.fleet
         if f.nq:
             f.quad_sp[:, :2] += dt * self.u[f.quads]
 
-    def sample(self, k: int, t: float) -> None:  # pragma: no cover - every protocol has one
-        raise NotImplementedError
-
     def extra(self) -> dict[str, Any]:
         return {}
 
-    def _sampled(self, r: Round) -> None:
+
+class _Synchronous(_Protocol):
+    """A protocol whose rounds the coordinator owns (Ch. 3, 5, 6): at each t_k the next
+    :class:`mission.rounds.Round` is taken, executed and recorded."""
+
+    def __init__(self, mission: Mission, fleet: _Fleet) -> None:
+        super().__init__(mission, fleet)
+        self.rounds = Rounds(mission)
+        self.next_t = 0.0
+
+    def at(self, t: float) -> None:
+        if t + 1e-9 < self.next_t:
+            return
+        r = self.rounds.next(t)
+        self.execute(t, r)
         self.samples.append(r.record())
         for i in self.broadcasts:
             self.broadcasts[i] += 1
         self.next_t = r.t_s + r.period_s
 
+    def execute(self, t: float, r: Round) -> None:  # pragma: no cover - every protocol has one
+        raise NotImplementedError
 
-class _Sampled(_Protocol):
+
+class _Sampled(_Synchronous):
     """Chapter 3: non-uniform synchronous sampling, Rotate&Run first or second order."""
 
     def __init__(self, mission: Mission, fleet: _Fleet, second_order: bool) -> None:
         super().__init__(mission, fleet)
-        self.rounds = Rounds(mission)
         self.second_order = second_order
         self.accel = np.zeros((fleet.n, 2))  #: u_i of (3.8), second order
 
-    def sample(self, k: int, t: float) -> None:
+    def execute(self, t: float, r: Round) -> None:
         f = self.fleet
-        r = self.rounds.next(t)
         period = r.period_s
         lap = r.graph.laplacian()
         x = f.positions()
@@ -286,7 +295,6 @@ class _Sampled(_Protocol):
             plan_robots(f.robot_ctl, t, t + period, f.pose, (x + period * self.u)[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = x[f.quads]
-        self._sampled(r)
 
     def advance(self, t: float, dt: float) -> None:
         super().advance(t, dt)
@@ -294,21 +302,15 @@ class _Sampled(_Protocol):
             self.u = self.u + dt * self.accel
 
 
-class _Dwell(_Protocol):
+class _Dwell(_Synchronous):
     """Chapters 5 and 6: every agent heads for its neighbour average (5.18), (6.6) for a dwell."""
 
-    def __init__(self, mission: Mission, fleet: _Fleet) -> None:
-        super().__init__(mission, fleet)
-        self.rounds = Rounds(mission)
-
-    def sample(self, k: int, t: float) -> None:
+    def execute(self, t: float, r: Round) -> None:
         f = self.fleet
-        r = self.rounds.next(t)
         targets = neighbour_averages(r.graph, f.positions())
         plan_robots(f.robot_ctl, t, t + r.period_s, f.pose, targets[f.robots])
         if f.nq:
             f.quad_sp[:, :2] = targets[f.quads]
-        self._sampled(r)
 
 
 class _EventTriggered(_Protocol):
@@ -318,7 +320,7 @@ class _EventTriggered(_Protocol):
         super().__init__(mission, fleet)
         e = mission.event
         self.net = EventNetwork(
-            self.schedule.graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network_model(mission),
+            mission.schedule().graph(0), [a.start_s for a in mission.agents], e.h_s, e.sigma, network_model(mission),
             mission.duration_s,
         )
         self.events, self.broadcasts, self.checks = self.net.events, self.net.broadcasts, self.net.checks
