@@ -794,6 +794,7 @@ class ForkServer(ChildProcess):
         self.sock: socket.socket | None = None
         self.gone = False  #: its socket is closed: no exit status will come any more
         self._forked: dict[int, ForkedProcess] = {}
+        self._ended: dict[int, int] = {}  #: pid → exit status, for a child whose end came before its handle
         self._replies: deque[dict] = deque()
         self._lock = threading.RLock()
         self._ids = itertools.count()
@@ -861,7 +862,9 @@ class ForkServer(ChildProcess):
             raise OSError(f"the fork server could not fork: {reply.get('error')}")
         child = ForkedProcess(self, int(reply["pid"]), open(out_r, "rb", buffering=0), open(err_r, "rb", buffering=0))
         with self._lock:
-            self._forked[child.pid] = child
+            child.returncode = self._ended.pop(child.pid, None)  # a vehicle that failed at once
+            if child.returncode is None:
+                self._forked[child.pid] = child
         return child
 
     def _reply(self, ident: int) -> dict | None:
@@ -899,9 +902,12 @@ class ForkServer(ChildProcess):
                 if message is None:
                     return
                 if "exited" in message:
-                    child = self._forked.pop(int(message["exited"]), None)
+                    pid, status = int(message["exited"]), int(message["status"])
+                    child = self._forked.pop(pid, None)
                     if child is not None:
-                        child.returncode = int(message["status"])
+                        child.returncode = status
+                    else:  # read in the same pump as its answer, before spawn() made its handle
+                        self._ended[pid] = status
                 elif "spawned" in message:
                     self._replies.append(message)
                 ready, _, _ = select.select([self.sock], [], [], 0)

@@ -493,6 +493,31 @@ def test_no_forked_vehicle_outlives_a_launcher_killed_outright():
     assert all_gone(pids, 5.0), [p for p in pids if not gone(p)]
 
 
+def test_a_vehicle_whose_end_comes_with_its_spawn_answer_is_seen_ended():
+    """The server's answer and the child's end can be read in one pump, before the
+    launcher has made the child's handle: the end must not be lost (the handle would
+    then say "running" until the server went)."""
+    import json
+    import socket
+
+    from gcs.launcher import ForkServer
+
+    server = ForkServer()
+    server.sock, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+    try:
+        theirs.send(json.dumps({"spawned": 0, "pid": 424242}).encode())
+        theirs.send(json.dumps({"exited": 424242, "status": 2}).encode())
+        child = server.spawn(["rover"])
+        assert child.poll() == 2 and child.wait(0.1) == 2
+        data, fds, _, _ = socket.recv_fds(theirs, 1 << 16, 2)
+        assert json.loads(data) == {"spawn": 0, "argv": ["rover"]} and len(fds) == 2
+        for fd in fds:
+            os.close(fd)
+        child.stdout.close(), child.stderr.close()
+    finally:
+        server.sock.close(), theirs.close()
+
+
 def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
     monkeypatch.setattr("gcs.launcher.default_fork_server_command",
                         lambda: [sys.executable, "-c", "import sys; sys.exit('no vehicle code here')"])
