@@ -45,6 +45,7 @@ import numpy as np
 from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw
 from mission.dialect import concord as mav
 from mission.modes import Mode
+from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import (
     ACCEPTED,
     Command,
@@ -60,12 +61,14 @@ from sitl.autopilot_types import (
 )
 from mission.dialect.concord import CONCORD_STATE_READY
 from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
-from sitl.missionplan import MissionItem, check_items
+from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, Rejection, check_items, command_name
 from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import RotateRunConfig
 from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
 
-MAX_DISTANCE_M = 10000.0  #: setpoints farther from the origin are refused
+MAX_DISTANCE_M = 10000.0  #: no target or home farther from the arena origin, whatever the fence
+MAX_ALTITUDE_M = 1000.0  #: no target or home higher, whatever the fence (GF_MAX_VER_DIST's maximum)
+MIN_TAKEOFF_M = 0.1  #: a takeoff climbs at least this far above home
 MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
@@ -103,6 +106,13 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
                  description="Cells in series (BATTERY_STATUS carries 14)"),
         ParamDef("BAT_WARN_V", pack.warn_v, minimum=0.0, maximum=100.0, description="Low-battery warning, V"),
         ParamDef("BAT_FS_V", pack.failsafe_v, minimum=0.0, maximum=100.0, description="Battery failsafe, V"),
+        # Far enough for the scripts people fly against PX4 SITL (MAVSDK's examples take off
+        # to 10 m and fly missions at 25 m a few hundred metres out), and 120 m is the usual
+        # legal ceiling for small drones; an indoor arena sets them lower.
+        ParamDef("GF_MAX_HOR_DIST", 1000.0, minimum=0.0, maximum=MAX_DISTANCE_M,
+                 description="Fence: farthest from home horizontally, m (0: no fence)"),
+        ParamDef("GF_MAX_VER_DIST", 120.0, minimum=0.0, maximum=MAX_ALTITUDE_M,
+                 description="Fence: highest above home, m (0: no fence)"),
     ]
     if kind == "rover":
         return common + [
@@ -350,21 +360,26 @@ class Autopilot:
                 self.failsafe = None
         self._gcs_seen_s = t_s
 
-    def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> None:
+    def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> str | None:
         """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
         from North, clockwise), any of them None when its type_mask bits say ignore. A
-        setpoint with a non-finite value, or beyond 10 km or 100 m/s, is ignored whole."""
+        setpoint with a non-finite value, a position outside the fence or a velocity beyond
+        100 m/s is ignored whole; the return value says why (None: taken)."""
         pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
         if pos is False or vel is False:
-            return
-        self._offboard_s = t_s
+            return "position or velocity not finite or out of range"
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
-        self._offboard_target = None if pos is None else enu_to_ned(pos)
+        target = None if pos is None else enu_to_ned(pos)
+        if target is not None and (problem := self._fence_problem(target)) is not None:
+            return problem
+        self._offboard_s = t_s
+        self._offboard_target = target
         self._offboard_velocity = None if vel is None else enu_to_ned(vel)
         if yaw_rad is not None and math.isfinite(yaw_rad):
             self._offboard_yaw = float(heading_to_yaw(yaw_rad))  # the map is its own inverse too
         else:
             self._offboard_yaw = None
+        return None
 
     def on_concord(self, t_s: float, msg) -> None:
         """A Concord dialect message for this vehicle, for its consensus side."""
@@ -380,46 +395,52 @@ class Autopilot:
     # --- commands ---------------------------------------------------------------------
 
     def command(self, t_s: float, cmd: Command) -> Result:
-        """Carry out a COMMAND_LONG / COMMAND_INT; the result is what COMMAND_ACK says."""
-        handler = self._COMMANDS.get(cmd.command)
-        if handler is None:
+        """Carry out a COMMAND_LONG / COMMAND_INT; the result is what COMMAND_ACK says.
+
+        The parameters are checked against the command's row of :attr:`_COMMANDS` first
+        (:mod:`sitl.arguments`); a parameter out of its range is DENIED and nothing moves.
+        """
+        entry = self._COMMANDS.get(cmd.command)
+        if entry is None:
             return unsupported(f"command {cmd.command} not supported")
-        if any(math.isinf(p) for p in cmd.params):
-            return failed("parameters out of range")
+        handler, rules = entry
+        cmd = cmd.in_degrees()
+        problem = argument_problem(rules, cmd.params)
+        if problem is not None:
+            return denied(f"{command_name(cmd.command)}: {problem}")
         return handler(self, t_s, cmd)
 
     def _cmd_set_mode(self, t_s: float, cmd: Command) -> Result:
-        base, main, sub = cmd.params[:3]
-        if math.isnan(base):
-            return failed("mode parameters are not numbers")
-        if not int(base) & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        base, main, sub = (int(p) for p in cmd.params[:3])
+        if not base & mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return unsupported("only PX4 custom modes are supported")
-        if not (math.isfinite(main) and math.isfinite(sub)):
-            return failed("mode parameters are not numbers")
-        mode = Mode.from_custom(int(main), int(sub))
+        mode = Mode.from_custom(main, sub)
         if mode is None:
-            return unsupported(f"no mode {int(main)}/{int(sub)}")
+            return unsupported(f"no mode {main}/{sub}")
         return self.set_mode(t_s, mode)
 
     def _cmd_arm(self, t_s: float, cmd: Command) -> Result:
-        arm, force = cmd.params[0], cmd.params[1] == FORCE_DISARM
-        if arm == 1.0:
+        if cmd.params[0] == 1.0:
             return self.arm(t_s)
-        if arm == 0.0:
-            return self.disarm(t_s, force)
-        return failed("param1 is 1 (arm) or 0 (disarm)")
+        return self.disarm(t_s, cmd.params[1] == FORCE_DISARM)
 
     def _cmd_takeoff(self, t_s: float, cmd: Command) -> Result:
         if self.kind == "rover":
             return unsupported("takeoff: not applicable to a ground rover")
         alt = cmd.params[6]
         rel = self._p("MIS_TAKEOFF_ALT") if math.isnan(alt) else alt - self.origin.alt_m - self.home_enu_m[2]
-        if not 0.1 <= rel <= 10.0:
-            return failed(f"takeoff altitude {rel:.1f} m above home is out of range")
+        if rel < MIN_TAKEOFF_M:
+            return denied(f"takeoff altitude {rel:.1f} m is not above home")
+        here = np.array(self.vehicle.pos_enu_m, float)
+        problem = self._fence_problem(np.array([here[0], here[1], self.home_enu_m[2] + rel]))
+        if problem is not None:
+            return denied(f"takeoff: {problem}")
         if not self.armed:
             return denied("takeoff: arm first")
         if self.battery.failsafe:
             return denied("takeoff: battery failsafe")
+        if self.flying:
+            return denied("takeoff: already in the air")
         self._takeoff_alt = rel
         return self._enter(t_s, Mode.TAKEOFF)
 
@@ -433,19 +454,19 @@ class Autopilot:
         return self.set_mode(t_s, Mode.HOLD)
 
     def _cmd_reposition(self, t_s: float, cmd: Command) -> Result:
+        target = self._command_position(cmd)
+        problem = self._fence_problem(target)
+        if problem is not None:
+            return denied(f"reposition: {problem}")
         if not self.armed:
             return denied("reposition: not armed")
         if self.kind == "quad" and not self.flying:
             return denied("reposition: take off first")
-        try:
-            target = self._command_position(cmd)
-        except ValueError as error:
-            return failed(f"reposition: {error}")
         result = self.set_mode(t_s, Mode.HOLD)
         if not result.accepted:
             return result
         speed = cmd.params[0]
-        if math.isfinite(speed) and speed > 0:
+        if speed > 0:  # NaN and -1: the cruise speed HOLD has just set
             self._speed = min(speed, self._speed_limit())
         yaw = cmd.params[3]
         if math.isfinite(yaw):
@@ -455,77 +476,120 @@ class Autopilot:
 
     def _cmd_change_speed(self, t_s: float, cmd: Command) -> Result:
         speed = cmd.params[1]
-        if speed == -1.0:
-            return ACCEPTED
-        if not (math.isfinite(speed) and speed > 0):
-            return failed("speed must be positive")
-        self._speed = min(speed, self._speed_limit())
+        if speed == -2.0:
+            self._speed = self._cruise()
+        elif speed != -1.0:
+            self._speed = min(speed, self._speed_limit())  # faster than the vehicle can: its limit, as PX4
         return ACCEPTED
 
     def _cmd_set_home(self, t_s: float, cmd: Command) -> Result:
         if cmd.params[0] == 1.0:
             self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)
             return ACCEPTED
-        try:
-            self.home_enu_m = self._command_position(cmd)
-        except ValueError as error:
-            return failed(f"set home: {error}")
+        target = self._command_position(cmd)
+        problem = self._fence_problem(target)
+        if problem is not None:
+            return denied(f"set home: {problem}")
+        self.home_enu_m = target
         return ACCEPTED
 
     def _cmd_mission_current(self, t_s: float, cmd: Command) -> Result:
-        return self.set_current(t_s, int(cmd.params[0]) if math.isfinite(cmd.params[0]) else -1)
+        seq = int(cmd.params[0])
+        return self.set_current(t_s, self.mission_seq if seq == -1 else seq)
 
     def _cmd_mission_start(self, t_s: float, cmd: Command) -> Result:
         first = cmd.params[0]
-        if math.isfinite(first) and first > 0:
+        if first > 0:  # NaN and 0: from the current item
             result = self.set_current(t_s, int(first))
             if not result.accepted:
                 return result
         return self.set_mode(t_s, Mode.MISSION)
 
     def _cmd_storage(self, t_s: float, cmd: Command) -> Result:
-        if cmd.params[0] in (0.0, 1.0):
-            return ACCEPTED  # parameters are written at every change and read at start
-        return unsupported("only parameter storage is handled")
+        return ACCEPTED  # parameters are written at every change and read at start
 
-    _COMMANDS: dict[int, Callable[[Autopilot, float, Command], Result]] = {
-        mav.MAV_CMD_DO_SET_MODE: _cmd_set_mode,
-        mav.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm,
-        mav.MAV_CMD_NAV_TAKEOFF: _cmd_takeoff,
-        mav.MAV_CMD_NAV_LAND: _cmd_land,
-        mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: _cmd_rtl,
-        mav.MAV_CMD_NAV_LOITER_UNLIM: _cmd_loiter,
-        mav.MAV_CMD_DO_REPOSITION: _cmd_reposition,
-        mav.MAV_CMD_DO_CHANGE_SPEED: _cmd_change_speed,
-        mav.MAV_CMD_DO_SET_HOME: _cmd_set_home,
-        mav.MAV_CMD_DO_SET_MISSION_CURRENT: _cmd_mission_current,
-        mav.MAV_CMD_MISSION_START: _cmd_mission_start,
-        mav.MAV_CMD_PREFLIGHT_STORAGE: _cmd_storage,
+    #: Every command the autopilot carries out: its handler and the rules of the parameters
+    #: it uses (index 1–7 → :class:`sitl.arguments.Arg`; the others are ignored, as PX4 does).
+    #: Positions then meet the fence (:meth:`_fence_problem`) in the handler.
+    _COMMANDS: dict[int, tuple[Callable[[Autopilot, float, Command], Result], Rules]] = {
+        mav.MAV_CMD_DO_SET_MODE: (_cmd_set_mode, {
+            1: Arg("mode flags", 0, 255, integral=True),
+            2: Arg("custom mode", 0, 255, integral=True),
+            3: Arg("custom submode", 0, 255, integral=True)}),
+        mav.MAV_CMD_COMPONENT_ARM_DISARM: (_cmd_arm, {
+            1: Arg("arm", choices=(0.0, 1.0)),
+            2: Arg("force", choices=(0.0, FORCE_DISARM), nan="not forced")}),
+        mav.MAV_CMD_NAV_TAKEOFF: (_cmd_takeoff, {
+            7: Arg("altitude", nan="MIS_TAKEOFF_ALT above home")}),
+        mav.MAV_CMD_NAV_LAND: (_cmd_land, {}),
+        mav.MAV_CMD_NAV_RETURN_TO_LAUNCH: (_cmd_rtl, {}),
+        mav.MAV_CMD_NAV_LOITER_UNLIM: (_cmd_loiter, {}),
+        mav.MAV_CMD_DO_REPOSITION: (_cmd_reposition, {
+            1: Arg("speed", 0.0, open_low=True, special=(-1.0,), nan="the cruise speed"),
+            4: Arg("yaw", -2 * math.pi, 2 * math.pi, nan="the present heading"),
+            5: LATITUDE, 6: LONGITUDE, 7: ALTITUDE}),
+        mav.MAV_CMD_DO_CHANGE_SPEED: (_cmd_change_speed, CHANGE_SPEED),
+        mav.MAV_CMD_DO_SET_HOME: (_cmd_set_home, {
+            1: Arg("use current", choices=(0.0, 1.0)),
+            5: Arg("latitude", -90.0, 90.0, when=(1, 0.0)),
+            6: Arg("longitude", -180.0, 180.0, when=(1, 0.0)),
+            7: Arg("altitude", when=(1, 0.0))}),
+        mav.MAV_CMD_DO_SET_MISSION_CURRENT: (_cmd_mission_current, {
+            1: Arg("item", -1, MAX_ITEMS - 1, integral=True),
+            2: Arg("reset", choices=(0.0, 1.0), nan="no reset")}),
+        mav.MAV_CMD_MISSION_START: (_cmd_mission_start, {
+            1: Arg("first item", 0, MAX_ITEMS - 1, integral=True, nan="the current item")}),
+        mav.MAV_CMD_PREFLIGHT_STORAGE: (_cmd_storage, {
+            1: Arg("parameter action (0 read, 1 write)", choices=(0.0, 1.0))}),
     }
 
     def _command_position(self, cmd: Command) -> np.ndarray:
-        """The arena point of a command's x/y/z (lat, lon, alt): NaN (or 0, 0 from
-        COMMAND_INT) keeps the present horizontal position, NaN altitude the present one."""
+        """The arena point of a command's latitude, longitude and altitude (in degrees,
+        :meth:`Command.in_degrees`, already within range): NaN keeps the present horizontal
+        position, or the present altitude. A robot's altitude is always the floor."""
         here = np.array(self.vehicle.pos_enu_m, float)
         lat, lon, alt = cmd.params[4], cmd.params[5], cmd.params[6]
-        if cmd.is_int:
-            if lat == 0 and lon == 0:
-                lat = lon = math.nan
-            else:
-                lat, lon = lat / 1e7, lon / 1e7
         target = here.copy()
-        if math.isfinite(lat) and math.isfinite(lon):
-            if not (-90 <= lat <= 90 and -180 <= lon <= 180):
-                raise ValueError("latitude/longitude out of range")
+        if not (math.isnan(lat) or math.isnan(lon)):
             target[:2] = self.origin.to_arena(lat, lon, self.origin.alt_m)[:2]
-        if math.isfinite(alt) and self.kind == "quad":
+        if not math.isnan(alt) and self.kind == "quad":
             relative = cmd.frame in RELATIVE_FRAMES
             target[2] = alt + self.home_enu_m[2] if relative else alt - self.origin.alt_m
         if self.kind == "rover":
             target[2] = 0.0
-        if np.linalg.norm(target[:2] - here[:2]) > 10000.0:
-            raise ValueError("target more than 10 km away")
         return target
+
+    def _fence_problem(self, target: np.ndarray) -> str | None:
+        """Why the arena point ``target`` is out of bounds, or None.
+
+        The fence is PX4's: at most ``GF_MAX_HOR_DIST`` from home horizontally and
+        ``GF_MAX_VER_DIST`` above it (0 turns either off). Whatever they say, no point is
+        more than :data:`MAX_DISTANCE_M` from the arena origin, higher than
+        :data:`MAX_ALTITUDE_M` or below the floor; so a home moved with DO_SET_HOME, which
+        meets the same test, cannot walk the fence away step by step.
+        """
+        return self._horizontal_problem(target) or self._vertical_problem(target)
+
+    def _horizontal_problem(self, target: np.ndarray) -> str | None:
+        fence = self._p("GF_MAX_HOR_DIST")
+        away = float(np.hypot(*(target[:2] - self.home_enu_m[:2])))
+        if float(np.hypot(target[0], target[1])) > MAX_DISTANCE_M:
+            return f"more than {MAX_DISTANCE_M:g} m from the arena origin"
+        if fence > 0 and away > fence:
+            return f"{away:.0f} m from home, beyond the fence (GF_MAX_HOR_DIST {fence:g} m)"
+        return None
+
+    def _vertical_problem(self, target: np.ndarray) -> str | None:
+        if self.kind == "rover":
+            return None
+        fence, up = self._p("GF_MAX_VER_DIST"), float(target[2] - self.home_enu_m[2])
+        if target[2] < 0.0:
+            return f"altitude {target[2]:.1f} m is below the floor"
+        if target[2] > MAX_ALTITUDE_M:
+            return f"altitude {target[2]:.0f} m is above {MAX_ALTITUDE_M:g} m"
+        if fence > 0 and up > fence:
+            return f"{up:.0f} m above home, beyond the fence (GF_MAX_VER_DIST {fence:g} m)"
+        return None
 
     # --- arming and modes -------------------------------------------------------------
 
@@ -563,6 +627,8 @@ class Autopilot:
         if mode is Mode.TAKEOFF:
             if self.kind == "rover":
                 return "takeoff: not applicable to a ground rover"
+            if self.flying:
+                return "already in the air"
         if mode is Mode.MISSION and not self.missions[mav.MAV_MISSION_TYPE_MISSION]:
             return "no mission"
         if mode is Mode.OFFBOARD and not self._offboard_fresh(self.t_s):
@@ -646,10 +712,10 @@ class Autopilot:
 
     def fly_to(self, target_enu_m, speed_mps: float | None = None) -> None:
         """Head for ``target_enu_m`` at ``speed_mps`` (the cruise speed if None): what a
-        consensus mission's quadrotor side calls at its ticks. A non-finite or far-away
-        target (> 10 km) is ignored."""
+        consensus mission's quadrotor side calls at its ticks. A non-finite target, or one
+        outside the fence, is ignored."""
         target = _sane(target_enu_m, MAX_DISTANCE_M)
-        if target is None or target is False:
+        if target is None or target is False or self._fence_problem(target) is not None:
             return
         if speed_mps is not None and math.isfinite(speed_mps) and speed_mps > 0:
             self._speed = float(speed_mps)
@@ -836,7 +902,7 @@ class Autopilot:
         """Store an uploaded mission (fence, rally) whole, or say why not (nothing changes)."""
         if mission_type not in self.missions:
             return f"mission type {mission_type} not supported"
-        problem = check_items(items, self.kind, mission_type)
+        problem = check_items(items, self.kind, mission_type) or self._items_outside_fence(mission_type, items)
         if problem is not None:
             return problem
         self.missions[mission_type] = list(items)
@@ -846,6 +912,22 @@ class Autopilot:
             self._set_mission_state(mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION)
             if self.mode is Mode.MISSION:
                 self._enter(self.t_s, Mode.HOLD) if not items else self._start_mission(self.t_s)
+        return None
+
+    def _items_outside_fence(self, mission_type: int, items: list[MissionItem]) -> Rejection | None:
+        """The first mission item whose position is outside the fence (as it stands now,
+        around the present home), as a MISSION_ACK rejection; None if all are inside."""
+        if mission_type != mav.MAV_MISSION_TYPE_MISSION:
+            return None  # fence and rally items are stored, not flown to
+        for item in items:
+            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                target = self._item_position(item)
+                if (problem := self._horizontal_problem(target)) is not None:
+                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
+                                     mav.MAV_MISSION_INVALID_PARAM5_X)
+                if (problem := self._vertical_problem(target)) is not None:
+                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
+                                     mav.MAV_MISSION_INVALID_PARAM7)
         return None
 
     def clear_mission(self, mission_type: int) -> None:
@@ -927,6 +1009,12 @@ class Autopilot:
             self._item_started_s, self._item_reached_s = t_s, None
             self._events.append(MissionChanged())
             c = item.command
+            if c in NAV_COMMANDS and c != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                problem = self._fence_problem(self._item_position(item))
+                if problem is not None:  # home has moved since the upload
+                    self._say(mav.MAV_SEVERITY_WARNING, f"Mission: item {item.seq} is {problem}; holding")
+                    self._enter(t_s, Mode.HOLD)
+                    return
             if c == mav.MAV_CMD_DO_CHANGE_SPEED:
                 if item.param2 > 0:
                     self._speed = min(item.param2, self._speed_limit())

@@ -5,6 +5,7 @@ telemetry snapshot and the events the face turns into messages (the modes are
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -12,6 +13,8 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
 from sitl.battery import BatteryState
+
+INT32_MAX = 2**31 - 1  #: COMMAND_INT's "not given" in x and y
 
 
 @dataclass(frozen=True)
@@ -31,7 +34,8 @@ ACCEPTED = Result(mavlink.MAV_RESULT_ACCEPTED)
 
 
 def denied(reason: str) -> Result:
-    """A command refused in the vehicle's present state."""
+    """A command refused: a parameter out of its range, or not possible in the vehicle's
+    present state (PX4 answers DENIED to both)."""
     return Result(mavlink.MAV_RESULT_DENIED, reason)
 
 
@@ -57,6 +61,20 @@ class Command:
     params: tuple[float, float, float, float, float, float, float]
     frame: int = 0
     is_int: bool = False
+
+    def in_degrees(self) -> Command:
+        """This command with x and y as latitude and longitude in degrees, whichever form
+        it came in: COMMAND_INT's integers scaled by 1e-7, and its "no position" (INT32_MAX
+        in x and y as the spec says, or 0, 0, which clients send for "here") as NaN, the
+        COMMAND_LONG form of the same. One set of argument rules then serves both."""
+        if not self.is_int:
+            return self
+        x, y = self.params[4], self.params[5]
+        if (x == y == 0) or (x == INT32_MAX and y == INT32_MAX):
+            x = y = math.nan
+        else:
+            x, y = x * 1e-7, y * 1e-7
+        return Command(self.command, self.params[:4] + (x, y, self.params[6]), self.frame, False)
 
 
 @dataclass(frozen=True)

@@ -62,10 +62,12 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.frames import enu_to_ned
 from mission.modes import Mode
+from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
 from sitl.autopilot_types import Command, ItemReached, MissionChanged, Result, StatusText
 from sitl.face_streams import DEFAULT_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
+from sitl.missionplan import command_name
 
 M = mavlink
 EPS_S = 1e-9
@@ -81,6 +83,9 @@ BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUES
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
+#: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
+#: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)
+MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
 #: counters every face has (see :attr:`Face.counters`)
 COUNTERS = (
     "rx_datagrams", "rx_frames", "garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated",
@@ -199,13 +204,6 @@ class Face:
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
-        }
-        self._own_commands = {
-            M.MAV_CMD_SET_MESSAGE_INTERVAL: self._cmd_set_interval,
-            M.MAV_CMD_GET_MESSAGE_INTERVAL: self._cmd_get_interval,
-            M.MAV_CMD_REQUEST_MESSAGE: self._cmd_request_message,
-            M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: self._cmd_capabilities,
-            M.MAV_CMD_REQUEST_PROTOCOL_VERSION: self._cmd_protocol_version,
         }
         self.params = ParamProtocol(self)
         self.missions = MissionProtocol(self, speedup)
@@ -564,9 +562,14 @@ class Face:
             self._command(link, msg, Command(msg.command, params, msg.frame, True), t_s)
 
     def _command(self, link: _Link, msg: Any, cmd: Command, t_s: float) -> None:
-        own = self._own_commands.get(cmd.command)
+        own, rules = self.OWN_COMMANDS.get(cmd.command, (None, {}))
         try:
-            result = own(link, cmd, t_s) if own is not None else self.autopilot.command(t_s, cmd)
+            if own is None:
+                result = self.autopilot.command(t_s, cmd)
+            elif (problem := argument_problem(rules, cmd.params)) is not None:
+                result = Result(M.MAV_RESULT_DENIED, f"{command_name(cmd.command)}: {problem}")
+            else:
+                result = own(self, link, cmd, t_s)
         except Exception as error:
             self.counters["handler_error"] += 1
             result = Result(M.MAV_RESULT_FAILED, f"command {cmd.command}: {type(error).__name__}: {error}")
@@ -592,16 +595,8 @@ class Face:
             result = self.autopilot.set_mode(t_s, Mode.from_custom_mode(msg.custom_mode))
         self.answer(link, msg, M.MAV_CMD_DO_SET_MODE, result, t_s)
 
-    @staticmethod
-    def _message_id(value: float) -> int | None:
-        if not math.isfinite(value) or value != int(value) or not 0 <= value < 2**24:
-            return None
-        return int(value)
-
     def _cmd_set_interval(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        mid, interval_us = self._message_id(cmd.params[0]), cmd.params[1]
-        if mid is None or not math.isfinite(interval_us):
-            return Result(M.MAV_RESULT_DENIED, "SET_MESSAGE_INTERVAL: bad message id or interval")
+        mid, interval_us = int(cmd.params[0]), cmd.params[1]
         if not self.builders.can_build(mid):
             return Result(M.MAV_RESULT_UNSUPPORTED, f"SET_MESSAGE_INTERVAL: message {mid} not available")
         if interval_us < 0:
@@ -623,16 +618,15 @@ class Face:
         return self._message_interval(link, cmd.params[0])
 
     def _message_interval(self, link: _Link, which: float) -> Result:
-        mid = self._message_id(which)
-        if mid is None:
-            return Result(M.MAV_RESULT_DENIED, "MESSAGE_INTERVAL: bad message id")
+        problem = mavlink_id("message id").problem(which)
+        if problem is not None:
+            return Result(M.MAV_RESULT_DENIED, f"MESSAGE_INTERVAL: {problem}")
+        mid = int(which)
         self.send(link, M.MAVLink_message_interval_message(mid, self._interval_us(link, mid)))
         return Result(M.MAV_RESULT_ACCEPTED)
 
     def _cmd_request_message(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        mid = self._message_id(cmd.params[0])
-        if mid is None:
-            return Result(M.MAV_RESULT_DENIED, "REQUEST_MESSAGE: bad message id")
+        mid = int(cmd.params[0])
         if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
             return self._message_interval(link, cmd.params[1])
         if not self.builders.can_build(mid):
@@ -649,6 +643,19 @@ class Face:
 
     def _cmd_protocol_version(self, link: _Link, cmd: Command, t_s: float) -> Result:
         return Result(M.MAV_RESULT_UNSUPPORTED, "PROTOCOL_VERSION is not in this MAVLink dialect")
+
+    #: The commands the face answers itself, each with its handler and the rules of its
+    #: parameters (:mod:`sitl.arguments`); every other command goes to the autopilot.
+    OWN_COMMANDS: dict[int, tuple[Callable[..., Result], Rules]] = {
+        M.MAV_CMD_SET_MESSAGE_INTERVAL: (_cmd_set_interval, {
+            1: mavlink_id("message id"),
+            # not required whole: MAVSDK sends 1e6 / rate, 333333.3 µs for 3 Hz
+            2: Arg("interval", MIN_INTERVAL_US, MAX_INTERVAL_US, special=(-1.0, 0.0))}),
+        M.MAV_CMD_GET_MESSAGE_INTERVAL: (_cmd_get_interval, {1: mavlink_id("message id")}),
+        M.MAV_CMD_REQUEST_MESSAGE: (_cmd_request_message, {1: mavlink_id("message id")}),
+        M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: (_cmd_capabilities, {}),
+        M.MAV_CMD_REQUEST_PROTOCOL_VERSION: (_cmd_protocol_version, {}),
+    }
 
     # --- offboard -----------------------------------------------------------------------
 
@@ -679,7 +686,9 @@ class Face:
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
         if any(vel_used):  # an ignored axis asks for no motion along it
             vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
-        self.autopilot.offboard_setpoint(t_s, pos, yaw, vel)
+        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel)
+        if problem is not None:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 
     # --- missions (the protocol itself is in sitl.face_missions) -------------------------
 

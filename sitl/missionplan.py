@@ -8,9 +8,9 @@ Supported, for :func:`check_items` (anything else is refused with the reason):
 - mission (MAV_MISSION_TYPE_MISSION): NAV_WAYPOINT 16, NAV_LOITER_UNLIM 17, NAV_LOITER_TIME 19,
   NAV_RETURN_TO_LAUNCH 20, NAV_LAND 21, NAV_TAKEOFF 22, NAV_DELAY 93 (what MAVSDK sends for a
   ``loiter_time_s``; only its delay form, param1 s), DO_JUMP 177 (param2 repeats, −1 for ever),
-  DO_CHANGE_SPEED 178 (param2 m/s, −1 no change, −2 default). No camera or gimbal items:
-  these vehicles carry neither. A ground rover refuses NAV_TAKEOFF and climb or descent
-  speeds, and ignores altitudes (its NAV_LAND is the autopilot's: stop and disarm).
+  DO_CHANGE_SPEED 178 (ground speed only: param2 m/s, −1 no change, −2 default). No camera
+  or gimbal items: these vehicles carry neither. Parameters follow :data:`ITEM_RULES`. A
+  ground rover refuses NAV_TAKEOFF and ignores altitudes (its NAV_LAND is the autopilot's: stop and disarm).
 - fence (MAV_MISSION_TYPE_FENCE): NAV_FENCE_RETURN_POINT, NAV_FENCE_POLYGON_VERTEX_INCLUSION /
   _EXCLUSION (param1 vertices, consecutive items), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
   (param1 radius m); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from mission.dialect import concord as mavlink
+from sitl.arguments import Arg, Rules
 
 MISSION, FENCE, RALLY = mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY
 ALL = mavlink.MAV_MISSION_TYPE_ALL
@@ -142,10 +143,28 @@ class MissionItem:
         return self.command in (TAKEOFF, LAND) and all(unset)
 
 
-def _number(v: float, what: str, low: float = -math.inf, nan_ok: bool = False) -> str | None:
-    if math.isnan(v):
-        return None if nan_ok else f"{what} is not a number"
-    return None if math.isfinite(v) and v >= low else f"{what} {v:g} is out of range"
+_YAW = Arg("yaw", -360.0, 360.0, nan="the present heading")
+#: DO_CHANGE_SPEED, as a mission item and as a command: ground speed only (a climb or
+#: descent rate is MPC_Z_VEL_MAX_UP's), −1 no change, −2 back to the cruise speed
+CHANGE_SPEED: Rules = {1: Arg("speed type", choices=(0.0, 1.0), nan="ground speed"),
+                       2: Arg("speed", 0.0, open_low=True, special=(-1.0, -2.0))}
+#: the rules of the items' param1–param4 (:mod:`sitl.arguments`); x, y and z depend on the
+#: frame and are checked in :func:`_check_item`, DO_JUMP's target in :func:`_check_structure`
+ITEM_RULES: dict[int, Rules] = {
+    WAYPOINT: {1: Arg("hold time", 0.0, nan="none"), 2: Arg("acceptance radius", 0.0, nan="NAV_ACC_RAD"),
+               4: _YAW},
+    LOITER_UNLIM: {4: _YAW},
+    LOITER_TIME: {1: Arg("loiter time", 0.0)},
+    TAKEOFF: {4: _YAW},
+    LAND: {4: _YAW},
+    DELAY: {1: Arg("delay", 0.0)},
+    JUMP: {2: Arg("repeat count", -1.0, integral=True)},
+    SPEED: CHANGE_SPEED,
+    POLY_IN: {1: Arg("vertex count", 3.0, integral=True)},
+    POLY_OUT: {1: Arg("vertex count", 3.0, integral=True)},
+    CIRCLE_IN: {1: Arg("radius", 0.0, open_low=True)},
+    CIRCLE_OUT: {1: Arg("radius", 0.0, open_low=True)},
+}
 
 
 def _whole(v: float, low: int) -> bool:
@@ -167,27 +186,16 @@ def _check_item(it: MissionItem, kind: str) -> tuple[int, str] | None:
             if not (math.isfinite(v) and abs(v) <= limit):
                 return code, f"{what} {v * 1e-7:g} is not a valid coordinate"
     if kind == "quad" and cmd in _ALTITUDE:
-        if (problem := _number(it.z, "altitude")) is not None:
+        if (problem := Arg("altitude").problem(it.z)) is not None:
             return M.MAV_MISSION_INVALID_PARAM7, problem
         if it.relative_alt and (it.z < 0 or (cmd == TAKEOFF and it.z <= 0)):
             return M.MAV_MISSION_INVALID_PARAM7, f"altitude {it.z:g} m is not above home"
-    p1, p2 = it.param1, it.param2
-    checks = {
-        WAYPOINT: [(1, _number(p1, "hold time", 0, True)), (2, _number(p2, "acceptance radius", 0, True))],
-        LOITER_TIME: [(1, _number(p1, "loiter time", 0))],
-        DELAY: [(1, "waiting for a time of day is not supported" if p1 == -1 else _number(p1, "delay", 0))],
-        JUMP: [(2, None if _whole(p2, -1) else f"repeat count {p2:g} is not a whole number ≥ −1")],
-        SPEED: [(1, None if p1 in ((0, 1) if kind == "rover" else (0, 1, 2, 3)) else f"speed type {p1:g} not supported"),
-                (2, None if p2 in (-1, -2) else _number(p2, "speed", 0))],
-        POLY_IN: [(1, None if _whole(p1, 3) else f"vertex count {p1:g} is not a whole number ≥ 3")],
-        CIRCLE_IN: [(1, None if math.isfinite(p1) and p1 > 0 else f"radius {p1:g} is not positive")],
-    }
-    checks[POLY_OUT], checks[CIRCLE_OUT] = checks[POLY_IN], checks[CIRCLE_IN]
-    for n, problem in checks.get(cmd, []):
-        if problem is not None:
+    if cmd == DELAY and it.param1 == -1:
+        return M.MAV_MISSION_INVALID_PARAM1, "waiting for a time of day is not supported"
+    params = (it.param1, it.param2, it.param3, it.param4)
+    for n in sorted(ITEM_RULES.get(cmd, {})):
+        if (problem := ITEM_RULES[cmd][n].problem(params[n - 1])) is not None:
             return getattr(M, f"MAV_MISSION_INVALID_PARAM{n}"), problem
-    if cmd in (WAYPOINT, LOITER_UNLIM, TAKEOFF, LAND) and math.isinf(it.param4):
-        return M.MAV_MISSION_INVALID_PARAM4, "yaw is not finite"
     return None
 
 

@@ -184,9 +184,9 @@ def test_gcs_link_loss_holds_then_lands_the_quad(quad):
     assert quad.failsafe is None
 
 
-def test_commands_with_bad_parameters_fail_and_unknown_ones_are_unsupported(quad):
-    assert quad.command(0.0, cmd(400, 7)).code == mav.MAV_RESULT_FAILED
-    assert quad.command(0.0, cmd(176, 1, math.inf, 0)).code == mav.MAV_RESULT_FAILED
+def test_commands_with_bad_parameters_are_denied_and_unknown_ones_are_unsupported(quad):
+    assert quad.command(0.0, cmd(400, 7)).code == mav.MAV_RESULT_DENIED
+    assert quad.command(0.0, cmd(176, 1, math.inf, 0)).code == mav.MAV_RESULT_DENIED
     assert quad.command(0.0, cmd(176, 1, 99, 0)).code == mav.MAV_RESULT_UNSUPPORTED
     assert quad.command(0.0, cmd(31337)).code == mav.MAV_RESULT_UNSUPPORTED
     assert quad.set_mode(0.0, Mode.MANUAL).code == mav.MAV_RESULT_DENIED

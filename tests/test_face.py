@@ -301,7 +301,7 @@ def test_set_message_interval_per_link_and_get_message_interval():
     rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT, -1))
     rig.send(long(SYSID, M.MAV_CMD_GET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE))
     rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_GPS_RAW_INT))
-    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 1000))
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, 9999, 100000))
     msgs = rig.received(0)
     assert [a.result for a in acks(msgs)] == [0, 0, 0, 0, M.MAV_RESULT_UNSUPPORTED]
     intervals = {m.message_id: m.interval_us for m in msgs if m.get_type() == "MESSAGE_INTERVAL"}

@@ -162,7 +162,7 @@ BAD = [
     ("latitude", [wp(0, x=91 * 10**7)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM5_X, "latitude 91"),
     ("NaN latitude", [wp(0, x=math.nan)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM5_X, "latitude nan"),
     ("longitude", [wp(0, y=-181 * 10**7)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM6_Y, "longitude -181"),
-    ("NaN altitude", [wp(0, z=math.nan)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM7, "altitude is not"),
+    ("NaN altitude", [wp(0, z=math.nan)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM7, "altitude must be given"),
     ("underground", [wp(0, z=-1.0)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM7, "not above home"),
     ("jump nowhere", [wp(0), do(1, 177, 5, 1)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM1, "target 5"),
     ("jump to itself", [wp(0), do(1, 177, 1, 2)], "quad", MISSION, M.MAV_MISSION_INVALID, "DO_JUMP loop"),
@@ -178,7 +178,7 @@ BAD = [
      M.MAV_MISSION_INVALID_PARAM1, "loiter time -5"),
     ("hold", [wp(0, param1=-1.0)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM1, "hold time"),
     ("speed", [wp(0), do(1, 178, 1, -3)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM2, "speed -3"),
-    ("NaN speed", [wp(0), do(1, 178, 1, math.nan)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM2, "speed is"),
+    ("NaN speed", [wp(0), do(1, 178, 1, math.nan)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM2, "speed must be given"),
     ("time of day", [wp(0), do(1, 93, -1, 12)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM1, "time of day"),
     ("yaw", [wp(0, param4=math.inf)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM4, "yaw"),
     ("takeoff at 0 m", [MissionItem(0, 3, 22, z=0.0)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM7, "above home"),
@@ -498,7 +498,7 @@ def valid_missions():
                 items.append(wp(seq, dx=draw(st.integers(-10**6, 10**6)), alt=draw(st.floats(0, 100, width=32)),
                                 param4=draw(st.floats(-180, 180, width=32) | st.just(math.nan))))
             elif kind == "speed":
-                items.append(do(seq, 178, 1, draw(st.floats(0, 20, width=32))))
+                items.append(do(seq, 178, 1, draw(st.floats(0, 20, width=32, exclude_min=True))))
             elif kind == "delay":
                 items.append(do(seq, 93, draw(st.floats(0, 60, width=32)), -1, p3=-1, p4=-1))
             elif kind == "loiter":

@@ -1,0 +1,91 @@
+"""What a MAV_CMD's parameters may be: one rule per parameter, checked before any handler acts.
+
+A command's rules are a row of a table kept with its handler (``Autopilot._COMMANDS``,
+the face's own commands, and the mission items of :mod:`sitl.missionplan`): a dict from
+the parameter's index (1–7, as the MAVLink spec numbers them) to an :class:`Arg`. A
+parameter without a rule is one the command does not use here, and any value is taken,
+as PX4 ignores unused parameters. :func:`argument_problem` gives the first parameter that
+breaks its rule and why; the caller refuses the command with MAV_RESULT_DENIED (the spec's
+"supported, but one or more parameter values are invalid") and nothing moves.
+
+NaN: the MAV_CMD enum says NaN may mark an optional parameter left at its default
+("the component's current yaw or latitude"), and MAVSDK leaves every parameter it does not
+set at NaN. An :class:`Arg` with ``nan`` (the text saying what NaN means) takes it; one
+without refuses it, because the parameter is what the command is about (a mode, an
+interval, the position DO_SET_HOME is asked to go to). Checks that depend on the
+vehicle's state (the fence, being airborne) stay with the handlers.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Arg:
+    """The values one command parameter may take.
+
+    ``low``/``high`` bound it (inclusive unless ``open_low``); ``integral`` asks for a
+    whole number; ``choices``, when given, are the only values; ``special`` are values
+    outside the bounds with a meaning of their own (-1: "no change"); ``nan`` says what
+    NaN means, if it may be NaN at all; ``when`` = (index, value) applies the rule only
+    when that other parameter has that value (DO_SET_HOME's position, needed only when
+    "use current" is 0).
+    """
+
+    label: str
+    low: float = -math.inf
+    high: float = math.inf
+    integral: bool = False
+    choices: tuple[float, ...] = ()
+    special: tuple[float, ...] = ()
+    nan: str | None = None
+    open_low: bool = False
+    when: tuple[int, float] | None = None
+
+    def problem(self, value: float) -> str | None:
+        """Why ``value`` is not allowed, or None."""
+        if math.isnan(value):
+            return None if self.nan is not None else f"{self.label} must be given (not NaN)"
+        if value in self.special:
+            return None
+        if self.choices:
+            if value in self.choices:
+                return None
+            return f"{self.label} {value:g} is not one of {', '.join(f'{c:g}' for c in self.choices)}"
+        if math.isinf(value):
+            return f"{self.label} must be finite"
+        if self.integral and value != int(value):
+            return f"{self.label} {value:g} is not a whole number"
+        if value < self.low or (self.open_low and value == self.low) or value > self.high:
+            low = "(" if self.open_low else "["
+            return f"{self.label} {value:g} is outside {low}{self.low:g}, {self.high:g}]"
+        return None
+
+
+Rules = Mapping[int, Arg]  #: parameter index (1–7) → its rule
+
+
+def argument_problem(rules: Rules, params: Sequence[float]) -> str | None:
+    """The first of ``params`` (param1..param7) that breaks its rule, as "param<n> (label …)"
+    text for a STATUSTEXT, or None when every parameter is allowed."""
+    for index in sorted(rules):
+        arg = rules[index]
+        if arg.when is not None and params[arg.when[0] - 1] != arg.when[1]:
+            continue
+        problem = arg.problem(params[index - 1])
+        if problem is not None:
+            return problem
+    return None
+
+
+def mavlink_id(label: str) -> Arg:
+    """A message id parameter (SET_MESSAGE_INTERVAL, REQUEST_MESSAGE): 24 bits, whole."""
+    return Arg(label, 0, 2**24 - 1, integral=True)
+
+
+LATITUDE = Arg("latitude", -90.0, 90.0, nan="the present position")
+LONGITUDE = Arg("longitude", -180.0, 180.0, nan="the present position")
+ALTITUDE = Arg("altitude", nan="the present altitude")
