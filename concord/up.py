@@ -39,7 +39,10 @@ the broadcasts so far against periodic sampling; the disagreement max‖x_i − 
 the verdict — and the run folder's path as the **last** line. Exit status 0 only if consensus was reached;
 1 if it was not (expired, failed, interrupted, every vehicle gone) or the run could not be
 made (a port taken, a vehicle that would not start); 2 for bad flags or a bad mission file
-(one line on stderr).
+(one line on stderr); 3 if consensus was reached but the run folder is incomplete (a write
+failed: a full disk), and 4 if it was not reached and the folder is incomplete. A failed
+write is one line on stderr per file (never a traceback); the vehicles are stopped all the
+same; summary.json is tried twice and, failing that, its content is the next line on stderr.
 
 The heartbeat. The vehicles count their GCS-loss failsafe (``COM_DL_LOSS_T``, 5 s) in
 simulated time, so the link's own HEARTBEAT goes out every ``1 / speedup`` wall seconds
@@ -59,6 +62,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import gc
+import json
 import math
 import os
 import signal
@@ -70,7 +74,7 @@ from pathlib import Path
 from queue import Empty, SimpleQueue
 from typing import Any, TextIO
 
-from concord.args import fail, pace_arg, port_choice_arg
+from concord.args import emit, fail, pace_arg, port_choice_arg
 from gcs.launcher import FREE
 from mission import ports
 from mission.vehicle_args import read_signing_key
@@ -170,7 +174,8 @@ def on_terminal() -> bool:
 
 
 def up_command(args: argparse.Namespace) -> int:
-    """Run ``concord up``; returns the exit status (0 only if consensus was reached)."""
+    """Run ``concord up``; returns the exit status (0 only if consensus was reached; see
+    the module docstring for 1–4)."""
     path = Path(args.mission) if args.mission is not None else default_mission_path()
     try:
         mission, key, runs_dir = session_inputs(args, path)
@@ -178,7 +183,7 @@ def up_command(args: argparse.Namespace) -> int:
         return fail(_PROG, str(error))
     headless = args.headless
     if not headless and not on_terminal():
-        print(NO_APP_LINE, flush=True)
+        emit(NO_APP_LINE)
         headless = True
     if args.speedup is None and args.free_run:
         return fail("concord up", "--speedup max needs the world: leave out --free-run")
@@ -210,7 +215,7 @@ def run_app(session: Session) -> int:
     if code is not None:
         session._finish()
         if session.folder is not None:
-            print(session.folder.path, flush=True)
+            emit(session.folder.path)
         return code
     service = LiveService(session, clock=session.station_now)
     quit_signals = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
@@ -226,8 +231,8 @@ def run_app(session: Session) -> int:
         if not _close(session, service, seen):
             os._exit(1)  # the worker still writes: a normal exit would finalize the interpreter under it
         if session.coordinator is not None:
-            print(verdict_line(session.coordinator, session.interrupted), flush=True)
-        print(session.folder.path, flush=True)
+            emit(verdict_line(session.coordinator, session.interrupted))
+        emit(session.folder.path)
     return session.code if session.code is not None else 1
 
 
@@ -266,17 +271,16 @@ def _close(session: Session, service: Any, signals: list[int]) -> bool:
     mark the worker as ended while it still runs, and the interpreter would then be torn
     down under it (a segmentation fault while it drew the figures)."""
     what = "the fleet" if session.listen is None else "the ground station"
-    print(f"{session.command}: stopping {what} and writing the run folder", flush=True)
+    emit(f"{session.command}: stopping {what} and writing the run folder")
     said = len(signals)
     while not service.close(timeout=_CLOSE_POLL_S):
         if len(signals) > said:
             said = len(signals)
             if said > 1:
-                print(f"{session.command}: left before the run folder was complete: {session.folder.path}",
-                      flush=True)
+                emit(f"{session.command}: left before the run folder was complete: {session.folder.path}")
                 return False
-            print(f"{session.command}: still stopping {what} and writing the run folder "
-                  "(interrupt again to leave it unfinished)", flush=True)
+            emit(f"{session.command}: still stopping {what} and writing the run folder "
+                 "(interrupt again to leave it unfinished)")
     return True
 
 
@@ -419,6 +423,7 @@ class Session:
         self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
         #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
         self.mission_rtf: float | None = None
+        self._said_failed: set[str] = set()  #: run-folder files whose failed write is already on stderr
 
     # --- output ------------------------------------------------------------------------------
 
@@ -435,7 +440,7 @@ class Session:
     def _output(self, line: str) -> None:
         """One progress line: printed (headless) and appended to the run folder's events log."""
         if not self.app:
-            print(line, file=self.out, flush=True)
+            emit(line, self.out)
         if self.folder is not None:
             self.folder.log_event(line)
 
@@ -445,7 +450,7 @@ class Session:
         if self.app:
             self.say(text, level="warning")
             return
-        print(f"{self.command}: {text}", file=sys.stderr, flush=True)
+        emit(f"{self.command}: {text}", sys.stderr)
         if self.folder is not None:
             self.folder.log_event(text)
 
@@ -493,7 +498,7 @@ class Session:
         finally:
             code = self._finish()
             if self.folder is not None:
-                print(self.folder.path, file=self.out, flush=True)
+                emit(self.folder.path, self.out)
         return code
 
     def open(self) -> int | None:
@@ -560,7 +565,7 @@ class Session:
                  f"from {self.mission_path}")
         for condition in self.coordinator.conditions:
             self.say(condition.line(), level="info" if condition.holds else "warning")
-        self.folder.write_json("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+        self._keep("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
         return None
 
     def _start_fleet(self) -> None:
@@ -764,11 +769,36 @@ class Session:
             self.say("interrupted again: the run folder may be incomplete")
         finally:
             self.folder.close()
-        return 0 if reached else 1
+        if not self.folder.incomplete:
+            return 0 if reached else 1
+        for failure in self.folder.failures:
+            if failure.split(":")[0] not in self._said_failed:
+                self._stderr(f"could not write {failure}")
+        verdict = "consensus reached" if reached else "consensus not reached"
+        self._stderr(f"the run folder {self.folder.path} is incomplete ({verdict}; exit status {3 if reached else 4})")
+        return 3 if reached else 4
+
+    def _stderr(self, line: str) -> None:
+        """One line on stderr, app or not (a failing write is said where it can be seen
+        after the app has closed), and in the events log if that can still be written."""
+        emit(f"{self.command}: {line}", sys.stderr)
+        if self.folder is not None:
+            self.folder.log_event(line)
+
+    def _keep(self, name: str, data: Any, *, tries: int = 1) -> bool:
+        """Write ``name`` into the run folder; if that fails, one line on stderr. Whether written."""
+        why = self.folder.keep_json(name, data, tries=tries)
+        if why is None:
+            return True
+        self._said_failed.add(name)
+        self._stderr(f"could not write {name} in {self.folder.path}: {why}"
+                     + (f" (tried {tries} times; its content is the next line)" if tries > 1 else ""))
+        return False
 
     def _write_results(self) -> None:
         """summary.json, record.json and the figures of ``concord mission report``."""
         from gcs.coordinator import CoordinatorError
+        from gcs.runlog import json_ready
 
         c, folder = self.coordinator, self.folder
         recorded = True
@@ -792,7 +822,8 @@ class Session:
         if self.link is not None:
             summary["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped",
                                                                   "bad_crc", "tx_errors")}
-        folder.write_json("summary.json", summary)
+        if not self._keep("summary.json", summary, tries=2):
+            emit(json.dumps(json_ready(summary), allow_nan=False), sys.stderr)
         if recorded:
             record = c.record()
         else:
@@ -800,14 +831,17 @@ class Session:
                       "events": [e.as_dict() for e in c.events]}
         # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
         record["clock"] = {"monotonic_s": self.station_now(), "unix_s": self.unix_now()}
-        folder.write_json("record.json", record)
+        self._keep("record.json", record)
         if recorded:
             from concord.report import write_report
 
             try:
                 written = write_report(c.run(), folder.path, summary, c.conditions)
-            except (OSError, ValueError) as error:
-                self.warn(f"the figures could not be written: {error}")
+            except OSError as error:
+                self._said_failed.add("figures")
+                self._stderr(f"could not write the figures in {folder.path}: {folder.failed('figures', error)}")
+            except ValueError as error:
+                self.warn(f"the figures could not be drawn: {error}")
             else:
                 self.say("figures: " + ", ".join(p.name for p in written))
 

@@ -72,6 +72,7 @@ class TlogWriter:
         self.frames = 0  #: frames written
         self.bytes = 0  #: bytes written, timestamps included
         self.errors = 0  #: writes that failed (disk full, closed file): counted, never raised
+        self.first_error: str | None = None  #: what the first failed write said
         self.closed = False
 
     def write(self, frame: bytes | bytearray | memoryview, unix_time_s: float) -> None:
@@ -83,8 +84,8 @@ class TlogWriter:
             stamp = _STAMP.pack(max(0, int(unix_time_s * 1e6)))
             self._file.write(stamp)
             self._file.write(frame)
-        except (OSError, ValueError, struct.error):
-            self.errors += 1
+        except (OSError, ValueError, struct.error) as error:
+            self._failed(error)
             return
         self.frames += 1
         self.bytes += 8 + len(frame)
@@ -95,8 +96,13 @@ class TlogWriter:
             return
         try:
             self._file.flush()
-        except (OSError, ValueError):
-            self.errors += 1
+        except (OSError, ValueError) as error:
+            self._failed(error)
+
+    def _failed(self, error: Exception) -> None:
+        self.errors += 1
+        if self.first_error is None:
+            self.first_error = _why(error)
 
     def close(self) -> None:
         """Flush, and close the file if this writer owns it. Safe to call twice."""
@@ -107,8 +113,8 @@ class TlogWriter:
         if self._owns:
             try:
                 self._file.close()
-            except OSError:
-                self.errors += 1
+            except OSError as error:
+                self._failed(error)
 
     def __enter__(self) -> TlogWriter:
         return self
@@ -190,6 +196,11 @@ def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
     return path
 
 
+def _why(error: Exception) -> str:
+    """``[Errno 28] No space left on device``: what a failed write said, on one line."""
+    return " ".join(str(error).splitlines()) or type(error).__name__
+
+
 def utc_iso(unix_time_s: float) -> str:
     """``2026-05-09T07:35:12.345Z``: a Unix time as a UTC ISO 8601 string (milliseconds)."""
     moment = datetime.fromtimestamp(unix_time_s, tz=timezone.utc)
@@ -203,12 +214,17 @@ class RunFolder:
     ``traffic.tlog`` (hand it to :class:`gcs.link.GcsLink` as ``tlog=``); the ``*_path``
     properties name the files. :meth:`close` (or leaving a ``with`` block) closes the
     tlog and the events log.
+
+    A write that fails (a full disk) never raises out of the tlog, the events log or
+    :meth:`keep_json`: it is counted in :attr:`failures`, one line per file, and
+    :attr:`incomplete` says the folder misses something.
     """
 
     def __init__(self, path: Path, *, clock: Callable[[], float] = time.time) -> None:
         self.path = Path(path)
         self._clock = clock
         self.tlog = TlogWriter(self.path / TLOG_NAME)
+        self._failures: dict[str, str] = {}  #: file name → why its first failed write failed
         self._events: io.TextIOWrapper | None = open(  # noqa: SIM115 (closed by close())
             self.path / EVENTS_NAME, "a", encoding="utf-8", buffering=1
         )
@@ -292,6 +308,34 @@ class RunFolder:
             raise ValueError(f"expected a file name inside the run folder, got {name!r}")
         return write_json_atomic(self.path / name, data)
 
+    def keep_json(self, name: str, data: Any, *, tries: int = 1) -> str | None:
+        """:meth:`write_json`, tried up to ``tries`` times; None once written, else why
+        not (one line, also in :attr:`failures`)."""
+        why = ""
+        for _ in range(tries):
+            try:
+                self.write_json(name, data)
+                return None
+            except OSError as error:
+                why = _why(error)
+        self._failures.setdefault(name, why)
+        return why
+
+    def failed(self, name: str, error: Exception) -> str:
+        """Count a write of ``name`` that failed elsewhere (the figures); why, on one line."""
+        return self._failures.setdefault(name, _why(error))
+
+    @property
+    def failures(self) -> list[str]:
+        """``<file>: <why>`` for each file that could not be (wholly) written."""
+        tlog = [f"{TLOG_NAME}: {self.tlog.errors} writes failed, the first: {self.tlog.first_error}"]
+        return [f"{name}: {why}" for name, why in self._failures.items()] + (tlog if self.tlog.errors else [])
+
+    @property
+    def incomplete(self) -> bool:
+        """Whether some write into the folder failed."""
+        return bool(self._failures) or self.tlog.errors > 0
+
     def log_event(self, text: str, unix_time_s: float | None = None) -> None:
         """Append ``<UTC ISO time>  <text>`` to ``events.log`` (one line: newlines in
         ``text`` become spaces) and flush it. After :meth:`close`, nothing is written."""
@@ -301,8 +345,8 @@ class RunFolder:
         line = " ".join(str(text).splitlines())
         try:
             self._events.write(f"{utc_iso(when)}  {line}\n")
-        except (OSError, ValueError):
-            pass
+        except (OSError, ValueError) as error:
+            self._failures.setdefault(EVENTS_NAME, _why(error))
 
     def close(self) -> None:
         """Close the tlog and the events log. Safe to call twice."""
@@ -310,8 +354,8 @@ class RunFolder:
         if self._events is not None:
             try:
                 self._events.close()
-            except OSError:
-                pass
+            except OSError as error:
+                self._failures.setdefault(EVENTS_NAME, _why(error))
             self._events = None
 
     def __enter__(self) -> RunFolder:
