@@ -821,7 +821,8 @@ class Session:
             summary["real_time_factor"] = self.mission_rtf
         if self.link is not None:
             summary["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped",
-                                                                  "bad_crc", "tx_errors")}
+                                                                  "bad_crc", "tx_errors", "foreign", "unsigned",
+                                                                  "bad_signature")}
         if not self._keep("summary.json", summary, tries=2):
             emit(json.dumps(json_ready(summary), allow_nan=False), sys.stderr)
         if recorded:

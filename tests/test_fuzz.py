@@ -71,10 +71,13 @@ SPECIAL_FLOATS = [math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, 3.4e38, -
 
 
 class Fuzzer:
-    """Random frames of the Concord dialect (see the module docstring)."""
+    """Random frames of the Concord dialect (see the module docstring); ``sources``: the
+    system ids the valid frames claim to come from (each as likely as a random one, so a
+    repeated id is likelier), by default mostly a GCS's 255 and a few others."""
 
-    def __init__(self, seed: int) -> None:
+    def __init__(self, seed: int, sources: tuple[int, ...] = (255, 255, 255, 0, 1, 2, 245)) -> None:
         self.rng = random.Random(seed)
+        self.sources = tuple(sources)
         self.codec = M.MAVLink(None, 255, 190)
         self.classes = [cls for _mid, cls in sorted(M.mavlink_map.items())]
         self.kinds: dict[str, int] = {}
@@ -161,7 +164,7 @@ class Fuzzer:
     def valid(self) -> bytes:
         r = self.rng
         codec = self.codec
-        codec.srcSystem = r.choice((255, 255, 255, 0, 1, 2, 245, r.randrange(256)))
+        codec.srcSystem = r.choice((*self.sources, r.randrange(256)))
         codec.srcComponent = r.choice((190, 0, 1, r.randrange(256)))
         codec.seq = r.randrange(256)
         msg = self.message()
@@ -214,10 +217,12 @@ class Fuzzer:
 
 
 class Watch:
-    """What the GCS link shows during the fuzz: heartbeats and altitude."""
+    """What the GCS link shows during the fuzz: heartbeats and altitude (which must stay
+    within ALT_TOL_M of ``alt_m``: 0 for a rover standing in Hold)."""
 
-    def __init__(self, conn) -> None:
+    def __init__(self, conn, alt_m: float = ALT_M) -> None:
         self.conn = conn
+        self.alt_m = alt_m
         self.heartbeats: list[float] = []
         self.altitudes: list[float] = []
         self.problems: list[str] = []
@@ -235,7 +240,7 @@ class Watch:
                     self.problems.append(f"mode {mavutil.mode_string_v10(msg)}")
             elif kind == "LOCAL_POSITION_NED":
                 self.altitudes.append(-msg.z)
-                if abs(-msg.z - ALT_M) > ALT_TOL_M:
+                if abs(-msg.z - self.alt_m) > ALT_TOL_M:
                     self.problems.append(f"altitude {-msg.z:.2f} m")
 
     def longest_heartbeat_gap_s(self) -> float:
@@ -261,7 +266,7 @@ def summary_counts(line: str) -> dict[str, int]:
     counts = {}
     for key, pattern in (("received", r"received (\d+) frames"), ("rejected", r"rejected (\d+)"),
                          ("handler_errors", r"handler errors (\d+)"), ("autopilot_errors", r"autopilot errors (\d+)"),
-                         ("dropped", r"dropped (\d+)")):
+                         ("dropped", r"dropped (\d+)"), ("bad_signature", r"bad signature (\d+)")):
         found = re.search(pattern, line)
         counts[key] = int(found.group(1)) if found else -1
     return counts

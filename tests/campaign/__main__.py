@@ -1,0 +1,32 @@
+"""``python -m tests.campaign NAME [options]``: run one campaign, print its table, exit 1 on a failure."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+CAMPAIGNS = {
+    "fuzz": "≥ 1,000,000 fuzzed frames at a hovering quad, a rover and the ground station in a mission",
+    "faults": "the six fault injections of issue 11, each with its detection measured",
+    "repeat": "every example mission end to end, N times, without a flake",
+    "soak": "20 vehicles at 10x for 30 minutes, the memory of every process sampled",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    parser = argparse.ArgumentParser(prog="python -m tests.campaign", description=__doc__)
+    sub = parser.add_subparsers(dest="name", required=True)
+    for name, what in CAMPAIGNS.items():
+        p = sub.add_parser(name, help=what, description=what)
+        if argv[:1] == [name]:  # only the campaign asked for is imported
+            importlib.import_module(f"tests.campaign.{name}").add_arguments(p)
+    args = parser.parse_args(argv)
+    results = importlib.import_module(f"tests.campaign.{args.name}").run(args)
+    results.print()
+    return 1 if results.failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

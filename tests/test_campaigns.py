@@ -1,0 +1,83 @@
+"""Short versions of the long campaigns of :mod:`tests.campaign`, in the default suite.
+
+Each section runs one campaign's ``run(args)`` with small numbers (the arguments parsed by
+its own ``add_arguments``, so they are the command line's) and asserts that no row of its
+table failed; the table is printed, so ``pytest -s`` shows it.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+
+def campaign_args(module, *argv: str) -> argparse.Namespace:
+    """``argv`` parsed as ``python -m tests.campaign NAME ARGV`` would parse it for ``module``."""
+    parser = argparse.ArgumentParser()
+    module.add_arguments(parser)
+    return parser.parse_args(list(argv))
+
+
+# --- fuzz ---
+
+
+@pytest.mark.timeout(120)
+def test_fuzz_campaign_short_signed_rover_and_ground_station():
+    """20,000 fuzzed frames at a rover standing armed in Hold and at the ground station
+    running Chapter 3's first-order mission, both signed (tests/test_fuzz.py has the
+    unsigned quad): every row holds. About 25 s wall."""
+    from tests.campaign import fuzz
+
+    results = fuzz.run(campaign_args(fuzz, "--frames", "20000", "--targets", "rover,gcs", "--signing", "on"))
+    results.print()
+    assert len(results.rows) > 20
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
+# --- soak ---
+
+
+@pytest.mark.timeout(120)
+def test_soak_campaign_short_two_quads_two_rovers():
+    """The soak campaign for 40 s wall: 2 quads + 2 rovers at 10x flying and driving from a
+    ground station, memory sampled every 5 s: every row holds, with 25 % allowed for the
+    memory growth (a process still settles in its first minute; the campaign's own bound,
+    5 %, is for 30 minutes). About 45 s wall."""
+    from tests.campaign import soak
+
+    args = campaign_args(soak, "--minutes", str(40 / 60), "--quads", "2", "--rovers", "2", "--speedup", "10",
+                         "--sample-s", "5")
+    results = soak.run(args, max_growth=0.25)
+    results.print()
+    assert any(r.check.startswith("memory of quad vehicles") for r in results.rows)
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
+# --- faults ---
+
+
+@pytest.mark.timeout(120)
+def test_faults_campaign_short_commands_params_and_unsigned_heartbeats():
+    """Three of the six injections on real processes (the full disk is tests/test_full_disk.py;
+    the forger and the outage run whole missions: the campaign's own): every row holds."""
+    from tests.campaign import faults
+
+    results = faults.run(campaign_args(faults, "--only", "commands,corrupt-params,unsigned-heartbeat"))
+    results.print()
+    assert sum(r.check.startswith("corrupt-params") for r in results.rows) == len(faults.CORRUPTIONS) + 1
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
+# --- repeat ---
+
+
+@pytest.mark.timeout(120)
+def test_repeat_campaign_short_twice_the_quickest_example():
+    """Chapter 3's first-order example twice end to end: no flake, the two summaries the
+    same as each other and as the simulator's."""
+    from tests.campaign import repeat
+
+    results = repeat.run(campaign_args(repeat, "--times", "2", "--examples", "ch3-first-order"))
+    results.print()
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
