@@ -28,9 +28,11 @@ from tests.test_up import EXAMPLES, FREE, concord, run_folder, vehicles_of
 LIMIT_B = 1500
 
 
-def test_a_full_disk_is_one_line_per_file_and_exit_status_3(tmp_path):
+def run_on_a_full_disk(runs_dir) -> tuple[int, str, str]:
+    """``concord up`` on Chapter 6's example into ``runs_dir``, its writes limited to
+    :data:`LIMIT_B` once the fleet is ready: (exit status, stdout, stderr)."""
     up = subprocess.Popen(concord("up", str(EXAMPLES / "ch6-ismc.toml"), "--headless", "--speedup", "max",
-                                  "--runs-dir", str(tmp_path), *FREE),
+                                  "--runs-dir", str(runs_dir), *FREE),
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                           preexec_fn=lambda: signal.signal(signal.SIGXFSZ, signal.SIG_IGN),
                           env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
@@ -45,11 +47,15 @@ def test_a_full_disk_is_one_line_per_file_and_exit_status_3(tmp_path):
     finally:
         up.kill()
         up.wait()
-    stdout = "".join(lines) + out
+    return up.returncode, "".join(lines) + out, err
+
+
+def test_a_full_disk_is_one_line_per_file_and_exit_status_3(tmp_path):
+    code, stdout, err = run_on_a_full_disk(tmp_path)
     assert "Traceback" not in err, err
     folder = run_folder(stdout)
     assert "consensus reached" in stdout
-    assert up.returncode == 3, (up.returncode, err)
+    assert code == 3, (code, err)
     said = err.splitlines()
     assert any("summary.json" in line and "File too large" in line for line in said), said
     (kept,) = [json.loads(line) for line in said if line.startswith("{")]
