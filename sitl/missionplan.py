@@ -13,7 +13,7 @@ Supported, for :func:`check_items` (anything else is refused with the reason):
   ground rover refuses NAV_TAKEOFF and ignores altitudes (its NAV_LAND is the autopilot's: stop and disarm).
 - fence (MAV_MISSION_TYPE_FENCE): NAV_FENCE_RETURN_POINT, NAV_FENCE_POLYGON_VERTEX_INCLUSION /
   _EXCLUSION (param1 vertices, consecutive items), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
-  (param1 radius m); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
+  (param1 radius m; 0 is no circle, as MAVSDK sends when it has none, taken as PX4 does); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
   stored, and served back on download; the vehicle does not enforce fences or use rally points.
 - frames: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_INT 5, GLOBAL_RELATIVE_ALT_INT 6 for items
   with a position; those and MISSION 2 for items without one (QGC and MAVSDK put DO_ items in
@@ -162,8 +162,9 @@ ITEM_RULES: dict[int, Rules] = {
     SPEED: CHANGE_SPEED,
     POLY_IN: {1: Arg("vertex count", 3.0, integral=True)},
     POLY_OUT: {1: Arg("vertex count", 3.0, integral=True)},
-    CIRCLE_IN: {1: Arg("radius", 0.0, open_low=True)},
-    CIRCLE_OUT: {1: Arg("radius", 0.0, open_low=True)},
+    # radius 0: no circle, what MAVSDK sends when it has none (PX4 takes and ignores it)
+    CIRCLE_IN: {1: Arg("radius", 0.0)},
+    CIRCLE_OUT: {1: Arg("radius", 0.0)},
 }
 
 
@@ -207,7 +208,10 @@ def _check_structure(items: Sequence[MissionItem]) -> Rejection | None:
                              mavlink.MAV_MISSION_INVALID_PARAM1)
     while i < n:  # a polygon of N vertices is N consecutive items of one command, each saying N
         it = items[i]
-        count = int(it.param1) if it.command in (POLY_IN, POLY_OUT) else 1
+        if it.command not in (POLY_IN, POLY_OUT):
+            i += 1
+            continue
+        count = int(it.param1)
         if any(g.command != it.command or g.param1 != it.param1 for g in items[i:i + count]) or i + count > n:
             return Rejection(f"item {i} ({command_name(it.command)}): a polygon of {count} vertices needs "
                              f"{count} consecutive items", mavlink.MAV_MISSION_INVALID)

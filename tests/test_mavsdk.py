@@ -164,6 +164,9 @@ async def fly_native(url: str, kind: str) -> None:
         p = await telemetry.position()
         assert distance_m(p.latitude_deg, p.longitude_deg, last.latitude_deg, last.longitude_deg) < 0.5
         assert p.relative_altitude_m == pytest.approx(alt, abs=0.2)
+        # the same with return-to-launch appended, as MAVSDK's mission example does: taken
+        await mission.set_return_to_launch_after_mission(True)
+        await mission.upload_mission(MissionPlan(items))
 
         # offboard position setpoints move it
         target = PositionNedYaw(0.5, -1.0, -alt, 0.0)

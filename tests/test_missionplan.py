@@ -212,7 +212,17 @@ def test_fences_and_rally_points_are_checked():
     mixed = check_items(square[:2] + [fence_item(2, 5002, 4), fence_item(3, 5002, 4)], "quad", FENCE)
     assert mixed is not None and "consecutive" in mixed
     assert check_items([fence_item(0, 5001, 2)] * 1, "quad", FENCE).result == M.MAV_MISSION_INVALID_PARAM1
-    assert check_items([fence_item(0, 5003, 0.0)], "quad", FENCE).result == M.MAV_MISSION_INVALID_PARAM1
+    assert check_items([fence_item(0, 5003, -1.0)], "quad", FENCE).result == M.MAV_MISSION_INVALID_PARAM1
+    # radius 0: MAVSDK's geofence example sends one when it wants no circle; PX4 takes it
+    assert check_items([fence_item(0, 5003, 0.0), fence_item(1, 5004, 0.0)], "quad", FENCE) is None
+
+
+def test_a_mission_with_return_to_launch_appended_as_mavsdk_sends_it_is_taken():
+    """MAVSDK's set_return_to_launch_after_mission(True) appends a NAV_RETURN_TO_LAUNCH
+    whose unused parameters are NaN (it was refused as "a polygon of 1 vertices")."""
+    rtl = MissionItem(2, 2, 20, 0, 1, math.nan, math.nan, math.nan, math.nan, 0, 0, math.nan)
+    assert check_items([wp(0), wp(1), rtl], "quad") is None
+    assert check_items([wp(0), wp(1), rtl], "rover") is None
     assert check_items([fence_item(0, 5003, 5.0, frame=2)], "quad", FENCE).result == M.MAV_MISSION_UNSUPPORTED_FRAME
     assert check_items([replace(wp(0), mission_type=FENCE)], "quad", FENCE).result == M.MAV_MISSION_UNSUPPORTED
     rally = [MissionItem(0, 3, 5100, x=LAT, y=LON, z=5.0, mission_type=RALLY)]
