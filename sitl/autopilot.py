@@ -125,7 +125,9 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
 
     t = Tuning()
     return common + [
-        ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=3.0, description="Takeoff altitude above home, m"),
+        # PX4's maximum (MAVSDK's telemetry_takeoff_and_land example asks for 10 m); the
+        # default stays 1 m, the Qball-X4's indoor arena height
+        ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=80.0, description="Takeoff altitude above home, m"),
         ParamDef("RTL_RETURN_ALT", 1.0, minimum=0.2, maximum=3.0, description="Return altitude above home, m"),
         ParamDef("MPC_XY_CRUISE", 1.0, minimum=0.05, maximum=2.0, description="Cruise speed, m/s"),
         ParamDef("MPC_Z_VEL_MAX_UP", CLIMB_RATE_MPS, minimum=0.05, maximum=CLIMB_RATE_MPS,

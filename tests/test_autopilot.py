@@ -78,6 +78,16 @@ def test_quad_arms_takes_off_to_the_parameter_and_holds(quad):
     assert tel.landed_state == mav.MAV_LANDED_STATE_IN_AIR and tel.armed
 
 
+def test_takeoff_goes_as_high_as_px4_allows_mavsdk_scripts_to_ask(quad):
+    """MAVSDK's telemetry_takeoff_and_land example sets the takeoff altitude to 10 m."""
+    quad.params.set("MIS_TAKEOFF_ALT", 10.0)
+    assert quad.command(0.0, cmd(400, 1)).accepted and quad.command(0.0, cmd(22)).accepted
+    run(quad, 45.0, until=lambda a: a.mode is Mode.HOLD)  # climbing at MPC_Z_VEL_MAX_UP, 0.3 m/s
+    assert quad.mode is Mode.HOLD and quad.telemetry().pos_enu_m[2] == pytest.approx(10.0, abs=0.2)
+    with pytest.raises(ValueError):
+        quad.params.set("MIS_TAKEOFF_ALT", 81.0)
+
+
 def test_disarm_in_the_air_is_denied_unless_forced(quad):
     airborne(quad)
     assert quad.command(quad.t_s, cmd(400, 0)).code == mav.MAV_RESULT_DENIED
