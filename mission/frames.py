@@ -37,6 +37,15 @@ def flu_to_frd(v: np.ndarray) -> np.ndarray:
 frd_to_flu = flu_to_frd
 
 
+def yawed_frd_to_ned(v: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """A body vector (forward, right, down) of a body yawed ``yaw_rad`` (MAVLink's, from
+    North, clockwise) and level, in NED: MAV_FRAME_BODY_NED's velocities as a multicopter
+    flies them (PX4 rotates them by the heading alone)."""
+    v = np.asarray(v, dtype=float)
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.stack([c * v[..., 0] - s * v[..., 1], s * v[..., 0] + c * v[..., 1], v[..., 2]], axis=-1)
+
+
 def wrap_pi(angle: np.ndarray | float) -> np.ndarray | float:
     """An angle in [−π, π)."""
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi

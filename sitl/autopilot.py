@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw
+from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw, wrap_pi
 from mission.dialect import concord as mav
 from mission.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
@@ -219,6 +219,7 @@ class Autopilot:
         self._values_seen = self.params.values
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
         self._offboard_yaw: float | None = None
+        self._offboard_yaw_rate: float | None = None  #: rad/s, anticlockwise (the heading's sense)
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
         #: ``outbox(t)``, ``tick(t, autopilot)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
@@ -362,9 +363,11 @@ class Autopilot:
                 self.failsafe = None
         self._gcs_seen_s = t_s
 
-    def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> str | None:
+    def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
+                          yaw_rate_rps: float | None = None) -> str | None:
         """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
-        from North, clockwise), any of them None when its type_mask bits say ignore. A
+        from North, clockwise) or yaw rate (clockwise), any of them None when its type_mask
+        bits say ignore. A
         setpoint with a non-finite value, a position outside the fence or a velocity beyond
         100 m/s is ignored whole; the return value says why (None: taken)."""
         pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
@@ -381,6 +384,8 @@ class Autopilot:
             self._offboard_yaw = float(heading_to_yaw(yaw_rad))  # the map is its own inverse too
         else:
             self._offboard_yaw = None
+        rate = yaw_rate_rps is not None and math.isfinite(yaw_rate_rps)
+        self._offboard_yaw_rate = -float(yaw_rate_rps) if rate else None  # heading turns the other way
         return None
 
     def on_concord(self, t_s: float, msg) -> None:
@@ -864,6 +869,8 @@ class Autopilot:
             self._fly(target)
         if self._offboard_yaw is not None:
             self._yaw = self._offboard_yaw
+        elif self._offboard_yaw_rate is not None:
+            self._yaw = float(wrap_pi(self._yaw + self._offboard_yaw_rate * self.dt_s))
 
     def _offboard_fresh(self, t_s: float) -> bool:
         return self._offboard_s is not None and t_s - self._offboard_s <= self._p("COM_OF_LOSS_T")

@@ -60,7 +60,7 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
-from mission.frames import enu_to_ned
+from mission.frames import enu_to_ned, heading_to_yaw, yawed_frd_to_ned
 from mission.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
 from sitl.autopilot_types import Command, ItemReached, MissionChanged, Result, StatusText
@@ -83,6 +83,7 @@ BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUES
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
+MAX_YAW_RATE_RPS = 10.0  #: offboard yaw rates beyond this are refused
 #: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
 #: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)
 MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
@@ -660,23 +661,31 @@ class Face:
     # --- offboard -----------------------------------------------------------------------
 
     def _on_setpoint(self, link: _Link, msg: Any, t_s: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`)."""
+        """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`).
+
+        In MAV_FRAME_BODY_NED (MAVSDK's ``set_velocity_body``) positions are local NED, as
+        the spec says, and velocities are forward/right/down of the present heading; a
+        yaw rate (rad/s, clockwise) is used when yaw is ignored and the rate is not."""
         if not self.for_us(msg):
             return
-        if msg.coordinate_frame != M.MAV_FRAME_LOCAL_NED:
-            frame = msg.coordinate_frame
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: frame {frame} not supported, only LOCAL_NED")
+        frame = msg.coordinate_frame
+        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: frame {frame}: only LOCAL_NED, BODY_NED")
             return
         mask = msg.type_mask
         pos_used = [not mask & (M.POSITION_TARGET_TYPEMASK_X_IGNORE << i) for i in range(3)]
         vel_used = [not mask & (M.POSITION_TARGET_TYPEMASK_VX_IGNORE << i) for i in range(3)]
         yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
+        rate_used = yaw is None and not mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        yaw_rate = float(msg.yaw_rate) if rate_used else None
         pos_in, vel_in = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
         bad = [what for what, values, used, limit in (("position", pos_in, pos_used, MAX_SETPOINT_M),
                                                        ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS))
                if any(u and not (math.isfinite(v) and abs(v) <= limit) for v, u in zip(values, used))]
         if yaw is not None and not math.isfinite(yaw):
             bad.append("yaw")
+        if yaw_rate is not None and not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_YAW_RATE_RPS):
+            bad.append("yaw rate")
         if bad:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
             return
@@ -686,7 +695,9 @@ class Face:
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
         if any(vel_used):  # an ignored axis asks for no motion along it
             vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
-        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel)
+            if frame == M.MAV_FRAME_BODY_NED:
+                vel = yawed_frd_to_ned(vel, float(heading_to_yaw(self.telemetry(t_s).euler_flu_rad[2])))
+        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel, yaw_rate)
         if problem is not None:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 

@@ -170,6 +170,20 @@ def test_offboard_needs_setpoints_follows_them_and_holds_when_they_stop(quad):
     assert any("Offboard" in t for t in texts(quad))
 
 
+def test_an_offboard_yaw_rate_turns_the_quad_clockwise(quad):
+    airborne(quad)
+    start = float(quad.telemetry().euler_flu_rad[2])
+    still = np.zeros(3)
+    quad.offboard_setpoint(quad.t_s, None, None, still, 0.5)
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).accepted
+    for _ in range(20):  # 2 s at 0.5 rad/s clockwise: the heading (anticlockwise) falls by 1 rad
+        quad.offboard_setpoint(quad.t_s, None, None, still, 0.5)
+        run(quad, 0.1)
+    run(quad, 0.5)
+    turned = float(np.angle(np.exp(1j * (quad.telemetry().euler_flu_rad[2] - start))))
+    assert turned == pytest.approx(-1.0, abs=0.15)
+
+
 def test_battery_failsafe_lands_the_quad(quad):
     quad.params.set("BAT1_CAPACITY", 30.0)  # mAh: a couple of minutes at hover
     airborne(quad)

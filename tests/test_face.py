@@ -63,6 +63,7 @@ class FakeAutopilot:
         self.armed, self.mode = False, Mode.HOLD
         self.commands: list[Command] = []
         self.setpoints: list[tuple] = []
+        self.yaw_rates: list[float | None] = []
         self.gcs_beats: list[float] = []
         self.concord_in: list = []
         self.outbox: list = []
@@ -100,8 +101,9 @@ class FakeAutopilot:
         self.mode = mode
         return ACCEPTED
 
-    def offboard_setpoint(self, t_s, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None) -> None:
+    def offboard_setpoint(self, t_s, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None, yaw_rate_rps=None) -> None:
         self.setpoints.append((pos_ned_m, yaw_rad, vel_ned_mps))
+        self.yaw_rates.append(yaw_rate_rps)
 
     def gcs_heartbeat(self, t_s: float) -> None:
         self.gcs_beats.append(t_s)
@@ -466,13 +468,30 @@ def test_offboard_setpoints_decode_type_mask():
     rig.send(setpoint(0b0000_1111_1100_0111 | 16))  # vy ignored: no motion along it
     assert list(rig.ap.setpoints[-1][2]) == pytest.approx([0.1, 0.0, 0.3])
     n = len(rig.ap.setpoints)
-    rig.send(setpoint(2552, frame=M.MAV_FRAME_BODY_NED))
+    rig.send(setpoint(2552, frame=M.MAV_FRAME_LOCAL_ENU))
     rig.send(setpoint(2552, x=math.nan))
     rig.send(setpoint(2552, x=1e6))
     rig.send(setpoint(2552 | 1, x=math.nan))  # an ignored NaN is fine
     assert len(rig.ap.setpoints) == n + 1
     assert all(np.isfinite(rig.ap.setpoints[-1][0]))
     assert len(rig.received(0, "STATUSTEXT")) == 3
+
+
+def test_body_frame_velocities_turn_with_the_heading_and_carry_a_yaw_rate():
+    """MAVSDK's set_velocity_body: MAV_FRAME_BODY_NED, velocities forward/right/down, yaw
+    ignored and a yaw rate used (its type_mask 0b0000_0101_1100_0111)."""
+    rig = Rig("quad")
+    rig.ap.euler = np.array([0.0, 0.0, 0.0])  # heading East: MAVLink yaw π/2
+    body = M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, M.MAV_FRAME_BODY_NED, 0b0000_0101_1100_0111,
+                                                           0, 0, 0, 1.0, 0.5, -0.2, 0, 0, 0, 0, 0.3)
+    rig.send(body)
+    pos, yaw, vel = rig.ap.setpoints[-1]
+    assert pos is None and yaw is None and rig.ap.yaw_rates[-1] == pytest.approx(0.3)
+    assert list(vel) == pytest.approx([-0.5, 1.0, -0.2])  # forward is East, right is South
+    n = len(rig.ap.setpoints)
+    body.yaw_rate = math.inf
+    rig.send(body)
+    assert len(rig.ap.setpoints) == n and "yaw rate" in rig.received(0, "STATUSTEXT")[-1].text
 
 
 # --- parameters -----------------------------------------------------------------------
