@@ -450,9 +450,7 @@ class Session:
         if self.app:
             self.say(text, level="warning")
             return
-        emit(f"{self.command}: {text}", sys.stderr)
-        if self.folder is not None:
-            self.folder.log_event(text)
+        self._stderr(text)
 
     # --- signals -----------------------------------------------------------------------------
 

@@ -367,9 +367,8 @@ class Autopilot:
                           yaw_rate_rps: float | None = None) -> str | None:
         """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
         from North, clockwise) or yaw rate (clockwise), any of them None when its type_mask
-        bits say ignore. A
-        setpoint with a non-finite value, a position outside the fence or a velocity beyond
-        100 m/s is ignored whole; the return value says why (None: taken)."""
+        bits say ignore. A setpoint with a non-finite value, a position outside the fence or
+        a velocity beyond 100 m/s is ignored whole; the return value says why (None: taken)."""
         pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
         if pos is False or vel is False:
             return "position or velocity not finite or out of range"

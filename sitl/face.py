@@ -690,13 +690,14 @@ class Face:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
             return
         pos = vel = None
+        now = self.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or frame == M.MAV_FRAME_BODY_NED else None
         if any(pos_used):  # an ignored axis keeps where the vehicle is on it
-            here = enu_to_ned(self.telemetry(t_s).pos_enu_m) if not all(pos_used) else pos_in
+            here = enu_to_ned(now.pos_enu_m) if not all(pos_used) else pos_in
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
         if any(vel_used):  # an ignored axis asks for no motion along it
             vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
             if frame == M.MAV_FRAME_BODY_NED:
-                vel = yawed_frd_to_ned(vel, float(heading_to_yaw(self.telemetry(t_s).euler_flu_rad[2])))
+                vel = yawed_frd_to_ned(vel, float(heading_to_yaw(now.euler_flu_rad[2])))
         problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel, yaw_rate)
         if problem is not None:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")

@@ -106,6 +106,17 @@ class SitlVehicle:
         return next((line for line in reversed(self.vehicle.stdout) if " stopped (" in line), "")
 
 
+def one_vehicle_spec(kind: str, *, speedup: float = 2.0, params: dict | None = None,
+                     state_dir: str | os.PathLike | None = None,
+                     signing_key: str | os.PathLike | None = None) -> FleetSpec:
+    """The plan of one ``kind`` vehicle on free loopback ports with :data:`TEST_PARAMS`
+    updated with ``params``: the ``sitl_vehicle`` fixture's, and the campaigns'."""
+    return FleetSpec.from_counts(
+        int(kind == "quad"), int(kind == "rover"), speedup=speedup, params={**TEST_PARAMS[kind], **(params or {})},
+        state_dir=state_dir, signing_key=signing_key, gcs_port=FREE, api_ports=FREE,
+    )
+
+
 @pytest.fixture
 def sitl_vehicle(sitl_fleet):
     """Factory: ``sitl_vehicle(kind="quad", *, speedup=2.0, params=None, state_dir=None,
@@ -122,10 +133,7 @@ def sitl_vehicle(sitl_fleet):
     def start(kind: str = "quad", *, speedup: float = 2.0, params: dict | None = None,
               state_dir: str | os.PathLike | None = None, signing_key: str | os.PathLike | None = None,
               lockstep: bool = False, **fields) -> SitlVehicle:
-        spec = FleetSpec.from_counts(
-            int(kind == "quad"), int(kind == "rover"), speedup=speedup, params={**TEST_PARAMS[kind], **(params or {})},
-            state_dir=state_dir, signing_key=signing_key, gcs_port=FREE, api_ports=FREE,
-        )
+        spec = one_vehicle_spec(kind, speedup=speedup, params=params, state_dir=state_dir, signing_key=signing_key)
         if fields:
             spec = FleetSpec((dataclasses.replace(spec.vehicles[0], **fields),))
         if lockstep:

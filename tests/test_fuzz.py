@@ -261,6 +261,21 @@ def take_off(conn) -> None:
     assert wait_for(conn, "LOCAL_POSITION_NED", lambda m: abs(-m.z - ALT_M) < 0.1 and abs(m.vz) < 0.1, 15.0)
 
 
+def request_autopilot_version(conn) -> dict[str, object]:
+    """REQUEST_MESSAGE(AUTOPILOT_VERSION) on ``conn``: what came back within 5 s, by type
+    (AUTOPILOT_VERSION, and the COMMAND_ACK that follows it)."""
+    conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                               0, 0, 0, 0, 0, 0)
+    seen: dict[str, object] = {}
+    deadline = time.monotonic() + 5.0
+    while len(seen) < 2 and time.monotonic() < deadline:  # the message comes before its ACK
+        msg = wait_for(conn, ["COMMAND_ACK", "AUTOPILOT_VERSION"], lambda m: m.get_type() == "AUTOPILOT_VERSION"
+                       or m.command == M.MAV_CMD_REQUEST_MESSAGE, 1.0)
+        if msg is not None:
+            seen[msg.get_type()] = msg
+    return seen
+
+
 def summary_counts(line: str) -> dict[str, int]:
     """The counters of a vehicle's exit summary line."""
     counts = {}
@@ -324,15 +339,7 @@ def test_fuzz_a_flying_quad(sitl_vehicle):
     # (one the fuzz never sets: its PARAM_SETs of SAFE_PARAMS may land, as they should)
     msg = read_param(conn, "COM_DISARM_LAND")
     assert msg is not None and msg.param_value == pytest.approx(2.0)
-    conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                               0, 0, 0, 0, 0, 0)
-    seen: dict[str, object] = {}
-    deadline = time.monotonic() + 5.0
-    while len(seen) < 2 and time.monotonic() < deadline:  # the message comes before its ACK
-        msg = wait_for(conn, ["COMMAND_ACK", "AUTOPILOT_VERSION"], lambda m: m.get_type() == "AUTOPILOT_VERSION"
-                       or m.command == M.MAV_CMD_REQUEST_MESSAGE, 1.0)
-        if msg is not None:
-            seen[msg.get_type()] = msg
+    seen = request_autopilot_version(conn)
     assert "AUTOPILOT_VERSION" in seen, seen
     ack = seen.get("COMMAND_ACK")
     assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, ack

@@ -32,14 +32,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from gcs.launcher import FREE, Fleet, FleetSpec
+from gcs.launcher import Fleet
 from mission.dialect import concord as M
 from tests.campaign.results import Results
-from tests.sitl_process import TEST_PARAMS, command, connect, read_param, wait_for
+from tests.sitl_process import command, connect, one_vehicle_spec, read_param, wait_for
+from tests.test_fuzz import ALT_M, take_off
 
 FAULTS = ("commands", "forgery", "full-disk", "corrupt-params", "outage", "unsigned-heartbeat")
 NAN = math.nan
-ALT_M = 1.0
 KEY_HEX = "42" * 32
 STOP_S = 5.0  #: how long the outage's robot is stopped, wall s
 
@@ -66,21 +66,10 @@ def run(args: argparse.Namespace) -> Results:
     return results
 
 
-def one_vehicle(kind: str, *, speedup: float = 2.0, params: dict | None = None, state_dir=None,
-                signing_key=None) -> Fleet:
-    """One started ``concord sitl`` on free loopback ports (stop it with ``fleet.stop()``)."""
-    spec = FleetSpec.from_counts(int(kind == "quad"), int(kind == "rover"), speedup=speedup,
-                                 params={**TEST_PARAMS[kind], **(params or {})}, state_dir=state_dir,
-                                 signing_key=signing_key, gcs_port=FREE, api_ports=FREE)
-    return Fleet(spec).start()
-
-
-def hover(conn) -> None:
-    """Arm and take off to MIS_TAKEOFF_ALT (1 m); back once hovering in Hold."""
-    for cmd, params in ((M.MAV_CMD_COMPONENT_ARM_DISARM, (1,)), (M.MAV_CMD_NAV_TAKEOFF, (NAN,) * 7)):
-        ack = command(conn, cmd, *params, timeout_s=5.0)
-        assert ack is not None and ack.result == M.MAV_RESULT_ACCEPTED, (cmd, ack)
-    assert wait_for(conn, "LOCAL_POSITION_NED", lambda m: abs(-m.z - ALT_M) < 0.1 and abs(m.vz) < 0.1, 30.0)
+def one_vehicle(kind: str, **plan) -> Fleet:
+    """One started ``concord sitl`` (:func:`tests.sitl_process.one_vehicle_spec`'s ``plan``);
+    stop it with ``fleet.stop()``."""
+    return Fleet(one_vehicle_spec(kind, **plan)).start()
 
 
 def altitude(conn) -> float:
@@ -102,7 +91,7 @@ def commands(results: Results, tmp: Path) -> None:
     fleet = one_vehicle("quad")
     try:
         conn = connect(fleet.vehicles[0].gcs_url)
-        hover(conn)
+        take_off(conn)
         home_before = home(conn)
         lat, lon, alt = (v * 1e-7 if i < 2 else v * 1e-3 for i, v in enumerate(home_before))
         absurd = [
@@ -295,7 +284,7 @@ def unsigned_heartbeat(results: Results, tmp: Path) -> None:
         conn = connect(fleet.vehicles[0].gcs_url)
         conn.setup_signing(bytes.fromhex(KEY_HEX), sign_outgoing=True)
         conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-        hover(conn)
+        take_off(conn)
         conn.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
         last_signed = time.monotonic()
         conn.mav.signing.sign_outgoing = False  # from here on: unsigned heartbeats only, 5 a second

@@ -80,11 +80,12 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from gcs.launcher import FREE, Fleet, FleetSpec, free_udp_ports
+from gcs.launcher import Fleet, free_udp_ports
 from mission.dialect import concord as M
 from tests.campaign.results import Results
-from tests.sitl_process import TEST_PARAMS, connect, read_param, wait_for
-from tests.test_fuzz import ALT_M, ALT_TOL_M, SEED, SYSID, Fuzzer, Watch, summary_counts, take_off
+from tests.sitl_process import connect, one_vehicle_spec, read_param, wait_for
+from tests.test_fuzz import (ALT_M, ALT_TOL_M, SEED, SYSID, Fuzzer, Watch, request_autopilot_version,
+                             summary_counts, take_off)
 
 ROOT = Path(__file__).resolve().parents[2]
 TARGETS = ("quad", "rover", "gcs")
@@ -224,17 +225,9 @@ def arm_in_hold(conn) -> None:
                     and m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED, 10.0), "not armed in Hold"
 
 
-def request_autopilot_version(conn) -> str:
+def autopilot_version_answer(conn) -> str:
     """REQUEST_MESSAGE(AUTOPILOT_VERSION) on ``conn``: what came back, in words."""
-    conn.mav.command_long_send(SYSID, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
-                               0, 0, 0, 0, 0, 0)
-    seen: dict[str, object] = {}
-    deadline = time.monotonic() + 5.0
-    while len(seen) < 2 and time.monotonic() < deadline:  # the message comes before its ACK
-        msg = wait_for(conn, ["COMMAND_ACK", "AUTOPILOT_VERSION"], lambda m: m.get_type() == "AUTOPILOT_VERSION"
-                       or m.command == M.MAV_CMD_REQUEST_MESSAGE, 1.0)
-        if msg is not None:
-            seen[msg.get_type()] = msg
+    seen = request_autopilot_version(conn)
     ack = seen.get("COMMAND_ACK")
     if "AUTOPILOT_VERSION" in seen and ack is not None and ack.result == M.MAV_RESULT_ACCEPTED:
         return "answered"
@@ -245,12 +238,9 @@ def fuzz_vehicle(results: Results, label: str, kind: str, n: int, seed: int, rat
                  key: bytes | None, key_file: Path | None) -> None:
     """One vehicle run (see the module docstring); its rows into ``results``."""
     add = lambda check, value, must="", ok=True: results.add(f"{label}: {check}", value, must, ok)  # noqa: E731
-    params = dict(TEST_PARAMS[kind])
-    if kind == "quad":
-        params["MIS_TAKEOFF_ALT"] = ALT_M
     alt_m = ALT_M if kind == "quad" else 0.0
-    spec = FleetSpec.from_counts(int(kind == "quad"), int(kind == "rover"), speedup=VEHICLE_SPEEDUP, params=params,
-                                 signing_key=key_file, gcs_port=FREE, api_ports=FREE)
+    spec = one_vehicle_spec(kind, speedup=VEHICLE_SPEEDUP, params={"MIS_TAKEOFF_ALT": ALT_M} if kind == "quad" else {},
+                            signing_key=key_file)
     fuzzer = Fuzzer(seed)
     with Fleet(spec, ready_timeout_s=60.0) as fleet:
         vehicle = fleet.vehicles[0]
@@ -274,7 +264,7 @@ def fuzz_vehicle(results: Results, label: str, kind: str, n: int, seed: int, rat
                     time.sleep(0.05)
                 alive = vehicle.running
                 param = read_param(conn, CHECK_PARAM) if alive else None
-                version = request_autopilot_version(conn) if alive else "not running"
+                version = autopilot_version_answer(conn) if alive else "not running"
                 final = wait_for(conn, "HEARTBEAT", lambda m: m.get_srcSystem() == SYSID, 3.0) if alive else None
             finally:
                 conn.close()
