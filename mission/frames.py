@@ -12,6 +12,7 @@ Arrays may carry leading batch axes; the last axis holds the components.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,6 +73,29 @@ def euler_flu_to_frd(roll: float, pitch: float, yaw: float) -> tuple[float, floa
 def euler_frd_to_flu(roll: float, pitch: float, yaw: float) -> tuple[float, float, float]:
     """Inverse of :func:`euler_flu_to_frd`."""
     return float(roll), float(-pitch), float(yaw_to_heading(yaw))
+
+
+def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """(w, x, y, z) of the ZYX Euler angles roll, pitch, yaw (the frames are the caller's)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def quaternion_to_euler(q) -> tuple[float, float, float] | None:
+    """ZYX roll, pitch, yaw of the quaternion (w, x, y, z), normalised first; None if it
+    is not finite or has no length (the inverse of :func:`quaternion`)."""
+    w, x, y, z = (float(c) for c in q)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not math.isfinite(norm) or norm < 1e-6:
+        return None
+    w, x, y, z = w / norm, x / norm, y / norm, z / norm
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(min(max(2 * (w * y - z * x), -1.0), 1.0))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
 
 
 @dataclass(frozen=True)

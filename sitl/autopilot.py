@@ -42,16 +42,18 @@ from typing import Any
 
 import numpy as np
 
-from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw, wrap_pi
+from mission.frames import GeoOrigin, enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
 from mission.dialect import concord as mav
 from mission.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import (
     ACCEPTED,
+    MAX_ACCEL_MPS2,
     Command,
     Event,
     ItemReached,
     MissionChanged,
+    OffboardSetpoint,
     Result,
     StatusText,
     Telemetry,
@@ -199,7 +201,7 @@ class Autopilot:
         self._item_started_s: float | None = None
         self._item_reached_s: float | None = None
         self._events: list[Event] = []
-        self._action = "idle"  #: "fly", "land" or "idle"
+        self._action = "idle"  #: "fly", "land", "idle" or "attitude" (offboard attitude or acceleration)
         self._target = np.array([x, y, 0.0])
         self._carrot = self._target.copy()
         self._yaw = heading
@@ -210,16 +212,14 @@ class Autopilot:
         self._armed_s = 0.0
         self._gcs_seen_s: float | None = None
         self._link_lost_s: float | None = None
-        self._offboard_s: float | None = None
-        self._offboard_target: np.ndarray | None = None
-        self._offboard_velocity: np.ndarray | None = None
+        self._offboard: OffboardSetpoint | None = None  #: the last offboard setpoint taken
+        self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
+        self._clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
         self._battery_warned = False
         self.failsafe: str | None = None
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
-        self._offboard_yaw: float | None = None
-        self._offboard_yaw_rate: float | None = None  #: rad/s, anticlockwise (the heading's sense)
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
         #: ``outbox(t)``, ``tick(t, autopilot)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
@@ -364,27 +364,62 @@ class Autopilot:
         self._gcs_seen_s = t_s
 
     def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
-                          yaw_rate_rps: float | None = None) -> str | None:
-        """A SET_POSITION_TARGET_LOCAL_NED: position and/or velocity (NED) and yaw (MAVLink's,
-        from North, clockwise) or yaw rate (clockwise), any of them None when its type_mask
-        bits say ignore. A setpoint with a non-finite value, a position outside the fence or
-        a velocity beyond 100 m/s is ignored whole; the return value says why (None: taken)."""
+                          yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
+        """A SET_POSITION_TARGET_LOCAL_NED: position, velocity and/or acceleration (NED) and
+        yaw (MAVLink's, from North, clockwise) or yaw rate (clockwise), any of them None
+        when its type_mask bits say ignore. A setpoint with a non-finite value, a position
+        outside the fence, a velocity beyond 100 m/s or an acceleration beyond 2 g is
+        ignored whole; the return value says why (None: taken).
+
+        An acceleration counts only without a position or velocity (then the vehicle flies
+        it open loop, tilting and thrusting for it, as PX4 does); with them it would be a
+        feed-forward, which this autopilot's loops do not take. A robot takes no
+        acceleration: its wheels are driven to points."""
         pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
-        if pos is False or vel is False:
-            return "position or velocity not finite or out of range"
+        accel = _sane(accel_ned_mps2, MAX_ACCEL_MPS2)
+        if pos is False or vel is False or accel is False:
+            return "position, velocity or acceleration not finite or out of range"
+        if pos is None and vel is None and accel is not None and self.kind == "rover":
+            return "acceleration setpoints: not applicable to a ground rover"
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
         target = None if pos is None else enu_to_ned(pos)
         if target is not None and (problem := self._fence_problem(target)) is not None:
             return problem
-        self._offboard_s = t_s
-        self._offboard_target = target
-        self._offboard_velocity = None if vel is None else enu_to_ned(vel)
-        if yaw_rad is not None and math.isfinite(yaw_rad):
-            self._offboard_yaw = float(heading_to_yaw(yaw_rad))  # the map is its own inverse too
-        else:
-            self._offboard_yaw = None
         rate = yaw_rate_rps is not None and math.isfinite(yaw_rate_rps)
-        self._offboard_yaw_rate = -float(yaw_rate_rps) if rate else None  # heading turns the other way
+        self._offboard = OffboardSetpoint(
+            t_s, target, None if vel is None else enu_to_ned(vel),
+            None if accel is None or pos is not None or vel is not None else enu_to_ned(accel),
+            # the yaw map is its own inverse too; the heading turns the other way to yaw
+            float(heading_to_yaw(yaw_rad)) if yaw_rad is not None and math.isfinite(yaw_rad) else None,
+            -float(yaw_rate_rps) if rate else None)
+        return None
+
+    def offboard_attitude(self, t_s: float, thrust: float, euler_frd_rad=None, rates_frd_rps=None) -> str | None:
+        """A SET_ATTITUDE_TARGET: the collective ``thrust`` (a fraction 0–1 of the motors'
+        range; 0.57 hovers the Qball-X4) with an attitude (roll, pitch, yaw of FRD in NED,
+        rad) or body rates (roll, pitch, yaw rate, FRD, rad/s), the other None.
+
+        The attitude's tilt is held (limited to 35°, PX4's MPC_MAN_TILT_MAX: STATUSTEXT
+        says when it is clamped); rates are integrated into the roll and pitch held, from
+        the present attitude, which at the small tilts flown equals body rates. There is no
+        altitude loop: the thrust is the client's. A robot has no attitude to hold."""
+        if self.kind == "rover":
+            return "attitude setpoints: not applicable to a ground rover"
+        values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
+        if not all(math.isfinite(v) for v in values):
+            return "attitude, rates or thrust not finite"
+        from sitl.flight import MAX_ATTITUDE_TILT_RAD
+
+        thrust = min(max(float(thrust), 0.0), 1.0)  # the Qball-X4's rotors do not reverse
+        if euler_frd_rad is not None:
+            roll, pitch, heading = euler_frd_to_flu(*euler_frd_rad)
+            if max(abs(roll), abs(pitch)) > MAX_ATTITUDE_TILT_RAD and not self._clamp_said:
+                self._clamp_said = True
+                self._say(mav.MAV_SEVERITY_WARNING, "Offboard: tilt limited to 35 deg")
+            self._offboard = OffboardSetpoint(t_s, heading=heading, tilt=(roll, pitch), thrust=thrust)
+        else:
+            p, q, r = (float(v) for v in rates_frd_rps)
+            self._offboard = OffboardSetpoint(t_s, heading_rate=-r, tilt_rates=(p, -q), thrust=thrust)
         return None
 
     def on_concord(self, t_s: float, msg) -> None:
@@ -686,6 +721,7 @@ class Autopilot:
         elif mode is Mode.MISSION:
             self._start_mission(t_s)
         elif mode is Mode.OFFBOARD:
+            self._clamp_said = False
             self._hold(here)
         elif mode is Mode.CONSENSUS:
             self._hold(here)
@@ -753,6 +789,9 @@ class Autopilot:
             return
         if self._action == "land":
             v.land(self._target, self._yaw)
+            return
+        if self._action == "attitude":
+            v.attitude(*self._attitude[:2], self._yaw, self._attitude[2])
             return
         # floats, not numpy: three numbers at 200 Hz
         (cx, cy, cz), (tx, ty, tz) = self._carrot.tolist(), self._target.tolist()
@@ -855,24 +894,46 @@ class Autopilot:
         return self._phase == "land" and not self.armed
 
     def _offboard_step(self, t_s: float) -> None:
+        sp = self._offboard
         if not self._offboard_fresh(t_s):
             self._say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
             self._enter(t_s, Mode.HOLD)
             return
-        target = self._offboard_target
-        if target is None and self._offboard_velocity is not None:
-            target = np.array(self.vehicle.pos_enu_m, float) + self._offboard_velocity * 1.0
+        if sp.heading is not None:
+            self._yaw = sp.heading
+        elif sp.heading_rate is not None:
+            self._yaw = float(wrap_pi(self._yaw + sp.heading_rate * self.dt_s))
+        if sp.direct:
+            self._attitude = self._direct_attitude(sp)
+            self._action = "attitude"
+            return
+        target = sp.position
+        if target is None and sp.velocity is not None:
+            target = np.array(self.vehicle.pos_enu_m, float) + sp.velocity * 1.0
         if target is not None:
             if self.kind == "rover":
                 target = np.array([target[0], target[1], 0.0])
             self._fly(target)
-        if self._offboard_yaw is not None:
-            self._yaw = self._offboard_yaw
-        elif self._offboard_yaw_rate is not None:
-            self._yaw = float(wrap_pi(self._yaw + self._offboard_yaw_rate * self.dt_s))
+
+    def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
+        """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
+        from sitl.flight import MAX_ATTITUDE_TILT_RAD, attitude_for_acceleration
+
+        if sp.acceleration is not None:
+            return attitude_for_acceleration(sp.acceleration, float(self.vehicle.euler_flu_rad[2]))
+        if sp.tilt is not None:
+            return sp.tilt[0], sp.tilt[1], sp.thrust
+        if self._action != "attitude":  # rates start from the attitude the vehicle has
+            roll, pitch = (float(a) for a in self.vehicle.euler_flu_rad[:2])
+        else:
+            roll, pitch = self._attitude[:2]
+        limit = MAX_ATTITUDE_TILT_RAD
+        roll = min(max(roll + sp.tilt_rates[0] * self.dt_s, -limit), limit)
+        pitch = min(max(pitch + sp.tilt_rates[1] * self.dt_s, -limit), limit)
+        return roll, pitch, sp.thrust
 
     def _offboard_fresh(self, t_s: float) -> bool:
-        return self._offboard_s is not None and t_s - self._offboard_s <= self._p("COM_OF_LOSS_T")
+        return self._offboard is not None and t_s - self._offboard.t_s <= self._p("COM_OF_LOSS_T")
 
     # --- failsafes --------------------------------------------------------------------
 

@@ -15,6 +15,7 @@ from mission.modes import Mode
 from sitl.battery import BatteryState
 
 INT32_MAX = 2**31 - 1  #: COMMAND_INT's "not given" in x and y
+MAX_ACCEL_MPS2 = 19.6  #: offboard acceleration setpoints beyond 2 g are refused
 
 
 @dataclass(frozen=True)
@@ -75,6 +76,30 @@ class Command:
         else:
             x, y = x * 1e-7, y * 1e-7
         return Command(self.command, self.params[:4] + (x, y, self.params[6]), self.frame, False)
+
+
+@dataclass(frozen=True)
+class OffboardSetpoint:
+    """The last offboard setpoint, in the arena frame (ENU, body FLU); None: not given.
+
+    Position, velocity and acceleration come from SET_POSITION_TARGET_LOCAL_NED, tilt or
+    tilt rates with a thrust from SET_ATTITUDE_TARGET; a heading (or its rate) from either.
+    """
+
+    t_s: float  #: when it arrived (simulated time)
+    position: np.ndarray | None = None  #: (3,) m
+    velocity: np.ndarray | None = None  #: (3,) m/s
+    acceleration: np.ndarray | None = None  #: (3,) m/s², only without position and velocity
+    heading: float | None = None  #: rad, from +x anticlockwise
+    heading_rate: float | None = None  #: rad/s, anticlockwise
+    tilt: tuple[float, float] | None = None  #: roll, pitch, rad
+    tilt_rates: tuple[float, float] | None = None  #: roll rate, pitch rate, rad/s
+    thrust: float | None = None  #: collective, a fraction 0–1 of the motors' range
+
+    @property
+    def direct(self) -> bool:
+        """Flown without the position loops (attitude, rates or acceleration)."""
+        return self.thrust is not None or self.acceleration is not None
 
 
 @dataclass(frozen=True)

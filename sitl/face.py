@@ -60,10 +60,10 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
-from mission.frames import enu_to_ned, heading_to_yaw, yawed_frd_to_ned
+from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from mission.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
-from sitl.autopilot_types import Command, ItemReached, MissionChanged, Result, StatusText
+from sitl.autopilot_types import MAX_ACCEL_MPS2, Command, ItemReached, MissionChanged, Result, StatusText
 from sitl.face_streams import DEFAULT_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
@@ -83,7 +83,7 @@ BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUES
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
-MAX_YAW_RATE_RPS = 10.0  #: offboard yaw rates beyond this are refused
+MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
 #: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
 #: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)
 MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
@@ -202,6 +202,7 @@ class Face:
             M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
             M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
+            M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
@@ -675,12 +676,14 @@ class Face:
         mask = msg.type_mask
         pos_used = [not mask & (M.POSITION_TARGET_TYPEMASK_X_IGNORE << i) for i in range(3)]
         vel_used = [not mask & (M.POSITION_TARGET_TYPEMASK_VX_IGNORE << i) for i in range(3)]
+        acc_used = [not mask & (M.POSITION_TARGET_TYPEMASK_AX_IGNORE << i) for i in range(3)]
         yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
         rate_used = yaw is None and not mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
         yaw_rate = float(msg.yaw_rate) if rate_used else None
-        pos_in, vel_in = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz)
+        pos_in, vel_in, acc_in = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz)
         bad = [what for what, values, used, limit in (("position", pos_in, pos_used, MAX_SETPOINT_M),
-                                                       ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS))
+                                                       ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS),
+                                                       ("acceleration", acc_in, acc_used, MAX_ACCEL_MPS2))
                if any(u and not (math.isfinite(v) and abs(v) <= limit) for v, u in zip(values, used))]
         if yaw is not None and not math.isfinite(yaw):
             bad.append("yaw")
@@ -689,16 +692,46 @@ class Face:
         if bad:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
             return
-        pos = vel = None
+        pos = vel = acc = None
         now = self.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or frame == M.MAV_FRAME_BODY_NED else None
         if any(pos_used):  # an ignored axis keeps where the vehicle is on it
             here = enu_to_ned(now.pos_enu_m) if not all(pos_used) else pos_in
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
+        heading = None if now is None else float(heading_to_yaw(now.euler_flu_rad[2]))
         if any(vel_used):  # an ignored axis asks for no motion along it
             vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
-            if frame == M.MAV_FRAME_BODY_NED:
-                vel = yawed_frd_to_ned(vel, float(heading_to_yaw(now.euler_flu_rad[2])))
-        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel, yaw_rate)
+            vel = vel if heading is None else yawed_frd_to_ned(vel, heading)
+        if any(acc_used) and not mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:  # forces are not taken
+            acc = np.array([v if u else 0.0 for v, u in zip(acc_in, acc_used)])
+            acc = acc if heading is None else yawed_frd_to_ned(acc, heading)
+        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel, yaw_rate, acc)
+        if problem is not None:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
+
+    def _on_attitude_target(self, link: _Link, msg: Any, t_s: float) -> None:
+        """SET_ATTITUDE_TARGET → ``autopilot.offboard_attitude``: the quaternion (FRD in NED)
+        unless type_mask ignores it, else the body rates; a thrust is needed (there is no
+        altitude loop to stand in for it)."""
+        if not self.for_us(msg):
+            return
+        mask = msg.type_mask
+        if mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: attitude setpoints need a thrust")
+            return
+        euler = rates = None
+        if not mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
+            euler = quaternion_to_euler(msg.q)
+            if euler is None:
+                self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: attitude quaternion not usable")
+                return
+        else:
+            ignored = [mask & (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE << i) for i in range(3)]
+            rates = [0.0 if off else float(v)
+                     for v, off in zip((msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), ignored)]
+            if not all(math.isfinite(r) and abs(r) <= MAX_YAW_RATE_RPS for r in rates):
+                self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: body rates out of range")
+                return
+        problem = self.autopilot.offboard_attitude(t_s, float(msg.thrust), euler, rates)
         if problem is not None:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 

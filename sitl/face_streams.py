@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
-from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd
+from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, quaternion
 from mission.modes import Mode
 from sitl.autopilot_types import Telemetry
 
@@ -59,6 +59,7 @@ CAPABILITIES = (
     | M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
     | M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MAVLINK2
     | M.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE | M.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+    | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET
 )
 #: The PX4 release whose MAVLink behaviour we follow, in PX4's encoding (major, minor,
 #: patch, 255 = release); MAVSDK reads it like a PX4's.
@@ -90,15 +91,6 @@ def deg360(rad: float) -> float:
     """An angle in degrees within [0, 360)."""
     d = math.degrees(rad) % 360.0
     return 0.0 if d >= 360.0 else d
-
-
-def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of the ZYX Euler angles roll, pitch, yaw (the frames are the caller's)."""
-    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
-    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
-    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
 @dataclass

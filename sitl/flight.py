@@ -42,7 +42,11 @@ from sitl.quadrotor import (
 )
 
 CONTROL_RATE_HZ = 200.0
-MAX_TILT_RAD = 0.3  #: limit on θ_d and φ_d
+MAX_TILT_RAD = 0.3  #: limit on θ_d and φ_d from the position loops
+#: limit on an attitude a client asks for directly (ATTITUDE mode): PX4's default
+#: MPC_MAN_TILT_MAX, 35°. The Qball-X4's inner loop is designed on the linear model
+#: about hover and holds such tilts, but no more was flown in the lab.
+MAX_ATTITUDE_TILT_RAD = math.radians(35.0)
 
 #: Outer loop [x − x_d, ẋ] → θ_d: a 1.08 m step asks for θ_d = 0.27 rad, inside the tilt
 #: limit; poles −1.41 ± 0.69j rad/s, a 1 m move across the 3 m arena settles in about 3 s.
@@ -69,7 +73,8 @@ DESCENT_RATE_MPS = 0.3  #: ...and down
 TOUCHDOWN_Z_M = 0.02  #: below this a landing vehicle is down and its motors go idle
 LANDING_TARGET_Z_M = -0.5  #: where a landing vehicle's altitude reference heads
 
-IDLE, FLY, LAND = 0, 1, 2  #: setpoint modes: motors at 5 %, fly to the setpoint, land
+#: setpoint modes: motors at 5 %, fly to the setpoint, land, hold an attitude and thrust
+IDLE, FLY, LAND, ATTITUDE = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -145,11 +150,32 @@ class Setpoint:
 
     FLY goes to the position (the altitude reference moving at most at the climb and
     descent rates, so taking off is FLY from the ground); LAND holds x, y and descends
-    until the vehicle is down, then idles; IDLE keeps the motors at 5 % duty."""
+    until the vehicle is down, then idles; IDLE keeps the motors at 5 % duty. ATTITUDE
+    ignores the position: the inner loops track ``attitude``'s roll φ_d and pitch θ_d
+    (FLU, rad, limited to ±``MAX_ATTITUDE_TILT_RAD``) and every motor gets the collective
+    input ``attitude[2]`` × 0.05 (a thrust fraction 0–1, as MAVLink's SET_ATTITUDE_TARGET
+    has it; hover is m g / (4 K_m) / 0.05 ≈ 0.57), with no altitude loop."""
 
     pos_enu_m: Any  #: (3,) for every vehicle or (n, 3)
     yaw_rad: Any = 0.0  #: a float or (n,)
-    mode: Any = FLY  #: IDLE, FLY or LAND, or (n,) of them
+    mode: Any = FLY  #: IDLE, FLY, LAND or ATTITUDE, or (n,) of them
+    attitude: Any = (0.0, 0.0, 0.0)  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
+
+
+def attitude_for_acceleration(accel_enu_mps2, heading_rad: float,
+                              params: QballX4 = QballX4()) -> tuple[float, float, float]:
+    """Roll φ_d, pitch θ_d (FLU, rad) and thrust fraction that give the acceleration
+    ``accel_enu_mps2`` (3,) at heading ψ: the thrust vector is m (a + g e_z), tilted in the
+    heading frame (ẍ_fwd = g θ, ÿ_left = −g φ of (5.15) at small angles, exactly here),
+    its size over the motors' full collective 4 K_m × 0.05. Tilts beyond
+    ``MAX_ATTITUDE_TILT_RAD`` are limited by the controller."""
+    ax, ay, az = (float(a) for a in accel_enu_mps2)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    fwd, left, up = c * ax + s * ay, c * ay - s * ax, max(G_MPS2 + az, 0.0)
+    pitch = math.atan2(fwd, up)
+    roll = -math.atan2(left, math.hypot(fwd, up))
+    full = 4.0 * params.thrust_gain_n * INPUT_MAX
+    return roll, pitch, params.mass_kg * math.sqrt(fwd * fwd + left * left + up * up) / full
 
 
 @dataclass
@@ -206,10 +232,11 @@ def _axis(c, inner, att, att_d, rate, ph, ph_prev, ph0, uo_prev, s_int, restart,
 
 
 @numba.njit(cache=True)
-def _update(pos, vel, euler, rates, target, yaw_d, mode, prev, first, dt, c, state, duty):
+def _update(pos, vel, euler, rates, target, yaw_d, mode, att, prev, first, dt, c, state, duty):
     """One update of every vehicle (the algorithm of :class:`FlightController`): measured
-    pos, vel, euler, rates (n, 3), setpoint positions (n, 3), yaws and modes (n,), the
-    packed state ``prev`` (_STATE_ROWS, n) → the new ``state`` and the duties (n, 4)."""
+    pos, vel, euler, rates (n, 3), setpoint positions (n, 3), yaws and modes (n,),
+    attitudes (n, 3), the packed state ``prev`` (_STATE_ROWS, n) → the new ``state`` and
+    the duties (n, 4)."""
     a = math.exp(-ANGULAR_ACCEL_CUTOFF_RPS * dt)
     w = c[_OMEGA]
     hold = (1.0 - math.exp(-w * dt)) / w  # ∫ of e^{−ω(t_k − τ)} over one held sample
@@ -226,21 +253,27 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, prev, first, dt, c, sta
         s_psi, c_psi = math.sin(psi), math.cos(psi)
         dphi, dth, dpsi = euler_rates(sf, cf, s_th, c_th, p, q, r)
 
-        # altitude PID on a rate-limited reference, thrust tilted by φ, θ (5.16)
-        z_target = LANDING_TARGET_Z_M if m == LAND else target[i, 2]
-        z_ref0 = z if idle or first else prev[1, i]
-        z_ref = z_ref0 + _clip_float(z_target - z_ref0, -DESCENT_RATE_MPS * dt, CLIMB_RATE_MPS * dt)
-        ez = z_ref - z
-        alt_integral = 0.0 if idle else _clip_float(prev[2, i] + ez * dt, -limit, limit)
-        u_th = (c[_HOVER_U] + c[_KP_Z] * ez + c[_KI_Z] * alt_integral
-                + c[_KD_Z] * ((z_ref - z_ref0) / dt - vz)) / (cf * c_th)
+        if m == ATTITUDE:  # the client's attitude and thrust, no position or altitude loop
+            z_ref, alt_integral = z, 0.0
+            u_th = _clip_float(att[i, 2], 0.0, 1.0) * INPUT_MAX
+            phi_d = _clip_float(att[i, 0], -MAX_ATTITUDE_TILT_RAD, MAX_ATTITUDE_TILT_RAD)
+            theta_d = _clip_float(att[i, 1], -MAX_ATTITUDE_TILT_RAD, MAX_ATTITUDE_TILT_RAD)
+        else:
+            # altitude PID on a rate-limited reference, thrust tilted by φ, θ (5.16)
+            z_target = LANDING_TARGET_Z_M if m == LAND else target[i, 2]
+            z_ref0 = z if idle or first else prev[1, i]
+            z_ref = z_ref0 + _clip_float(z_target - z_ref0, -DESCENT_RATE_MPS * dt, CLIMB_RATE_MPS * dt)
+            ez = z_ref - z
+            alt_integral = 0.0 if idle else _clip_float(prev[2, i] + ez * dt, -limit, limit)
+            u_th = (c[_HOVER_U] + c[_KP_Z] * ez + c[_KI_Z] * alt_integral
+                    + c[_KD_Z] * ((z_ref - z_ref0) / dt - vz)) / (cf * c_th)
 
-        # outer loops in the heading frame: θ_d from forward, φ_d from left
-        ex, ey = x - target[i, 0], y - target[i, 1]
-        e_fwd, e_left = c_psi * ex + s_psi * ey, c_psi * ey - s_psi * ex
-        v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
-        theta_d = _clip_float(-(c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
-        phi_d = _clip_float(-(c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -MAX_TILT_RAD, MAX_TILT_RAD)
+            # outer loops in the heading frame: θ_d from forward, φ_d from left
+            ex, ey = x - target[i, 0], y - target[i, 1]
+            e_fwd, e_left = c_psi * ex + s_psi * ey, c_psi * ey - s_psi * ex
+            v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
+            theta_d = _clip_float(-(c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
+            phi_d = _clip_float(-(c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -MAX_TILT_RAD, MAX_TILT_RAD)
 
         # p̂ from the filtered angular acceleration
         last_th = dth if first else prev[_EULER_RATES, i]
@@ -365,7 +398,7 @@ class FlightController:
         _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
                 _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
                 _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
-                _pack(st, n), first, dt, self._constants(), state, duty)
+                _per_vehicle(sp.attitude, n, 3), _pack(st, n), first, dt, self._constants(), state, duty)
         v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
         st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
         for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):

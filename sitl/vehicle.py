@@ -40,11 +40,11 @@ class QuadVehicle:
                  tuning=None, seed: int = 0) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
-        from sitl.flight import FLY, IDLE, LAND, FlightController, Setpoint, Tuning
+        from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
 
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
-        self._modes = (FLY, LAND, IDLE)
+        self._modes = (FLY, LAND, IDLE, ATTITUDE)
         self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
@@ -64,6 +64,12 @@ class QuadVehicle:
     def idle(self, pos_enu_m, yaw_rad: float) -> None:
         """Motors at 5 % duty (disarmed, or sitting on the floor)."""
         self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[2])
+
+    def attitude(self, roll_rad: float, pitch_rad: float, yaw_rad: float, thrust: float) -> None:
+        """Hold roll and pitch (FLU, rad) and ``yaw_rad`` with the collective ``thrust`` (a
+        fraction 0–1 of the motors' range): no position or altitude loop."""
+        self.setpoint = self._setpoint_type(self.setpoint.pos_enu_m, float(yaw_rad), self._modes[3],
+                                            (float(roll_rad), float(pitch_rad), float(thrust)))
 
     def pushed_to(self, x: float, y: float) -> None:
         """Its frame moved on the floor to (x, y) by a robot it met (the world's contacts)."""

@@ -184,6 +184,68 @@ def test_an_offboard_yaw_rate_turns_the_quad_clockwise(quad):
     assert turned == pytest.approx(-1.0, abs=0.15)
 
 
+def test_offboard_attitude_climbs_on_thrust_and_rolls_right_as_mavsdk_asks(quad):
+    """MAVSDK's offboard_attitude: thrust alone lifts it off (0.57 hovers), a positive roll
+    (FRD: right side down) moves it to its right, and the tilt is limited to 35°."""
+    assert quad.command(0.0, cmd(400, 1)).accepted
+    assert quad.offboard_attitude(0.0, 0.0, (0.0, 0.0, 0.0)) is None
+    assert quad.set_mode(0.0, Mode.OFFBOARD).accepted
+    for _ in range(20):  # 2 s at 70 %: it leaves the floor, nothing holds its altitude
+        quad.offboard_attitude(quad.t_s, 0.7, (0.0, 0.0, 0.0))
+        run(quad, 0.1)
+    tel = quad.telemetry()
+    assert tel.pos_enu_m[2] > 2.0 and tel.vel_enu_mps[2] > 2.0
+    assert tel.landed_state == mav.MAV_LANDED_STATE_IN_AIR
+    start = tel.pos_enu_m.copy()
+    for _ in range(10):  # yaw 0 faces North: its right is East (+x)
+        quad.offboard_attitude(quad.t_s, 0.6, (math.radians(50), 0.0, 0.0))
+        run(quad, 0.1)
+    tel = quad.telemetry()
+    assert tel.euler_flu_rad[0] == pytest.approx(math.radians(35), abs=math.radians(2))
+    assert tel.pos_enu_m[0] - start[0] > 0.5 and abs(tel.pos_enu_m[1] - start[1]) < 0.2
+    assert "Offboard: tilt limited to 35 deg" in texts(quad)
+    assert quad.set_mode(quad.t_s, Mode.HOLD).accepted  # MAVSDK's offboard.stop()
+    run(quad, 1.0)
+    assert quad.flying and quad.mode is Mode.HOLD
+
+
+def test_offboard_body_rates_tilt_it_from_where_it_is(quad):
+    airborne(quad)
+    still = (0.0, 0.0, 0.0)
+    assert quad.offboard_attitude(quad.t_s, 0.58, rates_frd_rps=still) is None
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).accepted
+    for _ in range(5):  # pitch up (FRD) at 0.2 rad/s for 0.5 s: 0.1 rad nose up, drifting back
+        quad.offboard_attitude(quad.t_s, 0.58, rates_frd_rps=(0.0, 0.2, 0.0))
+        run(quad, 0.1)
+    quad.offboard_attitude(quad.t_s, 0.58, rates_frd_rps=still)
+    run(quad, 0.5)
+    tel = quad.telemetry()
+    assert tel.euler_flu_rad[1] == pytest.approx(-0.1, abs=0.03)  # FLU pitch: nose up is negative
+    assert tel.vel_enu_mps[0] < -0.1  # facing East at start: nose up moves it West
+
+
+def test_offboard_acceleration_is_flown_open_loop(quad):
+    airborne(quad)
+    run(quad, 3.0)  # settled: open loop, a climb still under way would go on
+    north = (0.5, 0.0, 0.0)  # NED
+    assert quad.offboard_setpoint(quad.t_s, None, None, None, None, north) is None
+    assert quad.set_mode(quad.t_s, Mode.OFFBOARD).accepted
+    start = quad.telemetry().pos_enu_m.copy()
+    for _ in range(20):
+        quad.offboard_setpoint(quad.t_s, None, None, None, None, north)
+        run(quad, 0.1)
+    tel = quad.telemetry()
+    assert tel.vel_enu_mps[1] == pytest.approx(1.0, abs=0.25)  # 0.5 m/s² for 2 s
+    assert abs(tel.pos_enu_m[2] - start[2]) < 0.3 and abs(tel.vel_enu_mps[0]) < 0.2
+    assert "out of range" in quad.offboard_setpoint(quad.t_s, None, None, None, None, (30.0, 0.0, 0.0))
+
+
+def test_a_rover_refuses_attitude_and_acceleration_setpoints(rover):
+    assert "ground rover" in rover.offboard_attitude(0.0, 0.5, (0.0, 0.0, 0.0))
+    assert "ground rover" in rover.offboard_setpoint(0.0, None, None, None, None, (1.0, 0.0, 0.0))
+    assert rover.set_mode(0.0, Mode.OFFBOARD).code == mav.MAV_RESULT_DENIED
+
+
 def test_battery_failsafe_lands_the_quad(quad):
     quad.params.set("BAT1_CAPACITY", 30.0)  # mAh: a couple of minutes at hover
     airborne(quad)

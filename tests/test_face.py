@@ -64,6 +64,8 @@ class FakeAutopilot:
         self.commands: list[Command] = []
         self.setpoints: list[tuple] = []
         self.yaw_rates: list[float | None] = []
+        self.accels: list = []
+        self.attitudes: list[tuple] = []
         self.gcs_beats: list[float] = []
         self.concord_in: list = []
         self.outbox: list = []
@@ -101,9 +103,14 @@ class FakeAutopilot:
         self.mode = mode
         return ACCEPTED
 
-    def offboard_setpoint(self, t_s, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None, yaw_rate_rps=None) -> None:
+    def offboard_setpoint(self, t_s, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None, yaw_rate_rps=None,
+                          accel_ned_mps2=None) -> None:
         self.setpoints.append((pos_ned_m, yaw_rad, vel_ned_mps))
         self.yaw_rates.append(yaw_rate_rps)
+        self.accels.append(accel_ned_mps2)
+
+    def offboard_attitude(self, t_s, thrust, euler_frd_rad=None, rates_frd_rps=None) -> None:
+        self.attitudes.append((thrust, euler_frd_rad, rates_frd_rps))
 
     def gcs_heartbeat(self, t_s: float) -> None:
         self.gcs_beats.append(t_s)
@@ -492,6 +499,46 @@ def test_body_frame_velocities_turn_with_the_heading_and_carry_a_yaw_rate():
     body.yaw_rate = math.inf
     rig.send(body)
     assert len(rig.ap.setpoints) == n and "yaw rate" in rig.received(0, "STATUSTEXT")[-1].text
+
+
+def test_acceleration_setpoints_reach_the_autopilot_in_ned():
+    """MAVSDK's set_acceleration_ned: position, velocity and yaw rate ignored (2111)."""
+    rig = Rig("quad")
+    accel = M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, M.MAV_FRAME_LOCAL_NED, 2111,
+                                                            0, 0, 0, 0, 0, 0, 1.0, -0.5, 0.2, 0.3, 0)
+    rig.send(accel)
+    assert rig.ap.setpoints[-1] == (None, pytest.approx(0.3), None)
+    assert list(rig.ap.accels[-1]) == pytest.approx([1.0, -0.5, 0.2])
+    rig.send(M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, M.MAV_FRAME_LOCAL_NED, 2111 | 512,
+                                                             0, 0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0))
+    assert rig.ap.accels[-1] is None  # forces (FORCE_SET) are not taken as accelerations
+    n = len(rig.ap.setpoints)
+    rig.send(M.MAVLink_set_position_target_local_ned_message(0, SYSID, 1, M.MAV_FRAME_LOCAL_NED, 2111,
+                                                             0, 0, 0, 0, 0, 0, 50.0, 0, 0, 0, 0))
+    assert len(rig.ap.setpoints) == n and "acceleration" in rig.received(0, "STATUSTEXT")[-1].text
+
+
+def test_attitude_targets_decode_the_quaternion_or_the_body_rates():
+    """MAVSDK's set_attitude (rates ignored, type_mask 7) and set_attitude_rate (attitude
+    ignored, 128); a thrust must come with either, and an unusable quaternion is refused."""
+    from mission.frames import quaternion
+
+    rig = Rig("quad")
+    q = quaternion(math.radians(30), math.radians(-10), math.radians(90))
+    rig.send(M.MAVLink_set_attitude_target_message(0, SYSID, 1, 7, q, 0, 0, 0, 0.6))
+    thrust, euler, rates = rig.ap.attitudes[-1]
+    assert thrust == pytest.approx(0.6) and rates is None
+    assert euler == pytest.approx((math.radians(30), math.radians(-10), math.radians(90)), abs=1e-6)
+    rig.send(M.MAVLink_set_attitude_target_message(0, SYSID, 1, 128 | 2, (1, 0, 0, 0), 0.1, 0.5, -0.2, 0.7))
+    assert rig.ap.attitudes[-1] == (pytest.approx(0.7), None, pytest.approx([0.1, 0.0, -0.2]))
+    n = len(rig.ap.attitudes)
+    rig.send(M.MAVLink_set_attitude_target_message(0, SYSID, 1, 7 | 64, q, 0, 0, 0, 0.6))  # thrust ignored
+    rig.send(M.MAVLink_set_attitude_target_message(0, SYSID, 1, 7, (0, 0, 0, 0), 0, 0, 0, 0.6))
+    rig.send(M.MAVLink_set_attitude_target_message(0, SYSID, 1, 128, (1, 0, 0, 0), math.nan, 0, 0, 0.6))
+    assert len(rig.ap.attitudes) == n
+    texts = [m.text for m in rig.received(0, "STATUSTEXT")]
+    assert any("need a thrust" in t for t in texts) and any("quaternion" in t for t in texts)
+    assert any("body rates" in t for t in texts)
 
 
 # --- parameters -----------------------------------------------------------------------

@@ -13,6 +13,8 @@ from mission.frames import (
     flu_to_frd,
     heading_to_yaw,
     ned_to_enu,
+    quaternion,
+    quaternion_to_euler,
     wrap_pi,
     yaw_to_heading,
 )
@@ -48,6 +50,21 @@ def test_angle_round_trips(roll, pitch, yaw):
     back = euler_frd_to_flu(*euler_flu_to_frd(roll, pitch, yaw))
     assert back[:2] == pytest.approx((roll, pitch))
     assert wrap_pi(back[2] - yaw) == pytest.approx(0.0, abs=1e-9)
+
+
+@given(angle, st.floats(-1.5, 1.5), angle, st.floats(0.1, 10.0))
+def test_quaternions_round_trip_at_any_length(roll, pitch, yaw, length):
+    q = [length * c for c in quaternion(roll, pitch, yaw)]
+    back = quaternion_to_euler(q)
+    assert wrap_pi(back[0] - roll) == pytest.approx(0.0, abs=1e-6)
+    assert back[1] == pytest.approx(pitch, abs=1e-6)
+    assert wrap_pi(back[2] - yaw) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_unusable_quaternions_have_no_angles():
+    assert quaternion_to_euler((0, 0, 0, 0)) is None
+    assert quaternion_to_euler((np.nan, 0, 0, 1)) is None
+    assert quaternion_to_euler((1, 0, 0, 0)) == (0.0, 0.0, 0.0)
 
 
 def test_geo_known_offsets():
