@@ -15,6 +15,7 @@ class Mode(enum.Enum):
 
     MANUAL = (1, 0)
     POSITION = (3, 0)
+    ORBIT = (3, 1)
     TAKEOFF = (4, 2)
     HOLD = (4, 3)
     MISSION = (4, 4)
@@ -37,10 +38,11 @@ class Mode(enum.Enum):
     @classmethod
     def from_custom(cls, main: int, sub: int) -> Mode | None:
         """The mode of a DO_SET_MODE (main, sub) pair, or None. AUTO with sub 0 is MISSION's
-        default in PX4, so (4, 0) reads as MISSION."""
+        default in PX4, so (4, 0) reads as MISSION; POSCTL's sub-modes are PX4's (1 ORBIT),
+        any other main mode has none."""
         if main == 4 and sub == 0:
             return cls.MISSION
-        if main != 4:
+        if main not in (3, 4):
             sub = 0
         for mode in cls:
             if mode.value == (main, sub):
@@ -65,6 +67,7 @@ class Mode(enum.Enum):
 _LABELS = {
     Mode.MANUAL: "MANUAL",
     Mode.POSITION: "POSCTL",
+    Mode.ORBIT: "ORBIT",
     Mode.TAKEOFF: "TAKEOFF",
     Mode.HOLD: "LOITER",
     Mode.MISSION: "MISSION",

@@ -54,6 +54,7 @@ from sitl.autopilot_types import (
     ItemReached,
     MissionChanged,
     OffboardSetpoint,
+    Orbit,
     Result,
     StatusText,
     Telemetry,
@@ -72,6 +73,9 @@ MAX_DISTANCE_M = 10000.0  #: no target or home farther from the arena origin, wh
 MAX_ALTITUDE_M = 1000.0  #: no target or home higher, whatever the fence (GF_MAX_VER_DIST's maximum)
 MIN_TAKEOFF_M = 0.1  #: a takeoff climbs at least this far above home
 MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
+MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
+DEFAULT_ORBIT_RADIUS_M = MIN_ORBIT_RADIUS_M  #: a DO_ORBIT without a radius (or the ORBIT mode entered alone)
+ORBIT_ACCEL_MPS2 = 1.5  #: v²/r on an orbit stays below this (half the position loops' tilt authority)
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
@@ -213,6 +217,8 @@ class Autopilot:
         self._gcs_seen_s: float | None = None
         self._link_lost_s: float | None = None
         self._offboard: OffboardSetpoint | None = None  #: the last offboard setpoint taken
+        self._orbit: Orbit | None = None  #: the circle ORBIT flies
+        self._motion = None  #: (velocity, acceleration) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
         self._battery_warned = False
@@ -515,6 +521,52 @@ class Autopilot:
         self._fly(target)
         return ACCEPTED
 
+    def _cmd_orbit(self, t_s: float, cmd: Command) -> Result:
+        """MAV_CMD_DO_ORBIT: circle a centre (NaN: the present one while orbiting, else where
+        it is) at a radius (positive clockwise), a speed along the circle (a negative one
+        reverses the sense; faster than the vehicle can, or than ``ORBIT_ACCEL_MPS2`` of
+        centripetal acceleration allows, is clamped, as PX4 does) and a yaw behaviour, for
+        ``param4`` radians (0, NaN: until another mode is chosen). The altitude is AMSL."""
+        if self.kind == "rover":
+            return unsupported("orbit: not applicable to a ground rover")
+        old = self._orbit if self.mode is Mode.ORBIT else None
+        radius, speed, yaw, sweep = cmd.params[:4]
+        if math.isnan(radius):
+            radius = (old.radius if old.clockwise else -old.radius) if old else DEFAULT_ORBIT_RADIUS_M
+        if abs(radius) < MIN_ORBIT_RADIUS_M:
+            return denied(f"orbit: radius {abs(radius):g} m is below {MIN_ORBIT_RADIUS_M:g} m")
+        if math.isnan(speed):
+            speed = old.speed if old else self._cruise()
+        if speed == 0.0:
+            return denied("orbit: velocity 0")
+        # the altitude is AMSL whatever the frame, as PX4 reads it (MAVSDK's do_orbit sends an
+        # absolute altitude in a relative-altitude frame)
+        center = self._command_position(Command(cmd.command, cmd.params, mav.MAV_FRAME_GLOBAL))
+        if old is not None:  # NaN keeps the present centre, not the present position
+            center[:2] = old.center[:2] if math.isnan(cmd.params[4]) or math.isnan(cmd.params[5]) else center[:2]
+            center[2] = old.center[2] if math.isnan(cmd.params[6]) else center[2]
+        r = abs(radius)
+        away = center[:2] - self.home_enu_m[:2]
+        outward = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-9 else np.array([1.0, 0.0])
+        problem = self._fence_problem(np.array([*(center[:2] + r * outward), center[2]]))
+        if problem is not None:
+            return denied(f"orbit: {problem}")
+        if not self.armed:
+            return denied("orbit: not armed")
+        if self.failsafe == "battery":
+            return denied("orbit: battery failsafe")
+        if (problem := self._mode_problem(Mode.ORBIT)) is not None:
+            return denied(f"orbit: {problem}")
+        fastest = min(self._speed_limit(), math.sqrt(ORBIT_ACCEL_MPS2 * r))
+        behaviour = int(yaw) if math.isfinite(yaw) else (old.yaw_behaviour if old else
+                                                        mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
+        orbit = Orbit(center, r, min(abs(speed), fastest), (radius > 0) == (speed > 0), behaviour,
+                      math.inf if math.isnan(sweep) or sweep == 0 else sweep)
+        if old is not None and np.allclose(old.center, center) and old.radius == r:
+            orbit.angle, orbit.swept = old.angle, old.swept  # the same circle: carry on along it
+        self._orbit = orbit
+        return self._enter(t_s, Mode.ORBIT) if old is None or orbit.angle is None else ACCEPTED
+
     def _cmd_change_speed(self, t_s: float, cmd: Command) -> Result:
         speed = cmd.params[1]
         if speed == -2.0:
@@ -568,6 +620,12 @@ class Autopilot:
         mav.MAV_CMD_DO_REPOSITION: (_cmd_reposition, {
             1: Arg("speed", 0.0, open_low=True, special=(-1.0,), nan="the cruise speed"),
             4: Arg("yaw", -2 * math.pi, 2 * math.pi, nan="the present heading"),
+            5: LATITUDE, 6: LONGITUDE, 7: ALTITUDE}),
+        mav.MAV_CMD_DO_ORBIT: (_cmd_orbit, {
+            1: Arg("radius", -MAX_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M, nan="the present or default radius"),
+            2: Arg("velocity", -MAX_SPEED_MPS, MAX_SPEED_MPS, nan="the present or cruise speed"),
+            3: Arg("yaw behaviour", choices=(0.0, 1.0, 2.0, 3.0, 4.0), nan="the present or front to centre"),
+            4: Arg("orbits (rad)", 0.0, nan="until another mode"),
             5: LATITUDE, 6: LONGITUDE, 7: ALTITUDE}),
         mav.MAV_CMD_DO_CHANGE_SPEED: (_cmd_change_speed, CHANGE_SPEED),
         mav.MAV_CMD_DO_SET_HOME: (_cmd_set_home, {
@@ -670,6 +728,11 @@ class Autopilot:
                 return "takeoff: not applicable to a ground rover"
             if self.flying:
                 return "already in the air"
+        if mode is Mode.ORBIT:
+            if self.kind == "rover":
+                return "not applicable to a ground rover"
+            if not self.flying:
+                return "take off first"
         if mode is Mode.MISSION and not self.missions[mav.MAV_MISSION_TYPE_MISSION]:
             return "no mission"
         if mode is Mode.OFFBOARD and not self._offboard_fresh(self.t_s):
@@ -694,6 +757,8 @@ class Autopilot:
         if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:
             return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == "quad" else 0.0
+        if mode is Mode.ORBIT:
+            self._orbit = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
         return self._enter(t_s, mode)
 
     def _enter(self, t_s: float, mode: Mode) -> Result:
@@ -704,6 +769,7 @@ class Autopilot:
             self.consensus.pause(t_s)
         self.mode, self._phase = mode, None
         self._speed = self._cruise()
+        self._motion = None
         here = np.array(self.vehicle.pos_enu_m, float)
         if self.kind == "rover" and mode is not Mode.CONSENSUS:
             self.vehicle.stop()
@@ -723,6 +789,8 @@ class Autopilot:
         elif mode is Mode.OFFBOARD:
             self._clamp_said = False
             self._hold(here)
+        elif mode is Mode.ORBIT:
+            self._approach_orbit(here)
         elif mode is Mode.CONSENSUS:
             self._hold(here)
             self.consensus.start(t_s)
@@ -801,7 +869,7 @@ class Autopilot:
             dx, dy = dx * reach / flat, dy * reach / flat
         climb = self._p("MPC_Z_VEL_MAX_UP") * self.dt_s
         self._carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
-        v.fly(self._carrot, self._yaw)
+        v.fly(self._carrot, self._yaw, self._motion)
 
     # --- the tick ---------------------------------------------------------------------
 
@@ -862,6 +930,8 @@ class Autopilot:
             self._mission_step(t_s)
         elif mode is Mode.OFFBOARD:
             self._offboard_step(t_s)
+        elif mode is Mode.ORBIT:
+            self._orbit_step(t_s)
         elif mode is Mode.CONSENSUS and self.consensus is not None:
             self.consensus.tick(t_s, self)
 
@@ -892,6 +962,49 @@ class Autopilot:
             self._phase = "land"
             self._land(self._target)
         return self._phase == "land" and not self.armed
+
+    def _approach_orbit(self, here: np.ndarray) -> None:
+        """Fly to the orbit's nearest point (ahead, if it is at the centre), at its altitude;
+        ORBIT entered without a DO_ORBIT circles where it is at the default radius."""
+        o = self._orbit
+        if o is None:
+            o = self._orbit = Orbit(here.copy(), DEFAULT_ORBIT_RADIUS_M, self._cruise(), True,
+                                    mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
+        o.angle, o.swept = None, 0.0
+        self._speed = o.speed
+        off = here[:2] - o.center[:2]
+        bearing = math.atan2(off[1], off[0]) if np.hypot(*off) > 1e-3 else self.vehicle.euler_flu_rad[2]
+        self._fly(np.array([o.center[0] + o.radius * math.cos(bearing),
+                            o.center[1] + o.radius * math.sin(bearing), o.center[2]]))
+
+    def _orbit_step(self, t_s: float) -> None:
+        """Move the target along the circle at the orbit's speed (the carrot, a little
+        faster, keeps up with it) and point the nose as the yaw behaviour says."""
+        o = self._orbit
+        if o.angle is None:
+            if not self._arrived():
+                return
+            o.angle = math.atan2(self._target[1] - o.center[1], self._target[0] - o.center[0])
+        step = o.speed / o.radius * self.dt_s
+        o.angle = float(wrap_pi(o.angle + (-step if o.clockwise else step)))
+        o.swept += step
+        if o.swept >= o.sweep:
+            self._say(mav.MAV_SEVERITY_INFO, "Orbit complete")
+            self._enter(t_s, Mode.HOLD)
+            return
+        c, s = math.cos(o.angle), math.sin(o.angle)
+        self._fly(np.array([o.center[0] + o.radius * c, o.center[1] + o.radius * s, o.center[2]]))
+        self._speed = 1.5 * o.speed
+        sense, inward = -1.0 if o.clockwise else 1.0, o.speed**2 / o.radius
+        turning = o.yaw_behaviour in (mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER,
+                                      mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE)
+        self._motion = ((-sense * o.speed * s, sense * o.speed * c, 0.0), (-inward * c, -inward * s, 0.0),
+                        sense * o.speed / o.radius if turning else 0.0)
+        if o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER:
+            self._yaw = float(wrap_pi(o.angle + math.pi))
+        elif o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE:
+            self._yaw = float(wrap_pi(o.angle + sense * math.pi / 2))
+        # HOLD_INITIAL_HEADING, UNCONTROLLED and RC_CONTROLLED (no RC here) keep the heading
 
     def _offboard_step(self, t_s: float) -> None:
         sp = self._offboard

@@ -102,6 +102,20 @@ class OffboardSetpoint:
         return self.thrust is not None or self.acceleration is not None
 
 
+@dataclass
+class Orbit:
+    """A DO_ORBIT being flown: a circle in the arena frame and how to fly it."""
+
+    center: np.ndarray  #: (3,) m; z is the orbit's altitude
+    radius: float  #: m, > 0
+    speed: float  #: m/s along the circle, > 0
+    clockwise: bool  #: seen from above
+    yaw_behaviour: int  #: ORBIT_YAW_BEHAVIOUR
+    sweep: float = math.inf  #: rad to fly before holding (inf: until told otherwise)
+    angle: float | None = None  #: rad from +x of the point flown to; None while approaching
+    swept: float = 0.0  #: rad flown so far
+
+
 @dataclass(frozen=True)
 class Telemetry:
     """What the face reports, in the arena frame (ENU, body FLU); the face converts to NED/FRD."""

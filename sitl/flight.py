@@ -160,6 +160,12 @@ class Setpoint:
     yaw_rad: Any = 0.0  #: a float or (n,)
     mode: Any = FLY  #: IDLE, FLY, LAND or ATTITUDE, or (n,) of them
     attitude: Any = (0.0, 0.0, 0.0)  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
+    #: how the position moves, horizontally (ENU; z unused), (3,) or (n, 3) each: FLY's outer
+    #: loops then act on ẋ − ẋ_d and add ẍ_d / g to θ_d (−ÿ_d / g to φ_d, (5.15)), so a
+    #: moving setpoint (an orbit) is tracked without lag
+    velocity: Any = (0.0, 0.0, 0.0)  #: ẋ_d, m/s
+    acceleration: Any = (0.0, 0.0, 0.0)  #: ẍ_d, m/s²
+    yaw_rate: Any = 0.0  #: ψ̇_d, rad/s, a float or (n,): the yaw PD damps ψ̇ − ψ̇_d
 
 
 def attitude_for_acceleration(accel_enu_mps2, heading_rad: float,
@@ -232,18 +238,19 @@ def _axis(c, inner, att, att_d, rate, ph, ph_prev, ph0, uo_prev, s_int, restart,
 
 
 @numba.njit(cache=True)
-def _update(pos, vel, euler, rates, target, yaw_d, mode, att, prev, first, dt, c, state, duty):
+def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_rate_d, prev, first, dt, c,
+            state, duty):
     """One update of every vehicle (the algorithm of :class:`FlightController`): measured
     pos, vel, euler, rates (n, 3), setpoint positions (n, 3), yaws and modes (n,),
-    attitudes (n, 3), the packed state ``prev`` (_STATE_ROWS, n) → the new ``state`` and
-    the duties (n, 4)."""
+    attitudes, velocities and accelerations (n, 3), yaw rates (n,), the packed state ``prev`` (_STATE_ROWS, n) → the new
+    ``state`` and the duties (n, 4)."""
     a = math.exp(-ANGULAR_ACCEL_CUTOFF_RPS * dt)
     w = c[_OMEGA]
     hold = (1.0 - math.exp(-w * dt)) / w  # ∫ of e^{−ω(t_k − τ)} over one held sample
     limit = ALTITUDE_INTEGRAL_LIMIT / c[_KI_Z]
     for i in range(pos.shape[0]):
         x, y, z = pos[i, 0], pos[i, 1], pos[i, 2]
-        vx, vy, vz = vel[i, 0], vel[i, 1], vel[i, 2]
+        vx, vy, vz = vel[i, 0] - vel_d[i, 0], vel[i, 1] - vel_d[i, 1], vel[i, 2]
         phi, th, psi = euler[i, 0], euler[i, 1], euler[i, 2]
         p, q, r = rates[i, 0], rates[i, 1], rates[i, 2]
         m = mode[i]
@@ -272,8 +279,11 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, prev, first, dt, c
             ex, ey = x - target[i, 0], y - target[i, 1]
             e_fwd, e_left = c_psi * ex + s_psi * ey, c_psi * ey - s_psi * ex
             v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
-            theta_d = _clip_float(-(c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
-            phi_d = _clip_float(-(c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -MAX_TILT_RAD, MAX_TILT_RAD)
+            a_fwd = (c_psi * acc_d[i, 0] + s_psi * acc_d[i, 1]) / G_MPS2
+            a_left = (c_psi * acc_d[i, 1] - s_psi * acc_d[i, 0]) / G_MPS2
+            theta_d = _clip_float(a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
+            phi_d = _clip_float(-a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left),
+                                -MAX_TILT_RAD, MAX_TILT_RAD)
 
         # p̂ from the filtered angular acceleration
         last_th = dth if first else prev[_EULER_RATES, i]
@@ -286,7 +296,7 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, prev, first, dt, c
         u_th = _clip_float(u_th, 0.0, INPUT_MAX)
         margin = 0.5 * INPUT_MAX - abs(u_th - 0.5 * INPUT_MAX)
         e_yaw = (yaw_d[i] - psi + math.pi) % (2.0 * math.pi) - math.pi
-        half_u_psi = _clip_float(0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * dpsi), -0.5 * margin, 0.5 * margin)
+        half_u_psi = _clip_float(0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * (dpsi - yaw_rate_d[i])), -0.5 * margin, 0.5 * margin)
         room = margin - abs(half_u_psi)
 
         # inner loops and the sliding variable (6.2), per axis
@@ -398,7 +408,8 @@ class FlightController:
         _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
                 _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
                 _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
-                _per_vehicle(sp.attitude, n, 3), _pack(st, n), first, dt, self._constants(), state, duty)
+                _per_vehicle(sp.attitude, n, 3), _per_vehicle(sp.velocity, n, 3),
+                _per_vehicle(sp.acceleration, n, 3), _per_vehicle(sp.yaw_rate, n), _pack(st, n), first, dt, self._constants(), state, duty)
         v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
         st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
         for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):

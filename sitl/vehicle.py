@@ -53,9 +53,13 @@ class QuadVehicle:
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
         self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
 
-    def fly(self, pos_enu_m, yaw_rad: float) -> None:
-        """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``."""
-        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0])
+    def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
+        """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
+        ``motion``, (velocity m/s, acceleration m/s² in ENU, yaw rate rad/s), and is
+        tracked without lag."""
+        velocity, acceleration, yaw_rate = motion if motion is not None else ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0],
+                                            velocity=velocity, acceleration=acceleration, yaw_rate=yaw_rate)
 
     def land(self, pos_enu_m, yaw_rad: float) -> None:
         """Land below ``pos_enu_m`` facing ``yaw_rad``; the motors idle once down."""

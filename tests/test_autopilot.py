@@ -246,6 +246,80 @@ def test_a_rover_refuses_attitude_and_acceleration_setpoints(rover):
     assert rover.set_mode(0.0, Mode.OFFBOARD).code == mav.MAV_RESULT_DENIED
 
 
+def orbit_radius_and_speed(ap: Autopilot, center_xy, seconds: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distances from ``center_xy`` and horizontal speeds, sampled every 0.1 s on the circle."""
+    radii, speeds = [], []
+    for _ in range(int(seconds * 10)):
+        run(ap, 0.1)
+        tel = ap.telemetry()
+        if ap.mode is Mode.ORBIT and ap._orbit.angle is not None:
+            radii.append(np.hypot(*(tel.pos_enu_m[:2] - center_xy)))
+            speeds.append(np.hypot(*tel.vel_enu_mps[:2]))
+    return np.array(radii[50:]), np.array(speeds[50:])  # from 5 s on the circle
+
+
+def test_do_orbit_circles_the_centre_at_its_radius_speed_and_sense(quad):
+    """MAVSDK's do_orbit: a centre, radius, speed and yaw front to centre; positive radius
+    is clockwise seen from above, and the nose points at the centre."""
+    airborne(quad, 2.0)
+    lat, lon = latlon(3.0, 0.0)
+    # the altitude is AMSL whatever the frame says, as PX4 reads it and MAVSDK sends it
+    orbit = cmd(34, 2.0, 1.0, 0, NAN, lat, lon, ORIGIN.alt_m + 2.5, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                is_int=True)
+    assert quad.command(quad.t_s, orbit).accepted and quad.mode is Mode.ORBIT
+    radii, speeds = orbit_radius_and_speed(quad, (3.0, 0.0), 25.0)
+    assert len(radii) > 50 and np.allclose(radii, 2.0, atol=0.05) and np.allclose(speeds, 1.0, atol=0.08)
+    tel = quad.telemetry()
+    assert tel.pos_enu_m[2] == pytest.approx(2.5, abs=0.05)
+    to_center = math.atan2(0.0 - tel.pos_enu_m[1], 3.0 - tel.pos_enu_m[0])
+    assert abs(wrap(tel.euler_flu_rad[2] - to_center)) < 0.1
+    around = math.atan2(tel.pos_enu_m[1], tel.pos_enu_m[0] - 3.0)
+    run(quad, 0.5)
+    later = quad.telemetry().pos_enu_m
+    assert wrap(math.atan2(later[1], later[0] - 3.0) - around) < 0  # clockwise: the angle falls
+
+
+def wrap(angle: float) -> float:
+    return float(np.angle(np.exp(1j * angle)))
+
+
+def test_an_orbit_too_fast_for_its_radius_is_clamped_and_a_sweep_ends_in_hold(quad):
+    airborne(quad, 2.0)
+    here = quad.telemetry().pos_enu_m
+    # counter-clockwise (negative radius) about where it is, at 5 m/s: v²/r is held to 1.5 m/s²
+    assert quad.command(quad.t_s, cmd(34, -1.0, 5.0, 1, 6 * math.pi)).accepted
+    assert quad._orbit.speed == pytest.approx(math.sqrt(1.5)) and not quad._orbit.clockwise
+    radii, _ = orbit_radius_and_speed(quad, here[:2], 14.0)
+    assert quad.mode is Mode.ORBIT and len(radii) > 50 and np.allclose(radii, 1.0, atol=0.05)
+    run(quad, 4.0)  # three turns take 15.4 s, then Hold
+    assert quad.mode is Mode.HOLD and "Orbit complete" in texts(quad)
+
+
+@pytest.mark.parametrize("params, why", [
+    ((0.5, 1.0), "below 1 m"), ((2.0, 0.0), "velocity 0"), ((2.0, 1.0, 7), "yaw behaviour"),
+    ((2.0, 1.0, 0, -1.0), "orbits"), ((1e4, 1.0), "radius"),
+])
+def test_bad_orbits_are_denied(quad, params, why):
+    airborne(quad)
+    result = quad.command(quad.t_s, cmd(34, *params))
+    assert result.code == mav.MAV_RESULT_DENIED and why in result.reason and quad.mode is Mode.HOLD
+
+
+def test_orbit_needs_the_air_and_a_rover_has_none(quad, rover):
+    assert quad.command(0.0, cmd(400, 1)).accepted
+    assert "take off first" in quad.command(0.0, cmd(34, 2.0)).reason
+    result = rover.command(0.0, cmd(34, 2.0))
+    assert result.code == mav.MAV_RESULT_UNSUPPORTED and "ground rover" in result.reason
+
+
+def test_orbit_outside_the_fence_is_denied(quad):
+    airborne(quad)
+    quad.params.set("GF_MAX_HOR_DIST", 10.0)
+    lat, lon = latlon(8.0, 0.0)  # the centre is inside, the far side of the circle is not
+    result = quad.command(quad.t_s, cmd(34, 5.0, 1.0, 0, NAN, lat, lon, NAN, frame=6, is_int=True))
+    assert result.code == mav.MAV_RESULT_DENIED and "GF_MAX_HOR_DIST" in result.reason
+
+
 def test_battery_failsafe_lands_the_quad(quad):
     quad.params.set("BAT1_CAPACITY", 30.0)  # mAh: a couple of minutes at hover
     airborne(quad)
