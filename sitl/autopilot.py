@@ -64,6 +64,7 @@ from sitl.autopilot_types import (
 )
 from mission.dialect.concord import CONCORD_STATE_READY
 from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
+from sitl.failures import Failures
 from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, Rejection, check_items, command_name
 from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import RotateRunConfig
@@ -100,10 +101,15 @@ def _sane(vector, limit: float):
 
 
 def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
-    """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one."""
+    """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one.
+
+    Ranges are PX4's where the vehicle can fly them (NAV_ACC_RAD, MIS_TAKEOFF_ALT,
+    RTL_RETURN_ALT, the fence, SYS_FAILURE_EN), and the vehicle's own where PX4 asks for
+    more than a Qball-X4 or a Qbot can give (speeds, climb rate): a value beyond them is
+    refused, as PX4 refuses a value out of its range. Defaults are the indoor arena's."""
     pack = pack_for(kind)
     common = [
-        ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=10.0, description="Waypoint acceptance radius, m"),
+        ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=200.0, description="Waypoint acceptance radius, m"),
         ParamDef("COM_DL_LOSS_T", 5.0, minimum=1.0, maximum=3600.0, description="GCS link loss timeout, s"),
         ParamDef("COM_OF_LOSS_T", 1.0, minimum=0.1, maximum=60.0, description="Offboard setpoint loss timeout, s"),
         ParamDef("BAT1_CAPACITY", pack.capacity_mah, minimum=1.0, maximum=100000.0,
@@ -119,6 +125,8 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
                  description="Fence: farthest from home horizontally, m (0: no fence)"),
         ParamDef("GF_MAX_VER_DIST", 120.0, minimum=0.0, maximum=MAX_ALTITUDE_M,
                  description="Fence: highest above home, m (0: no fence)"),
+        ParamDef("SYS_FAILURE_EN", 0, kind=INT32, minimum=0, maximum=1,
+                 description="Allow MAV_CMD_INJECT_FAILURE (0 also restores every failure)"),
     ]
     if kind == "rover":
         return common + [
@@ -134,7 +142,7 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
         # PX4's maximum (MAVSDK's telemetry_takeoff_and_land example asks for 10 m); the
         # default stays 1 m, the Qball-X4's indoor arena height
         ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=80.0, description="Takeoff altitude above home, m"),
-        ParamDef("RTL_RETURN_ALT", 1.0, minimum=0.2, maximum=3.0, description="Return altitude above home, m"),
+        ParamDef("RTL_RETURN_ALT", 1.0, minimum=0.0, maximum=150.0, description="Return altitude above home, m"),
         ParamDef("MPC_XY_CRUISE", 1.0, minimum=0.05, maximum=2.0, description="Cruise speed, m/s"),
         ParamDef("MPC_Z_VEL_MAX_UP", CLIMB_RATE_MPS, minimum=0.05, maximum=CLIMB_RATE_MPS,
                  description="Climb rate, m/s"),
@@ -223,6 +231,7 @@ class Autopilot:
         self._clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
         self._battery_warned = False
         self.failsafe: str | None = None
+        self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
@@ -271,6 +280,8 @@ class Autopilot:
         if self.params.values is self._values_seen:
             return
         self._values_seen = self.params.values
+        if self._p("SYS_FAILURE_EN") == 0 and self.failures != Failures.none(self.kind):
+            self._set_failures(Failures.none(self.kind))  # says "Failures: none"
         key = self._tuning_tuple()
         if key == self._tuning_key:
             return
@@ -320,8 +331,8 @@ class Autopilot:
         return mav.MAV_LANDED_STATE_TAKEOFF if climbing else mav.MAV_LANDED_STATE_IN_AIR
 
     def sensors_ok(self) -> bool:
-        """The simulated sensors are always there and healthy."""
-        return True
+        """The simulated sensors are healthy unless a position-fix failure was injected."""
+        return not self.failures.position_lost
 
     def prearm_problem(self) -> str | None:
         """Why arming would be refused now, or None."""
@@ -567,6 +578,23 @@ class Autopilot:
         self._orbit = orbit
         return self._enter(t_s, Mode.ORBIT) if old is None or orbit.angle is None else ACCEPTED
 
+    def _cmd_inject_failure(self, t_s: float, cmd: Command) -> Result:
+        """MAV_CMD_INJECT_FAILURE (:mod:`sitl.failures`), only with ``SYS_FAILURE_EN`` 1."""
+        if self._p("SYS_FAILURE_EN") != 1:
+            return denied("failure injection disabled (SYS_FAILURE_EN 0)")
+        instance = 0 if math.isnan(cmd.params[2]) else int(cmd.params[2])
+        failures, result = self.failures.inject(self.kind, int(cmd.params[0]), int(cmd.params[1]), instance)
+        if result.accepted:
+            self._set_failures(failures)
+        return result
+
+    def _set_failures(self, failures: Failures) -> None:
+        was = self.failures
+        self.failures = failures
+        self.vehicle.fail(failures.position, failures.motors)
+        if failures != was:
+            self._say(mav.MAV_SEVERITY_WARNING, f"Failures: {failures.describe()}")
+
     def _cmd_change_speed(self, t_s: float, cmd: Command) -> Result:
         speed = cmd.params[1]
         if speed == -2.0:
@@ -628,6 +656,10 @@ class Autopilot:
             4: Arg("orbits (rad)", 0.0, nan="until another mode"),
             5: LATITUDE, 6: LONGITUDE, 7: ALTITUDE}),
         mav.MAV_CMD_DO_CHANGE_SPEED: (_cmd_change_speed, CHANGE_SPEED),
+        mav.MAV_CMD_INJECT_FAILURE: (_cmd_inject_failure, {
+            1: Arg("failure unit", 0, 255, integral=True),
+            2: Arg("failure type", 0, 255, integral=True),
+            3: Arg("instance", 0, 255, integral=True, nan="all")}),
         mav.MAV_CMD_DO_SET_HOME: (_cmd_set_home, {
             1: Arg("use current", choices=(0.0, 1.0)),
             5: Arg("latitude", -90.0, 90.0, when=(1, 0.0)),
@@ -749,8 +781,8 @@ class Autopilot:
             if mode is Mode.CONSENSUS and self.consensus.state == CONCORD_STATE_READY:
                 self.consensus.start(t_s)  # a new consensus mission loaded while in the mode
             return ACCEPTED
-        if self.failsafe == "battery" and mode not in (Mode.LAND, Mode.HOLD if self.kind == "rover" else Mode.LAND):
-            return denied(f"{mode.label}: battery failsafe")
+        if self.failsafe in ("battery", "position") and mode not in (Mode.LAND, Mode.HOLD if self.kind == "rover" else Mode.LAND):
+            return denied(f"{mode.label}: {self.failsafe} failsafe")
         problem = self._mode_problem(mode)
         if problem is not None:
             return denied(f"{mode.label}: {problem}")
@@ -1051,6 +1083,17 @@ class Autopilot:
     # --- failsafes --------------------------------------------------------------------
 
     def _failsafes(self, t_s: float) -> None:
+        if self.failures.position_lost and self.failsafe != "position" and self.armed:
+            self.failsafe = "position"
+            if self.kind == "quad":
+                self._say(mav.MAV_SEVERITY_CRITICAL, "Position lost: landing")
+                self._enter(t_s, Mode.LAND)
+            else:
+                self._say(mav.MAV_SEVERITY_CRITICAL, "Position lost: stopping")
+                self._enter(t_s, Mode.HOLD)
+        elif self.failsafe == "position" and not self.failures.position_lost:
+            self.failsafe = None
+            self._say(mav.MAV_SEVERITY_INFO, "Position regained")
         battery = self.battery
         if battery.warning and not self._battery_warned:
             self._battery_warned = True

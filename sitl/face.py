@@ -91,7 +91,7 @@ MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
 COUNTERS = (
     "rx_datagrams", "rx_frames", "garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated",
     "oversize", "dropped", "not_for_us", "unhandled", "handler_error", "stream_error", "telemetry_error",
-    "tx_frames",
+    "tx_frames", "silenced",
 )
 #: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
 #: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
@@ -307,8 +307,13 @@ class Face:
 
     # --- sending ------------------------------------------------------------------------
 
-    def send(self, link: _Link, msg: Any) -> None:
-        """Send ``msg`` on ``link`` (a message that cannot be packed is counted, not raised)."""
+    def send(self, link: _Link, msg: Any, always: bool = False) -> None:
+        """Send ``msg`` on ``link`` (a message that cannot be packed is counted, not raised);
+        nothing goes out while an injected link failure silences the vehicle, unless
+        ``always`` (the answer to the command that silenced it)."""
+        if self.autopilot.failures.link_off and not always:
+            self.counters["silenced"] += 1
+            return
         try:
             link.codec.send(msg)
             self.counters["tx_frames"] += 1
@@ -502,6 +507,11 @@ class Face:
                 c["unknown_id"] += 1
             return
         c["rx_frames"] += 1
+        if self.autopilot.failures.link_off and not (
+                mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT)
+                and msg.command == M.MAV_CMD_INJECT_FAILURE):
+            c["silenced"] += 1  # an injected link failure: deaf but to the command that ends it
+            return
         self._tel = None  # the state may have changed since the last snapshot
         if link.index not in self._noticed:
             self._noticed.add(link.index)
@@ -580,7 +590,7 @@ class Face:
     def answer(self, link: _Link, msg: Any, command: int, result: Result, t_s: float) -> None:
         """COMMAND_ACK for ``msg`` to its sender; the reason as a STATUSTEXT when refused."""
         self.send(link, M.MAVLink_command_ack_message(command, result.code, 0, 0, msg.get_srcSystem(),
-                                                       msg.get_srcComponent()))
+                                                       msg.get_srcComponent()), always=command == M.MAV_CMD_INJECT_FAILURE)
         if result.code == M.MAV_RESULT_ACCEPTED:
             self.heartbeat_now(t_s)
         elif result.reason:

@@ -483,7 +483,7 @@ class Quadrotors:
             raise ValueError(f"{len(payloads)} payloads for {n} vehicles")
         self.mass = MassProperties.of(payloads, params)
         self.wrenches = tuple(wrenches)
-        self.input_bias = np.broadcast_to(np.asarray(input_bias, dtype=float), (n, 4)).copy()
+        self.set_input_bias(input_bias)
         self.ops = ops_for(n)
         self.x = np.zeros((n, STATE_SIZE))
         self.x[:, POS] = pos_enu_m
@@ -492,10 +492,15 @@ class Quadrotors:
         self.x[self.landed, 2] = 0.0
         self._table = _mass_table(self.mass)
         self._plant = _plant_constants(params)
-        self._bias_table = self.input_bias.copy()
-        self._bias = [_shared(b) for b in self.input_bias.T]
         self._com = [_shared(c) for c in self.mass.com_m.T]
         self._calm: dict[int, np.ndarray] = {}  #: zero wrenches (steps, n, 6) by steps
+
+    def set_input_bias(self, input_bias: Any) -> None:
+        """Every motor's input bias from the next step on (u units, (4,) or (n, 4)): an
+        injected weak or dead motor, or a disturbance test's."""
+        self.input_bias = np.broadcast_to(np.asarray(input_bias, dtype=float), (self.n, 4)).copy()
+        self._bias_table = self.input_bias.copy()
+        self._bias = [_shared(b) for b in self.input_bias.T]
 
     def inputs(self, duty: np.ndarray) -> list:
         """The motor inputs u_i (5.12) for duties (n, 4), with the bias, as components."""
@@ -619,15 +624,23 @@ class Sensors:
 
     def __init__(self, n: int = 1, noise: SensorNoise = SensorNoise(), seed: int = 0,
                  velocity_cutoff_rps: float = VELOCITY_CUTOFF_RPS) -> None:
-        self.n, self.noise, self.cutoff = n, noise, velocity_cutoff_rps
-        self._scale = np.repeat([noise.position_m, noise.angle_rad, noise.rate_rps], 3)
-        self._rngs = [np.random.default_rng([seed, i]) for i in range(n)] if self._scale.any() else []
+        self.n, self.cutoff, self.seed = n, velocity_cutoff_rps, seed
+        self._rngs: list = []
         self._calm = np.zeros((n, 9))
-        self._block = np.empty((0, n, 9))  #: noise samples (k, n, 9) drawn ahead...
-        self._next = 0  #: ...of which the first _next are used
+        self.set_noise(noise)
         self._t: float | None = None
         self._last = np.zeros((n, 3))  #: the last measured positions
         self._vel = np.zeros((n, 3))  #: the last velocity estimates
+
+    def set_noise(self, noise: SensorNoise) -> None:
+        """The noise from the next measurement on (an injected GARBAGE position fix, and
+        back); the streams stay those of the seed, the velocity filter keeps its state."""
+        self.noise = noise
+        self._scale = np.repeat([noise.position_m, noise.angle_rad, noise.rate_rps], 3)
+        if self._scale.any() and not self._rngs:
+            self._rngs = [np.random.default_rng([self.seed, i]) for i in range(self.n)]
+        self._block = np.empty((0, self.n, 9))  #: noise samples (k, n, 9) drawn ahead...
+        self._next = 0  #: ...of which the first _next are used
 
     def _noise(self) -> np.ndarray:
         """The next noise sample (n, 9): all zeros without noise."""

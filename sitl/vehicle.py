@@ -47,6 +47,8 @@ class QuadVehicle:
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
         self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
+        self._lab_noise = LAB_NOISE
+        self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
         self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
         self.meas = self.sensors.measure(0.0, self.plant)
         self.duty = np.full((1, 4), DUTY_MIN)
@@ -79,9 +81,29 @@ class QuadVehicle:
         """Its frame moved on the floor to (x, y) by a robot it met (the world's contacts)."""
         self.plant.x[0, 0], self.plant.x[0, 1] = x, y
 
+    def fail(self, position: int, motors: tuple[int, ...]) -> None:
+        """Apply injected failures (:mod:`sitl.failures`): the position fix (OK, OFF,
+        GARBAGE) and each motor (OK, OFF, WRONG), from the next step on."""
+        from sitl.failures import GARBAGE, OFF, POSITION_NOISE_M, WEAK_MOTOR_INPUT, WRONG
+
+        noise = self._lab_noise
+        if position == GARBAGE:
+            noise = type(noise)(POSITION_NOISE_M, noise.angle_rad, noise.rate_rps)
+        if noise != self.sensors.noise:
+            self.sensors.set_noise(noise)
+        if position != OFF:
+            self._lost_xy = None
+        elif self._lost_xy is None:
+            self._lost_xy = (float(self.meas.pos_enu_m[0, 0]), float(self.meas.pos_enu_m[0, 1]))
+        bias = {OFF: -self._input_max, WRONG: WEAK_MOTOR_INPUT}
+        self.plant.set_input_bias([bias.get(m, 0.0) for m in motors])
+
     def step(self, t_s: float) -> None:
         """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
         self.meas = self.sensors.measure(t_s, self.plant)
+        if self._lost_xy is not None:  # no fix: the estimate stays where it was, not moving
+            self.meas.pos_enu_m[0, :2] = self._lost_xy
+            self.meas.vel_enu_mps[0, :2] = 0.0
         self.duty = self.flight.update(t_s, self.meas, self.setpoint)
         self.plant.step(t_s, self.duty, substeps=self._substeps)
 
@@ -151,6 +173,16 @@ class RoverVehicle:
         self.config = config
         self.scheme: RotateRun = RotateMoveStop(1, config)
         self._goal: tuple[float, float, float] | None = None
+        self.traction = (1.0, 1.0)  #: the share of each wheel's speed that moves the robot (left, right)
+
+    def fail(self, position: int, motors: tuple[int, ...]) -> None:
+        """Apply injected failures (:mod:`sitl.failures`) to the wheels (left, right): OFF
+        does not move the robot, WRONG slips. (The position fix is the autopilot's: the
+        robot's pose has no sensor model.)"""
+        from sitl.failures import OFF, WHEEL_SLIP_TRACTION, WRONG
+
+        share = {OFF: 0.0, WRONG: WHEEL_SLIP_TRACTION}
+        self.traction = tuple(share.get(m, 1.0) for m in motors)
 
     def pushed_to(self, x: float, y: float) -> None:
         """Its centre moved to (x, y) by the bumpers (the world's contacts); the heading stays."""
@@ -184,6 +216,12 @@ class RoverVehicle:
         if self.scheme.done.all() and not self.moving:
             return
         command = self.scheme.wheels(t_s, self.pose)
+        if self.traction != (1.0, 1.0):  # an injected wheel failure: the wheel turns, the robot moves less
+            spun = self.drive.clip(command[0]), self.drive.clip(command[1])
+            moved = (spun[0] * self.traction[0], spun[1] * self.traction[1])
+            self.pose, _ = self.drive.step(self.pose, moved, self.dt_s, self.wheel_speeds)
+            self.wheel_speeds = spun
+            return
         self.pose, self.wheel_speeds = self.drive.step(self.pose, command, self.dt_s, self.wheel_speeds)
 
     @property

@@ -38,6 +38,7 @@ from sitl.autopilot_types import (
 )
 from sitl.face import MAX_FRAMES_PER_DATAGRAM, Face
 from sitl.face_streams import DEFAULT_RATES_HZ
+from sitl.failures import Failures
 from sitl.link import PEER_SWITCH_S, LinkError, UdpLink, parse_url
 from sitl.missionplan import check_items
 from sitl.params import INT32, ParamDef, ParamStore
@@ -78,6 +79,7 @@ class FakeAutopilot:
         self.servo = (1500, 1510, 1520, 1530) if kind == "quad" else (1500, 1500)
         self.home: np.ndarray | None = np.zeros(3)
         self.sensors_ok = True
+        self.failures = Failures.none(kind)
         self.mission_seq = 0
         self.telemetry_calls = 0
 
@@ -95,6 +97,9 @@ class FakeAutopilot:
             return self.set_mode(t_s, Mode.from_custom(int(cmd.params[1]), int(cmd.params[2])))
         if cmd.command == M.MAV_CMD_DO_SET_MISSION_CURRENT:
             return self.set_current(t_s, int(cmd.params[0]))
+        if cmd.command == M.MAV_CMD_INJECT_FAILURE:
+            self.failures, result = self.failures.inject(self.kind, *(int(p) for p in cmd.params[:3]))
+            return result
         return unsupported(f"command {cmd.command} not supported")
 
     def set_mode(self, t_s: float, mode: Mode | None) -> Result:
