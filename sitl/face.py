@@ -84,6 +84,7 @@ UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
 MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
+GLOBAL_SETPOINT_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
 #: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
 #: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)
 MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
@@ -202,6 +203,7 @@ class Face:
             M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
             M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
+            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_setpoint_global,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
@@ -683,6 +685,34 @@ class Face:
         if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: frame {frame}: only LOCAL_NED, BODY_NED")
             return
+        self._take_setpoint(msg, (msg.x, msg.y, msg.z), frame == M.MAV_FRAME_BODY_NED, t_s)
+
+    def _on_setpoint_global(self, link: _Link, msg: Any, t_s: float) -> None:
+        """SET_POSITION_TARGET_GLOBAL_INT (MAVSDK's ``set_position_global``): as the local
+        form, its position a latitude and longitude (degrees × 1e7) and an altitude AMSL
+        (GLOBAL_INT), above home (RELATIVE_ALT_INT) or above the floor (TERRAIN_ALT_INT:
+        the arena is flat)."""
+        if not self.for_us(msg):
+            return
+        frame = msg.coordinate_frame
+        if frame not in GLOBAL_SETPOINT_FRAMES:
+            self.complain(t_s, M.MAV_SEVERITY_WARNING,
+                          f"Offboard: frame {frame}: only GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT, GLOBAL_TERRAIN_ALT_INT")
+            return
+        lat, lon, alt = msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt)
+        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and math.isfinite(alt)):
+            pos_in = (math.nan,) * 3  # refused, as out of range, with the rest
+        else:
+            origin, home = self.autopilot.origin, self.telemetry(t_s).home_enu_m
+            up = {M.MAV_FRAME_GLOBAL_INT: alt - origin.alt_m, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: alt}.get(
+                frame, alt + (0.0 if home is None else float(home[2])))
+            east, north, _ = origin.to_arena(lat, lon, origin.alt_m)
+            pos_in = (float(north), float(east), -up)
+        self._take_setpoint(msg, pos_in, False, t_s)
+
+    def _take_setpoint(self, msg: Any, pos_in, body: bool, t_s: float) -> None:
+        """The common part of both SET_POSITION_TARGET forms: ``pos_in`` local NED, the
+        type_mask, velocities and accelerations NED (forward/right/down if ``body``)."""
         mask = msg.type_mask
         pos_used = [not mask & (M.POSITION_TARGET_TYPEMASK_X_IGNORE << i) for i in range(3)]
         vel_used = [not mask & (M.POSITION_TARGET_TYPEMASK_VX_IGNORE << i) for i in range(3)]
@@ -690,7 +720,7 @@ class Face:
         yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
         rate_used = yaw is None and not mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
         yaw_rate = float(msg.yaw_rate) if rate_used else None
-        pos_in, vel_in, acc_in = (msg.x, msg.y, msg.z), (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz)
+        vel_in, acc_in = (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz)
         bad = [what for what, values, used, limit in (("position", pos_in, pos_used, MAX_SETPOINT_M),
                                                        ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS),
                                                        ("acceleration", acc_in, acc_used, MAX_ACCEL_MPS2))
@@ -703,7 +733,7 @@ class Face:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
             return
         pos = vel = acc = None
-        now = self.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or frame == M.MAV_FRAME_BODY_NED else None
+        now = self.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or body else None
         if any(pos_used):  # an ignored axis keeps where the vehicle is on it
             here = enu_to_ned(now.pos_enu_m) if not all(pos_used) else pos_in
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])

@@ -506,6 +506,29 @@ def test_body_frame_velocities_turn_with_the_heading_and_carry_a_yaw_rate():
     assert len(rig.ap.setpoints) == n and "yaw rate" in rig.received(0, "STATUSTEXT")[-1].text
 
 
+def test_global_setpoints_become_local_ones_in_each_altitude_frame():
+    """MAVSDK's set_position_global: SET_POSITION_TARGET_GLOBAL_INT with yaw (mask 2552)."""
+    rig = Rig("quad")
+    rig.ap.home = np.array([0.0, 0.0, 0.5])
+    lat, lon, _ = rig.ap.origin.to_global(np.array([2.0, 1.0, 0.0]))  # 2 m east, 1 m north
+    for frame, alt, up in ((M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 3.0, 3.5),
+                           (M.MAV_FRAME_GLOBAL_INT, rig.ap.origin.alt_m + 3.0, 3.0),
+                           (M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT, 3.0, 3.0)):
+        rig.send(M.MAVLink_set_position_target_global_int_message(
+            0, SYSID, 1, frame, 2552, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), alt,
+            0, 0, 0, 0, 0, 0, 0.25, 0))
+        pos, yaw, vel = rig.ap.setpoints[-1]
+        assert list(pos) == pytest.approx([1.0, 2.0, -up], abs=0.02) and yaw == pytest.approx(0.25) and vel is None
+    n = len(rig.ap.setpoints)
+    rig.send(M.MAVLink_set_position_target_global_int_message(0, SYSID, 1, M.MAV_FRAME_GLOBAL_INT, 2552,
+                                                              int(95e7), 0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    rig.send(M.MAVLink_set_position_target_global_int_message(0, SYSID, 1, M.MAV_FRAME_LOCAL_NED, 2552,
+                                                              0, 0, 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
+    assert len(rig.ap.setpoints) == n
+    texts = [m.text for m in rig.received(0, "STATUSTEXT")]
+    assert any("position out of range" in t for t in texts) and any("only GLOBAL_INT" in t for t in texts)
+
+
 def test_acceleration_setpoints_reach_the_autopilot_in_ned():
     """MAVSDK's set_acceleration_ned: position, velocity and yaw rate ignored (2111)."""
     rig = Rig("quad")
