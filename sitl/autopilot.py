@@ -77,7 +77,26 @@ MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
 MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
 DEFAULT_ORBIT_RADIUS_M = MIN_ORBIT_RADIUS_M  #: a DO_ORBIT without a radius (or the ORBIT mode entered alone)
 ORBIT_ACCEL_MPS2 = 1.5  #: v²/r on an orbit stays below this (half the position loops' tilt authority)
-_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)
+#: Why the commands for what a Qball-X4 or a Qbot does not carry are UNSUPPORTED (what
+#: MAVSDK's camera, gimbal, gripper, winch and calibration examples send the autopilot)
+NOT_HERE = {
+    mav.MAV_CMD_DO_GRIPPER: "there is no gripper",
+    mav.MAV_CMD_DO_WINCH: "there is no winch",
+    mav.MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW: "there is no gimbal",
+    mav.MAV_CMD_DO_GIMBAL_MANAGER_CONFIGURE: "there is no gimbal",
+    mav.MAV_CMD_DO_MOUNT_CONTROL: "there is no gimbal",
+    mav.MAV_CMD_DO_SET_ROI_LOCATION: "there is no gimbal or camera to point",
+    mav.MAV_CMD_DO_DIGICAM_CONTROL: "there is no camera",
+    mav.MAV_CMD_DO_SET_CAM_TRIGG_DIST: "there is no camera",
+    mav.MAV_CMD_IMAGE_START_CAPTURE: "there is no camera",
+    mav.MAV_CMD_VIDEO_START_CAPTURE: "there is no camera",
+    mav.MAV_CMD_SET_CAMERA_MODE: "there is no camera",
+    mav.MAV_CMD_PREFLIGHT_CALIBRATION: "the simulated sensors need no calibration",
+    mav.MAV_CMD_DO_PARACHUTE: "there is no parachute",
+    mav.MAV_CMD_DO_SET_SERVO: "no free servo outputs: the motors (wheels) are the autopilot's",
+    mav.MAV_CMD_DO_SET_ACTUATOR: "no free actuators: the motors (wheels) are the autopilot's",
+}  #: motor inputs of a disarmed quadrotor
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
@@ -226,7 +245,8 @@ class Autopilot:
         self._link_lost_s: float | None = None
         self._offboard: OffboardSetpoint | None = None  #: the last offboard setpoint taken
         self._orbit: Orbit | None = None  #: the circle ORBIT flies
-        self._motion = None  #: (velocity, acceleration) the target moves with (ENU): an orbit's
+        self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
+        self._anchor: np.ndarray | None = None  #: where a velocity setpoint's target has got to
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
         self._battery_warned = False
@@ -460,7 +480,8 @@ class Autopilot:
         """
         entry = self._COMMANDS.get(cmd.command)
         if entry is None:
-            return unsupported(f"command {cmd.command} not supported")
+            why = NOT_HERE.get(cmd.command, "not supported")
+            return unsupported(f"{command_name(cmd.command)}: {why}")
         handler, rules = entry
         cmd = cmd.in_degrees()
         problem = argument_problem(rules, cmd.params)
@@ -819,7 +840,7 @@ class Autopilot:
         elif mode is Mode.MISSION:
             self._start_mission(t_s)
         elif mode is Mode.OFFBOARD:
-            self._clamp_said = False
+            self._clamp_said, self._anchor = False, None
             self._hold(here)
         elif mode is Mode.ORBIT:
             self._approach_orbit(here)
@@ -1052,13 +1073,34 @@ class Autopilot:
             self._attitude = self._direct_attitude(sp)
             self._action = "attitude"
             return
-        target = sp.position
+        target, here = sp.position, np.array(self.vehicle.pos_enu_m, float)
         if target is None and sp.velocity is not None:
-            target = np.array(self.vehicle.pos_enu_m, float) + sp.velocity * 1.0
+            if self.kind == "rover":  # a point a second ahead: rotate-move-stop replans towards it
+                target = here + sp.velocity * 1.0
+            else:
+                target = self._velocity_target(here, sp.velocity)
+        else:
+            self._anchor = None
         if target is not None:
             if self.kind == "rover":
                 target = np.array([target[0], target[1], 0.0])
             self._fly(target)
+
+    def _velocity_target(self, here: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """A quadrotor's target under a velocity setpoint: a point that moves at the velocity
+        from where the setpoint took over (so a zero component holds that coordinate
+        instead of following the vehicle's drift), never more than a metre ahead of the
+        vehicle, with the velocity as feed-forward; the carrot keeps up with it."""
+        anchor = here if self._anchor is None else self._anchor + velocity * self.dt_s
+        ahead = anchor - here
+        if (far := float(np.linalg.norm(ahead))) > 1.0:
+            anchor = here + ahead / far
+        self._anchor = anchor
+        self._speed = max(self._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
+        self._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
+                        0.0 if self._offboard.heading_rate is None else self._offboard.heading_rate)
+        self._carrot = anchor.copy() if self._action == "fly" else self._carrot
+        return anchor
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
         """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""

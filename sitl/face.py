@@ -82,6 +82,14 @@ SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs 
 BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
+#: Messages clients send that a vehicle here does not act on, and why (said once each)
+NOT_TAKEN = {
+    M.MAVLINK_MSG_ID_MANUAL_CONTROL: "no manual control in simulation (Position mode holds)",
+    M.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE: "no RC in simulation",
+    M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET: "the motors (wheels) are the autopilot's",
+    M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_ATTITUDE: "there is no gimbal",
+    M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_PITCHYAW: "there is no gimbal",
+}
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
 MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
 GLOBAL_SETPOINT_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
@@ -184,6 +192,7 @@ class Face:
         self._statustext_id = 0
         self._notices: list[tuple[int, str]] = []  #: what :meth:`notice` was given
         self._noticed: set[int] = set()  #: the links something has been heard on
+        self._not_taken_said: set[int] = set()  #: the NOT_TAKEN messages said so far
         self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
         self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
         self._report_t = -math.inf
@@ -525,6 +534,9 @@ class Face:
                 handler = self._on_concord
             else:
                 c["unhandled"] += 1
+                if mid in NOT_TAKEN and mid not in self._not_taken_said:
+                    self._not_taken_said.add(mid)  # said once: these come at stick rates
+                    self.complain(t_s, M.MAV_SEVERITY_INFO, f"{msg.get_type()} ignored: {NOT_TAKEN[mid]}")
                 return
         try:
             handler(link, msg, t_s)
@@ -560,18 +572,28 @@ class Face:
 
     # --- commands -----------------------------------------------------------------------
 
-    def _command_for_us(self, msg: Any) -> bool:
+    def _command_for_us(self, link: _Link, msg: Any, t_s: float) -> bool:
+        """Whether to carry out a command; one for another component of this system (a
+        winch, a camera: a vehicle here has none) is answered UNSUPPORTED at once, in that
+        component's name, so that the client does not wait out its retries."""
         if msg.command in BROADCAST_COMMANDS and msg.target_system == 0:
             return True
+        if msg.target_system == self.sysid and msg.target_component not in (0, COMPONENT):
+            self.counters["not_for_us"] += 1
+            part = mavlink.enums["MAV_COMPONENT"].get(msg.target_component)
+            name = part.name.removeprefix("MAV_COMP_ID_") if part is not None else str(msg.target_component)
+            self.answer(link, msg, msg.command, Result(M.MAV_RESULT_UNSUPPORTED, f"no {name} component here"), t_s,
+                        component=msg.target_component)
+            return False
         return self.for_us(msg)
 
     def _on_command_long(self, link: _Link, msg: Any, t_s: float) -> None:
-        if self._command_for_us(msg):
+        if self._command_for_us(link, msg, t_s):
             params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
             self._command(link, msg, Command(msg.command, params), t_s)
 
     def _on_command_int(self, link: _Link, msg: Any, t_s: float) -> None:
-        if self._command_for_us(msg):
+        if self._command_for_us(link, msg, t_s):
             params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
             self._command(link, msg, Command(msg.command, params, msg.frame, True), t_s)
 
@@ -589,10 +611,17 @@ class Face:
             result = Result(M.MAV_RESULT_FAILED, f"command {cmd.command}: {type(error).__name__}: {error}")
         self.answer(link, msg, cmd.command, result, t_s)
 
-    def answer(self, link: _Link, msg: Any, command: int, result: Result, t_s: float) -> None:
-        """COMMAND_ACK for ``msg`` to its sender; the reason as a STATUSTEXT when refused."""
-        self.send(link, M.MAVLink_command_ack_message(command, result.code, 0, 0, msg.get_srcSystem(),
-                                                       msg.get_srcComponent()), always=command == M.MAV_CMD_INJECT_FAILURE)
+    def answer(self, link: _Link, msg: Any, command: int, result: Result, t_s: float,
+               component: int = COMPONENT) -> None:
+        """COMMAND_ACK for ``msg`` to its sender, from ``component`` (clients match an ack
+        to the component they asked); the reason as a STATUSTEXT when refused."""
+        ack = M.MAVLink_command_ack_message(command, result.code, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        codec = link.codec
+        codec.srcComponent = component
+        try:
+            self.send(link, ack, always=command == M.MAV_CMD_INJECT_FAILURE)
+        finally:
+            codec.srcComponent = COMPONENT
         if result.code == M.MAV_RESULT_ACCEPTED:
             self.heartbeat_now(t_s)
         elif result.reason:

@@ -179,7 +179,6 @@ def test_an_offboard_yaw_rate_turns_the_quad_clockwise(quad):
     for _ in range(20):  # 2 s at 0.5 rad/s clockwise: the heading (anticlockwise) falls by 1 rad
         quad.offboard_setpoint(quad.t_s, None, None, still, 0.5)
         run(quad, 0.1)
-    run(quad, 0.5)
     turned = float(np.angle(np.exp(1j * (quad.telemetry().euler_flu_rad[2] - start))))
     assert turned == pytest.approx(-1.0, abs=0.15)
 

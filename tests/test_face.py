@@ -414,8 +414,18 @@ def test_commands_for_us_are_acked_to_the_sender_others_ignored():
     rig = Rig("quad")
     rig.send(long(SYSID + 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
     rig.send(long(0, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))  # PX4 does not arm on a broadcast
-    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1, component=42))
-    assert rig.received(0) == [] and not rig.ap.armed and rig.face.counters["not_for_us"] == 3
+    assert rig.received(0) == []
+    # one for a component this system does not have (MAVSDK's winch is 169) is answered
+    # UNSUPPORTED in that component's name, so that the client need not time out
+    rig.send(long(SYSID, M.MAV_CMD_DO_WINCH, 1, component=M.MAV_COMP_ID_WINCH))
+    received = rig.received(0)
+    (ack,) = acks(received)
+    assert (ack.command, ack.result, ack.get_srcComponent()) == (M.MAV_CMD_DO_WINCH, 3, M.MAV_COMP_ID_WINCH)
+    assert any("no WINCH component here" in m.text for m in received if m.get_type() == "STATUSTEXT")
+    assert not rig.ap.armed and rig.face.counters["not_for_us"] == 3
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    assert acks(rig.received(0))[0].get_srcComponent() == 1  # and its own answers are its own again
+    rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 0))
     rig.run(0.5)
     rig.received(0)
     rig.send(long(SYSID, M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
@@ -527,6 +537,15 @@ def test_global_setpoints_become_local_ones_in_each_altitude_frame():
     assert len(rig.ap.setpoints) == n
     texts = [m.text for m in rig.received(0, "STATUSTEXT")]
     assert any("position out of range" in t for t in texts) and any("only GLOBAL_INT" in t for t in texts)
+
+
+def test_messages_a_vehicle_does_not_act_on_are_said_once():
+    """MAVSDK's manual_control example streams MANUAL_CONTROL: ignored, with the reason once."""
+    rig = Rig("quad")
+    for _ in range(20):
+        rig.send(M.MAVLink_manual_control_message(SYSID, 0, 0, 500, 0, 0))
+    texts = [m.text for m in rig.received(0, "STATUSTEXT")]  # one text, in two 50-character chunks
+    assert "".join(texts) == "MANUAL_CONTROL ignored: no manual control in simulation (Position mode holds)"
 
 
 def test_acceleration_setpoints_reach_the_autopilot_in_ned():
