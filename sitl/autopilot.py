@@ -1126,13 +1126,7 @@ class Autopilot:
 
     def _failsafes(self, t_s: float) -> None:
         if self.failures.position_lost and self.failsafe != "position" and self.armed:
-            self.failsafe = "position"
-            if self.kind == "quad":
-                self._say(mav.MAV_SEVERITY_CRITICAL, "Position lost: landing")
-                self._enter(t_s, Mode.LAND)
-            else:
-                self._say(mav.MAV_SEVERITY_CRITICAL, "Position lost: stopping")
-                self._enter(t_s, Mode.HOLD)
+            self._come_down(t_s, "position", "Position lost")
         elif self.failsafe == "position" and not self.failures.position_lost:
             self.failsafe = None
             self._say(mav.MAV_SEVERITY_INFO, "Position regained")
@@ -1141,13 +1135,7 @@ class Autopilot:
             self._battery_warned = True
             self._say(mav.MAV_SEVERITY_WARNING, f"Low battery: {battery.state.voltage_v:.1f} V")
         if battery.failsafe and self.failsafe != "battery" and self.armed:
-            self.failsafe = "battery"
-            if self.kind == "quad":
-                self._say(mav.MAV_SEVERITY_CRITICAL, "Battery failsafe: landing")
-                self._enter(t_s, Mode.LAND)
-            else:
-                self._say(mav.MAV_SEVERITY_CRITICAL, "Battery failsafe: holding")
-                self._enter(t_s, Mode.HOLD)
+            self._come_down(t_s, "battery", "Battery failsafe")
         if self._gcs_seen_s is None or not self.armed:
             return
         silent = t_s - self._gcs_seen_s
@@ -1162,6 +1150,13 @@ class Autopilot:
                 and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
             self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
             self._enter(t_s, Mode.LAND)
+
+    def _come_down(self, t_s: float, failsafe: str, what: str) -> None:
+        """Enter a failsafe that ends flying: a quadrotor lands, a robot holds."""
+        self.failsafe = failsafe
+        quad = self.kind == "quad"
+        self._say(mav.MAV_SEVERITY_CRITICAL, f"{what}: {'landing' if quad else 'holding'}")
+        self._enter(t_s, Mode.LAND if quad else Mode.HOLD)
 
     # --- missions ---------------------------------------------------------------------
 

@@ -128,7 +128,7 @@ def test_a_rover_stops_when_its_position_fix_is_lost():
     assert ap.command(0.0, cmd(400, 1)).accepted
     assert ap.command(0.0, cmd(INJECT, GPS, OFF, 0)).accepted
     run(ap, 0.1)
-    assert ap.mode is Mode.HOLD and "Position lost: stopping" in texts(ap)
+    assert ap.mode is Mode.HOLD and "Position lost: holding" in texts(ap)
     result = ap.command(ap.t_s, cmd(INJECT, GPS, GARBAGE, 0))
     assert result.code == M.MAV_RESULT_UNSUPPORTED and "exact" in result.reason
 

@@ -18,57 +18,16 @@ from __future__ import annotations
 
 import asyncio
 import math
-import socket
-import time
 
 import pytest
 
 pytest.importorskip("mavsdk.asyncio")  # the native API of MAVSDK-Python 4.x
 
+from tests.mavsdk_client import distance_m, first, free_tcp_port, offset, until  # noqa: E402
 from tests.sitl_process import sitl_vehicle  # noqa: E402, F401  (a fixture)
 
 #: simulated seconds per wall second, per kind (the robot's 50 Hz loop is cheap)
 SPEEDUP = {"quad": 4.0, "rover": 5.0}
-#: metres per degree of latitude (and of longitude at the default home, 47.4° N)
-M_PER_DEG_LAT = 111_320.0
-
-
-def _free_tcp_port() -> int:
-    """A TCP port for mavsdk_server's gRPC (the kernel picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-# --- geometry --------------------------------------------------------------------------
-
-
-def offset(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:
-    return (lat + north_m / M_PER_DEG_LAT,
-            lon + east_m / (M_PER_DEG_LAT * math.cos(math.radians(lat))))
-
-
-def distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
-    north = (lat2 - lat1) * M_PER_DEG_LAT
-    east = (lon2 - lon1) * M_PER_DEG_LAT * math.cos(math.radians(lat1))
-    return math.hypot(north, east)
-
-
-# --- waiting ---------------------------------------------------------------------------
-
-
-async def until(get, ok, timeout_s: float, what: str, period_s: float = 0.05):
-    deadline = time.monotonic() + timeout_s
-    value = None
-    while True:
-        value = await get()
-        if ok(value):
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}; last value {value!r}")
-        await asyncio.sleep(period_s)
-
-
 async def follow_mission(mission, timeout_s: float) -> list[tuple[int, int]]:
     seen: list[tuple[int, int]] = []
 
@@ -230,25 +189,15 @@ async def fly_classic(url: str, grpc_port: int) -> None:
 
         await asyncio.wait_for(connected(), 15.0)
 
-        async def first(stream, ok, what, timeout_s):
-            async def wait():
-                async for value in stream():
-                    if ok(value):
-                        return value
-            try:
-                return await asyncio.wait_for(wait(), timeout_s)
-            except TimeoutError:
-                raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}") from None
-
-        await first(drone.telemetry.health_all_ok, bool, "health_all_ok", 10.0)
-        home = await first(drone.telemetry.home, lambda h: h.latitude_deg != 0, "home", 5.0)
+        await first(drone.telemetry.health_all_ok, bool, 10.0, "health_all_ok")
+        home = await first(drone.telemetry.home, lambda h: h.latitude_deg != 0, 5.0, "home")
 
         await drone.action.set_takeoff_altitude(1.0)
         await drone.action.arm()
-        await first(drone.telemetry.armed, bool, "armed", 3.0)
+        await first(drone.telemetry.armed, bool, 3.0, "armed")
         await drone.action.takeoff()
-        await first(drone.telemetry.position, lambda p: abs(p.relative_altitude_m - 1.0) < 0.1, "1 m up", 10.0)
-        assert await first(drone.telemetry.in_air, lambda a: True, "in_air", 2.0)
+        await first(drone.telemetry.position, lambda p: abs(p.relative_altitude_m - 1.0) < 0.1, 10.0, "1 m up")
+        assert await first(drone.telemetry.in_air, lambda a: True, 2.0, "in_air")
 
         items = []
         for north, east in [(1.5, 0.0), (1.5, 1.5), (0.0, 1.5), (0.5, 0.5)]:
@@ -265,18 +214,18 @@ async def fly_classic(url: str, grpc_port: int) -> None:
             seen.append((progress.current, progress.total))
             return progress.current == progress.total == 4
 
-        await first(drone.mission.mission_progress, finished, "the mission's end", 30.0)
+        await first(drone.mission.mission_progress, finished, 30.0, "the mission's end")
         assert len(set(seen)) >= 3, f"no progress item by item: {seen}"
         assert await drone.mission.is_mission_finished()
-        p = await first(drone.telemetry.position, lambda p: True, "a position", 2.0)
+        p = await first(drone.telemetry.position, lambda p: True, 2.0, "a position")
         assert distance_m(p.latitude_deg, p.longitude_deg, items[-1].latitude_deg, items[-1].longitude_deg) < 0.5
 
         await drone.action.return_to_launch()
-        await first(drone.telemetry.armed, lambda a: not a, "disarmed at home after the return", 30.0)
-        p = await first(drone.telemetry.position, lambda p: True, "a position", 2.0)
+        await first(drone.telemetry.armed, lambda a: not a, 30.0, "disarmed at home after the return")
+        p = await first(drone.telemetry.position, lambda p: True, 2.0, "a position")
         assert distance_m(p.latitude_deg, p.longitude_deg, home.latitude_deg, home.longitude_deg) < 0.15
         assert p.relative_altitude_m == pytest.approx(0.0, abs=0.1)
-        assert not await first(drone.telemetry.in_air, lambda a: True, "in_air", 2.0)
+        assert not await first(drone.telemetry.in_air, lambda a: True, 2.0, "in_air")
     finally:
         drone._stop_mavsdk_server()
 
@@ -287,4 +236,4 @@ async def fly_classic(url: str, grpc_port: int) -> None:
 def test_mavsdk_classic_system_api_flies_a_quad(sitl_vehicle, lockstep):
     pytest.importorskip("mavsdk_grpc")
     v = sitl_vehicle("quad", speedup=SPEEDUP["quad"], lockstep=lockstep)
-    asyncio.run(asyncio.wait_for(fly_classic(v.api_url, _free_tcp_port()), 80.0))
+    asyncio.run(asyncio.wait_for(fly_classic(v.api_url, free_tcp_port()), 80.0))

@@ -14,43 +14,18 @@ from __future__ import annotations
 import asyncio
 import json
 import math
-import socket
 
 import pytest
 
 pytest.importorskip("mavsdk_grpc")
 
 from gcs.launcher import Fleet  # noqa: E402
+from tests.mavsdk_client import apart_m, first, free_tcp_port, offset, until  # noqa: E402
 from tests.sitl_process import one_vehicle_spec  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:path is deprecated:DeprecationWarning")  # mavsdk_grpc's own
 
 SPEEDUP = {"quad": 4.0, "rover": 5.0}  #: simulated seconds per wall second
-M_PER_DEG_LAT = 111_320.0
-
-
-def offset(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:
-    """The point ``north_m``, ``east_m`` from (lat, lon), degrees."""
-    return lat + north_m / M_PER_DEG_LAT, lon + east_m / (M_PER_DEG_LAT * math.cos(math.radians(lat)))
-
-
-def distance_m(a, b) -> float:
-    """Horizontal distance between two objects with latitude_deg and longitude_deg."""
-    north = (b.latitude_deg - a.latitude_deg) * M_PER_DEG_LAT
-    east = (b.longitude_deg - a.longitude_deg) * M_PER_DEG_LAT * math.cos(math.radians(a.latitude_deg))
-    return math.hypot(north, east)
-
-
-async def first(stream, ok=lambda value: True, timeout_s: float = 10.0, what: str = "a value"):
-    """The first value of the telemetry ``stream`` (a method) that is ``ok``."""
-    async def wait():
-        async for value in stream():
-            if ok(value):
-                return value
-    try:
-        return await asyncio.wait_for(wait(), timeout_s)
-    except TimeoutError:
-        raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}") from None
 
 
 class Classic:
@@ -65,10 +40,7 @@ class Classic:
         self.loop = asyncio.new_event_loop()
         from mavsdk_grpc import System
 
-        with socket.socket() as s:  # a TCP port for this System's own mavsdk_server
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-        self.drone = System(port=port)
+        self.drone = System(port=free_tcp_port())  # its own mavsdk_server
         self.run(self._connect(), 30.0)
 
     async def _connect(self) -> None:
@@ -131,7 +103,7 @@ async def reach(c: Classic, north_m: float, east_m: float, within_m: float = 0.3
 
     lat, lon = offset(c.home.latitude_deg, c.home.longitude_deg, north_m, east_m)
     point = SimpleNamespace(latitude_deg=lat, longitude_deg=lon)
-    return await first(c.drone.telemetry.position, lambda p: distance_m(p, point) < within_m, timeout_s,
+    return await first(c.drone.telemetry.position, lambda p: apart_m(p, point) < within_m, timeout_s,
                        f"{north_m:g} m N, {east_m:g} m E")
 
 
@@ -194,7 +166,7 @@ def test_mission_with_return_to_launch_appended(quad):
         assert progress.total == 2  # the appended return is MAVSDK's, not counted
         await first(quad.drone.telemetry.armed, lambda a: not a, 60.0, "disarmed after the return")
         here = await first(quad.drone.telemetry.position)
-        assert distance_m(here, launch) < 0.3 and abs(here.relative_altitude_m) < 0.1
+        assert apart_m(here, launch) < 0.3 and abs(here.relative_altitude_m) < 0.1
     quad.run(script(), 110.0)
 
 
@@ -306,7 +278,8 @@ def test_offboard_velocity_forms(quad, form):
         moved = await first(quad.drone.telemetry.position_velocity_ned,
                             lambda pv: pv.position.north_m - start.north_m > 0.5, 15.0, "0.5 m north")
         assert abs(moved.position.east_m - start.east_m) < 0.2
-        assert abs(moved.position.down_m - start.down_m) < 0.3
+        # an acceleration is flown open loop (as PX4 flies one): no altitude hold, so allow drift
+        assert abs(moved.position.down_m - start.down_m) < (0.6 if form == "acceleration_ned" else 0.3)
         await quad.drone.offboard.stop()
     quad.run(script())
 
@@ -450,7 +423,7 @@ def test_do_orbit(quad):
         radii = []
 
         def on_circle(p) -> bool:
-            radii.append(distance_m(p, center))
+            radii.append(apart_m(p, center))
             return len(radii) > 100 and abs(radii[-1] - 2.0) < 0.1
         await first(quad.drone.telemetry.position, on_circle, 30.0, "on the circle")
         p = await first(quad.drone.telemetry.position)
@@ -534,7 +507,7 @@ def test_rover_mission_with_return_to_launch_appended(rover):
         await rover.drone.action.arm()
         await rover.drone.mission.start_mission()
         await first(rover.drone.mission.mission_progress, lambda p: p.current == p.total == 2, 60.0, "both items")
-        await first(rover.drone.telemetry.position, lambda p: distance_m(p, launch) < 0.3, 40.0, "back home")
+        await first(rover.drone.telemetry.position, lambda p: apart_m(p, launch) < 0.3, 40.0, "back home")
     rover.run(script(), 110.0)
 
 
@@ -603,8 +576,8 @@ class Native:
         assert system is not None, "no autopilot heard within 10 s"
         self.action, self.telemetry = ActionAsync(system), TelemetryAsync(system)
         self.offboard, self.param = OffboardAsync(system), ParamAsync(system)
-        await poll(self.telemetry.health_all_ok, bool, 15.0, "health_all_ok")
-        self.home = await poll(self.telemetry.home, lambda h: h.latitude_deg != 0, 5.0, "home")
+        await until(self.telemetry.health_all_ok, bool, 15.0, "health_all_ok")
+        self.home = await until(self.telemetry.home, lambda h: h.latitude_deg != 0, 5.0, "home")
 
     def run(self, coro, timeout_s: float = 60.0):
         return self.loop.run_until_complete(asyncio.wait_for(coro, timeout_s))
@@ -613,19 +586,6 @@ class Native:
         self.run(self.mavsdk.__aexit__(None, None, None), 10.0)
         self.loop.close()
         self.fleet.stop()
-
-
-async def poll(get, ok=lambda value: True, timeout_s: float = 10.0, what: str = "a value", period_s: float = 0.05):
-    """The native API's telemetry is read by calling: the first ``get()`` that is ``ok``."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while True:
-        value = await get()
-        if ok(value):
-            return value
-        if loop.time() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:g} s waiting for {what}; last {value!r}")
-        await asyncio.sleep(period_s)
 
 
 @pytest.fixture(scope="module")
@@ -639,11 +599,11 @@ def native():
 async def native_take_off(n: Native) -> None:
     if await n.telemetry.in_air():
         await n.action.land()
-        await poll(n.telemetry.armed, lambda a: not a, 40.0, "landed and disarmed")
+        await until(n.telemetry.armed, lambda a: not a, 40.0, "landed and disarmed")
     await n.action.set_takeoff_altitude(1.0)
     await n.action.arm()
     await n.action.takeoff()
-    await poll(n.telemetry.position_velocity_ned,
+    await until(n.telemetry.position_velocity_ned,
                lambda pv: abs(pv.position.down_m + 1.0) < 0.05 and abs(pv.velocity.down_m_s) < 0.05, 20.0, "1 m up")
 
 
@@ -663,9 +623,9 @@ def test_native_do_orbit(native):
         radii = []
 
         def on_circle(p) -> bool:
-            radii.append(distance_m(p, center))
+            radii.append(apart_m(p, center))
             return len(radii) > 100 and abs(radii[-1] - 1.5) < 0.1
-        await poll(native.telemetry.position, on_circle, 30.0, "on the circle")
+        await until(native.telemetry.position, on_circle, 30.0, "on the circle")
     native.run(script())
 
 
@@ -680,7 +640,7 @@ def test_native_offboard_attitude(native):
         await native.offboard.set_attitude(Attitude(0.0, 0.0, 0.0, 0.58))
         await native.offboard.start()
         await native.offboard.set_attitude(Attitude(10.0, 0.0, 0.0, 0.59))
-        await poll(native.telemetry.position_velocity_ned, lambda pv: pv.position.east_m - start.east_m > 0.5,
+        await until(native.telemetry.position_velocity_ned, lambda pv: pv.position.east_m - start.east_m > 0.5,
                    10.0, "moving east")
         await native.offboard.stop()
     native.run(script())
@@ -697,7 +657,7 @@ def test_native_failure_injection_weak_motor(native):
         # MAVSDK 4's native failure plugin reads SYS_FAILURE_EN once, when it is made (a
         # plugin made before the parameter was set answers DISABLED without asking)
         failure = FailureAsync(native.system)
-        await poll(lambda: native.param.get_param_int("SYS_FAILURE_EN"), lambda v: v == 1, 5.0, "enabled")
+        await until(lambda: native.param.get_param_int("SYS_FAILURE_EN"), lambda v: v == 1, 5.0, "enabled")
         before = (await native.telemetry.position_velocity_ned()).position
         await failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.WRONG, 2)
         await asyncio.sleep(2.0)  # 8 s simulated
