@@ -216,6 +216,7 @@ class Face:
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
+            M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self._on_log_request_list,
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
         }
         self.params = ParamProtocol(self)
@@ -563,6 +564,12 @@ class Face:
         if msg.target_system == 0 and msg.target_component == 0:
             self.send(link, M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                     msg.get_srcComponent()))
+
+    def _on_log_request_list(self, link: _Link, msg: Any, t_s: float) -> None:
+        """LOG_REQUEST_LIST: a vehicle here keeps no onboard logs (the ground station writes
+        the .tlog), which the log protocol says with one LOG_ENTRY of num_logs 0."""
+        if self.for_us(msg):
+            self.send(link, M.MAVLink_log_entry_message(0, 0, 0, 0, 0))
 
     def _on_concord(self, link: _Link, msg: Any, t_s: float) -> None:
         if getattr(msg, "target_system", 0) in (0, self.sysid):

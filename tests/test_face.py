@@ -539,6 +539,14 @@ def test_global_setpoints_become_local_ones_in_each_altitude_frame():
     assert any("position out of range" in t for t in texts) and any("only GLOBAL_INT" in t for t in texts)
 
 
+def test_a_log_list_request_hears_there_are_no_onboard_logs():
+    """MAVSDK's logfile_download asks for the log list: one LOG_ENTRY, num_logs 0."""
+    rig = Rig("quad")
+    rig.send(M.MAVLink_log_request_list_message(SYSID, 1, 0, 0xFFFF))
+    (entry,) = rig.received(0, "LOG_ENTRY")
+    assert (entry.num_logs, entry.last_log_num) == (0, 0)
+
+
 def test_messages_a_vehicle_does_not_act_on_are_said_once():
     """MAVSDK's manual_control example streams MANUAL_CONTROL: ignored, with the reason once."""
     rig = Rig("quad")

@@ -25,7 +25,7 @@ from tests.sitl_process import one_vehicle_spec  # noqa: E402
 
 pytestmark = pytest.mark.filterwarnings("ignore:path is deprecated:DeprecationWarning")  # mavsdk_grpc's own
 
-SPEEDUP = {"quad": 4.0, "rover": 5.0}  #: simulated seconds per wall second
+SPEEDUP = {"quad": 6.0, "rover": 8.0}  #: simulated seconds per wall second
 
 
 class Classic:
@@ -424,7 +424,7 @@ def test_do_orbit(quad):
 
         def on_circle(p) -> bool:
             radii.append(apart_m(p, center))
-            return len(radii) > 100 and abs(radii[-1] - 2.0) < 0.1
+            return len(radii) > 30 and all(abs(r - 2.0) < 0.1 for r in radii[-10:])
         await first(quad.drone.telemetry.position, on_circle, 30.0, "on the circle")
         p = await first(quad.drone.telemetry.position)
         assert abs(p.relative_altitude_m - 1.5) < 0.2
@@ -624,7 +624,7 @@ def test_native_do_orbit(native):
 
         def on_circle(p) -> bool:
             radii.append(apart_m(p, center))
-            return len(radii) > 100 and abs(radii[-1] - 1.5) < 0.1
+            return len(radii) > 30 and all(abs(r - 1.5) < 0.1 for r in radii[-10:])
         await until(native.telemetry.position, on_circle, 30.0, "on the circle")
     native.run(script())
 
@@ -660,7 +660,7 @@ def test_native_failure_injection_weak_motor(native):
         await until(lambda: native.param.get_param_int("SYS_FAILURE_EN"), lambda v: v == 1, 5.0, "enabled")
         before = (await native.telemetry.position_velocity_ned()).position
         await failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.WRONG, 2)
-        await asyncio.sleep(2.0)  # 8 s simulated
+        await asyncio.sleep(1.5)  # 9 s simulated
         after = (await native.telemetry.position_velocity_ned()).position
         assert math.hypot(after.north_m - before.north_m, after.east_m - before.east_m) < 0.05
         assert await native.telemetry.in_air()
