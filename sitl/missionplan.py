@@ -10,7 +10,9 @@ Supported, for :func:`check_items` (anything else is refused with the reason):
   ``loiter_time_s``; only its delay form, param1 s), DO_JUMP 177 (param2 repeats, −1 for ever),
   DO_CHANGE_SPEED 178 (ground speed only: param2 m/s, −1 no change, −2 default). No camera
   or gimbal items: these vehicles carry neither. Parameters follow :data:`ITEM_RULES`. A
-  ground rover refuses NAV_TAKEOFF and ignores altitudes (its NAV_LAND is the autopilot's: stop and disarm).
+  ground rover ignores altitudes and drives to a NAV_TAKEOFF's position as to a waypoint,
+  as a PX4 rover does (QGroundControl plans start with one); its NAV_LAND is the
+  autopilot's: stop and disarm.
 - fence (MAV_MISSION_TYPE_FENCE): NAV_FENCE_RETURN_POINT, NAV_FENCE_POLYGON_VERTEX_INCLUSION /
   _EXCLUSION (param1 vertices, consecutive items), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
   (param1 radius m; 0 is no circle, as MAVSDK sends when it has none, taken as PX4 does); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
@@ -176,8 +178,6 @@ def _check_item(it: MissionItem, kind: str) -> tuple[int, str] | None:
     M, cmd = mavlink, it.command
     if cmd not in COMMANDS[it.mission_type]:
         return M.MAV_MISSION_UNSUPPORTED, "command not supported"
-    if kind == "rover" and cmd == TAKEOFF:
-        return M.MAV_MISSION_UNSUPPORTED, "takeoff not applicable to a ground rover"
     if it.frame not in (_FRAMES if cmd in _PLACED else _FRAMES | {M.MAV_FRAME_MISSION}):
         entry = M.enums["MAV_FRAME"].get(it.frame)
         return M.MAV_MISSION_UNSUPPORTED_FRAME, f"frame {entry.name if entry else it.frame} not supported"

@@ -362,11 +362,17 @@ def test_the_attitude_law_changes_only_on_the_ground(quad):
     assert any("FLT_LAW" in t for t in texts(quad))
 
 
-def test_rover_refuses_takeoff_honestly(rover):
+def test_rover_refuses_takeoff_honestly_but_drives_a_plans_takeoff_item(rover):
+    """The command and the mode are refused; in a mission (QGroundControl's plans start
+    with one) a NAV_TAKEOFF is a waypoint, as a PX4 rover takes it, altitude ignored."""
     assert rover.command(0.0, cmd(22)).code == mav.MAV_RESULT_UNSUPPORTED
     assert rover.set_mode(0.0, Mode.TAKEOFF).code == mav.MAV_RESULT_DENIED
-    bad = [item(0, mav.MAV_CMD_NAV_TAKEOFF)]
-    assert "rover" in rover.replace_mission(mav.MAV_MISSION_TYPE_MISSION, bad)
+    plan = [item(0, mav.MAV_CMD_NAV_TAKEOFF, 1.0, 0.0, 50.0), item(1, mav.MAV_CMD_NAV_WAYPOINT, 1.0, 1.0, 50.0)]
+    assert rover.replace_mission(mav.MAV_MISSION_TYPE_MISSION, plan) is None
+    assert rover.command(0.0, cmd(400, 1)).accepted and rover.set_mode(0.0, Mode.MISSION).accepted
+    run(rover, 60.0, until=lambda a: a.mission_state == mav.MISSION_STATE_COMPLETE)
+    assert rover.mission_state == mav.MISSION_STATE_COMPLETE
+    assert np.allclose(rover.telemetry().pos_enu_m, (1.0, 1.0, 0.0), atol=0.2)
 
 
 def test_rover_drives_to_a_point_runs_a_mission_and_returns(rover):

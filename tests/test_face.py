@@ -693,13 +693,13 @@ def test_a_refused_upload_keeps_the_old_mission_and_says_why():
     rig = Rig("rover")
     _upload(rig, _items(2))
     bad = _items(2)
-    bad[1] = M.MAVLink_mission_item_int_message(SYSID, 1, 1, 6, M.MAV_CMD_NAV_TAKEOFF, 0, 1, 0, 0, 0, 0, 0, 0, 1.0)
+    bad[1] = M.MAVLink_mission_item_int_message(SYSID, 1, 1, 2, M.MAV_CMD_DO_DIGICAM_CONTROL, 0, 1, 0, 0, 0, 0, 0, 0, 0)
     answer = _upload(rig, bad)
     (ack,) = [m for m in answer if m.get_type() == "MISSION_ACK"]
     assert ack.type == M.MAV_MISSION_UNSUPPORTED
     assert len(rig.ap.missions[M.MAV_MISSION_TYPE_MISSION]) == 2
     text = "".join(m.text for m in answer if m.get_type() == "STATUSTEXT")
-    assert "not applicable to a ground rover" in text
+    assert "item 1 (DO_DIGICAM_CONTROL): command not supported" in text
 
 
 def test_mission_request_is_resent_in_wall_time_whatever_the_speedup():

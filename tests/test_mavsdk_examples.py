@@ -170,41 +170,44 @@ def test_mission_with_return_to_launch_appended(quad):
     quad.run(script(), 110.0)
 
 
-#: a QGroundControl plan in the form MAVSDK-Python's mission_import example reads: two
-#: waypoints (MAV_CMD 16, frame 3) and one rally point (MAV_CMD 5100)
+#: a QGroundControl plan in the form MAVSDK-Python's mission_import example reads: a
+#: takeoff and a waypoint (MAV_CMD 22, 16; frame 3) and one rally point
 def qgc_plan(c: Classic) -> dict:
     lat0, lon0 = c.home.latitude_deg, c.home.longitude_deg
     (la, lo), (lb, lb2), (lr, lr2) = offset(lat0, lon0, 1, 0), offset(lat0, lon0, 1, 1), offset(lat0, lon0, -1, 0)
-    item = {"autoContinue": True, "command": 16, "doJumpId": 1, "frame": 3, "params": [0, 0, 0, None, la, lo, 1.0],
+    item = {"autoContinue": True, "command": 22, "doJumpId": 1, "frame": 3, "params": [0, 0, 0, None, la, lo, 1.0],
             "type": "SimpleItem"}
     return {
         "fileType": "Plan", "groundStation": "QGroundControl", "version": 1,
         "geoFence": {"circles": [], "polygons": [], "version": 2},
         "mission": {"cruiseSpeed": 1, "firmwareType": 12, "hoverSpeed": 1, "plannedHomePosition": [lat0, lon0, 488],
                     "vehicleType": 2, "version": 2,
-                    "items": [item, {**item, "doJumpId": 2, "params": [0, 0, 0, None, lb, lb2, 1.0]}]},
+                    "items": [item, {**item, "command": 16, "doJumpId": 2, "params": [0, 0, 0, None, lb, lb2, 1.0]}]},
         "rallyPoints": {"points": [[lr, lr2, 2.0]], "version": 2},
     }
 
 
 @pytest.mark.timeout(60)
-def test_mission_import_with_rally_points(quad, tmp_path):
-    """``mission_import``: a QGroundControl plan's mission and rally points upload, and
-    the vehicle gives them back."""
+@pytest.mark.parametrize("kind", ["quad", "rover"])
+def test_mission_import_with_rally_points(kind, request, tmp_path):
+    """``mission_import``: a QGroundControl plan's mission (it starts with a takeoff, which
+    a robot drives as a waypoint, as a PX4 rover does) and rally points upload, and the
+    vehicle gives them back."""
+    c = request.getfixturevalue(kind)
     path = tmp_path / "plan.plan"
-    path.write_text(json.dumps(qgc_plan(quad)))
+    path.write_text(json.dumps(qgc_plan(c)))
 
     async def script():
-        await settle(quad)
-        imported = await quad.drone.mission_raw.import_qgroundcontrol_mission(str(path))
+        await settle(c)
+        imported = await c.drone.mission_raw.import_qgroundcontrol_mission(str(path))
         assert len(imported.mission_items) == 2 and len(imported.rally_items) == 1
-        await quad.drone.mission_raw.upload_mission(imported.mission_items)
-        await quad.drone.mission_raw.upload_rally_points(imported.rally_items)
-        back = await quad.drone.mission_raw.download_mission()
-        assert [(i.x, i.y) for i in back] == [(i.x, i.y) for i in imported.mission_items]
-        rally = await quad.drone.mission_raw.download_rallypoints()
+        await c.drone.mission_raw.upload_mission(imported.mission_items)
+        await c.drone.mission_raw.upload_rally_points(imported.rally_items)
+        back = await c.drone.mission_raw.download_mission()
+        assert [(i.command, i.x, i.y) for i in back] == [(i.command, i.x, i.y) for i in imported.mission_items]
+        rally = await c.drone.mission_raw.download_rallypoints()
         assert [(i.x, i.y) for i in rally] == [(i.x, i.y) for i in imported.rally_items]
-    quad.run(script())
+    c.run(script())
 
 
 @pytest.mark.timeout(60)

@@ -171,8 +171,6 @@ BAD = [
     ("forward-back loop", [do(0, 177, 2, -1), wp(1), do(2, 177, 0, -1)], "quad", MISSION,
      M.MAV_MISSION_INVALID, "DO_JUMP loop"),
     ("repeat", [wp(0), do(1, 177, 0, 1.5)], "quad", MISSION, M.MAV_MISSION_INVALID_PARAM2, "repeat count"),
-    ("rover takeoff", [MissionItem(0, 3, 22, z=1.0)], "rover", MISSION, M.MAV_MISSION_UNSUPPORTED,
-     "takeoff not applicable to a ground rover"),
     ("rover climb", [wp(0), do(1, 178, 2, 1)], "rover", MISSION, M.MAV_MISSION_INVALID_PARAM1, "speed type"),
     ("loiter", [MissionItem(0, 6, 19, param1=-5, x=LAT, y=LON, z=2)], "quad", MISSION,
      M.MAV_MISSION_INVALID_PARAM1, "loiter time -5"),
@@ -338,11 +336,11 @@ def test_a_refused_upload_leaves_the_old_mission():
     vehicle, client = Vehicle("rover"), Client()
     assert vehicle.upload(client, [wp(0), wp(1)]).type == M.MAV_MISSION_ACCEPTED
     old = vehicle.missions[MISSION]
-    ack = vehicle.upload(client, [wp(0), MissionItem(1, 3, 22, z=2.0)])
+    ack = vehicle.upload(client, [wp(0), MissionItem(1, 2, 203)])  # DO_DIGICAM_CONTROL: no camera
     assert ack.type == M.MAV_MISSION_UNSUPPORTED
     assert vehicle.missions[MISSION] is old
     ((severity, text),) = vehicle.transfer.drain_notices()
-    assert severity == M.MAV_SEVERITY_WARNING and "takeoff not applicable to a ground rover" in text
+    assert severity == M.MAV_SEVERITY_WARNING and "command not supported" in text
     assert vehicle.upload(client, [wp(0, frame=1)]).type == M.MAV_MISSION_UNSUPPORTED_FRAME
     assert vehicle.missions[MISSION] is old
 
