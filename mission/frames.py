@@ -75,6 +75,17 @@ def euler_frd_to_flu(roll: float, pitch: float, yaw: float) -> tuple[float, floa
     return float(roll), float(-pitch), float(yaw_to_heading(yaw))
 
 
+def ned_to_frd(v, roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """A world vector in NED as seen in the FRD body of attitude (roll, pitch, yaw), ZYX:
+    Rᵀ v with R = R_z(yaw) R_y(pitch) R_x(roll) (what a magnetometer reads of Earth's field)."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    rotation = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                         [-sp, cp * sr, cp * cr]])
+    return rotation.T @ np.asarray(v, dtype=float)
+
+
 def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
     """(w, x, y, z) of the ZYX Euler angles roll, pitch, yaw (the frames are the caller's)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)

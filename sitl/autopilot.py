@@ -374,6 +374,7 @@ class Autopilot:
             vel_enu_mps=np.array(v.vel_enu_mps, float),
             euler_flu_rad=np.array(v.euler_flu_rad, float),
             rates_flu_rps=np.array(v.rates_flu_rps, float),
+            specific_force_flu_mps2=v.specific_force_flu_mps2,
             armed=self.armed,
             mode=self.mode,
             landed_state=self.landed_state(),

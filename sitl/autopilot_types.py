@@ -125,6 +125,7 @@ class Telemetry:
     vel_enu_mps: np.ndarray  #: (3,) m/s
     euler_flu_rad: np.ndarray  #: (3,) roll, pitch, yaw; yaw is the arena heading (from +x, anticlockwise)
     rates_flu_rps: np.ndarray  #: (3,) rad/s
+    specific_force_flu_mps2: np.ndarray  #: (3,) what an accelerometer reads, m/s²
     armed: bool
     mode: Mode
     landed_state: int  #: MAV_LANDED_STATE

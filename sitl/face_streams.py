@@ -17,7 +17,7 @@ import math
 from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
-from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, quaternion
+from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, ned_to_frd, quaternion
 from mission.modes import Mode
 from sitl.autopilot_types import Telemetry
 
@@ -40,7 +40,12 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_ALTITUDE: 0.0,
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
 }
+#: Earth's magnetic field where PX4 SITL's default home is (Zürich), NED, gauss; the
+#: heading comes with the position fix, this only gives HIGHRES_IMU a magnetometer
+EARTH_FIELD_NED_GAUSS = (0.216, 0.017, 0.423)
+TEMPERATURE_C = 20.0  #: the arena's (HIGHRES_IMU)
 
 #: Sensors we claim (present and enabled); healthy when Telemetry.sensors_ok.
 SENSORS = (
@@ -145,6 +150,7 @@ class Builders:
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
         }
 
     def can_build(self, msg_id: int) -> bool:
@@ -229,6 +235,18 @@ class Builders:
         (r, p, y), (wr, wp, wy) = self._attitude_ned(tel)
         q = quaternion(r, p, y)
         return M.MAVLink_attitude_quaternion_message(self._ms(t_s), *q, wr, wp, wy, (0.0, 0.0, 0.0, 0.0))
+
+    def highres_imu(self, tel: Telemetry, t_s: float):
+        """HIGHRES_IMU, body FRD: accelerometer (the vehicle's specific force), gyroscope,
+        magnetometer (:data:`EARTH_FIELD_NED_GAUSS` in the body), barometer (the standard
+        atmosphere at the AMSL altitude) and temperature."""
+        (r, p, y), (wr, wp, wy) = self._attitude_ned(tel)
+        acc = flu_to_frd(tel.specific_force_flu_mps2)
+        mag = ned_to_frd(EARTH_FIELD_NED_GAUSS, r, p, y)
+        alt = self.origin.alt_m + float(tel.pos_enu_m[2])
+        pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
+        return M.MAVLink_highres_imu_message(self._us(t_s), *acc.tolist(), wr, wp, wy, *mag.tolist(), pressure_hpa,
+                                             0.0, alt, TEMPERATURE_C, 0x1FFF, 0)
 
     def local_position_ned(self, tel: Telemetry, t_s: float):
         """LOCAL_POSITION_NED from the arena origin."""

@@ -133,6 +133,15 @@ class QuadVehicle:
         return bool(self.plant.landed[0])
 
     @property
+    def specific_force_flu_mps2(self) -> np.ndarray:
+        """What an accelerometer reads (3,), body FLU, m/s²: the floor's push g when resting,
+        else the rotors' thrust K_m Σ v_i over the mass (5.10), along the body's z."""
+        if self.on_ground:
+            return np.array([0.0, 0.0, 9.80665])
+        thrust = self.plant.params.thrust_gain_n * float(self.plant.x[0, 12:16].sum())
+        return np.array([0.0, 0.0, thrust / float(self.plant.mass.mass_kg[0])])
+
+    @property
     def touched_down(self) -> bool:
         """A LAND command has put it down (its motors idle)."""
         return bool(self.flight.state.landed)
@@ -256,6 +265,13 @@ class RoverVehicle:
     def heading_rad(self) -> float:
         """θ, rad."""
         return float(self.pose[0, 2])
+
+    @property
+    def specific_force_flu_mps2(self) -> np.ndarray:
+        """What an accelerometer reads (3,), body FLU, m/s²: g up, and v ω towards the
+        centre of a turn."""
+        v = 0.5 * sum(float(w[0]) for w in self.wheel_speeds)
+        return np.array([0.0, v * float(self.rates_flu_rps[2]), 9.80665])
 
     @property
     def moving(self) -> bool:

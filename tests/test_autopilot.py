@@ -319,6 +319,14 @@ def test_orbit_outside_the_fence_is_denied(quad):
     assert result.code == mav.MAV_RESULT_DENIED and "GF_MAX_HOR_DIST" in result.reason
 
 
+def test_the_accelerometer_reads_g_hovering_and_more_climbing(quad, rover):
+    assert quad.telemetry().specific_force_flu_mps2 == pytest.approx([0.0, 0.0, 9.80665])  # on the floor
+    airborne(quad)
+    run(quad, 3.0)
+    assert quad.telemetry().specific_force_flu_mps2[2] == pytest.approx(9.81, abs=0.1)  # thrust = weight
+    assert rover.telemetry().specific_force_flu_mps2 == pytest.approx([0.0, 0.0, 9.80665])
+
+
 def test_battery_failsafe_lands_the_quad(quad):
     quad.params.set("BAT1_CAPACITY", 30.0)  # mAh: a couple of minutes at hover
     airborne(quad)

@@ -125,7 +125,8 @@ class FakeAutopilot:
         items = self.missions[M.MAV_MISSION_TYPE_MISSION]
         return Telemetry(
             time_s=0.0, pos_enu_m=self.pos.copy(), vel_enu_mps=self.vel.copy(), euler_flu_rad=self.euler.copy(),
-            rates_flu_rps=self.rates.copy(), armed=self.armed, mode=self.mode,
+            rates_flu_rps=self.rates.copy(), specific_force_flu_mps2=np.array([0.0, 0.0, 9.8]),
+            armed=self.armed, mode=self.mode,
             landed_state=M.MAV_LANDED_STATE_ON_GROUND, home_enu_m=None if self.home is None else self.home.copy(),
             battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
             servo_pwm_us=self.servo, throttle_pct=58.0,
@@ -537,6 +538,22 @@ def test_global_setpoints_become_local_ones_in_each_altitude_frame():
     assert len(rig.ap.setpoints) == n
     texts = [m.text for m in rig.received(0, "STATUSTEXT")]
     assert any("position out of range" in t for t in texts) and any("only GLOBAL_INT" in t for t in texts)
+
+
+def test_highres_imu_on_request_reads_like_an_imu_in_frd():
+    """MAVSDK's highres_imu example asks for HIGHRES_IMU at 200 Hz (set_rate_imu)."""
+    rig = Rig("quad")
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_HIGHRES_IMU, 5000))
+    assert acks(rig.received(0))[0].result == M.MAV_RESULT_ACCEPTED
+    rig.run(0.1)
+    imus = rig.received(0, "HIGHRES_IMU")
+    assert len(imus) == pytest.approx(20, abs=2)
+    imu = imus[-1]
+    assert (imu.xacc, imu.yacc, imu.zacc) == pytest.approx((0.0, 0.0, -9.8))  # the floor pushes up: −z in FRD
+    assert (imu.xgyro, imu.ygyro, imu.zgyro) == pytest.approx((0.1, -0.2, -0.3))  # FLU rates as FRD
+    assert math.hypot(imu.xmag, imu.ymag, imu.zmag) == pytest.approx(math.hypot(0.216, 0.017, 0.423), rel=1e-5)
+    assert imu.pressure_alt == pytest.approx(rig.ap.origin.alt_m + 3.0)
+    assert 900 < imu.abs_pressure < 1013.25
 
 
 def test_a_log_list_request_hears_there_are_no_onboard_logs():

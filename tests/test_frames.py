@@ -13,6 +13,7 @@ from mission.frames import (
     flu_to_frd,
     heading_to_yaw,
     ned_to_enu,
+    ned_to_frd,
     quaternion,
     quaternion_to_euler,
     wrap_pi,
@@ -59,6 +60,23 @@ def test_quaternions_round_trip_at_any_length(roll, pitch, yaw, length):
     assert wrap_pi(back[0] - roll) == pytest.approx(0.0, abs=1e-6)
     assert back[1] == pytest.approx(pitch, abs=1e-6)
     assert wrap_pi(back[2] - yaw) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_a_world_vector_in_the_body():
+    np.testing.assert_allclose(ned_to_frd([1.0, 0.0, 0.0], 0.0, 0.0, np.pi / 2), [0.0, -1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(ned_to_frd([0.0, 0.0, 1.0], 0.0, 0.3, 0.0), [-np.sin(0.3), 0.0, np.cos(0.3)])
+    np.testing.assert_allclose(ned_to_frd([0.0, 0.0, 1.0], 0.3, 0.0, 0.0), [0.0, np.sin(0.3), np.cos(0.3)])
+
+
+@given(angle, st.floats(-1.5, 1.5), angle)
+def test_the_body_rotation_keeps_lengths_and_undoes_with_its_transpose(roll, pitch, yaw):
+    v = np.array([0.2, -0.5, 0.4])
+    body = ned_to_frd(v, roll, pitch, yaw)
+    assert np.linalg.norm(body) == pytest.approx(np.linalg.norm(v))
+    w, x, y, z = quaternion(roll, pitch, yaw)  # the same rotation as a quaternion, applied to body
+    q = np.array([x, y, z])
+    back = body + 2 * w * np.cross(q, body) + 2 * np.cross(q, np.cross(q, body))
+    np.testing.assert_allclose(back, v, atol=1e-9)
 
 
 def test_unusable_quaternions_have_no_angles():
