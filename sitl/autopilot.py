@@ -388,6 +388,7 @@ class Autopilot:
             sensors_ok=self.sensors_ok(),
             prearm_ok=self.armed or self.prearm_problem() is None,
             failsafe=self.failsafe,
+            orbit=self._orbit if self.mode is Mode.ORBIT else None,
         )
 
     # --- inputs -----------------------------------------------------------------------

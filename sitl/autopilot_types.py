@@ -139,6 +139,7 @@ class Telemetry:
     sensors_ok: bool
     prearm_ok: bool
     failsafe: str | None  #: what failsafe is active, if any
+    orbit: Orbit | None = None  #: the circle being flown in ORBIT
 
 
 @dataclass(frozen=True)

@@ -41,6 +41,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYSTEM_TIME: 0.0,
     M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: 0.0,
     M.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
+    M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  #: only while orbiting
 }
 #: Earth's magnetic field where PX4 SITL's default home is (Zürich), NED, gauss; the
 #: heading comes with the position fix, this only gives HIGHRES_IMU a magnetometer
@@ -151,6 +152,7 @@ class Builders:
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
             M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
+            M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_execution_status,
         }
 
     def can_build(self, msg_id: int) -> bool:
@@ -247,6 +249,17 @@ class Builders:
         pressure_hpa = 1013.25 * (1.0 - 2.25577e-5 * alt) ** 5.25588
         return M.MAVLink_highres_imu_message(self._us(t_s), *acc.tolist(), wr, wp, wy, *mag.tolist(), pressure_hpa,
                                              0.0, alt, TEMPERATURE_C, 0x1FFF, 0)
+
+    def orbit_execution_status(self, tel: Telemetry, t_s: float):
+        """ORBIT_EXECUTION_STATUS while orbiting (what QGroundControl draws the circle from):
+        the signed radius (positive clockwise) and the centre, latitude/longitude × 1e7 and
+        AMSL altitude; None otherwise."""
+        o = tel.orbit
+        if o is None:
+            return None
+        lat, lon, alt_mm = self._global(o.center)
+        return M.MAVLink_orbit_execution_status_message(
+            self._us(t_s), o.radius if o.clockwise else -o.radius, M.MAV_FRAME_GLOBAL, lat, lon, alt_mm / 1000.0)
 
     def local_position_ned(self, tel: Telemetry, t_s: float):
         """LOCAL_POSITION_NED from the arena origin."""

@@ -80,6 +80,7 @@ class FakeAutopilot:
         self.home: np.ndarray | None = np.zeros(3)
         self.sensors_ok = True
         self.failures = Failures.none(kind)
+        self.orbit = None
         self.mission_seq = 0
         self.telemetry_calls = 0
 
@@ -131,7 +132,7 @@ class FakeAutopilot:
             battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
             servo_pwm_us=self.servo, throttle_pct=58.0,
             mission_seq=self.mission_seq, mission_total=len(items), mission_state=M.MISSION_STATE_NOT_STARTED,
-            sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None)
+            sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None, orbit=self.orbit)
 
     def drain_events(self) -> list:
         events, self.events = self.events, []
@@ -239,7 +240,8 @@ def test_default_stream_rates_in_sim_time():
     rig = Rig("quad")
     rig.run(10.0)
     counts = Counter(m.get_type() for m in rig.received(0))
-    expected = {M.mavlink_map[mid].msgname: round(10 * hz) for mid, hz in DEFAULT_RATES_HZ.items() if hz}
+    expected = {M.mavlink_map[mid].msgname: round(10 * hz) for mid, hz in DEFAULT_RATES_HZ.items()
+                if hz and mid != M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS}  # that one only while orbiting
     assert counts == Counter(expected)
     for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT",
                  "EXTENDED_SYS_STATE", "BATTERY_STATUS", "VFR_HUD", "HOME_POSITION", "SERVO_OUTPUT_RAW",
@@ -538,6 +540,24 @@ def test_global_setpoints_become_local_ones_in_each_altitude_frame():
     assert len(rig.ap.setpoints) == n
     texts = [m.text for m in rig.received(0, "STATUSTEXT")]
     assert any("position out of range" in t for t in texts) and any("only GLOBAL_INT" in t for t in texts)
+
+
+def test_an_orbit_is_reported_while_it_is_flown():
+    """ORBIT_EXECUTION_STATUS at 2 Hz while orbiting (QGroundControl draws the circle)."""
+    from sitl.autopilot_types import Orbit
+
+    rig = Rig("quad")
+    rig.ap.orbit = Orbit(np.array([3.0, 0.0, 2.0]), 2.0, 1.0, False, 0)
+    rig.run(2.0)
+    statuses = rig.received(0, "ORBIT_EXECUTION_STATUS")
+    assert len(statuses) == 4
+    lat, lon, alt = rig.ap.origin.to_global(np.array([3.0, 0.0, 2.0]))
+    s = statuses[-1]
+    assert s.radius == -2.0  # anticlockwise
+    assert (s.x, s.y) == (round(float(lat) * 1e7), round(float(lon) * 1e7)) and s.z == pytest.approx(float(alt))
+    rig.ap.orbit = None
+    rig.run(2.0)
+    assert rig.received(0, "ORBIT_EXECUTION_STATUS") == []
 
 
 def test_highres_imu_on_request_reads_like_an_imu_in_frd():
