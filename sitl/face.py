@@ -89,6 +89,7 @@ NOT_TAKEN = {
     M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET: "the motors (wheels) are the autopilot's",
     M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_ATTITUDE: "there is no gimbal",
     M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_PITCHYAW: "there is no gimbal",
+    M.MAVLINK_MSG_ID_GPS_RTCM_DATA: "no GNSS receiver to correct: the fix is the arena's",
 }
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
 MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
@@ -680,7 +681,9 @@ class Face:
         if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
             return self._message_interval(link, cmd.params[1])
         if not self.builders.can_build(mid):
-            return Result(M.MAV_RESULT_UNSUPPORTED, f"REQUEST_MESSAGE: message {mid} not available")
+            known = M.mavlink_map.get(mid)
+            return Result(M.MAV_RESULT_UNSUPPORTED,
+                          f"REQUEST_MESSAGE: {known.msgname if known else f'message {mid}'} not available")
         msg = self.build(mid, t_s)
         if msg is None:
             return Result(M.MAV_RESULT_FAILED, f"REQUEST_MESSAGE: no {M.mavlink_map[mid].msgname} yet")

@@ -576,6 +576,15 @@ def test_highres_imu_on_request_reads_like_an_imu_in_frd():
     assert 900 < imu.abs_pressure < 1013.25
 
 
+def test_a_request_for_a_message_it_does_not_make_names_it():
+    """MAVSDK's gimbal plugin asks for GIMBAL_MANAGER_INFORMATION: UNSUPPORTED, by name."""
+    rig = Rig("quad")
+    rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION))
+    received = rig.received(0)
+    assert acks(received)[0].result == M.MAV_RESULT_UNSUPPORTED
+    assert any("GIMBAL_MANAGER_INFORMATION not available" in m.text for m in received if m.get_type() == "STATUSTEXT")
+
+
 def test_a_log_list_request_hears_there_are_no_onboard_logs():
     """MAVSDK's logfile_download asks for the log list: one LOG_ENTRY, num_logs 0."""
     rig = Rig("quad")
