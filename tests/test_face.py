@@ -582,7 +582,8 @@ def test_a_request_for_a_message_it_does_not_make_names_it():
     rig.send(long(SYSID, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_GIMBAL_MANAGER_INFORMATION))
     received = rig.received(0)
     assert acks(received)[0].result == M.MAV_RESULT_UNSUPPORTED
-    assert any("GIMBAL_MANAGER_INFORMATION not available" in m.text for m in received if m.get_type() == "STATUSTEXT")
+    text = "".join(m.text for m in received if m.get_type() == "STATUSTEXT")  # 50-character chunks
+    assert "REQUEST_MESSAGE: GIMBAL_MANAGER_INFORMATION not available" in text
 
 
 def test_a_log_list_request_hears_there_are_no_onboard_logs():
