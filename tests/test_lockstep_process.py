@@ -82,7 +82,11 @@ def test_robots_never_overlap_and_the_pace_is_recorded(reference):
 def test_the_same_summary_at_10x(reference, tmp_path):
     code, out, err, summary, _ = finish(start(tmp_path, "paced", "10")[0])
     assert code == 0, err[-2000:]
-    assert summary["speedup"] == 10 and summary["real_time_factor"] <= 10.5
+    # paced, not at the fleet's full speed (tens of x): the world releases grants at most 10x
+    # from its own start, and catches up a lag shorter than its stall timeout, so the
+    # mission's window (from the instant the station saw it running) may run a little faster
+    # (11.1x seen on a loaded machine)
+    assert summary["speedup"] == 10 and summary["real_time_factor"] <= 12.5
     assert same(summary, reference)
 
 
