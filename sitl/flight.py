@@ -75,6 +75,7 @@ LANDING_TARGET_Z_M = -0.5  #: where a landing vehicle's altitude reference heads
 
 #: setpoint modes: motors at 5 %, fly to the setpoint, land, hold an attitude and thrust
 IDLE, FLY, LAND, ATTITUDE = 0, 1, 2, 3
+NONE3 = (0.0, 0.0, 0.0)  #: a Setpoint's unused three-vector (the controller skips converting it)
 
 
 @dataclass(frozen=True)
@@ -159,12 +160,12 @@ class Setpoint:
     pos_enu_m: Any  #: (3,) for every vehicle or (n, 3)
     yaw_rad: Any = 0.0  #: a float or (n,)
     mode: Any = FLY  #: IDLE, FLY, LAND or ATTITUDE, or (n,) of them
-    attitude: Any = (0.0, 0.0, 0.0)  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
+    attitude: Any = NONE3  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
     #: how the position moves, horizontally (ENU; z unused), (3,) or (n, 3) each: FLY's outer
     #: loops then act on ẋ − ẋ_d and add ẍ_d / g to θ_d (−ÿ_d / g to φ_d, (5.15)), so a
     #: moving setpoint (an orbit) is tracked without lag
-    velocity: Any = (0.0, 0.0, 0.0)  #: ẋ_d, m/s
-    acceleration: Any = (0.0, 0.0, 0.0)  #: ẍ_d, m/s²
+    velocity: Any = NONE3  #: ẋ_d, m/s
+    acceleration: Any = NONE3  #: ẍ_d, m/s²
     yaw_rate: Any = 0.0  #: ψ̇_d, rad/s, a float or (n,): the yaw PD damps ψ̇ − ψ̇_d
 
 
@@ -374,6 +375,11 @@ class FlightController:
         self.state = FlightState()
         self._key: tuple | None = None
         self._c = np.empty(_GAINS_SIZE)
+        self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
+
+    def _vector(self, v: Any) -> np.ndarray:
+        """A setpoint's (3,) or (n, 3) field for the kernel; the shared zeros when unused."""
+        return self._zeros3 if v is NONE3 else _per_vehicle(v, self.n, 3)
 
     def retune(self, tuning: Tuning) -> None:
         """Redesign the gains from ``tuning`` (takes effect at the next update)."""
@@ -408,8 +414,9 @@ class FlightController:
         _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
                 _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
                 _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
-                _per_vehicle(sp.attitude, n, 3), _per_vehicle(sp.velocity, n, 3),
-                _per_vehicle(sp.acceleration, n, 3), _per_vehicle(sp.yaw_rate, n), _pack(st, n), first, dt, self._constants(), state, duty)
+                self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
+                self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n),
+                _pack(st, n), first, dt, self._constants(), state, duty)
         v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
         st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
         for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):

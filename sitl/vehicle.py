@@ -59,7 +59,10 @@ class QuadVehicle:
         """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
         ``motion``, (velocity m/s, acceleration m/s² in ENU, yaw rate rad/s), and is
         tracked without lag."""
-        velocity, acceleration, yaw_rate = motion if motion is not None else ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+        if motion is None:  # the common case, kept cheap: the controller skips unused fields
+            self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0])
+            return
+        velocity, acceleration, yaw_rate = motion
         self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0],
                                             velocity=velocity, acceleration=acceleration, yaw_rate=yaw_rate)
 
