@@ -3,7 +3,8 @@
     .venv/bin/python tests/bench/bench_quadrotor.py
 
 - one quadrotor flying the Section 6.4.1 test with ISMC (1 kHz RK4 physics, 200 Hz
-  control and sensors): simulated seconds per wall second, and the share of the plant;
+  control and sensors): simulated seconds per wall second, the share of the plant, and
+  a vehicle process's whole control step (``QuadVehicle.step``);
 - a fleet of 50 and of 1000: wall time of one batched 1 ms physics step per vehicle, and
   of one 200 Hz sensor + controller update per vehicle;
 - first: the first calls of the numba kernels in this process (plant, sensors,
@@ -21,6 +22,7 @@ import numpy as np
 from sitl.flight import FLY, FlightController, Setpoint
 from sitl.flight_test import END_S, run_flight_test
 from sitl.quadrotor import LAB_NOISE, Payload, Quadrotors, Sensors, hover_duty
+from sitl.vehicle import QuadVehicle
 
 
 def best(fn, repeats: int = 3) -> float:
@@ -54,6 +56,17 @@ def one_quadrotor() -> None:
 
     per_step = best(plant) / steps
     print(f"  plant alone: {per_step * 1e6:5.2f} µs per 1 ms step ({1e-3 / per_step:5.0f}x real time)")
+    vehicle, target = QuadVehicle((0.0, 0.0, 0.0), 0.0, "ismc"), np.array([0.0, 0.0, 1.0])
+    clock = iter(np.arange(10**6) * vehicle.dt_s)
+
+    def control_steps(count: int = 2000) -> None:
+        for _ in range(count):
+            vehicle.fly(target, 0.0)  # what the autopilot does every tick
+            vehicle.step(next(clock))
+
+    control_steps()  # off the floor
+    tick = best(control_steps, 5) / 2000
+    print(f"  a vehicle process's control step (fly + sensors + ISMC + 5 physics steps): {tick * 1e6:5.1f} µs")
 
 
 def fleet(n: int) -> None:
