@@ -97,14 +97,27 @@ async def take_off(c: Classic, altitude_m: float = 1.0) -> None:
                 20.0, f"{altitude_m:g} m up, settled")
 
 
-async def reach(c: Classic, north_m: float, east_m: float, within_m: float = 0.3, timeout_s: float = 30.0):
-    """Wait until it is within ``within_m`` of the point north_m, east_m from home."""
+async def near(c: Classic, lat: float, lon: float, within_m: float, timeout_s: float, what: str):
+    """The first position within ``within_m`` of (lat, lon)."""
     from types import SimpleNamespace
 
-    lat, lon = offset(c.home.latitude_deg, c.home.longitude_deg, north_m, east_m)
     point = SimpleNamespace(latitude_deg=lat, longitude_deg=lon)
-    return await first(c.drone.telemetry.position, lambda p: apart_m(p, point) < within_m, timeout_s,
-                       f"{north_m:g} m N, {east_m:g} m E")
+    return await first(c.drone.telemetry.position, lambda p: apart_m(p, point) < within_m, timeout_s, what)
+
+
+async def reach(c: Classic, north_m: float, east_m: float, within_m: float = 0.3, timeout_s: float = 30.0):
+    """Wait until it is within ``within_m`` of the point north_m, east_m from home."""
+    lat, lon = offset(c.home.latitude_deg, c.home.longitude_deg, north_m, east_m)
+    return await near(c, lat, lon, within_m, timeout_s, f"{north_m:g} m N, {east_m:g} m E of home")
+
+
+async def goto(c: Classic, north_m: float, east_m: float, timeout_s: float = 30.0):
+    """``action.goto_location`` to the point north_m, east_m from where it is, at its
+    altitude, and wait until it is within 0.3 m of it."""
+    here = await first(c.drone.telemetry.position)
+    lat, lon = offset(here.latitude_deg, here.longitude_deg, north_m, east_m)
+    await c.drone.action.goto_location(lat, lon, here.absolute_altitude_m, 0.0)
+    return await near(c, lat, lon, 0.3, timeout_s, f"{north_m:g} m N, {east_m:g} m E of the start")
 
 
 # --- the quadrotor ------------------------------------------------------------------
@@ -127,12 +140,10 @@ def test_takeoff_and_land(quad):
 
 @pytest.mark.timeout(90)
 def test_goto(quad):
-    """``goto``: goto_location to a point (here 2 m north, 1 m east) reaches it."""
+    """``goto``: goto_location to a point (here 2 m north, 1 m east of it) reaches it."""
     async def script():
         await take_off(quad)
-        lat, lon = offset(quad.home.latitude_deg, quad.home.longitude_deg, 2.0, 1.0)
-        await quad.drone.action.goto_location(lat, lon, quad.home.absolute_altitude_m + 1.0, 0.0)
-        await reach(quad, 2.0, 1.0)
+        await goto(quad, 2.0, 1.0)
     quad.run(script())
 
 
@@ -491,9 +502,7 @@ def test_rover_goto(rover):
     async def script():
         await settle(rover)
         await rover.drone.action.arm()
-        lat, lon = offset(rover.home.latitude_deg, rover.home.longitude_deg, 1.0, 1.0)
-        await rover.drone.action.goto_location(lat, lon, rover.home.absolute_altitude_m, 0.0)
-        await reach(rover, 1.0, 1.0)
+        await goto(rover, 1.0, 1.0)
     rover.run(script())
 
 
@@ -537,8 +546,8 @@ def test_rover_offboard_velocity_and_no_attitude(rover):
 
 @pytest.mark.timeout(90)
 def test_rover_failure_injection_slips_a_wheel(rover):
-    """``failure_injection`` on a robot: a slipping wheel (MOTOR WRONG) is taken and the
-    robot still gets where it was sent, more slowly; injection off restores it."""
+    """``failure_injection`` on a robot: a slipping wheel (MOTOR WRONG) is taken (inject
+    raises otherwise) and the robot still gets where it is sent, a metre away."""
     async def script():
         from mavsdk_grpc.failure import FailureType, FailureUnit
 
@@ -546,9 +555,7 @@ def test_rover_failure_injection_slips_a_wheel(rover):
         await rover.drone.param.set_param_int("SYS_FAILURE_EN", 1)
         await rover.drone.failure.inject(FailureUnit.SYSTEM_MOTOR, FailureType.WRONG, 1)
         await rover.drone.action.arm()
-        lat, lon = offset(rover.home.latitude_deg, rover.home.longitude_deg, 0.0, 0.0)
-        await rover.drone.action.goto_location(lat, lon, rover.home.absolute_altitude_m, 0.0)
-        await reach(rover, 0.0, 0.0, 0.3, 40.0)
+        await goto(rover, -1.0, 0.0, 40.0)
     rover.run(script())
 
 
