@@ -77,7 +77,7 @@ MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
 MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
 DEFAULT_ORBIT_RADIUS_M = MIN_ORBIT_RADIUS_M  #: a DO_ORBIT without a radius (or the ORBIT mode entered alone)
 ORBIT_ACCEL_MPS2 = 1.5  #: v²/r on an orbit stays below this (half the position loops' tilt authority)
-_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 #: Why the commands for what a Qball-X4 or a Qbot does not carry are UNSUPPORTED (what
 #: MAVSDK's camera, gimbal, gripper, winch and calibration examples send the autopilot)
 NOT_HERE = {
@@ -96,7 +96,7 @@ NOT_HERE = {
     mav.MAV_CMD_DO_PARACHUTE: "there is no parachute",
     mav.MAV_CMD_DO_SET_SERVO: "no free servo outputs: the motors (wheels) are the autopilot's",
     mav.MAV_CMD_DO_SET_ACTUATOR: "no free actuators: the motors (wheels) are the autopilot's",
-}  #: motor inputs of a disarmed quadrotor
+}
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
@@ -587,9 +587,7 @@ class Autopilot:
             return denied(f"orbit: {problem}")
         if not self.armed:
             return denied("orbit: not armed")
-        if self.failsafe == "battery":
-            return denied("orbit: battery failsafe")
-        if (problem := self._mode_problem(Mode.ORBIT)) is not None:
+        if (problem := self._failsafe_problem(Mode.ORBIT) or self._mode_problem(Mode.ORBIT)) is not None:
             return denied(f"orbit: {problem}")
         fastest = min(self._speed_limit(), math.sqrt(ORBIT_ACCEL_MPS2 * r))
         behaviour = int(yaw) if math.isfinite(yaw) else (old.yaw_behaviour if old else
@@ -774,6 +772,14 @@ class Autopilot:
         self._say(mav.MAV_SEVERITY_INFO, f"Disarmed{': ' + why if why else ''}")
         return ACCEPTED
 
+    def _failsafe_problem(self, mode: Mode) -> str | None:
+        """Why a failsafe that ends flying (battery, position) keeps ``mode`` out, or None:
+        only landing (and, for a robot, holding) is taken then."""
+        allowed = (Mode.LAND, Mode.HOLD) if self.kind == "rover" else (Mode.LAND,)
+        if self.failsafe in ("battery", "position") and mode not in allowed:
+            return f"{self.failsafe} failsafe"
+        return None
+
     def _mode_problem(self, mode: Mode) -> str | None:
         """Why ``mode`` cannot be entered now, or None."""
         if mode is Mode.MANUAL:
@@ -804,9 +810,7 @@ class Autopilot:
             if mode is Mode.CONSENSUS and self.consensus.state == CONCORD_STATE_READY:
                 self.consensus.start(t_s)  # a new consensus mission loaded while in the mode
             return ACCEPTED
-        if self.failsafe in ("battery", "position") and mode not in (Mode.LAND, Mode.HOLD if self.kind == "rover" else Mode.LAND):
-            return denied(f"{mode.label}: {self.failsafe} failsafe")
-        problem = self._mode_problem(mode)
+        problem = self._failsafe_problem(mode) or self._mode_problem(mode)
         if problem is not None:
             return denied(f"{mode.label}: {problem}")
         if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:

@@ -62,6 +62,7 @@ def test_losing_the_position_fix_lands_the_quad_level_where_it_was():
     assert ap.mode is Mode.LAND and ap.failsafe == "position" and not ap.sensors_ok()
     assert "Position lost: landing" in texts(ap)
     assert ap.set_mode(ap.t_s, Mode.HOLD).code == M.MAV_RESULT_DENIED
+    assert "position failsafe" in ap.command(ap.t_s, cmd(M.MAV_CMD_DO_ORBIT, 2.0)).reason  # nor an orbit
     run(ap, 20.0, until=lambda a: not a.armed)
     assert not ap.armed and np.hypot(*ap.vehicle.plant.x[0, :2]) < 0.05
     assert "sensors not healthy" in ap.command(ap.t_s, cmd(400, 1)).reason
