@@ -1105,7 +1105,8 @@ class Autopilot:
         self._speed = max(self._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
         self._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
                         0.0 if self._offboard.heading_rate is None else self._offboard.heading_rate)
-        self._carrot = anchor.copy() if self._action == "fly" else self._carrot
+        if self._action == "fly":  # the carrot is the anchor: it already moves at the velocity
+            self._carrot = anchor.copy()
         return anchor
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
