@@ -1,11 +1,12 @@
 """Benchmark: one vehicle's own compute, grant by grant with no sockets (prints numbers).
 
-    .venv/bin/python -m tests.bench.bench_grant [--seconds 10] [--profile]
+    .venv/bin/python -m tests.bench.bench_grant [--seconds 10] [--flying] [--profile]
 
 A quadrotor and a robot, each a :class:`sitl.process.Vehicle` on in-memory links
 (:class:`sitl.link.MemoryLink`, both MAVLink links streaming), on the ground and
-disarmed, run through :meth:`Vehicle.run_grant` in 100 ms grants: the simulated seconds
-per wall second of the vehicle code alone. Set beside ``bench_lockstep``'s lone quad
+disarmed (``--flying``: the quadrotor armed and hovering at its take-off altitude), run
+through :meth:`Vehicle.run_grant` in 100 ms grants: the simulated seconds per wall second
+of the vehicle code alone. Set beside ``bench_lockstep``'s lone quad
 (the same vehicle as a process in a world) it splits the vehicle's cost from the
 transport's. ``--profile`` prints the quadrotor's top functions by own time.
 """
@@ -18,6 +19,9 @@ import pstats
 import time
 
 from mission.dialect.world import EVERY_DATAGRAM, Grant
+from pymavlink.dialects.v20 import common as mav
+
+from sitl.autopilot_types import Command
 from sitl.link import MemoryLink
 from sitl.process import Vehicle, add_arguments
 
@@ -40,13 +44,26 @@ def run(v: Vehicle, seconds: float) -> None:
         t += GRANT_US
 
 
+def take_off(v: Vehicle) -> None:
+    """Arm, take off and hover (3 s of simulated time)."""
+    t = v.clock.now_s
+    v.autopilot.arm(t)
+    nan = float("nan")
+    v.autopilot.command(t, Command(mav.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, nan, nan, nan, nan)))
+    run(v, 3.0)
+    assert v.autopilot.flying, "the quadrotor did not take off"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per vehicle")
+    parser.add_argument("--flying", action="store_true", help="the quadrotor armed and hovering")
     parser.add_argument("--profile", action="store_true", help="profile the quadrotor too")
     args = parser.parse_args()
     for kind in ("quad", "rover"):
         v = vehicle(kind)
+        if kind == "quad" and args.flying:
+            take_off(v)
         run(v, 1.0)  # warm
         start = time.perf_counter()
         run(v, args.seconds)
