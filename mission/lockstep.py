@@ -33,12 +33,23 @@ overloaded machine slows simulated time; it never makes a step late.
 
 The step: ``step_us`` (20 ms, the robots' control tick, so contacts are resolved as
 often as the in-process fleet's bumpers are) while two robots could touch before the
-next boundary; longer, up to ``max_step_us``, while the closest two are farther apart
-than they can close in that time (each at most the Qbot's wheel limit, 0.5 m/s), when no
-contact can happen in between and checking for one would change nothing. The step is a
-function of the positions alone, so it is the same at every pace. A participant that
-needs finer boundaries asks for them (``next_us``: the ground station's samples and
-deliveries, an event-triggered vehicle's checks).
+next boundary; longer while the closest two are farther apart than they can close in
+that time (each at most the Qbot's wheel limit, 0.5 m/s), when no contact can happen in
+between and checking for one would change nothing. How much longer (:meth:`Lockstep.longest_us`):
+:data:`SHORT_LONG_STEP_US` (100 ms) always, and up to ``max_step_us`` (1 s) while the
+grant stays cheap and brief: the vehicles in the barrier times its length at most
+:data:`GRANT_BUDGET_US` (one vehicle-second: a grant's work is bounded whatever the
+fleet, far inside the barrier's time-out), and at a pace at most :data:`GRANT_WALL_S`
+of wall time (a client at 1× sees its commands answered and its telemetry flow as
+before). A lone quadrotor at ``speedup`` None so runs in 1 s grants: one round trip
+per simulated second instead of ten. A participant that needs finer boundaries asks for them
+(``next_us``: the ground station's samples and deliveries, an event-triggered
+vehicle's checks).
+
+The step changes nothing a participant sees: contacts cannot happen inside a long grant,
+the ground station acts at the boundaries it asks for and its datagrams are counted into
+the grant after them, and a vehicle's report at a boundary is its state there. So the
+same mission gives the same results at every pace (``tests/test_lockstep_process.py`` runs one at 2×, 10× and max).
 
 A barrier never hangs: a participant that has not reported ``timeout_s`` wall seconds
 after it was asked to is dropped (an event), and the rest go on. One that speaks again
@@ -61,7 +72,10 @@ from mission.linear_agents import QballX4, Qbot
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROLES, ROVER, Grant, Join, Reached, WorldState
 
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
-DEFAULT_MAX_STEP_US = 100_000  #: the longest grant, us, when no two robots can meet within it
+DEFAULT_MAX_STEP_US = 1_000_000  #: the longest grant, us, when no two robots can meet within it
+SHORT_LONG_STEP_US = 100_000  #: a long grant's length whatever the pace and the fleet's size, us
+GRANT_BUDGET_US = 1_000_000  #: a longer grant: vehicles × its length at most this, us
+GRANT_WALL_S = 0.1  #: a longer grant at a pace: at most this long in wall time
 DEFAULT_TIMEOUT_S = 2.0  #: wall seconds a participant may take to report before it is dropped
 RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
 
@@ -125,7 +139,8 @@ class Lockstep:
     step_us
         The grant while robots may touch, us.
     max_step_us
-        The longest grant, us, when no two robots can meet within it (None: ``step_us``).
+        The longest grant, us, when no two robots can meet within it and the grant stays
+        cheap and brief (:meth:`longest_us`; None: ``step_us``).
     timeout_s
         Wall seconds after which a participant that has not reported is dropped.
     resolve
@@ -308,22 +323,34 @@ class Lockstep:
         sizes = [self.robot.diameter_m if p.role == ROVER else self.quad.cage_diameter_m for p in discs]
         return discs, np.array(sizes)
 
+    def longest_us(self) -> int:
+        """The longest grant now, a whole number of ``step_us`` (see the module docstring):
+        :data:`SHORT_LONG_STEP_US`, or up to ``max_step_us`` while the vehicles in the
+        barrier times it stay within :data:`GRANT_BUDGET_US` and, at a pace, it lasts at
+        most :data:`GRANT_WALL_S` of wall time."""
+        vehicles = max(1, len(self._active(True)))
+        pace_us = math.inf if self.speedup is None else GRANT_WALL_S * self.speedup * 1e6
+        longest = max(SHORT_LONG_STEP_US, min(GRANT_BUDGET_US / vehicles, pace_us))
+        whole = int(min(longest, self.max_step_us) // self.step_us) * self.step_us
+        return max(self.step_us, whole)
+
     def _step(self) -> int:
         """The next grant's length: ``step_us`` while two discs on the floor could meet
         within a longer one, else the longest whole number of ``step_us`` up to
-        ``max_step_us`` in which the closest two cannot close their gap (both at the
+        :meth:`longest_us` in which the closest two cannot close their gap (both at the
         robots' wheel limit, head on)."""
-        if self.max_step_us == self.step_us:
+        longest = self.longest_us()
+        if longest == self.step_us:
             return self.step_us
         discs, sizes = self._discs(p for p in self.participants.values() if p.active)
         if len(discs) < 2:
-            return self.max_step_us
+            return longest
         xy = np.array([[p.x, p.y] for p in discs])
         d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) - 0.5 * (sizes[:, None] + sizes[None])
         gap = float(d[np.triu_indices(len(discs), 1)].min())
         closing_us = gap / (2.0 * self.robot.max_wheel_speed_mps) * 1e6
         whole = int(closing_us // self.step_us) * self.step_us
-        return max(self.step_us, min(self.max_step_us, whole))
+        return max(self.step_us, min(longest, whole))
 
     def _release_s(self) -> float:
         if self.speedup is None or self._origin is None:

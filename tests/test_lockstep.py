@@ -5,6 +5,7 @@ and a silent participant is dropped after the time-out, never hanging the rest."
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -237,11 +238,26 @@ def test_grants_grow_only_while_no_two_robots_can_meet_within_them(distance, max
     ls.join(Join(3, QUAD, 0, 100.0, 0.0), 0.0)  # a quadrotor on the floor far from them changes nothing
     (grant, *_) = ls.poll(0.0)
     step = grant.until_us - grant.time_us
-    assert 20_000 <= step <= max(max_step, 20_000) and step % 20_000 == 0
+    longest = ls.longest_us()
+    assert longest == max(1, min(max_step, 1_000_000 // 3) // 20_000) * 20_000  # a whole number of contact steps
+    assert 20_000 <= step <= longest and step % 20_000 == 0
     closing = 2 * 0.5 * step / 1e6  # both at the wheel limit, head on
     assert step == 20_000 or distance - 0.34 >= closing - 1e-9  # no contact can happen inside a long grant
-    if distance - 0.34 >= 2 * 0.5 * max_step / 1e6:
-        assert step == max(1, max_step // 20_000) * 20_000  # the longest, a whole number of contact steps
+    if distance - 0.34 >= 2 * 0.5 * longest / 1e6:
+        assert step == longest
+
+
+@pytest.mark.parametrize("vehicles, speedup, longest_ms", [
+    (1, None, 1000), (2, None, 500), (4, None, 240), (10, None, 100), (200, None, 100),
+    (1, 1.0, 100), (1, 0.1, 100), (1, 5.0, 500), (1, 20.0, 1000), (4, 20.0, 240)])
+def test_a_long_grant_stays_within_one_vehicle_second_and_a_tenth_of_a_second_of_wall_time(
+        vehicles, speedup, longest_ms):
+    ls = Lockstep(expected=vehicles, speedup=speedup)
+    for sysid in range(1, vehicles + 1):
+        ls.join(Join(sysid, QUAD, 0, 10.0 * sysid, 0.0), 0.0)
+    (grant, *_) = ls.poll(0.0)
+    assert ls.longest_us() == longest_ms * 1000
+    assert grant.until_us - grant.time_us == longest_ms * 1000  # quadrotors on the floor, far apart
 
 
 def test_a_lone_vehicle_gets_the_longest_grant_and_an_asked_boundary_cuts_it():
