@@ -259,12 +259,22 @@ def _flight_test(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``concord`` argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
-        prog="concord",
-        description="Cooperative multi-vehicle missions on a MAVLink SITL fleet.",
-    )
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True, parser_class=OneLineParser)
+    """The ``concord`` argument parser with every subcommand, in the order :func:`overview` lists them."""
+    parser = OneLineParser(prog="concord", description="Cooperative multi-vehicle missions on a MAVLink SITL fleet.")
+    parser.add_argument("--version", action="version", version=f"concord {version()}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineParser)
+
+    from concord.up import add_up_parser  # `concord up`: a fleet and the ground station
+
+    add_up_parser(commands)
+
+    from concord.attach import add_gcs_parser  # `concord gcs`: the ground station on running vehicles
+
+    add_gcs_parser(commands)
+
+    from concord.replay import add_replay_parser  # `concord replay`: a run folder played back in the app
+
+    add_replay_parser(commands)
 
     mission = commands.add_parser(
         "mission", help="check and simulate consensus mission files", description="Consensus mission files."
@@ -340,22 +350,36 @@ def build_parser() -> argparse.ArgumentParser:
     from sitl.world import add_parser as add_world_parser  # `concord world`: a fleet's clock and arena
 
     add_world_parser(commands)
-
-    from concord.up import add_up_parser  # `concord up`: a fleet and the ground station
-
-    add_up_parser(commands)
-
-    from concord.attach import add_gcs_parser  # `concord gcs`: the ground station on running vehicles
-
-    add_gcs_parser(commands)
-
-    from concord.replay import add_replay_parser  # `concord replay`: a run folder played back in the app
-
-    add_replay_parser(commands)
     return parser
+
+
+def version() -> str:
+    """The installed distribution's version."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("concord-fleet")
+    except PackageNotFoundError:  # run from a checkout that was never installed
+        return "(not installed)"
+
+
+def overview(parser: argparse.ArgumentParser) -> str:
+    """What bare ``concord`` prints: what it is and each command in one line."""
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    width = max(len(a.dest) for a in commands._choices_actions)
+    lines = [f"concord {version()}: {parser.description}", "", "Commands:"]
+    lines += [f"  {a.dest:<{width}}  {a.help}" for a in commands._choices_actions]
+    lines += ["", "Start with `concord up` (a fleet, its world and the ground station on the default mission).",
+              "`concord COMMAND --help` says more; `concord --version` prints the version."]
+    return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``concord`` command; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        print(overview(parser))
+        return 0
     return args.run(args)

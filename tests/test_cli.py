@@ -122,6 +122,30 @@ def test_help_for_every_command(capsys, argv):
     assert "usage: concord" in capsys.readouterr().out
 
 
+def test_bare_concord_greets_with_every_command_in_one_line_each(capsys):
+    code, out, err = run(capsys)
+    assert code == 0 and err == ""
+    listed = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
+    assert listed == ["up", "gcs", "replay", "mission", "flight-test", "fleet", "sitl", "world"]
+    assert "concord up" in out
+
+
+def test_version_is_the_installed_one(capsys):
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--version"])
+    assert exit_info.value.code == 0
+    assert capsys.readouterr().out.strip() == f"concord {version('concord-fleet')}"
+
+
+def test_an_unknown_command_is_one_line(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["bogus"])
+    err = capsys.readouterr().err
+    assert exit_info.value.code == 2 and err.count("\n") == 1 and "invalid choice: 'bogus'" in err
+
+
 def test_console_script_runs():
     exe = shutil.which("concord", path=str(Path(sys.executable).parent))
     assert exe, "the concord console script is installed beside the interpreter"
