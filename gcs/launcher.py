@@ -21,7 +21,10 @@ server, or run as a program), and talks to it only over MAVLink. This module
   drains their output so no pipe fills, and stops them all (SIGTERM, then SIGKILL after
   ``stop_timeout_s``). No vehicle outlives the launcher: on Linux each child asks the
   kernel for SIGTERM when its parent dies (``PR_SET_PDEATHSIG``, so even ``kill -9`` of the
-  launcher stops the fleet), and an ``atexit`` hook stops fleets still running at exit.
+  launcher stops the fleet; :func:`mission.vehicle_args.ask_for_death_signal`, which a
+  custom ``command`` should call too), and an ``atexit`` hook stops fleets still running
+  at exit. The launcher forks with no ``preexec_fn``: a fork that ran Python would also
+  run the fork handlers of the caller's libraries (gRPC's, under MAVSDK, abort the child).
 
 Example::
 
@@ -38,7 +41,6 @@ from __future__ import annotations
 
 import argparse
 import atexit
-import ctypes
 import itertools
 import json
 import math
@@ -62,7 +64,7 @@ from queue import SimpleQueue
 from typing import TYPE_CHECKING, Literal, Union
 
 from mission import ports
-from mission.vehicle_args import parse_number
+from mission.vehicle_args import PARENT_PID_ENV, parse_number
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
     from mission.missionfile import Mission
@@ -803,7 +805,7 @@ class ForkServer(ChildProcess):
         """``the fork server (pid 1234)``, for messages."""
         return f"the fork server (pid {self.pid})"
 
-    def start(self, command: Sequence[str], env: Mapping[str, str], preexec_fn, timeout_s: float) -> None:
+    def start(self, command: Sequence[str], env: Mapping[str, str], timeout_s: float) -> None:
         """Start it (stderr piped, for :meth:`Fleet._read` to drain) and wait until it has loaded."""
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         self.sock = ours
@@ -811,7 +813,7 @@ class ForkServer(ChildProcess):
         try:
             self.process = subprocess.Popen(
                 [*command, f"--fd={theirs.fileno()}"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                stderr=subprocess.PIPE, env=dict(env), preexec_fn=preexec_fn, process_group=0, close_fds=True,
+                stderr=subprocess.PIPE, env=dict(env), process_group=0, close_fds=True,
                 pass_fds=(theirs.fileno(),))
         finally:
             theirs.close()
@@ -971,28 +973,6 @@ class _Spawner:
 _SPAWNER = _Spawner()
 
 
-def _death_signal_hook() -> Callable[[], None] | None:
-    """A ``preexec_fn`` that makes the child get SIGTERM when its parent dies (Linux),
-    or ``None`` where there is no ``prctl``. libc is looked up here, before any fork."""
-    if not sys.platform.startswith("linux"):
-        return None
-    try:
-        prctl = ctypes.CDLL(None, use_errno=True).prctl
-    except (OSError, AttributeError):
-        return None
-    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong]
-    prctl.restype = ctypes.c_int
-    parent = os.getpid()
-    pr_set_pdeathsig = 1
-
-    def hook() -> None:
-        prctl(pr_set_pdeathsig, signal.SIGTERM, 0, 0, 0)
-        if os.getppid() != parent:  # the parent died before prctl took effect
-            os._exit(1)
-
-    return hook
-
-
 _RUNNING: weakref.WeakSet[Fleet] = weakref.WeakSet()
 
 
@@ -1116,6 +1096,7 @@ class Fleet:
         self._started = True
         env = child_environment()
         env.update(self.env)
+        env[PARENT_PID_ENV] = str(os.getpid())  # each child asks for its death signal (ask_for_death_signal)
         for v in self.vehicles:
             if v.spec.state_dir is not None:
                 try:
@@ -1145,11 +1126,10 @@ class Fleet:
 
     def _spawn_all(self, env: dict[str, str]) -> None:
         """Fork every vehicle (on the spawner thread) and register its pipes."""
-        hook = _death_signal_hook()
         self._selector = selectors.DefaultSelector()
         server = self.fork_server
         if server is not None:
-            server.start(default_fork_server_command(), env, hook, self.ready_timeout_s)
+            server.start(default_fork_server_command(), env, self.ready_timeout_s)
             self._selector.register(server.process.stderr, selectors.EVENT_READ, (server, server.stderr, bytearray()))
         for v in self._children:
             v.started_at = time.monotonic()
@@ -1166,7 +1146,6 @@ class Fleet:
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
                 env=env,
-                preexec_fn=hook,
                 process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops them
                 close_fds=True,
             )

@@ -155,9 +155,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl.forkserver", description=__doc__.splitlines()[0])
     parser.add_argument("--fd", type=int, required=True, help="the inherited SOCK_SEQPACKET socket")
     args = parser.parse_args(argv)
-    from sitl.process import _ask_for_pdeathsig
+    from mission.vehicle_args import PARENT_PID_ENV, ask_for_death_signal
 
-    _ask_for_pdeathsig()  # the launcher gone (even kill -9): this server goes, and then its children
+    ask_for_death_signal()  # the launcher gone (even kill -9): this server goes, and then its children
+    os.environ[PARENT_PID_ENV] = str(os.getpid())  # each child asks for its own, from this server
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the launcher stops us (and the fleet) itself
     sock = socket.socket(fileno=args.fd)
     preload()

@@ -62,7 +62,7 @@ from typing import Any
 
 from mission import ports
 from mission.modes import Mode
-from mission.vehicle_args import parse_param
+from mission.vehicle_args import ask_for_death_signal, parse_param
 from mission.vehicle_args import read_signing_key as _read_signing_key
 from sitl.link import LinkError, UdpLink, parse_url
 
@@ -247,18 +247,6 @@ def _state_dir(path: str | None) -> str | None:
     if not os.access(path, os.W_OK | os.X_OK):
         raise UsageError(f"--state-dir: {path} is not writable")
     return path
-
-
-def _ask_for_pdeathsig() -> None:
-    """Have the kernel send SIGTERM when the parent dies (Linux; elsewhere nothing)."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
 
 
 class Vehicle:
@@ -576,7 +564,7 @@ def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], .
     summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
     ``refused``. The object has ``ready_line()``, ``run()``, ``stop(reason)``, ``close()``
     and ``summary()``."""
-    _ask_for_pdeathsig()
+    ask_for_death_signal()
     early: list[str] = []  # a signal while it is being built (imports take a second)
     built: Any = None
 

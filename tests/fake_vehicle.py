@@ -18,9 +18,13 @@ import signal
 import sys
 import time
 
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run as a script
+from mission.vehicle_args import ask_for_death_signal  # noqa: E402
+
 
 def main() -> int:
     """Parse, print the ready line, sleep until told to stop."""
+    ask_for_death_signal()  # as concord sitl does: no fake outlives its launcher
     parser = argparse.ArgumentParser(prog="concord sitl")
     parser.error = lambda message: (print(f"concord sitl: error: {message}", file=sys.stderr), sys.exit(2))
     parser.add_argument("kind", choices=("quad", "rover"))

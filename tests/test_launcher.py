@@ -34,20 +34,14 @@ from gcs.launcher import (
 )
 from mission import ports
 from mission.missionfile import parse_mission
-from mission.vehicle_args import parse_param
+from mission.vehicle_args import PARENT_PID_ENV, parse_param, process_ended
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = [sys.executable, str(ROOT / "tests" / "fake_vehicle.py")]
 EXAMPLES = ROOT / "mission" / "examples"
 
 
-def gone(pid: int) -> bool:
-    """Whether process ``pid`` has ended (a zombie waiting for its reaper counts)."""
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return True
-    return state in ("Z", "X")
+gone = process_ended  #: a zombie waiting for its reaper counts
 
 
 def all_gone(pids, timeout_s: float = 5.0) -> bool:
@@ -444,6 +438,55 @@ def test_no_orphans_when_the_launcher_is_killed_or_exits(fake_env, how):
         launcher.kill()
     launcher.wait(10)
     assert all_gone(pids, 5.0), [p for p in pids if not gone(p)]
+
+
+ORPHAN = textwrap.dedent(
+    """
+    import os, subprocess, sys
+    env = {**os.environ, "%s": str(os.getpid())}
+    child = subprocess.Popen(sys.argv[1:], env=env, stdout=subprocess.DEVNULL)
+    print(child.pid, flush=True)
+    os._exit(0)  # gone before the child has started Python, let alone asked for its signal
+    """ % PARENT_PID_ENV
+)
+
+
+@pytest.mark.timeout(30)
+def test_a_vehicle_whose_launcher_died_while_it_started_exits():
+    launcher = subprocess.run([sys.executable, "-c", ORPHAN, *FAKE, "rover"], capture_output=True, text=True,
+                              cwd=ROOT, timeout=20)
+    child = int(launcher.stdout.split()[0])
+    assert all_gone([child], 10.0), "the orphan runs on"
+
+
+def test_a_launcher_that_lives_on_keeps_its_vehicle_though_a_wrapper_forked_it():
+    """A wrapper that forks (its child's parent is not the launcher) is no orphaning."""
+    code = "from mission.vehicle_args import ask_for_death_signal as a; import os; a(); print(os.environ.get(%r))"
+    done = subprocess.run([sys.executable, "-c", code % PARENT_PID_ENV], capture_output=True, text=True, cwd=ROOT,
+                          env={**child_environment(), PARENT_PID_ENV: "1"}, timeout=30)
+    assert done.returncode == 0 and done.stdout.strip() == "None"  # and its own children do not see it
+
+
+AT_FORK = textwrap.dedent(
+    """
+    import os, sys
+    from gcs.launcher import Fleet, FleetSpec
+    os.register_at_fork(after_in_child=lambda: open(sys.argv[1], "a").write("forked with Python\\n"))
+    with Fleet(FleetSpec.from_counts(1, 1), command=sys.argv[2:]) as fleet:
+        pass
+    """
+)
+
+
+@pytest.mark.timeout(30)
+def test_the_launcher_forks_without_running_python_in_the_child(tmp_path, fake_env):
+    """No preexec_fn: a library's fork handlers (gRPC's, under MAVSDK) never run in a vehicle's fork."""
+    fake_env("")
+    marks = tmp_path / "at-fork"
+    done = subprocess.run([sys.executable, "-c", AT_FORK, str(marks), *FAKE], capture_output=True, text=True,
+                          cwd=ROOT, timeout=25)
+    assert done.returncode == 0, done.stderr
+    assert not marks.exists(), marks.read_text()
 
 
 # --- the fork server -------------------------------------------------------------
