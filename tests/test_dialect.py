@@ -8,9 +8,10 @@ from pathlib import Path
 import pymavlink
 import pytest
 from pymavlink.dialects.v20 import common
+from pymavlink.generator import mavparse
 
 from mission.dialect import concord
-from mission.dialect.generate import MODULE, generate
+from mission.dialect.generate import COMMON, INCLUDED, MAVLINK_XML_FROM, MODULE, XML, generate
 
 CONCORD = {
     "CONCORD_MISSION_SETUP": dict(
@@ -35,10 +36,45 @@ CONCORD = {
 }
 
 
-def test_committed_module_matches_the_xml(tmp_path):
+def _definitions():
+    """The messages and enum entries of concord.xml and the committed files it includes."""
+    messages, entries = {}, {}
+    for path in [XML, *(COMMON / name for name in INCLUDED)]:
+        xml = mavparse.MAVXML(str(path), "2.0")
+        for m in xml.message:
+            messages[m.id] = (m.name, m.crc_extra, m.fieldnames, [f.type for f in m.fields],
+                              [f.array_length for f in m.ordered_fields], m.ordered_fieldnames)
+        entries.update({entry.name: entry.value for enum in xml.enum for entry in enum.entry})
+    return messages, entries
+
+
+def test_committed_module_holds_every_definition_of_its_xml():
+    """Editing concord.xml without regenerating fails here; a new pymavlink cannot (the
+    included XML is committed, and this compares definitions, not mavgen's text)."""
+    messages, entries = _definitions()
+    module = {i: (c.msgname, c.crc_extra, c.fieldnames, c.fieldtypes, c.array_lengths, c.ordered_fieldnames)
+              for i, c in concord.mavlink_map.items()}
+    assert module == messages, "run: python -m mission.dialect.generate"
+    missing = {name: value for name, value in entries.items() if getattr(concord, name, None) != value}
+    assert not missing, "run: python -m mission.dialect.generate"
+
+
+def test_generating_gives_the_committed_module_with_the_pymavlink_it_was_made_with(tmp_path):
+    if f"pymavlink {pymavlink.__version__}" != MAVLINK_XML_FROM:
+        pytest.skip(f"mavgen's text is {MAVLINK_XML_FROM}'s; the definitions are checked above whatever the version")
     fresh = tmp_path / "concord.py"
     generate(fresh)
     assert fresh.read_text() == MODULE.read_text(), "run: python -m mission.dialect.generate"
+
+
+def test_its_common_messages_are_the_installed_pymavlinks():
+    """What pymavlink tools and MAVProxy parse: every message both define has the same
+    name, fields and CRC, so Concord's frames stay theirs to read."""
+    ours = {i: (c.msgname, c.crc_extra, c.ordered_fieldnames) for i, c in concord.mavlink_map.items()}
+    theirs = {i: (c.msgname, c.crc_extra, c.ordered_fieldnames) for i, c in common.mavlink_map.items()}
+    differ = {i: (ours[i], theirs[i]) for i in ours.keys() & theirs.keys() if ours[i] != theirs[i]}
+    assert not differ
+    assert len(ours.keys() & theirs.keys()) > 200
 
 
 def test_ids_are_our_own():

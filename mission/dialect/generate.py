@@ -2,9 +2,13 @@
 
     .venv/bin/python -m mission.dialect.generate
 
-``concord.xml`` includes common.xml, which is taken from the installed pymavlink (with
-the files it includes) so that the generated module matches the common messages the
-rest of pymavlink speaks. A test checks that the committed module is what this makes.
+``concord.xml`` includes common.xml; it and the files it includes are kept in
+``mavlink/``, as they were in :data:`MAVLINK_XML_FROM`, so that the module is made from
+files in this repository and a new pymavlink release changes nothing of ours. Tests
+check that the committed module holds every message and enum of these files
+(``tests/test_dialect.py``), and that its common messages agree with the installed
+pymavlink's (so that Concord's frames stay readable by pymavlink tools). To take a newer
+common.xml, copy the three files from that pymavlink's ``dialects/v20`` and run this.
 """
 
 from __future__ import annotations
@@ -14,14 +18,14 @@ import sys
 import tempfile
 from pathlib import Path
 
-import pymavlink
 from pymavlink.generator import mavgen
 
 HERE = Path(__file__).resolve().parent
 XML = HERE / "concord.xml"
 MODULE = HERE / "concord.py"
-COMMON = Path(pymavlink.__file__).parent / "dialects" / "v20"
-INCLUDED = ("common.xml", "standard.xml", "minimal.xml")
+COMMON = HERE / "mavlink"
+INCLUDED = ("common.xml", "standard.xml", "minimal.xml")  #: in COMMON
+MAVLINK_XML_FROM = "pymavlink 2.4.50"  #: where COMMON's files were copied from
 
 
 def generate(output: Path) -> None:
