@@ -62,10 +62,10 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
 def gcs_command(args: argparse.Namespace) -> int:
     """Run ``concord gcs``; the exit status: 2 for bad arguments, 1 if it could not listen or
     a mission was loaded and did not reach consensus, else 0."""
-    from gcs.link import LinkError, parse_listen
+    from mission.ports import LinkError, parse_link_url
 
     try:
-        parse_listen(args.listen)
+        parse_link_url(args.listen)
     except LinkError as error:
         return fail(_PROG, f"--listen: {error}")
     if args.speedup is None and args.world is None:

@@ -81,7 +81,6 @@ Traffic log
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import socket
@@ -94,8 +93,9 @@ from typing import Any, BinaryIO
 
 from gcs.runlog import TlogWriter
 from mission import ports
-from mission.ports import parse_link_url
+from mission.ports import LinkError, parse_link_url
 from mission.dialect import concord as mavlink
+from mission.dialect.signing import SigningCodec, advance
 from mission.modes import Mode
 from mission.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
 
@@ -114,12 +114,9 @@ MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard
 LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
 MAX_DATAGRAM = 65535
 RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
-SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs from 2015-01-01
-_NEW_STREAM_SLACK = 6000 * 1000  #: a new signed stream may be 1 minute behind our clock (10 µs units)
 _TLOG_FLUSH_S = 1.0
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 _ANC_SIZE = socket.CMSG_SPACE(4)
-_SIGN_TS = struct.Struct("<IH")
 _V2, _V1 = 0xFD, 0xFE
 
 #: every counter in :attr:`GcsLink.counters`
@@ -146,10 +143,6 @@ COUNTERS = (
     "unroutable",  # sends to a system id never heard from
     "pack_errors",  # messages that could not be packed
 )
-
-
-class LinkError(ValueError):
-    """A listen address that cannot be used (bad form, or the socket cannot be opened)."""
 
 
 @dataclass(frozen=True)
@@ -204,38 +197,12 @@ class LinkStats:
         return 100.0 * self.lost_frames / total if total else 0.0
 
 
-class _Codec(mavlink.MAVLink):
-    """pymavlink's codec, checking a signature before its timestamp, so a forged frame
-    cannot move a stream's timestamp (pymavlink records the timestamp first)."""
-
-    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803
-        """Whether a signed frame is ours: signature, then timestamp (no replay, not stale)."""
-        s = self.signing
-        h = hashlib.sha256(s.secret_key)
-        h.update(msgbuf[:-6])
-        if h.digest()[:6] != bytes(msgbuf[-6:]):
-            return False
-        tlow, thigh = _SIGN_TS.unpack(msgbuf[-12:-6])
-        stamp = tlow + (thigh << 32)
-        key = (msgbuf[-13], srcSystem, srcComponent)
-        last = s.stream_timestamps.get(key)
-        if last is not None:
-            if stamp <= last:
-                return False
-        elif stamp + _NEW_STREAM_SLACK < s.timestamp:
-            return False
-        s.stream_timestamps[key] = stamp
-        if stamp > s.timestamp:
-            s.timestamp = stamp
-        return True
-
-
 class _Peer:
     """A source address: its parser (codec, the start of a split frame) and send sequence."""
 
     __slots__ = ("address", "codec", "pending", "last_heard")
 
-    def __init__(self, address: tuple[str, int], codec: _Codec, now: float) -> None:
+    def __init__(self, address: tuple[str, int], codec: SigningCodec, now: float) -> None:
         self.address = address
         self.codec = codec
         self.pending = b""
@@ -255,14 +222,6 @@ class _Vehicle:
         self.announced = False  #: its "new" event has been returned
         #: another address it may be moving to: (peer, its last HEARTBEAT's seq, HEARTBEATs in a row)
         self.candidate: tuple[_Peer, int, int] | None = None
-
-
-def parse_listen(url: str) -> tuple[str, str, int]:
-    """:func:`mission.ports.parse_link_url`, with its error as a LinkError."""
-    try:
-        return parse_link_url(url)
-    except ValueError as error:
-        raise LinkError(str(error)) from None
 
 
 def _next_magic(buf: bytes | bytearray, start: int) -> int:
@@ -322,7 +281,7 @@ class GcsLink:
         if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
             raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
         self.listen = listen
-        self.mode, host, port = parse_listen(listen) if listen is not None else (None, None, None)
+        self.mode, host, port = parse_link_url(listen) if listen is not None else (None, None, None)
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
@@ -495,7 +454,7 @@ class GcsLink:
             oldest = min(idle, key=lambda p: p.last_heard)
             del peers[oldest.address]
             self.counters["peers_evicted"] += 1
-        codec = _Codec(None, self.system_id, self.component_id)
+        codec = SigningCodec(None, self.system_id, self.component_id)
         codec.signing = self._signing
         peer = peers[address] = _Peer(address, codec, now)
         return peer
@@ -734,9 +693,7 @@ class GcsLink:
     # --- sending ---------------------------------------------------------------------------
 
     def _refresh_signing(self) -> None:
-        stamp = int((self._unix() - SIGNING_EPOCH_UNIX_S) * 1e5)
-        if stamp > self._signing.timestamp:
-            self._signing.timestamp = stamp
+        advance(self._signing, self._unix())
 
     def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_Vehicle]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
@@ -870,5 +827,4 @@ __all__ = [
     "LinkError",
     "LinkEvent",
     "LinkStats",
-    "parse_listen",
 ]

@@ -71,8 +71,13 @@ def api_url(instance: int, host: str = LOOPBACK) -> str:
     return f"udpout:{host}:{api_port(instance)}"
 
 
+class LinkError(ValueError):
+    """A link that cannot be used: a URL of a bad form, or a socket that cannot be opened
+    (the one line says which and why)."""
+
+
 def parse_link_url(url: str) -> tuple[str, str, int]:
-    """A link as both ends write it → (mode, host, port); ValueError (one line) if it is not one.
+    """A link as both ends write it → (mode, host, port); :class:`LinkError` (one line) if it is not one.
 
     ``udpin:HOST:PORT`` (also ``udpin://HOST:PORT``, ``udp:HOST:PORT`` or bare ``HOST:PORT``)
     listens there (port 0: any free one; an empty host: every address); ``udpout:HOST:PORT``
@@ -87,7 +92,7 @@ def parse_link_url(url: str) -> tuple[str, str, int]:
     host, sep, port_text = rest.rpartition(":")
     lowest = 1 if mode == "udpout" else 0
     if not sep or ":" in host or not port_text.isdigit() or not lowest <= int(port_text) < 65536:
-        raise ValueError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
+        raise LinkError(f"expected udpin:HOST:PORT or udpout:HOST:PORT, got {url!r}")
     if mode == "udpout" and host in ("", "0.0.0.0"):
-        raise ValueError(f"udpout needs a host to send to, got {url!r}")
+        raise LinkError(f"udpout needs a host to send to, got {url!r}")
     return mode, host or "0.0.0.0", int(port_text)

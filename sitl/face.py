@@ -51,7 +51,6 @@ most every :data:`LATE_WARN_PERIOD_S` (simulated seconds).
 
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -60,6 +59,7 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
+from mission.dialect.signing import SigningCodec, advance
 from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from mission.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
@@ -78,7 +78,6 @@ REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
 LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
 LATE_WARN_SHARE = 0.01  #: ...and only when more than this share of the period's steps were late
 COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
-SIGNING_EPOCH_UNIX_S = 1420070400  #: MAVLink 2 signing timestamps count 10 µs from 2015-01-01
 BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
@@ -108,18 +107,6 @@ COUNTERS = (
 REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
 
 
-class _Codec(mavlink.MAVLink):
-    """pymavlink's codec, checking a signature before remembering its stream's timestamp."""
-
-    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:  # noqa: N803
-        """Whether a signed frame's signature and timestamp are good (pymavlink's rules)."""
-        h = hashlib.sha256(self.signing.secret_key)
-        h.update(msgbuf[:-6])
-        if h.digest()[:6] != bytes(msgbuf[-6:]):
-            return False
-        return super().check_signature(msgbuf, srcSystem, srcComponent)
-
-
 def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
     return msg_id in UNSIGNED_OK
 
@@ -129,7 +116,7 @@ class _Link:
 
     def __init__(self, index: int, transport: Any, sysid: int, name: str) -> None:
         self.index, self.transport, self.name = index, transport, name
-        self.codec = _Codec(transport, sysid, COMPONENT)
+        self.codec = SigningCodec(transport, sysid, COMPONENT)
         self.codec.robust_parsing = True
         self.intervals: dict[int, float | None] = {}  #: msg id → interval s (None: off)
         self.due: dict[int, float] = {}  #: msg id → next sim time (enabled streams only)
@@ -341,11 +328,9 @@ class Face:
     def _refresh_signing(self) -> None:
         if self.signing_key is None:
             return
-        now = int((self.wall_time() - SIGNING_EPOCH_UNIX_S) * 1e5)
+        now = self.wall_time()
         for link in self.links:
-            s = link.codec.signing
-            if now > s.timestamp:
-                s.timestamp = now
+            advance(link.codec.signing, now)
 
     def statustext(self, severity: int, text: str, link: _Link | None = None) -> None:
         """A STATUSTEXT on every link (or on ``link``), in 50-byte chunks when longer."""

@@ -24,7 +24,7 @@ import struct
 import time
 from collections.abc import Callable
 
-from mission.ports import parse_link_url
+from mission.ports import LinkError, parse_link_url
 
 MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
@@ -33,18 +33,6 @@ MAX_DATAGRAM = 65535
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 RECEIVE_BUFFER_BYTES = 1 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _ANC_SIZE = socket.CMSG_SPACE(4)
-
-
-class LinkError(ValueError):
-    """A link URL that cannot be used (bad form, or the socket cannot be opened)."""
-
-
-def parse_url(url: str) -> tuple[str, str, int]:
-    """:func:`mission.ports.parse_link_url`, with its error as a LinkError."""
-    try:
-        return parse_link_url(url)
-    except ValueError as error:
-        raise LinkError(str(error)) from None
 
 
 def _is_loopback(host: str) -> bool:
@@ -69,7 +57,7 @@ class UdpLink:
 
     def __init__(self, url: str, name: str = "UDP", clock: Callable[[], float] = time.monotonic) -> None:
         self.url, self.name, self._clock = url, name, clock
-        self.mode, host, port = parse_url(url)
+        self.mode, host, port = parse_link_url(url)
         try:
             address = (socket.gethostbyname(host), port)
         except OSError as error:

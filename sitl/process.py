@@ -62,9 +62,10 @@ from typing import Any
 
 from mission import ports
 from mission.modes import Mode
+from mission.ports import LinkError, parse_link_url
 from mission.vehicle_args import ask_for_death_signal, parse_param
 from mission.vehicle_args import read_signing_key as _read_signing_key
-from sitl.link import LinkError, UdpLink, parse_url
+from sitl.link import UdpLink
 
 KINDS = ("quad", "rover")
 CONTROLLERS = ("ismc", "lqr")
@@ -122,14 +123,14 @@ def _sysid(text: str) -> int:
 
 def _url(text: str) -> str:
     try:
-        parse_url(text)
+        parse_link_url(text)
     except LinkError as error:
         raise argparse.ArgumentTypeError(str(error)) from None
     return text
 
 
 def _world_url(text: str) -> str:
-    mode, _, _ = parse_url(_url(text))
+    mode, _, _ = parse_link_url(_url(text))
     if mode != "udpout":
         raise argparse.ArgumentTypeError(f"the vehicle sends to its world: expected udpout:HOST:PORT, got {text!r}")
     return text

@@ -39,7 +39,7 @@ from sitl.autopilot_types import (
 from sitl.face import MAX_FRAMES_PER_DATAGRAM, Face
 from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.failures import Failures
-from sitl.link import PEER_SWITCH_S, LinkError, UdpLink, parse_url
+from sitl.link import PEER_SWITCH_S, UdpLink
 from sitl.missionplan import check_items
 from sitl.params import INT32, ParamDef, ParamStore
 
@@ -1002,14 +1002,6 @@ def test_a_flood_of_valid_commands_is_cheap_per_message():
 
 
 # --- UDP links over loopback ----------------------------------------------------------
-
-
-def test_parse_url():
-    assert parse_url("udpout:127.0.0.1:14550") == ("udpout", "127.0.0.1", 14550)
-    assert parse_url("udpin::14540") == ("udpin", "0.0.0.0", 14540)
-    for bad in ("tcp:127.0.0.1:5760", "udpout:127.0.0.1", "udpout:127.0.0.1:0", "udpout::14550", "udpin:x:y"):
-        with pytest.raises(LinkError):
-            parse_url(bad)
 
 
 def _listener() -> socket.socket:

@@ -28,18 +28,18 @@ from gcs.link import (
     GcsLink,
     LinkError,
     LinkEvent,
-    parse_listen,
 )
 from gcs.runlog import RunFolder, TlogWriter, read_tlog
 from mission.dialect import concord as M
+from mission.dialect.signing import signing_timestamp
 from mission.modes import Mode
+from mission.ports import parse_link_url
 from sitl.autopilot import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
 MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
-SIGNING_EPOCH = 1420070400
 A = ("127.0.0.1", 40001)
 B = ("127.0.0.1", 40002)
 
@@ -52,7 +52,7 @@ class Sender:
         if key is not None:
             s = self.codec.signing
             s.secret_key, s.sign_outgoing, s.link_id = key, True, 0
-            s.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
+            s.timestamp = signing_timestamp(time.time())
 
     def frame(self, msg) -> bytes:
         """The next frame of ``msg`` (sequence number advanced)."""
@@ -103,15 +103,17 @@ def drain(sock: socket.socket, timeout_s: float = 0.5) -> list:
 # --- addresses -------------------------------------------------------------------------
 
 
-def test_listen_addresses():
-    assert parse_listen("udpin:127.0.0.1:14550") == ("udpin", "127.0.0.1", 14550)
-    assert parse_listen("udpin://0.0.0.0:14550") == ("udpin", "0.0.0.0", 14550)
-    assert parse_listen("udp:127.0.0.1:14551") == ("udpin", "127.0.0.1", 14551)
-    assert parse_listen("127.0.0.1:0") == ("udpin", "127.0.0.1", 0)
-    assert parse_listen("udpout:10.0.0.2:14550") == ("udpout", "10.0.0.2", 14550)
-    for bad in ("tcp:1.2.3.4:5", "udpin:127.0.0.1", "udpin:127.0.0.1:70000", "udpout::14550", "udpout:1.2.3.4:0"):
+def test_link_urls_as_both_ends_write_them():
+    assert parse_link_url("udpin:127.0.0.1:14550") == ("udpin", "127.0.0.1", 14550)
+    assert parse_link_url("udpin://0.0.0.0:14550") == ("udpin", "0.0.0.0", 14550)
+    assert parse_link_url("udp:127.0.0.1:14551") == ("udpin", "127.0.0.1", 14551)
+    assert parse_link_url("127.0.0.1:0") == ("udpin", "127.0.0.1", 0)
+    assert parse_link_url("udpin::14540") == ("udpin", "0.0.0.0", 14540)
+    assert parse_link_url("udpout:10.0.0.2:14550") == ("udpout", "10.0.0.2", 14550)
+    for bad in ("tcp:1.2.3.4:5", "udpin:127.0.0.1", "udpin:127.0.0.1:70000", "udpout::14550", "udpout:1.2.3.4:0",
+                "udpin:x:y"):
         with pytest.raises(LinkError):
-            parse_listen(bad)
+            parse_link_url(bad)
 
 
 def test_a_taken_port_is_a_clear_error():

@@ -46,10 +46,10 @@ from gcs.fleet_model import FleetModel  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.link import GcsLink  # noqa: E402
 from mission.dialect import concord as M  # noqa: E402
+from mission.dialect.signing import signing_timestamp  # noqa: E402
 from mission.modes import Mode  # noqa: E402
 
 KEY = bytes(range(32))
-SIGNING_EPOCH = 1420070400
 TICK_S = 0.02
 POLL_S = 0.01  #: the periodic loop's poll period
 
@@ -86,7 +86,7 @@ def _codec(sysid: int, signed: bool) -> M.MAVLink:
     if signed:
         s = codec.signing
         s.secret_key, s.sign_outgoing, s.link_id = KEY, True, 0
-        s.timestamp = int((time.time() - SIGNING_EPOCH) * 1e5)
+        s.timestamp = signing_timestamp(time.time())
     return codec
 
 
