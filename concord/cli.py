@@ -18,6 +18,7 @@ import numpy as np
 
 from concord.args import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
+from mission.vocabulary import Controller, Kind
 
 if TYPE_CHECKING:
     from mission.ideal import IdealRun
@@ -76,7 +77,7 @@ def _write_vehicle_series(run, path: Path) -> None:
     refs = getattr(run, "attitude_refs", None)
     for n, agent in enumerate(run.mission.agents):
         i = agent.id
-        if agent.kind == "rover":
+        if agent.kind == Kind.ROVER:
             header += [f"v_l_{i}_mps", f"v_r_{i}_mps", f"heading_{i}_rad"]
             columns += [run.wheel_speeds[:, n], run.headings[:, n, None]]
         else:
@@ -329,7 +330,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="the Section 6.4.1 single-quadrotor waypoint test (Table 6.1)",
         description="Hover at (−0.78, −0.65, 0.3), then go to (0.3, 0.3, 0.3); MSEs from the move on.",
     )
-    flight.add_argument("--controller", choices=("lqr", "ismc"), default="ismc", help="flight controller")
+    flight.add_argument("--controller", choices=(Controller.LQR, Controller.ISMC), default=Controller.ISMC,
+                        help="flight controller")
     flight.add_argument("--payload-kg", type=_payload_mass, default=0.0, metavar="M", help="payload mass, kg")
     flight.add_argument(
         "--payload-offset", type=_offset, metavar="X,Y,Z", help="payload position in the body frame (FLU), m"

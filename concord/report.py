@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from mission.linear_agents import Qbot  # noqa: E402
+from mission.vocabulary import Kind  # noqa: E402
 
 DPI = 110
 
@@ -43,7 +44,7 @@ def trajectories(run, path: Path) -> Path:
         color = f"C{n}"
         ax.plot(xy[:, 0], xy[:, 1], lw=1.4, label=label, color=color)
         ax.plot(*xy[0], "o", color=color, ms=5)
-        if agent.kind == "rover":
+        if agent.kind == Kind.ROVER:
             ax.add_patch(Circle(tuple(xy[-1]), radius, fill=False, color=color, lw=1.2))
         else:
             ax.plot(*xy[-1], "x", color=color, ms=12, mew=2)

@@ -30,6 +30,7 @@ from typing import Any
 
 from mission import ports
 from mission.missionfile import Mission
+from mission.vocabulary import MissionState
 
 #: simulated seconds after the mission has ended for the vehicles to confirm it (``concord up``
 #: waits up to 3 wall seconds, which at its pace is longer than they ever need)
@@ -155,8 +156,6 @@ class FleetInOneProcess:
 
     def run(self) -> FleetInOneProcess:
         """Run the mission to its end as ``concord up`` does; ``self``."""
-        from gcs.coordinator import FINAL_STATES
-
         for member in self.members.values():
             member.vehicle.world.send(member.vehicle.start_lockstep())
         self.participant.send_report()
@@ -166,11 +165,11 @@ class FleetInOneProcess:
         c.start(self.now_s)
         deadline = self.now_s + self.mission.duration_s + SLACK_S
         running_since: tuple[float, float] | None = None
-        while c.state not in FINAL_STATES:
+        while not c.state.final:
             self._act()
-            if c.state == "running" and running_since is None:
+            if c.state == MissionState.RUNNING and running_since is None:
                 running_since = (time.monotonic(), self.now_s)
-            if c.state not in FINAL_STATES and self.now_s > deadline:
+            if not c.state.final and self.now_s > deadline:
                 c.abort(self.now_s)
         if running_since is not None:
             wall = time.monotonic() - running_since[0]

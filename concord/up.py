@@ -78,6 +78,7 @@ from concord.args import emit, fail, pace_arg, port_choice_arg
 from gcs.launcher import FREE
 from mission import ports
 from mission.vehicle_args import read_signing_key
+from mission.vocabulary import Kind, MissionState
 
 _PROG = "concord up"
 #: the embedded default mission: the file in ``mission/examples`` (package data)
@@ -208,7 +209,6 @@ def run_app(session: Session) -> int:
     the app stops every process and writes the run folder, whose path is printed last
     (after the verdict). SIGTERM and SIGHUP quit the app as q does."""
     from gcs.app import make_app
-    from gcs.coordinator import FINAL_STATES
     from gcs.live import LiveService
 
     code = session.open()
@@ -225,7 +225,7 @@ def run_app(session: Session) -> int:
         app.run()
     finally:
         c = session.coordinator
-        session.interrupted = c is not None and c.state not in FINAL_STATES and c.state != "idle"
+        session.interrupted = c is not None and not c.state.final and c.state != MissionState.IDLE
     seen: list[int] = []  # SIGINT, SIGTERM, SIGHUP from here on: counted, never raised
     with _handling(lambda signum, frame: seen.append(signum)):
         if not _close(session, service, seen):
@@ -297,7 +297,7 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
     when there is nothing to say (idle, or a final state)."""
     c = coordinator
     state = c.state
-    if state == "preparing":
+    if state == MissionState.PREPARING:
         parts = []
         for sysid, v in c.vehicles.items():
             vs = model.vehicles.get(sysid)
@@ -305,15 +305,15 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
                 parts.append(f"{sysid}: not heard")
             elif not vs.armed:
                 parts.append(f"{sysid}: disarmed")
-            elif v.kind == "quad":
+            elif v.kind == Kind.QUAD:
                 z = float(vs.pos_enu_m[2])
                 parts.append(f"{sysid}: {z:.2f} m" if math.isfinite(z) else f"{sysid}: armed")
             else:
                 parts.append(f"{sysid}: armed")
         return "preparing: " + ", ".join(parts)
-    if state == "starting":
+    if state == MissionState.STARTING:
         return "starting: loading the mission on every vehicle"
-    if state not in ("running", "paused"):
+    if state not in (MissionState.RUNNING, MissionState.PAUSED):
         return None
     tau = c.mission_time(now) or 0.0
     spread = c.disagreement()
@@ -343,9 +343,9 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
                 f"{c.consensus_since:.2f} s){spread_text}")
     if interrupted:
         return f"consensus not reached: interrupted ({c.state}){spread_text}"
-    if c.state == "failed":
+    if c.state == MissionState.FAILED:
         return f"consensus not reached: failed: {c.error}"
-    if c.state == "expired":
+    if c.state == MissionState.EXPIRED:
         return f"consensus not reached within the mission's {c.mission.duration_s:g} s{spread_text}"
     return f"consensus not reached ({c.state}){spread_text}"
 
@@ -647,8 +647,6 @@ class Session:
 
     def _drive(self) -> None:
         """Prepare, start and run the mission to its end, then let the vehicles confirm it."""
-        from gcs.coordinator import FINAL_STATES
-
         c = self.coordinator
         if self.lockstep is not None:
             joined = time.monotonic() + JOIN_WALL_S
@@ -668,10 +666,10 @@ class Session:
         c.prepare(now)
         c.start(now)
         self._report(now)
-        while c.state not in FINAL_STATES:
+        while not c.state.final:
             self.tick()
             now = self.station_now()
-            if c.state in FINAL_STATES:
+            if c.state.final:
                 break
             if not self.fleet.running or (self.fleet.world is not None and not self.fleet.world.running):
                 self.warn("every vehicle process has exited" if not self.fleet.running else "the world has exited")
@@ -718,7 +716,7 @@ class Session:
         c = self.coordinator
         self._emit_events(now)
         wall = time.monotonic()
-        if self.lockstep is not None and c is not None and c.state == "running":
+        if self.lockstep is not None and c is not None and c.state == MissionState.RUNNING:
             if self._running_since is None:
                 self._running_since = (wall, now)
             w0, t0 = self._running_since

@@ -20,7 +20,7 @@ of wall time a fleet at a speedup over 5 would hold between heartbeats)::
     model = FleetModel()
     coordinator = Coordinator(load_mission(path), link, model, speedup=speedup)
     coordinator.start(time.monotonic())          # prepares first, then starts
-    while coordinator.state not in FINAL_STATES:
+    while not coordinator.state.final:
         now = time.monotonic()
         for sysid, msg in link.poll(now):
             model.update(sysid, msg, now)
@@ -164,11 +164,9 @@ from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.modes import Mode
 from mission.rounds import Rounds, network_model
+from mission.vocabulary import Kind, MissionState, Protocol
 
 M = mavlink
-STATES = ("idle", "preparing", "ready", "starting", "running", "paused", "done", "expired", "aborted", "failed")
-#: states a run does not leave
-FINAL_STATES = frozenset({"done", "expired", "aborted", "failed"})
 STATUS_NAMES = consensus_messages.STATES
 
 RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again
@@ -330,7 +328,7 @@ class Coordinator:
         self._lost_wall: dict[int, float] = {}
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
-        self.state = "idle"
+        self.state = MissionState.IDLE
         #: every change of state after idle: wall time (the caller's ``now``), mission time, state
         self.states: list[dict[str, Any]] = []
         self.error: str | None = None  #: why the run failed (state ``failed``)
@@ -411,7 +409,7 @@ class Coordinator:
         """The wall time of the next sample (synchronous) or delivery (event-triggered), so a
         caller's loop can wake for it rather than wait for its next 50 Hz step; None if none
         is scheduled (not running, paused event-triggered, nothing in flight)."""
-        if self.state not in ("running", "paused") or self._clock_base is None:
+        if not self.state.live or self._clock_base is None:
             return None
         if self.synchronous:
             due = self.next_t
@@ -424,7 +422,7 @@ class Coordinator:
     def time_to_next_sample(self, now: float) -> float | None:
         """Mission seconds until t_{k+1} (synchronous, running), else None."""
         tau = self.mission_time(now)
-        if not self.synchronous or tau is None or self.state not in ("running", "paused"):
+        if not self.synchronous or tau is None or not self.state.live:
             return None
         return max(0.0, self.next_t - tau)
 
@@ -465,22 +463,22 @@ class Coordinator:
         """Arm every vehicle and take the quadrotors off to their safety height (state
         ``preparing`` → ``ready``). Raises :class:`ConditionsFailed` if the mission's
         conditions fail and there is no override, :class:`CoordinatorError` unless idle."""
-        if self.state != "idle":
+        if self.state != MissionState.IDLE:
             raise CoordinatorError(f"prepare: the coordinator is {self.state}, not idle")
         self._check_conditions(now)
-        self._enter(now, "preparing")
+        self._enter(now, MissionState.PREPARING)
         self._stage_since = now
         self._log(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
                   f"({self.mission.protocol}, mission id {self.mission_id})")
         for v in self.vehicles.values():
-            if v.kind == "quad":
+            if v.kind == Kind.QUAD:
                 self.link.command(v.sysid, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
         self._step_prepare(now)
 
     def start(self, now: float) -> None:
         """Load the mission on every vehicle and switch them all to CONSENSUS. From ``idle``
         it prepares first (and starts once ready); from ``preparing`` it starts once ready."""
-        if self.state == "idle":
+        if self.state == MissionState.IDLE:
             self._auto_start = True
             try:
                 self.prepare(now)
@@ -488,20 +486,20 @@ class Coordinator:
                 self._auto_start = False
                 raise
             return
-        if self.state == "preparing":
+        if self.state == MissionState.PREPARING:
             self._auto_start = True
             return
-        if self.state != "ready":
+        if self.state != MissionState.READY:
             raise CoordinatorError(f"start: the coordinator is {self.state}")
         self._begin_start(now)
 
     def pause(self, now: float) -> None:
         """Every vehicle to HOLD: robots stop, quadrotors hover (the vehicles go PAUSED)."""
-        if self.state != "running":
+        if self.state != MissionState.RUNNING:
             raise CoordinatorError(f"pause: the coordinator is {self.state}, not running")
         if not self.synchronous:
             self._paused_wall = now
-        self._enter(now, "paused")
+        self._enter(now, MissionState.PAUSED)
         self._holding_since = None
         for v in self._present():
             self._set_mode(v, Mode.HOLD, now)
@@ -509,12 +507,12 @@ class Coordinator:
 
     def resume(self, now: float) -> None:
         """Every vehicle back to CONSENSUS (the vehicles go RUNNING)."""
-        if self.state != "paused":
+        if self.state != MissionState.PAUSED:
             raise CoordinatorError(f"resume: the coordinator is {self.state}, not paused")
         if self._paused_wall is not None:
             self._clock_base += now - self._paused_wall
             self._paused_wall = None
-        self._enter(now, "running")
+        self._enter(now, MissionState.RUNNING)
         for v in self._present():
             self._set_mode(v, Mode.CONSENSUS, now)
         self._log(now, "info", "resumed: every vehicle to CONSENSUS")
@@ -523,15 +521,15 @@ class Coordinator:
         """End the mission as aborted: robots hold, quadrotors hover, then land after
         :data:`ABORT_HOVER_S`. Allowed in any state but ``aborted`` (after ``done`` or
         ``expired`` it only lands the quadrotors)."""
-        if self.state == "aborted":
+        if self.state == MissionState.ABORTED:
             raise CoordinatorError("abort: already aborted")
         before = self.state
         self._log(now, "warning", f"abort ({before})")
-        ended = before in ("done", "expired")  # the vehicles have their end already: just land
-        self._end(now, "aborted", M.CONCORD_STATE_ABORTED if self._setups_sent and not ended else None)
+        ended = before in (MissionState.DONE, MissionState.EXPIRED)  # the vehicles have their end already: just land
+        self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self._setups_sent and not ended else None)
         hover_wall = ABORT_HOVER_S / self.speedup
         for v in self.vehicles.values():
-            if v.kind == "quad" and not v.lost:
+            if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = now + hover_wall
 
     def stop_clock(self, now: float) -> None:
@@ -543,7 +541,7 @@ class Coordinator:
     def land(self, now: float) -> None:
         """Land every quadrotor where it is (LAND), e.g. after the mission is done."""
         for v in self.vehicles.values():
-            if v.kind == "quad" and not v.lost:
+            if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = None
                 self._set_mode(v, Mode.LAND, now)
         self._log(now, "info", "landing the quadrotors")
@@ -592,17 +590,17 @@ class Coordinator:
         """Advance the mission to wall time ``now``: preparing, starting, the samples at t_k
         or the deliveries due, consensus, drop-outs, mode changes. Call it at ≥ 50 Hz."""
         state = self.state
-        if state in ("running", "paused"):
+        if state in (MissionState.RUNNING, MissionState.PAUSED):
             self._update_presence(now)
-        if state == "preparing":
+        if state == MissionState.PREPARING:
             self._step_prepare(now)
-        elif state == "starting":
+        elif state == MissionState.STARTING:
             self._step_start(now)
-        elif state in ("running", "paused"):
+        elif state in (MissionState.RUNNING, MissionState.PAUSED):
             self._step_run(now)
         self._step_modes(now)
         self._step_ends(now)
-        if self.state in ("running", "paused"):
+        if self.state.live:
             self._record(now)
 
     # --- conditions and the log ----------------------------------------------------------------
@@ -619,7 +617,7 @@ class Coordinator:
             self._log(now, "warning", "override: running although conditions fail: "
                       + ", ".join(c.source for c in failing))
 
-    def _enter(self, now: float, state: str) -> None:
+    def _enter(self, now: float, state: MissionState) -> None:
         """Change state, and record when (wall and mission time) in :attr:`states`."""
         self.state = state
         self.states.append({"wall_s": now, "t_s": self.mission_time(now), "state": state})
@@ -630,7 +628,7 @@ class Coordinator:
 
     def _fail(self, now: float, text: str) -> None:
         self.error = text
-        self._enter(now, "failed")
+        self._enter(now, MissionState.FAILED)
         self._log(now, "error", text)
 
     # --- preparing -----------------------------------------------------------------------------
@@ -671,7 +669,7 @@ class Coordinator:
         vs = self._state_of(v.sysid)
         if vs is None or not getattr(vs, "armed", False):
             return False
-        if v.kind == "rover":
+        if v.kind == Kind.ROVER:
             return True
         if getattr(vs, "mode", None) is Mode.TAKEOFF:
             return False
@@ -699,7 +697,7 @@ class Coordinator:
                 continue
             if v.armed_at is None:
                 v.armed_at = now
-                if v.kind == "quad" and self._takeoff_started is None:
+                if v.kind == Kind.QUAD and self._takeoff_started is None:
                     self._takeoff_started = now
             if self._up(v):
                 continue
@@ -729,9 +727,9 @@ class Coordinator:
         if not waiting:
             if self._takeoff_started is not None:
                 self._takeoff_s = self.speedup * (now - self._takeoff_started)
-            self._enter(now, "ready")
+            self._enter(now, MissionState.READY)
             self._log(now, "info", "ready: every vehicle armed"
-                      + (f", quadrotors at {height:g} m" if any(v.kind == "quad" for v in self.vehicles.values())
+                      + (f", quadrotors at {height:g} m" if any(v.kind == Kind.QUAD for v in self.vehicles.values())
                          else ""))
             if self._auto_start:
                 self._begin_start(now)
@@ -769,7 +767,7 @@ class Coordinator:
 
     def _begin_start(self, now: float) -> None:
         self._check_conditions(now)
-        self._enter(now, "starting")
+        self._enter(now, MissionState.STARTING)
         self._stage_since = now
         self._setups_sent = True
         for v in self.vehicles.values():
@@ -795,7 +793,7 @@ class Coordinator:
                            f"{self.timeouts.ready_wall_s:g} s ({said}; {self._why(v)})")
             return
         self._clock_base = now
-        self._enter(now, "running")
+        self._enter(now, MissionState.RUNNING)
         self._record_next = 0.0
         for v in self.vehicles.values():
             self._set_mode(v, Mode.CONSENSUS, now)
@@ -860,7 +858,7 @@ class Coordinator:
         if s is None or s.mission_id != self.mission_id or s.state in (M.CONCORD_STATE_IDLE,):
             v.need_setup = True
             v.sent.pop("setup", None)
-        want = Mode.CONSENSUS if self.state == "running" else Mode.HOLD
+        want = Mode.CONSENSUS if self.state == MissionState.RUNNING else Mode.HOLD
         self._set_mode(v, want, now)
 
     def _step_run(self, now: float) -> None:
@@ -869,21 +867,21 @@ class Coordinator:
             if v.need_setup:
                 if self._loaded(v):
                     v.need_setup = False
-                    if self.state == "running":
+                    if self.state == MissionState.RUNNING:
                         self._set_mode(v, Mode.HOLD, now)  # out and back in to start the new setup
                         self._set_mode(v, Mode.CONSENSUS, now)
                 elif self._due(v, "setup", now):
                     self.link.send(v.sysid, self._setup_message(v))
         if tau >= self.mission.duration_s - EPS_S:
             self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
-            self._end(now, "expired", M.CONCORD_STATE_ABORTED)
+            self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
         if self.synchronous:
             while tau + EPS_S >= self.next_t:
                 self._sample(now, tau)
         else:
             self._deliver(now, tau)
-        if self.state == "running":
+        if self.state == MissionState.RUNNING:
             self._detect(now, tau)
 
     def _detect(self, now: float, tau: float) -> None:
@@ -902,7 +900,7 @@ class Coordinator:
             self.reached_at, self.consensus_since = tau, self._holding_since
             self._log(now, "info", f"consensus: the criterion has held since {self._holding_since:.2f} s "
                       f"(spread {self.disagreement():.3f} m)")
-            self._end(now, "done", M.CONCORD_STATE_DONE)
+            self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
     # --- synchronous rounds --------------------------------------------------------------------
 
@@ -920,7 +918,7 @@ class Coordinator:
         self._warn_no_tree(now, graph, index)
         beta = r.beta if r.beta is not None else math.nan
         alpha = r.alpha if r.alpha is not None else math.nan
-        second = m.protocol == "sampled-second-order"
+        second = m.protocol == Protocol.SAMPLED_SECOND_ORDER
         xy = {v.sysid: self._xy(v.sysid) for v in present}
         vel = {v.sysid: self._velocity(v.sysid) if second else np.full(2, np.nan) for v in present}
         t_k_ms, t_next_ms = int(round(t_k * 1000.0)), int(round((t_k + period) * 1000.0))
@@ -954,7 +952,7 @@ class Coordinator:
     # --- event-triggered: the network ------------------------------------------------------------
 
     def _on_broadcast(self, v: _Vehicle, msg: Broadcast, now: float) -> None:
-        if self.synchronous or self.state not in ("running", "paused") or v.lost:
+        if self.synchronous or not self.state.live or v.lost:
             return
         if msg.target != 0 or msg.mission_id != self.mission_id:
             return
@@ -1018,7 +1016,7 @@ class Coordinator:
         old, v.status = v.status, status
         ours = status.mission_id == self.mission_id
         if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
-            if self.state not in ("idle", "preparing", "ready"):
+            if self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY):
                 self._log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
                           v.sysid)
 
@@ -1051,10 +1049,10 @@ class Coordinator:
             v.mode_attempts += 1
             v.sent["mode"] = now
 
-    def _end(self, now: float, state: str, final: int | None) -> None:
+    def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
         self._frozen = self.mission_time(now)
-        if self.state in ("running", "paused") and self._frozen is not None:
+        if self.state.live and self._frozen is not None:
             self._record(now, force=True)
         self._enter(now, state)
         for v in self.vehicles.values():
@@ -1065,12 +1063,13 @@ class Coordinator:
             if not v.lost:
                 self._set_mode(v, Mode.HOLD, now)
         self._step_ends(now)
-        what = {"done": "done", "expired": "ended (consensus not reached)", "aborted": "aborted"}[state]
+        what = {MissionState.DONE: "done", MissionState.EXPIRED: "ended (consensus not reached)",
+                MissionState.ABORTED: "aborted"}[state]
         kinds = {v.kind for v in self.vehicles.values()}
-        holds = [w for k, w in (("rover", "robots hold"), ("quad", "quadrotors hover")) if k in kinds]
-        if state == "aborted" and "quad" in kinds:
+        holds = [w for k, w in ((Kind.ROVER, "robots hold"), (Kind.QUAD, "quadrotors hover")) if k in kinds]
+        if state == MissionState.ABORTED and Kind.QUAD in kinds:
             holds[-1] += ", then land"
-        self._log(now, "info" if state == "done" else "warning", f"mission {what}: " + ", ".join(holds))
+        self._log(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))
 
     def _step_ends(self, now: float) -> None:
         for v in self.vehicles.values():
@@ -1118,7 +1117,7 @@ class Coordinator:
                 att[v.index] = np.asarray(a, dtype=float).reshape(3)
             except (TypeError, ValueError):
                 pass
-            if v.kind == "rover":
+            if v.kind == Kind.ROVER:
                 wheels[v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
             else:
                 pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
@@ -1173,7 +1172,7 @@ class Coordinator:
         """Of :class:`sitl.fleet.FleetRun`'s limits, those the telemetry shows."""
         out: dict[str, Any] = {}
         kinds = np.array([a.kind for a in self.mission.agents])
-        robots, quads = kinds == "rover", kinds == "quad"
+        robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
         if self._takeoff_s is not None:
             out["takeoff_s"] = self._takeoff_s
         xy = arrays["xy"]

@@ -68,9 +68,10 @@ from mission.dialect.consensus import ConsensusMessageError, Status
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
 from mission.modes import Mode
 from mission.param_encoding import carried_bytes, param_from_bytes
+from mission.vocabulary import Kind
 
 M = mavlink
-KINDS = {M.MAV_TYPE_QUADROTOR: "quad", M.MAV_TYPE_GROUND_ROVER: "rover"}  #: MAV_TYPE → kind
+KINDS = {M.MAV_TYPE_QUADROTOR: Kind.QUAD, M.MAV_TYPE_GROUND_ROVER: Kind.ROVER}  #: MAV_TYPE → kind
 HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
 HISTORY_PERIOD_S = 0.1  #: default vehicle-time spacing of history rows
 STATUSTEXT_LEN = 200  #: default texts kept per vehicle
@@ -198,7 +199,7 @@ class VehicleState:
     sysid: int
     first_update: float  #: ``now`` of its first message
     last_update: float  #: ``now`` of its last message
-    kind: str | None = None  #: "quad", "rover", or None (no HEARTBEAT yet, or another MAV_TYPE)
+    kind: Kind | None = None  #: None: no HEARTBEAT yet, or another MAV_TYPE
     mav_type: int | None = None
     autopilot: int | None = None  #: MAV_AUTOPILOT (12: PX4)
     mode: Mode | None = None
@@ -527,7 +528,7 @@ class FleetModel:
     def _servo_output(self, v: VehicleState, msg: Any, now: float) -> None:
         v.pwm_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw,
                     msg.servo5_raw, msg.servo6_raw, msg.servo7_raw, msg.servo8_raw)
-        if v.kind == "rover":
+        if v.kind == Kind.ROVER:
             v.wheel_mps = (_wheel_mps(msg.servo1_raw), _wheel_mps(msg.servo2_raw))
 
     def _param_value(self, v: VehicleState, msg: Any, now: float) -> None:

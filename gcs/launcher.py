@@ -65,12 +65,13 @@ from typing import TYPE_CHECKING, Literal, Union
 
 from mission import ports
 from mission.vehicle_args import PARENT_PID_ENV, parse_number
+from mission.vocabulary import Controller, Kind, Protocol
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
     from mission.missionfile import Mission
 
-KINDS = ("quad", "rover")
-CONTROLLERS = ("ismc", "lqr")
+KINDS = tuple(Kind)
+CONTROLLERS = tuple(Controller)
 #: The ready line a vehicle prints to stdout once its sockets are open starts with this
 #: and contains the word ``ready``.
 READY_PREFIX = "concord sitl "
@@ -494,7 +495,7 @@ class FleetSpec:
         if n > ports.MAX_VEHICLES:
             raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
         gcs_url, api_urls = _plan_ports(n, gcs_port, api_ports)
-        kinds = ["quad"] * quads + ["rover"] * rovers
+        kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
         vehicles = []
         for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
             sysid = ports.default_sysid(instance)
@@ -505,7 +506,7 @@ class FleetSpec:
                     sysid=sysid,
                     x_m=x,
                     y_m=y,
-                    controller=controller if kind == "quad" else None,
+                    controller=controller if kind == Kind.QUAD else None,
                     gcs_url=gcs_url,
                     api_url=api_urls[instance],
                     speedup=speedup,
@@ -553,7 +554,7 @@ class FleetSpec:
                 x_m=agent.x,
                 y_m=agent.y,
                 heading_rad=agent.heading_rad,
-                controller=controller if agent.kind == "quad" else None,
+                controller=controller if agent.kind == Kind.QUAD else None,
                 gcs_url=gcs_url,
                 api_url=api_urls[index],
                 speedup=speedup,
@@ -568,7 +569,7 @@ class FleetSpec:
 
 
 #: The quadrotor flight controller each protocol's chapter flies (Ch. 5 LQR, Ch. 6 ISMC).
-_MISSION_CONTROLLERS = {"heterogeneous-lqr": "lqr", "heterogeneous-ismc": "ismc"}
+_MISSION_CONTROLLERS = {Protocol.HETEROGENEOUS_LQR: Controller.LQR, Protocol.HETEROGENEOUS_ISMC: Controller.ISMC}
 
 
 def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:

@@ -52,6 +52,7 @@ from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUM
 from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station, graph_edges
 from mission.criteria import max_pairwise_distance
 from mission.dialect.protocols import SYNCHRONOUS
+from mission.vocabulary import MissionState
 
 RECORD_NAME = "record.json"
 FRAME_EVERY_S = 0.25  #: default simulated seconds between frames (recorded seconds × the run's speedup)
@@ -176,22 +177,22 @@ class _Timeline:
             offset = float(clock["unix_s"]) - float(clock["monotonic_s"]) if states else 0.0
             #: (unix, mission time or None, state), in order
             self.changes = [(float(c["wall_s"]) + offset, None if c["t_s"] is None else float(c["t_s"]),
-                             str(c["state"])) for c in states]
+                             MissionState(c["state"])) for c in states]
         except (KeyError, TypeError, ValueError) as error:
             raise ReplayError(f"{RECORD_NAME}: its states or clock are not what concord up writes ({error})") from None
         self._times = [u for u, _, _ in self.changes]
         #: when mission time 0 was (Unix), None if the mission never ran
         self.start_u = next((u - tau / speedup for u, tau, state in self.changes
-                             if state == "running" and tau is not None), None)
+                             if state == MissionState.RUNNING and tau is not None), None)
 
     def _last(self, unix: float) -> tuple[float, float | None, str] | None:
         i = bisect_right(self._times, unix)
         return self.changes[i - 1] if i else None
 
-    def state(self, unix: float) -> str:
+    def state(self, unix: float) -> MissionState:
         """The coordinator's state at ``unix``."""
         last = self._last(unix)
-        return last[2] if last is not None else "idle"
+        return last[2] if last is not None else MissionState.IDLE
 
     def mission_time(self, unix: float) -> float | None:
         """Mission time at ``unix`` (None before the start): it runs while running, and while
@@ -201,7 +202,7 @@ class _Timeline:
         if last is None or last[1] is None:
             return None
         u, tau, state = last
-        runs = state == "running" or (state == "paused" and self.synchronous)
+        runs = state == MissionState.RUNNING or (state == MissionState.PAUSED and self.synchronous)
         return tau + self.speedup * (unix - u) if runs else tau
 
 
@@ -232,7 +233,7 @@ class _MissionView:
         """The mission at ``unix``, with the disagreement ``spread`` now."""
         m, tl = self.mission, self.timeline
         state, tau = tl.state(unix), tl.mission_time(unix)
-        if state in ("running", "paused") and math.isfinite(spread):
+        if state in (MissionState.RUNNING, MissionState.PAUSED) and math.isfinite(spread):
             self.history.append(spread)
         graphs = m.topology.graphs
         out = MissionSnapshot(
@@ -240,8 +241,8 @@ class _MissionView:
             duration_s=m.duration_s, graph_index=0, graph_count=len(graphs), edges=self.initial_edges,
             conditions=self.conditions,
             disagreement_m=spread, disagreement_history=tuple(self.history), override_used=self.override,
-            reached_at_s=tl.reached_at if state == "done" else None,
-            error=tl.error if state == "failed" else None)
+            reached_at_s=tl.reached_at if state == MissionState.DONE else None,
+            error=tl.error if state == MissionState.FAILED else None)
         if tau is None:
             return out
         if not tl.synchronous:
@@ -258,7 +259,7 @@ class _MissionView:
         graph = graph.without(gone) if gone else graph
         sent = sum(len(x.get("agents", ())) for x in self.samples[:n])
         t_k = float(s["t_s"])
-        due = t_k + self._period(s) - tau if state in ("running", "paused") else None
+        due = t_k + self._period(s) - tau if state in (MissionState.RUNNING, MissionState.PAUSED) else None
         return replace(out, k=int(s["k"]), t_k=t_k, graph_index=index,
                        edges=graph_edges(graph), broadcasts=sent, periodic_broadcasts=sent,
                        next_sample_s=max(0.0, due) if due is not None and math.isfinite(due) else None)

@@ -33,6 +33,7 @@ from gcs.app.snapshot import (
 from gcs.coordinator import CoordinatorError
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
+from mission.vocabulary import Kind
 
 M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
@@ -167,7 +168,7 @@ class Station:
             return
         c.step(now)
         self._merge()
-        if c.state in ("running", "paused") and now >= self._next_disagreement:
+        if c.state.live and now >= self._next_disagreement:
             spread = c.disagreement()
             if math.isfinite(spread):
                 self._disagreement.append(spread)
@@ -208,7 +209,7 @@ class Station:
                                       "rate_hz": st.rate_hz, "lost": st.lost}
         agent = self.agents.get(sysid) if self.agents is not None else None
         kind = (v.kind if v is not None else None) or (agent.kind if agent is not None else None)
-        diameter = ROBOT_DIAMETER_M if kind == "rover" else None
+        diameter = ROBOT_DIAMETER_M if kind == Kind.ROVER else None
         if v is None:
             return VehicleRow(sysid, kind, diameter_m=diameter, **link)
         h = v.history
@@ -263,7 +264,7 @@ class Station:
             a = v.history.arrays()
             keep = _thin(np.arange(len(a["t"])), max_points)
             t = tau_now - c.speedup * (now - a["t"][keep]) if tau_now is not None else a["boot_s"][keep]
-            pwm = tuple(_floats(a[f"pwm{n}"][keep]) for n in range(1, 5)) if v.kind == "quad" else ()
+            pwm = tuple(_floats(a[f"pwm{n}"][keep]) for n in range(1, 5)) if v.kind == Kind.QUAD else ()
             out.append(SeriesData(
                 sysid=sysid, kind=v.kind, t_s=_floats(t), x_m=_floats(a["x"][keep]), y_m=_floats(a["y"][keep]),
                 z_m=_floats(a["z"][keep]), roll_rad=_floats(a["roll"][keep]), pitch_rad=_floats(a["pitch"][keep]),
@@ -336,7 +337,7 @@ class Station:
     def takeoff(self, now: float, sysid: int) -> None:
         """Take one quadrotor off to its takeoff altitude (``MIS_TAKEOFF_ALT``)."""
         v = self._vehicle(sysid)
-        if v is not None and v.kind == "rover":
+        if v is not None and v.kind == Kind.ROVER:
             raise StationError(f"vehicle {sysid} is a ground robot: it does not take off")
         self._send(now, sysid, "takeoff", self.link.takeoff(sysid))
 

@@ -26,6 +26,7 @@ from mission.sampling import (
     second_order_matrix,
 )
 from mission.schedules import TopologySchedule
+from mission.vocabulary import Kind, Protocol
 
 TOL = 1e-12
 
@@ -224,7 +225,7 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
     models = [axis_models(a.kind) for a in mission.agents]
     rotation = (
         Qbot().max_rotation_time_s(mission.dwell.rotate_speed_mps)
-        if any(a.kind == "rover" for a in mission.agents)
+        if any(a.kind == Kind.ROVER for a in mission.agents)
         else 0.0
     )
     worst, worst_graph = 0.0, None
@@ -246,7 +247,7 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
 def robots_reach_targets(mission: Mission, schedule: TopologySchedule) -> Condition:
     """Section 6.3.2 at k = 0: t_{k+1} − t_k > Tr_i + ‖x̄_i − x̃_i‖ / v̄ for every robot."""
     positions = np.array([[a.x, a.y] for a in mission.agents])
-    robots = [n for n, a in enumerate(mission.agents) if a.kind == "rover"]
+    robots = [n for n, a in enumerate(mission.agents) if a.kind == Kind.ROVER]
     speed = mission.dwell.rotate_speed_mps
     rotation = Qbot().max_rotation_time_s(speed)
     need = 0.0
@@ -269,11 +270,11 @@ def check_mission(mission: Mission) -> list[Condition]:
     """Every condition the mission's protocol needs, in the order the thesis states them."""
     schedule = mission.schedule()
     protocol = mission.protocol
-    if protocol == "sampled-first-order":
+    if protocol == Protocol.SAMPLED_FIRST_ORDER:
         s = mission.sampling
         policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
         return [spanning_tree_always(schedule, "Theorem 3.1"), first_order_gains(policy, schedule)]
-    if protocol == "sampled-second-order":
+    if protocol == Protocol.SAMPLED_SECOND_ORDER:
         s = mission.sampling
         policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
         return [
@@ -281,13 +282,13 @@ def check_mission(mission: Mission) -> list[Condition]:
             held_for_two_samples(schedule),
             second_order_gains(policy, schedule),
         ]
-    if protocol == "event-triggered":
+    if protocol == Protocol.EVENT_TRIGGERED:
         e = mission.event
         return [
             undirected_connected(schedule),
             rendezvous_bound(schedule, e.h_s, e.sigma),
             delay_bound({a.id: a.start_s for a in mission.agents}, e.max_delay_s, e.h_s),
         ]
-    if protocol == "heterogeneous-lqr":
+    if protocol == Protocol.HETEROGENEOUS_LQR:
         return [spanning_tree_always(schedule, "Theorem 5.1"), initial_dwell_bound(mission, schedule)]
     return [spanning_tree_always(schedule, "Theorem 6.1"), robots_reach_targets(mission, schedule)]

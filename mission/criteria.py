@@ -18,6 +18,7 @@ import numpy as np
 from mission.graphs import Graph
 from mission.ideal import IdealRun
 from mission.linear_agents import Qbot
+from mission.vocabulary import Kind, Protocol
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
 
@@ -33,7 +34,7 @@ def max_pairwise_distance(xy: np.ndarray) -> float:
 
 def safety_height_m(protocol: str) -> float:
     """Where quadrotors fly in a mission of ``protocol`` (Sections 5.7, 6.4.2), m."""
-    return 0.3 if protocol == "heterogeneous-ismc" else 0.5
+    return 0.3 if protocol == Protocol.HETEROGENEOUS_ISMC else 0.5
 
 
 def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float) -> np.ndarray:
@@ -43,7 +44,7 @@ def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float
     single = xy.ndim == 2
     xy = xy[None] if single else xy
     kinds = np.asarray(kinds)
-    robots, quads = kinds == "rover", kinds == "quad"
+    robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
     d = Qbot().diameter_m
     ok = np.ones(len(xy), dtype=bool)
     if robots.sum() > 1:

@@ -25,6 +25,7 @@ from mission.event_triggered import EventNetwork
 from mission.linear_agents import Qbot, axis_models
 from mission.missionfile import Mission
 from mission.rounds import Rounds, network_model
+from mission.vocabulary import Kind, Protocol
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
 RECORD_STEP_S = 0.1
@@ -144,7 +145,7 @@ def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
     states = [[np.eye(m.order)[0] * x[n, ax] for ax, m in enumerate(pair)] for n, pair in enumerate(models)]
     rotation = (
         Qbot().max_rotation_time_s(mission.dwell.rotate_speed_mps)
-        if any(a.kind == "rover" for a in mission.agents)
+        if any(a.kind == Kind.ROVER for a in mission.agents)
         else 0.0
     )
     offsets = _Recorder.offsets(period)
@@ -236,10 +237,10 @@ def _run_event_triggered(mission: Mission) -> IdealRun:
 def simulate_ideal(mission: Mission) -> IdealRun:
     """Run ``mission`` on ideal agents for its whole duration."""
     protocol = mission.protocol
-    if protocol == "sampled-first-order":
+    if protocol == Protocol.SAMPLED_FIRST_ORDER:
         return _run_sampled(mission, second_order=False)
-    if protocol == "sampled-second-order":
+    if protocol == Protocol.SAMPLED_SECOND_ORDER:
         return _run_sampled(mission, second_order=True)
-    if protocol == "event-triggered":
+    if protocol == Protocol.EVENT_TRIGGERED:
         return _run_event_triggered(mission)
-    return _run_dwell(mission, reach_target=protocol == "heterogeneous-ismc")
+    return _run_dwell(mission, reach_target=protocol == Protocol.HETEROGENEOUS_ISMC)

@@ -13,6 +13,8 @@ from functools import lru_cache
 
 import numpy as np
 
+from mission.vocabulary import Kind
+
 G_MPS2 = 9.81
 
 
@@ -126,8 +128,8 @@ def quad_axis(axis: str, params: QballX4 = QballX4()) -> AxisModel:
 
 def axis_models(kind: str) -> tuple[AxisModel, AxisModel]:
     """The (x, y) axis models of an agent of ``kind`` (``rover`` or ``quad``)."""
-    if kind == "rover":
+    if kind == Kind.ROVER:
         return robot_axis(), robot_axis()
-    if kind == "quad":
+    if kind == Kind.QUAD:
         return quad_axis("x"), quad_axis("y")
     raise ValueError(f"unknown agent kind {kind!r}")

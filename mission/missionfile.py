@@ -23,21 +23,16 @@ import numpy as np
 
 from mission.graphs import TOLERANCE, Graph
 from mission.schedules import SCHEDULES, TopologySchedule
+from mission.vocabulary import Kind, Protocol
 
-PROTOCOLS = (
-    "sampled-first-order",
-    "sampled-second-order",
-    "event-triggered",
-    "heterogeneous-lqr",
-    "heterogeneous-ismc",
-)
-KINDS = ("rover", "quad")
+PROTOCOLS = tuple(Protocol)  #: a mission file's ``protocol`` values
+KINDS = (Kind.ROVER, Kind.QUAD)  #: an agent's ``kind`` values, in the order errors list them
 
 #: The protocols that need each protocol-specific section; every other protocol rejects it.
 _SECTION_PROTOCOLS = {
-    "sampling": ("sampled-first-order", "sampled-second-order"),
-    "dwell": ("heterogeneous-lqr", "heterogeneous-ismc"),
-    "event": ("event-triggered",),
+    "sampling": tuple(p for p in Protocol if p.sampled),
+    "dwell": tuple(p for p in Protocol if p.heterogeneous),
+    "event": (Protocol.EVENT_TRIGGERED,),
 }
 _MAX_AGENT_ID = 255  # agent ids double as MAVLink system ids
 _MAX_ROTATE_SPEED_MPS = 0.5
@@ -66,7 +61,7 @@ class AgentSpec:
     """One ``[[agents]]`` entry; ``id`` is also the agent's MAVLink system id."""
 
     id: int
-    kind: str
+    kind: Kind
     x: float
     y: float
     heading_rad: float = 0.0
@@ -124,7 +119,7 @@ class Mission:
     """A validated mission file."""
 
     name: str
-    protocol: str
+    protocol: Protocol
     duration_s: float
     seed: int
     tolerance_m: float
@@ -400,7 +395,7 @@ def _mission(top: _Table, source: str) -> Mission:
     if not name.strip():
         raise _Invalid(top.field("name"), "must not be empty")
     description = top.string("description", "")
-    protocol = top.string("protocol", choices=PROTOCOLS)
+    protocol = Protocol(top.string("protocol", choices=PROTOCOLS))
     duration_s = top.number("duration_s", gt=0, le=_MAX_TIME_S)
     seed = top.integer("seed", 0, ge=0)
     tolerance_m = top.number("tolerance_m", gt=0, le=_MAX_COORDINATE_M)
@@ -453,7 +448,7 @@ def _sampling(t: _Table, protocol: str) -> SamplingSpec:
         if h_s * m > _MAX_TIME_S:
             raise _Invalid(field, f"h_s · {m} = {h_s * m:g} s is beyond {_MAX_TIME_S:g} s")
     beta = t.number_or_auto("beta", gt=0)
-    if protocol == "sampled-second-order":
+    if protocol == Protocol.SAMPLED_SECOND_ORDER:
         alpha = t.number_or_auto("alpha", gt=0)
     else:
         t.reject("alpha", "only used by protocol sampled-second-order")
@@ -501,7 +496,7 @@ def _agents(tables: list[_Table], event: EventSpec | None) -> tuple[AgentSpec, .
                 t.field("id"), f"duplicate id {agent_id} (also {first_with_id[agent_id]})"
             )
         first_with_id[agent_id] = t.path
-        kind = t.string("kind", choices=KINDS)
+        kind = Kind(t.string("kind", choices=KINDS))
         x = t.number("x", ge=-_MAX_COORDINATE_M, le=_MAX_COORDINATE_M)
         y = t.number("y", ge=-_MAX_COORDINATE_M, le=_MAX_COORDINATE_M)
         heading_rad = math.radians(t.number("heading_deg", 0.0))

@@ -19,6 +19,7 @@ from mission.graphs import Graph
 from mission.missionfile import Mission
 from mission.network import NetworkModel
 from mission.sampling import Gains, GainPolicy
+from mission.vocabulary import Protocol
 
 #: m_k are drawn by a generator seeded ``[seed, SAMPLING_STREAM]`` (the network's by ``seed``)
 SAMPLING_STREAM = 3
@@ -69,7 +70,7 @@ class Rounds:
         self.schedule = mission.schedule()
         s = mission.sampling
         self.policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha) if s is not None else None
-        self.second_order = mission.protocol == "sampled-second-order"
+        self.second_order = mission.protocol == Protocol.SAMPLED_SECOND_ORDER
         self._rng = np.random.default_rng([mission.seed, SAMPLING_STREAM])
         self._m_prev: int | None = None
         self.k = -1  #: the last round's k

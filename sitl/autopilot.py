@@ -63,6 +63,7 @@ from sitl.autopilot_types import (
     unsupported,
 )
 from mission.dialect.concord import CONCORD_STATE_READY
+from mission.vocabulary import Controller, Kind
 from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
 from sitl.failures import Failures
 from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, Rejection, check_items, command_name
@@ -119,7 +120,7 @@ def _sane(vector, limit: float):
     return v if np.isfinite(v).all() and np.abs(v).max() <= limit else False
 
 
-def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
+def build_params(kind: Kind, controller: Controller = Controller.ISMC) -> list[ParamDef]:
     """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one.
 
     Ranges are PX4's where the vehicle can fly them (NAV_ACC_RAD, MIS_TAKEOFF_ALT,
@@ -147,7 +148,7 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
         ParamDef("SYS_FAILURE_EN", 0, kind=INT32, minimum=0, maximum=1,
                  description="Allow MAV_CMD_INJECT_FAILURE (0 also restores every failure)"),
     ]
-    if kind == "rover":
+    if kind == Kind.ROVER:
         return common + [
             ParamDef("GND_SPEED_TRIM", 0.3, minimum=0.01, maximum=0.5, description="Cruise speed, m/s"),
             ParamDef("RR_ROT_SPEED", 0.2, minimum=0.01, maximum=0.5,
@@ -170,7 +171,7 @@ def build_params(kind: str, controller: str = "ismc") -> list[ParamDef]:
                  description="Disarm when armed without takeoff, s (0: never)"),
         ParamDef("COM_DLL_HOLD_T", 10.0, minimum=0.0, maximum=3600.0,
                  description="Hold this long after GCS link loss before landing, s"),
-        ParamDef("FLT_LAW", 1 if controller == "ismc" else 0, kind=INT32, minimum=0, maximum=1,
+        ParamDef("FLT_LAW", 1 if controller == Controller.ISMC else 0, kind=INT32, minimum=0, maximum=1,
                  description="Attitude law: 0 LQR, 1 ISMC (changes on the ground)"),
         ParamDef("ISMC_RHO", ISMC_RHO, minimum=0.0, maximum=0.05, description="ISMC gain rho (6.7), u units"),
         ParamDef("ISMC_DELTA", ISMC_DELTA, minimum=1e-6, maximum=1.0, description="ISMC boundary delta (6.7)"),
@@ -203,17 +204,17 @@ class Autopilot:
         Parameter values to apply at start (``--param``), as PARAM_SET would.
     """
 
-    def __init__(self, kind: str, start=(0.0, 0.0, 0.0), origin: GeoOrigin = GeoOrigin(),
-                 controller: str = "ismc", state_dir=None, overrides: dict[str, float] | None = None,
+    def __init__(self, kind: Kind, start=(0.0, 0.0, 0.0), origin: GeoOrigin = GeoOrigin(),
+                 controller: Controller = Controller.ISMC, state_dir=None, overrides: dict[str, float] | None = None,
                  seed: int = 0) -> None:
-        if kind not in ("quad", "rover"):
+        if kind not in tuple(Kind):
             raise ValueError("kind is 'quad' or 'rover'")
-        self.kind, self.origin = kind, origin
+        self.kind, self.origin = Kind(kind), origin
         self.params = ParamStore(build_params(kind, controller), state_dir)
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
-        if kind == "quad":
+        if kind == Kind.QUAD:
             self.vehicle: Any = QuadVehicle((x, y, 0.0), heading, self._law(), self._tuning(), seed)
         else:
             self.vehicle = RoverVehicle((x, y, 0.0), heading, self._rover_config())
@@ -254,7 +255,7 @@ class Autopilot:
         self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == "quad" else 0.0
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == Kind.QUAD else 0.0
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
         #: ``outbox(t)``, ``tick(t, autopilot)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
@@ -267,10 +268,10 @@ class Autopilot:
         return self.params.values[name]
 
     def _cruise(self) -> float:
-        return self._p("MPC_XY_CRUISE" if self.kind == "quad" else "GND_SPEED_TRIM")
+        return self._p("MPC_XY_CRUISE" if self.kind == Kind.QUAD else "GND_SPEED_TRIM")
 
-    def _law(self) -> str:
-        return "ismc" if self._p("FLT_LAW") == 1 else "lqr"
+    def _law(self) -> Controller:
+        return Controller.ISMC if self._p("FLT_LAW") == 1 else Controller.LQR
 
     def _tuning(self):
         from sitl.flight import Tuning
@@ -281,7 +282,7 @@ class Autopilot:
 
     def _tuning_tuple(self) -> tuple:
         names = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
-                 "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE") if self.kind == "quad" else (
+                 "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE") if self.kind == Kind.QUAD else (
                  "RR_ROT_SPEED", "RR_HEAD_TOL")
         return tuple(self._p(n) for n in names) + (self._p("BAT1_CAPACITY"), self._p("BAT1_N_CELLS"),
                                                    self._p("BAT_WARN_V"), self._p("BAT_FS_V"))
@@ -306,7 +307,7 @@ class Autopilot:
         if key == self._tuning_key:
             return
         old, self._tuning_key = self._tuning_key, key
-        if self.kind == "quad":
+        if self.kind == Kind.QUAD:
             flight = self.vehicle.flight
             flight.rho, flight.delta = self._p("ISMC_RHO"), self._p("ISMC_DELTA")
             if self._law() != flight.law:
@@ -337,12 +338,12 @@ class Autopilot:
     @property
     def flying(self) -> bool:
         """A quadrotor off the floor (never true for a robot)."""
-        return self.kind == "quad" and not self.vehicle.on_ground
+        return self.kind == Kind.QUAD and not self.vehicle.on_ground
 
     def landed_state(self) -> int:
         """MAV_LANDED_STATE as PX4 reports it (a robot is always on the ground)."""
         climbing = self._action == "fly" and self._phase in ("takeoff", "mission-takeoff")
-        if self.kind == "rover" or not self.armed:
+        if self.kind == Kind.ROVER or not self.armed:
             return mav.MAV_LANDED_STATE_ON_GROUND
         if self.vehicle.on_ground:
             return mav.MAV_LANDED_STATE_TAKEOFF if self._action == "fly" else mav.MAV_LANDED_STATE_ON_GROUND
@@ -418,7 +419,7 @@ class Autopilot:
         accel = _sane(accel_ned_mps2, MAX_ACCEL_MPS2)
         if pos is False or vel is False or accel is False:
             return "position, velocity or acceleration not finite or out of range"
-        if pos is None and vel is None and accel is not None and self.kind == "rover":
+        if pos is None and vel is None and accel is not None and self.kind == Kind.ROVER:
             return "acceleration setpoints: not applicable to a ground rover"
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
         target = None if pos is None else enu_to_ned(pos)
@@ -442,7 +443,7 @@ class Autopilot:
         says when it is clamped); rates are integrated into the roll and pitch held, from
         the present attitude, which at the small tilts flown equals body rates. There is no
         altitude loop: the thrust is the client's. A robot has no attitude to hold."""
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return "attitude setpoints: not applicable to a ground rover"
         values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
         if not all(math.isfinite(v) for v in values):
@@ -506,7 +507,7 @@ class Autopilot:
         return self.disarm(t_s, cmd.params[1] == FORCE_DISARM)
 
     def _cmd_takeoff(self, t_s: float, cmd: Command) -> Result:
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return unsupported("takeoff: not applicable to a ground rover")
         alt = cmd.params[6]
         rel = self._p("MIS_TAKEOFF_ALT") if math.isnan(alt) else alt - self.origin.alt_m - self.home_enu_m[2]
@@ -541,7 +542,7 @@ class Autopilot:
             return denied(f"reposition: {problem}")
         if not self.armed:
             return denied("reposition: not armed")
-        if self.kind == "quad" and not self.flying:
+        if self.kind == Kind.QUAD and not self.flying:
             return denied("reposition: take off first")
         result = self.set_mode(t_s, Mode.HOLD)
         if not result.accepted:
@@ -561,7 +562,7 @@ class Autopilot:
         reverses the sense; faster than the vehicle can, or than ``ORBIT_ACCEL_MPS2`` of
         centripetal acceleration allows, is clamped, as PX4 does) and a yaw behaviour, for
         ``param4`` radians (0, NaN: until another mode is chosen). The altitude is AMSL."""
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return unsupported("orbit: not applicable to a ground rover")
         old = self._orbit if self.mode is Mode.ORBIT else None
         radius, speed, yaw, sweep = cmd.params[:4]
@@ -704,10 +705,10 @@ class Autopilot:
         target = here.copy()
         if not (math.isnan(lat) or math.isnan(lon)):
             target[:2] = self.origin.to_arena(lat, lon, self.origin.alt_m)[:2]
-        if not math.isnan(alt) and self.kind == "quad":
+        if not math.isnan(alt) and self.kind == Kind.QUAD:
             relative = cmd.frame in RELATIVE_FRAMES
             target[2] = alt + self.home_enu_m[2] if relative else alt - self.origin.alt_m
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             target[2] = 0.0
         return target
 
@@ -732,7 +733,7 @@ class Autopilot:
         return None
 
     def _vertical_problem(self, target: np.ndarray) -> str | None:
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return None
         fence, up = self._p("GF_MAX_VER_DIST"), float(target[2] - self.home_enu_m[2])
         if target[2] < 0.0:
@@ -754,7 +755,7 @@ class Autopilot:
             return denied(f"Arming denied: {problem}")
         self.armed, self._armed_s, self._took_off = True, t_s, False
         self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)
-        self.home_enu_m[2] = 0.0 if self.kind == "rover" else self.home_enu_m[2]
+        self.home_enu_m[2] = 0.0 if self.kind == Kind.ROVER else self.home_enu_m[2]
         self._say(mav.MAV_SEVERITY_INFO, "Armed")
         self._enter(t_s, self.mode)
         return ACCEPTED
@@ -767,7 +768,7 @@ class Autopilot:
             return denied("Disarming denied: in the air (force with 21196)")
         self.armed = False
         self._action = "idle"
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             self.vehicle.stop()
         self._say(mav.MAV_SEVERITY_INFO, f"Disarmed{': ' + why if why else ''}")
         return ACCEPTED
@@ -775,7 +776,7 @@ class Autopilot:
     def _failsafe_problem(self, mode: Mode) -> str | None:
         """Why a failsafe that ends flying (battery, position) keeps ``mode`` out, or None:
         only landing (and, for a robot, holding) is taken then."""
-        allowed = (Mode.LAND, Mode.HOLD) if self.kind == "rover" else (Mode.LAND,)
+        allowed = (Mode.LAND, Mode.HOLD) if self.kind == Kind.ROVER else (Mode.LAND,)
         if self.failsafe in ("battery", "position") and mode not in allowed:
             return f"{self.failsafe} failsafe"
         return None
@@ -785,12 +786,12 @@ class Autopilot:
         if mode is Mode.MANUAL:
             return "no manual control input in simulation"
         if mode is Mode.TAKEOFF:
-            if self.kind == "rover":
+            if self.kind == Kind.ROVER:
                 return "takeoff: not applicable to a ground rover"
             if self.flying:
                 return "already in the air"
         if mode is Mode.ORBIT:
-            if self.kind == "rover":
+            if self.kind == Kind.ROVER:
                 return "not applicable to a ground rover"
             if not self.flying:
                 return "take off first"
@@ -815,7 +816,7 @@ class Autopilot:
             return denied(f"{mode.label}: {problem}")
         if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:
             return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == "quad" else 0.0
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == Kind.QUAD else 0.0
         if mode is Mode.ORBIT:
             self._orbit = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
         return self._enter(t_s, mode)
@@ -830,7 +831,7 @@ class Autopilot:
         self._speed = self._cruise()
         self._motion = None
         here = np.array(self.vehicle.pos_enu_m, float)
-        if self.kind == "rover" and mode is not Mode.CONSENSUS:
+        if self.kind == Kind.ROVER and mode is not Mode.CONSENSUS:
             self.vehicle.stop()
         if mode in (Mode.HOLD, Mode.POSITION):
             self._hold(here)
@@ -839,7 +840,7 @@ class Autopilot:
             self._fly(np.array([here[0], here[1], self.home_enu_m[2] + self._takeoff_alt]))
         elif mode is Mode.LAND:
             self._land(here)
-            if self.kind == "rover" and self.armed:
+            if self.kind == Kind.ROVER and self.armed:
                 self.disarm(t_s, why="landed")  # a robot is on the ground already
         elif mode is Mode.RETURN:
             self._phase = "climb"
@@ -858,18 +859,18 @@ class Autopilot:
     # --- guidance ---------------------------------------------------------------------
 
     def _speed_limit(self) -> float:
-        return 2.0 if self.kind == "quad" else 0.5
+        return 2.0 if self.kind == Kind.QUAD else 0.5
 
     def _fly(self, target: np.ndarray) -> None:
         if self._action != "fly":
             self._carrot = np.array(self.vehicle.pos_enu_m, float)
-            if self.kind == "quad" and self.vehicle.on_ground:
+            if self.kind == Kind.QUAD and self.vehicle.on_ground:
                 self._carrot[2] = 0.0
         self._action, self._target = "fly", np.asarray(target, float).copy()
 
     def _hold(self, here: np.ndarray) -> None:
         """Hold where it is: hover, stand still, or sit on the floor if it has not taken off."""
-        if self.kind == "rover" or self.vehicle.on_ground:
+        if self.kind == Kind.ROVER or self.vehicle.on_ground:
             self._action = "idle"
             self._target = here.copy()
             return
@@ -895,7 +896,7 @@ class Autopilot:
         r = radius if ok else self._p("NAV_ACC_RAD")
         pos = np.asarray(self.vehicle.pos_enu_m, float)
         flat = np.linalg.norm(pos[:2] - self._target[:2]) <= r
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return bool(flat and not self.vehicle.moving)
         carrot_there = np.allclose(self._carrot, self._target, atol=1e-6)
         return bool(flat and carrot_there and abs(pos[2] - self._target[2]) <= ARRIVE_Z_M)
@@ -903,7 +904,7 @@ class Autopilot:
     def _guide(self, t_s: float) -> None:
         """Turn the action into the vehicle's command for this tick."""
         v = self.vehicle
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             if self.armed and self.mode is Mode.CONSENSUS:
                 return  # the consensus scheme has the wheels
             if self.armed and self._action == "fly":
@@ -947,7 +948,7 @@ class Autopilot:
 
     def _drain_battery(self) -> None:
         v = self.vehicle
-        if self.kind == "quad":
+        if self.kind == Kind.QUAD:
             current = quad_current_a(v.motor_inputs if self.armed else _MOTORS_OFF)
         else:
             current = rover_current_a(v.wheel_abs_mps)
@@ -955,7 +956,7 @@ class Autopilot:
 
     def _after_step(self, t_s: float) -> None:
         """Take-off, touchdown and auto-disarm bookkeeping once the vehicle has moved."""
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             return
         v = self.vehicle
         if not v.on_ground:
@@ -997,7 +998,7 @@ class Autopilot:
     def _return_step(self, t_s: float) -> bool:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""
         here = np.array(self.vehicle.pos_enu_m, float)
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             if self._phase == "climb":
                 self._phase = "return"
                 self._fly(self.home_enu_m)
@@ -1081,14 +1082,14 @@ class Autopilot:
             return
         target, here = sp.position, np.array(self.vehicle.pos_enu_m, float)
         if target is None and sp.velocity is not None:
-            if self.kind == "rover":  # a point a second ahead: rotate-move-stop replans towards it
+            if self.kind == Kind.ROVER:  # a point a second ahead: rotate-move-stop replans towards it
                 target = here + sp.velocity * 1.0
             else:
                 target = self._velocity_target(here, sp.velocity)
         else:
             self._anchor = None
         if target is not None:
-            if self.kind == "rover":
+            if self.kind == Kind.ROVER:
                 target = np.array([target[0], target[1], 0.0])
             self._fly(target)
 
@@ -1153,7 +1154,7 @@ class Autopilot:
                 self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link lost: holding")
                 if self.mode is not Mode.LAND:
                     self._enter(t_s, Mode.HOLD)
-        if (self.failsafe == "gcs link" and self.kind == "quad" and self.mode is Mode.HOLD and self.flying
+        if (self.failsafe == "gcs link" and self.kind == Kind.QUAD and self.mode is Mode.HOLD and self.flying
                 and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
             self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
             self._enter(t_s, Mode.LAND)
@@ -1161,7 +1162,7 @@ class Autopilot:
     def _come_down(self, t_s: float, failsafe: str, what: str) -> None:
         """Enter a failsafe that ends flying: a quadrotor lands, a robot holds."""
         self.failsafe = failsafe
-        quad = self.kind == "quad"
+        quad = self.kind == Kind.QUAD
         self._say(mav.MAV_SEVERITY_CRITICAL, f"{what}: {'landing' if quad else 'holding'}")
         self._enter(t_s, Mode.LAND if quad else Mode.HOLD)
 
@@ -1235,7 +1236,7 @@ class Autopilot:
         if not self.armed or not items:
             return
         self._set_mission_state(mav.MISSION_STATE_ACTIVE)
-        if self.kind == "quad" and not self.flying:
+        if self.kind == Kind.QUAD and not self.flying:
             self._phase = "mission-takeoff"
             alt = self._first_altitude(items)
             here = np.array(self.vehicle.pos_enu_m, float)
@@ -1258,7 +1259,7 @@ class Autopilot:
         frame = item.frame
         if not item.here:
             target[:2] = self.origin.to_arena(item.x / 1e7, item.y / 1e7, self.origin.alt_m)[:2]
-        if self.kind == "quad":
+        if self.kind == Kind.QUAD:
             if frame in RELATIVE_FRAMES:
                 target[2] = item.z + self.home_enu_m[2]
             elif frame in GLOBAL_FRAMES:
@@ -1301,7 +1302,7 @@ class Autopilot:
             elif c == mav.MAV_CMD_NAV_LAND:
                 target = self._item_position(item)
                 here = np.array(self.vehicle.pos_enu_m, float)
-                if self.kind == "rover":
+                if self.kind == Kind.ROVER:
                     self._action = "idle"
                 elif np.linalg.norm(target[:2] - here[:2]) > self._p("NAV_ACC_RAD"):
                     self._phase = "approach"  # fly over the landing point first, as PX4 does
@@ -1342,11 +1343,11 @@ class Autopilot:
         item = items[self.mission_seq]
         c = item.command
         if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self._return_step(t_s) or (self.kind == "rover" and self._phase == "home"):
+            if self._return_step(t_s) or (self.kind == Kind.ROVER and self._phase == "home"):
                 self._reached(t_s, item)
             return
         if c == mav.MAV_CMD_NAV_LAND:
-            if self.kind == "rover":
+            if self.kind == Kind.ROVER:
                 self.disarm(t_s, why="landed")
                 self._reached(t_s, item)
             elif self._phase == "approach" and self._arrived():

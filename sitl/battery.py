@@ -47,6 +47,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from mission.dialect import concord as mavlink
+from mission.vocabulary import Kind
 
 CHARGE_OK = mavlink.MAV_BATTERY_CHARGE_STATE_OK
 CHARGE_LOW = mavlink.MAV_BATTERY_CHARGE_STATE_LOW
@@ -141,9 +142,9 @@ QBOT_PACK = BatteryPack(NIMH, 12, 3000.0, 0.015, 14.0 / 12, 13.2 / 12, 600.0, 2.
 
 def pack_for(kind: str) -> BatteryPack:
     """The pack of a ``kind`` ("quad" or "rover") vehicle: :data:`QBALL_X4_PACK` or :data:`QBOT_PACK`."""
-    if kind not in ("quad", "rover"):
+    if kind not in (Kind.QUAD, Kind.ROVER):
         raise ValueError(f"vehicle kind is 'quad' or 'rover', not {kind!r}")
-    return QBALL_X4_PACK if kind == "quad" else QBOT_PACK
+    return QBALL_X4_PACK if kind == Kind.QUAD else QBOT_PACK
 
 
 # --- the loads -------------------------------------------------------------------------

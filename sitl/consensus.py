@@ -111,6 +111,7 @@ from mission.dialect.consensus import (
 from mission.dwell import neighbour_average
 from mission.event_triggered import EventAgent
 from mission.sampling import first_order_control, first_order_target, second_order_control, second_order_update
+from mission.vocabulary import Kind, Protocol
 from sitl.protocol_schemes import plan_robots, robot_scheme
 
 IDLE = mavlink.CONCORD_STATE_IDLE
@@ -177,7 +178,7 @@ class VehicleConsensus:
     """
 
     def __init__(self, system_id: int, kind: str) -> None:
-        if kind not in ("quad", "rover"):
+        if kind not in (Kind.QUAD, Kind.ROVER):
             raise ValueError("kind is 'quad' or 'rover'")
         if not 1 <= int(system_id) <= 255:
             raise ValueError("system_id must lie in 1..255")
@@ -312,13 +313,13 @@ class VehicleConsensus:
         if self.state != RUNNING or self.setup is None:
             self._hold(t_s, autopilot)
             return
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             self._ensure_scheme(autopilot)
         if self.setup.synchronous:
             self._tick_synchronous(t_s, autopilot)
         else:
             self._tick_event(t_s, autopilot)
-        if self.kind == "quad":
+        if self.kind == Kind.QUAD:
             self._fly(t_s, autopilot)
 
     # --- status -------------------------------------------------------------------------
@@ -348,7 +349,7 @@ class VehicleConsensus:
         if setup.target != self.system_id:
             self.problems["other_system"] += 1
             return
-        own = setup.rotate_speed_mps if self.kind == "rover" else setup.safety_height_m
+        own = setup.rotate_speed_mps if self.kind == Kind.ROVER else setup.safety_height_m
         if not math.isfinite(own):  # v̄ for a robot, the safety height for a quadrotor
             self.problems["bad_setup"] += 1
         elif self.setup is not None and setup.mission_id == self.setup.mission_id and self.state in (RUNNING, PAUSED):
@@ -422,7 +423,7 @@ class VehicleConsensus:
             return
         protocol = self.setup.protocol
         ok = not protocol.startswith("sampled-") or math.isfinite(msg.beta)
-        if protocol == "sampled-second-order":
+        if protocol == Protocol.SAMPLED_SECOND_ORDER:
             ok = ok and all(math.isfinite(v) for v in (msg.alpha, msg.vx, msg.vy))
         if not ok:
             self.problems["bad_field"] += 1
@@ -487,11 +488,11 @@ class VehicleConsensus:
         positions = np.array([rnd.neighbours[j][1] for j in ids]).reshape(-1, 2)
         own = rnd.own
         zero = np.zeros(2)
-        if setup.protocol == "sampled-first-order":
+        if setup.protocol == Protocol.SAMPLED_FIRST_ORDER:
             u = first_order_control(own, positions, weights, rnd.beta)  # (3.2)
             target = first_order_target(own, positions, weights, rnd.beta, period)  # (3.3)
             command, setpoint = target, _Setpoint(start, end_s, own, u, zero)
-        elif setup.protocol == "sampled-second-order":
+        elif setup.protocol == Protocol.SAMPLED_SECOND_ORDER:
             u = second_order_control(own, rnd.own_vel, positions, weights, rnd.alpha, rnd.beta)  # (3.8)
             target, v_next = second_order_update(own, rnd.own_vel, u, period)  # (3.6), (3.9)
             command, setpoint = v_next, _Setpoint(start, end_s, own, rnd.own_vel, u)
@@ -499,7 +500,7 @@ class VehicleConsensus:
             target = neighbour_average(own, positions)  # (5.18), (6.6)
             command, setpoint = target, _Setpoint(start, end_s, target, zero, zero)
         self.k, self.target = rnd.k, np.asarray(target, dtype=float)
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             plan_robots(self._scheme, start, end_s, autopilot.vehicle.pose, command[None, :])
         else:
             self._setpoint = setpoint
@@ -575,7 +576,7 @@ class VehicleConsensus:
         if self._replan:
             self._replan = False
             self.target = position + setup.h_s * self._u
-            if self.kind == "rover":
+            if self.kind == Kind.ROVER:
                 plan_robots(self._scheme, t_s, None, autopilot.vehicle.pose, self._u[None, :])  # Alg. 4.1
             else:
                 zero = np.zeros(2)
@@ -618,7 +619,7 @@ class VehicleConsensus:
 
     def _hold(self, t_s: float, autopilot: Any) -> None:
         """Not executing (or nothing to execute yet): robots stand, quadrotors hover."""
-        if self.kind == "rover":
+        if self.kind == Kind.ROVER:
             autopilot.vehicle.stop()
             return
         if self._hold_xy is None:

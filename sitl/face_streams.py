@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, ned_to_frd, quaternion
 from mission.modes import Mode
+from mission.vocabulary import Kind
 from sitl.autopilot_types import Telemetry
 
 M = mavlink
@@ -129,7 +130,7 @@ class Builders:
 
     def __init__(self, kind: str, sysid: int, origin: GeoOrigin) -> None:
         self.kind, self.sysid, self.origin = kind, sysid, origin
-        self.mav_type = M.MAV_TYPE_QUADROTOR if kind == "quad" else M.MAV_TYPE_GROUND_ROVER
+        self.mav_type = M.MAV_TYPE_QUADROTOR if kind == Kind.QUAD else M.MAV_TYPE_GROUND_ROVER
         self.health = Health()
         self.wall_time = None  #: a callable giving Unix time, for SYSTEM_TIME (set by the face)
         self._snapshot: Telemetry | None = None  #: the telemetry the cache below is for
@@ -359,7 +360,7 @@ class Builders:
 
     def autopilot_version(self, tel: Telemetry, t_s: float):
         """AUTOPILOT_VERSION: capabilities (MISSION_INT, bytewise params, ...), version, uid."""
-        uid = (0xC0C0 << 48) | (1 if self.kind == "quad" else 2) << 8 | self.sysid
+        uid = (0xC0C0 << 48) | (1 if self.kind == Kind.QUAD else 2) << 8 | self.sysid
         return M.MAVLink_autopilot_version_message(
             CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, FLIGHT_CUSTOM_VERSION, [0] * 8, [0] * 8, VENDOR_ID, PRODUCT_ID,
             uid, [0] * 18)

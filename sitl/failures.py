@@ -31,6 +31,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 from mission.dialect import concord as mav
+from mission.vocabulary import Kind
 from sitl.autopilot_types import ACCEPTED, Result, unsupported
 
 POSITION_NOISE_M = 0.02  #: σ of GARBAGE on the position, each axis (40× the lab's OptiTrack)
@@ -69,7 +70,7 @@ class Failures:
     @classmethod
     def none(cls, kind: str) -> Failures:
         """Nothing failed, for a ``kind`` vehicle (four motors or two wheels)."""
-        return cls(motors=(OK,) * (4 if kind == "quad" else 2))
+        return cls(motors=(OK,) * (4 if kind == Kind.QUAD else 2))
 
     def describe(self) -> str:
         """What has failed, for a STATUSTEXT ("none" when nothing has)."""
@@ -96,14 +97,14 @@ class Failures:
         if failure != OK and failure not in _TYPES[unit]:
             return self, unsupported(f"failure {label}: not simulated for this unit")
         if unit == GPS:
-            if failure == GARBAGE and kind == "rover":
+            if failure == GARBAGE and kind == Kind.ROVER:
                 return self, unsupported(f"failure {label}: the robot's position is exact (no sensor model)")
             return replace(self, position=failure), ACCEPTED
         if unit == LINK:
             return replace(self, link=failure), ACCEPTED
         count = len(self.motors)
         if not 0 <= instance <= count:
-            what = "motors 1-4" if kind == "quad" else "wheels 1 (left) and 2 (right)"
+            what = "motors 1-4" if kind == Kind.QUAD else "wheels 1 (left) and 2 (right)"
             return self, unsupported(f"failure {label}: instance {instance}: {what}, or 0 for all")
         motors = tuple(failure if instance in (0, k + 1) else m for k, m in enumerate(self.motors))
         return replace(self, motors=motors), ACCEPTED

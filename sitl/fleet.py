@@ -32,6 +32,7 @@ from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.rounds import Round, Rounds, network_model
 from mission.sampling import second_order_update
+from mission.vocabulary import Controller, Kind, Protocol
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
 from sitl.protocol_schemes import plan_robots, robot_scheme
@@ -56,11 +57,11 @@ class _Fleet:
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
         kinds = [a.kind for a in mission.agents]
-        self.robots = np.array([k == "rover" for k in kinds])
+        self.robots = np.array([k == Kind.ROVER for k in kinds])
         self.quads = ~self.robots
         self.n = len(kinds)
         agents = mission.agents
-        self.pose = np.array([[a.x, a.y, a.heading_rad] for a in agents if a.kind == "rover"]).reshape(-1, 3)
+        self.pose = np.array([[a.x, a.y, a.heading_rad] for a in agents if a.kind == Kind.ROVER]).reshape(-1, 3)
         self.wheels = (np.zeros(len(self.pose)), np.zeros(len(self.pose)))
         self.drive = DiffDrive()
         speed = mission.dwell.rotate_speed_mps if mission.dwell else 0.2
@@ -70,13 +71,13 @@ class _Fleet:
         nq = int(self.quads.sum())
         self.nq = nq
         if nq:
-            quad_agents = [a for a in agents if a.kind == "quad"]
+            quad_agents = [a for a in agents if a.kind == Kind.QUAD]
             self.quad = Quadrotors(
                 nq,
                 pos_enu_m=np.array([[a.x, a.y, 0.0] for a in quad_agents]),
                 yaw_rad=np.array([a.heading_rad for a in quad_agents]),
             )
-            law = "ismc" if mission.protocol == "heterogeneous-ismc" else "lqr"
+            law = Controller.ISMC if mission.protocol == Protocol.HETEROGENEOUS_ISMC else Controller.LQR
             self.flight = FlightController(nq, law)
             self.sensors = Sensors(nq, LAB_NOISE, seed=mission.seed)
             self.quad_sp = np.array([[a.x, a.y, safety_height_m(mission.protocol)] for a in quad_agents])

@@ -31,6 +31,7 @@ import numba
 import numpy as np
 
 from mission.linear_agents import G_MPS2, QballX4, lqr_gain, quad_axis
+from mission.vocabulary import Controller
 from sitl.quadrotor import (
     DUTY_MIN,
     INPUT_MAX,
@@ -365,9 +366,9 @@ class FlightController:
     fleet, fresh objects after every update.
     """
 
-    def __init__(self, n: int = 1, law: str = "lqr", params: QballX4 = QballX4(),
+    def __init__(self, n: int = 1, law: Controller = Controller.LQR, params: QballX4 = QballX4(),
                  rho: float = ISMC_RHO, delta: float = ISMC_DELTA, tuning: Tuning = Tuning()) -> None:
-        if law not in ("lqr", "ismc"):
+        if law not in tuple(Controller):
             raise ValueError("law is 'lqr' or 'ismc'")
         self.n, self.law, self.params, self.rho, self.delta = n, law, params, rho, delta
         self.ops = ops_for(n)
@@ -401,7 +402,7 @@ class FlightController:
             c[_INNER_X:_INNER_Y], c[_INNER_Y:_P_PER_ACCEL] = gx.inner, gy.inner
             c[_P_PER_ACCEL:_OMEGA] = self.params.iyy_kgm2 / two_kml, self.params.ixx_kgm2 / two_kml
             c[_OMEGA], c[_RHO], c[_DELTA] = self.params.actuator_bandwidth_rps, self.rho, self.delta
-            c[_ISMC] = 1.0 if self.law == "ismc" else 0.0
+            c[_ISMC] = 1.0 if self.law == Controller.ISMC else 0.0
             self._key, self._c = key, c
         return self._c
 

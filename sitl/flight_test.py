@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from mission.linear_agents import QballX4
+from mission.vocabulary import Controller
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, SensorNoise, Sensors
 
@@ -34,7 +35,8 @@ THESIS_TABLE_6_1 = {
     "c": (0.3071, 0.2165, 0.0090, 0.0054),
     "d": (0.1666, 0.1125, 0.0047, 0.0040),
 }
-CASES = {"a": ("lqr", 0.0), "b": ("ismc", 0.0), "c": ("lqr", PAYLOAD_KG), "d": ("ismc", PAYLOAD_KG)}
+CASES = {"a": (Controller.LQR, 0.0), "b": (Controller.ISMC, 0.0), "c": (Controller.LQR, PAYLOAD_KG),
+         "d": (Controller.ISMC, PAYLOAD_KG)}
 
 
 def simulate(
@@ -80,7 +82,7 @@ def simulate(
 
 
 def run_flight_test(
-    controller: str = "lqr",
+    controller: Controller = Controller.LQR,
     payload_kg: float = 0.0,
     payload_offset_m: tuple[float, float, float] = PAYLOAD_OFFSET_M,
     seed: int = 0,

@@ -47,12 +47,13 @@ def preload() -> None:
     """Import what a vehicle of either kind imports, and run a quadrotor's kernels once,
     so that numba's compiled code is loaded here and shared by every child."""
     import sitl.process  # noqa: F401  (the vehicle's main)
+    from mission.vocabulary import Kind
     from sitl.autopilot import Autopilot
     from sitl.consensus import install
     from sitl.face import Face
     from sitl.link import MemoryLink
 
-    for kind in ("quad", "rover"):
+    for kind in Kind:
         autopilot = Autopilot(kind)
         install(autopilot, 1)
         face = Face(autopilot, 1, [MemoryLink("GCS", lambda data: None)])

@@ -33,6 +33,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 from mission.dialect import concord as mavlink
+from mission.vocabulary import Kind
 from sitl.arguments import Arg, Rules
 
 MISSION, FENCE, RALLY = mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY
@@ -186,7 +187,7 @@ def _check_item(it: MissionItem, kind: str) -> tuple[int, str] | None:
                                      (it.y, 180e7, "longitude", M.MAV_MISSION_INVALID_PARAM6_Y)):
             if not (math.isfinite(v) and abs(v) <= limit):
                 return code, f"{what} {v * 1e-7:g} is not a valid coordinate"
-    if kind == "quad" and cmd in _ALTITUDE:
+    if kind == Kind.QUAD and cmd in _ALTITUDE:
         if (problem := Arg("altitude").problem(it.z)) is not None:
             return M.MAV_MISSION_INVALID_PARAM7, problem
         if it.relative_alt and (it.z < 0 or (cmd == TAKEOFF and it.z <= 0)):
@@ -255,7 +256,7 @@ def check_items(items: Sequence[MissionItem], kind: str, mission_type: int = MIS
     Otherwise one line saying which item and why, as a :class:`Rejection` (a str) whose
     ``result`` is the MAV_MISSION_RESULT for MISSION_ACK.
     """
-    if kind not in ("quad", "rover"):
+    if kind not in (Kind.QUAD, Kind.ROVER):
         raise ValueError(f"vehicle kind is 'quad' or 'rover', not {kind!r}")
     if mission_type not in TYPES:
         return Rejection(f"mission type {mission_type} cannot be stored", mavlink.MAV_MISSION_UNSUPPORTED)

@@ -65,10 +65,11 @@ from mission.modes import Mode
 from mission.ports import LinkError, parse_link_url
 from mission.vehicle_args import ask_for_death_signal, parse_param
 from mission.vehicle_args import read_signing_key as _read_signing_key
+from mission.vocabulary import Controller, Kind
 from sitl.link import UdpLink
 
-KINDS = ("quad", "rover")
-CONTROLLERS = ("ismc", "lqr")
+KINDS = tuple(Kind)
+CONTROLLERS = tuple(Controller)
 MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
 RX_BURST = 64  #: datagrams read per link per pass at most
 RX_MIN = 8  #: datagrams read per link per pass even when a step is due
@@ -206,7 +207,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
     parser.add_argument("--start", type=_start, default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
                         help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default="ismc",
+    parser.add_argument("--controller", choices=CONTROLLERS, default=Controller.ISMC,
                         help="quadrotor attitude law at boot (default ismc)")
     parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
     parser.add_argument("--signing-key", metavar="FILE",

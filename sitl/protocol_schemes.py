@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mission.vocabulary import Protocol
 from sitl.robot import (
     FirstOrderRotateRun,
     LqrRotateRun,
@@ -38,15 +39,15 @@ COMPENSATION_ALPHA = 1.0
 
 def robot_scheme(protocol: str, n_robots: int, config: RotateRunConfig) -> RotateRun:
     """The Rotate&Run scheme that executes ``protocol`` (a mission file's name) on ``n_robots``."""
-    if protocol == "sampled-first-order":
+    if protocol == Protocol.SAMPLED_FIRST_ORDER:
         return FirstOrderRotateRun(n_robots, config)
-    if protocol == "sampled-second-order":
+    if protocol == Protocol.SAMPLED_SECOND_ORDER:
         return SecondOrderRotateRun(n_robots, config)
-    if protocol == "event-triggered":
+    if protocol == Protocol.EVENT_TRIGGERED:
         return RotateCompensateRun(n_robots, COMPENSATION_ALPHA, config)
-    if protocol == "heterogeneous-lqr":
+    if protocol == Protocol.HETEROGENEOUS_LQR:
         return LqrRotateRun(n_robots, config)
-    if protocol == "heterogeneous-ismc":
+    if protocol == Protocol.HETEROGENEOUS_ISMC:
         return RotateMoveStop(n_robots, config)
     raise ValueError(f"no robot scheme for protocol {protocol!r}")
 

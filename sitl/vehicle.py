@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from mission.actuators import PWM_PERIOD_US, wheel_speed_to_pwm_us
+from mission.vocabulary import Controller, Kind
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
 ROVER_DT_S = 0.02
@@ -33,10 +34,10 @@ class QuadVehicle:
     physics up to the next one. Positions are the measured frame centre (ENU, m).
     """
 
-    kind = "quad"
+    kind = Kind.QUAD
     dt_s = QUAD_DT_S
 
-    def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: str = "ismc",
+    def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
                  tuning=None, seed: int = 0) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
@@ -174,7 +175,7 @@ class RoverVehicle:
     arc of one tick.
     """
 
-    kind = "rover"
+    kind = Kind.ROVER
     dt_s = ROVER_DT_S
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0,

@@ -22,7 +22,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gcs.coordinator import FINAL_STATES, ConditionsFailed, Coordinator, CoordinatorError, Timeouts
+from gcs.coordinator import ConditionsFailed, Coordinator, CoordinatorError, Timeouts
 from gcs.fleet_model import FleetModel
 from mission.criteria import safety_height_m
 from mission.dialect import concord as M
@@ -179,7 +179,7 @@ class World:
 
     def run_until_state(self, state: str, limit_s: float) -> None:
         """Run until the coordinator is in ``state`` (fail after ``limit_s``)."""
-        self.run(limit_s, until=lambda: self.coordinator.state in (state, *FINAL_STATES))
+        self.run(limit_s, until=lambda: self.coordinator.state == state or self.coordinator.state.final)
         assert self.coordinator.state == state, (self.coordinator.state, self.coordinator.error, self.log())
 
     def log(self) -> list[str]:

@@ -19,6 +19,7 @@ from gcs.app.snapshot import FleetSnapshot
 from gcs.app.widgets import (
     ArenaMap, EventLog, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
 )
+from mission.vocabulary import MissionState
 
 REFRESH_HZ = 8.0  #: snapshots read per second
 HIDDEN_REFRESH_S = 1.0  #: the views not shown get a new snapshot this often (the shown one every refresh)
@@ -193,7 +194,7 @@ class ConcordApp(App):
 
     def action_pause_resume(self) -> None:
         """Pause a running mission, resume a paused one."""
-        self._call("resume" if self.snapshot.mission.state == "paused" else "pause")
+        self._call("resume" if self.snapshot.mission.state == MissionState.PAUSED else "pause")
 
     def action_abort(self) -> None:
         """Abort the mission."""

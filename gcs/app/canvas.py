@@ -18,13 +18,14 @@ from dataclasses import dataclass
 from rich.text import Text
 
 from gcs.app.snapshot import ROBOT_DIAMETER_M, FleetSnapshot, VehicleRow
+from mission.vocabulary import Kind
 
 CELL_ASPECT = 2.0  #: a cell's height over its width
 MARGIN_M = 0.3  #: space around what is drawn when the map fits itself to the fleet
 #: heading glyphs, anticlockwise from +x (East) in steps of 45°
 ARROWS = "→↗↑↖←↙↓↘"
 STYLES = {
-    "rover": "bold cyan", "quad": "bold magenta", None: "bold white", "lost": "bold red",
+    Kind.ROVER: "bold cyan", Kind.QUAD: "bold magenta", None: "bold white", "lost": "bold red",
     "edge": "yellow", "trail": "dim", "target": "bold green", "disc": "cyan", "axis": "dim",
 }
 

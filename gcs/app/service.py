@@ -27,6 +27,8 @@ from gcs.app.snapshot import (
     ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
 )
 from mission.modes import Mode
+from mission.vocabulary import Kind, MissionState
+from mission.vocabulary import Protocol as ConsensusProtocol  # typing.Protocol is the other one here
 
 #: the actions a service takes, by the name the app calls them with
 ACTIONS = ("start", "pause", "resume", "abort", "arm", "disarm", "land", "takeoff", "rtl", "set_mode",
@@ -132,21 +134,21 @@ def demo_snapshot() -> FleetSnapshot:
         4: tuple((1.2 - 0.08 * n, 1.2 - 0.08 * n) for n in range(10)),
     }
     vehicles = (
-        VehicleRow(1, "rover", "Offboard", True, 87.0, 12.1, (-0.6, -0.46, 0.0), 0.5, 0.21, 0.0, 48.0,
+        VehicleRow(1, Kind.ROVER, "Offboard", True, 87.0, 12.1, (-0.6, -0.46, 0.0), 0.5, 0.21, 0.0, 48.0,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
                    trail_xy_m=trails[1], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, 0.5),
                    vel_enu_mps=(0.104, 0.058, 0.0), texts=("INFO armed", "INFO offboard control on"),
                    in_air=False, **_received(_ROVER_PARAMS, len(_ROVER_PARAMS))),
-        VehicleRow(2, "rover", "Offboard", True, 81.0, 11.9, (0.6, -0.48, 0.0), 2.6, 0.35, 1.2, 47.5,
+        VehicleRow(2, Kind.ROVER, "Offboard", True, 81.0, 11.9, (0.6, -0.48, 0.0), 2.6, 0.35, 1.2, 47.5,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
                    trail_xy_m=trails[2], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, 2.6),
                    vel_enu_mps=(-0.128, 0.077, 0.0), texts=("INFO armed",), in_air=False,
                    **_received(_ROVER_PARAMS, 4)),
-        VehicleRow(3, "rover", "Offboard", True, 90.0, 12.2, (0.2, 0.7, 0.0), -1.57, 0.12, 0.0, 49.0,
+        VehicleRow(3, Kind.ROVER, "Offboard", True, 90.0, 12.2, (0.2, 0.7, 0.0), -1.57, 0.12, 0.0, 49.0,
                    consensus_state="RUNNING", consensus_k=12, target_xy_m=(0.1, 0.0),
                    trail_xy_m=trails[3], diameter_m=ROBOT_DIAMETER_M, attitude_rad=(0.0, 0.0, -1.57),
                    vel_enu_mps=(0.0, -0.1, 0.0), in_air=False),
-        VehicleRow(4, "quad", "Offboard", True, 64.0, 11.4, (0.48, 0.48, 0.3), -2.36, 3.9, 4.0, 0.0,
+        VehicleRow(4, Kind.QUAD, "Offboard", True, 64.0, 11.4, (0.48, 0.48, 0.3), -2.36, 3.9, 4.0, 0.0,
                    lost=True, consensus_state="RUNNING", consensus_k=11, target_xy_m=(0.1, 0.0),
                    trail_xy_m=trails[4], attitude_rad=(0.035, -0.026, -2.36), vel_enu_mps=(-0.06, -0.06, 0.0),
                    texts=("INFO takeoff complete", "WARNING low battery: 11.4 V",
@@ -159,7 +161,7 @@ def demo_snapshot() -> FleetSnapshot:
         ConditionRow("Lemma 6.3 (6.20)", "sliding gain above the disturbance", False, "k_s = 0.20 < 0.25"),
     )
     mission = MissionSnapshot(
-        name="ch6-ismc", protocol="heterogeneous-ismc", state="running", synchronous=True,
+        name="ch6-ismc", protocol=ConsensusProtocol.HETEROGENEOUS_ISMC, state=MissionState.RUNNING, synchronous=True,
         mission_s=61.5, duration_s=120.0, k=12, t_k=60.0, next_sample_s=3.5, graph_index=2, graph_count=4,
         edges=((1, 2), (2, 3), (3, 1), (1, 4)), conditions=conditions, disagreement_m=1.27,
         disagreement_history=(3.4, 3.1, 2.8, 2.4, 2.1, 1.9, 1.7, 1.5, 1.4, 1.27),
@@ -197,7 +199,7 @@ def demo_series(snapshot: FleetSnapshot, max_points: int = 200) -> tuple[SeriesD
         decay = [math.exp((end - s) / DEMO_TAU_S) for s in t]
         speed = [math.hypot(px - cx, py - cy) / DEMO_TAU_S * d for d in decay]
         turn = [0.01 * math.sin(0.4 * s + v.sysid) for s in t]
-        rover, quad = v.kind == "rover", v.kind == "quad"
+        rover, quad = v.kind == Kind.ROVER, v.kind == Kind.QUAD
         out.append(SeriesData(
             v.sysid, v.kind, t,
             x_m=tuple(cx + (px - cx) * d for d in decay), y_m=tuple(cy + (py - cy) * d for d in decay),
@@ -254,22 +256,22 @@ class FakeService:
         failing = [c.source for c in m.conditions if not c.holds]
         if failing and not (override or m.override_used):
             raise ServiceError(refused_start_message(failing))
-        self._mission(state="running", override_used=m.override_used or bool(failing))
+        self._mission(state=MissionState.RUNNING, override_used=m.override_used or bool(failing))
 
     def pause(self) -> None:
         """Record it; the mission is paused."""
         self._act("pause")
-        self._mission(state="paused")
+        self._mission(state=MissionState.PAUSED)
 
     def resume(self) -> None:
         """Record it; the mission runs."""
         self._act("resume")
-        self._mission(state="running")
+        self._mission(state=MissionState.RUNNING)
 
     def abort(self) -> None:
         """Record it; the mission is aborted."""
         self._act("abort")
-        self._mission(state="aborted")
+        self._mission(state=MissionState.ABORTED)
 
     def arm(self, sysid: int) -> None:
         """Record it."""

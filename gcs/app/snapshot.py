@@ -14,6 +14,8 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from mission.vocabulary import Kind, MissionState, Protocol
+
 ROBOT_DIAMETER_M = 0.34  #: a Qbot's footprint (Section 3.5.1), drawn to scale on the map
 
 
@@ -22,7 +24,7 @@ class VehicleRow:
     """One vehicle: what the fleet model and the link know of it."""
 
     sysid: int
-    kind: str | None = None  #: "rover", "quad" or None (not heard yet)
+    kind: Kind | None = None  #: None: not heard yet
     mode: str = "-"  #: the PX4 mode's label
     armed: bool = False
     battery_pct: float = math.nan  #: remaining charge, %
@@ -135,8 +137,8 @@ class MissionSnapshot:
     """The coordinator: the mission, where the protocol is, and how far the fleet agrees."""
 
     name: str = ""
-    protocol: str = ""
-    state: str = "idle"  #: idle, preparing, ready, starting, running, paused, done, expired, failed, aborted
+    protocol: Protocol | str = ""  #: "" while no mission is loaded
+    state: MissionState = MissionState.IDLE
     synchronous: bool = True
     mission_s: float | None = None  #: mission time, None before the start
     duration_s: float | None = None

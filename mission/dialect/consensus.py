@@ -24,6 +24,7 @@ from typing import Any
 
 from mission.dialect import concord as M
 from mission.dialect.protocols import MISSION_END, PROTOCOL_IDS, PROTOCOL_NAMES, SYNCHRONOUS
+from mission.vocabulary import Protocol
 
 AUTOPILOT_COMPONENT = M.MAV_COMP_ID_AUTOPILOT1  #: the component a setup, a round or a forward is for
 MIN_PERIOD_S = 0.01  #: shortest h or dwell a setup may carry, s
@@ -119,7 +120,7 @@ class MissionSetup:
         if name is None:
             raise ConsensusMessageError("unknown_protocol", f"protocol = {protocol} is not a CONCORD_PROTOCOL")
         bad = "bad_setup"
-        event = name == "event-triggered"
+        event = name == Protocol.EVENT_TRIGGERED
         return cls(
             target, _int("mission_id", msg.mission_id, 1, 0xFFFFFFFF, bad), name,
             _int("agent_count", msg.agent_count, 1, 255, bad),

@@ -22,18 +22,16 @@ Both the ground station (the coordinator of :mod:`gcs`) and the vehicle
 from __future__ import annotations
 
 from mission.dialect import concord
-from mission.missionfile import PROTOCOLS
+from mission.vocabulary import Protocol
 
 #: ``CONCORD_MISSION_SETUP.protocol`` of an end-of-mission message (no protocol).
 MISSION_END = 0
 
 #: The mission file's protocol name → its ``CONCORD_PROTOCOL`` value.
-PROTOCOL_IDS: dict[str, int] = {
-    name: getattr(concord, "CONCORD_PROTOCOL_" + name.upper().replace("-", "_")) for name in PROTOCOLS
-}
+PROTOCOL_IDS: dict[Protocol, int] = {p: getattr(concord, "CONCORD_PROTOCOL_" + p.name) for p in Protocol}
 
 #: ``CONCORD_PROTOCOL`` value → the mission file's protocol name.
-PROTOCOL_NAMES: dict[int, str] = {number: name for name, number in PROTOCOL_IDS.items()}
+PROTOCOL_NAMES: dict[int, Protocol] = {number: name for name, number in PROTOCOL_IDS.items()}
 
 #: The protocols whose sampling clock the coordinator owns (Ch. 3, 5, 6).
-SYNCHRONOUS = frozenset(name for name in PROTOCOLS if name != "event-triggered")
+SYNCHRONOUS = frozenset(p for p in Protocol if p.synchronous)

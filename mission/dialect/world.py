@@ -18,12 +18,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from mission.dialect import concord as M
+from mission.vocabulary import Kind
 
 ROVER = M.CONCORD_ROLE_ROVER
 QUAD = M.CONCORD_ROLE_QUAD
 GROUND_STATION = M.CONCORD_ROLE_GROUND_STATION
-ROLES = {ROVER: "rover", QUAD: "quad", GROUND_STATION: "ground station"}
-ROLE_OF_KIND = {"rover": ROVER, "quad": QUAD}
+ROLES = {ROVER: "rover", QUAD: "quad", GROUND_STATION: "ground station"}  #: as the world's log names them
+ROLE_OF_KIND = {Kind.ROVER: ROVER, Kind.QUAD: QUAD}
 WORLD_SYSTEM_ID = 255  #: the world's frames: system 255 ...
 WORLD_COMPONENT_ID = M.MAV_COMP_ID_SYSTEM_CONTROL  #: ... component 250
 MAX_TIME_US = 10**13  #: about 116 days of simulated time: anything later is a bad field

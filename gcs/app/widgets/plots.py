@@ -17,6 +17,7 @@ from gcs.app.canvas import TRACE_STYLES, Trace, draw_chart
 from gcs.app.snapshot import SeriesData
 from gcs.app.widgets.vehicle import STEP_BINDINGS
 from mission.actuators import pwm_us_to_duty_pct
+from mission.vocabulary import Kind
 
 CHART_MIN_ROWS = 6  #: a chart's height at least (title, 4 rows of dots, the time axis)
 #: the charts, in order: key, title (with the unit)
@@ -36,10 +37,10 @@ def chart_traces(series: Sequence[SeriesData], sysid: int | None) -> dict[str, t
         "y": tuple(Trace(str(s.sysid), _style(n), s.t_s, s.y_m) for n, s in enumerate(series)),
     }
     s = next((s for s in series if s.sysid == sysid), None)
-    if s is not None and s.kind == "rover":
+    if s is not None and s.kind == Kind.ROVER:
         traces["wheels"] = (Trace("left", _style(0), s.t_s, s.wheel_left_mps),
                             Trace("right", _style(1), s.t_s, s.wheel_right_mps))
-    if s is not None and s.kind == "quad":
+    if s is not None and s.kind == Kind.QUAD:
         traces["attitude"] = (Trace("roll", _style(0), s.t_s, tuple(map(math.degrees, s.roll_rad))),
                               Trace("pitch", _style(1), s.t_s, tuple(map(math.degrees, s.pitch_rad))))
         traces["duty"] = tuple(Trace(f"m{n + 1}", _style(n), s.t_s, tuple(pwm_us_to_duty_pct(pwm).tolist()))
