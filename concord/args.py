@@ -1,5 +1,5 @@
-"""Argument parsing the ``concord`` sub-commands share: one-line errors and the value
-types of their common flags."""
+"""Argument parsing the ``concord`` sub-commands share: one-line errors
+(:class:`mission.command_line.OneLineParser`) and the value types of their common flags."""
 
 from __future__ import annotations
 
@@ -11,22 +11,6 @@ from typing import TextIO
 
 from gcs.launcher import FREE
 from mission.vehicle_args import parse_pace
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr (``PROG: error: ...``), exit 2."""
-
-    def error(self, message: str) -> None:
-        """Print ``message`` as one line and exit 2."""
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-    def parse_known_args(self, args=None, namespace=None):
-        """As argparse's, but an unrecognised argument is an error here (one line), not
-        left for the top-level parser to report with its usage."""
-        namespace, extras = super().parse_known_args(args, namespace)
-        if extras:
-            self.error(f"unrecognized arguments: {' '.join(extras)}")
-        return namespace, extras
 
 
 def fail(prog: str, message: str, code: int = 2) -> int:

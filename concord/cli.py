@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from concord.args import OneLineParser
+from mission.command_line import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
 from mission.vocabulary import Controller, Kind
 

@@ -23,7 +23,6 @@ mission alone. Only the vehicles' GCS links carry traffic: no client listens on 
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from typing import Any
@@ -79,7 +78,7 @@ class FleetInOneProcess:
         from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, WorldCodec
         from mission.lockstep import Lockstep
         from sitl.link import MemoryLink
-        from sitl.process import Vehicle, add_arguments
+        from sitl.process import Vehicle
         from sitl.robot import separate
 
         self.mission = mission
@@ -96,7 +95,6 @@ class FleetInOneProcess:
                                        mission_id=mission_id)
         self.station = Station(link, self.model, self.coordinator, mission=mission)
         self.participant = LockstepStation(None, self.station, time.monotonic, send=self._to_world)
-        parser = add_arguments(argparse.ArgumentParser(prog="concord sitl"))
         self.members: dict[int, _Member] = {}
         self._by_address: dict[tuple[str, int], _Member] = {}
         for v in spec.vehicles:
@@ -106,7 +104,7 @@ class FleetInOneProcess:
                 self.participant.take_datagram(address, data)
 
             links = ([MemoryLink("GCS", to_station)], MemoryLink("world", self._to_world))
-            member = _Member(Vehicle(parser.parse_args(v.argv()), links=links))
+            member = _Member(Vehicle(v, links=links))
             member.vehicle.face.warm_up()
             self.members[v.sysid] = self._by_address[address] = member
         self.real_time_factor: float | None = None  #: simulated seconds per wall second while the mission ran

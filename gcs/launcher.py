@@ -39,7 +39,6 @@ Example::
 
 from __future__ import annotations
 
-import argparse
 import atexit
 import itertools
 import json
@@ -58,13 +57,13 @@ import weakref
 from collections import deque
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from concurrent.futures import Future
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from queue import SimpleQueue
 from typing import TYPE_CHECKING, Literal, Union
 
 from mission import ports
-from mission.vehicle_args import PARENT_PID_ENV, parse_number
+from mission.vehicle_args import PARENT_PID_ENV, VehicleArgs, format_number
 from mission.vocabulary import Controller, Kind, Protocol
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
@@ -137,16 +136,6 @@ def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
     raise ValueError(f"style must be 'mavsdk' or 'mavutil', got {style!r}")
 
 
-def _format_number(value: float) -> str:
-    """A number as the command line carries it: ints without a point, floats exactly
-    (:func:`mission.vehicle_args.parse_number` reads it back)."""
-    if isinstance(value, bool):
-        raise TypeError(f"expected a number, got {value!r}")
-    if isinstance(value, int) or (isinstance(value, float) and value.is_integer() and abs(value) < 1e15):
-        return str(int(value))
-    return repr(float(value))
-
-
 _free_port_counter = itertools.count()
 
 
@@ -207,136 +196,9 @@ def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> t
     return ports.gcs_url(port=gcs), [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
 
 
-@dataclass(frozen=True)
-class VehicleSpec:
-    """One vehicle process of a fleet plan: everything its command line says.
-
-    ``x_m``, ``y_m`` and ``heading_rad`` are the start pose in the arena frame (ENU,
-    heading anticlockwise from +x); ``gcs_url`` and ``api_url`` are the vehicle's side of
-    its two links (``udpout:HOST:PORT``: the vehicle sends there, a client listens);
-    ``api_url`` defaults to :func:`mission.ports.api_url` of the instance. ``params`` are
-    parameter overrides (``--param NAME=VALUE``); ``controller`` ``None`` leaves the
-    vehicle's default; ``home`` is the arena origin as (lat°, lon°, alt m AMSL) or
-    ``None`` for the vehicle's default.
-    """
-
-    kind: str
-    instance: int
-    sysid: int
-    x_m: float = 0.0
-    y_m: float = 0.0
-    heading_rad: float = 0.0
-    controller: str | None = None
-    gcs_url: str = ports.gcs_url()
-    api_url: str = ""
-    speedup: float = 1.0
-    home: tuple[float, float, float] | None = None
-    params: Mapping[str, float] = field(default_factory=dict)
-    state_dir: str | None = None
-    signing_key: str | None = None
-    world_url: str | None = None  #: ``udpout:HOST:PORT`` of the world it runs in lockstep with (None: free-running)
-
-    def __post_init__(self) -> None:
-        if not self.api_url:
-            object.__setattr__(self, "api_url", ports.api_url(self.instance))
-        object.__setattr__(self, "params", dict(self.params))
-
-    @property
-    def api_port(self) -> int:
-        """UDP port of the API link."""
-        return ports.parse_link_url(self.api_url)[2]
-
-    @property
-    def gcs_port(self) -> int:
-        """UDP port of the GCS link."""
-        return ports.parse_link_url(self.gcs_url)[2]
-
-    def argv(self) -> list[str]:
-        """The arguments after ``concord sitl``: kind first, then every option as
-        ``--name=value`` (so a negative start or latitude is not read as an option)."""
-        heading_deg = math.degrees(self.heading_rad)
-        args = [
-            self.kind,
-            f"--instance={self.instance}",
-            f"--sysid={self.sysid}",
-            f"--gcs-url={self.gcs_url}",
-            f"--api-url={self.api_url}",
-            f"--speedup={_format_number(self.speedup)}",
-            f"--start={_format_number(self.x_m)},{_format_number(self.y_m)},{_format_number(heading_deg)}",
-        ]
-        if self.home is not None:
-            args.append("--home=" + ",".join(_format_number(v) for v in self.home))
-        if self.controller is not None:
-            args.append(f"--controller={self.controller}")
-        if self.state_dir is not None:
-            args.append(f"--state-dir={self.state_dir}")
-        if self.signing_key is not None:
-            args.append(f"--signing-key={self.signing_key}")
-        for name, value in self.params.items():
-            args.append(f"--param={name}={_format_number(value)}")
-        if self.world_url is not None:
-            args.append(f"--world={self.world_url}")
-        return args
-
-    @classmethod
-    def from_argv(cls, argv: Sequence[str]) -> VehicleSpec:
-        """Read back what :meth:`argv` wrote (any ``concord sitl`` argument list)."""
-        try:
-            ns = _ARGV_PARSER.parse_args(list(argv))
-            start = [float(v) for v in ns.start.split(",")] if ns.start else [0.0, 0.0]
-            if len(start) not in (2, 3):
-                raise ValueError(f"--start: expected X,Y[,HEADING_DEG], got {ns.start!r}")
-            home = tuple(float(v) for v in ns.home.split(",")) if ns.home else None
-            if home is not None and len(home) != 3:
-                raise ValueError(f"--home: expected LAT,LON,ALT, got {ns.home!r}")
-            params = {}
-            for item in ns.param:
-                name, sep, value = item.partition("=")
-                if not sep:
-                    raise ValueError(f"--param: expected NAME=VALUE, got {item!r}")
-                params[name] = parse_number(value)
-        except (argparse.ArgumentError, ValueError) as error:
-            raise FleetError(f"not a concord sitl command line: {error}") from None
-        instance = ns.instance
-        return cls(
-            kind=ns.kind,
-            instance=instance,
-            sysid=ns.sysid if ns.sysid is not None else ports.default_sysid(instance),
-            x_m=start[0],
-            y_m=start[1],
-            heading_rad=math.radians(start[2]) if len(start) == 3 else 0.0,
-            controller=ns.controller,
-            gcs_url=ns.gcs_url,
-            api_url=ns.api_url or ports.api_url(instance),
-            speedup=ns.speedup,
-            home=home,
-            params=params,
-            state_dir=ns.state_dir,
-            signing_key=ns.signing_key,
-            world_url=ns.world,
-        )
-
-
-def _argv_parser() -> argparse.ArgumentParser:
-    """A parser for ``concord sitl``'s arguments, for :meth:`VehicleSpec.from_argv`."""
-    p = argparse.ArgumentParser(prog="concord sitl", add_help=False, exit_on_error=False)
-    p.add_argument("kind", choices=KINDS)
-    p.add_argument("--instance", type=int, default=0)
-    p.add_argument("--sysid", type=int)
-    p.add_argument("--gcs-url", default=ports.gcs_url())
-    p.add_argument("--api-url")
-    p.add_argument("--speedup", type=float, default=1.0)
-    p.add_argument("--home")
-    p.add_argument("--start")
-    p.add_argument("--controller", choices=CONTROLLERS)
-    p.add_argument("--state-dir")
-    p.add_argument("--signing-key")
-    p.add_argument("--param", action="append", default=[])
-    p.add_argument("--world")
-    return p
-
-
-_ARGV_PARSER = _argv_parser()
+#: One vehicle process of a fleet plan: everything its command line says
+#: (:class:`mission.vehicle_args.VehicleArgs`, the one type both ends use).
+VehicleSpec = VehicleArgs
 
 
 def plan_problems(vehicles: Sequence[VehicleSpec]) -> list[str]:
@@ -421,11 +283,11 @@ class WorldSpec:
 
     def argv(self) -> list[str]:
         """The arguments after ``concord world``."""
-        pace = "max" if self.speedup is None else _format_number(self.speedup)
+        pace = "max" if self.speedup is None else format_number(self.speedup)
         args = [f"--listen={self.listen_url}", f"--speedup={pace}", f"--participants={self.participants}",
                 "--progress=0"]
         if self.timeout_s is not None:
-            args.append(f"--timeout={_format_number(self.timeout_s)}")
+            args.append(f"--timeout={format_number(self.timeout_s)}")
         return args
 
 

@@ -1,14 +1,23 @@
-"""Values both ends write for a vehicle process: ``--param NAME=VALUE`` (the launcher
-builds it, the vehicle reads it), the signing-key file (the vehicle and the ground
-station read the same one) and the launcher's pid in the environment."""
+"""A vehicle process's command line, one definition for both ends: ``concord sitl``
+parses it (:func:`add_vehicle_arguments`) and a launcher writes it
+(:meth:`VehicleArgs.argv`); :class:`VehicleArgs` is what it says, typed. Also the
+values both ends read alike (``--param NAME=VALUE``, the signing-key file, a pace) and
+the launcher's pid in the environment (:func:`ask_for_death_signal`)."""
 
 from __future__ import annotations
 
+import argparse
 import math
 import os
 import signal
 import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
+
+from mission import ports
+from mission.ports import LinkError, parse_link_url
+from mission.vocabulary import Controller, Kind
 
 PARAM_NAME_LENGTH = 16  #: MAVLink's param_id
 #: The environment variable a launcher sets to its pid for the processes it starts (see
@@ -107,3 +116,245 @@ def process_ended(pid: int) -> bool:
     except (OSError, IndexError):
         return True
     return state in ("Z", "X")
+
+
+# --- the command line ------------------------------------------------------------------
+
+
+def format_number(value: float) -> str:
+    """A number as a command line carries it: ints without a point, floats exactly
+    (:func:`parse_number` reads it back)."""
+    if isinstance(value, bool):
+        raise TypeError(f"expected a number, got {value!r}")
+    if isinstance(value, int) or (isinstance(value, float) and value.is_integer() and abs(value) < 1e15):
+        return str(int(value))
+    return repr(float(value))
+
+
+def _type(parse):
+    """An argparse type from a function that raises ValueError with one readable line."""
+
+    def convert(text: str):
+        try:
+            return parse(text)
+        except ValueError as error:
+            raise argparse.ArgumentTypeError(str(error)) from None
+
+    convert.__name__ = parse.__name__.strip("_")  # argparse names it in its "invalid ..." message
+    return convert
+
+
+def _member(enum):
+    """An argparse type that reads a word as ``enum``'s member, leaving any other word as
+    it is for ``choices`` to refuse (with the words listed as they are typed)."""
+
+    def convert(text: str):
+        try:
+            return enum(text)
+        except ValueError:
+            return text
+
+    convert.__name__ = enum.__name__
+    return convert
+
+
+def _numbers(text: str, sizes: tuple[int, ...], what: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) not in sizes or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"expected {what}, got {text!r}")
+    return values
+
+
+def _instance(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    most = 65535 - ports.api_port(0) - 1  # its default API port must be a UDP port
+    if not 0 <= n <= most:
+        raise ValueError(f"expected an instance number from 0 to {most}, got {text!r}")
+    return n
+
+
+def _sysid(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise ValueError(f"expected a system id, got {text!r}") from None
+    problem = ports.sysid_problem(n)
+    if problem is not None:
+        raise ValueError(problem)
+    return n
+
+
+def _url(text: str) -> str:
+    parse_link_url(text)
+    return text
+
+
+def _world_url(text: str) -> str:
+    mode, _, _ = parse_link_url(text)
+    if mode != "udpout":
+        raise LinkError(f"the vehicle sends to its world: expected udpout:HOST:PORT, got {text!r}")
+    return text
+
+
+def _speedup(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not 0 < x <= MAX_SPEEDUP:
+        raise ValueError(f"expected a speedup in (0, {MAX_SPEEDUP:g}], got {text!r}")
+    return x
+
+
+def _home(text: str) -> tuple[float, float, float]:
+    lat, lon, alt = _numbers(text, (3,), "LAT,LON,ALT (degrees, degrees, metres AMSL)")
+    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
+        raise ValueError(f"latitude, longitude or altitude out of range in {text!r}")
+    return lat, lon, alt
+
+
+def _start(text: str) -> tuple[float, float, float]:
+    values = _numbers(text, (2, 3), "X,Y[,HEADING_DEG] (metres, metres, degrees)")
+    if not all(abs(v) <= 100000 for v in values[:2]):
+        raise ValueError(f"start position out of range in {text!r}")
+    return values[0], values[1], math.radians(values[2]) if len(values) == 3 else 0.0
+
+
+def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add ``concord sitl``'s arguments to ``parser``; every value is checked as it is read
+    (a bad one: argparse's error, one line with :class:`mission.command_line.OneLineParser`)."""
+    parser.add_argument("kind", type=_member(Kind), choices=[k.value for k in Kind], help="quadrotor (Qball-X4) or ground robot (Qbot)")
+    parser.add_argument("--instance", type=_type(_instance), default=0, metavar="N",
+                        help="instance number: default system id N + 1, API port 14540 + N (default 0)")
+    parser.add_argument("--sysid", type=_type(_sysid), metavar="S", help="MAVLink system id (default N + 1)")
+    parser.add_argument("--gcs-url", type=_type(_url), metavar="URL",
+                        help=f"GCS link, udpout:HOST:PORT or udpin:HOST:PORT (default {ports.gcs_url()})")
+    parser.add_argument("--api-url", type=_type(_url), metavar="URL",
+                        help="API link for MAVSDK/pymavlink (default udpout:127.0.0.1:14540+N, skipping 14550)")
+    parser.add_argument("--speedup", type=_type(_speedup), default=1.0, metavar="X",
+                        help="simulated seconds per wall second (default 1)")
+    parser.add_argument("--home", type=_type(_home), metavar="LAT,LON,ALT",
+                        help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
+    parser.add_argument("--start", type=_type(_start), default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
+                        help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
+    parser.add_argument("--controller", type=_member(Controller), choices=[c.value for c in Controller],
+                        help="quadrotor attitude law at boot (default ismc)")
+    parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
+    parser.add_argument("--signing-key", metavar="FILE",
+                        help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
+    parser.add_argument("--param", type=_type(parse_param), action="append", default=[], metavar="NAME=VALUE",
+                        help="set a parameter at start, as a PARAM_SET would (repeatable)")
+    parser.add_argument("--world", type=_type(_world_url), metavar="URL",
+                        help="run in lockstep with this world (udpout:HOST:PORT): its clock and arena; "
+                        "without it the vehicle free-runs at --speedup")
+    return parser
+
+
+class _Refusing(argparse.ArgumentParser):
+    """A parser for :meth:`VehicleArgs.from_argv`: its errors are ValueErrors, not exits."""
+
+    def error(self, message: str):
+        raise ValueError(message)
+
+
+@dataclass(frozen=True)
+class VehicleArgs:
+    """One vehicle process: everything its command line says, typed.
+
+    ``x_m``, ``y_m`` and ``heading_rad`` are the start pose in the arena frame (ENU,
+    heading anticlockwise from +x); ``gcs_url`` and ``api_url`` are the vehicle's side of
+    its two links (``udpout:HOST:PORT``: the vehicle sends there, a client listens);
+    ``api_url`` defaults to :func:`mission.ports.api_url` of the instance. ``params`` are
+    parameter overrides (``--param NAME=VALUE``); ``controller`` ``None`` leaves the
+    vehicle's default (ISMC); ``home`` is the arena origin as (lat°, lon°, alt m AMSL) or
+    ``None`` for the vehicle's default; ``world_url`` the world it runs in lockstep with
+    (None: free-running).
+    """
+
+    kind: Kind
+    instance: int
+    sysid: int
+    x_m: float = 0.0
+    y_m: float = 0.0
+    heading_rad: float = 0.0
+    controller: Controller | None = None
+    gcs_url: str = ports.gcs_url()
+    api_url: str = ""
+    speedup: float = 1.0
+    home: tuple[float, float, float] | None = None
+    params: Mapping[str, float] = field(default_factory=dict)
+    state_dir: str | None = None
+    signing_key: str | None = None  #: the key file's path
+    world_url: str | None = None
+
+    def __post_init__(self) -> None:
+        if not self.api_url:
+            object.__setattr__(self, "api_url", ports.api_url(self.instance))
+        object.__setattr__(self, "params", dict(self.params))
+
+    @property
+    def api_port(self) -> int:
+        """UDP port of the API link."""
+        return parse_link_url(self.api_url)[2]
+
+    @property
+    def gcs_port(self) -> int:
+        """UDP port of the GCS link."""
+        return parse_link_url(self.gcs_url)[2]
+
+    def argv(self) -> list[str]:
+        """The arguments after ``concord sitl``: kind first, then every option as
+        ``--name=value`` (so a negative start or latitude is not read as an option)."""
+        heading_deg = math.degrees(self.heading_rad)
+        args = [
+            str(self.kind),
+            f"--instance={self.instance}",
+            f"--sysid={self.sysid}",
+            f"--gcs-url={self.gcs_url}",
+            f"--api-url={self.api_url}",
+            f"--speedup={format_number(self.speedup)}",
+            f"--start={format_number(self.x_m)},{format_number(self.y_m)},{format_number(heading_deg)}",
+        ]
+        if self.home is not None:
+            args.append("--home=" + ",".join(format_number(v) for v in self.home))
+        if self.controller is not None:
+            args.append(f"--controller={self.controller}")
+        if self.state_dir is not None:
+            args.append(f"--state-dir={self.state_dir}")
+        if self.signing_key is not None:
+            args.append(f"--signing-key={self.signing_key}")
+        for name, value in self.params.items():
+            args.append(f"--param={name}={format_number(value)}")
+        if self.world_url is not None:
+            args.append(f"--world={self.world_url}")
+        return args
+
+    @classmethod
+    def from_namespace(cls, ns: argparse.Namespace) -> VehicleArgs:
+        """What :func:`add_vehicle_arguments` parsed, with ``concord sitl``'s defaults filled in."""
+        x, y, heading = ns.start
+        return cls(
+            kind=Kind(ns.kind), instance=ns.instance,
+            sysid=ns.sysid if ns.sysid is not None else ports.default_sysid(ns.instance),
+            x_m=x, y_m=y, heading_rad=heading, controller=ns.controller,
+            gcs_url=ns.gcs_url or ports.gcs_url(), api_url=ns.api_url or ports.api_url(ns.instance),
+            speedup=ns.speedup, home=ns.home, params=dict(ns.param), state_dir=ns.state_dir,
+            signing_key=ns.signing_key, world_url=ns.world)
+
+    @classmethod
+    def from_argv(cls, argv: Sequence[str]) -> VehicleArgs:
+        """Read a ``concord sitl`` argument list (what :meth:`argv` writes); ValueError
+        (one line) if it is not one."""
+        try:
+            return cls.from_namespace(_ARGV.parse_args(list(argv)))
+        except argparse.ArgumentError as error:
+            raise ValueError(str(error)) from None
+
+
+_ARGV = add_vehicle_arguments(_Refusing(prog="concord sitl", add_help=False, exit_on_error=False))

@@ -61,22 +61,20 @@ from collections.abc import Callable
 from typing import Any
 
 from mission import ports
+from mission.command_line import OneLineParser
 from mission.modes import Mode
-from mission.ports import LinkError, parse_link_url
-from mission.vehicle_args import ask_for_death_signal, parse_param
+from mission.ports import LinkError
+from mission.vehicle_args import VehicleArgs, add_vehicle_arguments, ask_for_death_signal
 from mission.vehicle_args import read_signing_key as _read_signing_key
-from mission.vocabulary import Controller, Kind
+from mission.vocabulary import Controller
 from sitl.link import UdpLink
 
-KINDS = tuple(Kind)
-CONTROLLERS = tuple(Controller)
 MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
 RX_BURST = 64  #: datagrams read per link per pass at most
 RX_MIN = 8  #: datagrams read per link per pass even when a step is due
 STEP_BURST = 200  #: steps run back to back before looking at the sockets again
 AHEAD_S = 0.04  #: steps due within this much wall time run in the same pass, early...
 AHEAD_SIM_S = 0.05  #: ...and, in CONSENSUS mode, no more than this much sim time ahead
-MAX_SPEEDUP = 1000.0
 RESEND_S = 0.5  #: lockstep: wall seconds before a JOIN or REACHED that got no grant is sent again
 FLOW_WAIT_S = 0.5  #: lockstep: wall seconds a grant waits for the ground station's datagrams it counts
 FLOW_POLL_S = 0.002  #: lockstep: how often a waiting grant looks for them again
@@ -87,137 +85,9 @@ class UsageError(Exception):
     """A bad argument value (one line on stderr, exit 2)."""
 
 
-# --- argument types (each raises ArgumentTypeError with one readable sentence) ----------
-
-
-def _numbers(text: str, sizes: tuple[int, ...], what: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) not in sizes or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-    return values
-
-
-def _instance(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        n = -1
-    most = 65535 - ports.api_port(0) - 1  # its default API port must be a UDP port
-    if not 0 <= n <= most:
-        raise argparse.ArgumentTypeError(f"expected an instance number from 0 to {most}, got {text!r}")
-    return n
-
-
-def _sysid(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a system id, got {text!r}") from None
-    problem = ports.sysid_problem(n)
-    if problem is not None:
-        raise argparse.ArgumentTypeError(problem)
-    return n
-
-
-def _url(text: str) -> str:
-    try:
-        parse_link_url(text)
-    except LinkError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-    return text
-
-
-def _world_url(text: str) -> str:
-    mode, _, _ = parse_link_url(_url(text))
-    if mode != "udpout":
-        raise argparse.ArgumentTypeError(f"the vehicle sends to its world: expected udpout:HOST:PORT, got {text!r}")
-    return text
-
-
-def _speedup(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        x = math.nan
-    if not 0 < x <= MAX_SPEEDUP:
-        raise argparse.ArgumentTypeError(f"expected a speedup in (0, {MAX_SPEEDUP:g}], got {text!r}")
-    return x
-
-
-def _home(text: str) -> tuple[float, float, float]:
-    lat, lon, alt = _numbers(text, (3,), "LAT,LON,ALT (degrees, degrees, metres AMSL)")
-    if not (-90 <= lat <= 90 and -180 <= lon <= 180 and -500 <= alt <= 10000):
-        raise argparse.ArgumentTypeError(f"latitude, longitude or altitude out of range in {text!r}")
-    return lat, lon, alt
-
-
-def _start(text: str) -> tuple[float, float, float]:
-    values = _numbers(text, (2, 3), "X,Y[,HEADING_DEG] (metres, metres, degrees)")
-    if not all(abs(v) <= 100000 for v in values[:2]):
-        raise argparse.ArgumentTypeError(f"start position out of range in {text!r}")
-    return values[0], values[1], math.radians(values[2]) if len(values) == 3 else 0.0
-
-
-def _param(text: str) -> tuple[str, float]:
-    try:
-        return parse_param(text)
-    except ValueError as error:
-        raise argparse.ArgumentTypeError(str(error)) from None
-
-
-def _error(parser: argparse.ArgumentParser):
-    def error(message: str):
-        print(f"{parser.prog}: error: {message}", file=sys.stderr, flush=True)
-        raise SystemExit(2)
-
-    return error
-
-
-def _strict(parser: argparse.ArgumentParser):
-    """parse_known_args that refuses leftovers itself, so they too are one line."""
-    original = parser.parse_known_args
-
-    def parse_known_args(args=None, namespace=None):
-        ns, extras = original(args, namespace)
-        if extras:
-            parser.error(f"unrecognized arguments: {' '.join(extras)}")
-        return ns, extras
-
-    return parse_known_args
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add ``concord sitl``'s arguments to ``parser`` (errors become one line, exit 2)."""
-    parser.error = _error(parser)  # type: ignore[method-assign]
-    parser.parse_known_args = _strict(parser)  # type: ignore[method-assign]
-    parser.add_argument("kind", choices=KINDS, help="quadrotor (Qball-X4) or ground robot (Qbot)")
-    parser.add_argument("--instance", type=_instance, default=0, metavar="N",
-                        help="instance number: default system id N + 1, API port 14540 + N (default 0)")
-    parser.add_argument("--sysid", type=_sysid, metavar="S", help="MAVLink system id (default N + 1)")
-    parser.add_argument("--gcs-url", type=_url, metavar="URL",
-                        help=f"GCS link, udpout:HOST:PORT or udpin:HOST:PORT (default {ports.gcs_url()})")
-    parser.add_argument("--api-url", type=_url, metavar="URL",
-                        help="API link for MAVSDK/pymavlink (default udpout:127.0.0.1:14540+N, skipping 14550)")
-    parser.add_argument("--speedup", type=_speedup, default=1.0, metavar="X",
-                        help="simulated seconds per wall second (default 1)")
-    parser.add_argument("--home", type=_home, metavar="LAT,LON,ALT",
-                        help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
-    parser.add_argument("--start", type=_start, default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
-                        help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
-    parser.add_argument("--controller", choices=CONTROLLERS, default=Controller.ISMC,
-                        help="quadrotor attitude law at boot (default ismc)")
-    parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
-    parser.add_argument("--signing-key", metavar="FILE",
-                        help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
-    parser.add_argument("--param", type=_param, action="append", default=[], metavar="NAME=VALUE",
-                        help="set a parameter at start, as a PARAM_SET would (repeatable)")
-    parser.add_argument("--world", type=_world_url, metavar="URL",
-                        help="run in lockstep with this world (udpout:HOST:PORT): its clock and arena; "
-                        "without it the vehicle free-runs at --speedup")
-    return parser
+    """Add ``concord sitl``'s arguments to ``parser``: :func:`mission.vehicle_args.add_vehicle_arguments`."""
+    return add_vehicle_arguments(parser)
 
 
 def add_parser(commands) -> argparse.ArgumentParser:
@@ -254,26 +124,25 @@ def _state_dir(path: str | None) -> str | None:
 class Vehicle:
     """A built vehicle process: autopilot, face, links, clock; :meth:`run` is the main loop."""
 
-    def __init__(self, args: argparse.Namespace, links: tuple[list[Any], Any] | None = None) -> None:
-        """``links``: the MAVLink links (GCS first) and the world's link already made (a
-        fleet in one process: :class:`sitl.link.MemoryLink`), instead of sockets for the
-        URLs of ``args``."""
-        self.kind = args.kind
-        self.sysid = args.sysid if args.sysid is not None else ports.default_sysid(args.instance)
+    def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None) -> None:
+        """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
+        :func:`add_arguments` parsed). ``links``: the MAVLink links (GCS first) and the
+        world's link already made (a fleet in one process: :class:`sitl.link.MemoryLink`),
+        instead of sockets for the URLs of ``spec``."""
+        self.spec = spec
+        self.kind, self.sysid = spec.kind, spec.sysid
         if ports.sysid_problem(self.sysid):
-            raise UsageError(f"--instance {args.instance} gives system id {self.sysid}: "
+            raise UsageError(f"--instance {spec.instance} gives system id {self.sysid}: "
                              f"{ports.sysid_problem(self.sysid)}; pass --sysid")
-        self.gcs_url = args.gcs_url or ports.gcs_url()
-        self.api_url = args.api_url or ports.api_url(args.instance)
+        self.gcs_url, self.api_url = spec.gcs_url, spec.api_url
         if self.gcs_url == self.api_url:
             raise UsageError(f"the GCS and API links are the same ({self.gcs_url})")
-        self.world_url = getattr(args, "world", None)
+        self.world_url = spec.world_url
         if self.world_url is not None and self.world_url in (self.gcs_url, self.api_url):
             raise UsageError(f"the world's link is also a MAVLink link ({self.world_url})")
-        self.speedup = args.speedup
-        key = read_signing_key(args.signing_key) if args.signing_key else None
-        state_dir = _state_dir(args.state_dir)
-        overrides = dict(args.param)
+        self.speedup = spec.speedup
+        key = read_signing_key(spec.signing_key) if spec.signing_key else None
+        state_dir = _state_dir(spec.state_dir)
         self.links: list[UdpLink] = []
         self.world: UdpLink | None = None
         try:
@@ -289,10 +158,11 @@ class Vehicle:
         from sitl.autopilot import Autopilot
         from sitl.params import ParamError
 
-        origin = GeoOrigin(*args.home) if args.home else GeoOrigin()
+        origin = GeoOrigin(*spec.home) if spec.home else GeoOrigin()
         try:
-            self.autopilot = Autopilot(args.kind, start=args.start, origin=origin, controller=args.controller,
-                                       state_dir=state_dir, overrides=overrides)
+            self.autopilot = Autopilot(spec.kind, start=(spec.x_m, spec.y_m, spec.heading_rad), origin=origin,
+                                       controller=spec.controller or Controller.ISMC, state_dir=state_dir,
+                                       overrides=dict(spec.params))
         except ParamError as error:
             self.close()
             raise UsageError(f"--param: {error}") from None
@@ -594,12 +464,12 @@ def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], .
 
 def run(args: argparse.Namespace) -> int:
     """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
-    return serve(lambda: Vehicle(args), PROG, (UsageError,))
+    return serve(lambda: Vehicle(VehicleArgs.from_namespace(args)), PROG, (UsageError,))
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.process ...``: the same as ``concord sitl ...``."""
-    parser = add_arguments(argparse.ArgumentParser(prog=PROG))
+    parser = add_arguments(OneLineParser(prog=PROG))
     return run(parser.parse_args(argv))
 
 

@@ -31,11 +31,12 @@ import socket
 import time
 
 from mission import ports
+from mission.command_line import OneLineParser
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
 from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.ports import parse_link_url
 from mission.vehicle_args import parse_pace
-from sitl.process import _error, _strict, say, serve
+from sitl.process import say, serve
 
 PROG = "concord world"
 MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)
@@ -76,9 +77,7 @@ def _bounded(low: float, high: float, kind=float):
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """``concord world``'s arguments (errors become one line, exit 2)."""
-    parser.error = _error(parser)  # type: ignore[method-assign]
-    parser.parse_known_args = _strict(parser)  # type: ignore[method-assign]
+    """Add ``concord world``'s arguments to ``parser``."""
     parser.add_argument("--listen", type=_listen, default=(ports.LOOPBACK, ports.WORLD_PORT),
                         metavar="udpin:HOST:PORT", help=f"where to listen (default udpin:127.0.0.1:{ports.WORLD_PORT})")
     parser.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
@@ -259,7 +258,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.world ...``: the same as ``concord world ...``."""
-    return run(add_arguments(argparse.ArgumentParser(prog=PROG)).parse_args(argv))
+    return run(add_arguments(OneLineParser(prog=PROG)).parse_args(argv))
 
 
 if __name__ == "__main__":

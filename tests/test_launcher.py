@@ -243,13 +243,14 @@ def test_mission_with_a_reserved_id_is_refused_naming_the_agent():
 # --- command lines ------------------------------------------------------------------
 
 finite = st.floats(-1e6, 1e6, allow_nan=False, allow_infinity=False)
+arena = st.floats(-1e5, 1e5, allow_nan=False)  #: what concord sitl's --start takes
 specs = st.builds(
     VehicleSpec,
     kind=st.sampled_from(["quad", "rover"]),
     instance=st.integers(0, 249),
-    sysid=st.integers(1, 254),
-    x_m=finite,
-    y_m=finite,
+    sysid=st.integers(1, 254).filter(lambda s: ports.sysid_problem(s) is None),
+    x_m=arena,
+    y_m=arena,
     heading_rad=st.floats(-math.pi, math.pi),
     controller=st.sampled_from([None, "ismc", "lqr"]),
     speedup=st.floats(0.01, 1000),
@@ -290,7 +291,7 @@ def test_from_argv_applies_the_concord_sitl_defaults_and_rejects_nonsense():
     spec = VehicleSpec.from_argv(["quad", "--instance", "11"])
     assert (spec.sysid, spec.api_port, spec.gcs_port) == (12, 14552, 14550)
     for bad in (["boat"], ["quad", "--start=1"], ["quad", "--param=X"], ["quad", "--speedup=fast"]):
-        with pytest.raises(FleetError, match="not a concord sitl command line"):
+        with pytest.raises(ValueError, match="argument"):
             VehicleSpec.from_argv(bad)
 
 

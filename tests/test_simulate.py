@@ -1,7 +1,6 @@
 """The fleet in one process (concord.simulate): the vehicle processes' and the ground
 station's own code, in an in-memory world, grant by grant."""
 
-import argparse
 import json
 from pathlib import Path
 
@@ -13,7 +12,8 @@ from mission.dialect import concord as M
 from mission.dialect.world import EVERY_DATAGRAM, Grant, WorldCodec
 from mission.missionfile import load_mission
 from sitl.link import MemoryLink
-from sitl.process import Vehicle, add_arguments
+from mission.vehicle_args import VehicleArgs
+from sitl.process import Vehicle
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
@@ -30,7 +30,7 @@ def test_a_run_is_a_function_of_the_mission():
 
 def _vehicle(kind: str = "rover"):
     """A vehicle in lockstep with in-memory links; what it sends the world is kept."""
-    args = add_arguments(argparse.ArgumentParser()).parse_args([kind, "--world", "udpout:127.0.0.1:4560"])
+    args = VehicleArgs.from_argv([kind, "--world", "udpout:127.0.0.1:4560"])
     sent: list[bytes] = []
     vehicle = Vehicle(args, links=([MemoryLink("GCS", lambda data: None)], MemoryLink("world", sent.append)))
     vehicle.start_lockstep()

@@ -9,7 +9,6 @@ Every test has a hard timeout.
 
 from __future__ import annotations
 
-import argparse
 import math
 import re
 import signal
@@ -74,10 +73,10 @@ def _run(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
 
 
 def test_instance_gives_the_default_system_id_and_ports():
+    from mission.vehicle_args import VehicleArgs
     from sitl import process
 
-    args = process.add_arguments(argparse.ArgumentParser(prog=process.PROG)).parse_args(["rover", "--instance=4"])
-    vehicle = process.Vehicle(args)  # opens its sockets (sending nothing) and builds the autopilot
+    vehicle = process.Vehicle(VehicleArgs.from_argv(["rover", "--instance=4"]))  # sockets open, nothing sent
     try:
         assert vehicle.ready_line() == (
             "concord sitl rover: system 5, GCS udpout:127.0.0.1:14550, API udpout:127.0.0.1:14544, 1x, ready")

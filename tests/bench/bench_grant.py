@@ -23,13 +23,14 @@ from pymavlink.dialects.v20 import common as mav
 
 from sitl.autopilot_types import Command
 from sitl.link import MemoryLink
-from sitl.process import Vehicle, add_arguments
+from mission.vehicle_args import VehicleArgs
+from sitl.process import Vehicle
 
 GRANT_US = 100_000
 
 
 def vehicle(kind: str) -> Vehicle:
-    args = add_arguments(argparse.ArgumentParser()).parse_args([kind, "--world", "udpout:127.0.0.1:4560"])
+    args = VehicleArgs.from_argv([kind, "--world", "udpout:127.0.0.1:4560"])
     links = [MemoryLink("GCS", lambda data: None), MemoryLink("API", lambda data: None)]
     v = Vehicle(args, links=(links, MemoryLink("world", lambda data: None)))
     v.face.warm_up()
