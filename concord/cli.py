@@ -220,7 +220,7 @@ def _payload_mass(text: str) -> float:
 
 
 def _flight_test(args: argparse.Namespace) -> int:
-    from sitl.flight_test import PAYLOAD_OFFSET_M, run_flight_test, table
+    from sitl.waypoint_trial import PAYLOAD_OFFSET_M, run_flight_test, table
 
     if args.table:
         rows = table()

@@ -21,7 +21,7 @@ from sitl.flight import (
     axis_gains,
     pid_gains,
 )
-from sitl.flight_test import (
+from sitl.waypoint_trial import (
     PAYLOAD_OFFSET_M,
     START_ENU_M,
     TARGET_ENU_M,

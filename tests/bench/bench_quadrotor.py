@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from sitl.flight import FLY, FlightController, Setpoint
-from sitl.flight_test import END_S, run_flight_test
+from sitl.waypoint_trial import END_S, run_flight_test
 from sitl.quadrotor import LAB_NOISE, Payload, Quadrotors, Sensors, hover_duty
 from sitl.vehicle import QuadVehicle
 
