@@ -1,7 +1,7 @@
 """The consensus coordinator: the ground station's side of a consensus mission, headless.
 
-It runs a mission file's protocol over MAVLink as the thesis distributes it (DESIGN.md,
-"Consensus missions: who computes what"); the vehicles' side and the message flow it
+It runs a mission file's protocol over MAVLink as the thesis distributes it (docs/design.md,
+"Who computes what in a consensus mission"); the vehicles' side and the message flow it
 follows are in :mod:`sitl.consensus` (the contract) and :mod:`mission.dialect.protocols`.
 It never imports the vehicles: it reaches them only through a *link* with
 ``send(sysid, msg)``, ``send_all(msg)``, ``command(sysid, command_id, *params)`` and

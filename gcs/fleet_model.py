@@ -6,7 +6,7 @@ usually the link's monotonic ``now``), and updates that vehicle's :class:`Vehicl
 Nothing here reads a clock or touches a socket, and nothing a message carries raises (a
 message whose handling fails is counted in :attr:`FleetModel.errors`).
 
-Frames (DESIGN.md, "Frames, units, conventions"; every conversion by :mod:`mission.frames`):
+Frames (docs/design.md, "Frames, units, conventions"; every conversion by :mod:`mission.frames`):
 the state is in the arena frame — positions and velocities ENU in metres, attitude as
 roll, pitch, yaw of the body FLU in ENU, and the heading anticlockwise from +x (East),
 the thesis's θ — converted from MAVLink's local NED, body FRD and yaw clockwise from

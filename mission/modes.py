@@ -1,5 +1,5 @@
-"""Flight modes as both ends of the wire name and encode them: PX4's (DESIGN.md: clients
-see a PX4 autopilot), in HEARTBEAT.custom_mode as PX4 encodes them,
+"""Flight modes as both ends of the wire name and encode them: PX4's (clients
+see a PX4 autopilot: docs/clients.md), in HEARTBEAT.custom_mode as PX4 encodes them,
 ``(sub << 24) | (main << 16)``, and the labels pymavlink's PX4 mapping and MAVProxy use;
 CONSENSUS is ours, an AUTO sub-mode PX4 does not use, for a vehicle's side of a
 consensus mission.

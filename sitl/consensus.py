@@ -1,7 +1,7 @@
 """The vehicle's side of a consensus mission: what the autopilot's CONSENSUS mode runs.
 
 Pure: no sockets, no clocks; the autopilot passes the simulated time into every call.
-The thesis's distributed structure is kept (DESIGN.md, "Consensus missions"): the
+The thesis's distributed structure is kept (docs/design.md, "Who computes what in a consensus mission"): the
 coordinator in the ground station (GCS) samples and relays, and each vehicle computes
 its own control from what it received and executes it with its own controller —
 robots with the protocol's Rotate&Run scheme (:mod:`sitl.protocol_schemes`, the same

@@ -9,7 +9,7 @@ after every control tick. It owns, per link, a pymavlink codec of the Concord di
 stream schedule; the parameter and mission protocols keep their per-link state in
 :mod:`sitl.face_params` and :mod:`sitl.face_missions`.
 
-What it does, in PX4's manner (DESIGN.md, "The MAVLink face"):
+What it does, in PX4's manner (docs/design.md, "MAVLink conventions"):
 
 - Streams (:mod:`sitl.face_streams`, default rates in ``DEFAULT_RATES_HZ``), per link,
   changed by SET_MESSAGE_INTERVAL; REQUEST_MESSAGE for any message it can produce;

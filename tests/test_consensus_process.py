@@ -1,6 +1,6 @@
 """The consensus mode of real vehicle processes, driven by a scripted Concord peer on the GCS link.
 
-The peer plays the coordinator of DESIGN.md ("who computes what"): it sets the mission up,
+The peer plays the coordinator of docs/design.md ("Who computes what"): it sets the mission up,
 arms, enters CONSENSUS, and then either sends sampled rounds (synchronous protocols) or,
 event-triggered, acts as the network — forwarding a neighbour's broadcast and echoing the
 vehicle's own. It speaks the Concord dialect (``mission.dialect.concord``) over a plain UDP
