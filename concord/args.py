@@ -5,32 +5,9 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import sys
-from typing import TextIO
 
 from gcs.launcher import FREE
 from mission.vehicle_args import parse_pace
-
-
-def fail(prog: str, message: str, code: int = 2) -> int:
-    """Print ``PROG: error: MESSAGE`` as one line on stderr; ``code``, the exit status."""
-    print(f"{prog}: error: {message}", file=sys.stderr)
-    return code
-
-
-def emit(line: object, stream: TextIO | None = None) -> None:
-    """Print one line to ``stream`` (stdout if None) and flush it. When the reader has gone
-    (``concord up | head``), the stream is pointed at /dev/null instead of raising: a run
-    goes on to its end and its run folder, only its printing stops."""
-    stream = sys.stdout if stream is None else stream
-    try:
-        print(line, file=stream, flush=True)
-    except BrokenPipeError:
-        try:
-            os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
-        except (OSError, ValueError):
-            pass  # not a file (a test's StringIO): nothing left to flush at exit
 
 
 def number_in(text: str, low: float, high: float, *, above_low: bool = False) -> float:

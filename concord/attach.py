@@ -5,7 +5,7 @@
 ``udpin:127.0.0.1:14550``), shows every vehicle that sends to it (started by ``concord
 fleet up``, or any MAVLink vehicle) and, with ``--mission``, runs that consensus mission on
 them (its agents' ids are the system ids; ``--speedup`` must be the fleet's). It is
-``concord up``'s session (:class:`concord.up.Session`) without a fleet of its own: the same
+``concord up``'s session (:class:`gcs.session.Session`) without a fleet of its own: the same
 app, the same run folder (the tlog, the event log, and with a mission its conditions,
 summary and figures), and quitting stops nothing but the ground station — the vehicles,
 losing its heartbeat, go into their GCS-loss failsafe. With ``--world`` it joins the
@@ -18,8 +18,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from concord.args import fail
-from concord.up import Session, add_session_arguments, on_terminal, run_app, session_inputs
+from concord.up import add_session_arguments, draw_figures, on_terminal, run_app, session_inputs
+from gcs.session import Session
+from mission.command_line import fail
 
 _PROG = "concord gcs"
 
@@ -80,5 +81,6 @@ def gcs_command(args: argparse.Namespace) -> int:
         return fail(_PROG, "the terminal app needs a terminal (stdin and stdout); "
                      "for a headless run use concord up --headless")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
-                      signing_key=key, app=True, listen=args.listen, command=_PROG, world_url=args.world)
+                      signing_key=key, app=True, listen=args.listen, command=_PROG, world_url=args.world,
+                      figures=draw_figures)
     return run_app(session)

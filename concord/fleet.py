@@ -16,10 +16,10 @@ import signal
 import sys
 import time
 
-from concord.args import fail, pace_arg, port_choice_arg
+from concord.args import pace_arg, port_choice_arg
 from gcs.launcher import ChildProcess, Fleet, FleetError, FleetSpec, FleetStartError, endpoint_table
 from mission import ports
-from mission.command_line import OneLineParser
+from mission.command_line import OneLineParser, fail
 from mission.vehicle_args import parse_param
 
 _PROG = "concord fleet up"

@@ -16,7 +16,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from concord.args import fail, number_in
+from concord.args import number_in
+from mission.command_line import fail
 
 _PROG = "concord replay"
 

@@ -1198,16 +1198,26 @@ class Coordinator:
             }
         return out
 
+    @property
+    def recorded(self) -> bool:
+        """Whether the mission ran long enough to record anything (times, positions)."""
+        return bool(self._rows["t"])
+
     def summary(self) -> dict[str, Any]:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
         ``"mavlink"``), plus ``state``, ``mission_id``, ``speedup``, ``override``, ``lost``
-        (the vehicles lost at the end) and ``outages`` (every loss, :attr:`outages`)."""
-        if not self._rows["t"]:
-            raise CoordinatorError("summary: nothing recorded yet (the mission has not started)")
-        out = self.run().summary()
-        out["reached"] = self.reached_at is not None
-        if out["reached"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
-            out["time_to_consensus_s"] = self.consensus_since
+        (the vehicles lost at the end) and ``outages`` (every loss, :attr:`outages`). Before
+        anything was recorded (:attr:`recorded`: it never started) only the mission's
+        name, protocol, model and duration stand beside those, with ``reached`` false."""
+        if self.recorded:
+            out = self.run().summary()
+            out["reached"] = self.reached_at is not None
+            if out["reached"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
+                out["time_to_consensus_s"] = self.consensus_since
+        else:
+            m = self.mission
+            out = {"name": m.name, "protocol": m.protocol, "model": "mavlink", "duration_s": m.duration_s,
+                   "reached": False, "time_to_consensus_s": None}
         out["conditions"] = [c.as_dict() for c in self.conditions]
         out.update({
             "state": self.state,
@@ -1224,7 +1234,11 @@ class Coordinator:
     def record(self) -> dict[str, Any]:
         """Everything about the run, JSON-ready: the mission, the conditions, the override,
         the state changes, the times and positions, the samples, the protocol's events,
-        broadcasts and the log."""
+        broadcasts and the log; before anything was recorded (:attr:`recorded`), the
+        mission's name, the states, the error and the log."""
+        if not self.recorded:
+            return {"mission": self.mission.name, "state": self.state, "states": list(self.states),
+                    "error": self.error, "events": [e.as_dict() for e in self.events]}
         run = self.run()
         return {
             "mission": self.mission.name,

@@ -60,10 +60,10 @@ SERIES_EVERY_S = 2.0  #: default simulated seconds between the plots' series
 SERIES_POINTS = 200  #: rows of each vehicle's series, at most
 
 #: the coordinator's events that change its state (texts of gcs/coordinator.py's log)
-#: a line of events.log: time, then as concord.up.progress_line writes an event — the
+#: a line of events.log: time, then as gcs.session.progress_line writes an event — the
 #: mission time once started, the level unless info, the text
 _LINE = re.compile(r"(?P<when>\S+)  (?:(?P<tau> *-?\d+\.\d\d) )?(?:(?P<level>warning|error): )?(?P<text>.*)")
-#: concord up's periodic status lines (concord.up.status_line); "t = " ones carry mission time
+#: concord up's periodic status lines (gcs.session.status_line); "t = " ones carry mission time
 _STATUS = re.compile(r"t = +(?P<tau>-?\d+\.\d+) s  |preparing: |starting: loading the mission")
 _WHO = re.compile(r"(?:vehicle|quadrotor|system) (\d+)\b")
 

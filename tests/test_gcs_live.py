@@ -26,7 +26,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from concord.up import Session
+from gcs.session import Session
 from gcs.app import make_app
 from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S

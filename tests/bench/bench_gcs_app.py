@@ -4,7 +4,7 @@
         [--rate-per-vehicle 50] [--real] [--speedup 1] [--no-app] [--no-freeze]
 
 It prints numbers; it asserts nothing. For each fleet size, the whole ground station of
-``concord gcs`` runs in this process: :class:`concord.up.Session` attached to a UDP port
+``concord gcs`` runs in this process: :class:`gcs.session.Session` attached to a UDP port
 (its run folder and tlog in a temporary folder), its :class:`gcs.live.LiveService` worker
 thread, and the Textual app under ``run_test`` at 200×50, refreshing at its default rate.
 The vehicles are either synthetic senders (one socket each, the telemetry mix of
@@ -50,7 +50,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_gcs_link import sender  # noqa: E402
 
-from concord.up import Session, freeze_long_lived  # noqa: E402
+from concord.up import freeze_long_lived  # noqa: E402
+from gcs.session import Session  # noqa: E402
 from gcs.app import make_app  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.live import LiveService  # noqa: E402

@@ -1,0 +1,617 @@
+"""A ground-station session: one run of a mission from the ground station, headless or
+under the app, with its run folder, link, fleet, loop, signals and results.
+
+:class:`Session` is what ``concord up`` runs (with a fleet and a world of its own) and
+``concord gcs`` runs (attached to vehicles already running): it makes the run folder
+(:class:`gcs.runlog.RunFolder`) and opens the link (:class:`gcs.link.GcsLink`) on the
+fleet's GCS port with the .tlog of all traffic before any vehicle starts, starts the
+fleet (:class:`gcs.launcher.Fleet`), drives the :class:`gcs.station.Station` (the fleet
+model and the coordinator) until the mission ends, stops every process it started
+(also on a signal or an exception) and writes the run folder: ``conditions.json``,
+``summary.json``, ``record.json``, ``events.log`` and the figures it is given a way to
+draw. The progress lines (the station's events, the periodic status lines, the verdict)
+go to stdout headless, and to ``events.log`` either way. The command lines, the app and
+the terminal stay in :mod:`concord.up`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from queue import Empty, SimpleQueue
+from typing import Any, TextIO
+
+from gcs.launcher import FREE
+from mission import ports
+from mission.command_line import emit, fail
+from mission.vocabulary import Kind, MissionState
+
+DEFAULT_RUNS_DIR = "runs"
+PROGRESS_EVERY_S = 2.0  #: wall seconds between status lines while preparing or running
+MIN_STATUS_GAP_S = 0.25  #: a new sample k gets its status line, but at most this often (wall s)
+LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of the mission
+#: wall seconds allowed on top of the mission's duration (at the speedup) for bringing the
+#: fleet up and preparing it; the coordinator's own time-outs come first
+SLACK_WALL_S = 120.0
+STATION_WAIT_S = 0.05  #: lockstep: the longest wait for the world's next act (wall s), so signals are seen
+JOIN_WALL_S = 60.0  #: lockstep: wall seconds the world may take to give the ground station its first act
+
+#: draws a run's figures: (run, run folder, summary, conditions) → the files written
+Figures = Callable[[Any, Path, dict, list], list]
+
+
+def progress_line(row: Any) -> str:
+    """An event of the station's log as a progress line: its mission time (once the
+    mission has started), its level unless info, its text."""
+    when = f"{row.mission_s:8.2f} " if row.mission_s is not None else ""
+    level = f"{row.level}: " if row.level != "info" else ""
+    return f"{when}{level}{row.text}"
+
+
+def status_line(coordinator: Any, model: Any, now: float) -> str | None:
+    """The periodic progress line for the coordinator's state at wall time ``now``, or None
+    when there is nothing to say (idle, or a final state)."""
+    c = coordinator
+    state = c.state
+    if state == MissionState.PREPARING:
+        parts = []
+        for sysid, v in c.vehicles.items():
+            vs = model.vehicles.get(sysid)
+            if vs is None:
+                parts.append(f"{sysid}: not heard")
+            elif not vs.armed:
+                parts.append(f"{sysid}: disarmed")
+            elif v.kind == Kind.QUAD:
+                z = float(vs.pos_enu_m[2])
+                parts.append(f"{sysid}: {z:.2f} m" if math.isfinite(z) else f"{sysid}: armed")
+            else:
+                parts.append(f"{sysid}: armed")
+        return "preparing: " + ", ".join(parts)
+    if state == MissionState.STARTING:
+        return "starting: loading the mission on every vehicle"
+    if state not in (MissionState.RUNNING, MissionState.PAUSED):
+        return None
+    tau = c.mission_time(now) or 0.0
+    spread = c.disagreement()
+    spread_text = f"{spread:.3f} m" if math.isfinite(spread) else "-"
+    head = f"t = {tau:7.2f} s  {state}"
+    if c.synchronous:
+        detail = "no sample yet" if c.k is None else f"k = {c.k}, t_k = {c.t_k:.2f} s, G{c.graph_index}"
+        due = c.time_to_next_sample(now)
+        if due is not None:
+            detail += f", next in {due:.2f} s"
+    else:
+        sent = sum(c.broadcasts.values())
+        periodic = sum(c.periodic_broadcasts().values())
+        detail = f"broadcasts {sent} (periodic sampling: {periodic})"
+    lost = sorted(c.lost)
+    tail = f"  lost: {', '.join(map(str, lost))}" if lost else ""
+    return f"{head}  {detail}  spread {spread_text}{tail}"
+
+
+def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
+    """The last progress line before the run folder's path: whether consensus was reached."""
+    c = coordinator
+    spread = c.disagreement()
+    spread_text = f"; spread {spread:.3f} m" if math.isfinite(spread) else ""
+    if c.reached_at is not None:
+        return (f"consensus reached at t = {c.reached_at:.2f} s (the criterion held from "
+                f"{c.consensus_since:.2f} s){spread_text}")
+    if interrupted:
+        return f"consensus not reached: interrupted ({c.state}){spread_text}"
+    if c.state == MissionState.FAILED:
+        return f"consensus not reached: failed: {c.error}"
+    if c.state == MissionState.EXPIRED:
+        return f"consensus not reached within the mission's {c.mission.duration_s:g} s{spread_text}"
+    return f"consensus not reached ({c.state}){spread_text}"
+
+
+#: what stops a run (SIGHUP: the terminal closed)
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
+
+
+@contextlib.contextmanager
+def handling_signals(handler: Callable[[int, Any], None], signals: tuple[int, ...] = STOP_SIGNALS):
+    """Within the block, ``handler`` handles each of ``signals``; then they are as before.
+    A signal ignored when the block is entered (SIGHUP under nohup) stays ignored, and off
+    the main thread (a test's thread) nothing changes."""
+    previous = {}
+    try:
+        for s in signals:
+            if signal.getsignal(s) is not signal.SIG_IGN:
+                previous[s] = signal.signal(s, handler)
+    except ValueError:  # not the main thread
+        pass
+    try:
+        yield
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+class Session:
+    """One ``concord up`` run: the run folder, the link, the fleet, the model, the
+    coordinator and the loop that drives them (see the module docstring). Headless,
+    :meth:`run` does it all; under the app, :meth:`open` makes the folder, the link and the
+    coordinator, and the app's :class:`gcs.live.LiveService` runs :meth:`begin` (start the
+    fleet), :meth:`tick` and :meth:`end` (stop it, write the folder) on its worker thread.
+
+    Parameters
+    ----------
+    mission
+        The loaded mission; ``mission_path`` its file (copied into the run folder).
+    speedup
+        Simulated seconds per wall second, for the vehicles and the coordinator.
+    runs_dir
+        Where the run folder is made.
+    override
+        Run although the mission's conditions fail (recorded).
+    gcs_port, api_ports
+        Port choices for :meth:`gcs.launcher.FleetSpec.from_mission` (a number or ``"free"``).
+    signing_key_file, signing_key
+        The fleet's signing key: the file for the vehicles, its 32 bytes for the link.
+    default
+        Whether the mission is the embedded default (said in the output and ``run.json``).
+    out
+        Where progress lines go (stdout).
+    app
+        Under the app: nothing is printed (the app shows the event log; events.log has it).
+    listen
+        Attach to vehicles already running (``concord gcs``): listen there and start no
+        fleet; ``mission`` may then be None (no coordinator).
+    command
+        The command, for ``run.json``.
+    figures
+        Draws the run's figures into the run folder: ``figures(run, folder, summary,
+        conditions)`` → the files written (``concord mission report``'s; None: none).
+    """
+
+    def __init__(self, mission: Any, mission_path: Path | None, *, speedup: float = 1.0,
+                 runs_dir: Path = Path(DEFAULT_RUNS_DIR), override: bool = False,
+                 gcs_port: int | str = ports.GCS_PORT, api_ports: int | str | None = None,
+                 signing_key_file: str | None = None, signing_key: bytes | None = None,
+                 default: bool = False, out: TextIO | None = None, app: bool = False,
+                 listen: str | None = None, command: str = "concord up", lockstep: bool = False,
+                 world_url: str | None = None, figures: Figures | None = None) -> None:
+        self.mission, self.figures = mission, figures
+        self.mission_path = Path(mission_path) if mission_path is not None else None
+        self.listen, self.command = listen, command
+        #: run the fleet in a world, the station taking part (``--lockstep``)
+        self.lockstep_wanted = bool(lockstep)
+        #: the world the station takes part in: the fleet's own (``concord up``) or one given
+        #: (``concord gcs --world``); None: free-running
+        self.world_url = world_url
+        #: at most this many simulated seconds per wall second; None: as fast as possible (lockstep only)
+        self.speedup = float(speedup) if speedup is not None else None
+        self.runs_dir, self.override = Path(runs_dir), override
+        self.gcs_port, self.api_ports = gcs_port, api_ports
+        self.signing_key_file, self.signing_key = signing_key_file, signing_key
+        self.default, self.app = default, app
+        self.out = out if out is not None else sys.stdout
+        self.spec = self.fleet = self.link = self.model = self.coordinator = self.folder = self.station = None
+        self.interrupted = False
+        self.code: int | None = None  #: the exit status, once the run has ended
+        self._exits: SimpleQueue = SimpleQueue()
+        self._shown_events = 0
+        self._next_status = 0.0
+        self._last_status = -math.inf
+        self._last_k: int | None = None
+        self._stopping_processes = False
+        self._processes_stopped = False
+        self._signals_seen = 0
+        #: the ground station's part in the fleet's world (None: attached, free-running)
+        self.lockstep: Any = None
+        self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
+        self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
+        #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
+        self.mission_rtf: float | None = None
+        self._said_failed: set[str] = set()  #: run-folder files whose failed write is already on stderr
+
+    # --- output ------------------------------------------------------------------------------
+
+    def say(self, text: str, *, level: str = "info") -> None:
+        """Log one progress line in the station's event log (printed at once, headless, and
+        appended to the run folder's events log)."""
+        if self.station is None:
+            self._output(text)
+            return
+        now = self.station_now()
+        self.station.note(now, text, level=level)
+        self._emit_events(now)
+
+    def _output(self, line: str) -> None:
+        """One progress line: printed (headless) and appended to the run folder's events log."""
+        if not self.app:
+            emit(line, self.out)
+        if self.folder is not None:
+            self.folder.log_event(line)
+
+    def warn(self, text: str) -> None:
+        """A problem: one line on stderr (headless) or a warning in the app's event log,
+        and in the events log either way."""
+        if self.app:
+            self.say(text, level="warning")
+            return
+        self._stderr(text)
+
+    # --- signals -----------------------------------------------------------------------------
+
+    def _on_signal(self, signum: int, frame: Any) -> None:
+        """SIGINT, SIGTERM, SIGHUP: stop the run (KeyboardInterrupt), but never interrupt the
+        stopping of the processes; a second one while the files are written skips the rest."""
+        self._signals_seen += 1
+        if self._stopping_processes:
+            return
+        if self._signals_seen == 1 or self._processes_stopped:
+            raise KeyboardInterrupt
+
+    # --- the run -----------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Do the whole run headless; the exit status. The run folder's path is the last
+        line printed (when a folder was made)."""
+        with handling_signals(self._on_signal):
+            return self._run()
+
+    def _run(self) -> int:
+        from gcs.coordinator import ConditionsFailed
+        from gcs.launcher import FleetStartError
+
+        try:
+            code = self.open()
+            if code is not None:
+                return code
+            if self.coordinator.failing_conditions() and not self.override:
+                self.say("not started: the mission's conditions fail (--override runs it anyway)")
+                return 1
+            try:
+                self._start_fleet()
+            except FleetStartError as error:
+                self.warn(str(error))
+                return 1
+            try:
+                self._drive()
+            except ConditionsFailed as error:  # prepare() checks them again (checked above already)
+                self.warn(f"not started: {error}")
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
+            code = self._finish()
+            if self.folder is not None:
+                emit(self.folder.path, self.out)
+        return code
+
+    def open(self) -> int | None:
+        """Make the run folder, the link (on the fleet's GCS port, or ``listen``, with the
+        tlog), the coordinator (when there is a mission) and the station, and say the
+        mission and its conditions; None when all is ready, else the exit status (the
+        reason said)."""
+        from gcs.coordinator import Coordinator
+        from gcs.fleet_model import FleetModel
+        from gcs.launcher import FleetError, FleetSpec
+        from gcs.link import GcsLink, LinkError
+        from gcs.runlog import RunFolder
+        from gcs.station import Station
+
+        m = self.mission
+        info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
+                                "app": self.app}
+        if self.listen is None:
+            try:
+                spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
+                                              api_ports=self.api_ports, signing_key=self.signing_key_file)
+                if self.lockstep_wanted:
+                    # the world is concord up's own: a free port, never one a user's world holds
+                    spec = spec.in_lockstep(speedup=self.speedup, port=FREE, extra_participants=1)
+                    self.world_url = spec.world.url
+                self.spec = spec
+            except FleetError as error:
+                return fail(self.command, str(error))
+            gcs_port = spec.vehicles[0].gcs_port
+            listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
+            info.update(default_mission=self.default, gcs_port=gcs_port, vehicles=[
+                {"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles])
+        else:
+            listen = info["listen"] = self.listen
+        self.model = FleetModel()
+        try:
+            self.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info, clock=self.unix_now)
+        except OSError as error:
+            return fail(self.command, f"cannot make a run folder in {self.runs_dir}: {error}", 1)
+        try:
+            # in lockstep the station's clock is simulated seconds: a heartbeat every one
+            self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.folder.tlog,
+                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number,
+                                wall=self.station_now, unix_time=self.unix_now)
+        except LinkError as error:
+            self.app = False  # no app opens for this run: say why on stderr
+            hint = "try --gcs-port free" if self.listen is None else "try another --listen"
+            self.warn(f"cannot listen on {listen}: {error} (another ground station? {hint})")
+            return 1
+        if m is not None:
+            self.coordinator = Coordinator(m, self.link, self.model, speedup=1.0 if self.in_lockstep
+                                           else self.speedup_number, override=self.override,
+                                           wall=time.monotonic if self.in_lockstep else None)
+        self.station = Station(self.link, self.model, self.coordinator, mission=m)
+        if self.in_lockstep:
+            from gcs.lockstep import LockstepStation
+
+            self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic)
+        if m is None:
+            self.say(f"listening on {listen} for vehicles; no mission loaded")
+            return None
+        which = "the embedded default mission " if self.default else ""
+        self.say(f"{which}{m.name} ({m.protocol}, {len(m.agents)} agents, {m.duration_s:g} s) "
+                 f"from {self.mission_path}")
+        for condition in self.coordinator.conditions:
+            self.say(condition.line(), level="info" if condition.holds else "warning")
+        self._keep("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+        return None
+
+    def _start_fleet(self) -> None:
+        """Start one vehicle process per agent and wait for their ready lines."""
+        from gcs.launcher import Fleet
+
+        spec = self.spec
+        self.fleet = Fleet(spec, on_exit=self._exits.put)
+        kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
+        if spec.world is not None:
+            pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
+            pace = f"in lockstep with the world at {spec.world.listen_url}, {pace}"
+        else:
+            pace = f"at {self.speedup:g}x"
+        self.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
+                 f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+        self.fleet.start()
+        self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
+
+    def begin(self) -> None:
+        """Under the app: start the fleet unless attached to running vehicles (a failure is
+        said; the app stays open)."""
+        from gcs.launcher import FleetStartError
+
+        if self.listen is None:
+            try:
+                self._start_fleet()
+            except FleetStartError as error:
+                self.warn(str(error))
+        if self.coordinator is None:
+            return
+        if self.coordinator.failing_conditions() and not self.override:
+            self.say("the mission's conditions fail: s refuses to start it, shift+S starts it anyway (recorded)",
+                     level="warning")
+        else:
+            self.say("ready: press s to start the mission")
+
+    def tick(self) -> None:
+        """One pass of the loop: wait at most a step, take in, step (in lockstep: wait for
+        the world's next act, take in, step at its time, report to the world)."""
+        if self.lockstep is not None:
+            if not self.lockstep.wait(STATION_WAIT_S):
+                self._pump_exits()
+                return
+            now = self.lockstep.act()
+            self._pump_exits()
+            self.station.step(now)
+            self.lockstep.report()
+            self._report(now)
+            return
+        now = self._wait()
+        self._pump(now)
+        self.station.step(now)
+        self._report(now)
+
+    @property
+    def in_lockstep(self) -> bool:
+        """The station takes part in a world (``concord up``'s own, ``concord gcs --world``)."""
+        return self.world_url is not None
+
+    @property
+    def speedup_number(self) -> float:
+        """The speedup as a number: ``--speedup max`` counts as 1 where one is needed."""
+        return self.speedup if self.speedup is not None else 1.0
+
+    def station_now(self) -> float:
+        """The station's ``now``: simulated seconds in lockstep, else the wall clock."""
+        if self.in_lockstep:
+            return self.lockstep.now_s if self.lockstep is not None and self.lockstep.now_s is not None else 0.0
+        return time.monotonic()
+
+    def unix_now(self) -> float:
+        """The run folder's clock (Unix seconds): in lockstep the Unix time the run began
+        plus simulated time, so the tlog, events.log and record.json share one timeline
+        with the station's ``now`` whatever the pace; else the wall clock."""
+        return self._unix0 + self.station_now() if self.in_lockstep else time.time()
+
+    def end(self) -> None:
+        """Under the app, when it quits: stop every process and write the run folder."""
+        self.code = self._finish()
+
+    def _drive(self) -> None:
+        """Prepare, start and run the mission to its end, then let the vehicles confirm it."""
+        c = self.coordinator
+        if self.lockstep is not None:
+            joined = time.monotonic() + JOIN_WALL_S
+            while self.lockstep.now_s is None and time.monotonic() < joined:
+                self.tick()
+            if self.lockstep.now_s is None:
+                self.warn(f"the world gave the ground station no time within {JOIN_WALL_S:g} s")
+                return
+        now = self.station_now()
+        if self.lockstep is None:
+            self._pump(now)
+            slack = SLACK_WALL_S
+            deadline = now + self.mission.duration_s / self.speedup_number + slack
+        else:
+            slack = SLACK_WALL_S * self.speedup_number
+            deadline = now + self.mission.duration_s + slack
+        c.prepare(now)
+        c.start(now)
+        self._report(now)
+        while not c.state.final:
+            self.tick()
+            now = self.station_now()
+            if c.state.final:
+                break
+            if not self.fleet.running or (self.fleet.world is not None and not self.fleet.world.running):
+                self.warn("every vehicle process has exited" if not self.fleet.running else "the world has exited")
+                c.abort(now)
+                return
+            if now > deadline:
+                self.say(f"{slack:g} s over the mission's duration: aborting")
+                c.abort(now)
+                break
+        end = time.monotonic() + LINGER_S
+        while time.monotonic() < end and self.fleet.running and not c.settled:
+            self.tick()
+
+    def _wait(self) -> float:
+        """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
+        self.station.wait(time.monotonic())
+        return time.monotonic()
+
+    def _pump(self, now: float) -> None:
+        """Take in everything received and tick the link (the station logs its events), and
+        say which processes exited."""
+        self.station.pump(now)
+        self._pump_exits()
+
+    def _pump_exits(self) -> None:
+        """Say which processes exited."""
+        while True:
+            try:
+                v = self._exits.get_nowait()
+            except Empty:
+                break
+            tail = v.stderr_tail(1)
+            self.say(f"vehicle {v.describe()} exited with status {v.returncode}"
+                     + (f" (its stderr ends: {tail})" if tail else ""), level="warning")
+
+    def _emit_events(self, now: float) -> None:
+        """Append the station's new events to events.log and, headless, print them."""
+        for row in self.station.events[self._shown_events:]:
+            self._output(progress_line(row))
+        self._shown_events = len(self.station.events)
+
+    def _report(self, now: float) -> None:
+        """Emit the new events, and (headless) a status line when one is due."""
+        c = self.coordinator
+        self._emit_events(now)
+        wall = time.monotonic()
+        if self.lockstep is not None and c is not None and c.state == MissionState.RUNNING:
+            if self._running_since is None:
+                self._running_since = (wall, now)
+            w0, t0 = self._running_since
+            self.mission_rtf = round((now - t0) / (wall - w0), 3) if wall > w0 else None
+        if self.app or c is None:
+            return
+        new_sample = c.synchronous and c.k is not None and c.k != self._last_k
+        if wall >= self._next_status or (new_sample and wall - self._last_status >= MIN_STATUS_GAP_S):
+            line = status_line(c, self.model, now)
+            if line is not None:
+                if self.lockstep is not None and math.isfinite(self.lockstep.real_time_factor):
+                    line += f"  {self.lockstep.real_time_factor:.2f}x"
+                self._next_status, self._last_status = wall + PROGRESS_EVERY_S, wall
+                self._last_k = c.k
+                self._output(line)
+
+    # --- the end -----------------------------------------------------------------------------
+
+    def _finish(self) -> int:
+        """Stop every process, close the link, write the run folder; the exit status."""
+        if self.interrupted and self.coordinator is not None:
+            self.coordinator.stop_clock(self.station_now())
+        self._stopping_processes = True
+        try:
+            if self.fleet is not None:
+                self.fleet.stop()
+            if self.link is not None:
+                self.link.close()
+        finally:
+            self._stopping_processes = False
+            self._processes_stopped = True
+        c = self.coordinator
+        if self.folder is None:
+            return 1
+        reached = c is None  # attached without a mission: nothing to reach
+        try:
+            if c is not None:
+                self._emit_events(self.station_now())
+                if self.interrupted:
+                    self.say("interrupted: every vehicle process stopped" if self.listen is None
+                             else "interrupted: the ground station stopped (the vehicles run on)")
+                reached = c.reached_at is not None
+                self._write_results()
+                self.say(verdict_line(c, self.interrupted))
+        except KeyboardInterrupt:
+            self.say("interrupted again: the run folder may be incomplete")
+        finally:
+            self.folder.close()
+        if not self.folder.incomplete:
+            return 0 if reached else 1
+        for failure in self.folder.failures:
+            if failure.split(":")[0] not in self._said_failed:
+                self._stderr(f"could not write {failure}")
+        verdict = "consensus reached" if reached else "consensus not reached"
+        self._stderr(f"the run folder {self.folder.path} is incomplete ({verdict}; exit status {3 if reached else 4})")
+        return 3 if reached else 4
+
+    def _stderr(self, line: str) -> None:
+        """One line on stderr, app or not (a failing write is said where it can be seen
+        after the app has closed), and in the events log if that can still be written."""
+        emit(f"{self.command}: {line}", sys.stderr)
+        if self.folder is not None:
+            self.folder.log_event(line)
+
+    def _keep(self, name: str, data: Any, *, tries: int = 1) -> bool:
+        """Write ``name`` into the run folder; if that fails, one line on stderr. Whether written."""
+        why = self.folder.keep_json(name, data, tries=tries)
+        if why is None:
+            return True
+        self._said_failed.add(name)
+        self._stderr(f"could not write {name} in {self.folder.path}: {why}"
+                     + (f" (tried {tries} times; its content is the next line)" if tries > 1 else ""))
+        return False
+
+    def _write_results(self) -> None:
+        """summary.json, record.json and the figures of ``concord mission report``."""
+        from gcs.runlog import json_ready
+
+        c, folder = self.coordinator, self.folder
+        summary = c.summary()
+        summary["reached_at_s"] = c.reached_at
+        summary["interrupted"] = self.interrupted
+        summary["speedup"] = self.speedup if self.speedup is not None else "max"
+        summary["lockstep"] = self.lockstep is not None
+        if self.lockstep is not None:
+            summary["real_time_factor"] = self.mission_rtf
+        if self.link is not None:
+            summary["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped",
+                                                                  "bad_crc", "tx_errors", "foreign", "unsigned",
+                                                                  "bad_signature")}
+        if not self._keep("summary.json", summary, tries=2):
+            emit(json.dumps(json_ready(summary), allow_nan=False), sys.stderr)
+        record = c.record()
+        # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
+        record["clock"] = {"monotonic_s": self.station_now(), "unix_s": self.unix_now()}
+        self._keep("record.json", record)
+        if c.recorded and self.figures is not None:
+            try:
+                written = self.figures(c.run(), folder.path, summary, c.conditions)
+            except OSError as error:
+                self._said_failed.add("figures")
+                self._stderr(f"could not write the figures in {folder.path}: {folder.failed('figures', error)}")
+            except ValueError as error:
+                self.warn(f"the figures could not be drawn: {error}")
+            else:
+                self.say("figures: " + ", ".join(p.name for p in written))
+
+
+__all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "progress_line", "status_line",
+           "verdict_line"]
