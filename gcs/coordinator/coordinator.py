@@ -1,280 +1,35 @@
-"""The consensus coordinator: the ground station's side of a consensus mission, headless.
-
-It runs a mission file's protocol over MAVLink as the thesis distributes it (docs/design.md,
-"Who computes what in a consensus mission"); the vehicles' side and the message flow it
-follows are in :mod:`sitl.consensus` (the contract) and :mod:`mission.dialect.protocols`.
-It never imports the vehicles: it reaches them only through a *link* with
-``send(sysid, msg)``, ``send_all(msg)``, ``command(sysid, command_id, *params)`` and
-``set_mode(sysid, mode)`` (:class:`gcs.link.GcsLink`), and reads their states from a
-*fleet model* whose ``vehicles`` map system ids to states with ``pos_enu_m``,
-``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (:class:`gcs.fleet_model.FleetModel`).
-Pure apart from those two: the caller passes the wall time ``now`` (monotonic seconds)
-into every call, feeds every received message to :meth:`Coordinator.handle` (after the
-model's ``update``) and calls :meth:`Coordinator.step` at 50 Hz or more.
-
-Usage (the link's own HEARTBEAT must come at least once a *simulated* second: the
-vehicles' GCS-loss failsafe, ``COM_DL_LOSS_T`` = 5 s, counts simulated time, so at 1 Hz
-of wall time a fleet at a speedup over 5 would hold between heartbeats)::
-
-    link = GcsLink(heartbeat_period_s=1.0 / speedup)
-    model = FleetModel()
-    coordinator = Coordinator(load_mission(path), link, model, speedup=speedup)
-    coordinator.start(time.monotonic())          # prepares first, then starts
-    while not coordinator.state.final:
-        now = time.monotonic()
-        for sysid, msg in link.poll(now):
-            model.update(sysid, msg, now)
-            coordinator.handle(sysid, msg, now)
-        link.tick(now)
-        coordinator.step(now)
-    Path("summary.json").write_text(json.dumps(coordinator.summary()))
-
-States (:attr:`Coordinator.state`): ``idle`` → :meth:`~Coordinator.prepare` →
-``preparing`` → ``ready`` → :meth:`~Coordinator.start` → ``starting`` → ``running`` ⇄
-``paused`` (:meth:`~Coordinator.pause`, :meth:`~Coordinator.resume`) → ``done`` (consensus
-reached), ``expired`` (the mission's ``duration_s`` passed without it), ``aborted``
-(:meth:`~Coordinator.abort`) or ``failed`` (a time-out in preparing or starting;
-:attr:`Coordinator.error` says which vehicle and why).
-
-Conditions. :func:`mission.conditions.check_mission` runs at construction
-(:attr:`Coordinator.conditions`). A mission whose conditions fail does not prepare or
-start (:class:`ConditionsFailed`) unless the coordinator was made with ``override=True``;
-the override is logged as a warning event and recorded in :meth:`~Coordinator.record`
-and :meth:`~Coordinator.summary`.
-
-Preparing. Every vehicle is armed (COMPONENT_ARM_DISARM, repeated every
-:data:`RETRY_S` until its HEARTBEAT says armed); each quadrotor, once armed, takes off to
-``safety_height_m(protocol)`` (0.5 m; 0.3 m for heterogeneous-ismc) with NAV_TAKEOFF
-whose param7 is the AMSL altitude home + safety height, home's altitude taken from its
-HOME_POSITION (asked for with REQUEST_MESSAGE at once). Chosen over setting
-``MIS_TAKEOFF_ALT`` first because it changes no stored parameter of the vehicle and
-needs no second message to arrive before the command; PX4 reads param7 the same way. A
-quadrotor is up when armed, out of TAKEOFF and within :data:`TAKEOFF_TOLERANCE_M` of the
-height. Time-outs (:class:`Timeouts`) turn into state ``failed`` with an error naming the
-vehicle, what it was waiting for and the vehicle's last refusal or STATUSTEXT.
-
-Starting. Each vehicle gets its CONCORD_MISSION_SETUP (a fresh ``mission_id``, the
-protocol, the agent count, h / the dwell time, σ and its own t_0^i for the event-triggered
-protocol, v̄, the safety height), repeated until its CONCORD_STATUS says READY for this
-mission; then every vehicle is switched to CONSENSUS (DO_SET_MODE 4/10) in the same step.
-That instant is mission time 0 (t_0 = 0, and the event-triggered vehicles' clocks' 0).
-
-Time. Mission time is ``speedup`` × wall seconds since that instant (for the
-event-triggered protocol it stops while paused, as the vehicles' own clocks do; a
-synchronous mission's clock, which the coordinator owns, does not stop). Vehicle
-processes step their sim clocks in batches up to 40 ms of wall time early, so a vehicle's
-sim time and the states it reports may be up to 40 ms × speedup ahead of mission time,
-and its LOCAL_POSITION_NED (10 Hz) up to 0.1 s behind. The coordinator does not try to
-align the clocks, because nothing it sends needs them aligned:
-
-- a sample at t_k takes every vehicle's latest reported state, so x_i(t_k) is x_i at
-  some instant within [t_k − 0.1 s, t_k + 0.04 s × speedup]; each vehicle executes its
-  round from where it really is (Rotate&Run re-plans from its own pose), so this only
-  perturbs the sample, and in the dwell protocols the agents are at rest by then;
-- a vehicle maps t_k to the arrival of the round's header and runs the round for
-  t_{k+1} − t_k from there (:mod:`sitl.consensus`), so one that is ahead still gets whole
-  periods; the coordinator sends nominal t_k = t_{k−1} + m_{k−1} h in ms and, if it fell a
-  whole period behind (a stalled ground station), starts again from the present;
-- an event-triggered broadcast is delivered at its ``t_sample`` (the sender's mission
-  clock) + τ in mission time, and never before it arrived; the vehicles' clocks start
-  when each one handles the CONSENSUS switch, so they agree with mission time only to
-  within a batch, and what a receiver sees is the drawn τ give or take one batch and one
-  ground-station step (measured in the tests: ±0.04 s at 1×, −0.37…+0.31 s at 10× with
-  50 Hz steps), which at high speedups eats into Theorem 4.1's margin t_0^i + τ_max < h.
-
-:meth:`Coordinator.next_due` gives the wall time of the next sample or delivery, for a
-loop that wants to wake for it rather than at its next 50 Hz step.
-
-Synchronous protocols (Ch. 3, 5, 6). At each t_k the coordinator takes every vehicle's
-position (and velocity, second order) from the model, takes round k — G(t_k), m_k and
-the common gains over the vehicles present — from :class:`mission.rounds.Rounds`, as
-:mod:`sitl.fleet` and :mod:`mission.ideal` do (β_k of Lemma 3.1 for (3.2)–(3.3); α_k, β_k
-of (3.16)–(3.17) for (3.8)–(3.9); none for the averages (5.18), (6.6)), and sends each
-vehicle CONCORD_SAMPLE_ROUND (k, t_k, t_{k+1}, β_k, α_k, |N_i(t_k)|, the graph's index,
-its own sampled state) and one CONCORD_NEIGHBOUR_STATE per neighbour j ∈ N_i(t_k) with
-a_ij(t_k) and x_j(t_k). The messages are :mod:`mission.dialect.consensus`'s, which both
-ends build and check the same way.
-
-Event-triggered protocol (Ch. 4). The vehicles check (4.5), (4.10) on their own clocks
-and broadcast to the network (target 0); the coordinator *is* the network: for each
-CONCORD_BROADCAST it draws one delay τ and the losses from the mission's
-:func:`mission.rounds.network_model`, as :mod:`sitl.fleet` does, and at arrival + τ
-forwards it to each neighbour j of the sender (target j, weight a_ji) that was not lost
-and echoes it to the sender (target i), which is when the sender's own x̂_i switches (4.2).
-
-Consensus. :func:`mission.criteria.in_consensus` on the model's positions of the
-vehicles present, evaluated at every step while running; consensus is declared when it
-has held for one sampling period (the longest m_k h, the dwell time, or h). Then every
-vehicle gets the end-of-mission setup (protocol 0, ``agent_count`` = CONCORD_STATE_DONE)
-and is switched to HOLD: robots stand, quadrotors hover at the rendezvous. The
-quadrotors are *not* landed when done — in the Ch. 5/6 missions they meet above the
-robots' group, so landing where they are would land them on the robots; :meth:`land` (the
-operator's action) lands them. When ``duration_s`` passes first, the mission ends the
-same way but as aborted on the vehicles (``expired`` here: consensus was not reached).
-
-Pause, resume, abort. :meth:`pause` switches every vehicle to HOLD (robots stop,
-quadrotors hover; the vehicles go PAUSED), :meth:`resume` back to CONSENSUS.
-:meth:`abort` sends the end-of-mission setup with ABORTED, switches everyone to HOLD, and
-lands each quadrotor after it has hovered :data:`ABORT_HOVER_S` of mission time. Mode
-changes are repeated every :data:`RETRY_S` until the vehicle's HEARTBEAT shows the mode
-(at most :data:`MAX_ATTEMPTS` times, then a warning).
-
-Drop-outs. A vehicle is lost when the link flags it (``link.stats[sysid].lost``) or its
-state has not been updated for ``lost_after_s`` wall seconds. It is removed from the
-graph (:meth:`mission.graphs.Graph.without`), with a warning event when what remains has
-no directed spanning tree, and its rounds and forwards stop. When it is heard again it
-rejoins: it is given the setup again if it lost it, and switched back to CONSENSUS if it
-left it (a vehicle that lost the ground station has gone to HOLD by its failsafe). The
-consensus criterion counts the vehicles present. Every loss is kept in
-:attr:`Coordinator.outages` (and the summary's ``outages``): when it was lost and
-recovered, in mission time, and for how many wall seconds.
-
-Record. :meth:`record` (JSON-ready) and :meth:`run` (a :class:`CoordinatorRun`, an
-:class:`~mission.ideal.IdealRun` that ``concord mission report`` can draw) hold the times
-and positions (every :data:`~mission.ideal.RECORD_STEP_S` of mission time or every step,
-whichever is longer), the samples (k, t_k, when sampled, graph, m_k, β_k, α_k, who took
-part), the protocol's events (broadcasts and deliveries; the checks reconstructed from
-the vehicles' check counts at t_0^i + k h), broadcasts per agent and the log
-(:attr:`Coordinator.events`). :meth:`summary` has the fields of ``concord mission
-simulate --json`` (:meth:`IdealRun.summary`, the conditions, and of the vehicles' limits
-those the telemetry shows), with ``model`` = ``"mavlink"``.
-"""
+"""The coordinator's states and the operator's actions: preparing (arming, take-off),
+starting (the setups, the switch to CONSENSUS), running (presence, consensus, the
+protocol's part), pausing, the end, and the modes asked of the vehicles (see
+:mod:`gcs.coordinator` for the whole)."""
 
 from __future__ import annotations
 
-import heapq
-import itertools
 import math
 import secrets
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from mission.actuators import pwm_us_to_duty_pct
+from gcs.coordinator.common import (
+    ABORT_HOVER_S, EPS_S, HOME_WAIT_S, LOST_AFTER_S, MAX_ATTEMPTS, RESULT_NAMES, RETRY_S, STATUS_NAMES,
+    TAKEOFF_TOLERANCE_M, Agent, ConditionsFailed, CoordinatorError, CoordinatorEvent, CoordinatorRun, M, Timeouts,
+)
+from gcs.coordinator.graphs import GraphState
+from gcs.coordinator.network import EventNetwork
+from gcs.coordinator.recorder import Recorder
+from gcs.coordinator.rounds import SampledRounds
+from gcs.coordinator.view import FleetView
 from mission.conditions import Condition, check_mission
-from mission.criteria import VehicleRun, in_consensus, max_pairwise_distance, safety_height_m
-from mission.dialect import concord as mavlink
+from mission.criteria import in_consensus, max_pairwise_distance, safety_height_m
 from mission.dialect import consensus as consensus_messages
-from mission.dialect.consensus import Broadcast, MissionEnd, MissionSetup, NeighbourState, SampleRound, Status
+from mission.dialect.consensus import MissionEnd, MissionSetup, Status
 from mission.dialect.protocols import SYNCHRONOUS
 from mission.graphs import Graph
-from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
 from mission.modes import Mode
-from mission.rounds import Rounds, network_model
-from mission.vocabulary import Kind, MissionState, Protocol
-
-M = mavlink
-STATUS_NAMES = consensus_messages.STATES
-
-RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again
-MAX_ATTEMPTS = 5  #: times a mode change is sent before giving up with a warning
-TAKEOFF_TOLERANCE_M = 0.1  #: a quadrotor this close to its safety height is up
-ABORT_HOVER_S = 2.0  #: mission seconds an aborted quadrotor hovers before it lands
-HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_POSITION before taking off
-LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
-EPS_S = 1e-9
-#: what :meth:`Coordinator.run` records each RECORD_STEP_S: mission time, then per vehicle its
-#: position, altitude, velocity, heading, attitude, wheel speeds (robots) and PWM duties (quadrotors)
-ROW_KEYS = ("t", "xy", "z", "vel", "heading", "att", "wheels", "duty")
-
-
-class CoordinatorError(Exception):
-    """An operation that cannot be carried out in the coordinator's present state."""
-
-
-class ConditionsFailed(CoordinatorError):
-    """The mission's convergence conditions fail and the coordinator was not told to override."""
-
-    def __init__(self, failing: list[Condition]) -> None:
-        self.failing = failing
-        lines = "; ".join(f"{c.source}: {c.statement} — {c.detail}" for c in failing)
-        super().__init__(f"the mission's conditions fail ({lines}); override to run it anyway")
-
-
-@dataclass(frozen=True)
-class Timeouts:
-    """How long each stage may take before the coordinator gives up (state ``failed``).
-
-    ``*_wall_s`` are wall seconds; ``takeoff_s`` is mission (simulated) seconds, turned into
-    wall time by the speedup but never less than ``min_wall_s``.
-    """
-
-    arm_wall_s: float = 10.0  #: from prepare() until every vehicle is armed
-    takeoff_s: float = 30.0  #: from a quadrotor's arming until it is at its safety height
-    ready_wall_s: float = 10.0  #: from the setups until every vehicle says READY
-    min_wall_s: float = 5.0  #: the shortest wall time-out a simulated one becomes
-
-    def wall(self, sim_s: float, speedup: float) -> float:
-        """A simulated duration as a wall time-out at ``speedup``."""
-        return max(self.min_wall_s, sim_s / speedup)
-
-
-@dataclass(frozen=True)
-class CoordinatorEvent:
-    """One line of the coordinator's log."""
-
-    wall_s: float | None  #: when (the caller's ``now``; None if not known)
-    mission_s: float | None  #: mission time, None before the start
-    level: str  #: "info", "warning" or "error"
-    text: str
-    sysid: int | None = None  #: the vehicle it is about, if one
-
-    def line(self) -> str:
-        """The event as one line: mission time (or ``-``), level, text."""
-        t = f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
-        return f"{t} {self.level:<7} {self.text}"
-
-    def as_dict(self) -> dict[str, Any]:
-        """A JSON-ready form."""
-        return {"wall_s": self.wall_s, "t_s": self.mission_s, "level": self.level, "text": self.text,
-                "sysid": self.sysid}
-
-
-@dataclass
-class CoordinatorRun(VehicleRun):
-    """A coordinated run as a :class:`~mission.criteria.VehicleRun`: the series the telemetry
-    gives, consensus by the simulator's criterion."""
-
-    model: str = "mavlink"
-
-
-@dataclass
-class _Vehicle:
-    """What the coordinator keeps about one agent of the mission."""
-
-    sysid: int
-    kind: str
-    index: int  #: position in the mission's agent list (every graph's order)
-    status: Status | None = None  #: its last CONCORD_STATUS
-    home_amsl_m: float | None = None
-    last_text: str = ""  #: its last STATUSTEXT
-    refusals: dict[int, str] = field(default_factory=dict)  #: command id → MAV_RESULT name of the last refusal
-    lost: bool = False
-    sent: dict[str, float] = field(default_factory=dict)  #: what → when (wall) it was last sent
-    armed_at: float | None = None  #: wall time it was first seen armed in prepare
-    want_mode: Mode | None = None  #: a mode change not yet seen in its HEARTBEAT
-    mode_attempts: int = 0
-    land_at: float | None = None  #: wall time to land it (abort)
-    ended: int | None = None  #: the CONCORD_STATE its end-of-mission setup asks for
-    need_setup: bool = False  #: rejoined without our mission: send the setup again
-
-
-_RESULT_NAMES = {getattr(M, n): n[len("MAV_RESULT_"):] for n in dir(M) if n.startswith("MAV_RESULT_")
-                 and isinstance(getattr(M, n), int) and n != "MAV_RESULT_ENUM_END"}
-
-
-def _finite_xy(values: Any) -> np.ndarray | None:
-    """The first two components of ``values`` as floats, or None if absent or not finite."""
-    if values is None:
-        return None
-    try:
-        xy = np.array(values, dtype=float).reshape(-1)[:2]
-    except (TypeError, ValueError):
-        return None
-    return xy if xy.shape == (2,) and np.isfinite(xy).all() else None
+from mission.vocabulary import Kind, MissionState
 
 
 class Coordinator:
@@ -334,21 +89,19 @@ class Coordinator:
         self.error: str | None = None  #: why the run failed (state ``failed``)
         #: the log, oldest first
         self.events: list[CoordinatorEvent] = []
-        self.vehicles: dict[int, _Vehicle] = {
-            a.id: _Vehicle(a.id, a.kind, n) for n, a in enumerate(mission.agents)
+        self.vehicles: dict[int, Agent] = {
+            a.id: Agent(a.id, a.kind, n) for n, a in enumerate(mission.agents)
         }
         self.synchronous = mission.protocol in SYNCHRONOUS
-        self.schedule = mission.schedule()
-        self.full_graph: Graph = self.schedule.graph(0)  #: G(t_k) of the schedule before drop-outs
-        self.graph: Graph = self.full_graph  #: the graph in force among the vehicles present
-        self.graph_index = 0
-        self.k: int | None = None  #: the last sample index sent (synchronous)
-        self.t_k: float | None = None  #: its t_k, mission s
-        self.next_t: float = 0.0  #: t_{k+1}, mission s
-        self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: per agent
-        self.samples: list[dict[str, Any]] = []
-        self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries (event-triggered)
-        self.lost_deliveries = 0
+        self.view = FleetView(model)
+        self.graphs = GraphState(mission, self.synchronous, self._log)
+        self.recorder = Recorder(mission, list(self.vehicles.values()), self.view)
+        #: the protocol's part: the sampling clock (synchronous) or the network (event-triggered)
+        self.protocol: SampledRounds | EventNetwork
+        if self.synchronous:
+            self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self._log)
+        else:
+            self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self._log)
         self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_BROADCAST refused for a field (the first is logged)
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
@@ -360,20 +113,8 @@ class Coordinator:
         self._paused_wall: float | None = None  #: event-triggered: when its clock stopped
         self._frozen: float | None = None  #: mission time once the run ended
         self._holding_since: float | None = None
-        self._no_tree_warned: set = set()
-        self._record_next = 0.0
-        self._rows: dict[str, list] = {k: [] for k in ROW_KEYS}
         self._takeoff_started: float | None = None
         self._takeoff_s: float | None = None
-        if self.synchronous:
-            self.rounds = Rounds(mission)
-        else:
-            self.network = network_model(mission)
-            self._queue: list[tuple[float, int, Broadcast]] = []  #: (due, order, forward)
-            self._order = itertools.count()
-            self._seen_broadcasts: set[tuple[int, int, int]] = set()
-            self._axis_triggers = {i: [0, 0] for i in mission.ids}
-            self._fired: dict[int, dict[int, tuple[bool, bool]]] = {i: {} for i in mission.ids}
         failing = self.failing_conditions()
         if failing:
             self._log(None, "warning", f"{len(failing)} condition(s) fail: "
@@ -384,6 +125,61 @@ class Coordinator:
     def failing_conditions(self) -> list[Condition]:
         """The conditions that do not hold."""
         return [c for c in self.conditions if not c.holds]
+
+    @property
+    def k(self) -> int | None:
+        """The last sample index sent (synchronous; None before the first, and event-triggered)."""
+        return self.protocol.k if isinstance(self.protocol, SampledRounds) else None
+
+    @property
+    def t_k(self) -> float | None:
+        """Its t_k, mission s (synchronous)."""
+        return self.protocol.t_k if isinstance(self.protocol, SampledRounds) else None
+
+    @property
+    def next_t(self) -> float:
+        """t_{k+1}, mission s (synchronous; 0 otherwise)."""
+        return self.protocol.next_t if isinstance(self.protocol, SampledRounds) else 0.0
+
+    @property
+    def schedule(self):
+        """The mission's topology schedule."""
+        return self.graphs.schedule
+
+    @property
+    def full_graph(self) -> Graph:
+        """G(t_k) of the schedule before drop-outs."""
+        return self.graphs.full_graph
+
+    @property
+    def graph(self) -> Graph:
+        """The graph in force among the vehicles present."""
+        return self.graphs.graph
+
+    @property
+    def graph_index(self) -> int:
+        """The schedule's index of G(t_k)."""
+        return self.graphs.index
+
+    @property
+    def broadcasts(self) -> dict[int, int]:
+        """Per agent: the rounds sent to it (synchronous) or its broadcasts heard (event-triggered)."""
+        return self.protocol.broadcasts
+
+    @property
+    def samples(self) -> list[dict[str, Any]]:
+        """Every round sent (synchronous): k, t_k, when sampled, graph, m_k, β_k, α_k, who took part."""
+        return self.protocol.samples if isinstance(self.protocol, SampledRounds) else []
+
+    @property
+    def protocol_events(self) -> list[dict[str, Any]]:
+        """Broadcasts and deliveries (event-triggered)."""
+        return self.protocol.protocol_events if isinstance(self.protocol, EventNetwork) else []
+
+    @property
+    def lost_deliveries(self) -> int:
+        """Deliveries the network lost or could not make (event-triggered)."""
+        return self.protocol.lost_deliveries if isinstance(self.protocol, EventNetwork) else 0
 
     @property
     def settle_s(self) -> float:
@@ -413,10 +209,10 @@ class Coordinator:
             return None
         if self.synchronous:
             due = self.next_t
-        elif self._paused_wall is not None or not self._queue:
+        elif self._paused_wall is not None or self.protocol.next_due_s() is None:
             return None
         else:
-            due = self._queue[0][0]
+            due = self.protocol.next_due_s()
         return self._clock_base + due / self.speedup
 
     def time_to_next_sample(self, now: float) -> float | None:
@@ -441,7 +237,7 @@ class Coordinator:
         """(N, 2) latest horizontal positions in mission order (NaN where none is known)."""
         xy = np.full((len(self.vehicles), 2), np.nan)
         for v in self.vehicles.values():
-            p = self._xy(v.sysid)
+            p = self.view.xy(v.sysid)
             if p is not None:
                 xy[v.index] = p
         return xy
@@ -455,7 +251,7 @@ class Coordinator:
         first (event-triggered), or one per sample (synchronous)."""
         if self.synchronous:
             return dict(self.broadcasts)
-        return {i: self._checks(i) + 1 for i in self.mission.ids}
+        return {i: self.protocol.checks(i) + 1 for i in self.mission.ids}
 
     # --- the operator's actions ------------------------------------------------------------
 
@@ -564,12 +360,12 @@ class Coordinator:
                 return
             if isinstance(item, Status):
                 self._on_status(v, item, now)
-            else:
-                self._on_broadcast(v, item, now)
+            elif not self.synchronous and self.state.live and not v.lost:
+                self.protocol.on_broadcast(v, item, now, self.mission_time(now), self._present())
         elif kind == "COMMAND_ACK":
             result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
             if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
-                name = _RESULT_NAMES.get(result, str(result))
+                name = RESULT_NAMES.get(result, str(result))
                 command = int(getattr(msg, "command", -1))
                 v.refusals[command] = name
                 self._log(now, "warning", f"vehicle {sysid} refused command {command}: {name}", sysid)
@@ -601,7 +397,7 @@ class Coordinator:
         self._step_modes(now)
         self._step_ends(now)
         if self.state.live:
-            self._record(now)
+            self.recorder.take(self.mission_time(now))
 
     # --- conditions and the log ----------------------------------------------------------------
 
@@ -633,22 +429,7 @@ class Coordinator:
 
     # --- preparing -----------------------------------------------------------------------------
 
-    def _state_of(self, sysid: int) -> Any:
-        return getattr(self.model, "vehicles", {}).get(sysid)
-
-    def _xy(self, sysid: int) -> np.ndarray | None:
-        vs = self._state_of(sysid)
-        return None if vs is None else _finite_xy(getattr(vs, "pos_enu_m", None))
-
-    def _z(self, sysid: int) -> float:
-        vs = self._state_of(sysid)
-        pos = getattr(vs, "pos_enu_m", None) if vs is not None else None
-        try:
-            return float(np.asarray(pos, dtype=float).reshape(-1)[2])
-        except (TypeError, ValueError, IndexError):
-            return math.nan
-
-    def _why(self, v: _Vehicle, command: int | None = None) -> str:
+    def _why(self, v: Agent, command: int | None = None) -> str:
         """What the vehicle last said: a refusal of ``command`` and its last STATUSTEXT."""
         parts = []
         if command is not None and command in v.refusals:
@@ -657,7 +438,7 @@ class Coordinator:
             parts.append(f"last STATUSTEXT {v.last_text!r}")
         return "; ".join(parts) if parts else "no answer"
 
-    def _due(self, v: _Vehicle, what: str, now: float) -> bool:
+    def _due(self, v: Agent, what: str, now: float) -> bool:
         """Whether ``what`` should be sent to ``v`` now (never sent, or RETRY_S ago); marks it sent."""
         last = v.sent.get(what)
         if last is not None and now - last < RETRY_S:
@@ -665,15 +446,15 @@ class Coordinator:
         v.sent[what] = now
         return True
 
-    def _up(self, v: _Vehicle) -> bool:
-        vs = self._state_of(v.sysid)
+    def _up(self, v: Agent) -> bool:
+        vs = self.view.state(v.sysid)
         if vs is None or not getattr(vs, "armed", False):
             return False
         if v.kind == Kind.ROVER:
             return True
         if getattr(vs, "mode", None) is Mode.TAKEOFF:
             return False
-        height, z = safety_height_m(self.mission.protocol), self._z(v.sysid)
+        height, z = safety_height_m(self.mission.protocol), self.view.z(v.sysid)
         if v.home_amsl_m is None:  # took off to its own MIS_TAKEOFF_ALT: high enough will do
             return z >= height - TAKEOFF_TOLERANCE_M
         return abs(z - height) <= TAKEOFF_TOLERANCE_M
@@ -682,7 +463,7 @@ class Coordinator:
         height = safety_height_m(self.mission.protocol)
         waiting = []
         for v in self.vehicles.values():
-            vs = self._state_of(v.sysid)
+            vs = self.view.state(v.sysid)
             if vs is None:
                 waiting.append((v, "not heard from"))
                 continue
@@ -703,7 +484,7 @@ class Coordinator:
                 continue
             if now - v.armed_at > self.timeouts.wall(self.timeouts.takeoff_s, self.speedup):
                 self._fail(now, f"prepare: quadrotor {v.sysid} did not reach its safety height {height:g} m "
-                           f"within {self.timeouts.takeoff_s:g} s (at {self._z(v.sysid):.2f} m; "
+                           f"within {self.timeouts.takeoff_s:g} s (at {self.view.z(v.sysid):.2f} m; "
                            f"{self._why(v, M.MAV_CMD_NAV_TAKEOFF)})")
                 return
             climbing = getattr(vs, "mode", None) is Mode.TAKEOFF
@@ -744,7 +525,7 @@ class Coordinator:
 
     # --- starting ------------------------------------------------------------------------------
 
-    def _setup_message(self, v: _Vehicle) -> Any:
+    def _setup_message(self, v: Agent) -> Any:
         m = self.mission
         if m.sampling is not None:
             h = m.sampling.h_s
@@ -760,7 +541,7 @@ class Coordinator:
             rotate_speed_mps=float(m.dwell.rotate_speed_mps if m.dwell is not None else 0.2),
             safety_height_m=float(safety_height_m(m.protocol))).message()
 
-    def _loaded(self, v: _Vehicle) -> bool:
+    def _loaded(self, v: Agent) -> bool:
         """Its last status is for this mission and says READY (or later)."""
         s = v.status
         return s is not None and s.mission_id == self.mission_id and s.state != M.CONCORD_STATE_IDLE
@@ -794,7 +575,7 @@ class Coordinator:
             return
         self._clock_base = now
         self._enter(now, MissionState.RUNNING)
-        self._record_next = 0.0
+        self.recorder.next_s = 0.0
         for v in self.vehicles.values():
             self._set_mode(v, Mode.CONSENSUS, now)
         self._log(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
@@ -802,31 +583,15 @@ class Coordinator:
 
     # --- running -------------------------------------------------------------------------------
 
-    def _present(self) -> list[_Vehicle]:
+    def _present(self) -> list[Agent]:
         """The vehicles taking part now (not lost), in mission order."""
         return [v for v in self.vehicles.values() if not v.lost]
-
-    def _graph_among(self, graph: Graph, present: Iterable[_Vehicle]) -> Graph:
-        keep = {v.sysid for v in present}
-        gone = [i for i in graph.ids if i not in keep]
-        return graph.without(gone) if gone else graph
-
-    def _warn_no_tree(self, now: float, graph: Graph, index: int) -> None:
-        if graph.size == len(self.vehicles) or graph.size == 0 or graph.has_spanning_tree():
-            return
-        key = (graph.ids, index)
-        if key in self._no_tree_warned:
-            return
-        self._no_tree_warned.add(key)
-        name = f"G{index}" if self.synchronous else "the graph"
-        self._log(now, "warning", f"no directed spanning tree remains in {name} among vehicles "
-                  f"{', '.join(map(str, graph.ids))}: consensus of all of them is not guaranteed")
 
     def _update_presence(self, now: float) -> None:
         stats = getattr(self.link, "stats", None) or {}
         changed = False
         for v in self.vehicles.values():
-            vs = self._state_of(v.sysid)
+            vs = self.view.state(v.sysid)
             flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
             last = getattr(vs, "last_update", None) if vs is not None else None
             stale = last is None or now - float(last) > self.lost_after_s
@@ -845,14 +610,13 @@ class Coordinator:
                 self._log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
                 self._rejoin(v, now)
         if changed:
-            self.graph = self._graph_among(self.full_graph, self._present())
-            self._warn_no_tree(now, self.graph, self.graph_index)
+            self.graphs.regraph(now, [v.sysid for v in self._present()])
 
     def _wall_now(self, now: float) -> float:
         """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""
         return self._wall() if self._wall is not None else now
 
-    def _rejoin(self, v: _Vehicle, now: float) -> None:
+    def _rejoin(self, v: Agent, now: float) -> None:
         """A vehicle heard again: give it the mission again if it lost it, and the mode."""
         s = v.status
         if s is None or s.mission_id != self.mission_id or s.state in (M.CONCORD_STATE_IDLE,):
@@ -876,20 +640,16 @@ class Coordinator:
             self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
-        if self.synchronous:
-            while tau + EPS_S >= self.next_t:
-                self._sample(now, tau)
-        else:
-            self._deliver(now, tau)
+        self.protocol.step(now, tau, self._present())
         if self.state == MissionState.RUNNING:
             self._detect(now, tau)
 
     def _detect(self, now: float, tau: float) -> None:
-        present = [v for v in self._present() if self._xy(v.sysid) is not None]
+        present = [v for v in self._present() if self.view.xy(v.sysid) is not None]
         if not present:
             self._holding_since = None
             return
-        xy = np.array([self._xy(v.sysid) for v in present])
+        xy = np.array([self.view.xy(v.sysid) for v in present])
         ok = bool(in_consensus([v.kind for v in present], xy, self.mission.tolerance_m))
         if not ok:
             self._holding_since = None
@@ -902,117 +662,9 @@ class Coordinator:
                       f"(spread {self.disagreement():.3f} m)")
             self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
-    # --- synchronous rounds --------------------------------------------------------------------
-
-    def _sample(self, now: float, tau: float) -> None:
-        m = self.mission
-        t_k = self.next_t
-        present = [v for v in self._present() if self._xy(v.sysid) is not None]
-        missing = [v.sysid for v in self._present() if self._xy(v.sysid) is None]
-        r = self.rounds.next(t_k, among={v.sysid for v in present})
-        k, index, period = r.k, r.graph_index, r.period_s
-        for sysid in missing:
-            self._log(now, "warning", f"vehicle {sysid}: no position to sample at t_{k}", sysid)
-        self.graph_index, self.full_graph, self.graph = index, r.full_graph, r.graph
-        graph = r.graph
-        self._warn_no_tree(now, graph, index)
-        beta = r.beta if r.beta is not None else math.nan
-        alpha = r.alpha if r.alpha is not None else math.nan
-        second = m.protocol == Protocol.SAMPLED_SECOND_ORDER
-        xy = {v.sysid: self._xy(v.sysid) for v in present}
-        vel = {v.sysid: self._velocity(v.sysid) if second else np.full(2, np.nan) for v in present}
-        t_k_ms, t_next_ms = int(round(t_k * 1000.0)), int(round((t_k + period) * 1000.0))
-        for v in present:
-            i = v.sysid
-            neighbours = graph.neighbours(i)
-            row = graph.index(i)
-            self.link.send(i, SampleRound(
-                i, self.mission_id, k, t_k_ms, t_next_ms, beta, alpha, len(neighbours), index & 0xFF,
-                float(xy[i][0]), float(xy[i][1]), float(vel[i][0]), float(vel[i][1])).message())
-            for j in neighbours:
-                self.link.send(i, NeighbourState(
-                    i, self.mission_id, k, j, float(graph.adjacency[row, graph.index(j)]), float(xy[j][0]),
-                    float(xy[j][1]), float(vel[j][0]), float(vel[j][1])).message())
-            self.broadcasts[i] += 1
-        self.samples.append({
-            **r.record(), "sampled_s": tau, "agents": [v.sysid for v in present],
-            "positions": {str(i): [float(c) for c in p] for i, p in xy.items()},
-        })
-        self.k, self.t_k = k, t_k
-        self.next_t = t_k + period
-        if self.next_t <= tau:
-            self._log(now, "warning", f"sample {k} was {tau - t_k:.2f} s late: the clock starts again from now")
-            self.next_t = tau + period
-
-    def _velocity(self, sysid: int) -> np.ndarray:
-        vs = self._state_of(sysid)
-        vel = _finite_xy(getattr(vs, "vel_enu_mps", None)) if vs is not None else None
-        return vel if vel is not None else np.zeros(2)
-
-    # --- event-triggered: the network ------------------------------------------------------------
-
-    def _on_broadcast(self, v: _Vehicle, msg: Broadcast, now: float) -> None:
-        if self.synchronous or not self.state.live or v.lost:
-            return
-        if msg.target != 0 or msg.mission_id != self.mission_id:
-            return
-        if msg.sender != v.sysid:
-            self._log(now, "warning", f"vehicle {v.sysid} broadcast as {msg.sender}: dropped", v.sysid)
-            return
-        key = (v.sysid, msg.seq, msg.t_sample_ms)
-        if key in self._seen_broadcasts:
-            return  # a duplicate datagram
-        self._seen_broadcasts.add(key)
-        tau = self.mission_time(now)
-        fired = (msg.x_fired, msg.y_fired)
-        self.broadcasts[v.sysid] += 1
-        start_ms = int(round(self.mission.agent(v.sysid).start_s * 1000.0))
-        if abs(msg.t_sample_ms - start_ms) > 1:  # a trigger, not the first sample at t_0^i
-            self._fired[v.sysid][msg.t_sample_ms] = fired
-            for axis in (0, 1):
-                self._axis_triggers[v.sysid][axis] += int(fired[axis])
-        graph = self._graph_among(self.schedule.graph(0), self._present())
-        # τ counts from the sample on the sender's clock, which agrees with mission time to
-        # within a batch (a sample "from the future" or long past is counted from its arrival)
-        sampled = msg.t_sample_ms / 1000.0
-        if not tau - self.mission.event.h_s <= sampled <= tau + self.mission.event.h_s:
-            sampled = tau
-        b = self.network.broadcast(v.sysid, sampled, graph)
-        self._push(max(tau, sampled + b.delay_s), msg.forwarded(v.sysid, math.nan))  # the echo
-        row = graph.index(v.sysid)
-        for d in b.deliveries:
-            weight = float(graph.adjacency[graph.index(d.receiver), row])
-            self._push(max(tau, d.arrival_s), msg.forwarded(d.receiver, weight))
-        self.lost_deliveries += len(b.lost)
-        self.protocol_events.append({
-            "t_s": sampled, "agent": v.sysid, "kind": "broadcast", "x": fired[0], "y": fired[1],
-            "value_x": msg.x if fired[0] else None, "value_y": msg.y if fired[1] else None,
-            "delay_s": b.delay_s, "seq": msg.seq,
-            "received_s": tau, "lost": list(b.lost),
-        })
-
-    def _push(self, due: float, forward: Broadcast) -> None:
-        heapq.heappush(self._queue, (due, next(self._order), forward))
-
-    def _deliver(self, now: float, tau: float) -> None:
-        while self._queue and self._queue[0][0] <= tau + EPS_S:
-            due, _, forward = heapq.heappop(self._queue)
-            if self.vehicles[forward.target].lost:
-                self.lost_deliveries += 1
-                continue
-            self.link.send(forward.target, forward.message())
-            self.protocol_events.append({
-                "t_s": due, "agent": forward.target, "kind": "delivery", "from": forward.sender,
-                "x": forward.x_fired, "y": forward.y_fired, "seq": forward.seq, "sent_s": tau,
-            })
-
-    def _checks(self, sysid: int) -> int:
-        s = self.vehicles[sysid].status
-        return s.checks if s is not None and s.mission_id == self.mission_id else 0
-
     # --- statuses, modes, the end ------------------------------------------------------------------
 
-    def _on_status(self, v: _Vehicle, status: Status, now: float) -> None:
+    def _on_status(self, v: Agent, status: Status, now: float) -> None:
         old, v.status = v.status, status
         ours = status.mission_id == self.mission_id
         if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
@@ -1020,7 +672,7 @@ class Coordinator:
                 self._log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
                           v.sysid)
 
-    def _set_mode(self, v: _Vehicle, mode: Mode, now: float) -> None:
+    def _set_mode(self, v: Agent, mode: Mode, now: float) -> None:
         self.link.set_mode(v.sysid, mode)
         v.want_mode, v.mode_attempts = mode, 1
         v.sent["mode"] = now
@@ -1034,7 +686,7 @@ class Coordinator:
                     self._log(now, "info", f"quadrotor {v.sysid} lands", v.sysid)
             if v.want_mode is None or v.lost:
                 continue
-            vs = self._state_of(v.sysid)
+            vs = self.view.state(v.sysid)
             if vs is not None and getattr(vs, "mode", None) is v.want_mode:
                 v.want_mode = None
                 continue
@@ -1053,7 +705,7 @@ class Coordinator:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
         self._frozen = self.mission_time(now)
         if self.state.live and self._frozen is not None:
-            self._record(now, force=True)
+            self.recorder.take(self._frozen, force=True)
         self._enter(now, state)
         for v in self.vehicles.values():
             v.need_setup = False
@@ -1088,120 +740,27 @@ class Coordinator:
 
     # --- the record ----------------------------------------------------------------------------------
 
-    def _record(self, now: float, force: bool = False) -> None:
-        tau = self.mission_time(now)
-        if tau is None or (not force and tau + EPS_S < self._record_next):
-            return
-        if self._rows["t"] and tau <= self._rows["t"][-1]:
-            return
-        self._record_next = tau + RECORD_STEP_S
-        n = len(self.vehicles)
-        xy, z = np.full((n, 2), np.nan), np.full(n, np.nan)
-        vel, heading, att = np.full((n, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
-        wheels, duty = np.full((n, 2), np.nan), np.full((n, 4), np.nan)
-        for v in self.vehicles.values():
-            vs = self._state_of(v.sysid)
-            if vs is None:
-                continue
-            p = _finite_xy(getattr(vs, "pos_enu_m", None))
-            if p is not None:
-                xy[v.index] = p
-            z[v.index] = self._z(v.sysid)
-            w = _finite_xy(getattr(vs, "vel_enu_mps", None))
-            if w is not None:
-                vel[v.index] = w
-            h = getattr(vs, "heading_rad", None)
-            heading[v.index] = float(h) if isinstance(h, (int, float)) else np.nan
-            a = getattr(vs, "attitude", None)
-            try:
-                att[v.index] = np.asarray(a, dtype=float).reshape(3)
-            except (TypeError, ValueError):
-                pass
-            if v.kind == Kind.ROVER:
-                wheels[v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
-            else:
-                pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
-                if len(pwm) == 4:
-                    duty[v.index] = pwm_us_to_duty_pct(pwm)
-        for key, value in zip(ROW_KEYS, (tau, xy, z, vel, heading, att, wheels, duty)):
-            self._rows[key].append(value)
-
-    def _check_events(self) -> list[dict[str, Any]]:
-        """The trigger checks t_0^i + k h, k = 1..(its check count), and which axes fired."""
-        if self.synchronous:
-            return []
-        h = self.mission.event.h_s
-        out = []
-        for a in self.mission.agents:
-            fired = self._fired[a.id]
-            for k in range(1, self._checks(a.id) + 1):
-                t = a.start_s + k * h
-                ms = int(round(t * 1000.0))
-                x, y = fired.get(ms, fired.get(ms - 1, fired.get(ms + 1, (False, False))))
-                out.append({"t_s": t, "agent": a.id, "kind": "check", "x": x, "y": y})
-        return out
-
     def run(self) -> CoordinatorRun:
         """The run so far as a :class:`CoordinatorRun` (times and positions recorded from the start)."""
-        r = self._rows
-        n = len(self.vehicles)
-        times = np.array(r["t"], dtype=float)
-        arrays = {
-            "xy": np.array(r["xy"]).reshape(-1, n, 2), "z": np.array(r["z"]).reshape(-1, n),
-            "vel": np.array(r["vel"]).reshape(-1, n, 2), "heading": np.array(r["heading"]).reshape(-1, n),
-            "att": np.array(r["att"]).reshape(-1, n, 3), "wheels": np.array(r["wheels"]).reshape(-1, n, 2),
-            "duty": np.array(r["duty"]).reshape(-1, n, 4),
-        }
-        events = sorted(self.protocol_events + self._check_events(), key=lambda e: e["t_s"])
+        times, arrays = self.recorder.arrays()
         extra: dict[str, Any] = {}
         checks = None
-        if not self.synchronous:
-            checks = {i: self._checks(i) for i in self.mission.ids}
-            extra = {
-                "periodic_broadcasts": {str(i): c + 1 for i, c in checks.items()},
-                "axis_triggers": {str(i): {"x": v[0], "y": v[1]} for i, v in self._axis_triggers.items()},
-                "lost_deliveries": self.lost_deliveries,
-            }
+        events = list(self.protocol_events)
+        if isinstance(self.protocol, EventNetwork):
+            checks, extra = self.protocol.run_extra()
+            events += self.protocol.check_events()
+        events.sort(key=lambda e: e["t_s"])
         return CoordinatorRun(
             self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
             altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
-            wheel_speeds=arrays["wheels"], duties=arrays["duty"], limits=self._limits(arrays),
+            wheel_speeds=arrays["wheels"], duties=arrays["duty"],
+            limits=self.recorder.limits(arrays, self._takeoff_s),
         )
-
-    def _limits(self, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-        """Of :class:`sitl.fleet.FleetRun`'s limits, those the telemetry shows."""
-        out: dict[str, Any] = {}
-        kinds = np.array([a.kind for a in self.mission.agents])
-        robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
-        if self._takeoff_s is not None:
-            out["takeoff_s"] = self._takeoff_s
-        xy = arrays["xy"]
-        wheels = np.abs(arrays["wheels"][:, robots])
-        if robots.any() and np.isfinite(wheels).any():
-            out["max_wheel_speed_mps"] = float(np.nanmax(wheels))
-        duty = arrays["duty"][:, quads]
-        if quads.any() and np.isfinite(duty).any():
-            out["pwm_duty_range"] = [float(np.nanmin(duty)), float(np.nanmax(duty))]
-        if robots.sum() > 1 and len(xy):
-            r = xy[:, robots]
-            d = np.linalg.norm(r[:, :, None] - r[:, None], axis=-1)
-            iu = np.triu_indices(r.shape[1], 1)
-            pairs = d[:, iu[0], iu[1]]
-            if np.isfinite(pairs).any():
-                out["min_robot_separation_m"] = float(np.nanmin(pairs))
-        if quads.any() and len(xy):
-            tilt = np.abs(arrays["att"][:, quads, :2])
-            if np.isfinite(tilt).any():
-                out["max_tilt_deg"] = float(np.degrees(np.nanmax(tilt)))
-            out["final_altitude_m"] = {
-                str(a.id): float(self._z(a.id)) for a, q in zip(self.mission.agents, quads) if q
-            }
-        return out
 
     @property
     def recorded(self) -> bool:
         """Whether the mission ran long enough to record anything (times, positions)."""
-        return bool(self._rows["t"])
+        return self.recorder.recorded
 
     def summary(self) -> dict[str, Any]:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =

@@ -1,0 +1,125 @@
+"""What the coordinator's modules share: its errors, time-outs, events and run, what it
+keeps about each agent, and its constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from mission.conditions import Condition
+from mission.criteria import VehicleRun
+from mission.dialect import concord as mavlink
+from mission.dialect import consensus as consensus_messages
+from mission.dialect.consensus import Status
+from mission.modes import Mode
+from mission.vocabulary import Kind
+
+M = mavlink
+STATUS_NAMES = consensus_messages.STATES
+
+RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again
+MAX_ATTEMPTS = 5  #: times a mode change is sent before giving up with a warning
+TAKEOFF_TOLERANCE_M = 0.1  #: a quadrotor this close to its safety height is up
+ABORT_HOVER_S = 2.0  #: mission seconds an aborted quadrotor hovers before it lands
+HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_POSITION before taking off
+LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
+EPS_S = 1e-9
+
+
+class CoordinatorError(Exception):
+    """An operation that cannot be carried out in the coordinator's present state."""
+
+
+class ConditionsFailed(CoordinatorError):
+    """The mission's convergence conditions fail and the coordinator was not told to override."""
+
+    def __init__(self, failing: list[Condition]) -> None:
+        self.failing = failing
+        lines = "; ".join(f"{c.source}: {c.statement} — {c.detail}" for c in failing)
+        super().__init__(f"the mission's conditions fail ({lines}); override to run it anyway")
+
+
+@dataclass(frozen=True)
+class Timeouts:
+    """How long each stage may take before the coordinator gives up (state ``failed``).
+
+    ``*_wall_s`` are wall seconds; ``takeoff_s`` is mission (simulated) seconds, turned into
+    wall time by the speedup but never less than ``min_wall_s``.
+    """
+
+    arm_wall_s: float = 10.0  #: from prepare() until every vehicle is armed
+    takeoff_s: float = 30.0  #: from a quadrotor's arming until it is at its safety height
+    ready_wall_s: float = 10.0  #: from the setups until every vehicle says READY
+    min_wall_s: float = 5.0  #: the shortest wall time-out a simulated one becomes
+
+    def wall(self, sim_s: float, speedup: float) -> float:
+        """A simulated duration as a wall time-out at ``speedup``."""
+        return max(self.min_wall_s, sim_s / speedup)
+
+
+@dataclass(frozen=True)
+class CoordinatorEvent:
+    """One line of the coordinator's log."""
+
+    wall_s: float | None  #: when (the caller's ``now``; None if not known)
+    mission_s: float | None  #: mission time, None before the start
+    level: str  #: "info", "warning" or "error"
+    text: str
+    sysid: int | None = None  #: the vehicle it is about, if one
+
+    def line(self) -> str:
+        """The event as one line: mission time (or ``-``), level, text."""
+        t = f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
+        return f"{t} {self.level:<7} {self.text}"
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-ready form."""
+        return {"wall_s": self.wall_s, "t_s": self.mission_s, "level": self.level, "text": self.text,
+                "sysid": self.sysid}
+
+
+@dataclass
+class CoordinatorRun(VehicleRun):
+    """A coordinated run as a :class:`~mission.criteria.VehicleRun`: the series the telemetry
+    gives, consensus by the simulator's criterion."""
+
+    model: str = "mavlink"
+
+
+@dataclass
+class Agent:
+    """What the coordinator keeps about one agent of the mission (its vehicle, on the other
+    side of the link)."""
+
+    sysid: int
+    kind: Kind
+    index: int  #: position in the mission's agent list (every graph's order)
+    status: Status | None = None  #: its last CONCORD_STATUS
+    home_amsl_m: float | None = None
+    last_text: str = ""  #: its last STATUSTEXT
+    refusals: dict[int, str] = field(default_factory=dict)  #: command id → MAV_RESULT name of the last refusal
+    lost: bool = False
+    sent: dict[str, float] = field(default_factory=dict)  #: what → when (wall) it was last sent
+    armed_at: float | None = None  #: wall time it was first seen armed in prepare
+    want_mode: Mode | None = None  #: a mode change not yet seen in its HEARTBEAT
+    mode_attempts: int = 0
+    land_at: float | None = None  #: wall time to land it (abort)
+    ended: int | None = None  #: the CONCORD_STATE its end-of-mission setup asks for
+    need_setup: bool = False  #: rejoined without our mission: send the setup again
+
+
+RESULT_NAMES = {getattr(M, n): n[len("MAV_RESULT_"):] for n in dir(M) if n.startswith("MAV_RESULT_")
+                 and isinstance(getattr(M, n), int) and n != "MAV_RESULT_ENUM_END"}
+
+
+def finite_xy(values: Any) -> np.ndarray | None:
+    """The first two components of ``values`` as floats, or None if absent or not finite."""
+    if values is None:
+        return None
+    try:
+        xy = np.array(values, dtype=float).reshape(-1)[:2]
+    except (TypeError, ValueError):
+        return None
+    return xy if xy.shape == (2,) and np.isfinite(xy).all() else None
