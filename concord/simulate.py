@@ -2,9 +2,9 @@
 
 The same code as ``concord up --headless --speedup max``, with the sockets taken out:
 
-- every vehicle is a :class:`sitl.process.Vehicle` built from the command line the
+- every vehicle is a :class:`sitl.process.SitlInstance` built from the command line the
   launcher would give its process (:meth:`gcs.launcher.FleetSpec.from_mission`), its
-  links :class:`sitl.link.MemoryLink` s, run grant by grant (:meth:`Vehicle.run_grant`);
+  links :class:`sitl.link.MemoryLink` s, run grant by grant (:meth:`SitlInstance.run_grant`);
 - the world is a :class:`mission.lockstep.Lockstep` with the robots' contacts resolved
   by :func:`sitl.robot.separate`, fed as :func:`sitl.world.hand` feeds the process's;
 - the ground station is a :class:`gcs.station.Station` (a :class:`gcs.link.GcsLink`
@@ -78,7 +78,7 @@ class FleetInOneProcess:
         from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, WorldCodec
         from mission.lockstep import Lockstep
         from sitl.link import MemoryLink
-        from sitl.process import Vehicle
+        from sitl.process import SitlInstance
         from sitl.robot import separate
 
         self.mission = mission
@@ -104,7 +104,7 @@ class FleetInOneProcess:
                 self.participant.take_datagram(address, data)
 
             links = ([MemoryLink("GCS", to_station)], MemoryLink("world", self._to_world))
-            member = _Member(Vehicle(v, links=links))
+            member = _Member(SitlInstance(v, links=links))
             member.vehicle.face.warm_up()
             self.members[v.sysid] = self._by_address[address] = member
         self.real_time_factor: float | None = None  #: simulated seconds per wall second while the mission ran

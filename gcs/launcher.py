@@ -491,7 +491,7 @@ class ChildProcess:
         return line.startswith(self.ready_prefix) and "ready" in line[len(self.ready_prefix):]
 
 
-class Vehicle(ChildProcess):
+class VehicleProcess(ChildProcess):
     """A running (or finished) vehicle process of a :class:`Fleet` and its endpoints.
 
     What a client opens for each of the vehicle's two links (the vehicle sends to both,
@@ -517,7 +517,7 @@ class Vehicle(ChildProcess):
         state = "ready" if self.ready_line else "starting"
         if self.returncode is not None:
             state = f"exited {self.returncode}"
-        return f"<Vehicle {self.kind} sysid={self.sysid} api={self.api_port} pid={self.pid} {state}>"
+        return f"<VehicleProcess {self.kind} sysid={self.sysid} api={self.api_port} pid={self.pid} {state}>"
 
     @property
     def sysid(self) -> int:
@@ -896,7 +896,7 @@ class Fleet:
         command: Sequence[str] | None = None,
         ready_timeout_s: float | None = None,
         stop_timeout_s: float = 2.0,
-        on_exit: Callable[[Vehicle], None] | None = None,
+        on_exit: Callable[[VehicleProcess], None] | None = None,
         env: Mapping[str, str] | None = None,
         world_command: Sequence[str] | None = None,
         fork_server: bool | None = None,
@@ -913,7 +913,7 @@ class Fleet:
         self.stop_timeout_s = stop_timeout_s
         self.on_exit = on_exit
         self.env = dict(env or {})
-        self.vehicles = [Vehicle(v) for v in spec.vehicles]  #: in plan order
+        self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
         #: the world the vehicles run in lockstep with (None: they free-run)
         self.world = WorldProcess(spec.world) if spec.world is not None else None
         self._children: list[ChildProcess] = ([self.world] if self.world else []) + list(self.vehicles)
@@ -936,7 +936,7 @@ class Fleet:
     def __len__(self) -> int:
         return len(self.vehicles)
 
-    def by_sysid(self, sysid: int) -> Vehicle:
+    def by_sysid(self, sysid: int) -> VehicleProcess:
         """The vehicle with this system id (KeyError if none)."""
         for v in self.vehicles:
             if v.sysid == sysid:
@@ -944,7 +944,7 @@ class Fleet:
         raise KeyError(sysid)
 
     @property
-    def running(self) -> list[Vehicle]:
+    def running(self) -> list[VehicleProcess]:
         """The vehicles whose processes are still running."""
         return [v for v in self.vehicles if v.running]
 
@@ -1191,7 +1191,7 @@ def _signal(process: subprocess.Popen, sig: int) -> None:
 def _failure(v: ChildProcess, what: str, command: Sequence[str]) -> str:
     """A start failure's message: which vehicle, what happened, its command and stderr tail."""
     tail = v.stderr_tail()
-    text = f"{'vehicle ' if isinstance(v, Vehicle) else ''}{v.describe()} {what}"
+    text = f"{'vehicle ' if isinstance(v, VehicleProcess) else ''}{v.describe()} {what}"
     text += f"\n  command: {shlex.join([*command, *v.spec.argv()])}"
     if tail:
         text += "\n  its stderr ends:\n" + "\n".join(f"    {line}" for line in tail.splitlines())
@@ -1205,7 +1205,7 @@ def start_fleet(spec: FleetSpec, **kwargs) -> Fleet:
     return Fleet(spec, **kwargs).start()
 
 
-def endpoint_table(vehicles: Iterable[Vehicle]) -> list[str]:
+def endpoint_table(vehicles: Iterable[VehicleProcess]) -> list[str]:
     """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
     rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
     for v in vehicles:
@@ -1225,7 +1225,7 @@ __all__ = [
     "FREE",
     "FREE_PORT_RANGE",
     "PortChoice",
-    "Vehicle",
+    "VehicleProcess",
     "VehicleSpec",
     "child_environment",
     "client_url",

@@ -209,8 +209,8 @@ class _Peer:
         self.last_heard = now
 
 
-class _Vehicle:
-    """A known system id: its stats, its peer and its sequence and window bookkeeping."""
+class _System:
+    """A known system id (a vehicle heard): its stats, its peer and its sequence and window bookkeeping."""
 
     __slots__ = ("stats", "peer", "seqs", "snaps", "announced", "candidate")
 
@@ -302,7 +302,7 @@ class GcsLink:
             self._signing.link_id = 0
             self._refresh_signing()
         self._peers: dict[tuple[str, int], _Peer] = {}
-        self._vehicles: dict[int, _Vehicle] = {}
+        self._vehicles: dict[int, _System] = {}
         self._moves: list[LinkEvent] = []  #: vehicles followed to another address since the last tick
         self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
         self.unverified: dict[int, int] = {}  #: claimed system id → frames rejected by signing
@@ -583,14 +583,14 @@ class GcsLink:
         out.append((sysid, msg))
         return True
 
-    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> _Vehicle:
+    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> _System:
         st = LinkStats(sysid=sysid, address=peer.address, first_seen=now, last_heard=now)
-        v = self._vehicles[sysid] = _Vehicle(st, peer)
+        v = self._vehicles[sysid] = _System(st, peer)
         v.snaps.append((now, 0, 0))
         self.stats[sysid] = st
         return v
 
-    def _may_move(self, v: _Vehicle, peer: _Peer, mid: int, seq: int, now: float) -> bool:
+    def _may_move(self, v: _System, peer: _Peer, mid: int, seq: int, now: float) -> bool:
         """Whether a known system id's frame from another address may move it there: only
         once its address has been silent for ``lost_after_s`` (a restarted vehicle), and
         only on the :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row from the new one with a
@@ -605,7 +605,7 @@ class GcsLink:
         v.candidate = (peer, seq, row)
         return row >= MOVE_HEARTBEATS
 
-    def _moved(self, v: _Vehicle, peer: _Peer, now: float) -> None:
+    def _moved(self, v: _System, peer: _Peer, now: float) -> None:
         """A known system id now sends from another address: follow it, restart seq tracking."""
         old = v.stats.address
         v.peer, v.candidate = peer, None
@@ -657,7 +657,7 @@ class GcsLink:
             self.tlog.flush()
         return events
 
-    def _window(self, v: _Vehicle, now: float) -> None:
+    def _window(self, v: _System, now: float) -> None:
         """Rate and loss over the last RATE_WINDOW_S from the snapshots, then a new one when due."""
         st, snaps = v.stats, v.snaps
         while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
@@ -695,7 +695,7 @@ class GcsLink:
     def _refresh_signing(self) -> None:
         advance(self._signing, self._unix())
 
-    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_Vehicle]) -> bool:
+    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_System]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
@@ -739,7 +739,7 @@ class GcsLink:
         if self.closed:
             return 0
         now = self._wall() if now is None else now
-        by_peer: dict[int, tuple[_Peer, list[_Vehicle]]] = {}
+        by_peer: dict[int, tuple[_Peer, list[_System]]] = {}
         for v in self._vehicles.values():
             by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
         return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())

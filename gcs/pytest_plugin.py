@@ -16,7 +16,7 @@ Concord installed can use it::
         # vehicle.api_url is the MAVSDK URL: await mavsdk.add_any_connection(vehicle.api_url)
 
 ``sitl_fleet(...)`` returns a started :class:`gcs.launcher.Fleet` whose ``vehicles``
-(:class:`gcs.launcher.Vehicle`) carry what a client needs for both links: ``sysid``,
+(:class:`gcs.launcher.VehicleProcess`) carry what a client needs for both links: ``sysid``,
 ``kind``, ``api_port``, ``api_url`` (MAVSDK) and ``mavutil_url`` (pymavlink) for the
 vehicle's own API link, and ``gcs_port``, ``gcs_mavsdk_url`` and ``gcs_url`` (pymavlink,
 MAVProxy) for the GCS link the whole fleet shares. Every fleet a test started is stopped

@@ -181,7 +181,7 @@ class UdpLink:
 class MemoryLink:
     """A link with no socket, for a fleet simulated in one process (an in-memory world):
     what is sent goes to ``deliver``; what comes in is the world's to hand over (to
-    :meth:`sitl.process.Vehicle.run_grant`). Everything sent counts as the target's (it
+    :meth:`sitl.process.SitlInstance.run_grant`). Everything sent counts as the target's (it
     has one peer)."""
 
     def __init__(self, name: str, deliver: Callable[[bytes], None]) -> None:

@@ -17,7 +17,7 @@ its parent process goes away (checked every second; launchers also set PR_SET_PD
 and the process asks for it itself). A bad flag or value is one line on stderr and exit 2.
 
 With ``--world`` the vehicle runs in that world's lockstep (:mod:`mission.lockstep`,
-:meth:`Vehicle._run_lockstep`): it joins, and then runs only as far as each grant says,
+:meth:`SitlInstance._run_lockstep`): it joins, and then runs only as far as each grant says,
 its steps back to back with no wall clock (:class:`~sitl.clock.GrantedClock`); what
 came in on its links is handled at the grant's start, once the ground station's
 datagrams the grant counts are in; a robot (or a quadrotor on the floor) takes the
@@ -121,8 +121,9 @@ def _state_dir(path: str | None) -> str | None:
     return path
 
 
-class Vehicle:
-    """A built vehicle process: autopilot, face, links, clock; :meth:`run` is the main loop."""
+class SitlInstance:
+    """One SITL instance, as PX4 calls a vehicle of a SITL fleet: the vehicle process's
+    autopilot, face, links and clock, built; :meth:`run` is its main loop."""
 
     def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None) -> None:
         """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
@@ -430,7 +431,7 @@ def say(line: str) -> None:
 
 
 def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], ...]) -> int:
-    """Run a process's main object (a :class:`Vehicle`, a :class:`sitl.world.World`): ask
+    """Run a process's main object (a :class:`SitlInstance`, a :class:`sitl.world.World`): ask
     for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
     comes while it is being built), print its ready line, run it, close it and print its
     summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
@@ -464,7 +465,7 @@ def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], .
 
 def run(args: argparse.Namespace) -> int:
     """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
-    return serve(lambda: Vehicle(VehicleArgs.from_namespace(args)), PROG, (UsageError,))
+    return serve(lambda: SitlInstance(VehicleArgs.from_namespace(args)), PROG, (UsageError,))
 
 
 def main(argv: list[str] | None = None) -> int:

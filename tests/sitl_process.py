@@ -24,7 +24,7 @@ import time
 import pytest
 from pymavlink import mavutil
 
-from gcs.launcher import FREE, Fleet, FleetSpec, Vehicle
+from gcs.launcher import FREE, Fleet, FleetSpec, VehicleProcess
 
 #: Parameters every test vehicle gets, by kind. Sim time runs X times faster than the wall
 #: clock, so a client's 1 Hz heartbeat is X simulated seconds apart (the GCS-link failsafe
@@ -36,14 +36,14 @@ TEST_PARAMS = {"quad": {"COM_DL_LOSS_T": 3600, "COM_DISARM_PRFLT": 3600}, "rover
 class SitlVehicle:
     """One started vehicle of the ``sitl_vehicle`` fixture: a one-vehicle :class:`Fleet`.
 
-    Anything else is the launcher's :class:`gcs.launcher.Vehicle` (``sysid``, ``kind``,
+    Anything else is the launcher's :class:`gcs.launcher.VehicleProcess` (``sysid``, ``kind``,
     ``api_port``, ``gcs_port``, ``api_url`` for MAVSDK, ``running``, ``process``,
     ``ready_line``, ``stdout``, ``stderr``, ``spec``, ...).
     """
 
     def __init__(self, fleet: Fleet, again) -> None:
         self.fleet = fleet
-        self.vehicle: Vehicle = fleet.vehicles[0]
+        self.vehicle: VehicleProcess = fleet.vehicles[0]
         self.stop_s: float | None = None  #: wall seconds from the stop signal to the exit
         self._again = again
 

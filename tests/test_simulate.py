@@ -13,7 +13,7 @@ from mission.dialect.world import EVERY_DATAGRAM, Grant, WorldCodec
 from mission.missionfile import load_mission
 from sitl.link import MemoryLink
 from mission.vehicle_args import VehicleArgs
-from sitl.process import Vehicle
+from sitl.process import SitlInstance
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
@@ -32,7 +32,7 @@ def _vehicle(kind: str = "rover"):
     """A vehicle in lockstep with in-memory links; what it sends the world is kept."""
     args = VehicleArgs.from_argv([kind, "--world", "udpout:127.0.0.1:4560"])
     sent: list[bytes] = []
-    vehicle = Vehicle(args, links=([MemoryLink("GCS", lambda data: None)], MemoryLink("world", sent.append)))
+    vehicle = SitlInstance(args, links=([MemoryLink("GCS", lambda data: None)], MemoryLink("world", sent.append)))
     vehicle.start_lockstep()
     return vehicle
 

@@ -76,7 +76,7 @@ def test_instance_gives_the_default_system_id_and_ports():
     from mission.vehicle_args import VehicleArgs
     from sitl import process
 
-    vehicle = process.Vehicle(VehicleArgs.from_argv(["rover", "--instance=4"]))  # sockets open, nothing sent
+    vehicle = process.SitlInstance(VehicleArgs.from_argv(["rover", "--instance=4"]))  # sockets open, nothing sent
     try:
         assert vehicle.ready_line() == (
             "concord sitl rover: system 5, GCS udpout:127.0.0.1:14550, API udpout:127.0.0.1:14544, 1x, ready")

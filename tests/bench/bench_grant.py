@@ -2,10 +2,10 @@
 
     .venv/bin/python -m tests.bench.bench_grant [--seconds 10] [--flying] [--profile]
 
-A quadrotor and a robot, each a :class:`sitl.process.Vehicle` on in-memory links
+A quadrotor and a robot, each a :class:`sitl.process.SitlInstance` on in-memory links
 (:class:`sitl.link.MemoryLink`, both MAVLink links streaming), on the ground and
 disarmed (``--flying``: the quadrotor armed and hovering at its take-off altitude), run
-through :meth:`Vehicle.run_grant` in 100 ms grants: the simulated seconds per wall second
+through :meth:`SitlInstance.run_grant` in 100 ms grants: the simulated seconds per wall second
 of the vehicle code alone. Set beside ``bench_lockstep``'s lone quad
 (the same vehicle as a process in a world) it splits the vehicle's cost from the
 transport's. ``--profile`` prints the quadrotor's top functions by own time.
@@ -24,28 +24,28 @@ from pymavlink.dialects.v20 import common as mav
 from sitl.autopilot_types import Command
 from sitl.link import MemoryLink
 from mission.vehicle_args import VehicleArgs
-from sitl.process import Vehicle
+from sitl.process import SitlInstance
 
 GRANT_US = 100_000
 
 
-def vehicle(kind: str) -> Vehicle:
+def vehicle(kind: str) -> SitlInstance:
     args = VehicleArgs.from_argv([kind, "--world", "udpout:127.0.0.1:4560"])
     links = [MemoryLink("GCS", lambda data: None), MemoryLink("API", lambda data: None)]
-    v = Vehicle(args, links=(links, MemoryLink("world", lambda data: None)))
+    v = SitlInstance(args, links=(links, MemoryLink("world", lambda data: None)))
     v.face.warm_up()
     v.start_lockstep()
     return v
 
 
-def run(v: Vehicle, seconds: float) -> None:
+def run(v: SitlInstance, seconds: float) -> None:
     t = v.clock.now_us
     for _ in range(round(seconds * 1e6 / GRANT_US)):
         v.run_grant(Grant(v.sysid, t, t + GRANT_US, expect=EVERY_DATAGRAM), [])
         t += GRANT_US
 
 
-def take_off(v: Vehicle) -> None:
+def take_off(v: SitlInstance) -> None:
     """Arm, take off and hover (3 s of simulated time)."""
     t = v.clock.now_s
     v.autopilot.arm(t)
