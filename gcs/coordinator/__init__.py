@@ -4,7 +4,7 @@ It runs a mission file's protocol over MAVLink as the thesis distributes it (doc
 "Who computes what in a consensus mission"); the vehicles' side and the message flow it
 follows are in :mod:`sitl.consensus` (the contract) and :mod:`mission.dialect.protocols`.
 It never imports the vehicles: it reaches them only through a *link* with
-``send(sysid, msg)``, ``send_all(msg)``, ``command(sysid, command_id, *params)`` and
+``send(sysid, msg)``, ``command(sysid, command_id, *params)`` and
 ``set_mode(sysid, mode)`` (:class:`gcs.link.GcsLink`), and reads their states from a
 *fleet model* whose ``vehicles`` map system ids to states with ``pos_enu_m``,
 ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (:class:`gcs.fleet_model.FleetModel`).

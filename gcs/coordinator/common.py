@@ -3,8 +3,9 @@ keeps about each agent, and its constants."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -26,6 +27,37 @@ ABORT_HOVER_S = 2.0  #: mission seconds an aborted quadrotor hovers before it la
 HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_POSITION before taking off
 LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
 EPS_S = 1e-9
+
+
+class Link(Protocol):
+    """What the coordinator reaches the vehicles through (:class:`gcs.link.GcsLink`); a
+    link may also have ``stats[sysid].lost``, its own word that a vehicle is lost."""
+
+    def send(self, sysid: int, msg: Any) -> Any:
+        """Send ``msg`` to vehicle ``sysid``."""
+
+    def command(self, sysid: int, command: int, *params: float) -> Any:
+        """Send COMMAND_LONG ``command`` with ``params`` (param1...) to ``sysid``."""
+
+    def set_mode(self, sysid: int, mode: Mode) -> Any:
+        """Ask ``sysid`` for PX4 mode ``mode``."""
+
+
+class VehicleTelemetry(Protocol):
+    """What the coordinator reads of one vehicle's state (:class:`gcs.fleet_model.VehicleState`;
+    a model may leave out what it does not know: each is read with a default)."""
+
+    pos_enu_m: Any  #: (x, y, z), m, arena frame
+    vel_enu_mps: Any
+    armed: bool
+    mode: Mode | None
+    last_update: float  #: the ``now`` of its last update
+
+
+class FleetModelLike(Protocol):
+    """The fleet model the coordinator samples (:class:`gcs.fleet_model.FleetModel`)."""
+
+    vehicles: Mapping[int, VehicleTelemetry]
 
 
 class CoordinatorError(Exception):

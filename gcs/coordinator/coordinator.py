@@ -14,7 +14,8 @@ import numpy as np
 
 from gcs.coordinator.common import (
     ABORT_HOVER_S, EPS_S, HOME_WAIT_S, LOST_AFTER_S, MAX_ATTEMPTS, RESULT_NAMES, RETRY_S, STATUS_NAMES,
-    TAKEOFF_TOLERANCE_M, Agent, ConditionsFailed, CoordinatorError, CoordinatorEvent, CoordinatorRun, M, Timeouts,
+    TAKEOFF_TOLERANCE_M, Agent, ConditionsFailed, CoordinatorError, CoordinatorEvent, CoordinatorRun, FleetModelLike,
+    Link, M, Timeouts,
 )
 from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.network import EventNetwork
@@ -40,12 +41,13 @@ class Coordinator:
     mission
         The validated mission file; its agents' ids are the vehicles' system ids.
     link
-        Sends to the vehicles: ``send(sysid, msg)``, ``send_all(msg)``,
+        Sends to the vehicles (:class:`~gcs.coordinator.common.Link`): ``send(sysid, msg)``,
         ``command(sysid, command_id, *params)``, ``set_mode(sysid, mode)``; optionally
         ``stats[sysid].lost``.
     model
-        The fleet model: ``vehicles[sysid]`` with ``pos_enu_m``, ``vel_enu_mps``, ``armed``,
-        ``mode``, ``last_update`` (wall seconds, the ``now`` of its last update).
+        The fleet model (:class:`~gcs.coordinator.common.FleetModelLike`): ``vehicles[sysid]``
+        with ``pos_enu_m``, ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (wall
+        seconds, the ``now`` of its last update).
     speedup
         The vehicles' simulated seconds per wall second.
     override
@@ -62,7 +64,7 @@ class Coordinator:
         ``now`` is.
     """
 
-    def __init__(self, mission: Mission, link: Any, model: Any, *, speedup: float = 1.0, override: bool = False,
+    def __init__(self, mission: Mission, link: Link, model: FleetModelLike, *, speedup: float = 1.0, override: bool = False,
                  mission_id: int | None = None, lost_after_s: float = LOST_AFTER_S,
                  timeouts: Timeouts = Timeouts(), wall: Callable[[], float] | None = None) -> None:
         if not (math.isfinite(speedup) and speedup > 0):

@@ -16,7 +16,7 @@ import itertools
 import math
 from typing import Any
 
-from gcs.coordinator.common import EPS_S, Agent
+from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from mission.dialect.consensus import Broadcast
 from mission.missionfile import Mission
@@ -26,7 +26,7 @@ from mission.rounds import network_model
 class EventNetwork:
     """The network of one event-triggered mission, delivering over ``link`` (``send(sysid, msg)``)."""
 
-    def __init__(self, mission: Mission, mission_id: int, link: Any, agents: dict[int, Agent], graphs: GraphState,
+    def __init__(self, mission: Mission, mission_id: int, link: Link, agents: dict[int, Agent], graphs: GraphState,
                  log: Log) -> None:
         self.mission, self.mission_id, self.link, self.agents = mission, mission_id, link, agents
         self.graphs, self.log = graphs, log

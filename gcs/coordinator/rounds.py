@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from gcs.coordinator.common import EPS_S, Agent
+from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from gcs.coordinator.view import FleetView
 from mission.dialect.consensus import NeighbourState, SampleRound
@@ -30,7 +30,7 @@ from mission.vocabulary import Protocol
 class SampledRounds:
     """The rounds of one synchronous mission, sent over ``link`` (``send(sysid, msg)``)."""
 
-    def __init__(self, mission: Mission, mission_id: int, link: Any, view: FleetView, graphs: GraphState,
+    def __init__(self, mission: Mission, mission_id: int, link: Link, view: FleetView, graphs: GraphState,
                  log: Log) -> None:
         self.mission, self.mission_id, self.link, self.view = mission, mission_id, link, view
         self.graphs, self.log = graphs, log

@@ -8,14 +8,14 @@ from typing import Any
 
 import numpy as np
 
-from gcs.coordinator.common import finite_xy
+from gcs.coordinator.common import FleetModelLike, finite_xy
 
 
 class FleetView:
     """Reads a fleet model whose ``vehicles`` map system ids to states with ``pos_enu_m``,
     ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (:class:`gcs.fleet_model.FleetModel`)."""
 
-    def __init__(self, model: Any) -> None:
+    def __init__(self, model: FleetModelLike) -> None:
         self.model = model
 
     def state(self, sysid: int) -> Any:
