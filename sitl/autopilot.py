@@ -50,12 +50,16 @@ from sitl.autopilot_types import (
     ACCEPTED,
     MAX_ACCEL_MPS2,
     Command,
+    Drive,
     Event,
+    FlyTo,
     ItemReached,
     MissionChanged,
     OffboardSetpoint,
+    Onboard,
     Orbit,
     Result,
+    Stand,
     StatusText,
     Telemetry,
     denied,
@@ -993,7 +997,22 @@ class Autopilot:
         elif mode is Mode.ORBIT:
             self._orbit_step(t_s)
         elif mode is Mode.CONSENSUS and self.consensus is not None:
-            self.consensus.tick(t_s, self)
+            self._carry_out(self.consensus.tick(t_s, self._onboard()))
+
+    def _onboard(self) -> Onboard:
+        """What the consensus side reads of the vehicle."""
+        v, rover = self.vehicle, self.kind == Kind.ROVER
+        return Onboard(np.array(v.pos_enu_m, dtype=float), v.pose if rover else None,
+                       float(self.params.values.get("MPC_XY_CRUISE", 1.0)), v.config if rover else None, v.dt_s)
+
+    def _carry_out(self, drive: Drive) -> None:
+        """Do what the consensus side asked: fly, stand, or hand the wheels to its scheme."""
+        if isinstance(drive, FlyTo):
+            self.fly_to(drive.position, drive.speed_mps)
+        elif isinstance(drive, Stand):
+            self.vehicle.stop()
+        elif self.vehicle.scheme is not drive.scheme:
+            self.vehicle.use(drive.scheme)
 
     def _return_step(self, t_s: float) -> bool:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""

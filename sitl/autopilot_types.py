@@ -1,12 +1,15 @@
 """The vocabulary between the autopilot and its MAVLink face: commands, results, the
 telemetry snapshot and the events the face turns into messages (the modes are
-:mod:`mission.modes`, which the ground station reads too).
+:mod:`mission.modes`, which the ground station reads too); and between the autopilot and
+its consensus side (:mod:`sitl.consensus`): what that side reads of the vehicle
+(:class:`Onboard`) and what it asks of it (:data:`Drive`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -163,3 +166,38 @@ class MissionChanged:
 
 
 Event = StatusText | ItemReached | MissionChanged
+
+
+@dataclass(frozen=True)
+class Onboard:
+    """What the consensus side reads of its vehicle at a tick."""
+
+    position: np.ndarray  #: (3,) measured position, m, arena frame
+    pose: Any  #: a robot's pose, as its scheme plans from it (None for a quadrotor)
+    cruise_mps: float  #: the speed to fly at when the plan asks for less (MPC_XY_CRUISE)
+    robot_config: Any = None  #: a robot's Rotate&Run configuration (its ε, v̄, wheels)
+    dt_s: float = 0.0  #: the control tick, s
+
+
+@dataclass(frozen=True)
+class FlyTo:
+    """A quadrotor flies to ``position`` (3,), m, at ``speed_mps``."""
+
+    position: tuple[float, float, float]
+    speed_mps: float
+
+
+@dataclass(frozen=True)
+class Stand:
+    """A robot stands still."""
+
+
+@dataclass(frozen=True)
+class DriveScheme:
+    """A robot's wheels follow ``scheme``, the mission's Rotate&Run (planned here)."""
+
+    scheme: Any
+
+
+#: what :meth:`sitl.consensus.VehicleConsensus.tick` asks of the vehicle
+Drive = FlyTo | Stand | DriveScheme

@@ -9,10 +9,13 @@ choice as :mod:`sitl.fleet`), quadrotors by flying (``Autopilot.fly_to``) at the
 mission's safety height.
 
 The autopilot's side (:class:`~sitl.autopilot.Autopilot`): ``handle(t, msg)`` for every
-Concord message for it, ``outbox()`` every tick, ``tick(t, autopilot)`` every control tick
+Concord message for it, ``outbox()`` every tick, ``tick(t, onboard)`` every control tick
 while in CONSENSUS and armed, ``start(t)`` when CONSENSUS is entered (allowed while
 :attr:`VehicleConsensus.ready`), ``pause(t)`` when it is left. :func:`install` makes one
-and hands it to an autopilot.
+and hands it to an autopilot. Data flows one way: the autopilot passes what the
+consensus side may read of its vehicle (:class:`Onboard`), and :meth:`~VehicleConsensus.tick`
+answers with what to do (:class:`FlyTo`, :class:`Stand` or :class:`DriveScheme`), which
+the autopilot carries out; the consensus side never reaches into the autopilot.
 
 Message flow (the spec the GCS follows; conventions in :mod:`mission.dialect.protocols`)
 -------------------------------------------------------------------------------------
@@ -112,6 +115,7 @@ from mission.dwell import neighbour_average
 from mission.event_triggered import EventAgent
 from mission.sampling import first_order_control, first_order_target, second_order_control, second_order_update
 from mission.vocabulary import Kind, Protocol
+from sitl.autopilot_types import Drive, DriveScheme, FlyTo, Onboard, Stand
 from sitl.protocol_schemes import plan_robots, robot_scheme
 
 IDLE = mavlink.CONCORD_STATE_IDLE
@@ -307,20 +311,17 @@ class VehicleConsensus:
         out, self._outbox = self._outbox, []
         return out
 
-    def tick(self, t_s: float, autopilot: Any) -> None:
-        """One control tick in CONSENSUS (armed): run the protocol and drive the vehicle."""
+    def tick(self, t_s: float, onboard: Onboard) -> Drive:
+        """One control tick in CONSENSUS (armed): run the protocol; what the vehicle is to do."""
         self._now = max(self._now, float(t_s))
         if self.state != RUNNING or self.setup is None:
-            self._hold(t_s, autopilot)
-            return
-        if self.kind == Kind.ROVER:
-            self._ensure_scheme(autopilot)
+            return self._hold(onboard)
+        drive: Drive | None = self._ensure_scheme(onboard) if self.kind == Kind.ROVER else None
         if self.setup.synchronous:
-            self._tick_synchronous(t_s, autopilot)
+            self._tick_synchronous(t_s, onboard)
         else:
-            self._tick_event(t_s, autopilot)
-        if self.kind == Kind.QUAD:
-            self._fly(t_s, autopilot)
+            self._tick_event(t_s, onboard)
+        return self._fly(t_s, onboard) if drive is None else drive
 
     # --- status -------------------------------------------------------------------------
 
@@ -470,7 +471,7 @@ class VehicleConsensus:
         for k in [j for j in self._rounds if j <= rnd.k]:
             del self._rounds[k]
 
-    def _tick_synchronous(self, t_s: float, autopilot: Any) -> None:
+    def _tick_synchronous(self, t_s: float, onboard: Onboard) -> None:
         rnd, self._pending = self._pending, None
         if rnd is None:
             return
@@ -478,9 +479,9 @@ class VehicleConsensus:
         if end <= t_s:
             self.problems["expired"] += 1
             return
-        self._execute(rnd, end, autopilot)
+        self._execute(rnd, end, onboard)
 
-    def _execute(self, rnd: _Round, end_s: float, autopilot: Any) -> None:
+    def _execute(self, rnd: _Round, end_s: float, onboard: Onboard) -> None:
         """Compute u_i from the round and hand it to this vehicle's controller until t_{k+1}."""
         setup, start, period = self.setup, rnd.received_s, rnd.period_s
         ids = sorted(rnd.neighbours)
@@ -501,7 +502,7 @@ class VehicleConsensus:
             command, setpoint = target, _Setpoint(start, end_s, target, zero, zero)
         self.k, self.target = rnd.k, np.asarray(target, dtype=float)
         if self.kind == Kind.ROVER:
-            plan_robots(self._scheme, start, end_s, autopilot.vehicle.pose, command[None, :])
+            plan_robots(self._scheme, start, end_s, onboard.pose, command[None, :])
         else:
             self._setpoint = setpoint
 
@@ -552,10 +553,10 @@ class VehicleConsensus:
             self.agent.accumulate(self._u, tau - self._integrated_tau)
             self._integrated_tau = tau
 
-    def _tick_event(self, t_s: float, autopilot: Any) -> None:
+    def _tick_event(self, t_s: float, onboard: Onboard) -> None:
         agent, setup = self.agent, self.setup
         tau = self.mission_time(t_s)
-        position = np.array(autopilot.vehicle.pos_enu_m[:2], dtype=float)
+        position = np.array(onboard.position[:2], dtype=float)
         while tau + EPS_S >= self._next_check_tau:
             at = self._next_check_tau
             self._next_check_tau = at + setup.h_s
@@ -577,7 +578,7 @@ class VehicleConsensus:
             self._replan = False
             self.target = position + setup.h_s * self._u
             if self.kind == Kind.ROVER:
-                plan_robots(self._scheme, t_s, None, autopilot.vehicle.pose, self._u[None, :])  # Alg. 4.1
+                plan_robots(self._scheme, t_s, None, onboard.pose, self._u[None, :])  # Alg. 4.1
             else:
                 zero = np.zeros(2)
                 self._setpoint = _Setpoint(t_s, math.inf, position, self._u, zero)
@@ -594,41 +595,35 @@ class VehicleConsensus:
 
     # --- driving --------------------------------------------------------------------------
 
-    def _ensure_scheme(self, autopilot: Any) -> None:
+    def _ensure_scheme(self, onboard: Onboard) -> DriveScheme:
         """The robot's wheels belong to this mission's scheme while RUNNING."""
-        vehicle = autopilot.vehicle
         if self._scheme is None:
             try:
-                config = dataclasses.replace(vehicle.config, rotate_speed_mps=self.setup.rotate_speed_mps,
-                                             control_period_s=vehicle.dt_s)
+                config = dataclasses.replace(onboard.robot_config, rotate_speed_mps=self.setup.rotate_speed_mps,
+                                             control_period_s=onboard.dt_s)
             except ValueError:  # v̄ too fast for the vehicle's ε: keep its own v̄
                 self.problems["rotate_speed_refused"] += 1
-                config = dataclasses.replace(vehicle.config, control_period_s=vehicle.dt_s)
+                config = dataclasses.replace(onboard.robot_config, control_period_s=onboard.dt_s)
             self._scheme = robot_scheme(self.setup.protocol, 1, config)
-        if vehicle.scheme is not self._scheme:
-            vehicle.use(self._scheme)
+        return DriveScheme(self._scheme)
 
-    def _fly(self, t_s: float, autopilot: Any) -> None:
+    def _fly(self, t_s: float, onboard: Onboard) -> FlyTo:
         """A quadrotor flies to its setpoint at the safety height (or holds where it started)."""
-        cruise = float(autopilot.params.values.get("MPC_XY_CRUISE", 1.0))
         if self._setpoint is None:
-            self._hold(t_s, autopilot)
-            return
+            return self._hold(onboard)
         position, speed = self._setpoint.at(t_s)
-        autopilot.fly_to((position[0], position[1], self.setup.safety_height_m), max(cruise, speed))
+        return FlyTo((position[0], position[1], self.setup.safety_height_m), max(onboard.cruise_mps, speed))
 
-    def _hold(self, t_s: float, autopilot: Any) -> None:
+    def _hold(self, onboard: Onboard) -> Drive:
         """Not executing (or nothing to execute yet): robots stand, quadrotors hover."""
         if self.kind == Kind.ROVER:
-            autopilot.vehicle.stop()
-            return
+            return Stand()
         if self._hold_xy is None:
-            self._hold_xy = np.array(autopilot.vehicle.pos_enu_m[:2], dtype=float)
+            self._hold_xy = np.array(onboard.position[:2], dtype=float)
         height = self.setup.safety_height_m if self.setup is not None else math.nan
         if not math.isfinite(height):
-            height = float(autopilot.vehicle.pos_enu_m[2])
-        cruise = float(autopilot.params.values.get("MPC_XY_CRUISE", 1.0))
-        autopilot.fly_to((self._hold_xy[0], self._hold_xy[1], height), cruise)
+            height = float(onboard.position[2])
+        return FlyTo((self._hold_xy[0], self._hold_xy[1], height), onboard.cruise_mps)
 
 
 def install(autopilot: Any, system_id: int) -> VehicleConsensus:
