@@ -261,7 +261,7 @@ class Autopilot:
         self._values_seen = self.params.values
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == Kind.QUAD else 0.0
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
-        #: ``outbox(t)``, ``tick(t, autopilot)``, ``start(t)``, ``pause(t)`` and ``ready``
+        #: ``outbox(t)``, ``tick(t, onboard)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
         self.consensus: Any = None
         self.concord_ignored = 0
