@@ -48,6 +48,7 @@ from mission.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import (
     ACCEPTED,
+    Action,
     MAX_ACCEL_MPS2,
     Command,
     Drive,
@@ -58,6 +59,7 @@ from sitl.autopilot_types import (
     OffboardSetpoint,
     Onboard,
     Orbit,
+    Phase,
     Result,
     Stand,
     StatusText,
@@ -237,12 +239,12 @@ class Autopilot:
         self._item_started_s: float | None = None
         self._item_reached_s: float | None = None
         self._events: list[Event] = []
-        self._action = "idle"  #: "fly", "land", "idle" or "attitude" (offboard attitude or acceleration)
+        self._action = Action.IDLE  #: what the controller does from the next step on
         self._target = np.array([x, y, 0.0])
         self._carrot = self._target.copy()
         self._yaw = heading
         self._speed = self._cruise()
-        self._phase: str | None = None  #: takeoff / return / mission sub-steps
+        self._phase: Phase | None = None  #: the take-off's, the return's or the mission's step
         self._took_off = False
         self._touchdown_s: float | None = None
         self._armed_s = 0.0
@@ -346,12 +348,12 @@ class Autopilot:
 
     def landed_state(self) -> int:
         """MAV_LANDED_STATE as PX4 reports it (a robot is always on the ground)."""
-        climbing = self._action == "fly" and self._phase in ("takeoff", "mission-takeoff")
+        climbing = self._action == Action.FLY and self._phase in (Phase.TAKEOFF, Phase.MISSION_TAKEOFF)
         if self.kind == Kind.ROVER or not self.armed:
             return mav.MAV_LANDED_STATE_ON_GROUND
         if self.vehicle.on_ground:
-            return mav.MAV_LANDED_STATE_TAKEOFF if self._action == "fly" else mav.MAV_LANDED_STATE_ON_GROUND
-        if self._action == "land":
+            return mav.MAV_LANDED_STATE_TAKEOFF if self._action == Action.FLY else mav.MAV_LANDED_STATE_ON_GROUND
+        if self._action == Action.LAND:
             return mav.MAV_LANDED_STATE_LANDING
         return mav.MAV_LANDED_STATE_TAKEOFF if climbing else mav.MAV_LANDED_STATE_IN_AIR
 
@@ -771,7 +773,7 @@ class Autopilot:
         if self.flying and not force:
             return denied("Disarming denied: in the air (force with 21196)")
         self.armed = False
-        self._action = "idle"
+        self._action = Action.IDLE
         if self.kind == Kind.ROVER:
             self.vehicle.stop()
         self._say(mav.MAV_SEVERITY_INFO, f"Disarmed{': ' + why if why else ''}")
@@ -840,14 +842,14 @@ class Autopilot:
         if mode in (Mode.HOLD, Mode.POSITION):
             self._hold(here)
         elif mode is Mode.TAKEOFF:
-            self._phase = "takeoff"
+            self._phase = Phase.TAKEOFF
             self._fly(np.array([here[0], here[1], self.home_enu_m[2] + self._takeoff_alt]))
         elif mode is Mode.LAND:
             self._land(here)
             if self.kind == Kind.ROVER and self.armed:
                 self.disarm(t_s, why="landed")  # a robot is on the ground already
         elif mode is Mode.RETURN:
-            self._phase = "climb"
+            self._phase = Phase.CLIMB
         elif mode is Mode.MISSION:
             self._start_mission(t_s)
         elif mode is Mode.OFFBOARD:
@@ -866,22 +868,22 @@ class Autopilot:
         return 2.0 if self.kind == Kind.QUAD else 0.5
 
     def _fly(self, target: np.ndarray) -> None:
-        if self._action != "fly":
+        if self._action != Action.FLY:
             self._carrot = np.array(self.vehicle.pos_enu_m, float)
             if self.kind == Kind.QUAD and self.vehicle.on_ground:
                 self._carrot[2] = 0.0
-        self._action, self._target = "fly", np.asarray(target, float).copy()
+        self._action, self._target = Action.FLY, np.asarray(target, float).copy()
 
     def _hold(self, here: np.ndarray) -> None:
         """Hold where it is: hover, stand still, or sit on the floor if it has not taken off."""
         if self.kind == Kind.ROVER or self.vehicle.on_ground:
-            self._action = "idle"
+            self._action = Action.IDLE
             self._target = here.copy()
             return
         self._fly(here)
 
     def _land(self, here: np.ndarray) -> None:
-        self._action, self._target = "land", here.copy()
+        self._action, self._target = Action.LAND, here.copy()
         self._touchdown_s = None
 
     def fly_to(self, target_enu_m, speed_mps: float | None = None) -> None:
@@ -911,18 +913,18 @@ class Autopilot:
         if self.kind == Kind.ROVER:
             if self.armed and self.mode is Mode.CONSENSUS:
                 return  # the consensus scheme has the wheels
-            if self.armed and self._action == "fly":
+            if self.armed and self._action == Action.FLY:
                 v.goto(t_s, self._target[:2], self._speed)
             else:
                 v.stop()
             return
-        if not self.armed or self._action == "idle":
+        if not self.armed or self._action == Action.IDLE:
             v.idle(self._target, self._yaw)
             return
-        if self._action == "land":
+        if self._action == Action.LAND:
             v.land(self._target, self._yaw)
             return
-        if self._action == "attitude":
+        if self._action == Action.ATTITUDE:
             v.attitude(*self._attitude[:2], self._yaw, self._attitude[2])
             return
         # floats, not numpy: three numbers at 200 Hz
@@ -965,7 +967,7 @@ class Autopilot:
         v = self.vehicle
         if not v.on_ground:
             self._took_off = True
-        if self._action == "land" and v.touched_down:
+        if self._action == Action.LAND and v.touched_down:
             if self._touchdown_s is None:
                 self._touchdown_s = t_s
                 self._say(mav.MAV_SEVERITY_INFO, "Landing detected")
@@ -973,7 +975,7 @@ class Autopilot:
                 self.disarm(t_s, why="landed")
                 self._landed_done(t_s)
         wait = self._p("COM_DISARM_PRFLT")
-        if self.armed and not self._took_off and self._action == "idle" and wait > 0 and t_s - self._armed_s > wait:
+        if self.armed and not self._took_off and self._action == Action.IDLE and wait > 0 and t_s - self._armed_s > wait:
             self.disarm(t_s, why="no takeoff")
 
     def _landed_done(self, t_s: float) -> None:
@@ -985,7 +987,7 @@ class Autopilot:
     def _progress(self, t_s: float) -> None:
         """Advance the phases of TAKEOFF, RETURN, MISSION, OFFBOARD and CONSENSUS."""
         mode = self.mode
-        if mode is Mode.TAKEOFF and self._phase == "takeoff" and self._arrived():
+        if mode is Mode.TAKEOFF and self._phase == Phase.TAKEOFF and self._arrived():
             self._say(mav.MAV_SEVERITY_INFO, "Takeoff complete")
             self._enter(t_s, Mode.HOLD)
         elif mode is Mode.RETURN:
@@ -1018,29 +1020,29 @@ class Autopilot:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""
         here = np.array(self.vehicle.pos_enu_m, float)
         if self.kind == Kind.ROVER:
-            if self._phase == "climb":
-                self._phase = "return"
+            if self._phase == Phase.CLIMB:
+                self._phase = Phase.RETURN
                 self._fly(self.home_enu_m)
-            if self._phase == "return" and self._arrived():
-                self._phase = "home"
-                self._action = "idle"
+            if self._phase == Phase.RETURN and self._arrived():
+                self._phase = Phase.HOME
+                self._action = Action.IDLE
                 self._say(mav.MAV_SEVERITY_INFO, "Returned home")
-            return self._phase == "home"
-        if self._phase == "climb":
-            if not self.flying and self._action != "fly":
-                self._phase = "land"  # on the ground at RTL: nothing to climb to, land (disarm)
+            return self._phase == Phase.HOME
+        if self._phase == Phase.CLIMB:
+            if not self.flying and self._action != Action.FLY:
+                self._phase = Phase.LAND  # on the ground at RTL: nothing to climb to, land (disarm)
                 self._land(here)
                 return False
             alt = max(here[2], self.home_enu_m[2] + self._p("RTL_RETURN_ALT"))
-            self._phase = "climbing"
+            self._phase = Phase.CLIMBING
             self._fly(np.array([here[0], here[1], alt]))
-        if self._phase == "climbing" and self._arrived():
-            self._phase = "return"
+        if self._phase == Phase.CLIMBING and self._arrived():
+            self._phase = Phase.RETURN
             self._fly(np.array([self.home_enu_m[0], self.home_enu_m[1], self._target[2]]))
-        if self._phase == "return" and self._arrived():
-            self._phase = "land"
+        if self._phase == Phase.RETURN and self._arrived():
+            self._phase = Phase.LAND
             self._land(self._target)
-        return self._phase == "land" and not self.armed
+        return self._phase == Phase.LAND and not self.armed
 
     def _approach_orbit(self, here: np.ndarray) -> None:
         """Fly to the orbit's nearest point (ahead, if it is at the centre), at its altitude;
@@ -1097,7 +1099,7 @@ class Autopilot:
             self._yaw = float(wrap_pi(self._yaw + sp.heading_rate * self.dt_s))
         if sp.direct:
             self._attitude = self._direct_attitude(sp)
-            self._action = "attitude"
+            self._action = Action.ATTITUDE
             return
         target, here = sp.position, np.array(self.vehicle.pos_enu_m, float)
         if target is None and sp.velocity is not None:
@@ -1125,7 +1127,7 @@ class Autopilot:
         self._speed = max(self._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
         self._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
                         0.0 if self._offboard.heading_rate is None else self._offboard.heading_rate)
-        if self._action == "fly":  # the carrot is the anchor: it already moves at the velocity
+        if self._action == Action.FLY:  # the carrot is the anchor: it already moves at the velocity
             self._carrot = anchor.copy()
         return anchor
 
@@ -1137,7 +1139,7 @@ class Autopilot:
             return attitude_for_acceleration(sp.acceleration, float(self.vehicle.euler_flu_rad[2]))
         if sp.tilt is not None:
             return sp.tilt[0], sp.tilt[1], sp.thrust
-        if self._action != "attitude":  # rates start from the attitude the vehicle has
+        if self._action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
             roll, pitch = (float(a) for a in self.vehicle.euler_flu_rad[:2])
         else:
             roll, pitch = self._attitude[:2]
@@ -1256,7 +1258,7 @@ class Autopilot:
             return
         self._set_mission_state(mav.MISSION_STATE_ACTIVE)
         if self.kind == Kind.QUAD and not self.flying:
-            self._phase = "mission-takeoff"
+            self._phase = Phase.MISSION_TAKEOFF
             alt = self._first_altitude(items)
             here = np.array(self.vehicle.pos_enu_m, float)
             self._fly(np.array([here[0], here[1], self.home_enu_m[2] + alt]))
@@ -1322,15 +1324,15 @@ class Autopilot:
                 target = self._item_position(item)
                 here = np.array(self.vehicle.pos_enu_m, float)
                 if self.kind == Kind.ROVER:
-                    self._action = "idle"
+                    self._action = Action.IDLE
                 elif np.linalg.norm(target[:2] - here[:2]) > self._p("NAV_ACC_RAD"):
-                    self._phase = "approach"  # fly over the landing point first, as PX4 does
+                    self._phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
                     self._fly(np.array([target[0], target[1], here[2]]))
                 else:
                     self._land(here)
                 return
             elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self._phase = "climb"
+                self._phase = Phase.CLIMB
                 return
             elif c == mav.MAV_CMD_NAV_TAKEOFF:
                 target = self._item_position(item)
@@ -1352,7 +1354,7 @@ class Autopilot:
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
         if self.mission_state != mav.MISSION_STATE_ACTIVE:
             return
-        if self._phase == "mission-takeoff":
+        if self._phase == Phase.MISSION_TAKEOFF:
             if self._arrived():
                 self._phase = None
                 self._begin_item(t_s)
@@ -1362,14 +1364,14 @@ class Autopilot:
         item = items[self.mission_seq]
         c = item.command
         if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self._return_step(t_s) or (self.kind == Kind.ROVER and self._phase == "home"):
+            if self._return_step(t_s) or (self.kind == Kind.ROVER and self._phase == Phase.HOME):
                 self._reached(t_s, item)
             return
         if c == mav.MAV_CMD_NAV_LAND:
             if self.kind == Kind.ROVER:
                 self.disarm(t_s, why="landed")
                 self._reached(t_s, item)
-            elif self._phase == "approach" and self._arrived():
+            elif self._phase == Phase.APPROACH and self._arrived():
                 self._phase = None
                 self._land(self._target)
             return  # a quadrotor's landing completes in _after_step, at its disarm
@@ -1396,6 +1398,6 @@ class Autopilot:
         self.mission_seq = max(0, len(items) - 1) if items else 0
         self._set_mission_state(mav.MISSION_STATE_COMPLETE)
         self._say(mav.MAV_SEVERITY_INFO, "Mission finished")
-        if self.armed and self._action == "fly":
+        if self.armed and self._action == Action.FLY:
             self._hold(np.array(self.vehicle.pos_enu_m, float))
 

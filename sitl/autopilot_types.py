@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,28 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
 from sitl.battery import BatteryState
+
+class Action(StrEnum):
+    """What the autopilot has its vehicle's controller do, from the next step on."""
+
+    IDLE = "idle"  #: motors idle, wheels still
+    FLY = "fly"  #: to a target (the carrot), at a speed
+    LAND = "land"  #: down where it is (a quadrotor)
+    ATTITUDE = "attitude"  #: an attitude and thrust held directly (offboard attitude, rates, acceleration)
+
+
+class Phase(StrEnum):
+    """A step within a mode: take-off, return-to-launch, or a mission's item."""
+
+    TAKEOFF = "takeoff"  #: climbing to the take-off altitude (TAKEOFF)
+    MISSION_TAKEOFF = "mission-takeoff"  #: a mission's NAV_TAKEOFF item
+    CLIMB = "climb"  #: return: to climb to the return altitude first
+    CLIMBING = "climbing"  #: return: climbing
+    RETURN = "return"  #: return: flying home
+    HOME = "home"  #: return: a robot is home
+    LAND = "land"  #: return: landing at home
+    APPROACH = "approach"  #: a mission's landing: over the landing point first
+
 
 INT32_MAX = 2**31 - 1  #: COMMAND_INT's "not given" in x and y
 MAX_ACCEL_MPS2 = 19.6  #: offboard acceleration setpoints beyond 2 g are refused
