@@ -23,7 +23,7 @@ Choices where PX4 and the issue leave room, by mode:
   disarms at once (it is on the ground already).
 - RETURN climbs to ``RTL_RETURN_ALT`` (if lower), flies home and lands; a robot drives
   home and stops there.
-- MISSION runs the stored items from the current one (:meth:`_begin_item`); a quadrotor
+- MISSION runs the stored items from the current one (:mod:`sitl.modes.mission`); a quadrotor
   armed on the ground first takes off to the first item's altitude. At the end it holds
   (mission_state COMPLETE), or has landed if the mission ends with a landing.
 - OFFBOARD needs a setpoint no older than ``COM_OF_LOSS_T`` to enter; losing them holds.
@@ -55,7 +55,6 @@ from sitl.autopilot_types import (
     Event,
     FlyTo,
     ItemReached,
-    MissionChanged,
     OffboardSetpoint,
     Onboard,
     Orbit,
@@ -65,14 +64,14 @@ from sitl.autopilot_types import (
     StatusText,
     Telemetry,
     denied,
-    failed,
     unsupported,
 )
 from mission.dialect.concord import CONCORD_STATE_READY
 from mission.vocabulary import Controller, Kind
 from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
 from sitl.failures import Failures
-from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, Rejection, check_items, command_name
+from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, command_name
+from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import RotateRunConfig
 from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
@@ -106,12 +105,6 @@ NOT_HERE = {
 }
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
-GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
-RELATIVE_FRAMES = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
-NAV_COMMANDS = {
-    mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
-    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF,
-}
 
 
 def _sane(vector, limit: float):
@@ -230,14 +223,7 @@ class Autopilot:
         self.armed = False
         self.mode = Mode.HOLD
         self.home_enu_m = np.array([x, y, 0.0])
-        self.missions: dict[int, list[MissionItem]] = {
-            mav.MAV_MISSION_TYPE_MISSION: [], mav.MAV_MISSION_TYPE_FENCE: [], mav.MAV_MISSION_TYPE_RALLY: []
-        }
-        self.mission_seq = 0
-        self.mission_state = mav.MISSION_STATE_NO_MISSION
-        self._jumps: dict[int, int] = {}  #: DO_JUMP seq → jumps left
-        self._item_started_s: float | None = None
-        self._item_reached_s: float | None = None
+        self.mission = MissionMode(self)  #: the MISSION mode's executor and the plans uploaded
         self._events: list[Event] = []
         self._action = Action.IDLE  #: what the controller does from the next step on
         self._target = np.array([x, y, 0.0])
@@ -644,7 +630,7 @@ class Autopilot:
 
     def _cmd_mission_current(self, t_s: float, cmd: Command) -> Result:
         seq = int(cmd.params[0])
-        return self.set_current(t_s, self.mission_seq if seq == -1 else seq)
+        return self.set_current(t_s, self.mission.seq if seq == -1 else seq)
 
     def _cmd_mission_start(self, t_s: float, cmd: Command) -> Result:
         first = cmd.params[0]
@@ -801,7 +787,7 @@ class Autopilot:
                 return "not applicable to a ground rover"
             if not self.flying:
                 return "take off first"
-        if mode is Mode.MISSION and not self.missions[mav.MAV_MISSION_TYPE_MISSION]:
+        if mode is Mode.MISSION and not self.mission.missions[mav.MAV_MISSION_TYPE_MISSION]:
             return "no mission"
         if mode is Mode.OFFBOARD and not self._offboard_fresh(self.t_s):
             return "no offboard setpoints"
@@ -829,8 +815,8 @@ class Autopilot:
 
     def _enter(self, t_s: float, mode: Mode) -> Result:
         """Start ``mode`` from the present state (also re-plans after arming)."""
-        if self.mode is Mode.MISSION and mode is not Mode.MISSION and self.mission_state == mav.MISSION_STATE_ACTIVE:
-            self._set_mission_state(mav.MISSION_STATE_PAUSED)
+        if self.mode is Mode.MISSION and mode is not Mode.MISSION and self.mission.state == mav.MISSION_STATE_ACTIVE:
+            self.mission.set_state(mav.MISSION_STATE_PAUSED)
         if self.mode is Mode.CONSENSUS and mode is not Mode.CONSENSUS and self.consensus is not None:
             self.consensus.pause(t_s)
         self.mode, self._phase = mode, None
@@ -851,7 +837,7 @@ class Autopilot:
         elif mode is Mode.RETURN:
             self._phase = Phase.CLIMB
         elif mode is Mode.MISSION:
-            self._start_mission(t_s)
+            self.mission.start(t_s)
         elif mode is Mode.OFFBOARD:
             self._clamp_said, self._anchor = False, None
             self._hold(here)
@@ -980,9 +966,9 @@ class Autopilot:
 
     def _landed_done(self, t_s: float) -> None:
         """After a landing's disarm: a mission that ended with it is complete."""
-        if self.mode is Mode.MISSION and self.mission_state == mav.MISSION_STATE_ACTIVE:
-            self._events.append(ItemReached(self.mission_seq))
-            self._finish_mission()
+        if self.mode is Mode.MISSION and self.mission.state == mav.MISSION_STATE_ACTIVE:
+            self._events.append(ItemReached(self.mission.seq))
+            self.mission.finish()
 
     def _progress(self, t_s: float) -> None:
         """Advance the phases of TAKEOFF, RETURN, MISSION, OFFBOARD and CONSENSUS."""
@@ -993,7 +979,7 @@ class Autopilot:
         elif mode is Mode.RETURN:
             self._return_step(t_s)
         elif mode is Mode.MISSION:
-            self._mission_step(t_s)
+            self.mission.step(t_s)
         elif mode is Mode.OFFBOARD:
             self._offboard_step(t_s)
         elif mode is Mode.ORBIT:
@@ -1187,217 +1173,31 @@ class Autopilot:
         self._say(mav.MAV_SEVERITY_CRITICAL, f"{what}: {'landing' if quad else 'holding'}")
         self._enter(t_s, Mode.LAND if quad else Mode.HOLD)
 
-    # --- missions ---------------------------------------------------------------------
+    # --- missions (sitl.modes.mission) ----------------------------------------------------
+
+    @property
+    def missions(self) -> dict[int, list[MissionItem]]:
+        """The plans uploaded, by MAV_MISSION_TYPE (mission, fence, rally)."""
+        return self.mission.missions
+
+    @property
+    def mission_seq(self) -> int:
+        """The current mission item."""
+        return self.mission.seq
+
+    @property
+    def mission_state(self) -> int:
+        """MISSION_STATE of the mission."""
+        return self.mission.state
 
     def replace_mission(self, mission_type: int, items: list[MissionItem]) -> str | None:
         """Store an uploaded mission (fence, rally) whole, or say why not (nothing changes)."""
-        if mission_type not in self.missions:
-            return f"mission type {mission_type} not supported"
-        problem = check_items(items, self.kind, mission_type) or self._items_outside_fence(mission_type, items)
-        if problem is not None:
-            return problem
-        self.missions[mission_type] = list(items)
-        if mission_type == mav.MAV_MISSION_TYPE_MISSION:
-            self._jumps = {}
-            self.mission_seq = 0
-            self._set_mission_state(mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION)
-            if self.mode is Mode.MISSION:
-                self._enter(self.t_s, Mode.HOLD) if not items else self._start_mission(self.t_s)
-        return None
-
-    def _items_outside_fence(self, mission_type: int, items: list[MissionItem]) -> Rejection | None:
-        """The first mission item whose position is outside the fence (as it stands now,
-        around the present home), as a MISSION_ACK rejection; None if all are inside."""
-        if mission_type != mav.MAV_MISSION_TYPE_MISSION:
-            return None  # fence and rally items are stored, not flown to
-        for item in items:
-            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                target = self._item_position(item)
-                if (problem := self._horizontal_problem(target)) is not None:
-                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
-                                     mav.MAV_MISSION_INVALID_PARAM5_X)
-                if (problem := self._vertical_problem(target)) is not None:
-                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
-                                     mav.MAV_MISSION_INVALID_PARAM7)
-        return None
+        return self.mission.replace(mission_type, items)
 
     def clear_mission(self, mission_type: int) -> None:
         """MISSION_CLEAR_ALL for one type (or MAV_MISSION_TYPE_ALL)."""
-        types = list(self.missions) if mission_type == mav.MAV_MISSION_TYPE_ALL else [mission_type]
-        for kind in types:
-            if kind in self.missions:
-                self.replace_mission(kind, [])
+        self.mission.clear(mission_type)
 
     def set_current(self, t_s: float, seq: int) -> Result:
         """Make ``seq`` the current mission item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT)."""
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        if not 0 <= seq < len(items):
-            return failed(f"no mission item {seq}")
-        self.mission_seq = seq
-        self._jumps = {}
-        if self.mission_state == mav.MISSION_STATE_COMPLETE:
-            self.mission_state = mav.MISSION_STATE_NOT_STARTED
-        self._events.append(MissionChanged())
-        if self.mode is Mode.MISSION and self.armed:
-            self._set_mission_state(mav.MISSION_STATE_ACTIVE)
-            self._begin_item(t_s)
-        return ACCEPTED
-
-    def _set_mission_state(self, state: int) -> None:
-        if state != self.mission_state:
-            self.mission_state = state
-            self._events.append(MissionChanged())
-
-    def _start_mission(self, t_s: float) -> None:
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        if self.mission_state == mav.MISSION_STATE_COMPLETE:
-            self.mission_seq = 0
-            self._jumps = {}
-        self._hold(np.array(self.vehicle.pos_enu_m, float))
-        if not self.armed or not items:
-            return
-        self._set_mission_state(mav.MISSION_STATE_ACTIVE)
-        if self.kind == Kind.QUAD and not self.flying:
-            self._phase = Phase.MISSION_TAKEOFF
-            alt = self._first_altitude(items)
-            here = np.array(self.vehicle.pos_enu_m, float)
-            self._fly(np.array([here[0], here[1], self.home_enu_m[2] + alt]))
-            return
-        self._begin_item(t_s)
-
-    def _first_altitude(self, items: list[MissionItem]) -> float:
-        """The altitude above home to take off to before a mission: its first
-        navigation item's, at least ``MIS_TAKEOFF_ALT``."""
-        for item in items[self.mission_seq:]:
-            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                return max(self._p("MIS_TAKEOFF_ALT"), self._item_position(item)[2] - self.home_enu_m[2])
-        return self._p("MIS_TAKEOFF_ALT")
-
-    def _item_position(self, item: MissionItem) -> np.ndarray:
-        """The arena point of a mission item (lat/lon 0, 0 means where the vehicle is)."""
-        here = np.array(self.vehicle.pos_enu_m, float)
-        target = here.copy()
-        frame = item.frame
-        if not item.here:
-            target[:2] = self.origin.to_arena(item.x / 1e7, item.y / 1e7, self.origin.alt_m)[:2]
-        if self.kind == Kind.QUAD:
-            if frame in RELATIVE_FRAMES:
-                target[2] = item.z + self.home_enu_m[2]
-            elif frame in GLOBAL_FRAMES:
-                target[2] = item.z - self.origin.alt_m
-        else:
-            target[2] = 0.0
-        return target
-
-    def _begin_item(self, t_s: float) -> None:
-        """Start the current item; DO items act at once and the mission moves on."""
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        for _ in range(4 * len(items) + 1):  # DO_JUMP loops end: each jump has a count
-            if self.mission_seq >= len(items):
-                self._finish_mission()
-                return
-            item = items[self.mission_seq]
-            self._item_started_s, self._item_reached_s = t_s, None
-            self._events.append(MissionChanged())
-            c = item.command
-            if c in NAV_COMMANDS and c != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                problem = self._fence_problem(self._item_position(item))
-                if problem is not None:  # home has moved since the upload
-                    self._say(mav.MAV_SEVERITY_WARNING, f"Mission: item {item.seq} is {problem}; holding")
-                    self._enter(t_s, Mode.HOLD)
-                    return
-            if c == mav.MAV_CMD_DO_CHANGE_SPEED:
-                if item.param2 > 0:
-                    self._speed = min(item.param2, self._speed_limit())
-                elif item.param2 == -2:
-                    self._speed = self._cruise()
-                self.mission_seq += 1
-            elif c == mav.MAV_CMD_DO_JUMP:
-                left = self._jumps.get(item.seq, int(item.param2))
-                if left == 0:
-                    self.mission_seq += 1
-                    continue
-                if left > 0:
-                    self._jumps[item.seq] = left - 1
-                self.mission_seq = int(item.param1)
-            elif c == mav.MAV_CMD_NAV_LAND:
-                target = self._item_position(item)
-                here = np.array(self.vehicle.pos_enu_m, float)
-                if self.kind == Kind.ROVER:
-                    self._action = Action.IDLE
-                elif np.linalg.norm(target[:2] - here[:2]) > self._p("NAV_ACC_RAD"):
-                    self._phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
-                    self._fly(np.array([target[0], target[1], here[2]]))
-                else:
-                    self._land(here)
-                return
-            elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self._phase = Phase.CLIMB
-                return
-            elif c == mav.MAV_CMD_NAV_TAKEOFF:
-                target = self._item_position(item)
-                here = np.array(self.vehicle.pos_enu_m, float)
-                self._fly(np.array([here[0], here[1], target[2]]) if item.here else target)
-                return
-            elif c == mav.MAV_CMD_NAV_DELAY:
-                self._hold(np.array(self.vehicle.pos_enu_m, float))
-                return
-            else:  # waypoints and loiters
-                self._fly(self._item_position(item))
-                if c == mav.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
-                    self._yaw = float(heading_to_yaw(math.radians(item.param4)))
-                return
-        self._say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
-        self._finish_mission()
-
-    def _mission_step(self, t_s: float) -> None:
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        if self.mission_state != mav.MISSION_STATE_ACTIVE:
-            return
-        if self._phase == Phase.MISSION_TAKEOFF:
-            if self._arrived():
-                self._phase = None
-                self._begin_item(t_s)
-            return
-        if self.mission_seq >= len(items):
-            return
-        item = items[self.mission_seq]
-        c = item.command
-        if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self._return_step(t_s) or (self.kind == Kind.ROVER and self._phase == Phase.HOME):
-                self._reached(t_s, item)
-            return
-        if c == mav.MAV_CMD_NAV_LAND:
-            if self.kind == Kind.ROVER:
-                self.disarm(t_s, why="landed")
-                self._reached(t_s, item)
-            elif self._phase == Phase.APPROACH and self._arrived():
-                self._phase = None
-                self._land(self._target)
-            return  # a quadrotor's landing completes in _after_step, at its disarm
-        if c == mav.MAV_CMD_NAV_LOITER_UNLIM:
-            return
-        radius = item.param2 if c == mav.MAV_CMD_NAV_WAYPOINT else None
-        if self._item_reached_s is None:
-            if not self._arrived(radius):
-                return
-            self._item_reached_s = t_s
-            self._events.append(ItemReached(item.seq))
-        hold = item.param1 if c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY) else 0.0
-        if t_s - self._item_reached_s >= (hold if math.isfinite(hold) else 0.0):
-            self.mission_seq += 1
-            self._begin_item(t_s)
-
-    def _reached(self, t_s: float, item: MissionItem) -> None:
-        self._events.append(ItemReached(item.seq))
-        self.mission_seq += 1
-        self._begin_item(t_s)
-
-    def _finish_mission(self) -> None:
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        self.mission_seq = max(0, len(items) - 1) if items else 0
-        self._set_mission_state(mav.MISSION_STATE_COMPLETE)
-        self._say(mav.MAV_SEVERITY_INFO, "Mission finished")
-        if self.armed and self._action == Action.FLY:
-            self._hold(np.array(self.vehicle.pos_enu_m, float))
-
+        return self.mission.set_current(t_s, seq)

@@ -1,0 +1,266 @@
+"""MISSION: the autopilot's mission executor, PX4's way (one module a mode, as PX4's navigator).
+
+It keeps the uploaded plans (mission, fence, rally: :attr:`MissionMode.missions`), the
+current item and the MISSION_STATE, and runs the items: a quadrotor not yet in the air
+first takes off to the first navigation item's altitude (at least ``MIS_TAKEOFF_ALT``);
+waypoints, loiters, take-offs and landings are flown through the autopilot's guidance
+(a landing over its point first, as PX4 does; a robot stops and disarms), RETURN_TO_LAUNCH
+runs the autopilot's return, DO_CHANGE_SPEED and DO_JUMP act at once. An item is reached
+within its acceptance radius (``NAV_ACC_RAD`` unless it sets its own), and held for its
+hold time. Items the fence (as it stands, around the present home) does not allow are
+refused at upload, and hold the mission if home has moved since.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mav
+from mission.frames import heading_to_yaw
+from mission.modes import Mode
+from mission.vocabulary import Kind
+from sitl.autopilot_types import ACCEPTED, Action, ItemReached, MissionChanged, Phase, Result, failed
+from sitl.missionplan import MissionItem, Rejection, check_items, command_name
+
+GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
+RELATIVE_FRAMES = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+NAV_COMMANDS = {
+    mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
+    mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF,
+}
+
+
+class MissionMode:
+    """The mission executor of ``ap`` (an :class:`sitl.autopilot.Autopilot`, whose guidance,
+    fence, parameters and messages it uses)."""
+
+    def __init__(self, ap: Any) -> None:
+        self.ap = ap
+        self.missions: dict[int, list[MissionItem]] = {
+            mav.MAV_MISSION_TYPE_MISSION: [], mav.MAV_MISSION_TYPE_FENCE: [], mav.MAV_MISSION_TYPE_RALLY: []
+        }
+        self.seq = 0  #: the current mission item
+        self.state = mav.MISSION_STATE_NO_MISSION  #: MISSION_STATE
+        self._jumps: dict[int, int] = {}  #: DO_JUMP seq → jumps left
+        self._item_started_s: float | None = None
+        self._item_reached_s: float | None = None
+
+
+    def replace(self, mission_type: int, items: list[MissionItem]) -> str | None:
+        """Store an uploaded mission (fence, rally) whole, or say why not (nothing changes)."""
+        if mission_type not in self.missions:
+            return f"mission type {mission_type} not supported"
+        problem = check_items(items, self.ap.kind, mission_type) or self._outside_fence(mission_type, items)
+        if problem is not None:
+            return problem
+        self.missions[mission_type] = list(items)
+        if mission_type == mav.MAV_MISSION_TYPE_MISSION:
+            self._jumps = {}
+            self.seq = 0
+            self.set_state(mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION)
+            if self.ap.mode is Mode.MISSION:
+                self.ap._enter(self.ap.t_s, Mode.HOLD) if not items else self.start(self.ap.t_s)
+        return None
+
+    def _outside_fence(self, mission_type: int, items: list[MissionItem]) -> Rejection | None:
+        """The first mission item whose position is outside the fence (as it stands now,
+        around the present home), as a MISSION_ACK rejection; None if all are inside."""
+        if mission_type != mav.MAV_MISSION_TYPE_MISSION:
+            return None  # fence and rally items are stored, not flown to
+        for item in items:
+            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                target = self.item_position(item)
+                if (problem := self.ap._horizontal_problem(target)) is not None:
+                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
+                                     mav.MAV_MISSION_INVALID_PARAM5_X)
+                if (problem := self.ap._vertical_problem(target)) is not None:
+                    return Rejection(f"item {item.seq} ({command_name(item.command)}): {problem}",
+                                     mav.MAV_MISSION_INVALID_PARAM7)
+        return None
+
+    def clear(self, mission_type: int) -> None:
+        """MISSION_CLEAR_ALL for one type (or MAV_MISSION_TYPE_ALL)."""
+        types = list(self.missions) if mission_type == mav.MAV_MISSION_TYPE_ALL else [mission_type]
+        for kind in types:
+            if kind in self.missions:
+                self.replace(kind, [])
+
+    def set_current(self, t_s: float, seq: int) -> Result:
+        """Make ``seq`` the current mission item (MISSION_SET_CURRENT, DO_SET_MISSION_CURRENT)."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if not 0 <= seq < len(items):
+            return failed(f"no mission item {seq}")
+        self.seq = seq
+        self._jumps = {}
+        if self.state == mav.MISSION_STATE_COMPLETE:
+            self.state = mav.MISSION_STATE_NOT_STARTED
+        self.ap._events.append(MissionChanged())
+        if self.ap.mode is Mode.MISSION and self.ap.armed:
+            self.set_state(mav.MISSION_STATE_ACTIVE)
+            self._begin_item(t_s)
+        return ACCEPTED
+
+    def set_state(self, state: int) -> None:
+        """Change the MISSION_STATE (the face is told)."""
+        if state != self.state:
+            self.state = state
+            self.ap._events.append(MissionChanged())
+
+    def start(self, t_s: float) -> None:
+        """The mode is entered (or a new mission uploaded in it): start, or go on from the current item."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if self.state == mav.MISSION_STATE_COMPLETE:
+            self.seq = 0
+            self._jumps = {}
+        self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+        if not self.ap.armed or not items:
+            return
+        self.set_state(mav.MISSION_STATE_ACTIVE)
+        if self.ap.kind == Kind.QUAD and not self.ap.flying:
+            self.ap._phase = Phase.MISSION_TAKEOFF
+            alt = self._first_altitude(items)
+            here = np.array(self.ap.vehicle.pos_enu_m, float)
+            self.ap._fly(np.array([here[0], here[1], self.ap.home_enu_m[2] + alt]))
+            return
+        self._begin_item(t_s)
+
+    def _first_altitude(self, items: list[MissionItem]) -> float:
+        """The altitude above home to take off to before a mission: its first
+        navigation item's, at least ``MIS_TAKEOFF_ALT``."""
+        for item in items[self.seq:]:
+            if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                return max(self.ap._p("MIS_TAKEOFF_ALT"), self.item_position(item)[2] - self.ap.home_enu_m[2])
+        return self.ap._p("MIS_TAKEOFF_ALT")
+
+    def item_position(self, item: MissionItem) -> np.ndarray:
+        """The arena point of a mission item (lat/lon 0, 0 means where the vehicle is)."""
+        here = np.array(self.ap.vehicle.pos_enu_m, float)
+        target = here.copy()
+        frame = item.frame
+        if not item.here:
+            target[:2] = self.ap.origin.to_arena(item.x / 1e7, item.y / 1e7, self.ap.origin.alt_m)[:2]
+        if self.ap.kind == Kind.QUAD:
+            if frame in RELATIVE_FRAMES:
+                target[2] = item.z + self.ap.home_enu_m[2]
+            elif frame in GLOBAL_FRAMES:
+                target[2] = item.z - self.ap.origin.alt_m
+        else:
+            target[2] = 0.0
+        return target
+
+    def _begin_item(self, t_s: float) -> None:
+        """Start the current item; DO items act at once and the mission moves on."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        for _ in range(4 * len(items) + 1):  # DO_JUMP loops end: each jump has a count
+            if self.seq >= len(items):
+                self.finish()
+                return
+            item = items[self.seq]
+            self._item_started_s, self._item_reached_s = t_s, None
+            self.ap._events.append(MissionChanged())
+            c = item.command
+            if c in NAV_COMMANDS and c != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                problem = self.ap._fence_problem(self.item_position(item))
+                if problem is not None:  # home has moved since the upload
+                    self.ap._say(mav.MAV_SEVERITY_WARNING, f"Mission: item {item.seq} is {problem}; holding")
+                    self.ap._enter(t_s, Mode.HOLD)
+                    return
+            if c == mav.MAV_CMD_DO_CHANGE_SPEED:
+                if item.param2 > 0:
+                    self.ap._speed = min(item.param2, self.ap._speed_limit())
+                elif item.param2 == -2:
+                    self.ap._speed = self.ap._cruise()
+                self.seq += 1
+            elif c == mav.MAV_CMD_DO_JUMP:
+                left = self._jumps.get(item.seq, int(item.param2))
+                if left == 0:
+                    self.seq += 1
+                    continue
+                if left > 0:
+                    self._jumps[item.seq] = left - 1
+                self.seq = int(item.param1)
+            elif c == mav.MAV_CMD_NAV_LAND:
+                target = self.item_position(item)
+                here = np.array(self.ap.vehicle.pos_enu_m, float)
+                if self.ap.kind == Kind.ROVER:
+                    self.ap._action = Action.IDLE
+                elif np.linalg.norm(target[:2] - here[:2]) > self.ap._p("NAV_ACC_RAD"):
+                    self.ap._phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
+                    self.ap._fly(np.array([target[0], target[1], here[2]]))
+                else:
+                    self.ap._land(here)
+                return
+            elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+                self.ap._phase = Phase.CLIMB
+                return
+            elif c == mav.MAV_CMD_NAV_TAKEOFF:
+                target = self.item_position(item)
+                here = np.array(self.ap.vehicle.pos_enu_m, float)
+                self.ap._fly(np.array([here[0], here[1], target[2]]) if item.here else target)
+                return
+            elif c == mav.MAV_CMD_NAV_DELAY:
+                self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+                return
+            else:  # waypoints and loiters
+                self.ap._fly(self.item_position(item))
+                if c == mav.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
+                    self.ap._yaw = float(heading_to_yaw(math.radians(item.param4)))
+                return
+        self.ap._say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
+        self.finish()
+
+    def step(self, t_s: float) -> None:
+        """One control tick in MISSION: the take-off, the current item's progress."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        if self.state != mav.MISSION_STATE_ACTIVE:
+            return
+        if self.ap._phase == Phase.MISSION_TAKEOFF:
+            if self.ap._arrived():
+                self.ap._phase = None
+                self._begin_item(t_s)
+            return
+        if self.seq >= len(items):
+            return
+        item = items[self.seq]
+        c = item.command
+        if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if self.ap._return_step(t_s) or (self.ap.kind == Kind.ROVER and self.ap._phase == Phase.HOME):
+                self._reached(t_s, item)
+            return
+        if c == mav.MAV_CMD_NAV_LAND:
+            if self.ap.kind == Kind.ROVER:
+                self.ap.disarm(t_s, why="landed")
+                self._reached(t_s, item)
+            elif self.ap._phase == Phase.APPROACH and self.ap._arrived():
+                self.ap._phase = None
+                self.ap._land(self.ap._target)
+            return  # a quadrotor's landing completes in _after_step, at its disarm
+        if c == mav.MAV_CMD_NAV_LOITER_UNLIM:
+            return
+        radius = item.param2 if c == mav.MAV_CMD_NAV_WAYPOINT else None
+        if self._item_reached_s is None:
+            if not self.ap._arrived(radius):
+                return
+            self._item_reached_s = t_s
+            self.ap._events.append(ItemReached(item.seq))
+        hold = item.param1 if c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY) else 0.0
+        if t_s - self._item_reached_s >= (hold if math.isfinite(hold) else 0.0):
+            self.seq += 1
+            self._begin_item(t_s)
+
+    def _reached(self, t_s: float, item: MissionItem) -> None:
+        self.ap._events.append(ItemReached(item.seq))
+        self.seq += 1
+        self._begin_item(t_s)
+
+    def finish(self) -> None:
+        """The mission is complete: its last item current, the vehicle holding if it was flying."""
+        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        self.seq = max(0, len(items) - 1) if items else 0
+        self.set_state(mav.MISSION_STATE_COMPLETE)
+        self.ap._say(mav.MAV_SEVERITY_INFO, "Mission finished")
+        if self.ap.armed and self.ap._action == Action.FLY:
+            self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
