@@ -42,28 +42,28 @@ from typing import Any
 
 import numpy as np
 
-from mission.frames import GeoOrigin, enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
+from mission.frames import GeoOrigin, heading_to_yaw
 from mission.dialect import concord as mav
 from mission.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import (
     ACCEPTED,
     Action,
-    MAX_ACCEL_MPS2,
+    MAX_DISTANCE_M,
+    MAX_SPEED_MPS,
     Command,
     Drive,
     Event,
     FlyTo,
     ItemReached,
-    OffboardSetpoint,
     Onboard,
-    Orbit,
     Phase,
     Result,
     Stand,
     StatusText,
     Telemetry,
     denied,
+    finite_vector,
     unsupported,
 )
 from mission.dialect.concord import CONCORD_STATE_READY
@@ -72,17 +72,14 @@ from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
 from sitl.failures import Failures
 from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, command_name
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
+from sitl.modes.offboard import OffboardMode
+from sitl.modes.orbit import MAX_ORBIT_RADIUS_M, OrbitMode
 from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import RotateRunConfig
 from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
 
-MAX_DISTANCE_M = 10000.0  #: no target or home farther from the arena origin, whatever the fence
 MAX_ALTITUDE_M = 1000.0  #: no target or home higher, whatever the fence (GF_MAX_VER_DIST's maximum)
 MIN_TAKEOFF_M = 0.1  #: a takeoff climbs at least this far above home
-MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
-MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
-DEFAULT_ORBIT_RADIUS_M = MIN_ORBIT_RADIUS_M  #: a DO_ORBIT without a radius (or the ORBIT mode entered alone)
-ORBIT_ACCEL_MPS2 = 1.5  #: v²/r on an orbit stays below this (half the position loops' tilt authority)
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 #: Why the commands for what a Qball-X4 or a Qbot does not carry are UNSUPPORTED (what
 #: MAVSDK's camera, gimbal, gripper, winch and calibration examples send the autopilot)
@@ -105,18 +102,6 @@ NOT_HERE = {
 }
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
-
-
-def _sane(vector, limit: float):
-    """``vector`` as a (3,) float array if all finite and within ``limit``; None if None;
-    False if it is unusable."""
-    if vector is None:
-        return None
-    try:
-        v = np.asarray(vector, float).reshape(3)
-    except (TypeError, ValueError):
-        return False
-    return v if np.isfinite(v).all() and np.abs(v).max() <= limit else False
 
 
 def build_params(kind: Kind, controller: Controller = Controller.ISMC) -> list[ParamDef]:
@@ -236,12 +221,10 @@ class Autopilot:
         self._armed_s = 0.0
         self._gcs_seen_s: float | None = None
         self._link_lost_s: float | None = None
-        self._offboard: OffboardSetpoint | None = None  #: the last offboard setpoint taken
-        self._orbit: Orbit | None = None  #: the circle ORBIT flies
+        self.offboard = OffboardMode(self)  #: OFFBOARD: the client's setpoints
+        self.orbit = OrbitMode(self)  #: ORBIT: the circle it flies
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
-        self._anchor: np.ndarray | None = None  #: where a velocity setpoint's target has got to
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
-        self._clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
         self._battery_warned = False
         self.failsafe: str | None = None
         self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
@@ -381,7 +364,7 @@ class Autopilot:
             sensors_ok=self.sensors_ok(),
             prearm_ok=self.armed or self.prearm_problem() is None,
             failsafe=self.failsafe,
-            orbit=self._orbit if self.mode is Mode.ORBIT else None,
+            orbit=self.orbit.circle if self.mode is Mode.ORBIT else None,
         )
 
     # --- inputs -----------------------------------------------------------------------
@@ -397,62 +380,12 @@ class Autopilot:
 
     def offboard_setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
                           yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
-        """A SET_POSITION_TARGET_LOCAL_NED: position, velocity and/or acceleration (NED) and
-        yaw (MAVLink's, from North, clockwise) or yaw rate (clockwise), any of them None
-        when its type_mask bits say ignore. A setpoint with a non-finite value, a position
-        outside the fence, a velocity beyond 100 m/s or an acceleration beyond 2 g is
-        ignored whole; the return value says why (None: taken).
-
-        An acceleration counts only without a position or velocity (then the vehicle flies
-        it open loop, tilting and thrusting for it, as PX4 does); with them it would be a
-        feed-forward, which this autopilot's loops do not take. A robot takes no
-        acceleration: its wheels are driven to points."""
-        pos, vel = _sane(pos_ned_m, MAX_DISTANCE_M), _sane(vel_ned_mps, MAX_SPEED_MPS)
-        accel = _sane(accel_ned_mps2, MAX_ACCEL_MPS2)
-        if pos is False or vel is False or accel is False:
-            return "position, velocity or acceleration not finite or out of range"
-        if pos is None and vel is None and accel is not None and self.kind == Kind.ROVER:
-            return "acceleration setpoints: not applicable to a ground rover"
-        # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
-        target = None if pos is None else enu_to_ned(pos)
-        if target is not None and (problem := self._fence_problem(target)) is not None:
-            return problem
-        rate = yaw_rate_rps is not None and math.isfinite(yaw_rate_rps)
-        self._offboard = OffboardSetpoint(
-            t_s, target, None if vel is None else enu_to_ned(vel),
-            None if accel is None or pos is not None or vel is not None else enu_to_ned(accel),
-            # the yaw map is its own inverse too; the heading turns the other way to yaw
-            float(heading_to_yaw(yaw_rad)) if yaw_rad is not None and math.isfinite(yaw_rad) else None,
-            -float(yaw_rate_rps) if rate else None)
-        return None
+        """A SET_POSITION_TARGET_*: :meth:`sitl.modes.offboard.OffboardMode.setpoint`."""
+        return self.offboard.setpoint(t_s, pos_ned_m, yaw_rad, vel_ned_mps, yaw_rate_rps, accel_ned_mps2)
 
     def offboard_attitude(self, t_s: float, thrust: float, euler_frd_rad=None, rates_frd_rps=None) -> str | None:
-        """A SET_ATTITUDE_TARGET: the collective ``thrust`` (a fraction 0–1 of the motors'
-        range; 0.57 hovers the Qball-X4) with an attitude (roll, pitch, yaw of FRD in NED,
-        rad) or body rates (roll, pitch, yaw rate, FRD, rad/s), the other None.
-
-        The attitude's tilt is held (limited to 35°, PX4's MPC_MAN_TILT_MAX: STATUSTEXT
-        says when it is clamped); rates are integrated into the roll and pitch held, from
-        the present attitude, which at the small tilts flown equals body rates. There is no
-        altitude loop: the thrust is the client's. A robot has no attitude to hold."""
-        if self.kind == Kind.ROVER:
-            return "attitude setpoints: not applicable to a ground rover"
-        values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
-        if not all(math.isfinite(v) for v in values):
-            return "attitude, rates or thrust not finite"
-        from sitl.flight import MAX_ATTITUDE_TILT_RAD
-
-        thrust = min(max(float(thrust), 0.0), 1.0)  # the Qball-X4's rotors do not reverse
-        if euler_frd_rad is not None:
-            roll, pitch, heading = euler_frd_to_flu(*euler_frd_rad)
-            if max(abs(roll), abs(pitch)) > MAX_ATTITUDE_TILT_RAD and not self._clamp_said:
-                self._clamp_said = True
-                self._say(mav.MAV_SEVERITY_WARNING, "Offboard: tilt limited to 35 deg")
-            self._offboard = OffboardSetpoint(t_s, heading=heading, tilt=(roll, pitch), thrust=thrust)
-        else:
-            p, q, r = (float(v) for v in rates_frd_rps)
-            self._offboard = OffboardSetpoint(t_s, heading_rate=-r, tilt_rates=(p, -q), thrust=thrust)
-        return None
+        """A SET_ATTITUDE_TARGET: :meth:`sitl.modes.offboard.OffboardMode.attitude`."""
+        return self.offboard.attitude(t_s, thrust, euler_frd_rad, rates_frd_rps)
 
     def on_concord(self, t_s: float, msg) -> None:
         """A Concord dialect message for this vehicle, for its consensus side."""
@@ -549,48 +482,8 @@ class Autopilot:
         return ACCEPTED
 
     def _cmd_orbit(self, t_s: float, cmd: Command) -> Result:
-        """MAV_CMD_DO_ORBIT: circle a centre (NaN: the present one while orbiting, else where
-        it is) at a radius (positive clockwise), a speed along the circle (a negative one
-        reverses the sense; faster than the vehicle can, or than ``ORBIT_ACCEL_MPS2`` of
-        centripetal acceleration allows, is clamped, as PX4 does) and a yaw behaviour, for
-        ``param4`` radians (0, NaN: until another mode is chosen). The altitude is AMSL."""
-        if self.kind == Kind.ROVER:
-            return unsupported("orbit: not applicable to a ground rover")
-        old = self._orbit if self.mode is Mode.ORBIT else None
-        radius, speed, yaw, sweep = cmd.params[:4]
-        if math.isnan(radius):
-            radius = (old.radius if old.clockwise else -old.radius) if old else DEFAULT_ORBIT_RADIUS_M
-        if abs(radius) < MIN_ORBIT_RADIUS_M:
-            return denied(f"orbit: radius {abs(radius):g} m is below {MIN_ORBIT_RADIUS_M:g} m")
-        if math.isnan(speed):
-            speed = old.speed if old else self._cruise()
-        if speed == 0.0:
-            return denied("orbit: velocity 0")
-        # the altitude is AMSL whatever the frame, as PX4 reads it (MAVSDK's do_orbit sends an
-        # absolute altitude in a relative-altitude frame)
-        center = self._command_position(Command(cmd.command, cmd.params, mav.MAV_FRAME_GLOBAL))
-        if old is not None:  # NaN keeps the present centre, not the present position
-            center[:2] = old.center[:2] if math.isnan(cmd.params[4]) or math.isnan(cmd.params[5]) else center[:2]
-            center[2] = old.center[2] if math.isnan(cmd.params[6]) else center[2]
-        r = abs(radius)
-        away = center[:2] - self.home_enu_m[:2]
-        outward = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-9 else np.array([1.0, 0.0])
-        problem = self._fence_problem(np.array([*(center[:2] + r * outward), center[2]]))
-        if problem is not None:
-            return denied(f"orbit: {problem}")
-        if not self.armed:
-            return denied("orbit: not armed")
-        if (problem := self._failsafe_problem(Mode.ORBIT) or self._mode_problem(Mode.ORBIT)) is not None:
-            return denied(f"orbit: {problem}")
-        fastest = min(self._speed_limit(), math.sqrt(ORBIT_ACCEL_MPS2 * r))
-        behaviour = int(yaw) if math.isfinite(yaw) else (old.yaw_behaviour if old else
-                                                        mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
-        orbit = Orbit(center, r, min(abs(speed), fastest), (radius > 0) == (speed > 0), behaviour,
-                      math.inf if math.isnan(sweep) or sweep == 0 else sweep)
-        if old is not None and np.allclose(old.center, center) and old.radius == r:
-            orbit.angle, orbit.swept = old.angle, old.swept  # the same circle: carry on along it
-        self._orbit = orbit
-        return self._enter(t_s, Mode.ORBIT) if old is None or orbit.angle is None else ACCEPTED
+        """MAV_CMD_DO_ORBIT: :meth:`sitl.modes.orbit.OrbitMode.command`."""
+        return self.orbit.command(t_s, cmd)
 
     def _cmd_inject_failure(self, t_s: float, cmd: Command) -> Result:
         """MAV_CMD_INJECT_FAILURE (:mod:`sitl.failures`), only with ``SYS_FAILURE_EN`` 1."""
@@ -789,7 +682,7 @@ class Autopilot:
                 return "take off first"
         if mode is Mode.MISSION and not self.mission.missions[mav.MAV_MISSION_TYPE_MISSION]:
             return "no mission"
-        if mode is Mode.OFFBOARD and not self._offboard_fresh(self.t_s):
+        if mode is Mode.OFFBOARD and not self.offboard.fresh(self.t_s):
             return "no offboard setpoints"
         if mode is Mode.CONSENSUS and (self.consensus is None or not self.consensus.ready):
             return "no consensus mission set up"
@@ -810,7 +703,7 @@ class Autopilot:
             return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
         self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == Kind.QUAD else 0.0
         if mode is Mode.ORBIT:
-            self._orbit = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
+            self.orbit.circle = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
         return self._enter(t_s, mode)
 
     def _enter(self, t_s: float, mode: Mode) -> Result:
@@ -839,10 +732,10 @@ class Autopilot:
         elif mode is Mode.MISSION:
             self.mission.start(t_s)
         elif mode is Mode.OFFBOARD:
-            self._clamp_said, self._anchor = False, None
+            self.offboard.entered()
             self._hold(here)
         elif mode is Mode.ORBIT:
-            self._approach_orbit(here)
+            self.orbit.approach(here)
         elif mode is Mode.CONSENSUS:
             self._hold(here)
             self.consensus.start(t_s)
@@ -876,7 +769,7 @@ class Autopilot:
         """Head for ``target_enu_m`` at ``speed_mps`` (the cruise speed if None): what a
         consensus mission's quadrotor side calls at its ticks. A non-finite target, or one
         outside the fence, is ignored."""
-        target = _sane(target_enu_m, MAX_DISTANCE_M)
+        target = finite_vector(target_enu_m, MAX_DISTANCE_M)
         if target is None or target is False or self._fence_problem(target) is not None:
             return
         if speed_mps is not None and math.isfinite(speed_mps) and speed_mps > 0:
@@ -981,9 +874,9 @@ class Autopilot:
         elif mode is Mode.MISSION:
             self.mission.step(t_s)
         elif mode is Mode.OFFBOARD:
-            self._offboard_step(t_s)
+            self.offboard.step(t_s)
         elif mode is Mode.ORBIT:
-            self._orbit_step(t_s)
+            self.orbit.step(t_s)
         elif mode is Mode.CONSENSUS and self.consensus is not None:
             self._carry_out(self.consensus.tick(t_s, self._onboard()))
 
@@ -1029,113 +922,6 @@ class Autopilot:
             self._phase = Phase.LAND
             self._land(self._target)
         return self._phase == Phase.LAND and not self.armed
-
-    def _approach_orbit(self, here: np.ndarray) -> None:
-        """Fly to the orbit's nearest point (ahead, if it is at the centre), at its altitude;
-        ORBIT entered without a DO_ORBIT circles where it is at the default radius."""
-        o = self._orbit
-        if o is None:
-            o = self._orbit = Orbit(here.copy(), DEFAULT_ORBIT_RADIUS_M, self._cruise(), True,
-                                    mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
-        o.angle, o.swept = None, 0.0
-        self._speed = o.speed
-        off = here[:2] - o.center[:2]
-        bearing = math.atan2(off[1], off[0]) if np.hypot(*off) > 1e-3 else self.vehicle.euler_flu_rad[2]
-        self._fly(np.array([o.center[0] + o.radius * math.cos(bearing),
-                            o.center[1] + o.radius * math.sin(bearing), o.center[2]]))
-
-    def _orbit_step(self, t_s: float) -> None:
-        """Move the target along the circle at the orbit's speed (the carrot, a little
-        faster, keeps up with it) and point the nose as the yaw behaviour says."""
-        o = self._orbit
-        if o.angle is None:
-            if not self._arrived():
-                return
-            o.angle = math.atan2(self._target[1] - o.center[1], self._target[0] - o.center[0])
-        step = o.speed / o.radius * self.dt_s
-        o.angle = float(wrap_pi(o.angle + (-step if o.clockwise else step)))
-        o.swept += step
-        if o.swept >= o.sweep:
-            self._say(mav.MAV_SEVERITY_INFO, "Orbit complete")
-            self._enter(t_s, Mode.HOLD)
-            return
-        c, s = math.cos(o.angle), math.sin(o.angle)
-        self._fly(np.array([o.center[0] + o.radius * c, o.center[1] + o.radius * s, o.center[2]]))
-        self._speed = 1.5 * o.speed
-        sense, inward = -1.0 if o.clockwise else 1.0, o.speed**2 / o.radius
-        turning = o.yaw_behaviour in (mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER,
-                                      mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE)
-        self._motion = ((-sense * o.speed * s, sense * o.speed * c, 0.0), (-inward * c, -inward * s, 0.0),
-                        sense * o.speed / o.radius if turning else 0.0)
-        if o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER:
-            self._yaw = float(wrap_pi(o.angle + math.pi))
-        elif o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE:
-            self._yaw = float(wrap_pi(o.angle + sense * math.pi / 2))
-        # HOLD_INITIAL_HEADING, UNCONTROLLED and RC_CONTROLLED (no RC here) keep the heading
-
-    def _offboard_step(self, t_s: float) -> None:
-        sp = self._offboard
-        if not self._offboard_fresh(t_s):
-            self._say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
-            self._enter(t_s, Mode.HOLD)
-            return
-        if sp.heading is not None:
-            self._yaw = sp.heading
-        elif sp.heading_rate is not None:
-            self._yaw = float(wrap_pi(self._yaw + sp.heading_rate * self.dt_s))
-        if sp.direct:
-            self._attitude = self._direct_attitude(sp)
-            self._action = Action.ATTITUDE
-            return
-        target, here = sp.position, np.array(self.vehicle.pos_enu_m, float)
-        if target is None and sp.velocity is not None:
-            if self.kind == Kind.ROVER:  # a point a second ahead: rotate-move-stop replans towards it
-                target = here + sp.velocity * 1.0
-            else:
-                target = self._velocity_target(here, sp.velocity)
-        else:
-            self._anchor = None
-        if target is not None:
-            if self.kind == Kind.ROVER:
-                target = np.array([target[0], target[1], 0.0])
-            self._fly(target)
-
-    def _velocity_target(self, here: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """A quadrotor's target under a velocity setpoint: a point that moves at the velocity
-        from where the setpoint took over (so a zero component holds that coordinate
-        instead of following the vehicle's drift), never more than a metre ahead of the
-        vehicle, with the velocity as feed-forward; the carrot keeps up with it."""
-        anchor = here if self._anchor is None else self._anchor + velocity * self.dt_s
-        ahead = anchor - here
-        if (far := float(np.linalg.norm(ahead))) > 1.0:
-            anchor = here + ahead / far
-        self._anchor = anchor
-        self._speed = max(self._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
-        self._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
-                        0.0 if self._offboard.heading_rate is None else self._offboard.heading_rate)
-        if self._action == Action.FLY:  # the carrot is the anchor: it already moves at the velocity
-            self._carrot = anchor.copy()
-        return anchor
-
-    def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
-        """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
-        from sitl.flight import MAX_ATTITUDE_TILT_RAD, attitude_for_acceleration
-
-        if sp.acceleration is not None:
-            return attitude_for_acceleration(sp.acceleration, float(self.vehicle.euler_flu_rad[2]))
-        if sp.tilt is not None:
-            return sp.tilt[0], sp.tilt[1], sp.thrust
-        if self._action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
-            roll, pitch = (float(a) for a in self.vehicle.euler_flu_rad[:2])
-        else:
-            roll, pitch = self._attitude[:2]
-        limit = MAX_ATTITUDE_TILT_RAD
-        roll = min(max(roll + sp.tilt_rates[0] * self.dt_s, -limit), limit)
-        pitch = min(max(pitch + sp.tilt_rates[1] * self.dt_s, -limit), limit)
-        return roll, pitch, sp.thrust
-
-    def _offboard_fresh(self, t_s: float) -> bool:
-        return self._offboard is not None and t_s - self._offboard.t_s <= self._p("COM_OF_LOSS_T")
 
     # --- failsafes --------------------------------------------------------------------
 

@@ -42,6 +42,8 @@ class Phase(StrEnum):
 
 INT32_MAX = 2**31 - 1  #: COMMAND_INT's "not given" in x and y
 MAX_ACCEL_MPS2 = 19.6  #: offboard acceleration setpoints beyond 2 g are refused
+MAX_DISTANCE_M = 10000.0  #: no target or home farther from the arena origin, whatever the fence
+MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
 
 
 @dataclass(frozen=True)
@@ -224,3 +226,15 @@ class DriveScheme:
 
 #: what :meth:`sitl.consensus.VehicleConsensus.tick` asks of the vehicle
 Drive = FlyTo | Stand | DriveScheme
+
+
+def finite_vector(vector, limit: float):
+    """``vector`` as a (3,) float array if all finite and within ``limit``; None if None;
+    False if it is unusable."""
+    if vector is None:
+        return None
+    try:
+        v = np.asarray(vector, float).reshape(3)
+    except (TypeError, ValueError):
+        return False
+    return v if np.isfinite(v).all() and np.abs(v).max() <= limit else False

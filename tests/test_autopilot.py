@@ -251,7 +251,7 @@ def orbit_radius_and_speed(ap: Autopilot, center_xy, seconds: float) -> tuple[np
     for _ in range(int(seconds * 10)):
         run(ap, 0.1)
         tel = ap.telemetry()
-        if ap.mode is Mode.ORBIT and ap._orbit.angle is not None:
+        if ap.mode is Mode.ORBIT and ap.orbit.circle.angle is not None:
             radii.append(np.hypot(*(tel.pos_enu_m[:2] - center_xy)))
             speeds.append(np.hypot(*tel.vel_enu_mps[:2]))
     return np.array(radii[50:]), np.array(speeds[50:])  # from 5 s on the circle
@@ -287,7 +287,7 @@ def test_an_orbit_too_fast_for_its_radius_is_clamped_and_a_sweep_ends_in_hold(qu
     here = quad.telemetry().pos_enu_m
     # counter-clockwise (negative radius) about where it is, at 5 m/s: v²/r is held to 1.5 m/s²
     assert quad.command(quad.t_s, cmd(34, -1.0, 5.0, 1, 6 * math.pi)).accepted
-    assert quad._orbit.speed == pytest.approx(math.sqrt(1.5)) and not quad._orbit.clockwise
+    assert quad.orbit.circle.speed == pytest.approx(math.sqrt(1.5)) and not quad.orbit.circle.clockwise
     radii, _ = orbit_radius_and_speed(quad, here[:2], 14.0)
     assert quad.mode is Mode.ORBIT and len(radii) > 50 and np.allclose(radii, 1.0, atol=0.05)
     run(quad, 4.0)  # three turns take 15.4 s, then Hold

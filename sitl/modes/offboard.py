@@ -1,0 +1,161 @@
+"""OFFBOARD: a client's setpoints flown as PX4 flies them (SET_POSITION_TARGET_*,
+SET_ATTITUDE_TARGET).
+
+Positions and velocities go through the autopilot's guidance (a velocity moves a target
+that holds the coordinates it does not change, with the velocity as feed-forward; a
+robot drives to a point a second ahead); attitudes, body rates and open-loop
+accelerations are held directly, with the client's thrust. A setpoint older than
+``COM_OF_LOSS_T`` ends the mode in HOLD.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mav
+from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
+from mission.modes import Mode
+from mission.vocabulary import Kind
+from sitl.autopilot_types import MAX_ACCEL_MPS2, MAX_DISTANCE_M, MAX_SPEED_MPS, Action, OffboardSetpoint, finite_vector
+
+
+class OffboardMode:
+    """The OFFBOARD mode of ``ap`` (an :class:`sitl.autopilot.Autopilot`)."""
+
+    def __init__(self, ap: Any) -> None:
+        self.ap = ap
+        self.sp: OffboardSetpoint | None = None  #: the last setpoint taken
+        self.anchor: np.ndarray | None = None  #: where a velocity setpoint's target has got to
+        self.clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
+
+    def entered(self) -> None:
+        """OFFBOARD is entered: a velocity's target and the tilt clamp's warning start again."""
+        self.clamp_said, self.anchor = False, None
+
+    def setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
+                          yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
+        """A SET_POSITION_TARGET_LOCAL_NED: position, velocity and/or acceleration (NED) and
+        yaw (MAVLink's, from North, clockwise) or yaw rate (clockwise), any of them None
+        when its type_mask bits say ignore. A setpoint with a non-finite value, a position
+        outside the fence, a velocity beyond 100 m/s or an acceleration beyond 2 g is
+        ignored whole; the return value says why (None: taken).
+
+        An acceleration counts only without a position or velocity (then the vehicle flies
+        it open loop, tilting and thrusting for it, as PX4 does); with them it would be a
+        feed-forward, which this autopilot's loops do not take. A robot takes no
+        acceleration: its wheels are driven to points."""
+        pos, vel = finite_vector(pos_ned_m, MAX_DISTANCE_M), finite_vector(vel_ned_mps, MAX_SPEED_MPS)
+        accel = finite_vector(accel_ned_mps2, MAX_ACCEL_MPS2)
+        if pos is False or vel is False or accel is False:
+            return "position, velocity or acceleration not finite or out of range"
+        if pos is None and vel is None and accel is not None and self.ap.kind == Kind.ROVER:
+            return "acceleration setpoints: not applicable to a ground rover"
+        # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
+        target = None if pos is None else enu_to_ned(pos)
+        if target is not None and (problem := self.ap._fence_problem(target)) is not None:
+            return problem
+        rate = yaw_rate_rps is not None and math.isfinite(yaw_rate_rps)
+        self.sp = OffboardSetpoint(
+            t_s, target, None if vel is None else enu_to_ned(vel),
+            None if accel is None or pos is not None or vel is not None else enu_to_ned(accel),
+            # the yaw map is its own inverse too; the heading turns the other way to yaw
+            float(heading_to_yaw(yaw_rad)) if yaw_rad is not None and math.isfinite(yaw_rad) else None,
+            -float(yaw_rate_rps) if rate else None)
+        return None
+
+    def attitude(self, t_s: float, thrust: float, euler_frd_rad=None, rates_frd_rps=None) -> str | None:
+        """A SET_ATTITUDE_TARGET: the collective ``thrust`` (a fraction 0–1 of the motors'
+        range; 0.57 hovers the Qball-X4) with an attitude (roll, pitch, yaw of FRD in NED,
+        rad) or body rates (roll, pitch, yaw rate, FRD, rad/s), the other None.
+
+        The attitude's tilt is held (limited to 35°, PX4's MPC_MAN_TILT_MAX: STATUSTEXT
+        says when it is clamped); rates are integrated into the roll and pitch held, from
+        the present attitude, which at the small tilts flown equals body rates. There is no
+        altitude loop: the thrust is the client's. A robot has no attitude to hold."""
+        if self.ap.kind == Kind.ROVER:
+            return "attitude setpoints: not applicable to a ground rover"
+        values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
+        if not all(math.isfinite(v) for v in values):
+            return "attitude, rates or thrust not finite"
+        from sitl.flight import MAX_ATTITUDE_TILT_RAD
+
+        thrust = min(max(float(thrust), 0.0), 1.0)  # the Qball-X4's rotors do not reverse
+        if euler_frd_rad is not None:
+            roll, pitch, heading = euler_frd_to_flu(*euler_frd_rad)
+            if max(abs(roll), abs(pitch)) > MAX_ATTITUDE_TILT_RAD and not self.clamp_said:
+                self.clamp_said = True
+                self.ap._say(mav.MAV_SEVERITY_WARNING, "Offboard: tilt limited to 35 deg")
+            self.sp = OffboardSetpoint(t_s, heading=heading, tilt=(roll, pitch), thrust=thrust)
+        else:
+            p, q, r = (float(v) for v in rates_frd_rps)
+            self.sp = OffboardSetpoint(t_s, heading_rate=-r, tilt_rates=(p, -q), thrust=thrust)
+        return None
+
+    def step(self, t_s: float) -> None:
+        """One control tick in OFFBOARD: follow the setpoint (HOLD once it is stale)."""
+        sp = self.sp
+        if not self.fresh(t_s):
+            self.ap._say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
+            self.ap._enter(t_s, Mode.HOLD)
+            return
+        if sp.heading is not None:
+            self.ap._yaw = sp.heading
+        elif sp.heading_rate is not None:
+            self.ap._yaw = float(wrap_pi(self.ap._yaw + sp.heading_rate * self.ap.dt_s))
+        if sp.direct:
+            self.ap._attitude = self._direct_attitude(sp)
+            self.ap._action = Action.ATTITUDE
+            return
+        target, here = sp.position, np.array(self.ap.vehicle.pos_enu_m, float)
+        if target is None and sp.velocity is not None:
+            if self.ap.kind == Kind.ROVER:  # a point a second ahead: rotate-move-stop replans towards it
+                target = here + sp.velocity * 1.0
+            else:
+                target = self._velocity_target(here, sp.velocity)
+        else:
+            self.anchor = None
+        if target is not None:
+            if self.ap.kind == Kind.ROVER:
+                target = np.array([target[0], target[1], 0.0])
+            self.ap._fly(target)
+
+    def _velocity_target(self, here: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """A quadrotor's target under a velocity setpoint: a point that moves at the velocity
+        from where the setpoint took over (so a zero component holds that coordinate
+        instead of following the vehicle's drift), never more than a metre ahead of the
+        vehicle, with the velocity as feed-forward; the carrot keeps up with it."""
+        anchor = here if self.anchor is None else self.anchor + velocity * self.ap.dt_s
+        ahead = anchor - here
+        if (far := float(np.linalg.norm(ahead))) > 1.0:
+            anchor = here + ahead / far
+        self.anchor = anchor
+        self.ap._speed = max(self.ap._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
+        self.ap._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
+                        0.0 if self.sp.heading_rate is None else self.sp.heading_rate)
+        if self.ap._action == Action.FLY:  # the carrot is the anchor: it already moves at the velocity
+            self.ap._carrot = anchor.copy()
+        return anchor
+
+    def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
+        """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
+        from sitl.flight import MAX_ATTITUDE_TILT_RAD, attitude_for_acceleration
+
+        if sp.acceleration is not None:
+            return attitude_for_acceleration(sp.acceleration, float(self.ap.vehicle.euler_flu_rad[2]))
+        if sp.tilt is not None:
+            return sp.tilt[0], sp.tilt[1], sp.thrust
+        if self.ap._action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
+            roll, pitch = (float(a) for a in self.ap.vehicle.euler_flu_rad[:2])
+        else:
+            roll, pitch = self.ap._attitude[:2]
+        limit = MAX_ATTITUDE_TILT_RAD
+        roll = min(max(roll + sp.tilt_rates[0] * self.ap.dt_s, -limit), limit)
+        pitch = min(max(pitch + sp.tilt_rates[1] * self.ap.dt_s, -limit), limit)
+        return roll, pitch, sp.thrust
+
+    def fresh(self, t_s: float) -> bool:
+        """Whether a setpoint came within ``COM_OF_LOSS_T``."""
+        return self.sp is not None and t_s - self.sp.t_s <= self.ap._p("COM_OF_LOSS_T")
