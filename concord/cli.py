@@ -143,7 +143,7 @@ def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
         run = simulate_ideal(mission)
         summary = run.summary()
     elif args.batched:
-        from sitl.fleet import simulate_fleet
+        from sitl.batched import simulate_fleet
 
         run = simulate_fleet(mission)
         summary = run.summary()
@@ -301,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
         how.add_argument(
             "--batched", action="store_true",
-            help="the vehicles as one batch of numpy kernels for the whole mission duration (sitl.fleet), "
+            help="the vehicles as one batch of numpy kernels for the whole mission duration (sitl.batched), "
             "instead of the vehicle processes' and the ground station's own code in one process")
         return sub
 

@@ -1,7 +1,7 @@
 """What a mission's protocol decides, in one place: the rounds of the synchronous
 protocols and the network of the event-triggered one.
 
-The ideal agents (:mod:`mission.ideal`), the batched fleet (:mod:`sitl.fleet`) and the
+The ideal agents (:mod:`mission.ideal`), the batched fleet (:mod:`sitl.batched`) and the
 ground station's coordinator (:mod:`gcs.coordinator`) all take them from here, so the
 same mission draws the same m_k, picks the same G(t_k) and the same gains, and delays
 and loses the same broadcasts, whichever of them runs it.

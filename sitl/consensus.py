@@ -5,7 +5,7 @@ The thesis's distributed structure is kept (docs/design.md, "Who computes what i
 coordinator in the ground station (GCS) samples and relays, and each vehicle computes
 its own control from what it received and executes it with its own controller —
 robots with the protocol's Rotate&Run scheme (:mod:`sitl.protocol_schemes`, the same
-choice as :mod:`sitl.fleet`), quadrotors by flying (``Autopilot.fly_to``) at the
+choice as :mod:`sitl.batched`), quadrotors by flying (``Autopilot.fly_to``) at the
 mission's safety height.
 
 The autopilot's side (:class:`~sitl.autopilot.Autopilot`): ``handle(t, msg)`` for every

@@ -1,7 +1,7 @@
 """Which Rotate&Run scheme executes which consensus protocol on a robot, and how the
 protocol's output is handed to it.
 
-One choice, shared by the in-process fleet (:mod:`sitl.fleet`, all robots at once) and
+One choice, shared by the in-process fleet (:mod:`sitl.batched`, all robots at once) and
 the vehicle's side of a consensus mission (:mod:`sitl.consensus`, one robot):
 
 ========================  =========================================  ==================

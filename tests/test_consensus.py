@@ -481,7 +481,7 @@ def test_consensus_object_rejects_bad_construction():
 
 def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
     """ch5-lqr with three rover and one quadrotor Autopilots: sampled telemetry, the mission's
-    schedule, rounds over MAVLink bytes. Until the robots meet they follow sitl.fleet's run to
+    schedule, rounds over MAVLink bytes. Until the robots meet they follow sitl.batched's run to
     millimetres; after it they converge further than the fleet, whose bumpers stop robots
     touching at 0.34 m, which separate vehicle processes do not model."""
     import dataclasses
@@ -489,7 +489,7 @@ def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
 
     from mission.missionfile import load_mission
     from mission.criteria import safety_height_m
-    from sitl.fleet import simulate_fleet
+    from sitl.batched import simulate_fleet
 
     mission = load_mission(Path(__file__).resolve().parents[1] / "mission" / "examples" / "ch5-lqr.toml")
     mission = dataclasses.replace(mission, duration_s=60.0)

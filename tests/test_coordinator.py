@@ -209,9 +209,9 @@ def started(mission, **options) -> World:
 @pytest.mark.parametrize("speedup", [1.0, 10.0])
 def test_ch5_mission_reaches_consensus_close_to_the_fleet_simulator(speedup):
     """ch5-lqr (three robots, one LQR quadrotor, random graphs, dwell 5 s): prepared, started,
-    sampled every 5 s with sitl.fleet's graphs, and done by the simulator's criterion, the
+    sampled every 5 s with sitl.batched's graphs, and done by the simulator's criterion, the
     vehicles end within a robot's size (0.34 m) of where `concord mission simulate` has them then."""
-    from sitl.fleet import simulate_fleet
+    from sitl.batched import simulate_fleet
 
     mission = example("ch5-lqr", duration_s=60.0)
     world = World(mission, speedup=speedup)
@@ -511,7 +511,7 @@ class _Still:
 @pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order"])
 def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
     """m_k from the generator seeded [seed, 3], G(t_k) from the schedule, β_k (and α_k) from
-    GainPolicy: the same sequence as mission.ideal (and so sitl.fleet); each vehicle gets its
+    GainPolicy: the same sequence as mission.ideal (and so sitl.batched); each vehicle gets its
     own sample, |N_i| neighbour states with a_ij, and t_{k+1}."""
     mission = example(name)
     still = _Still(mission)

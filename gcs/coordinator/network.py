@@ -2,7 +2,7 @@
 
 The vehicles check (4.5), (4.10) on their own clocks and broadcast to the network
 (target 0). For each CONCORD_BROADCAST this draws one delay τ and the losses from the
-mission's :func:`mission.rounds.network_model`, as :mod:`sitl.fleet` does, and at its
+mission's :func:`mission.rounds.network_model`, as :mod:`sitl.batched` does, and at its
 sample time + τ (never before it arrived) forwards it to each neighbour j of the sender
 (target j, weight a_ji) that was not lost, and echoes it to the sender (target i), which
 is when the sender's own x̂_i switches (4.2). It keeps what happened (broadcasts and

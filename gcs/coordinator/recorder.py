@@ -1,5 +1,5 @@
 """The coordinator's record of a run: every vehicle's telemetry in mission time, and the
-limits of :class:`sitl.fleet.FleetRun` that the telemetry shows.
+limits of :class:`sitl.batched.FleetRun` that the telemetry shows.
 
 Every :data:`~mission.ideal.RECORD_STEP_S` of mission time (or every step, whichever is
 longer) it keeps, per agent in mission order, the position, height, velocity, heading,
@@ -87,7 +87,7 @@ class Recorder:
         }
 
     def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> dict[str, Any]:
-        """Of :class:`sitl.fleet.FleetRun`'s limits, those the telemetry shows (and the
+        """Of :class:`sitl.batched.FleetRun`'s limits, those the telemetry shows (and the
         quadrotors' take-off time, when they took off)."""
         out: dict[str, Any] = {}
         kinds = np.array([a.kind for a in self.mission.agents])

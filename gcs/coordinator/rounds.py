@@ -2,7 +2,7 @@
 
 At each t_k it takes every present vehicle's position (and velocity, second order) from
 the fleet model, takes round k — G(t_k), m_k and the common gains over the vehicles
-present — from :class:`mission.rounds.Rounds`, as :mod:`sitl.fleet` and
+present — from :class:`mission.rounds.Rounds`, as :mod:`sitl.batched` and
 :mod:`mission.ideal` do (β_k of Lemma 3.1 for (3.2)–(3.3); α_k, β_k of (3.16)–(3.17) for
 (3.8)–(3.9); none for the averages (5.18), (6.6)), and sends each vehicle
 CONCORD_SAMPLE_ROUND (k, t_k, t_{k+1}, β_k, α_k, |N_i(t_k)|, the graph's index, its own

@@ -2,12 +2,12 @@
 
     .venv/bin/python -m tests.bench.bench_simulate [--sizes 4,20,50] [--seconds S]
 
-On the same missions (:func:`tests.bench.bench_fleet.mixed_mission`: half Qbots, half
+On the same missions (:func:`tests.bench.bench_batched.mixed_mission`: half Qbots, half
 Qball-X4s, Chapter 6's protocol), side by side in one run:
 
 - *one process*: :mod:`concord.simulate`, the vehicle processes' and the ground
   station's own code in an in-memory world (what ``concord mission simulate`` runs);
-- *batched*: :mod:`sitl.fleet`, every vehicle's dynamics and controller as one batch of
+- *batched*: :mod:`sitl.batched`, every vehicle's dynamics and controller as one batch of
   numpy kernels with the protocol written for it (``concord mission simulate --batched``).
 
 Compare ratios within one run: the machine is noisy.
@@ -19,8 +19,8 @@ import argparse
 import time
 
 from concord.simulate import FleetInOneProcess
-from sitl.fleet import simulate_fleet
-from tests.bench.bench_fleet import mixed_mission
+from sitl.batched import simulate_fleet
+from tests.bench.bench_batched import mixed_mission
 
 
 def one_process(mission) -> tuple[float, float]:

@@ -1,4 +1,4 @@
-"""sitl.fleet: every example mission with the vehicles in the loop, within every physical limit."""
+"""sitl.batched: every example mission with the vehicles in the loop, within every physical limit."""
 
 import dataclasses
 from pathlib import Path
@@ -8,7 +8,7 @@ import pytest
 
 from mission.linear_agents import Qbot
 from mission.missionfile import load_mission
-from sitl.fleet import simulate_fleet
+from sitl.batched import simulate_fleet
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]

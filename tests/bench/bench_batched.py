@@ -1,6 +1,6 @@
-"""Benchmark: simulated seconds per wall second of sitl.fleet (prints numbers).
+"""Benchmark: simulated seconds per wall second of sitl.batched (prints numbers).
 
-    .venv/bin/python -m tests.bench.bench_fleet [--big N]
+    .venv/bin/python -m tests.bench.bench_batched [--big N]
 
 Mixed fleets (half robots, half quadrotors) on the Chapter 6 protocol with random
 directed graphs that have spanning trees, spread over a square sized so the robots
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from mission.missionfile import AgentSpec, DwellSpec, Mission, TopologySpec
-from sitl.fleet import simulate_fleet
+from sitl.batched import simulate_fleet
 from tests.bench.bench_ideal import random_tree_graph
 
 

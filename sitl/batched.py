@@ -1,4 +1,5 @@
-"""The in-process fleet: robots and quadrotors run a mission together on one clock.
+"""The batched fleet: robots and quadrotors run a mission together on one clock, as one
+batch of numpy kernels in one process (`concord mission simulate --batched`).
 
 Vehicles of both kinds are stepped with their own dynamics and controllers, while the
 mission's protocol runs as the thesis distributes it: for the synchronous protocols
