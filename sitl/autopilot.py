@@ -54,6 +54,7 @@ from sitl.autopilot_types import (
     Command,
     Drive,
     Event,
+    Failsafe,
     FlyTo,
     ItemReached,
     Onboard,
@@ -226,7 +227,7 @@ class Autopilot:
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._battery_warned = False
-        self.failsafe: str | None = None
+        self.failsafe: Failsafe | None = None
         self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
@@ -374,7 +375,7 @@ class Autopilot:
         if self._link_lost_s is not None:
             self._say(mav.MAV_SEVERITY_INFO, "GCS link regained")
             self._link_lost_s = None
-            if self.failsafe == "gcs link":
+            if self.failsafe is Failsafe.GCS_LINK:
                 self.failsafe = None
         self._gcs_seen_s = t_s
 
@@ -662,7 +663,7 @@ class Autopilot:
         """Why a failsafe that ends flying (battery, position) keeps ``mode`` out, or None:
         only landing (and, for a robot, holding) is taken then."""
         allowed = (Mode.LAND, Mode.HOLD) if self.kind == Kind.ROVER else (Mode.LAND,)
-        if self.failsafe in ("battery", "position") and mode not in allowed:
+        if self.failsafe is not None and self.failsafe.ends_flight and mode not in allowed:
             return f"{self.failsafe} failsafe"
         return None
 
@@ -926,33 +927,33 @@ class Autopilot:
     # --- failsafes --------------------------------------------------------------------
 
     def _failsafes(self, t_s: float) -> None:
-        if self.failures.position_lost and self.failsafe != "position" and self.armed:
-            self._come_down(t_s, "position", "Position lost")
-        elif self.failsafe == "position" and not self.failures.position_lost:
+        if self.failures.position_lost and self.failsafe is not Failsafe.POSITION and self.armed:
+            self._come_down(t_s, Failsafe.POSITION, "Position lost")
+        elif self.failsafe is Failsafe.POSITION and not self.failures.position_lost:
             self.failsafe = None
             self._say(mav.MAV_SEVERITY_INFO, "Position regained")
         battery = self.battery
         if battery.warning and not self._battery_warned:
             self._battery_warned = True
             self._say(mav.MAV_SEVERITY_WARNING, f"Low battery: {battery.state.voltage_v:.1f} V")
-        if battery.failsafe and self.failsafe != "battery" and self.armed:
-            self._come_down(t_s, "battery", "Battery failsafe")
+        if battery.failsafe and self.failsafe is not Failsafe.BATTERY and self.armed:
+            self._come_down(t_s, Failsafe.BATTERY, "Battery failsafe")
         if self._gcs_seen_s is None or not self.armed:
             return
         silent = t_s - self._gcs_seen_s
         if self._link_lost_s is None and silent > self._p("COM_DL_LOSS_T"):
             self._link_lost_s = t_s
             if self.failsafe is None:
-                self.failsafe = "gcs link"
+                self.failsafe = Failsafe.GCS_LINK
                 self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link lost: holding")
                 if self.mode is not Mode.LAND:
                     self._enter(t_s, Mode.HOLD)
-        if (self.failsafe == "gcs link" and self.kind == Kind.QUAD and self.mode is Mode.HOLD and self.flying
+        if (self.failsafe is Failsafe.GCS_LINK and self.kind == Kind.QUAD and self.mode is Mode.HOLD and self.flying
                 and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
             self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
             self._enter(t_s, Mode.LAND)
 
-    def _come_down(self, t_s: float, failsafe: str, what: str) -> None:
+    def _come_down(self, t_s: float, failsafe: Failsafe, what: str) -> None:
         """Enter a failsafe that ends flying: a quadrotor lands, a robot holds."""
         self.failsafe = failsafe
         quad = self.kind == Kind.QUAD

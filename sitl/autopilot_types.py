@@ -27,6 +27,19 @@ class Action(StrEnum):
     ATTITUDE = "attitude"  #: an attitude and thrust held directly (offboard attitude, rates, acceleration)
 
 
+class Failsafe(StrEnum):
+    """A failsafe in force (PX4's words in its messages)."""
+
+    GCS_LINK = "gcs link"  #: no ground station heard for COM_DL_LOSS_T: hold, then land (quad)
+    BATTERY = "battery"  #: below BAT_FS_V: a quadrotor lands, a robot holds
+    POSITION = "position"  #: the position fix lost: a quadrotor lands level, a robot holds
+
+    @property
+    def ends_flight(self) -> bool:
+        """Only landing (and, for a robot, holding) is taken while it holds."""
+        return self is not Failsafe.GCS_LINK
+
+
 class Phase(StrEnum):
     """A step within a mode: take-off, return-to-launch, or a mission's item."""
 
@@ -166,7 +179,7 @@ class Telemetry:
     mission_state: int  #: MISSION_STATE
     sensors_ok: bool
     prearm_ok: bool
-    failsafe: str | None  #: what failsafe is active, if any
+    failsafe: Failsafe | None  #: what failsafe is active, if any
     orbit: Orbit | None = None  #: the circle being flown in ORBIT
 
 
