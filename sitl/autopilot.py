@@ -75,6 +75,7 @@ from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, command_name
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.modes.offboard import OffboardMode
 from sitl.modes.orbit import MAX_ORBIT_RADIUS_M, OrbitMode
+from sitl.modes.rtl import ReturnMode
 from sitl.params import INT32, ParamDef, ParamStore
 from sitl.robot import RotateRunConfig
 from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
@@ -223,6 +224,7 @@ class Autopilot:
         self._gcs_seen_s: float | None = None
         self._link_lost_s: float | None = None
         self.offboard = OffboardMode(self)  #: OFFBOARD: the client's setpoints
+        self.rtl = ReturnMode(self)  #: RETURN: home, then down
         self.orbit = OrbitMode(self)  #: ORBIT: the circle it flies
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
@@ -729,7 +731,7 @@ class Autopilot:
             if self.kind == Kind.ROVER and self.armed:
                 self.disarm(t_s, why="landed")  # a robot is on the ground already
         elif mode is Mode.RETURN:
-            self._phase = Phase.CLIMB
+            self.rtl.start()
         elif mode is Mode.MISSION:
             self.mission.start(t_s)
         elif mode is Mode.OFFBOARD:
@@ -871,7 +873,7 @@ class Autopilot:
             self._say(mav.MAV_SEVERITY_INFO, "Takeoff complete")
             self._enter(t_s, Mode.HOLD)
         elif mode is Mode.RETURN:
-            self._return_step(t_s)
+            self.rtl.step(t_s)
         elif mode is Mode.MISSION:
             self.mission.step(t_s)
         elif mode is Mode.OFFBOARD:
@@ -895,34 +897,6 @@ class Autopilot:
             self.vehicle.stop()
         elif self.vehicle.scheme is not drive.scheme:
             self.vehicle.use(drive.scheme)
-
-    def _return_step(self, t_s: float) -> bool:
-        """One tick of return-to-launch; True once it is home and down (or stopped)."""
-        here = np.array(self.vehicle.pos_enu_m, float)
-        if self.kind == Kind.ROVER:
-            if self._phase == Phase.CLIMB:
-                self._phase = Phase.RETURN
-                self._fly(self.home_enu_m)
-            if self._phase == Phase.RETURN and self._arrived():
-                self._phase = Phase.HOME
-                self._action = Action.IDLE
-                self._say(mav.MAV_SEVERITY_INFO, "Returned home")
-            return self._phase == Phase.HOME
-        if self._phase == Phase.CLIMB:
-            if not self.flying and self._action != Action.FLY:
-                self._phase = Phase.LAND  # on the ground at RTL: nothing to climb to, land (disarm)
-                self._land(here)
-                return False
-            alt = max(here[2], self.home_enu_m[2] + self._p("RTL_RETURN_ALT"))
-            self._phase = Phase.CLIMBING
-            self._fly(np.array([here[0], here[1], alt]))
-        if self._phase == Phase.CLIMBING and self._arrived():
-            self._phase = Phase.RETURN
-            self._fly(np.array([self.home_enu_m[0], self.home_enu_m[1], self._target[2]]))
-        if self._phase == Phase.RETURN and self._arrived():
-            self._phase = Phase.LAND
-            self._land(self._target)
-        return self._phase == Phase.LAND and not self.armed
 
     # --- failsafes --------------------------------------------------------------------
 

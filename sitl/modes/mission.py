@@ -194,7 +194,7 @@ class MissionMode:
                     self.ap._land(here)
                 return
             elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self.ap._phase = Phase.CLIMB
+                self.ap.rtl.start()
                 return
             elif c == mav.MAV_CMD_NAV_TAKEOFF:
                 target = self.item_position(item)
@@ -227,7 +227,7 @@ class MissionMode:
         item = items[self.seq]
         c = item.command
         if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self.ap._return_step(t_s) or (self.ap.kind == Kind.ROVER and self.ap._phase == Phase.HOME):
+            if self.ap.rtl.step(t_s) or (self.ap.kind == Kind.ROVER and self.ap._phase == Phase.HOME):
                 self._reached(t_s, item)
             return
         if c == mav.MAV_CMD_NAV_LAND:
