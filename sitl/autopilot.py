@@ -48,6 +48,7 @@ from mission.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import (
     ACCEPTED,
+    AIRFRAMES,
     Action,
     MAX_DISTANCE_M,
     MAX_SPEED_MPS,
@@ -196,6 +197,7 @@ class Autopilot:
         if kind not in tuple(Kind):
             raise ValueError("kind is 'quad' or 'rover'")
         self.kind, self.origin = Kind(kind), origin
+        self.airframe = AIRFRAMES[self.kind]
         self.params = ParamStore(build_params(kind, controller), state_dir)
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
@@ -233,7 +235,7 @@ class Autopilot:
         self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if kind == Kind.QUAD else 0.0
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.airframe.flies else 0.0
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
         #: ``outbox(t)``, ``tick(t, onboard)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
@@ -246,7 +248,7 @@ class Autopilot:
         return self.params.values[name]
 
     def _cruise(self) -> float:
-        return self._p("MPC_XY_CRUISE" if self.kind == Kind.QUAD else "GND_SPEED_TRIM")
+        return self._p(self.airframe.cruise_param)
 
     def _law(self) -> Controller:
         return Controller.ISMC if self._p("FLT_LAW") == 1 else Controller.LQR
@@ -316,7 +318,7 @@ class Autopilot:
     @property
     def flying(self) -> bool:
         """A quadrotor off the floor (never true for a robot)."""
-        return self.kind == Kind.QUAD and not self.vehicle.on_ground
+        return self.airframe.flies and not self.vehicle.on_ground
 
     def landed_state(self) -> int:
         """MAV_LANDED_STATE as PX4 reports it (a robot is always on the ground)."""
@@ -664,8 +666,7 @@ class Autopilot:
     def _failsafe_problem(self, mode: Mode) -> str | None:
         """Why a failsafe that ends flying (battery, position) keeps ``mode`` out, or None:
         only landing (and, for a robot, holding) is taken then."""
-        allowed = (Mode.LAND, Mode.HOLD) if self.kind == Kind.ROVER else (Mode.LAND,)
-        if self.failsafe is not None and self.failsafe.ends_flight and mode not in allowed:
+        if self.failsafe is not None and self.failsafe.ends_flight and mode not in self.airframe.failsafe_modes:
             return f"{self.failsafe} failsafe"
         return None
 
@@ -704,7 +705,7 @@ class Autopilot:
             return denied(f"{mode.label}: {problem}")
         if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:
             return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.kind == Kind.QUAD else 0.0
+        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.airframe.flies else 0.0
         if mode is Mode.ORBIT:
             self.orbit.circle = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
         return self._enter(t_s, mode)
@@ -747,7 +748,7 @@ class Autopilot:
     # --- guidance ---------------------------------------------------------------------
 
     def _speed_limit(self) -> float:
-        return 2.0 if self.kind == Kind.QUAD else 0.5
+        return self.airframe.max_speed_mps
 
     def _fly(self, target: np.ndarray) -> None:
         if self._action != Action.FLY:
@@ -930,9 +931,9 @@ class Autopilot:
     def _come_down(self, t_s: float, failsafe: Failsafe, what: str) -> None:
         """Enter a failsafe that ends flying: a quadrotor lands, a robot holds."""
         self.failsafe = failsafe
-        quad = self.kind == Kind.QUAD
-        self._say(mav.MAV_SEVERITY_CRITICAL, f"{what}: {'landing' if quad else 'holding'}")
-        self._enter(t_s, Mode.LAND if quad else Mode.HOLD)
+        down = self.airframe.come_down
+        self._say(mav.MAV_SEVERITY_CRITICAL, f"{what}: {'landing' if down is Mode.LAND else 'holding'}")
+        self._enter(t_s, down)
 
     # --- missions (sitl.modes.mission) ----------------------------------------------------
 

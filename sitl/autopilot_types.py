@@ -16,6 +16,7 @@ import numpy as np
 
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
+from mission.vocabulary import Kind
 from sitl.battery import BatteryState
 
 class Action(StrEnum):
@@ -25,6 +26,25 @@ class Action(StrEnum):
     FLY = "fly"  #: to a target (the carrot), at a speed
     LAND = "land"  #: down where it is (a quadrotor)
     ATTITUDE = "attitude"  #: an attitude and thrust held directly (offboard attitude, rates, acceleration)
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """What the autopilot does differently for a quadrotor and a ground robot, said once
+    (:data:`AIRFRAMES`), instead of a branch on the kind at every use."""
+
+    kind: Kind
+    flies: bool  #: leaves the floor: takes off, lands, hovers
+    cruise_param: str  #: the parameter that sets its cruise speed
+    max_speed_mps: float  #: the fastest any command may ask of it
+    come_down: Mode  #: the mode a failsafe that ends flying puts it in
+    failsafe_modes: tuple[Mode, ...]  #: the modes it may still be put in then
+
+
+AIRFRAMES = {
+    Kind.QUAD: Airframe(Kind.QUAD, True, "MPC_XY_CRUISE", 2.0, Mode.LAND, (Mode.LAND,)),
+    Kind.ROVER: Airframe(Kind.ROVER, False, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD)),
+}
 
 
 class Failsafe(StrEnum):
