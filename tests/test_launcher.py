@@ -563,7 +563,7 @@ def test_a_vehicle_whose_end_comes_with_its_spawn_answer_is_seen_ended():
 
 
 def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
-    monkeypatch.setattr("gcs.launcher.default_fork_server_command",
+    monkeypatch.setattr("gcs.launcher.fleet.default_fork_server_command",
                         lambda: [sys.executable, "-c", "import sys; sys.exit('no vehicle code here')"])
     fleet = Fleet(FleetSpec.from_counts(0, 1, gcs_port="free", api_ports="free"), ready_timeout_s=5)
     with pytest.raises(FleetStartError, match="fork server"):

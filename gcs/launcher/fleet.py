@@ -1,0 +1,441 @@
+"""Running a fleet (:class:`Fleet`): every process started at once (forked from the fork
+server with the default command), their ready lines awaited, their output drained, and
+every one stopped at the end, at an exception, and at the interpreter's exit."""
+
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import selectors
+import shlex
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+import weakref
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from concurrent.futures import Future
+from pathlib import Path
+from queue import SimpleQueue
+
+from gcs.launcher.plan import (
+    _MAX_PARTIAL, COMMAND_ENV, FleetSpec, FleetStartError, default_command, default_fork_server_command,
+    default_world_command,
+)
+from gcs.launcher.processes import ChildProcess, ForkServer, VehicleProcess, WorldProcess, _signal
+from mission.vehicle_args import PARENT_PID_ENV
+
+
+class _Spawner:
+    """One long-lived thread that forks every vehicle process.
+
+    Linux's ``PR_SET_PDEATHSIG`` fires when the *thread* that forked a child ends, not
+    the process; forking from a thread that lives as long as the launcher keeps a fleet
+    started from a short-lived worker thread (a Textual worker, say) from being killed
+    when that worker returns.
+    """
+
+    def __init__(self) -> None:
+        self._queue: SimpleQueue = SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def thread(self) -> threading.Thread | None:
+        """The spawner thread, once started."""
+        return self._thread
+
+    def call(self, fn: Callable[[], object]) -> object:
+        """Run ``fn`` on the spawner thread and return its result (or raise its error)."""
+        with self._lock:
+            if self._thread is None or not self._thread.is_alive():
+                self._thread = threading.Thread(target=self._loop, name="concord-spawner", daemon=True)
+                self._thread.start()
+        future: Future = Future()
+        self._queue.put((fn, future))
+        return future.result()
+
+    def _loop(self) -> None:
+        while True:
+            fn, future = self._queue.get()
+            try:
+                future.set_result(fn())
+            except BaseException as error:  # handed to the caller
+                future.set_exception(error)
+
+
+_SPAWNER = _Spawner()
+
+
+_RUNNING: weakref.WeakSet[Fleet] = weakref.WeakSet()
+
+
+@atexit.register
+def _stop_running_fleets() -> None:
+    """Stop every fleet still running when the interpreter exits."""
+    for fleet in list(_RUNNING):
+        fleet.stop()
+
+
+def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment a vehicle runs in: ``base`` (default ``os.environ``) without
+    ``PYTHONDONTWRITEBYTECODE``, so each vehicle writes and reuses its ``.pyc`` files."""
+    env = dict(os.environ if base is None else base)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    return env
+
+
+def default_ready_timeout_s(n: int) -> float:
+    """How long a fleet of ``n`` vehicles may take to get ready by default, s: room for
+    every process's imports on a small machine (they start at once and share the CPUs)."""
+    return 20.0 + 1.0 * n
+
+
+class Fleet:
+    """The processes of a :class:`FleetSpec`, started together and stopped together.
+
+    Parameters
+    ----------
+    spec
+        The plan.
+    command
+        The program prefix before each :meth:`VehicleSpec.argv`; default
+        :func:`default_command` (``python -m concord sitl``). Tests pass a fake vehicle.
+    ready_timeout_s
+        How long :meth:`start` waits for every ready line (default
+        :func:`default_ready_timeout_s`).
+    stop_timeout_s
+        How long :meth:`stop` waits after SIGTERM before it sends SIGKILL.
+    on_exit
+        Called (from the fleet's reader thread) with each vehicle that exits on its own
+        after the fleet was ready; the others keep running.
+    env
+        Extra environment variables for the vehicles (on top of :func:`child_environment`).
+    fork_server
+        Fork the vehicles from one :class:`ForkServer` that has imported and compiled what
+        they run, instead of starting each one's interpreter (they are ready in
+        milliseconds and share those pages). Default: with the default command on Linux.
+
+    Use as a context manager (``with Fleet(spec) as fleet:`` starts, and stops on
+    leaving), or call :meth:`start` and :meth:`stop`.
+    """
+
+    def __init__(
+        self,
+        spec: FleetSpec,
+        *,
+        command: Sequence[str] | None = None,
+        ready_timeout_s: float | None = None,
+        stop_timeout_s: float = 2.0,
+        on_exit: Callable[[VehicleProcess], None] | None = None,
+        env: Mapping[str, str] | None = None,
+        world_command: Sequence[str] | None = None,
+        fork_server: bool | None = None,
+    ) -> None:
+        self.spec = spec
+        if fork_server is None:
+            fork_server = command is None and not os.environ.get(COMMAND_ENV, "").strip() and _can_fork()
+        self.command = list(command) if command is not None else default_command()
+        #: the fork server the vehicles come from (made at :meth:`start`), if forked
+        self.fork_server: ForkServer | None = ForkServer() if fork_server else None
+        #: the world's program prefix (``python -m concord world``), for a plan in lockstep
+        self.world_command = list(world_command) if world_command is not None else default_world_command()
+        self.ready_timeout_s = ready_timeout_s if ready_timeout_s is not None else default_ready_timeout_s(len(spec))
+        self.stop_timeout_s = stop_timeout_s
+        self.on_exit = on_exit
+        self.env = dict(env or {})
+        self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
+        #: the world the vehicles run in lockstep with (None: they free-run)
+        self.world = WorldProcess(spec.world) if spec.world is not None else None
+        self._children: list[ChildProcess] = ([self.world] if self.world else []) + list(self.vehicles)
+        self.start_s: float | None = None  #: wall seconds from the first spawn to the last ready line
+        self._changed = threading.Condition()
+        self._selector: selectors.BaseSelector | None = None
+        self._reader: threading.Thread | None = None
+        self._started = False
+        self._stopping = False
+        self._stopped = False
+
+    def __enter__(self) -> Fleet:
+        if not self._started:
+            self.start()
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.stop()
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    def by_sysid(self, sysid: int) -> VehicleProcess:
+        """The vehicle with this system id (KeyError if none)."""
+        for v in self.vehicles:
+            if v.sysid == sysid:
+                return v
+        raise KeyError(sysid)
+
+    @property
+    def running(self) -> list[VehicleProcess]:
+        """The vehicles whose processes are still running."""
+        return [v for v in self.vehicles if v.running]
+
+    def start(self) -> Fleet:
+        """Start every vehicle at once and wait until each has printed its ready line.
+
+        Raises :class:`FleetStartError` (after stopping all the others) if a vehicle
+        cannot be started, exits, or is not ready within ``ready_timeout_s``.
+        """
+        if self._started:
+            raise RuntimeError("a Fleet starts once")
+        self._started = True
+        env = child_environment()
+        env.update(self.env)
+        env[PARENT_PID_ENV] = str(os.getpid())  # each child asks for its death signal (ask_for_death_signal)
+        for v in self.vehicles:
+            if v.spec.state_dir is not None:
+                try:
+                    Path(v.spec.state_dir).mkdir(parents=True, exist_ok=True)
+                except OSError as error:
+                    raise FleetStartError(f"cannot make the state folder {v.spec.state_dir}: "
+                                          f"{error.strerror or error}") from None
+        _RUNNING.add(self)
+        t0 = time.monotonic()
+        try:
+            _SPAWNER.call(lambda: self._spawn_all(env))
+        except OSError as error:
+            self.stop()
+            raise FleetStartError(f"cannot start {shlex.join(self.command)}: {error}") from None
+        except BaseException:
+            self.stop()
+            raise
+        self._reader = threading.Thread(target=self._read, name="concord-fleet-reader", daemon=True)
+        self._reader.start()
+        try:
+            self._wait_ready(t0 + self.ready_timeout_s)
+        except BaseException:
+            self.stop()
+            raise
+        self.start_s = time.monotonic() - t0
+        return self
+
+    def _spawn_all(self, env: dict[str, str]) -> None:
+        """Fork every vehicle (on the spawner thread) and register its pipes."""
+        self._selector = selectors.DefaultSelector()
+        server = self.fork_server
+        if server is not None:
+            server.start(default_fork_server_command(), env, self.ready_timeout_s)
+            self._selector.register(server.process.stderr, selectors.EVENT_READ, (server, server.stderr, bytearray()))
+        for v in self._children:
+            v.started_at = time.monotonic()
+            if server is not None and v is not self.world:
+                v.process = server.spawn(v.spec.argv())
+                for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
+                    os.set_blocking(stream.fileno(), False)
+                    self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
+                continue
+            program = self.world_command if v is self.world else self.command
+            v.process = subprocess.Popen(
+                [*program, *v.spec.argv()],
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                env=env,
+                process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops them
+                close_fds=True,
+            )
+            for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
+                os.set_blocking(stream.fileno(), False)
+                self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
+
+    def _wait_ready(self, deadline: float) -> None:
+        """Block until every vehicle is ready; raise FleetStartError on an exit or the deadline."""
+        with self._changed:
+            while True:
+                now = time.monotonic()
+                for v in self._children:
+                    if v._finished(now):  # its stderr has been read: the message can show it
+                        code = v.returncode
+                        when = "right after it was ready" if v.ready_line else "before it was ready"
+                        raise FleetStartError(_failure(v, f"exited with status {code} {when}", self.command))
+                if self.world is not None and self.world.ready_line is None:
+                    if deadline - time.monotonic() <= 0:
+                        raise FleetStartError(_failure(self.world, f"not ready after {self.ready_timeout_s:g} s",
+                                                       self.world_command))
+                    self._changed.wait(0.1)
+                    continue
+                waiting = [v for v in self.vehicles if v.ready_line is None]
+                if not waiting:
+                    return
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    ids = ", ".join(str(v.sysid) for v in waiting[:20]) + (" ..." if len(waiting) > 20 else "")
+                    raise FleetStartError(
+                        _failure(
+                            waiting[0],
+                            f"not ready after {self.ready_timeout_s:g} s ({len(waiting)} of "
+                            f"{len(self.vehicles)} vehicles waiting: system ids {ids})",
+                            self.command,
+                        )
+                    )
+                self._changed.wait(min(left, 0.1))
+
+    def _read(self) -> None:
+        """The reader thread: drain every child's stdout and stderr, spot ready lines,
+        and notice vehicles that exit."""
+        try:
+            self._drain()
+        finally:
+            with self._changed:
+                self._changed.notify_all()
+
+    def _drain(self) -> None:
+        """The reader thread's loop, until every pipe is at its end or closed."""
+        selector = self._selector
+        last_poll = 0.0
+        while selector.get_map() is not None and selector.get_map():
+            try:
+                events = selector.select(timeout=0.1)
+            except (OSError, ValueError):  # closed under us by stop()
+                break
+            changed = False
+            for key, _ in events:
+                v, lines, partial = key.data
+                try:
+                    chunk = os.read(key.fd, 65536)
+                except BlockingIOError:
+                    continue
+                except OSError:
+                    chunk = b""
+                if not chunk:
+                    v.open_streams -= 1
+                    try:
+                        selector.unregister(key.fileobj)
+                    except (KeyError, ValueError, OSError):
+                        pass
+                    if partial:
+                        lines.append(partial.decode("utf-8", "replace"))
+                    changed = True
+                    continue
+                partial += chunk
+                *complete, rest = partial.split(b"\n")
+                partial[:] = rest[-_MAX_PARTIAL:]
+                for raw in complete:
+                    line = raw.decode("utf-8", "replace").rstrip("\r")
+                    lines.append(line)
+                    if lines is v.stdout and v.ready_line is None and v.is_ready_line(line):
+                        v.ready_line = line
+                        v.ready_at = time.monotonic()
+                        changed = True
+            now = time.monotonic()
+            if now - last_poll >= 0.2 or changed:
+                last_poll = now
+                changed |= self._notice_exits()
+            if changed:
+                with self._changed:
+                    self._changed.notify_all()
+        self._notice_exits()
+
+    def _notice_exits(self) -> bool:
+        """Mark vehicles whose processes ended; tell ``on_exit`` about unexpected ones."""
+        changed = False
+        now = time.monotonic()
+        for v in self._children:
+            if v.exit_seen or v.process is None or not v._finished(now):
+                continue
+            v.exit_seen = True
+            changed = True
+            if self.on_exit is not None and not self._stopping and v.ready_line is not None:
+                try:
+                    self.on_exit(v)
+                except Exception:  # a faulty callback must not stop the draining
+                    pass
+        return changed
+
+    def wait(self, timeout_s: float | None = None) -> bool:
+        """Block until every vehicle has exited (True) or ``timeout_s`` passes (False)."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        with self._changed:
+            while self.running:
+                left = None if deadline is None else deadline - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._changed.wait(0.2 if left is None else min(left, 0.2))
+        return True
+
+    def stop(self) -> None:
+        """Stop every vehicle: SIGTERM to all, up to ``stop_timeout_s`` for them to exit,
+        then SIGKILL to any left. Safe to call more than once, from any thread."""
+        if self._stopped:
+            return
+        self._stopping = True
+        if self._started and threading.current_thread() is not _SPAWNER.thread:
+            _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
+        started = [v for v in self._children if v.process is not None]
+        for v in started:
+            _signal(v.process, signal.SIGTERM)
+        deadline = time.monotonic() + self.stop_timeout_s
+        for v in started:
+            try:
+                v.process.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+        for v in started:
+            if v.process.poll() is None:
+                _signal(v.process, signal.SIGKILL)
+        for v in started:
+            try:
+                v.process.wait(5.0)
+            except subprocess.TimeoutExpired:  # unkillable (D state): nothing more to do
+                pass
+        if self.fork_server is not None:  # after its children: it reports their ends
+            self.fork_server.close(self.stop_timeout_s)
+        if self._reader is not None and self._reader is not threading.current_thread():
+            self._reader.join(2.0)
+        if self.fork_server is not None and self.fork_server.process is not None:
+            started.append(self.fork_server)
+        for v in started:
+            for stream in (v.process.stdout, v.process.stderr):
+                try:
+                    if stream is not None:
+                        stream.close()
+                except OSError:
+                    pass
+        if self._selector is not None:
+            self._selector.close()
+        self._stopped = True
+        _RUNNING.discard(self)
+
+
+def _can_fork() -> bool:
+    """Whether vehicles can come from a fork server here (Linux: fork and SCM_RIGHTS)."""
+    return sys.platform.startswith("linux") and hasattr(socket, "send_fds") and hasattr(socket, "SOCK_SEQPACKET")
+
+
+def _failure(v: ChildProcess, what: str, command: Sequence[str]) -> str:
+    """A start failure's message: which vehicle, what happened, its command and stderr tail."""
+    tail = v.stderr_tail()
+    text = f"{'vehicle ' if isinstance(v, VehicleProcess) else ''}{v.describe()} {what}"
+    text += f"\n  command: {shlex.join([*command, *v.spec.argv()])}"
+    if tail:
+        text += "\n  its stderr ends:\n" + "\n".join(f"    {line}" for line in tail.splitlines())
+    else:
+        text += "\n  (nothing on its stderr)"
+    return text
+
+
+def start_fleet(spec: FleetSpec, **kwargs) -> Fleet:
+    """Start ``spec`` as a :class:`Fleet` (keyword arguments as for Fleet) and return it."""
+    return Fleet(spec, **kwargs).start()
+
+
+def endpoint_table(vehicles: Iterable[VehicleProcess]) -> list[str]:
+    """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
+    rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
+    for v in vehicles:
+        s = v.spec
+        start = f"{s.x_m:6.2f}, {s.y_m:6.2f}, {math.degrees(s.heading_rad):5.0f}°"
+        rows.append(f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
+    return rows

@@ -1,0 +1,398 @@
+"""Planning a fleet: its ports, system ids, start poses and command lines, checked.
+
+:class:`FleetSpec` (one :class:`VehicleSpec` per vehicle, and the world's
+:class:`WorldSpec` in lockstep) by the rule of :mod:`mission.ports`, from counts or from a
+mission file; the port choices (PX4's, from another first port, or ``"free"``: loopback
+UDP ports nobody holds, :func:`free_udp_ports`); the problems that refuse a plan
+(:func:`plan_problems`)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import shlex
+import socket
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Literal, Union
+
+from mission import ports
+from mission.vehicle_args import VehicleArgs, format_number
+from mission.vocabulary import Controller, Kind, Protocol
+
+if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
+    from mission.missionfile import Mission
+
+KINDS = tuple(Kind)
+CONTROLLERS = tuple(Controller)
+#: The ready line a vehicle prints to stdout once its sockets are open starts with this
+#: and contains the word ``ready``.
+READY_PREFIX = "concord sitl "
+#: Environment variable that replaces the vehicle command prefix (split like a shell
+#: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
+COMMAND_ENV = "CONCORD_SITL_COMMAND"
+DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
+FREE = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
+#: A port choice for :meth:`FleetSpec.from_counts` / :meth:`FleetSpec.from_mission`: a port
+#: number (the GCS port, or the first API port), or :data:`FREE`.
+PortChoice = Union[int, Literal["free"]]
+#: Where :func:`free_udp_ports` looks: above PX4's and QGroundControl's ports (14540..14560)
+#: and below the ephemeral ports the kernel hands out to clients (Linux 32768..,
+#: macOS and Windows 49152..), so a port picked here is not taken a moment later by
+#: some client's socket.
+FREE_PORT_RANGE = (20000, 32768)
+_TAIL_LINES = 40  # lines of each vehicle's stdout and stderr kept for error messages
+_MAX_PARTIAL = 1 << 16  # longest unterminated output kept, bytes
+
+
+class FleetError(Exception):
+    """A fleet that cannot be planned or started; ``str()`` says why, in one line
+    (a start failure adds the vehicle's stderr tail on the following lines)."""
+
+
+class FleetStartError(FleetError):
+    """A vehicle exited or did not get ready in time; every other vehicle was stopped."""
+
+
+def default_command() -> list[str]:
+    """The vehicle command prefix: ``$CONCORD_SITL_COMMAND`` if set, else
+    ``[sys.executable, "-m", "concord", "sitl"]`` (works without ``concord`` on PATH)."""
+    override = os.environ.get(COMMAND_ENV, "").strip()
+    if override:
+        return shlex.split(override)
+    return [sys.executable, "-m", "concord", "sitl"]
+
+
+def default_fork_server_command() -> list[str]:
+    """The fork server's command prefix (:mod:`sitl.forkserver`; ``--fd=N`` follows)."""
+    return [sys.executable, "-m", "sitl.forkserver"]
+
+
+def default_world_command() -> list[str]:
+    """The world's command prefix: ``[sys.executable, "-m", "concord", "world"]``."""
+    return [sys.executable, "-m", "concord", "world"]
+
+
+def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
+    """The URL a client opens to talk to a vehicle whose link is ``vehicle_url``.
+
+    A vehicle sending to ``udpout:HOST:PORT`` is reached by listening there:
+    ``udpin://HOST:PORT`` for MAVSDK (``style="mavsdk"``), ``udpin:HOST:PORT`` for
+    pymavlink's ``mavutil.mavlink_connection`` (``style="mavutil"``); a vehicle listening
+    on ``udpin:HOST:PORT`` is reached by sending there (``udpout``).
+    """
+    scheme, host, port = ports.parse_link_url(vehicle_url)
+    peer = {"udpout": "udpin", "udpin": "udpout", "udp": "udpout"}.get(scheme, scheme)
+    if style == "mavsdk":
+        return f"{peer}://{host}:{port}"
+    if style == "mavutil":
+        return f"{peer}:{host}:{port}"
+    raise ValueError(f"style must be 'mavsdk' or 'mavutil', got {style!r}")
+
+
+_free_port_counter = itertools.count()
+
+
+def _udp_port_free(host: str, port: int) -> bool:
+    """Whether a UDP socket can bind ``host:port`` now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind((host, port))
+        except OSError:
+            return False
+    return True
+
+
+def free_udp_ports(n: int, host: str = ports.LOOPBACK) -> list[int]:
+    """``n`` distinct UDP ports on ``host`` that nobody holds right now.
+
+    They come from :data:`FREE_PORT_RANGE`, walked from a start derived from this
+    process's pid, and each call goes on where the last one stopped, so two fleets of one
+    process never get the same port (until the range wraps) and two processes are
+    unlikely to; every port is checked free by binding it. Nothing is held afterwards
+    (a vehicle's link sends to a port, its client binds it), so a port is free when
+    picked, not reserved. :class:`FleetError` if the range has fewer than ``n`` free ports.
+    """
+    if n <= 0:
+        return []
+    low, high = FREE_PORT_RANGE
+    span = high - low
+    start = (os.getpid() * 7919) % span
+    found: list[int] = []
+    for _ in range(span):
+        port = low + (start + next(_free_port_counter)) % span
+        if port not in found and _udp_port_free(host, port):
+            found.append(port)
+            if len(found) == n:
+                return found
+    raise FleetError(f"fewer than {n} free UDP ports on {host} in {low}..{high - 1}")
+
+
+def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> tuple[str, list[str]]:
+    """The vehicle side of a fleet's links for :class:`FleetSpec`: one GCS URL for all,
+    and ``n`` API URLs by instance (see :meth:`FleetSpec.from_counts` for the choices)."""
+    for what, choice in (("gcs_port", gcs_port), ("api_ports", api_ports)):
+        ok = choice == FREE or (isinstance(choice, int) and not isinstance(choice, bool) and 0 < choice < 65536)
+        if not (ok or (what == "api_ports" and choice is None)):
+            raise FleetError(f"{what} must be a UDP port number or {FREE!r}, got {choice!r}")
+    wanted = (gcs_port == FREE) + (n if api_ports == FREE else 0)
+    picked = free_udp_ports(wanted) if wanted else []
+    gcs = picked.pop(0) if gcs_port == FREE else int(gcs_port)
+    if api_ports == FREE:
+        api = [p for p in picked if p != gcs]
+        if len(api) < n:  # the GCS port given was among those picked
+            api += [p for p in free_udp_ports(2) if p != gcs][: n - len(api)]
+    else:
+        base = ports.API_BASE_PORT if api_ports is None else int(api_ports)
+        api = [ports.api_port(i, base, gcs) for i in range(n)]
+        if api and api[-1] > 65535:
+            raise FleetError(f"{n} API ports from {base} do not fit below 65536")
+    return ports.gcs_url(port=gcs), [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
+
+
+#: One vehicle process of a fleet plan: everything its command line says
+#: (:class:`mission.vehicle_args.VehicleArgs`, the one type both ends use).
+VehicleSpec = VehicleArgs
+
+
+def plan_problems(vehicles: Sequence[VehicleSpec]) -> list[str]:
+    """Everything wrong with a fleet plan, one sentence each (empty if none): too many
+    vehicles, a bad or reserved system id, a duplicate system id, instance or API port,
+    an API port equal to a GCS port, a bad kind, controller or speedup."""
+    problems = []
+    if not vehicles:
+        problems.append("a fleet needs at least one vehicle")
+    if len(vehicles) > ports.MAX_VEHICLES:
+        problems.append(f"{len(vehicles)} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
+    seen: dict[str, dict[int, int]] = {"system id": {}, "instance": {}, "API port": {}}
+    gcs_ports = set()
+    for v in vehicles:
+        try:
+            gcs_ports.add(v.gcs_port)
+        except ValueError as error:
+            problems.append(f"system id {v.sysid}: GCS link: {error}")
+    for v in vehicles:
+        who = f"system id {v.sysid}"
+        if v.kind not in KINDS:
+            problems.append(f"{who}: kind must be quad or rover, got {v.kind!r}")
+        if v.controller not in (None, *CONTROLLERS):
+            problems.append(f"{who}: controller must be ismc or lqr, got {v.controller!r}")
+        if not (math.isfinite(v.speedup) and v.speedup > 0):
+            problems.append(f"{who}: speedup must be a positive number, got {v.speedup!r}")
+        why = ports.sysid_problem(v.sysid)
+        if why:
+            problems.append(f"{who}: {why}")
+        if v.instance < 0:
+            problems.append(f"{who}: instance must be ≥ 0, got {v.instance}")
+        try:
+            port = v.api_port
+        except ValueError as error:
+            problems.append(f"{who}: API link: {error}")
+            port = None
+        if port is not None and port in gcs_ports:
+            problems.append(f"{who}: API port {port} is the GCS port")
+        for what, key in (("system id", v.sysid), ("instance", v.instance), ("API port", port)):
+            if key is None:
+                continue
+            if key in seen[what]:
+                problems.append(f"duplicate {what} {key} (system ids {seen[what][key]} and {v.sysid})")
+            else:
+                seen[what][key] = v.sysid
+    return problems
+
+
+def grid_layout(n: int, spacing_m: float = DEFAULT_SPACING_M) -> list[tuple[float, float]]:
+    """``n`` start positions (x, y) in metres on a square-ish grid centred on the arena
+    origin, ``spacing_m`` apart, filled row by row from the top left."""
+    if n <= 0:
+        return []
+    cols = math.ceil(math.sqrt(n))
+    rows = math.ceil(n / cols)
+    return [
+        (round((c - (cols - 1) / 2) * spacing_m, 9), round(((rows - 1) / 2 - r) * spacing_m, 9))
+        for r in range(rows)
+        for c in range(cols)
+    ][:n]
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The world of a lockstepped fleet (``concord world``): where it listens, its pace
+    (``speedup`` None: as fast as the slowest participant allows), how many participants
+    it holds time at 0 for, and its drop-out time-out (wall s)."""
+
+    port: int = ports.WORLD_PORT
+    speedup: float | None = 1.0
+    participants: int = 0
+    timeout_s: float | None = None
+
+    @property
+    def listen_url(self) -> str:
+        return f"udpin:{ports.LOOPBACK}:{self.port}"
+
+    @property
+    def url(self) -> str:
+        """What a participant passes as ``--world``."""
+        return ports.world_url(ports.LOOPBACK, self.port)
+
+    def argv(self) -> list[str]:
+        """The arguments after ``concord world``."""
+        pace = "max" if self.speedup is None else format_number(self.speedup)
+        args = [f"--listen={self.listen_url}", f"--speedup={pace}", f"--participants={self.participants}",
+                "--progress=0"]
+        if self.timeout_s is not None:
+            args.append(f"--timeout={format_number(self.timeout_s)}")
+        return args
+
+
+@dataclass(frozen=True)
+class FleetSpec:
+    """A checked fleet plan: its vehicles, in instance order, and its world if the fleet
+    runs in lockstep. Construction raises :class:`FleetError` listing every problem
+    :func:`plan_problems` finds."""
+
+    vehicles: tuple[VehicleSpec, ...]
+    world: WorldSpec | None = None
+
+    def in_lockstep(self, *, speedup: float | None = 1.0, port: PortChoice = ports.WORLD_PORT,
+                    extra_participants: int = 0, timeout_s: float | None = None) -> FleetSpec:
+        """This plan with a world (``port`` a number or ``"free"``) that every vehicle joins;
+        time starts once they and ``extra_participants`` more (a ground station) have joined."""
+        chosen = free_udp_ports(1)[0] if port == FREE else int(port)
+        world = WorldSpec(chosen, speedup, len(self.vehicles) + extra_participants, timeout_s)
+        vehicles = [replace(v, world_url=world.url) for v in self.vehicles]
+        return FleetSpec(tuple(vehicles), world)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        problems = plan_problems(self.vehicles)
+        if problems:
+            raise FleetError("; ".join(problems))
+
+    def __len__(self) -> int:
+        return len(self.vehicles)
+
+    @classmethod
+    def from_counts(
+        cls,
+        quads: int = 0,
+        rovers: int = 0,
+        *,
+        speedup: float = 1.0,
+        params: Mapping[str, float] | None = None,
+        state_dir: str | os.PathLike | None = None,
+        signing_key: str | os.PathLike | None = None,
+        controller: str | None = None,
+        home: tuple[float, float, float] | None = None,
+        spacing_m: float = DEFAULT_SPACING_M,
+        gcs_port: PortChoice = ports.GCS_PORT,
+        api_ports: PortChoice | None = None,
+    ) -> FleetSpec:
+        """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
+        default system ids of :mod:`mission.ports`, laid out on a :func:`grid_layout`
+        ``spacing_m`` apart, all facing +x. ``state_dir`` gets one sub-folder per vehicle
+        (``vehicle-<sysid>``); ``controller`` applies to quads.
+
+        The ports, on loopback:
+
+        - ``gcs_port``: where every vehicle sends its GCS link (one port for the fleet,
+          where a ground station listens): a number (default 14550, QGroundControl's),
+          or ``"free"`` for one :func:`free_udp_ports` picks;
+        - ``api_ports``: the API links, one port a vehicle: ``None`` for PX4's plan
+          (14540 + N), a number B for B + N, both stepping over the GCS port, or
+          ``"free"`` for ports :func:`free_udp_ports` picks (in instance order).
+
+        ``gcs_port="free", api_ports="free"`` keeps clear of a QGroundControl, a PX4
+        SITL or another fleet on this machine.
+        """
+        if quads < 0 or rovers < 0:
+            raise FleetError(f"vehicle counts must be ≥ 0, got {quads} quads and {rovers} rovers")
+        n = quads + rovers
+        if n > ports.MAX_VEHICLES:
+            raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
+        gcs_url, api_urls = _plan_ports(n, gcs_port, api_ports)
+        kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
+        vehicles = []
+        for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
+            sysid = ports.default_sysid(instance)
+            vehicles.append(
+                VehicleSpec(
+                    kind=kind,
+                    instance=instance,
+                    sysid=sysid,
+                    x_m=x,
+                    y_m=y,
+                    controller=controller if kind == Kind.QUAD else None,
+                    gcs_url=gcs_url,
+                    api_url=api_urls[instance],
+                    speedup=speedup,
+                    home=home,
+                    params=dict(params or {}),
+                    state_dir=_vehicle_dir(state_dir, sysid),
+                    signing_key=os.fspath(signing_key) if signing_key is not None else None,
+                )
+            )
+        return cls(tuple(vehicles))
+
+    @classmethod
+    def from_mission(
+        cls,
+        mission: Mission,
+        *,
+        speedup: float = 1.0,
+        params: Mapping[str, float] | None = None,
+        state_dir: str | os.PathLike | None = None,
+        signing_key: str | os.PathLike | None = None,
+        home: tuple[float, float, float] | None = None,
+        gcs_port: PortChoice = ports.GCS_PORT,
+        api_ports: PortChoice | None = None,
+    ) -> FleetSpec:
+        """One vehicle per ``[[agents]]`` entry: system id = agent id, instance = the
+        agent's index in the file, kind, start position and heading from the file; quads
+        fly ISMC under protocol ``heterogeneous-ismc``, LQR under ``heterogeneous-lqr``
+        (the vehicle's own default is ISMC) and their default otherwise. ``gcs_port`` and
+        ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance)."""
+        if len(mission.agents) > ports.MAX_VEHICLES:
+            raise FleetError(
+                f"{mission.source}: {len(mission.agents)} agents: a fleet holds at most {ports.MAX_VEHICLES}"
+            )
+        for index, agent in enumerate(mission.agents):
+            why = ports.sysid_problem(agent.id)
+            if why:
+                raise FleetError(f"{mission.source}: agents[{index}].id: {why}")
+        controller = _MISSION_CONTROLLERS.get(mission.protocol)
+        gcs_url, api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
+        vehicles = [
+            VehicleSpec(
+                kind=agent.kind,
+                instance=index,
+                sysid=agent.id,
+                x_m=agent.x,
+                y_m=agent.y,
+                heading_rad=agent.heading_rad,
+                controller=controller if agent.kind == Kind.QUAD else None,
+                gcs_url=gcs_url,
+                api_url=api_urls[index],
+                speedup=speedup,
+                home=home,
+                params=dict(params or {}),
+                state_dir=_vehicle_dir(state_dir, agent.id),
+                signing_key=os.fspath(signing_key) if signing_key is not None else None,
+            )
+            for index, agent in enumerate(mission.agents)
+        ]
+        return cls(tuple(vehicles))
+
+
+#: The quadrotor flight controller each protocol's chapter flies (Ch. 5 LQR, Ch. 6 ISMC).
+_MISSION_CONTROLLERS = {Protocol.HETEROGENEOUS_LQR: Controller.LQR, Protocol.HETEROGENEOUS_ISMC: Controller.ISMC}
+
+
+def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:
+    """A vehicle's own state folder under the fleet's, or ``None``."""
+    return None if state_dir is None else os.path.join(os.fspath(state_dir), f"vehicle-{sysid}")
+
+
+# --- running ----------------------------------------------------------------------
