@@ -85,18 +85,13 @@ class UsageError(Exception):
     """A bad argument value (one line on stderr, exit 2)."""
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    """Add ``concord sitl``'s arguments to ``parser``: :func:`mission.vehicle_args.add_vehicle_arguments`."""
-    return add_vehicle_arguments(parser)
-
-
 def add_parser(commands) -> argparse.ArgumentParser:
     """Add the ``sitl`` sub-command to an ``add_subparsers()`` object; it runs :func:`run`."""
     parser = commands.add_parser(
         "sitl", help="run one vehicle as a MAVLink SITL process (PX4-like)",
         description="Run one simulated quadrotor or ground robot with a PX4-like MAVLink face. "
         "Prints one line ending in 'ready' once it is; stops on SIGINT/SIGTERM.")
-    add_arguments(parser)
+    add_vehicle_arguments(parser)
     parser.set_defaults(run=run)
     return parser
 
@@ -127,7 +122,7 @@ class SitlInstance:
 
     def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None) -> None:
         """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
-        :func:`add_arguments` parsed). ``links``: the MAVLink links (GCS first) and the
+        :func:`~mission.vehicle_args.add_vehicle_arguments` parsed). ``links``: the MAVLink links (GCS first) and the
         world's link already made (a fleet in one process: :class:`sitl.link.MemoryLink`),
         instead of sockets for the URLs of ``spec``."""
         self.spec = spec
@@ -470,7 +465,7 @@ def run(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.process ...``: the same as ``concord sitl ...``."""
-    parser = add_arguments(OneLineParser(prog=PROG))
+    parser = add_vehicle_arguments(OneLineParser(prog=PROG))
     return run(parser.parse_args(argv))
 
 
