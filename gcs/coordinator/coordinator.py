@@ -207,15 +207,10 @@ class Coordinator:
         """The wall time of the next sample (synchronous) or delivery (event-triggered), so a
         caller's loop can wake for it rather than wait for its next 50 Hz step; None if none
         is scheduled (not running, paused event-triggered, nothing in flight)."""
-        if not self.state.live or self._clock_base is None:
-            return None
-        if self.synchronous:
-            due = self.next_t
-        elif self._paused_wall is not None or self.protocol.next_due_s() is None:
-            return None
-        else:
-            due = self.protocol.next_due_s()
-        return self._clock_base + due / self.speedup
+        if not self.state.live or self._clock_base is None or self._paused_wall is not None:
+            return None  # (only an event-triggered clock stops while paused)
+        due = self.protocol.next_due_s()
+        return None if due is None else self._clock_base + due / self.speedup
 
     def time_to_next_sample(self, now: float) -> float | None:
         """Mission seconds until t_{k+1} (synchronous, running), else None."""
