@@ -204,6 +204,7 @@ class Autopilot:
         x, y, heading = (float(v) for v in start)
         if kind == Kind.QUAD:
             self.vehicle: Any = QuadVehicle((x, y, 0.0), heading, self._law(), self._tuning(), seed)
+            self.vehicle.flight.rho, self.vehicle.flight.delta = self._p("ISMC_RHO"), self._p("ISMC_DELTA")
         else:
             self.vehicle = RoverVehicle((x, y, 0.0), heading, self._rover_config())
         self.dt_s = self.vehicle.dt_s

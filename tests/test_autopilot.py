@@ -11,6 +11,7 @@ from mission.frames import GeoOrigin
 from pymavlink.dialects.v20 import common as mav
 from sitl.autopilot import Autopilot
 from mission.modes import Mode
+from mission.vocabulary import Kind
 from sitl.autopilot_types import Command, ItemReached, StatusText
 from sitl.missionplan import MissionItem
 
@@ -368,6 +369,15 @@ def test_the_attitude_law_changes_only_on_the_ground(quad):
     run(quad, 0.05)
     assert quad.vehicle.flight.law == "lqr"
     assert any("FLT_LAW" in t for t in texts(quad))
+
+
+def test_the_flight_controller_starts_with_the_parameters_it_boots_with():
+    """--param (or a saved parameter file) sets the ISMC's rho and delta from the start,
+    not only after the next PARAM_SET."""
+    quad = Autopilot(Kind.QUAD, overrides={"ISMC_RHO": 0.02, "ISMC_DELTA": 0.001})
+    flight = quad.vehicle.flight
+    assert (flight.rho, flight.delta) == (quad.params.values["ISMC_RHO"], quad.params.values["ISMC_DELTA"])
+    assert flight.rho == pytest.approx(0.02) and flight.delta == pytest.approx(0.001)
 
 
 def test_rover_refuses_takeoff_honestly_but_drives_a_plans_takeoff_item(rover):
