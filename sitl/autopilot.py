@@ -6,11 +6,15 @@ heartbeat the MAVLink face decodes; it never reads a clock or touches a socket. 
 like PX4 to clients (modes, command semantics, parameter names where PX4 has one, see
 :func:`build_params`) and drives a :mod:`sitl.vehicle` backend.
 
-Guidance: every mode reduces to one of three actions — fly to a target, land at a point,
-or stand idle — and a quadrotor flies to its target through a *carrot*, a setpoint that
-moves towards the target at the cruise speed horizontally and the climb/descent rate
-vertically, so that a goto far away never asks the LQR outer loop for a large step. A
-robot is given the target itself (rotate–move–stop at the cruise speed).
+Guidance: every mode reduces to an action (:class:`~sitl.autopilot_types.Action`) — fly
+to a target, land at a point, stand idle, hold an attitude, or leave a robot's wheels to
+a consensus scheme — that the vehicle backend (:class:`sitl.vehicle.VehicleBackend`)
+carries out: a quadrotor flies to its target through a *carrot*, a setpoint that moves
+towards the target at the cruise speed horizontally and the climb/descent rate
+vertically, so that a goto far away never asks the LQR outer loop for a large step; a
+robot is given the target itself (rotate–move–stop at the cruise speed). What differs
+between flying and driving is said there and in :class:`~sitl.autopilot_types.Airframe`;
+the modes that keep state of their own are in :mod:`sitl.modes`.
 
 Choices where PX4 and the issue leave room, by mode:
 
@@ -70,20 +74,18 @@ from sitl.autopilot_types import (
 )
 from mission.dialect.concord import CONCORD_STATE_READY
 from mission.vocabulary import Controller, Kind
-from sitl.battery import Battery, pack_for, quad_current_a, rover_current_a
+from sitl.battery import Battery, pack_for
 from sitl.failures import Failures
 from sitl.missionplan import CHANGE_SPEED, MAX_ITEMS, MissionItem, command_name
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.modes.offboard import OffboardMode
 from sitl.modes.orbit import MAX_ORBIT_RADIUS_M, OrbitMode
 from sitl.modes.rtl import ReturnMode
+from sitl.modes.takeoff import TakeoffMode
 from sitl.params import INT32, ParamDef, ParamStore
-from sitl.robot import RotateRunConfig
-from sitl.vehicle import ROVER_DT_S, QuadVehicle, RoverVehicle  # light: QuadVehicle loads numba when built
+from sitl.vehicle import BACKENDS, VehicleBackend  # light: QuadVehicle loads numba when built
 
 MAX_ALTITUDE_M = 1000.0  #: no target or home higher, whatever the fence (GF_MAX_VER_DIST's maximum)
-MIN_TAKEOFF_M = 0.1  #: a takeoff climbs at least this far above home
-_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 #: Why the commands for what a Qball-X4 or a Qbot does not carry are UNSUPPORTED (what
 #: MAVSDK's camera, gimbal, gripper, winch and calibration examples send the autopilot)
 NOT_HERE = {
@@ -104,7 +106,6 @@ NOT_HERE = {
     mav.MAV_CMD_DO_SET_ACTUATOR: "no free actuators: the motors (wheels) are the autopilot's",
 }
 FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
-ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 
 
 def build_params(kind: Kind, controller: Controller = Controller.ISMC) -> list[ParamDef]:
@@ -202,11 +203,7 @@ class Autopilot:
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
-        if kind == Kind.QUAD:
-            self.vehicle: Any = QuadVehicle((x, y, 0.0), heading, self._law(), self._tuning(), seed)
-            self.vehicle.flight.rho, self.vehicle.flight.delta = self._p("ISMC_RHO"), self._p("ISMC_DELTA")
-        else:
-            self.vehicle = RoverVehicle((x, y, 0.0), heading, self._rover_config())
+        self.vehicle: VehicleBackend = BACKENDS[self.kind].from_params((x, y, 0.0), heading, self.params.values, seed)
         self.dt_s = self.vehicle.dt_s
         self.battery = self._new_battery()
         self.t_s = 0.0
@@ -217,7 +214,6 @@ class Autopilot:
         self._events: list[Event] = []
         self._action = Action.IDLE  #: what the controller does from the next step on
         self._target = np.array([x, y, 0.0])
-        self._carrot = self._target.copy()
         self._yaw = heading
         self._speed = self._cruise()
         self._phase: Phase | None = None  #: the take-off's, the return's or the mission's step
@@ -236,7 +232,7 @@ class Autopilot:
         self.failures = Failures.none(kind)  #: what MAV_CMD_INJECT_FAILURE has failed
         self._tuning_key = self._tuning_tuple()
         self._values_seen = self.params.values
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.airframe.flies else 0.0
+        self.takeoff = TakeoffMode(self)  #: TAKEOFF: the altitude it climbs to
         #: the vehicle's side of a consensus mission: any object with ``handle(t, msg)``,
         #: ``outbox(t)``, ``tick(t, onboard)``, ``start(t)``, ``pause(t)`` and ``ready``
         #: (:class:`sitl.consensus.VehicleConsensus`, set by :func:`sitl.consensus.install`)
@@ -251,26 +247,9 @@ class Autopilot:
     def _cruise(self) -> float:
         return self._p(self.airframe.cruise_param)
 
-    def _law(self) -> Controller:
-        return Controller.ISMC if self._p("FLT_LAW") == 1 else Controller.LQR
-
-    def _tuning(self):
-        from sitl.flight import Tuning
-
-        p = self._p
-        return Tuning(p("LQR_OUT_Q_POS"), p("LQR_OUT_Q_VEL"), p("LQR_OUT_R"), p("LQR_IN_Q_ANG"), p("LQR_IN_R"),
-                      p("ALT_POLE"), p("YAW_POLE"))
-
     def _tuning_tuple(self) -> tuple:
-        names = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
-                 "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE") if self.kind == Kind.QUAD else (
-                 "RR_ROT_SPEED", "RR_HEAD_TOL")
-        return tuple(self._p(n) for n in names) + (self._p("BAT1_CAPACITY"), self._p("BAT1_N_CELLS"),
-                                                   self._p("BAT_WARN_V"), self._p("BAT_FS_V"))
-
-    def _rover_config(self):
-        return RotateRunConfig(rotate_speed_mps=self._p("RR_ROT_SPEED"),
-                               heading_tol_rad=math.radians(self._p("RR_HEAD_TOL")), control_period_s=ROVER_DT_S)
+        return tuple(self._p(n) for n in self.vehicle.tuning_params) + (
+            self._p("BAT1_CAPACITY"), self._p("BAT1_N_CELLS"), self._p("BAT_WARN_V"), self._p("BAT_FS_V"))
 
     def _new_battery(self) -> Battery:
         return Battery(pack_for(self.kind), capacity_mah=self._p("BAT1_CAPACITY"), cells=int(self._p("BAT1_N_CELLS")),
@@ -288,18 +267,9 @@ class Autopilot:
         if key == self._tuning_key:
             return
         old, self._tuning_key = self._tuning_key, key
-        if self.kind == Kind.QUAD:
-            flight = self.vehicle.flight
-            flight.rho, flight.delta = self._p("ISMC_RHO"), self._p("ISMC_DELTA")
-            if self._law() != flight.law:
-                if self.vehicle.on_ground:
-                    flight.law = self._law()
-                else:
-                    self._say(mav.MAV_SEVERITY_WARNING, "FLT_LAW changes once landed")
-            flight.retune(self._tuning())
-        else:
-            config = self._rover_config()
-            self.vehicle.config = config
+        warning = self.vehicle.retune(self.params.values)
+        if warning is not None:
+            self._say(mav.MAV_SEVERITY_WARNING, warning)
         if old[-4:] != key[-4:]:
             self.battery.reconfigure(capacity_mah=self._p("BAT1_CAPACITY"), cells=int(self._p("BAT1_N_CELLS")),
                                      warn_v=self._p("BAT_WARN_V"), failsafe_v=self._p("BAT_FS_V"))
@@ -324,7 +294,7 @@ class Autopilot:
     def landed_state(self) -> int:
         """MAV_LANDED_STATE as PX4 reports it (a robot is always on the ground)."""
         climbing = self._action == Action.FLY and self._phase in (Phase.TAKEOFF, Phase.MISSION_TAKEOFF)
-        if self.kind == Kind.ROVER or not self.armed:
+        if not self.airframe.flies or not self.armed:
             return mav.MAV_LANDED_STATE_ON_GROUND
         if self.vehicle.on_ground:
             return mav.MAV_LANDED_STATE_TAKEOFF if self._action == Action.FLY else mav.MAV_LANDED_STATE_ON_GROUND
@@ -438,24 +408,8 @@ class Autopilot:
         return self.disarm(t_s, cmd.params[1] == FORCE_DISARM)
 
     def _cmd_takeoff(self, t_s: float, cmd: Command) -> Result:
-        if self.kind == Kind.ROVER:
-            return unsupported("takeoff: not applicable to a ground rover")
-        alt = cmd.params[6]
-        rel = self._p("MIS_TAKEOFF_ALT") if math.isnan(alt) else alt - self.origin.alt_m - self.home_enu_m[2]
-        if rel < MIN_TAKEOFF_M:
-            return denied(f"takeoff altitude {rel:.1f} m is not above home")
-        here = np.array(self.vehicle.pos_enu_m, float)
-        problem = self._fence_problem(np.array([here[0], here[1], self.home_enu_m[2] + rel]))
-        if problem is not None:
-            return denied(f"takeoff: {problem}")
-        if not self.armed:
-            return denied("takeoff: arm first")
-        if self.battery.failsafe:
-            return denied("takeoff: battery failsafe")
-        if self.flying:
-            return denied("takeoff: already in the air")
-        self._takeoff_alt = rel
-        return self._enter(t_s, Mode.TAKEOFF)
+        """MAV_CMD_NAV_TAKEOFF: :meth:`sitl.modes.takeoff.TakeoffMode.command`."""
+        return self.takeoff.command(t_s, cmd)
 
     def _cmd_land(self, t_s: float, cmd: Command) -> Result:
         return self.set_mode(t_s, Mode.LAND)
@@ -473,7 +427,7 @@ class Autopilot:
             return denied(f"reposition: {problem}")
         if not self.armed:
             return denied("reposition: not armed")
-        if self.kind == Kind.QUAD and not self.flying:
+        if self.airframe.flies and not self.flying:
             return denied("reposition: take off first")
         result = self.set_mode(t_s, Mode.HOLD)
         if not result.accepted:
@@ -596,11 +550,11 @@ class Autopilot:
         target = here.copy()
         if not (math.isnan(lat) or math.isnan(lon)):
             target[:2] = self.origin.to_arena(lat, lon, self.origin.alt_m)[:2]
-        if not math.isnan(alt) and self.kind == Kind.QUAD:
+        if not self.airframe.flies:
+            target[2] = 0.0
+        elif not math.isnan(alt):
             relative = cmd.frame in RELATIVE_FRAMES
             target[2] = alt + self.home_enu_m[2] if relative else alt - self.origin.alt_m
-        if self.kind == Kind.ROVER:
-            target[2] = 0.0
         return target
 
     def _fence_problem(self, target: np.ndarray) -> str | None:
@@ -624,7 +578,7 @@ class Autopilot:
         return None
 
     def _vertical_problem(self, target: np.ndarray) -> str | None:
-        if self.kind == Kind.ROVER:
+        if not self.airframe.flies:
             return None
         fence, up = self._p("GF_MAX_VER_DIST"), float(target[2] - self.home_enu_m[2])
         if target[2] < 0.0:
@@ -645,8 +599,7 @@ class Autopilot:
         if problem is not None:
             return denied(f"Arming denied: {problem}")
         self.armed, self._armed_s, self._took_off = True, t_s, False
-        self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)
-        self.home_enu_m[2] = 0.0 if self.kind == Kind.ROVER else self.home_enu_m[2]
+        self.home_enu_m = np.array(self.vehicle.pos_enu_m, float)  # a robot's z is the floor's
         self._say(mav.MAV_SEVERITY_INFO, "Armed")
         self._enter(t_s, self.mode)
         return ACCEPTED
@@ -659,8 +612,7 @@ class Autopilot:
             return denied("Disarming denied: in the air (force with 21196)")
         self.armed = False
         self._action = Action.IDLE
-        if self.kind == Kind.ROVER:
-            self.vehicle.stop()
+        self.vehicle.stop()
         self._say(mav.MAV_SEVERITY_INFO, f"Disarmed{': ' + why if why else ''}")
         return ACCEPTED
 
@@ -676,12 +628,9 @@ class Autopilot:
         if mode is Mode.MANUAL:
             return "no manual control input in simulation"
         if mode is Mode.TAKEOFF:
-            if self.kind == Kind.ROVER:
-                return "takeoff: not applicable to a ground rover"
-            if self.flying:
-                return "already in the air"
+            return self.takeoff.problem()
         if mode is Mode.ORBIT:
-            if self.kind == Kind.ROVER:
+            if not self.airframe.flies:
                 return "not applicable to a ground rover"
             if not self.flying:
                 return "take off first"
@@ -706,7 +655,7 @@ class Autopilot:
             return denied(f"{mode.label}: {problem}")
         if mode in (Mode.TAKEOFF, Mode.CONSENSUS) and not self.armed:
             return denied(f"{mode.label}: arm first")  # entering CONSENSUS starts its mission clock
-        self._takeoff_alt = self._p("MIS_TAKEOFF_ALT") if self.airframe.flies else 0.0
+        self.takeoff.altitude_m = self.takeoff.default_altitude()
         if mode is Mode.ORBIT:
             self.orbit.circle = None  # the mode alone: circle where it is (DO_ORBIT brings its own)
         return self._enter(t_s, mode)
@@ -721,16 +670,15 @@ class Autopilot:
         self._speed = self._cruise()
         self._motion = None
         here = np.array(self.vehicle.pos_enu_m, float)
-        if self.kind == Kind.ROVER and mode is not Mode.CONSENSUS:
-            self.vehicle.stop()
+        if mode is not Mode.CONSENSUS:
+            self.vehicle.stop()  # a robot's own plan ends (a consensus scheme is the mission's)
         if mode in (Mode.HOLD, Mode.POSITION):
             self._hold(here)
         elif mode is Mode.TAKEOFF:
-            self._phase = Phase.TAKEOFF
-            self._fly(np.array([here[0], here[1], self.home_enu_m[2] + self._takeoff_alt]))
+            self.takeoff.start(here)
         elif mode is Mode.LAND:
             self._land(here)
-            if self.kind == Kind.ROVER and self.armed:
+            if not self.airframe.flies and self.armed:
                 self.disarm(t_s, why="landed")  # a robot is on the ground already
         elif mode is Mode.RETURN:
             self.rtl.start()
@@ -753,14 +701,12 @@ class Autopilot:
 
     def _fly(self, target: np.ndarray) -> None:
         if self._action != Action.FLY:
-            self._carrot = np.array(self.vehicle.pos_enu_m, float)
-            if self.kind == Kind.QUAD and self.vehicle.on_ground:
-                self._carrot[2] = 0.0
+            self.vehicle.head_from_here()
         self._action, self._target = Action.FLY, np.asarray(target, float).copy()
 
     def _hold(self, here: np.ndarray) -> None:
-        """Hold where it is: hover, stand still, or sit on the floor if it has not taken off."""
-        if self.kind == Kind.ROVER or self.vehicle.on_ground:
+        """Hold where it is: hover, or stand still on the floor (a robot always does)."""
+        if self.vehicle.on_ground:
             self._action = Action.IDLE
             self._target = here.copy()
             return
@@ -783,43 +729,19 @@ class Autopilot:
 
     def _arrived(self, radius: float | None = None) -> bool:
         ok = radius is not None and math.isfinite(radius) and radius > 0
-        r = radius if ok else self._p("NAV_ACC_RAD")
-        pos = np.asarray(self.vehicle.pos_enu_m, float)
-        flat = np.linalg.norm(pos[:2] - self._target[:2]) <= r
-        if self.kind == Kind.ROVER:
-            return bool(flat and not self.vehicle.moving)
-        carrot_there = np.allclose(self._carrot, self._target, atol=1e-6)
-        return bool(flat and carrot_there and abs(pos[2] - self._target[2]) <= ARRIVE_Z_M)
+        return self.vehicle.reached(self._target, radius if ok else self._p("NAV_ACC_RAD"))
 
     def _guide(self, t_s: float) -> None:
         """Turn the action into the vehicle's command for this tick."""
-        v = self.vehicle
-        if self.kind == Kind.ROVER:
-            if self.armed and self.mode is Mode.CONSENSUS:
-                return  # the consensus scheme has the wheels
-            if self.armed and self._action == Action.FLY:
-                v.goto(t_s, self._target[:2], self._speed)
-            else:
-                v.stop()
-            return
-        if not self.armed or self._action == Action.IDLE:
+        v, action = self.vehicle, self._action
+        if not self.armed or action == Action.IDLE:
             v.idle(self._target, self._yaw)
-            return
-        if self._action == Action.LAND:
+        elif action == Action.LAND:
             v.land(self._target, self._yaw)
-            return
-        if self._action == Action.ATTITUDE:
+        elif action == Action.ATTITUDE:
             v.attitude(*self._attitude[:2], self._yaw, self._attitude[2])
-            return
-        # floats, not numpy: three numbers at 200 Hz
-        (cx, cy, cz), (tx, ty, tz) = self._carrot.tolist(), self._target.tolist()
-        dx, dy = tx - cx, ty - cy
-        flat, reach = math.hypot(dx, dy), self._speed * self.dt_s
-        if flat > reach:
-            dx, dy = dx * reach / flat, dy * reach / flat
-        climb = self._p("MPC_Z_VEL_MAX_UP") * self.dt_s
-        self._carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
-        v.fly(self._carrot, self._yaw, self._motion)
+        elif action == Action.FLY:
+            v.head_for(t_s, self._target, self._speed, self._yaw, self._motion)
 
     # --- the tick ---------------------------------------------------------------------
 
@@ -837,16 +759,11 @@ class Autopilot:
             self._after_step(t_s)
 
     def _drain_battery(self) -> None:
-        v = self.vehicle
-        if self.kind == Kind.QUAD:
-            current = quad_current_a(v.motor_inputs if self.armed else _MOTORS_OFF)
-        else:
-            current = rover_current_a(v.wheel_abs_mps)
-        self.battery.step(self.dt_s, current)
+        self.battery.step(self.dt_s, self.vehicle.current_a(self.armed))
 
     def _after_step(self, t_s: float) -> None:
-        """Take-off, touchdown and auto-disarm bookkeeping once the vehicle has moved."""
-        if self.kind == Kind.ROVER:
+        """Take-off, touchdown and auto-disarm bookkeeping once a flying vehicle has moved."""
+        if not self.airframe.flies:
             return
         v = self.vehicle
         if not v.on_ground:
@@ -871,9 +788,8 @@ class Autopilot:
     def _progress(self, t_s: float) -> None:
         """Advance the phases of TAKEOFF, RETURN, MISSION, OFFBOARD and CONSENSUS."""
         mode = self.mode
-        if mode is Mode.TAKEOFF and self._phase == Phase.TAKEOFF and self._arrived():
-            self._say(mav.MAV_SEVERITY_INFO, "Takeoff complete")
-            self._enter(t_s, Mode.HOLD)
+        if mode is Mode.TAKEOFF:
+            self.takeoff.step(t_s)
         elif mode is Mode.RETURN:
             self.rtl.step(t_s)
         elif mode is Mode.MISSION:
@@ -887,18 +803,21 @@ class Autopilot:
 
     def _onboard(self) -> Onboard:
         """What the consensus side reads of the vehicle."""
-        v, rover = self.vehicle, self.kind == Kind.ROVER
-        return Onboard(np.array(v.pos_enu_m, dtype=float), v.pose if rover else None,
-                       float(self.params.values.get("MPC_XY_CRUISE", 1.0)), v.config if rover else None, v.dt_s)
+        v = self.vehicle
+        return Onboard(np.array(v.pos_enu_m, dtype=float), v.pose, float(self.params.values.get("MPC_XY_CRUISE", 1.0)),
+                       v.config, v.dt_s)
 
     def _carry_out(self, drive: Drive) -> None:
         """Do what the consensus side asked: fly, stand, or hand the wheels to its scheme."""
         if isinstance(drive, FlyTo):
             self.fly_to(drive.position, drive.speed_mps)
         elif isinstance(drive, Stand):
+            self._action = Action.IDLE
             self.vehicle.stop()
-        elif self.vehicle.scheme is not drive.scheme:
-            self.vehicle.use(drive.scheme)
+        else:
+            self._action = Action.SCHEME
+            if self.vehicle.scheme is not drive.scheme:
+                self.vehicle.use(drive.scheme)
 
     # --- failsafes --------------------------------------------------------------------
 
@@ -924,7 +843,7 @@ class Autopilot:
                 self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link lost: holding")
                 if self.mode is not Mode.LAND:
                     self._enter(t_s, Mode.HOLD)
-        if (self.failsafe is Failsafe.GCS_LINK and self.kind == Kind.QUAD and self.mode is Mode.HOLD and self.flying
+        if (self.failsafe is Failsafe.GCS_LINK and self.mode is Mode.HOLD and self.flying
                 and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
             self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
             self._enter(t_s, Mode.LAND)

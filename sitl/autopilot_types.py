@@ -26,6 +26,7 @@ class Action(StrEnum):
     FLY = "fly"  #: to a target (the carrot), at a speed
     LAND = "land"  #: down where it is (a quadrotor)
     ATTITUDE = "attitude"  #: an attitude and thrust held directly (offboard attitude, rates, acceleration)
+    SCHEME = "scheme"  #: a robot's wheels are a consensus mission's Rotate&Run scheme's
 
 
 @dataclass(frozen=True)

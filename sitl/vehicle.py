@@ -2,7 +2,9 @@
 
 These are the backends an :class:`~sitl.autopilot.Autopilot` drives: it decides *where*
 the vehicle should be (a setpoint, or a consensus scheme's plan) and the backend turns
-that into motor duties or wheel speeds and advances the physics. Pure: time is passed in.
+that into motor duties or wheel speeds and advances the physics. Both answer
+:class:`VehicleBackend`, so what differs between flying and driving is said here, once,
+and the autopilot does not branch on the kind. Pure: time is passed in.
 
 - :class:`QuadVehicle`: the nonlinear Qball-X4 plant (:mod:`sitl.quadrotor`, 1 kHz RK4)
   with the lab's sensors and the LQR or ISMC flight controller (:mod:`sitl.flight`) at
@@ -15,15 +17,87 @@ that into motor duties or wheel speeds and advances the physics. Pure: time is p
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
 from mission.actuators import PWM_PERIOD_US, wheel_speed_to_pwm_us
 from mission.vocabulary import Controller, Kind
+from sitl.battery import quad_current_a, rover_current_a
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
 ROVER_DT_S = 0.02
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
+ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
+
+
+@runtime_checkable
+class VehicleBackend(Protocol):
+    """What an autopilot asks of its vehicle, whether it flies or drives.
+
+    ``idle``, ``land``, ``head_for`` and ``stop`` set what its controller does from the
+    next ``step``; parameters reach it through ``retune``. Positions are ENU metres.
+    """
+
+    kind: Kind
+    dt_s: float  #: its control tick, s
+    tuning_params: tuple[str, ...]  #: the parameters ``retune`` reads
+    pose: np.ndarray | None  #: a robot's (1, 3) pose for its Rotate&Run schemes (None: it flies)
+    config: RotateRunConfig | None  #: a robot's Rotate&Run configuration (None: it flies)
+
+    @property
+    def pos_enu_m(self) -> np.ndarray: ...
+    @property
+    def vel_enu_mps(self) -> np.ndarray: ...
+    @property
+    def euler_flu_rad(self) -> np.ndarray: ...
+    @property
+    def rates_flu_rps(self) -> np.ndarray: ...
+    @property
+    def specific_force_flu_mps2(self) -> np.ndarray: ...
+    @property
+    def servo_pwm_us(self) -> tuple[int, ...]: ...
+    @property
+    def throttle(self) -> float: ...
+    @property
+    def on_ground(self) -> bool: ...
+    @property
+    def touched_down(self) -> bool: ...
+
+    def retune(self, params: Mapping[str, float]) -> str | None:
+        """Take changed parameters; a warning to say, or None."""
+
+    def idle(self, pos_enu_m, yaw_rad: float) -> None:
+        """Motors idle, wheels still."""
+
+    def land(self, pos_enu_m, yaw_rad: float) -> None:
+        """Come down below ``pos_enu_m`` (a robot stands)."""
+
+    def head_from_here(self) -> None:
+        """The next ``head_for`` starts from where the vehicle is."""
+
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
+        """One tick towards ``target_enu_m`` at ``speed_mps``."""
+
+    def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
+        """Whether it is at ``target_enu_m``, within ``radius_m`` horizontally."""
+
+    def stop(self) -> None:
+        """End any plan of its own."""
+
+    def current_a(self, armed: bool) -> float:
+        """The battery current it draws now, A."""
+
+    def fail(self, position: int, motors: tuple[int, ...]) -> None:
+        """Apply injected failures (:mod:`sitl.failures`)."""
+
+    def pushed_to(self, x: float, y: float) -> None:
+        """Moved on the floor to (x, y) by the world's contacts."""
+
+    def step(self, t_s: float) -> None:
+        """One control tick at ``t_s`` and the physics to the next."""
 
 
 class QuadVehicle:
@@ -32,10 +106,23 @@ class QuadVehicle:
     ``fly``, ``land`` and ``idle`` set what the controller does from the next step on;
     ``step(t_s)`` runs one 200 Hz control update and the
     physics up to the next one. Positions are the measured frame centre (ENU, m).
+    ``head_for`` flies to a target through a *carrot*, a setpoint that moves towards it at
+    the speed asked and climbs at most ``MPC_Z_VEL_MAX_UP``.
     """
 
     kind = Kind.QUAD
     dt_s = QUAD_DT_S
+    tuning_params = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
+                     "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE", "MPC_Z_VEL_MAX_UP")
+    pose = None
+    config = None
+
+    @classmethod
+    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0) -> QuadVehicle:
+        """One set up from the autopilot's parameters (``FLT_LAW``, the ISMC and LQR tuning)."""
+        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed)
+        vehicle._take_gains(params)
+        return vehicle
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
                  tuning=None, seed: int = 0) -> None:
@@ -55,6 +142,58 @@ class QuadVehicle:
         self.duty = np.full((1, 4), DUTY_MIN)
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
         self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
+        self.carrot = np.asarray(pos_enu_m, float).copy()  #: where ``head_for`` has the controller fly now
+        self.climb_mps = 1.0  #: ``MPC_Z_VEL_MAX_UP``, set by ``retune``
+
+    def retune(self, params: Mapping[str, float]) -> str | None:
+        """Take the flight parameters of ``params``; a warning to say if one must wait."""
+        flight = self.flight
+        self._take_gains(params)
+        warning = None
+        if _law(params) != flight.law:
+            if self.on_ground:
+                flight.law = _law(params)
+            else:
+                warning = "FLT_LAW changes once landed"
+        flight.retune(_tuning(params))
+        return warning
+
+    def _take_gains(self, params: Mapping[str, float]) -> None:
+        """The ISMC's ρ and δ (6.7) and the climb rate, which need no redesign."""
+        self.flight.rho, self.flight.delta = params["ISMC_RHO"], params["ISMC_DELTA"]
+        self.climb_mps = params["MPC_Z_VEL_MAX_UP"]
+
+    def head_from_here(self) -> None:
+        """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""
+        self.carrot = np.array(self.pos_enu_m, float)
+        if self.on_ground:
+            self.carrot[2] = 0.0
+
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
+        """Move the carrot one tick towards ``target_enu_m`` and fly to it."""
+        # floats, not numpy: three numbers at 200 Hz
+        (cx, cy, cz), (tx, ty, tz) = self.carrot.tolist(), target_enu_m.tolist()
+        dx, dy = tx - cx, ty - cy
+        flat, reach = math.hypot(dx, dy), speed_mps * self.dt_s
+        if flat > reach:
+            dx, dy = dx * reach / flat, dy * reach / flat
+        climb = self.climb_mps * self.dt_s
+        self.carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
+        self.fly(self.carrot, yaw_rad, motion)
+
+    def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
+        """Within ``radius_m`` horizontally and :data:`ARRIVE_Z_M` vertically, the carrot there."""
+        pos = np.asarray(self.pos_enu_m, float)
+        flat = np.linalg.norm(pos[:2] - target_enu_m[:2]) <= radius_m
+        carrot_there = np.allclose(self.carrot, target_enu_m, atol=1e-6)
+        return bool(flat and carrot_there and abs(pos[2] - target_enu_m[2]) <= ARRIVE_Z_M)
+
+    def stop(self) -> None:
+        """Nothing to end: a quadrotor has no plan of its own, its setpoint is set every tick."""
+
+    def current_a(self, armed: bool) -> float:
+        """The battery current, A (:func:`sitl.battery.quad_current_a`)."""
+        return quad_current_a(self.motor_inputs if armed else _MOTORS_OFF)
 
     def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
         """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
@@ -177,6 +316,14 @@ class RoverVehicle:
 
     kind = Kind.ROVER
     dt_s = ROVER_DT_S
+    tuning_params = ("RR_ROT_SPEED", "RR_HEAD_TOL")
+    on_ground = True  #: it never leaves the floor
+    touched_down = True
+
+    @classmethod
+    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0) -> RoverVehicle:
+        """One set up from the autopilot's parameters (the Rotate&Run's v̄ and ε)."""
+        return cls(pos_enu_m, heading_rad, _rotate_run_config(params))
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0,
                  config: RotateRunConfig = RotateRunConfig(control_period_s=ROVER_DT_S)) -> None:
@@ -201,6 +348,10 @@ class RoverVehicle:
         """Its centre moved to (x, y) by the bumpers (the world's contacts); the heading stays."""
         self.pose[0, 0], self.pose[0, 1] = x, y
 
+    def retune(self, params: Mapping[str, float]) -> None:
+        """Take the Rotate&Run parameters of ``params`` (plans made from now on use them)."""
+        self.config = _rotate_run_config(params)
+
     def use(self, scheme: RotateRun) -> None:
         """Hand the wheels to ``scheme`` (a consensus mission's Rotate&Run)."""
         self.scheme, self._goal = scheme, None
@@ -222,6 +373,28 @@ class RoverVehicle:
         if self._goal is None and isinstance(self.scheme, RotateMoveStop) and self.scheme.done.all():
             return
         self.scheme, self._goal = RotateMoveStop(1, self.config), None
+
+    def idle(self, pos_enu_m, yaw_rad: float) -> None:
+        """Stand still (disarmed, or holding)."""
+        self.stop()
+
+    land = idle  #: a robot is on the floor already
+
+    def head_from_here(self) -> None:
+        """Nothing to do: each ``head_for`` plans from the robot's pose."""
+
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
+        """Drive to ``target_enu_m`` by rotate–move–stop (:meth:`goto`); no yaw or motion to follow."""
+        self.goto(t_s, target_enu_m[:2], speed_mps)
+
+    def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
+        """Within ``radius_m`` of the target and standing."""
+        pos = self.pos_enu_m
+        return bool(np.linalg.norm(pos[:2] - target_enu_m[:2]) <= radius_m and not self.moving)
+
+    def current_a(self, armed: bool) -> float:
+        """The battery current, A (:func:`sitl.battery.rover_current_a`)."""
+        return rover_current_a(self.wheel_abs_mps)
 
     def step(self, t_s: float) -> None:
         """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick (nothing
@@ -291,6 +464,29 @@ class RoverVehicle:
     def throttle(self) -> float:
         """Mean wheel speed over its limit, 0..1."""
         return self.wheel_abs_mps / (2.0 * self.drive.robot.max_wheel_speed_mps)
+
+
+#: the backend for each kind of vehicle
+BACKENDS: dict[Kind, type[QuadVehicle] | type[RoverVehicle]] = {Kind.QUAD: QuadVehicle, Kind.ROVER: RoverVehicle}
+
+
+def _law(params: Mapping[str, float]) -> Controller:
+    """The attitude law ``FLT_LAW`` names."""
+    return Controller.ISMC if params["FLT_LAW"] == 1 else Controller.LQR
+
+
+def _tuning(params: Mapping[str, float]):
+    """The flight controller's :class:`sitl.flight.Tuning` from the LQR and pole parameters."""
+    from sitl.flight import Tuning
+
+    return Tuning(*(params[name] for name in ("LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R", "LQR_IN_Q_ANG",
+                                              "LQR_IN_R", "ALT_POLE", "YAW_POLE")))
+
+
+def _rotate_run_config(params: Mapping[str, float]) -> RotateRunConfig:
+    """A robot's Rotate&Run configuration from ``RR_ROT_SPEED`` (v̄) and ``RR_HEAD_TOL`` (ε, degrees)."""
+    return RotateRunConfig(rotate_speed_mps=params["RR_ROT_SPEED"],
+                           heading_tol_rad=math.radians(params["RR_HEAD_TOL"]), control_period_s=ROVER_DT_S)
 
 
 def distance_m(a, b) -> float:

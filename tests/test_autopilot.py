@@ -432,3 +432,11 @@ def test_unusable_setpoints_are_ignored(quad):
     run(quad, 2.0)
     assert np.isfinite(quad.telemetry().pos_enu_m).all()
     assert np.linalg.norm(quad.telemetry().pos_enu_m - here) < 0.15
+
+
+def test_both_backends_answer_what_the_autopilot_asks(quad, rover):
+    """sitl.vehicle.VehicleBackend: what the autopilot calls, without a branch on the kind."""
+    from sitl.vehicle import VehicleBackend
+
+    assert isinstance(quad.vehicle, VehicleBackend) and isinstance(rover.vehicle, VehicleBackend)
+    assert rover.vehicle.on_ground and rover.vehicle.reached(rover.vehicle.pos_enu_m, 0.01)

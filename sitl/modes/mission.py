@@ -21,7 +21,6 @@ import numpy as np
 from mission.dialect import concord as mav
 from mission.frames import heading_to_yaw
 from mission.modes import Mode
-from mission.vocabulary import Kind
 from sitl.autopilot_types import ACCEPTED, Action, ItemReached, MissionChanged, Phase, Result, failed
 from sitl.missionplan import MissionItem, Rejection, check_items, command_name
 
@@ -119,7 +118,7 @@ class MissionMode:
         if not self.ap.armed or not items:
             return
         self.set_state(mav.MISSION_STATE_ACTIVE)
-        if self.ap.kind == Kind.QUAD and not self.ap.flying:
+        if self.ap.airframe.flies and not self.ap.flying:
             self.ap._phase = Phase.MISSION_TAKEOFF
             alt = self._first_altitude(items)
             here = np.array(self.ap.vehicle.pos_enu_m, float)
@@ -142,7 +141,7 @@ class MissionMode:
         frame = item.frame
         if not item.here:
             target[:2] = self.ap.origin.to_arena(item.x / 1e7, item.y / 1e7, self.ap.origin.alt_m)[:2]
-        if self.ap.kind == Kind.QUAD:
+        if self.ap.airframe.flies:
             if frame in RELATIVE_FRAMES:
                 target[2] = item.z + self.ap.home_enu_m[2]
             elif frame in GLOBAL_FRAMES:
@@ -185,7 +184,7 @@ class MissionMode:
             elif c == mav.MAV_CMD_NAV_LAND:
                 target = self.item_position(item)
                 here = np.array(self.ap.vehicle.pos_enu_m, float)
-                if self.ap.kind == Kind.ROVER:
+                if not self.ap.airframe.flies:
                     self.ap._action = Action.IDLE
                 elif np.linalg.norm(target[:2] - here[:2]) > self.ap._p("NAV_ACC_RAD"):
                     self.ap._phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
@@ -227,11 +226,11 @@ class MissionMode:
         item = items[self.seq]
         c = item.command
         if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self.ap.rtl.step(t_s) or (self.ap.kind == Kind.ROVER and self.ap._phase == Phase.HOME):
+            if self.ap.rtl.step(t_s) or (not self.ap.airframe.flies and self.ap._phase == Phase.HOME):
                 self._reached(t_s, item)
             return
         if c == mav.MAV_CMD_NAV_LAND:
-            if self.ap.kind == Kind.ROVER:
+            if not self.ap.airframe.flies:
                 self.ap.disarm(t_s, why="landed")
                 self._reached(t_s, item)
             elif self.ap._phase == Phase.APPROACH and self.ap._arrived():

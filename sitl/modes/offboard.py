@@ -18,7 +18,6 @@ import numpy as np
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
 from mission.modes import Mode
-from mission.vocabulary import Kind
 from sitl.autopilot_types import MAX_ACCEL_MPS2, MAX_DISTANCE_M, MAX_SPEED_MPS, Action, OffboardSetpoint, finite_vector
 
 
@@ -51,7 +50,7 @@ class OffboardMode:
         accel = finite_vector(accel_ned_mps2, MAX_ACCEL_MPS2)
         if pos is False or vel is False or accel is False:
             return "position, velocity or acceleration not finite or out of range"
-        if pos is None and vel is None and accel is not None and self.ap.kind == Kind.ROVER:
+        if pos is None and vel is None and accel is not None and not self.ap.airframe.flies:
             return "acceleration setpoints: not applicable to a ground rover"
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
         target = None if pos is None else enu_to_ned(pos)
@@ -75,7 +74,7 @@ class OffboardMode:
         says when it is clamped); rates are integrated into the roll and pitch held, from
         the present attitude, which at the small tilts flown equals body rates. There is no
         altitude loop: the thrust is the client's. A robot has no attitude to hold."""
-        if self.ap.kind == Kind.ROVER:
+        if not self.ap.airframe.flies:
             return "attitude setpoints: not applicable to a ground rover"
         values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
         if not all(math.isfinite(v) for v in values):
@@ -111,14 +110,14 @@ class OffboardMode:
             return
         target, here = sp.position, np.array(self.ap.vehicle.pos_enu_m, float)
         if target is None and sp.velocity is not None:
-            if self.ap.kind == Kind.ROVER:  # a point a second ahead: rotate-move-stop replans towards it
+            if not self.ap.airframe.flies:  # a point a second ahead: rotate-move-stop replans towards it
                 target = here + sp.velocity * 1.0
             else:
                 target = self._velocity_target(here, sp.velocity)
         else:
             self.anchor = None
         if target is not None:
-            if self.ap.kind == Kind.ROVER:
+            if not self.ap.airframe.flies:
                 target = np.array([target[0], target[1], 0.0])
             self.ap._fly(target)
 
@@ -136,7 +135,7 @@ class OffboardMode:
         self.ap._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
                         0.0 if self.sp.heading_rate is None else self.sp.heading_rate)
         if self.ap._action == Action.FLY:  # the carrot is the anchor: it already moves at the velocity
-            self.ap._carrot = anchor.copy()
+            self.ap.vehicle.carrot = anchor.copy()
         return anchor
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:

@@ -17,7 +17,6 @@ import numpy as np
 from mission.dialect import concord as mav
 from mission.frames import wrap_pi
 from mission.modes import Mode
-from mission.vocabulary import Kind
 from sitl.autopilot_types import ACCEPTED, Command, Orbit, Result, denied, unsupported
 
 MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
@@ -38,7 +37,7 @@ class OrbitMode:
         reverses the sense; faster than the vehicle can, or than ``ORBIT_ACCEL_MPS2`` of
         centripetal acceleration allows, is clamped, as PX4 does) and a yaw behaviour, for
         ``param4`` radians (0, NaN: until another mode is chosen). The altitude is AMSL."""
-        if self.ap.kind == Kind.ROVER:
+        if not self.ap.airframe.flies:
             return unsupported("orbit: not applicable to a ground rover")
         old = self.circle if self.ap.mode is Mode.ORBIT else None
         radius, speed, yaw, sweep = cmd.params[:4]

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mav
-from mission.vocabulary import Kind
 from sitl.autopilot_types import Action, Phase
 
 
@@ -32,7 +31,7 @@ class ReturnMode:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""
         ap = self.ap
         here = np.array(ap.vehicle.pos_enu_m, float)
-        if ap.kind == Kind.ROVER:
+        if not ap.airframe.flies:
             if ap._phase == Phase.CLIMB:
                 ap._phase = Phase.RETURN
                 ap._fly(ap.home_enu_m)
