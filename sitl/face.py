@@ -16,11 +16,12 @@ What it does, in PX4's manner (docs/design.md, "MAVLink conventions"):
   AUTOPILOT_VERSION; an extra HEARTBEAT at the next tick after an accepted command that
   changed the mode, arming or system status, so a client sees it without waiting for the
   next second. HOME_POSITION also goes out at once when home moves.
-- Commands for our system id (component 1 or 0; only REQUEST_AUTOPILOT_CAPABILITIES and
-  REQUEST_PROTOCOL_VERSION may be broadcast, as in PX4) go to ``autopilot.command``
+- Commands for our system id (:mod:`sitl.face_commands`) go to ``autopilot.command``
   unless the face answers them itself (message intervals and requests); every one gets a
   COMMAND_ACK to its sender and, when not accepted, a STATUSTEXT with the reason.
   Messages for other system ids are ignored (MAVSDK sends everything to every peer).
+- Offboard setpoints (:mod:`sitl.face_setpoints`) to ``autopilot.offboard_setpoint`` and
+  ``autopilot.offboard_attitude``.
 - Parameters from ``autopilot.params`` with PX4's bytewise INT32 encoding
   (:mod:`sitl.face_params`); missions via :class:`sitl.missionplan.MissionTransfer`
   (:mod:`sitl.face_missions`); TIMESYNC; PING; the Concord dialect (ids 44000–44099) to
@@ -60,25 +61,21 @@ import numpy as np
 
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
-from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
-from mission.modes import Mode
-from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
-from sitl.autopilot_types import MAX_ACCEL_MPS2, Command, ItemReached, MissionChanged, Result, StatusText
+from sitl.autopilot_types import ItemReached, MissionChanged, StatusText
+from sitl.face_commands import COMPONENT, CommandProtocol
 from sitl.face_streams import DEFAULT_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
-from sitl.missionplan import command_name
+from sitl.face_setpoints import SetpointProtocol
 
 M = mavlink
 EPS_S = 1e-9
-COMPONENT = 1  #: our component id (MAV_COMP_ID_AUTOPILOT1)
 MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
 STATUSTEXT_LEN = 50
 REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
 LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
 LATE_WARN_SHARE = 0.01  #: ...and only when more than this share of the period's steps were late
 COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
-BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 #: Messages clients send that a vehicle here does not act on, and why (said once each)
@@ -90,12 +87,6 @@ NOT_TAKEN = {
     M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_PITCHYAW: "there is no gimbal",
     M.MAVLINK_MSG_ID_GPS_RTCM_DATA: "no GNSS receiver to correct: the fix is the arena's",
 }
-MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
-MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
-GLOBAL_SETPOINT_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
-#: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
-#: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)
-MIN_INTERVAL_US, MAX_INTERVAL_US = 5000.0, float(2**31 - 1)
 #: counters every face has (see :attr:`Face.counters`)
 COUNTERS = (
     "rx_datagrams", "rx_frames", "garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated",
@@ -188,7 +179,7 @@ class Face:
         self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
         for link in self.links:
             for mid in self.builders.ids():
-                self._set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
+                self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
             if signing_key is not None:
                 s = link.codec.signing
                 s.secret_key, s.link_id, s.sign_outgoing = bytes(signing_key), link.index, True
@@ -196,21 +187,17 @@ class Face:
         self._refresh_signing()
         self._handlers = {
             M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
-            M.MAVLINK_MSG_ID_COMMAND_LONG: self._on_command_long,
-            M.MAVLINK_MSG_ID_COMMAND_INT: self._on_command_int,
-            M.MAVLINK_MSG_ID_SET_MODE: self._on_set_mode,
-            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
-            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_setpoint_global,
-            M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
             M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
             M.MAVLINK_MSG_ID_PING: self._on_ping,
             M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self._on_log_request_list,
             M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
         }
+        self.commands = CommandProtocol(self)
+        self.setpoints = SetpointProtocol(self)
         self.params = ParamProtocol(self)
         self.missions = MissionProtocol(self, speedup)
-        self._handlers.update(self.params.handlers())
-        self._handlers.update(self.missions.handlers())
+        for part in (self.commands, self.setpoints, self.params, self.missions):
+            self._handlers.update(part.handlers())
 
     # --- the two entry points -----------------------------------------------------------
 
@@ -400,7 +387,8 @@ class Face:
                 self.counters["stream_error"] += 1
         self._tel = None
 
-    def _set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
+    def set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
+        """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
         interval = None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
         link.intervals[msg_id] = interval
         if interval is None:
@@ -562,242 +550,6 @@ class Face:
             self.autopilot.on_concord(t_s, msg)
         else:
             self.counters["not_for_us"] += 1
-
-    # --- commands -----------------------------------------------------------------------
-
-    def _command_for_us(self, link: _Link, msg: Any, t_s: float) -> bool:
-        """Whether to carry out a command; one for another component of this system (a
-        winch, a camera: a vehicle here has none) is answered UNSUPPORTED at once, in that
-        component's name, so that the client does not wait out its retries."""
-        if msg.command in BROADCAST_COMMANDS and msg.target_system == 0:
-            return True
-        if msg.target_system == self.sysid and msg.target_component not in (0, COMPONENT):
-            self.counters["not_for_us"] += 1
-            part = mavlink.enums["MAV_COMPONENT"].get(msg.target_component)
-            name = part.name.removeprefix("MAV_COMP_ID_") if part is not None else str(msg.target_component)
-            self.answer(link, msg, msg.command, Result(M.MAV_RESULT_UNSUPPORTED, f"no {name} component here"), t_s,
-                        component=msg.target_component)
-            return False
-        return self.for_us(msg)
-
-    def _on_command_long(self, link: _Link, msg: Any, t_s: float) -> None:
-        if self._command_for_us(link, msg, t_s):
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
-            self._command(link, msg, Command(msg.command, params), t_s)
-
-    def _on_command_int(self, link: _Link, msg: Any, t_s: float) -> None:
-        if self._command_for_us(link, msg, t_s):
-            params = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
-            self._command(link, msg, Command(msg.command, params, msg.frame, True), t_s)
-
-    def _command(self, link: _Link, msg: Any, cmd: Command, t_s: float) -> None:
-        own, rules = self.OWN_COMMANDS.get(cmd.command, (None, {}))
-        try:
-            if own is None:
-                result = self.autopilot.command(t_s, cmd)
-            elif (problem := argument_problem(rules, cmd.params)) is not None:
-                result = Result(M.MAV_RESULT_DENIED, f"{command_name(cmd.command)}: {problem}")
-            else:
-                result = own(self, link, cmd, t_s)
-        except Exception as error:
-            self.counters["handler_error"] += 1
-            result = Result(M.MAV_RESULT_FAILED, f"command {cmd.command}: {type(error).__name__}: {error}")
-        self.answer(link, msg, cmd.command, result, t_s)
-
-    def answer(self, link: _Link, msg: Any, command: int, result: Result, t_s: float,
-               component: int = COMPONENT) -> None:
-        """COMMAND_ACK for ``msg`` to its sender, from ``component`` (clients match an ack
-        to the component they asked); the reason as a STATUSTEXT when refused."""
-        ack = M.MAVLink_command_ack_message(command, result.code, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        codec = link.codec
-        codec.srcComponent = component
-        try:
-            self.send(link, ack, always=command == M.MAV_CMD_INJECT_FAILURE)
-        finally:
-            codec.srcComponent = COMPONENT
-        if result.code == M.MAV_RESULT_ACCEPTED:
-            self.heartbeat_now(t_s)
-        elif result.reason:
-            severity = M.MAV_SEVERITY_INFO if result.code == M.MAV_RESULT_UNSUPPORTED else M.MAV_SEVERITY_WARNING
-            self.complain(t_s, severity, result.reason)
-
-    def _on_set_mode(self, link: _Link, msg: Any, t_s: float) -> None:
-        if msg.target_system != self.sysid:
-            self.counters["not_for_us"] += 1
-            return
-        if not msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            result = Result(M.MAV_RESULT_UNSUPPORTED, "SET_MODE: only PX4 custom modes are supported")
-        else:
-            result = self.autopilot.set_mode(t_s, Mode.from_custom_mode(msg.custom_mode))
-        self.answer(link, msg, M.MAV_CMD_DO_SET_MODE, result, t_s)
-
-    def _cmd_set_interval(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        mid, interval_us = int(cmd.params[0]), cmd.params[1]
-        if not self.builders.can_build(mid):
-            return Result(M.MAV_RESULT_UNSUPPORTED, f"SET_MESSAGE_INTERVAL: message {mid} not available")
-        if interval_us < 0:
-            rate = None
-        elif interval_us == 0:
-            rate = DEFAULT_RATES_HZ.get(mid, 0.0)
-        else:
-            rate = 1e6 / interval_us
-        self._set_rate(link, mid, rate, t_s)
-        return Result(M.MAV_RESULT_ACCEPTED)
-
-    def _interval_us(self, link: _Link, mid: int) -> int:
-        if not self.builders.can_build(mid):
-            return 0
-        interval = link.intervals.get(mid)
-        return -1 if interval is None else int(round(interval * 1e6))
-
-    def _cmd_get_interval(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        return self._message_interval(link, cmd.params[0])
-
-    def _message_interval(self, link: _Link, which: float) -> Result:
-        problem = mavlink_id("message id").problem(which)
-        if problem is not None:
-            return Result(M.MAV_RESULT_DENIED, f"MESSAGE_INTERVAL: {problem}")
-        mid = int(which)
-        self.send(link, M.MAVLink_message_interval_message(mid, self._interval_us(link, mid)))
-        return Result(M.MAV_RESULT_ACCEPTED)
-
-    def _cmd_request_message(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        mid = int(cmd.params[0])
-        if mid == M.MAVLINK_MSG_ID_MESSAGE_INTERVAL:
-            return self._message_interval(link, cmd.params[1])
-        if not self.builders.can_build(mid):
-            known = M.mavlink_map.get(mid)
-            return Result(M.MAV_RESULT_UNSUPPORTED,
-                          f"REQUEST_MESSAGE: {known.msgname if known else f'message {mid}'} not available")
-        msg = self.build(mid, t_s)
-        if msg is None:
-            return Result(M.MAV_RESULT_FAILED, f"REQUEST_MESSAGE: no {M.mavlink_map[mid].msgname} yet")
-        self.send(link, msg)
-        return Result(M.MAV_RESULT_ACCEPTED)
-
-    def _cmd_capabilities(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        self.send(link, self.build(M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, t_s))
-        return Result(M.MAV_RESULT_ACCEPTED)
-
-    def _cmd_protocol_version(self, link: _Link, cmd: Command, t_s: float) -> Result:
-        return Result(M.MAV_RESULT_UNSUPPORTED, "PROTOCOL_VERSION is not in this MAVLink dialect")
-
-    #: The commands the face answers itself, each with its handler and the rules of its
-    #: parameters (:mod:`sitl.arguments`); every other command goes to the autopilot.
-    OWN_COMMANDS: dict[int, tuple[Callable[..., Result], Rules]] = {
-        M.MAV_CMD_SET_MESSAGE_INTERVAL: (_cmd_set_interval, {
-            1: mavlink_id("message id"),
-            # not required whole: MAVSDK sends 1e6 / rate, 333333.3 µs for 3 Hz
-            2: Arg("interval", MIN_INTERVAL_US, MAX_INTERVAL_US, special=(-1.0, 0.0))}),
-        M.MAV_CMD_GET_MESSAGE_INTERVAL: (_cmd_get_interval, {1: mavlink_id("message id")}),
-        M.MAV_CMD_REQUEST_MESSAGE: (_cmd_request_message, {1: mavlink_id("message id")}),
-        M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: (_cmd_capabilities, {}),
-        M.MAV_CMD_REQUEST_PROTOCOL_VERSION: (_cmd_protocol_version, {}),
-    }
-
-    # --- offboard -----------------------------------------------------------------------
-
-    def _on_setpoint(self, link: _Link, msg: Any, t_s: float) -> None:
-        """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`).
-
-        In MAV_FRAME_BODY_NED (MAVSDK's ``set_velocity_body``) positions are local NED, as
-        the spec says, and velocities are forward/right/down of the present heading; a
-        yaw rate (rad/s, clockwise) is used when yaw is ignored and the rate is not."""
-        if not self.for_us(msg):
-            return
-        frame = msg.coordinate_frame
-        if frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED):
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: frame {frame}: only LOCAL_NED, BODY_NED")
-            return
-        self._take_setpoint(msg, (msg.x, msg.y, msg.z), frame == M.MAV_FRAME_BODY_NED, t_s)
-
-    def _on_setpoint_global(self, link: _Link, msg: Any, t_s: float) -> None:
-        """SET_POSITION_TARGET_GLOBAL_INT (MAVSDK's ``set_position_global``): as the local
-        form, its position a latitude and longitude (degrees × 1e7) and an altitude AMSL
-        (GLOBAL_INT), above home (RELATIVE_ALT_INT) or above the floor (TERRAIN_ALT_INT:
-        the arena is flat)."""
-        if not self.for_us(msg):
-            return
-        frame = msg.coordinate_frame
-        if frame not in GLOBAL_SETPOINT_FRAMES:
-            self.complain(t_s, M.MAV_SEVERITY_WARNING,
-                          f"Offboard: frame {frame}: only GLOBAL_INT, GLOBAL_RELATIVE_ALT_INT, GLOBAL_TERRAIN_ALT_INT")
-            return
-        lat, lon, alt = msg.lat_int * 1e-7, msg.lon_int * 1e-7, float(msg.alt)
-        if not (abs(lat) <= 90.0 and abs(lon) <= 180.0 and math.isfinite(alt)):
-            pos_in = (math.nan,) * 3  # refused, as out of range, with the rest
-        else:
-            origin, home = self.autopilot.origin, self.telemetry(t_s).home_enu_m
-            up = {M.MAV_FRAME_GLOBAL_INT: alt - origin.alt_m, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT: alt}.get(
-                frame, alt + (0.0 if home is None else float(home[2])))
-            east, north, _ = origin.to_arena(lat, lon, origin.alt_m)
-            pos_in = (float(north), float(east), -up)
-        self._take_setpoint(msg, pos_in, False, t_s)
-
-    def _take_setpoint(self, msg: Any, pos_in, body: bool, t_s: float) -> None:
-        """The common part of both SET_POSITION_TARGET forms: ``pos_in`` local NED, the
-        type_mask, velocities and accelerations NED (forward/right/down if ``body``)."""
-        mask = msg.type_mask
-        pos_used = [not mask & (M.POSITION_TARGET_TYPEMASK_X_IGNORE << i) for i in range(3)]
-        vel_used = [not mask & (M.POSITION_TARGET_TYPEMASK_VX_IGNORE << i) for i in range(3)]
-        acc_used = [not mask & (M.POSITION_TARGET_TYPEMASK_AX_IGNORE << i) for i in range(3)]
-        yaw = None if mask & M.POSITION_TARGET_TYPEMASK_YAW_IGNORE else float(msg.yaw)
-        rate_used = yaw is None and not mask & M.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
-        yaw_rate = float(msg.yaw_rate) if rate_used else None
-        vel_in, acc_in = (msg.vx, msg.vy, msg.vz), (msg.afx, msg.afy, msg.afz)
-        bad = [what for what, values, used, limit in (("position", pos_in, pos_used, MAX_SETPOINT_M),
-                                                       ("velocity", vel_in, vel_used, MAX_SETPOINT_MPS),
-                                                       ("acceleration", acc_in, acc_used, MAX_ACCEL_MPS2))
-               if any(u and not (math.isfinite(v) and abs(v) <= limit) for v, u in zip(values, used))]
-        if yaw is not None and not math.isfinite(yaw):
-            bad.append("yaw")
-        if yaw_rate is not None and not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_YAW_RATE_RPS):
-            bad.append("yaw rate")
-        if bad:
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: {', '.join(bad)} out of range")
-            return
-        pos = vel = acc = None
-        now = self.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or body else None
-        if any(pos_used):  # an ignored axis keeps where the vehicle is on it
-            here = enu_to_ned(now.pos_enu_m) if not all(pos_used) else pos_in
-            pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
-        heading = None if now is None else float(heading_to_yaw(now.euler_flu_rad[2]))
-        if any(vel_used):  # an ignored axis asks for no motion along it
-            vel = np.array([v if u else 0.0 for v, u in zip(vel_in, vel_used)])
-            vel = vel if heading is None else yawed_frd_to_ned(vel, heading)
-        if any(acc_used) and not mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:  # forces are not taken
-            acc = np.array([v if u else 0.0 for v, u in zip(acc_in, acc_used)])
-            acc = acc if heading is None else yawed_frd_to_ned(acc, heading)
-        problem = self.autopilot.offboard_setpoint(t_s, pos, yaw, vel, yaw_rate, acc)
-        if problem is not None:
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
-
-    def _on_attitude_target(self, link: _Link, msg: Any, t_s: float) -> None:
-        """SET_ATTITUDE_TARGET → ``autopilot.offboard_attitude``: the quaternion (FRD in NED)
-        unless type_mask ignores it, else the body rates; a thrust is needed (there is no
-        altitude loop to stand in for it)."""
-        if not self.for_us(msg):
-            return
-        mask = msg.type_mask
-        if mask & M.ATTITUDE_TARGET_TYPEMASK_THROTTLE_IGNORE:
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: attitude setpoints need a thrust")
-            return
-        euler = rates = None
-        if not mask & M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE:
-            euler = quaternion_to_euler(msg.q)
-            if euler is None:
-                self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: attitude quaternion not usable")
-                return
-        else:
-            ignored = [mask & (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE << i) for i in range(3)]
-            rates = [0.0 if off else float(v)
-                     for v, off in zip((msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate), ignored)]
-            if not all(math.isfinite(r) and abs(r) <= MAX_YAW_RATE_RPS for r in rates):
-                self.complain(t_s, M.MAV_SEVERITY_WARNING, "Offboard: body rates out of range")
-                return
-        problem = self.autopilot.offboard_attitude(t_s, float(msg.thrust), euler, rates)
-        if problem is not None:
-            self.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 
     # --- missions (the protocol itself is in sitl.face_missions) -------------------------
 

@@ -13,7 +13,7 @@ from mission.modes import Mode
 from pymavlink.dialects.v20 import common as mav
 from sitl.arguments import Arg, argument_problem
 from sitl.autopilot import Autopilot
-from sitl.face import Face
+from sitl.face_commands import CommandProtocol
 from sitl.missionplan import ITEM_RULES, MissionItem
 from tests.test_autopilot import ORIGIN, airborne, cmd, latlon, run, texts
 from tests.test_face import SYSID, Rig, acks, long
@@ -85,13 +85,13 @@ def test_each_autopilot_rule_refuses_what_it_should_and_nothing_moves(hovering, 
         assert state(hovering) == before
 
 
-@pytest.mark.parametrize("command, index, arg", rows(Face.OWN_COMMANDS),
-                         ids=[f"{c}-param{i}-{a.label}" for c, i, a in rows(Face.OWN_COMMANDS)])
+@pytest.mark.parametrize("command, index, arg", rows(CommandProtocol.OWN_COMMANDS),
+                         ids=[f"{c}-param{i}-{a.label}" for c, i, a in rows(CommandProtocol.OWN_COMMANDS)])
 def test_each_face_rule_refuses_what_it_should_with_a_statustext(command, index, arg):
     rig = Rig("quad")
     rig.run(0.01)
     rig.received(0)
-    rules = Face.OWN_COMMANDS[command][1]
+    rules = CommandProtocol.OWN_COMMANDS[command][1]
     for value in bad_values(arg):
         rig.send(long(SYSID, command, *params_with(rules, index, value)))
     msgs = rig.received(0)
