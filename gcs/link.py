@@ -83,8 +83,6 @@ from __future__ import annotations
 
 import math
 import os
-import socket
-import struct
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -92,6 +90,7 @@ from dataclasses import dataclass
 from typing import Any, BinaryIO
 
 from gcs.runlog import TlogWriter
+from gcs.udp import DatagramSocket
 from mission import ports
 from mission.ports import LinkError, parse_link_url
 from mission.dialect import concord as mavlink
@@ -112,11 +111,7 @@ _SNAPSHOT_S = 0.5  #: how often tick() records a vehicle's counts for the window
 MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
 MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
 LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
-MAX_DATAGRAM = 65535
-RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _TLOG_FLUSH_S = 1.0
-_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
-_ANC_SIZE = socket.CMSG_SPACE(4)
 _V2, _V1 = 0xFD, 0xFE
 
 #: every counter in :attr:`GcsLink.counters`
@@ -290,11 +285,8 @@ class GcsLink:
         self._wall, self._unix = wall, unix_time
         self._send_datagram = send_datagram
         self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
-        if listen is None:  # no socket: frames come by receive(), nothing is sent
-            self.sock, self._ancillary, self._targets = None, False, []
-            self.receive_buffer_bytes = 0
-        else:
-            self._open(listen, host, port)
+        #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
+        self.sock = DatagramSocket(listen, self.mode, host, port) if listen is not None else None
         self._signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
         if self.signing_key is not None:
             self._signing.secret_key = self.signing_key
@@ -324,48 +316,21 @@ class GcsLink:
 
     # --- the socket ----------------------------------------------------------------------
 
-    def _open(self, listen: str, host: str, port: int) -> None:
-        """Open and bind the socket for ``listen``."""
-        try:
-            target = (socket.gethostbyname(host), port)
-        except OSError as error:
-            raise LinkError(f"{listen}: cannot resolve {host!r}: {error}") from None
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            if self.mode == "udpin":
-                self.sock.bind(target)
-            else:
-                self.sock.bind(("127.0.0.1" if target[0].startswith("127.") else "0.0.0.0", 0))
-        except OSError as error:
-            self.sock.close()
-            raise LinkError(f"{listen}: {error.strerror or error}") from None
-        self.sock.setblocking(False)
-        for option, value in ((socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES), (socket.SO_SNDBUF, 1 << 20)):
-            try:
-                self.sock.setsockopt(socket.SOL_SOCKET, option, value)
-            except OSError:
-                pass
-        #: the receive queue the kernel granted, bytes (Linux: capped by net.core.rmem_max; it
-        #: holds about this / 1000 datagrams of telemetry, i.e. how long a poll may be late)
-        self.receive_buffer_bytes = self.sock.getsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF)
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-            self._ancillary = True
-        except OSError:
-            self._ancillary = False
-        self._targets = [target] if self.mode == "udpout" else []
-
-
     @property
     def address(self) -> tuple[str, int]:
         """Where the socket is bound (host, port): a port 0 in ``listen`` shows here."""
-        return self._socket().getsockname()
+        return self._socket().address
 
     def fileno(self) -> int:
         """The socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
         return self._socket().fileno()
 
-    def _socket(self) -> socket.socket:
+    @property
+    def receive_buffer_bytes(self) -> int:
+        """The receive queue the kernel granted the socket, bytes (0 without one)."""
+        return 0 if self.sock is None else self.sock.receive_buffer_bytes
+
+    def _socket(self) -> DatagramSocket:
         if self.sock is None:
             raise LinkError("this link has no socket (made with listen=None, for recorded traffic)")
         return self.sock
@@ -402,21 +367,16 @@ class GcsLink:
             self._refresh_signing()
         sock, c, peers = self.sock, self.counters, self._peers
         unix = now + self._unix_offset
-        ancillary = self._ancillary
         self.more = False
         for _ in range(self.max_datagrams):
             try:
-                if ancillary:
-                    data, anc, _flags, address = sock.recvmsg(MAX_DATAGRAM, _ANC_SIZE)
-                    if anc:
-                        self._overflow(anc)
-                else:
-                    data, address = sock.recvfrom(MAX_DATAGRAM)
-            except (BlockingIOError, InterruptedError):
-                break
+                received = sock.receive()
             except OSError:  # ECONNREFUSED and the like from an earlier send: keep reading
                 c["recv_errors"] += 1
                 continue
+            if received is None:
+                break
+            data, address = received
             c["rx_datagrams"] += 1
             c["rx_bytes"] += len(data)
             peer = peers.get(address)
@@ -427,6 +387,7 @@ class GcsLink:
         else:
             self.more = True
             c["full_polls"] += 1
+        c["kernel_dropped"] = sock.kernel_dropped
         return out
 
     def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, Any]]:
@@ -440,11 +401,6 @@ class GcsLink:
         peer.last_heard = now
         self._datagram(peer, bytes(data), now, now + self._unix_offset, out)
         return out
-
-    def _overflow(self, anc: list) -> None:
-        for level, kind, value in anc:
-            if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
-                self.counters["kernel_dropped"] = struct.unpack("I", value[:4])[0]
 
     def _new_peer(self, address: tuple[str, int], now: float) -> _Peer:
         peers = self._peers
@@ -685,7 +641,7 @@ class GcsLink:
         self.send_all(self._heartbeat, now=now)
         if self.mode == "udpout":
             known = {v.peer.address for v in self._vehicles.values()}
-            for target in self._targets:
+            for target in self.sock.targets if self.sock is not None else ():
                 if target not in known:
                     peer = self._peers.get(target) or self._new_peer(target, now)
                     self._send_peer(peer, self._heartbeat, now, ())
@@ -709,7 +665,7 @@ class GcsLink:
             if self.sock is None:
                 self._send_datagram(frame, peer.address)
             else:
-                self.sock.sendto(frame, peer.address)
+                self.sock.send(frame, peer.address)
         except OSError:  # would block (send buffer full), no route, closed: dropped
             self.counters["tx_errors"] += 1
             return False

@@ -25,6 +25,7 @@ import socket
 from collections.abc import Callable
 from typing import Any
 
+from gcs.udp import DatagramSocket
 from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
 from mission.ports import parse_link_url
 
@@ -226,15 +227,15 @@ class LockstepStation:
             elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
                 self._grant = item
 
-    def _read_link(self, sock: socket.socket) -> None:
+    def _read_link(self, sock: DatagramSocket) -> None:
         while True:
             try:
-                data, address = sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
+                received = sock.receive()
             except OSError:
                 continue
-            self.take_datagram(address, data)
+            if received is None:
+                return
+            self.take_datagram(received[1], received[0])
 
     def _read_world(self) -> None:
         while True:
