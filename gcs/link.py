@@ -218,6 +218,64 @@ class _System:
         #: another address it may be moving to: (peer, its last HEARTBEAT's seq, HEARTBEATs in a row)
         self.candidate: tuple[_Peer, int, int] | None = None
 
+    def count(self, compid: int, seq: int) -> None:
+        """Account for a frame's sequence number: in order, lost frames before it, late
+        (reordered: a lost one found), or a duplicate."""
+        st, seqs = self.stats, self.seqs
+        last = seqs.get(compid)
+        if last is None:
+            seqs[compid] = seq
+            return
+        gap = (seq - last - 1) & 0xFF
+        if gap == 0:
+            seqs[compid] = seq
+        elif gap == 0xFF:
+            st.duplicates += 1
+        elif gap >= 0x100 - LATE_WINDOW:
+            st.late_frames += 1
+            if st.lost_frames > 0:
+                st.lost_frames -= 1
+        else:
+            st.lost_frames += gap
+            seqs[compid] = seq
+
+    def may_move(self, peer: _Peer, mid: int, seq: int, now: float, lost_after_s: float) -> bool:
+        """Whether a frame from another address may move it there: only once its address
+        has been silent for ``lost_after_s`` (a restarted vehicle), and only on the
+        :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row from the new one with a plausible
+        sequence. Until then its frames are not the vehicle's: one forged frame must not
+        take the vehicle's commands and samples elsewhere."""
+        if now - self.stats.last_heard < lost_after_s or mid != 0:
+            return False
+        row = 1
+        if self.candidate is not None and self.candidate[0] is peer:
+            _, last, count = self.candidate
+            row = count + 1 if 0 < (seq - last) & 0xFF < 0x80 else 1
+        self.candidate = (peer, seq, row)
+        return row >= MOVE_HEARTBEATS
+
+    def follow(self, peer: _Peer, now: float) -> LinkEvent:
+        """It now sends from ``peer``: go there, restart the sequence tracking; the event to report."""
+        old = self.stats.address
+        self.peer, self.candidate = peer, None
+        self.stats.address = peer.address
+        self.stats.address_changes += 1
+        self.seqs.clear()
+        return LinkEvent("moved", self.stats.sysid, now, f"from {_where(old)} to {_where(peer.address)}")
+
+    def window(self, now: float) -> None:
+        """Rate and loss over the last RATE_WINDOW_S from the snapshots, then a new one when due."""
+        st, snaps = self.stats, self.snaps
+        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
+            snaps.popleft()
+        t0, frames0, lost0 = snaps[0]
+        span = now - t0
+        frames, lost = st.frames - frames0, st.lost_frames - lost0
+        st.rate_hz = frames / span if span >= _SNAPSHOT_S else 0.0
+        st.loss_pct = 100.0 * max(0, lost) / (frames + lost) if frames + lost > 0 and lost > 0 else 0.0
+        if now - snaps[-1][0] >= _SNAPSHOT_S:
+            snaps.append((now, st.frames, st.lost_frames))
+
 
 def _next_magic(buf: bytes | bytearray, start: int) -> int:
     """Index of the next MAVLink start marker at or after ``start``, or len(buf)."""
@@ -503,30 +561,13 @@ class GcsLink:
         if v is None:
             v = self._new_vehicle(sysid, peer, now)
         elif v.peer is not peer:
-            if not self._may_move(v, peer, mid, header.seq, now):
+            if not v.may_move(peer, mid, header.seq, now, self.lost_after_s):
                 c["foreign"] += 1
                 return True
-            self._moved(v, peer, now)
+            self._moves.append(v.follow(peer, now))
         c["rx_frames"] += 1
         st = v.stats
-        seqs = v.seqs
-        compid, seq = header.srcComponent, header.seq
-        last = seqs.get(compid)
-        if last is None:
-            seqs[compid] = seq
-        else:
-            gap = (seq - last - 1) & 0xFF
-            if gap == 0:
-                seqs[compid] = seq
-            elif gap == 0xFF:
-                st.duplicates += 1
-            elif gap >= 0x100 - LATE_WINDOW:
-                st.late_frames += 1
-                if st.lost_frames > 0:
-                    st.lost_frames -= 1
-            else:
-                st.lost_frames += gap
-                seqs[compid] = seq
+        v.count(header.srcComponent, header.seq)
         st.frames += 1
         st.last_heard = now
         if mid == 0:
@@ -545,30 +586,6 @@ class GcsLink:
         v.snaps.append((now, 0, 0))
         self.stats[sysid] = st
         return v
-
-    def _may_move(self, v: _System, peer: _Peer, mid: int, seq: int, now: float) -> bool:
-        """Whether a known system id's frame from another address may move it there: only
-        once its address has been silent for ``lost_after_s`` (a restarted vehicle), and
-        only on the :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row from the new one with a
-        plausible sequence. Until then its frames are not the vehicle's: one forged frame
-        must not take the vehicle's commands and samples elsewhere."""
-        if now - v.stats.last_heard < self.lost_after_s or mid != 0:
-            return False
-        row = 1
-        if v.candidate is not None and v.candidate[0] is peer:
-            _, last, count = v.candidate
-            row = count + 1 if 0 < (seq - last) & 0xFF < 0x80 else 1
-        v.candidate = (peer, seq, row)
-        return row >= MOVE_HEARTBEATS
-
-    def _moved(self, v: _System, peer: _Peer, now: float) -> None:
-        """A known system id now sends from another address: follow it, restart seq tracking."""
-        old = v.stats.address
-        v.peer, v.candidate = peer, None
-        v.stats.address = peer.address
-        v.stats.address_changes += 1
-        v.seqs.clear()
-        self._moves.append(LinkEvent("moved", v.stats.sysid, now, f"from {_where(old)} to {_where(peer.address)}"))
 
     # --- the clock: heartbeats, lost links, rates -------------------------------------------
 
@@ -601,7 +618,7 @@ class GcsLink:
             elif st.lost and st.last_heartbeat is not None and silent <= lost_after:
                 st.lost = False
                 events.append(LinkEvent("recovered", st.sysid, now, f"HEARTBEAT from {_where(st.address)}"))
-            self._window(v, now)
+            v.window(now)
         self._overall_rate(now)
         due = self._next_heartbeat
         if due is None or now >= due:
@@ -612,19 +629,6 @@ class GcsLink:
             self._tlog_flushed = now
             self.tlog.flush()
         return events
-
-    def _window(self, v: _System, now: float) -> None:
-        """Rate and loss over the last RATE_WINDOW_S from the snapshots, then a new one when due."""
-        st, snaps = v.stats, v.snaps
-        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
-            snaps.popleft()
-        t0, frames0, lost0 = snaps[0]
-        span = now - t0
-        frames, lost = st.frames - frames0, st.lost_frames - lost0
-        st.rate_hz = frames / span if span >= _SNAPSHOT_S else 0.0
-        st.loss_pct = 100.0 * max(0, lost) / (frames + lost) if frames + lost > 0 and lost > 0 else 0.0
-        if now - snaps[-1][0] >= _SNAPSHOT_S:
-            snaps.append((now, st.frames, st.lost_frames))
 
     def _overall_rate(self, now: float) -> None:
         snaps, frames = self._rate_snaps, self.counters["rx_frames"]
