@@ -370,7 +370,7 @@ def test_event_robot_stays_quiet_under_its_threshold_and_moves_by_4_2():
     rig.send(forward_msg(1, 3, 0, (0.0, 2.0), weight=0.2))
     rig.run(0.04)
     u = 0.1 * (np.array([1.0, 0.0]) - 0.0) + 0.2 * (np.array([0.0, 2.0]) - 0.0)
-    np.testing.assert_allclose(rig.c._u, u)
+    np.testing.assert_allclose(rig.c.event.u, u)
     np.testing.assert_allclose(rig.ap.vehicle.scheme.direction[0], u / np.linalg.norm(u), atol=1e-9)
     before = rig.xy
     rig.run(4.0)

@@ -1,0 +1,144 @@
+"""The event-triggered protocol's side on a vehicle (Ch. 4): its own mission clock, the
+checks at t_0^i + k h with the trigger (4.5), (4.10), its broadcasts to the network, and
+the broadcasts the network delivers (the flow is in :mod:`sitl.consensus`)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mission.dialect.consensus import Broadcast
+from mission.event_triggered import EventAgent
+from sitl.consensus.common import EPS_S, LIVE, Plan, Setpoint
+
+
+class EventSide:
+    """The event-triggered run of ``owner`` (a :class:`~sitl.consensus.VehicleConsensus`,
+    whose set-up, state, problem counts and outbox it reads and adds to)."""
+
+    def __init__(self, owner: Any) -> None:
+        self.owner = owner
+        setup = owner.setup
+        self.agent = EventAgent(setup.h_s, setup.sigma)  #: this agent's trigger and x̂
+        self.u = np.zeros(2)  #: the control (4.2) held since the last delivery
+        self._clock_base: float | None = None  #: sim time at mission time 0
+        self._paused_tau: float | None = None
+        self._integrated_tau = 0.0
+        self._next_check_tau = math.inf
+        self._replan = False
+        self._seq = 0
+        self._unechoed: dict[int, tuple[np.ndarray, np.ndarray]] = {}  #: seq → (value, axes)
+        self._last_seq: dict[int, int] = {}  #: neighbour → latest seq applied
+
+    # --- the mission clock --------------------------------------------------------------
+
+    def start(self, t_s: float, resume: bool) -> None:
+        """The clock starts at ``t_s`` (first check at t_0^i), or resumes where it stopped."""
+        if resume:
+            self._clock_base = t_s - self._paused_tau
+        else:
+            self._clock_base = t_s
+            self._next_check_tau = self.owner.setup.start_offset_s
+        self._paused_tau = None
+        self._replan = True
+
+    def stop(self, t_s: float) -> None:
+        """The clock stops at ``t_s`` (a pause, or the end), the trigger integrated to then."""
+        tau = self.mission_time(t_s)
+        self._integrate_to(tau)
+        self._paused_tau = tau
+
+    def mission_time(self, t_s: float) -> float:
+        """The mission clock at sim time ``t_s``, s (0 before the start)."""
+        if self._clock_base is None:
+            return 0.0
+        if self._paused_tau is not None:
+            return self._paused_tau
+        return max(0.0, t_s - self._clock_base)
+
+    def next_check_s(self) -> float | None:
+        """The sim time of the next check t_0^i + k h while the clock runs; None otherwise."""
+        if self._clock_base is None or self._paused_tau is not None or not math.isfinite(self._next_check_tau):
+            return None
+        return self._clock_base + self._next_check_tau
+
+    # --- deliveries -----------------------------------------------------------------------
+
+    def on_broadcast(self, t_s: float, msg: Broadcast) -> None:
+        """CONCORD_BROADCAST delivered: a neighbour's x̂_j, or the echo of our own (for
+        this vehicle and mission: the owner has checked)."""
+        c = self.owner
+        problems = c.problems
+        if c.state not in LIVE:
+            problems["not_running"] += 1
+            return
+        tau = self.mission_time(t_s)
+        axes = np.array([msg.x_fired, msg.y_fired])
+        if msg.sender == c.system_id:
+            echo = self._unechoed.pop(msg.seq, None)
+            if echo is None:
+                problems["unknown_echo"] += 1
+                return
+            self._integrate_to(tau)
+            self.agent.own_delivered(*echo)
+        else:
+            if not math.isfinite(msg.weight):  # a forward carries a_ij > 0
+                problems["bad_weight"] += 1
+                return
+            last = self._last_seq.get(msg.sender)
+            if last is not None and not 0 < (msg.seq - last) % 0x10000 < 0x8000:
+                problems["stale_broadcast" if msg.seq != last else "duplicate"] += 1
+                return
+            self._last_seq[msg.sender] = msg.seq
+            self._integrate_to(tau)
+            self.agent.receive(msg.sender, np.where(axes, [msg.x, msg.y], 0.0), axes, msg.weight)
+        self.u = self.agent.control()
+        self._replan = True
+
+    def _integrate_to(self, tau: float) -> None:
+        """The trigger integrates the held u_i up to mission time ``tau``."""
+        if tau > self._integrated_tau:
+            self.agent.accumulate(self.u, tau - self._integrated_tau)
+            self._integrated_tau = tau
+
+    # --- the tick -------------------------------------------------------------------------
+
+    def tick(self, t_s: float, position: np.ndarray) -> Plan | None:
+        """The checks due by ``t_s`` at ``position`` (m, (2,)), and a new plan when u_i changed."""
+        agent, c = self.agent, self.owner
+        h = c.setup.h_s
+        tau = self.mission_time(t_s)
+        while tau + EPS_S >= self._next_check_tau:
+            at = self._next_check_tau
+            self._next_check_tau = at + h
+            if agent.started and tau - at > h:  # not ticked for a while (disarmed): skip
+                c.problems["missed_check"] += 1
+                continue
+            self._integrate_to(at)
+            if not agent.started:
+                self._send(at, agent.start(position))  # t_0^i: Algorithm 4.1, step 1
+            else:
+                if self._unechoed:
+                    c.problems["echo_missing"] += len(self._unechoed)
+                    self._unechoed.clear()
+                fired = agent.check(position)  # (4.5), (4.10)
+                if fired.any():
+                    self._send(at, fired)
+        self._integrate_to(tau)
+        if not self._replan:
+            return None
+        self._replan = False
+        c.target = position + h * self.u
+        return Plan(t_s, None, self.u, Setpoint(t_s, math.inf, position, self.u, np.zeros(2)))  # Alg. 4.1
+
+    def _send(self, tau: float, axes: np.ndarray) -> None:
+        """CONCORD_BROADCAST of the agent's sample on ``axes`` to the network."""
+        c = self.owner
+        value = np.where(axes, self.agent.sample, np.nan)
+        seq = self._seq
+        self._seq = (self._seq + 1) & 0xFFFF
+        self._unechoed[seq] = (value, axes.copy())
+        c.post(Broadcast(0, c.setup.mission_id, c.system_id, seq, int(round(tau * 1000.0)) & 0xFFFFFFFF,
+                         bool(axes[0]), bool(axes[1]), float(value[0]), float(value[1])).message())
