@@ -128,7 +128,8 @@ mission simulate --json`` (:meth:`IdealRun.summary`, the conditions, and of the 
 limits those the telemetry shows), with ``model`` = ``"mavlink"``.
 
 The package: :mod:`~gcs.coordinator.coordinator` (the states and the operator's actions,
-preparing, starting, presence, modes, the end), :mod:`~gcs.coordinator.rounds`,
+starting, presence, modes, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming
+and take-off), :mod:`~gcs.coordinator.rounds`,
 :mod:`~gcs.coordinator.network`, :mod:`~gcs.coordinator.graphs`,
 :mod:`~gcs.coordinator.recorder`, :mod:`~gcs.coordinator.view` (what it reads of the
 fleet model) and :mod:`~gcs.coordinator.common` (errors, events, what it keeps per agent).

@@ -141,6 +141,23 @@ class Agent:
     ended: int | None = None  #: the CONCORD_STATE its end-of-mission setup asks for
     need_setup: bool = False  #: rejoined without our mission: send the setup again
 
+    def why(self, command: int | None = None) -> str:
+        """What the vehicle last said: a refusal of ``command`` and its last STATUSTEXT."""
+        parts = []
+        if command is not None and command in self.refusals:
+            parts.append(f"command {command} {self.refusals[command]}")
+        if self.last_text:
+            parts.append(f"last STATUSTEXT {self.last_text!r}")
+        return "; ".join(parts) if parts else "no answer"
+
+    def due(self, what: str, now: float) -> bool:
+        """Whether ``what`` should be sent now (never sent, or :data:`RETRY_S` ago); marks it sent."""
+        last = self.sent.get(what)
+        if last is not None and now - last < RETRY_S:
+            return False
+        self.sent[what] = now
+        return True
+
 
 RESULT_NAMES = {getattr(M, n): n[len("MAV_RESULT_"):] for n in dir(M) if n.startswith("MAV_RESULT_")
                  and isinstance(getattr(M, n), int) and n != "MAV_RESULT_ENUM_END"}

@@ -13,10 +13,11 @@ from typing import Any
 import numpy as np
 
 from gcs.coordinator.common import (
-    ABORT_HOVER_S, EPS_S, HOME_WAIT_S, LOST_AFTER_S, MAX_ATTEMPTS, RESULT_NAMES, RETRY_S, STATUS_NAMES,
-    TAKEOFF_TOLERANCE_M, Agent, ConditionsFailed, CoordinatorError, CoordinatorEvent, CoordinatorRun, FleetModelLike,
+    ABORT_HOVER_S, EPS_S, LOST_AFTER_S, MAX_ATTEMPTS, RESULT_NAMES, RETRY_S, STATUS_NAMES, Agent, ConditionsFailed,
+    CoordinatorError, CoordinatorEvent, CoordinatorRun, FleetModelLike,
     Link, M, Timeouts,
 )
+from gcs.coordinator.bringup import BringUp
 from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.recorder import Recorder
@@ -115,8 +116,7 @@ class Coordinator:
         self._paused_wall: float | None = None  #: event-triggered: when its clock stopped
         self._frozen: float | None = None  #: mission time once the run ended
         self._holding_since: float | None = None
-        self._takeoff_started: float | None = None
-        self._takeoff_s: float | None = None
+        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
         failing = self.failing_conditions()
         if failing:
             self._log(None, "warning", f"{len(failing)} condition(s) fail: "
@@ -426,99 +426,19 @@ class Coordinator:
 
     # --- preparing -----------------------------------------------------------------------------
 
-    def _why(self, v: Agent, command: int | None = None) -> str:
-        """What the vehicle last said: a refusal of ``command`` and its last STATUSTEXT."""
-        parts = []
-        if command is not None and command in v.refusals:
-            parts.append(f"command {command} {v.refusals[command]}")
-        if v.last_text:
-            parts.append(f"last STATUSTEXT {v.last_text!r}")
-        return "; ".join(parts) if parts else "no answer"
-
-    def _due(self, v: Agent, what: str, now: float) -> bool:
-        """Whether ``what`` should be sent to ``v`` now (never sent, or RETRY_S ago); marks it sent."""
-        last = v.sent.get(what)
-        if last is not None and now - last < RETRY_S:
-            return False
-        v.sent[what] = now
-        return True
-
-    def _up(self, v: Agent) -> bool:
-        vs = self.view.state(v.sysid)
-        if vs is None or not getattr(vs, "armed", False):
-            return False
-        if v.kind == Kind.ROVER:
-            return True
-        if getattr(vs, "mode", None) is Mode.TAKEOFF:
-            return False
-        height, z = safety_height_m(self.mission.protocol), self.view.z(v.sysid)
-        if v.home_amsl_m is None:  # took off to its own MIS_TAKEOFF_ALT: high enough will do
-            return z >= height - TAKEOFF_TOLERANCE_M
-        return abs(z - height) <= TAKEOFF_TOLERANCE_M
-
     def _step_prepare(self, now: float) -> None:
-        height = safety_height_m(self.mission.protocol)
-        waiting = []
-        for v in self.vehicles.values():
-            vs = self.view.state(v.sysid)
-            if vs is None:
-                waiting.append((v, "not heard from"))
-                continue
-            if not getattr(vs, "armed", False):
-                if v.armed_at is not None:
-                    self._fail(now, f"prepare: vehicle {v.sysid} ({v.kind}) disarmed while preparing "
-                               f"({self._why(v, M.MAV_CMD_COMPONENT_ARM_DISARM)})")
-                    return
-                if self._due(v, "arm", now):
-                    self.link.command(v.sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-                waiting.append((v, "arming"))
-                continue
-            if v.armed_at is None:
-                v.armed_at = now
-                if v.kind == Kind.QUAD and self._takeoff_started is None:
-                    self._takeoff_started = now
-            if self._up(v):
-                continue
-            if now - v.armed_at > self.timeouts.wall(self.timeouts.takeoff_s, self.speedup):
-                self._fail(now, f"prepare: quadrotor {v.sysid} did not reach its safety height {height:g} m "
-                           f"within {self.timeouts.takeoff_s:g} s (at {self.view.z(v.sysid):.2f} m; "
-                           f"{self._why(v, M.MAV_CMD_NAV_TAKEOFF)})")
-                return
-            climbing = getattr(vs, "mode", None) is Mode.TAKEOFF
-            # wait a little for HOME_POSITION (asked for at prepare), but not so long in sim
-            # time that the vehicle disarms for not taking off (COM_DISARM_PRFLT, 10 s)
-            home_wait = min(RETRY_S, HOME_WAIT_S / self.speedup)
-            if v.home_amsl_m is None and now - v.armed_at < home_wait:
-                waiting.append((v, "taking off"))
-                continue
-            if not climbing and self._due(v, "takeoff", now):
-                if v.home_amsl_m is None:
-                    if "no home" not in v.sent:
-                        v.sent["no home"] = now
-                        self._log(now, "warning", f"quadrotor {v.sysid}: no HOME_POSITION yet; taking off to "
-                                  "its MIS_TAKEOFF_ALT, CONSENSUS then flies it at the safety height", v.sysid)
-                    alt = math.nan
-                else:
-                    alt = v.home_amsl_m + height
-                self.link.command(v.sysid, M.MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 0.0, math.nan, math.nan, math.nan, alt)
-            waiting.append((v, "taking off"))
-        if not waiting:
-            if self._takeoff_started is not None:
-                self._takeoff_s = self.speedup * (now - self._takeoff_started)
-            self._enter(now, MissionState.READY)
-            self._log(now, "info", "ready: every vehicle armed"
-                      + (f", quadrotors at {height:g} m" if any(v.kind == Kind.QUAD for v in self.vehicles.values())
-                         else ""))
-            if self._auto_start:
-                self._begin_start(now)
+        outcome = self.bringup.step(now, self._stage_since)
+        if isinstance(outcome, str):
+            self._fail(now, outcome)
             return
-        unarmed = [(v, why) for v, why in waiting if why in ("not heard from", "arming")]
-        if unarmed and now - self._stage_since > self.timeouts.arm_wall_s:
-            v, why = unarmed[0]
-            detail = "never heard from" if why == "not heard from" else self._why(v, M.MAV_CMD_COMPONENT_ARM_DISARM)
-            others = f" (and {len(unarmed) - 1} more)" if len(unarmed) > 1 else ""
-            self._fail(now, f"prepare: vehicle {v.sysid} ({v.kind}) not armed within "
-                       f"{self.timeouts.arm_wall_s:g} s: {detail}{others}")
+        if not outcome:
+            return
+        self._enter(now, MissionState.READY)
+        quads = any(v.kind == Kind.QUAD for v in self.vehicles.values())
+        height = safety_height_m(self.mission.protocol)
+        self._log(now, "info", "ready: every vehicle armed" + (f", quadrotors at {height:g} m" if quads else ""))
+        if self._auto_start:
+            self._begin_start(now)
 
     # --- starting ------------------------------------------------------------------------------
 
@@ -559,7 +479,7 @@ class Coordinator:
             if self._loaded(v) and v.status.state == M.CONCORD_STATE_READY:
                 continue
             waiting.append(v)
-            if self._due(v, "setup", now):
+            if v.due("setup", now):
                 self.link.send(v.sysid, self._setup_message(v))
         if waiting:
             if now - self._stage_since > self.timeouts.ready_wall_s:
@@ -568,7 +488,7 @@ class Coordinator:
                 if v.status is not None and v.status.mission_id != self.mission_id:
                     said += f" for mission {v.status.mission_id}"
                 self._fail(now, f"start: vehicle {v.sysid} ({v.kind}) not READY within "
-                           f"{self.timeouts.ready_wall_s:g} s ({said}; {self._why(v)})")
+                           f"{self.timeouts.ready_wall_s:g} s ({said}; {v.why()})")
             return
         self._clock_base = now
         self._enter(now, MissionState.RUNNING)
@@ -631,7 +551,7 @@ class Coordinator:
                     if self.state == MissionState.RUNNING:
                         self._set_mode(v, Mode.HOLD, now)  # out and back in to start the new setup
                         self._set_mode(v, Mode.CONSENSUS, now)
-                elif self._due(v, "setup", now):
+                elif v.due("setup", now):
                     self.link.send(v.sysid, self._setup_message(v))
         if tau >= self.mission.duration_s - EPS_S:
             self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
@@ -691,7 +611,7 @@ class Coordinator:
                 continue
             if v.mode_attempts >= MAX_ATTEMPTS:
                 self._log(now, "warning", f"vehicle {v.sysid} did not switch to {v.want_mode.label} "
-                          f"({self._why(v, M.MAV_CMD_DO_SET_MODE)})", v.sysid)
+                          f"({v.why(M.MAV_CMD_DO_SET_MODE)})", v.sysid)
                 v.want_mode = None
                 continue
             self.link.set_mode(v.sysid, v.want_mode)
@@ -728,7 +648,7 @@ class Coordinator:
             if s is not None and s.mission_id == self.mission_id and s.state == v.ended:
                 v.ended = None
                 continue
-            if self._due(v, "end", now):
+            if v.due("end", now):
                 self.link.send(v.sysid, MissionEnd(v.sysid, self.mission_id, v.ended == M.CONCORD_STATE_DONE).message())
                 v.sent.setdefault("end since", now)
                 if now - v.sent["end since"] > self.timeouts.ready_wall_s:
@@ -751,7 +671,7 @@ class Coordinator:
             self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
             altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
             wheel_speeds=arrays["wheels"], duties=arrays["duty"],
-            limits=self.recorder.limits(arrays, self._takeoff_s),
+            limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
         )
 
     @property
