@@ -90,9 +90,9 @@ from dataclasses import dataclass
 from typing import Any, BinaryIO
 
 from gcs.runlog import TlogWriter
-from gcs.udp import DatagramSocket
 from mission import ports
 from mission.ports import LinkError, parse_link_url
+from mission.udp import DatagramSocket
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
 from mission.modes import Mode
@@ -112,6 +112,7 @@ MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
 MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
 LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
 _TLOG_FLUSH_S = 1.0
+RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _V2, _V1 = 0xFD, 0xFE
 
 #: every counter in :attr:`GcsLink.counters`
@@ -334,7 +335,7 @@ class GcsLink:
         if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
             raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
         self.listen = listen
-        self.mode, host, port = parse_link_url(listen) if listen is not None else (None, None, None)
+        self.mode = parse_link_url(listen)[0] if listen is not None else None
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
@@ -344,7 +345,8 @@ class GcsLink:
         self._send_datagram = send_datagram
         self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
         #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
-        self.sock = DatagramSocket(listen, self.mode, host, port) if listen is not None else None
+        self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
+                     if listen is not None else None)
         self._signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
         if self.signing_key is not None:
             self._signing.secret_key = self.signing_key
@@ -645,7 +647,7 @@ class GcsLink:
         self.send_all(self._heartbeat, now=now)
         if self.mode == "udpout":
             known = {v.peer.address for v in self._vehicles.values()}
-            for target in self.sock.targets if self.sock is not None else ():
+            for target in (self.sock.target,) if self.sock is not None else ():
                 if target not in known:
                     peer = self._peers.get(target) or self._new_peer(target, now)
                     self._send_peer(peer, self._heartbeat, now, ())

@@ -21,13 +21,12 @@ from __future__ import annotations
 
 import math
 import select
-import socket
 from collections.abc import Callable
 from typing import Any
 
-from gcs.udp import DatagramSocket
 from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
 from mission.ports import parse_link_url
+from mission.udp import DatagramSocket
 
 FLOW_WAIT_S = 0.5  #: wall seconds an act waits for datagrams the vehicles' states count
 RESEND_S = 0.5  #: wall seconds before a JOIN or REACHED with no answer is sent again
@@ -65,14 +64,11 @@ class LockstepStation:
         self.world_url, self.station, self._wall = world_url, station, wall
         self.sysid = station.link.system_id
         self.codec = WorldCodec(self.sysid, station.link.component_id)
-        self.sock: socket.socket | None = None
+        self.sock: DatagramSocket | None = None
         self._send_to_world = send
         if world_url is not None:
             _, host, port = parse_link_url(world_url)
-            self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            self.sock.bind(("127.0.0.1" if host.startswith("127.") else "0.0.0.0", 0))
-            self.sock.setblocking(False)
-            self.world = (socket.gethostbyname(host), port)
+            self.sock = DatagramSocket(f"udpout:{host}:{port}", receive_bytes=None)  # the world is its target
         self.now_s: float | None = None  #: the boundary last acted at, simulated s
         self.real_time_factor = math.nan
         self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
@@ -207,7 +203,7 @@ class LockstepStation:
             self._send_to_world(data)
             return
         try:
-            self.sock.sendto(data, self.world)
+            self.sock.send(data, self.sock.target)
         except OSError:
             pass
 
@@ -240,9 +236,9 @@ class LockstepStation:
     def _read_world(self) -> None:
         while True:
             try:
-                data, _ = self.sock.recvfrom(65535)
-            except (BlockingIOError, InterruptedError):
-                return
+                received = self.sock.receive()
             except OSError:
                 continue
-            self.take_world(data)
+            if received is None:
+                return
+            self.take_world(received[0])

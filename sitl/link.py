@@ -11,35 +11,22 @@
   been silent for :data:`PEER_SWITCH_S`, a new peer that sends twice in a row takes its
   place (a restarted ground station), so one forged datagram cannot take the replies.
 
-A link only moves datagrams; the MAVLink codec is :mod:`sitl.face`'s. On Linux the
-kernel's count of datagrams dropped because the receive queue was full (a flood) is read
-from each datagram's ``SO_RXQ_OVFL`` ancillary data into :attr:`UdpLink.dropped`.
+A link only moves datagrams, over a :class:`mission.udp.DatagramSocket` (the ground
+station's socket too); the MAVLink codec is :mod:`sitl.face`'s. :attr:`UdpLink.dropped`
+is the kernel's count of datagrams dropped because the receive queue was full (a flood).
 """
 
 from __future__ import annotations
 
-import ipaddress
-import socket
-import struct
 import time
 from collections.abc import Callable
 
-from mission.ports import LinkError, parse_link_url
+from mission.udp import DatagramSocket
 
 MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
 PEER_SWITCH_S = 3.0  #: udpin: wall seconds its peer must be silent before another one takes its place
-MAX_DATAGRAM = 65535
-_SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 RECEIVE_BUFFER_BYTES = 1 << 20  #: asked for; the kernel caps it at net.core.rmem_max
-_ANC_SIZE = socket.CMSG_SPACE(4)
-
-
-def _is_loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return host == "localhost"
 
 
 class UdpLink:
@@ -57,38 +44,16 @@ class UdpLink:
 
     def __init__(self, url: str, name: str = "UDP", clock: Callable[[], float] = time.monotonic) -> None:
         self.url, self.name, self._clock = url, name, clock
-        self.mode, host, port = parse_link_url(url)
-        try:
-            address = (socket.gethostbyname(host), port)
-        except OSError as error:
-            raise LinkError(f"{name} link {url}: cannot resolve {host!r}: {error}") from None
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        try:
-            if self.mode == "udpout":
-                self.sock.bind(("127.0.0.1" if _is_loopback(host) else "0.0.0.0", 0))
-            else:  # no SO_REUSEADDR: two vehicles must not share a port without noticing
-                self.sock.bind(address)
-        except OSError as error:
-            self.sock.close()
-            raise LinkError(f"{name} link {url}: {error.strerror or error}") from None
-        self.sock.setblocking(False)
-        try:  # room for a client's burst (a few hundred PARAM_SETs) between two control passes
-            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
-        except OSError:
-            pass
-        try:
-            self.sock.setsockopt(socket.SOL_SOCKET, _SO_RXQ_OVFL, 1)
-            self._ancillary = True
-        except OSError:
-            self._ancillary = False
-        self.target: tuple[str, int] | None = address if self.mode == "udpout" else None
+        # room for a client's burst (a few hundred PARAM_SETs) between two control passes
+        self.sock = DatagramSocket(url, name=f"{name} link {url}", receive_bytes=RECEIVE_BUFFER_BYTES)
+        self.mode = self.sock.mode
+        self.target = self.sock.target
         self._extra: dict[tuple[str, int], float] = {}  #: peer → when last heard (udpout)
         self._last_peer: tuple[str, int] | None = None  #: udpin: its peer
         self._peer_heard = 0.0  #: udpin: when its peer last spoke
         self._candidate: tuple[tuple[str, int], int] | None = None  #: udpin: (another peer, datagrams in a row)
         self.foreign = 0  #: udpin: datagrams from a peer other than its own (taken, not answered)
         self._destinations: list[tuple[str, int]] = [self.target] if self.target else []
-        self.dropped = 0  #: datagrams the kernel dropped (receive queue full)
         self.send_errors = 0  #: sendto failures (e.g. no route)
         self.received = 0  #: datagrams received
         self.sent = 0  #: datagrams sent
@@ -104,22 +69,22 @@ class UdpLink:
     @property
     def local_address(self) -> tuple[str, int]:
         """Where the socket is bound."""
-        return self.sock.getsockname()
+        return self.sock.address
+
+    @property
+    def dropped(self) -> int:
+        """Datagrams the kernel dropped (receive queue full)."""
+        return self.sock.kernel_dropped
 
     def recv(self) -> bytes | None:
         """One pending datagram, or None when there is none (never blocks)."""
         try:
-            if self._ancillary:
-                data, ancdata, _flags, peer = self.sock.recvmsg(MAX_DATAGRAM, _ANC_SIZE)
-                for level, kind, value in ancdata:
-                    if level == socket.SOL_SOCKET and kind == _SO_RXQ_OVFL and len(value) >= 4:
-                        self.dropped = struct.unpack("I", value[:4])[0]
-            else:
-                data, peer = self.sock.recvfrom(MAX_DATAGRAM)
-        except (BlockingIOError, InterruptedError):
-            return None
+            received = self.sock.receive()
         except OSError:  # e.g. ECONNREFUSED surfacing from an earlier send
             return None
+        if received is None:
+            return None
+        data, peer = received
         self.received += 1
         self._heard(peer)
         if peer == (self.target if self.mode == "udpout" else self._last_peer):
@@ -162,7 +127,7 @@ class UdpLink:
         """Send one datagram to every peer (errors are counted, never raised)."""
         for peer in self._destinations:
             try:
-                self.sock.sendto(data, peer)
+                self.sock.send(data, peer)
                 self.sent += 1
                 if self.mode == "udpin" or peer == self.target:
                     self.sent_to_target += 1

@@ -27,14 +27,14 @@ import argparse
 import math
 import os
 import select
-import socket
 import time
 
 from mission import ports
 from mission.command_line import OneLineParser
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
 from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
-from mission.ports import parse_link_url
+from mission.ports import LinkError, parse_link_url
+from mission.udp import DatagramSocket
 from mission.vehicle_args import parse_pace
 from sitl.process import say, serve
 
@@ -147,19 +147,12 @@ class World:
 
     def __init__(self, args: argparse.Namespace) -> None:
         host, port = args.listen
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        url = f"udpin:{host}:{port}"
         try:
-            self.sock.bind((socket.gethostbyname(host), port))
-        except OSError as error:
-            self.sock.close()
-            raise OSError(f"cannot listen on udpin:{host}:{port}: {error.strerror or error}") from None
-        self.sock.setblocking(False)
-        for option in (socket.SO_RCVBUF, socket.SO_SNDBUF):
-            try:
-                self.sock.setsockopt(socket.SOL_SOCKET, option, 1 << 21)
-            except OSError:
-                pass
-        self.url = f"udpin:{host}:{self.sock.getsockname()[1]}"
+            self.sock = DatagramSocket(url, name=f"cannot listen on {url}", receive_bytes=1 << 21, send_bytes=1 << 21)
+        except LinkError as error:
+            raise OSError(str(error)) from None
+        self.url = f"udpin:{host}:{self.sock.address[1]}"
         self.speedup = args.speedup
         self.lockstep = Lockstep(args.participants, args.speedup, round(args.step_ms * 1000), args.timeout,
                                  resolve=_separate, max_step_us=round(args.max_step_ms * 1000))
@@ -197,11 +190,12 @@ class World:
             if ready:
                 for _ in range(MAX_DATAGRAMS):
                     try:
-                        data, address = sock.recvfrom(65535)
-                    except (BlockingIOError, InterruptedError):
-                        break
+                        received = sock.receive()
                     except OSError:
                         continue
+                    if received is None:
+                        break
+                    data, address = received
                     for item in codec.parse(data):
                         self._take(item, address, now)
             outgoing: dict[tuple[str, int], list[bytes]] = {}
@@ -212,7 +206,7 @@ class World:
             for address, frames in outgoing.items():  # the station's states and grant: a few datagrams, not one each
                 for datagram in batched(frames):
                     try:
-                        sock.sendto(datagram, address)
+                        sock.send(datagram, address)
                     except OSError:
                         self.send_errors += 1
             for event in lockstep.events[said:]:
