@@ -1,8 +1,9 @@
 """Figures and a summary of a mission run, like the thesis's (PNG files and summary.md).
 
 Works on any run that has ``mission``, ``times`` (T,), ``positions`` (T, N, 2 or 3)
-and ``events``; vehicle runs add ``wheel_speeds`` (T, N, 2), ``attitudes`` (T, N, 3),
-``attitude_refs`` (T, N, 2) and ``duties`` (T, N, 4), NaN where an agent has none.
+and ``events``; vehicle runs add ``velocities`` (T, N, 2), ``wheel_speeds`` (T, N, 2),
+``attitudes`` (T, N, 3), ``attitude_refs`` (T, N, 2) and ``duties`` (T, N, 4), NaN where
+an agent has none. Every legend lists only what its figure draws.
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
+from mission.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
 from mission.linear_agents import Qbot  # noqa: E402
-from mission.vocabulary import Kind  # noqa: E402
+from mission.vocabulary import Kind, Protocol  # noqa: E402
 
 DPI = 110
 
@@ -53,7 +55,10 @@ def trajectories(run, path: Path) -> Path:
     ax.set_ylabel("y (m)")
     ax.set_title(f"{run.mission.name}: trajectories")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, title="● start, ○ robot at the end, × quadrotor", title_fontsize=7)
+    kinds = {a.kind for a in run.mission.agents}
+    marks = ["● start"] + (["○ robot at the end"] if Kind.ROVER in kinds else []) + (
+        ["× quadrotor at the end"] if Kind.QUAD in kinds else [])
+    ax.legend(loc="best", fontsize=8, title=", ".join(marks), title_fontsize=7)
     ax.autoscale_view()
     return _save(fig, path)
 
@@ -99,23 +104,116 @@ def broadcasts(run, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _per_agent(run, name: str, path: Path, columns: list[str], unit: str, title: str, refs=None) -> Path | None:
-    data = getattr(run, name, None)
-    if data is None or np.isnan(data).all():
+def velocities(run, path: Path) -> Path | None:
+    """v_x(t) and v_y(t) of every agent (Figs. 3.8, 5.4): the vehicles' measured velocities,
+    or for ideal second-order agents the positions' finite differences (v is their state)."""
+    data = getattr(run, "velocities", None)
+    source = "measured"
+    if data is None:
+        if run.mission.protocol != Protocol.SAMPLED_SECOND_ORDER or len(run.times) < 2:
+            return None
+        data, source = np.gradient(run.positions[:, :, :2], run.times, axis=0), "from the positions"
+    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
+    for n, label in enumerate(_labels(run)):
+        for axis, ax in enumerate(axes):
+            ax.plot(run.times, data[:, n, axis], label=label, lw=1.2, color=f"C{n}")
+    for ax, name in zip(axes, "xy"):
+        ax.set_ylabel(f"v_{name} (m/s)")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=len(run.mission.agents))
+    axes[-1].set_xlabel("t (s)")
+    axes[0].set_title(f"{run.mission.name}: velocities ({source})")
+    return _save(fig, path)
+
+
+def _agents_with(run, data, kind: Kind | None = None) -> list[int]:
+    """The agents (indices) with data in ``data`` (T, N, ...), of ``kind`` if given."""
+    if data is None:
+        return []
+    return [n for n, a in enumerate(run.mission.agents)
+            if not np.isnan(data[:, n]).all() and (kind is None or a.kind == kind)]
+
+
+def wheels(run, path: Path) -> Path | None:
+    """Each robot's wheel speeds v_l, v_r in a panel of its own (Fig. 4.5 draws robot 1's)."""
+    data = getattr(run, "wheel_speeds", None)
+    robots = _agents_with(run, data, Kind.ROVER)
+    if not robots:
         return None
-    agents = [n for n in range(data.shape[1]) if not np.isnan(data[:, n]).all()]
-    fig, axes = plt.subplots(len(columns), 1, figsize=(7.5, 1.9 * len(columns) + 1), sharex=True, squeeze=False)
-    for c, (ax, column) in enumerate(zip(axes[:, 0], columns)):
-        for n in agents:
+    fig, axes = plt.subplots(len(robots), 1, figsize=(7.5, 1.7 * len(robots) + 1), sharex=True, squeeze=False)
+    for ax, n in zip(axes[:, 0], robots):
+        agent = run.mission.agents[n]
+        ax.plot(run.times, data[:, n, 0], lw=1.0, color="C0", label="v_l")
+        ax.plot(run.times, data[:, n, 1], lw=1.0, color="C3", ls="--", label="v_r")
+        ax.set_ylabel(f"robot {agent.id} (m/s)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8, ncol=2, loc="upper right")
+    axes[0, 0].set_title(f"{run.mission.name}: wheel speeds")
+    axes[-1, 0].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def attitude(run, path: Path) -> Path | None:
+    """The quadrotors' roll and pitch with their references drawn over them (Figs. 6.4, 6.5),
+    and every agent's yaw (a robot's heading θ)."""
+    data, refs = getattr(run, "attitudes", None), getattr(run, "attitude_refs", None)
+    headings = getattr(run, "headings", None)
+    if headings is None and data is not None:
+        headings = data[:, :, 2]
+    quads, everyone = _agents_with(run, data, Kind.QUAD), _agents_with(run, headings)
+    if not everyone:
+        return None
+    robots = any(run.mission.agents[n].kind == Kind.ROVER for n in everyone)
+    panels = (["roll φ", "pitch θ"] if quads else []) + (["yaw ψ, heading θ"] if robots else ["yaw ψ"])
+    fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 1.9 * len(panels) + 1), sharex=True, squeeze=False)
+    axes = axes[:, 0]
+    for c, ax in enumerate(axes[:-1]):
+        for n in quads:
             agent = run.mission.agents[n]
             ax.plot(run.times, data[:, n, c], lw=1.0, label=f"{agent.kind} {agent.id}", color=f"C{n}")
-            if refs is not None and c < refs.shape[2]:
-                ax.plot(run.times, refs[:, n, c], "--", lw=0.8, color=f"C{n}")
-        ax.set_ylabel(f"{column} ({unit})")
+            if refs is not None and not np.isnan(refs[:, n, c]).all():
+                ax.plot(run.times, refs[:, n, c], ls="--", lw=1.3, color="k", zorder=3,
+                        label=f"reference, {agent.kind} {agent.id}")
+    for n in everyone:
+        agent = run.mission.agents[n]
+        axes[-1].plot(run.times, headings[:, n], lw=1.0, label=f"{agent.kind} {agent.id}", color=f"C{n}")
+    for ax, column in zip(axes, panels):
+        ax.set_ylabel(f"{column} (rad)")
         ax.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize=8, ncol=max(1, len(agents)))
-    axes[0, 0].set_title(f"{run.mission.name}: {title}")
-    axes[-1, 0].set_xlabel("t (s)")
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    axes[0].set_title(f"{run.mission.name}: attitude")
+    axes[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
+def pwm(run, path: Path) -> Path | None:
+    """Each quadrotor motor's PWM duty, the samples at the 5 % or 10 % limits marked as
+    saturated: the series the summary's ``pwm_duty_range`` is taken from."""
+    data = getattr(run, "duties", None)
+    quads = _agents_with(run, data, Kind.QUAD)
+    if not quads:
+        return None
+    fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.6), sharex=True)
+    saturated = 0
+    for motor, ax in enumerate(axes):
+        for n in quads:
+            agent = run.mission.agents[n]
+            duty = data[:, n, motor]
+            ax.plot(run.times, duty, lw=1.0, label=f"{agent.kind} {agent.id}", color=f"C{n}")
+            at_limit = (duty >= DUTY_MAX_PCT - 1e-6) | (duty <= DUTY_MIN_PCT + 1e-6)
+            saturated += int(at_limit.sum())
+            if at_limit.any():
+                ax.plot(run.times[at_limit], duty[at_limit], "v", ms=4, color="red", label="saturated")
+        low, high = ax.get_ylim()
+        for limit in (DUTY_MIN_PCT, DUTY_MAX_PCT):
+            if low - 0.3 <= limit <= high + 0.3:
+                ax.axhline(limit, color="red", lw=0.8, ls=":", label=f"limit {limit:g} %")
+        ax.set_ylabel(f"motor {motor + 1} (%)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="upper right")
+    verdict = f"{saturated} samples saturated" if saturated else f"never saturated ({DUTY_MIN_PCT:g}–{DUTY_MAX_PCT:g} %)"
+    axes[0].set_title(f"{run.mission.name}: PWM duty, {verdict}")
+    axes[-1].set_xlabel("t (s)")
     return _save(fig, path)
 
 
@@ -125,19 +223,8 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
     written = [trajectories(run, out / "trajectories.png"), time_responses(run, out / "positions.png")]
     if any(e["kind"] == "check" for e in run.events):
         written.append(broadcasts(run, out / "broadcasts.png"))
-    for figure in (
-        _per_agent(run, "wheel_speeds", out / "wheels.png", ["v_l", "v_r"], "m/s", "wheel speeds"),
-        _per_agent(
-            run,
-            "attitudes",
-            out / "attitude.png",
-            ["roll φ", "pitch θ", "yaw ψ"],
-            "rad",
-            "attitude (dashed: references)",
-            refs=getattr(run, "attitude_refs", None),
-        ),
-        _per_agent(run, "duties", out / "pwm.png", ["motor 1", "motor 2", "motor 3", "motor 4"], "%", "PWM duty"),
-    ):
+    for figure in (velocities(run, out / "velocities.png"), wheels(run, out / "wheels.png"),
+                   attitude(run, out / "attitude.png"), pwm(run, out / "pwm.png")):
         if figure is not None:
             written.append(figure)
     lines = [f"# {run.mission.name}", "", f"Protocol `{run.mission.protocol}`.", "", "## Conditions", ""]

@@ -20,6 +20,8 @@ PWM_NEUTRAL_US = 1500.0  #: a wheel standing still
 PWM_HALF_RANGE_US = 500.0  #: from standing still to full speed
 PWM_MIN_US, PWM_MAX_US = PWM_NEUTRAL_US - PWM_HALF_RANGE_US, PWM_NEUTRAL_US + PWM_HALF_RANGE_US
 PWM_PERIOD_US = 20000.0  #: the motors' 50 Hz PWM period
+#: a motor's duty at zero and at full throttle, % (1000 and 2000 µs of the period): its saturation
+DUTY_MIN_PCT, DUTY_MAX_PCT = 100.0 * PWM_MIN_US / PWM_PERIOD_US, 100.0 * PWM_MAX_US / PWM_PERIOD_US
 
 
 def pwm_us_to_duty_pct(pwm_us):

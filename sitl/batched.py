@@ -85,7 +85,7 @@ class _Fleet:
             self.quad_yaw = np.array([a.heading_rad for a in quad_agents])
             self.meas = self.sensors.measure(0.0, self.quad)
             self.duty = np.full((nq, 4), 0.05)
-        self.limits = {"max_wheel": 0.0, "duty_min": np.inf, "duty_max": -np.inf, "tilt": 0.0, "separation": np.inf}
+        self.limits = {"max_wheel": 0.0, "separation": np.inf}
 
     def positions(self) -> np.ndarray:
         """(N, 2) horizontal positions of every agent, in mission order."""
@@ -108,10 +108,6 @@ class _Fleet:
         self.meas = self.sensors.measure(t, self.quad)
         self.duty = self.flight.update(t, self.meas, Setpoint(self.quad_sp, self.quad_yaw, FLY))
         self.quad.step(t, self.duty, substeps=round(QUAD_DT_S / PHYSICS_DT_S))
-        lim = self.limits
-        lim["duty_min"] = min(lim["duty_min"], float(self.duty.min()))
-        lim["duty_max"] = max(lim["duty_max"], float(self.duty.max()))
-        lim["tilt"] = max(lim["tilt"], float(np.abs(self.quad.x[:, 6:8]).max()))
 
     def drive_robots(self, t: float) -> None:
         """One 50 Hz robot control tick, the arc it drives, and the bumpers."""
@@ -198,9 +194,10 @@ def simulate_fleet(mission: Mission) -> FleetRun:
         limits["max_wheel_speed_mps"] = lim["max_wheel"]
         if fleet.robots.sum() > 1:
             limits["min_robot_separation_m"] = lim["separation"]
-    if fleet.nq:
-        limits["pwm_duty_range"] = [100.0 * lim["duty_min"], 100.0 * lim["duty_max"]]
-        limits["max_tilt_deg"] = float(np.degrees(lim["tilt"]))
+    if fleet.nq:  # from the recorded series, as over MAVLink: what the report's figures draw
+        duty, tilt = r["duty"][:, fleet.quads], np.abs(r["att"][:, fleet.quads, :2])
+        limits["pwm_duty_range"] = [float(np.nanmin(duty)), float(np.nanmax(duty))]
+        limits["max_tilt_deg"] = float(np.degrees(np.nanmax(tilt)))
         limits["final_altitude_m"] = {
             str(a.id): float(z) for a, z, q in zip(mission.agents, r["z"][-1], fleet.quads) if q
         }
