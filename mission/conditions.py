@@ -266,6 +266,27 @@ def robots_reach_targets(mission: Mission, schedule: TopologySchedule) -> Condit
     )
 
 
+def turning_time(mission: Mission, source: str) -> Condition:
+    """Section 3.3.1's assumption ΔT ≤ t_{k+1} − t_k: a robot's turn in place, at most 90°
+    under Rotate&Run, ends within the shortest sampling period m_k h. ΔT = π d / (4 v̄)
+    (Theorem 3.1's |θ − θ_d| π d / (360 v̄) at 90°) at the mission's v̄."""
+    robots = [a for a in mission.agents if a.kind == Kind.ROVER]
+    s = mission.sampling
+    shortest = min(s.multiples) * s.h_s
+    turn = Qbot().max_rotation_time_s(s.rotate_speed_mps)
+    holds = not robots or turn <= shortest
+    detail = ("no robots" if not robots else
+              f"a 90° turn at v̄ = {s.rotate_speed_mps:g} m/s takes {turn:.3g} s "
+              f"{'≤' if turn <= shortest else '>'} shortest period m_k h = {shortest:g} s")
+    return Condition(
+        source,
+        "a robot's turn in place ends within every sampling period (ΔT ≤ t_{k+1} − t_k)",
+        holds,
+        detail,
+        {"turn_s": turn, "shortest_period_s": shortest, "rotate_speed_mps": s.rotate_speed_mps},
+    )
+
+
 def check_mission(mission: Mission) -> list[Condition]:
     """Every condition the mission's protocol needs, in the order the thesis states them."""
     schedule = mission.schedule()
@@ -273,7 +294,11 @@ def check_mission(mission: Mission) -> list[Condition]:
     if protocol == Protocol.SAMPLED_FIRST_ORDER:
         s = mission.sampling
         policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
-        return [spanning_tree_always(schedule, "Theorem 3.1"), first_order_gains(policy, schedule)]
+        return [
+            spanning_tree_always(schedule, "Theorem 3.1"),
+            first_order_gains(policy, schedule),
+            turning_time(mission, "Section 3.3.1"),
+        ]
     if protocol == Protocol.SAMPLED_SECOND_ORDER:
         s = mission.sampling
         policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
@@ -281,6 +306,7 @@ def check_mission(mission: Mission) -> list[Condition]:
             spanning_tree_always(schedule, "Theorem 3.2"),
             held_for_two_samples(schedule),
             second_order_gains(policy, schedule),
+            turning_time(mission, "Section 3.3.2"),
         ]
     if protocol == Protocol.EVENT_TRIGGERED:
         e = mission.event

@@ -36,6 +36,8 @@ _SECTION_PROTOCOLS = {
 }
 _MAX_AGENT_ID = 255  # agent ids double as MAVLink system ids
 _MAX_ROTATE_SPEED_MPS = 0.5
+#: v̄ when a mission does not set it: the Qbot's RR_ROT_SPEED default
+DEFAULT_ROTATE_SPEED_MPS = 0.2
 # Upper bounds of our choosing, so that a typo (1e308) is refused with its field instead of
 # overflowing a simulation: an hour of mission time (the thesis's experiments last ≤ 2 min)
 # and an arena 2 km across.
@@ -76,6 +78,7 @@ class SamplingSpec:
     multiples: tuple[int, ...]
     beta: float | None
     alpha: float | None
+    rotate_speed_mps: float = DEFAULT_ROTATE_SPEED_MPS  #: v̄, the robots' wheel speed turning in place
 
 
 @dataclass(frozen=True)
@@ -83,7 +86,7 @@ class DwellSpec:
     """``[dwell]``: dwell period of the heterogeneous protocols."""
 
     period_s: float
-    rotate_speed_mps: float = 0.2
+    rotate_speed_mps: float = DEFAULT_ROTATE_SPEED_MPS
 
 
 @dataclass(frozen=True)
@@ -148,6 +151,15 @@ class Mission:
             transition=np.array(t.transition) if t.transition is not None else None,
             initial=t.initial,
         )
+
+    @property
+    def rotate_speed_mps(self) -> float:
+        """v̄, the robots' wheel speed turning in place: ``[sampling]``'s or ``[dwell]``'s
+        ``rotate_speed_mps`` (the event-triggered protocol's robots keep their own)."""
+        for section in (self.sampling, self.dwell):
+            if section is not None:
+                return section.rotate_speed_mps
+        return DEFAULT_ROTATE_SPEED_MPS
 
     def agent(self, id: int) -> AgentSpec:
         """The agent with this id (KeyError if there is none)."""
@@ -453,14 +465,15 @@ def _sampling(t: _Table, protocol: str) -> SamplingSpec:
     else:
         t.reject("alpha", "only used by protocol sampled-second-order")
         alpha = None
+    rotate_speed = t.number("rotate_speed_mps", DEFAULT_ROTATE_SPEED_MPS, gt=0, le=_MAX_ROTATE_SPEED_MPS)
     t.done()
-    return SamplingSpec(h_s, multiples, beta, alpha)
+    return SamplingSpec(h_s, multiples, beta, alpha, rotate_speed)
 
 
 def _dwell(t: _Table) -> DwellSpec:
     spec = DwellSpec(
         period_s=t.number("period_s", gt=0, le=_MAX_TIME_S),
-        rotate_speed_mps=t.number("rotate_speed_mps", 0.2, gt=0, le=_MAX_ROTATE_SPEED_MPS),
+        rotate_speed_mps=t.number("rotate_speed_mps", DEFAULT_ROTATE_SPEED_MPS, gt=0, le=_MAX_ROTATE_SPEED_MPS),
     )
     t.done()
     return spec

@@ -65,7 +65,7 @@ class _Fleet:
         self.pose = np.array([[a.x, a.y, a.heading_rad] for a in agents if a.kind == Kind.ROVER]).reshape(-1, 3)
         self.wheels = (np.zeros(len(self.pose)), np.zeros(len(self.pose)))
         self.drive = DiffDrive()
-        speed = mission.dwell.rotate_speed_mps if mission.dwell else 0.2
+        speed = mission.rotate_speed_mps
         config = RotateRunConfig(rotate_speed_mps=speed, control_period_s=ROBOT_DT_S)
         nr = len(self.pose)
         self.robot_ctl = robot_scheme(mission.protocol, nr, config)

@@ -78,6 +78,9 @@ NO_TREE = ("edges = [[1, 2], [2, 3], [3, 4]]", "edges = [[1, 2], [3, 4]]")
         ("ch5-lqr", [("period_s = 5.0", "period_s = 2.0")], ["Theorem 5.1 (5.32)"]),
         # Section 6.3.2: robots too slow to reach their targets within the dwell
         ("ch6-ismc", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.1")], ["Section 6.3.2"]),
+        # Section 3.3.1/3.3.2: a 90° turn at v̄ = 0.2 m/s (1.34 s) outlasts the 1 s period
+        ("ch3-first-order", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.2")], ["Section 3.3.1"]),
+        ("ch3-second-order", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.2")], ["Section 3.3.2"]),
     ],
 )
 def test_condition_fails(name, replacements, fails):
@@ -108,3 +111,23 @@ def test_fixed_graph_never_switches():
     text = text[: text.index("[[topology.graphs]]          # rooted at 4")]
     held = next(c for c in check_mission(parse_mission(text)) if "held" in c.statement)
     assert held.holds and "never switches" in held.detail
+
+
+def test_turning_time_against_hand_worked_numbers():
+    """ΔT = π d / (4 v̄) with d = 0.34 m: 1.3352 s at 0.2 m/s, 0.6676 s at 0.4 m/s."""
+    def turn(speed: float, multiples: str = "[2, 3, 4]") -> object:
+        text = example("ch3-first-order", ("rotate_speed_mps = 0.4", f"rotate_speed_mps = {speed}"),
+                       ("multiples = [2, 3, 4]", f"multiples = {multiples}"))
+        return next(c for c in check_mission(parse_mission(text)) if c.source == "Section 3.3.1")
+
+    slow = turn(0.2)
+    assert not slow.holds and slow.numbers["turn_s"] == pytest.approx(1.33518, abs=1e-5)
+    assert slow.numbers["shortest_period_s"] == 1.0 and "1.34 s > shortest period m_k h = 1 s" in slow.detail
+    assert turn(0.4).holds and turn(0.4).numbers["turn_s"] == pytest.approx(0.66759, abs=1e-5)
+    assert turn(0.2, "[3, 4]").holds  # 1.34 s ≤ 1.5 s
+
+
+def test_turning_time_needs_robots():
+    text = example("ch3-first-order").replace('kind = "rover"', 'kind = "quad"')
+    condition = next(c for c in check_mission(parse_mission(text)) if c.source == "Section 3.3.1")
+    assert condition.holds and condition.detail == "no robots"

@@ -455,7 +455,7 @@ class Coordinator:
             v.sysid, self.mission_id, m.protocol, len(m.agents), float(h),
             sigma=float(m.event.sigma) if event else math.nan,
             start_offset_s=float(m.agent(v.sysid).start_s) if event else 0.0,
-            rotate_speed_mps=float(m.dwell.rotate_speed_mps if m.dwell is not None else 0.2),
+            rotate_speed_mps=float(m.rotate_speed_mps),
             safety_height_m=float(safety_height_m(m.protocol))).message()
 
     def _loaded(self, v: Agent) -> bool:
