@@ -170,16 +170,20 @@ def second_order_beta_bounds(
     r = m_k (1 − γ_k/2)(1 − γ_{k−1}) / (m_{k−1} (1 − γ_{k−1}/2)).
     ρ_i(t_k) is only known after the robot has rotated; both bounds are smallest at
     ρ_i(t_k) = 1 (for γ > 1), which makes that the conservative choice. ``inf`` when no
-    agent has neighbours.
+    agent has neighbours. β̂_1 is 0 (no β_k is guaranteed) when γ_{k−1} = 2, which Lemma 3.4
+    excludes: Π_{k−1,12} is singular there and (3.12) does not hold.
     """
     g_prev = gamma if gamma_prev is None else gamma_prev
-    r = m * (1.0 - 0.5 * gamma) * (1.0 - g_prev) / (m_prev * (1.0 - 0.5 * g_prev))
     degree = np.diag(laplacian)
     has = degree > 0
     if not has.any():
         return float("inf"), float("inf")
     scale = (m * h_s) ** 2 * degree[has].max()
-    return float(2.0 * (1.0 + r) / scale), float(2.0 * (gamma - 1.0) / scale)
+    beta_2 = float(2.0 * (gamma - 1.0) / scale)
+    if abs(g_prev - 2.0) < 1e-9:
+        return 0.0, beta_2
+    r = m * (1.0 - 0.5 * gamma) * (1.0 - g_prev) / (m_prev * (1.0 - 0.5 * g_prev))
+    return float(2.0 * (1.0 + r) / scale), beta_2
 
 
 @dataclass(frozen=True)

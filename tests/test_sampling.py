@@ -100,6 +100,16 @@ def test_3_17_by_hand():
     assert b2 == pytest.approx(0.125)
 
 
+
+def test_3_17_where_lemma_3_4_excludes_gamma_2():
+    """α_{k−1} m_{k−1} h = 2 makes Π_{k−1,12} singular: no β_k is guaranteed, and the
+    checker and the simulator go on (they divided by zero there)."""
+    lap = Graph.from_edges([1, 2], [(1, 2, 1.0)]).laplacian()
+    b1, b2 = second_order_beta_bounds(lap, m_prev=4, m=2, h_s=0.5, gamma=1.0, gamma_prev=2.0)
+    assert b1 == 0.0 and b2 == 0.0
+    gains = GainPolicy(0.5, (2, 3, 4), beta=0.05, alpha=1.0).second_order(lap, 4, 2)
+    assert gains.beta == 0.05 and gains.beta_bound == 0.0
+
 def test_auto_gains_respect_their_bounds():
     lap = Graph.from_edges([1, 2, 3], [(1, 2), (2, 3)]).laplacian()
     policy = GainPolicy(0.5, (2, 3, 4))
