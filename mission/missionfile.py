@@ -44,13 +44,18 @@ _MAX_COORDINATE_M = 1000.0
 
 
 class MissionError(Exception):
-    """A mission file that cannot be used; ``str()`` is ``f"{source}: {field}: {problem}"``."""
+    """A mission file that cannot be used; ``str()`` is ``f"{source}: {field}: {problem}"``.
 
-    def __init__(self, source: str, field: str, problem: str) -> None:
-        super().__init__(source, field, problem)
+    ``misplaced`` says that the field has no place where it is (an unknown key, or a
+    section or key the protocol or schedule does not use) rather than a bad value.
+    """
+
+    def __init__(self, source: str, field: str, problem: str, misplaced: bool = False) -> None:
+        super().__init__(source, field, problem, misplaced)
         self.source = source
         self.field = field
         self.problem = problem
+        self.misplaced = misplaced
 
     def __str__(self) -> str:
         return f"{self.source}: {self.field}: {self.problem}"
@@ -174,28 +179,39 @@ def load_mission(path: str | os.PathLike) -> Mission:
 
 def parse_mission(text: str, source: str = "<string>") -> Mission:
     """Validate the mission file contents ``text``; ``source`` names it in errors."""
+    return mission_from_data(read_toml(text, source), source)
+
+
+def read_toml(text: str, source: str) -> dict[str, Any]:
+    """The TOML document ``text`` as a dict; a :class:`MissionError` at ``syntax`` if it is not TOML."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except ValueError as e:  # TOMLDecodeError, or an integer too long to convert
         raise MissionError(source, "syntax", _one_line(str(e))) from None
     except RecursionError:
         raise MissionError(source, "syntax", "arrays or tables nested too deeply") from None
+
+
+def mission_from_data(data: dict[str, Any], source: str = "<string>") -> Mission:
+    """Validate a mission file already read as TOML (``tomllib``'s dict), e.g. one with
+    some values set by a sweep; ``source`` names it in errors."""
     try:
         return _mission(_Table(data), source)
     except _Invalid as e:
-        raise MissionError(source, e.field, e.problem) from None
+        raise MissionError(source, e.field, e.problem, e.misplaced) from None
 
 
 # --- reading -----------------------------------------------------------------
 
 
 class _Invalid(Exception):
-    """A problem at ``field``; parse_mission adds the source."""
+    """A problem at ``field``; parse_mission adds the source (``misplaced``: see MissionError)."""
 
-    def __init__(self, field: str, problem: str) -> None:
-        super().__init__(field, problem)
+    def __init__(self, field: str, problem: str, misplaced: bool = False) -> None:
+        super().__init__(field, problem, misplaced)
         self.field = field
         self.problem = problem
+        self.misplaced = misplaced
 
 
 _REQUIRED = object()
@@ -376,7 +392,7 @@ class _Table:
     def reject(self, name: str, problem: str) -> None:
         """Fail with ``problem`` if ``name`` is present."""
         if name in self._data:
-            raise _Invalid(self.field(name), problem)
+            raise _Invalid(self.field(name), problem, misplaced=True)
 
     def done(self) -> None:
         """Fail on the first key that no accessor has read."""
@@ -384,7 +400,7 @@ class _Table:
             if name not in self._used:
                 kind = "section" if isinstance(value, dict) else "field"
                 allowed = ", ".join(dict.fromkeys(self._used))
-                raise _Invalid(self.field(name), f"unknown {kind} (allowed here: {allowed})")
+                raise _Invalid(self.field(name), f"unknown {kind} (allowed here: {allowed})", misplaced=True)
 
 
 # --- the mission file --------------------------------------------------------
@@ -506,7 +522,7 @@ def _agents(tables: list[_Table], event: EventSpec | None) -> tuple[AgentSpec, .
                 t.field("start_s"), f"must be < event.h_s ({event.h_s!r}), got {start_s!r}"
             )
         if event is None and start_s != 0:
-            raise _Invalid(t.field("start_s"), "only used by protocol event-triggered")
+            raise _Invalid(t.field("start_s"), "only used by protocol event-triggered", misplaced=True)
         t.done()
         agents.append(AgentSpec(agent_id, kind, x, y, heading_rad, start_s))
     return tuple(agents)

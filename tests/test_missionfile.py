@@ -24,6 +24,7 @@ from mission.missionfile import (
     NetworkSpec,
     SamplingSpec,
     load_mission,
+    mission_from_data,
     parse_mission,
 )
 from mission.schedules import SCHEDULES, TopologySchedule
@@ -559,6 +560,16 @@ def test_invalid_file(changes, field, problem):
     assert problem in error.problem
     assert str(error) == f"case.toml: {field}: {error.problem}"
     assert "\n" not in str(error)
+    assert error.misplaced == problem.startswith(("unknown", "not used by", "only used by"))
+
+
+def test_a_mission_read_as_toml_is_validated_the_same():
+    """mission_from_data (what a sweep's points go through) is parse_mission without the TOML."""
+    data = mutated({"event.sigma": 3.0})
+    assert mission_from_data(data, "point") == parse_mission(toml_document(data), "point")
+    with pytest.raises(MissionError) as caught:
+        mission_from_data(mutated({"event.sigma": 0}), "point")
+    assert str(caught.value) == "point: event.sigma: must be > 0, got 0.0" and not caught.value.misplaced
 
 
 def test_start_s_zero_is_allowed_for_any_protocol():
@@ -588,8 +599,9 @@ def test_malformed_toml(text, field):
 def test_mission_error_pickles():
     error = MissionError("m.toml", "name", "missing")
     again = pickle.loads(pickle.dumps(error))
-    assert (again.source, again.field, again.problem) == ("m.toml", "name", "missing")
+    assert (again.source, again.field, again.problem, again.misplaced) == ("m.toml", "name", "missing", False)
     assert str(again) == "m.toml: name: missing"
+    assert pickle.loads(pickle.dumps(MissionError("m.toml", "colour", "unknown field", True))).misplaced
 
 
 # --- load_mission -----------------------------------------------------------
