@@ -64,7 +64,6 @@ import gc
 import os
 import signal
 import sys
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -72,6 +71,7 @@ from concord.args import pace_arg, port_choice_arg
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
 from mission import ports
 from mission.command_line import emit, fail
+from mission.missionfile import examples_dir
 from mission.vehicle_args import read_signing_key
 from mission.vocabulary import MissionState
 
@@ -83,7 +83,7 @@ NO_APP_LINE = "concord up: not on a terminal; running headless (as with --headle
 
 def default_mission_path() -> Path:
     """The embedded default mission's file (:data:`DEFAULT_MISSION`, shipped with ``mission``)."""
-    return Path(os.fspath(resources.files("mission") / "examples" / DEFAULT_MISSION))
+    return examples_dir() / DEFAULT_MISSION
 
 
 def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -17,6 +17,8 @@ import re
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
 from typing import Any, TypeVar
 
 import numpy as np
@@ -160,6 +162,11 @@ class Mission:
             if agent.id == id:
                 return agent
         raise KeyError(id)
+
+
+def examples_dir() -> Path:
+    """The folder of the example missions shipped with ``mission`` (package data)."""
+    return Path(os.fspath(resources.files("mission") / "examples"))
 
 
 def load_mission(path: str | os.PathLike) -> Mission:
@@ -341,6 +348,10 @@ class _Table:
 
     def has(self, name: str) -> bool:
         return name in self._data
+
+    def names(self) -> list[str]:
+        """The table's keys in file order (for tables whose keys are data, such as a sweep's [axes])."""
+        return list(self._data)
 
     def read(self, name: str, default: Any, check: Callable[..., Any], **options: Any) -> Any:
         """``check(value, field path, **options)`` of the value of ``name``, or ``default``."""
