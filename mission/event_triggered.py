@@ -98,6 +98,13 @@ def rendezvous_margin(h_s: float, sigma: float, lambda_max: float) -> tuple[floa
     return 2.0 * h_s + 1.5 * sigma, (1.0 / lambda_max if lambda_max > 0 else float("inf"))
 
 
+def rendezvous_limits(h_s: float, sigma: float, lambda_max: float) -> tuple[float, float]:
+    """Where (4.11) turns: the σ that makes 2h + 3σ/2 = 1/λ_N at this h, and the h that
+    does at this σ (a sweep's theorem line)."""
+    _, right = rendezvous_margin(h_s, sigma, lambda_max)
+    return (right - 2.0 * h_s) / 1.5, (right - 1.5 * sigma) / 2.0
+
+
 class EventAgent:
     """One agent's side of the event-triggered protocol: its trigger, the broadcast values
     it holds and its control (4.2), (4.7) — what a vehicle computes for itself.

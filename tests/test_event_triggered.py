@@ -8,6 +8,7 @@ from mission.event_triggered import (
     check_instants,
     delay_condition,
     event_control,
+    rendezvous_limits,
     rendezvous_margin,
 )
 
@@ -69,6 +70,14 @@ def test_theorem_4_1_numbers_for_the_thesis_experiment():
     assert delay_condition(3.0, 0.6, 4.0)
     assert not delay_condition(3.5, 0.6, 4.0)
     assert rendezvous_margin(4.0, 2.4, 0.0)[1] == float("inf")
+
+
+def test_where_4_11_turns():
+    """(4.11) at the thesis's h = 4 s admits σ < 2.47 (Section 4.5 uses 2.4), and at its σ, h < 4.06 s."""
+    sigma, h = rendezvous_limits(4.0, 2.4, 0.0854)
+    assert sigma == pytest.approx(2.47, abs=0.01) and h == pytest.approx(4.05, abs=0.01)
+    assert rendezvous_margin(4.0, sigma, 0.0854)[0] == pytest.approx(rendezvous_margin(4.0, sigma, 0.0854)[1])
+    assert rendezvous_margin(h, 2.4, 0.0854)[0] == pytest.approx(rendezvous_margin(h, 2.4, 0.0854)[1])
 
 
 def test_event_network_controls_are_each_agents_own_rule():
