@@ -1,0 +1,372 @@
+"""Sweep files: one mission and the values to run it with, as a grid, random draws and seeds.
+
+A sweep file (TOML) names a ``mission`` (a path relative to the sweep file, or the name
+of an example in ``mission/examples``), the ``model`` to run it on (``ideal`` or
+``vehicles``) and what varies, each by a dotted path into the mission file:
+
+- ``[axes]``: a grid. ``"event.sigma" = [1.0, 2.4, 5.0]``, or ``{start, stop, num}`` for
+  a linear range, ``{start, stop, num, log = true}`` for a logarithmic one. An agent is
+  reached by its id (``"agents.3.x"``), any other array by its index from 0.
+- ``[random]``: Monte Carlo. ``count = N`` draws, and per path ``{uniform = [a, b]}`` or
+  ``{normal = [mu, sd]}``.
+- ``repeat = K``: every point with K seeds.
+
+The sweep's ``seed`` seeds every draw. Each run is a complete mission, validated as a
+mission file is (:func:`mission.missionfile.mission_from_data`); a run that fails is kept
+as invalid, with the message. A problem with the sweep file itself is a
+:class:`SweepError` naming its field, e.g. ``sweep.toml: axes."event.sigmaa": ...``.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mission.missionfile import (
+    _REQUIRED,
+    Mission,
+    MissionError,
+    _describe,
+    _Invalid,
+    _key,
+    _number,
+    _short,
+    _Table,
+    examples_dir,
+    mission_from_data,
+    read_toml,
+)
+
+MODELS = ("ideal", "vehicles")  #: a sweep file's ``model`` values
+DISTRIBUTIONS = ("uniform", "normal")  #: the distributions of ``[random]``
+#: Upper bounds of our choosing, so that a typo (num = 1e9) is refused with its field.
+MAX_VALUES = 10_000  #: values of one axis, draws of ``[random]``, seeds of ``repeat``
+MAX_RUNS = 1_000_000  #: runs of one sweep
+_SEED_LIMIT = 2**31  # repeat's seeds are drawn from [0, 2**31)
+
+
+class SweepError(MissionError):
+    """A sweep file that cannot be used; ``str()`` is ``f"{source}: {field}: {problem}"``."""
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One ``[axes]`` entry: the dotted path and its values in file order."""
+
+    path: str
+    values: tuple[Any, ...]
+    log: bool = False  #: a logarithmic range (figures draw it on a log scale)
+
+
+@dataclass(frozen=True)
+class Draw:
+    """One ``[random]`` entry: the dotted path and the distribution its values come from."""
+
+    path: str
+    distribution: str  #: ``uniform`` (parameters a, b) or ``normal`` (mu, sd)
+    parameters: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Run:
+    """One mission to run: a point of the grid, one draw and one seed.
+
+    ``mission`` is ``None`` when the values make an invalid mission; ``invalid`` then
+    says why, as a mission file's error would.
+    """
+
+    index: int  #: position in :meth:`Sweep.runs`, the order of results.csv
+    values: dict[str, Any]  #: dotted path → value, the axes' then the draws'
+    seed: int  #: the mission's seed in this run
+    mission: Mission | None
+    invalid: str | None = None
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file and the mission it varies."""
+
+    source: str
+    mission_source: str  #: the mission file's path
+    mission_data: dict[str, Any]  #: the mission file as TOML data, which every run copies
+    base: Mission  #: the mission file as it is
+    model: str
+    seed: int
+    repeat: int
+    count: int  #: draws of ``[random]``, 0 without it
+    axes: tuple[Axis, ...]
+    draws: tuple[Draw, ...]
+    description: str = ""
+
+    @property
+    def paths(self) -> tuple[str, ...]:
+        """Every dotted path the sweep sets: the axes' then the draws', in file order."""
+        return tuple(a.path for a in self.axes) + tuple(d.path for d in self.draws)
+
+    @property
+    def dimensions(self) -> tuple[Axis, ...]:
+        """The axes with more than one value (an axis of one value only sets it)."""
+        return tuple(a for a in self.axes if len(a.values) > 1)
+
+    @property
+    def size(self) -> int:
+        """How many runs the sweep has."""
+        return math.prod(len(a.values) for a in self.axes) * max(self.count, 1) * self.repeat
+
+    def seeds(self) -> list[int] | None:
+        """The K seeds of ``repeat = K`` (K > 1), the same at every point, so that points
+        differ by their values alone; ``None`` when each run keeps its mission's seed."""
+        if self.repeat == 1:
+            return None
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(2)[1])
+        return [int(s) for s in rng.choice(_SEED_LIMIT, size=self.repeat, replace=False)]
+
+    def drawn(self) -> dict[str, list[float]]:
+        """Each ``[random]`` path's ``count`` values; a path's values do not depend on the
+        paths after it, and every grid point gets the same draws."""
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(2)[0])
+        out = {}
+        for d in self.draws:
+            sample = rng.uniform if d.distribution == "uniform" else rng.normal
+            out[d.path] = [float(v) for v in sample(*d.parameters, size=self.count)]
+        return out
+
+    def runs(self) -> list[Run]:
+        """Every run, in order: grid points (the first axis slowest), then draws, then seeds."""
+        drawn = self.drawn()
+        draws = [{p: v[n] for p, v in drawn.items()} for n in range(self.count)] or [{}]
+        seeds = self.seeds()
+        out = []
+        for grid in itertools.product(*(a.values for a in self.axes)):
+            for draw in draws:
+                values = dict(zip((a.path for a in self.axes), grid)) | draw
+                for seed in seeds or [None]:
+                    out.append(self._run(len(out), values, seed))
+        return out
+
+    def _run(self, index: int, values: dict[str, Any], seed: int | None) -> Run:
+        data = copy.deepcopy(self.mission_data)
+        for path, value in values.items():
+            set_path(data, path, value)
+        if seed is not None:
+            data["seed"] = seed
+        run_seed = data.get("seed", 0)
+        try:
+            mission = mission_from_data(data, self.mission_source)
+        except MissionError as error:
+            return Run(index, values, run_seed, None, str(error))
+        return Run(index, values, mission.seed, mission)
+
+
+class PathError(ValueError):
+    """A dotted path that leads nowhere in a mission's TOML data."""
+
+
+def set_path(data: dict[str, Any], path: str, value: Any) -> str:
+    """Set ``path`` (``"event.sigma"``, ``"agents.3.x"``) in mission TOML ``data`` to ``value``.
+
+    Missing tables on the way are made (``"network.loss_probability"`` in a mission
+    without ``[network]``); an agent is found by its id, another array's entry by its
+    index. Returns the field as a mission file's errors name it (``agents[2].x``).
+    Raises :class:`PathError` where the path cannot go.
+    """
+    parts = path.split(".")
+    if any(not part for part in parts):
+        raise PathError(f"not a dotted path: {path!r}")
+    node: Any = data
+    field = ""
+    for n, part in enumerate(parts):
+        last = n == len(parts) - 1
+        if isinstance(node, dict):
+            field = f"{field}.{_key(part)}" if field else _key(part)
+            if last:
+                node[part] = copy.deepcopy(value)
+            else:
+                node = node.setdefault(part, {})
+            continue
+        if not isinstance(node, list):
+            raise PathError(f"{field} is a {_describe(node).split()[0]}, not a table or an array")
+        if node is data.get("agents"):
+            ids = [a.get("id") for a in node if isinstance(a, dict)]
+            if not part.isdigit() or int(part) not in ids:
+                raise PathError(f"no agent with id {part} (ids: {', '.join(map(str, ids))})")
+            index = ids.index(int(part))
+        else:
+            if not part.isdigit() or int(part) >= len(node):
+                raise PathError(f"{field} has no entry {part} (indices 0 to {len(node) - 1})")
+            index = int(part)
+        field = f"{field}[{index}]"
+        if last:
+            node[index] = copy.deepcopy(value)
+        else:
+            node = node[index]
+    return field
+
+
+def _within(field: str, outer: str) -> bool:
+    """``field`` is ``outer`` or lies inside it."""
+    return field == outer or field.startswith((outer + ".", outer + "["))
+
+
+def check_path(sweep_data: dict[str, Any], source: str, path: str, trial: Any) -> None:
+    """Fail unless ``path`` has a place in the mission ``sweep_data``: setting it to
+    ``trial`` must not make the mission reject the path itself as unknown or unused (a
+    bad value is the run's business, not the path's)."""
+    data = copy.deepcopy(sweep_data)
+    field = set_path(data, path, trial)
+    try:
+        mission_from_data(data, source)
+    except MissionError as error:
+        if error.misplaced and _within(field, error.field):
+            raise PathError(f"not in the mission: {error.field}: {error.problem}") from None
+
+
+# --- reading -----------------------------------------------------------------
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and validate the sweep file at ``path`` and the mission it names."""
+    source = os.fspath(path)
+    try:
+        text = Path(path).read_bytes().decode("utf-8")
+    except OSError as e:
+        raise SweepError(source, "file", f"cannot read: {e}") from None
+    except UnicodeDecodeError as e:
+        raise SweepError(source, "file", f"not UTF-8 text: {e}") from None
+    return parse_sweep(text, source, Path(path).parent)
+
+
+def parse_sweep(text: str, source: str = "<string>", directory: str | os.PathLike = ".") -> Sweep:
+    """Validate the sweep file contents ``text``; its mission path is relative to ``directory``."""
+    try:
+        data = read_toml(text, source)
+    except MissionError as e:
+        raise SweepError(source, e.field, e.problem) from None
+    try:
+        return _sweep(_Table(data), source, Path(directory))
+    except _Invalid as e:
+        raise SweepError(source, e.field, e.problem) from None
+
+
+def resolve_mission(name: str, directory: Path) -> Path:
+    """The mission file a sweep names: ``directory / name`` if it is a file, else the
+    example ``name`` (with or without ``.toml``)."""
+    path = directory / name
+    if path.is_file():
+        return path
+    example = examples_dir() / f"{name.removesuffix('.toml')}.toml"
+    if os.sep not in name and "/" not in name and example.is_file():
+        return example
+    names = ", ".join(sorted(p.stem for p in examples_dir().glob("*.toml")))
+    raise _Invalid("mission", f"no file {path} and no example named {name!r} (examples: {names})")
+
+
+def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
+    description = top.string("description", "")
+    mission_path = resolve_mission(top.string("mission"), directory)
+    model = top.string("model", choices=MODELS)
+    seed = top.integer("seed", 0, ge=0)
+    repeat = top.integer("repeat", 1, ge=1, le=MAX_VALUES)
+    axes_table = top.table("axes", required=False)
+    random_table = top.table("random", required=False)
+    top.done()
+
+    mission_source = os.fspath(mission_path)
+    try:
+        mission_data = read_toml(mission_path.read_text(encoding="utf-8"), mission_source)
+        base = mission_from_data(mission_data, mission_source)
+    except (OSError, UnicodeDecodeError) as e:
+        raise _Invalid("mission", f"cannot read {mission_source}: {e}") from None
+    except MissionError as e:
+        raise _Invalid("mission", str(e)) from None
+
+    axes = _axes(axes_table) if axes_table is not None else ()
+    count, draws = _random(random_table) if random_table is not None else (0, ())
+    for table, entries in ((axes_table, axes), (random_table, draws)):
+        for entry in entries:
+            trial = entry.values[0] if isinstance(entry, Axis) else entry.parameters[0]
+            try:
+                check_path(mission_data, mission_source, entry.path, trial)
+            except PathError as e:
+                raise _Invalid(table.field(entry.path), str(e)) from None
+    if any(d.path == "seed" for d in draws):
+        raise _Invalid(random_table.field("seed"), "seeds are not drawn: give repeat = K, or a seed axis")
+    if repeat > 1 and any(a.path == "seed" for a in axes):
+        raise _Invalid("repeat", "repeat draws the seeds, and the axis \"seed\" sets them: keep one")
+    sweep = Sweep(source, mission_source, mission_data, base, model, seed, repeat, count, axes, draws, description)
+    if not axes and not draws and repeat == 1:
+        raise _Invalid("axes", "missing: nothing varies (give [axes], [random] or repeat = K)")
+    if sweep.size > MAX_RUNS:
+        sizes = [str(len(a.values)) for a in axes] + [str(n) for n in (count, repeat) if n > 1]
+        raise _Invalid("axes" if axes else "random", f"{' × '.join(sizes)} = {sweep.size} runs, more than {MAX_RUNS}")
+    return sweep
+
+
+def _axes(t: _Table) -> tuple[Axis, ...]:
+    axes = tuple(t.read(path, _REQUIRED, _axis, path=path) for path in t.names())
+    t.done()
+    if not axes:
+        raise _Invalid(t.path, "empty: give at least one dotted path")
+    return axes
+
+
+def _axis(value: Any, field: str, path: str) -> Axis:
+    """A list of values, or a linear or logarithmic range."""
+    if isinstance(value, list):
+        if not value:
+            raise _Invalid(field, "must not be empty")
+        if len(value) > MAX_VALUES:
+            raise _Invalid(field, f"{len(value)} values, more than {MAX_VALUES}")
+        return Axis(path, tuple(value))
+    if not isinstance(value, dict):
+        raise _Invalid(field, f"expected an array of values or {{start, stop, num}}, got {_describe(value)}")
+    if not {"start", "stop", "num"} & set(value):
+        raise _Invalid(field, "expected an array of values or {start, stop, num}, got a table; "
+                       'a dotted path must be quoted: "event.sigma" = ...')
+    t = _Table(value, field)
+    log = t.boolean("log", False)
+    bounds = {"gt": 0} if log else {}
+    start = t.number("start", **bounds)
+    stop = t.number("stop", **bounds)
+    num = t.integer("num", ge=1, le=MAX_VALUES)
+    t.done()
+    points = np.geomspace(start, stop, num) if log else np.linspace(start, stop, num)
+    values = [float(f"{v:.12g}") for v in points]  # 0.1 · 3 is 0.3 here, as a person wrote it
+    if not log and all(isinstance(v, int) for v in (value["start"], value["stop"])) and all(
+        v.is_integer() for v in values
+    ):
+        values = [int(v) for v in values]
+    return Axis(path, tuple(values), log)
+
+
+def _random(t: _Table) -> tuple[int, tuple[Draw, ...]]:
+    count = t.integer("count", ge=1, le=MAX_VALUES)
+    draws = tuple(t.read(path, _REQUIRED, _draw, path=path) for path in t.names() if path != "count")
+    t.done()
+    if not draws:
+        raise _Invalid(t.path, "no path to draw: give e.g. \"agents.1.x\" = {uniform = [-1, 1]}")
+    return count, draws
+
+
+def _draw(value: Any, field: str, path: str) -> Draw:
+    """``{uniform = [a, b]}`` with a < b, or ``{normal = [mu, sd]}`` with sd > 0."""
+    usage = "expected {uniform = [a, b]} or {normal = [mu, sd]}"
+    if not isinstance(value, dict) or len(value) != 1 or next(iter(value)) not in DISTRIBUTIONS:
+        raise _Invalid(field, f"{usage}, got {_describe(value)}")
+    (name, parameters), = value.items()
+    inner = f"{field}.{name}"
+    if not isinstance(parameters, list) or len(parameters) != 2:
+        raise _Invalid(inner, f"expected two numbers, got {_describe(parameters)}")
+    first, second = (_number(p, f"{inner}[{n}]") for n, p in enumerate(parameters))
+    if name == "uniform" and not first < second:
+        raise _Invalid(inner, f"expected a < b, got [{_short(repr(first))}, {_short(repr(second))}]")
+    if name == "normal" and not second > 0:
+        raise _Invalid(f"{inner}[1]", f"must be > 0, got {_short(repr(second))}")
+    return Draw(path, name, (first, second))
