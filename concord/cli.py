@@ -325,6 +325,10 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--out", metavar="DIR", required=True, help="folder for the figures")
     report.set_defaults(run=_mission_report)
 
+    from concord.sweep import add_sweep_parser  # `concord sweep`: a mission over a grid of values, on Dask
+
+    add_sweep_parser(commands)
+
     flight = commands.add_parser(
         "flight-test",
         help="the Section 6.4.1 single-quadrotor waypoint test (Table 6.1)",

@@ -113,7 +113,9 @@ def test_bad_flags_are_usage_errors(capsys):
 
 
 @pytest.mark.parametrize(
-    "argv", [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["mission", "report"], ["flight-test"], ["up"]]
+    "argv",
+    [[], ["mission"], ["mission", "check"], ["mission", "simulate"], ["mission", "report"], ["sweep"], ["flight-test"],
+     ["up"]],
 )
 def test_help_for_every_command(capsys, argv):
     with pytest.raises(SystemExit) as exit_info:
@@ -126,7 +128,7 @@ def test_bare_concord_greets_with_every_command_in_one_line_each(capsys):
     code, out, err = run(capsys)
     assert code == 0 and err == ""
     listed = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
-    assert listed == ["up", "gcs", "replay", "mission", "flight-test", "fleet", "sitl", "world"]
+    assert listed == ["up", "gcs", "replay", "mission", "sweep", "flight-test", "fleet", "sitl", "world"]
     assert "concord up" in out
 
 

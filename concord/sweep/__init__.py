@@ -1,0 +1,110 @@
+"""``concord sweep``: a mission over a grid of values, random draws and seeds, run on Dask,
+mapping where the thesis's protocols converge against where its theorems guarantee it.
+
+The sweep file is :mod:`mission.sweepfile`'s. ``concord sweep SWEEP.toml [--out DIR]
+[--workers N | --scheduler ADDRESS] [--json]`` runs it (:mod:`concord.sweep.run`) and
+writes results.csv, summary.json, sweep.png and summary.md into DIR. Exit status: 0 when
+every run ran (invalid runs included, whatever converged), 1 if any run errored, 2 for a
+bad sweep file, bad flags or no cluster to run on, 130 when interrupted (Ctrl-C), after
+writing the outputs for what is done.
+
+This module only parses the command line; what runs a sweep is imported when one runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from mission.command_line import emit
+
+DEFAULT_DIR = "sweeps"  #: --out defaults to ``sweeps/<the sweep file's name>``
+EXIT_INTERRUPTED = 130  #: 128 + SIGINT, as a shell reports a command stopped by Ctrl-C
+
+
+def _workers(text: str) -> int:
+    """A positive number of workers, for --workers."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def add_sweep_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``concord sweep`` to the ``concord`` subcommands."""
+    sweep = commands.add_parser(
+        "sweep",
+        help="run a mission over a grid of values or random draws on Dask, against the theorems' bounds",
+        description="Run every point of SWEEP.toml (a mission and the values to run it with) on Dask "
+        "and write results.csv, summary.json, sweep.png and summary.md into DIR. Each run's outcome is "
+        "cached in DIR/cache, so a sweep run again runs only what is missing. Exit 0 when every run ran, "
+        "1 if any errored, 2 for a bad sweep file or flags, 130 on Ctrl-C (after writing what is done).",
+    )
+    sweep.add_argument("file", metavar="SWEEP.toml", help="sweep file (TOML)")
+    sweep.add_argument("--out", metavar="DIR", help=f"folder for the results and the cache "
+                       f"(default {DEFAULT_DIR}/<name of SWEEP.toml>)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_workers, metavar="N",
+                       help="worker processes of the embedded Dask cluster (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run on the Dask cluster whose scheduler is at ADDRESS (tcp://HOST:PORT) instead")
+    sweep.add_argument("--json", action="store_true", help="print summary.json")
+    sweep.set_defaults(run=sweep_command)
+    return sweep
+
+
+def _fail(message: str) -> int:
+    print(f"concord: {message}", file=sys.stderr)
+    return 2
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """Run ``concord sweep``; the exit status."""
+    from mission.missionfile import MissionError
+    from mission.sweepfile import load_sweep
+
+    try:
+        sweep = load_sweep(args.file)
+    except MissionError as error:
+        return _fail(f"invalid sweep: {error}")
+    out = Path(args.out) if args.out else Path(DEFAULT_DIR) / Path(args.file).stem
+    runs = sweep.runs()
+
+    from concord.sweep.cluster import ClusterError
+    from concord.sweep.results import boundary_lines
+    from concord.sweep.run import CSV_NAME, FIGURE_NAME, MARKDOWN_NAME, SUMMARY_NAME, run_sweep, write_outputs
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        result = run_sweep(sweep, runs, out, workers=args.workers, scheduler=args.scheduler)
+        summary = write_outputs(sweep, runs, result, out)
+    except ClusterError as error:
+        return _fail(str(error))
+    except OSError as error:
+        return _fail(f"cannot write {out}: {error}")
+    counts = summary["counts"]
+    if args.json:
+        emit(json.dumps(summary, ensure_ascii=False))
+    else:
+        share = summary["share_converged"]
+        percent = {k: "–" if v is None else f"{100 * v:.0f} %" for k, v in share.items()}
+        emit(f"{sweep.base.name} ({sweep.base.protocol}), {sweep.model} model: {counts['runs']} runs "
+             f"({counts['ran']} run now, {counts['cached']} cached, {counts['invalid']} invalid, "
+             f"{counts['errors']} errors, {counts['not_run']} not run)")
+        emit(f"converged: {counts['converged']}; where the conditions hold {percent['conditions_hold']} "
+             f"of {counts['conditions_hold']} runs, where they do not {percent['conditions_fail']}")
+        for line in boundary_lines(summary):
+            emit(line)
+        for name in (CSV_NAME, SUMMARY_NAME, FIGURE_NAME, MARKDOWN_NAME):
+            if (out / name).exists():
+                emit(out / name)
+    if result.interrupted:
+        done = counts["runs"] - counts["not_run"]
+        print(f"concord: interrupted: {done} of {counts['runs']} runs done, written to {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 1 if counts["errors"] else 0

@@ -1,0 +1,101 @@
+"""What a Dask worker does with a sweep's runs: run each mission, keep the numbers of results.csv.
+
+This module is what workers import (``run_batch`` is the task, :func:`dask_setup` the
+embedded cluster's preload), so it imports the simulators only when it runs one.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from typing import Any
+
+import numpy as np
+
+from mission.missionfile import Mission
+
+#: A run's outcome, the columns of results.csv after the values and the seed.
+OUTCOME = (
+    "reached",
+    "time_to_consensus_s",
+    "max_pairwise_distance_m",
+    "broadcasts",
+    "broadcast_ratio",
+    "conditions_hold",
+    "error",
+)
+
+
+def broadcast_ratio(summary: dict[str, Any]) -> float:
+    """Broadcasts made over those periodic sampling would have made.
+
+    The event-triggered protocol (Ch. 4) reports what periodic sampling would have sent
+    (``periodic_broadcasts``: every agent at each of its checks every h, and at t_0^i);
+    the sampled and dwell-time protocols broadcast at every sampling instant, which is
+    periodic sampling itself (non-uniform in Ch. 3), so their ratio is 1 by definition.
+    """
+    periodic = summary.get("periodic_broadcasts")
+    if not periodic:
+        return 1.0
+    return sum(summary["broadcasts"].values()) / sum(periodic.values())
+
+
+def outcome(summary: dict[str, Any], conditions: list) -> dict[str, Any]:
+    """A run's row of results.csv from its mission summary (``concord mission simulate
+    --json``'s) and its conditions (:func:`mission.conditions.check_mission`)."""
+    return {
+        "reached": bool(summary["reached"]),
+        "time_to_consensus_s": summary["time_to_consensus_s"],
+        "max_pairwise_distance_m": float(summary["max_pairwise_distance_m"]),
+        "broadcasts": int(sum(summary["broadcasts"].values())),
+        "broadcast_ratio": broadcast_ratio(summary),
+        "conditions_hold": all(c.holds for c in conditions),
+        "error": None,
+    }
+
+
+def run_mission(mission: Mission, model: str) -> dict[str, Any]:
+    """Check and run ``mission`` on ``model`` (``ideal`` or ``vehicles``); its outcome.
+
+    A diverging run overflows on purpose (its spread grows without bound): numpy's
+    warnings about it are silenced, and its distance may be inf or nan.
+    """
+    from mission.conditions import check_mission
+
+    with np.errstate(all="ignore"):
+        conditions = check_mission(mission)
+        if model == "ideal":
+            from mission.ideal import simulate_ideal
+
+            summary = simulate_ideal(mission).summary()
+        else:
+            from concord.simulate import simulate_vehicles
+
+            summary = simulate_vehicles(mission).summary()
+    return outcome(summary, conditions)
+
+
+def run_batch(batch: list[tuple[str, Mission]], model: str) -> list[tuple[str, dict[str, Any], float]]:
+    """The task: run each ``(key, mission)`` of ``batch``; ``(key, outcome, wall seconds)`` each.
+
+    A run that raises is an outcome too, its ``error`` the exception in one line, so
+    that one bad run does not cost the others of its batch.
+    """
+    out = []
+    for key, mission in batch:
+        start = time.perf_counter()
+        try:
+            result = run_mission(mission, model)
+        except Exception as error:  # noqa: BLE001 - any failure of one run is that run's result
+            result = {"error": " ".join(f"{type(error).__name__}: {error}".split())}
+        out.append((key, result, time.perf_counter() - start))
+    return out
+
+
+def dask_setup(worker: Any) -> None:
+    """Dask's preload hook, run in each worker process of the embedded cluster as it starts.
+
+    Ctrl-C at a terminal reaches the whole process group; only the client is to answer
+    it (it stops the cluster and writes what is done), so its workers ignore it.
+    """
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
