@@ -24,6 +24,7 @@ import itertools
 import logging
 import math
 import os
+import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -43,6 +44,7 @@ SCHEDULER_CONFIG = {
     "distributed.scheduler.allowed-failures": 1,
     "distributed.scheduler.worker-saturation": 1.0,
 }
+COUNT_WORKERS_EVERY_S = 1.0  #: a running cluster's workers may come and go: count them this often
 CONNECT_TIMEOUT_S = 10.0  #: to reach a running scheduler
 WORKER_WAIT_S = 60.0  #: for a running cluster's first worker
 
@@ -167,8 +169,12 @@ def run_all(
         timing.tasks += 1
         timing.largest_batch = max(timing.largest_batch, len(batch))
 
+    counted = [-math.inf, 1]  # when the workers were last counted, and how many there were
+
     def fill() -> None:
-        workers = worker_count(client)
+        if time.monotonic() - counted[0] > COUNT_WORKERS_EVERY_S:  # a count is a round trip to the scheduler
+            counted[:] = [time.monotonic(), worker_count(client)]
+        workers = counted[1]
         while waiting and len(in_flight) < IN_FLIGHT_PER_WORKER * workers:
             size = timing.batch_size(len(waiting), workers)
             submit([waiting.popleft() for _ in range(min(size, len(waiting)))])
