@@ -81,3 +81,19 @@ def test_repeat_campaign_short_twice_the_quickest_example():
     results = repeat.run(campaign_args(repeat, "--times", "2", "--examples", "ch3-first-order"))
     results.print()
     assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
+# --- sweep ---
+
+
+@pytest.mark.timeout(120)
+def test_sweep_campaign_short_the_chapter_3_beta_example():
+    """Chapter 3's β example sweep on 2 workers, again from the cache, and on 1 worker: every
+    row holds, issue 15's finding (convergence to 2.5–3.5× Lemma 3.1's bound) with them.
+    About 10 s wall."""
+    from tests.campaign import sweep
+
+    results = sweep.run(campaign_args(sweep, "--examples", "ch3-beta-scale"))
+    results.print()
+    assert any(r.check.startswith("ch3-beta-scale: converged through") for r in results.rows)
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]

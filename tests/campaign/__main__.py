@@ -11,6 +11,7 @@ CAMPAIGNS = {
     "faults": "the six fault injections of issue 11, each with its detection measured",
     "repeat": "every example mission end to end, N times, without a flake",
     "soak": "20 vehicles at 10x for 30 minutes, the memory of every process sampled",
+    "sweep": "every example sweep end to end: from the cache the second time, the same on 1 worker as on 2",
 }
 
 
