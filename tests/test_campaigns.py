@@ -93,7 +93,7 @@ def test_sweep_campaign_short_the_chapter_3_beta_example():
     About 10 s wall."""
     from tests.campaign import sweep
 
-    results = sweep.run(campaign_args(sweep, "--examples", "ch3-beta-scale"))
+    results = sweep.run(campaign_args(sweep, "--examples", "ch3-beta-scale", "--no-vehicles"))
     results.print()
     assert any(r.check.startswith("ch3-beta-scale: converged through") for r in results.rows)
     assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]

@@ -1,13 +1,14 @@
 """Every example sweep end to end, as a user runs it: ``concord sweep EXAMPLE``, then again.
 
-Per example: the sweep exits 0 with every run run and none errored, writes its figure,
+First a two-run sweep with the vehicles in the loop, its rows checked against the
+vehicles run in one process. Per example: the sweep exits 0 with every run run and none errored, writes its figure,
 runs nothing the second time (all from the cache), and gives the same results.csv on
 one worker as on two; its boundary lines are reported. Beside them, issue 15's findings
 from hand-written sweeps, checked: Ch. 4 at h = 4 s converges up to σ ≈ 20 and
 diverges by σ ≈ 25, far past (4.11)'s σ < 2.48; Ch. 3's first order converges up to
 2.5× and past Lemma 3.1's bound but not to 3.5×.
 
-``python -m tests.campaign sweep [--examples ch4-sigma-h,...] [--workers 2]``.
+``python -m tests.campaign sweep [--examples ch4-sigma-h,...] [--workers 2] [--no-vehicles]``.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--examples", default=",".join(EXAMPLE_NAMES),
                         help=f"comma-separated, of: {', '.join(EXAMPLE_NAMES)} (default: all)")
     parser.add_argument("--workers", type=int, default=2, help="workers of the first run (default 2)")
+    parser.add_argument("--vehicles", action=argparse.BooleanOptionalAction, default=True,
+                        help="also a two-run sweep with the vehicles in the loop (default: yes)")
 
 
 def sweep(path: Path, out: Path, *flags: str) -> tuple[subprocess.CompletedProcess, dict | None, float]:
@@ -45,6 +48,10 @@ def sweep(path: Path, out: Path, *flags: str) -> tuple[subprocess.CompletedProce
     return done, summary, time.monotonic() - start
 
 
+def short(value: float | None) -> str:
+    return "–" if value is None else f"{value:.4g}"
+
+
 def findings(results: Results, name: str, boundary: dict) -> None:
     """Issue 15's findings for the examples that repeat its sweeps."""
     lines = boundary["lines"]
@@ -54,7 +61,7 @@ def findings(results: Results, name: str, boundary: dict) -> None:
                     2.47 <= at_4["theorem_bound"] <= 2.48)
         results.add("ch4-sigma-h: converged through at h = 4 s", f"σ = {at_4['converged_through']:.3g}", "≥ 15",
                     (at_4["converged_through"] or 0) >= 15)
-        results.add("ch4-sigma-h: first failure at h = 4 s", f"σ = {at_4['diverged_from']}", "≤ 32",
+        results.add("ch4-sigma-h: first failure at h = 4 s", f"σ = {short(at_4['diverged_from'])}", "≤ 32",
                     at_4["diverged_from"] is not None and at_4["diverged_from"] <= 32)
     if name == "ch3-beta-scale":
         ratio = lines[0]["ratio"]
@@ -62,9 +69,35 @@ def findings(results: Results, name: str, boundary: dict) -> None:
                     ratio is not None and 2.5 <= ratio < 3.5)
 
 
+def vehicles(results: Results, folder: Path, workers: int) -> None:
+    """A two-run sweep of Ch. 3's first order with the vehicles in the loop: each row is what
+    ``concord mission simulate`` (the vehicles in one process) gives on its mission."""
+    from concord.sweep.compute import outcome
+    from concord.simulate import simulate_vehicles
+    from mission.conditions import check_mission
+    from mission.sweepfile import load_sweep
+
+    path = folder / "vehicles.toml"
+    path.write_text('mission = "ch3-first-order"\nmodel = "vehicles"\n[axes]\n"sampling.beta" = [0.1, 0.6]\n')
+    done, summary, wall = sweep(path, folder / "vehicles", "--workers", str(workers))
+    results.add("vehicles: exit status", done.returncode, "0", done.returncode == 0 and summary is not None)
+    if summary is None:
+        return
+    rows = (folder / "vehicles" / "results.csv").read_text().splitlines()[1:]
+    same = True
+    for run, row in zip(load_sweep(path).runs(), rows):
+        expected = outcome(simulate_vehicles(run.mission).summary(), check_mission(run.mission))
+        same &= row.split(",")[2:5] == [str(expected["reached"]).lower(), str(expected["time_to_consensus_s"]),
+                                        str(expected["max_pairwise_distance_m"])]
+    results.add("vehicles: rows the same as simulate_vehicles in one process", same, "True", same and len(rows) == 2)
+    results.add(f"vehicles: wall s, {workers} workers", f"{wall:.1f}")
+
+
 def run(args: argparse.Namespace) -> Results:
     results = Results(f"sweep: the example sweeps end to end, {args.workers} workers then 1")
     with tempfile.TemporaryDirectory(prefix="concord-sweep-") as tmp:
+        if args.vehicles:
+            vehicles(results, Path(tmp), args.workers)
         for name in [n.strip() for n in args.examples.split(",") if n.strip()]:
             path = SWEEPS / f"{name}.toml"
             if not path.exists():
@@ -92,7 +125,8 @@ def run(args: argparse.Namespace) -> Results:
                 along = summary["boundary"]["along"]
                 at = f" at {along} = {line[along]:g}" if along else ""
                 results.add(f"{name}:   conditions to / converged through{at}",
-                            f"{line['theorem_max']} / {line['converged_through']} (ratio {line['ratio']})")
+                            " / ".join(short(line[k]) for k in ("theorem_max", "converged_through"))
+                            + f" (ratio {short(line['ratio'])})")
             if summary["boundary"]:
                 findings(results, name, summary["boundary"])
             again, summary_again, wall = sweep(path, out)
