@@ -63,19 +63,24 @@ def trajectories(run, path: Path) -> Path:
     return _save(fig, path)
 
 
-def time_responses(run, path: Path) -> Path:
-    """x(t) and y(t) of every agent (Figs. 3.4, 4.6, 5.4, 6.7)."""
+def _xy_panels(run, data: np.ndarray, path: Path, ylabel: str, title: str) -> Path:
+    """Every agent's x and y components of ``data`` (T, N, ≥ 2) against time, one panel each."""
     fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
     for n, label in enumerate(_labels(run)):
         for axis, ax in enumerate(axes):
-            ax.plot(run.times, run.positions[:, n, axis], label=label, lw=1.2, color=f"C{n}")
+            ax.plot(run.times, data[:, n, axis], label=label, lw=1.2, color=f"C{n}")
     for ax, name in zip(axes, "xy"):
-        ax.set_ylabel(f"{name} (m)")
+        ax.set_ylabel(ylabel.format(name))
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8, ncol=len(run.mission.agents))
     axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(f"{run.mission.name}: positions")
+    axes[0].set_title(f"{run.mission.name}: {title}")
     return _save(fig, path)
+
+
+def time_responses(run, path: Path) -> Path:
+    """x(t) and y(t) of every agent (Figs. 3.4, 4.6, 5.4, 6.7)."""
+    return _xy_panels(run, run.positions, path, "{} (m)", "positions")
 
 
 def broadcasts(run, path: Path) -> Path:
@@ -113,17 +118,7 @@ def velocities(run, path: Path) -> Path | None:
         if run.mission.protocol != Protocol.SAMPLED_SECOND_ORDER or len(run.times) < 2:
             return None
         data, source = np.gradient(run.positions[:, :, :2], run.times, axis=0), "from the positions"
-    fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True)
-    for n, label in enumerate(_labels(run)):
-        for axis, ax in enumerate(axes):
-            ax.plot(run.times, data[:, n, axis], label=label, lw=1.2, color=f"C{n}")
-    for ax, name in zip(axes, "xy"):
-        ax.set_ylabel(f"v_{name} (m/s)")
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, ncol=len(run.mission.agents))
-    axes[-1].set_xlabel("t (s)")
-    axes[0].set_title(f"{run.mission.name}: velocities ({source})")
-    return _save(fig, path)
+    return _xy_panels(run, data, path, "v_{} (m/s)", f"velocities ({source})")
 
 
 def _agents_with(run, data, kind: Kind | None = None) -> list[int]:
