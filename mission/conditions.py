@@ -121,13 +121,14 @@ def second_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condit
     h = policy.h_s
     graphs = _graph_list(schedule)
     worst_diag, worst_entry, worst_row, worst_case = np.inf, np.inf, 0.0, None
+    singular: tuple[float, int] | None = None  #: (α, m_k−1) with α m_k−1 h = 2
     for m2, m1, m in itertools.product(policy.multiples, repeat=3):
         for (ip, gp), (ik, gk) in itertools.product(graphs, repeat=2):
             lp, lk = gp.laplacian(), gk.laplacian()
             prev = policy.second_order(lp, m2, m1)
             now = policy.second_order(lk, m1, m)
             if abs(prev.alpha * m1 * h - 2.0) < 1e-9:
-                worst_diag, worst_case = -np.inf, (m2, m1, m, ip, ik)
+                worst_diag, worst_case, singular = -np.inf, (m2, m1, m, ip, ik), (prev.alpha, m1)
                 continue
             psi1, psi2, h_k = second_order_h(
                 second_order_matrix(lp, prev.alpha, prev.beta, m1 * h),
@@ -143,7 +144,9 @@ def second_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condit
     mode = "auto" if policy.alpha is None else "given"
     m_lo, m_hi = min(policy.multiples), max(policy.multiples)
     a_lo, a_hi = alpha_bounds(m_lo, m_hi, h)
-    detail = (
+    excluded = (f"α m_k−1 h = {singular[0]:g} · {singular[1]} · {h:g} = 2, which Lemma 3.4 excludes; "
+                if singular is not None else "")
+    detail = excluded + (
         f"min diagonal of Ψ_k1, Ψ_k2 = {worst_diag:.4g} at (m_k−2, m_k−1, m_k, G_k−1, G_k) = "
         f"{worst_case}, min entry {worst_entry:.3g}, |row sum − 1| ≤ {worst_row:.1e}; "
         f"α ({mode}), γ = αm_kh ∈ ({low:g}, {high:.4g}) needed, "

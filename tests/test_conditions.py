@@ -131,3 +131,75 @@ def test_turning_time_needs_robots():
     text = example("ch3-first-order").replace('kind = "rover"', 'kind = "quad"')
     condition = next(c for c in check_mission(parse_mission(text)) if c.source == "Section 3.3.1")
     assert condition.holds and condition.detail == "no robots"
+
+
+# --- no finite mission makes a checker raise ------------------------------------------
+
+import tomllib  # noqa: E402
+
+from hypothesis import HealthCheck, event, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from mission.missionfile import MissionError, mission_from_data  # noqa: E402
+
+#: the numbers each protocol's conditions read, by dotted path into the mission file
+NUMBERS = {
+    "ch3-first-order": ["sampling.h_s", "sampling.beta", "sampling.rotate_speed_mps"],
+    "ch3-second-order": ["sampling.h_s", "sampling.beta", "sampling.alpha", "sampling.rotate_speed_mps"],
+    "ch4-event-triggered": ["event.h_s", "event.sigma", "event.max_delay_s"],
+    "ch5-lqr": ["dwell.period_s", "dwell.rotate_speed_mps"],
+    "ch6-ismc": ["dwell.period_s", "dwell.rotate_speed_mps"],
+}
+finite = (
+    st.floats(min_value=1e-6, max_value=1e3)  # mostly what validates
+    | st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False)
+    | st.sampled_from([0.0, 1e-9, 0.25, 0.5, 1.0, 4 / 3, 2.0, 4.0])  # α m h = 2 at α = 2, 4/3, 1 with h = 0.5
+)
+
+speeds = st.floats(min_value=1e-3, max_value=0.5) | finite  # v̄ ≤ 0.5 m/s validates
+places = st.floats(min_value=-20.0, max_value=20.0) | finite
+
+
+def _set(data: dict, path: str, value) -> None:
+    *parents, last = path.split(".")
+    for key in parents:
+        data = data[key]
+    data[last] = value
+
+
+@pytest.mark.parametrize("name", sorted(NUMBERS))
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data())
+def test_no_finite_mission_makes_a_checker_raise(name, data):
+    """Every checker answers ✓ or ✗ with its numbers for every mission that validates."""
+    mission_data = tomllib.loads(example(name))
+    for path in NUMBERS[name]:
+        if data.draw(st.booleans()):
+            _set(mission_data, path, data.draw(speeds if path.endswith("rotate_speed_mps") else finite))
+    if data.draw(st.booleans()):
+        _set(mission_data, "sampling.multiples" if name.startswith("ch3") else "tolerance_m",
+             data.draw(st.lists(st.integers(1, 6), min_size=1, max_size=4)) if name.startswith("ch3")
+             else data.draw(finite))
+    for agent in mission_data["agents"]:
+        if data.draw(st.booleans()):
+            agent["x"], agent["y"] = data.draw(places), data.draw(places)
+    sampling = mission_data.get("sampling", {})
+    if "alpha" in sampling and data.draw(st.booleans()):  # Lemma 3.4's excluded α m_k h = 2
+        m, h = data.draw(st.sampled_from(sampling["multiples"])), sampling["h_s"]
+        if isinstance(m, int) and isinstance(h, float) and m * h > 0:
+            sampling["alpha"] = 2.0 / (m * h)
+    try:
+        mission = mission_from_data(mission_data)
+    except MissionError:
+        event("refused")
+        return  # refused with a message: the parser's fuzz tests cover that
+    event(f"checked {name}")
+    for condition in check_mission(mission):
+        assert condition.line()[0] in "✓✗" and condition.detail
+
+
+def test_alpha_m_h_two_is_a_cross_with_its_numbers():
+    """α = 1 with h = 0.5 makes α m h = 2 at m = 4: ✗ naming Lemma 3.4, not a traceback."""
+    text = example("ch3-second-order", ('alpha = "auto"', "alpha = 1.0"))
+    gains = next(c for c in check_mission(parse_mission(text)) if c.source.startswith("Lemma 3.5"))
+    assert not gains.holds and "α m_k−1 h = 1 · 4 · 0.5 = 2, which Lemma 3.4 excludes" in gains.detail
