@@ -18,6 +18,7 @@ import numpy as np
 
 from mission.command_line import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
+from mission.vehicle_args import argument_type, payload_mass, payload_offset
 from mission.vocabulary import Controller, Kind
 
 if TYPE_CHECKING:
@@ -197,28 +198,6 @@ def _mission_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _offset(text: str) -> tuple[float, float, float]:
-    """``X,Y,Z`` in metres, for --payload-offset."""
-    try:
-        values = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        values = ()
-    if len(values) != 3 or not all(abs(v) <= 0.5 for v in values):
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres within ±0.5, got {text!r}")
-    return values
-
-
-def _payload_mass(text: str) -> float:
-    """Payload mass in kg, for --payload-kg."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = -1.0
-    if not 0.0 <= value <= 1.0:
-        raise argparse.ArgumentTypeError(f"expected a mass between 0 and 1 kg, got {text!r}")
-    return value
-
-
 def _flight_test(args: argparse.Namespace) -> int:
     from sitl.waypoint_trial import PAYLOAD_OFFSET_M, run_flight_test, table
 
@@ -336,9 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     flight.add_argument("--controller", choices=(Controller.LQR, Controller.ISMC), default=Controller.ISMC,
                         help="flight controller")
-    flight.add_argument("--payload-kg", type=_payload_mass, default=0.0, metavar="M", help="payload mass, kg")
+    flight.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M", help="payload mass, kg")
     flight.add_argument(
-        "--payload-offset", type=_offset, metavar="X,Y,Z", help="payload position in the body frame (FLU), m"
+        "--payload-offset", type=argument_type(payload_offset), metavar="X,Y,Z", help="payload position in the body frame (FLU), m"
     )
     flight.add_argument("--json", action="store_true", help="print one JSON object")
     flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")

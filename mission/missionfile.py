@@ -25,6 +25,7 @@ import numpy as np
 
 from mission.graphs import TOLERANCE, Graph
 from mission.schedules import SCHEDULES, TopologySchedule
+from mission.vehicle_args import MAX_PAYLOAD_KG, MAX_PAYLOAD_OFFSET_M
 from mission.vocabulary import Kind, Protocol
 
 PROTOCOLS = tuple(Protocol)  #: a mission file's ``protocol`` values
@@ -67,7 +68,9 @@ class MissionError(Exception):
 
 @dataclass(frozen=True)
 class AgentSpec:
-    """One ``[[agents]]`` entry; ``id`` is also the agent's MAVLink system id."""
+    """One ``[[agents]]`` entry; ``id`` is also the agent's MAVLink system id. A quadrotor
+    may carry a payload: ``payload_kg`` at ``payload_offset_m`` (body FLU, from the frame
+    centre), a point mass its controller does not know of (Section 6.4.2)."""
 
     id: int
     kind: Kind
@@ -75,6 +78,8 @@ class AgentSpec:
     y: float
     heading_rad: float = 0.0
     start_s: float = 0.0
+    payload_kg: float = 0.0
+    payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -547,9 +552,27 @@ def _agents(tables: list[_Table], event: EventSpec | None) -> tuple[AgentSpec, .
             )
         if event is None and start_s != 0:
             raise _Invalid(t.field("start_s"), "only used by protocol event-triggered", misplaced=True)
+        payload_kg, offset = _payload(t, kind)
         t.done()
-        agents.append(AgentSpec(agent_id, kind, x, y, heading_rad, start_s))
+        agents.append(AgentSpec(agent_id, kind, x, y, heading_rad, start_s, payload_kg, offset))
     return tuple(agents)
+
+
+def _payload(t: _Table, kind: Kind) -> tuple[float, tuple[float, float, float]]:
+    """An agent's ``payload_kg`` and ``payload_offset_m``: a quadrotor's only, within the
+    vehicle's limits (:data:`mission.vehicle_args.MAX_PAYLOAD_KG`, ``MAX_PAYLOAD_OFFSET_M``)."""
+    mass = t.number("payload_kg", 0.0, ge=0, le=MAX_PAYLOAD_KG)
+    if mass and kind != Kind.QUAD:
+        raise _Invalid(t.field("payload_kg"), "only used by a quadrotor: a robot carries no payload", misplaced=True)
+    if not t.has("payload_offset_m"):
+        return mass, (0.0, 0.0, 0.0)
+    if not mass:
+        raise _Invalid(t.field("payload_offset_m"), "only used by a payload: set payload_kg above 0", misplaced=True)
+    items = t.array("payload_offset_m")
+    if len(items) != 3:
+        raise _Invalid(t.field("payload_offset_m"), f"must be [x, y, z] in metres, got {len(items)} numbers")
+    offset = tuple(_number(value, field, ge=-MAX_PAYLOAD_OFFSET_M, le=MAX_PAYLOAD_OFFSET_M) for field, value in items)
+    return mass, offset
 
 
 def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:

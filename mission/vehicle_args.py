@@ -20,6 +20,9 @@ from mission.ports import LinkError, parse_link_url
 from mission.vocabulary import Controller, Kind
 
 PARAM_NAME_LENGTH = 16  #: MAVLink's param_id
+#: A quadrotor's payload: at most this mass (the Qball-X4 lifts about 0.9 kg more at full
+#: throttle) and this far from the frame centre along each body axis.
+MAX_PAYLOAD_KG, MAX_PAYLOAD_OFFSET_M = 1.0, 0.5
 #: The environment variable a launcher sets to its pid for the processes it starts (see
 #: :func:`ask_for_death_signal`).
 PARENT_PID_ENV = "CONCORD_PARENT_PID"
@@ -131,7 +134,7 @@ def format_number(value: float) -> str:
     return repr(float(value))
 
 
-def _type(parse):
+def argument_type(parse):
     """An argparse type from a function that raises ValueError with one readable line."""
 
     def convert(text: str):
@@ -219,6 +222,26 @@ def _home(text: str) -> tuple[float, float, float]:
     return lat, lon, alt
 
 
+def payload_mass(text: str) -> float:
+    """``--payload-kg``: a mass in kg, 0 to :data:`MAX_PAYLOAD_KG`."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0.0 <= value <= MAX_PAYLOAD_KG:
+        raise ValueError(f"expected a mass between 0 and {MAX_PAYLOAD_KG:g} kg, got {text!r}")
+    return value
+
+
+def payload_offset(text: str) -> tuple[float, float, float]:
+    """``--payload-offset``: X,Y,Z in metres (body FLU, from the frame centre), each within
+    ±:data:`MAX_PAYLOAD_OFFSET_M`."""
+    values = _numbers(text, (3,), f"X,Y,Z in metres within ±{MAX_PAYLOAD_OFFSET_M:g}")
+    if not all(abs(v) <= MAX_PAYLOAD_OFFSET_M for v in values):
+        raise ValueError(f"expected X,Y,Z in metres within ±{MAX_PAYLOAD_OFFSET_M:g}, got {text!r}")
+    return values
+
+
 def _start(text: str) -> tuple[float, float, float]:
     values = _numbers(text, (2, 3), "X,Y[,HEADING_DEG] (metres, metres, degrees)")
     if not all(abs(v) <= 100000 for v in values[:2]):
@@ -230,29 +253,33 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     """Add ``concord sitl``'s arguments to ``parser``; every value is checked as it is read
     (a bad one: argparse's error, one line with :class:`mission.command_line.OneLineParser`)."""
     parser.add_argument("kind", type=_member(Kind), choices=[k.value for k in Kind], help="quadrotor (Qball-X4) or ground robot (Qbot)")
-    parser.add_argument("--instance", type=_type(_instance), default=0, metavar="N",
+    parser.add_argument("--instance", type=argument_type(_instance), default=0, metavar="N",
                         help="instance number: default system id N + 1, API port 14540 + N (default 0)")
-    parser.add_argument("--sysid", type=_type(_sysid), metavar="S", help="MAVLink system id (default N + 1)")
-    parser.add_argument("--gcs-url", type=_type(_url), metavar="URL",
+    parser.add_argument("--sysid", type=argument_type(_sysid), metavar="S", help="MAVLink system id (default N + 1)")
+    parser.add_argument("--gcs-url", type=argument_type(_url), metavar="URL",
                         help=f"GCS link, udpout:HOST:PORT or udpin:HOST:PORT (default {ports.gcs_url()})")
-    parser.add_argument("--api-url", type=_type(_url), metavar="URL",
+    parser.add_argument("--api-url", type=argument_type(_url), metavar="URL",
                         help="API link for MAVSDK/pymavlink (default udpout:127.0.0.1:14540+N, skipping 14550)")
-    parser.add_argument("--speedup", type=_type(_speedup), default=1.0, metavar="X",
+    parser.add_argument("--speedup", type=argument_type(_speedup), default=1.0, metavar="X",
                         help="simulated seconds per wall second (default 1)")
-    parser.add_argument("--home", type=_type(_home), metavar="LAT,LON,ALT",
+    parser.add_argument("--home", type=argument_type(_home), metavar="LAT,LON,ALT",
                         help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
-    parser.add_argument("--start", type=_type(_start), default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
+    parser.add_argument("--start", type=argument_type(_start), default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
                         help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
     parser.add_argument("--controller", type=_member(Controller), choices=[c.value for c in Controller],
                         help="quadrotor attitude law at boot (default ismc)")
     parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
     parser.add_argument("--signing-key", metavar="FILE",
                         help="MAVLink 2 signing secret: a file with 64 hex digits (32 bytes)")
-    parser.add_argument("--param", type=_type(parse_param), action="append", default=[], metavar="NAME=VALUE",
+    parser.add_argument("--param", type=argument_type(parse_param), action="append", default=[], metavar="NAME=VALUE",
                         help="set a parameter at start, as a PARAM_SET would (repeatable)")
-    parser.add_argument("--world", type=_type(_world_url), metavar="URL",
+    parser.add_argument("--world", type=argument_type(_world_url), metavar="URL",
                         help="run in lockstep with this world (udpout:HOST:PORT): its clock and arena; "
                         "without it the vehicle free-runs at --speedup")
+    parser.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M",
+                        help="a quadrotor's payload, kg: a point mass its controller does not know of (Section 6.4)")
+    parser.add_argument("--payload-offset", type=argument_type(payload_offset), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+                        help="where the payload sits, m from the frame centre (body: forward, left, up)")
     return parser
 
 
@@ -274,7 +301,7 @@ class VehicleArgs:
     parameter overrides (``--param NAME=VALUE``); ``controller`` ``None`` leaves the
     vehicle's default (ISMC); ``home`` is the arena origin as (lat°, lon°, alt m AMSL) or
     ``None`` for the vehicle's default; ``world_url`` the world it runs in lockstep with
-    (None: free-running).
+    (None: free-running); ``payload_kg`` and ``payload_offset_m`` a quadrotor's payload.
     """
 
     kind: Kind
@@ -292,6 +319,8 @@ class VehicleArgs:
     state_dir: str | None = None
     signing_key: str | None = None  #: the key file's path
     world_url: str | None = None
+    payload_kg: float = 0.0
+    payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: body FLU, m
 
     def __post_init__(self) -> None:
         if not self.api_url:
@@ -333,6 +362,9 @@ class VehicleArgs:
             args.append(f"--param={name}={format_number(value)}")
         if self.world_url is not None:
             args.append(f"--world={self.world_url}")
+        if self.payload_kg:
+            args.append(f"--payload-kg={format_number(self.payload_kg)}")
+            args.append("--payload-offset=" + ",".join(format_number(v) for v in self.payload_offset_m))
         return args
 
     @classmethod
@@ -345,7 +377,8 @@ class VehicleArgs:
             x_m=x, y_m=y, heading_rad=heading, controller=ns.controller,
             gcs_url=ns.gcs_url or ports.gcs_url(), api_url=ns.api_url or ports.api_url(ns.instance),
             speedup=ns.speedup, home=ns.home, params=dict(ns.param), state_dir=ns.state_dir,
-            signing_key=ns.signing_key, world_url=ns.world)
+            signing_key=ns.signing_key, world_url=ns.world, payload_kg=ns.payload_kg,
+            payload_offset_m=tuple(ns.payload_offset))
 
     @classmethod
     def from_argv(cls, argv: Sequence[str]) -> VehicleArgs:

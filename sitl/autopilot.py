@@ -190,20 +190,29 @@ class Autopilot:
         Where parameters persist (None: nowhere).
     overrides
         Parameter values to apply at start (``--param``), as PARAM_SET would.
+    seed
+        The sensors' noise stream.
+    payload_kg, payload_offset_m
+        A quadrotor's payload (Section 6.4): a point mass at this body-frame (FLU) offset
+        that its controller does not know of.
     """
 
     def __init__(self, kind: Kind, start=(0.0, 0.0, 0.0), origin: GeoOrigin = GeoOrigin(),
                  controller: Controller = Controller.ISMC, state_dir=None, overrides: dict[str, float] | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, payload_kg: float = 0.0,
+                 payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
         if kind not in tuple(Kind):
             raise ValueError("kind is 'quad' or 'rover'")
+        if payload_kg and not AIRFRAMES[Kind(kind)].flies:
+            raise ValueError("a payload is a quadrotor's: a ground robot carries none")
         self.kind, self.origin = Kind(kind), origin
         self.airframe = AIRFRAMES[self.kind]
         self.params = ParamStore(build_params(kind, controller), state_dir)
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
-        self.vehicle: VehicleBackend = BACKENDS[self.kind].from_params((x, y, 0.0), heading, self.params.values, seed)
+        self.vehicle: VehicleBackend = BACKENDS[self.kind].from_params(
+            (x, y, 0.0), heading, self.params.values, seed, payload=(payload_kg, tuple(payload_offset_m)))
         self.dt_s = self.vehicle.dt_s
         self.battery = self._new_battery()
         self.t_s = 0.0

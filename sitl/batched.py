@@ -35,7 +35,7 @@ from mission.rounds import Round, Rounds, network_model
 from mission.sampling import second_order_update
 from mission.vocabulary import Controller, Kind, Protocol
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
-from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
+from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 from sitl.protocol_schemes import plan_robots, robot_scheme
 from sitl.robot import DiffDrive, RotateRunConfig, separate
 
@@ -75,6 +75,7 @@ class _Fleet:
             quad_agents = [a for a in agents if a.kind == Kind.QUAD]
             self.quad = Quadrotors(
                 nq,
+                payload=[Payload(a.payload_kg, a.payload_offset_m) for a in quad_agents],
                 pos_enu_m=np.array([[a.x, a.y, 0.0] for a in quad_agents]),
                 yaw_rad=np.array([a.heading_rad for a in quad_agents]),
             )

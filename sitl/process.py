@@ -158,7 +158,8 @@ class SitlInstance:
         try:
             self.autopilot = Autopilot(spec.kind, start=(spec.x_m, spec.y_m, spec.heading_rad), origin=origin,
                                        controller=spec.controller or Controller.ISMC, state_dir=state_dir,
-                                       overrides=dict(spec.params))
+                                       overrides=dict(spec.params), payload_kg=spec.payload_kg,
+                                       payload_offset_m=spec.payload_offset_m)
         except ParamError as error:
             self.close()
             raise UsageError(f"--param: {error}") from None

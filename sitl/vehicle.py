@@ -31,6 +31,7 @@ ROVER_DT_S = 0.02
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
+NO_PAYLOAD = (0.0, (0.0, 0.0, 0.0))  #: (kg, body FLU offset m)
 
 
 @runtime_checkable
@@ -118,22 +119,25 @@ class QuadVehicle:
     config = None
 
     @classmethod
-    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0) -> QuadVehicle:
-        """One set up from the autopilot's parameters (``FLT_LAW``, the ISMC and LQR tuning)."""
-        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed)
+    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0,
+                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> QuadVehicle:
+        """One set up from the autopilot's parameters (``FLT_LAW``, the ISMC and LQR tuning),
+        carrying ``payload`` (kg, body FLU offset in m)."""
+        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed, payload)
         vehicle._take_gains(params)
         return vehicle
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
-                 tuning=None, seed: int = 0) -> None:
+                 tuning=None, seed: int = 0, payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
-        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Quadrotors, Sensors
+        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
-        self.plant = Quadrotors(1, pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
+        self.plant = Quadrotors(1, payload=Payload(float(payload[0]), tuple(payload[1])),
+                                pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self._lab_noise = LAB_NOISE
         self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
@@ -321,8 +325,10 @@ class RoverVehicle:
     touched_down = True
 
     @classmethod
-    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0) -> RoverVehicle:
-        """One set up from the autopilot's parameters (the Rotate&Run's v̄ and ε)."""
+    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0,
+                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> RoverVehicle:
+        """One set up from the autopilot's parameters (the Rotate&Run's v̄ and ε); a robot
+        carries no payload (the autopilot refuses one)."""
         return cls(pos_enu_m, heading_rad, _rotate_run_config(params))
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0,

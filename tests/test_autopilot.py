@@ -440,3 +440,17 @@ def test_both_backends_answer_what_the_autopilot_asks(quad, rover):
 
     assert isinstance(quad.vehicle, VehicleBackend) and isinstance(rover.vehicle, VehicleBackend)
     assert rover.vehicle.on_ground and rover.vehicle.reached(rover.vehicle.pos_enu_m, 0.01)
+
+
+def test_a_payload_is_a_quadrotors_and_weighs_on_its_motors():
+    """Section 6.4: a point mass the controller does not know of; a robot refuses one."""
+    with pytest.raises(ValueError, match="a ground robot carries none"):
+        Autopilot(Kind.ROVER, payload_kg=0.1)
+    bare, laden = Autopilot(Kind.QUAD), Autopilot(Kind.QUAD, payload_kg=0.17, payload_offset_m=(0.1414, -0.1414, 0.0))
+    assert laden.vehicle.plant.mass.mass_kg[0] == pytest.approx(bare.vehicle.plant.mass.mass_kg[0] + 0.17)
+    for ap in (bare, laden):
+        airborne(ap)
+        run(ap, 3.0)
+    duty_bare, duty_laden = (np.mean(ap.vehicle.duty) for ap in (bare, laden))
+    assert duty_laden > duty_bare + 0.002  # more thrust to hold 0.17 kg more
+    assert laden.vehicle.duty[0, 0] > laden.vehicle.duty[0, 2]  # motor 1, near the payload, works harder than 3

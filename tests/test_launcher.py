@@ -33,7 +33,7 @@ from gcs.launcher import (
     plan_problems,
 )
 from mission import ports
-from mission.missionfile import parse_mission
+from mission.missionfile import load_mission, parse_mission
 from mission.vehicle_args import PARENT_PID_ENV, parse_param, process_ended
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -881,3 +881,14 @@ def test_real_fleet_up_from_a_mission_reaches_the_gcs_port_and_stops_on_ctrl_c()
         gcs_link.close()
         if proc is not None and proc.poll() is None:
             proc.kill()
+
+
+def test_a_payload_goes_from_the_mission_to_the_vehicle_command_line():
+    from mission.missionfile import examples_dir
+
+    spec = FleetSpec.from_mission(load_mission(examples_dir() / "ch6-ismc-payload.toml"))
+    quad = next(v for v in spec.vehicles if v.kind == "quad")
+    assert "--payload-kg=0.17" in quad.argv() and "--payload-offset=0.1414,-0.1414,0" in quad.argv()
+    back = VehicleSpec.from_argv(quad.argv())
+    assert (back.payload_kg, back.payload_offset_m) == (0.17, (0.1414, -0.1414, 0.0))
+    assert not any(a.startswith("--payload") for v in spec.vehicles if v.kind == "rover" for a in v.argv())

@@ -6,6 +6,8 @@ import copy
 import functools
 import math
 import pickle
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +30,8 @@ from mission.missionfile import (
     parse_mission,
 )
 from mission.schedules import SCHEDULES, TopologySchedule
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
 # --- one valid file per protocol --------------------------------------------
 
@@ -711,3 +715,35 @@ def test_mutated_missions_raise_only_mission_error(changes):
         except (KeyError, IndexError, TypeError, ValueError):
             pass  # an earlier change removed or replaced what the path leads through
     parses_or_mission_error(toml_document(data))
+
+
+def test_a_quadrotor_may_carry_a_payload():
+    """[[agents]] payload_kg and payload_offset_m (body FLU, m): Section 6.4.2's consensus run."""
+    mission = load_mission(EXAMPLES / "ch6-ismc-payload.toml")
+    quad = mission.agent(4)
+    assert quad.payload_kg == 0.17 and quad.payload_offset_m == (0.1414, -0.1414, 0.0)
+    assert all(a.payload_kg == 0.0 and a.payload_offset_m == (0.0, 0.0, 0.0) for a in mission.agents[:3])
+
+
+@pytest.mark.parametrize(
+    ("changes", "field", "problem"),
+    [
+        ({"agents.0.payload_kg": 0.1}, "agents[0].payload_kg", "only used by a quadrotor: a robot carries no payload"),
+        ({"agents.3.payload_kg": 1.5}, "agents[3].payload_kg", "must be <= 1.0, got 1.5"),
+        ({"agents.3.payload_kg": -0.1}, "agents[3].payload_kg", "must be >= 0, got -0.1"),
+        ({"agents.3.payload_offset_m": [0.1, 0.0, 0.0]}, "agents[3].payload_offset_m",
+         "only used by a payload: set payload_kg above 0"),
+        ({"agents.3.payload_kg": 0.2, "agents.3.payload_offset_m": [0.1, 0.0]}, "agents[3].payload_offset_m",
+         "must be [x, y, z] in metres, got 2 numbers"),
+        ({"agents.3.payload_kg": 0.2, "agents.3.payload_offset_m": [0.1, 0.0, 0.9]}, "agents[3].payload_offset_m[2]",
+         "must be <= 0.5, got 0.9"),
+    ],
+)
+def test_payload_fields_are_checked(changes, field, problem):
+    data = tomllib.loads((EXAMPLES / "ch6-ismc.toml").read_text())
+    for path, value in changes.items():
+        _, index, name = path.split(".")
+        data["agents"][int(index)][name] = value
+    with pytest.raises(MissionError) as caught:
+        mission_from_data(data, "case.toml")
+    assert (caught.value.field, caught.value.problem) == (field, problem)

@@ -380,6 +380,8 @@ class FleetSpec:
                 params=dict(params or {}),
                 state_dir=_vehicle_dir(state_dir, agent.id),
                 signing_key=os.fspath(signing_key) if signing_key is not None else None,
+                payload_kg=agent.payload_kg,
+                payload_offset_m=agent.payload_offset_m,
             )
             for index, agent in enumerate(mission.agents)
         ]
