@@ -127,6 +127,11 @@ def _print_summary(summary: dict, conditions: list) -> None:
     for agent, (x, y) in summary["final"].items():
         row = f"{agent:>5} {x:9.3f} {y:9.3f} {summary['broadcasts'][agent]:11d}"
         print(row + (f" {checks[agent]:7d}" if checks else ""))
+    if "broadcast_ratio" in summary:
+        made, periodic = sum(summary["broadcasts"].values()), sum(summary["periodic_broadcasts"].values())
+        ratio = summary["broadcast_ratio"]
+        saved = "the trigger saved none" if ratio >= 1 else f"the trigger saved {100 * (1 - ratio):.0f} %"
+        print(f"broadcasts: {made} against {periodic} sampling at every check would send: ratio {ratio:.2f}, {saved}")
     for condition in conditions:
         print(condition.line())
 

@@ -88,7 +88,23 @@ class IdealRun:
         if self.event_checks is not None:
             out["event_checks"] = {str(i): n for i, n in self.event_checks.items()}
         out.update(self.extra)
+        if out.get("periodic_broadcasts"):  # event-triggered: what the trigger saved
+            out["broadcast_ratio"] = broadcast_ratio(out)
         return out
+
+
+def broadcast_ratio(summary: dict[str, Any]) -> float:
+    """Broadcasts made over those periodic sampling would have made.
+
+    The event-triggered protocol (Ch. 4) reports what periodic sampling would have sent
+    (``periodic_broadcasts``: every agent at each of its checks every h, and at t_0^i);
+    the sampled and dwell-time protocols broadcast at every sampling instant, which is
+    periodic sampling itself (non-uniform in Ch. 3), so their ratio is 1 by definition.
+    """
+    periodic = summary.get("periodic_broadcasts")
+    if not periodic:
+        return 1.0
+    return sum(summary["broadcasts"].values()) / max(1, sum(periodic.values()))
 
 
 class _Recorder:

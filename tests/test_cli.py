@@ -204,3 +204,15 @@ def test_simulate_with_vehicles_writes_their_series(capsys, tmp_path):
     assert code == 0 and "robots' edges touching" in out
     header = (tmp_path / "vehicles.csv").read_text().splitlines()[0].split(",")
     assert header[:4] == ["t_s", "v_l_1_mps", "v_r_1_mps", "heading_1_rad"]
+
+
+def test_event_triggered_summary_states_the_broadcast_ratio(capsys, tmp_path):
+    """Ch. 4: broadcasts against what sampling at every check would send (item 5 of the thesis issue)."""
+    code, out, _ = run(capsys, "mission", "simulate", CH4, "--ideal", "--json")
+    summary = json.loads(out)
+    made, periodic = sum(summary["broadcasts"].values()), sum(summary["periodic_broadcasts"].values())
+    assert code == 0 and summary["broadcast_ratio"] == pytest.approx(made / periodic) == pytest.approx(1.0)
+    loose = tmp_path / "loose.toml"
+    loose.write_text(Path(CH4).read_text().replace("sigma = 2.4", "sigma = 8.0"))
+    code, out, _ = run(capsys, "mission", "simulate", str(loose), "--ideal")
+    assert "ratio 0.69, the trigger saved 31 %" in out

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from mission.ideal import broadcast_ratio
 from mission.missionfile import Mission
 
 #: A run's outcome, the columns of results.csv after the values and the seed.
@@ -24,20 +25,6 @@ OUTCOME = (
     "conditions_hold",
     "error",
 )
-
-
-def broadcast_ratio(summary: dict[str, Any]) -> float:
-    """Broadcasts made over those periodic sampling would have made.
-
-    The event-triggered protocol (Ch. 4) reports what periodic sampling would have sent
-    (``periodic_broadcasts``: every agent at each of its checks every h, and at t_0^i);
-    the sampled and dwell-time protocols broadcast at every sampling instant, which is
-    periodic sampling itself (non-uniform in Ch. 3), so their ratio is 1 by definition.
-    """
-    periodic = summary.get("periodic_broadcasts")
-    if not periodic:
-        return 1.0
-    return sum(summary["broadcasts"].values()) / sum(periodic.values())
 
 
 def outcome(summary: dict[str, Any], conditions: list) -> dict[str, Any]:
