@@ -222,7 +222,10 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
                    attitude(run, out / "attitude.png"), pwm(run, out / "pwm.png")):
         if figure is not None:
             written.append(figure)
-    lines = [f"# {run.mission.name}", "", f"Protocol `{run.mission.protocol}`.", "", "## Conditions", ""]
+    lines = [f"# {run.mission.name}", "", f"Protocol `{run.mission.protocol}`.", ""]
+    if run.mission.description:
+        lines += [run.mission.description, ""]
+    lines += ["## Conditions", ""]
     lines += [f"- {c.line()}" for c in conditions]
     lines += ["", "## Summary", "", "```json", json.dumps(summary, indent=2, ensure_ascii=False), "```", ""]
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in written]

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from concord.cli import main
+from mission.missionfile import load_mission
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]
@@ -168,6 +169,7 @@ def test_report_writes_the_figures(capsys, tmp_path):
         assert (tmp_path / name).stat().st_size > 1000
     text = (tmp_path / "summary.md").read_text()
     assert "✓ Theorem 4.1 (4.11)" in text and '"reached": true' in text
+    assert load_mission(CH4).description.splitlines()[0] in text  # the mission's own account of itself
 
 
 def test_flight_test_json_and_plot(capsys, tmp_path):
