@@ -85,3 +85,14 @@ def test_series_have_every_agent(runs):
     assert np.isnan(run.wheel_speeds[:, 3]).all() and not np.isnan(run.wheel_speeds[:, :3]).any()
     assert np.isnan(run.duties[:, :3]).all() and not np.isnan(run.duties[:, 3]).any()
     assert {"k", "t_s", "graph"} <= set(run.samples[0])
+
+
+def test_the_pwm_summary_reads_the_series_the_figure_draws(runs):
+    """``pwm_duty_range`` and ``max_tilt_deg`` are the recorded series' (the batched
+    simulator once took them over every tick, take-off included: 10 % against a plot's 8.8 %)."""
+    run = runs["ch6-ismc"]
+    quads = [n for n, a in enumerate(run.mission.agents) if a.kind == "quad"]
+    duty = run.duties[:, quads]
+    assert run.summary()["pwm_duty_range"] == [float(np.nanmin(duty)), float(np.nanmax(duty))]
+    tilt = np.degrees(np.nanmax(np.abs(run.attitudes[:, quads, :2])))
+    assert run.summary()["max_tilt_deg"] == pytest.approx(tilt)

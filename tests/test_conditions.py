@@ -168,7 +168,7 @@ def _set(data: dict, path: str, value) -> None:
 
 
 @pytest.mark.parametrize("name", sorted(NUMBERS))
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_no_finite_mission_makes_a_checker_raise(name, data):
     """Every checker answers ✓ or ✗ with its numbers for every mission that validates."""

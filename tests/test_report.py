@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 
 from concord import report
 from mission.criteria import VehicleRun
@@ -58,17 +57,3 @@ def test_ideal_second_order_velocities_come_from_the_positions(tmp_path):
 
     run = simulate_ideal(load_mission(f"{EXAMPLES}/ch3-second-order.toml"))
     assert report.velocities(run, tmp_path / "v.png") is not None
-
-
-@pytest.mark.timeout(120)
-def test_the_pwm_summary_reads_the_series_the_figure_draws():
-    """``pwm_duty_range`` and ``max_tilt_deg`` are the recorded series' (the batched
-    simulator once took them over every tick, take-off included: 10 % against a plot's 8.8 %)."""
-    from sitl.batched import simulate_fleet
-
-    run = simulate_fleet(load_mission(f"{EXAMPLES}/ch6-ismc.toml"))
-    quads = [n for n, a in enumerate(run.mission.agents) if a.kind == Kind.QUAD]
-    duty = run.duties[:, quads]
-    assert run.summary()["pwm_duty_range"] == [float(np.nanmin(duty)), float(np.nanmax(duty))]
-    tilt = np.degrees(np.nanmax(np.abs(run.attitudes[:, quads, :2])))
-    assert run.summary()["max_tilt_deg"] == pytest.approx(tilt)
