@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,6 +17,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mission.agreement import verdict_lines
 from mission.command_line import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
 from mission.vehicle_args import argument_type, payload_mass, payload_offset
@@ -60,7 +62,7 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
             w.writerow([f"{t:.6f}"] + [f"{v:.6f}" for v in p.reshape(-1)])
     if getattr(run, "wheel_speeds", None) is not None:
         _write_vehicle_series(run, out / "vehicles.csv")
-    for name, rows in (("samples.csv", run.samples), ("events.csv", run.events)):
+    for name, rows in (("samples.csv", [_flat_sample(s) for s in run.samples]), ("events.csv", run.events)):
         if rows:
             keys = list(dict.fromkeys(k for row in rows for k in row))
             with open(out / name, "w", newline="") as f:
@@ -68,6 +70,18 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
                 w.writeheader()
                 w.writerows(rows)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+
+
+def _flat_sample(sample: dict) -> dict:
+    """A round's record as one CSV row: the sampled states as ``x_ID``, ``y_ID`` (and
+    ``vx_ID``, ``vy_ID``), the agents sampled separated by spaces."""
+    out = {k: v for k, v in sample.items() if k not in ("positions", "velocities", "agents")}
+    if "agents" in sample:
+        out["agents"] = " ".join(str(i) for i in sample["agents"])
+    for key, prefix in (("positions", ""), ("velocities", "v")):
+        for i, (a, b) in (sample.get(key) or {}).items():
+            out[f"{prefix}x_{i}"], out[f"{prefix}y_{i}"] = a, b
+    return out
 
 
 def _write_vehicle_series(run, path: Path) -> None:
@@ -97,16 +111,10 @@ def _write_vehicle_series(run, path: Path) -> None:
 
 
 def _print_summary(summary: dict, conditions: list) -> None:
-    ttc = summary["time_to_consensus_s"]
     model = "ideal agents" if summary["model"] == "ideal" else "vehicles in the loop"
     print(f"{summary['name']} ({summary['protocol']}, {model}, {summary['duration_s']:g} s simulated)")
-    verdict = f"yes, from t = {ttc:.1f} s" if ttc is not None else "no"
-    criterion = (
-        f"spread below {summary['tolerance_m']:g} m"
-        if summary["model"] == "ideal"
-        else "robots' edges touching within 5 cm, quadrotors over the robots"
-    )
-    print(f"consensus ({criterion}): {verdict}; spread at the end {summary['max_pairwise_distance_m']:.4f} m")
+    first, *parts = verdict_lines(summary)
+    print("\n  ".join([first, *parts]))
     ix, iy = summary["initial_average"]
     fx, fy = summary["final_average"]
     print(f"average position: initial ({ix:.3f}, {iy:.3f}) m, final ({fx:.3f}, {fy:.3f}) m")
@@ -369,7 +377,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``concord`` command; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command is None:
-        print(overview(parser))
-        return 0
-    return args.run(args)
+    try:
+        if args.command is None:
+            print(overview(parser))
+            return 0
+        return args.run(args)
+    except BrokenPipeError:  # the reader went away (``| head``): the rest is not wanted
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1

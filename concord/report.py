@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from mission.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
+from mission.agreement import verdict_lines  # noqa: E402
 from mission.linear_agents import Qbot  # noqa: E402
 from mission.vocabulary import Kind, Protocol  # noqa: E402
 
@@ -225,6 +226,7 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
     lines = [f"# {run.mission.name}", "", f"Protocol `{run.mission.protocol}`.", ""]
     if run.mission.description:
         lines += [run.mission.description, ""]
+    lines += ["## Verdict", ""] + [f"- {line}" for line in verdict_lines(summary)] + [""]
     lines += ["## Conditions", ""]
     lines += [f"- {c.line()}" for c in conditions]
     lines += ["", "## Summary", "", "```json", json.dumps(summary, indent=2, ensure_ascii=False), "```", ""]

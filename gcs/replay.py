@@ -50,6 +50,7 @@ from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnaps
 from gcs.link import GCS_SYSTEM_ID, GcsLink
 from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
 from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station, graph_edges
+from mission.agreement import agreement_line
 from mission.criteria import max_pairwise_distance
 from mission.dialect.protocols import SYNCHRONOUS
 from mission.vocabulary import MissionState
@@ -170,6 +171,8 @@ class _Timeline:
         self.speedup = speedup
         self.synchronous = mission.protocol in SYNCHRONOUS
         self.reached_at = summary.get("reached_at_s")
+        self.agreed = summary.get("protocol_agreement")
+        self.agreement = agreement_line(summary) if "protocol_agreement" in summary else None
         self.error = record.get("error")
         clock = record.get("clock") or {}
         states = record.get("states") or []
@@ -242,6 +245,7 @@ class _MissionView:
             conditions=self.conditions,
             disagreement_m=spread, disagreement_history=tuple(self.history), override_used=self.override,
             reached_at_s=tl.reached_at if state == MissionState.DONE else None,
+            agreement=tl.agreement if state.final else None, agreed=tl.agreed if state.final else None,
             error=tl.error if state == MissionState.FAILED else None)
         if tau is None:
             return out

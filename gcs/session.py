@@ -29,6 +29,7 @@ from typing import Any, TextIO
 
 from gcs.launcher import FREE
 from mission import ports
+from mission.agreement import agreement_line
 from mission.command_line import emit, fail
 from mission.vocabulary import Kind, MissionState
 
@@ -101,8 +102,11 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
     spread = c.disagreement()
     spread_text = f"; spread {spread:.3f} m" if math.isfinite(spread) else ""
     if c.reached_at is not None:
-        return (f"consensus reached at t = {c.reached_at:.2f} s (the criterion held from "
-                f"{c.consensus_since:.2f} s){spread_text}")
+        met = f"at t = {c.reached_at:.2f} s (the criterion held from {c.consensus_since:.2f} s){spread_text}"
+        if c.reached:
+            return f"consensus reached {met}"
+        verdict = c.agreement or c.judge_agreement()
+        return f"consensus not reached: the vehicles met {met}, but {agreement_line(verdict.as_dict())}"
     if interrupted:
         return f"consensus not reached: interrupted ({c.state}){spread_text}"
     if c.state == MissionState.FAILED:
@@ -546,7 +550,7 @@ class Session:
                 if self.interrupted:
                     self.say("interrupted: every vehicle process stopped" if self.listen is None
                              else "interrupted: the ground station stopped (the vehicles run on)")
-                reached = c.reached_at is not None
+                reached = c.reached
                 self._write_results()
                 self.say(verdict_line(c, self.interrupted))
         except KeyboardInterrupt:

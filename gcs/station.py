@@ -31,6 +31,7 @@ from gcs.app.snapshot import (
     ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
 )
 from gcs.coordinator import CoordinatorError
+from mission.agreement import agreement_line
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
 from mission.vocabulary import Kind
@@ -241,7 +242,9 @@ class Station:
             graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=graph_edges(c.graph),
             conditions=conditions, disagreement_m=c.disagreement(), disagreement_history=tuple(self._disagreement),
             broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.periodic_broadcasts().values()),
-            override_used=c.override_used, reached_at_s=c.reached_at, error=c.error)
+            override_used=c.override_used, reached_at_s=c.reached_at, error=c.error,
+            agreement=None if c.agreement is None else agreement_line(c.agreement.as_dict()),
+            agreed=None if c.agreement is None else c.agreement.holds)
 
     def snapshot(self, now: float) -> FleetSnapshot:
         """A copy of everything the app draws, at wall time ``now``."""

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
+from mission.agreement import protocol_agreement
 from mission.dwell import fleet_dwell_bound, neighbour_averages
 from mission.event_triggered import EventNetwork
 from mission.linear_agents import Qbot, axis_models
@@ -69,12 +70,15 @@ class IdealRun:
         """The JSON summary of ``concord mission simulate``."""
         ids = self.mission.ids
         ttc = self.time_to_consensus()
+        agreement = protocol_agreement(self.mission, self.samples, self.events)
         out: dict[str, Any] = {
             "name": self.mission.name,
             "protocol": self.mission.protocol,
             "model": "ideal",
             "duration_s": float(self.times[-1]),
-            "reached": ttc is not None,
+            "reached": ttc is not None and agreement.holds,
+            **agreement.as_dict(),
+            "physical_rendezvous": ttc is not None,
             "time_to_consensus_s": ttc,
             "tolerance_m": self.mission.tolerance_m,
             "initial_average": [float(v) for v in self.positions[0].mean(axis=0)],
@@ -145,7 +149,7 @@ def _run_sampled(mission: Mission, second_order: bool) -> IdealRun:
         u = -r.alpha * v - r.beta * (lap @ x) if second_order else -r.beta * (lap @ x)
         tau = rec.offsets(dt)[:, None, None]
         rec.add(t, tau[:, 0, 0], x + tau * v + 0.5 * tau**2 * u if second_order else x + tau * u)
-        samples.append(r.record())
+        samples.append(r.record(mission.ids, x, v if second_order else None))
         x = x + dt * v + 0.5 * dt**2 * u if second_order else x + dt * u
         v = v + dt * u if second_order else v
         t += dt
@@ -181,7 +185,7 @@ def _run_dwell(mission: Mission, reach_target: bool) -> IdealRun:
         r = rounds.next(t)
         graph = r.graph
         targets = neighbour_averages(graph, x)
-        sample = r.record()
+        sample = r.record(mission.ids, x)
         if reach_target:
             frac = (offsets / period)[:, None, None]
             rec.add(t, offsets, x + frac * (targets - x))

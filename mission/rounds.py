@@ -9,7 +9,7 @@ and loses the same broadcasts, whichever of them runs it.
 
 from __future__ import annotations
 
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -46,11 +46,21 @@ class Round:
     def alpha(self) -> float | None:
         return self.gains.alpha if self.gains is not None else None
 
-    def record(self) -> dict[str, Any]:
-        """The round as its runs record it: k, t_k, the graph's index, m_k, β_k, α_k."""
-        return {"k": self.k, "t_s": self.t_s, "graph": self.graph_index, "m": self.multiple,
-                "beta": None if self.beta is None else float(self.beta),
-                "alpha": None if self.alpha is None else float(self.alpha)}
+    def record(self, ids: Sequence[int] = (), positions: np.ndarray | None = None,
+               velocities: np.ndarray | None = None) -> dict[str, Any]:
+        """The round as its runs record it: k, t_k, the period, the graph's index, m_k, β_k,
+        α_k and, given the agents ``ids`` sampled, their states at t_k (``positions`` and
+        ``velocities``, (N, 2), keyed by id): what :mod:`mission.agreement` judges."""
+        out: dict[str, Any] = {
+            "k": self.k, "t_s": self.t_s, "period_s": self.period_s, "graph": self.graph_index,
+            "m": self.multiple, "beta": None if self.beta is None else float(self.beta),
+            "alpha": None if self.alpha is None else float(self.alpha)}
+        if positions is not None:
+            out["agents"] = [int(i) for i in ids]
+            out["positions"] = {str(i): [float(c) for c in p] for i, p in zip(ids, positions)}
+        if velocities is not None:
+            out["velocities"] = {str(i): [float(c) for c in p] for i, p in zip(ids, velocities)}
+        return out
 
 
 class Rounds:

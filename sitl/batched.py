@@ -261,8 +261,9 @@ class _Synchronous(_Protocol):
         if t + 1e-9 < self.next_t:
             return
         r = self.rounds.next(t)
+        f, second = self.fleet, self.mission.protocol == Protocol.SAMPLED_SECOND_ORDER
+        self.samples.append(r.record(self.mission.ids, f.positions(), f.velocities() if second else None))
         self.execute(t, r)
-        self.samples.append(r.record())
         for i in self.broadcasts:
             self.broadcasts[i] += 1
         self.next_t = r.t_s + r.period_s

@@ -90,7 +90,8 @@ def test_simulate_human_output_and_csv(capsys, tmp_path):
     out_dir = tmp_path / "run"
     code, out, _ = run(capsys, "mission", "simulate", CH4, "--ideal", "--out", str(out_dir))
     assert code == 0
-    assert "consensus (spread below 0.05 m): yes" in out and "checks" in out
+    assert "consensus: yes" in out and "physical rendezvous (spread below 0.05 m): yes" in out and "checks" in out
+    assert "protocol agreement: yes, each exchange contracts" in out
     header = (out_dir / "positions.csv").read_text().splitlines()[0]
     assert header == "t_s,x_1_m,y_1_m,x_2_m,y_2_m,x_3_m,y_3_m,x_4_m,y_4_m"
     assert "broadcast" in (out_dir / "events.csv").read_text()

@@ -105,6 +105,22 @@ def test_mission_view_event_triggered_shows_broadcasts_saved():
     drive(FakeService(snap), (80, 24), script)
 
 
+@pytest.mark.parametrize("agreed, says", [
+    (False, "consensus not reached: the vehicles met at t = 8.30 s, but the protocol diverges"),
+    (True, "consensus reached at t = 8.30 s"),
+])
+def test_mission_view_says_both_verdicts_at_the_end(agreed, says):
+    snap = demo_snapshot()
+    line = "protocol agreement: " + ("yes, each exchange contracts" if agreed else "no, each exchange spreads")
+    snap = replace(snap, mission=replace(snap.mission, state="done", reached_at_s=8.3, agreed=agreed, agreement=line))
+
+    async def script(app, pilot):
+        text = " ".join((await view(app, pilot, "3")).split())
+        assert says in text and line in text
+        assert ("consensus reached" in text) is agreed
+    drive(FakeService(snap), (200, 50), script)
+
+
 @pytest.mark.parametrize("size", SIZES)
 def test_event_log_shows_events_and_appends_new_ones_once(size):
     service = FakeService()

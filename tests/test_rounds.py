@@ -65,7 +65,11 @@ def test_dwell_rounds_have_the_dwell_time_and_no_gains():
     for k, r in enumerate(rounds("ch6-ismc", 20)):
         assert r.multiple is None and r.gains is None and r.period_s == mission.dwell.period_s
         assert r.t_s == pytest.approx(k * mission.dwell.period_s)
-        assert r.record() == {"k": k, "t_s": r.t_s, "graph": r.graph_index, "m": None, "beta": None, "alpha": None}
+        assert r.record() == {"k": k, "t_s": r.t_s, "period_s": mission.dwell.period_s, "graph": r.graph_index,
+                              "m": None, "beta": None, "alpha": None}
+        with_states = r.record([1, 2], np.array([[0.0, 1.0], [2.0, 3.0]]))
+        assert with_states["agents"] == [1, 2] and with_states["positions"] == {"1": [0.0, 1.0], "2": [2.0, 3.0]}
+        assert "velocities" not in with_states
 
 
 @given(st.sets(st.sampled_from([1, 2, 3, 4]), max_size=4))

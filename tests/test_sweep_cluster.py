@@ -77,12 +77,14 @@ def test_local_cluster_runs_a_tiny_grid_then_the_cache_runs_nothing(capsys, tmp_
     assert code == 0, err
     summary = json.loads(stdout)
     assert summary["counts"] == {"runs": 8, "ran": 6, "cached": 0, "invalid": 2, "errors": 0, "not_run": 0,
-                                 "converged": summary["counts"]["converged"], "conditions_hold": 2}
+                                 "converged": summary["counts"]["converged"], "conditions_hold": 2,
+                                 "protocol_agreement": summary["counts"]["protocol_agreement"],
+                                 "physical_rendezvous": summary["counts"]["physical_rendezvous"]}
     assert summary["run"]["workers"] == 2 and summary["run"]["scheduler"] == "embedded LocalCluster"
     assert summary["boundary"]["lines"][0]["theorem_bound"] == pytest.approx(0.25)
     header, *rows = table(out)
     assert header == ("sampling.beta,seed,reached,time_to_consensus_s,max_pairwise_distance_m,broadcasts,"
-                      "broadcast_ratio,conditions_hold,error")
+                      "broadcast_ratio,conditions_hold,error,protocol_agreement,physical_rendezvous")
     assert len(rows) == 8 and rows[0].startswith("0.0,") and "invalid: " in rows[0]
     for name in ("sweep.png", "summary.md", "summary.json"):
         assert (out / name).stat().st_size > 1000

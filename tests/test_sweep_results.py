@@ -26,7 +26,8 @@ def sweep(body: str, mission: str = "ch4-event-triggered"):
 
 def done(reached: bool, holds: bool, **more) -> dict:
     """A hand-made outcome of a run that ran."""
-    return {"reached": reached, "time_to_consensus_s": 10.0 if reached else None, "max_pairwise_distance_m": 0.01,
+    return {"reached": reached, "protocol_agreement": reached, "physical_rendezvous": True,
+            "time_to_consensus_s": 10.0 if reached else None, "max_pairwise_distance_m": 0.01,
             "broadcasts": 8, "broadcast_ratio": 1.0, "conditions_hold": holds, "error": None} | more
 
 
@@ -51,6 +52,7 @@ def test_outcome_of_a_summary():
     assert row["reached"] is True and row["time_to_consensus_s"] == summary["time_to_consensus_s"]
     assert row["broadcasts"] == sum(summary["broadcasts"].values()) and row["conditions_hold"] is True
     assert row["broadcast_ratio"] == pytest.approx(1.0) and row["error"] is None
+    assert row["protocol_agreement"] is True and row["physical_rendezvous"] is True
 
 
 def test_a_run_that_raises_is_an_outcome_of_its_batch():
@@ -158,9 +160,10 @@ def test_rows_of_results_csv():
     assert results.columns(s) == ["event.sigma", "topology.graphs.0.edges", "seed", *OUTCOME]
     made = {0: results.invalid_outcome(runs[0]), 1: done(True, True, max_pairwise_distance_m=0.1 + 0.2)}
     first, second = results.rows(s, runs, made)  # the run without an outcome is left out
-    assert first[:3] == ["0.0", "[[1, 2], [2, 3], [3, 4]]", "1"] and first[3:-1] == [""] * 6
-    assert first[-1].startswith("invalid: ") and first[-1].endswith("event.sigma: must be > 0, got 0.0")
-    assert second[2:] == ["1", "true", "10.0", "0.30000000000000004", "8", "1.0", "true", ""]
+    assert first[:3] == ["0.0", "[[1, 2], [2, 3], [3, 4]]", "1"] and first[3:-3] == [""] * 6
+    assert first[-3].startswith("invalid: ") and first[-3].endswith("event.sigma: must be > 0, got 0.0")
+    assert second[2:] == ["1", "true", "10.0", "0.30000000000000004", "8", "1.0", "true", "", "true", "true"]
+    assert first[-2:] == ["", ""]
     seeded = sweep('[axes]\n"seed" = [3, 4]')
     assert results.columns(seeded) == ["seed", *OUTCOME]
 
@@ -172,7 +175,8 @@ def test_summary_counts_and_shares():
             4: done(False, False), 5: {"error": "ZeroDivisionError: no"}}
     data = results.summary(s, runs, made, ran_now=4, cached=1, how={"workers": 2})
     assert data["counts"] == {"runs": 6, "ran": 4, "cached": 1, "invalid": 1, "errors": 1, "not_run": 0,
-                              "converged": 3, "conditions_hold": 2}
+                              "converged": 3, "conditions_hold": 2, "protocol_agreement": 3,
+                              "physical_rendezvous": 4}
     assert data["share_converged"] == {"conditions_hold": 1.0, "conditions_fail": 0.5}
     assert data["run"] == {"workers": 2} and data["axes"] == {"event.sigma": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]}
     json.dumps(data, allow_nan=False)

@@ -24,7 +24,7 @@ import numpy as np
 from mission.missionfile import Mission
 
 #: The version of a cache entry's layout and meaning; a new one gives every run a new key.
-FORMAT = 1
+FORMAT = 2  #: 2: outcomes carry protocol_agreement and physical_rendezvous, and reached is both
 
 
 def _plain(value: Any) -> Any:

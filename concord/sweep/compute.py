@@ -24,6 +24,8 @@ OUTCOME = (
     "broadcast_ratio",
     "conditions_hold",
     "error",
+    "protocol_agreement",  # after the columns, so that they keep their places
+    "physical_rendezvous",
 )
 
 
@@ -38,6 +40,8 @@ def outcome(summary: dict[str, Any], conditions: list) -> dict[str, Any]:
         "broadcast_ratio": broadcast_ratio(summary),
         "conditions_hold": all(c.holds for c in conditions),
         "error": None,
+        "protocol_agreement": bool(summary["protocol_agreement"]),
+        "physical_rendezvous": bool(summary["physical_rendezvous"]),
     }
 
 

@@ -185,6 +185,8 @@ def summary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any
         "errors": sum(map(failed, all_outcomes)),
         "not_run": sum(o is None for o in all_outcomes),
         "converged": sum(o["reached"] for o in done),
+        "protocol_agreement": sum(bool(o.get("protocol_agreement")) for o in done),
+        "physical_rendezvous": sum(bool(o.get("physical_rendezvous")) for o in done),
         "conditions_hold": len(holding),
     }
     return {

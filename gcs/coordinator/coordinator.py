@@ -23,6 +23,7 @@ from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.view import FleetView
+from mission.agreement import Agreement, agreement_line, protocol_agreement
 from mission.conditions import Condition, check_mission
 from mission.criteria import in_consensus, max_pairwise_distance, safety_height_m
 from mission.dialect import consensus as consensus_messages
@@ -109,6 +110,8 @@ class Coordinator:
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
         self.consensus_since: float | None = None  #: mission time from which the criterion held then
+        #: the protocol-agreement verdict (:mod:`mission.agreement`), judged when the run ends
+        self.agreement: Agreement | None = None
         self._setups_sent = False
         self._auto_start = False
         self._stage_since: float | None = None
@@ -177,6 +180,16 @@ class Coordinator:
     def protocol_events(self) -> list[dict[str, Any]]:
         """Broadcasts and deliveries (event-triggered)."""
         return self.protocol.protocol_events if isinstance(self.protocol, EventNetwork) else []
+
+    @property
+    def reached(self) -> bool:
+        """Consensus: the physical criterion was declared and the protocol agrees."""
+        return self.reached_at is not None and self.agreement is not None and self.agreement.holds
+
+    def judge_agreement(self) -> Agreement:
+        """The protocol-agreement verdict on the rounds sent or the broadcasts heard so far."""
+        events = sorted(self.protocol_events, key=lambda e: e["t_s"])
+        return protocol_agreement(self.mission, self.samples, events)
 
     @property
     def lost_deliveries(self) -> int:
@@ -624,6 +637,9 @@ class Coordinator:
         if self.state.live and self._frozen is not None:
             self.recorder.take(self._frozen, force=True)
         self._enter(now, state)
+        self.agreement = self.judge_agreement()
+        if state == MissionState.DONE and not self.agreement.holds:
+            self._log(now, "warning", f"the vehicles met, but {agreement_line(self.agreement.as_dict())}")
         for v in self.vehicles.values():
             v.need_setup = False
             if final is not None:
@@ -687,13 +703,15 @@ class Coordinator:
         name, protocol, model and duration stand beside those, with ``reached`` false."""
         if self.recorded:
             out = self.run().summary()
-            out["reached"] = self.reached_at is not None
-            if out["reached"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
+            out["physical_rendezvous"] = self.reached_at is not None
+            out["reached"] = out["physical_rendezvous"] and out["protocol_agreement"]
+            if out["physical_rendezvous"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
                 out["time_to_consensus_s"] = self.consensus_since
         else:
             m = self.mission
             out = {"name": m.name, "protocol": m.protocol, "model": "mavlink", "duration_s": m.duration_s,
-                   "reached": False, "time_to_consensus_s": None}
+                   "reached": False, "protocol_agreement": False, "physical_rendezvous": False,
+                   "time_to_consensus_s": None}
         out["conditions"] = [c.as_dict() for c in self.conditions]
         out.update({
             "state": self.state,

@@ -81,9 +81,11 @@ class SampledRounds:
                     i, self.mission_id, k, j, float(graph.adjacency[row, graph.index(j)]), float(xy[j][0]),
                     float(xy[j][1]), float(vel[j][0]), float(vel[j][1])).message())
             self.broadcasts[i] += 1
+        ids = [v.sysid for v in present]
         self.samples.append({
-            **r.record(), "sampled_s": tau, "agents": [v.sysid for v in present],
-            "positions": {str(i): [float(c) for c in p] for i, p in xy.items()},
+            **r.record(ids, np.array([xy[i] for i in ids]).reshape(-1, 2),
+                       np.array([vel[i] for i in ids]).reshape(-1, 2) if second else None),
+            "sampled_s": tau,
         })
         self.k, self.t_k = k, t_k
         self.next_t = t_k + period

@@ -46,8 +46,13 @@ def summary_text(m: MissionSnapshot) -> Text:
     text.append(f"broadcasts {m.broadcasts} (periodic sampling: {m.periodic_broadcasts}")
     text.append(f", {saved} saved)\n" if not m.synchronous and saved > 0 else ")\n")
     text.append(f"disagreement max‖x_i − x_j‖ = {_t(m.disagreement_m, '.3f', ' m')}, over time:")
-    if m.reached_at_s is not None:
+    if m.reached_at_s is not None and m.agreed is False:
+        text.append(f"\nconsensus not reached: the vehicles met at t = {m.reached_at_s:.2f} s, but the "
+                    "protocol diverges", style="bold yellow")
+    elif m.reached_at_s is not None:
         text.append(f"\nconsensus reached at t = {m.reached_at_s:.2f} s", style="bold green")
+    if m.agreement is not None:
+        text.append(f"\n{m.agreement}")
     if m.error:
         text.append(f"\nerror: {m.error}", style="bold red")
     return text
