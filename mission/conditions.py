@@ -22,8 +22,10 @@ from mission.sampling import (
     GainPolicy,
     alpha_bounds,
     gamma_interval,
+    running_fraction,
     second_order_h,
     second_order_matrix,
+    second_order_row_margins,
 )
 from mission.schedules import TopologySchedule
 from mission.vocabulary import Kind, Protocol
@@ -93,7 +95,11 @@ def held_for_two_samples(schedule: TopologySchedule) -> Condition:
 
 
 def first_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condition:
-    """Lemma 3.1: 0 < β_k < 1 / (λ_i m_k h Σ_j a_ij) for every m_k ∈ Γ and graph (λ_i = 1)."""
+    """Lemma 3.1: 0 < β_k < 1 / (λ_i m_k h Σ_j a_ij) for every m_k ∈ Γ and graph.
+
+    λ_i(t_k) ∈ (0, 1] is the share of the way a robot gets (Theorem 3.1's proof: less when
+    it turns longer); the bound is least at λ_i = 1, so checking there covers the robots'
+    every turning time, unlike Lemma 3.5 (:func:`second_order_gains_turning`)."""
     cases = [
         (m, i, policy.first_order(g.laplacian(), m))
         for m in policy.multiples
@@ -107,7 +113,9 @@ def first_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Conditi
         "Lemma 3.1",
         "β_k keeps Ψ_k stochastic with a positive diagonal",
         holds,
-        f"β ({mode}) = {gains.beta:.4g} < bound {gains.beta_bound:.4g} at m_k = {worst[0]}, G{worst[1]}",
+        f"β ({mode}) = {gains.beta:.4g} {'<' if 0 < gains.beta < gains.beta_bound else '≥'} bound "
+        f"{gains.beta_bound:.4g} at m_k = {worst[0]}, G{worst[1]} (λ_i = 1, the least bound: "
+        f"it holds however long a robot turns, λ_i ∈ (0, 1])",
         {"beta": gains.beta, "beta_bound": gains.beta_bound, "m": worst[0], "graph": worst[1]},
     )
 
@@ -165,6 +173,64 @@ def second_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condit
             "gamma_interval": [low, high],
             "gamma": policy.gamma if policy.alpha is None else None,
         },
+    )
+
+
+#: ρ_i values per interval at which :func:`second_order_gains_turning` evaluates Lemma 3.5
+RHO_GRID = 17
+
+
+def second_order_gains_turning(policy: GainPolicy, schedule: TopologySchedule, turn_s: float,
+                               rotate_speed_mps: float) -> Condition:
+    """Lemma 3.5 with the ρ_i(t_k) the Rotate&Run robots have, not ρ_i = 1.
+
+    A robot turns in place for ΔT = |θ_i − θ_id| π d / (360 v̄) ≤ ``turn_s`` (at most 90°:
+    it heads with its nose or its tail) and runs for the rest of t_{k+1} − t_k, so
+    ρ_i(t_k) = (m_k h − ΔT) / (m_k h) lies in [1 − ``turn_s`` / (m_k h), 1] (Lemma 3.5's
+    proof). θ_id comes from (3.9), which needs α_k, so ρ_i(t_k) is not known when the
+    gains are chosen, and the proof's γ = α_k ρ_i m_k h, the same for every agent, cannot
+    be had with common gains. What is checked is therefore the guarantee for every ρ_i in
+    that range: the gains the policy picks (at ρ = 1) keep H_k stochastic with Ψ_k1, Ψ_k2
+    ≥ 0 and positive diagonals for every m_{k−2}, m_{k−1}, m_k ∈ Γ, every pair of graphs
+    and every ρ_i(t_{k−1}), ρ_i(t_k) in their ranges (:data:`RHO_GRID` values each; the
+    rows of H_k depend on their own agent's ρ only, :func:`second_order_row_margins`).
+    """
+    h = policy.h_s
+    graphs = _graph_list(schedule)
+    degree = {i: float(np.diag(g.laplacian()).max(initial=0.0)) for i, g in graphs}
+    gains = {(i, mp, m): policy.second_order(g.laplacian(), mp, m)
+             for i, g in graphs for mp, m in itertools.product(policy.multiples, repeat=2)}
+    worst, case = np.inf, None
+    for m2, m1, m in itertools.product(policy.multiples, repeat=3):
+        low_prev, low = running_fraction(m1 * h, turn_s), running_fraction(m * h, turn_s)
+        rho_prev = np.linspace(max(low_prev, 1e-6), 1.0, RHO_GRID)[:, None]
+        rho = np.linspace(max(low, 1e-6), 1.0, RHO_GRID)[None, :]
+        for ip, ik in itertools.product(degree, repeat=2):
+            prev, now = gains[ip, m2, m1], gains[ik, m1, m]
+            margins = second_order_row_margins(prev.alpha, prev.beta, rho_prev * m1 * h, degree[ip],
+                                               now.alpha, now.beta, rho * m * h, degree[ik])
+            least = np.minimum(np.minimum(margins[0], margins[2]), np.where(margins[1] >= 0, np.inf, margins[1]))
+            at = np.unravel_index(np.argmin(least), least.shape)
+            if least[at] < worst:
+                worst = float(least[at])
+                case = (m2, m1, m, ip, ik, float(rho_prev[at[0], 0]), float(rho[0, at[1]]))
+    gamma_low = min(running_fraction(m * h, turn_s) * g.alpha * m * h for (_, _, m), g in gains.items())
+    holds = worst > 0 and (policy.beta is None or policy.beta > 0)
+    shortest = min(policy.multiples) * h
+    detail = (
+        f"a 90° turn at v̄ = {rotate_speed_mps:g} m/s takes {turn_s:.3g} s, so ρ_i ≥ "
+        f"{running_fraction(shortest, turn_s):.3g} at m_k h = {shortest:g} s; "
+        f"least margin {worst:.3g} at (m_k−2, m_k−1, m_k, G_k−1, G_k, ρ_i(t_k−1), ρ_i(t_k)) = "
+        + (f"({case[0]}, {case[1]}, {case[2]}, {case[3]}, {case[4]}, {case[5]:.3g}, {case[6]:.3g})" if case else "-")
+        + f"; γ_i = α_k ρ_i m_k h goes down to {gamma_low:.3g} (needs > 1)"
+    )
+    return Condition(
+        "Lemma 3.5 with the robots' ρ_i (3.16)–(3.17)",
+        "the gains keep H_k stochastic with Ψ_k1, Ψ_k2 ≥ 0 and positive diagonals however long a robot turns",
+        bool(holds),
+        detail,
+        {"min_margin": worst, "worst_case": list(case) if case else None, "turn_s": turn_s,
+         "min_rho": running_fraction(shortest, turn_s), "min_gamma": gamma_low},
     )
 
 
@@ -309,6 +375,9 @@ def check_mission(mission: Mission) -> list[Condition]:
             spanning_tree_always(schedule, "Theorem 3.2"),
             held_for_two_samples(schedule),
             second_order_gains(policy, schedule),
+            *([second_order_gains_turning(policy, schedule, Qbot().max_rotation_time_s(s.rotate_speed_mps),
+                                          s.rotate_speed_mps)]
+              if any(a.kind == Kind.ROVER for a in mission.agents) else []),
             turning_time(mission, "Section 3.3.2"),
         ]
     if protocol == Protocol.EVENT_TRIGGERED:

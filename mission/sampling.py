@@ -132,6 +132,48 @@ def second_order_h(pi_prev: np.ndarray, pi: np.ndarray) -> tuple[np.ndarray, np.
     return psi1, psi2, h_k
 
 
+def running_fraction(period_s: float, turn_s: float) -> float:
+    """The least ρ_i(t_k) = (m_k h − ΔT) / (m_k h) of Lemma 3.5's proof: the share of the
+    period t_{k+1} − t_k = ``period_s`` a robot runs after turning in place for at most
+    ``turn_s`` (a 90° turn, π d / (4 v̄), under Rotate&Run); 1 for no turn."""
+    return 1.0 - turn_s / period_s
+
+
+def second_order_row_margins(
+    alpha_prev: float, beta_prev: float, tau_prev: np.ndarray, degree_prev: float,
+    alpha: float, beta: float, tau: np.ndarray, degree: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lemma 3.5's three requirements on one row i of H_k, in closed form from (3.11)–(3.12).
+
+    With τ = ρ_i(t_k) m_k h, τ' = ρ_i(t_{k−1}) m_{k−1} h, c = τ − ½ α_k τ²,
+    c' = τ' − ½ α_{k−1} τ'² and r = c (1 − α_{k−1} τ') / c', row i of Ψ_k1 is
+    1 + r − ½ τ² β_k l_ii on the diagonal and −½ τ² β_k l_ij ≥ 0 off it, and row i of
+    Ψ_k2 is −r − l'_ii β_{k−1} τ' (c − ½ r τ') on the diagonal and
+    |l'_ij| β_{k−1} τ' (c − ½ r τ') off it; the rows of H_k sum to one whatever ρ. So
+    H_k is stochastic with Ψ_k1, Ψ_k2 ≥ 0 and positive diagonals exactly when
+
+    - Ψ_k1's diagonal, 1 + r − ½ τ² β_k l_ii > 0,
+    - Ψ_k2's off-diagonal, c − ½ r τ' ≥ 0,
+    - Ψ_k2's diagonal, −r − l'_ii β_{k−1} τ' (c − ½ r τ') > 0,
+
+    each smallest at the largest degrees ``degree`` = max l_ii(t_k), ``degree_prev`` =
+    max l_ii(t_{k−1}). At ρ = 1 and a common γ = α m h these are 1 < γ < 1 + m_{k−1}/m_k
+    and (3.17). ``tau_prev`` and ``tau`` broadcast together; c' = 0 (α_{k−1} τ' = 2,
+    Lemma 3.4) gives −inf margins.
+    """
+    tau_prev, tau = np.asarray(tau_prev, dtype=float), np.asarray(tau, dtype=float)
+    c = tau - 0.5 * alpha * tau**2
+    c_prev = tau_prev - 0.5 * alpha_prev * tau_prev**2
+    singular = np.abs(c_prev) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(singular, 0.0, c * (1.0 - alpha_prev * tau_prev) / np.where(singular, 1.0, c_prev))
+    off = c - 0.5 * r * tau_prev
+    diag1 = 1.0 + r - 0.5 * tau**2 * beta * degree
+    diag2 = -r - degree_prev * beta_prev * tau_prev * off
+    bad = np.broadcast_to(singular, np.broadcast(diag1, off).shape)
+    return tuple(np.where(bad, -np.inf, m) for m in (diag1, off, diag2))
+
+
 def gamma_interval(multiples: tuple[int, ...] | list[int]) -> tuple[float, float]:
     """The open interval for γ = α_k m_k h that Lemma 3.5 needs for every pair m_{k−1}, m_k ∈ Γ.
 

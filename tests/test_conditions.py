@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 
 from mission.conditions import check_mission
-from mission.missionfile import parse_mission
+from mission.missionfile import load_mission, parse_mission
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
@@ -46,6 +46,7 @@ def test_ch4_numbers():
     assert delay.numbers["latest_start_s"] == 3.0
 
 
+LEMMA_3_5, LEMMA_3_5_RHO = "Lemma 3.5 (3.16)–(3.17)", "Lemma 3.5 with the robots' ρ_i (3.16)–(3.17)"
 NO_TREE = ("edges = [[1, 2], [2, 3], [3, 4]]", "edges = [[1, 2], [3, 4]]")
 
 
@@ -61,10 +62,14 @@ NO_TREE = ("edges = [[1, 2], [2, 3], [3, 4]]", "edges = [[1, 2], [3, 4]]")
         ("ch3-second-order", [("switch_every = 3", "switch_every = 2")], ["Theorem 3.2"]),
         # Lemma 3.1: β above its bound
         ("ch3-first-order", [('beta = "auto"', "beta = 0.3")], ["Lemma 3.1"]),
-        # Lemma 3.5: α too small (γ < 1), α too large, β too large
-        ("ch3-second-order", [('alpha = "auto"', "alpha = 0.4")], ["Lemma 3.5 (3.16)–(3.17)"]),
-        ("ch3-second-order", [('alpha = "auto"', "alpha = 5.0")], ["Lemma 3.5 (3.16)–(3.17)"]),
-        ("ch3-second-order", [('beta = "auto"', "beta = 0.5")], ["Lemma 3.5 (3.16)–(3.17)"]),
+        # Lemma 3.5: α too small (γ < 1), α too large, β too large: for ρ_i = 1 and for the robots
+        ("ch3-second-order", [('alpha = "auto"', "alpha = 0.2")], [LEMMA_3_5, LEMMA_3_5_RHO]),
+        ("ch3-second-order", [('alpha = "auto"', "alpha = 5.0")], [LEMMA_3_5, LEMMA_3_5_RHO]),
+        ("ch3-second-order", [('beta = "auto"', "beta = 0.5")], [LEMMA_3_5, LEMMA_3_5_RHO]),
+        # ... and for the robots only: turning at 0.3 m/s (0.89 s) leaves ρ_i ≥ 0.70 < 1 / γ = 0.73,
+        # and h = 0.5 s with Γ = {3, 4} leaves ρ_i ≥ 0.64
+        ("ch3-second-order", [("rotate_speed_mps = 0.5", "rotate_speed_mps = 0.3")], [LEMMA_3_5_RHO]),
+        ("ch3-second-order", [("h_s = 1.0", "h_s = 0.5")], [LEMMA_3_5_RHO]),
         # Theorem 4.1: directed, disconnected; (4.11); delays
         ("ch4-event-triggered", [("undirected = true", "undirected = false")], ["Theorem 4.1", "Theorem 4.1 (4.11)"]),
         (
@@ -80,7 +85,8 @@ NO_TREE = ("edges = [[1, 2], [2, 3], [3, 4]]", "edges = [[1, 2], [3, 4]]")
         ("ch6-ismc", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.1")], ["Section 6.3.2"]),
         # Section 3.3.1/3.3.2: a 90° turn at v̄ = 0.2 m/s (1.34 s) outlasts the 1 s period
         ("ch3-first-order", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.2")], ["Section 3.3.1"]),
-        ("ch3-second-order", [("rotate_speed_mps = 0.4", "rotate_speed_mps = 0.2")], ["Section 3.3.2"]),
+        # (3.35 s at 0.08 m/s outlasts 3 s)
+        ("ch3-second-order", [("rotate_speed_mps = 0.5", "rotate_speed_mps = 0.08")], [LEMMA_3_5_RHO, "Section 3.3.2"]),
     ],
 )
 def test_condition_fails(name, replacements, fails):
@@ -199,7 +205,31 @@ def test_no_finite_mission_makes_a_checker_raise(name, data):
 
 
 def test_alpha_m_h_two_is_a_cross_with_its_numbers():
-    """α = 1 with h = 0.5 makes α m h = 2 at m = 4: ✗ naming Lemma 3.4, not a traceback."""
-    text = example("ch3-second-order", ('alpha = "auto"', "alpha = 1.0"))
+    """α = 0.5 with h = 1 makes α m h = 2 at m = 4: ✗ naming Lemma 3.4, not a traceback."""
+    text = example("ch3-second-order", ('alpha = "auto"', "alpha = 0.5"))
     gains = next(c for c in check_mission(parse_mission(text)) if c.source.startswith("Lemma 3.5"))
-    assert not gains.holds and "α m_k−1 h = 1 · 4 · 0.5 = 2, which Lemma 3.4 excludes" in gains.detail
+    assert not gains.holds and "α m_k−1 h = 0.5 · 4 · 1 = 2, which Lemma 3.4 excludes" in gains.detail
+
+
+@pytest.mark.parametrize("alpha, beta", [("auto", "auto"), (0.2, "auto"), ("auto", 0.5), (0.5, 0.01), (0.3, 0.02)])
+def test_the_robots_lemma_3_5_without_a_turn_is_lemma_3_5(alpha, beta):
+    """With ΔT = 0 (ρ_i = 1) the closed form gives the verdict of (3.12) computed with matrices."""
+    from mission.conditions import second_order_gains, second_order_gains_turning
+    from mission.sampling import GainPolicy
+
+    mission = load_mission(EXAMPLES / "ch3-second-order.toml")
+    s = mission.sampling
+    policy = GainPolicy(s.h_s, s.multiples, None if beta == "auto" else beta, None if alpha == "auto" else alpha)
+    schedule = mission.schedule()
+    assert second_order_gains_turning(policy, schedule, 0.0, 0.5).holds == second_order_gains(policy, schedule).holds
+
+
+def test_the_robots_lemma_3_5_shows_rho_and_gamma():
+    """ch3-second-order: a 0.534 s turn in the 3 s shortest period leaves ρ_i ≥ 0.822, and
+    γ ρ_i ≥ 1.375 × 0.822 = 1.13 > 1."""
+    rho = next(c for c in check_mission(load_mission(EXAMPLES / "ch3-second-order.toml"))
+               if c.source == LEMMA_3_5_RHO)
+    assert rho.holds and "takes 0.534 s, so ρ_i ≥ 0.822 at m_k h = 3 s" in rho.detail
+    assert rho.numbers["min_rho"] == pytest.approx(0.822, abs=1e-3)
+    assert rho.numbers["min_gamma"] == pytest.approx(1.375 * rho.numbers["min_rho"])
+    assert "goes down to 1.13 (needs > 1)" in rho.detail

@@ -15,10 +15,12 @@ from mission.sampling import (
     first_order_matrix,
     first_order_target,
     gamma_interval,
+    running_fraction,
     second_order_beta_bounds,
     second_order_control,
     second_order_h,
     second_order_matrix,
+    second_order_row_margins,
     second_order_update,
 )
 from tests.strategies import spanning_tree_graphs
@@ -225,3 +227,39 @@ def test_theorem_3_2_products_rank_one(graphs, multiples, h, seed):
     assert np.ptp(product, axis=0).max() < 1e-6
     assert np.ptp(state[:n]) < 1e-4 * max(1.0, np.abs(state[:n]).max())
     assert np.abs(state[n:]).max() < 1e-4
+
+
+def test_running_fraction_is_lemma_3_5s_rho():
+    """ρ_i = (m_k h − ΔT) / (m_k h): a 0.534 s turn in a 3 s period leaves 0.822 of it."""
+    assert running_fraction(3.0, 0.534) == pytest.approx(0.822)
+    assert running_fraction(2.0, 0.0) == 1.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    prev=spanning_tree_graphs(max_agents=5), now=spanning_tree_graphs(max_agents=5),
+    gains=st.tuples(*[st.floats(0.05, 2.0)] * 4), periods=st.tuples(st.floats(0.3, 4.0), st.floats(0.3, 4.0)),
+    rho=st.lists(st.floats(0.05, 1.0), min_size=10, max_size=10),
+)
+def test_row_margins_are_the_entries_of_psi_k1_and_psi_k2(prev, now, gains, periods, rho):
+    """The closed form of :func:`second_order_row_margins` against (3.11)–(3.12) computed
+    with matrices, for every row, its own degrees and a ρ_i of its own."""
+    n = min(prev.size, now.size)
+    lp, lk = prev.laplacian()[:n, :n], now.laplacian()[:n, :n]
+    lp, lk = lp - np.diag(lp.sum(axis=1)), lk - np.diag(lk.sum(axis=1))  # Laplacians of the induced subgraphs
+    alpha_prev, beta_prev, alpha, beta = gains
+    rho_prev, rho_now = np.array(rho[:n]), np.array(rho[5:5 + n])
+    pi_prev = second_order_matrix(lp, alpha_prev, beta_prev, periods[0], rho_prev)
+    tau_prev = rho_prev * periods[0]
+    if np.abs(tau_prev - 0.5 * alpha_prev * tau_prev**2).min() < 1e-6:
+        return  # Lemma 3.4's excluded case: Π_{k−1,12} is singular
+    psi1, psi2, _ = second_order_h(pi_prev, second_order_matrix(lk, alpha, beta, periods[1], rho_now))
+    for i in range(n):
+        diag1, off, diag2 = second_order_row_margins(alpha_prev, beta_prev, tau_prev[i], lp[i, i],
+                                                     alpha, beta, rho_now[i] * periods[1], lk[i, i])
+        scale = 1.0 + np.abs(psi1).max() + np.abs(psi2).max()
+        assert diag1 == pytest.approx(psi1[i, i], abs=1e-9 * scale)
+        assert diag2 == pytest.approx(psi2[i, i], abs=1e-9 * scale)
+        for j in range(n):
+            if j != i:
+                assert psi2[i, j] == pytest.approx(-lp[i, j] * beta_prev * tau_prev[i] * off, abs=1e-9 * scale)
