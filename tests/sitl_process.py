@@ -33,6 +33,18 @@ from gcs.launcher import FREE, Fleet, FleetSpec, VehicleProcess
 TEST_PARAMS = {"quad": {"COM_DL_LOSS_T": 3600, "COM_DISARM_PRFLT": 3600}, "rover": {"COM_DL_LOSS_T": 3600}}
 
 
+#: ``CONCORD_CLOCK_MODES=both``: every client test runs in both clock modes (docs/testing.md)
+BOTH_CLOCK_MODES = os.environ.get("CONCORD_CLOCK_MODES") == "both"
+
+
+def clock_modes(default: str):
+    """Parametrise a client test's ``lockstep`` over the vehicle's clock modes: its
+    ``default`` ("lockstep" or "free-running") in the default suite, both under
+    ``CONCORD_CLOCK_MODES=both``. Each mode keeps a test of every client there."""
+    modes = ["free-running", "lockstep"] if BOTH_CLOCK_MODES else [default]
+    return pytest.mark.parametrize("lockstep", [m == "lockstep" for m in modes], ids=modes)
+
+
 class SitlVehicle:
     """One started vehicle of the ``sitl_vehicle`` fixture: a one-vehicle :class:`Fleet`.
 

@@ -15,9 +15,19 @@ NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]
 D = Qbot().diameter_m
 
 
+#: Simulated seconds each example runs here at most: every one is in consensus well before
+#: (ch4-event-triggered at 66 s of its 900; the slowest, ch5-lqr-large, at 100 s of 180)
+LONGEST_S = 300.0
+
+
 @pytest.fixture(scope="module")
 def runs():
-    return {name: simulate_fleet(load_mission(EXAMPLES / f"{name}.toml")) for name in NAMES}
+    return {name: simulate_fleet(capped(load_mission(EXAMPLES / f"{name}.toml"))) for name in NAMES}
+
+
+def capped(mission):
+    """``mission`` with its duration cut to :data:`LONGEST_S`."""
+    return dataclasses.replace(mission, duration_s=min(mission.duration_s, LONGEST_S))
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -29,7 +29,7 @@ import pytest
 from pymavlink import mavutil
 
 from gcs.launcher import child_environment
-from tests.sitl_process import connect, int_bits, read_param, sitl_vehicle, wait_for  # noqa: F401
+from tests.sitl_process import clock_modes, connect, int_bits, read_param, sitl_vehicle, wait_for  # noqa: F401
 
 HERE = Path(__file__).resolve().parent
 MAVPROXY = shutil.which("mavproxy.py", path=os.path.dirname(sys.executable)) or shutil.which("mavproxy.py")
@@ -129,7 +129,7 @@ def vehicle_mode(api, name: str, timeout_s: float = 5.0):
 
 
 @pytest.mark.timeout(90)
-@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+@clock_modes("free-running")
 def test_mavproxy_sees_mode_changes_modes_arms_and_reads_and_sets_parameters(sitl_vehicle, mavproxy, lockstep):
     vehicle = sitl_vehicle("quad", speedup=2.0, lockstep=lockstep)
     api = connect(vehicle.api_client_url)  # the independent witness

@@ -24,7 +24,7 @@ import pytest
 pytest.importorskip("mavsdk.asyncio")  # the native API of MAVSDK-Python 4.x
 
 from tests.mavsdk_client import distance_m, first, free_tcp_port, offset, until  # noqa: E402
-from tests.sitl_process import sitl_vehicle  # noqa: E402, F401  (a fixture)
+from tests.sitl_process import clock_modes, sitl_vehicle  # noqa: E402, F401  (a fixture)
 
 #: simulated seconds per wall second, per kind (the robot's 50 Hz loop is cheap)
 SPEEDUP = {"quad": 4.0, "rover": 5.0}
@@ -154,6 +154,7 @@ async def fly_native(url: str, kind: str) -> None:
         assert distance_m(p.latitude_deg, p.longitude_deg, home.latitude_deg, home.longitude_deg) < 0.15
 
 
+#: the native quad's whole script runs in both clock modes always; the others in one (clock_modes)
 LOCKSTEP = pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
 
 
@@ -165,7 +166,7 @@ def test_mavsdk_native_quad_flies_the_whole_script(sitl_vehicle, lockstep):
 
 
 @pytest.mark.timeout(90)
-@LOCKSTEP
+@clock_modes("lockstep")
 def test_mavsdk_native_rover_drives_the_whole_script(sitl_vehicle, lockstep):
     v = sitl_vehicle("rover", speedup=SPEEDUP["rover"], lockstep=lockstep)
     asyncio.run(asyncio.wait_for(fly_native(v.api_url, "rover"), 80.0))
@@ -232,7 +233,7 @@ async def fly_classic(url: str, grpc_port: int) -> None:
 
 @pytest.mark.timeout(90)
 @pytest.mark.filterwarnings("ignore:path is deprecated:DeprecationWarning")  # mavsdk_grpc's own
-@LOCKSTEP
+@clock_modes("free-running")
 def test_mavsdk_classic_system_api_flies_a_quad(sitl_vehicle, lockstep):
     pytest.importorskip("mavsdk_grpc")
     v = sitl_vehicle("quad", speedup=SPEEDUP["quad"], lockstep=lockstep)

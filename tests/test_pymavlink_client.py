@@ -19,6 +19,7 @@ from pymavlink import mavutil, mavwp
 
 from mission.frames import GeoOrigin
 from tests.sitl_process import (  # noqa: F401  (sitl_vehicle is the fixture)
+    clock_modes,
     command,
     connect,
     int_bits,
@@ -41,7 +42,7 @@ ARMED = mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("kind, mav_type", [("quad", mavutil.mavlink.MAV_TYPE_QUADROTOR),
                                             ("rover", mavutil.mavlink.MAV_TYPE_GROUND_ROVER)])
-@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+@clock_modes("lockstep")
 def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_type, lockstep):
     vehicle = sitl_vehicle(kind, speedup=2.0, sysid=7, lockstep=lockstep)
     conn = connect(vehicle.gcs_client_url)
@@ -67,7 +68,7 @@ def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_typ
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+@clock_modes("free-running")
 def test_param_fetch_all_read_and_set_with_px4_int_encoding(sitl_vehicle, lockstep):
     vehicle = sitl_vehicle("quad", speedup=2.0, lockstep=lockstep)
     conn = connect(vehicle.gcs_client_url)
@@ -306,7 +307,7 @@ def signed(msg, key: bytes, link_id: int = 3) -> bytes:
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.parametrize("lockstep", [False, True], ids=["free-running", "lockstep"])
+@clock_modes("lockstep")
 def test_signing_unsigned_arm_does_nothing_signed_arm_works(sitl_vehicle, tmp_path, lockstep):
     key = bytes(range(1, 33))
     key_file = tmp_path / "signing.key"

@@ -139,9 +139,10 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order", "ch4-event-triggered", "ch5-lqr"])
+@pytest.mark.parametrize("name", ["ch3-second-order", "ch4-event-triggered", "ch5-lqr"])
 def test_every_example_mission_headless_reaches_consensus_where_the_simulator_does(name, tmp_path):
-    """The other example missions (the default has its own test above) at 10x: consensus
+    """The other example missions at 10x (the default has its own test above, and
+    ch3-first-order runs twice at full speed in test_campaigns' repeat): consensus
     reached, exit 0, and `concord mission simulate`'s summary is the run's (final
     positions, the instant of consensus, the samples or the broadcasts and deliveries)."""
     mission = EXAMPLES / f"{name}.toml"
