@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from mission.dwell import fleet_dwell_bound, neighbour_averages
+from mission.dwell import agent_dwell_bounds, dwell_time_bound, neighbour_averages
 from mission.event_triggered import delay_condition, rendezvous_margin
 from mission.graphs import Graph
-from mission.linear_agents import Qbot, axis_models
+from mission.linear_agents import Qbot, axis_models, quad_axis
 from mission.missionfile import Mission
 from mission.sampling import (
     GainPolicy,
@@ -297,19 +297,30 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
         if any(a.kind == Kind.ROVER for a in mission.agents)
         else 0.0
     )
-    worst, worst_graph = 0.0, None
+    worst, worst_graph, agents = 0.0, None, np.zeros(len(models))
     for i, g in _graph_list(schedule):
-        bound = fleet_dwell_bound(g, models, positions, None, rotation)
+        bounds = agent_dwell_bounds(g, models, positions, None)
+        bound = dwell_time_bound(bounds, rotation)
         if worst_graph is None or bound > worst:
-            worst, worst_graph = bound, i
+            worst, worst_graph, agents = bound, i, bounds
     period = mission.dwell.period_s
+    kinds = [a.kind for a in mission.agents]
+    per_kind = {k: float(max(b for b, kind in zip(agents, kinds) if kind == k)) for k in set(kinds)}
+    parts = []
+    if Kind.ROVER in per_kind:
+        parts.append(f"robots' T_(i)0 ≤ {per_kind[Kind.ROVER]:.3g} s")
+    if Kind.QUAD in per_kind:
+        slowest = -max(np.linalg.eigvals(quad_axis(ax).closed_loop).real.max() for ax in ("x", "y"))
+        parts.append(f"quadrotors' ≤ {per_kind[Kind.QUAD]:.3g} s on the cascade they fly, linearised "
+                     f"(slowest pole −{slowest:.3g} rad/s)")
     return Condition(
         "Theorem 5.1 (5.32)",
         "dwell time ≥ T_k (at k = 0, fleet at rest)",
         period >= worst,
-        f"dwell {period:g} s {'≥' if period >= worst else '<'} T_0 = {worst:.3g} s (G{worst_graph}, "
-        f"incl. {rotation:.3g} s to turn 90°)",
-        {"dwell_s": period, "bound_s": worst, "graph": worst_graph, "rotation_s": rotation},
+        f"dwell {period:g} s {'≥' if period >= worst else '<'} T_0 = {worst:.3g} s (G{worst_graph}: "
+        + ", ".join(parts) + f", plus {rotation:.3g} s to turn 90°)",
+        {"dwell_s": period, "bound_s": worst, "graph": worst_graph, "rotation_s": rotation,
+         "agent_bounds_s": {k: v for k, v in per_kind.items()}},
     )
 
 

@@ -116,22 +116,20 @@ def agent_dwell_bound(a_hat: np.ndarray, state_error: float, position_error: flo
     return float(np.maximum(0.0, (log_h - log_ratio) / mus).min())
 
 
-def fleet_dwell_bound(
+def agent_dwell_bounds(
     graph: Graph,
     models: Sequence[tuple],
     positions: np.ndarray,
     states: Sequence[tuple[np.ndarray, np.ndarray]] | None,
-    rotation_time_s: float,
-) -> float:
-    """T_k of (5.32) for the fleet's state at t_k, seconds.
+) -> np.ndarray:
+    """T_(i)k of (5.31) for every agent at t_k, the larger of its two axes, seconds (N,).
 
     ``models`` are each agent's (x, y) :class:`~mission.linear_agents.AxisModel`,
-    ``states`` each agent's (X_i, Y_i) at t_k (None: at rest at ``positions``);
-    the bound is taken over both axes.
+    ``states`` each agent's (X_i, Y_i) at t_k (None: at rest at ``positions``).
     """
     targets = neighbour_averages(graph, positions)
     d = graph.neighbour_counts()
-    bounds = []
+    bounds = np.zeros(len(models))
     for n, pair in enumerate(models):
         for axis, model in enumerate(pair):
             error = np.zeros(model.order)
@@ -140,10 +138,20 @@ def fleet_dwell_bound(
             else:
                 error[0] = positions[n, axis]
             error[0] -= targets[n, axis]
-            bounds.append(
-                agent_dwell_bound(model.closed_loop, float(np.linalg.norm(error)), abs(error[0]), int(d[n]))
-            )
-    return dwell_time_bound(np.array(bounds), rotation_time_s)
+            bounds[n] = max(bounds[n], agent_dwell_bound(
+                model.closed_loop, float(np.linalg.norm(error)), abs(error[0]), int(d[n])))
+    return bounds
+
+
+def fleet_dwell_bound(
+    graph: Graph,
+    models: Sequence[tuple],
+    positions: np.ndarray,
+    states: Sequence[tuple[np.ndarray, np.ndarray]] | None,
+    rotation_time_s: float,
+) -> float:
+    """T_k of (5.32) for the fleet's state at t_k (:func:`agent_dwell_bounds`), seconds."""
+    return dwell_time_bound(agent_dwell_bounds(graph, models, positions, states), rotation_time_s)
 
 
 def dwell_time_bound(agent_bounds: np.ndarray, rotation_time_s: float) -> float:

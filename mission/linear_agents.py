@@ -76,11 +76,20 @@ class AxisModel:
 
 #: LQR weights. The thesis gives Q_1 = diag{1, 0}, R_1 = 1 for the robot (5.7) (printed
 #: with four entries for a two-state model) and leaves the quadrotor's "proper Q, R"
-#: open; the same choice, weight on position only, is used for the quadrotor.
+#: open: the quadrotor's are those of the inner–outer loop it flies (below).
 ROBOT_Q = np.diag([1.0, 0.0])
 ROBOT_R = np.array([[1.0]])
-QUAD_Q = np.diag([1.0, 0.0, 0.0, 0.0, 0.0])
-QUAD_R = np.array([[1.0]])
+
+#: The quadrotor's outer loop [x − x_d, ẋ] → θ_d (Section 5.3.2, Fig. 5.2): a 1.08 m step
+#: asks for θ_d = 0.27 rad, inside the flight controller's tilt limit; poles
+#: −1.41 ± 0.69j rad/s, a 1 m move across the 3 m arena settles in about 3 s.
+OUTER_Q = np.diag([1.0, 0.5])
+OUTER_R = np.array([[16.0]])
+#: Its inner loop [θ − θ_d, θ̇, p] → u_θ, Bryson's rule: 0.05 rad of attitude error is
+#: worth a pair differential of 0.01 (a fifth of the motors' range); poles −9.1 ± 12.7j,
+#: −19.6 rad/s, about ten times the outer loop's.
+INNER_Q = np.diag([400.0, 0.0, 0.0])
+INNER_R = np.array([[1e4]])
 
 
 def lqr_gain(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -105,9 +114,29 @@ def robot_axis() -> AxisModel:
     return _lqr(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), ROBOT_Q, ROBOT_R)
 
 
+def cascade_gains(a: np.ndarray, b: np.ndarray, outer_q: np.ndarray, outer_r: np.ndarray,
+                  inner_q: np.ndarray, inner_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K_o (2,) and K_i (3,) of the inner–outer LQR (5.14) on the five-state chain (``a``,
+    ``b``) of (5.15): LQR on [x, ẋ] with input θ (B_x = A[:2, 2]) gives θ_d = −K_o [x − x_d, ẋ],
+    LQR on [θ, θ̇, p] with input u gives u = −K_i [θ − θ_d, θ̇, p]."""
+    outer = lqr_gain(a[:2, :2], a[:2, 2:3], outer_q, outer_r)
+    inner = lqr_gain(a[2:, 2:], b[2:], inner_q, inner_r)
+    return np.asarray(outer, float).ravel(), np.asarray(inner, float).ravel()
+
+
+def cascade_feedback(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
+    """F (1, 5) with u = −F (X − [x_d, 0, 0, 0, 0]): the cascade as one state feedback, while
+    θ_d is within its limit (θ − θ_d = θ + K_o [x − x_d, ẋ])."""
+    return np.concatenate([inner[0] * np.asarray(outer, float), inner])[None, :]
+
+
 @lru_cache(maxsize=None)
 def quad_axis(axis: str, params: QballX4 = QballX4()) -> AxisModel:
-    """The Qball-X4 along ``x`` (A_2) or ``y`` (Ā_2) of (5.15) under LQR (5.19).
+    """The Qball-X4 along ``x`` (A_2) or ``y`` (Ā_2) of (5.15) under the inner–outer LQR its
+    flight controller flies (``sitl.flight``, Fig. 5.2), as the state feedback K of (5.19):
+    K = F of :func:`cascade_feedback` with the default :data:`OUTER_Q`, :data:`OUTER_R`,
+    :data:`INNER_Q`, :data:`INNER_R`. So Â = A − B K of (5.20), and the dwell bound (5.32)
+    on it, are the loop that flies, linearised about hover with θ_d inside its limit.
 
     X = [position, velocity, attitude (pitch θ for x, roll φ for y), its rate, actuator
     state]; ẍ = g θ and ÿ = −g φ (5.11); B_2 = [0, 0, 0, 0, ω]ᵀ.
@@ -123,7 +152,7 @@ def quad_axis(axis: str, params: QballX4 = QballX4()) -> AxisModel:
     a[3, 4] = 2.0 * params.thrust_gain_n * params.arm_m / inertia
     a[4, 4] = -w
     b = np.array([[0.0], [0.0], [0.0], [0.0], [w]])
-    return _lqr(a, b, QUAD_Q, QUAD_R)
+    return AxisModel(a=a, b=b, k=cascade_feedback(*cascade_gains(a, b, OUTER_Q, OUTER_R, INNER_Q, INNER_R)))
 
 
 def axis_models(kind: str) -> tuple[AxisModel, AxisModel]:

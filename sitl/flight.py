@@ -30,7 +30,17 @@ from typing import Any
 import numba
 import numpy as np
 
-from mission.linear_agents import G_MPS2, QballX4, lqr_gain, quad_axis
+from mission.linear_agents import (
+    G_MPS2,
+    INNER_Q,
+    INNER_R,
+    OUTER_Q,
+    OUTER_R,
+    QballX4,
+    cascade_feedback,
+    cascade_gains,
+    quad_axis,
+)
 from mission.vocabulary import Controller
 from sitl.quadrotor import (
     DUTY_MIN,
@@ -49,15 +59,6 @@ MAX_TILT_RAD = 0.3  #: limit on θ_d and φ_d from the position loops
 #: about hover and holds such tilts, but no more was flown in the lab.
 MAX_ATTITUDE_TILT_RAD = math.radians(35.0)
 
-#: Outer loop [x − x_d, ẋ] → θ_d: a 1.08 m step asks for θ_d = 0.27 rad, inside the tilt
-#: limit; poles −1.41 ± 0.69j rad/s, a 1 m move across the 3 m arena settles in about 3 s.
-OUTER_Q = np.diag([1.0, 0.5])
-OUTER_R = np.array([[16.0]])
-#: Inner loop [θ − θ_d, θ̇, p] → u_θ, Bryson's rule: 0.05 rad of attitude error is worth a
-#: pair differential of 0.01 (a fifth of the motors' range); poles −9.1 ± 12.7j, −19.6 rad/s,
-#: about ten times the outer loop's.
-INNER_Q = np.diag([400.0, 0.0, 0.0])
-INNER_R = np.array([[1e4]])
 #: ISMC (6.7): ρ bounds the matched disturbance it can cancel, in u units (a payload's
 #: torque offset of 0.23 N·m is 0.005); δ is the thesis's. ρ/δ = 100 s⁻¹ is the
 #: boundary-layer gain of σ.
@@ -91,8 +92,7 @@ class AxisGains:
     @property
     def composite(self) -> np.ndarray:
         """F (5,) with u_o = −F (X − [x_d, 0, 0, 0, 0]) when θ_d is not limited."""
-        ki = self.inner
-        return np.concatenate([ki[0] * self.outer, ki])
+        return cascade_feedback(self.outer, self.inner)[0]
 
     @property
     def closed_loop(self) -> np.ndarray:
@@ -119,11 +119,9 @@ def axis_gains(axis: str, params: QballX4 = QballX4(), tuning: Tuning = Tuning()
     """LQR gains of the outer (A_x, B_x) and inner (A_θ, B_θ) loops of (5.14) along ``x`` or ``y``."""
     model = quad_axis(axis, params)
     a, b = model.a, model.b
-    outer_q = np.diag([tuning.outer_q_pos, tuning.outer_q_vel])
-    inner_q = np.diag([tuning.inner_q_angle, 0.0, 0.0])
-    outer = lqr_gain(a[:2, :2], a[:2, 2:3], outer_q, [[tuning.outer_r]])
-    inner = lqr_gain(a[2:, 2:], b[2:], inner_q, [[tuning.inner_r]])
-    return AxisGains(a, b, np.asarray(outer, float).ravel(), np.asarray(inner, float).ravel())
+    outer, inner = cascade_gains(a, b, np.diag([tuning.outer_q_pos, tuning.outer_q_vel]), [[tuning.outer_r]],
+                                 np.diag([tuning.inner_q_angle, 0.0, 0.0]), [[tuning.inner_r]])
+    return AxisGains(a, b, outer, inner)
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mission.conditions import check_mission
@@ -233,3 +234,25 @@ def test_the_robots_lemma_3_5_shows_rho_and_gamma():
     assert rho.numbers["min_rho"] == pytest.approx(0.822, abs=1e-3)
     assert rho.numbers["min_gamma"] == pytest.approx(1.375 * rho.numbers["min_rho"])
     assert "goes down to 1.13 (needs > 1)" in rho.detail
+
+
+def test_the_dwell_bound_shows_each_kind_on_its_own_closed_loop():
+    """(5.32) at k = 0 for ch5-lqr: T_0 = max_i T_(i)0 + the 90° turn, with the robots' and the
+    quadrotor's T_(i)0 shown, the quadrotor's on the cascade it flies (slowest pole
+    −1.72 rad/s). At rest ‖X_i − X̄_i‖ = ‖x̄_i − x̃_i‖, so (5.31) is −ln(1 / (d_i H_i)) / μ_i:
+    it does not depend on how far the agent is from its target."""
+    from mission.dwell import agent_dwell_bounds
+    from mission.linear_agents import axis_models
+
+    mission = load_mission(EXAMPLES / "ch5-lqr.toml")
+    c = next(c for c in check_mission(mission) if c.source == "Theorem 5.1 (5.32)")
+    graph = mission.schedule().graphs[c.numbers["graph"]]
+    positions = np.array([[a.x, a.y] for a in mission.agents])
+    models = [axis_models(a.kind) for a in mission.agents]
+    bounds = agent_dwell_bounds(graph, models, positions, None)
+    assert c.numbers["bound_s"] == pytest.approx(bounds.max() + c.numbers["rotation_s"])
+    quad = [n for n, a in enumerate(mission.agents) if a.kind == "quad"]
+    assert c.numbers["agent_bounds_s"]["quad"] == pytest.approx(bounds[quad].max())
+    assert "quadrotors' ≤ 2.02 s on the cascade they fly, linearised (slowest pole −1.72 rad/s)" in c.detail
+    far = agent_dwell_bounds(graph, models, positions * 3.0, None)
+    np.testing.assert_allclose(far, bounds)

@@ -197,3 +197,16 @@ def test_controller_reproduces_the_reference():
     st = fc.state
     got = np.vstack([duty.T, st.z_ref, st.alt_integral, *st.sigma, *st.integral, *st.attitude_ref, st.landed])
     np.testing.assert_allclose(got, REF_CONTROL, rtol=0, atol=1e-12)
+
+
+def test_the_consensus_analysis_uses_the_cascade_that_flies():
+    """mission.linear_agents.quad_axis's K of (5.19) is the flight controller's composite F,
+    so (5.20) and the dwell bound (5.32) are the loop that flies, linearised: a 1 m step asks
+    for θ_d = K_o[0] = 0.25 rad, inside the tilt limit."""
+    from mission.linear_agents import quad_axis
+
+    for axis in ("x", "y"):
+        gains, model = axis_gains(axis), quad_axis(axis)
+        np.testing.assert_allclose(model.k[0], gains.composite)
+        np.testing.assert_allclose(model.closed_loop, gains.closed_loop)
+        assert abs(gains.outer[0]) == pytest.approx(0.25) and abs(gains.outer[0]) < MAX_TILT_RAD  # y: B = −g
