@@ -21,6 +21,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from mission.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
 from mission.agreement import verdict_lines  # noqa: E402
+from mission.ideal import SAVING_RATIO, savings_in_time, savings_onset  # noqa: E402
 from mission.linear_agents import Qbot  # noqa: E402
 from mission.vocabulary import Kind, Protocol  # noqa: E402
 
@@ -227,12 +228,45 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
     if run.mission.description:
         lines += [run.mission.description, ""]
     lines += ["## Verdict", ""] + [f"- {line}" for line in verdict_lines(summary)] + [""]
+    if run.mission.protocol == Protocol.EVENT_TRIGGERED:
+        lines += ["## Broadcast savings", ""] + [f"- {line}" for line in savings_lines(run, summary)] + [""]
     lines += ["## Conditions", ""]
     lines += [f"- {c.line()}" for c in conditions]
     lines += ["", "## Summary", "", "```json", json.dumps(summary, indent=2, ensure_ascii=False), "```", ""]
     lines += ["## Figures", ""] + [f"![{p.stem}]({p.name})" for p in written]
     (out / "summary.md").write_text("\n".join(lines) + "\n")
     return written
+
+
+def savings_lines(run, summary: dict[str, Any]) -> list[str]:
+    """What the trigger (4.5) saved against periodic sampling in this run, when, and from
+    which σ it saves at all on ideal agents (:func:`mission.ideal.savings_onset`)."""
+    periodic = sum(summary.get("periodic_broadcasts", {}).values())
+    sent = sum(summary["broadcasts"].values())
+    met = summary["time_to_consensus_s"] if summary["physical_rendezvous"] else None
+    when = savings_in_time(run.events, met)
+    first = when["first_saving_s"]
+    out = [f"broadcast ratio to periodic sampling: {summary.get('broadcast_ratio', 1.0):.2f} "
+           f"({sent} broadcasts where sampling at every check would make {periodic})",
+           f"the trigger first let a check pass without a broadcast at t = {first:.1f} s" if first is not None
+           else "the trigger never let a check pass without a broadcast"]
+    if met is not None:
+        out.append(f"before the vehicles met at t = {met:.1f} s, {when['broadcasts_before']} of "
+                   f"{when['checks_before']} checks broadcast; after, {when['broadcasts_after']} of "
+                   f"{when['checks_after']}")
+    onset = savings_onset(run.mission)
+    sigma, bound = run.mission.event.sigma, onset["bound_sigma"]
+    if onset["onset_sigma"] is None:
+        out.append(f"on ideal agents (this mission's graph, h and delays) no σ up to "
+                   f"{onset['table'][-1]['sigma']:.3g} saves {100 * (1 - SAVING_RATIO):.0f} % of the broadcasts")
+    else:
+        out.append(f"on ideal agents (this mission's graph, h and delays) savings begin at σ ≈ "
+                   f"{onset['onset_sigma']:.3g} (ratio {onset['onset_ratio']:.2f}), "
+                   f"{onset['onset_sigma'] / bound:.2g}× the largest σ (4.11) admits, {bound:.3g}; "
+                   f"this mission's σ is {sigma:g}")
+    out.append("σ → ratio on ideal agents: " + ", ".join(f"{row['sigma']:.3g} → {row['ratio']:.2f}"
+                                                         for row in onset["table"]))
+    return out
 
 
 def flight_test_figure(series: dict, path: Path, title: str) -> Path:

@@ -111,6 +111,50 @@ def broadcast_ratio(summary: dict[str, Any]) -> float:
     return sum(summary["broadcasts"].values()) / max(1, sum(periodic.values()))
 
 
+#: A broadcast ratio at or below this is a saving: 5 % fewer broadcasts than periodic sampling
+SAVING_RATIO = 0.95
+#: σ, as multiples of (4.11)'s largest, at which :func:`savings_onset` runs the ideal agents
+ONSET_FACTORS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
+
+
+def savings_in_time(events: list[dict[str, Any]], split_s: float | None) -> dict[str, Any]:
+    """When a run's trigger saved broadcasts: the first check of any agent that fired on
+    neither axis, and the checks and the checks that broadcast before and after ``split_s``
+    (when the vehicles met; None: the run never did, everything is before)."""
+    checks = [e for e in events if e.get("kind") == "check"]
+    quiet = [e["t_s"] for e in checks if not (e.get("x") or e.get("y"))]
+    out: dict[str, Any] = {"first_saving_s": min(quiet) if quiet else None}
+    for name, part in (("before", [e for e in checks if split_s is None or e["t_s"] < split_s]),
+                       ("after", [e for e in checks if split_s is not None and e["t_s"] >= split_s])):
+        out[f"checks_{name}"] = len(part)
+        out[f"broadcasts_{name}"] = sum(bool(e.get("x") or e.get("y")) for e in part)
+    return out
+
+
+def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) -> dict[str, Any]:
+    """Where the event-triggered protocol (Ch. 4) begins to save broadcasts on ideal agents:
+    ``mission`` rerun with σ at each of ``factors`` times (4.11)'s largest σ (2h + 3σ/2 =
+    1/λ_N), everything else its own. ``onset_sigma`` is the least σ whose broadcast ratio
+    is at most :data:`SAVING_RATIO` (None: none of them), ``bound_sigma`` (4.11)'s σ."""
+    from dataclasses import replace
+
+    from mission.event_triggered import rendezvous_limits
+
+    e = mission.event
+    lam = max(mission.schedule().graphs[i].lambda_max() for i in mission.schedule().possible_indices())
+    bound, _ = rendezvous_limits(e.h_s, e.sigma, lam)
+    scale = bound if bound > 0 else e.sigma
+    table = []
+    for f in factors:
+        sigma = f * scale
+        run = simulate_ideal(replace(mission, event=replace(e, sigma=sigma))).summary()
+        table.append({"sigma": sigma, "ratio": run["broadcast_ratio"], "reached": run["reached"]})
+    saving = [row for row in table if row["ratio"] <= SAVING_RATIO]
+    onset = saving[0] if saving else None
+    return {"bound_sigma": bound, "onset_sigma": onset["sigma"] if onset else None,
+            "onset_ratio": onset["ratio"] if onset else None, "table": table}
+
+
 class _Recorder:
     """Collects positions at evenly split instants of each interval."""
 

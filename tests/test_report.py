@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 
 from concord import report
 from mission.criteria import VehicleRun
@@ -57,3 +58,37 @@ def test_ideal_second_order_velocities_come_from_the_positions(tmp_path):
 
     run = simulate_ideal(load_mission(f"{EXAMPLES}/ch3-second-order.toml"))
     assert report.velocities(run, tmp_path / "v.png") is not None
+
+
+def test_savings_in_time_splits_the_checks_where_the_vehicles_met():
+    from mission.ideal import savings_in_time
+
+    checks = [{"t_s": t, "kind": "check", "agent": 1, "x": fx, "y": False}
+              for t, fx in ((4.0, True), (8.0, True), (12.0, False), (16.0, True), (20.0, False))]
+    events = [{"t_s": 0.0, "kind": "broadcast", "agent": 1, "x": True, "y": True}, *checks]
+    assert savings_in_time(events, 14.0) == {"first_saving_s": 12.0, "checks_before": 3, "broadcasts_before": 2,
+                                             "checks_after": 2, "broadcasts_after": 1}
+    assert savings_in_time(events, None)["checks_after"] == 0
+    assert savings_in_time(checks[:2], None)["first_saving_s"] is None
+
+
+def test_savings_onset_on_ideal_agents_of_chapter_4():
+    """At (4.11)'s largest σ (2.48 for h = 4 s) every check broadcasts; at twice it the
+    trigger saves a quarter (the issue's measure: savings only from σ ≈ 5)."""
+    from mission.ideal import savings_onset
+
+    onset = savings_onset(load_mission(f"{EXAMPLES}/ch4-event-triggered.toml"), factors=(1.0, 2.0))
+    assert onset["bound_sigma"] == pytest.approx(2.477, abs=1e-3)
+    assert [row["ratio"] for row in onset["table"]][0] == 1.0
+    assert onset["onset_sigma"] == pytest.approx(2 * onset["bound_sigma"]) and onset["onset_ratio"] < 0.8
+
+
+def test_an_event_triggered_report_says_where_savings_begin(tmp_path):
+    from mission.ideal import simulate_ideal
+
+    run = simulate_ideal(load_mission(f"{EXAMPLES}/ch4-event-triggered.toml"))
+    lines = report.savings_lines(run, run.summary())
+    assert lines[0].startswith("broadcast ratio to periodic sampling: 1.00 (")
+    assert lines[1] == "the trigger never let a check pass without a broadcast"
+    assert lines[2].startswith("before the vehicles met at t = 264.8 s, ")
+    assert "savings begin at σ ≈ 4.95 (ratio 0.74), 2× the largest σ (4.11) admits, 2.48" in lines[3]
