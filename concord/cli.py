@@ -86,7 +86,7 @@ def _flat_sample(sample: dict) -> dict:
 
 def _write_vehicle_series(run, path: Path) -> None:
     """Each vehicle's own series: robots' wheel speeds and heading, quadrotors' altitude,
-    attitude (with its references, when the run has them: the batched fleet) and PWM
+    attitude with its references (the batched fleet's, or ATTITUDE_TARGET over MAVLink) and PWM
     duties (percent)."""
     header, columns = ["t_s"], [run.times[:, None]]
     refs = getattr(run, "attitude_refs", None)

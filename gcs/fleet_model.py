@@ -21,6 +21,7 @@ What comes from where:
   load, link errors; BATTERY_STATUS: cell voltages, consumed charge, temperature, and
   the remaining charge too;
 - LOCAL_POSITION_NED: position and velocity; ATTITUDE: attitude, heading, body rates;
+  ATTITUDE_TARGET: the attitude the vehicle's attitude loop is asked for;
   GLOBAL_POSITION_INT: latitude, longitude, altitudes (and, with an ``origin`` and no
   LOCAL_POSITION_NED yet, the position; with no ATTITUDE yet, the heading);
   HOME_POSITION: home in the arena frame;
@@ -65,7 +66,7 @@ from mission.actuators import pwm_us_to_wheel_speed
 from mission.dialect import concord as mavlink
 from mission.dialect import frame_payload
 from mission.dialect.consensus import ConsensusMessageError, Status
-from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, yaw_to_heading
+from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, quaternion_to_euler, yaw_to_heading
 from mission.modes import Mode
 from mission.param_encoding import carried_bytes, param_from_bytes
 from mission.vocabulary import Kind
@@ -224,6 +225,8 @@ class VehicleState:
     position_time: float | None = None  #: ``now`` of the last position
     heading_rad: float = math.nan  #: anticlockwise from +x (East), in [−π, π)
     attitude: tuple[float, float, float] = (math.nan, math.nan, math.nan)  #: roll, pitch, yaw: FLU in ENU, rad
+    #: what the attitude loop is asked (ATTITUDE_TARGET): roll, pitch, yaw, FLU in ENU, rad
+    attitude_target: tuple[float, float, float] = (math.nan, math.nan, math.nan)
     rates_flu_rps: np.ndarray = field(default_factory=_nan3)  #: body rates about front, left, up, rad/s
     global_position: tuple[float, float, float, float] | None = None  #: lat °, lon °, alt AMSL m, above home m
     home_enu_m: np.ndarray | None = None
@@ -334,6 +337,7 @@ class FleetModel:
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
             M.MAVLINK_MSG_ID_ATTITUDE: self._attitude_msg,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._attitude_target,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
             M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
             M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
@@ -495,6 +499,11 @@ class FleetModel:
         v.heading_rad = v.attitude[2]
         v.rates_flu_rps = frd_to_flu(np.array((msg.rollspeed, msg.pitchspeed, msg.yawspeed)))
         self._attitude.add(v.sysid)
+
+    def _attitude_target(self, v: VehicleState, msg: Any, now: float) -> None:
+        euler = quaternion_to_euler(msg.q)
+        if euler is not None:
+            v.attitude_target = euler_frd_to_flu(*euler)
 
     def _global_position(self, v: VehicleState, msg: Any, now: float) -> None:
         self._boot(v, msg.time_boot_ms)

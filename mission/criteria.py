@@ -74,6 +74,7 @@ class VehicleRun(IdealRun):
     velocities: np.ndarray | None = None  #: (T, N, 2) m/s, horizontal
     headings: np.ndarray | None = None  #: (T, N) rad: robots' θ, quadrotors' yaw (ENU, from +x)
     attitudes: np.ndarray | None = None  #: (T, N, 3) rad: roll, pitch, yaw
+    attitude_refs: np.ndarray | None = None  #: (T, N, 2) rad: the roll and pitch the attitude loop is asked for
     wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s: robots' left and right wheels
     duties: np.ndarray | None = None  #: (T, N, 4) %: quadrotors' PWM duty of each motor
     limits: dict[str, Any] = field(default_factory=dict)

@@ -350,6 +350,7 @@ class Autopilot:
             prearm_ok=self.armed or self.prearm_problem() is None,
             failsafe=self.failsafe,
             orbit=self.orbit.circle if self.mode is Mode.ORBIT else None,
+            attitude_target_flu_rad=v.attitude_target_flu_rad,
         )
 
     # --- inputs -----------------------------------------------------------------------

@@ -202,6 +202,7 @@ class Telemetry:
     prearm_ok: bool
     failsafe: Failsafe | None  #: what failsafe is active, if any
     orbit: Orbit | None = None  #: the circle being flown in ORBIT
+    attitude_target_flu_rad: np.ndarray | None = None  #: (3,) roll, pitch, yaw asked of the attitude loop (quadrotors)
 
 
 @dataclass(frozen=True)

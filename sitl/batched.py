@@ -21,7 +21,6 @@ protocols (Ch. 5, 6) it flies to its target and hovers (5.19), (6.6).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -42,14 +41,6 @@ from sitl.robot import DiffDrive, RotateRunConfig, separate
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
 TAKEOFF_LIMIT_S = 20.0
-
-
-@dataclass
-class FleetRun(VehicleRun):
-    """A :class:`~mission.criteria.VehicleRun` of the in-process fleet, with its quadrotors'
-    attitude references."""
-
-    attitude_refs: np.ndarray | None = None  #: (T, N, 2) θ_d, φ_d
 
 
 class _Fleet:
@@ -166,7 +157,7 @@ class _Recorder:
             r[key].append(value)
 
 
-def simulate_fleet(mission: Mission) -> FleetRun:
+def simulate_fleet(mission: Mission) -> VehicleRun:
     """Run ``mission`` with the vehicles in the loop for its whole duration."""
     fleet = _Fleet(mission)
     takeoff_s = fleet.takeoff()
@@ -202,7 +193,7 @@ def simulate_fleet(mission: Mission) -> FleetRun:
         limits["final_altitude_m"] = {
             str(a.id): float(z) for a, z, q in zip(mission.agents, r["z"][-1], fleet.quads) if q
         }
-    run = FleetRun(
+    run = VehicleRun(
         mission,
         r["t"],
         r["xy"],

@@ -29,6 +29,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
     M.MAVLINK_MSG_ID_ATTITUDE: 10.0,
     M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 5.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,  #: quadrotors: what the attitude loop is asked, beside ATTITUDE
     M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
     M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 10.0,
     M.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
@@ -140,6 +141,7 @@ class Builders:
             M.MAVLINK_MSG_ID_SYS_STATUS: self.sys_status,
             M.MAVLINK_MSG_ID_ATTITUDE: self.attitude,
             M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: self.attitude_quaternion,
+            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self.attitude_target,
             M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self.local_position_ned,
             M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self.global_position_int,
             M.MAVLINK_MSG_ID_GPS_RAW_INT: self.gps_raw_int,
@@ -238,6 +240,19 @@ class Builders:
         (r, p, y), (wr, wp, wy) = self._attitude_ned(tel)
         q = quaternion(r, p, y)
         return M.MAVLink_attitude_quaternion_message(self._ms(t_s), *q, wr, wp, wy, (0.0, 0.0, 0.0, 0.0))
+
+    def attitude_target(self, tel: Telemetry, t_s: float):
+        """ATTITUDE_TARGET, as PX4 streams it: the attitude (FRD in NED, a quaternion) and the
+        collective thrust (0–1) the attitude loop is asked for, body rates ignored; None for
+        a robot."""
+        target = tel.attitude_target_flu_rad
+        if target is None:
+            return None
+        q = quaternion(*euler_flu_to_frd(*(float(a) for a in target)))
+        ignore = (M.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE | M.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
+                  | M.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE)
+        thrust = min(max(tel.throttle_pct / 100.0, 0.0), 1.0) if math.isfinite(tel.throttle_pct) else 0.0
+        return M.MAVLink_attitude_target_message(self._ms(t_s), ignore, q, 0.0, 0.0, 0.0, thrust)
 
     def highres_imu(self, tel: Telemetry, t_s: float):
         """HIGHRES_IMU, body FRD: accelerometer (the vehicle's specific force), gyroscope,

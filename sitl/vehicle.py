@@ -63,6 +63,8 @@ class VehicleBackend(Protocol):
     @property
     def throttle(self) -> float: ...
     @property
+    def attitude_target_flu_rad(self) -> np.ndarray | None: ...
+    @property
     def on_ground(self) -> bool: ...
     @property
     def touched_down(self) -> bool: ...
@@ -308,6 +310,13 @@ class QuadVehicle:
         """Mean motor input over its range, 0..1."""
         return sum(self.motor_inputs) / (4 * self._input_max)
 
+    @property
+    def attitude_target_flu_rad(self) -> np.ndarray:
+        """Roll, pitch and yaw the attitude loop was last asked for (3,), rad: φ_d, θ_d from
+        the position loops (Fig. 5.2) or an ATTITUDE setpoint, and the setpoint's yaw."""
+        theta_d, phi_d = (float(np.ravel(r)[0]) for r in self.flight.state.attitude_ref)
+        return np.array([phi_d, theta_d, float(np.ravel(self.setpoint.yaw_rad)[0])])
+
 
 class RoverVehicle:
     """One Qbot: its pose, wheels, and the Rotate&Run scheme in charge.
@@ -470,6 +479,11 @@ class RoverVehicle:
     def throttle(self) -> float:
         """Mean wheel speed over its limit, 0..1."""
         return self.wheel_abs_mps / (2.0 * self.drive.robot.max_wheel_speed_mps)
+
+    @property
+    def attitude_target_flu_rad(self) -> None:
+        """A robot has no attitude loop."""
+        return None
 
 
 #: the backend for each kind of vehicle

@@ -80,6 +80,7 @@ class FakeAutopilot:
         self.home: np.ndarray | None = np.zeros(3)
         self.sensors_ok = True
         self.failures = Failures.none(kind)
+        self.target = None  #: the attitude target a quadrotor reports (None: a robot)
         self.orbit = None
         self.mission_seq = 0
         self.telemetry_calls = 0
@@ -132,7 +133,8 @@ class FakeAutopilot:
             battery=BatteryState(12.3, 4.5, 0.8, 500.0, (4.1, 4.1, 4.1), M.MAV_BATTERY_CHARGE_STATE_OK),
             servo_pwm_us=self.servo, throttle_pct=58.0,
             mission_seq=self.mission_seq, mission_total=len(items), mission_state=M.MISSION_STATE_NOT_STARTED,
-            sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None, orbit=self.orbit)
+            sensors_ok=self.sensors_ok, prearm_ok=True, failsafe=None, orbit=self.orbit,
+            attitude_target_flu_rad=self.target)
 
     def drain_events(self) -> list:
         events, self.events = self.events, []
@@ -241,7 +243,8 @@ def test_default_stream_rates_in_sim_time():
     rig.run(10.0)
     counts = Counter(m.get_type() for m in rig.received(0))
     expected = {M.mavlink_map[mid].msgname: round(10 * hz) for mid, hz in DEFAULT_RATES_HZ.items()
-                if hz and mid != M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS}  # that one only while orbiting
+                if hz and mid not in (M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS,  # only while orbiting
+                                      M.MAVLINK_MSG_ID_ATTITUDE_TARGET)}  # only with an attitude loop
     assert counts == Counter(expected)
     for name in ("HEARTBEAT", "SYS_STATUS", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "GPS_RAW_INT",
                  "EXTENDED_SYS_STATE", "BATTERY_STATUS", "VFR_HUD", "HOME_POSITION", "SERVO_OUTPUT_RAW",
@@ -1120,3 +1123,22 @@ def test_long_non_ascii_texts_are_split_at_50_bytes_and_join_back():
     raw = [f[10:10 + f[1]][1:51].rstrip(b"\0") for f in frames]  # MAVLink 2 header, severity, text[50]
     assert [len(r) for r in raw][:-1] == [50] * (len(raw) - 1)
     assert b"".join(raw).decode("utf-8") == text
+
+
+def test_a_quadrotor_streams_its_attitude_target_in_frd_and_a_robot_does_not():
+    """ATTITUDE_TARGET at 10 Hz, as PX4 streams it: φ_d = 0.1, θ_d = 0.2 (FLU) and heading 0
+    (East) are roll 0.1, pitch −0.2, yaw +90° in FRD/NED; body rates ignored; the thrust the
+    motors give."""
+    from mission.frames import quaternion_to_euler
+
+    rig = Rig("quad")
+    rig.ap.target = np.array([0.1, 0.2, 0.0])
+    rig.run(1.0)
+    targets = rig.received(0, "ATTITUDE_TARGET")
+    assert len(targets) == 10
+    t = targets[-1]
+    assert quaternion_to_euler(t.q) == pytest.approx((0.1, -0.2, math.pi / 2))
+    assert t.type_mask == 7 and t.thrust == pytest.approx(0.58)
+    rover = Rig("rover")
+    rover.run(1.0)
+    assert rover.received(0, "ATTITUDE_TARGET") == []

@@ -411,3 +411,13 @@ def test_the_model_of_a_real_fleet_follows_a_driven_rover():
     finally:
         fleet.stop()
         link.close()
+
+
+def test_an_attitude_target_comes_back_in_the_arena_frame(model):
+    from mission.frames import euler_flu_to_frd, quaternion
+
+    v = Vehicle(model)
+    v.send(M.MAVLink_attitude_target_message(0, 7, quaternion(*euler_flu_to_frd(0.1, 0.2, 0.5)), 0, 0, 0, 0.5))
+    assert model.vehicles[1].attitude_target == pytest.approx((0.1, 0.2, 0.5))
+    v.send(M.MAVLink_attitude_target_message(0, 7, (0.0, 0.0, 0.0, 0.0), 0, 0, 0, 0.5))  # no attitude: kept
+    assert model.vehicles[1].attitude_target == pytest.approx((0.1, 0.2, 0.5))

@@ -136,6 +136,14 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     assert last[0] == pytest.approx(summary["reached_at_s"], abs=1e-6)
     final = np.array([summary["final"][str(i)] for i in (1, 2, 3, 4)]).reshape(-1)
     assert np.abs(last[1:] - final).max() < 1e-6  # the CSV's 6 decimals
+    # the quadrotor's attitude references came over MAVLink (ATTITUDE_TARGET) and it follows them
+    with open(tmp_path / "simulated" / "vehicles.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    for axis in ("roll", "pitch"):
+        ref = np.array([float(r[f"{axis}_ref_4_rad"]) for r in rows])
+        measured = np.array([float(r[f"{axis}_4_rad"]) for r in rows])
+        assert np.isfinite(ref).all() and np.ptp(ref) > 0.01
+        assert np.sqrt(np.mean((measured - ref) ** 2)) < 0.02, axis
 
 
 @pytest.mark.timeout(150)

@@ -686,6 +686,7 @@ class Coordinator:
         return CoordinatorRun(
             self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
             altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
+            attitude_refs=arrays["ref"],
             wheel_speeds=arrays["wheels"], duties=arrays["duty"],
             limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
         )

@@ -1,9 +1,10 @@
 """The coordinator's record of a run: every vehicle's telemetry in mission time, and the
-limits of :class:`sitl.batched.FleetRun` that the telemetry shows.
+limits of :func:`sitl.batched.simulate_fleet`'s runs that the telemetry shows.
 
 Every :data:`~mission.ideal.RECORD_STEP_S` of mission time (or every step, whichever is
 longer) it keeps, per agent in mission order, the position, height, velocity, heading,
-attitude, and the wheel speeds (robots) or PWM duties (quadrotors) the fleet model holds.
+attitude and its reference (ATTITUDE_TARGET), and the wheel speeds (robots) or PWM duties
+(quadrotors) the fleet model holds.
 """
 
 from __future__ import annotations
@@ -20,8 +21,9 @@ from mission.missionfile import Mission
 from mission.vocabulary import Kind
 
 #: what is recorded each RECORD_STEP_S: mission time, then per vehicle its position,
-#: altitude, velocity, heading, attitude, wheel speeds (robots) and PWM duties (quadrotors)
-ROW_KEYS = ("t", "xy", "z", "vel", "heading", "att", "wheels", "duty")
+#: altitude, velocity, heading, attitude, the roll and pitch its attitude loop is asked
+#: for (quadrotors), wheel speeds (robots) and PWM duties (quadrotors)
+ROW_KEYS = ("t", "xy", "z", "vel", "heading", "att", "ref", "wheels", "duty")
 
 
 class Recorder:
@@ -47,6 +49,7 @@ class Recorder:
         n = len(self.agents)
         xy, z = np.full((n, 2), np.nan), np.full(n, np.nan)
         vel, heading, att = np.full((n, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
+        ref = np.full((n, 2), np.nan)
         wheels, duty = np.full((n, 2), np.nan), np.full((n, 4), np.nan)
         for v in self.agents:
             vs = self.view.state(v.sysid)
@@ -61,18 +64,18 @@ class Recorder:
                 vel[v.index] = w
             h = getattr(vs, "heading_rad", None)
             heading[v.index] = float(h) if isinstance(h, (int, float)) else np.nan
-            a = getattr(vs, "attitude", None)
-            try:
-                att[v.index] = np.asarray(a, dtype=float).reshape(3)
-            except (TypeError, ValueError):
-                pass
+            for out, name, width in ((att, "attitude", 3), (ref, "attitude_target", 2)):
+                try:
+                    out[v.index] = np.asarray(getattr(vs, name, None), dtype=float).reshape(3)[:width]
+                except (TypeError, ValueError):
+                    pass
             if v.kind == Kind.ROVER:
                 wheels[v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
             else:
                 pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
                 if len(pwm) == 4:
                     duty[v.index] = pwm_us_to_duty_pct(pwm)
-        for key, value in zip(ROW_KEYS, (tau, xy, z, vel, heading, att, wheels, duty)):
+        for key, value in zip(ROW_KEYS, (tau, xy, z, vel, heading, att, ref, wheels, duty)):
             self.rows[key].append(value)
 
     def arrays(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -82,12 +85,13 @@ class Recorder:
         return times, {
             "xy": np.array(r["xy"]).reshape(-1, n, 2), "z": np.array(r["z"]).reshape(-1, n),
             "vel": np.array(r["vel"]).reshape(-1, n, 2), "heading": np.array(r["heading"]).reshape(-1, n),
-            "att": np.array(r["att"]).reshape(-1, n, 3), "wheels": np.array(r["wheels"]).reshape(-1, n, 2),
+            "att": np.array(r["att"]).reshape(-1, n, 3), "ref": np.array(r["ref"]).reshape(-1, n, 2),
+            "wheels": np.array(r["wheels"]).reshape(-1, n, 2),
             "duty": np.array(r["duty"]).reshape(-1, n, 4),
         }
 
     def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> dict[str, Any]:
-        """Of :class:`sitl.batched.FleetRun`'s limits, those the telemetry shows (and the
+        """Of :func:`sitl.batched.simulate_fleet`'s limits, those the telemetry shows (and the
         quadrotors' take-off time, when they took off)."""
         out: dict[str, Any] = {}
         kinds = np.array([a.kind for a in self.mission.agents])
