@@ -81,6 +81,15 @@ def _thin(values: np.ndarray, points: int) -> np.ndarray:
     return values[index]
 
 
+def mission_rows(wall_s: np.ndarray, now: float, tau_now: float, speedup: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a history taken at wall times ``wall_s`` that fall in the mission (its
+    time 0 on), and their mission times: counted back from ``tau_now`` at ``now`` at the
+    speedup (exact but for pauses). The idle minutes before the start are left out."""
+    t = tau_now - speedup * (now - np.asarray(wall_s, dtype=float))
+    rows = np.flatnonzero(t >= 0.0)
+    return rows, t[rows]
+
+
 def _floats(values: np.ndarray) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
 
@@ -255,8 +264,8 @@ class Station:
 
     def series(self, now: float, max_points: int = 200) -> tuple[SeriesData, ...]:
         """Every vehicle's history for the plots, at most ``max_points`` rows each. The time
-        axis is mission time once the mission has started (each row's wall time at the
-        speedup, counted back from now: exact but for pauses), else the vehicle's clock."""
+        axis is mission time from 0 once the mission has started (:func:`mission_rows`),
+        else the vehicle's clock."""
         c = self.coordinator
         tau_now = c.mission_time(now) if c is not None else None
         out = []
@@ -265,8 +274,14 @@ class Station:
             if v is None or not len(v.history):
                 continue
             a = v.history.arrays()
-            keep = _thin(np.arange(len(a["t"])), max_points)
-            t = tau_now - c.speedup * (now - a["t"][keep]) if tau_now is not None else a["boot_s"][keep]
+            if tau_now is not None:
+                rows, times = mission_rows(a["t"], now, tau_now, c.speedup)
+                if not len(rows):
+                    continue
+            else:
+                rows, times = np.arange(len(a["t"])), a["boot_s"]
+            picked = _thin(np.arange(len(rows)), max_points)
+            keep, t = rows[picked], times[picked]
             pwm = tuple(_floats(a[f"pwm{n}"][keep]) for n in range(1, 5)) if v.kind == Kind.QUAD else ()
             out.append(SeriesData(
                 sysid=sysid, kind=v.kind, t_s=_floats(t), x_m=_floats(a["x"][keep]), y_m=_floats(a["y"][keep]),

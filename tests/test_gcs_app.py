@@ -490,6 +490,24 @@ def test_vehicle_view_shows_the_selected_vehicle_and_its_parameters(size):
 
 
 @pytest.mark.parametrize("size", SIZES)
+def test_vehicle_view_names_the_vehicle_actions_in_its_footer(size):
+    """m, d, t, l, h, o act on the selected vehicle from every view; the vehicle view's
+    footer says so (at 80 columns the last ones scroll off, as the footer does)."""
+    service = FakeService()
+
+    async def script(app, pilot):
+        footer = (await view(app, pilot, "6")).splitlines()[-1]
+        for key in ("m Arm", "d Disarm", "t Take off", "l Land", "h RTL"):
+            assert key in footer, key
+        assert ("o Mode" in footer) is (size[0] >= 100)
+        await pilot.press("m", "t")
+        await pilot.pause()
+        assert "m Arm" not in (await view(app, pilot, "1")).splitlines()[-1]  # the fleet view's own footer
+    drive(service, size, script)
+    assert service.calls[:2] == [("arm", 1), ("takeoff", 1)]
+
+
+@pytest.mark.parametrize("size", SIZES)
 def test_enter_on_a_parameter_edits_it(size):
     service = FakeService()
 

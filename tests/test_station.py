@@ -228,3 +228,17 @@ def test_the_live_service_logs_a_failing_driver_and_goes_on(station):
     assert errors[0] == "OSError: no fleet today"
     assert errors[1:] == ["ground station error: RuntimeError: bad pass"]  # once per ERROR_QUIET_S
     assert driver.calls["tick"] > 5 and driver.calls["end"] == 1
+
+
+def test_the_plots_start_at_mission_time_zero():
+    """Rows every second for 192 s of idle and 10 s of mission at 2x: only the mission's
+    rows are plotted, from t = 0 (issue 16: the axis began at −192 s)."""
+    import numpy as np
+
+    from gcs.station import mission_rows
+
+    wall = np.arange(0.0, 197.0)  # the mission started at wall 192 s, now is 197 s
+    rows, t = mission_rows(wall, now=197.0, tau_now=10.0, speedup=2.0)
+    assert rows[0] == 192 and t[0] == 0.0 and t[-1] == pytest.approx(8.0)
+    np.testing.assert_allclose(np.diff(t), 2.0)
+    assert len(mission_rows(wall[:100], 197.0, 10.0, 2.0)[0]) == 0  # all before the start

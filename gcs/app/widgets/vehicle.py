@@ -17,6 +17,10 @@ from gcs.app.widgets.fleet import number
 
 #: the keys that step the selection through the fleet (the views of one vehicle offer them)
 _STEP = Binding.Group("Vehicle", compact=True)
+#: the vehicle's own actions (the app's keys, named in the vehicle view's footer)
+ACTION_BINDINGS = [Binding(key, f"app.{action}", title) for key, action, title in (
+    ("m", "arm", "Arm"), ("d", "disarm", "Disarm"), ("t", "takeoff", "Take off"), ("l", "land", "Land"),
+    ("h", "rtl", "RTL"), ("o", "pick_mode", "Mode"))]
 STEP_BINDINGS = [Binding("left_square_bracket", "app.step_vehicle(-1)", "Previous vehicle", group=_STEP),
                  Binding("right_square_bracket", "app.step_vehicle(1)", "Next vehicle", group=_STEP)]
 TEXT_STYLES = {"EMERGENCY": "bold red", "ALERT": "bold red", "CRITICAL": "bold red", "ERROR": "red",
@@ -71,7 +75,7 @@ class VehicleView(Horizontal):
     VehicleView #vehicle-params { width: 2fr; }
     VehicleView #params-caption { height: auto; }
     """
-    BINDINGS = [*STEP_BINDINGS, Binding("r", "app.fetch_params", "Params")]
+    BINDINGS = [*STEP_BINDINGS, Binding("r", "app.fetch_params", "Params"), *ACTION_BINDINGS]
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
