@@ -20,7 +20,7 @@ from gcs.app import FakeService, FleetService, FleetSnapshot, RecordedService, m
 from gcs.app.canvas import CELL_ASPECT, Canvas, draw_arena, fit_scale, heading_glyph
 from gcs.app.service import ACTIONS, ServiceError, demo_series, demo_snapshot
 from gcs.app.snapshot import EventRow, MissionSnapshot, SeriesData, VehicleRow
-from gcs.app.widgets import EventLog, FleetTable, ModePicker, ParamEditor
+from gcs.app.widgets import EventLog, FindVehicle, FleetTable, ModePicker, ParamEditor
 from gcs.app.widgets.dialogs import parse_value
 
 SIZES = [(80, 24), (200, 50)]
@@ -703,3 +703,34 @@ def test_numbers_that_round_to_zero_show_no_sign():
 
     assert [number(v, ".0f") for v in (-0.3, -0.0, 0.4, -1.2)] == ["0", "0", "0", "-1"]
     assert number(-0.004, "+.2f") == "+0.00" and number(float("nan"), ".1f", " m") == "-"
+
+
+def test_the_header_counts_the_fleet_by_kind_and_lost():
+    from gcs.app.app import fleet_counts
+
+    assert fleet_counts(demo_snapshot()) == "4 vehicles, 1 lost (1 quad, 3 rovers)"
+    assert fleet_counts(HALF_KNOWN) == "2 vehicles, 1 lost (1 quad, 1 not heard)"
+    assert fleet_counts(EMPTY) == "0 vehicles"
+
+    async def script(app, pilot):
+        await pilot.pause()
+        assert app.sub_title.endswith(" · 4 vehicles, 1 lost (1 quad, 3 rovers)")
+    drive(FakeService(), (80, 24), script)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_slash_finds_a_vehicle_by_its_id(size):
+    async def script(app, pilot):
+        await pilot.press("slash", "3", "enter")
+        await pilot.pause()
+        assert app.selected == 3 and app.fleet_table.selected_sysid == 3
+        await pilot.press("slash", "9", "9", "enter")
+        await pilot.pause()
+        assert app.selected == 3 and any("no vehicle 99" in n.message for n in app._notifications)
+        await pilot.press("slash", "3", "0", "0", "enter")  # not an id: said in the dialog, which stays
+        await pilot.pause()
+        assert isinstance(app.screen, FindVehicle) and "1–255, not 300" in screen_text(app)
+        await pilot.press("escape")
+        await pilot.pause()
+        assert not isinstance(app.screen, FindVehicle) and app.selected == 3
+    drive(FakeService(), size, script)

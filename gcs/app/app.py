@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import time
+from collections import Counter
 from collections.abc import Iterable
 
 from textual.app import App, ComposeResult, SystemCommand
@@ -17,7 +18,7 @@ from gcs.app.messages import ParamEditRequested, SnapshotReady, VehicleSelected
 from gcs.app.service import FleetService, ServiceError
 from gcs.app.snapshot import FleetSnapshot
 from gcs.app.widgets import (
-    ArenaMap, EventLog, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
+    ArenaMap, EventLog, FindVehicle, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
 )
 from mission.vocabulary import MissionState
 
@@ -29,6 +30,20 @@ SERIES_POINTS = 200  #: rows asked for per vehicle
 VIEWS = (("fleet", "Fleet", "1"), ("map", "Map", "2"), ("mission", "Mission", "3"), ("events", "Events", "4"),
          ("plots", "Plots", "5"), ("vehicle", "Vehicle", "6"))
 TABS = tuple(tab for tab, _, _ in VIEWS)  #: the tab ids, in order
+
+
+def fleet_counts(snap: FleetSnapshot) -> str:
+    """How many vehicles, how many are lost, and of each kind: "4 vehicles, 1 lost (1 quad,
+    3 rovers)" (the lost before the kinds: a narrow header cuts the end off)."""
+    vehicles = snap.vehicles
+    kinds = Counter(v.kind for v in vehicles if v.kind is not None)
+    parts = [f"{n} {kind}{'s' if n != 1 else ''}" for kind, n in sorted(kinds.items())]
+    if unheard := sum(v.kind is None for v in vehicles):
+        parts.append(f"{unheard} not heard")
+    text = f"{len(vehicles)} vehicle{'s' if len(vehicles) != 1 else ''}"
+    lost = sum(v.lost for v in vehicles)
+    text += f", {lost} lost" if lost else ""
+    return text + (f" ({', '.join(parts)})" if parts else "")
 
 
 def speed_text(speed: float) -> str:
@@ -57,6 +72,7 @@ class ConcordApp(App):
         Binding("l", "land", "Land", show=False),
         Binding("h", "rtl", "Return to launch", show=False),
         Binding("o", "pick_mode", "Mode", show=False),
+        Binding("slash", "find_vehicle", "Find", show=False),
         Binding("plus", "replay('faster')", "Faster", show=False),
         Binding("minus", "replay('slower')", "Slower", show=False),
         *[Binding(key, f"view('{tab}')", title, show=False) for tab, title, key in VIEWS],
@@ -144,7 +160,8 @@ class ConcordApp(App):
         speed = getattr(self.service, "speed", None)
         replay = f" · replay {speed_text(speed)}" if speed is not None else ""
         pace = f" · {snap.real_time_factor:.2f}x real time" if snap.real_time_factor is not None else ""
-        self.sub_title = f"{snap.mission.name or 'no mission'} · {snap.mission.state}{pace}{replay}"
+        self.sub_title = (f"{snap.mission.name or 'no mission'} · {snap.mission.state}{pace}{replay}"
+                          f" · {fleet_counts(snap)}")
         if snap is self.snapshot:
             return
         self.snapshot = snap
@@ -248,6 +265,17 @@ class ConcordApp(App):
             row = self.snapshot.vehicle(sysid)
             self._dialog(ModePicker(sysid, row.mode if row is not None else None), "set_mode", sysid)
 
+    def action_find_vehicle(self) -> None:
+        """Ask for a vehicle's id and select it (the fleet table's cursor goes to its row)."""
+        def found(sysid: int | None) -> None:
+            if sysid is None:
+                return
+            if self.fleet_table.select(sysid):
+                self._select(sysid)
+            else:
+                self.notify(f"no vehicle {sysid} in the fleet", severity="warning")
+        self.push_screen(FindVehicle(), found)
+
     def edit_param(self, sysid: int, name: str, value: float) -> None:
         """Open the editor of one parameter; the value entered is set."""
         self._dialog(ParamEditor(sysid, name, value), "set_param", sysid, name)
@@ -311,6 +339,7 @@ class ConcordApp(App):
             ("Land vehicle", "Land the selected vehicle (key l)", self.action_land),
             ("Return to launch", "Send the selected vehicle home (key h)", self.action_rtl),
             ("Set mode", "Pick the selected vehicle's mode (key o)", self.action_pick_mode),
+            ("Find vehicle", "Select a vehicle by its id (key /)", self.action_find_vehicle),
             ("Request parameters", "Ask the selected vehicle for all its parameters (key r, vehicle view)",
              self.action_fetch_params),
             ("Edit parameter", "Edit the parameter under the cursor (Enter, vehicle view)",

@@ -1,5 +1,5 @@
-"""The app's two dialogs (modal screens): a parameter's new value, and a vehicle's mode.
-Each dismisses with the choice, or None when Escape cancels it."""
+"""The app's dialogs (modal screens): a parameter's new value, a vehicle's mode, and a
+vehicle to find by its id. Each dismisses with the choice, or None when Escape cancels it."""
 
 from __future__ import annotations
 
@@ -83,3 +83,37 @@ class ModePicker(Dialog):
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         """Dismiss with the mode picked."""
         self.dismiss(self.labels[event.option_index])
+
+
+def parse_sysid(text: str) -> int:
+    """The system id ``text`` spells (1–255), or ValueError with a message for the operator."""
+    try:
+        sysid = int(text.strip())
+    except ValueError:
+        raise ValueError(f"not a vehicle id: {text.strip()!r}") from None
+    if not 1 <= sysid <= 255:
+        raise ValueError(f"a vehicle id is 1–255, not {sysid}")
+    return sysid
+
+
+class FindVehicle(Dialog):
+    """A vehicle to select by its system id: Enter finds it, Escape cancels."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.error = Static("", classes="error")
+
+    def compose(self) -> ComposeResult:
+        """The question, the input, a line for the error, the keys."""
+        with Vertical():
+            yield Label("find vehicle: its id")
+            yield Input(placeholder="system id, 1–255", type="integer")
+            yield self.error
+            yield Label("Enter finds · Escape cancels", classes="hint")
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """Dismiss with the id, or say why it is not one."""
+        try:
+            self.dismiss(parse_sysid(event.value))
+        except ValueError as error:
+            self.error.update(str(error))

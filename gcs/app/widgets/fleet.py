@@ -160,6 +160,14 @@ class FleetTable(ScrollView, can_focus=True):
         """The first row (0) or the last (-1)."""
         self._set_cursor(index % len(self._rows) if self._rows else 0)
 
+    def select(self, sysid: int) -> bool:
+        """Put the cursor on vehicle ``sysid``'s row; whether it has one."""
+        ids = [r[0] for r in self._rows]
+        if sysid not in ids:
+            return False
+        self._set_cursor(ids.index(sysid))
+        return True
+
     def step(self, delta: int) -> None:
         """Move the cursor ``delta`` rows, wrapping round (selecting another vehicle)."""
         if self._rows:
