@@ -734,3 +734,32 @@ def test_slash_finds_a_vehicle_by_its_id(size):
         await pilot.pause()
         assert not isinstance(app.screen, FindVehicle) and app.selected == 3
     drive(FakeService(), size, script)
+
+
+@pytest.mark.parametrize("size", SIZES)
+def test_g_orders_and_f_filters_the_fleet_table(size):
+    """g: by id, lost first, by kind, by state; f: all, quads, rovers, lost. The header line
+    says which, and how many rows of the fleet are shown."""
+    def ids(app) -> list[int]:
+        return [r[0] for r in app.fleet_table._rows]
+
+    async def script(app, pilot):
+        await view(app, pilot, "1")
+        assert ids(app) == [1, 2, 3, 4]
+        await pilot.press("g")
+        await pilot.pause()
+        assert ids(app) == [4, 1, 2, 3]  # the lost quadrotor first
+        assert "order: lost first (g) · showing all: 4 of 4 (f)" in screen_text(app)
+        await pilot.press("g", "f")  # by kind: quad < rover; then only the quadrotors
+        await pilot.pause()
+        assert ids(app) == [4] and "showing quads: 1 of 4" in screen_text(app)
+        await pilot.press("f")
+        await pilot.pause()
+        assert ids(app) == [1, 2, 3]
+        await pilot.press("slash", "4", "enter")  # hidden by the filter: shown again, and found
+        await pilot.pause()
+        assert app.selected == 4 and app.fleet_table.shown == "all" and 4 in ids(app)
+        await pilot.press("g", "g")  # by state, then back to by id
+        await pilot.pause()
+        assert ids(app) == [1, 2, 3, 4] and "order:" not in screen_text(app)
+    drive(FakeService(), size, script)

@@ -50,6 +50,27 @@ def line(cells: tuple[str, ...]) -> str:
 
 HEADER = line(tuple(title for title, _, _ in COLUMNS))
 
+#: the orders the table's rows can take (key g cycles them): name → sort key of a row
+ORDERS = {
+    "id": lambda v: (v.sysid,),
+    "lost first": lambda v: (not v.lost, v.sysid),
+    "kind": lambda v: (v.kind or "~", v.sysid),
+    "state": lambda v: (v.consensus_state or "~", v.mode, v.sysid),
+}
+#: which rows the table shows (key f cycles them): name → whether a row is shown
+FILTERS = {
+    "all": lambda v: True,
+    "quads": lambda v: v.kind == "quad",
+    "rovers": lambda v: v.kind == "rover",
+    "lost": lambda v: v.lost,
+}
+
+
+def arrange(vehicles, order: str, shown: str) -> list[VehicleRow]:
+    """The rows of ``vehicles`` that filter ``shown`` keeps, in ``order`` (:data:`ORDERS`, :data:`FILTERS`)."""
+    keep = FILTERS[shown]
+    return sorted((v for v in vehicles if keep(v)), key=ORDERS[order])
+
 
 class FleetTable(ScrollView, can_focus=True):
     """Every vehicle: id, kind, mode, armed, battery, position, heading, link age, loss and
@@ -73,13 +94,17 @@ class FleetTable(ScrollView, can_focus=True):
         Binding("up", "move(-1)", "Up", show=False), Binding("down", "move(1)", "Down", show=False),
         Binding("pageup", "page(-1)", show=False), Binding("pagedown", "page(1)", show=False),
         Binding("home", "to(0)", show=False), Binding("end", "to(-1)", show=False),
+        Binding("g", "cycle_order", "Order"), Binding("f", "cycle_filter", "Filter"),
     ]
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self._rows: list[tuple[int, str, bool]] = []  #: (sysid, line, lost), in the snapshot's order
+        self._rows: list[tuple[int, str, bool]] = []  #: (sysid, line, lost), in the table's order
         self._strips: dict[tuple, Strip] = {}  #: (line, lost, role, width) → its strip
         self.cursor = 0  #: index of the selected row
+        self.order, self.shown = "id", "all"  #: the rows' order and filter (:data:`ORDERS`, :data:`FILTERS`)
+        self.snapshot = FleetSnapshot()  #: the last one shown
+        self._status = ""  #: the order and filter when not the defaults: a line above the header
 
     @property
     def selected_sysid(self) -> int | None:
@@ -88,19 +113,29 @@ class FleetTable(ScrollView, can_focus=True):
 
     def show(self, snapshot: FleetSnapshot) -> None:
         """Bring the rows up to date, the cursor kept on its vehicle."""
-        rows = [(v.sysid, line(row_cells(v)), v.lost) for v in snapshot.vehicles]
-        if rows == self._rows:
+        self.snapshot = snapshot
+        vehicles = arrange(snapshot.vehicles, self.order, self.shown)
+        rows = [(v.sysid, line(row_cells(v)), v.lost) for v in vehicles]
+        status = "" if (self.order, self.shown) == ("id", "all") else (
+            f"order: {self.order} (g) · showing {self.shown}: {len(rows)} of {len(snapshot.vehicles)} (f)")
+        if rows == self._rows and status == self._status:
             return
+        self._status = status
         selected = self.selected_sysid
         self._rows = rows
         ids = [r[0] for r in rows]
         self.cursor = ids.index(selected) if selected in ids else min(self.cursor, max(0, len(rows) - 1))
         if len(self._strips) > 8 * len(rows) + 64:  # forget the strips of lines long gone
             self._strips.clear()
-        self.virtual_size = Size(max([len(HEADER)] + [len(r[1]) for r in rows]), len(rows) + 1)
+        self.virtual_size = Size(max([len(HEADER)] + [len(r[1]) for r in rows]), len(rows) + self.top)
         self.refresh()
         if self.selected_sysid is not None and self.selected_sysid != selected:
             self.post_message(VehicleSelected(self.selected_sysid))
+
+    @property
+    def top(self) -> int:
+        """Lines above the rows: the header, and the status line when there is one."""
+        return 2 if self._status else 1
 
     def _strip(self, text: str, role: str, lost: bool, width: int) -> Strip:
         key = (text, lost, role, width)
@@ -116,10 +151,10 @@ class FleetTable(ScrollView, can_focus=True):
         """The header on the first line, then the rows from the scroll position."""
         width = max(self.size.width, self.virtual_size.width)
         scroll_x = int(self.scroll_offset.x)
-        if y == 0:
-            strip = self._strip(HEADER, "header", False, width)
+        if y < self.top:
+            strip = self._strip(HEADER if y == self.top - 1 else self._status, "header", False, width)
         else:
-            index = int(self.scroll_offset.y) + y - 1
+            index = int(self.scroll_offset.y) + y - self.top
             if index >= len(self._rows):
                 return Strip.blank(self.size.width, self.rich_style)
             _, text, lost = self._rows[index]
@@ -138,7 +173,7 @@ class FleetTable(ScrollView, can_focus=True):
         index = max(0, min(len(self._rows) - 1, index))
         moved = index != self.cursor
         self.cursor = index
-        visible = max(1, self.size.height - 1)  # rows under the header
+        visible = max(1, self.size.height - self.top)  # rows under the header
         top = int(self.scroll_offset.y)
         if index < top:
             self.scroll_to(y=index, animate=False)
@@ -154,15 +189,32 @@ class FleetTable(ScrollView, can_focus=True):
 
     def action_page(self, direction: int) -> None:
         """Move the cursor a screen up or down."""
-        self._set_cursor(self.cursor + direction * max(1, self.size.height - 1))
+        self._set_cursor(self.cursor + direction * max(1, self.size.height - self.top))
 
     def action_to(self, index: int) -> None:
         """The first row (0) or the last (-1)."""
         self._set_cursor(index % len(self._rows) if self._rows else 0)
 
+    def action_cycle_order(self) -> None:
+        """The next order of the rows: by id, lost first, by kind, by consensus state."""
+        names = list(ORDERS)
+        self.order = names[(names.index(self.order) + 1) % len(names)]
+        self.show(self.snapshot)
+
+    def action_cycle_filter(self) -> None:
+        """The next filter: every vehicle, the quadrotors, the robots, the lost ones."""
+        names = list(FILTERS)
+        self.shown = names[(names.index(self.shown) + 1) % len(names)]
+        self.show(self.snapshot)
+
     def select(self, sysid: int) -> bool:
-        """Put the cursor on vehicle ``sysid``'s row; whether it has one."""
+        """Put the cursor on vehicle ``sysid``'s row (showing every vehicle again if the
+        filter hides it); whether the fleet has it."""
         ids = [r[0] for r in self._rows]
+        if sysid not in ids and self.snapshot.vehicle(sysid) is not None:
+            self.shown = "all"
+            self.show(self.snapshot)
+            ids = [r[0] for r in self._rows]
         if sysid not in ids:
             return False
         self._set_cursor(ids.index(sysid))
@@ -175,5 +227,5 @@ class FleetTable(ScrollView, can_focus=True):
 
     def on_click(self, event: events.Click) -> None:
         """A click on a row selects its vehicle."""
-        if event.y >= 1:
-            self._set_cursor(int(self.scroll_offset.y) + event.y - 1)
+        if event.y >= self.top:
+            self._set_cursor(int(self.scroll_offset.y) + event.y - self.top)
