@@ -60,7 +60,6 @@ Not on a terminal (stdin or stdout not a tty), it says so in one line and runs h
 from __future__ import annotations
 
 import argparse
-import gc
 import os
 import signal
 import sys
@@ -189,21 +188,13 @@ def draw_figures(run: Any, folder: Path, summary: dict, conditions: list) -> lis
     return write_report(run, folder, summary, conditions)
 
 
-def freeze_long_lived() -> None:
-    """Collect, then move every object alive now (the libraries', the session's) out of the
-    garbage collector's sight: a full collection under the app then scans only what came
-    later. At 50 vehicles a full collection stalled the app for 80–111 ms (median), and
-    35–39 ms so (``tests/bench/bench_gcs_app.py`` with and without ``--no-freeze``)."""
-    gc.collect()
-    gc.freeze()
-
-
 def run_app(session: Session) -> int:
     """Run ``session`` under the terminal app: the mission loaded and checked, the fleet
     brought up on the app's worker thread, the mission started by the operator; quitting
     the app stops every process and writes the run folder, whose path is printed last
     (after the verdict). SIGTERM and SIGHUP quit the app as q does."""
     from gcs.app import make_app
+    from gcs.app.app import FREEZE_AFTER_S, freeze_survivors
     from gcs.live import LiveService
 
     code = session.open()
@@ -214,8 +205,9 @@ def run_app(session: Session) -> int:
         return code
     service = LiveService(session, clock=session.station_now)
     quit_signals = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
-    app = make_app(service, quit_signals=quit_signals)  # SIGHUP under nohup stays ignored
-    freeze_long_lived()
+    app = make_app(service, quit_signals=quit_signals,  # SIGHUP under nohup stays ignored
+                   freeze_after_s=FREEZE_AFTER_S)
+    freeze_survivors()  # the libraries' and the session's objects; the app's own once it has mounted
     try:
         app.run()
     finally:

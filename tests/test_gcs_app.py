@@ -763,3 +763,21 @@ def test_g_orders_and_f_filters_the_fleet_table(size):
         await pilot.pause()
         assert ids(app) == [1, 2, 3, 4] and "order:" not in screen_text(app)
     drive(FakeService(), size, script)
+
+
+def test_an_app_told_to_freeze_its_survivors_does_so_once_it_has_mounted():
+    """concord up's app moves its widgets and caches out of the collector's sight after
+    mounting (a full collection then scans less); apps not told to leave the collector be."""
+    import gc
+
+    gc.unfreeze()
+    for after, frozen in ((0.05, True), (None, False)):
+        app = make_app(FakeService(), freeze_after_s=after)
+
+        async def main():
+            async with app.run_test(size=(80, 24)) as pilot:
+                await pilot.pause(0.3)
+
+        asyncio.run(main())
+        assert (gc.get_freeze_count() > 0) is frozen
+        gc.unfreeze()

@@ -5,6 +5,7 @@ that call the service's actions."""
 from __future__ import annotations
 
 import asyncio
+import gc
 import time
 from collections import Counter
 from collections.abc import Iterable
@@ -26,10 +27,23 @@ REFRESH_HZ = 8.0  #: snapshots read per second
 HIDDEN_REFRESH_S = 1.0  #: the views not shown get a new snapshot this often (the shown one every refresh)
 SERIES_HZ = 2.0  #: series read per second at most (only while the plots are shown)
 SERIES_POINTS = 200  #: rows asked for per vehicle
+FREEZE_AFTER_S = 1.0  #: ``concord up``'s app freezes its own objects this long after mounting
 #: the views: tab id, title, key
 VIEWS = (("fleet", "Fleet", "1"), ("map", "Map", "2"), ("mission", "Mission", "3"), ("events", "Events", "4"),
          ("plots", "Plots", "5"), ("vehicle", "Vehicle", "6"))
 TABS = tuple(tab for tab, _, _ in VIEWS)  #: the tab ids, in order
+
+
+def freeze_survivors() -> None:
+    """Collect, then move every object alive now out of the garbage collector's sight: a
+    full collection under the app then scans only what came later. ``concord up`` does it
+    before the app runs (the libraries', the session's objects) and the app again once it
+    has mounted (its widgets, styles and caches). At 50 vehicles a full collection stalled
+    the app for 80–111 ms (median) without, 35–39 ms with the first; the second took the
+    median from 43–60 ms to 28–47 (``tests/bench/bench_gcs_app.py``, with and without
+    ``--no-freeze``)."""
+    gc.collect()
+    gc.freeze()
 
 
 def fleet_counts(snap: FleetSnapshot) -> str:
@@ -80,9 +94,10 @@ class ConcordApp(App):
     ]
 
     def __init__(self, service: FleetService, *, refresh_hz: float = REFRESH_HZ,
-                 quit_signals: Iterable[int] = ()) -> None:
+                 quit_signals: Iterable[int] = (), freeze_after_s: float | None = None) -> None:
         super().__init__()
         self.service = service
+        self.freeze_after_s = freeze_after_s  #: when to :func:`freeze_survivors` after mounting (None: never)
         self.refresh_hz = float(refresh_hz)
         self.quit_signals = tuple(quit_signals)  #: signals that quit the app as q does
         self.snapshot = FleetSnapshot()  #: the last snapshot drawn
@@ -119,6 +134,8 @@ class ConcordApp(App):
             loop.add_signal_handler(signum, self.exit)
         self.poll()
         self.set_interval(1.0 / self.refresh_hz, self.poll)
+        if self.freeze_after_s is not None:
+            self.set_timer(self.freeze_after_s, freeze_survivors)
         self.fleet_table.focus()
 
     # --- snapshots and series -----------------------------------------------------------------
@@ -356,7 +373,9 @@ class ConcordApp(App):
             yield SystemCommand(title, help_text, callback)
 
 
-def make_app(service: FleetService, *, refresh_hz: float = REFRESH_HZ, quit_signals: Iterable[int] = ()) -> ConcordApp:
-    """The app over ``service``, reading a snapshot ``refresh_hz`` times a second and
-    quitting on any of ``quit_signals``."""
-    return ConcordApp(service, refresh_hz=refresh_hz, quit_signals=quit_signals)
+def make_app(service: FleetService, *, refresh_hz: float = REFRESH_HZ, quit_signals: Iterable[int] = (),
+             freeze_after_s: float | None = None) -> ConcordApp:
+    """The app over ``service``, reading a snapshot ``refresh_hz`` times a second, quitting
+    on any of ``quit_signals`` and freezing what is alive ``freeze_after_s`` after it has
+    mounted (:func:`freeze_survivors`; a process that runs one app, as ``concord up``)."""
+    return ConcordApp(service, refresh_hz=refresh_hz, quit_signals=quit_signals, freeze_after_s=freeze_after_s)

@@ -23,7 +23,8 @@ Reported:
 - the full (generation 2) garbage collections while the keys were pressed, their count
   and median and longest pause: each stalls the app. The objects alive when the app
   starts are frozen first, as ``concord up`` and ``concord gcs`` do
-  (:func:`concord.up.freeze_long_lived`); ``--no-freeze`` leaves them.
+  (:func:`gcs.app.app.freeze_survivors`), and the app's own once it has mounted;
+  ``--no-freeze`` leaves them.
 
 With ``--no-app`` the worker runs alone (no keys, no app): its CPU is what the station's
 loop costs.
@@ -50,9 +51,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_gcs_link import sender  # noqa: E402
 
-from concord.up import freeze_long_lived  # noqa: E402
 from gcs.session import Session  # noqa: E402
 from gcs.app import make_app  # noqa: E402
+from gcs.app.app import FREEZE_AFTER_S, freeze_survivors  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.live import LiveService  # noqa: E402
 
@@ -163,12 +164,12 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
         service = LiveService(session)
         link = session.link
         if freeze:
-            freeze_long_lived()
+            freeze_survivors()
         FULL.pauses.clear()
         FULL.on = True
         before = dict(link.counters), time.process_time(), time.perf_counter()
         try:
-            latencies = asyncio.run(_drive(make_app(service), service, seconds, n)) if app else \
+            latencies = asyncio.run(_drive(make_app(service, freeze_after_s=FREEZE_AFTER_S if freeze else None), service, seconds, n)) if app else \
                 _without_app(service, seconds, n)
             counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
             FULL.on = False
