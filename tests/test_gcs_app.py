@@ -781,3 +781,20 @@ def test_an_app_told_to_freeze_its_survivors_does_so_once_it_has_mounted():
         asyncio.run(main())
         assert (gc.get_freeze_count() > 0) is frozen
         gc.unfreeze()
+
+
+def test_the_key_bar_follows_the_focus_as_text_without_widgets_of_its_own():
+    """The footer is one line drawn from the focused view's bindings and the app's: no
+    widget per key to rebuild at every change of view (Textual's Footer cost about a fifth
+    of a core at 50 vehicles, tests/bench/bench_gcs_app.py)."""
+    from gcs.app.widgets.keybar import KeyBar
+
+    async def script(app, pilot):
+        bar = app.query_one(KeyBar)
+        await view(app, pilot, "6")
+        assert ("m", "Arm") in bar.entries and ("[]", "Vehicle") in bar.entries and ("s", "Start") in bar.entries
+        await view(app, pilot, "1")
+        assert ("g", "Order") in bar.entries and ("m", "Arm") not in bar.entries
+        assert not bar.children
+        assert screen_text(app).splitlines()[-1].rstrip().endswith("^p palette")
+    drive(FakeService(), (80, 24), script)

@@ -13,7 +13,7 @@ from collections.abc import Iterable
 from textual.app import App, ComposeResult, SystemCommand
 from textual.binding import Binding
 from textual.screen import Screen
-from textual.widgets import Footer, Header, TabbedContent, TabPane
+from textual.widgets import Header, TabbedContent, TabPane
 
 from gcs.app.messages import ParamEditRequested, SnapshotReady, VehicleSelected
 from gcs.app.service import FleetService, ServiceError
@@ -21,6 +21,7 @@ from gcs.app.snapshot import FleetSnapshot
 from gcs.app.widgets import (
     ArenaMap, EventLog, FindVehicle, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
 )
+from gcs.app.widgets.keybar import KeyBar
 from mission.vocabulary import MissionState
 
 REFRESH_HZ = 8.0  #: snapshots read per second
@@ -118,7 +119,7 @@ class ConcordApp(App):
             for (tab, title, key), widget in zip(VIEWS, self.views):
                 with TabPane(f"{key} {title}", id=tab):
                     yield widget
-        yield Footer()
+        yield KeyBar()
 
     @property
     def views(self) -> tuple:
