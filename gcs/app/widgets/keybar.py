@@ -36,6 +36,7 @@ class KeyBar(Widget):
         self._bindings_changed(self.screen)
 
     def on_unmount(self) -> None:
+        """Stop following them."""
         self.screen.bindings_updated_signal.unsubscribe(self)
 
     def _bindings_changed(self, screen: Screen) -> None:
