@@ -37,6 +37,13 @@ class Dialog(ModalScreen):
     """
     BINDINGS = [Binding("escape", "dismiss(None)", "Cancel")]
 
+    def dismiss_parsed(self, parse, text: str, error: Static) -> None:
+        """Dismiss with ``parse(text)``, or show its ValueError's message in ``error``."""
+        try:
+            self.dismiss(parse(text))
+        except ValueError as why:
+            error.update(str(why))
+
 
 class ParamEditor(Dialog):
     """A parameter's new value: Enter sets it (a number, else a message here), Escape cancels."""
@@ -56,10 +63,7 @@ class ParamEditor(Dialog):
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         """Dismiss with the number, or say why it is not one."""
-        try:
-            self.dismiss(parse_value(event.value))
-        except ValueError as error:
-            self.error.update(str(error))
+        self.dismiss_parsed(parse_value, event.value, self.error)
 
 
 class ModePicker(Dialog):
@@ -113,7 +117,4 @@ class FindVehicle(Dialog):
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
         """Dismiss with the id, or say why it is not one."""
-        try:
-            self.dismiss(parse_sysid(event.value))
-        except ValueError as error:
-            self.error.update(str(error))
+        self.dismiss_parsed(parse_sysid, event.value, self.error)
