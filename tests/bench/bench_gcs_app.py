@@ -18,7 +18,8 @@ Reported:
 - ingested frames/s and loss (by count for synthetic senders, by sequence numbers, and
   kernel drops);
 - the GCS process's CPU (every thread: the worker, the app, the tlog) as % of one core;
-- key-press-to-redraw latency, median and worst (issue 5's target: < 100 ms at 50);
+- key-press-to-redraw latency, median and worst, overall and per view (issue 16: < 50 and
+  < 100 ms at 50 vehicles);
 - one snapshot's build time on the worker (what the worker spends 10 times a second);
 - the full (generation 2) garbage collections while the keys were pressed, their count
   and median and longest pause: each stalls the app. The objects alive when the app
@@ -192,14 +193,15 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
     frames = counters["rx_frames"] - before[0]["rx_frames"]
     kernel = counters["kernel_dropped"] - before[0]["kernel_dropped"]
     lat = sorted(1000 * x for _, x in latencies)
-    by_view = {tab: max(1000 * x for t, x in latencies if t == tab) for tab in dict.fromkeys(t for t, _ in latencies)}
+    by_view = {tab: [1000 * x for t, x in latencies if t == tab] for tab in dict.fromkeys(t for t, _ in latencies)}
     keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
             else f"{'-':>9} {'-':>8} {'-':>6}")
     pauses = sorted(1000 * x for x in FULL.pauses)
     full = f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses else f"{0:4d} {'-':>7} {'-':>6}"
     print(f"{n:4d} {'real' if real else 'synthetic':9} {frames / span:10,.0f} {seq_lost:8d} {kernel:7d} "
           f"{100 * (cpu - before[1]) / span:7.1f}% {keys} {snap_ms:9.2f} {full}"
-          + ("   worst by view: " + " ".join(f"{tab} {ms:.0f}" for tab, ms in by_view.items()) if lat else ""),
+          + ("   median/worst by view: " + " ".join(f"{tab} {statistics.median(ms):.0f}/{max(ms):.0f}"
+                                                   for tab, ms in by_view.items()) if lat else ""),
           flush=True)
 
 
