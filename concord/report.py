@@ -260,9 +260,10 @@ def savings_lines(run, summary: dict[str, Any]) -> list[str]:
         out.append(f"on ideal agents (this mission's graph, h and delays) no σ up to "
                    f"{onset['table'][-1]['sigma']:.3g} saves {100 * (1 - SAVING_RATIO):.0f} % of the broadcasts")
     else:
+        against = (f"{onset['onset_sigma'] / bound:.2g}× the largest σ (4.11) admits, {bound:.3g}"
+                   if bound is not None else "(4.11) admits no σ here")
         out.append(f"on ideal agents (this mission's graph, h and delays) savings begin at σ ≈ "
-                   f"{onset['onset_sigma']:.3g} (ratio {onset['onset_ratio']:.2f}), "
-                   f"{onset['onset_sigma'] / bound:.2g}× the largest σ (4.11) admits, {bound:.3g}; "
+                   f"{onset['onset_sigma']:.3g} (ratio {onset['onset_ratio']:.2f}), {against}; "
                    f"this mission's σ is {sigma:g}")
     out.append("σ → ratio on ideal agents: " + ", ".join(f"{row['sigma']:.3g} → {row['ratio']:.2f}"
                                                          for row in onset["table"]))

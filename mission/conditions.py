@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from mission.dwell import agent_dwell_bounds, dwell_time_bound, neighbour_averages
-from mission.event_triggered import delay_condition, rendezvous_margin
+from mission.event_triggered import delay_condition, rendezvous_limits, rendezvous_margin
 from mission.graphs import Graph
 from mission.linear_agents import Qbot, axis_models, quad_axis
 from mission.missionfile import Mission
@@ -268,6 +268,17 @@ def rendezvous_bound(schedule: TopologySchedule, h_s: float, sigma: float) -> Co
         f"2·{h_s:g} + 1.5·{sigma:g} = {left:.4g} {'<' if left < right else '≥'} 1/{lam:.4g} = {right:.4g}",
         {"left": left, "right": right, "lambda_max": lam},
     )
+
+
+def rendezvous_turning_points(mission: Mission) -> tuple[float, float] | None:
+    """Where (4.11) turns for an event-triggered ``mission``: the σ at its h, and the h at
+    its σ (:func:`mission.event_triggered.rendezvous_limits` on :func:`rendezvous_bound`'s
+    λ_N); None when the graph is not undirected, so that (4.11) says nothing."""
+    e = mission.event
+    condition = rendezvous_bound(mission.schedule(), e.h_s, e.sigma)
+    if "lambda_max" not in condition.numbers:
+        return None
+    return rendezvous_limits(e.h_s, e.sigma, condition.numbers["lambda_max"])
 
 
 def delay_bound(starts_s: dict[int, float], max_delay_s: float, h_s: float) -> Condition:

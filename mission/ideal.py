@@ -135,15 +135,16 @@ def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) 
     """Where the event-triggered protocol (Ch. 4) begins to save broadcasts on ideal agents:
     ``mission`` rerun with σ at each of ``factors`` times (4.11)'s largest σ (2h + 3σ/2 =
     1/λ_N), everything else its own. ``onset_sigma`` is the least σ whose broadcast ratio
-    is at most :data:`SAVING_RATIO` (None: none of them), ``bound_sigma`` (4.11)'s σ."""
+    is at most :data:`SAVING_RATIO` (None: none of them), ``bound_sigma`` (4.11)'s σ (None
+    where (4.11) admits none, or says nothing: then the factors are of the mission's σ)."""
     from dataclasses import replace
 
-    from mission.event_triggered import rendezvous_limits
+    from mission.conditions import rendezvous_turning_points
 
     e = mission.event
-    lam = max(mission.schedule().graphs[i].lambda_max() for i in mission.schedule().possible_indices())
-    bound, _ = rendezvous_limits(e.h_s, e.sigma, lam)
-    scale = bound if bound > 0 else e.sigma
+    turns = rendezvous_turning_points(mission)
+    bound = turns[0] if turns is not None and turns[0] > 0 else None
+    scale = bound if bound is not None else e.sigma
     table = []
     for f in factors:
         sigma = f * scale

@@ -22,17 +22,14 @@ from mission.vocabulary import Protocol
 
 def bound_along(mission: Mission, path: str) -> float | None:
     """The value of ``path`` at which ``mission``'s closed-form condition turns, or ``None``."""
-    from mission.conditions import first_order_gains, rendezvous_bound
-    from mission.event_triggered import rendezvous_limits
+    from mission.conditions import first_order_gains, rendezvous_turning_points
     from mission.sampling import GainPolicy
 
     if mission.protocol == Protocol.EVENT_TRIGGERED and path in ("event.sigma", "event.h_s"):
-        e = mission.event
-        condition = rendezvous_bound(mission.schedule(), e.h_s, e.sigma)
-        if "lambda_max" not in condition.numbers:  # (4.11) needs an undirected graph
+        turns = rendezvous_turning_points(mission)
+        if turns is None:
             return None
-        sigma, h = rendezvous_limits(e.h_s, e.sigma, condition.numbers["lambda_max"])
-        return sigma if path == "event.sigma" else h
+        return turns[0] if path == "event.sigma" else turns[1]
     if mission.protocol == Protocol.SAMPLED_FIRST_ORDER and path == "sampling.beta":
         s = mission.sampling
         policy = GainPolicy(s.h_s, s.multiples, s.beta, s.alpha)
