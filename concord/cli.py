@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mission.agreement import verdict_lines
 from mission.command_line import OneLineParser
 from mission.missionfile import Mission, MissionError, load_mission
 from mission.vehicle_args import argument_type, payload_mass, payload_offset
@@ -111,6 +110,9 @@ def _write_vehicle_series(run, path: Path) -> None:
 
 
 def _print_summary(summary: dict, conditions: list) -> None:
+    from mission.agreement import verdict_lines
+    from mission.ideal import broadcast_counts
+
     model = "ideal agents" if summary["model"] == "ideal" else "vehicles in the loop"
     print(f"{summary['name']} ({summary['protocol']}, {model}, {summary['duration_s']:g} s simulated)")
     first, *parts = verdict_lines(summary)
@@ -136,7 +138,7 @@ def _print_summary(summary: dict, conditions: list) -> None:
         row = f"{agent:>5} {x:9.3f} {y:9.3f} {summary['broadcasts'][agent]:11d}"
         print(row + (f" {checks[agent]:7d}" if checks else ""))
     if "broadcast_ratio" in summary:
-        made, periodic = sum(summary["broadcasts"].values()), sum(summary["periodic_broadcasts"].values())
+        made, periodic = broadcast_counts(summary)
         ratio = summary["broadcast_ratio"]
         saved = "the trigger saved none" if ratio >= 1 else f"the trigger saved {100 * (1 - ratio):.0f} %"
         print(f"broadcasts: {made} against {periodic} sampling at every check would send: ratio {ratio:.2f}, {saved}")

@@ -21,7 +21,7 @@ from matplotlib.patches import Circle  # noqa: E402
 
 from mission.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
 from mission.agreement import verdict_lines  # noqa: E402
-from mission.ideal import SAVING_RATIO, savings_in_time, savings_onset  # noqa: E402
+from mission.ideal import SAVING_RATIO, broadcast_counts, savings_in_time, savings_onset  # noqa: E402
 from mission.linear_agents import Qbot  # noqa: E402
 from mission.vocabulary import Kind, Protocol  # noqa: E402
 
@@ -241,8 +241,7 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
 def savings_lines(run, summary: dict[str, Any]) -> list[str]:
     """What the trigger (4.5) saved against periodic sampling in this run, when, and from
     which σ it saves at all on ideal agents (:func:`mission.ideal.savings_onset`)."""
-    periodic = sum(summary.get("periodic_broadcasts", {}).values())
-    sent = sum(summary["broadcasts"].values())
+    sent, periodic = broadcast_counts(summary)
     met = summary["time_to_consensus_s"] if summary["physical_rendezvous"] else None
     when = savings_in_time(run.events, met)
     first = when["first_saving_s"]

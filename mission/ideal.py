@@ -105,10 +105,16 @@ def broadcast_ratio(summary: dict[str, Any]) -> float:
     the sampled and dwell-time protocols broadcast at every sampling instant, which is
     periodic sampling itself (non-uniform in Ch. 3), so their ratio is 1 by definition.
     """
-    periodic = summary.get("periodic_broadcasts")
-    if not periodic:
+    if not summary.get("periodic_broadcasts"):
         return 1.0
-    return sum(summary["broadcasts"].values()) / max(1, sum(periodic.values()))
+    made, periodic = broadcast_counts(summary)
+    return made / max(1, periodic)
+
+
+def broadcast_counts(summary: dict[str, Any]) -> tuple[int, int]:
+    """All agents' broadcasts in a run's ``summary``, and what periodic sampling at every
+    check would have made (0 when the summary has no ``periodic_broadcasts``)."""
+    return sum(summary["broadcasts"].values()), sum((summary.get("periodic_broadcasts") or {}).values())
 
 
 #: A broadcast ratio at or below this is a saving: 5 % fewer broadcasts than periodic sampling
