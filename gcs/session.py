@@ -105,8 +105,8 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
         met = f"at t = {c.reached_at:.2f} s (the criterion held from {c.consensus_since:.2f} s){spread_text}"
         if c.reached:
             return f"consensus reached {met}"
-        verdict = c.agreement or c.judge_agreement()
-        return f"consensus not reached: the vehicles met {met}, but {agreement_line(verdict.as_dict())}"
+        # the coordinator judged the agreement when it declared the meeting and ended the run
+        return f"consensus not reached: the vehicles met {met}, but {agreement_line(c.agreement.as_dict())}"
     if interrupted:
         return f"consensus not reached: interrupted ({c.state}){spread_text}"
     if c.state == MissionState.FAILED:

@@ -186,11 +186,6 @@ class Coordinator:
         """Consensus: the physical criterion was declared and the protocol agrees."""
         return self.reached_at is not None and self.agreement is not None and self.agreement.holds
 
-    def judge_agreement(self) -> Agreement:
-        """The protocol-agreement verdict on the rounds sent or the broadcasts heard so far."""
-        events = sorted(self.protocol_events, key=lambda e: e["t_s"])
-        return protocol_agreement(self.mission, self.samples, events)
-
     @property
     def lost_deliveries(self) -> int:
         """Deliveries the network lost or could not make (event-triggered)."""
@@ -637,7 +632,8 @@ class Coordinator:
         if self.state.live and self._frozen is not None:
             self.recorder.take(self._frozen, force=True)
         self._enter(now, state)
-        self.agreement = self.judge_agreement()
+        events = sorted(self.protocol_events, key=lambda e: e["t_s"])  # the rounds sent, the broadcasts heard
+        self.agreement = protocol_agreement(self.mission, self.samples, events)
         if state == MissionState.DONE and not self.agreement.holds:
             self._log(now, "warning", f"the vehicles met, but {agreement_line(self.agreement.as_dict())}")
         for v in self.vehicles.values():

@@ -13,6 +13,7 @@ from textual.strip import Strip
 
 from gcs.app.messages import VehicleSelected
 from gcs.app.snapshot import FleetSnapshot, VehicleRow
+from mission.vocabulary import Kind
 
 #: the columns: title, width (characters) and alignment
 COLUMNS = (("id", 3, ">"), ("kind", 5, "<"), ("mode", 9, "<"), ("arm", 3, "<"), ("batt", 4, ">"),
@@ -60,8 +61,8 @@ ORDERS = {
 #: which rows the table shows (key f cycles them): name → whether a row is shown
 FILTERS = {
     "all": lambda v: True,
-    "quads": lambda v: v.kind == "quad",
-    "rovers": lambda v: v.kind == "rover",
+    "quads": lambda v: v.kind == Kind.QUAD,
+    "rovers": lambda v: v.kind == Kind.ROVER,
     "lost": lambda v: v.lost,
 }
 
