@@ -14,7 +14,8 @@ default streams are about 50/s) or, with ``--real``, real ``concord sitl`` proce
 circles on a grid, but their clocks stand still, so their histories (trails, plots) stay a
 row long; ``--real`` exercises those. While they send, a key is pressed every 0.25 s (cycling
 through the views) and the time from the press to the redraw that follows is measured
-(from posting the key to the first frame composed for the driver after the view changed).
+(from posting the key to the first frame composed for the driver with the new view on the
+screen).
 Reported:
 
 - ingested frames/s and loss (by count for synthetic senders, by sequence numbers, and
@@ -60,9 +61,7 @@ from gcs.app.app import FREEZE_AFTER_S, freeze_survivors  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.live import LiveService  # noqa: E402
 
-from textual.widgets import TabbedContent  # noqa: E402
-
-from gcs.app.app import VIEWS  # noqa: E402
+from gcs.app.app import TABS, VIEWS  # noqa: E402
 
 VIEW_KEYS = [(key, tab) for tab, _, key in VIEWS]  #: each view's key and tab id, pressed in turn
 PRESS_EVERY_S = 0.25
@@ -71,18 +70,19 @@ PRESS_EVERY_S = 0.25
 async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]]:
     """Wait until ``n`` vehicles show, then press a view's key every PRESS_EVERY_S for
     ``seconds``; (view, press-to-redraw time in s) of each press: from posting the key to
-    the first frame the app hands its driver (``App._display``) after the view changed."""
-    frames: list[float] = []
+    the first frame the app hands its driver (``App._display``) that draws the new view,
+    that is, composed from a layout in which the view's widget is on the screen."""
+    frames: list[tuple[float, frozenset]] = []  #: (when, the views on the screen) of each frame
     display = app._display
 
     def timed(screen, renderable):
-        frames.append(time.perf_counter())
+        on_screen = screen._compositor.visible_widgets
+        frames.append((time.perf_counter(), frozenset(tab for tab, view in zip(TABS, app.views) if view in on_screen)))
         display(screen, renderable)
 
     latencies = []
     async with app.run_test(size=(200, 50)) as pilot:
         app._display = timed
-        tabs = app.query_one(TabbedContent)
         deadline = time.monotonic() + 60
         while len(service.snapshot().vehicles) < n and time.monotonic() < deadline:
             await pilot.pause(0.1)
@@ -90,14 +90,12 @@ async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]
         i = 0
         while time.monotonic() < end:
             key, tab = VIEW_KEYS[i % len(VIEW_KEYS)]
-            t0 = time.perf_counter()
+            t0, first = time.perf_counter(), len(frames)
             app.simulate_key(key)
-            while tabs.active != tab and time.perf_counter() - t0 < 5:
+            while (drawn := next((at for at, tabs in frames[first:] if tab in tabs), None)) is None \
+                    and time.perf_counter() - t0 < 5:
                 await asyncio.sleep(0.0005)
-            switched = time.perf_counter()
-            while not (frames and frames[-1] >= switched) and time.perf_counter() - t0 < 5:
-                await asyncio.sleep(0.0005)
-            latencies.append((tab, frames[-1] - t0))
+            latencies.append((tab, (drawn or time.perf_counter()) - t0))
             i += 1
             await asyncio.sleep(PRESS_EVERY_S)
         await pilot.press("q")
