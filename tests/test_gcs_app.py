@@ -921,3 +921,35 @@ def test_the_key_bar_follows_the_focus_as_text_without_widgets_of_its_own():
         assert not bar.children
         assert screen_text(app).splitlines()[-1].rstrip().endswith("^p palette")
     drive(FakeService(), (80, 24), script)
+
+
+def test_a_readout_repaints_only_new_text_and_lays_out_only_a_new_height(monkeypatch):
+    """The same text again costs nothing; a new text of the same height repaints without a
+    layout of the screen; one more line lays the screen out, and the readout grows."""
+    from textual.app import App
+    from textual.screen import Screen
+
+    from gcs.app.widgets.readout import Readout
+
+    layouts = []
+    refresh_layout = Screen._refresh_layout
+    monkeypatch.setattr(Screen, "_refresh_layout", lambda self, *a, **k: (layouts.append(1), refresh_layout(self, *a, **k)))
+    readout = Readout("one line")
+
+    class Host(App):
+        def compose(self):
+            yield readout
+
+    async def main():
+        async with Host().run_test(size=(30, 10)) as pilot:
+            await pilot.pause()
+            before = len(layouts)
+            readout.show("one line")
+            readout.show("another line")
+            await pilot.pause()
+            assert len(layouts) == before and readout.content == "another line" and readout.size.height == 1
+            readout.show("two\nlines")
+            await pilot.pause()
+            assert len(layouts) > before and readout.size.height == 2
+
+    asyncio.run(main())

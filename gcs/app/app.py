@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import asyncio
 import gc
+import os
 import time
 from collections import Counter
 from collections.abc import Iterable
@@ -68,7 +69,8 @@ def speed_text(speed: float) -> str:
 
 class ConcordApp(App):
     """The ground station's terminal app over a :class:`~gcs.app.service.FleetService`
-    (build it with :func:`make_app`)."""
+    (build it with :func:`make_app`). It animates nothing (a fleet's updates keep the frames
+    busy enough) unless ``TEXTUAL_ANIMATIONS`` asks for it."""
 
     TITLE = "Concord"
     CSS = """
@@ -97,6 +99,9 @@ class ConcordApp(App):
     def __init__(self, service: FleetService, *, refresh_hz: float = REFRESH_HZ,
                  quit_signals: Iterable[int] = (), freeze_after_s: float | None = None) -> None:
         super().__init__()
+        if "TEXTUAL_ANIMATIONS" not in os.environ:
+            # The tabs' sliding underline alone drew ~15 frames a key (~2 ms each at 50 vehicles)
+            self.animation_level = "none"
         self.service = service
         self.freeze_after_s = freeze_after_s  #: when to :func:`freeze_survivors` after mounting (None: never)
         self.refresh_hz = float(refresh_hz)

@@ -8,9 +8,10 @@ import math
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import VerticalScroll
-from textual.widgets import Sparkline, Static
+from textual.widgets import Sparkline
 
 from gcs.app.snapshot import FleetSnapshot, MissionSnapshot
+from gcs.app.widgets.readout import Readout
 
 STATE_STYLES = {"running": "bold green", "paused": "bold yellow", "done": "bold cyan",
                 "failed": "bold red", "aborted": "bold red", "expired": "bold red"}
@@ -81,8 +82,8 @@ class MissionPanel(VerticalScroll):
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
-        self.summary, self.spread = Static(id="summary"), Sparkline([], id="spread")
-        self.conditions = Static(id="conditions")
+        self.summary, self.spread = Readout(id="summary"), Sparkline([], id="spread")
+        self.conditions = Readout(id="conditions")
 
     def compose(self) -> ComposeResult:
         """The summary, the disagreement's sparkline and the conditions."""
@@ -93,6 +94,6 @@ class MissionPanel(VerticalScroll):
     def show(self, snapshot: FleetSnapshot) -> None:
         """Redraw from ``snapshot.mission``."""
         m = snapshot.mission
-        self.summary.update(summary_text(m))
+        self.summary.show(summary_text(m))
         self.spread.data = [d for d in m.disagreement_history if math.isfinite(d)]
-        self.conditions.update(conditions_text(m))
+        self.conditions.show(conditions_text(m))

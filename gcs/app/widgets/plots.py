@@ -11,10 +11,10 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import VerticalScroll
 from textual.widget import Widget
-from textual.widgets import Static
 
 from gcs.app.canvas import TRACE_STYLES, Trace, draw_chart
 from gcs.app.snapshot import SeriesData
+from gcs.app.widgets.readout import Readout
 from gcs.app.widgets.vehicle import STEP_BINDINGS
 from mission.actuators import pwm_us_to_duty_pct
 from mission.vocabulary import Kind
@@ -77,7 +77,7 @@ class PlotsView(VerticalScroll, can_focus=True):
         super().__init__(**kwargs)
         self.sysid: int | None = None  #: the selected vehicle
         self.series: tuple[SeriesData, ...] = ()
-        self.caption = Static(id="plots-caption")
+        self.caption = Readout(id="plots-caption")
         self.charts = {key: Chart(title, id=f"chart-{key}") for key, title in CHARTS}
 
     def compose(self) -> ComposeResult:
@@ -116,4 +116,4 @@ class PlotsView(VerticalScroll, can_focus=True):
             caption = f"vehicle {self.sysid}: no history · x(t), y(t): every vehicle"
         else:
             caption = f"vehicle {s.sysid} ({s.kind or 'kind unknown'}) · x(t), y(t): every vehicle"
-        self.caption.update(Text(caption + " · [ ] other vehicle", style="bold"))
+        self.caption.show(Text(caption + " · [ ] other vehicle", style="bold"))

@@ -9,11 +9,12 @@ from rich.text import Text
 from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical, VerticalScroll
-from textual.widgets import DataTable, Static
+from textual.widgets import DataTable
 
 from gcs.app.messages import ParamEditRequested
 from gcs.app.snapshot import FleetSnapshot, VehicleRow
 from gcs.app.widgets.fleet import number
+from gcs.app.widgets.readout import Readout
 
 #: the keys that step the selection through the fleet (the views of one vehicle offer them)
 _STEP = Binding.Group("Vehicle", compact=True)
@@ -81,7 +82,7 @@ class VehicleView(Horizontal):
         super().__init__(**kwargs)
         self.sysid: int | None = None  #: the selected vehicle
         self.snapshot = FleetSnapshot()
-        self.details, self.caption = Static(id="details"), Static(id="params-caption")
+        self.details, self.caption = Readout(id="details"), Readout(id="params-caption")
         self.table = DataTable(cursor_type="row", zebra_stripes=True, id="params-table")
         self._params: tuple[tuple[str, float], ...] | None = None  #: what the table shows
 
@@ -118,12 +119,12 @@ class VehicleView(Horizontal):
         self.snapshot = snapshot
         v = self.vehicle
         if v is not None:
-            self.details.update(details_text(v))
+            self.details.show(details_text(v))
         elif self.sysid is not None:
-            self.details.update(f"vehicle {self.sysid}: not heard")
+            self.details.show(f"vehicle {self.sysid}: not heard")
         else:
-            self.details.update("no vehicle selected")
-        self.caption.update(params_caption(v))
+            self.details.show("no vehicle selected")
+        self.caption.show(params_caption(v))
         params = v.params if v is not None else ()
         if params != self._params:
             row = self.table.cursor_row
