@@ -86,7 +86,10 @@ class PlotsView(VerticalScroll, can_focus=True):
         yield from self.charts.values()
 
     def _fit(self) -> None:
-        """Share the height among the charts shown (each at least :data:`CHART_MIN_ROWS`)."""
+        """Share the height among the charts shown (each at least :data:`CHART_MIN_ROWS`);
+        a hidden view (no size) keeps its heights, so showing it again needs no new ones."""
+        if not self.size.height:
+            return
         shown = [chart for chart in self.charts.values() if chart.display]
         rows = max(CHART_MIN_ROWS, (self.size.height - 1) // max(1, len(shown)))
         for chart in shown:
