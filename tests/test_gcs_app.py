@@ -502,6 +502,25 @@ def test_trail_cells_are_the_distinct_cells_of_its_points(points, width, height)
     assert got == expected
 
 
+def test_a_canvas_as_strips_is_its_text_each_run_styled_over_the_widget_s_style():
+    """What the map and the charts hand Textual: the rows of to_text, and each cell in its
+    own style over the widget's (its background shows through)."""
+    from rich.style import Style
+
+    canvas = draw_arena(demo_snapshot(), 60, 20)
+    base = Style.parse("white on blue")
+    strips = canvas.to_strips(base)
+    assert [strip.text for strip in strips] == canvas.to_text().plain.splitlines()
+    assert all(strip.cell_length == 60 for strip in strips)
+    for row, strip in enumerate(strips):
+        col = 0
+        for segment in strip:
+            assert segment.style == base + Style.parse(canvas.styles[row][col])
+            assert set(canvas.styles[row][col:col + len(segment.text)]) == {canvas.styles[row][col]}
+            col += len(segment.text)
+    assert any(segment.style.color != base.color for strip in strips for segment in strip)
+
+
 def test_heading_glyphs():
     assert [heading_glyph(a * math.pi / 4) for a in range(8)] == list("→↗↑↖←↙↓↘")
     assert heading_glyph(-math.pi / 2) == "↓" and heading_glyph(math.nan) == "●"

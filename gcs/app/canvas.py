@@ -16,7 +16,10 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from rich.segment import Segment
+from rich.style import Style
 from rich.text import Text
+from textual.strip import Strip
 
 from gcs.app.snapshot import ROBOT_DIAMETER_M, FleetSnapshot, VehicleRow
 from mission.vocabulary import Kind
@@ -110,19 +113,38 @@ class Canvas:
                 if (x - cx) ** 2 + (y - cy) ** 2 <= radius_m ** 2:
                     self.put(col, row, char, style)
 
+    def runs(self, row: int) -> Iterable[tuple[str, str]]:
+        """One row as (characters, style) runs: each run the longest stretch of one style."""
+        styles, chars = self.styles[row], self.chars[row]
+        start = 0
+        for col in range(1, self.width + 1):
+            if col == self.width or styles[col] != styles[start]:
+                yield "".join(chars[start:col]), styles[start]
+                start = col
+
     def to_text(self) -> Text:
         """The grid as Rich text, one line a row."""
         text = Text(no_wrap=True, overflow="crop")
         for row in range(self.height):
-            styles = self.styles[row]
-            start = 0
-            for col in range(1, self.width + 1):  # one span per run of cells of one style
-                if col == self.width or styles[col] != styles[start]:
-                    text.append("".join(self.chars[row][start:col]), styles[start] or None)
-                    start = col
+            for chars, style in self.runs(row):
+                text.append(chars, style or None)
             if row < self.height - 1:
                 text.append("\n")
         return text
+
+    def to_strips(self, base: Style) -> list[Strip]:
+        """The grid as Textual strips, one a row, each run's style over ``base`` (what a
+        line-API widget returns: Textual then has no text to lay out)."""
+        styled = {"": base}
+        strips = []
+        for row in range(self.height):
+            segments = []
+            for chars, name in self.runs(row):
+                if (style := styled.get(name)) is None:
+                    style = styled[name] = base + Style.parse(name)
+                segments.append(Segment(chars, style))
+            strips.append(Strip(segments, self.width))
+        return strips
 
 
 def fit_scale(points: Iterable[tuple[float, float]] | np.ndarray, width: int, height: int,

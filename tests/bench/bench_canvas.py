@@ -4,7 +4,7 @@
 
 It prints numbers; it asserts nothing. A fleet on a 0.6 m grid, each vehicle with a
 100-point trail (the station's TRAIL_POINTS) and a 200-row history (the app's
-SERIES_POINTS), half quadrotors. Per fleet size: ``draw_arena`` then ``to_text`` at 130×40
+SERIES_POINTS), half quadrotors. Per fleet size: ``draw_arena`` then ``to_strips`` (what the widgets hand Textual) at 130×40
 (the map view of a 200×50 screen), and every chart the plots view draws for vehicle 1
 (x(t) and y(t) of every vehicle, its roll/pitch and duty) at 196×10, in ms per redraw.
 """
@@ -19,12 +19,15 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
+from rich.style import Style  # noqa: E402
+
 from gcs.app.canvas import draw_arena, draw_chart  # noqa: E402
 from gcs.app.snapshot import ROBOT_DIAMETER_M, FleetSnapshot, SeriesData, VehicleRow  # noqa: E402
 from gcs.app.widgets.plots import CHARTS, chart_traces  # noqa: E402
 from gcs.station import TRAIL_POINTS  # noqa: E402
 
 SIDE_M = 0.6
+BASE = Style.parse("white on black")  #: a widget's own style, under the picture's
 ROWS = 200
 
 
@@ -72,9 +75,9 @@ def main() -> None:
 
         def charts() -> None:
             for key, traces in chart_traces(series, 1).items():
-                draw_chart(titles[key], traces, 196, 10).to_text()
+                draw_chart(titles[key], traces, 196, 10).to_strips(BASE)
 
-        arena = per_call_ms(lambda: draw_arena(snapshot, 130, 40).to_text(), args.repeat)
+        arena = per_call_ms(lambda: draw_arena(snapshot, 130, 40).to_strips(BASE), args.repeat)
         print(f"{n:>8} {arena:8.1f} {per_call_ms(charts, args.repeat):10.1f}")
 
 

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from rich.text import Text
-from textual.widget import Widget
-
-from gcs.app.canvas import draw_arena, heading_glyph
+from gcs.app.canvas import Canvas, draw_arena, heading_glyph
 from gcs.app.snapshot import FleetSnapshot
+from gcs.app.widgets.picture import Picture
 
 
-class ArenaMap(Widget):
+class ArenaMap(Picture):
     """Each agent's heading arrow and id, its trail, its target, the edges of the graph in
     force, and the robots' discs to scale when the zoom allows; fits the widget's size."""
 
@@ -21,7 +19,6 @@ class ArenaMap(Widget):
         super().__init__(**kwargs)
         self.snapshot = FleetSnapshot()
         self._drawn: tuple | None = None  #: what the last redraw showed (:func:`drawn_from`)
-        self.draws = 0  #: canvases drawn
 
     def show(self, snapshot: FleetSnapshot) -> None:
         """Redraw for ``snapshot`` if anything the map shows has changed (a fleet standing
@@ -30,13 +27,11 @@ class ArenaMap(Widget):
         drawn = drawn_from(snapshot)
         if drawn != self._drawn:
             self._drawn = drawn
-            self.refresh()
+            self.redraw()
 
-    def render(self) -> Text:
-        """The canvas at the widget's size."""
-        width, height = self.content_size
-        self.draws += 1
-        return draw_arena(self.snapshot, width, height).to_text()
+    def draw(self, width: int, height: int) -> Canvas:
+        """The arena at ``width`` × ``height``."""
+        return draw_arena(self.snapshot, width, height)
 
 
 def drawn_from(snapshot: FleetSnapshot) -> tuple:

@@ -10,10 +10,10 @@ from collections.abc import Sequence
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import VerticalScroll
-from textual.widget import Widget
 
-from gcs.app.canvas import TRACE_STYLES, Trace, draw_chart
+from gcs.app.canvas import TRACE_STYLES, Canvas, Trace, draw_chart
 from gcs.app.snapshot import SeriesData
+from gcs.app.widgets.picture import Picture
 from gcs.app.widgets.readout import Readout
 from gcs.app.widgets.vehicle import STEP_BINDINGS
 from mission.actuators import pwm_us_to_duty_pct
@@ -48,7 +48,7 @@ def chart_traces(series: Sequence[SeriesData], sysid: int | None) -> dict[str, t
     return traces
 
 
-class Chart(Widget):
+class Chart(Picture):
     """One line chart, drawn at the widget's size."""
 
     def __init__(self, title: str, **kwargs) -> None:
@@ -59,12 +59,11 @@ class Chart(Widget):
     def plot(self, traces: tuple[Trace, ...]) -> None:
         """Redraw with ``traces``."""
         self.traces = traces
-        self.refresh()
+        self.redraw()
 
-    def render(self) -> Text:
-        """The chart at the widget's size."""
-        width, height = self.content_size
-        return draw_chart(self.title, self.traces, width, height).to_text()
+    def draw(self, width: int, height: int) -> Canvas:
+        """The chart at ``width`` × ``height``."""
+        return draw_chart(self.title, self.traces, width, height)
 
 
 class PlotsView(VerticalScroll, can_focus=True):
