@@ -140,6 +140,20 @@ def test_event_log_shows_events_and_appends_new_ones_once(size):
     drive(service, size, script)
 
 
+def test_a_long_event_wraps_under_its_text_not_under_its_time():
+    """At 80 columns the times stay a column of their own."""
+    service = FakeService()
+    words = " ".join(f"word{n}" for n in range(40))
+    service.current = replace(service.current, events=(EventRow(0, "warning", words, mission_s=60.1, sysid=4),))
+
+    async def script(app, pilot):
+        lines = [line for line in (await view(app, pilot, "4")).splitlines() if "word" in line]
+        assert lines[0].startswith("   60.10  [4] word0 ") and len(lines) >= 3
+        assert all(line.startswith(" " * 10 + "word") for line in lines[1:])
+        assert " ".join(" ".join(lines).split()).endswith("word39")
+    drive(service, (80, 24), script)
+
+
 def test_event_log_keeps_every_event_while_hidden_and_says_what_a_burst_left_out():
     """The events come while another view is shown: the log takes them at once (not a
     second later), and a burst larger than a snapshot carries leaves a line with its count."""

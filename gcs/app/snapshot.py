@@ -125,11 +125,17 @@ class EventRow:
     mission_s: float | None = None
     sysid: int | None = None
 
+    def when(self) -> str:
+        """The mission time, 8 characters wide (a dash before the start)."""
+        return f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
+
+    def what(self) -> str:
+        """The vehicle if any, and the text."""
+        return f"[{self.sysid}] {self.text}" if self.sysid is not None else self.text
+
     def line(self) -> str:
         """One line: mission time (or a dash), the vehicle if any, and the text."""
-        when = f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
-        who = f"[{self.sysid}] " if self.sysid is not None else ""
-        return f"{when}  {who}{self.text}"
+        return f"{self.when()}  {self.what()}"
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from rich.table import Table
 from rich.text import Text
 from textual.widgets import RichLog
 
@@ -32,6 +33,12 @@ class EventLog(RichLog):
                 self.last_seq = event.seq
 
     @staticmethod
-    def format(event: EventRow) -> Text:
-        """One event as a styled line."""
-        return Text(event.line(), style=LEVEL_STYLES.get(event.level, ""))
+    def format(event: EventRow) -> Table:
+        """One event, styled: its mission time, then what happened, wrapped under itself
+        (the times stay a column of their own at 80 columns)."""
+        style = LEVEL_STYLES.get(event.level, "")
+        row = Table.grid(padding=(0, 0, 0, 2))
+        row.add_column(no_wrap=True)
+        row.add_column(overflow="fold")
+        row.add_row(Text(event.when(), style=style), Text(event.what(), style=style))
+        return row
