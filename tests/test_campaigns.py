@@ -97,3 +97,19 @@ def test_sweep_campaign_short_the_chapter_3_beta_example():
     results.print()
     assert any(r.check.startswith("ch3-beta-scale: converged through") for r in results.rows)
     assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
+# --- gcs ---
+
+
+@pytest.mark.timeout(120)
+def test_gcs_campaign_short_ten_vehicles():
+    """The ground-station campaign at 10 synthetic vehicles for 2 s: no frame lost, every
+    key's view drawn (no timing target is set at 10 vehicles: the suite shares the machine).
+    About 10 s wall."""
+    from tests.campaign import gcs
+
+    results = gcs.run(campaign_args(gcs, "--vehicles", "10", "--runs", "1", "--seconds", "2"))
+    results.print()
+    assert any(r.check.endswith("key→redraw worst") for r in results.rows)
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]

@@ -48,6 +48,7 @@ import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -132,9 +133,41 @@ class FullCollections:
 FULL = FullCollections()
 
 
+@dataclass
+class Measurement:
+    """What one fleet size measured (times in ms)."""
+
+    vehicles: int
+    real: bool
+    frames_per_s: float
+    seq_lost: int  #: frames missing from the vehicles' sequence numbers
+    kernel_dropped: int  #: datagrams the kernel dropped before the link read them
+    cpu_pct: float  #: the GCS process, every thread, % of one core
+    keys: list[tuple[str, float]]  #: (view, key→redraw ms) of each press
+    snapshot_ms: float
+    full_collections_ms: list[float]
+
+    def by_view(self) -> dict[str, list[float]]:
+        """The key→redraw times of each view, in the order first pressed."""
+        return {tab: [ms for t, ms in self.keys if t == tab] for tab in dict.fromkeys(t for t, _ in self.keys)}
+
+    def line(self) -> str:
+        """The benchmark's printed line."""
+        lat = sorted(ms for _, ms in self.keys)
+        keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
+                else f"{'-':>9} {'-':>8} {'-':>6}")
+        pauses = sorted(self.full_collections_ms)
+        full = (f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses
+                else f"{0:4d} {'-':>7} {'-':>6}")
+        return (f"{self.vehicles:4d} {'real' if self.real else 'synthetic':9} {self.frames_per_s:10,.0f} "
+                f"{self.seq_lost:8d} {self.kernel_dropped:7d} {self.cpu_pct:7.1f}% {keys} {self.snapshot_ms:9.2f} {full}"
+                + ("   median/worst by view: " + " ".join(f"{tab} {statistics.median(ms):.0f}/{max(ms):.0f}"
+                                                        for tab, ms in self.by_view().items()) if lat else ""))
+
+
 def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float,
-            app: bool = True, freeze: bool = True) -> None:
-    """One fleet size: start the vehicles, run the ground station and its app, print a line."""
+            app: bool = True, freeze: bool = True) -> Measurement:
+    """One fleet size: start the vehicles, run the ground station and its app, measure."""
     with tempfile.TemporaryDirectory() as runs:
         fleet = proc = ours = None
         if real:
@@ -190,19 +223,10 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
             if freeze:
                 gc.unfreeze()
     span = wall - before[2]
-    frames = counters["rx_frames"] - before[0]["rx_frames"]
-    kernel = counters["kernel_dropped"] - before[0]["kernel_dropped"]
-    lat = sorted(1000 * x for _, x in latencies)
-    by_view = {tab: [1000 * x for t, x in latencies if t == tab] for tab in dict.fromkeys(t for t, _ in latencies)}
-    keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
-            else f"{'-':>9} {'-':>8} {'-':>6}")
-    pauses = sorted(1000 * x for x in FULL.pauses)
-    full = f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses else f"{0:4d} {'-':>7} {'-':>6}"
-    print(f"{n:4d} {'real' if real else 'synthetic':9} {frames / span:10,.0f} {seq_lost:8d} {kernel:7d} "
-          f"{100 * (cpu - before[1]) / span:7.1f}% {keys} {snap_ms:9.2f} {full}"
-          + ("   median/worst by view: " + " ".join(f"{tab} {statistics.median(ms):.0f}/{max(ms):.0f}"
-                                                   for tab, ms in by_view.items()) if lat else ""),
-          flush=True)
+    return Measurement(
+        n, real, (counters["rx_frames"] - before[0]["rx_frames"]) / span, seq_lost,
+        counters["kernel_dropped"] - before[0]["kernel_dropped"], 100 * (cpu - before[1]) / span,
+        [(tab, 1000 * x) for tab, x in latencies], snap_ms, [1000 * x for x in FULL.pauses])
 
 
 def main() -> None:
@@ -225,8 +249,8 @@ def main() -> None:
     print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8} {'':>6} {'':>9} "
           f"{'n':>4} {'ms med':>7} {'max':>6}")
     for n in (int(x) for x in args.vehicles.split(",")):
-        measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app,
-                freeze=not args.no_freeze)
+        print(measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app,
+                      freeze=not args.no_freeze).line(), flush=True)
 
 
 if __name__ == "__main__":
