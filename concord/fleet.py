@@ -21,6 +21,7 @@ from gcs.launcher import ChildProcess, Fleet, FleetError, FleetSpec, FleetStartE
 from mission import ports
 from mission.command_line import OneLineParser, fail
 from mission.vehicle_args import parse_param
+from mission.vocabulary import Kind
 
 _PROG = "concord fleet up"
 _WATCH_S = 0.1  # how often the launcher looks for a stop signal or an empty fleet, s
@@ -82,6 +83,15 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         metavar="NAME=VALUE",
         help="set a parameter on every vehicle (repeatable)",
     )
+    for kind, whose in ((Kind.QUAD, "quadrotor"), (Kind.ROVER, "robot")):
+        up.add_argument(
+            f"--{kind}-param",
+            type=_param,
+            action="append",
+            default=[],
+            metavar="NAME=VALUE",
+            help=f"set a parameter on every {whose}, over --param (repeatable)",
+        )
     up.add_argument("--signing-key", metavar="FILE", help="MAVLink 2 signing key file (64 hex digits) for all")
     up.add_argument(
         "--gcs-port",
@@ -109,6 +119,7 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
     common = {
         "speedup": args.speedup if args.speedup is not None else 1.0,
         "params": dict(args.param),
+        "params_by_kind": {kind: dict(getattr(args, f"{kind}_param")) for kind in Kind},
         "state_dir": args.state_dir,
         "signing_key": args.signing_key,
         "gcs_port": args.gcs_port,

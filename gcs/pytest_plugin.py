@@ -44,8 +44,8 @@ PORT_CHOICES = {"default": (port_plan.GCS_PORT, None), "free": (FREE, FREE)}
 def sitl_fleet() -> Callable[..., Fleet]:
     """A factory that starts a fleet of ``concord sitl`` processes; all stop at teardown.
 
-    ``sitl_fleet(quads=1, rovers=0, *, speedup=1.0, params=None, mission=None,
-    signing_key=None, state_dir=None, controller=None, ports="default", spec=None,
+    ``sitl_fleet(quads=1, rovers=0, *, speedup=1.0, params=None, params_by_kind=None,
+    mission=None, signing_key=None, state_dir=None, controller=None, ports="default", spec=None,
     command=None, start_timeout_s=None, lockstep=False)``:
 
     - ``quads``/``rovers``: vehicle counts (instances 0.. with system ids 1.., on a grid),
@@ -54,6 +54,9 @@ def sitl_fleet() -> Callable[..., Fleet]:
     - ``speedup``, ``params`` (``{"NAME": value}`` for every vehicle), ``signing_key``
       (key file path), ``state_dir`` (one sub-folder per vehicle), ``controller``
       (``"ismc"``/``"lqr"`` for quads): passed to every vehicle;
+    - ``params_by_kind``: ``{"quad": {...}, "rover": {...}}``, parameters for the vehicles
+      of one kind, over ``params`` (a robot refuses a quadrotor's ``COM_DISARM_PRFLT``,
+      and a vehicle that refuses a parameter does not start);
     - ``ports``: ``"default"`` is PX4's plan (GCS link to UDP 14550, API link of instance N
       to 14540 + N), what a QGroundControl or MAVSDK script on this machine expects, so
       it clashes with a QGroundControl or PX4 SITL already running and two such fleets
@@ -73,7 +76,7 @@ def sitl_fleet() -> Callable[..., Fleet]:
 
     Remember that sim time drives the vehicles' timeouts: at ``speedup`` X a client's
     1 Hz heartbeat is X simulated seconds apart, so raise ``COM_DL_LOSS_T`` (and, for
-    quads armed on the ground, ``COM_DISARM_PRFLT``) accordingly.
+    quads armed on the ground, ``COM_DISARM_PRFLT``, by kind in a mixed fleet) accordingly.
     """
     fleets: list[Fleet] = []
 
@@ -83,6 +86,7 @@ def sitl_fleet() -> Callable[..., Fleet]:
         *,
         speedup: float = 1.0,
         params: Mapping[str, float] | None = None,
+        params_by_kind: Mapping[str, Mapping[str, float]] | None = None,
         mission=None,
         signing_key: str | os.PathLike | None = None,
         state_dir: str | os.PathLike | None = None,
@@ -96,13 +100,13 @@ def sitl_fleet() -> Callable[..., Fleet]:
         if ports not in PORT_CHOICES:
             raise ValueError(f"ports must be one of {sorted(PORT_CHOICES)}, got {ports!r}")
         if spec is not None:
-            planned = (mission, params, signing_key, state_dir, controller)
+            planned = (mission, params, params_by_kind, signing_key, state_dir, controller)
             if any(v is not None for v in planned) or speedup != 1.0 or ports != "default":
                 raise TypeError("sitl_fleet(spec=...) takes the plan as it is: plan the vehicles in the spec")
         else:
             gcs_port, api_ports = PORT_CHOICES[ports]
-            common = {"speedup": speedup, "params": params, "state_dir": state_dir, "signing_key": signing_key,
-                      "gcs_port": gcs_port, "api_ports": api_ports}
+            common = {"speedup": speedup, "params": params, "params_by_kind": params_by_kind, "state_dir": state_dir,
+                      "signing_key": signing_key, "gcs_port": gcs_port, "api_ports": api_ports}
             if mission is not None:
                 if isinstance(mission, (str, os.PathLike)):
                     from mission.missionfile import load_mission

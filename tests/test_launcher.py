@@ -232,6 +232,31 @@ def test_mission_fleet_takes_ids_kinds_and_starts_from_the_file():
     assert {v.controller for v in FleetSpec.from_mission(ch4).vehicles} == {None}
 
 
+def test_parameters_by_kind_go_to_that_kind_over_the_fleet_s():
+    by_kind = {"quad": {"COM_DISARM_PRFLT": 600, "COM_DL_LOSS_T": 90}, "rover": {}}
+    counted = FleetSpec.from_counts(1, 1, params={"COM_DL_LOSS_T": 60}, params_by_kind=by_kind)
+    assert [v.params for v in counted.vehicles] == [{"COM_DL_LOSS_T": 90, "COM_DISARM_PRFLT": 600},
+                                                    {"COM_DL_LOSS_T": 60}]
+    assert "--param=COM_DISARM_PRFLT=600" in counted.vehicles[0].argv() and \
+        not any("COM_DISARM_PRFLT" in a for a in counted.vehicles[1].argv())
+    mission = parse_mission((EXAMPLES / "ch6-ismc.toml").read_text())
+    flown = FleetSpec.from_mission(mission, params_by_kind={"quad": {"COM_DISARM_PRFLT": 600}})
+    assert [v.params for v in flown.vehicles] == [{} if v.kind == "rover" else {"COM_DISARM_PRFLT": 600}
+                                                  for v in flown.vehicles]
+    with pytest.raises(FleetError, match="parameters by kind: no kind boat"):
+        FleetSpec.from_counts(1, params_by_kind={"boat": {"X": 1}})
+
+
+def test_fleet_up_sets_parameters_by_kind():
+    from concord.cli import build_parser
+    from concord.fleet import _plan
+
+    args = build_parser().parse_args(["fleet", "up", "--quads", "1", "--rovers", "1", "--free-run", "--param",
+                                      "COM_DL_LOSS_T=60", "--quad-param", "COM_DISARM_PRFLT=600"])
+    spec = _plan(args)
+    assert [v.params for v in spec.vehicles] == [{"COM_DL_LOSS_T": 60, "COM_DISARM_PRFLT": 600}, {"COM_DL_LOSS_T": 60}]
+
+
 def test_mission_with_a_reserved_id_is_refused_naming_the_agent():
     mission = parse_mission((EXAMPLES / "ch6-ismc.toml").read_text(), "m.toml")
     agents = mission.agents[:3] + (dataclasses.replace(mission.agents[3], id=245),)
@@ -585,6 +610,7 @@ def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
         (["--quads", "1", "--speedup", "nan"], "argument --speedup"),
         (["--quads", "1", "--param", "COM_DL_LOSS_T"], "argument --param: expected NAME=VALUE"),
         (["--quads", "1", "--param", "X=abc"], "X: expected a number"),
+        (["--quads", "1", "--rover-param", "COM_DL_LOSS_T"], "argument --rover-param: expected NAME=VALUE"),
         (["--quads", "1", "--signing-key", "/nonexistent/key"], "--signing-key: no such file"),
         (["--quads", "1", "--colour", "red"], "unrecognized arguments: --colour red"),
         (["--mission", "/nonexistent.toml"], "invalid mission: /nonexistent.toml: file: cannot read"),
@@ -816,10 +842,15 @@ needs_sitl = pytest.mark.skipif(not _have_sitl(), reason="`concord sitl` does no
 
 @needs_sitl
 @pytest.mark.timeout(90)
-def test_real_quad_and_rover_send_heartbeats_on_their_api_ports(sitl_fleet):
+def test_real_quad_and_rover_send_heartbeats_on_their_api_ports_with_their_kind_s_parameters(sitl_fleet):
+    """A quad-only parameter given by kind reaches the quad, and the robot (which would
+    refuse it and not start) starts without it."""
     from pymavlink import mavutil
 
-    fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60}, ports="free")
+    from tests.sitl_process import read_param
+
+    fleet = sitl_fleet(quads=1, rovers=1, speedup=5.0, params={"COM_DL_LOSS_T": 60},
+                       params_by_kind={"quad": {"COM_DISARM_PRFLT": 600}}, ports="free")
     for v in fleet.vehicles:
         link = mavutil.mavlink_connection(v.mavutil_url, source_system=255, dialect="common")
         try:
@@ -827,6 +858,9 @@ def test_real_quad_and_rover_send_heartbeats_on_their_api_ports(sitl_fleet):
             assert beat is not None, f"no heartbeat from {v.describe()} on {v.mavutil_url}"
             assert beat.get_srcSystem() == v.sysid
             assert beat.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
+            assert read_param(link, "COM_DL_LOSS_T").param_value == 60
+            if v.kind == "quad":
+                assert read_param(link, "COM_DISARM_PRFLT").param_value == 600
         finally:
             link.close()
     assert all(v.running for v in fleet.vehicles)

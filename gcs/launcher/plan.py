@@ -282,6 +282,7 @@ class FleetSpec:
         *,
         speedup: float = 1.0,
         params: Mapping[str, float] | None = None,
+        params_by_kind: Mapping[str, Mapping[str, float]] | None = None,
         state_dir: str | os.PathLike | None = None,
         signing_key: str | os.PathLike | None = None,
         controller: str | None = None,
@@ -293,7 +294,9 @@ class FleetSpec:
         """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
         default system ids of :mod:`mission.ports`, laid out on a :func:`grid_layout`
         ``spacing_m`` apart, all facing +x. ``state_dir`` gets one sub-folder per vehicle
-        (``vehicle-<sysid>``); ``controller`` applies to quads.
+        (``vehicle-<sysid>``); ``controller`` applies to quads. ``params`` go to every
+        vehicle, ``params_by_kind`` (``{"quad": {...}, "rover": {...}}``) to the vehicles
+        of one kind, over ``params`` (:func:`kind_params`).
 
         The ports, on loopback:
 
@@ -313,6 +316,7 @@ class FleetSpec:
         if n > ports.MAX_VEHICLES:
             raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
         gcs_url, api_urls = _plan_ports(n, gcs_port, api_ports)
+        by_kind = kind_params(params, params_by_kind)
         kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
         vehicles = []
         for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
@@ -329,7 +333,7 @@ class FleetSpec:
                     api_url=api_urls[instance],
                     speedup=speedup,
                     home=home,
-                    params=dict(params or {}),
+                    params=dict(by_kind[kind]),
                     state_dir=_vehicle_dir(state_dir, sysid),
                     signing_key=os.fspath(signing_key) if signing_key is not None else None,
                 )
@@ -343,6 +347,7 @@ class FleetSpec:
         *,
         speedup: float = 1.0,
         params: Mapping[str, float] | None = None,
+        params_by_kind: Mapping[str, Mapping[str, float]] | None = None,
         state_dir: str | os.PathLike | None = None,
         signing_key: str | os.PathLike | None = None,
         home: tuple[float, float, float] | None = None,
@@ -353,7 +358,8 @@ class FleetSpec:
         agent's index in the file, kind, start position and heading from the file; quads
         fly ISMC under protocol ``heterogeneous-ismc``, LQR under ``heterogeneous-lqr``
         (the vehicle's own default is ISMC) and their default otherwise. ``gcs_port`` and
-        ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance)."""
+        ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance),
+        and ``params``, ``params_by_kind`` the parameters."""
         if len(mission.agents) > ports.MAX_VEHICLES:
             raise FleetError(
                 f"{mission.source}: {len(mission.agents)} agents: a fleet holds at most {ports.MAX_VEHICLES}"
@@ -364,6 +370,7 @@ class FleetSpec:
                 raise FleetError(f"{mission.source}: agents[{index}].id: {why}")
         controller = _MISSION_CONTROLLERS.get(mission.protocol)
         gcs_url, api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
+        by_kind = kind_params(params, params_by_kind)
         vehicles = [
             VehicleSpec(
                 kind=agent.kind,
@@ -377,7 +384,7 @@ class FleetSpec:
                 api_url=api_urls[index],
                 speedup=speedup,
                 home=home,
-                params=dict(params or {}),
+                params=dict(by_kind[agent.kind]),
                 state_dir=_vehicle_dir(state_dir, agent.id),
                 signing_key=os.fspath(signing_key) if signing_key is not None else None,
                 payload_kg=agent.payload_kg,
@@ -386,6 +393,20 @@ class FleetSpec:
             for index, agent in enumerate(mission.agents)
         ]
         return cls(tuple(vehicles))
+
+
+def kind_params(params: Mapping[str, float] | None,
+                params_by_kind: Mapping[str, Mapping[str, float]] | None) -> dict[Kind, dict[str, float]]:
+    """Each kind's start parameters: ``params`` (every vehicle's), then that kind's own
+    from ``params_by_kind`` (a parameter only one kind has, such as a quadrotor's
+    ``COM_DISARM_PRFLT``, which a robot refuses). A key that is no kind is a
+    :class:`FleetError`."""
+    by_kind = dict(params_by_kind or {})
+    unknown = sorted(str(k) for k in by_kind if k not in set(Kind))
+    if unknown:
+        raise FleetError(f"parameters by kind: no kind {', '.join(unknown)} (the kinds: "
+                         f"{', '.join(k.value for k in Kind)})")
+    return {kind: {**(params or {}), **by_kind.get(kind, {})} for kind in Kind}
 
 
 #: The quadrotor flight controller each protocol's chapter flies (Ch. 5 LQR, Ch. 6 ISMC).
