@@ -180,7 +180,7 @@ def test_event_log_keeps_every_event_while_hidden_and_says_what_a_burst_left_out
 
 def test_the_map_redraws_only_when_what_it_shows_changes():
     """A new snapshot of a fleet standing still (a new object, a new link age) draws
-    nothing; a vehicle that moves draws the map again."""
+    nothing; a vehicle that moves draws the map again, and so does a change of theme."""
     service = FakeService()
 
     async def script(app, pilot):
@@ -196,6 +196,9 @@ def test_the_map_redraws_only_when_what_it_shows_changes():
         service.current = replace(service.current, vehicles=moved)
         await pilot.pause(0.3)
         assert arena.draws == draws + 1
+        app.theme = "textual-light"  # a new theme: drawn again in its colours
+        await pilot.pause(0.3)
+        assert arena.draws == draws + 2
     drive(service, (200, 50), script)
 
 
