@@ -16,7 +16,11 @@ processes, half quadrotors). Rows, for every size and run:
 
 The targets are wall-clock times on whatever machine runs the campaign: on one much
 slower than a 2-core VM, or busy with other work, they fail for reasons that are not
-the app's. The benchmark's docstring says what each number measures.
+the app's. The first row says how fast the machine is just then: the time to draw the
+map of 50 vehicles on its own (``tests/bench/bench_canvas.py``; about 4.0 ms on the
+2-core VM the targets were met on, 4.5 ms when the same VM was slower and the worst
+key→redraw at 50 vehicles reached 125 ms). The benchmark's docstring says what each
+number measures.
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ from __future__ import annotations
 import argparse
 import statistics
 
+from gcs.app.canvas import draw_arena
+from tests.bench.bench_canvas import BASE, fleet, per_call_ms
 from tests.bench.bench_gcs_app import measure
 from tests.campaign.results import Results
 
@@ -48,6 +54,9 @@ def run(args: argparse.Namespace) -> Results:
     senders = "real vehicle processes" if args.real else "synthetic vehicles at 50 frames/s"
     results = Results(f"gcs: the app at {args.vehicles} {senders}, {args.runs} run(s) of {args.seconds:g} s each, "
                       "a key every 0.25 s")
+    snapshot, _ = fleet(50)
+    reference = per_call_ms(lambda: draw_arena(snapshot, 130, 40).to_strips(BASE), 10)
+    results.add("this machine now: the map of 50 vehicles drawn alone", f"{reference:.1f} ms")
     for n in sizes:
         worst_ms, median_ms, cpu_pct = TARGETS.get(n, (None, None, None))
         for k in range(1, args.runs + 1):
