@@ -112,6 +112,7 @@ class ConcordApp(App):
         self._series_at = -float("inf")  #: monotonic time of the last series read
         self._hidden_at = -float("inf")  #: monotonic time the hidden views were last given a snapshot
         self._shown: dict[int, FleetSnapshot] = {}  #: id(view) → the snapshot it shows
+        self._collections_held = False  #: whether this app turned the garbage collector off
         self.tabs = TabbedContent(initial="fleet")
         self.fleet_table, self.arena = FleetTable(id="fleet-table"), ArenaMap(id="arena")
         self.mission_panel, self.event_log = MissionPanel(id="mission-panel"), EventLog(id="event-log")
@@ -332,10 +333,32 @@ class ConcordApp(App):
         self.poll()
 
     def action_view(self, tab: str) -> None:
-        """Show one view (and focus it, so its keys — the tables' arrows — work)."""
+        """Show one view (and focus it, so its keys — the tables' arrows — work), with
+        the garbage collector held until it is drawn (:meth:`_hold_collections`)."""
+        self._hold_collections()
         self.tabs.active = tab
         self._view_shown(tab)
         self.views[TABS.index(tab)].focus()
+
+    def _hold_collections(self) -> None:
+        """Turn the garbage collector off until the next frame is drawn (unless it is off
+        already). Drawing a view allocates ~100k short-lived objects: the young
+        collections they set off, and a full one (10–40 ms) when it falls there, delayed
+        the frame. At 50 vehicles (tests/bench/bench_gcs_app.py, six pairs of runs) the
+        median key->redraw went from 41 to 36 ms and the worst from 86 to 73."""
+        if gc.isenabled():
+            gc.disable()
+            self._collections_held = True
+            self.call_after_refresh(self._release_collections)
+
+    def _release_collections(self) -> None:
+        if self._collections_held:
+            self._collections_held = False
+            gc.enable()
+
+    def on_unmount(self) -> None:
+        """The app ends: the collector is never left held."""
+        self._release_collections()
 
     def on_tabbed_content_tab_activated(self, event: TabbedContent.TabActivated) -> None:
         """A tab picked by key or mouse: its view draws the latest snapshot at once."""
