@@ -100,7 +100,7 @@ class ConcordApp(App):
                  quit_signals: Iterable[int] = (), freeze_after_s: float | None = None) -> None:
         super().__init__()
         if "TEXTUAL_ANIMATIONS" not in os.environ:
-            # The tabs' sliding underline alone drew ~15 frames a key (~2 ms each at 50 vehicles)
+            # the tabs' sliding underline drew a frame every 1/60 s for 0.3 s after every key
             self.animation_level = "none"
         self.service = service
         self.freeze_after_s = freeze_after_s  #: when to :func:`freeze_survivors` after mounting (None: never)

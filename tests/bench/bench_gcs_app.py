@@ -42,6 +42,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import gc
+import math
 import multiprocessing as mp
 import os
 import statistics
@@ -151,10 +152,19 @@ class Measurement:
         """The key→redraw times of each view, in the order first pressed."""
         return {tab: [ms for t, ms in self.keys if t == tab] for tab in dict.fromkeys(t for t, _ in self.keys)}
 
+    @property
+    def median_ms(self) -> float:
+        """The median key→redraw (nan without keys)."""
+        return statistics.median(ms for _, ms in self.keys) if self.keys else math.nan
+
+    @property
+    def worst_ms(self) -> float:
+        """The worst key→redraw (nan without keys)."""
+        return max((ms for _, ms in self.keys), default=math.nan)
+
     def line(self) -> str:
         """The benchmark's printed line."""
-        lat = sorted(ms for _, ms in self.keys)
-        keys = (f"{statistics.median(lat):9.1f} {lat[-1]:8.1f} {len(lat):6d}" if lat
+        keys = (f"{self.median_ms:9.1f} {self.worst_ms:8.1f} {len(self.keys):6d}" if self.keys
                 else f"{'-':>9} {'-':>8} {'-':>6}")
         pauses = sorted(self.full_collections_ms)
         full = (f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses
@@ -162,7 +172,7 @@ class Measurement:
         return (f"{self.vehicles:4d} {'real' if self.real else 'synthetic':9} {self.frames_per_s:10,.0f} "
                 f"{self.seq_lost:8d} {self.kernel_dropped:7d} {self.cpu_pct:7.1f}% {keys} {self.snapshot_ms:9.2f} {full}"
                 + ("   median/worst by view: " + " ".join(f"{tab} {statistics.median(ms):.0f}/{max(ms):.0f}"
-                                                        for tab, ms in self.by_view().items()) if lat else ""))
+                                                        for tab, ms in self.by_view().items()) if self.keys else ""))
 
 
 def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float,

@@ -26,7 +26,6 @@ number measures.
 from __future__ import annotations
 
 import argparse
-import statistics
 
 from gcs.app.canvas import draw_arena
 from tests.bench.bench_canvas import BASE, fleet, per_call_ms
@@ -71,7 +70,7 @@ def run(args: argparse.Namespace) -> Results:
                         0 < drawn == len(times))
             if not times:
                 continue
-            worst, median = max(times), statistics.median(times)
+            worst, median = m.worst_ms, m.median_ms
             results.add(f"{what} key→redraw worst", f"{worst:.1f} ms", _below(worst_ms, "ms"),
                         worst_ms is None or worst < worst_ms)
             results.add(f"{what} key→redraw median", f"{median:.1f} ms", _below(median_ms, "ms"),

@@ -12,7 +12,9 @@ class Picture(Widget):
     """Draws its canvas (:meth:`draw`) when it is first shown at a size, after
     :meth:`redraw`, or after a change of theme, and hands Textual the rows as strips
     (its line API). A picture returned as Rich text, as before, was laid out again by
-    Textual, at ~16 ms for the map of 50 vehicles at 200×50 against ~4 ms to draw it."""
+    Textual at every redraw, which cost several times the drawing: with strips the map
+    view's key→redraw at 50 vehicles went from 36–49 to 21–28 ms, at 200 from 69–84 to
+    35–39 ms (``tests/bench/bench_gcs_app.py``; the drawing alone: ``bench_canvas.py``)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)
