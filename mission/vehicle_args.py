@@ -18,7 +18,7 @@ from mission import ports
 from mission.bounds import MISSION
 from mission.keys import read_key
 from mission.ports import LinkError, parse_link_url
-from mission.vocabulary import ApiAccess, Controller, Kind
+from mission.vocabulary import AirframeName, ApiAccess, Controller, Kind
 
 PARAM_NAME_LENGTH = 16  #: MAVLink's param_id
 #: A quadrotor's payload: at most this mass (the Qball-X4 lifts about 0.9 kg more at full
@@ -296,6 +296,9 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
                         help="where the arena origin is on Earth (default PX4 SITL's, Zürich, 488 m)")
     parser.add_argument("--start", type=argument_type(_start), default=(0.0, 0.0, 0.0), metavar="X,Y[,HEADING_DEG]",
                         help="start position in the arena (m, ENU) and heading (deg from +x, anticlockwise)")
+    parser.add_argument("--airframe", type=_member(AirframeName), choices=[a.value for a in AirframeName],
+                        help="the vehicle's model and limits: a quad is qball-x4 (the default, the thesis's) or x500 "
+                        "(PX4's default vehicle, at its speeds); a rover is qbot")
     parser.add_argument("--controller", type=_member(Controller), choices=[c.value for c in Controller],
                         help="quadrotor attitude law at boot (default ismc)")
     parser.add_argument("--state-dir", metavar="DIR", help="where parameters persist (default: nowhere)")
@@ -346,7 +349,8 @@ class VehicleArgs:
     of the MAVLink 2 signing key and ``api_access`` what the API link takes unsigned
     (:class:`~mission.vocabulary.ApiAccess`); ``payload_kg`` and ``payload_offset_m`` a
     quadrotor's payload; ``protocols`` the consensus protocols it loads beside the built-in
-    and installed ones (:func:`mission.protocols.load` specs).
+    and installed ones (:func:`mission.protocols.load` specs); ``airframe`` its model and
+    limits (None: the Qball-X4 or the Qbot).
     """
 
     kind: Kind
@@ -369,8 +373,12 @@ class VehicleArgs:
     payload_kg: float = 0.0
     payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: body FLU, m
     protocols: tuple[str, ...] = ()
+    airframe: AirframeName | None = None  #: None: the kind's default
 
     def __post_init__(self) -> None:
+        if self.airframe is not None and self.airframe.kind != self.kind:
+            known = ", ".join(a for a in AirframeName if a.kind == self.kind)
+            raise ValueError(f"--airframe: {self.airframe} is not a {self.kind}'s (a {self.kind} is {known})")
         if not self.api_url:
             object.__setattr__(self, "api_url", ports.api_url(self.instance))
         object.__setattr__(self, "params", dict(self.params))
@@ -400,6 +408,8 @@ class VehicleArgs:
         ]
         if self.home is not None:
             args.append("--home=" + ",".join(format_number(v) for v in self.home))
+        if self.airframe is not None:
+            args.append(f"--airframe={self.airframe}")
         if self.controller is not None:
             args.append(f"--controller={self.controller}")
         if self.state_dir is not None:
@@ -432,7 +442,7 @@ class VehicleArgs:
             speedup=ns.speedup, home=ns.home, params=dict(ns.param), state_dir=ns.state_dir,
             signing_key=ns.signing_key, api_access=ns.api_access, world_url=ns.world, world_key=ns.world_key,
             payload_kg=ns.payload_kg,
-            payload_offset_m=tuple(ns.payload_offset), protocols=tuple(ns.protocols))
+            payload_offset_m=tuple(ns.payload_offset), protocols=tuple(ns.protocols), airframe=ns.airframe)
 
     @classmethod
     def from_argv(cls, argv: Sequence[str]) -> VehicleArgs:

@@ -20,6 +20,19 @@ class Kind(StrEnum):
     ROVER = "rover"  #: a Quanser Qbot ground robot
 
 
+class AirframeName(StrEnum):
+    """A vehicle's airframe, by ``--airframe``'s word (its model and limits are sitl's)."""
+
+    QBALL_X4 = "qball-x4"  #: the thesis's quadrotor, the default
+    X500 = "x500"  #: PX4's default simulated quadrotor, at PX4's speeds
+    QBOT = "qbot"  #: the ground robot
+
+    @property
+    def kind(self) -> Kind:
+        """What vehicle it is."""
+        return Kind.ROVER if self is AirframeName.QBOT else Kind.QUAD
+
+
 class Controller(StrEnum):
     """A quadrotor's attitude law (Ch. 6)."""
 

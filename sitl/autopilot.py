@@ -58,7 +58,9 @@ from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_p
 from sitl.autopilot_types import (
     ACCEPTED,
     AIRFRAMES,
+    DEFAULT_AIRFRAME,
     Action,
+    Airframe,
     MAX_DISTANCE_M,
     MAX_SPEED_MPS,
     Command,
@@ -114,13 +116,19 @@ FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in 
 LANDED_THROTTLE = 0.15  #: below this share of the motors' range, a quad on the floor has landed (hover ≈ 0.57)
 
 
-def build_params(kind: Kind, controller: Controller = Controller.ISMC) -> list[ParamDef]:
-    """Every tunable of a ``kind`` ("quad" or "rover") vehicle, PX4's names where PX4 has one.
+def build_params(kind: Kind, controller: Controller = Controller.ISMC,
+                 airframe: Airframe | None = None) -> list[ParamDef]:
+    """Every tunable of a ``kind`` ("quad" or "rover") vehicle of ``airframe`` (None: the
+    kind's default), PX4's names where PX4 has one.
 
     Ranges are PX4's where the vehicle can fly them (NAV_ACC_RAD, MIS_TAKEOFF_ALT,
-    RTL_RETURN_ALT, the fence, SYS_FAILURE_EN), and the vehicle's own where PX4 asks for
-    more than a Qball-X4 or a Qbot can give (speeds, climb rate): a value beyond them is
-    refused, as PX4 refuses a value out of its range. Defaults are the indoor arena's."""
+    RTL_RETURN_ALT, the fence, SYS_FAILURE_EN), and the airframe's own where PX4 asks for
+    more than it can give (speeds, tilt, climb and descent rates): a value beyond them is
+    refused, as PX4 refuses a value out of its range. Defaults are the airframe's
+    (:class:`~sitl.autopilot_types.Envelope`): a Qball-X4's are the indoor arena's."""
+    airframe = airframe or DEFAULT_AIRFRAME[Kind(kind)]
+    if airframe.kind != kind:
+        raise ValueError(f"a {airframe.name} is not a {kind}")
     pack = pack_for(kind)
     common = [
         ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=200.0, description="Waypoint acceptance radius, m"),
@@ -153,19 +161,36 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC) -> list[P
                      description="Wheel speed turning in place (v-bar), m/s"),
             ParamDef("RR_HEAD_TOL", 2.0, minimum=1.0, maximum=30.0, description="Heading tolerance (epsilon), deg"),
         ]
-    from sitl.flight import CLIMB_RATE_MPS, ISMC_DELTA, ISMC_RHO, Tuning
+    from sitl.flight import ISMC_DELTA, ISMC_RHO, Tuning
 
-    t = Tuning()
+    t, e = Tuning(), airframe.envelope
     return common + [
-        # PX4's maximum (MAVSDK's telemetry_takeoff_and_land example asks for 10 m); the
-        # default stays 1 m, the Qball-X4's indoor arena height
-        ParamDef("MIS_TAKEOFF_ALT", 1.0, minimum=0.2, maximum=80.0, description="Takeoff altitude above home, m"),
+        # PX4's maximum (MAVSDK's telemetry_takeoff_and_land example asks for 10 m)
+        ParamDef("MIS_TAKEOFF_ALT", e.takeoff_alt_m, minimum=0.2, maximum=80.0,
+                 description="Takeoff altitude above home, m"),
         ParamDef("EKF2_HGT_REF", 1, kind=INT32, minimum=0, maximum=1,
                  description="Height source: 0 barometer, 1 GNSS (the position fix); the other if it fails"),
-        ParamDef("RTL_RETURN_ALT", 1.0, minimum=0.0, maximum=150.0, description="Return altitude above home, m"),
-        ParamDef("MPC_XY_CRUISE", 1.0, minimum=0.05, maximum=2.0, description="Cruise speed, m/s"),
-        ParamDef("MPC_Z_VEL_MAX_UP", CLIMB_RATE_MPS, minimum=0.05, maximum=CLIMB_RATE_MPS,
-                 description="Climb rate, m/s"),
+        ParamDef("RTL_RETURN_ALT", e.return_alt_m, minimum=0.0, maximum=150.0,
+                 description="Return altitude above home, m"),
+        ParamDef("MPC_XY_CRUISE", e.cruise_mps, minimum=0.05, maximum=airframe.max_speed_mps,
+                 description="Cruise speed, m/s"),
+        ParamDef("MPC_XY_VEL_MAX", airframe.max_speed_mps, minimum=0.05, maximum=airframe.max_speed_mps,
+                 description="Fastest horizontal speed any command may ask, m/s"),
+        ParamDef("MPC_TILTMAX_AIR", e.tilt_deg, minimum=1.0, maximum=e.tilt_deg,
+                 description="Most tilt the position loops ask, deg"),
+        ParamDef("MPC_Z_VEL_MAX_UP", e.climb_mps, minimum=0.05, maximum=e.climb_mps, description="Climb rate, m/s"),
+        ParamDef("MPC_Z_VEL_MAX_DN", e.descent_mps, minimum=0.05, maximum=e.descent_mps,
+                 description="Descent rate, m/s"),
+        ParamDef("MPC_LAND_SPEED", e.land_speed_mps, minimum=0.05, maximum=e.descent_mps,
+                 description="Landing speed below MPC_LAND_ALT1, m/s"),
+        ParamDef("MPC_LAND_ALT1", e.land_slow_m, minimum=0.0, maximum=122.0,
+                 description="Below this a landing slows to MPC_LAND_SPEED, m"),
+        ParamDef("MPC_ACC_HOR", e.accel_mps2, minimum=0.0, maximum=15.0,
+                 description="A move brakes to its target at this, m/s^2 (0: full speed to the end)"),
+        ParamDef("MPC_ACC_UP_MAX", e.vertical_accel_mps2, minimum=0.0, maximum=15.0,
+                 description="A climb or descent brakes at this, m/s^2 (0: full speed to the end)"),
+        ParamDef("MPC_THR_MIN", e.thrust_min, minimum=0.0, maximum=0.5, description="Least thrust in flight, 0-1"),
+        ParamDef("MPC_THR_MAX", e.thrust_max, minimum=0.6, maximum=e.thrust_max, description="Most thrust, 0-1"),
         ParamDef("COM_DISARM_LAND", 2.0, minimum=0.0, maximum=20.0, description="Disarm after landing, s"),
         ParamDef("COM_DISARM_PRFLT", 10.0, minimum=0.0, maximum=3600.0,
                  description="Disarm when armed without takeoff, s (0: never)"),
@@ -212,19 +237,23 @@ class Autopilot:
     def __init__(self, kind: Kind, start=(0.0, 0.0, 0.0), origin: GeoOrigin = GeoOrigin(),
                  controller: Controller = Controller.ISMC, state_dir=None, overrides: dict[str, float] | None = None,
                  seed: int = 0, payload_kg: float = 0.0,
-                 payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:
+                 payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0), airframe: str | None = None) -> None:
         if kind not in tuple(Kind):
             raise ValueError("kind is 'quad' or 'rover'")
-        if payload_kg and not AIRFRAMES[Kind(kind)].flies:
-            raise ValueError("a payload is a quadrotor's: a ground robot carries none")
         self.kind, self.origin = Kind(kind), origin
-        self.airframe = AIRFRAMES[self.kind]
-        self.params = ParamStore(build_params(kind, controller), state_dir)
+        self.airframe = DEFAULT_AIRFRAME[self.kind] if airframe is None else AIRFRAMES.get(airframe)
+        if self.airframe is None or self.airframe.kind != self.kind:
+            known = ", ".join(a.name for a in AIRFRAMES.values() if a.kind == self.kind)
+            raise ValueError(f"--airframe: a {self.kind} is one of {known}, not {airframe!r}")
+        if payload_kg and not self.airframe.flies:
+            raise ValueError("a payload is a quadrotor's: a ground robot carries none")
+        self.params = ParamStore(build_params(kind, controller, self.airframe), state_dir)
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
         self.vehicle: VehicleBackend = BACKENDS[self.kind].from_params(
-            (x, y, 0.0), heading, self.params.values, seed, payload=(payload_kg, tuple(payload_offset_m)))
+            (x, y, 0.0), heading, self.params.values, seed, payload=(payload_kg, tuple(payload_offset_m)),
+            airframe=self.airframe)
         self.dt_s = self.vehicle.dt_s
         self.battery = self._new_battery()
         self.t_s = 0.0
@@ -736,7 +765,7 @@ class Autopilot:
     # --- guidance ---------------------------------------------------------------------
 
     def _speed_limit(self) -> float:
-        return self.airframe.max_speed_mps
+        return self._p("MPC_XY_VEL_MAX") if self.airframe.flies else self.airframe.max_speed_mps
 
     def _fly(self, target: np.ndarray) -> None:
         if self._action != Action.FLY:

@@ -15,8 +15,9 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
+from mission.linear_agents import QballX4
 from mission.modes import Mode
-from mission.vocabulary import Kind
+from mission.vocabulary import AirframeName, Kind
 from sitl.battery import BatteryState
 
 class Action(StrEnum):
@@ -30,22 +31,68 @@ class Action(StrEnum):
 
 
 @dataclass(frozen=True)
+class Envelope:
+    """A quadrotor airframe's rigid body and PX4's limits for it: each field is the
+    default of the parameter named, and where marked also its most."""
+
+    body: QballX4  #: mass, inertia, motors (the plant and the controller's design model)
+    cruise_mps: float  #: MPC_XY_CRUISE
+    tilt_deg: float  #: MPC_TILTMAX_AIR (most)
+    climb_mps: float  #: MPC_Z_VEL_MAX_UP (most)
+    descent_mps: float  #: MPC_Z_VEL_MAX_DN (most)
+    land_speed_mps: float  #: MPC_LAND_SPEED (most: the descent rate)
+    land_slow_m: float  #: MPC_LAND_ALT1: a landing slows to MPC_LAND_SPEED below it
+    accel_mps2: float  #: MPC_ACC_HOR: a move brakes to its target at this (0: it does not)
+    vertical_accel_mps2: float  #: MPC_ACC_UP_MAX: a climb or descent brakes at this (0: it does not)
+    thrust_min: float  #: MPC_THR_MIN, a fraction of the motors' range
+    thrust_max: float  #: MPC_THR_MAX (most)
+    takeoff_alt_m: float  #: MIS_TAKEOFF_ALT
+    return_alt_m: float  #: RTL_RETURN_ALT
+
+
+@dataclass(frozen=True)
 class Airframe:
-    """What the autopilot does differently for a quadrotor and a ground robot, said once
-    (:data:`AIRFRAMES`), instead of a branch on the kind at every use."""
+    """What the autopilot does differently for each airframe, said once (:data:`AIRFRAMES`),
+    instead of a branch on the kind or the name at every use."""
 
     kind: Kind
-    flies: bool  #: leaves the floor: takes off, lands, hovers
+    name: AirframeName  #: ``--airframe``'s word for it
     cruise_param: str  #: the parameter that sets its cruise speed
-    max_speed_mps: float  #: the fastest any command may ask of it
+    max_speed_mps: float  #: the fastest any command may ask of it (a quadrotor's MPC_XY_VEL_MAX)
     come_down: Mode  #: the mode a failsafe that ends flying puts it in
     failsafe_modes: tuple[Mode, ...]  #: the modes it may still be put in then
+    envelope: Envelope | None = None  #: a quadrotor's body and limits (None: it drives)
+
+    @property
+    def flies(self) -> bool:
+        """It leaves the floor: takes off, lands, hovers."""
+        return self.envelope is not None
 
 
-AIRFRAMES = {
-    Kind.QUAD: Airframe(Kind.QUAD, True, "MPC_XY_CRUISE", 2.0, Mode.LAND, (Mode.LAND,)),
-    Kind.ROVER: Airframe(Kind.ROVER, False, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD)),
-}
+#: Quanser's Qball-X4 (the thesis's, and the default quadrotor): an indoor arena vehicle,
+#: 1 m/s cruise and 0.3 m/s climb as flown in the lab, each move at full speed to its end.
+QBALL_X4 = Airframe(Kind.QUAD, AirframeName.QBALL_X4, "MPC_XY_CRUISE", 2.0, Mode.LAND, (Mode.LAND,), Envelope(
+    QballX4(), cruise_mps=1.0, tilt_deg=math.degrees(0.3), climb_mps=0.3, descent_mps=0.3, land_speed_mps=0.3,
+    land_slow_m=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0, thrust_min=0.0, thrust_max=1.0, takeoff_alt_m=1.0, return_alt_m=1.0))
+#: Holybro's X500, PX4's default simulated quadrotor, with PX4's defaults for it: 2 kg on a
+#: 0.5 m frame, 5 m/s cruise, 12 m/s at most, 45° of tilt, 3 m/s up and 1.5 m/s down, landing at
+#: 0.7 m/s below 10 m, braking to a target at 3 m/s² (4 vertically). Its motors give 8.5 N each (a thrust-to-weight of 1.7) through a lag of
+#: 40 ms, slower than the real motor's 12.5 ms so that the Qball-X4's 60 rad/s estimate of the
+#: actuator state p̂ (sitl.flight) still sees it; its yaw torque is 1.6 % of its thrust. It
+#: returns at 30 m, PX4's RTL_DESCEND_ALT: Concord's return has one altitude and no cone. Its
+#: collective thrust stays within 12 % (PX4's MPC_THR_MIN) and 90 % of the motors' range, so
+#: that the attitude loops keep room when the altitude loop saturates: the Qball-X4's mixer
+#: (5.13) serves thrust first, where PX4's desaturates for attitude.
+X500 = Airframe(Kind.QUAD, AirframeName.X500, "MPC_XY_CRUISE", 12.0, Mode.LAND, (Mode.LAND,), Envelope(
+    QballX4(mass_kg=2.0, arm_m=0.25, ixx_kgm2=0.0217, iyy_kgm2=0.0217, izz_kgm2=0.040, thrust_gain_n=170.0,
+            yaw_gain_nm=2.7, actuator_bandwidth_rps=25.0, cage_diameter_m=0.85),
+    cruise_mps=5.0, tilt_deg=45.0, climb_mps=3.0, descent_mps=1.5, land_speed_mps=0.7, land_slow_m=10.0,
+    accel_mps2=3.0, vertical_accel_mps2=4.0, thrust_min=0.12, thrust_max=0.9, takeoff_alt_m=2.5, return_alt_m=30.0))
+#: Quanser's Qbot (the only ground robot).
+QBOT = Airframe(Kind.ROVER, AirframeName.QBOT, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD))
+
+AIRFRAMES = {a.name: a for a in (QBALL_X4, X500, QBOT)}  #: by ``--airframe`` name
+DEFAULT_AIRFRAME = {Kind.QUAD: QBALL_X4, Kind.ROVER: QBOT}  #: what a kind flies without ``--airframe``
 
 
 class Failsafe(StrEnum):

@@ -55,7 +55,7 @@ from sitl.quadrotor import (
 )
 
 CONTROL_RATE_HZ = 200.0
-MAX_TILT_RAD = 0.3  #: limit on θ_d and φ_d from the position loops
+MAX_TILT_RAD = 0.3  #: the Qball-X4's limit on θ_d and φ_d from the position loops
 #: limit on an attitude a client asks for directly (ATTITUDE mode): PX4's default
 #: MPC_MAN_TILT_MAX, 35°. The Qball-X4's inner loop is designed on the linear model
 #: about hover and holds such tilts, but no more was flown in the lab.
@@ -72,7 +72,7 @@ ANGULAR_ACCEL_CUTOFF_RPS = 60.0
 ALTITUDE_POLE_RPS = 2.5
 YAW_POLE_RPS = 3.0
 ALTITUDE_INTEGRAL_LIMIT = 0.01  #: |k_i ∫e| in u units, about a third of hover
-CLIMB_RATE_MPS = 0.3  #: the altitude reference moves at most this fast up...
+CLIMB_RATE_MPS = 0.3  #: the Qball-X4's altitude reference moves at most this fast up...
 DESCENT_RATE_MPS = 0.3  #: ...and down
 TOUCHDOWN_Z_M = 0.02  #: below this a landing vehicle is down and its motors go idle
 LANDING_TARGET_Z_M = -0.5  #: where a landing vehicle's altitude reference heads
@@ -104,6 +104,25 @@ class AxisGains:
     def closed_loop(self, law: Controller = Controller.LQR) -> np.ndarray:
         """A_2 − B_2 F of ``law``'s u_o on the linear model (5.15)."""
         return self.a - self.b @ self.composite(law)[None, :]
+
+
+@dataclass(frozen=True)
+class Limits:
+    """How far the position and altitude loops may ask of an airframe: PX4's
+    MPC_TILTMAX_AIR, MPC_Z_VEL_MAX_UP, MPC_Z_VEL_MAX_DN, and MPC_LAND_SPEED below
+    MPC_LAND_ALT1 (a landing descends at the descent rate above it). The defaults are the
+    Qball-X4's, which lands at its one descent rate."""
+
+    tilt_rad: float = MAX_TILT_RAD  #: |θ_d|, |φ_d| from the position loops
+    climb_mps: float = CLIMB_RATE_MPS  #: the altitude reference's fastest rise
+    descent_mps: float = DESCENT_RATE_MPS  #: ...and fall
+    land_speed_mps: float = DESCENT_RATE_MPS  #: a landing's descent below ``land_slow_m``
+    land_slow_m: float = 0.0  #: above home, m
+    #: the collective thrust's range in flight, fractions of the motors' (MPC_THR_MIN,
+    #: MPC_THR_MAX): what is left outside it is the attitude loops' even when the altitude
+    #: loop saturates, since the mixer (5.13) serves thrust first
+    thrust_min: float = 0.0
+    thrust_max: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -228,7 +247,8 @@ _OUTER_X, _OUTER_Y = 6, 8  #: K_o (2) of each axis
 _FEEDBACK_X, _FEEDBACK_Y = 10, 15  #: the law's gain (5) on X_e of each axis (AxisGains.feedback)
 _P_PER_ACCEL = 20  #: p̂ per θ̈ and q̂ per φ̈ (2)
 _OMEGA, _RHO, _DELTA, _ISMC = 22, 23, 24, 25  #: ω, ρ, δ, 1 for the ISMC law (else 0)
-_GAINS_SIZE = 26
+_TILT, _CLIMB, _DESCENT, _LAND_SPEED, _LAND_SLOW, _THR_MIN, _THR_MAX = 26, 27, 28, 29, 30, 31, 32  #: Limits
+_GAINS_SIZE = 33
 
 
 @numba.njit(cache=True)
@@ -279,7 +299,8 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
             # altitude PID on a rate-limited reference, thrust tilted by φ, θ (5.16)
             z_target = LANDING_TARGET_Z_M if m == LAND else target[i, 2]
             z_ref0 = z if idle or first else prev[1, i]
-            z_ref = z_ref0 + _clip_float(z_target - z_ref0, -DESCENT_RATE_MPS * dt, CLIMB_RATE_MPS * dt)
+            down = c[_LAND_SPEED] if m == LAND and z_ref0 < c[_LAND_SLOW] else c[_DESCENT]
+            z_ref = z_ref0 + _clip_float(z_target - z_ref0, -down * dt, c[_CLIMB] * dt)
             ez = z_ref - z
             alt_integral = 0.0 if idle else _clip_float(prev[2, i] + ez * dt, -limit, limit)
             u_th = (c[_HOVER_U] + c[_KP_Z] * ez + c[_KI_Z] * alt_integral
@@ -291,9 +312,8 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
             v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
             a_fwd = (c_psi * acc_d[i, 0] + s_psi * acc_d[i, 1]) / G_MPS2
             a_left = (c_psi * acc_d[i, 1] - s_psi * acc_d[i, 0]) / G_MPS2
-            theta_d = _clip_float(a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -MAX_TILT_RAD, MAX_TILT_RAD)
-            phi_d = _clip_float(-a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left),
-                                -MAX_TILT_RAD, MAX_TILT_RAD)
+            theta_d = _clip_float(a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -c[_TILT], c[_TILT])
+            phi_d = _clip_float(-a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -c[_TILT], c[_TILT])
 
         # p̂ from the filtered angular acceleration
         last_th = dth if first else prev[_EULER_RATES, i]
@@ -303,7 +323,7 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
         ph_th, ph_phi = c[_P_PER_ACCEL] * accel_th, c[_P_PER_ACCEL + 1] * accel_phi
 
         # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs
-        u_th = _clip_float(u_th, 0.0, INPUT_MAX)
+        u_th = _clip_float(u_th, c[_THR_MIN] * INPUT_MAX, c[_THR_MAX] * INPUT_MAX)
         margin = 0.5 * INPUT_MAX - abs(u_th - 0.5 * INPUT_MAX)
         e_yaw = (yaw_d[i] - psi + math.pi) % (2.0 * math.pi) - math.pi
         half_u_psi = _clip_float(0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * (dpsi - yaw_rate_d[i])), -0.5 * margin, 0.5 * margin)
@@ -376,10 +396,12 @@ class FlightController:
     """
 
     def __init__(self, n: int = 1, law: Controller = Controller.LQR, params: QballX4 = QballX4(),
-                 rho: float = ISMC_RHO, delta: float = ISMC_DELTA, tuning: Tuning = Tuning()) -> None:
+                 rho: float = ISMC_RHO, delta: float = ISMC_DELTA, tuning: Tuning = Tuning(),
+                 limits: Limits = Limits()) -> None:
         if law not in tuple(Controller):
             raise ValueError("law is 'lqr' or 'ismc'")
         self.n, self.law, self.params, self.rho, self.delta = n, law, params, rho, delta
+        self.limits = limits
         self.ops = ops_for(n)
         self.retune(tuning)
         self.state = FlightState()
@@ -399,7 +421,7 @@ class FlightController:
 
     def _constants(self) -> np.ndarray:
         """The gains and constants of :func:`_update` (rebuilt if an attribute was replaced)."""
-        key = (self.law, self.params, self.rho, self.delta, self.gains, self.pid)
+        key = (self.law, self.params, self.rho, self.delta, self.gains, self.pid, self.limits)
         if self._key is None or any(a is not b for a, b in zip(key, self._key)):
             gx, gy, pid = self.gains[0], self.gains[1], self.pid
             two_kml = 2.0 * self.params.thrust_gain_n * self.params.arm_m
@@ -413,6 +435,9 @@ class FlightController:
             c[_P_PER_ACCEL:_OMEGA] = self.params.iyy_kgm2 / two_kml, self.params.ixx_kgm2 / two_kml
             c[_OMEGA], c[_RHO], c[_DELTA] = self.params.actuator_bandwidth_rps, self.rho, self.delta
             c[_ISMC] = 1.0 if self.law == Controller.ISMC else 0.0
+            lim = self.limits
+            c[_TILT:_GAINS_SIZE] = (lim.tilt_rad, lim.climb_mps, lim.descent_mps, lim.land_speed_mps, lim.land_slow_m,
+                                    lim.thrust_min, lim.thrust_max)
             self._key, self._c = key, c
         return self._c
 

@@ -4,7 +4,8 @@
 
     concord sitl {quad,rover} [--instance N] [--sysid S] [--gcs-url URL] [--api-url URL]
                  [--speedup X] [--home LAT,LON,ALT] [--start X,Y[,HEADING_DEG]]
-                 [--controller {ismc,lqr}] [--state-dir DIR] [--signing-key FILE]
+                 [--airframe {qball-x4,x500,qbot}] [--controller {ismc,lqr}]
+                 [--state-dir DIR] [--signing-key FILE]
                  [--param NAME=VALUE ...] [--world udpout:HOST:PORT]
 
 Defaults follow PX4 SITL and :mod:`mission.ports`: system id N + 1 (stepping over 245),
@@ -181,7 +182,7 @@ class SitlInstance:
             self.autopilot = Autopilot(spec.kind, start=(spec.x_m, spec.y_m, spec.heading_rad), origin=origin,
                                        controller=spec.controller or Controller.ISMC, state_dir=state_dir,
                                        overrides=dict(spec.params), payload_kg=spec.payload_kg,
-                                       payload_offset_m=spec.payload_offset_m)
+                                       payload_offset_m=spec.payload_offset_m, airframe=spec.airframe)
         except ParamError as error:
             self.close()
             raise UsageError(f"--param: {error}") from None
@@ -506,7 +507,15 @@ def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], .
 
 def run(args: argparse.Namespace) -> int:
     """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
-    return serve(lambda: SitlInstance(VehicleArgs.from_namespace(args)), PROG, (UsageError,))
+
+    def build() -> SitlInstance:
+        try:
+            spec = VehicleArgs.from_namespace(args)
+        except ValueError as error:  # flags that do not go together
+            raise UsageError(str(error)) from None
+        return SitlInstance(spec)
+
+    return serve(build, PROG, (UsageError,))
 
 
 def main(argv: list[str] | None = None) -> int:

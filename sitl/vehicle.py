@@ -24,7 +24,7 @@ import numpy as np
 
 from mission.actuators import PWM_PERIOD_US, wheel_speed_to_pwm_us
 from mission.vocabulary import Controller, Kind
-from sitl.autopilot_types import Truth
+from sitl.autopilot_types import QBALL_X4, QBOT, Airframe, Truth
 from sitl.battery import quad_current_a, rover_current_a
 from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
 
@@ -117,40 +117,47 @@ class QuadVehicle:
     kind = Kind.QUAD
     dt_s = QUAD_DT_S
     tuning_params = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
-                     "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE", "MPC_Z_VEL_MAX_UP")
+                     "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN",
+                     "MPC_TILTMAX_AIR", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_THR_MIN", "MPC_THR_MAX",
+                     "MPC_ACC_HOR", "MPC_ACC_UP_MAX")
     pose = None
     config = None
 
     @classmethod
     def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0,
-                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> QuadVehicle:
-        """One set up from the autopilot's parameters (``FLT_LAW``, the ISMC and LQR tuning),
-        carrying ``payload`` (kg, body FLU offset in m)."""
-        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed, payload)
+                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
+                    airframe: Airframe = QBALL_X4) -> QuadVehicle:
+        """One ``airframe`` set up from the autopilot's parameters (``FLT_LAW``, the ISMC and
+        LQR tuning, the limits), carrying ``payload`` (kg, body FLU offset in m)."""
+        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed, payload, airframe)
         vehicle._take_gains(params)
         return vehicle
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
-                 tuning=None, seed: int = 0, payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> None:
+                 tuning=None, seed: int = 0, payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
+                 airframe: Airframe = QBALL_X4) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 
+        self.airframe = airframe
+        body = airframe.envelope.body
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
-        self.plant = Quadrotors(1, payload=Payload(float(payload[0]), tuple(payload[1])),
+        self.plant = Quadrotors(1, body, payload=Payload(float(payload[0]), tuple(payload[1])),
                                 pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self._lab_noise = LAB_NOISE
         self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
-        self.flight = FlightController(1, law, tuning=Tuning() if tuning is None else tuning)
+        self.flight = FlightController(1, law, body, tuning=Tuning() if tuning is None else tuning)
         self.meas = self.sensors.measure(0.0, self.plant)
         self.duty = np.full((1, 4), DUTY_MIN)
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
         self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
         self.carrot = np.asarray(pos_enu_m, float).copy()  #: where ``head_for`` has the controller fly now
-        self.climb_mps = 1.0  #: ``MPC_Z_VEL_MAX_UP``, set by ``retune``
+        self.climb_mps = self.descent_mps = 1.0  #: ``MPC_Z_VEL_MAX_UP`` and ``_DN``, set by ``retune``
+        self.accel_mps2 = self.vertical_accel_mps2 = 0.0  #: ``MPC_ACC_HOR``, ``MPC_ACC_UP_MAX`` (0: none)
 
     def retune(self, params: Mapping[str, float]) -> str | None:
         """Take the flight parameters of ``params``; a warning to say if one must wait."""
@@ -166,9 +173,15 @@ class QuadVehicle:
         return warning
 
     def _take_gains(self, params: Mapping[str, float]) -> None:
-        """The ISMC's ρ and δ (6.7) and the climb rate, which need no redesign."""
+        """The ISMC's ρ and δ (6.7) and the limits, which need no redesign."""
+        from sitl.flight import Limits
+
         self.flight.rho, self.flight.delta = params["ISMC_RHO"], params["ISMC_DELTA"]
-        self.climb_mps = params["MPC_Z_VEL_MAX_UP"]
+        self.climb_mps, self.descent_mps = params["MPC_Z_VEL_MAX_UP"], params["MPC_Z_VEL_MAX_DN"]
+        self.accel_mps2, self.vertical_accel_mps2 = params["MPC_ACC_HOR"], params["MPC_ACC_UP_MAX"]
+        self.flight.limits = Limits(math.radians(params["MPC_TILTMAX_AIR"]), self.climb_mps, self.descent_mps,
+                                    params["MPC_LAND_SPEED"], params["MPC_LAND_ALT1"], params["MPC_THR_MIN"],
+                                    params["MPC_THR_MAX"])
 
     def head_from_here(self) -> None:
         """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""
@@ -180,12 +193,13 @@ class QuadVehicle:
         """Move the carrot one tick towards ``target_enu_m`` and fly to it."""
         # floats, not numpy: three numbers at 200 Hz
         (cx, cy, cz), (tx, ty, tz) = self.carrot.tolist(), target_enu_m.tolist()
-        dx, dy = tx - cx, ty - cy
-        flat, reach = math.hypot(dx, dy), speed_mps * self.dt_s
+        dx, dy, dz = tx - cx, ty - cy, tz - cz
+        flat = math.hypot(dx, dy)
+        reach = _braking(speed_mps, flat, self.accel_mps2) * self.dt_s
         if flat > reach:
             dx, dy = dx * reach / flat, dy * reach / flat
-        climb = self.climb_mps * self.dt_s
-        self.carrot = np.array([cx + dx, cy + dy, cz + min(max(tz - cz, -climb), climb)])
+        rise = _braking(self.climb_mps if dz > 0.0 else self.descent_mps, abs(dz), self.vertical_accel_mps2) * self.dt_s
+        self.carrot = np.array([cx + dx, cy + dy, cz + min(max(dz, -rise), rise)])
         self.fly(self.carrot, yaw_rad, motion)
 
     def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
@@ -346,7 +360,8 @@ class RoverVehicle:
 
     @classmethod
     def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0,
-                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD) -> RoverVehicle:
+                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
+                    airframe: Airframe = QBOT) -> RoverVehicle:
         """One set up from the autopilot's parameters (the Rotate&Run's v̄ and ε); a robot
         carries no payload (the autopilot refuses one)."""
         return cls(pos_enu_m, heading_rad, _rotate_run_config(params))
@@ -499,6 +514,12 @@ class RoverVehicle:
 
 #: the backend for each kind of vehicle
 BACKENDS: dict[Kind, type[QuadVehicle] | type[RoverVehicle]] = {Kind.QUAD: QuadVehicle, Kind.ROVER: RoverVehicle}
+
+
+def _braking(speed_mps: float, distance_m: float, accel_mps2: float) -> float:
+    """How fast a carrot ``distance_m`` from its target moves so that it could stop there
+    at ``accel_mps2`` (0: at ``speed_mps`` to the end)."""
+    return min(speed_mps, math.sqrt(2.0 * accel_mps2 * distance_m)) if accel_mps2 > 0.0 else speed_mps
 
 
 def _law(params: Mapping[str, float]) -> Controller:

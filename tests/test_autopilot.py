@@ -491,3 +491,43 @@ def test_a_payload_is_a_quadrotors_and_weighs_on_its_motors():
     duty_bare, duty_laden = (np.mean(ap.vehicle.duty) for ap in (bare, laden))
     assert duty_laden > duty_bare + 0.002  # more thrust to hold 0.17 kg more
     assert laden.vehicle.duty[0, 0] > laden.vehicle.duty[0, 2]  # motor 1, near the payload, works harder than 3
+
+
+# --- airframes ---------------------------------------------------------------------------
+
+
+def test_an_x500_flies_at_px4s_speeds_within_its_tilt_and_stops_on_its_target():
+    """PX4's default vehicle cruises at 5 m/s (its suite's straight mission wants more than 4)
+    and tilts up to 45°; it brakes to a target at MPC_ACC_HOR instead of overshooting it."""
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    assert ap.params.values["MPC_XY_CRUISE"] == 5.0 and ap.params.values["MPC_TILTMAX_AIR"] == 45.0
+    ap.params.set("MIS_TAKEOFF_ALT", 10.0)
+    assert ap.command(0.0, cmd(400, 1)).accepted and ap.command(0.0, cmd(22)).accepted
+    assert run(ap, 15.0, until=lambda a: a.mode is Mode.HOLD) < 6.0  # 10 m at up to 3 m/s
+    lat, lon = latlon(80.0, 0.0)
+    assert ap.command(ap.t_s, cmd(192, -1, 0, 0, NAN, lat, lon, ORIGIN.alt_m + 10.0, is_int=True)).accepted
+    speeds, tilts, north = [], [], []
+    for _ in range(int(25.0 / ap.dt_s)):
+        run(ap, ap.dt_s)
+        tel = ap.telemetry()
+        speeds.append(math.hypot(*tel.vel_enu_mps[:2]))
+        tilts.append(max(abs(ap.vehicle.euler_flu_rad[:2])))
+        north.append(tel.pos_enu_m[0])
+    assert 4.5 < max(speeds) < 5.5 and math.degrees(max(tilts)) < 45.0
+    assert max(north) < 80.3 and np.allclose(ap.telemetry().pos_enu_m, (80.0, 0.0, 10.0), atol=0.1)
+    assert ap.command(ap.t_s, cmd(21)).accepted
+    assert run(ap, 40.0, until=lambda a: not a.armed) < 25.0 and ap.telemetry().pos_enu_m[2] < 0.05
+
+
+def test_the_qball_x4_stays_the_default_quadrotor_at_the_arenas_speeds(quad):
+    values = quad.params.values
+    assert quad.airframe.name == "qball-x4" and values["MPC_XY_CRUISE"] == 1.0 and values["MPC_XY_VEL_MAX"] == 2.0
+    with pytest.raises(ValueError):
+        quad.params.set("MPC_XY_CRUISE", 5.0)  # beyond the Qball-X4's 2 m/s
+
+
+def test_an_airframe_is_one_its_kind_has():
+    with pytest.raises(ValueError, match="a rover is one of qbot"):
+        Autopilot("rover", airframe="x500")
+    with pytest.raises(ValueError, match="a quad is one of qball-x4, x500"):
+        Autopilot("quad", airframe="qbot")

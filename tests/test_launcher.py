@@ -930,3 +930,11 @@ def test_a_payload_goes_from_the_mission_to_the_vehicle_command_line():
     back = VehicleSpec.from_argv(quad.argv())
     assert (back.payload_kg, back.payload_offset_m) == (0.17, (0.2313, -0.2313, 0.0))
     assert not any(a.startswith("--payload") for v in spec.vehicles if v.kind == "rover" for a in v.argv())
+
+
+def test_argv_carries_the_airframe_and_a_kind_takes_only_its_own():
+    spec = VehicleSpec.from_argv(["quad", "--airframe=x500"])
+    assert spec.airframe == "x500" and "--airframe=x500" in spec.argv()
+    assert VehicleSpec.from_argv(spec.argv()) == spec
+    with pytest.raises(ValueError, match="x500 is not a rover.s .a rover is qbot."):
+        VehicleSpec.from_argv(["rover", "--airframe=x500"])

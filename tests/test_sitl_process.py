@@ -219,6 +219,7 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path):
         ["rover", "--gcs-url=udpin:192.0.2.1:9"],  # an address this machine does not have
         ["rover", "--param=NAV_ACC_RAD=1e39"],  # beyond a float32
         ["rover", "--instance=99999"],  # its API port would be beyond 65535
+        ["rover", "--airframe=x500"], ["quad", "--airframe=x501"],  # a quadrotor's airframe; none such
     ]
     for args in cases:
         result = _run(*args)
