@@ -34,6 +34,9 @@ class QballX4:
     #: as a disc on the floor. The thesis gives no size: ours is 2 (l + 0.127 m), the
     #: propellers' reach, with a few centimetres of cage
     cage_diameter_m: float = 0.7
+    #: air drag force per m/s of velocity, N·s/m; the thesis's model has none (its indoor
+    #: speeds are small), an airframe flown at PX4's speeds has PX4's SIH's (SIH_KDV)
+    linear_drag_kg_per_s: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ class Mode(enum.Enum):
     """A flight (or drive) mode: value = (PX4 main mode, PX4 sub mode)."""
 
     MANUAL = (1, 0)
+    ALTITUDE = (2, 0)
     POSITION = (3, 0)
     ORBIT = (3, 1)
     TAKEOFF = (4, 2)
@@ -66,6 +67,7 @@ class Mode(enum.Enum):
 
 _LABELS = {
     Mode.MANUAL: "MANUAL",
+    Mode.ALTITUDE: "ALTCTL",
     Mode.POSITION: "POSCTL",
     Mode.ORBIT: "ORBIT",
     Mode.TAKEOFF: "TAKEOFF",

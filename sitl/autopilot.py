@@ -18,8 +18,9 @@ the modes that keep state of their own are in :mod:`sitl.modes`.
 
 Choices where PX4 and the issue leave room, by mode:
 
-- POSITION has no sticks here (no RC in simulation): it holds where it is, like PX4's
-  Position mode with centred sticks. MANUAL is refused for the same reason.
+- POSITION, ALTITUDE and MANUAL are flown from MANUAL_CONTROL's sticks
+  (:mod:`sitl.modes.manual`); without sticks POSITION holds where it is, like PX4's
+  Position mode with centred sticks, and the other two are refused.
 - TAKEOFF climbs above the point where it is to ``MIS_TAKEOFF_ALT`` above home (or the
   AMSL altitude a NAV_TAKEOFF command gives), then switches to HOLD. A robot answers
   TAKEOFF UNSUPPORTED: there is no altitude to take off to.
@@ -84,6 +85,7 @@ from mission.vocabulary import Controller, Kind
 from sitl.battery import Battery, pack_for
 from sitl.failures import OK, Failures
 from sitl.missionplan import CHANGE_SPEED, ITEM_RULES, MAX_ITEMS, MissionItem, command_name
+from sitl.modes.manual import PILOT_MODES, PilotModes
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.modes.offboard import OffboardMode
 from sitl.modes.orbit import MAX_ORBIT_RADIUS_M, OrbitMode
@@ -153,6 +155,8 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
         # there is nothing to except: kept for the scripts that set it (PX4's offboard tests)
         ParamDef("COM_RCL_EXCEPT", 0, kind=INT32, minimum=0, maximum=31,
                  description="RC loss exceptions: bit 0 Mission, 1 Hold, 2 Offboard (no RC here: never lost)"),
+        ParamDef("COM_RC_LOSS_T", 0.5, minimum=0.0, maximum=35.0,
+                 description="Sticks (MANUAL_CONTROL) older than this are lost, s"),
     ]
     if kind == Kind.ROVER:
         return common + [
@@ -189,6 +193,11 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="A move brakes to its target at this, m/s^2 (0: full speed to the end)"),
         ParamDef("MPC_ACC_UP_MAX", e.vertical_accel_mps2, minimum=0.0, maximum=15.0,
                  description="A climb or descent brakes at this, m/s^2 (0: full speed to the end)"),
+        ParamDef("MPC_VEL_MANUAL", min(10.0, airframe.max_speed_mps), minimum=0.5, maximum=airframe.max_speed_mps,
+                 description="Position mode: speed at full stick, m/s"),
+        ParamDef("MPC_MAN_TILT_MAX", 35.0, minimum=1.0, maximum=35.0, description="Altitude mode: tilt at full stick, deg"),
+        ParamDef("MPC_MAN_Y_MAX", 150.0, minimum=0.0, maximum=400.0, description="Yaw rate at full stick, deg/s"),
+        ParamDef("MPC_HOLD_DZ", 0.1, minimum=0.0, maximum=1.0, description="Sticks within this of centre are centred"),
         ParamDef("MPC_THR_MIN", e.thrust_min, minimum=0.0, maximum=0.5, description="Least thrust in flight, 0-1"),
         ParamDef("MPC_THR_MAX", e.thrust_max, minimum=0.6, maximum=e.thrust_max, description="Most thrust, 0-1"),
         ParamDef("COM_DISARM_LAND", 2.0, minimum=0.0, maximum=20.0, description="Disarm after landing, s"),
@@ -277,6 +286,8 @@ class Autopilot:
         self.offboard = OffboardMode(self)  #: OFFBOARD: the client's setpoints
         self.rtl = ReturnMode(self)  #: RETURN: home, then down
         self.orbit = OrbitMode(self)  #: ORBIT: the circle it flies
+        self.pilot = PilotModes(self)  #: POSITION, ALTITUDE, MANUAL: the sticks
+        self._anchor: np.ndarray | None = None  #: where a flown velocity's target has got to (:meth:`_fly_at`)
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._battery_warned = False
@@ -425,6 +436,10 @@ class Autopilot:
                           yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
         """A SET_POSITION_TARGET_*: :meth:`sitl.modes.offboard.OffboardMode.setpoint`."""
         return self.offboard.setpoint(t_s, pos_ned_m, yaw_rad, vel_ned_mps, yaw_rate_rps, accel_ned_mps2)
+
+    def manual_control(self, t_s: float, pitch: float, roll: float, throttle: float, yaw: float) -> str | None:
+        """A MANUAL_CONTROL's sticks: :meth:`sitl.modes.manual.PilotModes.take`."""
+        return self.pilot.take(t_s, pitch, roll, throttle, yaw)
 
     def offboard_attitude(self, t_s: float, thrust: float, euler_frd_rad=None, rates_frd_rps=None) -> str | None:
         """A SET_ATTITUDE_TARGET: :meth:`sitl.modes.offboard.OffboardMode.attitude`."""
@@ -693,8 +708,8 @@ class Autopilot:
 
     def _mode_problem(self, mode: Mode) -> str | None:
         """Why ``mode`` cannot be entered now, or None."""
-        if mode is Mode.MANUAL:
-            return "no manual control input in simulation"
+        if mode in PILOT_MODES:
+            return self.pilot.problem(mode)
         if mode is Mode.TAKEOFF:
             return self.takeoff.problem()
         if mode is Mode.ORBIT:
@@ -740,7 +755,7 @@ class Autopilot:
         here = np.array(self.vehicle.pos_enu_m, float)
         if mode is not Mode.CONSENSUS:
             self.vehicle.stop()  # a robot's own plan ends (a consensus scheme is the mission's)
-        if mode in (Mode.HOLD, Mode.POSITION):
+        if mode in (Mode.HOLD, *PILOT_MODES):
             self._hold(here)
         elif mode is Mode.TAKEOFF:
             self.takeoff.start(here)
@@ -771,6 +786,34 @@ class Autopilot:
         if self._action != Action.FLY:
             self.vehicle.head_from_here()
         self._action, self._target = Action.FLY, np.asarray(target, float).copy()
+        self._anchor = None
+
+    def _fly_at(self, velocity: np.ndarray, heading_rate: float = 0.0) -> None:
+        """Fly at ``velocity`` (ENU, m/s; a quadrotor): the target is a point that moves at
+        it from where this began (so a zero component holds that coordinate instead of
+        following the vehicle's drift), never more than a metre ahead of the vehicle, with
+        the velocity as feed-forward; the carrot is that point."""
+        here = np.array(self.vehicle.pos_enu_m, float)
+        anchor = here if self._anchor is None else self._anchor + velocity * self.dt_s
+        ahead = anchor - here
+        if (far := float(np.linalg.norm(ahead))) > 1.0:
+            anchor = here + ahead / far
+        self._speed = max(self._cruise(), 1.5 * float(np.hypot(velocity[0], velocity[1])))
+        self._fly(anchor)
+        self._anchor = anchor
+        self.vehicle.carrot = anchor.copy()
+        self._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0), heading_rate)
+
+    def _drift(self, climb_mps: float, accel_enu: tuple[float, float], heading_rate: float) -> None:
+        """Hold no position: accelerate at ``accel_enu`` (ENU, m/s²: a tilt) from the velocity
+        it has, climbing at ``climb_mps`` (Altitude mode)."""
+        v = self.vehicle
+        self._fly_at(np.array([0.0, 0.0, climb_mps]), heading_rate)
+        here = np.array(v.pos_enu_m, float)
+        self._anchor[:2] = here[:2]
+        self._target, v.carrot = self._anchor.copy(), self._anchor.copy()
+        vel = v.vel_enu_mps
+        self._motion = ((float(vel[0]), float(vel[1]), 0.0), (accel_enu[0], accel_enu[1], 0.0), heading_rate)
 
     def _hold(self, here: np.ndarray) -> None:
         """Hold where it is: hover, or stand still on the floor (a robot always does)."""
@@ -873,6 +916,8 @@ class Autopilot:
             self.offboard.step(t_s)
         elif mode is Mode.ORBIT:
             self.orbit.step(t_s)
+        elif mode in PILOT_MODES:
+            self.pilot.step(t_s)
         elif mode is Mode.CONSENSUS and self.consensus is not None:
             self._carry_out(self.consensus.tick(t_s, self._onboard()))
 

@@ -85,7 +85,6 @@ UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
 #: Messages clients send that a vehicle here does not act on, and why (said once each)
 NOT_TAKEN = {
-    M.MAVLINK_MSG_ID_MANUAL_CONTROL: "no manual control in simulation (Position mode holds)",
     M.MAVLINK_MSG_ID_RC_CHANNELS_OVERRIDE: "no RC in simulation",
     M.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET: "the motors (wheels) are the autopilot's",
     M.MAVLINK_MSG_ID_GIMBAL_MANAGER_SET_ATTITUDE: "there is no gimbal",

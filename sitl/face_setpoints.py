@@ -1,6 +1,7 @@
-"""The face's side of offboard control: SET_POSITION_TARGET_LOCAL_NED and _GLOBAL_INT,
-and SET_ATTITUDE_TARGET, checked and turned into ``autopilot.offboard_setpoint`` and
-``autopilot.offboard_attitude`` (arena ENU inside: :mod:`mission.frames` converts).
+"""The face's side of offboard control and the pilot's sticks: SET_POSITION_TARGET_LOCAL_NED
+and _GLOBAL_INT, SET_ATTITUDE_TARGET and MANUAL_CONTROL, checked and turned into
+``autopilot.offboard_setpoint``, ``autopilot.offboard_attitude`` and
+``autopilot.manual_control`` (arena ENU inside: :mod:`mission.frames` converts).
 
 A setpoint out of range (:data:`MAX_SETPOINT_M`, :data:`MAX_SETPOINT_MPS`,
 :data:`MAX_YAW_RATE_RPS`, :data:`sitl.autopilot_types.MAX_ACCEL_MPS2`) or in a frame not
@@ -21,6 +22,7 @@ from sitl.autopilot_types import MAX_ACCEL_MPS2
 M = mavlink
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
 MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
+INT16_MAX = 32767  #: MANUAL_CONTROL's "axis not given"
 GLOBAL_SETPOINT_FRAMES = (M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
 
 
@@ -36,7 +38,23 @@ class SetpointProtocol:
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_setpoint_global,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
+            M.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
         }
+
+    def _on_manual_control(self, link: Any, msg: Any, t_s: float) -> None:
+        """MANUAL_CONTROL → ``autopilot.manual_control``: x (pitch), y (roll) and r (yaw) of
+        ±1000, z the throttle of 0…1000 as PX4 reads it (a negative z is idle); INT16_MAX
+        marks an axis not given, which is centred. A value beyond ±1000 is refused."""
+        if msg.target != self.face.sysid:
+            return
+        axes = [None if v == INT16_MAX else v for v in (msg.x, msg.y, msg.z, msg.r)]
+        if any(v is not None and abs(v) > 1000 for v in axes):
+            self.face.complain(t_s, M.MAV_SEVERITY_WARNING, "Manual control: an axis beyond +-1000")
+            return
+        x, y, z, r = ((c if v is None else v / 1000.0) for v, c in zip(axes, (0.0, 0.0, 0.5, 0.0)))
+        problem = self.face.autopilot.manual_control(t_s, x, y, max(z, 0.0), r)
+        if problem is not None:
+            self.face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Manual control: {problem}")
 
     def _on_setpoint(self, link: Any, msg: Any, t_s: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`).

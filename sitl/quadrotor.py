@@ -556,6 +556,9 @@ class Quadrotors:
         if x.shape != (n, STATE_SIZE) or landed.shape != (n,):
             raise ValueError(f"state {x.shape} and landed {landed.shape} for {n} vehicles")
         ext = self._external_steps(t, dt, int(substeps))
+        if self.params.linear_drag_kg_per_s:  # air drag of the velocity at the call's start, held over it
+            ext = ext.copy()
+            ext[:, :, :3] -= self.params.linear_drag_kg_per_s * x[:, VEL]
         _advance(x, landed, _kernel_array(duty, (n, 4)), self._bias_table, self.thrust_gain, self._table, self._plant,
                  ext, float(dt))
         self.x, self.landed = x, landed

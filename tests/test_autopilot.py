@@ -531,3 +531,62 @@ def test_an_airframe_is_one_its_kind_has():
         Autopilot("rover", airframe="x500")
     with pytest.raises(ValueError, match="a quad is one of qball-x4, x500"):
         Autopilot("quad", airframe="qbot")
+
+
+# --- the pilot's modes: MANUAL_CONTROL's sticks -----------------------------------------
+
+
+def fly_sticks(ap: Autopilot, pitch: float, roll: float, throttle: float, seconds: float, yaw: float = 0.0) -> None:
+    """Hold the sticks for ``seconds``, sent at 50 Hz as MAVSDK's ManualControl sends them."""
+    for k in range(int(round(seconds / ap.dt_s))):
+        if k % 4 == 0:
+            assert ap.manual_control(ap.t_s, pitch, roll, throttle, yaw) is None
+        run(ap, ap.dt_s)
+
+
+@pytest.mark.parametrize("mode", [Mode.POSITION, Mode.ALTITUDE])
+def test_sticks_take_off_fly_forward_and_land_in_position_and_altitude_modes(mode):
+    """PX4's test_fly_forward_in_{position,altitude}_control: throttle up, forward, throttle down."""
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    assert ap.manual_control(0.0, 0.0, 0.0, 0.5, 0.0) is None
+    assert ap.set_mode(0.0, mode).accepted and ap.command(0.0, cmd(400, 1)).accepted
+    fly_sticks(ap, 0.0, 0.0, 1.0, 5.0)
+    assert ap.telemetry().pos_enu_m[2] > 10.0  # 3 m/s up at full throttle
+    fly_sticks(ap, 0.5, 0.0, 0.5, 10.0)
+    east, north, up = ap.telemetry().pos_enu_m  # the x500 boots facing east
+    assert east > 20.0 and abs(north) < 1.0 and abs(up - 14.8) < 1.0  # centred throttle holds the altitude
+    fly_sticks(ap, 0.0, 0.0, 0.0, 40.0)
+    assert not ap.armed and "Landing detected" in texts(ap)
+
+
+def test_position_mode_holds_with_centred_sticks_and_turns_with_the_yaw_stick():
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    airborne(ap, 5.0)
+    ap.manual_control(ap.t_s, 0.0, 0.0, 0.5, 0.0)
+    assert ap.set_mode(ap.t_s, Mode.POSITION).accepted
+    here = ap.telemetry().pos_enu_m.copy()
+    fly_sticks(ap, 0.05, -0.05, 0.55, 5.0, yaw=0.5)  # inside MPC_HOLD_DZ but the yaw
+    assert np.allclose(ap.telemetry().pos_enu_m, here, atol=0.3)
+    assert ap.telemetry().euler_flu_rad[2] < -1.0  # turned clockwise (heading from east, anticlockwise)
+
+
+def test_altitude_and_manual_modes_need_sticks_and_hold_when_they_are_lost():
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    airborne(ap, 5.0)
+    for mode in (Mode.ALTITUDE, Mode.MANUAL):
+        assert "no manual control input" in ap.set_mode(ap.t_s, mode).reason
+    fly_sticks(ap, 0.0, 0.0, 0.5, 0.1)
+    assert ap.set_mode(ap.t_s, Mode.MANUAL).accepted
+    fly_sticks(ap, 0.0, 0.0, 0.6, 1.0)  # the throttle is the thrust: a little above hover climbs
+    run(ap, 1.0)  # silent sticks, COM_RC_LOSS_T 0.5 s
+    assert ap.mode is Mode.HOLD and "Manual control lost: holding" in texts(ap)
+    assert ap.manual_control(ap.t_s, 1.5, 0.0, 0.5, 0.0) == "sticks out of range"
+
+
+def test_a_robots_position_mode_holds_and_it_has_no_altitude_mode(rover):
+    assert rover.manual_control(0.0, 1.0, 0.0, 1.0, 0.0) is None
+    assert rover.set_mode(0.0, Mode.POSITION).accepted
+    assert rover.command(0.0, cmd(400, 1)).accepted
+    run(rover, 2.0)
+    assert np.allclose(rover.telemetry().pos_enu_m[:2], (0.0, 0.0), atol=0.01)
+    assert "not applicable to a ground rover" in rover.set_mode(rover.t_s, Mode.ALTITUDE).reason

@@ -68,6 +68,7 @@ class FakeAutopilot:
         self.yaw_rates: list[float | None] = []
         self.accels: list = []
         self.attitudes: list[tuple] = []
+        self.sticks: list[tuple] = []
         self.gcs_beats: list[float] = []
         self.concord_in: list = []
         self.outbox: list = []
@@ -116,6 +117,9 @@ class FakeAutopilot:
         self.setpoints.append((pos_ned_m, yaw_rad, vel_ned_mps))
         self.yaw_rates.append(yaw_rate_rps)
         self.accels.append(accel_ned_mps2)
+
+    def manual_control(self, t_s, pitch, roll, throttle, yaw) -> None:
+        self.sticks.append((pitch, roll, throttle, yaw))
 
     def offboard_attitude(self, t_s, thrust, euler_frd_rad=None, rates_frd_rps=None) -> None:
         self.attitudes.append((thrust, euler_frd_rad, rates_frd_rps))
@@ -600,12 +604,23 @@ def test_a_log_list_request_hears_there_are_no_onboard_logs():
 
 
 def test_messages_a_vehicle_does_not_act_on_are_said_once():
-    """MAVSDK's manual_control example streams MANUAL_CONTROL: ignored, with the reason once."""
+    """RC overrides (MAVProxy's rc command): ignored, with the reason once."""
     rig = Rig("quad")
     for _ in range(20):
-        rig.send(M.MAVLink_manual_control_message(SYSID, 0, 0, 500, 0, 0))
-    texts = [m.text for m in rig.received(0, "STATUSTEXT")]  # one text, in two 50-character chunks
-    assert "".join(texts) == "MANUAL_CONTROL ignored: no manual control in simulation (Position mode holds)"
+        rig.send(M.MAVLink_rc_channels_override_message(SYSID, 1, *[1500] * 8))
+    texts = [m.text for m in rig.received(0, "STATUSTEXT")]
+    assert texts == ["RC_CHANNELS_OVERRIDE ignored: no RC in simulation"]
+
+
+def test_manual_control_reaches_the_autopilot_as_fractions_of_full_stick():
+    """MAVSDK's ManualControl: x, y, r of ±1000, z (throttle) 0…1000; INT16_MAX is an axis not given."""
+    rig = Rig("quad")
+    rig.send(M.MAVLink_manual_control_message(SYSID, 500, -1000, 750, 250, 0))
+    rig.send(M.MAVLink_manual_control_message(SYSID, 32767, 0, 32767, 0, 0))
+    rig.send(M.MAVLink_manual_control_message(SYSID + 1, 1000, 0, 500, 0, 0))  # another vehicle's
+    assert rig.ap.sticks == [(0.5, -1.0, 0.75, 0.25), (0.0, 0.0, 0.5, 0.0)]
+    rig.send(M.MAVLink_manual_control_message(SYSID, 1001, 0, 500, 0, 0))
+    assert len(rig.ap.sticks) == 2 and "beyond +-1000" in rig.received(0, "STATUSTEXT")[-1].text
 
 
 def test_acceleration_setpoints_reach_the_autopilot_in_ned():

@@ -27,12 +27,11 @@ class OffboardMode:
     def __init__(self, ap: Any) -> None:
         self.ap = ap
         self.sp: OffboardSetpoint | None = None  #: the last setpoint taken
-        self.anchor: np.ndarray | None = None  #: where a velocity setpoint's target has got to
         self.clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
 
     def entered(self) -> None:
-        """OFFBOARD is entered: a velocity's target and the tilt clamp's warning start again."""
-        self.clamp_said, self.anchor = False, None
+        """OFFBOARD is entered: the tilt clamp's warning starts again."""
+        self.clamp_said = False
 
     def setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
                           yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
@@ -110,33 +109,14 @@ class OffboardMode:
             return
         target, here = sp.position, np.array(self.ap.vehicle.pos_enu_m, float)
         if target is None and sp.velocity is not None:
-            if not self.ap.airframe.flies:  # a point a second ahead: rotate-move-stop replans towards it
-                target = here + sp.velocity * 1.0
-            else:
-                target = self._velocity_target(here, sp.velocity)
-        else:
-            self.anchor = None
+            if self.ap.airframe.flies:
+                self.ap._fly_at(sp.velocity, 0.0 if sp.heading_rate is None else sp.heading_rate)
+                return
+            target = here + sp.velocity * 1.0  # a robot: a point a second ahead, rotate-move-stop replans to it
         if target is not None:
             if not self.ap.airframe.flies:
                 target = np.array([target[0], target[1], 0.0])
             self.ap._fly(target)
-
-    def _velocity_target(self, here: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """A quadrotor's target under a velocity setpoint: a point that moves at the velocity
-        from where the setpoint took over (so a zero component holds that coordinate
-        instead of following the vehicle's drift), never more than a metre ahead of the
-        vehicle, with the velocity as feed-forward; the carrot keeps up with it."""
-        anchor = here if self.anchor is None else self.anchor + velocity * self.ap.dt_s
-        ahead = anchor - here
-        if (far := float(np.linalg.norm(ahead))) > 1.0:
-            anchor = here + ahead / far
-        self.anchor = anchor
-        self.ap._speed = max(self.ap._cruise(), 1.5 * float(np.linalg.norm(velocity[:2])))
-        self.ap._motion = ((float(velocity[0]), float(velocity[1]), 0.0), (0.0, 0.0, 0.0),
-                        0.0 if self.sp.heading_rate is None else self.sp.heading_rate)
-        if self.ap._action == Action.FLY:  # the carrot is the anchor: it already moves at the velocity
-            self.ap.vehicle.carrot = anchor.copy()
-        return anchor
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
         """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
