@@ -22,6 +22,7 @@ class Mode(enum.Enum):
     MISSION = (4, 4)
     RETURN = (4, 5)
     LAND = (4, 6)
+    FOLLOW = (4, 8)
     OFFBOARD = (6, 0)
     CONSENSUS = (4, 10)
 
@@ -75,6 +76,7 @@ _LABELS = {
     Mode.MISSION: "MISSION",
     Mode.RETURN: "RTL",
     Mode.LAND: "LAND",
+    Mode.FOLLOW: "FOLLOWME",
     Mode.OFFBOARD: "OFFBOARD",
     Mode.CONSENSUS: "CONSENSUS",
 }

@@ -85,6 +85,7 @@ from mission.vocabulary import Controller, Kind
 from sitl.battery import Battery, pack_for
 from sitl.failures import OK, Failures
 from sitl.missionplan import CHANGE_SPEED, ITEM_RULES, MAX_ITEMS, MissionItem, command_name
+from sitl.modes.follow import FollowMode, TargetReport
 from sitl.modes.manual import PILOT_MODES, PilotModes
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.modes.offboard import OffboardMode
@@ -193,6 +194,19 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="A move brakes to its target at this, m/s^2 (0: full speed to the end)"),
         ParamDef("MPC_ACC_UP_MAX", e.vertical_accel_mps2, minimum=0.0, maximum=15.0,
                  description="A climb or descent brakes at this, m/s^2 (0: full speed to the end)"),
+        ParamDef("FLW_TGT_HT", 8.0, minimum=1.0, maximum=100.0,
+                 description="Follow target: height above home, m (PX4's least is 8; the arena flies lower)"),
+        ParamDef("FLW_TGT_DST", 8.0, minimum=1.0, maximum=100.0, description="Follow target: distance, m"),
+        ParamDef("FLW_TGT_FA", 180.0, minimum=-180.0, maximum=180.0,
+                 description="Follow target: angle from its course, deg clockwise (0 in front, 180 behind)"),
+        ParamDef("FLW_TGT_ALT_M", 0, kind=INT32, minimum=0, maximum=2,
+                 description="Follow target: altitude 0 above home, 1 above the terrain (flat), 2 above the target"),
+        ParamDef("FLW_TGT_MAX_VEL", 5.0, minimum=0.0, maximum=20.0,
+                 description="Follow target: fastest along the circle when the angle changes, m/s"),
+        ParamDef("FLW_TGT_RS", 0.1, minimum=0.0, maximum=1.0,
+                 description="Follow target: smoothing of the target's reports, 0 none to 1 most"),
+        ParamDef("MPC_YAWRAUTO_MAX", 45.0, minimum=5.0, maximum=360.0,
+                 description="Follow target: fastest turn to face the target, deg/s"),
         ParamDef("MPC_VEL_MANUAL", min(10.0, airframe.max_speed_mps), minimum=0.5, maximum=airframe.max_speed_mps,
                  description="Position mode: speed at full stick, m/s"),
         ParamDef("MPC_MAN_TILT_MAX", 35.0, minimum=1.0, maximum=35.0, description="Altitude mode: tilt at full stick, deg"),
@@ -287,6 +301,7 @@ class Autopilot:
         self.rtl = ReturnMode(self)  #: RETURN: home, then down
         self.orbit = OrbitMode(self)  #: ORBIT: the circle it flies
         self.pilot = PilotModes(self)  #: POSITION, ALTITUDE, MANUAL: the sticks
+        self.follow = FollowMode(self)  #: FOLLOW: the target it follows
         self._anchor: np.ndarray | None = None  #: where a flown velocity's target has got to (:meth:`_fly_at`)
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
@@ -436,6 +451,11 @@ class Autopilot:
                           yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
         """A SET_POSITION_TARGET_*: :meth:`sitl.modes.offboard.OffboardMode.setpoint`."""
         return self.offboard.setpoint(t_s, pos_ned_m, yaw_rad, vel_ned_mps, yaw_rate_rps, accel_ned_mps2)
+
+    def follow_target(self, report: TargetReport) -> None:
+        """A FOLLOW_TARGET: :meth:`sitl.modes.follow.FollowMode.report` (a robot ignores it)."""
+        if self.airframe.flies:
+            self.follow.report(report)
 
     def manual_control(self, t_s: float, pitch: float, roll: float, throttle: float, yaw: float) -> str | None:
         """A MANUAL_CONTROL's sticks: :meth:`sitl.modes.manual.PilotModes.take`."""
@@ -710,6 +730,8 @@ class Autopilot:
         """Why ``mode`` cannot be entered now, or None."""
         if mode in PILOT_MODES:
             return self.pilot.problem(mode)
+        if mode is Mode.FOLLOW:
+            return self.follow.problem()
         if mode is Mode.TAKEOFF:
             return self.takeoff.problem()
         if mode is Mode.ORBIT:
@@ -772,6 +794,8 @@ class Autopilot:
             self._hold(here)
         elif mode is Mode.ORBIT:
             self.orbit.approach(here)
+        elif mode is Mode.FOLLOW:
+            self.follow.start()
         elif mode is Mode.CONSENSUS:
             self._hold(here)
             self.consensus.start(t_s)
@@ -918,6 +942,8 @@ class Autopilot:
             self.orbit.step(t_s)
         elif mode in PILOT_MODES:
             self.pilot.step(t_s)
+        elif mode is Mode.FOLLOW:
+            self.follow.step(t_s)
         elif mode is Mode.CONSENSUS and self.consensus is not None:
             self._carry_out(self.consensus.tick(t_s, self._onboard()))
 

@@ -1,7 +1,8 @@
-"""The face's side of offboard control and the pilot's sticks: SET_POSITION_TARGET_LOCAL_NED
-and _GLOBAL_INT, SET_ATTITUDE_TARGET and MANUAL_CONTROL, checked and turned into
-``autopilot.offboard_setpoint``, ``autopilot.offboard_attitude`` and
-``autopilot.manual_control`` (arena ENU inside: :mod:`mission.frames` converts).
+"""The face's side of what clients stream to steer a vehicle: offboard setpoints
+(SET_POSITION_TARGET_LOCAL_NED and _GLOBAL_INT, SET_ATTITUDE_TARGET), the pilot's sticks
+(MANUAL_CONTROL) and a target to follow (FOLLOW_TARGET), checked and turned into
+``autopilot.offboard_setpoint``, ``offboard_attitude``, ``manual_control`` and
+``follow_target`` (arena ENU inside: :mod:`mission.frames` converts).
 
 A setpoint out of range (:data:`MAX_SETPOINT_M`, :data:`MAX_SETPOINT_MPS`,
 :data:`MAX_YAW_RATE_RPS`, :data:`sitl.autopilot_types.MAX_ACCEL_MPS2`) or in a frame not
@@ -18,6 +19,7 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from sitl.autopilot_types import MAX_ACCEL_MPS2
+from sitl.modes.follow import target_report
 
 M = mavlink
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
@@ -39,7 +41,14 @@ class SetpointProtocol:
             M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_setpoint_global,
             M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
             M.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
+            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
         }
+
+    def _on_follow_target(self, link: Any, msg: Any, t_s: float) -> None:
+        """FOLLOW_TARGET (MAVSDK's FollowMe, from any ground station: it names no vehicle)
+        → ``autopilot.follow_target``, in the arena frame (:func:`sitl.modes.follow.target_report`)."""
+        report = target_report(t_s, msg.lat, msg.lon, float(msg.alt), msg.vel, self.face.autopilot.origin)
+        self.face.autopilot.follow_target(report)
 
     def _on_manual_control(self, link: Any, msg: Any, t_s: float) -> None:
         """MANUAL_CONTROL → ``autopilot.manual_control``: x (pitch), y (roll) and r (yaw) of

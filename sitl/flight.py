@@ -6,7 +6,8 @@ yaw PD of Fig. 5.2, and the mixer to four PWM duties.
 Each horizontal axis is the five-state chain X = [x, ẋ, θ, θ̇, p] of (5.15) (y: [y, ẏ, φ,
 φ̇, q]; the thesis's p, q are the actuator states of the pitch and roll motor pairs, not
 the body rates). The outer loop, LQR on [x, ẋ] with input θ (B_x = [0, g]ᵀ; B_y = [0, −g]ᵀ),
-gives θ_d = −K_o [x − x_d, ẋ], limited to ±``MAX_TILT_RAD``; the inner loop, LQR on
+gives θ_d = −K_o [x − x_d, ẋ], limited to ±``MAX_TILT_RAD`` (an airframe's
+``Limits.tilt_rad``, in norm with ``Limits.attitude_first``); the inner loop, LQR on
 [θ, θ̇, p] with input u_θ (B_θ = [0, 0, ω]ᵀ), gives u_o = −K_i [θ − θ_d, θ̇, p] (5.14a).
 Horizontal errors are taken in the heading frame (yaw ψ), which is the arena frame at
 ψ = 0 as in the thesis.
@@ -123,6 +124,12 @@ class Limits:
     #: loop saturates, since the mixer (5.13) serves thrust first
     thrust_min: float = 0.0
     thrust_max: float = 1.0
+    #: PX4's way with the tilt, instead of the Qball-X4's: the tilt is limited in whichever
+    #: direction (not θ_d and φ_d each), the ISMC's x − x_d and ẋ terms are scaled with it,
+    #: and the mixer serves the pitch and roll pairs before the collective thrust (as PX4's
+    #: desaturation does, not (5.13)'s thrust first), so that a tilt that saturates the
+    #: motors is still corrected, at the cost of height
+    attitude_first: bool = False
 
 
 @dataclass(frozen=True)
@@ -247,8 +254,8 @@ _OUTER_X, _OUTER_Y = 6, 8  #: K_o (2) of each axis
 _FEEDBACK_X, _FEEDBACK_Y = 10, 15  #: the law's gain (5) on X_e of each axis (AxisGains.feedback)
 _P_PER_ACCEL = 20  #: p̂ per θ̈ and q̂ per φ̈ (2)
 _OMEGA, _RHO, _DELTA, _ISMC = 22, 23, 24, 25  #: ω, ρ, δ, 1 for the ISMC law (else 0)
-_TILT, _CLIMB, _DESCENT, _LAND_SPEED, _LAND_SLOW, _THR_MIN, _THR_MAX = 26, 27, 28, 29, 30, 31, 32  #: Limits
-_GAINS_SIZE = 33
+_TILT, _CLIMB, _DESCENT, _LAND_SPEED, _LAND_SLOW, _THR_MIN, _THR_MAX, _ATTITUDE_FIRST = range(26, 34)  #: Limits
+_GAINS_SIZE = 34
 
 
 @numba.njit(cache=True)
@@ -312,8 +319,21 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
             v_fwd, v_left = c_psi * vx + s_psi * vy, c_psi * vy - s_psi * vx
             a_fwd = (c_psi * acc_d[i, 0] + s_psi * acc_d[i, 1]) / G_MPS2
             a_left = (c_psi * acc_d[i, 1] - s_psi * acc_d[i, 0]) / G_MPS2
-            theta_d = _clip_float(a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd), -c[_TILT], c[_TILT])
-            phi_d = _clip_float(-a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left), -c[_TILT], c[_TILT])
+            theta_d = a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd)
+            phi_d = -a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left)
+            # attitude first (PX4's way) limits the tilt in whichever direction, else (the
+            # Qball-X4's) each of θ_d, φ_d alone
+            tilt = math.hypot(theta_d, phi_d) if c[_ATTITUDE_FIRST] != 0.0 else max(abs(theta_d), abs(phi_d))
+            if tilt > c[_TILT]:
+                # the ISMC's nominal law also feeds x − x_d and ẋ to the inner loop (Fig. 6.1):
+                # they are scaled with θ_d, φ_d, so that it asks for no more tilt than the limit
+                if c[_ATTITUDE_FIRST] != 0.0:
+                    scale = c[_TILT] / tilt
+                    theta_d, phi_d = theta_d * scale, phi_d * scale
+                    e_fwd, e_left, v_fwd, v_left = e_fwd * scale, e_left * scale, v_fwd * scale, v_left * scale
+                else:
+                    theta_d = _clip_float(theta_d, -c[_TILT], c[_TILT])
+                    phi_d = _clip_float(phi_d, -c[_TILT], c[_TILT])
 
         # p̂ from the filtered angular acceleration
         last_th = dth if first else prev[_EULER_RATES, i]
@@ -322,21 +342,32 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
         accel_phi = prev[_ACCEL + 1, i] * a + (1.0 - a) * (dphi - last_phi) / dt
         ph_th, ph_phi = c[_P_PER_ACCEL] * accel_th, c[_P_PER_ACCEL + 1] * accel_phi
 
-        # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs
+        # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs; or,
+        # attitude first, the pairs, then thrust, then yaw with what is left
+        restart = idle or z < TOUCHDOWN_Z_M or first
         u_th = _clip_float(u_th, c[_THR_MIN] * INPUT_MAX, c[_THR_MAX] * INPUT_MAX)
-        margin = 0.5 * INPUT_MAX - abs(u_th - 0.5 * INPUT_MAX)
         e_yaw = (yaw_d[i] - psi + math.pi) % (2.0 * math.pi) - math.pi
-        half_u_psi = _clip_float(0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * (dpsi - yaw_rate_d[i])), -0.5 * margin, 0.5 * margin)
-        room = margin - abs(half_u_psi)
+        u_psi = 0.5 * (c[_KP_YAW] * e_yaw - c[_KD_YAW] * (dpsi - yaw_rate_d[i]))
+        first_pairs = c[_ATTITUDE_FIRST] != 0.0
+        if first_pairs:
+            room = 0.5 * INPUT_MAX
+        else:
+            margin = 0.5 * INPUT_MAX - abs(u_th - 0.5 * INPUT_MAX)
+            half_u_psi = _clip_float(u_psi, -0.5 * margin, 0.5 * margin)
+            room = margin - abs(half_u_psi)
 
         # inner loops and the sliding variable (6.2), per axis
-        restart = idle or z < TOUCHDOWN_Z_M or first
         u_theta, nom_th, int_th, sig_th, ph0_th = _axis(
             c, _FEEDBACK_X, e_fwd, v_fwd, th, theta_d, dth, ph_th, prev[_P_HAT, i], prev[_P_HAT0, i],
             prev[_NOMINAL, i], prev[_INTEGRAL, i], restart, room, hold)
         u_phi, nom_phi, int_phi, sig_phi, ph0_phi = _axis(
             c, _FEEDBACK_Y, e_left, v_left, phi, phi_d, dphi, ph_phi, prev[_P_HAT + 1, i], prev[_P_HAT0 + 1, i],
             prev[_NOMINAL + 1, i], prev[_INTEGRAL + 1, i], restart, room, hold)
+        if first_pairs:
+            need = max(abs(u_theta), abs(u_phi))
+            u_th = _clip_float(u_th, need, INPUT_MAX - need)
+            left = min(u_th - need, INPUT_MAX - need - u_th)
+            half_u_psi = _clip_float(u_psi, -left, left)
         motors = (u_th - u_theta + half_u_psi, u_th + u_phi - half_u_psi,
                   u_th + u_theta + half_u_psi, u_th - u_phi - half_u_psi)
         for k in range(4):
@@ -437,7 +468,7 @@ class FlightController:
             c[_ISMC] = 1.0 if self.law == Controller.ISMC else 0.0
             lim = self.limits
             c[_TILT:_GAINS_SIZE] = (lim.tilt_rad, lim.climb_mps, lim.descent_mps, lim.land_speed_mps, lim.land_slow_m,
-                                    lim.thrust_min, lim.thrust_max)
+                                    lim.thrust_min, lim.thrust_max, 1.0 if lim.attitude_first else 0.0)
             self._key, self._c = key, c
         return self._c
 

@@ -181,7 +181,7 @@ class QuadVehicle:
         self.accel_mps2, self.vertical_accel_mps2 = params["MPC_ACC_HOR"], params["MPC_ACC_UP_MAX"]
         self.flight.limits = Limits(math.radians(params["MPC_TILTMAX_AIR"]), self.climb_mps, self.descent_mps,
                                     params["MPC_LAND_SPEED"], params["MPC_LAND_ALT1"], params["MPC_THR_MIN"],
-                                    params["MPC_THR_MAX"])
+                                    params["MPC_THR_MAX"], self.airframe.envelope.attitude_first)
 
     def head_from_here(self) -> None:
         """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""

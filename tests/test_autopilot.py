@@ -590,3 +590,95 @@ def test_a_robots_position_mode_holds_and_it_has_no_altitude_mode(rover):
     run(rover, 2.0)
     assert np.allclose(rover.telemetry().pos_enu_m[:2], (0.0, 0.0), atol=0.01)
     assert "not applicable to a ground rover" in rover.set_mode(rover.t_s, Mode.ALTITUDE).reason
+
+
+# --- follow target ------------------------------------------------------------------------
+
+
+def follow_reports(ap: Autopilot, seconds: float, north_mps: float, start_ned, noise_m: float = 0.0,
+                   velocity: bool = False, sticks=None, seed: int = 0) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """Stream FOLLOW_TARGET at 1 Hz, as MAVSDK's FollowMe does, for a target moving north at
+    ``north_mps`` from ``start_ned``; ``sticks`` (pitch, roll, throttle) at 50 Hz if given.
+    Returns (time, target ENU, vehicle ENU) once a second."""
+    from sitl.modes.follow import target_report
+
+    rng = np.random.default_rng(seed)
+    north, east = start_ned
+    out = []
+    for second in range(int(seconds)):
+        seen = np.array([east, north, 0.0]) + rng.normal(0.0, noise_m, 3) * (1, 1, 0)
+        lat, lon, alt = ORIGIN.to_global(seen)
+        vel = (north_mps, 0.0, 0.0) if velocity else (NAN, NAN, NAN)
+        ap.follow_target(target_report(ap.t_s, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                                       float(alt), vel, ORIGIN))
+        if sticks is None:
+            run(ap, 1.0)
+        else:
+            fly_sticks(ap, *sticks, 1.0)
+        north += north_mps
+        out.append((ap.t_s, np.array([east, north, 0.0]), ap.telemetry().pos_enu_m.copy()))
+    return out
+
+
+def follower(**params) -> Autopilot:
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    airborne(ap, 10.0)
+    for name, value in {"FLW_TGT_HT": 10.0, "FLW_TGT_DST": 8.0, **params}.items():
+        ap.params.set(name, value)
+    assert ap.set_mode(ap.t_s, Mode.FOLLOW).accepted
+    return ap
+
+
+@pytest.mark.parametrize("velocity", [False, True], ids=["position", "position_and_velocity"])
+def test_follow_target_keeps_the_angle_from_a_moving_targets_course(velocity):
+    """PX4's test_follow_target_streaming: a target going north at 2 m/s, reported at 1 Hz
+    with 1 m of noise; behind it (180°), then ahead (0°), at 8 m and 10 m above home."""
+    ap = follower(FLW_TGT_FA=180.0, FLW_TGT_MAX_VEL=15.0)
+    here = ap.telemetry().pos_enu_m
+    follow_reports(ap, 5, 0.0, (here[1], here[0]), noise_m=1.0, velocity=velocity)
+    for angle, ahead in ((180.0, -8.0), (0.0, 8.0)):
+        ap.params.set("FLW_TGT_FA", angle)
+        track = follow_reports(ap, 25, 2.0, (track[-1][1][1], track[-1][1][0]) if angle == 0.0 else (here[1], here[0]),
+                               noise_m=1.0, velocity=velocity, seed=int(angle))
+        for _, target, drone in track[12:]:
+            assert abs(drone[1] - target[1] - ahead) < 3.0 and abs(drone[0] - target[0]) < 3.0
+            assert abs(drone[2] - 10.0) < 1.5
+
+
+def test_follow_target_without_a_position_holds():
+    """PX4's test_follow_target_velocity_streaming_only: velocities alone give nothing to follow."""
+    from sitl.modes.follow import target_report
+
+    ap = follower()
+    here = ap.telemetry().pos_enu_m.copy()
+    for _ in range(15):  # MAVSDK sends NaN's integer as the latitude when it has no position
+        ap.follow_target(target_report(ap.t_s, -2**31, -2**31, NAN, (2.0, 1.0, 0.5), ORIGIN))
+        run(ap, 1.0)
+    assert np.linalg.norm(ap.telemetry().pos_enu_m - here) < 1.0
+
+
+def test_the_sticks_adjust_the_follow_height_distance_and_angle():
+    """PX4's test_follow_target_rc_adjustment, on a stationary target where the vehicle was."""
+    ap = follower(FLW_TGT_FA=0.0, FLW_TGT_DST=10.0, FLW_TGT_MAX_VEL=8.0)
+    here = ap.telemetry().pos_enu_m.copy()
+    start = (here[1], here[0])
+
+    def geometry(drone):
+        d = drone[:2] - here[:2]
+        return drone[2], float(np.hypot(*d)), math.atan2(d[0], d[1])  # height, distance, angle from north, clockwise
+
+    settle = follow_reports(ap, 8, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    height0, distance0, angle0 = geometry(settle[-1][2])
+    up = follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 1.0)) + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    assert geometry(up[-1][2])[0] - height0 > 2.25
+    out = follow_reports(ap, 3, 0.0, start, sticks=(1.0, 0.0, 0.5)) + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    assert geometry(out[-1][2])[1] - distance0 > 1.5
+    distance = geometry(out[-1][2])[1]
+    turn = follow_reports(ap, 3, 0.0, start, sticks=(0.0, 1.0, 0.5)) + follow_reports(ap, 4, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    turned = math.remainder(geometry(turn[-1][2])[2] - angle0, 2 * math.pi)
+    assert turned > min(1.5, 8.0 / distance) * 3.0 * 0.5  # roll right: clockwise, along the circle at ≤ 8 m/s
+
+
+def test_follow_target_needs_a_flying_quadrotor(quad, rover):
+    assert "take off first" in quad.set_mode(0.0, Mode.FOLLOW).reason
+    assert "ground rover" in rover.set_mode(0.0, Mode.FOLLOW).reason

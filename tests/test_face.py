@@ -69,6 +69,7 @@ class FakeAutopilot:
         self.accels: list = []
         self.attitudes: list[tuple] = []
         self.sticks: list[tuple] = []
+        self.targets: list = []
         self.gcs_beats: list[float] = []
         self.concord_in: list = []
         self.outbox: list = []
@@ -120,6 +121,9 @@ class FakeAutopilot:
 
     def manual_control(self, t_s, pitch, roll, throttle, yaw) -> None:
         self.sticks.append((pitch, roll, throttle, yaw))
+
+    def follow_target(self, report) -> None:
+        self.targets.append(report)
 
     def offboard_attitude(self, t_s, thrust, euler_frd_rad=None, rates_frd_rps=None) -> None:
         self.attitudes.append((thrust, euler_frd_rad, rates_frd_rps))
@@ -621,6 +625,20 @@ def test_manual_control_reaches_the_autopilot_as_fractions_of_full_stick():
     assert rig.ap.sticks == [(0.5, -1.0, 0.75, 0.25), (0.0, 0.0, 0.5, 0.0)]
     rig.send(M.MAVLink_manual_control_message(SYSID, 1001, 0, 500, 0, 0))
     assert len(rig.ap.sticks) == 2 and "beyond +-1000" in rig.received(0, "STATUSTEXT")[-1].text
+
+
+def test_follow_target_reaches_the_autopilot_in_the_arena_frame():
+    """MAVSDK's FollowMe: FOLLOW_TARGET with NaN velocities, or with no position (NaN's integer)."""
+    rig = Rig("quad")
+    lat, lon, alt = rig.ap.origin.to_global(np.array([3.0, -2.0, 1.5]))  # 3 m east, 2 m south
+    nan3 = [math.nan] * 3
+    rig.send(M.MAVLink_follow_target_message(0, 1, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)),
+                                             float(alt), [2.0, 0.5, -1.0], nan3, [1, *nan3], nan3, nan3, 0))
+    rig.send(M.MAVLink_follow_target_message(0, 1, -2**31, -2**31, math.nan, nan3, nan3, [1, *nan3], nan3, nan3, 0))
+    first, second = rig.ap.targets
+    assert list(first.position) == pytest.approx([3.0, -2.0, 1.5], abs=0.02)  # 1e-7 degrees is 1 cm
+    assert list(first.velocity) == pytest.approx([0.5, 2.0, 1.0])  # NED north 2, east 0.5, down −1 → ENU
+    assert second.position is None and second.velocity is None
 
 
 def test_acceleration_setpoints_reach_the_autopilot_in_ned():

@@ -1,0 +1,169 @@
+"""FOLLOW TARGET (AUTO 4/8): follow a moving target that FOLLOW_TARGET messages report, as
+PX4's follow-me flies it (MAVSDK's FollowMe).
+
+The target estimate is an alpha-beta filter of the reports (:meth:`FollowMode.report`):
+its position carried forward at its velocity, the reported velocity where it is finite,
+else one derived from successive positions; ``FLW_TGT_RS`` near 0 follows every report,
+towards 1 smooths them. The vehicle keeps ``FLW_TGT_DST`` from the target at ``FLW_TGT_FA`` (degrees,
+clockwise) from the target's course (0 in front, 180 behind), the course being the target's
+direction of travel while it moves faster than :data:`COURSE_SPEED_MPS` (before it ever
+has, the vehicle's heading when the mode began), at ``FLW_TGT_HT`` above home
+(``FLW_TGT_ALT_M`` 0; the arena is flat, so 1, terrain, is the same; 2 flies at the
+target's own altitude plus the height); the follow point turns round the target at most at
+``FLW_TGT_MAX_VEL`` along the circle (a change of angle or of course alike), the vehicle
+closes on it at most ``MPC_XY_CRUISE`` faster than the target moves, and it turns to face
+the target at ``MPC_YAWRAUTO_MAX``. The sticks, when
+there are any, adjust what it keeps, as PX4's do: the throttle the height (up to 1.5 m/s),
+pitch the distance (2 m/s), roll the angle (1.5 rad/s, clockwise to the right). Without a
+position ever reported, or none for :data:`TARGET_TIMEOUT_S`, it holds where it is.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+COURSE_SPEED_MPS = 1.0  #: the target's course is taken only while it moves faster than this
+VELOCITY_GAIN = 0.1  #: β of the alpha-beta filter: a target's velocity from its positions alone
+TARGET_TIMEOUT_S = 3.0  #: a target not heard of for this long is lost: hold
+HEIGHT_RATE_MPS, DISTANCE_RATE_MPS, ANGLE_RATE_RPS = 1.5, 2.0, 1.5  #: the sticks' adjustments at full deflection
+MIN_DISTANCE_M = 1.0  #: the closest the sticks bring it (MAVSDK's least follow distance)
+
+
+@dataclass(frozen=True)
+class TargetReport:
+    """One FOLLOW_TARGET, in the arena frame (ENU); None where it gave nothing usable."""
+
+    t_s: float  #: when it arrived (simulated time)
+    position: np.ndarray | None  #: (3,) m
+    velocity: np.ndarray | None  #: (3,) m/s
+
+
+class FollowMode:
+    """Follow-target for ``ap`` (an :class:`sitl.autopilot.Autopilot`)."""
+
+    def __init__(self, ap: Any) -> None:
+        self.ap = ap
+        self.estimate: np.ndarray | None = None  #: the target where it was at ``estimate_s``
+        self.estimate_s = 0.0
+        self.velocity = np.zeros(3)  #: the target's velocity estimate, m/s
+        self.heard_s: float | None = None  #: when the target was last reported
+        self.course = 0.0  #: rad, ENU heading of the target's travel
+        self.bearing = 0.0  #: rad, ENU: where the vehicle is kept from the target now
+        self.adjust = np.zeros(3)  #: the sticks' (height m, distance m, angle rad) on the parameters
+        self.holding = True  #: no target to follow: holding where it was
+
+    def report(self, report: TargetReport) -> None:
+        """Take a FOLLOW_TARGET (in any mode: the estimate is ready when the mode begins): an
+        alpha-beta filter, the position pulled by α = 1 − ``FLW_TGT_RS`` towards each report,
+        the velocity by α towards a reported one, else by :data:`VELOCITY_GAIN` of the
+        position's surprise per second."""
+        alpha = 1.0 - self.ap._p("FLW_TGT_RS")
+        if report.position is None:
+            if self.estimate is not None and report.velocity is not None:
+                self._carry(report.t_s)
+                self.velocity = self.velocity + alpha * (report.velocity - self.velocity)
+                self.heard_s = report.t_s
+            return
+        if self.estimate is None:
+            self.estimate, self.estimate_s = report.position.copy(), report.t_s
+            self.velocity = report.velocity.copy() if report.velocity is not None else np.zeros(3)
+        else:
+            dt = report.t_s - self.estimate_s
+            self._carry(report.t_s)
+            surprise = report.position - self.estimate
+            self.estimate = self.estimate + alpha * surprise
+            if report.velocity is not None:
+                self.velocity = self.velocity + alpha * (report.velocity - self.velocity)
+            elif dt > 0.0:
+                self.velocity = self.velocity + VELOCITY_GAIN * surprise / dt
+        self.heard_s = report.t_s
+
+    def _carry(self, t_s: float) -> None:
+        """The estimate carried forward at its velocity to ``t_s``."""
+        self.estimate = self.estimate + self.velocity * (t_s - self.estimate_s)
+        self.estimate_s = t_s
+
+    def start(self) -> None:
+        """The mode begins: the offset starts from the parameters, the course from the heading."""
+        self.adjust = np.zeros(3)
+        self.course = float(self.ap.vehicle.euler_flu_rad[2])
+        self.bearing = self.course - math.radians(self.ap._p("FLW_TGT_FA"))
+        self.holding = True
+        self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+
+    def step(self, t_s: float) -> None:
+        """One control tick: fly to the follow point of the target's estimate now."""
+        ap = self.ap
+        here = np.array(ap.vehicle.pos_enu_m, float)
+        if self.estimate is None or self.heard_s is None or t_s - self.heard_s > TARGET_TIMEOUT_S:
+            if not self.holding:  # lost: hold where it is until the target is heard again, as PX4 does
+                self.holding = True
+                ap._motion = None
+                ap._hold(here)
+            return
+        self.holding = False
+        target = self.estimate + self.velocity * (t_s - self.estimate_s)
+        speed = float(np.hypot(self.velocity[0], self.velocity[1]))
+        if speed > COURSE_SPEED_MPS:
+            self.course = math.atan2(self.velocity[1], self.velocity[0])
+        self._take_sticks(t_s)
+        distance = max(MIN_DISTANCE_M, ap._p("FLW_TGT_DST") + self.adjust[1])
+        wanted = self.course - math.radians(ap._p("FLW_TGT_FA")) + self.adjust[2]
+        turn = math.remainder(wanted - self.bearing, 2.0 * math.pi)
+        most = ap._p("FLW_TGT_MAX_VEL") / distance * ap.dt_s
+        self.bearing = math.remainder(self.bearing + min(max(turn, -most), most), 2.0 * math.pi)
+        bearing = self.bearing
+        height = ap._p("FLW_TGT_HT") + self.adjust[0]
+        base = target[2] if ap._p("FLW_TGT_ALT_M") == 2 else ap.home_enu_m[2]
+        point = np.array([target[0] + distance * math.cos(bearing), target[1] + distance * math.sin(bearing),
+                          base + height])
+        if ap._fence_problem(point) is not None:
+            point = here  # the follow point is outside the fence: hold
+        look = target[:2] - here[:2]
+        if float(np.hypot(*look)) > 1.0:  # face the target, turning at most at MPC_YAWRAUTO_MAX
+            turn = math.remainder(math.atan2(look[1], look[0]) - ap._yaw, 2.0 * math.pi)
+            most = math.radians(ap._p("MPC_YAWRAUTO_MAX")) * ap.dt_s
+            ap._yaw = math.remainder(ap._yaw + min(max(turn, -most), most), 2.0 * math.pi)
+        ap._speed = min(ap._speed_limit(), speed + ap._cruise())
+        ap._fly(point)
+        ap._motion = ((float(self.velocity[0]), float(self.velocity[1]), 0.0), (0.0, 0.0, 0.0), 0.0)
+
+    def _take_sticks(self, t_s: float) -> None:
+        """The sticks' adjustment of the height, distance and angle, this tick."""
+        sticks = self.ap.pilot.fresh(t_s)
+        if sticks is None:
+            return
+        s, dt = sticks.beyond(self.ap._p("MPC_HOLD_DZ")), self.ap.dt_s
+        distance = max(MIN_DISTANCE_M, self.ap._p("FLW_TGT_DST") + self.adjust[1])
+        angle_rate = min(ANGLE_RATE_RPS, self.ap._p("FLW_TGT_MAX_VEL") / distance)
+        self.adjust += (HEIGHT_RATE_MPS * (2.0 * s.throttle - 1.0) * dt, DISTANCE_RATE_MPS * s.pitch * dt,
+                        -angle_rate * s.roll * dt)
+        self.adjust[1] = max(self.adjust[1], MIN_DISTANCE_M - self.ap._p("FLW_TGT_DST"))
+
+    def problem(self) -> str | None:
+        """Why the mode cannot be entered now, or None."""
+        if not self.ap.airframe.flies:
+            return "not applicable to a ground rover"
+        if not self.ap.flying:
+            return "take off first"
+        return None
+
+
+def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned, origin: Any) -> TargetReport:
+    """A FOLLOW_TARGET's fields as a :class:`TargetReport` in the arena frame: a latitude or
+    longitude out of range (MAVSDK sends NaN's integer when it has no position) or a
+    non-finite altitude is no position; a non-finite velocity is none."""
+    lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
+    position = None
+    if abs(lat) <= 90.0 and abs(lon) <= 180.0 and (lat_e7, lon_e7) != (0, 0) and math.isfinite(alt_m):
+        position = np.array(origin.to_arena(lat, lon, alt_m), float)
+    velocity = None
+    if all(math.isfinite(v) and abs(v) <= 100.0 for v in vel_ned):
+        north, east, down = (float(v) for v in vel_ned)
+        velocity = np.array([east, north, -down])
+    return TargetReport(t_s, position, velocity)
+
