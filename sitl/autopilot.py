@@ -41,7 +41,9 @@ heartbeat for ``COM_DL_LOSS_T`` s — counted only once a GCS has been seen and 
 armed — a quadrotor holds, and lands after ``COM_DLL_HOLD_T`` more seconds; a robot holds.
 The silence must last ``COM_DL_LOSS_T`` of simulated time and, when the caller passes the
 wall time, of wall time too: a client heartbeating at 1 Hz of its own (wall) time keeps
-the link at any speedup, as it keeps a real PX4's.
+the link at any speedup, as it keeps a real PX4's. Flying out of the fence
+(``GF_MAX_HOR_DIST``, ``GF_MAX_VER_DIST``) does ``GF_ACTION`` once, as PX4's geofence
+failsafe: warn, hold, return, terminate (disarm) or land.
 """
 
 from __future__ import annotations
@@ -150,6 +152,8 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="Fence: farthest from home horizontally, m (0: no fence)"),
         ParamDef("GF_MAX_VER_DIST", 120.0, minimum=0.0, maximum=MAX_ALTITUDE_M,
                  description="Fence: highest above home, m (0: no fence)"),
+        ParamDef("GF_ACTION", 2, kind=INT32, minimum=0, maximum=5,
+                 description="Fence breach: 0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land"),
         ParamDef("SYS_FAILURE_EN", 0, kind=INT32, minimum=0, maximum=1,
                  description="Allow MAV_CMD_INJECT_FAILURE (0 also restores every failure)"),
         # PX4's bits; the vehicles here have no RC receiver, so an RC loss never happens and
@@ -177,6 +181,12 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="Height source: 0 barometer, 1 GNSS (the position fix); the other if it fails"),
         ParamDef("RTL_RETURN_ALT", e.return_alt_m, minimum=0.0, maximum=150.0,
                  description="Return altitude above home, m"),
+        ParamDef("RTL_TYPE", 0, kind=INT32, minimum=0, maximum=6,
+                 description="Return destination: 0, 3, 6 closest of home and rally points, 1 rally first, "
+                 "5 rally only, 2, 4 home (sitl/modes/rtl.py)"),
+        # PX4's, and as in PX4 only a VTOL's: a multicopter returns the same either way
+        ParamDef("RTL_APPR_FORCE", 0, kind=INT32, minimum=0, maximum=1,
+                 description="VTOL only: return only to points with a landing approach"),
         ParamDef("MPC_XY_CRUISE", e.cruise_mps, minimum=0.05, maximum=airframe.max_speed_mps,
                  description="Cruise speed, m/s"),
         ParamDef("MPC_XY_VEL_MAX", airframe.max_speed_mps, minimum=0.05, maximum=airframe.max_speed_mps,
@@ -303,6 +313,7 @@ class Autopilot:
         self.pilot = PilotModes(self)  #: POSITION, ALTITUDE, MANUAL: the sticks
         self.follow = FollowMode(self)  #: FOLLOW: the target it follows
         self._anchor: np.ndarray | None = None  #: where a flown velocity's target has got to (:meth:`_fly_at`)
+        self._breached = False  #: out of the fence, GF_ACTION done
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._battery_warned = False
@@ -985,6 +996,8 @@ class Autopilot:
             self._say(mav.MAV_SEVERITY_WARNING, f"Low battery: {battery.state.voltage_v:.1f} V")
         if battery.failsafe and self.failsafe is not Failsafe.BATTERY and self.armed:
             self._come_down(t_s, Failsafe.BATTERY, "Battery failsafe")
+        if self.armed and self.airframe.flies:
+            self._fence_breach(t_s)
         if self._gcs_seen_s is None or not self.armed:
             return
         timeout = self._p("COM_DL_LOSS_T")
@@ -1001,6 +1014,29 @@ class Autopilot:
                 and t_s - self._link_lost_s > self._p("COM_DLL_HOLD_T")):
             self._say(mav.MAV_SEVERITY_CRITICAL, "GCS link still lost: landing")
             self._enter(t_s, Mode.LAND)
+
+    def _fence_breach(self, t_s: float) -> None:
+        """PX4's geofence failsafe: flying out of ``GF_MAX_HOR_DIST`` or above
+        ``GF_MAX_VER_DIST`` does ``GF_ACTION`` once, until it is back inside."""
+        here = np.array(self.vehicle.pos_enu_m, float)
+        far, high = self._p("GF_MAX_HOR_DIST"), self._p("GF_MAX_VER_DIST")
+        out = (far > 0 and float(np.hypot(*(here[:2] - self.home_enu_m[:2]))) > far) or (
+            high > 0 and float(here[2] - self.home_enu_m[2]) > high)
+        if not out or not self.flying:
+            self._breached = out and self._breached
+            return
+        if self._breached:
+            return
+        self._breached = True
+        action = int(self._p("GF_ACTION"))
+        then = {1: "warning", 2: "holding", 3: "returning", 4: "terminating", 5: "landing"}.get(action)
+        if then is None:
+            return
+        self._say(mav.MAV_SEVERITY_CRITICAL, f"Geofence breached: {then}")
+        if action == 4:
+            self.disarm(t_s, force=True, why="flight termination")
+        elif action > 1:
+            self._enter(t_s, {2: Mode.HOLD, 3: Mode.RETURN, 5: Mode.LAND}[action])
 
     def _come_down(self, t_s: float, failsafe: Failsafe, what: str) -> None:
         """Enter a failsafe that ends flying: a quadrotor lands, a robot holds."""

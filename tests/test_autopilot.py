@@ -682,3 +682,45 @@ def test_the_sticks_adjust_the_follow_height_distance_and_angle():
 def test_follow_target_needs_a_flying_quadrotor(quad, rover):
     assert "take off first" in quad.set_mode(0.0, Mode.FOLLOW).reason
     assert "ground rover" in rover.set_mode(0.0, Mode.FOLLOW).reason
+
+
+# --- return destinations and the fence ------------------------------------------------------
+
+
+def rally(ap: Autopilot, *points) -> None:
+    items = [MissionItem(seq=k, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=mav.MAV_CMD_NAV_RALLY_POINT,
+                         current=int(k == 0), autocontinue=0, param1=0.0, param2=0.0, param3=0.0, param4=0.0,
+                         x=latlon(x, y)[0], y=latlon(x, y)[1], z=0.0, mission_type=mav.MAV_MISSION_TYPE_RALLY)
+             for k, (x, y) in enumerate(points)]
+    assert ap.replace_mission(mav.MAV_MISSION_TYPE_RALLY, items) is None
+
+
+@pytest.mark.parametrize("rtl_type, points, lands_at", [
+    (6, [(0.0, 90.0)], (0.0, 90.0)),  # as PX4's test_rtl_type_6_home_is_not_closest: 30 m against 120 m
+    (6, [(-100.0, -100.0)], (0.0, 0.0)),  # ...home_is_closest
+    (0, [(0.0, 90.0), (0.0, 115.0)], (0.0, 115.0)),  # the closest of them
+    (0, [(0.0, 10.0)], (0.0, 0.0)),  # a rally point near home is home's
+    (5, [(-100.0, -100.0)], (-100.0, -100.0)),  # rally points only, however far
+    (2, [(0.0, 90.0)], (0.0, 0.0)),  # a mission's path: home
+])
+def test_return_goes_where_rtl_type_says(rtl_type, points, lands_at):
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500", overrides={"RTL_TYPE": rtl_type, "RTL_RETURN_ALT": 20})
+    rally(ap, *points)
+    airborne(ap, 20.0)
+    lat, lon = latlon(0.0, 120.0)  # 120 m north
+    assert ap.command(ap.t_s, cmd(192, -1, 0, 0, NAN, lat, lon, ORIGIN.alt_m + 20.0, is_int=True)).accepted
+    run(ap, 60.0, until=lambda a: np.hypot(*(a.telemetry().pos_enu_m[:2] - (0.0, 120.0))) < 1.0)
+    assert ap.set_mode(ap.t_s, Mode.RETURN).accepted
+    run(ap, 200.0, until=lambda a: not a.armed)
+    assert not ap.armed and np.allclose(ap.telemetry().pos_enu_m[:2], lands_at, atol=2.0)
+
+
+@pytest.mark.parametrize("action, then", [(1, Mode.POSITION), (2, Mode.HOLD), (3, Mode.RETURN), (5, Mode.LAND)])
+def test_flying_out_of_the_fence_does_gf_action_once(action, then):
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500", overrides={"GF_MAX_HOR_DIST": 30, "GF_ACTION": action})
+    airborne(ap, 5.0)
+    fly_sticks(ap, 0.0, 0.0, 0.5, 0.1)
+    assert ap.set_mode(ap.t_s, Mode.POSITION).accepted
+    fly_sticks(ap, 0.5, 0.0, 0.5, 12.0)  # 5 m/s east: out after about 7 s
+    said = [t for t in texts(ap) if t.startswith("Geofence breached")]
+    assert len(said) == 1 and ap.mode is then

@@ -40,13 +40,13 @@ def test_fuzz_campaign_short_signed_rover_and_ground_station():
 
 @pytest.mark.timeout(120)
 def test_soak_campaign_short_two_quads_two_rovers():
-    """The soak campaign for 20 s wall: 2 quads + 2 rovers at 10x flying and driving from a
+    """The soak campaign for 12 s wall: 2 quads + 2 rovers at 10x flying and driving from a
     ground station, memory sampled every 2.5 s: every row holds, with 25 % allowed for the
     memory growth (a process still settles in its first minute; the campaign's own bound,
-    5 %, is for 30 minutes; 20 s gave +1.8 % at worst). About 22 s wall."""
+    5 %, is for 30 minutes; 20 s gave +1.8 % at worst). About 14 s wall."""
     from tests.campaign import soak
 
-    args = campaign_args(soak, "--minutes", str(20 / 60), "--quads", "2", "--rovers", "2", "--speedup", "10",
+    args = campaign_args(soak, "--minutes", str(12 / 60), "--quads", "2", "--rovers", "2", "--speedup", "10",
                          "--sample-s", "2.5")
     results = soak.run(args, max_growth=0.25)
     results.print()

@@ -1,9 +1,18 @@
 """RETURN: return to launch, as PX4's RTL flies it.
 
-A quadrotor climbs to ``RTL_RETURN_ALT`` above home (or stays higher), flies home at that
-altitude and lands there (on the ground already, it just lands and disarms); a robot
-drives home and stops ("Returned home"). The same steps serve a mission's
-RETURN_TO_LAUNCH item.
+A quadrotor climbs to ``RTL_RETURN_ALT`` above home (or stays higher), flies to its
+destination at that altitude and lands there (on the ground already, it just lands and
+disarms); a robot drives there and stops ("Returned home"). The same steps serve a
+mission's RETURN_TO_LAUNCH item.
+
+The destination is home or a rally point (the rally plan's NAV_RALLY_POINT items), by
+``RTL_TYPE`` as PX4's navigator chooses it, direct: 0, 3 and 6 the closest of home and the
+rally points (6 is "home if the battery allows": Concord's battery gives no estimate of
+the time it has left, and then PX4 takes the closest too); 1 a rally point before home; 5
+the closest rally point only; 2 and 4 (a mission's landing or its reverse path) home, the
+path not flown. A rally point must be :data:`CLOSER_M` closer than what it would replace,
+and with 0, 1 and 3 one within :data:`NEAR_HOME_M` of home is home's. Without rally points
+every type returns home. The choice is made when the return begins.
 """
 
 from __future__ import annotations
@@ -15,6 +24,10 @@ import numpy as np
 from mission.dialect import concord as mav
 from sitl.autopilot_types import Action, Phase
 
+CLOSER_M = 2.0  #: PX4's MIN_DIST_THRESHOLD: a rally point wins only by this much
+NEAR_HOME_M = 20.0  #: PX4's kLandApproachAssociationDistanceM: a rally point this near home is home's
+RALLY_POINT = mav.MAV_CMD_NAV_RALLY_POINT
+
 
 class ReturnMode:
     """Return-to-launch for ``ap`` (an :class:`sitl.autopilot.Autopilot`); its step is the
@@ -22,19 +35,43 @@ class ReturnMode:
 
     def __init__(self, ap: Any) -> None:
         self.ap = ap
+        self.destination = np.array(ap.home_enu_m, float)  #: where it returns to (ENU, m; z: home's)
 
     def start(self) -> None:
-        """Begin: climb first (a robot: drive home)."""
+        """Begin: choose the destination, then climb first (a robot: drive there)."""
+        self.destination = self.choose()
+        if not np.allclose(self.destination[:2], self.ap.home_enu_m[:2]):
+            self.ap._say(mav.MAV_SEVERITY_INFO, "Return: to the closest rally point")
         self.ap._phase = Phase.CLIMB
+
+    def choose(self) -> np.ndarray:
+        """The destination ``RTL_TYPE`` gives from here (see the module docstring)."""
+        ap = self.ap
+        home = np.array(ap.home_enu_m, float)
+        rtl_type = int(ap._p("RTL_TYPE"))
+        here = np.array(ap.vehicle.pos_enu_m, float)[:2]
+        rally = [ap.mission.item_position(item) for item in ap.missions[mav.MAV_MISSION_TYPE_RALLY]
+                 if item.command == RALLY_POINT and not item.here]
+        if rtl_type not in (1, 5, 6):
+            rally = [p for p in rally if np.linalg.norm(p[:2] - home[:2]) > NEAR_HOME_M]
+        if rtl_type in (2, 4) or not rally:
+            return home
+        best, best_m = home, np.inf if rtl_type in (1, 5) else float(np.linalg.norm(home[:2] - here))
+        for point in rally:
+            distance = float(np.linalg.norm(point[:2] - here))
+            if distance + CLOSER_M < best_m:
+                best, best_m = point, distance
+        return np.array([best[0], best[1], home[2]])
 
     def step(self, t_s: float) -> bool:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""
         ap = self.ap
         here = np.array(ap.vehicle.pos_enu_m, float)
+        goal = self.destination
         if not ap.airframe.flies:
             if ap._phase == Phase.CLIMB:
                 ap._phase = Phase.RETURN
-                ap._fly(ap.home_enu_m)
+                ap._fly(np.array([goal[0], goal[1], 0.0]))
             if ap._phase == Phase.RETURN and ap._arrived():
                 ap._phase = Phase.HOME
                 ap._action = Action.IDLE
@@ -45,12 +82,12 @@ class ReturnMode:
                 ap._phase = Phase.LAND  # on the ground at RTL: nothing to climb to, land (disarm)
                 ap._land(here)
                 return False
-            alt = max(here[2], ap.home_enu_m[2] + ap._p("RTL_RETURN_ALT"))
+            alt = max(here[2], goal[2] + ap._p("RTL_RETURN_ALT"))
             ap._phase = Phase.CLIMBING
             ap._fly(np.array([here[0], here[1], alt]))
         if ap._phase == Phase.CLIMBING and ap._arrived():
             ap._phase = Phase.RETURN
-            ap._fly(np.array([ap.home_enu_m[0], ap.home_enu_m[1], ap._target[2]]))
+            ap._fly(np.array([goal[0], goal[1], ap._target[2]]))
         if ap._phase == Phase.RETURN and ap._arrived():
             ap._phase = Phase.LAND
             ap._land(ap._target)
