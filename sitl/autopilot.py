@@ -152,6 +152,9 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="Fence: farthest from home horizontally, m (0: no fence)"),
         ParamDef("GF_MAX_VER_DIST", 120.0, minimum=0.0, maximum=MAX_ALTITUDE_M,
                  description="Fence: highest above home, m (0: no fence)"),
+        ParamDef("RTL_TYPE", 0, kind=INT32, minimum=0, maximum=6,
+                 description="Return destination: 0, 3, 6 closest of home and rally points, 1 rally first, "
+                 "5 rally only, 2, 4 home (sitl/modes/rtl.py)"),
         ParamDef("GF_ACTION", 2, kind=INT32, minimum=0, maximum=5,
                  description="Fence breach: 0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land"),
         ParamDef("SYS_FAILURE_EN", 0, kind=INT32, minimum=0, maximum=1,
@@ -181,9 +184,6 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                  description="Height source: 0 barometer, 1 GNSS (the position fix); the other if it fails"),
         ParamDef("RTL_RETURN_ALT", e.return_alt_m, minimum=0.0, maximum=150.0,
                  description="Return altitude above home, m"),
-        ParamDef("RTL_TYPE", 0, kind=INT32, minimum=0, maximum=6,
-                 description="Return destination: 0, 3, 6 closest of home and rally points, 1 rally first, "
-                 "5 rally only, 2, 4 home (sitl/modes/rtl.py)"),
         # PX4's, and as in PX4 only a VTOL's: a multicopter returns the same either way
         ParamDef("RTL_APPR_FORCE", 0, kind=INT32, minimum=0, maximum=1,
                  description="VTOL only: return only to points with a landing approach"),
@@ -314,6 +314,7 @@ class Autopilot:
         self.follow = FollowMode(self)  #: FOLLOW: the target it follows
         self._anchor: np.ndarray | None = None  #: where a flown velocity's target has got to (:meth:`_fly_at`)
         self._breached = False  #: out of the fence, GF_ACTION done
+        self._end_speed = 0.0  #: how fast the target is to be passed (:meth:`_fly`)
         self._motion = None  #: (velocity, acceleration, yaw rate) the target moves with (ENU): an orbit's
         self._attitude = (0.0, 0.0, 0.0)  #: roll, pitch (FLU, rad) and thrust fraction of the "attitude" action
         self._battery_warned = False
@@ -817,11 +818,13 @@ class Autopilot:
     def _speed_limit(self) -> float:
         return self._p("MPC_XY_VEL_MAX") if self.airframe.flies else self.airframe.max_speed_mps
 
-    def _fly(self, target: np.ndarray) -> None:
+    def _fly(self, target: np.ndarray, end_speed_mps: float = 0.0) -> None:
+        """Fly to ``target``, to be there at ``end_speed_mps`` (0: stopped; a mission's
+        waypoint flown through is passed faster)."""
         if self._action != Action.FLY:
             self.vehicle.head_from_here()
         self._action, self._target = Action.FLY, np.asarray(target, float).copy()
-        self._anchor = None
+        self._anchor, self._end_speed = None, end_speed_mps
 
     def _fly_at(self, velocity: np.ndarray, heading_rate: float = 0.0) -> None:
         """Fly at ``velocity`` (ENU, m/s; a quadrotor): the target is a point that moves at
@@ -887,7 +890,7 @@ class Autopilot:
         elif action == Action.ATTITUDE:
             v.attitude(*self._attitude[:2], self._yaw, self._attitude[2])
         elif action == Action.FLY:
-            v.head_for(t_s, self._target, self._speed, self._yaw, self._motion)
+            v.head_for(t_s, self._target, self._speed, self._yaw, self._motion, self._end_speed)
 
     # --- the tick ---------------------------------------------------------------------
 

@@ -11,7 +11,8 @@ stream schedule; the parameter and mission protocols keep their per-link state i
 
 What it does, in PX4's manner (docs/design.md, "MAVLink conventions"):
 
-- Streams (:mod:`sitl.face_streams`, default rates in ``DEFAULT_RATES_HZ``), per link,
+- Streams (:mod:`sitl.face_streams`, default rates in ``DEFAULT_RATES_HZ``; the API link
+  at PX4's onboard rates, ``ONBOARD_RATES_HZ``, once a client is heard on it), per link,
   changed by SET_MESSAGE_INTERVAL; REQUEST_MESSAGE for any message it can produce;
   AUTOPILOT_VERSION; an extra HEARTBEAT at the next tick after an accepted command that
   changed the mode, arming or system status, so a client sees it without waiting for the
@@ -68,7 +69,7 @@ from mission.vocabulary import ApiAccess
 from sitl.face_access import AccessGate
 from sitl.autopilot_types import ItemReached, MissionChanged, StatusText
 from sitl.face_commands import COMPONENT, CommandProtocol
-from sitl.face_streams import DEFAULT_RATES_HZ, Builders
+from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
 from sitl.face_setpoints import SetpointProtocol
@@ -100,6 +101,11 @@ COUNTERS = (
 #: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
 #: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
 REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
+
+
+def _interval(rate_hz: float | None) -> float | None:
+    """A stream's interval, s, for a rate (None or ≤ 0: off)."""
+    return None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
 
 
 def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
@@ -407,7 +413,7 @@ class Face:
 
     def set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
         """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
-        interval = None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
+        interval = _interval(rate_hz)
         link.intervals[msg_id] = interval
         if interval is None:
             link.due.pop(msg_id, None)
@@ -523,6 +529,10 @@ class Face:
             self._noticed.add(link.index)
             for severity, text in self._notices:
                 self.statustext(severity, text, link)
+            if link is not self.gcs:  # the API link: PX4's onboard rates from the first client on
+                for sid in self.builders.ids():
+                    if link.intervals.get(sid) == _interval(DEFAULT_RATES_HZ.get(sid, 0.0)):
+                        self.set_rate(link, sid, ONBOARD_RATES_HZ.get(sid, 0.0), t_s)
         handler = self._handlers.get(mid)
         if handler is None:
             if mid in CONCORD_IDS:

@@ -46,6 +46,23 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  #: only while orbiting
     M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,  #: the simulator's ground truth, as PX4's SIH streams it on request
 }
+#: The API link's rates once a client is heard on it: PX4's "onboard" mavlink mode, which
+#: PX4 SITL runs on its API port (14540 + N), for the messages streamed here (GPS_RAW_INT,
+#: PX4's "at every fix", at SIH's 10 Hz fix). MAVSDK reads the autopilot's clock from
+#: ATTITUDE_QUATERNION, so PX4's test suite paces its loops on this stream's 50 Hz.
+ONBOARD_RATES_HZ: dict[int, float] = {
+    **DEFAULT_RATES_HZ,
+    M.MAVLINK_MSG_ID_ATTITUDE: 100.0,
+    M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+    M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 30.0,
+    M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 50.0,
+    M.MAVLINK_MSG_ID_GPS_RAW_INT: 10.0,
+    M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+    M.MAVLINK_MSG_ID_VFR_HUD: 10.0,
+    M.MAVLINK_MSG_ID_ALTITUDE: 10.0,
+    M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
+    M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
+}
 #: Earth's magnetic field where PX4 SITL's default home is (Zürich), NED, gauss; the
 #: heading comes with the position fix, this only gives HIGHRES_IMU a magnetometer
 EARTH_FIELD_NED_GAUSS = (0.216, 0.017, 0.423)

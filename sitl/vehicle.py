@@ -82,8 +82,9 @@ class VehicleBackend(Protocol):
     def head_from_here(self) -> None:
         """The next ``head_for`` starts from where the vehicle is."""
 
-    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
-        """One tick towards ``target_enu_m`` at ``speed_mps``."""
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None,
+                 end_speed_mps: float = 0.0) -> None:
+        """One tick towards ``target_enu_m`` at ``speed_mps``, to pass it at ``end_speed_mps``."""
 
     def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
         """Whether it is at ``target_enu_m``, within ``radius_m`` horizontally."""
@@ -189,13 +190,15 @@ class QuadVehicle:
         if self.on_ground:
             self.carrot[2] = 0.0
 
-    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
-        """Move the carrot one tick towards ``target_enu_m`` and fly to it."""
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None,
+                 end_speed_mps: float = 0.0) -> None:
+        """Move the carrot one tick towards ``target_enu_m`` and fly to it; braking
+        (``MPC_ACC_HOR``) to reach it at ``end_speed_mps`` (a mission's waypoint flown through)."""
         # floats, not numpy: three numbers at 200 Hz
         (cx, cy, cz), (tx, ty, tz) = self.carrot.tolist(), target_enu_m.tolist()
         dx, dy, dz = tx - cx, ty - cy, tz - cz
         flat = math.hypot(dx, dy)
-        reach = _braking(speed_mps, flat, self.accel_mps2) * self.dt_s
+        reach = _braking(speed_mps, flat, self.accel_mps2, end_speed_mps) * self.dt_s
         if flat > reach:
             dx, dy = dx * reach / flat, dy * reach / flat
         rise = _braking(self.climb_mps if dz > 0.0 else self.descent_mps, abs(dz), self.vertical_accel_mps2) * self.dt_s
@@ -424,8 +427,10 @@ class RoverVehicle:
     def head_from_here(self) -> None:
         """Nothing to do: each ``head_for`` plans from the robot's pose."""
 
-    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None) -> None:
-        """Drive to ``target_enu_m`` by rotate–move–stop (:meth:`goto`); no yaw or motion to follow."""
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None,
+                 end_speed_mps: float = 0.0) -> None:
+        """Drive to ``target_enu_m`` by rotate–move–stop (:meth:`goto`); no yaw or motion to
+        follow, and it stops at each point (rotate–move–stop has no speed to pass it at)."""
         self.goto(t_s, target_enu_m[:2], speed_mps)
 
     def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
@@ -516,10 +521,12 @@ class RoverVehicle:
 BACKENDS: dict[Kind, type[QuadVehicle] | type[RoverVehicle]] = {Kind.QUAD: QuadVehicle, Kind.ROVER: RoverVehicle}
 
 
-def _braking(speed_mps: float, distance_m: float, accel_mps2: float) -> float:
-    """How fast a carrot ``distance_m`` from its target moves so that it could stop there
-    at ``accel_mps2`` (0: at ``speed_mps`` to the end)."""
-    return min(speed_mps, math.sqrt(2.0 * accel_mps2 * distance_m)) if accel_mps2 > 0.0 else speed_mps
+def _braking(speed_mps: float, distance_m: float, accel_mps2: float, end_speed_mps: float = 0.0) -> float:
+    """How fast a carrot ``distance_m`` from its target moves so that it could be down to
+    ``end_speed_mps`` there at ``accel_mps2`` (0: at ``speed_mps`` to the end)."""
+    if accel_mps2 <= 0.0:
+        return speed_mps
+    return min(speed_mps, math.sqrt(end_speed_mps * end_speed_mps + 2.0 * accel_mps2 * distance_m))
 
 
 def _law(params: Mapping[str, float]) -> Controller:

@@ -504,6 +504,8 @@ def test_an_x500_flies_at_px4s_speeds_within_its_tilt_and_stops_on_its_target():
     ap.params.set("MIS_TAKEOFF_ALT", 10.0)
     assert ap.command(0.0, cmd(400, 1)).accepted and ap.command(0.0, cmd(22)).accepted
     assert run(ap, 15.0, until=lambda a: a.mode is Mode.HOLD) < 6.0  # 10 m at up to 3 m/s
+    run(ap, 5.0)
+    assert abs(ap.telemetry().pos_enu_m[2] - 10.0) < 0.05  # holds the takeoff's altitude, not its overshoot
     lat, lon = latlon(80.0, 0.0)
     assert ap.command(ap.t_s, cmd(192, -1, 0, 0, NAN, lat, lon, ORIGIN.alt_m + 10.0, is_int=True)).accepted
     speeds, tilts, north = [], [], []

@@ -265,6 +265,20 @@ def test_default_stream_rates_in_sim_time():
     assert Counter(m.get_type() for m in rover.received(0)) == Counter(expected)  # the same streams
 
 
+def test_the_api_link_streams_at_px4s_onboard_rates_once_a_client_is_heard():
+    """PX4 SITL's API port is an "onboard" link: MAVSDK takes the autopilot's clock from its
+    50 Hz ATTITUDE_QUATERNION. A rate the client set itself stays; the GCS link is unchanged."""
+    rig = Rig("quad")
+    rig.send(long(SYSID, M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, 500000), link=1)
+    rig.received(1)
+    rig.run(2.0)
+    api = Counter(m.get_type() for m in rig.received(1))
+    gcs = Counter(m.get_type() for m in rig.received(0))
+    assert api["ATTITUDE_QUATERNION"] == 100 and api["ATTITUDE"] == 200 and api["GLOBAL_POSITION_INT"] == 100
+    assert api["LOCAL_POSITION_NED"] == 4  # asked for at 2 Hz: not raised to 30
+    assert gcs["ATTITUDE_QUATERNION"] == 2 * DEFAULT_RATES_HZ[M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION]
+
+
 def test_telemetry_is_fetched_only_when_a_stream_is_due():
     rig = Rig("quad")
     rig.run(10.0)

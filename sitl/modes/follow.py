@@ -7,7 +7,7 @@ else one derived from successive positions; ``FLW_TGT_RS`` near 0 follows every 
 towards 1 smooths them. The vehicle keeps ``FLW_TGT_DST`` from the target at ``FLW_TGT_FA`` (degrees,
 clockwise) from the target's course (0 in front, 180 behind), the course being the target's
 direction of travel while it moves faster than :data:`COURSE_SPEED_MPS` (before it ever
-has, the vehicle's heading when the mode began), at ``FLW_TGT_HT`` above home
+has since the mode began, north, as in PX4), at ``FLW_TGT_HT`` above home
 (``FLW_TGT_ALT_M`` 0; the arena is flat, so 1, terrain, is the same; 2 flies at the
 target's own altitude plus the height); the follow point turns round the target at most at
 ``FLW_TGT_MAX_VEL`` along the circle (a change of angle or of course alike), the vehicle
@@ -31,6 +31,7 @@ VELOCITY_GAIN = 0.1  #: β of the alpha-beta filter: a target's velocity from it
 TARGET_TIMEOUT_S = 3.0  #: a target not heard of for this long is lost: hold
 HEIGHT_RATE_MPS, DISTANCE_RATE_MPS, ANGLE_RATE_RPS = 1.5, 2.0, 1.5  #: the sticks' adjustments at full deflection
 MIN_DISTANCE_M = 1.0  #: the closest the sticks bring it (MAVSDK's least follow distance)
+NORTH = math.pi / 2  #: ENU heading of north
 
 
 @dataclass(frozen=True)
@@ -88,9 +89,9 @@ class FollowMode:
         self.estimate_s = t_s
 
     def start(self) -> None:
-        """The mode begins: the offset starts from the parameters, the course from the heading."""
+        """The mode begins: the offset starts from the parameters, the course north."""
         self.adjust = np.zeros(3)
-        self.course = float(self.ap.vehicle.euler_flu_rad[2])
+        self.course = NORTH
         self.bearing = self.course - math.radians(self.ap._p("FLW_TGT_FA"))
         self.holding = True
         self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))

@@ -202,12 +202,29 @@ class MissionMode:
                 self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
                 return
             else:  # waypoints and loiters
-                self.ap._fly(self.item_position(item))
+                self.ap._fly(self.item_position(item), self._pass_speed(items, item))
                 if c == mav.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
                     self.ap._yaw = float(heading_to_yaw(math.radians(item.param4)))
                 return
         self.ap._say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
         self.finish()
+
+    def _pass_speed(self, items: list[MissionItem], item: MissionItem) -> float:
+        """How fast a waypoint with no hold time is passed when a waypoint follows it: the
+        cruise speed times the cosine of the turn there (full speed straight on, stopped
+        at a right angle or more), as PX4 flies through its waypoints; 0 (stopped) otherwise."""
+        hold = item.param1 if math.isfinite(item.param1) else 0.0
+        later = [i for i in items[item.seq + 1:] if i.command in NAV_COMMANDS]
+        if item.command != mav.MAV_CMD_NAV_WAYPOINT or hold > 0.0 or not later \
+                or later[0].command != mav.MAV_CMD_NAV_WAYPOINT or not self.ap.airframe.flies:
+            return 0.0
+        here, there, then = (np.array(self.ap.vehicle.pos_enu_m, float), self.item_position(item),
+                             self.item_position(later[0]))
+        a, b = (there - here)[:2], (then - there)[:2]
+        na, nb = float(np.hypot(*a)), float(np.hypot(*b))
+        if na < 1e-6 or nb < 1e-6:
+            return 0.0
+        return self.ap._speed * max(0.0, float(a @ b) / (na * nb))
 
     def step(self, t_s: float) -> None:
         """One control tick in MISSION: the take-off, the current item's progress."""

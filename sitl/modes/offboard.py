@@ -1,7 +1,8 @@
 """OFFBOARD: a client's setpoints flown as PX4 flies them (SET_POSITION_TARGET_*,
 SET_ATTITUDE_TARGET).
 
-Positions and velocities go through the autopilot's guidance (a velocity moves a target
+Positions and velocities go through the autopilot's guidance (a position is flown to at
+``MPC_XY_VEL_MAX``, braking at ``MPC_ACC_HOR``, as PX4's position controller flies it; a velocity moves a target
 that holds the coordinates it does not change, with the velocity as feed-forward; a
 robot drives to a point a second ahead); attitudes, body rates and open-loop
 accelerations are held directly, with the client's thrust. A setpoint older than
@@ -117,6 +118,8 @@ class OffboardMode:
             if not self.ap.airframe.flies:
                 target = np.array([target[0], target[1], 0.0])
             self.ap._fly(target)
+            if sp.position is not None:
+                self.ap._speed = self.ap._speed_limit()  # as PX4's position controller: at MPC_XY_VEL_MAX
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
         """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""

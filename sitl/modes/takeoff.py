@@ -68,8 +68,11 @@ class TakeoffMode:
         ap._fly(np.array([here[0], here[1], ap.home_enu_m[2] + self.altitude_m]))
 
     def step(self, t_s: float) -> None:
-        """Once there: "Takeoff complete", and HOLD."""
+        """Once there: "Takeoff complete", and HOLD at the takeoff's altitude (not wherever a
+        fast climb has carried it past)."""
         ap = self.ap
         if ap._phase == Phase.TAKEOFF and ap._arrived():
+            target = ap._target.copy()
             ap._say(mav.MAV_SEVERITY_INFO, "Takeoff complete")
             ap._enter(t_s, Mode.HOLD)
+            ap._fly(target)
