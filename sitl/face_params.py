@@ -8,7 +8,9 @@ As PX4 speaks it: INT32 values carried bytewise in the float of PARAM_VALUE / PA
 - PARAM_REQUEST_READ by name (param_index −1) or by index; a parameter we do not have
   gets no answer (PX4's behaviour; MAVSDK then times out with an error).
 - PARAM_SET: the stored value is echoed as PARAM_VALUE on every link (the change is news
-  to every client). An unknown name gets no PARAM_VALUE but a STATUSTEXT; a value the
+  to every client), and a value that changed is sent on every link once more at the next
+  tick, as PX4 announces a changed parameter after its echo (MAVSDK's plugins that watch a
+  parameter, such as Failure's SYS_FAILURE_EN, hear of it only from that second one). An unknown name gets no PARAM_VALUE but a STATUSTEXT; a value the
   parameter cannot take gets the unchanged value and a STATUSTEXT. A PARAM_SET whose
   param_type is REAL32 for an INT32 parameter is read as a plain number (what pymavlink's
   ``param_set_send`` sends by default); otherwise INT32 values are decoded bytewise.
@@ -95,6 +97,7 @@ class ParamProtocol:
         if definition is None:
             face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Parameter {name!r} does not exist")
             return
+        before = params.values.get(name)
         try:
             if definition.kind == INT32 and msg.param_type == REAL32:
                 params.set(name, msg.param_value)
@@ -105,3 +108,7 @@ class ParamProtocol:
         except OSError as error:
             face.complain(t_s, M.MAV_SEVERITY_ERROR, f"Parameter {name} not saved: {error.strerror or error}")
         face.send_all(self.value(name))
+        if params.values.get(name) != before:  # and again at the next tick, as PX4 announces a change
+            for queue in self.queues:
+                queue.append(params.index(name))
+            face.wake()

@@ -736,6 +736,18 @@ def test_param_set_echoes_the_stored_value_on_every_link():
         assert carried_bytes(echoes[-1]) == param_bytes(4, INT32)
 
 
+def test_a_changed_parameter_is_announced_again_at_the_next_tick_as_px4_does():
+    """MAVSDK's Failure plugin watches SYS_FAILURE_EN and hears only the PARAM_VALUE after the echo."""
+    rig = Rig("quad")
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", 2.5, M.MAV_PARAM_TYPE_REAL32))
+    rig.run(DT)
+    for link in (0, 1):
+        assert [e.param_id for e in rig.received(link, "PARAM_VALUE")] == ["MIS_TAKEOFF_ALT"] * 2
+    rig.send(M.MAVLink_param_set_message(SYSID, 1, b"MIS_TAKEOFF_ALT", 2.5, M.MAV_PARAM_TYPE_REAL32))  # no change
+    rig.run(DT)
+    assert len(rig.received(0, "PARAM_VALUE")) == 1
+
+
 def test_param_set_bad_name_gives_no_value_bad_value_gives_the_old_one():
     rig = Rig("quad")
     rig.send(M.MAVLink_param_set_message(SYSID, 1, b"NO_SUCH", 1.0, M.MAV_PARAM_TYPE_REAL32))
