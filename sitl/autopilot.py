@@ -877,6 +877,8 @@ class Autopilot:
         self._fly(target)
 
     def _arrived(self, radius: float | None = None) -> bool:
+        if self._action == Action.FLY and self._end_speed > 0.0:
+            return self.vehicle.passing(self._target)  # flown through: the next leg begins there
         ok = radius is not None and math.isfinite(radius) and radius > 0
         return self.vehicle.reached(self._target, radius if ok else self._p("NAV_ACC_RAD"))
 

@@ -89,6 +89,9 @@ class VehicleBackend(Protocol):
     def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
         """Whether it is at ``target_enu_m``, within ``radius_m`` horizontally."""
 
+    def passing(self, target_enu_m: np.ndarray) -> bool:
+        """Whether what it follows has got to ``target_enu_m`` (a waypoint flown through)."""
+
     def stop(self) -> None:
         """End any plan of its own."""
 
@@ -211,6 +214,11 @@ class QuadVehicle:
         flat = np.linalg.norm(pos[:2] - target_enu_m[:2]) <= radius_m
         carrot_there = np.allclose(self.carrot, target_enu_m, atol=1e-6)
         return bool(flat and carrot_there and abs(pos[2] - target_enu_m[2]) <= ARRIVE_Z_M)
+
+    def passing(self, target_enu_m: np.ndarray) -> bool:
+        """The carrot is at ``target_enu_m``: a waypoint flown through is passed there, the
+        vehicle a little behind it on its way to the next."""
+        return bool(np.allclose(self.carrot, target_enu_m, atol=1e-6))
 
     def stop(self) -> None:
         """Nothing to end: a quadrotor has no plan of its own, its setpoint is set every tick."""
@@ -437,6 +445,10 @@ class RoverVehicle:
         """Within ``radius_m`` of the target and standing."""
         pos = self.pos_enu_m
         return bool(np.linalg.norm(pos[:2] - target_enu_m[:2]) <= radius_m and not self.moving)
+
+    def passing(self, target_enu_m: np.ndarray) -> bool:
+        """A robot passes no point without stopping there: :meth:`reached`, within 5 cm."""
+        return self.reached(target_enu_m, 0.05)
 
     def current_a(self, armed: bool) -> float:
         """The battery current, A (:func:`sitl.battery.rover_current_a`)."""

@@ -726,3 +726,18 @@ def test_flying_out_of_the_fence_does_gf_action_once(action, then):
     fly_sticks(ap, 0.5, 0.0, 0.5, 12.0)  # 5 m/s east: out after about 7 s
     said = [t for t in texts(ap) if t.startswith("Geofence breached")]
     assert len(said) == 1 and ap.mode is then
+
+
+def test_waypoints_with_no_hold_are_flown_through_straight_on_and_stopped_at_in_a_corner():
+    """PX4's test_straight_mission wants more than 4 m/s all the way to its third waypoint."""
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500")
+    legs = [(0.01, 0.01), (0.01, 20.0), (0.01, 40.0), (0.01, 60.0), (20.0, 60.0)]  # north ×3, a right angle east
+    items = [item(i, mav.MAV_CMD_NAV_WAYPOINT, x, y, 10.0, p1=0.0, p2=NAN) for i, (x, y) in enumerate(legs)]
+    assert ap.replace_mission(mav.MAV_MISSION_TYPE_MISSION, items) is None
+    assert ap.command(0.0, cmd(400, 1)).accepted and ap.set_mode(0.0, Mode.MISSION).accepted
+    speeds: dict[int, list[float]] = {}
+    run(ap, 60.0, until=lambda a: speeds.setdefault(a.mission_seq, []).append(
+        math.hypot(*a.telemetry().vel_enu_mps[:2])) or a.mission_state == mav.MISSION_STATE_COMPLETE)
+    assert ap.mission_state == mav.MISSION_STATE_COMPLETE
+    assert min(speeds[2]) > 4.0  # through waypoint 1 at the cruise speed
+    assert min(speeds[4][:40]) < 1.0  # waypoint 3 is a corner: stopped there first
