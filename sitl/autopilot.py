@@ -61,6 +61,7 @@ from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_p
 from sitl.autopilot_types import (
     ACCEPTED,
     AIRFRAMES,
+    FORCE_DISARM,
     DEFAULT_AIRFRAME,
     Action,
     Airframe,
@@ -88,6 +89,7 @@ from sitl.battery import Battery, pack_for
 from sitl.failures import OK, Failures
 from sitl.missionplan import CHANGE_SPEED, ITEM_RULES, MAX_ITEMS, MissionItem, command_name
 from sitl.modes.follow import FollowMode, TargetReport
+from sitl.outputs import ActuatorSet, output_params
 from sitl.modes.manual import PILOT_MODES, PilotModes
 from sitl.modes.mission import RELATIVE_FRAMES, MissionMode
 from sitl.modes.offboard import OffboardMode
@@ -115,9 +117,7 @@ NOT_HERE = {
     mav.MAV_CMD_PREFLIGHT_CALIBRATION: "the simulated sensors need no calibration",
     mav.MAV_CMD_DO_PARACHUTE: "there is no parachute",
     mav.MAV_CMD_DO_SET_SERVO: "no free servo outputs: the motors (wheels) are the autopilot's",
-    mav.MAV_CMD_DO_SET_ACTUATOR: "no free actuators: the motors (wheels) are the autopilot's",
 }
-FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 LANDED_THROTTLE = 0.15  #: below this share of the motors' range, a quad on the floor has landed (hover ≈ 0.57)
 
 
@@ -166,6 +166,7 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
         ParamDef("COM_RC_LOSS_T", 0.5, minimum=0.0, maximum=35.0,
                  description="Sticks (MANUAL_CONTROL) older than this are lost, s"),
     ]
+    common += output_params(2 if kind == Kind.ROVER else 4)
     if kind == Kind.ROVER:
         return common + [
             ParamDef("GND_SPEED_TRIM", 0.3, minimum=0.01, maximum=0.5, description="Cruise speed, m/s"),
@@ -312,6 +313,7 @@ class Autopilot:
         self.orbit = OrbitMode(self)  #: ORBIT: the circle it flies
         self.pilot = PilotModes(self)  #: POSITION, ALTITUDE, MANUAL: the sticks
         self.follow = FollowMode(self)  #: FOLLOW: the target it follows
+        self.actuators = ActuatorSet()  #: what DO_SET_ACTUATOR set, for the spare outputs
         self._anchor: np.ndarray | None = None  #: where a flown velocity's target has got to (:meth:`_fly_at`)
         self._breached = False  #: out of the fence, GF_ACTION done
         self._end_speed = 0.0  #: how fast the target is to be passed (:meth:`_fly`)
@@ -435,6 +437,7 @@ class Autopilot:
             home_enu_m=self.home_enu_m.copy(),
             battery=self.battery.state,
             servo_pwm_us=v.servo_pwm_us,
+            outputs_us=tuple(self.actuators.pulses(v.servo_pwm_us, self.params.values, self.armed)),
             throttle_pct=100.0 * v.throttle,
             mission_seq=self.mission_seq,
             mission_total=len(items),
@@ -608,6 +611,11 @@ class Autopilot:
                 return result
         return self.set_mode(t_s, Mode.MISSION)
 
+    def _cmd_set_actuator(self, t_s: float, cmd: Command) -> Result:
+        """MAV_CMD_DO_SET_ACTUATOR: the spare outputs' actuator set (:mod:`sitl.outputs`)."""
+        problem = self.actuators.set(cmd.params[:6])
+        return ACCEPTED if problem is None else denied(f"DO_SET_ACTUATOR: {problem}")
+
     def _cmd_storage(self, t_s: float, cmd: Command) -> Result:
         return ACCEPTED  # parameters are written at every change and read at start
 
@@ -652,6 +660,9 @@ class Autopilot:
             2: Arg("reset", choices=(0.0, 1.0), nan="no reset")}),
         mav.MAV_CMD_MISSION_START: (_cmd_mission_start, {
             1: Arg("first item", 0, MAX_ITEMS - 1, integral=True, nan="the current item")}),
+        mav.MAV_CMD_DO_SET_ACTUATOR: (_cmd_set_actuator, {
+            **{n: Arg(f"actuator {n}", -1.0, 1.0, nan="unchanged") for n in range(1, 7)},
+            7: Arg("actuator set index", choices=(0.0,), nan="0")}),
         mav.MAV_CMD_PREFLIGHT_STORAGE: (_cmd_storage, {
             1: Arg("parameter action (0 read, 1 write)", choices=(0.0, 1.0))}),
     }

@@ -124,6 +124,7 @@ class Phase(StrEnum):
 
 
 INT32_MAX = 2**31 - 1  #: COMMAND_INT's "not given" in x and y
+FORCE_DISARM = 21196  #: param2 of COMPONENT_ARM_DISARM that forces a disarm in the air
 MAX_ACCEL_MPS2 = 19.6  #: offboard acceleration setpoints beyond 2 g are refused
 MAX_DISTANCE_M = 10000.0  #: no target or home farther from the arena origin, whatever the fence
 MAX_SPEED_MPS = 100.0  #: velocity setpoints faster than this are refused
@@ -182,7 +183,9 @@ class Command:
         if not self.is_int:
             return self
         x, y = self.params[4], self.params[5]
-        if (x == y == 0) or (x == INT32_MAX and y == INT32_MAX):
+        if self.command == mavlink.MAV_CMD_DO_SET_ACTUATOR:  # x, y are actuators 5, 6 (×1e7), each unset alone
+            x, y = (math.nan if v == INT32_MAX else v * 1e-7 for v in (x, y))
+        elif (x == y == 0) or (x == INT32_MAX and y == INT32_MAX):
             x = y = math.nan
         else:
             x, y = x * 1e-7, y * 1e-7
@@ -265,6 +268,7 @@ class Telemetry:
     truth: Truth | None = None  #: the true state (None: what is measured is true)
     sensors_failed: int = 0  #: MAV_SYS_STATUS_SENSOR bits of the sensors that have failed (0: all healthy)
     sensors_stuck: int = 0  #: of those, the bits of the ones holding their last reading
+    outputs_us: tuple[float, ...] = ()  #: µs: all eight PWM outputs, the motors' then the spare ones (sitl.outputs)
 
 
 @dataclass(frozen=True)

@@ -45,6 +45,7 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_HIGHRES_IMU: 0.0,
     M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: 2.0,  #: only while orbiting
     M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 0.0,  #: the simulator's ground truth, as PX4's SIH streams it on request
+    M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 0.0,  #: the eight PWM outputs, on request
 }
 #: The API link's rates once a client is heard on it: PX4's "onboard" mavlink mode, which
 #: PX4 SITL runs on its API port (14540 + N), for the messages streamed here (GPS_RAW_INT,
@@ -184,6 +185,7 @@ class Builders:
             M.MAVLINK_MSG_ID_SYSTEM_TIME: self.system_time,
             M.MAVLINK_MSG_ID_AUTOPILOT_VERSION: self.autopilot_version,
             M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self.servo_output_raw,
+            M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: self.actuator_output_status,
             M.MAVLINK_MSG_ID_HIGHRES_IMU: self.highres_imu,
             M.MAVLINK_MSG_ID_ORBIT_EXECUTION_STATUS: self.orbit_execution_status,
             M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: self.hil_state_quaternion,
@@ -407,6 +409,12 @@ class Builders:
         pwm = [clip_int(v, 0, UINT16_MAX) for v in tel.servo_pwm_us][:16]
         pwm += [0] * (16 - len(pwm))
         return M.MAVLink_servo_output_raw_message(self._us(t_s) & 0xFFFFFFFF, 0, *pwm)
+
+    def actuator_output_status(self, tel: Telemetry, t_s: float):
+        """ACTUATOR_OUTPUT_STATUS, µs: the eight PWM outputs (:mod:`sitl.outputs`), ``active``
+        their count as PX4 sends it."""
+        out = [float(v) for v in tel.outputs_us][:32]
+        return M.MAVLink_actuator_output_status_message(self._us(t_s), len(out), out + [0.0] * (32 - len(out)))
 
     def mission_current(self, tel: Telemetry, t_s: float):
         """MISSION_CURRENT: seq, total and mission_state (MAVSDK's mission progress)."""

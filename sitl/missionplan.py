@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from mission.dialect import concord as mavlink
 from mission.vocabulary import Kind
 from sitl.arguments import Arg, Rules, first_problem, positional
+from sitl.autopilot_types import FORCE_DISARM, INT32_MAX
 
 MISSION, FENCE, RALLY = mavlink.MAV_MISSION_TYPE_MISSION, mavlink.MAV_MISSION_TYPE_FENCE, mavlink.MAV_MISSION_TYPE_RALLY
 ALL = mavlink.MAV_MISSION_TYPE_ALL
@@ -44,9 +45,11 @@ GLOBAL_FRAMES = frozenset({0, 3, 5, 6, 10, 11})  #: x, y are latitude, longitude
 _FRAMES = frozenset({0, 3, 5, 6})
 _RELATIVE = frozenset({3, 6})
 WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY, JUMP, SPEED = 16, 17, 19, 20, 21, 22, 93, 177, 178
+SET_ACTUATOR, ARM_DISARM = 187, 400
 RETURN_POINT, POLY_IN, POLY_OUT, CIRCLE_IN, CIRCLE_OUT, RALLY_POINT = 5000, 5001, 5002, 5003, 5004, 5100
 COMMANDS = {
-    MISSION: frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY, JUMP, SPEED}),
+    MISSION: frozenset({WAYPOINT, LOITER_UNLIM, LOITER_TIME, RTL, LAND, TAKEOFF, DELAY, JUMP, SPEED, SET_ACTUATOR,
+                        ARM_DISARM}),
     FENCE: frozenset({RETURN_POINT, POLY_IN, POLY_OUT, CIRCLE_IN, CIRCLE_OUT}),
     RALLY: frozenset({RALLY_POINT}),
 }
@@ -151,6 +154,14 @@ _YAW = Arg("yaw", -360.0, 360.0, nan="the present heading")
 #: descent rate is MPC_Z_VEL_MAX_UP's), −1 no change, −2 back to the cruise speed
 CHANGE_SPEED: Rules = {1: Arg("speed type", choices=(0.0, 1.0), nan="ground speed"),
                        2: Arg("speed", 0.0, open_low=True, special=(-1.0, -2.0))}
+#: DO_SET_ACTUATOR, as a mission item and as a command (:mod:`sitl.outputs`): actuators 1–4
+#: −1…1 in param1–4, 5 and 6 the same ×1e7 in x and y (INT32_MAX: unchanged, as NaN is for
+#: 1–4), set index 0 in param7 (0 or NaN)
+SET_ACTUATOR_RULES: Rules = {
+    **{n: Arg(f"actuator {n}", -1.0, 1.0, nan="unchanged") for n in range(1, 5)},
+    **{n: Arg(f"actuator {n} (x 1e7)", -1e7, 1e7, special=(float(INT32_MAX),), nan="unchanged") for n in (5, 6)},
+    7: Arg("actuator set index", choices=(0.0,), nan="0"),
+}
 #: the rules of the items' param1–param4 (:mod:`sitl.arguments`); x, y and z depend on the
 #: frame and are checked in :func:`_check_item`, DO_JUMP's target in :func:`_check_structure`
 ITEM_RULES: dict[int, Rules] = {
@@ -163,6 +174,9 @@ ITEM_RULES: dict[int, Rules] = {
     DELAY: {1: Arg("delay", 0.0)},
     JUMP: {2: Arg("repeat count", -1.0, integral=True)},
     SPEED: CHANGE_SPEED,
+    SET_ACTUATOR: SET_ACTUATOR_RULES,
+    # as PX4 takes it in any frame; its x, y (unset: INT32_MAX) and z are not used
+    ARM_DISARM: {1: Arg("arm", choices=(0.0, 1.0)), 2: Arg("force", choices=(0.0, float(FORCE_DISARM)), nan="not forced")},
     POLY_IN: {1: Arg("vertex count", 3.0, integral=True)},
     POLY_OUT: {1: Arg("vertex count", 3.0, integral=True)},
     # radius 0: no circle, what MAVSDK sends when it has none (PX4 takes and ignores it)

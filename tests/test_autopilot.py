@@ -741,3 +741,44 @@ def test_waypoints_with_no_hold_are_flown_through_straight_on_and_stopped_at_in_
     assert ap.mission_state == mav.MISSION_STATE_COMPLETE
     assert min(speeds[2]) > 4.0  # through waypoint 1 at the cruise speed
     assert min(speeds[4][:40]) < 1.0  # waypoint 3 is a corner: stopped there first
+
+
+# --- spare outputs: DO_SET_ACTUATOR ------------------------------------------------------------
+
+
+def test_do_set_actuator_drives_the_spare_outputs_routed_to_it():
+    """PX4's test_command_int_set_actuator_single_unset_param: COMMAND_INT's x, y are actuators
+    5 and 6 ×1e7, each unset alone by INT32_MAX; NaN leaves 1–4."""
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500", overrides={"PWM_MAIN_FUNC5": 305, "PWM_MAIN_FUNC6": 306})
+    assert ap.telemetry().outputs_us[4:] == (900.0, 900.0, 0.0, 0.0)  # disarmed; 7 and 8 have no function
+    assert ap.command(0.0, cmd(400, 1)).accepted
+    int_max = 2**31 - 1
+    result = ap.command(0.0, Command(mav.MAV_CMD_DO_SET_ACTUATOR, (NAN, NAN, NAN, NAN, 5_000_000, int_max, 0.0),
+                                     mav.MAV_FRAME_MISSION, True))
+    assert result.accepted
+    assert ap.telemetry().outputs_us[4:6] == (1750.0, 900.0)  # 5 at 0.5; 6 never set
+    assert ap.command(0.0, cmd(mav.MAV_CMD_DO_SET_ACTUATOR, 0, 0, 0, 0, -1.0, 1.0, 0)).accepted  # COMMAND_LONG
+    assert ap.telemetry().outputs_us[4:6] == (1000.0, 2000.0)
+    assert ap.command(0.0, cmd(mav.MAV_CMD_DO_SET_ACTUATOR, 1.5)).code == mav.MAV_RESULT_DENIED
+    with pytest.raises(ValueError):
+        ap.params.set("PWM_MAIN_FUNC1", 0)  # a motor's output stays the motor's
+
+
+def test_a_mission_sets_actuators_and_arms_from_its_items():
+    """PX4's test_mission_set_actuator_scaling and test_mission_global_frame_arm_disarm."""
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500", overrides={"PWM_MAIN_FUNC5": 305})
+    int_max = 2**31 - 1
+    set_actuator = MissionItem(seq=2, frame=mav.MAV_FRAME_MISSION, command=mav.MAV_CMD_DO_SET_ACTUATOR, current=0,
+                               autocontinue=1, param1=NAN, param2=NAN, param3=NAN, param4=NAN, x=5_000_000, y=int_max,
+                               z=0.0, mission_type=mav.MAV_MISSION_TYPE_MISSION)
+    arm = MissionItem(seq=1, frame=mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, command=mav.MAV_CMD_COMPONENT_ARM_DISARM,
+                      current=0, autocontinue=1, param1=1.0, param2=NAN, param3=NAN, param4=NAN, x=int_max, y=int_max,
+                      z=NAN, mission_type=mav.MAV_MISSION_TYPE_MISSION)
+    items = [item(0, mav.MAV_CMD_NAV_TAKEOFF, 0.01, 0.01, 5.0), arm, set_actuator,
+             item(3, mav.MAV_CMD_NAV_WAYPOINT, 0.01, 5.0, 5.0), item(4, mav.MAV_CMD_NAV_LAND, 0.01, 5.0, 0.0)]
+    assert ap.replace_mission(mav.MAV_MISSION_TYPE_MISSION, items) is None
+    assert ap.command(0.0, cmd(400, 1)).accepted and ap.set_mode(0.0, Mode.MISSION).accepted
+    run(ap, 15.0, until=lambda a: a.mission_seq >= 3)
+    assert ap.armed and ap.telemetry().outputs_us[4] == 1750.0
+    run(ap, 60.0, until=lambda a: not a.armed)
+    assert not ap.armed and ap.mission_state == mav.MISSION_STATE_COMPLETE

@@ -21,7 +21,8 @@ import numpy as np
 from mission.dialect import concord as mav
 from mission.frames import heading_to_yaw
 from mission.modes import Mode
-from sitl.autopilot_types import ACCEPTED, Action, ItemReached, MissionChanged, Phase, Result, failed
+from sitl.autopilot_types import (
+    ACCEPTED, FORCE_DISARM, INT32_MAX, Action, ItemReached, MissionChanged, Phase, Result, failed)
 from sitl.missionplan import MissionItem, check_items, command_name
 
 GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
@@ -170,6 +171,16 @@ class MissionMode:
                     self.ap._speed = min(item.param2, self.ap._speed_limit())
                 elif item.param2 == -2:
                     self.ap._speed = self.ap._cruise()
+                self.seq += 1
+            elif c == mav.MAV_CMD_DO_SET_ACTUATOR:
+                xy = (math.nan if v == INT32_MAX else v * 1e-7 for v in (item.x, item.y))
+                self.ap.actuators.set((item.param1, item.param2, item.param3, item.param4, *xy))
+                self.seq += 1
+            elif c == mav.MAV_CMD_COMPONENT_ARM_DISARM:
+                if item.param1 == 1.0:
+                    self.ap.arm(t_s)
+                elif not self.ap.flying or item.param2 == FORCE_DISARM:
+                    self.ap.disarm(t_s, force=True, why="mission")
                 self.seq += 1
             elif c == mav.MAV_CMD_DO_JUMP:
                 left = self._jumps.get(item.seq, int(item.param2))
