@@ -148,7 +148,10 @@ def run_test(python: Path, suite: Path, node: str, args: argparse.Namespace) -> 
     """One test alone against a fresh vehicle, with the suite's own --url and --speed-factor;
     its outcome and message read from pytest's JUnit XML."""
     start = time.monotonic()
-    vehicle = Vehicle(args.speedup, args.vehicle_arg)
+    try:
+        vehicle = Vehicle(args.speedup, args.vehicle_arg)
+    except RuntimeError as error:  # a vehicle that does not start fails its test, not the campaign
+        return Outcome(node, "failed", " ".join(str(error).split())[-240:], time.monotonic() - start)
     with tempfile.TemporaryDirectory(prefix="concord-px4-") as tmp:
         report = Path(tmp) / "junit.xml"
         argv = [str(python), "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={report}", node,
@@ -181,7 +184,10 @@ def run_validation(python: Path, suite: Path, args: argparse.Namespace) -> list[
     script = suite / VALIDATION
     if not script.exists():
         return []
-    vehicle = Vehicle(args.speedup, args.vehicle_arg)
+    try:
+        vehicle = Vehicle(args.speedup, args.vehicle_arg)
+    except RuntimeError as error:
+        return [Outcome(VALIDATION, "failed", " ".join(str(error).split())[-240:])]
     try:
         done = subprocess.run([str(python), script.name, "--url", f"udpin:127.0.0.1:{vehicle.port}"], cwd=suite,
                               capture_output=True, text=True, timeout=args.timeout)
