@@ -116,8 +116,10 @@ class PilotModes:
             c, n = math.cos(heading), math.sin(heading)
             ap._fly_at(np.array([fwd * c + right * n, fwd * n - right * c, climb]), rate)
             return
-        roll, pitch = self._tilt(s)  # Altitude: the tilt as an acceleration, the position loops off
-        a_fwd, a_left = G_MPS2 * math.tan(pitch), -G_MPS2 * math.tan(roll)
+        # Altitude: the tilt as the acceleration whose feed-forward θ_d = ẍ_d / g (5.15) is that
+        # tilt, the position loops off
+        roll, pitch = self._tilt(s)
+        a_fwd, a_left = G_MPS2 * pitch, -G_MPS2 * roll
         c, n = math.cos(heading), math.sin(heading)
         ap._drift(climb, (a_fwd * c - a_left * n, a_fwd * n + a_left * c), rate)
 
