@@ -155,6 +155,8 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
         ParamDef("RTL_TYPE", 0, kind=INT32, minimum=0, maximum=6,
                  description="Return destination: 0, 3, 6 closest of home and rally points, 1 rally first, "
                  "5 rally only, 2, 4 home (sitl/modes/rtl.py)"),
+        ParamDef("GF_AVOID_NODES", 100, kind=INT32, minimum=0, maximum=200,
+                 description="Return: fly round the fence plan's zones (0: direct)"),
         ParamDef("GF_ACTION", 2, kind=INT32, minimum=0, maximum=5,
                  description="Fence breach: 0 none, 1 warn, 2 hold, 3 return, 4 terminate, 5 land"),
         ParamDef("SYS_FAILURE_EN", 0, kind=INT32, minimum=0, maximum=1,

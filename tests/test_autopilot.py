@@ -782,3 +782,42 @@ def test_a_mission_sets_actuators_and_arms_from_its_items():
     assert ap.armed and ap.telemetry().outputs_us[4] == 1750.0
     run(ap, 60.0, until=lambda a: not a.armed)
     assert not ap.armed and ap.mission_state == mav.MISSION_STATE_COMPLETE
+
+
+def test_a_return_flies_round_the_fence_plans_exclusion_zones():
+    """PX4's test_return_direct_with_geofence_obstruction: home lies beyond an exclusion polygon
+    and circle, inside an inclusion polygon; the return goes round them and lands at home."""
+    from sitl.fence_route import Zones, inside
+
+    scale = 0.3  # PX4's plan at a third of its size, to keep the test short
+    outside = [(scale * x, scale * y) for x, y in [(-658.4, 149.7), (-160.6, 92.4), (-98.7, -110.2), (-285.6, -97.3)]]
+    within = [(scale * x, scale * y) for x, y in [(-786.6, 247.9), (-0.3, 242.7), (493.6, -557.4), (-553.9, -456.4)]]
+    circle = (scale * -207.6, scale * -271.4, scale * 111.05)
+    start = (scale * -418.4, scale * -363.1)  # south-west, past the circle: straight home crosses both zones
+
+    def vertices(command, points):
+        return [MissionItem(seq=0, frame=mav.MAV_FRAME_GLOBAL_INT, command=command, current=0, autocontinue=0,
+                            param1=float(len(points)), param2=0.0, param3=0.0, param4=0.0, x=latlon(x, y)[0],
+                            y=latlon(x, y)[1], z=0.0, mission_type=mav.MAV_MISSION_TYPE_FENCE) for x, y in points]
+
+    fence = vertices(mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION, outside) + vertices(
+        mav.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, within) + [MissionItem(
+            seq=0, frame=mav.MAV_FRAME_GLOBAL_INT, command=mav.MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION, current=0,
+            autocontinue=0, param1=circle[2], param2=0.0, param3=0.0, param4=0.0, x=latlon(*circle[:2])[0],
+            y=latlon(*circle[:2])[1], z=0.0, mission_type=mav.MAV_MISSION_TYPE_FENCE)]
+    fence = [MissionItem(**{**f.__dict__, "seq": k}) for k, f in enumerate(fence)]
+    zones = Zones((np.array(within),), (np.array(outside),), (), (circle,))
+    ap = Autopilot("quad", origin=ORIGIN, airframe="x500", overrides={"RTL_RETURN_ALT": 20})
+    assert ap.replace_mission(mav.MAV_MISSION_TYPE_FENCE, fence) is None
+    airborne(ap, 20.0)
+    lat, lon = latlon(*start)
+    assert ap.command(ap.t_s, cmd(192, -1, 0, 0, NAN, lat, lon, ORIGIN.alt_m + 20.0, is_int=True)).accepted
+    run(ap, 100.0, until=lambda a: np.hypot(*(a.telemetry().pos_enu_m[:2] - start)) < 1.0)
+    assert ap.set_mode(ap.t_s, Mode.RETURN).accepted and len(ap.rtl.corners) > 1
+    clear = []
+    for _ in range(1000):  # 100 s, the true position checked every 0.1 s
+        run(ap, 0.1)
+        clear.append(inside(zones, ap.vehicle.truth.pos_enu_m[:2]))
+        if not ap.armed:
+            break
+    assert not ap.armed and all(clear) and np.allclose(ap.telemetry().pos_enu_m[:2], (0.0, 0.0), atol=2.0)

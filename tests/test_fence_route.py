@@ -1,7 +1,8 @@
 """The geofence avoidance planner: shortest legs round exclusion zones, inside inclusion zones.
 
 Clearances are checked independently of the planner: each leg is sampled every 2 cm and
-the samples' distances to the zone's boundary (with a ray-casting inside test) are taken.
+the samples' distances to the zone's boundary (with a ray-casting inside test) are taken;
+the property test, with rectangles only, measures exact segment-to-box distances.
 """
 
 import itertools
@@ -214,7 +215,7 @@ def _segment_box_distance(a, b, box):
 
 @settings(max_examples=100, deadline=None)
 @given(rectangles, west, east)
-@example(boxes=[(6.0, 2.2341440727863587e-27, 16.0, 10.0)], start=(0.0, 0.0), goal=(0.0, 0.0))
+@example(boxes=[(6.0, 2.2341440727863587e-27, 16.0, 10.0)], start=(0.0, 0.0), goal=(0.0, 0.0))  # ray on a rounded corner
 def test_random_rectangles_paths_clear_every_rectangle(boxes, start, goal):
     for p in (start, goal):
         assume(all(_misses_box(p, p, _grown(box, MARGIN)) for box in boxes))
@@ -240,5 +241,5 @@ def test_px4_return_case():
     assert path is not None and path[-1] == home and len(path) >= 2
     assert _min_clearance_from_polygon(start, path, polygon) >= 0.9 * MARGIN - STEP
     assert _min_clearance_from_circle(start, path, circle) >= 0.9 * MARGIN - STEP
-    assert _min_depth_in_polygon(start, path, fence) > 0.0
+    assert _min_depth_in_polygon(start, path, fence) >= 0.9 * MARGIN - STEP
     assert _length(start, path) < 1.2 * math.dist(start, home)

@@ -13,6 +13,12 @@ the closest rally point only; 2 and 4 (a mission's landing or its reverse path) 
 path not flown. A rally point must be :data:`CLOSER_M` closer than what it would replace,
 and with 0, 1 and 3 one within :data:`NEAR_HOME_M` of home is home's. Without rally points
 every type returns home. The choice is made when the return begins.
+
+The way there is direct unless the fence plan (its polygons and circles) is in the way:
+then it flies through the corners of the shortest path round its exclusion zones and
+inside its inclusion zones, :data:`AVOID_MARGIN_M` clear of them
+(:func:`sitl.fence_route.route`), as PX4's geofence avoidance planner does
+(``GF_AVOID_NODES`` 0 turns it off). Without such a path it flies direct, and says so.
 """
 
 from __future__ import annotations
@@ -23,10 +29,13 @@ import numpy as np
 
 from mission.dialect import concord as mav
 from sitl.autopilot_types import Action, Phase
+from sitl.fence_route import Zones, route
+from sitl.missionplan import CIRCLE_IN, CIRCLE_OUT, POLY_IN, POLY_OUT
 
 CLOSER_M = 2.0  #: PX4's MIN_DIST_THRESHOLD: a rally point wins only by this much
 NEAR_HOME_M = 20.0  #: PX4's kLandApproachAssociationDistanceM: a rally point this near home is home's
 RALLY_POINT = mav.MAV_CMD_NAV_RALLY_POINT
+AVOID_MARGIN_M = 5.0  #: how far the return's path keeps from the fence plan's zones
 
 
 class ReturnMode:
@@ -36,13 +45,50 @@ class ReturnMode:
     def __init__(self, ap: Any) -> None:
         self.ap = ap
         self.destination = np.array(ap.home_enu_m, float)  #: where it returns to (ENU, m; z: home's)
+        self.corners: list[tuple[float, float]] = []  #: the way there, horizontally, the destination last
 
     def start(self) -> None:
-        """Begin: choose the destination, then climb first (a robot: drive there)."""
+        """Begin: choose the destination and the way there, then climb first (a robot: drive)."""
         self.destination = self.choose()
         if not np.allclose(self.destination[:2], self.ap.home_enu_m[:2]):
             self.ap._say(mav.MAV_SEVERITY_INFO, "Return: to the closest rally point")
+        self.corners = self.way()
         self.ap._phase = Phase.CLIMB
+
+    def way(self) -> list[tuple[float, float]]:
+        """The corners to fly through to the destination: round the fence plan's zones."""
+        goal = (float(self.destination[0]), float(self.destination[1]))
+        zones = self.zones()
+        if zones is None or self.ap._p("GF_AVOID_NODES") == 0:
+            return [goal]
+        here = self.ap.vehicle.pos_enu_m
+        path = route(zones, (float(here[0]), float(here[1])), goal, AVOID_MARGIN_M)
+        if path is None:
+            self.ap._say(mav.MAV_SEVERITY_WARNING, "Return: no way round the geofence, flying direct")
+            return [goal]
+        return path
+
+    def zones(self) -> Zones | None:
+        """The fence plan's polygons and circles in the arena frame (None: it has none)."""
+        polygons: dict[int, list] = {POLY_IN: [], POLY_OUT: []}
+        circles: dict[int, list] = {CIRCLE_IN: [], CIRCLE_OUT: []}
+        items, k = self.ap.missions[mav.MAV_MISSION_TYPE_FENCE], 0
+        while k < len(items):
+            item = items[k]
+            if item.command in polygons:
+                n = int(item.param1)
+                vertices = [self.ap.mission.item_position(v)[:2] for v in items[k:k + n]]
+                polygons[item.command].append(np.array(vertices, float))
+                k += n
+                continue
+            if item.command in circles and item.param1 > 0:
+                x, y = self.ap.mission.item_position(item)[:2]
+                circles[item.command].append((float(x), float(y), float(item.param1)))
+            k += 1
+        if not any(polygons.values()) and not any(circles.values()):
+            return None
+        return Zones(tuple(polygons[POLY_IN]), tuple(polygons[POLY_OUT]), tuple(circles[CIRCLE_IN]),
+                     tuple(circles[CIRCLE_OUT]))
 
     def choose(self) -> np.ndarray:
         """The destination ``RTL_TYPE`` gives from here (see the module docstring)."""
@@ -87,8 +133,12 @@ class ReturnMode:
             ap._fly(np.array([here[0], here[1], alt]))
         if ap._phase == Phase.CLIMBING and ap._arrived():
             ap._phase = Phase.RETURN
-            ap._fly(np.array([goal[0], goal[1], ap._target[2]]))
+            ap._fly(np.array([*self.corners[0], ap._target[2]]))
         if ap._phase == Phase.RETURN and ap._arrived():
+            if len(self.corners) > 1:  # a corner of the way round the fence: on to the next
+                self.corners.pop(0)
+                ap._fly(np.array([*self.corners[0], ap._target[2]]))
+                return False
             ap._phase = Phase.LAND
             ap._land(ap._target)
         return ap._phase == Phase.LAND and not ap.armed
