@@ -1,34 +1,14 @@
-"""The shortest horizontal path around a geofence's zones, for PX4's return mode.
+"""The shortest horizontal path round a geofence's zones, for PX4's return mode.
 
-PX4's RTL_DIRECT return flies straight home unless the fence is in the way; then its
-geofence avoidance planner (a visibility graph searched with Dijkstra) gives the corners
-to fly through. :func:`route` is that planner for the arena frame (x east, y north,
-metres): from a start to a goal, inside every inclusion zone and outside every exclusion
-zone, keeping a clearance margin.
-
-Method. The graph's nodes are the start, the goal and the corners of the zones moved by
-the margin into the free side: an exclusion polygon's vertices pushed out along the vertex
-bisector by margin/sin(half interior angle) (the miter, which keeps both adjacent edges at
-the margin), an inclusion polygon's pulled in the same way, and each exclusion circle
-replaced by the 16-gon circumscribing radius r + margin. Where a miter would reach beyond
-3 margins (a corner sharper than about 39°) it is cut square by two vertices instead, so
-the clearance holds round the tip; a notch's miter is capped at 3 margins. Inclusion
-circles add no nodes: a disc is convex. Nodes closer than the accepted clearance to some
-zone (overlapping zones, narrow notches) are dropped.
-
-A leg between two nodes is accepted when it keeps 0.9 margin from every zone's boundary
-and its ends are on the allowed side: the exact distance from the segment to the original
-polygon's edges (zero if it crosses one), to the circle, or, for an inclusion disc, from
-its farther end to the rim. Testing distances to the original zones rather than the
-inside of the offset polygons stays right where offsets overlap or fold over (two zones
-closer than two margins, a narrow gap); the 0.1 margin of slack absorbs the nodes sitting
-exactly at the margin, and opens a passage 1.8 margins wide or more. Dijkstra runs on
-Euclidean lengths, testing a leg only when it would shorten the path to its far node.
-
-Start and goal must be allowed by the original zones (a point on a boundary is not).
-One lying within a zone's margin band still connects: its legs must keep from that zone
-only the distance it already has (less a micrometre), so the first and last legs may
-leave the band but never come closer to the fence.
+PX4's direct return flies straight home unless the fence is in the way; then its geofence
+avoidance planner (a visibility graph searched with Dijkstra) gives the corners to fly
+through. :func:`route` is that planner in the arena frame (x east, y north, m). The nodes are
+the start, the goal and the zones' corners moved a margin into the free side (miter pushes,
+cut square past :data:`MITER_LIMIT` margins; an exclusion circle as the circumscribing
+:data:`CIRCLE_SIDES`-gon of r + margin). A leg is taken when it keeps :data:`CLEARANCE`
+margins from every original zone (exact distances, so overlapping or folded offsets stay
+right; a passage 1.8 margins wide is open). Start and goal must be allowed; one inside a
+zone's margin band keeps, on its leg, the distance it already has.
 """
 
 from __future__ import annotations
