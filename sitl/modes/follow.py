@@ -116,8 +116,7 @@ class FollowMode:
         wanted = self.course - math.radians(ap._p("FLW_TGT_FA")) + self.adjust[2]
         turn = math.remainder(wanted - self.bearing, 2.0 * math.pi)
         most = ap._p("FLW_TGT_MAX_VEL") / distance * ap.dt_s
-        self.bearing = math.remainder(self.bearing + min(max(turn, -most), most), 2.0 * math.pi)
-        bearing = self.bearing
+        self.bearing = bearing = math.remainder(self.bearing + min(max(turn, -most), most), 2.0 * math.pi)
         height = ap._p("FLW_TGT_HT") + self.adjust[0]
         base = target[2] if ap._p("FLW_TGT_ALT_M") == 2 else ap.home_enu_m[2]
         point = np.array([target[0] + distance * math.cos(bearing), target[1] + distance * math.sin(bearing),
