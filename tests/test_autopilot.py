@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -821,3 +822,27 @@ def test_a_return_flies_round_the_fence_plans_exclusion_zones():
         if not ap.armed:
             break
     assert not ap.armed and all(clear) and np.allclose(ap.telemetry().pos_enu_m[:2], (0.0, 0.0), atol=2.0)
+
+
+def test_a_resent_target_keeps_it_alive_and_says_nothing_new():
+    """MAVSDK resends its last FOLLOW_TARGET every second of its own time: at 1x between the
+    test's own reports. A resend changes nothing but when the target was last heard of."""
+    from sitl.modes.follow import target_report
+
+    def follow(resend: bool) -> Autopilot:
+        ap = follower()
+        for second in range(6):
+            lat, lon, alt = ORIGIN.to_global(np.array([0.0, 2.0 * second, 0.0]))
+            report = target_report(ap.t_s, int(round(float(lat) * 1e7)), int(round(float(lon) * 1e7)), float(alt),
+                                   (NAN, NAN, NAN), ORIGIN)
+            ap.follow_target(report)
+            run(ap, 0.5)
+            if resend:
+                ap.follow_target(dataclasses.replace(report, t_s=ap.t_s))
+            run(ap, 0.5)
+        return ap
+
+    plain, resent = follow(False), follow(True)
+    assert np.array_equal(plain.follow.velocity, resent.follow.velocity) and plain.follow.velocity[1] > 0.5
+    assert np.array_equal(plain.telemetry().pos_enu_m, resent.telemetry().pos_enu_m)
+    assert resent.follow.heard_s == pytest.approx(plain.follow.heard_s + 0.5, abs=0.01)

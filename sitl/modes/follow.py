@@ -56,12 +56,19 @@ class FollowMode:
         self.bearing = 0.0  #: rad, ENU: where the vehicle is kept from the target now
         self.adjust = np.zeros(3)  #: the sticks' (height m, distance m, angle rad) on the parameters
         self.holding = True  #: no target to follow: holding where it was
+        self.last: TargetReport | None = None  #: the report before
 
     def report(self, report: TargetReport) -> None:
         """Take a FOLLOW_TARGET (in any mode: the estimate is ready when the mode begins): an
         alpha-beta filter, the position pulled by α = 1 − ``FLW_TGT_RS`` towards each report,
         the velocity by α towards a reported one, else by :data:`VELOCITY_GAIN` of the
-        position's surprise per second."""
+        position's surprise per second. A report the same as the last (MAVSDK resends its last
+        target every second of its own time) only keeps the target alive: it says nothing new,
+        and taken as new it would drag the estimate back."""
+        last, self.last = self.last, report
+        if last is not None and _same(last, report):  # MAVSDK resends the last target every second
+            self.heard_s = report.t_s
+            return
         alpha = 1.0 - self.ap._p("FLW_TGT_RS")
         if report.position is None:
             if self.estimate is not None and report.velocity is not None:
@@ -151,6 +158,14 @@ class FollowMode:
         if not self.ap.flying:
             return "take off first"
         return None
+
+
+def _same(a: TargetReport, b: TargetReport) -> bool:
+    """Whether two reports give the same position and velocity."""
+    def equal(u, v) -> bool:
+        return (u is None and v is None) or (u is not None and v is not None and bool(np.array_equal(u, v)))
+
+    return equal(a.position, b.position) and equal(a.velocity, b.velocity)
 
 
 def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned, origin: Any) -> TargetReport:
