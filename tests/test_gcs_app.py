@@ -716,10 +716,11 @@ def test_mode_picker_sets_the_mode_picked(size):
         assert isinstance(app.screen, ModePicker)
         text = screen_text(app)
         assert "vehicle 1: mode" in text and "Enter picks · Escape cancels" in text
-        for label in ("MANUAL", "POSCTL", "TAKEOFF", "LOITER", "MISSION", "RTL", "LAND", "OFFBOARD", "CONSENSUS"):
+        for label in ("MANUAL", "ALTCTL", "POSCTL", "TAKEOFF", "LOITER", "MISSION", "RTL", "LAND", "FOLLOWME",
+                      "OFFBOARD", "CONSENSUS"):
             assert label in text
         await pilot.press("s", "q")  # the app's keys wait while the picker is open
-        await pilot.press("up", "enter")  # from OFFBOARD, its current mode
+        await pilot.press("up", "up", "enter")  # from OFFBOARD, its current mode, past FOLLOWME
         await pilot.pause()
         assert not isinstance(app.screen, ModePicker)
         assert "  1 rover LAND" in screen_text(app)

@@ -33,7 +33,7 @@ class Dialog(ModalScreen):
                         background: $surface; padding: 0 1; }
     Dialog .error { color: $error; }
     Dialog .hint { color: $text-muted; }
-    Dialog OptionList { height: auto; max-height: 12; }
+    Dialog OptionList { height: auto; max-height: 14; }
     """
     BINDINGS = [Binding("escape", "dismiss(None)", "Cancel")]
 
