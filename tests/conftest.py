@@ -5,9 +5,10 @@ clean clone passes or fails on the code alone. ``explore`` draws new ones each r
 hunt for counterexamples: ``.venv/bin/python -m pytest --hypothesis-profile=explore``;
 add a counterexample it finds to its test as an ``@example``.
 
-A shell starts a background job (``nohup pytest &``) with SIGINT ignored, which its
-children inherit, and a process that ignores SIGINT never sees the Ctrl-C the tests send
-it: the suite takes Python's handler back, so the processes it starts get the default.
+A shell starts a background job (``nohup pytest &``) with SIGINT (and nohup SIGHUP)
+ignored, which its children inherit, and a process that ignores a signal never sees the
+one the tests send it: the suite handles them itself instead (SIGINT as Python does,
+SIGHUP by doing nothing, as nohup meant), so the processes it starts get the defaults.
 """
 
 import signal
@@ -20,3 +21,5 @@ settings.load_profile("deterministic")
 
 if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
+if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN:
+    signal.signal(signal.SIGHUP, lambda signum, frame: None)
