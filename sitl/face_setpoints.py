@@ -19,7 +19,7 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from sitl.autopilot_types import MAX_ACCEL_MPS2
-from sitl.modes.follow import target_report
+from sitl.modes.follow import TargetReport
 
 M = mavlink
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
@@ -166,3 +166,18 @@ class SetpointProtocol:
         problem = self.face.autopilot.offboard_attitude(t_s, float(msg.thrust), euler, rates)
         if problem is not None:
             self.face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
+
+
+def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned, origin: Any) -> TargetReport:
+    """A FOLLOW_TARGET's fields as a :class:`TargetReport` in the arena frame: a latitude or
+    longitude out of range (MAVSDK sends NaN's integer when it has no position) or a
+    non-finite altitude is no position; a non-finite velocity is none."""
+    lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
+    position = None
+    if abs(lat) <= 90.0 and abs(lon) <= 180.0 and (lat_e7, lon_e7) != (0, 0) and math.isfinite(alt_m):
+        position = np.array(origin.to_arena(lat, lon, alt_m), float)
+    velocity = None
+    if all(math.isfinite(v) and abs(v) <= 100.0 for v in vel_ned):
+        north, east, down = (float(v) for v in vel_ned)
+        velocity = np.array([east, north, -down])
+    return TargetReport(t_s, position, velocity)

@@ -603,7 +603,7 @@ def follow_reports(ap: Autopilot, seconds: float, north_mps: float, start_ned, n
     """Stream FOLLOW_TARGET at 1 Hz, as MAVSDK's FollowMe does, for a target moving north at
     ``north_mps`` from ``start_ned``; ``sticks`` (pitch, roll, throttle) at 50 Hz if given.
     Returns (time, target ENU, vehicle ENU) once a second."""
-    from sitl.modes.follow import target_report
+    from sitl.face_setpoints import target_report
 
     rng = np.random.default_rng(seed)
     north, east = start_ned
@@ -650,7 +650,7 @@ def test_follow_target_keeps_the_angle_from_a_moving_targets_course(velocity):
 
 def test_follow_target_without_a_position_holds():
     """PX4's test_follow_target_velocity_streaming_only: velocities alone give nothing to follow."""
-    from sitl.modes.follow import target_report
+    from sitl.face_setpoints import target_report
 
     ap = follower()
     here = ap.telemetry().pos_enu_m.copy()
@@ -827,7 +827,7 @@ def test_a_return_flies_round_the_fence_plans_exclusion_zones():
 def test_a_resent_target_keeps_it_alive_and_says_nothing_new():
     """MAVSDK resends its last FOLLOW_TARGET every second of its own time: at 1x between the
     test's own reports. A resend changes nothing but when the target was last heard of."""
-    from sitl.modes.follow import target_report
+    from sitl.face_setpoints import target_report
 
     def follow(resend: bool) -> Autopilot:
         ap = follower()

@@ -166,19 +166,3 @@ def _same(a: TargetReport, b: TargetReport) -> bool:
         return (u is None and v is None) or (u is not None and v is not None and bool(np.array_equal(u, v)))
 
     return equal(a.position, b.position) and equal(a.velocity, b.velocity)
-
-
-def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned, origin: Any) -> TargetReport:
-    """A FOLLOW_TARGET's fields as a :class:`TargetReport` in the arena frame: a latitude or
-    longitude out of range (MAVSDK sends NaN's integer when it has no position) or a
-    non-finite altitude is no position; a non-finite velocity is none."""
-    lat, lon = lat_e7 * 1e-7, lon_e7 * 1e-7
-    position = None
-    if abs(lat) <= 90.0 and abs(lon) <= 180.0 and (lat_e7, lon_e7) != (0, 0) and math.isfinite(alt_m):
-        position = np.array(origin.to_arena(lat, lon, alt_m), float)
-    velocity = None
-    if all(math.isfinite(v) and abs(v) <= 100.0 for v in vel_ned):
-        north, east, down = (float(v) for v in vel_ned)
-        velocity = np.array([east, north, -down])
-    return TargetReport(t_s, position, velocity)
-
