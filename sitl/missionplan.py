@@ -223,6 +223,23 @@ def _check_item(it: MissionItem, kind: str) -> tuple[int, str] | None:
     return None
 
 
+def fence_shapes(items: Sequence[MissionItem]) -> list[tuple[int, list[MissionItem]]]:
+    """A checked fence plan's shapes, in order, each as (command, its items): a polygon's
+    consecutive vertices (param1 of them), a circle alone (one of radius 0, MAVSDK's "no
+    circle", is left out); the return point is no shape."""
+    shapes, k = [], 0
+    while k < len(items):
+        item = items[k]
+        if item.command in (POLY_IN, POLY_OUT):
+            shapes.append((item.command, list(items[k:k + int(item.param1)])))
+            k += int(item.param1)
+            continue
+        if item.command in (CIRCLE_IN, CIRCLE_OUT) and item.param1 > 0:
+            shapes.append((item.command, [item]))
+        k += 1
+    return shapes
+
+
 def _check_structure(items: Sequence[MissionItem]) -> Rejection | None:
     n, i = len(items), 0
     for k, it in enumerate(items):

@@ -30,7 +30,7 @@ import numpy as np
 from mission.dialect import concord as mav
 from sitl.autopilot_types import Action, Phase
 from sitl.fence_route import Zones, route
-from sitl.missionplan import CIRCLE_IN, CIRCLE_OUT, POLY_IN, POLY_OUT
+from sitl.missionplan import CIRCLE_IN, CIRCLE_OUT, POLY_IN, POLY_OUT, fence_shapes
 
 CLOSER_M = 2.0  #: PX4's MIN_DIST_THRESHOLD: a rally point wins only by this much
 NEAR_HOME_M = 20.0  #: PX4's kLandApproachAssociationDistanceM: a rally point this near home is home's
@@ -72,19 +72,12 @@ class ReturnMode:
         """The fence plan's polygons and circles in the arena frame (None: it has none)."""
         polygons: dict[int, list] = {POLY_IN: [], POLY_OUT: []}
         circles: dict[int, list] = {CIRCLE_IN: [], CIRCLE_OUT: []}
-        items, k = self.ap.missions[mav.MAV_MISSION_TYPE_FENCE], 0
-        while k < len(items):
-            item = items[k]
-            if item.command in polygons:
-                n = int(item.param1)
-                vertices = [self.ap.mission.item_position(v)[:2] for v in items[k:k + n]]
-                polygons[item.command].append(np.array(vertices, float))
-                k += n
-                continue
-            if item.command in circles and item.param1 > 0:
-                x, y = self.ap.mission.item_position(item)[:2]
-                circles[item.command].append((float(x), float(y), float(item.param1)))
-            k += 1
+        for command, items in fence_shapes(self.ap.missions[mav.MAV_MISSION_TYPE_FENCE]):
+            points = [self.ap.mission.item_position(item)[:2] for item in items]
+            if command in polygons:
+                polygons[command].append(np.array(points, float))
+            else:
+                circles[command].append((float(points[0][0]), float(points[0][1]), float(items[0].param1)))
         if not any(polygons.values()) and not any(circles.values()):
             return None
         return Zones(tuple(polygons[POLY_IN]), tuple(polygons[POLY_OUT]), tuple(circles[CIRCLE_IN]),
