@@ -188,3 +188,46 @@ def test_px4_campaign_short_runs_a_suite_test_by_test_against_fresh_vehicles(tmp
     assert rows["total (tests and checks)"].value == "2/4 (50 %)" and not rows["total (tests and checks)"].ok
     assert rows["the suite's own errors (not counted)"].value == "1"
     assert "vtol" not in printed
+
+
+# --- examples ---
+
+EXAMPLE_STAND_INS = {
+    # imports as the published examples do; exits 0 only when the client's import names mavsdk_grpc
+    "tune.py": "from mavsdk import System\nimport sys\nsys.exit(0 if System.__module__.startswith('mavsdk_grpc') else 3)\n",
+    "telemetry.py": "import time\nprint('printing for ever')\ntime.sleep(600)\n",  # runs until stopped: passes
+    "telemetry_flight_mode.py": "print('flight mode: HOLD')\n",  # ends where it should run on: fails
+    # runs on, but a task of it died with a traceback: fails
+    "telemetry_status_text.py": "import time, traceback\ntry:\n    1 / 0\nexcept ZeroDivisionError:\n    traceback.print_exc()\ntime.sleep(600)\n",
+    "camera.py": "raise SystemExit(1)\n",  # not applicable: never run
+    "a_new_example.py": "",  # not in the campaign's table: fails, asking for its expected end
+}
+
+
+@pytest.mark.timeout(120)
+def test_examples_campaign_short_runs_each_example_unmodified_against_a_fresh_vehicle(tmp_path, capsys):
+    """A stand-in examples folder run by the campaign with this venv's mavsdk-grpc: the import
+    migrated, an exit and a run-on judged by how they end against PX4 SITL, the not-applicable
+    listed and never run, an example the campaign does not know failed, the folder untouched."""
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("mavsdk_grpc")
+    from tests.campaign import examples
+
+    for name, text in EXAMPLE_STAND_INS.items():
+        (tmp_path / name).write_text(text)
+    args = campaign_args(examples, str(tmp_path), "--clients", "grpc4", "--python", sys.executable,
+                         "--speedup", "30")
+    results = examples.run(args)
+    rows = {r.check: r for r in results.rows}
+    printed = capsys.readouterr().out
+    assert "passed  tune" in printed and "passed  telemetry  " in printed
+    assert "not applicable  camera" in printed
+    assert rows["grpc4"].value == "2/5 (1 not applicable)" and not rows["grpc4"].ok
+    assert "ended (exit 0)" in rows["  grpc4: telemetry_flight_mode"].value
+    assert "a traceback" in rows["  grpc4: telemetry_status_text"].value
+    assert "new example" in rows["  grpc4: a_new_example"].value
+    assert "takeoff_and_land" in rows["examples the folder lacks"].value
+    assert (tmp_path / "tune.py").read_text() == EXAMPLE_STAND_INS["tune.py"]
+    assert not examples.run(campaign_args(examples, str(tmp_path), "--clients", "mavsdk3,nope")).rows[0].ok

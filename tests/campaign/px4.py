@@ -121,10 +121,11 @@ def free_port() -> int:
 
 
 class Vehicle:
-    """A fresh ``concord sitl quad`` whose API link sends to ``port``, as PX4's CI starts a fresh PX4."""
+    """A fresh ``concord sitl quad`` whose API link sends to ``port`` (a free one unless
+    given), as PX4's CI starts a fresh PX4."""
 
-    def __init__(self, speedup: float, extra: list[str]) -> None:
-        self.port = free_port()
+    def __init__(self, speedup: float, extra: list[str], port: int | None = None) -> None:
+        self.port = port or free_port()
         argv = [sys.executable, "-m", "concord", "sitl", "quad", "--speedup", f"{speedup:g}",
                 "--api-url", f"udpout:127.0.0.1:{self.port}", "--gcs-url", f"udpout:127.0.0.1:{free_port()}", *extra]
         self.proc = subprocess.Popen(argv, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
