@@ -1,6 +1,6 @@
 """What a MAV_CMD's parameters may be: one rule per parameter, checked before any handler acts.
 
-A command's rules are a row of a table kept with its handler (``Autopilot._COMMANDS``,
+A command's rules are a row of a table kept with its handler (:data:`sitl.autopilot_commands.COMMANDS`,
 the face's own commands, and the mission items of :mod:`sitl.missionplan`): a dict from
 the parameter's index (1–7, as the MAVLink spec numbers them) to an :class:`Arg`.
 A parameter the command does not take (:func:`unused`: one the spec leaves "Empty" or

@@ -97,6 +97,15 @@ AIRFRAMES = {a.name: a for a in (QBALL_X4, X500, QBOT)}  #: by ``--airframe`` na
 DEFAULT_AIRFRAME = {Kind.QUAD: QBALL_X4, Kind.ROVER: QBOT}  #: what a kind flies without ``--airframe``
 
 
+def airframe_for(kind: Kind, name: str | None) -> Airframe:
+    """The airframe ``name`` (None: the kind's default); ValueError if a ``kind`` is none such."""
+    found = DEFAULT_AIRFRAME[kind] if name is None else AIRFRAMES.get(name)
+    if found is None or found.kind != kind:
+        known = ", ".join(a.name for a in AIRFRAMES.values() if a.kind == kind)
+        raise ValueError(f"--airframe: a {kind} is one of {known}, not {name!r}")
+    return found
+
+
 class Failsafe(StrEnum):
     """A failsafe in force (PX4's words in its messages)."""
 
@@ -327,6 +336,14 @@ class DriveScheme:
 
 #: what :meth:`sitl.consensus.VehicleConsensus.tick` asks of the vehicle
 Drive = FlyTo | Stand | DriveScheme
+
+
+def lost(limit_s: float, heard_s: float, heard_wall_s: float | None, t_s: float, wall_s: float | None) -> bool:
+    """Whether an outside client's input heard at ``heard_s`` (wall time ``heard_wall_s``)
+    is older than ``limit_s`` now: in simulated time and, when both wall times are known,
+    in wall time too, so that a client sending at its own (wall) pace keeps it at any speedup."""
+    old_sim = t_s - heard_s > limit_s
+    return old_sim and (wall_s is None or heard_wall_s is None or wall_s - heard_wall_s > limit_s)
 
 
 def finite_vector(vector, limit: float):

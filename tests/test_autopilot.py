@@ -113,6 +113,13 @@ def test_land_touches_down_and_disarms(quad):
     run(quad, 15.0, until=lambda a: not a.armed)
     assert not quad.armed and quad.vehicle.on_ground
     assert quad.telemetry().landed_state == mav.MAV_LANDED_STATE_ON_GROUND
+    # armed again where it landed (still in LAND), the last touchdown is not this one's:
+    # it stays armed for the take-off that follows, as MAVSDK's scripts arm and take off
+    assert quad.arm(quad.t_s).accepted
+    run(quad, 0.5)
+    assert quad.armed and quad.command(quad.t_s, cmd(22, *[NAN] * 7)).accepted
+    run(quad, 5.0)
+    assert quad.armed and quad.flying
 
 
 def test_return_to_launch_flies_home_and_lands(quad):
@@ -388,6 +395,35 @@ def test_a_client_heartbeating_at_1_hz_of_wall_time_keeps_the_link_at_any_speedu
     assert quad.failsafe is None
     run(quad, 2.0, wall=wall)  # 5.2 wall s
     assert quad.failsafe == "gcs link"
+
+
+@pytest.mark.parametrize("kind", ["quad", "rover"])
+def test_offboard_setpoints_and_sticks_sent_at_wall_pace_stay_fresh_at_any_speedup(kind):
+    """At 8x, a client streaming at 5 Hz of its own time sends every 1.6 simulated seconds,
+    beyond COM_OF_LOSS_T (1 s) and COM_RC_LOSS_T (0.5 s): they are lost only once they are
+    that old in wall time too (as the GCS link is)."""
+    ap = Autopilot(kind, origin=ORIGIN)
+    speedup = 8.0
+
+    def wall(t):
+        return 100.0 + t / speedup
+
+    if kind == "quad":
+        airborne(ap)
+    else:
+        assert ap.arm(ap.t_s).accepted
+    for _ in range(10):  # 16 simulated seconds
+        run(ap, 0.2 * speedup, wall=wall)
+        assert ap.offboard_setpoint(ap.t_s, vel_ned_mps=(0.0, 0.2, 0.0)) is None
+        assert ap.manual_control(ap.t_s, 0.0, 0.0, 0.5, 0.0) is None
+        if ap.mode is not Mode.OFFBOARD:
+            assert ap.set_mode(ap.t_s, Mode.OFFBOARD).accepted
+        assert ap.sticks(ap.t_s) is not None
+    assert ap.mode is Mode.OFFBOARD and "Offboard setpoints lost: holding" not in texts(ap)
+    run(ap, 0.9 * speedup, wall=wall)  # the client has gone: 0.9 wall s, 7.2 simulated
+    assert ap.mode is Mode.OFFBOARD and ap.sticks(ap.t_s) is None  # COM_RC_LOSS_T passed in both
+    run(ap, 0.2 * speedup, wall=wall)  # 1.1 wall s
+    assert ap.mode is Mode.HOLD and "Offboard setpoints lost: holding" in texts(ap)
 
 
 def test_commands_with_bad_parameters_are_denied_and_unknown_ones_are_unsupported(quad):

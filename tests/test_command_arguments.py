@@ -13,6 +13,7 @@ from mission.modes import Mode
 from pymavlink.dialects.v20 import common as mav
 from sitl.arguments import Arg, argument_problem
 from sitl.autopilot import Autopilot
+from sitl.autopilot_commands import COMMANDS
 from sitl.face_commands import CommandProtocol
 from sitl.missionplan import ITEM_RULES, MissionItem
 from tests.test_autopilot import ORIGIN, airborne, cmd, latlon, run, texts
@@ -61,8 +62,8 @@ def params_with(rules, index: int, value: float) -> tuple[float, ...]:
 
 
 def state(ap: Autopilot) -> tuple:
-    return (ap.mode, ap.armed, tuple(ap.home_enu_m), ap._action, tuple(ap._target), ap._speed, ap.mission_seq,
-            ap._yaw, ap.params.values)
+    return (ap.mode, ap.armed, tuple(ap.home_enu_m), ap.guidance.action, tuple(ap.guidance.target), ap.guidance.speed, ap.mission_seq,
+            ap.guidance.yaw, ap.params.values)
 
 
 @pytest.fixture(scope="module")
@@ -72,10 +73,10 @@ def hovering() -> Autopilot:
     return ap
 
 
-@pytest.mark.parametrize("command, index, arg", rows(Autopilot._COMMANDS),
-                         ids=[f"{c}-param{i}-{a.label}" for c, i, a in rows(Autopilot._COMMANDS)])
+@pytest.mark.parametrize("command, index, arg", rows(COMMANDS),
+                         ids=[f"{c}-param{i}-{a.label}" for c, i, a in rows(COMMANDS)])
 def test_each_autopilot_rule_refuses_what_it_should_and_nothing_moves(hovering, command, index, arg):
-    rules = Autopilot._COMMANDS[command][1]
+    rules = COMMANDS[command][1]
     assert argument_problem(rules, params_with(rules, index, good_value(arg))) is None
     for value in bad_values(arg):
         before = state(hovering)
@@ -101,7 +102,7 @@ def test_each_face_rule_refuses_what_it_should_with_a_statustext(command, index,
 
 def test_mission_items_follow_their_rules_too():
     """DO_CHANGE_SPEED is one rule for the command and the mission item."""
-    assert ITEM_RULES[mav.MAV_CMD_DO_CHANGE_SPEED] is Autopilot._COMMANDS[mav.MAV_CMD_DO_CHANGE_SPEED][1]
+    assert ITEM_RULES[mav.MAV_CMD_DO_CHANGE_SPEED] is COMMANDS[mav.MAV_CMD_DO_CHANGE_SPEED][1]
 
 
 @pytest.mark.parametrize("arg, value, phrase", [
@@ -159,13 +160,13 @@ def test_the_fence_bounds_repositions_from_home(quad):
 
 def test_speeds_are_clamped_to_the_vehicle_and_nonsense_ones_refused(quad):
     airborne(quad)
-    assert quad.command(quad.t_s, cmd(178, 1, 1e38)).accepted and quad._speed == 2.0  # PX4 clamps
+    assert quad.command(quad.t_s, cmd(178, 1, 1e38)).accepted and quad.guidance.speed == 2.0  # PX4 clamps
     for bad in (NAN, math.inf, -5.0, 0.0):
         assert quad.command(quad.t_s, cmd(178, 1, bad)).code == mav.MAV_RESULT_DENIED
-    assert quad._speed == 2.0
-    assert quad.command(quad.t_s, cmd(178, 1, -2)).accepted and quad._speed == quad._cruise()
+    assert quad.guidance.speed == 2.0
+    assert quad.command(quad.t_s, cmd(178, 1, -2)).accepted and quad.guidance.speed == quad.guidance.cruise()
     assert quad.command(quad.t_s, cmd(178, 2, 1.0)).code == mav.MAV_RESULT_DENIED  # climb rate: no
-    assert reposition(quad, 3.0, 0.0, 1.0, speed=1e38).accepted and quad._speed == 2.0
+    assert reposition(quad, 3.0, 0.0, 1.0, speed=1e38).accepted and quad.guidance.speed == 2.0
 
 
 def test_a_fractional_mode_is_denied_not_truncated(quad):

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from sitl.autopilot import build_params
+from sitl.autopilot_params import build_params
 from tests.sitl_process import sitl_vehicle  # noqa: F401  (the fixture)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -192,7 +192,7 @@ def test_a_dead_wheel_stops_the_robot_arriving_and_a_slipping_one_slows_it():
         assert ap.command(0.0, cmd(INJECT, MOTOR, failure, 2)).accepted
         lat, lon = 47.397751, 8.545594  # about a metre north of the origin
         assert ap.command(0.0, cmd(192, -1, 0, 0, np.nan, lat, lon, np.nan)).accepted
-        arrivals[failure] = run(ap, 30.0, until=lambda a: a._arrived())
+        arrivals[failure] = run(ap, 30.0, until=lambda a: a.guidance.arrived())
     assert arrivals[OK] < arrivals[WRONG] < 30.0 and arrivals[OFF] == 30.0
 
 

@@ -14,7 +14,7 @@ of datagrams of one to sixteen frames each, built with the Concord dialect
 
 What is *not* sent to our system id (so no frame can be a valid order to land, disarm or
 move, which the vehicle would rightly obey): COMMAND_LONG / COMMAND_INT with any command
-the autopilot acts on (its ``Autopilot._COMMANDS``, arming, modes, takeoff, land, RTL,
+the autopilot acts on (``sitl.autopilot_commands.COMMANDS``, arming, modes, takeoff, land, RTL,
 reposition, set home, parameter storage, ...) except DO_CHANGE_SPEED and
 DO_SET_MISSION_CURRENT (harmless while holding); SET_MESSAGE_INTERVAL for HEARTBEAT or
 LOCAL_POSITION_NED; SET_MODE; PARAM_SET of a parameter that matters in the air (link-loss
@@ -43,6 +43,7 @@ from pymavlink import mavutil
 
 from mission.dialect import concord as M
 from sitl.autopilot import Autopilot
+from sitl.autopilot_commands import COMMANDS
 from tests.sitl_process import connect, read_param, sitl_vehicle, wait_for  # noqa: F401  (sitl_vehicle: fixture)
 
 SEED = 20240404
@@ -56,7 +57,7 @@ SAFE_COMMANDS = [
     M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION,
     M.MAV_CMD_DO_CHANGE_SPEED, M.MAV_CMD_DO_SET_MISSION_CURRENT,
 ]
-UNSAFE_COMMANDS = set(Autopilot._COMMANDS) - set(SAFE_COMMANDS)
+UNSAFE_COMMANDS = set(COMMANDS) - set(SAFE_COMMANDS)
 KEEP_STREAMS = {M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED}
 #: parameters harmless to change while hovering in Hold (others go to other system ids)
 SAFE_PARAMS = [b"NAV_ACC_RAD", b"MPC_XY_CRUISE", b"RTL_RETURN_ALT", b"MIS_TAKEOFF_ALT", b"COM_OF_LOSS_T"]

@@ -35,7 +35,7 @@ from mission.dialect.signing import signing_timestamp
 from mission.keys import write_key
 from mission.modes import Mode
 from mission.ports import parse_link_url
-from sitl.autopilot import build_params
+from sitl.autopilot_params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]
 MAVLOGDUMP = Path(sys.executable).parent / "mavlogdump.py"

@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
-
 import numpy as np
+
+from mission.modes import Mode
+from sitl.modes.base import FlightMode, Host
 
 COURSE_SPEED_MPS = 1.0  #: the target's course is taken only while it moves faster than this
 VELOCITY_GAIN = 0.1  #: β of the alpha-beta filter: a target's velocity from its positions alone
@@ -43,11 +44,13 @@ class TargetReport:
     velocity: np.ndarray | None  #: (3,) m/s
 
 
-class FollowMode:
-    """Follow-target for ``ap`` (an :class:`sitl.autopilot.Autopilot`)."""
+class FollowMode(FlightMode):
+    """Follow-target: the target's estimate and where the vehicle is kept from it."""
 
-    def __init__(self, ap: Any) -> None:
-        self.ap = ap
+    modes = (Mode.FOLLOW,)
+
+    def __init__(self, host: Host) -> None:
+        super().__init__(host)
         self.estimate: np.ndarray | None = None  #: the target where it was at ``estimate_s``
         self.estimate_s = 0.0
         self.velocity = np.zeros(3)  #: the target's velocity estimate, m/s
@@ -69,7 +72,7 @@ class FollowMode:
         if last is not None and _same(last, report):  # MAVSDK resends the last target every second
             self.heard_s = report.t_s
             return
-        alpha = 1.0 - self.ap._p("FLW_TGT_RS")
+        alpha = 1.0 - self.host.param("FLW_TGT_RS")
         if report.position is None:
             if self.estimate is not None and report.velocity is not None:
                 self._carry(report.t_s)
@@ -95,23 +98,23 @@ class FollowMode:
         self.estimate = self.estimate + self.velocity * (t_s - self.estimate_s)
         self.estimate_s = t_s
 
-    def start(self) -> None:
+    def start(self, t_s: float, mode: Mode) -> None:
         """The mode begins: the offset starts from the parameters, the course north."""
         self.adjust = np.zeros(3)
         self.course = NORTH
-        self.bearing = self.course - math.radians(self.ap._p("FLW_TGT_FA"))
+        self.bearing = self.course - math.radians(self.host.param("FLW_TGT_FA"))
         self.holding = True
-        self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+        self.guidance.hold()
 
     def step(self, t_s: float) -> None:
         """One control tick: fly to the follow point of the target's estimate now."""
-        ap = self.ap
-        here = np.array(ap.vehicle.pos_enu_m, float)
+        host, g = self.host, self.guidance
+        here = host.position_enu_m
         if self.estimate is None or self.heard_s is None or t_s - self.heard_s > TARGET_TIMEOUT_S:
             if not self.holding:  # lost: hold where it is until the target is heard again, as PX4 does
                 self.holding = True
-                ap._motion = None
-                ap._hold(here)
+                g.motion = None
+                g.hold()
             return
         self.holding = False
         target = self.estimate + self.velocity * (t_s - self.estimate_s)
@@ -119,43 +122,42 @@ class FollowMode:
         if speed > COURSE_SPEED_MPS:
             self.course = math.atan2(self.velocity[1], self.velocity[0])
         self._take_sticks(t_s)
-        distance = max(MIN_DISTANCE_M, ap._p("FLW_TGT_DST") + self.adjust[1])
-        wanted = self.course - math.radians(ap._p("FLW_TGT_FA")) + self.adjust[2]
+        distance = max(MIN_DISTANCE_M, host.param("FLW_TGT_DST") + self.adjust[1])
+        wanted = self.course - math.radians(host.param("FLW_TGT_FA")) + self.adjust[2]
         turn = math.remainder(wanted - self.bearing, 2.0 * math.pi)
-        most = ap._p("FLW_TGT_MAX_VEL") / distance * ap.dt_s
+        most = host.param("FLW_TGT_MAX_VEL") / distance * host.dt_s
         self.bearing = bearing = math.remainder(self.bearing + min(max(turn, -most), most), 2.0 * math.pi)
-        height = ap._p("FLW_TGT_HT") + self.adjust[0]
-        base = target[2] if ap._p("FLW_TGT_ALT_M") == 2 else ap.home_enu_m[2]
+        height = host.param("FLW_TGT_HT") + self.adjust[0]
+        base = target[2] if host.param("FLW_TGT_ALT_M") == 2 else host.home_enu_m[2]
         point = np.array([target[0] + distance * math.cos(bearing), target[1] + distance * math.sin(bearing),
                           base + height])
-        if ap._fence_problem(point) is not None:
+        if host.fence_problem(point) is not None:
             point = here  # the follow point is outside the fence: hold
         look = target[:2] - here[:2]
         if float(np.hypot(*look)) > 1.0:  # face the target, turning at most at MPC_YAWRAUTO_MAX
-            turn = math.remainder(math.atan2(look[1], look[0]) - ap._yaw, 2.0 * math.pi)
-            most = math.radians(ap._p("MPC_YAWRAUTO_MAX")) * ap.dt_s
-            ap._yaw = math.remainder(ap._yaw + min(max(turn, -most), most), 2.0 * math.pi)
-        ap._speed = min(ap._speed_limit(), speed + ap._cruise())
-        ap._fly(point)
-        ap._motion = ((float(self.velocity[0]), float(self.velocity[1]), 0.0), (0.0, 0.0, 0.0), 0.0)
+            turn = math.remainder(math.atan2(look[1], look[0]) - g.yaw, 2.0 * math.pi)
+            most = math.radians(host.param("MPC_YAWRAUTO_MAX")) * host.dt_s
+            g.yaw = math.remainder(g.yaw + min(max(turn, -most), most), 2.0 * math.pi)
+        g.speed = min(g.speed_limit(), speed + g.cruise())
+        g.fly(point)
+        g.motion = ((float(self.velocity[0]), float(self.velocity[1]), 0.0), (0.0, 0.0, 0.0), 0.0)
 
     def _take_sticks(self, t_s: float) -> None:
         """The sticks' adjustment of the height, distance and angle, this tick."""
-        sticks = self.ap.pilot.fresh(t_s)
+        sticks = self.host.sticks(t_s)
         if sticks is None:
             return
-        s, dt = sticks.beyond(self.ap._p("MPC_HOLD_DZ")), self.ap.dt_s
-        distance = max(MIN_DISTANCE_M, self.ap._p("FLW_TGT_DST") + self.adjust[1])
-        angle_rate = min(ANGLE_RATE_RPS, self.ap._p("FLW_TGT_MAX_VEL") / distance)
+        s, dt = sticks.beyond(self.host.param("MPC_HOLD_DZ")), self.host.dt_s
+        distance = max(MIN_DISTANCE_M, self.host.param("FLW_TGT_DST") + self.adjust[1])
+        angle_rate = min(ANGLE_RATE_RPS, self.host.param("FLW_TGT_MAX_VEL") / distance)
         self.adjust += (HEIGHT_RATE_MPS * (2.0 * s.throttle - 1.0) * dt, DISTANCE_RATE_MPS * s.pitch * dt,
                         -angle_rate * s.roll * dt)
-        self.adjust[1] = max(self.adjust[1], MIN_DISTANCE_M - self.ap._p("FLW_TGT_DST"))
+        self.adjust[1] = max(self.adjust[1], MIN_DISTANCE_M - self.host.param("FLW_TGT_DST"))
 
-    def problem(self) -> str | None:
-        """Why the mode cannot be entered now, or None."""
-        if not self.ap.airframe.flies:
+    def problem(self, mode: Mode) -> str | None:
+        if not self.host.airframe.flies:
             return "not applicable to a ground rover"
-        if not self.ap.flying:
+        if not self.host.flying:
             return "take off first"
         return None
 

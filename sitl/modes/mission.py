@@ -14,8 +14,6 @@ refused at upload, and hold the mission if home has moved since.
 from __future__ import annotations
 
 import math
-from typing import Any
-
 import numpy as np
 
 from mission.dialect import concord as mav
@@ -24,21 +22,23 @@ from mission.modes import Mode
 from sitl.autopilot_types import (
     ACCEPTED, FORCE_DISARM, INT32_MAX, Action, ItemReached, MissionChanged, Phase, Result, failed)
 from sitl.missionplan import MissionItem, check_items, command_name
+from sitl.modes.base import FlightMode, Host
+from sitl.modes.rtl import ReturnMode
 
-GLOBAL_FRAMES = {mav.MAV_FRAME_GLOBAL, mav.MAV_FRAME_GLOBAL_INT}
-RELATIVE_FRAMES = {mav.MAV_FRAME_GLOBAL_RELATIVE_ALT, mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
 NAV_COMMANDS = {
     mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_UNLIM, mav.MAV_CMD_NAV_LOITER_TIME,
     mav.MAV_CMD_NAV_RETURN_TO_LAUNCH, mav.MAV_CMD_NAV_LAND, mav.MAV_CMD_NAV_TAKEOFF,
 }
 
 
-class MissionMode:
-    """The mission executor of ``ap`` (an :class:`sitl.autopilot.Autopilot`, whose guidance,
-    fence, parameters and messages it uses)."""
+class MissionMode(FlightMode):
+    """MISSION: the plans uploaded, the current item and the mission's state."""
 
-    def __init__(self, ap: Any) -> None:
-        self.ap = ap
+    modes = (Mode.MISSION,)
+
+    def __init__(self, host: Host) -> None:
+        super().__init__(host)
+        self.returning = ReturnMode(host)  #: a RETURN_TO_LAUNCH item's return
         self.missions: dict[int, list[MissionItem]] = {
             mav.MAV_MISSION_TYPE_MISSION: [], mav.MAV_MISSION_TYPE_FENCE: [], mav.MAV_MISSION_TYPE_RALLY: []
         }
@@ -53,19 +53,19 @@ class MissionMode:
         """Store an uploaded mission (fence, rally) whole, or say why not (nothing changes)."""
         if mission_type not in self.missions:
             return f"mission type {mission_type} not supported"
-        problem = check_items(items, self.ap.kind, mission_type)
+        problem = check_items(items, self.host.kind, mission_type)
         if problem is not None:
             return problem
         if (outside := self._outside_fence(mission_type, items)) is not None:
             # PX4 takes such a mission and says so; flown, the vehicle holds before that item
-            self.ap._say(mav.MAV_SEVERITY_WARNING, f"Mission: {outside}: it will hold there")
+            self.host.say(mav.MAV_SEVERITY_WARNING, f"Mission: {outside}: it will hold there")
         self.missions[mission_type] = list(items)
         if mission_type == mav.MAV_MISSION_TYPE_MISSION:
             self._jumps = {}
             self.seq = 0
             self.set_state(mav.MISSION_STATE_NOT_STARTED if items else mav.MISSION_STATE_NO_MISSION)
-            if self.ap.mode is Mode.MISSION:
-                self.ap._enter(self.ap.t_s, Mode.HOLD) if not items else self.start(self.ap.t_s)
+            if self.host.mode is Mode.MISSION:
+                self.host.enter(self.host.t_s, Mode.HOLD) if not items else self.start(self.host.t_s)
         return None
 
     def _outside_fence(self, mission_type: int, items: list[MissionItem]) -> str | None:
@@ -75,7 +75,7 @@ class MissionMode:
             return None  # fence and rally items are stored, not flown to
         for item in items:
             if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                if (problem := self.ap._fence_problem(self.item_position(item))) is not None:
+                if (problem := self.host.fence_problem(self.host.item_position(item))) is not None:
                     return f"item {item.seq} ({command_name(item.command)}) is {problem}"
         return None
 
@@ -95,8 +95,8 @@ class MissionMode:
         self._jumps = {}
         if self.state == mav.MISSION_STATE_COMPLETE:
             self.state = mav.MISSION_STATE_NOT_STARTED
-        self.ap._events.append(MissionChanged())
-        if self.ap.mode is Mode.MISSION and self.ap.armed:
+        self.host.emit(MissionChanged())
+        if self.host.mode is Mode.MISSION and self.host.armed:
             self.set_state(mav.MISSION_STATE_ACTIVE)
             self._begin_item(t_s)
         return ACCEPTED
@@ -105,23 +105,30 @@ class MissionMode:
         """Change the MISSION_STATE (the face is told)."""
         if state != self.state:
             self.state = state
-            self.ap._events.append(MissionChanged())
+            self.host.emit(MissionChanged())
 
-    def start(self, t_s: float) -> None:
+    def problem(self, mode: Mode) -> str | None:
+        return None if self.missions[mav.MAV_MISSION_TYPE_MISSION] else "no mission"
+
+    def leave(self, t_s: float) -> None:
+        if self.state == mav.MISSION_STATE_ACTIVE:
+            self.set_state(mav.MISSION_STATE_PAUSED)
+
+    def start(self, t_s: float, mode: Mode = Mode.MISSION) -> None:
         """The mode is entered (or a new mission uploaded in it): start, or go on from the current item."""
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
         if self.state == mav.MISSION_STATE_COMPLETE:
             self.seq = 0
             self._jumps = {}
-        self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
-        if not self.ap.armed or not items:
+        self.guidance.hold()
+        if not self.host.armed or not items:
             return
         self.set_state(mav.MISSION_STATE_ACTIVE)
-        if self.ap.airframe.flies and not self.ap.flying:
-            self.ap._phase = Phase.MISSION_TAKEOFF
+        if self.host.airframe.flies and not self.host.flying:
+            self.guidance.phase = Phase.MISSION_TAKEOFF
             alt = self._first_altitude(items)
-            here = np.array(self.ap.vehicle.pos_enu_m, float)
-            self.ap._fly(np.array([here[0], here[1], self.ap.home_enu_m[2] + alt]))
+            here = self.host.position_enu_m
+            self.guidance.fly(np.array([here[0], here[1], self.host.home_enu_m[2] + alt]))
             return
         self._begin_item(t_s)
 
@@ -130,24 +137,8 @@ class MissionMode:
         navigation item's, at least ``MIS_TAKEOFF_ALT``."""
         for item in items[self.seq:]:
             if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                return max(self.ap._p("MIS_TAKEOFF_ALT"), self.item_position(item)[2] - self.ap.home_enu_m[2])
-        return self.ap._p("MIS_TAKEOFF_ALT")
-
-    def item_position(self, item: MissionItem) -> np.ndarray:
-        """The arena point of a mission item (lat/lon 0, 0 means where the vehicle is)."""
-        here = np.array(self.ap.vehicle.pos_enu_m, float)
-        target = here.copy()
-        frame = item.frame
-        if not item.here:
-            target[:2] = self.ap.origin.to_arena(item.x / 1e7, item.y / 1e7, self.ap.origin.alt_m)[:2]
-        if self.ap.airframe.flies:
-            if frame in RELATIVE_FRAMES:
-                target[2] = item.z + self.ap.home_enu_m[2]
-            elif frame in GLOBAL_FRAMES:
-                target[2] = item.z - self.ap.origin.alt_m
-        else:
-            target[2] = 0.0
-        return target
+                return max(self.host.param("MIS_TAKEOFF_ALT"), self.host.item_position(item)[2] - self.host.home_enu_m[2])
+        return self.host.param("MIS_TAKEOFF_ALT")
 
     def _begin_item(self, t_s: float) -> None:
         """Start the current item; DO items act at once and the mission moves on."""
@@ -158,29 +149,29 @@ class MissionMode:
                 return
             item = items[self.seq]
             self._item_started_s, self._item_reached_s = t_s, None
-            self.ap._events.append(MissionChanged())
+            self.host.emit(MissionChanged())
             c = item.command
             if c in NAV_COMMANDS and c != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                problem = self.ap._fence_problem(self.item_position(item))
+                problem = self.host.fence_problem(self.host.item_position(item))
                 if problem is not None:  # home has moved since the upload
-                    self.ap._say(mav.MAV_SEVERITY_WARNING, f"Mission: item {item.seq} is {problem}; holding")
-                    self.ap._enter(t_s, Mode.HOLD)
+                    self.host.say(mav.MAV_SEVERITY_WARNING, f"Mission: item {item.seq} is {problem}; holding")
+                    self.host.enter(t_s, Mode.HOLD)
                     return
             if c == mav.MAV_CMD_DO_CHANGE_SPEED:
                 if item.param2 > 0:
-                    self.ap._speed = min(item.param2, self.ap._speed_limit())
+                    self.guidance.speed = min(item.param2, self.guidance.speed_limit())
                 elif item.param2 == -2:
-                    self.ap._speed = self.ap._cruise()
+                    self.guidance.speed = self.guidance.cruise()
                 self.seq += 1
             elif c == mav.MAV_CMD_DO_SET_ACTUATOR:
                 xy = (math.nan if v == INT32_MAX else v * 1e-7 for v in (item.x, item.y))
-                self.ap.actuators.set((item.param1, item.param2, item.param3, item.param4, *xy))
+                self.host.actuators.set((item.param1, item.param2, item.param3, item.param4, *xy))
                 self.seq += 1
             elif c == mav.MAV_CMD_COMPONENT_ARM_DISARM:
                 if item.param1 == 1.0:
-                    self.ap.arm(t_s)
-                elif not self.ap.flying or item.param2 == FORCE_DISARM:
-                    self.ap.disarm(t_s, force=True, why="mission")
+                    self.host.arm(t_s)
+                elif not self.host.flying or item.param2 == FORCE_DISARM:
+                    self.host.disarm(t_s, force=True, why="mission")
                 self.seq += 1
             elif c == mav.MAV_CMD_DO_JUMP:
                 left = self._jumps.get(item.seq, int(item.param2))
@@ -191,33 +182,33 @@ class MissionMode:
                     self._jumps[item.seq] = left - 1
                 self.seq = int(item.param1)
             elif c == mav.MAV_CMD_NAV_LAND:
-                target = self.item_position(item)
-                here = np.array(self.ap.vehicle.pos_enu_m, float)
-                if not self.ap.airframe.flies:
-                    self.ap._action = Action.IDLE
-                elif np.linalg.norm(target[:2] - here[:2]) > self.ap._p("NAV_ACC_RAD"):
-                    self.ap._phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
-                    self.ap._fly(np.array([target[0], target[1], here[2]]))
+                target = self.host.item_position(item)
+                here = self.host.position_enu_m
+                if not self.host.airframe.flies:
+                    self.guidance.idle()
+                elif np.linalg.norm(target[:2] - here[:2]) > self.host.param("NAV_ACC_RAD"):
+                    self.guidance.phase = Phase.APPROACH  # fly over the landing point first, as PX4 does
+                    self.guidance.fly(np.array([target[0], target[1], here[2]]))
                 else:
-                    self.ap._land(here)
+                    self.guidance.land(here)
                 return
             elif c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                self.ap.rtl.start()
+                self.returning.start(t_s)
                 return
             elif c == mav.MAV_CMD_NAV_TAKEOFF:
-                target = self.item_position(item)
-                here = np.array(self.ap.vehicle.pos_enu_m, float)
-                self.ap._fly(np.array([here[0], here[1], target[2]]) if item.here else target)
+                target = self.host.item_position(item)
+                here = self.host.position_enu_m
+                self.guidance.fly(np.array([here[0], here[1], target[2]]) if item.here else target)
                 return
             elif c == mav.MAV_CMD_NAV_DELAY:
-                self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+                self.guidance.hold()
                 return
             else:  # waypoints and loiters
-                self.ap._fly(self.item_position(item), self._pass_speed(items, item))
+                self.guidance.fly(self.host.item_position(item), self._pass_speed(items, item))
                 if c == mav.MAV_CMD_NAV_WAYPOINT and math.isfinite(item.param4):
-                    self.ap._yaw = float(heading_to_yaw(math.radians(item.param4)))
+                    self.guidance.yaw = float(heading_to_yaw(math.radians(item.param4)))
                 return
-        self.ap._say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
+        self.host.say(mav.MAV_SEVERITY_WARNING, "Mission: DO_JUMP loop without a navigation item; holding")
         self.finish()
 
     def _pass_speed(self, items: list[MissionItem], item: MissionItem) -> float:
@@ -227,24 +218,24 @@ class MissionMode:
         hold = item.param1 if math.isfinite(item.param1) else 0.0
         later = [i for i in items[item.seq + 1:] if i.command in NAV_COMMANDS]
         if item.command != mav.MAV_CMD_NAV_WAYPOINT or hold > 0.0 or not later \
-                or later[0].command != mav.MAV_CMD_NAV_WAYPOINT or not self.ap.airframe.flies:
+                or later[0].command != mav.MAV_CMD_NAV_WAYPOINT or not self.host.airframe.flies:
             return 0.0
-        here, there, then = (np.array(self.ap.vehicle.pos_enu_m, float), self.item_position(item),
-                             self.item_position(later[0]))
+        here, there, then = (self.host.position_enu_m, self.host.item_position(item),
+                             self.host.item_position(later[0]))
         a, b = (there - here)[:2], (then - there)[:2]
         na, nb = float(np.hypot(*a)), float(np.hypot(*b))
         if na < 1e-6 or nb < 1e-6:
             return 0.0
-        return self.ap._speed * max(0.0, float(a @ b) / (na * nb))
+        return self.guidance.speed * max(0.0, float(a @ b) / (na * nb))
 
     def step(self, t_s: float) -> None:
         """One control tick in MISSION: the take-off, the current item's progress."""
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
         if self.state != mav.MISSION_STATE_ACTIVE:
             return
-        if self.ap._phase == Phase.MISSION_TAKEOFF:
-            if self.ap._arrived():
-                self.ap._phase = None
+        if self.guidance.phase == Phase.MISSION_TAKEOFF:
+            if self.guidance.arrived():
+                self.guidance.phase = None
                 self._begin_item(t_s)
             return
         if self.seq >= len(items):
@@ -252,32 +243,32 @@ class MissionMode:
         item = items[self.seq]
         c = item.command
         if c == mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-            if self.ap.rtl.step(t_s) or (not self.ap.airframe.flies and self.ap._phase == Phase.HOME):
+            if self.returning.advance(t_s) or (not self.host.airframe.flies and self.guidance.phase == Phase.HOME):
                 self._reached(t_s, item)
             return
         if c == mav.MAV_CMD_NAV_LAND:
-            if not self.ap.airframe.flies:
-                self.ap.disarm(t_s, why="landed")
+            if not self.host.airframe.flies:
+                self.host.disarm(t_s, why="landed")
                 self._reached(t_s, item)
-            elif self.ap._phase == Phase.APPROACH and self.ap._arrived():
-                self.ap._phase = None
-                self.ap._land(self.ap._target)
+            elif self.guidance.phase == Phase.APPROACH and self.guidance.arrived():
+                self.guidance.phase = None
+                self.guidance.land(self.guidance.target)
             return  # a quadrotor's landing completes in _after_step, at its disarm
         if c == mav.MAV_CMD_NAV_LOITER_UNLIM:
             return
         radius = item.param2 if c == mav.MAV_CMD_NAV_WAYPOINT else None
         if self._item_reached_s is None:
-            if not self.ap._arrived(radius):
+            if not self.guidance.arrived(radius):
                 return
             self._item_reached_s = t_s
-            self.ap._events.append(ItemReached(item.seq))
+            self.host.emit(ItemReached(item.seq))
         hold = item.param1 if c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY) else 0.0
         if t_s - self._item_reached_s >= (hold if math.isfinite(hold) else 0.0):
             self.seq += 1
             self._begin_item(t_s)
 
     def _reached(self, t_s: float, item: MissionItem) -> None:
-        self.ap._events.append(ItemReached(item.seq))
+        self.host.emit(ItemReached(item.seq))
         self.seq += 1
         self._begin_item(t_s)
 
@@ -286,6 +277,6 @@ class MissionMode:
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
         self.seq = max(0, len(items) - 1) if items else 0
         self.set_state(mav.MISSION_STATE_COMPLETE)
-        self.ap._say(mav.MAV_SEVERITY_INFO, "Mission finished")
-        if self.ap.armed and self.ap._action == Action.FLY:
-            self.ap._hold(np.array(self.ap.vehicle.pos_enu_m, float))
+        self.host.say(mav.MAV_SEVERITY_INFO, "Mission finished")
+        if self.host.armed and self.guidance.action == Action.FLY:
+            self.guidance.hold()

@@ -12,27 +12,34 @@ accelerations are held directly, with the client's thrust. A setpoint older than
 from __future__ import annotations
 
 import math
-from typing import Any
-
 import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
 from mission.modes import Mode
-from sitl.autopilot_types import MAX_ACCEL_MPS2, MAX_DISTANCE_M, MAX_SPEED_MPS, Action, OffboardSetpoint, finite_vector
+from sitl.autopilot_types import (
+    MAX_ACCEL_MPS2, MAX_DISTANCE_M, MAX_SPEED_MPS, Action, OffboardSetpoint, finite_vector, lost)
+from sitl.modes.base import FlightMode, Host
 
 
-class OffboardMode:
-    """The OFFBOARD mode of ``ap`` (an :class:`sitl.autopilot.Autopilot`)."""
+class OffboardMode(FlightMode):
+    """OFFBOARD: the client's last setpoint, flown while it is fresh."""
 
-    def __init__(self, ap: Any) -> None:
-        self.ap = ap
+    modes = (Mode.OFFBOARD,)
+
+    def __init__(self, host: Host) -> None:
+        super().__init__(host)
         self.sp: OffboardSetpoint | None = None  #: the last setpoint taken
         self.clamp_said = False  #: the tilt clamp has been said since OFFBOARD was entered
+        self.heard_wall_s: float | None = None  #: the wall time of the tick the setpoint came in
 
-    def entered(self) -> None:
-        """OFFBOARD is entered: the tilt clamp's warning starts again."""
+    def problem(self, mode: Mode) -> str | None:
+        return None if self.fresh(self.host.t_s) else "no offboard setpoints"
+
+    def start(self, t_s: float, mode: Mode) -> None:
+        """Hold until the setpoint is flown; the tilt clamp's warning starts again."""
         self.clamp_said = False
+        self.guidance.hold()
 
     def setpoint(self, t_s: float, pos_ned_m=None, yaw_rad=None, vel_ned_mps=None,
                           yaw_rate_rps: float | None = None, accel_ned_mps2=None) -> str | None:
@@ -50,13 +57,14 @@ class OffboardMode:
         accel = finite_vector(accel_ned_mps2, MAX_ACCEL_MPS2)
         if pos is False or vel is False or accel is False:
             return "position, velocity or acceleration not finite or out of range"
-        if pos is None and vel is None and accel is not None and not self.ap.airframe.flies:
+        if pos is None and vel is None and accel is not None and not self.host.airframe.flies:
             return "acceleration setpoints: not applicable to a ground rover"
         # NED and ENU swap the same way in both directions: enu_to_ned is its own inverse.
         target = None if pos is None else enu_to_ned(pos)
-        if target is not None and (problem := self.ap._fence_problem(target)) is not None:
+        if target is not None and (problem := self.host.fence_problem(target)) is not None:
             return problem
         rate = yaw_rate_rps is not None and math.isfinite(yaw_rate_rps)
+        self.heard_wall_s = self.host.wall_s
         self.sp = OffboardSetpoint(
             t_s, target, None if vel is None else enu_to_ned(vel),
             None if accel is None or pos is not None or vel is not None else enu_to_ned(accel),
@@ -74,7 +82,7 @@ class OffboardMode:
         says when it is clamped); rates are integrated into the roll and pitch held, from
         the present attitude, which at the small tilts flown equals body rates. There is no
         altitude loop: the thrust is the client's. A robot has no attitude to hold."""
-        if not self.ap.airframe.flies:
+        if not self.host.airframe.flies:
             return "attitude setpoints: not applicable to a ground rover"
         values = [thrust, *(euler_frd_rad if euler_frd_rad is not None else rates_frd_rps)]
         if not all(math.isfinite(v) for v in values):
@@ -86,58 +94,61 @@ class OffboardMode:
             roll, pitch, heading = euler_frd_to_flu(*euler_frd_rad)
             if max(abs(roll), abs(pitch)) > MAX_ATTITUDE_TILT_RAD and not self.clamp_said:
                 self.clamp_said = True
-                self.ap._say(mav.MAV_SEVERITY_WARNING, "Offboard: tilt limited to 35 deg")
+                self.host.say(mav.MAV_SEVERITY_WARNING, "Offboard: tilt limited to 35 deg")
             self.sp = OffboardSetpoint(t_s, heading=heading, tilt=(roll, pitch), thrust=thrust)
         else:
             p, q, r = (float(v) for v in rates_frd_rps)
             self.sp = OffboardSetpoint(t_s, heading_rate=-r, tilt_rates=(p, -q), thrust=thrust)
+        self.heard_wall_s = self.host.wall_s
         return None
 
     def step(self, t_s: float) -> None:
         """One control tick in OFFBOARD: follow the setpoint (HOLD once it is stale)."""
-        sp = self.sp
+        sp, g = self.sp, self.guidance
         if not self.fresh(t_s):
-            self.ap._say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
-            self.ap._enter(t_s, Mode.HOLD)
+            self.host.say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
+            self.host.enter(t_s, Mode.HOLD)
             return
         if sp.heading is not None:
-            self.ap._yaw = sp.heading
+            g.yaw = sp.heading
         elif sp.heading_rate is not None:
-            self.ap._yaw = float(wrap_pi(self.ap._yaw + sp.heading_rate * self.ap.dt_s))
+            g.yaw = float(wrap_pi(g.yaw + sp.heading_rate * self.host.dt_s))
         if sp.direct:
-            self.ap._attitude = self._direct_attitude(sp)
-            self.ap._action = Action.ATTITUDE
+            g.hold_attitude(*self._direct_attitude(sp))
             return
-        target, here = sp.position, np.array(self.ap.vehicle.pos_enu_m, float)
+        target, here = sp.position, self.host.position_enu_m
         if target is None and sp.velocity is not None:
-            if self.ap.airframe.flies:
-                self.ap._fly_at(sp.velocity, 0.0 if sp.heading_rate is None else sp.heading_rate)
+            if self.host.airframe.flies:
+                g.fly_at(sp.velocity, 0.0 if sp.heading_rate is None else sp.heading_rate)
                 return
             target = here + sp.velocity * 1.0  # a robot: a point a second ahead, rotate-move-stop replans to it
         if target is not None:
-            if not self.ap.airframe.flies:
+            if not self.host.airframe.flies:
                 target = np.array([target[0], target[1], 0.0])
-            self.ap._fly(target)
+            g.fly(target)
             if sp.position is not None:
-                self.ap._speed = self.ap._speed_limit()  # as PX4's position controller: at MPC_XY_VEL_MAX
+                g.speed = g.speed_limit()  # as PX4's position controller: at MPC_XY_VEL_MAX
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
         """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
         from sitl.flight import MAX_ATTITUDE_TILT_RAD, attitude_for_acceleration
 
         if sp.acceleration is not None:
-            return attitude_for_acceleration(sp.acceleration, float(self.ap.vehicle.euler_flu_rad[2]))
+            return attitude_for_acceleration(sp.acceleration, float(self.host.euler_flu_rad[2]))
         if sp.tilt is not None:
             return sp.tilt[0], sp.tilt[1], sp.thrust
-        if self.ap._action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
-            roll, pitch = (float(a) for a in self.ap.vehicle.euler_flu_rad[:2])
+        if self.guidance.action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
+            roll, pitch = (float(a) for a in self.host.euler_flu_rad[:2])
         else:
-            roll, pitch = self.ap._attitude[:2]
+            roll, pitch = self.guidance.attitude[:2]
         limit = MAX_ATTITUDE_TILT_RAD
-        roll = min(max(roll + sp.tilt_rates[0] * self.ap.dt_s, -limit), limit)
-        pitch = min(max(pitch + sp.tilt_rates[1] * self.ap.dt_s, -limit), limit)
+        roll = min(max(roll + sp.tilt_rates[0] * self.host.dt_s, -limit), limit)
+        pitch = min(max(pitch + sp.tilt_rates[1] * self.host.dt_s, -limit), limit)
         return roll, pitch, sp.thrust
 
     def fresh(self, t_s: float) -> bool:
-        """Whether a setpoint came within ``COM_OF_LOSS_T``."""
-        return self.sp is not None and t_s - self.sp.t_s <= self.ap._p("COM_OF_LOSS_T")
+        """Whether a setpoint came within ``COM_OF_LOSS_T`` (simulated time, or the wall
+        time of its client: :func:`~sitl.autopilot_types.lost`)."""
+        sp = self.sp
+        return sp is not None and not lost(self.host.param("COM_OF_LOSS_T"), sp.t_s, self.heard_wall_s, t_s,
+                                           self.host.wall_s)

@@ -10,25 +10,26 @@ default radius.
 from __future__ import annotations
 
 import math
-from typing import Any
-
 import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import wrap_pi
 from mission.modes import Mode
 from sitl.autopilot_types import ACCEPTED, Command, Orbit, Result, denied, unsupported
+from sitl.modes.base import FlightMode, Host
 
 MIN_ORBIT_RADIUS_M, MAX_ORBIT_RADIUS_M = 1.0, 1000.0  #: PX4's limits on a DO_ORBIT radius
 DEFAULT_ORBIT_RADIUS_M = MIN_ORBIT_RADIUS_M  #: a DO_ORBIT without a radius (or the ORBIT mode entered alone)
 ORBIT_ACCEL_MPS2 = 1.5  #: v²/r on an orbit stays below this (half the position loops' tilt authority)
 
 
-class OrbitMode:
-    """The ORBIT mode of ``ap`` (an :class:`sitl.autopilot.Autopilot`)."""
+class OrbitMode(FlightMode):
+    """ORBIT: the circle it flies, from a DO_ORBIT or where the mode was entered."""
 
-    def __init__(self, ap: Any) -> None:
-        self.ap = ap
+    modes = (Mode.ORBIT,)
+
+    def __init__(self, host: Host) -> None:
+        super().__init__(host)
         self.circle: Orbit | None = None  #: the circle ORBIT flies
 
     def command(self, t_s: float, cmd: Command) -> Result:
@@ -37,35 +38,36 @@ class OrbitMode:
         reverses the sense; faster than the vehicle can, or than ``ORBIT_ACCEL_MPS2`` of
         centripetal acceleration allows, is clamped, as PX4 does) and a yaw behaviour, for
         ``param4`` radians (0, NaN: until another mode is chosen). The altitude is AMSL."""
-        if not self.ap.airframe.flies:
+        host = self.host
+        if not host.airframe.flies:
             return unsupported("orbit: not applicable to a ground rover")
-        old = self.circle if self.ap.mode is Mode.ORBIT else None
+        old = self.circle if host.mode is Mode.ORBIT else None
         radius, speed, yaw, sweep = cmd.params[:4]
         if math.isnan(radius):
             radius = (old.radius if old.clockwise else -old.radius) if old else DEFAULT_ORBIT_RADIUS_M
         if abs(radius) < MIN_ORBIT_RADIUS_M:
             return denied(f"orbit: radius {abs(radius):g} m is below {MIN_ORBIT_RADIUS_M:g} m")
         if math.isnan(speed):
-            speed = old.speed if old else self.ap._cruise()
+            speed = old.speed if old else self.guidance.cruise()
         if speed == 0.0:
             return denied("orbit: velocity 0")
         # the altitude is AMSL whatever the frame, as PX4 reads it (MAVSDK's do_orbit sends an
         # absolute altitude in a relative-altitude frame)
-        center = self.ap._command_position(Command(cmd.command, cmd.params, mav.MAV_FRAME_GLOBAL))
+        center = host.command_position(Command(cmd.command, cmd.params, mav.MAV_FRAME_GLOBAL))
         if old is not None:  # NaN keeps the present centre, not the present position
             center[:2] = old.center[:2] if math.isnan(cmd.params[4]) or math.isnan(cmd.params[5]) else center[:2]
             center[2] = old.center[2] if math.isnan(cmd.params[6]) else center[2]
         r = abs(radius)
-        away = center[:2] - self.ap.home_enu_m[:2]
+        away = center[:2] - host.home_enu_m[:2]
         outward = away / np.linalg.norm(away) if np.linalg.norm(away) > 1e-9 else np.array([1.0, 0.0])
-        problem = self.ap._fence_problem(np.array([*(center[:2] + r * outward), center[2]]))
+        problem = host.fence_problem(np.array([*(center[:2] + r * outward), center[2]]))
         if problem is not None:
             return denied(f"orbit: {problem}")
-        if not self.ap.armed:
+        if not host.armed:
             return denied("orbit: not armed")
-        if (problem := self.ap._failsafe_problem(Mode.ORBIT) or self.ap._mode_problem(Mode.ORBIT)) is not None:
+        if (problem := host.entry_problem(Mode.ORBIT)) is not None:
             return denied(f"orbit: {problem}")
-        fastest = min(self.ap._speed_limit(), math.sqrt(ORBIT_ACCEL_MPS2 * r))
+        fastest = min(self.guidance.speed_limit(), math.sqrt(ORBIT_ACCEL_MPS2 * r))
         behaviour = int(yaw) if math.isfinite(yaw) else (old.yaw_behaviour if old else
                                                         mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
         orbit = Orbit(center, r, min(abs(speed), fastest), (radius > 0) == (speed > 0), behaviour,
@@ -73,47 +75,56 @@ class OrbitMode:
         if old is not None and np.allclose(old.center, center) and old.radius == r:
             orbit.angle, orbit.swept = old.angle, old.swept  # the same circle: carry on along it
         self.circle = orbit
-        return self.ap._enter(t_s, Mode.ORBIT) if old is None or orbit.angle is None else ACCEPTED
+        return host.enter(t_s, Mode.ORBIT) if old is None or orbit.angle is None else ACCEPTED
 
-    def approach(self, here: np.ndarray) -> None:
+    def problem(self, mode: Mode) -> str | None:
+        if not self.host.airframe.flies:
+            return "not applicable to a ground rover"
+        return None if self.host.flying else "take off first"
+
+    def start(self, t_s: float, mode: Mode) -> None:
         """Fly to the orbit's nearest point (ahead, if it is at the centre), at its altitude;
         ORBIT entered without a DO_ORBIT circles where it is at the default radius."""
+        here, g = self.host.position_enu_m, self.guidance
         o = self.circle
         if o is None:
-            o = self.circle = Orbit(here.copy(), DEFAULT_ORBIT_RADIUS_M, self.ap._cruise(), True,
+            o = self.circle = Orbit(here.copy(), DEFAULT_ORBIT_RADIUS_M, g.cruise(), True,
                                     mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER)
         o.angle, o.swept = None, 0.0
-        self.ap._speed = o.speed
+        g.speed = o.speed
         off = here[:2] - o.center[:2]
-        bearing = math.atan2(off[1], off[0]) if np.hypot(*off) > 1e-3 else self.ap.vehicle.euler_flu_rad[2]
-        self.ap._fly(np.array([o.center[0] + o.radius * math.cos(bearing),
-                            o.center[1] + o.radius * math.sin(bearing), o.center[2]]))
+        bearing = math.atan2(off[1], off[0]) if np.hypot(*off) > 1e-3 else self.host.euler_flu_rad[2]
+        g.fly(np.array([o.center[0] + o.radius * math.cos(bearing),
+                        o.center[1] + o.radius * math.sin(bearing), o.center[2]]))
+
+    def leave(self, t_s: float) -> None:
+        self.circle = None  # ORBIT entered alone next time circles where it is (DO_ORBIT brings its own)
 
     def step(self, t_s: float) -> None:
         """Move the target along the circle at the orbit's speed (the carrot, a little
         faster, keeps up with it) and point the nose as the yaw behaviour says."""
-        o = self.circle
+        o, g = self.circle, self.guidance
         if o.angle is None:
-            if not self.ap._arrived():
+            if not g.arrived():
                 return
-            o.angle = math.atan2(self.ap._target[1] - o.center[1], self.ap._target[0] - o.center[0])
-        step = o.speed / o.radius * self.ap.dt_s
+            o.angle = math.atan2(g.target[1] - o.center[1], g.target[0] - o.center[0])
+        step = o.speed / o.radius * self.host.dt_s
         o.angle = float(wrap_pi(o.angle + (-step if o.clockwise else step)))
         o.swept += step
         if o.swept >= o.sweep:
-            self.ap._say(mav.MAV_SEVERITY_INFO, "Orbit complete")
-            self.ap._enter(t_s, Mode.HOLD)
+            self.host.say(mav.MAV_SEVERITY_INFO, "Orbit complete")
+            self.host.enter(t_s, Mode.HOLD)
             return
         c, s = math.cos(o.angle), math.sin(o.angle)
-        self.ap._fly(np.array([o.center[0] + o.radius * c, o.center[1] + o.radius * s, o.center[2]]))
-        self.ap._speed = 1.5 * o.speed
+        g.fly(np.array([o.center[0] + o.radius * c, o.center[1] + o.radius * s, o.center[2]]))
+        g.speed = 1.5 * o.speed
         sense, inward = -1.0 if o.clockwise else 1.0, o.speed**2 / o.radius
         turning = o.yaw_behaviour in (mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER,
                                       mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE)
-        self.ap._motion = ((-sense * o.speed * s, sense * o.speed * c, 0.0), (-inward * c, -inward * s, 0.0),
+        g.motion = ((-sense * o.speed * s, sense * o.speed * c, 0.0), (-inward * c, -inward * s, 0.0),
                         sense * o.speed / o.radius if turning else 0.0)
         if o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TO_CIRCLE_CENTER:
-            self.ap._yaw = float(wrap_pi(o.angle + math.pi))
+            g.yaw = float(wrap_pi(o.angle + math.pi))
         elif o.yaw_behaviour == mav.ORBIT_YAW_BEHAVIOUR_HOLD_FRONT_TANGENT_TO_CIRCLE:
-            self.ap._yaw = float(wrap_pi(o.angle + sense * math.pi / 2))
+            g.yaw = float(wrap_pi(o.angle + sense * math.pi / 2))
         # HOLD_INITIAL_HEADING, UNCONTROLLED and RC_CONTROLLED (no RC here) keep the heading

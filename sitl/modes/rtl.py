@@ -23,14 +23,14 @@ inside its inclusion zones, :data:`AVOID_MARGIN_M` clear of them
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from mission.dialect import concord as mav
+from mission.modes import Mode
 from sitl.autopilot_types import Action, Phase
 from sitl.fence_route import Zones, route
 from sitl.missionplan import CIRCLE_IN, CIRCLE_OUT, POLY_IN, POLY_OUT, fence_shapes
+from sitl.modes.base import FlightMode, Host
 
 CLOSER_M = 2.0  #: PX4's MIN_DIST_THRESHOLD: a rally point wins only by this much
 NEAR_HOME_M = 20.0  #: PX4's kLandApproachAssociationDistanceM: a rally point this near home is home's
@@ -38,33 +38,35 @@ RALLY_POINT = mav.MAV_CMD_NAV_RALLY_POINT
 AVOID_MARGIN_M = 5.0  #: how far the return's path keeps from the fence plan's zones
 
 
-class ReturnMode:
-    """Return-to-launch for ``ap`` (an :class:`sitl.autopilot.Autopilot`); its step is the
-    autopilot's phase (:class:`~sitl.autopilot_types.Phase`)."""
+class ReturnMode(FlightMode):
+    """Return-to-launch (also a mission's RETURN_TO_LAUNCH item); its step is the
+    guidance's phase (:class:`~sitl.autopilot_types.Phase`)."""
 
-    def __init__(self, ap: Any) -> None:
-        self.ap = ap
-        self.destination = np.array(ap.home_enu_m, float)  #: where it returns to (ENU, m; z: home's)
+    modes = (Mode.RETURN,)
+
+    def __init__(self, host: Host) -> None:
+        super().__init__(host)
+        self.destination = np.array(host.home_enu_m, float)  #: where it returns to (ENU, m; z: home's)
         self.corners: list[tuple[float, float]] = []  #: the way there, horizontally, the destination last
 
-    def start(self) -> None:
+    def start(self, t_s: float, mode: Mode = Mode.RETURN) -> None:
         """Begin: choose the destination and the way there, then climb first (a robot: drive)."""
         self.destination = self.choose()
-        if not np.allclose(self.destination[:2], self.ap.home_enu_m[:2]):
-            self.ap._say(mav.MAV_SEVERITY_INFO, "Return: to the closest rally point")
+        if not np.allclose(self.destination[:2], self.host.home_enu_m[:2]):
+            self.host.say(mav.MAV_SEVERITY_INFO, "Return: to the closest rally point")
         self.corners = self.way()
-        self.ap._phase = Phase.CLIMB
+        self.guidance.phase = Phase.CLIMB
 
     def way(self) -> list[tuple[float, float]]:
         """The corners to fly through to the destination: round the fence plan's zones."""
         goal = (float(self.destination[0]), float(self.destination[1]))
         zones = self.zones()
-        if zones is None or self.ap._p("GF_AVOID_NODES") == 0:
+        if zones is None or self.host.param("GF_AVOID_NODES") == 0:
             return [goal]
-        here = self.ap.vehicle.pos_enu_m
+        here = self.host.position_enu_m
         path = route(zones, (float(here[0]), float(here[1])), goal, AVOID_MARGIN_M)
         if path is None:
-            self.ap._say(mav.MAV_SEVERITY_WARNING, "Return: no way round the geofence, flying direct")
+            self.host.say(mav.MAV_SEVERITY_WARNING, "Return: no way round the geofence, flying direct")
             return [goal]
         return path
 
@@ -72,8 +74,8 @@ class ReturnMode:
         """The fence plan's polygons and circles in the arena frame (None: it has none)."""
         polygons: dict[int, list] = {POLY_IN: [], POLY_OUT: []}
         circles: dict[int, list] = {CIRCLE_IN: [], CIRCLE_OUT: []}
-        for command, items in fence_shapes(self.ap.missions[mav.MAV_MISSION_TYPE_FENCE]):
-            points = [self.ap.mission.item_position(item)[:2] for item in items]
+        for command, items in fence_shapes(self.host.missions[mav.MAV_MISSION_TYPE_FENCE]):
+            points = [self.host.item_position(item)[:2] for item in items]
             if command in polygons:
                 polygons[command].append(np.array(points, float))
             else:
@@ -85,11 +87,11 @@ class ReturnMode:
 
     def choose(self) -> np.ndarray:
         """The destination ``RTL_TYPE`` gives from here (see the module docstring)."""
-        ap = self.ap
-        home = np.array(ap.home_enu_m, float)
-        rtl_type = int(ap._p("RTL_TYPE"))
-        here = np.array(ap.vehicle.pos_enu_m, float)[:2]
-        rally = [ap.mission.item_position(item) for item in ap.missions[mav.MAV_MISSION_TYPE_RALLY]
+        host = self.host
+        home = np.array(host.home_enu_m, float)
+        rtl_type = int(host.param("RTL_TYPE"))
+        here = host.position_enu_m[:2]
+        rally = [host.item_position(item) for item in host.missions[mav.MAV_MISSION_TYPE_RALLY]
                  if item.command == RALLY_POINT and not item.here]
         if rtl_type not in (1, 5, 6):
             rally = [p for p in rally if np.linalg.norm(p[:2] - home[:2]) > NEAR_HOME_M]
@@ -102,36 +104,39 @@ class ReturnMode:
                 best, best_m = point, distance
         return np.array([best[0], best[1], home[2]])
 
-    def step(self, t_s: float) -> bool:
+    def step(self, t_s: float) -> None:
+        self.advance(t_s)
+
+    def advance(self, t_s: float) -> bool:
         """One tick of return-to-launch; True once it is home and down (or stopped)."""
-        ap = self.ap
-        here = np.array(ap.vehicle.pos_enu_m, float)
+        host, g = self.host, self.guidance
+        here = host.position_enu_m
         goal = self.destination
-        if not ap.airframe.flies:
-            if ap._phase == Phase.CLIMB:
-                ap._phase = Phase.RETURN
-                ap._fly(np.array([goal[0], goal[1], 0.0]))
-            if ap._phase == Phase.RETURN and ap._arrived():
-                ap._phase = Phase.HOME
-                ap._action = Action.IDLE
-                ap._say(mav.MAV_SEVERITY_INFO, "Returned home")
-            return ap._phase == Phase.HOME
-        if ap._phase == Phase.CLIMB:
-            if not ap.flying and ap._action != Action.FLY:
-                ap._phase = Phase.LAND  # on the ground at RTL: nothing to climb to, land (disarm)
-                ap._land(here)
+        if not host.airframe.flies:
+            if g.phase == Phase.CLIMB:
+                g.phase = Phase.RETURN
+                g.fly(np.array([goal[0], goal[1], 0.0]))
+            if g.phase == Phase.RETURN and g.arrived():
+                g.phase = Phase.HOME
+                g.idle()
+                host.say(mav.MAV_SEVERITY_INFO, "Returned home")
+            return g.phase == Phase.HOME
+        if g.phase == Phase.CLIMB:
+            if not host.flying and g.action != Action.FLY:
+                g.phase = Phase.LAND  # on the ground at RTL: nothing to climb to, land (disarm)
+                g.land(here)
                 return False
-            alt = max(here[2], goal[2] + ap._p("RTL_RETURN_ALT"))
-            ap._phase = Phase.CLIMBING
-            ap._fly(np.array([here[0], here[1], alt]))
-        if ap._phase == Phase.CLIMBING and ap._arrived():
-            ap._phase = Phase.RETURN
-            ap._fly(np.array([*self.corners[0], ap._target[2]]))
-        if ap._phase == Phase.RETURN and ap._arrived():
+            alt = max(here[2], goal[2] + host.param("RTL_RETURN_ALT"))
+            g.phase = Phase.CLIMBING
+            g.fly(np.array([here[0], here[1], alt]))
+        if g.phase == Phase.CLIMBING and g.arrived():
+            g.phase = Phase.RETURN
+            g.fly(np.array([*self.corners[0], g.target[2]]))
+        if g.phase == Phase.RETURN and g.arrived():
             if len(self.corners) > 1:  # a corner of the way round the fence: on to the next
                 self.corners.pop(0)
-                ap._fly(np.array([*self.corners[0], ap._target[2]]))
+                g.fly(np.array([*self.corners[0], g.target[2]]))
                 return False
-            ap._phase = Phase.LAND
-            ap._land(ap._target)
-        return ap._phase == Phase.LAND and not ap.armed
+            g.phase = Phase.LAND
+            g.land(g.target)
+        return g.phase == Phase.LAND and not host.armed
