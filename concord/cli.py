@@ -301,7 +301,8 @@ def _flight_test(args: argparse.Namespace) -> int:
     if args.json:
         emit(json_text(json_ready(result)))
     else:
-        emit(f"flight test, {args.controller.upper()}, {args.plant} plant, payload {args.payload_kg:g} kg at {offset} m")
+        emit(f"flight test, {args.controller.upper()}, {args.plant} plant, "
+             f"payload {args.payload_kg:g} kg at {offset} m")
         for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
             emit(f"  {key:10} {result[key]:.5f}")
         emit(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
@@ -400,9 +401,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     flight.add_argument("--controller", choices=(Controller.LQR, Controller.ISMC), default=Controller.ISMC,
                         help="flight controller")
-    flight.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M", help="payload mass, kg")
+    flight.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M",
+                        help="payload mass, kg")
     flight.add_argument(
-        "--payload-offset", type=argument_type(payload_offset), metavar="X,Y,Z", help="payload position in the body frame (FLU), m (default: the plant's, on the cage for lab)"
+        "--payload-offset", type=argument_type(payload_offset), metavar="X,Y,Z",
+        help="payload position in the body frame (FLU), m (default: the plant's, on the cage for lab)"
     )
     flight.add_argument("--json", action="store_true", help="print one JSON object")
     flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")

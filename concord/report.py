@@ -183,7 +183,8 @@ def pwm(run, path: Path) -> Path | None:
         ax.set_ylabel(f"motor {motor + 1} (%)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=4, loc="upper right")
-    verdict = f"{saturated} samples saturated" if saturated else f"never saturated ({DUTY_MIN_PCT:g}–{DUTY_MAX_PCT:g} %)"
+    verdict = (f"{saturated} samples saturated" if saturated
+               else f"never saturated ({DUTY_MIN_PCT:g}–{DUTY_MAX_PCT:g} %)")
     axes[0].set_title(f"{run.mission.name}: PWM duty, {verdict}")
     axes[-1].set_xlabel("t (s)")
     return _save(fig, path)
@@ -208,7 +209,8 @@ def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> l
     lines = [f"# {run.mission.name}", "", f"Protocol `{run.mission.protocol.name}`.", ""]
     if run.mission.description:
         lines += [run.mission.description, ""]
-    lines += ["## Verdict", ""] + [f"- {line}" for line in verdict_lines(summary, run.mission.protocol.shape(run.mission) is not None)] + [""]
+    shaped = run.mission.protocol.shape(run.mission) is not None
+    lines += ["## Verdict", ""] + [f"- {line}" for line in verdict_lines(summary, shaped)] + [""]
     for title, section, _ in sections:
         lines += [f"## {title}", ""] + [f"- {line}" for line in section] + [""]
     lines += ["## Conditions", ""]
@@ -224,7 +226,7 @@ def flight_test_figure(series: dict, path: Path, title: str, lost_control_s: flo
     6.3–6.6), with a line where control was lost if it was."""
     t = series["t"]
     fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.5), sharex=True)
-    pos, euler, ref, duty = series["pos"][:, 0], series["euler"][:, 0], series["attitude_ref"][:, 0], series["duty"][:, 0]
+    pos, euler, ref, duty = (series[name][:, 0] for name in ("pos", "euler", "attitude_ref", "duty"))
     for axis, name in enumerate("xyz"):
         axes[0].plot(t, pos[:, axis], label=name, color=f"C{axis}")
     axes[0].set_ylabel("position (m)")

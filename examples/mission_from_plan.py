@@ -48,7 +48,8 @@ async def fly(url: str, plan: str) -> None:
         print("armed; mission started")
         reached = -1
         while not await mission.is_mission_finished():
-            progress = await until(mission.mission_progress, lambda p: p.current > reached, 120.0, "progress")
+            progress = await until(mission.mission_progress, lambda p, after=reached: p.current > after, 120.0,
+                                   "progress")
             reached = progress.current
             print(f"item {progress.current} of {progress.total}")
         await until(telemetry.armed, lambda armed: not armed, 120.0, "disarm after the return")

@@ -161,7 +161,8 @@ class StatusText:
     @property
     def severity_name(self) -> str:
         """``"WARNING"``, ``"INFO"``, ... (``"SEVERITY_9"`` for a value MAVLink does not define)."""
-        return SEVERITY_NAMES[self.severity] if 0 <= self.severity < len(SEVERITY_NAMES) else f"SEVERITY_{self.severity}"
+        known = 0 <= self.severity < len(SEVERITY_NAMES)
+        return SEVERITY_NAMES[self.severity] if known else f"SEVERITY_{self.severity}"
 
 
 @dataclass(frozen=True)

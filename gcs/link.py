@@ -102,12 +102,12 @@ from typing import Any, BinaryIO
 
 from gcs.runlog import TlogWriter
 from mission import ports
-from mission.ports import LinkError, parse_link_url
-from mission.udp import DatagramSocket
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
 from mission.modes import Mode
 from mission.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
+from mission.ports import LinkError, parse_link_url
+from mission.udp import DatagramSocket
 
 M = mavlink
 DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
@@ -310,7 +310,8 @@ class Refusal:
         ids = sorted(i for i in self.claimed if i)
         claims = f" claiming system{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))}" if ids else ""
         plural = "s" if self.datagrams != 1 else ""
-        return f"ignored {self.datagrams:,}".replace(",", " ") + f" datagram{plural} from {where}{claims}: {self.reason}"
+        count = f"{self.datagrams:,}".replace(",", " ")
+        return f"ignored {count} datagram{plural} from {where}{claims}: {self.reason}"
 
 
 def _claimed(data: bytes | bytearray) -> int:

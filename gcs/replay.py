@@ -40,7 +40,7 @@ import re
 from bisect import bisect_right
 from collections import deque
 from dataclasses import dataclass, replace
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -119,7 +119,7 @@ def _read_json(path: Path) -> Any:
 
 def _unix(stamp: str) -> float:
     """A UTC ISO time as runlog.utc_iso writes it, as Unix time."""
-    return datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=timezone.utc).timestamp()
+    return datetime.strptime(stamp, "%Y-%m-%dT%H:%M:%S.%fZ").replace(tzinfo=UTC).timestamp()
 
 
 def _read_events(path: Path) -> list[_Line]:

@@ -30,7 +30,7 @@ import struct
 import tempfile
 import time
 from collections.abc import Callable, Iterator
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -194,7 +194,7 @@ def _why(error: Exception) -> str:
 
 def utc_iso(unix_time_s: float) -> str:
     """``2026-05-09T07:35:12.345Z``: a Unix time as a UTC ISO 8601 string (milliseconds)."""
-    moment = datetime.fromtimestamp(unix_time_s, tz=timezone.utc)
+    moment = datetime.fromtimestamp(unix_time_s, tz=UTC)
     return moment.strftime("%Y-%m-%dT%H:%M:%S.") + f"{moment.microsecond // 1000:03d}Z"
 
 
@@ -237,7 +237,7 @@ class RunFolder:
         runs = Path(runs_dir)
         runs.mkdir(parents=True, exist_ok=True)
         created = clock()
-        stamp = datetime.fromtimestamp(created, tz=timezone.utc).strftime(TIMESTAMP_FORMAT)
+        stamp = datetime.fromtimestamp(created, tz=UTC).strftime(TIMESTAMP_FORMAT)
         for n in range(1, _MAX_SAME_SECOND + 1):
             path = runs / (stamp if n == 1 else f"{stamp}-{n}")
             try:

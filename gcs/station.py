@@ -28,7 +28,13 @@ import numpy as np
 
 from gcs.app.service import refused_start_message
 from gcs.app.snapshot import (
-    ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
+    ROBOT_DIAMETER_M,
+    ConditionRow,
+    EventRow,
+    FleetSnapshot,
+    MissionSnapshot,
+    SeriesData,
+    VehicleRow,
 )
 from gcs.coordinator import CoordinatorError
 from mission.agreement import agreement_line

@@ -9,7 +9,7 @@ The vehicles themselves (nonlinear dynamics, Rotate&Run) live in ``sitl``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -111,7 +111,7 @@ def _lqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> AxisMode
     return AxisModel(a=a, b=b, k=lqr_gain(a, b, q, r))
 
 
-@lru_cache(maxsize=None)
+@cache
 def robot_axis() -> AxisModel:
     """The robot along x or y: A_1 = [[0, 1], [0, 0]], B_1 = [0, 1]ᵀ (5.6) under LQR (5.7)."""
     return _lqr(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), ROBOT_Q, ROBOT_R)
@@ -158,7 +158,7 @@ def ismc_nominal_gain(a: np.ndarray, b: np.ndarray, outer: np.ndarray, q: np.nda
     return lqr_gain(t @ a @ np.linalg.inv(t), t @ b, q, r).ravel()
 
 
-@lru_cache(maxsize=None)
+@cache
 def quad_axis(axis: str, params: QballX4 = QballX4()) -> AxisModel:
     """The Qball-X4 along ``x`` (A_2) or ``y`` (Ā_2) of (5.15) under the inner–outer LQR its
     flight controller flies (``sitl.flight``, Fig. 5.2), as the state feedback K of (5.19):

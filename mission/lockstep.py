@@ -69,8 +69,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mission.linear_agents import QballX4, Qbot
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROLES, ROVER, Grant, Join, Reached, WorldState
+from mission.linear_agents import QballX4, Qbot
 
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
 DEFAULT_MAX_STEP_US = 1_000_000  #: the longest grant, us, when no two robots can meet within it

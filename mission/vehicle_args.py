@@ -282,7 +282,8 @@ def _start(text: str) -> tuple[float, float, float]:
 def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """Add ``concord sitl``'s arguments to ``parser``; every value is checked as it is read
     (a bad one: argparse's error, one line with :class:`mission.command_line.OneLineParser`)."""
-    parser.add_argument("kind", type=_member(Kind), choices=[k.value for k in Kind], help="quadrotor (Qball-X4) or ground robot (Qbot)")
+    parser.add_argument("kind", type=_member(Kind), choices=[k.value for k in Kind],
+                        help="quadrotor (Qball-X4) or ground robot (Qbot)")
     parser.add_argument("--instance", type=argument_type(_instance), default=0, metavar="N",
                         help="instance number: default system id N + 1, API port 14540 + N (default 0)")
     parser.add_argument("--sysid", type=argument_type(_sysid), metavar="S", help="MAVLink system id (default N + 1)")
@@ -322,7 +323,8 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
                         "package.module:Name or /path/file.py:Name (repeatable; its code runs in the vehicle)")
     parser.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M",
                         help="a quadrotor's payload, kg: a point mass its controller does not know of (Section 6.4)")
-    parser.add_argument("--payload-offset", type=argument_type(payload_offset), default=(0.0, 0.0, 0.0), metavar="X,Y,Z",
+    parser.add_argument("--payload-offset", type=argument_type(payload_offset), default=(0.0, 0.0, 0.0),
+                        metavar="X,Y,Z",
                         help="where the payload sits, m from the frame centre (body: forward, left, up)")
     return parser
 

@@ -20,6 +20,7 @@ from typing import TypeVar
 import numpy as np
 
 from mission.dialect import concord as mav
+from mission.dialect.concord import CONCORD_STATE_READY
 from mission.frames import GeoOrigin
 from mission.modes import Mode
 from mission.vocabulary import Controller, Kind
@@ -27,10 +28,23 @@ from sitl.autopilot_commands import carry_out
 from sitl.autopilot_failsafes import FailsafeWatch
 from sitl.autopilot_params import ParamWatch, build_params
 from sitl.autopilot_types import (
-    ACCEPTED, MAX_DISTANCE_M, Action, Command, Event, Failsafe, Onboard,
-    Phase, Result, StatusText, Telemetry, airframe_for, denied, finite_vector, lost, unsupported,
+    ACCEPTED,
+    MAX_DISTANCE_M,
+    Action,
+    Command,
+    Event,
+    Failsafe,
+    Onboard,
+    Phase,
+    Result,
+    StatusText,
+    Telemetry,
+    airframe_for,
+    denied,
+    finite_vector,
+    lost,
+    unsupported,
 )
-from mission.dialect.concord import CONCORD_STATE_READY
 from sitl.failures import Failures
 from sitl.fence import fence_problem
 from sitl.guidance import Guidance

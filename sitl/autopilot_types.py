@@ -20,6 +20,7 @@ from mission.modes import Mode
 from mission.vocabulary import AirframeName, Kind
 from sitl.battery import BatteryState
 
+
 class Action(StrEnum):
     """What the autopilot has its vehicle's controller do, from the next step on."""
 
@@ -74,10 +75,12 @@ class Airframe:
 #: 1 m/s cruise and 0.3 m/s climb as flown in the lab, each move at full speed to its end.
 QBALL_X4 = Airframe(Kind.QUAD, AirframeName.QBALL_X4, "MPC_XY_CRUISE", 2.0, Mode.LAND, (Mode.LAND,), Envelope(
     QballX4(), cruise_mps=1.0, tilt_deg=math.degrees(0.3), climb_mps=0.3, descent_mps=0.3, land_speed_mps=0.3,
-    land_slow_m=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0, thrust_min=0.0, thrust_max=1.0, attitude_first=False, takeoff_alt_m=1.0, return_alt_m=1.0))
+    land_slow_m=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0, thrust_min=0.0, thrust_max=1.0, attitude_first=False,
+    takeoff_alt_m=1.0, return_alt_m=1.0))
 #: Holybro's X500, PX4's default simulated quadrotor, with PX4's defaults for it: 2 kg on a
 #: 0.5 m frame, 5 m/s cruise, 12 m/s at most, 45° of tilt, 3 m/s up and 1.5 m/s down, landing at
-#: 0.7 m/s below 10 m, braking to a target at 3 m/s² (4 vertically). Its motors give 8.5 N each (a thrust-to-weight of 1.7) through a lag of
+#: 0.7 m/s below 10 m, braking to a target at 3 m/s² (4 vertically). Its motors give 8.5 N
+#: each (a thrust-to-weight of 1.7) through a lag of
 #: 40 ms, slower than the real motor's 12.5 ms so that the Qball-X4's 60 rad/s estimate of the
 #: actuator state p̂ (sitl.flight) still sees it; its yaw torque is 1.6 % of its thrust; air
 #: drag is PX4's SIH's, 1 N per m/s (so a steady tilt flies at a steady speed). It
@@ -89,7 +92,8 @@ X500 = Airframe(Kind.QUAD, AirframeName.X500, "MPC_XY_CRUISE", 12.0, Mode.LAND, 
     QballX4(mass_kg=2.0, arm_m=0.25, ixx_kgm2=0.0217, iyy_kgm2=0.0217, izz_kgm2=0.040, thrust_gain_n=170.0,
             yaw_gain_nm=2.7, actuator_bandwidth_rps=25.0, cage_diameter_m=0.85, linear_drag_kg_per_s=1.0),
     cruise_mps=5.0, tilt_deg=45.0, climb_mps=3.0, descent_mps=1.5, land_speed_mps=0.7, land_slow_m=10.0,
-    accel_mps2=3.0, vertical_accel_mps2=4.0, thrust_min=0.12, thrust_max=0.9, attitude_first=True, takeoff_alt_m=2.5, return_alt_m=30.0))
+    accel_mps2=3.0, vertical_accel_mps2=4.0, thrust_min=0.12, thrust_max=0.9, attitude_first=True, takeoff_alt_m=2.5,
+    return_alt_m=30.0))
 #: Quanser's Qbot (the only ground robot).
 QBOT = Airframe(Kind.ROVER, AirframeName.QBOT, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD))
 

@@ -31,8 +31,8 @@ from mission.protocols.parts import Motion
 from mission.rounds import Rounds, agent_parameters
 from mission.vocabulary import Controller, Kind
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
-from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 from sitl.protocol_schemes import plan_robots, robot_scheme
+from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 from sitl.robot import DiffDrive, RotateRunConfig, separate
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
@@ -285,8 +285,8 @@ class _Asynchronous(_Protocol):
         self.u = self.net.controls()
         robots = [int(self.robot_row[i]) for i in changed if f.robots[i]]
         if robots:
-            plan_robots(f.robot_ctl, self.protocol.robot_scheme.takes, t, None, f.pose, Motion.drift(x, self.u)[f.robots],
-                        which=np.array(robots))
+            drift = Motion.drift(x, self.u)[f.robots]
+            plan_robots(f.robot_ctl, self.protocol.robot_scheme.takes, t, None, f.pose, drift, which=np.array(robots))
         for i in changed:
             if f.quads[i]:
                 f.quad_sp[self.quad_row[i], :2] = x[i]

@@ -13,7 +13,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-
 LATENESS_BIN_S = 1e-4  #: width of a bin of :attr:`SimClock.lateness_histogram`
 LATENESS_BINS = 1000  #: 0–100 ms in 0.1 ms bins, then one bin for the rest
 

@@ -66,13 +66,13 @@ import numpy as np
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
 from mission.vocabulary import ApiAccess
-from sitl.face_access import AccessGate
 from sitl.autopilot_types import ItemReached, MissionChanged, StatusText
+from sitl.face_access import AccessGate
 from sitl.face_commands import COMPONENT, CommandProtocol
-from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ, Builders
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
 from sitl.face_setpoints import SetpointProtocol
+from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ, Builders
 
 M = mavlink
 EPS_S = 1e-9

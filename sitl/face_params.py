@@ -11,7 +11,8 @@ As PX4 speaks it: INT32 values carried bytewise in the float of PARAM_VALUE / PA
   to every client), and a value that changed is sent on every link once more at the next
   tick, as PX4 announces a changed parameter after its echo (MAVSDK's plugins that watch a
   parameter, such as Failure's SYS_FAILURE_EN, hear of it only from that second one).
-  An unknown name gets no PARAM_VALUE but a STATUSTEXT; a value the parameter cannot take gets the unchanged value and a STATUSTEXT. A PARAM_SET whose
+  An unknown name gets no PARAM_VALUE but a STATUSTEXT; a value the parameter cannot take
+  gets the unchanged value and a STATUSTEXT. A PARAM_SET whose
   param_type is REAL32 for an INT32 parameter is read as a plain number (what pymavlink's
   ``param_set_send`` sends by default); otherwise INT32 values are decoded bytewise.
 """

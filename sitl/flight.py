@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from typing import Any
 
 import numba
@@ -146,7 +146,7 @@ class Tuning:
     yaw_pole_rps: float = YAW_POLE_RPS
 
 
-@lru_cache(maxsize=None)
+@cache
 def axis_gains(axis: str, params: QballX4 = QballX4(), tuning: Tuning = Tuning()) -> AxisGains:
     """LQR gains of the outer (A_x, B_x) and inner (A_θ, B_θ) loops of (5.14) along ``x`` or ``y``."""
     model = quad_axis(axis, params)

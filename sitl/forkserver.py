@@ -12,7 +12,8 @@ Each child is an ordinary ``concord sitl`` process from then on: it runs
 :func:`sitl.process.main` on its command line in its own process group, with the
 stdout and stderr it was given, under its command line as its process title (what
 ``ps`` and ``pgrep -f`` show, as for a vehicle started as a program); it asks for
-SIGTERM when its parent (this server) dies, and exits with that function's status. The server exits when the launcher closes its
+SIGTERM when its parent (this server) dies, and exits with that function's status. The
+server exits when the launcher closes its
 end of the socket (or dies), and its children then get their SIGTERM.
 
 The launcher's side is :class:`gcs.launcher.ForkServer`. They speak over a UNIX

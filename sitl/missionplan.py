@@ -15,8 +15,10 @@ Supported, for :func:`check_items` (anything else is refused with the reason):
   autopilot's: stop and disarm.
 - fence (MAV_MISSION_TYPE_FENCE): NAV_FENCE_RETURN_POINT, NAV_FENCE_POLYGON_VERTEX_INCLUSION /
   _EXCLUSION (param1 vertices, consecutive items), NAV_FENCE_CIRCLE_INCLUSION / _EXCLUSION
-  (param1 radius m; 0 is no circle, as MAVSDK sends when it has none, taken as PX4 does); rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked and
-  stored, and served back on download; the vehicle does not enforce fences or use rally points.
+  (param1 radius m; 0 is no circle, as MAVSDK sends when it has none, taken as PX4 does);
+  rally (MAV_MISSION_TYPE_RALLY): NAV_RALLY_POINT. They are checked, stored and served back on
+  download; the return flies round the fence plan's zones to home or a rally point
+  (:mod:`sitl.modes.rtl`), and the fence enforced in flight is GF_MAX_HOR_DIST / GF_MAX_VER_DIST.
 - frames: GLOBAL 0, GLOBAL_RELATIVE_ALT 3, GLOBAL_INT 5, GLOBAL_RELATIVE_ALT_INT 6 for items
   with a position; those and MISSION 2 for items without one (QGC and MAVSDK put DO_ items in
   frame 2, MAVProxy in 0 or 3). NAV_TAKEOFF and NAV_LAND at lat = lon = 0 (or NaN in a legacy
@@ -178,7 +180,8 @@ ITEM_RULES: dict[int, Rules] = {
     SPEED: CHANGE_SPEED,
     SET_ACTUATOR: SET_ACTUATOR_RULES,
     # as PX4 takes it in any frame; its x, y (unset: INT32_MAX) and z are not used
-    ARM_DISARM: {1: Arg("arm", choices=(0.0, 1.0)), 2: Arg("force", choices=(0.0, float(FORCE_DISARM)), nan="not forced")},
+    ARM_DISARM: {1: Arg("arm", choices=(0.0, 1.0)),
+                 2: Arg("force", choices=(0.0, float(FORCE_DISARM)), nan="not forced")},
     POLY_IN: {1: Arg("vertex count", 3.0, integral=True)},
     POLY_OUT: {1: Arg("vertex count", 3.0, integral=True)},
     # radius 0: no circle, what MAVSDK sends when it has none (PX4 takes and ignores it)

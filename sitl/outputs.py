@@ -25,7 +25,8 @@ DISARMED_US = 900.0  #: a spare output's pulse when disarmed or never set (PX4's
 def output_params(motors: int) -> list[ParamDef]:
     """``PWM_MAIN_FUNC1``…``8``: the motors' fixed to theirs, the spare ones free (0: off)."""
     defs = [ParamDef(f"PWM_MAIN_FUNC{n}", MOTOR_1 + n - 1, kind=INT32, minimum=MOTOR_1 + n - 1,
-                     maximum=MOTOR_1 + n - 1, description=f"Output {n}: motor {n} (fixed)") for n in range(1, motors + 1)]
+                     maximum=MOTOR_1 + n - 1, description=f"Output {n}: motor {n} (fixed)")
+            for n in range(1, motors + 1)]
     defs += [ParamDef(f"PWM_MAIN_FUNC{n}", 0, kind=INT32, minimum=0, maximum=ACTUATOR_SET_1 + ACTUATORS - 1,
                       description=f"Output {n}: 0 off, 301-306 actuator set 1-6 (DO_SET_ACTUATOR)")
              for n in range(motors + 1, OUTPUTS + 1)]

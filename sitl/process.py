@@ -31,10 +31,11 @@ the speedup. Each pass waits in ``select`` on both sockets until the next step i
 per link per pass, and fewer once a step is due, so a flood cannot stall the control
 loop: the kernel drops the excess, which is counted), then runs every step that is due,
 ``autopilot.tick(t)`` then ``face.tick(t)``, and the ones after it that are due within
-:data:`AHEAD_S` of wall time: steps come in batches, up to 40 ms early. In CONSENSUS mode a batch also stays within
-:data:`AHEAD_SIM_S` of sim time, so that at a speedup the protocol's timing (Theorem 4.1's
-t_0 + τ < h) keeps its margin; outside it, long batches spare a lone quadrotor at 50× the
-CPU of hundreds of wake-ups a second. A process that wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — a quad's
+:data:`AHEAD_S` of wall time: steps come in batches, up to 40 ms early. In CONSENSUS mode a
+batch also stays within :data:`AHEAD_SIM_S` of sim time, so that at a speedup the
+protocol's timing (Theorem 4.1's t_0 + τ < h) keeps its margin; outside it, long batches
+spare a lone quadrotor at 50× the CPU of hundreds of wake-ups a second. A process that
+wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — a quad's
 tick costs about five times the CPU when woken every 10 ms as back to back
 (``tests/bench/bench_sitl.py``, ``wake_cost``) — so batching is what keeps a vehicle at
 1× near 2–3 % of a core instead of 6–8 %.
@@ -63,11 +64,11 @@ from typing import Any
 
 from mission import ports
 from mission.command_line import OneLineParser
+from mission.keys import KeyFileError, read_key
 from mission.modes import Mode
 from mission.ports import LinkError
 from mission.vehicle_args import VehicleArgs, add_vehicle_arguments, ask_for_death_signal, counts_line, gcs_source
 from mission.vehicle_args import read_signing_key as _read_signing_key
-from mission.keys import KeyFileError, read_key
 from mission.vocabulary import ApiAccess, Controller
 from sitl.link import UdpLink
 

@@ -39,7 +39,7 @@ import time
 from mission import ports
 from mission.command_line import OneLineParser
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
-from mission.keys import KeyFileError, KeyFolder, WORLD_KEY_NAME, fresh_key, read_key
+from mission.keys import WORLD_KEY_NAME, KeyFileError, KeyFolder, fresh_key, read_key
 from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.ports import LinkError, parse_link_url
 from mission.udp import DatagramSocket

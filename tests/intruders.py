@@ -20,7 +20,14 @@ from pathlib import Path
 
 from mission.dialect import concord as M
 from mission.dialect.world import (
-    GROUND_STATION, ROVER, WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Grant, Join, Reached,
+    GROUND_STATION,
+    ROVER,
+    WORLD_COMPONENT_ID,
+    WORLD_SYSTEM_ID,
+    Flow,
+    Grant,
+    Join,
+    Reached,
 )
 
 WRONG_KEY = bytes(range(32))  #: a key an intruder might guess: not the run's
@@ -131,7 +138,8 @@ def pids_with(*words: str) -> list[int]:
 
 def forged_heartbeats(sysid: int) -> list[bytes]:
     """A vehicle's HEARTBEAT and position, claiming ``sysid``: unsigned, and signed with a wrong key."""
-    return frames(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0x81, 0, M.MAV_STATE_ACTIVE, 3),
+    return frames(M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0x81, 0,
+                                              M.MAV_STATE_ACTIVE, 3),
                   M.MAVLink_local_position_ned_message(1000, 5.0, 5.0, -1.0, 0, 0, 0), sysid=sysid, component=1)
 
 
@@ -193,7 +201,8 @@ class Capture(threading.Thread):
     def __init__(self, port: int) -> None:
         super().__init__(daemon=True)
         self.port = port
-        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_DGRAM, socket.ntohs(0x0800))  # PermissionError unless root
+        # PermissionError unless root
+        self.sock = socket.socket(socket.AF_PACKET, socket.SOCK_DGRAM, socket.ntohs(0x0800))
         self.sock.bind(("lo", 0))
         self.sock.settimeout(0.1)
         self.datagrams: list[tuple[int, int, bytes]] = []
@@ -203,7 +212,7 @@ class Capture(threading.Thread):
         while not self._halt.is_set():
             try:
                 packet = self.sock.recv(70000)
-            except (socket.timeout, OSError):
+            except (TimeoutError, OSError):
                 continue
             if len(packet) < 28 or packet[9] != 17:  # IPv4, UDP
                 continue

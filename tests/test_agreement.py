@@ -7,7 +7,12 @@ import numpy as np
 import pytest
 
 from mission.agreement import (
-    AGREED_M, agreement_line, protocol_agreement, round_pairs, spread, verdict,
+    AGREED_M,
+    agreement_line,
+    protocol_agreement,
+    round_pairs,
+    spread,
+    verdict,
 )
 from mission.ideal import simulate_ideal
 from mission.missionfile import load_mission

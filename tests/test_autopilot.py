@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from mission.frames import GeoOrigin
-from pymavlink.dialects.v20 import common as mav
-from sitl.autopilot import Autopilot
 from mission.modes import Mode
 from mission.vocabulary import Kind
+from sitl.autopilot import Autopilot
 from sitl.autopilot_types import Command, ItemReached, StatusText
 from sitl.missionplan import MissionItem
 
@@ -644,7 +644,7 @@ def follow_reports(ap: Autopilot, seconds: float, north_mps: float, start_ned, n
     rng = np.random.default_rng(seed)
     north, east = start_ned
     out = []
-    for second in range(int(seconds)):
+    for _ in range(int(seconds)):
         seen = np.array([east, north, 0.0]) + rng.normal(0.0, noise_m, 3) * (1, 1, 0)
         lat, lon, alt = ORIGIN.to_global(seen)
         vel = (north_mps, 0.0, 0.0) if velocity else (NAN, NAN, NAN)
@@ -675,13 +675,14 @@ def test_follow_target_keeps_the_angle_from_a_moving_targets_course(velocity):
     ap = follower(FLW_TGT_FA=180.0, FLW_TGT_MAX_VEL=15.0)
     here = ap.telemetry().pos_enu_m
     follow_reports(ap, 5, 0.0, (here[1], here[0]), noise_m=1.0, velocity=velocity)
+    start = (here[1], here[0])
     for angle, ahead in ((180.0, -8.0), (0.0, 8.0)):
         ap.params.set("FLW_TGT_FA", angle)
-        track = follow_reports(ap, 25, 2.0, (track[-1][1][1], track[-1][1][0]) if angle == 0.0 else (here[1], here[0]),
-                               noise_m=1.0, velocity=velocity, seed=int(angle))
+        track = follow_reports(ap, 25, 2.0, start, noise_m=1.0, velocity=velocity, seed=int(angle))
         for _, target, drone in track[12:]:
             assert abs(drone[1] - target[1] - ahead) < 3.0 and abs(drone[0] - target[0]) < 3.0
             assert abs(drone[2] - 10.0) < 1.5
+        start = (track[-1][1][1], track[-1][1][0])  # the target goes on from where it was
 
 
 def test_follow_target_without_a_position_holds():
@@ -708,12 +709,15 @@ def test_the_sticks_adjust_the_follow_height_distance_and_angle():
 
     settle = follow_reports(ap, 8, 0.0, start, sticks=(0.0, 0.0, 0.5))
     height0, distance0, angle0 = geometry(settle[-1][2])
-    up = follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 1.0)) + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    up = (follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 1.0))
+          + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5)))
     assert geometry(up[-1][2])[0] - height0 > 2.25
-    out = follow_reports(ap, 3, 0.0, start, sticks=(1.0, 0.0, 0.5)) + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    out = (follow_reports(ap, 3, 0.0, start, sticks=(1.0, 0.0, 0.5))
+           + follow_reports(ap, 3, 0.0, start, sticks=(0.0, 0.0, 0.5)))
     assert geometry(out[-1][2])[1] - distance0 > 1.5
     distance = geometry(out[-1][2])[1]
-    turn = follow_reports(ap, 3, 0.0, start, sticks=(0.0, 1.0, 0.5)) + follow_reports(ap, 4, 0.0, start, sticks=(0.0, 0.0, 0.5))
+    turn = (follow_reports(ap, 3, 0.0, start, sticks=(0.0, 1.0, 0.5))
+            + follow_reports(ap, 4, 0.0, start, sticks=(0.0, 0.0, 0.5)))
     turned = math.remainder(geometry(turn[-1][2])[2] - angle0, 2 * math.pi)
     assert turned > min(1.5, 8.0 / distance) * 3.0 * 0.5  # roll right: clockwise, along the circle at ≤ 8 m/s
 

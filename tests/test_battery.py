@@ -18,8 +18,8 @@ from sitl.battery import (
     Battery,
     BatteryState,
     Chemistry,
-    quad_current_a,
     pack_for,
+    quad_current_a,
     rover_current_a,
 )
 from sitl.quadrotor import INPUT_MAX, hover_duty, motor_input

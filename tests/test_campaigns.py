@@ -174,7 +174,8 @@ def test_px4_campaign_short_runs_a_suite_test_by_test_against_fresh_vehicles(tmp
     (tmp_path / "test_multicopter_broken.py").write_text("import no_such_module\n")
     (tmp_path / px4.VALIDATION).write_text(PX4_VALIDATION)
     (tmp_path / "pytest.ini").write_text("[pytest]\naddopts = --strict-markers -p no:cacheprovider\n"
-                                         "markers =\n    multicopter: a\n    offboard: b\n    offboard_attitude: c\n    vtol: d\n")
+                                         "markers =\n    multicopter: a\n    offboard: b\n"
+                                         "    offboard_attitude: c\n    vtol: d\n")
     venv = Path(sys.executable).parents[1]
     results = px4.run(campaign_args(px4, str(tmp_path), "--venv", str(venv), "--speedup", "2", "--timeout", "60"))
     rows = {r.check: r for r in results.rows}
@@ -194,11 +195,13 @@ def test_px4_campaign_short_runs_a_suite_test_by_test_against_fresh_vehicles(tmp
 
 EXAMPLE_STAND_INS = {
     # imports as the published examples do; exits 0 only when the client's import names mavsdk_grpc
-    "tune.py": "from mavsdk import System\nimport sys\nsys.exit(0 if System.__module__.startswith('mavsdk_grpc') else 3)\n",
+    "tune.py": "from mavsdk import System\nimport sys\n"
+               "sys.exit(0 if System.__module__.startswith('mavsdk_grpc') else 3)\n",
     "telemetry.py": "import time\nprint('printing for ever')\ntime.sleep(600)\n",  # runs until stopped: passes
     "telemetry_flight_mode.py": "print('flight mode: HOLD')\n",  # ends where it should run on: fails
     # runs on, but a task of it died with a traceback: fails
-    "telemetry_status_text.py": "import time, traceback\ntry:\n    1 / 0\nexcept ZeroDivisionError:\n    traceback.print_exc()\ntime.sleep(600)\n",
+    "telemetry_status_text.py": "import time, traceback\ntry:\n    1 / 0\nexcept ZeroDivisionError:\n"
+                                "    traceback.print_exc()\ntime.sleep(600)\n",
     "camera.py": "raise SystemExit(1)\n",  # not applicable: never run
     "a_new_example.py": "",  # not in the campaign's table: fails, asking for its expected end
 }
@@ -210,7 +213,6 @@ def test_examples_campaign_short_runs_each_example_unmodified_against_a_fresh_ve
     migrated, an exit and a run-on judged by how they end against PX4 SITL, the not-applicable
     listed and never run, an example the campaign does not know failed, the folder untouched."""
     import sys
-    from pathlib import Path
 
     pytest.importorskip("mavsdk_grpc")
     from tests.campaign import examples

@@ -8,9 +8,9 @@ import math
 
 import numpy as np
 import pytest
+from pymavlink.dialects.v20 import common as mav
 
 from mission.modes import Mode
-from pymavlink.dialects.v20 import common as mav
 from sitl.arguments import Arg, argument_problem
 from sitl.autopilot import Autopilot
 from sitl.autopilot_commands import COMMANDS
@@ -62,8 +62,8 @@ def params_with(rules, index: int, value: float) -> tuple[float, ...]:
 
 
 def state(ap: Autopilot) -> tuple:
-    return (ap.mode, ap.armed, tuple(ap.home_enu_m), ap.guidance.action, tuple(ap.guidance.target), ap.guidance.speed, ap.mission_seq,
-            ap.guidance.yaw, ap.params.values)
+    return (ap.mode, ap.armed, tuple(ap.home_enu_m), ap.guidance.action, tuple(ap.guidance.target), ap.guidance.speed,
+            ap.mission_seq, ap.guidance.yaw, ap.params.values)
 
 
 @pytest.fixture(scope="module")

@@ -241,8 +241,8 @@ def test_the_dwell_bound_shows_each_kind_on_its_own_closed_loop():
     quadrotor's T_(i)0 shown, the quadrotor's on the cascade it flies (slowest pole
     −1.72 rad/s). At rest ‖X_i − X̄_i‖ = ‖x̄_i − x̃_i‖, so (5.31) is −ln(1 / (d_i H_i)) / μ_i:
     it does not depend on how far the agent is from its target."""
-    from mission.protocols.heterogeneous.dwell import agent_dwell_bounds
     from mission.linear_agents import axis_models
+    from mission.protocols.heterogeneous.dwell import agent_dwell_bounds
 
     mission = load_mission(EXAMPLES / "ch5-lqr.toml")
     c = next(c for c in check_mission(mission) if c.source == "Theorem 5.1 (5.32)")

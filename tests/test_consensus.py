@@ -7,6 +7,7 @@ and ticks the autopilot in simulated time.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -14,17 +15,23 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import dataclasses
-
 from mission.dialect import concord as M
 from mission.dialect.consensus import (
-    BROADCAST, DELIVERY, MISSION_END, NEIGHBOUR, OWN, ROUND, MissionSetup, StateVector, decode,
+    BROADCAST,
+    DELIVERY,
+    MISSION_END,
+    NEIGHBOUR,
+    OWN,
+    ROUND,
+    MissionSetup,
+    StateVector,
+    decode,
 )
+from mission.modes import Mode
 from mission.protocols import protocol_id
 from mission.protocols.event_triggered.trigger import EventAgent
 from mission.protocols.parts import Motion
 from sitl.autopilot import Autopilot
-from mission.modes import Mode
 from sitl.consensus import ABORTED, DONE, IDLE, PAUSED, READY, RUNNING, VehicleConsensus, install
 from sitl.robot import LqrRotateRun, RotateRunConfig, simulate
 

@@ -11,8 +11,19 @@ from hypothesis import strategies as st
 
 from mission.dialect import concord as M
 from mission.dialect.consensus import (
-    BROADCAST, DELIVERY, MAX_PERIOD_S, MAX_VALUES, NEIGHBOUR, OWN, ROUND, ConsensusMessageError, MissionEnd,
-    MissionSetup, StateVector, Status, decode,
+    BROADCAST,
+    DELIVERY,
+    MAX_PERIOD_S,
+    MAX_VALUES,
+    NEIGHBOUR,
+    OWN,
+    ROUND,
+    ConsensusMessageError,
+    MissionEnd,
+    MissionSetup,
+    StateVector,
+    Status,
+    decode,
 )
 from mission.protocols import BUILT_IN, protocol_id
 

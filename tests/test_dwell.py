@@ -6,6 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mission.graphs import Graph, is_sia, is_stochastic
+from mission.linear_agents import Qbot, axis_models, quad_axis, robot_axis
 from mission.protocols.heterogeneous import IsmcAveraging, LqrAveraging
 from mission.protocols.heterogeneous.dwell import (
     agent_dwell_bound,
@@ -17,7 +18,6 @@ from mission.protocols.heterogeneous.dwell import (
     fleet_dwell_bound,
     neighbour_averages,
 )
-from mission.linear_agents import Qbot, axis_models, quad_axis, robot_axis
 from tests.strategies import spanning_tree_graphs
 
 

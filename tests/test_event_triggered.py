@@ -82,9 +82,9 @@ def test_where_4_11_turns():
 
 def test_event_network_controls_are_each_agents_own_rule():
     """The network's vectorised (4.2) equals what every agent computes from the values it holds."""
-    from mission.protocols.event_triggered.trigger import EventNetwork
     from mission.graphs import Graph
     from mission.network import NetworkModel
+    from mission.protocols.event_triggered.trigger import EventNetwork
 
     graph = Graph.from_edges([1, 2, 3, 4], [(1, 3, 0.025), (1, 4, 0.025), (2, 3, 0.025)], undirected=True)
     net = EventNetwork(graph, [0.0, 1.0, 2.2, 3.0], 4.0, 2.4, NetworkModel(0.6, seed=3), until_s=40.0)

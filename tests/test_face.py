@@ -708,7 +708,8 @@ def test_param_list_is_spread_over_ticks_with_count_and_index():
     values = rig.received(0, "PARAM_VALUE")
     assert [v.param_index for v in values] == [0, 1, 2] and {v.param_count for v in values} == {3}
     cells = values[1]
-    assert cells.param_id == "BAT1_N_CELLS" and cells.param_type == INT32 and carried_bytes(cells) == param_bytes(3, INT32)
+    assert (cells.param_id == "BAT1_N_CELLS" and cells.param_type == INT32
+            and carried_bytes(cells) == param_bytes(3, INT32))
     assert rig.received(1, "PARAM_VALUE") == []
 
 
@@ -1185,7 +1186,7 @@ def test_udpin_keeps_its_peer_and_takes_another_only_after_silence():
         link.send(b"reply")
         assert gcs.recvfrom(100)[0] == b"reply" and link.foreign == 1  # ... but not answered
         now[0] = PEER_SWITCH_S + 0.1  # the ground station has gone quiet
-        for k in range(2):
+        for _ in range(2):
             forger.sendto(b"again", ("127.0.0.1", port))
             assert _received(link) == b"again"
         link.send(b"to the new one")

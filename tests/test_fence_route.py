@@ -215,7 +215,8 @@ def _segment_box_distance(a, b, box):
 
 @settings(max_examples=100, deadline=None)
 @given(rectangles, west, east)
-@example(boxes=[(6.0, 2.2341440727863587e-27, 16.0, 10.0)], start=(0.0, 0.0), goal=(0.0, 0.0))  # ray on a rounded corner
+# ray on a rounded corner
+@example(boxes=[(6.0, 2.2341440727863587e-27, 16.0, 10.0)], start=(0.0, 0.0), goal=(0.0, 0.0))
 def test_random_rectangles_paths_clear_every_rectangle(boxes, start, goal):
     for p in (start, goal):
         assume(all(_misses_box(p, p, _grown(box, MARGIN)) for box in boxes))

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from mission.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
+from sitl.battery import QBALL_X4_PACK, quad_current_a
 from sitl.flight import (
     ALTITUDE_POLE_RPS,
     FLY,
@@ -21,6 +22,7 @@ from sitl.flight import (
     axis_gains,
     pid_gains,
 )
+from sitl.quadrotor import DUTY_MAX, DUTY_MIN, LAB_NOISE, Payload, Quadrotors, SensorNoise, Sensors, hover_duty
 from sitl.waypoint_trial import (
     IDEAL,
     LAB,
@@ -35,8 +37,6 @@ from sitl.waypoint_trial import (
     simulate,
     table,
 )
-from sitl.battery import QBALL_X4_PACK, quad_current_a
-from sitl.quadrotor import DUTY_MAX, DUTY_MIN, LAB_NOISE, Payload, Quadrotors, SensorNoise, Sensors, hover_duty
 
 P = QballX4()
 
@@ -264,7 +264,8 @@ def test_controller_reproduces_the_reference():
     yaw near π, one flies and then lands (and idles), one idles and then takes off. The
     kernel's duties and state are the recorded ones."""
     quad = Quadrotors(3, payload=[Payload(), Payload(0.17, PAYLOAD_OFFSET_M), Payload()],
-                      input_bias=(0.002, -0.001, 0.0, 0.001), pos_enu_m=[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
+                      input_bias=(0.002, -0.001, 0.0, 0.001),
+                      pos_enu_m=[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
     sensors, fc = Sensors(3, LAB_NOISE, seed=2), FlightController(3, "ismc")
     target = np.array([[0.3, 0.2, 0.5], [1.2, -0.2, 0.6], [0.0, 1.0, 0.4]])
     for k in range(1000):

@@ -42,7 +42,6 @@ import pytest
 from pymavlink import mavutil
 
 from mission.dialect import concord as M
-from sitl.autopilot import Autopilot
 from sitl.autopilot_commands import COMMANDS
 from tests.sitl_process import connect, read_param, sitl_vehicle, wait_for  # noqa: F401  (sitl_vehicle: fixture)
 

@@ -935,7 +935,7 @@ def test_an_app_told_to_freeze_its_survivors_does_so_once_it_has_mounted():
     for after, frozen in ((0.05, True), (None, False)):
         app = make_app(FakeService(), freeze_after_s=after)
 
-        async def main():
+        async def main(app=app):
             async with app.run_test(size=(80, 24)) as pilot:
                 await pilot.pause(0.3)
 
@@ -996,7 +996,8 @@ def test_a_readout_repaints_only_new_text_and_lays_out_only_a_new_height(monkeyp
 
     layouts = []
     refresh_layout = Screen._refresh_layout
-    monkeypatch.setattr(Screen, "_refresh_layout", lambda self, *a, **k: (layouts.append(1), refresh_layout(self, *a, **k)))
+    monkeypatch.setattr(Screen, "_refresh_layout",
+                        lambda self, *a, **k: (layouts.append(1), refresh_layout(self, *a, **k)))
     readout = Readout("one line")
 
     class Host(App):

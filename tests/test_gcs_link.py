@@ -97,7 +97,7 @@ def drain(sock: socket.socket, timeout_s: float = 0.5) -> list:
         while True:
             data, _ = sock.recvfrom(65535)
             out.append(decode(data))
-    except (TimeoutError, socket.timeout):
+    except TimeoutError:
         return out
 
 
@@ -882,7 +882,8 @@ def test_a_pinned_link_admits_each_vehicle_from_its_address_alone_and_never_answ
     assert link.refusals() == {"datagrams": 3, "by_source": {
         where: {"datagrams": 2, "claimed": [2], "reason": "not a vehicle of this fleet"},
         "127.0.0.1:40001": {"datagrams": 1, "claimed": [2], "reason": "claims system 2 from vehicle 1's address"}}}
-    assert link.refused[where].line(where) == f"ignored 2 datagrams from {where} claiming system 2: not a vehicle of this fleet"
+    assert link.refused[where].line(where) == (f"ignored 2 datagrams from {where} claiming system 2: "
+                                               "not a vehicle of this fleet")
     link.send_all(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
     stranger.settimeout(0.2)
     with pytest.raises(socket.timeout):

@@ -26,11 +26,11 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from gcs.session import Session
 from gcs.app import make_app
 from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
+from gcs.session import Session
 from mission.missionfile import load_mission
 from tests.terminal import terminal_app
 from tests.test_gcs_app import screen_text
@@ -263,8 +263,9 @@ def test_concord_gcs_with_a_fleet_s_keys_joins_its_world_and_runs_the_mission(tm
 
     mission = Path(__file__).resolve().parents[1] / "mission" / "examples" / "ch6-ismc.toml"
     (gcs_port,) = free_udp_ports(1)
-    fleet = subprocess.Popen([sys.executable, "-m", "concord", "fleet", "up", "--mission", str(mission), "--speedup", "5",
-                              "--gcs-port", str(gcs_port), "--api-ports", "free", "--world-port", "free"],
+    fleet = subprocess.Popen([sys.executable, "-m", "concord", "fleet", "up", "--mission", str(mission),
+                              "--speedup", "5", "--gcs-port", str(gcs_port),
+                              "--api-ports", "free", "--world-port", "free"],
                              stdout=subprocess.PIPE, text=True, env=child_environment())
     try:
         lines = []

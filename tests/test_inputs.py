@@ -97,7 +97,8 @@ def test_json_is_strict_and_a_name_s_escapes_are_escaped_everywhere(tmp_path):
     ``mission check``, in the text and the JSON of ``simulate`` (which stays strict JSON)."""
     evil = r"evil\u001b[2J\u001b[31mred\u202etxt.exe"
     path = changed(tmp_path, "ch3-first-order", 'name = "ch3-first-order"', f'name = "{evil}"')
-    for command in (["mission", "check"], ["mission", "simulate", "--ideal"], ["mission", "simulate", "--ideal", "--json"]):
+    for command in (["mission", "check"], ["mission", "simulate", "--ideal"],
+                    ["mission", "simulate", "--ideal", "--json"]):
         done, _ = concord(*command, str(path))
         assert done.returncode in (0, 1), done.stderr
         assert "\x1b" not in done.stdout and "\u202e" not in done.stdout, command
@@ -136,7 +137,8 @@ def test_a_million_run_sweep_says_what_it_will_do_in_a_second_and_ctrl_c_is_130(
     sweep = tmp_path / "million.toml"
     sweep.write_text('mission = "ch3-first-order"\nmodel = "ideal"\n[axes]\n'
                      '"sampling.beta" = {start = 0.01, stop = 0.2, num = 100}\n'
-                     '"agents.1.x" = {start = -1, stop = 1, num = 100}\n"agents.2.x" = {start = -1, stop = 1, num = 100}\n')
+                     '"agents.1.x" = {start = -1, stop = 1, num = 100}\n'
+                     '"agents.2.x" = {start = -1, stop = 1, num = 100}\n')
     start = time.monotonic()
     proc = subprocess.Popen([sys.executable, "-m", "concord", "sweep", str(sweep), "--out", str(tmp_path / "out")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
@@ -156,8 +158,8 @@ def test_ctrl_c_at_any_instant_of_start_up_exits_cleanly_and_leaves_nothing(tmp_
     """SIGINT while the commands were imported gave a traceback, and while the fleet came up
     exit 1 with no word. (The first few tens of milliseconds, before Python runs any of
     Concord, are Python's own: on a loaded machine 0.2 s may still be in them.)"""
-    proc = subprocess.Popen([sys.executable, "-m", "concord", "up", "--headless", "--speedup", "max", "--gcs-port", "free",
-                             "--api-ports", "free", "--runs-dir", str(tmp_path / "runs")],
+    proc = subprocess.Popen([sys.executable, "-m", "concord", "up", "--headless", "--speedup", "max",
+                             "--gcs-port", "free", "--api-ports", "free", "--runs-dir", str(tmp_path / "runs")],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     time.sleep(when_s)
     proc.send_signal(signal.SIGINT)

@@ -9,7 +9,15 @@ import pytest
 from mission.dialect import concord as M
 from mission.dialect.signing import DatagramGuard
 from mission.dialect.world import (
-    GROUND_STATION, ROVER, WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Grant, Join, Reached, WorldCodec,
+    GROUND_STATION,
+    ROVER,
+    WORLD_COMPONENT_ID,
+    WORLD_SYSTEM_ID,
+    Flow,
+    Grant,
+    Join,
+    Reached,
+    WorldCodec,
 )
 from mission.keys import KeyFileError, KeyFolder, fresh_key, read_key, write_key
 from tests.intruders import WRONG_KEY, codec

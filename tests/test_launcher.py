@@ -467,13 +467,13 @@ def test_no_orphans_when_the_launcher_is_killed_or_exits(fake_env, how):
 
 
 ORPHAN = textwrap.dedent(
-    """
+    f"""
     import os, subprocess, sys
-    env = {**os.environ, "%s": str(os.getpid())}
+    env = {{**os.environ, "{PARENT_PID_ENV}": str(os.getpid())}}
     child = subprocess.Popen(sys.argv[1:], env=env, stdout=subprocess.DEVNULL)
     print(child.pid, flush=True)
     os._exit(0)  # gone before the child has started Python, let alone asked for its signal
-    """ % PARENT_PID_ENV
+    """
 )
 
 
@@ -553,7 +553,8 @@ def test_no_forked_vehicle_outlives_a_launcher_killed_outright():
     script = LAUNCHER.replace("command=sys.argv[1:]", "").replace(
         'print(" ".join(str(v.pid) for v in fleet.vehicles), flush=True)',
         'print(" ".join(str(v.pid) for v in [*fleet.vehicles, fleet.fork_server]), flush=True)')
-    script = script.replace("FleetSpec.from_counts(3, 2)", "FleetSpec.from_counts(1, 1, gcs_port='free', api_ports='free')")
+    script = script.replace("FleetSpec.from_counts(3, 2)",
+                            "FleetSpec.from_counts(1, 1, gcs_port='free', api_ports='free')")
     launcher = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=ROOT)
     pids = [int(p) for p in launcher.stdout.readline().split()]
     assert len(pids) == 3 and not any(gone(p) for p in pids)
@@ -708,11 +709,13 @@ def test_fleet_up_prints_the_table_and_stops_cleanly_on_a_signal(sig):
     assert [(r[0], r[1]) for r in rows] == [("1", "quad"), ("2", "quad"), ("3", "rover")]
     assert "udpin://127.0.0.1:14542" in lines[4] and "udpin:127.0.0.1:14550" in lines[4]
     assert lines[5] == 'MAVSDK:    await mavsdk.add_any_connection("udpin://127.0.0.1:14540")'
-    assert lines[-3].startswith("World:     udpout:127.0.0.1:4560 (one clock, lockstep at most 4x; robots collide; pid ")
+    assert lines[-3].startswith("World:     udpout:127.0.0.1:4560 "
+                                "(one clock, lockstep at most 4x; robots collide; pid ")
     keys = lines[-2].split()  # the run's fresh keys, for concord gcs --keys: owner only, gone at the end
     assert lines[-2].startswith("Keys:      every frame signed with a fresh key; signing.key, world.key in /tmp/")
     folder = Path(keys[keys.index("--keys") + 1])
-    assert sorted(p.name for p in folder.iterdir()) == ["signing.key", "world.key"] and folder.stat().st_mode & 0o777 == 0o700
+    assert (sorted(p.name for p in folder.iterdir()) == ["signing.key", "world.key"]
+            and folder.stat().st_mode & 0o777 == 0o700)
     assert "3 vehicles ready in" in lines[-1] and "in lockstep, at most 4x; Ctrl-C stops them all" in lines[-1]
     pids = table_pids(lines)
     assert len(pids) == 3 and not any(gone(p) for p in pids)

@@ -192,9 +192,10 @@ def test_mavproxy_sees_mode_changes_modes_arms_and_reads_and_sets_parameters(sit
 
 
 @pytest.mark.timeout(60)
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="MAVProxy 1.8.75 + pymavlink 2.4.50: `mode NAME` passes px4_map's "
-                   "(base, main, sub) tuple to set_mode_px4, which packs it as a float and sends nothing "
-                   "(a client bug; a real PX4 SITL meets it too). tests/mavproxy_px4modes.py works around it.")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="MAVProxy 1.8.75 + pymavlink 2.4.50: `mode NAME` passes px4_map's "
+                          "(base, main, sub) tuple to set_mode_px4, which packs it as a float and sends nothing "
+                          "(a client bug; a real PX4 SITL meets it too). tests/mavproxy_px4modes.py works around it.")
 def test_stock_mavproxy_mode_by_name(sitl_vehicle, mavproxy):
     vehicle = sitl_vehicle("quad", speedup=2.0)
     api = connect(vehicle.api_client_url)

@@ -254,9 +254,11 @@ def test_offboard_position_ned(quad):
         from mavsdk_grpc.offboard import PositionNedYaw
 
         start = await first(quad.drone.telemetry.position_velocity_ned)
-        await offboard_from_hold(quad, lambda: quad.drone.offboard.set_position_ned(PositionNedYaw(1.0, 0.5, -1.0, 90.0)))
+        await offboard_from_hold(
+            quad, lambda: quad.drone.offboard.set_position_ned(PositionNedYaw(1.0, 0.5, -1.0, 90.0)))
         await first(quad.drone.telemetry.position_velocity_ned,
-                    lambda pv: math.hypot(pv.position.north_m - 1.0, pv.position.east_m - 0.5) < 0.15, 20.0, "1 N 0.5 E")
+                    lambda pv: math.hypot(pv.position.north_m - 1.0, pv.position.east_m - 0.5) < 0.15,
+                    20.0, "1 N 0.5 E")
         await first(quad.drone.telemetry.heading, lambda h: abs(h.heading_deg - 90.0) < 5.0, 5.0, "heading 90°")
         await quad.drone.offboard.stop()
         assert start is not None

@@ -30,10 +30,9 @@ from mission.protocols import BUILT_IN
 from mission.protocols.event_triggered import EventTriggered
 from mission.protocols.heterogeneous import IsmcAveraging, LqrAveraging
 from mission.protocols.sampled import FirstOrder, SecondOrder
-
-PROTOCOLS = tuple(BUILT_IN)
 from mission.schedules import SCHEDULES, TopologySchedule
 
+PROTOCOLS = tuple(BUILT_IN)
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
 # --- one valid file per protocol --------------------------------------------
@@ -495,10 +494,12 @@ INVALID = [
     case("loss-one", {"network": {"loss_probability": 1}}, "network.loss_probability", "must be within [0, 1)"),
     case("loss-negative", {"network": {"loss_probability": -0.5}}, "network.loss_probability",
          "must be within [0, 1), got -0.5"),
-    case("rotate-fast", DWELL | {"dwell.rotate_speed_mps": 0.6}, "dwell.rotate_speed_mps", "must be within [0.01, 0.5] m/s"),
+    case("rotate-fast", DWELL | {"dwell.rotate_speed_mps": 0.6}, "dwell.rotate_speed_mps",
+         "must be within [0.01, 0.5] m/s"),
     case("zero-period", DWELL | {"dwell.period_s": 0}, "dwell.period_s", "must be within [0.02, 3600] s"),
     case("zero-sampling-h", SAMPLED | {"sampling.h_s": 0}, "sampling.h_s", "must be within [0.02, 3600] s"),
-    case("zero-multiple", SAMPLED | {"sampling.multiples": [1, 0]}, "sampling.multiples[1]", "must be within [1, 1000000]"),
+    case("zero-multiple", SAMPLED | {"sampling.multiples": [1, 0]}, "sampling.multiples[1]",
+         "must be within [1, 1000000]"),
     case("empty-multiples", SAMPLED | {"sampling.multiples": []}, "sampling.multiples", "must not be empty"),
     case("negative-beta", SAMPLED | {"sampling.beta": -1}, "sampling.beta", "must be within (0, 1000000]"),
     case("zero-alpha", SECOND_ORDER | {"sampling.alpha": 0}, "sampling.alpha", "must be within (0, 1000000]"),

@@ -130,7 +130,8 @@ from mission.bounds import PERIOD
     (PROTOCOL_HEAD + "class P(SynchronousProtocol):\n    name = 'Bad Name'\n    longest_period_s = 1\n"
      "    def tick(self, *a): pass\n    @classmethod\n    def step(cls, *a): pass\n",
      "./p.py:P", "its name 'Bad Name' is not lower-case words"),
-    (PROTOCOL_HEAD + "@dataclass(frozen=True)\nclass P(SynchronousProtocol):\n    name: ClassVar[str] = 'event-triggered'\n"
+    (PROTOCOL_HEAD + "@dataclass(frozen=True)\nclass P(SynchronousProtocol):\n"
+     "    name: ClassVar[str] = 'event-triggered'\n"
      "    table: ClassVar[str] = 'agents'\n    h: float = 1.0\n    longest_period_s = 1\n"
      "    def tick(self, *a): pass\n    @classmethod\n    def step(cls, *a): pass\n",
      "./p.py:P", "its name 'event-triggered' is a built-in protocol's; its table 'agents' is a mission file's own "
@@ -152,7 +153,8 @@ def test_a_protocol_that_cannot_be_used_is_refused_naming_the_file_and_the_field
 @pytest.mark.parametrize("table, field, problem", [
     ("[formation]\noffsets = [[0, 0], [1, 0], [1, 1]]\n", "formation.offsets",
      "expected 4 entries, one per agent in [[agents]] order, got 3"),
-    ("[formation]\noffsets = [[0, 0], [1, 0], [1, 1], [0]]\n", "formation.offsets[3]", "expected 2 numbers, got array of 1"),
+    ("[formation]\noffsets = [[0, 0], [1, 0], [1, 1], [0]]\n", "formation.offsets[3]",
+     "expected 2 numbers, got array of 1"),
     ("[formation]\noffsets = [[0, 0], [1, 0], [1, 1], [0, 1e9]]\n", "formation.offsets[3][1]",
      "must be within [-100, 100] m"),
     ("[formation]\noffsets = [[0, 0], [1, 0], [1, 1], [0, \"one\"]]\n", "formation.offsets[3][1]", "expected a number"),
@@ -332,7 +334,8 @@ def test_a_run_folder_of_a_formation_replays_with_its_own_copy_of_the_protocol(t
 def test_a_sweep_of_the_formation_gain_draws_its_theorem_line(tmp_path):
     mission = formation_elsewhere(tmp_path)
     (tmp_path / "sweep.toml").write_text(
-        f'mission = "{mission.name}"\nmodel = "ideal"\n[axes]\n"formation.beta" = {{start = 0.1, stop = 1.2, num = 4}}\n')
+        f'mission = "{mission.name}"\nmodel = "ideal"\n[axes]\n'
+        '"formation.beta" = {start = 0.1, stop = 1.2, num = 4}\n')
     out = subprocess.run([*CONCORD, "sweep", "sweep.toml", "--out", "swept", "--workers", "1", "--json"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=240)
     assert out.returncode == 0, out.stderr

@@ -59,7 +59,7 @@ def test_heartbeat_mode_mapping_and_set_mode_by_name(sitl_vehicle, kind, mav_typ
         conn.set_mode(name)
         ack = wait_for(conn, "COMMAND_ACK", lambda m: m.command == mavutil.mavlink.MAV_CMD_DO_SET_MODE)
         assert ack is not None and ack.result == ACCEPTED, ack
-        hb = wait_for(conn, "HEARTBEAT", lambda m: mavutil.mode_string_v10(m) == name, 5.0)
+        hb = wait_for(conn, "HEARTBEAT", lambda m, name=name: mavutil.mode_string_v10(m) == name, 5.0)
         assert hb is not None, f"no HEARTBEAT in {name}"
         assert conn.flightmode == name
     conn.close()
@@ -212,7 +212,7 @@ def download(conn, timeout_s: float = 15.0) -> list:
         msg = None
         for _ in range(3):
             conn.mav.mission_request_int_send(conn.target_system, conn.target_component, seq)
-            msg = wait_for(conn, "MISSION_ITEM_INT", lambda m: m.seq == seq, 2.0)
+            msg = wait_for(conn, "MISSION_ITEM_INT", lambda m, seq=seq: m.seq == seq, 2.0)
             if msg is not None:
                 break
         assert msg is not None, f"no MISSION_ITEM_INT {seq}"

@@ -218,9 +218,9 @@ def test_payload_shifts_the_hover_duties():
     that balance thrust and the three torques are inside 5–10 % and hold the vehicle still."""
     quad = Quadrotors(1, payload=PAYLOAD, pos_enu_m=(0, 0, 1.0))
     c, m = quad.mass.com_m[0], quad.mass.mass_kg[0]
-    km, l, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
+    km, arm, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
     # F = m g, τ_φ = l K_m (v2 − v4) − c_y F = 0, τ_θ = l K_m (v3 − v1) + c_x F = 0, τ_ψ = 0
-    a = np.array([[km, km, km, km], [0, km * l, 0, -km * l], [-km * l, 0, km * l, 0], [kn, -kn, kn, -kn]])
+    a = np.array([[km, km, km, km], [0, km * arm, 0, -km * arm], [-km * arm, 0, km * arm, 0], [kn, -kn, kn, -kn]])
     f = m * G_MPS2
     u = np.linalg.solve(a, [f, c[1] * f, -c[0] * f, 0.0])
     duty = (DUTY_MIN + u)[None]
@@ -357,8 +357,8 @@ def _reference_fleet(which: list[int]) -> tuple[Quadrotors, np.ndarray, np.ndarr
     wrench = SinusoidalWrench((0.1, -0.05, 0.2), (0.01, 0.005, -0.003), 1.3, 0.4)
     quad = Quadrotors(len(which), payload=[payloads[i] for i in which], wrenches=[wrench],
                       pos_enu_m=np.array([pos[i] for i in which]), yaw_rad=np.array([yaw[i] for i in which]))
-    km, l, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
-    a = np.array([[km, km, km, km], [0, km * l, 0, -km * l], [-km * l, 0, km * l, 0], [kn, -kn, kn, -kn]])
+    km, arm, kn = P.thrust_gain_n, P.arm_m, P.yaw_gain_nm
+    a = np.array([[km, km, km, km], [0, km * arm, 0, -km * arm], [-km * arm, 0, km * arm, 0], [kn, -kn, kn, -kn]])
     hover = np.array([DUTY_MIN + np.linalg.solve(a, [m * G_MPS2, c[1] * m * G_MPS2, -c[0] * m * G_MPS2, 0.0])
                       for m, c in zip(quad.mass.mass_kg, quad.mass.com_m)])
     lifter = [k for k, i in enumerate(which) if i == 1]

@@ -79,7 +79,8 @@ def test_the_mission_runs_to_done_with_samples_and_events(replay, run_dir):
                                                                          120.0, 3)
     assert end.mission_s == pytest.approx(summary["reached_at_s"]) == end.reached_at_s
     assert end.broadcasts == sum(summary["broadcasts"].values())
-    assert [c.source for c in end.conditions] == ["Theorem 3.1", "Lemma 3.1", "Section 3.3.1"] and all(c.holds for c in end.conditions)
+    assert ([c.source for c in end.conditions] == ["Theorem 3.1", "Lemma 3.1", "Section 3.3.1"]
+            and all(c.holds for c in end.conditions))
     assert end.disagreement_m == pytest.approx(summary["max_pairwise_distance_m"], abs=0.05)
     assert len(end.disagreement_history) > 5 and end.edges
     texts = [e.text for e in replay.frames[-1][1].events]

@@ -11,8 +11,8 @@ from concord.simulate import FleetInOneProcess
 from mission.dialect import concord as M
 from mission.dialect.world import EVERY_DATAGRAM, Grant, WorldCodec
 from mission.missionfile import load_mission
-from sitl.link import MemoryLink
 from mission.vehicle_args import VehicleArgs
+from sitl.link import MemoryLink
 from sitl.process import SitlInstance
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"

@@ -81,8 +81,8 @@ def test_instance_gives_the_default_system_id_and_ports():
     vehicle = process.SitlInstance(VehicleArgs.from_argv(["rover", "--instance=4"]))  # sockets open, nothing sent
     try:
         source = vehicle.links[0].local_address[1]
-        assert vehicle.ready_line() == (f"concord sitl rover: system 5, GCS udpout:127.0.0.1:14550 from 127.0.0.1:{source}, "
-                                        "API udpout:127.0.0.1:14544, 1x, ready")
+        assert vehicle.ready_line() == ("concord sitl rover: system 5, GCS udpout:127.0.0.1:14550 "
+                                        f"from 127.0.0.1:{source}, API udpout:127.0.0.1:14544, 1x, ready")
     finally:
         vehicle.close()
 

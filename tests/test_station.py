@@ -59,7 +59,7 @@ class Rover:
                 for msg in parser.parse_buffer(self.sock.recv(65536)) or []:
                     out.append(msg)
                 self.sock.settimeout(0.05)
-        except (TimeoutError, socket.timeout):
+        except TimeoutError:
             pass
         self.sock.settimeout(1.0)
         return out

@@ -72,7 +72,8 @@ def stop(process: subprocess.Popen) -> None:
 @pytest.mark.timeout(90)
 def test_local_cluster_runs_a_tiny_grid_then_the_cache_runs_nothing(capsys, tmp_path, monkeypatch):
     # h_s = 1000 s is a period in range, but its multiples run past an hour: those runs are invalid
-    sweep_file = write_sweep(tmp_path, 'repeat = 2\n[axes]\n"sampling.beta" = [0.1, 0.5, 1.2]\n"sampling.h_s" = [1000.0, 0.5]')
+    sweep_file = write_sweep(tmp_path, 'repeat = 2\n[axes]\n"sampling.beta" = [0.1, 0.5, 1.2]\n'
+                                       '"sampling.h_s" = [1000.0, 0.5]')
     out = tmp_path / "out"
     code, stdout, err = cli(capsys, "sweep", str(sweep_file), "--out", str(out), "--workers", "2", "--json")
     assert code == 0, err
@@ -115,7 +116,7 @@ def test_local_cluster_runs_a_tiny_grid_then_the_cache_runs_nothing(capsys, tmp_
 
 def poisoned(batch: list, model: str) -> list:
     """run_batch, but a run with σ = POISON_SIGMA kills its worker process (and says so first)."""
-    for key, mission in batch:
+    for _key, mission in batch:
         if mission.protocol.sigma == POISON_SIGMA:
             with open(os.environ[POISON_LOG], "a") as log:
                 log.write(f"{len(batch)}\n")
@@ -211,7 +212,8 @@ def test_a_worker_killed_in_the_middle_costs_nothing(tmp_path, dask_cluster):
         deadline = time.monotonic() + 60
         while len(cache.keys()) < 4 and time.monotonic() < deadline and sweep.poll() is None:
             time.sleep(0.05)
-        victims = [c for c in psutil.Process(workers[0].pid).children() if "resource_tracker" not in " ".join(c.cmdline())]
+        victims = [c for c in psutil.Process(workers[0].pid).children()
+                   if "resource_tracker" not in " ".join(c.cmdline())]
         assert victims and sweep.poll() is None and len(cache.keys()) < 40
         for victim in victims:
             victim.kill()

@@ -53,7 +53,8 @@ def test_a_list_a_linear_and_a_log_range():
     assert first.values == {"event.sigma": 1.0, "event.h_s": 4.0, "event.max_delay_s": 0.01}
     assert second.values["event.max_delay_s"] == 0.1  # the last axis varies fastest
     assert last.values == {"event.sigma": 2.4, "event.h_s": 5.0, "event.max_delay_s": 1.0}
-    assert last.mission.protocol.sigma == 2.4 and last.mission.protocol.h_s == 5.0 and last.mission.protocol.max_delay_s == 1.0
+    assert (last.mission.protocol.sigma == 2.4 and last.mission.protocol.h_s == 5.0
+            and last.mission.protocol.max_delay_s == 1.0)
     assert [r.index for r in s.runs()] == list(range(18))
 
 
@@ -77,7 +78,8 @@ def test_every_value_is_validated_as_a_mission_file_and_invalid_runs_are_kept():
     (min_delay_s past max_delay_s): that run is kept, as invalid, with the message."""
     runs = sweep('[axes]\n"event.min_delay_s" = [0.9, 0.1]').runs()
     assert runs[0].mission is None
-    assert runs[0].invalid.endswith("ch4-event-triggered.toml: event.min_delay_s: must be <= max_delay_s (0.6), got 0.9")
+    assert runs[0].invalid.endswith("ch4-event-triggered.toml: event.min_delay_s: "
+                                    "must be <= max_delay_s (0.6), got 0.9")
     assert runs[1].mission is not None and runs[1].invalid is None
 
 
@@ -274,7 +276,8 @@ def test_the_mission_is_a_path_beside_the_sweep_file_or_an_example(tmp_path):
     assert error.field == "mission" and "no example named 'nowhere' (examples: ch3-first-order," in error.problem
     (tmp_path / "bad.toml").write_text(mission.replace("tolerance_m = 0.05", "tolerance_m = 0"))
     error = error_of("repeat = 2", mission="bad.toml", directory=tmp_path)
-    assert error.field == "mission" and error.problem.endswith("bad.toml: tolerance_m: must be within (0, 1000] m, got 0.0")
+    assert error.field == "mission" and error.problem.endswith(
+        "bad.toml: tolerance_m: must be within (0, 1000] m, got 0.0")
 
 
 def test_load_sweep_names_an_unreadable_file(tmp_path):

@@ -218,7 +218,8 @@ def test_a_forger_speaking_first_for_system_2_is_refused_and_never_answered(atta
     """(a) HEARTBEATs and positions for system 2 on the GCS port before the fleet starts."""
     where = f"127.0.0.1:{attacked.forger.address[1]}"
     refused = attacked.summary["refused"]["by_source"][where]
-    assert refused["claimed"] == [2] and refused["datagrams"] > 10 and refused["reason"] == "not a vehicle of this fleet"
+    assert (refused["claimed"] == [2] and refused["datagrams"] > 10
+            and refused["reason"] == "not a vehicle of this fleet")
     assert f"datagrams from {where} claiming system 2: not a vehicle of this fleet" in attacked.out
     assert attacked.forger.received == [] and attacked.forger.sent > 10
 

@@ -11,8 +11,20 @@ from hypothesis import strategies as st
 from mission.dialect import concord as M
 from mission.dialect.signing import signing_timestamp
 from mission.dialect.world import (
-    GROUND_STATION, MAX_TIME_US, QUAD, ROVER, Flow, Grant, Join, Reached, WorldCodec, WorldMessageError,
-    WorldState, decode, to_s, to_us,
+    GROUND_STATION,
+    MAX_TIME_US,
+    QUAD,
+    ROVER,
+    Flow,
+    Grant,
+    Join,
+    Reached,
+    WorldCodec,
+    WorldMessageError,
+    WorldState,
+    decode,
+    to_s,
+    to_us,
 )
 
 KEY = bytes(range(32))

@@ -90,7 +90,8 @@ def plan_line(sweep, workers: int | None, scheduler: str | None) -> str:
     else:
         each = VEHICLE_SECOND_S * base.duration_s * len(base.agents)
     cores = workers or (None if scheduler else os.cpu_count() or 1)
-    shape = " × ".join([str(len(a.values)) for a in sweep.axes] + [str(n) for n in (sweep.count, sweep.repeat) if n > 1])
+    sizes = [len(a.values) for a in sweep.axes] + [n for n in (sweep.count, sweep.repeat) if n > 1]
+    shape = " × ".join(str(n) for n in sizes)
     where = f"on {cores} worker{'s' if cores != 1 else ''}" if cores else f"on the cluster at {scheduler}"
     total = each * sweep.size / (cores or 1)
     return (f"concord sweep: {sweep.size:,} runs ({shape}) of {base.name} on the {sweep.model} model {where}, "

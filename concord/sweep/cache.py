@@ -118,7 +118,8 @@ class Cache:
         for key in self.keys():
             try:
                 entry = json.loads(self.path(key).read_text())
-                if key_of(entry["model"], entry["mission"], entry["format"]) != key or "reached" not in entry["outcome"]:
+                stale = key_of(entry["model"], entry["mission"], entry["format"]) != key
+                if stale or "reached" not in entry["outcome"]:
                     bad.append(key)
             except (OSError, ValueError, KeyError, TypeError):
                 bad.append(key)

@@ -20,7 +20,15 @@ from gcs.app.messages import ParamEditRequested, SnapshotReady, VehicleSelected
 from gcs.app.service import FleetService, ServiceError
 from gcs.app.snapshot import FleetSnapshot
 from gcs.app.widgets import (
-    ArenaMap, EventLog, FindVehicle, FleetTable, MissionPanel, ModePicker, ParamEditor, PlotsView, VehicleView,
+    ArenaMap,
+    EventLog,
+    FindVehicle,
+    FleetTable,
+    MissionPanel,
+    ModePicker,
+    ParamEditor,
+    PlotsView,
+    VehicleView,
 )
 from gcs.app.widgets.keybar import KeyBar
 from mission.vocabulary import MissionState

@@ -190,7 +190,8 @@ def draw_arena(snapshot: FleetSnapshot, width: int, height: int) -> Canvas:
     map_h = max(1, height - 1)
     trails = np.array([p for v in snapshot.vehicles for p in v.trail_xy_m], dtype=float).reshape(-1, 2)
     points = [v.xy for v in snapshot.vehicles] + [v.target_xy_m for v in snapshot.vehicles if v.target_xy_m is not None]
-    bounds = fit_scale(np.vstack((np.array(points, dtype=float).reshape(-1, 2), trails)), width, map_h, snapshot.arena_m)
+    drawn = np.vstack((np.array(points, dtype=float).reshape(-1, 2), trails))
+    bounds = fit_scale(drawn, width, map_h, snapshot.arena_m)
     canvas = Canvas(width, map_h, bounds)
     at = {v.sysid: v.xy for v in snapshot.vehicles}
     for j, i in snapshot.mission.edges:
@@ -304,7 +305,8 @@ def _value_axis(v0: float, v1: float, rows: int) -> tuple[float, float, dict[int
 
 def draw_chart(title: str, traces: Sequence[Trace], width: int, height: int) -> Canvas:
     """A line chart on a ``width`` × ``height`` grid: ``title`` (its unit in it) and a legend on
-    the first row (as many traces as fit, then how many more), the value axis with its range on the left, the time axis with its range (s)
+    the first row (as many traces as fit, then how many more), the value axis with its range
+    on the left, the time axis with its range (s)
     on the last row, and each trace in braille dots between (the last drawn wins a shared cell)."""
     canvas = Canvas(width, height)
     canvas.text_at(0, 0, title, "bold")

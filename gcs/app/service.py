@@ -24,7 +24,13 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from gcs.app.snapshot import (
-    ROBOT_DIAMETER_M, ConditionRow, EventRow, FleetSnapshot, MissionSnapshot, SeriesData, VehicleRow,
+    ROBOT_DIAMETER_M,
+    ConditionRow,
+    EventRow,
+    FleetSnapshot,
+    MissionSnapshot,
+    SeriesData,
+    VehicleRow,
 )
 from mission.modes import Mode
 from mission.vocabulary import Kind, MissionState

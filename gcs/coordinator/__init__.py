@@ -138,8 +138,17 @@ fleet model) and :mod:`~gcs.coordinator.common` (errors, events, what it keeps p
 """
 
 from gcs.coordinator.common import (
-    ABORT_HOVER_S, LOST_AFTER_S, MAX_ATTEMPTS, RETRY_S, STATUS_NAMES, Agent, ConditionsFailed, CoordinatorError,
-    CoordinatorEvent, CoordinatorRun, Timeouts,
+    ABORT_HOVER_S,
+    LOST_AFTER_S,
+    MAX_ATTEMPTS,
+    RETRY_S,
+    STATUS_NAMES,
+    Agent,
+    ConditionsFailed,
+    CoordinatorError,
+    CoordinatorEvent,
+    CoordinatorRun,
+    Timeouts,
 )
 from gcs.coordinator.coordinator import Coordinator
 

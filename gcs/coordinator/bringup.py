@@ -94,5 +94,6 @@ class BringUp:
             v, why = unarmed[0]
             detail = "never heard from" if why == "not heard from" else v.why(M.MAV_CMD_COMPONENT_ARM_DISARM)
             others = f" (and {len(unarmed) - 1} more)" if len(unarmed) > 1 else ""
-            return f"prepare: vehicle {v.sysid} ({v.kind}) not armed within {self.timeouts.arm_wall_s:g} s: {detail}{others}"
+            return (f"prepare: vehicle {v.sysid} ({v.kind}) not armed within {self.timeouts.arm_wall_s:g} s: "
+                    f"{detail}{others}")
         return False

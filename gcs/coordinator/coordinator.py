@@ -12,12 +12,25 @@ from typing import Any
 
 import numpy as np
 
-from gcs.coordinator.common import (
-    ABORT_HOVER_S, EPS_S, LOST_AFTER_S, MAX_ATTEMPTS, RESULT_NAMES, RETRY_S, STATUS_NAMES, Agent, ConditionsFailed,
-    CoordinatorError, CoordinatorEvent, CoordinatorRun, FleetModelLike,
-    Link, M, Timeouts,
-)
 from gcs.coordinator.bringup import BringUp
+from gcs.coordinator.common import (
+    ABORT_HOVER_S,
+    EPS_S,
+    LOST_AFTER_S,
+    MAX_ATTEMPTS,
+    RESULT_NAMES,
+    RETRY_S,
+    STATUS_NAMES,
+    Agent,
+    ConditionsFailed,
+    CoordinatorError,
+    CoordinatorEvent,
+    CoordinatorRun,
+    FleetModelLike,
+    Link,
+    M,
+    Timeouts,
+)
 from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.recorder import Recorder
@@ -34,7 +47,6 @@ from mission.missionfile import Mission
 from mission.modes import Mode
 from mission.protocols import protocol_id
 from mission.vocabulary import Kind, MissionState
-
 
 OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all are counted)
 
@@ -70,8 +82,8 @@ class Coordinator:
         ``now`` is.
     """
 
-    def __init__(self, mission: Mission, link: Link, model: FleetModelLike, *, speedup: float = 1.0, override: bool = False,
-                 mission_id: int | None = None, lost_after_s: float = LOST_AFTER_S,
+    def __init__(self, mission: Mission, link: Link, model: FleetModelLike, *, speedup: float = 1.0,
+                 override: bool = False, mission_id: int | None = None, lost_after_s: float = LOST_AFTER_S,
                  timeouts: Timeouts = Timeouts(), wall: Callable[[], float] | None = None) -> None:
         if not (math.isfinite(speedup) and speedup > 0):
             raise ValueError("speedup must be a positive number")

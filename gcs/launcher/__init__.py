@@ -40,14 +40,41 @@ The package: :mod:`~gcs.launcher.plan` (the plan), :mod:`~gcs.launcher.processes
 handles on the processes) and :mod:`~gcs.launcher.fleet` (running them).
 """
 
+from gcs.launcher.fleet import (  # noqa: F401
+    Fleet,
+    child_environment,
+    default_ready_timeout_s,
+    endpoint_table,
+    start_fleet,
+)
 from gcs.launcher.plan import (  # noqa: F401
-    COMMAND_ENV, CONTROLLERS, DEFAULT_SPACING_M, FREE, FREE_PORT_RANGE, FleetError, FleetSpec, FleetStartError, KINDS, PortChoice, READY_PREFIX, VehicleSpec, WorldSpec, client_url, default_command, default_fork_server_command, default_world_command, free_udp_ports, grid_layout, plan_problems,
+    COMMAND_ENV,
+    CONTROLLERS,
+    DEFAULT_SPACING_M,
+    FREE,
+    FREE_PORT_RANGE,
+    KINDS,
+    READY_PREFIX,
+    FleetError,
+    FleetSpec,
+    FleetStartError,
+    PortChoice,
+    VehicleSpec,
+    WorldSpec,
+    client_url,
+    default_command,
+    default_fork_server_command,
+    default_world_command,
+    free_udp_ports,
+    grid_layout,
+    plan_problems,
 )
 from gcs.launcher.processes import (  # noqa: F401
-    ChildProcess, ForkServer, ForkedProcess, VehicleProcess, WorldProcess,
-)
-from gcs.launcher.fleet import (  # noqa: F401
-    Fleet, child_environment, default_ready_timeout_s, endpoint_table, start_fleet,
+    ChildProcess,
+    ForkedProcess,
+    ForkServer,
+    VehicleProcess,
+    WorldProcess,
 )
 
 __all__ = [

@@ -24,7 +24,13 @@ from pathlib import Path
 from queue import SimpleQueue
 
 from gcs.launcher.plan import (
-    _MAX_PARTIAL, COMMAND_ENV, FleetSpec, FleetStartError, PortTaken, default_command, default_fork_server_command,
+    _MAX_PARTIAL,
+    COMMAND_ENV,
+    FleetSpec,
+    FleetStartError,
+    PortTaken,
+    default_command,
+    default_fork_server_command,
     default_world_command,
 )
 from gcs.launcher.processes import ChildProcess, ForkServer, VehicleProcess, WorldProcess, _signal

@@ -16,7 +16,7 @@ import socket
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal, Union
+from typing import TYPE_CHECKING, Literal
 
 from mission import ports
 from mission.vehicle_args import VehicleArgs, format_number
@@ -37,7 +37,7 @@ DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.fr
 FREE = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
 #: A port choice for :meth:`FleetSpec.from_counts` / :meth:`FleetSpec.from_mission`: a port
 #: number (the GCS port, or the first API port), or :data:`FREE`.
-PortChoice = Union[int, Literal["free"]]
+PortChoice = int | Literal["free"]
 #: Where :func:`free_udp_ports` looks: above PX4's and QGroundControl's ports (14540..14560)
 #: and below the ephemeral ports the kernel hands out to clients (Linux 32768..,
 #: macOS and Windows 49152..), so a port picked here is not taken a moment later by

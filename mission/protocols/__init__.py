@@ -295,7 +295,8 @@ def fault(error: BaseException) -> str | None:
     name, file, line, function = found
     text = " ".join(str(error).split())
     text = text if len(text) <= 300 else text[:297] + "..."
-    return f"protocol {name} failed in its own code: {type(error).__name__}: {text} ({file}, line {line}, in {function})"
+    where = f"{file}, line {line}, in {function}"
+    return f"protocol {name} failed in its own code: {type(error).__name__}: {text} ({where})"
 
 
 @dataclass(frozen=True)

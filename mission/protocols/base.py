@@ -61,7 +61,7 @@ class Protocol(abc.ABC):
         """Its parameters by field name, in the order they are declared."""
         return {f.name: f.metadata["concord"] for f in dataclasses.fields(cls) if "concord" in f.metadata}
 
-    def check(self, agents: tuple[AgentSpec, ...]) -> None:
+    def check(self, agents: tuple[AgentSpec, ...]) -> None:  # noqa: B027 (a hook: no check unless a protocol has one)
         """Refuse parameters that do not go together, or with these agents, by raising
         :class:`~mission.protocols.parts.ParameterError` (each is in range already)."""
 

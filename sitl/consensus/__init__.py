@@ -91,7 +91,9 @@ is by then) or waits for the next round. Asynchronous: the vehicle's mission clo
 stops while paused, so its check instants t_0^i + k h and its trigger's integral
 resume where they were; a robot re-plans its Rotate&Compensate&Run from where it stands.
 
-Done, abort. ``CONCORD_SETUP`` with protocol 0 (:class:`~mission.dialect.consensus.MissionEnd`): ``agent_count`` = CONCORD_STATE_DONE → DONE, anything
+Done, abort. ``CONCORD_SETUP`` with protocol 0
+(:class:`~mission.dialect.consensus.MissionEnd`): ``agent_count`` = CONCORD_STATE_DONE →
+DONE, anything
 else → ABORTED; the vehicle holds (robots stand, quadrotors hover; it stays in the
 CONSENSUS mode until the GCS changes it — and lands the quadrotors). A new setup leaves
 DONE or ABORTED; to run it the GCS leaves and re-enters CONSENSUS.

@@ -13,7 +13,14 @@ import numpy as np
 
 from mission import protocols
 from mission.dialect.consensus import (
-    BROADCAST, DELIVERY, ConsensusMessageError, MissionEnd, MissionSetup, StateVector, Status, decode,
+    BROADCAST,
+    DELIVERY,
+    ConsensusMessageError,
+    MissionEnd,
+    MissionSetup,
+    StateVector,
+    Status,
+    decode,
 )
 from mission.vocabulary import Kind
 from sitl.autopilot_types import Drive, DriveScheme, FlyTo, Onboard, Stand

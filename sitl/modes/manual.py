@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from mission.linear_agents import G_MPS2
 from mission.dialect import concord as mav
+from mission.linear_agents import G_MPS2
 from mission.modes import Mode
 from sitl.modes.base import CENTRED, FlightMode, Sticks
 

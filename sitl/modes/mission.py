@@ -14,13 +14,23 @@ refused at upload, and hold the mission if home has moved since.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import heading_to_yaw
 from mission.modes import Mode
 from sitl.autopilot_types import (
-    ACCEPTED, FORCE_DISARM, INT32_MAX, Action, ItemReached, MissionChanged, Phase, Result, failed)
+    ACCEPTED,
+    FORCE_DISARM,
+    INT32_MAX,
+    Action,
+    ItemReached,
+    MissionChanged,
+    Phase,
+    Result,
+    failed,
+)
 from sitl.missionplan import MissionItem, check_items, command_name
 from sitl.modes.base import FlightMode, Host
 from sitl.modes.rtl import ReturnMode
@@ -137,7 +147,8 @@ class MissionMode(FlightMode):
         navigation item's, at least ``MIS_TAKEOFF_ALT``."""
         for item in items[self.seq:]:
             if item.command in NAV_COMMANDS and item.command != mav.MAV_CMD_NAV_RETURN_TO_LAUNCH:
-                return max(self.host.param("MIS_TAKEOFF_ALT"), self.host.item_position(item)[2] - self.host.home_enu_m[2])
+                above_home = self.host.item_position(item)[2] - self.host.home_enu_m[2]
+                return max(self.host.param("MIS_TAKEOFF_ALT"), above_home)
         return self.host.param("MIS_TAKEOFF_ALT")
 
     def _begin_item(self, t_s: float) -> None:
@@ -262,7 +273,8 @@ class MissionMode(FlightMode):
                 return
             self._item_reached_s = t_s
             self.host.emit(ItemReached(item.seq))
-        hold = item.param1 if c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY) else 0.0
+        held = c in (mav.MAV_CMD_NAV_WAYPOINT, mav.MAV_CMD_NAV_LOITER_TIME, mav.MAV_CMD_NAV_DELAY)
+        hold = item.param1 if held else 0.0
         if t_s - self._item_reached_s >= (hold if math.isfinite(hold) else 0.0):
             self.seq += 1
             self._begin_item(t_s)

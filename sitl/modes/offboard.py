@@ -12,13 +12,21 @@ accelerations are held directly, with the client's thrust. A setpoint older than
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
 from mission.modes import Mode
 from sitl.autopilot_types import (
-    MAX_ACCEL_MPS2, MAX_DISTANCE_M, MAX_SPEED_MPS, Action, OffboardSetpoint, finite_vector, lost)
+    MAX_ACCEL_MPS2,
+    MAX_DISTANCE_M,
+    MAX_SPEED_MPS,
+    Action,
+    OffboardSetpoint,
+    finite_vector,
+    lost,
+)
 from sitl.modes.base import FlightMode, Host
 
 

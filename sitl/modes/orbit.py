@@ -10,6 +10,7 @@ default radius.
 from __future__ import annotations
 
 import math
+
 import numpy as np
 
 from mission.dialect import concord as mav

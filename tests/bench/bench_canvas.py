@@ -4,9 +4,10 @@
 
 It prints numbers; it asserts nothing. A fleet on a 0.6 m grid, each vehicle with a
 100-point trail (the station's TRAIL_POINTS) and a 200-row history (the app's
-SERIES_POINTS), half quadrotors. Per fleet size: ``draw_arena`` then ``to_strips`` (what the widgets hand Textual) at 130×40
-(the map view of a 200×50 screen), and every chart the plots view draws for vehicle 1
-(x(t) and y(t) of every vehicle, its roll/pitch and duty) at 196×10, in ms per redraw.
+SERIES_POINTS), half quadrotors. Per fleet size: ``draw_arena`` then ``to_strips`` (what
+the widgets hand Textual) at 130×40 (the map view of a 200×50 screen), and every chart the
+plots view draws for vehicle 1 (x(t) and y(t) of every vehicle, its roll/pitch and duty) at
+196×10, in ms per redraw.
 """
 
 from __future__ import annotations
@@ -73,11 +74,11 @@ def main() -> None:
     for n in (int(v) for v in args.vehicles.split(",")):
         snapshot, series = fleet(n)
 
-        def charts() -> None:
+        def charts(series=series) -> None:
             for key, traces in chart_traces(series, 1).items():
                 draw_chart(titles[key], traces, 196, 10).to_strips(BASE)
 
-        arena = per_call_ms(lambda: draw_arena(snapshot, 130, 40).to_strips(BASE), args.repeat)
+        arena = per_call_ms(lambda snapshot=snapshot: draw_arena(snapshot, 130, 40).to_strips(BASE), args.repeat)
         print(f"{n:>8} {arena:8.1f} {per_call_ms(charts, args.repeat):10.1f}")
 
 

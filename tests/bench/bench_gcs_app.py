@@ -57,13 +57,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_gcs_link import sender  # noqa: E402
 
-from gcs.session import Session  # noqa: E402
 from gcs.app import make_app  # noqa: E402
-from gcs.app.app import FREEZE_AFTER_S, freeze_survivors  # noqa: E402
+from gcs.app.app import FREEZE_AFTER_S, TABS, VIEWS, freeze_survivors  # noqa: E402  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
 from gcs.live import LiveService  # noqa: E402
-
-from gcs.app.app import TABS, VIEWS  # noqa: E402
+from gcs.session import Session  # noqa: E402
 
 VIEW_KEYS = [(key, tab) for tab, _, key in VIEWS]  #: each view's key and tab id, pressed in turn
 PRESS_EVERY_S = 0.25
@@ -170,7 +168,8 @@ class Measurement:
         full = (f"{len(pauses):4d} {statistics.median(pauses):7.1f} {pauses[-1]:6.1f}" if pauses
                 else f"{0:4d} {'-':>7} {'-':>6}")
         return (f"{self.vehicles:4d} {'real' if self.real else 'synthetic':9} {self.frames_per_s:10,.0f} "
-                f"{self.seq_lost:8d} {self.kernel_dropped:7d} {self.cpu_pct:7.1f}% {keys} {self.snapshot_ms:9.2f} {full}"
+                f"{self.seq_lost:8d} {self.kernel_dropped:7d} {self.cpu_pct:7.1f}% {keys} "
+                f"{self.snapshot_ms:9.2f} {full}"
                 + ("   median/worst by view: " + " ".join(f"{tab} {statistics.median(ms):.0f}/{max(ms):.0f}"
                                                         for tab, ms in self.by_view().items()) if self.keys else ""))
 
@@ -213,8 +212,11 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
         FULL.on = True
         before = dict(link.counters), time.process_time(), time.perf_counter()
         try:
-            latencies = asyncio.run(_drive(make_app(service, freeze_after_s=FREEZE_AFTER_S if freeze else None), service, seconds, n)) if app else \
-                _without_app(service, seconds, n)
+            if app:
+                freeze_after_s = FREEZE_AFTER_S if freeze else None
+                latencies = asyncio.run(_drive(make_app(service, freeze_after_s=freeze_after_s), service, seconds, n))
+            else:
+                latencies = _without_app(service, seconds, n)
             counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
             FULL.on = False
             seq_lost = sum(s.lost_frames for s in link.stats.values())

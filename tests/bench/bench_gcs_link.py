@@ -298,7 +298,7 @@ def bench_udp(n: int, rates: list[float], seconds: float, signed: bool, model: b
         proc.start()
         assert ours.recv() == "ready"
         ours.send("go")
-        wall, cpu = station.run(seconds + 30, stop=lambda: ours.poll())
+        wall, cpu = station.run(seconds + 30, stop=ours.poll)
         sent, errors, _ = ours.recv()
         wall2, cpu2 = station.run(0.3)  # what is still queued
         proc.join(5)
@@ -307,8 +307,9 @@ def bench_udp(n: int, rates: list[float], seconds: float, signed: bool, model: b
         got = station.messages
         seq_lost = sum(s.lost_frames for s in link.stats.values())
         lost = total_sent - got
-        print(f"   {loop:8} {rate:10,.0f} {got / seconds:11,.0f} {lost:7d} {seq_lost:8d} {link.counters['kernel_dropped']:7d} "
-              f"{100 * cpu / seconds:7.1f}% {got / max(cpu, 1e-9):11,.0f}" + (f"  (send errors {errors})" if errors else ""),
+        print(f"   {loop:8} {rate:10,.0f} {got / seconds:11,.0f} {lost:7d} {seq_lost:8d} "
+              f"{link.counters['kernel_dropped']:7d} {100 * cpu / seconds:7.1f}% {got / max(cpu, 1e-9):11,.0f}"
+              + (f"  (send errors {errors})" if errors else ""),
               flush=True)
         link.close()
 
@@ -397,7 +398,8 @@ def bench_real(n: int, speedup: float, seconds: float, loop: str) -> None:
     print(f"3. real vehicles: {n} ({quads} quads) at {speedup:g}×, {seconds:g} s, {loop} loop")
     print(f"   ingested {got / wall:,.0f} msgs/s ({statistics.mean(rates):.0f} Hz a vehicle), lost by seq {lost}, "
           f"kernel drops {link.counters['kernel_dropped']}, GCS CPU {100 * cpu / wall:.1f}% "
-          f"({got / max(cpu, 1e-9):,.0f} msgs/CPU s), links flagged lost {sum(s.lost_count for s in link.stats.values())}")
+          f"({got / max(cpu, 1e-9):,.0f} msgs/CPU s), "
+          f"links flagged lost {sum(s.lost_count for s in link.stats.values())}")
     link.close()
 
 

@@ -18,12 +18,12 @@ import cProfile
 import pstats
 import time
 
-from mission.dialect.world import EVERY_DATAGRAM, Grant
 from pymavlink.dialects.v20 import common as mav
 
+from mission.dialect.world import EVERY_DATAGRAM, Grant
+from mission.vehicle_args import VehicleArgs
 from sitl.autopilot_types import Command
 from sitl.link import MemoryLink
-from mission.vehicle_args import VehicleArgs
 from sitl.process import SitlInstance
 
 GRANT_US = 100_000

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from mission import protocols
 from mission.graphs import Graph
 from mission.ideal import simulate_ideal
-from mission import protocols
 from mission.missionfile import AgentSpec, Mission, TopologySpec, load_mission
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "mission" / "examples"

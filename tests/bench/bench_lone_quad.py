@@ -37,7 +37,8 @@ def lone_quad(seconds: float, world_args: list[str]) -> list[float]:
     ready = world.stdout.readline()  # it names the key file it made: the quadrotor joins with it
     key_file = ready.split(", key ")[1].split(", ")[0]
     quad = subprocess.Popen([*concord, "sitl", "quad", "--instance", "7", "--world", f"udpout:127.0.0.1:{world_port}",
-                             "--world-key", key_file, "--gcs-url", f"udpout:127.0.0.1:{gcs_port}", "--api-url", f"udpout:127.0.0.1:{api_port}",
+                             "--world-key", key_file, "--gcs-url", f"udpout:127.0.0.1:{gcs_port}",
+                             "--api-url", f"udpout:127.0.0.1:{api_port}",
                              "--param", "COM_DISARM_PRFLT=0"], stdout=subprocess.DEVNULL)
     try:
         client = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}")

@@ -20,9 +20,9 @@ import time
 import numpy as np
 
 from sitl.flight import FLY, FlightController, Setpoint
-from sitl.waypoint_trial import END_S, IDEAL, run_flight_test
 from sitl.quadrotor import LAB_NOISE, Payload, Quadrotors, Sensors, hover_duty
 from sitl.vehicle import QuadVehicle
+from sitl.waypoint_trial import END_S, IDEAL, run_flight_test
 
 
 def best(fn, repeats: int = 3) -> float:

@@ -62,9 +62,8 @@ def run(
             controller.update(t_s, pose, np.zeros((len(pose), 2)))
         else:
             feed(controller, t_s, pose, rng)
-        for tick in simulate(controller, pose, t_s, t_s + PERIOD_S):
-            pass
-        pose = tick.pose
+        *_, last = simulate(controller, pose, t_s, t_s + PERIOD_S)
+        pose = last.pose
     return time.perf_counter() - start
 
 

@@ -8,7 +8,8 @@ import sys
 
 CAMPAIGNS = {
     "fuzz": "≥ 1,000,000 fuzzed frames at a hovering quad, a rover and the ground station in a mission",
-    "examples": "MAVSDK-Python's examples (a copy given as EXAMPLES_DIR), unmodified, with mavsdk 3.x and mavsdk-grpc 4.0.x",
+    "examples": "MAVSDK-Python's examples (a copy given as EXAMPLES_DIR), unmodified, "
+                "with mavsdk 3.x and mavsdk-grpc 4.0.x",
     "faults": "the six fault injections of issue 11, each with its detection measured",
     "gcs": "the ground station's app at 50, 100 and 200 vehicles: key→redraw, CPU and loss against issue 16's targets",
     "px4": "PX4's own mavsdk_tests (a copy given as SUITE_DIR) against a fresh concord sitl quad per test",

@@ -180,7 +180,8 @@ def run_example(python: Path, examples: Path, name: str, client: str, args: argp
     traceback = "Traceback" in out
     if expected.end == "exit":
         ok = ended and proc.returncode == 0
-        why = "" if ok else (f"exit {proc.returncode}: " if ended else f"still running after {limit:g} s: ") + _tail(out)
+        why = "" if ok else (f"exit {proc.returncode}: " if ended
+                             else f"still running after {limit:g} s: ") + _tail(out)
     else:
         ok = not ended and not traceback
         why = "" if ok else (f"ended (exit {proc.returncode}): " if ended else "a traceback: ") + _tail(out)

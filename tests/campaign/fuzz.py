@@ -85,8 +85,17 @@ from mission.dialect import concord as M
 from mission.keys import write_key
 from tests.campaign.results import Results
 from tests.sitl_process import connect, one_vehicle_spec, read_param, wait_for
-from tests.test_fuzz import (ALT_M, ALT_TOL_M, SEED, SYSID, Fuzzer, Watch, request_autopilot_version,
-                             summary_counts, take_off)
+from tests.test_fuzz import (
+    ALT_M,
+    ALT_TOL_M,
+    SEED,
+    SYSID,
+    Fuzzer,
+    Watch,
+    request_autopilot_version,
+    summary_counts,
+    take_off,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 TARGETS = ("quad", "rover", "gcs")

@@ -72,8 +72,8 @@ def findings(results: Results, name: str, boundary: dict) -> None:
 def vehicles(results: Results, folder: Path, workers: int) -> None:
     """A two-run sweep of Ch. 3's first order with the vehicles in the loop: each row is what
     ``concord mission simulate`` (the vehicles in one process) gives on its mission."""
-    from concord.sweep.compute import outcome
     from concord.simulate import simulate_vehicles
+    from concord.sweep.compute import outcome
     from mission.conditions import check_mission
     from mission.sweepfile import load_sweep
 

@@ -37,5 +37,5 @@ class ArenaMap(Picture):
 def drawn_from(snapshot: FleetSnapshot) -> tuple:
     """What :func:`gcs.app.canvas.draw_arena` draws of ``snapshot``, to compare."""
     return (snapshot.arena_m, snapshot.mission.edges,
-            tuple((v.sysid, v.kind, v.lost, v.xy, heading_glyph(v.heading_rad), v.target_xy_m, v.diameter_m, v.trail_xy_m)
-                  for v in snapshot.vehicles))
+            tuple((v.sysid, v.kind, v.lost, v.xy, heading_glyph(v.heading_rad), v.target_xy_m, v.diameter_m,
+                   v.trail_xy_m) for v in snapshot.vehicles))

@@ -13,6 +13,7 @@ from textual.widgets import Input, Label, OptionList, Static
 
 from mission.modes import Mode
 
+
 def parse_value(text: str) -> float:
     """The number ``text`` spells, or ValueError with a message for the operator."""
     try:

@@ -47,10 +47,12 @@ class EventTriggered(AsynchronousProtocol):
 
     def check(self, agents: tuple[AgentSpec, ...]) -> None:
         if self.min_delay_s > self.max_delay_s:
-            raise ParameterError("min_delay_s", f"must be <= max_delay_s ({self.max_delay_s!r}), got {self.min_delay_s!r}")
+            raise ParameterError("min_delay_s",
+                                 f"must be <= max_delay_s ({self.max_delay_s!r}), got {self.min_delay_s!r}")
         for n, agent in enumerate(agents):
             if agent.start_s >= self.h_s:
-                raise ParameterError(f"agents[{n}].start_s", f"must be < event.h_s ({self.h_s!r}), got {agent.start_s!r}")
+                raise ParameterError(f"agents[{n}].start_s",
+                                     f"must be < event.h_s ({self.h_s!r}), got {agent.start_s!r}")
 
     @property
     def check_period_s(self) -> float:
@@ -71,7 +73,8 @@ class EventTriggered(AsynchronousProtocol):
         return EventAgent(h_s, sigma)
 
     def network(self, mission: Mission) -> NetworkModel:
-        """Delays τ ∈ [τ_min, τ_max] and the ``[network]`` losses, drawn by a generator seeded with the mission's seed."""
+        """Delays τ ∈ [τ_min, τ_max] and the ``[network]`` losses, drawn by a generator
+        seeded with the mission's seed."""
         return NetworkModel(self.max_delay_s, self.min_delay_s, mission.network.loss_probability, mission.seed)
 
     def fleet(self, mission: Mission) -> EventNetwork:
@@ -84,7 +87,8 @@ class EventTriggered(AsynchronousProtocol):
 
         return verdict(self.broadcast_pairs(mission, events))
 
-    def broadcast_pairs(self, mission: Mission, events: list[dict[str, Any]]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    def broadcast_pairs(self, mission: Mission,
+                        events: list[dict[str, Any]]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """(x̂, x̂ − h L x̂) after every broadcast, once every agent has made its first one:
         where the held inputs (4.2) take the agents by the next check."""
         graph = mission.schedule().graph(0)
