@@ -105,9 +105,9 @@ class Autopilot:
         for name, value in (overrides or {}).items():
             self.params.set(name, value)
         x, y, heading = (float(v) for v in start)
+        px, py, pz = (float(v) for v in payload_offset_m)
         self.vehicle: VehicleBackend = BACKENDS[self.kind].from_params(
-            (x, y, 0.0), heading, self.params.values, seed, payload=(payload_kg, tuple(payload_offset_m)),
-            airframe=self.airframe)
+            (x, y, 0.0), heading, self.params.values, seed, payload=(payload_kg, (px, py, pz)), airframe=self.airframe)
         self.dt_s = self.vehicle.dt_s
         self.battery = ParamWatch.new_battery(self.kind, self.params.values)
         self.t_s = 0.0

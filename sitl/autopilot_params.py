@@ -77,7 +77,7 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
         ]
     from sitl.flight import ISMC_DELTA, ISMC_RHO, Tuning
 
-    t, e = Tuning(), airframe.envelope
+    t, e = Tuning(), airframe.flight_envelope
     return common + [
         # PX4's maximum (MAVSDK's telemetry_takeoff_and_land example asks for 10 m)
         ParamDef("MIS_TAKEOFF_ALT", e.takeoff_alt_m, minimum=0.2, maximum=80.0,

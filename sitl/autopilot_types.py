@@ -70,6 +70,13 @@ class Airframe:
         """It leaves the floor: takes off, lands, hovers."""
         return self.envelope is not None
 
+    @property
+    def flight_envelope(self) -> Envelope:
+        """A quadrotor's body and limits (ValueError for one that drives)."""
+        if self.envelope is None:
+            raise ValueError(f"a {self.name} does not fly")
+        return self.envelope
+
 
 #: Quanser's Qball-X4 (the thesis's, and the default quadrotor): an indoor arena vehicle,
 #: 1 m/s cruise and 0.3 m/s climb as flown in the lab, each move at full speed to its end.
@@ -97,7 +104,7 @@ X500 = Airframe(Kind.QUAD, AirframeName.X500, "MPC_XY_CRUISE", 12.0, Mode.LAND, 
 #: Quanser's Qbot (the only ground robot).
 QBOT = Airframe(Kind.ROVER, AirframeName.QBOT, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD))
 
-AIRFRAMES = {a.name: a for a in (QBALL_X4, X500, QBOT)}  #: by ``--airframe`` name
+AIRFRAMES: dict[str, Airframe] = {a.name: a for a in (QBALL_X4, X500, QBOT)}  #: by ``--airframe`` name
 DEFAULT_AIRFRAME = {Kind.QUAD: QBALL_X4, Kind.ROVER: QBOT}  #: what a kind flies without ``--airframe``
 
 

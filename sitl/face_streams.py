@@ -304,8 +304,11 @@ class Builders:
                 readings[bit] = self._held.get(bit, readings[bit])
             else:
                 readings[bit], updated = (0.0,) * len(readings[bit]), updated & ~fields
-        return M.MAVLink_highres_imu_message(self._us(t_s), *acc.tolist(), wr, wp, wy, *readings[MAG_BIT],
-                                             *readings[BARO_BIT], updated, 0)
+        ax, ay, az = (float(c) for c in acc)
+        mx, my, mz = readings[MAG_BIT]
+        pressure, diff_pressure, pressure_alt, temperature = readings[BARO_BIT]
+        return M.MAVLink_highres_imu_message(self._us(t_s), ax, ay, az, wr, wp, wy, mx, my, mz, pressure,
+                                             diff_pressure, pressure_alt, temperature, updated, 0)
 
     def hil_state_quaternion(self, tel: Telemetry, t_s: float):
         """HIL_STATE_QUATERNION, the ground truth (PX4's SIH sends it; MAVSDK's
@@ -318,9 +321,11 @@ class Builders:
         lat, lon, alt_mm = self._global(truth.pos_enu_m)
         v = enu_to_ned(truth.vel_enu_mps) * 100.0
         acc = flu_to_frd(tel.specific_force_flu_mps2) / STANDARD_GRAVITY_MPS2 * 1000.0
+        vx, vy, vz = (clip_int(float(c), -32768, 32767) for c in v)
+        xacc, yacc, zacc = (clip_int(float(c), -32768, 32767) for c in acc)
         return M.MAVLink_hil_state_quaternion_message(
-            self._us(t_s), q, float(w[0]), float(w[1]), float(w[2]), lat, lon, alt_mm,
-            *(clip_int(float(c), -32768, 32767) for c in v), 0, 0, *(clip_int(float(c), -32768, 32767) for c in acc))
+            self._us(t_s), q, float(w[0]), float(w[1]), float(w[2]), lat, lon, alt_mm, vx, vy, vz, 0, 0,
+            xacc, yacc, zacc)
 
     def orbit_execution_status(self, tel: Telemetry, t_s: float):
         """ORBIT_EXECUTION_STATUS while orbiting (what QGroundControl draws the circle from):

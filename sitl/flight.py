@@ -152,9 +152,10 @@ def axis_gains(axis: str, params: QballX4 = QballX4(), tuning: Tuning = Tuning()
     model = quad_axis(axis, params)
     a, b = model.a, model.b
     outer_q, inner_q = np.diag([tuning.outer_q_pos, tuning.outer_q_vel]), np.diag([tuning.inner_q_angle, 0.0, 0.0])
-    outer, inner = cascade_gains(a, b, outer_q, [[tuning.outer_r]], inner_q, [[tuning.inner_r]])
+    outer_r, inner_r = np.array([[tuning.outer_r]]), np.array([[tuning.inner_r]])
+    outer, inner = cascade_gains(a, b, outer_q, outer_r, inner_q, inner_r)
     nominal = ismc_nominal_gain(a, b, outer, np.block([[outer_q, np.zeros((2, 3))], [np.zeros((3, 2)), inner_q]]),
-                                [[tuning.inner_r]])
+                                inner_r)
     return AxisGains(a, b, outer, inner, nominal)
 
 
@@ -475,8 +476,9 @@ class FlightController:
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
         """The duties (n, 4) for the measurement at time t and the setpoint."""
         st, n = self.state, self.n
-        first = st.t_s is None
-        dt = 1.0 / CONTROL_RATE_HZ if first or t <= st.t_s else float(t - st.t_s)
+        last = st.t_s
+        first = last is None
+        dt = 1.0 / CONTROL_RATE_HZ if last is None or t <= last else float(t - last)
         state, duty = np.empty((_STATE_ROWS, n)), np.empty((n, 4))
         _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
                 _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),

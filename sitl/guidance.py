@@ -16,7 +16,8 @@ import numpy as np
 
 from sitl.autopilot_types import Action, Airframe, Phase
 from sitl.params import ParamStore
-from sitl.vehicle import VehicleBackend
+from sitl.robot import RotateRun
+from sitl.vehicle import QuadVehicle, RoverVehicle, VehicleBackend
 
 #: (velocity, acceleration, yaw rate) a moving target carries as feed-forward (ENU, SI)
 Motion = tuple[tuple[float, float, float], tuple[float, float, float], float]
@@ -75,7 +76,7 @@ class Guidance:
         it from where this began (so a zero component holds that coordinate instead of
         following the vehicle's drift), never more than a metre ahead of the vehicle, with
         the velocity as feed-forward; the carrot is that point."""
-        v = self._vehicle
+        v = self._quad()
         here = np.array(v.pos_enu_m, float)
         anchor = here if self._anchor is None else self._anchor + velocity * v.dt_s
         ahead = anchor - here
@@ -90,7 +91,7 @@ class Guidance:
     def drift(self, climb_mps: float, accel_enu: tuple[float, float], heading_rate: float) -> None:
         """Hold no position: accelerate at ``accel_enu`` (ENU, m/s²: a tilt) from the velocity
         it has, climbing at ``climb_mps`` (Altitude mode)."""
-        v = self._vehicle
+        v = self._quad()
         self.fly_at(np.array([0.0, 0.0, climb_mps]), heading_rate)
         assert self._anchor is not None  # fly_at has just set it
         self._anchor[:2] = np.array(v.pos_enu_m, float)[:2]
@@ -120,11 +121,13 @@ class Guidance:
         self.action = Action.IDLE
         self._vehicle.stop()
 
-    def drive(self, scheme: object) -> None:
+    def drive(self, scheme: RotateRun) -> None:
         """Hand a robot's wheels to a Rotate&Run ``scheme`` (a consensus mission's)."""
+        robot = self._vehicle
+        assert isinstance(robot, RoverVehicle), "only a robot's wheels follow a scheme"
         self.action = Action.SCHEME
-        if self._vehicle.scheme is not scheme:
-            self._vehicle.use(scheme)
+        if robot.scheme is not scheme:
+            robot.use(scheme)
 
     def hold_attitude(self, roll_rad: float, pitch_rad: float, thrust: float) -> None:
         """Hold a roll and pitch (FLU) with a thrust fraction, no position loop (a quadrotor)."""
@@ -136,7 +139,13 @@ class Guidance:
         if self.action == Action.FLY and self.end_speed > 0.0:
             return self._vehicle.passing(self.target)  # flown through: the next leg begins there
         ok = radius_m is not None and math.isfinite(radius_m) and radius_m > 0
-        return self._vehicle.reached(self.target, radius_m if ok else self._params.values["NAV_ACC_RAD"])
+        radius = radius_m if radius_m is not None and ok else self._params.values["NAV_ACC_RAD"]
+        return self._vehicle.reached(self.target, radius)
+
+    def _quad(self) -> QuadVehicle:
+        """The vehicle, for the moves only a quadrotor makes (velocities, tilts, attitudes)."""
+        assert isinstance(self._vehicle, QuadVehicle), "a quadrotor's move asked of a robot"
+        return self._vehicle
 
     def command(self, t_s: float, armed: bool) -> None:
         """Hand the action to the vehicle for this tick."""
@@ -146,6 +155,6 @@ class Guidance:
         elif action == Action.LAND:
             v.land(self.target, self.yaw)
         elif action == Action.ATTITUDE:
-            v.attitude(*self.attitude[:2], self.yaw, self.attitude[2])
+            self._quad().attitude(*self.attitude[:2], self.yaw, self.attitude[2])
         elif action == Action.FLY:
             v.head_for(t_s, self.target, self.speed, self.yaw, self.motion, self.end_speed)

@@ -141,8 +141,8 @@ class UdpLink:
             if now - seen > PEER_EXPIRY_S:
                 del self._extra[old]
         while len(self._extra) > MAX_EXTRA_PEERS:
-            del self._extra[min(self._extra, key=self._extra.get)]
-        self._destinations = [self.target, *self._extra]
+            del self._extra[min(self._extra, key=lambda peer: self._extra[peer])]
+        self._destinations = [*([] if self.target is None else [self.target]), *self._extra]
 
     def peers(self) -> list[tuple[str, int]]:
         """Where :meth:`send` sends now."""

@@ -71,6 +71,8 @@ def command_name(command: int) -> str:
 class Rejection(str):
     """Why items were refused (a str, for STATUSTEXT) carrying ``result``, the MAV_MISSION_RESULT."""
 
+    result: int
+
     def __new__(cls, text: str, result: int = mavlink.MAV_MISSION_INVALID) -> Rejection:
         self = super().__new__(cls, text)
         self.result = result
@@ -261,8 +263,8 @@ def _check_structure(items: Sequence[MissionItem]) -> Rejection | None:
             return Rejection(f"item {i} ({command_name(it.command)}): a polygon of {count} vertices needs "
                              f"{count} consecutive items", mavlink.MAV_MISSION_INVALID)
         i += count
-    if (k := _spin(items)) is not None:
-        return Rejection(f"item {k} ({command_name(items[k].command)}): in a DO_JUMP loop with no "
+    if (looped := _spin(items)) is not None:
+        return Rejection(f"item {looped} ({command_name(items[looped].command)}): in a DO_JUMP loop with no "
                          "navigation item", mavlink.MAV_MISSION_INVALID)
     return None
 

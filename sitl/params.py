@@ -96,38 +96,38 @@ class ParamStore:
         self.path = Path(state_dir) / self.FILE if state_dir is not None else None
         self.load_problems: list[str] = []
         if self.path is not None and self.path.exists():
-            self._load()
+            self._load(self.path)
 
-    def _load(self) -> None:
+    def _load(self, path: Path) -> None:
         try:
-            saved = json.loads(self.path.read_bytes())
+            saved = json.loads(path.read_bytes())
             if not isinstance(saved, dict):
                 raise ValueError("not a JSON object")
             loaded = {}
             for name, value in saved.items():
                 if name not in self.definitions:
-                    self.load_problems.append(f"{self.path}: no parameter {name!r}: skipped")
+                    self.load_problems.append(f"{path}: no parameter {name!r}: skipped")
                     continue
                 try:
                     loaded[name] = self.definitions[name].check(value)
                 except ParamError as error:
                     raise ValueError(error) from None
         except (OSError, ValueError) as error:  # UnicodeDecodeError is a ValueError too
-            self._set_aside(error)
+            self._set_aside(path, error)
             return
         self.values.update(loaded)
 
-    def _set_aside(self, why: Exception) -> None:
+    def _set_aside(self, path: Path, why: Exception) -> None:
         """Rename the unusable file out of the way (kept for a look) and say so."""
         stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
-        aside = self.path.with_name(f"{self.FILE}.corrupt-{stamp}")
+        aside = path.with_name(f"{self.FILE}.corrupt-{stamp}")
         try:
-            os.replace(self.path, aside)
+            os.replace(path, aside)
             where = f"renamed {aside.name}"
         except OSError as error:
             where = f"could not be renamed ({error.strerror or error})"
         detail = why.strerror if isinstance(why, OSError) and why.strerror else str(why)
-        self.load_problems.append(f"{self.path}: unusable ({detail}): {where}; starting on the defaults")
+        self.load_problems.append(f"{path}: unusable ({detail}): {where}; starting on the defaults")
 
     def _definition(self, name: str) -> ParamDef:
         if name not in self.definitions:

@@ -713,8 +713,9 @@ class Sensors:
         n = self.n
         x = _kernel_array(quad.x, (n, STATE_SIZE))
         e = self._noise()
-        hold = self._t is None or t <= self._t
-        dt = 0.0 if hold else float(t - self._t)
+        last = self._t
+        hold = last is None or t <= last
+        dt = 0.0 if last is None or hold else float(t - last)
         a = 0.0 if hold else math.exp(-self.cutoff * dt)
         out = np.empty((4, n, 3))
         _measure(x, _kernel_array(quad.mass.com_m, (n, 3)), e, out)

@@ -46,8 +46,15 @@ class VehicleBackend(Protocol):
     kind: Kind
     dt_s: float  #: its control tick, s
     tuning_params: tuple[str, ...]  #: the parameters ``retune`` reads
-    pose: np.ndarray | None  #: a robot's (1, 3) pose for its Rotate&Run schemes (None: it flies)
-    config: RotateRunConfig | None  #: a robot's Rotate&Run configuration (None: it flies)
+
+    @property
+    def pose(self) -> np.ndarray | None:
+        """A robot's (1, 3) pose for its Rotate&Run schemes (None: it flies)."""
+
+    @property
+    def config(self) -> RotateRunConfig | None:
+        """A robot's Rotate&Run configuration (None: it flies)."""
+
 
     @property
     def pos_enu_m(self) -> np.ndarray: ...
@@ -120,7 +127,8 @@ class QuadVehicle:
 
     kind = Kind.QUAD
     dt_s = QUAD_DT_S
-    tuning_params = ("FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
+    tuning_params: tuple[str, ...] = (
+                     "FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
                      "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN",
                      "MPC_TILTMAX_AIR", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_THR_MIN", "MPC_THR_MAX",
                      "MPC_ACC_HOR", "MPC_ACC_UP_MAX")
@@ -146,10 +154,11 @@ class QuadVehicle:
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
 
         self.airframe = airframe
-        body = airframe.envelope.body
+        body = airframe.flight_envelope.body
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
-        self.plant = Quadrotors(1, body, payload=Payload(float(payload[0]), tuple(payload[1])),
+        ox, oy, oz = (float(v) for v in payload[1])
+        self.plant = Quadrotors(1, body, payload=Payload(float(payload[0]), (ox, oy, oz)),
                                 pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed)
         self._lab_noise = LAB_NOISE
@@ -185,7 +194,7 @@ class QuadVehicle:
         self.accel_mps2, self.vertical_accel_mps2 = params["MPC_ACC_HOR"], params["MPC_ACC_UP_MAX"]
         self.flight.limits = Limits(math.radians(params["MPC_TILTMAX_AIR"]), self.climb_mps, self.descent_mps,
                                     params["MPC_LAND_SPEED"], params["MPC_LAND_ALT1"], params["MPC_THR_MIN"],
-                                    params["MPC_THR_MAX"], self.airframe.envelope.attitude_first)
+                                    params["MPC_THR_MAX"], self.airframe.flight_envelope.attitude_first)
 
     def head_from_here(self) -> None:
         """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""
@@ -365,7 +374,7 @@ class RoverVehicle:
 
     kind = Kind.ROVER
     dt_s = ROVER_DT_S
-    tuning_params = ("RR_ROT_SPEED", "RR_HEAD_TOL")
+    tuning_params: tuple[str, ...] = ("RR_ROT_SPEED", "RR_HEAD_TOL")
     on_ground = True  #: it never leaves the floor
     touched_down = True
 
@@ -394,7 +403,7 @@ class RoverVehicle:
         from sitl.failures import OFF, WHEEL_SLIP_TRACTION, WRONG
 
         share = {OFF: 0.0, WRONG: WHEEL_SLIP_TRACTION}
-        self.traction = tuple(share.get(m, 1.0) for m in motors)
+        self.traction = (share.get(motors[0], 1.0), share.get(motors[1], 1.0))
 
     def pushed_to(self, x: float, y: float) -> None:
         """Its centre moved to (x, y) by the bumpers (the world's contacts); the heading stays."""

@@ -209,7 +209,8 @@ def run_flight_test(
     """
     offset = plant.payload_offset_m if payload_offset_m is None else payload_offset_m
     motors = plant.motor_gains(seed)
-    quad = Quadrotors(1, params, Payload(payload_kg, tuple(offset)),
+    ox, oy, oz = (float(v) for v in offset)
+    quad = Quadrotors(1, params, Payload(payload_kg, (ox, oy, oz)),
                       pos_enu_m=(START_ENU_M[0], START_ENU_M[1], 0.0), thrust_gain=motors)
     fc = FlightController(1, controller, params)
     sensors = Sensors(1, plant.noise, seed=seed, capture=plant.capture)

@@ -38,8 +38,9 @@ class EventSide:
 
     def start(self, t_s: float, resume: bool) -> None:
         """The clock starts at ``t_s`` (first check at t_0^i), or resumes where it stopped."""
-        if resume:
-            self._clock_base = t_s - self._paused_tau
+        paused = self._paused_tau
+        if resume and paused is not None:
+            self._clock_base = t_s - paused
         else:
             self._clock_base = t_s
             self._next_check_tau = self.owner.setup.start_offset_s

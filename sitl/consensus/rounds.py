@@ -143,7 +143,7 @@ class Rounds:
     def tick(self, t_s: float) -> Plan | None:
         """The plan of the round completed since the last tick, if its period has not run out."""
         rnd, self._pending = self._pending, None
-        if rnd is None:
+        if rnd is None or rnd.received_s is None:  # pending only once its ROUND is in
             return None
         end = rnd.received_s + rnd.period_s
         if end <= t_s:
@@ -152,6 +152,8 @@ class Rounds:
         return self._execute(rnd, end)
 
     def _execute(self, rnd: Round, end_s: float) -> Plan | None:
+        start_s = rnd.received_s
+        assert start_s is not None, "a round is executed once its ROUND is in"
         """The protocol's step on this vehicle and its neighbours (row 0: itself), until t_{k+1}."""
         c = self.owner
         ids = [c.system_id, *sorted(rnd.neighbours)]
@@ -171,4 +173,4 @@ class Rounds:
             c.problems["protocol_error"] += 1
             return None
         self.k, c.target = rnd.k, np.asarray(target, dtype=float)
-        return Plan(rnd.received_s, end_s, motion)
+        return Plan(start_s, end_s, motion)

@@ -96,6 +96,7 @@ class FollowMode(FlightMode):
 
     def _carry(self, t_s: float) -> None:
         """The estimate carried forward at its velocity to ``t_s``."""
+        assert self.estimate is not None, "carried only once a position has been reported"
         self.estimate = self.estimate + self.velocity * (t_s - self.estimate_s)
         self.estimate_s = t_s
 

@@ -78,7 +78,7 @@ class OffboardMode(FlightMode):
             None if accel is None or pos is not None or vel is not None else enu_to_ned(accel),
             # the yaw map is its own inverse too; the heading turns the other way to yaw
             float(heading_to_yaw(yaw_rad)) if yaw_rad is not None and math.isfinite(yaw_rad) else None,
-            -float(yaw_rate_rps) if rate else None)
+            -float(yaw_rate_rps) if yaw_rate_rps is not None and rate else None)
         return None
 
     def attitude(self, t_s: float, thrust: float, euler_frd_rad=None, rates_frd_rps=None) -> str | None:
@@ -113,7 +113,7 @@ class OffboardMode(FlightMode):
     def step(self, t_s: float) -> None:
         """One control tick in OFFBOARD: follow the setpoint (HOLD once it is stale)."""
         sp, g = self.sp, self.guidance
-        if not self.fresh(t_s):
+        if sp is None or not self.fresh(t_s):
             self.host.say(mav.MAV_SEVERITY_WARNING, "Offboard setpoints lost: holding")
             self.host.enter(t_s, Mode.HOLD)
             return
@@ -143,16 +143,17 @@ class OffboardMode(FlightMode):
 
         if sp.acceleration is not None:
             return attitude_for_acceleration(sp.acceleration, float(self.host.euler_flu_rad[2]))
+        thrust = 0.0 if sp.thrust is None else sp.thrust  # an acceleration's is its own (above)
         if sp.tilt is not None:
-            return sp.tilt[0], sp.tilt[1], sp.thrust
+            return sp.tilt[0], sp.tilt[1], thrust
         if self.guidance.action != Action.ATTITUDE:  # rates start from the attitude the vehicle has
             roll, pitch = (float(a) for a in self.host.euler_flu_rad[:2])
         else:
             roll, pitch = self.guidance.attitude[:2]
-        limit = MAX_ATTITUDE_TILT_RAD
-        roll = min(max(roll + sp.tilt_rates[0] * self.host.dt_s, -limit), limit)
-        pitch = min(max(pitch + sp.tilt_rates[1] * self.host.dt_s, -limit), limit)
-        return roll, pitch, sp.thrust
+        limit, (roll_rate, pitch_rate) = MAX_ATTITUDE_TILT_RAD, sp.tilt_rates or (0.0, 0.0)
+        roll = min(max(roll + roll_rate * self.host.dt_s, -limit), limit)
+        pitch = min(max(pitch + pitch_rate * self.host.dt_s, -limit), limit)
+        return roll, pitch, thrust
 
     def fresh(self, t_s: float) -> bool:
         """Whether a setpoint came within ``COM_OF_LOSS_T`` (simulated time, or the wall

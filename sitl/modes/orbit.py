@@ -105,6 +105,8 @@ class OrbitMode(FlightMode):
         """Move the target along the circle at the orbit's speed (the carrot, a little
         faster, keeps up with it) and point the nose as the yaw behaviour says."""
         o, g = self.circle, self.guidance
+        if o is None:  # entered ORBIT has a circle (start); nothing to fly without one
+            return
         if o.angle is None:
             if not g.arrived():
                 return
