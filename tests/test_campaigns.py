@@ -197,7 +197,12 @@ EXAMPLE_STAND_INS = {
     # imports as the published examples do; exits 0 only when the client's import names mavsdk_grpc
     "tune.py": "from mavsdk import System\nimport sys\n"
                "sys.exit(0 if System.__module__.startswith('mavsdk_grpc') else 3)\n",
-    "telemetry.py": "import time\nprint('printing for ever')\ntime.sleep(600)\n",  # runs until stopped: passes
+    # runs until stopped: passes; the child it starts (as an example starts its mavsdk_server) goes with it
+    "telemetry.py": "import os, subprocess, sys, time\nchild = subprocess.Popen(['sleep', '600'])\n"
+                    "open(os.environ['CHILD_PID_FILE'], 'w').write(str(child.pid))\nprint('printing for ever')\n"
+                    "time.sleep(600)\n",
+    # mavsdk_server 4 refuses the example's fence before sending it: ends as against PX4
+    "geofence.py": "import time\nprint('GeofenceError: INVALID_ARGUMENT: Invalid Argument')\ntime.sleep(600)\n",
     "telemetry_flight_mode.py": "print('flight mode: HOLD')\n",  # ends where it should run on: fails
     # runs on, but a task of it died with a traceback: fails
     "telemetry_status_text.py": "import time, traceback\ntry:\n    1 / 0\nexcept ZeroDivisionError:\n"
@@ -208,10 +213,12 @@ EXAMPLE_STAND_INS = {
 
 
 @pytest.mark.timeout(120)
-def test_examples_campaign_short_runs_each_example_unmodified_against_a_fresh_vehicle(tmp_path, capsys):
+def test_examples_campaign_short_runs_each_example_unmodified_against_a_fresh_vehicle(tmp_path, capsys, monkeypatch):
     """A stand-in examples folder run by the campaign with this venv's mavsdk-grpc: the import
-    migrated, an exit and a run-on judged by how they end against PX4 SITL, the not-applicable
-    listed and never run, an example the campaign does not know failed, the folder untouched."""
+    migrated, an exit, a run-on and a client's refusal judged by how they end against PX4 SITL,
+    an example stopped with what it started, the not-applicable listed and never run, an
+    example the campaign does not know failed, the folder untouched."""
+    import os
     import sys
 
     pytest.importorskip("mavsdk_grpc")
@@ -219,14 +226,19 @@ def test_examples_campaign_short_runs_each_example_unmodified_against_a_fresh_ve
 
     for name, text in EXAMPLE_STAND_INS.items():
         (tmp_path / name).write_text(text)
+    child_pid_file = tmp_path.parent / f"{tmp_path.name}-child.pid"
+    monkeypatch.setenv("CHILD_PID_FILE", str(child_pid_file))
     args = campaign_args(examples, str(tmp_path), "--clients", "grpc4", "--python", sys.executable,
                          "--speedup", "30")
     results = examples.run(args)
     rows = {r.check: r for r in results.rows}
     printed = capsys.readouterr().out
-    assert "passed  tune" in printed and "passed  telemetry  " in printed
+    assert "passed  tune" in printed and "passed  telemetry  " in printed and "passed  geofence" in printed
+    child = int(child_pid_file.read_text())
+    with pytest.raises(ProcessLookupError):  # the example's whole process group was stopped
+        os.kill(child, 0)
     assert "not applicable  camera" in printed
-    assert rows["grpc4"].value == "2/5 (1 not applicable)" and not rows["grpc4"].ok
+    assert rows["grpc4"].value == "3/6 (1 not applicable)" and not rows["grpc4"].ok
     assert "ended (exit 0)" in rows["  grpc4: telemetry_flight_mode"].value
     assert "a traceback" in rows["  grpc4: telemetry_status_text"].value
     assert "new example" in rows["  grpc4: a_new_example"].value

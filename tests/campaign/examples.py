@@ -12,9 +12,10 @@ once per client library (``--clients``):
   from a copy whose ``mavsdk`` imports name ``mavsdk_grpc``; nothing else in it changes.
 
 Each client gets a venv of its own, made once under ``~/.cache/concord``. An example
-passes when it ends as it ends against PX4 SITL (:data:`EXAMPLES`): ``exit`` — it exits 0
-within its limit; ``runs`` — it never ends by design (a goto that stays, a telemetry
-printer, a stick loop) and is still running, without a traceback, at its limit. The
+passes when it ends as it ends against PX4 SITL (:data:`EXAMPLES`, :data:`CLIENT_EXPECTED`):
+``exit`` — it exits 0 within its limit; ``runs`` — it never ends by design (a goto that
+stays, a telemetry printer, a stick loop) and is still running, without a traceback, at its
+limit; ``refused`` — its client library refuses it before sending anything. The
 examples a Concord vehicle cannot apply to are :data:`NOT_APPLICABLE` with the hardware
 they need.
 """
@@ -22,8 +23,10 @@ they need.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -40,11 +43,13 @@ CLIENTS = {"mavsdk3": "mavsdk>=3,<4", "grpc4": "mavsdk-grpc>=4.0,<4.1"}  #: name
 
 @dataclass(frozen=True)
 class Expected:
-    """How an example ends against PX4 SITL: ``exit`` (0) or ``runs`` (until stopped), and
-    the wall seconds it is given at 1x."""
+    """How an example ends against PX4 SITL: ``exit`` (0), ``runs`` (until stopped) or
+    ``refused`` (its client library refuses it before the vehicle hears of it: ``marker`` in
+    what it prints), and the wall seconds it is given at 1x."""
 
     end: str
     limit_s: float
+    marker: str = ""
 
 
 EXAMPLES: dict[str, Expected] = {
@@ -75,6 +80,13 @@ EXAMPLES: dict[str, Expected] = {
     "telemetry_flight_mode": Expected("runs", 30),
     "telemetry_is_armed_is_in_air": Expected("runs", 30),
     "telemetry_status_text": Expected("runs", 30),
+}
+
+#: (client, example) → how it ends with that client, where that differs from :data:`EXAMPLES`
+CLIENT_EXPECTED: dict[tuple[str, str], Expected] = {
+    # mavsdk_server 4 refuses the radius-0 circle the example sends (its comment says an older
+    # MAVSDK required one): nothing reaches the vehicle (its fence plan stays empty), as with PX4
+    ("grpc4", "geofence"): Expected("refused", 30, "GeofenceError: INVALID_ARGUMENT"),
 }
 
 #: example → the hardware (or the person) it needs that Concord does not simulate
@@ -141,6 +153,13 @@ def as_client(source: str, client: str) -> str:
                               + (" as mavsdk" if m.group(2) == "import" else ""), source)
 
 
+def _signal_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except ProcessLookupError:
+        pass
+
+
 def _tail(text: str) -> str:
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     return " | ".join(lines[-2:])[-240:]
@@ -148,8 +167,8 @@ def _tail(text: str) -> str:
 
 def run_example(python: Path, examples: Path, name: str, client: str, args: argparse.Namespace) -> Outcome:
     """One example against a fresh vehicle, from a copy of the folder (its data files beside it)."""
-    expected = EXAMPLES[name]
-    limit = expected.limit_s / max(1.0, args.speedup) + (0 if expected.end == "runs" else 30)
+    expected = CLIENT_EXPECTED.get((client, name), EXAMPLES[name])
+    limit = expected.limit_s / max(1.0, args.speedup) + (30 if expected.end == "exit" else 0)
     start = time.monotonic()
     try:
         vehicle = Vehicle(args.speedup, args.vehicle_arg, port=API_PORT)
@@ -161,24 +180,30 @@ def run_example(python: Path, examples: Path, name: str, client: str, args: argp
                 shutil.copy(data, tmp)
         script = Path(tmp) / f"{name}.py"
         script.write_text(as_client((examples / f"{name}.py").read_text(), client))
+        # its own process group: the example starts a mavsdk_server, which must go with it (a
+        # server left behind holds 14540 and gRPC's 50051, and the next example talks to it)
         proc = subprocess.Popen([str(python), script.name], cwd=tmp, stdout=subprocess.PIPE,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True)
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, text=True, start_new_session=True)
         try:
             out, _ = proc.communicate(timeout=limit)
             ended = True
         except subprocess.TimeoutExpired:
-            proc.terminate()
+            _signal_group(proc.pid, signal.SIGTERM)
             try:
                 out, _ = proc.communicate(timeout=10)
             except subprocess.TimeoutExpired:
-                proc.kill()
+                _signal_group(proc.pid, signal.SIGKILL)
                 out, _ = proc.communicate()
             ended = False
         finally:
+            _signal_group(proc.pid, signal.SIGKILL)  # whatever of the example is left (its server)
             vehicle.stop()
     wall = time.monotonic() - start
     traceback = "Traceback" in out
-    if expected.end == "exit":
+    if expected.end == "refused":
+        ok = expected.marker in out
+        why = "" if ok else f"not refused by the client ({expected.marker!r} not printed): " + _tail(out)
+    elif expected.end == "exit":
         ok = ended and proc.returncode == 0
         why = "" if ok else (f"exit {proc.returncode}: " if ended
                              else f"still running after {limit:g} s: ") + _tail(out)
