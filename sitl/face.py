@@ -439,6 +439,8 @@ class Face:
                     if msg is not None:
                         self.send(link, msg)
                     interval = link.intervals[mid]
+                    if interval is None:  # only enabled streams are due
+                        continue
                     when += interval
                     if when <= t_s + EPS_S:
                         when = t_s + interval

@@ -128,7 +128,7 @@ class SetpointProtocol:
         pos = vel = acc = None
         now = self.face.telemetry(t_s) if (any(pos_used) and not all(pos_used)) or body else None
         if any(pos_used):  # an ignored axis keeps where the vehicle is on it
-            here = enu_to_ned(now.pos_enu_m) if not all(pos_used) else pos_in
+            here = pos_in if all(pos_used) or now is None else enu_to_ned(now.pos_enu_m)
             pos = np.array([v if u else float(h) for v, u, h in zip(pos_in, pos_used, here)])
         heading = None if now is None else float(heading_to_yaw(now.euler_flu_rad[2]))
         if any(vel_used):  # an ignored axis asks for no motion along it

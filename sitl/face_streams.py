@@ -14,6 +14,7 @@ link) are in :data:`DEFAULT_RATES_HZ`; messages with rate 0 are sent only on req
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
@@ -163,7 +164,7 @@ class Builders:
         self.kind, self.sysid, self.origin = kind, sysid, origin
         self.mav_type = M.MAV_TYPE_QUADROTOR if kind == Kind.QUAD else M.MAV_TYPE_GROUND_ROVER
         self.health = Health()
-        self.wall_time = None  #: a callable giving Unix time, for SYSTEM_TIME (set by the face)
+        self.wall_time: Callable[[], float] | None = None  #: Unix time, for SYSTEM_TIME (set by the face)
         self._snapshot: Telemetry | None = None  #: the telemetry the cache below is for
         self._cache: dict = {}  #: conversions of that snapshot, shared by the messages
         self._held: dict[int, tuple[float, ...]] = {}  #: each sensor's last healthy reading (HIGHRES_IMU)

@@ -130,7 +130,7 @@ class Failures:
         if unit in _QUAD_ONLY:
             if kind == Kind.ROVER:
                 return self, unsupported(f"failure {label}: {_QUAD_ONLY[unit]}")
-            return replace(self, **{"baro" if unit == BARO else "mag": failure}), ACCEPTED
+            return (replace(self, baro=failure) if unit == BARO else replace(self, mag=failure)), ACCEPTED
         count = len(self.motors)
         if not 0 <= instance <= count:
             what = "motors 1-4" if kind == Kind.QUAD else "wheels 1 (left) and 2 (right)"

@@ -60,7 +60,7 @@ import sys
 import time
 import traceback
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mission import ports
 from mission.command_line import OneLineParser
@@ -83,6 +83,10 @@ FLOW_WAIT_S = 0.5  #: lockstep: wall seconds a grant waits for the ground statio
 FLOW_POLL_S = 0.002  #: lockstep: how often a waiting grant looks for them again
 PROG = "concord sitl"
 NOT_FROM_PEER = "not from its peer's address"  #: a GCS or world link's refusal of a stranger's datagram
+
+
+if TYPE_CHECKING:
+    from sitl.clock import GrantedClock, SimClock
 
 
 class UsageError(Exception):
@@ -123,6 +127,8 @@ def _state_dir(path: str | None) -> str | None:
 class SitlInstance:
     """One SITL instance, as PX4 calls a vehicle of a SITL fleet: the vehicle process's
     autopilot, face, links and clock, built; :meth:`run` is its main loop."""
+
+    clock: SimClock | GrantedClock  #: the free-running or the world's granted clock, once it runs
 
     def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None,
                  world_key: bytes | None = None) -> None:
@@ -282,14 +288,16 @@ class SitlInstance:
 
     def start_lockstep(self) -> bytes:
         """Make the granted clock; the JOIN to send the world (again until a grant comes)."""
-        from mission.dialect.world import ROLE_OF_KIND, Join, WorldCodec
+        from mission.dialect.world import ROLE_OF_KIND, Join, Reached, WorldCodec
         from sitl.clock import GrantedClock
 
+        assert self.world_key is not None, "a vehicle with a world has its key (checked at start)"
         self.codec = WorldCodec(self.sysid, key=self.world_key)
-        self.clock = GrantedClock(dt_us=round(self.autopilot.dt_s * 1e6))
+        clock = self.clock = GrantedClock(dt_us=round(self.autopilot.dt_s * 1e6))
         self.station_taken = 0  #: the ground station's datagrams taken in (or given up on as lost)
         x, y, _ = self.autopilot.vehicle.pos_enu_m
-        self.report = Join(self.sysid, ROLE_OF_KIND[self.kind], self.clock.now_us, float(x), float(y), self._heading())
+        self.report: Join | Reached = Join(self.sysid, ROLE_OF_KIND[self.kind], clock.now_us, float(x), float(y),
+                                           self._heading())
         return self.codec.pack(self.report)
 
     def run_grant(self, grant: Any, inbox: list[tuple[int, bytes, bool]]) -> bytes:
@@ -304,8 +312,10 @@ class SitlInstance:
         starts the count again. Then the contact correction, everything taken
         handled at the grant's start, and every step before its end."""
         from mission.dialect.world import EVERY_DATAGRAM, Reached, to_s
+        from sitl.clock import GrantedClock
 
         ap, clock = self.autopilot, self.clock
+        assert isinstance(clock, GrantedClock), "a grant is run on the granted clock (start_lockstep)"
         taken, kept = [], []
         if grant.expect == EVERY_DATAGRAM:  # nothing to count against, or a count starting again
             taken, self.station_taken = list(inbox), 0
@@ -341,6 +351,7 @@ class SitlInstance:
         from mission.dialect.world import EVERY_DATAGRAM, Grant
 
         links, world = self.links, self.world
+        assert world is not None, "a lockstep vehicle has a world link"
         gcs = links[0]
         fds = [link.fileno() for link in links] + [world.fileno()]
         wall = time.monotonic

@@ -73,5 +73,6 @@ def plan_robots(
         command = motion.end_velocity(period) if takes == "end_velocity" else motion.target(period)
     if isinstance(scheme, (RotateCompensateRun, RotateMoveStop)):
         scheme.update(t_k, pose, command, which=which)
-    else:
+    else:  # the schemes that plan to t_{k+1}
+        assert isinstance(scheme, (FirstOrderRotateRun, SecondOrderRotateRun, LqrRotateRun)) and t_next is not None
         scheme.update(t_k, t_next, pose, command, which=which)

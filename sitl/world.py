@@ -167,8 +167,9 @@ class World:
                 raise OSError(f"--world-key: {error}") from None
             self.key_file = args.world_key
         else:
-            self.keys = KeyFolder(world=fresh_key(), prefix="concord-world-")
-            key, self.key_file = self.keys.world, self.keys.file(WORLD_KEY_NAME)
+            key = fresh_key()
+            self.keys = KeyFolder(world=key, prefix="concord-world-")
+            self.key_file = self.keys.file(WORLD_KEY_NAME)
         try:
             self.sock = DatagramSocket(url, name=f"cannot listen on {url}", receive_bytes=1 << 21, send_bytes=1 << 21)
         except LinkError as error:
@@ -224,9 +225,9 @@ class World:
                         self._take(item, address, now)
             outgoing: dict[tuple[str, int], list[bytes]] = {}
             for item in lockstep.poll(wall()):
-                address = self.addresses.get(item.target)
-                if address is not None:
-                    outgoing.setdefault(address, []).append(codec.pack(item))
+                to = self.addresses.get(item.target)
+                if to is not None:
+                    outgoing.setdefault(to, []).append(codec.pack(item))
             for address, frames in outgoing.items():  # the station's states and grant: a few datagrams, not one each
                 for datagram in batched(frames):
                     try:
@@ -252,7 +253,7 @@ class World:
         """A participant's message: a JOIN says where it is; anything else must come from there."""
         if isinstance(item, Join):
             self.addresses[item.sysid] = address
-        elif self.addresses.get(getattr(item, "sysid", None)) != address:
+        elif (sysid := getattr(item, "sysid", None)) is None or self.addresses.get(sysid) != address:
             self.codec.refuse("not from its sender's address", address)
             return
         if not hand(self.lockstep, item, now):
