@@ -166,6 +166,7 @@ class ParamWatch:
         return tuple(values[n] for n in (*self.ap.vehicle.tuning_params, *BATTERY_PARAMS))
 
     def tick(self) -> None:
+        """Carry any change since the last tick: failures restored, the controller retuned, the battery rebuilt."""
         ap = self.ap
         if ap.params.values is self._seen:
             return

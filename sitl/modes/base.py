@@ -68,11 +68,20 @@ class ConsensusSide(Protocol):
     ready: bool
     state: int
 
-    def handle(self, t_s: float, msg: object) -> None: ...
-    def outbox(self, t_s: float) -> list: ...
-    def start(self, t_s: float) -> None: ...
-    def pause(self, t_s: float) -> None: ...
-    def tick(self, t_s: float, onboard: Onboard) -> Drive: ...
+    def handle(self, t_s: float, msg: object) -> None:
+        """A Concord dialect message for this vehicle."""
+
+    def outbox(self, t_s: float) -> list:
+        """The Concord messages to send the ground station now."""
+
+    def start(self, t_s: float) -> None:
+        """CONSENSUS entered: the mission clock starts (or resumes)."""
+
+    def pause(self, t_s: float) -> None:
+        """Another mode entered: the mission clock stops."""
+
+    def tick(self, t_s: float, onboard: Onboard) -> Drive:
+        """What the vehicle does this tick: fly to a point, stand, or drive a scheme."""
 
 
 class Host(Protocol):
@@ -116,19 +125,44 @@ class Host(Protocol):
     @property
     def missions(self) -> dict[int, list[MissionItem]]: ...
 
-    def param(self, name: str) -> float: ...
-    def sticks(self, t_s: float) -> Sticks | None: ...
-    def onboard(self) -> Onboard: ...
-    def say(self, severity: int, text: str) -> None: ...
-    def emit(self, event: Event) -> None: ...
-    def enter(self, t_s: float, mode: Mode) -> Result: ...
-    def entry_problem(self, mode: Mode) -> str | None: ...
-    def arm(self, t_s: float) -> Result: ...
-    def disarm(self, t_s: float, force: bool = False, why: str = "") -> Result: ...
-    def fly_to(self, target_enu_m: Sequence[float] | np.ndarray, speed_mps: float | None = None) -> None: ...
-    def fence_problem(self, target_enu_m: np.ndarray) -> str | None: ...
-    def command_position(self, cmd: Command) -> np.ndarray: ...
-    def item_position(self, item: MissionItem) -> np.ndarray: ...
+    def param(self, name: str) -> float:
+        """A parameter's value now."""
+
+    def sticks(self, t_s: float) -> Sticks | None:
+        """The pilot's last MANUAL_CONTROL, if it is fresh (``COM_RC_LOSS_T``)."""
+
+    def onboard(self) -> Onboard:
+        """What a consensus side reads of the vehicle."""
+
+    def say(self, severity: int, text: str) -> None:
+        """A STATUSTEXT for the clients."""
+
+    def emit(self, event: Event) -> None:
+        """An event for the face (a mission item reached, the current item changed)."""
+
+    def enter(self, t_s: float, mode: Mode) -> Result:
+        """Enter ``mode`` without its entry checks (a mode's own end, as PX4's navigator does)."""
+
+    def entry_problem(self, mode: Mode) -> str | None:
+        """Why ``mode`` could not be entered now (a failsafe, the mode's own problem), or None."""
+
+    def arm(self, t_s: float) -> Result:
+        """Arm after the pre-arm checks (a mission's ARM_DISARM item)."""
+
+    def disarm(self, t_s: float, force: bool = False, why: str = "") -> Result:
+        """Disarm; in the air only when forced."""
+
+    def fly_to(self, target_enu_m: Sequence[float] | np.ndarray, speed_mps: float | None = None) -> None:
+        """Head for a point (a consensus side's target); one not finite or outside the fence is ignored."""
+
+    def fence_problem(self, target_enu_m: np.ndarray) -> str | None:
+        """Why a point is outside the fence, or None."""
+
+    def command_position(self, cmd: Command) -> np.ndarray:
+        """The arena point of a command's latitude, longitude and altitude."""
+
+    def item_position(self, item: MissionItem) -> np.ndarray:
+        """The arena point of a mission item."""
 
 
 class FlightMode:
