@@ -12,6 +12,7 @@ full speed backward and forward, :data:`WHEEL_FULL_SCALE_MPS`, the Qbot's wheel 
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from mission.linear_agents import Qbot
 
@@ -24,23 +25,25 @@ PWM_PERIOD_US = 20000.0  #: the motors' 50 Hz PWM period
 DUTY_MIN_PCT, DUTY_MAX_PCT = 100.0 * PWM_MIN_US / PWM_PERIOD_US, 100.0 * PWM_MAX_US / PWM_PERIOD_US
 
 
-def pwm_us_to_duty_pct(pwm_us):
+def pwm_us_to_duty_pct(pwm_us: npt.ArrayLike) -> np.ndarray:
     """A motor's duty, %, from its pulse width ``pwm_us`` (µs): 100 × width / period (NaN
     stays NaN; 0 µs, MAVLink's unused output, is NaN too)."""
     pwm = np.asarray(pwm_us, dtype=float)
     return np.where(pwm > 0, 100.0 * pwm / PWM_PERIOD_US, np.nan)
 
 
-def wheel_speed_to_pwm_us(v_mps):
+def wheel_speed_to_pwm_us(v_mps: npt.ArrayLike) -> np.ndarray | float:
     """The PWM width, µs, that carries wheel speed ``v_mps`` (m/s, forward positive):
     1500 + 500 v / :data:`WHEEL_FULL_SCALE_MPS`, clipped to 1000..2000 (NaN stays NaN)."""
-    return np.clip(PWM_NEUTRAL_US + PWM_HALF_RANGE_US * np.asarray(v_mps, dtype=float) / WHEEL_FULL_SCALE_MPS,
-                   PWM_MIN_US, PWM_MAX_US)
+    pwm: np.ndarray | float = np.clip(PWM_NEUTRAL_US + PWM_HALF_RANGE_US * np.asarray(v_mps, dtype=float)
+                                      / WHEEL_FULL_SCALE_MPS, PWM_MIN_US, PWM_MAX_US)
+    return pwm
 
 
-def pwm_us_to_wheel_speed(pwm_us):
+def pwm_us_to_wheel_speed(pwm_us: npt.ArrayLike) -> np.ndarray | float:
     """The wheel speed, m/s, a PWM width ``pwm_us`` (µs) carries: the inverse of
     :func:`wheel_speed_to_pwm_us`, with widths outside 1000..2000 read as the nearest end
     (so at most full speed either way; NaN stays NaN)."""
     pwm = np.clip(np.asarray(pwm_us, dtype=float), PWM_MIN_US, PWM_MAX_US)
-    return (pwm - PWM_NEUTRAL_US) * (WHEEL_FULL_SCALE_MPS / PWM_HALF_RANGE_US)
+    speed: np.ndarray | float = (pwm - PWM_NEUTRAL_US) * (WHEEL_FULL_SCALE_MPS / PWM_HALF_RANGE_US)
+    return speed

@@ -35,12 +35,15 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from mission.missionfile import Mission
 from mission.rounds import agent_parameters
+
+if TYPE_CHECKING:
+    from mission.protocols.base import SynchronousProtocol
 
 AGREED_M = 1e-9  #: exchanged states closer than this (D(z), m) already agree
 
@@ -81,7 +84,7 @@ def verdict(pairs: Iterable[tuple[np.ndarray, np.ndarray]]) -> Agreement:
 def round_pairs(mission: Mission, samples: Sequence[dict[str, Any]]) -> Iterable[tuple[np.ndarray, np.ndarray]]:
     """(z_k, ξ_k) of every recorded round that carries its sampled states (``positions``,
     and ``velocities`` where the protocol exchanges them, keyed by agent id)."""
-    protocol = mission.protocol
+    protocol = cast("SynchronousProtocol", mission.protocol)  # rounds: a synchronous mission's
     graphs = mission.schedule().graphs
     for s in samples:
         pos = s.get("positions")

@@ -12,17 +12,32 @@ import math
 import os
 import re
 import sys
-from typing import Any, TextIO
+from collections.abc import Iterable
+from typing import Any, NoReturn, TextIO, TypeVar, overload
+
+_N = TypeVar("_N")
 
 
 class OneLineParser(argparse.ArgumentParser):
     """An argument parser whose errors are one line on stderr (``PROG: error: ...``), exit 2."""
 
-    def error(self, message: str) -> None:
+    def error(self, message: str) -> NoReturn:
         """Print ``message`` as one line and exit 2."""
         self.exit(2, f"{self.prog}: error: {message}\n")
 
-    def parse_known_args(self, args=None, namespace=None):
+    # argparse's three signatures, as typeshed gives them
+    @overload
+    def parse_known_args(
+        self, args: Iterable[str] | None = None, namespace: None = None
+    ) -> tuple[argparse.Namespace, list[str]]: ...
+    @overload
+    def parse_known_args(self, args: Iterable[str] | None, namespace: _N) -> tuple[_N, list[str]]: ...
+    @overload
+    def parse_known_args(self, *, namespace: _N) -> tuple[_N, list[str]]: ...
+
+    def parse_known_args(
+        self, args: Iterable[str] | None = None, namespace: object = None
+    ) -> tuple[object, list[str]]:
         """As argparse's, but an unrecognised argument is an error here (one line), not
         left for the top-level parser to report with its usage."""
         namespace, extras = super().parse_known_args(args, namespace)
@@ -36,7 +51,7 @@ class OneLineParser(argparse.ArgumentParser):
 _UNSAFE = re.compile("[\x00-\x08\x0b-\x1f\x7f-\x9f\u061c\u200e\u200f\u202a-\u202e\u2066-\u2069]")
 
 
-def _escape(match: re.Match) -> str:
+def _escape(match: re.Match[str]) -> str:
     code = ord(match.group())
     return f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}"
 
@@ -49,7 +64,7 @@ def printable(text: str, newlines: bool = True) -> str:
     return text if newlines else text.replace("\n", "\\n").replace("\t", "\\t")
 
 
-def json_text(data: object, **options: object) -> str:
+def json_text(data: object, **options: Any) -> str:  # Any: json.dumps's keywords, each its own type
     """``data`` as strict JSON (``allow_nan`` off: a NaN or an infinity is a ValueError,
     which a caller must have made None), with the characters :func:`printable` escapes
     written as ``\\u`` escapes, so that JSON on a terminal is as safe as text."""

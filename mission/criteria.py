@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +22,9 @@ from mission.graphs import Graph
 from mission.ideal import IdealRun
 from mission.linear_agents import Qbot
 from mission.vocabulary import Kind
+
+if TYPE_CHECKING:
+    from mission.missionfile import Mission
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
 
@@ -35,17 +38,18 @@ def max_pairwise_distance(xy: np.ndarray) -> float:
     return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
 
 
-def relative(mission: Any, xy: np.ndarray, ids: Sequence[int] | None = None) -> np.ndarray:
+def relative(mission: Mission, xy: np.ndarray, ids: Sequence[int] | None = None) -> np.ndarray:
     """Positions ``xy`` (..., N, 2) of the agents ``ids`` (None: all, in ``[[agents]]`` order)
     less the protocol's shape d_i: where each puts the group (``xy`` itself for a rendezvous)."""
     shape = mission.protocol.shape(mission)
     if shape is None:
         return np.asarray(xy, dtype=float)
     rows = [mission.ids.index(i) for i in ids] if ids is not None else slice(None)
-    return np.asarray(xy, dtype=float) - np.asarray(shape, dtype=float)[rows]
+    shifted: np.ndarray = np.asarray(xy, dtype=float) - np.asarray(shape, dtype=float)[rows]
+    return shifted
 
 
-def reached(mission: Any, kinds: Sequence[str], xy: np.ndarray, ids: Sequence[int] | None = None) -> np.ndarray:
+def reached(mission: Mission, kinds: Sequence[str], xy: np.ndarray, ids: Sequence[int] | None = None) -> np.ndarray:
     """Whether the agents ``ids`` of ``kinds`` at ``xy`` ((T, N, 2), or (N, 2): a 0-d array) are
     where ``mission``'s protocol takes them: :func:`in_consensus`, or for a shape every
     x_i − d_i within the tolerance of every other."""
@@ -62,8 +66,8 @@ def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float
     xy = np.asarray(positions, dtype=float)
     single = xy.ndim == 2
     xy = xy[None] if single else xy
-    kinds = np.asarray(kinds)
-    robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
+    kind_of = np.asarray(kinds)
+    robots, quads = kind_of == Kind.ROVER, kind_of == Kind.QUAD
     d = Qbot().diameter_m
     ok = np.ones(len(xy), dtype=bool)
     if robots.sum() > 1:

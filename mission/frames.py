@@ -13,9 +13,12 @@ Arrays may carry leading batch axes; the last axis holds the components.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import SupportsFloat
 
 import numpy as np
+import numpy.typing as npt
 
 EARTH_RADIUS_M = 6371000.0  #: mean radius, as PX4's map projection
 
@@ -49,7 +52,8 @@ def yawed_frd_to_ned(v: np.ndarray, yaw_rad: float) -> np.ndarray:
 
 def wrap_pi(angle: np.ndarray | float) -> np.ndarray | float:
     """An angle in [−π, π)."""
-    return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+    wrapped: np.ndarray | float = (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
+    return wrapped
 
 
 def heading_to_yaw(heading_rad: np.ndarray | float) -> np.ndarray | float:
@@ -75,7 +79,7 @@ def euler_frd_to_flu(roll: float, pitch: float, yaw: float) -> tuple[float, floa
     return float(roll), float(-pitch), float(yaw_to_heading(yaw))
 
 
-def ned_to_frd(v, roll: float, pitch: float, yaw: float) -> np.ndarray:
+def ned_to_frd(v: npt.ArrayLike, roll: float, pitch: float, yaw: float) -> np.ndarray:
     """A world vector in NED as seen in the FRD body of attitude (roll, pitch, yaw), ZYX:
     Rᵀ v with R = R_z(yaw) R_y(pitch) R_x(roll) (what a magnetometer reads of Earth's field)."""
     cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
@@ -83,7 +87,8 @@ def ned_to_frd(v, roll: float, pitch: float, yaw: float) -> np.ndarray:
     rotation = np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                          [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                          [-sp, cp * sr, cp * cr]])
-    return rotation.T @ np.asarray(v, dtype=float)
+    body: np.ndarray = rotation.T @ np.asarray(v, dtype=float)
+    return body
 
 
 def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
@@ -95,7 +100,7 @@ def quaternion(roll: float, pitch: float, yaw: float) -> tuple[float, float, flo
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def quaternion_to_euler(q) -> tuple[float, float, float] | None:
+def quaternion_to_euler(q: Iterable[SupportsFloat]) -> tuple[float, float, float] | None:
     """ZYX roll, pitch, yaw of the quaternion (w, x, y, z), normalised first; None if it
     is not finite or has no length (the inverse of :func:`quaternion`)."""
     w, x, y, z = (float(c) for c in q)
@@ -128,7 +133,7 @@ class GeoOrigin:
         lon = lon0 + np.arctan2(y_e * sinc, np.cos(lat0) * np.cos(c) - x_n * sinc * np.sin(lat0))
         return np.degrees(lat), np.degrees(lon), self.alt_m + enu[..., 2]
 
-    def to_arena(self, lat_deg, lon_deg, alt_m) -> np.ndarray:
+    def to_arena(self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, alt_m: npt.ArrayLike) -> np.ndarray:
         """Latitude, longitude (degrees) and altitude AMSL (metres) → arena ENU metres."""
         lat, lon = np.radians(np.asarray(lat_deg, dtype=float)), np.radians(np.asarray(lon_deg, dtype=float))
         lat0, lon0 = np.radians(self.lat_deg), np.radians(self.lon_deg)

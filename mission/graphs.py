@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 
@@ -90,15 +91,18 @@ class Graph:
 
     def in_degree(self) -> np.ndarray:
         """Weighted in-degrees Σ_j a_ij (the Laplacian's diagonal), shape (N,)."""
-        return self.adjacency.sum(axis=1)
+        degrees: np.ndarray = self.adjacency.sum(axis=1)
+        return degrees
 
     def neighbour_counts(self) -> np.ndarray:
         """d_i, the number of neighbours of each agent (5.18), shape (N,)."""
-        return (self.adjacency > 0).sum(axis=1)
+        counts: np.ndarray = (self.adjacency > 0).sum(axis=1)
+        return counts
 
     def laplacian(self) -> np.ndarray:
         """L = D − A with l_ii = Σ_j a_ij and l_ij = −a_ij (Section 3.2)."""
-        return np.diag(self.in_degree()) - self.adjacency
+        laplacian: np.ndarray = np.diag(self.in_degree()) - self.adjacency
+        return laplacian
 
     def unweighted(self) -> Graph:
         """The same edges with weight 1: the graph the averaging rules (5.18), (6.6) use."""
@@ -185,7 +189,7 @@ def union(graphs: Sequence[Graph]) -> Graph:
     ids = graphs[0].ids
     if any(g.ids != ids for g in graphs):
         raise ValueError("union needs graphs over the same agents in the same order")
-    return Graph(ids, sum(g.adjacency for g in graphs))
+    return Graph(ids, cast(np.ndarray, sum(g.adjacency for g in graphs)))  # not sum's 0: graphs is not empty
 
 
 def is_stochastic(m: np.ndarray, tol: float = TOLERANCE) -> bool:
@@ -210,7 +214,8 @@ def sia_limit(m: np.ndarray, tol: float = 1e-9, max_squarings: int = 64) -> np.n
         raise ValueError("SIA is defined for stochastic matrices")
     for _ in range(max_squarings + 1):
         if np.ptp(p, axis=0).max() <= tol:
-            return p.mean(axis=0)
+            limit: np.ndarray = p.mean(axis=0)
+            return limit
         p = p @ p
     return None
 

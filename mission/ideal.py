@@ -14,13 +14,16 @@ Everything runs in simulated time; the same mission and seed give the same run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from mission.agreement import protocol_agreement
 from mission.missionfile import Mission
 from mission.rounds import Rounds, agent_parameters
+
+if TYPE_CHECKING:
+    from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
 RECORD_STEP_S = 0.1
@@ -147,7 +150,7 @@ def run_rounds(mission: Mission) -> IdealRun:
     """A synchronous protocol on ideal agents: at every t_k each agent's exchanged state is
     sampled from its position and velocity, and it moves exactly as the protocol's
     :class:`~mission.protocols.parts.Motion` says until t_{k+1} (:meth:`Motion.ideal`)."""
-    protocol = mission.protocol
+    protocol = cast("SynchronousProtocol", mission.protocol)  # run_rounds runs a synchronous mission
     rounds = Rounds(mission)
     p = agent_parameters(mission)
     x = initial_positions(mission)
@@ -173,7 +176,7 @@ def run_events(mission: Mission) -> IdealRun:
     """An asynchronous protocol on ideal agents: every agent and the network on one clock
     (:meth:`~mission.protocols.base.AsynchronousProtocol.fleet`), the agents moving in
     straight lines at their held inputs between events."""
-    net = mission.protocol.fleet(mission)
+    net = cast("AsynchronousProtocol", mission.protocol).fleet(mission)  # run_events runs an asynchronous one
     x = initial_positions(mission)
     u = np.zeros_like(x)
     grid = np.arange(0.0, mission.duration_s, RECORD_STEP_S)

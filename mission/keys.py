@@ -31,7 +31,7 @@ def fresh_key() -> bytes:
     return secrets.token_bytes(KEY_BYTES)
 
 
-def read_key(path: str | os.PathLike) -> bytes:
+def read_key(path: str | os.PathLike[str]) -> bytes:
     """The secret in key file ``path``; :class:`KeyFileError` (one line) when it cannot be
     read, is readable by group or others, or is not 64 hex digits."""
     path = os.fspath(path)
@@ -56,7 +56,7 @@ def read_key(path: str | os.PathLike) -> bytes:
     return key
 
 
-def write_key(path: str | os.PathLike, key: bytes) -> Path:
+def write_key(path: str | os.PathLike[str], key: bytes) -> Path:
     """Write ``key`` to a new file ``path`` readable by its owner alone (0600); its path."""
     if len(key) != KEY_BYTES:
         raise ValueError(f"a key is {KEY_BYTES} bytes, got {len(key)}")
@@ -102,7 +102,7 @@ class KeyFolder:
             self.path = None
 
 
-def folder_keys(folder: str | os.PathLike) -> dict[str, str]:
+def folder_keys(folder: str | os.PathLike[str]) -> dict[str, str]:
     """The key files a :class:`KeyFolder` (or a folder laid out as one) holds: name → path."""
     folder = Path(folder)
     return {name: os.fspath(folder / name) for name in (SIGNING_KEY_NAME, WORLD_KEY_NAME) if (folder / name).is_file()}

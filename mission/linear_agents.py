@@ -69,12 +69,14 @@ class AxisModel:
     @property
     def closed_loop(self) -> np.ndarray:
         """Â = A − B R⁻¹ Bᵀ P = A − B K (5.20)."""
-        return self.a - self.b @ self.k
+        closed: np.ndarray = self.a - self.b @ self.k
+        return closed
 
     @property
     def order(self) -> int:
         """m_i, the number of states."""
-        return self.a.shape[0]
+        order: int = self.a.shape[0]
+        return order
 
 
 #: LQR weights. The thesis gives Q_1 = diag{1, 0}, R_1 = 1 for the robot (5.7) (printed
@@ -139,7 +141,8 @@ def error_coordinates(outer: np.ndarray) -> np.ndarray:
 def cascade_feedback(outer: np.ndarray, inner: np.ndarray) -> np.ndarray:
     """F (1, 5) with u = −F (X − [x_d, 0, 0, 0, 0]): the cascade u = −K_i [θ − θ_d, θ̇, p] as
     one state feedback, while θ_d is within its limit."""
-    return (np.concatenate([[0.0, 0.0], np.asarray(inner, float)]) @ error_coordinates(outer))[None, :]
+    feedback: np.ndarray = (np.concatenate([[0.0, 0.0], np.asarray(inner, float)]) @ error_coordinates(outer))[None, :]
+    return feedback
 
 
 def ismc_nominal_gain(a: np.ndarray, b: np.ndarray, outer: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:

@@ -64,7 +64,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -155,7 +155,8 @@ class Lockstep:
 
     def __init__(self, expected: int = 0, speedup: float | None = 1.0, step_us: int = DEFAULT_STEP_US,
                  timeout_s: float = DEFAULT_TIMEOUT_S, resolve: Resolve | None = None,
-                 max_step_us: int | None = DEFAULT_MAX_STEP_US, robot=Qbot(), quad=QballX4()) -> None:
+                 max_step_us: int | None = DEFAULT_MAX_STEP_US, robot: Qbot = Qbot(),
+                 quad: QballX4 = QballX4()) -> None:
         if speedup is not None and not (math.isfinite(speedup) and speedup > 0):
             raise ValueError("speedup must be a positive number or None")
         if step_us < 1 or timeout_s <= 0 or expected < 0:
@@ -292,7 +293,7 @@ class Lockstep:
             p.time_us = 0
         self._enter("vehicles", wall_s)
 
-    def _poll_vehicles(self, wall_s: float, out: list) -> None:
+    def _poll_vehicles(self, wall_s: float, out: list[Grant | WorldState]) -> None:
         vehicles = self._active(True)
         late = [p for p in vehicles if not p.reported]
         if late:
@@ -323,7 +324,7 @@ class Lockstep:
         self.next_us = min([self.time_us + self._step(), *asked])
         self._enter("pacing", wall_s)
 
-    def _discs(self, vehicles) -> tuple[list[Participant], np.ndarray]:
+    def _discs(self, vehicles: Iterable[Participant]) -> tuple[list[Participant], np.ndarray]:
         """The vehicles that are discs on the floor — robots, and quadrotors below
         :data:`FLOOR_CONTACT_M` (above it they pass over) — and their diameters."""
         discs = [p for p in vehicles if p.role == ROVER or (p.role == QUAD and p.z < FLOOR_CONTACT_M)]
@@ -364,7 +365,7 @@ class Lockstep:
             return -math.inf
         return self._origin + self.time_us / 1e6 / self.speedup
 
-    def _poll_pacing(self, wall_s: float, out: list) -> None:
+    def _poll_pacing(self, wall_s: float, out: list[Grant | WorldState]) -> None:
         if not any(p.active or p.waiting for p in self.participants.values()):
             return  # everyone dropped: time holds until one speaks again (rather than run on alone)
         release = self._release_s()

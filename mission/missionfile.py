@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, NewType, TypeVar, cast, overload
 
 import numpy as np
 
@@ -131,14 +131,15 @@ class Mission:
 
 def examples_dir() -> Path:
     """The folder of the example missions shipped with ``mission`` (package data)."""
-    return Path(os.fspath(resources.files("mission") / "examples"))
+    # a package on disk: its Traversable is a pathlib.Path
+    return Path(os.fspath(cast(os.PathLike[str], resources.files("mission") / "examples")))
 
 
 MAX_FILE_BYTES = 1 << 20  #: a mission or sweep file larger than this is refused unread (the examples are < 4 KB)
 MAX_DEPTH = 32  #: the deepest nesting of keys, tables and arrays a mission or sweep file may have
 
 
-def read_text(path: str | os.PathLike, error: type[MissionError] | None = None) -> str:
+def read_text(path: str | os.PathLike[str], error: type[MissionError] | None = None) -> str:
     """The text of the mission (or sweep) file at ``path``, refused as ``error`` (one line,
     field ``file``) when it cannot be read, is larger than :data:`MAX_FILE_BYTES` (before a
     byte of it is read) or is not UTF-8."""
@@ -160,7 +161,7 @@ def read_text(path: str | os.PathLike, error: type[MissionError] | None = None) 
         raise error(source, "file", f"not UTF-8 text: {e}") from None
 
 
-def load_mission(path: str | os.PathLike) -> Mission:
+def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Read and validate the mission file at ``path``."""
     return parse_mission(read_text(path), os.fsdecode(path))
 
@@ -250,8 +251,12 @@ class _Invalid(Exception):
         self.misplaced = misplaced
 
 
-_REQUIRED = object()
+#: a distinct type for the "no default: required" sentinel (at run time a plain object)
+_Required = NewType("_Required", object)
+_REQUIRED = _Required(object())
 _Spec = TypeVar("_Spec")
+_T = TypeVar("_T")
+_D = TypeVar("_D")
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
@@ -325,13 +330,13 @@ def _number(value: Any, field: str, bound: B.Bound | None = None, **bounds: floa
     return number
 
 
-def _number_or_auto(value: Any, field: str, **bounds: float) -> float | None:
+def _number_or_auto(value: Any, field: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
     """A number, or ``None`` for ``"auto"``."""
     if value == "auto":
         return None
     if isinstance(value, str):
         raise _Invalid(field, f'expected "auto" or a number, got {_describe(value)}')
-    return _number(value, field, **bounds)
+    return _number(value, field, bound, **bounds)
 
 
 def _integer(value: Any, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
@@ -395,7 +400,12 @@ class _Table:
         """The table's keys in file order (for tables whose keys are data, such as a sweep's [axes])."""
         return list(self._data)
 
-    def read(self, name: str, default: Any, check: Callable[..., Any], **options: Any) -> Any:
+    @overload
+    def read(self, name: str, default: _Required, check: Callable[..., _T], **options: Any) -> _T: ...
+    @overload
+    def read(self, name: str, default: _D, check: Callable[..., _T], **options: Any) -> _T | _D: ...
+
+    def read(self, name: str, default: object, check: Callable[..., _T], **options: Any) -> object:
         """``check(value, field path, **options)`` of the value of ``name``, or ``default``."""
         self._used.append(name)
         if name in self._data:
@@ -404,17 +414,19 @@ class _Table:
             raise _Invalid(self.field(name), "missing")
         return default
 
-    def number(self, name: str, default: Any = _REQUIRED, **bounds: float) -> float:
-        return self.read(name, default, _number, **bounds)
+    def number(self, name: str, default: float | _Required = _REQUIRED, bound: B.Bound | None = None,
+               **bounds: float) -> float:
+        return self.read(name, default, _number, bound=bound, **bounds)
 
-    def number_or_auto(self, name: str, **bounds: float) -> float | None:
+    def number_or_auto(self, name: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
         """A number, or ``None`` for ``"auto"`` (also the default)."""
-        return self.read(name, None, _number_or_auto, **bounds)
+        return self.read(name, None, _number_or_auto, bound=bound, **bounds)
 
-    def integer(self, name: str, default: Any = _REQUIRED, **bounds: int) -> int:
-        return self.read(name, default, _integer, **bounds)
+    def integer(self, name: str, default: int | _Required = _REQUIRED, bound: B.Bound | None = None,
+                **bounds: int) -> int:
+        return self.read(name, default, _integer, bound=bound, **bounds)
 
-    def string(self, name: str, default: Any = _REQUIRED, choices: tuple[str, ...] = ()) -> str:
+    def string(self, name: str, default: str | _Required = _REQUIRED, choices: tuple[str, ...] = ()) -> str:
         return self.read(name, default, _string, choices=choices)
 
     def boolean(self, name: str, default: bool) -> bool:
@@ -423,6 +435,11 @@ class _Table:
     def array(self, name: str) -> list[tuple[str, Any]]:
         """A required array as ``(field path, item)`` pairs."""
         return self.read(name, _REQUIRED, _array)
+
+    @overload
+    def table(self, name: str, required: Literal[True] = True) -> _Table: ...
+    @overload
+    def table(self, name: str, required: bool) -> _Table | None: ...
 
     def table(self, name: str, required: bool = True) -> _Table | None:
         """A sub-table ``[name]``; ``None`` if it is absent and not required."""
@@ -474,7 +491,7 @@ def _mission(top: _Table, source: str) -> Mission:
     agents = _agents(top.tables("agents", at_least=2), cls)
     for other in protocols.BUILT_IN:  # a table of another protocol is misplaced, not unknown
         table = protocols.load(other).table
-        if table != cls.table:
+        if table is not None and table != cls.table:  # a protocol without a table has none to misplace
             top.reject(table, f"not used by protocol {cls.name} (it is {other}'s)")
     protocol = _protocol(top, cls, agents)
     topology = _topology(top.table("topology"), tuple(agent.id for agent in agents))
@@ -599,8 +616,8 @@ def _payload(t: _Table, kind: Kind) -> tuple[float, tuple[float, float, float]]:
     items = t.array("payload_offset_m")
     if len(items) != 3:
         raise _Invalid(t.field("payload_offset_m"), f"must be [x, y, z] in metres, got {len(items)} numbers")
-    offset = tuple(_number(value, field) for field, value in items)
-    return mass, offset
+    x, y, z = (_number(value, field) for field, value in items)
+    return mass, (x, y, z)
 
 
 def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mission.dialect import concord as M
 from mission.dialect import frame_payload
@@ -55,7 +55,8 @@ def param_from_bytes(raw: bytes, param_type: int) -> float:
     (the inverse of :func:`param_bytes`)."""
     form = INT_PARAM_FORMATS.get(param_type)
     if form is None:
-        return struct.unpack("<f", raw[:4])[0]
+        value: float = struct.unpack("<f", raw[:4])[0]  # typeshed: a tuple of Any
+        return value
     return float(struct.unpack(form, raw[: struct.calcsize(form)])[0])
 
 
@@ -68,12 +69,18 @@ def carried_bytes(msg: Any) -> bytes:
     return payload[:4].ljust(4, b"\0")
 
 
-class _CarriedBytes:
+if TYPE_CHECKING:
+    _Message = M.MAVLink_message  # what _CarriedBytes is mixed into (at run time it stands on object)
+else:
+    _Message = object
+
+
+class _CarriedBytes(_Message):
     """Packs param_value as the four bytes in :attr:`raw` instead of through a float."""
 
     raw: bytes
 
-    def _pack(self, mav: Any, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
+    def _pack(self, mav: M.MAVLink, crc_extra: int, payload: bytes, force_mavlink1: bool = False) -> bytes:
         return super()._pack(mav, crc_extra, self.raw + payload[4:], force_mavlink1=force_mavlink1)
 
 

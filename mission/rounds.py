@@ -10,13 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from mission.graphs import Graph
 from mission.missionfile import Mission
 from mission.protocols.parts import Tick
+
+if TYPE_CHECKING:
+    from mission.protocols.base import SynchronousProtocol
 
 #: a protocol's draws come from a generator seeded ``[seed, SAMPLING_STREAM]`` (the network's by ``seed``)
 SAMPLING_STREAM = 3
@@ -63,7 +66,7 @@ class Rounds:
 
     def __init__(self, mission: Mission) -> None:
         self.mission = mission
-        self.protocol = mission.protocol
+        self.protocol = cast("SynchronousProtocol", mission.protocol)  # a synchronous mission's
         self.schedule = mission.schedule()
         self._rng = np.random.default_rng([mission.seed, SAMPLING_STREAM])
         self._previous: Tick | None = None

@@ -80,12 +80,14 @@ class TopologySchedule:
             return 0
         if self.kind == "cycle":
             return segment % n
+        assert self._rng is not None  # made in __post_init__
         while len(self._segments) <= segment:
             if self.kind == "random":
                 self._segments.append(int(self._rng.integers(n)))
             elif not self._segments:
                 self._segments.append(self.initial)
             else:
+                assert self.transition is not None  # a markov schedule's, checked in __post_init__
                 row = self.transition[self._segments[-1]]
                 self._segments.append(int(self._rng.choice(n, p=row)))
         return self._segments[segment]
@@ -104,6 +106,7 @@ class TopologySchedule:
         """Indices of the graphs this schedule can ever put in force."""
         if self.kind != "markov":
             return tuple(range(len(self.graphs)))
+        assert self.transition is not None  # a markov schedule's, checked in __post_init__
         reached, frontier = {self.initial}, [self.initial]
         while frontier:
             a = frontier.pop()

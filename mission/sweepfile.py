@@ -149,11 +149,11 @@ class Sweep:
         drawn = self.drawn()
         draws = [{p: v[n] for p, v in drawn.items()} for n in range(self.count)] or [{}]
         seeds = self.seeds()
-        out = []
+        out: list[Run] = []
         for grid in itertools.product(*(a.values for a in self.axes)):
             for draw in draws:
                 values = dict(zip((a.path for a in self.axes), grid)) | draw
-                for seed in seeds or [None]:
+                for seed in seeds if seeds else [None]:
                     out.append(self._run(len(out), values, seed))
                     if made is not None and len(out) % REPORT_EVERY == 0:
                         made(len(out))
@@ -201,7 +201,8 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> str:
             continue
         if not isinstance(node, list):
             raise PathError(f"{field} is a {_describe(node).split()[0]}, not a table or an array")
-        if node is data.get("agents"):
+        agents: object = data.get("agents")  # object: `node is` a value of type Any | None would narrow node to it
+        if node is agents:
             ids = [a.get("id") for a in node if isinstance(a, dict)]
             if not part.isdigit() or int(part) not in ids:
                 raise PathError(f"no agent with id {part} (ids: {', '.join(map(str, ids))})")
@@ -239,13 +240,13 @@ def check_path(sweep_data: dict[str, Any], source: str, path: str, trial: Any) -
 # --- reading -----------------------------------------------------------------
 
 
-def load_sweep(path: str | os.PathLike) -> Sweep:
+def load_sweep(path: str | os.PathLike[str]) -> Sweep:
     """Read and validate the sweep file at ``path`` and the mission it names."""
     source = os.fspath(path)
     return parse_sweep(read_text(path, SweepError), source, Path(path).parent)
 
 
-def parse_sweep(text: str, source: str = "<string>", directory: str | os.PathLike = ".") -> Sweep:
+def parse_sweep(text: str, source: str = "<string>", directory: str | os.PathLike[str] = ".") -> Sweep:
     """Validate the sweep file contents ``text``; its mission path is relative to ``directory``."""
     try:
         data = read_toml(text, source)
@@ -295,8 +296,10 @@ def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
             try:
                 check_path(mission_data, mission_source, entry.path, trial)
             except PathError as e:
+                assert table is not None  # entries come from a table that is there
                 raise _Invalid(table.field(entry.path), str(e)) from None
     if any(d.path == "seed" for d in draws):
+        assert random_table is not None  # draws come from [random]
         raise _Invalid(random_table.field("seed"), "seeds are not drawn: give repeat = K, or a seed axis")
     if repeat > 1 and any(a.path == "seed" for a in axes):
         raise _Invalid("repeat", "repeat draws the seeds, and the axis \"seed\" sets them: keep one")

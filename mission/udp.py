@@ -76,7 +76,8 @@ class DatagramSocket:
     @property
     def address(self) -> tuple[str, int]:
         """Where it is bound (host, port): a port 0 in the URL shows here."""
-        return self.sock.getsockname()
+        bound: tuple[str, int] = self.sock.getsockname()  # typeshed: Any, the family's shape (AF_INET here)
+        return bound
 
     def fileno(self) -> int:
         """The file descriptor (for ``select``, or an event loop's ``add_reader``)."""

@@ -11,8 +11,10 @@ import math
 import os
 import signal
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, NoReturn, TypeVar
 
 from mission import ports
 from mission.bounds import MISSION
@@ -130,14 +132,14 @@ def read_gcs_source(ready_line: str) -> tuple[str, int] | None:
 COUNTS_WORD = "counts"  #: a process's last line, ``PROG: counts {json}``: what it refused
 
 
-def counts_line(prog: str, counts: Mapping) -> str:
+def counts_line(prog: str, counts: Mapping[str, object]) -> str:
     """The line a process prints last: what it refused, as JSON (a launcher reads it back)."""
     import json
 
     return f"{prog}: {COUNTS_WORD} {json.dumps(counts, sort_keys=True)}"
 
 
-def read_counts_line(line: str) -> dict | None:
+def read_counts_line(line: str) -> dict[str, Any] | None:  # Any: a JSON object's values
     """The counts of a :func:`counts_line`, or None if ``line`` is not one."""
     import json
 
@@ -164,10 +166,14 @@ def format_number(value: float) -> str:
     return repr(float(value))
 
 
-def argument_type(parse):
+_T = TypeVar("_T")
+_E = TypeVar("_E", bound=Enum)
+
+
+def argument_type(parse: Callable[[str], _T]) -> Callable[[str], _T]:
     """An argparse type from a function that raises ValueError with one readable line."""
 
-    def convert(text: str):
+    def convert(text: str) -> _T:
         try:
             return parse(text)
         except ValueError as error:
@@ -177,11 +183,11 @@ def argument_type(parse):
     return convert
 
 
-def _member(enum):
+def _member(enum: type[_E]) -> Callable[[str], _E | str]:
     """An argparse type that reads a word as ``enum``'s member, leaving any other word as
     it is for ``choices`` to refuse (with the words listed as they are typed)."""
 
-    def convert(text: str):
+    def convert(text: str) -> _E | str:
         try:
             return enum(text)
         except ValueError:
@@ -269,7 +275,8 @@ def payload_offset(text: str) -> tuple[float, float, float]:
     values = _numbers(text, (3,), f"X,Y,Z in metres within ±{MAX_PAYLOAD_OFFSET_M:g}")
     if not all(abs(v) <= MAX_PAYLOAD_OFFSET_M for v in values):
         raise ValueError(f"expected X,Y,Z in metres within ±{MAX_PAYLOAD_OFFSET_M:g}, got {text!r}")
-    return values
+    x, y, z = values
+    return x, y, z
 
 
 def _start(text: str) -> tuple[float, float, float]:
@@ -332,7 +339,7 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
 class _Refusing(argparse.ArgumentParser):
     """A parser for :meth:`VehicleArgs.from_argv`: its errors are ValueErrors, not exits."""
 
-    def error(self, message: str):
+    def error(self, message: str) -> NoReturn:
         raise ValueError(message)
 
 

@@ -55,7 +55,8 @@ def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field")
             number = operator.index(value)
         except TypeError:
             if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-                number = int(value)
+                # typeshed's numbers.Real.__trunc__ returns a protocol, not int, so int() is refused
+                number = int(value)  # type: ignore[call-overload]
     if number is None or not low <= number <= high:
         raise ConsensusMessageError(problem, f"{name} = {value!r} is not a whole number in {low}..{high}")
     return number
@@ -113,7 +114,7 @@ class MissionSetup:
     safety_height_m: float = math.nan
     parameters: tuple[float, ...] = ()
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_setup_message:
         """The MAVLink message."""
         return M.MAVLink_concord_setup_message(
             target_system=self.target, target_component=AUTOPILOT_COMPONENT, mission_id=self.mission_id,
@@ -147,7 +148,7 @@ class MissionEnd:
     mission_id: int
     done: bool
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_setup_message:
         """The MAVLink message."""
         final = M.CONCORD_STATE_DONE if self.done else M.CONCORD_STATE_ABORTED
         return M.MAVLink_concord_setup_message(
@@ -200,7 +201,7 @@ class StateVector:
         return StateVector(target, self.mission_id, self.protocol, DELIVERY, self.k, self.t_ms, self.values,
                            self.about, weight=weight)
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_state_vector_message:
         """The MAVLink message."""
         return M.MAVLink_concord_state_vector_message(
             target_system=self.target, target_component=0 if self.target == 0 else AUTOPILOT_COMPONENT,
@@ -253,7 +254,7 @@ class Status:
     def target_enu_m(self) -> tuple[float, float]:
         return (self.target_x, self.target_y)
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_status_message:
         """The MAVLink message."""
         return M.MAVLink_concord_status_message(
             mission_id=self.mission_id, state=self.state, k=self.k & 0xFFFFFFFF, target_x=self.target_x,
@@ -269,7 +270,9 @@ class Status:
                    _int("checks", msg.checks, 0, 0xFFFFFFFF), _int("broadcasts", msg.broadcasts, 0, 0xFFFFFFFF))
 
 
-_TYPES = {"CONCORD_SETUP": MissionSetup, "CONCORD_STATE_VECTOR": StateVector, "CONCORD_STATUS": Status}
+_TYPES: dict[str, type[MissionSetup | StateVector | Status]] = {
+    "CONCORD_SETUP": MissionSetup, "CONCORD_STATE_VECTOR": StateVector, "CONCORD_STATUS": Status,
+}
 ConsensusMessage = MissionSetup | MissionEnd | StateVector | Status
 
 

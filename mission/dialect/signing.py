@@ -64,6 +64,7 @@ class SigningCodec(concord.MAVLink):
         """Whether a signed frame is good: its signature, then its timestamp (forward on
         its stream, or a new stream at most :data:`NEW_STREAM_SLACK` behind us)."""
         s = self.signing
+        assert s.secret_key is not None  # MAVLink.decode checks a signature only with a key set
         if not signature_ok(s.secret_key, msgbuf):
             return False
         stream, stamp = frame_stream(msgbuf)

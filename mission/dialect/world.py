@@ -66,12 +66,12 @@ def _sysid(name: str, value: Any) -> int:
 
 
 def _real(name: str, value: Any, bound: float, nan: bool = False) -> float:
-    value = float(value)
-    if math.isnan(value) and nan:
-        return value
-    if not (math.isfinite(value) and abs(value) <= bound):
-        raise WorldMessageError(f"{name} = {value!r} is not a finite number within ±{bound:g}")
-    return value
+    number = float(value)
+    if math.isnan(number) and nan:
+        return number
+    if not (math.isfinite(number) and abs(number) <= bound):
+        raise WorldMessageError(f"{name} = {number!r} is not a finite number within ±{bound:g}")
+    return number
 
 
 def _count(name: str, value: Any) -> int:
@@ -91,7 +91,7 @@ class Join:
     y: float = 0.0
     heading: float = 0.0
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_world_join_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_join_message(self.time_us, self.x, self.y, self.heading, self.sysid,
                                                     self.role)
@@ -120,7 +120,7 @@ class Reached:
     vy: float = 0.0
     sent: int = 0  #: datagrams sent to the world's ground station so far
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_reached_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_reached_message(self.time_us, self.next_us, self.x, self.y, self.z,
                                                       self.heading, self.vx, self.vy, self.sent, self.sysid)
@@ -158,7 +158,7 @@ class Grant:
         """A ground station's grant: act at ``time_us``."""
         return self.until_us == self.time_us
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_grant_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_grant_message(self.time_us, self.until_us, self.x, self.y,
                                                     self.real_time_factor, self.expect, self.states, self.target)
@@ -192,7 +192,7 @@ class WorldState:
     vy: float
     sent: int  #: datagrams it has sent to the ground station so far
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_world_state_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_state_message(self.time_us, self.x, self.y, self.z, self.heading, self.vx,
                                                      self.vy, self.sent, self.target, self.sysid, self.role)
@@ -216,7 +216,7 @@ class Flow:
     receiver: int
     sent: int
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_flow_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
 
@@ -225,7 +225,7 @@ class Flow:
         return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
 
 
-_TYPES = {
+_TYPES: dict[str, type[Join | Reached | Grant | WorldState | Flow]] = {
     "CONCORD_WORLD_JOIN": Join, "CONCORD_TIME_REACHED": Reached, "CONCORD_TIME_GRANT": Grant,
     "CONCORD_WORLD_STATE": WorldState, "CONCORD_TIME_FLOW": Flow,
 }

@@ -70,7 +70,7 @@ class Source:
     file: str | None = None
 
 
-_sources: dict[type, Source] = {}
+_sources: dict[type[Protocol], Source] = {}
 _by_file: dict[str, Any] = {}  #: file path → its module, loaded once
 
 
@@ -86,7 +86,7 @@ def _entry_points() -> dict[str, metadata.EntryPoint]:
     return found
 
 
-def load(spec: str, relative_to: str | os.PathLike | None = None) -> type[Protocol]:
+def load(spec: str, relative_to: str | os.PathLike[str] | None = None) -> type[Protocol]:
     """The protocol class ``spec`` names (see the module docstring); a file's path is taken
     relative to the folder ``relative_to`` (the mission file's). :class:`ProtocolError` if
     it names nothing, does not import, or is not a protocol."""
@@ -174,7 +174,8 @@ def _checked(cls: Any, where: Source, registered: str | None = None) -> type[Pro
     """``cls`` if it meets the contract (remembering where it came from), else why not."""
     known = _sources.get(cls) if isinstance(cls, type) else None
     if known is not None:
-        return cls
+        registered_cls: type[Protocol] = cls  # a key of _sources
+        return registered_cls
     label = f"{getattr(cls, '__name__', repr(cls))} ({where.origin})"
     if not (inspect.isclass(cls) and issubclass(cls, (SynchronousProtocol, AsynchronousProtocol))):
         what = "a class" if inspect.isclass(cls) else type(cls).__name__
@@ -187,7 +188,7 @@ def _checked(cls: Any, where: Source, registered: str | None = None) -> type[Pro
     return cls
 
 
-def _contract_problems(cls: type, where: Source, registered: str | None) -> list[str]:
+def _contract_problems(cls: type[Protocol], where: Source, registered: str | None) -> list[str]:
     problems = []
     name = getattr(cls, "name", None)
     if not isinstance(name, str) or not _NAME.fullmatch(name):
@@ -204,7 +205,8 @@ def _contract_problems(cls: type, where: Source, registered: str | None) -> list
     abstract = sorted(getattr(cls, "__abstractmethods__", ()))
     if abstract:
         problems.append(f"it does not implement {', '.join(abstract)}")
-    if not dataclasses.is_dataclass(cls) or not cls.__dataclass_params__.frozen:
+    # typeshed declares no __dataclass_params__, which every dataclass has
+    if not dataclasses.is_dataclass(cls) or not cls.__dataclass_params__.frozen:  # type: ignore[attr-defined]
         problems.append("it is not a frozen dataclass (@dataclass(frozen=True))")
     else:
         bare = [f.name for f in dataclasses.fields(cls) if "concord" not in f.metadata]
@@ -225,7 +227,7 @@ def _contract_problems(cls: type, where: Source, registered: str | None) -> list
 def source(cls: type[Protocol]) -> Source:
     """Where ``cls`` was loaded from: :func:`load` must have loaded it, unless it is a built-in
     one (which a test may make without the registry)."""
-    if cls not in _sources and BUILT_IN.get(getattr(cls, "name", None)) == f"{cls.__module__}:{cls.__qualname__}":
+    if cls not in _sources and BUILT_IN.get(getattr(cls, "name", "")) == f"{cls.__module__}:{cls.__qualname__}":
         load(cls.name)
     return _sources[cls]
 

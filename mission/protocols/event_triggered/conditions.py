@@ -3,7 +3,7 @@ bound (4.11) on h and σ, and its bound on the delays."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 from mission.conditions import Condition, possible_graphs
 from mission.protocols.event_triggered.trigger import delay_condition, rendezvous_limits, rendezvous_margin
@@ -11,6 +11,7 @@ from mission.schedules import TopologySchedule
 
 if TYPE_CHECKING:
     from mission.missionfile import Mission
+    from mission.protocols.event_triggered import EventTriggered
 
 
 def rendezvous_bound(schedule: TopologySchedule, h_s: float, sigma: float) -> Condition:
@@ -34,7 +35,7 @@ def rendezvous_turning_points(mission: Mission) -> tuple[float, float] | None:
     its σ (:func:`~mission.protocols.event_triggered.trigger.rendezvous_limits` on
     :func:`rendezvous_bound`'s λ_N); None when the graph is not undirected, so that (4.11)
     says nothing."""
-    e = mission.protocol
+    e = cast("EventTriggered", mission.protocol)  # an event-triggered mission's
     condition = rendezvous_bound(mission.schedule(), e.h_s, e.sigma)
     if "lambda_max" not in condition.numbers:
         return None
@@ -43,7 +44,7 @@ def rendezvous_turning_points(mission: Mission) -> tuple[float, float] | None:
 
 def delay_bound(starts_s: dict[int, float], max_delay_s: float, h_s: float) -> Condition:
     """Theorem 4.1: t_k^i + τ_k^i < (k + 1) h for all i, k, i.e. t_0^i + τ_max < h (so τ < h)."""
-    latest = max(starts_s, key=starts_s.get)
+    latest = max(starts_s, key=starts_s.__getitem__)
     holds = all(delay_condition(s, max_delay_s, h_s) for s in starts_s.values())
     return Condition(
         "Theorem 4.1",

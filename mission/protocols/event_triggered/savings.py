@@ -4,7 +4,7 @@ from which σ it saves at all, and the figure of broadcasts and checks (Figs. 4.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -13,6 +13,7 @@ from mission.protocols.event_triggered.conditions import rendezvous_turning_poin
 
 if TYPE_CHECKING:
     from mission.missionfile import Mission
+    from mission.protocols.event_triggered import EventTriggered
 
 
 #: A broadcast ratio at or below this is a saving: 5 % fewer broadcasts than periodic sampling
@@ -41,7 +42,7 @@ def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) 
     1/λ_N), everything else its own. ``onset_sigma`` is the least σ whose broadcast ratio
     is at most :data:`SAVING_RATIO` (None: none of them), ``bound_sigma`` (4.11)'s σ (None
     where (4.11) admits none, or says nothing: then the factors are of the mission's σ)."""
-    e = mission.protocol
+    e = cast("EventTriggered", mission.protocol)  # an event-triggered mission's
     turns = rendezvous_turning_points(mission)
     bound = turns[0] if turns is not None and turns[0] > 0 else None
     scale = bound if bound is not None else e.sigma
@@ -84,7 +85,7 @@ def broadcasts_figure(run: Any) -> Any:
     return fig
 
 
-def savings_lines(run, summary: dict[str, Any]) -> list[str]:
+def savings_lines(run: Any, summary: dict[str, Any]) -> list[str]:
     """What the trigger (4.5) saved against periodic sampling in this run, when, and from
     which σ it saves at all on ideal agents (:func:`mission.ideal.savings_onset`)."""
     sent, periodic = broadcast_counts(summary)

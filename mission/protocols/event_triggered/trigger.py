@@ -16,11 +16,23 @@ from __future__ import annotations
 import heapq
 import itertools
 from dataclasses import dataclass, field
+from typing import Any, TypedDict, cast
 
 import numpy as np
 
 from mission.graphs import Graph
 from mission.network import NetworkModel
+
+#: a broadcast's delivery in :class:`EventNetwork`'s queue: (receiver, sender, value, axes)
+_Delivery = tuple[int, int, np.ndarray, np.ndarray]
+
+
+class EventSummary(TypedDict):
+    """:meth:`EventNetwork.summary`: counts keyed by agent id as text (JSON's keys)."""
+
+    periodic_broadcasts: dict[str, int]
+    axis_triggers: dict[str, dict[str, int]]
+    lost_deliveries: int
 
 
 def disagreement(own: np.ndarray, neighbours: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -29,7 +41,8 @@ def disagreement(own: np.ndarray, neighbours: np.ndarray, weights: np.ndarray) -
     own = np.asarray(own, dtype=float)
     neighbours = np.asarray(neighbours, dtype=float).reshape(-1, own.shape[-1])
     weights = np.asarray(weights, dtype=float).reshape(-1)
-    return weights @ (own - neighbours)
+    row: np.ndarray = weights @ (own - neighbours)
+    return row
 
 
 def event_control(own_hat: np.ndarray, neighbour_hats: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -75,7 +88,8 @@ class EventTrigger:
 
     def threshold(self) -> np.ndarray:
         """The right-hand side of (4.5)/(4.10) for the current window, per axis."""
-        return self.sigma * np.sqrt(self.integral / self.h_s)
+        threshold: np.ndarray = self.sigma * np.sqrt(self.integral / self.h_s)
+        return threshold
 
     def check(self, position: np.ndarray) -> np.ndarray:
         """Evaluate the trigger at a check instant; returns which axes fire.
@@ -85,7 +99,7 @@ class EventTrigger:
         their next window now.
         """
         position = np.asarray(position, dtype=float)
-        fired = np.abs(position - self.broadcast) > self.threshold()
+        fired: np.ndarray = np.abs(position - self.broadcast) > self.threshold()
         self.broadcast = np.where(fired, position, self.broadcast)
         self.integral = np.zeros(2)
         self.integrating = ~fired
@@ -139,10 +153,10 @@ class EventAgent:
         self.h_s, self.sigma = h_s, sigma
         self.trigger: EventTrigger | None = None  #: None until t_0^i
         self.own_hat = np.zeros(2)  #: x̂_i, 0 before its first delivery (4.2)
-        self.hats: dict = {}  #: x̂_j of every neighbour heard from
-        self.weights: dict = {}  #: a_ij of the same neighbours
+        self.hats: dict[int, np.ndarray] = {}  #: x̂_j of every neighbour heard from
+        self.weights: dict[int, float] = {}  #: a_ij of the same neighbours
         self.delivered_once = False  #: t ≥ t_0^i + τ_0^i
-        self.heard_by: set | None = None if confirm_by_echo else set()  #: who holds x̂_i (None: by echo)
+        self.heard_by: set[int] | None = None if confirm_by_echo else set()  #: who holds x̂_i (None: by echo)
         self.checks = 0  #: trigger checks so far
         self.broadcasts = 0  #: broadcasts so far, the one at t_0^i included
         self.axis_triggers = [0, 0]  #: how often each axis fired
@@ -167,6 +181,7 @@ class EventAgent:
         """A check instant t_0^i + k h: (4.5), (4.10) at ``position``; returns the axes that
         fired (to broadcast, with the values :attr:`sample` now holds)."""
         self.checks += 1
+        assert self.trigger is not None  # checks come after start
         fired = self.trigger.check(position)
         for axis in np.flatnonzero(fired):
             self.axis_triggers[axis] += 1
@@ -177,6 +192,7 @@ class EventAgent:
     @property
     def sample(self) -> np.ndarray:
         """x_i at the last event, per axis: the values of the latest broadcast."""
+        assert self.trigger is not None  # there is a sample from start on
         return self.trigger.broadcast.copy()
 
     def accumulate(self, u: np.ndarray, dt_s: float) -> None:
@@ -193,18 +209,18 @@ class EventAgent:
             self.trigger.delivered(axes)
         self.delivered_once = True
 
-    def receive(self, sender, value: np.ndarray, axes: np.ndarray, weight: float) -> None:
+    def receive(self, sender: int, value: np.ndarray, axes: np.ndarray, weight: float) -> None:
         """Neighbour ``sender``'s broadcast of ``value`` on ``axes`` arrived, a_ij = ``weight``."""
         held = self.hats.get(sender, np.zeros(2))
         self.hats[sender] = np.where(np.asarray(axes, dtype=bool), value, held)
         self.weights[sender] = float(weight)
 
-    def acknowledged(self, receiver) -> None:
+    def acknowledged(self, receiver: int) -> None:
         """``receiver`` now holds x̂_i (only with ``confirm_by_echo=False``)."""
         if self.heard_by is not None:
             self.heard_by.add(receiver)
 
-    def linked(self, neighbour) -> bool:
+    def linked(self, neighbour: int) -> bool:
         """ã_ij > 0: each of i and j has received the other's first broadcast."""
         if neighbour not in self.hats:
             return False
@@ -263,8 +279,9 @@ class EventNetwork:
         self.checks = dict.fromkeys(graph.ids, 0)
         self.axis_triggers = {i: agent.axis_triggers for i, agent in zip(graph.ids, self.agents)}
         self.lost = 0
-        self.events: list[dict] = []
-        self._queue: list[tuple[float, int, int, str, object]] = []
+        self.events: list[dict[str, Any]] = []  #: Any: JSON-ready values, of each event's kind
+        #: (t, priority, order, kind, payload): an agent's index for a start or a check, a delivery's tuple
+        self._queue: list[tuple[float, int, int, str, int | _Delivery]] = []
         self._order = itertools.count()
         for idx, start in enumerate(starts_s):
             self._push(float(start), 1, "start", idx)
@@ -297,7 +314,7 @@ class EventNetwork:
         """Every agent's trigger (None before its t_0^i)."""
         return [agent.trigger for agent in self.agents]
 
-    def _push(self, t_s: float, priority: int, kind: str, payload: object) -> None:
+    def _push(self, t_s: float, priority: int, kind: str, payload: int | _Delivery) -> None:
         if t_s <= self.until_s + 1e-9:
             heapq.heappush(self._queue, (t_s, priority, next(self._order), kind, payload))
 
@@ -321,18 +338,20 @@ class EventNetwork:
         while self._queue and self._queue[0][0] <= t_s + 1e-9:
             t, _, _, kind, payload = heapq.heappop(self._queue)
             if kind == "start":
-                self._send(t, payload, self.agents[payload].start(positions[payload]), positions)
+                idx = cast(int, payload)  # kind says which payload it is
+                self._send(t, idx, self.agents[idx].start(positions[idx]), positions)
             elif kind == "check":
-                agent = self.agents[payload]
-                fired = agent.check(positions[payload])
-                self.checks[ids[payload]] = agent.checks
+                idx = cast(int, payload)
+                agent = self.agents[idx]
+                fired = agent.check(positions[idx])
+                self.checks[ids[idx]] = agent.checks
                 self.events.append(
-                    {"t_s": t, "agent": ids[payload], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])}
+                    {"t_s": t, "agent": ids[idx], "kind": "check", "x": bool(fired[0]), "y": bool(fired[1])}
                 )
                 if fired.any():
-                    self._send(t, payload, fired, positions)
+                    self._send(t, idx, fired, positions)
             else:
-                receiver, sender, value, axes = payload
+                receiver, sender, value, axes = cast(_Delivery, payload)
                 if receiver == sender:
                     self.agents[sender].own_delivered(value, axes)
                 else:
@@ -363,7 +382,7 @@ class EventNetwork:
         """(4.2), (4.7) for every agent from the values it holds: u_i = −Σ_j ã_ij (x̂_i − x̂_j), (N, 2)."""
         return np.array([agent.control() for agent in self.agents]).reshape(-1, 2)
 
-    def summary(self) -> dict:
+    def summary(self) -> EventSummary:
         """Counts for a run's summary: per-axis triggers, periodic-sampling equivalent, losses."""
         return {
             "periodic_broadcasts": {str(i): c + 1 for i, c in self.checks.items()},

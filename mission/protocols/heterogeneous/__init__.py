@@ -18,7 +18,7 @@ from scipy.linalg import expm
 from mission import bounds as B
 from mission.conditions import Condition, spanning_tree_always
 from mission.ideal import IdealRun, Recorder, initial_positions
-from mission.linear_agents import Qbot, axis_models
+from mission.linear_agents import AxisModel, Qbot, axis_models
 from mission.protocols.base import DEFAULT_ROTATE_SPEED_MPS, SynchronousProtocol
 from mission.protocols.heterogeneous import conditions as C
 from mission.protocols.heterogeneous.dwell import fleet_dwell_bound, neighbour_averages
@@ -79,7 +79,7 @@ class LqrAveraging(_Averaging):
         offsets = Recorder.offsets(period)
         propagators: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-        def propagator(model) -> tuple[np.ndarray, np.ndarray]:
+        def propagator(model: AxisModel) -> tuple[np.ndarray, np.ndarray]:
             """e^{Â δ} for one recording step δ and e^{Â T} for the whole dwell T (5.20)."""
             if id(model) not in propagators:
                 delta = offsets[1] if len(offsets) > 1 else period

@@ -3,7 +3,7 @@ dwell time (5.32) and Section 6.3.2's robots reaching their targets, both at k =
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -15,6 +15,7 @@ from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from mission.missionfile import Mission
+    from mission.protocols.heterogeneous import _Averaging
 
 
 def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Condition:
@@ -23,10 +24,11 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
     The fleet starts at rest, so ‖X_i − X̄_i‖ = ‖x̃_i − x̄_i‖ per axis. T_k depends on the
     state at t_k; ``mission simulate`` reports it at every k.
     """
+    protocol = cast("_Averaging", mission.protocol)  # a dwell-time averaging mission's
     positions = np.array([[a.x, a.y] for a in mission.agents])
     models = [axis_models(a.kind) for a in mission.agents]
     rotation = (
-        Qbot().max_rotation_time_s(mission.protocol.rotate_speed_mps)
+        Qbot().max_rotation_time_s(protocol.rotate_speed_mps)
         if any(a.kind == Kind.ROVER for a in mission.agents)
         else 0.0
     )
@@ -36,7 +38,7 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
         bound = dwell_time_bound(bounds, rotation)
         if worst_graph is None or bound > worst:
             worst, worst_graph, agents = bound, i, bounds
-    period = mission.protocol.period_s
+    period = protocol.period_s
     kinds = [a.kind for a in mission.agents]
     per_kind = {k: float(max(b for b, kind in zip(agents, kinds) if kind == k)) for k in set(kinds)}
     parts = []
@@ -59,16 +61,17 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
 
 def robots_reach_targets(mission: Mission, schedule: TopologySchedule) -> Condition:
     """Section 6.3.2 at k = 0: t_{k+1} − t_k > Tr_i + ‖x̄_i − x̃_i‖ / v̄ for every robot."""
+    protocol = cast("_Averaging", mission.protocol)  # a dwell-time averaging mission's
     positions = np.array([[a.x, a.y] for a in mission.agents])
     robots = [n for n, a in enumerate(mission.agents) if a.kind == Kind.ROVER]
-    speed = mission.protocol.rotate_speed_mps
+    speed = protocol.rotate_speed_mps
     rotation = Qbot().max_rotation_time_s(speed)
     need = 0.0
     for _, g in possible_graphs(schedule):
         distance = np.linalg.norm(neighbour_averages(g, positions) - positions, axis=1)
         if robots:
             need = max(need, rotation + float(distance[robots].max()) / speed)
-    period = mission.protocol.period_s
+    period = protocol.period_s
     return Condition(
         "Section 6.3.2",
         "robots reach their targets within the dwell (k = 0)",

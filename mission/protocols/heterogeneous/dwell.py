@@ -10,22 +10,28 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy.linalg import expm
 
 from mission.graphs import Graph
 
+if TYPE_CHECKING:
+    from mission.linear_agents import AxisModel
+
 
 def neighbour_averages(graph: Graph, positions: np.ndarray) -> np.ndarray:
     """Every agent's target (5.18) at once: D(t_k) x̃(t_k), shape (N, 2)."""
-    return averaging_matrix(graph) @ positions
+    targets: np.ndarray = averaging_matrix(graph) @ positions
+    return targets
 
 
 def averaging_matrix(graph: Graph) -> np.ndarray:
     """D(t_k) = diag{1 / (d_i + 1)} (A⁰(t_k) + I) of Theorem 6.1 (agents reach their targets)."""
     pattern = graph.unweighted().adjacency + np.eye(graph.size)
-    return pattern / pattern.sum(axis=1, keepdims=True)
+    averaging: np.ndarray = pattern / pattern.sum(axis=1, keepdims=True)
+    return averaging
 
 
 def dwell_matrix(graph: Graph, rho: np.ndarray) -> np.ndarray:
@@ -35,7 +41,9 @@ def dwell_matrix(graph: Graph, rho: np.ndarray) -> np.ndarray:
     ρ = 1 gives D(t_k).
     """
     d = graph.neighbour_counts()
-    return np.eye(graph.size) - (np.asarray(rho, dtype=float) / (d + 1))[:, None] * graph.unweighted().laplacian()
+    phi: np.ndarray = (np.eye(graph.size)
+                       - (np.asarray(rho, dtype=float) / (d + 1))[:, None] * graph.unweighted().laplacian())
+    return phi
 
 
 @lru_cache(maxsize=64)
@@ -108,9 +116,9 @@ def agent_dwell_bound(a_hat: np.ndarray, state_error: float, position_error: flo
 
 def agent_dwell_bounds(
     graph: Graph,
-    models: Sequence[tuple],
+    models: Sequence[tuple[AxisModel, AxisModel]],
     positions: np.ndarray,
-    states: Sequence[tuple[np.ndarray, np.ndarray]] | None,
+    states: Sequence[Sequence[np.ndarray]] | None,
 ) -> np.ndarray:
     """T_(i)k of (5.31) for every agent at t_k, the larger of its two axes, seconds (N,).
 
@@ -135,9 +143,9 @@ def agent_dwell_bounds(
 
 def fleet_dwell_bound(
     graph: Graph,
-    models: Sequence[tuple],
+    models: Sequence[tuple[AxisModel, AxisModel]],
     positions: np.ndarray,
-    states: Sequence[tuple[np.ndarray, np.ndarray]] | None,
+    states: Sequence[Sequence[np.ndarray]] | None,
     rotation_time_s: float,
 ) -> float:
     """T_k of (5.32) for the fleet's state at t_k (:func:`agent_dwell_bounds`), seconds."""

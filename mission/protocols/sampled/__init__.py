@@ -123,6 +123,7 @@ class SecondOrder(FirstOrder):
         if not graph.size:
             return Tick(m * self.h_s, (float("nan"),) * 2, {"m": m, "beta": None, "alpha": None})
         gains = self.policy.second_order(graph.laplacian(), m_prev, m)
+        assert gains.alpha is not None  # second-order gains carry α
         beta, alpha = float(gains.beta), float(gains.alpha)
         return Tick(m * self.h_s, (beta, alpha), {"m": m, "beta": beta, "alpha": alpha})
 

@@ -12,6 +12,7 @@ from mission.conditions import Condition, possible_graphs
 from mission.linear_agents import Qbot
 from mission.protocols.sampled.gains import (
     GainPolicy,
+    Gains,
     alpha_bounds,
     gamma_interval,
     running_fraction,
@@ -24,6 +25,12 @@ from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from mission.missionfile import Mission
+
+
+def _alpha(gains: Gains) -> float:
+    """α_k of :meth:`GainPolicy.second_order`'s gains, which always carry it."""
+    assert gains.alpha is not None
+    return gains.alpha
 
 
 def held_for_two_samples(schedule: TopologySchedule) -> Condition:
@@ -85,12 +92,12 @@ def second_order_gains(policy: GainPolicy, schedule: TopologySchedule) -> Condit
             lp, lk = gp.laplacian(), gk.laplacian()
             prev = policy.second_order(lp, m2, m1)
             now = policy.second_order(lk, m1, m)
-            if abs(prev.alpha * m1 * h - 2.0) < 1e-9:
-                worst_diag, worst_case, singular = -np.inf, (m2, m1, m, ip, ik), (prev.alpha, m1)
+            if abs(_alpha(prev) * m1 * h - 2.0) < 1e-9:
+                worst_diag, worst_case, singular = -np.inf, (m2, m1, m, ip, ik), (_alpha(prev), m1)
                 continue
             psi1, psi2, h_k = second_order_h(
-                second_order_matrix(lp, prev.alpha, prev.beta, m1 * h),
-                second_order_matrix(lk, now.alpha, now.beta, m * h),
+                second_order_matrix(lp, _alpha(prev), prev.beta, m1 * h),
+                second_order_matrix(lk, _alpha(now), now.beta, m * h),
             )
             diag = min(np.diag(psi1).min(), np.diag(psi2).min())
             if diag < worst_diag:
@@ -157,14 +164,14 @@ def second_order_gains_turning(policy: GainPolicy, schedule: TopologySchedule, t
         rho = np.linspace(max(low, 1e-6), 1.0, RHO_GRID)[None, :]
         for ip, ik in itertools.product(degree, repeat=2):
             prev, now = gains[ip, m2, m1], gains[ik, m1, m]
-            margins = second_order_row_margins(prev.alpha, prev.beta, rho_prev * m1 * h, degree[ip],
-                                               now.alpha, now.beta, rho * m * h, degree[ik])
+            margins = second_order_row_margins(_alpha(prev), prev.beta, rho_prev * m1 * h, degree[ip],
+                                               _alpha(now), now.beta, rho * m * h, degree[ik])
             least = np.minimum(np.minimum(margins[0], margins[2]), np.where(margins[1] >= 0, np.inf, margins[1]))
             at = np.unravel_index(np.argmin(least), least.shape)
             if least[at] < worst:
                 worst = float(least[at])
                 case = (m2, m1, m, ip, ik, float(rho_prev[at[0], 0]), float(rho[0, at[1]]))
-    gamma_low = min(running_fraction(m * h, turn_s) * g.alpha * m * h for (_, _, m), g in gains.items())
+    gamma_low = min(running_fraction(m * h, turn_s) * _alpha(g) * m * h for (_, _, m), g in gains.items())
     holds = worst > 0 and (policy.beta is None or policy.beta > 0)
     shortest = min(policy.multiples) * h
     detail = (

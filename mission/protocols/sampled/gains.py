@@ -36,7 +36,8 @@ def first_order_matrix(
     """Ψ_k = I − λ_k m_k h β_k L(t_k) of (3.4); λ_k = I for ideal integrators (3.3)."""
     n = laplacian.shape[0]
     lam_k = np.ones(n) if lam is None else np.asarray(lam, dtype=float)
-    return np.eye(n) - (lam_k * period_s * beta)[:, None] * laplacian
+    psi: np.ndarray = np.eye(n) - (lam_k * period_s * beta)[:, None] * laplacian
+    return psi
 
 
 # --- Second order: (3.5)–(3.17), Lemma 3.5 -----------------------------------------
@@ -116,7 +117,8 @@ def second_order_row_margins(
     diag1 = 1.0 + r - 0.5 * tau**2 * beta * degree
     diag2 = -r - degree_prev * beta_prev * tau_prev * off
     bad = np.broadcast_to(singular, np.broadcast(diag1, off).shape)
-    return tuple(np.where(bad, -np.inf, m) for m in (diag1, off, diag2))
+    margin1, margin_off, margin2 = (np.where(bad, -np.inf, m) for m in (diag1, off, diag2))
+    return margin1, margin_off, margin2
 
 
 def gamma_interval(multiples: tuple[int, ...] | list[int]) -> tuple[float, float]:
