@@ -35,7 +35,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -43,6 +43,7 @@ from mission.missionfile import Mission
 from mission.rounds import agent_parameters
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from mission.protocols.base import SynchronousProtocol
 
 AGREED_M = 1e-9  #: exchanged states closer than this (D(z), m) already agree
@@ -56,7 +57,7 @@ class Agreement:
     contraction: float | None  #: geometric mean of c_k (None: no exchange judged)
     exchanges: int  #: exchanges judged
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> Record:
         """The summary's keys: ``protocol_agreement``, ``protocol_contraction``, ``protocol_exchanges``."""
         return {"protocol_agreement": self.holds, "protocol_contraction": self.contraction,
                 "protocol_exchanges": self.exchanges}
@@ -81,7 +82,7 @@ def verdict(pairs: Iterable[tuple[np.ndarray, np.ndarray]]) -> Agreement:
     return Agreement(rate < 1.0, rate, len(logs))
 
 
-def round_pairs(mission: Mission, samples: Sequence[dict[str, Any]]) -> Iterable[tuple[np.ndarray, np.ndarray]]:
+def round_pairs(mission: Mission, samples: Sequence[Record]) -> Iterable[tuple[np.ndarray, np.ndarray]]:
     """(z_k, ξ_k) of every recorded round that carries its sampled states (``positions``,
     and ``velocities`` where the protocol exchanges them, keyed by agent id)."""
     protocol = cast("SynchronousProtocol", mission.protocol)  # rounds: a synchronous mission's
@@ -105,14 +106,14 @@ def round_pairs(mission: Mission, samples: Sequence[dict[str, Any]]) -> Iterable
         yield z[:, :2], xi[:, :2]
 
 
-def protocol_agreement(mission: Mission, samples: Sequence[dict[str, Any]],
-                       events: Sequence[dict[str, Any]]) -> Agreement:
+def protocol_agreement(mission: Mission, samples: Sequence[Record],
+                       events: Sequence[Record]) -> Agreement:
     """The protocol-agreement verdict of a run of ``mission`` from its recorded rounds
     (``samples``) or broadcast ``events``: the protocol's own judgement."""
     return mission.protocol.agreement(mission, list(samples), list(events))
 
 
-def agreement_line(summary: dict[str, Any]) -> str:
+def agreement_line(summary: Record) -> str:
     """The protocol-agreement verdict of a run's ``summary`` as one line for people."""
     rate, n = summary.get("protocol_contraction"), summary.get("protocol_exchanges", 0)
     if rate is None:
@@ -124,7 +125,7 @@ def agreement_line(summary: dict[str, Any]) -> str:
             f"by {rate:.3f} (geometric mean over {n} exchanges): the protocol diverges")
 
 
-def verdict_lines(summary: dict[str, Any], shape: bool = False) -> list[str]:
+def verdict_lines(summary: Record, shape: bool = False) -> list[str]:
     """A run's three verdicts for people: consensus, then its two parts (``shape``: its
     protocol holds a shape, whose agents are judged by x_i − d_i)."""
     ttc = summary.get("time_to_consensus_s")

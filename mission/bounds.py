@@ -15,7 +15,10 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from mission.protocols.base import Protocol
 
 MAX_TIME_S = 3600.0  #: an hour of mission time (the thesis's experiments last at most two minutes)
 MAX_COORDINATE_M = 1000.0  #: an arena 2 km across
@@ -111,7 +114,7 @@ def mission_key(field: str) -> str:
     return re.sub(r"\[\d+\]", "[]", field)
 
 
-def bound_for_path(path: str, protocol: Any = None) -> Bound | None:
+def bound_for_path(path: str, protocol: Protocol | None = None) -> Bound | None:
     """The bound of the mission field a sweep's dotted path sets (``"agents.3.x"``,
     ``"topology.graphs.0.edges.1.2"``, a parameter of ``protocol``'s table such as
     ``"event.sigma"`` or ``"formation.offsets.2.0"``), or None for a path that is not a number's."""

@@ -16,6 +16,9 @@ from collections.abc import Iterable
 from typing import Any, NoReturn, TextIO, TypeVar, overload
 
 _N = TypeVar("_N")
+#: a record a run keeps or reports (a sample, an event, a summary, a condition's numbers):
+#: a dict read by key, whose values are of many kinds (numbers, lists, nested records): Any
+Record = dict[str, Any]
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -72,7 +75,7 @@ def json_text(data: object, **options: Any) -> str:  # Any: json.dumps's keyword
     return _UNSAFE.sub(lambda m: f"\\u{ord(m.group()):04x}", text)
 
 
-def json_ready(data: Any) -> Any:
+def json_ready(data: Any) -> Any:  # Any: anything in, JSON's None, bools, numbers, text, lists, dicts out
     """``data`` with what JSON cannot carry made plain: numpy scalars and arrays become
     numbers and lists, tuples and sets lists, paths strings, and NaN or ±inf ``None``
     (strict JSON, which ``jq`` and browsers read)."""

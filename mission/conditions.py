@@ -9,11 +9,14 @@ the checkers here are those about graphs alone, which several protocols share.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.graphs import Graph
 from mission.missionfile import Mission
 from mission.schedules import TopologySchedule
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
 
 
 @dataclass(frozen=True)
@@ -24,13 +27,13 @@ class Condition:
     statement: str  #: what it asks, in words
     holds: bool
     detail: str  #: the numbers, for a person
-    numbers: dict[str, Any] = field(default_factory=dict)
+    numbers: Record = field(default_factory=dict)
 
     def line(self) -> str:
         """One line: mark, source, statement and numbers."""
         return f"{'✓' if self.holds else '✗'} {self.source}: {self.statement} — {self.detail}"
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> Record:
         """A JSON-ready form."""
         return {
             "source": self.source,

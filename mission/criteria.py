@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +24,7 @@ from mission.linear_agents import Qbot
 from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from mission.missionfile import Mission
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
@@ -100,7 +101,7 @@ class VehicleRun(IdealRun):
     attitude_refs: np.ndarray | None = None  #: (T, N, 2) rad: the roll and pitch the attitude loop is asked for
     wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s: robots' left and right wheels
     duties: np.ndarray | None = None  #: (T, N, 4) %: quadrotors' PWM duty of each motor
-    limits: dict[str, Any] = field(default_factory=dict)
+    limits: Record = field(default_factory=dict)
     model: str = "vehicles"  #: what ran the agents, for the summary
 
     def consensus_at(self) -> np.ndarray:
@@ -118,7 +119,7 @@ class VehicleRun(IdealRun):
         failing = np.flatnonzero(~ok)
         return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> Record:
         """The ideal summary plus the model used and the limits seen."""
         out = super().summary()
         out["model"] = self.model

@@ -14,7 +14,7 @@ Everything runs in simulated time; the same mission and seed give the same run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from mission.missionfile import Mission
 from mission.rounds import Rounds, agent_parameters
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
@@ -36,11 +37,11 @@ class IdealRun:
     mission: Mission
     times: np.ndarray  #: (T,) seconds
     positions: np.ndarray  #: (T, N, 2) metres, arena frame
-    samples: list[dict[str, Any]] = field(default_factory=list)  #: one per t_k
-    events: list[dict[str, Any]] = field(default_factory=list)  #: checks, broadcasts, deliveries
+    samples: list[Record] = field(default_factory=list)  #: one per t_k
+    events: list[Record] = field(default_factory=list)  #: checks, broadcasts, deliveries
     broadcasts: dict[int, int] = field(default_factory=dict)
     event_checks: dict[int, int] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: Record = field(default_factory=dict)
     _spread: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def spread(self) -> np.ndarray:
@@ -67,12 +68,12 @@ class IdealRun:
             return None
         return float(self.times[above[-1] + 1])
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> Record:
         """The JSON summary of ``concord mission simulate``."""
         ids = self.mission.ids
         ttc = self.time_to_consensus()
         agreement = protocol_agreement(self.mission, self.samples, self.events)
-        out: dict[str, Any] = {
+        out: Record = {
             "name": self.mission.name,
             "protocol": self.mission.protocol.name,
             "model": "ideal",
@@ -98,7 +99,7 @@ class IdealRun:
         return out
 
 
-def broadcast_ratio(summary: dict[str, Any]) -> float:
+def broadcast_ratio(summary: Record) -> float:
     """Broadcasts made over those periodic sampling would have made.
 
     An asynchronous protocol reports what periodic sampling would have sent
@@ -112,7 +113,7 @@ def broadcast_ratio(summary: dict[str, Any]) -> float:
     return made / max(1, periodic)
 
 
-def broadcast_counts(summary: dict[str, Any]) -> tuple[int, int]:
+def broadcast_counts(summary: Record) -> tuple[int, int]:
     """All agents' broadcasts in a run's ``summary``, and what periodic sampling at every
     check would have made (0 when the summary has no ``periodic_broadcasts``)."""
     return sum(summary["broadcasts"].values()), sum((summary.get("periodic_broadcasts") or {}).values())

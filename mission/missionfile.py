@@ -34,6 +34,8 @@ from mission.protocols.parts import REQUIRED, Parameter, ParameterError
 from mission.schedules import SCHEDULES, TopologySchedule
 from mission.vocabulary import Kind
 
+#: TOML data as ``tomllib`` reads it: a value may be of any TOML type (Any), checked as it is read
+TomlTable = dict[str, Any]
 KINDS = (Kind.ROVER, Kind.QUAD)  #: an agent's ``kind`` values, in the order errors list them
 
 
@@ -215,7 +217,7 @@ def nesting(text: str) -> int:
     return deepest
 
 
-def read_toml(text: str, source: str) -> dict[str, Any]:
+def read_toml(text: str, source: str) -> TomlTable:
     """The TOML document ``text`` as a dict; a :class:`MissionError` at ``syntax`` if it is
     not TOML or nests deeper than :data:`MAX_DEPTH`."""
     deep = nesting(text)
@@ -229,7 +231,7 @@ def read_toml(text: str, source: str) -> dict[str, Any]:
         raise MissionError(source, "syntax", "arrays or tables nested too deeply") from None
 
 
-def mission_from_data(data: dict[str, Any], source: str = "<string>") -> Mission:
+def mission_from_data(data: TomlTable, source: str = "<string>") -> Mission:
     """Validate a mission file already read as TOML (``tomllib``'s dict), e.g. one with
     some values set by a sweep; ``source`` names it in errors."""
     try:
@@ -269,7 +271,7 @@ def _key(name: str) -> str:
     return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
 
 
-def _describe(value: Any) -> str:
+def _describe(value: object) -> str:
     """What a TOML value is, for "expected ..., got ..." messages."""
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
@@ -314,7 +316,7 @@ def _in_range(number: float, field: str, bound: B.Bound | None) -> None:
         raise _Invalid(field, problem)
 
 
-def _number(value: Any, field: str, bound: B.Bound | None = None, **bounds: float) -> float:
+def _number(value: object, field: str, bound: B.Bound | None = None, **bounds: float) -> float:
     """A finite number (integers accepted, booleans not) within the field's
     :class:`~mission.bounds.Bound` (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -330,7 +332,7 @@ def _number(value: Any, field: str, bound: B.Bound | None = None, **bounds: floa
     return number
 
 
-def _number_or_auto(value: Any, field: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
+def _number_or_auto(value: object, field: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
     """A number, or ``None`` for ``"auto"``."""
     if value == "auto":
         return None
@@ -339,7 +341,7 @@ def _number_or_auto(value: Any, field: str, bound: B.Bound | None = None, **boun
     return _number(value, field, bound, **bounds)
 
 
-def _integer(value: Any, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
+def _integer(value: object, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
     """An integer (not a float or a boolean) within the field's :class:`~mission.bounds.Bound`
     (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, int):
@@ -349,7 +351,7 @@ def _integer(value: Any, field: str, bound: B.Bound | None = None, **bounds: int
     return value
 
 
-def _string(value: Any, field: str, choices: tuple[str, ...] = ()) -> str:
+def _string(value: object, field: str, choices: tuple[str, ...] = ()) -> str:
     """A string, one of ``choices`` if given."""
     if not isinstance(value, str):
         raise _Invalid(field, f"expected a string, got {_describe(value)}")
@@ -358,20 +360,20 @@ def _string(value: Any, field: str, choices: tuple[str, ...] = ()) -> str:
     return value
 
 
-def _boolean(value: Any, field: str) -> bool:
+def _boolean(value: object, field: str) -> bool:
     if not isinstance(value, bool):
         raise _Invalid(field, f"expected a boolean, got {_describe(value)}")
     return value
 
 
-def _array(value: Any, field: str) -> list[tuple[str, Any]]:
+def _array(value: object, field: str) -> list[tuple[str, object]]:
     """An array as ``(field path, item)`` pairs."""
     if not isinstance(value, list):
         raise _Invalid(field, f"expected an array, got {_describe(value)}")
     return [(f"{field}[{n}]", item) for n, item in enumerate(value)]
 
 
-def _table(value: Any, field: str) -> _Table:
+def _table(value: object, field: str) -> _Table:
     if not isinstance(value, dict):
         raise _Invalid(field, f"expected a table, got {_describe(value)}")
     return _Table(value, field)
@@ -384,7 +386,7 @@ class _Table:
     absent; without one the key is required) and the bounds or choices for the value.
     """
 
-    def __init__(self, data: dict[str, Any], path: str = "") -> None:
+    def __init__(self, data: TomlTable, path: str = "") -> None:
         self._data = data
         self.path = path
         self._used: list[str] = []
@@ -400,6 +402,7 @@ class _Table:
         """The table's keys in file order (for tables whose keys are data, such as a sweep's [axes])."""
         return list(self._data)
 
+    # **options: check's keywords, each of its own type (Any)
     @overload
     def read(self, name: str, default: _Required, check: Callable[..., _T], **options: Any) -> _T: ...
     @overload
@@ -432,7 +435,7 @@ class _Table:
     def boolean(self, name: str, default: bool) -> bool:
         return self.read(name, default, _boolean)
 
-    def array(self, name: str) -> list[tuple[str, Any]]:
+    def array(self, name: str) -> list[tuple[str, object]]:
         """A required array as ``(field path, item)`` pairs."""
         return self.read(name, _REQUIRED, _array)
 
@@ -448,7 +451,7 @@ class _Table:
     def tables(self, name: str, at_least: int) -> list[_Table]:
         """A required array of tables ``[[name]]`` with at least ``at_least`` entries."""
 
-        def check(value: Any, field: str) -> list[_Table]:
+        def check(value: object, field: str) -> list[_Table]:
             if not isinstance(value, list):
                 raise _Invalid(
                     field, f"expected an array of tables [[{name}]], got {_describe(value)}"
@@ -510,7 +513,7 @@ def _mission(top: _Table, source: str) -> Mission:
     )
 
 
-def _protocol_class(value: Any, field: str, source: str) -> type[Protocol]:
+def _protocol_class(value: object, field: str, source: str) -> type[Protocol]:
     """The protocol class ``value`` names, a file's path taken from the mission file's folder."""
     spec = _string(value, field)
     folder = os.path.dirname(source) if source and not source.startswith("<") else None
@@ -524,7 +527,7 @@ def _protocol(top: _Table, cls: type[Protocol], agents: tuple[AgentSpec, ...]) -
     """The protocol with its parameters read from its table, checked against ``agents``."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     parameters = cls.parameters()
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = {}  # Any: each parameter's value, of its own type
     if cls.table is not None:
         needed = any(fields[n].default is REQUIRED for n in parameters)
         if not top.has(cls.table) and needed:
@@ -550,7 +553,9 @@ def _protocol(top: _Table, cls: type[Protocol], agents: tuple[AgentSpec, ...]) -
     return protocol
 
 
-def _parameter(value: Any, field: str, par: Parameter, agents: int) -> Any:
+def _parameter(
+    value: object, field: str, par: Parameter, agents: int
+) -> float | int | tuple[int, ...] | tuple[tuple[float, ...], ...] | None:
     """A protocol parameter's value, as its :class:`~mission.protocols.parts.Parameter` says."""
     if par.kind == "number":
         return _number_or_auto(value, field, bound=par.bound) if par.auto else _number(value, field, par.bound)
@@ -640,7 +645,7 @@ def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:
     return TopologySpec(schedule, switch_every, graphs, transition, initial)
 
 
-def _transition(value: Any, field: str, n: int) -> tuple[tuple[float, ...], ...]:
+def _transition(value: object, field: str, n: int) -> tuple[tuple[float, ...], ...]:
     """An n×n row-stochastic matrix."""
     rows = _array(value, field)
     if len(rows) != n:
@@ -675,7 +680,7 @@ def _graph(t: _Table, ids: tuple[int, ...]) -> Graph:
     return Graph.from_edges(ids, edges, undirected)
 
 
-def _edge(value: Any, field: str, ids: tuple[int, ...]) -> tuple[int, int, float]:
+def _edge(value: object, field: str, ids: tuple[int, ...]) -> tuple[int, int, float]:
     """``[from j, to i]`` or ``[from j, to i, weight a_ij]`` between known agents."""
     if not isinstance(value, list) or len(value) not in (2, 3):
         raise _Invalid(field, f"expected [from, to] or [from, to, weight], got {_describe(value)}")

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import struct
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as M
 from mission.dialect import frame_payload
@@ -60,7 +60,7 @@ def param_from_bytes(raw: bytes, param_type: int) -> float:
     return float(struct.unpack(form, raw[: struct.calcsize(form)])[0])
 
 
-def carried_bytes(msg: Any) -> bytes:
+def carried_bytes(msg: M.MAVLink_param_value_message | M.MAVLink_param_set_message) -> bytes:
     """The four bytes of a PARAM_VALUE's or PARAM_SET's param_value (the first field on
     the wire of both), from its frame when it came in one."""
     payload = frame_payload(msg)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from mission.missionfile import Mission
 from mission.protocols.parts import Tick
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from mission.protocols.base import SynchronousProtocol
 
 #: a protocol's draws come from a generator seeded ``[seed, SAMPLING_STREAM]`` (the network's by ``seed``)
@@ -42,12 +43,12 @@ class Round:
         return self.tick.period_s
 
     def record(self, ids: Sequence[int] = (), positions: np.ndarray | None = None,
-               velocities: np.ndarray | None = None) -> dict[str, Any]:
+               velocities: np.ndarray | None = None) -> Record:
         """The round as its runs record it: k, t_k, the period, the graph's index, the common
         values, the protocol's own record (m_k, β_k, ...) and, given the agents ``ids``
         sampled, their states at t_k (``positions`` and ``velocities``, (N, 2), keyed by
         id): what :mod:`mission.agreement` judges."""
-        out: dict[str, Any] = {"k": self.k, "t_s": self.t_s, "period_s": self.period_s, "graph": self.graph_index,
+        out: Record = {"k": self.k, "t_s": self.t_s, "period_s": self.period_s, "graph": self.graph_index,
                                **self.tick.record, "common": [float(c) for c in self.tick.common]}
         if positions is not None:
             out["agents"] = [int(i) for i in ids]

@@ -26,7 +26,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from mission.missionfile import (
     _REQUIRED,
     Mission,
     MissionError,
+    TomlTable,
     _describe,
     _Invalid,
     _key,
@@ -46,6 +47,9 @@ from mission.missionfile import (
     read_text,
     read_toml,
 )
+
+if TYPE_CHECKING:
+    from mission.protocols.base import Protocol
 
 MODELS = ("ideal", "vehicles")  #: a sweep file's ``model`` values
 DISTRIBUTIONS = ("uniform", "normal")  #: the distributions of ``[random]``
@@ -65,7 +69,7 @@ class Axis:
     """One ``[axes]`` entry: the dotted path and its values in file order."""
 
     path: str
-    values: tuple[Any, ...]
+    values: tuple[Any, ...]  # Any: what a mission file's field takes, of its type
     log: bool = False  #: a logarithmic range (figures draw it on a log scale)
 
 
@@ -87,7 +91,7 @@ class Run:
     """
 
     index: int  #: position in :meth:`Sweep.runs`, the order of results.csv
-    values: dict[str, Any]  #: dotted path → value, the axes' then the draws'
+    values: dict[str, Any]  #: dotted path → value, the axes' then the draws' (Any: each field's type)
     seed: int  #: the mission's seed in this run
     mission: Mission | None
     invalid: str | None = None
@@ -99,7 +103,7 @@ class Sweep:
 
     source: str
     mission_source: str  #: the mission file's path
-    mission_data: dict[str, Any]  #: the mission file as TOML data, which every run copies
+    mission_data: TomlTable  #: the mission file as TOML data, which every run copies
     base: Mission  #: the mission file as it is
     model: str
     seed: int
@@ -159,7 +163,7 @@ class Sweep:
                         made(len(out))
         return out
 
-    def _run(self, index: int, values: dict[str, Any], seed: int | None) -> Run:
+    def _run(self, index: int, values: dict[str, object], seed: int | None) -> Run:
         data = copy.deepcopy(self.mission_data)
         for path, value in values.items():
             set_path(data, path, value)
@@ -177,7 +181,7 @@ class PathError(ValueError):
     """A dotted path that leads nowhere in a mission's TOML data."""
 
 
-def set_path(data: dict[str, Any], path: str, value: Any) -> str:
+def set_path(data: TomlTable, path: str, value: object) -> str:
     """Set ``path`` (``"event.sigma"``, ``"agents.3.x"``) in mission TOML ``data`` to ``value``.
 
     Missing tables on the way are made (``"network.loss_probability"`` in a mission
@@ -188,7 +192,7 @@ def set_path(data: dict[str, Any], path: str, value: Any) -> str:
     parts = path.split(".")
     if any(not part for part in parts):
         raise PathError(f"not a dotted path: {path!r}")
-    node: Any = data
+    node: Any = data  # Any: a table, an array or a value on the way down, as isinstance finds
     field = ""
     for n, part in enumerate(parts):
         last = n == len(parts) - 1
@@ -224,7 +228,7 @@ def _within(field: str, outer: str) -> bool:
     return field == outer or field.startswith((outer + ".", outer + "["))
 
 
-def check_path(sweep_data: dict[str, Any], source: str, path: str, trial: Any) -> None:
+def check_path(sweep_data: TomlTable, source: str, path: str, trial: object) -> None:
     """Fail unless ``path`` has a place in the mission ``sweep_data``: setting it to
     ``trial`` must not make the mission reject the path itself as unknown or unused (a
     bad value is the run's business, not the path's)."""
@@ -312,7 +316,7 @@ def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
     return sweep
 
 
-def _axes(t: _Table, protocol: Any) -> tuple[Axis, ...]:
+def _axes(t: _Table, protocol: Protocol) -> tuple[Axis, ...]:
     axes = tuple(t.read(path, _REQUIRED, _axis, path=path) for path in t.names())
     t.done()
     if not axes:
@@ -322,7 +326,7 @@ def _axes(t: _Table, protocol: Any) -> tuple[Axis, ...]:
     return axes
 
 
-def _within_field(values: tuple[Any, ...], field: str, path: str, protocol: Any) -> None:
+def _within_field(values: tuple[object, ...], field: str, path: str, protocol: Protocol) -> None:
     """Fail on the first value an axis gives a mission number that is out of its range
     (:func:`mission.bounds.bound_for_path`, the base mission's ``protocol`` for its own
     table): a value one typed is checked at once, before any run is made."""
@@ -336,7 +340,7 @@ def _within_field(values: tuple[Any, ...], field: str, path: str, protocol: Any)
                 raise _Invalid(f"{field}[{n}]", f"{path} {problem}")
 
 
-def _axis(value: Any, field: str, path: str) -> Axis:
+def _axis(value: object, field: str, path: str) -> Axis:
     """A list of values, or a linear or logarithmic range."""
     if isinstance(value, list):
         if not value:
@@ -365,7 +369,7 @@ def _axis(value: Any, field: str, path: str) -> Axis:
     return Axis(path, tuple(values), log)
 
 
-def _random(t: _Table, protocol: Any) -> tuple[int, tuple[Draw, ...]]:
+def _random(t: _Table, protocol: Protocol) -> tuple[int, tuple[Draw, ...]]:
     count = t.integer("count", bound=SWEEP["random.count"])
     draws = tuple(t.read(path, _REQUIRED, _draw, path=path, protocol=protocol) for path in t.names() if path != "count")
     t.done()
@@ -374,7 +378,7 @@ def _random(t: _Table, protocol: Any) -> tuple[int, tuple[Draw, ...]]:
     return count, draws
 
 
-def _draw(value: Any, field: str, path: str, protocol: Any) -> Draw:
+def _draw(value: object, field: str, path: str, protocol: Protocol) -> Draw:
     """``{uniform = [a, b]}`` with a < b, or ``{normal = [mu, sd]}`` with sd > 0."""
     usage = "expected {uniform = [a, b]} or {normal = [mu, sd]}"
     if not isinstance(value, dict) or len(value) != 1 or next(iter(value)) not in DISTRIBUTIONS:

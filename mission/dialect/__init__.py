@@ -4,10 +4,8 @@
 ``python -m mission.dialect.generate`` and committed.
 """
 
-from typing import Any
 
-
-def frame_payload(msg: Any) -> bytes | None:
+def frame_payload(msg: object) -> bytes | None:
     """A message's payload as it came in its frame (MAVLink 2 may have cut its trailing
     zeros), or None for a message not decoded from a frame."""
     buf = getattr(msg, "_msgbuf", None)

@@ -47,6 +47,8 @@ class ConsensusMessageError(ValueError):
         self.problem = problem
 
 
+# Each field is checked as the codec decoded it (Any: of whatever type the frame gave), and so
+# are a message's values (_values)
 def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:
     """An integer field (numpy's, or a float with an integer value, too) within [low, high]."""
     number = None
@@ -123,7 +125,7 @@ class MissionSetup:
             values=_padded(self.parameters))
 
     @classmethod
-    def check(cls, msg: Any) -> MissionSetup | MissionEnd:
+    def check(cls, msg: Any) -> MissionSetup | MissionEnd:  # Any: a decoded message, or any object with its fields
         target = _int("target_system", msg.target_system, 0, 255)
         protocol = _int("protocol", msg.protocol, 0, 0xFFFFFFFF, "unknown_protocol")
         if protocol == MISSION_END:
@@ -210,7 +212,7 @@ class StateVector:
             graph=self.graph & 0xFF, weight=self.weight, length=len(self.values), values=_padded(self.values))
 
     @classmethod
-    def check(cls, msg: Any) -> StateVector:
+    def check(cls, msg: Any) -> StateVector:  # Any: a decoded message, or any object with its fields
         part = _int("part", msg.part, ROUND, DELIVERY)
         t = _int("t", msg.t, 0, 0xFFFFFFFF)
         broadcast = part in (BROADCAST, DELIVERY)
@@ -261,7 +263,7 @@ class Status:
             target_y=self.target_y, checks=self.checks & 0xFFFFFFFF, broadcasts=self.broadcasts & 0xFFFFFFFF)
 
     @classmethod
-    def check(cls, msg: Any) -> Status:
+    def check(cls, msg: Any) -> Status:  # Any: a decoded message, or any object with its fields
         state = _int("state", msg.state, 0, 255)
         if state not in STATES:
             raise ConsensusMessageError("bad_field", f"state = {state} is not a CONCORD_STATE")
@@ -276,7 +278,7 @@ _TYPES: dict[str, type[MissionSetup | StateVector | Status]] = {
 ConsensusMessage = MissionSetup | MissionEnd | StateVector | Status
 
 
-def decode(msg: Any) -> ConsensusMessage | None:
+def decode(msg: Any) -> ConsensusMessage | None:  # Any: any decoded message, told by its type name
     """The dataclass of a consensus message (None for any other message); raises
     :class:`ConsensusMessageError` when a field cannot be used."""
     name = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import struct
-from typing import Any
 
 from mission.dialect import concord
 
@@ -27,7 +26,7 @@ def signing_timestamp(unix_s: float) -> int:
     return int((unix_s - SIGNING_EPOCH_UNIX_S) * 1e5)
 
 
-def advance(signing: Any, unix_s: float) -> None:
+def advance(signing: concord.MAVLinkSigning, unix_s: float) -> None:
     """Bring a codec's outgoing timestamp (``MAVLinkSigning``) up to the clock, never back."""
     stamp = signing_timestamp(unix_s)
     if stamp > signing.timestamp:

@@ -53,6 +53,7 @@ def to_s(t_us: int) -> float:
     return t_us / 1e6
 
 
+# Each field is checked as the codec decoded it (Any: of whatever type the frame gave)
 def _time(name: str, value: Any) -> int:
     if not isinstance(value, int) or not 0 <= value <= MAX_TIME_US:
         raise WorldMessageError(f"{name} = {value!r} is not a time in 0..{MAX_TIME_US} us")
@@ -97,7 +98,7 @@ class Join:
                                                     self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> Join:
+    def check(cls, msg: Any) -> Join:  # Any: a decoded message, or any object with its fields
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         return cls(_sysid("sysid", msg.sysid), msg.role, _time("time_us", msg.time_us),
@@ -126,7 +127,7 @@ class Reached:
                                                       self.heading, self.vx, self.vy, self.sent, self.sysid)
 
     @classmethod
-    def check(cls, msg: Any) -> Reached:
+    def check(cls, msg: Any) -> Reached:  # Any: a decoded message, or any object with its fields
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
         return cls(_sysid("sysid", msg.sysid), _time("time_us", msg.time_us), _time("next_us", msg.next_us),
                    _real("x", msg.x, p), _real("y", msg.y, p), _real("z", msg.z, p),
@@ -164,7 +165,7 @@ class Grant:
                                                     self.real_time_factor, self.expect, self.states, self.target)
 
     @classmethod
-    def check(cls, msg: Any) -> Grant:
+    def check(cls, msg: Any) -> Grant:  # Any: a decoded message, or any object with its fields
         start, until = _time("time_us", msg.time_us), _time("until_us", msg.until_us)
         if until < start:
             raise WorldMessageError(f"until_us {until} is before time_us {start}")
@@ -198,7 +199,7 @@ class WorldState:
                                                      self.vy, self.sent, self.target, self.sysid, self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> WorldState:
+    def check(cls, msg: Any) -> WorldState:  # Any: a decoded message, or any object with its fields
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
@@ -221,7 +222,7 @@ class Flow:
         return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
 
     @classmethod
-    def check(cls, msg: Any) -> Flow:
+    def check(cls, msg: Any) -> Flow:  # Any: a decoded message, or any object with its fields
         return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
 
 
@@ -232,7 +233,7 @@ _TYPES: dict[str, type[Join | Reached | Grant | WorldState | Flow]] = {
 WorldMessage = Join | Reached | Grant | WorldState | Flow
 
 
-def decode(msg: Any) -> WorldMessage | None:
+def decode(msg: Any) -> WorldMessage | None:  # Any: any decoded message, told by its type name
     """The dataclass of a world message (None for any other message); raises
     :class:`WorldMessageError` when a field cannot be used."""
     kind = _TYPES.get(msg.get_type())

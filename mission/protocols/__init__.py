@@ -31,7 +31,8 @@ import zlib
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import Any, cast
 
 from mission.protocols.base import AsynchronousProtocol, Protocol, SynchronousProtocol
 from mission.protocols.parts import MAX_VALUES
@@ -71,7 +72,7 @@ class Source:
 
 
 _sources: dict[type[Protocol], Source] = {}
-_by_file: dict[str, Any] = {}  #: file path → its module, loaded once
+_by_file: dict[str, ModuleType] = {}  #: file path → its module, loaded once
 
 
 def protocol_id(name: str) -> int:
@@ -116,7 +117,7 @@ def load(spec: str, relative_to: str | os.PathLike[str] | None = None) -> type[P
     return _checked(_import(spec, spec), Source(spec, f"module {where}"))
 
 
-def _import(target: str, spec: str, what: str | None = None) -> Any:
+def _import(target: str, spec: str, what: str | None = None) -> object:
     module_name, _, name = target.partition(":")
     try:
         module = importlib.import_module(module_name)
@@ -125,7 +126,7 @@ def _import(target: str, spec: str, what: str | None = None) -> Any:
     return _attribute(module, name, what or f"module {module_name}")
 
 
-def _from_file(path: Path, name: str, spec: str) -> Any:
+def _from_file(path: Path, name: str, spec: str) -> object:
     if not path.is_file():
         raise ProtocolError(f"{spec}: no file {path}" + ("" if Path(spec.rpartition(':')[0]).is_absolute()
                                                           else " (a path is taken from the mission file's folder)"))
@@ -161,7 +162,7 @@ def _error(error: BaseException) -> str:
     return f"{type(error).__name__}: {error}{where}"
 
 
-def _attribute(module: Any, name: str, where: str) -> Any:
+def _attribute(module: ModuleType, name: str, where: str) -> object:
     if not hasattr(module, name):
         classes = sorted(n for n, v in vars(module).items()
                          if inspect.isclass(v) and issubclass(v, Protocol) and v.__module__ == module.__name__)
@@ -170,12 +171,11 @@ def _attribute(module: Any, name: str, where: str) -> Any:
     return getattr(module, name)
 
 
-def _checked(cls: Any, where: Source, registered: str | None = None) -> type[Protocol]:
+def _checked(cls: object, where: Source, registered: str | None = None) -> type[Protocol]:
     """``cls`` if it meets the contract (remembering where it came from), else why not."""
     known = _sources.get(cls) if isinstance(cls, type) else None
     if known is not None:
-        registered_cls: type[Protocol] = cls  # a key of _sources
-        return registered_cls
+        return cast("type[Protocol]", cls)  # a key of _sources
     label = f"{getattr(cls, '__name__', repr(cls))} ({where.origin})"
     if not (inspect.isclass(cls) and issubclass(cls, (SynchronousProtocol, AsynchronousProtocol))):
         what = "a class" if inspect.isclass(cls) else type(cls).__name__
@@ -323,6 +323,6 @@ def catalogue() -> list[Listing]:
     return out
 
 
-def rebuild(spec: str, values: dict[str, Any]) -> Protocol:
+def rebuild(spec: str, values: dict[str, Any]) -> Protocol:  # Any: each field's value, of its own type
     """A protocol instance unpickled: its class loaded again by ``spec``, with ``values``."""
     return load(spec)(**values)

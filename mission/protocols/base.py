@@ -27,11 +27,15 @@ from mission.protocols.parts import Motion, Parameter, Tick
 from mission.vocabulary import Controller, RobotScheme
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from mission.agreement import Agreement
+    from mission.command_line import Record
     from mission.conditions import Condition
     from mission.graphs import Graph
     from mission.ideal import IdealRun
     from mission.missionfile import AgentSpec, Mission
+    from mission.network import NetworkModel
 
 DEFAULT_ROTATE_SPEED_MPS = 0.2  #: v̄ of a protocol without a ``rotate_speed_mps``: the Qbot's RR_ROT_SPEED
 
@@ -50,7 +54,7 @@ class Protocol(abc.ABC):
     def __str__(self) -> str:
         return self.name
 
-    def __reduce__(self) -> tuple[Any, ...]:
+    def __reduce__(self) -> tuple[Any, ...]:  # Any: pickle's (callable, arguments), as object's
         """Pickled as where it loads from and its values (a worker of a sweep loads it again)."""
         from mission.protocols import rebuild, source
 
@@ -98,11 +102,11 @@ class Protocol(abc.ABC):
         return ideal.run_rounds(mission) if self.synchronous else ideal.run_events(mission)
 
     @abc.abstractmethod
-    def agreement(self, mission: Mission, samples: list[dict[str, Any]], events: list[dict[str, Any]]) -> Agreement:
+    def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
         """Whether the protocol drives the states it exchanged together in a run with these
         recorded ``samples`` (rounds) and ``events`` (broadcasts) (:mod:`mission.agreement`)."""
 
-    def report(self, run: Any, summary: dict[str, Any], save: Callable[[Any, str], Path]
+    def report(self, run: IdealRun, summary: Record, save: Callable[[Figure, str], Path]
                ) -> list[tuple[str, list[str], list[Path]]]:
         """Sections of its own in ``concord mission report``'s summary.md: (title, lines, figures),
         each figure a matplotlib figure handed to ``save(figure, "name.png")`` (its path)."""
@@ -134,7 +138,7 @@ class SynchronousProtocol(Protocol):
         what is sampled and sent (by default x_i, and v_i if :attr:`exchanged` names it)."""
         return np.hstack([position, velocity]) if "vx" in cls.exchanged else position
 
-    def agreement(self, mission: Mission, samples: list[dict[str, Any]], events: list[dict[str, Any]]) -> Agreement:
+    def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
         """By the contraction of the first two components of z over every round (:mod:`mission.agreement`)."""
         from mission import agreement
 
@@ -168,18 +172,18 @@ class AsynchronousProtocol(Protocol):
 
     @classmethod
     @abc.abstractmethod
-    def agent(cls, p: tuple[float, ...]) -> Any:
+    def agent(cls, p: tuple[float, ...]) -> Any:  # Any: the protocol's own class, duck-typed as its docstring says
         """A vehicle's side, from its p_i: ``start(x)`` and ``check(x)`` (the axes to
         broadcast; ``sample`` their values), ``own_delivered(values, axes)``,
         ``receive(sender, values, axes, a_ij)``, ``accumulate(u, dt)``, ``control()`` (u_i),
         ``started``, ``checks`` and ``broadcasts``."""
 
     @abc.abstractmethod
-    def network(self, mission: Mission) -> Any:
+    def network(self, mission: Mission) -> NetworkModel:
         """The :class:`~mission.network.NetworkModel` that delays and loses the broadcasts."""
 
     @abc.abstractmethod
-    def fleet(self, mission: Mission) -> Any:
+    def fleet(self, mission: Mission) -> Any:  # Any: the protocol's own class, duck-typed as its docstring says
         """Every agent and the network on one clock, for the ideal run and the in-process
         fleet: ``next_time()``, ``process(t, x)`` (the agents whose input changed),
         ``controls()``, ``accumulate(u, dt)``, ``events``, ``broadcasts``, ``checks``, ``summary()``."""

@@ -7,11 +7,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mission.bounds import Bound
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
 
 #: The most values any vector on the wire carries: an exchanged state, a round's common
 #: values, an agent's parameters (CONCORD_STATE_VECTOR and CONCORD_SETUP hold 32 floats).
@@ -51,6 +54,8 @@ class Parameter:
         return f"{self.symbol}, {what}{unit}" if self.symbol else f"{what}{unit}"
 
 
+# _field and the four below take and return Any, as dataclasses.field does: a default of the
+# parameter's own type, and a field that stands where a float, an int or a tuple is declared
 def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:
     meta = {"concord": Parameter(kind, bound, doc, **options)}
     if isinstance(default, (list, dict)):
@@ -98,7 +103,7 @@ class Tick:
 
     period_s: float
     common: tuple[float, ...] = ()
-    record: dict[str, Any] = dataclasses.field(default_factory=dict)
+    record: Record = dataclasses.field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -155,6 +160,6 @@ class Motion:
             return along
         return np.where(on_it, along, start + (tau_s / period_s) * (self.target(period_s) - start))
 
-    def __getitem__(self, rows: Any) -> Motion:
+    def __getitem__(self, rows: Any) -> Motion:  # Any: any numpy index of the first axis
         """The motion of some agents: ``rows`` indexes the first axis (an index, a mask)."""
         return Motion(self.x0[rows], self.v0[rows], self.a[rows])

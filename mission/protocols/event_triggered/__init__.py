@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
@@ -27,7 +27,11 @@ from mission.protocols.event_triggered.trigger import EventAgent, EventNetwork
 from mission.protocols.parts import ParameterError, number
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
     from mission.agreement import Agreement
+    from mission.command_line import Record
+    from mission.ideal import IdealRun
     from mission.missionfile import AgentSpec, Mission
 
 
@@ -81,14 +85,14 @@ class EventTriggered(AsynchronousProtocol):
         return EventNetwork(mission.schedule().graph(0), [a.start_s for a in mission.agents], self.h_s, self.sigma,
                             self.network(mission), mission.duration_s)
 
-    def agreement(self, mission: Mission, samples: list[dict[str, Any]], events: list[dict[str, Any]]) -> Agreement:
+    def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
         """Judged on :meth:`broadcast_pairs` (:mod:`mission.agreement`)."""
         from mission.agreement import verdict
 
         return verdict(self.broadcast_pairs(mission, events))
 
     def broadcast_pairs(self, mission: Mission,
-                        events: list[dict[str, Any]]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+                        events: list[Record]) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """(x̂, x̂ − h L x̂) after every broadcast, once every agent has made its first one:
         where the held inputs (4.2) take the agents by the next check."""
         graph = mission.schedule().graph(0)
@@ -104,7 +108,7 @@ class EventTriggered(AsynchronousProtocol):
             if not np.isnan(hats).any():
                 yield hats.copy(), hats - h * (lap @ hats)
 
-    def report(self, run: Any, summary: dict[str, Any], save: Callable[[Any, str], Path]
+    def report(self, run: IdealRun, summary: Record, save: Callable[[Figure, str], Path]
                ) -> list[tuple[str, list[str], list[Path]]]:
         """Broadcast savings: the ratio to periodic sampling, when the trigger saved, the σ it
         saves from on ideal agents, and the broadcasts and checks (Figs. 4.8, 4.9)."""

@@ -4,7 +4,7 @@ from which σ it saves at all, and the figure of broadcasts and checks (Figs. 4.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -12,6 +12,10 @@ from mission.ideal import broadcast_counts, simulate_ideal
 from mission.protocols.event_triggered.conditions import rendezvous_turning_points
 
 if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+    from mission.command_line import Record
+    from mission.ideal import IdealRun
     from mission.missionfile import Mission
     from mission.protocols.event_triggered import EventTriggered
 
@@ -22,13 +26,13 @@ SAVING_RATIO = 0.95
 ONSET_FACTORS = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0, 6.0, 8.0)
 
 
-def savings_in_time(events: list[dict[str, Any]], split_s: float | None) -> dict[str, Any]:
+def savings_in_time(events: list[Record], split_s: float | None) -> Record:
     """When a run's trigger saved broadcasts: the first check of any agent that fired on
     neither axis, and the checks and the checks that broadcast before and after ``split_s``
     (when the vehicles met; None: the run never did, everything is before)."""
     checks = [e for e in events if e.get("kind") == "check"]
     quiet = [e["t_s"] for e in checks if not (e.get("x") or e.get("y"))]
-    out: dict[str, Any] = {"first_saving_s": min(quiet) if quiet else None}
+    out: Record = {"first_saving_s": min(quiet) if quiet else None}
     for name, part in (("before", [e for e in checks if split_s is None or e["t_s"] < split_s]),
                        ("after", [e for e in checks if split_s is not None and e["t_s"] >= split_s])):
         out[f"checks_{name}"] = len(part)
@@ -36,7 +40,7 @@ def savings_in_time(events: list[dict[str, Any]], split_s: float | None) -> dict
     return out
 
 
-def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) -> dict[str, Any]:
+def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) -> Record:
     """Where the event-triggered protocol (Ch. 4) begins to save broadcasts on ideal agents:
     ``mission`` rerun with σ at each of ``factors`` times (4.11)'s largest σ (2h + 3σ/2 =
     1/λ_N), everything else its own. ``onset_sigma`` is the least σ whose broadcast ratio
@@ -57,7 +61,7 @@ def savings_onset(mission: Mission, factors: tuple[float, ...] = ONSET_FACTORS) 
             "onset_ratio": onset["ratio"] if onset else None, "table": table}
 
 
-def broadcasts_figure(run: Any) -> Any:
+def broadcasts_figure(run: IdealRun) -> Figure:
     """Broadcast x values (Fig. 4.8) and the instants each agent's x trigger fired (Fig. 4.9)."""
     import matplotlib.pyplot as plt
 
@@ -85,7 +89,7 @@ def broadcasts_figure(run: Any) -> Any:
     return fig
 
 
-def savings_lines(run: Any, summary: dict[str, Any]) -> list[str]:
+def savings_lines(run: IdealRun, summary: Record) -> list[str]:
     """What the trigger (4.5) saved against periodic sampling in this run, when, and from
     which σ it saves at all on ideal agents (:func:`mission.ideal.savings_onset`)."""
     sent, periodic = broadcast_counts(summary)
@@ -101,7 +105,7 @@ def savings_lines(run: Any, summary: dict[str, Any]) -> list[str]:
                    f"{when['checks_before']} checks broadcast; after, {when['broadcasts_after']} of "
                    f"{when['checks_after']}")
     onset = savings_onset(run.mission)
-    sigma, bound = run.mission.protocol.sigma, onset["bound_sigma"]
+    sigma, bound = cast("EventTriggered", run.mission.protocol).sigma, onset["bound_sigma"]
     if onset["onset_sigma"] is None:
         out.append(f"on ideal agents (this mission's graph, h and delays) no σ up to "
                    f"{onset['table'][-1]['sigma']:.3g} saves {100 * (1 - SAVING_RATIO):.0f} % of the broadcasts")

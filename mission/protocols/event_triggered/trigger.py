@@ -16,12 +16,15 @@ from __future__ import annotations
 import heapq
 import itertools
 from dataclasses import dataclass, field
-from typing import Any, TypedDict, cast
+from typing import TYPE_CHECKING, TypedDict, cast
 
 import numpy as np
 
 from mission.graphs import Graph
 from mission.network import NetworkModel
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
 
 #: a broadcast's delivery in :class:`EventNetwork`'s queue: (receiver, sender, value, axes)
 _Delivery = tuple[int, int, np.ndarray, np.ndarray]
@@ -279,7 +282,7 @@ class EventNetwork:
         self.checks = dict.fromkeys(graph.ids, 0)
         self.axis_triggers = {i: agent.axis_triggers for i, agent in zip(graph.ids, self.agents)}
         self.lost = 0
-        self.events: list[dict[str, Any]] = []  #: Any: JSON-ready values, of each event's kind
+        self.events: list[Record] = []  #: checks, broadcasts and deliveries
         #: (t, priority, order, kind, payload): an agent's index for a start or a check, a delivery's tuple
         self._queue: list[tuple[float, int, int, str, int | _Delivery]] = []
         self._order = itertools.count()

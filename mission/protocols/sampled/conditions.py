@@ -4,7 +4,7 @@ Theorem 3.2's holding of switched graphs, and Section 3.3's turning time."""
 from __future__ import annotations
 
 import itertools
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -25,6 +25,7 @@ from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from mission.missionfile import Mission
+    from mission.protocols.sampled import FirstOrder
 
 
 def _alpha(gains: Gains) -> float:
@@ -191,7 +192,7 @@ def second_order_gains_turning(policy: GainPolicy, schedule: TopologySchedule, t
     )
 
 
-def turning_time(mission: Mission, s: Any, source: str) -> Condition:
+def turning_time(mission: Mission, s: FirstOrder, source: str) -> Condition:
     """Section 3.3.1's assumption ΔT ≤ t_{k+1} − t_k: a robot's turn in place, at most 90°
     under Rotate&Run, ends within the shortest sampling period m_k h. ΔT = π d / (4 v̄)
     (Theorem 3.1's |θ − θ_d| π d / (360 v̄) at 90°) at the v̄ of ``s`` (a sampled protocol)."""
