@@ -14,13 +14,17 @@ Everything runs in simulated time; the same mission and seed give the same run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from mission.agreement import protocol_agreement
 from mission.missionfile import Mission
 from mission.rounds import Rounds, agent_parameters
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
+    from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
 RECORD_STEP_S = 0.1
@@ -33,11 +37,11 @@ class IdealRun:
     mission: Mission
     times: np.ndarray  #: (T,) seconds
     positions: np.ndarray  #: (T, N, 2) metres, arena frame
-    samples: list[dict[str, Any]] = field(default_factory=list)  #: one per t_k
-    events: list[dict[str, Any]] = field(default_factory=list)  #: checks, broadcasts, deliveries
+    samples: list[Record] = field(default_factory=list)  #: one per t_k
+    events: list[Record] = field(default_factory=list)  #: checks, broadcasts, deliveries
     broadcasts: dict[int, int] = field(default_factory=dict)
     event_checks: dict[int, int] | None = None
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: Record = field(default_factory=dict)
     _spread: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def spread(self) -> np.ndarray:
@@ -64,12 +68,12 @@ class IdealRun:
             return None
         return float(self.times[above[-1] + 1])
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> Record:
         """The JSON summary of ``concord mission simulate``."""
         ids = self.mission.ids
         ttc = self.time_to_consensus()
         agreement = protocol_agreement(self.mission, self.samples, self.events)
-        out: dict[str, Any] = {
+        out: Record = {
             "name": self.mission.name,
             "protocol": self.mission.protocol.name,
             "model": "ideal",
@@ -95,7 +99,7 @@ class IdealRun:
         return out
 
 
-def broadcast_ratio(summary: dict[str, Any]) -> float:
+def broadcast_ratio(summary: Record) -> float:
     """Broadcasts made over those periodic sampling would have made.
 
     An asynchronous protocol reports what periodic sampling would have sent
@@ -109,7 +113,7 @@ def broadcast_ratio(summary: dict[str, Any]) -> float:
     return made / max(1, periodic)
 
 
-def broadcast_counts(summary: dict[str, Any]) -> tuple[int, int]:
+def broadcast_counts(summary: Record) -> tuple[int, int]:
     """All agents' broadcasts in a run's ``summary``, and what periodic sampling at every
     check would have made (0 when the summary has no ``periodic_broadcasts``)."""
     return sum(summary["broadcasts"].values()), sum((summary.get("periodic_broadcasts") or {}).values())
@@ -147,7 +151,7 @@ def run_rounds(mission: Mission) -> IdealRun:
     """A synchronous protocol on ideal agents: at every t_k each agent's exchanged state is
     sampled from its position and velocity, and it moves exactly as the protocol's
     :class:`~mission.protocols.parts.Motion` says until t_{k+1} (:meth:`Motion.ideal`)."""
-    protocol = mission.protocol
+    protocol = cast("SynchronousProtocol", mission.protocol)  # run_rounds runs a synchronous mission
     rounds = Rounds(mission)
     p = agent_parameters(mission)
     x = initial_positions(mission)
@@ -173,7 +177,7 @@ def run_events(mission: Mission) -> IdealRun:
     """An asynchronous protocol on ideal agents: every agent and the network on one clock
     (:meth:`~mission.protocols.base.AsynchronousProtocol.fleet`), the agents moving in
     straight lines at their held inputs between events."""
-    net = mission.protocol.fleet(mission)
+    net = cast("AsynchronousProtocol", mission.protocol).fleet(mission)  # run_events runs an asynchronous one
     x = initial_positions(mission)
     u = np.zeros_like(x)
     grid = np.arange(0.0, mission.duration_s, RECORD_STEP_S)

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Literal, NewType, TypeVar, cast, overload
 
 import numpy as np
 
@@ -34,6 +34,8 @@ from mission.protocols.parts import REQUIRED, Parameter, ParameterError
 from mission.schedules import SCHEDULES, TopologySchedule
 from mission.vocabulary import Kind
 
+#: TOML data as ``tomllib`` reads it: a value may be of any TOML type (Any), checked as it is read
+TomlTable = dict[str, Any]
 KINDS = (Kind.ROVER, Kind.QUAD)  #: an agent's ``kind`` values, in the order errors list them
 
 
@@ -131,14 +133,15 @@ class Mission:
 
 def examples_dir() -> Path:
     """The folder of the example missions shipped with ``mission`` (package data)."""
-    return Path(os.fspath(resources.files("mission") / "examples"))
+    # a package on disk: its Traversable is a pathlib.Path
+    return Path(os.fspath(cast(os.PathLike[str], resources.files("mission") / "examples")))
 
 
 MAX_FILE_BYTES = 1 << 20  #: a mission or sweep file larger than this is refused unread (the examples are < 4 KB)
 MAX_DEPTH = 32  #: the deepest nesting of keys, tables and arrays a mission or sweep file may have
 
 
-def read_text(path: str | os.PathLike, error: type[MissionError] | None = None) -> str:
+def read_text(path: str | os.PathLike[str], error: type[MissionError] | None = None) -> str:
     """The text of the mission (or sweep) file at ``path``, refused as ``error`` (one line,
     field ``file``) when it cannot be read, is larger than :data:`MAX_FILE_BYTES` (before a
     byte of it is read) or is not UTF-8."""
@@ -160,7 +163,7 @@ def read_text(path: str | os.PathLike, error: type[MissionError] | None = None) 
         raise error(source, "file", f"not UTF-8 text: {e}") from None
 
 
-def load_mission(path: str | os.PathLike) -> Mission:
+def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Read and validate the mission file at ``path``."""
     return parse_mission(read_text(path), os.fsdecode(path))
 
@@ -214,7 +217,7 @@ def nesting(text: str) -> int:
     return deepest
 
 
-def read_toml(text: str, source: str) -> dict[str, Any]:
+def read_toml(text: str, source: str) -> TomlTable:
     """The TOML document ``text`` as a dict; a :class:`MissionError` at ``syntax`` if it is
     not TOML or nests deeper than :data:`MAX_DEPTH`."""
     deep = nesting(text)
@@ -228,7 +231,7 @@ def read_toml(text: str, source: str) -> dict[str, Any]:
         raise MissionError(source, "syntax", "arrays or tables nested too deeply") from None
 
 
-def mission_from_data(data: dict[str, Any], source: str = "<string>") -> Mission:
+def mission_from_data(data: TomlTable, source: str = "<string>") -> Mission:
     """Validate a mission file already read as TOML (``tomllib``'s dict), e.g. one with
     some values set by a sweep; ``source`` names it in errors."""
     try:
@@ -250,8 +253,12 @@ class _Invalid(Exception):
         self.misplaced = misplaced
 
 
-_REQUIRED = object()
+#: a distinct type for the "no default: required" sentinel (at run time a plain object)
+_Required = NewType("_Required", object)
+_REQUIRED = _Required(object())
 _Spec = TypeVar("_Spec")
+_T = TypeVar("_T")
+_D = TypeVar("_D")
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 
 
@@ -264,7 +271,7 @@ def _key(name: str) -> str:
     return name if _BARE_KEY.fullmatch(name) else json.dumps(name)
 
 
-def _describe(value: Any) -> str:
+def _describe(value: object) -> str:
     """What a TOML value is, for "expected ..., got ..." messages."""
     if isinstance(value, bool):
         return f"boolean {str(value).lower()}"
@@ -309,7 +316,7 @@ def _in_range(number: float, field: str, bound: B.Bound | None) -> None:
         raise _Invalid(field, problem)
 
 
-def _number(value: Any, field: str, bound: B.Bound | None = None, **bounds: float) -> float:
+def _number(value: object, field: str, bound: B.Bound | None = None, **bounds: float) -> float:
     """A finite number (integers accepted, booleans not) within the field's
     :class:`~mission.bounds.Bound` (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -325,16 +332,16 @@ def _number(value: Any, field: str, bound: B.Bound | None = None, **bounds: floa
     return number
 
 
-def _number_or_auto(value: Any, field: str, **bounds: float) -> float | None:
+def _number_or_auto(value: object, field: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
     """A number, or ``None`` for ``"auto"``."""
     if value == "auto":
         return None
     if isinstance(value, str):
         raise _Invalid(field, f'expected "auto" or a number, got {_describe(value)}')
-    return _number(value, field, **bounds)
+    return _number(value, field, bound, **bounds)
 
 
-def _integer(value: Any, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
+def _integer(value: object, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
     """An integer (not a float or a boolean) within the field's :class:`~mission.bounds.Bound`
     (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, int):
@@ -344,7 +351,7 @@ def _integer(value: Any, field: str, bound: B.Bound | None = None, **bounds: int
     return value
 
 
-def _string(value: Any, field: str, choices: tuple[str, ...] = ()) -> str:
+def _string(value: object, field: str, choices: tuple[str, ...] = ()) -> str:
     """A string, one of ``choices`` if given."""
     if not isinstance(value, str):
         raise _Invalid(field, f"expected a string, got {_describe(value)}")
@@ -353,20 +360,20 @@ def _string(value: Any, field: str, choices: tuple[str, ...] = ()) -> str:
     return value
 
 
-def _boolean(value: Any, field: str) -> bool:
+def _boolean(value: object, field: str) -> bool:
     if not isinstance(value, bool):
         raise _Invalid(field, f"expected a boolean, got {_describe(value)}")
     return value
 
 
-def _array(value: Any, field: str) -> list[tuple[str, Any]]:
+def _array(value: object, field: str) -> list[tuple[str, object]]:
     """An array as ``(field path, item)`` pairs."""
     if not isinstance(value, list):
         raise _Invalid(field, f"expected an array, got {_describe(value)}")
     return [(f"{field}[{n}]", item) for n, item in enumerate(value)]
 
 
-def _table(value: Any, field: str) -> _Table:
+def _table(value: object, field: str) -> _Table:
     if not isinstance(value, dict):
         raise _Invalid(field, f"expected a table, got {_describe(value)}")
     return _Table(value, field)
@@ -379,7 +386,7 @@ class _Table:
     absent; without one the key is required) and the bounds or choices for the value.
     """
 
-    def __init__(self, data: dict[str, Any], path: str = "") -> None:
+    def __init__(self, data: TomlTable, path: str = "") -> None:
         self._data = data
         self.path = path
         self._used: list[str] = []
@@ -395,7 +402,13 @@ class _Table:
         """The table's keys in file order (for tables whose keys are data, such as a sweep's [axes])."""
         return list(self._data)
 
-    def read(self, name: str, default: Any, check: Callable[..., Any], **options: Any) -> Any:
+    # **options: check's keywords, each of its own type (Any)
+    @overload
+    def read(self, name: str, default: _Required, check: Callable[..., _T], **options: Any) -> _T: ...
+    @overload
+    def read(self, name: str, default: _D, check: Callable[..., _T], **options: Any) -> _T | _D: ...
+
+    def read(self, name: str, default: object, check: Callable[..., _T], **options: Any) -> object:
         """``check(value, field path, **options)`` of the value of ``name``, or ``default``."""
         self._used.append(name)
         if name in self._data:
@@ -404,25 +417,32 @@ class _Table:
             raise _Invalid(self.field(name), "missing")
         return default
 
-    def number(self, name: str, default: Any = _REQUIRED, **bounds: float) -> float:
-        return self.read(name, default, _number, **bounds)
+    def number(self, name: str, default: float | _Required = _REQUIRED, bound: B.Bound | None = None,
+               **bounds: float) -> float:
+        return self.read(name, default, _number, bound=bound, **bounds)
 
-    def number_or_auto(self, name: str, **bounds: float) -> float | None:
+    def number_or_auto(self, name: str, bound: B.Bound | None = None, **bounds: float) -> float | None:
         """A number, or ``None`` for ``"auto"`` (also the default)."""
-        return self.read(name, None, _number_or_auto, **bounds)
+        return self.read(name, None, _number_or_auto, bound=bound, **bounds)
 
-    def integer(self, name: str, default: Any = _REQUIRED, **bounds: int) -> int:
-        return self.read(name, default, _integer, **bounds)
+    def integer(self, name: str, default: int | _Required = _REQUIRED, bound: B.Bound | None = None,
+                **bounds: int) -> int:
+        return self.read(name, default, _integer, bound=bound, **bounds)
 
-    def string(self, name: str, default: Any = _REQUIRED, choices: tuple[str, ...] = ()) -> str:
+    def string(self, name: str, default: str | _Required = _REQUIRED, choices: tuple[str, ...] = ()) -> str:
         return self.read(name, default, _string, choices=choices)
 
     def boolean(self, name: str, default: bool) -> bool:
         return self.read(name, default, _boolean)
 
-    def array(self, name: str) -> list[tuple[str, Any]]:
+    def array(self, name: str) -> list[tuple[str, object]]:
         """A required array as ``(field path, item)`` pairs."""
         return self.read(name, _REQUIRED, _array)
+
+    @overload
+    def table(self, name: str, required: Literal[True] = True) -> _Table: ...
+    @overload
+    def table(self, name: str, required: bool) -> _Table | None: ...
 
     def table(self, name: str, required: bool = True) -> _Table | None:
         """A sub-table ``[name]``; ``None`` if it is absent and not required."""
@@ -431,7 +451,7 @@ class _Table:
     def tables(self, name: str, at_least: int) -> list[_Table]:
         """A required array of tables ``[[name]]`` with at least ``at_least`` entries."""
 
-        def check(value: Any, field: str) -> list[_Table]:
+        def check(value: object, field: str) -> list[_Table]:
             if not isinstance(value, list):
                 raise _Invalid(
                     field, f"expected an array of tables [[{name}]], got {_describe(value)}"
@@ -474,7 +494,7 @@ def _mission(top: _Table, source: str) -> Mission:
     agents = _agents(top.tables("agents", at_least=2), cls)
     for other in protocols.BUILT_IN:  # a table of another protocol is misplaced, not unknown
         table = protocols.load(other).table
-        if table != cls.table:
+        if table is not None and table != cls.table:  # a protocol without a table has none to misplace
             top.reject(table, f"not used by protocol {cls.name} (it is {other}'s)")
     protocol = _protocol(top, cls, agents)
     topology = _topology(top.table("topology"), tuple(agent.id for agent in agents))
@@ -493,7 +513,7 @@ def _mission(top: _Table, source: str) -> Mission:
     )
 
 
-def _protocol_class(value: Any, field: str, source: str) -> type[Protocol]:
+def _protocol_class(value: object, field: str, source: str) -> type[Protocol]:
     """The protocol class ``value`` names, a file's path taken from the mission file's folder."""
     spec = _string(value, field)
     folder = os.path.dirname(source) if source and not source.startswith("<") else None
@@ -507,7 +527,7 @@ def _protocol(top: _Table, cls: type[Protocol], agents: tuple[AgentSpec, ...]) -
     """The protocol with its parameters read from its table, checked against ``agents``."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     parameters = cls.parameters()
-    values: dict[str, Any] = {}
+    values: dict[str, Any] = {}  # Any: each parameter's value, of its own type
     if cls.table is not None:
         needed = any(fields[n].default is REQUIRED for n in parameters)
         if not top.has(cls.table) and needed:
@@ -533,7 +553,9 @@ def _protocol(top: _Table, cls: type[Protocol], agents: tuple[AgentSpec, ...]) -
     return protocol
 
 
-def _parameter(value: Any, field: str, par: Parameter, agents: int) -> Any:
+def _parameter(
+    value: object, field: str, par: Parameter, agents: int
+) -> float | int | tuple[int, ...] | tuple[tuple[float, ...], ...] | None:
     """A protocol parameter's value, as its :class:`~mission.protocols.parts.Parameter` says."""
     if par.kind == "number":
         return _number_or_auto(value, field, bound=par.bound) if par.auto else _number(value, field, par.bound)
@@ -599,8 +621,8 @@ def _payload(t: _Table, kind: Kind) -> tuple[float, tuple[float, float, float]]:
     items = t.array("payload_offset_m")
     if len(items) != 3:
         raise _Invalid(t.field("payload_offset_m"), f"must be [x, y, z] in metres, got {len(items)} numbers")
-    offset = tuple(_number(value, field) for field, value in items)
-    return mass, offset
+    x, y, z = (_number(value, field) for field, value in items)
+    return mass, (x, y, z)
 
 
 def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:
@@ -623,7 +645,7 @@ def _topology(t: _Table, ids: tuple[int, ...]) -> TopologySpec:
     return TopologySpec(schedule, switch_every, graphs, transition, initial)
 
 
-def _transition(value: Any, field: str, n: int) -> tuple[tuple[float, ...], ...]:
+def _transition(value: object, field: str, n: int) -> tuple[tuple[float, ...], ...]:
     """An n×n row-stochastic matrix."""
     rows = _array(value, field)
     if len(rows) != n:
@@ -658,7 +680,7 @@ def _graph(t: _Table, ids: tuple[int, ...]) -> Graph:
     return Graph.from_edges(ids, edges, undirected)
 
 
-def _edge(value: Any, field: str, ids: tuple[int, ...]) -> tuple[int, int, float]:
+def _edge(value: object, field: str, ids: tuple[int, ...]) -> tuple[int, int, float]:
     """``[from j, to i]`` or ``[from j, to i, weight a_ij]`` between known agents."""
     if not isinstance(value, list) or len(value) not in (2, 3):
         raise _Invalid(field, f"expected [from, to] or [from, to, weight], got {_describe(value)}")

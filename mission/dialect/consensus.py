@@ -47,6 +47,8 @@ class ConsensusMessageError(ValueError):
         self.problem = problem
 
 
+# Each field is checked as the codec decoded it (Any: of whatever type the frame gave), and so
+# are a message's values (_values)
 def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:
     """An integer field (numpy's, or a float with an integer value, too) within [low, high]."""
     number = None
@@ -55,7 +57,8 @@ def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field")
             number = operator.index(value)
         except TypeError:
             if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
-                number = int(value)
+                # typeshed's numbers.Real.__trunc__ returns a protocol, not int, so int() is refused
+                number = int(value)  # type: ignore[call-overload]
     if number is None or not low <= number <= high:
         raise ConsensusMessageError(problem, f"{name} = {value!r} is not a whole number in {low}..{high}")
     return number
@@ -113,7 +116,7 @@ class MissionSetup:
     safety_height_m: float = math.nan
     parameters: tuple[float, ...] = ()
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_setup_message:
         """The MAVLink message."""
         return M.MAVLink_concord_setup_message(
             target_system=self.target, target_component=AUTOPILOT_COMPONENT, mission_id=self.mission_id,
@@ -122,7 +125,7 @@ class MissionSetup:
             values=_padded(self.parameters))
 
     @classmethod
-    def check(cls, msg: Any) -> MissionSetup | MissionEnd:
+    def check(cls, msg: Any) -> MissionSetup | MissionEnd:  # Any: a decoded message, or any object with its fields
         target = _int("target_system", msg.target_system, 0, 255)
         protocol = _int("protocol", msg.protocol, 0, 0xFFFFFFFF, "unknown_protocol")
         if protocol == MISSION_END:
@@ -147,7 +150,7 @@ class MissionEnd:
     mission_id: int
     done: bool
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_setup_message:
         """The MAVLink message."""
         final = M.CONCORD_STATE_DONE if self.done else M.CONCORD_STATE_ABORTED
         return M.MAVLink_concord_setup_message(
@@ -200,7 +203,7 @@ class StateVector:
         return StateVector(target, self.mission_id, self.protocol, DELIVERY, self.k, self.t_ms, self.values,
                            self.about, weight=weight)
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_state_vector_message:
         """The MAVLink message."""
         return M.MAVLink_concord_state_vector_message(
             target_system=self.target, target_component=0 if self.target == 0 else AUTOPILOT_COMPONENT,
@@ -209,7 +212,7 @@ class StateVector:
             graph=self.graph & 0xFF, weight=self.weight, length=len(self.values), values=_padded(self.values))
 
     @classmethod
-    def check(cls, msg: Any) -> StateVector:
+    def check(cls, msg: Any) -> StateVector:  # Any: a decoded message, or any object with its fields
         part = _int("part", msg.part, ROUND, DELIVERY)
         t = _int("t", msg.t, 0, 0xFFFFFFFF)
         broadcast = part in (BROADCAST, DELIVERY)
@@ -253,14 +256,14 @@ class Status:
     def target_enu_m(self) -> tuple[float, float]:
         return (self.target_x, self.target_y)
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_status_message:
         """The MAVLink message."""
         return M.MAVLink_concord_status_message(
             mission_id=self.mission_id, state=self.state, k=self.k & 0xFFFFFFFF, target_x=self.target_x,
             target_y=self.target_y, checks=self.checks & 0xFFFFFFFF, broadcasts=self.broadcasts & 0xFFFFFFFF)
 
     @classmethod
-    def check(cls, msg: Any) -> Status:
+    def check(cls, msg: Any) -> Status:  # Any: a decoded message, or any object with its fields
         state = _int("state", msg.state, 0, 255)
         if state not in STATES:
             raise ConsensusMessageError("bad_field", f"state = {state} is not a CONCORD_STATE")
@@ -269,11 +272,13 @@ class Status:
                    _int("checks", msg.checks, 0, 0xFFFFFFFF), _int("broadcasts", msg.broadcasts, 0, 0xFFFFFFFF))
 
 
-_TYPES = {"CONCORD_SETUP": MissionSetup, "CONCORD_STATE_VECTOR": StateVector, "CONCORD_STATUS": Status}
+_TYPES: dict[str, type[MissionSetup | StateVector | Status]] = {
+    "CONCORD_SETUP": MissionSetup, "CONCORD_STATE_VECTOR": StateVector, "CONCORD_STATUS": Status,
+}
 ConsensusMessage = MissionSetup | MissionEnd | StateVector | Status
 
 
-def decode(msg: Any) -> ConsensusMessage | None:
+def decode(msg: Any) -> ConsensusMessage | None:  # Any: any decoded message, told by its type name
     """The dataclass of a consensus message (None for any other message); raises
     :class:`ConsensusMessageError` when a field cannot be used."""
     name = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__

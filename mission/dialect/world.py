@@ -53,6 +53,7 @@ def to_s(t_us: int) -> float:
     return t_us / 1e6
 
 
+# Each field is checked as the codec decoded it (Any: of whatever type the frame gave)
 def _time(name: str, value: Any) -> int:
     if not isinstance(value, int) or not 0 <= value <= MAX_TIME_US:
         raise WorldMessageError(f"{name} = {value!r} is not a time in 0..{MAX_TIME_US} us")
@@ -66,12 +67,12 @@ def _sysid(name: str, value: Any) -> int:
 
 
 def _real(name: str, value: Any, bound: float, nan: bool = False) -> float:
-    value = float(value)
-    if math.isnan(value) and nan:
-        return value
-    if not (math.isfinite(value) and abs(value) <= bound):
-        raise WorldMessageError(f"{name} = {value!r} is not a finite number within ±{bound:g}")
-    return value
+    number = float(value)
+    if math.isnan(number) and nan:
+        return number
+    if not (math.isfinite(number) and abs(number) <= bound):
+        raise WorldMessageError(f"{name} = {number!r} is not a finite number within ±{bound:g}")
+    return number
 
 
 def _count(name: str, value: Any) -> int:
@@ -91,13 +92,13 @@ class Join:
     y: float = 0.0
     heading: float = 0.0
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_world_join_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_join_message(self.time_us, self.x, self.y, self.heading, self.sysid,
                                                     self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> Join:
+    def check(cls, msg: Any) -> Join:  # Any: a decoded message, or any object with its fields
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         return cls(_sysid("sysid", msg.sysid), msg.role, _time("time_us", msg.time_us),
@@ -120,13 +121,13 @@ class Reached:
     vy: float = 0.0
     sent: int = 0  #: datagrams sent to the world's ground station so far
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_reached_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_reached_message(self.time_us, self.next_us, self.x, self.y, self.z,
                                                       self.heading, self.vx, self.vy, self.sent, self.sysid)
 
     @classmethod
-    def check(cls, msg: Any) -> Reached:
+    def check(cls, msg: Any) -> Reached:  # Any: a decoded message, or any object with its fields
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
         return cls(_sysid("sysid", msg.sysid), _time("time_us", msg.time_us), _time("next_us", msg.next_us),
                    _real("x", msg.x, p), _real("y", msg.y, p), _real("z", msg.z, p),
@@ -158,13 +159,13 @@ class Grant:
         """A ground station's grant: act at ``time_us``."""
         return self.until_us == self.time_us
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_grant_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_grant_message(self.time_us, self.until_us, self.x, self.y,
                                                     self.real_time_factor, self.expect, self.states, self.target)
 
     @classmethod
-    def check(cls, msg: Any) -> Grant:
+    def check(cls, msg: Any) -> Grant:  # Any: a decoded message, or any object with its fields
         start, until = _time("time_us", msg.time_us), _time("until_us", msg.until_us)
         if until < start:
             raise WorldMessageError(f"until_us {until} is before time_us {start}")
@@ -192,13 +193,13 @@ class WorldState:
     vy: float
     sent: int  #: datagrams it has sent to the ground station so far
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_world_state_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_state_message(self.time_us, self.x, self.y, self.z, self.heading, self.vx,
                                                      self.vy, self.sent, self.target, self.sysid, self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> WorldState:
+    def check(cls, msg: Any) -> WorldState:  # Any: a decoded message, or any object with its fields
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
@@ -216,23 +217,23 @@ class Flow:
     receiver: int
     sent: int
 
-    def message(self) -> Any:
+    def message(self) -> M.MAVLink_concord_time_flow_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
 
     @classmethod
-    def check(cls, msg: Any) -> Flow:
+    def check(cls, msg: Any) -> Flow:  # Any: a decoded message, or any object with its fields
         return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
 
 
-_TYPES = {
+_TYPES: dict[str, type[Join | Reached | Grant | WorldState | Flow]] = {
     "CONCORD_WORLD_JOIN": Join, "CONCORD_TIME_REACHED": Reached, "CONCORD_TIME_GRANT": Grant,
     "CONCORD_WORLD_STATE": WorldState, "CONCORD_TIME_FLOW": Flow,
 }
 WorldMessage = Join | Reached | Grant | WorldState | Flow
 
 
-def decode(msg: Any) -> WorldMessage | None:
+def decode(msg: Any) -> WorldMessage | None:  # Any: any decoded message, told by its type name
     """The dataclass of a world message (None for any other message); raises
     :class:`WorldMessageError` when a field cannot be used."""
     kind = _TYPES.get(msg.get_type())
