@@ -27,6 +27,7 @@ import numpy as np
 from mission.criteria import VehicleRun
 from mission.ideal import RECORD_STEP_S
 from mission.missionfile import Mission
+from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 from mission.protocols.parts import Motion
 from mission.rounds import Rounds, agent_parameters
 from mission.vocabulary import Controller, Kind
@@ -241,6 +242,8 @@ class _Synchronous(_Protocol):
     """Rounds (Ch. 3, 5, 6): at each t_k the next :class:`mission.rounds.Round` is taken,
     every agent's motion computed by the protocol's step, handed over and recorded."""
 
+    protocol: SynchronousProtocol
+
     def __init__(self, mission: Mission, fleet: _Fleet) -> None:
         super().__init__(mission, fleet)
         self.rounds = Rounds(mission)
@@ -268,6 +271,8 @@ class _Synchronous(_Protocol):
 class _Asynchronous(_Protocol):
     """Own clocks (Ch. 4): every agent checks its own trigger, the network relays the
     broadcasts (:meth:`~mission.protocols.base.AsynchronousProtocol.fleet`); Algorithm 4.1 on robots."""
+
+    protocol: AsynchronousProtocol
 
     def __init__(self, mission: Mission, fleet: _Fleet) -> None:
         super().__init__(mission, fleet)

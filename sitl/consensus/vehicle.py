@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -28,6 +28,7 @@ from sitl.consensus.common import ABORTED, DONE, EPS_S, IDLE, LIVE, PAUSED, READ
 from sitl.consensus.event import EventSide
 from sitl.consensus.rounds import Rounds
 from sitl.protocol_schemes import plan_robots, robot_scheme
+from sitl.robot import RotateRun
 
 STATUS_PERIOD_S = 0.5  #: CONCORD_STATUS at 2 Hz of simulated time
 
@@ -69,7 +70,7 @@ class VehicleConsensus:
         self.rounds = Rounds(self)  #: a synchronous protocol's rounds
         #: an asynchronous protocol's clock, checks and broadcasts (None for the others)
         self.event = EventSide(self, agent) if agent is not None else None
-        self._scheme = None
+        self._scheme: RotateRun | None = None  #: a robot's wheels' scheme, while RUNNING
         self._plan: Plan | None = None
         self._hold_xy: np.ndarray | None = None
 
@@ -106,15 +107,15 @@ class VehicleConsensus:
         except ConsensusMessageError as error:
             self.problems[error.problem] += 1
             return
-        if isinstance(item, StateVector) and item.part in (BROADCAST, DELIVERY):
-            handler = self._on_delivery
+        t = float(t_s)
+        if isinstance(item, StateVector):
+            (self._on_delivery if item.part in (BROADCAST, DELIVERY) else self.rounds.on_vector)(t, item)
+        elif isinstance(item, MissionSetup):
+            self._on_setup(t, item)
+        elif isinstance(item, MissionEnd):
+            self._on_end(t, item)
         else:
-            handler = {MissionSetup: self._on_setup, MissionEnd: self._on_end,
-                       StateVector: self.rounds.on_vector}.get(type(item))
-        if handler is None:
             self.problems["unknown_message"] += 1
-            return
-        handler(float(t_s), item)
 
     def start(self, t_s: float) -> None:
         """CONSENSUS entered: READY → RUNNING (the mission clock starts), PAUSED → RUNNING (resume)."""
@@ -213,7 +214,8 @@ class VehicleConsensus:
             self.problems["duplicate_setup"] += 1
         else:
             try:  # an asynchronous protocol's agent from the p_i sent
-                agent = None if protocol.synchronous else protocol.agent(setup.parameters)
+                asynchronous = cast(type[protocols.AsynchronousProtocol], protocol)  # as .synchronous says
+                agent = None if protocol.synchronous else asynchronous.agent(setup.parameters)
             except Exception:
                 self.problems["bad_setup"] += 1
             else:
@@ -266,8 +268,9 @@ class VehicleConsensus:
         """A protocol part's plan for this vehicle's controller: a robot's scheme plans its
         Rotate&Run from its pose, a quadrotor follows the setpoint."""
         if self.kind == Kind.ROVER:
-            m = plan.motion
-            plan_robots(self._scheme, self.protocol.robot_scheme.takes, plan.start_s, plan.end_s, onboard.pose,
+            m, (_, protocol) = plan.motion, self._mission()
+            scheme = self._ensure_scheme(onboard).scheme
+            plan_robots(scheme, protocol.robot_scheme.takes, plan.start_s, plan.end_s, onboard.pose,
                         type(m)(m.x0[None], m.v0[None], m.a[None]))
         else:
             self._plan = plan
@@ -275,21 +278,28 @@ class VehicleConsensus:
     def _ensure_scheme(self, onboard: Onboard) -> DriveScheme:
         """The robot's wheels belong to this mission's scheme while RUNNING."""
         if self._scheme is None:
+            setup, protocol = self._mission()
             try:
-                config = dataclasses.replace(onboard.robot_config, rotate_speed_mps=self.setup.rotate_speed_mps,
+                config = dataclasses.replace(onboard.robot_config, rotate_speed_mps=setup.rotate_speed_mps,
                                              control_period_s=onboard.dt_s)
             except ValueError:  # v̄ too fast for the vehicle's ε: keep its own v̄
                 self.problems["rotate_speed_refused"] += 1
                 config = dataclasses.replace(onboard.robot_config, control_period_s=onboard.dt_s)
-            self._scheme = robot_scheme(self.protocol.robot_scheme, 1, config)
+            self._scheme = robot_scheme(protocol.robot_scheme, 1, config)
         return DriveScheme(self._scheme)
 
-    def _fly(self, t_s: float, onboard: Onboard) -> FlyTo:
+    def _mission(self) -> tuple[MissionSetup, type[protocols.Protocol]]:
+        """The mission set up and its protocol (asked for only once there is one)."""
+        assert self.setup is not None and self.protocol is not None, "a mission is set up"
+        return self.setup, self.protocol
+
+    def _fly(self, t_s: float, onboard: Onboard) -> Drive:
         """A quadrotor flies to its setpoint at the safety height (or holds where it started)."""
         if self._plan is None:
             return self._hold(onboard)
         position, speed = self._plan.setpoint(t_s)
-        return FlyTo((position[0], position[1], self.setup.safety_height_m), max(onboard.cruise_mps, speed))
+        setup, _ = self._mission()
+        return FlyTo((position[0], position[1], setup.safety_height_m), max(onboard.cruise_mps, speed))
 
     def _hold(self, onboard: Onboard) -> Drive:
         """Not executing (or nothing to execute yet): robots stand, quadrotors hover."""
