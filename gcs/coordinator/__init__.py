@@ -1,8 +1,8 @@
 """The consensus coordinator: the ground station's side of a consensus mission, headless.
 
 It runs a mission file's protocol over MAVLink as the thesis distributes it (docs/design.md,
-"Who computes what in a consensus mission"); the vehicles' side and the message flow it
-follows are in :mod:`sitl.consensus` (the contract) and :mod:`mission.dialect.consensus`;
+"Who computes what in a consensus mission"); the message flow it follows is docs/design.md's
+"The consensus messages, step by step", typed in :mod:`mission.dialect.consensus`;
 what it runs of the protocol itself is the protocol's (:mod:`mission.protocols.base`).
 It never imports the vehicles: it reaches them only through a *link* with
 ``send(sysid, msg)``, ``command(sysid, command_id, *params)`` and
