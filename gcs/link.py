@@ -16,78 +16,8 @@ batches and costs about half the CPU at light traffic, see tests/bench/bench_gcs
 and again at once while :attr:`~GcsLink.more` is set, and ``tick`` at least a few times
 a second. A link is not thread-safe: use it from one thread.
 
-Receiving
-    Each source address has its own parser (a pymavlink codec and the tail of a frame
-    cut at the end of a datagram), so frames from different vehicles never mix, and a
-    frame split across two datagrams of one sender is joined. Garbage, bad CRCs, cut-off
-    frames and unknown message ids are counted and skipped: after a bad frame the parser
-    looks for the next start marker from the byte after the bad one's, so it loses at
-    most that frame. Accepted frames are returned by ``poll`` as ``(sysid, message)``
-    and, with a tlog, written to it. Frames carrying our own system id (an echo) are
-    counted and dropped.
-
-Vehicles
-    A system id becomes known with its first accepted frame (a ``"new"``
-    :class:`LinkEvent` at the next ``tick``) and keeps the address it sent that from:
-    replies go there. A frame with its system id from another address is not its own
-    (counted ``foreign`` and dropped, not recorded) while that address still speaks, and
-    the first such frame from each address is said (a ``"conflict"`` event naming both
-    addresses: the station cannot tell which is the vehicle); a
-    restarted vehicle, silent at its old address for ``lost_after_s``, is followed to the
-    new one on its :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row there with a plausible
-    sequence (a ``"moved"`` event), and its sequence tracking starts afresh. Each has a
-    :class:`LinkStats` in
-    :attr:`GcsLink.stats`: message rate over the last :data:`RATE_WINDOW_S`, loss from
-    MAVLink sequence numbers per (system, component) over the same window and in total,
-    last-heartbeat age. A vehicle is flagged lost when no HEARTBEAT has come for
-    ``lost_after_s`` (default 3 s; counted from its first frame if it never sent one),
-    and recovered at the first HEARTBEAT after that (``"lost"`` / ``"recovered"``
-    events).
-
-A fleet of our own (``roster``)
-    A link made for a fleet the launcher started knows its vehicles before they speak:
-    :meth:`GcsLink.pin` gives each system id the address its process sends from. Then a
-    datagram from any other address is refused unread (:meth:`GcsLink.screen`), a frame
-    from a vehicle's address that claims another system id is refused too, nothing is
-    ever sent to an address that is not a vehicle's, and no vehicle moves. Every refusal
-    is counted by source address with the system ids it claimed
-    (:attr:`GcsLink.refused`; a ``"refused"`` event for each new source).
-
-Loss from sequence numbers
-    For each (system, component), a frame whose ``seq`` is ahead of the one expected
-    by d counts d frames lost; one that is 1..:data:`LATE_WINDOW` behind is a frame
-    that came late (reordered), which takes one back from the lost count; one with the
-    last ``seq`` again is a duplicate. The tracking restarts when the vehicle's address
-    changes and when it is flagged lost (the count of frames missed during an outage is
-    not knowable from an 8-bit counter).
-
-Our heartbeat
-    A HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, MAV_STATE_ACTIVE) every
-    ``heartbeat_period_s`` (default 1 s) to every known vehicle, and one at once to each
-    new vehicle. A ``udpout:HOST:PORT`` link also sends it to HOST:PORT before anything
-    is heard, so a vehicle that listens learns where we are. Remember that a vehicle at
-    speedup X sees a 1 s wall period as X simulated seconds (its ``COM_DL_LOSS_T``).
-
-Signing (MAVLink 2, ``signing_key``: the fleet's 32-byte secret)
-    Everything we send is signed (link id 0, timestamps from the Unix clock, so a
-    restarted ground station never goes back in time). What we accept: only frames
-    correctly signed with the key, HEARTBEAT included. A GCS must not let a frame it
-    cannot authenticate make a vehicle appear, keep a lost link looking alive, or move
-    the fleet model (which the coordinator samples and relays to other vehicles), so
-    unsigned frames and frames with a bad signature, an old timestamp (a replay) or a
-    timestamp from more than a minute before our clock (pymavlink's rule) are dropped
-    and counted: ``counters["unsigned"]`` and ``counters["bad_signature"]`` in total,
-    and per claimed system id in :attr:`GcsLink.unverified`, so the app can say "system
-    7 sends unsigned frames" (a vehicle started without the key). The signature is
-    checked before a stream's timestamp is recorded (a forged frame cannot lock a real
-    sender out), and the replay timestamps are shared by every source address (a replay
-    from another port is rejected too).
-
-Traffic log
-    ``tlog=`` (a path, a binary file, or a :class:`gcs.runlog.TlogWriter`) records every
-    accepted frame and every frame sent, stamped with Unix time (``now`` plus the offset
-    between the Unix clock and the monotonic one, measured at construction), in the
-    format pymavlink's ``mavlogdump.py`` reads.
+How it receives, tells vehicles apart, refuses strangers, counts loss, heartbeats, signs
+and logs is in docs/design.md, "The ground station's link, in detail".
 """
 
 from __future__ import annotations
