@@ -9,49 +9,9 @@ after every control tick. It owns, per link, a pymavlink codec of the Concord di
 stream schedule; the parameter and mission protocols keep their per-link state in
 :mod:`sitl.face_params` and :mod:`sitl.face_missions`.
 
-What it does, in PX4's manner (docs/design.md, "MAVLink conventions"):
-
-- Streams (:mod:`sitl.face_streams`, default rates in ``DEFAULT_RATES_HZ``; the API link
-  at PX4's onboard rates, ``ONBOARD_RATES_HZ``, once a client is heard on it), per link,
-  changed by SET_MESSAGE_INTERVAL; REQUEST_MESSAGE for any message it can produce;
-  AUTOPILOT_VERSION; an extra HEARTBEAT at the next tick after an accepted command that
-  changed the mode, arming or system status, so a client sees it without waiting for the
-  next second. HOME_POSITION also goes out at once when home moves.
-- Commands for our system id (:mod:`sitl.face_commands`) go to ``autopilot.command``
-  unless the face answers them itself (message intervals and requests); every one gets a
-  COMMAND_ACK to its sender and, when not accepted, a STATUSTEXT with the reason.
-  Messages for other system ids are ignored (MAVSDK sends everything to every peer).
-- Offboard setpoints (:mod:`sitl.face_setpoints`) to ``autopilot.offboard_setpoint`` and
-  ``autopilot.offboard_attitude``.
-- Parameters from ``autopilot.params`` with PX4's bytewise INT32 encoding
-  (:mod:`sitl.face_params`); missions via :class:`sitl.missionplan.MissionTransfer`
-  (:mod:`sitl.face_missions`); TIMESYNC; PING; the Concord dialect (ids 44000–44099) to
-  ``autopilot.on_concord``, its outbox to the GCS link.
-- Signing (``signing_key``): outgoing frames are signed on every link (link id = link
-  index, timestamps from the wall clock, so a restarted vehicle never goes back in time);
-  on the GCS link incoming frames are acted on only when correctly signed, except
-  HEARTBEAT, and on the API link as its ``api_access`` says (:mod:`sitl.face_access`:
-  ``signed`` the same, ``open`` anything, ``read-only`` only what reads from a sender
-  without the key; what acts from outside the GCS link is reported to the ground station).
-  An unsigned HEARTBEAT is a client heard, but only a signed one counts as the ground station being
-  there: the GCS-loss failsafe listens to signed heartbeats alone (PX4 lets any heartbeat
-  hold it off; anyone can send one). The codec checks the signature *before* it records
-  a stream's timestamp, so forged frames cannot lock out a real sender.
-- Robustness: garbage, bad CRCs, unknown ids, truncated frames, rejected signatures and
-  datagrams packed with more than :data:`MAX_FRAMES_PER_DATAGRAM` frames are counted in
-  :attr:`Face.counters` (with the kernel's drops, ``dropped``); a datagram is parsed on its
-  own (a cut-off frame never swallows the next datagram); a handler that raises is
-  counted and reported by a rate-limited STATUSTEXT; nothing escapes :meth:`receive` or
-  :meth:`tick`. Text the face itself sends on bad input is rate limited
-  (:data:`COMPLAINT_BURST`, then :data:`COMPLAINTS_PER_S`).
-
-Reporting: SYS_STATUS carries ``errors_comm`` (frames rejected), ``drop_rate_comm``
-(rejected share over the last period, c%), ``errors_count1`` late control steps,
-``errors_count2`` signature rejections, ``errors_count3`` handler errors and
-``errors_count4`` datagrams the kernel dropped, all saturating at 65535, and ``load``
-the process's CPU share (set by :mod:`sitl.process`); a STATUSTEXT (info) sums up new link
-errors at most every :data:`REPORT_PERIOD_S`, and one (warning) reports new late steps at
-most every :data:`LATE_WARN_PERIOD_S` (simulated seconds).
+What it does with streams, commands, setpoints, parameters and missions, signing, bad
+input and its reports, in PX4's manner, is in docs/design.md, "A vehicle's MAVLink face,
+in detail".
 """
 
 from __future__ import annotations
