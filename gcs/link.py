@@ -17,7 +17,7 @@ and again at once while :attr:`~GcsLink.more` is set, and ``tick`` at least a fe
 a second. A link is not thread-safe: use it from one thread.
 
 How it receives, tells vehicles apart, refuses strangers, counts loss, heartbeats, signs
-and logs is in docs/design.md, "The ground station's link, in detail".
+and logs is in docs/internals.md, "The ground station's link, in detail".
 """
 
 from __future__ import annotations

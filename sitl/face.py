@@ -10,7 +10,7 @@ stream schedule; the parameter and mission protocols keep their per-link state i
 :mod:`sitl.face_params` and :mod:`sitl.face_missions`.
 
 What it does with streams, commands, setpoints, parameters and missions, signing, bad
-input and its reports, in PX4's manner, is in docs/design.md, "A vehicle's MAVLink face,
+input and its reports, in PX4's manner, is in docs/internals.md, "A vehicle's MAVLink face,
 in detail".
 """
 

@@ -1,7 +1,7 @@
 """The consensus coordinator: the ground station's side of a consensus mission, headless.
 
 It runs a mission file's protocol over MAVLink as the thesis distributes it (docs/design.md,
-"Who computes what in a consensus mission"); the message flow it follows is docs/design.md's
+"Who computes what in a consensus mission"); the message flow it follows is docs/internals.md's
 "The consensus messages, step by step", typed in :mod:`mission.dialect.consensus`;
 what it runs of the protocol itself is the protocol's (:mod:`mission.protocols.base`).
 It never imports the vehicles: it reaches them only through a *link* with
@@ -31,7 +31,7 @@ of wall time a fleet at a speedup over 5 would hold between heartbeats)::
     Path("summary.json").write_text(json.dumps(coordinator.summary()))
 
 Its states, preparing, starting, time, consensus, pause and abort, drop-outs and record,
-step by step, are in docs/design.md, "The ground station's coordinator, step by step".
+step by step, are in docs/internals.md, "The ground station's coordinator, step by step".
 
 The package: :mod:`~gcs.coordinator.coordinator` (the states and the operator's actions,
 starting, presence, modes, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming

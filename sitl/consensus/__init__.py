@@ -22,7 +22,7 @@ consensus side may read of its vehicle (:class:`Onboard`), and :meth:`~VehicleCo
 answers with what to do (:class:`FlyTo`, :class:`Stand` or :class:`DriveScheme`), which
 the autopilot carries out; the consensus side never reaches into the autopilot.
 
-The message flow, step by step (the spec the ground station follows), is in docs/design.md,
+The message flow, step by step (the spec the ground station follows), is in docs/internals.md,
 "The consensus messages, step by step".
 """
 
