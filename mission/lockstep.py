@@ -5,59 +5,9 @@ past the time the world grants, and the world grants more only once every partic
 has reached the last grant. Pure: the caller passes the wall time into every call and
 carries the messages (:mod:`mission.dialect.world`) to and from the participants.
 
-A boundary T goes in two phases:
-
-1. *Vehicles.* Each vehicle runs its own 1 kHz physics and 200 Hz control from the last
-   boundary up to T and reports CONCORD_TIME_REACHED (its pose at T and how many
-   datagrams it has sent to the ground station). When all are in, the world resolves
-   the robots' contacts at T (``resolve``: the same solver as the in-process fleet's)
-   and sends the ground station every vehicle's state at T.
-2. *Ground station*, at the boundaries it asked for (its ``next_us``; 0: every one). It
-   takes every datagram the vehicles sent it up to T, acts at T on their states there
-   (samples x_i(t_k), delivers at t + τ, sends commands) and reports T reached with the
-   next instant it needs to act at and, per vehicle, how many datagrams it has sent it.
-   At the other boundaries the vehicles go on at once.
-
-Then the next boundary is T' = min(T + step, the earliest instant anybody asked for)
-and, once the pace allows, every vehicle is granted (T, T'] with its contact correction
-at T and the number of the ground station's datagrams to take before it runs. That
-count starts again from nothing (the grant says: take all that came, which is also what
-it says while no ground station takes part: a client on the GCS link is then outside
-the lockstep) when a station joins or comes back, and when a vehicle's process does. So a
-message sent at a boundary is handled at that boundary or the next one, never at a time
-that depends on arrival jitter or machine load.
-
-Pacing: the grant of (T, T'] goes out no earlier than ``T / speedup`` wall seconds
-after the start (``speedup`` None: as fast as the slowest participant allows). An
-overloaded machine slows simulated time; it never makes a step late.
-
-The step: ``step_us`` (20 ms, the robots' control tick, so contacts are resolved as
-often as the in-process fleet's bumpers are) while two robots could touch before the
-next boundary; longer while the closest two are farther apart than they can close in
-that time (each at most the Qbot's wheel limit, 0.5 m/s), when no contact can happen in
-between and checking for one would change nothing. How much longer (:meth:`Lockstep.longest_us`):
-:data:`SHORT_LONG_STEP_US` (100 ms) always, and up to ``max_step_us`` (1 s) while the
-grant stays cheap and brief: the vehicles in the barrier times its length at most
-:data:`GRANT_BUDGET_US` (one vehicle-second: a grant's work is bounded whatever the
-fleet, far inside the barrier's time-out), and at a pace at most :data:`GRANT_WALL_S`
-of wall time (a client at 1× sees its commands answered and its telemetry flow as
-before). A lone quadrotor at ``speedup`` None so runs in 1 s grants: one round trip
-per simulated second instead of ten. A participant that needs finer boundaries asks for them
-(``next_us``: the ground station's samples and deliveries, the checks of a vehicle
-of an asynchronous protocol).
-
-The step changes nothing a participant sees: contacts cannot happen inside a long grant,
-the ground station acts at the boundaries it asks for and its datagrams are counted into
-the grant after them, and a vehicle's report at a boundary is its state there. So the
-same mission gives the same results at every pace (``tests/test_lockstep_process.py`` runs one at 2×, 10× and max).
-
-A barrier never hangs: a participant that has not reported ``timeout_s`` wall seconds
-after it was asked to is dropped (an event), and the rest go on; once every one has been
-dropped, time holds where it is until one speaks again. One that speaks again
-(a process resumed after SIGSTOP, a vehicle restarted) rejoins at the next boundary; if
-its clock is behind, its grant starts where the world is.
-
-Before the start, time holds at 0 until ``expected`` participants have joined.
+How a boundary goes (the vehicles, then the ground station), the grant, the pacing, the
+step's length and the barrier's time-out are in docs/internals.md, "The world's clock, step
+by step".
 """
 
 from __future__ import annotations
