@@ -156,7 +156,7 @@ def _load_mission(path: Path, original: str | None = None) -> Any:
     """The mission file's Mission, or None if there is no such file. A protocol file it names
     is looked for beside the copy first (the run folder keeps one beside it), then beside
     the ``original`` mission file it was copied from."""
-    from mission.missionfile import MissionError, load_mission, parse_mission, read_text
+    from mission.missionfile import MissionError, load_mission
 
     if not path.exists():
         return None
@@ -165,7 +165,7 @@ def _load_mission(path: Path, original: str | None = None) -> Any:
     except MissionError as error:
         if error.field == "protocol" and original:
             try:
-                return parse_mission(read_text(path), original)
+                return load_mission(path, source=original)
             except MissionError:
                 pass
         raise ReplayError(f"invalid mission: {error}") from None

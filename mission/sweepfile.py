@@ -31,21 +31,19 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mission.bounds import SWEEP, bound_for_path
-from mission.missionfile import (
-    _REQUIRED,
-    Mission,
-    MissionError,
+from mission.missionfile import Mission, MissionError, examples_dir, mission_from_data
+from mission.tomlfile import (
+    NO_DEFAULT,
+    Invalid,
+    Table,
     TomlTable,
-    _describe,
-    _Invalid,
-    _key,
-    _number,
-    _short,
-    _Table,
-    examples_dir,
-    mission_from_data,
+    check_number,
+    describe,
     read_text,
     read_toml,
+    reported_as,
+    shorten,
+    toml_key,
 )
 
 if TYPE_CHECKING:
@@ -197,14 +195,14 @@ def set_path(data: TomlTable, path: str, value: object) -> str:
     for n, part in enumerate(parts):
         last = n == len(parts) - 1
         if isinstance(node, dict):
-            field = f"{field}.{_key(part)}" if field else _key(part)
+            field = f"{field}.{toml_key(part)}" if field else toml_key(part)
             if last:
                 node[part] = copy.deepcopy(value)
             else:
                 node = node.setdefault(part, {})
             continue
         if not isinstance(node, list):
-            raise PathError(f"{field} is a {_describe(node).split()[0]}, not a table or an array")
+            raise PathError(f"{field} is a {describe(node).split()[0]}, not a table or an array")
         agents: object = data.get("agents")  # object: `node is` a value of type Any | None would narrow node to it
         if node is agents:
             ids = [a.get("id") for a in node if isinstance(a, dict)]
@@ -247,19 +245,15 @@ def check_path(sweep_data: TomlTable, source: str, path: str, trial: object) -> 
 def load_sweep(path: str | os.PathLike[str]) -> Sweep:
     """Read and validate the sweep file at ``path`` and the mission it names."""
     source = os.fspath(path)
-    return parse_sweep(read_text(path, SweepError), source, Path(path).parent)
+    with reported_as(SweepError, source):
+        text = read_text(path)
+    return parse_sweep(text, source, Path(path).parent)
 
 
 def parse_sweep(text: str, source: str = "<string>", directory: str | os.PathLike[str] = ".") -> Sweep:
     """Validate the sweep file contents ``text``; its mission path is relative to ``directory``."""
-    try:
-        data = read_toml(text, source)
-    except MissionError as e:
-        raise SweepError(source, e.field, e.problem) from None
-    try:
-        return _sweep(_Table(data), source, Path(directory))
-    except _Invalid as e:
-        raise SweepError(source, e.field, e.problem) from None
+    with reported_as(SweepError, source):
+        return _sweep(Table(read_toml(text)), source, Path(directory))
 
 
 def resolve_mission(name: str, directory: Path) -> Path:
@@ -272,10 +266,10 @@ def resolve_mission(name: str, directory: Path) -> Path:
     if os.sep not in name and "/" not in name and example.is_file():
         return example
     names = ", ".join(sorted(p.stem for p in examples_dir().glob("*.toml")))
-    raise _Invalid("mission", f"no file {path} and no example named {name!r} (examples: {names})")
+    raise Invalid("mission", f"no file {path} and no example named {name!r} (examples: {names})")
 
 
-def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
+def _sweep(top: Table, source: str, directory: Path) -> Sweep:
     description = top.string("description", "")
     mission_path = resolve_mission(top.string("mission"), directory)
     model = top.string("model", choices=MODELS)
@@ -287,10 +281,11 @@ def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
 
     mission_source = os.fspath(mission_path)
     try:
-        mission_data = read_toml(read_text(mission_path), mission_source)
+        with reported_as(MissionError, mission_source):
+            mission_data = read_toml(read_text(mission_path))
         base = mission_from_data(mission_data, mission_source)
     except MissionError as e:
-        raise _Invalid("mission", str(e)) from None
+        raise Invalid("mission", str(e)) from None
 
     axes = _axes(axes_table, base.protocol) if axes_table is not None else ()
     count, draws = _random(random_table, base.protocol) if random_table is not None else (0, ())
@@ -301,26 +296,26 @@ def _sweep(top: _Table, source: str, directory: Path) -> Sweep:
                 check_path(mission_data, mission_source, entry.path, trial)
             except PathError as e:
                 assert table is not None  # entries come from a table that is there
-                raise _Invalid(table.field(entry.path), str(e)) from None
+                raise Invalid(table.field(entry.path), str(e)) from None
     if any(d.path == "seed" for d in draws):
         assert random_table is not None  # draws come from [random]
-        raise _Invalid(random_table.field("seed"), "seeds are not drawn: give repeat = K, or a seed axis")
+        raise Invalid(random_table.field("seed"), "seeds are not drawn: give repeat = K, or a seed axis")
     if repeat > 1 and any(a.path == "seed" for a in axes):
-        raise _Invalid("repeat", "repeat draws the seeds, and the axis \"seed\" sets them: keep one")
+        raise Invalid("repeat", "repeat draws the seeds, and the axis \"seed\" sets them: keep one")
     sweep = Sweep(source, mission_source, mission_data, base, model, seed, repeat, count, axes, draws, description)
     if not axes and not draws and repeat == 1:
-        raise _Invalid("axes", "missing: nothing varies (give [axes], [random] or repeat = K)")
+        raise Invalid("axes", "missing: nothing varies (give [axes], [random] or repeat = K)")
     if sweep.size > MAX_RUNS:
         sizes = [str(len(a.values)) for a in axes] + [str(n) for n in (count, repeat) if n > 1]
-        raise _Invalid("axes" if axes else "random", f"{' × '.join(sizes)} = {sweep.size} runs, more than {MAX_RUNS}")
+        raise Invalid("axes" if axes else "random", f"{' × '.join(sizes)} = {sweep.size} runs, more than {MAX_RUNS}")
     return sweep
 
 
-def _axes(t: _Table, protocol: Protocol) -> tuple[Axis, ...]:
-    axes = tuple(t.read(path, _REQUIRED, _axis, path=path) for path in t.names())
+def _axes(t: Table, protocol: Protocol) -> tuple[Axis, ...]:
+    axes = tuple(t.read(path, NO_DEFAULT, _axis, path=path) for path in t.names())
     t.done()
     if not axes:
-        raise _Invalid(t.path, "empty: give at least one dotted path")
+        raise Invalid(t.path, "empty: give at least one dotted path")
     for axis in axes:
         _within_field(axis.values, t.field(axis.path), axis.path, protocol)
     return axes
@@ -337,23 +332,23 @@ def _within_field(values: tuple[object, ...], field: str, path: str, protocol: P
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             problem = bound.problem(float(value))
             if problem is not None:
-                raise _Invalid(f"{field}[{n}]", f"{path} {problem}")
+                raise Invalid(f"{field}[{n}]", f"{path} {problem}")
 
 
 def _axis(value: object, field: str, path: str) -> Axis:
     """A list of values, or a linear or logarithmic range."""
     if isinstance(value, list):
         if not value:
-            raise _Invalid(field, "must not be empty")
+            raise Invalid(field, "must not be empty")
         if len(value) > MAX_VALUES:
-            raise _Invalid(field, f"{len(value)} values, more than {MAX_VALUES}")
+            raise Invalid(field, f"{len(value)} values, more than {MAX_VALUES}")
         return Axis(path, tuple(value))
     if not isinstance(value, dict):
-        raise _Invalid(field, f"expected an array of values or {{start, stop, num}}, got {_describe(value)}")
+        raise Invalid(field, f"expected an array of values or {{start, stop, num}}, got {describe(value)}")
     if not {"start", "stop", "num"} & set(value):
-        raise _Invalid(field, "expected an array of values or {start, stop, num}, got a table; "
+        raise Invalid(field, "expected an array of values or {start, stop, num}, got a table; "
                        'a dotted path must be quoted: "event.sigma" = ...')
-    t = _Table(value, field)
+    t = Table(value, field)
     log = t.boolean("log", False)
     bounds = {"gt": 0} if log else {}
     start = t.number("start", bound=SWEEP["axes.*.start"], **bounds)
@@ -369,12 +364,13 @@ def _axis(value: object, field: str, path: str) -> Axis:
     return Axis(path, tuple(values), log)
 
 
-def _random(t: _Table, protocol: Protocol) -> tuple[int, tuple[Draw, ...]]:
+def _random(t: Table, protocol: Protocol) -> tuple[int, tuple[Draw, ...]]:
     count = t.integer("count", bound=SWEEP["random.count"])
-    draws = tuple(t.read(path, _REQUIRED, _draw, path=path, protocol=protocol) for path in t.names() if path != "count")
+    paths = [path for path in t.names() if path != "count"]
+    draws = tuple(t.read(path, NO_DEFAULT, _draw, path=path, protocol=protocol) for path in paths)
     t.done()
     if not draws:
-        raise _Invalid(t.path, "no path to draw: give e.g. \"agents.1.x\" = {uniform = [-1, 1]}")
+        raise Invalid(t.path, "no path to draw: give e.g. \"agents.1.x\" = {uniform = [-1, 1]}")
     return count, draws
 
 
@@ -382,16 +378,16 @@ def _draw(value: object, field: str, path: str, protocol: Protocol) -> Draw:
     """``{uniform = [a, b]}`` with a < b, or ``{normal = [mu, sd]}`` with sd > 0."""
     usage = "expected {uniform = [a, b]} or {normal = [mu, sd]}"
     if not isinstance(value, dict) or len(value) != 1 or next(iter(value)) not in DISTRIBUTIONS:
-        raise _Invalid(field, f"{usage}, got {_describe(value)}")
+        raise Invalid(field, f"{usage}, got {describe(value)}")
     (name, parameters), = value.items()
     inner = f"{field}.{name}"
     if not isinstance(parameters, list) or len(parameters) != 2:
-        raise _Invalid(inner, f"expected two numbers, got {_describe(parameters)}")
-    first, second = (_number(p, f"{inner}[{n}]", SWEEP[f"random.*.{name}[]"]) for n, p in enumerate(parameters))
+        raise Invalid(inner, f"expected two numbers, got {describe(parameters)}")
+    first, second = (check_number(p, f"{inner}[{n}]", SWEEP[f"random.*.{name}[]"]) for n, p in enumerate(parameters))
     if name == "uniform" and not first < second:
-        raise _Invalid(inner, f"expected a < b, got [{_short(repr(first))}, {_short(repr(second))}]")
+        raise Invalid(inner, f"expected a < b, got [{shorten(repr(first))}, {shorten(repr(second))}]")
     if name == "normal" and not second > 0:
-        raise _Invalid(f"{inner}[1]", f"must be > 0, got {_short(repr(second))}")
+        raise Invalid(f"{inner}[1]", f"must be > 0, got {shorten(repr(second))}")
     if name == "uniform":  # draws from it all lie within; a normal's tails make runs beyond invalid ones
         _within_field((first, second), inner, path, protocol)
     return Draw(path, name, (first, second))
