@@ -10,6 +10,7 @@ import pytest
 from mission.linear_agents import Qbot
 from mission.missionfile import load_mission
 from sitl.batched import simulate_fleet
+from tests.recorded import recorded, same
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]
@@ -52,10 +53,8 @@ def test_consensus_within_the_physical_limits(runs, name):
 def test_every_example_gives_the_result_it_gave_before_the_protocols_moved(runs, name):
     """The batched summary, to rounding, as before the thesis's protocols became plug-ins
     (``tests/data/before-protocols``, made at 84425d1 with the same cap)."""
-    from tests.test_protocols import BEFORE, same
-
     new = json.loads(json.dumps(runs[name].summary()))
-    assert same(new, json.loads((BEFORE / f"{name}.json").read_text())["batched"]) == []
+    assert same(new, recorded(name, "batched")) == []
 
 
 @pytest.mark.parametrize("name", ["ch5-lqr", "ch6-ismc"])

@@ -5,7 +5,6 @@ file beside a mission, or an installed package's entry point — run by every co
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import shutil
@@ -20,25 +19,13 @@ import pytest
 from concord.cli import main
 from mission import protocols
 from mission.missionfile import MissionError, load_mission, parse_mission
+from tests.recorded import recorded, same
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
 NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]
 FORMATION = ROOT / "examples" / "protocols"
-BEFORE = Path(__file__).parent / "data" / "before-protocols"  #: simulate --json at 84425d1, before the move
 CONCORD = [sys.executable, "-m", "concord"]
-
-
-def same(new, old, path="") -> list[str]:
-    """Where two summaries differ beyond rounding (relative 1e-9): the paths, with both values."""
-    if isinstance(old, dict) and isinstance(new, dict):
-        return [d for k in sorted(set(old) | set(new))
-                for d in (same(new[k], old[k], f"{path}.{k}") if k in old and k in new else [f"{path}.{k}: only one"])]
-    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
-        return [d for n, (a, b) in enumerate(zip(new, old)) for d in same(a, b, f"{path}[{n}]")]
-    if isinstance(old, float) and isinstance(new, (int, float)) and not isinstance(new, bool):
-        return [] if math.isclose(new, old, rel_tol=1e-9, abs_tol=1e-12) else [f"{path}: {new!r} vs {old!r}"]
-    return [] if new == old else [f"{path}: {new!r} vs {old!r}"]
 
 
 @pytest.mark.parametrize("model", ["ideal", "vehicles"])
@@ -51,8 +38,7 @@ def test_every_example_gives_the_results_it_gave_before_the_protocols_moved(caps
     assert main(argv) == 0
     new = json.loads(capsys.readouterr().out)
     new.pop("real_time_factor", None)
-    old = json.loads((BEFORE / f"{name}.json").read_text())[model]
-    assert same(new, old) == []
+    assert same(new, recorded(name, model)) == []
 
 
 # --- the registry ------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import pytest
 
 from concord.cli import main
 from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
+from tests.recorded import recorded, same
 from tests.terminal import terminal_app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,6 +72,11 @@ def simulated(mission: Path, out: Path | None = None) -> dict:
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout)
+
+
+def without(summary: dict, keys: set[str]) -> dict:
+    """``summary`` without the fields ``keys``."""
+    return {k: v for k, v in summary.items() if k not in keys}
 
 
 def assert_same_run(summary: dict, reference: dict) -> None:
@@ -152,7 +158,8 @@ def test_every_example_mission_headless_reaches_consensus_where_the_simulator_do
     """The other example missions at 10x (the default has its own test above, and
     ch3-first-order runs twice at full speed in test_campaigns' repeat): consensus
     reached, exit 0, and `concord mission simulate`'s summary is the run's (final
-    positions, the instant of consensus, the samples or the broadcasts and deliveries)."""
+    positions, the instant of consensus, the samples or the broadcasts and deliveries),
+    to rounding: the simulator's as recorded, which test_protocols holds it to."""
     mission = EXAMPLES / f"{name}.toml"
     done = subprocess.run(concord("up", "--headless", "--speedup", "10", str(mission), *FREE,
                                   "--runs-dir", str(tmp_path / "runs")),
@@ -160,7 +167,9 @@ def test_every_example_mission_headless_reaches_consensus_where_the_simulator_do
     assert done.returncode == 0, done.stdout + done.stderr
     summary = json.loads((run_folder(done.stdout) / "summary.json").read_text())
     assert summary["reached"] is True
-    assert_same_run(summary, simulated(mission))
+    reference = recorded(name, "vehicles")
+    assert reference["model"] == "vehicles" and summary["model"] == "mavlink"
+    assert same(without(summary, HOW_IT_RAN), without(reference, HOW_IT_RAN)) == []
 
 
 @pytest.mark.timeout(90)
