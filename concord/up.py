@@ -1,60 +1,10 @@
 """``concord up``: bring up a fleet for a mission, run the mission from the ground station, stop.
 
-``concord up [MISSION.toml] [--speedup X] [--headless] [--runs-dir DIR]`` (and, for tests
-and for running beside another ground station, ``--gcs-port PORT|free --api-ports
-BASE|free`` as for ``concord fleet up``):
-
-1. loads the mission file (without one, the embedded default, :data:`DEFAULT_MISSION`:
-   Chapter 6's fleet of three Qbots and one ISMC Qball-X4, a graph drawn at random from
-   four with spanning trees at every interaction instant, dwell time 5 s) and checks its
-   conditions (a failing one stops it here unless ``--override``);
-2. makes the run folder ``DIR/<UTC timestamp>/`` (:class:`gcs.runlog.RunFolder`) with the
-   mission file, and opens the ground station's link (:class:`gcs.link.GcsLink`) on the
-   fleet's GCS port with the .tlog of all traffic, before any vehicle starts, so that no
-   frame goes unrecorded and the port is ours;
-3. starts one ``concord sitl`` process per agent (:meth:`gcs.launcher.FleetSpec.from_mission`
-   at the speedup) and waits for their ready lines;
-4. runs a loop that waits on the link's socket (``select``, at most 20 ms, so the
-   coordinator steps at 50 Hz or more) and feeds every message to the fleet model
-   (:class:`gcs.fleet_model.FleetModel`) and the coordinator
-   (:class:`gcs.coordinator.Coordinator`): prepare (arm, quadrotors to their safety
-   height), start, run until consensus or the mission's ``duration_s``, then a moment
-   more for the vehicles to confirm the end of the mission;
-5. stops every process it started — also on Ctrl-C, SIGTERM, SIGHUP and on an exception
-   (and, should this process be killed outright, the launcher's ``PR_SET_PDEATHSIG`` stops
-   them) — and writes ``conditions.json``, ``summary.json`` (the fields of ``concord
-   mission simulate --json``, from :meth:`Coordinator.summary`, plus ``reached_at_s``,
-   the mission time the coordinator declared consensus), ``record.json``
-   (:meth:`Coordinator.record`), ``events.log`` (every event, as it happened) and the
-   PNG figures and ``summary.md`` of ``concord mission report`` (:mod:`concord.report` on
-   :meth:`Coordinator.run`).
-
-Output: progress lines on stdout — the station's event log (:class:`gcs.station.Station`:
-the coordinator's events, state changes, warnings, lost and recovered vehicles; a
-vehicle's STATUSTEXT warning that only repeats an earlier one with other numbers within
-:data:`gcs.station.REPEAT_QUIET_S` is left out), each also in events.log, a status
-line at each sample k of a synchronous protocol (at most every :data:`MIN_STATUS_GAP_S`
-wall seconds) and every :data:`PROGRESS_EVERY_S` wall seconds (k, t_k and the graph, or
-the broadcasts so far against periodic sampling; the disagreement max‖x_i − x_j‖), and
-the verdict — and the run folder's path as the **last** line. Exit status 0 only if consensus was reached;
-1 if it was not (expired, failed, interrupted, every vehicle gone) or the run could not be
-made (a port taken, a vehicle that would not start); 2 for bad flags or a bad mission file
-(one line on stderr); 3 if consensus was reached but the run folder is incomplete (a write
-failed: a full disk), and 4 if it was not reached and the folder is incomplete. A failed
-write is one line on stderr per file (never a traceback); the vehicles are stopped all the
-same; summary.json is tried twice and, failing that, its content is the next line on stderr.
-
-The heartbeat. The vehicles count their GCS-loss failsafe (``COM_DL_LOSS_T``, 5 s) in
-simulated time, so the link's own HEARTBEAT goes out every ``1 / speedup`` wall seconds
-(``GcsLink(heartbeat_period_s=...)``): once a simulated second at any speedup.
-
-Without ``--headless`` the terminal app (:mod:`gcs.app`) opens on the same session
-(:func:`run_app`): the mission loaded and its conditions shown with ✓/✗ while the fleet
-comes up, then the operator starts it with ``s`` (``shift+S`` when a condition fails: the
-override is recorded), can pause, resume, abort and act on single vehicles, and quits with
-``q``, which stops every process and writes the run folder; the verdict and the folder's
-path are printed after the app has closed, and the exit status is the headless run's.
-Not on a terminal (stdin or stdout not a tty), it says so in one line and runs headless.
+``concord up [MISSION.toml] [--speedup X] [--headless] [--runs-dir DIR] ...``: what it does,
+prints and leaves behind, and its exit statuses, are the operator's guide's
+(docs/operator.md); the order of its steps is docs/internals.md's. Without ``--headless``
+the terminal app (:mod:`gcs.app`) opens on the same session (:func:`run_app`); not on a
+terminal, it says so in one line and runs headless.
 """
 
 from __future__ import annotations

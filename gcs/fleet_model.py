@@ -6,48 +6,9 @@ usually the link's monotonic ``now``), and updates that vehicle's :class:`Vehicl
 Nothing here reads a clock or touches a socket, and nothing a message carries raises (a
 message whose handling fails is counted in :attr:`FleetModel.errors`).
 
-Frames (docs/design.md, "Frames, units, conventions"; every conversion by :mod:`mission.frames`):
-the state is in the arena frame — positions and velocities ENU in metres, attitude as
-roll, pitch, yaw of the body FLU in ENU, and the heading anticlockwise from +x (East),
-the thesis's θ — converted from MAVLink's local NED, body FRD and yaw clockwise from
-North.
-
-What comes from where:
-
-- HEARTBEAT (from the autopilot, i.e. ``autopilot`` ≠ MAV_AUTOPILOT_INVALID): kind
-  (MAV_TYPE 2 → ``"quad"``, 10 → ``"rover"``), mode (:meth:`mission.modes.Mode.from_custom_mode`
-  when base_mode says custom mode), armed (base_mode's SAFETY_ARMED), system status;
-- SYS_STATUS: battery voltage, current and remaining charge, sensor health, pre-arm,
-  load, link errors; BATTERY_STATUS: cell voltages, consumed charge, temperature, and
-  the remaining charge too;
-- LOCAL_POSITION_NED: position and velocity; ATTITUDE: attitude, heading, body rates;
-  ATTITUDE_TARGET: the attitude the vehicle's attitude loop is asked for;
-  GLOBAL_POSITION_INT: latitude, longitude, altitudes (and, with an ``origin`` and no
-  LOCAL_POSITION_NED yet, the position; with no ATTITUDE yet, the heading);
-  HOME_POSITION: home in the arena frame;
-- EXTENDED_SYS_STATE: landed state; MISSION_CURRENT: mission seq, total, state;
-  CONCORD_STATUS: the consensus state (:class:`ConsensusStatus`); COMMAND_ACK: the last
-  answer to each command (:class:`CommandAck`);
-- STATUSTEXT: the history (:class:`StatusText`, newest last), multi-chunk texts joined
-  by their ``id`` (a text whose chunks stop coming is kept as far as it got, marked
-  with "…", once it is :data:`CHUNK_TIMEOUT_S` old, at the vehicle's next STATUSTEXT or at
-  :meth:`FleetModel.flush_texts`);
-- SERVO_OUTPUT_RAW: PWM widths (µs); for a rover also its wheel speeds, servo1 left and
-  servo2 right (:func:`mission.actuators.pwm_us_to_wheel_speed`; a width of 0, "unused",
-  is unknown);
-- PARAM_VALUE (from the autopilot, component 1): the parameters, their MAV_PARAM_TYPE and
-  the vehicle's param_count; integer types arrive bytewise in the float, as PX4 sends them
-  (:mod:`mission.param_encoding`, read from the frame's own bytes), and are stored as
-  the integer's value;
-- ``time_boot_ms`` (ATTITUDE, LOCAL_POSITION_NED, GLOBAL_POSITION_INT, SYSTEM_TIME): the
-  vehicle's own (simulated) clock, :attr:`VehicleState.time_boot_s`; a jump back by more
-  than :data:`REBOOT_JUMP_S` counts a reboot (a restarted vehicle process).
-
-History for plots and trails: each vehicle's :attr:`VehicleState.history`, a bounded
-ring buffer (:class:`Series`) of t, boot_s, x, y, z, heading, roll, pitch, the first
-four PWM widths and a rover's wheel speeds, one row per LOCAL_POSITION_NED that comes
-at least ``history_period_s`` of vehicle time after the last row (so the same density
-at any speedup), the other columns as last received.
+The state is in the arena frame (ENU, body FLU, heading anticlockwise from East: the
+thesis's θ), converted by :mod:`mission.frames`. Which message sets which field, and the
+history kept for plots: docs/internals.md, "The ground station's fleet model".
 """
 
 from __future__ import annotations
