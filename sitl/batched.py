@@ -33,7 +33,8 @@ from mission.rounds import Rounds, agent_parameters
 from mission.vocabulary import Controller, Kind
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.protocol_schemes import plan_robots, robot_scheme
-from sitl.quadrotor import LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
+from sitl.quadrotor import PHYSICS_DT_S, Payload, Quadrotors
+from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 from sitl.robot import DiffDrive, RotateRunConfig, separate
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step

@@ -45,15 +45,9 @@ from mission.linear_agents import (
     quad_axis,
 )
 from mission.vocabulary import Controller
-from sitl.quadrotor import (
-    DUTY_MIN,
-    INPUT_MAX,
-    Measurement,
-    _clip_float,
-    _kernel_array,
-    euler_rates,
-    ops_for,
-)
+from sitl.quadrotor import DUTY_MIN, INPUT_MAX, _kernel_array
+from sitl.quadrotor_frames import _clip_float, euler_rates, ops_for
+from sitl.quadrotor_sensors import Measurement
 
 CONTROL_RATE_HZ = 200.0
 MAX_TILT_RAD = 0.3  #: the Qball-X4's limit on θ_d and φ_d from the position loops

@@ -1,67 +1,39 @@
 """The Qball-X4 plant: the nonlinear Newton–Euler rigid body (5.9)–(5.10) with the motor
-lag (5.12), a floor, payloads, external disturbances and the lab's sensors, batched over
-a fleet of n vehicles.
+lag (5.12), a floor, payloads and external wrenches, batched over a fleet of n vehicles.
 
-Frames: the arena is ENU (x East, y North, z Up); the body frame is front-left-up (FLU),
-Euler angles φ (roll about x_B), θ (pitch about y_B), ψ (yaw about z), and
-R_BE = R_z(ψ) R_y(θ) R_x(φ) of (5.9) takes body vectors to the arena.
-
-State of one vehicle, ``STATE_SIZE`` = 16 numbers, SI units; a fleet is an (n, 16) array:
-
-====== ==========================================================================
-0:3    position of the centre of mass, ENU, m (``POS``)
-3:6    velocity of the centre of mass, ENU (world frame), m/s (``VEL``)
-6:9    Euler angles φ, θ, ψ, rad (``EULER``)
-9:12   body rates p, q, r about x_B, y_B, z_B, rad/s (``RATES``)
-12:16  motor states v_1..v_4 of (5.12): f_i = K_m v_i, v̇_i = ω (u_i − v_i) (``MOTORS``)
-====== ==========================================================================
-
-Velocity is kept in the world frame, so the ω_B × m v_B term of (5.10) (which only
-expresses m v̇ in rotating axes) does not appear; the gyroscopic ω_B × (I ω_B) does.
-Euler angles are singular at θ = ±π/2, far outside any flight here.
-
-Motors (Fig. 5.1) sit at distance l from the frame centre: 1 front (+x_B), 2 left
-(+y_B), 3 rear, 4 right; 1 and 3 spin clockwise and 2 and 4 counter-clockwise seen from
-above. About a centre of mass at (c_x, c_y) in the body frame the motors give
-
-    F = K_m Σ v_i,  τ_φ = K_m l (v_2 − v_4) − c_y F,  τ_θ = K_m l (v_3 − v_1) + c_x F,
-    τ_ψ = K_n (v_1 − v_2 + v_3 − v_4),
-
-so positive pitch tilts the thrust towards +x (ẍ ≈ g θ of (5.11)). Our reading of
-τ_ψ = 2 K_n u_ψ in (5.13): each motor's drag reacts on the body against its spin with
-K_n v_i (a clockwise rotor turns the body anticlockwise, +z), and the mixer puts ±u_ψ/2
-on every motor, so the steady torque is 4 K_n u_ψ/2 = 2 K_n u_ψ.
-
-PWM (Section 2.2.2): the duty cycle is limited to 5–10 % of the 20 ms period; we read the
-input of (5.12) as u_i = duty − 0.05 ∈ [0, 0.05], so one motor gives at most
-K_m · 0.05 = 6 N and the bare vehicle hovers at u = m g / (4 K_m) ≈ 0.0286, a duty of
-about 7.9 % (:func:`hover_duty`).
-
-The dynamics (:meth:`Quadrotors.step`, :meth:`Quadrotors.derivative`), the sensors
-(:meth:`Sensors.measure`) and the flight controllers (:mod:`sitl.flight`) are numba
-kernels that loop over the vehicles on plain float64 arrays, one implementation for one
-vehicle and for a fleet (numpy's per-call overhead would cost far more than the
-arithmetic, ``tests/bench/bench_quadrotor.py``); they are compiled on first use and
-cached in ``__pycache__``. The frame helpers are written one component at a time, so that
-the same code runs inside those kernels on floats and, in :func:`rotation_be`,
-:func:`euler_rate_map` and :meth:`Quadrotors.frame_centre`, on arrays: :func:`ops_for`
-picks the elementwise functions for one vehicle's floats or a fleet's (n,) arrays,
-:func:`columns` and :func:`stack` convert.
+A vehicle's state is ``STATE_SIZE`` = 16 numbers, SI units: the centre of mass's position
+and velocity (ENU), the Euler angles φ, θ, ψ, the body rates p, q, r and the motor states
+v_1..v_4 of (5.12); a fleet's is an (n, 16) array. The dynamics are numba kernels over
+plain float64 arrays, one implementation for one vehicle and for a fleet. The state's
+layout, the frames, the motors' mixing, our reading of the PWM input and why the kernels
+are written as they are: docs/internals.md, "The Qball-X4 plant, in detail". Beside it:
+its frames (:mod:`sitl.quadrotor_frames`), external disturbances
+(:mod:`sitl.quadrotor_disturbances`) and the lab's sensors (:mod:`sitl.quadrotor_sensors`).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numba
 import numpy as np
-from numba.extending import register_jitable
 
 from mission.linear_agents import G_MPS2, QballX4
+from sitl.quadrotor_disturbances import Wrench
+from sitl.quadrotor_frames import (
+    ARRAY,
+    Ops,
+    _body_to_world,
+    _clip_float,
+    _z_axis,
+    columns,
+    euler_rates,
+    euler_trig,
+    ops_for,
+)
 
 STATE_SIZE = 16
 POS, VEL, EULER, RATES, MOTORS = slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 16)
@@ -71,53 +43,7 @@ INPUT_MAX = DUTY_MAX - DUTY_MIN  #: u_i of (5.12) at full throttle
 PHYSICS_DT_S = 1e-3  #: RK4 step, s
 
 
-# --- floats or arrays -------------------------------------------------------------------
-
-
-@register_jitable
-def _clip_float(v: float, lo: float, hi: float) -> float:
-    return lo if v < lo else hi if v > hi else v
-
-
-@dataclass(frozen=True)
-class Ops:
-    """Elementwise functions for one vehicle's floats or a fleet's (n,) arrays."""
-
-    sin: Callable[[Any], Any]
-    cos: Callable[[Any], Any]
-    where: Callable[[Any, Any, Any], Any]
-    clip: Callable[[Any, Any, Any], Any]
-    abs: Callable[[Any], Any]
-    any: Callable[[Any], bool]
-
-
-SCALAR = Ops(math.sin, math.cos, lambda c, a, b: a if c else b, _clip_float, abs, bool)
-ARRAY = Ops(np.sin, np.cos, np.where, np.clip, np.abs, np.any)
-
-
-def ops_for(n: int) -> Ops:
-    """Floats for one vehicle, arrays for a fleet."""
-    return SCALAR if n == 1 else ARRAY
-
-
-def columns(a: np.ndarray) -> list:
-    """The k components of an (n, k) array: floats when n == 1, else (n,) arrays."""
-    return a[0].tolist() if a.shape[0] == 1 else list(a.T)
-
-
-def stack(cols: Sequence[Any], n: int) -> np.ndarray:
-    """The (n, k) array of k components: floats when n == 1, else arrays broadcastable to (n,)."""
-    if n == 1:
-        return np.array([cols], dtype=float)
-    return np.stack(np.broadcast_arrays(*cols, np.empty(n))[:-1], axis=1)
-
-
-def _shared(values: np.ndarray) -> Any:
-    """A per-vehicle constant as one float when the fleet shares it, else as (n,)."""
-    return float(values[0]) if np.all(values == values[0]) else values.copy()
-
-
-# --- motors and frames ------------------------------------------------------------------
+# --- motors ----------------------------------------------------------------------------
 
 
 def motor_input(duty: Any, bias: Any = 0.0, ops: Ops = ARRAY) -> Any:
@@ -129,51 +55,6 @@ def motor_input(duty: Any, bias: Any = 0.0, ops: Ops = ARRAY) -> Any:
 def hover_duty(mass_kg: float, params: QballX4 = QballX4()) -> float:
     """The duty on each of the four motors that holds ``mass_kg`` level: 0.05 + m g / (4 K_m)."""
     return DUTY_MIN + mass_kg * G_MPS2 / (4.0 * params.thrust_gain_n)
-
-
-@register_jitable
-def _z_axis(sf, cf, st, ct, ss, cs):
-    """R_BE e_z of (5.9), the thrust direction, from the sines and cosines of φ, θ, ψ."""
-    return sf * ss + cf * cs * st, cf * st * ss - cs * sf, ct * cf
-
-
-@register_jitable
-def _body_to_world(sf, cf, st, ct, ss, cs, bx, by, bz):
-    """R_BE b of (5.9), from the sines and cosines of φ, θ, ψ."""
-    zx, zy, zz = _z_axis(sf, cf, st, ct, ss, cs)
-    return (
-        ct * cs * bx + (cs * st * sf - cf * ss) * by + zx * bz,
-        ct * ss * bx + (cf * cs + st * sf * ss) * by + zy * bz,
-        -st * bx + ct * sf * by + zz * bz,
-    )
-
-
-@register_jitable
-def euler_rates(sf, cf, st, ct, p, q, r):
-    """[φ̇, θ̇, ψ̇] = T_BE ω_B of (5.9)."""
-    w = q * sf + r * cf
-    return p + w * st / ct, q * cf - r * sf, w / ct
-
-
-def euler_trig(phi, theta, psi, ops: Ops):
-    """sin φ, cos φ, sin θ, cos θ, sin ψ, cos ψ, the arguments of the frame helpers."""
-    return ops.sin(phi), ops.cos(phi), ops.sin(theta), ops.cos(theta), ops.sin(psi), ops.cos(psi)
-
-
-def rotation_be(euler_rad: np.ndarray) -> np.ndarray:
-    """R_BE of (5.9) for Euler angles [..., (φ, θ, ψ)]: shape (..., 3, 3), body to arena."""
-    euler_rad = np.asarray(euler_rad, dtype=float)
-    trig = euler_trig(euler_rad[..., 0], euler_rad[..., 1], euler_rad[..., 2], ARRAY)
-    cols = [_body_to_world(*trig, *e) for e in np.eye(3)]
-    return np.stack([np.stack(c, axis=-1) for c in cols], axis=-1)
-
-
-def euler_rate_map(euler_rad: np.ndarray) -> np.ndarray:
-    """T_BE of (5.9) for Euler angles [..., (φ, θ, ψ)]: shape (..., 3, 3), [φ̇, θ̇, ψ̇] = T_BE ω_B."""
-    euler_rad = np.asarray(euler_rad, dtype=float)
-    sf, cf, st, ct, _, _ = euler_trig(euler_rad[..., 0], euler_rad[..., 1], euler_rad[..., 2], ARRAY)
-    cols = [euler_rates(sf, cf, st, ct, *e) for e in np.eye(3)]
-    return np.stack([np.stack(np.broadcast_arrays(*c), axis=-1) for c in cols], axis=-1)
 
 
 # --- mass properties --------------------------------------------------------------------
@@ -214,60 +95,6 @@ class MassProperties:
         return cls(mass, com, inertia)
 
 
-# --- external disturbances --------------------------------------------------------------
-
-
-class Wrench(Protocol):
-    """An external force (ENU, N) and torque (body, N·m) on each vehicle at time t: arrays
-    broadcastable to (n, 3)."""
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-@dataclass(frozen=True)
-class ConstantWrench:
-    """The same force and torque at all times."""
-
-    force_n: Any = (0.0, 0.0, 0.0)
-    torque_nm: Any = (0.0, 0.0, 0.0)
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        return np.asarray(self.force_n, dtype=float), np.asarray(self.torque_nm, dtype=float)
-
-
-@dataclass(frozen=True)
-class SinusoidalWrench:
-    """Force and torque amplitude · sin(2π f t + phase)."""
-
-    force_amplitude_n: Any = (0.0, 0.0, 0.0)
-    torque_amplitude_nm: Any = (0.0, 0.0, 0.0)
-    frequency_hz: float = 1.0
-    phase_rad: float = 0.0
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        s = math.sin(2.0 * math.pi * self.frequency_hz * t + self.phase_rad)
-        return s * np.asarray(self.force_amplitude_n, float), s * np.asarray(self.torque_amplitude_nm, float)
-
-
-class Gust:
-    """Turbulent force on each of n vehicles: on every ENU axis a sum of ``components``
-    sinusoids with frequencies in ``band_hz``, phases and amplitudes drawn per vehicle from
-    the seed (seed, vehicle index), scaled to an RMS of ``rms_force_n``. A pure function of t."""
-
-    def __init__(self, n: int, rms_force_n: float, seed: int = 0,
-                 band_hz: tuple[float, float] = (0.05, 2.0), components: int = 8) -> None:
-        shape = (components, 3)
-        draws = [np.random.default_rng([seed, i]) for i in range(n)]
-        self._omega = 2.0 * np.pi * np.stack([g.uniform(*band_hz, size=shape) for g in draws])
-        self._phase = np.stack([g.uniform(0.0, 2.0 * np.pi, size=shape) for g in draws])
-        weight = np.stack([g.rayleigh(size=shape) for g in draws])
-        # a sinusoid of amplitude a has a mean square of a²/2
-        self._amp = weight * rms_force_n * np.sqrt(2.0 / np.square(weight).sum(axis=1, keepdims=True))
-
-    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        return (self._amp * np.sin(self._omega * t + self._phase)).sum(axis=1), np.zeros(3)
-
-
 # --- the plant --------------------------------------------------------------------------
 #
 # The dynamics are one numba kernel on plain float64 arrays, for one vehicle and for a
@@ -279,6 +106,11 @@ _INV_MASS, _INERTIA, _INV_INERTIA, _COM_X, _COM_Y, _WEIGHT = 0, 1, 7, 13, 14, 15
 _MP_SIZE = 16
 _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  #: I_xx, I_xy, I_xz, I_yy, I_yz, I_zz
 _KM, _KL, _KN, _OMEGA, _G = range(5)
+
+
+def _shared(values: np.ndarray) -> Any:
+    """A per-vehicle constant as one float when the fleet shares it, else as (n,)."""
+    return float(values[0]) if np.all(values == values[0]) else values.copy()
 
 
 def _mass_table(mass: MassProperties) -> np.ndarray:
@@ -578,149 +410,3 @@ class Quadrotors:
         trig = euler_trig(phi, theta, psi, self.ops)
         ox, oy, oz = _body_to_world(*trig, *self._com)
         return [x - ox, y - oy, z - oz]
-
-
-# --- sensors ----------------------------------------------------------------------------
-
-#: ω_c of the lab's velocity estimate s ω_c / (s + ω_c) of position (Fig. 2.11), rad/s
-#: (3.2 Hz): its 50 ms lag is small beside the ≈1.5 rad/s position loop, and it keeps
-#: the derivative of sub-millimetre noise at about a centimetre per second.
-VELOCITY_CUTOFF_RPS = 20.0
-
-
-@dataclass(frozen=True)
-class SensorNoise:
-    """Standard deviations of white noise on what the controller sees."""
-
-    position_m: float = 0.0  #: OptiTrack position, each axis
-    angle_rad: float = 0.0  #: roll, pitch, yaw estimates
-    rate_rps: float = 0.0  #: gyroscope, each axis
-
-
-#: What the lab gives: sub-millimetre OptiTrack, the IMU's filtered angles and its gyro.
-LAB_NOISE = SensorNoise(position_m=5e-4, angle_rad=2e-3, rate_rps=2e-3)
-
-
-@dataclass(frozen=True)
-class Measurement:
-    """What a flight controller sees of each vehicle at time t (arrays (n, 3))."""
-
-    t_s: float
-    pos_enu_m: np.ndarray  #: the frame centre (where the markers are), not the CoM
-    vel_enu_mps: np.ndarray  #: the high-pass estimate of Fig. 2.11
-    euler_rad: np.ndarray  #: φ, θ, ψ
-    rates_rps: np.ndarray  #: gyroscope p, q, r
-
-
-@numba.njit(cache=True)
-def _measure(x, com, noise, out):
-    """The measurement (4, n, 3) into ``out`` of states x (n, 16) with centres of mass
-    ``com`` (n, 3) and noise (n, 9): the frame centre, Euler angles and body rates now
-    (rows 0, 2, 3; row 1, the velocity, is :func:`_velocity`'s)."""
-    for i in range(x.shape[0]):
-        phi, th, psi = x[i, 6], x[i, 7], x[i, 8]
-        ox, oy, oz = _body_to_world(math.sin(phi), math.cos(phi), math.sin(th), math.cos(th),
-                                    math.sin(psi), math.cos(psi), com[i, 0], com[i, 1], com[i, 2])
-        out[0, i, 0] = x[i, 0] - ox + noise[i, 0]
-        out[0, i, 1] = x[i, 1] - oy + noise[i, 1]
-        out[0, i, 2] = x[i, 2] - oz + noise[i, 2]
-        for j in range(3):
-            out[2, i, j] = x[i, 6 + j] + noise[i, 3 + j]
-            out[3, i, j] = x[i, 9 + j] + noise[i, 6 + j]
-
-
-@numba.njit(cache=True)
-def _velocity(last, vel, a, dt, out):
-    """The velocity estimate (row 1 of ``out``) from the positions of row 0: the filter's
-    last positions and velocities (n, 3) are updated in place, the velocity held when dt ≤ 0."""
-    for i in range(out.shape[1]):
-        for j in range(3):
-            if dt > 0.0:
-                vel[i, j] = a * vel[i, j] + (1.0 - a) * (out[0, i, j] - last[i, j]) / dt
-            last[i, j] = out[0, i, j]
-            out[1, i, j] = vel[i, j]
-
-
-@dataclass(frozen=True)
-class MotionCapture:
-    """How the OptiTrack position reaches the controller: in frames at ``rate_hz``, each
-    used ``latency_s`` after its exposure and held until the next one (None: a fresh
-    position at every measurement)."""
-
-    rate_hz: float | None = None
-    latency_s: float = 0.0
-
-    @property
-    def immediate(self) -> bool:
-        """Every measurement sees the position of its own instant."""
-        return self.rate_hz is None and self.latency_s == 0.0
-
-
-class Sensors:
-    """OptiTrack position of the frame centre (through ``capture``'s frames and latency),
-    its filtered derivative as velocity (Fig. 2.11, discretised as y_k = a y_{k−1} +
-    (1 − a)(x_k − x_{k−1})/T, a = e^{−ω_c T}), Euler angles and body rates (on board, no
-    delay), each with optional white noise drawn per vehicle from the seed (seed, vehicle
-    index). Call :meth:`measure` at the controller's rate; a frame is the position at the
-    last measurement at or before its exposure."""
-
-    BLOCK = 256  #: noise samples drawn at a time per vehicle
-
-    def __init__(self, n: int = 1, noise: SensorNoise = SensorNoise(), seed: int = 0,
-                 velocity_cutoff_rps: float = VELOCITY_CUTOFF_RPS, capture: MotionCapture = MotionCapture()) -> None:
-        self.n, self.cutoff, self.seed, self.capture = n, velocity_cutoff_rps, seed, capture
-        self._frames: deque[tuple[float, np.ndarray]] = deque()  #: (t, positions) not yet superseded
-        self._rngs: list = []
-        self._calm = np.zeros((n, 9))
-        self.set_noise(noise)
-        self._t: float | None = None
-        self._last = np.zeros((n, 3))  #: the last measured positions
-        self._vel = np.zeros((n, 3))  #: the last velocity estimates
-
-    def set_noise(self, noise: SensorNoise) -> None:
-        """The noise from the next measurement on (an injected GARBAGE position fix, and
-        back); the streams stay those of the seed, the velocity filter keeps its state."""
-        self.noise = noise
-        self._scale = np.repeat([noise.position_m, noise.angle_rad, noise.rate_rps], 3)
-        if self._scale.any() and not self._rngs:
-            self._rngs = [np.random.default_rng([self.seed, i]) for i in range(self.n)]
-        self._block = np.empty((0, self.n, 9))  #: noise samples (k, n, 9) drawn ahead...
-        self._next = 0  #: ...of which the first _next are used
-
-    def _noise(self) -> np.ndarray:
-        """The next noise sample (n, 9): all zeros without noise."""
-        if not self._rngs:
-            return self._calm
-        if self._next == len(self._block):
-            self._block = np.stack([g.standard_normal((self.BLOCK, 9)) for g in self._rngs], axis=1) * self._scale
-            self._next = 0
-        self._next += 1
-        return self._block[self._next - 1]
-
-    def _delivered(self, t: float, now: np.ndarray) -> np.ndarray:
-        """The positions of the newest frame delivered by t, given the positions ``now``."""
-        rate, frames = self.capture.rate_hz, self._frames
-        frames.append((t, now.copy()))
-        exposed = t - self.capture.latency_s
-        if rate is not None:
-            exposed = math.floor(exposed * rate + 1e-9) / rate
-        while len(frames) > 1 and frames[1][0] <= exposed + 1e-9:
-            frames.popleft()
-        return frames[0][1]
-
-    def measure(self, t: float, quad: Quadrotors) -> Measurement:
-        """The measurement of every vehicle of ``quad`` at time t."""
-        n = self.n
-        x = _kernel_array(quad.x, (n, STATE_SIZE))
-        e = self._noise()
-        last = self._t
-        hold = last is None or t <= last
-        dt = 0.0 if last is None or hold else float(t - last)
-        a = 0.0 if hold else math.exp(-self.cutoff * dt)
-        out = np.empty((4, n, 3))
-        _measure(x, _kernel_array(quad.mass.com_m, (n, 3)), e, out)
-        if not self.capture.immediate:
-            out[0] = self._delivered(t, out[0])
-        _velocity(self._last, self._vel, a, dt, out)
-        self._t = t
-        return Measurement(t_s=t, pos_enu_m=out[0], vel_enu_mps=out[1], euler_rad=out[2], rates_rps=out[3])

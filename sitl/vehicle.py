@@ -151,7 +151,8 @@ class QuadVehicle:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
-        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, LAB_NOISE, PHYSICS_DT_S, Payload, Quadrotors, Sensors
+        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors
+        from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 
         self.airframe = airframe
         body = airframe.flight_envelope.body

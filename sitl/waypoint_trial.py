@@ -16,7 +16,7 @@ else marked *assumed* with its reason; nothing is fitted to Table 6.1:
   the QUARC stream over the 802.11b link to the Gumstix, Sections 2.5 and 5.4; the thesis
   gives no latency), held between frames; the velocity is the filtered derivative of the
   frames as delivered ("the derivative approach", Section 6.4.1). Noise as
-  :data:`~sitl.quadrotor.LAB_NOISE`.
+  :data:`~sitl.quadrotor_sensors.LAB_NOISE`.
 - Motors: each motor's thrust gain about K_m drawn once per flight, 1 + 0.02 N(0, 1)
   from the seed (*assumed*: four E-Flite Park 480s with APC 10x4.7 propellers on their
   own ESCs, Section 2.2.2, identified as one K_m [1]; 2 % is a spread of one batch of
@@ -53,17 +53,8 @@ from mission.linear_agents import QballX4
 from mission.vocabulary import Controller
 from sitl.battery import QBALL_X4_PACK, Battery, quad_current_a
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
-from sitl.quadrotor import (
-    DUTY_MIN,
-    LAB_NOISE,
-    PHYSICS_DT_S,
-    MotionCapture,
-    Payload,
-    Quadrotors,
-    SensorNoise,
-    Sensors,
-    hover_duty,
-)
+from sitl.quadrotor import DUTY_MIN, PHYSICS_DT_S, Payload, Quadrotors, hover_duty
+from sitl.quadrotor_sensors import LAB_NOISE, MotionCapture, SensorNoise, Sensors
 
 START_ENU_M = (-0.78, -0.65, 0.3)
 TARGET_ENU_M = (0.3, 0.3, 0.3)

@@ -22,7 +22,8 @@ from sitl.flight import (
     axis_gains,
     pid_gains,
 )
-from sitl.quadrotor import DUTY_MAX, DUTY_MIN, LAB_NOISE, Payload, Quadrotors, SensorNoise, Sensors, hover_duty
+from sitl.quadrotor import DUTY_MAX, DUTY_MIN, Payload, Quadrotors, hover_duty
+from sitl.quadrotor_sensors import LAB_NOISE, SensorNoise, Sensors
 from sitl.waypoint_trial import (
     IDEAL,
     LAB,

@@ -7,31 +7,25 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mission.linear_agents import G_MPS2, QballX4, quad_axis
-from sitl import flight, quadrotor
+from sitl import flight, quadrotor, quadrotor_sensors
 from sitl.flight import FLY, FlightController, Setpoint
 from sitl.quadrotor import (
     DUTY_MAX,
     DUTY_MIN,
     EULER,
-    LAB_NOISE,
     MOTORS,
     POS,
     RATES,
     VEL,
-    ConstantWrench,
-    Gust,
     MassProperties,
-    MotionCapture,
     Payload,
     Quadrotors,
-    SensorNoise,
-    Sensors,
-    SinusoidalWrench,
-    euler_rate_map,
     hover_duty,
     motor_input,
-    rotation_be,
 )
+from sitl.quadrotor_disturbances import ConstantWrench, Gust, SinusoidalWrench
+from sitl.quadrotor_frames import euler_rate_map, rotation_be
+from sitl.quadrotor_sensors import LAB_NOISE, MotionCapture, SensorNoise, Sensors
 
 P = QballX4()
 PAYLOAD = Payload(0.17, (0.1414, -0.1414, -0.05))
@@ -436,5 +430,5 @@ def test_kernels_compile_once():
         controller = FlightController(n, "ismc")
         controller.update(0, sensors.measure(2, quad), Setpoint([0, 0, 1], 0, FLY))
         controller.update(1, sensors.measure(3, quad), Setpoint(np.zeros((n, 3)), np.zeros(n), np.full(n, FLY)))
-    for kernel in (quadrotor._advance, quadrotor._derivative, quadrotor._measure, flight._update):
+    for kernel in (quadrotor._advance, quadrotor._derivative, quadrotor_sensors._measure, flight._update):
         assert len(kernel.signatures) == 1, kernel.signatures

@@ -9,7 +9,7 @@
   of one 200 Hz sensor + controller update per vehicle;
 - first: the first calls of the numba kernels in this process (plant, sensors,
   controller): their compile time when ``sitl/__pycache__`` holds no compiled kernels
-  (delete its ``quadrotor.*.nb*`` and ``flight.*.nb*`` files), else the cache's load time.
+  (delete its ``quadrotor*.nb*`` and ``flight.*.nb*`` files), else the cache's load time.
 The machine is shared and noisy: each figure is the best of a few repeats.
 """
 
@@ -20,7 +20,8 @@ import time
 import numpy as np
 
 from sitl.flight import FLY, FlightController, Setpoint
-from sitl.quadrotor import LAB_NOISE, Payload, Quadrotors, Sensors, hover_duty
+from sitl.quadrotor import Payload, Quadrotors, hover_duty
+from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 from sitl.vehicle import QuadVehicle
 from sitl.waypoint_trial import END_S, IDEAL, run_flight_test
 
