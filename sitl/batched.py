@@ -35,7 +35,8 @@ from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.protocol_schemes import plan_robots, robot_scheme
 from sitl.quadrotor import PHYSICS_DT_S, Payload, Quadrotors
 from sitl.quadrotor_sensors import LAB_NOISE, Sensors
-from sitl.robot import DiffDrive, RotateRunConfig, separate
+from sitl.robot import DiffDrive, separate
+from sitl.rotate_run import RotateRunConfig
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick

@@ -16,7 +16,7 @@ import numpy as np
 
 from sitl.autopilot_types import Action, Airframe, Phase
 from sitl.params import ParamStore
-from sitl.robot import RotateRun
+from sitl.rotate_run import RotateRun
 from sitl.vehicle import QuadVehicle, RoverVehicle, VehicleBackend
 
 #: (velocity, acceleration, yaw rate) a moving target carries as feed-forward (ENU, SI)

@@ -23,7 +23,7 @@ import numpy as np
 
 from mission.protocols.parts import Motion
 from mission.vocabulary import RobotScheme
-from sitl.robot import (
+from sitl.rotate_run import (
     FirstOrderRotateRun,
     LqrRotateRun,
     RotateCompensateRun,

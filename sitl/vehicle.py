@@ -26,7 +26,8 @@ from mission.actuators import PWM_PERIOD_US, wheel_speed_to_pwm_us
 from mission.vocabulary import Controller, Kind
 from sitl.autopilot_types import QBALL_X4, QBOT, Airframe, Truth
 from sitl.battery import quad_current_a, rover_current_a
-from sitl.robot import DiffDrive, RotateMoveStop, RotateRun, RotateRunConfig
+from sitl.robot import DiffDrive
+from sitl.rotate_run import RotateMoveStop, RotateRun, RotateRunConfig
 
 ROVER_DT_S = 0.02
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)

@@ -33,7 +33,8 @@ from mission.protocols.event_triggered.trigger import EventAgent
 from mission.protocols.parts import Motion
 from sitl.autopilot import Autopilot
 from sitl.consensus import ABORTED, DONE, IDLE, PAUSED, READY, RUNNING, VehicleConsensus, install
-from sitl.robot import LqrRotateRun, RotateRunConfig, simulate
+from sitl.robot import simulate
+from sitl.rotate_run import LqrRotateRun, RotateRunConfig
 
 NAN = math.nan
 PEER = M.MAVLink(None, srcSystem=255, srcComponent=190)  # the scripted ground station

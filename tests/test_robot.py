@@ -10,8 +10,8 @@ from scipy.spatial.distance import pdist, squareform
 
 from mission.frames import wrap_pi
 from mission.linear_agents import Qbot, robot_axis
-from sitl.robot import (
-    DiffDrive,
+from sitl.robot import DiffDrive, separate, simulate
+from sitl.rotate_run import (
     FirstOrderRotateRun,
     LqrRotateRun,
     RotateCompensateRun,
@@ -20,8 +20,6 @@ from sitl.robot import (
     SecondOrderRotateRun,
     aim,
     rotation_time_s,
-    separate,
-    simulate,
 )
 
 D = 0.34

@@ -28,7 +28,7 @@ from sitl.consensus.common import ABORTED, DONE, EPS_S, IDLE, LIVE, PAUSED, READ
 from sitl.consensus.event import EventSide
 from sitl.consensus.rounds import Rounds
 from sitl.protocol_schemes import plan_robots, robot_scheme
-from sitl.robot import RotateRun
+from sitl.rotate_run import RotateRun
 
 STATUS_PERIOD_S = 0.5  #: CONCORD_STATUS at 2 Hz of simulated time
 

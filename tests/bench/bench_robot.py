@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/bench/bench_robot.py
 
-Every scheme of :mod:`sitl.robot` drives one robot and then 1000 robots (batched),
+Every scheme of :mod:`sitl.rotate_run` drives one robot and then 1000 robots (batched),
 control and kinematics at 50 Hz with the bumpers on. The robots are spread over a
 60 m × 60 m arena and get a fresh target 0.5–1.5 m away every 2 s, so they turn, run
 and seldom touch. A last line runs 100 robots that all drive to one point, where the
@@ -15,13 +15,13 @@ import time
 
 import numpy as np
 
-from sitl.robot import (
+from sitl.robot import simulate
+from sitl.rotate_run import (
     FirstOrderRotateRun,
     LqrRotateRun,
     RotateCompensateRun,
     RotateMoveStop,
     SecondOrderRotateRun,
-    simulate,
 )
 
 PERIOD_S = 2.0
