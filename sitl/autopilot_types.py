@@ -106,6 +106,7 @@ QBOT = Airframe(Kind.ROVER, AirframeName.QBOT, "GND_SPEED_TRIM", 0.5, Mode.HOLD,
 
 AIRFRAMES: dict[str, Airframe] = {a.name: a for a in (QBALL_X4, X500, QBOT)}  #: by ``--airframe`` name
 DEFAULT_AIRFRAME = {Kind.QUAD: QBALL_X4, Kind.ROVER: QBOT}  #: what a kind flies without ``--airframe``
+NO_PAYLOAD = (0.0, (0.0, 0.0, 0.0))  #: a vehicle backend's payload (kg, body FLU offset m): none
 
 
 def airframe_for(kind: Kind, name: str | None) -> Airframe:

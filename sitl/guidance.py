@@ -17,7 +17,9 @@ import numpy as np
 from sitl.autopilot_types import Action, Airframe, Phase
 from sitl.params import ParamStore
 from sitl.rotate_run import RotateRun
-from sitl.vehicle import QuadVehicle, RoverVehicle, VehicleBackend
+from sitl.vehicle import VehicleBackend
+from sitl.vehicle_quad import QuadVehicle
+from sitl.vehicle_rover import RoverVehicle
 
 #: (velocity, acceleration, yaw rate) a moving target carries as feed-forward (ENU, SI)
 Motion = tuple[tuple[float, float, float], tuple[float, float, float], float]

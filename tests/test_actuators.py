@@ -10,7 +10,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed, wheel_speed_to_pwm_us
-from sitl.vehicle import RoverVehicle
+from sitl.vehicle_rover import RoverVehicle
 
 
 def test_full_scale_is_the_simulated_qbots_wheel_limit():

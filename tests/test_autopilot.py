@@ -490,7 +490,7 @@ def test_rover_drives_to_a_point_runs_a_mission_and_returns(rover):
 
 def test_the_quad_backend_ticks_at_the_flight_controllers_rate():
     from sitl.flight import CONTROL_RATE_HZ
-    from sitl.vehicle import QuadVehicle
+    from sitl.vehicle_quad import QuadVehicle
 
     assert QuadVehicle.dt_s == pytest.approx(1.0 / CONTROL_RATE_HZ)
 

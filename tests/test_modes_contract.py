@@ -29,7 +29,8 @@ def test_no_mode_reaches_into_anything_private_or_imports_the_autopilot():
                 assert isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"), \
                     f"{path.name}:{node.lineno}: {ast.unparse(node)}"
             if isinstance(node, ast.ImportFrom):
-                assert node.module not in ("sitl.autopilot", "sitl.vehicle", "sitl.face"), \
+                assert node.module not in ("sitl.autopilot", "sitl.vehicle", "sitl.vehicle_quad",
+                                           "sitl.vehicle_rover", "sitl.face"), \
                     f"{path.name} imports {node.module}"
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from sitl.flight import FLY, FlightController, Setpoint
 from sitl.quadrotor import Payload, Quadrotors, hover_duty
 from sitl.quadrotor_sensors import LAB_NOISE, Sensors
-from sitl.vehicle import QuadVehicle
+from sitl.vehicle_quad import QuadVehicle
 from sitl.waypoint_trial import END_S, IDEAL, run_flight_test
 
 

@@ -1,0 +1,288 @@
+"""A quadrotor's vehicle backend: the nonlinear Qball-X4 plant (:mod:`sitl.quadrotor`,
+1 kHz RK4) with the lab's sensors and the LQR or ISMC flight controller
+(:mod:`sitl.flight`) at 200 Hz, answering :class:`sitl.vehicle.VehicleBackend`."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from mission.actuators import PWM_PERIOD_US
+from mission.vocabulary import Controller, Kind
+from sitl.autopilot_types import NO_PAYLOAD, QBALL_X4, Airframe, Truth
+from sitl.battery import quad_current_a
+
+QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
+ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
+_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
+
+
+class QuadVehicle:
+    """One Qball-X4 and its flight controller.
+
+    ``fly``, ``land`` and ``idle`` set what the controller does from the next step on;
+    ``step(t_s)`` runs one 200 Hz control update and the
+    physics up to the next one. Positions are the measured frame centre (ENU, m).
+    ``head_for`` flies to a target through a *carrot*, a setpoint that moves towards it at
+    the speed asked and climbs at most ``MPC_Z_VEL_MAX_UP``.
+    """
+
+    kind = Kind.QUAD
+    dt_s = QUAD_DT_S
+    tuning_params: tuple[str, ...] = (
+                     "FLT_LAW", "ISMC_RHO", "ISMC_DELTA", "LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R",
+                     "LQR_IN_Q_ANG", "LQR_IN_R", "ALT_POLE", "YAW_POLE", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN",
+                     "MPC_TILTMAX_AIR", "MPC_LAND_SPEED", "MPC_LAND_ALT1", "MPC_THR_MIN", "MPC_THR_MAX",
+                     "MPC_ACC_HOR", "MPC_ACC_UP_MAX")
+    pose = None
+    config = None
+
+    @classmethod
+    def from_params(cls, pos_enu_m, heading_rad: float, params: Mapping[str, float], seed: int = 0,
+                    payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
+                    airframe: Airframe = QBALL_X4) -> QuadVehicle:
+        """One ``airframe`` set up from the autopilot's parameters (``FLT_LAW``, the ISMC and
+        LQR tuning, the limits), carrying ``payload`` (kg, body FLU offset in m)."""
+        vehicle = cls(pos_enu_m, heading_rad, _law(params), _tuning(params), seed, payload, airframe)
+        vehicle._take_gains(params)
+        return vehicle
+
+    def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
+                 tuning=None, seed: int = 0, payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
+                 airframe: Airframe = QBALL_X4) -> None:
+        # Imported here so that a robot's process never loads numba and python-control
+        # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
+        from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
+        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors
+        from sitl.quadrotor_sensors import LAB_NOISE, Sensors
+
+        self.airframe = airframe
+        body = airframe.flight_envelope.body
+        self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
+        self._modes = (FLY, LAND, IDLE, ATTITUDE)
+        ox, oy, oz = (float(v) for v in payload[1])
+        self.plant = Quadrotors(1, body, payload=Payload(float(payload[0]), (ox, oy, oz)),
+                                pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
+        self.sensors = Sensors(1, LAB_NOISE, seed=seed)
+        self._lab_noise = LAB_NOISE
+        self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
+        self.flight = FlightController(1, law, body, tuning=Tuning() if tuning is None else tuning)
+        self.meas = self.sensors.measure(0.0, self.plant)
+        self.duty = np.full((1, 4), DUTY_MIN)
+        self._substeps = round(self.dt_s / PHYSICS_DT_S)
+        self.setpoint = Setpoint(np.asarray(pos_enu_m, float), heading_rad, IDLE)
+        self.carrot = np.asarray(pos_enu_m, float).copy()  #: where ``head_for`` has the controller fly now
+        self.climb_mps = self.descent_mps = 1.0  #: ``MPC_Z_VEL_MAX_UP`` and ``_DN``, set by ``retune``
+        self.accel_mps2 = self.vertical_accel_mps2 = 0.0  #: ``MPC_ACC_HOR``, ``MPC_ACC_UP_MAX`` (0: none)
+
+    def retune(self, params: Mapping[str, float]) -> str | None:
+        """Take the flight parameters of ``params``; a warning to say if one must wait."""
+        flight = self.flight
+        self._take_gains(params)
+        warning = None
+        if _law(params) != flight.law:
+            if self.on_ground:
+                flight.law = _law(params)
+            else:
+                warning = "FLT_LAW changes once landed"
+        flight.retune(_tuning(params))
+        return warning
+
+    def _take_gains(self, params: Mapping[str, float]) -> None:
+        """The ISMC's ρ and δ (6.7) and the limits, which need no redesign."""
+        from sitl.flight import Limits
+
+        self.flight.rho, self.flight.delta = params["ISMC_RHO"], params["ISMC_DELTA"]
+        self.climb_mps, self.descent_mps = params["MPC_Z_VEL_MAX_UP"], params["MPC_Z_VEL_MAX_DN"]
+        self.accel_mps2, self.vertical_accel_mps2 = params["MPC_ACC_HOR"], params["MPC_ACC_UP_MAX"]
+        self.flight.limits = Limits(math.radians(params["MPC_TILTMAX_AIR"]), self.climb_mps, self.descent_mps,
+                                    params["MPC_LAND_SPEED"], params["MPC_LAND_ALT1"], params["MPC_THR_MIN"],
+                                    params["MPC_THR_MAX"], self.airframe.flight_envelope.attitude_first)
+
+    def head_from_here(self) -> None:
+        """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""
+        self.carrot = np.array(self.pos_enu_m, float)
+        if self.on_ground:
+            self.carrot[2] = 0.0
+
+    def head_for(self, t_s: float, target_enu_m: np.ndarray, speed_mps: float, yaw_rad: float, motion=None,
+                 end_speed_mps: float = 0.0) -> None:
+        """Move the carrot one tick towards ``target_enu_m`` and fly to it; braking
+        (``MPC_ACC_HOR``) to reach it at ``end_speed_mps`` (a mission's waypoint flown through)."""
+        # floats, not numpy: three numbers at 200 Hz
+        (cx, cy, cz), (tx, ty, tz) = self.carrot.tolist(), target_enu_m.tolist()
+        dx, dy, dz = tx - cx, ty - cy, tz - cz
+        flat = math.hypot(dx, dy)
+        reach = _braking(speed_mps, flat, self.accel_mps2, end_speed_mps) * self.dt_s
+        if flat > reach:
+            dx, dy = dx * reach / flat, dy * reach / flat
+        rise = _braking(self.climb_mps if dz > 0.0 else self.descent_mps, abs(dz), self.vertical_accel_mps2) * self.dt_s
+        self.carrot = np.array([cx + dx, cy + dy, cz + min(max(dz, -rise), rise)])
+        self.fly(self.carrot, yaw_rad, motion)
+
+    def reached(self, target_enu_m: np.ndarray, radius_m: float) -> bool:
+        """Within ``radius_m`` horizontally and :data:`ARRIVE_Z_M` vertically, the carrot there."""
+        pos = np.asarray(self.pos_enu_m, float)
+        flat = np.linalg.norm(pos[:2] - target_enu_m[:2]) <= radius_m
+        carrot_there = np.allclose(self.carrot, target_enu_m, atol=1e-6)
+        return bool(flat and carrot_there and abs(pos[2] - target_enu_m[2]) <= ARRIVE_Z_M)
+
+    def passing(self, target_enu_m: np.ndarray) -> bool:
+        """The carrot is at ``target_enu_m``: a waypoint flown through is passed there, the
+        vehicle a little behind it on its way to the next."""
+        return bool(np.allclose(self.carrot, target_enu_m, atol=1e-6))
+
+    def stop(self) -> None:
+        """Nothing to end: a quadrotor has no plan of its own, its setpoint is set every tick."""
+
+    def current_a(self, armed: bool) -> float:
+        """The battery current, A (:func:`sitl.battery.quad_current_a`)."""
+        return quad_current_a(self.motor_inputs if armed else _MOTORS_OFF)
+
+    def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
+        """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
+        ``motion``, (velocity m/s, acceleration m/s² in ENU, yaw rate rad/s), and is
+        tracked without lag."""
+        if motion is None:  # the common case, kept cheap: the controller skips unused fields
+            self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0])
+            return
+        velocity, acceleration, yaw_rate = motion
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[0],
+                                            velocity=velocity, acceleration=acceleration, yaw_rate=yaw_rate)
+
+    def land(self, pos_enu_m, yaw_rad: float) -> None:
+        """Land below ``pos_enu_m`` facing ``yaw_rad``; the motors idle once down."""
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[1])
+
+    def idle(self, pos_enu_m, yaw_rad: float) -> None:
+        """Motors at 5 % duty (disarmed, or sitting on the floor)."""
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[2])
+
+    def attitude(self, roll_rad: float, pitch_rad: float, yaw_rad: float, thrust: float) -> None:
+        """Hold roll and pitch (FLU, rad) and ``yaw_rad`` with the collective ``thrust`` (a
+        fraction 0–1 of the motors' range): no position or altitude loop."""
+        self.setpoint = self._setpoint_type(self.setpoint.pos_enu_m, float(yaw_rad), self._modes[3],
+                                            (float(roll_rad), float(pitch_rad), float(thrust)))
+
+    def pushed_to(self, x: float, y: float) -> None:
+        """Its frame moved on the floor to (x, y) by a robot it met (the world's contacts)."""
+        self.plant.x[0, 0], self.plant.x[0, 1] = x, y
+
+    def fail(self, position: int, motors: tuple[int, ...]) -> None:
+        """Apply injected failures (:mod:`sitl.failures`): the position fix (OK, OFF,
+        GARBAGE) and each motor (OK, OFF, WRONG), from the next step on."""
+        from sitl.failures import GARBAGE, OFF, POSITION_NOISE_M, WEAK_MOTOR_INPUT, WRONG
+
+        noise = self._lab_noise
+        if position == GARBAGE:
+            noise = type(noise)(POSITION_NOISE_M, noise.angle_rad, noise.rate_rps)
+        if noise != self.sensors.noise:
+            self.sensors.set_noise(noise)
+        if position != OFF:
+            self._lost_xy = None
+        elif self._lost_xy is None:
+            self._lost_xy = (float(self.meas.pos_enu_m[0, 0]), float(self.meas.pos_enu_m[0, 1]))
+        bias = {OFF: -self._input_max, WRONG: WEAK_MOTOR_INPUT}
+        self.plant.set_input_bias([bias.get(m, 0.0) for m in motors])
+
+    def step(self, t_s: float) -> None:
+        """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
+        self.meas = self.sensors.measure(t_s, self.plant)
+        if self._lost_xy is not None:  # no fix: the estimate stays where it was, not moving
+            self.meas.pos_enu_m[0, :2] = self._lost_xy
+            self.meas.vel_enu_mps[0, :2] = 0.0
+        self.duty = self.flight.update(t_s, self.meas, self.setpoint)
+        self.plant.step(t_s, self.duty, substeps=self._substeps)
+
+    @property
+    def pos_enu_m(self) -> np.ndarray:
+        """Measured position (3,), m."""
+        return self.meas.pos_enu_m[0]
+
+    @property
+    def vel_enu_mps(self) -> np.ndarray:
+        """Estimated velocity (3,), m/s."""
+        return self.meas.vel_enu_mps[0]
+
+    @property
+    def euler_flu_rad(self) -> np.ndarray:
+        """Roll, pitch, yaw (3,), rad (yaw from +x, anticlockwise)."""
+        return self.meas.euler_rad[0]
+
+    @property
+    def rates_flu_rps(self) -> np.ndarray:
+        """Gyroscope p, q, r (3,), rad/s."""
+        return self.meas.rates_rps[0]
+
+    @property
+    def on_ground(self) -> bool:
+        """Resting on the floor."""
+        return bool(self.plant.landed[0])
+
+    @property
+    def truth(self) -> Truth:
+        """The plant's state without the sensors: the frame centre, the centre of mass's
+        velocity, the attitude and body rates."""
+        from sitl.quadrotor import EULER, POS, RATES, VEL
+
+        x = self.plant.x[0]
+        return Truth(np.array(self.plant.frame_centre(*x[POS], *x[EULER]), float), np.array(x[VEL], float),
+                     np.array(x[EULER], float), np.array(x[RATES], float))
+
+    @property
+    def specific_force_flu_mps2(self) -> np.ndarray:
+        """What an accelerometer reads (3,), body FLU, m/s²: the floor's push g when resting,
+        else the rotors' thrust K_m Σ v_i over the mass (5.10), along the body's z."""
+        if self.on_ground:
+            return np.array([0.0, 0.0, 9.80665])
+        thrust = self.plant.params.thrust_gain_n * float(self.plant.x[0, 12:16].sum())
+        return np.array([0.0, 0.0, thrust / float(self.plant.mass.mass_kg[0])])
+
+    @property
+    def touched_down(self) -> bool:
+        """A LAND command has put it down (its motors idle)."""
+        return bool(self.flight.state.landed)
+
+    @property
+    def motor_inputs(self) -> list[float]:
+        """u_i = duty − 0.05 ∈ [0, 0.05] of (5.12), (4,): what the battery model loads."""
+        return [min(max(d - self._duty_min, 0.0), self._input_max) for d in self.duty[0].tolist()]  # floats: 200 Hz
+
+    @property
+    def servo_pwm_us(self) -> tuple[int, ...]:
+        """The four motors' PWM pulse widths, µs (1000–2000)."""
+        return tuple(int(round(d * PWM_PERIOD_US)) for d in self.duty[0])
+
+    @property
+    def throttle(self) -> float:
+        """Mean motor input over its range, 0..1."""
+        return sum(self.motor_inputs) / (4 * self._input_max)
+
+    @property
+    def attitude_target_flu_rad(self) -> np.ndarray:
+        """Roll, pitch and yaw the attitude loop was last asked for (3,), rad: φ_d, θ_d from
+        the position loops (Fig. 5.2) or an ATTITUDE setpoint, and the setpoint's yaw."""
+        theta_d, phi_d = (float(np.ravel(r)[0]) for r in self.flight.state.attitude_ref)
+        return np.array([phi_d, theta_d, float(np.ravel(self.setpoint.yaw_rad)[0])])
+
+def _braking(speed_mps: float, distance_m: float, accel_mps2: float, end_speed_mps: float = 0.0) -> float:
+    """How fast a carrot ``distance_m`` from its target moves so that it could be down to
+    ``end_speed_mps`` there at ``accel_mps2`` (0: at ``speed_mps`` to the end)."""
+    if accel_mps2 <= 0.0:
+        return speed_mps
+    return min(speed_mps, math.sqrt(end_speed_mps * end_speed_mps + 2.0 * accel_mps2 * distance_m))
+
+
+def _law(params: Mapping[str, float]) -> Controller:
+    """The attitude law ``FLT_LAW`` names."""
+    return Controller.ISMC if params["FLT_LAW"] == 1 else Controller.LQR
+
+
+def _tuning(params: Mapping[str, float]):
+    """The flight controller's :class:`sitl.flight.Tuning` from the LQR and pole parameters."""
+    from sitl.flight import Tuning
+
+    return Tuning(*(params[name] for name in ("LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R", "LQR_IN_Q_ANG",
+                                              "LQR_IN_R", "ALT_POLE", "YAW_POLE")))
