@@ -21,8 +21,6 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-import numpy as np
-
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
 from mission.vocabulary import ApiAccess
@@ -31,11 +29,11 @@ from sitl.face_access import AccessGate
 from sitl.face_commands import COMPONENT, CommandProtocol
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
+from sitl.face_schedule import StreamSchedule
 from sitl.face_setpoints import SetpointProtocol
-from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ, Builders
+from sitl.face_streams import Builders
 
 M = mavlink
-EPS_S = 1e-9
 MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
 STATUSTEXT_LEN = 50
 REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
@@ -61,11 +59,6 @@ COUNTERS = (
 #: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
 #: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
 REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
-
-
-def _interval(rate_hz: float | None) -> float | None:
-    """A stream's interval, s, for a rate (None or ≤ 0: off)."""
-    return None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
 
 
 def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
@@ -135,13 +128,9 @@ class Face:
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted
         self.signing_key = signing_key
         self.t_s = 0.0
-        self._next_due = 0.0
         self._busy = False  #: param queues, mission transfers or a heartbeat check need ticks
-        self._heartbeat_check = False
-        self._last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
         self._tel: Any = None  #: this tick's telemetry snapshot
         self._good_tel: Any = None  #: the last snapshot the autopilot gave
-        self._last_home: np.ndarray | None = None
         self._statustext_id = 0
         self._notices: list[tuple[int, str]] = []  #: what :meth:`notice` was given
         self._noticed: set[int] = set()  #: the links something has been heard on
@@ -151,9 +140,7 @@ class Face:
         self._report_t = -math.inf
         self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, 0.0
         self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
-        for link in self.links:
-            for mid in self.builders.ids():
-                self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
+        self.schedule = StreamSchedule(self)
         if api_access is None:
             api_access = ApiAccess.SIGNED if signing_key is not None else ApiAccess.OPEN
         self.access = AccessGate(self, api_access)
@@ -212,8 +199,9 @@ class Face:
         self.t_s = t_s
         self._tel = None
         try:
-            if t_s + EPS_S >= self._next_due:
-                self._run_streams(t_s)
+            if self.schedule.due(t_s):
+                self.schedule.run(t_s)
+                self._report(t_s)
             events = self.autopilot.drain_events()
             if events:
                 self._events(events, t_s)
@@ -358,7 +346,7 @@ class Face:
             self._update_health()
         msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
-            self._last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
+            self.schedule.last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
         return msg
 
     def warm_up(self) -> None:
@@ -370,70 +358,6 @@ class Face:
             except Exception:
                 self.counters["stream_error"] += 1
         self._tel = None
-
-    def set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
-        """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
-        interval = _interval(rate_hz)
-        link.intervals[msg_id] = interval
-        if interval is None:
-            link.due.pop(msg_id, None)
-        else:
-            link.due[msg_id] = t_s
-            self._next_due = min(self._next_due, t_s)
-
-    def _run_streams(self, t_s: float) -> None:
-        built: dict[int, Any] = {}
-        soonest = math.inf
-        for link in self.links:
-            due = link.due
-            for mid, when in due.items():
-                if when <= t_s + EPS_S:
-                    if mid in built:
-                        msg = built[mid]
-                    else:
-                        try:
-                            msg = built[mid] = self.build(mid, t_s)
-                        except Exception:
-                            msg = built[mid] = None
-                            self.counters["stream_error"] += 1
-                    if msg is not None:
-                        self.send(link, msg)
-                    interval = link.intervals[mid]
-                    if interval is None:  # only enabled streams are due
-                        continue
-                    when += interval
-                    if when <= t_s + EPS_S:
-                        when = t_s + interval
-                    due[mid] = when
-                if when < soonest:
-                    soonest = when
-        self._next_due = soonest
-        self._home_changed(t_s)
-        self._report(t_s)
-
-    def _home_changed(self, t_s: float) -> None:
-        home = self.telemetry(t_s).home_enu_m
-        if home is None or (self._last_home is not None and np.array_equal(home, self._last_home)):
-            return
-        first = self._last_home is None
-        self._last_home = np.array(home, float)
-        if not first:  # a new home: tell every link now (the first goes out with the stream)
-            msg = self.build(M.MAVLINK_MSG_ID_HOME_POSITION, t_s)
-            if msg is not None:
-                self.send_all(msg)
-
-    def heartbeat_now(self, t_s: float) -> None:
-        """At the next tick, send a HEARTBEAT on every link if the mode, arming or system
-        status changed since the last one (after an accepted command)."""
-        self._heartbeat_check = True
-        self._busy = True
-
-    def _heartbeat_if_changed(self, t_s: float) -> None:
-        self._heartbeat_check = False
-        before = self._last_heartbeat
-        msg = self.build(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
-        if self._last_heartbeat != before:
-            self.send_all(msg)
 
     def _events(self, events: list, t_s: float) -> None:
         mission_changed = False
@@ -449,8 +373,8 @@ class Face:
 
     def _work(self, t_s: float) -> None:
         busy = False
-        if self._heartbeat_check:
-            self._heartbeat_if_changed(t_s)
+        if self.schedule.heartbeat_check:
+            self.schedule.heartbeat_if_changed(t_s)
         busy = self.params.tick(t_s)
         busy = self.missions.tick(t_s) or busy
         self._busy = busy
@@ -492,9 +416,7 @@ class Face:
             for severity, text in self._notices:
                 self.statustext(severity, text, link)
             if link is not self.gcs:  # the API link: PX4's onboard rates from the first client on
-                for sid in self.builders.ids():
-                    if link.intervals.get(sid) == _interval(DEFAULT_RATES_HZ.get(sid, 0.0)):
-                        self.set_rate(link, sid, ONBOARD_RATES_HZ.get(sid, 0.0), t_s)
+                self.schedule.onboard_rates(link, t_s)
         handler = self._handlers.get(mid)
         if handler is None:
             if mid in CONCORD_IDS:

@@ -95,7 +95,7 @@ class CommandProtocol:
             codec.srcComponent = COMPONENT
         self.face.access.answered(link, msg, command, result.code, t_s)
         if result.code == M.MAV_RESULT_ACCEPTED:
-            self.face.heartbeat_now(t_s)
+            self.face.schedule.heartbeat_now(t_s)
         elif result.reason:
             severity = M.MAV_SEVERITY_INFO if result.code == M.MAV_RESULT_UNSUPPORTED else M.MAV_SEVERITY_WARNING
             self.face.complain(t_s, severity, result.reason)
@@ -120,7 +120,7 @@ class CommandProtocol:
             rate = DEFAULT_RATES_HZ.get(mid, 0.0)
         else:
             rate = 1e6 / interval_us
-        self.face.set_rate(link, mid, rate, t_s)
+        self.face.schedule.set_rate(link, mid, rate, t_s)
         return Result(M.MAV_RESULT_ACCEPTED)
 
     def _interval_us(self, link: Any, mid: int) -> int:

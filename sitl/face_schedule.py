@@ -1,0 +1,114 @@
+"""When a vehicle's MAVLink face sends its streams: each link's message intervals and when
+each message is next due, PX4's onboard rates on the API link once a client is heard on
+it, an extra HEARTBEAT after a change and HOME_POSITION at once when home moves."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from mission.dialect import concord as mavlink
+from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ
+
+M = mavlink
+EPS_S = 1e-9
+
+
+def _interval(rate_hz: float | None) -> float | None:
+    """A stream's interval, s, for a rate (None or ≤ 0: off)."""
+    return None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
+
+
+class StreamSchedule:
+    """The stream schedule of a :class:`sitl.face.Face` (see the module docstring). Each
+    link keeps its own intervals and due times (``link.intervals``, ``link.due``)."""
+
+    def __init__(self, face: Any) -> None:
+        self.face = face
+        self.next_due = 0.0  #: the soonest due time of any stream on any link, sim s
+        self.heartbeat_check = False  #: at the next tick, a HEARTBEAT if what it says changed
+        self.last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
+        self._last_home: np.ndarray | None = None
+        for link in face.links:
+            for mid in face.builders.ids():
+                self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
+
+    def due(self, t_s: float) -> bool:
+        """Whether a stream is due at ``t_s``."""
+        return t_s + EPS_S >= self.next_due
+
+    def set_rate(self, link: Any, msg_id: int, rate_hz: float | None, t_s: float) -> None:
+        """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
+        interval = _interval(rate_hz)
+        link.intervals[msg_id] = interval
+        if interval is None:
+            link.due.pop(msg_id, None)
+        else:
+            link.due[msg_id] = t_s
+            self.next_due = min(self.next_due, t_s)
+
+    def onboard_rates(self, link: Any, t_s: float) -> None:
+        """PX4's onboard rates on ``link`` (the API link, a client first heard on it) for every
+        stream still at its default rate."""
+        for sid in self.face.builders.ids():
+            if link.intervals.get(sid) == _interval(DEFAULT_RATES_HZ.get(sid, 0.0)):
+                self.set_rate(link, sid, ONBOARD_RATES_HZ.get(sid, 0.0), t_s)
+
+    def run(self, t_s: float) -> None:
+        """Send every stream due at ``t_s`` on its link (each message built once for all
+        links), and HOME_POSITION on every link if home moved."""
+        face = self.face
+        built: dict[int, Any] = {}
+        soonest = math.inf
+        for link in face.links:
+            due = link.due
+            for mid, when in due.items():
+                if when <= t_s + EPS_S:
+                    if mid in built:
+                        msg = built[mid]
+                    else:
+                        try:
+                            msg = built[mid] = face.build(mid, t_s)
+                        except Exception:
+                            msg = built[mid] = None
+                            face.counters["stream_error"] += 1
+                    if msg is not None:
+                        face.send(link, msg)
+                    interval = link.intervals[mid]
+                    if interval is None:  # only enabled streams are due
+                        continue
+                    when += interval
+                    if when <= t_s + EPS_S:
+                        when = t_s + interval
+                    due[mid] = when
+                if when < soonest:
+                    soonest = when
+        self.next_due = soonest
+        self._home_changed(t_s)
+
+    def _home_changed(self, t_s: float) -> None:
+        home = self.face.telemetry(t_s).home_enu_m
+        if home is None or (self._last_home is not None and np.array_equal(home, self._last_home)):
+            return
+        first = self._last_home is None
+        self._last_home = np.array(home, float)
+        if not first:  # a new home: tell every link now (the first goes out with the stream)
+            msg = self.face.build(M.MAVLINK_MSG_ID_HOME_POSITION, t_s)
+            if msg is not None:
+                self.face.send_all(msg)
+
+    def heartbeat_now(self, t_s: float) -> None:
+        """At the next tick, send a HEARTBEAT on every link if the mode, arming or system
+        status changed since the last one (after an accepted command)."""
+        self.heartbeat_check = True
+        self.face.wake()
+
+    def heartbeat_if_changed(self, t_s: float) -> None:
+        """The HEARTBEAT :meth:`heartbeat_now` asked for, if what it says changed."""
+        self.heartbeat_check = False
+        before = self.last_heartbeat
+        msg = self.face.build(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
+        if self.last_heartbeat != before:
+            self.face.send_all(msg)
