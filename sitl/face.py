@@ -16,7 +16,6 @@ in detail".
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -29,6 +28,7 @@ from sitl.face_access import AccessGate
 from sitl.face_commands import COMPONENT, CommandProtocol
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
+from sitl.face_reports import Reports
 from sitl.face_schedule import StreamSchedule
 from sitl.face_setpoints import SetpointProtocol
 from sitl.face_streams import Builders
@@ -36,9 +36,6 @@ from sitl.face_streams import Builders
 M = mavlink
 MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
 STATUSTEXT_LEN = 50
-REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
-LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
-LATE_WARN_SHARE = 0.01  #: ...and only when more than this share of the period's steps were late
 COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
@@ -56,9 +53,6 @@ COUNTERS = (
     "oversize", "dropped", "not_for_us", "unhandled", "handler_error", "stream_error", "telemetry_error",
     "tx_frames", "silenced",
 )
-#: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
-#: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
-REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
 
 
 def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
@@ -136,10 +130,7 @@ class Face:
         self._noticed: set[int] = set()  #: the links something has been heard on
         self._not_taken_said: set[int] = set()  #: the NOT_TAKEN messages said so far
         self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
-        self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
-        self._report_t = -math.inf
-        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, 0.0
-        self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
+        self.reports = Reports(self)
         self.schedule = StreamSchedule(self)
         if api_access is None:
             api_access = ApiAccess.SIGNED if signing_key is not None else ApiAccess.OPEN
@@ -201,7 +192,7 @@ class Face:
         try:
             if self.schedule.due(t_s):
                 self.schedule.run(t_s)
-                self._report(t_s)
+                self.reports.link_errors(t_s)
             events = self.autopilot.drain_events()
             if events:
                 self._events(events, t_s)
@@ -217,52 +208,9 @@ class Face:
 
     # --- reports --------------------------------------------------------------------------
 
-    def note_lateness(self, t_s: float, late_steps: int, worst_lateness_s: float) -> None:
-        """The process's count of late control steps (SYS_STATUS errors_count1, always), and a
-        STATUSTEXT warning at most every LATE_WARN_PERIOD_S when more than LATE_WARN_SHARE of
-        the steps since the last one were late: a sustained shortfall, not the odd hiccup of
-        a busy machine (which the counter still shows)."""
-        self._late_steps, self._late_worst_s = late_steps, worst_lateness_s
-        elapsed = t_s - self._late_t
-        steps = elapsed / self.autopilot.dt_s
-        new = late_steps - self._late_reported
-        if elapsed < LATE_WARN_PERIOD_S:
-            return
-        self._late_t, self._late_reported = t_s, late_steps
-        if new > LATE_WARN_SHARE * steps:
-            self.statustext(M.MAV_SEVERITY_WARNING,
-                            f"Falling behind: {late_steps} late steps, worst {worst_lateness_s * 1000:.1f} ms")
-
     def api_refused(self) -> dict[str, int]:
         """What the API link refused because it acts and came unsigned, by message name."""
         return dict(self.access.refused)
-
-    def rejected(self) -> int:
-        """Frames and datagrams rejected so far (everything in REJECTED)."""
-        c = self.counters
-        c["dropped"] = sum(getattr(link.transport, "dropped", 0) for link in self.links)
-        return sum(c[k] for k in REJECTED)
-
-    def _report(self, t_s: float) -> None:
-        if t_s - self._report_t < REPORT_PERIOD_S:
-            return
-        c = self.counters
-        new = {k: c[k] - v for k, v in self._reported.items() if c[k] > v}
-        if not new:
-            return
-        self._report_t = t_s
-        self._reported = {k: c[k] for k in self._reported}
-        self.statustext(M.MAV_SEVERITY_INFO, "Link errors: " + ", ".join(f"{k} +{v}" for k, v in new.items()))
-
-    def _update_health(self) -> None:
-        h, c = self.builders.health, self.counters
-        rejected = self.rejected()
-        frames = c["rx_frames"] + rejected
-        base_frames, base_rejected = self._rate_base
-        h.drop_rate_comm = int(10000 * (rejected - base_rejected) / max(1, frames - base_frames))
-        self._rate_base = (frames, rejected)
-        h.errors_comm, h.bad_signature, h.handler_errors = rejected, c["bad_signature"], c["handler_error"]
-        h.late_steps, h.dropped = self._late_steps, c["dropped"]
 
     # --- sending ------------------------------------------------------------------------
 
@@ -343,7 +291,7 @@ class Face:
     def build(self, msg_id: int, t_s: float) -> Any:
         """Message ``msg_id`` now (None when there is nothing to say, e.g. no home yet)."""
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            self._update_health()
+            self.reports.update_health()
         msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
             self.schedule.last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)

@@ -276,7 +276,7 @@ class SitlInstance:
                 steps += 1
             if clock.late_steps != late_seen:
                 late_seen = clock.late_steps
-                face.note_lateness(clock.now_s, late_seen, clock.worst_lateness_s)
+                face.reports.note_lateness(clock.now_s, late_seen, clock.worst_lateness_s)
             now = wall()
             if now >= next_check:
                 used = cpu()
@@ -425,13 +425,13 @@ class SitlInstance:
 
     def summary(self) -> str:
         """The one line printed at exit: times, steps, lateness, link counters."""
-        rejected = self.face.rejected()  # (brings the kernel's drop counts in)
+        rejected = self.face.reports.rejected()  # (brings the kernel's drop counts in)
         c, clock = self.face.counters, getattr(self, "clock", None)
         sim = clock.now_s if clock else 0.0
         steps, late = (clock.steps, clock.late_steps) if clock else (0, 0)
         worst = clock.worst_lateness_s * 1000 if clock else 0.0
         p99 = clock.lateness_quantile_s(0.99) * 1000 if clock else 0.0
-        from sitl.face import REJECTED
+        from sitl.face_reports import REJECTED
 
         kinds = ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in REJECTED)
         return (f"{PROG} {self.kind}: system {self.sysid} stopped ({self.stop_reason}) after {sim:.1f} s simulated "

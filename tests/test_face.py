@@ -1029,9 +1029,9 @@ def test_complaints_are_rate_limited():
 
 def test_lateness_and_link_errors_are_reported():
     rig = Rig("quad")
-    rig.face.note_lateness(1.0, 3, 0.0034)  # the odd late step: counted, not announced
-    rig.face.note_lateness(6.0, 12, 0.0034)  # 9 of 1000 steps in 5 s: still under 1 %
-    rig.face.note_lateness(11.0, 40, 0.0034)  # 28 of 1000: falling behind
+    rig.face.reports.note_lateness(1.0, 3, 0.0034)  # the odd late step: counted, not announced
+    rig.face.reports.note_lateness(6.0, 12, 0.0034)  # 9 of 1000 steps in 5 s: still under 1 %
+    rig.face.reports.note_lateness(11.0, 40, 0.0034)  # 28 of 1000: falling behind
     rig.send(b"\x01\x02\x03")
     rig.run(1.0)
     msgs = rig.received(0)
