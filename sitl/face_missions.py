@@ -1,4 +1,4 @@
-"""The face's side of the mission protocol: :class:`sitl.missionplan.MissionTransfer` per link.
+"""The face's side of the mission protocol: :class:`sitl.mission_transfer.MissionTransfer` per link.
 
 Each link has its own transfer (built with that link's codec, so answers go back where the
 request came from). Uploads commit through ``autopilot.replace_mission`` (all or nothing:
@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 from mission.dialect import concord as mavlink
-from sitl.missionplan import MissionTransfer
+from sitl.mission_transfer import MissionTransfer
 
 M = mavlink
 MISSION_IDS = (

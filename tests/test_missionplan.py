@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mission.dialect import concord as mavlink
+from sitl.mission_transfer import MissionTransfer
 from sitl.missionplan import (
     ALL,
     FENCE,
@@ -19,7 +20,6 @@ from sitl.missionplan import (
     RALLY,
     TYPES,
     MissionItem,
-    MissionTransfer,
     Rejection,
     check_items,
     command_name,
