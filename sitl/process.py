@@ -17,35 +17,10 @@ SIGTERM or SIGHUP (exit 0 within a fraction of a second, after one summary line)
 its parent process goes away (checked every second; launchers also set PR_SET_PDEATHSIG,
 and the process asks for it itself). A bad flag or value is one line on stderr and exit 2.
 
-With ``--world`` the vehicle runs in that world's lockstep (:mod:`mission.lockstep`,
-:meth:`SitlInstance._run_lockstep`): it joins, and then runs only as far as each grant says,
-its steps back to back with no wall clock (:class:`~sitl.clock.GrantedClock`); what
-came in on its links is handled at the grant's start, once the ground station's
-datagrams the grant counts are in; a robot (or a quadrotor on the floor) takes the
-world's contact correction there.
-``--speedup`` then only scales the mission-transfer time-outs of outside clients.
-
-Free-running, the loop: a :class:`~sitl.clock.SimClock` paces the autopilot's fixed control tick at
-the speedup. Each pass waits in ``select`` on both sockets until the next step is due
-(at most :data:`MAX_WAIT_S`), reads what arrived (at most :data:`RX_BURST` datagrams
-per link per pass, and fewer once a step is due, so a flood cannot stall the control
-loop: the kernel drops the excess, which is counted), then runs every step that is due,
-``autopilot.tick(t)`` then ``face.tick(t)``, and the ones after it that are due within
-:data:`AHEAD_S` of wall time: steps come in batches, up to 40 ms early. In CONSENSUS mode a
-batch also stays within :data:`AHEAD_SIM_S` of sim time, so that at a speedup the
-protocol's timing (Theorem 4.1's t_0 + τ < h) keeps its margin; outside it, long batches
-spare a lone quadrotor at 50× the CPU of hundreds of wake-ups a second. A process that
-wakes for every 5 ms step pays a cold start (caches, branch predictors) each time — a quad's
-tick costs about five times the CPU when woken every 10 ms as back to back
-(``tests/bench/bench_sitl.py``, ``wake_cost``) — so batching is what keeps a vehicle at
-1× near 2–3 % of a core instead of 6–8 %.
-Commands are still answered as soon as they arrive (``select`` wakes for them); only
-the telemetry comes in bunches.
-Before the clock starts, every message is built once and the garbage collector's
-generations are frozen, so first-call costs and full collections of the libraries'
-objects do not make the first steps late. Late steps are reported to the face
-(SYS_STATUS errors_count1 and a STATUSTEXT warning), with the worst and the p99
-lateness in the exit summary. SYS_STATUS.load is the process's CPU share.
+Free-running, a :class:`~sitl.clock.SimClock` paces the autopilot's control tick at the
+speedup; with ``--world`` the vehicle runs only as far as each of the world's grants says
+(:class:`~sitl.clock.GrantedClock`). How each loop reads its links and batches its steps,
+and what it reports of late steps: docs/internals.md, "A vehicle process's loop, in detail".
 """
 
 from __future__ import annotations
@@ -55,11 +30,9 @@ import gc
 import math
 import os
 import select
-import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from mission import ports
@@ -67,9 +40,10 @@ from mission.command_line import OneLineParser
 from mission.keys import KeyFileError, read_key
 from mission.modes import Mode
 from mission.ports import LinkError
-from mission.vehicle_args import VehicleArgs, add_vehicle_arguments, ask_for_death_signal, counts_line, gcs_source
+from mission.vehicle_args import VehicleArgs, add_vehicle_arguments, gcs_source
 from mission.vehicle_args import read_signing_key as _read_signing_key
 from mission.vocabulary import ApiAccess, Controller
+from sitl.lifecycle import serve
 from sitl.link import UdpLink
 
 MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
@@ -225,7 +199,7 @@ class SitlInstance:
             self.stop_reason = reason
 
     def run(self) -> None:
-        """The main loop (see the module docstring) until :meth:`stop` is called."""
+        """The main loop (docs/internals.md, "A vehicle process's loop") until :meth:`stop` is called."""
         self.face.warm_up()
         gc.collect()
         gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
@@ -471,50 +445,6 @@ class SitlInstance:
             link.close()
         if self.world is not None:
             self.world.close()
-
-
-def say(line: str) -> None:
-    """Print one line and flush it; nothing if stdout has gone (with the launcher)."""
-    try:
-        print(line, flush=True)
-    except (OSError, ValueError):
-        pass
-
-
-def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], ...]) -> int:
-    """Run a process's main object (a :class:`SitlInstance`, a :class:`sitl.world.World`): ask
-    for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
-    comes while it is being built), print its ready line, run it, close it and print its
-    summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
-    ``refused``. The object has ``ready_line()``, ``run()``, ``stop(reason)``, ``close()``
-    and ``summary()``."""
-    ask_for_death_signal()
-    early: list[str] = []  # a signal while it is being built (imports take a second)
-    built: Any = None
-
-    def on_signal(signum, frame):
-        name = signal.Signals(signum).name
-        built.stop(name) if built is not None else early.append(name)
-
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, on_signal)
-    try:
-        built = build()
-    except refused as error:
-        print(f"{prog}: error: {error}", file=sys.stderr, flush=True)
-        return 2
-    if early:
-        built.stop(early[0])
-    try:
-        say(built.ready_line())
-        built.run()
-    finally:
-        built.close()
-    say(built.summary())
-    counts = getattr(built, "counts", None)
-    if counts is not None:
-        say(counts_line(prog, counts()))
-    return 0
 
 
 def run(args: argparse.Namespace) -> int:

@@ -44,7 +44,7 @@ from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEO
 from mission.ports import LinkError, parse_link_url
 from mission.udp import DatagramSocket
 from mission.vehicle_args import parse_pace
-from sitl.process import say, serve
+from sitl.lifecycle import say, serve
 
 PROG = "concord world"
 MAX_WAIT_S = 0.1  #: the longest select wait (how soon a signal's flag is seen)

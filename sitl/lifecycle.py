@@ -1,0 +1,56 @@
+"""A process's life around its main object (a vehicle's :class:`sitl.process.SitlInstance`,
+the world's :class:`sitl.world.World`): built, its ready line, run until a signal or its
+parent's death, closed, its summary; and the one-line prints that survive a lost stdout."""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from mission.vehicle_args import ask_for_death_signal, counts_line
+
+
+def say(line: str) -> None:
+    """Print one line and flush it; nothing if stdout has gone (with the launcher)."""
+    try:
+        print(line, flush=True)
+    except (OSError, ValueError):
+        pass
+
+
+def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], ...]) -> int:
+    """Run a process's main object (a :class:`SitlInstance`, a :class:`sitl.world.World`): ask
+    for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
+    comes while it is being built), print its ready line, run it, close it and print its
+    summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
+    ``refused``. The object has ``ready_line()``, ``run()``, ``stop(reason)``, ``close()``
+    and ``summary()``."""
+    ask_for_death_signal()
+    early: list[str] = []  # a signal while it is being built (imports take a second)
+    built: Any = None
+
+    def on_signal(signum, frame):
+        name = signal.Signals(signum).name
+        built.stop(name) if built is not None else early.append(name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, on_signal)
+    try:
+        built = build()
+    except refused as error:
+        print(f"{prog}: error: {error}", file=sys.stderr, flush=True)
+        return 2
+    if early:
+        built.stop(early[0])
+    try:
+        say(built.ready_line())
+        built.run()
+    finally:
+        built.close()
+    say(built.summary())
+    counts = getattr(built, "counts", None)
+    if counts is not None:
+        say(counts_line(prog, counts()))
+    return 0
