@@ -16,12 +16,9 @@ in detail".
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
-
-import numpy as np
 
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
@@ -31,16 +28,14 @@ from sitl.face_access import AccessGate
 from sitl.face_commands import COMPONENT, CommandProtocol
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
+from sitl.face_reports import Reports
+from sitl.face_schedule import StreamSchedule
 from sitl.face_setpoints import SetpointProtocol
-from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ, Builders
+from sitl.face_streams import Builders
 
 M = mavlink
-EPS_S = 1e-9
 MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
 STATUSTEXT_LEN = 50
-REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
-LATE_WARN_PERIOD_S = 5.0  #: falling-behind STATUSTEXT at most this often (sim s)
-LATE_WARN_SHARE = 0.01  #: ...and only when more than this share of the period's steps were late
 COMPLAINTS_PER_S, COMPLAINT_BURST = 1.0, 5  #: face STATUSTEXT rate limit (sim s)
 UNSIGNED_OK = {M.MAVLINK_MSG_ID_HEARTBEAT}
 CONCORD_IDS = range(44000, 44100)
@@ -58,14 +53,6 @@ COUNTERS = (
     "oversize", "dropped", "not_for_us", "unhandled", "handler_error", "stream_error", "telemetry_error",
     "tx_frames", "silenced",
 )
-#: what counts as rejected input: frames that failed to parse or verify, datagrams cut short
-#: or with more than MAX_FRAMES_PER_DATAGRAM frames, datagrams the kernel dropped (a flood)
-REJECTED = ("garbage", "bad_crc", "bad_frame", "unknown_id", "bad_signature", "truncated", "oversize", "dropped")
-
-
-def _interval(rate_hz: float | None) -> float | None:
-    """A stream's interval, s, for a rate (None or ≤ 0: off)."""
-    return None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
 
 
 def _allow_unsigned(codec: mavlink.MAVLink, msg_id: int) -> bool:
@@ -135,25 +122,16 @@ class Face:
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted
         self.signing_key = signing_key
         self.t_s = 0.0
-        self._next_due = 0.0
         self._busy = False  #: param queues, mission transfers or a heartbeat check need ticks
-        self._heartbeat_check = False
-        self._last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
         self._tel: Any = None  #: this tick's telemetry snapshot
         self._good_tel: Any = None  #: the last snapshot the autopilot gave
-        self._last_home: np.ndarray | None = None
         self._statustext_id = 0
         self._notices: list[tuple[int, str]] = []  #: what :meth:`notice` was given
         self._noticed: set[int] = set()  #: the links something has been heard on
         self._not_taken_said: set[int] = set()  #: the NOT_TAKEN messages said so far
         self._tokens, self._tokens_t = float(COMPLAINT_BURST), 0.0
-        self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
-        self._report_t = -math.inf
-        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, 0.0
-        self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
-        for link in self.links:
-            for mid in self.builders.ids():
-                self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
+        self.reports = Reports(self)
+        self.schedule = StreamSchedule(self)
         if api_access is None:
             api_access = ApiAccess.SIGNED if signing_key is not None else ApiAccess.OPEN
         self.access = AccessGate(self, api_access)
@@ -212,8 +190,9 @@ class Face:
         self.t_s = t_s
         self._tel = None
         try:
-            if t_s + EPS_S >= self._next_due:
-                self._run_streams(t_s)
+            if self.schedule.due(t_s):
+                self.schedule.run(t_s)
+                self.reports.link_errors(t_s)
             events = self.autopilot.drain_events()
             if events:
                 self._events(events, t_s)
@@ -229,52 +208,9 @@ class Face:
 
     # --- reports --------------------------------------------------------------------------
 
-    def note_lateness(self, t_s: float, late_steps: int, worst_lateness_s: float) -> None:
-        """The process's count of late control steps (SYS_STATUS errors_count1, always), and a
-        STATUSTEXT warning at most every LATE_WARN_PERIOD_S when more than LATE_WARN_SHARE of
-        the steps since the last one were late: a sustained shortfall, not the odd hiccup of
-        a busy machine (which the counter still shows)."""
-        self._late_steps, self._late_worst_s = late_steps, worst_lateness_s
-        elapsed = t_s - self._late_t
-        steps = elapsed / self.autopilot.dt_s
-        new = late_steps - self._late_reported
-        if elapsed < LATE_WARN_PERIOD_S:
-            return
-        self._late_t, self._late_reported = t_s, late_steps
-        if new > LATE_WARN_SHARE * steps:
-            self.statustext(M.MAV_SEVERITY_WARNING,
-                            f"Falling behind: {late_steps} late steps, worst {worst_lateness_s * 1000:.1f} ms")
-
     def api_refused(self) -> dict[str, int]:
         """What the API link refused because it acts and came unsigned, by message name."""
         return dict(self.access.refused)
-
-    def rejected(self) -> int:
-        """Frames and datagrams rejected so far (everything in REJECTED)."""
-        c = self.counters
-        c["dropped"] = sum(getattr(link.transport, "dropped", 0) for link in self.links)
-        return sum(c[k] for k in REJECTED)
-
-    def _report(self, t_s: float) -> None:
-        if t_s - self._report_t < REPORT_PERIOD_S:
-            return
-        c = self.counters
-        new = {k: c[k] - v for k, v in self._reported.items() if c[k] > v}
-        if not new:
-            return
-        self._report_t = t_s
-        self._reported = {k: c[k] for k in self._reported}
-        self.statustext(M.MAV_SEVERITY_INFO, "Link errors: " + ", ".join(f"{k} +{v}" for k, v in new.items()))
-
-    def _update_health(self) -> None:
-        h, c = self.builders.health, self.counters
-        rejected = self.rejected()
-        frames = c["rx_frames"] + rejected
-        base_frames, base_rejected = self._rate_base
-        h.drop_rate_comm = int(10000 * (rejected - base_rejected) / max(1, frames - base_frames))
-        self._rate_base = (frames, rejected)
-        h.errors_comm, h.bad_signature, h.handler_errors = rejected, c["bad_signature"], c["handler_error"]
-        h.late_steps, h.dropped = self._late_steps, c["dropped"]
 
     # --- sending ------------------------------------------------------------------------
 
@@ -355,10 +291,10 @@ class Face:
     def build(self, msg_id: int, t_s: float) -> Any:
         """Message ``msg_id`` now (None when there is nothing to say, e.g. no home yet)."""
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
-            self._update_health()
+            self.reports.update_health()
         msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
         if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
-            self._last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
+            self.schedule.last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
         return msg
 
     def warm_up(self) -> None:
@@ -370,70 +306,6 @@ class Face:
             except Exception:
                 self.counters["stream_error"] += 1
         self._tel = None
-
-    def set_rate(self, link: _Link, msg_id: int, rate_hz: float | None, t_s: float) -> None:
-        """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
-        interval = _interval(rate_hz)
-        link.intervals[msg_id] = interval
-        if interval is None:
-            link.due.pop(msg_id, None)
-        else:
-            link.due[msg_id] = t_s
-            self._next_due = min(self._next_due, t_s)
-
-    def _run_streams(self, t_s: float) -> None:
-        built: dict[int, Any] = {}
-        soonest = math.inf
-        for link in self.links:
-            due = link.due
-            for mid, when in due.items():
-                if when <= t_s + EPS_S:
-                    if mid in built:
-                        msg = built[mid]
-                    else:
-                        try:
-                            msg = built[mid] = self.build(mid, t_s)
-                        except Exception:
-                            msg = built[mid] = None
-                            self.counters["stream_error"] += 1
-                    if msg is not None:
-                        self.send(link, msg)
-                    interval = link.intervals[mid]
-                    if interval is None:  # only enabled streams are due
-                        continue
-                    when += interval
-                    if when <= t_s + EPS_S:
-                        when = t_s + interval
-                    due[mid] = when
-                if when < soonest:
-                    soonest = when
-        self._next_due = soonest
-        self._home_changed(t_s)
-        self._report(t_s)
-
-    def _home_changed(self, t_s: float) -> None:
-        home = self.telemetry(t_s).home_enu_m
-        if home is None or (self._last_home is not None and np.array_equal(home, self._last_home)):
-            return
-        first = self._last_home is None
-        self._last_home = np.array(home, float)
-        if not first:  # a new home: tell every link now (the first goes out with the stream)
-            msg = self.build(M.MAVLINK_MSG_ID_HOME_POSITION, t_s)
-            if msg is not None:
-                self.send_all(msg)
-
-    def heartbeat_now(self, t_s: float) -> None:
-        """At the next tick, send a HEARTBEAT on every link if the mode, arming or system
-        status changed since the last one (after an accepted command)."""
-        self._heartbeat_check = True
-        self._busy = True
-
-    def _heartbeat_if_changed(self, t_s: float) -> None:
-        self._heartbeat_check = False
-        before = self._last_heartbeat
-        msg = self.build(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
-        if self._last_heartbeat != before:
-            self.send_all(msg)
 
     def _events(self, events: list, t_s: float) -> None:
         mission_changed = False
@@ -449,8 +321,8 @@ class Face:
 
     def _work(self, t_s: float) -> None:
         busy = False
-        if self._heartbeat_check:
-            self._heartbeat_if_changed(t_s)
+        if self.schedule.heartbeat_check:
+            self.schedule.heartbeat_if_changed(t_s)
         busy = self.params.tick(t_s)
         busy = self.missions.tick(t_s) or busy
         self._busy = busy
@@ -492,9 +364,7 @@ class Face:
             for severity, text in self._notices:
                 self.statustext(severity, text, link)
             if link is not self.gcs:  # the API link: PX4's onboard rates from the first client on
-                for sid in self.builders.ids():
-                    if link.intervals.get(sid) == _interval(DEFAULT_RATES_HZ.get(sid, 0.0)):
-                        self.set_rate(link, sid, ONBOARD_RATES_HZ.get(sid, 0.0), t_s)
+                self.schedule.onboard_rates(link, t_s)
         handler = self._handlers.get(mid)
         if handler is None:
             if mid in CONCORD_IDS:
