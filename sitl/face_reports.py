@@ -26,7 +26,7 @@ class Reports:
         self.face = face
         self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
         self._report_t = -math.inf
-        self._late_steps, self._late_worst_s, self._late_reported, self._late_t = 0, 0.0, 0, 0.0
+        self._late_steps, self._late_reported, self._late_t = 0, 0, 0.0
         self._rate_base = (0, 0)  #: (frames, rejected) at the last SYS_STATUS
 
     def note_lateness(self, t_s: float, late_steps: int, worst_lateness_s: float) -> None:
@@ -34,7 +34,7 @@ class Reports:
         STATUSTEXT warning at most every LATE_WARN_PERIOD_S when more than LATE_WARN_SHARE of
         the steps since the last one were late: a sustained shortfall, not the odd hiccup of
         a busy machine (which the counter still shows)."""
-        self._late_steps, self._late_worst_s = late_steps, worst_lateness_s
+        self._late_steps = late_steps
         elapsed = t_s - self._late_t
         steps = elapsed / self.face.autopilot.dt_s
         new = late_steps - self._late_reported

@@ -5,7 +5,7 @@ the elementwise functions that let the same code run on both."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -44,13 +44,6 @@ def ops_for(n: int) -> Ops:
 def columns(a: np.ndarray) -> list:
     """The k components of an (n, k) array: floats when n == 1, else (n,) arrays."""
     return a[0].tolist() if a.shape[0] == 1 else list(a.T)
-
-
-def stack(cols: Sequence[Any], n: int) -> np.ndarray:
-    """The (n, k) array of k components: floats when n == 1, else arrays broadcastable to (n,)."""
-    if n == 1:
-        return np.array([cols], dtype=float)
-    return np.stack(np.broadcast_arrays(*cols, np.empty(n))[:-1], axis=1)
 
 
 # --- frames ----------------------------------------------------------------------------

@@ -12,7 +12,6 @@ autopilot does not branch on the kind. Pure: time is passed in. The quadrotor's 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Protocol, runtime_checkable
 
@@ -106,8 +105,3 @@ class VehicleBackend(Protocol):
 
 #: the backend for each kind of vehicle
 BACKENDS: dict[Kind, type[QuadVehicle] | type[RoverVehicle]] = {Kind.QUAD: QuadVehicle, Kind.ROVER: RoverVehicle}
-
-
-def distance_m(a, b) -> float:
-    """Euclidean distance of two points, m."""
-    return float(math.dist(tuple(a), tuple(b)))
