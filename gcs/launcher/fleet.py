@@ -33,7 +33,7 @@ from gcs.launcher.plan import (
     default_fork_server_command,
     default_world_command,
 )
-from gcs.launcher.processes import ChildProcess, ForkServer, VehicleProcess, WorldProcess, _signal
+from gcs.launcher.processes import ForkServer, VehicleProcess, WorldProcess, _signal
 from mission.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
 from mission.ports import LOOPBACK
 from mission.vehicle_args import PARENT_PID_ENV
@@ -124,8 +124,8 @@ class Fleet:
     stop_timeout_s
         How long :meth:`stop` waits after SIGTERM before it sends SIGKILL.
     on_exit
-        Called (from the fleet's reader thread) with each vehicle that exits on its own
-        after the fleet was ready; the others keep running.
+        Called (from the fleet's reader thread) with each vehicle (or the world) that
+        exits on its own after the fleet was ready; the others keep running.
     env
         Extra environment variables for the vehicles (on top of :func:`child_environment`).
     fork_server
@@ -151,7 +151,7 @@ class Fleet:
         command: Sequence[str] | None = None,
         ready_timeout_s: float | None = None,
         stop_timeout_s: float = 2.0,
-        on_exit: Callable[[VehicleProcess], None] | None = None,
+        on_exit: Callable[[VehicleProcess | WorldProcess], None] | None = None,
         env: Mapping[str, str] | None = None,
         world_command: Sequence[str] | None = None,
         fork_server: bool | None = None,
@@ -176,7 +176,7 @@ class Fleet:
         self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
         #: the world the vehicles run in lockstep with (None: they free-run)
         self.world = WorldProcess(spec.world) if spec.world is not None else None
-        self._children: list[ChildProcess] = ([self.world] if self.world else []) + list(self.vehicles)
+        self._children: list[VehicleProcess | WorldProcess] = [*([self.world] if self.world else []), *self.vehicles]
         self.start_s: float | None = None  #: wall seconds from the first spawn to the last ready line
         self._changed = threading.Condition()
         self._selector: selectors.BaseSelector | None = None
@@ -269,17 +269,18 @@ class Fleet:
         server = self.fork_server
         if server is not None:
             server.start(default_fork_server_command(), env, self.ready_timeout_s)
+            assert server.process is not None and server.process.stderr is not None  # start() piped its stderr
             self._selector.register(server.process.stderr, selectors.EVENT_READ, (server, server.stderr, bytearray()))
         for v in self._children:
             v.started_at = time.monotonic()
             if server is not None and v is not self.world:
-                v.process = server.spawn(v.spec.argv())
-                for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
+                forked = v.process = server.spawn(v.spec.argv())
+                for stream, lines in ((forked.stdout, v.stdout), (forked.stderr, v.stderr)):
                     os.set_blocking(stream.fileno(), False)
                     self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
                 continue
             program = self.world_command if v is self.world else self.command
-            v.process = subprocess.Popen(
+            v.process = process = subprocess.Popen(
                 [*program, *v.spec.argv()],
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
@@ -288,9 +289,10 @@ class Fleet:
                 process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops them
                 close_fds=True,
             )
-            for stream, lines in ((v.process.stdout, v.stdout), (v.process.stderr, v.stderr)):
-                os.set_blocking(stream.fileno(), False)
-                self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
+            for piped, lines in ((process.stdout, v.stdout), (process.stderr, v.stderr)):
+                assert piped is not None  # stdout=PIPE, stderr=PIPE
+                os.set_blocking(piped.fileno(), False)
+                self._selector.register(piped, selectors.EVENT_READ, (v, lines, bytearray()))
 
     def _wait_ready(self, deadline: float) -> None:
         """Block until every vehicle is ready; raise FleetStartError on an exit or the deadline."""
@@ -300,7 +302,7 @@ class Fleet:
                 for v in self._children:
                     if v._finished(now):  # its stderr has been read: the message can show it
                         code = v.returncode
-                        if v is self.world and code == 2 and "cannot listen" in v.stderr_tail():
+                        if isinstance(v, WorldProcess) and code == 2 and "cannot listen" in v.stderr_tail():
                             raise WorldPortTaken(f"the world's port {v.spec.port} on {LOOPBACK} is taken (another "
                                                  "fleet's world holds it): try --world-port free")
                         when = "right after it was ready" if v.ready_line else "before it was ready"
@@ -340,6 +342,7 @@ class Fleet:
     def _drain(self) -> None:
         """The reader thread's loop, until every pipe is at its end or closed."""
         selector = self._selector
+        assert selector is not None  # the reader starts once _spawn_all() has made it
         last_poll = 0.0
         while selector.get_map() is not None and selector.get_map():
             try:
@@ -419,22 +422,22 @@ class Fleet:
         self._stopping = True
         if self._started and threading.current_thread() is not _SPAWNER.thread:
             _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
-        started = [v for v in self._children if v.process is not None]
-        for v in started:
-            _signal(v.process, signal.SIGTERM)
-            _signal(v.process, signal.SIGCONT)  # a stopped process (SIGSTOP, a debugger's) ends as well
+        started = [v.process for v in self._children if v.process is not None]
+        for process in started:
+            _signal(process, signal.SIGTERM)
+            _signal(process, signal.SIGCONT)  # a stopped process (SIGSTOP, a debugger's) ends as well
         deadline = time.monotonic() + self.stop_timeout_s
-        for v in started:
+        for process in started:
             try:
-                v.process.wait(max(0.0, deadline - time.monotonic()))
+                process.wait(max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 pass
-        for v in started:
-            if v.process.poll() is None:
-                _signal(v.process, signal.SIGKILL)
-        for v in started:
+        for process in started:
+            if process.poll() is None:
+                _signal(process, signal.SIGKILL)
+        for process in started:
             try:
-                v.process.wait(5.0)
+                process.wait(5.0)
             except subprocess.TimeoutExpired:  # unkillable (D state): nothing more to do
                 pass
         if self.fork_server is not None:  # after its children: it reports their ends
@@ -442,9 +445,9 @@ class Fleet:
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(2.0)
         if self.fork_server is not None and self.fork_server.process is not None:
-            started.append(self.fork_server)
-        for v in started:
-            for stream in (v.process.stdout, v.process.stderr):
+            started.append(self.fork_server.process)
+        for process in started:
+            for stream in (process.stdout, process.stderr):
                 try:
                     if stream is not None:
                         stream.close()
@@ -462,7 +465,7 @@ def _can_fork() -> bool:
     return sys.platform.startswith("linux") and hasattr(socket, "send_fds") and hasattr(socket, "SOCK_SEQPACKET")
 
 
-def _failure(v: ChildProcess, what: str, command: Sequence[str]) -> str:
+def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]) -> str:
     """A start failure's message: which vehicle, what happened, its command and stderr tail."""
     tail = v.stderr_tail()
     text = f"{'vehicle ' if isinstance(v, VehicleProcess) else ''}{v.describe()} {what}"

@@ -16,7 +16,7 @@ import socket
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Final, Literal
 
 from mission import ports
 from mission.vehicle_args import VehicleArgs, format_number
@@ -34,7 +34,7 @@ READY_PREFIX = "concord sitl "
 #: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
 COMMAND_ENV = "CONCORD_SITL_COMMAND"
 DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
-FREE = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
+FREE: Final = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
 #: A port choice for :meth:`FleetSpec.from_counts` / :meth:`FleetSpec.from_mission`: a port
 #: number (the GCS port, or the first API port), or :data:`FREE`.
 PortChoice = int | Literal["free"]
@@ -351,7 +351,8 @@ class FleetSpec:
                     sysid=sysid,
                     x_m=x,
                     y_m=y,
-                    controller=controller if kind == Kind.QUAD else None,
+                    # a str that names no Controller is refused by plan_problems() when the spec is made
+                    controller=controller if kind == Kind.QUAD else None,  # type: ignore[arg-type]
                     gcs_url=gcs_url,
                     api_url=api_urls[instance],
                     speedup=speedup,

@@ -17,9 +17,42 @@ import threading
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
+from typing import IO, Protocol
 
 from gcs.launcher.plan import _TAIL_LINES, READY_PREFIX, VehicleSpec, WorldSpec, client_url
 from mission.vehicle_args import read_counts_line, read_gcs_source
+
+
+class ProcessHandle(Protocol):
+    """What the launcher needs of a process it started: a :class:`subprocess.Popen`
+    (bytes pipes) or a :class:`ForkedProcess`."""
+
+    @property
+    def pid(self) -> int:
+        """Its process id."""
+        ...
+
+    @property
+    def stdout(self) -> IO[bytes] | None:
+        """Its stdout, when piped to us."""
+        ...
+
+    @property
+    def stderr(self) -> IO[bytes] | None:
+        """Its stderr, when piped to us."""
+        ...
+
+    def poll(self) -> int | None:
+        """The exit status, or None while it runs."""
+        ...
+
+    def wait(self, timeout: float | None = None) -> int:
+        """Wait for its end (:class:`subprocess.TimeoutExpired` after ``timeout`` s); the exit status."""
+        ...
+
+    def send_signal(self, sig: int) -> None:
+        """Send it ``sig``."""
+        ...
 
 
 class ChildProcess:
@@ -28,7 +61,7 @@ class ChildProcess:
     ready_prefix = ""  #: a stdout line that starts so and says ``ready`` is its ready line
 
     def __init__(self) -> None:
-        self.process: subprocess.Popen | None = None
+        self.process: ProcessHandle | None = None
         self.ready_line: str | None = None  #: the vehicle's ready line, once printed
         self.stdout: deque[str] = deque(maxlen=_TAIL_LINES)  #: last lines of its stdout
         self.stderr: deque[str] = deque(maxlen=_TAIL_LINES)  #: last lines of its stderr
@@ -192,7 +225,7 @@ class ForkedProcess:
     gone first, a child no longer there counts as ended by SIGTERM
     (what the server's end sends it)."""
 
-    def __init__(self, server: ForkServer, pid: int, stdout, stderr) -> None:
+    def __init__(self, server: ForkServer, pid: int, stdout: IO[bytes], stderr: IO[bytes]) -> None:
         self.pid, self.stdout, self.stderr = pid, stdout, stderr
         self.returncode: int | None = None
         self._server = server
@@ -208,12 +241,12 @@ class ForkedProcess:
     def wait(self, timeout: float | None = None) -> int:
         """Wait for its end; :class:`subprocess.TimeoutExpired` after ``timeout`` s."""
         deadline = None if timeout is None else time.monotonic() + timeout
-        while self.poll() is None:
+        while (code := self.poll()) is None:
             left = None if deadline is None else deadline - time.monotonic()
-            if left is not None and left <= 0:
+            if timeout is not None and left is not None and left <= 0:
                 raise subprocess.TimeoutExpired(f"vehicle pid {self.pid}", timeout)
             self._server.pump(0.05 if left is None else min(left, 0.05))
-        return self.returncode
+        return code
 
     def send_signal(self, sig: int) -> None:
         """Send ``sig`` unless it has ended."""
@@ -268,25 +301,27 @@ class ForkServer(ChildProcess):
         self.sock = ours
         self.started_at = time.monotonic()
         try:
-            self.process = subprocess.Popen(
+            self.process = process = subprocess.Popen(
                 [*command, f"--fd={theirs.fileno()}"], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                 stderr=subprocess.PIPE, env=dict(env), process_group=0, close_fds=True,
                 pass_fds=(theirs.fileno(),))
         finally:
             theirs.close()
+        stderr = process.stderr
+        assert stderr is not None  # stderr=subprocess.PIPE
         self.open_streams = 1
-        os.set_blocking(self.process.stderr.fileno(), False)
+        os.set_blocking(stderr.fileno(), False)
         ready, _, _ = select.select([ours], [], [], timeout_s)
         message = self._receive() if ready else None
         if not message or not message.get("ready"):
             try:
-                exited = self.process.wait(1.0) if message is None else None  # its end of the socket closed
+                exited = process.wait(1.0) if message is None else None  # its end of the socket closed
             except subprocess.TimeoutExpired:
                 exited = None
-            self.process.kill()
-            self.process.wait()
-            os.set_blocking(self.process.stderr.fileno(), True)
-            self.stderr.extend(self.process.stderr.read().decode("utf-8", "replace").splitlines())
+            process.kill()
+            process.wait()
+            os.set_blocking(stderr.fileno(), True)
+            self.stderr.extend(stderr.read().decode("utf-8", "replace").splitlines())
             what = (f"exited with status {exited} before it had loaded" if exited is not None
                     else f"did not load within {timeout_s:g} s")
             tail = f"; its stderr ends: {self.stderr_tail(3)}" if self.stderr else ""
@@ -298,6 +333,7 @@ class ForkServer(ChildProcess):
         out_r, out_w = os.pipe()
         err_r, err_w = os.pipe()
         ident = next(self._ids)
+        assert self.sock is not None, "spawn() comes after start()"
         try:
             with self._lock:
                 socket.send_fds(self.sock, [json.dumps({"spawn": ident, "argv": list(argv)}).encode()],
@@ -336,6 +372,7 @@ class ForkServer(ChildProcess):
 
     def _receive(self) -> dict | None:
         """One message, or None at the socket's end."""
+        assert self.sock is not None  # called from start() once it is made, and pump() checks
         try:
             data = self.sock.recv(1 << 16)
         except (BlockingIOError, InterruptedError):
@@ -389,7 +426,7 @@ class ForkServer(ChildProcess):
                 pass
 
 
-def _signal(process: subprocess.Popen, sig: int) -> None:
+def _signal(process: ProcessHandle, sig: int) -> None:
     """Send ``sig`` to ``process`` unless it has already been reaped."""
     try:
         process.send_signal(sig)
