@@ -41,7 +41,7 @@ from mission.agreement import Agreement, agreement_line, protocol_agreement
 from mission.conditions import Condition, check_mission
 from mission.criteria import max_pairwise_distance, reached, relative
 from mission.dialect import consensus as consensus_messages
-from mission.dialect.consensus import MissionEnd, MissionSetup, Status
+from mission.dialect.consensus import MissionEnd, MissionSetup, StateVector, Status
 from mission.graphs import Graph
 from mission.missionfile import Mission
 from mission.modes import Mode
@@ -273,7 +273,7 @@ class Coordinator:
     def periodic_broadcasts(self) -> dict[int, int]:
         """What periodic sampling would have sent per agent by now: one per check plus the
         first (asynchronous), or one per sample (synchronous)."""
-        if self.synchronous:
+        if isinstance(self.protocol, SampledRounds):  # synchronous
             return dict(self.broadcasts)
         return {i: self.protocol.checks(i) + 1 for i in self.mission.ids}
 
@@ -330,6 +330,7 @@ class Coordinator:
         if self.state != MissionState.PAUSED:
             raise CoordinatorError(f"resume: the coordinator is {self.state}, not paused")
         if self._paused_wall is not None:
+            assert self._clock_base is not None  # paused: it ran, from mission time 0
             self._clock_base += now - self._paused_wall
             self._paused_wall = None
         self._enter(now, MissionState.RUNNING)
@@ -384,8 +385,11 @@ class Coordinator:
                 return
             if isinstance(item, Status):
                 self._on_status(v, item, now)
-            elif not self.synchronous and self.state.live and not v.lost:
-                self.protocol.on_broadcast(v, item, now, self.mission_time(now), self._present())
+            elif isinstance(item, StateVector) and isinstance(self.protocol, EventNetwork) and self.state.live \
+                    and not v.lost:  # asynchronous, running
+                tau = self.mission_time(now)
+                assert tau is not None  # live: the mission clock has started
+                self.protocol.on_broadcast(v, item, now, tau, self._present())
         elif kind == "COMMAND_ACK":
             result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
             if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
@@ -505,6 +509,7 @@ class Coordinator:
     # --- preparing -----------------------------------------------------------------------------
 
     def _step_prepare(self, now: float) -> None:
+        assert self._stage_since is not None  # prepare() set it
         outcome = self.bringup.step(now, self._stage_since)
         if isinstance(outcome, str):
             self._fail(now, outcome)
@@ -546,12 +551,13 @@ class Coordinator:
     def _step_start(self, now: float) -> None:
         waiting = []
         for v in self.vehicles.values():
-            if self._loaded(v) and v.status.state == M.CONCORD_STATE_READY:
+            if self._loaded(v) and v.status is not None and v.status.state == M.CONCORD_STATE_READY:
                 continue
             waiting.append(v)
             if v.due("setup", now):
                 self.link.send(v.sysid, self._setup_message(v))
         if waiting:
+            assert self._stage_since is not None  # _begin_start() set it
             if now - self._stage_since > self.timeouts.ready_wall_s:
                 v = waiting[0]
                 said = STATUS_NAMES.get(v.status.state, "?") if v.status is not None else "no CONCORD_STATUS"
@@ -614,6 +620,7 @@ class Coordinator:
 
     def _step_run(self, now: float) -> None:
         tau = self.mission_time(now)
+        assert tau is not None  # running or paused: the mission clock has started
         for v in self._present():
             if v.need_setup:
                 if self._loaded(v):
@@ -838,7 +845,8 @@ class Coordinator:
             "override": self.override_used,
             "conditions": [c.as_dict() for c in self.conditions],
             "times": run.times.tolist(),
-            "positions": np.where(np.isfinite(run.positions), run.positions, None).tolist(),
+            # None where not finite (JSON null): numpy's stubs take no None for the third argument
+            "positions": np.where(np.isfinite(run.positions), run.positions, None).tolist(),  # type: ignore[call-overload]
             "samples": run.samples,
             "protocol_events": run.events,
             "broadcasts": {str(i): n for i, n in run.broadcasts.items()},

@@ -15,12 +15,13 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from typing import Any
+from typing import Any, cast
 
 from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from mission.dialect.consensus import BROADCAST, StateVector
 from mission.missionfile import Mission
+from mission.protocols.base import AsynchronousProtocol
 
 
 class EventNetwork:
@@ -30,8 +31,9 @@ class EventNetwork:
                  log: Log) -> None:
         self.mission, self.mission_id, self.link, self.agents = mission, mission_id, link, agents
         self.graphs, self.log = graphs, log
-        self.network = mission.protocol.network(mission)
-        self.h_s = mission.protocol.check_period_s
+        protocol = cast(AsynchronousProtocol, mission.protocol)  # made for an asynchronous mission alone
+        self.network = protocol.network(mission)
+        self.h_s = protocol.check_period_s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: broadcasts heard, per agent
         self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries
         self.lost_deliveries = 0
@@ -39,7 +41,8 @@ class EventNetwork:
         self._order = itertools.count()
         self._seen: set[tuple[int, int, int]] = set()
         self._axis_triggers = {i: [0, 0] for i in mission.ids}
-        self._fired: dict[int, dict[int, tuple[bool, bool]]] = {i: {} for i in mission.ids}
+        #: per agent, t_ms → which of the two axes fired (:attr:`StateVector.carried` of a broadcast)
+        self._fired: dict[int, dict[int, tuple[bool, ...]]] = {i: {} for i in mission.ids}
 
     def next_due_s(self) -> float | None:
         """Mission time of the next delivery, None if nothing is in flight."""

@@ -13,7 +13,7 @@ it starts again from the present.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from gcs.coordinator.view import FleetView
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
 from mission.missionfile import Mission
 from mission.protocols import protocol_id
+from mission.protocols.base import SynchronousProtocol
 from mission.rounds import Rounds, agent_parameters
 
 
@@ -33,7 +34,7 @@ class SampledRounds:
                  log: Log) -> None:
         self.mission, self.mission_id, self.link, self.view = mission, mission_id, link, view
         self.graphs, self.log = graphs, log
-        self.protocol = mission.protocol
+        self.protocol = cast(SynchronousProtocol, mission.protocol)  # made for a synchronous mission alone
         self.protocol_id = protocol_id(self.protocol.name)
         self.rounds = Rounds(mission)
         self.k: int | None = None  #: the last sample index sent
