@@ -28,7 +28,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, cast
 
 from gcs.runlog import TlogWriter
 from mission import ports
@@ -410,7 +410,7 @@ class GcsLink:
         """Admit only these vehicles (see "A fleet of our own"): system id → the address
         its process sends from, or None to take the first address it is heard from."""
         self.pinned = True
-        self._owners = {tuple(a): i for i, a in roster.items() if a is not None}
+        self._owners = {(a[0], a[1]): i for i, a in roster.items() if a is not None}  # an address as a list, too
         self._unplaced = {i for i, a in roster.items() if a is None}
 
     def screen(self, data: bytes | bytearray, address: tuple[str, int], now: float) -> bool:
@@ -629,8 +629,9 @@ class GcsLink:
         if mid == 0:
             st.heartbeats += 1
             st.last_heartbeat = now
-            if msg.autopilot != M.MAV_AUTOPILOT_INVALID:
-                st.mav_type, st.base_mode = msg.type, msg.base_mode
+            heartbeat = cast(mavlink.MAVLink_heartbeat_message, msg)  # message id 0
+            if heartbeat.autopilot != M.MAV_AUTOPILOT_INVALID:
+                st.mav_type, st.base_mode = heartbeat.type, heartbeat.base_mode
         if self.tlog is not None:
             self.tlog.write(frame, unix)
         out.append((sysid, msg))
@@ -702,10 +703,10 @@ class GcsLink:
         self.send_all(self._heartbeat, now=now)
         if self.mode == "udpout":
             known = {v.peer.address for v in self._vehicles.values()}
-            for target in (self.sock.target,) if self.sock is not None else ():
-                if target not in known:
-                    peer = self._peers.get(target) or self._new_peer(target, now)
-                    self._send_peer(peer, self._heartbeat, now, ())
+            target = self.sock.target if self.sock is not None else None  # a udpout socket has one
+            if target is not None and target not in known:
+                peer = self._peers.get(target) or self._new_peer(target, now)
+                self._send_peer(peer, self._heartbeat, now, ())
 
     # --- sending ---------------------------------------------------------------------------
 
@@ -724,6 +725,7 @@ class GcsLink:
         codec.seq = (codec.seq + 1) & 0xFF
         try:
             if self.sock is None:
+                assert self._send_datagram is not None  # checked above
                 self._send_datagram(frame, peer.address)
             else:
                 self.sock.send(frame, peer.address)

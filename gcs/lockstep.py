@@ -27,11 +27,14 @@ from __future__ import annotations
 import math
 import select
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
 from mission.ports import parse_link_url
 from mission.udp import DatagramSocket
+
+if TYPE_CHECKING:  # only for annotations: the station imports the app's snapshots
+    from gcs.station import Station
 
 FLOW_WAIT_S = 0.5  #: wall seconds an act waits for datagrams the vehicles' states count
 RESEND_S = 0.5  #: wall seconds before a JOIN or REACHED with no answer is sent again
@@ -66,7 +69,7 @@ class LockstepStation:
         The world's key (its secret, 32 bytes).
     """
 
-    def __init__(self, world_url: str | None, station: Any, wall: Any,
+    def __init__(self, world_url: str | None, station: Station, wall: Callable[[], float],
                  send: Callable[[bytes], None] | None = None, *, key: bytes) -> None:
         self.world_url, self.station, self._wall = world_url, station, wall
         self.sysid = station.link.system_id
@@ -94,6 +97,7 @@ class LockstepStation:
 
     def fileno(self) -> int:
         """The world socket's file descriptor."""
+        assert self.sock is not None, "a world in this process has no socket (world_url None)"
         return self.sock.fileno()
 
     def close(self) -> None:
@@ -106,6 +110,7 @@ class LockstepStation:
     def wait(self, timeout_s: float) -> bool:
         """Wait at most ``timeout_s`` wall seconds for an act to be due; True when it is
         (then call :meth:`act`)."""
+        assert self.sock is not None, "wait() reads the world's socket: a world in this process passes datagrams in"
         link_sock = self.station.link.sock
         end = self._wall() + timeout_s
         while True:
@@ -155,6 +160,7 @@ class LockstepStation:
         """Take in what came (in canonical order), the world's states, and return the
         boundary's simulated time: the ``now`` to step the station at."""
         grant, self._grant, self._waiting_since = self._grant, None, None
+        assert grant is not None, "act() once an act is due()"
         t = to_s(grant.time_us)
         self.now_s, self.real_time_factor = t, grant.real_time_factor
         station = self.station
@@ -184,6 +190,7 @@ class LockstepStation:
 
     def report(self) -> None:
         """After the station has stepped at the boundary: what it sent, and T reached."""
+        assert self.now_s is not None, "report() after act()"
         grant_us = round(self.now_s * 1e6)
         stats = self.station.link.stats
         for sysid, st in sorted(stats.items()):
@@ -209,10 +216,13 @@ class LockstepStation:
 
     def _send(self, data: bytes) -> None:
         if self.sock is None:
+            assert self._send_to_world is not None, "no world_url: send is where datagrams for the world go"
             self._send_to_world(data)
             return
+        target = self.sock.target
+        assert target is not None  # a udpout socket's
         try:
-            self.sock.send(data, self.sock.target)
+            self.sock.send(data, target)
         except OSError:
             pass
 
@@ -249,6 +259,7 @@ class LockstepStation:
             self.take_datagram(received[1], received[0])
 
     def _read_world(self) -> None:
+        assert self.sock is not None  # wait() reads the world only from its socket
         while True:
             try:
                 received = self.sock.receive()
