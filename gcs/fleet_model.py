@@ -84,7 +84,6 @@ STATUSTEXT_CHARS = 50
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
 _UINT16_UNKNOWN = 65535
 _MODES: dict[int, Mode | None] = {}  #: custom_mode → Mode (Mode.from_custom_mode walks the enum)
-_MISSING = object()
 _PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
 
 
@@ -431,8 +430,9 @@ class FleetModel:
         v.base_mode, v.custom_mode = msg.base_mode, msg.custom_mode
         if msg.base_mode & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             custom = msg.custom_mode
-            mode = _MODES.get(custom, _MISSING)
-            if mode is _MISSING:
+            try:
+                mode = _MODES[custom]
+            except KeyError:  # (None is a value: a custom mode that is no Mode)
                 mode = Mode.from_custom_mode(custom)
                 if len(_MODES) < 1024:
                     _MODES[custom] = mode
