@@ -22,7 +22,8 @@ from __future__ import annotations
 import math
 import select
 from collections import deque
-from typing import Any
+from collections.abc import Iterable
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
@@ -41,6 +42,12 @@ from mission.agreement import agreement_line
 from mission.dialect import concord as mavlink
 from mission.modes import Mode
 from mission.vocabulary import Kind
+
+if TYPE_CHECKING:  # only for annotations
+    from gcs.coordinator import Coordinator
+    from gcs.fleet_model import FleetModel
+    from gcs.link import GcsLink
+    from mission.missionfile import Mission
 
 M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
@@ -102,13 +109,29 @@ def _floats(values: np.ndarray) -> tuple[float, ...]:
     return tuple(np.asarray(values, dtype=float).tolist())
 
 
+def _xyz(values: Iterable[float]) -> tuple[float, float, float]:
+    """A 3-vector (an array, a tuple) as three floats."""
+    x, y, z = values
+    return (float(x), float(y), float(z))
+
+
+class _LinkFields(TypedDict, total=False):
+    """A :class:`VehicleRow`'s fields from the link's statistics (none for a vehicle not heard)."""
+
+    link_age_s: float
+    loss_pct: float
+    rate_hz: float
+    lost: bool
+
+
 class Station:
     """A link, a fleet model and, optionally, a coordinator, with one event log (see the
     module docstring). ``mission`` defaults to the coordinator's."""
 
-    def __init__(self, link: Any, model: Any, coordinator: Any = None, *, mission: Any = None) -> None:
+    def __init__(self, link: GcsLink, model: FleetModel, coordinator: Coordinator | None = None, *,
+                 mission: Mission | None = None) -> None:
         self.link, self.model, self.coordinator = link, model, coordinator
-        self.mission = mission if mission is not None else getattr(coordinator, "mission", None)
+        self.mission: Mission | None = mission if mission is not None else getattr(coordinator, "mission", None)
         #: the mission's agents by id (None without a mission)
         self.agents = {a.id: a for a in self.mission.agents} if self.mission is not None else None
         self.events: list[EventRow] = []
@@ -223,8 +246,8 @@ class Station:
     def _row(self, sysid: int) -> VehicleRow:
         v = self.model.vehicles.get(sysid)
         st = self.link.stats.get(sysid)
-        link = {} if st is None else {"link_age_s": st.last_heartbeat_age_s, "loss_pct": st.loss_pct,
-                                      "rate_hz": st.rate_hz, "lost": st.lost}
+        link: _LinkFields = {} if st is None else {"link_age_s": st.last_heartbeat_age_s, "loss_pct": st.loss_pct,
+                                                   "rate_hz": st.rate_hz, "lost": st.lost}
         agent = self.agents.get(sysid) if self.agents is not None else None
         kind = (v.kind if v is not None else None) or (agent.kind if agent is not None else None)
         diameter = ROBOT_DIAMETER_M if kind == Kind.ROVER else None
@@ -240,17 +263,18 @@ class Station:
         texts = tuple(f"{t.severity_name} {t.text}" for t in list(v.statustexts)[-TEXTS_SHOWN:])
         return VehicleRow(
             sysid, kind, mode=v.mode_label if v.mode is not None else "-", armed=v.armed,
-            battery_pct=v.battery_pct, battery_v=v.battery_v, pos_enu_m=tuple(float(p) for p in v.pos_enu_m),
+            battery_pct=v.battery_pct, battery_v=v.battery_v, pos_enu_m=_xyz(v.pos_enu_m),
             heading_rad=v.heading_rad, consensus_state=c.state_name if c is not None else None,
             consensus_k=c.k if c is not None else None, target_xy_m=target, trail_xy_m=trail,
-            diameter_m=diameter, attitude_rad=tuple(float(a) for a in v.attitude),
-            vel_enu_mps=tuple(float(u) for u in v.vel_enu_mps), texts=texts, params_total=v.params_total,
+            diameter_m=diameter, attitude_rad=_xyz(v.attitude),
+            vel_enu_mps=_xyz(v.vel_enu_mps), texts=texts, params_total=v.params_total,
             params=tuple(sorted(v.params.items())), in_air=v.in_air, failsafe=v.failsafe, **link)
 
     def _mission(self, now: float) -> MissionSnapshot:
         c, m = self.coordinator, self.mission
         if c is None:
             return MissionSnapshot()
+        assert m is not None  # the coordinator's mission, if none was given
         conditions = tuple(ConditionRow(x.source, x.statement, x.holds, x.detail) for x in c.conditions)
         tau = c.mission_time(now)
         return MissionSnapshot(
@@ -282,7 +306,7 @@ class Station:
             if v is None or not len(v.history):
                 continue
             a = v.history.arrays()
-            if tau_now is not None:
+            if c is not None and tau_now is not None:
                 rows, times = mission_rows(a["t"], now, tau_now, c.speedup)
                 if not len(rows):
                     continue
@@ -300,7 +324,7 @@ class Station:
 
     # --- the operator's actions --------------------------------------------------------------
 
-    def _coordinator(self) -> Any:
+    def _coordinator(self) -> Coordinator:
         if self.coordinator is None:
             raise StationError("no mission is loaded (concord gcs --mission FILE loads one)")
         return self.coordinator
