@@ -41,7 +41,11 @@ ERROR_QUIET_S = 5.0  #: a repeated tick error is logged at most this often
 class Driver(Protocol):
     """What the worker runs: a station and the loop around it."""
 
-    station: Station
+    @property
+    def station(self) -> Station | None:
+        """The station (None only before it is made: :meth:`gcs.session.Session.open` makes
+        it before the session is given to a :class:`LiveService`)."""
+        ...
 
     def begin(self) -> None:
         """Bring up what the run needs (on the worker thread)."""
@@ -63,9 +67,9 @@ class LiveService:
         #: ``clock`` is the station's ``now`` (simulated seconds in a world's lockstep);
         #: ``wall`` paces the snapshots
         self.driver, self.clock, self.wall = driver, clock, wall
-        self._actions: SimpleQueue = SimpleQueue()
+        self._actions: SimpleQueue[tuple[Callable[[float], None], Future[None]]] = SimpleQueue()
         self._lock = threading.Lock()
-        self._snapshot = driver.station.snapshot(clock())
+        self._snapshot = self._station().snapshot(clock())
         self._series: tuple[SeriesData, ...] = ()
         self._series_wanted = -float("inf")
         self._stop = threading.Event()
@@ -75,8 +79,13 @@ class LiveService:
 
     # --- the worker --------------------------------------------------------------------------
 
-    def _work(self) -> None:
+    def _station(self) -> Station:
         station = self.driver.station
+        assert station is not None, "a driver's station is made before the service runs it"
+        return station
+
+    def _work(self) -> None:
+        station = self._station()
         try:
             self._guarded(self.driver.begin)
             next_snapshot = next_series = 0.0
@@ -110,12 +119,12 @@ class LiveService:
         try:
             call()
         except Exception as error:  # noqa: BLE001 - logged for the operator, the app goes on
-            self.driver.station.note(self.clock(), f"{type(error).__name__}: {error}", level="error")
+            self._station().note(self.clock(), f"{type(error).__name__}: {error}", level="error")
 
     def _run_actions(self, cancel: bool = False) -> None:
         """Run the queued actions; the snapshot is made again before their callers hear
         back, so the app's redraw after an action shows what it did."""
-        outcomes = []
+        outcomes: list[tuple[Future[None], ServiceError | None]] = []
         while True:
             try:
                 call, future = self._actions.get_nowait()
@@ -135,30 +144,30 @@ class LiveService:
         if not outcomes:
             return
         if not cancel:
-            snapshot = self.driver.station.snapshot(self.clock())
+            snapshot = self._station().snapshot(self.clock())
             with self._lock:
                 self._snapshot = snapshot
-        for future, error in outcomes:
-            if error is None:
+        for future, failure in outcomes:
+            if failure is None:
                 future.set_result(None)
             else:
-                future.set_exception(error)
+                future.set_exception(failure)
 
     def _do(self, call: Callable[[float], None]) -> None:
         """Hand ``call(now)`` to the worker and wait briefly for its verdict."""
         if self.done.is_set() or self._stop.is_set():
             raise ServiceError("the ground station is closing")
-        future: Future = Future()
+        future: Future[None] = Future()
         self._actions.put((call, future))
         try:
             future.result(timeout=ACTION_WAIT_S)
         except FutureTimeout:
             future.add_done_callback(self._late)
 
-    def _late(self, future: Future) -> None:
+    def _late(self, future: Future[None]) -> None:
         error = future.exception()
         if error is not None:
-            self.driver.station.note(self.clock(), str(error), level="warning")
+            self._station().note(self.clock(), str(error), level="warning")
 
     def close(self, timeout: float | None = None) -> bool:
         """Stop the worker; returns once it has ended the driver (True) or ``timeout`` has
@@ -182,22 +191,22 @@ class LiveService:
 
     def start(self, override: bool = False) -> None:
         """Start the mission (with ``override`` although its conditions fail)."""
-        self._do(lambda now: self.driver.station.start(now, override))
+        self._do(lambda now: self._station().start(now, override))
 
     def pause(self) -> None:
         """Pause the mission."""
-        self._do(self.driver.station.pause)
+        self._do(self._station().pause)
 
     def resume(self) -> None:
         """Resume the mission."""
-        self._do(self.driver.station.resume)
+        self._do(self._station().resume)
 
     def abort(self) -> None:
         """Abort the mission."""
-        self._do(self.driver.station.abort)
+        self._do(self._station().abort)
 
     def _vehicle(self, name: str, sysid: int, *args: Any) -> None:
-        method = getattr(self.driver.station, name)
+        method = getattr(self._station(), name)
         self._do(lambda now: method(now, sysid, *args))
 
     def arm(self, sysid: int) -> None:
