@@ -112,6 +112,7 @@ class LockstepStation:
         (then call :meth:`act`)."""
         assert self.sock is not None, "wait() reads the world's socket: a world in this process passes datagrams in"
         link_sock = self.station.link.sock
+        assert link_sock is not None, "wait() reads the link's socket: a link without one is fed by take_datagram()"
         end = self._wall() + timeout_s
         while True:
             now = self._wall()
