@@ -145,6 +145,7 @@ def _read_events(path: Path) -> list[_Line]:
             if n == len(lines):  # no newline after it: cut short
                 continue
             raise ReplayError(f"{path}: line {n} is not '<UTC ISO time>  <text>': {line[:60]!r}")
+        assert m is not None  # its time was read
         status = _STATUS.match(m["text"])
         tau = m["tau"] if m["tau"] is not None else (status["tau"] if status is not None else None)
         out.append(_Line(unix, float(tau) if tau is not None else None, m["level"] or "info", m["text"],
@@ -197,7 +198,7 @@ class _Timeline:
         self.start_u = next((u - tau / speedup for u, tau, state in self.changes
                              if state == MissionState.RUNNING and tau is not None), None)
 
-    def _last(self, unix: float) -> tuple[float, float | None, str] | None:
+    def _last(self, unix: float) -> tuple[float, float | None, MissionState] | None:
         i = bisect_right(self._times, unix)
         return self.changes[i - 1] if i else None
 
@@ -211,9 +212,11 @@ class _Timeline:
         paused for a synchronous protocol (an asynchronous one's clock stops), and stays
         where the run ended."""
         last = self._last(unix)
-        if last is None or last[1] is None:
+        if last is None:
             return None
         u, tau, state = last
+        if tau is None:
+            return None
         runs = state == MissionState.RUNNING or (state == MissionState.PAUSED and self.synchronous)
         return tau + self.speedup * (unix - u) if runs else tau
 
@@ -287,7 +290,7 @@ def _spread(model: Any, mission: Any) -> float:
 
 def _event_rows(lines: list[_Line], t0: float) -> list[EventRow]:
     """The events of ``lines`` as the app's rows, their wall time in recorded seconds from ``t0``."""
-    rows = []
+    rows: list[EventRow] = []
     for line in lines:
         if line.status:
             continue
@@ -402,7 +405,8 @@ def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line],
     start = view.timeline.start_u if view is not None else None
     offsets: dict[int, float] = {}  #: vehicle → mission time − its own clock (once the mission started)
     out = []
-    fed, series, next_series = 0, (), -math.inf
+    fed, next_series = 0, -math.inf
+    series: tuple[SeriesData, ...] = ()
     grid = frame_times(sorted(t - t0 for t in times), frame_every_s, QUIET_FRAMES * frame_every_s)
     for n, now in enumerate(grid):
         now = float(now)
