@@ -10,6 +10,7 @@ import os
 import time
 from collections import Counter
 from collections.abc import Iterable
+from typing import cast
 
 from textual.app import App, ComposeResult, SystemCommand
 from textual.binding import Binding
@@ -17,7 +18,7 @@ from textual.screen import Screen
 from textual.widgets import Header, TabbedContent, TabPane
 
 from gcs.app.messages import ParamEditRequested, SnapshotReady, VehicleSelected
-from gcs.app.service import FleetService, ServiceError
+from gcs.app.service import FleetService, RecordedService, ServiceError
 from gcs.app.snapshot import FleetSnapshot
 from gcs.app.widgets import (
     ArenaMap,
@@ -337,7 +338,8 @@ class ConcordApp(App):
             self.notify("not a recording: no replay speed", severity="warning")
             return
         change()
-        self.notify(f"replay speed {speed_text(self.service.speed)}")
+        replay = cast(RecordedService, self.service)  # a service with faster() and slower() is a replay
+        self.notify(f"replay speed {speed_text(replay.speed)}")
         self.poll()
 
     def action_view(self, tab: str) -> None:

@@ -321,7 +321,7 @@ def draw_chart(title: str, traces: Sequence[Trace], width: int, height: int) -> 
         col += len(trace.label) + 3
     times = np.concatenate([np.asarray(tr.t, dtype=float) for tr in traces]) if traces else np.empty(0)
     values = np.concatenate([np.asarray(tr.v, dtype=float) for tr in traces]) if traces else np.empty(0)
-    trace = np.repeat(np.arange(len(traces)), [len(tr.t) for tr in traces])
+    trace_of = np.repeat(np.arange(len(traces)), [len(tr.t) for tr in traces])  # each point's trace
     finite = np.isfinite(times) & np.isfinite(values)
     rows = canvas.height - 2
     if rows < 1 or not finite.any():
@@ -342,7 +342,7 @@ def draw_chart(title: str, traces: Sequence[Trace], width: int, height: int) -> 
     # the lines in dots of a (2 plot_cols) × (4 rows) grid: a cell's dots are every trace's,
     # its colour the last trace's to touch it
     dot_cols, dot_rows, t_span = 2 * plot_cols, 4 * rows, max(t1 - t0, 1e-9)
-    dots, owners = _line_dots(times, values, trace, t0, t_span, v0, v1, dot_cols, dot_rows)
+    dots, owners = _line_dots(times, values, trace_of, t0, t_span, v0, v1, dot_cols, dot_rows)
     cells = (dots[:, 1] // 4) * plot_cols + dots[:, 0] // 2
     bits = np.zeros(rows * plot_cols, dtype=np.int64)
     np.bitwise_or.at(bits, cells, _BRAILLE[dots[:, 1] % 4, dots[:, 0] % 2])

@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 from gcs.app.snapshot import (
     ROBOT_DIAMETER_M,
@@ -249,10 +249,11 @@ class FakeService:
         if name in self.fail:
             raise ServiceError(f"cannot {name} now")
 
-    def _mission(self, **changes: object) -> None:
+    # Any: fields of the snapshot by name, each of its own type (replace() takes them so)
+    def _mission(self, **changes: Any) -> None:
         self.current = replace(self.current, mission=replace(self.current.mission, **changes))
 
-    def _vehicle(self, sysid: int, **changes: object) -> None:
+    def _vehicle(self, sysid: int, **changes: Any) -> None:  # Any: as for _mission()
         rows = tuple(replace(v, **changes) if v.sysid == sysid else v for v in self.current.vehicles)
         self.current = replace(self.current, vehicles=rows)
 
@@ -382,7 +383,7 @@ class RecordedService:
         paused, so the app offers resume)."""
         chosen = self._frame()[1]
         if self._paused_at is not None and self._paused_at < self.duration_s:
-            chosen = replace(chosen, mission=replace(chosen.mission, state="paused"))
+            chosen = replace(chosen, mission=replace(chosen.mission, state=MissionState.PAUSED))
         return chosen
 
     def series(self, max_points: int = 200) -> tuple[SeriesData, ...]:

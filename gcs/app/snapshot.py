@@ -86,8 +86,9 @@ class SeriesData:
         def pick(column: tuple[float, ...]) -> tuple[float, ...]:
             return tuple(column[i] for i in keep)
 
-        return replace(self, **{name: pick(getattr(self, name)) for name in _SERIES_COLUMNS},
-                       pwm_us=tuple(pick(c) for c in self.pwm_us))
+        # Any: replace() takes the columns by name (each a tuple[float, ...] field), which mypy cannot follow
+        columns: dict[str, Any] = {name: pick(getattr(self, name)) for name in _SERIES_COLUMNS}
+        return replace(self, **columns, pwm_us=tuple(pick(c) for c in self.pwm_us))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SeriesData:

@@ -11,10 +11,12 @@ them.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from itertools import groupby
 
 from rich.text import Text
 from textual.app import RenderResult
+from textual.binding import Binding
 from textual.screen import Screen
 from textual.widget import Widget
 
@@ -49,13 +51,13 @@ class KeyBar(Widget):
             self.entries = entries
             self.refresh()
 
-    def _entries(self, screen: Screen):
-        by_action: dict[str, object] = {}
+    def _entries(self, screen: Screen) -> Iterator[tuple[str, str]]:
+        by_action: dict[str, Binding] = {}
         for _node, binding, enabled, _tooltip in screen.active_bindings.values():
             if binding.show and enabled and binding.action not in by_action:
                 by_action[binding.action] = binding
-        for group, members in groupby(by_action.values(), lambda b: b.group):
-            members = list(members)
+        for group, grouped in groupby(by_action.values(), lambda b: b.group):
+            members = list(grouped)
             if group is not None and len(members) > 1:
                 yield "".join(self.app.get_key_display(b) for b in members), group.description
             else:

@@ -33,7 +33,7 @@ class Picture(Widget):
 
     def render_line(self, y: int) -> Strip:
         """Row ``y`` of the picture, drawn at the widget's size."""
-        size = tuple(self.content_size)
+        size = (self.content_size.width, self.content_size.height)
         if size != self._drawn_at:
             self._drawn_at = size
             self.draws += 1

@@ -7,7 +7,7 @@ import math
 
 from rich.text import Text
 from textual.app import ComposeResult
-from textual.binding import Binding
+from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical, VerticalScroll
 from textual.widgets import DataTable
 
@@ -22,8 +22,9 @@ _STEP = Binding.Group("Vehicle", compact=True)
 ACTION_BINDINGS = [Binding(key, f"app.{action}", title) for key, action, title in (
     ("m", "arm", "Arm"), ("d", "disarm", "Disarm"), ("t", "takeoff", "Take off"), ("l", "land", "Land"),
     ("h", "rtl", "RTL"), ("o", "pick_mode", "Mode"))]
-STEP_BINDINGS = [Binding("left_square_bracket", "app.step_vehicle(-1)", "Previous vehicle", group=_STEP),
-                 Binding("right_square_bracket", "app.step_vehicle(1)", "Next vehicle", group=_STEP)]
+STEP_BINDINGS: list[BindingType] = [
+    Binding("left_square_bracket", "app.step_vehicle(-1)", "Previous vehicle", group=_STEP),
+    Binding("right_square_bracket", "app.step_vehicle(1)", "Next vehicle", group=_STEP)]
 TEXT_STYLES = {"EMERGENCY": "bold red", "ALERT": "bold red", "CRITICAL": "bold red", "ERROR": "red",
                "WARNING": "yellow"}
 
@@ -83,7 +84,7 @@ class VehicleView(Horizontal):
         self.sysid: int | None = None  #: the selected vehicle
         self.snapshot = FleetSnapshot()
         self.details, self.caption = Readout(id="details"), Readout(id="params-caption")
-        self.table = DataTable(cursor_type="row", zebra_stripes=True, id="params-table")
+        self.table: DataTable[str] = DataTable(cursor_type="row", zebra_stripes=True, id="params-table")
         self._params: tuple[tuple[str, float], ...] | None = None  #: what the table shows
 
     def compose(self) -> ComposeResult:
