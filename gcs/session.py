@@ -22,16 +22,26 @@ import shutil
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from queue import Empty, SimpleQueue
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
-from gcs.launcher import FREE
+from gcs.launcher import FREE, PortChoice
 from mission import ports, protocols
 from mission.agreement import agreement_line
 from mission.command_line import emit, fail
 from mission.vocabulary import Kind, MissionState
+
+if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
+    from gcs.coordinator import Coordinator
+    from gcs.fleet_model import FleetModel
+    from gcs.launcher import Fleet, FleetSpec, VehicleProcess, WorldProcess
+    from gcs.link import GcsLink
+    from gcs.lockstep import LockstepStation
+    from gcs.runlog import RunFolder
+    from gcs.station import Station
+    from mission.missionfile import Mission
 
 DEFAULT_RUNS_DIR = "runs"
 PROGRESS_EVERY_S = 2.0  #: wall seconds between status lines while preparing or running
@@ -53,7 +63,8 @@ INTERRUPTED = 130  #: exit status of a run interrupted before its mission starte
 Figures = Callable[[Any, Path, dict, list], list]
 
 
-def trust_counts(link: Any, station: Any, world: list[dict | None], vehicles: list[dict | None]) -> dict[str, Any]:
+def trust_counts(link: Any, station: Any, world: Sequence[dict[str, Any] | None],
+                 vehicles: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
     """summary.json's counts of what was refused, from the ground station's ``link``, its
     seat in the world (``station``, a :class:`gcs.lockstep.LockstepStation`, or None), the
     world's own counts and each vehicle's (their exit lines, :meth:`sitl.process.SitlInstance.counts`):
@@ -211,9 +222,9 @@ class Session:
         conditions)`` → the files written (``concord mission report``'s; None: none).
     """
 
-    def __init__(self, mission: Any, mission_path: Path | None, *, speedup: float = 1.0,
+    def __init__(self, mission: Mission | None, mission_path: Path | None, *, speedup: float | None = 1.0,
                  runs_dir: Path = Path(DEFAULT_RUNS_DIR), override: bool = False,
-                 gcs_port: int | str = ports.GCS_PORT, api_ports: int | str | None = None,
+                 gcs_port: PortChoice = ports.GCS_PORT, api_ports: PortChoice | None = None,
                  signing_key_file: str | None = None, signing_key: bytes | None = None, sign: bool = False,
                  open_api: bool = False, default: bool = False, out: TextIO | None = None, app: bool = False,
                  listen: str | None = None, command: str = "concord up", lockstep: bool = False,
@@ -235,10 +246,16 @@ class Session:
         self.sign, self.open_api, self.world_key = sign, open_api, world_key
         self.default, self.app = default, app
         self.out = out if out is not None else sys.stdout
-        self.spec = self.fleet = self.link = self.model = self.coordinator = self.folder = self.station = None
+        self.spec: FleetSpec | None = None
+        self.fleet: Fleet | None = None
+        self.link: GcsLink | None = None
+        self.model: FleetModel | None = None
+        self.coordinator: Coordinator | None = None
+        self.folder: RunFolder | None = None
+        self.station: Station | None = None
         self.interrupted = False
         self.code: int | None = None  #: the exit status, once the run has ended
-        self._exits: SimpleQueue = SimpleQueue()
+        self._exits: SimpleQueue[VehicleProcess | WorldProcess] = SimpleQueue()
         self._shown_events = 0
         self._next_status = 0.0
         self._last_status = -math.inf
@@ -247,7 +264,7 @@ class Session:
         self._processes_stopped = False
         self._signals_seen = 0
         #: the ground station's part in the fleet's world (None: attached, free-running)
-        self.lockstep: Any = None
+        self.lockstep: LockstepStation | None = None
         self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
         self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
         #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
@@ -311,6 +328,7 @@ class Session:
             code = self.open()
             if code is not None:
                 return code
+            assert self.coordinator is not None, "run() is concord up's, which has a mission"
             if self.coordinator.failing_conditions() and not self.override:
                 self.say("not started: the mission's conditions fail (--override runs it anyway)")
                 return 1
@@ -350,6 +368,7 @@ class Session:
         info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
                                 "app": self.app, "lockstep": self.in_lockstep or self.lockstep_wanted}
         if self.listen is None:
+            assert m is not None, "a fleet of the session's own is planned from its mission"
             access = ApiAccess.OPEN if self.open_api else ApiAccess.READ_ONLY
             try:
                 spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
@@ -358,6 +377,7 @@ class Session:
                 if self.lockstep_wanted:
                     # the world is concord up's own: a free port, never one a user's world holds
                     spec = spec.in_lockstep(speedup=self.speedup, port=FREE, extra_participants=1)
+                    assert spec.world is not None  # in_lockstep() gives it one
                     self.world_url = spec.world.url
                 self.spec = spec
             except FleetError as error:
@@ -406,6 +426,8 @@ class Session:
         if self.in_lockstep:
             from gcs.lockstep import LockstepStation
 
+            # the fleet's own world's key, or the one concord gcs --world requires
+            assert self.world_key is not None, "a world is joined with its key"
             self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic, key=self.world_key)
         if m is None:
             self.say(f"listening on {listen} for vehicles; no mission loaded")
@@ -416,17 +438,19 @@ class Session:
         origin = protocols.source(type(m.protocol)).origin
         if origin != "built in":
             self.say(f"protocol {m.protocol} loaded from {origin}: its code runs here and in every vehicle")
+        assert self.coordinator is not None  # made above, with the mission
         for condition in self.coordinator.conditions:
             self.say(condition.line(), level="info" if condition.holds else "warning")
         self._keep("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
         return None
 
-    def _keep_protocol_file(self, m: Any) -> None:
+    def _keep_protocol_file(self, m: Mission) -> None:
         """A protocol's code read from files beside the mission file (or below it) is copied
         into the run folder at the same places beside ``mission.toml``, so that the run
         replays on its own."""
         if protocols.source(type(m.protocol)).file is None or self.mission_path is None:
             return
+        assert self.folder is not None  # open() made it
         folder = Path(self.mission_path).resolve().parent
         for where in protocols.code_files(type(m.protocol)):
             try:
@@ -441,6 +465,7 @@ class Session:
         """Start one vehicle process per agent, wait for their ready lines, and admit on the
         link only what comes from the addresses they send from."""
         spec = self.spec
+        assert spec is not None and self.fleet is not None and self.link is not None, "open() planned the fleet"
         kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
         if spec.world is not None:
             pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
@@ -481,18 +506,24 @@ class Session:
                 return
             now = self.lockstep.act()
             self._pump_exits()
-            self.station.step(now)
+            self._opened().step(now)
             self.lockstep.report()
             self._report(now)
             return
         now = self._wait()
         self._pump(now)
-        self.station.step(now)
+        self._opened().step(now)
         self._report(now)
+
+    def _opened(self) -> Station:
+        """The station, which :meth:`open` made (the loop runs only once it has)."""
+        assert self.station is not None, "the session is open"
+        return self.station
 
     def _check_world(self) -> None:
         """In lockstep, end the mission when the world has given no time for
         :data:`WORLD_SILENT_S` of wall time (stalled, stopped, or gone)."""
+        assert self.lockstep is not None  # tick() checks the world in lockstep
         c, last = self.coordinator, self.lockstep.last_grant_wall
         if c is None or c.state.final or last is None:
             return
@@ -502,12 +533,12 @@ class Session:
         world = self.fleet.world if self.fleet is not None else None
         who = world.describe() if world is not None else f"the world at {self.world_url}"
         gone = world is not None and not world.running
-        text = (f"{who} has exited with status {world.returncode}" if gone else
+        text = (f"{who} has exited with status {world.returncode}" if gone and world is not None else
                 f"{who} has given the ground station no time for {silent:.1f} s of wall time")
         now = self.station_now()
         c.fail(now, f"{text}: ending the mission")
         self._world_gone = True
-        self.station.step(now)
+        self._opened().step(now)
         self._emit_events(now)
 
     @property
@@ -538,7 +569,8 @@ class Session:
 
     def _drive(self) -> None:
         """Prepare, start and run the mission to its end, then let the vehicles confirm it."""
-        c = self.coordinator
+        c, m, fleet = self.coordinator, self.mission, self.fleet
+        assert c is not None and m is not None and fleet is not None, "run() has a mission and a fleet of its own"
         if self.lockstep is not None:
             joined = time.monotonic() + JOIN_WALL_S
             while self.lockstep.now_s is None and time.monotonic() < joined:
@@ -550,10 +582,10 @@ class Session:
         if self.lockstep is None:
             self._pump(now)
             slack = SLACK_WALL_S
-            deadline = now + self.mission.duration_s / self.speedup_number + slack
+            deadline = now + m.duration_s / self.speedup_number + slack
         else:
             slack = SLACK_WALL_S * self.speedup_number
-            deadline = now + self.mission.duration_s + slack
+            deadline = now + m.duration_s + slack
         c.prepare(now)
         c.start(now)
         self._report(now)
@@ -562,8 +594,8 @@ class Session:
             now = self.station_now()
             if c.state.final:
                 break
-            if not self.fleet.running or (self.fleet.world is not None and not self.fleet.world.running):
-                self.warn("every vehicle process has exited" if not self.fleet.running else "the world has exited")
+            if not fleet.running or (fleet.world is not None and not fleet.world.running):
+                self.warn("every vehicle process has exited" if not fleet.running else "the world has exited")
                 c.abort(now)
                 return
             if now > deadline:
@@ -571,18 +603,18 @@ class Session:
                 c.abort(now)
                 break
         end = time.monotonic() + LINGER_S
-        while time.monotonic() < end and self.fleet.running and not c.settled and not self._world_gone:
+        while time.monotonic() < end and fleet.running and not c.settled and not self._world_gone:
             self.tick()
 
     def _wait(self) -> float:
         """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
-        self.station.wait(time.monotonic())
+        self._opened().wait(time.monotonic())
         return time.monotonic()
 
     def _pump(self, now: float) -> None:
         """Take in everything received and tick the link (the station logs its events), and
         say which processes exited."""
-        self.station.pump(now)
+        self._opened().pump(now)
         self._pump_exits()
 
     def _pump_exits(self) -> None:
@@ -599,9 +631,10 @@ class Session:
 
     def _emit_events(self, now: float) -> None:
         """Append the station's new events to events.log and, headless, print them."""
-        for row in self.station.events[self._shown_events:]:
+        station = self._opened()
+        for row in station.events[self._shown_events:]:
             self._output(progress_line(row))
-        self._shown_events = len(self.station.events)
+        self._shown_events = len(station.events)
 
     def _report(self, now: float) -> None:
         """Emit the new events, and (headless) a status line when one is due."""
@@ -690,6 +723,7 @@ class Session:
 
     def _keep(self, name: str, data: Any, *, tries: int = 1) -> bool:
         """Write ``name`` into the run folder; if that fails, one line on stderr. Whether written."""
+        assert self.folder is not None, "a run folder is made before anything is kept in it"
         why = self.folder.keep_json(name, data, tries=tries)
         if why is None:
             return True
@@ -708,6 +742,7 @@ class Session:
 
     def _say_refused(self) -> None:
         """Name every source whose datagrams were refused, and what the world refused."""
+        assert self.link is not None  # the session listened
         for where, refusal in self.link.refused.items():
             self.say(refusal.line(where), level="warning")
         world = self.trust()["world"]
@@ -722,6 +757,7 @@ class Session:
         from mission.command_line import json_ready, json_text
 
         c, folder = self.coordinator, self.folder
+        assert c is not None and folder is not None  # _finish() writes the results of a mission run in its folder
         summary = c.summary(self.interrupted)
         summary["reached_at_s"] = c.reached_at
         summary["interrupted"] = self.interrupted

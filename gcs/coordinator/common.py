@@ -57,7 +57,10 @@ class VehicleTelemetry(Protocol):
 class FleetModelLike(Protocol):
     """The fleet model the coordinator samples (:class:`gcs.fleet_model.FleetModel`)."""
 
-    vehicles: Mapping[int, VehicleTelemetry]
+    @property
+    def vehicles(self) -> Mapping[int, VehicleTelemetry]:
+        """Each vehicle's state by system id (the coordinator only reads it)."""
+        ...
 
 
 class CoordinatorError(Exception):
