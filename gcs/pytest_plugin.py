@@ -26,22 +26,36 @@ at teardown.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import TypedDict
 
 import pytest
 
-from gcs.launcher import FREE, Fleet, FleetSpec, default_ready_timeout_s
+from gcs.launcher import FREE, Fleet, FleetSpec, PortChoice, default_ready_timeout_s
 from mission import ports as port_plan
 
 #: Least hard limit on a fleet's start in tests, s (a vehicle not ready by then fails it);
 #: large fleets get :func:`gcs.launcher.default_ready_timeout_s` if that is longer.
 START_TIMEOUT_S = 60.0
 #: The ``ports=`` choices of ``sitl_fleet``: (GCS port, API ports) for FleetSpec.
-PORT_CHOICES = {"default": (port_plan.GCS_PORT, None), "free": (FREE, FREE)}
+PORT_CHOICES: dict[str, tuple[PortChoice, PortChoice | None]] = {"default": (port_plan.GCS_PORT, None),
+                                                                  "free": (FREE, FREE)}
+
+
+class _Plan(TypedDict):
+    """What ``sitl_fleet`` passes to :meth:`FleetSpec.from_mission` and :meth:`FleetSpec.from_counts` alike."""
+
+    speedup: float
+    params: Mapping[str, float] | None
+    params_by_kind: Mapping[str, Mapping[str, float]] | None
+    state_dir: str | os.PathLike | None
+    signing_key: str | os.PathLike | None
+    gcs_port: PortChoice
+    api_ports: PortChoice | None
 
 
 @pytest.fixture
-def sitl_fleet() -> Callable[..., Fleet]:
+def sitl_fleet() -> Iterator[Callable[..., Fleet]]:
     """A factory that starts a fleet of ``concord sitl`` processes; all stop at teardown.
 
     ``sitl_fleet(quads=1, rovers=0, *, speedup=1.0, params=None, params_by_kind=None,
@@ -105,8 +119,9 @@ def sitl_fleet() -> Callable[..., Fleet]:
                 raise TypeError("sitl_fleet(spec=...) takes the plan as it is: plan the vehicles in the spec")
         else:
             gcs_port, api_ports = PORT_CHOICES[ports]
-            common = {"speedup": speedup, "params": params, "params_by_kind": params_by_kind, "state_dir": state_dir,
-                      "signing_key": signing_key, "gcs_port": gcs_port, "api_ports": api_ports}
+            common: _Plan = {"speedup": speedup, "params": params, "params_by_kind": params_by_kind,
+                             "state_dir": state_dir, "signing_key": signing_key, "gcs_port": gcs_port,
+                             "api_ports": api_ports}
             if mission is not None:
                 if isinstance(mission, (str, os.PathLike)):
                     from mission.missionfile import load_mission
