@@ -20,7 +20,7 @@ import sys
 import time
 
 from concord.args import add_signing_switch, pace_arg, port_choice_arg
-from gcs.launcher import ChildProcess, Fleet, FleetError, FleetSpec, FleetStartError, endpoint_table
+from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, VehicleProcess, WorldProcess, endpoint_table
 from gcs.launcher.plan import PortTaken
 from mission import ports
 from mission.command_line import OneLineParser, emit, fail
@@ -189,7 +189,7 @@ def fleet_up(args: argparse.Namespace) -> int:
         if starting:
             raise KeyboardInterrupt
 
-    def on_exit(v: ChildProcess) -> None:
+    def on_exit(v: VehicleProcess | WorldProcess) -> None:
         if v is fleet.world:
             emit(f"{_PROG}: {v.describe()} exited with status {v.returncode}: the vehicles wait for it "
                  "and stand still; stopping them", sys.stderr)
@@ -227,6 +227,7 @@ def fleet_up(args: argparse.Namespace) -> int:
         emit(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{first.gcs_port}; listen there "
              f"(mavproxy.py --master={first.gcs_url})")
         if spec.world is not None:
+            assert fleet.world is not None  # a plan with a world makes a fleet with one
             pace = "as fast as possible" if spec.world.speedup is None else f"at most {spec.world.speedup:g}x"
             emit(f"World:     {fleet.world.url} (one clock, lockstep {pace}; robots collide; pid {fleet.world.pid})")
             pace = "in lockstep, " + pace

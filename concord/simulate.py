@@ -84,6 +84,7 @@ class FleetInOneProcess:
 
         self.mission = mission
         spec = FleetSpec.from_mission(mission).in_lockstep(speedup=None, extra_participants=1)
+        assert spec.world is not None  # in_lockstep() gives it one
         self.lockstep = Lockstep(spec.world.participants, None, timeout_s=math.inf, resolve=separate)
         key = fresh_key()  # the world's, as the launcher makes one for a fleet of processes
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID, key=key)

@@ -226,6 +226,7 @@ def run_app(session: Session) -> int:
             os._exit(1)  # the worker still writes: a normal exit would finalize the interpreter under it
         if session.coordinator is not None:
             emit(verdict_line(session.coordinator, session.interrupted))
+        assert session.folder is not None  # open() made it; a run under the app keeps it
         emit(session.folder.path)
     return session.code if session.code is not None else 1
 
@@ -248,6 +249,7 @@ def _close(session: Session, service: Any, signals: list[int]) -> bool:
         if len(signals) > said:
             said = len(signals)
             if said > 1:
+                assert session.folder is not None  # open() made it; a run under the app keeps it
                 emit(f"{session.command}: left before the run folder was complete: {session.folder.path}")
                 return False
             emit(f"{session.command}: still stopping {what} and writing the run folder "
