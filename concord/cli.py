@@ -12,7 +12,7 @@ import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,7 +50,7 @@ def _mission_check(args: argparse.Namespace) -> int:
     return 0 if all(c.holds for c in conditions) else 1
 
 
-def protocol_listing(cls: type, origin: str) -> dict:
+def protocol_listing(cls: type[protocols.Protocol], origin: str) -> dict[str, Any]:  # Any: JSON's values
     """One protocol as ``concord mission protocols --json`` lists it."""
     import dataclasses
 
@@ -70,11 +70,12 @@ def protocol_listing(cls: type, origin: str) -> dict:
 
 def _mission_protocols(args: argparse.Namespace) -> int:
 
-    listings = []
+    listings: list[dict[str, Any]] = []  # Any: JSON's values
     for entry in protocols.catalogue():
         if entry.cls is None:
             listings.append({"name": entry.name, "problem": entry.problem})
         else:
+            assert entry.source is not None  # a protocol that loads has one
             listings.append(protocol_listing(entry.cls, entry.source.origin))
     if args.json:
         emit(json_text(listings))
@@ -111,9 +112,9 @@ def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
         if rows:
             keys = list(dict.fromkeys(k for row in rows for k in row))
             with open(out / name, "w", newline="") as f:
-                w = csv.DictWriter(f, fieldnames=keys)
-                w.writeheader()
-                w.writerows(rows)
+                table = csv.DictWriter(f, fieldnames=keys)
+                table.writeheader()
+                table.writerows(rows)
     (out / "summary.json").write_text(json_text(json_ready(summary), indent=2) + "\n")
 
 
