@@ -112,6 +112,7 @@ def wheels(run, path: Path) -> Path | None:
     robots = _agents_with(run, data, Kind.ROVER)
     if not robots:
         return None
+    assert data is not None  # the robots have data in it
     fig, axes = plt.subplots(len(robots), 1, figsize=(7.5, 1.7 * len(robots) + 1), sharex=True, squeeze=False)
     for ax, n in zip(axes[:, 0], robots):
         agent = run.mission.agents[n]
@@ -135,11 +136,13 @@ def attitude(run, path: Path) -> Path | None:
     quads, everyone = _agents_with(run, data, Kind.QUAD), _agents_with(run, headings)
     if not everyone:
         return None
+    assert headings is not None  # everyone has a heading in it
     robots = any(run.mission.agents[n].kind == Kind.ROVER for n in everyone)
     panels = (["roll φ", "pitch θ"] if quads else []) + (["yaw ψ, heading θ"] if robots else ["yaw ψ"])
     fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 1.9 * len(panels) + 1), sharex=True, squeeze=False)
     axes = axes[:, 0]
-    for c, ax in enumerate(axes[:-1]):
+    for c, ax in enumerate(axes[:-1]):  # roll and pitch: there are quadrotors
+        assert data is not None  # the quadrotors have their attitudes in it
         for n in quads:
             agent = run.mission.agents[n]
             ax.plot(run.times, data[:, n, c], lw=1.0, label=f"{agent.kind} {agent.id}", color=f"C{n}")
@@ -165,6 +168,7 @@ def pwm(run, path: Path) -> Path | None:
     quads = _agents_with(run, data, Kind.QUAD)
     if not quads:
         return None
+    assert data is not None  # the quadrotors have data in it
     fig, axes = plt.subplots(4, 1, figsize=(7.5, 8.6), sharex=True)
     saturated = 0
     for motor, ax in enumerate(axes):
