@@ -176,12 +176,12 @@ def run_all(
         timing.tasks += 1
         timing.largest_batch = max(timing.largest_batch, len(batch))
 
-    counted = [-math.inf, 1]  # when the workers were last counted, and how many there were
+    counted_at, workers = -math.inf, 1  # when the workers were last counted, and how many there were
 
     def fill() -> None:
-        if time.monotonic() - counted[0] > COUNT_WORKERS_EVERY_S:  # a count is a round trip to the scheduler
-            counted[:] = [time.monotonic(), worker_count(client)]
-        workers = counted[1]
+        nonlocal counted_at, workers
+        if time.monotonic() - counted_at > COUNT_WORKERS_EVERY_S:  # a count is a round trip to the scheduler
+            counted_at, workers = time.monotonic(), worker_count(client)
         while waiting and len(in_flight) < IN_FLIGHT_PER_WORKER * workers:
             size = timing.batch_size(len(waiting), workers)
             submit([waiting.popleft() for _ in range(min(size, len(waiting)))])

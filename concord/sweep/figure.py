@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import matplotlib
 
@@ -31,7 +31,18 @@ from mission.sweepfile import Axis, Run, Sweep  # noqa: E402
 
 DPI = 110
 BOUND_STYLE = {"color": "black", "lw": 2.0, "ls": "--"}
-OUTLINE_STYLE = {"colors": "black", "linewidths": 1.6, "linestyles": "--", "capstyle": "round"}
+
+
+class _LineStyle(TypedDict):
+    """A :class:`matplotlib.collections.LineCollection`'s style keywords."""
+
+    colors: str
+    linewidths: float
+    linestyles: str
+    capstyle: str
+
+
+OUTLINE_STYLE: _LineStyle = {"colors": "black", "linewidths": 1.6, "linestyles": "--", "capstyle": "round"}
 _LABELS = {
     "duration_s": "mission duration (s)",
     "tolerance_m": "consensus tolerance (m)",

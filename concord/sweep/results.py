@@ -12,7 +12,7 @@ import json
 import math
 import re
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypeGuard
 
 from concord.sweep.bounds import bound_at
 from concord.sweep.compute import OUTCOME
@@ -23,10 +23,11 @@ INVALID = "invalid: "  #: how an invalid run's error begins
 
 def invalid_outcome(run: Run) -> dict[str, Any]:
     """The outcome of a run whose mission is invalid: its error, nothing else."""
+    assert run.invalid is not None  # a run without a mission says why
     return {"error": INVALID + run.invalid}
 
 
-def ran(outcome: dict[str, Any] | None) -> bool:
+def ran(outcome: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
     """The run was run to its end (it may or may not have converged)."""
     return outcome is not None and not outcome.get("error")
 

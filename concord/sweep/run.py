@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from concord.sweep import results
 from concord.sweep.cache import Cache, run_key
@@ -23,6 +23,9 @@ from concord.sweep.compute import run_batch
 from concord.sweep.progress import Progress
 from mission.command_line import json_text
 from mission.sweepfile import Run, Sweep
+
+if TYPE_CHECKING:  # only for annotations
+    from mission.missionfile import Mission
 
 CSV_NAME, SUMMARY_NAME, FIGURE_NAME, MARKDOWN_NAME = "results.csv", "summary.json", "sweep.png", "summary.md"
 LOOKUP_PROGRESS = 10_000  #: a sweep of this many runs or more shows its progress looking them up in the cache
@@ -58,7 +61,7 @@ def run_sweep(
     cache = Cache(out / "cache")
     result = SweepResult()
     by_key: dict[str, list[Run]] = {}
-    todo = []
+    todo: list[tuple[str, Mission]] = []
     looked = Progress(len(runs), what="looked up in the cache") if len(runs) >= LOOKUP_PROGRESS else None
     try:
         for n, run in enumerate(runs, 1):
@@ -71,7 +74,9 @@ def run_sweep(
         for key, same in by_key.items():
             outcome = cache.get(key)
             if outcome is None:
-                todo.append((key, same[0].mission))
+                mission = same[0].mission
+                assert mission is not None  # by_key holds the runs of valid missions
+                todo.append((key, mission))
             else:
                 result.outcomes.update((r.index, outcome) for r in same)
                 result.cached += len(same)
@@ -85,7 +90,9 @@ def run_sweep(
     def on_outcome(key: str, outcome: dict[str, Any]) -> None:
         same = by_key[key]
         if not outcome.get("error"):
-            cache.put(key, same[0].mission, sweep.model, outcome)
+            mission = same[0].mission
+            assert mission is not None  # by_key holds the runs of valid missions
+            cache.put(key, mission, sweep.model, outcome)
         result.outcomes.update((r.index, outcome) for r in same)
         result.ran_now += len(same)
         progress.advance(len(same))
