@@ -7,7 +7,7 @@ import argparse
 import math
 
 from gcs.launcher import FREE
-from mission.vehicle_args import parse_pace
+from mission.wire.vehicle_args import parse_pace
 
 
 def number_in(text: str, low: float, high: float, *, above_low: bool = False) -> float:

@@ -28,13 +28,13 @@ from pathlib import Path
 from concord.up import add_session_arguments, draw_figures, on_terminal, run_app, session_inputs
 from gcs.session import Session
 from mission.command_line import fail
-from mission.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFileError, folder_keys, read_key
+from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFileError, folder_keys, read_key
 
 _PROG = "concord gcs"
 
 
 def _world_url(text: str) -> str:
-    from mission.ports import parse_link_url
+    from mission.wire.ports import parse_link_url
 
     try:
         mode, _, _ = parse_link_url(text)
@@ -74,7 +74,7 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
 def gcs_command(args: argparse.Namespace) -> int:
     """Run ``concord gcs``; the exit status: 2 for bad arguments, 1 if it could not listen or
     a mission was loaded and did not reach consensus, else 0."""
-    from mission.ports import LinkError, parse_link_url
+    from mission.wire.ports import LinkError, parse_link_url
 
     try:
         parse_link_url(args.listen)

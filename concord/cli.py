@@ -18,12 +18,12 @@ import numpy as np
 
 from mission import protocols
 from mission.command_line import OneLineParser, emit, json_ready, json_text
-from mission.missionfile import Mission, MissionError, load_mission
-from mission.vehicle_args import argument_type, payload_mass, payload_offset
+from mission.files.missionfile import Mission, MissionError, load_mission
 from mission.vocabulary import Controller, Kind
+from mission.wire.vehicle_args import argument_type, payload_mass, payload_offset
 
 if TYPE_CHECKING:
-    from mission.ideal import IdealRun
+    from mission.maths.ideal import IdealRun
 
 # The mission commands import the consensus analysis (scipy) in their handlers, so that
 # `concord sitl`, which every vehicle process runs, starts without it.
@@ -41,7 +41,7 @@ def _mission_check(args: argparse.Namespace) -> int:
     mission = _load(args.file)
     if mission is None:
         return 2
-    from mission.conditions import check_mission
+    from mission.maths.conditions import check_mission
 
     conditions = check_mission(mission)
     emit(f"{mission.name} ({mission.protocol}, {len(mission.agents)} agents)")
@@ -158,8 +158,8 @@ def _write_vehicle_series(run, path: Path) -> None:
 
 
 def _print_summary(run: IdealRun, summary: dict, conditions: list) -> None:
-    from mission.agreement import verdict_lines
-    from mission.ideal import broadcast_counts
+    from mission.maths.agreement import verdict_lines
+    from mission.maths.ideal import broadcast_counts
 
     model = "ideal agents" if summary["model"] == "ideal" else "vehicles in the loop"
     emit(f"{summary['name']} ({summary['protocol']}, {model}, {summary['duration_s']:g} s simulated)")
@@ -199,8 +199,8 @@ def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
     mission = _load(args.file)
     if mission is None:
         return 2
-    from mission.conditions import check_mission
-    from mission.ideal import Diverged, simulate_ideal
+    from mission.maths.conditions import check_mission
+    from mission.maths.ideal import Diverged, simulate_ideal
 
     conditions = check_mission(mission)
     if args.ideal:

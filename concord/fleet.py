@@ -22,11 +22,11 @@ import time
 from concord.args import add_signing_switch, pace_arg, port_choice_arg
 from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, VehicleProcess, WorldProcess, endpoint_table
 from gcs.launcher.plan import PortTaken
-from mission import ports
 from mission.command_line import OneLineParser, emit, fail
-from mission.keys import KeyFileError, fresh_key, read_key
-from mission.vehicle_args import parse_param
 from mission.vocabulary import ApiAccess, Kind
+from mission.wire import ports
+from mission.wire.keys import KeyFileError, fresh_key, read_key
+from mission.wire.vehicle_args import parse_param
 
 _PROG = "concord fleet up"
 _WATCH_S = 0.1  # how often the launcher looks for a stop signal or an empty fleet, s
@@ -145,7 +145,7 @@ def _plan(args: argparse.Namespace) -> FleetSpec | int:
         if args.mission is not None:
             if args.quads or args.rovers:
                 return fail(_PROG, "give either --mission FILE or --quads/--rovers, not both")
-            from mission.missionfile import MissionError, load_mission
+            from mission.files.missionfile import MissionError, load_mission
 
             try:
                 mission = load_mission(args.mission)

@@ -20,10 +20,10 @@ import numpy as np  # noqa: E402
 from matplotlib.patches import Circle  # noqa: E402
 
 from mission import protocols  # noqa: E402
-from mission.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
-from mission.agreement import verdict_lines  # noqa: E402
-from mission.linear_agents import Qbot  # noqa: E402
+from mission.maths.agreement import verdict_lines  # noqa: E402
+from mission.maths.linear_agents import Qbot  # noqa: E402
 from mission.vocabulary import Kind  # noqa: E402
+from mission.wire.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
 
 DPI = 110
 

@@ -5,7 +5,7 @@ The same code as ``concord up --headless --speedup max``, with the sockets taken
 - every vehicle is a :class:`sitl.process.SitlInstance` built from the command line the
   launcher would give its process (:meth:`gcs.launcher.FleetSpec.from_mission`), its
   links :class:`sitl.link.MemoryLink` s, run grant by grant (:meth:`SitlInstance.run_grant`);
-- the world is a :class:`mission.lockstep.Lockstep` with the robots' contacts resolved
+- the world is a :class:`mission.wire.lockstep.Lockstep` with the robots' contacts resolved
   by :func:`sitl.robot.separate`, fed as :func:`sitl.world.hand` feeds the process's;
 - the ground station is a :class:`gcs.station.Station` (a :class:`gcs.link.GcsLink`
   without a socket, the fleet model, the coordinator) driven by a
@@ -27,9 +27,9 @@ import math
 import time
 from typing import Any
 
-from mission import ports
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
 from mission.vocabulary import MissionState
+from mission.wire import ports
 
 #: simulated seconds after the mission has ended for the vehicles to confirm it (``concord up``
 #: waits up to 3 wall seconds, which at its pace is longer than they ever need)
@@ -76,8 +76,8 @@ class FleetInOneProcess:
         from gcs.lockstep import LockstepStation
         from gcs.station import Station
         from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, WorldCodec
-        from mission.keys import fresh_key
-        from mission.lockstep import Lockstep
+        from mission.wire.keys import fresh_key
+        from mission.wire.lockstep import Lockstep
         from sitl.link import MemoryLink
         from sitl.process import SitlInstance
         from sitl.robot import separate

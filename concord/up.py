@@ -18,11 +18,11 @@ from typing import Any
 
 from concord.args import add_signing_switch, pace_arg, port_choice_arg
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
-from mission import ports
 from mission.command_line import emit, fail
-from mission.missionfile import examples_dir
-from mission.vehicle_args import read_signing_key
+from mission.files.missionfile import examples_dir
 from mission.vocabulary import MissionState
+from mission.wire import ports
+from mission.wire.vehicle_args import read_signing_key
 
 _PROG = "concord up"
 #: the embedded default mission: the file in ``mission/examples`` (package data)
@@ -89,7 +89,7 @@ def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Any, by
     """What a session needs from the command line, checked: the mission at ``path`` (None:
     none), the signing key of ``--signing-key`` and the ``--runs-dir`` folder. ValueError
     with the message for the operator when one is bad."""
-    from mission.missionfile import MissionError, load_mission
+    from mission.files.missionfile import MissionError, load_mission
 
     mission = None
     if path is not None:

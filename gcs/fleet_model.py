@@ -23,14 +23,14 @@ from typing import Any
 import numpy as np
 
 from gcs.link import AUTOPILOT_COMPONENT
-from mission.actuators import pwm_us_to_wheel_speed
 from mission.dialect import concord as mavlink
 from mission.dialect import frame_payload
 from mission.dialect.consensus import ConsensusMessageError, Status
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, quaternion_to_euler, yaw_to_heading
-from mission.modes import Mode
-from mission.param_encoding import carried_bytes, param_from_bytes
 from mission.vocabulary import Kind
+from mission.wire.actuators import pwm_us_to_wheel_speed
+from mission.wire.modes import Mode
+from mission.wire.param_encoding import carried_bytes, param_from_bytes
 
 M = mavlink
 KINDS = {M.MAV_TYPE_QUADROTOR: Kind.QUAD, M.MAV_TYPE_GROUND_ROVER: Kind.ROVER}  #: MAV_TYPE → kind

@@ -31,13 +31,13 @@ from dataclasses import dataclass
 from typing import Any, BinaryIO, cast
 
 from gcs.runlog import TlogWriter
-from mission import ports
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
-from mission.modes import Mode
-from mission.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
-from mission.ports import LinkError, parse_link_url
-from mission.udp import DatagramSocket
+from mission.wire import ports
+from mission.wire.modes import Mode
+from mission.wire.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
+from mission.wire.ports import LinkError, parse_link_url
+from mission.wire.udp import DatagramSocket
 
 M = mavlink
 DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
@@ -812,7 +812,7 @@ class GcsLink:
 
     def set_param(self, sysid: int, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> bool:
         """PARAM_SET ``name`` = ``value`` on vehicle ``sysid``'s autopilot, an integer
-        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:mod:`mission.param_encoding`).
+        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:mod:`mission.wire.param_encoding`).
         The vehicle answers with a PARAM_VALUE of the value it kept. ValueError for a name
         longer than 16 ASCII characters or a value the type cannot hold; False if not sent
         (see :meth:`send`)."""

@@ -1,4 +1,4 @@
-"""The ground station as a participant of a world's lockstep (:mod:`mission.lockstep`).
+"""The ground station as a participant of a world's lockstep (:mod:`mission.wire.lockstep`).
 
 In a world the ground station acts only at boundaries, on simulated time, and only at
 those it asks for (every 0.1 s, and at its samples and deliveries): the world sends it
@@ -30,8 +30,8 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from mission.dialect.world import GROUND_STATION, Flow, Grant, Join, Reached, WorldCodec, WorldState, to_s
-from mission.ports import parse_link_url
-from mission.udp import DatagramSocket
+from mission.wire.ports import parse_link_url
+from mission.wire.udp import DatagramSocket
 
 if TYPE_CHECKING:  # only for annotations: the station imports the app's snapshots
     from gcs.station import Station

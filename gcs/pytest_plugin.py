@@ -32,7 +32,7 @@ from typing import TypedDict
 import pytest
 
 from gcs.launcher import FREE, Fleet, FleetSpec, PortChoice, default_ready_timeout_s
-from mission import ports as port_plan
+from mission.wire import ports as port_plan
 
 #: Least hard limit on a fleet's start in tests, s (a vehicle not ready by then fails it);
 #: large fleets get :func:`gcs.launcher.default_ready_timeout_s` if that is longer.
@@ -63,7 +63,7 @@ def sitl_fleet() -> Iterator[Callable[..., Fleet]]:
     command=None, start_timeout_s=None, lockstep=False)``:
 
     - ``quads``/``rovers``: vehicle counts (instances 0.. with system ids 1.., on a grid),
-      or ``mission``: a :class:`mission.missionfile.Mission` or a mission file path (one
+      or ``mission``: a :class:`mission.files.missionfile.Mission` or a mission file path (one
       vehicle per agent, system id = agent id; the counts are then ignored);
     - ``speedup``, ``params`` (``{"NAME": value}`` for every vehicle), ``signing_key``
       (key file path), ``state_dir`` (one sub-folder per vehicle), ``controller``
@@ -124,7 +124,7 @@ def sitl_fleet() -> Iterator[Callable[..., Fleet]]:
                              "api_ports": api_ports}
             if mission is not None:
                 if isinstance(mission, (str, os.PathLike)):
-                    from mission.missionfile import load_mission
+                    from mission.files.missionfile import load_mission
 
                     mission = load_mission(mission)
                 spec = FleetSpec.from_mission(mission, **common)

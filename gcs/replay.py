@@ -50,8 +50,8 @@ from gcs.app.snapshot import ConditionRow, EventRow, FleetSnapshot, MissionSnaps
 from gcs.link import GCS_SYSTEM_ID, GcsLink
 from gcs.runlog import CONDITIONS_NAME, EVENTS_NAME, MISSION_NAME, RUN_NAME, SUMMARY_NAME, TLOG_NAME, read_tlog
 from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station, graph_edges
-from mission.agreement import agreement_line
-from mission.criteria import max_pairwise_distance, relative
+from mission.maths.agreement import agreement_line
+from mission.maths.criteria import max_pairwise_distance, relative
 from mission.vocabulary import MissionState
 
 RECORD_NAME = "record.json"
@@ -157,7 +157,7 @@ def _load_mission(path: Path, original: str | None = None) -> Any:
     """The mission file's Mission, or None if there is no such file. A protocol file it names
     is looked for beside the copy first (the run folder keeps one beside it), then beside
     the ``original`` mission file it was copied from."""
-    from mission.missionfile import MissionError, load_mission
+    from mission.files.missionfile import MissionError, load_mission
 
     if not path.exists():
         return None

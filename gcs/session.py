@@ -28,10 +28,11 @@ from queue import Empty, SimpleQueue
 from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.launcher import FREE, PortChoice
-from mission import ports, protocols
-from mission.agreement import agreement_line
+from mission import protocols
 from mission.command_line import emit, fail
+from mission.maths.agreement import agreement_line
 from mission.vocabulary import Kind, MissionState
+from mission.wire import ports
 
 if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
     from gcs.coordinator import Coordinator
@@ -41,7 +42,7 @@ if TYPE_CHECKING:  # only for annotations: a session imports its parts when it m
     from gcs.lockstep import LockstepStation
     from gcs.runlog import RunFolder
     from gcs.station import Station
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
 
 DEFAULT_RUNS_DIR = "runs"
 PROGRESS_EVERY_S = 2.0  #: wall seconds between status lines while preparing or running
@@ -361,8 +362,8 @@ class Session:
         from gcs.link import GcsLink, LinkError
         from gcs.runlog import RunFolder
         from gcs.station import Station
-        from mission.keys import fresh_key
         from mission.vocabulary import ApiAccess
+        from mission.wire.keys import fresh_key
 
         m = self.mission
         info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,

@@ -38,16 +38,16 @@ from gcs.app.snapshot import (
     VehicleRow,
 )
 from gcs.coordinator import CoordinatorError
-from mission.agreement import agreement_line
 from mission.dialect import concord as mavlink
-from mission.modes import Mode
+from mission.maths.agreement import agreement_line
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 
 if TYPE_CHECKING:  # only for annotations
     from gcs.coordinator import Coordinator
     from gcs.fleet_model import FleetModel
     from gcs.link import GcsLink
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
 
 M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz

@@ -1,5 +1,7 @@
-"""The consensus layer and the shared vocabulary of Concord (the ground floor).
+"""The ground floor of Concord: the consensus maths and the vocabulary every floor shares.
 
-Pure: graphs and topology schedules, the thesis's protocols and their convergence
-conditions, the network model, ideal-agent runs, and mission files (the only I/O).
+``maths/`` is the consensus maths, ``protocols/`` the protocols as plug-ins, ``files/`` the
+files a person writes (missions, sweeps), ``wire/`` and ``dialect/`` what crosses between
+processes; ``frames``, ``vocabulary`` and ``command_line`` are shared by all of them.
+Pure apart from reading files and opening sockets where a module says so.
 """

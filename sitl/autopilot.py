@@ -22,8 +22,8 @@ import numpy as np
 from mission.dialect import concord as mav
 from mission.dialect.concord import CONCORD_STATE_READY
 from mission.frames import GeoOrigin
-from mission.modes import Mode
 from mission.vocabulary import Controller, Kind
+from mission.wire.modes import Mode
 from sitl.autopilot_commands import carry_out
 from sitl.autopilot_failsafes import FailsafeWatch
 from sitl.autopilot_params import ParamWatch, build_params

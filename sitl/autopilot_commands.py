@@ -16,7 +16,7 @@ import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import heading_to_yaw
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.arguments import ALTITUDE, LATITUDE, LONGITUDE, Arg, Rules, argument_problem
 from sitl.autopilot_types import ACCEPTED, FORCE_DISARM, MAX_SPEED_MPS, Command, Result, denied, unsupported
 from sitl.missionplan import CHANGE_SPEED, ITEM_RULES, MAX_ITEMS, command_name

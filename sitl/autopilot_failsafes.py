@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from mission.dialect import concord as mav
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Failsafe, lost
 from sitl.failures import OK
 

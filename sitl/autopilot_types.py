@@ -1,6 +1,6 @@
 """The vocabulary between the autopilot and its MAVLink face: commands, results, the
 telemetry snapshot and the events the face turns into messages (the modes are
-:mod:`mission.modes`, which the ground station reads too); and between the autopilot and
+:mod:`mission.wire.modes`, which the ground station reads too); and between the autopilot and
 its consensus side (:mod:`sitl.consensus`): what that side reads of the vehicle
 (:class:`Onboard`) and what it asks of it (:data:`Drive`).
 """
@@ -15,9 +15,9 @@ from typing import Any
 import numpy as np
 
 from mission.dialect import concord as mavlink
-from mission.linear_agents import QballX4
-from mission.modes import Mode
+from mission.maths.linear_agents import QballX4
 from mission.vocabulary import AirframeName, Kind
+from mission.wire.modes import Mode
 from sitl.battery import BatteryState
 
 

@@ -24,12 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from mission.criteria import VehicleRun
-from mission.ideal import RECORD_STEP_S
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.criteria import VehicleRun
+from mission.maths.ideal import RECORD_STEP_S
+from mission.maths.rounds import Rounds, agent_parameters
 from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 from mission.protocols.parts import Motion
-from mission.rounds import Rounds, agent_parameters
 from mission.vocabulary import Controller, Kind
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.protocol_schemes import plan_robots, robot_scheme
@@ -241,7 +241,7 @@ class _Protocol:
 
 
 class _Synchronous(_Protocol):
-    """Rounds (Ch. 3, 5, 6): at each t_k the next :class:`mission.rounds.Round` is taken,
+    """Rounds (Ch. 3, 5, 6): at each t_k the next :class:`mission.maths.rounds.Round` is taken,
     every agent's motion computed by the protocol's step, handed over and recorded."""
 
     protocol: SynchronousProtocol

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from mission.dialect import concord as mavlink
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
 from sitl.autopilot_types import Command, Result
 from sitl.face_streams import DEFAULT_RATES_HZ

@@ -1,7 +1,7 @@
 """The face's side of the parameter protocol, served from ``autopilot.params``.
 
 As PX4 speaks it: INT32 values carried bytewise in the float of PARAM_VALUE / PARAM_SET
-(:mod:`mission.param_encoding`); messages must name our system id (component 1 or 0).
+(:mod:`mission.wire.param_encoding`); messages must name our system id (component 1 or 0).
 
 - PARAM_REQUEST_LIST: every PARAM_VALUE (with param_count and param_index) on that
   link, :data:`PARAM_BURST` per tick, so a list never delays a control step.
@@ -23,7 +23,7 @@ from collections import deque
 from typing import Any
 
 from mission.dialect import concord as mavlink
-from mission.param_encoding import ParamValue, carried_bytes
+from mission.wire.param_encoding import ParamValue, carried_bytes
 from sitl.params import INT32, REAL32, ParamError
 
 M = mavlink

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, ned_to_frd, quaternion
-from mission.modes import Mode
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Telemetry
 
 M = mavlink
@@ -411,7 +411,7 @@ class Builders:
 
     def servo_output_raw(self, tel: Telemetry, t_s: float):
         """SERVO_OUTPUT_RAW, µs: the quad's four motors; the robot's wheels, servo1 left and
-        servo2 right (:func:`mission.actuators.wheel_speed_to_pwm_us`); the rest 0 (unused)."""
+        servo2 right (:func:`mission.wire.actuators.wheel_speed_to_pwm_us`); the rest 0 (unused)."""
         pwm = [clip_int(v, 0, UINT16_MAX) for v in tel.servo_pwm_us][:16]
         pwm += [0] * (16 - len(pwm))
         return M.MAVLink_servo_output_raw_message(self._us(t_s) & 0xFFFFFFFF, 0, *pwm)

@@ -32,7 +32,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from mission.linear_agents import (
+from mission.maths.linear_agents import (
     G_MPS2,
     INNER_Q,
     INNER_R,
@@ -79,14 +79,14 @@ NONE3 = (0.0, 0.0, 0.0)  #: a Setpoint's unused three-vector (the controller ski
 
 @dataclass(frozen=True)
 class AxisGains:
-    """The gains of one horizontal axis (:func:`mission.linear_agents.lqr_gain`): the
+    """The gains of one horizontal axis (:func:`mission.maths.linear_agents.lqr_gain`): the
     inner–outer LQR, and the ISMC's nominal law on the same outer loop."""
 
     a: np.ndarray  #: A_2 (x) or Ā_2 (y) of (5.15)
     b: np.ndarray  #: B_2 = [0, 0, 0, 0, ω]ᵀ
     outer: np.ndarray  #: K_o (2,): θ_d = −K_o [x − x_d, ẋ]
     inner: np.ndarray  #: K_i (3,): the LQR's u_o = −K_i [θ − θ_d, θ̇, p]
-    nominal: np.ndarray  #: F (5,): the ISMC's u_o = −F X_e (6.3), :func:`mission.linear_agents.ismc_nominal_gain`
+    nominal: np.ndarray  #: F (5,): the ISMC's u_o = −F X_e (6.3), :func:`mission.maths.linear_agents.ismc_nominal_gain`
 
     def feedback(self, law: Controller) -> np.ndarray:
         """The gain (5,) on X_e = X − [x_d, 0, θ_d, 0, 0] of ``law``'s u_o: [0, 0, K_i] or F."""
@@ -404,7 +404,7 @@ class FlightController:
     ``law`` is ``"lqr"`` (u_θ = u_o) or ``"ismc"``: u_θ = u_o + u_n of (6.3), (6.7), with
     σ = G X_e(t) − G X_e(0) − G ∫(A_X X_e + B_X u_o) dτ (6.2), X_e = X − X̄,
     X̄ = [x_d, 0, θ_d, 0, 0]ᵀ and the nominal u_o = −F X_e with x_d in the inner loop (Fig.
-    6.1; F of :func:`mission.linear_agents.ismc_nominal_gain`), u_n = −ρ (G B_X)⁻¹ σ / (‖σ‖ + δ).
+    6.1; F of :func:`mission.maths.linear_agents.ismc_nominal_gain`), u_n = −ρ (G B_X)⁻¹ σ / (‖σ‖ + δ).
     The LQR law is u_o = −[0, 0, K_i] X_e, the inner–outer cascade in the same coordinates.
     With G = (BᵀB)⁻¹Bᵀ only the actuator row survives: σ = (p̂ − p̂(0))/ω − ∫(u_o − p̂) dτ,
     and the integral is taken exactly for the input held over each sample. σ starts when the vehicle leaves the

@@ -157,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m sitl.forkserver", description=__doc__.splitlines()[0])
     parser.add_argument("--fd", type=int, required=True, help="the inherited SOCK_SEQPACKET socket")
     args = parser.parse_args(argv)
-    from mission.vehicle_args import PARENT_PID_ENV, ask_for_death_signal
+    from mission.wire.vehicle_args import PARENT_PID_ENV, ask_for_death_signal
 
     ask_for_death_signal()  # the launcher gone (even kill -9): this server goes, and then its children
     os.environ[PARENT_PID_ENV] = str(os.getpid())  # each child asks for its own, from this server

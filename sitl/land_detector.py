@@ -11,7 +11,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mav
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Action, ItemReached
 
 if TYPE_CHECKING:

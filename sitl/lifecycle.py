@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from mission.vehicle_args import ask_for_death_signal, counts_line
+from mission.wire.vehicle_args import ask_for_death_signal, counts_line
 
 
 def say(line: str) -> None:

@@ -13,7 +13,7 @@
   been silent for :data:`PEER_SWITCH_S`, a new peer that sends twice in a row takes its
   place (a restarted ground station), so one forged datagram cannot take the replies.
 
-A link only moves datagrams, over a :class:`mission.udp.DatagramSocket` (the ground
+A link only moves datagrams, over a :class:`mission.wire.udp.DatagramSocket` (the ground
 station's socket too); the MAVLink codec is :mod:`sitl.face`'s. :attr:`UdpLink.dropped`
 is the kernel's count of datagrams dropped because the receive queue was full (a flood).
 """
@@ -23,7 +23,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from mission.udp import DatagramSocket
+from mission.wire.udp import DatagramSocket
 
 MAX_EXTRA_PEERS = 4  #: answered peers besides a udpout link's target
 MAX_SOURCES = 256  #: strangers are counted by address for this many addresses, then as "others"

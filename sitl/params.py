@@ -3,7 +3,7 @@
 Parameters follow the MAVLink parameter protocol as PX4 speaks it: names of at most 16
 characters, REAL32 or INT32 values, and INT32 values carried *bytewise* in the float of
 PARAM_VALUE / PARAM_SET (the four bytes of the int reinterpreted as a float, see
-:mod:`mission.param_encoding`), which is what MAVSDK and QGroundControl expect from a PX4
+:mod:`mission.wire.param_encoding`), which is what MAVSDK and QGroundControl expect from a PX4
 autopilot. Values persist in a state
 folder as JSON written atomically (a temporary file, then a rename), so a vehicle killed
 mid-write reloads either the old or the new set.
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from mission.dialect import concord as common
-from mission.param_encoding import PARAM_NAME_CHARS, param_bytes, param_from_bytes
+from mission.wire.param_encoding import PARAM_NAME_CHARS, param_bytes, param_from_bytes
 
 REAL32 = common.MAV_PARAM_TYPE_REAL32
 INT32 = common.MAV_PARAM_TYPE_INT32

@@ -8,7 +8,7 @@
                  [--state-dir DIR] [--signing-key FILE]
                  [--param NAME=VALUE ...] [--world udpout:HOST:PORT]
 
-Defaults follow PX4 SITL and :mod:`mission.ports`: system id N + 1 (stepping over 245),
+Defaults follow PX4 SITL and :mod:`mission.wire.ports`: system id N + 1 (stepping over 245),
 GCS link ``udpout:127.0.0.1:14550``, API link ``udpout:127.0.0.1:api_port(N)``
 (14540 + N, stepping over 14550), home at :class:`~mission.frames.GeoOrigin`'s default,
 start at the arena origin facing +x. Once the sockets are open and the autopilot is
@@ -35,14 +35,14 @@ import time
 import traceback
 from typing import TYPE_CHECKING, Any
 
-from mission import ports
 from mission.command_line import OneLineParser
-from mission.keys import KeyFileError, read_key
-from mission.modes import Mode
-from mission.ports import LinkError
-from mission.vehicle_args import VehicleArgs, add_vehicle_arguments, gcs_source
-from mission.vehicle_args import read_signing_key as _read_signing_key
 from mission.vocabulary import ApiAccess, Controller
+from mission.wire import ports
+from mission.wire.keys import KeyFileError, read_key
+from mission.wire.modes import Mode
+from mission.wire.ports import LinkError
+from mission.wire.vehicle_args import VehicleArgs, add_vehicle_arguments, gcs_source
+from mission.wire.vehicle_args import read_signing_key as _read_signing_key
 from sitl.lifecycle import serve
 from sitl.link import UdpLink
 
@@ -79,7 +79,7 @@ def add_parser(commands) -> argparse.ArgumentParser:
 
 
 def read_signing_key(path: str) -> bytes:
-    """:func:`mission.vehicle_args.read_signing_key`, its error a UsageError."""
+    """:func:`mission.wire.vehicle_args.read_signing_key`, its error a UsageError."""
     try:
         return _read_signing_key(path)
     except ValueError as error:
@@ -107,7 +107,8 @@ class SitlInstance:
     def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None,
                  world_key: bytes | None = None) -> None:
         """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
-        :func:`~mission.vehicle_args.add_vehicle_arguments` parsed). ``links``: the MAVLink links (GCS first) and the
+        :func:`~mission.wire.vehicle_args.add_vehicle_arguments` parsed). ``links``: the
+        MAVLink links (GCS first) and the
         world's link already made (a fleet in one process: :class:`sitl.link.MemoryLink`),
         instead of sockets for the URLs of ``spec``, and ``world_key`` the world's key
         instead of the file ``spec`` names."""
@@ -319,7 +320,7 @@ class SitlInstance:
         return self.codec.pack(self.report)
 
     def _run_lockstep(self) -> None:
-        """In a world's lockstep (see :mod:`mission.lockstep`): join, then for every grant
+        """In a world's lockstep (see :mod:`mission.wire.lockstep`): join, then for every grant
         wait (at most :data:`FLOW_WAIT_S`) for the ground station's datagrams it counts
         and run it (:meth:`run_grant`)."""
         from mission.dialect.world import EVERY_DATAGRAM, Grant
@@ -378,7 +379,7 @@ class SitlInstance:
         """The boundary to ask the world for (0: none): in an asynchronous mission, one
         contact step (20 ms) after its next check, so that a broadcast made there reaches
         the ground station within 20 ms (deliveries land at their t + τ when τ ≥ 20 ms)."""
-        from mission.lockstep import DEFAULT_STEP_US
+        from mission.wire.lockstep import DEFAULT_STEP_US
 
         consensus = getattr(self.autopilot, "consensus", None)
         check = consensus.next_check_s() if consensus is not None else None

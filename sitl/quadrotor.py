@@ -21,7 +21,7 @@ from typing import Any
 import numba
 import numpy as np
 
-from mission.linear_agents import G_MPS2, QballX4
+from mission.maths.linear_agents import G_MPS2, QballX4
 from sitl.quadrotor_disturbances import Wrench
 from sitl.quadrotor_frames import (
     ARRAY,

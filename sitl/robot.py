@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.frames import wrap_pi
-from mission.linear_agents import Qbot
+from mission.maths.linear_agents import Qbot
 
 Wheels = tuple[np.ndarray, np.ndarray]
 

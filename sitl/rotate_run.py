@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mission.frames import wrap_pi
-from mission.linear_agents import AxisModel, Qbot, robot_axis
+from mission.maths.linear_agents import AxisModel, Qbot, robot_axis
 from sitl.robot import Wheels
 
 
@@ -304,7 +304,7 @@ class LqrRotateRun(RotateRun):
     """The LQR-based Rotate&Run consensus scheme (Algorithm 5.1).
 
     The robot's model along each axis is the double integrator (5.6) under the LQR law
-    (5.7), A_1, B_1, Q_1 = diag{1, 0}, R_1 = 1 (:func:`mission.linear_agents.robot_axis`),
+    (5.7), A_1, B_1, Q_1 = diag{1, 0}, R_1 = 1 (:func:`mission.maths.linear_agents.robot_axis`),
     integrated in closed form, X(t) − X̄ = e^{Â(t − t_k)} (X(t_k) − X̄) (5.8), (5.20).
     """
 

@@ -9,8 +9,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from mission.actuators import PWM_PERIOD_US
 from mission.vocabulary import Controller, Kind
+from mission.wire.actuators import PWM_PERIOD_US
 from sitl.autopilot_types import NO_PAYLOAD, QBALL_X4, Airframe, Truth
 from sitl.battery import quad_current_a
 

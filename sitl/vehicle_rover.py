@@ -10,8 +10,8 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from mission.actuators import wheel_speed_to_pwm_us
 from mission.vocabulary import Kind
+from mission.wire.actuators import wheel_speed_to_pwm_us
 from sitl.autopilot_types import NO_PAYLOAD, QBOT, Airframe
 from sitl.battery import rover_current_a
 from sitl.robot import DiffDrive
@@ -159,7 +159,7 @@ class RoverVehicle:
     @property
     def servo_pwm_us(self) -> tuple[int, ...]:
         """The wheels' PWM pulse widths (left, right), µs: 1500 stands still, 1000 and 2000
-        are full speed back and forth (:func:`mission.actuators.wheel_speed_to_pwm_us`)."""
+        are full speed back and forth (:func:`mission.wire.actuators.wheel_speed_to_pwm_us`)."""
         pulses = np.atleast_1d(wheel_speed_to_pwm_us([float(w[0]) for w in self.wheel_speeds]))
         return tuple(int(round(float(w))) for w in pulses)
 

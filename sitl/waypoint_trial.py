@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from mission.linear_agents import QballX4
+from mission.maths.linear_agents import QballX4
 from mission.vocabulary import Controller
 from sitl.battery import QBALL_X4_PACK, Battery, quad_current_a
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint

@@ -9,7 +9,7 @@ It listens on one UDP socket (default ``udpin:127.0.0.1:4560``, PX4 SITL's simul
 port) for the Concord dialect's world messages (:mod:`mission.dialect.world`); vehicles
 join it with ``concord sitl ... --world udpout:HOST:PORT`` and the ground station with
 ``concord up``/``concord gcs``. The barrier, the pace and the drop-outs are
-:class:`mission.lockstep.Lockstep`'s; the contacts of the robots (and of quadrotors on
+:class:`mission.wire.lockstep.Lockstep`'s; the contacts of the robots (and of quadrotors on
 the floor) are resolved with :func:`sitl.robot.separate`, the bumpers of the in-process
 fleet. Nothing but the pace reads the wall clock. Participants are told apart by system id; what the world sends
 goes to the address each one joined from, so a world and its vehicles may be on
@@ -36,14 +36,14 @@ import os
 import select
 import time
 
-from mission import ports
 from mission.command_line import OneLineParser
 from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Join, Reached, WorldCodec, to_s
-from mission.keys import WORLD_KEY_NAME, KeyFileError, KeyFolder, fresh_key, read_key
-from mission.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
-from mission.ports import LinkError, parse_link_url
-from mission.udp import DatagramSocket
-from mission.vehicle_args import parse_pace
+from mission.wire import ports
+from mission.wire.keys import WORLD_KEY_NAME, KeyFileError, KeyFolder, fresh_key, read_key
+from mission.wire.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
+from mission.wire.ports import LinkError, parse_link_url
+from mission.wire.udp import DatagramSocket
+from mission.wire.vehicle_args import parse_pace
 from sitl.lifecycle import say, serve
 
 PROG = "concord world"
@@ -64,7 +64,7 @@ def _listen(text: str) -> tuple[str, int]:
 
 
 def pace_arg(text: str) -> float | None:
-    """:func:`mission.vehicle_args.parse_pace` for ``--speedup``."""
+    """:func:`mission.wire.vehicle_args.parse_pace` for ``--speedup``."""
     try:
         return parse_pace(text)
     except ValueError as error:
@@ -154,7 +154,7 @@ def hand(lockstep: Lockstep, item, wall_s: float) -> bool:
 
 
 class World:
-    """The world's socket around a :class:`~mission.lockstep.Lockstep`; :meth:`run` is its loop."""
+    """The world's socket around a :class:`~mission.wire.lockstep.Lockstep`; :meth:`run` is its loop."""
 
     def __init__(self, args: argparse.Namespace) -> None:
         host, port = args.listen

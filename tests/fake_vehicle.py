@@ -19,7 +19,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # run as a script
-from mission.vehicle_args import ask_for_death_signal  # noqa: E402
+from mission.wire.vehicle_args import ask_for_death_signal  # noqa: E402
 
 
 def main() -> int:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from mission.graphs import Graph
+from mission.maths.graphs import Graph
 
 
 @st.composite

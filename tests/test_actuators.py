@@ -1,4 +1,4 @@
-"""Wheel speeds as servo PWM widths (mission.actuators), both ways."""
+"""Wheel speeds as servo PWM widths (mission.wire.actuators), both ways."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed, wheel_speed_to_pwm_us
+from mission.wire.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed, wheel_speed_to_pwm_us
 from sitl.vehicle_rover import RoverVehicle
 
 
@@ -60,7 +60,7 @@ def test_monotonic_and_clipped(a, b):
 
 
 def test_a_motor_pulse_width_is_its_duty_of_the_50_hz_period():
-    from mission.actuators import PWM_PERIOD_US, pwm_us_to_duty_pct
+    from mission.wire.actuators import PWM_PERIOD_US, pwm_us_to_duty_pct
 
     assert PWM_PERIOD_US == 20000.0
     assert np.allclose(pwm_us_to_duty_pct([1000, 1500, 2000]), [5.0, 7.5, 10.0])  # (5.12): 5–10 %

@@ -1,4 +1,4 @@
-"""mission.agreement: the protocol-agreement verdict, by hand and on the runs that make it."""
+"""mission.maths.agreement: the protocol-agreement verdict, by hand and on the runs that make it."""
 
 import dataclasses
 from pathlib import Path
@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mission.agreement import (
+from mission.files.missionfile import load_mission
+from mission.maths.agreement import (
     AGREED_M,
     agreement_line,
     protocol_agreement,
@@ -14,8 +15,7 @@ from mission.agreement import (
     spread,
     verdict,
 )
-from mission.ideal import simulate_ideal
-from mission.missionfile import load_mission
+from mission.maths.ideal import simulate_ideal
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 SQUARE = np.array([[1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0], [1.0, -1.0]])

@@ -10,8 +10,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mav
 
 from mission.frames import GeoOrigin
-from mission.modes import Mode
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.autopilot_types import Command, ItemReached, StatusText
 from sitl.missionplan import MissionItem

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mission.linear_agents import Qbot
-from mission.missionfile import load_mission
+from mission.files.missionfile import load_mission
+from mission.maths.linear_agents import Qbot
 from sitl.batched import simulate_fleet
 from tests.recorded import recorded, same
 

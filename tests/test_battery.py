@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 import sitl.battery as battery_module
 from mission.dialect import concord as mavlink
-from mission.linear_agents import QballX4
+from mission.maths.linear_agents import QballX4
 from sitl.battery import (
     LIPO,
     NIMH,

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from concord.cli import main
-from mission.missionfile import load_mission
+from mission.files.missionfile import load_mission
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 NAMES = [p.stem for p in sorted(EXAMPLES.glob("*.toml"))]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mav
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.arguments import Arg, argument_problem
 from sitl.autopilot import Autopilot
 from sitl.autopilot_commands import COMMANDS

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mission.conditions import check_mission
-from mission.missionfile import load_mission, parse_mission
+from mission.files.missionfile import load_mission, parse_mission
+from mission.maths.conditions import check_mission
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 
@@ -147,7 +147,7 @@ import tomllib  # noqa: E402
 from hypothesis import HealthCheck, event, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from mission.missionfile import MissionError, mission_from_data  # noqa: E402
+from mission.files.missionfile import MissionError, mission_from_data  # noqa: E402
 
 #: the numbers each protocol's conditions read, by dotted path into the mission file
 NUMBERS = {
@@ -241,7 +241,7 @@ def test_the_dwell_bound_shows_each_kind_on_its_own_closed_loop():
     quadrotor's T_(i)0 shown, the quadrotor's on the cascade it flies (slowest pole
     −1.72 rad/s). At rest ‖X_i − X̄_i‖ = ‖x̄_i − x̃_i‖, so (5.31) is −ln(1 / (d_i H_i)) / μ_i:
     it does not depend on how far the agent is from its target."""
-    from mission.linear_agents import axis_models
+    from mission.maths.linear_agents import axis_models
     from mission.protocols.heterogeneous.dwell import agent_dwell_bounds
 
     mission = load_mission(EXAMPLES / "ch5-lqr.toml")

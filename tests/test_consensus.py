@@ -27,10 +27,10 @@ from mission.dialect.consensus import (
     StateVector,
     decode,
 )
-from mission.modes import Mode
 from mission.protocols import protocol_id
 from mission.protocols.event_triggered.trigger import EventAgent
 from mission.protocols.parts import Motion
+from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.consensus import ABORTED, DONE, IDLE, PAUSED, READY, RUNNING, VehicleConsensus, install
 from sitl.robot import simulate
@@ -542,7 +542,7 @@ def test_four_vehicles_with_a_scripted_coordinator_converge_like_the_fleet():
     import dataclasses
     from pathlib import Path
 
-    from mission.missionfile import load_mission
+    from mission.files.missionfile import load_mission
     from sitl.batched import simulate_fleet
 
     mission = load_mission(Path(__file__).resolve().parents[1] / "mission" / "examples" / "ch5-lqr.toml")

@@ -26,9 +26,9 @@ from gcs.coordinator import ConditionsFailed, Coordinator, CoordinatorError, Tim
 from gcs.fleet_model import FleetModel
 from mission.dialect import concord as M
 from mission.dialect.consensus import DELIVERY, NEIGHBOUR, OWN, ROUND, decode
-from mission.ideal import simulate_ideal
-from mission.missionfile import load_mission, parse_mission
-from mission.modes import Mode
+from mission.files.missionfile import load_mission, parse_mission
+from mission.maths.ideal import simulate_ideal
+from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.consensus import ABORTED, PAUSED, RUNNING, install
 from sitl.face import Face
@@ -515,7 +515,7 @@ class _Still:
 @pytest.mark.parametrize("name", ["ch3-first-order", "ch3-second-order"])
 def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
     """m_k from the generator seeded [seed, 3], G(t_k) from the schedule, β_k (and α_k) from
-    GainPolicy: the same sequence as mission.ideal (and so sitl.batched); each vehicle gets the
+    GainPolicy: the same sequence as mission.maths.ideal (and so sitl.batched); each vehicle gets the
     round's gains, its own sample, |N_i| neighbour states with a_ij, and t_{k+1}."""
     mission = example(name)
     still = _Still(mission)

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from mission.criteria import in_consensus
+from mission.maths.criteria import in_consensus
 from mission.protocols import load
 
 
@@ -29,7 +29,7 @@ def test_quadrotors_wait_lower_in_the_ismc_missions():
 
 
 def test_max_pairwise_distance_is_the_widest_pair():
-    from mission.criteria import max_pairwise_distance
+    from mission.maths.criteria import max_pairwise_distance
 
     assert max_pairwise_distance(np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 1.0]])) == 5.0
     assert np.isnan(max_pairwise_distance(np.array([[1.0, 2.0]])))

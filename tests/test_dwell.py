@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mission.graphs import Graph, is_sia, is_stochastic
-from mission.linear_agents import Qbot, axis_models, quad_axis, robot_axis
+from mission.maths.graphs import Graph, is_sia, is_stochastic
+from mission.maths.linear_agents import Qbot, axis_models, quad_axis, robot_axis
 from mission.protocols.heterogeneous import IsmcAveraging, LqrAveraging
 from mission.protocols.heterogeneous.dwell import (
     agent_dwell_bound,

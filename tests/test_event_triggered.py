@@ -82,8 +82,8 @@ def test_where_4_11_turns():
 
 def test_event_network_controls_are_each_agents_own_rule():
     """The network's vectorised (4.2) equals what every agent computes from the values it holds."""
-    from mission.graphs import Graph
-    from mission.network import NetworkModel
+    from mission.maths.graphs import Graph
+    from mission.maths.network import NetworkModel
     from mission.protocols.event_triggered.trigger import EventNetwork
 
     graph = Graph.from_edges([1, 2, 3, 4], [(1, 3, 0.025), (1, 4, 0.025), (2, 3, 0.025)], undirected=True)

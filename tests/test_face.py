@@ -18,12 +18,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mission.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin
-from mission.modes import Mode
-from mission.param_encoding import ParamSet, carried_bytes, param_bytes
 from mission.vocabulary import ApiAccess
+from mission.wire.actuators import WHEEL_FULL_SCALE_MPS, pwm_us_to_wheel_speed
+from mission.wire.modes import Mode
+from mission.wire.param_encoding import ParamSet, carried_bytes, param_bytes
 from sitl.autopilot import Autopilot
 from sitl.autopilot_types import (
     ACCEPTED,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mission.dialect import concord as M
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.failures import BARO, GARBAGE, GPS, LINK, MAG, MOTOR, OFF, OK, STUCK, WRONG, Failures
 from tests.test_autopilot import ORIGIN, airborne, cmd, run, texts

@@ -19,11 +19,11 @@ from hypothesis import strategies as st
 from gcs.fleet_model import CHUNK_TIMEOUT_S, FleetModel, Series, StatusText
 from gcs.launcher import FREE, Fleet, FleetSpec
 from gcs.link import GcsLink
-from mission.actuators import wheel_speed_to_pwm_us
 from mission.dialect import concord as M
 from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, wrap_pi
-from mission.modes import Mode
-from mission.param_encoding import ParamValue, param_bytes
+from mission.wire.actuators import wheel_speed_to_pwm_us
+from mission.wire.modes import Mode
+from mission.wire.param_encoding import ParamValue, param_bytes
 
 UNKNOWN16 = 65535
 

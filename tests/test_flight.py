@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pytest
 
-from mission.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
+from mission.maths.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
 from sitl.battery import QBALL_X4_PACK, quad_current_a
 from sitl.flight import (
     ALTITUDE_POLE_RPS,
@@ -280,10 +280,10 @@ def test_controller_reproduces_the_reference():
 
 
 def test_the_consensus_analysis_uses_the_cascade_that_flies():
-    """mission.linear_agents.quad_axis's K of (5.19) is the flight controller's composite F,
+    """mission.maths.linear_agents.quad_axis's K of (5.19) is the flight controller's composite F,
     so (5.20) and the dwell bound (5.32) are the loop that flies, linearised: a 1 m step asks
     for θ_d = K_o[0] = 0.25 rad, inside the tilt limit."""
-    from mission.linear_agents import quad_axis
+    from mission.maths.linear_agents import quad_axis
 
     for axis in ("x", "y"):
         gains, model = axis_gains(axis), quad_axis(axis)

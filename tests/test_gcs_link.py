@@ -32,9 +32,9 @@ from gcs.link import (
 from gcs.runlog import RunFolder, TlogWriter, read_tlog
 from mission.dialect import concord as M
 from mission.dialect.signing import signing_timestamp
-from mission.keys import write_key
-from mission.modes import Mode
-from mission.ports import parse_link_url
+from mission.wire.keys import write_key
+from mission.wire.modes import Mode
+from mission.wire.ports import parse_link_url
 from sitl.autopilot_params import build_params
 
 ROOT = Path(__file__).resolve().parents[1]

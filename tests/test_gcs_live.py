@@ -31,7 +31,7 @@ from gcs.app.widgets import ModePicker
 from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
 from gcs.session import Session
-from mission.missionfile import load_mission
+from mission.files.missionfile import load_mission
 from tests.terminal import terminal_app
 from tests.test_gcs_app import screen_text
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 
-from mission.graphs import Graph, is_sia, is_stochastic, matrix_graph, sia_limit, union
+from mission.maths.graphs import Graph, is_sia, is_stochastic, matrix_graph, sia_limit, union
 from tests.strategies import spanning_tree_graphs
 
 CH4_EDGES = [(1, 3, 0.025), (1, 4, 0.025), (2, 3, 0.025)]

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mission.graphs import Graph
-from mission.ideal import simulate_ideal
-from mission.missionfile import AgentSpec, Mission, NetworkSpec, TopologySpec, load_mission
+from mission.files.missionfile import AgentSpec, Mission, NetworkSpec, TopologySpec, load_mission
+from mission.maths.graphs import Graph
+from mission.maths.ideal import simulate_ideal
 from mission.protocols.event_triggered import EventTriggered
 from tests.strategies import connected_undirected_graphs
 

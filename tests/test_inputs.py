@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 
 from gcs.replay import ReplayError, frame_times, load_run
-from mission import bounds
+from mission.files import bounds
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"

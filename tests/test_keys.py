@@ -1,4 +1,4 @@
-"""Key files (mission.keys) and the world's authenticated datagrams (DatagramGuard, WorldCodec)."""
+"""Key files (mission.wire.keys) and the world's authenticated datagrams (DatagramGuard, WorldCodec)."""
 
 import os
 import stat
@@ -19,7 +19,7 @@ from mission.dialect.world import (
     Reached,
     WorldCodec,
 )
-from mission.keys import KeyFileError, KeyFolder, fresh_key, read_key, write_key
+from mission.wire.keys import KeyFileError, KeyFolder, fresh_key, read_key, write_key
 from tests.intruders import WRONG_KEY, codec
 
 KEY = bytes(range(100, 132))

@@ -32,9 +32,9 @@ from gcs.launcher import (
     grid_layout,
     plan_problems,
 )
-from mission import ports
-from mission.missionfile import load_mission, parse_mission
-from mission.vehicle_args import PARENT_PID_ENV, parse_param, process_ended
+from mission.files.missionfile import load_mission, parse_mission
+from mission.wire import ports
+from mission.wire.vehicle_args import PARENT_PID_ENV, parse_param, process_ended
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = [sys.executable, str(ROOT / "tests" / "fake_vehicle.py")]
@@ -487,7 +487,7 @@ def test_a_vehicle_whose_launcher_died_while_it_started_exits():
 
 def test_a_launcher_that_lives_on_keeps_its_vehicle_though_a_wrapper_forked_it():
     """A wrapper that forks (its child's parent is not the launcher) is no orphaning."""
-    code = "from mission.vehicle_args import ask_for_death_signal as a; import os; a(); print(os.environ.get(%r))"
+    code = "from mission.wire.vehicle_args import ask_for_death_signal as a; import os; a(); print(os.environ.get(%r))"
     done = subprocess.run([sys.executable, "-c", code % PARENT_PID_ENV], capture_output=True, text=True, cwd=ROOT,
                           env={**child_environment(), PARENT_PID_ENV: "1"}, timeout=30)
     assert done.returncode == 0 and done.stdout.strip() == "None"  # and its own children do not see it
@@ -925,7 +925,7 @@ def test_real_fleet_up_from_a_mission_reaches_the_gcs_port_and_stops_on_ctrl_c()
 
 
 def test_a_payload_goes_from_the_mission_to_the_vehicle_command_line():
-    from mission.missionfile import examples_dir
+    from mission.files.missionfile import examples_dir
 
     spec = FleetSpec.from_mission(load_mission(examples_dir() / "ch6-ismc-payload.toml"))
     quad = next(v for v in spec.vehicles if v.kind == "quad")

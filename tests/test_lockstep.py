@@ -1,4 +1,4 @@
-"""The world's barrier (mission.lockstep): nobody runs past a grant, every participant
+"""The world's barrier (mission.wire.lockstep): nobody runs past a grant, every participant
 reaches a boundary before anyone goes on, contacts are resolved there, the pace holds,
 and a silent participant is dropped after the time-out, never hanging the rest."""
 
@@ -10,8 +10,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
-from mission.linear_agents import QballX4, Qbot
-from mission.lockstep import FLOOR_CONTACT_M, Lockstep
+from mission.maths.linear_agents import QballX4, Qbot
+from mission.wire.lockstep import FLOOR_CONTACT_M, Lockstep
 from sitl.robot import separate
 
 

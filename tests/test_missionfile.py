@@ -1,4 +1,4 @@
-"""Tests of mission/missionfile.py: loading and validating TOML mission files."""
+"""Tests of mission/files/missionfile.py: loading and validating TOML mission files."""
 
 from __future__ import annotations
 
@@ -14,9 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mission import bounds as B
-from mission.graphs import Graph
-from mission.missionfile import (
+from mission.files import bounds as B
+from mission.files.missionfile import (
     KINDS,
     AgentSpec,
     Mission,
@@ -26,11 +25,12 @@ from mission.missionfile import (
     mission_from_data,
     parse_mission,
 )
+from mission.maths.graphs import Graph
+from mission.maths.schedules import SCHEDULES, TopologySchedule
 from mission.protocols import BUILT_IN
 from mission.protocols.event_triggered import EventTriggered
 from mission.protocols.heterogeneous import IsmcAveraging, LqrAveraging
 from mission.protocols.sampled import FirstOrder, SecondOrder
-from mission.schedules import SCHEDULES, TopologySchedule
 
 PROTOCOLS = tuple(BUILT_IN)
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
@@ -755,10 +755,10 @@ def test_payload_fields_are_checked(changes, field, problem):
 
 
 def test_docs_list_the_range_of_every_number_as_the_code_has_it():
-    """docs/missions.md's tables are mission.bounds's: each field with its range."""
+    """docs/missions.md's tables are mission.files.bounds's: each field with its range."""
     from pathlib import Path
 
-    from mission import bounds
+    from mission.files import bounds
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "missions.md").read_text()
     rows = {line.split("|")[1].strip().strip("`"): line.split("|")[2].strip()

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.modes import MODES, FlightMode
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from mission.graphs import Graph
-from mission.network import NetworkModel
+from mission.maths.graphs import Graph
+from mission.maths.network import NetworkModel
 
 G = Graph.from_edges([1, 2, 3, 4], [(1, 2), (1, 3), (2, 1), (4, 1)])
 

@@ -8,7 +8,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from mission.dialect import concord as M
-from mission.param_encoding import ParamSet, ParamValue, carried_bytes, param_bytes, param_from_bytes
+from mission.wire.param_encoding import ParamSet, ParamValue, carried_bytes, param_bytes, param_from_bytes
 
 INT32, REAL32 = M.MAV_PARAM_TYPE_INT32, M.MAV_PARAM_TYPE_REAL32
 

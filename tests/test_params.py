@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from mission.param_encoding import param_bytes
+from mission.wire.param_encoding import param_bytes
 from sitl.params import INT32, REAL32, ParamDef, ParamError, ParamStore
 
 DEFS = [

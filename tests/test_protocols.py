@@ -18,7 +18,7 @@ import pytest
 
 from concord.cli import main
 from mission import protocols
-from mission.missionfile import MissionError, load_mission, parse_mission
+from mission.files.missionfile import MissionError, load_mission, parse_mission
 from tests.recorded import recorded, same
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -100,7 +100,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 from mission.protocols import SynchronousProtocol
 from mission.protocols.parts import Motion, Tick, number
-from mission.bounds import PERIOD
+from mission.files.bounds import PERIOD
 '''
 
 
@@ -330,7 +330,7 @@ def test_a_sweep_of_the_formation_gain_draws_its_theorem_line(tmp_path):
     assert line["theorem_bound"] == pytest.approx(0.5)  # 1 / (h max_i Σ_j a_ij) on the ring
     assert (tmp_path / "swept" / "sweep.png").stat().st_size > 0
     with pytest.raises(MissionError, match=r"formation.beta.*must be within \(0, 1000000\] 1/s"):
-        from mission.sweepfile import load_sweep
+        from mission.files.sweepfile import load_sweep
 
         (tmp_path / "bad.toml").write_text(f'mission = "{mission.name}"\nmodel = "ideal"\n[axes]\n'
                                            '"formation.beta" = [0.2, -1]\n')

@@ -18,7 +18,7 @@ import pytest
 from pymavlink import mavutil, mavwp
 
 from mission.frames import GeoOrigin
-from mission.keys import write_key
+from mission.wire.keys import write_key
 from tests.sitl_process import (  # noqa: F401  (sitl_vehicle is the fixture)
     clock_modes,
     command,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from mission.linear_agents import G_MPS2, QballX4, quad_axis
+from mission.maths.linear_agents import G_MPS2, QballX4, quad_axis
 from sitl import flight, quadrotor, quadrotor_sensors
 from sitl.flight import FLY, FlightController, Setpoint
 from sitl.quadrotor import (

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from concord import report
-from mission.criteria import VehicleRun
-from mission.missionfile import load_mission
+from mission.files.missionfile import load_mission
+from mission.maths.criteria import VehicleRun
 from mission.vocabulary import Kind
 
 EXAMPLES = "mission/examples"
@@ -54,7 +54,7 @@ def test_figures_a_fleet_does_not_have_are_not_drawn(tmp_path):
 
 
 def test_ideal_second_order_velocities_come_from_the_positions(tmp_path):
-    from mission.ideal import simulate_ideal
+    from mission.maths.ideal import simulate_ideal
 
     run = simulate_ideal(load_mission(f"{EXAMPLES}/ch3-second-order.toml"))
     assert report.velocities(run, tmp_path / "v.png") is not None
@@ -84,7 +84,7 @@ def test_savings_onset_on_ideal_agents_of_chapter_4():
 
 
 def test_an_event_triggered_report_says_where_savings_begin(tmp_path):
-    from mission.ideal import simulate_ideal
+    from mission.maths.ideal import simulate_ideal
     from mission.protocols.event_triggered.savings import savings_lines
 
     run = simulate_ideal(load_mission(f"{EXAMPLES}/ch4-event-triggered.toml"))

@@ -9,7 +9,7 @@ from scipy.linalg import expm
 from scipy.spatial.distance import pdist, squareform
 
 from mission.frames import wrap_pi
-from mission.linear_agents import Qbot, robot_axis
+from mission.maths.linear_agents import Qbot, robot_axis
 from sitl.robot import DiffDrive, separate, simulate
 from sitl.rotate_run import (
     FirstOrderRotateRun,

@@ -1,4 +1,4 @@
-"""The rounds of the synchronous protocols (mission.rounds): one owner for G(t_k) and the
+"""The rounds of the synchronous protocols (mission.maths.rounds): one owner for G(t_k) and the
 protocol's draws, periods and common values (m_k and the gains of Ch. 3)."""
 
 import dataclasses
@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mission.missionfile import load_mission
+from mission.files.missionfile import load_mission
+from mission.maths.rounds import Rounds
 from mission.protocols.sampled.gains import first_order_beta_bound
-from mission.rounds import Rounds
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 

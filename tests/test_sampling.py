@@ -5,7 +5,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mission.graphs import Graph, is_sia, is_stochastic
+from mission.maths.graphs import Graph, is_sia, is_stochastic
 from mission.protocols.parts import Motion
 from mission.protocols.sampled import FirstOrder, SecondOrder
 from mission.protocols.sampled.gains import (

@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from mission.graphs import Graph
-from mission.schedules import TopologySchedule
+from mission.maths.graphs import Graph
+from mission.maths.schedules import TopologySchedule
 
 IDS = (1, 2, 3)
 G = [

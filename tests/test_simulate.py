@@ -10,8 +10,8 @@ from concord.cli import main
 from concord.simulate import FleetInOneProcess
 from mission.dialect import concord as M
 from mission.dialect.world import EVERY_DATAGRAM, Grant, WorldCodec
-from mission.missionfile import load_mission
-from mission.vehicle_args import VehicleArgs
+from mission.files.missionfile import load_mission
+from mission.wire.vehicle_args import VehicleArgs
 from sitl.link import MemoryLink
 from sitl.process import SitlInstance
 

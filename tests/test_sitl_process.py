@@ -23,7 +23,7 @@ import pytest
 from pymavlink import mavutil
 
 from gcs.launcher import child_environment
-from mission.vehicle_args import read_counts_line
+from mission.wire.vehicle_args import read_counts_line
 from tests.sitl_process import sitl_vehicle  # noqa: F401  (a fixture)
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -75,7 +75,7 @@ def _run(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess:
 
 
 def test_instance_gives_the_default_system_id_and_ports():
-    from mission.vehicle_args import VehicleArgs
+    from mission.wire.vehicle_args import VehicleArgs
     from sitl import process
 
     vehicle = process.SitlInstance(VehicleArgs.from_argv(["rover", "--instance=4"]))  # sockets open, nothing sent

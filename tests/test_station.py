@@ -22,8 +22,8 @@ from gcs.fleet_model import FleetModel
 from gcs.link import GcsLink
 from gcs.station import REPEAT_QUIET_S, Station, StationError
 from mission.dialect import concord as M
-from mission.missionfile import parse_mission
-from mission.modes import Mode
+from mission.files.missionfile import parse_mission
+from mission.wire.modes import Mode
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "mission" / "examples"
 

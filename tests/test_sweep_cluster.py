@@ -23,8 +23,8 @@ from concord.sweep.cache import Cache, run_key
 from concord.sweep.cluster import Timing, dask_client, run_all
 from concord.sweep.compute import run_batch, run_mission
 from concord.sweep.run import run_sweep
-from mission.missionfile import examples_dir, load_mission
-from mission.sweepfile import load_sweep
+from mission.files.missionfile import examples_dir, load_mission
+from mission.files.sweepfile import load_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 DASK = str(Path(sys.executable).with_name("dask"))

@@ -14,8 +14,8 @@ from concord.sweep.cache import Cache, canonical, run_key
 from concord.sweep.cluster import Timing
 from concord.sweep.compute import OUTCOME, broadcast_ratio, outcome, run_batch
 from concord.sweep.progress import Progress
-from mission.missionfile import examples_dir, load_mission
-from mission.sweepfile import parse_sweep
+from mission.files.missionfile import examples_dir, load_mission
+from mission.files.sweepfile import parse_sweep
 
 CH4 = examples_dir() / "ch4-event-triggered.toml"
 
@@ -42,8 +42,8 @@ def test_broadcast_ratio_to_periodic_sampling():
 
 
 def test_outcome_of_a_summary():
-    from mission.conditions import check_mission
-    from mission.ideal import simulate_ideal
+    from mission.maths.conditions import check_mission
+    from mission.maths.ideal import simulate_ideal
 
     mission = load_mission(CH4)
     summary = simulate_ideal(mission).summary()

@@ -1,4 +1,4 @@
-"""Tests of mission/sweepfile.py: sweep files, their grids, draws, seeds and dotted paths."""
+"""Tests of mission/files/sweepfile.py: sweep files, their grids, draws, seeds and dotted paths."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mission.missionfile import MissionError, examples_dir, load_mission
-from mission.sweepfile import (
+from mission.files.missionfile import MissionError, examples_dir, load_mission
+from mission.files.sweepfile import (
     MAX_RUNS,
     Axis,
     Draw,

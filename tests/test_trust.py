@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from gcs.launcher import child_environment, free_udp_ports
-from mission import ports
+from mission.wire import ports
 from tests import intruders as I
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -283,7 +283,7 @@ def test_an_invalid_mission_file_is_one_line_naming_the_field(tmp_path):
 def test_the_embedded_default_is_the_chapter_6_fleet():
     """The default mission: three robots and one ISMC quadrotor, a graph drawn at random at
     every interaction instant from graphs that each have a spanning tree, dwell time 5 s."""
-    from mission.missionfile import load_mission
+    from mission.files.missionfile import load_mission
 
     mission = load_mission(default_mission_path())
     assert sorted(a.kind for a in mission.agents) == ["quad", "rover", "rover", "rover"]

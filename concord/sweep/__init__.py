@@ -1,7 +1,7 @@
 """``concord sweep``: a mission over a grid of values, random draws and seeds, run on Dask,
 mapping where the thesis's protocols converge against where its theorems guarantee it.
 
-The sweep file is :mod:`mission.sweepfile`'s. ``concord sweep SWEEP.toml [--out DIR]
+The sweep file is :mod:`mission.files.sweepfile`'s. ``concord sweep SWEEP.toml [--out DIR]
 [--workers N | --scheduler ADDRESS] [--json]`` runs it (:mod:`concord.sweep.run`) and
 writes results.csv, summary.json, sweep.png and summary.md into DIR. Exit status: 0 when
 every run ran (invalid runs included, whatever converged), 1 if any run errored, 2 for a
@@ -77,7 +77,7 @@ def plan_line(sweep, workers: int | None, scheduler: str | None) -> str:
     import time
     from dataclasses import replace
 
-    from mission.ideal import Diverged, simulate_ideal
+    from mission.maths.ideal import Diverged, simulate_ideal
 
     base = sweep.base
     if sweep.model == "ideal":
@@ -109,8 +109,8 @@ def _duration(seconds: float) -> str:
 def sweep_command(args: argparse.Namespace) -> int:
     """Run ``concord sweep``; the exit status (Ctrl-C at any moment: 130, after writing the
     outputs of what is done)."""
-    from mission.missionfile import MissionError
-    from mission.sweepfile import load_sweep
+    from mission.files.missionfile import MissionError
+    from mission.files.sweepfile import load_sweep
 
     try:
         sweep = load_sweep(args.file)

@@ -11,8 +11,8 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from mission.missionfile import Mission, MissionError, mission_from_data
-from mission.sweepfile import Sweep, set_path
+from mission.files.missionfile import Mission, MissionError, mission_from_data
+from mission.files.sweepfile import Sweep, set_path
 
 
 def theorem_line(mission: Mission, path: str) -> tuple[float, str] | None:

@@ -1,7 +1,7 @@
 """A sweep's cache: each run's outcome in ``DIR/cache/<key>.json``, keyed by its mission.
 
 The key is the SHA-256 of the run's complete mission in a canonical form (every field
-of the validated :class:`~mission.missionfile.Mission` but the file it came from, as
+of the validated :class:`~mission.files.missionfile.Mission` but the file it came from, as
 sorted JSON with floats written to round-trip; the protocol by its name, its parameters
 and, for one that is not built in, the SHA-256 of its code files) together
 with the model and :data:`FORMAT`. A run is a function of its mission and model, so an
@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
 from mission.protocols import Protocol, code_files
 
 #: The version of a cache entry's layout and meaning; a new one gives every run a new key.

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from concord.sweep.compute import run_batch
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
 
 #: Wall seconds of runs a task aims at: Dask's few ms per task are then well under 1 %.
 TARGET_TASK_S = 0.5

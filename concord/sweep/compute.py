@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from mission.ideal import broadcast_ratio
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.ideal import broadcast_ratio
 
 #: A run's outcome, the columns of results.csv after the values and the seed.
 OUTCOME = (
@@ -31,7 +31,7 @@ OUTCOME = (
 
 def outcome(summary: dict[str, Any], conditions: list) -> dict[str, Any]:
     """A run's row of results.csv from its mission summary (``concord mission simulate
-    --json``'s) and its conditions (:func:`mission.conditions.check_mission`)."""
+    --json``'s) and its conditions (:func:`mission.maths.conditions.check_mission`)."""
     return {
         "reached": bool(summary["reached"]),
         "time_to_consensus_s": summary["time_to_consensus_s"],
@@ -49,14 +49,14 @@ def run_mission(mission: Mission, model: str) -> dict[str, Any]:
     """Check and run ``mission`` on ``model`` (``ideal`` or ``vehicles``); its outcome.
 
     A diverging run is a finding, not an error: ideal agents whose states overflow
-    (:class:`mission.ideal.Diverged`) did not converge, their spread unbounded (inf).
+    (:class:`mission.maths.ideal.Diverged`) did not converge, their spread unbounded (inf).
     """
-    from mission.conditions import check_mission
+    from mission.maths.conditions import check_mission
 
     with np.errstate(all="ignore"):
         conditions = check_mission(mission)
         if model == "ideal":
-            from mission.ideal import Diverged, simulate_ideal
+            from mission.maths.ideal import Diverged, simulate_ideal
 
             try:
                 summary = simulate_ideal(mission).summary()

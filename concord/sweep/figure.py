@@ -27,7 +27,7 @@ from matplotlib.collections import LineCollection  # noqa: E402
 
 from concord.sweep.bounds import bound_at, has_closed_form, line_name  # noqa: E402
 from concord.sweep.results import ran  # noqa: E402
-from mission.sweepfile import Axis, Run, Sweep  # noqa: E402
+from mission.files.sweepfile import Axis, Run, Sweep  # noqa: E402
 
 DPI = 110
 BOUND_STYLE = {"color": "black", "lw": 2.0, "ls": "--"}

@@ -16,7 +16,7 @@ from typing import Any, TypeGuard
 
 from concord.sweep.bounds import bound_at
 from concord.sweep.compute import OUTCOME
-from mission.sweepfile import Run, Sweep
+from mission.files.sweepfile import Run, Sweep
 
 INVALID = "invalid: "  #: how an invalid run's error begins
 

@@ -22,10 +22,10 @@ from concord.sweep.cluster import Timing, dask_client, run_all, worker_count
 from concord.sweep.compute import run_batch
 from concord.sweep.progress import Progress
 from mission.command_line import json_text
-from mission.sweepfile import Run, Sweep
+from mission.files.sweepfile import Run, Sweep
 
 if TYPE_CHECKING:  # only for annotations
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
 
 CSV_NAME, SUMMARY_NAME, FIGURE_NAME, MARKDOWN_NAME = "results.csv", "summary.json", "sweep.png", "summary.md"
 LOOKUP_PROGRESS = 10_000  #: a sweep of this many runs or more shows its progress looking them up in the cache

@@ -22,8 +22,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from mission.bounds import PERIOD, ROTATE_SPEED, Bound
-from mission.conditions import Condition, possible_graphs, spanning_tree_always
+from mission.files.bounds import PERIOD, ROTATE_SPEED, Bound
+from mission.maths.conditions import Condition, possible_graphs, spanning_tree_always
 from mission.protocols import SynchronousProtocol
 from mission.protocols.parts import Motion, Tick, number, per_agent
 

@@ -32,8 +32,8 @@ from gcs.app.snapshot import (
     SeriesData,
     VehicleRow,
 )
-from mission.modes import Mode
 from mission.vocabulary import Kind, MissionState
+from mission.wire.modes import Mode
 
 #: the actions a service takes, by the name the app calls them with
 ACTIONS = ("start", "pause", "resume", "abort", "arm", "disarm", "land", "takeoff", "rtl", "set_mode",
@@ -103,7 +103,7 @@ class FleetService(Protocol):
         ...
 
     def set_mode(self, sysid: int, label: str) -> None:
-        """Put one vehicle in a mode (a :class:`mission.modes.Mode` label)."""
+        """Put one vehicle in a mode (a :class:`mission.wire.modes.Mode` label)."""
         ...
 
     def fetch_params(self, sysid: int) -> None:

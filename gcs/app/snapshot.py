@@ -162,7 +162,7 @@ class MissionSnapshot:
     periodic_broadcasts: int = 0  #: what periodic sampling would have sent by now
     override_used: bool = False  #: started although a condition fails
     reached_at_s: float | None = None  #: mission time the physical criterion was declared
-    agreement: str | None = None  #: the protocol-agreement verdict, once the run ended (mission.agreement)
+    agreement: str | None = None  #: the protocol-agreement verdict, once the run ended (mission.maths.agreement)
     agreed: bool | None = None  #: whether the protocol agrees, once the run ended
     error: str | None = None
 

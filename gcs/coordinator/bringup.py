@@ -9,9 +9,9 @@ import math
 from gcs.coordinator.common import HOME_WAIT_S, RETRY_S, TAKEOFF_TOLERANCE_M, Agent, Link, M, Timeouts
 from gcs.coordinator.graphs import Log
 from gcs.coordinator.view import FleetView
-from mission.missionfile import Mission
-from mission.modes import Mode
+from mission.files.missionfile import Mission
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 
 
 class BringUp:

@@ -9,13 +9,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from mission.conditions import Condition
-from mission.criteria import VehicleRun
 from mission.dialect import concord as mavlink
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import Status
-from mission.modes import Mode
+from mission.maths.conditions import Condition
+from mission.maths.criteria import VehicleRun
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 
 M = mavlink
 STATUS_NAMES = consensus_messages.STATES
@@ -117,7 +117,7 @@ class CoordinatorEvent:
 
 @dataclass
 class CoordinatorRun(VehicleRun):
-    """A coordinated run as a :class:`~mission.criteria.VehicleRun`: the series the telemetry
+    """A coordinated run as a :class:`~mission.maths.criteria.VehicleRun`: the series the telemetry
     gives, consensus by the simulator's criterion."""
 
     model: str = "mavlink"

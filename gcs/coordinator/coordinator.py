@@ -37,16 +37,16 @@ from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.view import FleetView
 from mission import protocols
-from mission.agreement import Agreement, agreement_line, protocol_agreement
-from mission.conditions import Condition, check_mission
-from mission.criteria import max_pairwise_distance, reached, relative
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import MissionEnd, MissionSetup, StateVector, Status
-from mission.graphs import Graph
-from mission.missionfile import Mission
-from mission.modes import Mode
+from mission.files.missionfile import Mission
+from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
+from mission.maths.conditions import Condition, check_mission
+from mission.maths.criteria import max_pairwise_distance, reached, relative
+from mission.maths.graphs import Graph
 from mission.protocols import protocol_id
 from mission.vocabulary import Kind, MissionState
+from mission.wire.modes import Mode
 
 OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all are counted)
 
@@ -131,7 +131,7 @@ class Coordinator:
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
         self.consensus_since: float | None = None  #: mission time from which the criterion held then
-        #: the protocol-agreement verdict (:mod:`mission.agreement`), judged when the run ends
+        #: the protocol-agreement verdict (:mod:`mission.maths.agreement`), judged when the run ends
         self.agreement: Agreement | None = None
         self._setups_sent = False
         self._auto_start = False

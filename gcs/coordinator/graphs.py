@@ -1,13 +1,13 @@
 """The interaction graph a coordinator has in force: the schedule's G(t_k), and that graph
-among the vehicles present (a lost one is taken out, :meth:`mission.graphs.Graph.without`),
+among the vehicles present (a lost one is taken out, :meth:`mission.maths.graphs.Graph.without`),
 with one warning per graph that keeps no directed spanning tree."""
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
 
-from mission.graphs import Graph
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.graphs import Graph
 
 #: the coordinator's log: (now, level, text, sysid)
 Log = Callable[..., None]

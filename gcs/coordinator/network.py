@@ -20,7 +20,7 @@ from typing import Any, cast
 from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from mission.dialect.consensus import BROADCAST, StateVector
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
 from mission.protocols.base import AsynchronousProtocol
 
 

@@ -1,7 +1,7 @@
 """The coordinator's record of a run: every vehicle's telemetry in mission time, and the
 limits of :func:`sitl.batched.simulate_fleet`'s runs that the telemetry shows.
 
-Every :data:`~mission.ideal.RECORD_STEP_S` of mission time (or every step, whichever is
+Every :data:`~mission.maths.ideal.RECORD_STEP_S` of mission time (or every step, whichever is
 longer) it keeps, per agent in mission order, the position, height, velocity, heading,
 attitude and its reference (ATTITUDE_TARGET), and the wheel speeds (robots) or PWM duties
 (quadrotors) the fleet model holds.
@@ -15,10 +15,10 @@ import numpy as np
 
 from gcs.coordinator.common import EPS_S, Agent, finite_xy
 from gcs.coordinator.view import FleetView
-from mission.actuators import pwm_us_to_duty_pct
-from mission.ideal import RECORD_STEP_S
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.ideal import RECORD_STEP_S
 from mission.vocabulary import Kind
+from mission.wire.actuators import pwm_us_to_duty_pct
 
 #: what is recorded each RECORD_STEP_S: mission time, then per vehicle its position,
 #: altitude, velocity, heading, attitude, the roll and pitch its attitude loop is asked

@@ -2,8 +2,8 @@
 
 At each t_k it takes every present vehicle's position (and velocity, where the protocol
 exchanges it) from the fleet model, takes round k — G(t_k), its period and the common
-values over the vehicles present — from :class:`mission.rounds.Rounds`, as
-:mod:`sitl.batched` and :mod:`mission.ideal` do, turns the samples into the exchanged
+values over the vehicles present — from :class:`mission.maths.rounds.Rounds`, as
+:mod:`sitl.batched` and :mod:`mission.maths.ideal` do, turns the samples into the exchanged
 states z_i (:meth:`~mission.protocols.base.SynchronousProtocol.exchange`) and sends each
 vehicle a ROUND (k, t_k, t_{k+1}, the common values, |N_i(t_k)|, the graph's index), its
 OWN z_i and one NEIGHBOUR per neighbour j ∈ N_i(t_k) with a_ij(t_k) and z_j(t_k), all
@@ -21,10 +21,10 @@ from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from gcs.coordinator.view import FleetView
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.rounds import Rounds, agent_parameters
 from mission.protocols import protocol_id
 from mission.protocols.base import SynchronousProtocol
-from mission.rounds import Rounds, agent_parameters
 
 
 class SampledRounds:

@@ -3,7 +3,7 @@
 The ground station never imports the vehicles: it starts each one by its command line,
 ``python -m concord sitl {quad,rover} --instance=N --sysid=S ...`` (given to the fork
 server, or run as a program), and talks to it only over MAVLink. It plans a fleet
-(:class:`FleetSpec`, by the rule of :mod:`mission.ports` or from a mission file) and runs
+(:class:`FleetSpec`, by the rule of :mod:`mission.wire.ports` or from a mission file) and runs
 it (:class:`Fleet`: forked from one :class:`ForkServer`, ready lines awaited, output
 drained, every process stopped; none outlives the launcher). How, in detail:
 docs/internals.md, "The fleet launcher".

@@ -1,7 +1,7 @@
 """Running a fleet (:class:`Fleet`): every process started at once (forked from the fork
 server with the default command), their ready lines awaited, their output drained, and
 every one stopped at the end, at an exception, and at the interpreter's exit; the run's
-keys written for them in a private folder while they run (:class:`mission.keys.KeyFolder`)."""
+keys written for them in a private folder while they run (:class:`mission.wire.keys.KeyFolder`)."""
 
 from __future__ import annotations
 
@@ -34,9 +34,9 @@ from gcs.launcher.plan import (
     default_world_command,
 )
 from gcs.launcher.processes import ForkServer, VehicleProcess, WorldProcess, _signal
-from mission.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
-from mission.ports import LOOPBACK
-from mission.vehicle_args import PARENT_PID_ENV
+from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
+from mission.wire.ports import LOOPBACK
+from mission.wire.vehicle_args import PARENT_PID_ENV
 
 
 class WorldPortTaken(FleetStartError, PortTaken):

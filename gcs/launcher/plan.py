@@ -1,7 +1,7 @@
 """Planning a fleet: its ports, system ids, start poses and command lines, checked.
 
 :class:`FleetSpec` (one :class:`VehicleSpec` per vehicle, and the world's
-:class:`WorldSpec` in lockstep) by the rule of :mod:`mission.ports`, from counts or from a
+:class:`WorldSpec` in lockstep) by the rule of :mod:`mission.wire.ports`, from counts or from a
 mission file; the port choices (PX4's, from another first port, or ``"free"``: loopback
 UDP ports nobody holds, :func:`free_udp_ports`); the problems that refuse a plan
 (:func:`plan_problems`)."""
@@ -18,12 +18,12 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Final, Literal
 
-from mission import ports
-from mission.vehicle_args import VehicleArgs, format_number
 from mission.vocabulary import ApiAccess, Controller, Kind
+from mission.wire import ports
+from mission.wire.vehicle_args import VehicleArgs, format_number
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
 
 KINDS = tuple(Kind)
 CONTROLLERS = tuple(Controller)
@@ -153,7 +153,7 @@ def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> t
 
 
 #: One vehicle process of a fleet plan: everything its command line says
-#: (:class:`mission.vehicle_args.VehicleArgs`, the one type both ends use).
+#: (:class:`mission.wire.vehicle_args.VehicleArgs`, the one type both ends use).
 VehicleSpec = VehicleArgs
 
 
@@ -234,7 +234,7 @@ class WorldSpec:
     """The world of a lockstepped fleet (``concord world``): where it listens, its pace
     (``speedup`` None: as fast as the slowest participant allows), how many participants
     it holds time at 0 for, its drop-out time-out (wall s) and its key file (the
-    launcher's :class:`~mission.keys.KeyFolder` fills it in when it starts the fleet)."""
+    launcher's :class:`~mission.wire.keys.KeyFolder` fills it in when it starts the fleet)."""
 
     port: int = ports.WORLD_PORT
     speedup: float | None = 1.0
@@ -314,7 +314,7 @@ class FleetSpec:
         api_access: ApiAccess | None = None,
     ) -> FleetSpec:
         """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
-        default system ids of :mod:`mission.ports`, laid out on a :func:`grid_layout`
+        default system ids of :mod:`mission.wire.ports`, laid out on a :func:`grid_layout`
         ``spacing_m`` apart, all facing +x. ``state_dir`` gets one sub-folder per vehicle
         (``vehicle-<sysid>``); ``controller`` applies to quads. ``params`` go to every
         vehicle, ``params_by_kind`` (``{"quad": {...}, "rover": {...}}``) to the vehicles

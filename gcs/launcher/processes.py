@@ -20,7 +20,7 @@ from collections.abc import Mapping, Sequence
 from typing import IO, Protocol
 
 from gcs.launcher.plan import _TAIL_LINES, READY_PREFIX, VehicleSpec, WorldSpec, client_url
-from mission.vehicle_args import read_counts_line, read_gcs_source
+from mission.wire.vehicle_args import read_counts_line, read_gcs_source
 
 
 class ProcessHandle(Protocol):
@@ -104,7 +104,7 @@ class ChildProcess:
         return line.startswith(self.ready_prefix) and "ready" in line[len(self.ready_prefix):]
 
     def counts(self) -> dict | None:
-        """What it said it refused in its last line (:func:`mission.vehicle_args.counts_line`),
+        """What it said it refused in its last line (:func:`mission.wire.vehicle_args.counts_line`),
         once it has exited; None if it did not say."""
         for line in reversed(self.stdout):
             counts = read_counts_line(line)

@@ -1,6 +1,6 @@
 """The world's messages, typed: what a participant and the world say to each other.
 
-One owner for both ends (:mod:`mission.lockstep` in the world, the vehicles' and the
+One owner for both ends (:mod:`mission.wire.lockstep` in the world, the vehicles' and the
 ground station's lockstep loops): each message of the Concord dialect's world part has a
 frozen dataclass here, :meth:`message` builds the MAVLink message and :func:`decode`
 turns a received one into its dataclass after checking every field, so that a bad frame

@@ -29,13 +29,13 @@ from mission.vocabulary import Controller, RobotScheme
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from mission.agreement import Agreement
     from mission.command_line import Record
-    from mission.conditions import Condition
-    from mission.graphs import Graph
-    from mission.ideal import IdealRun
-    from mission.missionfile import AgentSpec, Mission
-    from mission.network import NetworkModel
+    from mission.files.missionfile import AgentSpec, Mission
+    from mission.maths.agreement import Agreement
+    from mission.maths.conditions import Condition
+    from mission.maths.graphs import Graph
+    from mission.maths.ideal import IdealRun
+    from mission.maths.network import NetworkModel
 
 DEFAULT_ROTATE_SPEED_MPS = 0.2  #: v̄ of a protocol without a ``rotate_speed_mps``: the Qbot's RR_ROT_SPEED
 
@@ -91,20 +91,20 @@ class Protocol(abc.ABC):
     def shape(self, mission: Mission) -> np.ndarray | None:
         """Where each agent is to be relative to the others, (N, 2) in ``[[agents]]`` order: the
         offsets d_i of a formation; None (the default) for a rendezvous, where they meet. Every
-        verdict on positions judges x_i − d_i (:func:`mission.criteria.relative`)."""
+        verdict on positions judges x_i − d_i (:func:`mission.maths.criteria.relative`)."""
         return None
 
     def ideal(self, mission: Mission) -> IdealRun:
         """Its run on ideal agents (``concord mission simulate --ideal``): by default every
         agent moves exactly as its motion says (synchronous) or at its own held velocity."""
-        from mission import ideal
+        from mission.maths import ideal
 
         return ideal.run_rounds(mission) if self.synchronous else ideal.run_events(mission)
 
     @abc.abstractmethod
     def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
         """Whether the protocol drives the states it exchanged together in a run with these
-        recorded ``samples`` (rounds) and ``events`` (broadcasts) (:mod:`mission.agreement`)."""
+        recorded ``samples`` (rounds) and ``events`` (broadcasts) (:mod:`mission.maths.agreement`)."""
 
     def report(self, run: IdealRun, summary: Record, save: Callable[[Figure, str], Path]
                ) -> list[tuple[str, list[str], list[Path]]]:
@@ -139,8 +139,8 @@ class SynchronousProtocol(Protocol):
         return np.hstack([position, velocity]) if "vx" in cls.exchanged else position
 
     def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
-        """By the contraction of the first two components of z over every round (:mod:`mission.agreement`)."""
-        from mission import agreement
+        """By the contraction of the first two components of z over every round (:mod:`mission.maths.agreement`)."""
+        from mission.maths import agreement
 
         return agreement.verdict(agreement.round_pairs(mission, samples))
 
@@ -180,7 +180,7 @@ class AsynchronousProtocol(Protocol):
 
     @abc.abstractmethod
     def network(self, mission: Mission) -> NetworkModel:
-        """The :class:`~mission.network.NetworkModel` that delays and loses the broadcasts."""
+        """The :class:`~mission.maths.network.NetworkModel` that delays and loses the broadcasts."""
 
     @abc.abstractmethod
     def fleet(self, mission: Mission) -> Any:  # Any: the protocol's own class, duck-typed as its docstring says

@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mission.bounds import Bound
+from mission.files.bounds import Bound
 
 if TYPE_CHECKING:
     from mission.command_line import Record

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
-from mission.graphs import Graph
+from mission.maths.graphs import Graph
 from sitl.consensus.common import LIVE, Plan
 
 MAX_PENDING_ROUNDS = 8  #: incomplete rounds kept at once (the oldest go first)

@@ -18,8 +18,8 @@ from typing import TYPE_CHECKING, ClassVar, Protocol
 import numpy as np
 
 from mission.frames import GeoOrigin
-from mission.modes import Mode
 from mission.vocabulary import Kind
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Airframe, Command, Event, Result
 from sitl.guidance import Guidance
 from sitl.missionplan import MissionItem

@@ -8,7 +8,7 @@ Rotate&Run scheme.
 
 from __future__ import annotations
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import FlyTo, Stand
 from sitl.modes.base import FlightMode
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.modes.base import FlightMode, Host
 
 COURSE_SPEED_MPS = 1.0  #: the target's course is taken only while it moves faster than this

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.modes.base import FlightMode
 
 

@@ -3,7 +3,7 @@ autopilot's land detector); a robot is on the ground already, and disarms at onc
 
 from __future__ import annotations
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.modes.base import FlightMode
 
 

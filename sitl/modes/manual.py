@@ -22,8 +22,8 @@ import math
 import numpy as np
 
 from mission.dialect import concord as mav
-from mission.linear_agents import G_MPS2
-from mission.modes import Mode
+from mission.maths.linear_agents import G_MPS2
+from mission.wire.modes import Mode
 from sitl.modes.base import CENTRED, FlightMode, Sticks
 
 PILOT_MODES = (Mode.POSITION, Mode.ALTITUDE, Mode.MANUAL)

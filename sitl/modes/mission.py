@@ -19,7 +19,7 @@ import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import heading_to_yaw
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import (
     ACCEPTED,
     FORCE_DISARM,

@@ -17,7 +17,7 @@ import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import (
     MAX_ACCEL_MPS2,
     MAX_DISTANCE_M,

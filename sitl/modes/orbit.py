@@ -15,7 +15,7 @@ import numpy as np
 
 from mission.dialect import concord as mav
 from mission.frames import wrap_pi
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import ACCEPTED, Command, Orbit, Result, denied, unsupported
 from sitl.modes.base import FlightMode, Host
 

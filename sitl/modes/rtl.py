@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from mission.dialect import concord as mav
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Action, Phase
 from sitl.fence_route import Zones, route
 from sitl.missionplan import CIRCLE_IN, CIRCLE_OUT, POLY_IN, POLY_OUT, fence_shapes

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from mission.dialect import concord as mav
-from mission.modes import Mode
+from mission.wire.modes import Mode
 from sitl.autopilot_types import Command, Phase, Result, denied, unsupported
 from sitl.modes.base import FlightMode, Host
 

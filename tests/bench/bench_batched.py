@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from mission import protocols
-from mission.missionfile import AgentSpec, Mission, TopologySpec
+from mission.files.missionfile import AgentSpec, Mission, TopologySpec
 from sitl.batched import simulate_fleet
 from tests.bench.bench_ideal import random_tree_graph
 

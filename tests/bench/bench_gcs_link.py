@@ -48,7 +48,7 @@ from gcs.link import GcsLink  # noqa: E402
 from mission.dialect import concord as M  # noqa: E402
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector  # noqa: E402
 from mission.dialect.signing import signing_timestamp  # noqa: E402
-from mission.modes import Mode  # noqa: E402
+from mission.wire.modes import Mode  # noqa: E402
 
 KEY = bytes(range(32))
 TICK_S = 0.02

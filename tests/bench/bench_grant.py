@@ -21,7 +21,7 @@ import time
 from pymavlink.dialects.v20 import common as mav
 
 from mission.dialect.world import EVERY_DATAGRAM, Grant
-from mission.vehicle_args import VehicleArgs
+from mission.wire.vehicle_args import VehicleArgs
 from sitl.autopilot_types import Command
 from sitl.link import MemoryLink
 from sitl.process import SitlInstance

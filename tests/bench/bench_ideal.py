@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from mission import protocols
-from mission.graphs import Graph
-from mission.ideal import simulate_ideal
-from mission.missionfile import AgentSpec, Mission, TopologySpec, load_mission
+from mission.files.missionfile import AgentSpec, Mission, TopologySpec, load_mission
+from mission.maths.graphs import Graph
+from mission.maths.ideal import simulate_ideal
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "mission" / "examples"
 

@@ -23,7 +23,7 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from gcs.launcher import Fleet, FleetSpec, child_environment
-from mission.ports import GCS_PORT
+from mission.wire.ports import GCS_PORT
 
 TICK_S = os.sysconf("SC_CLK_TCK")
 SUMMARY = re.compile(

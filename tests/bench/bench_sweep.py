@@ -27,8 +27,8 @@ from concord.sweep import cluster
 from concord.sweep.cache import run_key
 from concord.sweep.cluster import Timing, dask_client, run_all
 from concord.sweep.compute import run_mission
-from mission.missionfile import examples_dir, load_mission
-from mission.sweepfile import load_sweep
+from mission.files.missionfile import examples_dir, load_mission
+from mission.files.sweepfile import load_sweep
 
 SWEEPS = examples_dir() / "sweeps"
 HOUR_S = 3600.0
@@ -36,7 +36,7 @@ HOUR_S = 3600.0
 
 def warm() -> None:
     """Import what a run needs, in a worker, before the clock starts."""
-    for name in ("concord.sweep.compute", "mission.conditions", "mission.ideal"):
+    for name in ("concord.sweep.compute", "mission.maths.conditions", "mission.maths.ideal"):
         importlib.import_module(name)
 
 

@@ -35,7 +35,7 @@ from pathlib import Path
 
 from gcs.launcher import Fleet
 from mission.dialect import concord as M
-from mission.keys import write_key
+from mission.wire.keys import write_key
 from tests.campaign.results import Results
 from tests.sitl_process import command, connect, one_vehicle_spec, read_param, wait_for
 from tests.test_fuzz import ALT_M, take_off

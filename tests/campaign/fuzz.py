@@ -82,7 +82,7 @@ from pymavlink import mavutil
 
 from gcs.launcher import Fleet, free_udp_ports
 from mission.dialect import concord as M
-from mission.keys import write_key
+from mission.wire.keys import write_key
 from tests.campaign.results import Results
 from tests.sitl_process import connect, one_vehicle_spec, read_param, wait_for
 from tests.test_fuzz import (

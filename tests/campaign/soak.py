@@ -44,7 +44,7 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from mission.frames import EARTH_RADIUS_M
-from mission.keys import read_key
+from mission.wire.keys import read_key
 from tests.campaign.results import Results
 from tests.sitl_process import TEST_PARAMS
 

@@ -21,7 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from mission.missionfile import examples_dir
+from mission.files.missionfile import examples_dir
 from tests.campaign.results import Results
 
 SWEEPS = examples_dir() / "sweeps"
@@ -74,8 +74,8 @@ def vehicles(results: Results, folder: Path, workers: int) -> None:
     ``concord mission simulate`` (the vehicles in one process) gives on its mission."""
     from concord.simulate import simulate_vehicles
     from concord.sweep.compute import outcome
-    from mission.conditions import check_mission
-    from mission.sweepfile import load_sweep
+    from mission.files.sweepfile import load_sweep
+    from mission.maths.conditions import check_mission
 
     path = folder / "vehicles.toml"
     path.write_text('mission = "ch3-first-order"\nmodel = "vehicles"\n[axes]\n"sampling.beta" = [0.1, 0.6]\n')

@@ -11,7 +11,7 @@ from textual.containers import Vertical
 from textual.screen import ModalScreen
 from textual.widgets import Input, Label, OptionList, Static
 
-from mission.modes import Mode
+from mission.wire.modes import Mode
 
 
 def parse_value(text: str) -> float:
@@ -68,7 +68,7 @@ class ParamEditor(Dialog):
 
 
 class ModePicker(Dialog):
-    """A vehicle's mode, from :class:`mission.modes.Mode`'s labels: Enter picks, Escape cancels."""
+    """A vehicle's mode, from :class:`mission.wire.modes.Mode`'s labels: Enter picks, Escape cancels."""
 
     def __init__(self, sysid: int, current: str | None = None) -> None:
         super().__init__()

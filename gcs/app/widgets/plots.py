@@ -16,8 +16,8 @@ from gcs.app.snapshot import SeriesData
 from gcs.app.widgets.picture import Picture
 from gcs.app.widgets.readout import Readout
 from gcs.app.widgets.vehicle import STEP_BINDINGS
-from mission.actuators import pwm_us_to_duty_pct
 from mission.vocabulary import Kind
+from mission.wire.actuators import pwm_us_to_duty_pct
 
 CHART_MIN_ROWS = 6  #: a chart's height at least (title, 4 rows of dots, the time axis)
 #: the charts, in order: key, title (with the unit)

@@ -17,10 +17,10 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from mission import bounds as B
-from mission.bounds import Bound
-from mission.conditions import Condition, undirected_connected
-from mission.network import NetworkModel
+from mission.files import bounds as B
+from mission.files.bounds import Bound
+from mission.maths.conditions import Condition, undirected_connected
+from mission.maths.network import NetworkModel
 from mission.protocols.base import AsynchronousProtocol
 from mission.protocols.event_triggered import conditions as C
 from mission.protocols.event_triggered.trigger import EventAgent, EventNetwork
@@ -29,10 +29,10 @@ from mission.protocols.parts import ParameterError, number
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from mission.agreement import Agreement
     from mission.command_line import Record
-    from mission.ideal import IdealRun
-    from mission.missionfile import AgentSpec, Mission
+    from mission.files.missionfile import AgentSpec, Mission
+    from mission.maths.agreement import Agreement
+    from mission.maths.ideal import IdealRun
 
 
 @dataclass(frozen=True)
@@ -86,8 +86,8 @@ class EventTriggered(AsynchronousProtocol):
                             self.network(mission), mission.duration_s)
 
     def agreement(self, mission: Mission, samples: list[Record], events: list[Record]) -> Agreement:
-        """Judged on :meth:`broadcast_pairs` (:mod:`mission.agreement`)."""
-        from mission.agreement import verdict
+        """Judged on :meth:`broadcast_pairs` (:mod:`mission.maths.agreement`)."""
+        from mission.maths.agreement import verdict
 
         return verdict(self.broadcast_pairs(mission, events))
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, cast
 
-from mission.conditions import Condition, possible_graphs
+from mission.maths.conditions import Condition, possible_graphs
+from mission.maths.schedules import TopologySchedule
 from mission.protocols.event_triggered.trigger import delay_condition, rendezvous_limits, rendezvous_margin
-from mission.schedules import TopologySchedule
 
 if TYPE_CHECKING:
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
     from mission.protocols.event_triggered import EventTriggered
 
 

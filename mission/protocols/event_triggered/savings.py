@@ -8,15 +8,15 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.ideal import broadcast_counts, simulate_ideal
+from mission.maths.ideal import broadcast_counts, simulate_ideal
 from mission.protocols.event_triggered.conditions import rendezvous_turning_points
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from mission.command_line import Record
-    from mission.ideal import IdealRun
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
+    from mission.maths.ideal import IdealRun
     from mission.protocols.event_triggered import EventTriggered
 
 
@@ -91,7 +91,7 @@ def broadcasts_figure(run: IdealRun) -> Figure:
 
 def savings_lines(run: IdealRun, summary: Record) -> list[str]:
     """What the trigger (4.5) saved against periodic sampling in this run, when, and from
-    which σ it saves at all on ideal agents (:func:`mission.ideal.savings_onset`)."""
+    which σ it saves at all on ideal agents (:func:`mission.maths.ideal.savings_onset`)."""
     sent, periodic = broadcast_counts(summary)
     met = summary["time_to_consensus_s"] if summary["physical_rendezvous"] else None
     when = savings_in_time(run.events, met)

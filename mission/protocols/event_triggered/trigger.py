@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, TypedDict, cast
 
 import numpy as np
 
-from mission.graphs import Graph
-from mission.network import NetworkModel
+from mission.maths.graphs import Graph
+from mission.maths.network import NetworkModel
 
 if TYPE_CHECKING:
     from mission.command_line import Record

@@ -15,20 +15,20 @@ from typing import TYPE_CHECKING, ClassVar
 import numpy as np
 from scipy.linalg import expm
 
-from mission import bounds as B
-from mission.conditions import Condition, spanning_tree_always
-from mission.ideal import IdealRun, Recorder, initial_positions
-from mission.linear_agents import AxisModel, Qbot, axis_models
+from mission.files import bounds as B
+from mission.maths.conditions import Condition, spanning_tree_always
+from mission.maths.ideal import IdealRun, Recorder, initial_positions
+from mission.maths.linear_agents import AxisModel, Qbot, axis_models
+from mission.maths.rounds import Rounds
 from mission.protocols.base import DEFAULT_ROTATE_SPEED_MPS, SynchronousProtocol
 from mission.protocols.heterogeneous import conditions as C
 from mission.protocols.heterogeneous.dwell import fleet_dwell_bound, neighbour_averages
 from mission.protocols.parts import Motion, Tick, number
-from mission.rounds import Rounds
 from mission.vocabulary import Controller, Kind, RobotScheme
 
 if TYPE_CHECKING:
-    from mission.graphs import Graph
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
+    from mission.maths.graphs import Graph
 
 
 @dataclass(frozen=True)

@@ -7,14 +7,14 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.conditions import Condition, possible_graphs
-from mission.linear_agents import Qbot, axis_models, quad_axis
+from mission.maths.conditions import Condition, possible_graphs
+from mission.maths.linear_agents import Qbot, axis_models, quad_axis
+from mission.maths.schedules import TopologySchedule
 from mission.protocols.heterogeneous.dwell import agent_dwell_bounds, dwell_time_bound, neighbour_averages
-from mission.schedules import TopologySchedule
 from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
     from mission.protocols.heterogeneous import _Averaging
 
 

@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy.linalg import expm
 
-from mission.graphs import Graph
+from mission.maths.graphs import Graph
 
 if TYPE_CHECKING:
-    from mission.linear_agents import AxisModel
+    from mission.maths.linear_agents import AxisModel
 
 
 def neighbour_averages(graph: Graph, positions: np.ndarray) -> np.ndarray:
@@ -122,7 +122,7 @@ def agent_dwell_bounds(
 ) -> np.ndarray:
     """T_(i)k of (5.31) for every agent at t_k, the larger of its two axes, seconds (N,).
 
-    ``models`` are each agent's (x, y) :class:`~mission.linear_agents.AxisModel`,
+    ``models`` are each agent's (x, y) :class:`~mission.maths.linear_agents.AxisModel`,
     ``states`` each agent's (X_i, Y_i) at t_k (None: at rest at ``positions``).
     """
     targets = neighbour_averages(graph, positions)

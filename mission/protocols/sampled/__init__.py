@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
-from mission import bounds as B
-from mission.bounds import Bound
-from mission.conditions import Condition, spanning_tree_always
-from mission.linear_agents import Qbot
+from mission.files import bounds as B
+from mission.files.bounds import Bound
+from mission.maths.conditions import Condition, spanning_tree_always
+from mission.maths.linear_agents import Qbot
 from mission.protocols.base import DEFAULT_ROTATE_SPEED_MPS, SynchronousProtocol
 from mission.protocols.parts import Motion, ParameterError, Tick, integers, number
 from mission.protocols.sampled import conditions as C
@@ -27,8 +27,8 @@ from mission.protocols.sampled.gains import GainPolicy
 from mission.vocabulary import Kind, RobotScheme
 
 if TYPE_CHECKING:
-    from mission.graphs import Graph
-    from mission.missionfile import AgentSpec, Mission
+    from mission.files.missionfile import AgentSpec, Mission
+    from mission.maths.graphs import Graph
 
 _MULTIPLE = Bound(1, 1_000_000, integer=True, why="and h_s × m at most an hour")
 _PER_S, _PER_S2 = replace(B.GAIN, unit="1/s"), replace(B.GAIN, unit="1/s²")

@@ -8,8 +8,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mission.conditions import Condition, possible_graphs
-from mission.linear_agents import Qbot
+from mission.maths.conditions import Condition, possible_graphs
+from mission.maths.linear_agents import Qbot
+from mission.maths.schedules import TopologySchedule
 from mission.protocols.sampled.gains import (
     GainPolicy,
     Gains,
@@ -20,11 +21,10 @@ from mission.protocols.sampled.gains import (
     second_order_matrix,
     second_order_row_margins,
 )
-from mission.schedules import TopologySchedule
 from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
     from mission.protocols.sampled import FirstOrder
 
 

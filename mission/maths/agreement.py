@@ -1,7 +1,7 @@
 """Protocol agreement: whether the protocol itself converges, judged on the states it exchanged.
 
 A run has two verdicts (issue 14). *Physical rendezvous* is the touching criterion of
-:mod:`mission.criteria` (Section 3.5.1), or the spread within the tolerance for ideal
+:mod:`mission.maths.criteria` (Section 3.5.1), or the spread within the tolerance for ideal
 agents. *Protocol agreement* is the thesis's notion, that the protocol drives the states it
 exchanges together (Theorems 3.1, 3.2, 4.1, 5.1, 6.1). Robots cannot reach x_i = x_j, so
 the second cannot be read off the exchanged states' spread: stalled robots stop at the
@@ -39,8 +39,8 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.missionfile import Mission
-from mission.rounds import agent_parameters
+from mission.files.missionfile import Mission
+from mission.maths.rounds import agent_parameters
 
 if TYPE_CHECKING:
     from mission.command_line import Record

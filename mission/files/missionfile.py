@@ -21,13 +21,9 @@ from typing import Any, cast
 
 import numpy as np
 
-from mission import bounds as B
 from mission import protocols
-from mission.graphs import TOLERANCE, Graph
-from mission.protocols.base import Protocol
-from mission.protocols.parts import REQUIRED, Parameter, ParameterError
-from mission.schedules import SCHEDULES, TopologySchedule
-from mission.tomlfile import (
+from mission.files import bounds as B
+from mission.files.tomlfile import (
     NO_DEFAULT,
     Invalid,
     Table,
@@ -44,6 +40,10 @@ from mission.tomlfile import (
     reported_as,
     shorten,
 )
+from mission.maths.graphs import TOLERANCE, Graph
+from mission.maths.schedules import SCHEDULES, TopologySchedule
+from mission.protocols.base import Protocol
+from mission.protocols.parts import REQUIRED, Parameter, ParameterError
 from mission.vocabulary import Kind
 
 KINDS = (Kind.ROVER, Kind.QUAD)  #: an agent's ``kind`` values, in the order errors list them
@@ -304,7 +304,7 @@ def _agents(tables: list[Table], cls: type[Protocol]) -> tuple[AgentSpec, ...]:
 
 def _payload(t: Table, kind: Kind) -> tuple[float, tuple[float, float, float]]:
     """An agent's ``payload_kg`` and ``payload_offset_m``: a quadrotor's only, within the
-    vehicle's limits (:data:`mission.bounds.MISSION`, as ``concord sitl --payload-kg`` takes them)."""
+    vehicle's limits (:data:`mission.files.bounds.MISSION`, as ``concord sitl --payload-kg`` takes them)."""
     mass = t.number("payload_kg", 0.0)
     if mass and kind != Kind.QUAD:
         raise Invalid(t.field("payload_kg"), "only used by a quadrotor: a robot carries no payload", misplaced=True)

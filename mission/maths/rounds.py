@@ -1,6 +1,6 @@
 """The rounds of a synchronous mission, in one place.
 
-The ideal agents (:mod:`mission.ideal`), the batched fleet (:mod:`sitl.batched`) and the
+The ideal agents (:mod:`mission.maths.ideal`), the batched fleet (:mod:`sitl.batched`) and the
 ground station's coordinator (:mod:`gcs.coordinator`) all take them from here, so the
 same mission picks the same G(t_k) and has its protocol draw the same periods and common
 values (:meth:`mission.protocols.base.SynchronousProtocol.tick`) whichever of them runs it.
@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.graphs import Graph
-from mission.missionfile import Mission
+from mission.files.missionfile import Mission
+from mission.maths.graphs import Graph
 from mission.protocols.parts import Tick
 
 if TYPE_CHECKING:
@@ -47,7 +47,7 @@ class Round:
         """The round as its runs record it: k, t_k, the period, the graph's index, the common
         values, the protocol's own record (m_k, β_k, ...) and, given the agents ``ids``
         sampled, their states at t_k (``positions`` and ``velocities``, (N, 2), keyed by
-        id): what :mod:`mission.agreement` judges."""
+        id): what :mod:`mission.maths.agreement` judges."""
         out: Record = {"k": self.k, "t_s": self.t_s, "period_s": self.period_s, "graph": self.graph_index,
                                **self.tick.record, "common": [float(c) for c in self.tick.common]}
         if positions is not None:
@@ -60,7 +60,7 @@ class Round:
 
 class Rounds:
     """The rounds of a synchronous mission, one :meth:`next` per t_k: G(t_k) is the
-    schedule's graph for k (:meth:`mission.missionfile.Mission.schedule`) among the agents
+    schedule's graph for k (:meth:`mission.files.missionfile.Mission.schedule`) among the agents
     taking part, and the period and common values are the protocol's tick over it, drawn
     from a generator of its own seeded ``[seed, SAMPLING_STREAM]`` (so the graphs do not
     change the draws)."""

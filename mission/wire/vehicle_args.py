@@ -16,11 +16,11 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, NoReturn, TypeVar
 
-from mission import ports
-from mission.bounds import MISSION
-from mission.keys import read_key
-from mission.ports import LinkError, parse_link_url
+from mission.files.bounds import MISSION
 from mission.vocabulary import AirframeName, ApiAccess, Controller, Kind
+from mission.wire import ports
+from mission.wire.keys import read_key
+from mission.wire.ports import LinkError, parse_link_url
 
 PARAM_NAME_LENGTH = 16  #: MAVLink's param_id
 #: A quadrotor's payload: at most this mass (the Qball-X4 lifts about 0.9 kg more at full
@@ -59,7 +59,7 @@ def parse_param(text: str) -> tuple[str, int | float]:
 
 
 def read_signing_key(path: str) -> bytes:
-    """The 32-byte secret in key file ``path`` (:func:`mission.keys.read_key`: 64 hex
+    """The 32-byte secret in key file ``path`` (:func:`mission.wire.keys.read_key`: 64 hex
     digits, readable by its owner alone); ValueError (one line) if it cannot be used."""
     return read_key(path)
 
@@ -350,7 +350,7 @@ class VehicleArgs:
     ``x_m``, ``y_m`` and ``heading_rad`` are the start pose in the arena frame (ENU,
     heading anticlockwise from +x); ``gcs_url`` and ``api_url`` are the vehicle's side of
     its two links (``udpout:HOST:PORT``: the vehicle sends there, a client listens);
-    ``api_url`` defaults to :func:`mission.ports.api_url` of the instance. ``params`` are
+    ``api_url`` defaults to :func:`mission.wire.ports.api_url` of the instance. ``params`` are
     parameter overrides (``--param NAME=VALUE``); ``controller`` ``None`` leaves the
     vehicle's default (ISMC); ``home`` is the arena origin as (lat°, lon°, alt m AMSL) or
     ``None`` for the vehicle's default; ``world_url`` the world it runs in lockstep with

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from mission.linear_agents import Qbot
+from mission.maths.linear_agents import Qbot
 
 WHEEL_FULL_SCALE_MPS = Qbot().max_wheel_speed_mps  #: |v| ≤ 0.5 m/s: the speed at 1000 / 2000 µs
 PWM_NEUTRAL_US = 1500.0  #: a wheel standing still

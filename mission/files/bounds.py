@@ -1,6 +1,6 @@
 """The numbers a mission or sweep file takes, each with its unit and the range it must lie in.
 
-One table for every reader: the mission file's parser (:mod:`mission.missionfile`) checks each
+One table for every reader: the mission file's parser (:mod:`mission.files.missionfile`) checks each
 number against its :class:`Bound`, a sweep checks the values its axes give a path
 (:func:`bound_for_path`), and docs/missions.md lists the same table (a test compares them).
 A protocol's parameters carry their own bounds (:mod:`mission.protocols.parts`), listed by

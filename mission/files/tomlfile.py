@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, Literal, NewType, Protocol, TypeVar, overload
 
-from mission import bounds as B
+from mission.files import bounds as B
 
 #: TOML data as ``tomllib`` reads it: a value may be of any TOML type (Any), checked as it is read
 TomlTable = dict[str, Any]
@@ -174,7 +174,7 @@ def _check_bounds(value: float, field: str, **bounds: float) -> None:
 
 def _in_range(number: float, field: str, bound: B.Bound | None) -> None:
     """Fail unless ``number`` is within ``bound`` (by default the table's for ``field``,
-    :data:`mission.bounds.MISSION`)."""
+    :data:`mission.files.bounds.MISSION`)."""
     bound = bound if bound is not None else B.MISSION.get(B.mission_key(field))
     problem = bound.problem(number) if bound is not None else None
     if problem is not None:
@@ -183,7 +183,7 @@ def _in_range(number: float, field: str, bound: B.Bound | None) -> None:
 
 def check_number(value: object, field: str, bound: B.Bound | None = None, **bounds: float) -> float:
     """A finite number (integers accepted, booleans not) within the field's
-    :class:`~mission.bounds.Bound` (or ``bound``) and ``bounds``."""
+    :class:`~mission.files.bounds.Bound` (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise Invalid(field, f"expected a number, got {describe(value)}")
     try:
@@ -207,7 +207,7 @@ def check_number_or_auto(value: object, field: str, bound: B.Bound | None = None
 
 
 def check_integer(value: object, field: str, bound: B.Bound | None = None, **bounds: int) -> int:
-    """An integer (not a float or a boolean) within the field's :class:`~mission.bounds.Bound`
+    """An integer (not a float or a boolean) within the field's :class:`~mission.files.bounds.Bound`
     (or ``bound``) and ``bounds``."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise Invalid(field, f"expected an integer, got {describe(value)}")
@@ -353,7 +353,7 @@ class Table:
 
 class FileError(Protocol):
     """An error class for a file's problems: built from the file's name, the field, the
-    problem and whether the field is misplaced (as :class:`mission.missionfile.MissionError`)."""
+    problem and whether the field is misplaced (as :class:`mission.files.missionfile.MissionError`)."""
 
     def __call__(self, source: str, field: str, problem: str, misplaced: bool = False) -> Exception:
         """The error for ``problem`` at ``field`` of the file ``source``."""

@@ -14,7 +14,7 @@ import ipaddress
 import socket
 import struct
 
-from mission.ports import LinkError, parse_link_url
+from mission.wire.ports import LinkError, parse_link_url
 
 MAX_DATAGRAM = 65535
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
@@ -34,7 +34,7 @@ class DatagramSocket:
         The queues asked of the kernel (it caps them at net.core.rmem_max and wmem_max;
         None: its default).
 
-    Raises :class:`mission.ports.LinkError` for a URL of a bad form, a host that does not
+    Raises :class:`mission.wire.ports.LinkError` for a URL of a bad form, a host that does not
     resolve, or a bind that fails.
     """
 

@@ -12,7 +12,7 @@ of an example in ``mission/examples``), the ``model`` to run it on (``ideal`` or
 - ``repeat = K``: every point with K seeds.
 
 The sweep's ``seed`` seeds every draw. Each run is a complete mission, validated as a
-mission file is (:func:`mission.missionfile.mission_from_data`); a run that fails is kept
+mission file is (:func:`mission.files.missionfile.mission_from_data`); a run that fails is kept
 as invalid, with the message. A problem with the sweep file itself is a
 :class:`SweepError` naming its field, e.g. ``sweep.toml: axes."event.sigmaa": ...``.
 """
@@ -30,9 +30,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from mission.bounds import SWEEP, bound_for_path
-from mission.missionfile import Mission, MissionError, examples_dir, mission_from_data
-from mission.tomlfile import (
+from mission.files.bounds import SWEEP, bound_for_path
+from mission.files.missionfile import Mission, MissionError, examples_dir, mission_from_data
+from mission.files.tomlfile import (
     NO_DEFAULT,
     Invalid,
     Table,
@@ -323,7 +323,7 @@ def _axes(t: Table, protocol: Protocol) -> tuple[Axis, ...]:
 
 def _within_field(values: tuple[object, ...], field: str, path: str, protocol: Protocol) -> None:
     """Fail on the first value an axis gives a mission number that is out of its range
-    (:func:`mission.bounds.bound_for_path`, the base mission's ``protocol`` for its own
+    (:func:`mission.files.bounds.bound_for_path`, the base mission's ``protocol`` for its own
     table): a value one typed is checked at once, before any run is made."""
     bound = bound_for_path(path, protocol)
     if bound is None:

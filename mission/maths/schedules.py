@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mission.graphs import Graph
+from mission.maths.graphs import Graph
 
 SCHEDULES = ("fixed", "cycle", "random", "markov")
 

@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.agreement import protocol_agreement
-from mission.missionfile import Mission
-from mission.rounds import Rounds, agent_parameters
+from mission.files.missionfile import Mission
+from mission.maths.agreement import protocol_agreement
+from mission.maths.rounds import Rounds, agent_parameters
 
 if TYPE_CHECKING:
     from mission.command_line import Record

@@ -18,14 +18,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mission.graphs import Graph
-from mission.ideal import IdealRun
-from mission.linear_agents import Qbot
+from mission.maths.graphs import Graph
+from mission.maths.ideal import IdealRun
+from mission.maths.linear_agents import Qbot
 from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from mission.command_line import Record
-    from mission.missionfile import Mission
+    from mission.files.missionfile import Mission
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
 
@@ -90,7 +90,7 @@ def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float
 
 @dataclass
 class VehicleRun(IdealRun):
-    """A run with vehicles (in-process or over MAVLink): an :class:`~mission.ideal.IdealRun`
+    """A run with vehicles (in-process or over MAVLink): an :class:`~mission.maths.ideal.IdealRun`
     (what reports draw) with the vehicles' series (NaN where an agent has none), consensus
     by :func:`reached`, and the physical limits seen."""
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROLES, ROVER, Grant, Join, Reached, WorldState
-from mission.linear_agents import QballX4, Qbot
+from mission.maths.linear_agents import QballX4, Qbot
 
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
 DEFAULT_MAX_STEP_US = 1_000_000  #: the longest grant, us, when no two robots can meet within it
@@ -98,9 +98,9 @@ class Lockstep:
         Contacts: (N, 2) disc centres and their (N,) diameters → (N, 2) centres that do
         not overlap; None: no contacts.
     robot
-        The robots' size and wheel limit (:class:`mission.linear_agents.Qbot`).
+        The robots' size and wheel limit (:class:`mission.maths.linear_agents.Qbot`).
     quad
-        The quadrotors' cage (:class:`mission.linear_agents.QballX4`), a disc while on the floor.
+        The quadrotors' cage (:class:`mission.maths.linear_agents.QballX4`), a disc while on the floor.
     """
 
     def __init__(self, expected: int = 0, speedup: float | None = 1.0, step_us: int = DEFAULT_STEP_US,

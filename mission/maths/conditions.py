@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from mission.graphs import Graph
-from mission.missionfile import Mission
-from mission.schedules import TopologySchedule
+from mission.files.missionfile import Mission
+from mission.maths.graphs import Graph
+from mission.maths.schedules import TopologySchedule
 
 if TYPE_CHECKING:
     from mission.command_line import Record
