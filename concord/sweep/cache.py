@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from concord.sweep.compute import Outcome
 from mission.files.missionfile import Mission
 from mission.protocols import Protocol, code_files
 
@@ -86,7 +87,7 @@ class Cache:
         """Where the entry of ``key`` lives."""
         return self.folder / f"{key}.json"
 
-    def get(self, key: str) -> dict[str, Any] | None:
+    def get(self, key: str) -> Outcome | None:
         """The outcome cached under ``key``; ``None`` if there is none (or it is unreadable)."""
         try:
             entry = json.loads(self.path(key).read_text())
@@ -94,7 +95,7 @@ class Cache:
         except (OSError, ValueError, KeyError, TypeError):
             return None
 
-    def put(self, key: str, mission: Mission, model: str, outcome: dict[str, Any]) -> None:
+    def put(self, key: str, mission: Mission, model: str, outcome: Outcome) -> None:
         """Store ``outcome`` under ``key``, with the mission and model it is the outcome of."""
         self.folder.mkdir(parents=True, exist_ok=True)
         entry = {"format": FORMAT, "model": model, "mission": canonical(mission), "outcome": outcome}

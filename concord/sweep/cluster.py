@@ -31,7 +31,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-from concord.sweep.compute import run_batch
+from concord.sweep.compute import Outcome, run_batch
 from mission.files.missionfile import Mission
 
 #: Wall seconds of runs a task aims at: Dask's few ms per task are then well under 1 %.
@@ -154,7 +154,7 @@ def run_all(
     client: Any,
     todo: list[tuple[str, Mission]],
     model: str,
-    on_outcome: Callable[[str, dict[str, Any]], None],
+    on_outcome: Callable[[str, Outcome], None],
     compute: Callable[..., list] = run_batch,
     timing: Timing | None = None,
 ) -> Timing:

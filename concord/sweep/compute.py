@@ -8,44 +8,50 @@ from __future__ import annotations
 
 import signal
 import time
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from mission.files.missionfile import Mission
 from mission.maths.ideal import broadcast_ratio
 
-#: A run's outcome, the columns of results.csv after the values and the seed.
-OUTCOME = (
-    "reached",
-    "time_to_consensus_s",
-    "max_pairwise_distance_m",
-    "broadcasts",
-    "broadcast_ratio",
-    "conditions_hold",
-    "error",
-    "protocol_agreement",  # after the issue's columns, so that they keep their places
-    "physical_rendezvous",
-)
+
+class Outcome(TypedDict, total=False):
+    """A run's outcome: its row of results.csv after the values and the seed, in this order
+    (an outcome of a run that raised, or whose mission is invalid, has only ``error``)."""
+
+    reached: bool
+    time_to_consensus_s: float | None  #: None: not reached
+    max_pairwise_distance_m: float
+    broadcasts: int
+    broadcast_ratio: float  #: broadcasts over periodic sampling's (1 for a synchronous protocol)
+    conditions_hold: bool
+    error: str | None
+    protocol_agreement: bool  # after the issue's columns, so that they keep their places
+    physical_rendezvous: bool
 
 
-def outcome(summary: dict[str, Any], conditions: list) -> dict[str, Any]:
+#: the columns of results.csv after the values and the seed
+OUTCOME = tuple(Outcome.__annotations__)
+
+
+def outcome(summary: dict[str, Any], conditions: list) -> Outcome:
     """A run's row of results.csv from its mission summary (``concord mission simulate
     --json``'s) and its conditions (:func:`mission.maths.conditions.check_mission`)."""
-    return {
-        "reached": bool(summary["reached"]),
-        "time_to_consensus_s": summary["time_to_consensus_s"],
-        "max_pairwise_distance_m": float(summary["max_pairwise_distance_m"]),
-        "broadcasts": int(sum(summary["broadcasts"].values())),
-        "broadcast_ratio": broadcast_ratio(summary),
-        "conditions_hold": all(c.holds for c in conditions),
-        "error": None,
-        "protocol_agreement": bool(summary["protocol_agreement"]),
-        "physical_rendezvous": bool(summary["physical_rendezvous"]),
-    }
+    return Outcome(
+        reached=bool(summary["reached"]),
+        time_to_consensus_s=summary["time_to_consensus_s"],
+        max_pairwise_distance_m=float(summary["max_pairwise_distance_m"]),
+        broadcasts=int(sum(summary["broadcasts"].values())),
+        broadcast_ratio=broadcast_ratio(summary),
+        conditions_hold=all(c.holds for c in conditions),
+        error=None,
+        protocol_agreement=bool(summary["protocol_agreement"]),
+        physical_rendezvous=bool(summary["physical_rendezvous"]),
+    )
 
 
-def run_mission(mission: Mission, model: str) -> dict[str, Any]:
+def run_mission(mission: Mission, model: str) -> Outcome:
     """Check and run ``mission`` on ``model`` (``ideal`` or ``vehicles``); its outcome.
 
     A diverging run is a finding, not an error: ideal agents whose states overflow
@@ -70,7 +76,7 @@ def run_mission(mission: Mission, model: str) -> dict[str, Any]:
     return outcome(summary, conditions)
 
 
-def run_batch(batch: list[tuple[str, Mission]], model: str) -> list[tuple[str, dict[str, Any], float]]:
+def run_batch(batch: list[tuple[str, Mission]], model: str) -> list[tuple[str, Outcome, float]]:
     """The task: run each ``(key, mission)`` of ``batch``; ``(key, outcome, wall seconds)`` each.
 
     A run that raises is an outcome too, its ``error`` the exception in one line, so
@@ -82,7 +88,7 @@ def run_batch(batch: list[tuple[str, Mission]], model: str) -> list[tuple[str, d
         try:
             result = run_mission(mission, model)
         except Exception as error:  # noqa: BLE001 - any failure of one run is that run's result
-            result = {"error": " ".join(f"{type(error).__name__}: {error}".split())}
+            result = Outcome(error=" ".join(f"{type(error).__name__}: {error}".split()))
         out.append((key, result, time.perf_counter() - start))
     return out
 

@@ -26,6 +26,7 @@ import numpy as np  # noqa: E402
 from matplotlib.collections import LineCollection  # noqa: E402
 
 from concord.sweep.bounds import bound_at, has_closed_form, line_name  # noqa: E402
+from concord.sweep.compute import Outcome
 from concord.sweep.results import ran  # noqa: E402
 from mission.files.sweepfile import Axis, Run, Sweep  # noqa: E402
 
@@ -68,13 +69,13 @@ def axis_label(path: str, protocol: Any) -> str:
     return f"{path} ({unit})" if unit else path
 
 
-def _cells(runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], paths: Sequence[str],
+def _cells(runs: Sequence[Run], outcomes: dict[int, Outcome], paths: Sequence[str],
            values: Sequence[Sequence[Any]]) -> dict[str, np.ndarray]:
     """Per grid cell of ``paths`` (its shape is the values'): the share converged, the median
     time of the runs that converged, the mean broadcast ratio, and whether the conditions
     hold at every run there; NaN where no run ran."""
     shape = tuple(len(v) for v in values)
-    pooled: dict[tuple[int, ...], list[dict]] = {}
+    pooled: dict[tuple[int, ...], list[Outcome]] = {}
     position = [{v: n for n, v in enumerate(vs)} for vs in values]
     for run in runs:
         outcome = outcomes.get(run.index)
@@ -83,7 +84,7 @@ def _cells(runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], paths: Sequ
             pooled.setdefault(cell, []).append(outcome)
     out = {name: np.full(shape, np.nan) for name in ("converged", "time", "ratio", "holds")}
     for cell, group in pooled.items():
-        times = [o["time_to_consensus_s"] for o in group if o["reached"]]
+        times = [t for o in group if o["reached"] and (t := o["time_to_consensus_s"]) is not None]
         out["converged"][cell] = np.mean([o["reached"] for o in group])
         out["time"][cell] = np.median(times) if times else np.nan
         out["ratio"][cell] = np.mean([o["broadcast_ratio"] for o in group])
@@ -150,7 +151,7 @@ _TITLES = {"converged": "converged", "time": "time to consensus, median of the r
            "ratio": "broadcasts / periodic sampling"}
 
 
-def _heat_maps(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], title: str):
+def _heat_maps(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], title: str):
     x_axis, y_axis = sweep.dimensions[:2]
     cells = _cells(runs, outcomes, [x_axis.path, y_axis.path], [x_axis.values, y_axis.values])
     (xc, xe, xt), (yc, ye, yt) = _positions(x_axis), _positions(y_axis)
@@ -191,7 +192,7 @@ def _heat_maps(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, 
     return fig
 
 
-def _lines(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], title: str):
+def _lines(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], title: str):
     axis = sweep.dimensions[0]
     cells = _cells(runs, outcomes, [axis.path], [axis.values])
     centres, edges, ticks = _positions(axis)
@@ -233,7 +234,7 @@ def _lines(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]
     return fig
 
 
-def _draws(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], title: str):
+def _draws(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], title: str):
     done = [r for r in runs if ran(outcomes.get(r.index))]
     fig, (left, right) = plt.subplots(1, 2, figsize=(12, 5))
     paths = [d.path for d in sweep.draws][:2]
@@ -260,7 +261,7 @@ def _draws(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]
     return fig
 
 
-def sweep_figure(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], path: Path) -> Path:
+def sweep_figure(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], path: Path) -> Path:
     """Draw the sweep's figure into ``path`` (PNG)."""
     done = sum(ran(outcomes.get(r.index)) for r in runs)
     dims = sweep.dimensions

@@ -15,29 +15,29 @@ from collections.abc import Sequence
 from typing import Any, TypeGuard
 
 from concord.sweep.bounds import bound_at
-from concord.sweep.compute import OUTCOME
+from concord.sweep.compute import OUTCOME, Outcome
 from mission.files.sweepfile import Run, Sweep
 
 INVALID = "invalid: "  #: how an invalid run's error begins
 
 
-def invalid_outcome(run: Run) -> dict[str, Any]:
+def invalid_outcome(run: Run) -> Outcome:
     """The outcome of a run whose mission is invalid: its error, nothing else."""
     assert run.invalid is not None  # a run without a mission says why
-    return {"error": INVALID + run.invalid}
+    return Outcome(error=INVALID + run.invalid)
 
 
-def ran(outcome: dict[str, Any] | None) -> TypeGuard[dict[str, Any]]:
+def ran(outcome: Outcome | None) -> TypeGuard[Outcome]:
     """The run was run to its end (it may or may not have converged)."""
     return outcome is not None and not outcome.get("error")
 
 
-def is_invalid(outcome: dict[str, Any] | None) -> bool:
+def is_invalid(outcome: Outcome | None) -> bool:
     """The run's mission did not pass validation."""
     return outcome is not None and str(outcome.get("error") or "").startswith(INVALID)
 
 
-def failed(outcome: dict[str, Any] | None) -> bool:
+def failed(outcome: Outcome | None) -> bool:
     """The run errored: it raised, or its worker died twice."""
     return outcome is not None and bool(outcome.get("error")) and not is_invalid(outcome)
 
@@ -62,7 +62,7 @@ def cell(value: Any) -> str:
     return json.dumps(value, sort_keys=True)
 
 
-def rows(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]]) -> list[list[str]]:
+def rows(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome]) -> list[list[str]]:
     """One row per run that has an outcome, in run order."""
     out = []
     for run in runs:
@@ -119,7 +119,7 @@ def _numeric(values: Sequence[Any]) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-def _verdicts(runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], path: str, values: Sequence[Any]):
+def _verdicts(runs: Sequence[Run], outcomes: dict[int, Outcome], path: str, values: Sequence[Any]):
     """``(value, converged, holds)`` for each value of ``path`` where some run ran, and a run
     there (to read the other values from)."""
     points, examples = [], {}
@@ -132,7 +132,7 @@ def _verdicts(runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], path: st
     return points, examples
 
 
-def boundary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]]) -> dict[str, Any] | None:
+def boundary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome]) -> dict[str, Any] | None:
     """The empirical boundary against the theorem's, along the first dimension of a 1-D or
     2-D grid (for each value of the second): :func:`edge` of each line, with
     ``theorem_bound``, the exact value where the theorem's closed-form condition turns
@@ -169,7 +169,7 @@ def _share(hits: int, of: int) -> float | None:
     return hits / of if of else None
 
 
-def summary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, dict[str, Any]], *, ran_now: int,
+def summary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], *, ran_now: int,
             cached: int, how: dict[str, Any]) -> dict:
     """summary.json: what was swept, the counts (``ran_now`` runs run by this sweep,
     ``cached`` taken from the cache), the share converged where the conditions hold and

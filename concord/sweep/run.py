@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 from concord.sweep import results
 from concord.sweep.cache import Cache, run_key
 from concord.sweep.cluster import Timing, dask_client, run_all, worker_count
-from concord.sweep.compute import run_batch
+from concord.sweep.compute import Outcome, run_batch
 from concord.sweep.progress import Progress
 from mission.command_line import json_text
 from mission.files.sweepfile import Run, Sweep
@@ -35,7 +35,7 @@ LOOKUP_PROGRESS = 10_000  #: a sweep of this many runs or more shows its progres
 class SweepResult:
     """The outcome of each run that has one (by run index), and how the sweep went."""
 
-    outcomes: dict[int, dict[str, Any]] = field(default_factory=dict)
+    outcomes: dict[int, Outcome] = field(default_factory=dict)
     ran_now: int = 0  #: runs run by this sweep (an error too), not taken from the cache
     cached: int = 0  #: runs taken from the cache
     interrupted: bool = False
@@ -87,7 +87,7 @@ def run_sweep(
         looked.close()
     progress = progress or Progress(len(runs), done=len(result.outcomes))
 
-    def on_outcome(key: str, outcome: dict[str, Any]) -> None:
+    def on_outcome(key: str, outcome: Outcome) -> None:
         same = by_key[key]
         if not outcome.get("error"):
             mission = same[0].mission
