@@ -25,11 +25,14 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from mission.files.missionfile import Mission
 from mission.vocabulary import MissionState
 from mission.wire import ports
+
+if TYPE_CHECKING:
+    from sitl.process import SitlInstance
 
 #: simulated seconds after the mission has ended for the vehicles to confirm it (``concord up``
 #: waits up to 3 wall seconds, which at its pace is longer than they ever need)
@@ -50,8 +53,10 @@ def _address(sysid: int) -> tuple[str, int]:
 class _Member:
     """One vehicle of the world and what has come in for it since its last grant."""
 
-    def __init__(self, vehicle: Any) -> None:
-        self.vehicle = vehicle
+    def __init__(self, vehicle: SitlInstance) -> None:
+        if vehicle.world is None:
+            raise ValueError(f"vehicle {vehicle.spec.sysid} has no world link to run grants on")
+        self.vehicle, self.world = vehicle, vehicle.world
         self.inbox: list[tuple[int, bytes, bool]] = []
 
 
@@ -142,7 +147,7 @@ class FleetInOneProcess:
             vehicle = member.vehicle
             for grant in vehicle.codec.parse(data):
                 if isinstance(grant, Grant):
-                    vehicle.world.send(vehicle.run_grant(grant, member.inbox))
+                    member.world.send(vehicle.run_grant(grant, member.inbox))
 
     # --- the run ------------------------------------------------------------------------------
 
@@ -158,7 +163,7 @@ class FleetInOneProcess:
     def run(self) -> FleetInOneProcess:
         """Run the mission to its end as ``concord up`` does; ``self``."""
         for member in self.members.values():
-            member.vehicle.world.send(member.vehicle.start_lockstep())
+            member.world.send(member.vehicle.start_lockstep())
         self.participant.send_report()
         self._act()
         c = self.coordinator

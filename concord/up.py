@@ -14,15 +14,21 @@ import os
 import signal
 import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from concord.args import add_signing_switch, pace_arg, port_choice_arg
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
-from mission.command_line import emit, fail
+from mission.command_line import Record, emit, fail
 from mission.files.missionfile import examples_dir
 from mission.vocabulary import MissionState
 from mission.wire import ports
 from mission.wire.vehicle_args import read_signing_key
+
+if TYPE_CHECKING:
+    from gcs.live import LiveService
+    from mission.files.missionfile import Mission
+    from mission.maths.conditions import Condition
+    from mission.maths.ideal import IdealRun
 
 _PROG = "concord up"
 #: the embedded default mission: the file in ``mission/examples`` (package data)
@@ -85,7 +91,7 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
                         "vehicles and the ground station")
 
 
-def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Any, bytes | None, Path]:
+def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Mission | None, bytes | None, Path]:
     """What a session needs from the command line, checked: the mission at ``path`` (None:
     none), the signing key of ``--signing-key`` and the ``--runs-dir`` folder. ValueError
     with the message for the operator when one is bad."""
@@ -137,7 +143,7 @@ def up_command(args: argparse.Namespace) -> int:
     return session.run() if headless else run_app(session)
 
 
-def draw_figures(run: Any, folder: Path, summary: dict, conditions: list) -> list[Path]:
+def draw_figures(run: IdealRun, folder: Path, summary: Record, conditions: list[Condition]) -> list[Path]:
     """The figures and ``summary.md`` of ``concord mission report``, for a session's run
     folder (:mod:`concord.report`, imported here: matplotlib is slow to load)."""
     from concord.report import write_report
@@ -184,7 +190,7 @@ def run_app(session: Session) -> int:
 _CLOSE_POLL_S = 0.1  #: how often the app's closing looks for a signal, s
 
 
-def _close(session: Session, service: Any, signals: list[int]) -> bool:
+def _close(session: Session, service: LiveService, signals: list[int]) -> bool:
     """Wait while the app's worker stops every process and writes the run folder. A first
     Ctrl-C (or SIGTERM, SIGHUP; ``signals`` counts them) says it is still at it; a second
     gives up waiting (False).
