@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -24,6 +24,11 @@ from mission.maths.agreement import verdict_lines  # noqa: E402
 from mission.maths.linear_agents import Qbot  # noqa: E402
 from mission.vocabulary import Kind  # noqa: E402
 from mission.wire.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
+    from mission.maths.conditions import Condition
+    from mission.maths.ideal import IdealRun
 
 DPI = 110
 
@@ -194,7 +199,7 @@ def pwm(run, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def write_report(run, out: Path, summary: dict[str, Any], conditions: list) -> list[Path]:
+def write_report(run: IdealRun, out: Path, summary: Record, conditions: list[Condition]) -> list[Path]:
     """Write every figure that applies to ``run`` and ``summary.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     written = [trajectories(run, out / "trajectories.png"), time_responses(run, out / "positions.png")]

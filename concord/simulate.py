@@ -25,13 +25,14 @@ from __future__ import annotations
 
 import math
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from mission.files.missionfile import Mission
 from mission.vocabulary import MissionState
 from mission.wire import ports
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from sitl.process import SitlInstance
 
 #: simulated seconds after the mission has ended for the vehicles to confirm it (``concord up``
@@ -185,7 +186,7 @@ class FleetInOneProcess:
             self._act()
         return self
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> Record:
         """``concord up``'s summary.json fields for this run, with ``model`` = ``"vehicles"``
         (the summary of ``concord mission simulate --json``)."""
         from gcs.session import trust_counts

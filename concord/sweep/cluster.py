@@ -29,10 +29,13 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 from concord.sweep.compute import Outcome, run_batch
 from mission.files.missionfile import Mission
+
+if TYPE_CHECKING:
+    from distributed import Client, Future
 
 #: Wall seconds of runs a task aims at: Dask's few ms per task are then well under 1 %.
 TARGET_TASK_S = 0.5
@@ -57,7 +60,7 @@ DASHBOARD_ADDRESS = "127.0.0.1:8787"  #: ``concord sweep --dashboard``: where th
 
 
 @contextmanager
-def dask_client(workers: int | None = None, scheduler: str | None = None, dashboard: bool = False) -> Iterator[Any]:
+def dask_client(workers: int | None = None, scheduler: str | None = None, dashboard: bool = False) -> Iterator[Client]:
     """A Dask client: on the running cluster at ``scheduler`` (``tcp://HOST:PORT``), or on
     an embedded LocalCluster of ``workers`` single-threaded processes (default: one per
     core) on 127.0.0.1. The embedded scheduler always serves HTTP (its health and metrics
@@ -105,7 +108,7 @@ def scheduler_environment() -> dict[str, str]:
             for key, value in SCHEDULER_CONFIG.items()}
 
 
-def worker_count(client: Any) -> int:
+def worker_count(client: Client) -> int:
     """Workers the scheduler has now (at least 1)."""
     return max(1, len(client.scheduler_info().get("workers", {})))
 
@@ -151,7 +154,7 @@ def _failure(error: BaseException | None, status: str) -> str:
 
 
 def run_all(
-    client: Any,
+    client: Client,
     todo: list[tuple[str, Mission]],
     model: str,
     on_outcome: Callable[[str, Outcome], None],
@@ -165,7 +168,7 @@ def run_all(
 
     timing = Timing() if timing is None else timing
     waiting = deque(todo)
-    in_flight: dict[Any, list[tuple[str, Mission]]] = {}
+    in_flight: dict[Future, list[tuple[str, Mission]]] = {}
     done = as_completed()
     numbers = itertools.count()
 

@@ -8,12 +8,18 @@ from __future__ import annotations
 
 import signal
 import time
-from typing import Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
 from mission.files.missionfile import Mission
 from mission.maths.ideal import broadcast_ratio
+
+if TYPE_CHECKING:
+    from distributed import Worker
+
+    from mission.command_line import Record
+    from mission.maths.conditions import Condition
 
 
 class Outcome(TypedDict, total=False):
@@ -35,7 +41,7 @@ class Outcome(TypedDict, total=False):
 OUTCOME = tuple(Outcome.__annotations__)
 
 
-def outcome(summary: dict[str, Any], conditions: list) -> Outcome:
+def outcome(summary: Record, conditions: list[Condition]) -> Outcome:
     """A run's row of results.csv from its mission summary (``concord mission simulate
     --json``'s) and its conditions (:func:`mission.maths.conditions.check_mission`)."""
     return Outcome(
@@ -93,7 +99,7 @@ def run_batch(batch: list[tuple[str, Mission]], model: str) -> list[tuple[str, O
     return out
 
 
-def dask_setup(worker: Any) -> None:
+def dask_setup(worker: Worker) -> None:
     """Dask's preload hook, run in each worker process of the embedded cluster as it starts.
 
     Ctrl-C at a terminal reaches the whole process group; only the client is to answer

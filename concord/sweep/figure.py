@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import matplotlib
 
@@ -29,6 +29,9 @@ from concord.sweep.bounds import bound_at, has_closed_form, line_name  # noqa: E
 from concord.sweep.compute import Outcome
 from concord.sweep.results import ran  # noqa: E402
 from mission.files.sweepfile import Axis, Run, Sweep  # noqa: E402
+
+if TYPE_CHECKING:
+    from mission.protocols.base import Protocol
 
 DPI = 110
 BOUND_STYLE = {"color": "black", "lw": 2.0, "ls": "--"}
@@ -53,7 +56,7 @@ _LABELS = {
 _UNITS = (("_mps", "m/s"), ("_deg", "°"), ("_s", "s"), ("_m", "m"))
 
 
-def axis_label(path: str, protocol: Any) -> str:
+def axis_label(path: str, protocol: Protocol) -> str:
     """A dotted path as an axis label, with its symbol and unit where known: a parameter of
     the mission's ``protocol`` as it describes it (:meth:`~mission.protocols.parts.Parameter.label`)."""
     table, _, name = path.partition(".")

@@ -51,7 +51,7 @@ def columns(sweep: Sweep) -> list[str]:
     return [*sweep.paths, *seed, *OUTCOME]
 
 
-def cell(value: Any) -> str:
+def cell(value: object) -> str:
     """A value as results.csv writes it: empty for none, true/false, floats to round-trip."""
     if value is None:
         return ""
@@ -115,7 +115,7 @@ def edge(points: Sequence[tuple[float, bool, bool]]) -> dict[str, float | None]:
     }
 
 
-def _numeric(values: Sequence[Any]) -> bool:
+def _numeric(values: Sequence[object]) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
@@ -212,7 +212,7 @@ def summary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], *, 
     }
 
 
-def _g(value: Any) -> str:
+def _g(value: object) -> str:
     if value is None:
         return "–"
     if isinstance(value, float):
