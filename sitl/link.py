@@ -16,12 +16,16 @@
 A link only moves datagrams, over a :class:`mission.wire.udp.DatagramSocket` (the ground
 station's socket too); the MAVLink codec is :mod:`sitl.face`'s. :attr:`UdpLink.dropped`
 is the kernel's count of datagrams dropped because the receive queue was full (a flood).
+
+What a face writes to is a :class:`Transport`; what a vehicle process keeps of its links,
+sockets or in memory, a :class:`Link`.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 from mission.wire.udp import DatagramSocket
 
@@ -31,6 +35,28 @@ STRANGER_BURST = 16  #: strangers' datagrams one recv() drops at most before it 
 PEER_EXPIRY_S = 30.0  #: wall seconds of silence after which an extra peer is dropped
 PEER_SWITCH_S = 3.0  #: udpin: wall seconds its peer must be silent before another one takes its place
 RECEIVE_BUFFER_BYTES = 1 << 20  #: asked for; the kernel caps it at net.core.rmem_max
+
+
+class Transport(Protocol):
+    """What a vehicle's MAVLink face writes its frames to (its codecs' file): a
+    :class:`UdpLink`, a :class:`MemoryLink`, or a test's recorder."""
+
+    def write(self, data: bytes) -> None:
+        """Send one datagram."""
+
+
+class Link(Transport, Protocol):
+    """A vehicle process's link (:class:`sitl.process.SitlInstance`): a :class:`UdpLink`,
+    or a :class:`MemoryLink` for a fleet simulated in one process."""
+
+    name: str  #: what the link is called in messages ("GCS", "world")
+    sent_to_target: int  #: datagrams sent to the peer it was made for
+
+    def send(self, data: bytes) -> None:
+        """Send one datagram to the peer(s)."""
+
+    def close(self) -> None:
+        """Close it."""
 
 
 class UdpLink:

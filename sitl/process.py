@@ -33,7 +33,8 @@ import select
 import sys
 import time
 import traceback
-from typing import TYPE_CHECKING, Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 from mission.command_line import OneLineParser
 from mission.vocabulary import ApiAccess, Controller
@@ -44,7 +45,7 @@ from mission.wire.ports import LinkError
 from mission.wire.vehicle_args import VehicleArgs, add_vehicle_arguments, gcs_source
 from mission.wire.vehicle_args import read_signing_key as _read_signing_key
 from sitl.lifecycle import serve
-from sitl.link import UdpLink
+from sitl.link import Link, UdpLink
 
 MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
 RX_BURST = 64  #: datagrams read per link per pass at most
@@ -60,6 +61,7 @@ NOT_FROM_PEER = "not from its peer's address"  #: a GCS or world link's refusal 
 
 
 if TYPE_CHECKING:
+    from mission.dialect.world import Grant
     from sitl.clock import GrantedClock, SimClock
 
 
@@ -104,7 +106,7 @@ class SitlInstance:
 
     clock: SimClock | GrantedClock  #: the free-running or the world's granted clock, once it runs
 
-    def __init__(self, spec: VehicleArgs, links: tuple[list[Any], Any] | None = None,
+    def __init__(self, spec: VehicleArgs, links: tuple[Sequence[Link], Link] | None = None,
                  world_key: bytes | None = None) -> None:
         """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
         :func:`~mission.wire.vehicle_args.add_vehicle_arguments` parsed). ``links``: the
@@ -143,8 +145,8 @@ class SitlInstance:
         self.world_key = world_key
         access = spec.api_access or (ApiAccess.SIGNED if key is not None else ApiAccess.OPEN)
         state_dir = _state_dir(spec.state_dir)
-        self.links: list[UdpLink] = []
-        self.world: UdpLink | None = None
+        self.links: list[Link] = []
+        self.world: Link | None = None
         try:
             if links is not None:
                 self.links, self.world = list(links[0]), links[1]
@@ -217,11 +219,18 @@ class SitlInstance:
             self._autopilot_error(t, error)
         self.face.tick(t)
 
+    def _sockets(self) -> list[UdpLink]:
+        """The MAVLink links, which the process's own loops read: sockets (a fleet in one
+        process has memory links, and runs grant by grant)."""
+        sockets = [link for link in self.links if isinstance(link, UdpLink)]
+        assert len(sockets) == len(self.links), "a vehicle process's loop runs on sockets"
+        return sockets
+
     def _run_free(self) -> None:
         """Free-running: the steps paced by the wall clock at the speedup."""
         from sitl.clock import SimClock
 
-        ap, face, links = self.autopilot, self.face, self.links
+        ap, face, links = self.autopilot, self.face, self._sockets()
         clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
         tight = min(AHEAD_S, AHEAD_SIM_S / self.speedup)
         fds = [link.fileno() for link in links]
@@ -275,7 +284,7 @@ class SitlInstance:
                                            self._heading())
         return self.codec.pack(self.report)
 
-    def run_grant(self, grant: Any, inbox: list[tuple[int, bytes, bool]]) -> bytes:
+    def run_grant(self, grant: Grant, inbox: list[tuple[int, bytes, bool]]) -> bytes:
         """Run one grant of the world's lockstep; the REACHED to send back.
 
         ``inbox`` holds what came in on the links since the last grant, in arrival order,
@@ -325,8 +334,8 @@ class SitlInstance:
         and run it (:meth:`run_grant`)."""
         from mission.dialect.world import EVERY_DATAGRAM, Grant
 
-        links, world = self.links, self.world
-        assert world is not None, "a lockstep vehicle has a world link"
+        links, world = self._sockets(), self.world
+        assert isinstance(world, UdpLink), "a lockstep vehicle process has a world socket"
         gcs = links[0]
         fds = [link.fileno() for link in links] + [world.fileno()]
         wall = time.monotonic
