@@ -1,13 +1,13 @@
 """The MAVLink face of one vehicle: what PX4 clients (MAVSDK, MAVProxy, pymavlink, QGC) see.
 
 A :class:`Face` sits between an autopilot (any object with the API of
-:class:`sitl.autopilot.Autopilot`) and its links (any objects with ``write(bytes)``; the
-process gives it :class:`sitl.link.UdpLink` s). It is driven by simulated time: the
+:class:`sitl.autopilot.Autopilot`) and its links (any objects with ``write(bytes)``,
+:class:`sitl.link.Transport`; the process gives it :class:`sitl.link.UdpLink` s). It is driven by simulated time: the
 process hands it each datagram with :meth:`Face.receive` and calls :meth:`Face.tick`
 after every control tick. It owns, per link, a pymavlink codec of the Concord dialect
 (its own sequence numbers and signing state; system id ours, component 1) and the
-stream schedule; the parameter and mission protocols keep their per-link state in
-:mod:`sitl.face_params` and :mod:`sitl.face_missions`.
+stream schedule (:class:`sitl.face_link.FaceLink`); the parameter and mission protocols
+keep their per-link state in :mod:`sitl.face_params` and :mod:`sitl.face_missions`.
 
 What it does with streams, commands, setpoints, parameters and missions, signing, bad
 input and its reports, in PX4's manner, is in docs/internals.md, "A vehicle's MAVLink face,
@@ -18,20 +18,25 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mavlink
-from mission.dialect.signing import SigningCodec, advance
+from mission.dialect.signing import advance
 from mission.vocabulary import ApiAccess
-from sitl.autopilot_types import ItemReached, MissionChanged, StatusText
+from sitl.autopilot_types import Event, ItemReached, MissionChanged, StatusText, Telemetry
 from sitl.face_access import AccessGate
-from sitl.face_commands import COMPONENT, CommandProtocol
+from sitl.face_commands import CommandProtocol
+from sitl.face_link import COMPONENT, FaceLink, Handler, Targeted, handles
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
 from sitl.face_reports import Reports
 from sitl.face_schedule import StreamSchedule
 from sitl.face_setpoints import SetpointProtocol
 from sitl.face_streams import Builders
+from sitl.link import Transport
+
+if TYPE_CHECKING:
+    from sitl.autopilot import Autopilot
 
 M = mavlink
 MAX_FRAMES_PER_DATAGRAM = 64  #: frames parsed from one datagram; the rest are dropped (counted)
@@ -63,17 +68,6 @@ def _allow_any(codec: mavlink.MAVLink, msg_id: int) -> bool:
     return True
 
 
-class _Link:
-    """One link's codec and per-link state."""
-
-    def __init__(self, index: int, transport: Any, sysid: int, name: str) -> None:
-        self.index, self.transport, self.name = index, transport, name
-        self.codec = SigningCodec(transport, sysid, COMPONENT)
-        self.codec.robust_parsing = True
-        self.intervals: dict[int, float | None] = {}  #: msg id → interval s (None: off)
-        self.due: dict[int, float] = {}  #: msg id → next sim time (enabled streams only)
-
-
 def _chunks(text: str) -> list[bytes]:
     """STATUSTEXT chunks of exactly 50 bytes but the last (a receiver takes a shorter one
     for the end, so a multi-byte character may straddle two chunks: receivers join the
@@ -96,7 +90,8 @@ class Face:
     sysid
         Our system id.
     links
-        Objects with ``write(bytes)``; link 0 is the GCS link unless ``gcs_link`` says otherwise.
+        Objects with ``write(bytes)`` (:class:`sitl.link.Transport`); link 0 is the GCS link
+        unless ``gcs_link`` says otherwise.
     names
         What each link is called in reports (default "GCS", "API", ...).
     signing_key
@@ -109,13 +104,14 @@ class Face:
         Simulated seconds per wall second: the mission protocol's time-outs are wall time.
     """
 
-    def __init__(self, autopilot: Any, sysid: int, links: Sequence[Any], *, names: Sequence[str] | None = None,
-                 signing_key: bytes | None = None, wall_time: Callable[[], float] = time.time,
-                 gcs_link: int = 0, speedup: float = 1.0, api_access: ApiAccess | None = None) -> None:
+    def __init__(self, autopilot: Autopilot, sysid: int, links: Sequence[Transport], *,
+                 names: Sequence[str] | None = None, signing_key: bytes | None = None,
+                 wall_time: Callable[[], float] = time.time, gcs_link: int = 0, speedup: float = 1.0,
+                 api_access: ApiAccess | None = None) -> None:
         self.autopilot, self.sysid, self.wall_time = autopilot, sysid, wall_time
         names = list(names) if names else ["GCS", "API"][: len(links)]
         names += [f"link{i}" for i in range(len(names), len(links))]
-        self.links = [_Link(i, tr, sysid, names[i]) for i, tr in enumerate(links)]
+        self.links = [FaceLink(i, tr, sysid, names[i]) for i, tr in enumerate(links)]
         self.gcs = self.links[gcs_link]
         self.builders = Builders(autopilot.kind, sysid, autopilot.origin)
         self.builders.wall_time = wall_time
@@ -123,8 +119,8 @@ class Face:
         self.signing_key = signing_key
         self.t_s = 0.0
         self._busy = False  #: param queues, mission transfers or a heartbeat check need ticks
-        self._tel: Any = None  #: this tick's telemetry snapshot
-        self._good_tel: Any = None  #: the last snapshot the autopilot gave
+        self._tel: Telemetry | None = None  #: this tick's telemetry snapshot
+        self._good_tel: Telemetry | None = None  #: the last snapshot the autopilot gave
         self._statustext_id = 0
         self._notices: list[tuple[int, str]] = []  #: what :meth:`notice` was given
         self._noticed: set[int] = set()  #: the links something has been heard on
@@ -142,13 +138,13 @@ class Face:
                 guarded = link is self.gcs or api_access is ApiAccess.SIGNED
                 s.allow_unsigned_callback = _allow_unsigned if guarded else _allow_any
         self._refresh_signing()
-        self._handlers = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: self._on_heartbeat,
-            M.MAVLINK_MSG_ID_TIMESYNC: self._on_timesync,
-            M.MAVLINK_MSG_ID_PING: self._on_ping,
-            M.MAVLINK_MSG_ID_LOG_REQUEST_LIST: self._on_log_request_list,
-            M.MAVLINK_MSG_ID_MISSION_SET_CURRENT: self._on_mission_set_current,
-        }
+        self._handlers: dict[int, Handler] = dict((
+            handles(M.MAVLink_heartbeat_message, self._on_heartbeat),
+            handles(M.MAVLink_timesync_message, self._on_timesync),
+            handles(M.MAVLink_ping_message, self._on_ping),
+            handles(M.MAVLink_log_request_list_message, self._on_log_request_list),
+            handles(M.MAVLink_mission_set_current_message, self._on_mission_set_current),
+        ))
         self.commands = CommandProtocol(self)
         self.setpoints = SetpointProtocol(self)
         self.params = ParamProtocol(self)
@@ -214,7 +210,7 @@ class Face:
 
     # --- sending ------------------------------------------------------------------------
 
-    def send(self, link: _Link, msg: Any, always: bool = False) -> None:
+    def send(self, link: FaceLink, msg: M.MAVLink_message, always: bool = False) -> None:
         """Send ``msg`` on ``link`` (a message that cannot be packed is counted, not raised);
         nothing goes out while an injected link failure silences the vehicle, unless
         ``always`` (the answer to the command that silenced it)."""
@@ -227,7 +223,7 @@ class Face:
         except Exception:
             self.counters["stream_error"] += 1
 
-    def send_all(self, msg: Any) -> None:
+    def send_all(self, msg: M.MAVLink_message) -> None:
         """Send ``msg`` on every link."""
         for link in self.links:
             self.send(link, msg)
@@ -239,7 +235,7 @@ class Face:
         for link in self.links:
             advance(link.codec.signing, now)
 
-    def statustext(self, severity: int, text: str, link: _Link | None = None) -> None:
+    def statustext(self, severity: int, text: str, link: FaceLink | None = None) -> None:
         """A STATUSTEXT on every link (or on ``link``), in 50-byte chunks when longer."""
         chunks = _chunks(text)
         ident = 0
@@ -273,7 +269,7 @@ class Face:
 
     # --- streams ------------------------------------------------------------------------
 
-    def telemetry(self, t_s: float) -> Any:
+    def telemetry(self, t_s: float) -> Telemetry:
         """The autopilot's telemetry, fetched at most once per tick (and per message handled).
         If the autopilot fails to give one, the last good snapshot stands in (counted as
         ``telemetry_error`` and reported), so HEARTBEAT and the streams keep going."""
@@ -288,13 +284,20 @@ class Face:
                 self._tel = self._good_tel
         return self._tel
 
-    def build(self, msg_id: int, t_s: float) -> Any:
+    def build(self, msg_id: int, t_s: float) -> M.MAVLink_message | None:
         """Message ``msg_id`` now (None when there is nothing to say, e.g. no home yet)."""
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             self.reports.update_health()
         msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
-        if msg_id == M.MAVLINK_MSG_ID_HEARTBEAT:
+        if isinstance(msg, M.MAVLink_heartbeat_message):  # (what HEARTBEAT's builder gives, and no other)
             self.schedule.last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
+        return msg
+
+    def built(self, msg_id: int, t_s: float) -> M.MAVLink_message:
+        """:meth:`build` of a message that always has something to say (MISSION_CURRENT,
+        AUTOPILOT_VERSION)."""
+        msg = self.build(msg_id, t_s)
+        assert msg is not None, f"message {msg_id} is always built"
         return msg
 
     def warm_up(self) -> None:
@@ -307,7 +310,7 @@ class Face:
                 self.counters["stream_error"] += 1
         self._tel = None
 
-    def _events(self, events: list, t_s: float) -> None:
+    def _events(self, events: list[Event], t_s: float) -> None:
         mission_changed = False
         for event in events:
             if isinstance(event, StatusText):
@@ -317,7 +320,7 @@ class Face:
             elif isinstance(event, MissionChanged):
                 mission_changed = True
         if mission_changed:
-            self.send_all(self.build(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))
+            self.send_all(self.built(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))
 
     def _work(self, t_s: float) -> None:
         busy = False
@@ -333,7 +336,7 @@ class Face:
 
     # --- incoming -----------------------------------------------------------------------
 
-    def _accept(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _accept(self, link: FaceLink, msg: M.MAVLink_message, t_s: float) -> None:
         c = self.counters
         mid = msg.get_msgId()
         if mid < 0:
@@ -352,7 +355,7 @@ class Face:
             return
         c["rx_frames"] += 1
         if self.autopilot.failures.link_off and not (
-                mid in (M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT)
+                isinstance(msg, (M.MAVLink_command_long_message, M.MAVLink_command_int_message))
                 and msg.command == M.MAV_CMD_INJECT_FAILURE):
             c["silenced"] += 1  # an injected link failure: deaf but to the command that ends it
             return
@@ -381,33 +384,33 @@ class Face:
             c["handler_error"] += 1
             self.complain(t_s, M.MAV_SEVERITY_ERROR, f"{msg.get_type()}: {type(error).__name__}: {error}")
 
-    def for_us(self, msg: Any, components=(0, COMPONENT)) -> bool:
+    def for_us(self, msg: Targeted, components: tuple[int, ...] = (0, COMPONENT)) -> bool:
         """Whether a targeted message is addressed to this vehicle (others are counted)."""
         if msg.target_system == self.sysid and msg.target_component in components:
             return True
         self.counters["not_for_us"] += 1
         return False
 
-    def _on_heartbeat(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_heartbeat(self, link: FaceLink, msg: M.MAVLink_heartbeat_message, t_s: float) -> None:
         if msg.type == M.MAV_TYPE_GCS and (self.signing_key is None or msg.get_signed()):
             self.autopilot.gcs_heartbeat(t_s, self.wall_time())
 
-    def _on_timesync(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_timesync(self, link: FaceLink, msg: M.MAVLink_timesync_message, t_s: float) -> None:
         if msg.tc1 == 0:
             self.send(link, M.MAVLink_timesync_message(int(t_s * 1e9), msg.ts1))
 
-    def _on_ping(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_ping(self, link: FaceLink, msg: M.MAVLink_ping_message, t_s: float) -> None:
         if msg.target_system == 0 and msg.target_component == 0:
             self.send(link, M.MAVLink_ping_message(msg.time_usec, msg.seq, msg.get_srcSystem(),
                                                     msg.get_srcComponent()))
 
-    def _on_log_request_list(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_log_request_list(self, link: FaceLink, msg: M.MAVLink_log_request_list_message, t_s: float) -> None:
         """LOG_REQUEST_LIST: a vehicle here keeps no onboard logs (the ground station writes
         the .tlog), which the log protocol says with one LOG_ENTRY of num_logs 0."""
         if self.for_us(msg):
             self.send(link, M.MAVLink_log_entry_message(0, 0, 0, 0, 0))
 
-    def _on_concord(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_concord(self, link: FaceLink, msg: M.MAVLink_message, t_s: float) -> None:
         if getattr(msg, "target_system", 0) in (0, self.sysid):
             self.autopilot.on_concord(t_s, msg)
         else:
@@ -415,10 +418,10 @@ class Face:
 
     # --- missions (the protocol itself is in sitl.face_missions) -------------------------
 
-    def _on_mission_set_current(self, link: _Link, msg: Any, t_s: float) -> None:
+    def _on_mission_set_current(self, link: FaceLink, msg: M.MAVLink_mission_set_current_message, t_s: float) -> None:
         if not self.for_us(msg, MISSION_COMPONENTS):
             return
         result = self.autopilot.set_current(t_s, msg.seq)
         if not result.accepted and result.reason:
             self.complain(t_s, M.MAV_SEVERITY_WARNING, result.reason)
-        self.send(link, self.build(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))
+        self.send(link, self.built(M.MAVLINK_MSG_ID_MISSION_CURRENT, t_s))

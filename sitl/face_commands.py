@@ -18,11 +18,11 @@ from mission.dialect import concord as mavlink
 from mission.wire.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
 from sitl.autopilot_types import Command, Result
+from sitl.face_link import COMPONENT
 from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.missionplan import command_name
 
 M = mavlink
-COMPONENT = M.MAV_COMP_ID_AUTOPILOT1  #: the face's own component (the codec's)
 BROADCAST_COMMANDS = {M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_REQUEST_PROTOCOL_VERSION}
 #: SET_MESSAGE_INTERVAL's range: at most one message per control tick of a quadrotor
 #: (200 Hz), at least one per int32 of microseconds (what MESSAGE_INTERVAL can report)

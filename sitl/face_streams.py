@@ -200,7 +200,7 @@ class Builders:
         """Every message id this vehicle produces."""
         return list(self._table)
 
-    def build(self, msg_id: int, tel: Telemetry, t_s: float):
+    def build(self, msg_id: int, tel: Telemetry, t_s: float) -> M.MAVLink_message | None:
         """Message ``msg_id`` for telemetry ``tel`` at sim time ``t_s`` (None: nothing to send now)."""
         return self._table[msg_id](tel, t_s)
 
