@@ -20,17 +20,21 @@ As PX4 speaks it: INT32 values carried bytewise in the float of PARAM_VALUE / PA
 from __future__ import annotations
 
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mavlink
 from mission.wire.param_encoding import ParamValue, carried_bytes
+from sitl.face_link import FaceLink, Handler, handles
 from sitl.params import INT32, REAL32, ParamError
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 M = mavlink
 PARAM_BURST = 4  #: PARAM_VALUEs per link per tick while answering PARAM_REQUEST_LIST
 
 
-def _text(value: Any) -> str:
+def _text(value: str | bytes) -> str:
     if isinstance(value, bytes):
         value = value.decode("utf-8", "replace")
     return str(value).split("\0", 1)[0]
@@ -39,19 +43,19 @@ def _text(value: Any) -> str:
 class ParamProtocol:
     """Parameter list, read and set for a :class:`sitl.face.Face` (see the module docstring)."""
 
-    def __init__(self, face: Any) -> None:
+    def __init__(self, face: Face) -> None:
         self.face = face
         self.queues: list[deque[int]] = [deque() for _ in face.links]  #: indices still to send, per link
 
-    def handlers(self) -> dict[int, Any]:
+    def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
-        return {
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: self._on_request_list,
-            M.MAVLINK_MSG_ID_PARAM_REQUEST_READ: self._on_request_read,
-            M.MAVLINK_MSG_ID_PARAM_SET: self._on_set,
-        }
+        return dict((
+            handles(M.MAVLink_param_request_list_message, self._on_request_list),
+            handles(M.MAVLink_param_request_read_message, self._on_request_read),
+            handles(M.MAVLink_param_set_message, self._on_set),
+        ))
 
-    def value(self, name: str) -> Any:
+    def value(self, name: str) -> ParamValue:
         """PARAM_VALUE of parameter ``name``."""
         params = self.face.autopilot.params
         raw, kind = params.carried(name)
@@ -71,12 +75,12 @@ class ParamProtocol:
             left = left or bool(queue)
         return left
 
-    def _on_request_list(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_request_list(self, link: FaceLink, msg: M.MAVLink_param_request_list_message, t_s: float) -> None:
         if self.face.for_us(msg):
             self.queues[link.index] = deque(range(len(self.face.autopilot.params)))
             self.face.wake()
 
-    def _on_request_read(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_request_read(self, link: FaceLink, msg: M.MAVLink_param_request_read_message, t_s: float) -> None:
         if not self.face.for_us(msg):
             return
         params = self.face.autopilot.params
@@ -88,7 +92,7 @@ class ParamProtocol:
             return
         self.face.send(link, self.value(name))
 
-    def _on_set(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_set(self, link: FaceLink, msg: M.MAVLink_param_set_message, t_s: float) -> None:
         face = self.face
         if not face.for_us(msg):
             return
