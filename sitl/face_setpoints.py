@@ -12,14 +12,19 @@ taken is refused with a rate-limited STATUSTEXT, as is one the autopilot cannot 
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mission.dialect import concord as mavlink
-from mission.frames import enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
+from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from sitl.autopilot_types import MAX_ACCEL_MPS2
+from sitl.face_link import FaceLink, Handler, handles
 from sitl.modes.follow import TargetReport
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 M = mavlink
 MAX_SETPOINT_M, MAX_SETPOINT_MPS = 10000.0, 100.0  #: offboard setpoints beyond these are refused
@@ -27,31 +32,33 @@ MAX_YAW_RATE_RPS = 10.0  #: offboard yaw and body rates beyond this are refused
 INT16_MAX = 32767  #: MANUAL_CONTROL's "axis not given"
 GLOBAL_SETPOINT_FRAMES = (
     M.MAV_FRAME_GLOBAL_INT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, M.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+#: the two SET_POSITION_TARGET forms (their type_mask, velocities, accelerations and yaw alike)
+PositionTarget = M.MAVLink_set_position_target_local_ned_message | M.MAVLink_set_position_target_global_int_message
 
 
 class SetpointProtocol:
     """Offboard setpoints for a :class:`sitl.face.Face` (see the module docstring)."""
 
-    def __init__(self, face: Any) -> None:
+    def __init__(self, face: Face) -> None:
         self.face = face
 
-    def handlers(self) -> dict[int, Any]:
+    def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
-        return {
-            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: self._on_setpoint,
-            M.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: self._on_setpoint_global,
-            M.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: self._on_attitude_target,
-            M.MAVLINK_MSG_ID_MANUAL_CONTROL: self._on_manual_control,
-            M.MAVLINK_MSG_ID_FOLLOW_TARGET: self._on_follow_target,
-        }
+        return dict((
+            handles(M.MAVLink_set_position_target_local_ned_message, self._on_setpoint),
+            handles(M.MAVLink_set_position_target_global_int_message, self._on_setpoint_global),
+            handles(M.MAVLink_set_attitude_target_message, self._on_attitude_target),
+            handles(M.MAVLink_manual_control_message, self._on_manual_control),
+            handles(M.MAVLink_follow_target_message, self._on_follow_target),
+        ))
 
-    def _on_follow_target(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_follow_target(self, link: FaceLink, msg: M.MAVLink_follow_target_message, t_s: float) -> None:
         """FOLLOW_TARGET (MAVSDK's FollowMe, from any ground station: it names no vehicle)
         → ``autopilot.follow_target``, in the arena frame (:func:`sitl.modes.follow.target_report`)."""
         report = target_report(t_s, msg.lat, msg.lon, float(msg.alt), msg.vel, self.face.autopilot.origin)
         self.face.autopilot.follow_target(report)
 
-    def _on_manual_control(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_manual_control(self, link: FaceLink, msg: M.MAVLink_manual_control_message, t_s: float) -> None:
         """MANUAL_CONTROL → ``autopilot.manual_control``: x (pitch), y (roll) and r (yaw) of
         ±1000, z the throttle of 0…1000 as PX4 reads it (a negative z is idle); INT16_MAX
         marks an axis not given, which is centred. A value beyond ±1000 is refused."""
@@ -66,7 +73,7 @@ class SetpointProtocol:
         if problem is not None:
             self.face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Manual control: {problem}")
 
-    def _on_setpoint(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_setpoint(self, link: FaceLink, msg: M.MAVLink_set_position_target_local_ned_message, t_s: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED → ``autopilot.offboard_setpoint`` (see :data:`MAX_SETPOINT_M`).
 
         In MAV_FRAME_BODY_NED (MAVSDK's ``set_velocity_body``) positions are local NED, as
@@ -80,7 +87,8 @@ class SetpointProtocol:
             return
         self._take_setpoint(msg, (msg.x, msg.y, msg.z), frame == M.MAV_FRAME_BODY_NED, t_s)
 
-    def _on_setpoint_global(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_setpoint_global(self, link: FaceLink, msg: M.MAVLink_set_position_target_global_int_message,
+                            t_s: float) -> None:
         """SET_POSITION_TARGET_GLOBAL_INT (MAVSDK's ``set_position_global``): as the local
         form, its position a latitude and longitude (degrees × 1e7) and an altitude AMSL
         (GLOBAL_INT), above home (RELATIVE_ALT_INT) or above the floor (TERRAIN_ALT_INT:
@@ -103,7 +111,8 @@ class SetpointProtocol:
             pos_in = (float(north), float(east), -up)
         self._take_setpoint(msg, pos_in, False, t_s)
 
-    def _take_setpoint(self, msg: Any, pos_in, body: bool, t_s: float) -> None:
+    def _take_setpoint(self, msg: PositionTarget, pos_in: tuple[float, float, float], body: bool,
+                       t_s: float) -> None:
         """The common part of both SET_POSITION_TARGET forms: ``pos_in`` local NED, the
         type_mask, velocities and accelerations NED (forward/right/down if ``body``)."""
         mask = msg.type_mask
@@ -141,7 +150,7 @@ class SetpointProtocol:
         if problem is not None:
             self.face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 
-    def _on_attitude_target(self, link: Any, msg: Any, t_s: float) -> None:
+    def _on_attitude_target(self, link: FaceLink, msg: M.MAVLink_set_attitude_target_message, t_s: float) -> None:
         """SET_ATTITUDE_TARGET → ``autopilot.offboard_attitude``: the quaternion (FRD in NED)
         unless type_mask ignores it, else the body rates; a thrust is needed (there is no
         altitude loop to stand in for it)."""
@@ -169,7 +178,8 @@ class SetpointProtocol:
             self.face.complain(t_s, M.MAV_SEVERITY_WARNING, f"Offboard: setpoint ignored, {problem}")
 
 
-def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned, origin: Any) -> TargetReport:
+def target_report(t_s: float, lat_e7: int, lon_e7: int, alt_m: float, vel_ned: Sequence[float],
+                  origin: GeoOrigin) -> TargetReport:
     """A FOLLOW_TARGET's fields as a :class:`TargetReport` in the arena frame: a latitude or
     longitude out of range (MAVSDK sends NaN's integer when it has no position) or a
     non-finite altitude is no position; a non-finite velocity is none."""
