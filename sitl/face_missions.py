@@ -10,17 +10,17 @@ transfer's retries and time-outs run on simulated time scaled by the speedup, so
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mavlink
-from sitl.mission_transfer import MissionTransfer
+from sitl.face_link import FaceLink, Handler, handles
+from sitl.mission_transfer import MISSION_MESSAGES, MissionMessage, MissionTransfer
+from sitl.missionplan import MissionItem
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 M = mavlink
-MISSION_IDS = (
-    M.MAVLINK_MSG_ID_MISSION_COUNT, M.MAVLINK_MSG_ID_MISSION_ITEM, M.MAVLINK_MSG_ID_MISSION_ITEM_INT,
-    M.MAVLINK_MSG_ID_MISSION_REQUEST_LIST, M.MAVLINK_MSG_ID_MISSION_REQUEST, M.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
-    M.MAVLINK_MSG_ID_MISSION_ACK, M.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
-)
 MISSION_COMPONENTS = (0, 1, M.MAV_COMP_ID_MISSIONPLANNER)  #: target components PX4 takes missions for
 REQUEST_TIMEOUT_WALL_S = 0.25
 DOWNLOAD_TIMEOUT_WALL_S = 5.0
@@ -29,7 +29,7 @@ DOWNLOAD_TIMEOUT_WALL_S = 5.0
 class MissionProtocol:
     """Mission upload, download and clear for a :class:`sitl.face.Face` (see the module docstring)."""
 
-    def __init__(self, face: Any, speedup: float = 1.0) -> None:
+    def __init__(self, face: Face, speedup: float = 1.0) -> None:
         self.face = face
         ap = face.autopilot
         self.transfers = [
@@ -39,14 +39,14 @@ class MissionProtocol:
             for link in face.links
         ]
 
-    def handlers(self) -> dict[int, Any]:
+    def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
-        return dict.fromkeys(MISSION_IDS, self.handle)
+        return dict(handles(message, self.handle) for message in MISSION_MESSAGES)
 
-    def _commit(self, mission_type: int, items: list) -> str | None:
+    def _commit(self, mission_type: int, items: list[MissionItem]) -> str | None:
         return self.face.autopilot.replace_mission(mission_type, items)
 
-    def handle(self, link: Any, msg: Any, t_s: float) -> None:
+    def handle(self, link: FaceLink, msg: MissionMessage, t_s: float) -> None:
         """One mission-protocol message from ``link``."""
         if not self.face.for_us(msg, MISSION_COMPONENTS):
             return

@@ -13,6 +13,21 @@ from dataclasses import dataclass, field
 from mission.dialect import concord as mavlink
 from sitl.missionplan import ALL, MAX_ITEMS, MISSION, TYPES, MissionItem
 
+M = mavlink
+#: the messages of the mission protocol, as the dialect types them
+MissionMessage = (
+    M.MAVLink_mission_count_message | M.MAVLink_mission_item_message | M.MAVLink_mission_item_int_message
+    | M.MAVLink_mission_request_list_message | M.MAVLink_mission_request_message
+    | M.MAVLink_mission_request_int_message | M.MAVLink_mission_ack_message | M.MAVLink_mission_clear_all_message
+)
+MISSION_MESSAGES: tuple[type[MissionMessage], ...] = (
+    M.MAVLink_mission_count_message, M.MAVLink_mission_item_message, M.MAVLink_mission_item_int_message,
+    M.MAVLink_mission_request_list_message, M.MAVLink_mission_request_message, M.MAVLink_mission_request_int_message,
+    M.MAVLink_mission_ack_message, M.MAVLink_mission_clear_all_message,
+)
+ItemMessage = M.MAVLink_mission_item_message | M.MAVLink_mission_item_int_message  #: an item, legacy or not
+RequestMessage = M.MAVLink_mission_request_message | M.MAVLink_mission_request_int_message  #: a request for one
+
 
 @dataclass
 class _Upload:
@@ -35,7 +50,7 @@ class _Download:
 class MissionTransfer:
     """The vehicle side of the MAVLink mission protocol, for missions, fences and rally points.
 
-    Feed it every mission-protocol message for this vehicle (:attr:`HANDLED`) with
+    Feed it every mission-protocol message for this vehicle (:data:`MISSION_MESSAGES`) with
     :meth:`handle` and call :meth:`poll` every tick; both return the messages to send.
 
     Upload: MISSION_COUNT → MISSION_REQUEST_INT seq 0; each next request only once the
@@ -68,12 +83,9 @@ class MissionTransfer:
     at a speedup X, 0.25 s of wall time is ``timeout_s = 0.25 * X``.
     """
 
-    HANDLED = frozenset({"MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_REQUEST_LIST",
-                         "MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK", "MISSION_CLEAR_ALL"})
-
     def __init__(
         self,
-        mav,
+        mav: mavlink.MAVLink,
         commit: Callable[[int, list[MissionItem]], str | None],
         stored: Callable[[int], Sequence[MissionItem]],
         timeout_s: float = 0.25,
@@ -89,7 +101,8 @@ class MissionTransfer:
         self.downloads: dict[tuple[int, int, int], _Download] = {}
         self.ignored = 0  #: messages that got no answer: duplicates, strays, other targets
         self._legacy_peers: set[tuple[int, int]] = set()
-        self._done: tuple | None = None  # (peer, mission_type, last seq, result) of the last upload
+        #: (peer, mission_type, last seq, result) of the last upload
+        self._done: tuple[tuple[int, int], int, int, int] | None = None
         self._notices: list[tuple[int, str]] = []
 
     def drain_notices(self) -> list[tuple[int, str]]:
@@ -97,25 +110,30 @@ class MissionTransfer:
         notices, self._notices = self._notices, []
         return notices
 
-    def handle(self, t_s: float, msg) -> list:
+    def handle(self, t_s: float, msg: mavlink.MAVLink_message) -> list[mavlink.MAVLink_message]:
         """The messages to send in answer to ``msg`` (any decoded message; others give [])."""
-        name = msg.get_type()
-        if name not in self.HANDLED:
+        if not isinstance(msg, MISSION_MESSAGES):
             return []
         if msg.target_system not in (0, self.mav.srcSystem) or msg.target_component not in (
                 0, self.mav.srcComponent, mavlink.MAV_COMP_ID_MISSIONPLANNER):
             self.ignored += 1
             return []
         peer = (msg.get_srcSystem(), msg.get_srcComponent())
-        if name in ("MISSION_ITEM", "MISSION_ITEM_INT"):
-            return self._on_item(t_s, msg, peer, name == "MISSION_ITEM")
-        if name in ("MISSION_REQUEST", "MISSION_REQUEST_INT"):
-            return self._on_request(t_s, msg, peer, name == "MISSION_REQUEST")
-        return getattr(self, f"_on_{name[8:].lower()}")(t_s, msg, peer)
+        if isinstance(msg, (M.MAVLink_mission_item_message, M.MAVLink_mission_item_int_message)):
+            return self._on_item(t_s, msg, peer, isinstance(msg, M.MAVLink_mission_item_message))
+        if isinstance(msg, (M.MAVLink_mission_request_message, M.MAVLink_mission_request_int_message)):
+            return self._on_request(t_s, msg, peer, isinstance(msg, M.MAVLink_mission_request_message))
+        if isinstance(msg, M.MAVLink_mission_count_message):
+            return self._on_count(t_s, msg, peer)
+        if isinstance(msg, M.MAVLink_mission_request_list_message):
+            return self._on_request_list(t_s, msg, peer)
+        if isinstance(msg, M.MAVLink_mission_ack_message):
+            return self._on_ack(t_s, msg, peer)
+        return self._on_clear_all(t_s, msg, peer)
 
-    def poll(self, t_s: float) -> list:
+    def poll(self, t_s: float) -> list[mavlink.MAVLink_message]:
         """Resend a request that got no answer, give up after ``retries``; expire downloads."""
-        out = []
+        out: list[mavlink.MAVLink_message] = []
         up = self.upload
         if up is not None and t_s - up.sent_s >= self.timeout_s:
             if up.tries >= self.retries:
@@ -132,7 +150,8 @@ class MissionTransfer:
 
     # --- upload ---
 
-    def _on_count(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+    def _on_count(self, t_s: float, msg: M.MAVLink_mission_count_message,
+                  peer: tuple[int, int]) -> list[mavlink.MAVLink_message]:
         mt, up = msg.mission_type, self.upload
         if up is not None and up.peer != peer:
             self._notice(mavlink.MAV_SEVERITY_WARNING, "mission upload refused: another is in progress")
@@ -149,7 +168,8 @@ class MissionTransfer:
         self.upload = _Upload(peer, mt, msg.count, t_s, legacy=peer in self._legacy_peers)
         return [self._request(self.upload, t_s, self.upload.legacy)]
 
-    def _on_item(self, t_s: float, msg, peer: tuple[int, int], legacy: bool) -> list:
+    def _on_item(self, t_s: float, msg: ItemMessage, peer: tuple[int, int],
+                 legacy: bool) -> list[mavlink.MAVLink_message]:
         up, mt = self.upload, getattr(msg, "mission_type", MISSION)
         if up is None or up.peer != peer or up.mission_type != mt or msg.seq != len(up.items):
             if up is None and self._done is not None and self._done[:3] == (peer, mt, msg.seq):
@@ -165,7 +185,8 @@ class MissionTransfer:
         self.upload = None
         return [self._commit(peer, mt, up.items)]
 
-    def _on_ack(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+    def _on_ack(self, t_s: float, msg: M.MAVLink_mission_ack_message,
+                peer: tuple[int, int]) -> list[mavlink.MAVLink_message]:
         up = self.upload
         if up is not None and up.peer == peer and up.mission_type == msg.mission_type:
             if msg.type == mavlink.MAV_MISSION_UNSUPPORTED and up.tries < self.retries:
@@ -178,29 +199,36 @@ class MissionTransfer:
         self.downloads.pop((*peer, msg.mission_type), None)
         return []
 
-    def _on_clear_all(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+    def _on_clear_all(self, t_s: float, msg: M.MAVLink_mission_clear_all_message,
+                      peer: tuple[int, int]) -> list[mavlink.MAVLink_message]:
         mt = msg.mission_type
         if mt != ALL and mt not in TYPES:
             return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
         if self.upload is not None and self.upload.peer == peer and mt in (ALL, self.upload.mission_type):
             self.upload = None
-        results = [self._commit(peer, t, [], ack=False) for t in (TYPES if mt == ALL else (mt,))]
+        results = [self._store(t, []) for t in (TYPES if mt == ALL else (mt,))]
         return [self._ack(peer, mt, next((r for r in results if r), mavlink.MAV_MISSION_ACCEPTED))]
 
-    def _commit(self, peer: tuple[int, int], mission_type: int, items: list[MissionItem], ack: bool = True):
+    def _store(self, mission_type: int, items: list[MissionItem]) -> int:
+        """Commit ``items``; the MAV_MISSION_RESULT (a refusal noticed)."""
         reason = self.commit(mission_type, list(items))
-        result = mavlink.MAV_MISSION_ACCEPTED
+        result: int = mavlink.MAV_MISSION_ACCEPTED
         if reason is not None:
             result = getattr(reason, "result", mavlink.MAV_MISSION_INVALID)
             self._notice(mavlink.MAV_SEVERITY_WARNING, f"mission refused: {reason}")
-        if not ack:
-            return result
+        return result
+
+    def _commit(self, peer: tuple[int, int], mission_type: int,
+                items: list[MissionItem]) -> mavlink.MAVLink_mission_ack_message:
+        """Commit an upload's ``items`` and the MISSION_ACK that says how it went."""
+        result = self._store(mission_type, items)
         self._done = (peer, mission_type, len(items) - 1, result)
         return self._ack(peer, mission_type, result)
 
     # --- download ---
 
-    def _on_request_list(self, t_s: float, msg, peer: tuple[int, int]) -> list:
+    def _on_request_list(self, t_s: float, msg: M.MAVLink_mission_request_list_message,
+                         peer: tuple[int, int]) -> list[mavlink.MAVLink_message]:
         mt = msg.mission_type
         if mt not in TYPES:
             return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
@@ -211,7 +239,8 @@ class MissionTransfer:
         self.downloads[(*peer, mt)] = _Download(items, t_s)
         return [self.mav.mission_count_encode(*peer, len(items), mt)]
 
-    def _on_request(self, t_s: float, msg, peer: tuple[int, int], legacy: bool) -> list:
+    def _on_request(self, t_s: float, msg: RequestMessage, peer: tuple[int, int],
+                    legacy: bool) -> list[mavlink.MAVLink_message]:
         mt = getattr(msg, "mission_type", MISSION)
         if mt not in TYPES:
             return [self._ack(peer, mt, mavlink.MAV_MISSION_UNSUPPORTED)]
@@ -226,12 +255,12 @@ class MissionTransfer:
 
     # --- helpers ---
 
-    def _request(self, up: _Upload, t_s: float, legacy: bool):
+    def _request(self, up: _Upload, t_s: float, legacy: bool) -> RequestMessage:
         up.sent_s, up.last_legacy = t_s, legacy
         encode = self.mav.mission_request_encode if legacy else self.mav.mission_request_int_encode
         return encode(*up.peer, len(up.items), up.mission_type)
 
-    def _ack(self, peer: tuple[int, int], mission_type: int, result: int):
+    def _ack(self, peer: tuple[int, int], mission_type: int, result: int) -> M.MAVLink_mission_ack_message:
         return self.mav.mission_ack_encode(*peer, result, mission_type)
 
     def _notice(self, severity: int, text: str) -> None:

@@ -108,7 +108,8 @@ class MissionItem:
     mission_type: int = MISSION
 
     @classmethod
-    def from_msg(cls, msg) -> MissionItem:
+    def from_msg(cls, msg: mavlink.MAVLink_mission_item_int_message | mavlink.MAVLink_mission_item_message,
+                 ) -> MissionItem:
         """From a decoded MISSION_ITEM_INT, or a legacy MISSION_ITEM (degrees → 1e7 ints)."""
         x, y = msg.x, msg.y
         if msg.get_type() == "MISSION_ITEM" and msg.frame in GLOBAL_FRAMES:
@@ -116,16 +117,18 @@ class MissionItem:
         return cls(msg.seq, msg.frame, msg.command, msg.current, msg.autocontinue, msg.param1, msg.param2,
                    msg.param3, msg.param4, x, y, msg.z, getattr(msg, "mission_type", MISSION))
 
-    def _fields(self) -> tuple:
+    def _fields(self) -> tuple[int, int, int, int, int, float, float, float, float]:
         return (self.seq, self.frame, self.command, self.current, self.autocontinue,
                 self.param1, self.param2, self.param3, self.param4)
 
-    def to_msg(self, mav, target_system: int, target_component: int):
+    def to_msg(self, mav: mavlink.MAVLink, target_system: int,
+               target_component: int) -> mavlink.MAVLink_mission_item_int_message:
         """This item as a MISSION_ITEM_INT for ``target_system``/``target_component``."""
         return mav.mission_item_int_encode(target_system, target_component, *self._fields(),
                                            _int32(self.x), _int32(self.y), self.z, self.mission_type)
 
-    def to_legacy_msg(self, mav, target_system: int, target_component: int):
+    def to_legacy_msg(self, mav: mavlink.MAVLink, target_system: int,
+                      target_component: int) -> mavlink.MAVLink_mission_item_message:
         """This item as a legacy MISSION_ITEM (float degrees in global frames)."""
         scale = 1e-7 if self.frame in GLOBAL_FRAMES else 1.0
         return mav.mission_item_encode(target_system, target_component, *self._fields(),
