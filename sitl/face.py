@@ -294,8 +294,8 @@ class Face:
         return msg
 
     def built(self, msg_id: int, t_s: float) -> M.MAVLink_message:
-        """:meth:`build` of a message that always has something to say (MISSION_CURRENT,
-        AUTOPILOT_VERSION)."""
+        """:meth:`build` of a message that always has something to say (HEARTBEAT,
+        MISSION_CURRENT, AUTOPILOT_VERSION)."""
         msg = self.build(msg_id, t_s)
         assert msg is not None, f"message {msg_id} is always built"
         return msg

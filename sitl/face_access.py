@@ -16,10 +16,14 @@ messages (setpoints, parameters, missions), and refusals, at most once per
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as M
 from mission.vocabulary import ApiAccess
+from sitl.face_link import FaceLink
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 COMMANDS = frozenset({M.MAVLINK_MSG_ID_COMMAND_LONG, M.MAVLINK_MSG_ID_COMMAND_INT})
 #: messages that only read, or shape the traffic of the link they came on
@@ -38,24 +42,23 @@ READ_ONLY_COMMANDS = frozenset({
 REPORT_EVERY_S = 1.0  #: the most often a kind of message taken, or refused, is reported (vehicle s)
 
 
-def acts(msg: Any) -> bool:
+def acts(msg: M.MAVLink_message) -> bool:
     """Whether a message would change what the vehicle does (anything but reading)."""
-    mid = msg.get_msgId()
-    if mid in COMMANDS:
+    if isinstance(msg, (M.MAVLink_command_long_message, M.MAVLink_command_int_message)):  # (COMMANDS)
         return int(msg.command) not in READ_ONLY_COMMANDS
-    return mid not in READ_ONLY_MESSAGES
+    return msg.get_msgId() not in READ_ONLY_MESSAGES
 
 
 class AccessGate:
     """The gate of a :class:`sitl.face.Face` (see the module docstring)."""
 
-    def __init__(self, face: Any, access: ApiAccess) -> None:
+    def __init__(self, face: Face, access: ApiAccess) -> None:
         self.face, self.access = face, access
         self.refused: dict[str, int] = {}  #: message name → refused on a read-only link
         #: (link, message id, command, refused) → _Pending: what waits to be reported
         self._pending: dict[tuple[int, int, int, bool], _Pending] = {}
 
-    def allows(self, link: Any, msg: Any, t_s: float) -> bool:
+    def allows(self, link: FaceLink, msg: M.MAVLink_message, t_s: float) -> bool:
         """Whether the face may act on ``msg`` from ``link`` (reported either way when it acts)."""
         if link is self.face.gcs or not acts(msg) or getattr(msg, "target_system", 0) not in (0, self.face.sysid):
             return True  # (one for another system is the handler's to count and ignore)
@@ -68,7 +71,7 @@ class AccessGate:
             self._note(link, msg, t_s, refused=False)
         return True
 
-    def answered(self, link: Any, msg: Any, command: int, result: int, t_s: float) -> None:
+    def answered(self, link: FaceLink, msg: M.MAVLink_message, command: int, result: int, t_s: float) -> None:
         """A command from ``link`` has been answered ``result``: report it if it acts."""
         if link is not self.face.gcs and command not in READ_ONLY_COMMANDS:
             self._report(t_s, link.index, msg.get_msgId(), command, 1, msg, result, False)
@@ -79,10 +82,11 @@ class AccessGate:
             if p.count and t_s - p.reported_s >= REPORT_EVERY_S:
                 self._flush(t_s, key, p)
 
-    def _note(self, link: Any, msg: Any, t_s: float, refused: bool) -> None:
-        command = int(msg.command) if msg.get_msgId() in COMMANDS else 0
+    def _note(self, link: FaceLink, msg: M.MAVLink_message, t_s: float, refused: bool) -> None:
+        command = int(msg.command) if isinstance(msg, (M.MAVLink_command_long_message,
+                                                       M.MAVLink_command_int_message)) else 0  # (COMMANDS)
         key = (link.index, msg.get_msgId(), command, refused)
-        p = self._pending.setdefault(key, _Pending())
+        p = self._pending.setdefault(key, _Pending(msg))
         p.count, p.msg = p.count + 1, msg
         if t_s - p.reported_s >= REPORT_EVERY_S:
             self._flush(t_s, key, p)
@@ -93,8 +97,8 @@ class AccessGate:
         self._report(t_s, index, mid, command, p.count, p.msg, result, refused)
         p.count, p.reported_s = 0, t_s
 
-    def _report(self, t_s: float, index: int, mid: int, command: int, count: int, msg: Any, result: int,
-                refused: bool) -> None:
+    def _report(self, t_s: float, index: int, mid: int, command: int, count: int, msg: M.MAVLink_message,
+                result: int, refused: bool) -> None:
         self.face.send(self.face.gcs, M.MAVLink_concord_outside_action_message(
             int(t_s * 1000) & 0xFFFFFFFF, mid, command & 0xFFFF, min(count, 0xFFFF), index, msg.get_srcSystem(),
             msg.get_srcComponent(), result, int(msg.get_signed()), int(refused)))
@@ -105,7 +109,7 @@ class _Pending:
 
     __slots__ = ("count", "reported_s", "msg")
 
-    def __init__(self) -> None:
+    def __init__(self, msg: M.MAVLink_message) -> None:
         self.count = 0
         self.reported_s = -REPORT_EVERY_S
-        self.msg: Any = None  #: the last of them (its sender, whether signed)
+        self.msg = msg  #: the last of them (its sender, whether signed)

@@ -5,9 +5,12 @@ when the process falls behind (docs/internals.md, "A vehicle's MAVLink face, in 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mavlink
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 M = mavlink
 REPORT_PERIOD_S = 10.0  #: link-error STATUSTEXT at most this often (sim s)
@@ -22,7 +25,7 @@ class Reports:
     """The reports of a :class:`sitl.face.Face` (see the module docstring), from its
     ``counters`` and the process's count of late steps."""
 
-    def __init__(self, face: Any) -> None:
+    def __init__(self, face: Face) -> None:
         self.face = face
         self._reported = dict.fromkeys(REJECTED + ("handler_error",), 0)
         self._report_t = -math.inf

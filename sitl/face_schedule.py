@@ -5,12 +5,16 @@ it, an extra HEARTBEAT after a change and HOME_POSITION at once when home moves.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from mission.dialect import concord as mavlink
+from sitl.face_link import FaceLink
 from sitl.face_streams import DEFAULT_RATES_HZ, ONBOARD_RATES_HZ
+
+if TYPE_CHECKING:
+    from sitl.face import Face
 
 M = mavlink
 EPS_S = 1e-9
@@ -25,7 +29,7 @@ class StreamSchedule:
     """The stream schedule of a :class:`sitl.face.Face` (see the module docstring). Each
     link keeps its own intervals and due times (``link.intervals``, ``link.due``)."""
 
-    def __init__(self, face: Any) -> None:
+    def __init__(self, face: Face) -> None:
         self.face = face
         self.next_due = 0.0  #: the soonest due time of any stream on any link, sim s
         self.heartbeat_check = False  #: at the next tick, a HEARTBEAT if what it says changed
@@ -39,7 +43,7 @@ class StreamSchedule:
         """Whether a stream is due at ``t_s``."""
         return t_s + EPS_S >= self.next_due
 
-    def set_rate(self, link: Any, msg_id: int, rate_hz: float | None, t_s: float) -> None:
+    def set_rate(self, link: FaceLink, msg_id: int, rate_hz: float | None, t_s: float) -> None:
         """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
         interval = _interval(rate_hz)
         link.intervals[msg_id] = interval
@@ -49,7 +53,7 @@ class StreamSchedule:
             link.due[msg_id] = t_s
             self.next_due = min(self.next_due, t_s)
 
-    def onboard_rates(self, link: Any, t_s: float) -> None:
+    def onboard_rates(self, link: FaceLink, t_s: float) -> None:
         """PX4's onboard rates on ``link`` (the API link, a client first heard on it) for every
         stream still at its default rate."""
         for sid in self.face.builders.ids():
@@ -60,7 +64,7 @@ class StreamSchedule:
         """Send every stream due at ``t_s`` on its link (each message built once for all
         links), and HOME_POSITION on every link if home moved."""
         face = self.face
-        built: dict[int, Any] = {}
+        built: dict[int, mavlink.MAVLink_message | None] = {}
         soonest = math.inf
         for link in face.links:
             due = link.due
@@ -109,6 +113,6 @@ class StreamSchedule:
         """The HEARTBEAT :meth:`heartbeat_now` asked for, if what it says changed."""
         self.heartbeat_check = False
         before = self.last_heartbeat
-        msg = self.face.build(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
+        msg = self.face.built(M.MAVLINK_MSG_ID_HEARTBEAT, t_s)  # (records the state it says)
         if self.last_heartbeat != before:
             self.face.send_all(msg)
