@@ -20,7 +20,7 @@ integrator (Ch. 3, 4), or fixed at its target, where it flies and hovers (5.19),
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -37,6 +37,9 @@ from sitl.quadrotor import PHYSICS_DT_S, Payload, Quadrotors
 from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 from sitl.robot import DiffDrive, separate
 from sitl.rotate_run import RotateRunConfig
+
+if TYPE_CHECKING:
+    from mission.command_line import Record
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
@@ -180,7 +183,7 @@ def simulate_fleet(mission: Mission) -> VehicleRun:
             fleet.drive_robots(t)
     r = {k: np.array(v) for k, v in rec.rows.items()}
     lim = fleet.limits
-    limits: dict[str, Any] = {"takeoff_s": takeoff_s}
+    limits: Record = {"takeoff_s": takeoff_s}
     if fleet.robots.any():
         limits["max_wheel_speed_mps"] = lim["max_wheel"]
         if fleet.robots.sum() > 1:
@@ -219,8 +222,8 @@ class _Protocol:
     def __init__(self, mission: Mission, fleet: _Fleet) -> None:
         self.mission, self.fleet = mission, fleet
         self.protocol = mission.protocol
-        self.samples: list[dict[str, Any]] = []
-        self.events: list[dict[str, Any]] = []
+        self.samples: list[Record] = []
+        self.events: list[Record] = []
         self.broadcasts = {i: 0 for i in mission.ids}
         self.checks: dict[int, int] | None = None
         #: how fast each quadrotor's setpoint moves, and how that changes (its motion's v0 and a)
@@ -236,7 +239,7 @@ class _Protocol:
             f.quad_sp[:, :2] += dt * self.u[f.quads]
         self.u = self.u + dt * self.accel
 
-    def extra(self) -> dict[str, Any]:
+    def extra(self) -> Record:
         return {}
 
 
@@ -302,5 +305,5 @@ class _Asynchronous(_Protocol):
         super().advance(t, dt)
         self.net.accumulate(self.u, dt)
 
-    def extra(self) -> dict[str, Any]:
-        return self.net.summary()
+    def extra(self) -> Record:
+        return dict(self.net.summary())

@@ -184,9 +184,9 @@ def run_events(mission: Mission) -> IdealRun:
     rec_x: list[np.ndarray] = []
     t = 0.0
     while True:
-        t_next = net.next_time()
-        done = t_next is None or t_next > mission.duration_s
-        t_next = mission.duration_s if done else t_next
+        due = net.next_time()
+        done = due is None or due > mission.duration_s
+        t_next = mission.duration_s if due is None or done else due
         # Between events every input is held: the agents move in straight lines.
         rec_x.extend(x + (tau - t) * u for tau in grid[(grid >= t) & (grid < t_next)])
         x = x + (t_next - t) * u

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
-from mission.protocols.parts import Motion, Parameter, Tick
+from mission.protocols.parts import AsynchronousAgent, AsynchronousFleet, Motion, Parameter, Tick
 from mission.vocabulary import Controller, RobotScheme
 
 if TYPE_CHECKING:
@@ -172,18 +172,19 @@ class AsynchronousProtocol(Protocol):
 
     @classmethod
     @abc.abstractmethod
-    def agent(cls, p: tuple[float, ...]) -> Any:  # Any: the protocol's own class, duck-typed as its docstring says
+    def agent(cls, p: tuple[float, ...]) -> AsynchronousAgent:
         """A vehicle's side, from its p_i: ``start(x)`` and ``check(x)`` (the axes to
         broadcast; ``sample`` their values), ``own_delivered(values, axes)``,
         ``receive(sender, values, axes, a_ij)``, ``accumulate(u, dt)``, ``control()`` (u_i),
-        ``started``, ``checks`` and ``broadcasts``."""
+        ``started``, ``checks`` and ``broadcasts`` (:class:`~mission.protocols.parts.AsynchronousAgent`)."""
 
     @abc.abstractmethod
     def network(self, mission: Mission) -> NetworkModel:
         """The :class:`~mission.maths.network.NetworkModel` that delays and loses the broadcasts."""
 
     @abc.abstractmethod
-    def fleet(self, mission: Mission) -> Any:  # Any: the protocol's own class, duck-typed as its docstring says
+    def fleet(self, mission: Mission) -> AsynchronousFleet:
         """Every agent and the network on one clock, for the ideal run and the in-process
         fleet: ``next_time()``, ``process(t, x)`` (the agents whose input changed),
-        ``controls()``, ``accumulate(u, dt)``, ``events``, ``broadcasts``, ``checks``, ``summary()``."""
+        ``controls()``, ``accumulate(u, dt)``, ``events``, ``broadcasts``, ``checks``,
+        ``summary()`` (:class:`~mission.protocols.parts.AsynchronousFleet`)."""

@@ -1,4 +1,5 @@
-"""The pieces a protocol is made of: its parameters, a round's tick and the agents' motion.
+"""The pieces a protocol is made of: its parameters, a round's tick and the agents' motion,
+and what an asynchronous protocol's agents are.
 
 :mod:`mission.protocols.base` is the contract; these are the values that cross it.
 """
@@ -6,8 +7,9 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -163,3 +165,67 @@ class Motion:
     def __getitem__(self, rows: Any) -> Motion:  # Any: any numpy index of the first axis
         """The motion of some agents: ``rows`` indexes the first axis (an index, a mask)."""
         return Motion(self.x0[rows], self.v0[rows], self.a[rows])
+
+
+class AsynchronousAgent(Protocol):
+    """A vehicle's side of an asynchronous protocol, from its p_i
+    (:meth:`~mission.protocols.base.AsynchronousProtocol.agent`): its trigger, the values it
+    holds of itself and its neighbours, and its input u_i."""
+
+    checks: int  #: trigger checks so far
+    broadcasts: int  #: broadcasts so far, the one at t_0^i included
+
+    @property
+    def period_s(self) -> float:
+        """h: the time between two checks."""
+
+    @property
+    def started(self) -> bool:
+        """Whether t_0^i has passed."""
+
+    @property
+    def sample(self) -> np.ndarray:
+        """x_i at the last event, per axis: the values of the latest broadcast."""
+
+    def start(self, position: np.ndarray) -> np.ndarray:
+        """t_0^i: sample ``position`` (2,); the axes to broadcast."""
+
+    def check(self, position: np.ndarray) -> np.ndarray:
+        """A check instant: the trigger at ``position``; the axes that fired (to broadcast)."""
+
+    def own_delivered(self, value: np.ndarray, axes: np.ndarray) -> None:
+        """Its own broadcast of ``value`` on ``axes`` has been delivered."""
+
+    def receive(self, sender: int, value: np.ndarray, axes: np.ndarray, weight: float) -> None:
+        """Neighbour ``sender``'s broadcast of ``value`` on ``axes`` arrived, a_ij = ``weight``."""
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """The trigger integrates the agent's input ``u`` (2,) held over ``dt_s``."""
+
+    def control(self) -> np.ndarray:
+        """u_i (2,), m/s, from the values it holds."""
+
+
+class AsynchronousFleet(Protocol):
+    """Every agent of an asynchronous protocol and the network on one clock
+    (:meth:`~mission.protocols.base.AsynchronousProtocol.fleet`), for the ideal run and the in-process fleet."""
+
+    events: list[Record]  #: checks, broadcasts and deliveries
+    broadcasts: dict[int, int]  #: agent id → broadcasts so far
+    checks: dict[int, int]  #: agent id → trigger checks so far
+
+    def next_time(self) -> float | None:
+        """When the next check or delivery is due, s (None: nothing more)."""
+
+    def process(self, t_s: float, positions: np.ndarray) -> set[int]:
+        """Every check and delivery due at ``t_s`` with the agents at ``positions`` (N, 2);
+        the agents whose input changed."""
+
+    def controls(self) -> np.ndarray:
+        """Every agent's u_i, (N, 2), m/s."""
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """The triggers integrate the inputs ``u`` (N, 2) held over ``dt_s``."""
+
+    def summary(self) -> Mapping[str, object]:
+        """Counts for a run's summary."""
