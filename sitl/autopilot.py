@@ -275,14 +275,14 @@ class Autopilot:
             return None
         return s
 
-    def on_concord(self, t_s: float, msg) -> None:
+    def on_concord(self, t_s: float, msg: mav.MAVLink_message) -> None:
         """A Concord dialect message for this vehicle, for its consensus side."""
         if self.consensus is None:
             self.concord_ignored += 1
             return
         self.consensus.handle(t_s, msg)
 
-    def concord_outbox(self) -> list:
+    def concord_outbox(self) -> list[mav.MAVLink_message]:
         """Concord messages the consensus side wants sent to the ground station."""
         return [] if self.consensus is None else self.consensus.outbox(self.t_s)
 

@@ -6,13 +6,20 @@ network delivers (the flow is in :mod:`sitl.consensus`). The agent is the protoc
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import TYPE_CHECKING, ParamSpec, TypeVar
 
 import numpy as np
 
 from mission.dialect.consensus import BROADCAST, StateVector
-from mission.protocols.parts import Motion
+from mission.protocols.parts import AsynchronousAgent, Motion
 from sitl.consensus.common import EPS_S, LIVE, Plan
+
+if TYPE_CHECKING:
+    from sitl.consensus.vehicle import VehicleConsensus
+
+_P = ParamSpec("_P")
+_R = TypeVar("_R")
 
 
 class EventSide:
@@ -20,7 +27,7 @@ class EventSide:
     whose set-up, state, problem counts and outbox it reads and adds to) with ``agent``,
     its protocol's agent built from the setup's p_i."""
 
-    def __init__(self, owner: Any, agent: Any) -> None:
+    def __init__(self, owner: VehicleConsensus, agent: AsynchronousAgent) -> None:
         self.owner = owner
         self.agent = agent  #: this agent's trigger and x̂
         self.u = np.zeros(2)  #: the control (4.2) held since the last delivery
@@ -42,8 +49,10 @@ class EventSide:
         if resume and paused is not None:
             self._clock_base = t_s - paused
         else:
+            setup = self.owner.setup
+            assert setup is not None, "an asynchronous run is of the mission set up"
             self._clock_base = t_s
-            self._next_check_tau = self.owner.setup.start_offset_s
+            self._next_check_tau = setup.start_offset_s
         self._paused_tau = None
         self._replan = True
 
@@ -74,13 +83,13 @@ class EventSide:
         mission: the owner has checked)."""
         self._guarded(self._deliver, t_s, msg)
 
-    def _guarded(self, step: Any, *args: Any) -> Any:
+    def _guarded(self, step: Callable[_P, _R], *args: _P.args, **kwargs: _P.kwargs) -> _R | None:
         """``step(*args)``, unless the agent has failed; when the agent's code raises, it is
         counted (``protocol_error``) and the vehicle stands for the rest of the mission."""
         if self.failed:
             return None
         try:
-            return step(*args)
+            return step(*args, **kwargs)
         except Exception:
             self.owner.problems["protocol_error"] += 1
             self.failed, self.u, self._replan = True, np.zeros(2), True
@@ -167,11 +176,12 @@ class EventSide:
 
     def _send(self, tau: float, axes: np.ndarray) -> None:
         """A BROADCAST of the agent's sample on ``axes`` to the network (NaN on the others)."""
-        c = self.owner
+        c, setup = self.owner, self.owner.setup
+        assert setup is not None, "an asynchronous run is of the mission set up"
         value = np.where(axes, self.agent.sample, np.nan)
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFFFF
         self._unechoed[seq] = (value, axes.copy())
-        c.post(StateVector(0, c.setup.mission_id, c.setup.protocol, BROADCAST, seq,
+        c.post(StateVector(0, setup.mission_id, setup.protocol, BROADCAST, seq,
                            int(round(tau * 1000.0)) & 0xFFFFFFFF, tuple(float(v) for v in value),
                            about=c.system_id).message())

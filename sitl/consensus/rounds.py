@@ -6,13 +6,17 @@ complete for t_{k+1} − t_k from its receipt by the protocol's own step (the fl
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
-from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
+from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, MissionSetup, StateVector
 from mission.maths.graphs import Graph
+from mission.protocols.base import SynchronousProtocol
 from sitl.consensus.common import LIVE, Plan
+
+if TYPE_CHECKING:
+    from sitl.consensus.vehicle import VehicleConsensus
 
 MAX_PENDING_ROUNDS = 8  #: incomplete rounds kept at once (the oldest go first)
 
@@ -39,7 +43,7 @@ class Rounds:
     """The rounds of ``owner``'s synchronous mission (a :class:`~sitl.consensus.VehicleConsensus`,
     whose set-up, protocol, state and problem counts it reads and adds to)."""
 
-    def __init__(self, owner: Any) -> None:
+    def __init__(self, owner: VehicleConsensus) -> None:
         self.owner = owner
         self.k: int | None = None  #: last round executed
         self._rounds: dict[int, Round] = {}
@@ -72,6 +76,13 @@ class Rounds:
             return True
         return False
 
+    def _mission(self) -> tuple[MissionSetup, type[SynchronousProtocol]]:
+        """The owner's mission and its protocol (synchronous: asked for once :meth:`_checks`
+        has passed a vector of it)."""
+        c = self.owner
+        assert c.setup is not None and c.protocol is not None and c.protocol.synchronous, "a synchronous mission"
+        return c.setup, cast(type[SynchronousProtocol], c.protocol)  # as .synchronous says
+
     def _round(self, k: int) -> Round:
         rnd = self._rounds.get(k)
         if rnd is None:
@@ -86,13 +97,13 @@ class Rounds:
         if not self._checks(msg):
             return
         c, problems = self.owner, self.owner.problems
-        protocol = c.protocol
+        setup, protocol = self._mission()
         width = {ROUND: len(protocol.common)}.get(msg.part, len(protocol.exchanged))
         if len(msg.values) != width:
             problems["bad_length"] += 1
             return
         if msg.part == ROUND:
-            if not msg.count < c.setup.agent_count:
+            if not msg.count < setup.agent_count:
                 problems["too_many_neighbours"] += 1
                 return
             rnd = self._round(msg.k)
@@ -152,19 +163,20 @@ class Rounds:
         return self._execute(rnd, end)
 
     def _execute(self, rnd: Round, end_s: float) -> Plan | None:
+        """The protocol's step on this vehicle and its neighbours (row 0: itself), until t_{k+1}."""
         start_s = rnd.received_s
         assert start_s is not None, "a round is executed once its ROUND is in"
-        """The protocol's step on this vehicle and its neighbours (row 0: itself), until t_{k+1}."""
         c = self.owner
+        setup, protocol = self._mission()
         ids = [c.system_id, *sorted(rnd.neighbours)]
         adjacency = np.zeros((len(ids), len(ids)))
         adjacency[0, 1:] = [rnd.neighbours[j][0] for j in ids[1:]]
         z = np.array([rnd.own, *(rnd.neighbours[j][1] for j in ids[1:])], dtype=float)
-        own = np.asarray(c.setup.parameters, dtype=float)
+        own = np.asarray(setup.parameters, dtype=float)
         p = np.full((len(ids), len(own)), np.nan)
         p[0] = own
         try:
-            motion = c.protocol.step(z, Graph(tuple(ids), adjacency), p, rnd.common, rnd.period_s)[0]
+            motion = protocol.step(z, Graph(tuple(ids), adjacency), p, rnd.common, rnd.period_s)[0]
             target = motion.target(rnd.period_s)
         except Exception:  # the protocol's own code failed on what it was sent: nothing to execute
             c.problems["protocol_error"] += 1

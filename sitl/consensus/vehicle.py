@@ -7,11 +7,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
-from typing import Any, cast
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from mission import protocols
+from mission.dialect import concord as M
 from mission.dialect.consensus import (
     BROADCAST,
     DELIVERY,
@@ -29,6 +30,10 @@ from sitl.consensus.event import EventSide
 from sitl.consensus.rounds import Rounds
 from sitl.protocol_schemes import plan_robots, robot_scheme
 from sitl.rotate_run import RotateRun
+
+if TYPE_CHECKING:
+    from mission.protocols.parts import AsynchronousAgent
+    from sitl.autopilot import Autopilot
 
 STATUS_PERIOD_S = 0.5  #: CONCORD_STATUS at 2 Hz of simulated time
 
@@ -59,11 +64,11 @@ class VehicleConsensus:
         self.problems: Counter[str] = Counter()
         self.target: np.ndarray | None = None  #: where the controller is heading, (2,) m
         self._now = 0.0
-        self._outbox: list = []
+        self._outbox: list[M.MAVLink_message] = []
         self._next_status_s: float | None = None
         self._reset_run()
 
-    def _reset_run(self, agent: Any = None) -> None:
+    def _reset_run(self, agent: AsynchronousAgent | None = None) -> None:
         """Forget everything about the run in progress (a new setup; ``agent``: an
         asynchronous protocol's agent for it)."""
         self.target = None
@@ -80,7 +85,7 @@ class VehicleConsensus:
         return self.rounds.k
 
     @property
-    def agent(self) -> Any:
+    def agent(self) -> AsynchronousAgent | None:
         """Asynchronous: this agent's trigger and x̂ (the protocol's agent)."""
         return self.event.agent if self.event is not None else None
 
@@ -97,7 +102,7 @@ class VehicleConsensus:
         """The state as a word (IDLE, READY, RUNNING, PAUSED, DONE, ABORTED)."""
         return STATE_NAMES[self.state]
 
-    def handle(self, t_s: float, msg: Any) -> None:
+    def handle(self, t_s: float, msg: M.MAVLink_message) -> None:
         """A Concord message for this vehicle arrived at sim time ``t_s``; never raises on
         its content. Its fields are checked first (:func:`mission.dialect.consensus.decode`);
         one that cannot be used is counted in :attr:`problems` under the codec's reason."""
@@ -150,7 +155,7 @@ class VehicleConsensus:
             return None
         return self.event.next_check_s()
 
-    def outbox(self, t_s: float) -> list:
+    def outbox(self, t_s: float) -> list[M.MAVLink_message]:
         """The Concord messages to send to the GCS at sim time ``t_s``: broadcasts, and
         CONCORD_STATUS at 2 Hz and on change."""
         self._now = max(self._now, float(t_s))
@@ -159,7 +164,7 @@ class VehicleConsensus:
         out, self._outbox = self._outbox, []
         return out
 
-    def post(self, msg: Any) -> None:
+    def post(self, msg: M.MAVLink_message) -> None:
         """Queue a Concord message for the GCS (a protocol part's broadcast)."""
         self._outbox.append(msg)
 
@@ -313,7 +318,7 @@ class VehicleConsensus:
         return FlyTo((self._hold_xy[0], self._hold_xy[1], height), onboard.cruise_mps)
 
 
-def install(autopilot: Any, system_id: int) -> VehicleConsensus:
+def install(autopilot: Autopilot, system_id: int) -> VehicleConsensus:
     """A :class:`VehicleConsensus` for ``autopilot``, installed as ``autopilot.consensus``."""
     consensus = VehicleConsensus(system_id, autopilot.kind)
     autopilot.consensus = consensus

@@ -26,6 +26,7 @@ from sitl.missionplan import MissionItem
 from sitl.outputs import ActuatorSet
 
 if TYPE_CHECKING:
+    from mission.dialect import concord as M
     from sitl.autopilot_types import Drive, Onboard
 
 
@@ -65,13 +66,16 @@ CENTRED = Sticks(0.0)
 class ConsensusSide(Protocol):
     """The vehicle's side of a consensus mission (:class:`sitl.consensus.VehicleConsensus`)."""
 
-    ready: bool
     state: int
 
-    def handle(self, t_s: float, msg: object) -> None:
+    @property
+    def ready(self) -> bool:
+        """Whether CONSENSUS may be entered (or armed in): a mission loaded and not over."""
+
+    def handle(self, t_s: float, msg: M.MAVLink_message) -> None:
         """A Concord dialect message for this vehicle."""
 
-    def outbox(self, t_s: float) -> list:
+    def outbox(self, t_s: float) -> list[M.MAVLink_message]:
         """The Concord messages to send the ground station now."""
 
     def start(self, t_s: float) -> None:
