@@ -7,7 +7,7 @@ from __future__ import annotations
 import signal
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import Protocol
 
 from mission.wire.vehicle_args import ask_for_death_signal, counts_line
 
@@ -20,7 +20,27 @@ def say(line: str) -> None:
         pass
 
 
-def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], ...]) -> int:
+class Served(Protocol):
+    """What :func:`serve` runs: a process's main object (a ``counts()`` of what it refused,
+    :class:`mission.wire.vehicle_args.Refused` s, is optional)."""
+
+    def ready_line(self) -> str:
+        """The line printed once it is ready (a launcher waits for the word ``ready``)."""
+
+    def run(self) -> None:
+        """Its main loop, until :meth:`stop`."""
+
+    def stop(self, reason: str) -> None:
+        """Ask the loop to end (from a signal handler)."""
+
+    def close(self) -> None:
+        """Release its sockets (and files)."""
+
+    def summary(self) -> str:
+        """The line printed at exit."""
+
+
+def serve(build: Callable[[], Served], prog: str, refused: tuple[type[Exception], ...]) -> int:
     """Run a process's main object (a :class:`SitlInstance`, a :class:`sitl.world.World`): ask
     for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
     comes while it is being built), print its ready line, run it, close it and print its
@@ -29,9 +49,9 @@ def serve(build: Callable[[], Any], prog: str, refused: tuple[type[Exception], .
     and ``summary()``."""
     ask_for_death_signal()
     early: list[str] = []  # a signal while it is being built (imports take a second)
-    built: Any = None
+    built: Served | None = None
 
-    def on_signal(signum, frame):
+    def on_signal(signum: int, frame: object) -> None:
         name = signal.Signals(signum).name
         built.stop(name) if built is not None else early.append(name)
 

@@ -42,7 +42,7 @@ from mission.wire import ports
 from mission.wire.keys import KeyFileError, read_key
 from mission.wire.modes import Mode
 from mission.wire.ports import LinkError
-from mission.wire.vehicle_args import VehicleArgs, add_vehicle_arguments, gcs_source
+from mission.wire.vehicle_args import Refused, VehicleArgs, add_vehicle_arguments, gcs_source
 from mission.wire.vehicle_args import read_signing_key as _read_signing_key
 from sitl.lifecycle import serve
 from sitl.link import Link, UdpLink
@@ -430,10 +430,10 @@ class SitlInstance:
         return (f"; lockstep with {self.world_url}: skipped {jumped:.2f} s rejoining, "
                 f"{self.flow_timeouts} grants without all of the ground station's datagrams")
 
-    def counts(self) -> dict:
+    def counts(self) -> dict[str, Refused]:
         """What it refused: on its world link (by reason and by source) and its GCS link
         (strangers' datagrams, by source), and on its API link (what acts, unsigned, by kind)."""
-        out: dict[str, dict] = {}
+        out: dict[str, Refused] = {}
         for name, link in zip(("gcs", "api"), self.links):
             if isinstance(link, UdpLink):
                 out[name] = {"refused": {NOT_FROM_PEER: link.strangers} if link.strangers else {},

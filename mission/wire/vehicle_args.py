@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from enum import Enum
-from typing import Any, NoReturn, TypeVar
+from typing import Any, NoReturn, NotRequired, TypedDict, TypeVar
 
 from mission.files.bounds import MISSION
 from mission.vocabulary import AirframeName, ApiAccess, Controller, Kind
@@ -130,6 +130,14 @@ def read_gcs_source(ready_line: str) -> tuple[str, int] | None:
 
 
 COUNTS_WORD = "counts"  #: a process's last line, ``PROG: counts {json}``: what it refused
+
+
+class Refused(TypedDict):
+    """What one link of a process refused, as its counts line says: a vehicle's by link
+    (``{"gcs": Refused, "api": ..., "world": ...}``), the world's for its one socket."""
+
+    refused: dict[str, int]  #: reason (or, on the API link, message name) → datagrams, frames or messages
+    refused_from: NotRequired[dict[str, int]]  #: "HOST:PORT" (or "others") → datagrams or frames
 
 
 def counts_line(prog: str, counts: Mapping[str, object]) -> str:
