@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -19,6 +19,9 @@ from mission.maths.linear_agents import QballX4
 from mission.vocabulary import AirframeName, Kind
 from mission.wire.modes import Mode
 from sitl.battery import BatteryState
+
+if TYPE_CHECKING:
+    from sitl.rotate_run import RotateRun, RotateRunConfig
 
 
 class Action(StrEnum):
@@ -320,9 +323,9 @@ class Onboard:
     """What the consensus side reads of its vehicle at a tick."""
 
     position: np.ndarray  #: (3,) measured position, m, arena frame
-    pose: Any  #: a robot's pose, as its scheme plans from it (None for a quadrotor)
+    pose: np.ndarray | None  #: a robot's (1, 3) pose, as its scheme plans from it (None for a quadrotor)
     cruise_mps: float  #: the speed to fly at when the plan asks for less (MPC_XY_CRUISE)
-    robot_config: Any = None  #: a robot's Rotate&Run configuration (its ε, v̄, wheels)
+    robot_config: RotateRunConfig | None = None  #: a robot's Rotate&Run configuration (its ε, v̄, wheels)
     dt_s: float = 0.0  #: the control tick, s
 
 
@@ -343,7 +346,7 @@ class Stand:
 class DriveScheme:
     """A robot's wheels follow ``scheme``, the mission's Rotate&Run (planned here)."""
 
-    scheme: Any
+    scheme: RotateRun
 
 
 #: what :meth:`sitl.consensus.VehicleConsensus.tick` asks of the vehicle

@@ -275,6 +275,7 @@ class VehicleConsensus:
         if self.kind == Kind.ROVER:
             m, (_, protocol) = plan.motion, self._mission()
             scheme = self._ensure_scheme(onboard).scheme
+            assert onboard.pose is not None, "a robot has a pose"
             plan_robots(scheme, protocol.robot_scheme.takes, plan.start_s, plan.end_s, onboard.pose,
                         type(m)(m.x0[None], m.v0[None], m.a[None]))
         else:
@@ -284,12 +285,14 @@ class VehicleConsensus:
         """The robot's wheels belong to this mission's scheme while RUNNING."""
         if self._scheme is None:
             setup, protocol = self._mission()
+            own = onboard.robot_config
+            assert own is not None, "a robot has its Rotate&Run configuration"
             try:
-                config = dataclasses.replace(onboard.robot_config, rotate_speed_mps=setup.rotate_speed_mps,
+                config = dataclasses.replace(own, rotate_speed_mps=setup.rotate_speed_mps,
                                              control_period_s=onboard.dt_s)
             except ValueError:  # v̄ too fast for the vehicle's ε: keep its own v̄
                 self.problems["rotate_speed_refused"] += 1
-                config = dataclasses.replace(onboard.robot_config, control_period_s=onboard.dt_s)
+                config = dataclasses.replace(own, control_period_s=onboard.dt_s)
             self._scheme = robot_scheme(protocol.robot_scheme, 1, config)
         return DriveScheme(self._scheme)
 
