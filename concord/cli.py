@@ -281,16 +281,16 @@ def _flight_test(args: argparse.Namespace) -> int:
         emit(f"Table 6.1 (MSE from the move command on), {args.plant} plant: ours / thesis's measured")
         emit("case  controller  payload    MSE_x            MSE_y            MSE_θ            MSE_φ")
         for r in rows:
-            cells = "  ".join(
-                f"{r[f'mse_{k}']:.4f} / {r[f'thesis_mse_{k}']:.4f}" for k in ("x", "y", "theta", "phi")
-            )
+            cells = "  ".join(f"{ours:.4f} / {thesis:.4f}" for ours, thesis in (
+                (r["mse_x"], r["thesis_mse_x"]), (r["mse_y"], r["thesis_mse_y"]),
+                (r["mse_theta"], r["thesis_mse_theta"]), (r["mse_phi"], r["thesis_mse_phi"])))
             lost = "" if r["lost_control_s"] is None else f"  lost control at t = {r['lost_control_s']:.1f} s"
             emit(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:5.2f} kg  {cells}{lost}")
         return 0
     offset = args.payload_offset if args.payload_offset is not None else plant.payload_offset_m
     result = run_flight_test(args.controller, args.payload_kg, offset, plant=plant, series=args.plot is not None)
     series = result.pop("series", None)
-    if args.plot:
+    if args.plot and series is not None:  # (there is one when a plot is asked for)
         from concord.report import flight_test_figure
 
         try:

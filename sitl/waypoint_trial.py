@@ -45,7 +45,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import NotRequired, TypedDict
 
 import numpy as np
 
@@ -76,6 +76,41 @@ THESIS_TABLE_6_1 = {
 }
 CASES = {"a": (Controller.LQR, 0.0), "b": (Controller.ISMC, 0.0), "c": (Controller.LQR, PAYLOAD_KG),
          "d": (Controller.ISMC, PAYLOAD_KG)}
+
+
+class FlightTest(TypedDict):
+    """What :func:`run_flight_test` finds (``concord flight-test --json``), in this order."""
+
+    mse_x: float  #: m², from the move command on
+    mse_y: float  #: m²
+    mse_theta: float  #: rad², of θ against θ_d
+    mse_phi: float  #: rad², of φ against φ_d
+    duty_min: float  #: the least PWM duty over the flight (a fraction)
+    duty_max: float  #: the greatest
+    max_tilt_rad: float  #: the largest |θ| or |φ| after the move
+    hover_error_m: float  #: distance from the start point just before the move
+    final_pos_enu_m: tuple[float, ...]  #: (3,)
+    motor_gains: list[float]  #: each motor's thrust gain at the start
+    lost_control_s: float | None  #: when control was lost after the move (None: never)
+    series: NotRequired[dict[str, np.ndarray]]  #: with ``series``: :func:`simulate`'s time series
+
+
+class TableRow(TypedDict):
+    """One case of Table 6.1 (:func:`table`), in this order: ours and the thesis's MSEs."""
+
+    case: str  #: "a" … "d"
+    controller: Controller
+    payload_kg: float
+    hover_error_m: float
+    lost_control_s: float | None
+    mse_x: float  #: m²
+    thesis_mse_x: float  #: m², measured in the lab
+    mse_y: float
+    thesis_mse_y: float
+    mse_theta: float  #: rad²
+    thesis_mse_theta: float
+    mse_phi: float
+    thesis_mse_phi: float
 
 
 @dataclass(frozen=True)
@@ -186,7 +221,7 @@ def run_flight_test(
     plant: PlantProfile = LAB,
     series: bool = False,
     params: QballX4 = QballX4(),
-) -> dict[str, Any]:
+) -> FlightTest:
     """The waypoint test of Section 6.4.1 with ``controller`` ("lqr" or "ismc") on ``plant``
     and a payload unknown to it (at the plant's offset unless ``payload_offset_m`` says).
     ``seed`` draws the sensor noise and the motors.
@@ -214,7 +249,7 @@ def run_flight_test(
     before = np.flatnonzero(~after)[-1]
     tilt = np.abs(euler[:, :2]).max(axis=1)
     lost = (tilt > np.pi / 2) | (pos[:, 2] < LOST_ALTITUDE_M)
-    out: dict[str, Any] = {
+    out: FlightTest = {
         "mse_x": float(np.mean(err[:, 0] ** 2)),
         "mse_y": float(np.mean(err[:, 1] ** 2)),
         "mse_theta": float(np.mean((euler[:, 1] - ref[:, 0]) ** 2)),
@@ -232,18 +267,17 @@ def run_flight_test(
     return out
 
 
-def table(seed: int = 0, plant: PlantProfile = LAB) -> list[dict[str, Any]]:
+def table(seed: int = 0, plant: PlantProfile = LAB) -> list[TableRow]:
     """Cases a–d of Table 6.1 (no payload / 0.17 kg × LQR / ISMC) on ``plant``, each row
     with our MSEs, the thesis's measured ones (``thesis_*``), our hover error before the
     move and when control was lost (``lost_control_s``, None if never). Every case flies
     the same motors and sensor noise (one ``seed``)."""
-    rows = []
+    rows: list[TableRow] = []
     for case, (law, payload) in CASES.items():
         result = run_flight_test(law, payload, seed=seed, plant=plant)
-        row = {"case": case, "controller": law, "payload_kg": payload, "hover_error_m": result["hover_error_m"],
-               "lost_control_s": result["lost_control_s"]}
-        for key, value in zip(("x", "y", "theta", "phi"), THESIS_TABLE_6_1[case]):
-            row[f"mse_{key}"] = result[f"mse_{key}"]
-            row[f"thesis_mse_{key}"] = value
-        rows.append(row)
+        x, y, theta, phi = THESIS_TABLE_6_1[case]
+        rows.append({"case": case, "controller": law, "payload_kg": payload, "hover_error_m": result["hover_error_m"],
+                     "lost_control_s": result["lost_control_s"], "mse_x": result["mse_x"], "thesis_mse_x": x,
+                     "mse_y": result["mse_y"], "thesis_mse_y": y, "mse_theta": result["mse_theta"],
+                     "thesis_mse_theta": theta, "mse_phi": result["mse_phi"], "thesis_mse_phi": phi})
     return rows
