@@ -25,12 +25,13 @@ which also feeds x − x_d and ẋ to the inner loop (Fig. 6.1), and by its u_n.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
-from typing import Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from mission.maths.linear_agents import (
     G_MPS2,
@@ -185,16 +186,16 @@ class Setpoint:
     input ``attitude[2]`` × 0.05 (a thrust fraction 0–1, as MAVLink's SET_ATTITUDE_TARGET
     has it; hover is m g / (4 K_m) / 0.05 ≈ 0.57), with no altitude loop."""
 
-    pos_enu_m: Any  #: (3,) for every vehicle or (n, 3)
-    yaw_rad: Any = 0.0  #: a float or (n,)
-    mode: Any = FLY  #: IDLE, FLY, LAND or ATTITUDE, or (n,) of them
-    attitude: Any = NONE3  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
+    pos_enu_m: npt.ArrayLike  #: (3,) for every vehicle or (n, 3)
+    yaw_rad: npt.ArrayLike = 0.0  #: a float or (n,)
+    mode: npt.ArrayLike = FLY  #: IDLE, FLY, LAND or ATTITUDE, or (n,) of them
+    attitude: npt.ArrayLike = NONE3  #: (φ_d, θ_d, thrust fraction) for ATTITUDE, (3,) or (n, 3)
     #: how the position moves, horizontally (ENU; z unused), (3,) or (n, 3) each: FLY's outer
     #: loops then act on ẋ − ẋ_d and add ẍ_d / g to θ_d (−ÿ_d / g to φ_d, (5.15)), so a
     #: moving setpoint (an orbit) is tracked without lag
-    velocity: Any = NONE3  #: ẋ_d, m/s
-    acceleration: Any = NONE3  #: ẍ_d, m/s²
-    yaw_rate: Any = 0.0  #: ψ̇_d, rad/s, a float or (n,): the yaw PD damps ψ̇ − ψ̇_d
+    velocity: npt.ArrayLike = NONE3  #: ẋ_d, m/s
+    acceleration: npt.ArrayLike = NONE3  #: ẍ_d, m/s²
+    yaw_rate: npt.ArrayLike = 0.0  #: ψ̇_d, rad/s, a float or (n,): the yaw PD damps ψ̇ − ψ̇_d
 
 
 def attitude_for_acceleration(accel_enu_mps2, heading_rad: float,
@@ -213,22 +214,27 @@ def attitude_for_acceleration(accel_enu_mps2, heading_rad: float,
     return roll, pitch, params.mass_kg * math.sqrt(fwd * fwd + left * left + up * up) / full
 
 
+#: one component of the flight state: a float for one vehicle, an (n,) array for a fleet
+PerVehicle = float | np.ndarray
+
+
 @dataclass
 class FlightState:
-    """What a :class:`FlightController` keeps between updates (per-vehicle components)."""
+    """What a :class:`FlightController` keeps between updates (per-vehicle components; the
+    pairs are (pitch/θ axis, roll/φ axis))."""
 
     t_s: float | None = None
-    landed: Any = False  #: a LAND has touched down
-    z_ref: Any = 0.0  #: rate-limited altitude reference, m
-    alt_integral: Any = 0.0  #: ∫(z_ref − z) dt, m·s
-    euler_rates: Any = (0.0, 0.0)  #: last θ̇, φ̇, rad/s
-    angular_accel: Any = (0.0, 0.0)  #: filtered θ̈, φ̈, rad/s²
-    p_hat: Any = (0.0, 0.0)  #: last p̂ (pitch pair), q̂ (roll pair)
-    p_hat0: Any = (0.0, 0.0)  #: p̂ at σ's start, for −G X_e(0) of (6.2)
-    nominal: Any = (0.0, 0.0)  #: last u_o of each axis, as applied
-    integral: Any = (0.0, 0.0)  #: G ∫(A X_e + B u_o) dτ of (6.2), per axis
-    sigma: Any = (0.0, 0.0)  #: σ_x, σ_y of (6.2)
-    attitude_ref: Any = (0.0, 0.0)  #: θ_d, φ_d of the last update
+    landed: bool | np.ndarray = False  #: a LAND has touched down
+    z_ref: PerVehicle = 0.0  #: rate-limited altitude reference, m
+    alt_integral: PerVehicle = 0.0  #: ∫(z_ref − z) dt, m·s
+    euler_rates: Sequence[PerVehicle] = (0.0, 0.0)  #: last θ̇, φ̇, rad/s
+    angular_accel: Sequence[PerVehicle] = (0.0, 0.0)  #: filtered θ̈, φ̈, rad/s²
+    p_hat: Sequence[PerVehicle] = (0.0, 0.0)  #: last p̂ (pitch pair), q̂ (roll pair)
+    p_hat0: Sequence[PerVehicle] = (0.0, 0.0)  #: p̂ at σ's start, for −G X_e(0) of (6.2)
+    nominal: Sequence[PerVehicle] = (0.0, 0.0)  #: last u_o of each axis, as applied
+    integral: Sequence[PerVehicle] = (0.0, 0.0)  #: G ∫(A X_e + B u_o) dτ of (6.2), per axis
+    sigma: Sequence[PerVehicle] = (0.0, 0.0)  #: σ_x, σ_y of (6.2)
+    attitude_ref: Sequence[PerVehicle] = (0.0, 0.0)  #: θ_d, φ_d of the last update
 
 
 # --- the controller kernel ----------------------------------------------------------
@@ -389,7 +395,7 @@ def _pack(st: FlightState, n: int) -> np.ndarray:
     return _kernel_array(packed.reshape(_STATE_ROWS, -1), (_STATE_ROWS, n))
 
 
-def _per_vehicle(v: Any, n: int, cols: int = 0) -> np.ndarray:
+def _per_vehicle(v: npt.ArrayLike, n: int, cols: int = 0) -> np.ndarray:
     """A setpoint's value for every vehicle as (n,) or (n, cols): for one vehicle the
     first value (or row) given, for a fleet broadcast."""
     a = np.asarray(v, dtype=np.float64)
@@ -435,7 +441,7 @@ class FlightController:
         self._c = np.empty(_GAINS_SIZE)
         self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
 
-    def _vector(self, v: Any) -> np.ndarray:
+    def _vector(self, v: npt.ArrayLike) -> np.ndarray:
         """A setpoint's (3,) or (n, 3) field for the kernel; the shared zeros when unused."""
         return self._zeros3 if v is NONE3 else _per_vehicle(v, self.n, 3)
 

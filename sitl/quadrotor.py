@@ -16,10 +16,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numba
 import numpy as np
+import numpy.typing as npt
 
 from mission.maths.linear_agents import G_MPS2, QballX4
 from sitl.quadrotor_disturbances import Wrench
@@ -46,7 +46,7 @@ PHYSICS_DT_S = 1e-3  #: RK4 step, s
 # --- motors ----------------------------------------------------------------------------
 
 
-def motor_input(duty: Any, bias: Any = 0.0, ops: Ops = ARRAY) -> Any:
+def motor_input(duty: float | np.ndarray, bias: float | np.ndarray = 0.0, ops: Ops = ARRAY) -> float | np.ndarray:
     """u_i of (5.12) for a PWM duty cycle: duty − 0.05 (plus an actuator ``bias``), kept
     in [0, 0.05], i.e. the duty limited to 5–10 %."""
     return ops.clip(duty - DUTY_MIN + bias, 0.0, INPUT_MAX)
@@ -108,7 +108,7 @@ _UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))  #: I_xx, I_xy, I_xz, 
 _KM, _KL, _KN, _OMEGA, _G = range(5)
 
 
-def _shared(values: np.ndarray) -> Any:
+def _shared(values: np.ndarray) -> float | np.ndarray:
     """A per-vehicle constant as one float when the fleet shares it, else as (n,)."""
     return float(values[0]) if np.all(values == values[0]) else values.copy()
 
@@ -277,10 +277,10 @@ def _derivative(x, duty, bias, gain, mp, plant, ext, out):
             out[i, 12 + j] = w * (u[j] - x[i, 12 + j])
 
 
-def _kernel_array(a: Any, shape: tuple[int, ...]) -> np.ndarray:
-    """``a`` as a writable C-contiguous float64 array of ``shape`` (copied only if needed),
-    so that the kernels see one array type and compile once."""
-    a = np.asarray(a, dtype=np.float64)
+def _kernel_array(values: npt.ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
+    """``values`` as a writable C-contiguous float64 array of ``shape`` (copied only if
+    needed), so that the kernels see one array type and compile once."""
+    a = np.asarray(values, dtype=np.float64)
     if a.shape != shape:
         a = np.broadcast_to(a, shape)
     if not (a.flags.c_contiguous and a.flags.writeable):
@@ -309,10 +309,10 @@ class Quadrotors:
         params: QballX4 = QballX4(),
         payload: Payload | Sequence[Payload] = Payload(),
         wrenches: Sequence[Wrench] = (),
-        input_bias: Any = 0.0,
-        pos_enu_m: Any = (0.0, 0.0, 0.0),
-        yaw_rad: Any = 0.0,
-        thrust_gain: Any = 1.0,
+        input_bias: npt.ArrayLike = 0.0,
+        pos_enu_m: npt.ArrayLike = (0.0, 0.0, 0.0),
+        yaw_rad: npt.ArrayLike = 0.0,
+        thrust_gain: npt.ArrayLike = 1.0,
     ) -> None:
         self.n, self.params = n, params
         payloads = [payload] * n if isinstance(payload, Payload) else list(payload)
@@ -333,14 +333,14 @@ class Quadrotors:
         self._com = [_shared(c) for c in self.mass.com_m.T]
         self._calm: dict[int, np.ndarray] = {}  #: zero wrenches (steps, n, 6) by steps
 
-    def set_input_bias(self, input_bias: Any) -> None:
+    def set_input_bias(self, input_bias: npt.ArrayLike) -> None:
         """Every motor's input bias from the next step on (u units, (4,) or (n, 4)): an
         injected weak or dead motor, or a disturbance test's."""
         self.input_bias = np.broadcast_to(np.asarray(input_bias, dtype=float), (self.n, 4)).copy()
         self._bias_table = self.input_bias.copy()
         self._bias = [_shared(b) for b in self.input_bias.T]
 
-    def set_thrust_gain(self, thrust_gain: Any) -> None:
+    def set_thrust_gain(self, thrust_gain: npt.ArrayLike) -> None:
         """Every motor's thrust gain from the next step on ((4,) or (n, 4), 1 = the model's K_m)."""
         gain = np.broadcast_to(np.asarray(thrust_gain, dtype=float), (self.n, 4))
         if not (np.all(np.isfinite(gain)) and np.all(gain >= 0.0)):

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 
 class Wrench(Protocol):
@@ -21,8 +22,8 @@ class Wrench(Protocol):
 class ConstantWrench:
     """The same force and torque at all times."""
 
-    force_n: Any = (0.0, 0.0, 0.0)
-    torque_nm: Any = (0.0, 0.0, 0.0)
+    force_n: npt.ArrayLike = (0.0, 0.0, 0.0)  #: (3,) or (n, 3)
+    torque_nm: npt.ArrayLike = (0.0, 0.0, 0.0)
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         return np.asarray(self.force_n, dtype=float), np.asarray(self.torque_nm, dtype=float)
@@ -32,8 +33,8 @@ class ConstantWrench:
 class SinusoidalWrench:
     """Force and torque amplitude · sin(2π f t + phase)."""
 
-    force_amplitude_n: Any = (0.0, 0.0, 0.0)
-    torque_amplitude_nm: Any = (0.0, 0.0, 0.0)
+    force_amplitude_n: npt.ArrayLike = (0.0, 0.0, 0.0)  #: (3,) or (n, 3)
+    torque_amplitude_nm: npt.ArrayLike = (0.0, 0.0, 0.0)
     frequency_hz: float = 1.0
     phase_rad: float = 0.0
 

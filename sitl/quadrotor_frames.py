@@ -20,16 +20,20 @@ def _clip_float(v: float, lo: float, hi: float) -> float:
     return lo if v < lo else hi if v > hi else v
 
 
+#: what :class:`Ops` works on: one vehicle's float or a fleet's (n,) array
+Value = Any  # Any: math's functions (numba's) take the one, numpy's the other; no type is both's
+
+
 @dataclass(frozen=True)
 class Ops:
     """Elementwise functions for one vehicle's floats or a fleet's (n,) arrays."""
 
-    sin: Callable[[Any], Any]
-    cos: Callable[[Any], Any]
-    where: Callable[[Any, Any, Any], Any]
-    clip: Callable[[Any, Any, Any], Any]
-    abs: Callable[[Any], Any]
-    any: Callable[[Any], bool]
+    sin: Callable[[Value], Value]
+    cos: Callable[[Value], Value]
+    where: Callable[[Value, Value, Value], Value]
+    clip: Callable[[Value, Value, Value], Value]
+    abs: Callable[[Value], Value]
+    any: Callable[[Value], bool]
 
 
 SCALAR = Ops(math.sin, math.cos, lambda c, a, b: a if c else b, _clip_float, abs, bool)
