@@ -21,8 +21,9 @@ from __future__ import annotations
 import math
 import numbers
 import operator
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar, cast
 
 from mission.dialect import concord as M
 
@@ -47,9 +48,9 @@ class ConsensusMessageError(ValueError):
         self.problem = problem
 
 
-# Each field is checked as the codec decoded it (Any: of whatever type the frame gave), and so
-# are a message's values (_values)
-def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:
+# Each field is checked as the codec decoded it: of the dialect's type from a frame, of any type
+# in a message built by hand (numpy's, a float: taken as operator.index and float() take them)
+def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:  # Any: see above
     """An integer field (numpy's, or a float with an integer value, too) within [low, high]."""
     number = None
     if not isinstance(value, bool):
@@ -64,8 +65,8 @@ def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field")
     return number
 
 
-def _real(name: str, value: Any, problem: str = "bad_field", *, nan: bool = False, positive: bool = False,
-          low: float = -math.inf, high: float = math.inf) -> float:
+def _real(name: str, value: Any, problem: str = "bad_field", *, nan: bool = False,  # Any: see above
+          positive: bool = False, low: float = -math.inf, high: float = math.inf) -> float:
     """A float field: finite and within [low, high] (> 0 if ``positive``), or NaN if ``nan``."""
     try:
         number = float(value)
@@ -78,7 +79,8 @@ def _real(name: str, value: Any, problem: str = "bad_field", *, nan: bool = Fals
     return number
 
 
-def _values(msg: Any, problem: str, nan: bool = False) -> tuple[float, ...]:
+def _values(msg: M.MAVLink_concord_setup_message | M.MAVLink_concord_state_vector_message, problem: str,
+            nan: bool = False) -> tuple[float, ...]:
     """The used values of a message with ``length`` and ``values``: finite and within
     :data:`MAX_VALUE` (or NaN, with ``nan``)."""
     length = _int("length", msg.length, 0, MAX_VALUES, problem)
@@ -125,7 +127,7 @@ class MissionSetup:
             values=_padded(self.parameters))
 
     @classmethod
-    def check(cls, msg: Any) -> MissionSetup | MissionEnd:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_setup_message) -> MissionSetup | MissionEnd:
         target = _int("target_system", msg.target_system, 0, 255)
         protocol = _int("protocol", msg.protocol, 0, 0xFFFFFFFF, "unknown_protocol")
         if protocol == MISSION_END:
@@ -212,7 +214,7 @@ class StateVector:
             graph=self.graph & 0xFF, weight=self.weight, length=len(self.values), values=_padded(self.values))
 
     @classmethod
-    def check(cls, msg: Any) -> StateVector:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_state_vector_message) -> StateVector:
         part = _int("part", msg.part, ROUND, DELIVERY)
         t = _int("t", msg.t, 0, 0xFFFFFFFF)
         broadcast = part in (BROADCAST, DELIVERY)
@@ -263,7 +265,7 @@ class Status:
             target_y=self.target_y, checks=self.checks & 0xFFFFFFFF, broadcasts=self.broadcasts & 0xFFFFFFFF)
 
     @classmethod
-    def check(cls, msg: Any) -> Status:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_status_message) -> Status:
         state = _int("state", msg.state, 0, 255)
         if state not in STATES:
             raise ConsensusMessageError("bad_field", f"state = {state} is not a CONCORD_STATE")
@@ -272,20 +274,31 @@ class Status:
                    _int("checks", msg.checks, 0, 0xFFFFFFFF), _int("broadcasts", msg.broadcasts, 0, 0xFFFFFFFF))
 
 
-_TYPES: dict[str, type[MissionSetup | StateVector | Status]] = {
-    "CONCORD_SETUP": MissionSetup, "CONCORD_STATE_VECTOR": StateVector, "CONCORD_STATUS": Status,
-}
 ConsensusMessage = MissionSetup | MissionEnd | StateVector | Status
+_Message = TypeVar("_Message", bound=M.MAVLink_message)
+_Check = Callable[[M.MAVLink_message], ConsensusMessage]
 
 
-def decode(msg: Any) -> ConsensusMessage | None:  # Any: any decoded message, told by its type name
+def _by_name(message: type[_Message], check: Callable[[_Message], ConsensusMessage]) -> tuple[str, _Check]:
+    # cast: decode() calls it only with a message of this name, which the codec decodes into this class
+    return message.msgname, cast(_Check, check)
+
+
+_CHECKS = dict((
+    _by_name(M.MAVLink_concord_setup_message, MissionSetup.check),
+    _by_name(M.MAVLink_concord_state_vector_message, StateVector.check),
+    _by_name(M.MAVLink_concord_status_message, Status.check),
+))  #: a consensus message's name → the check of its class, told by the name
+
+
+def decode(msg: M.MAVLink_message) -> ConsensusMessage | None:
     """The dataclass of a consensus message (None for any other message); raises
     :class:`ConsensusMessageError` when a field cannot be used."""
     name = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
-    kind = _TYPES.get(name)
-    if kind is None:
+    check = _CHECKS.get(name)
+    if check is None:
         return None
     try:
-        return kind.check(msg)
+        return check(msg)
     except AttributeError as error:
         raise ConsensusMessageError("bad_field", f"{name}: {error}") from None

@@ -17,7 +17,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import TypeVar, cast
 
 from mission.dialect import concord as M
 from mission.dialect.signing import DatagramGuard, advance
@@ -53,20 +53,21 @@ def to_s(t_us: int) -> float:
     return t_us / 1e6
 
 
-# Each field is checked as the codec decoded it (Any: of whatever type the frame gave)
-def _time(name: str, value: Any) -> int:
+# Each field is checked as the codec decoded it: of the dialect's type from a frame, of any
+# type in a message built by hand (a wrong one is refused, as a bad value is)
+def _time(name: str, value: object) -> int:
     if not isinstance(value, int) or not 0 <= value <= MAX_TIME_US:
         raise WorldMessageError(f"{name} = {value!r} is not a time in 0..{MAX_TIME_US} us")
     return value
 
 
-def _sysid(name: str, value: Any) -> int:
+def _sysid(name: str, value: object) -> int:
     if not isinstance(value, int) or not 1 <= value <= 255:
         raise WorldMessageError(f"{name} = {value!r} is not a system id (1..255)")
     return value
 
 
-def _real(name: str, value: Any, bound: float, nan: bool = False) -> float:
+def _real(name: str, value: float, bound: float, nan: bool = False) -> float:
     number = float(value)
     if math.isnan(number) and nan:
         return number
@@ -75,7 +76,7 @@ def _real(name: str, value: Any, bound: float, nan: bool = False) -> float:
     return number
 
 
-def _count(name: str, value: Any) -> int:
+def _count(name: str, value: object) -> int:
     if not isinstance(value, int) or not 0 <= value <= 0xFFFFFFFF:
         raise WorldMessageError(f"{name} = {value!r} is not a count")
     return value
@@ -98,7 +99,7 @@ class Join:
                                                     self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> Join:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_world_join_message) -> Join:
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         return cls(_sysid("sysid", msg.sysid), msg.role, _time("time_us", msg.time_us),
@@ -127,7 +128,7 @@ class Reached:
                                                       self.heading, self.vx, self.vy, self.sent, self.sysid)
 
     @classmethod
-    def check(cls, msg: Any) -> Reached:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_time_reached_message) -> Reached:
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
         return cls(_sysid("sysid", msg.sysid), _time("time_us", msg.time_us), _time("next_us", msg.next_us),
                    _real("x", msg.x, p), _real("y", msg.y, p), _real("z", msg.z, p),
@@ -165,7 +166,7 @@ class Grant:
                                                     self.real_time_factor, self.expect, self.states, self.target)
 
     @classmethod
-    def check(cls, msg: Any) -> Grant:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_time_grant_message) -> Grant:
         start, until = _time("time_us", msg.time_us), _time("until_us", msg.until_us)
         if until < start:
             raise WorldMessageError(f"until_us {until} is before time_us {start}")
@@ -199,7 +200,7 @@ class WorldState:
                                                      self.vy, self.sent, self.target, self.sysid, self.role)
 
     @classmethod
-    def check(cls, msg: Any) -> WorldState:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_world_state_message) -> WorldState:
         if msg.role not in ROLES:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         p, v = MAX_POSITION_M, MAX_SPEED_MPS
@@ -222,25 +223,37 @@ class Flow:
         return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
 
     @classmethod
-    def check(cls, msg: Any) -> Flow:  # Any: a decoded message, or any object with its fields
+    def check(cls, msg: M.MAVLink_concord_time_flow_message) -> Flow:
         return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
 
 
-_TYPES: dict[str, type[Join | Reached | Grant | WorldState | Flow]] = {
-    "CONCORD_WORLD_JOIN": Join, "CONCORD_TIME_REACHED": Reached, "CONCORD_TIME_GRANT": Grant,
-    "CONCORD_WORLD_STATE": WorldState, "CONCORD_TIME_FLOW": Flow,
-}
 WorldMessage = Join | Reached | Grant | WorldState | Flow
+_Message = TypeVar("_Message", bound=M.MAVLink_message)
+_Check = Callable[[M.MAVLink_message], WorldMessage]
 
 
-def decode(msg: Any) -> WorldMessage | None:  # Any: any decoded message, told by its type name
+def _by_name(message: type[_Message], check: Callable[[_Message], WorldMessage]) -> tuple[str, _Check]:
+    # cast: decode() calls it only with a message of this name, which the codec decodes into this class
+    return message.msgname, cast(_Check, check)
+
+
+_CHECKS = dict((
+    _by_name(M.MAVLink_concord_world_join_message, Join.check),
+    _by_name(M.MAVLink_concord_time_reached_message, Reached.check),
+    _by_name(M.MAVLink_concord_time_grant_message, Grant.check),
+    _by_name(M.MAVLink_concord_world_state_message, WorldState.check),
+    _by_name(M.MAVLink_concord_time_flow_message, Flow.check),
+))  #: a world message's name → the check of its class, told by the name
+
+
+def decode(msg: M.MAVLink_message) -> WorldMessage | None:
     """The dataclass of a world message (None for any other message); raises
     :class:`WorldMessageError` when a field cannot be used."""
-    kind = _TYPES.get(msg.get_type())
-    if kind is None:
+    check = _CHECKS.get(msg.get_type())
+    if check is None:
         return None
     try:
-        return kind.check(msg)
+        return check(msg)
     except (TypeError, ValueError, AttributeError) as error:
         if isinstance(error, WorldMessageError):
             raise
