@@ -58,29 +58,31 @@ class Parameter:
 
 # _field and the four below take and return Any, as dataclasses.field does: a default of the
 # parameter's own type, and a field that stands where a float, an int or a tuple is declared
-def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:
+def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:  # Any: see above
     meta = {"concord": Parameter(kind, bound, doc, **options)}
     if isinstance(default, (list, dict)):
         raise TypeError("a parameter's default must be immutable (a tuple)")
     return dataclasses.field(default=default, metadata=meta)
 
 
-def number(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False) -> Any:
+def number(
+    bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False,  # Any: see above
+) -> Any:  # Any: see above
     """A float parameter in ``bound`` (``auto``: ``"auto"`` or absent gives None)."""
     return _field("number", bound, doc, None if auto else default, symbol=symbol, auto=auto)
 
 
-def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:
+def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
     """A whole-number parameter in ``bound``."""
     return _field("integer", bound, doc, default, symbol=symbol)
 
 
-def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:
+def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
     """A non-empty array of whole numbers, each in ``bound``: a tuple of ints."""
     return _field("integers", bound, doc, default, symbol=symbol)
 
 
-def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:
+def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:  # Any: see above
     """``shape`` numbers in ``bound`` for each agent, one entry per ``[[agents]]`` entry in
     its order: a tuple of tuples (required: an agent's part has no default)."""
     return _field("per_agent", bound, doc, REQUIRED, symbol=symbol, shape=shape)
