@@ -1,4 +1,5 @@
-"""The pieces a protocol is made of: its parameters, a round's tick and the agents' motion.
+"""The pieces a protocol is made of: its parameters, a round's tick and the agents' motion,
+and what an asynchronous protocol's agents are.
 
 :mod:`mission.protocols.base` is the contract; these are the values that cross it.
 """
@@ -6,8 +7,9 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
@@ -56,29 +58,31 @@ class Parameter:
 
 # _field and the four below take and return Any, as dataclasses.field does: a default of the
 # parameter's own type, and a field that stands where a float, an int or a tuple is declared
-def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:
+def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:  # Any: see above
     meta = {"concord": Parameter(kind, bound, doc, **options)}
     if isinstance(default, (list, dict)):
         raise TypeError("a parameter's default must be immutable (a tuple)")
     return dataclasses.field(default=default, metadata=meta)
 
 
-def number(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False) -> Any:
+def number(
+    bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False,  # Any: see above
+) -> Any:  # Any: see above
     """A float parameter in ``bound`` (``auto``: ``"auto"`` or absent gives None)."""
     return _field("number", bound, doc, None if auto else default, symbol=symbol, auto=auto)
 
 
-def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:
+def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
     """A whole-number parameter in ``bound``."""
     return _field("integer", bound, doc, default, symbol=symbol)
 
 
-def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:
+def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
     """A non-empty array of whole numbers, each in ``bound``: a tuple of ints."""
     return _field("integers", bound, doc, default, symbol=symbol)
 
 
-def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:
+def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:  # Any: see above
     """``shape`` numbers in ``bound`` for each agent, one entry per ``[[agents]]`` entry in
     its order: a tuple of tuples (required: an agent's part has no default)."""
     return _field("per_agent", bound, doc, REQUIRED, symbol=symbol, shape=shape)
@@ -163,3 +167,67 @@ class Motion:
     def __getitem__(self, rows: Any) -> Motion:  # Any: any numpy index of the first axis
         """The motion of some agents: ``rows`` indexes the first axis (an index, a mask)."""
         return Motion(self.x0[rows], self.v0[rows], self.a[rows])
+
+
+class AsynchronousAgent(Protocol):
+    """A vehicle's side of an asynchronous protocol, from its p_i
+    (:meth:`~mission.protocols.base.AsynchronousProtocol.agent`): its trigger, the values it
+    holds of itself and its neighbours, and its input u_i."""
+
+    checks: int  #: trigger checks so far
+    broadcasts: int  #: broadcasts so far, the one at t_0^i included
+
+    @property
+    def period_s(self) -> float:
+        """h: the time between two checks."""
+
+    @property
+    def started(self) -> bool:
+        """Whether t_0^i has passed."""
+
+    @property
+    def sample(self) -> np.ndarray:
+        """x_i at the last event, per axis: the values of the latest broadcast."""
+
+    def start(self, position: np.ndarray) -> np.ndarray:
+        """t_0^i: sample ``position`` (2,); the axes to broadcast."""
+
+    def check(self, position: np.ndarray) -> np.ndarray:
+        """A check instant: the trigger at ``position``; the axes that fired (to broadcast)."""
+
+    def own_delivered(self, value: np.ndarray, axes: np.ndarray) -> None:
+        """Its own broadcast of ``value`` on ``axes`` has been delivered."""
+
+    def receive(self, sender: int, value: np.ndarray, axes: np.ndarray, weight: float) -> None:
+        """Neighbour ``sender``'s broadcast of ``value`` on ``axes`` arrived, a_ij = ``weight``."""
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """The trigger integrates the agent's input ``u`` (2,) held over ``dt_s``."""
+
+    def control(self) -> np.ndarray:
+        """u_i (2,), m/s, from the values it holds."""
+
+
+class AsynchronousFleet(Protocol):
+    """Every agent of an asynchronous protocol and the network on one clock
+    (:meth:`~mission.protocols.base.AsynchronousProtocol.fleet`), for the ideal run and the in-process fleet."""
+
+    events: list[Record]  #: checks, broadcasts and deliveries
+    broadcasts: dict[int, int]  #: agent id → broadcasts so far
+    checks: dict[int, int]  #: agent id → trigger checks so far
+
+    def next_time(self) -> float | None:
+        """When the next check or delivery is due, s (None: nothing more)."""
+
+    def process(self, t_s: float, positions: np.ndarray) -> set[int]:
+        """Every check and delivery due at ``t_s`` with the agents at ``positions`` (N, 2);
+        the agents whose input changed."""
+
+    def controls(self) -> np.ndarray:
+        """Every agent's u_i, (N, 2), m/s."""
+
+    def accumulate(self, u: np.ndarray, dt_s: float) -> None:
+        """The triggers integrate the inputs ``u`` (N, 2) held over ``dt_s``."""
+
+    def summary(self) -> Mapping[str, object]:
+        """Counts for a run's summary."""
