@@ -42,7 +42,7 @@ from collections import deque
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -53,6 +53,11 @@ from gcs.station import DISAGREEMENT_LEN, SNAPSHOT_EVENTS, Station, graph_edges
 from mission.maths.agreement import agreement_line
 from mission.maths.criteria import max_pairwise_distance, relative
 from mission.vocabulary import MissionState
+
+if TYPE_CHECKING:
+    from gcs.fleet_model import FleetModel
+    from mission.command_line import Record
+    from mission.files.missionfile import Mission
 
 RECORD_NAME = "record.json"
 QUIET_FRAMES = 40  #: a span this many frames long with no frame and no event is skipped over
@@ -83,7 +88,7 @@ class Replay:
 
     folder: Path
     frames: tuple[tuple[float, FleetSnapshot, tuple[SeriesData, ...]], ...]
-    mission: Any = None
+    mission: Mission | None = None
 
     @property
     def duration_s(self) -> float:
@@ -107,7 +112,7 @@ class _Line:
     status: bool  #: one of concord up's status lines, not an event
 
 
-def _read_json(path: Path) -> Any:
+def _read_json(path: Path) -> Any:  # Any: a JSON document, read by key where it is used
     """The JSON in ``path``, or None if there is no such file."""
     if not path.exists():
         return None
@@ -153,7 +158,7 @@ def _read_events(path: Path) -> list[_Line]:
     return out
 
 
-def _load_mission(path: Path, original: str | None = None) -> Any:
+def _load_mission(path: Path, original: str | None = None) -> Mission | None:
     """The mission file's Mission, or None if there is no such file. A protocol file it names
     is looked for beside the copy first (the run folder keeps one beside it), then beside
     the ``original`` mission file it was copied from."""
@@ -177,7 +182,7 @@ class _Timeline:
     it recorded (``record.json``'s ``states``: wall time, mission time and state of each) put
     on the tlog's clock by the pair of readings in ``record.json``'s ``clock``."""
 
-    def __init__(self, mission: Any, record: dict, summary: dict, speedup: float) -> None:
+    def __init__(self, mission: Mission, record: Record, summary: Record, speedup: float) -> None:
         self.speedup = speedup
         self.synchronous = mission.protocol.synchronous
         self.reached_at = summary.get("reached_at_s")
@@ -224,7 +229,7 @@ class _Timeline:
 class _MissionView:
     """The mission part of each snapshot at a recorded time (see the module docstring)."""
 
-    def __init__(self, mission: Any, timeline: _Timeline, record: dict, conditions: list) -> None:
+    def __init__(self, mission: Mission, timeline: _Timeline, record: Record, conditions: list[Record]) -> None:
         self.mission, self.timeline = mission, timeline
         self.samples = sorted(record.get("samples") or [], key=lambda s: s["sampled_s"])
         self._sampled = [float(s["sampled_s"]) for s in self.samples]
@@ -280,7 +285,7 @@ class _MissionView:
                        next_sample_s=max(0.0, due) if due is not None and math.isfinite(due) else None)
 
 
-def _spread(model: Any, mission: Any) -> float:
+def _spread(model: FleetModel, mission: Mission) -> float:
     """max‖x_i − x_j‖ over the mission's agents whose position is known (of x_i − d_i for a
     protocol that holds a shape), m (NaN with fewer than two)."""
     ids = list(mission.ids)
@@ -391,7 +396,7 @@ def frame_times(times: list[float], every_s: float, quiet_s: float) -> list[floa
     return grid
 
 
-def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line], mission: Any,
+def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line], mission: Mission | None,
             view: _MissionView | None, frame_every_s: float, series_every_s: float) -> Replay:
     """Feed the frames through the model at their times and take the snapshots."""
     from gcs.fleet_model import FleetModel
@@ -419,7 +424,7 @@ def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line],
         link.tick(now)
         snap = station.snapshot(now)
         if view is not None:
-            snap = replace(snap, mission=view.at(unix, _spread(model, mission)))
+            snap = replace(snap, mission=view.at(unix, _spread(model, view.mission)))
         snap = replace(snap, events=tuple(events[:bisect_right(event_times, unix)][-SNAPSHOT_EVENTS:]))
         if now >= next_series or n == len(grid) - 1:
             series = _series(station, model, now, None if start is None else start - t0,
@@ -429,7 +434,7 @@ def _frames(folder: Path, frames: list[tuple[float, bytes]], lines: list[_Line],
     return Replay(folder, tuple(out), mission)
 
 
-def _series(station: Station, model: Any, now: float, start: float | None, speedup: float,
+def _series(station: Station, model: FleetModel, now: float, start: float | None, speedup: float,
             offsets: dict[int, float]) -> tuple[SeriesData, ...]:
     """The station's series at ``now``, on mission time once the mission has started (at
     ``start``, recorded s): each vehicle's own clock shifted by where it stood then (the

@@ -32,9 +32,9 @@ import time
 from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import BinaryIO, TypedDict
 
-from mission.command_line import json_ready, json_text, printable
+from mission.command_line import Record, json_ready, json_text, printable
 
 TLOG_NAME = "traffic.tlog"
 MISSION_NAME = "mission.toml"
@@ -152,7 +152,15 @@ def read_tlog(path: str | os.PathLike) -> Iterator[tuple[float, bytes]]:
         i += 8 + length
 
 
-def refusal_totals(*parts: dict | None) -> dict[str, Any]:
+class RefusalTotals(TypedDict):
+    """What a run refused, as its summary's ``world`` and ``vehicles`` entries say it."""
+
+    datagrams: int  #: in all
+    by_reason: dict[str, int]
+    by_source: dict[str, int]  #: by "HOST:PORT"
+
+
+def refusal_totals(*parts: Record | None) -> RefusalTotals:
     """What several places refused (each ``{"refused": {reason: n}, "refused_from": {"HOST:PORT": n}}``,
     None for one with nothing to say), as one entry of a run's summary: ``datagrams`` in all,
     ``by_reason`` and ``by_source``."""
@@ -162,10 +170,10 @@ def refusal_totals(*parts: dict | None) -> dict[str, Any]:
         for into, key in ((by_reason, "refused"), (by_source, "refused_from")):
             for name, n in ((part or {}).get(key) or {}).items():
                 into[str(name)] = into.get(str(name), 0) + int(n)
-    return {"datagrams": sum(by_reason.values()), "by_reason": by_reason, "by_source": by_source}
+    return RefusalTotals(datagrams=sum(by_reason.values()), by_reason=by_reason, by_source=by_source)
 
 
-def write_json_atomic(path: str | os.PathLike, data: Any) -> Path:
+def write_json_atomic(path: str | os.PathLike, data: object) -> Path:
     """Write ``data`` (through :func:`json_ready`) as indented JSON to ``path`` atomically:
     to a temporary file beside it, flushed and fsynced, then renamed over ``path``."""
     path = Path(path)
@@ -292,14 +300,14 @@ class RunFolder:
         """``events.log``."""
         return self.path / EVENTS_NAME
 
-    def write_json(self, name: str, data: Any) -> Path:
+    def write_json(self, name: str, data: object) -> Path:
         """Write ``data`` as ``<folder>/<name>`` atomically (:func:`write_json_atomic`);
         ``name`` is a plain file name such as ``summary.json``. Its path."""
         if Path(name).name != name or name in ("", ".", ".."):
             raise ValueError(f"expected a file name inside the run folder, got {name!r}")
         return write_json_atomic(self.path / name, data)
 
-    def keep_json(self, name: str, data: Any, *, tries: int = 1) -> str | None:
+    def keep_json(self, name: str, data: object, *, tries: int = 1) -> str | None:
         """:meth:`write_json`, tried up to ``tries`` times; None once written, else why
         not (one line, also in :attr:`failures`)."""
         why = ""

@@ -23,7 +23,7 @@ import math
 import select
 from collections import deque
 from collections.abc import Iterable
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import numpy as np
 
@@ -45,9 +45,10 @@ from mission.wire.modes import Mode
 
 if TYPE_CHECKING:  # only for annotations
     from gcs.coordinator import Coordinator
-    from gcs.fleet_model import FleetModel
+    from gcs.fleet_model import FleetModel, VehicleState
     from gcs.link import GcsLink
-    from mission.files.missionfile import Mission
+    from mission.files.missionfile import AgentSpec, Mission
+    from mission.maths.graphs import Graph
 
 M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
@@ -68,7 +69,7 @@ class StationError(Exception):
     """An action the station cannot take now; the message is for the operator."""
 
 
-def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, Any] | None = None) -> str:
+def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, AgentSpec] | None = None) -> str:
     """One line for a :class:`gcs.link.LinkEvent`, naming the vehicle's kind when the
     mission's ``agents`` (id → agent; None: no mission) have it."""
     if kind == "refused":
@@ -83,7 +84,7 @@ def link_event_text(kind: str, sysid: int, detail: str, agents: dict[int, Any] |
     return f"{who}: {what}" + (f", {detail}" if detail else "")
 
 
-def graph_edges(graph: Any) -> tuple[tuple[int, int], ...]:
+def graph_edges(graph: Graph) -> tuple[tuple[int, int], ...]:
     """(j, i) for each edge of ``graph``: j's state reaches i (what the map draws)."""
     return tuple((j, i) for j, i, _ in graph.edges())
 
@@ -359,7 +360,7 @@ class Station:
         """Abort the mission: robots hold, quadrotors hover then land."""
         self._mission_action(now, "abort")
 
-    def _vehicle(self, sysid: int) -> Any:
+    def _vehicle(self, sysid: int) -> VehicleState | None:
         if sysid not in self.link.stats:
             raise StationError(f"vehicle {sysid} has not been heard on the link")
         return self.model.vehicles.get(sysid)
