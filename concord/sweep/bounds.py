@@ -9,8 +9,8 @@ figure outlines the grid points where the conditions' verdict holds instead.
 from __future__ import annotations
 
 import copy
-from typing import Any
 
+from mission.command_line import Record
 from mission.files.missionfile import Mission, MissionError, mission_from_data
 from mission.files.sweepfile import Sweep, set_path
 
@@ -41,7 +41,7 @@ def line_name(sweep: Sweep, path: str) -> str:
     return line[1] if line is not None else path
 
 
-def bound_at(sweep: Sweep, values: dict[str, Any], path: str) -> float | None:
+def bound_at(sweep: Sweep, values: Record, path: str) -> float | None:
     """:func:`bound_along` ``path`` for the sweep's mission with ``values`` (dotted path →
     value) set; ``None`` where there is no closed form or the values make it invalid."""
     data = copy.deepcopy(sweep.mission_data)

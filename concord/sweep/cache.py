@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from concord.sweep.compute import Outcome
+from mission.command_line import Record
 from mission.files.missionfile import Mission
 from mission.protocols import Protocol, code_files
 
@@ -31,7 +32,7 @@ from mission.protocols import Protocol, code_files
 FORMAT = 3  #: 2: outcomes carry protocol_agreement and physical_rendezvous; 3: protocols are plug-ins
 
 
-def _plain(value: Any) -> Any:
+def _plain(value: Any) -> Any:  # Any: anything a mission holds in, JSON data out
     """``value`` as JSON-ready data: dataclasses as dicts, arrays and tuples as lists."""
     if dataclasses.is_dataclass(value):
         return {f.name: _plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
@@ -46,7 +47,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def _protocol(protocol: Protocol) -> dict[str, Any]:
+def _protocol(protocol: Protocol) -> Record:
     """A protocol as plain data: its name, its parameters and, unless built in, its code."""
     data = {"name": protocol.name, **_plain(protocol)}
     files = code_files(type(protocol))
@@ -58,7 +59,7 @@ def _protocol(protocol: Protocol) -> dict[str, Any]:
     return data
 
 
-def canonical(mission: Mission) -> dict[str, Any]:
+def canonical(mission: Mission) -> Record:
     """The mission as plain data that equal missions share: all but ``source``."""
     data = _plain(mission)
     data["protocol"] = _protocol(mission.protocol)
@@ -66,7 +67,7 @@ def canonical(mission: Mission) -> dict[str, Any]:
     return data
 
 
-def key_of(model: str, mission: dict[str, Any], format: int = FORMAT) -> str:
+def key_of(model: str, mission: Record, format: int = FORMAT) -> str:
     """The key of a model and a mission's :func:`canonical` data: a SHA-256 hex digest."""
     text = json.dumps({"format": format, "model": model, "mission": mission}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()

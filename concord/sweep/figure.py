@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import TYPE_CHECKING, TypedDict
 
 import matplotlib
 
@@ -31,6 +31,7 @@ from concord.sweep.results import ran  # noqa: E402
 from mission.files.sweepfile import Axis, Run, Sweep  # noqa: E402
 
 if TYPE_CHECKING:
+    from mission.command_line import Record
     from mission.protocols.base import Protocol
 
 DPI = 110
@@ -73,7 +74,7 @@ def axis_label(path: str, protocol: Protocol) -> str:
 
 
 def _cells(runs: Sequence[Run], outcomes: dict[int, Outcome], paths: Sequence[str],
-           values: Sequence[Sequence[Any]]) -> dict[str, np.ndarray]:
+           values: Sequence[Sequence[object]]) -> dict[str, np.ndarray]:
     """Per grid cell of ``paths`` (its shape is the values'): the share converged, the median
     time of the runs that converged, the mean broadcast ratio, and whether the conditions
     hold at every run there; NaN where no run ran."""
@@ -111,7 +112,7 @@ def _positions(axis: Axis) -> tuple[np.ndarray, np.ndarray, list[str] | None]:
     return centres, np.exp(edges) if axis.log else edges, None
 
 
-def _example_values(runs: Sequence[Run]) -> dict[str, Any]:
+def _example_values(runs: Sequence[Run]) -> Record:
     """The values of the first valid run: what the theorem's line holds fixed."""
     return next((r.values for r in runs if r.mission is not None), {})
 

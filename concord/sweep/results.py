@@ -12,10 +12,11 @@ import json
 import math
 import re
 from collections.abc import Sequence
-from typing import Any, TypeGuard
+from typing import TypeGuard
 
 from concord.sweep.bounds import bound_at
 from concord.sweep.compute import OUTCOME, Outcome
+from mission.command_line import Record
 from mission.files.sweepfile import Run, Sweep
 
 INVALID = "invalid: "  #: how an invalid run's error begins
@@ -119,7 +120,7 @@ def _numeric(values: Sequence[object]) -> bool:
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
-def _verdicts(runs: Sequence[Run], outcomes: dict[int, Outcome], path: str, values: Sequence[Any]):
+def _verdicts(runs: Sequence[Run], outcomes: dict[int, Outcome], path: str, values: Sequence[object]):
     """``(value, converged, holds)`` for each value of ``path`` where some run ran, and a run
     there (to read the other values from)."""
     points, examples = [], {}
@@ -132,7 +133,7 @@ def _verdicts(runs: Sequence[Run], outcomes: dict[int, Outcome], path: str, valu
     return points, examples
 
 
-def boundary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome]) -> dict[str, Any] | None:
+def boundary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome]) -> Record | None:
     """The empirical boundary against the theorem's, along the first dimension of a 1-D or
     2-D grid (for each value of the second): :func:`edge` of each line, with
     ``theorem_bound``, the exact value where the theorem's closed-form condition turns
@@ -149,7 +150,7 @@ def boundary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome]) ->
     for fixed in along.values if along else [None]:
         mine = [r for r in runs if along is None or r.values[along.path] == fixed]
         points, examples = _verdicts(mine, outcomes, axis.path, axis.values)
-        line: dict[str, Any] = {along.path: fixed} if along else {}
+        line: Record = {along.path: fixed} if along else {}
         line |= edge(points)
         example = examples.get(line["converged_through"]) or next(iter(examples.values()), None)
         line["theorem_bound"] = bound_at(sweep, example.values, axis.path) if example else None
@@ -170,7 +171,7 @@ def _share(hits: int, of: int) -> float | None:
 
 
 def summary(sweep: Sweep, runs: Sequence[Run], outcomes: dict[int, Outcome], *, ran_now: int,
-            cached: int, how: dict[str, Any]) -> dict:
+            cached: int, how: Record) -> dict:
     """summary.json: what was swept, the counts (``ran_now`` runs run by this sweep,
     ``cached`` taken from the cache), the share converged where the conditions hold and
     where they do not, the boundary, and ``how`` it ran (workers, times) as ``run``."""
@@ -220,7 +221,7 @@ def _g(value: object) -> str:
     return str(value)
 
 
-def boundary_lines(data: dict[str, Any]) -> list[str]:
+def boundary_lines(data: Record) -> list[str]:
     """The boundary of a summary, a sentence per line of the grid."""
     b = data["boundary"]
     if b is None:
@@ -243,7 +244,7 @@ def _percent(share: float | None) -> str:
     return "–" if share is None else f"{100 * share:.0f} %"
 
 
-def markdown(data: dict[str, Any], figure: str | None) -> str:
+def markdown(data: Record, figure: str | None) -> str:
     """summary.md: the summary for a person, with the figure."""
     c = data["counts"]
     share = data["share_converged"]

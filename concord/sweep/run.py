@@ -21,7 +21,7 @@ from concord.sweep.cache import Cache, run_key
 from concord.sweep.cluster import Timing, dask_client, run_all, worker_count
 from concord.sweep.compute import Outcome, run_batch
 from concord.sweep.progress import Progress
-from mission.command_line import json_text
+from mission.command_line import Record, json_text
 from mission.files.sweepfile import Run, Sweep
 
 if TYPE_CHECKING:  # only for annotations
@@ -39,7 +39,7 @@ class SweepResult:
     ran_now: int = 0  #: runs run by this sweep (an error too), not taken from the cache
     cached: int = 0  #: runs taken from the cache
     interrupted: bool = False
-    how: dict[str, Any] = field(default_factory=dict)  #: summary.json's ``run``
+    how: Record = field(default_factory=dict)  #: summary.json's ``run``
 
 
 def run_sweep(
@@ -124,7 +124,7 @@ def run_sweep(
     return result
 
 
-def _finite(value: Any) -> Any:
+def _finite(value: Any) -> Any:  # Any: JSON data in, the same with inf and NaN as null out
     """``value`` with every non-finite float made ``None``, so that summary.json is strict JSON."""
     if isinstance(value, float) and not math.isfinite(value):
         return None
@@ -135,7 +135,7 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def write_outputs(sweep: Sweep, runs: Sequence[Run], result: SweepResult, out: Path) -> dict[str, Any]:
+def write_outputs(sweep: Sweep, runs: Sequence[Run], result: SweepResult, out: Path) -> Record:
     """Write results.csv, summary.json, sweep.png and summary.md into ``out``; the summary."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / CSV_NAME, "w", newline="") as f:
