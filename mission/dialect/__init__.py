@@ -4,6 +4,17 @@
 ``python -m mission.dialect.generate`` and committed.
 """
 
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, TypeVar, cast
+
+if TYPE_CHECKING:
+    from mission.dialect.concord import MAVLink_message
+
+_Message = TypeVar("_Message", bound="MAVLink_message")
+_Decoded = TypeVar("_Decoded")
+
 
 def frame_payload(msg: object) -> bytes | None:
     """A message's payload as it came in its frame (MAVLink 2 may have cut its trailing
@@ -13,3 +24,11 @@ def frame_payload(msg: object) -> bytes | None:
         return None
     header = 10 if buf[0] == 0xFD else 6
     return bytes(buf[header : header + buf[1]])
+
+
+def by_name(message: type[_Message],
+            check: Callable[[_Message], _Decoded]) -> tuple[str, Callable[[MAVLink_message], _Decoded]]:
+    """``(name, check)``, an entry of a table that decodes messages told by their type name:
+    ``check`` takes the dialect's class of that name."""
+    # cast: the table is looked up by a message's own name, which the codec decodes into this class
+    return message.msgname, cast("Callable[[MAVLink_message], _Decoded]", check)

@@ -23,8 +23,9 @@ import numbers
 import operator
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, TypeVar, cast
+from typing import Any
 
+from mission.dialect import by_name
 from mission.dialect import concord as M
 
 AUTOPILOT_COMPONENT = M.MAV_COMP_ID_AUTOPILOT1  #: the component a setup, a round or a delivery is for
@@ -275,19 +276,10 @@ class Status:
 
 
 ConsensusMessage = MissionSetup | MissionEnd | StateVector | Status
-_Message = TypeVar("_Message", bound=M.MAVLink_message)
-_Check = Callable[[M.MAVLink_message], ConsensusMessage]
-
-
-def _by_name(message: type[_Message], check: Callable[[_Message], ConsensusMessage]) -> tuple[str, _Check]:
-    # cast: decode() calls it only with a message of this name, which the codec decodes into this class
-    return message.msgname, cast(_Check, check)
-
-
-_CHECKS = dict((
-    _by_name(M.MAVLink_concord_setup_message, MissionSetup.check),
-    _by_name(M.MAVLink_concord_state_vector_message, StateVector.check),
-    _by_name(M.MAVLink_concord_status_message, Status.check),
+_CHECKS: dict[str, Callable[[M.MAVLink_message], ConsensusMessage]] = dict((
+    by_name(M.MAVLink_concord_setup_message, MissionSetup.check),
+    by_name(M.MAVLink_concord_state_vector_message, StateVector.check),
+    by_name(M.MAVLink_concord_status_message, Status.check),
 ))  #: a consensus message's name → the check of its class, told by the name
 
 

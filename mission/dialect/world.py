@@ -17,8 +17,8 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar, cast
 
+from mission.dialect import by_name
 from mission.dialect import concord as M
 from mission.dialect.signing import DatagramGuard, advance
 from mission.vocabulary import Kind
@@ -228,21 +228,12 @@ class Flow:
 
 
 WorldMessage = Join | Reached | Grant | WorldState | Flow
-_Message = TypeVar("_Message", bound=M.MAVLink_message)
-_Check = Callable[[M.MAVLink_message], WorldMessage]
-
-
-def _by_name(message: type[_Message], check: Callable[[_Message], WorldMessage]) -> tuple[str, _Check]:
-    # cast: decode() calls it only with a message of this name, which the codec decodes into this class
-    return message.msgname, cast(_Check, check)
-
-
-_CHECKS = dict((
-    _by_name(M.MAVLink_concord_world_join_message, Join.check),
-    _by_name(M.MAVLink_concord_time_reached_message, Reached.check),
-    _by_name(M.MAVLink_concord_time_grant_message, Grant.check),
-    _by_name(M.MAVLink_concord_world_state_message, WorldState.check),
-    _by_name(M.MAVLink_concord_time_flow_message, Flow.check),
+_CHECKS: dict[str, Callable[[M.MAVLink_message], WorldMessage]] = dict((
+    by_name(M.MAVLink_concord_world_join_message, Join.check),
+    by_name(M.MAVLink_concord_time_reached_message, Reached.check),
+    by_name(M.MAVLink_concord_time_grant_message, Grant.check),
+    by_name(M.MAVLink_concord_world_state_message, WorldState.check),
+    by_name(M.MAVLink_concord_time_flow_message, Flow.check),
 ))  #: a world message's name → the check of its class, told by the name
 
 
