@@ -10,7 +10,9 @@ dialect left out):
 - repeated blocks: runs of six or more lines, the same to the letter once stripped
   (blank lines, comments and imports passed over), that stand in two or more places;
 - the places that compare a value with a coordinator state, a vehicle kind or a
-  protocol written as a string literal (``state == "running"``, ``kind in ("quad",)``).
+  protocol written as a string literal (``state == "running"``, ``kind in ("quad",)``);
+- per package, the lines of code that name ``Any`` (imports aside), and how many of them
+  say why on the line (a comment naming ``Any``, as ``# Any: JSON's values``).
 """
 
 from __future__ import annotations
@@ -61,6 +63,23 @@ def string_comparisons(tree: ast.AST) -> dict[str, int]:
     return found
 
 
+def any_lines(text: str) -> tuple[int, int]:
+    """(lines of code that use ``Any``, those of them that say why in a comment on the line)."""
+    import io
+    import tokenize
+
+    used: set[int] = set()
+    said: set[int] = set()
+    for tok in tokenize.generate_tokens(io.StringIO(text).readline):
+        if tok.type == tokenize.NAME and tok.string == "Any":
+            used.add(tok.start[0])
+        elif tok.type == tokenize.COMMENT and "Any" in tok.string:
+            said.add(tok.start[0])
+    imports = {n for n, line in enumerate(text.splitlines(), 1) if line.lstrip().startswith(("from ", "import "))}
+    used -= imports
+    return len(used), len(used & said)
+
+
 def code_lines(text: str) -> list[tuple[int, str]]:
     """(line number, stripped text) of the lines that count for repeats."""
     out = []
@@ -99,6 +118,7 @@ def main() -> None:
     args = parser.parse_args()
     texts = {p: (ROOT / p).read_text() for p in sources()}
     modules, classes, compared = [], [], defaultdict(int)
+    anys: dict[str, list[int]] = defaultdict(lambda: [0, 0])
     places: dict[str, list[str]] = defaultdict(list)
     for path, text in texts.items():
         modules.append((sum(1 for line in text.splitlines() if line.strip()), str(path)))
@@ -106,6 +126,9 @@ def main() -> None:
         for node in ast.walk(tree):
             if isinstance(node, ast.ClassDef):
                 classes.append((node.end_lineno - node.lineno + 1, f"{path}:{node.name}"))
+        used, said = any_lines(text)
+        anys[path.parts[0]][0] += used
+        anys[path.parts[0]][1] += said
         for name, n in string_comparisons(tree).items():
             compared[name] += n
             places[name].append(str(path))
@@ -116,6 +139,8 @@ def main() -> None:
     print(f"repeated blocks of {WINDOW}+ lines: {len(groups)} runs in {sum(len(g) for g in groups)} places")
     for name in VOCABULARY:
         print(f"string comparisons with {name}: {compared[name]} in {len(set(places[name]))} modules")
+    per_package = ", ".join(f"{p} {anys[p][0]} ({anys[p][1]})" for p in PACKAGES)
+    print(f"lines using Any (saying why on the line): {per_package}; in all {sum(a[0] for a in anys.values())}")
 
 
 if __name__ == "__main__":
