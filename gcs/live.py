@@ -25,7 +25,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from concurrent.futures import TimeoutError as FutureTimeout
 from queue import Empty, SimpleQueue
-from typing import Any, Protocol
+from typing import Protocol
 
 from gcs.app.service import ServiceError
 from gcs.app.snapshot import FleetSnapshot, SeriesData
@@ -205,7 +205,7 @@ class LiveService:
         """Abort the mission."""
         self._do(self._station().abort)
 
-    def _vehicle(self, name: str, sysid: int, *args: Any) -> None:
+    def _vehicle(self, name: str, sysid: int, *args: object) -> None:
         method = getattr(self._station(), name)
         self._do(lambda now: method(now, sysid, *args))
 

@@ -249,8 +249,8 @@ class FakeService:
         if name in self.fail:
             raise ServiceError(f"cannot {name} now")
 
-    # Any: fields of the snapshot by name, each of its own type (replace() takes them so)
-    def _mission(self, **changes: Any) -> None:
+    # changes: fields of the snapshot by name, each of its own type (replace() takes them so)
+    def _mission(self, **changes: Any) -> None:  # Any: so
         self.current = replace(self.current, mission=replace(self.current.mission, **changes))
 
     def _vehicle(self, sysid: int, **changes: Any) -> None:  # Any: as for _mission()

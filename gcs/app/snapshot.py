@@ -14,6 +14,7 @@ import math
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
+from mission.command_line import Record
 from mission.vocabulary import Kind, MissionState
 
 ROBOT_DIAMETER_M = 0.34  #: a Qbot's footprint (Section 3.5.1), drawn to scale on the map
@@ -86,12 +87,12 @@ class SeriesData:
         def pick(column: tuple[float, ...]) -> tuple[float, ...]:
             return tuple(column[i] for i in keep)
 
-        # Any: replace() takes the columns by name (each a tuple[float, ...] field), which mypy cannot follow
-        columns: dict[str, Any] = {name: pick(getattr(self, name)) for name in _SERIES_COLUMNS}
+        # replace() takes the columns by name (each a tuple[float, ...] field), which mypy cannot follow
+        columns: dict[str, Any] = {name: pick(getattr(self, name)) for name in _SERIES_COLUMNS}  # Any: so
         return replace(self, **columns, pwm_us=tuple(pick(c) for c in self.pwm_us))
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> SeriesData:
+    def from_dict(cls, data: Record) -> SeriesData:
         """The series :func:`dataclasses.asdict` gave (lists become tuples)."""
         d = dict(data)
         for name in _SERIES_COLUMNS:
@@ -183,12 +184,12 @@ class FleetSnapshot:
         """The row of ``sysid``, or None."""
         return next((v for v in self.vehicles if v.sysid == sysid), None)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> Record:
         """A JSON-ready form (NaN and infinity stay floats; use ``allow_nan``)."""
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> FleetSnapshot:
+    def from_dict(cls, data: Record) -> FleetSnapshot:
         """The snapshot :meth:`as_dict` gave (lists become tuples)."""
         m = dict(data.get("mission") or {})
         m["edges"] = tuple(tuple(e) for e in m.get("edges", ()))
