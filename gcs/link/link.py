@@ -1,23 +1,10 @@
-"""The ground station's MAVLink link: one UDP socket serving a whole fleet.
+"""The link itself: its socket, reading it, its clock's tick, and sending.
 
-A :class:`GcsLink` listens where QGroundControl does (``udpin:127.0.0.1:14550`` by
-default) and serves every vehicle that sends there, told apart by system id. It speaks
-MAVLink 2 with the Concord dialect (:mod:`mission.dialect.concord`), as system 255,
-component 190 (MAV_COMP_ID_MISSIONPLANNER, what QGroundControl uses). It never blocks:
-the socket is non-blocking, :meth:`GcsLink.poll` reads at most ``max_datagrams``
-datagrams a call, and a send that would block is dropped and counted. Nothing a peer
-sends raises: whatever cannot be used is counted in :attr:`GcsLink.counters`.
-
-Time is passed in: :meth:`~GcsLink.poll` and :meth:`~GcsLink.tick` take ``now``
-(seconds of a monotonic clock, the same one for both); the methods that send without
-being given a time read the ``wall`` clock given to the constructor. Call ``poll`` every
-10–20 ms (or when the socket is readable; polling on a period takes the datagrams in
-batches and costs about half the CPU at light traffic, see tests/bench/bench_gcs_link.py)
-and again at once while :attr:`~GcsLink.more` is set, and ``tick`` at least a few times
-a second. A link is not thread-safe: use it from one thread.
-
-How it receives, tells vehicles apart, refuses strangers, counts loss, heartbeats, signs
-and logs is in docs/internals.md, "The ground station's link, in detail".
+:class:`GcsLink` never blocks: the socket is non-blocking, :meth:`GcsLink.poll` reads at
+most ``max_datagrams`` datagrams a call, and a send that would block is dropped and
+counted. Time is passed in: ``poll`` and ``tick`` take ``now`` (seconds of one monotonic
+clock); what sends without being given a time reads the ``wall`` clock given to the
+constructor. Not thread-safe: use a link from one thread.
 """
 
 from __future__ import annotations
@@ -30,6 +17,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, BinaryIO, cast
 
+from gcs.link.tlog import TrafficLog
 from gcs.runlog import TlogWriter
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
@@ -54,7 +42,6 @@ MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard
 MAX_REFUSED_SOURCES = 256  #: refusals are counted for this many source addresses, then as "others"
 NOT_OURS = "not a vehicle of this fleet"  #: why a datagram from an address not in the roster is refused
 LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
-_TLOG_FLUSH_S = 1.0
 RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _V2, _V1 = 0xFD, 0xFE
 
@@ -324,7 +311,7 @@ class GcsLink:
         self.signing_key = bytes(signing_key) if signing_key is not None else None
         self._wall, self._unix = wall, unix_time
         self._send_datagram = send_datagram
-        self._unix_offset = unix_time() - wall()  #: Unix time − monotonic time
+        unix_offset_s = unix_time() - wall()  #: Unix time − monotonic time
         #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
         self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
                      if listen is not None else None)
@@ -353,13 +340,8 @@ class GcsLink:
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
         self._rate_snaps: deque[tuple[float, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
         self._next_heartbeat: float | None = None
-        self._tlog_flushed = -math.inf
-        if tlog is None or isinstance(tlog, TlogWriter):
-            self.tlog, self._owns_tlog = tlog, False
-        elif isinstance(tlog, (str, os.PathLike)):
-            self.tlog, self._owns_tlog = TlogWriter(tlog), True
-        else:
-            self.tlog, self._owns_tlog = TlogWriter(tlog, owns=False), True
+        #: where the traffic is recorded (None: nowhere)
+        self.traffic = TrafficLog(tlog, unix_offset_s) if tlog is not None else None
         self._heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       M.MAV_STATE_ACTIVE, 3)
         self.closed = False
@@ -392,11 +374,8 @@ class GcsLink:
         self.closed = True
         if self.sock is not None:
             self.sock.close()
-        if self.tlog is not None:
-            if self._owns_tlog:
-                self.tlog.close()
-            else:
-                self.tlog.flush()
+        if self.traffic is not None:
+            self.traffic.close()
 
     def __enter__(self) -> GcsLink:
         return self
@@ -465,7 +444,6 @@ class GcsLink:
         if self.signing_key is not None:
             self._refresh_signing()
         sock, c, peers = self.sock, self.counters, self._peers
-        unix = now + self._unix_offset
         self.more = False
         for _ in range(self.max_datagrams):
             try:
@@ -484,7 +462,7 @@ class GcsLink:
             if peer is None:
                 peer = self._new_peer(address, now)
             peer.last_heard = now
-            self._datagram(peer, data, now, unix, out)
+            self._datagram(peer, data, now, out)
         else:
             self.more = True
             c["full_polls"] += 1
@@ -501,7 +479,7 @@ class GcsLink:
         c["rx_bytes"] += len(data)
         peer = self._peers.get(address) or self._new_peer(address, now)
         peer.last_heard = now
-        self._datagram(peer, bytes(data), now, now + self._unix_offset, out)
+        self._datagram(peer, bytes(data), now, out)
         return out
 
     def _new_peer(self, address: tuple[str, int], now: float) -> _Peer:
@@ -517,7 +495,7 @@ class GcsLink:
         peer = peers[address] = _Peer(address, codec, now)
         return peer
 
-    def _datagram(self, peer: _Peer, data: bytes, now: float, unix: float, out: list) -> None:
+    def _datagram(self, peer: _Peer, data: bytes, now: float, out: list) -> None:
         """Split one datagram (after the kept start of a split frame) into frames and accept them."""
         c = self.counters
         if peer.pending:
@@ -539,19 +517,19 @@ class GcsLink:
                 i = j
                 continue
             if i + size > n:  # cut off: the rest of a split frame, unless a real one follows
-                j = self._tail(peer, buf, i, now, unix, out)
+                j = self._tail(peer, buf, i, now, out)
                 if j < 0:
                     peer.pending = bytes(buf[i:])
                     c["split_frames"] += 1
                     return
                 i = j
                 continue
-            if self._frame(peer, bytearray(buf[i : i + size]), now, unix, out):
+            if self._frame(peer, bytearray(buf[i : i + size]), now, out):
                 i += size
             else:  # not a frame after all: look for one from the next byte
                 i = _next_magic(buf, i + 1)
 
-    def _tail(self, peer: _Peer, buf: bytes, i: int, now: float, unix: float, out: list) -> int:
+    def _tail(self, peer: _Peer, buf: bytes, i: int, now: float, out: list) -> int:
         """At ``i`` a frame starts that the buffer cuts off (fewer than 280 bytes remain):
         if a complete, real frame starts after it, the start at ``i`` was garbage: count
         it, take that frame, and return the index after it; else -1 (keep the tail)."""
@@ -564,12 +542,12 @@ class GcsLink:
                 size = buf[k + 1] + (25 if buf[k + 2] & 0x01 else 12) if n - k >= 3 else n + 1
             else:
                 size = buf[k + 1] + 8 if n - k >= 2 else n + 1
-            if k + size <= n and self._frame(peer, bytearray(buf[k : k + size]), now, unix, out):
+            if k + size <= n and self._frame(peer, bytearray(buf[k : k + size]), now, out):
                 self.counters["garbage"] += 1
                 self.counters["garbage_bytes"] += k - i
                 return k + size
 
-    def _frame(self, peer: _Peer, frame: bytearray, now: float, unix: float, out: list) -> bool:
+    def _frame(self, peer: _Peer, frame: bytearray, now: float, out: list) -> bool:
         """Decode one candidate frame and, if good, accept it. True if it was a real frame
         (its CRC checked out), whether accepted or refused by signing or as an echo; False
         if it was not one (bad CRC, bad length, an id we cannot check: look again from the
@@ -632,8 +610,8 @@ class GcsLink:
             heartbeat = cast(mavlink.MAVLink_heartbeat_message, msg)  # message id 0
             if heartbeat.autopilot != M.MAV_AUTOPILOT_INVALID:
                 st.mav_type, st.base_mode = heartbeat.type, heartbeat.base_mode
-        if self.tlog is not None:
-            self.tlog.write(frame, unix)
+        if self.traffic is not None:
+            self.traffic.write(frame, now)
         out.append((sysid, msg))
         return True
 
@@ -683,9 +661,8 @@ class GcsLink:
             self._send_heartbeats(now)
             due = (now if due is None else due) + self.heartbeat_period_s
             self._next_heartbeat = due if due > now else now + self.heartbeat_period_s
-        if self.tlog is not None and now - self._tlog_flushed >= _TLOG_FLUSH_S:
-            self._tlog_flushed = now
-            self.tlog.flush()
+        if self.traffic is not None:
+            self.traffic.tick(now)
         return events
 
     def _overall_rate(self, now: float) -> None:
@@ -735,8 +712,8 @@ class GcsLink:
         self.counters["tx_frames"] += 1
         for v in vehicles:
             v.stats.tx_frames += 1
-        if self.tlog is not None:
-            self.tlog.write(frame, now + self._unix_offset)
+        if self.traffic is not None:
+            self.traffic.write(frame, now)
         return True
 
     def send(self, sysid: int, msg: Any, *, now: float | None = None) -> bool:

@@ -1,0 +1,28 @@
+"""The ground station's MAVLink link: one UDP socket serving a whole fleet.
+
+A :class:`GcsLink` listens where QGroundControl does (``udpin:127.0.0.1:14550`` by
+default) and serves every vehicle that sends there, told apart by system id, as system
+255, component 190 (what QGroundControl uses), in MAVLink 2 with the Concord dialect
+(:mod:`mission.dialect.concord`). Nothing a peer sends raises: whatever cannot be used is
+counted in :attr:`GcsLink.counters`. How it receives, tells vehicles apart, refuses
+strangers, counts loss, heartbeats, signs and logs, and how often to call it: docs/internals.md,
+"The ground station's link, in detail".
+
+The package: :mod:`~gcs.link.link` (the socket, reading it, the tick, sending and the
+commands) and :mod:`~gcs.link.tlog` (the traffic log).
+"""
+
+from gcs.link.link import (
+    AUTOPILOT_COMPONENT,
+    COUNTERS,
+    DEFAULT_LISTEN,
+    GCS_SYSTEM_ID,
+    LOST_AFTER_S,
+    GcsLink,
+    LinkError,
+    LinkEvent,
+    LinkStats,
+)
+
+__all__ = ["AUTOPILOT_COMPONENT", "COUNTERS", "DEFAULT_LISTEN", "GCS_SYSTEM_ID", "LOST_AFTER_S", "GcsLink",
+           "LinkError", "LinkEvent", "LinkStats"]
