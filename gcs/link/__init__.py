@@ -9,20 +9,14 @@ strangers, counts loss, heartbeats, signs and logs, and how often to call it: do
 "The ground station's link, in detail".
 
 The package: :mod:`~gcs.link.link` (the socket, reading it, the tick, sending and the
-commands) and :mod:`~gcs.link.tlog` (the traffic log).
+commands), :mod:`~gcs.link.vehicles` (what is known of each vehicle's link: its
+statistics, sequence numbers and lost-link clock) and :mod:`~gcs.link.tlog` (the
+traffic log).
 """
 
-from gcs.link.link import (
-    AUTOPILOT_COMPONENT,
-    COUNTERS,
-    DEFAULT_LISTEN,
-    GCS_SYSTEM_ID,
-    LOST_AFTER_S,
-    GcsLink,
-    LinkError,
-    LinkEvent,
-    LinkStats,
-)
+from gcs.link.link import AUTOPILOT_COMPONENT, COUNTERS, DEFAULT_LISTEN, GCS_SYSTEM_ID, LOST_AFTER_S, GcsLink
+from gcs.link.vehicles import LinkEvent, LinkStats
+from mission.wire.ports import LinkError
 
 __all__ = ["AUTOPILOT_COMPONENT", "COUNTERS", "DEFAULT_LISTEN", "GCS_SYSTEM_ID", "LOST_AFTER_S", "GcsLink",
            "LinkError", "LinkEvent", "LinkStats"]

@@ -12,12 +12,12 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections import deque
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, BinaryIO, cast
 
 from gcs.link.tlog import TrafficLog
+from gcs.link.vehicles import FleetRate, LinkEvent, LinkStats, Vehicle, where
 from gcs.runlog import TlogWriter
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec, advance
@@ -33,15 +33,11 @@ GCS_SYSTEM_ID = 255  #: ground stations' system id (QGroundControl, MAVProxy)
 GCS_COMPONENT_ID = 190  #: MAV_COMP_ID_MISSIONPLANNER
 AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
 LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
-MOVE_HEARTBEATS = 2  #: HEARTBEATs in a row from a new address before a silent vehicle is followed there
 HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
-RATE_WINDOW_S = 5.0  #: message rate and loss are measured over this much recent time
-_SNAPSHOT_S = 0.5  #: how often tick() records a vehicle's counts for the window
 MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
 MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
 MAX_REFUSED_SOURCES = 256  #: refusals are counted for this many source addresses, then as "others"
 NOT_OURS = "not a vehicle of this fleet"  #: why a datagram from an address not in the roster is refused
-LATE_WINDOW = 32  #: a seq this far behind the expected one is late (reordered), not a jump
 RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _V2, _V1 = 0xFD, 0xFE
 
@@ -71,61 +67,6 @@ COUNTERS = (
 )
 
 
-@dataclass(frozen=True)
-class LinkEvent:
-    """Something that happened to a vehicle's link, from :meth:`GcsLink.tick`.
-
-    ``kind`` is ``"new"`` (first frame from this system id), ``"lost"`` (no HEARTBEAT
-    for ``lost_after_s``), ``"recovered"`` (a HEARTBEAT after being lost), ``"moved"``
-    (followed to another address: a restarted vehicle), ``"conflict"`` (its system id
-    from a second address while the first still speaks) or ``"refused"`` (a new source
-    whose datagrams are refused; ``sysid`` the one it claimed, 0 if none); ``time`` the
-    ``now`` of the tick that noticed it (of the frame, for a move and a refusal);
-    ``detail`` a phrase for the event log (for a refusal, the whole line).
-    """
-
-    kind: str
-    sysid: int
-    time: float
-    detail: str = ""
-
-
-@dataclass(slots=True)
-class LinkStats:
-    """One vehicle's link as the ground station sees it (updated by poll and tick).
-
-    Times are the monotonic ``now`` passed to :meth:`GcsLink.poll`/:meth:`GcsLink.tick`.
-    ``rate_hz``, ``loss_pct``, ``last_heartbeat_age_s`` and ``lost`` are brought up to
-    date by :meth:`GcsLink.tick`; the counters by every frame.
-    """
-
-    sysid: int
-    address: tuple[str, int]  #: where it last sent from; replies go there
-    first_seen: float
-    last_heard: float  #: its last accepted frame
-    last_heartbeat: float | None = None  #: its last HEARTBEAT (None: none yet)
-    frames: int = 0  #: frames accepted in total
-    heartbeats: int = 0
-    lost_frames: int = 0  #: frames missed by sequence numbers, in total
-    late_frames: int = 0  #: frames that came after a later one (reordered)
-    duplicates: int = 0  #: frames repeating the last sequence number
-    tx_frames: int = 0  #: frames sent to it
-    address_changes: int = 0  #: times it began sending from another address (a restart, or two with one id)
-    rate_hz: float = 0.0  #: frames per second over the last RATE_WINDOW_S
-    loss_pct: float = 0.0  #: lost / (lost + received) over the last RATE_WINDOW_S, %
-    last_heartbeat_age_s: float = math.inf  #: since its last HEARTBEAT (inf: none yet)
-    lost: bool = False  #: flagged lost (no HEARTBEAT for lost_after_s)
-    lost_count: int = 0  #: times it was flagged lost
-    mav_type: int | None = None  #: HEARTBEAT.type of its autopilot
-    base_mode: int = 0  #: its last HEARTBEAT's base_mode (set_mode keeps the armed bit)
-
-    @property
-    def total_loss_pct(self) -> float:
-        """Lost / (lost + received) since it was first heard, %."""
-        total = self.frames + self.lost_frames
-        return 100.0 * self.lost_frames / total if total else 0.0
-
-
 class _Peer:
     """A source address: its parser (codec, the start of a split frame) and send sequence."""
 
@@ -136,79 +77,6 @@ class _Peer:
         self.codec = codec
         self.pending = b""
         self.last_heard = now
-
-
-class _System:
-    """A known system id (a vehicle heard): its stats, its peer and its sequence and window bookkeeping."""
-
-    __slots__ = ("stats", "peer", "seqs", "snaps", "announced", "candidate")
-
-    def __init__(self, stats: LinkStats, peer: _Peer) -> None:
-        self.stats = stats
-        self.peer = peer
-        self.seqs: dict[int, int] = {}  #: component id → last sequence number
-        self.snaps: deque[tuple[float, int, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
-        self.announced = False  #: its "new" event has been returned
-        #: another address it may be moving to: (peer, its last HEARTBEAT's seq, HEARTBEATs in a row)
-        self.candidate: tuple[_Peer, int, int] | None = None
-
-    def count(self, compid: int, seq: int) -> None:
-        """Account for a frame's sequence number: in order, lost frames before it, late
-        (reordered: a lost one found), or a duplicate."""
-        st, seqs = self.stats, self.seqs
-        last = seqs.get(compid)
-        if last is None:
-            seqs[compid] = seq
-            return
-        gap = (seq - last - 1) & 0xFF
-        if gap == 0:
-            seqs[compid] = seq
-        elif gap == 0xFF:
-            st.duplicates += 1
-        elif gap >= 0x100 - LATE_WINDOW:
-            st.late_frames += 1
-            if st.lost_frames > 0:
-                st.lost_frames -= 1
-        else:
-            st.lost_frames += gap
-            seqs[compid] = seq
-
-    def may_move(self, peer: _Peer, mid: int, seq: int, now: float, lost_after_s: float) -> bool:
-        """Whether a frame from another address may move it there: only once its address
-        has been silent for ``lost_after_s`` (a restarted vehicle), and only on the
-        :data:`MOVE_HEARTBEATS`-th HEARTBEAT in a row from the new one with a plausible
-        sequence. Until then its frames are not the vehicle's: one forged frame must not
-        take the vehicle's commands and samples elsewhere."""
-        if now - self.stats.last_heard < lost_after_s or mid != 0:
-            return False
-        row = 1
-        if self.candidate is not None and self.candidate[0] is peer:
-            _, last, count = self.candidate
-            row = count + 1 if 0 < (seq - last) & 0xFF < 0x80 else 1
-        self.candidate = (peer, seq, row)
-        return row >= MOVE_HEARTBEATS
-
-    def follow(self, peer: _Peer, now: float) -> LinkEvent:
-        """It now sends from ``peer``: go there, restart the sequence tracking; the event to report."""
-        old = self.stats.address
-        self.peer, self.candidate = peer, None
-        self.stats.address = peer.address
-        self.stats.address_changes += 1
-        self.seqs.clear()
-        return LinkEvent("moved", self.stats.sysid, now, f"from {_where(old)} to {_where(peer.address)}")
-
-    def window(self, now: float) -> None:
-        """Rate and loss over the last RATE_WINDOW_S from the snapshots, then a new one when due."""
-        st, snaps = self.stats, self.snaps
-        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
-            snaps.popleft()
-        t0, frames0, lost0 = snaps[0]
-        span = now - t0
-        frames, lost = st.frames - frames0, st.lost_frames - lost0
-        st.rate_hz = frames / span if span >= _SNAPSHOT_S else 0.0
-        st.loss_pct = 100.0 * max(0, lost) / (frames + lost) if frames + lost > 0 and lost > 0 else 0.0
-        if now - snaps[-1][0] >= _SNAPSHOT_S:
-            snaps.append((now, st.frames, st.lost_frames))
 
 
 @dataclass(slots=True)
@@ -322,7 +190,7 @@ class GcsLink:
             self._signing.link_id = 0
             self._refresh_signing()
         self._peers: dict[tuple[str, int], _Peer] = {}
-        self._vehicles: dict[int, _System] = {}
+        self._vehicles: dict[int, Vehicle] = {}
         self._moves: list[LinkEvent] = []  #: vehicles followed to another address since the last tick
         self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
         self.unverified: dict[int, int] = {}  #: claimed system id → frames rejected by signing
@@ -338,7 +206,7 @@ class GcsLink:
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
         self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
-        self._rate_snaps: deque[tuple[float, int]] = deque(maxlen=int(RATE_WINDOW_S / _SNAPSHOT_S) + 2)
+        self._rate = FleetRate()
         self._next_heartbeat: float | None = None
         #: where the traffic is recorded (None: nowhere)
         self.traffic = TrafficLog(tlog, unix_offset_s) if tlog is not None else None
@@ -408,18 +276,18 @@ class GcsLink:
     def refuse(self, address: tuple[str, int], claimed: int, reason: str, now: float, say: bool = True) -> None:
         """Count a datagram (or frame) from ``address`` claiming system ``claimed`` (0: none)
         as refused for ``reason``; a new source gets a ``"refused"`` event (if ``say``)."""
-        where = _where(address)
-        r = self.refused.get(where)
+        source = where(address)
+        r = self.refused.get(source)
         if r is None:
             if len(self.refused) >= MAX_REFUSED_SOURCES:
-                where = "others"
-                r = self.refused.get(where)
+                source = "others"
+                r = self.refused.get(source)
             if r is None:
-                r = self.refused[where] = Refusal(0, set(), reason, now, now)
+                r = self.refused[source] = Refusal(0, set(), reason, now, now)
                 claims = f" claiming system {claimed}" if claimed else ""
                 if say:
                     self._refused_new.append(LinkEvent("refused", claimed, now,
-                                                       f"refusing datagrams from {where}{claims}: {reason}"))
+                                                       f"refusing datagrams from {source}{claims}: {reason}"))
         r.datagrams += 1
         r.last_s = now
         if len(r.claimed) < 16:
@@ -590,12 +458,12 @@ class GcsLink:
         elif v.peer is not peer:
             if self.pinned or not v.may_move(peer, mid, header.seq, now, self.lost_after_s):
                 c["foreign"] += 1
-                if _where(peer.address) not in self.refused:
+                if where(peer.address) not in self.refused:
                     self._moves.append(LinkEvent(
-                        "conflict", sysid, now, f"speaks from two addresses: {_where(v.peer.address)}, which it "
-                        f"was first heard from and keeps, and {_where(peer.address)}, refused until the first "
+                        "conflict", sysid, now, f"speaks from two addresses: {where(v.peer.address)}, which it "
+                        f"was first heard from and keeps, and {where(peer.address)}, refused until the first "
                         "is silent"))
-                self.refuse(peer.address, sysid, f"system {sysid} already speaks from {_where(v.peer.address)}", now,
+                self.refuse(peer.address, sysid, f"system {sysid} already speaks from {where(v.peer.address)}", now,
                             say=False)
                 return True
             self._moves.append(v.follow(peer, now))
@@ -615,11 +483,9 @@ class GcsLink:
         out.append((sysid, msg))
         return True
 
-    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> _System:
-        st = LinkStats(sysid=sysid, address=peer.address, first_seen=now, last_heard=now)
-        v = self._vehicles[sysid] = _System(st, peer)
-        v.snaps.append((now, 0, 0))
-        self.stats[sysid] = st
+    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> Vehicle:
+        v = self._vehicles[sysid] = Vehicle.heard(sysid, peer, now)
+        self.stats[sysid] = v.stats
         return v
 
     # --- the clock: heartbeats, lost links, rates -------------------------------------------
@@ -638,24 +504,13 @@ class GcsLink:
             st = v.stats
             if not v.announced:
                 v.announced = True
-                events.append(LinkEvent("new", st.sysid, now, f"first heard from {_where(st.address)}"))
+                events.append(LinkEvent("new", st.sysid, now, f"first heard from {where(st.address)}"))
                 self._send_peer(v.peer, self._heartbeat, now, (v,))
-            if st.last_heartbeat is None:
-                st.last_heartbeat_age_s = math.inf
-                silent = now - st.first_seen
-            else:
-                silent = st.last_heartbeat_age_s = max(0.0, now - st.last_heartbeat)
-            if not st.lost and silent > lost_after:
-                st.lost = True
-                st.lost_count += 1
-                v.seqs.clear()
-                what = "no HEARTBEAT yet" if st.last_heartbeat is None else "no HEARTBEAT"
-                events.append(LinkEvent("lost", st.sysid, now, f"{what} for {silent:.1f} s"))
-            elif st.lost and st.last_heartbeat is not None and silent <= lost_after:
-                st.lost = False
-                events.append(LinkEvent("recovered", st.sysid, now, f"HEARTBEAT from {_where(st.address)}"))
+            event = v.watch(now, lost_after)
+            if event is not None:
+                events.append(event)
             v.window(now)
-        self._overall_rate(now)
+        self.rate_hz = self._rate.update(now, self.counters["rx_frames"])
         due = self._next_heartbeat
         if due is None or now >= due:
             self._send_heartbeats(now)
@@ -664,17 +519,6 @@ class GcsLink:
         if self.traffic is not None:
             self.traffic.tick(now)
         return events
-
-    def _overall_rate(self, now: float) -> None:
-        snaps, frames = self._rate_snaps, self.counters["rx_frames"]
-        if not snaps:
-            snaps.append((now, frames))
-        while len(snaps) > 1 and now - snaps[1][0] >= RATE_WINDOW_S:
-            snaps.popleft()
-        span = now - snaps[0][0]
-        self.rate_hz = (frames - snaps[0][1]) / span if span >= _SNAPSHOT_S else 0.0
-        if now - snaps[-1][0] >= _SNAPSHOT_S:
-            snaps.append((now, frames))
 
     def _send_heartbeats(self, now: float) -> None:
         self.send_all(self._heartbeat, now=now)
@@ -690,7 +534,7 @@ class GcsLink:
     def _refresh_signing(self) -> None:
         advance(self._signing, self._unix())
 
-    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[_System]) -> bool:
+    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
@@ -735,7 +579,7 @@ class GcsLink:
         if self.closed:
             return 0
         now = self._wall() if now is None else now
-        by_peer: dict[int, tuple[_Peer, list[_System]]] = {}
+        by_peer: dict[int, tuple[_Peer, list[Vehicle]]] = {}
         for v in self._vehicles.values():
             by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
         return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())
@@ -811,16 +655,4 @@ class GcsLink:
         self.stats.pop(sysid, None)
 
 
-def _where(address: tuple[str, int]) -> str:
-    return f"{address[0]}:{address[1]}"
-
-
-__all__ = [
-    "AUTOPILOT_COMPONENT",
-    "COUNTERS",
-    "DEFAULT_LISTEN",
-    "GcsLink",
-    "LinkError",
-    "LinkEvent",
-    "LinkStats",
-]
+__all__ = ["AUTOPILOT_COMPONENT", "COUNTERS", "DEFAULT_LISTEN", "GCS_SYSTEM_ID", "LOST_AFTER_S", "GcsLink"]
