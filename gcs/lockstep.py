@@ -18,7 +18,7 @@ second. :class:`LockstepStation` is pure of clocks but the wall-time waits it is
 
 What it takes is the fleet's alone: the world's datagrams only from the world's address
 and signed with the world's key (:class:`mission.dialect.world.WorldCodec`), the
-vehicles' only as the link's :meth:`gcs.link.GcsLink.screen` admits them, so a stranger's
+vehicles' only as the link's trust (:meth:`gcs.link.trust.Trust.screen`) admits them, so a stranger's
 datagram is neither counted against the world's states nor handled.
 """
 
@@ -229,7 +229,7 @@ class LockstepStation:
 
     def take_datagram(self, address: tuple[str, int], data: bytes) -> None:
         """A datagram a vehicle sent the station's link (from ``address``), if the link admits it."""
-        if not self.station.link.screen(data, address, self.now_s or 0.0):
+        if not self.station.link.trust.screen(data, address, self.now_s or 0.0):
             return
         sysid = _source(data)
         if sysid is not None:

@@ -75,7 +75,7 @@ def trust_counts(link: Any, station: Any, world: Sequence[dict[str, Any] | None]
     codec = station.codec if station is not None else None
     seat = {"refused": codec.refused, "refused_from": codec.refused_from} if codec is not None else None
     return {
-        "refused": link.refusals(),
+        "refused": link.trust.refusals(),
         "world": refusal_totals(*world, seat, *((v or {}).get("world") for v in vehicles)),
         "vehicles": refusal_totals(*((v or {}).get(part) for v in vehicles for part in ("gcs", "api"))),
     }
@@ -476,7 +476,7 @@ class Session:
         self.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
                  f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
         self.fleet.start()
-        self.link.pin(self.fleet.roster())
+        self.link.trust.pin(self.fleet.roster())
         self.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
 
     def begin(self) -> None:
@@ -744,7 +744,7 @@ class Session:
     def _say_refused(self) -> None:
         """Name every source whose datagrams were refused, and what the world refused."""
         assert self.link is not None  # the session listened
-        for where, refusal in self.link.refused.items():
+        for where, refusal in self.link.trust.refused.items():
             self.say(refusal.line(where), level="warning")
         world = self.trust()["world"]
         if world["datagrams"]:

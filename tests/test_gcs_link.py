@@ -506,7 +506,7 @@ def test_with_a_key_only_correctly_signed_frames_are_accepted():
     assert [s for s, _ in link.receive(good.attitude(), A, 0.4)] == [1]
     assert sorted(link.stats) == [1]  # nothing unauthenticated makes a vehicle appear
     assert link.counters["unsigned"] == 1 and link.counters["bad_signature"] == 3
-    assert link.unverified == {1: 2, 2: 1, 3: 1}
+    assert link.trust.unverified == {1: 2, 2: 1, 3: 1}
     link.close()
 
 
@@ -806,7 +806,7 @@ def test_a_signed_fleet_talks_to_a_link_with_the_key_and_an_unsigned_vehicle_is_
     station = Station(link)
     try:
         fleet.start()
-        assert station.pump(20, lambda: 1 in link.stats and link.unverified.get(2, 0) > 20)
+        assert station.pump(20, lambda: 1 in link.stats and link.trust.unverified.get(2, 0) > 20)
         link.arm(1)  # signed by us: the vehicle acts on it
         assert station.pump(10, lambda: station.model.vehicles[1].armed)
         assert sorted(link.stats) == [1] and 2 not in station.model.vehicles
@@ -866,7 +866,7 @@ def test_a_pinned_link_admits_each_vehicle_from_its_address_alone_and_never_answ
     forger = Sender(2)
     stranger.sendto(forger.heartbeat(), link.address)  # before the fleet is up: held by the kernel
     stranger.sendto(forger.heartbeat(), link.address)
-    link.pin({1: A, 2: B})
+    link.trust.pin({1: A, 2: B})
     time.sleep(0.05)
     assert link.poll(0.0) == [] and link.stats == {}
     one, two = Sender(1), Sender(2)
@@ -879,10 +879,10 @@ def test_a_pinned_link_admits_each_vehicle_from_its_address_alone_and_never_answ
     assert refused == [f"refusing datagrams from {where} claiming system 2: not a vehicle of this fleet",
                        "refusing datagrams from 127.0.0.1:40001 claiming system 2: claims system 2 from vehicle 1's "
                        "address"]
-    assert link.refusals() == {"datagrams": 3, "by_source": {
+    assert link.trust.refusals() == {"datagrams": 3, "by_source": {
         where: {"datagrams": 2, "claimed": [2], "reason": "not a vehicle of this fleet"},
         "127.0.0.1:40001": {"datagrams": 1, "claimed": [2], "reason": "claims system 2 from vehicle 1's address"}}}
-    assert link.refused[where].line(where) == (f"ignored 2 datagrams from {where} claiming system 2: "
+    assert link.trust.refused[where].line(where) == (f"ignored 2 datagrams from {where} claiming system 2: "
                                                "not a vehicle of this fleet")
     link.send_all(M.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
     stranger.settimeout(0.2)
@@ -895,7 +895,7 @@ def test_a_pinned_link_admits_each_vehicle_from_its_address_alone_and_never_answ
 
 def test_a_vehicle_whose_address_is_unknown_is_pinned_where_it_is_first_heard():
     link = make_link(roster={3: None})
-    assert link.screen(Sender(3).heartbeat(), A, 0.0) and not link.screen(Sender(3).heartbeat(), B, 0.0)
+    assert link.trust.screen(Sender(3).heartbeat(), A, 0.0) and not link.trust.screen(Sender(3).heartbeat(), B, 0.0)
     link.close()
 
 
@@ -908,6 +908,6 @@ def test_attached_the_station_warns_when_one_system_id_speaks_from_two_addresses
         assert link.receive(Sender(1).heartbeat(), B, t) == []
     (conflict,) = [e for e in link.tick(0.4) if e.kind == "conflict"]
     assert conflict.sysid == 1 and "127.0.0.1:40001" in conflict.detail and "127.0.0.1:40002" in conflict.detail
-    assert link.refusals()["by_source"]["127.0.0.1:40002"]["datagrams"] == 3
+    assert link.trust.refusals()["by_source"]["127.0.0.1:40002"]["datagrams"] == 3
     assert [e.kind for e in link.tick(0.5)] == []
     link.close()

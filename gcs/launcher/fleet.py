@@ -260,7 +260,7 @@ class Fleet:
     def roster(self) -> dict[int, tuple[str, int] | None]:
         """System id → the address each vehicle's GCS link sends from, as its ready line says
         (None for one that did not say: a vehicle command of one's own), for
-        :meth:`gcs.link.GcsLink.pin`."""
+        :meth:`gcs.link.trust.Trust.pin`."""
         return {v.sysid: v.gcs_source for v in self.vehicles}
 
     def _spawn_all(self, env: dict[str, str]) -> None:

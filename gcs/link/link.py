@@ -13,14 +13,14 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
 from typing import Any, BinaryIO, cast
 
 from gcs.link.tlog import TrafficLog
+from gcs.link.trust import Trust
 from gcs.link.vehicles import FleetRate, LinkEvent, LinkStats, Vehicle, where
 from gcs.runlog import TlogWriter
 from mission.dialect import concord as mavlink
-from mission.dialect.signing import SigningCodec, advance
+from mission.dialect.signing import SigningCodec
 from mission.wire import ports
 from mission.wire.modes import Mode
 from mission.wire.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
@@ -36,8 +36,6 @@ LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is l
 HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
 MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
 MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
-MAX_REFUSED_SOURCES = 256  #: refusals are counted for this many source addresses, then as "others"
-NOT_OURS = "not a vehicle of this fleet"  #: why a datagram from an address not in the roster is refused
 RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
 _V2, _V1 = 0xFD, 0xFE
 
@@ -77,35 +75,6 @@ class _Peer:
         self.codec = codec
         self.pending = b""
         self.last_heard = now
-
-
-@dataclass(slots=True)
-class Refusal:
-    """What one source address sent that was refused: how many datagrams (or frames),
-    the system ids they claimed, why (the first reason), and when first and last (``now``)."""
-
-    datagrams: int
-    claimed: set[int]
-    reason: str
-    first_s: float
-    last_s: float
-
-    def line(self, where: str) -> str:
-        """``ignored 1 240 datagrams from 127.0.0.1:48211 claiming system 1: not a vehicle of this fleet``."""
-        ids = sorted(i for i in self.claimed if i)
-        claims = f" claiming system{'s' if len(ids) > 1 else ''} {', '.join(map(str, ids))}" if ids else ""
-        plural = "s" if self.datagrams != 1 else ""
-        count = f"{self.datagrams:,}".replace(",", " ")
-        return f"ignored {count} datagram{plural} from {where}{claims}: {self.reason}"
-
-
-def _claimed(data: bytes | bytearray) -> int:
-    """The system id the first frame of a datagram claims (MAVLink 2 or 1), 0 if none."""
-    if len(data) > 5 and data[0] == _V2:
-        return data[5]
-    if len(data) > 3 and data[0] == _V1:
-        return data[3]
-    return 0
 
 
 def _next_magic(buf: bytes | bytearray, start: int) -> int:
@@ -155,7 +124,7 @@ class GcsLink:
     roster
         The vehicles of a fleet the caller started: system id → the address its process
         sends from (None: the first address it is heard from); nobody else is admitted
-        (see "A fleet of our own"). An empty mapping admits nobody until :meth:`pin`.
+        (see "A fleet of our own"). An empty mapping admits nobody until ``trust.pin``.
         None (the default): any vehicle that speaks, as QGroundControl does.
     """
 
@@ -176,34 +145,19 @@ class GcsLink:
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
         self.max_datagrams = int(max_datagrams)
-        self.signing_key = bytes(signing_key) if signing_key is not None else None
         self._wall, self._unix = wall, unix_time
         self._send_datagram = send_datagram
         unix_offset_s = unix_time() - wall()  #: Unix time − monotonic time
         #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
         self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
                      if listen is not None else None)
-        self._signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
-        if self.signing_key is not None:
-            self._signing.secret_key = self.signing_key
-            self._signing.sign_outgoing = True
-            self._signing.link_id = 0
-            self._refresh_signing()
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
+        #: signing, the roster and what was refused
+        self.trust = Trust(bytes(signing_key) if signing_key is not None else None, unix_time, self.counters,
+                           roster)
         self._peers: dict[tuple[str, int], _Peer] = {}
         self._vehicles: dict[int, Vehicle] = {}
-        self._moves: list[LinkEvent] = []  #: vehicles followed to another address since the last tick
         self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
-        self.unverified: dict[int, int] = {}  #: claimed system id → frames rejected by signing
-        #: source "HOST:PORT" → what it sent that was refused (not a vehicle of the roster, a
-        #: claim of another vehicle's system id, a second address for a known one)
-        self.refused: dict[str, Refusal] = {}
-        self._refused_new: list[LinkEvent] = []
-        self.pinned = roster is not None  #: only the roster's vehicles are admitted
-        self._owners: dict[tuple[str, int], int] = {}  #: pinned: address → the system id it is
-        self._unplaced: set[int] = set()  #: pinned: system ids admitted from the first address heard
-        if roster is not None:
-            self.pin(roster)
-        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
         self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
         self._rate = FleetRate()
@@ -251,55 +205,6 @@ class GcsLink:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # --- admission ---------------------------------------------------------------------------
-
-    def pin(self, roster: dict[int, tuple[str, int] | None]) -> None:
-        """Admit only these vehicles (see "A fleet of our own"): system id → the address
-        its process sends from, or None to take the first address it is heard from."""
-        self.pinned = True
-        self._owners = {(a[0], a[1]): i for i, a in roster.items() if a is not None}  # an address as a list, too
-        self._unplaced = {i for i, a in roster.items() if a is None}
-
-    def screen(self, data: bytes | bytearray, address: tuple[str, int], now: float) -> bool:
-        """Whether a datagram from ``address`` may be read: always, unless the link is
-        pinned and the address is no vehicle's (then it is counted as refused, unread)."""
-        if not self.pinned or address in self._owners:
-            return True
-        claimed = _claimed(data)
-        if claimed in self._unplaced:
-            self._unplaced.discard(claimed)
-            self._owners[address] = claimed
-            return True
-        self.refuse(address, claimed, NOT_OURS, now)
-        return False
-
-    def refuse(self, address: tuple[str, int], claimed: int, reason: str, now: float, say: bool = True) -> None:
-        """Count a datagram (or frame) from ``address`` claiming system ``claimed`` (0: none)
-        as refused for ``reason``; a new source gets a ``"refused"`` event (if ``say``)."""
-        source = where(address)
-        r = self.refused.get(source)
-        if r is None:
-            if len(self.refused) >= MAX_REFUSED_SOURCES:
-                source = "others"
-                r = self.refused.get(source)
-            if r is None:
-                r = self.refused[source] = Refusal(0, set(), reason, now, now)
-                claims = f" claiming system {claimed}" if claimed else ""
-                if say:
-                    self._refused_new.append(LinkEvent("refused", claimed, now,
-                                                       f"refusing datagrams from {source}{claims}: {reason}"))
-        r.datagrams += 1
-        r.last_s = now
-        if len(r.claimed) < 16:
-            r.claimed.add(claimed)
-
-    def refusals(self) -> dict[str, Any]:
-        """What was refused, for a run's summary: ``datagrams`` in all, and ``by_source``
-        ("HOST:PORT" → ``datagrams``, ``claimed`` system ids and ``reason``)."""
-        return {"datagrams": sum(r.datagrams for r in self.refused.values()),
-                "by_source": {where: {"datagrams": r.datagrams, "claimed": sorted(i for i in r.claimed if i),
-                                      "reason": r.reason} for where, r in self.refused.items()}}
-
     # --- receiving -----------------------------------------------------------------------
 
     def poll(self, now: float) -> list[tuple[int, Any]]:
@@ -309,8 +214,7 @@ class GcsLink:
         out: list[tuple[int, Any]] = []
         if self.closed or self.sock is None:
             return out
-        if self.signing_key is not None:
-            self._refresh_signing()
+        self.trust.refresh()
         sock, c, peers = self.sock, self.counters, self._peers
         self.more = False
         for _ in range(self.max_datagrams):
@@ -324,7 +228,7 @@ class GcsLink:
             data, address = received
             c["rx_datagrams"] += 1
             c["rx_bytes"] += len(data)
-            if not self.screen(data, address, now):
+            if not self.trust.screen(data, address, now):
                 continue
             peer = peers.get(address)
             if peer is None:
@@ -339,7 +243,7 @@ class GcsLink:
 
     def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, Any]]:
         """Handle one datagram as if it had come from ``address`` (what :meth:`poll`
-        does with each one after :meth:`screen`, which is the caller's here: for tests,
+        does with each one after ``trust.screen``, which is the caller's here: for tests,
         recorded traffic and a caller that reads the socket itself)."""
         out: list[tuple[int, Any]] = []
         c = self.counters
@@ -359,7 +263,7 @@ class GcsLink:
             del peers[oldest.address]
             self.counters["peers_evicted"] += 1
         codec = SigningCodec(None, self.system_id, self.component_id)
-        codec.signing = self._signing
+        codec.signing = self.trust.signing
         peer = peers[address] = _Peer(address, codec, now)
         return peer
 
@@ -425,10 +329,7 @@ class GcsLink:
             msg = peer.codec.decode(frame)
         except mavlink.MAVError as error:
             if "signature" in error.message:  # CRC good: a real frame, but not one of ours
-                v2 = frame[0] == _V2
-                c["bad_signature" if v2 and frame[2] & 0x01 else "unsigned"] += 1
-                claimed = frame[5] if v2 else frame[3]
-                self.unverified[claimed] = self.unverified.get(claimed, 0) + 1
+                self.trust.unauthenticated(frame)
                 return True
             c["bad_crc" if "CRC" in error.message else "bad_frame"] += 1
             return False
@@ -447,26 +348,11 @@ class GcsLink:
         if sysid == 0:
             c["bad_frame"] += 1
             return True
-        if self.pinned and self._owners.get(peer.address) != sysid:
-            owner = self._owners.get(peer.address)
-            c["foreign"] += 1
-            self.refuse(peer.address, sysid, f"claims system {sysid} from vehicle {owner}'s address", now)
-            return True
         v = self._vehicles.get(sysid)
+        if not self.trust.claim(peer, sysid, v, mid, header.seq, now, self.lost_after_s):
+            return True
         if v is None:
             v = self._new_vehicle(sysid, peer, now)
-        elif v.peer is not peer:
-            if self.pinned or not v.may_move(peer, mid, header.seq, now, self.lost_after_s):
-                c["foreign"] += 1
-                if where(peer.address) not in self.refused:
-                    self._moves.append(LinkEvent(
-                        "conflict", sysid, now, f"speaks from two addresses: {where(v.peer.address)}, which it "
-                        f"was first heard from and keeps, and {where(peer.address)}, refused until the first "
-                        "is silent"))
-                self.refuse(peer.address, sysid, f"system {sysid} already speaks from {where(v.peer.address)}", now,
-                            say=False)
-                return True
-            self._moves.append(v.follow(peer, now))
         c["rx_frames"] += 1
         st = v.stats
         v.count(header.srcComponent, header.seq)
@@ -493,12 +379,10 @@ class GcsLink:
     def tick(self, now: float) -> list[LinkEvent]:
         """Bring the statistics up to date, flag lost and recovered links, and send our
         HEARTBEAT when due; the events since the last tick, in the order noticed."""
-        events, self._moves = self._refused_new + self._moves, []
-        self._refused_new = []
+        events = self.trust.events()
         if self.closed:
             return events
-        if self.signing_key is not None:
-            self._refresh_signing()
+        self.trust.refresh()
         lost_after = self.lost_after_s
         for v in self._vehicles.values():
             st = v.stats
@@ -530,9 +414,6 @@ class GcsLink:
                 self._send_peer(peer, self._heartbeat, now, ())
 
     # --- sending ---------------------------------------------------------------------------
-
-    def _refresh_signing(self) -> None:
-        advance(self._signing, self._unix())
 
     def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
