@@ -9,7 +9,8 @@ strangers, counts loss, heartbeats, signs and logs, and how often to call it: do
 "The ground station's link, in detail".
 
 The package: :mod:`~gcs.link.link` (the socket, reading it, the tick, sending and the
-commands), :mod:`~gcs.link.trust` (signing, the roster, whose frames are whose, what
+commands), :mod:`~gcs.link.frames` (each source's parser: datagrams cut into frames and
+decoded), :mod:`~gcs.link.trust` (signing, the roster, whose frames are whose, what
 is refused), :mod:`~gcs.link.vehicles` (what is known of each vehicle's link: its
 statistics, sequence numbers and lost-link clock) and :mod:`~gcs.link.tlog` (the
 traffic log).

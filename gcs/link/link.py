@@ -15,12 +15,12 @@ import time
 from collections.abc import Callable, Iterable
 from typing import Any, BinaryIO, cast
 
+from gcs.link.frames import Intake, Peer
 from gcs.link.tlog import TrafficLog
 from gcs.link.trust import Trust
 from gcs.link.vehicles import FleetRate, LinkEvent, LinkStats, Vehicle, where
 from gcs.runlog import TlogWriter
 from mission.dialect import concord as mavlink
-from mission.dialect.signing import SigningCodec
 from mission.wire import ports
 from mission.wire.modes import Mode
 from mission.wire.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
@@ -35,9 +35,7 @@ AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
 LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
 HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
 MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
-MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard go first)
 RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
-_V2, _V1 = 0xFD, 0xFE
 
 #: every counter in :attr:`GcsLink.counters`
 COUNTERS = (
@@ -63,27 +61,6 @@ COUNTERS = (
     "unroutable",  # sends to a system id never heard from
     "pack_errors",  # messages that could not be packed
 )
-
-
-class _Peer:
-    """A source address: its parser (codec, the start of a split frame) and send sequence."""
-
-    __slots__ = ("address", "codec", "pending", "last_heard")
-
-    def __init__(self, address: tuple[str, int], codec: SigningCodec, now: float) -> None:
-        self.address = address
-        self.codec = codec
-        self.pending = b""
-        self.last_heard = now
-
-
-def _next_magic(buf: bytes | bytearray, start: int) -> int:
-    """Index of the next MAVLink start marker at or after ``start``, or len(buf)."""
-    a = buf.find(b"\xfd", start)
-    b = buf.find(b"\xfe", start)
-    if a < 0:
-        return len(buf) if b < 0 else b
-    return a if b < 0 or a < b else b
 
 
 class GcsLink:
@@ -145,7 +122,7 @@ class GcsLink:
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
         self.max_datagrams = int(max_datagrams)
-        self._wall, self._unix = wall, unix_time
+        self._wall = wall
         self._send_datagram = send_datagram
         unix_offset_s = unix_time() - wall()  #: Unix time − monotonic time
         #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
@@ -155,8 +132,10 @@ class GcsLink:
         #: signing, the roster and what was refused
         self.trust = Trust(bytes(signing_key) if signing_key is not None else None, unix_time, self.counters,
                            roster)
-        self._peers: dict[tuple[str, int], _Peer] = {}
         self._vehicles: dict[int, Vehicle] = {}
+        #: each source's parser: datagrams to frames, good frames to _accept
+        self.intake = Intake(self.system_id, self.component_id, self.trust, self.counters, self._vehicles,
+                             self._accept)
         self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
         self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
@@ -215,7 +194,7 @@ class GcsLink:
         if self.closed or self.sock is None:
             return out
         self.trust.refresh()
-        sock, c, peers = self.sock, self.counters, self._peers
+        sock, c, intake = self.sock, self.counters, self.intake
         self.more = False
         for _ in range(self.max_datagrams):
             try:
@@ -230,11 +209,7 @@ class GcsLink:
             c["rx_bytes"] += len(data)
             if not self.trust.screen(data, address, now):
                 continue
-            peer = peers.get(address)
-            if peer is None:
-                peer = self._new_peer(address, now)
-            peer.last_heard = now
-            self._datagram(peer, data, now, out)
+            intake.datagram(address, data, now, out)
         else:
             self.more = True
             c["full_polls"] += 1
@@ -249,108 +224,24 @@ class GcsLink:
         c = self.counters
         c["rx_datagrams"] += 1
         c["rx_bytes"] += len(data)
-        peer = self._peers.get(address) or self._new_peer(address, now)
-        peer.last_heard = now
-        self._datagram(peer, bytes(data), now, out)
+        self.intake.datagram(address, bytes(data), now, out)
         return out
 
-    def _new_peer(self, address: tuple[str, int], now: float) -> _Peer:
-        peers = self._peers
-        if len(peers) >= MAX_PEERS:
-            in_use = {id(v.peer) for v in self._vehicles.values()}
-            idle = [p for p in peers.values() if id(p) not in in_use] or list(peers.values())
-            oldest = min(idle, key=lambda p: p.last_heard)
-            del peers[oldest.address]
-            self.counters["peers_evicted"] += 1
-        codec = SigningCodec(None, self.system_id, self.component_id)
-        codec.signing = self.trust.signing
-        peer = peers[address] = _Peer(address, codec, now)
-        return peer
-
-    def _datagram(self, peer: _Peer, data: bytes, now: float, out: list) -> None:
-        """Split one datagram (after the kept start of a split frame) into frames and accept them."""
+    def _accept(self, peer: Peer, frame: bytearray, msg: Any, now: float, out: list) -> None:
+        """Take a good frame from the intake: not an echo of ours, a system id the trust
+        gives ``peer``; its vehicle's statistics, the tlog, and the poll's output."""
         c = self.counters
-        if peer.pending:
-            buf = peer.pending + data
-            peer.pending = b""
-        else:
-            buf = data
-        n, i = len(buf), 0
-        while i < n:
-            magic = buf[i]
-            if magic == _V2:
-                size = buf[i + 1] + (25 if buf[i + 2] & 0x01 else 12) if n - i >= 3 else n + 1
-            elif magic == _V1:
-                size = buf[i + 1] + 8 if n - i >= 2 else n + 1
-            else:
-                j = _next_magic(buf, i + 1)
-                c["garbage"] += 1
-                c["garbage_bytes"] += j - i
-                i = j
-                continue
-            if i + size > n:  # cut off: the rest of a split frame, unless a real one follows
-                j = self._tail(peer, buf, i, now, out)
-                if j < 0:
-                    peer.pending = bytes(buf[i:])
-                    c["split_frames"] += 1
-                    return
-                i = j
-                continue
-            if self._frame(peer, bytearray(buf[i : i + size]), now, out):
-                i += size
-            else:  # not a frame after all: look for one from the next byte
-                i = _next_magic(buf, i + 1)
-
-    def _tail(self, peer: _Peer, buf: bytes, i: int, now: float, out: list) -> int:
-        """At ``i`` a frame starts that the buffer cuts off (fewer than 280 bytes remain):
-        if a complete, real frame starts after it, the start at ``i`` was garbage: count
-        it, take that frame, and return the index after it; else -1 (keep the tail)."""
-        n, k = len(buf), i
-        while True:
-            k = _next_magic(buf, k + 1)
-            if k >= n:
-                return -1
-            if buf[k] == _V2:
-                size = buf[k + 1] + (25 if buf[k + 2] & 0x01 else 12) if n - k >= 3 else n + 1
-            else:
-                size = buf[k + 1] + 8 if n - k >= 2 else n + 1
-            if k + size <= n and self._frame(peer, bytearray(buf[k : k + size]), now, out):
-                self.counters["garbage"] += 1
-                self.counters["garbage_bytes"] += k - i
-                return k + size
-
-    def _frame(self, peer: _Peer, frame: bytearray, now: float, out: list) -> bool:
-        """Decode one candidate frame and, if good, accept it. True if it was a real frame
-        (its CRC checked out), whether accepted or refused by signing or as an echo; False
-        if it was not one (bad CRC, bad length, an id we cannot check: look again from the
-        next byte)."""
-        c = self.counters
-        try:
-            msg = peer.codec.decode(frame)
-        except mavlink.MAVError as error:
-            if "signature" in error.message:  # CRC good: a real frame, but not one of ours
-                self.trust.unauthenticated(frame)
-                return True
-            c["bad_crc" if "CRC" in error.message else "bad_frame"] += 1
-            return False
-        except Exception:  # a payload pymavlink cannot unpack: count it, never raise
-            c["bad_frame"] += 1
-            return False
         header = msg._header
-        mid = header.msgId
-        if mid < 0:  # unknown id: its CRC cannot be checked, so it may not be a frame at all
-            c["unknown_id"] += 1
-            return False
-        sysid = header.srcSystem
+        sysid, mid = header.srcSystem, header.msgId
         if sysid == self.system_id:
             c["own"] += 1
-            return True
+            return
         if sysid == 0:
             c["bad_frame"] += 1
-            return True
+            return
         v = self._vehicles.get(sysid)
         if not self.trust.claim(peer, sysid, v, mid, header.seq, now, self.lost_after_s):
-            return True
+            return
         if v is None:
             v = self._new_vehicle(sysid, peer, now)
         c["rx_frames"] += 1
@@ -367,9 +258,8 @@ class GcsLink:
         if self.traffic is not None:
             self.traffic.write(frame, now)
         out.append((sysid, msg))
-        return True
 
-    def _new_vehicle(self, sysid: int, peer: _Peer, now: float) -> Vehicle:
+    def _new_vehicle(self, sysid: int, peer: Peer, now: float) -> Vehicle:
         v = self._vehicles[sysid] = Vehicle.heard(sysid, peer, now)
         self.stats[sysid] = v.stats
         return v
@@ -410,12 +300,12 @@ class GcsLink:
             known = {v.peer.address for v in self._vehicles.values()}
             target = self.sock.target if self.sock is not None else None  # a udpout socket has one
             if target is not None and target not in known:
-                peer = self._peers.get(target) or self._new_peer(target, now)
+                peer = self.intake.peer(target, now)
                 self._send_peer(peer, self._heartbeat, now, ())
 
     # --- sending ---------------------------------------------------------------------------
 
-    def _send_peer(self, peer: _Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
+    def _send_peer(self, peer: Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
@@ -460,7 +350,7 @@ class GcsLink:
         if self.closed:
             return 0
         now = self._wall() if now is None else now
-        by_peer: dict[int, tuple[_Peer, list[Vehicle]]] = {}
+        by_peer: dict[int, tuple[Peer, list[Vehicle]]] = {}
         for v in self._vehicles.values():
             by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
         return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())

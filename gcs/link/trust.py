@@ -10,16 +10,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+from gcs.link.frames import V1, V2
 from gcs.link.vehicles import LinkEvent, Vehicle, where
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import advance
 
 if TYPE_CHECKING:
-    from gcs.link.link import _Peer as Peer
+    from gcs.link.frames import Peer
 
 MAX_REFUSED_SOURCES = 256  #: refusals are counted for this many source addresses, then as "others"
 NOT_OURS = "not a vehicle of this fleet"  #: why a datagram from an address not in the roster is refused
-V2, V1 = 0xFD, 0xFE  #: the start markers of a MAVLink 2 and a MAVLink 1 frame
 
 
 @dataclass(slots=True)

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from gcs.link.link import _Peer as Peer
+    from gcs.link.frames import Peer
 
 MOVE_HEARTBEATS = 2  #: HEARTBEATs in a row from a new address before a silent vehicle is followed there
 RATE_WINDOW_S = 5.0  #: message rate and loss are measured over this much recent time
