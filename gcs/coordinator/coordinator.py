@@ -17,9 +17,7 @@ from gcs.coordinator.common import (
     ABORT_HOVER_S,
     EPS_S,
     LOST_AFTER_S,
-    MAX_ATTEMPTS,
     RESULT_NAMES,
-    RETRY_S,
     STATUS_NAMES,
     Agent,
     ConditionsFailed,
@@ -32,6 +30,7 @@ from gcs.coordinator.common import (
     Timeouts,
 )
 from gcs.coordinator.graphs import GraphState
+from gcs.coordinator.modes import Modes
 from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.rounds import SampledRounds
@@ -141,6 +140,7 @@ class Coordinator:
         self._frozen: float | None = None  #: mission time once the run ended
         self._holding_since: float | None = None
         self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
+        self.modes = Modes(link, self.view, self.vehicles, self._log)  #: the modes asked of the vehicles
         failing = self.failing_conditions()
         if failing:
             self._log(None, "warning", f"{len(failing)} condition(s) fail: "
@@ -322,7 +322,7 @@ class Coordinator:
         self._enter(now, MissionState.PAUSED)
         self._holding_since = None
         for v in self._present():
-            self._set_mode(v, Mode.HOLD, now)
+            self.modes.ask(v, Mode.HOLD, now)
         self._log(now, "info", "paused: every vehicle to HOLD")
 
     def resume(self, now: float) -> None:
@@ -335,7 +335,7 @@ class Coordinator:
             self._paused_wall = None
         self._enter(now, MissionState.RUNNING)
         for v in self._present():
-            self._set_mode(v, Mode.CONSENSUS, now)
+            self.modes.ask(v, Mode.CONSENSUS, now)
         self._log(now, "info", "resumed: every vehicle to CONSENSUS")
 
     def abort(self, now: float) -> None:
@@ -364,7 +364,7 @@ class Coordinator:
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = None
-                self._set_mode(v, Mode.LAND, now)
+                self.modes.ask(v, Mode.LAND, now)
         self._log(now, "info", "landing the quadrotors")
 
     # --- input -------------------------------------------------------------------------------
@@ -461,7 +461,7 @@ class Coordinator:
             self._step_start(now)
         elif state in (MissionState.RUNNING, MissionState.PAUSED):
             self._step_run(now)
-        self._step_modes(now)
+        self.modes.step(now)
         self._step_ends(now)
         if self.state.live:
             self.recorder.take(self.mission_time(now))
@@ -570,7 +570,7 @@ class Coordinator:
         self._enter(now, MissionState.RUNNING)
         self.recorder.next_s = 0.0
         for v in self.vehicles.values():
-            self._set_mode(v, Mode.CONSENSUS, now)
+            self.modes.ask(v, Mode.CONSENSUS, now)
         self._log(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
         self._step_run(now)
 
@@ -616,7 +616,7 @@ class Coordinator:
             v.need_setup = True
             v.sent.pop("setup", None)
         want = Mode.CONSENSUS if self.state == MissionState.RUNNING else Mode.HOLD
-        self._set_mode(v, want, now)
+        self.modes.ask(v, want, now)
 
     def _step_run(self, now: float) -> None:
         tau = self.mission_time(now)
@@ -626,8 +626,8 @@ class Coordinator:
                 if self._loaded(v):
                     v.need_setup = False
                     if self.state == MissionState.RUNNING:
-                        self._set_mode(v, Mode.HOLD, now)  # out and back in to start the new setup
-                        self._set_mode(v, Mode.CONSENSUS, now)
+                        self.modes.ask(v, Mode.HOLD, now)  # out and back in to start the new setup
+                        self.modes.ask(v, Mode.CONSENSUS, now)
                 elif v.due("setup", now):
                     self.link.send(v.sysid, self._setup_message(v))
         if tau >= self.mission.duration_s - EPS_S:
@@ -666,35 +666,6 @@ class Coordinator:
                 self._log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
                           v.sysid)
 
-    def _set_mode(self, v: Agent, mode: Mode, now: float) -> None:
-        self.link.set_mode(v.sysid, mode)
-        v.want_mode, v.mode_attempts = mode, 1
-        v.sent["mode"] = now
-
-    def _step_modes(self, now: float) -> None:
-        for v in self.vehicles.values():
-            if v.land_at is not None and now >= v.land_at:
-                v.land_at = None
-                if not v.lost:
-                    self._set_mode(v, Mode.LAND, now)
-                    self._log(now, "info", f"quadrotor {v.sysid} lands", v.sysid)
-            if v.want_mode is None or v.lost:
-                continue
-            vs = self.view.state(v.sysid)
-            if vs is not None and getattr(vs, "mode", None) is v.want_mode:
-                v.want_mode = None
-                continue
-            if now - v.sent.get("mode", -math.inf) < RETRY_S:
-                continue
-            if v.mode_attempts >= MAX_ATTEMPTS:
-                self._log(now, "warning", f"vehicle {v.sysid} did not switch to {v.want_mode.label} "
-                          f"({v.why(M.MAV_CMD_DO_SET_MODE)})", v.sysid)
-                v.want_mode = None
-                continue
-            self.link.set_mode(v.sysid, v.want_mode)
-            v.mode_attempts += 1
-            v.sent["mode"] = now
-
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
         self._frozen = self.mission_time(now)
@@ -718,7 +689,7 @@ class Coordinator:
                 v.ended = final
                 v.sent.pop("end", None)
             if not v.lost:
-                self._set_mode(v, Mode.HOLD, now)
+                self.modes.ask(v, Mode.HOLD, now)
         self._step_ends(now)
         what = {MissionState.DONE: "done", MissionState.EXPIRED: "ended (consensus not reached)",
                 MissionState.ABORTED: "aborted", MissionState.FAILED: "failed"}[state]
