@@ -125,7 +125,7 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
         sent = sum(c.broadcasts.values())
         periodic = sum(c.periodic_broadcasts().values())
         detail = f"broadcasts {sent} (periodic sampling: {periodic})"
-    lost = sorted(c.lost)
+    lost = sorted(c.presence.lost)
     tail = f"  lost: {', '.join(map(str, lost))}" if lost else ""
     return f"{head}  {detail}  spread {spread_text}{tail}"
 
@@ -137,8 +137,8 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
     spread_text = f"; spread {spread:.3f} m" if math.isfinite(spread) else ""
     if c.reached_at is not None:
         met = f"at t = {c.reached_at:.2f} s (the criterion held from {c.consensus_since:.2f} s){spread_text}"
-        if c.reached and c.outages:
-            lost = sorted({o["sysid"] for o in c.outages})
+        if c.reached and c.presence.outages:
+            lost = sorted({o["sysid"] for o in c.presence.outages})
             return (f"consensus reached {met}, but after losing vehicle{'s' if len(lost) > 1 else ''} "
                     f"{', '.join(map(str, lost))} on the way: not a clean run")
         if c.reached:
@@ -705,7 +705,7 @@ class Session:
         finally:
             self.folder.close()
         if not self.folder.incomplete:
-            if reached and c is not None and c.outages:
+            if reached and c is not None and c.presence.outages:
                 return REACHED_WITH_LOSS
             return 0 if reached else 1
         for failure in self.folder.failures:

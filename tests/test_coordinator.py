@@ -407,14 +407,14 @@ def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
     world.cut.add(2)
     cut_at = world.tau
     world.run(3.5)
-    assert c.lost == {2}
+    assert c.presence.lost == {2}
     assert any("vehicle 2 lost" in line for line in world.log())
     world.run(6.5)  # through t = 20 s, where G0 (the chain 1 → 2 → 3 → 4) is drawn
     assert world.vehicles[2].consensus.state == PAUSED  # its GCS-loss failsafe (HOLD)
     world.cut.discard(2)
     back_at = world.tau
     world.run(4.0)
-    assert not c.lost and any("vehicle 2 is back" in line for line in world.log())
+    assert not c.presence.lost and any("vehicle 2 is back" in line for line in world.log())
     assert world.vehicles[2].ap.mode is Mode.CONSENSUS and world.vehicles[2].consensus.state == RUNNING
     during = [s for s in c.samples if cut_at + 3.0 < s["sampled_s"] < back_at]
     assert during and all(s["agents"] == [1, 3, 4] for s in during)

@@ -34,8 +34,9 @@ Its states, preparing, starting, time, consensus, pause and abort, drop-outs and
 step by step, are in docs/internals.md, "The ground station's coordinator, step by step".
 
 The package: :mod:`~gcs.coordinator.coordinator` (the states and the operator's actions,
-starting, presence, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming
-and take-off), :mod:`~gcs.coordinator.modes` (the modes asked of the vehicles),
+starting, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming and take-off),
+:mod:`~gcs.coordinator.presence` (which vehicles take part, every loss),
+:mod:`~gcs.coordinator.modes` (the modes asked of the vehicles),
 :mod:`~gcs.coordinator.rounds`,
 :mod:`~gcs.coordinator.network`, :mod:`~gcs.coordinator.graphs`,
 :mod:`~gcs.coordinator.recorder`, :mod:`~gcs.coordinator.view` (what it reads of the

@@ -32,6 +32,7 @@ from gcs.coordinator.common import (
 from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.modes import Modes
 from gcs.coordinator.network import EventNetwork
+from gcs.coordinator.presence import Presence
 from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.view import FleetView
@@ -94,12 +95,6 @@ class Coordinator:
         self.speedup, self.override = float(speedup), bool(override)
         self.mission_id = int(mission_id)
         self.lost_after_s, self.timeouts = float(lost_after_s), timeouts
-        self._wall = wall
-        #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
-        #: (mission time; None before the start, or while it is still lost) and ``wall_s``
-        #: (wall seconds it was away; None while it is)
-        self.outages: list[dict[str, Any]] = []
-        self._lost_wall: dict[int, float] = {}
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
         self.state = MissionState.IDLE
@@ -141,6 +136,8 @@ class Coordinator:
         self._holding_since: float | None = None
         self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
         self.modes = Modes(link, self.view, self.vehicles, self._log)  #: the modes asked of the vehicles
+        #: which vehicles take part now, and every loss
+        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.mission_time, wall, self._log)
         failing = self.failing_conditions()
         if failing:
             self._log(None, "warning", f"{len(failing)} condition(s) fail: "
@@ -249,11 +246,6 @@ class Coordinator:
         has no landing pending (what a caller waits for after a final state)."""
         return all(v.ended is None and v.want_mode is None and v.land_at is None for v in self.vehicles.values())
 
-    @property
-    def lost(self) -> set[int]:
-        """System ids of the mission's vehicles that are lost now."""
-        return {i for i, v in self.vehicles.items() if v.lost}
-
     def positions(self) -> np.ndarray:
         """(N, 2) latest horizontal positions in mission order (NaN where none is known)."""
         xy = np.full((len(self.vehicles), 2), np.nan)
@@ -266,7 +258,7 @@ class Coordinator:
     def disagreement(self) -> float:
         """max ‖x_i − x_j‖ over the vehicles present (of x_i − d_i for a protocol that holds a
         shape), m (NaN with fewer than two)."""
-        present = self._present()
+        present = self.presence.present()
         xy = self.positions()[[v.index for v in present]]
         return max_pairwise_distance(relative(self.mission, xy, [v.sysid for v in present]))
 
@@ -321,7 +313,7 @@ class Coordinator:
             self._paused_wall = now
         self._enter(now, MissionState.PAUSED)
         self._holding_since = None
-        for v in self._present():
+        for v in self.presence.present():
             self.modes.ask(v, Mode.HOLD, now)
         self._log(now, "info", "paused: every vehicle to HOLD")
 
@@ -334,7 +326,7 @@ class Coordinator:
             self._clock_base += now - self._paused_wall
             self._paused_wall = None
         self._enter(now, MissionState.RUNNING)
-        for v in self._present():
+        for v in self.presence.present():
             self.modes.ask(v, Mode.CONSENSUS, now)
         self._log(now, "info", "resumed: every vehicle to CONSENSUS")
 
@@ -389,7 +381,7 @@ class Coordinator:
                     and not v.lost:  # asynchronous, running
                 tau = self.mission_time(now)
                 assert tau is not None  # live: the mission clock has started
-                self.protocol.on_broadcast(v, item, now, tau, self._present())
+                self.protocol.on_broadcast(v, item, now, tau, self.presence.present())
         elif kind == "COMMAND_ACK":
             result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
             if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
@@ -576,38 +568,12 @@ class Coordinator:
 
     # --- running -------------------------------------------------------------------------------
 
-    def _present(self) -> list[Agent]:
-        """The vehicles taking part now (not lost), in mission order."""
-        return [v for v in self.vehicles.values() if not v.lost]
-
     def _update_presence(self, now: float) -> None:
-        stats = getattr(self.link, "stats", None) or {}
-        changed = False
-        for v in self.vehicles.values():
-            vs = self.view.state(v.sysid)
-            flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
-            last = getattr(vs, "last_update", None) if vs is not None else None
-            stale = last is None or now - float(last) > self.lost_after_s
-            lost = flagged or stale
-            if lost and not v.lost:
-                v.lost, changed = True, True
-                self._log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
-                self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
-                                     "wall_s": None})
-                self._lost_wall[v.sysid] = self._wall_now(now)
-            elif not lost and v.lost:
-                v.lost, changed = False, True
-                outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
-                outage["recovered_s"] = self.mission_time(now)
-                outage["wall_s"] = round(self._wall_now(now) - self._lost_wall.pop(v.sysid), 3)
-                self._log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
-                self._rejoin(v, now)
+        changed, back = self.presence.update(now)
+        for v in back:
+            self._rejoin(v, now)
         if changed:
-            self.graphs.regraph(now, [v.sysid for v in self._present()])
-
-    def _wall_now(self, now: float) -> float:
-        """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""
-        return self._wall() if self._wall is not None else now
+            self.graphs.regraph(now, [v.sysid for v in self.presence.present()])
 
     def _rejoin(self, v: Agent, now: float) -> None:
         """A vehicle heard again: give it the mission again if it lost it, and the mode."""
@@ -621,7 +587,7 @@ class Coordinator:
     def _step_run(self, now: float) -> None:
         tau = self.mission_time(now)
         assert tau is not None  # running or paused: the mission clock has started
-        for v in self._present():
+        for v in self.presence.present():
             if v.need_setup:
                 if self._loaded(v):
                     v.need_setup = False
@@ -634,12 +600,12 @@ class Coordinator:
             self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
-        self.protocol.step(now, tau, self._present())
+        self.protocol.step(now, tau, self.presence.present())
         if self.state == MissionState.RUNNING:
             self._detect(now, tau)
 
     def _detect(self, now: float, tau: float) -> None:
-        present = [v for v in self._present() if self.view.xy(v.sysid) is not None]
+        present = [v for v in self.presence.present() if self.view.xy(v.sysid) is not None]
         if not present:
             self._holding_since = None
             return
@@ -744,7 +710,7 @@ class Coordinator:
         ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
         time it ended at; None if it never started), ``mission_id``, ``speedup``,
         ``override``, ``lost`` (the vehicles lost at the end), ``outages`` (every loss,
-        :attr:`outages`) and ``outside`` (what acted from outside, :attr:`outside_counts`).
+        ``presence.outages``) and ``outside`` (what acted from outside, :attr:`outside_counts`).
         Before anything was recorded (:attr:`recorded`: it never started) the mission's
         name, protocol, model and duration stand beside those, with ``reached`` false and
         ``final`` each vehicle's last known position (None if never heard): every run's
@@ -774,8 +740,8 @@ class Coordinator:
             "mission_id": self.mission_id,
             "speedup": self.speedup,
             "override": self.override_used,
-            "lost": sorted(self.lost),
-            "outages": [dict(o) for o in self.outages],
+            "lost": sorted(self.presence.lost),
+            "outages": [dict(o) for o in self.presence.outages],
             "outside": dict(self.outside_counts),
         })
         if self.error:
@@ -821,6 +787,6 @@ class Coordinator:
             "samples": run.samples,
             "protocol_events": run.events,
             "broadcasts": {str(i): n for i, n in run.broadcasts.items()},
-            "outages": [dict(o) for o in self.outages],
+            "outages": [dict(o) for o in self.presence.outages],
             "events": [e.as_dict() for e in self.events],
         }

@@ -1,0 +1,68 @@
+"""Which of the mission's vehicles take part now: a vehicle is lost when the link flags it
+(``link.stats[sysid].lost``) or its state has not been updated for ``lost_after_s`` wall
+seconds, and back when neither holds; every loss is kept, in mission time, with the wall
+seconds it lasted."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from gcs.coordinator.common import Agent, Link
+from gcs.coordinator.graphs import Log
+from gcs.coordinator.view import FleetView
+
+
+class Presence:
+    """The presence of ``vehicles`` (in mission order), by the link's flags and the states
+    read from ``view``; ``mission_time`` maps the caller's ``now`` to mission time, and
+    ``wall`` reads wall seconds when ``now`` is not wall time (None: it is)."""
+
+    def __init__(self, link: Link, view: FleetView, vehicles: dict[int, Agent], lost_after_s: float,
+                 mission_time: Callable[[float], float | None], wall: Callable[[], float] | None, log: Log) -> None:
+        self.link, self.view, self.vehicles, self.lost_after_s = link, view, vehicles, lost_after_s
+        self.mission_time, self.wall, self.log = mission_time, wall, log
+        #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
+        #: (mission time; None before the start, or while it is still lost) and ``wall_s``
+        #: (wall seconds it was away; None while it is)
+        self.outages: list[dict[str, Any]] = []
+        self._lost_wall: dict[int, float] = {}
+
+    def present(self) -> list[Agent]:
+        """The vehicles taking part now (not lost), in mission order."""
+        return [v for v in self.vehicles.values() if not v.lost]
+
+    @property
+    def lost(self) -> set[int]:
+        """System ids of the mission's vehicles that are lost now."""
+        return {i for i, v in self.vehicles.items() if v.lost}
+
+    def update(self, now: float) -> tuple[bool, list[Agent]]:
+        """Flag the vehicles lost or back at ``now`` (logged, and kept in :attr:`outages`):
+        whether any changed, and those that came back (to rejoin), in mission order."""
+        stats = getattr(self.link, "stats", None) or {}
+        changed, back = False, []
+        for v in self.vehicles.values():
+            vs = self.view.state(v.sysid)
+            flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
+            last = getattr(vs, "last_update", None) if vs is not None else None
+            stale = last is None or now - float(last) > self.lost_after_s
+            lost = flagged or stale
+            if lost and not v.lost:
+                v.lost, changed = True, True
+                self.log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
+                self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
+                                     "wall_s": None})
+                self._lost_wall[v.sysid] = self._wall_now(now)
+            elif not lost and v.lost:
+                v.lost, changed = False, True
+                outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
+                outage["recovered_s"] = self.mission_time(now)
+                outage["wall_s"] = round(self._wall_now(now) - self._lost_wall.pop(v.sysid), 3)
+                self.log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
+                back.append(v)
+        return changed, back
+
+    def _wall_now(self, now: float) -> float:
+        """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""
+        return self.wall() if self.wall is not None else now
