@@ -35,16 +35,16 @@ from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.presence import Presence
 from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.rounds import SampledRounds
+from gcs.coordinator.setups import Setups
 from gcs.coordinator.view import FleetView
 from mission import protocols
 from mission.dialect import consensus as consensus_messages
-from mission.dialect.consensus import MissionEnd, MissionSetup, StateVector, Status
+from mission.dialect.consensus import StateVector, Status
 from mission.files.missionfile import Mission
 from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
 from mission.maths.conditions import Condition, check_mission
 from mission.maths.criteria import max_pairwise_distance, reached, relative
 from mission.maths.graphs import Graph
-from mission.protocols import protocol_id
 from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
 
@@ -127,7 +127,6 @@ class Coordinator:
         self.consensus_since: float | None = None  #: mission time from which the criterion held then
         #: the protocol-agreement verdict (:mod:`mission.maths.agreement`), judged when the run ends
         self.agreement: Agreement | None = None
-        self._setups_sent = False
         self._auto_start = False
         self._stage_since: float | None = None
         self._clock_base: float | None = None  #: wall time of mission time 0 (with pauses taken out)
@@ -136,6 +135,8 @@ class Coordinator:
         self._holding_since: float | None = None
         self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
         self.modes = Modes(link, self.view, self.vehicles, self._log)  #: the modes asked of the vehicles
+        #: the mission's setups and the end-of-mission ones
+        self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self._log)
         #: which vehicles take part now, and every loss
         self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.mission_time, wall, self._log)
         failing = self.failing_conditions()
@@ -339,7 +340,7 @@ class Coordinator:
         before = self.state
         self._log(now, "warning", f"abort ({before})")
         ended = before in (MissionState.DONE, MissionState.EXPIRED)  # the vehicles have their end already: just land
-        self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self._setups_sent and not ended else None)
+        self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self.setups.sent and not ended else None)
         hover_wall = ABORT_HOVER_S / self.speedup
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
@@ -454,7 +455,7 @@ class Coordinator:
         elif state in (MissionState.RUNNING, MissionState.PAUSED):
             self._step_run(now)
         self.modes.step(now)
-        self._step_ends(now)
+        self.setups.step_ends(now)
         if self.state.live:
             self.recorder.take(self.mission_time(now))
 
@@ -487,7 +488,7 @@ class Coordinator:
         if self.state.final:
             return
         if self.state.live or self.state == MissionState.STARTING:
-            self._end(now, MissionState.FAILED, M.CONCORD_STATE_ABORTED if self._setups_sent else None)
+            self._end(now, MissionState.FAILED, M.CONCORD_STATE_ABORTED if self.setups.sent else None)
             self.error = text
             self._log(now, "error", text)
         else:
@@ -517,46 +518,20 @@ class Coordinator:
 
     # --- starting ------------------------------------------------------------------------------
 
-    def _setup_message(self, v: Agent) -> Any:
-        m, protocol = self.mission, self.mission.protocol
-        return MissionSetup(
-            v.sysid, self.mission_id, protocol_id(protocol.name), len(m.agents),
-            start_offset_s=float(m.agent(v.sysid).start_s), rotate_speed_mps=float(protocol.rotate_speed()),
-            safety_height_m=float(protocol.safety_height_m),
-            parameters=tuple(float(c) for c in protocol.agent_parameters(m, v.index))).message()
-
-    def _loaded(self, v: Agent) -> bool:
-        """Its last status is for this mission and says READY (or later)."""
-        s = v.status
-        return s is not None and s.mission_id == self.mission_id and s.state != M.CONCORD_STATE_IDLE
-
     def _begin_start(self, now: float) -> None:
         self._check_conditions(now)
         self._enter(now, MissionState.STARTING)
         self._stage_since = now
-        self._setups_sent = True
-        for v in self.vehicles.values():
-            v.sent.pop("setup", None)
+        self.setups.begin()
         self._log(now, "info", f"loading mission {self.mission_id} on every vehicle")
         self._step_start(now)
 
     def _step_start(self, now: float) -> None:
-        waiting = []
-        for v in self.vehicles.values():
-            if self._loaded(v) and v.status is not None and v.status.state == M.CONCORD_STATE_READY:
-                continue
-            waiting.append(v)
-            if v.due("setup", now):
-                self.link.send(v.sysid, self._setup_message(v))
-        if waiting:
-            assert self._stage_since is not None  # _begin_start() set it
-            if now - self._stage_since > self.timeouts.ready_wall_s:
-                v = waiting[0]
-                said = STATUS_NAMES.get(v.status.state, "?") if v.status is not None else "no CONCORD_STATUS"
-                if v.status is not None and v.status.mission_id != self.mission_id:
-                    said += f" for mission {v.status.mission_id}"
-                self._fail(now, f"start: vehicle {v.sysid} ({v.kind}) not READY within "
-                           f"{self.timeouts.ready_wall_s:g} s ({said}; {v.why()})")
+        assert self._stage_since is not None  # _begin_start() set it
+        outcome = self.setups.step_start(now, self._stage_since)
+        if isinstance(outcome, str):
+            self._fail(now, outcome)
+        if outcome is not True:
             return
         self._clock_base = now
         self._enter(now, MissionState.RUNNING)
@@ -577,25 +552,14 @@ class Coordinator:
 
     def _rejoin(self, v: Agent, now: float) -> None:
         """A vehicle heard again: give it the mission again if it lost it, and the mode."""
-        s = v.status
-        if s is None or s.mission_id != self.mission_id or s.state in (M.CONCORD_STATE_IDLE,):
-            v.need_setup = True
-            v.sent.pop("setup", None)
+        self.setups.rejoin(v)
         want = Mode.CONSENSUS if self.state == MissionState.RUNNING else Mode.HOLD
         self.modes.ask(v, want, now)
 
     def _step_run(self, now: float) -> None:
         tau = self.mission_time(now)
         assert tau is not None  # running or paused: the mission clock has started
-        for v in self.presence.present():
-            if v.need_setup:
-                if self._loaded(v):
-                    v.need_setup = False
-                    if self.state == MissionState.RUNNING:
-                        self.modes.ask(v, Mode.HOLD, now)  # out and back in to start the new setup
-                        self.modes.ask(v, Mode.CONSENSUS, now)
-                elif v.due("setup", now):
-                    self.link.send(v.sysid, self._setup_message(v))
+        self.setups.step_rejoined(now, self.presence.present(), self.state == MissionState.RUNNING)
         if tau >= self.mission.duration_s - EPS_S:
             self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
@@ -649,14 +613,11 @@ class Coordinator:
             self._log(now, "error", line)
         if state == MissionState.DONE and not self.agreement.holds:
             self._log(now, "warning", f"the vehicles met, but {agreement_line(self.agreement.as_dict())}")
+        self.setups.end(final)
         for v in self.vehicles.values():
-            v.need_setup = False
-            if final is not None:
-                v.ended = final
-                v.sent.pop("end", None)
             if not v.lost:
                 self.modes.ask(v, Mode.HOLD, now)
-        self._step_ends(now)
+        self.setups.step_ends(now)
         what = {MissionState.DONE: "done", MissionState.EXPIRED: "ended (consensus not reached)",
                 MissionState.ABORTED: "aborted", MissionState.FAILED: "failed"}[state]
         kinds = {v.kind for v in self.vehicles.values()}
@@ -664,21 +625,6 @@ class Coordinator:
         if state == MissionState.ABORTED and Kind.QUAD in kinds:
             holds[-1] += ", then land"
         self._log(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))
-
-    def _step_ends(self, now: float) -> None:
-        for v in self.vehicles.values():
-            if v.ended is None or v.lost:
-                continue
-            s = v.status
-            if s is not None and s.mission_id == self.mission_id and s.state == v.ended:
-                v.ended = None
-                continue
-            if v.due("end", now):
-                self.link.send(v.sysid, MissionEnd(v.sysid, self.mission_id, v.ended == M.CONCORD_STATE_DONE).message())
-                v.sent.setdefault("end since", now)
-                if now - v.sent["end since"] > self.timeouts.ready_wall_s:
-                    self._log(now, "warning", f"vehicle {v.sysid} did not confirm the end of the mission", v.sysid)
-                    v.ended = None
 
     # --- the record ----------------------------------------------------------------------------------
 
