@@ -17,7 +17,6 @@ from gcs.coordinator.common import (
     ABORT_HOVER_S,
     EPS_S,
     LOST_AFTER_S,
-    RESULT_NAMES,
     STATUS_NAMES,
     Agent,
     ConditionsFailed,
@@ -34,6 +33,7 @@ from gcs.coordinator.modes import Modes
 from gcs.coordinator.network import EventNetwork
 from gcs.coordinator.presence import Presence
 from gcs.coordinator.recorder import Recorder
+from gcs.coordinator.reports import Reports
 from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.setups import Setups
 from gcs.coordinator.view import FleetView
@@ -47,8 +47,6 @@ from mission.maths.criteria import max_pairwise_distance, reached, relative
 from mission.maths.graphs import Graph
 from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
-
-OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all are counted)
 
 
 class Coordinator:
@@ -117,10 +115,8 @@ class Coordinator:
         else:
             self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self._log)
         self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
-        #: what the vehicles took, or refused, that acts from a link other than ours (CONCORD_OUTSIDE_ACTION),
-        #: the first :data:`OUTSIDE_KEPT` of them; :attr:`outside_counts` counts them all
-        self.outside: list[dict[str, Any]] = []
-        self.outside_counts = {"taken": 0, "refused": 0}
+        #: what the vehicles tell besides the protocol's messages
+        self.reports = Reports(self.mission_time, self._log)
         self._last_now: float | None = None  #: the ``now`` of the last step
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
@@ -383,53 +379,8 @@ class Coordinator:
                 tau = self.mission_time(now)
                 assert tau is not None  # live: the mission clock has started
                 self.protocol.on_broadcast(v, item, now, tau, self.presence.present())
-        elif kind == "COMMAND_ACK":
-            result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
-            if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
-                name = RESULT_NAMES.get(result, str(result))
-                command = int(getattr(msg, "command", -1))
-                v.refusals[command] = name
-                self._log(now, "warning", f"vehicle {sysid} refused command {command}: {name}", sysid)
-        elif kind == "STATUSTEXT":
-            text = getattr(msg, "text", "")
-            text = text.decode("utf-8", "replace") if isinstance(text, (bytes, bytearray)) else str(text)
-            text = text.rstrip("\x00")
-            if text:
-                v.last_text = text
-                if int(getattr(msg, "severity", 6)) <= M.MAV_SEVERITY_WARNING:
-                    self._log(now, "warning", f"vehicle {sysid}: {text}", sysid)
-        elif kind == "HOME_POSITION":
-            alt = getattr(msg, "altitude", None)
-            if alt is not None:
-                v.home_amsl_m = float(alt) / 1000.0
-        elif kind == "CONCORD_OUTSIDE_ACTION":
-            self._on_outside(v, msg, now)
-
-    def _on_outside(self, v: Agent, msg: Any, now: float) -> None:
-        """A vehicle took, or refused, something that acts from a link other than ours: log and record it."""
-        refused, count = bool(msg.refused), max(1, int(msg.count))
-        self.outside_counts["refused" if refused else "taken"] += count
-        known = M.mavlink_map.get(int(msg.message_id))
-        what = known.msgname if known is not None else f"message {msg.message_id}"
-        if msg.command:
-            entry = M.enums["MAV_CMD"].get(int(msg.command))
-            what = entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {msg.command}"
-        link = "its API link" if msg.link == 1 else f"its link {msg.link}"
-        sender = f"system {msg.source_system}, component {msg.source_component}, " + (
-            "signed" if msg.signed else "unsigned")
-        times = f"{count} × " if count > 1 else ""
-        if refused:
-            text = (f"vehicle {v.sysid}: refused {times}{what} from {link} ({sender}): the API links are read-only "
-                    "during the mission (concord up --open-api opens them)")
         else:
-            result = RESULT_NAMES.get(int(msg.result), str(msg.result))
-            text = f"vehicle {v.sysid} took {times}{what} from {link} ({sender}): {result}"
-        self._log(now, "warning", text, v.sysid)
-        if len(self.outside) < OUTSIDE_KEPT:
-            self.outside.append({"sysid": v.sysid, "t_s": self.mission_time(now), "what": what, "link": int(msg.link),
-                                 "source": [int(msg.source_system), int(msg.source_component)],
-                                 "signed": bool(msg.signed), "refused": refused, "count": count,
-                                 "result": RESULT_NAMES.get(int(msg.result), str(msg.result))})
+            self.reports.take(v, kind, msg, now)
 
     def step(self, now: float) -> None:
         """Advance the mission to wall time ``now``: preparing, starting, the samples at t_k
@@ -656,7 +607,7 @@ class Coordinator:
         ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
         time it ended at; None if it never started), ``mission_id``, ``speedup``,
         ``override``, ``lost`` (the vehicles lost at the end), ``outages`` (every loss,
-        ``presence.outages``) and ``outside`` (what acted from outside, :attr:`outside_counts`).
+        ``presence.outages``) and ``outside`` (what acted from outside, ``reports.outside_counts``).
         Before anything was recorded (:attr:`recorded`: it never started) the mission's
         name, protocol, model and duration stand beside those, with ``reached`` false and
         ``final`` each vehicle's last known position (None if never heard): every run's
@@ -688,7 +639,7 @@ class Coordinator:
             "override": self.override_used,
             "lost": sorted(self.presence.lost),
             "outages": [dict(o) for o in self.presence.outages],
-            "outside": dict(self.outside_counts),
+            "outside": dict(self.reports.outside_counts),
         })
         if self.error:
             out["error"] = self.error

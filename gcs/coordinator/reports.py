@@ -1,0 +1,75 @@
+"""What the vehicles tell the coordinator besides the protocol's messages: the commands
+they refuse, their STATUSTEXTs (a warning or worse goes to the log), their home altitude,
+and what they took, or refused, from a link other than ours (CONCORD_OUTSIDE_ACTION)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from gcs.coordinator.common import RESULT_NAMES, Agent, M
+from gcs.coordinator.graphs import Log
+
+OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all are counted)
+
+
+class Reports:
+    """The vehicles' reports, logged through ``log``; ``mission_time`` maps the caller's
+    ``now`` to mission time."""
+
+    def __init__(self, mission_time: Callable[[float], float | None], log: Log) -> None:
+        self.mission_time, self.log = mission_time, log
+        #: what the vehicles took, or refused, that acts from a link other than ours (CONCORD_OUTSIDE_ACTION),
+        #: the first :data:`OUTSIDE_KEPT` of them; :attr:`outside_counts` counts them all
+        self.outside: list[dict[str, Any]] = []
+        self.outside_counts = {"taken": 0, "refused": 0}
+
+    def take(self, v: Agent, kind: str, msg: Any, now: float) -> None:
+        """A message of type ``kind`` from ``v``'s vehicle (one of those above; others are ignored)."""
+        if kind == "COMMAND_ACK":
+            result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
+            if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
+                name = RESULT_NAMES.get(result, str(result))
+                command = int(getattr(msg, "command", -1))
+                v.refusals[command] = name
+                self.log(now, "warning", f"vehicle {v.sysid} refused command {command}: {name}", v.sysid)
+        elif kind == "STATUSTEXT":
+            text = getattr(msg, "text", "")
+            text = text.decode("utf-8", "replace") if isinstance(text, (bytes, bytearray)) else str(text)
+            text = text.rstrip("\x00")
+            if text:
+                v.last_text = text
+                if int(getattr(msg, "severity", 6)) <= M.MAV_SEVERITY_WARNING:
+                    self.log(now, "warning", f"vehicle {v.sysid}: {text}", v.sysid)
+        elif kind == "HOME_POSITION":
+            alt = getattr(msg, "altitude", None)
+            if alt is not None:
+                v.home_amsl_m = float(alt) / 1000.0
+        elif kind == "CONCORD_OUTSIDE_ACTION":
+            self._outside(v, msg, now)
+
+    def _outside(self, v: Agent, msg: Any, now: float) -> None:
+        """A vehicle took, or refused, something that acts from a link other than ours: log and record it."""
+        refused, count = bool(msg.refused), max(1, int(msg.count))
+        self.outside_counts["refused" if refused else "taken"] += count
+        known = M.mavlink_map.get(int(msg.message_id))
+        what = known.msgname if known is not None else f"message {msg.message_id}"
+        if msg.command:
+            entry = M.enums["MAV_CMD"].get(int(msg.command))
+            what = entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {msg.command}"
+        link = "its API link" if msg.link == 1 else f"its link {msg.link}"
+        sender = f"system {msg.source_system}, component {msg.source_component}, " + (
+            "signed" if msg.signed else "unsigned")
+        times = f"{count} × " if count > 1 else ""
+        if refused:
+            text = (f"vehicle {v.sysid}: refused {times}{what} from {link} ({sender}): the API links are read-only "
+                    "during the mission (concord up --open-api opens them)")
+        else:
+            result = RESULT_NAMES.get(int(msg.result), str(msg.result))
+            text = f"vehicle {v.sysid} took {times}{what} from {link} ({sender}): {result}"
+        self.log(now, "warning", text, v.sysid)
+        if len(self.outside) < OUTSIDE_KEPT:
+            self.outside.append({"sysid": v.sysid, "t_s": self.mission_time(now), "what": what, "link": int(msg.link),
+                                 "source": [int(msg.source_system), int(msg.source_component)],
+                                 "signed": bool(msg.signed), "refused": refused, "count": count,
+                                 "result": RESULT_NAMES.get(int(msg.result), str(msg.result))})
