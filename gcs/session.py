@@ -112,7 +112,7 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
         return "starting: loading the mission on every vehicle"
     if state not in (MissionState.RUNNING, MissionState.PAUSED):
         return None
-    tau = c.mission_time(now) or 0.0
+    tau = c.clock.time(now) or 0.0
     spread = c.disagreement()
     spread_text = f"{spread:.3f} m" if math.isfinite(spread) else "-"
     head = f"t = {tau:7.2f} s  {state}"
@@ -664,7 +664,7 @@ class Session:
     def _finish(self) -> int:
         """Stop every process, close the link, write the run folder; the exit status."""
         if self.interrupted and self.coordinator is not None:
-            self.coordinator.stop_clock(self.station_now())
+            self.coordinator.clock.stop(self.station_now())
         self._stopping_processes = True
         try:
             if self.fleet is not None:

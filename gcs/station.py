@@ -151,7 +151,7 @@ class Station:
         """Add an event to the log (after the coordinator's so far); the row."""
         self._merge()
         c = self.coordinator
-        tau = c.mission_time(now) if c is not None and now is not None else None
+        tau = c.clock.time(now) if c is not None and now is not None else None
         row = EventRow(len(self.events), level, text, now, tau, sysid)
         self.events.append(row)
         return row
@@ -276,7 +276,7 @@ class Station:
             return MissionSnapshot()
         assert m is not None  # the coordinator's mission, if none was given
         conditions = tuple(ConditionRow(x.source, x.statement, x.holds, x.detail) for x in c.conditions)
-        tau = c.mission_time(now)
+        tau = c.clock.time(now)
         return MissionSnapshot(
             name=m.name, protocol=m.protocol.name, state=c.state, synchronous=c.synchronous, mission_s=tau,
             duration_s=m.duration_s, k=c.k, t_k=c.t_k, next_sample_s=c.time_to_next_sample(now),
@@ -299,7 +299,7 @@ class Station:
         axis is mission time from 0 once the mission has started (:func:`mission_rows`),
         else the vehicle's clock."""
         c = self.coordinator
-        tau_now = c.mission_time(now) if c is not None else None
+        tau_now = c.clock.time(now) if c is not None else None
         out = []
         for sysid in self.sysids():
             v = self.model.vehicles.get(sysid)

@@ -134,7 +134,7 @@ class World:
     @property
     def tau(self) -> float | None:
         """Mission time now."""
-        return self.coordinator.mission_time(self.now)
+        return self.coordinator.clock.time(self.now)
 
     def to_vehicle(self, sysid: int, data: bytes) -> None:
         v = self.vehicles.get(sysid)
@@ -526,7 +526,7 @@ def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
     still.step(0.0)  # and CONSENSUS
     assert c.state == "running", c.events
     now = 0.0
-    while c.mission_time(now) < 40.0:
+    while c.clock.time(now) < 40.0:
         now += 0.01
         still.step(now)
     ideal = simulate_ideal(mission).samples
@@ -560,12 +560,12 @@ def test_mission_time_runs_at_the_speedup_and_the_coordinator_never_imports_the_
     still = _Still(mission)
     c = Coordinator(mission, still, still, speedup=10.0)
     still.coordinator = c
-    assert c.mission_time(5.0) is None and 0 < c.mission_id < 2**32
+    assert c.clock.time(5.0) is None and 0 < c.mission_id < 2**32
     c.start(100.0)
     still.step(100.0)
     still.step(100.0)
-    assert c.state == "running" and c.mission_time(100.0) == 0.0
-    assert c.mission_time(100.5) == pytest.approx(5.0)
+    assert c.state == "running" and c.clock.time(100.0) == 0.0
+    assert c.clock.time(100.5) == pytest.approx(5.0)
     with pytest.raises(ValueError):
         Coordinator(mission, still, still, speedup=0.0)
     code = "import sys, gcs.coordinator; sys.exit(any(m == 'sitl' or m.startswith('sitl.') for m in sys.modules))"
@@ -578,6 +578,6 @@ def test_stopping_the_clock_freezes_mission_time_and_nothing_else():
     world = started(example("ch3-first-order"))
     c = world.coordinator
     world.run(2.0)
-    before = c.mission_time(world.now)
-    c.stop_clock(world.now)
-    assert c.mission_time(world.now + 5.0) == before and c.state == "running"
+    before = c.clock.time(world.now)
+    c.clock.stop(world.now)
+    assert c.clock.time(world.now + 5.0) == before and c.state == "running"

@@ -35,6 +35,7 @@ step by step, are in docs/internals.md, "The ground station's coordinator, step 
 
 The package: :mod:`~gcs.coordinator.coordinator` (the states and the operator's actions,
 starting, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming and take-off),
+:mod:`~gcs.coordinator.clock` (mission time),
 :mod:`~gcs.coordinator.setups` (the mission's setups and the end-of-mission ones),
 :mod:`~gcs.coordinator.presence` (which vehicles take part, every loss),
 :mod:`~gcs.coordinator.modes` (the modes asked of the vehicles),

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from gcs.coordinator.bringup import BringUp
+from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import (
     ABORT_HOVER_S,
     EPS_S,
@@ -91,6 +92,7 @@ class Coordinator:
             raise ValueError("mission_id must be a non-zero 32-bit number")
         self.mission, self.link, self.model = mission, link, model
         self.speedup, self.override = float(speedup), bool(override)
+        self.clock = MissionClock(self.speedup)  #: mission time
         self.mission_id = int(mission_id)
         self.lost_after_s, self.timeouts = float(lost_after_s), timeouts
         #: the convergence conditions of the mission (checked once, here)
@@ -116,8 +118,7 @@ class Coordinator:
             self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self._log)
         self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
         #: what the vehicles tell besides the protocol's messages
-        self.reports = Reports(self.mission_time, self._log)
-        self._last_now: float | None = None  #: the ``now`` of the last step
+        self.reports = Reports(self.clock, self._log)
         self.override_used = False
         self.reached_at: float | None = None  #: mission time consensus was declared
         self.consensus_since: float | None = None  #: mission time from which the criterion held then
@@ -125,16 +126,13 @@ class Coordinator:
         self.agreement: Agreement | None = None
         self._auto_start = False
         self._stage_since: float | None = None
-        self._clock_base: float | None = None  #: wall time of mission time 0 (with pauses taken out)
-        self._paused_wall: float | None = None  #: asynchronous: when its clock stopped
-        self._frozen: float | None = None  #: mission time once the run ended
         self._holding_since: float | None = None
         self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
         self.modes = Modes(link, self.view, self.vehicles, self._log)  #: the modes asked of the vehicles
         #: the mission's setups and the end-of-mission ones
         self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self._log)
         #: which vehicles take part now, and every loss
-        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.mission_time, wall, self._log)
+        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, self._log)
         failing = self.failing_conditions()
         if failing:
             self._log(None, "warning", f"{len(failing)} condition(s) fail: "
@@ -212,27 +210,18 @@ class Coordinator:
         the protocol's longest time between exchanges."""
         return self.mission.protocol.longest_period_s
 
-    def mission_time(self, now: float) -> float | None:
-        """Mission time at wall time ``now``, s (None before the start)."""
-        if self._frozen is not None:
-            return self._frozen
-        if self._clock_base is None:
-            return None
-        wall = self._paused_wall if self._paused_wall is not None else now
-        return max(0.0, self.speedup * (wall - self._clock_base))
-
     def next_due(self) -> float | None:
         """The wall time of the next sample (synchronous) or delivery (asynchronous), so a
         caller's loop can wake for it rather than wait for its next 50 Hz step; None if none
         is scheduled (not running, paused asynchronous, nothing in flight)."""
-        if not self.state.live or self._clock_base is None or self._paused_wall is not None:
+        if not self.state.live or not self.clock.running:
             return None  # (only an asynchronous clock stops while paused)
         due = self.protocol.next_due_s()
-        return None if due is None else self._clock_base + due / self.speedup
+        return None if due is None else self.clock.wall(due)
 
     def time_to_next_sample(self, now: float) -> float | None:
         """Mission seconds until t_{k+1} (synchronous, running), else None."""
-        tau = self.mission_time(now)
+        tau = self.clock.time(now)
         if not self.synchronous or tau is None or not self.state.live:
             return None
         return max(0.0, self.next_t - tau)
@@ -307,7 +296,7 @@ class Coordinator:
         if self.state != MissionState.RUNNING:
             raise CoordinatorError(f"pause: the coordinator is {self.state}, not running")
         if not self.synchronous:
-            self._paused_wall = now
+            self.clock.pause(now)
         self._enter(now, MissionState.PAUSED)
         self._holding_since = None
         for v in self.presence.present():
@@ -318,10 +307,7 @@ class Coordinator:
         """Every vehicle back to CONSENSUS (the vehicles go RUNNING)."""
         if self.state != MissionState.PAUSED:
             raise CoordinatorError(f"resume: the coordinator is {self.state}, not paused")
-        if self._paused_wall is not None:
-            assert self._clock_base is not None  # paused: it ran, from mission time 0
-            self._clock_base += now - self._paused_wall
-            self._paused_wall = None
+        self.clock.resume(now)
         self._enter(now, MissionState.RUNNING)
         for v in self.presence.present():
             self.modes.ask(v, Mode.CONSENSUS, now)
@@ -341,12 +327,6 @@ class Coordinator:
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = now + hover_wall
-
-    def stop_clock(self, now: float) -> None:
-        """The ground station stops running the mission (the operator quit, a signal): the
-        mission clock stays where it is now; the state and the vehicles are left as they are."""
-        if self._frozen is None and self._clock_base is not None:
-            self._frozen = self.mission_time(now)
 
     def land(self, now: float) -> None:
         """Land every quadrotor where it is (LAND), e.g. after the mission is done."""
@@ -376,7 +356,7 @@ class Coordinator:
                 self._on_status(v, item, now)
             elif isinstance(item, StateVector) and isinstance(self.protocol, EventNetwork) and self.state.live \
                     and not v.lost:  # asynchronous, running
-                tau = self.mission_time(now)
+                tau = self.clock.time(now)
                 assert tau is not None  # live: the mission clock has started
                 self.protocol.on_broadcast(v, item, now, tau, self.presence.present())
         else:
@@ -396,7 +376,7 @@ class Coordinator:
 
     def _step(self, now: float) -> None:
         state = self.state
-        self._last_now = now
+        self.clock.last_now = now
         if state in (MissionState.RUNNING, MissionState.PAUSED):
             self._update_presence(now)
         if state == MissionState.PREPARING:
@@ -408,7 +388,7 @@ class Coordinator:
         self.modes.step(now)
         self.setups.step_ends(now)
         if self.state.live:
-            self.recorder.take(self.mission_time(now))
+            self.recorder.take(self.clock.time(now))
 
     # --- conditions and the log ----------------------------------------------------------------
 
@@ -427,10 +407,10 @@ class Coordinator:
     def _enter(self, now: float, state: MissionState) -> None:
         """Change state, and record when (wall and mission time) in :attr:`states`."""
         self.state = state
-        self.states.append({"wall_s": now, "t_s": self.mission_time(now), "state": state})
+        self.states.append({"wall_s": now, "t_s": self.clock.time(now), "state": state})
 
     def _log(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
-        tau = self.mission_time(now) if now is not None else None
+        tau = self.clock.time(now) if now is not None else None
         self.events.append(CoordinatorEvent(now, tau, level, text, sysid))
 
     def fail(self, now: float, text: str) -> None:
@@ -484,7 +464,7 @@ class Coordinator:
             self._fail(now, outcome)
         if outcome is not True:
             return
-        self._clock_base = now
+        self.clock.start(now)
         self._enter(now, MissionState.RUNNING)
         self.recorder.next_s = 0.0
         for v in self.vehicles.values():
@@ -508,7 +488,7 @@ class Coordinator:
         self.modes.ask(v, want, now)
 
     def _step_run(self, now: float) -> None:
-        tau = self.mission_time(now)
+        tau = self.clock.time(now)
         assert tau is not None  # running or paused: the mission clock has started
         self.setups.step_rejoined(now, self.presence.present(), self.state == MissionState.RUNNING)
         if tau >= self.mission.duration_s - EPS_S:
@@ -549,9 +529,9 @@ class Coordinator:
 
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
-        self._frozen = self.mission_time(now)
-        if self.state.live and self._frozen is not None:
-            self.recorder.take(self._frozen, force=True)
+        frozen = self.clock.end(now)
+        if self.state.live and frozen is not None:
+            self.recorder.take(frozen, force=True)
         self._enter(now, state)
         events = sorted(self.protocol_events, key=lambda e: e["t_s"])  # the rounds sent, the broadcasts heard
         try:
@@ -628,8 +608,7 @@ class Coordinator:
                    "reached": False, "protocol_agreement": False, "physical_rendezvous": False,
                    "time_to_consensus_s": None, "final": final}
         out["conditions"] = [c.as_dict() for c in self.conditions]
-        t_end = self._frozen if self._frozen is not None else (
-            self.mission_time(self._last_now) if self._last_now is not None else None)
+        t_end = self.clock.t_end
         out.update({
             "state": self.state,
             "reason": self.reason(interrupted),

@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import Agent, Link
 from gcs.coordinator.graphs import Log
 from gcs.coordinator.view import FleetView
@@ -15,13 +16,13 @@ from gcs.coordinator.view import FleetView
 
 class Presence:
     """The presence of ``vehicles`` (in mission order), by the link's flags and the states
-    read from ``view``; ``mission_time`` maps the caller's ``now`` to mission time, and
-    ``wall`` reads wall seconds when ``now`` is not wall time (None: it is)."""
+    read from ``view``, losses timed by the mission ``clock``; ``wall`` reads wall seconds
+    when ``now`` is not wall time (None: it is)."""
 
     def __init__(self, link: Link, view: FleetView, vehicles: dict[int, Agent], lost_after_s: float,
-                 mission_time: Callable[[float], float | None], wall: Callable[[], float] | None, log: Log) -> None:
+                 clock: MissionClock, wall: Callable[[], float] | None, log: Log) -> None:
         self.link, self.view, self.vehicles, self.lost_after_s = link, view, vehicles, lost_after_s
-        self.mission_time, self.wall, self.log = mission_time, wall, log
+        self.clock, self.wall, self.log = clock, wall, log
         #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
         #: (mission time; None before the start, or while it is still lost) and ``wall_s``
         #: (wall seconds it was away; None while it is)
@@ -51,13 +52,13 @@ class Presence:
             if lost and not v.lost:
                 v.lost, changed = True, True
                 self.log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
-                self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
+                self.outages.append({"sysid": v.sysid, "lost_s": self.clock.time(now), "recovered_s": None,
                                      "wall_s": None})
                 self._lost_wall[v.sysid] = self._wall_now(now)
             elif not lost and v.lost:
                 v.lost, changed = False, True
                 outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
-                outage["recovered_s"] = self.mission_time(now)
+                outage["recovered_s"] = self.clock.time(now)
                 outage["wall_s"] = round(self._wall_now(now) - self._lost_wall.pop(v.sysid), 3)
                 self.log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
                 back.append(v)

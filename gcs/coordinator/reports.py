@@ -4,9 +4,9 @@ and what they took, or refused, from a link other than ours (CONCORD_OUTSIDE_ACT
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
+from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import RESULT_NAMES, Agent, M
 from gcs.coordinator.graphs import Log
 
@@ -14,11 +14,10 @@ OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all a
 
 
 class Reports:
-    """The vehicles' reports, logged through ``log``; ``mission_time`` maps the caller's
-    ``now`` to mission time."""
+    """The vehicles' reports, logged through ``log``; ``clock`` is the mission clock."""
 
-    def __init__(self, mission_time: Callable[[float], float | None], log: Log) -> None:
-        self.mission_time, self.log = mission_time, log
+    def __init__(self, clock: MissionClock, log: Log) -> None:
+        self.clock, self.log = clock, log
         #: what the vehicles took, or refused, that acts from a link other than ours (CONCORD_OUTSIDE_ACTION),
         #: the first :data:`OUTSIDE_KEPT` of them; :attr:`outside_counts` counts them all
         self.outside: list[dict[str, Any]] = []
@@ -69,7 +68,7 @@ class Reports:
             text = f"vehicle {v.sysid} took {times}{what} from {link} ({sender}): {result}"
         self.log(now, "warning", text, v.sysid)
         if len(self.outside) < OUTSIDE_KEPT:
-            self.outside.append({"sysid": v.sysid, "t_s": self.mission_time(now), "what": what, "link": int(msg.link),
+            self.outside.append({"sysid": v.sysid, "t_s": self.clock.time(now), "what": what, "link": int(msg.link),
                                  "source": [int(msg.source_system), int(msg.source_component)],
                                  "signed": bool(msg.signed), "refused": refused, "count": count,
                                  "result": RESULT_NAMES.get(int(msg.result), str(msg.result))})
