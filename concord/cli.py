@@ -225,7 +225,7 @@ def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
         except FleetError as error:  # a fleet the processes could not be: say so, as concord up does
             emit(f"concord: {error} (--batched or --ideal simulate it all the same)", sys.stderr)
             return 2
-        run, summary = fleet.coordinator.run(), fleet.summary()
+        run, summary = fleet.coordinator.outcome.run(), fleet.summary()
     summary["conditions"] = [c.as_dict() for c in conditions]
     return run, summary, conditions
 

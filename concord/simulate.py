@@ -185,12 +185,12 @@ class FleetInOneProcess:
         (the summary of ``concord mission simulate --json``)."""
         from gcs.session import trust_counts
 
-        out = self.coordinator.summary()
+        out = self.coordinator.outcome.summary()
         world = [{"refused": self.codec.refused, "refused_from": self.codec.refused_from}]
         out.update(trust_counts(self.station.link, self.participant, world,
                                 [m.vehicle.counts() for m in self.members.values()]))
         out["model"] = "vehicles"
-        out["reached_at_s"] = self.coordinator.reached_at
+        out["reached_at_s"] = self.coordinator.outcome.reached_at
         out["lockstep"] = True
         out["real_time_factor"] = self.real_time_factor
         return out

@@ -113,7 +113,7 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
     if state not in (MissionState.RUNNING, MissionState.PAUSED):
         return None
     tau = c.clock.time(now) or 0.0
-    spread = c.disagreement()
+    spread = c.outcome.disagreement()
     spread_text = f"{spread:.3f} m" if math.isfinite(spread) else "-"
     head = f"t = {tau:7.2f} s  {state}"
     if c.synchronous:
@@ -132,23 +132,24 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
 
 def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
     """The last progress line before the run folder's path: whether consensus was reached."""
-    c = coordinator
-    spread = c.disagreement()
+    c, outcome = coordinator, coordinator.outcome
+    spread = outcome.disagreement()
     spread_text = f"; spread {spread:.3f} m" if math.isfinite(spread) else ""
-    if c.reached_at is not None:
-        met = f"at t = {c.reached_at:.2f} s (the criterion held from {c.consensus_since:.2f} s){spread_text}"
-        if c.reached and c.presence.outages:
+    if outcome.reached_at is not None:
+        met = (f"at t = {outcome.reached_at:.2f} s (the criterion held from {outcome.consensus_since:.2f} s)"
+               f"{spread_text}")
+        if outcome.reached and c.presence.outages:
             lost = sorted({o["sysid"] for o in c.presence.outages})
             return (f"consensus reached {met}, but after losing vehicle{'s' if len(lost) > 1 else ''} "
                     f"{', '.join(map(str, lost))} on the way: not a clean run")
-        if c.reached:
+        if outcome.reached:
             return f"consensus reached {met}"
         # the coordinator judged the agreement when it declared the meeting and ended the run
-        return f"consensus not reached: the vehicles met {met}, but {agreement_line(c.agreement.as_dict())}"
+        return f"consensus not reached: the vehicles met {met}, but {agreement_line(outcome.agreement.as_dict())}"
     if interrupted:
         return f"consensus not reached: interrupted ({c.state}){spread_text}"
     if c.state == MissionState.FAILED:
-        return f"consensus not reached: failed: {c.error}"
+        return f"consensus not reached: failed: {outcome.error}"
     if c.state == MissionState.EXPIRED:
         return f"consensus not reached within the mission's {c.mission.duration_s:g} s{spread_text}"
     return f"consensus not reached ({c.state}){spread_text}"
@@ -694,7 +695,7 @@ class Session:
                 if self.interrupted:
                     self.say("interrupted: every vehicle process stopped" if self.listen is None
                              else "interrupted: the ground station stopped (the vehicles run on)")
-                reached = c.reached
+                reached = c.outcome.reached
                 self._say_refused()
                 self._write_results()
                 self.say(verdict_line(c, self.interrupted))
@@ -759,8 +760,8 @@ class Session:
 
         c, folder = self.coordinator, self.folder
         assert c is not None and folder is not None  # _finish() writes the results of a mission run in its folder
-        summary = c.summary(self.interrupted)
-        summary["reached_at_s"] = c.reached_at
+        summary = c.outcome.summary(self.interrupted)
+        summary["reached_at_s"] = c.outcome.reached_at
         summary["interrupted"] = self.interrupted
         summary["speedup"] = self.speedup if self.speedup is not None else "max"
         summary["lockstep"] = self.lockstep is not None
@@ -773,13 +774,13 @@ class Session:
             summary.update(self.trust())
         if not self._keep("summary.json", summary, tries=2):
             emit(json_text(json_ready(summary)), sys.stderr)
-        record = c.record()
+        record = c.outcome.record()
         # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
         record["clock"] = {"monotonic_s": self.station_now(), "unix_s": self.unix_now()}
         self._keep("record.json", record)
-        if c.recorded and self.figures is not None:
+        if c.recorder.recorded and self.figures is not None:
             try:
-                written = self.figures(c.run(), folder.path, summary, c.conditions)
+                written = self.figures(c.outcome.run(), folder.path, summary, c.conditions)
             except OSError as error:
                 self._said_failed.add("figures")
                 self._stderr(f"could not write the figures in {folder.path}: {folder.failed('figures', error)}")

@@ -163,7 +163,7 @@ class Station:
         c = self.coordinator
         if c is None:
             return
-        for e in c.events[self._merged:]:
+        for e in c.log.events[self._merged:]:
             if e.level == "warning" and e.sysid is not None and e.text.startswith(f"vehicle {e.sysid}: "):
                 key = (e.sysid, "".join(ch for ch in e.text if not ch.isdigit()))
                 last = self._repeats.get(key)
@@ -173,7 +173,7 @@ class Station:
                 if e.wall_s is not None:
                     self._repeats[key] = e.wall_s
             self.events.append(EventRow(len(self.events), e.level, e.text, e.wall_s, e.mission_s, e.sysid))
-        self._merged = len(c.events)
+        self._merged = len(c.log.events)
 
     def pump(self, now: float) -> None:
         """Take in everything received (fleet model, coordinator) and, at most every
@@ -210,7 +210,7 @@ class Station:
         c.step(now)
         self._merge()
         if c.state.live and now >= self._next_disagreement:
-            spread = c.disagreement()
+            spread = c.outcome.disagreement()
             if math.isfinite(spread):
                 self._disagreement.append(spread)
             self._next_disagreement = now + DISAGREEMENT_EVERY_S
@@ -276,16 +276,17 @@ class Station:
             return MissionSnapshot()
         assert m is not None  # the coordinator's mission, if none was given
         conditions = tuple(ConditionRow(x.source, x.statement, x.holds, x.detail) for x in c.conditions)
-        tau = c.clock.time(now)
+        tau, outcome = c.clock.time(now), c.outcome
         return MissionSnapshot(
             name=m.name, protocol=m.protocol.name, state=c.state, synchronous=c.synchronous, mission_s=tau,
             duration_s=m.duration_s, k=c.k, t_k=c.t_k, next_sample_s=c.time_to_next_sample(now),
             graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=graph_edges(c.graph),
-            conditions=conditions, disagreement_m=c.disagreement(), disagreement_history=tuple(self._disagreement),
+            conditions=conditions, disagreement_m=outcome.disagreement(),
+            disagreement_history=tuple(self._disagreement),
             broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.periodic_broadcasts().values()),
-            override_used=c.override_used, reached_at_s=c.reached_at, error=c.error,
-            agreement=None if c.agreement is None else agreement_line(c.agreement.as_dict()),
-            agreed=None if c.agreement is None else c.agreement.holds)
+            override_used=outcome.override_used, reached_at_s=outcome.reached_at, error=outcome.error,
+            agreement=None if outcome.agreement is None else agreement_line(outcome.agreement.as_dict()),
+            agreed=None if outcome.agreement is None else outcome.agreement.holds)
 
     def snapshot(self, now: float) -> FleetSnapshot:
         """A copy of everything the app draws, at wall time ``now``."""

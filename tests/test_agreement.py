@@ -154,4 +154,4 @@ def test_beta_beyond_lemma_3_1_is_no_protocol_agreement_though_the_robots_touch(
     assert s["reached"] is False
     line = verdict_line(fleet.coordinator)
     assert line.startswith("consensus not reached: the vehicles met at t = ") and "the protocol diverges" in line
-    assert any("the vehicles met, but protocol agreement: no" in e.text for e in fleet.coordinator.events)
+    assert any("the vehicles met, but protocol agreement: no" in e.text for e in fleet.coordinator.log.events)

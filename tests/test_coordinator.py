@@ -184,11 +184,11 @@ class World:
     def run_until_state(self, state: str, limit_s: float) -> None:
         """Run until the coordinator is in ``state`` (fail after ``limit_s``)."""
         self.run(limit_s, until=lambda: self.coordinator.state == state or self.coordinator.state.final)
-        assert self.coordinator.state == state, (self.coordinator.state, self.coordinator.error, self.log())
+        assert self.coordinator.state == state, (self.coordinator.state, self.coordinator.outcome.error, self.log())
 
     def log(self) -> list[str]:
         """The coordinator's log as lines."""
-        return [e.line() for e in self.coordinator.events]
+        return [e.line() for e in self.coordinator.log.events]
 
     def xy(self, sysid: int) -> np.ndarray:
         """A vehicle's true horizontal position."""
@@ -237,7 +237,7 @@ def test_ch5_mission_reaches_consensus_close_to_the_fleet_simulator(speedup):
     world.run_until_state("done", mission.duration_s)
 
     fleet = simulate_fleet(mission)
-    assert c.reached_at < mission.duration_s
+    assert c.outcome.reached_at < mission.duration_s
     # the same graphs at the same instants
     assert [s["graph"] for s in c.samples] == [s["graph"] for s in fleet.samples[: len(c.samples)]]
     assert [s["t_s"] for s in c.samples] == pytest.approx([5.0 * k for k in range(len(c.samples))])
@@ -248,23 +248,23 @@ def test_ch5_mission_reaches_consensus_close_to_the_fleet_simulator(speedup):
     # Compared at the instant the coordinator declared consensus: the simulator's robots stop
     # touching, 0.34 m apart, and keep jostling (their group drifts on after consensus, 0.4 m
     # by 120 s), while separate vehicles do not bump into each other and meet closer.
-    final = c.positions()
-    centre = fleet.positions[np.argmin(np.abs(fleet.times - c.reached_at))].mean(axis=0)
+    final = c.outcome.positions()
+    centre = fleet.positions[np.argmin(np.abs(fleet.times - c.outcome.reached_at))].mean(axis=0)
     assert np.linalg.norm(final.mean(axis=0) - centre) < 0.15
     assert np.linalg.norm(final - centre, axis=1).max() < 0.34
     for v in world.vehicles.values():  # the end of the mission was confirmed; everyone holds
         assert v.consensus.state_name == "DONE" and v.ap.mode is Mode.HOLD and not v.consensus.problems
     assert world.z(4) == pytest.approx(height, abs=0.1)  # done: the quadrotor hovers
 
-    summary = c.summary()
+    summary = c.outcome.summary()
     fleet_summary = fleet.summary()
     absent = {"max_wheel_speed_mps", "pwm_duty_range"}  # not in the telemetry
     assert set(fleet_summary) - absent <= set(summary)
     assert summary["reached"] and summary["model"] == "mavlink" and summary["samples"] == len(c.samples)
     assert summary["broadcasts"] == {str(i): len(c.samples) for i in mission.ids}
-    assert summary["time_to_consensus_s"] <= c.reached_at
+    assert summary["time_to_consensus_s"] <= c.outcome.reached_at
     assert summary["final_altitude_m"]["4"] == pytest.approx(height, abs=0.1)
-    record = c.record()
+    record = c.outcome.record()
     assert len(record["times"]) == len(record["positions"]) > 100 and record["override"] is False
     json.dumps(summary, allow_nan=False)
     json.dumps(record, allow_nan=False)
@@ -323,10 +323,10 @@ def test_ch4_broadcasts_are_forwarded_to_neighbours_after_a_delay_and_echoed(spe
         assert agent.delivered_once and set(agent.hats) == set(graph.neighbours(i))
         assert all(agent.linked(j) for j in graph.neighbours(i))
         assert not v.consensus.problems, v.consensus.problems
-    assert c.summary()["event_checks"] == {str(i): v.consensus.agent.checks for i, v in world.vehicles.items()}
-    checks = [e for e in c.run().events if e["kind"] == "check"]
+    assert c.outcome.summary()["event_checks"] == {str(i): v.consensus.agent.checks for i, v in world.vehicles.items()}
+    checks = [e for e in c.outcome.run().events if e["kind"] == "check"]
     assert {e["agent"] for e in checks} == set(mission.ids)
-    json.dumps(c.record(), allow_nan=False)
+    json.dumps(c.outcome.record(), allow_nan=False)
 
 
 def test_ch4_network_losses_are_drawn_from_the_mission_and_not_forwarded():
@@ -338,7 +338,7 @@ def test_ch4_network_losses_are_drawn_from_the_mission_and_not_forwarded():
     c = world.coordinator
     broadcasts = [e for e in c.protocol_events if e["kind"] == "broadcast"]
     lost = sum(len(b["lost"]) for b in broadcasts)
-    assert lost > 0 and c.summary()["lost_deliveries"] == lost
+    assert lost > 0 and c.outcome.summary()["lost_deliveries"] == lost
     for b in broadcasts:
         if b["t_s"] + b["delay_s"] < world.tau - 0.1:
             to = {i for _, i, m in world.link.of("CONCORD_STATE_VECTOR", part=DELIVERY)
@@ -382,7 +382,7 @@ def test_pause_resume_and_abort():
     quad = world.vehicles[4].ap
     assert quad.mode is Mode.LAND and world.z(4) < 0.05 and not quad.armed
     assert any("abort" in line for line in world.log())
-    states = c.record()["states"]  # every change, with its wall and mission time
+    states = c.outcome.record()["states"]  # every change, with its wall and mission time
     assert [s["state"] for s in states] == ["preparing", "ready", "starting", "running", "paused", "running",
                                             "aborted"]
     assert [s["t_s"] for s in states[:3]] == [None, None, None] and states[3]["t_s"] == 0.0
@@ -423,13 +423,13 @@ def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
     world.run_until_state("done", 60.0)
     after = [s for s in c.samples if s["sampled_s"] > back_at + 1.0]
     assert after and all(s["agents"] == [1, 2, 3, 4] for s in after)
-    summary = c.summary()
+    summary = c.outcome.summary()
     assert summary["reached"] and summary["lost"] == []  # not lost at the end ...
     (outage,) = summary["outages"]  # ... but the outage is on record
     assert outage["sysid"] == 2 and cut_at < outage["lost_s"] <= cut_at + 3.5
     assert back_at <= outage["recovered_s"] < back_at + 1.0
     assert outage["wall_s"] == pytest.approx((outage["recovered_s"] - outage["lost_s"]) / world.speedup, abs=0.2)
-    assert c.record()["outages"] == summary["outages"]
+    assert c.outcome.record()["outages"] == summary["outages"]
 
 
 # --- preparing and starting: time-outs and conditions ---------------------------------------------------
@@ -442,8 +442,8 @@ def test_a_vehicle_that_never_answers_fails_the_preparation_with_a_clear_error()
     world.run(4.0)
     c = world.coordinator
     assert c.state == "failed"
-    assert "vehicle 3 (rover) not armed within 2 s: never heard from" in c.error
-    assert world.log()[-1].endswith(c.error)
+    assert "vehicle 3 (rover) not armed within 2 s: never heard from" in c.outcome.error
+    assert world.log()[-1].endswith(c.outcome.error)
 
 
 def test_failing_conditions_block_the_start_unless_overridden():
@@ -458,17 +458,17 @@ def test_failing_conditions_block_the_start_unless_overridden():
     with pytest.raises(ConditionsFailed, match="conditions fail"):
         blocked.start(0.0)
     assert blocked.state == "idle" and not recorder.sent
-    assert any(e.level == "error" and "no override" in e.text for e in blocked.events)
+    assert any(e.level == "error" and "no override" in e.text for e in blocked.log.events)
 
     world = World(mission, override=True)
     c = world.coordinator
     c.start(world.now)
-    assert c.state == "preparing" and c.override_used
+    assert c.state == "preparing" and c.outcome.override_used
     world.run_until_state("running", 20.0)
     world.run(1.0)
     assert any("override" in line for line in world.log())
-    assert c.record()["override"] is True and c.summary()["override"] is True
-    assert c.summary()["conditions"] == [cond.as_dict() for cond in c.conditions]
+    assert c.outcome.record()["override"] is True and c.outcome.summary()["override"] is True
+    assert c.outcome.summary()["conditions"] == [cond.as_dict() for cond in c.conditions]
 
 
 # --- the synchronous protocols' choices, without vehicles -------------------------------------------------
@@ -524,7 +524,7 @@ def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
     c.start(0.0)
     still.step(0.0)  # armed now: the setups go out, answered READY at once
     still.step(0.0)  # and CONSENSUS
-    assert c.state == "running", c.events
+    assert c.state == "running", c.log.events
     now = 0.0
     while c.clock.time(now) < 40.0:
         now += 0.01

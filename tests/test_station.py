@@ -91,7 +91,7 @@ def test_a_failing_condition_refuses_the_start_until_the_operator_overrides(stat
         st.start(time.monotonic())
     assert c.state == "idle" and not c.override
     st.start(time.monotonic(), override=True)
-    assert c.state == "preparing" and c.override_used
+    assert c.state == "preparing" and c.outcome.override_used
     texts = [e.text for e in st.events]
     assert "override: running although conditions fail: Section 6.3.2" in texts
     assert [e.seq for e in st.events] == list(range(len(st.events)))
@@ -145,8 +145,8 @@ def test_a_vehicles_repeated_warning_is_logged_once_within_the_quiet_time(statio
     c = st.coordinator
     t = time.monotonic()
     for dt, n in ((0.0, 5), (1.0, 9), (REPEAT_QUIET_S + 0.5, 12)):
-        c._log(t + dt, "warning", f"vehicle 1: Falling behind: {n} late steps", sysid=1)
-    c._log(t + 2.0, "warning", "vehicle 2: Falling behind: 3 late steps", sysid=2)
+        c.log.add(t + dt, "warning", f"vehicle 1: Falling behind: {n} late steps", sysid=1)
+    c.log.add(t + 2.0, "warning", "vehicle 2: Falling behind: 3 late steps", sysid=2)
     st.step(t + 3.0)
     logged = [e.text for e in st.events if "Falling behind" in e.text]
     assert logged == ["vehicle 1: Falling behind: 5 late steps", "vehicle 1: Falling behind: 12 late steps",

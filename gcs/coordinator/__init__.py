@@ -28,7 +28,7 @@ of wall time a fleet at a speedup over 5 would hold between heartbeats)::
             coordinator.handle(sysid, msg, now)
         link.tick(now)
         coordinator.step(now)
-    Path("summary.json").write_text(json.dumps(coordinator.summary()))
+    Path("summary.json").write_text(json.dumps(coordinator.outcome.summary()))
 
 Its states, preparing, starting, time, consensus, pause and abort, drop-outs and record,
 step by step, are in docs/internals.md, "The ground station's coordinator, step by step".
@@ -40,10 +40,11 @@ starting, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming and take-
 :mod:`~gcs.coordinator.presence` (which vehicles take part, every loss),
 :mod:`~gcs.coordinator.modes` (the modes asked of the vehicles),
 :mod:`~gcs.coordinator.reports` (what the vehicles tell besides the protocol's messages),
+:mod:`~gcs.coordinator.outcome` (consensus declared, the agreement, the summary and record),
 :mod:`~gcs.coordinator.rounds`,
 :mod:`~gcs.coordinator.network`, :mod:`~gcs.coordinator.graphs`,
 :mod:`~gcs.coordinator.recorder`, :mod:`~gcs.coordinator.view` (what it reads of the
-fleet model) and :mod:`~gcs.coordinator.common` (errors, events, what it keeps per agent).
+fleet model) and :mod:`~gcs.coordinator.common` (errors, the log, what it keeps per agent).
 """
 
 from gcs.coordinator.common import (

@@ -1,4 +1,4 @@
-"""What the coordinator's modules share: its errors, time-outs, events and run, what it
+"""What the coordinator's modules share: its errors, time-outs, log and run, what it
 keeps about each agent, and its constants."""
 
 from __future__ import annotations
@@ -9,12 +9,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from gcs.coordinator.clock import MissionClock
 from mission.dialect import concord as mavlink
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import Status
 from mission.maths.conditions import Condition
 from mission.maths.criteria import VehicleRun
-from mission.vocabulary import Kind
+from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
 
 M = mavlink
@@ -113,6 +114,32 @@ class CoordinatorEvent:
         """A JSON-ready form."""
         return {"wall_s": self.wall_s, "t_s": self.mission_s, "level": self.level, "text": self.text,
                 "sysid": self.sysid}
+
+
+class RunLog:
+    """The coordinator's log, oldest first: every event (:attr:`events`) and every change of
+    state after idle (:attr:`states`), stamped with the caller's ``now`` and the mission
+    time of ``clock``."""
+
+    def __init__(self, clock: MissionClock) -> None:
+        self.clock = clock
+        self.events: list[CoordinatorEvent] = []  #: the log
+        #: every change of state after idle: wall time (the caller's ``now``), mission time, state
+        self.states: list[dict[str, Any]] = []
+
+    def add(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
+        """One line of the log: ``level`` "info", "warning" or "error", about vehicle ``sysid`` if one."""
+        tau = self.clock.time(now) if now is not None else None
+        self.events.append(CoordinatorEvent(now, tau, level, text, sysid))
+
+    def entered(self, now: float, state: MissionState) -> None:
+        """The coordinator entered ``state`` at ``now``."""
+        self.states.append({"wall_s": now, "t_s": self.clock.time(now), "state": state})
+
+    @property
+    def state(self) -> MissionState:
+        """The state last entered (idle before any)."""
+        return self.states[-1]["state"] if self.states else MissionState.IDLE
 
 
 @dataclass

@@ -10,8 +10,6 @@ import secrets
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from gcs.coordinator.bringup import BringUp
 from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import (
@@ -22,16 +20,16 @@ from gcs.coordinator.common import (
     Agent,
     ConditionsFailed,
     CoordinatorError,
-    CoordinatorEvent,
-    CoordinatorRun,
     FleetModelLike,
     Link,
     M,
+    RunLog,
     Timeouts,
 )
 from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.modes import Modes
 from gcs.coordinator.network import EventNetwork
+from gcs.coordinator.outcome import Outcome
 from gcs.coordinator.presence import Presence
 from gcs.coordinator.recorder import Recorder
 from gcs.coordinator.reports import Reports
@@ -42,9 +40,7 @@ from mission import protocols
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import StateVector, Status
 from mission.files.missionfile import Mission
-from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
 from mission.maths.conditions import Condition, check_mission
-from mission.maths.criteria import max_pairwise_distance, reached, relative
 from mission.maths.graphs import Graph
 from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
@@ -98,44 +94,38 @@ class Coordinator:
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
         self.state = MissionState.IDLE
-        #: every change of state after idle: wall time (the caller's ``now``), mission time, state
-        self.states: list[dict[str, Any]] = []
-        self.error: str | None = None  #: why the run failed (state ``failed``)
-        #: the log, oldest first
-        self.events: list[CoordinatorEvent] = []
+        self.log = RunLog(self.clock)  #: every event and every change of state
         self.vehicles: dict[int, Agent] = {
             a.id: Agent(a.id, a.kind, n) for n, a in enumerate(mission.agents)
         }
         self.synchronous = mission.protocol.synchronous
         self.view = FleetView(model)
-        self.graphs = GraphState(mission, self.synchronous, self._log)
+        self.graphs = GraphState(mission, self.synchronous, self.log.add)
         self.recorder = Recorder(mission, list(self.vehicles.values()), self.view)
         #: the protocol's part: the sampling clock (synchronous) or the network (asynchronous)
         self.protocol: SampledRounds | EventNetwork
         if self.synchronous:
-            self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self._log)
+            self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self.log.add)
         else:
-            self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self._log)
+            self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self.log.add)
         self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
         #: what the vehicles tell besides the protocol's messages
-        self.reports = Reports(self.clock, self._log)
-        self.override_used = False
-        self.reached_at: float | None = None  #: mission time consensus was declared
-        self.consensus_since: float | None = None  #: mission time from which the criterion held then
-        #: the protocol-agreement verdict (:mod:`mission.maths.agreement`), judged when the run ends
-        self.agreement: Agreement | None = None
+        self.reports = Reports(self.clock, self.log.add)
         self._auto_start = False
         self._stage_since: float | None = None
-        self._holding_since: float | None = None
-        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
-        self.modes = Modes(link, self.view, self.vehicles, self._log)  #: the modes asked of the vehicles
+        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self.log.add)
+        self.modes = Modes(link, self.view, self.vehicles, self.log.add)  #: the modes asked of the vehicles
         #: the mission's setups and the end-of-mission ones
-        self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self._log)
+        self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self.log.add)
         #: which vehicles take part now, and every loss
-        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, self._log)
+        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, self.log.add)
+        #: how the run turns out: consensus, the agreement, the error; its summary and record
+        self.outcome = Outcome(mission, self.mission_id, self.speedup, self.conditions, self.vehicles, self.view,
+                               self.log, self.clock, self.recorder, self.protocol, self.bringup, self.presence,
+                               self.reports)
         failing = self.failing_conditions()
         if failing:
-            self._log(None, "warning", f"{len(failing)} condition(s) fail: "
+            self.log.add(None, "warning", f"{len(failing)} condition(s) fail: "
                       + "; ".join(f"{c.source} ({c.detail})" for c in failing))
 
     # --- what the app reads ------------------------------------------------------------------
@@ -187,28 +177,17 @@ class Coordinator:
     @property
     def samples(self) -> list[dict[str, Any]]:
         """Every round sent (synchronous): k, t_k, when sampled, graph, the common values, who took part."""
-        return self.protocol.samples if isinstance(self.protocol, SampledRounds) else []
+        return self.protocol.samples
 
     @property
     def protocol_events(self) -> list[dict[str, Any]]:
         """Broadcasts and deliveries (asynchronous)."""
-        return self.protocol.protocol_events if isinstance(self.protocol, EventNetwork) else []
-
-    @property
-    def reached(self) -> bool:
-        """Consensus: the physical criterion was declared and the protocol agrees."""
-        return self.reached_at is not None and self.agreement is not None and self.agreement.holds
+        return self.protocol.protocol_events
 
     @property
     def lost_deliveries(self) -> int:
         """Deliveries the network lost or could not make (asynchronous)."""
         return self.protocol.lost_deliveries if isinstance(self.protocol, EventNetwork) else 0
-
-    @property
-    def settle_s(self) -> float:
-        """How long (mission s) the consensus criterion must hold before the mission is done:
-        the protocol's longest time between exchanges."""
-        return self.mission.protocol.longest_period_s
 
     def next_due(self) -> float | None:
         """The wall time of the next sample (synchronous) or delivery (asynchronous), so a
@@ -232,22 +211,6 @@ class Coordinator:
         has no landing pending (what a caller waits for after a final state)."""
         return all(v.ended is None and v.want_mode is None and v.land_at is None for v in self.vehicles.values())
 
-    def positions(self) -> np.ndarray:
-        """(N, 2) latest horizontal positions in mission order (NaN where none is known)."""
-        xy = np.full((len(self.vehicles), 2), np.nan)
-        for v in self.vehicles.values():
-            p = self.view.xy(v.sysid)
-            if p is not None:
-                xy[v.index] = p
-        return xy
-
-    def disagreement(self) -> float:
-        """max ‖x_i − x_j‖ over the vehicles present (of x_i − d_i for a protocol that holds a
-        shape), m (NaN with fewer than two)."""
-        present = self.presence.present()
-        xy = self.positions()[[v.index for v in present]]
-        return max_pairwise_distance(relative(self.mission, xy, [v.sysid for v in present]))
-
     def periodic_broadcasts(self) -> dict[int, int]:
         """What periodic sampling would have sent per agent by now: one per check plus the
         first (asynchronous), or one per sample (synchronous)."""
@@ -266,7 +229,7 @@ class Coordinator:
         self._check_conditions(now)
         self._enter(now, MissionState.PREPARING)
         self._stage_since = now
-        self._log(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
+        self.log.add(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
                   f"({self.mission.protocol.name}, mission id {self.mission_id})")
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD:
@@ -298,10 +261,10 @@ class Coordinator:
         if not self.synchronous:
             self.clock.pause(now)
         self._enter(now, MissionState.PAUSED)
-        self._holding_since = None
+        self.outcome.hold_off()
         for v in self.presence.present():
             self.modes.ask(v, Mode.HOLD, now)
-        self._log(now, "info", "paused: every vehicle to HOLD")
+        self.log.add(now, "info", "paused: every vehicle to HOLD")
 
     def resume(self, now: float) -> None:
         """Every vehicle back to CONSENSUS (the vehicles go RUNNING)."""
@@ -311,7 +274,7 @@ class Coordinator:
         self._enter(now, MissionState.RUNNING)
         for v in self.presence.present():
             self.modes.ask(v, Mode.CONSENSUS, now)
-        self._log(now, "info", "resumed: every vehicle to CONSENSUS")
+        self.log.add(now, "info", "resumed: every vehicle to CONSENSUS")
 
     def abort(self, now: float) -> None:
         """End the mission as aborted: robots hold, quadrotors hover, then land after
@@ -320,7 +283,7 @@ class Coordinator:
         if self.state == MissionState.ABORTED:
             raise CoordinatorError("abort: already aborted")
         before = self.state
-        self._log(now, "warning", f"abort ({before})")
+        self.log.add(now, "warning", f"abort ({before})")
         ended = before in (MissionState.DONE, MissionState.EXPIRED)  # the vehicles have their end already: just land
         self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self.setups.sent and not ended else None)
         hover_wall = ABORT_HOVER_S / self.speedup
@@ -334,7 +297,7 @@ class Coordinator:
             if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = None
                 self.modes.ask(v, Mode.LAND, now)
-        self._log(now, "info", "landing the quadrotors")
+        self.log.add(now, "info", "landing the quadrotors")
 
     # --- input -------------------------------------------------------------------------------
 
@@ -350,7 +313,7 @@ class Coordinator:
             except consensus_messages.ConsensusMessageError as error:
                 self.bad_messages += 1
                 if self.bad_messages == 1:
-                    self._log(now, "warning", f"vehicle {sysid}: {kind} refused: {error}", sysid)
+                    self.log.add(now, "warning", f"vehicle {sysid}: {kind} refused: {error}", sysid)
                 return
             if isinstance(item, Status):
                 self._on_status(v, item, now)
@@ -397,21 +360,17 @@ class Coordinator:
         if not failing:
             return
         if not self.override:
-            self._log(now, "error", "not started: the mission's conditions fail (no override)")
+            self.log.add(now, "error", "not started: the mission's conditions fail (no override)")
             raise ConditionsFailed(failing)
-        if not self.override_used:
-            self.override_used = True
-            self._log(now, "warning", "override: running although conditions fail: "
+        if not self.outcome.override_used:
+            self.outcome.override_used = True
+            self.log.add(now, "warning", "override: running although conditions fail: "
                       + ", ".join(c.source for c in failing))
 
     def _enter(self, now: float, state: MissionState) -> None:
         """Change state, and record when (wall and mission time) in :attr:`states`."""
         self.state = state
-        self.states.append({"wall_s": now, "t_s": self.clock.time(now), "state": state})
-
-    def _log(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
-        tau = self.clock.time(now) if now is not None else None
-        self.events.append(CoordinatorEvent(now, tau, level, text, sysid))
+        self.log.entered(now, state)
 
     def fail(self, now: float, text: str) -> None:
         """End the run as failed because of ``text`` (a fault outside the mission: the world
@@ -420,15 +379,15 @@ class Coordinator:
             return
         if self.state.live or self.state == MissionState.STARTING:
             self._end(now, MissionState.FAILED, M.CONCORD_STATE_ABORTED if self.setups.sent else None)
-            self.error = text
-            self._log(now, "error", text)
+            self.outcome.error = text
+            self.log.add(now, "error", text)
         else:
             self._fail(now, text)
 
     def _fail(self, now: float, text: str) -> None:
-        self.error = text
+        self.outcome.error = text
         self._enter(now, MissionState.FAILED)
-        self._log(now, "error", text)
+        self.log.add(now, "error", text)
 
     # --- preparing -----------------------------------------------------------------------------
 
@@ -443,7 +402,7 @@ class Coordinator:
         self._enter(now, MissionState.READY)
         quads = any(v.kind == Kind.QUAD for v in self.vehicles.values())
         height = self.mission.protocol.safety_height_m
-        self._log(now, "info", "ready: every vehicle armed" + (f", quadrotors at {height:g} m" if quads else ""))
+        self.log.add(now, "info", "ready: every vehicle armed" + (f", quadrotors at {height:g} m" if quads else ""))
         if self._auto_start:
             self._begin_start(now)
 
@@ -454,7 +413,7 @@ class Coordinator:
         self._enter(now, MissionState.STARTING)
         self._stage_since = now
         self.setups.begin()
-        self._log(now, "info", f"loading mission {self.mission_id} on every vehicle")
+        self.log.add(now, "info", f"loading mission {self.mission_id} on every vehicle")
         self._step_start(now)
 
     def _step_start(self, now: float) -> None:
@@ -469,7 +428,7 @@ class Coordinator:
         self.recorder.next_s = 0.0
         for v in self.vehicles.values():
             self.modes.ask(v, Mode.CONSENSUS, now)
-        self._log(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
+        self.log.add(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
         self._step_run(now)
 
     # --- running -------------------------------------------------------------------------------
@@ -492,7 +451,7 @@ class Coordinator:
         assert tau is not None  # running or paused: the mission clock has started
         self.setups.step_rejoined(now, self.presence.present(), self.state == MissionState.RUNNING)
         if tau >= self.mission.duration_s - EPS_S:
-            self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
+            self.log.add(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
         self.protocol.step(now, tau, self.presence.present())
@@ -500,31 +459,17 @@ class Coordinator:
             self._detect(now, tau)
 
     def _detect(self, now: float, tau: float) -> None:
-        present = [v for v in self.presence.present() if self.view.xy(v.sysid) is not None]
-        if not present:
-            self._holding_since = None
-            return
-        xy = np.array([self.view.xy(v.sysid) for v in present])
-        ok = bool(reached(self.mission, [v.kind for v in present], xy, [v.sysid for v in present]))
-        if not ok:
-            self._holding_since = None
-            return
-        if self._holding_since is None:
-            self._holding_since = tau
-        if tau - self._holding_since + EPS_S >= self.settle_s:
-            self.reached_at, self.consensus_since = tau, self._holding_since
-            self._log(now, "info", f"consensus: the criterion has held since {self._holding_since:.2f} s "
-                      f"(spread {self.disagreement():.3f} m)")
+        if self.outcome.detect(now, tau):
             self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
-    # --- statuses, modes, the end ------------------------------------------------------------------
+    # --- statuses, the end ------------------------------------------------------------------
 
     def _on_status(self, v: Agent, status: Status, now: float) -> None:
         old, v.status = v.status, status
         ours = status.mission_id == self.mission_id
         if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
             if self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY):
-                self._log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
+                self.log.add(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
                           v.sysid)
 
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
@@ -533,17 +478,7 @@ class Coordinator:
         if self.state.live and frozen is not None:
             self.recorder.take(frozen, force=True)
         self._enter(now, state)
-        events = sorted(self.protocol_events, key=lambda e: e["t_s"])  # the rounds sent, the broadcasts heard
-        try:
-            self.agreement = protocol_agreement(self.mission, self.samples, events)
-        except Exception as error:  # a plug-in's verdict that raises is no verdict: the run still ends
-            line = protocols.fault(error)
-            if line is None:
-                raise
-            self.agreement = Agreement(False, None, 0)
-            self._log(now, "error", line)
-        if state == MissionState.DONE and not self.agreement.holds:
-            self._log(now, "warning", f"the vehicles met, but {agreement_line(self.agreement.as_dict())}")
+        self.outcome.judge(now, state)
         self.setups.end(final)
         for v in self.vehicles.values():
             if not v.lost:
@@ -555,114 +490,4 @@ class Coordinator:
         holds = [w for k, w in ((Kind.ROVER, "robots hold"), (Kind.QUAD, "quadrotors hover")) if k in kinds]
         if state == MissionState.ABORTED and Kind.QUAD in kinds:
             holds[-1] += ", then land"
-        self._log(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))
-
-    # --- the record ----------------------------------------------------------------------------------
-
-    def run(self) -> CoordinatorRun:
-        """The run so far as a :class:`CoordinatorRun` (times and positions recorded from the start)."""
-        times, arrays = self.recorder.arrays()
-        extra: dict[str, Any] = {}
-        checks = None
-        events = list(self.protocol_events)
-        if isinstance(self.protocol, EventNetwork):
-            checks, extra = self.protocol.run_extra()
-            events += self.protocol.check_events()
-        events.sort(key=lambda e: e["t_s"])
-        return CoordinatorRun(
-            self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
-            altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
-            attitude_refs=arrays["ref"],
-            wheel_speeds=arrays["wheels"], duties=arrays["duty"],
-            limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
-        )
-
-    @property
-    def recorded(self) -> bool:
-        """Whether the mission ran long enough to record anything (times, positions)."""
-        return self.recorder.recorded
-
-    def summary(self, interrupted: bool = False) -> dict[str, Any]:
-        """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
-        ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
-        time it ended at; None if it never started), ``mission_id``, ``speedup``,
-        ``override``, ``lost`` (the vehicles lost at the end), ``outages`` (every loss,
-        ``presence.outages``) and ``outside`` (what acted from outside, ``reports.outside_counts``).
-        Before anything was recorded (:attr:`recorded`: it never started) the mission's
-        name, protocol, model and duration stand beside those, with ``reached`` false and
-        ``final`` each vehicle's last known position (None if never heard): every run's
-        summary has the same fields, whatever its end."""
-        if self.recorded:
-            out = self.run().summary()
-            out["physical_rendezvous"] = self.reached_at is not None
-            out["reached"] = out["physical_rendezvous"] and out["protocol_agreement"]
-            if out["physical_rendezvous"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
-                out["time_to_consensus_s"] = self.consensus_since
-        else:
-            m = self.mission
-            final = {}
-            for v in self.vehicles.values():
-                xy = self.view.xy(v.sysid)
-                final[str(v.sysid)] = [float(c) for c in xy] if xy is not None else None
-            out = {"name": m.name, "protocol": m.protocol.name, "model": "mavlink", "duration_s": m.duration_s,
-                   "reached": False, "protocol_agreement": False, "physical_rendezvous": False,
-                   "time_to_consensus_s": None, "final": final}
-        out["conditions"] = [c.as_dict() for c in self.conditions]
-        t_end = self.clock.t_end
-        out.update({
-            "state": self.state,
-            "reason": self.reason(interrupted),
-            "t_end": t_end,
-            "mission_id": self.mission_id,
-            "speedup": self.speedup,
-            "override": self.override_used,
-            "lost": sorted(self.presence.lost),
-            "outages": [dict(o) for o in self.presence.outages],
-            "outside": dict(self.reports.outside_counts),
-        })
-        if self.error:
-            out["error"] = self.error
-        return out
-
-    def reason(self, interrupted: bool = False) -> str:
-        """Why the run ended, in one word a script can test: ``consensus``, ``disagreement``
-        (the vehicles met, the protocol did not agree), ``interrupted``, ``expired``,
-        ``failed``, ``aborted``, or ``not started``."""
-        if self.reached:
-            return "consensus"
-        if self.reached_at is not None:
-            return "disagreement"
-        if interrupted:
-            return "interrupted"
-        return {MissionState.EXPIRED: "expired", MissionState.FAILED: "failed",
-                MissionState.ABORTED: "aborted"}.get(self.state, "not started")
-
-    def record(self) -> dict[str, Any]:
-        """Everything about the run, JSON-ready: the mission, the conditions, the override,
-        the state changes, the times and positions, the samples, the protocol's events,
-        broadcasts and the log; before anything was recorded (:attr:`recorded`), the
-        mission's name, the states, the error and the log."""
-        if not self.recorded:
-            return {"mission": self.mission.name, "state": self.state, "states": list(self.states),
-                    "error": self.error, "events": [e.as_dict() for e in self.events]}
-        run = self.run()
-        return {
-            "mission": self.mission.name,
-            "source": self.mission.source,
-            "protocol": self.mission.protocol.name,
-            "mission_id": self.mission_id,
-            "speedup": self.speedup,
-            "state": self.state,
-            "states": list(self.states),
-            "error": self.error,
-            "override": self.override_used,
-            "conditions": [c.as_dict() for c in self.conditions],
-            "times": run.times.tolist(),
-            # None where not finite (JSON null): numpy's stubs take no None for the third argument
-            "positions": np.where(np.isfinite(run.positions), run.positions, None).tolist(),  # type: ignore[call-overload]
-            "samples": run.samples,
-            "protocol_events": run.events,
-            "broadcasts": {str(i): n for i, n in run.broadcasts.items()},
-            "outages": [dict(o) for o in self.presence.outages],
-            "events": [e.as_dict() for e in self.events],
-        }
+        self.log.add(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))

@@ -36,6 +36,7 @@ class EventNetwork:
         self.h_s = protocol.check_period_s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: broadcasts heard, per agent
         self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries
+        self.samples: list[dict[str, Any]] = []  #: none: an asynchronous protocol's exchanges are its events
         self.lost_deliveries = 0
         self._queue: list[tuple[float, int, StateVector]] = []  #: (due, order, delivery)
         self._order = itertools.count()

@@ -41,7 +41,8 @@ class SampledRounds:
         self.t_k: float | None = None  #: its t_k, mission s
         self.next_t: float = 0.0  #: t_{k+1}, mission s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: rounds sent, per agent
-        self.samples: list[dict[str, Any]] = []
+        self.samples: list[dict[str, Any]] = []  #: every round sent
+        self.protocol_events: list[dict[str, Any]] = []  #: none: a synchronous protocol's exchanges are its samples
 
     def step(self, now: float, tau: float, present: list[Agent]) -> None:
         """Send every round due by mission time ``tau`` to the vehicles ``present``."""
