@@ -117,13 +117,13 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
     spread_text = f"{spread:.3f} m" if math.isfinite(spread) else "-"
     head = f"t = {tau:7.2f} s  {state}"
     if c.synchronous:
-        detail = "no sample yet" if c.k is None else f"k = {c.k}, t_k = {c.t_k:.2f} s, G{c.graph_index}"
+        detail = "no sample yet" if c.k is None else f"k = {c.k}, t_k = {c.t_k:.2f} s, G{c.graphs.index}"
         due = c.time_to_next_sample(now)
         if due is not None:
             detail += f", next in {due:.2f} s"
     else:
         sent = sum(c.broadcasts.values())
-        periodic = sum(c.periodic_broadcasts().values())
+        periodic = sum(c.protocol.periodic_broadcasts().values())
         detail = f"broadcasts {sent} (periodic sampling: {periodic})"
     lost = sorted(c.presence.lost)
     tail = f"  lost: {', '.join(map(str, lost))}" if lost else ""

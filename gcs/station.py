@@ -280,10 +280,10 @@ class Station:
         return MissionSnapshot(
             name=m.name, protocol=m.protocol.name, state=c.state, synchronous=c.synchronous, mission_s=tau,
             duration_s=m.duration_s, k=c.k, t_k=c.t_k, next_sample_s=c.time_to_next_sample(now),
-            graph_index=c.graph_index, graph_count=len(c.schedule.graphs), edges=graph_edges(c.graph),
+            graph_index=c.graphs.index, graph_count=len(c.graphs.schedule.graphs), edges=graph_edges(c.graphs.graph),
             conditions=conditions, disagreement_m=outcome.disagreement(),
             disagreement_history=tuple(self._disagreement),
-            broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.periodic_broadcasts().values()),
+            broadcasts=sum(c.broadcasts.values()), periodic_broadcasts=sum(c.protocol.periodic_broadcasts().values()),
             override_used=outcome.override_used, reached_at_s=outcome.reached_at, error=outcome.error,
             agreement=None if outcome.agreement is None else agreement_line(outcome.agreement.as_dict()),
             agreed=None if outcome.agreement is None else outcome.agreement.holds)

@@ -162,7 +162,7 @@ def test_the_snapshot_has_every_agent_the_graph_in_force_and_the_conditions(stat
     heard = snap.vehicle(1)
     assert heard.mode == "LOITER" and heard.rate_hz >= 0 and not heard.lost and heard.diameter_m == 0.34
     assert snap.vehicle(4).diameter_m is None and snap.vehicle(2).mode == "-"
-    g = st.coordinator.graph
+    g = st.coordinator.graphs.graph
     assert set(snap.mission.edges) == {(g.ids[j], g.ids[i]) for i in range(len(g.ids))
                                         for j in range(len(g.ids)) if g.adjacency[i, j] > 0}
     assert [(c.source, c.holds) for c in snap.mission.conditions] == [

@@ -41,7 +41,6 @@ from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import StateVector, Status
 from mission.files.missionfile import Mission
 from mission.maths.conditions import Condition, check_mission
-from mission.maths.graphs import Graph
 from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
 
@@ -150,26 +149,6 @@ class Coordinator:
         return self.protocol.next_t if isinstance(self.protocol, SampledRounds) else 0.0
 
     @property
-    def schedule(self):
-        """The mission's topology schedule."""
-        return self.graphs.schedule
-
-    @property
-    def full_graph(self) -> Graph:
-        """G(t_k) of the schedule before drop-outs."""
-        return self.graphs.full_graph
-
-    @property
-    def graph(self) -> Graph:
-        """The graph in force among the vehicles present."""
-        return self.graphs.graph
-
-    @property
-    def graph_index(self) -> int:
-        """The schedule's index of G(t_k)."""
-        return self.graphs.index
-
-    @property
     def broadcasts(self) -> dict[int, int]:
         """Per agent: the rounds sent to it (synchronous) or its broadcasts heard (asynchronous)."""
         return self.protocol.broadcasts
@@ -183,11 +162,6 @@ class Coordinator:
     def protocol_events(self) -> list[dict[str, Any]]:
         """Broadcasts and deliveries (asynchronous)."""
         return self.protocol.protocol_events
-
-    @property
-    def lost_deliveries(self) -> int:
-        """Deliveries the network lost or could not make (asynchronous)."""
-        return self.protocol.lost_deliveries if isinstance(self.protocol, EventNetwork) else 0
 
     def next_due(self) -> float | None:
         """The wall time of the next sample (synchronous) or delivery (asynchronous), so a
@@ -210,13 +184,6 @@ class Coordinator:
         """Every vehicle has confirmed the end of the mission, shows the mode asked for and
         has no landing pending (what a caller waits for after a final state)."""
         return all(v.ended is None and v.want_mode is None and v.land_at is None for v in self.vehicles.values())
-
-    def periodic_broadcasts(self) -> dict[int, int]:
-        """What periodic sampling would have sent per agent by now: one per check plus the
-        first (asynchronous), or one per sample (synchronous)."""
-        if isinstance(self.protocol, SampledRounds):  # synchronous
-            return dict(self.broadcasts)
-        return {i: self.protocol.checks(i) + 1 for i in self.mission.ids}
 
     # --- the operator's actions ------------------------------------------------------------
 

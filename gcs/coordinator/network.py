@@ -110,6 +110,10 @@ class EventNetwork:
         s = self.agents[sysid].status
         return s.checks if s is not None and s.mission_id == self.mission_id else 0
 
+    def periodic_broadcasts(self) -> dict[int, int]:
+        """What periodic sampling would have sent per agent by now: one per check plus the first."""
+        return {i: self.checks(i) + 1 for i in self.mission.ids}
+
     def check_events(self) -> list[dict[str, Any]]:
         """The trigger checks t_0^i + k h, k = 1..(its check count), and which axes fired."""
         h = self.h_s

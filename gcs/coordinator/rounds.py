@@ -53,6 +53,10 @@ class SampledRounds:
         """Mission time of the next sample."""
         return self.next_t
 
+    def periodic_broadcasts(self) -> dict[int, int]:
+        """What periodic sampling would have sent per agent by now: what was sent, one per sample."""
+        return dict(self.broadcasts)
+
     def sample(self, now: float, tau: float, present_now: list[Agent]) -> None:
         """Round k at t_k = :attr:`next_t`, taken at mission time ``tau``."""
         view, protocol = self.view, self.protocol
