@@ -39,7 +39,7 @@ starting, the end), :mod:`~gcs.coordinator.bringup` (preparing: arming and take-
 :mod:`~gcs.coordinator.setups` (the mission's setups and the end-of-mission ones),
 :mod:`~gcs.coordinator.presence` (which vehicles take part, every loss),
 :mod:`~gcs.coordinator.modes` (the modes asked of the vehicles),
-:mod:`~gcs.coordinator.reports` (what the vehicles tell besides the protocol's messages),
+:mod:`~gcs.coordinator.reports` (what the vehicles tell: statuses, refusals, texts),
 :mod:`~gcs.coordinator.outcome` (consensus declared, the agreement, the summary and record),
 :mod:`~gcs.coordinator.rounds`,
 :mod:`~gcs.coordinator.network`, :mod:`~gcs.coordinator.graphs`,

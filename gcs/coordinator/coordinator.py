@@ -16,7 +16,6 @@ from gcs.coordinator.common import (
     ABORT_HOVER_S,
     EPS_S,
     LOST_AFTER_S,
-    STATUS_NAMES,
     Agent,
     ConditionsFailed,
     CoordinatorError,
@@ -37,8 +36,6 @@ from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.setups import Setups
 from gcs.coordinator.view import FleetView
 from mission import protocols
-from mission.dialect import consensus as consensus_messages
-from mission.dialect.consensus import StateVector, Status
 from mission.files.missionfile import Mission
 from mission.maths.conditions import Condition, check_mission
 from mission.vocabulary import Kind, MissionState
@@ -107,9 +104,7 @@ class Coordinator:
             self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self.log.add)
         else:
             self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self.log.add)
-        self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
-        #: what the vehicles tell besides the protocol's messages
-        self.reports = Reports(self.clock, self.log.add)
+        self.reports = Reports(self.mission_id, self.clock, self.log.add)  #: what the vehicles tell
         self._auto_start = False
         self._stage_since: float | None = None
         self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self.log.add)
@@ -125,7 +120,7 @@ class Coordinator:
         failing = self.failing_conditions()
         if failing:
             self.log.add(None, "warning", f"{len(failing)} condition(s) fail: "
-                      + "; ".join(f"{c.source} ({c.detail})" for c in failing))
+                         + "; ".join(f"{c.source} ({c.detail})" for c in failing))
 
     # --- what the app reads ------------------------------------------------------------------
 
@@ -197,7 +192,7 @@ class Coordinator:
         self._enter(now, MissionState.PREPARING)
         self._stage_since = now
         self.log.add(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
-                  f"({self.mission.protocol.name}, mission id {self.mission_id})")
+                     f"({self.mission.protocol.name}, mission id {self.mission_id})")
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD:
                 self.link.command(v.sysid, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
@@ -273,24 +268,13 @@ class Coordinator:
         v = self.vehicles.get(sysid)
         if v is None:
             return
-        kind = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
-        if kind in ("CONCORD_STATUS", "CONCORD_STATE_VECTOR"):
-            try:
-                item = consensus_messages.decode(msg)
-            except consensus_messages.ConsensusMessageError as error:
-                self.bad_messages += 1
-                if self.bad_messages == 1:
-                    self.log.add(now, "warning", f"vehicle {sysid}: {kind} refused: {error}", sysid)
-                return
-            if isinstance(item, Status):
-                self._on_status(v, item, now)
-            elif isinstance(item, StateVector) and isinstance(self.protocol, EventNetwork) and self.state.live \
-                    and not v.lost:  # asynchronous, running
-                tau = self.clock.time(now)
-                assert tau is not None  # live: the mission clock has started
-                self.protocol.on_broadcast(v, item, now, tau, self.presence.present())
-        else:
-            self.reports.take(v, kind, msg, now)
+        started = self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY)
+        broadcast = self.reports.take(v, msg, now, started)
+        if broadcast is not None and isinstance(self.protocol, EventNetwork) and self.state.live \
+                and not v.lost:  # asynchronous, running
+            tau = self.clock.time(now)
+            assert tau is not None  # live: the mission clock has started
+            self.protocol.on_broadcast(v, broadcast, now, tau, self.presence.present())
 
     def step(self, now: float) -> None:
         """Advance the mission to wall time ``now``: preparing, starting, the samples at t_k
@@ -332,7 +316,7 @@ class Coordinator:
         if not self.outcome.override_used:
             self.outcome.override_used = True
             self.log.add(now, "warning", "override: running although conditions fail: "
-                      + ", ".join(c.source for c in failing))
+                         + ", ".join(c.source for c in failing))
 
     def _enter(self, now: float, state: MissionState) -> None:
         """Change state, and record when (wall and mission time) in :attr:`states`."""
@@ -430,14 +414,6 @@ class Coordinator:
             self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
     # --- statuses, the end ------------------------------------------------------------------
-
-    def _on_status(self, v: Agent, status: Status, now: float) -> None:
-        old, v.status = v.status, status
-        ours = status.mission_id == self.mission_id
-        if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
-            if self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY):
-                self.log.add(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
-                          v.sysid)
 
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
