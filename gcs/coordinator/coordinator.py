@@ -1,7 +1,7 @@
-"""The coordinator's states and the operator's actions: preparing (arming, take-off),
-starting (the setups, the switch to CONSENSUS), running (presence, consensus, the
-protocol's part), pausing, the end, and the modes asked of the vehicles (see
-:mod:`gcs.coordinator` for the whole)."""
+"""The coordinator's states and the operator's actions: preparing, starting, running,
+pausing and the end, each stage driving the parts that do its work (bring-up, setups,
+presence, modes, the protocol's part, the outcome; see :mod:`gcs.coordinator` for the
+whole)."""
 
 from __future__ import annotations
 
@@ -304,7 +304,7 @@ class Coordinator:
         if self.state.live:
             self.recorder.take(self.clock.time(now))
 
-    # --- conditions and the log ----------------------------------------------------------------
+    # --- conditions, states, failure -----------------------------------------------------------
 
     def _check_conditions(self, now: float) -> None:
         failing = self.failing_conditions()
@@ -319,7 +319,7 @@ class Coordinator:
                          + ", ".join(c.source for c in failing))
 
     def _enter(self, now: float, state: MissionState) -> None:
-        """Change state, and record when (wall and mission time) in :attr:`states`."""
+        """Change state, and log when (wall and mission time) in the log's ``states``."""
         self.state = state
         self.log.entered(now, state)
 
@@ -406,14 +406,10 @@ class Coordinator:
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
         self.protocol.step(now, tau, self.presence.present())
-        if self.state == MissionState.RUNNING:
-            self._detect(now, tau)
-
-    def _detect(self, now: float, tau: float) -> None:
-        if self.outcome.detect(now, tau):
+        if self.state == MissionState.RUNNING and self.outcome.detect(now, tau):
             self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
-    # --- statuses, the end ------------------------------------------------------------------
+    # --- the end -------------------------------------------------------------------------------
 
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
