@@ -1,18 +1,8 @@
-"""A ground-station session: one run of a mission from the ground station, headless or
-under the app, with its run folder, link, fleet, loop, signals and results.
-
-:class:`Session` is what ``concord up`` runs (with a fleet and a world of its own) and
-``concord gcs`` runs (attached to vehicles already running): it makes the run folder
-(:class:`gcs.runlog.RunFolder`) and opens the link (:class:`gcs.link.GcsLink`) on the
-fleet's GCS port with the .tlog of all traffic before any vehicle starts, starts the
-fleet (:class:`gcs.launcher.Fleet`), drives the :class:`gcs.station.Station` (the fleet
-model and the coordinator) until the mission ends, stops every process it started
-(also on a signal or an exception) and writes the run folder: ``conditions.json``,
-``summary.json``, ``record.json``, ``events.log`` and the figures it is given a way to
-draw. The progress lines (the station's events, the periodic status lines, the verdict)
-go to stdout headless, and to ``events.log`` either way. The command lines, the app and
-the terminal stay in :mod:`concord.up`.
-"""
+"""The session itself: building its parts (the run folder, the link, the fleet, the
+coordinator, the station), the loop that drives them, and its end (every process it
+started stopped, the run folder written). The progress lines (the station's events, the
+periodic status lines, the verdict) go to stdout headless, and to ``events.log`` either
+way."""
 
 from __future__ import annotations
 
@@ -28,10 +18,10 @@ from queue import Empty, SimpleQueue
 from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.launcher import FREE, PortChoice
+from gcs.session.lines import progress_line, status_line, verdict_line
 from mission import protocols
 from mission.command_line import emit, fail
-from mission.maths.agreement import agreement_line
-from mission.vocabulary import Kind, MissionState
+from mission.vocabulary import MissionState
 from mission.wire import ports
 
 if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
@@ -79,80 +69,6 @@ def trust_counts(link: Any, station: Any, world: Sequence[dict[str, Any] | None]
         "world": refusal_totals(*world, seat, *((v or {}).get("world") for v in vehicles)),
         "vehicles": refusal_totals(*((v or {}).get(part) for v in vehicles for part in ("gcs", "api"))),
     }
-
-
-def progress_line(row: Any) -> str:
-    """An event of the station's log as a progress line: its mission time (once the
-    mission has started), its level unless info, its text."""
-    when = f"{row.mission_s:8.2f} " if row.mission_s is not None else ""
-    level = f"{row.level}: " if row.level != "info" else ""
-    return f"{when}{level}{row.text}"
-
-
-def status_line(coordinator: Any, model: Any, now: float) -> str | None:
-    """The periodic progress line for the coordinator's state at wall time ``now``, or None
-    when there is nothing to say (idle, or a final state)."""
-    c = coordinator
-    state = c.state
-    if state == MissionState.PREPARING:
-        parts = []
-        for sysid, v in c.vehicles.items():
-            vs = model.vehicles.get(sysid)
-            if vs is None:
-                parts.append(f"{sysid}: not heard")
-            elif not vs.armed:
-                parts.append(f"{sysid}: disarmed")
-            elif v.kind == Kind.QUAD:
-                z = float(vs.pos_enu_m[2])
-                parts.append(f"{sysid}: {z:.2f} m" if math.isfinite(z) else f"{sysid}: armed")
-            else:
-                parts.append(f"{sysid}: armed")
-        return "preparing: " + ", ".join(parts)
-    if state == MissionState.STARTING:
-        return "starting: loading the mission on every vehicle"
-    if state not in (MissionState.RUNNING, MissionState.PAUSED):
-        return None
-    tau = c.clock.time(now) or 0.0
-    spread = c.outcome.disagreement()
-    spread_text = f"{spread:.3f} m" if math.isfinite(spread) else "-"
-    head = f"t = {tau:7.2f} s  {state}"
-    if c.synchronous:
-        detail = "no sample yet" if c.k is None else f"k = {c.k}, t_k = {c.t_k:.2f} s, G{c.graphs.index}"
-        due = c.time_to_next_sample(now)
-        if due is not None:
-            detail += f", next in {due:.2f} s"
-    else:
-        sent = sum(c.broadcasts.values())
-        periodic = sum(c.protocol.periodic_broadcasts().values())
-        detail = f"broadcasts {sent} (periodic sampling: {periodic})"
-    lost = sorted(c.presence.lost)
-    tail = f"  lost: {', '.join(map(str, lost))}" if lost else ""
-    return f"{head}  {detail}  spread {spread_text}{tail}"
-
-
-def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
-    """The last progress line before the run folder's path: whether consensus was reached."""
-    c, outcome = coordinator, coordinator.outcome
-    spread = outcome.disagreement()
-    spread_text = f"; spread {spread:.3f} m" if math.isfinite(spread) else ""
-    if outcome.reached_at is not None:
-        met = (f"at t = {outcome.reached_at:.2f} s (the criterion held from {outcome.consensus_since:.2f} s)"
-               f"{spread_text}")
-        if outcome.reached and c.presence.outages:
-            lost = sorted({o["sysid"] for o in c.presence.outages})
-            return (f"consensus reached {met}, but after losing vehicle{'s' if len(lost) > 1 else ''} "
-                    f"{', '.join(map(str, lost))} on the way: not a clean run")
-        if outcome.reached:
-            return f"consensus reached {met}"
-        # the coordinator judged the agreement when it declared the meeting and ended the run
-        return f"consensus not reached: the vehicles met {met}, but {agreement_line(outcome.agreement.as_dict())}"
-    if interrupted:
-        return f"consensus not reached: interrupted ({c.state}){spread_text}"
-    if c.state == MissionState.FAILED:
-        return f"consensus not reached: failed: {outcome.error}"
-    if c.state == MissionState.EXPIRED:
-        return f"consensus not reached within the mission's {c.mission.duration_s:g} s{spread_text}"
-    return f"consensus not reached ({c.state}){spread_text}"
 
 
 #: what stops a run (SIGHUP: the terminal closed)
@@ -790,5 +706,4 @@ class Session:
                 self.say("figures: " + ", ".join(p.name for p in written))
 
 
-__all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "progress_line", "status_line",
-           "verdict_line"]
+__all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "trust_counts"]
