@@ -10,12 +10,14 @@ model and the coordinator) until the mission ends, stops every process it starte
 (also on a signal or an exception) and writes the run folder. The command lines, the
 app and the terminal stay in :mod:`concord.up`.
 
-The package: :mod:`~gcs.session.session` (the session: its parts, its loop, its end) and
-:mod:`~gcs.session.lines` (what it says as it runs).
+The package: :mod:`~gcs.session.session` (the session: its parts, its loop, its end),
+:mod:`~gcs.session.lines` (what it says as it runs) and :mod:`~gcs.session.signals`
+(what stops it, and what does not interrupt its stopping).
 """
 
 from gcs.session.lines import progress_line, status_line, verdict_line
-from gcs.session.session import DEFAULT_RUNS_DIR, Figures, Session, handling_signals, trust_counts
+from gcs.session.session import DEFAULT_RUNS_DIR, Figures, Session, trust_counts
+from gcs.session.signals import handling_signals
 
 __all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "progress_line", "status_line",
            "trust_counts", "verdict_line"]

@@ -6,10 +6,8 @@ way."""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import shutil
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -19,6 +17,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.launcher import FREE, PortChoice
 from gcs.session.lines import progress_line, status_line, verdict_line
+from gcs.session.signals import StopSignals, handling_signals
 from mission import protocols
 from mission.command_line import emit, fail
 from mission.vocabulary import MissionState
@@ -69,29 +68,6 @@ def trust_counts(link: Any, station: Any, world: Sequence[dict[str, Any] | None]
         "world": refusal_totals(*world, seat, *((v or {}).get("world") for v in vehicles)),
         "vehicles": refusal_totals(*((v or {}).get(part) for v in vehicles for part in ("gcs", "api"))),
     }
-
-
-#: what stops a run (SIGHUP: the terminal closed)
-STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
-
-
-@contextlib.contextmanager
-def handling_signals(handler: Callable[[int, Any], None], signals: tuple[int, ...] = STOP_SIGNALS):
-    """Within the block, ``handler`` handles each of ``signals``; then they are as before.
-    A signal ignored when the block is entered (SIGHUP under nohup) stays ignored, and off
-    the main thread (a test's thread) nothing changes."""
-    previous = {}
-    try:
-        for s in signals:
-            if signal.getsignal(s) is not signal.SIG_IGN:
-                previous[s] = signal.signal(s, handler)
-    except ValueError:  # not the main thread
-        pass
-    try:
-        yield
-    finally:
-        for s, old in previous.items():
-            signal.signal(s, old)
 
 
 class Session:
@@ -178,9 +154,7 @@ class Session:
         self._next_status = 0.0
         self._last_status = -math.inf
         self._last_k: int | None = None
-        self._stopping_processes = False
-        self._processes_stopped = False
-        self._signals_seen = 0
+        self.signals = StopSignals()  #: what a stop signal does, and when
         #: the ground station's part in the fleet's world (None: attached, free-running)
         self.lockstep: LockstepStation | None = None
         self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
@@ -218,23 +192,12 @@ class Session:
             return
         self._stderr(text)
 
-    # --- signals -----------------------------------------------------------------------------
-
-    def _on_signal(self, signum: int, frame: Any) -> None:
-        """SIGINT, SIGTERM, SIGHUP: stop the run (KeyboardInterrupt), but never interrupt the
-        stopping of the processes; a second one while the files are written skips the rest."""
-        self._signals_seen += 1
-        if self._stopping_processes:
-            return
-        if self._signals_seen == 1 or self._processes_stopped:
-            raise KeyboardInterrupt
-
     # --- the run -----------------------------------------------------------------------------
 
     def run(self) -> int:
         """Do the whole run headless; the exit status. The run folder's path is the last
         line printed (when a folder was made)."""
-        with handling_signals(self._on_signal):
+        with handling_signals(self.signals.handle):
             return self._run()
 
     def _run(self) -> int:
@@ -582,15 +545,11 @@ class Session:
         """Stop every process, close the link, write the run folder; the exit status."""
         if self.interrupted and self.coordinator is not None:
             self.coordinator.clock.stop(self.station_now())
-        self._stopping_processes = True
-        try:
+        with self.signals.stopping_processes():
             if self.fleet is not None:
                 self.fleet.stop()
             if self.link is not None:
                 self.link.close()
-        finally:
-            self._stopping_processes = False
-            self._processes_stopped = True
         c = self.coordinator
         before_start = self.interrupted and self.listen is None and (c is None or c.state == MissionState.IDLE)
         if before_start or self._never_started:  # nothing ran: no folder is left behind
@@ -706,4 +665,4 @@ class Session:
                 self.say("figures: " + ", ".join(p.name for p in written))
 
 
-__all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "trust_counts"]
+__all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "trust_counts"]
