@@ -157,8 +157,8 @@ def run_app(session: Session) -> int:
     code = session.open()
     if code is not None:
         session._finish()
-        if session.folder is not None:
-            emit(session.folder.path)
+        if session.output.folder is not None:
+            emit(session.output.folder.path)
         return code
     service = LiveService(session, clock=session.station_now)
     quit_signals = [s for s in (signal.SIGTERM, signal.SIGHUP) if signal.getsignal(s) is not signal.SIG_IGN]
@@ -176,8 +176,8 @@ def run_app(session: Session) -> int:
             os._exit(1)  # the worker still writes: a normal exit would finalize the interpreter under it
         if session.coordinator is not None:
             emit(verdict_line(session.coordinator, session.interrupted))
-        assert session.folder is not None  # open() made it; a run under the app keeps it
-        emit(session.folder.path)
+        assert session.output.folder is not None  # open() made it; a run under the app keeps it
+        emit(session.output.folder.path)
     return session.code if session.code is not None else 1
 
 
@@ -199,8 +199,8 @@ def _close(session: Session, service: Any, signals: list[int]) -> bool:
         if len(signals) > said:
             said = len(signals)
             if said > 1:
-                assert session.folder is not None  # open() made it; a run under the app keeps it
-                emit(f"{session.command}: left before the run folder was complete: {session.folder.path}")
+                assert session.output.folder is not None  # open() made it; a run under the app keeps it
+                emit(f"{session.command}: left before the run folder was complete: {session.output.folder.path}")
                 return False
             emit(f"{session.command}: still stopping {what} and writing the run folder "
                  "(interrupt again to leave it unfinished)")

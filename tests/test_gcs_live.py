@@ -136,7 +136,7 @@ def test_the_app_runs_a_mission_on_real_vehicles(live):
     service.close(timeout=60)
     assert service.done.is_set()
     assert not session.fleet.running, "quitting stops every process"
-    folder = session.folder.path
+    folder = session.output.folder.path
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["reached"] is False and summary["state"] == "aborted"
     events = (folder / "events.log").read_text()
@@ -208,7 +208,7 @@ def test_a_robot_killed_mid_mission_is_shown_lost_and_the_mission_goes_on(live):
     assert any("link lost" in e.text and e.sysid == 4 for e in snap.events)
     service.abort()
     service.close(timeout=60)
-    events = (session.folder.path / "events.log").read_text()
+    events = (session.output.folder.path / "events.log").read_text()
     assert "vehicle 4 (rover): link lost" in events and "exited with status -9" in events
 
 

@@ -11,12 +11,14 @@ model and the coordinator) until the mission ends, stops every process it starte
 app and the terminal stay in :mod:`concord.up`.
 
 The package: :mod:`~gcs.session.session` (the session: its parts, its loop, its end),
-:mod:`~gcs.session.lines` (what it says as it runs) and :mod:`~gcs.session.signals`
-(what stops it, and what does not interrupt its stopping).
+:mod:`~gcs.session.lines` (what it says as it runs), :mod:`~gcs.session.output` (where
+its lines and its run folder's files go) and :mod:`~gcs.session.signals` (what stops it,
+and what does not interrupt its stopping).
 """
 
 from gcs.session.lines import progress_line, status_line, verdict_line
-from gcs.session.session import DEFAULT_RUNS_DIR, Figures, Session, trust_counts
+from gcs.session.output import Figures, trust_counts
+from gcs.session.session import DEFAULT_RUNS_DIR, Session
 from gcs.session.signals import handling_signals
 
 __all__ = ["DEFAULT_RUNS_DIR", "Figures", "Session", "handling_signals", "progress_line", "status_line",
