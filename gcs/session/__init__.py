@@ -10,10 +10,11 @@ model and the coordinator) until the mission ends, stops every process it starte
 (also on a signal or an exception) and writes the run folder. The command lines, the
 app and the terminal stay in :mod:`concord.up`.
 
-The package: :mod:`~gcs.session.session` (the session: its parts, its loop, its end),
-:mod:`~gcs.session.lines` (what it says as it runs), :mod:`~gcs.session.output` (where
-its lines and its run folder's files go) and :mod:`~gcs.session.signals` (what stops it,
-and what does not interrupt its stopping).
+The package: :mod:`~gcs.session.session` (the session: building its parts, its end),
+:mod:`~gcs.session.loop` (the loop that drives the station), :mod:`~gcs.session.lines`
+(what it says as it runs), :mod:`~gcs.session.output` (where its lines and its run
+folder's files go) and :mod:`~gcs.session.signals` (what stops it, and what does not
+interrupt its stopping).
 """
 
 from gcs.session.lines import progress_line, status_line, verdict_line

@@ -1,18 +1,18 @@
 """The session itself: building its parts (the run folder, the link, the fleet, the
-coordinator, the station), the loop that drives them, and its end (every process it
+coordinator, the station and the loop that drives them), and its end (every process it
 started stopped, the run folder written, the exit status)."""
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path
-from queue import Empty, SimpleQueue
+from queue import SimpleQueue
 from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.launcher import FREE, PortChoice
 from gcs.session.lines import verdict_line
+from gcs.session.loop import Loop
 from gcs.session.output import Figures, Output, trust_counts
 from gcs.session.signals import StopSignals, handling_signals
 from mission import protocols
@@ -30,15 +30,6 @@ if TYPE_CHECKING:  # only for annotations: a session imports its parts when it m
     from mission.files.missionfile import Mission
 
 DEFAULT_RUNS_DIR = "runs"
-LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of the mission
-#: wall seconds allowed on top of the mission's duration (at the speedup) for bringing the
-#: fleet up and preparing it; the coordinator's own time-outs come first
-SLACK_WALL_S = 120.0
-STATION_WAIT_S = 0.05  #: lockstep: the longest wait for the world's next act (wall s), so signals are seen
-JOIN_WALL_S = 60.0  #: lockstep: wall seconds the world may take to give the ground station its first act
-#: lockstep: wall seconds without a grant from the world after which the mission ends (the
-#: world drops a silent vehicle after 2 s, so a grant may wait that long; this is past it)
-WORLD_SILENT_S = 5.0
 INTERRUPTED = 130  #: exit status of a run interrupted before its mission started (128 + SIGINT)
 
 
@@ -126,10 +117,7 @@ class Session:
         #: the ground station's part in the fleet's world (None: attached, free-running)
         self.lockstep: LockstepStation | None = None
         self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
-        self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
-        #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
-        self.mission_rtf: float | None = None
-        self._world_gone = False  #: the world stopped giving time: nothing more can happen in it
+        self.loop: Loop | None = None  #: the loop around the station, once open() has made it
         self._never_started = False  #: the fleet could not be started (its folder is not kept)
 
     # --- the run -----------------------------------------------------------------------------
@@ -160,7 +148,8 @@ class Session:
                 self._never_started = True
                 return 2 if isinstance(error, PortTaken) else 1
             try:
-                self._drive()
+                assert self.loop is not None and self.mission is not None  # open() made it, for the mission
+                self.loop.drive(self.mission, self.speedup_number)
             except ConditionsFailed as error:  # prepare() checks them again (checked above already)
                 self.output.warn(f"not started: {error}")
         except KeyboardInterrupt:
@@ -249,6 +238,8 @@ class Session:
             # the fleet's own world's key, or the one concord gcs --world requires
             assert self.world_key is not None, "a world is joined with its key"
             self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic, key=self.world_key)
+        self.loop = Loop(self.station, self.output, self._exits, self.fleet, self.lockstep, self.world_url,
+                         self.station_now)
         if m is None:
             self.output.say(f"listening on {listen} for vehicles; no mission loaded")
             return None
@@ -300,49 +291,9 @@ class Session:
             self.output.say("ready: press s to start the mission")
 
     def tick(self) -> None:
-        """One pass of the loop: wait at most a step, take in, step (in lockstep: wait for
-        the world's next act, take in, step at its time, report to the world)."""
-        if self.lockstep is not None:
-            if not self.lockstep.wait(STATION_WAIT_S):
-                self._pump_exits()
-                self._check_world()
-                return
-            now = self.lockstep.act()
-            self._pump_exits()
-            self._opened().step(now)
-            self.lockstep.report()
-            self._report(now)
-            return
-        now = self._wait()
-        self._pump(now)
-        self._opened().step(now)
-        self._report(now)
-
-    def _opened(self) -> Station:
-        """The station, which :meth:`open` made (the loop runs only once it has)."""
-        assert self.station is not None, "the session is open"
-        return self.station
-
-    def _check_world(self) -> None:
-        """In lockstep, end the mission when the world has given no time for
-        :data:`WORLD_SILENT_S` of wall time (stalled, stopped, or gone)."""
-        assert self.lockstep is not None  # tick() checks the world in lockstep
-        c, last = self.coordinator, self.lockstep.last_grant_wall
-        if c is None or c.state.final or last is None:
-            return
-        silent = time.monotonic() - last
-        if silent <= WORLD_SILENT_S:
-            return
-        world = self.fleet.world if self.fleet is not None else None
-        who = world.describe() if world is not None else f"the world at {self.world_url}"
-        gone = world is not None and not world.running
-        text = (f"{who} has exited with status {world.returncode}" if gone and world is not None else
-                f"{who} has given the ground station no time for {silent:.1f} s of wall time")
-        now = self.station_now()
-        c.fail(now, f"{text}: ending the mission")
-        self._world_gone = True
-        self._opened().step(now)
-        self.output.emit_events()
+        """One pass of the loop (:meth:`gcs.session.loop.Loop.tick`), as the app's worker runs it."""
+        assert self.loop is not None, "the session is open"
+        self.loop.tick()
 
     @property
     def in_lockstep(self) -> bool:
@@ -369,82 +320,6 @@ class Session:
     def end(self) -> None:
         """Under the app, when it quits: stop every process and write the run folder."""
         self.code = self._finish()
-
-    def _drive(self) -> None:
-        """Prepare, start and run the mission to its end, then let the vehicles confirm it."""
-        c, m, fleet = self.coordinator, self.mission, self.fleet
-        assert c is not None and m is not None and fleet is not None, "run() has a mission and a fleet of its own"
-        if self.lockstep is not None:
-            joined = time.monotonic() + JOIN_WALL_S
-            while self.lockstep.now_s is None and time.monotonic() < joined:
-                self.tick()
-            if self.lockstep.now_s is None:
-                self.output.warn(f"the world gave the ground station no time within {JOIN_WALL_S:g} s")
-                return
-        now = self.station_now()
-        if self.lockstep is None:
-            self._pump(now)
-            slack = SLACK_WALL_S
-            deadline = now + m.duration_s / self.speedup_number + slack
-        else:
-            slack = SLACK_WALL_S * self.speedup_number
-            deadline = now + m.duration_s + slack
-        c.prepare(now)
-        c.start(now)
-        self._report(now)
-        while not c.state.final:
-            self.tick()
-            now = self.station_now()
-            if c.state.final:
-                break
-            if not fleet.running or (fleet.world is not None and not fleet.world.running):
-                self.output.warn("every vehicle process has exited" if not fleet.running else "the world has exited")
-                c.abort(now)
-                return
-            if now > deadline:
-                self.output.say(f"{slack:g} s over the mission's duration: aborting")
-                c.abort(now)
-                break
-        end = time.monotonic() + LINGER_S
-        while time.monotonic() < end and fleet.running and not c.settled and not self._world_gone:
-            self.tick()
-
-    def _wait(self) -> float:
-        """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
-        self._opened().wait(time.monotonic())
-        return time.monotonic()
-
-    def _pump(self, now: float) -> None:
-        """Take in everything received and tick the link (the station logs its events), and
-        say which processes exited."""
-        self._opened().pump(now)
-        self._pump_exits()
-
-    def _pump_exits(self) -> None:
-        """Say which processes exited."""
-        while True:
-            try:
-                v = self._exits.get_nowait()
-            except Empty:
-                break
-            tail = v.stderr_tail(1)
-            who = v.describe() if v is (self.fleet.world if self.fleet else None) else f"vehicle {v.describe()}"
-            self.output.say(f"{who} exited with status {v.returncode}"
-                            + (f" (its stderr ends: {tail})" if tail else ""), level="warning")
-
-    def _report(self, now: float) -> None:
-        """Emit the new events, and (headless) a status line when one is due."""
-        c = self.coordinator
-        self.output.emit_events()
-        wall = time.monotonic()
-        if self.lockstep is not None and c is not None and c.state == MissionState.RUNNING:
-            if self._running_since is None:
-                self._running_since = (wall, now)
-            w0, t0 = self._running_since
-            self.mission_rtf = round((now - t0) / (wall - w0), 3) if wall > w0 else None
-        if c is not None:
-            self.output.status(c, self.model, now, wall,
-                               self.lockstep.real_time_factor if self.lockstep is not None else math.nan)
 
     # --- the end -----------------------------------------------------------------------------
 
@@ -508,7 +383,8 @@ class Session:
                                  "speedup": self.speedup if self.speedup is not None else "max",
                                  "lockstep": self.lockstep is not None}
         if self.lockstep is not None:
-            facts["real_time_factor"] = self.mission_rtf
+            assert self.loop is not None  # made with the station's seat in the world
+            facts["real_time_factor"] = self.loop.mission_rtf
         if self.link is not None:
             facts["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped", "bad_crc",
                                                                 "tx_errors", "foreign", "unsigned", "bad_signature")}
