@@ -1,15 +1,6 @@
-"""The fleet model: what the ground station knows of each vehicle, from its messages.
-
-Pure: :meth:`FleetModel.update` takes every message a :class:`gcs.link.GcsLink` accepted,
-with the system id it came from and the time ``now`` (whatever clock the caller runs,
-usually the link's monotonic ``now``), and updates that vehicle's :class:`VehicleState`.
-Nothing here reads a clock or touches a socket, and nothing a message carries raises (a
-message whose handling fails is counted in :attr:`FleetModel.errors`).
-
-The state is in the arena frame (ENU, body FLU, heading anticlockwise from East: the
-thesis's θ), converted by :mod:`mission.frames`. Which message sets which field, and the
-history kept for plots: docs/internals.md, "The ground station's fleet model".
-"""
+"""The model itself: :meth:`FleetModel.update` hands each message to its handler, which
+sets the fields of the vehicle's state it carries (converted to the arena frame by
+:mod:`mission.frames`), joins multi-chunk STATUSTEXTs and adds history rows."""
 
 from __future__ import annotations
 
@@ -22,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from gcs.fleet_model.series import HISTORY_LEN, Series
 from gcs.link import AUTOPILOT_COMPONENT
 from mission.dialect import concord as mavlink
 from mission.dialect import frame_payload
@@ -34,7 +26,6 @@ from mission.wire.param_encoding import carried_bytes, param_from_bytes
 
 M = mavlink
 KINDS = {M.MAV_TYPE_QUADROTOR: Kind.QUAD, M.MAV_TYPE_GROUND_ROVER: Kind.ROVER}  #: MAV_TYPE → kind
-HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
 HISTORY_PERIOD_S = 0.1  #: default vehicle-time spacing of history rows
 STATUSTEXT_LEN = 200  #: default texts kept per vehicle
 FLEET_TEXTS_LEN = 1000  #: texts kept fleet-wide (:attr:`FleetModel.texts`)
@@ -46,65 +37,6 @@ SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE"
 _UINT16_UNKNOWN = 65535
 _MODES: dict[int, Mode | None] = {}  #: custom_mode → Mode (Mode.from_custom_mode walks the enum)
 _PREARM = M.MAV_SYS_STATUS_PREARM_CHECK
-
-
-class Series:
-    """A bounded ring buffer of rows of floats, one column per name in :attr:`COLUMNS`.
-
-    Appending is O(1) and, once full, drops the oldest row; :meth:`column` and
-    :meth:`arrays` return copies in time order (oldest first).
-    """
-
-    #: t: the ``now`` of the update; boot_s: the vehicle's clock; x, y, z: arena ENU, m;
-    #: heading, roll, pitch: rad (FLU/ENU); pwm1..pwm4: the first servo outputs, µs;
-    #: wheel_l, wheel_r: a rover's wheel speeds, m/s (NaN for a quad).
-    COLUMNS = ("t", "boot_s", "x", "y", "z", "heading", "roll", "pitch", "pwm1", "pwm2", "pwm3", "pwm4",
-               "wheel_l", "wheel_r")
-
-    def __init__(self, capacity: int = HISTORY_LEN) -> None:
-        if capacity < 1:
-            raise ValueError(f"capacity must be ≥ 1, got {capacity}")
-        self.capacity = int(capacity)
-        self._data = np.full((self.capacity, len(self.COLUMNS)), np.nan)
-        self._next = 0
-        self._count = 0
-        self._index = {name: j for j, name in enumerate(self.COLUMNS)}
-
-    def __len__(self) -> int:
-        return self._count
-
-    def append(self, row: tuple[float, ...]) -> None:
-        """Add one row (a value per column, in :attr:`COLUMNS` order)."""
-        self._data[self._next] = row
-        self._next = (self._next + 1) % self.capacity
-        if self._count < self.capacity:
-            self._count += 1
-
-    def _ordered(self, data: np.ndarray) -> np.ndarray:
-        if self._count < self.capacity:
-            return data[: self._count].copy()
-        return np.concatenate((data[self._next :], data[: self._next]))
-
-    def column(self, name: str) -> np.ndarray:
-        """One column, oldest first (a copy). KeyError for an unknown name."""
-        return self._ordered(self._data[:, self._index[name]])
-
-    def arrays(self) -> dict[str, np.ndarray]:
-        """Every column by name, oldest first (copies)."""
-        table = self._ordered(self._data)
-        return {name: table[:, j] for name, j in self._index.items()}
-
-    def last(self) -> dict[str, float] | None:
-        """The newest row by column name, or None when empty."""
-        if not self._count:
-            return None
-        row = self._data[(self._next - 1) % self.capacity]
-        return {name: float(row[j]) for name, j in self._index.items()}
-
-    def clear(self) -> None:
-        """Forget every row."""
-        self._data[:] = np.nan
-        self._next = self._count = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -544,12 +476,4 @@ class FleetModel:
         self.texts.append((v.sysid, text))
 
 
-__all__ = [
-    "CommandAck",
-    "ConsensusStatus",
-    "FleetModel",
-    "KINDS",
-    "Series",
-    "StatusText",
-    "VehicleState",
-]
+__all__ = ["CHUNK_TIMEOUT_S", "CommandAck", "ConsensusStatus", "FleetModel", "KINDS", "StatusText", "VehicleState"]
