@@ -10,20 +10,14 @@ The state is in the arena frame (ENU, body FLU, heading anticlockwise from East:
 thesis's θ), converted by :mod:`mission.frames`. Which message sets which field, and the
 history kept for plots: docs/internals.md, "The ground station's fleet model".
 
-The package: :mod:`~gcs.fleet_model.model` (the model and its handler for each message)
-and :mod:`~gcs.fleet_model.series` (the history kept for plots).
+The package: :mod:`~gcs.fleet_model.model` (the model and its handler for each message),
+:mod:`~gcs.fleet_model.state` (what it keeps of each vehicle) and
+:mod:`~gcs.fleet_model.series` (the history kept for plots).
 """
 
-from gcs.fleet_model.model import (
-    CHUNK_TIMEOUT_S,
-    KINDS,
-    CommandAck,
-    ConsensusStatus,
-    FleetModel,
-    StatusText,
-    VehicleState,
-)
+from gcs.fleet_model.model import CHUNK_TIMEOUT_S, KINDS, FleetModel
 from gcs.fleet_model.series import Series
+from gcs.fleet_model.state import CommandAck, ConsensusStatus, StatusText, VehicleState
 
 __all__ = ["CHUNK_TIMEOUT_S", "KINDS", "CommandAck", "ConsensusStatus", "FleetModel", "Series", "StatusText",
            "VehicleState"]
