@@ -43,7 +43,7 @@ from mission.wire.modes import Mode
 
 
 class Coordinator:
-    """The ground station's side of one consensus mission (see the module docstring).
+    """The ground station's side of one consensus mission (see :mod:`gcs.coordinator`).
 
     Parameters
     ----------

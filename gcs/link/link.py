@@ -64,7 +64,7 @@ COUNTERS = (
 
 
 class GcsLink:
-    """The ground station's UDP link to many vehicles (see the module docstring).
+    """The ground station's UDP link to many vehicles (see :mod:`gcs.link`).
 
     Parameters
     ----------

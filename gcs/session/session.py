@@ -35,7 +35,7 @@ INTERRUPTED = 130  #: exit status of a run interrupted before its mission starte
 
 class Session:
     """One ``concord up`` run: the run folder, the link, the fleet, the model, the
-    coordinator and the loop that drives them (see the module docstring). Headless,
+    coordinator and the loop that drives them (see :mod:`gcs.session`). Headless,
     :meth:`run` does it all; under the app, :meth:`open` makes the folder, the link and the
     coordinator, and the app's :class:`gcs.live.LiveService` runs :meth:`begin` (start the
     fleet), :meth:`tick` and :meth:`end` (stop it, write the folder) on its worker thread.
