@@ -1,7 +1,7 @@
-"""The coordinator's states and the operator's actions: preparing (arming, take-off),
-starting (the setups, the switch to CONSENSUS), running (presence, consensus, the
-protocol's part), pausing, the end, and the modes asked of the vehicles (see
-:mod:`gcs.coordinator` for the whole)."""
+"""The coordinator's states and the operator's actions: preparing, starting, running,
+pausing and the end, each stage driving the parts that do its work (bring-up, setups,
+presence, modes, the protocol's part, the outcome; see :mod:`gcs.coordinator` for the
+whole)."""
 
 from __future__ import annotations
 
@@ -10,49 +10,40 @@ import secrets
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-
 from gcs.coordinator.bringup import BringUp
+from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import (
     ABORT_HOVER_S,
     EPS_S,
     LOST_AFTER_S,
-    MAX_ATTEMPTS,
-    RESULT_NAMES,
-    RETRY_S,
-    STATUS_NAMES,
     Agent,
     ConditionsFailed,
     CoordinatorError,
-    CoordinatorEvent,
-    CoordinatorRun,
     FleetModelLike,
     Link,
     M,
+    RunLog,
     Timeouts,
 )
 from gcs.coordinator.graphs import GraphState
+from gcs.coordinator.modes import Modes
 from gcs.coordinator.network import EventNetwork
+from gcs.coordinator.outcome import Outcome
+from gcs.coordinator.presence import Presence
 from gcs.coordinator.recorder import Recorder
+from gcs.coordinator.reports import Reports
 from gcs.coordinator.rounds import SampledRounds
+from gcs.coordinator.setups import Setups
 from gcs.coordinator.view import FleetView
 from mission import protocols
-from mission.dialect import consensus as consensus_messages
-from mission.dialect.consensus import MissionEnd, MissionSetup, StateVector, Status
 from mission.files.missionfile import Mission
-from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
 from mission.maths.conditions import Condition, check_mission
-from mission.maths.criteria import max_pairwise_distance, reached, relative
-from mission.maths.graphs import Graph
-from mission.protocols import protocol_id
 from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
 
-OUTSIDE_KEPT = 200  #: CONCORD_OUTSIDE_ACTION reports kept for the record (all are counted)
-
 
 class Coordinator:
-    """The ground station's side of one consensus mission (see the module docstring).
+    """The ground station's side of one consensus mission (see :mod:`gcs.coordinator`).
 
     Parameters
     ----------
@@ -93,58 +84,43 @@ class Coordinator:
             raise ValueError("mission_id must be a non-zero 32-bit number")
         self.mission, self.link, self.model = mission, link, model
         self.speedup, self.override = float(speedup), bool(override)
+        self.clock = MissionClock(self.speedup)  #: mission time
         self.mission_id = int(mission_id)
         self.lost_after_s, self.timeouts = float(lost_after_s), timeouts
-        self._wall = wall
-        #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
-        #: (mission time; None before the start, or while it is still lost) and ``wall_s``
-        #: (wall seconds it was away; None while it is)
-        self.outages: list[dict[str, Any]] = []
-        self._lost_wall: dict[int, float] = {}
         #: the convergence conditions of the mission (checked once, here)
         self.conditions: list[Condition] = check_mission(mission)
         self.state = MissionState.IDLE
-        #: every change of state after idle: wall time (the caller's ``now``), mission time, state
-        self.states: list[dict[str, Any]] = []
-        self.error: str | None = None  #: why the run failed (state ``failed``)
-        #: the log, oldest first
-        self.events: list[CoordinatorEvent] = []
+        self.log = RunLog(self.clock)  #: every event and every change of state
         self.vehicles: dict[int, Agent] = {
             a.id: Agent(a.id, a.kind, n) for n, a in enumerate(mission.agents)
         }
         self.synchronous = mission.protocol.synchronous
         self.view = FleetView(model)
-        self.graphs = GraphState(mission, self.synchronous, self._log)
+        self.graphs = GraphState(mission, self.synchronous, self.log.add)
         self.recorder = Recorder(mission, list(self.vehicles.values()), self.view)
         #: the protocol's part: the sampling clock (synchronous) or the network (asynchronous)
         self.protocol: SampledRounds | EventNetwork
         if self.synchronous:
-            self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self._log)
+            self.protocol = SampledRounds(mission, self.mission_id, link, self.view, self.graphs, self.log.add)
         else:
-            self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self._log)
-        self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
-        #: what the vehicles took, or refused, that acts from a link other than ours (CONCORD_OUTSIDE_ACTION),
-        #: the first :data:`OUTSIDE_KEPT` of them; :attr:`outside_counts` counts them all
-        self.outside: list[dict[str, Any]] = []
-        self.outside_counts = {"taken": 0, "refused": 0}
-        self._last_now: float | None = None  #: the ``now`` of the last step
-        self.override_used = False
-        self.reached_at: float | None = None  #: mission time consensus was declared
-        self.consensus_since: float | None = None  #: mission time from which the criterion held then
-        #: the protocol-agreement verdict (:mod:`mission.maths.agreement`), judged when the run ends
-        self.agreement: Agreement | None = None
-        self._setups_sent = False
+            self.protocol = EventNetwork(mission, self.mission_id, link, self.vehicles, self.graphs, self.log.add)
+        self.reports = Reports(self.mission_id, self.clock, self.log.add)  #: what the vehicles tell
         self._auto_start = False
         self._stage_since: float | None = None
-        self._clock_base: float | None = None  #: wall time of mission time 0 (with pauses taken out)
-        self._paused_wall: float | None = None  #: asynchronous: when its clock stopped
-        self._frozen: float | None = None  #: mission time once the run ended
-        self._holding_since: float | None = None
-        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self._log)
+        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self.log.add)
+        self.modes = Modes(link, self.view, self.vehicles, self.log.add)  #: the modes asked of the vehicles
+        #: the mission's setups and the end-of-mission ones
+        self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self.log.add)
+        #: which vehicles take part now, and every loss
+        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, self.log.add)
+        #: how the run turns out: consensus, the agreement, the error; its summary and record
+        self.outcome = Outcome(mission, self.mission_id, self.speedup, self.conditions, self.vehicles, self.view,
+                               self.log, self.clock, self.recorder, self.protocol, self.bringup, self.presence,
+                               self.reports)
         failing = self.failing_conditions()
         if failing:
-            self._log(None, "warning", f"{len(failing)} condition(s) fail: "
-                      + "; ".join(f"{c.source} ({c.detail})" for c in failing))
+            self.log.add(None, "warning", f"{len(failing)} condition(s) fail: "
+                         + "; ".join(f"{c.source} ({c.detail})" for c in failing))
 
     # --- what the app reads ------------------------------------------------------------------
 
@@ -168,26 +144,6 @@ class Coordinator:
         return self.protocol.next_t if isinstance(self.protocol, SampledRounds) else 0.0
 
     @property
-    def schedule(self):
-        """The mission's topology schedule."""
-        return self.graphs.schedule
-
-    @property
-    def full_graph(self) -> Graph:
-        """G(t_k) of the schedule before drop-outs."""
-        return self.graphs.full_graph
-
-    @property
-    def graph(self) -> Graph:
-        """The graph in force among the vehicles present."""
-        return self.graphs.graph
-
-    @property
-    def graph_index(self) -> int:
-        """The schedule's index of G(t_k)."""
-        return self.graphs.index
-
-    @property
     def broadcasts(self) -> dict[int, int]:
         """Per agent: the rounds sent to it (synchronous) or its broadcasts heard (asynchronous)."""
         return self.protocol.broadcasts
@@ -195,50 +151,25 @@ class Coordinator:
     @property
     def samples(self) -> list[dict[str, Any]]:
         """Every round sent (synchronous): k, t_k, when sampled, graph, the common values, who took part."""
-        return self.protocol.samples if isinstance(self.protocol, SampledRounds) else []
+        return self.protocol.samples
 
     @property
     def protocol_events(self) -> list[dict[str, Any]]:
         """Broadcasts and deliveries (asynchronous)."""
-        return self.protocol.protocol_events if isinstance(self.protocol, EventNetwork) else []
-
-    @property
-    def reached(self) -> bool:
-        """Consensus: the physical criterion was declared and the protocol agrees."""
-        return self.reached_at is not None and self.agreement is not None and self.agreement.holds
-
-    @property
-    def lost_deliveries(self) -> int:
-        """Deliveries the network lost or could not make (asynchronous)."""
-        return self.protocol.lost_deliveries if isinstance(self.protocol, EventNetwork) else 0
-
-    @property
-    def settle_s(self) -> float:
-        """How long (mission s) the consensus criterion must hold before the mission is done:
-        the protocol's longest time between exchanges."""
-        return self.mission.protocol.longest_period_s
-
-    def mission_time(self, now: float) -> float | None:
-        """Mission time at wall time ``now``, s (None before the start)."""
-        if self._frozen is not None:
-            return self._frozen
-        if self._clock_base is None:
-            return None
-        wall = self._paused_wall if self._paused_wall is not None else now
-        return max(0.0, self.speedup * (wall - self._clock_base))
+        return self.protocol.protocol_events
 
     def next_due(self) -> float | None:
         """The wall time of the next sample (synchronous) or delivery (asynchronous), so a
         caller's loop can wake for it rather than wait for its next 50 Hz step; None if none
         is scheduled (not running, paused asynchronous, nothing in flight)."""
-        if not self.state.live or self._clock_base is None or self._paused_wall is not None:
+        if not self.state.live or not self.clock.running:
             return None  # (only an asynchronous clock stops while paused)
         due = self.protocol.next_due_s()
-        return None if due is None else self._clock_base + due / self.speedup
+        return None if due is None else self.clock.wall(due)
 
     def time_to_next_sample(self, now: float) -> float | None:
         """Mission seconds until t_{k+1} (synchronous, running), else None."""
-        tau = self.mission_time(now)
+        tau = self.clock.time(now)
         if not self.synchronous or tau is None or not self.state.live:
             return None
         return max(0.0, self.next_t - tau)
@@ -248,34 +179,6 @@ class Coordinator:
         """Every vehicle has confirmed the end of the mission, shows the mode asked for and
         has no landing pending (what a caller waits for after a final state)."""
         return all(v.ended is None and v.want_mode is None and v.land_at is None for v in self.vehicles.values())
-
-    @property
-    def lost(self) -> set[int]:
-        """System ids of the mission's vehicles that are lost now."""
-        return {i for i, v in self.vehicles.items() if v.lost}
-
-    def positions(self) -> np.ndarray:
-        """(N, 2) latest horizontal positions in mission order (NaN where none is known)."""
-        xy = np.full((len(self.vehicles), 2), np.nan)
-        for v in self.vehicles.values():
-            p = self.view.xy(v.sysid)
-            if p is not None:
-                xy[v.index] = p
-        return xy
-
-    def disagreement(self) -> float:
-        """max ‖x_i − x_j‖ over the vehicles present (of x_i − d_i for a protocol that holds a
-        shape), m (NaN with fewer than two)."""
-        present = self._present()
-        xy = self.positions()[[v.index for v in present]]
-        return max_pairwise_distance(relative(self.mission, xy, [v.sysid for v in present]))
-
-    def periodic_broadcasts(self) -> dict[int, int]:
-        """What periodic sampling would have sent per agent by now: one per check plus the
-        first (asynchronous), or one per sample (synchronous)."""
-        if isinstance(self.protocol, SampledRounds):  # synchronous
-            return dict(self.broadcasts)
-        return {i: self.protocol.checks(i) + 1 for i in self.mission.ids}
 
     # --- the operator's actions ------------------------------------------------------------
 
@@ -288,8 +191,8 @@ class Coordinator:
         self._check_conditions(now)
         self._enter(now, MissionState.PREPARING)
         self._stage_since = now
-        self._log(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
-                  f"({self.mission.protocol.name}, mission id {self.mission_id})")
+        self.log.add(now, "info", f"preparing {len(self.vehicles)} vehicles for {self.mission.name} "
+                     f"({self.mission.protocol.name}, mission id {self.mission_id})")
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD:
                 self.link.command(v.sysid, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_HOME_POSITION)
@@ -318,25 +221,22 @@ class Coordinator:
         if self.state != MissionState.RUNNING:
             raise CoordinatorError(f"pause: the coordinator is {self.state}, not running")
         if not self.synchronous:
-            self._paused_wall = now
+            self.clock.pause(now)
         self._enter(now, MissionState.PAUSED)
-        self._holding_since = None
-        for v in self._present():
-            self._set_mode(v, Mode.HOLD, now)
-        self._log(now, "info", "paused: every vehicle to HOLD")
+        self.outcome.hold_off()
+        for v in self.presence.present():
+            self.modes.ask(v, Mode.HOLD, now)
+        self.log.add(now, "info", "paused: every vehicle to HOLD")
 
     def resume(self, now: float) -> None:
         """Every vehicle back to CONSENSUS (the vehicles go RUNNING)."""
         if self.state != MissionState.PAUSED:
             raise CoordinatorError(f"resume: the coordinator is {self.state}, not paused")
-        if self._paused_wall is not None:
-            assert self._clock_base is not None  # paused: it ran, from mission time 0
-            self._clock_base += now - self._paused_wall
-            self._paused_wall = None
+        self.clock.resume(now)
         self._enter(now, MissionState.RUNNING)
-        for v in self._present():
-            self._set_mode(v, Mode.CONSENSUS, now)
-        self._log(now, "info", "resumed: every vehicle to CONSENSUS")
+        for v in self.presence.present():
+            self.modes.ask(v, Mode.CONSENSUS, now)
+        self.log.add(now, "info", "resumed: every vehicle to CONSENSUS")
 
     def abort(self, now: float) -> None:
         """End the mission as aborted: robots hold, quadrotors hover, then land after
@@ -345,27 +245,21 @@ class Coordinator:
         if self.state == MissionState.ABORTED:
             raise CoordinatorError("abort: already aborted")
         before = self.state
-        self._log(now, "warning", f"abort ({before})")
+        self.log.add(now, "warning", f"abort ({before})")
         ended = before in (MissionState.DONE, MissionState.EXPIRED)  # the vehicles have their end already: just land
-        self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self._setups_sent and not ended else None)
+        self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self.setups.sent and not ended else None)
         hover_wall = ABORT_HOVER_S / self.speedup
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = now + hover_wall
-
-    def stop_clock(self, now: float) -> None:
-        """The ground station stops running the mission (the operator quit, a signal): the
-        mission clock stays where it is now; the state and the vehicles are left as they are."""
-        if self._frozen is None and self._clock_base is not None:
-            self._frozen = self.mission_time(now)
 
     def land(self, now: float) -> None:
         """Land every quadrotor where it is (LAND), e.g. after the mission is done."""
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
                 v.land_at = None
-                self._set_mode(v, Mode.LAND, now)
-        self._log(now, "info", "landing the quadrotors")
+                self.modes.ask(v, Mode.LAND, now)
+        self.log.add(now, "info", "landing the quadrotors")
 
     # --- input -------------------------------------------------------------------------------
 
@@ -374,69 +268,13 @@ class Coordinator:
         v = self.vehicles.get(sysid)
         if v is None:
             return
-        kind = msg.get_type() if hasattr(msg, "get_type") else type(msg).__name__
-        if kind in ("CONCORD_STATUS", "CONCORD_STATE_VECTOR"):
-            try:
-                item = consensus_messages.decode(msg)
-            except consensus_messages.ConsensusMessageError as error:
-                self.bad_messages += 1
-                if self.bad_messages == 1:
-                    self._log(now, "warning", f"vehicle {sysid}: {kind} refused: {error}", sysid)
-                return
-            if isinstance(item, Status):
-                self._on_status(v, item, now)
-            elif isinstance(item, StateVector) and isinstance(self.protocol, EventNetwork) and self.state.live \
-                    and not v.lost:  # asynchronous, running
-                tau = self.mission_time(now)
-                assert tau is not None  # live: the mission clock has started
-                self.protocol.on_broadcast(v, item, now, tau, self._present())
-        elif kind == "COMMAND_ACK":
-            result = int(getattr(msg, "result", M.MAV_RESULT_ACCEPTED))
-            if result not in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_IN_PROGRESS):
-                name = RESULT_NAMES.get(result, str(result))
-                command = int(getattr(msg, "command", -1))
-                v.refusals[command] = name
-                self._log(now, "warning", f"vehicle {sysid} refused command {command}: {name}", sysid)
-        elif kind == "STATUSTEXT":
-            text = getattr(msg, "text", "")
-            text = text.decode("utf-8", "replace") if isinstance(text, (bytes, bytearray)) else str(text)
-            text = text.rstrip("\x00")
-            if text:
-                v.last_text = text
-                if int(getattr(msg, "severity", 6)) <= M.MAV_SEVERITY_WARNING:
-                    self._log(now, "warning", f"vehicle {sysid}: {text}", sysid)
-        elif kind == "HOME_POSITION":
-            alt = getattr(msg, "altitude", None)
-            if alt is not None:
-                v.home_amsl_m = float(alt) / 1000.0
-        elif kind == "CONCORD_OUTSIDE_ACTION":
-            self._on_outside(v, msg, now)
-
-    def _on_outside(self, v: Agent, msg: Any, now: float) -> None:
-        """A vehicle took, or refused, something that acts from a link other than ours: log and record it."""
-        refused, count = bool(msg.refused), max(1, int(msg.count))
-        self.outside_counts["refused" if refused else "taken"] += count
-        known = M.mavlink_map.get(int(msg.message_id))
-        what = known.msgname if known is not None else f"message {msg.message_id}"
-        if msg.command:
-            entry = M.enums["MAV_CMD"].get(int(msg.command))
-            what = entry.name.removeprefix("MAV_CMD_") if entry is not None else f"command {msg.command}"
-        link = "its API link" if msg.link == 1 else f"its link {msg.link}"
-        sender = f"system {msg.source_system}, component {msg.source_component}, " + (
-            "signed" if msg.signed else "unsigned")
-        times = f"{count} × " if count > 1 else ""
-        if refused:
-            text = (f"vehicle {v.sysid}: refused {times}{what} from {link} ({sender}): the API links are read-only "
-                    "during the mission (concord up --open-api opens them)")
-        else:
-            result = RESULT_NAMES.get(int(msg.result), str(msg.result))
-            text = f"vehicle {v.sysid} took {times}{what} from {link} ({sender}): {result}"
-        self._log(now, "warning", text, v.sysid)
-        if len(self.outside) < OUTSIDE_KEPT:
-            self.outside.append({"sysid": v.sysid, "t_s": self.mission_time(now), "what": what, "link": int(msg.link),
-                                 "source": [int(msg.source_system), int(msg.source_component)],
-                                 "signed": bool(msg.signed), "refused": refused, "count": count,
-                                 "result": RESULT_NAMES.get(int(msg.result), str(msg.result))})
+        started = self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY)
+        broadcast = self.reports.take(v, msg, now, started)
+        if broadcast is not None and isinstance(self.protocol, EventNetwork) and self.state.live \
+                and not v.lost:  # asynchronous, running
+            tau = self.clock.time(now)
+            assert tau is not None  # live: the mission clock has started
+            self.protocol.on_broadcast(v, broadcast, now, tau, self.presence.present())
 
     def step(self, now: float) -> None:
         """Advance the mission to wall time ``now``: preparing, starting, the samples at t_k
@@ -452,7 +290,7 @@ class Coordinator:
 
     def _step(self, now: float) -> None:
         state = self.state
-        self._last_now = now
+        self.clock.last_now = now
         if state in (MissionState.RUNNING, MissionState.PAUSED):
             self._update_presence(now)
         if state == MissionState.PREPARING:
@@ -461,33 +299,29 @@ class Coordinator:
             self._step_start(now)
         elif state in (MissionState.RUNNING, MissionState.PAUSED):
             self._step_run(now)
-        self._step_modes(now)
-        self._step_ends(now)
+        self.modes.step(now)
+        self.setups.step_ends(now)
         if self.state.live:
-            self.recorder.take(self.mission_time(now))
+            self.recorder.take(self.clock.time(now))
 
-    # --- conditions and the log ----------------------------------------------------------------
+    # --- conditions, states, failure -----------------------------------------------------------
 
     def _check_conditions(self, now: float) -> None:
         failing = self.failing_conditions()
         if not failing:
             return
         if not self.override:
-            self._log(now, "error", "not started: the mission's conditions fail (no override)")
+            self.log.add(now, "error", "not started: the mission's conditions fail (no override)")
             raise ConditionsFailed(failing)
-        if not self.override_used:
-            self.override_used = True
-            self._log(now, "warning", "override: running although conditions fail: "
-                      + ", ".join(c.source for c in failing))
+        if not self.outcome.override_used:
+            self.outcome.override_used = True
+            self.log.add(now, "warning", "override: running although conditions fail: "
+                         + ", ".join(c.source for c in failing))
 
     def _enter(self, now: float, state: MissionState) -> None:
-        """Change state, and record when (wall and mission time) in :attr:`states`."""
+        """Change state, and log when (wall and mission time) in the log's ``states``."""
         self.state = state
-        self.states.append({"wall_s": now, "t_s": self.mission_time(now), "state": state})
-
-    def _log(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
-        tau = self.mission_time(now) if now is not None else None
-        self.events.append(CoordinatorEvent(now, tau, level, text, sysid))
+        self.log.entered(now, state)
 
     def fail(self, now: float, text: str) -> None:
         """End the run as failed because of ``text`` (a fault outside the mission: the world
@@ -495,16 +329,16 @@ class Coordinator:
         if self.state.final:
             return
         if self.state.live or self.state == MissionState.STARTING:
-            self._end(now, MissionState.FAILED, M.CONCORD_STATE_ABORTED if self._setups_sent else None)
-            self.error = text
-            self._log(now, "error", text)
+            self._end(now, MissionState.FAILED, M.CONCORD_STATE_ABORTED if self.setups.sent else None)
+            self.outcome.error = text
+            self.log.add(now, "error", text)
         else:
             self._fail(now, text)
 
     def _fail(self, now: float, text: str) -> None:
-        self.error = text
+        self.outcome.error = text
         self._enter(now, MissionState.FAILED)
-        self._log(now, "error", text)
+        self.log.add(now, "error", text)
 
     # --- preparing -----------------------------------------------------------------------------
 
@@ -519,337 +353,80 @@ class Coordinator:
         self._enter(now, MissionState.READY)
         quads = any(v.kind == Kind.QUAD for v in self.vehicles.values())
         height = self.mission.protocol.safety_height_m
-        self._log(now, "info", "ready: every vehicle armed" + (f", quadrotors at {height:g} m" if quads else ""))
+        self.log.add(now, "info", "ready: every vehicle armed" + (f", quadrotors at {height:g} m" if quads else ""))
         if self._auto_start:
             self._begin_start(now)
 
     # --- starting ------------------------------------------------------------------------------
 
-    def _setup_message(self, v: Agent) -> Any:
-        m, protocol = self.mission, self.mission.protocol
-        return MissionSetup(
-            v.sysid, self.mission_id, protocol_id(protocol.name), len(m.agents),
-            start_offset_s=float(m.agent(v.sysid).start_s), rotate_speed_mps=float(protocol.rotate_speed()),
-            safety_height_m=float(protocol.safety_height_m),
-            parameters=tuple(float(c) for c in protocol.agent_parameters(m, v.index))).message()
-
-    def _loaded(self, v: Agent) -> bool:
-        """Its last status is for this mission and says READY (or later)."""
-        s = v.status
-        return s is not None and s.mission_id == self.mission_id and s.state != M.CONCORD_STATE_IDLE
-
     def _begin_start(self, now: float) -> None:
         self._check_conditions(now)
         self._enter(now, MissionState.STARTING)
         self._stage_since = now
-        self._setups_sent = True
-        for v in self.vehicles.values():
-            v.sent.pop("setup", None)
-        self._log(now, "info", f"loading mission {self.mission_id} on every vehicle")
+        self.setups.begin()
+        self.log.add(now, "info", f"loading mission {self.mission_id} on every vehicle")
         self._step_start(now)
 
     def _step_start(self, now: float) -> None:
-        waiting = []
-        for v in self.vehicles.values():
-            if self._loaded(v) and v.status is not None and v.status.state == M.CONCORD_STATE_READY:
-                continue
-            waiting.append(v)
-            if v.due("setup", now):
-                self.link.send(v.sysid, self._setup_message(v))
-        if waiting:
-            assert self._stage_since is not None  # _begin_start() set it
-            if now - self._stage_since > self.timeouts.ready_wall_s:
-                v = waiting[0]
-                said = STATUS_NAMES.get(v.status.state, "?") if v.status is not None else "no CONCORD_STATUS"
-                if v.status is not None and v.status.mission_id != self.mission_id:
-                    said += f" for mission {v.status.mission_id}"
-                self._fail(now, f"start: vehicle {v.sysid} ({v.kind}) not READY within "
-                           f"{self.timeouts.ready_wall_s:g} s ({said}; {v.why()})")
+        assert self._stage_since is not None  # _begin_start() set it
+        outcome = self.setups.step_start(now, self._stage_since)
+        if isinstance(outcome, str):
+            self._fail(now, outcome)
+        if outcome is not True:
             return
-        self._clock_base = now
+        self.clock.start(now)
         self._enter(now, MissionState.RUNNING)
         self.recorder.next_s = 0.0
         for v in self.vehicles.values():
-            self._set_mode(v, Mode.CONSENSUS, now)
-        self._log(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
+            self.modes.ask(v, Mode.CONSENSUS, now)
+        self.log.add(now, "info", "started: every vehicle to CONSENSUS (mission time 0)")
         self._step_run(now)
 
     # --- running -------------------------------------------------------------------------------
 
-    def _present(self) -> list[Agent]:
-        """The vehicles taking part now (not lost), in mission order."""
-        return [v for v in self.vehicles.values() if not v.lost]
-
     def _update_presence(self, now: float) -> None:
-        stats = getattr(self.link, "stats", None) or {}
-        changed = False
-        for v in self.vehicles.values():
-            vs = self.view.state(v.sysid)
-            flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
-            last = getattr(vs, "last_update", None) if vs is not None else None
-            stale = last is None or now - float(last) > self.lost_after_s
-            lost = flagged or stale
-            if lost and not v.lost:
-                v.lost, changed = True, True
-                self._log(now, "warning", f"vehicle {v.sysid} lost: removed from the graph", v.sysid)
-                self.outages.append({"sysid": v.sysid, "lost_s": self.mission_time(now), "recovered_s": None,
-                                     "wall_s": None})
-                self._lost_wall[v.sysid] = self._wall_now(now)
-            elif not lost and v.lost:
-                v.lost, changed = False, True
-                outage = next(o for o in reversed(self.outages) if o["sysid"] == v.sysid)
-                outage["recovered_s"] = self.mission_time(now)
-                outage["wall_s"] = round(self._wall_now(now) - self._lost_wall.pop(v.sysid), 3)
-                self._log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
-                self._rejoin(v, now)
+        changed, back = self.presence.update(now)
+        for v in back:
+            self._rejoin(v, now)
         if changed:
-            self.graphs.regraph(now, [v.sysid for v in self._present()])
-
-    def _wall_now(self, now: float) -> float:
-        """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""
-        return self._wall() if self._wall is not None else now
+            self.graphs.regraph(now, [v.sysid for v in self.presence.present()])
 
     def _rejoin(self, v: Agent, now: float) -> None:
         """A vehicle heard again: give it the mission again if it lost it, and the mode."""
-        s = v.status
-        if s is None or s.mission_id != self.mission_id or s.state in (M.CONCORD_STATE_IDLE,):
-            v.need_setup = True
-            v.sent.pop("setup", None)
+        self.setups.rejoin(v)
         want = Mode.CONSENSUS if self.state == MissionState.RUNNING else Mode.HOLD
-        self._set_mode(v, want, now)
+        self.modes.ask(v, want, now)
 
     def _step_run(self, now: float) -> None:
-        tau = self.mission_time(now)
+        tau = self.clock.time(now)
         assert tau is not None  # running or paused: the mission clock has started
-        for v in self._present():
-            if v.need_setup:
-                if self._loaded(v):
-                    v.need_setup = False
-                    if self.state == MissionState.RUNNING:
-                        self._set_mode(v, Mode.HOLD, now)  # out and back in to start the new setup
-                        self._set_mode(v, Mode.CONSENSUS, now)
-                elif v.due("setup", now):
-                    self.link.send(v.sysid, self._setup_message(v))
+        self.setups.step_rejoined(now, self.presence.present(), self.state == MissionState.RUNNING)
         if tau >= self.mission.duration_s - EPS_S:
-            self._log(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
+            self.log.add(now, "warning", f"duration {self.mission.duration_s:g} s over without consensus")
             self._end(now, MissionState.EXPIRED, M.CONCORD_STATE_ABORTED)
             return
-        self.protocol.step(now, tau, self._present())
-        if self.state == MissionState.RUNNING:
-            self._detect(now, tau)
-
-    def _detect(self, now: float, tau: float) -> None:
-        present = [v for v in self._present() if self.view.xy(v.sysid) is not None]
-        if not present:
-            self._holding_since = None
-            return
-        xy = np.array([self.view.xy(v.sysid) for v in present])
-        ok = bool(reached(self.mission, [v.kind for v in present], xy, [v.sysid for v in present]))
-        if not ok:
-            self._holding_since = None
-            return
-        if self._holding_since is None:
-            self._holding_since = tau
-        if tau - self._holding_since + EPS_S >= self.settle_s:
-            self.reached_at, self.consensus_since = tau, self._holding_since
-            self._log(now, "info", f"consensus: the criterion has held since {self._holding_since:.2f} s "
-                      f"(spread {self.disagreement():.3f} m)")
+        self.protocol.step(now, tau, self.presence.present())
+        if self.state == MissionState.RUNNING and self.outcome.detect(now, tau):
             self._end(now, MissionState.DONE, M.CONCORD_STATE_DONE)
 
-    # --- statuses, modes, the end ------------------------------------------------------------------
-
-    def _on_status(self, v: Agent, status: Status, now: float) -> None:
-        old, v.status = v.status, status
-        ours = status.mission_id == self.mission_id
-        if ours and (old is None or old.mission_id != status.mission_id or old.state != status.state):
-            if self.state not in (MissionState.IDLE, MissionState.PREPARING, MissionState.READY):
-                self._log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}",
-                          v.sysid)
-
-    def _set_mode(self, v: Agent, mode: Mode, now: float) -> None:
-        self.link.set_mode(v.sysid, mode)
-        v.want_mode, v.mode_attempts = mode, 1
-        v.sent["mode"] = now
-
-    def _step_modes(self, now: float) -> None:
-        for v in self.vehicles.values():
-            if v.land_at is not None and now >= v.land_at:
-                v.land_at = None
-                if not v.lost:
-                    self._set_mode(v, Mode.LAND, now)
-                    self._log(now, "info", f"quadrotor {v.sysid} lands", v.sysid)
-            if v.want_mode is None or v.lost:
-                continue
-            vs = self.view.state(v.sysid)
-            if vs is not None and getattr(vs, "mode", None) is v.want_mode:
-                v.want_mode = None
-                continue
-            if now - v.sent.get("mode", -math.inf) < RETRY_S:
-                continue
-            if v.mode_attempts >= MAX_ATTEMPTS:
-                self._log(now, "warning", f"vehicle {v.sysid} did not switch to {v.want_mode.label} "
-                          f"({v.why(M.MAV_CMD_DO_SET_MODE)})", v.sysid)
-                v.want_mode = None
-                continue
-            self.link.set_mode(v.sysid, v.want_mode)
-            v.mode_attempts += 1
-            v.sent["mode"] = now
+    # --- the end -------------------------------------------------------------------------------
 
     def _end(self, now: float, state: MissionState, final: int | None) -> None:
         """Stop the run in ``state``; with ``final`` the vehicles get the end-of-mission setup."""
-        self._frozen = self.mission_time(now)
-        if self.state.live and self._frozen is not None:
-            self.recorder.take(self._frozen, force=True)
+        frozen = self.clock.end(now)
+        if self.state.live and frozen is not None:
+            self.recorder.take(frozen, force=True)
         self._enter(now, state)
-        events = sorted(self.protocol_events, key=lambda e: e["t_s"])  # the rounds sent, the broadcasts heard
-        try:
-            self.agreement = protocol_agreement(self.mission, self.samples, events)
-        except Exception as error:  # a plug-in's verdict that raises is no verdict: the run still ends
-            line = protocols.fault(error)
-            if line is None:
-                raise
-            self.agreement = Agreement(False, None, 0)
-            self._log(now, "error", line)
-        if state == MissionState.DONE and not self.agreement.holds:
-            self._log(now, "warning", f"the vehicles met, but {agreement_line(self.agreement.as_dict())}")
+        self.outcome.judge(now, state)
+        self.setups.end(final)
         for v in self.vehicles.values():
-            v.need_setup = False
-            if final is not None:
-                v.ended = final
-                v.sent.pop("end", None)
             if not v.lost:
-                self._set_mode(v, Mode.HOLD, now)
-        self._step_ends(now)
+                self.modes.ask(v, Mode.HOLD, now)
+        self.setups.step_ends(now)
         what = {MissionState.DONE: "done", MissionState.EXPIRED: "ended (consensus not reached)",
                 MissionState.ABORTED: "aborted", MissionState.FAILED: "failed"}[state]
         kinds = {v.kind for v in self.vehicles.values()}
         holds = [w for k, w in ((Kind.ROVER, "robots hold"), (Kind.QUAD, "quadrotors hover")) if k in kinds]
         if state == MissionState.ABORTED and Kind.QUAD in kinds:
             holds[-1] += ", then land"
-        self._log(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))
-
-    def _step_ends(self, now: float) -> None:
-        for v in self.vehicles.values():
-            if v.ended is None or v.lost:
-                continue
-            s = v.status
-            if s is not None and s.mission_id == self.mission_id and s.state == v.ended:
-                v.ended = None
-                continue
-            if v.due("end", now):
-                self.link.send(v.sysid, MissionEnd(v.sysid, self.mission_id, v.ended == M.CONCORD_STATE_DONE).message())
-                v.sent.setdefault("end since", now)
-                if now - v.sent["end since"] > self.timeouts.ready_wall_s:
-                    self._log(now, "warning", f"vehicle {v.sysid} did not confirm the end of the mission", v.sysid)
-                    v.ended = None
-
-    # --- the record ----------------------------------------------------------------------------------
-
-    def run(self) -> CoordinatorRun:
-        """The run so far as a :class:`CoordinatorRun` (times and positions recorded from the start)."""
-        times, arrays = self.recorder.arrays()
-        extra: dict[str, Any] = {}
-        checks = None
-        events = list(self.protocol_events)
-        if isinstance(self.protocol, EventNetwork):
-            checks, extra = self.protocol.run_extra()
-            events += self.protocol.check_events()
-        events.sort(key=lambda e: e["t_s"])
-        return CoordinatorRun(
-            self.mission, times, arrays["xy"], list(self.samples), events, dict(self.broadcasts), checks, extra,
-            altitudes=arrays["z"], velocities=arrays["vel"], headings=arrays["heading"], attitudes=arrays["att"],
-            attitude_refs=arrays["ref"],
-            wheel_speeds=arrays["wheels"], duties=arrays["duty"],
-            limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
-        )
-
-    @property
-    def recorded(self) -> bool:
-        """Whether the mission ran long enough to record anything (times, positions)."""
-        return self.recorder.recorded
-
-    def summary(self, interrupted: bool = False) -> dict[str, Any]:
-        """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
-        ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
-        time it ended at; None if it never started), ``mission_id``, ``speedup``,
-        ``override``, ``lost`` (the vehicles lost at the end), ``outages`` (every loss,
-        :attr:`outages`) and ``outside`` (what acted from outside, :attr:`outside_counts`).
-        Before anything was recorded (:attr:`recorded`: it never started) the mission's
-        name, protocol, model and duration stand beside those, with ``reached`` false and
-        ``final`` each vehicle's last known position (None if never heard): every run's
-        summary has the same fields, whatever its end."""
-        if self.recorded:
-            out = self.run().summary()
-            out["physical_rendezvous"] = self.reached_at is not None
-            out["reached"] = out["physical_rendezvous"] and out["protocol_agreement"]
-            if out["physical_rendezvous"] and out["time_to_consensus_s"] is None:  # a lost vehicle's last position
-                out["time_to_consensus_s"] = self.consensus_since
-        else:
-            m = self.mission
-            final = {}
-            for v in self.vehicles.values():
-                xy = self.view.xy(v.sysid)
-                final[str(v.sysid)] = [float(c) for c in xy] if xy is not None else None
-            out = {"name": m.name, "protocol": m.protocol.name, "model": "mavlink", "duration_s": m.duration_s,
-                   "reached": False, "protocol_agreement": False, "physical_rendezvous": False,
-                   "time_to_consensus_s": None, "final": final}
-        out["conditions"] = [c.as_dict() for c in self.conditions]
-        t_end = self._frozen if self._frozen is not None else (
-            self.mission_time(self._last_now) if self._last_now is not None else None)
-        out.update({
-            "state": self.state,
-            "reason": self.reason(interrupted),
-            "t_end": t_end,
-            "mission_id": self.mission_id,
-            "speedup": self.speedup,
-            "override": self.override_used,
-            "lost": sorted(self.lost),
-            "outages": [dict(o) for o in self.outages],
-            "outside": dict(self.outside_counts),
-        })
-        if self.error:
-            out["error"] = self.error
-        return out
-
-    def reason(self, interrupted: bool = False) -> str:
-        """Why the run ended, in one word a script can test: ``consensus``, ``disagreement``
-        (the vehicles met, the protocol did not agree), ``interrupted``, ``expired``,
-        ``failed``, ``aborted``, or ``not started``."""
-        if self.reached:
-            return "consensus"
-        if self.reached_at is not None:
-            return "disagreement"
-        if interrupted:
-            return "interrupted"
-        return {MissionState.EXPIRED: "expired", MissionState.FAILED: "failed",
-                MissionState.ABORTED: "aborted"}.get(self.state, "not started")
-
-    def record(self) -> dict[str, Any]:
-        """Everything about the run, JSON-ready: the mission, the conditions, the override,
-        the state changes, the times and positions, the samples, the protocol's events,
-        broadcasts and the log; before anything was recorded (:attr:`recorded`), the
-        mission's name, the states, the error and the log."""
-        if not self.recorded:
-            return {"mission": self.mission.name, "state": self.state, "states": list(self.states),
-                    "error": self.error, "events": [e.as_dict() for e in self.events]}
-        run = self.run()
-        return {
-            "mission": self.mission.name,
-            "source": self.mission.source,
-            "protocol": self.mission.protocol.name,
-            "mission_id": self.mission_id,
-            "speedup": self.speedup,
-            "state": self.state,
-            "states": list(self.states),
-            "error": self.error,
-            "override": self.override_used,
-            "conditions": [c.as_dict() for c in self.conditions],
-            "times": run.times.tolist(),
-            # None where not finite (JSON null): numpy's stubs take no None for the third argument
-            "positions": np.where(np.isfinite(run.positions), run.positions, None).tolist(),  # type: ignore[call-overload]
-            "samples": run.samples,
-            "protocol_events": run.events,
-            "broadcasts": {str(i): n for i, n in run.broadcasts.items()},
-            "outages": [dict(o) for o in self.outages],
-            "events": [e.as_dict() for e in self.events],
-        }
+        self.log.add(now, "info" if state == MissionState.DONE else "warning", f"mission {what}: " + ", ".join(holds))

@@ -36,6 +36,7 @@ class EventNetwork:
         self.h_s = protocol.check_period_s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: broadcasts heard, per agent
         self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries
+        self.samples: list[dict[str, Any]] = []  #: none: an asynchronous protocol's exchanges are its events
         self.lost_deliveries = 0
         self._queue: list[tuple[float, int, StateVector]] = []  #: (due, order, delivery)
         self._order = itertools.count()
@@ -108,6 +109,10 @@ class EventNetwork:
         """How many times the vehicle has checked its trigger in this mission (its status says)."""
         s = self.agents[sysid].status
         return s.checks if s is not None and s.mission_id == self.mission_id else 0
+
+    def periodic_broadcasts(self) -> dict[int, int]:
+        """What periodic sampling would have sent per agent by now: one per check plus the first."""
+        return {i: self.checks(i) + 1 for i in self.mission.ids}
 
     def check_events(self) -> list[dict[str, Any]]:
         """The trigger checks t_0^i + k h, k = 1..(its check count), and which axes fired."""

@@ -41,7 +41,8 @@ class SampledRounds:
         self.t_k: float | None = None  #: its t_k, mission s
         self.next_t: float = 0.0  #: t_{k+1}, mission s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: rounds sent, per agent
-        self.samples: list[dict[str, Any]] = []
+        self.samples: list[dict[str, Any]] = []  #: every round sent
+        self.protocol_events: list[dict[str, Any]] = []  #: none: a synchronous protocol's exchanges are its samples
 
     def step(self, now: float, tau: float, present: list[Agent]) -> None:
         """Send every round due by mission time ``tau`` to the vehicles ``present``."""
@@ -51,6 +52,10 @@ class SampledRounds:
     def next_due_s(self) -> float:
         """Mission time of the next sample."""
         return self.next_t
+
+    def periodic_broadcasts(self) -> dict[int, int]:
+        """What periodic sampling would have sent per agent by now: what was sent, one per sample."""
+        return dict(self.broadcasts)
 
     def sample(self, now: float, tau: float, present_now: list[Agent]) -> None:
         """Round k at t_k = :attr:`next_t`, taken at mission time ``tau``."""

@@ -1,0 +1,429 @@
+"""The link itself: its socket, reading it, its clock's tick, and sending.
+
+:class:`GcsLink` never blocks: the socket is non-blocking, :meth:`GcsLink.poll` reads at
+most ``max_datagrams`` datagrams a call, and a send that would block is dropped and
+counted. Time is passed in: ``poll`` and ``tick`` take ``now`` (seconds of one monotonic
+clock); what sends without being given a time reads the ``wall`` clock given to the
+constructor. Not thread-safe: use a link from one thread.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Iterable
+from typing import Any, BinaryIO, cast
+
+from gcs.link.frames import Intake, Peer
+from gcs.link.tlog import TrafficLog
+from gcs.link.trust import Trust
+from gcs.link.vehicles import FleetRate, LinkEvent, LinkStats, Vehicle, where
+from gcs.runlog import TlogWriter
+from mission.dialect import concord as mavlink
+from mission.wire import ports
+from mission.wire.modes import Mode
+from mission.wire.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
+from mission.wire.ports import LinkError, parse_link_url
+from mission.wire.udp import DatagramSocket
+
+M = mavlink
+DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
+GCS_SYSTEM_ID = 255  #: ground stations' system id (QGroundControl, MAVProxy)
+GCS_COMPONENT_ID = 190  #: MAV_COMP_ID_MISSIONPLANNER
+AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
+LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
+HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
+MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
+RECEIVE_BUFFER_BYTES = 4 << 20  #: asked for; the kernel caps it at net.core.rmem_max
+
+#: every counter in :attr:`GcsLink.counters`
+COUNTERS = (
+    "rx_datagrams",  # datagrams read
+    "rx_bytes",
+    "rx_frames",  # frames accepted (returned by poll)
+    "garbage",  # runs of bytes that are not a frame
+    "garbage_bytes",
+    "bad_crc",
+    "bad_frame",  # bad length, bad header, system id 0, undecodable payload
+    "unknown_id",  # a well-formed frame of a message this dialect does not know
+    "unsigned",  # with a key: frames without a signature
+    "bad_signature",  # with a key: wrong signature, replayed or stale timestamp
+    "own",  # frames carrying our own system id (an echo)
+    "foreign",  # frames with a known system id from another address while its own still speaks (dropped)
+    "split_frames",  # datagrams that ended inside a frame (its start kept for the next one)
+    "recv_errors",  # errors reading the socket (e.g. ECONNREFUSED from an earlier send)
+    "kernel_dropped",  # datagrams the kernel dropped because the receive queue was full
+    "full_polls",  # polls that stopped at max_datagrams with more waiting
+    "peers_evicted",  # source-address parsers dropped (more than MAX_PEERS)
+    "tx_frames",
+    "tx_errors",  # sends that failed or would have blocked (dropped)
+    "unroutable",  # sends to a system id never heard from
+    "pack_errors",  # messages that could not be packed
+)
+
+
+class GcsLink:
+    """The ground station's UDP link to many vehicles (see :mod:`gcs.link`).
+
+    Parameters
+    ----------
+    listen
+        ``udpin:HOST:PORT`` (default ``udpin:127.0.0.1:14550``; port 0 picks a free one,
+        see :attr:`address`) or ``udpout:HOST:PORT``; None for a link without a socket,
+        for recorded traffic: frames come only through :meth:`receive`, :meth:`tick`
+        keeps the statistics, and nothing is ever sent.
+    signing_key
+        The fleet's 32-byte MAVLink 2 signing secret, or None (no signing: signed and
+        unsigned frames are accepted alike).
+    system_id, component_id
+        Ours (255, 190).
+    lost_after_s
+        A vehicle without a HEARTBEAT for longer than this is flagged lost.
+    tlog
+        Where to record the traffic: None, a path, a binary file object or a
+        :class:`gcs.runlog.TlogWriter`; a path is opened (and closed by :meth:`close`)
+        here, a file or writer given is flushed but left open.
+    wall
+        The monotonic clock (s) read by the methods that are not given ``now``
+        (:meth:`send` and the helpers built on it).
+    unix_time
+        The Unix clock (s): read at construction for the tlog's stamps (``now`` plus the
+        offset between the two clocks then) and, when signing, at every poll and tick for
+        the signing timestamps.
+    heartbeat_period_s
+        Our HEARTBEAT's period.
+    max_datagrams
+        The most datagrams one :meth:`poll` reads.
+    send_datagram
+        For a link without a socket (``listen`` None) in a fleet simulated in one
+        process: what is sent goes to ``send_datagram(frame, address)``.
+    roster
+        The vehicles of a fleet the caller started: system id → the address its process
+        sends from (None: the first address it is heard from); nobody else is admitted
+        (see "A fleet of our own"). An empty mapping admits nobody until ``trust.pin``.
+        None (the default): any vehicle that speaks, as QGroundControl does.
+    """
+
+    def __init__(self, listen: str | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
+                 system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
+                 lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
+                 wall: Callable[[], float] = time.monotonic, unix_time: Callable[[], float] = time.time,
+                 heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS,
+                 send_datagram: Callable[[bytes, tuple[str, int]], None] | None = None,
+                 roster: dict[int, tuple[str, int] | None] | None = None) -> None:
+        if signing_key is not None and len(bytes(signing_key)) != 32:
+            raise ValueError(f"a MAVLink 2 signing key is 32 bytes, got {len(bytes(signing_key))}")
+        if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
+            raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
+        self.listen = listen
+        self.mode = parse_link_url(listen)[0] if listen is not None else None
+        self.system_id, self.component_id = int(system_id), int(component_id)
+        self.lost_after_s = float(lost_after_s)
+        self.heartbeat_period_s = float(heartbeat_period_s)
+        self.max_datagrams = int(max_datagrams)
+        self._wall = wall
+        self._send_datagram = send_datagram
+        unix_offset_s = unix_time() - wall()  #: Unix time − monotonic time
+        #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
+        self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
+                     if listen is not None else None)
+        self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
+        #: signing, the roster and what was refused
+        self.trust = Trust(bytes(signing_key) if signing_key is not None else None, unix_time, self.counters,
+                           roster)
+        self._vehicles: dict[int, Vehicle] = {}
+        #: each source's parser: datagrams to frames, good frames to _accept
+        self.intake = Intake(self.system_id, self.component_id, self.trust, self.counters, self._vehicles,
+                             self._accept)
+        self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
+        self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
+        self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
+        self._rate = FleetRate()
+        self._next_heartbeat: float | None = None
+        #: where the traffic is recorded (None: nowhere)
+        self.traffic = TrafficLog(tlog, unix_offset_s) if tlog is not None else None
+        self._heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                      M.MAV_STATE_ACTIVE, 3)
+        self.closed = False
+
+    # --- the socket ----------------------------------------------------------------------
+
+    @property
+    def address(self) -> tuple[str, int]:
+        """Where the socket is bound (host, port): a port 0 in ``listen`` shows here."""
+        return self._socket().address
+
+    def fileno(self) -> int:
+        """The socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
+        return self._socket().fileno()
+
+    @property
+    def receive_buffer_bytes(self) -> int:
+        """The receive queue the kernel granted the socket, bytes (0 without one)."""
+        return 0 if self.sock is None else self.sock.receive_buffer_bytes
+
+    def _socket(self) -> DatagramSocket:
+        if self.sock is None:
+            raise LinkError("this link has no socket (made with listen=None, for recorded traffic)")
+        return self.sock
+
+    def close(self) -> None:
+        """Close the socket, and the tlog if this link opened it (else flush it). Safe twice."""
+        if self.closed:
+            return
+        self.closed = True
+        if self.sock is not None:
+            self.sock.close()
+        if self.traffic is not None:
+            self.traffic.close()
+
+    def __enter__(self) -> GcsLink:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # --- receiving -----------------------------------------------------------------------
+
+    def poll(self, now: float) -> list[tuple[int, Any]]:
+        """Every message accepted since the last call, as (system id, message), reading at
+        most ``max_datagrams`` datagrams (:attr:`more` says whether it stopped there).
+        Never blocks, never raises for anything a peer sent."""
+        out: list[tuple[int, Any]] = []
+        if self.closed or self.sock is None:
+            return out
+        self.trust.refresh()
+        sock, c, intake = self.sock, self.counters, self.intake
+        self.more = False
+        for _ in range(self.max_datagrams):
+            try:
+                received = sock.receive()
+            except OSError:  # ECONNREFUSED and the like from an earlier send: keep reading
+                c["recv_errors"] += 1
+                continue
+            if received is None:
+                break
+            data, address = received
+            c["rx_datagrams"] += 1
+            c["rx_bytes"] += len(data)
+            if not self.trust.screen(data, address, now):
+                continue
+            intake.datagram(address, data, now, out)
+        else:
+            self.more = True
+            c["full_polls"] += 1
+        c["kernel_dropped"] = sock.kernel_dropped
+        return out
+
+    def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, Any]]:
+        """Handle one datagram as if it had come from ``address`` (what :meth:`poll`
+        does with each one after ``trust.screen``, which is the caller's here: for tests,
+        recorded traffic and a caller that reads the socket itself)."""
+        out: list[tuple[int, Any]] = []
+        c = self.counters
+        c["rx_datagrams"] += 1
+        c["rx_bytes"] += len(data)
+        self.intake.datagram(address, bytes(data), now, out)
+        return out
+
+    def _accept(self, peer: Peer, frame: bytearray, msg: Any, now: float, out: list) -> None:
+        """Take a good frame from the intake: not an echo of ours, a system id the trust
+        gives ``peer``; its vehicle's statistics, the tlog, and the poll's output."""
+        c = self.counters
+        header = msg._header
+        sysid, mid = header.srcSystem, header.msgId
+        if sysid == self.system_id:
+            c["own"] += 1
+            return
+        if sysid == 0:
+            c["bad_frame"] += 1
+            return
+        v = self._vehicles.get(sysid)
+        if not self.trust.claim(peer, sysid, v, mid, header.seq, now, self.lost_after_s):
+            return
+        if v is None:
+            v = self._new_vehicle(sysid, peer, now)
+        c["rx_frames"] += 1
+        st = v.stats
+        v.count(header.srcComponent, header.seq)
+        st.frames += 1
+        st.last_heard = now
+        if mid == 0:
+            st.heartbeats += 1
+            st.last_heartbeat = now
+            heartbeat = cast(mavlink.MAVLink_heartbeat_message, msg)  # message id 0
+            if heartbeat.autopilot != M.MAV_AUTOPILOT_INVALID:
+                st.mav_type, st.base_mode = heartbeat.type, heartbeat.base_mode
+        if self.traffic is not None:
+            self.traffic.write(frame, now)
+        out.append((sysid, msg))
+
+    def _new_vehicle(self, sysid: int, peer: Peer, now: float) -> Vehicle:
+        v = self._vehicles[sysid] = Vehicle.heard(sysid, peer, now)
+        self.stats[sysid] = v.stats
+        return v
+
+    # --- the clock: heartbeats, lost links, rates -------------------------------------------
+
+    def tick(self, now: float) -> list[LinkEvent]:
+        """Bring the statistics up to date, flag lost and recovered links, and send our
+        HEARTBEAT when due; the events since the last tick, in the order noticed."""
+        events = self.trust.events()
+        if self.closed:
+            return events
+        self.trust.refresh()
+        lost_after = self.lost_after_s
+        for v in self._vehicles.values():
+            st = v.stats
+            if not v.announced:
+                v.announced = True
+                events.append(LinkEvent("new", st.sysid, now, f"first heard from {where(st.address)}"))
+                self._send_peer(v.peer, self._heartbeat, now, (v,))
+            event = v.watch(now, lost_after)
+            if event is not None:
+                events.append(event)
+            v.window(now)
+        self.rate_hz = self._rate.update(now, self.counters["rx_frames"])
+        due = self._next_heartbeat
+        if due is None or now >= due:
+            self._send_heartbeats(now)
+            due = (now if due is None else due) + self.heartbeat_period_s
+            self._next_heartbeat = due if due > now else now + self.heartbeat_period_s
+        if self.traffic is not None:
+            self.traffic.tick(now)
+        return events
+
+    def _send_heartbeats(self, now: float) -> None:
+        self.send_all(self._heartbeat, now=now)
+        if self.mode == "udpout":
+            known = {v.peer.address for v in self._vehicles.values()}
+            target = self.sock.target if self.sock is not None else None  # a udpout socket has one
+            if target is not None and target not in known:
+                peer = self.intake.peer(target, now)
+                self._send_peer(peer, self._heartbeat, now, ())
+
+    # --- sending ---------------------------------------------------------------------------
+
+    def _send_peer(self, peer: Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
+        if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
+            return False
+        codec = peer.codec
+        try:
+            frame = msg.pack(codec)
+        except Exception:
+            self.counters["pack_errors"] += 1
+            return False
+        codec.seq = (codec.seq + 1) & 0xFF
+        try:
+            if self.sock is None:
+                assert self._send_datagram is not None  # checked above
+                self._send_datagram(frame, peer.address)
+            else:
+                self.sock.send(frame, peer.address)
+        except OSError:  # would block (send buffer full), no route, closed: dropped
+            self.counters["tx_errors"] += 1
+            return False
+        self.counters["tx_frames"] += 1
+        for v in vehicles:
+            v.stats.tx_frames += 1
+        if self.traffic is not None:
+            self.traffic.write(frame, now)
+        return True
+
+    def send(self, sysid: int, msg: Any, *, now: float | None = None) -> bool:
+        """Send ``msg`` (a :mod:`mission.dialect.concord` message object) to vehicle
+        ``sysid`` at the address it last sent from. False if it was not sent: a system id
+        never heard from (``counters["unroutable"]``), a message that cannot be packed, or
+        a send that would block (both counted). ``now`` stamps the tlog (default: ``wall``)."""
+        if self.closed:
+            return False
+        v = self._vehicles.get(sysid)
+        if v is None:
+            self.counters["unroutable"] += 1
+            return False
+        return self._send_peer(v.peer, msg, self._wall() if now is None else now, (v,))
+
+    def send_all(self, msg: Any, *, now: float | None = None) -> int:
+        """Send ``msg`` to every known vehicle, lost ones included (once per address, when
+        several system ids share one, e.g. behind a router); how many sends succeeded."""
+        if self.closed:
+            return 0
+        now = self._wall() if now is None else now
+        by_peer: dict[int, tuple[Peer, list[Vehicle]]] = {}
+        for v in self._vehicles.values():
+            by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
+        return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())
+
+    def command(self, sysid: int, command_id: int, *params: float, confirmation: int = 0,
+                component: int = AUTOPILOT_COMPONENT) -> bool:
+        """COMMAND_LONG ``command_id`` with ``params`` (up to 7; the rest 0) to vehicle
+        ``sysid``'s component 1. The COMMAND_ACK comes back through :meth:`poll`;
+        resending with ``confirmation`` + 1 when none comes is the caller's (MAVLink's
+        command protocol). False if not sent (see :meth:`send`)."""
+        if len(params) > 7:
+            raise ValueError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        msg = M.MAVLink_command_long_message(sysid, component, int(command_id), int(confirmation) & 0xFF, *p)
+        return self.send(sysid, msg)
+
+    def set_mode(self, sysid: int, mode: Mode) -> bool:
+        """DO_SET_MODE to PX4 mode ``mode`` (p1 = custom mode enabled, plus the armed flag
+        when its last HEARTBEAT said armed, as MAVSDK sends it; p2 = main, p3 = sub)."""
+        main, sub = mode.value
+        st = self.stats.get(sysid)
+        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if st is not None and st.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
+            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
+        return self.command(sysid, M.MAV_CMD_DO_SET_MODE, base, main, sub)
+
+    def arm(self, sysid: int) -> bool:
+        """COMPONENT_ARM_DISARM with p1 = 1."""
+        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+    def disarm(self, sysid: int, force: bool = False) -> bool:
+        """COMPONENT_ARM_DISARM with p1 = 0 (p2 = 21196 to force it in the air)."""
+        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+
+    def takeoff(self, sysid: int, altitude_amsl_m: float = math.nan) -> bool:
+        """NAV_TAKEOFF as MAVSDK sends it: every parameter NaN, so the vehicle climbs to its
+        ``MIS_TAKEOFF_ALT``, unless ``altitude_amsl_m`` is given (p7)."""
+        nan = math.nan
+        return self.command(sysid, M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, altitude_amsl_m)
+
+    def land(self, sysid: int) -> bool:
+        """NAV_LAND where it is."""
+        nan = math.nan
+        return self.command(sysid, M.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
+
+    def request_params(self, sysid: int) -> bool:
+        """PARAM_REQUEST_LIST to vehicle ``sysid``'s autopilot: it answers with every
+        PARAM_VALUE (through :meth:`poll`); asking again for any that do not come is the
+        caller's. False if not sent (see :meth:`send`)."""
+        return self.send(sysid, M.MAVLink_param_request_list_message(sysid, AUTOPILOT_COMPONENT))
+
+    def set_param(self, sysid: int, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> bool:
+        """PARAM_SET ``name`` = ``value`` on vehicle ``sysid``'s autopilot, an integer
+        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:mod:`mission.wire.param_encoding`).
+        The vehicle answers with a PARAM_VALUE of the value it kept. ValueError for a name
+        longer than 16 ASCII characters or a value the type cannot hold; False if not sent
+        (see :meth:`send`)."""
+        if not 0 < len(name) <= PARAM_NAME_CHARS or not name.isascii():
+            raise ValueError(f"a parameter name is 1–{PARAM_NAME_CHARS} ASCII characters, got {name!r}")
+        return self.send(sysid, ParamSet(sysid, AUTOPILOT_COMPONENT, name, param_bytes(value, param_type), param_type))
+
+    # --- views -------------------------------------------------------------------------------
+
+    @property
+    def sysids(self) -> list[int]:
+        """The known system ids, in the order first heard."""
+        return list(self._vehicles)
+
+    def forget(self, sysid: int) -> None:
+        """Drop a vehicle (its stats, its place in our heartbeats); it is "new" again if it
+        sends anything."""
+        self._vehicles.pop(sysid, None)
+        self.stats.pop(sysid, None)
+
+
+__all__ = ["AUTOPILOT_COMPONENT", "COUNTERS", "DEFAULT_LISTEN", "GCS_SYSTEM_ID", "LOST_AFTER_S", "GcsLink"]

@@ -1,0 +1,395 @@
+"""The session itself: building its parts (the run folder, the link, the fleet, the
+coordinator, the station and the loop that drives them), and its end (every process it
+started stopped, the run folder written, the exit status)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from queue import SimpleQueue
+from typing import TYPE_CHECKING, Any, TextIO
+
+from gcs.launcher import FREE, PortChoice
+from gcs.session.lines import verdict_line
+from gcs.session.loop import Loop
+from gcs.session.output import Figures, Output, trust_counts
+from gcs.session.signals import StopSignals, handling_signals
+from mission import protocols
+from mission.command_line import emit, fail
+from mission.vocabulary import MissionState
+from mission.wire import ports
+
+if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
+    from gcs.coordinator import Coordinator
+    from gcs.fleet_model import FleetModel
+    from gcs.launcher import Fleet, FleetSpec, VehicleProcess, WorldProcess
+    from gcs.link import GcsLink
+    from gcs.lockstep import LockstepStation
+    from gcs.station import Station
+    from mission.files.missionfile import Mission
+
+DEFAULT_RUNS_DIR = "runs"
+INTERRUPTED = 130  #: exit status of a run interrupted before its mission started (128 + SIGINT)
+
+
+class Session:
+    """One ``concord up`` run: the run folder, the link, the fleet, the model, the
+    coordinator and the loop that drives them (see :mod:`gcs.session`). Headless,
+    :meth:`run` does it all; under the app, :meth:`open` makes the folder, the link and the
+    coordinator, and the app's :class:`gcs.live.LiveService` runs :meth:`begin` (start the
+    fleet), :meth:`tick` and :meth:`end` (stop it, write the folder) on its worker thread.
+
+    Parameters
+    ----------
+    mission
+        The loaded mission; ``mission_path`` its file (copied into the run folder).
+    speedup
+        Simulated seconds per wall second, for the vehicles and the coordinator.
+    runs_dir
+        Where the run folder is made.
+    override
+        Run although the mission's conditions fail (recorded).
+    gcs_port, api_ports
+        Port choices for :meth:`gcs.launcher.FleetSpec.from_mission` (a number or ``"free"``).
+    signing_key_file, signing_key
+        The fleet's signing key: the file for the vehicles, its 32 bytes for the link.
+    sign
+        With no key given, sign the run with a fresh key of its own (its fleet's vehicles
+        and the link); False: nothing is signed (``--no-signing``, said on stderr).
+    open_api
+        The fleet's API links take unsigned commands (``--open-api``); by default they are
+        read-only to a sender without the key while the mission runs.
+    world_key
+        The key of the world given by ``world_url`` (``concord gcs --world``); a fleet of
+        the session's own makes its world's key.
+    default
+        Whether the mission is the embedded default (said in the output and ``run.json``).
+    out
+        Where progress lines go (stdout).
+    app
+        Under the app: nothing is printed (the app shows the event log; events.log has it).
+    listen
+        Attach to vehicles already running (``concord gcs``): listen there and start no
+        fleet; ``mission`` may then be None (no coordinator).
+    command
+        The command, for ``run.json``.
+    figures
+        Draws the run's figures into the run folder: ``figures(run, folder, summary,
+        conditions)`` → the files written (``concord mission report``'s; None: none).
+    """
+
+    def __init__(self, mission: Mission | None, mission_path: Path | None, *, speedup: float | None = 1.0,
+                 runs_dir: Path = Path(DEFAULT_RUNS_DIR), override: bool = False,
+                 gcs_port: PortChoice = ports.GCS_PORT, api_ports: PortChoice | None = None,
+                 signing_key_file: str | None = None, signing_key: bytes | None = None, sign: bool = False,
+                 open_api: bool = False, default: bool = False, out: TextIO | None = None, app: bool = False,
+                 listen: str | None = None, command: str = "concord up", lockstep: bool = False,
+                 world_url: str | None = None, world_key: bytes | None = None,
+                 figures: Figures | None = None) -> None:
+        self.mission, self.figures = mission, figures
+        self.mission_path = Path(mission_path) if mission_path is not None else None
+        self.listen, self.command = listen, command
+        #: run the fleet in a world, the station taking part (``--lockstep``)
+        self.lockstep_wanted = bool(lockstep)
+        #: the world the station takes part in: the fleet's own (``concord up``) or one given
+        #: (``concord gcs --world``); None: free-running
+        self.world_url = world_url
+        #: at most this many simulated seconds per wall second; None: as fast as possible (lockstep only)
+        self.speedup = float(speedup) if speedup is not None else None
+        self.runs_dir, self.override = Path(runs_dir), override
+        self.gcs_port, self.api_ports = gcs_port, api_ports
+        self.signing_key_file, self.signing_key = signing_key_file, signing_key
+        self.sign, self.open_api, self.world_key = sign, open_api, world_key
+        self.default = default
+        #: where its lines and its run folder's files go
+        self.output = Output(command, out if out is not None else sys.stdout, app, self.station_now, self.unix_now)
+        self.spec: FleetSpec | None = None
+        self.fleet: Fleet | None = None
+        self.link: GcsLink | None = None
+        self.model: FleetModel | None = None
+        self.coordinator: Coordinator | None = None
+        self.station: Station | None = None
+        self.interrupted = False
+        self.code: int | None = None  #: the exit status, once the run has ended
+        self._exits: SimpleQueue[VehicleProcess | WorldProcess] = SimpleQueue()
+        self.signals = StopSignals()  #: what a stop signal does, and when
+        #: the ground station's part in the fleet's world (None: attached, free-running)
+        self.lockstep: LockstepStation | None = None
+        self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
+        self.loop: Loop | None = None  #: the loop around the station, once open() has made it
+        self._never_started = False  #: the fleet could not be started (its folder is not kept)
+
+    # --- the run -----------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """Do the whole run headless; the exit status. The run folder's path is the last
+        line printed (when a folder was made)."""
+        with handling_signals(self.signals.handle):
+            return self._run()
+
+    def _run(self) -> int:
+        from gcs.coordinator import ConditionsFailed
+        from gcs.launcher import FleetStartError
+        from gcs.launcher.plan import PortTaken
+
+        try:
+            code = self.open()
+            if code is not None:
+                return code
+            assert self.coordinator is not None, "run() is concord up's, which has a mission"
+            if self.coordinator.failing_conditions() and not self.override:
+                self.output.say("not started: the mission's conditions fail (--override runs it anyway)")
+                return 1
+            try:
+                self._start_fleet()
+            except FleetStartError as error:
+                self.output.warn(str(error))
+                self._never_started = True
+                return 2 if isinstance(error, PortTaken) else 1
+            try:
+                assert self.loop is not None and self.mission is not None  # open() made it, for the mission
+                self.loop.drive(self.mission, self.speedup_number)
+            except ConditionsFailed as error:  # prepare() checks them again (checked above already)
+                self.output.warn(f"not started: {error}")
+        except KeyboardInterrupt:
+            self.interrupted = True
+        finally:
+            code = self._finish()
+            if self.output.folder is not None:
+                emit(self.output.folder.path, self.output.out)
+        return code
+
+    def open(self) -> int | None:
+        """Make the run folder, the link (on the fleet's GCS port, or ``listen``, with the
+        tlog), the coordinator (when there is a mission) and the station, and say the
+        mission and its conditions; None when all is ready, else the exit status (the
+        reason said)."""
+        from gcs.coordinator import Coordinator
+        from gcs.fleet_model import FleetModel
+        from gcs.launcher import Fleet, FleetError, FleetSpec
+        from gcs.link import GcsLink, LinkError
+        from gcs.runlog import RunFolder
+        from gcs.station import Station
+        from mission.vocabulary import ApiAccess
+        from mission.wire.keys import fresh_key
+
+        m = self.mission
+        info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
+                                "app": self.output.app, "lockstep": self.in_lockstep or self.lockstep_wanted}
+        if self.listen is None:
+            assert m is not None, "a fleet of the session's own is planned from its mission"
+            access = ApiAccess.OPEN if self.open_api else ApiAccess.READ_ONLY
+            try:
+                spec = FleetSpec.from_mission(m, speedup=self.speedup_number, gcs_port=self.gcs_port,
+                                              api_ports=self.api_ports, signing_key=self.signing_key_file,
+                                              api_access=access)
+                if self.lockstep_wanted:
+                    # the world is concord up's own: a free port, never one a user's world holds
+                    spec = spec.in_lockstep(speedup=self.speedup, port=FREE, extra_participants=1)
+                    assert spec.world is not None  # in_lockstep() gives it one
+                    self.world_url = spec.world.url
+                self.spec = spec
+            except FleetError as error:
+                return fail(self.command, str(error))
+            fresh = None
+            if self.signing_key is None and self.sign:
+                self.signing_key = fresh = fresh_key()
+            self.fleet = Fleet(spec, on_exit=self._exits.put, signing_key=fresh)
+            self.world_key = self.fleet.world_key
+            gcs_port = spec.vehicles[0].gcs_port
+            listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
+            info.update(default_mission=self.default, gcs_port=gcs_port, api_access=access, vehicles=[
+                {"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles])
+        else:
+            listen = info["listen"] = self.listen
+        info["signing"] = ("off" if self.signing_key is None else
+                           "the key file given" if self.signing_key_file is not None else "a fresh key for this run")
+        self.model = FleetModel()
+        try:
+            self.output.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info, clock=self.unix_now)
+            if m is not None:
+                self.output.keep_protocol_files(m, self.mission_path)
+        except OSError as error:
+            return fail(self.command, f"cannot make a run folder in {self.runs_dir}: {error}", 1)
+        if self.signing_key is None and self.listen is None:
+            self.output.stderr("--no-signing: nothing is signed; the ground station admits its vehicles by their "
+                               "addresses alone")
+        try:
+            # in lockstep the station's clock is simulated seconds: a heartbeat every one
+            self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.output.folder.tlog,
+                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number,
+                                wall=self.station_now, unix_time=self.unix_now,
+                                roster={} if self.listen is None else None)  # pinned once the fleet is up
+        except LinkError as error:
+            self.output.app = False  # no app opens for this run: say why on stderr
+            hint = "try --gcs-port free" if self.listen is None else "try another --listen"
+            self.output.warn(f"cannot listen on {listen}: {error} (another ground station? {hint})")
+            self.output.discard()  # nothing ran: no folder is left behind
+            return 2
+        if m is not None:
+            self.coordinator = Coordinator(m, self.link, self.model, speedup=1.0 if self.in_lockstep
+                                           else self.speedup_number, override=self.override,
+                                           wall=time.monotonic if self.in_lockstep else None)
+        self.station = self.output.station = Station(self.link, self.model, self.coordinator, mission=m)
+        if self.in_lockstep:
+            from gcs.lockstep import LockstepStation
+
+            # the fleet's own world's key, or the one concord gcs --world requires
+            assert self.world_key is not None, "a world is joined with its key"
+            self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic, key=self.world_key)
+        self.loop = Loop(self.station, self.output, self._exits, self.fleet, self.lockstep, self.world_url,
+                         self.station_now)
+        if m is None:
+            self.output.say(f"listening on {listen} for vehicles; no mission loaded")
+            return None
+        which = "the embedded default mission " if self.default else ""
+        self.output.say(f"{which}{m.name} ({m.protocol}, {len(m.agents)} agents, {m.duration_s:g} s) "
+                        f"from {self.mission_path}")
+        origin = protocols.source(type(m.protocol)).origin
+        if origin != "built in":
+            self.output.say(f"protocol {m.protocol} loaded from {origin}: its code runs here and in every vehicle")
+        assert self.coordinator is not None  # made above, with the mission
+        for condition in self.coordinator.conditions:
+            self.output.say(condition.line(), level="info" if condition.holds else "warning")
+        self.output.keep("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+        return None
+
+    def _start_fleet(self) -> None:
+        """Start one vehicle process per agent, wait for their ready lines, and admit on the
+        link only what comes from the addresses they send from."""
+        spec = self.spec
+        assert spec is not None and self.fleet is not None and self.link is not None, "open() planned the fleet"
+        kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
+        if spec.world is not None:
+            pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
+            pace = f"in lockstep with the world at {spec.world.listen_url}, {pace}"
+        else:
+            pace = f"at {self.speedup:g}x"
+        self.output.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
+                        f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+        self.fleet.start()
+        self.link.trust.pin(self.fleet.roster())
+        self.output.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")
+
+    def begin(self) -> None:
+        """Under the app: start the fleet unless attached to running vehicles (a failure is
+        said; the app stays open)."""
+        from gcs.launcher import FleetStartError
+
+        if self.listen is None:
+            try:
+                self._start_fleet()
+            except FleetStartError as error:
+                self.output.warn(str(error))
+        if self.coordinator is None:
+            return
+        if self.coordinator.failing_conditions() and not self.override:
+            self.output.say("the mission's conditions fail: s refuses to start it, shift+S starts it anyway (recorded)",
+                            level="warning")
+        else:
+            self.output.say("ready: press s to start the mission")
+
+    def tick(self) -> None:
+        """One pass of the loop (:meth:`gcs.session.loop.Loop.tick`), as the app's worker runs it."""
+        assert self.loop is not None, "the session is open"
+        self.loop.tick()
+
+    @property
+    def in_lockstep(self) -> bool:
+        """The station takes part in a world (``concord up``'s own, ``concord gcs --world``)."""
+        return self.world_url is not None
+
+    @property
+    def speedup_number(self) -> float:
+        """The speedup as a number: ``--speedup max`` counts as 1 where one is needed."""
+        return self.speedup if self.speedup is not None else 1.0
+
+    def station_now(self) -> float:
+        """The station's ``now``: simulated seconds in lockstep, else the wall clock."""
+        if self.in_lockstep:
+            return self.lockstep.now_s if self.lockstep is not None and self.lockstep.now_s is not None else 0.0
+        return time.monotonic()
+
+    def unix_now(self) -> float:
+        """The run folder's clock (Unix seconds): in lockstep the Unix time the run began
+        plus simulated time, so the tlog, events.log and record.json share one timeline
+        with the station's ``now`` whatever the pace; else the wall clock."""
+        return self._unix0 + self.station_now() if self.in_lockstep else time.time()
+
+    def end(self) -> None:
+        """Under the app, when it quits: stop every process and write the run folder."""
+        self.code = self._finish()
+
+    # --- the end -----------------------------------------------------------------------------
+
+    def _finish(self) -> int:
+        """Stop every process, close the link, write the run folder; the exit status."""
+        if self.interrupted and self.coordinator is not None:
+            self.coordinator.clock.stop(self.station_now())
+        with self.signals.stopping_processes():
+            if self.fleet is not None:
+                self.fleet.stop()
+            if self.link is not None:
+                self.link.close()
+        c = self.coordinator
+        before_start = self.interrupted and self.listen is None and (c is None or c.state == MissionState.IDLE)
+        if before_start or self._never_started:  # nothing ran: no folder is left behind
+            self.output.discard()
+            if before_start:
+                emit(f"{self.command}: interrupted before the mission started: every process it had started "
+                     "is stopped, nothing was kept", sys.stderr)
+                return INTERRUPTED
+            return 1
+        folder = self.output.folder
+        if folder is None:
+            return 1
+        reached = c is None  # attached without a mission: nothing to reach
+        try:
+            if c is not None:
+                self.output.emit_events()
+                if self.interrupted:
+                    self.output.say("interrupted: every vehicle process stopped" if self.listen is None
+                                    else "interrupted: the ground station stopped (the vehicles run on)")
+                reached = c.outcome.reached
+                self._say_refused()
+                self.output.results(c, self.interrupted, self._facts(), self.figures)
+                self.output.say(verdict_line(c, self.interrupted))
+            elif self.link is not None:
+                self._say_refused()
+        except KeyboardInterrupt:
+            self.output.say("interrupted again: the run folder may be incomplete")
+        finally:
+            folder.close()
+        return self.output.exit_status(reached, c is not None and bool(c.presence.outages))
+
+    def trust(self) -> dict[str, Any]:
+        """What was refused, for summary.json: ``refused`` (the ground station's link, by
+        source), ``world`` (the world, its link to the station and the vehicles' links to it)
+        and ``vehicles`` (their GCS links' strangers, their API links' refusals)."""
+        fleet = self.fleet
+        return trust_counts(self.link, self.lockstep, [fleet.world.counts()] if fleet and fleet.world else [],
+                            [v.counts() for v in fleet.vehicles] if fleet else [])
+
+    def _say_refused(self) -> None:
+        """Name every source whose datagrams were refused, and what the world refused."""
+        assert self.link is not None  # the session listened
+        self.output.say_refused(self.link, self.trust()["world"])
+
+    def _facts(self) -> dict[str, Any]:
+        """What summary.json has of the session besides the coordinator's summary: whether it
+        was interrupted, its pace, the link's counts and what was refused."""
+        facts: dict[str, Any] = {"interrupted": self.interrupted,
+                                 "speedup": self.speedup if self.speedup is not None else "max",
+                                 "lockstep": self.lockstep is not None}
+        if self.lockstep is not None:
+            assert self.loop is not None  # made with the station's seat in the world
+            facts["real_time_factor"] = self.loop.mission_rtf
+        if self.link is not None:
+            facts["link"] = {k: self.link.counters[k] for k in ("rx_frames", "tx_frames", "kernel_dropped", "bad_crc",
+                                                                "tx_errors", "foreign", "unsigned", "bad_signature")}
+            facts.update(self.trust())
+        return facts
+
+
+__all__ = ["DEFAULT_RUNS_DIR", "Session"]
