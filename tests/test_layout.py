@@ -41,3 +41,21 @@ def test_no_package_imports_one_on_a_higher_floor_or_its_neighbour():
 def test_the_rule_sees_an_upward_import():
     tree = ast.parse("def f():\n    from gcs.link import GcsLink\nimport concord.cli\n")
     assert sorted(imported(tree)) == [(2, "gcs"), (3, "concord")]
+
+
+#: the largest a hand-written module (lines) and a class (from ``class`` to its last line) may be
+MODULE_LINES, CLASS_LINES = 500, 400
+
+
+def test_no_module_over_500_lines_and_no_class_over_400():
+    """Big units are split by concept (issue 31); this keeps them from growing back. The
+    generated dialect (mission/dialect/concord.py) is not counted."""
+    too_big = []
+    for path in sources():
+        text = (ROOT / path).read_text()
+        if len(text.splitlines()) > MODULE_LINES:
+            too_big.append(f"{path}: {len(text.splitlines())} lines")
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.ClassDef) and node.end_lineno - node.lineno + 1 > CLASS_LINES:
+                too_big.append(f"{path}:{node.lineno} class {node.name}: {node.end_lineno - node.lineno + 1} lines")
+    assert too_big == []
