@@ -20,13 +20,14 @@ import time
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
+from mission.dialect import by_id
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import advance
 from mission.vocabulary import ApiAccess
 from sitl.autopilot_types import Event, ItemReached, MissionChanged, StatusText, Telemetry
 from sitl.face_access import AccessGate
 from sitl.face_commands import CommandProtocol
-from sitl.face_link import COMPONENT, FaceLink, Handler, Targeted, handles
+from sitl.face_link import COMPONENT, FaceLink, Handler, Targeted
 from sitl.face_missions import MISSION_COMPONENTS, MissionProtocol
 from sitl.face_params import ParamProtocol
 from sitl.face_reports import Reports
@@ -139,11 +140,11 @@ class Face:
                 s.allow_unsigned_callback = _allow_unsigned if guarded else _allow_any
         self._refresh_signing()
         self._handlers: dict[int, Handler] = dict((
-            handles(M.MAVLink_heartbeat_message, self._on_heartbeat),
-            handles(M.MAVLink_timesync_message, self._on_timesync),
-            handles(M.MAVLink_ping_message, self._on_ping),
-            handles(M.MAVLink_log_request_list_message, self._on_log_request_list),
-            handles(M.MAVLink_mission_set_current_message, self._on_mission_set_current),
+            by_id(M.MAVLink_heartbeat_message, self._on_heartbeat),
+            by_id(M.MAVLink_timesync_message, self._on_timesync),
+            by_id(M.MAVLink_ping_message, self._on_ping),
+            by_id(M.MAVLink_log_request_list_message, self._on_log_request_list),
+            by_id(M.MAVLink_mission_set_current_message, self._on_mission_set_current),
         ))
         self.commands = CommandProtocol(self)
         self.setpoints = SetpointProtocol(self)

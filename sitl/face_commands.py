@@ -14,11 +14,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+from mission.dialect import by_id
 from mission.dialect import concord as mavlink
 from mission.wire.modes import Mode
 from sitl.arguments import Arg, Rules, argument_problem, mavlink_id
 from sitl.autopilot_types import Command, Result
-from sitl.face_link import COMPONENT, FaceLink, Handler, handles
+from sitl.face_link import COMPONENT, FaceLink, Handler
 from sitl.face_streams import DEFAULT_RATES_HZ
 from sitl.missionplan import command_name
 
@@ -43,9 +44,9 @@ class CommandProtocol:
     def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
         return dict((
-            handles(M.MAVLink_command_long_message, self._on_command_long),
-            handles(M.MAVLink_command_int_message, self._on_command_int),
-            handles(M.MAVLink_set_mode_message, self._on_set_mode),
+            by_id(M.MAVLink_command_long_message, self._on_command_long),
+            by_id(M.MAVLink_command_int_message, self._on_command_int),
+            by_id(M.MAVLink_set_mode_message, self._on_set_mode),
         ))
 
     def _command_for_us(self, link: FaceLink, msg: CommandMessage, t_s: float) -> bool:

@@ -2,14 +2,14 @@
 handlers the face's parts give it for the messages that come in on one.
 
 A handler takes the message class it handles (``msg: M.MAVLink_param_set_message``, typed
-by the dialect); :func:`handles` files it under that class's id in the face's dispatch
-table (:data:`Handler`, over any message), which hands it only messages of that id.
+by the dialect); :func:`mission.dialect.by_id` files it under that class's id in the face's
+dispatch table (:data:`Handler`, over any message), which hands it only messages of that id.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol, TypeVar, cast
+from typing import Protocol
 
 from mission.dialect import concord as M
 from mission.dialect.signing import SigningCodec
@@ -38,11 +38,4 @@ class Targeted(Protocol):
 
 #: what the face's dispatch table holds: (the link it came on, the message, sim time s)
 Handler = Callable[[FaceLink, M.MAVLink_message, float], None]
-_Message = TypeVar("_Message", bound=M.MAVLink_message)
 
-
-def handles(message: type[_Message], handler: Callable[[FaceLink, _Message, float], None]) -> tuple[int, Handler]:
-    """``handler`` of the messages of class ``message``, as the dispatch table files it: under
-    the class's id (``dict(handles(...), ...)``)."""
-    # cast: the face calls it only with a message of this id, which the codec decoded into this class
-    return message.id, cast(Handler, handler)

@@ -12,8 +12,9 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from mission.dialect import by_id
 from mission.dialect import concord as mavlink
-from sitl.face_link import FaceLink, Handler, handles
+from sitl.face_link import FaceLink, Handler
 from sitl.mission_transfer import MISSION_MESSAGES, MissionMessage, MissionTransfer
 from sitl.missionplan import MissionItem
 
@@ -41,7 +42,7 @@ class MissionProtocol:
 
     def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
-        return dict(handles(message, self.handle) for message in MISSION_MESSAGES)
+        return dict(by_id(message, self.handle) for message in MISSION_MESSAGES)
 
     def _commit(self, mission_type: int, items: list[MissionItem]) -> str | None:
         return self.face.autopilot.replace_mission(mission_type, items)

@@ -22,9 +22,10 @@ from __future__ import annotations
 from collections import deque
 from typing import TYPE_CHECKING
 
+from mission.dialect import by_id
 from mission.dialect import concord as mavlink
 from mission.wire.param_encoding import ParamValue, carried_bytes
-from sitl.face_link import FaceLink, Handler, handles
+from sitl.face_link import FaceLink, Handler
 from sitl.params import INT32, REAL32, ParamError
 
 if TYPE_CHECKING:
@@ -50,9 +51,9 @@ class ParamProtocol:
     def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
         return dict((
-            handles(M.MAVLink_param_request_list_message, self._on_request_list),
-            handles(M.MAVLink_param_request_read_message, self._on_request_read),
-            handles(M.MAVLink_param_set_message, self._on_set),
+            by_id(M.MAVLink_param_request_list_message, self._on_request_list),
+            by_id(M.MAVLink_param_request_read_message, self._on_request_read),
+            by_id(M.MAVLink_param_set_message, self._on_set),
         ))
 
     def value(self, name: str) -> ParamValue:

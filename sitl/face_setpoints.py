@@ -17,10 +17,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mission.dialect import by_id
 from mission.dialect import concord as mavlink
 from mission.frames import GeoOrigin, enu_to_ned, heading_to_yaw, quaternion_to_euler, yawed_frd_to_ned
 from sitl.autopilot_types import MAX_ACCEL_MPS2
-from sitl.face_link import FaceLink, Handler, handles
+from sitl.face_link import FaceLink, Handler
 from sitl.modes.follow import TargetReport
 
 if TYPE_CHECKING:
@@ -45,11 +46,11 @@ class SetpointProtocol:
     def handlers(self) -> dict[int, Handler]:
         """Message id → handler, for the face's dispatch table."""
         return dict((
-            handles(M.MAVLink_set_position_target_local_ned_message, self._on_setpoint),
-            handles(M.MAVLink_set_position_target_global_int_message, self._on_setpoint_global),
-            handles(M.MAVLink_set_attitude_target_message, self._on_attitude_target),
-            handles(M.MAVLink_manual_control_message, self._on_manual_control),
-            handles(M.MAVLink_follow_target_message, self._on_follow_target),
+            by_id(M.MAVLink_set_position_target_local_ned_message, self._on_setpoint),
+            by_id(M.MAVLink_set_position_target_global_int_message, self._on_setpoint_global),
+            by_id(M.MAVLink_set_attitude_target_message, self._on_attitude_target),
+            by_id(M.MAVLink_manual_control_message, self._on_manual_control),
+            by_id(M.MAVLink_follow_target_message, self._on_follow_target),
         ))
 
     def _on_follow_target(self, link: FaceLink, msg: M.MAVLink_follow_target_message, t_s: float) -> None:

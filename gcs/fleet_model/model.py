@@ -7,16 +7,15 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import deque
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from gcs.fleet_model.series import HISTORY_LEN, Series
 from gcs.fleet_model.state import STATUSTEXT_LEN, CommandAck, ConsensusStatus, StatusText, VehicleState
 from gcs.link import AUTOPILOT_COMPONENT
+from mission.dialect import by_id, frame_payload
 from mission.dialect import concord as mavlink
-from mission.dialect import frame_payload
 from mission.dialect.consensus import ConsensusMessageError, Status
 from mission.frames import GeoOrigin, euler_frd_to_flu, frd_to_flu, ned_to_enu, quaternion_to_euler, yaw_to_heading
 from mission.vocabulary import Kind
@@ -59,7 +58,7 @@ def _wheel_mps(pwm_us: int) -> float:
     return float(pwm_us_to_wheel_speed(pwm_us)) if pwm_us else math.nan
 
 
-def _statustext_bytes(msg: Any) -> bytes:
+def _statustext_bytes(msg: M.MAVLink_statustext_message) -> bytes:
     """The text field's raw bytes (pymavlink turns them into a str lossily)."""
     payload = frame_payload(msg)
     if payload is not None:
@@ -98,26 +97,27 @@ class FleetModel:
         self._local: set[int] = set()  #: vehicles that sent LOCAL_POSITION_NED
         self._attitude: set[int] = set()  #: ... and ATTITUDE
         self._history_boot: dict[int, float] = {}  #: vehicle → boot time of its last history row
-        self._handlers: dict[int, Callable[[VehicleState, Any, float], None]] = {
-            M.MAVLINK_MSG_ID_HEARTBEAT: self._heartbeat,
-            M.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
-            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
-            M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: self._local_position,
-            M.MAVLINK_MSG_ID_ATTITUDE: self._attitude_msg,
-            M.MAVLINK_MSG_ID_ATTITUDE_TARGET: self._attitude_target,
-            M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position,
-            M.MAVLINK_MSG_ID_HOME_POSITION: self._home_position,
-            M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
-            M.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
-            M.MAVLINK_MSG_ID_CONCORD_STATUS: self._concord_status,
-            M.MAVLINK_MSG_ID_STATUSTEXT: self._statustext,
-            M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: self._servo_output,
-            M.MAVLINK_MSG_ID_COMMAND_ACK: self._command_ack,
-            M.MAVLINK_MSG_ID_SYSTEM_TIME: self._system_time,
-            M.MAVLINK_MSG_ID_PARAM_VALUE: self._param_value,
-        }
+        #: message id → the handler of its class (which takes the dialect's class)
+        self._handlers: dict[int, Callable[[VehicleState, M.MAVLink_message, float], None]] = dict((
+            by_id(M.MAVLink_heartbeat_message, self._heartbeat),
+            by_id(M.MAVLink_sys_status_message, self._sys_status),
+            by_id(M.MAVLink_battery_status_message, self._battery_status),
+            by_id(M.MAVLink_local_position_ned_message, self._local_position),
+            by_id(M.MAVLink_attitude_message, self._attitude_msg),
+            by_id(M.MAVLink_attitude_target_message, self._attitude_target),
+            by_id(M.MAVLink_global_position_int_message, self._global_position),
+            by_id(M.MAVLink_home_position_message, self._home_position),
+            by_id(M.MAVLink_extended_sys_state_message, self._extended_sys_state),
+            by_id(M.MAVLink_mission_current_message, self._mission_current),
+            by_id(M.MAVLink_concord_status_message, self._concord_status),
+            by_id(M.MAVLink_statustext_message, self._statustext),
+            by_id(M.MAVLink_servo_output_raw_message, self._servo_output),
+            by_id(M.MAVLink_command_ack_message, self._command_ack),
+            by_id(M.MAVLink_system_time_message, self._system_time),
+            by_id(M.MAVLink_param_value_message, self._param_value),
+        ))
 
-    def update(self, sysid: int, msg: Any, now: float) -> None:
+    def update(self, sysid: int, msg: M.MAVLink_message, now: float) -> None:
         """Take one message from vehicle ``sysid``, received at ``now``."""
         v = self.vehicles.get(sysid)
         if v is None:
@@ -134,7 +134,7 @@ class FleetModel:
         except Exception:  # a message with nonsense in it must never stop the ground station
             self.errors += 1
 
-    def set_truth(self, sysid: int, pos_enu_m: Any, vel_xy_mps: Any, now: float) -> None:
+    def set_truth(self, sysid: int, pos_enu_m: Sequence[float], vel_xy_mps: Sequence[float], now: float) -> None:
         """A world's state of vehicle ``sysid`` at ``now`` (arena position; horizontal
         velocity): exact where telemetry is float32 and up to a stream period old."""
         v = self.vehicles.get(sysid)
@@ -189,7 +189,7 @@ class FleetModel:
             v.time_boot_s = t
             self._history_boot.pop(v.sysid, None)
 
-    def _heartbeat(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _heartbeat(self, v: VehicleState, msg: M.MAVLink_heartbeat_message, now: float) -> None:
         if msg.autopilot == M.MAV_AUTOPILOT_INVALID:  # a GCS, a camera, ...: not the vehicle's state
             return
         v.mav_type, v.autopilot = msg.type, msg.autopilot
@@ -210,7 +210,7 @@ class FleetModel:
         v.system_status = msg.system_status
         v.last_heartbeat = now
 
-    def _sys_status(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _sys_status(self, v: VehicleState, msg: M.MAVLink_sys_status_message, now: float) -> None:
         if msg.voltage_battery != _UINT16_UNKNOWN:
             v.battery_v = msg.voltage_battery / 1000.0
         if msg.battery_remaining >= 0:
@@ -226,7 +226,7 @@ class FleetModel:
         v.comm_errors = msg.errors_comm
         v.comm_drop_pct = msg.drop_rate_comm / 100.0
 
-    def _battery_status(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _battery_status(self, v: VehicleState, msg: M.MAVLink_battery_status_message, now: float) -> None:
         cells = [c for c in msg.voltages if c != _UINT16_UNKNOWN]
         cells += [c for c in (getattr(msg, "voltages_ext", None) or ()) if c not in (0, _UINT16_UNKNOWN)]
         v.battery_cells_v = tuple(c / 1000.0 for c in cells)
@@ -241,7 +241,7 @@ class FleetModel:
         if msg.temperature != 32767:
             v.battery_temp_c = msg.temperature / 100.0
 
-    def _local_position(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _local_position(self, v: VehicleState, msg: M.MAVLink_local_position_ned_message, now: float) -> None:
         self._boot(v, msg.time_boot_ms)
         v.pos_enu_m = ned_to_enu(np.array((msg.x, msg.y, msg.z)))
         v.vel_enu_mps = ned_to_enu(np.array((msg.vx, msg.vy, msg.vz)))
@@ -261,19 +261,19 @@ class FleetModel:
         roll, pitch, _ = v.attitude
         v.history.append((now, boot, x, y, z, v.heading_rad, roll, pitch, *pwm, *v.wheel_mps))
 
-    def _attitude_msg(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _attitude_msg(self, v: VehicleState, msg: M.MAVLink_attitude_message, now: float) -> None:
         self._boot(v, msg.time_boot_ms)
         v.attitude = euler_frd_to_flu(msg.roll, msg.pitch, msg.yaw)
         v.heading_rad = v.attitude[2]
         v.rates_flu_rps = frd_to_flu(np.array((msg.rollspeed, msg.pitchspeed, msg.yawspeed)))
         self._attitude.add(v.sysid)
 
-    def _attitude_target(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _attitude_target(self, v: VehicleState, msg: M.MAVLink_attitude_target_message, now: float) -> None:
         euler = quaternion_to_euler(msg.q)
         if euler is not None:
             v.attitude_target = euler_frd_to_flu(*euler)
 
-    def _global_position(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _global_position(self, v: VehicleState, msg: M.MAVLink_global_position_int_message, now: float) -> None:
         self._boot(v, msg.time_boot_ms)
         lat, lon, alt = msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0
         v.global_position = (lat, lon, alt, msg.relative_alt / 1000.0)
@@ -284,31 +284,31 @@ class FleetModel:
         if v.sysid not in self._attitude and msg.hdg != _UINT16_UNKNOWN:
             v.heading_rad = float(yaw_to_heading(math.radians(msg.hdg / 100.0)))
 
-    def _home_position(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _home_position(self, v: VehicleState, msg: M.MAVLink_home_position_message, now: float) -> None:
         v.home_enu_m = ned_to_enu(np.array((msg.x, msg.y, msg.z)))
 
-    def _extended_sys_state(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _extended_sys_state(self, v: VehicleState, msg: M.MAVLink_extended_sys_state_message, now: float) -> None:
         v.landed_state = msg.landed_state
 
-    def _mission_current(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _mission_current(self, v: VehicleState, msg: M.MAVLink_mission_current_message, now: float) -> None:
         v.mission_seq = msg.seq
         v.mission_total = getattr(msg, "total", None)
         v.mission_state = getattr(msg, "mission_state", None)
 
-    def _concord_status(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _concord_status(self, v: VehicleState, msg: M.MAVLink_concord_status_message, now: float) -> None:
         try:
             status = Status.check(msg)
         except ConsensusMessageError:
             return
         v.consensus = ConsensusStatus(**dataclasses.asdict(status), time=now)
 
-    def _servo_output(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _servo_output(self, v: VehicleState, msg: M.MAVLink_servo_output_raw_message, now: float) -> None:
         v.pwm_us = (msg.servo1_raw, msg.servo2_raw, msg.servo3_raw, msg.servo4_raw,
                     msg.servo5_raw, msg.servo6_raw, msg.servo7_raw, msg.servo8_raw)
         if v.kind == Kind.ROVER:
             v.wheel_mps = (_wheel_mps(msg.servo1_raw), _wheel_mps(msg.servo2_raw))
 
-    def _param_value(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _param_value(self, v: VehicleState, msg: M.MAVLink_param_value_message, now: float) -> None:
         name = msg.param_id
         if msg.get_srcComponent() != AUTOPILOT_COMPONENT or not name:
             return
@@ -316,13 +316,13 @@ class FleetModel:
         v.param_types[name] = msg.param_type
         v.params_total = msg.param_count
 
-    def _command_ack(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _command_ack(self, v: VehicleState, msg: M.MAVLink_command_ack_message, now: float) -> None:
         v.acks[msg.command] = CommandAck(msg.command, msg.result, getattr(msg, "progress", 0) or 0, now)
 
-    def _system_time(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _system_time(self, v: VehicleState, msg: M.MAVLink_system_time_message, now: float) -> None:
         self._boot(v, msg.time_boot_ms)
 
-    def _statustext(self, v: VehicleState, msg: Any, now: float) -> None:
+    def _statustext(self, v: VehicleState, msg: M.MAVLink_statustext_message, now: float) -> None:
         raw = _statustext_bytes(msg)
         ident = getattr(msg, "id", 0) or 0
         pending = self._pending.setdefault(v.sysid, {})

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 
 _Message = TypeVar("_Message", bound="MAVLink_message")
 _Decoded = TypeVar("_Decoded")
+_Context = TypeVar("_Context")
 
 
 def frame_payload(msg: object) -> bytes | None:
@@ -32,3 +33,11 @@ def by_name(message: type[_Message],
     ``check`` takes the dialect's class of that name."""
     # cast: the table is looked up by a message's own name, which the codec decodes into this class
     return message.msgname, cast("Callable[[MAVLink_message], _Decoded]", check)
+
+
+def by_id(message: type[_Message], handler: Callable[[_Context, _Message, float], None],
+          ) -> tuple[int, Callable[[_Context, MAVLink_message, float], None]]:
+    """``(id, handler)``, an entry of a dispatch table that hands each message, told by its id,
+    to the handler of its class: ``handler(context, msg, t_s)`` takes the dialect's class."""
+    # cast: the table is looked up by a message's own id, which the codec decodes into this class
+    return message.id, cast("Callable[[_Context, MAVLink_message, float], None]", handler)
