@@ -5,11 +5,13 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 
 from gcs.coordinator.clock import MissionClock
+from mission.command_line import Record
 from mission.dialect import concord as mavlink
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import Status
@@ -34,13 +36,13 @@ class Link(Protocol):
     """What the coordinator reaches the vehicles through (:class:`gcs.link.GcsLink`); a
     link may also have ``stats[sysid].lost``, its own word that a vehicle is lost."""
 
-    def send(self, sysid: int, msg: Any) -> Any:
+    def send(self, sysid: int, msg: M.MAVLink_message) -> bool:
         """Send ``msg`` to vehicle ``sysid``."""
 
-    def command(self, sysid: int, command: int, *params: float) -> Any:
+    def command(self, sysid: int, command: int, *params: float) -> bool:
         """Send COMMAND_LONG ``command`` with ``params`` (param1...) to ``sysid``."""
 
-    def set_mode(self, sysid: int, mode: Mode) -> Any:
+    def set_mode(self, sysid: int, mode: Mode) -> bool:
         """Ask ``sysid`` for PX4 mode ``mode``."""
 
 
@@ -48,8 +50,8 @@ class VehicleTelemetry(Protocol):
     """What the coordinator reads of one vehicle's state (:class:`gcs.fleet_model.VehicleState`;
     a model may leave out what it does not know: each is read with a default)."""
 
-    pos_enu_m: Any  #: (x, y, z), m, arena frame
-    vel_enu_mps: Any
+    pos_enu_m: np.ndarray  #: (x, y, z), m, arena frame
+    vel_enu_mps: np.ndarray  #: m/s, arena frame
     armed: bool
     mode: Mode | None
     last_update: float  #: the ``now`` of its last update
@@ -110,7 +112,7 @@ class CoordinatorEvent:
         t = f"{self.mission_s:8.2f}" if self.mission_s is not None else "       -"
         return f"{t} {self.level:<7} {self.text}"
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> Record:
         """A JSON-ready form."""
         return {"wall_s": self.wall_s, "t_s": self.mission_s, "level": self.level, "text": self.text,
                 "sysid": self.sysid}
@@ -125,7 +127,7 @@ class RunLog:
         self.clock = clock
         self.events: list[CoordinatorEvent] = []  #: the log
         #: every change of state after idle: wall time (the caller's ``now``), mission time, state
-        self.states: list[dict[str, Any]] = []
+        self.states: list[Record] = []
 
     def add(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
         """One line of the log: ``level`` "info", "warning" or "error", about vehicle ``sysid`` if one."""
@@ -193,7 +195,7 @@ RESULT_NAMES = {getattr(M, n): n[len("MAV_RESULT_"):] for n in dir(M) if n.start
                  and isinstance(getattr(M, n), int) and n != "MAV_RESULT_ENUM_END"}
 
 
-def finite_xy(values: Any) -> np.ndarray | None:
+def finite_xy(values: npt.ArrayLike | None) -> np.ndarray | None:
     """The first two components of ``values`` as floats, or None if absent or not finite."""
     if values is None:
         return None

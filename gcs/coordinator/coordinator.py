@@ -8,7 +8,6 @@ from __future__ import annotations
 import math
 import secrets
 from collections.abc import Callable
-from typing import Any
 
 from gcs.coordinator.bringup import BringUp
 from gcs.coordinator.clock import MissionClock
@@ -36,6 +35,7 @@ from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.setups import Setups
 from gcs.coordinator.view import FleetView
 from mission import protocols
+from mission.command_line import Record
 from mission.files.missionfile import Mission
 from mission.maths.conditions import Condition, check_mission
 from mission.vocabulary import Kind, MissionState
@@ -149,12 +149,12 @@ class Coordinator:
         return self.protocol.broadcasts
 
     @property
-    def samples(self) -> list[dict[str, Any]]:
+    def samples(self) -> list[Record]:
         """Every round sent (synchronous): k, t_k, when sampled, graph, the common values, who took part."""
         return self.protocol.samples
 
     @property
-    def protocol_events(self) -> list[dict[str, Any]]:
+    def protocol_events(self) -> list[Record]:
         """Broadcasts and deliveries (asynchronous)."""
         return self.protocol.protocol_events
 
@@ -263,7 +263,7 @@ class Coordinator:
 
     # --- input -------------------------------------------------------------------------------
 
-    def handle(self, sysid: int, msg: Any, now: float) -> None:
+    def handle(self, sysid: int, msg: M.MAVLink_message, now: float) -> None:
         """A message received from ``sysid`` (call it after the model's ``update``)."""
         v = self.vehicles.get(sysid)
         if v is None:

@@ -15,10 +15,11 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
-from typing import Any, cast
+from typing import cast
 
 from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
+from mission.command_line import Record
 from mission.dialect.consensus import BROADCAST, StateVector
 from mission.files.missionfile import Mission
 from mission.protocols.base import AsynchronousProtocol
@@ -35,8 +36,8 @@ class EventNetwork:
         self.network = protocol.network(mission)
         self.h_s = protocol.check_period_s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: broadcasts heard, per agent
-        self.protocol_events: list[dict[str, Any]] = []  #: broadcasts and deliveries
-        self.samples: list[dict[str, Any]] = []  #: none: an asynchronous protocol's exchanges are its events
+        self.protocol_events: list[Record] = []  #: broadcasts and deliveries
+        self.samples: list[Record] = []  #: none: an asynchronous protocol's exchanges are its events
         self.lost_deliveries = 0
         self._queue: list[tuple[float, int, StateVector]] = []  #: (due, order, delivery)
         self._order = itertools.count()
@@ -114,7 +115,7 @@ class EventNetwork:
         """What periodic sampling would have sent per agent by now: one per check plus the first."""
         return {i: self.checks(i) + 1 for i in self.mission.ids}
 
-    def check_events(self) -> list[dict[str, Any]]:
+    def check_events(self) -> list[Record]:
         """The trigger checks t_0^i + k h, k = 1..(its check count), and which axes fired."""
         h = self.h_s
         out = []
@@ -127,7 +128,7 @@ class EventNetwork:
                 out.append({"t_s": t, "agent": a.id, "kind": "check", "x": x, "y": y})
         return out
 
-    def run_extra(self) -> tuple[dict[int, int], dict[str, Any]]:
+    def run_extra(self) -> tuple[dict[int, int], Record]:
         """For the run: the checks per agent, and the periodic broadcasts, axis triggers and lost deliveries."""
         checks = {i: self.checks(i) for i in self.mission.ids}
         return checks, {

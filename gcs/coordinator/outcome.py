@@ -9,8 +9,6 @@ summary and its record (docs/internals.md, "The ground station's coordinator")."
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from gcs.coordinator.bringup import BringUp
@@ -23,6 +21,7 @@ from gcs.coordinator.reports import Reports
 from gcs.coordinator.rounds import SampledRounds
 from gcs.coordinator.view import FleetView
 from mission import protocols
+from mission.command_line import Record
 from mission.files.missionfile import Mission
 from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
 from mission.maths.conditions import Condition
@@ -140,7 +139,7 @@ class Outcome:
     def run(self) -> CoordinatorRun:
         """The run so far as a :class:`CoordinatorRun` (times and positions recorded from the start)."""
         times, arrays = self.recorder.arrays()
-        extra: dict[str, Any] = {}
+        extra: Record = {}
         checks = None
         events = list(self.protocol.protocol_events)
         if isinstance(self.protocol, EventNetwork):
@@ -155,7 +154,7 @@ class Outcome:
             limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
         )
 
-    def summary(self, interrupted: bool = False) -> dict[str, Any]:
+    def summary(self, interrupted: bool = False) -> Record:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
         ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
         time it ended at; None if it never started), ``mission_id``, ``speedup``,
@@ -196,7 +195,7 @@ class Outcome:
             out["error"] = self.error
         return out
 
-    def record(self) -> dict[str, Any]:
+    def record(self) -> Record:
         """Everything about the run, JSON-ready: the mission, the conditions, the override,
         the state changes, the times and positions, the samples, the protocol's events,
         broadcasts and the log; before anything was recorded (the recorder's ``recorded``),

@@ -6,12 +6,12 @@ seconds it lasted."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
 
 from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import Agent, Link
 from gcs.coordinator.graphs import Log
 from gcs.coordinator.view import FleetView
+from mission.command_line import Record
 
 
 class Presence:
@@ -26,7 +26,7 @@ class Presence:
         #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
         #: (mission time; None before the start, or while it is still lost) and ``wall_s``
         #: (wall seconds it was away; None while it is)
-        self.outages: list[dict[str, Any]] = []
+        self.outages: list[Record] = []
         self._lost_wall: dict[int, float] = {}
 
     def present(self) -> list[Agent]:

@@ -9,12 +9,11 @@ attitude and its reference (ATTITUDE_TARGET), and the wheel speeds (robots) or P
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 
 from gcs.coordinator.common import EPS_S, Agent, finite_xy
 from gcs.coordinator.view import FleetView
+from mission.command_line import Record
 from mission.files.missionfile import Mission
 from mission.maths.ideal import RECORD_STEP_S
 from mission.vocabulary import Kind
@@ -90,10 +89,10 @@ class Recorder:
             "duty": np.array(r["duty"]).reshape(-1, n, 4),
         }
 
-    def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> dict[str, Any]:
+    def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> Record:
         """Of :func:`sitl.batched.simulate_fleet`'s limits, those the telemetry shows (and the
         quadrotors' take-off time, when they took off)."""
-        out: dict[str, Any] = {}
+        out: Record = {}
         kinds = np.array([a.kind for a in self.mission.agents])
         robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
         if takeoff_s is not None:

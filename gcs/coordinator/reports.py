@@ -6,11 +6,12 @@ what they took, or refused, from a link other than ours (CONCORD_OUTSIDE_ACTION)
 
 from __future__ import annotations
 
-from typing import Any
+from typing import cast
 
 from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import RESULT_NAMES, STATUS_NAMES, Agent, M
 from gcs.coordinator.graphs import Log
+from mission.command_line import Record
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import StateVector, Status
 
@@ -26,10 +27,10 @@ class Reports:
         self.bad_messages = 0  #: CONCORD_STATUS and CONCORD_STATE_VECTOR refused for a field (the first is logged)
         #: what the vehicles took, or refused, that acts from a link other than ours (CONCORD_OUTSIDE_ACTION),
         #: the first :data:`OUTSIDE_KEPT` of them; :attr:`outside_counts` counts them all
-        self.outside: list[dict[str, Any]] = []
+        self.outside: list[Record] = []
         self.outside_counts = {"taken": 0, "refused": 0}
 
-    def take(self, v: Agent, msg: Any, now: float, started: bool) -> StateVector | None:
+    def take(self, v: Agent, msg: M.MAVLink_message, now: float, started: bool) -> StateVector | None:
         """A message from ``v``'s vehicle (one of those above; others are ignored), ``started``
         whether the mission has (its statuses are logged from then on); a state vector to
         hand on to the protocol's part, else None."""
@@ -65,7 +66,7 @@ class Reports:
             if alt is not None:
                 v.home_amsl_m = float(alt) / 1000.0
         elif kind == "CONCORD_OUTSIDE_ACTION":
-            self._outside(v, msg, now)
+            self._outside(v, cast(M.MAVLink_concord_outside_action_message, msg), now)  # cast: told by its name
         return None
 
     def _status(self, v: Agent, status: Status, now: float, started: bool) -> None:
@@ -76,7 +77,7 @@ class Reports:
             if started:
                 self.log(now, "info", f"vehicle {v.sysid}: {STATUS_NAMES.get(status.state, status.state)}", v.sysid)
 
-    def _outside(self, v: Agent, msg: Any, now: float) -> None:
+    def _outside(self, v: Agent, msg: M.MAVLink_concord_outside_action_message, now: float) -> None:
         """A vehicle took, or refused, something that acts from a link other than ours: log and record it."""
         refused, count = bool(msg.refused), max(1, int(msg.count))
         self.outside_counts["refused" if refused else "taken"] += count

@@ -13,13 +13,14 @@ it starts again from the present.
 
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import cast
 
 import numpy as np
 
 from gcs.coordinator.common import EPS_S, Agent, Link
 from gcs.coordinator.graphs import GraphState, Log
 from gcs.coordinator.view import FleetView
+from mission.command_line import Record
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
 from mission.files.missionfile import Mission
 from mission.maths.rounds import Rounds, agent_parameters
@@ -41,8 +42,8 @@ class SampledRounds:
         self.t_k: float | None = None  #: its t_k, mission s
         self.next_t: float = 0.0  #: t_{k+1}, mission s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: rounds sent, per agent
-        self.samples: list[dict[str, Any]] = []  #: every round sent
-        self.protocol_events: list[dict[str, Any]] = []  #: none: a synchronous protocol's exchanges are its samples
+        self.samples: list[Record] = []  #: every round sent
+        self.protocol_events: list[Record] = []  #: none: a synchronous protocol's exchanges are its samples
 
     def step(self, now: float, tau: float, present: list[Agent]) -> None:
         """Send every round due by mission time ``tau`` to the vehicles ``present``."""

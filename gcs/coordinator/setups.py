@@ -6,8 +6,6 @@ done or aborted) when it ends."""
 
 from __future__ import annotations
 
-from typing import Any
-
 from gcs.coordinator.common import STATUS_NAMES, Agent, Link, M, Timeouts
 from gcs.coordinator.graphs import Log
 from gcs.coordinator.modes import Modes
@@ -27,7 +25,7 @@ class Setups:
         self.modes, self.timeouts, self.log = modes, timeouts, log
         self.sent = False  #: the mission's setups have been sent (so an end must tell the vehicles)
 
-    def message(self, v: Agent) -> Any:
+    def message(self, v: Agent) -> M.MAVLink_concord_setup_message:
         """The mission's CONCORD_SETUP for ``v``: its own parameters p_i and t_0^i."""
         m, protocol = self.mission, self.mission.protocol
         return MissionSetup(

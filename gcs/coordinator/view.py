@@ -4,11 +4,10 @@ position, height and velocity (None or NaN where the telemetry has not given the
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-from gcs.coordinator.common import FleetModelLike, finite_xy
+from gcs.coordinator.common import FleetModelLike, VehicleTelemetry, finite_xy
 
 
 class FleetView:
@@ -18,7 +17,7 @@ class FleetView:
     def __init__(self, model: FleetModelLike) -> None:
         self.model = model
 
-    def state(self, sysid: int) -> Any:
+    def state(self, sysid: int) -> VehicleTelemetry | None:
         """The model's state of ``sysid``, None if it has none."""
         return getattr(self.model, "vehicles", {}).get(sysid)
 

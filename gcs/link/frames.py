@@ -7,7 +7,7 @@ frames that signing rejects go to the link's trust; good ones to the link to acc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import SigningCodec
@@ -20,7 +20,7 @@ MAX_PEERS = 1024  #: parsers kept for source addresses (the least recently heard
 V2, V1 = 0xFD, 0xFE  #: the start markers of a MAVLink 2 and a MAVLink 1 frame
 
 #: takes a good frame: (its peer, the frame, its message, now, the poll's output)
-Accept = Callable[["Peer", bytearray, Any, float, list], None]
+Accept = Callable[["Peer", bytearray, mavlink.MAVLink_message, float, list], None]
 
 
 class Peer:

@@ -13,7 +13,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Iterable
-from typing import Any, BinaryIO, cast
+from typing import BinaryIO, cast
 
 from gcs.link.frames import Intake, Peer
 from gcs.link.tlog import TrafficLog
@@ -186,11 +186,11 @@ class GcsLink:
 
     # --- receiving -----------------------------------------------------------------------
 
-    def poll(self, now: float) -> list[tuple[int, Any]]:
+    def poll(self, now: float) -> list[tuple[int, M.MAVLink_message]]:
         """Every message accepted since the last call, as (system id, message), reading at
         most ``max_datagrams`` datagrams (:attr:`more` says whether it stopped there).
         Never blocks, never raises for anything a peer sent."""
-        out: list[tuple[int, Any]] = []
+        out: list[tuple[int, M.MAVLink_message]] = []
         if self.closed or self.sock is None:
             return out
         self.trust.refresh()
@@ -216,18 +216,18 @@ class GcsLink:
         c["kernel_dropped"] = sock.kernel_dropped
         return out
 
-    def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, Any]]:
+    def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, M.MAVLink_message]]:
         """Handle one datagram as if it had come from ``address`` (what :meth:`poll`
         does with each one after ``trust.screen``, which is the caller's here: for tests,
         recorded traffic and a caller that reads the socket itself)."""
-        out: list[tuple[int, Any]] = []
+        out: list[tuple[int, M.MAVLink_message]] = []
         c = self.counters
         c["rx_datagrams"] += 1
         c["rx_bytes"] += len(data)
         self.intake.datagram(address, bytes(data), now, out)
         return out
 
-    def _accept(self, peer: Peer, frame: bytearray, msg: Any, now: float, out: list) -> None:
+    def _accept(self, peer: Peer, frame: bytearray, msg: M.MAVLink_message, now: float, out: list) -> None:
         """Take a good frame from the intake: not an echo of ours, a system id the trust
         gives ``peer``; its vehicle's statistics, the tlog, and the poll's output."""
         c = self.counters
@@ -305,7 +305,7 @@ class GcsLink:
 
     # --- sending ---------------------------------------------------------------------------
 
-    def _send_peer(self, peer: Peer, msg: Any, now: float, vehicles: Iterable[Vehicle]) -> bool:
+    def _send_peer(self, peer: Peer, msg: M.MAVLink_message, now: float, vehicles: Iterable[Vehicle]) -> bool:
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
@@ -331,7 +331,7 @@ class GcsLink:
             self.traffic.write(frame, now)
         return True
 
-    def send(self, sysid: int, msg: Any, *, now: float | None = None) -> bool:
+    def send(self, sysid: int, msg: M.MAVLink_message, *, now: float | None = None) -> bool:
         """Send ``msg`` (a :mod:`mission.dialect.concord` message object) to vehicle
         ``sysid`` at the address it last sent from. False if it was not sent: a system id
         never heard from (``counters["unroutable"]``), a message that cannot be packed, or
@@ -344,7 +344,7 @@ class GcsLink:
             return False
         return self._send_peer(v.peer, msg, self._wall() if now is None else now, (v,))
 
-    def send_all(self, msg: Any, *, now: float | None = None) -> int:
+    def send_all(self, msg: M.MAVLink_message, *, now: float | None = None) -> int:
         """Send ``msg`` to every known vehicle, lost ones included (once per address, when
         several system ids share one, e.g. behind a router); how many sends succeeded."""
         if self.closed:

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from gcs.link.frames import V1, V2
 from gcs.link.vehicles import LinkEvent, Vehicle, where
+from mission.command_line import Record
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import advance
 
@@ -171,7 +172,7 @@ class Trust:
         if len(r.claimed) < 16:
             r.claimed.add(claimed)
 
-    def refusals(self) -> dict[str, Any]:
+    def refusals(self) -> Record:
         """What was refused, for a run's summary: ``datagrams`` in all, and ``by_source``
         ("HOST:PORT" → ``datagrams``, ``claimed`` system ids and ``reason``)."""
         return {"datagrams": sum(r.datagrams for r in self.refused.values()),

@@ -5,13 +5,18 @@ the periodic status line while the mission prepares or runs, and the verdict at 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING
 
 from mission.maths.agreement import agreement_line
 from mission.vocabulary import Kind, MissionState
 
+if TYPE_CHECKING:
+    from gcs.app.snapshot import EventRow
+    from gcs.coordinator import Coordinator
+    from gcs.fleet_model import FleetModel
 
-def progress_line(row: Any) -> str:
+
+def progress_line(row: EventRow) -> str:
     """An event of the station's log as a progress line: its mission time (once the
     mission has started), its level unless info, its text."""
     when = f"{row.mission_s:8.2f} " if row.mission_s is not None else ""
@@ -19,7 +24,7 @@ def progress_line(row: Any) -> str:
     return f"{when}{level}{row.text}"
 
 
-def status_line(coordinator: Any, model: Any, now: float) -> str | None:
+def status_line(coordinator: Coordinator, model: FleetModel, now: float) -> str | None:
     """The periodic progress line for the coordinator's state at wall time ``now``, or None
     when there is nothing to say (idle, or a final state)."""
     c = coordinator
@@ -60,7 +65,7 @@ def status_line(coordinator: Any, model: Any, now: float) -> str | None:
     return f"{head}  {detail}  spread {spread_text}{tail}"
 
 
-def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
+def verdict_line(coordinator: Coordinator, interrupted: bool = False) -> str:
     """The last progress line before the run folder's path: whether consensus was reached."""
     c, outcome = coordinator, coordinator.outcome
     spread = outcome.disagreement()
@@ -75,6 +80,7 @@ def verdict_line(coordinator: Any, interrupted: bool = False) -> str:
         if outcome.reached:
             return f"consensus reached {met}"
         # the coordinator judged the agreement when it declared the meeting and ended the run
+        assert outcome.agreement is not None
         return f"consensus not reached: the vehicles met {met}, but {agreement_line(outcome.agreement.as_dict())}"
     if interrupted:
         return f"consensus not reached: interrupted ({c.state}){spread_text}"

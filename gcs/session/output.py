@@ -11,11 +11,18 @@ import shutil
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from gcs.session.lines import progress_line, status_line
 from mission import protocols
-from mission.command_line import emit
+from mission.command_line import Record, emit
+
+if TYPE_CHECKING:
+    from gcs.fleet_model import FleetModel
+    from gcs.link import GcsLink
+    from gcs.lockstep import LockstepStation
+    from mission.maths.conditions import Condition
+    from mission.maths.ideal import IdealRun
 
 if TYPE_CHECKING:  # only for annotations
     from gcs.coordinator import Coordinator
@@ -29,21 +36,21 @@ MIN_STATUS_GAP_S = 0.25  #: a new sample k gets its status line, but at most thi
 REACHED_WITH_LOSS = 5
 
 #: draws a run's figures: (run, run folder, summary, conditions) → the files written
-Figures = Callable[[Any, Path, dict, list], list]
+Figures = Callable[["IdealRun", Path, "Record", list["Condition"]], list[Path]]
 
 
-def trust_counts(link: Any, station: Any, world: Sequence[dict[str, Any] | None],
-                 vehicles: Sequence[dict[str, Any] | None]) -> dict[str, Any]:
+def trust_counts(link: GcsLink | None, station: LockstepStation | None, world: Sequence[Record | None],
+                 vehicles: Sequence[Record | None]) -> Record:
     """summary.json's counts of what was refused, from the ground station's ``link``, its
     seat in the world (``station``, a :class:`gcs.lockstep.LockstepStation`, or None), the
     world's own counts and each vehicle's (their exit lines, :meth:`sitl.process.SitlInstance.counts`):
-    ``refused`` (the ground station's link), ``world`` and ``vehicles``."""
+    ``refused`` (the ground station's link; empty if it never listened), ``world`` and ``vehicles``."""
     from gcs.runlog import refusal_totals
 
     codec = station.codec if station is not None else None
     seat = {"refused": codec.refused, "refused_from": codec.refused_from} if codec is not None else None
     return {
-        "refused": link.trust.refusals(),
+        "refused": link.trust.refusals() if link is not None else {},
         "world": refusal_totals(*world, seat, *((v or {}).get("world") for v in vehicles)),
         "vehicles": refusal_totals(*((v or {}).get(part) for v in vehicles for part in ("gcs", "api"))),
     }
@@ -106,7 +113,7 @@ class Output:
             self.line(progress_line(row))
         self._shown_events = len(station.events)
 
-    def status(self, coordinator: Coordinator, model: Any, now: float, wall: float, pace: float) -> None:
+    def status(self, coordinator: Coordinator, model: FleetModel, now: float, wall: float, pace: float) -> None:
         """Headless, the status line when one is due at wall time ``wall`` (every
         :data:`PROGRESS_EVERY_S`, or at a new sample), with the world's ``pace`` when it is
         a number."""
@@ -125,7 +132,7 @@ class Output:
 
     # --- the run folder ------------------------------------------------------------------------
 
-    def keep(self, name: str, data: Any, *, tries: int = 1) -> bool:
+    def keep(self, name: str, data: object, *, tries: int = 1) -> bool:
         """Write ``name`` into the run folder; if that fails, one line on stderr. Whether written."""
         assert self.folder is not None, "a run folder is made before anything is kept in it"
         why = self.folder.keep_json(name, data, tries=tries)
@@ -159,7 +166,7 @@ class Output:
             self.folder.discard()
             self.folder = None
 
-    def say_refused(self, link: Any, world: dict[str, Any]) -> None:
+    def say_refused(self, link: GcsLink, world: Record) -> None:
         """Name every source whose datagrams ``link`` refused, and what the ``world`` refused."""
         for where, refusal in link.trust.refused.items():
             self.say(refusal.line(where), level="warning")
@@ -169,7 +176,7 @@ class Output:
             self.say(f"the world and its links refused {world['datagrams']:,}".replace(",", " ")
                      + f" datagrams ({reasons})" + (f" from {sources}" if sources else ""), level="warning")
 
-    def results(self, coordinator: Coordinator, interrupted: bool, facts: dict[str, Any],
+    def results(self, coordinator: Coordinator, interrupted: bool, facts: Record,
                 figures: Figures | None) -> None:
         """summary.json (the coordinator's summary, the mission time it declared consensus,
         and the session's ``facts``), record.json and the figures of ``concord mission report``."""

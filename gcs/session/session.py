@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 from queue import SimpleQueue
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from gcs.launcher import FREE, PortChoice
 from gcs.session.lines import verdict_line
@@ -16,7 +16,7 @@ from gcs.session.loop import Loop
 from gcs.session.output import Figures, Output, trust_counts
 from gcs.session.signals import StopSignals, handling_signals
 from mission import protocols
-from mission.command_line import emit, fail
+from mission.command_line import Record, emit, fail
 from mission.vocabulary import MissionState
 from mission.wire import ports
 
@@ -175,7 +175,7 @@ class Session:
         from mission.wire.keys import fresh_key
 
         m = self.mission
-        info: dict[str, Any] = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
+        info: Record = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
                                 "app": self.output.app, "lockstep": self.in_lockstep or self.lockstep_wanted}
         if self.listen is None:
             assert m is not None, "a fleet of the session's own is planned from its mission"
@@ -363,7 +363,7 @@ class Session:
             folder.close()
         return self.output.exit_status(reached, c is not None and bool(c.presence.outages))
 
-    def trust(self) -> dict[str, Any]:
+    def trust(self) -> Record:
         """What was refused, for summary.json: ``refused`` (the ground station's link, by
         source), ``world`` (the world, its link to the station and the vehicles' links to it)
         and ``vehicles`` (their GCS links' strangers, their API links' refusals)."""
@@ -376,10 +376,10 @@ class Session:
         assert self.link is not None  # the session listened
         self.output.say_refused(self.link, self.trust()["world"])
 
-    def _facts(self) -> dict[str, Any]:
+    def _facts(self) -> Record:
         """What summary.json has of the session besides the coordinator's summary: whether it
         was interrupted, its pace, the link's counts and what was refused."""
-        facts: dict[str, Any] = {"interrupted": self.interrupted,
+        facts: Record = {"interrupted": self.interrupted,
                                  "speedup": self.speedup if self.speedup is not None else "max",
                                  "lockstep": self.lockstep is not None}
         if self.lockstep is not None:

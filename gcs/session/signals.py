@@ -7,14 +7,14 @@ from __future__ import annotations
 import contextlib
 import signal
 from collections.abc import Callable, Iterator
-from typing import Any
+from types import FrameType
 
 #: what stops a run (SIGHUP: the terminal closed)
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 
 
 @contextlib.contextmanager
-def handling_signals(handler: Callable[[int, Any], None], signals: tuple[int, ...] = STOP_SIGNALS):
+def handling_signals(handler: Callable[[int, FrameType | None], None], signals: tuple[int, ...] = STOP_SIGNALS):
     """Within the block, ``handler`` handles each of ``signals``; then they are as before.
     A signal ignored when the block is entered (SIGHUP under nohup) stays ignored, and off
     the main thread (a test's thread) nothing changes."""
@@ -40,7 +40,7 @@ class StopSignals:
         self._stopping = False  #: the processes are being stopped
         self._stopped = False  #: they have been
 
-    def handle(self, signum: int, frame: Any) -> None:
+    def handle(self, signum: int, frame: FrameType | None) -> None:
         """A signal handler: stop the run (KeyboardInterrupt), but not while the processes
         are being stopped; after that, every signal interrupts (the writing of the folder)."""
         self.seen += 1
