@@ -18,7 +18,7 @@ from typing import Any, NoReturn, TextIO, TypeVar, overload
 _N = TypeVar("_N")
 #: a record a run keeps or reports (a sample, an event, a summary, a condition's numbers):
 #: a dict read by key, whose values are of many kinds (numbers, lists, nested records): Any
-Record = dict[str, Any]  # Any: see above
+Record = dict[str, Any]
 
 
 class OneLineParser(argparse.ArgumentParser):

@@ -49,9 +49,9 @@ class ConsensusMessageError(ValueError):
         self.problem = problem
 
 
-# Each field is checked as the codec decoded it: of the dialect's type from a frame, of any type
+# Each field is checked as the codec decoded it (Any): of the dialect's type from a frame, of any type
 # in a message built by hand (numpy's, a float: taken as operator.index and float() take them)
-def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:  # Any: see above
+def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field") -> int:
     """An integer field (numpy's, or a float with an integer value, too) within [low, high]."""
     number = None
     if not isinstance(value, bool):
@@ -66,7 +66,7 @@ def _int(name: str, value: Any, low: int, high: int, problem: str = "bad_field")
     return number
 
 
-def _real(name: str, value: Any, problem: str = "bad_field", *, nan: bool = False,  # Any: see above
+def _real(name: str, value: Any, problem: str = "bad_field", *, nan: bool = False,  # Any: as _int's
           positive: bool = False, low: float = -math.inf, high: float = math.inf) -> float:
     """A float field: finite and within [low, high] (> 0 if ``positive``), or NaN if ``nan``."""
     try:

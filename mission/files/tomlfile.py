@@ -22,7 +22,7 @@ from typing import Any, Literal, NewType, Protocol, TypeVar, overload
 from mission.files import bounds as B
 
 #: TOML data as ``tomllib`` reads it: a value may be of any TOML type (Any), checked as it is read
-TomlTable = dict[str, Any]  # Any: see above
+TomlTable = dict[str, Any]
 
 MAX_FILE_BYTES = 1 << 20  #: a mission or sweep file larger than this is refused unread (the examples are < 4 KB)
 MAX_DEPTH = 32  #: the deepest nesting of keys, tables and arrays a mission or sweep file may have
@@ -272,11 +272,11 @@ class Table:
 
     # **options: check's keywords, each of its own type (Any)
     @overload
-    def read(self, name: str, default: NoDefault, check: Callable[..., _T], **options: Any) -> _T: ...  # Any: above
+    def read(self, name: str, default: NoDefault, check: Callable[..., _T], **options: Any) -> _T: ...
     @overload
-    def read(self, name: str, default: _D, check: Callable[..., _T], **options: Any) -> _T | _D: ...  # Any: above
+    def read(self, name: str, default: _D, check: Callable[..., _T], **options: Any) -> _T | _D: ...  # Any: as above
 
-    def read(self, name: str, default: object, check: Callable[..., _T], **options: Any) -> object:  # Any: above
+    def read(self, name: str, default: object, check: Callable[..., _T], **options: Any) -> object:  # Any: as above
         """``check(value, field path, **options)`` of the value of ``name``, or ``default``."""
         self._used.append(name)
         if name in self._data:

@@ -58,7 +58,7 @@ class Parameter:
 
 # _field and the four below take and return Any, as dataclasses.field does: a default of the
 # parameter's own type, and a field that stands where a float, an int or a tuple is declared
-def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:  # Any: see above
+def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> Any:
     meta = {"concord": Parameter(kind, bound, doc, **options)}
     if isinstance(default, (list, dict)):
         raise TypeError("a parameter's default must be immutable (a tuple)")
@@ -66,23 +66,23 @@ def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> A
 
 
 def number(
-    bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False,  # Any: see above
-) -> Any:  # Any: see above
+    bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "", auto: bool = False,  # Any: as _field's
+) -> Any:  # Any: as _field's
     """A float parameter in ``bound`` (``auto``: ``"auto"`` or absent gives None)."""
     return _field("number", bound, doc, None if auto else default, symbol=symbol, auto=auto)
 
 
-def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
+def integer(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: as _field's
     """A whole-number parameter in ``bound``."""
     return _field("integer", bound, doc, default, symbol=symbol)
 
 
-def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: see above
+def integers(bound: Bound, doc: str, *, default: Any = REQUIRED, symbol: str = "") -> Any:  # Any: as _field's
     """A non-empty array of whole numbers, each in ``bound``: a tuple of ints."""
     return _field("integers", bound, doc, default, symbol=symbol)
 
 
-def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:  # Any: see above
+def per_agent(bound: Bound, doc: str, *, shape: int = 2, symbol: str = "") -> Any:  # Any: as _field's
     """``shape`` numbers in ``bound`` for each agent, one entry per ``[[agents]]`` entry in
     its order: a tuple of tuples (required: an agent's part has no default)."""
     return _field("per_agent", bound, doc, REQUIRED, symbol=symbol, shape=shape)

@@ -12,7 +12,7 @@ dialect left out):
 - the places that compare a value with a coordinator state, a vehicle kind or a
   protocol written as a string literal (``state == "running"``, ``kind in ("quad",)``);
 - per package, the lines of code that name ``Any`` (imports aside), and how many of them
-  say why on the line (a comment naming ``Any``, as ``# Any: JSON's values``).
+  say why (a comment naming ``Any`` on the line or just above it, as ``# Any: JSON's values``).
 """
 
 from __future__ import annotations
@@ -64,7 +64,8 @@ def string_comparisons(tree: ast.AST) -> dict[str, int]:
 
 
 def any_lines(text: str) -> tuple[int, int]:
-    """(lines of code that use ``Any``, those of them that say why in a comment on the line)."""
+    """(lines of code that use ``Any``, those of them that say why: a comment naming ``Any`` on
+    the line, or in the comment lines just above it, decorators passed over)."""
     import io
     import tokenize
 
@@ -75,9 +76,23 @@ def any_lines(text: str) -> tuple[int, int]:
             used.add(tok.start[0])
         elif tok.type == tokenize.COMMENT and "Any" in tok.string:
             said.add(tok.start[0])
-    imports = {n for n, line in enumerate(text.splitlines(), 1) if line.lstrip().startswith(("from ", "import "))}
+    lines = text.splitlines()
+    imports = {n for n, line in enumerate(lines, 1) if line.lstrip().startswith(("from ", "import "))}
     used -= imports
-    return len(used), len(used & said)
+
+    def explained(n: int) -> bool:
+        if n in said:
+            return True
+        above = n - 1
+        while above >= 1 and lines[above - 1].lstrip().startswith("@"):
+            above -= 1
+        while above >= 1 and lines[above - 1].lstrip().startswith("#"):
+            if above in said:
+                return True
+            above -= 1
+        return False
+
+    return len(used), sum(1 for n in used if explained(n))
 
 
 def code_lines(text: str) -> list[tuple[int, str]]:
@@ -140,7 +155,7 @@ def main() -> None:
     for name in VOCABULARY:
         print(f"string comparisons with {name}: {compared[name]} in {len(set(places[name]))} modules")
     per_package = ", ".join(f"{p} {anys[p][0]} ({anys[p][1]})" for p in PACKAGES)
-    print(f"lines using Any (saying why on the line): {per_package}; in all {sum(a[0] for a in anys.values())}")
+    print(f"lines using Any (saying why): {per_package}; in all {sum(a[0] for a in anys.values())}")
 
 
 if __name__ == "__main__":
