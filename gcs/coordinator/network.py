@@ -132,7 +132,7 @@ class EventNetwork:
         """For the run: the checks per agent, and the periodic broadcasts, axis triggers and lost deliveries."""
         checks = {i: self.checks(i) for i in self.mission.ids}
         return checks, {
-            "periodic_broadcasts": {str(i): c + 1 for i, c in checks.items()},
+            "periodic_broadcasts": {str(i): n for i, n in self.periodic_broadcasts().items()},
             "axis_triggers": {str(i): {"x": v[0], "y": v[1]} for i, v in self._axis_triggers.items()},
             "lost_deliveries": self.lost_deliveries,
         }
