@@ -6,8 +6,7 @@ from __future__ import annotations
 
 import math
 
-from gcs.coordinator.common import HOME_WAIT_S, RETRY_S, TAKEOFF_TOLERANCE_M, Agent, Link, M, Timeouts
-from gcs.coordinator.graphs import Log
+from gcs.coordinator.common import HOME_WAIT_S, RETRY_S, TAKEOFF_TOLERANCE_M, Agent, Link, Log, M, Timeouts
 from gcs.coordinator.view import FleetView
 from mission.files.missionfile import Mission
 from mission.vocabulary import Kind

@@ -3,7 +3,7 @@ keeps about each agent, and its constants."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -21,6 +21,8 @@ from mission.vocabulary import Kind, MissionState
 from mission.wire.modes import Mode
 
 M = mavlink
+#: the coordinator's log, which every part writes to: (now, level, text, sysid)
+Log = Callable[..., None]
 STATUS_NAMES = consensus_messages.STATES
 
 RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again

@@ -4,13 +4,11 @@ with one warning per graph that keeps no directed spanning tree."""
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Iterable
 
+from gcs.coordinator.common import Log
 from mission.files.missionfile import Mission
 from mission.maths.graphs import Graph
-
-#: the coordinator's log: (now, level, text, sysid)
-Log = Callable[..., None]
 
 
 class GraphState:

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import math
 
-from gcs.coordinator.common import MAX_ATTEMPTS, RETRY_S, Agent, Link, M
-from gcs.coordinator.graphs import Log
+from gcs.coordinator.common import MAX_ATTEMPTS, RETRY_S, Agent, Link, Log, M
 from gcs.coordinator.view import FleetView
 from mission.wire.modes import Mode
 

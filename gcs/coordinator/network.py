@@ -17,8 +17,8 @@ import itertools
 import math
 from typing import cast
 
-from gcs.coordinator.common import EPS_S, Agent, Link
-from gcs.coordinator.graphs import GraphState, Log
+from gcs.coordinator.common import EPS_S, Agent, Link, Log
+from gcs.coordinator.graphs import GraphState
 from mission.command_line import Record
 from mission.dialect.consensus import BROADCAST, StateVector
 from mission.files.missionfile import Mission

@@ -8,8 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from gcs.coordinator.clock import MissionClock
-from gcs.coordinator.common import Agent, Link
-from gcs.coordinator.graphs import Log
+from gcs.coordinator.common import Agent, Link, Log
 from gcs.coordinator.view import FleetView
 from mission.command_line import Record
 

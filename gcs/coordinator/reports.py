@@ -9,8 +9,7 @@ from __future__ import annotations
 from typing import cast
 
 from gcs.coordinator.clock import MissionClock
-from gcs.coordinator.common import RESULT_NAMES, STATUS_NAMES, Agent, M
-from gcs.coordinator.graphs import Log
+from gcs.coordinator.common import RESULT_NAMES, STATUS_NAMES, Agent, Log, M
 from mission.command_line import Record
 from mission.dialect import consensus as consensus_messages
 from mission.dialect.consensus import StateVector, Status

@@ -17,8 +17,8 @@ from typing import cast
 
 import numpy as np
 
-from gcs.coordinator.common import EPS_S, Agent, Link
-from gcs.coordinator.graphs import GraphState, Log
+from gcs.coordinator.common import EPS_S, Agent, Link, Log
+from gcs.coordinator.graphs import GraphState
 from gcs.coordinator.view import FleetView
 from mission.command_line import Record
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector

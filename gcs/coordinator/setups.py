@@ -6,8 +6,7 @@ done or aborted) when it ends."""
 
 from __future__ import annotations
 
-from gcs.coordinator.common import STATUS_NAMES, Agent, Link, M, Timeouts
-from gcs.coordinator.graphs import Log
+from gcs.coordinator.common import STATUS_NAMES, Agent, Link, Log, M, Timeouts
 from gcs.coordinator.modes import Modes
 from mission.dialect.consensus import MissionEnd, MissionSetup
 from mission.files.missionfile import Mission
