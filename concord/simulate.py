@@ -95,12 +95,12 @@ class FleetInOneProcess:
         key = fresh_key()  # the world's, as the launcher makes one for a fleet of processes
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID, key=key)
         self.now_s = 0.0  #: the station's clock: simulated seconds
-        link = GcsLink(None, heartbeat_period_s=1.0, wall=lambda: self.now_s, unix_time=lambda: self.now_s,
+        link = GcsLink(None, clock=lambda: self.now_s, unix_time=lambda: self.now_s,
                        send_datagram=self._to_vehicle, roster={v.sysid: _address(v.sysid) for v in spec.vehicles})
         self.model = FleetModel()
         if mission_id is None:
             mission_id = (mission.seed * 2654435761 % (1 << 31)) | 1
-        self.coordinator = Coordinator(mission, link, self.model, speedup=1.0, override=override,
+        self.coordinator = Coordinator(mission, link, self.model, override=override,
                                        mission_id=mission_id)
         self.station = Station(link, self.model, self.coordinator, mission=mission)
         self.participant = LockstepStation(None, self.station, time.monotonic, send=self._to_world, key=key)
@@ -197,7 +197,7 @@ class FleetInOneProcess:
                                 [m.vehicle.counts() for m in self.members.values()]))
         out["model"] = "vehicles"
         out["reached_at_s"] = self.coordinator.outcome.reached_at
-        out["lockstep"] = True
+        out["lockstep"], out["speedup"] = True, "max"  # as concord up --speedup max says it
         out["real_time_factor"] = self.real_time_factor
         return out
 

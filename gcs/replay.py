@@ -358,9 +358,12 @@ def load_run(folder: str | Path, frame_every_s: float | None = None,
 
 
 def _speedup(folder: Path, run: dict, record: dict, summary: dict) -> float:
-    """Mission seconds per recorded second: the coordinator's own (``record.json``), 1 in a
-    world's lockstep (the run folder's clock is then simulated time), else ``run.json``'s
-    ``--speedup``; a :class:`ReplayError` naming the file when none of them is a pace."""
+    """Mission seconds per recorded second: 1 where the run folder's clock is simulated time
+    (``run.json``'s ``timeline``, and every run in a world's lockstep); in an older run's,
+    the coordinator's own (``record.json``), else ``run.json``'s ``--speedup``; a
+    :class:`ReplayError` naming the file when none of them is a pace."""
+    if run.get("timeline") == "simulated":
+        return 1.0
     lockstep = run.get("lockstep", summary.get("lockstep")) or run.get("speedup") == "max"
     for name, given in ((RECORD_NAME, record.get("speedup")), (RUN_NAME, 1.0 if lockstep else run.get("speedup")),
                         (SUMMARY_NAME, summary.get("speedup"))):

@@ -14,7 +14,7 @@ order they happened: the coordinator's events, the link's (a vehicle heard, lost
 recovered), the operator's actions and whatever the caller notes (:meth:`~Station.note`:
 a vehicle process that exited, the fleet started).
 
-Nothing here reads a clock: ``now`` is the caller's monotonic wall time, as for the link.
+Nothing here reads a clock: ``now`` is the caller's, simulated seconds (:mod:`mission.clock`).
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ TEXTS_SHOWN = 20  #: STATUSTEXTs a vehicle row carries
 #: a vehicle's warning that repeats one logged less than this many wall seconds ago but for
 #: its numbers ("Falling behind: 54 late steps" every few seconds) is left out of the log
 REPEAT_QUIET_S = 10.0
-DISAGREEMENT_EVERY_S = 0.25  #: wall seconds between samples of the disagreement's history
+DISAGREEMENT_EVERY_S = 0.25  #: seconds between samples of the disagreement's history
 DISAGREEMENT_LEN = 240  #: samples of it kept
 
 
@@ -97,11 +97,11 @@ def _thin(values: np.ndarray, points: int) -> np.ndarray:
     return values[index]
 
 
-def mission_rows(wall_s: np.ndarray, now: float, tau_now: float, speedup: float) -> tuple[np.ndarray, np.ndarray]:
-    """The rows of a history taken at wall times ``wall_s`` that fall in the mission (its
-    time 0 on), and their mission times: counted back from ``tau_now`` at ``now`` at the
-    speedup (exact but for pauses). The idle minutes before the start are left out."""
-    t = tau_now - speedup * (now - np.asarray(wall_s, dtype=float))
+def mission_rows(at_s: np.ndarray, now: float, tau_now: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rows of a history taken at the station's times ``at_s`` that fall in the mission
+    (its time 0 on), and their mission times: counted back from ``tau_now`` at ``now`` (exact
+    but for pauses). The idle minutes before the start are left out."""
+    t = tau_now - (now - np.asarray(at_s, dtype=float))
     rows = np.flatnonzero(t >= 0.0)
     return rows, t[rows]
 
@@ -216,23 +216,22 @@ class Station:
                 self._disagreement.append(spread)
             self._next_disagreement = now + DISAGREEMENT_EVERY_S
 
-    def wait(self, now: float, step_s: float = STEP_S) -> None:
-        """Wait until the link's socket is readable, at most ``step_s`` (less when a sample,
-        a delivery or our heartbeat is due sooner); but a pass that follows the last one
-        within :data:`MIN_PASS_S` of simulated time (at the coordinator's speedup) waits out
-        the rest of it first, so that a busy link is read in batches rather than a datagram
-        a pass."""
-        timeout = min(step_s, max(0.001, self.link.heartbeat_period_s / 2))
+    def wait(self, now: float, pace: float = 1.0, step_s: float = STEP_S) -> None:
+        """Wait until the link's socket is readable, at most ``step_s`` of wall time (less
+        when a sample, a delivery or our heartbeat is due sooner, the clock running at
+        ``pace`` simulated seconds per wall second); but a pass that follows the last one
+        within :data:`MIN_PASS_S` of simulated time waits out the rest of it first, so that a
+        busy link is read in batches rather than a datagram a pass."""
+        timeout = min(step_s * pace, max(0.001, self.link.heartbeat_period_s / 2))  # simulated s from here
         due = self.coordinator.next_due() if self.coordinator is not None else None
         if due is not None:
             timeout = max(0.0, min(timeout, due - now))
-        speedup = self.coordinator.speedup if self.coordinator is not None else 1.0
-        rest = min(timeout, self._last_wait + MIN_PASS_S / speedup - now)
+        rest = min(timeout, self._last_wait + MIN_PASS_S - now)
         try:
             if rest > 0:
-                select.select([], [], [], rest)
+                select.select([], [], [], rest / pace)
                 timeout -= rest
-            select.select([self.link.fileno()], [], [], max(0.0, timeout))
+            select.select([self.link.fileno()], [], [], max(0.0, timeout) / pace)
         except InterruptedError:
             pass
         self._last_wait = now + max(0.0, rest)
@@ -309,7 +308,7 @@ class Station:
                 continue
             a = v.history.arrays()
             if c is not None and tau_now is not None:
-                rows, times = mission_rows(a["t"], now, tau_now, c.speedup)
+                rows, times = mission_rows(a["t"], now, tau_now)
                 if not len(rows):
                     continue
             else:

@@ -19,6 +19,7 @@ from typing import TypeVar
 
 import numpy as np
 
+from mission.clock import lost
 from mission.dialect import concord as mav
 from mission.dialect.concord import CONCORD_STATE_READY
 from mission.frames import GeoOrigin
@@ -42,7 +43,6 @@ from sitl.autopilot_types import (
     airframe_for,
     denied,
     finite_vector,
-    lost,
     unsupported,
 )
 from sitl.failures import Failures
@@ -269,7 +269,7 @@ class Autopilot:
 
     def sticks(self, t_s: float) -> Sticks | None:
         """The last sticks if they came within ``COM_RC_LOSS_T`` (simulated time, or the wall
-        time of their client: :func:`~sitl.autopilot_types.lost`), else None."""
+        time of their client: :func:`~mission.clock.lost`), else None."""
         s = self._sticks
         if s is None or lost(self.param("COM_RC_LOSS_T"), s.t_s, self._sticks_wall_s, t_s, self.wall_s):
             return None

@@ -17,9 +17,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mission.clock import lost
 from mission.dialect import concord as mav
 from mission.wire.modes import Mode
-from sitl.autopilot_types import Failsafe, lost
+from sitl.autopilot_types import Failsafe
 from sitl.failures import OK
 
 if TYPE_CHECKING:

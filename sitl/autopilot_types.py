@@ -353,14 +353,6 @@ class DriveScheme:
 Drive = FlyTo | Stand | DriveScheme
 
 
-def lost(limit_s: float, heard_s: float, heard_wall_s: float | None, t_s: float, wall_s: float | None) -> bool:
-    """Whether an outside client's input heard at ``heard_s`` (wall time ``heard_wall_s``)
-    is older than ``limit_s`` now: in simulated time and, when both wall times are known,
-    in wall time too, so that a client sending at its own (wall) pace keeps it at any speedup."""
-    old_sim = t_s - heard_s > limit_s
-    return old_sim and (wall_s is None or heard_wall_s is None or wall_s - heard_wall_s > limit_s)
-
-
 def finite_vector(vector, limit: float):
     """``vector`` as a (3,) float array if all finite and within ``limit``; None if None;
     False if it is unusable."""

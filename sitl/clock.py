@@ -1,7 +1,7 @@
-"""Simulated time for a vehicle process: the one place that reads the wall clock.
+"""Simulated time for a vehicle process, in steps (:class:`mission.clock.Clock`s).
 
-A :class:`SimClock` runs simulated time at ``speedup`` × the wall clock and paces a
-fixed-step loop: :meth:`wait_s` says how long to sleep before the next step is due, and
+A :class:`SimClock` steps a :class:`mission.clock.PacedClock` (``speedup`` × the wall
+clock) and paces a fixed-step loop: :meth:`wait_s` says how long to sleep before the next step is due, and
 a step that starts later than due is counted (and the lateness recorded), so a vehicle
 that cannot keep up says so instead of drifting silently. Simulated time never jumps:
 a late loop runs its steps back to back until it has caught up.
@@ -12,6 +12,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+from mission.clock import PacedClock
 
 LATENESS_BIN_S = 1e-4  #: width of a bin of :attr:`SimClock.lateness_histogram`
 LATENESS_BINS = 1000  #: 0–100 ms in 0.1 ms bins, then one bin for the rest
@@ -41,14 +43,14 @@ class SimClock:
     steps: int = 0  #: steps taken
     late_steps: int = 0  #: steps that started late
     worst_lateness_s: float = 0.0  #: the latest start seen, wall seconds
-    _origin: float = field(default=0.0, init=False, repr=False)
+    _paced: PacedClock = field(init=False, repr=False)
     #: how many steps started 0–0.1 ms, 0.1–0.2 ms, … late (the last bin: LATENESS_BINS × 0.1 ms or more)
     lateness_histogram: list[int] = field(default_factory=lambda: [0] * (LATENESS_BINS + 1), repr=False)
 
     def __post_init__(self) -> None:
         if self.dt_s <= 0 or self.speedup <= 0:
             raise ValueError("dt_s and speedup must be positive")
-        self._origin = self.wall()
+        self._paced = PacedClock(self.speedup, self.wall)
 
     @property
     def now_s(self) -> float:
@@ -57,7 +59,7 @@ class SimClock:
 
     def due_wall_s(self) -> float:
         """When (wall clock) the next step is due."""
-        return self._origin + self.now_s / self.speedup
+        return self._paced.wall_at(self.now_s)
 
     def wait_s(self) -> float:
         """Wall seconds to sleep before the next step (0 when it is due or overdue)."""

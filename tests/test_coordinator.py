@@ -89,11 +89,10 @@ class MemoryLink:
         self.command(sysid, M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
 
     def tick(self, now: float) -> None:
-        """The ground station's HEARTBEAT at 1 Hz of *simulated* time: the vehicles' GCS-loss
-        failsafe (COM_DL_LOSS_T, 5 s) counts simulated seconds, so at 1 Hz of wall time a
-        fleet at a speedup over 5 would hold for lost link between heartbeats."""
+        """The ground station's HEARTBEAT at 1 Hz (``now`` is simulated time): the vehicles'
+        GCS-loss failsafe (COM_DL_LOSS_T, 5 s) counts simulated seconds."""
         if now >= self._heartbeat_due:
-            self._heartbeat_due = now + 1.0 / self.world.speedup
+            self._heartbeat_due = now + 1.0
             self.send_all(M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3))
 
     def of(self, kind: str, sysid: int | None = None, part: int | None = None) -> list[tuple[float, int, object]]:
@@ -106,11 +105,13 @@ class MemoryLink:
 
 
 class World:
-    """The mission's vehicles and the ground station (link, model, coordinator) on one sim clock."""
+    """The mission's vehicles and the ground station (link, model, coordinator) on one sim
+    clock; ``speedup`` is the ground station's pace: how much simulated time one of its
+    steps covers, and how far ahead the vehicles are stepped in one batch."""
 
     def __init__(self, mission, speedup: float = 1.0, absent=(), **options) -> None:
         self.mission, self.speedup = mission, speedup
-        self.t = 0.0  #: the ground station's sim time (wall × speedup)
+        self.t = 0.0  #: the ground station's sim time
         self.vehicles: dict[int, SimpleNamespace] = {}
         for a in mission.agents:
             if a.id in absent:
@@ -124,12 +125,12 @@ class World:
         self.inbox: list[tuple[int, object]] = []
         self.link = MemoryLink(self)
         self.model = FleetModel()
-        self.coordinator = Coordinator(mission, self.link, self.model, speedup=speedup, mission_id=4242, **options)
+        self.coordinator = Coordinator(mission, self.link, self.model, mission_id=4242, **options)
 
     @property
     def now(self) -> float:
-        """The ground station's wall time."""
-        return self.t / self.speedup
+        """The ground station's ``now``: simulated time."""
+        return self.t
 
     @property
     def tau(self) -> float | None:
@@ -428,7 +429,8 @@ def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
     (outage,) = summary["outages"]  # ... but the outage is on record
     assert outage["sysid"] == 2 and cut_at < outage["lost_s"] <= cut_at + 3.5
     assert back_at <= outage["recovered_s"] < back_at + 1.0
-    assert outage["wall_s"] == pytest.approx((outage["recovered_s"] - outage["lost_s"]) / world.speedup, abs=0.2)
+    # no wall clock given: the outage's "wall" seconds are the caller's (simulated) ones
+    assert outage["wall_s"] == pytest.approx(outage["recovered_s"] - outage["lost_s"], abs=0.2)
     assert c.outcome.record()["outages"] == summary["outages"]
 
 
@@ -437,7 +439,7 @@ def test_a_dropped_vehicle_leaves_the_graph_and_rejoins():
 
 def test_a_vehicle_that_never_answers_fails_the_preparation_with_a_clear_error():
     mission = example("ch5-lqr")
-    world = World(mission, absent=(3,), timeouts=Timeouts(arm_wall_s=2.0))
+    world = World(mission, absent=(3,), timeouts=Timeouts(arm_s=2.0))
     world.coordinator.prepare(world.now)
     world.run(4.0)
     c = world.coordinator
@@ -519,7 +521,7 @@ def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
     round's gains, its own sample, |N_i| neighbour states with a_ij, and t_{k+1}."""
     mission = example(name)
     still = _Still(mission)
-    c = Coordinator(mission, still, still, speedup=4.0, mission_id=7)
+    c = Coordinator(mission, still, still, mission_id=7)
     still.coordinator = c
     c.start(0.0)
     still.step(0.0)  # armed now: the setups go out, answered READY at once
@@ -555,19 +557,46 @@ def test_sampled_protocols_pick_the_simulators_periods_graphs_and_gains(name):
             assert m.values[:2] == pytest.approx((mission.agent(m.about).x, mission.agent(m.about).y))
 
 
-def test_mission_time_runs_at_the_speedup_and_the_coordinator_never_imports_the_vehicles():
+@pytest.mark.parametrize("floored", [False, True])
+def test_a_silent_vehicle_is_lost_after_the_bound_and_of_the_wall_floor_too_when_there_is_one(floored):
+    """Free-running at 10x a vehicle whose state stops updating is 3 s stale after 0.3 s of
+    wall: with a wall floor it is lost only once 3 s of wall have passed too; without one
+    (lockstep, where it must not depend on the machine) after 3 simulated seconds."""
     mission = example("ch3-first-order")
     still = _Still(mission)
-    c = Coordinator(mission, still, still, speedup=10.0)
+    wall = [0.0]
+    c = Coordinator(mission, still, still, wall_floor=(lambda: wall[0]) if floored else None)
+    still.coordinator = c
+    c.start(0.0)
+    still.step(0.0)
+    still.step(0.0)
+    assert c.state == "running"
+    now, lost_at = 0.0, None
+    while now < 60.0 and lost_at is None:
+        now = round(now + 0.1, 6)
+        wall[0] = now / 10.0
+        for sysid, vs in still.vehicles.items():
+            if sysid != 2:
+                vs.last_update = now
+        c.step(now)
+        lost_at = now if c.presence.lost else None
+    assert c.presence.lost == {2}
+    assert lost_at == pytest.approx(30.1 if floored else 3.1)
+
+
+def test_mission_time_counts_the_callers_seconds_and_the_coordinator_never_imports_the_vehicles():
+    mission = example("ch3-first-order")
+    still = _Still(mission)
+    c = Coordinator(mission, still, still)
     still.coordinator = c
     assert c.clock.time(5.0) is None and 0 < c.mission_id < 2**32
     c.start(100.0)
     still.step(100.0)
     still.step(100.0)
     assert c.state == "running" and c.clock.time(100.0) == 0.0
-    assert c.clock.time(100.5) == pytest.approx(5.0)
+    assert c.clock.time(105.0) == pytest.approx(5.0)
     with pytest.raises(ValueError):
-        Coordinator(mission, still, still, speedup=0.0)
+        Coordinator(mission, still, still, mission_id=0)
     code = "import sys, gcs.coordinator; sys.exit(any(m == 'sitl' or m.startswith('sitl.') for m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 

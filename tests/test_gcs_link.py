@@ -77,7 +77,7 @@ class Sender:
 
 def make_link(**kwargs) -> GcsLink:
     """A link on a free loopback port with a fake clock at 0 (for send()) unless given."""
-    kwargs.setdefault("wall", lambda: 0.0)
+    kwargs.setdefault("clock", lambda: 0.0)
     return GcsLink("udpin:127.0.0.1:0", **kwargs)
 
 
@@ -320,6 +320,29 @@ def test_new_lost_and_recovered_with_a_fake_clock():
     link.close()
 
 
+def test_free_running_a_vehicle_is_lost_only_after_the_bound_in_wall_time_too():
+    """At 10x a vehicle whose HEARTBEATs stop is silent 3 simulated seconds after 0.3 s of
+    wall: with the wall floor (a free-running station) it is lost only once 3 s of wall have
+    passed as well; without one (lockstep) simulated time alone decides."""
+    wall = [0.0]
+    floored, plain = make_link(lost_after_s=3.0, wall_floor=lambda: wall[0]), make_link(lost_after_s=3.0)
+    for link in (floored, plain):
+        link.receive(Sender(7).heartbeat(), A, 0.0)
+        link.tick(0.0)
+    lost_at = {}
+    t = 0.0
+    while t < 40.0:
+        t = round(t + 0.1, 6)
+        wall[0] = t / 10.0
+        for name, link in (("floored", floored), ("plain", plain)):
+            if any(e.kind == "lost" for e in link.tick(t)):
+                lost_at[name] = t
+    assert lost_at["plain"] == pytest.approx(3.1)
+    assert lost_at["floored"] == pytest.approx(30.1)
+    for link in (floored, plain):
+        link.close()
+
+
 def test_a_vehicle_that_never_sends_a_heartbeat_is_lost_after_its_first_frame():
     link = make_link()
     link.receive(Sender(8).attitude(), A, 1.0)
@@ -553,7 +576,7 @@ def test_what_we_send_is_signed_with_the_key():
 def test_tlog_holds_every_frame_received_and_sent_and_mavlogdump_reads_it(tmp_path):
     path = tmp_path / "traffic.tlog"
     unix0 = 1_800_000_000.0
-    link = GcsLink("udpin:127.0.0.1:0", tlog=path, wall=lambda: 100.0, unix_time=lambda: unix0)
+    link = GcsLink("udpin:127.0.0.1:0", tlog=path, clock=lambda: 100.0, unix_time=lambda: unix0)
     a = Sender(4)
     link.receive(a.heartbeat(), A, 100.5)
     link.receive(a.attitude(), A, 100.6)

@@ -231,14 +231,14 @@ def test_the_live_service_logs_a_failing_driver_and_goes_on(station):
 
 
 def test_the_plots_start_at_mission_time_zero():
-    """Rows every second for 192 s of idle and 10 s of mission at 2x: only the mission's
-    rows are plotted, from t = 0 (issue 16: the axis began at −192 s)."""
+    """Rows every second for 192 s of idle and 10 s of mission: only the mission's rows are
+    plotted, from t = 0 (issue 16: the axis began at −192 s)."""
     import numpy as np
 
     from gcs.station import mission_rows
 
-    wall = np.arange(0.0, 197.0)  # the mission started at wall 192 s, now is 197 s
-    rows, t = mission_rows(wall, now=197.0, tau_now=10.0, speedup=2.0)
-    assert rows[0] == 192 and t[0] == 0.0 and t[-1] == pytest.approx(8.0)
-    np.testing.assert_allclose(np.diff(t), 2.0)
-    assert len(mission_rows(wall[:100], 197.0, 10.0, 2.0)[0]) == 0  # all before the start
+    at = np.arange(0.0, 203.0)  # the mission started at 192 s, now is 202 s
+    rows, t = mission_rows(at, now=202.0, tau_now=10.0)
+    assert rows[0] == 192 and t[0] == 0.0 and t[-1] == pytest.approx(10.0)
+    np.testing.assert_allclose(np.diff(t), 1.0)
+    assert len(mission_rows(at[:100], 202.0, 10.0)[0]) == 0  # all before the start

@@ -9,20 +9,18 @@ It never imports the vehicles: it reaches them only through a *link* with
 ``set_mode(sysid, mode)`` (:class:`gcs.link.GcsLink`), and reads their states from a
 *fleet model* whose ``vehicles`` map system ids to states with ``pos_enu_m``,
 ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (:class:`gcs.fleet_model.FleetModel`).
-Pure apart from those two: the caller passes the wall time ``now`` (monotonic seconds)
-into every call, feeds every received message to :meth:`Coordinator.handle` (after the
-model's ``update``) and calls :meth:`Coordinator.step` at 50 Hz or more.
+Pure apart from those two: the caller passes ``now``, simulated seconds from one
+:class:`mission.clock.Clock`, into every call, feeds every received message to
+:meth:`Coordinator.handle` (after the model's ``update``) and calls :meth:`Coordinator.step`
+at 50 Hz or more. Free-running at 10x, say::
 
-Usage (the link's own HEARTBEAT must come at least once a *simulated* second: the
-vehicles' GCS-loss failsafe, ``COM_DL_LOSS_T`` = 5 s, counts simulated time, so at 1 Hz
-of wall time a fleet at a speedup over 5 would hold between heartbeats)::
-
-    link = GcsLink(heartbeat_period_s=1.0 / speedup)
+    clock = PacedClock(10.0)                     # mission.clock
+    link = GcsLink(clock=lambda: clock.now_s)
     model = FleetModel()
-    coordinator = Coordinator(load_mission(path), link, model, speedup=speedup)
-    coordinator.start(time.monotonic())          # prepares first, then starts
+    coordinator = Coordinator(load_mission(path), link, model, wall=time.monotonic)
+    coordinator.start(clock.now_s)               # prepares first, then starts
     while not coordinator.state.final:
-        now = time.monotonic()
+        now = clock.now_s
         for sysid, msg in link.poll(now):
             model.update(sysid, msg, now)
             coordinator.handle(sysid, msg, now)

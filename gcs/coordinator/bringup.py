@@ -17,10 +17,10 @@ class BringUp:
     """Arming and take-off for ``vehicles`` over ``link``, their states read from ``view``."""
 
     def __init__(self, mission: Mission, link: Link, view: FleetView, vehicles: dict[int, Agent],
-                 timeouts: Timeouts, speedup: float, log: Log) -> None:
+                 timeouts: Timeouts, log: Log) -> None:
         self.mission, self.link, self.view, self.vehicles = mission, link, view, vehicles
-        self.timeouts, self.speedup, self.log = timeouts, speedup, log
-        self.takeoff_started: float | None = None  #: wall time the first quadrotor armed
+        self.timeouts, self.log = timeouts, log
+        self.takeoff_started: float | None = None  #: when the first quadrotor armed
         self.takeoff_s: float | None = None  #: mission seconds from then until every vehicle was up
 
     def _up(self, v: Agent) -> bool:
@@ -40,7 +40,7 @@ class BringUp:
     def step(self, now: float, since: float) -> str | bool:
         """Send what is due (arm, take off, again every RETRY_S until it takes); True once
         every vehicle is armed and every quadrotor up, a failure's text when one will not
-        be (given ``since``, the wall time the stage began), else False."""
+        be (given ``since``, when the stage began), else False."""
         height = self.mission.protocol.safety_height_m
         waiting = []
         for v in self.vehicles.values():
@@ -62,15 +62,14 @@ class BringUp:
                     self.takeoff_started = now
             if self._up(v):
                 continue
-            if now - v.armed_at > self.timeouts.wall(self.timeouts.takeoff_s, self.speedup):
+            if now - v.armed_at > self.timeouts.takeoff_s:
                 return (f"prepare: quadrotor {v.sysid} did not reach its safety height {height:g} m "
                         f"within {self.timeouts.takeoff_s:g} s (at {self.view.z(v.sysid):.2f} m; "
                         f"{v.why(M.MAV_CMD_NAV_TAKEOFF)})")
             climbing = getattr(vs, "mode", None) is Mode.TAKEOFF
-            # wait a little for HOME_POSITION (asked for at prepare), but not so long in sim
-            # time that the vehicle disarms for not taking off (COM_DISARM_PRFLT, 10 s)
-            home_wait = min(RETRY_S, HOME_WAIT_S / self.speedup)
-            if v.home_amsl_m is None and now - v.armed_at < home_wait:
+            # wait a little for HOME_POSITION (asked for at prepare), but not so long that
+            # the vehicle disarms for not taking off (COM_DISARM_PRFLT, 10 s)
+            if v.home_amsl_m is None and now - v.armed_at < min(RETRY_S, HOME_WAIT_S):
                 waiting.append((v, "taking off"))
                 continue
             if not climbing and v.due("takeoff", now):
@@ -86,13 +85,13 @@ class BringUp:
             waiting.append((v, "taking off"))
         if not waiting:
             if self.takeoff_started is not None:
-                self.takeoff_s = self.speedup * (now - self.takeoff_started)
+                self.takeoff_s = now - self.takeoff_started
             return True
         unarmed = [(v, why) for v, why in waiting if why in ("not heard from", "arming")]
-        if unarmed and now - since > self.timeouts.arm_wall_s:
+        if unarmed and now - since > self.timeouts.arm_s:
             v, why = unarmed[0]
             detail = "never heard from" if why == "not heard from" else v.why(M.MAV_CMD_COMPONENT_ARM_DISARM)
             others = f" (and {len(unarmed) - 1} more)" if len(unarmed) > 1 else ""
-            return (f"prepare: vehicle {v.sysid} ({v.kind}) not armed within {self.timeouts.arm_wall_s:g} s: "
+            return (f"prepare: vehicle {v.sysid} ({v.kind}) not armed within {self.timeouts.arm_s:g} s: "
                     f"{detail}{others}")
         return False

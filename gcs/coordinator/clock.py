@@ -1,5 +1,5 @@
-"""Mission time: ``speedup`` × the caller's seconds (its ``now``: wall time, or simulated
-time in a world's lockstep) since the mission started, mission time 0. An asynchronous
+"""Mission time: the simulated seconds (the caller's ``now``, :mod:`mission.clock`) since
+the mission started, mission time 0. An asynchronous
 mission's clock stops while it is paused, as the vehicles' own clocks do (a synchronous
 one's, which the coordinator owns, does not); it stops for good when the run ends."""
 
@@ -7,10 +7,9 @@ from __future__ import annotations
 
 
 class MissionClock:
-    """The mission clock of one run at ``speedup`` (see the module docstring)."""
+    """The mission clock of one run (see the module docstring)."""
 
-    def __init__(self, speedup: float) -> None:
-        self.speedup = speedup
+    def __init__(self) -> None:
         self.base: float | None = None  #: the ``now`` of mission time 0 (with pauses taken out)
         self.paused_at: float | None = None  #: asynchronous: when it stopped for a pause
         self.frozen: float | None = None  #: mission time once the run ended (or the station stopped it)
@@ -23,7 +22,7 @@ class MissionClock:
         if self.base is None:
             return None
         at = self.paused_at if self.paused_at is not None else now
-        return max(0.0, self.speedup * (at - self.base))
+        return max(0.0, at - self.base)
 
     @property
     def running(self) -> bool:
@@ -37,10 +36,10 @@ class MissionClock:
             return self.frozen
         return self.time(self.last_now) if self.last_now is not None else None
 
-    def wall(self, tau: float) -> float:
+    def at(self, tau: float) -> float:
         """The ``now`` at which it shows ``tau`` (started, not paused)."""
         assert self.base is not None  # only asked while running
-        return self.base + tau / self.speedup
+        return self.base + tau
 
     def start(self, now: float) -> None:
         """Mission time 0 is ``now``."""

@@ -25,12 +25,12 @@ M = mavlink
 Log = Callable[..., None]
 STATUS_NAMES = consensus_messages.STATES
 
-RETRY_S = 1.0  #: wall seconds before a command, setup or mode change that has not taken effect is sent again
+RETRY_S = 1.0  #: seconds before a command, setup or mode change that has not taken effect is sent again
 MAX_ATTEMPTS = 5  #: times a mode change is sent before giving up with a warning
 TAKEOFF_TOLERANCE_M = 0.1  #: a quadrotor this close to its safety height is up
 ABORT_HOVER_S = 2.0  #: mission seconds an aborted quadrotor hovers before it lands
 HOME_WAIT_S = 2.0  #: mission seconds an armed quadrotor may wait for its HOME_POSITION before taking off
-LOST_AFTER_S = 3.0  #: wall seconds without an update after which a vehicle counts as lost
+LOST_AFTER_S = 3.0  #: seconds without an update after which a vehicle counts as lost (both clocks: mission.clock.lost)
 EPS_S = 1e-9
 
 
@@ -83,20 +83,12 @@ class ConditionsFailed(CoordinatorError):
 
 @dataclass(frozen=True)
 class Timeouts:
-    """How long each stage may take before the coordinator gives up (state ``failed``).
+    """How long each stage may take before the coordinator gives up (state ``failed``), in
+    the vehicles' (simulated) seconds: the vehicles do the work these bound, in their time."""
 
-    ``*_wall_s`` are wall seconds; ``takeoff_s`` is mission (simulated) seconds, turned into
-    wall time by the speedup but never less than ``min_wall_s``.
-    """
-
-    arm_wall_s: float = 10.0  #: from prepare() until every vehicle is armed
+    arm_s: float = 10.0  #: from prepare() until every vehicle is armed
     takeoff_s: float = 30.0  #: from a quadrotor's arming until it is at its safety height
-    ready_wall_s: float = 10.0  #: from the setups until every vehicle says READY
-    min_wall_s: float = 5.0  #: the shortest wall time-out a simulated one becomes
-
-    def wall(self, sim_s: float, speedup: float) -> float:
-        """A simulated duration as a wall time-out at ``speedup``."""
-        return max(self.min_wall_s, sim_s / speedup)
+    ready_s: float = 10.0  #: from the setups until every vehicle says READY
 
 
 @dataclass(frozen=True)
@@ -128,7 +120,7 @@ class RunLog:
     def __init__(self, clock: MissionClock) -> None:
         self.clock = clock
         self.events: list[CoordinatorEvent] = []  #: the log
-        #: every change of state after idle: wall time (the caller's ``now``), mission time, state
+        #: every change of state after idle: the caller's ``now``, mission time, state
         self.states: list[Record] = []
 
     def add(self, now: float | None, level: str, text: str, sysid: int | None = None) -> None:
@@ -167,11 +159,11 @@ class Agent:
     last_text: str = ""  #: its last STATUSTEXT
     refusals: dict[int, str] = field(default_factory=dict)  #: command id → MAV_RESULT name of the last refusal
     lost: bool = False
-    sent: dict[str, float] = field(default_factory=dict)  #: what → when (wall) it was last sent
-    armed_at: float | None = None  #: wall time it was first seen armed in prepare
+    sent: dict[str, float] = field(default_factory=dict)  #: what → when it was last sent
+    armed_at: float | None = None  #: when it was first seen armed in prepare
     want_mode: Mode | None = None  #: a mode change not yet seen in its HEARTBEAT
     mode_attempts: int = 0
-    land_at: float | None = None  #: wall time to land it (abort)
+    land_at: float | None = None  #: when to land it (abort)
     ended: int | None = None  #: the CONCORD_STATE its end-of-mission setup asks for
     need_setup: bool = False  #: rejoined without our mission: send the setup again
 

@@ -5,7 +5,6 @@ whole)."""
 
 from __future__ import annotations
 
-import math
 import secrets
 from collections.abc import Callable
 
@@ -55,36 +54,39 @@ class Coordinator:
         ``stats[sysid].lost``.
     model
         The fleet model (:class:`~gcs.coordinator.common.FleetModelLike`): ``vehicles[sysid]``
-        with ``pos_enu_m``, ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (wall
-        seconds, the ``now`` of its last update).
-    speedup
-        The vehicles' simulated seconds per wall second.
+        with ``pos_enu_m``, ``vel_enu_mps``, ``armed``, ``mode``, ``last_update`` (the
+        ``now`` of its last update).
     override
         Run the mission even if its conditions fail (recorded).
     mission_id
         The run's CONCORD ``mission_id`` (non-zero); a random one by default.
     lost_after_s
-        Wall seconds without an update after which a vehicle counts as lost.
+        Seconds without an update after which a vehicle counts as lost (simulated, and of
+        ``wall_floor`` too when given: :func:`mission.clock.lost`).
     timeouts
         Time-outs of the preparing and starting stages.
     wall
-        The monotonic wall clock (s) for the outages' wall durations, when ``now`` is not
-        wall time (a station in a world's lockstep, whose ``now`` is simulated); None:
-        ``now`` is.
+        The monotonic wall clock (s), for the outages' wall durations; None: ``now`` is used.
+    wall_floor
+        A free-running station's wall clock: a vehicle is lost only after ``lost_after_s`` of
+        it too, so one that runs behind the paced clock is not. None (lockstep): simulated
+        time alone decides, the same on every machine.
+
+    Every ``now`` it is given is simulated seconds (:mod:`mission.clock`), whatever the pace:
+    its time-outs, retries and mission time all count them.
     """
 
-    def __init__(self, mission: Mission, link: Link, model: FleetModelLike, *, speedup: float = 1.0,
+    def __init__(self, mission: Mission, link: Link, model: FleetModelLike, *,
                  override: bool = False, mission_id: int | None = None, lost_after_s: float = LOST_AFTER_S,
-                 timeouts: Timeouts = Timeouts(), wall: Callable[[], float] | None = None) -> None:
-        if not (math.isfinite(speedup) and speedup > 0):
-            raise ValueError("speedup must be a positive number")
+                 timeouts: Timeouts = Timeouts(), wall: Callable[[], float] | None = None,
+                 wall_floor: Callable[[], float] | None = None) -> None:
         if mission_id is None:
             mission_id = secrets.randbits(31) | 1
         if not 0 < int(mission_id) <= 0xFFFFFFFF:
             raise ValueError("mission_id must be a non-zero 32-bit number")
         self.mission, self.link, self.model = mission, link, model
-        self.speedup, self.override = float(speedup), bool(override)
-        self.clock = MissionClock(self.speedup)  #: mission time
+        self.override = bool(override)
+        self.clock = MissionClock()  #: mission time
         self.mission_id = int(mission_id)
         self.lost_after_s, self.timeouts = float(lost_after_s), timeouts
         #: the convergence conditions of the mission (checked once, here)
@@ -107,14 +109,15 @@ class Coordinator:
         self.reports = Reports(self.mission_id, self.clock, self.log.add)  #: what the vehicles tell
         self._auto_start = False
         self._stage_since: float | None = None
-        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.speedup, self.log.add)
+        self.bringup = BringUp(mission, link, self.view, self.vehicles, timeouts, self.log.add)
         self.modes = Modes(link, self.view, self.vehicles, self.log.add)  #: the modes asked of the vehicles
         #: the mission's setups and the end-of-mission ones
         self.setups = Setups(mission, self.mission_id, link, self.vehicles, self.modes, timeouts, self.log.add)
         #: which vehicles take part now, and every loss
-        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, self.log.add)
+        self.presence = Presence(link, self.view, self.vehicles, self.lost_after_s, self.clock, wall, wall_floor,
+                                 self.log.add)
         #: how the run turns out: consensus, the agreement, the error; its summary and record
-        self.outcome = Outcome(mission, self.mission_id, self.speedup, self.conditions, self.vehicles, self.view,
+        self.outcome = Outcome(mission, self.mission_id, self.conditions, self.vehicles, self.view,
                                self.log, self.clock, self.recorder, self.protocol, self.bringup, self.presence,
                                self.reports)
         failing = self.failing_conditions()
@@ -159,13 +162,13 @@ class Coordinator:
         return self.protocol.protocol_events
 
     def next_due(self) -> float | None:
-        """The wall time of the next sample (synchronous) or delivery (asynchronous), so a
+        """The ``now`` of the next sample (synchronous) or delivery (asynchronous), so a
         caller's loop can wake for it rather than wait for its next 50 Hz step; None if none
         is scheduled (not running, paused asynchronous, nothing in flight)."""
         if not self.state.live or not self.clock.running:
             return None  # (only an asynchronous clock stops while paused)
         due = self.protocol.next_due_s()
-        return None if due is None else self.clock.wall(due)
+        return None if due is None else self.clock.at(due)
 
     def time_to_next_sample(self, now: float) -> float | None:
         """Mission seconds until t_{k+1} (synchronous, running), else None."""
@@ -248,10 +251,9 @@ class Coordinator:
         self.log.add(now, "warning", f"abort ({before})")
         ended = before in (MissionState.DONE, MissionState.EXPIRED)  # the vehicles have their end already: just land
         self._end(now, MissionState.ABORTED, M.CONCORD_STATE_ABORTED if self.setups.sent and not ended else None)
-        hover_wall = ABORT_HOVER_S / self.speedup
         for v in self.vehicles.values():
             if v.kind == Kind.QUAD and not v.lost:
-                v.land_at = now + hover_wall
+                v.land_at = now + ABORT_HOVER_S
 
     def land(self, now: float) -> None:
         """Land every quadrotor where it is (LAND), e.g. after the mission is done."""
@@ -277,7 +279,7 @@ class Coordinator:
             self.protocol.on_broadcast(v, broadcast, now, tau, self.presence.present())
 
     def step(self, now: float) -> None:
-        """Advance the mission to wall time ``now``: preparing, starting, the samples at t_k
+        """Advance the mission to ``now``: preparing, starting, the samples at t_k
         or the deliveries due, consensus, drop-outs, mode changes. Call it at ≥ 50 Hz. A
         plug-in protocol whose own code raises fails the run, saying where."""
         try:
@@ -319,7 +321,7 @@ class Coordinator:
                          + ", ".join(c.source for c in failing))
 
     def _enter(self, now: float, state: MissionState) -> None:
-        """Change state, and log when (wall and mission time) in the log's ``states``."""
+        """Change state, and log when (``now`` and mission time) in the log's ``states``."""
         self.state = state
         self.log.entered(now, state)
 

@@ -34,11 +34,11 @@ class Outcome:
     ``log``, ``clock``, ``recorder``, ``protocol`` part, ``bringup``, ``presence`` and
     ``reports``, and the ``vehicles`` through ``view``."""
 
-    def __init__(self, mission: Mission, mission_id: int, speedup: float, conditions: list[Condition],
+    def __init__(self, mission: Mission, mission_id: int, conditions: list[Condition],
                  vehicles: dict[int, Agent], view: FleetView, log: RunLog, clock: MissionClock, recorder: Recorder,
                  protocol: SampledRounds | EventNetwork, bringup: BringUp, presence: Presence,
                  reports: Reports) -> None:
-        self.mission, self.mission_id, self.speedup, self.conditions = mission, mission_id, speedup, conditions
+        self.mission, self.mission_id, self.conditions = mission, mission_id, conditions
         self.vehicles, self.view, self.log, self.clock = vehicles, view, log, clock
         self.recorder, self.protocol, self.bringup = recorder, protocol, bringup
         self.presence, self.reports = presence, reports
@@ -157,7 +157,7 @@ class Outcome:
     def summary(self, interrupted: bool = False) -> Record:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
         ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
-        time it ended at; None if it never started), ``mission_id``, ``speedup``,
+        time it ended at; None if it never started), ``mission_id``,
         ``override``, ``lost`` (the vehicles lost at the end), ``outages`` (every loss,
         ``presence.outages``) and ``outside`` (what acted from outside, ``reports.outside_counts``).
         Before anything was recorded (the recorder's ``recorded``: it never started) the mission's
@@ -185,7 +185,6 @@ class Outcome:
             "reason": self.reason(interrupted),
             "t_end": self.clock.t_end,
             "mission_id": self.mission_id,
-            "speedup": self.speedup,
             "override": self.override_used,
             "lost": sorted(self.presence.lost),
             "outages": [dict(o) for o in self.presence.outages],
@@ -210,7 +209,6 @@ class Outcome:
             "source": self.mission.source,
             "protocol": self.mission.protocol.name,
             "mission_id": self.mission_id,
-            "speedup": self.speedup,
             "state": log.state,
             "states": list(log.states),
             "error": self.error,

@@ -1,7 +1,8 @@
 """Which of the mission's vehicles take part now: a vehicle is lost when the link flags it
-(``link.stats[sysid].lost``) or its state has not been updated for ``lost_after_s`` wall
-seconds, and back when neither holds; every loss is kept, in mission time, with the wall
-seconds it lasted."""
+(``link.stats[sysid].lost``) or its state has not been updated for ``lost_after_s``
+(simulated seconds, and of the wall floor's too when there is one:
+:func:`mission.clock.lost`), and back when neither holds; every loss is kept, in mission
+time, with the wall seconds it lasted."""
 
 from __future__ import annotations
 
@@ -10,23 +11,28 @@ from collections.abc import Callable
 from gcs.coordinator.clock import MissionClock
 from gcs.coordinator.common import Agent, Link, Log
 from gcs.coordinator.view import FleetView
+from mission.clock import lost
 from mission.command_line import Record
 
 
 class Presence:
     """The presence of ``vehicles`` (in mission order), by the link's flags and the states
     read from ``view``, losses timed by the mission ``clock``; ``wall`` reads wall seconds
-    when ``now`` is not wall time (None: it is)."""
+    for the outages' durations (None: ``now``), ``wall_floor`` the wall clock a loss must also
+    pass (None: simulated time alone)."""
 
     def __init__(self, link: Link, view: FleetView, vehicles: dict[int, Agent], lost_after_s: float,
-                 clock: MissionClock, wall: Callable[[], float] | None, log: Log) -> None:
+                 clock: MissionClock, wall: Callable[[], float] | None,
+                 wall_floor: Callable[[], float] | None, log: Log) -> None:
         self.link, self.view, self.vehicles, self.lost_after_s = link, view, vehicles, lost_after_s
-        self.clock, self.wall, self.log = clock, wall, log
+        self.clock, self.wall, self.wall_floor, self.log = clock, wall, wall_floor, log
         #: every loss of a vehicle, in order: ``sysid``, ``lost_s`` and ``recovered_s``
         #: (mission time; None before the start, or while it is still lost) and ``wall_s``
         #: (wall seconds it was away; None while it is)
         self.outages: list[Record] = []
         self._lost_wall: dict[int, float] = {}
+        #: each vehicle's last ``last_update`` seen, and the wall time it was first seen
+        self._updated: dict[int, tuple[float, float | None]] = {}
 
     def present(self) -> list[Agent]:
         """The vehicles taking part now (not lost), in mission order."""
@@ -46,7 +52,7 @@ class Presence:
             vs = self.view.state(v.sysid)
             flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
             last = getattr(vs, "last_update", None) if vs is not None else None
-            stale = last is None or now - float(last) > self.lost_after_s
+            stale = last is None or self._stale(v.sysid, float(last), now)
             lost = flagged or stale
             if lost and not v.lost:
                 v.lost, changed = True, True
@@ -62,6 +68,14 @@ class Presence:
                 self.log(now, "info", f"vehicle {v.sysid} is back: it rejoins", v.sysid)
                 back.append(v)
         return changed, back
+
+    def _stale(self, sysid: int, last: float, now: float) -> bool:
+        """Whether an update at ``last`` is older than ``lost_after_s`` at ``now``."""
+        seen = self._updated.get(sysid)
+        wall = self.wall_floor() if self.wall_floor is not None else None
+        if seen is None or seen[0] != last:
+            seen = self._updated[sysid] = (last, wall)
+        return lost(self.lost_after_s, last, seen[1], now, wall)
 
     def _wall_now(self, now: float) -> float:
         """Wall seconds at ``now``: the wall clock given, or ``now`` itself."""

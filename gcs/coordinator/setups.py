@@ -48,7 +48,7 @@ class Setups:
 
     def step_start(self, now: float, since: float) -> str | bool:
         """Send the setups that are due; True once every vehicle says READY for this mission,
-        a failure's text when one has not within the time-out (given ``since``, the wall
+        a failure's text when one has not within the time-out (given ``since``, the
         time the stage began), else False."""
         waiting = []
         for v in self.vehicles.values():
@@ -59,13 +59,13 @@ class Setups:
                 self.link.send(v.sysid, self.message(v))
         if not waiting:
             return True
-        if now - since > self.timeouts.ready_wall_s:
+        if now - since > self.timeouts.ready_s:
             v = waiting[0]
             said = STATUS_NAMES.get(v.status.state, "?") if v.status is not None else "no CONCORD_STATUS"
             if v.status is not None and v.status.mission_id != self.mission_id:
                 said += f" for mission {v.status.mission_id}"
             return (f"start: vehicle {v.sysid} ({v.kind}) not READY within "
-                    f"{self.timeouts.ready_wall_s:g} s ({said}; {v.why()})")
+                    f"{self.timeouts.ready_s:g} s ({said}; {v.why()})")
         return False
 
     # --- a vehicle that rejoins ----------------------------------------------------------------
@@ -115,6 +115,6 @@ class Setups:
             if v.due("end", now):
                 self.link.send(v.sysid, MissionEnd(v.sysid, self.mission_id, v.ended == M.CONCORD_STATE_DONE).message())
                 v.sent.setdefault("end since", now)
-                if now - v.sent["end since"] > self.timeouts.ready_wall_s:
+                if now - v.sent["end since"] > self.timeouts.ready_s:
                     self.log(now, "warning", f"vehicle {v.sysid} did not confirm the end of the mission", v.sysid)
                     v.ended = None

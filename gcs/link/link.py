@@ -84,9 +84,14 @@ class GcsLink:
         Where to record the traffic: None, a path, a binary file object or a
         :class:`gcs.runlog.TlogWriter`; a path is opened (and closed by :meth:`close`)
         here, a file or writer given is flushed but left open.
-    wall
-        The monotonic clock (s) read by the methods that are not given ``now``
-        (:meth:`send` and the helpers built on it).
+    clock
+        The station's clock, simulated seconds (:mod:`mission.clock`): the ``now`` of the
+        methods that are not given one (:meth:`send` and the helpers built on it).
+    wall_floor
+        A free-running station's wall clock (monotonic s): a vehicle is then lost only after
+        ``lost_after_s`` of it too (:func:`mission.clock.lost`), so one that runs behind the
+        paced clock is not. None (in a world's lockstep): simulated time alone decides, the
+        same on every machine.
     unix_time
         The Unix clock (s): read at construction for the tlog's stamps (``now`` plus the
         offset between the two clocks then) and, when signing, at every poll and tick for
@@ -108,7 +113,8 @@ class GcsLink:
     def __init__(self, listen: str | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
                  system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
                  lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
-                 wall: Callable[[], float] = time.monotonic, unix_time: Callable[[], float] = time.time,
+                 clock: Callable[[], float] = time.monotonic, wall_floor: Callable[[], float] | None = None,
+                 unix_time: Callable[[], float] = time.time,
                  heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS,
                  send_datagram: Callable[[bytes, tuple[str, int]], None] | None = None,
                  roster: dict[int, tuple[str, int] | None] | None = None) -> None:
@@ -122,9 +128,9 @@ class GcsLink:
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
         self.max_datagrams = int(max_datagrams)
-        self._wall = wall
+        self._clock, self._wall_floor = clock, wall_floor
         self._send_datagram = send_datagram
-        unix_offset_s = unix_time() - wall()  #: Unix time − monotonic time
+        unix_offset_s = unix_time() - clock()  #: Unix time − the station's time
         #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
         self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
                      if listen is not None else None)
@@ -273,14 +279,14 @@ class GcsLink:
         if self.closed:
             return events
         self.trust.refresh()
-        lost_after = self.lost_after_s
+        lost_after, wall = self.lost_after_s, self._wall_floor() if self._wall_floor is not None else None
         for v in self._vehicles.values():
             st = v.stats
             if not v.announced:
                 v.announced = True
                 events.append(LinkEvent("new", st.sysid, now, f"first heard from {where(st.address)}"))
                 self._send_peer(v.peer, self._heartbeat, now, (v,))
-            event = v.watch(now, lost_after)
+            event = v.watch(now, wall, lost_after)
             if event is not None:
                 events.append(event)
             v.window(now)
@@ -335,21 +341,21 @@ class GcsLink:
         """Send ``msg`` (a :mod:`mission.dialect.concord` message object) to vehicle
         ``sysid`` at the address it last sent from. False if it was not sent: a system id
         never heard from (``counters["unroutable"]``), a message that cannot be packed, or
-        a send that would block (both counted). ``now`` stamps the tlog (default: ``wall``)."""
+        a send that would block (both counted). ``now`` stamps the tlog (default: ``clock``)."""
         if self.closed:
             return False
         v = self._vehicles.get(sysid)
         if v is None:
             self.counters["unroutable"] += 1
             return False
-        return self._send_peer(v.peer, msg, self._wall() if now is None else now, (v,))
+        return self._send_peer(v.peer, msg, self._clock() if now is None else now, (v,))
 
     def send_all(self, msg: M.MAVLink_message, *, now: float | None = None) -> int:
         """Send ``msg`` to every known vehicle, lost ones included (once per address, when
         several system ids share one, e.g. behind a router); how many sends succeeded."""
         if self.closed:
             return 0
-        now = self._wall() if now is None else now
+        now = self._clock() if now is None else now
         by_peer: dict[int, tuple[Peer, list[Vehicle]]] = {}
         for v in self._vehicles.values():
             by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)

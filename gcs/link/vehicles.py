@@ -10,6 +10,8 @@ from collections import deque
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mission.clock import lost
+
 if TYPE_CHECKING:
     from gcs.link.frames import Peer
 
@@ -78,7 +80,7 @@ class Vehicle:
     """A known system id (a vehicle heard): its stats, the peer it is heard from, and its
     sequence, window and lost-link bookkeeping."""
 
-    __slots__ = ("stats", "peer", "seqs", "snaps", "announced", "candidate")
+    __slots__ = ("stats", "peer", "seqs", "snaps", "announced", "candidate", "beat")
 
     def __init__(self, stats: LinkStats, peer: Peer) -> None:
         self.stats = stats
@@ -88,6 +90,9 @@ class Vehicle:
         self.announced = False  #: its "new" event has been returned
         #: another address it may be moving to: (peer, its last HEARTBEAT's seq, HEARTBEATs in a row)
         self.candidate: tuple[Peer, int, int] | None = None
+        #: its last HEARTBEAT's ``now`` (its first frame's before one) and the wall time a
+        #: tick first saw it: the two stamps of the lost-link bound
+        self.beat: tuple[float, float | None] | None = None
 
     @classmethod
     def heard(cls, sysid: int, peer: Peer, now: float) -> Vehicle:
@@ -154,23 +159,29 @@ class Vehicle:
         if now - snaps[-1][0] >= SNAPSHOT_S:
             snaps.append((now, st.frames, st.lost_frames))
 
-    def watch(self, now: float, lost_after_s: float) -> LinkEvent | None:
-        """The lost-link clock: bring its heartbeat age up to date and flag it lost when no
-        HEARTBEAT has come for ``lost_after_s`` (counted from its first frame if it never
-        sent one), recovered at the first HEARTBEAT after that; the event, if any."""
+    def watch(self, now: float, wall: float | None, lost_after_s: float) -> LinkEvent | None:
+        """The lost-link clock at ``now`` (wall time ``wall``; None: simulated time alone
+        decides): bring its heartbeat age up to date and flag it lost when no HEARTBEAT has
+        come for ``lost_after_s`` of both clocks (:func:`mission.clock.lost`; counted from its
+        first frame if it never sent one), recovered at the first HEARTBEAT after that; the event, if any."""
         st = self.stats
         if st.last_heartbeat is None:
             st.last_heartbeat_age_s = math.inf
-            silent = now - st.first_seen
+            heard = st.first_seen
         else:
-            silent = st.last_heartbeat_age_s = max(0.0, now - st.last_heartbeat)
-        if not st.lost and silent > lost_after_s:
+            heard = st.last_heartbeat
+            st.last_heartbeat_age_s = max(0.0, now - heard)
+        if self.beat is None or self.beat[0] != heard:
+            self.beat = (heard, wall)
+        silent = now - heard
+        gone = lost(lost_after_s, heard, self.beat[1], now, wall)
+        if not st.lost and gone:
             st.lost = True
             st.lost_count += 1
             self.seqs.clear()
             what = "no HEARTBEAT yet" if st.last_heartbeat is None else "no HEARTBEAT"
             return LinkEvent("lost", st.sysid, now, f"{what} for {silent:.1f} s")
-        if st.lost and st.last_heartbeat is not None and silent <= lost_after_s:
+        if st.lost and st.last_heartbeat is not None and not gone:
             st.lost = False
             return LinkEvent("recovered", st.sysid, now, f"HEARTBEAT from {where(st.address)}")
         return None

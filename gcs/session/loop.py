@@ -21,6 +21,7 @@ if TYPE_CHECKING:  # only for annotations
     from gcs.launcher import Fleet, VehicleProcess, WorldProcess
     from gcs.lockstep import LockstepStation
     from gcs.station import Station
+    from mission.clock import PacedClock
     from mission.files.missionfile import Mission
 
 LINGER_S = 3.0  #: wall seconds, at most, for the vehicles to confirm the end of the mission
@@ -39,14 +40,15 @@ class Loop:
 
     ``exits`` is where the launcher puts each process that exited (of ``fleet``, the
     session's own, or None); ``lockstep`` the station's seat in the world at ``world_url``
-    (None: free-running); ``now`` the station's clock.
+    (None: free-running); ``now`` the station's clock (simulated seconds), free-running
+    ``paced``'s.
     """
 
     def __init__(self, station: Station, output: Output, exits: SimpleQueue[VehicleProcess | WorldProcess],
                  fleet: Fleet | None, lockstep: LockstepStation | None, world_url: str | None,
-                 now: Callable[[], float]) -> None:
+                 now: Callable[[], float], paced: PacedClock) -> None:
         self.station, self.output, self.exits, self.fleet = station, output, exits, fleet
-        self.lockstep, self.world_url, self.now = lockstep, world_url, now
+        self.lockstep, self.world_url, self.now, self.paced = lockstep, world_url, now, paced
         self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
         #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
         self.mission_rtf: float | None = None
@@ -86,11 +88,8 @@ class Loop:
         now = self.now()
         if self.lockstep is None:
             self._pump(now)
-            slack = SLACK_WALL_S
-            deadline = now + mission.duration_s / speedup + slack
-        else:
-            slack = SLACK_WALL_S * speedup
-            deadline = now + mission.duration_s + slack
+        slack = SLACK_WALL_S * speedup  # simulated seconds
+        deadline = now + mission.duration_s + slack
         c.prepare(now)
         c.start(now)
         self._report(now)
@@ -134,8 +133,8 @@ class Loop:
 
     def _wait(self) -> float:
         """Wait for the link's socket (:meth:`gcs.station.Station.wait`); the time then."""
-        self.station.wait(time.monotonic())
-        return time.monotonic()
+        self.station.wait(self.now(), self.paced.speedup)
+        return self.now()
 
     def _pump(self, now: float) -> None:
         """Take in everything received and tick the link (the station logs its events), and

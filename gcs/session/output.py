@@ -190,7 +190,7 @@ class Output:
         if not self.keep("summary.json", summary, tries=2):
             emit(json_text(json_ready(summary)), sys.stderr)
         record = c.outcome.record()
-        # the wall times above are monotonic: this pair, read together, puts them on the tlog's clock
+        # the times above are the station's now: this pair, read together, puts them on the tlog's clock
         record["clock"] = {"monotonic_s": self.now(), "unix_s": self.unix()}
         self.keep("record.json", record)
         if c.recorder.recorded and figures is not None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from queue import SimpleQueue
 from typing import TYPE_CHECKING, TextIO
@@ -16,6 +17,7 @@ from gcs.session.loop import Loop
 from gcs.session.output import Figures, Output, trust_counts
 from gcs.session.signals import StopSignals, handling_signals
 from mission import protocols
+from mission.clock import PacedClock
 from mission.command_line import Record, emit, fail
 from mission.vocabulary import MissionState
 from mission.wire import ports
@@ -116,7 +118,9 @@ class Session:
         self.signals = StopSignals()  #: what a stop signal does, and when
         #: the ground station's part in the fleet's world (None: attached, free-running)
         self.lockstep: LockstepStation | None = None
-        self._unix0 = time.time()  #: when the session began (the run folder's clock in lockstep)
+        self._unix0 = time.time()  #: when the session began (the run folder's clock at simulated time 0)
+        #: free-running, the station's clock: simulated seconds at the speedup (in lockstep the world's)
+        self.paced = PacedClock(self.speedup_number)
         self.loop: Loop | None = None  #: the loop around the station, once open() has made it
         self._never_started = False  #: the fleet could not be started (its folder is not kept)
 
@@ -175,7 +179,8 @@ class Session:
         from mission.wire.keys import fresh_key
 
         m = self.mission
-        info: Record = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup,
+        # timeline: the run folder's stamps are simulated seconds on from the Unix time it began
+        info: Record = {"command": self.command, "argv": sys.argv[1:], "speedup": self.speedup, "timeline": "simulated",
                                 "app": self.output.app, "lockstep": self.in_lockstep or self.lockstep_wanted}
         if self.listen is None:
             assert m is not None, "a fleet of the session's own is planned from its mission"
@@ -216,10 +221,8 @@ class Session:
             self.output.stderr("--no-signing: nothing is signed; the ground station admits its vehicles by their "
                                "addresses alone")
         try:
-            # in lockstep the station's clock is simulated seconds: a heartbeat every one
             self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.output.folder.tlog,
-                                heartbeat_period_s=1.0 if self.in_lockstep else 1.0 / self.speedup_number,
-                                wall=self.station_now, unix_time=self.unix_now,
+                                clock=self.station_now, unix_time=self.unix_now, wall_floor=self.wall_floor,
                                 roster={} if self.listen is None else None)  # pinned once the fleet is up
         except LinkError as error:
             self.output.app = False  # no app opens for this run: say why on stderr
@@ -228,9 +231,8 @@ class Session:
             self.output.discard()  # nothing ran: no folder is left behind
             return 2
         if m is not None:
-            self.coordinator = Coordinator(m, self.link, self.model, speedup=1.0 if self.in_lockstep
-                                           else self.speedup_number, override=self.override,
-                                           wall=time.monotonic if self.in_lockstep else None)
+            self.coordinator = Coordinator(m, self.link, self.model, override=self.override,
+                                           wall=time.monotonic, wall_floor=self.wall_floor)
         self.station = self.output.station = Station(self.link, self.model, self.coordinator, mission=m)
         if self.in_lockstep:
             from gcs.lockstep import LockstepStation
@@ -239,7 +241,7 @@ class Session:
             assert self.world_key is not None, "a world is joined with its key"
             self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic, key=self.world_key)
         self.loop = Loop(self.station, self.output, self._exits, self.fleet, self.lockstep, self.world_url,
-                         self.station_now)
+                         self.station_now, self.paced)
         if m is None:
             self.output.say(f"listening on {listen} for vehicles; no mission loaded")
             return None
@@ -306,16 +308,23 @@ class Session:
         return self.speedup if self.speedup is not None else 1.0
 
     def station_now(self) -> float:
-        """The station's ``now``: simulated seconds in lockstep, else the wall clock."""
+        """The station's ``now``, simulated seconds (:mod:`mission.clock`): the world's
+        granted time in lockstep (0 until its first grant), else the paced clock's."""
         if self.in_lockstep:
             return self.lockstep.now_s if self.lockstep is not None and self.lockstep.now_s is not None else 0.0
-        return time.monotonic()
+        return self.paced.now_s
+
+    @property
+    def wall_floor(self) -> Callable[[], float] | None:
+        """The wall clock a loss bound must also pass: free-running the wall's (a vehicle
+        behind the paced clock is not lost), in lockstep none (simulated time decides)."""
+        return None if self.in_lockstep else time.monotonic
 
     def unix_now(self) -> float:
-        """The run folder's clock (Unix seconds): in lockstep the Unix time the run began
-        plus simulated time, so the tlog, events.log and record.json share one timeline
-        with the station's ``now`` whatever the pace; else the wall clock."""
-        return self._unix0 + self.station_now() if self.in_lockstep else time.time()
+        """The run folder's clock (Unix seconds): the Unix time the session began plus
+        simulated time, so the tlog, events.log and record.json share one timeline with the
+        station's ``now`` whatever the pace."""
+        return self._unix0 + self.station_now()
 
     def end(self) -> None:
         """Under the app, when it quits: stop every process and write the run folder."""

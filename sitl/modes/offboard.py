@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from mission.clock import lost
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
 from mission.wire.modes import Mode
@@ -25,7 +26,6 @@ from sitl.autopilot_types import (
     Action,
     OffboardSetpoint,
     finite_vector,
-    lost,
 )
 from sitl.modes.base import FlightMode, Host
 
@@ -157,7 +157,7 @@ class OffboardMode(FlightMode):
 
     def fresh(self, t_s: float) -> bool:
         """Whether a setpoint came within ``COM_OF_LOSS_T`` (simulated time, or the wall
-        time of its client: :func:`~sitl.autopilot_types.lost`)."""
+        time of its client: :func:`~mission.clock.lost`)."""
         sp = self.sp
         return sp is not None and not lost(self.host.param("COM_OF_LOSS_T"), sp.t_s, self.heard_wall_s, t_s,
                                            self.host.wall_s)
