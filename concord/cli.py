@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import math
 import os
 import sys
 from collections.abc import Sequence
@@ -23,6 +24,7 @@ from mission.vocabulary import Controller, Kind
 from mission.wire.vehicle_args import argument_type, payload_mass, payload_offset
 
 if TYPE_CHECKING:
+    from mission.files.summary import RunSummary
     from mission.maths.ideal import IdealRun
 
 # The mission commands import the consensus analysis (scipy) in their handlers, so that
@@ -97,7 +99,7 @@ def _mission_protocols(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_series(run: IdealRun, out: Path, summary: dict) -> None:
+def _write_series(run: IdealRun, out: Path, summary: RunSummary) -> None:
     """Time series as CSV, plus the summary, into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     ids = run.mission.ids
@@ -157,7 +159,7 @@ def _write_vehicle_series(run, path: Path) -> None:
         w.writerows([[f"{v:.6g}" for v in row] for row in table])
 
 
-def _print_summary(run: IdealRun, summary: dict, conditions: list) -> None:
+def _print_summary(run: IdealRun, summary: RunSummary, conditions: list) -> None:
     from mission.maths.agreement import verdict_lines
     from mission.maths.ideal import broadcast_counts
 
@@ -182,7 +184,8 @@ def _print_summary(run: IdealRun, summary: dict, conditions: list) -> None:
         emit("limits: " + "; ".join(limits))
     checks = summary.get("event_checks")
     emit("agent   final x   final y  broadcasts" + ("  checks" if checks else ""))
-    for agent, (x, y) in summary["final"].items():
+    for agent, xy in summary["final"].items():
+        x, y = xy if xy is not None else (math.nan, math.nan)  # (a simulated agent is always heard)
         row = f"{agent:>5} {x:9.3f} {y:9.3f} {summary['broadcasts'][agent]:11d}"
         emit(row + (f" {checks[agent]:7d}" if checks else ""))
     if "broadcast_ratio" in summary:
@@ -194,7 +197,7 @@ def _print_summary(run: IdealRun, summary: dict, conditions: list) -> None:
         emit(condition.line())
 
 
-def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, dict, list] | int:
+def _run_mission(args: argparse.Namespace) -> tuple[IdealRun, RunSummary, list] | int:
     """Load, check and run the mission of ``args``; an exit status if that cannot be done."""
     mission = _load(args.file)
     if mission is None:

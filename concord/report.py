@@ -26,7 +26,7 @@ from mission.vocabulary import Kind  # noqa: E402
 from mission.wire.actuators import DUTY_MAX_PCT, DUTY_MIN_PCT  # noqa: E402
 
 if TYPE_CHECKING:
-    from mission.command_line import Record
+    from mission.files.summary import RunSummary
     from mission.maths.conditions import Condition
     from mission.maths.ideal import IdealRun
 
@@ -199,7 +199,7 @@ def pwm(run, path: Path) -> Path | None:
     return _save(fig, path)
 
 
-def write_report(run: IdealRun, out: Path, summary: Record, conditions: list[Condition]) -> list[Path]:
+def write_report(run: IdealRun, out: Path, summary: RunSummary, conditions: list[Condition]) -> list[Path]:
     """Write every figure that applies to ``run`` and ``summary.md`` into ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     written = [trajectories(run, out / "trajectories.png"), time_responses(run, out / "positions.png")]

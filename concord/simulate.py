@@ -32,7 +32,7 @@ from mission.vocabulary import MissionState
 from mission.wire import ports
 
 if TYPE_CHECKING:
-    from mission.command_line import Record
+    from mission.files.summary import RunSummary
     from sitl.process import SitlInstance
 
 #: simulated seconds after the mission has ended for the vehicles to confirm it (``concord up``
@@ -186,7 +186,7 @@ class FleetInOneProcess:
             self._act()
         return self
 
-    def summary(self) -> Record:
+    def summary(self) -> RunSummary:
         """``concord up``'s summary.json fields for this run, with ``model`` = ``"vehicles"``
         (the summary of ``concord mission simulate --json``)."""
         from gcs.session import trust_counts

@@ -18,8 +18,9 @@ from typing import TYPE_CHECKING
 
 from concord.args import add_signing_switch, pace_arg, port_choice_arg
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
-from mission.command_line import Record, emit, fail
+from mission.command_line import emit, fail
 from mission.files.missionfile import examples_dir
+from mission.files.summary import RunSummary
 from mission.vocabulary import MissionState
 from mission.wire import ports
 from mission.wire.vehicle_args import read_signing_key
@@ -143,7 +144,7 @@ def up_command(args: argparse.Namespace) -> int:
     return session.run() if headless else run_app(session)
 
 
-def draw_figures(run: IdealRun, folder: Path, summary: Record, conditions: list[Condition]) -> list[Path]:
+def draw_figures(run: IdealRun, folder: Path, summary: RunSummary, conditions: list[Condition]) -> list[Path]:
     """The figures and ``summary.md`` of ``concord mission report``, for a session's run
     folder (:mod:`concord.report`, imported here: matplotlib is slow to load)."""
     from concord.report import write_report

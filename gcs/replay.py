@@ -42,7 +42,7 @@ from collections import deque
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -58,6 +58,7 @@ if TYPE_CHECKING:
     from gcs.fleet_model import FleetModel
     from mission.command_line import Record
     from mission.files.missionfile import Mission
+    from mission.files.summary import RunSummary
 
 RECORD_NAME = "record.json"
 QUIET_FRAMES = 40  #: a span this many frames long with no frame and no event is skipped over
@@ -182,7 +183,7 @@ class _Timeline:
     it recorded (``record.json``'s ``states``: wall time, mission time and state of each) put
     on the tlog's clock by the pair of readings in ``record.json``'s ``clock``."""
 
-    def __init__(self, mission: Mission, record: Record, summary: Record, speedup: float) -> None:
+    def __init__(self, mission: Mission, record: Record, summary: RunSummary, speedup: float) -> None:
         self.speedup = speedup
         self.synchronous = mission.protocol.synchronous
         self.reached_at = summary.get("reached_at_s")
@@ -335,7 +336,8 @@ def load_run(folder: str | Path, frame_every_s: float | None = None,
     if not frames and not lines:
         raise ReplayError(f"{tlog}: no frames from any vehicle, and no events")
     record = _read_json(folder / RECORD_NAME) or {}
-    summary = _read_json(folder / SUMMARY_NAME) or {}
+    # a summary.json as a run wrote it: checked to be an object below, its keys where they are read
+    summary = cast("RunSummary", _read_json(folder / SUMMARY_NAME) or {})
     run = _read_json(folder / RUN_NAME) or {}
     mission = _load_mission(folder / MISSION_NAME, run.get("mission_source") if isinstance(run, dict) else None)
     conditions = _read_json(folder / CONDITIONS_NAME) or []
@@ -357,7 +359,7 @@ def load_run(folder: str | Path, frame_every_s: float | None = None,
         raise ReplayError(f"{folder}: the records do not fit together ({type(error).__name__}: {error})") from None
 
 
-def _speedup(folder: Path, run: dict, record: dict, summary: dict) -> float:
+def _speedup(folder: Path, run: dict, record: dict, summary: RunSummary) -> float:
     """Mission seconds per recorded second: 1 where the run folder's clock is simulated time
     (``run.json``'s ``timeline``, and every run in a world's lockstep); in an older run's,
     the coordinator's own (``record.json``), else ``run.json``'s ``--speedup``; a

@@ -32,9 +32,10 @@ import time
 from collections.abc import Callable, Iterator
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import BinaryIO, TypedDict
+from typing import BinaryIO
 
 from mission.command_line import Record, json_ready, json_text, printable
+from mission.files.summary import RefusalTotals
 
 TLOG_NAME = "traffic.tlog"
 MISSION_NAME = "mission.toml"
@@ -150,14 +151,6 @@ def read_tlog(path: str | os.PathLike) -> Iterator[tuple[float, bytes]]:
             return
         yield stamp / 1e6, data[i + 8 : i + 8 + length]
         i += 8 + length
-
-
-class RefusalTotals(TypedDict):
-    """What a run refused, as its summary's ``world`` and ``vehicles`` entries say it."""
-
-    datagrams: int  #: in all
-    by_reason: dict[str, int]
-    by_source: dict[str, int]  #: by "HOST:PORT"
 
 
 def refusal_totals(*parts: Record | None) -> RefusalTotals:

@@ -40,6 +40,7 @@ from sitl.rotate_run import RotateRunConfig
 
 if TYPE_CHECKING:
     from mission.command_line import Record
+    from mission.files.summary import RunSummary
 
 ROBOT_DT_S = 0.02  #: robots' control tick and kinematic step
 QUAD_DT_S = 1.0 / CONTROL_RATE_HZ  #: quadrotors' control tick
@@ -183,7 +184,7 @@ def simulate_fleet(mission: Mission) -> VehicleRun:
             fleet.drive_robots(t)
     r = {k: np.array(v) for k, v in rec.rows.items()}
     lim = fleet.limits
-    limits: Record = {"takeoff_s": takeoff_s}
+    limits: RunSummary = {"takeoff_s": takeoff_s}
     if fleet.robots.any():
         limits["max_wheel_speed_mps"] = lim["max_wheel"]
         if fleet.robots.sum() > 1:

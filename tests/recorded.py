@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Any
 
 BEFORE = Path(__file__).parent / "data" / "before-protocols"  #: simulate --json at 84425d1, before the move
+#: the examples test_up flies with concord up and holds to their recorded vehicles' summaries
+HELD_BY_UP = ("ch3-second-order", "ch4-event-triggered", "ch5-lqr")
 
 
 def recorded(name: str, model: str) -> dict[str, Any]:

@@ -19,7 +19,7 @@ import pytest
 from concord.cli import main
 from mission import protocols
 from mission.files.missionfile import MissionError, load_mission, parse_mission
-from tests.recorded import recorded, same
+from tests.recorded import HELD_BY_UP, recorded, same
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "mission" / "examples"
@@ -28,17 +28,22 @@ FORMATION = ROOT / "examples" / "protocols"
 CONCORD = [sys.executable, "-m", "concord"]
 
 
-@pytest.mark.parametrize("model", ["ideal", "vehicles"])
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize(("name", "model"), [(n, "ideal") for n in NAMES]
+                         + [(n, "vehicles") for n in NAMES if n not in HELD_BY_UP])
 def test_every_example_gives_the_results_it_gave_before_the_protocols_moved(capsys, name, model):
     """``concord mission simulate --json`` (``--ideal``; and the default, the vehicles' and
     the ground station's own code in one process) against its output before the thesis's
-    protocols became plug-ins. ``real_time_factor`` is a measurement, not a result."""
+    protocols became plug-ins. ``real_time_factor`` is a measurement and ``speedup`` the pace
+    (the vehicles' run says "max" since the one clock; it said 1.0), neither a result. The
+    vehicles of :data:`~tests.recorded.HELD_BY_UP` are held to the same record by test_up,
+    through ``concord up`` (the same code, in processes): here they would repeat a minute of it."""
     argv = ["mission", "simulate", "--json", str(EXAMPLES / f"{name}.toml")] + (["--ideal"] if model == "ideal" else [])
     assert main(argv) == 0
     new = json.loads(capsys.readouterr().out)
-    new.pop("real_time_factor", None)
-    assert same(new, recorded(name, model)) == []
+    old = recorded(name, model)
+    for pace in ("real_time_factor", "speedup"):
+        new.pop(pace, None), old.pop(pace, None)
+    assert same(new, old) == []
 
 
 # --- the registry ------------------------------------------------------------------------------

@@ -22,7 +22,7 @@ import pytest
 
 from concord.cli import main
 from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
-from tests.recorded import recorded, same
+from tests.recorded import HELD_BY_UP, recorded, same
 from tests.terminal import terminal_app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -153,7 +153,7 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
 
 
 @pytest.mark.timeout(150)
-@pytest.mark.parametrize("name", ["ch3-second-order", "ch4-event-triggered", "ch5-lqr"])
+@pytest.mark.parametrize("name", HELD_BY_UP)
 def test_every_example_mission_headless_reaches_consensus_where_the_simulator_does(name, tmp_path):
     """The other example missions at 10x (the default has its own test above, and
     ch3-first-order runs twice at full speed in test_campaigns' repeat): consensus

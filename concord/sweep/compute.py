@@ -18,7 +18,7 @@ from mission.maths.ideal import broadcast_ratio
 if TYPE_CHECKING:
     from distributed import Worker
 
-    from mission.command_line import Record
+    from mission.files.summary import RunSummary
     from mission.maths.conditions import Condition
 
 
@@ -41,7 +41,7 @@ class Outcome(TypedDict, total=False):
 OUTCOME = tuple(Outcome.__annotations__)
 
 
-def outcome(summary: Record, conditions: list[Condition]) -> Outcome:
+def outcome(summary: RunSummary, conditions: list[Condition]) -> Outcome:
     """A run's row of results.csv from its mission summary (``concord mission simulate
     --json``'s) and its conditions (:func:`mission.maths.conditions.check_mission`)."""
     return Outcome(

@@ -23,6 +23,7 @@ from gcs.coordinator.view import FleetView
 from mission import protocols
 from mission.command_line import Record
 from mission.files.missionfile import Mission
+from mission.files.summary import RunSummary
 from mission.maths.agreement import Agreement, agreement_line, protocol_agreement
 from mission.maths.conditions import Condition
 from mission.maths.criteria import max_pairwise_distance, reached, relative
@@ -154,7 +155,7 @@ class Outcome:
             limits=self.recorder.limits(arrays, self.bringup.takeoff_s),
         )
 
-    def summary(self, interrupted: bool = False) -> Record:
+    def summary(self, interrupted: bool = False) -> RunSummary:
         """The fields of ``concord mission simulate --json`` for this run (with ``model`` =
         ``"mavlink"``), plus ``state``, ``reason`` (:meth:`reason`), ``t_end`` (the mission
         time it ended at; None if it never started), ``mission_id``,

@@ -13,8 +13,8 @@ import numpy as np
 
 from gcs.coordinator.common import EPS_S, Agent, finite_xy
 from gcs.coordinator.view import FleetView
-from mission.command_line import Record
 from mission.files.missionfile import Mission
+from mission.files.summary import RunSummary
 from mission.maths.ideal import RECORD_STEP_S
 from mission.vocabulary import Kind
 from mission.wire.actuators import pwm_us_to_duty_pct
@@ -89,10 +89,10 @@ class Recorder:
             "duty": np.array(r["duty"]).reshape(-1, n, 4),
         }
 
-    def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> Record:
+    def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> RunSummary:
         """Of :func:`sitl.batched.simulate_fleet`'s limits, those the telemetry shows (and the
         quadrotors' take-off time, when they took off)."""
-        out: Record = {}
+        out: RunSummary = {}
         kinds = np.array([a.kind for a in self.mission.agents])
         robots, quads = kinds == Kind.ROVER, kinds == Kind.QUAD
         if takeoff_s is not None:

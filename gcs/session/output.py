@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, TextIO
 from gcs.session.lines import progress_line, status_line
 from mission import protocols
 from mission.command_line import Record, emit
+from mission.files.summary import RefusalTotals, RunSummary
 
 if TYPE_CHECKING:
     from gcs.fleet_model import FleetModel
@@ -36,11 +37,11 @@ MIN_STATUS_GAP_S = 0.25  #: a new sample k gets its status line, but at most thi
 REACHED_WITH_LOSS = 5
 
 #: draws a run's figures: (run, run folder, summary, conditions) → the files written
-Figures = Callable[["IdealRun", Path, "Record", list["Condition"]], list[Path]]
+Figures = Callable[["IdealRun", Path, RunSummary, list["Condition"]], list[Path]]
 
 
 def trust_counts(link: GcsLink | None, station: LockstepStation | None, world: Sequence[Record | None],
-                 vehicles: Sequence[Record | None]) -> Record:
+                 vehicles: Sequence[Record | None]) -> RunSummary:
     """summary.json's counts of what was refused, from the ground station's ``link``, its
     seat in the world (``station``, a :class:`gcs.lockstep.LockstepStation`, or None), the
     world's own counts and each vehicle's (their exit lines, :meth:`sitl.process.SitlInstance.counts`):
@@ -166,7 +167,7 @@ class Output:
             self.folder.discard()
             self.folder = None
 
-    def say_refused(self, link: GcsLink, world: Record) -> None:
+    def say_refused(self, link: GcsLink, world: RefusalTotals) -> None:
         """Name every source whose datagrams ``link`` refused, and what the ``world`` refused."""
         for where, refusal in link.trust.refused.items():
             self.say(refusal.line(where), level="warning")
@@ -176,7 +177,7 @@ class Output:
             self.say(f"the world and its links refused {world['datagrams']:,}".replace(",", " ")
                      + f" datagrams ({reasons})" + (f" from {sources}" if sources else ""), level="warning")
 
-    def results(self, coordinator: Coordinator, interrupted: bool, facts: Record,
+    def results(self, coordinator: Coordinator, interrupted: bool, facts: RunSummary,
                 figures: Figures | None) -> None:
         """summary.json (the coordinator's summary, the mission time it declared consensus,
         and the session's ``facts``), record.json and the figures of ``concord mission report``."""

@@ -19,6 +19,7 @@ from gcs.session.signals import StopSignals, handling_signals
 from mission import protocols
 from mission.clock import PacedClock
 from mission.command_line import Record, emit, fail
+from mission.files.summary import RunSummary
 from mission.vocabulary import MissionState
 from mission.wire import ports
 
@@ -372,7 +373,7 @@ class Session:
             folder.close()
         return self.output.exit_status(reached, c is not None and bool(c.presence.outages))
 
-    def trust(self) -> Record:
+    def trust(self) -> RunSummary:
         """What was refused, for summary.json: ``refused`` (the ground station's link, by
         source), ``world`` (the world, its link to the station and the vehicles' links to it)
         and ``vehicles`` (their GCS links' strangers, their API links' refusals)."""
@@ -385,10 +386,10 @@ class Session:
         assert self.link is not None  # the session listened
         self.output.say_refused(self.link, self.trust()["world"])
 
-    def _facts(self) -> Record:
+    def _facts(self) -> RunSummary:
         """What summary.json has of the session besides the coordinator's summary: whether it
         was interrupted, its pace, the link's counts and what was refused."""
-        facts: Record = {"interrupted": self.interrupted,
+        facts: RunSummary = {"interrupted": self.interrupted,
                                  "speedup": self.speedup if self.speedup is not None else "max",
                                  "lockstep": self.lockstep is not None}
         if self.lockstep is not None:

@@ -44,6 +44,7 @@ from mission.maths.rounds import agent_parameters
 
 if TYPE_CHECKING:
     from mission.command_line import Record
+    from mission.files.summary import RunSummary
     from mission.protocols.base import SynchronousProtocol
 
 AGREED_M = 1e-9  #: exchanged states closer than this (D(z), m) already agree
@@ -57,7 +58,7 @@ class Agreement:
     contraction: float | None  #: geometric mean of c_k (None: no exchange judged)
     exchanges: int  #: exchanges judged
 
-    def as_dict(self) -> Record:
+    def as_dict(self) -> RunSummary:
         """The summary's keys: ``protocol_agreement``, ``protocol_contraction``, ``protocol_exchanges``."""
         return {"protocol_agreement": self.holds, "protocol_contraction": self.contraction,
                 "protocol_exchanges": self.exchanges}
@@ -113,7 +114,7 @@ def protocol_agreement(mission: Mission, samples: Sequence[Record],
     return mission.protocol.agreement(mission, list(samples), list(events))
 
 
-def agreement_line(summary: Record) -> str:
+def agreement_line(summary: RunSummary) -> str:
     """The protocol-agreement verdict of a run's ``summary`` as one line for people."""
     rate, n = summary.get("protocol_contraction"), summary.get("protocol_exchanges", 0)
     if rate is None:
@@ -125,7 +126,7 @@ def agreement_line(summary: Record) -> str:
             f"by {rate:.3f} (geometric mean over {n} exchanges): the protocol diverges")
 
 
-def verdict_lines(summary: Record, shape: bool = False) -> list[str]:
+def verdict_lines(summary: RunSummary, shape: bool = False) -> list[str]:
     """A run's three verdicts for people: consensus, then its two parts (``shape``: its
     protocol holds a shape, whose agents are judged by x_i − d_i)."""
     ttc = summary.get("time_to_consensus_s")

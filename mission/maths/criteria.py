@@ -18,13 +18,13 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from mission.files.summary import RunSummary
 from mission.maths.graphs import Graph
 from mission.maths.ideal import IdealRun
 from mission.maths.linear_agents import Qbot
 from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
-    from mission.command_line import Record
     from mission.files.missionfile import Mission
 
 TOUCH_SLACK_M = 0.05  #: edges within 5 cm count as touching (Section 3.5.1)
@@ -101,7 +101,7 @@ class VehicleRun(IdealRun):
     attitude_refs: np.ndarray | None = None  #: (T, N, 2) rad: the roll and pitch the attitude loop is asked for
     wheel_speeds: np.ndarray | None = None  #: (T, N, 2) m/s: robots' left and right wheels
     duties: np.ndarray | None = None  #: (T, N, 4) %: quadrotors' PWM duty of each motor
-    limits: Record = field(default_factory=dict)
+    limits: RunSummary = field(default_factory=lambda: RunSummary())
     model: str = "vehicles"  #: what ran the agents, for the summary
 
     def consensus_at(self) -> np.ndarray:
@@ -119,7 +119,7 @@ class VehicleRun(IdealRun):
         failing = np.flatnonzero(~ok)
         return 0.0 if len(failing) == 0 else float(self.times[failing[-1] + 1])
 
-    def summary(self) -> Record:
+    def summary(self) -> RunSummary:
         """The ideal summary plus the model used and the limits seen."""
         out = super().summary()
         out["model"] = self.model

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from mission.files.missionfile import Mission
+from mission.files.summary import RunSummary, with_protocol_keys
 from mission.maths.agreement import protocol_agreement
 from mission.maths.rounds import Rounds, agent_parameters
 
@@ -68,12 +69,12 @@ class IdealRun:
             return None
         return float(self.times[above[-1] + 1])
 
-    def summary(self) -> Record:
+    def summary(self) -> RunSummary:
         """The JSON summary of ``concord mission simulate``."""
         ids = self.mission.ids
         ttc = self.time_to_consensus()
         agreement = protocol_agreement(self.mission, self.samples, self.events)
-        out: Record = {
+        out: RunSummary = {
             "name": self.mission.name,
             "protocol": self.mission.protocol.name,
             "model": "ideal",
@@ -93,13 +94,13 @@ class IdealRun:
             out["samples"] = len(self.samples)
         if self.event_checks is not None:
             out["event_checks"] = {str(i): n for i, n in self.event_checks.items()}
-        out.update(self.extra)
+        with_protocol_keys(out, self.extra)
         if out.get("periodic_broadcasts"):  # an asynchronous protocol's: what its trigger saved
             out["broadcast_ratio"] = broadcast_ratio(out)
         return out
 
 
-def broadcast_ratio(summary: Record) -> float:
+def broadcast_ratio(summary: RunSummary) -> float:
     """Broadcasts made over those periodic sampling would have made.
 
     An asynchronous protocol reports what periodic sampling would have sent
@@ -113,7 +114,7 @@ def broadcast_ratio(summary: Record) -> float:
     return made / max(1, periodic)
 
 
-def broadcast_counts(summary: Record) -> tuple[int, int]:
+def broadcast_counts(summary: RunSummary) -> tuple[int, int]:
     """All agents' broadcasts in a run's ``summary``, and what periodic sampling at every
     check would have made (0 when the summary has no ``periodic_broadcasts``)."""
     return sum(summary["broadcasts"].values()), sum((summary.get("periodic_broadcasts") or {}).values())

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 
     from mission.command_line import Record
     from mission.files.missionfile import AgentSpec, Mission
+    from mission.files.summary import RunSummary
     from mission.maths.agreement import Agreement
     from mission.maths.conditions import Condition
     from mission.maths.graphs import Graph
@@ -106,7 +107,7 @@ class Protocol(abc.ABC):
         """Whether the protocol drives the states it exchanged together in a run with these
         recorded ``samples`` (rounds) and ``events`` (broadcasts) (:mod:`mission.maths.agreement`)."""
 
-    def report(self, run: IdealRun, summary: Record, save: Callable[[Figure, str], Path]
+    def report(self, run: IdealRun, summary: RunSummary, save: Callable[[Figure, str], Path]
                ) -> list[tuple[str, list[str], list[Path]]]:
         """Sections of its own in ``concord mission report``'s summary.md: (title, lines, figures),
         each figure a matplotlib figure handed to ``save(figure, "name.png")`` (its path)."""

@@ -31,6 +31,7 @@ if TYPE_CHECKING:
 
     from mission.command_line import Record
     from mission.files.missionfile import AgentSpec, Mission
+    from mission.files.summary import RunSummary
     from mission.maths.agreement import Agreement
     from mission.maths.ideal import IdealRun
 
@@ -108,7 +109,7 @@ class EventTriggered(AsynchronousProtocol):
             if not np.isnan(hats).any():
                 yield hats.copy(), hats - h * (lap @ hats)
 
-    def report(self, run: IdealRun, summary: Record, save: Callable[[Figure, str], Path]
+    def report(self, run: IdealRun, summary: RunSummary, save: Callable[[Figure, str], Path]
                ) -> list[tuple[str, list[str], list[Path]]]:
         """Broadcast savings: the ratio to periodic sampling, when the trigger saved, the σ it
         saves from on ideal agents, and the broadcasts and checks (Figs. 4.8, 4.9)."""

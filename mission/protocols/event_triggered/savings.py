@@ -16,6 +16,7 @@ if TYPE_CHECKING:
 
     from mission.command_line import Record
     from mission.files.missionfile import Mission
+    from mission.files.summary import RunSummary
     from mission.maths.ideal import IdealRun
     from mission.protocols.event_triggered import EventTriggered
 
@@ -89,7 +90,7 @@ def broadcasts_figure(run: IdealRun) -> Figure:
     return fig
 
 
-def savings_lines(run: IdealRun, summary: Record) -> list[str]:
+def savings_lines(run: IdealRun, summary: RunSummary) -> list[str]:
     """What the trigger (4.5) saved against periodic sampling in this run, when, and from
     which σ it saves at all on ideal agents (:func:`mission.maths.ideal.savings_onset`)."""
     sent, periodic = broadcast_counts(summary)
