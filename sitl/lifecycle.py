@@ -1,4 +1,4 @@
-"""A process's life around its main object (a vehicle's :class:`sitl.process.SitlInstance`,
+"""A process's life around its main object (the vehicles' :class:`sitl.host.VehicleHost`,
 the world's :class:`sitl.world.World`): built, its ready line, run until a signal or its
 parent's death, closed, its summary; and the one-line prints that survive a lost stdout."""
 
@@ -9,7 +9,7 @@ import sys
 from collections.abc import Callable
 from typing import Protocol
 
-from mission.wire.vehicle_args import ask_for_death_signal, counts_line
+from mission.wire.vehicle_args import ask_for_death_signal
 
 
 def say(line: str) -> None:
@@ -21,11 +21,11 @@ def say(line: str) -> None:
 
 
 class Served(Protocol):
-    """What :func:`serve` runs: a process's main object (a ``counts()`` of what it refused,
-    :class:`mission.wire.vehicle_args.Refused` s, is optional)."""
+    """What :func:`serve` runs: a process's main object (its ``counts_lines(prog)``, the
+    lines of what it refused, :func:`mission.wire.vehicle_args.counts_line`, are optional)."""
 
     def ready_line(self) -> str:
-        """The line printed once it is ready (a launcher waits for the word ``ready``)."""
+        """The line (a host's: lines) printed once it is ready (a launcher waits for the word ``ready``)."""
 
     def run(self) -> None:
         """Its main loop, until :meth:`stop`."""
@@ -41,7 +41,7 @@ class Served(Protocol):
 
 
 def serve(build: Callable[[], Served], prog: str, refused: tuple[type[Exception], ...]) -> int:
-    """Run a process's main object (a :class:`SitlInstance`, a :class:`sitl.world.World`): ask
+    """Run a process's main object (a :class:`sitl.host.VehicleHost`, a :class:`sitl.world.World`): ask
     for SIGTERM when the parent dies, stop it on SIGINT, SIGTERM or SIGHUP (also one that
     comes while it is being built), print its ready line, run it, close it and print its
     summary; exit status 0, or 2 with one line on stderr when ``build`` raises one of
@@ -70,7 +70,6 @@ def serve(build: Callable[[], Served], prog: str, refused: tuple[type[Exception]
     finally:
         built.close()
     say(built.summary())
-    counts = getattr(built, "counts", None)
-    if counts is not None:
-        say(counts_line(prog, counts()))
+    for line in getattr(built, "counts_lines", lambda prog: [])(prog):
+        say(line)
     return 0

@@ -26,12 +26,9 @@ and what it reports of late steps: docs/internals.md, "A vehicle process's loop,
 from __future__ import annotations
 
 import argparse
-import gc
 import math
 import os
-import select
 import sys
-import time
 import traceback
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -39,23 +36,14 @@ from typing import TYPE_CHECKING
 from mission.command_line import OneLineParser
 from mission.vocabulary import ApiAccess, Controller
 from mission.wire import ports
+from mission.wire.hosts import HOST_SPACING_M, count, hosted
 from mission.wire.keys import KeyFileError, read_key
-from mission.wire.modes import Mode
 from mission.wire.ports import LinkError
-from mission.wire.vehicle_args import Refused, VehicleArgs, add_vehicle_arguments, gcs_source
+from mission.wire.vehicle_args import Refused, VehicleArgs, add_vehicle_arguments, argument_type, gcs_source
 from mission.wire.vehicle_args import read_signing_key as _read_signing_key
 from sitl.lifecycle import serve
 from sitl.link import Link, UdpLink
 
-MAX_WAIT_S = 0.05  #: longest select wait (how soon a signal's flag is seen, at worst)
-RX_BURST = 64  #: datagrams read per link per pass at most
-RX_MIN = 8  #: datagrams read per link per pass even when a step is due
-STEP_BURST = 200  #: steps run back to back before looking at the sockets again
-AHEAD_S = 0.04  #: steps due within this much wall time run in the same pass, early...
-AHEAD_SIM_S = 0.05  #: ...and, in CONSENSUS mode, no more than this much sim time ahead
-RESEND_S = 0.5  #: lockstep: wall seconds before a JOIN or REACHED that got no grant is sent again
-FLOW_WAIT_S = 0.5  #: lockstep: wall seconds a grant waits for the ground station's datagrams it counts
-FLOW_POLL_S = 0.002  #: lockstep: how often a waiting grant looks for them again
 PROG = "concord sitl"
 NOT_FROM_PEER = "not from its peer's address"  #: a GCS or world link's refusal of a stranger's datagram
 
@@ -72,11 +60,21 @@ class UsageError(Exception):
 def add_parser(commands) -> argparse.ArgumentParser:
     """Add the ``sitl`` sub-command to an ``add_subparsers()`` object; it runs :func:`run`."""
     parser = commands.add_parser(
-        "sitl", help="run one vehicle as a MAVLink SITL process (PX4-like)",
-        description="Run one simulated quadrotor or ground robot with a PX4-like MAVLink face. "
-        "Prints one line ending in 'ready' once it is; stops on SIGINT/SIGTERM.")
-    add_vehicle_arguments(parser)
+        "sitl", help="run one vehicle (or --count N of them) as a MAVLink SITL process (PX4-like)",
+        description="Run one simulated quadrotor or ground robot with a PX4-like MAVLink face (or --count N "
+        "of them in one process, each its own MAVLink system). Prints one line ending in 'ready' per vehicle "
+        "once it is; stops on SIGINT/SIGTERM.")
+    add_arguments(parser)
     parser.set_defaults(run=run)
+    return parser
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """A vehicle's arguments (:func:`~mission.wire.vehicle_args.add_vehicle_arguments`) and the host's."""
+    add_vehicle_arguments(parser)
+    parser.add_argument("--count", type=argument_type(count), default=1, metavar="N",
+                        help="run N vehicles in this process, instances N0 … N0+N−1 (N0 from --instance): each "
+                        f"its own system id and API port, starting {HOST_SPACING_M:g} m apart along +y (default 1)")
     return parser
 
 
@@ -201,74 +199,13 @@ class SitlInstance:
         if self.stop_reason is None:
             self.stop_reason = reason
 
-    def run(self) -> None:
-        """The main loop (docs/internals.md, "A vehicle process's loop") until :meth:`stop` is called."""
-        self.face.warm_up()
-        gc.collect()
-        gc.freeze()  # the libraries' objects (hundreds of thousands) are never scanned again
-        if self.world is not None:
-            self._run_lockstep()
-        else:
-            self._run_free()
-
-    def _step(self, t: float) -> None:
+    def step(self, t: float) -> None:
         """One control step at simulated time ``t``: the autopilot, then the face."""
         try:
             self.autopilot.tick(t, self.face.wall_time())
         except Exception as error:
             self._autopilot_error(t, error)
         self.face.tick(t)
-
-    def _sockets(self) -> list[UdpLink]:
-        """The MAVLink links, which the process's own loops read: sockets (a fleet in one
-        process has memory links, and runs grant by grant)."""
-        sockets = [link for link in self.links if isinstance(link, UdpLink)]
-        assert len(sockets) == len(self.links), "a vehicle process's loop runs on sockets"
-        return sockets
-
-    def _run_free(self) -> None:
-        """Free-running: the steps paced by the wall clock at the speedup."""
-        from sitl.clock import SimClock
-
-        ap, face, links = self.autopilot, self.face, self._sockets()
-        clock = self.clock = SimClock(dt_s=ap.dt_s, speedup=self.speedup)
-        tight = min(AHEAD_S, AHEAD_SIM_S / self.speedup)
-        fds = [link.fileno() for link in links]
-        by_fd = {fd: i for i, fd in enumerate(fds)}
-        wall, cpu = time.monotonic, time.process_time
-        start_wall = wall()
-        next_check, cpu_mark, wall_mark = start_wall + 1.0, cpu(), start_wall
-        parent = os.getppid()
-        late_seen = 0
-        while self.stop_reason is None:
-            wait = clock.wait_s()
-            ready, _, _ = select.select(fds, [], [], min(wait, MAX_WAIT_S) if wait > 0 else 0.0)
-            for fd in ready:
-                index = by_fd[fd]
-                link = links[index]
-                for n in range(RX_BURST):
-                    if n >= RX_MIN and clock.wait_s() <= 0.0:
-                        break
-                    data = link.recv()
-                    if data is None:
-                        break
-                    face.receive(index, data, clock.now_s)
-            steps = 0
-            ahead = tight if ap.mode is Mode.CONSENSUS else AHEAD_S
-            while steps < STEP_BURST and clock.wait_s() <= (ahead if steps else 0.0):
-                self._step(clock.tick())
-                steps += 1
-            if clock.late_steps != late_seen:
-                late_seen = clock.late_steps
-                face.reports.note_lateness(clock.now_s, late_seen, clock.worst_lateness_s)
-            now = wall()
-            if now >= next_check:
-                used = cpu()
-                face.builders.health.load_permille = int(1000 * (used - cpu_mark) / max(1e-9, now - wall_mark))
-                cpu_mark, wall_mark, next_check = used, now, now + 1.0
-                if os.getppid() != parent:
-                    self.stop("parent exited")
-        self.wall_s = wall() - start_wall
 
     def start_lockstep(self) -> bytes:
         """Make the granted clock; the JOIN to send the world (again until a grant comes)."""
@@ -322,67 +259,11 @@ class SitlInstance:
         for index, data, _ in taken:
             self.face.receive(index, data, t_start)
         while clock.due_before(grant.until_us):
-            self._step(clock.tick())
+            self.step(clock.tick())
         (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
         self.report = Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us), float(x), float(y),
                               float(z), self._heading(), float(vx), float(vy), self.links[0].sent_to_target)
         return self.codec.pack(self.report)
-
-    def _run_lockstep(self) -> None:
-        """In a world's lockstep (see :mod:`mission.wire.lockstep`): join, then for every grant
-        wait (at most :data:`FLOW_WAIT_S`) for the ground station's datagrams it counts
-        and run it (:meth:`run_grant`)."""
-        from mission.dialect.world import EVERY_DATAGRAM, Grant
-
-        links, world = self._sockets(), self.world
-        assert isinstance(world, UdpLink), "a lockstep vehicle process has a world socket"
-        gcs = links[0]
-        fds = [link.fileno() for link in links] + [world.fileno()]
-        wall = time.monotonic
-        start_wall = wall()
-        parent, next_check = os.getppid(), start_wall + 1.0
-        inbox: list[tuple[int, bytes, bool]] = []
-        grant: Grant | None = None
-        granted_at = 0.0
-        reached_us = -1  #: the end of the last grant run
-        world.send(self.start_lockstep())
-        resend_at = wall() + RESEND_S
-        while self.stop_reason is None:
-            now = wall()
-            if grant is None and now >= resend_at:  # the JOIN, or the last REACHED, again: freshly signed
-                world.send(self.codec.pack(self.report))
-                resend_at = now + RESEND_S
-            ready, _, _ = select.select(fds, [], [], MAX_WAIT_S if grant is None else FLOW_POLL_S)
-            for fd in ready:
-                if fd == fds[-1]:
-                    while (data := world.recv()) is not None:
-                        for item in self.codec.parse(data, world.target):
-                            if (isinstance(item, Grant) and item.target == self.sysid and not item.acting
-                                    and item.until_us > reached_us and grant is None):
-                                grant, granted_at = item, wall()
-                    continue
-                index = fds.index(fd)
-                link = links[index]
-                while True:
-                    before = link.received_from_target
-                    data = link.recv()
-                    if data is None:
-                        break
-                    inbox.append((index, data, link is gcs and link.received_from_target > before))
-            now = wall()
-            if now >= next_check:
-                next_check = now + 1.0
-                if os.getppid() != parent:
-                    self.stop("parent exited")
-            if grant is None:
-                continue
-            arrived = sum(item[2] for item in inbox)
-            missing = grant.expect != EVERY_DATAGRAM and grant.expect - self.station_taken > arrived
-            if missing and now - granted_at < FLOW_WAIT_S:
-                continue
-            world.send(self.run_grant(grant, inbox))
-            reached_us, grant, resend_at = grant.until_us, None, wall() + RESEND_S
-        self.wall_s = wall() - start_wall
 
     def _next_boundary_us(self, now_us: int) -> int:
         """The boundary to ask the world for (0: none): in an asynchronous mission, one
@@ -459,20 +340,30 @@ class SitlInstance:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
+    from sitl.host import VehicleHost
 
-    def build() -> SitlInstance:
+    def build() -> VehicleHost:
         try:
-            spec = VehicleArgs.from_namespace(args)
+            first = VehicleArgs.from_namespace(args)
+            specs = hosted(first, args.count, sysid_given=args.sysid is not None, api_given=args.api_url is not None)
         except ValueError as error:  # flags that do not go together
             raise UsageError(str(error)) from None
-        return SitlInstance(spec)
+        vehicles: list[SitlInstance] = []
+        try:
+            for spec in specs:
+                vehicles.append(SitlInstance(spec))
+        except UsageError:
+            for v in vehicles:
+                v.close()
+            raise
+        return VehicleHost(vehicles)
 
     return serve(build, PROG, (UsageError,))
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m sitl.process ...``: the same as ``concord sitl ...``."""
-    parser = add_vehicle_arguments(OneLineParser(prog=PROG))
+    parser = add_arguments(OneLineParser(prog=PROG))
     return run(parser.parse_args(argv))
 
 

@@ -43,7 +43,7 @@ from mission.wire.keys import WORLD_KEY_NAME, KeyFileError, KeyFolder, fresh_key
 from mission.wire.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
 from mission.wire.ports import LinkError, parse_link_url
 from mission.wire.udp import DatagramSocket
-from mission.wire.vehicle_args import Refused, parse_pace
+from mission.wire.vehicle_args import Refused, counts_line, parse_pace
 from sitl.lifecycle import say, serve
 
 PROG = "concord world"
@@ -273,6 +273,10 @@ class World:
         """What it refused from outside the fleet, by reason and by source address (a
         participant's late or repeated report, which the barrier passes over, is not)."""
         return {"refused": dict(self.codec.refused), "refused_from": dict(self.codec.refused_from)}
+
+    def counts_lines(self, prog: str) -> list[str]:
+        """Its counts line (:meth:`counts`), for :func:`sitl.lifecycle.serve`."""
+        return [counts_line(prog, self.counts())]
 
     def close(self) -> None:
         """Close the socket, and remove a key it made."""

@@ -472,3 +472,4 @@ class VehicleArgs:
 
 
 _ARGV = add_vehicle_arguments(_Refusing(prog="concord sitl", add_help=False, exit_on_error=False))
+
