@@ -43,6 +43,33 @@ def _count(text: str) -> int:
     return value
 
 
+def _hosts(text: str) -> int | None:
+    """``--hosts``: a number of processes from 1, or ``auto`` (None)."""
+    if text.strip() == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a number of processes from 1, got {text!r}")
+    return value
+
+
+def host_count(hosts: int | None, n: int) -> int | None:
+    """How many processes a fleet of ``n`` runs in for ``--hosts`` (None: ``auto``, one per
+    CPU core); None when that is one per vehicle, or for ``auto`` when the vehicles are a
+    command of one's own (``CONCORD_SITL_COMMAND``), which a host cannot run."""
+    import os
+
+    from gcs.launcher import COMMAND_ENV
+
+    if hosts is None and os.environ.get(COMMAND_ENV, "").strip():
+        return None
+    k = hosts if hosts is not None else (os.cpu_count() or 1)
+    return k if k < n else None
+
+
 def _param(text: str) -> tuple[str, float]:
     """``NAME=VALUE`` for --param."""
     try:
@@ -116,6 +143,9 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         help=f"API link of instance N to BASE + N, skipping the GCS port (default {ports.API_BASE_PORT}); "
         "free: pick free ones",
     )
+    up.add_argument("--hosts", type=_hosts, default=None, metavar="K|auto",
+                    help="run the vehicles in K processes, each vehicle still its own MAVLink system with its "
+                    "own ports (default auto: one per CPU core; K at least the fleet's size: one per vehicle)")
     up.set_defaults(run=fleet_up)
 
 
@@ -206,7 +236,13 @@ def fleet_up(args: argparse.Namespace) -> int:
     if args.no_signing:
         emit(f"{_PROG}: --no-signing: nothing is signed; anyone who can reach a vehicle's ports can command it",
              sys.stderr)
-    fleet = Fleet(spec, on_exit=on_exit, signing_key=fresh_key() if signs else None)
+    try:
+        fleet = Fleet(spec, on_exit=on_exit, signing_key=fresh_key() if signs else None,
+                      hosts=host_count(args.hosts, len(spec)))
+    except FleetError as error:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        return fail(_PROG, f"--hosts: {error}")
     try:
         emit(f"starting {len(spec)} vehicle{'s' if len(spec) != 1 else ''} ...")
         try:
@@ -235,6 +271,10 @@ def fleet_up(args: argparse.Namespace) -> int:
             pace = f"free-running at {spec.vehicles[0].speedup:g}x"
         if fleet.fork_server is not None:
             emit(f"Forked:    from one fork server that loaded the vehicle code once (pid {fleet.fork_server.pid})")
+        if fleet.hosts:
+            pids = ", ".join(str(h.pid) for h in fleet.hosts)
+            emit(f"Hosts:     {len(fleet.hosts)} processes serve the vehicles, each its own MAVLink system with its "
+                 f"own ports (pids {pids}; --hosts)")
         emit(_keys_line(args, fleet))
         emit(f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s, {pace}; "
              "Ctrl-C stops them all")

@@ -20,8 +20,9 @@ The launcher's side is :class:`gcs.launcher.ForkServer`. They speak over a UNIX
 SOCK_SEQPACKET socket (fd ``N``, inherited), one JSON object per packet:
 
 - server → launcher, once loaded: ``{"ready": true}``;
-- launcher → server: ``{"spawn": ID, "argv": [...]}`` with the child's stdout and stderr
-  as two file descriptors (SCM_RIGHTS);
+- launcher → server: ``{"spawn": ID, "argv": [...]}`` (and ``"program": "host"`` for a
+  :mod:`sitl.host` of several vehicles) with the child's stdout and stderr as two file
+  descriptors (SCM_RIGHTS);
 - server → launcher: ``{"spawned": ID, "pid": PID}`` (or ``{"spawned": ID, "error": TEXT}``),
   then, when it ends, ``{"exited": PID, "status": S}`` (S negative: killed by signal −S,
   as :attr:`subprocess.Popen.returncode`).
@@ -31,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import gc
+import importlib
 import json
 import os
 import select
@@ -47,6 +49,7 @@ REAP_EVERY_S = 0.05  #: how often ended children are looked for while the socket
 def preload() -> None:
     """Import what a vehicle of either kind imports, and run a quadrotor's kernels once,
     so that numba's compiled code is loaded here and shared by every child."""
+    import sitl.host  # noqa: F401  (a host's main)
     import sitl.process  # noqa: F401  (the vehicle's main)
     from mission.vocabulary import Kind
     from sitl.autopilot import Autopilot
@@ -65,8 +68,12 @@ def preload() -> None:
     gc.freeze()
 
 
-def _child(sock: socket.socket, argv: list[str], out_fd: int, err_fd: int) -> None:
-    """In the forked child: become the vehicle process and never return."""
+#: what a spawn runs: a vehicle's command line (``concord sitl``), or a host's (:mod:`sitl.host`)
+PROGRAMS = {"sitl": ("sitl.process", ["-m", "concord", "sitl"]), "host": ("sitl.host", ["-m", "sitl.host"])}
+
+
+def _child(sock: socket.socket, program: str, argv: list[str], out_fd: int, err_fd: int) -> None:
+    """In the forked child: become the vehicle process (or host) and never return."""
     code = 1
     try:
         sock.close()
@@ -79,10 +86,9 @@ def _child(sock: socket.socket, argv: list[str], out_fd: int, err_fd: int) -> No
         os.dup2(err_fd, 2)
         for fd in (devnull, out_fd, err_fd):
             os.close(fd)
-        setproctitle.setproctitle(" ".join([sys.executable, "-m", "concord", "sitl", *argv]))  # what ps and pgrep show
-        from sitl.process import main
-
-        code = main(argv)
+        module, title = PROGRAMS[program]
+        setproctitle.setproctitle(" ".join([sys.executable, *title, *argv]))  # what ps and pgrep show
+        code = importlib.import_module(module).main(argv)
     except SystemExit as exit_:
         code = exit_.code if isinstance(exit_.code, int) else 1
     except BaseException:  # noqa: BLE001 - the child must end here, whatever happened
@@ -130,6 +136,9 @@ def serve(sock: socket.socket) -> None:
         try:
             request = json.loads(data)
             ident, argv = request["spawn"], [str(a) for a in request["argv"]]
+            program = str(request.get("program", "sitl"))
+            if program not in PROGRAMS:
+                raise ValueError(f"no program {program!r}")
             if len(fds) != 2:
                 raise ValueError(f"a spawn needs its stdout and stderr, got {len(fds)} descriptors")
         except (ValueError, KeyError, TypeError) as error:
@@ -145,7 +154,7 @@ def serve(sock: socket.socket) -> None:
             _send(sock, {"spawned": ident, "error": str(error)})
         else:
             if pid == 0:
-                _child(sock, argv, *fds)
+                _child(sock, program, argv, *fds)
             children.add(pid)
             _send(sock, {"spawned": ident, "pid": pid})
         for fd in fds:

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from mission.wire.modes import Mode
-from mission.wire.vehicle_args import counts_line
+from mission.wire.vehicle_args import VehicleArgs, counts_line
 from sitl.link import UdpLink
 
 if TYPE_CHECKING:
@@ -236,3 +236,54 @@ class VehicleHost:
 
 
 __all__ = ["VehicleHost"]
+
+
+
+def host_of(specs: Sequence[VehicleArgs]) -> VehicleHost:
+    """A host of the vehicles ``specs`` say, their sockets open (those already opened are
+    closed again when one cannot be: :class:`sitl.process.UsageError`)."""
+    from sitl.process import SitlInstance, UsageError
+
+    vehicles: list[SitlInstance] = []
+    try:
+        for spec in specs:
+            vehicles.append(SitlInstance(spec))
+    except UsageError:
+        for v in vehicles:
+            v.close()
+        raise
+    return VehicleHost(vehicles)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m sitl.host --vehicle "ARGS" --vehicle "ARGS" ...``: a host of the vehicles
+    whose ``concord sitl`` arguments each ``--vehicle`` gives (a launcher's host, whose
+    vehicles differ in more than their instance: starts, payloads, controllers). The exit
+    status as ``concord sitl``'s."""
+    import shlex
+
+    from mission.command_line import OneLineParser
+    from sitl.lifecycle import serve
+    from sitl.process import PROG, UsageError
+
+    parser = OneLineParser(prog="python -m sitl.host", description="Run several concord sitl vehicles in one process.")
+    parser.add_argument("--vehicle", action="append", required=True, metavar="ARGS",
+                        help="one vehicle's concord sitl arguments, as one shell-quoted string (repeatable)")
+    args = parser.parse_args(argv)
+
+    def build() -> VehicleHost:
+        specs = []
+        for text in args.vehicle:
+            try:
+                specs.append(VehicleArgs.from_argv(shlex.split(text)))
+            except ValueError as error:
+                raise UsageError(f"--vehicle {text!r}: {error}") from None
+        if len({s.sysid for s in specs}) != len(specs):
+            raise UsageError("two vehicles have the same system id")
+        return host_of(specs)
+
+    return serve(build, PROG, (UsageError,))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

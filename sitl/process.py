@@ -340,7 +340,7 @@ class SitlInstance:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``concord sitl`` with parsed ``args``; the exit status (0 after a signal, 2 on a bad value)."""
-    from sitl.host import VehicleHost
+    from sitl.host import VehicleHost, host_of
 
     def build() -> VehicleHost:
         try:
@@ -348,15 +348,7 @@ def run(args: argparse.Namespace) -> int:
             specs = hosted(first, args.count, sysid_given=args.sysid is not None, api_given=args.api_url is not None)
         except ValueError as error:  # flags that do not go together
             raise UsageError(str(error)) from None
-        vehicles: list[SitlInstance] = []
-        try:
-            for spec in specs:
-                vehicles.append(SitlInstance(spec))
-        except UsageError:
-            for v in vehicles:
-                v.close()
-            raise
-        return VehicleHost(vehicles)
+        return host_of(specs)
 
     return serve(build, PROG, (UsageError,))
 

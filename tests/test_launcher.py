@@ -549,6 +549,51 @@ def test_real_vehicles_are_forked_from_one_server_and_their_ends_are_reported():
 
 
 @pytest.mark.timeout(60)
+def test_a_fleet_in_two_hosts_is_five_vehicles_and_a_dead_host_reports_each_of_its_own():
+    """hosts=2: five vehicles in two processes forked from the server (3 and 2), each its
+    own system with its own ready line and GCS socket (the roster has five addresses) and
+    heard on the GCS port; a host killed is each of its vehicles reported ended, the other
+    host's run on; stopping ends the rest, each vehicle with its own counts line."""
+    from gcs.link import GcsLink
+
+    died = []
+    spec = FleetSpec.from_counts(2, 3, speedup=5.0, gcs_port="free", api_ports="free")
+    with Fleet(spec, on_exit=died.append, hosts=2) as fleet:
+        assert [[v.sysid for v in h.vehicles] for h in fleet.hosts] == [[1, 2, 3], [4, 5]]
+        assert [len({v.pid for v in h.vehicles}) for h in fleet.hosts] == [1, 1]
+        assert len({v.pid for v in fleet.vehicles}) == 2 and _parent(fleet.vehicles[0].pid) == fleet.fork_server.pid
+        assert [int(v.ready_line.split("system ")[1].split(",")[0]) for v in fleet.vehicles] == [1, 2, 3, 4, 5]
+        assert len(set(fleet.roster().values())) == 5 and None not in fleet.roster().values()
+        title = Path(f"/proc/{fleet.vehicles[0].pid}/cmdline").read_bytes().decode()
+        assert " -m sitl.host --vehicle quad --instance=0 " in title, title
+        link = GcsLink(f"udpin:127.0.0.1:{fleet.vehicles[0].gcs_port}")
+        heard: set[int] = set()
+        deadline = time.monotonic() + 20
+        while len(heard) < 5 and time.monotonic() < deadline:
+            time.sleep(0.05)
+            heard |= {sysid for sysid, _ in link.poll(time.monotonic())}
+        link.close()
+        assert heard == {1, 2, 3, 4, 5}
+        os.kill(fleet.hosts[1].pid, signal.SIGKILL)
+        deadline = time.monotonic() + 5
+        while len(died) < 2 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert sorted(v.sysid for v in died) == [4, 5] and all(v.returncode == -signal.SIGKILL for v in died)
+        assert [v.sysid for v in fleet.running] == [1, 2, 3]
+    assert [v.returncode for v in fleet.vehicles] == [0, 0, 0, -signal.SIGKILL, -signal.SIGKILL]
+    assert all(v.counts() is not None for v in fleet.vehicles[:3])  # each read its own counts line
+    assert all(any(line.startswith(f"concord sitl system {v.sysid}: counts ") for line in v.stdout)
+               for v in fleet.vehicles[:3])
+
+
+def test_hosts_need_the_default_vehicle_command():
+    with pytest.raises(FleetError, match="default vehicle command"):
+        Fleet(FleetSpec.from_counts(0, 3), command=FAKE, hosts=2)
+    with pytest.raises(FleetError, match="at least 1"):
+        Fleet(FleetSpec.from_counts(0, 3), hosts=0)
+
+
+@pytest.mark.timeout(60)
 def test_no_forked_vehicle_outlives_a_launcher_killed_outright():
     script = LAUNCHER.replace("command=sys.argv[1:]", "").replace(
         'print(" ".join(str(v.pid) for v in fleet.vehicles), flush=True)',
@@ -619,6 +664,7 @@ def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
         (["--quads", "1", "--gcs-port", "0"], "argument --gcs-port: expected a UDP port (1 to 65535) or 'free'"),
         (["--quads", "1", "--api-ports", "any"], "argument --api-ports: expected a UDP port"),
         (["--quads", "3", "--api-ports", "65534"], "3 API ports from 65534 do not fit below 65536"),
+        (["--quads", "3", "--hosts", "0"], "argument --hosts: expected 'auto' or a number of processes from 1"),
     ],
 )
 def test_fleet_up_bad_flags_exit_2_with_one_line(capsys, argv, message):

@@ -55,6 +55,7 @@ from gcs.launcher.processes import (  # noqa: F401
     ChildProcess,
     ForkedProcess,
     ForkServer,
+    HostProcess,
     VehicleProcess,
     WorldProcess,
 )
@@ -69,6 +70,7 @@ __all__ = [
     "FREE",
     "FREE_PORT_RANGE",
     "PortChoice",
+    "HostProcess",
     "VehicleProcess",
     "VehicleSpec",
     "child_environment",

@@ -26,14 +26,16 @@ from queue import SimpleQueue
 from gcs.launcher.plan import (
     _MAX_PARTIAL,
     COMMAND_ENV,
+    FleetError,
     FleetSpec,
     FleetStartError,
     PortTaken,
     default_command,
     default_fork_server_command,
+    default_host_command,
     default_world_command,
 )
-from gcs.launcher.processes import ForkServer, VehicleProcess, WorldProcess, _signal
+from gcs.launcher.processes import ForkServer, HostProcess, VehicleProcess, WorldProcess, _signal
 from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
 from mission.wire.ports import LOOPBACK
 from mission.wire.vehicle_args import PARENT_PID_ENV
@@ -135,6 +137,10 @@ class Fleet:
     signing_key
         A MAVLink 2 signing key made for this run: written to the run's key folder and
         given to every vehicle (over what the plan says); None: the plan's key files.
+    hosts
+        Run the vehicles in this many processes (:mod:`sitl.host`; the plan's order cut
+        into runs as even as can be), each vehicle still its own MAVLink system with its own
+        sockets; None (the default): one process per vehicle. Only with the default command.
 
     A fleet in lockstep gets a fresh world key (:attr:`world_key`) that the world and every
     vehicle are given, and that a ground station joining the world needs; the key files
@@ -156,7 +162,12 @@ class Fleet:
         world_command: Sequence[str] | None = None,
         fork_server: bool | None = None,
         signing_key: bytes | None = None,
+        hosts: int | None = None,
     ) -> None:
+        if hosts is not None and not 1 <= hosts:
+            raise FleetError(f"hosts must be at least 1, got {hosts}")
+        if hosts is not None and (command is not None or os.environ.get(COMMAND_ENV, "").strip()):
+            raise FleetError(f"hosts need the default vehicle command (not {COMMAND_ENV} or a command of one's own)")
         self.spec = spec
         #: the world's key (None: no world), made for this fleet
         self.world_key: bytes | None = fresh_key() if spec.world is not None else None
@@ -174,6 +185,8 @@ class Fleet:
         self.on_exit = on_exit
         self.env = dict(env or {})
         self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
+        #: the processes that host several vehicles each (empty: one process per vehicle)
+        self.hosts = [HostProcess(run) for run in _runs(self.vehicles, hosts) if len(run) > 1] if hosts else []
         #: the world the vehicles run in lockstep with (None: they free-run)
         self.world = WorldProcess(spec.world) if spec.world is not None else None
         self._children: list[VehicleProcess | WorldProcess] = [*([self.world] if self.world else []), *self.vehicles]
@@ -271,17 +284,26 @@ class Fleet:
             server.start(default_fork_server_command(), env, self.ready_timeout_s)
             assert server.process is not None and server.process.stderr is not None  # start() piped its stderr
             self._selector.register(server.process.stderr, selectors.EVENT_READ, (server, server.stderr, bytearray()))
-        for v in self._children:
+        processes: list[VehicleProcess | WorldProcess | HostProcess] = [
+            *([self.world] if self.world else []), *self.hosts, *(v for v in self.vehicles if v.host is None)]
+        for v in processes:
             v.started_at = time.monotonic()
+            hosted = v.vehicles if isinstance(v, HostProcess) else []
+            for member in hosted:
+                member.started_at = v.started_at
             if server is not None and v is not self.world:
-                forked = v.process = server.spawn(v.spec.argv())
+                forked = server.spawn(v.argv(), "host") if isinstance(v, HostProcess) else server.spawn(v.spec.argv())
+                v.process = forked
+                for member in hosted:
+                    member.process = forked
                 for stream, lines in ((forked.stdout, v.stdout), (forked.stderr, v.stderr)):
                     os.set_blocking(stream.fileno(), False)
                     self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
                 continue
             program = self.world_command if v is self.world else self.command
+            argv = [*default_host_command(), *v.argv()] if isinstance(v, HostProcess) else [*program, *v.spec.argv()]
             v.process = process = subprocess.Popen(
-                [*program, *v.spec.argv()],
+                argv,
                 stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE,
                 stderr=subprocess.PIPE,
@@ -289,6 +311,8 @@ class Fleet:
                 process_group=0,  # a terminal's Ctrl-C reaches the launcher, which stops them
                 close_fds=True,
             )
+            for member in hosted:
+                member.process = process
             for piped, lines in ((process.stdout, v.stdout), (process.stderr, v.stderr)):
                 assert piped is not None  # stdout=PIPE, stderr=PIPE
                 os.set_blocking(piped.fileno(), False)
@@ -360,6 +384,8 @@ class Fleet:
                     chunk = b""
                 if not chunk:
                     v.open_streams -= 1
+                    if isinstance(v, HostProcess) and partial:
+                        v.route(partial.decode("utf-8", "replace"), lines is v.stdout)
                     try:
                         selector.unregister(key.fileobj)
                     except (KeyError, ValueError, OSError):
@@ -374,7 +400,9 @@ class Fleet:
                 for raw in complete:
                     line = raw.decode("utf-8", "replace").rstrip("\r")
                     lines.append(line)
-                    if lines is v.stdout and v.ready_line is None and v.is_ready_line(line):
+                    if isinstance(v, HostProcess):
+                        changed |= v.route(line, lines is v.stdout)
+                    elif lines is v.stdout and v.ready_line is None and v.is_ready_line(line):
                         v.ready_line = line
                         v.ready_at = time.monotonic()
                         changed = True
@@ -422,7 +450,7 @@ class Fleet:
         self._stopping = True
         if self._started and threading.current_thread() is not _SPAWNER.thread:
             _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
-        started = [v.process for v in self._children if v.process is not None]
+        started = list({id(v.process): v.process for v in self._children if v.process is not None}.values())
         for process in started:
             _signal(process, signal.SIGTERM)
             _signal(process, signal.SIGCONT)  # a stopped process (SIGSTOP, a debugger's) ends as well
@@ -460,6 +488,16 @@ class Fleet:
         _RUNNING.discard(self)
 
 
+def _runs(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehicleProcess]]:
+    """``vehicles`` in plan order cut into ``hosts`` runs (fewer if there are fewer vehicles)
+    as even as can be, the longer ones first."""
+    n = len(vehicles)
+    k = min(hosts, n)
+    sizes = [n // k + (i < n % k) for i in range(k)] if k else []
+    starts = [sum(sizes[:i]) for i in range(k)]
+    return [list(vehicles[a : a + size]) for a, size in zip(starts, sizes)]
+
+
 def _can_fork() -> bool:
     """Whether vehicles can come from a fork server here (Linux: fork and SCM_RIGHTS)."""
     return sys.platform.startswith("linux") and hasattr(socket, "send_fds") and hasattr(socket, "SOCK_SEQPACKET")
@@ -469,7 +507,11 @@ def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]
     """A start failure's message: which vehicle, what happened, its command and stderr tail."""
     tail = v.stderr_tail()
     text = f"{'vehicle ' if isinstance(v, VehicleProcess) else ''}{v.describe()} {what}"
-    text += f"\n  command: {shlex.join([*command, *v.spec.argv()])}"
+    host = v.host if isinstance(v, VehicleProcess) else None
+    if host is not None:
+        text += f", in {host.describe()}"
+    argv = [*default_host_command(), *host.argv()] if host is not None else [*command, *v.spec.argv()]
+    text += f"\n  command: {shlex.join(argv)}"
     if tail:
         text += "\n  its stderr ends:\n" + "\n".join(f"    {line}" for line in tail.splitlines())
     else:

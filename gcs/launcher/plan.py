@@ -70,6 +70,11 @@ def default_fork_server_command() -> list[str]:
     return [sys.executable, "-m", "sitl.forkserver"]
 
 
+def default_host_command() -> list[str]:
+    """A host's command prefix (:mod:`sitl.host`; ``--vehicle ARGS`` follow for each vehicle)."""
+    return [sys.executable, "-m", "sitl.host"]
+
+
 def default_world_command() -> list[str]:
     """The world's command prefix: ``[sys.executable, "-m", "concord", "world"]``."""
     return [sys.executable, "-m", "concord", "world"]

@@ -8,6 +8,7 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import re
 import select
 import shlex
 import signal
@@ -134,6 +135,10 @@ class VehicleProcess(ChildProcess):
     def __init__(self, spec: VehicleSpec) -> None:
         super().__init__()
         self.spec = spec
+        self.host: HostProcess | None = None  #: the process it shares with others of the fleet, if hosted
+
+    def _finished(self, now: float) -> bool:
+        return self.host._finished(now) if self.host is not None else super()._finished(now)
 
     def __repr__(self) -> str:
         state = "ready" if self.ready_line else "starting"
@@ -196,6 +201,46 @@ class VehicleProcess(ChildProcess):
     def describe(self) -> str:
         """``system id 3 (rover, instance 2, pid 1234)``, for messages."""
         return f"system id {self.sysid} ({self.kind}, instance {self.instance}, pid {self.pid})"
+
+
+class HostProcess(ChildProcess):
+    """A process that hosts several vehicles of a :class:`Fleet` (:mod:`sitl.host`). Its
+    output is read once and goes on to its vehicles: a line that names a system id
+    (``system S``: ready, exit and counts lines) to that vehicle, any other line to all of
+    them; they share its process, so they end together."""
+
+    ready_prefix = READY_PREFIX
+
+    def __init__(self, vehicles: Sequence[VehicleProcess]) -> None:
+        super().__init__()
+        self.vehicles = list(vehicles)
+        self._by_sysid = {v.sysid: v for v in self.vehicles}
+        for v in self.vehicles:
+            v.host = self
+
+    def argv(self) -> list[str]:
+        """The arguments after ``python -m sitl.host``: one ``--vehicle`` per vehicle."""
+        return [a for v in self.vehicles for a in ("--vehicle", shlex.join(v.spec.argv()))]
+
+    def describe(self) -> str:
+        """``the host of system ids 1-4 (pid 1234)``, for messages."""
+        ids = [v.sysid for v in self.vehicles]
+        return f"the host of system ids {ids[0]}-{ids[-1]} (pid {self.pid})"
+
+    def route(self, line: str, stdout: bool) -> bool:
+        """Pass one line of its ``stdout`` (else stderr) on; whether it was a vehicle's
+        ready line."""
+        found = _SYSTEM.search(line)
+        owner = self._by_sysid.get(int(found.group(1))) if found else None
+        for v in [owner] if owner is not None else self.vehicles:
+            (v.stdout if stdout else v.stderr).append(line)
+        if stdout and owner is not None and owner.ready_line is None and owner.is_ready_line(line):
+            owner.ready_line, owner.ready_at = line, time.monotonic()
+            return True
+        return False
+
+
+_SYSTEM = re.compile(r"\bsystem (\d+)\b")
 
 
 class WorldProcess(ChildProcess):
@@ -328,16 +373,17 @@ class ForkServer(ChildProcess):
             raise OSError(f"the fork server ({shlex.join(command)}) {what}{tail}")
         self.ready_at = time.monotonic()
 
-    def spawn(self, argv: Sequence[str]) -> ForkedProcess:
-        """Fork a vehicle running ``concord sitl ARGV``; its stdout and stderr are pipes to us."""
+    def spawn(self, argv: Sequence[str], program: str = "sitl") -> ForkedProcess:
+        """Fork a vehicle running ``concord sitl ARGV`` (``program`` ``"host"``: a host,
+        ``python -m sitl.host ARGV``); its stdout and stderr are pipes to us."""
         out_r, out_w = os.pipe()
         err_r, err_w = os.pipe()
         ident = next(self._ids)
         assert self.sock is not None, "spawn() comes after start()"
         try:
             with self._lock:
-                socket.send_fds(self.sock, [json.dumps({"spawn": ident, "argv": list(argv)}).encode()],
-                                [out_w, err_w])
+                request = {"spawn": ident, "argv": list(argv), "program": program}
+                socket.send_fds(self.sock, [json.dumps(request).encode()], [out_w, err_w])
         finally:
             os.close(out_w)
             os.close(err_w)
