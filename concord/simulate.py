@@ -77,7 +77,7 @@ class FleetInOneProcess:
     def __init__(self, mission: Mission, *, override: bool = False, mission_id: int | None = None) -> None:
         from gcs.coordinator import Coordinator
         from gcs.fleet_model import FleetModel
-        from gcs.launcher import FleetSpec
+        from gcs.launcher import FREE, FleetSpec
         from gcs.link import GcsLink
         from gcs.lockstep import LockstepStation
         from gcs.station import Station
@@ -89,7 +89,8 @@ class FleetInOneProcess:
         from sitl.robot import separate
 
         self.mission = mission
-        spec = FleetSpec.from_mission(mission).in_lockstep(speedup=None, extra_participants=1)
+        # a port for the plan only (nothing listens in memory): never the default one a running world may hold
+        spec = FleetSpec.from_mission(mission).in_lockstep(speedup=None, port=FREE, extra_participants=1)
         assert spec.world is not None  # in_lockstep() gives it one
         self.lockstep = Lockstep(spec.world.participants, None, timeout_s=math.inf, resolve=separate)
         key = fresh_key()  # the world's, as the launcher makes one for a fleet of processes

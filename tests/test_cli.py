@@ -99,7 +99,21 @@ def test_simulate_human_output_and_csv(capsys, tmp_path):
 
 
 def test_simulate_with_vehicles_reports_the_limits(capsys):
-    code, out, _ = run(capsys, "mission", "simulate", str(EXAMPLES / "ch3-first-order.toml"), "--json")
+    """Also while a world of someone else's holds the default world port: the simulation
+    has no sockets (it once refused, the port being "taken", exit 2)."""
+    import socket
+
+    from mission.wire import ports
+
+    held = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        held.bind((ports.LOOPBACK, ports.WORLD_PORT))
+    except OSError:
+        pass  # held by another process already: the case itself
+    try:
+        code, out, _ = run(capsys, "mission", "simulate", str(EXAMPLES / "ch3-first-order.toml"), "--json")
+    finally:
+        held.close()
     assert code == 0
     summary = json.loads(out)
     assert summary["model"] == "vehicles" and summary["reached"] is True
