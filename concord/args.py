@@ -54,3 +54,41 @@ def add_signing_switch(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-signing", action="store_true",
                         help="sign nothing (said on stderr); by default every run has a fresh MAVLink 2 key "
                         "unless --signing-key names one")
+
+
+AUTO, EACH = "auto", "each"  #: --hosts: one host per CPU core; one process per vehicle
+
+
+def hosts_arg(text: str) -> int | str:
+    """``--hosts``: ``auto``, ``each`` or a number of processes from 1."""
+    word = text.strip()
+    if word in (AUTO, EACH):
+        return word
+    try:
+        value = int(word)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected 'auto', 'each' or a number of processes from 1, got {text!r}")
+    return value
+
+
+def add_hosts_option(parser: argparse.ArgumentParser) -> None:
+    """``--hosts K|auto|each`` (default auto), for the commands that start a fleet."""
+    parser.add_argument("--hosts", type=hosts_arg, default=AUTO, metavar="K|auto|each",
+                        help="run the vehicles in K processes, each vehicle still its own MAVLink system with its "
+                        "own ports (default auto: one per CPU core; each: one process per vehicle)")
+
+
+def host_count(hosts: int | str, n: int) -> int | None:
+    """How many processes a fleet of ``n`` runs in for ``--hosts`` (:class:`gcs.launcher.Fleet`'s
+    ``hosts``); None for one per vehicle: ``each``, K at least ``n``, or ``auto`` when the
+    vehicles are a command of one's own (``CONCORD_SITL_COMMAND``), which a host cannot run."""
+    import os
+
+    from gcs.launcher import COMMAND_ENV
+
+    if hosts == EACH or (hosts == AUTO and os.environ.get(COMMAND_ENV, "").strip()):
+        return None
+    k = (os.cpu_count() or 1) if hosts == AUTO else int(hosts)
+    return k if k < n else None

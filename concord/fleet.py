@@ -19,7 +19,7 @@ import signal
 import sys
 import time
 
-from concord.args import add_signing_switch, pace_arg, port_choice_arg
+from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg
 from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, VehicleProcess, WorldProcess, endpoint_table
 from gcs.launcher.plan import PortTaken
 from mission.command_line import OneLineParser, emit, fail
@@ -41,33 +41,6 @@ def _count(text: str) -> int:
     if not 0 <= value <= ports.MAX_VEHICLES:
         raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {ports.MAX_VEHICLES}, got {text!r}")
     return value
-
-
-def _hosts(text: str) -> int | None:
-    """``--hosts``: a number of processes from 1, or ``auto`` (None)."""
-    if text.strip() == "auto":
-        return None
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected 'auto' or a number of processes from 1, got {text!r}")
-    return value
-
-
-def host_count(hosts: int | None, n: int) -> int | None:
-    """How many processes a fleet of ``n`` runs in for ``--hosts`` (None: ``auto``, one per
-    CPU core); None when that is one per vehicle, or for ``auto`` when the vehicles are a
-    command of one's own (``CONCORD_SITL_COMMAND``), which a host cannot run."""
-    import os
-
-    from gcs.launcher import COMMAND_ENV
-
-    if hosts is None and os.environ.get(COMMAND_ENV, "").strip():
-        return None
-    k = hosts if hosts is not None else (os.cpu_count() or 1)
-    return k if k < n else None
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -143,9 +116,7 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         help=f"API link of instance N to BASE + N, skipping the GCS port (default {ports.API_BASE_PORT}); "
         "free: pick free ones",
     )
-    up.add_argument("--hosts", type=_hosts, default=None, metavar="K|auto",
-                    help="run the vehicles in K processes, each vehicle still its own MAVLink system with its "
-                    "own ports (default auto: one per CPU core; K at least the fleet's size: one per vehicle)")
+    add_hosts_option(up)
     up.set_defaults(run=fleet_up)
 
 

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from concord.args import add_signing_switch, pace_arg, port_choice_arg
+from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
 from mission.command_line import emit, fail
 from mission.files.missionfile import examples_dir
@@ -69,6 +69,7 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
                     help="no world: each vehicle keeps its own clock at --speedup, the ground station samples "
                     "the latest telemetry and robots do not collide (the default is one world in lockstep)")
     add_signing_switch(up)
+    add_hosts_option(up)
     up.add_argument("--open-api", action="store_true",
                     help="let the vehicles' API links take unsigned commands during the mission (each one a "
                     "vehicle takes is reported); by default they only read for a sender without the key")
@@ -140,7 +141,8 @@ def up_command(args: argparse.Namespace) -> int:
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
                       signing_key=key, sign=not args.no_signing, open_api=args.open_api, default=args.mission is None,
-                      app=not headless, lockstep=not args.free_run, figures=draw_figures)
+                      app=not headless, lockstep=not args.free_run, figures=draw_figures,
+                      hosts=host_count(args.hosts, len(mission.agents) if mission is not None else 0))
     return session.run() if headless else run_app(session)
 
 

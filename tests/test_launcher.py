@@ -625,7 +625,7 @@ def test_a_vehicle_whose_end_comes_with_its_spawn_answer_is_seen_ended():
         child = server.spawn(["rover"])
         assert child.poll() == 2 and child.wait(0.1) == 2
         data, fds, _, _ = socket.recv_fds(theirs, 1 << 16, 2)
-        assert json.loads(data) == {"spawn": 0, "argv": ["rover"]} and len(fds) == 2
+        assert json.loads(data) == {"spawn": 0, "argv": ["rover"], "program": "sitl"} and len(fds) == 2
         for fd in fds:
             os.close(fd)
         child.stdout.close(), child.stderr.close()
@@ -664,7 +664,7 @@ def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
         (["--quads", "1", "--gcs-port", "0"], "argument --gcs-port: expected a UDP port (1 to 65535) or 'free'"),
         (["--quads", "1", "--api-ports", "any"], "argument --api-ports: expected a UDP port"),
         (["--quads", "3", "--api-ports", "65534"], "3 API ports from 65534 do not fit below 65536"),
-        (["--quads", "3", "--hosts", "0"], "argument --hosts: expected 'auto' or a number of processes from 1"),
+        (["--quads", "3", "--hosts", "0"], "argument --hosts: expected 'auto', 'each' or a number of processes"),
     ],
 )
 def test_fleet_up_bad_flags_exit_2_with_one_line(capsys, argv, message):

@@ -24,13 +24,14 @@ MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def start(tmp_path, name, speedup="max", prefix=()):
-    """``concord up`` (in lockstep, its default) headless on its own ports, after the
-    command ``prefix`` (such as taskset's); (process, GCS port)."""
+def start(tmp_path, name, speedup="max", prefix=(), hosts="auto"):
+    """``concord up`` (in lockstep, its default) headless on its own ports, its vehicles in
+    ``hosts`` (its default, auto: one host per core), after the command ``prefix`` (such as
+    taskset's); (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
         [*prefix, sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
-         "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free"],
+         "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free", "--hosts", hosts],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
     )  # fmt: skip
     return proc, gcs_port
@@ -80,7 +81,9 @@ def test_robots_never_overlap_and_the_pace_is_recorded(reference):
 
 @pytest.mark.timeout(300)
 def test_the_same_summary_at_10x(reference, tmp_path):
-    code, out, err, summary, _ = finish(start(tmp_path, "paced", "10")[0])
+    """Paced, and with one process per vehicle (the reference ran in hosts): neither the
+    pace nor where the vehicles run changes the result."""
+    code, out, err, summary, _ = finish(start(tmp_path, "paced", "10", hosts="each")[0])
     assert code == 0, err[-2000:]
     # paced, not at the fleet's full speed (tens of x): the world releases grants at most 10x
     # from its own start, and catches up a lag shorter than its stall timeout, so the
@@ -122,7 +125,8 @@ def test_the_same_summary_on_one_core(reference, tmp_path):
 @pytest.mark.timeout(300)
 def test_a_vehicle_paused_for_less_than_the_timeout_changes_nothing(reference, tmp_path):
     """At 2x (so with the runs at max and 10x, the lockstep test of ArduPilot's maintainers:
-    the same result at every speedup), robot 2 SIGSTOPped for 1 s, then SIGCONT."""
+    the same result at every speedup), robot 2's process SIGSTOPped for 1 s, then SIGCONT
+    (with the vehicles in hosts, robot 2 and those it shares its process with)."""
     proc, gcs_port = start(tmp_path, "paused", "2")
     wait_for_running(proc)
     pid = vehicle_pid(gcs_port, 2)
@@ -136,7 +140,7 @@ def test_a_vehicle_paused_for_less_than_the_timeout_changes_nothing(reference, t
 
 @pytest.mark.timeout(300)
 def test_a_vehicle_killed_mid_mission_is_dropped_and_the_rest_go_on(tmp_path):
-    proc, gcs_port = start(tmp_path, "killed")
+    proc, gcs_port = start(tmp_path, "killed", hosts="each")
     wait_for_running(proc)
     os.kill(vehicle_pid(gcs_port, 2), signal.SIGKILL)
     killed = time.monotonic()

@@ -38,7 +38,8 @@ def concord(*argv: str) -> list[str]:
 
 
 def vehicles_of(gcs_port: int) -> list[int]:
-    """Pids of the vehicle processes sending to ``gcs_port`` (from /proc)."""
+    """The pid of each vehicle sending to ``gcs_port`` (from /proc): a host's once for
+    each vehicle its command line names."""
     mark = f"--gcs-url=udpout:127.0.0.1:{gcs_port}".encode()
     pids = []
     for entry in Path("/proc").iterdir():
@@ -47,8 +48,8 @@ def vehicles_of(gcs_port: int) -> list[int]:
                 cmdline = (entry / "cmdline").read_bytes()
             except OSError:
                 continue
-            if mark in cmdline and b"sitl" in cmdline:
-                pids.append(int(entry.name))
+            if b"sitl" in cmdline:
+                pids += [int(entry.name)] * cmdline.count(mark)
     return pids
 
 

@@ -64,9 +64,9 @@ FLEET_PARAMS = {
 }
 #: Parameters both kinds have, read now and then (PARAM_REQUEST_READ).
 READ_PARAMS = ("COM_DL_LOSS_T", "NAV_ACC_RAD", "BAT1_CAPACITY", "GF_MAX_HOR_DIST", "COM_OF_LOSS_T", "BAT_WARN_V")
-KINDS = ("launcher", "forkserver", "world", "quad", "rover")
+KINDS = ("launcher", "forkserver", "world", "quad", "rover", "host")
 KIND_NAMES = {"launcher": "launcher", "forkserver": "fork server", "world": "world",
-              "quad": "quad vehicles", "rover": "rover vehicles", "other": "other"}
+              "quad": "quad vehicles", "rover": "rover vehicles", "host": "vehicle hosts", "other": "other"}
 ACK_TIMEOUT_S = 3.0  #: wall seconds a command or parameter read waits for its answer
 HOP_M = 1.0  #: how far a vehicle goes from its start and back, m
 NEAR_M = 0.3  #: close enough to a target, m
@@ -84,6 +84,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rovers", type=int, default=10, help="ground robots (default 10)")
     parser.add_argument("--speedup", type=float, default=10.0, help="at most X simulated s per wall s (default 10)")
     parser.add_argument("--sample-s", type=float, default=30.0, help="wall seconds between memory samples (default 30)")
+    parser.add_argument("--hosts", default="each",
+                        help="concord fleet up --hosts: each (default: one process per vehicle, memory by kind), "
+                        "auto or K (memory by host)")
     parser.add_argument("--param-every-s", type=float, default=1.0,
                         help="wall seconds between parameter reads (round-robin over the vehicles; default 1)")
 
@@ -154,6 +157,9 @@ def classify(pid: int, launcher: int) -> tuple[str, str]:
         return "forkserver", "fork server"
     if re.search(r"\bconcord world\b", line):
         return "world", "world"
+    if "sitl.host" in line:
+        sysids = re.findall(r"--sysid[= ](\d+)", line)
+        return "host", f"host of sysids {','.join(sysids)}"
     match = re.search(r"\bsitl (quad|rover)\b", line)
     if match:
         sysid = re.search(r"--sysid[= ](\d+)", line)
@@ -555,7 +561,7 @@ def run(args: argparse.Namespace, *, max_growth: float = 0.05) -> Results:
         pass
     argv = [sys.executable, "-m", "concord", "fleet", "up", "--quads", str(q), "--rovers", str(r),
             "--speedup", f"{args.speedup:g}", "--gcs-port", str(gcs_port), "--api-ports", "free",
-            "--world-port", "free"]
+            "--world-port", "free", "--hosts", str(args.hosts)]
     for name, value in FLEET_PARAMS.items():
         argv += ["--param", f"{name}={value}"]
     launcher: Launcher | None = None

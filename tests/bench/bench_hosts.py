@@ -1,0 +1,111 @@
+"""Benchmark: a large fleet in a world's lockstep as one process per vehicle and in hosts
+(issue 32's table; prints numbers).
+
+    .venv/bin/python -m tests.bench.bench_hosts [--sizes 50,200] [--hosts auto,each] [--seconds 10]
+
+For each size (half quadrotors, half robots, on the ground and disarmed) and each
+placement (``each``: one process per vehicle; ``auto``: one host per CPU core, as
+``concord fleet up`` does; or a number of hosts), it starts the fleet with
+:class:`gcs.launcher.Fleet` in lockstep at ``--speedup max`` and listens on its GCS port:
+
+- *heard within*: wall seconds from the start of the launch until every vehicle's
+  ATTITUDE has been heard there;
+- *RTF*: the slowest vehicle's ``ATTITUDE.time_boot_ms`` advance per wall second over
+  ``--seconds`` once every vehicle was heard (the issue's real-time factor);
+- *PSS*: the fleet's proportional set size (vehicles or hosts, the world, the fork
+  server), GB, at the end of the window;
+- the CPU shares of the vehicles' processes and of the world.
+
+Compare the lines of one size with each other (same machine, same minute).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import select
+import time
+from pathlib import Path
+
+from gcs.launcher import Fleet, FleetSpec
+from gcs.link import GcsLink
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (Linux /proc)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def _pss_gb(pid: int) -> float:
+    """A process's PSS, GB (NaN when it cannot be read)."""
+    try:
+        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
+            if line.startswith("Pss:"):
+                return int(line.split()[1]) / 1024 / 1024
+    except OSError:
+        pass
+    return math.nan
+
+
+def _hosts(placement: str, n: int) -> int | None:
+    """Fleet's ``hosts`` for a placement word."""
+    if placement == "each":
+        return None
+    k = (os.cpu_count() or 1) if placement == "auto" else int(placement)
+    return k if k < n else None
+
+
+def run(n: int, placement: str, seconds: float) -> dict:
+    """One fleet: launch, wait until all are heard, measure over ``seconds``."""
+    spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free").in_lockstep(
+        speedup=None, port="free")
+    t0 = time.monotonic()
+    with Fleet(spec, hosts=_hosts(placement, n), ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
+        ready_s = fleet.start_s
+        link = GcsLink(f"udpin:127.0.0.1:{fleet.vehicles[0].gcs_port}")
+        first: dict[int, tuple[float, float]] = {}
+        last: dict[int, tuple[float, float]] = {}
+        heard_s, end = math.nan, time.monotonic() + 60.0
+        while (now := time.monotonic()) < end:
+            select.select([link.fileno()], [], [], 0.02)
+            for sysid, msg in link.poll(now):
+                if msg.get_type() == "ATTITUDE":
+                    stamp = (now, msg.time_boot_ms / 1000.0)
+                    first.setdefault(sysid, stamp)
+                    last[sysid] = stamp
+            if math.isnan(heard_s) and len(first) == n:
+                heard_s = now - t0
+                first.clear()  # the window starts now, every vehicle running
+                end = now + seconds
+        pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
+        others = [p.pid for p in (fleet.world, fleet.fork_server) if p is not None and p.pid is not None]
+        pss = sum(_pss_gb(p) for p in pids + others)
+        link.close()
+        rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
+    return {"rtf": min(rates) if len(rates) == n else math.nan, "heard_s": heard_s, "ready_s": ready_s,
+            "pss_gb": pss, "processes": len(pids)}
+
+
+def main() -> None:
+    """Parse the options and print one line per fleet and placement."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="50,200", help="comma-separated fleet sizes (half quads)")
+    parser.add_argument("--hosts", default="auto,each", help="placements: each, auto, or a number of hosts")
+    parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
+    args = parser.parse_args()
+    print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
+    print("    n  placement      processes  ready s  heard within s     RTF   fleet PSS GB")
+    for n in (int(s) for s in args.sizes.split(",")):
+        for placement in args.hosts.split(","):
+            r = run(n, placement, args.seconds)
+            print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
+                  f"{r['rtf']:6.2f}x  {r['pss_gb']:12.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
