@@ -1,18 +1,18 @@
 """A vehicle host: one process serving one or more vehicles (``concord sitl --count N``).
 
 Each vehicle is a whole :class:`sitl.process.SitlInstance` — its own MAVLink system, its
-own GCS, API and world sockets, its own clock, parameters, failsafes and signing — so a
-client cannot tell a hosted vehicle from a lone one. What they share is the process: one
-interpreter, one copy of the libraries, and one loop that waits on every socket at once
-(an epoll set, so a host is not bound by ``select``'s 1024 descriptors) instead of one
-process per vehicle each waking on its own. A lone vehicle is a host of one: the loops
-here are the only vehicle loops there are (docs/internals.md, "A vehicle process's loop,
-in detail").
+own GCS and API sockets, its own clock, parameters, failsafes and signing — so a client
+cannot tell a hosted vehicle from a lone one. What they share is the process (one
+interpreter, one copy of the libraries), one loop that waits on every socket at once (an
+epoll set, so a host is not bound by ``select``'s 1024 descriptors) instead of one
+process per vehicle each waking on its own, and, in a world, one world socket. A lone
+vehicle is a host of one: the loops here are the only vehicle loops there are
+(docs/internals.md, "A vehicle process's loop, in detail").
 
 Free-running, every vehicle steps its own :class:`sitl.clock.SimClock`, all made at the
 same instant, so a host of N paces them as N processes would. In a world's lockstep each
-vehicle keeps its own seat (JOIN, GRANT, REACHED on its own world socket); the host runs
-each grant as it comes.
+vehicle keeps its own seat (its JOIN, GRANT and REACHED, signed as its own); the host runs
+each grant as it comes and sends a pass's reports together.
 """
 
 from __future__ import annotations
@@ -119,14 +119,16 @@ class VehicleHost:
             v.wall_s = wall
 
     def _register(self, selector: selectors.BaseSelector) -> None:
-        """Every vehicle's MAVLink sockets (and world socket), keyed to (vehicle, link index;
-        -1 for the world)."""
+        """Every vehicle's MAVLink sockets and every world socket (once, if shared), keyed to
+        (vehicle, link index; -1 for the world)."""
+        worlds: set[int] = set()
         for v in self.vehicles:
             for index, link in enumerate(v.links):
                 assert isinstance(link, UdpLink), "a host's loop runs on sockets"
                 selector.register(link.fileno(), selectors.EVENT_READ, (v, index))
-            if v.world is not None:
+            if v.world is not None and id(v.world) not in worlds:
                 assert isinstance(v.world, UdpLink), "a host's loop runs on sockets"
+                worlds.add(id(v.world))
                 selector.register(v.world.fileno(), selectors.EVENT_READ, (v, -1))
 
     def _run_free(self, selector: selectors.BaseSelector) -> None:
@@ -176,40 +178,52 @@ class VehicleHost:
     def _run_lockstep(self, selector: selectors.BaseSelector) -> None:
         """In a world's lockstep (see :mod:`mission.wire.lockstep`): every vehicle joins,
         then for each grant waits (at most :data:`FLOW_WAIT_S`) for the ground station's
-        datagrams it counts and runs it (:meth:`sitl.process.SitlInstance.run_grant`)."""
+        datagrams it counts and runs it (:meth:`sitl.process.SitlInstance.run_grant`).
+        Vehicles that share a world socket hear their grants in one datagram, parsed once,
+        and send their reports of one pass together."""
         from mission.dialect.world import EVERY_DATAGRAM, Grant
+        from sitl.world import batched
 
         self._register(selector)
-        seats = {id(v): _Seat(v) for v in self.vehicles}
-        wall = time.monotonic
+        seats = {v.sysid: _Seat(v) for v in self.vehicles}
+        worlds: dict[int, tuple[UdpLink, list[_Seat]]] = {}  #: id of a world link → it and its seats
         for seat in seats.values():
             world = seat.vehicle.world
-            assert world is not None  # a lockstep host's vehicles have worlds (checked at start)
-            world.send(seat.vehicle.start_lockstep())
-            seat.resend_at = wall() + RESEND_S
+            assert isinstance(world, UdpLink)  # in a world, every vehicle of a host has a world socket
+            worlds.setdefault(id(world), (world, []))[1].append(seat)
+        outbox: dict[int, list[bytes]] = {key: [] for key in worlds}  #: frames to send, by world link
+        wall = time.monotonic
+        for key, (_, on_link) in worlds.items():
+            for seat in on_link:
+                outbox[key].append(seat.vehicle.start_lockstep())
+                seat.resend_at = wall() + RESEND_S
         parent, next_check = os.getppid(), wall() + CHECK_EVERY_S
         while self.stop_reason is None:
+            self._send(worlds, outbox, batched)
             now = wall()
             waiting = False
-            for seat in seats.values():
-                v = seat.vehicle
-                if seat.grant is None and now >= seat.resend_at:  # the JOIN, or the last REACHED, again
-                    assert v.world is not None
-                    v.world.send(v.codec.pack(v.report))
-                    seat.resend_at = now + RESEND_S
-                waiting = waiting or seat.grant is not None
-            for key, _ in selector.select(FLOW_POLL_S if waiting else MAX_WAIT_S):
-                vehicle, index = key.data
-                seat = seats[id(vehicle)]
+            for key, (_, on_link) in worlds.items():
+                for seat in on_link:
+                    if seat.grant is None and now >= seat.resend_at:  # the JOIN, or the last REACHED, again
+                        outbox[key].append(seat.vehicle.codec.pack(seat.vehicle.report))
+                        seat.resend_at = now + RESEND_S
+                    waiting = waiting or seat.grant is not None
+            self._send(worlds, outbox, batched)
+            for event, _ in selector.select(FLOW_POLL_S if waiting else MAX_WAIT_S):
+                vehicle, index = event.data
                 if index < 0:
-                    world = vehicle.world
-                    assert world is not None
+                    world, on_link = worlds[id(vehicle.world)]
+                    codec = on_link[0].vehicle.codec  # the link's first vehicle parses (and counts) for all
                     while (data := world.recv()) is not None:
-                        for item in vehicle.codec.parse(data, world.target):
-                            if (isinstance(item, Grant) and item.target == vehicle.sysid and not item.acting
-                                    and item.until_us > seat.reached_us and seat.grant is None):
-                                seat.grant, seat.granted_at = item, wall()
+                        for item in codec.parse(data, world.target):
+                            if not isinstance(item, Grant):
+                                continue
+                            to = seats.get(item.target)
+                            if (to is not None and to.vehicle.world is world and not item.acting
+                                    and item.until_us > to.reached_us and to.grant is None):
+                                to.grant, to.granted_at = item, wall()
                     continue
+                seat = seats[vehicle.sysid]
                 link, gcs = vehicle.links[index], vehicle.links[0]
                 while True:
                     before = link.received_from_target
@@ -222,35 +236,52 @@ class VehicleHost:
                 next_check = now + CHECK_EVERY_S
                 if os.getppid() != parent:
                     self.stop("parent exited")
-            for seat in seats.values():
-                grant, v = seat.grant, seat.vehicle
-                if grant is None:
-                    continue
-                arrived = sum(item[2] for item in seat.inbox)
-                missing = grant.expect != EVERY_DATAGRAM and grant.expect - v.station_taken > arrived
-                if missing and now - seat.granted_at < FLOW_WAIT_S:
-                    continue
-                assert v.world is not None
-                v.world.send(v.run_grant(grant, seat.inbox))
-                seat.reached_us, seat.grant, seat.resend_at = grant.until_us, None, wall() + RESEND_S
+            for key, (_, on_link) in worlds.items():
+                for seat in on_link:
+                    grant, v = seat.grant, seat.vehicle
+                    if grant is None:
+                        continue
+                    arrived = sum(item[2] for item in seat.inbox)
+                    missing = grant.expect != EVERY_DATAGRAM and grant.expect - v.station_taken > arrived
+                    if missing and now - seat.granted_at < FLOW_WAIT_S:
+                        continue
+                    outbox[key].append(v.run_grant(grant, seat.inbox))
+                    seat.reached_us, seat.grant, seat.resend_at = grant.until_us, None, wall() + RESEND_S
 
-
-__all__ = ["VehicleHost"]
-
+    @staticmethod
+    def _send(worlds: dict[int, tuple[UdpLink, list[_Seat]]], outbox: dict[int, list[bytes]], batched) -> None:
+        """Send each world link's frames, as few datagrams as they fit in."""
+        for key, frames in outbox.items():
+            if frames:
+                for datagram in batched(frames):
+                    worlds[key][0].send(datagram)
+                frames.clear()
 
 
 def host_of(specs: Sequence[VehicleArgs]) -> VehicleHost:
     """A host of the vehicles ``specs`` say, their sockets open (those already opened are
-    closed again when one cannot be: :class:`sitl.process.UsageError`)."""
+    closed again when one cannot be: :class:`sitl.process.UsageError`). Vehicles of one
+    world share one world socket, so what the world and the host say to each other at a
+    boundary is a datagram or two, not one per vehicle."""
+    from mission.wire.ports import LinkError
     from sitl.process import SitlInstance, UsageError
 
+    shared: UdpLink | None = None
+    worlds = {spec.world_url for spec in specs}
+    if len(specs) > 1 and len(worlds) == 1 and None not in worlds:
+        try:
+            shared = UdpLink(specs[0].world_url or "", "world", strangers=False)
+        except LinkError as error:
+            raise UsageError(str(error)) from None
     vehicles: list[SitlInstance] = []
     try:
-        for spec in specs:
-            vehicles.append(SitlInstance(spec))
+        for k, spec in enumerate(specs):
+            vehicles.append(SitlInstance(spec, world_link=shared, owns_world=k == 0))
     except UsageError:
         for v in vehicles:
             v.close()
+        if shared is not None:
+            shared.close()
         raise
     return VehicleHost(vehicles)
 

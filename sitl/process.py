@@ -105,13 +105,16 @@ class SitlInstance:
     clock: SimClock | GrantedClock  #: the free-running or the world's granted clock, once it runs
 
     def __init__(self, spec: VehicleArgs, links: tuple[Sequence[Link], Link] | None = None,
-                 world_key: bytes | None = None) -> None:
+                 world_key: bytes | None = None, world_link: UdpLink | None = None,
+                 owns_world: bool = True) -> None:
         """``spec``: its command line (:meth:`VehicleArgs.from_namespace` of what
         :func:`~mission.wire.vehicle_args.add_vehicle_arguments` parsed). ``links``: the
         MAVLink links (GCS first) and the
         world's link already made (a fleet in one process: :class:`sitl.link.MemoryLink`),
         instead of sockets for the URLs of ``spec``, and ``world_key`` the world's key
-        instead of the file ``spec`` names."""
+        instead of the file ``spec`` names. ``world_link``: the world socket it shares with
+        the other vehicles of its host (:mod:`sitl.host`); the one that ``owns_world``
+        closes it and counts what it refused."""
         self.spec = spec
         self.kind, self.sysid = spec.kind, spec.sysid
         if ports.sysid_problem(self.sysid):
@@ -144,14 +147,16 @@ class SitlInstance:
         access = spec.api_access or (ApiAccess.SIGNED if key is not None else ApiAccess.OPEN)
         state_dir = _state_dir(spec.state_dir)
         self.links: list[Link] = []
-        self.world: Link | None = None
+        self.world: Link | None = world_link
+        self.owns_world = owns_world
         try:
             if links is not None:
                 self.links, self.world = list(links[0]), links[1]
             else:  # the GCS and world links are their peers' alone (and a read-only API link its listener's)
                 self.links = [UdpLink(self.gcs_url, "GCS", strangers=False),
                               UdpLink(self.api_url, "API", strangers=access is not ApiAccess.READ_ONLY)]
-                self.world = UdpLink(self.world_url, "world", strangers=False) if self.world_url else None
+                if self.world is None and self.world_url:
+                    self.world = UdpLink(self.world_url, "world", strangers=False)
         except LinkError as error:
             self.close()
             raise UsageError(str(error)) from None
@@ -323,7 +328,7 @@ class SitlInstance:
         api["refused"] = {**api["refused"], **self.face.api_refused()}
         if self.world is not None and hasattr(self, "codec"):
             refused, refused_from = dict(self.codec.refused), dict(self.codec.refused_from)
-            if isinstance(self.world, UdpLink) and self.world.strangers:
+            if isinstance(self.world, UdpLink) and self.world.strangers and self.owns_world:
                 refused[NOT_FROM_PEER] = self.world.strangers
                 for where, n in self.world.stranger_from.items():
                     refused_from[where] = refused_from.get(where, 0) + n
@@ -334,7 +339,7 @@ class SitlInstance:
         """Close the sockets."""
         for link in self.links:
             link.close()
-        if self.world is not None:
+        if self.world is not None and self.owns_world:
             self.world.close()
 
 

@@ -49,6 +49,25 @@ def test_a_hosts_vehicles_are_consecutive_instances_each_with_its_own_system_por
         hosted(VehicleArgs.from_argv(["rover", "--gcs-url=udpin:127.0.0.1:9"]), 2)
 
 
+def test_a_hosts_vehicles_in_one_world_share_one_world_socket(tmp_path):
+    """So the world's grants to them come in one datagram, and their reports go in one."""
+    from mission.wire.keys import fresh_key, write_key
+    from sitl.host import host_of
+
+    key = write_key(tmp_path / "world.key", fresh_key())
+    world_port, gcs_port = free_udp_ports(2)
+    first = VehicleArgs.from_argv(["rover", f"--instance={_instances(3)}", "--sysid=21", f"--world-key={key}",
+                                   f"--world=udpout:127.0.0.1:{world_port}", f"--gcs-url=udpout:127.0.0.1:{gcs_port}"])
+    host = host_of(hosted(first, 3, sysid_given=True))
+    try:
+        assert len({id(v.world) for v in host.vehicles}) == 1 and host.vehicles[0].world is not None
+        assert [v.owns_world for v in host.vehicles] == [True, False, False]  # it closes it, and counts for it
+        assert len({v.links[0].local_address for v in host.vehicles}) == 3  # but each its own GCS socket
+    finally:
+        host.close()
+    assert host.vehicles[0].world.sock.fileno() == -1
+
+
 @pytest.mark.timeout(60)
 def test_bad_counts_are_one_line_and_exit_2():
     cases = [["--count=0"], ["--count=251"], ["--count=many"], ["--count=2", "--api-url=udpout:127.0.0.1:9"],

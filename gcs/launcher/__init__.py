@@ -24,7 +24,6 @@ handles on the processes) and :mod:`~gcs.launcher.fleet` (running them).
 
 from gcs.launcher.fleet import (  # noqa: F401
     Fleet,
-    child_environment,
     default_ready_timeout_s,
     endpoint_table,
     start_fleet,
@@ -59,6 +58,7 @@ from gcs.launcher.processes import (  # noqa: F401
     VehicleProcess,
     WorldProcess,
 )
+from gcs.launcher.spawner import child_environment  # noqa: F401
 
 __all__ = [
     "COMMAND_ENV",

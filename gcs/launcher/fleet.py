@@ -11,17 +11,13 @@ import os
 import selectors
 import shlex
 import signal
-import socket
 import subprocess
-import sys
 import threading
 import time
 import weakref
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import Future
 from dataclasses import replace
 from pathlib import Path
-from queue import SimpleQueue
 
 from gcs.launcher.plan import (
     _MAX_PARTIAL,
@@ -36,6 +32,7 @@ from gcs.launcher.plan import (
     default_world_command,
 )
 from gcs.launcher.processes import ForkServer, HostProcess, VehicleProcess, WorldProcess, _signal
+from gcs.launcher.spawner import SPAWNER, can_fork, child_environment
 from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
 from mission.wire.ports import LOOPBACK
 from mission.wire.vehicle_args import PARENT_PID_ENV
@@ -45,45 +42,6 @@ class WorldPortTaken(FleetStartError, PortTaken):
     """The world could not listen: its port was taken by the time it started (exit 2)."""
 
 
-class _Spawner:
-    """One long-lived thread that forks every vehicle process.
-
-    Linux's ``PR_SET_PDEATHSIG`` fires when the *thread* that forked a child ends, not
-    the process; forking from a thread that lives as long as the launcher keeps a fleet
-    started from a short-lived worker thread (a Textual worker, say) from being killed
-    when that worker returns.
-    """
-
-    def __init__(self) -> None:
-        self._queue: SimpleQueue = SimpleQueue()
-        self._thread: threading.Thread | None = None
-        self._lock = threading.Lock()
-
-    @property
-    def thread(self) -> threading.Thread | None:
-        """The spawner thread, once started."""
-        return self._thread
-
-    def call(self, fn: Callable[[], object]) -> object:
-        """Run ``fn`` on the spawner thread and return its result (or raise its error)."""
-        with self._lock:
-            if self._thread is None or not self._thread.is_alive():
-                self._thread = threading.Thread(target=self._loop, name="concord-spawner", daemon=True)
-                self._thread.start()
-        future: Future = Future()
-        self._queue.put((fn, future))
-        return future.result()
-
-    def _loop(self) -> None:
-        while True:
-            fn, future = self._queue.get()
-            try:
-                future.set_result(fn())
-            except BaseException as error:  # handed to the caller
-                future.set_exception(error)
-
-
-_SPAWNER = _Spawner()
 
 
 _RUNNING: weakref.WeakSet[Fleet] = weakref.WeakSet()
@@ -94,14 +52,6 @@ def _stop_running_fleets() -> None:
     """Stop every fleet still running when the interpreter exits."""
     for fleet in list(_RUNNING):
         fleet.stop()
-
-
-def child_environment(base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment a vehicle runs in: ``base`` (default ``os.environ``) without
-    ``PYTHONDONTWRITEBYTECODE``, so each vehicle writes and reuses its ``.pyc`` files."""
-    env = dict(os.environ if base is None else base)
-    env.pop("PYTHONDONTWRITEBYTECODE", None)
-    return env
 
 
 def default_ready_timeout_s(n: int) -> float:
@@ -174,7 +124,7 @@ class Fleet:
         #: the run's key files, written when the fleet starts
         self.keys = KeyFolder(signing=signing_key, world=self.world_key, prefix="concord-fleet-")
         if fork_server is None:
-            fork_server = command is None and not os.environ.get(COMMAND_ENV, "").strip() and _can_fork()
+            fork_server = command is None and not os.environ.get(COMMAND_ENV, "").strip() and can_fork()
         self.command = list(command) if command is not None else default_command()
         #: the fork server the vehicles come from (made at :meth:`start`), if forked
         self.fork_server: ForkServer | None = ForkServer() if fork_server else None
@@ -244,7 +194,7 @@ class Fleet:
         _RUNNING.add(self)
         t0 = time.monotonic()
         try:
-            _SPAWNER.call(lambda: self._spawn_all(env))
+            SPAWNER.call(lambda: self._spawn_all(env))
         except OSError as error:
             self.stop()
             raise FleetStartError(f"cannot start {shlex.join(self.command)}: {error}") from None
@@ -448,8 +398,8 @@ class Fleet:
         if self._stopped:
             return
         self._stopping = True
-        if self._started and threading.current_thread() is not _SPAWNER.thread:
-            _SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
+        if self._started and threading.current_thread() is not SPAWNER.thread:
+            SPAWNER.call(lambda: None)  # a spawn interrupted by Ctrl-C has finished forking
         started = list({id(v.process): v.process for v in self._children if v.process is not None}.values())
         for process in started:
             _signal(process, signal.SIGTERM)
@@ -496,11 +446,6 @@ def _runs(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehiclePr
     sizes = [n // k + (i < n % k) for i in range(k)] if k else []
     starts = [sum(sizes[:i]) for i in range(k)]
     return [list(vehicles[a : a + size]) for a, size in zip(starts, sizes)]
-
-
-def _can_fork() -> bool:
-    """Whether vehicles can come from a fork server here (Linux: fork and SCM_RIGHTS)."""
-    return sys.platform.startswith("linux") and hasattr(socket, "send_fds") and hasattr(socket, "SOCK_SEQPACKET")
 
 
 def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]) -> str:
