@@ -56,7 +56,11 @@ def add_signing_switch(parser: argparse.ArgumentParser) -> None:
                         "unless --signing-key names one")
 
 
-AUTO, EACH = "auto", "each"  #: --hosts: one host per CPU core; one process per vehicle
+AUTO, EACH = "auto", "each"  #: --hosts: HOSTS_PER_CORE hosts per CPU core; one process per vehicle
+#: auto's hosts per core: in lockstep every host waits at each boundary for the slowest, and
+#: with one per core the cores idle a third of the time (130 % of 2 cores busy at 200
+#: vehicles); four per core keep them 80 % busy for a few MB each (tests/bench/bench_hosts.py)
+HOSTS_PER_CORE = 4
 
 
 def hosts_arg(text: str) -> int | str:
@@ -77,7 +81,7 @@ def add_hosts_option(parser: argparse.ArgumentParser) -> None:
     """``--hosts K|auto|each`` (default auto), for the commands that start a fleet."""
     parser.add_argument("--hosts", type=hosts_arg, default=AUTO, metavar="K|auto|each",
                         help="run the vehicles in K processes, each vehicle still its own MAVLink system with its "
-                        "own ports (default auto: one per CPU core; each: one process per vehicle)")
+                        f"own ports (default auto: {HOSTS_PER_CORE} per CPU core; each: one process per vehicle)")
 
 
 def host_count(hosts: int | str, n: int) -> int | None:
@@ -90,5 +94,5 @@ def host_count(hosts: int | str, n: int) -> int | None:
 
     if hosts == EACH or (hosts == AUTO and os.environ.get(COMMAND_ENV, "").strip()):
         return None
-    k = (os.cpu_count() or 1) if hosts == AUTO else int(hosts)
+    k = HOSTS_PER_CORE * (os.cpu_count() or 1) if hosts == AUTO else int(hosts)
     return k if k < n else None

@@ -24,10 +24,10 @@ MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def start(tmp_path, name, speedup="max", prefix=(), hosts="auto"):
-    """``concord up`` (in lockstep, its default) headless on its own ports, its vehicles in
-    ``hosts`` (its default, auto: one host per core), after the command ``prefix`` (such as
-    taskset's); (process, GCS port)."""
+def start(tmp_path, name, speedup="max", prefix=(), hosts="2"):
+    """``concord up`` (in lockstep, its default) headless on its own ports, its four vehicles
+    in ``hosts`` (``--hosts``: by default two hosts of two), after the command ``prefix``
+    (such as taskset's); (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
         [*prefix, sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,

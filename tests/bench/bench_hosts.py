@@ -4,8 +4,8 @@
     .venv/bin/python -m tests.bench.bench_hosts [--sizes 50,200] [--hosts auto,each] [--seconds 10]
 
 For each size (half quadrotors, half robots, on the ground and disarmed) and each
-placement (``each``: one process per vehicle; ``auto``: one host per CPU core, as
-``concord fleet up`` does; or a number of hosts), it starts the fleet with
+placement (``each``: one process per vehicle; ``auto``: as ``concord fleet up`` places
+them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hosts), it starts the fleet with
 :class:`gcs.launcher.Fleet` in lockstep at ``--speedup max`` and listens on its GCS port:
 
 - *heard within*: wall seconds from the start of the launch until every vehicle's
@@ -14,7 +14,7 @@ placement (``each``: one process per vehicle; ``auto``: one host per CPU core, a
   ``--seconds`` once every vehicle was heard (the issue's real-time factor);
 - *PSS*: the fleet's proportional set size (vehicles or hosts, the world, the fork
   server), GB, at the end of the window;
-- the CPU shares of the vehicles' processes and of the world.
+- the CPU shares (per cent of one core) of the vehicles' processes and of the world over the window.
 
 Compare the lines of one size with each other (same machine, same minute).
 """
@@ -28,6 +28,7 @@ import select
 import time
 from pathlib import Path
 
+from concord.args import HOSTS_PER_CORE
 from gcs.launcher import Fleet, FleetSpec
 from gcs.link import GcsLink
 
@@ -56,7 +57,7 @@ def _hosts(placement: str, n: int) -> int | None:
     """Fleet's ``hosts`` for a placement word."""
     if placement == "each":
         return None
-    k = (os.cpu_count() or 1) if placement == "auto" else int(placement)
+    k = HOSTS_PER_CORE * (os.cpu_count() or 1) if placement == "auto" else int(placement)
     return k if k < n else None
 
 
@@ -71,6 +72,9 @@ def run(n: int, placement: str, seconds: float) -> dict:
         first: dict[int, tuple[float, float]] = {}
         last: dict[int, tuple[float, float]] = {}
         heard_s, end = math.nan, time.monotonic() + 60.0
+        pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
+        assert fleet.world is not None and fleet.world.pid is not None  # in lockstep
+        world, cpu0, window0 = fleet.world.pid, {}, time.monotonic()
         while (now := time.monotonic()) < end:
             select.select([link.fileno()], [], [], 0.02)
             for sysid, msg in link.poll(now):
@@ -82,13 +86,17 @@ def run(n: int, placement: str, seconds: float) -> dict:
                 heard_s = now - t0
                 first.clear()  # the window starts now, every vehicle running
                 end = now + seconds
-        pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
+                cpu0 = {pid: _cpu_s(pid) for pid in pids + [world]}
+                window0 = now
+        window = time.monotonic() - window0
+        cpu = {pid: (_cpu_s(pid) - cpu0[pid]) / window for pid in cpu0}
         others = [p.pid for p in (fleet.world, fleet.fork_server) if p is not None and p.pid is not None]
         pss = sum(_pss_gb(p) for p in pids + others)
         link.close()
         rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
     return {"rtf": min(rates) if len(rates) == n else math.nan, "heard_s": heard_s, "ready_s": ready_s,
-            "pss_gb": pss, "processes": len(pids)}
+            "pss_gb": pss, "processes": len(pids), "world_cpu": 100 * cpu.pop(world, math.nan),
+            "vehicles_cpu": 100 * sum(cpu.values())}
 
 
 def main() -> None:
@@ -99,12 +107,12 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
     args = parser.parse_args()
     print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
-    print("    n  placement      processes  ready s  heard within s     RTF   fleet PSS GB")
+    print("    n  placement      processes  ready s  heard within s     RTF   fleet PSS GB  CPU % vehicles, world")
     for n in (int(s) for s in args.sizes.split(",")):
         for placement in args.hosts.split(","):
             r = run(n, placement, args.seconds)
             print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
-                  f"{r['rtf']:6.2f}x  {r['pss_gb']:12.2f}", flush=True)
+                  f"{r['rtf']:6.2f}x  {r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f}", flush=True)
 
 
 if __name__ == "__main__":
