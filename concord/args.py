@@ -63,16 +63,22 @@ AUTO, EACH = "auto", "each"  #: --hosts: HOSTS_PER_CORE hosts per CPU core; one 
 HOSTS_PER_CORE = 4
 
 
+def counting_number(text: str) -> int | None:
+    """``text`` as a whole number from 1, or None if it is not one (for a flag's type)."""
+    try:
+        value = int(text)
+    except ValueError:
+        return None
+    return value if value >= 1 else None
+
+
 def hosts_arg(text: str) -> int | str:
     """``--hosts``: ``auto``, ``each`` or a number of processes from 1."""
     word = text.strip()
     if word in (AUTO, EACH):
         return word
-    try:
-        value = int(word)
-    except ValueError:
-        value = 0
-    if value < 1:
+    value = counting_number(word)
+    if value is None:
         raise argparse.ArgumentTypeError(f"expected 'auto', 'each' or a number of processes from 1, got {text!r}")
     return value
 

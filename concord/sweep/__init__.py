@@ -28,11 +28,10 @@ TIMED_S = 60.0  #: the simulated seconds of a sweep's mission timed on ideal age
 
 def _workers(text: str) -> int:
     """A positive number of workers, for --workers."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
+    from concord.args import counting_number  # (concord.args brings the launcher: only when parsing)
+
+    value = counting_number(text)
+    if value is None:
         raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
     return value
 

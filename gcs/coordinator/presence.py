@@ -47,12 +47,13 @@ class Presence:
         """Flag the vehicles lost or back at ``now`` (logged, and kept in :attr:`outages`):
         whether any changed, and those that came back (to rejoin), in mission order."""
         stats = getattr(self.link, "stats", None) or {}
+        wall = self.wall_floor() if self.wall_floor is not None else None
         changed, back = False, []
         for v in self.vehicles.values():
             vs = self.view.state(v.sysid)
             flagged = bool(getattr(stats.get(v.sysid), "lost", False)) if hasattr(stats, "get") else False
             last = getattr(vs, "last_update", None) if vs is not None else None
-            stale = last is None or self._stale(v.sysid, float(last), now)
+            stale = last is None or self._stale(v.sysid, float(last), now, wall)
             lost = flagged or stale
             if lost and not v.lost:
                 v.lost, changed = True, True
@@ -69,10 +70,10 @@ class Presence:
                 back.append(v)
         return changed, back
 
-    def _stale(self, sysid: int, last: float, now: float) -> bool:
-        """Whether an update at ``last`` is older than ``lost_after_s`` at ``now``."""
+    def _stale(self, sysid: int, last: float, now: float, wall: float | None) -> bool:
+        """Whether an update at ``last`` is older than ``lost_after_s`` at ``now`` (wall time
+        ``wall``, the floor's; None: no floor)."""
         seen = self._updated.get(sysid)
-        wall = self.wall_floor() if self.wall_floor is not None else None
         if seen is None or seen[0] != last:
             seen = self._updated[sysid] = (last, wall)
         return lost(self.lost_after_s, last, seen[1], now, wall)

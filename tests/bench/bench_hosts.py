@@ -26,31 +26,12 @@ import math
 import os
 import select
 import time
-from pathlib import Path
 
 from concord.args import HOSTS_PER_CORE
 from gcs.launcher import Fleet, FleetSpec
 from gcs.link import GcsLink
-
-
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process so far (Linux /proc)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return math.nan
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _pss_gb(pid: int) -> float:
-    """A process's PSS, GB (NaN when it cannot be read)."""
-    try:
-        for line in Path(f"/proc/{pid}/smaps_rollup").read_text().splitlines():
-            if line.startswith("Pss:"):
-                return int(line.split()[1]) / 1024 / 1024
-    except OSError:
-        pass
-    return math.nan
+from tests.bench.bench_launcher import memory_mb
+from tests.bench.bench_lockstep import _cpu_s
 
 
 def _hosts(placement: str, n: int) -> int | None:
@@ -91,7 +72,7 @@ def run(n: int, placement: str, seconds: float) -> dict:
         window = time.monotonic() - window0
         cpu = {pid: (_cpu_s(pid) - cpu0[pid]) / window for pid in cpu0}
         others = [p.pid for p in (fleet.world, fleet.fork_server) if p is not None and p.pid is not None]
-        pss = sum(_pss_gb(p) for p in pids + others)
+        pss = sum(memory_mb(p)["Pss"] for p in pids + others) / 1024
         link.close()
         rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
     return {"rtf": min(rates) if len(rates) == n else math.nan, "heard_s": heard_s, "ready_s": ready_s,
