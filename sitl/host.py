@@ -182,7 +182,6 @@ class VehicleHost:
         Vehicles that share a world socket hear their grants in one datagram, parsed once,
         and send their reports of one pass together."""
         from mission.dialect.world import EVERY_DATAGRAM, Grant
-        from sitl.world import batched
 
         self._register(selector)
         seats = {v.sysid: _Seat(v) for v in self.vehicles}
@@ -199,7 +198,7 @@ class VehicleHost:
                 seat.resend_at = wall() + RESEND_S
         parent, next_check = os.getppid(), wall() + CHECK_EVERY_S
         while self.stop_reason is None:
-            self._send(worlds, outbox, batched)
+            self._send(worlds, outbox)
             now = wall()
             waiting = False
             for key, (_, on_link) in worlds.items():
@@ -208,7 +207,7 @@ class VehicleHost:
                         outbox[key].append(seat.vehicle.codec.pack(seat.vehicle.report))
                         seat.resend_at = now + RESEND_S
                     waiting = waiting or seat.grant is not None
-            self._send(worlds, outbox, batched)
+            self._send(worlds, outbox)
             for event, _ in selector.select(FLOW_POLL_S if waiting else MAX_WAIT_S):
                 vehicle, index = event.data
                 if index < 0:
@@ -249,8 +248,10 @@ class VehicleHost:
                     seat.reached_us, seat.grant, seat.resend_at = grant.until_us, None, wall() + RESEND_S
 
     @staticmethod
-    def _send(worlds: dict[int, tuple[UdpLink, list[_Seat]]], outbox: dict[int, list[bytes]], batched) -> None:
+    def _send(worlds: dict[int, tuple[UdpLink, list[_Seat]]], outbox: dict[int, list[bytes]]) -> None:
         """Send each world link's frames, as few datagrams as they fit in."""
+        from sitl.world import batched
+
         for key, frames in outbox.items():
             if frames:
                 for datagram in batched(frames):

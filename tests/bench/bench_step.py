@@ -1,0 +1,59 @@
+"""Benchmark: what one vehicle step costs in CPU, split into the autopilot (plant, sensors,
+controllers, modes) and the MAVLink face (telemetry built, packed and sent) — the cost
+that bounds a fleet's real-time factor whatever the processes (prints numbers).
+
+    .venv/bin/python -m tests.bench.bench_step [--seconds 10]
+
+Each kind steps on the ground, disarmed, with the face's default streams on two links
+(as the vehicles of tests/bench/bench_hosts.py do), over ``--seconds`` simulated seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from mission.vocabulary import Kind
+from sitl.autopilot import Autopilot
+from sitl.consensus import install
+from sitl.face import Face
+from sitl.link import MemoryLink
+
+
+def measure(kind: Kind, seconds: float) -> dict[str, float]:
+    """µs per step of the autopilot and of the face, and CPU ms per simulated second."""
+    autopilot = Autopilot(kind)
+    install(autopilot, 1)
+    face = Face(autopilot, 1, [MemoryLink("GCS", lambda data: None), MemoryLink("API", lambda data: None)],
+                names=["GCS", "API"])
+    face.warm_up()
+    steps = int(seconds / autopilot.dt_s)
+    spent = {"autopilot": 0.0, "face": 0.0}
+    clock = time.process_time
+    for k in range(steps):
+        t = k * autopilot.dt_s
+        t0 = clock()
+        autopilot.tick(t, None)
+        t1 = clock()
+        face.tick(t)
+        spent["autopilot"] += t1 - t0
+        spent["face"] += clock() - t1
+    total = spent["autopilot"] + spent["face"]
+    return {"dt_ms": autopilot.dt_s * 1e3, "autopilot_us": 1e6 * spent["autopilot"] / steps,
+            "face_us": 1e6 * spent["face"] / steps, "ms_per_sim_s": 1e3 * total / seconds}
+
+
+def main() -> None:
+    """Print one line per kind."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per kind")
+    args = parser.parse_args()
+    print("kind   step ms  autopilot µs/step  face µs/step  CPU ms per simulated s")
+    for kind in Kind:
+        r = measure(kind, args.seconds)
+        print(f"{kind:5}  {r['dt_ms']:7.0f}  {r['autopilot_us']:17.0f}  {r['face_us']:12.0f}  "
+              f"{r['ms_per_sim_s']:22.1f}")
+
+
+if __name__ == "__main__":
+    main()
