@@ -180,6 +180,7 @@ class Face:
                 c["truncated"] += 1  # a frame cut short at the datagram's end
             codec.buf, codec.buf_index = bytearray(), 0
             codec.expected_length = mavlink.HEADER_LEN_V1 + 2
+        self.flush()
 
     def tick(self, t_s: float) -> None:
         """After the autopilot's tick at ``t_s``: due streams, events, the Concord outbox,
@@ -202,6 +203,13 @@ class Face:
         except Exception as error:
             self.counters["stream_error"] += 1
             self.complain(t_s, M.MAV_SEVERITY_ERROR, f"face: {type(error).__name__}: {error}")
+        self.flush()
+
+    def flush(self) -> None:
+        """Send what the links have queued (:class:`sitl.face_link.Outbox`): the end of
+        each entry point, so that an answer goes out with the datagram it answers."""
+        for link in self.links:
+            link.outbox.flush()
 
     # --- reports --------------------------------------------------------------------------
 

@@ -16,6 +16,35 @@ from mission.dialect.signing import SigningCodec
 from sitl.link import Transport
 
 COMPONENT = M.MAV_COMP_ID_AUTOPILOT1  #: the face's own component (its codecs')
+#: the most a link's datagram holds: an Ethernet MTU's UDP payload, so that none is fragmented
+DATAGRAM_BYTES = 1472
+
+
+class Outbox:
+    """The frames a link's codec writes between two flushes, sent together in as
+    few datagrams of at most :data:`DATAGRAM_BYTES` as they fit in (a frame is never
+    split), as PX4's MAVLink module sends the messages of one of its loops: a datagram
+    costs a system call, a frame only its bytes."""
+
+    def __init__(self, transport: Transport) -> None:
+        self.transport = transport
+        self._frames: list[bytes] = []
+        self._size = 0
+
+    def write(self, data: bytes) -> None:
+        """Queue one frame (the codec's file method)."""
+        if self._size + len(data) > DATAGRAM_BYTES:
+            self.flush()
+        self._frames.append(bytes(data))
+        self._size += len(data)
+
+    def flush(self) -> None:
+        """Send what is queued."""
+        if self._frames:
+            data = b"".join(self._frames)
+            self._frames.clear()
+            self._size = 0
+            self.transport.write(data)
 
 
 class FaceLink:
@@ -23,7 +52,8 @@ class FaceLink:
 
     def __init__(self, index: int, transport: Transport, sysid: int, name: str) -> None:
         self.index, self.transport, self.name = index, transport, name
-        self.codec = SigningCodec(transport, sysid, COMPONENT)
+        self.outbox = Outbox(transport)  #: what the codec writes, until the face flushes it
+        self.codec = SigningCodec(self.outbox, sysid, COMPONENT)
         self.codec.robust_parsing = True
         self.intervals: dict[int, float | None] = {}  #: msg id → interval s (None: off)
         self.due: dict[int, float] = {}  #: msg id → next sim time (enabled streams only)

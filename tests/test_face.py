@@ -214,10 +214,8 @@ class Rig:
     def received(self, link: int = 0, kind: str | None = None) -> list:
         """Messages the face wrote on ``link`` since the last call (of type ``kind`` only, if given)."""
         out = []
-        for data in self.links[link].out:
-            msg = self.parser[link].parse_char(data)
-            if msg is not None:
-                out.append(msg)
+        for data in self.links[link].out:  # a datagram holds one or more frames
+            out.extend(self.parser[link].parse_buffer(data) or [])
         self.links[link].out.clear()
         return [m for m in out if kind is None or m.get_type() == kind]
 
@@ -428,7 +426,7 @@ def test_a_driven_rovers_servo_outputs_follow_its_wheels():
         t = step * ap.dt_s
         ap.tick(t)
         face.tick(t)
-        msgs = [m for m in map(parser.parse_char, link.out) if m is not None]
+        msgs = [m for data in link.out for m in parser.parse_buffer(data) or []]
         link.out.clear()
         for servo in (m for m in msgs if m.get_type() == "SERVO_OUTPUT_RAW"):
             actual = tuple(float(w[0]) for w in ap.vehicle.wheel_speeds)
