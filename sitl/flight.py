@@ -398,6 +398,8 @@ def _pack(st: FlightState, n: int) -> np.ndarray:
 def _per_vehicle(v: npt.ArrayLike, n: int, cols: int = 0) -> np.ndarray:
     """A setpoint's value for every vehicle as (n,) or (n, cols): for one vehicle the
     first value (or row) given, for a fleet broadcast."""
+    if n == 1 and not cols and isinstance(v, (float, int)):  # the common case, at every tick
+        return np.array((v,), dtype=np.float64)
     a = np.asarray(v, dtype=np.float64)
     if n == 1:
         a = a.reshape(1, cols) if cols else a.reshape(-1)[:1]
@@ -437,6 +439,9 @@ class FlightController:
         self.ops = ops_for(n)
         self.retune(tuning)
         self.state = FlightState()
+        #: the state the last update packed, and the FlightState it was written to: the next
+        #: update starts from it unless :attr:`state` was replaced (a fresh FlightState: a restart)
+        self._packed: tuple[np.ndarray, FlightState] | None = None
         self._key: tuple | None = None
         self._c = np.empty(_GAINS_SIZE)
         self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
@@ -485,7 +490,9 @@ class FlightController:
                 _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
                 self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
                 self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n),
-                _pack(st, n), first, dt, self._constants(), state, duty)
+                self._packed[0] if self._packed is not None and self._packed[1] is st else _pack(st, n),
+                first, dt, self._constants(), state, duty)
+        self._packed = (state, st)
         v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
         st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
         for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):
