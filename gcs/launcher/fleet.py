@@ -89,7 +89,7 @@ class Fleet:
         given to every vehicle (over what the plan says); None: the plan's key files.
     hosts
         Run the vehicles in this many processes (:mod:`sitl.host`; the plan's order cut
-        into runs as even as can be), each vehicle still its own MAVLink system with its own
+        into runs of even work, :func:`_runs`), each vehicle still its own MAVLink system with its own
         sockets; None (the default): one process per vehicle. Only with the default command.
 
     A fleet in lockstep gets a fresh world key (:attr:`world_key`) that the world and every
@@ -438,14 +438,28 @@ class Fleet:
         _RUNNING.discard(self)
 
 
+#: a vehicle's CPU per simulated second, a robot's taken as 1, for cutting a fleet into hosts
+#: of even work (``tests/bench/bench_step.py``: a quadrotor at 200 Hz 18 ms, a robot at 50 Hz 4.7 ms)
+HOST_WORK = {"quad": 4.0, "rover": 1.0}
+
+
 def _runs(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehicleProcess]]:
     """``vehicles`` in plan order cut into ``hosts`` runs (fewer if there are fewer vehicles)
-    as even as can be, the longer ones first."""
+    of work as even as can be (:data:`HOST_WORK`): in a world's lockstep every host waits
+    for the busiest, so a run of quadrotors beside a run of robots would leave a core idle.
+    Each cut is where the work so far comes closest to its share (at a tie, the later)."""
     n = len(vehicles)
     k = min(hosts, n)
-    sizes = [n // k + (i < n % k) for i in range(k)] if k else []
-    starts = [sum(sizes[:i]) for i in range(k)]
-    return [list(vehicles[a : a + size]) for a, size in zip(starts, sizes)]
+    work = [HOST_WORK.get(str(v.spec.kind), 1.0) for v in vehicles]
+    total, cuts, done, end = sum(work), [0], 0.0, 0
+    for i in range(1, k):
+        share = total * i / k
+        end, done = end + 1, done + work[end]  # every run holds one vehicle at least...
+        while end < n - (k - i) and abs(done + work[end] - share) <= abs(done - share):  # ...and leaves one each
+            end, done = end + 1, done + work[end]
+        cuts.append(end)
+    cuts.append(n)
+    return [list(vehicles[a:b]) for a, b in zip(cuts, cuts[1:])] if k else []
 
 
 def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]) -> str:
