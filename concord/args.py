@@ -84,20 +84,29 @@ def hosts_arg(text: str) -> int | str:
 
 
 def add_hosts_option(parser: argparse.ArgumentParser) -> None:
-    """``--hosts K|auto|each`` (default auto), for the commands that start a fleet."""
+    """``--hosts K|auto|each`` (default auto) and ``--scheduler ADDRESS``, for the commands
+    that start a fleet."""
     parser.add_argument("--hosts", type=hosts_arg, default=AUTO, metavar="K|auto|each",
                         help="run the vehicles in K processes, each vehicle still its own MAVLink system with its "
-                        f"own ports (default auto: {HOSTS_PER_CORE} per CPU core; each: one process per vehicle)")
+                        f"own ports (default auto: {HOSTS_PER_CORE} per CPU core, or one per worker thread with "
+                        "--scheduler; each: one process per vehicle)")
+    parser.add_argument("--scheduler", metavar="ADDRESS",
+                        help="place the vehicles' processes on the workers of the running Dask cluster whose "
+                        "scheduler is at ADDRESS (tcp://HOST:PORT), the world and the ground station here")
 
 
-def host_count(hosts: int | str, n: int) -> int | None:
+def host_count(hosts: int | str, n: int, scheduler: str | None = None) -> int | None:
     """How many processes a fleet of ``n`` runs in for ``--hosts`` (:class:`gcs.launcher.Fleet`'s
     ``hosts``); None for one per vehicle: ``each``, K at least ``n``, or ``auto`` when the
-    vehicles are a command of one's own (``CONCORD_SITL_COMMAND``), which a host cannot run."""
+    vehicles are a command of one's own (``CONCORD_SITL_COMMAND``), which a host cannot run.
+    On a cluster (``scheduler``) every vehicle is in a host: None for ``auto`` is one on each
+    worker thread."""
     import os
 
     from gcs.launcher import COMMAND_ENV
 
+    if scheduler:
+        return None if hosts == AUTO else n if hosts == EACH else min(int(hosts), n)
     if hosts == EACH or (hosts == AUTO and os.environ.get(COMMAND_ENV, "").strip()):
         return None
     k = HOSTS_PER_CORE * (os.cpu_count() or 1) if hosts == AUTO else int(hosts)

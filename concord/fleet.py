@@ -209,7 +209,7 @@ def fleet_up(args: argparse.Namespace) -> int:
              sys.stderr)
     try:
         fleet = Fleet(spec, on_exit=on_exit, signing_key=fresh_key() if signs else None,
-                      hosts=host_count(args.hosts, len(spec)))
+                      hosts=host_count(args.hosts, len(spec), args.scheduler), scheduler=args.scheduler)
     except FleetError as error:
         for s, handler in previous.items():
             signal.signal(s, handler)
@@ -244,8 +244,9 @@ def fleet_up(args: argparse.Namespace) -> int:
             emit(f"Forked:    from one fork server that loaded the vehicle code once (pid {fleet.fork_server.pid})")
         if fleet.hosts:
             pids = ", ".join(str(h.pid) for h in fleet.hosts)
-            emit(f"Hosts:     {len(fleet.hosts)} processes serve the vehicles, each its own MAVLink system with its "
-                 f"own ports (pids {pids}; --hosts)")
+            where = f" on the workers of {args.scheduler}" if args.scheduler else ""
+            emit(f"Hosts:     {len(fleet.hosts)} processes{where} serve the vehicles, each its own MAVLink system "
+                 f"with its own ports (pids {pids}; --hosts)")
         emit(_keys_line(args, fleet))
         emit(f"{len(fleet)} vehicle{'s' if len(fleet) != 1 else ''} ready in {fleet.start_s:.1f} s, {pace}; "
              "Ctrl-C stops them all")

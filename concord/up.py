@@ -142,7 +142,8 @@ def up_command(args: argparse.Namespace) -> int:
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
                       signing_key=key, sign=not args.no_signing, open_api=args.open_api, default=args.mission is None,
                       app=not headless, lockstep=not args.free_run, figures=draw_figures,
-                      hosts=host_count(args.hosts, len(mission.agents) if mission is not None else 0))
+                      hosts=host_count(args.hosts, len(mission.agents) if mission is not None else 0, args.scheduler),
+                      scheduler=args.scheduler)
     return session.run() if headless else run_app(session)
 
 

@@ -591,11 +591,11 @@ def test_hosts_are_cut_from_the_plan_by_work_not_by_count():
     """In lockstep every host waits for the busiest: a quadrotor's 200 Hz is about four robots."""
     from types import SimpleNamespace
 
-    from gcs.launcher.fleet import _runs
+    from gcs.launcher.placement import cut_into_hosts
 
     def cut(kinds: str, hosts: int) -> list[str]:
         fleet = [SimpleNamespace(spec=SimpleNamespace(kind="quad" if k == "q" else "rover"), k=k) for k in kinds]
-        return ["".join(v.k for v in run) for run in _runs(fleet, hosts)]
+        return ["".join(v.k for v in run) for run in cut_into_hosts(fleet, hosts)]
 
     assert cut("rrrrr", 2) == ["rrr", "rr"]  # even work: as even in count, the longer first
     assert cut("q" * 25 + "r" * 25, 2) == ["q" * 16, "q" * 9 + "r" * 25]

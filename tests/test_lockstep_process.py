@@ -24,14 +24,15 @@ MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def start(tmp_path, name, speedup="max", prefix=(), hosts="2"):
+def start(tmp_path, name, speedup="max", prefix=(), hosts="2", extra=()):
     """``concord up`` (in lockstep, its default) headless on its own ports, its four vehicles
     in ``hosts`` (``--hosts``: by default two hosts of two), after the command ``prefix``
     (such as taskset's); (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
         [*prefix, sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
-         "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free", "--hosts", hosts],
+         "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free", "--hosts", hosts,
+         *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
     )  # fmt: skip
     return proc, gcs_port
@@ -90,6 +91,18 @@ def test_the_same_summary_at_10x(reference, tmp_path):
     # mission's window (from the instant the station saw it running) may run a little faster
     # (11.1x seen on a loaded machine)
     assert summary["speedup"] == 10 and summary["real_time_factor"] <= 12.5
+    assert same(summary, reference)
+
+
+@pytest.mark.timeout(300)
+def test_the_same_summary_with_the_hosts_on_a_dask_cluster(reference, tmp_path):
+    """``--scheduler``: the vehicles' two hosts are tasks on a running cluster's worker,
+    the world and the ground station here; where the vehicles run changes nothing."""
+    from tests.dask_cluster import running_cluster
+
+    with running_cluster(tmp_path, threads=2) as (address, _):
+        code, out, err, summary, _ = finish(start(tmp_path, "on-a-cluster", extra=("--scheduler", address))[0])
+    assert code == 0, out[-2000:] + err[-2000:]
     assert same(summary, reference)
 
 

@@ -25,9 +25,9 @@ from concord.sweep.compute import run_batch, run_mission
 from concord.sweep.run import run_sweep
 from mission.files.missionfile import examples_dir, load_mission
 from mission.files.sweepfile import load_sweep
+from tests.dask_cluster import running_cluster, stop
 
 ROOT = Path(__file__).resolve().parents[1]
-DASK = str(Path(sys.executable).with_name("dask"))
 POISON_LOG = "CONCORD_TEST_POISON_LOG"
 POISON_SIGMA = 13.0
 
@@ -50,20 +50,6 @@ def cli(capsys, *argv: str) -> tuple[int, str, str]:
 
 def table(folder: Path) -> list[str]:
     return (folder / "results.csv").read_text().splitlines()
-
-
-def stop(process: subprocess.Popen) -> None:
-    """End ``process`` and its session's every process: SIGTERM, then SIGKILL."""
-    for sig, wait in ((signal.SIGTERM, 5), (signal.SIGKILL, 5)):
-        try:
-            os.killpg(process.pid, sig)
-        except ProcessLookupError:
-            return
-        try:
-            process.wait(timeout=wait)
-            return
-        except subprocess.TimeoutExpired:
-            continue
 
 
 # --- the embedded cluster --------------------------------------------------------
@@ -147,40 +133,11 @@ def test_a_run_that_kills_its_workers_is_retried_once_and_only_it_is_lost(tmp_pa
 
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
-    """A `dask scheduler` and two `dask worker` processes (each a nanny and its worker) on
-    127.0.0.1, the scheduler set up as the embedded cluster's (one retry of a task whose
-    worker died, one task at a time per worker); yields (address, the worker commands'
-    processes)."""
-    folder = tmp_path_factory.mktemp("dask")
-    scheduler_file = folder / "scheduler.json"
-    env = os.environ | cluster.scheduler_environment()
-    started = []
-
-    def start(name: str, *argv: str) -> subprocess.Popen:
-        with open(folder / f"{name}.log", "w") as log:
-            process = subprocess.Popen([DASK, *argv], stdout=log, stderr=subprocess.STDOUT, cwd=folder, env=env,
-                                       start_new_session=True)
-        started.append(process)
-        return process
-
-    try:
-        start("scheduler", "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-              "--scheduler-file", str(scheduler_file))
-        deadline = time.monotonic() + 30
-        while not scheduler_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        address = json.loads(scheduler_file.read_text())["address"]
-        assert address.startswith("tcp://127.0.0.1:")
-        workers = [start(f"worker{n}", "worker", address, "--host", "127.0.0.1", "--nthreads", "1", "--nworkers", "1",
-                         "--no-dashboard", "--name", f"w{n}") for n in range(2)]
-        from distributed import Client
-
-        with Client(address, timeout=30) as client:
-            client.wait_for_workers(2, timeout=30)
-        yield address, workers
-    finally:
-        for process in reversed(started):
-            stop(process)
+    """Two workers of one thread on 127.0.0.1, the scheduler set up as the embedded
+    cluster's (one retry of a task whose worker died, one task at a time per worker);
+    yields (address, the worker commands' processes)."""
+    with running_cluster(tmp_path_factory.mktemp("dask"), workers=2, env=cluster.scheduler_environment()) as found:
+        yield found
 
 
 @pytest.mark.timeout(90)
@@ -279,7 +236,9 @@ def test_bad_flags_and_files_exit_2_in_one_line(capsys, tmp_path):
 
 @pytest.mark.timeout(60)
 def test_a_scheduler_that_is_not_there_exits_2(capsys, tmp_path, monkeypatch):
-    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
+    from gcs.launcher import remote
+
+    monkeypatch.setattr(remote, "CONNECT_TIMEOUT_S", 1.0)
     sweep_file = write_sweep(tmp_path, '[axes]\n"sampling.beta" = [0.1, 0.2]')
     code, out, err = cli(capsys, "sweep", str(sweep_file), "--out", str(tmp_path / "out"),
                          "--scheduler", "tcp://127.0.0.1:9")

@@ -138,9 +138,9 @@ def sweep_command(args: argparse.Namespace) -> int:
         emit(f"concord: interrupted while making the runs ({done[0]} of {sweep.size} made): nothing ran", sys.stderr)
         return EXIT_INTERRUPTED
 
-    from concord.sweep.cluster import ClusterError
     from concord.sweep.results import boundary_lines
     from concord.sweep.run import CSV_NAME, FIGURE_NAME, MARKDOWN_NAME, SUMMARY_NAME, run_sweep, write_outputs
+    from gcs.launcher.remote import ClusterError
 
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 from concord.sweep.compute import Outcome, run_batch
+from gcs.launcher.remote import cluster_client
 from mission.files.missionfile import Mission
 
 if TYPE_CHECKING:
@@ -48,12 +49,6 @@ SCHEDULER_CONFIG = {
     "distributed.scheduler.worker-saturation": 1.0,
 }
 COUNT_WORKERS_EVERY_S = 1.0  #: a running cluster's workers may come and go: count them this often
-CONNECT_TIMEOUT_S = 10.0  #: to reach a running scheduler
-WORKER_WAIT_S = 60.0  #: for a running cluster's first worker
-
-
-class ClusterError(RuntimeError):
-    """No cluster to run on: a scheduler that cannot be reached or has no worker."""
 
 
 DASHBOARD_ADDRESS = "127.0.0.1:8787"  #: ``concord sweep --dashboard``: where the embedded scheduler's dashboard is
@@ -71,18 +66,8 @@ def dask_client(workers: int | None = None, scheduler: str | None = None, dashbo
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
-        try:
-            client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
-        except (OSError, TimeoutError, ValueError) as error:
-            raise ClusterError(f"cannot reach the scheduler at {scheduler}: {error}") from None
-        try:
-            try:
-                client.wait_for_workers(1, timeout=WORKER_WAIT_S)
-            except TimeoutError:
-                raise ClusterError(f"no worker joined the scheduler at {scheduler} in {WORKER_WAIT_S:g} s") from None
+        with cluster_client(scheduler) as client:
             yield client
-        finally:
-            client.close()
         return
     with dask.config.set(SCHEDULER_CONFIG):
         cluster = LocalCluster(

@@ -19,13 +19,13 @@ Example::
     spec = FleetSpec.from_counts(2, 1, gcs_port="free", api_ports="free")  # away from 14540/14550
 
 The package: :mod:`~gcs.launcher.plan` (the plan), :mod:`~gcs.launcher.processes` (the
-handles on the processes) and :mod:`~gcs.launcher.fleet` (running them).
+handles on the processes), :mod:`~gcs.launcher.fleet` (running them), :mod:`~gcs.launcher.placement`
+(which vehicles share a host) and :mod:`~gcs.launcher.remote` (hosts on a Dask cluster's workers).
 """
 
 from gcs.launcher.fleet import (  # noqa: F401
     Fleet,
     default_ready_timeout_s,
-    endpoint_table,
     start_fleet,
 )
 from gcs.launcher.plan import (  # noqa: F401
@@ -57,6 +57,7 @@ from gcs.launcher.processes import (  # noqa: F401
     HostProcess,
     VehicleProcess,
     WorldProcess,
+    endpoint_table,
 )
 from gcs.launcher.spawner import child_environment  # noqa: F401
 

@@ -6,7 +6,6 @@ keys written for them in a private folder while they run (:class:`mission.wire.k
 from __future__ import annotations
 
 import atexit
-import math
 import os
 import selectors
 import shlex
@@ -15,10 +14,11 @@ import subprocess
 import threading
 import time
 import weakref
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
 
+from gcs.launcher.placement import cut_into_hosts
 from gcs.launcher.plan import (
     _MAX_PARTIAL,
     COMMAND_ENV,
@@ -31,7 +31,8 @@ from gcs.launcher.plan import (
     default_host_command,
     default_world_command,
 )
-from gcs.launcher.processes import ForkServer, HostProcess, VehicleProcess, WorldProcess, _signal
+from gcs.launcher.processes import ForkServer, HostProcess, ProcessHandle, VehicleProcess, WorldProcess, _signal
+from gcs.launcher.remote import Cluster, ClusterError
 from gcs.launcher.spawner import SPAWNER, can_fork, child_environment
 from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFolder, fresh_key
 from mission.wire.ports import LOOPBACK
@@ -40,8 +41,6 @@ from mission.wire.vehicle_args import PARENT_PID_ENV
 
 class WorldPortTaken(FleetStartError, PortTaken):
     """The world could not listen: its port was taken by the time it started (exit 2)."""
-
-
 
 
 _RUNNING: weakref.WeakSet[Fleet] = weakref.WeakSet()
@@ -89,8 +88,13 @@ class Fleet:
         given to every vehicle (over what the plan says); None: the plan's key files.
     hosts
         Run the vehicles in this many processes (:mod:`sitl.host`; the plan's order cut
-        into runs of even work, :func:`_runs`), each vehicle still its own MAVLink system with its own
-        sockets; None (the default): one process per vehicle. Only with the default command.
+        into runs of even work, :func:`~gcs.launcher.placement.cut_into_hosts`), each
+        vehicle still its own MAVLink system with its own sockets; None (the default):
+        one process per vehicle. Only with the default command.
+    scheduler
+        Place the hosts on the workers of the running Dask cluster whose scheduler is at
+        this address (:mod:`gcs.launcher.remote`); the world stays here. Every vehicle is
+        then in a host: ``hosts`` of them, by default one on each worker thread.
 
     A fleet in lockstep gets a fresh world key (:attr:`world_key`) that the world and every
     vehicle are given, and that a ground station joining the world needs; the key files
@@ -113,18 +117,22 @@ class Fleet:
         fork_server: bool | None = None,
         signing_key: bytes | None = None,
         hosts: int | None = None,
+        scheduler: str | None = None,
     ) -> None:
         if hosts is not None and not 1 <= hosts:
             raise FleetError(f"hosts must be at least 1, got {hosts}")
-        if hosts is not None and (command is not None or os.environ.get(COMMAND_ENV, "").strip()):
+        if (hosts is not None or scheduler) and (command is not None or os.environ.get(COMMAND_ENV, "").strip()):
             raise FleetError(f"hosts need the default vehicle command (not {COMMAND_ENV} or a command of one's own)")
         self.spec = spec
         #: the world's key (None: no world), made for this fleet
         self.world_key: bytes | None = fresh_key() if spec.world is not None else None
         #: the run's key files, written when the fleet starts
         self.keys = KeyFolder(signing=signing_key, world=self.world_key, prefix="concord-fleet-")
+        #: the running Dask cluster the hosts are placed on (None: here)
+        self.cluster = Cluster(scheduler) if scheduler else None
         if fork_server is None:
-            fork_server = command is None and not os.environ.get(COMMAND_ENV, "").strip() and can_fork()
+            fork_server = not scheduler and command is None and not os.environ.get(COMMAND_ENV, "").strip()
+            fork_server = fork_server and can_fork()
         self.command = list(command) if command is not None else default_command()
         #: the fork server the vehicles come from (made at :meth:`start`), if forked
         self.fork_server: ForkServer | None = ForkServer() if fork_server else None
@@ -136,7 +144,10 @@ class Fleet:
         self.env = dict(env or {})
         self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
         #: the processes that host several vehicles each (empty: one process per vehicle)
-        self.hosts = [HostProcess(run) for run in _runs(self.vehicles, hosts) if len(run) > 1] if hosts else []
+        self.hosts: list[HostProcess] = []
+        if hosts and not scheduler:
+            self.hosts = [HostProcess(run) for run in cut_into_hosts(self.vehicles, hosts) if len(run) > 1]
+        self._hosts_wanted = hosts
         #: the world the vehicles run in lockstep with (None: they free-run)
         self.world = WorldProcess(spec.world) if spec.world is not None else None
         self._children: list[VehicleProcess | WorldProcess] = [*([self.world] if self.world else []), *self.vehicles]
@@ -194,7 +205,13 @@ class Fleet:
         _RUNNING.add(self)
         t0 = time.monotonic()
         try:
+            if self.cluster is not None:  # a host on every worker thread, or as many as asked
+                threads = self.cluster.open(self._hosts_wanted or 1)
+                self.hosts = [HostProcess(run) for run in cut_into_hosts(self.vehicles, self._hosts_wanted or threads)]
             SPAWNER.call(lambda: self._spawn_all(env))
+        except ClusterError as error:
+            self.stop()
+            raise FleetStartError(str(error)) from None
         except OSError as error:
             self.stop()
             raise FleetStartError(f"cannot start {shlex.join(self.command)}: {error}") from None
@@ -241,12 +258,14 @@ class Fleet:
             hosted = v.vehicles if isinstance(v, HostProcess) else []
             for member in hosted:
                 member.started_at = v.started_at
-            if server is not None and v is not self.world:
-                forked = server.spawn(v.argv(), "host") if isinstance(v, HostProcess) else server.spawn(v.spec.argv())
+            remote = self.cluster is not None and isinstance(v, HostProcess)
+            if remote or (server is not None and v is not self.world):
+                forked = _spawn(v, server, self.cluster, self.env)
                 v.process = forked
                 for member in hosted:
                     member.process = forked
                 for stream, lines in ((forked.stdout, v.stdout), (forked.stderr, v.stderr)):
+                    assert stream is not None  # forked and remote processes are piped
                     os.set_blocking(stream.fileno(), False)
                     self._selector.register(stream, selectors.EVENT_READ, (v, lines, bytearray()))
                 continue
@@ -433,33 +452,24 @@ class Fleet:
                     pass
         if self._selector is not None:
             self._selector.close()
+        if self.cluster is not None:
+            self.cluster.close()
         self.keys.remove()
         self._stopped = True
         _RUNNING.discard(self)
 
 
-#: a vehicle's CPU per simulated second, a robot's taken as 1, for cutting a fleet into hosts
-#: of even work (``tests/bench/bench_step.py``: a quadrotor at 200 Hz 18 ms, a robot at 50 Hz 4.7 ms)
-HOST_WORK = {"quad": 4.0, "rover": 1.0}
-
-
-def _runs(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehicleProcess]]:
-    """``vehicles`` in plan order cut into ``hosts`` runs (fewer if there are fewer vehicles)
-    of work as even as can be (:data:`HOST_WORK`): in a world's lockstep every host waits
-    for the busiest, so a run of quadrotors beside a run of robots would leave a core idle.
-    Each cut is where the work so far comes closest to its share (at a tie, the later)."""
-    n = len(vehicles)
-    k = min(hosts, n)
-    work = [HOST_WORK.get(str(v.spec.kind), 1.0) for v in vehicles]
-    total, cuts, done, end = sum(work), [0], 0.0, 0
-    for i in range(1, k):
-        share = total * i / k
-        end, done = end + 1, done + work[end]  # every run holds one vehicle at least...
-        while end < n - (k - i) and abs(done + work[end] - share) <= abs(done - share):  # ...and leaves one each
-            end, done = end + 1, done + work[end]
-        cuts.append(end)
-    cuts.append(n)
-    return [list(vehicles[a:b]) for a, b in zip(cuts, cuts[1:])] if k else []
+def _spawn(v: VehicleProcess | WorldProcess | HostProcess, server: ForkServer | None, cluster: Cluster | None,
+           env: Mapping[str, str]) -> ProcessHandle:
+    """A host on the cluster (its extra environment ``env``), or a vehicle or host forked
+    from the fork server."""
+    if cluster is not None and isinstance(v, HostProcess):
+        return cluster.spawn(v.argv(), env)
+    assert server is not None
+    if isinstance(v, HostProcess):
+        return server.spawn(v.argv(), "host")
+    assert isinstance(v, VehicleProcess)  # the world is never forked
+    return server.spawn(v.spec.argv())
 
 
 def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]) -> str:
@@ -481,13 +491,3 @@ def _failure(v: VehicleProcess | WorldProcess, what: str, command: Sequence[str]
 def start_fleet(spec: FleetSpec, **kwargs) -> Fleet:
     """Start ``spec`` as a :class:`Fleet` (keyword arguments as for Fleet) and return it."""
     return Fleet(spec, **kwargs).start()
-
-
-def endpoint_table(vehicles: Iterable[VehicleProcess]) -> list[str]:
-    """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
-    rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
-    for v in vehicles:
-        s = v.spec
-        start = f"{s.x_m:6.2f}, {s.y_m:6.2f}, {math.degrees(s.heading_rad):5.0f}°"
-        rows.append(f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
-    return rows

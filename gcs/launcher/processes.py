@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import re
 import select
@@ -17,7 +18,7 @@ import subprocess
 import threading
 import time
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from typing import IO, Protocol
 
 from gcs.launcher.plan import _TAIL_LINES, READY_PREFIX, VehicleSpec, WorldSpec, client_url
@@ -478,3 +479,13 @@ def _signal(process: ProcessHandle, sig: int) -> None:
         process.send_signal(sig)
     except (ProcessLookupError, OSError):
         pass
+
+
+def endpoint_table(vehicles: Iterable[VehicleProcess]) -> list[str]:
+    """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
+    rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
+    for v in vehicles:
+        s = v.spec
+        start = f"{s.x_m:6.2f}, {s.y_m:6.2f}, {math.degrees(s.heading_rad):5.0f}°"
+        rows.append(f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
+    return rows

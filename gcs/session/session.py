@@ -83,6 +83,9 @@ class Session:
     hosts
         The fleet's vehicles in this many processes (:class:`gcs.launcher.Fleet`'s
         ``hosts``); None: one process per vehicle.
+    scheduler
+        Place those processes on the workers of the running Dask cluster whose scheduler is
+        at this address (:class:`gcs.launcher.Fleet`'s ``scheduler``).
     """
 
     def __init__(self, mission: Mission | None, mission_path: Path | None, *, speedup: float | None = 1.0,
@@ -92,7 +95,7 @@ class Session:
                  open_api: bool = False, default: bool = False, out: TextIO | None = None, app: bool = False,
                  listen: str | None = None, command: str = "concord up", lockstep: bool = False,
                  world_url: str | None = None, world_key: bytes | None = None,
-                 figures: Figures | None = None, hosts: int | None = None) -> None:
+                 figures: Figures | None = None, hosts: int | None = None, scheduler: str | None = None) -> None:
         self.mission, self.figures = mission, figures
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.command = listen, command
@@ -108,7 +111,7 @@ class Session:
         self.signing_key_file, self.signing_key = signing_key_file, signing_key
         self.sign, self.open_api, self.world_key = sign, open_api, world_key
         self.default = default
-        self.hosts = hosts
+        self.hosts, self.scheduler = hosts, scheduler
         #: where its lines and its run folder's files go
         self.output = Output(command, out if out is not None else sys.stdout, app, self.station_now, self.unix_now)
         self.spec: FleetSpec | None = None
@@ -206,7 +209,8 @@ class Session:
             if self.signing_key is None and self.sign:
                 self.signing_key = fresh = fresh_key()
             try:
-                self.fleet = Fleet(spec, on_exit=self._exits.put, signing_key=fresh, hosts=self.hosts)
+                self.fleet = Fleet(spec, on_exit=self._exits.put, signing_key=fresh, hosts=self.hosts,
+                                   scheduler=self.scheduler)
             except FleetError as error:
                 return fail(self.command, f"--hosts: {error}")
             self.world_key = self.fleet.world_key
