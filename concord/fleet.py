@@ -213,7 +213,7 @@ def fleet_up(args: argparse.Namespace) -> int:
     except FleetError as error:
         for s, handler in previous.items():
             signal.signal(s, handler)
-        return fail(_PROG, f"--hosts: {error}")
+        return fail(_PROG, str(error))
     try:
         emit(f"starting {len(spec)} vehicle{'s' if len(spec) != 1 else ''} ...")
         try:
@@ -231,7 +231,7 @@ def fleet_up(args: argparse.Namespace) -> int:
         first = fleet.vehicles[0]
         emit(f"MAVSDK:    await mavsdk.add_any_connection(\"{first.api_url}\")")
         emit(f"pymavlink: mavutil.mavlink_connection(\"{first.mavutil_url}\", source_system=255)")
-        emit(f"GCS:       every vehicle sends to UDP {ports.LOOPBACK}:{first.gcs_port}; listen there "
+        emit(f"GCS:       every vehicle sends to UDP {fleet.station_host}:{first.gcs_port}; listen there "
              f"(mavproxy.py --master={first.gcs_url})")
         if spec.world is not None:
             assert fleet.world is not None  # a plan with a world makes a fleet with one

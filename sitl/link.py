@@ -1,7 +1,7 @@
 """The UDP links of a vehicle process, in pymavlink's URL forms.
 
 - ``udpout:HOST:PORT``: a socket bound to an ephemeral port (on loopback when HOST is a
-  loopback address, else on every interface), sending to HOST:PORT and receiving from
+  loopback address, else on the address the route to HOST leaves from), sending to HOST:PORT and receiving from
   whoever answers. A peer that writes to us from another address is answered too (as
   PX4 and MAVProxy do), up to :data:`MAX_EXTRA_PEERS` of them, each forgotten after
   :data:`PEER_EXPIRY_S` of silence, unless the link is its target's alone

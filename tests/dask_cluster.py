@@ -33,11 +33,11 @@ def stop(process: subprocess.Popen) -> None:
 @contextmanager
 def running_cluster(folder: Path, workers: int = 1, threads: int = 1, host: str = "127.0.0.1",
                     env: Mapping[str, str] | None = None,
-                    worker_prefix: Sequence[str] = ()) -> Iterator[tuple[str, list[subprocess.Popen]]]:
-    """A scheduler on ``host`` and ``workers`` workers of ``threads`` threads each (their
-    commands after ``worker_prefix``, such as ``ip netns exec NS``), their logs in
-    ``folder``; yields (the scheduler's address, the worker commands' processes). All are
-    stopped on leaving."""
+                    prefixes: Sequence[Sequence[str]] = ()) -> Iterator[tuple[str, list[subprocess.Popen]]]:
+    """A scheduler on ``host`` and ``workers`` workers of ``threads`` threads each (the
+    n-th one's command after ``prefixes[n]`` if given, such as ``ip netns exec NS``), their
+    logs in ``folder``; yields (the scheduler's address, the worker commands' processes).
+    All are stopped on leaving."""
     from distributed import Client
 
     scheduler_file = folder / "scheduler.json"
@@ -59,7 +59,8 @@ def running_cluster(folder: Path, workers: int = 1, threads: int = 1, host: str 
         address = json.loads(scheduler_file.read_text())["address"]
         assert address.startswith(f"tcp://{host}:")
         found = [start(f"worker{n}", ["worker", address, "--nthreads", str(threads), "--nworkers", "1",
-                                      "--no-dashboard", "--name", f"w{n}"], worker_prefix) for n in range(workers)]
+                                      "--no-dashboard", "--name", f"w{n}"], prefixes[n] if n < len(prefixes) else ())
+                 for n in range(workers)]
         with Client(address, timeout=30) as client:
             client.wait_for_workers(workers, timeout=60)
         yield address, found

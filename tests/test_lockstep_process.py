@@ -106,6 +106,29 @@ def test_the_same_summary_with_the_hosts_on_a_dask_cluster(reference, tmp_path):
     assert same(summary, reference)
 
 
+@pytest.mark.timeout(300)
+def test_the_same_summary_from_a_fleet_split_across_two_machines(reference, tmp_path):
+    """Two "machines" (tests/netns.py: this network namespace and another, a veth pair
+    between them with 1 ms of delay each way where the kernel has netem): the scheduler,
+    the world and the ground station here, a worker on each machine, so that one host runs
+    here and one there, their vehicles talking to the world and the ground station over
+    the pair. The same summary as the reference's on one machine."""
+    from tests.dask_cluster import running_cluster
+    from tests.netns import two_machines
+
+    with two_machines() as machines, running_cluster(tmp_path, workers=2, host=machines.here,
+                                                     prefixes=((), machines.prefix)) as (address, _):
+        proc, _ = start(tmp_path, "split", extra=("--scheduler", address))
+        code, out, err, summary, _ = finish(proc)
+    assert code == 0, out[-2000:] + err[-2000:]
+    assert f"ground station on udp {machines.here}:" in out
+    # the host of the three robots here, the quadrotor's there (cut by work)
+    heard = "heard on the GCS link, first heard from"
+    assert all(f"vehicle {n} (rover): {heard} {machines.here}:" in out for n in (1, 2, 3))
+    assert f"vehicle 4 (quad): {heard} {machines.there}:" in out
+    assert same(summary, reference), machines
+
+
 def _hog(seconds):
     end = time.monotonic() + seconds
     while time.monotonic() < end:

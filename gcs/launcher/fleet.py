@@ -123,13 +123,15 @@ class Fleet:
             raise FleetError(f"hosts must be at least 1, got {hosts}")
         if (hosts is not None or scheduler) and (command is not None or os.environ.get(COMMAND_ENV, "").strip()):
             raise FleetError(f"hosts need the default vehicle command (not {COMMAND_ENV} or a command of one's own)")
-        self.spec = spec
         #: the world's key (None: no world), made for this fleet
         self.world_key: bytes | None = fresh_key() if spec.world is not None else None
         #: the run's key files, written when the fleet starts
         self.keys = KeyFolder(signing=signing_key, world=self.world_key, prefix="concord-fleet-")
-        #: the running Dask cluster the hosts are placed on (None: here)
-        self.cluster = Cluster(scheduler) if scheduler else None
+        #: the running Dask cluster the hosts are placed on (None: here), and where its
+        #: workers reach this machine: the world listens there and the vehicles send there
+        self.cluster = Cluster(scheduler) if scheduler else None  # (ClusterError, a FleetError, if no route)
+        self.station_host = self.cluster.station_host if self.cluster is not None else LOOPBACK
+        self.spec = spec.reached_at(self.station_host) if self.station_host != LOOPBACK else spec
         if fork_server is None:
             fork_server = not scheduler and command is None and not os.environ.get(COMMAND_ENV, "").strip()
             fork_server = fork_server and can_fork()
@@ -142,14 +144,14 @@ class Fleet:
         self.stop_timeout_s = stop_timeout_s
         self.on_exit = on_exit
         self.env = dict(env or {})
-        self.vehicles = [VehicleProcess(v) for v in spec.vehicles]  #: in plan order
+        self.vehicles = [VehicleProcess(v) for v in self.spec.vehicles]  #: in plan order
         #: the processes that host several vehicles each (empty: one process per vehicle)
         self.hosts: list[HostProcess] = []
         if hosts and not scheduler:
             self.hosts = [HostProcess(run) for run in cut_into_hosts(self.vehicles, hosts) if len(run) > 1]
         self._hosts_wanted = hosts
         #: the world the vehicles run in lockstep with (None: they free-run)
-        self.world = WorldProcess(spec.world) if spec.world is not None else None
+        self.world = WorldProcess(self.spec.world) if self.spec.world is not None else None
         self._children: list[VehicleProcess | WorldProcess] = [*([self.world] if self.world else []), *self.vehicles]
         self.start_s: float | None = None  #: wall seconds from the first spawn to the last ready line
         self._changed = threading.Condition()

@@ -246,15 +246,16 @@ class WorldSpec:
     participants: int = 0
     timeout_s: float | None = None
     key_file: str | None = None
+    host: str = ports.LOOPBACK  #: the address it listens on (another for participants on other machines)
 
     @property
     def listen_url(self) -> str:
-        return f"udpin:{ports.LOOPBACK}:{self.port}"
+        return f"udpin:{self.host}:{self.port}"
 
     @property
     def url(self) -> str:
         """What a participant passes as ``--world``."""
-        return ports.world_url(ports.LOOPBACK, self.port)
+        return ports.world_url(self.host, self.port)
 
     def argv(self) -> list[str]:
         """The arguments after ``concord world``."""
@@ -289,6 +290,15 @@ class FleetSpec:
             check_port_free(chosen, "the world's", "--world-port")
         world = WorldSpec(chosen, speedup, len(self.vehicles) + extra_participants, timeout_s)
         vehicles = [replace(v, world_url=world.url) for v in self.vehicles]
+        return FleetSpec(tuple(vehicles), world)
+
+    def reached_at(self, host: str) -> FleetSpec:
+        """This plan for vehicles on other machines, which reach this one at ``host``: the
+        world listens there, and every vehicle sends its GCS and world links there (its API
+        link stays on its own machine's loopback, where its MAVSDK client runs)."""
+        world = replace(self.world, host=host) if self.world is not None else None
+        vehicles = [replace(v, gcs_url=ports.gcs_url(host, v.gcs_port),
+                            world_url=world.url if world is not None else v.world_url) for v in self.vehicles]
         return FleetSpec(tuple(vehicles), world)
 
     def __post_init__(self) -> None:

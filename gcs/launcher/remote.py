@@ -5,9 +5,11 @@ A host placed on a worker is one Dask task (:func:`run_host`) that starts
 a Dask queue and the signals the launcher sends the other way, and returns its exit
 status. On the launcher's side a :class:`RemoteProcess` is that task seen as a process
 (:class:`gcs.launcher.processes.ProcessHandle`): its output comes out of local pipes, so the
-launcher reads, routes and reports a remote host's vehicles as it does a local one's. A
-worker that dies (or leaves) ends its task: the host counts as killed (SIGKILL), each of
-its vehicles is reported ended, and the run goes on without them.
+launcher reads, routes and reports a remote host's vehicles as it does a local one's. Each
+task is held to the worker it was placed on (a task queued behind a host would never
+start); a worker that dies or leaves the cluster ends its hosts (they watch their parent),
+each counts as killed (SIGKILL), its vehicles are reported ended, and the run goes on
+without them; should the scheduler run such a task again, it starts nothing.
 
 The key files a host's command line names (the world's, the signing key) are read here
 and written again on the worker, readable by its owner alone, so that the worker needs
@@ -27,6 +29,8 @@ from collections.abc import Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager
 from typing import IO, TYPE_CHECKING
 
+from gcs.launcher.plan import FleetError
+
 if TYPE_CHECKING:
     from distributed import Client, Future
 
@@ -36,8 +40,27 @@ POLL_S = 0.1  #: how often either end looks at the queues and the process
 STDOUT, STDERR = 1, 2  #: which stream a line came on
 
 
-class ClusterError(RuntimeError):
+class ClusterError(FleetError):
     """No cluster to run on: a scheduler that cannot be reached or has no worker."""
+
+
+def address_towards(scheduler: str) -> str:
+    """This machine's address on the way to ``scheduler`` (``tcp://HOST:PORT``): where the
+    cluster's workers, on its network, reach the world and the ground station (loopback
+    for a scheduler on this machine's loopback). :class:`ClusterError` for an address of a
+    bad form or with no route."""
+    import socket
+    from urllib.parse import urlsplit
+
+    from mission.wire.udp import source_address
+
+    try:
+        parts = urlsplit(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+        if parts.hostname is None or parts.port is None:
+            raise ValueError("expected tcp://HOST:PORT")
+        return source_address((socket.gethostbyname(parts.hostname), parts.port))
+    except (OSError, ValueError) as error:
+        raise ClusterError(f"cannot reach the scheduler at {scheduler}: {error}") from None
 
 
 @contextmanager
@@ -129,12 +152,12 @@ class RemoteProcess:
     :class:`subprocess.Popen`'s interface the launcher needs. ``pid`` is the host's pid on
     its worker's machine (0 until it says): for messages, never signalled from here."""
 
-    def __init__(self, client: Client, argv: Sequence[str], env: Mapping[str, str]) -> None:
+    def __init__(self, client: Client, argv: Sequence[str], env: Mapping[str, str], worker: str) -> None:
         from distributed import Queue
 
         self.returncode: int | None = None
         self.pid = 0
-        self._client, self._name = client, f"concord-host-{uuid.uuid4().hex}"
+        self._client, self._name, self._worker = client, f"concord-host-{uuid.uuid4().hex}", worker
         self._lines, self._signals = Queue(self._name, client=client), Queue(f"{self._name}-signals", client=client)
         files = {}
         for arg in argv:
@@ -150,15 +173,17 @@ class RemoteProcess:
         self.stderr: IO[bytes] = os.fdopen(err_r, "rb", buffering=0)
         self._done = threading.Event()
         self._future: Future = client.submit(run_host, self._name, list(argv), files, dict(env), pure=False,
-                                             key=self._name)
+                                             key=self._name, workers=[worker], allow_other_workers=False)
         self._pump = threading.Thread(target=self._relay, name="concord-remote-host", daemon=True)
         self._pump.start()
 
     def _relay(self) -> None:
         """Its lines from the queue into the pipes until the task ends; then its status."""
         try:
+            lost = False
             while True:
-                finished = self._future.done() or self._client.status in ("closing", "closed")
+                lost = lost or self._worker not in self._client.scheduler_info().get("workers", {})
+                finished = lost or self._future.done() or self._client.status in ("closing", "closed")
                 try:
                     items = [self._lines.get(timeout=POLL_S)]
                     items += self._lines.get(batch=True)  # (returns at once: what else is there)
@@ -175,6 +200,9 @@ class RemoteProcess:
                 if finished and not items:
                     break
             try:
+                if lost:  # its task would wait for it for good: it is held to its worker
+                    self._future.cancel()
+                    raise ConnectionError(f"the worker at {self._worker} left the cluster")
                 code = int(self._future.result())
             except Exception as error:  # the worker died or left, or the task failed
                 os.write(self._err, f"worker lost: {type(error).__name__}: {error}\n".encode())
@@ -220,8 +248,11 @@ class Cluster:
 
     def __init__(self, scheduler: str) -> None:
         self.scheduler = scheduler
+        #: where its workers reach this machine (:func:`address_towards`)
+        self.station_host = address_towards(scheduler)
         self._context: AbstractContextManager[Client] | None = None
         self.client: Client | None = None
+        self._free: dict[str, int] = {}  #: worker address → its threads no host holds
 
     def open(self, hosts: int) -> int:
         """Connect; the worker threads there. :class:`ClusterError` if the scheduler cannot be
@@ -229,7 +260,9 @@ class Cluster:
         thread while it runs)."""
         self._context = cluster_client(self.scheduler)
         self.client = self._context.__enter__()
-        threads = sum(w.get("nthreads", 1) for w in self.client.scheduler_info().get("workers", {}).values())
+        workers = self.client.scheduler_info().get("workers", {})
+        self._free = {address: int(w.get("nthreads", 1)) for address, w in sorted(workers.items())}
+        threads = sum(self._free.values())
         if threads < hosts:
             self.close()
             raise ClusterError(f"the cluster at {self.scheduler} has {threads} worker thread"
@@ -237,9 +270,12 @@ class Cluster:
         return threads
 
     def spawn(self, argv: Sequence[str], env: Mapping[str, str]) -> RemoteProcess:
-        """Start a host of ``python -m sitl.host ARGV`` on a worker."""
+        """Start a host of ``python -m sitl.host ARGV`` on the worker with the most threads
+        no host holds (a task queued behind a host would never start: it runs for good)."""
         assert self.client is not None, "spawn() after open()"
-        return RemoteProcess(self.client, argv, env)
+        worker = max(self._free, key=lambda address: self._free[address])
+        self._free[worker] -= 1
+        return RemoteProcess(self.client, argv, env, worker)
 
     def close(self) -> None:
         """Disconnect (the hosts have ended by then)."""

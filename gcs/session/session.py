@@ -212,10 +212,13 @@ class Session:
                 self.fleet = Fleet(spec, on_exit=self._exits.put, signing_key=fresh, hosts=self.hosts,
                                    scheduler=self.scheduler)
             except FleetError as error:
-                return fail(self.command, f"--hosts: {error}")
+                return fail(self.command, str(error))
+            self.spec = spec = self.fleet.spec  # (on a cluster: on the addresses its workers reach)
             self.world_key = self.fleet.world_key
+            if spec.world is not None:
+                self.world_url = spec.world.url
             gcs_port = spec.vehicles[0].gcs_port
-            listen = f"udpin:{ports.LOOPBACK}:{gcs_port}"
+            listen = f"udpin:{self.fleet.station_host}:{gcs_port}"
             info.update(default_mission=self.default, gcs_port=gcs_port, api_access=access, vehicles=[
                 {"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles])
         else:
@@ -281,7 +284,7 @@ class Session:
         else:
             pace = f"at {self.speedup:g}x"
         self.output.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
-                        f"ground station on udp {ports.LOOPBACK}:{spec.vehicles[0].gcs_port}")
+                        f"ground station on udp {self.fleet.station_host}:{spec.vehicles[0].gcs_port}")
         self.fleet.start()
         self.link.trust.pin(self.fleet.roster())
         self.output.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")

@@ -2,7 +2,8 @@
 links, the ground station's link, the world and the ground station's seat in it.
 
 ``udpin:HOST:PORT`` binds HOST:PORT; ``udpout:HOST:PORT`` binds an ephemeral port (on
-loopback when HOST is a loopback address, else on every interface) and remembers HOST:PORT
+loopback when HOST is a loopback address, else on the address the route to HOST leaves
+from: :func:`source_address`) and remembers HOST:PORT
 as its :attr:`~DatagramSocket.target`. The socket never blocks. On Linux the kernel's
 count of datagrams dropped because the receive queue was full (a flood) is read from each
 datagram's ``SO_RXQ_OVFL`` ancillary data into :attr:`~DatagramSocket.kernel_dropped`.
@@ -19,6 +20,18 @@ from mission.wire.ports import LinkError, parse_link_url
 MAX_DATAGRAM = 65535
 _SO_RXQ_OVFL = getattr(socket, "SO_RXQ_OVFL", 40)  # Linux's value; not exported by Python
 _ANC_SIZE = socket.CMSG_SPACE(4)
+
+
+def source_address(target: tuple[str, int]) -> str:
+    """The address of this machine that datagrams to ``target`` leave from: loopback for a
+    loopback target, else the one the routing table picks (so that a vehicle's ready line
+    can say where its datagrams come from, which is what the ground station admits).
+    OSError when there is no route."""
+    if ipaddress.ip_address(target[0]).is_loopback:
+        return "127.0.0.1"
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.connect(target)  # a UDP connect sends nothing: it only looks the route up
+        return str(probe.getsockname()[0])
 
 
 class DatagramSocket:
@@ -50,7 +63,7 @@ class DatagramSocket:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             if self.mode == "udpout":
-                self.sock.bind(("127.0.0.1" if ipaddress.ip_address(address[0]).is_loopback else "0.0.0.0", 0))
+                self.sock.bind((source_address(address), 0))
             else:  # no SO_REUSEADDR: two processes must not share a port without noticing
                 self.sock.bind(address)
         except OSError as error:
