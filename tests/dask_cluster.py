@@ -52,6 +52,7 @@ def running_cluster(folder: Path, workers: int = 1, threads: int = 1, host: str 
 
     try:
         start("scheduler", ["scheduler", "--host", host, "--port", "0", "--no-dashboard",
+                            "--dashboard-address", f"{host}:0",  # (its HTTP routes, else on port 8787)
                             "--scheduler-file", str(scheduler_file)])
         deadline = time.monotonic() + 30
         while not scheduler_file.exists() and time.monotonic() < deadline:

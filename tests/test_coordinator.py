@@ -149,9 +149,9 @@ class World:
 
     def from_vehicle(self, sysid: int, data: bytes) -> None:
         v = self.vehicles[sysid]
-        msg = v.parser.parse_char(data)
-        if msg is not None and sysid not in self.cut:
-            self.inbox.append((sysid, msg))
+        msgs = v.parser.parse_buffer(data) or []  # a datagram holds one or more frames
+        if sysid not in self.cut:
+            self.inbox.extend((sysid, msg) for msg in msgs)
 
     def _tick_vehicles(self, t_s: float) -> None:
         for v in self.vehicles.values():
