@@ -28,6 +28,7 @@ from mission.dialect import concord as M
 from mission.dialect.consensus import DELIVERY, NEIGHBOUR, OWN, ROUND, decode
 from mission.files.missionfile import load_mission, parse_mission
 from mission.maths.ideal import simulate_ideal
+from mission.vocabulary import Kind
 from mission.wire.modes import Mode
 from sitl.autopilot import Autopilot
 from sitl.consensus import ABORTED, PAUSED, RUNNING, install
@@ -610,3 +611,36 @@ def test_stopping_the_clock_freezes_mission_time_and_nothing_else():
     before = c.clock.time(world.now)
     c.clock.stop(world.now)
     assert c.clock.time(world.now + 5.0) == before and c.state == "running"
+
+
+def test_the_record_goes_to_disk_as_the_run_goes_and_reads_back_whole():
+    """A large fleet's rows (136 bytes a vehicle, ten a second) must not grow the ground
+    station: 300 rows of 100 vehicles (4 MB) leave the heap as it was, and read back as taken."""
+    import tracemalloc
+
+    from gcs.coordinator.common import Agent
+    from gcs.coordinator.recorder import Recorder
+    from gcs.coordinator.view import FleetView
+
+    n = 100
+    kinds = [Kind.QUAD if i % 2 else Kind.ROVER for i in range(n)]
+    states = {i + 1: SimpleNamespace(pos_enu_m=(i, -i, 0.5 * (i % 2)), vel_enu_mps=(0.1, 0.2, 0.0), heading_rad=0.3,
+                                     attitude=(0.01, 0.02, 0.3), attitude_target=(0.0, 0.01, 0.3),
+                                     wheel_mps=(0.2, -0.2), pwm_us=(1100, 1200, 1300, 1400)) for i in range(n)}
+    agents = [Agent(i + 1, kinds[i], i) for i in range(n)]
+    recorder = Recorder(SimpleNamespace(agents=[]), agents, FleetView(SimpleNamespace(vehicles=states)))
+    recorder.take(0.0)
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for k in range(1, 300):
+        recorder.take(k * 0.1)
+    grown = tracemalloc.get_traced_memory()[0] - before
+    tracemalloc.stop()
+    assert grown < 100_000, grown
+    recorder.take(29.9)  # never two rows at one time, nor one back in time
+    times, a = recorder.arrays()
+    assert times.shape == (300,) and times[-1] == pytest.approx(29.9)
+    assert a["xy"].shape == (300, n, 2) and a["z"].shape == (300, n) and a["duty"].shape == (300, n, 4)
+    assert a["xy"][-1, 7].tolist() == [7.0, -7.0] and a["z"][3, 7] == 0.5 and a["heading"][5, 9] == 0.3
+    assert np.isnan(a["duty"][0, 0]).all() and np.isnan(a["wheels"][0, 1]).all()  # a robot has no PWM, a quad no wheels
+    assert a["wheels"][0, 0].tolist() == [0.2, -0.2] and a["att"][0, 1].tolist() == [0.01, 0.02, 0.3]

@@ -4,10 +4,15 @@ limits of :func:`sitl.batched.simulate_fleet`'s runs that the telemetry shows.
 Every :data:`~mission.maths.ideal.RECORD_STEP_S` of mission time (or every step, whichever is
 longer) it keeps, per agent in mission order, the position, height, velocity, heading,
 attitude and its reference (ATTITUDE_TARGET), and the wheel speeds (robots) or PWM duties
-(quadrotors) the fleet model holds.
+(quadrotors) the fleet model holds. The rows go to a temporary file as they are taken, not
+to memory: a row of a 1000-agent fleet is 136 kB, ten a second, and a long run must not
+grow the ground station (issue 32).
 """
 
 from __future__ import annotations
+
+import math
+import tempfile
 
 import numpy as np
 
@@ -21,73 +26,83 @@ from mission.wire.actuators import pwm_us_to_duty_pct
 
 #: what is recorded each RECORD_STEP_S: mission time, then per vehicle its position,
 #: altitude, velocity, heading, attitude, the roll and pitch its attitude loop is asked
-#: for (quadrotors), wheel speeds (robots) and PWM duties (quadrotors)
-ROW_KEYS = ("t", "xy", "z", "vel", "heading", "att", "ref", "wheels", "duty")
+#: for (quadrotors), wheel speeds (robots) and PWM duties (quadrotors): (name, width a vehicle)
+ROW_FIELDS = (("xy", 2), ("z", 1), ("vel", 2), ("heading", 1), ("att", 3), ("ref", 2), ("wheels", 2), ("duty", 4))
+ROW_KEYS = ("t", *(name for name, _ in ROW_FIELDS))
+_WIDTH = sum(width for _, width in ROW_FIELDS)  #: floats a vehicle takes in a row
 
 
 class Recorder:
-    """The telemetry of ``agents`` (in mission order) read through ``view``, row by row."""
+    """The telemetry of ``agents`` (in mission order) read through ``view``, row by row,
+    each row written to a temporary file (floats: the time, then each field for every
+    vehicle) and read back whole by :meth:`arrays`."""
 
     def __init__(self, mission: Mission, agents: list[Agent], view: FleetView) -> None:
         self.mission, self.agents, self.view = mission, agents, view
-        self.rows: dict[str, list] = {k: [] for k in ROW_KEYS}
+        self._file = tempfile.TemporaryFile(prefix="concord-record-")
+        self._rows = 0
+        self._last_t = -math.inf
         self.next_s = 0.0  #: mission time of the next row
 
     @property
     def recorded(self) -> bool:
         """Whether any row has been taken."""
-        return bool(self.rows["t"])
+        return self._rows > 0
 
     def take(self, tau: float | None, force: bool = False) -> None:
         """A row at mission time ``tau`` if one is due (``force``: due now), never two at one time."""
         if tau is None or (not force and tau + EPS_S < self.next_s):
             return
-        if self.rows["t"] and tau <= self.rows["t"][-1]:
+        if tau <= self._last_t:
             return
-        self.next_s = tau + RECORD_STEP_S
+        self.next_s, self._last_t = tau + RECORD_STEP_S, tau
         n = len(self.agents)
-        xy, z = np.full((n, 2), np.nan), np.full(n, np.nan)
-        vel, heading, att = np.full((n, 2), np.nan), np.full(n, np.nan), np.full((n, 3), np.nan)
-        ref = np.full((n, 2), np.nan)
-        wheels, duty = np.full((n, 2), np.nan), np.full((n, 4), np.nan)
+        row = np.full(1 + _WIDTH * n, np.nan)
+        row[0] = tau
+        fields, start = {}, 1
+        for name, width in ROW_FIELDS:
+            fields[name] = row[start:start + width * n].reshape(n, width)
+            start += width * n
         for v in self.agents:
             vs = self.view.state(v.sysid)
             if vs is None:
                 continue
             p = finite_xy(getattr(vs, "pos_enu_m", None))
             if p is not None:
-                xy[v.index] = p
-            z[v.index] = self.view.z(v.sysid)
+                fields["xy"][v.index] = p
+            fields["z"][v.index] = self.view.z(v.sysid)
             w = finite_xy(getattr(vs, "vel_enu_mps", None))
             if w is not None:
-                vel[v.index] = w
+                fields["vel"][v.index] = w
             h = getattr(vs, "heading_rad", None)
-            heading[v.index] = float(h) if isinstance(h, (int, float)) else np.nan
-            for out, name, width in ((att, "attitude", 3), (ref, "attitude_target", 2)):
+            fields["heading"][v.index] = float(h) if isinstance(h, (int, float)) else np.nan
+            for name, attribute, width in (("att", "attitude", 3), ("ref", "attitude_target", 2)):
                 try:
-                    out[v.index] = np.asarray(getattr(vs, name, None), dtype=float).reshape(3)[:width]
+                    fields[name][v.index] = np.asarray(getattr(vs, attribute, None), dtype=float).reshape(3)[:width]
                 except (TypeError, ValueError):
                     pass
             if v.kind == Kind.ROVER:
-                wheels[v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
+                fields["wheels"][v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
             else:
                 pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
                 if len(pwm) == 4:
-                    duty[v.index] = pwm_us_to_duty_pct(pwm)
-        for key, value in zip(ROW_KEYS, (tau, xy, z, vel, heading, att, ref, wheels, duty)):
-            self.rows[key].append(value)
+                    fields["duty"][v.index] = pwm_us_to_duty_pct(pwm)
+        self._file.write(row.tobytes())
+        self._rows += 1
 
     def arrays(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """The times (T,) and each series as an array (T, N, ...)."""
-        r, n = self.rows, len(self.agents)
-        times = np.array(r["t"], dtype=float)
-        return times, {
-            "xy": np.array(r["xy"]).reshape(-1, n, 2), "z": np.array(r["z"]).reshape(-1, n),
-            "vel": np.array(r["vel"]).reshape(-1, n, 2), "heading": np.array(r["heading"]).reshape(-1, n),
-            "att": np.array(r["att"]).reshape(-1, n, 3), "ref": np.array(r["ref"]).reshape(-1, n, 2),
-            "wheels": np.array(r["wheels"]).reshape(-1, n, 2),
-            "duty": np.array(r["duty"]).reshape(-1, n, 4),
-        }
+        """The times (T,) and each series as an array (T, N, ...) (``z`` and ``heading`` (T, N))."""
+        n = len(self.agents)
+        self._file.flush()
+        self._file.seek(0)
+        table = np.fromfile(self._file, dtype=np.float64).reshape(self._rows, 1 + _WIDTH * n)
+        self._file.seek(0, 2)
+        out, start = {}, 1
+        for name, width in ROW_FIELDS:
+            block = table[:, start:start + width * n]
+            out[name] = block.reshape(self._rows, n) if width == 1 else block.reshape(self._rows, n, width)
+            start += width * n
+        return table[:, 0].copy(), out
 
     def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> RunSummary:
         """Of :func:`sitl.batched.simulate_fleet`'s limits, those the telemetry shows (and the
