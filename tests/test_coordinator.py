@@ -644,3 +644,15 @@ def test_the_record_goes_to_disk_as_the_run_goes_and_reads_back_whole():
     assert a["xy"][-1, 7].tolist() == [7.0, -7.0] and a["z"][3, 7] == 0.5 and a["heading"][5, 9] == 0.3
     assert np.isnan(a["duty"][0, 0]).all() and np.isnan(a["wheels"][0, 1]).all()  # a robot has no PWM, a quad no wheels
     assert a["wheels"][0, 0].tolist() == [0.2, -0.2] and a["att"][0, 1].tolist() == [0.01, 0.02, 0.3]
+
+
+def test_the_least_robot_separation_is_the_nearest_pair_of_any_row_without_a_matrix():
+    from gcs.coordinator.recorder import min_separation
+
+    rng = np.random.default_rng(7)
+    xy = rng.uniform(-3.0, 3.0, (40, 12, 2))
+    xy[5, 3] = np.nan  # a robot not heard at that row
+    d = np.linalg.norm(xy[:, :, None] - xy[:, None], axis=-1)
+    iu = np.triu_indices(12, 1)
+    assert min_separation(xy) == pytest.approx(float(np.nanmin(d[:, iu[0], iu[1]])), rel=1e-12)
+    assert min_separation(np.full((3, 2, 2), np.nan)) == math.inf  # never two known at once

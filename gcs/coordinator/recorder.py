@@ -120,12 +120,9 @@ class Recorder:
         if quads.any() and np.isfinite(duty).any():
             out["pwm_duty_range"] = [float(np.nanmin(duty)), float(np.nanmax(duty))]
         if robots.sum() > 1 and len(xy):
-            r = xy[:, robots]
-            d = np.linalg.norm(r[:, :, None] - r[:, None], axis=-1)
-            iu = np.triu_indices(r.shape[1], 1)
-            pairs = d[:, iu[0], iu[1]]
-            if np.isfinite(pairs).any():
-                out["min_robot_separation_m"] = float(np.nanmin(pairs))
+            closest = min_separation(xy[:, robots])
+            if math.isfinite(closest):
+                out["min_robot_separation_m"] = closest
         if quads.any() and len(xy):
             tilt = np.abs(arrays["att"][:, quads, :2])
             if np.isfinite(tilt).any():
@@ -134,3 +131,18 @@ class Recorder:
                 str(a.id): float(self.view.z(a.id)) for a, q in zip(self.mission.agents, quads) if q
             }
         return out
+
+
+def min_separation(xy: np.ndarray) -> float:
+    """The least distance between two of the positions (T, N, 2) at any one time (rows
+    with a NaN skip that vehicle), inf if no two are known at once: each row's nearest pair
+    from a k-d tree, so that a thousand robots cost O(N log N) a row, not an N × N matrix."""
+    from scipy.spatial import cKDTree
+
+    best = math.inf
+    for row in xy:
+        known = row[np.isfinite(row).all(axis=1)]
+        if len(known) > 1:
+            distance, _ = cKDTree(known).query(known, k=2)
+            best = min(best, float(distance[:, 1].min()))
+    return best
