@@ -629,18 +629,18 @@ def test_the_record_goes_to_disk_as_the_run_goes_and_reads_back_whole():
                                      wheel_mps=(0.2, -0.2), pwm_us=(1100, 1200, 1300, 1400)) for i in range(n)}
     agents = [Agent(i + 1, kinds[i], i) for i in range(n)]
     recorder = Recorder(SimpleNamespace(agents=[]), agents, FleetView(SimpleNamespace(vehicles=states)))
-    recorder.take(0.0)
     tracemalloc.start()
-    before = tracemalloc.get_traced_memory()[0]
-    for k in range(1, 300):
+    for k in range(400):
         recorder.take(k * 0.1)
+        if k == 99:  # (the interpreter's free lists and caches are full by then)
+            before = tracemalloc.get_traced_memory()[0]
     grown = tracemalloc.get_traced_memory()[0] - before
     tracemalloc.stop()
     assert grown < 100_000, grown
-    recorder.take(29.9)  # never two rows at one time, nor one back in time
+    recorder.take(39.9)  # never two rows at one time, nor one back in time
     times, a = recorder.arrays()
-    assert times.shape == (300,) and times[-1] == pytest.approx(29.9)
-    assert a["xy"].shape == (300, n, 2) and a["z"].shape == (300, n) and a["duty"].shape == (300, n, 4)
+    assert times.shape == (400,) and times[-1] == pytest.approx(39.9)
+    assert a["xy"].shape == (400, n, 2) and a["z"].shape == (400, n) and a["duty"].shape == (400, n, 4)
     assert a["xy"][-1, 7].tolist() == [7.0, -7.0] and a["z"][3, 7] == 0.5 and a["heading"][5, 9] == 0.3
     assert np.isnan(a["duty"][0, 0]).all() and np.isnan(a["wheels"][0, 1]).all()  # a robot has no PWM, a quad no wheels
     assert a["wheels"][0, 0].tolist() == [0.2, -0.2] and a["att"][0, 1].tolist() == [0.01, 0.02, 0.3]

@@ -16,7 +16,7 @@ import tempfile
 
 import numpy as np
 
-from gcs.coordinator.common import EPS_S, Agent, finite_xy
+from gcs.coordinator.common import EPS_S, Agent
 from gcs.coordinator.view import FleetView
 from mission.files.missionfile import Mission
 from mission.files.summary import RunSummary
@@ -30,6 +30,39 @@ from mission.wire.actuators import pwm_us_to_duty_pct
 ROW_FIELDS = (("xy", 2), ("z", 1), ("vel", 2), ("heading", 1), ("att", 3), ("ref", 2), ("wheels", 2), ("duty", 4))
 ROW_KEYS = ("t", *(name for name, _ in ROW_FIELDS))
 _WIDTH = sum(width for _, width in ROW_FIELDS)  #: floats a vehicle takes in a row
+
+
+_XY_COLUMNS = (0, 3)  #: where xy and vel start in a vehicle's fields
+_DUTY = _WIDTH - 4  #: where the duties start
+_NAN2, _NAN3 = (math.nan,) * 2, (math.nan,) * 3
+
+
+def _triple(values: object, width: int) -> tuple[float, ...]:
+    """The first ``width`` of three floats, NaN unless ``values`` is three numbers."""
+    try:
+        a, b, c = (float(x) for x in values)  # type: ignore[attr-defined]  # any iterable of three
+    except (TypeError, ValueError):
+        return _NAN3[:width]
+    return (a, b, c)[:width]
+
+
+def _fields(vs: object, rover: bool) -> list[float]:
+    """One vehicle's fields of a row (ROW_FIELDS order, before the checks :meth:`Recorder.take`
+    makes on the whole row): floats, NaN where the telemetry has not given them."""
+    x, y, z = _triple(getattr(vs, "pos_enu_m", None), 3)
+    vx, vy = _triple(getattr(vs, "vel_enu_mps", None), 3)[:2]
+    h = getattr(vs, "heading_rad", None)
+    heading = float(h) if isinstance(h, (int, float)) else math.nan
+    att, ref = _triple(getattr(vs, "attitude", None), 3), _triple(getattr(vs, "attitude_target", None), 2)
+    pwm: tuple[float, ...] = (math.nan,) * 4
+    if rover:
+        wheels = tuple(float(w) for w in getattr(vs, "wheel_mps", _NAN2))
+    else:
+        given = tuple(getattr(vs, "pwm_us", ()))[:4]
+        wheels = _NAN2
+        if len(given) == 4:
+            pwm = tuple(float(p) for p in given)
+    return [x, y, z, vx, vy, heading, *att, *ref, *wheels, *pwm]
 
 
 class Recorder:
@@ -57,36 +90,21 @@ class Recorder:
             return
         self.next_s, self._last_t = tau + RECORD_STEP_S, tau
         n = len(self.agents)
-        row = np.full(1 + _WIDTH * n, np.nan)
-        row[0] = tau
-        fields, start = {}, 1
-        for name, width in ROW_FIELDS:
-            fields[name] = row[start:start + width * n].reshape(n, width)
-            start += width * n
+        per = np.full((n, _WIDTH), np.nan)  # a vehicle's fields side by side, in ROW_FIELDS order
         for v in self.agents:
             vs = self.view.state(v.sysid)
-            if vs is None:
-                continue
-            p = finite_xy(getattr(vs, "pos_enu_m", None))
-            if p is not None:
-                fields["xy"][v.index] = p
-            fields["z"][v.index] = self.view.z(v.sysid)
-            w = finite_xy(getattr(vs, "vel_enu_mps", None))
-            if w is not None:
-                fields["vel"][v.index] = w
-            h = getattr(vs, "heading_rad", None)
-            fields["heading"][v.index] = float(h) if isinstance(h, (int, float)) else np.nan
-            for name, attribute, width in (("att", "attitude", 3), ("ref", "attitude_target", 2)):
-                try:
-                    fields[name][v.index] = np.asarray(getattr(vs, attribute, None), dtype=float).reshape(3)[:width]
-                except (TypeError, ValueError):
-                    pass
-            if v.kind == Kind.ROVER:
-                fields["wheels"][v.index] = getattr(vs, "wheel_mps", (np.nan, np.nan))
-            else:
-                pwm = tuple(getattr(vs, "pwm_us", ()))[:4]
-                if len(pwm) == 4:
-                    fields["duty"][v.index] = pwm_us_to_duty_pct(pwm)
+            if vs is not None:
+                per[v.index] = _fields(vs, v.kind == Kind.ROVER)
+        for start in _XY_COLUMNS:  # a position or velocity is kept only whole and finite
+            pair = per[:, start:start + 2]
+            pair[~np.isfinite(pair).all(axis=1)] = np.nan
+        duty = per[:, _DUTY:_DUTY + 4]
+        duty[:] = pwm_us_to_duty_pct(duty)
+        blocks, start = [np.array([tau])], 0
+        for _, width in ROW_FIELDS:
+            blocks.append(per[:, start:start + width].ravel())
+            start += width
+        row = np.concatenate(blocks)
         self._file.write(row.tobytes())
         self._rows += 1
 
