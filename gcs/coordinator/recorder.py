@@ -6,7 +6,7 @@ longer) it keeps, per agent in mission order, the position, height, velocity, he
 attitude and its reference (ATTITUDE_TARGET), and the wheel speeds (robots) or PWM duties
 (quadrotors) the fleet model holds. The rows go to a temporary file as they are taken, not
 to memory: a row of a 1000-agent fleet is 136 kB, ten a second, and a long run must not
-grow the ground station (issue 32).
+grow the ground station (issue 32); only if the disk refuses one are the rest kept in memory.
 """
 
 from __future__ import annotations
@@ -72,7 +72,9 @@ class Recorder:
 
     def __init__(self, mission: Mission, agents: list[Agent], view: FleetView) -> None:
         self.mission, self.agents, self.view = mission, agents, view
-        self._file = tempfile.TemporaryFile(prefix="concord-record-")
+        self._file = tempfile.TemporaryFile(prefix="concord-record-", buffering=0)
+        self._on_disk = 0  #: rows written whole to the file
+        self._in_memory: list[bytes] | None = None  #: the rows after a write the disk refused
         self._rows = 0
         self._last_t = -math.inf
         self.next_s = 0.0  #: mission time of the next row
@@ -105,16 +107,36 @@ class Recorder:
             blocks.append(per[:, start:start + width].ravel())
             start += width
         row = np.concatenate(blocks)
-        self._file.write(row.tobytes())
+        self._keep(row.tobytes())
         self._rows += 1
+
+    def _keep(self, data: bytes) -> None:
+        """One row to the file or, once the disk has refused one (full, or a file-size
+        limit: the run folder's files say so), to memory: the summary needs every row."""
+        if self._in_memory is None:
+            try:
+                written = self._file.write(data)
+            except OSError:
+                written = None
+            if written == len(data):
+                self._on_disk += 1
+                return
+            self._in_memory = []
+            try:
+                self._file.truncate(self._on_disk * len(data))
+            except OSError:
+                pass
+        self._in_memory.append(data)
 
     def arrays(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """The times (T,) and each series as an array (T, N, ...) (``z`` and ``heading`` (T, N))."""
         n = len(self.agents)
-        self._file.flush()
+        width = 1 + _WIDTH * n
         self._file.seek(0)
-        table = np.fromfile(self._file, dtype=np.float64).reshape(self._rows, 1 + _WIDTH * n)
+        on_disk = np.fromfile(self._file, dtype=np.float64, count=self._on_disk * width)
         self._file.seek(0, 2)
+        later = np.frombuffer(b"".join(self._in_memory or []), dtype=np.float64)
+        table = np.concatenate((on_disk, later)).reshape(self._rows, width)
         out, start = {}, 1
         for name, width in ROW_FIELDS:
             block = table[:, start:start + width * n]

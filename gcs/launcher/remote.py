@@ -196,7 +196,7 @@ class RemoteProcess:
                     if which == 0:
                         self.pid = int(text)
                     else:
-                        os.write(self._out if which == STDOUT else self._err, (text + "\n").encode())
+                        self._write(self._out if which == STDOUT else self._err, text)
                 if finished and not items:
                     break
             try:
@@ -205,13 +205,21 @@ class RemoteProcess:
                     raise ConnectionError(f"the worker at {self._worker} left the cluster")
                 code = int(self._future.result())
             except Exception as error:  # the worker died or left, or the task failed
-                os.write(self._err, f"worker lost: {type(error).__name__}: {error}\n".encode())
+                self._write(self._err, f"worker lost: {type(error).__name__}: {error}")
                 code = -signal.SIGKILL
             self.returncode = code
         finally:
             os.close(self._out)
             os.close(self._err)
             self._done.set()
+
+    @staticmethod
+    def _write(fd: int, line: str) -> None:
+        """One line into a pipe (none once the launcher has closed its end: it has stopped)."""
+        try:
+            os.write(fd, (line + "\n").encode())
+        except OSError:
+            pass
 
     def poll(self) -> int | None:
         """The exit status, or None while it runs."""
