@@ -67,8 +67,8 @@ def _fields(vs: object, rover: bool) -> list[float]:
 
 class Recorder:
     """The telemetry of ``agents`` (in mission order) read through ``view``, row by row,
-    each row written to a temporary file (floats: the time, then each field for every
-    vehicle) and read back whole by :meth:`arrays`."""
+    each row written to a temporary file (floats: the time, then every vehicle's fields in
+    :data:`ROW_FIELDS` order) and read back whole by :meth:`arrays`."""
 
     def __init__(self, mission: Mission, agents: list[Agent], view: FleetView) -> None:
         self.mission, self.agents, self.view = mission, agents, view
@@ -102,12 +102,7 @@ class Recorder:
             pair[~np.isfinite(pair).all(axis=1)] = np.nan
         duty = per[:, _DUTY:_DUTY + 4]
         duty[:] = pwm_us_to_duty_pct(duty)
-        blocks, start = [np.array([tau])], 0
-        for _, width in ROW_FIELDS:
-            blocks.append(per[:, start:start + width].ravel())
-            start += width
-        row = np.concatenate(blocks)
-        self._keep(row.tobytes())
+        self._keep(np.array([tau]).tobytes() + per.tobytes())
         self._rows += 1
 
     def _keep(self, data: bytes) -> None:
@@ -137,11 +132,11 @@ class Recorder:
         self._file.seek(0, 2)
         later = np.frombuffer(b"".join(self._in_memory or []), dtype=np.float64)
         table = np.concatenate((on_disk, later)).reshape(self._rows, width)
-        out, start = {}, 1
-        for name, width in ROW_FIELDS:
-            block = table[:, start:start + width * n]
-            out[name] = block.reshape(self._rows, n) if width == 1 else block.reshape(self._rows, n, width)
-            start += width * n
+        per = table[:, 1:].reshape(self._rows, n, _WIDTH)
+        out, start = {}, 0
+        for name, size in ROW_FIELDS:
+            out[name] = per[:, :, start] if size == 1 else per[:, :, start:start + size]
+            start += size
         return table[:, 0].copy(), out
 
     def limits(self, arrays: dict[str, np.ndarray], takeoff_s: float | None) -> RunSummary:
