@@ -466,7 +466,7 @@ def _spawn(v: VehicleProcess | WorldProcess | HostProcess, server: ForkServer | 
     """A host on the cluster (its extra environment ``env``), or a vehicle or host forked
     from the fork server."""
     if cluster is not None and isinstance(v, HostProcess):
-        return cluster.spawn(v.argv(), env)
+        return cluster.spawn(v, env)
     assert server is not None
     if isinstance(v, HostProcess):
         return server.spawn(v.argv(), "host")

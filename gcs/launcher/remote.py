@@ -11,7 +11,7 @@ start); a worker that dies or leaves the cluster ends its hosts (they watch thei
 each counts as killed (SIGKILL), its vehicles are reported ended, and the run goes on
 without them; should the scheduler run such a task again, it starts nothing.
 
-The key files a host's command line names (the world's, the signing key) are read here
+The key files its vehicles' plans name (the world's, the signing key) are read here
 and written again on the worker, readable by its owner alone, so that the worker needs
 no shared file system; they travel on the cluster's connections, which should be the
 cluster's own network (or TLS, as Dask allows).
@@ -27,12 +27,15 @@ import threading
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import AbstractContextManager, contextmanager
+from pathlib import Path
 from typing import IO, TYPE_CHECKING
 
 from gcs.launcher.plan import FleetError
 
 if TYPE_CHECKING:
     from distributed import Client, Future
+
+    from gcs.launcher.processes import HostProcess
 
 CONNECT_TIMEOUT_S = 10.0  #: to reach a running scheduler
 WORKER_WAIT_S = 60.0  #: for its first worker
@@ -152,27 +155,20 @@ class RemoteProcess:
     :class:`subprocess.Popen`'s interface the launcher needs. ``pid`` is the host's pid on
     its worker's machine (0 until it says): for messages, never signalled from here."""
 
-    def __init__(self, client: Client, argv: Sequence[str], env: Mapping[str, str], worker: str) -> None:
+    def __init__(self, client: Client, argv: Sequence[str], files: Mapping[str, bytes], env: Mapping[str, str],
+                 worker: str) -> None:
         from distributed import Queue
 
         self.returncode: int | None = None
         self.pid = 0
         self._client, self._name, self._worker = client, f"concord-host-{uuid.uuid4().hex}", worker
         self._lines, self._signals = Queue(self._name, client=client), Queue(f"{self._name}-signals", client=client)
-        files = {}
-        for arg in argv:
-            for token in arg.split():
-                for flag in ("--world-key=", "--signing-key="):
-                    if token.startswith(flag):
-                        path = token[len(flag):].strip("'\"")
-                        with open(path, "rb") as key:
-                            files[path] = key.read()
         out_r, self._out = os.pipe()
         err_r, self._err = os.pipe()
         self.stdout: IO[bytes] = os.fdopen(out_r, "rb", buffering=0)
         self.stderr: IO[bytes] = os.fdopen(err_r, "rb", buffering=0)
         self._done = threading.Event()
-        self._future: Future = client.submit(run_host, self._name, list(argv), files, dict(env), pure=False,
+        self._future: Future = client.submit(run_host, self._name, list(argv), dict(files), dict(env), pure=False,
                                              key=self._name, workers=[worker], allow_other_workers=False)
         self._pump = threading.Thread(target=self._relay, name="concord-remote-host", daemon=True)
         self._pump.start()
@@ -277,13 +273,16 @@ class Cluster:
                                f"{'s' if threads != 1 else ''}: at most that many hosts, not {hosts}")
         return threads
 
-    def spawn(self, argv: Sequence[str], env: Mapping[str, str]) -> RemoteProcess:
-        """Start a host of ``python -m sitl.host ARGV`` on the worker with the most threads
-        no host holds (a task queued behind a host would never start: it runs for good)."""
+    def spawn(self, host: HostProcess, env: Mapping[str, str]) -> RemoteProcess:
+        """Start ``host`` (``python -m sitl.host``, with its vehicles' key files) on the worker
+        with the most threads no host holds (a task queued behind a host would never start:
+        it runs for good)."""
         assert self.client is not None, "spawn() after open()"
         worker = max(self._free, key=lambda address: self._free[address])
         self._free[worker] -= 1
-        return RemoteProcess(self.client, argv, env, worker)
+        keys = {path for v in host.vehicles for path in (v.spec.world_key, v.spec.signing_key) if path is not None}
+        files = {path: Path(path).read_bytes() for path in keys}
+        return RemoteProcess(self.client, host.argv(), files, env, worker)
 
     def close(self) -> None:
         """Disconnect (the hosts have ended by then)."""
