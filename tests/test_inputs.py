@@ -166,9 +166,35 @@ def test_ctrl_c_at_any_instant_of_start_up_exits_cleanly_and_leaves_nothing(tmp_
     _, err = proc.communicate(timeout=30)
     # 130, or killed by SIGINT (which a shell reports as 130 too): CPython ends so after an
     # interrupt that fell inside a compiled module's start-up (scipy's), even one we caught
-    assert proc.returncode in (130, -signal.SIGINT), proc.returncode
+    assert proc.returncode in (130, -signal.SIGINT), (proc.returncode, err)
     assert "Traceback" not in err and "interrupted" in err.strip().splitlines()[-1]
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_an_interrupt_python_could_only_report_is_not_lost():
+    """A Ctrl-C raised inside the import machinery's weakref callback was printed as
+    "Exception ignored" and the run went on to its end (exit 0)."""
+    from concord.entry import EarlyInterrupts
+    from gcs.session.signals import StopSignals, handling_signals
+
+    stop = StopSignals()
+    with pytest.raises(KeyboardInterrupt):
+        stop.handle(signal.SIGINT, None)  # raised where nothing passes it on: lost
+    with pytest.raises(KeyboardInterrupt):
+        stop.check(taken=False)
+    stop.check(taken=True)  # the run took it: nothing more
+
+    early, handled = EarlyInterrupts(), []
+    previous = signal.signal(signal.SIGINT, early)
+    try:
+        with handling_signals(lambda signum, frame: handled.append(signum)):
+            assert handled == []  # nothing came before the block
+        with pytest.raises(KeyboardInterrupt):
+            early(signal.SIGINT, None)
+        with handling_signals(lambda signum, frame: handled.append(signum)):
+            assert handled == [signal.SIGINT]  # the noted one is the new handler's
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_the_embedded_cluster_serves_no_dashboard_unless_asked(tmp_path):

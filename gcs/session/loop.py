@@ -41,13 +41,15 @@ class Loop:
     ``exits`` is where the launcher puts each process that exited (of ``fleet``, the
     session's own, or None); ``lockstep`` the station's seat in the world at ``world_url``
     (None: free-running); ``now`` the station's clock (simulated seconds), free-running
-    ``paced``'s.
+    ``paced``'s. ``checkpoint`` is called at every pass (the session raises there a stop
+    signal that was lost).
     """
 
     def __init__(self, station: Station, output: Output, exits: SimpleQueue[VehicleProcess | WorldProcess],
                  fleet: Fleet | None, lockstep: LockstepStation | None, world_url: str | None,
-                 now: Callable[[], float], paced: PacedClock) -> None:
+                 now: Callable[[], float], paced: PacedClock, checkpoint: Callable[[], None] = lambda: None) -> None:
         self.station, self.output, self.exits, self.fleet = station, output, exits, fleet
+        self.checkpoint = checkpoint
         self.lockstep, self.world_url, self.now, self.paced = lockstep, world_url, now, paced
         self._running_since: tuple[float, float] | None = None  #: (wall, simulated) when the mission began running
         #: simulated seconds per wall second while the mission ran (lockstep), for summary.json
@@ -57,6 +59,7 @@ class Loop:
     def tick(self) -> None:
         """One pass: wait at most a step, take in, step (in lockstep: wait for the world's
         next act, take in, step at its time, report to the world)."""
+        self.checkpoint()
         if self.lockstep is not None:
             if not self.lockstep.wait(STATION_WAIT_S):
                 self._pump_exits()

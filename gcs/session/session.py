@@ -149,6 +149,7 @@ class Session:
             code = self.open()
             if code is not None:
                 return code
+            self.signals.check(self.interrupted)
             assert self.coordinator is not None, "run() is concord up's, which has a mission"
             if self.coordinator.failing_conditions() and not self.override:
                 self.output.say("not started: the mission's conditions fail (--override runs it anyway)")
@@ -256,7 +257,7 @@ class Session:
             assert self.world_key is not None, "a world is joined with its key"
             self.lockstep = LockstepStation(self.world_url, self.station, time.monotonic, key=self.world_key)
         self.loop = Loop(self.station, self.output, self._exits, self.fleet, self.lockstep, self.world_url,
-                         self.station_now, self.paced)
+                         self.station_now, self.paced, checkpoint=lambda: self.signals.check(self.interrupted))
         if m is None:
             self.output.say(f"listening on {listen} for vehicles; no mission loaded")
             return None

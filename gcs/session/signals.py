@@ -17,7 +17,9 @@ STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SI
 def handling_signals(handler: Callable[[int, FrameType | None], None], signals: tuple[int, ...] = STOP_SIGNALS):
     """Within the block, ``handler`` handles each of ``signals``; then they are as before.
     A signal ignored when the block is entered (SIGHUP under nohup) stays ignored, and off
-    the main thread (a test's thread) nothing changes."""
+    the main thread (a test's thread) nothing changes. A stop that came before the block to
+    a handler that only noted it (one whose ``pending`` is true, such as the ``concord``
+    command's own until a command takes over) is ``handler``'s at once."""
     previous = {}
     try:
         for s in signals:
@@ -26,6 +28,8 @@ def handling_signals(handler: Callable[[int, FrameType | None], None], signals: 
     except ValueError:  # not the main thread
         pass
     try:
+        if any(getattr(old, "pending", False) for old in previous.values()):
+            handler(signal.SIGINT, None)
         yield
     finally:
         for s, old in previous.items():
@@ -47,6 +51,12 @@ class StopSignals:
         if self._stopping:
             return
         if self.seen == 1 or self._stopped:
+            raise KeyboardInterrupt
+
+    def check(self, taken: bool) -> None:
+        """Raise again a stop that the run has not ``taken``: a handler's KeyboardInterrupt
+        raised where Python could only report it (a weakref callback, a ``__del__``) is lost."""
+        if self.seen and not taken and not self._stopping:
             raise KeyboardInterrupt
 
     @contextlib.contextmanager
