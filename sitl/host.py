@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from mission.wire.modes import Mode
+from mission.wire.networks import system_name
 from mission.wire.vehicle_args import VehicleArgs, counts_line
 from sitl.link import UdpLink
 
@@ -100,7 +101,7 @@ class VehicleHost:
         one's as ``PROG system S: counts {...}``)."""
         if self.lone:
             return [counts_line(prog, self.vehicles[0].counts())]
-        return [counts_line(f"{prog} system {v.sysid}", v.counts()) for v in self.vehicles]
+        return [counts_line(f"{prog} {system_name(v.sysid, v.network)}", v.counts()) for v in self.vehicles]
 
     def run(self) -> None:
         """The main loop until :meth:`stop`: every vehicle free-running, or in lockstep."""
@@ -184,7 +185,7 @@ class VehicleHost:
         from mission.dialect.world import EVERY_DATAGRAM, Grant
 
         self._register(selector)
-        seats = {v.sysid: _Seat(v) for v in self.vehicles}
+        seats = {(v.network, v.sysid): _Seat(v) for v in self.vehicles}
         worlds: dict[int, tuple[UdpLink, list[_Seat]]] = {}  #: id of a world link → it and its seats
         for seat in seats.values():
             world = seat.vehicle.world
@@ -217,12 +218,12 @@ class VehicleHost:
                         for item in codec.parse(data, world.target):
                             if not isinstance(item, Grant):
                                 continue
-                            to = seats.get(item.target)
+                            to = seats.get(item.receiver)
                             if (to is not None and to.vehicle.world is world and not item.acting
                                     and item.until_us > to.reached_us and to.grant is None):
                                 to.grant, to.granted_at = item, wall()
                     continue
-                seat = seats[vehicle.sysid]
+                seat = seats[(vehicle.network, vehicle.sysid)]
                 link, gcs = vehicle.links[index], vehicle.links[0]
                 while True:
                     before = link.received_from_target
@@ -310,8 +311,8 @@ def main(argv: list[str] | None = None) -> int:
                 specs.append(VehicleArgs.from_argv(shlex.split(text)))
             except ValueError as error:
                 raise UsageError(f"--vehicle {text!r}: {error}") from None
-        if len({s.sysid for s in specs}) != len(specs):
-            raise UsageError("two vehicles have the same system id")
+        if len({(s.network, s.sysid) for s in specs}) != len(specs):
+            raise UsageError("two vehicles have the same system id on one network")
         return host_of(specs)
 
     return serve(build, PROG, (UsageError,))

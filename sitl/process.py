@@ -38,6 +38,7 @@ from mission.vocabulary import ApiAccess, Controller
 from mission.wire import ports
 from mission.wire.hosts import HOST_SPACING_M, count, hosted
 from mission.wire.keys import KeyFileError, read_key
+from mission.wire.networks import system_name
 from mission.wire.ports import LinkError
 from mission.wire.vehicle_args import Refused, VehicleArgs, add_vehicle_arguments, argument_type, gcs_source
 from mission.wire.vehicle_args import read_signing_key as _read_signing_key
@@ -116,7 +117,7 @@ class SitlInstance:
         the other vehicles of its host (:mod:`sitl.host`); the one that ``owns_world``
         closes it and counts what it refused."""
         self.spec = spec
-        self.kind, self.sysid = spec.kind, spec.sysid
+        self.kind, self.sysid, self.network = spec.kind, spec.sysid, spec.network
         if ports.sysid_problem(self.sysid):
             raise UsageError(f"--instance {spec.instance} gives system id {self.sysid}: "
                              f"{ports.sysid_problem(self.sysid)}; pass --sysid")
@@ -197,7 +198,8 @@ class SitlInstance:
         pace = f"lockstep with {self.world_url}" if self.world_url else f"{self.speedup:g}x"
         gcs = self.links[0]
         source = f" from {gcs_source(gcs.local_address)}" if isinstance(gcs, UdpLink) else ""
-        return f"{PROG} {self.kind}: system {self.sysid}, GCS {self.gcs_url}{source}, API {self.api_url}, {pace}, ready"
+        who = system_name(self.sysid, self.network)
+        return f"{PROG} {self.kind}: {who}, GCS {self.gcs_url}{source}, API {self.api_url}, {pace}, ready"
 
     def stop(self, reason: str) -> None:
         """Ask the loop to end (from a signal handler, for instance)."""
@@ -223,7 +225,7 @@ class SitlInstance:
         self.station_taken = 0  #: the ground station's datagrams taken in (or given up on as lost)
         x, y, _ = self.autopilot.vehicle.pos_enu_m
         self.report: Join | Reached = Join(self.sysid, ROLE_OF_KIND[self.kind], clock.now_us, float(x), float(y),
-                                           self._heading())
+                                           self._heading(), self.network)
         return self.codec.pack(self.report)
 
     def run_grant(self, grant: Grant, inbox: list[tuple[int, bytes, bool]]) -> bytes:
@@ -267,7 +269,8 @@ class SitlInstance:
             self.step(clock.tick())
         (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
         self.report = Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us), float(x), float(y),
-                              float(z), self._heading(), float(vx), float(vy), self.links[0].sent_to_target)
+                              float(z), self._heading(), float(vx), float(vy), self.links[0].sent_to_target,
+                              self.network)
         return self.codec.pack(self.report)
 
     def _next_boundary_us(self, now_us: int) -> int:
@@ -304,7 +307,8 @@ class SitlInstance:
         from sitl.face_reports import REJECTED
 
         kinds = ", ".join(f"{k.replace('_', ' ')} {c[k]}" for k in REJECTED)
-        return (f"{PROG} {self.kind}: system {self.sysid} stopped ({self.stop_reason}) after {sim:.1f} s simulated "
+        who = system_name(self.sysid, self.network)
+        return (f"{PROG} {self.kind}: {who} stopped ({self.stop_reason}) after {sim:.1f} s simulated "
                 f"in {self.wall_s:.1f} s; {steps} steps, {late} late (worst {worst:.1f} ms, p99 {p99:.1f} ms); "
                 f"received {c['rx_frames']} frames, rejected {rejected} ({kinds}); handler errors "
                 f"{c['handler_error']}, autopilot errors {self.autopilot_errors}" + self._lockstep_summary())

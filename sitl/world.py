@@ -147,7 +147,7 @@ def hand(lockstep: Lockstep, item, wall_s: float) -> bool:
     elif isinstance(item, Reached):
         lockstep.reached(item, wall_s)
     elif isinstance(item, Flow):
-        lockstep.flow(item.receiver, item.sent, item.sysid)
+        lockstep.flow(item.vehicle, item.sent, item.sender)
     else:
         return False
     return True
@@ -180,7 +180,7 @@ class World:
         self.lockstep = Lockstep(args.participants, args.speedup, round(args.step_ms * 1000), args.timeout,
                                  resolve=_separate, max_step_us=round(args.max_step_ms * 1000))
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID, key=key)
-        self.addresses: dict[int, tuple[str, int]] = {}
+        self.addresses: dict[tuple[int, int], tuple[str, int]] = {}  #: by (network, system id)
         self.progress_s = args.progress
         self.stop_reason: str | None = None
         self.wall_s = 0.0
@@ -225,7 +225,7 @@ class World:
                         self._take(item, address, now)
             outgoing: dict[tuple[str, int], list[bytes]] = {}
             for item in lockstep.poll(wall()):
-                to = self.addresses.get(item.target)
+                to = self.addresses.get(item.receiver)
                 if to is not None:
                     outgoing.setdefault(to, []).append(codec.pack(item))
             for address, frames in outgoing.items():  # the station's states and grant: a few datagrams, not one each
@@ -252,8 +252,8 @@ class World:
     def _take(self, item, address, now: float) -> None:
         """A participant's message: a JOIN says where it is; anything else must come from there."""
         if isinstance(item, Join):
-            self.addresses[item.sysid] = address
-        elif (sysid := getattr(item, "sysid", None)) is None or self.addresses.get(sysid) != address:
+            self.addresses[item.sender] = address
+        elif (sender := getattr(item, "sender", None)) is None or self.addresses.get(sender) != address:
             self.codec.refuse("not from its sender's address", address)
             return
         if not hand(self.lockstep, item, now):

@@ -283,6 +283,23 @@ def test_ch5_round_sends_a_robot_to_the_neighbour_average():
     assert np.linalg.norm(rig.xy - own) > 0.6 * np.linalg.norm(average - own)
 
 
+def test_an_agent_beyond_system_ids_is_named_by_its_setup():
+    """A fleet of more than 250: system 50 of network 1 is agent 300 of a 600-agent mission,
+    its neighbours 299 and 301 (above a byte on the wire); it averages as agent 300 would."""
+    rig = Rig("rover", 50, start=(0.0, 0.0, 0.0))
+    setup = dataclasses.replace(decode(wire(setup_msg(50, "heterogeneous-lqr", agents=600))), agent=300)
+    rig.start_mission(setup.message())
+    assert (rig.c.agent_id, rig.c.setup.agent_count) == (300, 600)
+    rig.send(round_msg(50, 0, 0.0, 5.0, rig.xy, 2)[:1])
+    rig.send(StateVector(50, 7, 0, OWN, 0, 0, tuple(rig.xy), about=300))
+    rig.send(neighbour_msg(50, 0, 300, 1.0, (9.0, 9.0)))  # itself as a neighbour: refused
+    rig.send(neighbour_msg(50, 0, 299, 1.0, (1.0, 0.0)))
+    rig.send(neighbour_msg(50, 0, 301, 1.0, (0.0, 1.0)))
+    rig.run(0.1)
+    assert rig.c.problems["self_neighbour"] == 1
+    np.testing.assert_allclose(rig.c.target, (1.0 / 3, 1.0 / 3), atol=0.02)  # (5.18), from the origin
+
+
 def test_rounds_out_of_order_incomplete_and_superseded():
     rig = Rig("rover", 1)
     rig.start_mission(setup_msg(1, "heterogeneous-ismc"))

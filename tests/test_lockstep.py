@@ -88,7 +88,7 @@ def test_the_ground_station_counts_reach_the_vehicles_in_their_grants():
     ls = Lockstep(expected=2, speedup=None)
     fleet = Fleet(ls, {1: ROVER}, station=True)
     fleet.run(0.0)
-    ls.flow(1, 7)
+    ls.flow((0, 1), 7)
     fleet.run(0.0)
     assert [g.expect for g in fleet.grants[1]][-1] == 7
 
@@ -106,18 +106,18 @@ def test_a_ground_station_joining_a_running_world_restarts_the_vehicles_counts()
     for _ in range(2):
         fleet.run(0.0)
     assert fleet.grants[1][-1].expect == EVERY_DATAGRAM  # the grant it became active at
-    ls.flow(1, 7)
+    ls.flow((0, 1), 7)
     fleet.run(0.0)
     fleet.run(0.0)
     assert fleet.grants[1][-1].expect == 7
     for wall in (0.0, 0.5, 1.6, 1.7):
         fleet.run(wall, silent={200})  # the station goes silent, is dropped ...
-    assert not ls.participants[200].active and fleet.grants[1][-1].expect == EVERY_DATAGRAM
+    assert not ls.participants[(0, 200)].active and fleet.grants[1][-1].expect == EVERY_DATAGRAM
     ls.join(Join(200, GROUND_STATION), 2.0)  # ... and another station process takes its place
     for _ in range(3):
         fleet.run(2.1)
-    assert ls.participants[200].active
-    ls.flow(1, 3)  # its own count, from 0
+    assert ls.participants[(0, 200)].active
+    ls.flow((0, 1), 3)  # its own count, from 0
     fleet.run(2.1)
     fleet.run(2.1)
     assert fleet.grants[1][-1].expect == 3
@@ -127,18 +127,18 @@ def test_a_vehicle_process_started_again_counts_the_stations_datagrams_afresh():
     ls = Lockstep(expected=2, speedup=None, timeout_s=1.0)
     fleet = Fleet(ls, {1: ROVER, 2: ROVER}, station=True)
     fleet.run(0.0)
-    ls.flow(2, 40)
+    ls.flow((0, 2), 40)
     fleet.run(0.0)
     fleet.run(0.0)
     assert fleet.grants[2][-1].expect == 40
     for wall in (0.0, 0.5, 1.6, 1.7):
         fleet.run(wall, silent={2})
-    assert not ls.participants[2].active
+    assert not ls.participants[(0, 2)].active
     ls.join(Join(2, ROVER, 0, 2.0, 0.0), 2.0)  # a new process of vehicle 2
     for _ in range(3):
         fleet.run(2.1)
     assert EVERY_DATAGRAM in [g.expect for g in fleet.grants[2][-3:]]
-    ls.flow(2, 45)
+    ls.flow((0, 2), 45)
     fleet.run(2.1)
     fleet.run(2.1)
     assert fleet.grants[2][-1].expect == 5  # only what came after its count started again
@@ -197,7 +197,7 @@ def test_a_silent_participant_is_dropped_after_the_timeout_and_rejoins_when_it_s
     fleet.run(0.0, silent={2})  # 2 stops answering
     assert fleet.run(0.5) == []  # the others wait ...
     fleet.run(1.01)  # ... no longer than the time-out
-    assert ls.participants[2].active is False
+    assert ls.participants[(0, 2)].active is False
     assert [e.kind for e in ls.events].count("dropped") == 1
     before = len(fleet.grants[1])
     fleet.run(1.02)
@@ -206,7 +206,7 @@ def test_a_silent_participant_is_dropped_after_the_timeout_and_rejoins_when_it_s
     ls.reached(Reached(2, stale.until_us, 0, 5.0, 0.0), 1.5)  # resumed: its late report
     for _ in range(3):
         fleet.run(1.6)
-    assert ls.participants[2].active and fleet.grants[2][-1].time_us > stale.until_us
+    assert ls.participants[(0, 2)].active and fleet.grants[2][-1].time_us > stale.until_us
     assert [e.kind for e in ls.events].count("rejoined") == 1
 
 
@@ -287,9 +287,9 @@ def test_once_every_participant_is_dropped_time_holds_until_one_speaks_again():
     fleet.run(0.0)
     for wall in (0.5, 1.6, 1.7):
         fleet.run(wall, silent={1})
-    assert not ls.participants[1].active
+    assert not ls.participants[(0, 1)].active
     held = ls.time_us
     for wall in (2.0, 3.0, 10.0):
         assert ls.poll(wall) == [] and ls.time_us == held
-    ls.reached(Reached(1, ls.participants[1].time_us), 11.0)  # it speaks again: it rejoins
+    ls.reached(Reached(1, ls.participants[(0, 1)].time_us), 11.0)  # it speaks again: it rejoins
     assert [g.target for g in ls.poll(11.0)] == [1]

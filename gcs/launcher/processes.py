@@ -9,7 +9,6 @@ import itertools
 import json
 import math
 import os
-import re
 import select
 import shlex
 import signal
@@ -22,6 +21,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import IO, Protocol
 
 from gcs.launcher.plan import _TAIL_LINES, READY_PREFIX, VehicleSpec, WorldSpec, client_url
+from mission.wire.networks import named_system
 from mission.wire.vehicle_args import read_counts_line, read_gcs_source
 
 
@@ -215,7 +215,7 @@ class HostProcess(ChildProcess):
     def __init__(self, vehicles: Sequence[VehicleProcess]) -> None:
         super().__init__()
         self.vehicles = list(vehicles)
-        self._by_sysid = {v.sysid: v for v in self.vehicles}
+        self._by_system = {(v.spec.network, v.sysid): v for v in self.vehicles}
         for v in self.vehicles:
             v.host = self
 
@@ -231,17 +231,14 @@ class HostProcess(ChildProcess):
     def route(self, line: str, stdout: bool) -> bool:
         """Pass one line of its ``stdout`` (else stderr) on; whether it was a vehicle's
         ready line."""
-        found = _SYSTEM.search(line)
-        owner = self._by_sysid.get(int(found.group(1))) if found else None
+        system = named_system(line)
+        owner = self._by_system.get(system) if system is not None else None
         for v in [owner] if owner is not None else self.vehicles:
             (v.stdout if stdout else v.stderr).append(line)
         if stdout and owner is not None and owner.ready_line is None and owner.is_ready_line(line):
             owner.ready_line, owner.ready_at = line, time.monotonic()
             return True
         return False
-
-
-_SYSTEM = re.compile(r"\bsystem (\d+)\b")
 
 
 class WorldProcess(ChildProcess):

@@ -6636,22 +6636,22 @@ class MAVLink_concord_world_join_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_WORLD_JOIN
     msgname = "CONCORD_WORLD_JOIN"
-    fieldnames = ["time_us", "x", "y", "heading", "sysid", "role"]
-    ordered_fieldnames = ["time_us", "x", "y", "heading", "sysid", "role"]
-    fieldtypes = ["uint64_t", "double", "double", "double", "uint8_t", "uint8_t"]
+    fieldnames = ["time_us", "x", "y", "heading", "sysid", "role", "network"]
+    ordered_fieldnames = ["time_us", "x", "y", "heading", "sysid", "role", "network"]
+    fieldtypes = ["uint64_t", "double", "double", "double", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"role": "CONCORD_ROLE"}
     fieldunits_by_name: Dict[str, str] = {"time_us": "us", "x": "m", "y": "m", "heading": "rad"}
-    native_format = bytearray(b"<QdddBB")
-    orders = [0, 1, 2, 3, 4, 5]
-    lengths = [1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QdddBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6]
+    lengths = [1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0]
     crc_extra = 228
-    unpacker = struct.Struct("<QdddBB")
+    unpacker = struct.Struct("<QdddBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int):
+    def __init__(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int, network: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_world_join_message.id, MAVLink_concord_world_join_message.msgname)
         self._fieldnames = MAVLink_concord_world_join_message.fieldnames
         self._instance_field = MAVLink_concord_world_join_message.instance_field
@@ -6662,9 +6662,10 @@ class MAVLink_concord_world_join_message(MAVLink_message):
         self.heading = heading
         self.sysid = sysid
         self.role = role
+        self.network = network
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.heading, self.sysid, self.role), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.heading, self.sysid, self.role, self.network), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6680,22 +6681,22 @@ class MAVLink_concord_time_reached_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_TIME_REACHED
     msgname = "CONCORD_TIME_REACHED"
-    fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid"]
-    ordered_fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid"]
-    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t"]
+    fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid", "network"]
+    ordered_fieldnames = ["time_us", "next_us", "x", "y", "z", "heading", "vx", "vy", "sent", "sysid", "network"]
+    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_us": "us", "next_us": "us", "x": "m", "y": "m", "z": "m", "heading": "rad", "vx": "m/s", "vy": "m/s"}
-    native_format = bytearray(b"<QQddddffIB")
-    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QQddddffIBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 223
-    unpacker = struct.Struct("<QQddddffIB")
+    unpacker = struct.Struct("<QQddddffIBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int):
+    def __init__(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int, network: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_time_reached_message.id, MAVLink_concord_time_reached_message.msgname)
         self._fieldnames = MAVLink_concord_time_reached_message.fieldnames
         self._instance_field = MAVLink_concord_time_reached_message.instance_field
@@ -6710,9 +6711,10 @@ class MAVLink_concord_time_reached_message(MAVLink_message):
         self.vy = vy
         self.sent = sent
         self.sysid = sysid
+        self.network = network
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.next_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.sysid), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.next_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.sysid, self.network), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6731,22 +6733,22 @@ class MAVLink_concord_time_grant_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_TIME_GRANT
     msgname = "CONCORD_TIME_GRANT"
-    fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system"]
-    ordered_fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system"]
-    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "float", "uint32_t", "uint16_t", "uint8_t"]
+    fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system", "target_network"]
+    ordered_fieldnames = ["time_us", "until_us", "x", "y", "real_time_factor", "expect", "states", "target_system", "target_network"]
+    fieldtypes = ["uint64_t", "uint64_t", "double", "double", "float", "uint32_t", "uint16_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"time_us": "us", "until_us": "us", "x": "m", "y": "m"}
-    native_format = bytearray(b"<QQddfIHB")
-    orders = [0, 1, 2, 3, 4, 5, 6, 7]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QQddfIHBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 23
-    unpacker = struct.Struct("<QQddfIHB")
+    unpacker = struct.Struct("<QQddfIHBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int):
+    def __init__(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int, target_network: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_time_grant_message.id, MAVLink_concord_time_grant_message.msgname)
         self._fieldnames = MAVLink_concord_time_grant_message.fieldnames
         self._instance_field = MAVLink_concord_time_grant_message.instance_field
@@ -6759,9 +6761,10 @@ class MAVLink_concord_time_grant_message(MAVLink_message):
         self.expect = expect
         self.states = states
         self.target_system = target_system
+        self.target_network = target_network
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.until_us, self.x, self.y, self.real_time_factor, self.expect, self.states, self.target_system), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.until_us, self.x, self.y, self.real_time_factor, self.expect, self.states, self.target_system, self.target_network), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6777,22 +6780,22 @@ class MAVLink_concord_world_state_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_WORLD_STATE
     msgname = "CONCORD_WORLD_STATE"
-    fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role"]
-    ordered_fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role"]
-    fieldtypes = ["uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t", "uint8_t", "uint8_t"]
+    fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role", "network"]
+    ordered_fieldnames = ["time_us", "x", "y", "z", "heading", "vx", "vy", "sent", "target_system", "sysid", "role", "network"]
+    fieldtypes = ["uint64_t", "double", "double", "double", "double", "float", "float", "uint32_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"role": "CONCORD_ROLE"}
     fieldunits_by_name: Dict[str, str] = {"time_us": "us", "x": "m", "y": "m", "z": "m", "heading": "rad", "vx": "m/s", "vy": "m/s"}
-    native_format = bytearray(b"<QddddffIBBB")
-    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10]
-    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<QddddffIBBBB")
+    orders = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]
+    lengths = [1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 112
-    unpacker = struct.Struct("<QddddffIBBB")
+    unpacker = struct.Struct("<QddddffIBBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int):
+    def __init__(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int, network: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_world_state_message.id, MAVLink_concord_world_state_message.msgname)
         self._fieldnames = MAVLink_concord_world_state_message.fieldnames
         self._instance_field = MAVLink_concord_world_state_message.instance_field
@@ -6808,9 +6811,10 @@ class MAVLink_concord_world_state_message(MAVLink_message):
         self.target_system = target_system
         self.sysid = sysid
         self.role = role
+        self.network = network
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.target_system, self.sysid, self.role), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_us, self.x, self.y, self.z, self.heading, self.vx, self.vy, self.sent, self.target_system, self.sysid, self.role, self.network), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6827,22 +6831,22 @@ class MAVLink_concord_time_flow_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_TIME_FLOW
     msgname = "CONCORD_TIME_FLOW"
-    fieldnames = ["sent", "sysid", "receiver"]
-    ordered_fieldnames = ["sent", "sysid", "receiver"]
-    fieldtypes = ["uint32_t", "uint8_t", "uint8_t"]
+    fieldnames = ["sent", "sysid", "receiver", "receiver_network"]
+    ordered_fieldnames = ["sent", "sysid", "receiver", "receiver_network"]
+    fieldtypes = ["uint32_t", "uint8_t", "uint8_t", "uint8_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {}
-    native_format = bytearray(b"<IBB")
-    orders = [0, 1, 2]
-    lengths = [1, 1, 1]
-    array_lengths = [0, 0, 0]
+    native_format = bytearray(b"<IBBB")
+    orders = [0, 1, 2, 3]
+    lengths = [1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0]
     crc_extra = 37
-    unpacker = struct.Struct("<IBB")
+    unpacker = struct.Struct("<IBBB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, sent: int, sysid: int, receiver: int):
+    def __init__(self, sent: int, sysid: int, receiver: int, receiver_network: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_time_flow_message.id, MAVLink_concord_time_flow_message.msgname)
         self._fieldnames = MAVLink_concord_time_flow_message.fieldnames
         self._instance_field = MAVLink_concord_time_flow_message.instance_field
@@ -6850,9 +6854,10 @@ class MAVLink_concord_time_flow_message(MAVLink_message):
         self.sent = sent
         self.sysid = sysid
         self.receiver = receiver
+        self.receiver_network = receiver_network
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent, self.sysid, self.receiver), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.sent, self.sysid, self.receiver, self.receiver_network), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6919,22 +6924,22 @@ class MAVLink_concord_setup_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_SETUP
     msgname = "CONCORD_SETUP"
-    fieldnames = ["target_system", "target_component", "mission_id", "protocol", "agent_count", "start_offset", "rotate_speed", "safety_height", "length", "values"]
-    ordered_fieldnames = ["mission_id", "protocol", "start_offset", "rotate_speed", "safety_height", "values", "target_system", "target_component", "agent_count", "length"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint8_t", "float", "float", "float", "uint8_t", "float"]
+    fieldnames = ["target_system", "target_component", "mission_id", "protocol", "agent_count", "start_offset", "rotate_speed", "safety_height", "length", "values", "agents", "agent"]
+    ordered_fieldnames = ["mission_id", "protocol", "start_offset", "rotate_speed", "safety_height", "values", "target_system", "target_component", "agent_count", "length", "agents", "agent"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint8_t", "float", "float", "float", "uint8_t", "float", "uint16_t", "uint16_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {}
     fieldunits_by_name: Dict[str, str] = {"start_offset": "s", "rotate_speed": "m/s", "safety_height": "m"}
-    native_format = bytearray(b"<IIffffBBBB")
-    orders = [6, 7, 0, 1, 8, 2, 3, 4, 9, 5]
-    lengths = [1, 1, 1, 1, 1, 32, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 32, 0, 0, 0, 0]
+    native_format = bytearray(b"<IIffffBBBBHH")
+    orders = [6, 7, 0, 1, 8, 2, 3, 4, 9, 5, 10, 11]
+    lengths = [1, 1, 1, 1, 1, 32, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 32, 0, 0, 0, 0, 0, 0]
     crc_extra = 184
-    unpacker = struct.Struct("<IIfff32fBBBB")
+    unpacker = struct.Struct("<IIfff32fBBBBHH")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float]):
+    def __init__(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float], agents: int = 0, agent: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_setup_message.id, MAVLink_concord_setup_message.msgname)
         self._fieldnames = MAVLink_concord_setup_message.fieldnames
         self._instance_field = MAVLink_concord_setup_message.instance_field
@@ -6949,9 +6954,11 @@ class MAVLink_concord_setup_message(MAVLink_message):
         self.safety_height = safety_height
         self.length = length
         self.values = values
+        self.agents = agents
+        self.agent = agent
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.mission_id, self.protocol, self.start_offset, self.rotate_speed, self.safety_height, self.values[0], self.values[1], self.values[2], self.values[3], self.values[4], self.values[5], self.values[6], self.values[7], self.values[8], self.values[9], self.values[10], self.values[11], self.values[12], self.values[13], self.values[14], self.values[15], self.values[16], self.values[17], self.values[18], self.values[19], self.values[20], self.values[21], self.values[22], self.values[23], self.values[24], self.values[25], self.values[26], self.values[27], self.values[28], self.values[29], self.values[30], self.values[31], self.target_system, self.target_component, self.agent_count, self.length), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.mission_id, self.protocol, self.start_offset, self.rotate_speed, self.safety_height, self.values[0], self.values[1], self.values[2], self.values[3], self.values[4], self.values[5], self.values[6], self.values[7], self.values[8], self.values[9], self.values[10], self.values[11], self.values[12], self.values[13], self.values[14], self.values[15], self.values[16], self.values[17], self.values[18], self.values[19], self.values[20], self.values[21], self.values[22], self.values[23], self.values[24], self.values[25], self.values[26], self.values[27], self.values[28], self.values[29], self.values[30], self.values[31], self.target_system, self.target_component, self.agent_count, self.length, self.agents, self.agent), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -6969,22 +6976,22 @@ class MAVLink_concord_state_vector_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_CONCORD_STATE_VECTOR
     msgname = "CONCORD_STATE_VECTOR"
-    fieldnames = ["target_system", "target_component", "mission_id", "protocol", "part", "k", "t", "t_next", "about", "count", "graph", "weight", "length", "values"]
-    ordered_fieldnames = ["mission_id", "protocol", "k", "t", "t_next", "weight", "values", "target_system", "target_component", "part", "about", "count", "graph", "length"]
-    fieldtypes = ["uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint8_t", "uint32_t", "uint32_t", "uint32_t", "uint8_t", "uint8_t", "uint8_t", "float", "uint8_t", "float"]
+    fieldnames = ["target_system", "target_component", "mission_id", "protocol", "part", "k", "t", "t_next", "about", "count", "graph", "weight", "length", "values", "about_agent", "neighbours"]
+    ordered_fieldnames = ["mission_id", "protocol", "k", "t", "t_next", "weight", "values", "target_system", "target_component", "part", "about", "count", "graph", "length", "about_agent", "neighbours"]
+    fieldtypes = ["uint8_t", "uint8_t", "uint32_t", "uint32_t", "uint8_t", "uint32_t", "uint32_t", "uint32_t", "uint8_t", "uint8_t", "uint8_t", "float", "uint8_t", "float", "uint16_t", "uint16_t"]
     fielddisplays_by_name: Dict[str, str] = {}
     fieldenums_by_name: Dict[str, str] = {"part": "CONCORD_VECTOR_PART"}
     fieldunits_by_name: Dict[str, str] = {"t": "ms", "t_next": "ms"}
-    native_format = bytearray(b"<IIIIIffBBBBBBB")
-    orders = [7, 8, 0, 1, 9, 2, 3, 4, 10, 11, 12, 5, 13, 6]
-    lengths = [1, 1, 1, 1, 1, 1, 32, 1, 1, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 32, 0, 0, 0, 0, 0, 0, 0]
+    native_format = bytearray(b"<IIIIIffBBBBBBBHH")
+    orders = [7, 8, 0, 1, 9, 2, 3, 4, 10, 11, 12, 5, 13, 6, 14, 15]
+    lengths = [1, 1, 1, 1, 1, 1, 32, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 32, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 186
-    unpacker = struct.Struct("<IIIIIf32fBBBBBBB")
+    unpacker = struct.Struct("<IIIIIf32fBBBBBBBHH")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float]):
+    def __init__(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float], about_agent: int = 0, neighbours: int = 0):
         MAVLink_message.__init__(self, MAVLink_concord_state_vector_message.id, MAVLink_concord_state_vector_message.msgname)
         self._fieldnames = MAVLink_concord_state_vector_message.fieldnames
         self._instance_field = MAVLink_concord_state_vector_message.instance_field
@@ -7003,9 +7010,11 @@ class MAVLink_concord_state_vector_message(MAVLink_message):
         self.weight = weight
         self.length = length
         self.values = values
+        self.about_agent = about_agent
+        self.neighbours = neighbours
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.mission_id, self.protocol, self.k, self.t, self.t_next, self.weight, self.values[0], self.values[1], self.values[2], self.values[3], self.values[4], self.values[5], self.values[6], self.values[7], self.values[8], self.values[9], self.values[10], self.values[11], self.values[12], self.values[13], self.values[14], self.values[15], self.values[16], self.values[17], self.values[18], self.values[19], self.values[20], self.values[21], self.values[22], self.values[23], self.values[24], self.values[25], self.values[26], self.values[27], self.values[28], self.values[29], self.values[30], self.values[31], self.target_system, self.target_component, self.part, self.about, self.count, self.graph, self.length), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.mission_id, self.protocol, self.k, self.t, self.t_next, self.weight, self.values[0], self.values[1], self.values[2], self.values[3], self.values[4], self.values[5], self.values[6], self.values[7], self.values[8], self.values[9], self.values[10], self.values[11], self.values[12], self.values[13], self.values[14], self.values[15], self.values[16], self.values[17], self.values[18], self.values[19], self.values[20], self.values[21], self.values[22], self.values[23], self.values[24], self.values[25], self.values[26], self.values[27], self.values[28], self.values[29], self.values[30], self.values[31], self.target_system, self.target_component, self.part, self.about, self.count, self.graph, self.length, self.about_agent, self.neighbours), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -17731,7 +17740,7 @@ class MAVLink(object):
         """
         self.send(self.concord_status_encode(mission_id, state, k, target_x, target_y, checks, broadcasts), force_mavlink1=force_mavlink1)
 
-    def concord_world_join_encode(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int) -> MAVLink_concord_world_join_message:
+    def concord_world_join_encode(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int, network: int = 0) -> MAVLink_concord_world_join_message:
         """
         Participant to world: take part in the world's lockstep (sent until a
         CONCORD_TIME_GRANT answers, and again to rejoin).
@@ -17742,11 +17751,12 @@ class MAVLink(object):
         heading                   : Heading anticlockwise from +x (vehicles). [rad] (type:double)
         sysid                     : The participant's MAVLink system id. (type:uint8_t)
         role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        return MAVLink_concord_world_join_message(time_us, x, y, heading, sysid, role)
+        return MAVLink_concord_world_join_message(time_us, x, y, heading, sysid, role, network)
 
-    def concord_world_join_send(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int, force_mavlink1: bool = False) -> None:
+    def concord_world_join_send(self, time_us: int, x: float, y: float, heading: float, sysid: int, role: int, network: int = 0, force_mavlink1: bool = False) -> None:
         """
         Participant to world: take part in the world's lockstep (sent until a
         CONCORD_TIME_GRANT answers, and again to rejoin).
@@ -17757,11 +17767,12 @@ class MAVLink(object):
         heading                   : Heading anticlockwise from +x (vehicles). [rad] (type:double)
         sysid                     : The participant's MAVLink system id. (type:uint8_t)
         role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        self.send(self.concord_world_join_encode(time_us, x, y, heading, sysid, role), force_mavlink1=force_mavlink1)
+        self.send(self.concord_world_join_encode(time_us, x, y, heading, sysid, role, network), force_mavlink1=force_mavlink1)
 
-    def concord_time_reached_encode(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int) -> MAVLink_concord_time_reached_message:
+    def concord_time_reached_encode(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int, network: int = 0) -> MAVLink_concord_time_reached_message:
         """
         Participant to world: it has run up to time_us (the end of its last
         grant) and waits.
@@ -17776,11 +17787,12 @@ class MAVLink(object):
         vy                        : Velocity along y (vehicles). [m/s] (type:float)
         sent                      : Datagrams sent so far on its link to the world's ground station (vehicles). (type:uint32_t)
         sysid                     : The participant's system id. (type:uint8_t)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        return MAVLink_concord_time_reached_message(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid)
+        return MAVLink_concord_time_reached_message(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid, network)
 
-    def concord_time_reached_send(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int, force_mavlink1: bool = False) -> None:
+    def concord_time_reached_send(self, time_us: int, next_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, sysid: int, network: int = 0, force_mavlink1: bool = False) -> None:
         """
         Participant to world: it has run up to time_us (the end of its last
         grant) and waits.
@@ -17795,11 +17807,12 @@ class MAVLink(object):
         vy                        : Velocity along y (vehicles). [m/s] (type:float)
         sent                      : Datagrams sent so far on its link to the world's ground station (vehicles). (type:uint32_t)
         sysid                     : The participant's system id. (type:uint8_t)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        self.send(self.concord_time_reached_encode(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid), force_mavlink1=force_mavlink1)
+        self.send(self.concord_time_reached_encode(time_us, next_us, x, y, z, heading, vx, vy, sent, sysid, network), force_mavlink1=force_mavlink1)
 
-    def concord_time_grant_encode(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int) -> MAVLink_concord_time_grant_message:
+    def concord_time_grant_encode(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int, target_network: int = 0) -> MAVLink_concord_time_grant_message:
         """
         World to participant: run from time_us to until_us. To a vehicle,
         first take the datagrams its ground station sent (expect) and
@@ -17815,11 +17828,12 @@ class MAVLink(object):
         expect                    : Datagrams the ground station has sent to this participant so far: take them before running on. (type:uint32_t)
         states                    : Ground station: how many CONCORD_WORLD_STATE came for time_us. (type:uint16_t)
         target_system             : The participant. (type:uint8_t)
+        target_network            : MAVLink network of target_system: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        return MAVLink_concord_time_grant_message(time_us, until_us, x, y, real_time_factor, expect, states, target_system)
+        return MAVLink_concord_time_grant_message(time_us, until_us, x, y, real_time_factor, expect, states, target_system, target_network)
 
-    def concord_time_grant_send(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int, force_mavlink1: bool = False) -> None:
+    def concord_time_grant_send(self, time_us: int, until_us: int, x: float, y: float, real_time_factor: float, expect: int, states: int, target_system: int, target_network: int = 0, force_mavlink1: bool = False) -> None:
         """
         World to participant: run from time_us to until_us. To a vehicle,
         first take the datagrams its ground station sent (expect) and
@@ -17835,31 +17849,12 @@ class MAVLink(object):
         expect                    : Datagrams the ground station has sent to this participant so far: take them before running on. (type:uint32_t)
         states                    : Ground station: how many CONCORD_WORLD_STATE came for time_us. (type:uint16_t)
         target_system             : The participant. (type:uint8_t)
+        target_network            : MAVLink network of target_system: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        self.send(self.concord_time_grant_encode(time_us, until_us, x, y, real_time_factor, expect, states, target_system), force_mavlink1=force_mavlink1)
+        self.send(self.concord_time_grant_encode(time_us, until_us, x, y, real_time_factor, expect, states, target_system, target_network), force_mavlink1=force_mavlink1)
 
-    def concord_world_state_encode(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int) -> MAVLink_concord_world_state_message:
-        """
-        World to ground station: one vehicle's state at a boundary, after
-        contacts.
-
-        time_us                   : The boundary. [us] (type:uint64_t)
-        x                         : Position, arena frame. [m] (type:double)
-        y                         : Position, arena frame. [m] (type:double)
-        z                         : Height. [m] (type:double)
-        heading                   : Heading anticlockwise from +x. [rad] (type:double)
-        vx                        : Velocity along x. [m/s] (type:float)
-        vy                        : Velocity along y. [m/s] (type:float)
-        sent                      : Datagrams the vehicle has sent to the ground station so far: take them before acting. (type:uint32_t)
-        target_system             : The ground station. (type:uint8_t)
-        sysid                     : The vehicle. (type:uint8_t)
-        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
-
-        """
-        return MAVLink_concord_world_state_message(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role)
-
-    def concord_world_state_send(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int, force_mavlink1: bool = False) -> None:
+    def concord_world_state_encode(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int, network: int = 0) -> MAVLink_concord_world_state_message:
         """
         World to ground station: one vehicle's state at a boundary, after
         contacts.
@@ -17875,11 +17870,33 @@ class MAVLink(object):
         target_system             : The ground station. (type:uint8_t)
         sysid                     : The vehicle. (type:uint8_t)
         role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        self.send(self.concord_world_state_encode(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role), force_mavlink1=force_mavlink1)
+        return MAVLink_concord_world_state_message(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role, network)
 
-    def concord_time_flow_encode(self, sent: int, sysid: int, receiver: int) -> MAVLink_concord_time_flow_message:
+    def concord_world_state_send(self, time_us: int, x: float, y: float, z: float, heading: float, vx: float, vy: float, sent: int, target_system: int, sysid: int, role: int, network: int = 0, force_mavlink1: bool = False) -> None:
+        """
+        World to ground station: one vehicle's state at a boundary, after
+        contacts.
+
+        time_us                   : The boundary. [us] (type:uint64_t)
+        x                         : Position, arena frame. [m] (type:double)
+        y                         : Position, arena frame. [m] (type:double)
+        z                         : Height. [m] (type:double)
+        heading                   : Heading anticlockwise from +x. [rad] (type:double)
+        vx                        : Velocity along x. [m/s] (type:float)
+        vy                        : Velocity along y. [m/s] (type:float)
+        sent                      : Datagrams the vehicle has sent to the ground station so far: take them before acting. (type:uint32_t)
+        target_system             : The ground station. (type:uint8_t)
+        sysid                     : The vehicle. (type:uint8_t)
+        role                      : What it is. (type:uint8_t, values:CONCORD_ROLE)
+        network                   : MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
+
+        """
+        self.send(self.concord_world_state_encode(time_us, x, y, z, heading, vx, vy, sent, target_system, sysid, role, network), force_mavlink1=force_mavlink1)
+
+    def concord_time_flow_encode(self, sent: int, sysid: int, receiver: int, receiver_network: int = 0) -> MAVLink_concord_time_flow_message:
         """
         Ground station to world, before its CONCORD_TIME_REACHED: how many
         datagrams it has sent to one vehicle so far (only for vehicles
@@ -17888,11 +17905,12 @@ class MAVLink(object):
         sent                      : Datagrams sent to that vehicle so far. (type:uint32_t)
         sysid                     : The ground station. (type:uint8_t)
         receiver                  : The vehicle. (type:uint8_t)
+        receiver_network          : MAVLink network of receiver: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        return MAVLink_concord_time_flow_message(sent, sysid, receiver)
+        return MAVLink_concord_time_flow_message(sent, sysid, receiver, receiver_network)
 
-    def concord_time_flow_send(self, sent: int, sysid: int, receiver: int, force_mavlink1: bool = False) -> None:
+    def concord_time_flow_send(self, sent: int, sysid: int, receiver: int, receiver_network: int = 0, force_mavlink1: bool = False) -> None:
         """
         Ground station to world, before its CONCORD_TIME_REACHED: how many
         datagrams it has sent to one vehicle so far (only for vehicles
@@ -17901,9 +17919,10 @@ class MAVLink(object):
         sent                      : Datagrams sent to that vehicle so far. (type:uint32_t)
         sysid                     : The ground station. (type:uint8_t)
         receiver                  : The vehicle. (type:uint8_t)
+        receiver_network          : MAVLink network of receiver: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets). (type:uint8_t)
 
         """
-        self.send(self.concord_time_flow_encode(sent, sysid, receiver), force_mavlink1=force_mavlink1)
+        self.send(self.concord_time_flow_encode(sent, sysid, receiver, receiver_network), force_mavlink1=force_mavlink1)
 
     def concord_outside_action_encode(self, time_boot_ms: int, message_id: int, command: int, count: int, link: int, source_system: int, source_component: int, result: int, signed: int, refused: int) -> MAVLink_concord_outside_action_message:
         """
@@ -17949,7 +17968,7 @@ class MAVLink(object):
         """
         self.send(self.concord_outside_action_encode(time_boot_ms, message_id, command, count, link, source_system, source_component, result, signed, refused), force_mavlink1=force_mavlink1)
 
-    def concord_setup_encode(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float]) -> MAVLink_concord_setup_message:
+    def concord_setup_encode(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float], agents: int = 0, agent: int = 0) -> MAVLink_concord_setup_message:
         """
         Ground station to vehicle: its part of a consensus mission (protocol
         0: the end of one). Answered by CONCORD_STATUS.
@@ -17964,11 +17983,13 @@ class MAVLink(object):
         safety_height             : Quadrotors: height to fly at. [m] (type:float)
         length                    : How many of values are used. (type:uint8_t)
         values                    : The protocol's parameters for this vehicle, p_i. (type:float)
+        agents                    : Number of agents, when more than 255 (agent_count is then 255; 0: agent_count says). (type:uint16_t)
+        agent                     : The receiver's agent (its mission id) when that is not its system id (a fleet of more than 250 vehicles; 0: it is). (type:uint16_t)
 
         """
-        return MAVLink_concord_setup_message(target_system, target_component, mission_id, protocol, agent_count, start_offset, rotate_speed, safety_height, length, values)
+        return MAVLink_concord_setup_message(target_system, target_component, mission_id, protocol, agent_count, start_offset, rotate_speed, safety_height, length, values, agents, agent)
 
-    def concord_setup_send(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float], force_mavlink1: bool = False) -> None:
+    def concord_setup_send(self, target_system: int, target_component: int, mission_id: int, protocol: int, agent_count: int, start_offset: float, rotate_speed: float, safety_height: float, length: int, values: Sequence[float], agents: int = 0, agent: int = 0, force_mavlink1: bool = False) -> None:
         """
         Ground station to vehicle: its part of a consensus mission (protocol
         0: the end of one). Answered by CONCORD_STATUS.
@@ -17983,11 +18004,13 @@ class MAVLink(object):
         safety_height             : Quadrotors: height to fly at. [m] (type:float)
         length                    : How many of values are used. (type:uint8_t)
         values                    : The protocol's parameters for this vehicle, p_i. (type:float)
+        agents                    : Number of agents, when more than 255 (agent_count is then 255; 0: agent_count says). (type:uint16_t)
+        agent                     : The receiver's agent (its mission id) when that is not its system id (a fleet of more than 250 vehicles; 0: it is). (type:uint16_t)
 
         """
-        self.send(self.concord_setup_encode(target_system, target_component, mission_id, protocol, agent_count, start_offset, rotate_speed, safety_height, length, values), force_mavlink1=force_mavlink1)
+        self.send(self.concord_setup_encode(target_system, target_component, mission_id, protocol, agent_count, start_offset, rotate_speed, safety_height, length, values, agents, agent), force_mavlink1=force_mavlink1)
 
-    def concord_state_vector_encode(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float]) -> MAVLink_concord_state_vector_message:
+    def concord_state_vector_encode(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float], about_agent: int = 0, neighbours: int = 0) -> MAVLink_concord_state_vector_message:
         """
         Any protocol's exchange: a round's common values or a sampled state
         (ground station to vehicle), or a broadcast (vehicle to the
@@ -18008,11 +18031,13 @@ class MAVLink(object):
         weight                    : a_ij (NEIGHBOUR, DELIVERY to a neighbour; NaN otherwise). (type:float)
         length                    : How many of values are used. (type:uint8_t)
         values                    : The values; NaN marks a component a broadcast does not carry. (type:float)
+        about_agent               : The agent (mission id) the values are of, when above 255 (about is then 255; 0: about says). (type:uint16_t)
+        neighbours                : ROUND: how many NEIGHBOUR vectors, when more than 255 (count is then 255; 0: count says). (type:uint16_t)
 
         """
-        return MAVLink_concord_state_vector_message(target_system, target_component, mission_id, protocol, part, k, t, t_next, about, count, graph, weight, length, values)
+        return MAVLink_concord_state_vector_message(target_system, target_component, mission_id, protocol, part, k, t, t_next, about, count, graph, weight, length, values, about_agent, neighbours)
 
-    def concord_state_vector_send(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float], force_mavlink1: bool = False) -> None:
+    def concord_state_vector_send(self, target_system: int, target_component: int, mission_id: int, protocol: int, part: int, k: int, t: int, t_next: int, about: int, count: int, graph: int, weight: float, length: int, values: Sequence[float], about_agent: int = 0, neighbours: int = 0, force_mavlink1: bool = False) -> None:
         """
         Any protocol's exchange: a round's common values or a sampled state
         (ground station to vehicle), or a broadcast (vehicle to the
@@ -18033,9 +18058,11 @@ class MAVLink(object):
         weight                    : a_ij (NEIGHBOUR, DELIVERY to a neighbour; NaN otherwise). (type:float)
         length                    : How many of values are used. (type:uint8_t)
         values                    : The values; NaN marks a component a broadcast does not carry. (type:float)
+        about_agent               : The agent (mission id) the values are of, when above 255 (about is then 255; 0: about says). (type:uint16_t)
+        neighbours                : ROUND: how many NEIGHBOUR vectors, when more than 255 (count is then 255; 0: count says). (type:uint16_t)
 
         """
-        self.send(self.concord_state_vector_encode(target_system, target_component, mission_id, protocol, part, k, t, t_next, about, count, graph, weight, length, values), force_mavlink1=force_mavlink1)
+        self.send(self.concord_state_vector_encode(target_system, target_component, mission_id, protocol, part, k, t, t_next, about, count, graph, weight, length, values, about_agent, neighbours), force_mavlink1=force_mavlink1)
 
     def sys_status_encode(self, onboard_control_sensors_present: int, onboard_control_sensors_enabled: int, onboard_control_sensors_health: int, load: int, voltage_battery: int, current_battery: int, battery_remaining: int, drop_rate_comm: int, errors_comm: int, errors_count1: int, errors_count2: int, errors_count3: int, errors_count4: int, onboard_control_sensors_present_extended: int = 0, onboard_control_sensors_enabled_extended: int = 0, onboard_control_sensors_health_extended: int = 0) -> MAVLink_sys_status_message:
         """

@@ -57,6 +57,8 @@
       <field type="double" name="heading" units="rad">Heading anticlockwise from +x (vehicles).</field>
       <field type="uint8_t" name="sysid">The participant's MAVLink system id.</field>
       <field type="uint8_t" name="role" enum="CONCORD_ROLE">What it is.</field>
+      <extensions/>
+      <field type="uint8_t" name="network">MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets).</field>
     </message>
     <message id="44006" name="CONCORD_TIME_REACHED">
       <description>Participant to world: it has run up to time_us (the end of its last grant) and waits.</description>
@@ -70,6 +72,8 @@
       <field type="float" name="vy" units="m/s">Velocity along y (vehicles).</field>
       <field type="uint32_t" name="sent">Datagrams sent so far on its link to the world's ground station (vehicles).</field>
       <field type="uint8_t" name="sysid">The participant's system id.</field>
+      <extensions/>
+      <field type="uint8_t" name="network">MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets).</field>
     </message>
     <message id="44007" name="CONCORD_TIME_GRANT">
       <description>World to participant: run from time_us to until_us. To a vehicle, first take the datagrams its ground station sent (expect) and the contact correction at time_us; to the ground station with until_us = time_us, act at time_us on the CONCORD_WORLD_STATEs just sent (states of them).</description>
@@ -81,6 +85,8 @@
       <field type="uint32_t" name="expect">Datagrams the ground station has sent to this participant so far: take them before running on.</field>
       <field type="uint16_t" name="states">Ground station: how many CONCORD_WORLD_STATE came for time_us.</field>
       <field type="uint8_t" name="target_system">The participant.</field>
+      <extensions/>
+      <field type="uint8_t" name="target_network">MAVLink network of target_system: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets).</field>
     </message>
     <message id="44008" name="CONCORD_WORLD_STATE">
       <description>World to ground station: one vehicle's state at a boundary, after contacts.</description>
@@ -95,12 +101,16 @@
       <field type="uint8_t" name="target_system">The ground station.</field>
       <field type="uint8_t" name="sysid">The vehicle.</field>
       <field type="uint8_t" name="role" enum="CONCORD_ROLE">What it is.</field>
+      <extensions/>
+      <field type="uint8_t" name="network">MAVLink network of sysid: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets).</field>
     </message>
     <message id="44009" name="CONCORD_TIME_FLOW">
       <description>Ground station to world, before its CONCORD_TIME_REACHED: how many datagrams it has sent to one vehicle so far (only for vehicles it sent to since the last).</description>
       <field type="uint32_t" name="sent">Datagrams sent to that vehicle so far.</field>
       <field type="uint8_t" name="sysid">The ground station.</field>
       <field type="uint8_t" name="receiver">The vehicle.</field>
+      <extensions/>
+      <field type="uint8_t" name="receiver_network">MAVLink network of receiver: a fleet of more than 250 vehicles is split into MAVLink networks of at most 250, each on its own ground-station port (0 in smaller fleets).</field>
     </message>
     <message id="44010" name="CONCORD_OUTSIDE_ACTION">
       <description>Vehicle to ground station: it took, or refused, something that acts (a command, a mode, a parameter, a mission, setpoints) from a link other than the ground station's. Sent for every command; for other messages at most once a second per kind (count says how many since the last).</description>
@@ -127,6 +137,9 @@
       <field type="float" name="safety_height" units="m">Quadrotors: height to fly at.</field>
       <field type="uint8_t" name="length">How many of values are used.</field>
       <field type="float[32]" name="values">The protocol's parameters for this vehicle, p_i.</field>
+      <extensions/>
+      <field type="uint16_t" name="agents">Number of agents, when more than 255 (agent_count is then 255; 0: agent_count says).</field>
+      <field type="uint16_t" name="agent">The receiver's agent (its mission id) when that is not its system id (a fleet of more than 250 vehicles; 0: it is).</field>
     </message>
     <message id="44012" name="CONCORD_STATE_VECTOR">
       <description>Any protocol's exchange: a round's common values or a sampled state (ground station to vehicle), or a broadcast (vehicle to the network and the network to vehicles), as part says. At most 32 values.</description>
@@ -144,6 +157,9 @@
       <field type="float" name="weight">a_ij (NEIGHBOUR, DELIVERY to a neighbour; NaN otherwise).</field>
       <field type="uint8_t" name="length">How many of values are used.</field>
       <field type="float[32]" name="values">The values; NaN marks a component a broadcast does not carry.</field>
+      <extensions/>
+      <field type="uint16_t" name="about_agent">The agent (mission id) the values are of, when above 255 (about is then 255; 0: about says).</field>
+      <field type="uint16_t" name="neighbours">ROUND: how many NEIGHBOUR vectors, when more than 255 (count is then 255; 0: count says).</field>
     </message>
   </messages>
 </mavlink>

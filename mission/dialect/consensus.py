@@ -27,6 +27,7 @@ from typing import Any
 
 from mission.dialect import by_name
 from mission.dialect import concord as M
+from mission.wire.networks import MAX_AGENT_ID
 
 AUTOPILOT_COMPONENT = M.MAV_COMP_ID_AUTOPILOT1  #: the component a setup, a round or a delivery is for
 MISSION_END = 0  #: CONCORD_SETUP.protocol of the end of a mission
@@ -35,6 +36,7 @@ MAX_VALUE = 1e12  #: larger magnitudes are refused (no protocol's state or param
 MAX_PERIOD_S = 3600.0  #: longest t_0^i or t_{k+1} − t_k, s
 MAX_ROTATE_SPEED_MPS = 0.5  #: the Qbot's wheel limit (Section 2.3)
 MAX_SAFETY_HEIGHT_M = 10.0
+ONE_BYTE = 255  #: a count above this goes in the message's 16-bit extension field
 STATES = {M.CONCORD_STATE_IDLE: "IDLE", M.CONCORD_STATE_READY: "READY", M.CONCORD_STATE_RUNNING: "RUNNING",
           M.CONCORD_STATE_PAUSED: "PAUSED", M.CONCORD_STATE_DONE: "DONE", M.CONCORD_STATE_ABORTED: "ABORTED"}
 
@@ -95,6 +97,23 @@ def _values(msg: M.MAVLink_concord_setup_message | M.MAVLink_concord_state_vecto
                  for n, v in enumerate(raw))
 
 
+def _beyond_a_byte(count: int) -> int:
+    """A 16-bit extension's value for ``count``: itself above :data:`ONE_BYTE`, else 0."""
+    return count if count > ONE_BYTE else 0
+
+
+def _count(name: str, value: Any, wide_name: str, wide: Any, low: int, high: int, problem: str = "bad_field") -> int:
+    """A count in a byte (``name``) and, above :data:`ONE_BYTE`, in a 16-bit extension
+    (``wide_name``, 0 when unused); the two must agree."""
+    small = _int(name, value, 0, ONE_BYTE, problem)
+    if not wide:
+        return _int(name, small, low, high, problem)
+    number = _int(wide_name, wide, ONE_BYTE + 1, high, problem)
+    if small != ONE_BYTE:
+        raise ConsensusMessageError(problem, f"{wide_name} = {number} with {name} = {small} (not {ONE_BYTE})")
+    return number
+
+
 def _padded(values: tuple[float, ...]) -> list[float]:
     if len(values) > MAX_VALUES:
         raise ValueError(f"{len(values)} values: a message carries at most {MAX_VALUES}")
@@ -105,6 +124,9 @@ def _padded(values: tuple[float, ...]) -> list[float]:
 class MissionSetup:
     """A vehicle's part of a mission: CONCORD_SETUP with a protocol.
 
+    ``target`` is the receiver's system id (on its network, :mod:`mission.wire.networks`)
+    and ``agent`` its agent id in the mission (0: its system id); ``agent_count`` how many
+    agents the mission has (above 255 on the wire in the ``agents`` extension);
     ``protocol`` is :func:`mission.protocols.protocol_id` of the protocol's name;
     ``parameters`` its p_i (:meth:`mission.protocols.base.Protocol.agent_parameters`);
     ``start_offset_s`` t_0^i (asynchronous protocols; 0 otherwise); ``rotate_speed_mps``
@@ -118,14 +140,15 @@ class MissionSetup:
     rotate_speed_mps: float = math.nan
     safety_height_m: float = math.nan
     parameters: tuple[float, ...] = ()
+    agent: int = 0
 
     def message(self) -> M.MAVLink_concord_setup_message:
         """The MAVLink message."""
         return M.MAVLink_concord_setup_message(
             target_system=self.target, target_component=AUTOPILOT_COMPONENT, mission_id=self.mission_id,
-            protocol=self.protocol, agent_count=self.agent_count, start_offset=self.start_offset_s,
+            protocol=self.protocol, agent_count=min(self.agent_count, ONE_BYTE), start_offset=self.start_offset_s,
             rotate_speed=self.rotate_speed_mps, safety_height=self.safety_height_m, length=len(self.parameters),
-            values=_padded(self.parameters))
+            values=_padded(self.parameters), agents=_beyond_a_byte(self.agent_count), agent=self.agent)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_setup_message) -> MissionSetup | MissionEnd:
@@ -137,11 +160,11 @@ class MissionSetup:
         bad = "bad_setup"
         return cls(
             target, _int("mission_id", msg.mission_id, 1, 0xFFFFFFFF, bad), protocol,
-            _int("agent_count", msg.agent_count, 1, 255, bad),
+            _count("agent_count", msg.agent_count, "agents", msg.agents, 1, MAX_AGENT_ID, bad),
             _real("start_offset", msg.start_offset, bad, low=0.0, high=MAX_PERIOD_S),
             _real("rotate_speed", msg.rotate_speed, bad, nan=True, positive=True, high=MAX_ROTATE_SPEED_MPS),
             _real("safety_height", msg.safety_height, bad, nan=True, positive=True, high=MAX_SAFETY_HEIGHT_M),
-            _values(msg, bad))
+            _values(msg, bad), _int("agent", msg.agent, 0, MAX_AGENT_ID, bad))
 
 
 @dataclass(frozen=True)
@@ -176,7 +199,12 @@ class StateVector:
     ``count`` NEIGHBOUR (``about`` = j, ``weight`` = a_ij, z_j(t_k)). An asynchronous
     protocol's BROADCAST goes from ``about`` to the network (``target`` 0, ``k`` its
     counter, ``t_ms`` when it sampled), and comes back as a DELIVERY to each neighbour
-    (``weight`` a_ji) and to the sender (its echo, ``weight`` NaN)."""
+    (``weight`` a_ji) and to the sender (its echo, ``weight`` NaN).
+
+    ``target`` is the receiver's system id on its network (0: the network,
+    :mod:`mission.wire.networks`); ``about`` an agent id of the mission (0 for a ROUND,
+    which is about no one; above 255 on the wire in the ``about_agent`` extension), and
+    ``count`` above 255 in ``neighbours``."""
 
     target: int
     mission_id: int
@@ -211,8 +239,9 @@ class StateVector:
         return M.MAVLink_concord_state_vector_message(
             target_system=self.target, target_component=0 if self.target == 0 else AUTOPILOT_COMPONENT,
             mission_id=self.mission_id, protocol=self.protocol, part=self.part, k=self.k & 0xFFFFFFFF,
-            t=self.t_ms & 0xFFFFFFFF, t_next=self.t_next_ms & 0xFFFFFFFF, about=self.about, count=self.count,
-            graph=self.graph & 0xFF, weight=self.weight, length=len(self.values), values=_padded(self.values))
+            t=self.t_ms & 0xFFFFFFFF, t_next=self.t_next_ms & 0xFFFFFFFF, about=min(self.about, ONE_BYTE),
+            count=min(self.count, ONE_BYTE), graph=self.graph & 0xFF, weight=self.weight, length=len(self.values),
+            values=_padded(self.values), about_agent=_beyond_a_byte(self.about), neighbours=_beyond_a_byte(self.count))
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_state_vector_message) -> StateVector:
@@ -231,8 +260,9 @@ class StateVector:
         return cls(
             _int("target_system", msg.target_system, 0, 255), _int("mission_id", msg.mission_id, 0, 0xFFFFFFFF),
             _int("protocol", msg.protocol, 0, 0xFFFFFFFF), part, _int("k", msg.k, 0, 0xFFFFFFFF), t, values,
-            _int("about", msg.about, 0 if part == ROUND else 1, 255), t_next,
-            _int("count", msg.count, 0, 255), _int("graph", msg.graph, 0, 255), weight)
+            _count("about", msg.about, "about_agent", msg.about_agent, 0 if part == ROUND else 1, MAX_AGENT_ID),
+            t_next, _count("count", msg.count, "neighbours", msg.neighbours, 0, MAX_AGENT_ID),
+            _int("graph", msg.graph, 0, 255), weight)
 
 
 @dataclass(frozen=True)

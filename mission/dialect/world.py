@@ -9,6 +9,9 @@ is refused with a reason (:class:`WorldMessageError`) instead of reaching the ba
 Times travel as whole microseconds of simulated time (``uint64``), so that every end
 computes boundaries in exact integer arithmetic; :func:`to_us` and :func:`to_s` convert.
 Positions are the arena frame's (ENU, metres), headings radians anticlockwise from +x.
+A participant is its (network, system id) (:mod:`mission.wire.networks`): a fleet of more
+than 250 vehicles has several networks, and every message naming a vehicle names its
+network too.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from mission.dialect import by_name
 from mission.dialect import concord as M
 from mission.dialect.signing import DatagramGuard, advance
 from mission.vocabulary import Kind
+from mission.wire.networks import MAX_NETWORKS
 
 ROVER = M.CONCORD_ROLE_ROVER
 QUAD = M.CONCORD_ROLE_QUAD
@@ -67,6 +71,12 @@ def _sysid(name: str, value: object) -> int:
     return value
 
 
+def _network(name: str, value: object) -> int:
+    if not isinstance(value, int) or not 0 <= value < MAX_NETWORKS:
+        raise WorldMessageError(f"{name} = {value!r} is not a network (0..{MAX_NETWORKS - 1})")
+    return value
+
+
 def _real(name: str, value: float, bound: float, nan: bool = False) -> float:
     number = float(value)
     if math.isnan(number) and nan:
@@ -92,11 +102,17 @@ class Join:
     x: float = 0.0
     y: float = 0.0
     heading: float = 0.0
+    network: int = 0  #: of ``sysid`` (:mod:`mission.wire.networks`)
+
+    @property
+    def sender(self) -> tuple[int, int]:
+        """Who joins: (network, system id)."""
+        return (self.network, self.sysid)
 
     def message(self) -> M.MAVLink_concord_world_join_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_join_message(self.time_us, self.x, self.y, self.heading, self.sysid,
-                                                    self.role)
+                                                    self.role, self.network)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_world_join_message) -> Join:
@@ -104,7 +120,7 @@ class Join:
             raise WorldMessageError(f"role = {msg.role!r} is not one of {sorted(ROLES)}")
         return cls(_sysid("sysid", msg.sysid), msg.role, _time("time_us", msg.time_us),
                    _real("x", msg.x, MAX_POSITION_M), _real("y", msg.y, MAX_POSITION_M),
-                   _real("heading", msg.heading, 100.0))
+                   _real("heading", msg.heading, 100.0), _network("network", msg.network))
 
 
 @dataclass(frozen=True)
@@ -121,11 +137,18 @@ class Reached:
     vx: float = 0.0
     vy: float = 0.0
     sent: int = 0  #: datagrams sent to the world's ground station so far
+    network: int = 0  #: of ``sysid``
+
+    @property
+    def sender(self) -> tuple[int, int]:
+        """Who reports: (network, system id)."""
+        return (self.network, self.sysid)
 
     def message(self) -> M.MAVLink_concord_time_reached_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_reached_message(self.time_us, self.next_us, self.x, self.y, self.z,
-                                                      self.heading, self.vx, self.vy, self.sent, self.sysid)
+                                                      self.heading, self.vx, self.vy, self.sent, self.sysid,
+                                                      self.network)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_time_reached_message) -> Reached:
@@ -133,7 +156,7 @@ class Reached:
         return cls(_sysid("sysid", msg.sysid), _time("time_us", msg.time_us), _time("next_us", msg.next_us),
                    _real("x", msg.x, p), _real("y", msg.y, p), _real("z", msg.z, p),
                    _real("heading", msg.heading, 100.0), _real("vx", msg.vx, v), _real("vy", msg.vy, v),
-                   _count("sent", msg.sent))
+                   _count("sent", msg.sent), _network("network", msg.network))
 
 
 @dataclass(frozen=True)
@@ -154,6 +177,12 @@ class Grant:
     real_time_factor: float = math.nan
     expect: int = 0
     states: int = 0
+    target_network: int = 0  #: of ``target``
+
+    @property
+    def receiver(self) -> tuple[int, int]:
+        """Whom it is for: (network, system id)."""
+        return (self.target_network, self.target)
 
     @property
     def acting(self) -> bool:
@@ -163,7 +192,8 @@ class Grant:
     def message(self) -> M.MAVLink_concord_time_grant_message:
         """The MAVLink message."""
         return M.MAVLink_concord_time_grant_message(self.time_us, self.until_us, self.x, self.y,
-                                                    self.real_time_factor, self.expect, self.states, self.target)
+                                                    self.real_time_factor, self.expect, self.states, self.target,
+                                                    self.target_network)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_time_grant_message) -> Grant:
@@ -174,7 +204,8 @@ class Grant:
         return cls(_sysid("target_system", msg.target_system), start, until,
                    _real("x", msg.x, MAX_POSITION_M, nan=True), _real("y", msg.y, MAX_POSITION_M, nan=True),
                    _real("real_time_factor", msg.real_time_factor, 1e9, nan=True), _count("expect", msg.expect),
-                   states if isinstance(states, int) and 0 <= states <= 0xFFFF else _count("states", -1))
+                   states if isinstance(states, int) and 0 <= states <= 0xFFFF else _count("states", -1),
+                   _network("target_network", msg.target_network))
 
 
 @dataclass(frozen=True)
@@ -193,11 +224,18 @@ class WorldState:
     vx: float
     vy: float
     sent: int  #: datagrams it has sent to the ground station so far
+    network: int = 0  #: of ``sysid``
+
+    @property
+    def receiver(self) -> tuple[int, int]:
+        """Whom it is for: the ground station, which takes part on network 0."""
+        return (0, self.target)
 
     def message(self) -> M.MAVLink_concord_world_state_message:
         """The MAVLink message."""
         return M.MAVLink_concord_world_state_message(self.time_us, self.x, self.y, self.z, self.heading, self.vx,
-                                                     self.vy, self.sent, self.target, self.sysid, self.role)
+                                                     self.vy, self.sent, self.target, self.sysid, self.role,
+                                                     self.network)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_world_state_message) -> WorldState:
@@ -207,7 +245,7 @@ class WorldState:
         return cls(_sysid("target_system", msg.target_system), _sysid("sysid", msg.sysid), msg.role,
                    _time("time_us", msg.time_us), _real("x", msg.x, p), _real("y", msg.y, p),
                    _real("z", msg.z, p), _real("heading", msg.heading, 100.0), _real("vx", msg.vx, v),
-                   _real("vy", msg.vy, v), _count("sent", msg.sent))
+                   _real("vy", msg.vy, v), _count("sent", msg.sent), _network("network", msg.network))
 
 
 @dataclass(frozen=True)
@@ -217,14 +255,26 @@ class Flow:
     sysid: int
     receiver: int
     sent: int
+    receiver_network: int = 0  #: of ``receiver``
+
+    @property
+    def sender(self) -> tuple[int, int]:
+        """The ground station, which takes part on network 0."""
+        return (0, self.sysid)
+
+    @property
+    def vehicle(self) -> tuple[int, int]:
+        """The receiver: (network, system id)."""
+        return (self.receiver_network, self.receiver)
 
     def message(self) -> M.MAVLink_concord_time_flow_message:
         """The MAVLink message."""
-        return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver)
+        return M.MAVLink_concord_time_flow_message(self.sent, self.sysid, self.receiver, self.receiver_network)
 
     @classmethod
     def check(cls, msg: M.MAVLink_concord_time_flow_message) -> Flow:
-        return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent))
+        return cls(_sysid("sysid", msg.sysid), _sysid("receiver", msg.receiver), _count("sent", msg.sent),
+                   _network("receiver_network", msg.receiver_network))
 
 
 WorldMessage = Join | Reached | Grant | WorldState | Flow

@@ -39,7 +39,7 @@ class LockstepEvent:
     """Something the world's log should say: ``kind`` is "joined", "started", "dropped" or "rejoined"."""
 
     kind: str
-    sysid: int | None
+    participant: tuple[int, int] | None  #: (network, system id)
     time_us: int
     wall_s: float
     detail: str = ""
@@ -51,6 +51,7 @@ class Participant:
 
     sysid: int
     role: int
+    network: int = 0  #: of ``sysid`` (:mod:`mission.wire.networks`); a ground station's is 0
     time_us: int = 0  #: the last time it reported reaching
     x: float = 0.0
     y: float = 0.0
@@ -74,8 +75,14 @@ class Participant:
         return self.role != GROUND_STATION
 
     @property
+    def key(self) -> tuple[int, int]:
+        """(network, system id)."""
+        return (self.network, self.sysid)
+
+    @property
     def name(self) -> str:
-        return f"{ROLES[self.role]} {self.sysid}"
+        """``"rover 3"``, beyond network 0 ``"rover 3 of network 1"``."""
+        return f"{ROLES[self.role]} {self.sysid}" + (f" of network {self.network}" if self.network else "")
 
 
 class Lockstep:
@@ -116,7 +123,7 @@ class Lockstep:
         self.max_step_us = self.step_us * max(1, int(max_step_us) // self.step_us if max_step_us else 1)
         self.robot, self.quad = robot, quad
         self.timeout_s, self.resolve = float(timeout_s), resolve
-        self.participants: dict[int, Participant] = {}
+        self.participants: dict[tuple[int, int], Participant] = {}  #: by (network, system id)
         self.time_us = 0  #: the boundary the world is at
         self.next_us = 0  #: the end of the grant in progress
         self.phase = "joining"  #: joining → vehicles → station → pacing → vehicles ...
@@ -132,11 +139,14 @@ class Lockstep:
 
     def join(self, join: Join, wall_s: float) -> None:
         """A participant asks to take part (its first JOIN, a repeat, or a rejoin)."""
-        p = self.participants.get(join.sysid)
+        if join.role == GROUND_STATION and join.network != 0:
+            self._refuse("ground station off network 0")
+            return
+        p = self.participants.get(join.sender)
         if p is None:
-            p = self.participants[join.sysid] = Participant(join.sysid, join.role, join.time_us, join.x, join.y,
-                                                            heading=join.heading)
-            self._event("joined", p.sysid, wall_s, p.name)
+            p = self.participants[join.sender] = Participant(join.sysid, join.role, join.network, join.time_us,
+                                                             join.x, join.y, heading=join.heading)
+            self._event("joined", p.key, wall_s, p.name)
             if self.phase == "joining":
                 p.active = p.reported = True
             else:
@@ -167,7 +177,7 @@ class Lockstep:
 
     def reached(self, report: Reached, wall_s: float) -> None:
         """A participant reports the end of its grant."""
-        p = self.participants.get(report.sysid)
+        p = self.participants.get(report.sender)
         if p is None:
             self._refuse("not joined")
             return
@@ -183,9 +193,9 @@ class Lockstep:
         self._take(p, report)
         p.reported = True
 
-    def flow(self, receiver: int, sent: int, sender: int | None = None) -> None:
+    def flow(self, receiver: tuple[int, int], sent: int, sender: tuple[int, int] | None = None) -> None:
         """The ground station (``sender``, when the caller has not checked it) has sent
-        ``sent`` datagrams to vehicle ``receiver`` so far."""
+        ``sent`` datagrams to vehicle ``receiver`` (network, system id) so far."""
         if sender is not None:
             station = self.participants.get(sender)
             if station is None or station.vehicle:
@@ -257,7 +267,7 @@ class Lockstep:
         for station in stations:
             for p in vehicles:
                 out.append(WorldState(station.sysid, p.sysid, p.role, self.time_us, p.x, p.y, p.z, p.heading,
-                                      p.vx, p.vy, p.sent))
+                                      p.vx, p.vy, p.sent, p.network))
             out.append(Grant(station.sysid, self.time_us, self.time_us, real_time_factor=self.real_time_factor,
                              states=len(vehicles)))
             station.reported = False
@@ -328,7 +338,7 @@ class Lockstep:
             if p.waiting:
                 p.waiting, p.active = False, True
                 p.time_us = min(p.time_us, self.time_us)
-                self._event("rejoined" if p.drops else "joined", p.sysid, wall_s, p.name)
+                self._event("rejoined" if p.drops else "joined", p.key, wall_s, p.name)
                 if not p.vehicle:  # the vehicles' counts start again with the station's
                     for v in self._vehicles():
                         v.recount = True
@@ -340,7 +350,8 @@ class Lockstep:
                 expect = p.expect - p.base
             else:  # no station to count (a client outside the lockstep), or a count starting again
                 expect, p.base, p.recount = EVERY_DATAGRAM, p.expect, False
-            out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, expect))
+            out.append(Grant(p.sysid, self.time_us, self.next_us, x, y, self.real_time_factor, expect,
+                             target_network=p.network))
             p.reported = False
         self.boundaries += 1
         self.time_us = self.next_us
@@ -372,13 +383,13 @@ class Lockstep:
 
     def _drop(self, p: Participant, wall_s: float) -> None:
         p.active, p.drops = False, p.drops + 1
-        self._event("dropped", p.sysid, wall_s, f"{p.name}: no report for {self.timeout_s:g} s of wall time")
+        self._event("dropped", p.key, wall_s, f"{p.name}: no report for {self.timeout_s:g} s of wall time")
 
     def _enter(self, phase: str, wall_s: float) -> None:
         self.phase, self._since = phase, wall_s
 
-    def _event(self, kind: str, sysid: int | None, wall_s: float, detail: str = "") -> None:
-        self.events.append(LockstepEvent(kind, sysid, self.time_us, wall_s, detail))
+    def _event(self, kind: str, participant: tuple[int, int] | None, wall_s: float, detail: str = "") -> None:
+        self.events.append(LockstepEvent(kind, participant, self.time_us, wall_s, detail))
 
     def _refuse(self, why: str) -> None:
         self.refused[why] = self.refused.get(why, 0) + 1

@@ -18,7 +18,7 @@ from typing import Any, NoReturn, NotRequired, TypedDict, TypeVar
 
 from mission.files.bounds import MISSION
 from mission.vocabulary import AirframeName, ApiAccess, Controller, Kind
-from mission.wire import ports
+from mission.wire import networks, ports
 from mission.wire.keys import read_key
 from mission.wire.ports import LinkError, parse_link_url
 
@@ -237,6 +237,16 @@ def _sysid(text: str) -> int:
     return n
 
 
+def _network(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if not 0 <= n < networks.MAX_NETWORKS:
+        raise ValueError(f"expected a network from 0 to {networks.MAX_NETWORKS - 1}, got {text!r}")
+    return n
+
+
 def _url(text: str) -> str:
     parse_link_url(text)
     return text
@@ -302,6 +312,8 @@ def add_vehicle_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentP
     parser.add_argument("--instance", type=argument_type(_instance), default=0, metavar="N",
                         help="instance number: default system id N + 1, API port 14540 + N (default 0)")
     parser.add_argument("--sysid", type=argument_type(_sysid), metavar="S", help="MAVLink system id (default N + 1)")
+    parser.add_argument("--network", type=argument_type(_network), default=0, metavar="K",
+                        help="the MAVLink network it is on, in a fleet of more than 250 vehicles (default 0)")
     parser.add_argument("--gcs-url", type=argument_type(_url), metavar="URL",
                         help=f"GCS link, udpout:HOST:PORT or udpin:HOST:PORT (default {ports.gcs_url()})")
     parser.add_argument("--api-url", type=argument_type(_url), metavar="URL",
@@ -367,7 +379,7 @@ class VehicleArgs:
     (:class:`~mission.vocabulary.ApiAccess`); ``payload_kg`` and ``payload_offset_m`` a
     quadrotor's payload; ``protocols`` the consensus protocols it loads beside the built-in
     and installed ones (:func:`mission.protocols.load` specs); ``airframe`` its model and
-    limits (None: the Qball-X4 or the Qbot).
+    limits (None: the Qball-X4 or the Qbot); ``network`` its MAVLink network.
     """
 
     kind: Kind
@@ -391,6 +403,7 @@ class VehicleArgs:
     payload_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: body FLU, m
     protocols: tuple[str, ...] = ()
     airframe: AirframeName | None = None  #: None: the kind's default
+    network: int = 0  #: its MAVLink network (:mod:`mission.wire.networks`)
 
     def __post_init__(self) -> None:
         if self.airframe is not None and self.airframe.kind != self.kind:
@@ -418,6 +431,7 @@ class VehicleArgs:
             str(self.kind),
             f"--instance={self.instance}",
             f"--sysid={self.sysid}",
+            *([f"--network={self.network}"] if self.network else []),
             f"--gcs-url={self.gcs_url}",
             f"--api-url={self.api_url}",
             f"--speedup={format_number(self.speedup)}",
@@ -459,7 +473,8 @@ class VehicleArgs:
             speedup=ns.speedup, home=ns.home, params=dict(ns.param), state_dir=ns.state_dir,
             signing_key=ns.signing_key, api_access=ns.api_access, world_url=ns.world, world_key=ns.world_key,
             payload_kg=ns.payload_kg,
-            payload_offset_m=tuple(ns.payload_offset), protocols=tuple(ns.protocols), airframe=ns.airframe)
+            payload_offset_m=tuple(ns.payload_offset), protocols=tuple(ns.protocols), airframe=ns.airframe,
+            network=ns.network)
 
     @classmethod
     def from_argv(cls, argv: Sequence[str]) -> VehicleArgs:

@@ -107,7 +107,7 @@ class EventSide:
         tau = self.mission_time(t_s)
         axes = np.array(msg.carried)
         values = np.where(axes, msg.values, 0.0)
-        if msg.about == c.system_id:
+        if msg.about == c.agent_id:
             echo = self._unechoed.pop(msg.k, None)
             if echo is None:
                 problems["unknown_echo"] += 1
@@ -184,4 +184,4 @@ class EventSide:
         self._unechoed[seq] = (value, axes.copy())
         c.post(StateVector(0, setup.mission_id, setup.protocol, BROADCAST, seq,
                            int(round(tau * 1000.0)) & 0xFFFFFFFF, tuple(float(v) for v in value),
-                           about=c.system_id).message())
+                           about=c.agent_id).message())

@@ -115,7 +115,7 @@ class Rounds:
                 del self._rounds[older]
                 problems["superseded"] += 1
         elif msg.part == OWN:
-            if msg.about != c.system_id:
+            if msg.about != c.agent_id:
                 problems["other_system"] += 1
                 return
             rnd = self._round(msg.k)
@@ -124,7 +124,7 @@ class Rounds:
                 return
             rnd.own = msg.values
         elif msg.part == NEIGHBOUR:
-            if msg.about == c.system_id:
+            if msg.about == c.agent_id:
                 problems["self_neighbour"] += 1
                 return
             rnd = self._round(msg.k)
@@ -168,7 +168,7 @@ class Rounds:
         assert start_s is not None, "a round is executed once its ROUND is in"
         c = self.owner
         setup, protocol = self._mission()
-        ids = [c.system_id, *sorted(rnd.neighbours)]
+        ids = [c.agent_id, *sorted(rnd.neighbours)]
         adjacency = np.zeros((len(ids), len(ids)))
         adjacency[0, 1:] = [rnd.neighbours[j][0] for j in ids[1:]]
         z = np.array([rnd.own, *(rnd.neighbours[j][1] for j in ids[1:])], dtype=float)

@@ -44,8 +44,10 @@ class VehicleConsensus:
     Parameters
     ----------
     system_id
-        The vehicle's MAVLink system id: the ``target_system`` of its messages and the
-        ``sender`` of its broadcasts.
+        The vehicle's MAVLink system id: the ``target_system`` of its messages. Which
+        agent of the mission it is (:attr:`agent_id`, what ``about`` names and its
+        broadcasts carry) its CONCORD_SETUP says: the system id, unless the fleet spans
+        several MAVLink networks (:mod:`mission.wire.networks`).
     kind
         "quad" or "rover".
     """
@@ -56,6 +58,7 @@ class VehicleConsensus:
         if not 1 <= int(system_id) <= 255:
             raise ValueError("system_id must lie in 1..255")
         self.system_id, self.kind = int(system_id), kind
+        self.agent_id = self.system_id  #: which agent of the mission it is (its setup's)
         self.state = IDLE
         self.setup: MissionSetup | None = None
         #: the protocol the setup names (:func:`mission.protocols.by_id`)
@@ -225,6 +228,7 @@ class VehicleConsensus:
                 self.problems["bad_setup"] += 1
             else:
                 self.setup, self.protocol = setup, protocol
+                self.agent_id = setup.agent or self.system_id
                 self._reset_run(agent)
                 self.state = READY
         self._queue_status()
