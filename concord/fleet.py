@@ -26,6 +26,7 @@ from mission.command_line import OneLineParser, emit, fail
 from mission.vocabulary import ApiAccess, Kind
 from mission.wire import ports
 from mission.wire.keys import KeyFileError, fresh_key, read_key
+from mission.wire.networks import MAX_FLEET, NETWORK_SIZE, network_count
 from mission.wire.vehicle_args import parse_param
 
 _PROG = "concord fleet up"
@@ -38,8 +39,8 @@ def _count(text: str) -> int:
         value = int(text)
     except ValueError:
         value = -1
-    if not 0 <= value <= ports.MAX_VEHICLES:
-        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {ports.MAX_VEHICLES}, got {text!r}")
+    if not 0 <= value <= MAX_FLEET:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {MAX_FLEET}, got {text!r}")
     return value
 
 
@@ -106,7 +107,8 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         type=port_choice_arg,
         default=ports.GCS_PORT,
         metavar="PORT|free",
-        help=f"UDP port every vehicle's GCS link sends to (default {ports.GCS_PORT}); free: pick a free one",
+        help=f"UDP port every vehicle's GCS link sends to (default {ports.GCS_PORT}; beyond 250 vehicles network k's "
+        "sends to PORT + k); free: pick a free one (a free run of them)",
     )
     up.add_argument(
         "--api-ports",
@@ -232,7 +234,10 @@ def fleet_up(args: argparse.Namespace) -> int:
         emit(f"MAVSDK:    await mavsdk.add_any_connection(\"{first.api_url}\")")
         emit(f"pymavlink: mavutil.mavlink_connection(\"{first.mavutil_url}\", source_system=255)")
         emit(f"GCS:       every vehicle sends to UDP {fleet.station_host}:{first.gcs_port}; listen there "
-             f"(mavproxy.py --master={first.gcs_url})")
+             f"(mavproxy.py --master={first.gcs_url})" if len(fleet.vehicles) <= NETWORK_SIZE else
+             f"GCS:       the vehicles of MAVLink network k (250 each) send to UDP {fleet.station_host}:"
+             f"{first.gcs_port} + k, k = 0..{network_count(len(fleet.vehicles)) - 1}; listen there "
+             f"(mavproxy.py --master={first.gcs_url} for network 0)")
         if spec.world is not None:
             assert fleet.world is not None  # a plan with a world makes a fleet with one
             pace = "as fast as possible" if spec.world.speedup is None else f"at most {spec.world.speedup:g}x"

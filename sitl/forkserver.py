@@ -42,7 +42,8 @@ import sys
 
 import setproctitle  # before any fork: it takes over the argv area that ps reads
 
-MAX_PACKET = 1 << 16
+from mission.wire.hosts import SPAWN_REQUEST_BYTES
+
 REAP_EVERY_S = 0.05  #: how often ended children are looked for while the socket is quiet
 
 
@@ -128,7 +129,7 @@ def serve(sock: socket.socket) -> None:
         if not ready:
             continue
         try:
-            data, fds, _, _ = socket.recv_fds(sock, MAX_PACKET, 2)
+            data, fds, _, _ = socket.recv_fds(sock, SPAWN_REQUEST_BYTES, 2)
         except OSError:
             return
         if not data:

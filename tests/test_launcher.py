@@ -170,9 +170,31 @@ def test_bad_port_choices_are_refused(choice, message):
         FleetSpec.from_counts(2, 1, **choice)
 
 
-def test_more_than_250_vehicles_are_refused():
-    with pytest.raises(FleetError, match="251 vehicles: a fleet holds at most 250"):
-        FleetSpec.from_counts(200, 51)
+def test_a_fleet_beyond_250_is_planned_on_networks_of_250():
+    """Issue 32: network k's vehicles have the first 250 system ids and send to GCS port P + k;
+    no API port is any network's GCS port."""
+    spec = FleetSpec.from_counts(500, 500, gcs_port=14550)
+    vs = spec.vehicles
+    assert plan_problems(vs) == [] and len({(v.network, v.sysid) for v in vs}) == 1000
+    for network in range(4):
+        on = [v for v in vs if v.network == network]
+        assert len(on) == 250 and {v.gcs_port for v in on} == {14550 + network}
+        assert sorted(v.sysid for v in on) == [ports.default_sysid(i) for i in range(250)]
+    assert not {v.api_port for v in vs} & set(range(14550, 14554)) and len({v.api_port for v in vs}) == 1000
+    free = FleetSpec.from_counts(0, 251, gcs_port="free", api_ports="free")
+    first = free.vehicles[0].gcs_port
+    assert {v.gcs_port for v in free.vehicles} == {first, first + 1} and all(_bindable(p) for p in (first, first + 1))
+    assert {v.network for v in free.vehicles[250:]} == {1} and free.vehicles[250].sysid == 1
+    assert "vehicle-1-1" in FleetSpec.from_counts(0, 251, state_dir="/s").vehicles[250].state_dir
+    twice = [vehicle(), vehicle(instance=1, network=1, api_url="udpout:127.0.0.1:14541")]
+    assert plan_problems(twice) == []  # one system id on two networks
+    assert "duplicate system id 1 on network 1" in plan_problems(twice + [
+        vehicle(instance=2, network=1, api_url="udpout:127.0.0.1:14542")])[0]
+
+
+def test_more_vehicles_than_networks_hold_are_refused():
+    with pytest.raises(FleetError, match="10001 vehicles: a fleet holds at most 10000"):
+        FleetSpec.from_counts(5000, 5001)
 
 
 @pytest.mark.parametrize("n", [1, 2, 4, 5, 50, 250])
@@ -666,9 +688,9 @@ def test_a_fork_server_that_cannot_load_is_a_clear_start_error(monkeypatch):
     ("argv", "message"),
     [
         ([], "no vehicles"),
-        (["--quads", "-1"], "argument --quads: expected a whole number from 0 to 250"),
+        (["--quads", "-1"], "argument --quads: expected a whole number from 0 to 10000"),
         (["--quads", "two"], "argument --quads"),
-        (["--quads", "200", "--rovers", "51"], "251 vehicles: a fleet holds at most 250"),
+        (["--quads", "5000", "--rovers", "5001"], "10001 vehicles: a fleet holds at most 10000"),
         (["--quads", "1", "--speedup", "0"], "argument --speedup"),
         (["--quads", "1", "--speedup", "nan"], "argument --speedup"),
         (["--quads", "1", "--param", "COM_DL_LOSS_T"], "argument --param: expected NAME=VALUE"),

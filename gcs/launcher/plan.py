@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Final, Literal
 
 from mission.vocabulary import ApiAccess, Controller, Kind
 from mission.wire import ports
+from mission.wire.networks import MAX_FLEET, NETWORK_SIZE, address, network_count
 from mission.wire.vehicle_args import VehicleArgs, format_number
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
@@ -135,26 +136,38 @@ def free_udp_ports(n: int, host: str = ports.LOOPBACK) -> list[int]:
     raise FleetError(f"fewer than {n} free UDP ports on {host} in {low}..{high - 1}")
 
 
-def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> tuple[str, list[str]]:
-    """The vehicle side of a fleet's links for :class:`FleetSpec`: one GCS URL for all,
-    and ``n`` API URLs by instance (see :meth:`FleetSpec.from_counts` for the choices)."""
+def _free_run(count: int) -> int:
+    """The first of ``count`` consecutive UDP ports on loopback that nobody holds now."""
+    for _ in range(64):
+        first = free_udp_ports(1)[0]
+        if all(_udp_port_free(ports.LOOPBACK, first + k) for k in range(1, count)) and first + count <= 65536:
+            return first
+    raise FleetError(f"found no {count} consecutive free UDP ports on {ports.LOOPBACK} for the GCS links")
+
+
+def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> tuple[list[str], list[str]]:
+    """The vehicle side of a fleet's links for :class:`FleetSpec`: a GCS URL per MAVLink
+    network (P + k for network k, :mod:`mission.wire.networks`), and ``n`` API URLs by
+    instance, clear of every GCS port (see :meth:`FleetSpec.from_counts` for the choices)."""
     for what, choice in (("gcs_port", gcs_port), ("api_ports", api_ports)):
         ok = choice == FREE or (isinstance(choice, int) and not isinstance(choice, bool) and 0 < choice < 65536)
         if not (ok or (what == "api_ports" and choice is None)):
             raise FleetError(f"{what} must be a UDP port number or {FREE!r}, got {choice!r}")
-    wanted = (gcs_port == FREE) + (n if api_ports == FREE else 0)
-    picked = free_udp_ports(wanted) if wanted else []
-    gcs = picked.pop(0) if gcs_port == FREE else int(gcs_port)
+    span = network_count(n)
+    gcs = (free_udp_ports(1)[0] if span == 1 else _free_run(span)) if gcs_port == FREE else int(gcs_port)
+    if gcs + span > 65536:
+        raise FleetError(f"{span} GCS ports from {gcs} (one per network of 250 vehicles) do not fit below 65536")
+    taken = set(range(gcs, gcs + span))
     if api_ports == FREE:
-        api = [p for p in picked if p != gcs]
-        if len(api) < n:  # the GCS port given was among those picked
-            api += [p for p in free_udp_ports(2) if p != gcs][: n - len(api)]
+        api: list[int] = []
+        while len(api) < n:  # (the GCS ports given may be among those picked)
+            api += [p for p in free_udp_ports(n - len(api)) if p not in taken and p not in api]
     else:
         base = ports.API_BASE_PORT if api_ports is None else int(api_ports)
-        api = [ports.api_port(i, base, gcs) for i in range(n)]
+        api = [ports.api_port(i, base, gcs, span) for i in range(n)]
         if api and api[-1] > 65535:
             raise FleetError(f"{n} API ports from {base} do not fit below 65536")
-    return ports.gcs_url(port=gcs), [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
+    return [ports.gcs_url(port=gcs + k) for k in range(span)], [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
 
 
 #: One vehicle process of a fleet plan: everything its command line says
@@ -169,9 +182,9 @@ def plan_problems(vehicles: Sequence[VehicleSpec]) -> list[str]:
     problems = []
     if not vehicles:
         problems.append("a fleet needs at least one vehicle")
-    if len(vehicles) > ports.MAX_VEHICLES:
-        problems.append(f"{len(vehicles)} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
-    seen: dict[str, dict[int, int]] = {"system id": {}, "instance": {}, "API port": {}}
+    if len(vehicles) > MAX_FLEET:
+        problems.append(f"{len(vehicles)} vehicles: a fleet holds at most {MAX_FLEET}")
+    seen: dict[str, dict[object, int]] = {"system id": {}, "instance": {}, "API port": {}}
     gcs_ports = set()
     for v in vehicles:
         try:
@@ -198,13 +211,15 @@ def plan_problems(vehicles: Sequence[VehicleSpec]) -> list[str]:
             port = None
         if port is not None and port in gcs_ports:
             problems.append(f"{who}: API port {port} is the GCS port")
-        for what, key in (("system id", v.sysid), ("instance", v.instance), ("API port", port)):
+        for what, key in (("system id", (v.network, v.sysid)), ("instance", v.instance), ("API port", port)):
             if key is None:
                 continue
             if key in seen[what]:
-                problems.append(f"duplicate {what} {key} (system ids {seen[what][key]} and {v.sysid})")
+                shown = f"system id {v.sysid}" + (f" on network {v.network}" if v.network else "") \
+                    if what == "system id" else f"{what} {key}"
+                problems.append(f"duplicate {shown} (instances {seen[what][key]} and {v.instance})")
             else:
-                seen[what][key] = v.sysid
+                seen[what][key] = v.instance
     return problems
 
 
@@ -329,7 +344,8 @@ class FleetSpec:
         api_access: ApiAccess | None = None,
     ) -> FleetSpec:
         """``quads`` quadrotors then ``rovers`` robots, instances 0, 1, ... with the
-        default system ids of :mod:`mission.wire.ports`, laid out on a :func:`grid_layout`
+        default system ids of :mod:`mission.wire.ports` (beyond 250 vehicles, on networks
+        of 250: :func:`mission.wire.networks.address`), laid out on a :func:`grid_layout`
         ``spacing_m`` apart, all facing +x. ``state_dir`` gets one sub-folder per vehicle
         (``vehicle-<sysid>``); ``controller`` applies to quads. ``params`` go to every
         vehicle, ``params_by_kind`` (``{"quad": {...}, "rover": {...}}``) to the vehicles
@@ -337,9 +353,10 @@ class FleetSpec:
 
         The ports, on loopback:
 
-        - ``gcs_port``: where every vehicle sends its GCS link (one port for the fleet,
-          where a ground station listens): a number (default 14550, QGroundControl's),
-          or ``"free"`` for one :func:`free_udp_ports` picks;
+        - ``gcs_port``: where every vehicle sends its GCS link (one port P for the fleet,
+          where a ground station listens; beyond 250 vehicles network k's port P + k):
+          a number (default 14550, QGroundControl's), or ``"free"`` for one
+          :func:`free_udp_ports` picks (a free run of them for several networks);
         - ``api_ports``: the API links, one port a vehicle: ``None`` for PX4's plan
           (14540 + N), a number B for B + N, both stepping over the GCS port, or
           ``"free"`` for ports :func:`free_udp_ports` picks (in instance order).
@@ -351,29 +368,30 @@ class FleetSpec:
         if quads < 0 or rovers < 0:
             raise FleetError(f"vehicle counts must be ≥ 0, got {quads} quads and {rovers} rovers")
         n = quads + rovers
-        if n > ports.MAX_VEHICLES:
-            raise FleetError(f"{n} vehicles: a fleet holds at most {ports.MAX_VEHICLES}")
-        gcs_url, api_urls = _plan_ports(n, gcs_port, api_ports)
+        if n > MAX_FLEET:
+            raise FleetError(f"{n} vehicles: a fleet holds at most {MAX_FLEET}")
+        gcs_urls, api_urls = _plan_ports(n, gcs_port, api_ports)
         by_kind = kind_params(params, params_by_kind)
         kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
         vehicles = []
         for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
-            sysid = ports.default_sysid(instance)
+            network, sysid = address(instance)  # (0, ports.default_sysid(instance)) in the first 250
             vehicles.append(
                 VehicleSpec(
                     kind=kind,
                     instance=instance,
                     sysid=sysid,
+                    network=network,
                     x_m=x,
                     y_m=y,
                     # a str that names no Controller is refused by plan_problems() when the spec is made
                     controller=controller if kind == Kind.QUAD else None,  # type: ignore[arg-type]
-                    gcs_url=gcs_url,
+                    gcs_url=gcs_urls[network],
                     api_url=api_urls[instance],
                     speedup=speedup,
                     home=home,
                     params=dict(by_kind[kind]),
-                    state_dir=_vehicle_dir(state_dir, sysid),
+                    state_dir=_vehicle_dir(state_dir, sysid, network),
                     signing_key=os.fspath(signing_key) if signing_key is not None else None,
                     api_access=api_access,
                 )
@@ -402,9 +420,10 @@ class FleetSpec:
         is not a built-in one (``--protocol``). ``gcs_port`` and
         ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance),
         ``params``, ``params_by_kind`` the parameters and ``api_access`` the API links' access."""
-        if len(mission.agents) > ports.MAX_VEHICLES:
+        if len(mission.agents) > NETWORK_SIZE:  # the ground station's side of several networks is still to come
             raise FleetError(
-                f"{mission.source}: {len(mission.agents)} agents: a fleet holds at most {ports.MAX_VEHICLES}"
+                f"{mission.source}: {len(mission.agents)} agents: a mission's fleet holds at most {NETWORK_SIZE} "
+                "vehicle processes (one MAVLink network)"
             )
         for index, agent in enumerate(mission.agents):
             why = ports.sysid_problem(agent.id)
@@ -415,7 +434,7 @@ class FleetSpec:
         controller = mission.protocol.controller
         where = protocols.source(type(mission.protocol))
         loads = () if where.origin == "built in" else (where.spec,)
-        gcs_url, api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
+        (gcs_url,), api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
         by_kind = kind_params(params, params_by_kind)
         vehicles = [
             VehicleSpec(
@@ -457,9 +476,11 @@ def kind_params(params: Mapping[str, float] | None,
     return {kind: {**(params or {}), **by_kind.get(kind, {})} for kind in Kind}
 
 
-def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int) -> str | None:
-    """A vehicle's own state folder under the fleet's, or ``None``."""
-    return None if state_dir is None else os.path.join(os.fspath(state_dir), f"vehicle-{sysid}")
+def _vehicle_dir(state_dir: str | os.PathLike | None, sysid: int, network: int = 0) -> str | None:
+    """A vehicle's own state folder under the fleet's (``vehicle-<sysid>``, beyond network 0
+    ``vehicle-<network>-<sysid>``), or ``None``."""
+    name = f"vehicle-{sysid}" if network == 0 else f"vehicle-{network}-{sysid}"
+    return None if state_dir is None else os.path.join(os.fspath(state_dir), name)
 
 
 # --- running ----------------------------------------------------------------------

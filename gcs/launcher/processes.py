@@ -21,6 +21,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from typing import IO, Protocol
 
 from gcs.launcher.plan import _TAIL_LINES, READY_PREFIX, VehicleSpec, WorldSpec, client_url
+from mission.wire.hosts import SPAWN_REQUEST_BYTES
 from mission.wire.networks import named_system
 from mission.wire.vehicle_args import read_counts_line, read_gcs_source
 
@@ -341,6 +342,8 @@ class ForkServer(ChildProcess):
     def start(self, command: Sequence[str], env: Mapping[str, str], timeout_s: float) -> None:
         """Start it (stderr piped, for :meth:`Fleet._read` to drain) and wait until it has loaded."""
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        # a host of many vehicles is one long request (the default buffer holds about 400 vehicles')
+        ours.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SPAWN_REQUEST_BYTES)
         self.sock = ours
         self.started_at = time.monotonic()
         try:
@@ -480,9 +483,13 @@ def _signal(process: ProcessHandle, sig: int) -> None:
 
 def endpoint_table(vehicles: Iterable[VehicleProcess]) -> list[str]:
     """The endpoint table ``concord fleet up`` prints: one header and one line a vehicle."""
-    rows = [f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
+    vehicles = list(vehicles)
+    networks = any(v.spec.network for v in vehicles)  # then a column names each one's MAVLink network
+    rows = [("  net" if networks else "") +
+            f"{'sysid':>5}  {'kind':5}  {'start x, y (m), heading':24}  {'MAVSDK / API':26}  {'GCS':22}  pid"]
     for v in vehicles:
         s = v.spec
         start = f"{s.x_m:6.2f}, {s.y_m:6.2f}, {math.degrees(s.heading_rad):5.0f}°"
-        rows.append(f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
+        rows.append((f"{s.network:>5}" if networks else "") +
+                    f"{v.sysid:>5}  {v.kind:5}  {start:24}  {v.api_url:26}  {v.gcs_url:22}  {v.pid}")
     return rows

@@ -12,6 +12,9 @@ from mission.wire.vehicle_args import VehicleArgs
 
 HOST_SPACING_M = 1.0  #: how far apart along +y a host's vehicles start (a Qball-X4 is 0.7 m across)
 MAX_COUNT = ports.MAX_VEHICLES  #: a host serves at most one MAVLink network of vehicles
+#: the largest request the launcher sends the fork server (a host's command line: about
+#: 0.5 kB a vehicle); the launcher's socket is given a send buffer this large
+SPAWN_REQUEST_BYTES = 1 << 20
 
 
 def count(text: str) -> int:

@@ -13,7 +13,9 @@ fleet plan), and :mod:`sitl` and :mod:`gcs` may not import each other, so it liv
 - System id of instance N: N + 1 as in PX4, except that it steps over 245, MAVSDK's own
   system id (a vehicle with it would be taken for the script talking to it). 255 is the
   ground stations' id (QGroundControl, MAVProxy, pymavlink's default) and is never a
-  vehicle's. So a fleet of up to :data:`MAX_VEHICLES` (250) gets ids 1..244, 246..251.
+  vehicle's. So a fleet of up to :data:`MAX_VEHICLES` (250) gets ids 1..244, 246..251;
+  a larger one is split into networks of 250 (:mod:`mission.wire.networks`), each
+  with those ids and its own GCS port.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ LOOPBACK = "127.0.0.1"
 GCS_PORT = 14550  #: where the ground station listens (QGroundControl's default)
 API_BASE_PORT = 14540  #: PX4's first offboard-API port (MAVSDK's default)
 WORLD_PORT = 4560  #: where a fleet's world listens (the port PX4 SITL's simulator link uses)
-MAX_VEHICLES = 250  #: the most vehicles one fleet plan holds
+MAX_VEHICLES = 250  #: the most vehicles one MAVLink network holds (a fleet of more: :mod:`mission.wire.networks`)
 MIN_SYSID, MAX_SYSID = 1, 254  #: vehicle system ids; 0 is broadcast, 255 a GCS
 #: System ids no vehicle may have, and why.
 RESERVED_SYSIDS = {
@@ -31,13 +33,14 @@ RESERVED_SYSIDS = {
 }
 
 
-def api_port(instance: int, base: int = API_BASE_PORT, gcs_port: int = GCS_PORT) -> int:
+def api_port(instance: int, base: int = API_BASE_PORT, gcs_port: int = GCS_PORT, gcs_ports: int = 1) -> int:
     """UDP port of instance ``instance``'s API link: ``base`` + N (14540 + N), stepping
-    over ``gcs_port`` (14550) when the sequence reaches it."""
+    over ``gcs_port`` (14550) when the sequence reaches it — over the ``gcs_ports`` GCS
+    ports from there of a fleet on several MAVLink networks (:mod:`mission.wire.networks`)."""
     if instance < 0:
         raise ValueError(f"instance must be ≥ 0, got {instance}")
     port = base + instance
-    return port + 1 if base <= gcs_port <= port else port
+    return port + gcs_ports if base <= gcs_port <= port else port
 
 
 def default_sysid(instance: int) -> int:

@@ -9,9 +9,10 @@ them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hos
 :class:`gcs.launcher.Fleet` in lockstep at ``--speedup max`` and listens on its GCS port:
 
 - *heard within*: wall seconds from the start of the launch until every vehicle's
-  ATTITUDE has been heard there;
+  ATTITUDE has been heard there (on every network's port, beyond 250 vehicles);
 - *RTF*: the slowest vehicle's ``ATTITUDE.time_boot_ms`` advance per wall second over
-  ``--seconds`` once every vehicle was heard (the issue's real-time factor);
+  ``--seconds`` once every vehicle was heard (the issue's real-time factor), of the
+  vehicles heard twice in the window (*of n*: how many);
 - *PSS*: the fleet's proportional set size (vehicles or hosts, the world, the fork
   server), GB, at the end of the window;
 - the CPU shares (per cent of one core) of the vehicles' processes and of the world over the window.
@@ -49,20 +50,22 @@ def run(n: int, placement: str, seconds: float) -> dict:
     t0 = time.monotonic()
     with Fleet(spec, hosts=_hosts(placement, n), ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
         ready_s = fleet.start_s
-        link = GcsLink(f"udpin:127.0.0.1:{fleet.vehicles[0].gcs_port}")
-        first: dict[int, tuple[float, float]] = {}
-        last: dict[int, tuple[float, float]] = {}
+        # one listener per MAVLink network (a fleet beyond 250 sends network k to GCS port P + k)
+        links = [GcsLink(f"udpin:127.0.0.1:{port}") for port in sorted({v.gcs_port for v in fleet.vehicles})]
+        first: dict[tuple[int, int], tuple[float, float]] = {}
+        last: dict[tuple[int, int], tuple[float, float]] = {}
         heard_s, end = math.nan, time.monotonic() + 60.0
         pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
         assert fleet.world is not None and fleet.world.pid is not None  # in lockstep
         world, cpu0, window0 = fleet.world.pid, {}, time.monotonic()
         while (now := time.monotonic()) < end:
-            select.select([link.fileno()], [], [], 0.02)
-            for sysid, msg in link.poll(now):
-                if msg.get_type() == "ATTITUDE":
-                    stamp = (now, msg.time_boot_ms / 1000.0)
-                    first.setdefault(sysid, stamp)
-                    last[sysid] = stamp
+            select.select([link.fileno() for link in links], [], [], 0.02)
+            for network, link in enumerate(links):
+                for sysid, msg in link.poll(now):
+                    if msg.get_type() == "ATTITUDE":
+                        stamp = (now, msg.time_boot_ms / 1000.0)
+                        first.setdefault((network, sysid), stamp)
+                        last[(network, sysid)] = stamp
             if math.isnan(heard_s) and len(first) == n:
                 heard_s = now - t0
                 first.clear()  # the window starts now, every vehicle running
@@ -73,9 +76,10 @@ def run(n: int, placement: str, seconds: float) -> dict:
         cpu = {pid: (_cpu_s(pid) - cpu0[pid]) / window for pid in cpu0}
         others = [p.pid for p in (fleet.world, fleet.fork_server) if p is not None and p.pid is not None]
         pss = sum(memory_mb(p)["Pss"] for p in pids + others) / 1024
-        link.close()
+        for link in links:
+            link.close()
         rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
-    return {"rtf": min(rates) if len(rates) == n else math.nan, "heard_s": heard_s, "ready_s": ready_s,
+    return {"rtf": min(rates) if rates else math.nan, "measured": len(rates), "heard_s": heard_s, "ready_s": ready_s,
             "pss_gb": pss, "processes": len(pids), "world_cpu": 100 * cpu.pop(world, math.nan),
             "vehicles_cpu": 100 * sum(cpu.values())}
 
@@ -88,12 +92,14 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
     args = parser.parse_args()
     print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
-    print("    n  placement      processes  ready s  heard within s     RTF   fleet PSS GB  CPU % vehicles, world")
+    print("    n  placement      processes  ready s  heard within s     RTF  (of n)  fleet PSS GB  "
+          "CPU % vehicles, world")
     for n in (int(s) for s in args.sizes.split(",")):
         for placement in args.hosts.split(","):
             r = run(n, placement, args.seconds)
             print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
-                  f"{r['rtf']:6.2f}x  {r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f}", flush=True)
+                  f"{r['rtf']:6.2f}x  {r['measured']:6d}  "
+                  f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f}", flush=True)
 
 
 if __name__ == "__main__":
