@@ -3,7 +3,8 @@
 Works on any run that has ``mission``, ``times`` (T,), ``positions`` (T, N, 2 or 3)
 and ``events``; vehicle runs add ``velocities`` (T, N, 2), ``wheel_speeds`` (T, N, 2),
 ``attitudes`` (T, N, 3), ``attitude_refs`` (T, N, 2) and ``duties`` (T, N, 4), NaN where
-an agent has none. Every legend lists only what its figure draws.
+an agent has none. Every legend lists only what its figure draws, and names each agent of
+a fleet of at most :data:`LEGEND_AGENTS` (beyond that, colours alone tell them apart).
 """
 
 from __future__ import annotations
@@ -31,10 +32,18 @@ if TYPE_CHECKING:
     from mission.maths.ideal import IdealRun
 
 DPI = 110
+LEGEND_AGENTS = 12  #: a legend names each agent up to this many (beyond, colours alone tell them apart)
+WHEEL_PANELS = 8  #: the wheel-speed figure draws this many robots at most (the first ones)
 
 
 def _labels(run) -> list[str]:
     return [f"{a.kind} {a.id}" for a in run.mission.agents]
+
+
+def _legend(ax, run, **options) -> None:
+    """``ax``'s legend, unless there are too many agents to name (:data:`LEGEND_AGENTS`)."""
+    if len(run.mission.agents) <= LEGEND_AGENTS:
+        ax.legend(**options)
 
 
 def _save(fig, path: Path) -> Path:
@@ -65,7 +74,8 @@ def trajectories(run, path: Path) -> Path:
     kinds = {a.kind for a in run.mission.agents}
     marks = ["● start"] + (["○ robot at the end"] if Kind.ROVER in kinds else []) + (
         ["× quadrotor at the end"] if Kind.QUAD in kinds else [])
-    ax.legend(loc="best", fontsize=8, title=", ".join(marks), title_fontsize=7)
+    many = len(run.mission.agents) > LEGEND_AGENTS  # then the marks alone
+    ax.legend(handles=[] if many else None, loc="best", fontsize=8, title=", ".join(marks), title_fontsize=7)
     ax.autoscale_view()
     return _save(fig, path)
 
@@ -79,7 +89,7 @@ def _xy_panels(run, data: np.ndarray, path: Path, ylabel: str, title: str) -> Pa
     for ax, name in zip(axes, "xy"):
         ax.set_ylabel(ylabel.format(name))
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8, ncol=len(run.mission.agents))
+    _legend(axes[0], run, fontsize=8, ncol=len(run.mission.agents))
     axes[-1].set_xlabel("t (s)")
     axes[0].set_title(f"{run.mission.name}: {title}")
     return _save(fig, path)
@@ -117,16 +127,18 @@ def wheels(run, path: Path) -> Path | None:
     robots = _agents_with(run, data, Kind.ROVER)
     if not robots:
         return None
+    shown = robots[:WHEEL_PANELS]
     assert data is not None  # the robots have data in it
-    fig, axes = plt.subplots(len(robots), 1, figsize=(7.5, 1.7 * len(robots) + 1), sharex=True, squeeze=False)
-    for ax, n in zip(axes[:, 0], robots):
+    fig, axes = plt.subplots(len(shown), 1, figsize=(7.5, 1.7 * len(shown) + 1), sharex=True, squeeze=False)
+    for ax, n in zip(axes[:, 0], shown):
         agent = run.mission.agents[n]
         ax.plot(run.times, data[:, n, 0], lw=1.0, color="C0", label="v_l")
         ax.plot(run.times, data[:, n, 1], lw=1.0, color="C3", ls="--", label="v_r")
         ax.set_ylabel(f"robot {agent.id} (m/s)")
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8, ncol=2, loc="upper right")
-    axes[0, 0].set_title(f"{run.mission.name}: wheel speeds")
+    of = f" (the first {len(shown)} robots of {len(robots)})" if len(shown) < len(robots) else ""
+    axes[0, 0].set_title(f"{run.mission.name}: wheel speeds{of}")
     axes[-1, 0].set_xlabel("t (s)")
     return _save(fig, path)
 
@@ -160,7 +172,7 @@ def attitude(run, path: Path) -> Path | None:
     for ax, column in zip(axes, panels):
         ax.set_ylabel(f"{column} (rad)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
+        _legend(ax, run, fontsize=7, ncol=4, loc="upper right")
     axes[0].set_title(f"{run.mission.name}: attitude")
     axes[-1].set_xlabel("t (s)")
     return _save(fig, path)
@@ -191,7 +203,7 @@ def pwm(run, path: Path) -> Path | None:
                 ax.axhline(limit, color="red", lw=0.8, ls=":", label=f"limit {limit:g} %")
         ax.set_ylabel(f"motor {motor + 1} (%)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=4, loc="upper right")
+        _legend(ax, run, fontsize=7, ncol=4, loc="upper right")
     verdict = (f"{saturated} samples saturated" if saturated
                else f"never saturated ({DUTY_MIN_PCT:g}–{DUTY_MAX_PCT:g} %)")
     axes[0].set_title(f"{run.mission.name}: PWM duty, {verdict}")

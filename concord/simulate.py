@@ -46,9 +46,9 @@ class SimulationError(RuntimeError):
     """The in-process world stopped making progress (a participant that never reports: a bug)."""
 
 
-def _address(sysid: int) -> tuple[str, int]:
-    """Where the station's link sees vehicle ``sysid`` send from (nothing listens there)."""
-    return (ports.LOOPBACK, 20000 + sysid)
+def _address(instance: int) -> tuple[str, int]:
+    """Where the station's link sees vehicle ``instance`` send from (nothing listens there)."""
+    return (ports.LOOPBACK, 20000 + instance)
 
 
 class _Member:
@@ -96,8 +96,10 @@ class FleetInOneProcess:
         key = fresh_key()  # the world's, as the launcher makes one for a fleet of processes
         self.codec = WorldCodec(WORLD_SYSTEM_ID, WORLD_COMPONENT_ID, key=key)
         self.now_s = 0.0  #: the station's clock: simulated seconds
-        link = GcsLink(None, clock=lambda: self.now_s, unix_time=lambda: self.now_s,
-                       send_datagram=self._to_vehicle, roster={v.sysid: _address(v.sysid) for v in spec.vehicles})
+        names = spec.names()
+        link = GcsLink(None, clock=lambda: self.now_s, unix_time=lambda: self.now_s, ids=names,
+                       send_datagram=self._to_vehicle,
+                       roster={names[(v.network, v.sysid)]: _address(v.instance) for v in spec.vehicles})
         self.model = FleetModel()
         if mission_id is None:
             mission_id = (mission.seed * 2654435761 % (1 << 31)) | 1
@@ -105,18 +107,18 @@ class FleetInOneProcess:
                                        mission_id=mission_id)
         self.station = Station(link, self.model, self.coordinator, mission=mission)
         self.participant = LockstepStation(None, self.station, time.monotonic, send=self._to_world, key=key)
-        self.members: dict[int, _Member] = {}
+        self.members: dict[tuple[int, int], _Member] = {}  #: by (network, system id)
         self._by_address: dict[tuple[str, int], _Member] = {}
         for v in spec.vehicles:
-            address = _address(v.sysid)
+            address = _address(v.instance)
 
-            def to_station(data: bytes, address=address) -> None:
-                self.participant.take_datagram(address, data)
+            def to_station(data: bytes, address=address, network=v.network) -> None:
+                self.participant.take_datagram(address, data, network)
 
             links = ([MemoryLink("GCS", to_station)], MemoryLink("world", self._to_world))
             member = _Member(SitlInstance(v, links=links, world_key=key))
             member.vehicle.face.warm_up()
-            self.members[v.sysid] = self._by_address[address] = member
+            self.members[(v.network, v.sysid)] = self._by_address[address] = member
         self.real_time_factor: float | None = None  #: simulated seconds per wall second while the mission ran
 
     # --- the network --------------------------------------------------------------------------
@@ -134,7 +136,7 @@ class FleetInOneProcess:
 
     def _poll(self) -> None:
         """Carry what the world has to send, running each vehicle's grant as it comes."""
-        from mission.dialect.world import Grant
+        from mission.dialect.world import Grant, WorldState
 
         items = self.lockstep.poll(time.monotonic())
         if not items:
@@ -142,7 +144,7 @@ class FleetInOneProcess:
                                   f"t = {self.lockstep.time_us / 1e6:.3f} s")
         for item in items:
             data = self.codec.pack(item)
-            member = self.members.get(item.target)
+            member = self.members.get(item.receiver) if isinstance(item, (Grant, WorldState)) else None
             if member is None:
                 self.participant.take_world(data)
                 continue

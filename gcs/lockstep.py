@@ -6,7 +6,8 @@ every vehicle's state at such a boundary T (CONCORD_WORLD_STATE) and then a gran
 at T. It takes every datagram the vehicles sent it up to T (the states count them;
 it waits for the missing ones at most :data:`FLOW_WAIT_S` of wall time), feeds them to
 the link, the fleet model and the coordinator in an order that does not depend on how
-they arrived (by system id, each vehicle's in the order it sent them), writes the
+they arrived (by the station's name for the vehicle, each vehicle's in the order it sent
+them), writes the
 world's states over the model's positions (so a sample at t_k is x_i(t_k) exactly, not
 the last telemetry), steps the coordinator at T, and reports T reached with the next
 instant it needs a boundary at (a sample t_{k+1}, a delivery t + τ) and how many
@@ -20,6 +21,9 @@ What it takes is the fleet's alone: the world's datagrams only from the world's 
 and signed with the world's key (:class:`mission.dialect.world.WorldCodec`), the
 vehicles' only as the link's trust (:meth:`gcs.link.trust.Trust.screen`) admits them, so a stranger's
 datagram is neither counted against the world's states nor handled.
+
+The world names a vehicle by (network, system id), the station by its name for it
+(:meth:`gcs.link.GcsLink.named`: a mission's agent id); the link translates both ways.
 """
 
 from __future__ import annotations
@@ -82,10 +86,11 @@ class LockstepStation:
         self.now_s: float | None = None  #: the boundary last acted at, simulated s
         self.real_time_factor = math.nan
         self.flow_timeouts = 0  #: acts that went on without every datagram the states counted
-        self._states: dict[int, WorldState] = {}
+        self._states: dict[int, WorldState] = {}  #: by the station's name for the vehicle
         self._present: set[int] | None = None  #: the vehicles whose states the last act had
         self._grant: Grant | None = None
-        self._inbox: list[tuple[int, int, tuple[str, int], bytes]] = []  #: (sysid, arrival, address, data)
+        #: (vehicle, arrival, address, data, network)
+        self._inbox: list[tuple[int, int, tuple[str, int], bytes, int]] = []
         self._arrivals = 0
         self._received: dict[int, int] = {}  #: datagrams taken in per vehicle (with the ones given up on)
         self._flows: dict[int, int] = {}  #: datagrams sent per vehicle, as last told to the world
@@ -111,8 +116,8 @@ class LockstepStation:
         """Wait at most ``timeout_s`` wall seconds for an act to be due; True when it is
         (then call :meth:`act`)."""
         assert self.sock is not None, "wait() reads the world's socket: a world in this process passes datagrams in"
-        link_sock = self.station.link.sock
-        assert link_sock is not None, "wait() reads the link's socket: a link without one is fed by take_datagram()"
+        link_socks = self.station.link.socks
+        assert link_socks, "wait() reads the link's sockets: a link without one is fed by take_datagram()"
         end = self._wall() + timeout_s
         while True:
             now = self._wall()
@@ -126,11 +131,12 @@ class LockstepStation:
                 return False
             wait = min(left, 0.002 if self._grant is not None else RESEND_S)
             try:
-                ready, _, _ = select.select([self.sock, link_sock], [], [], wait)
+                ready, _, _ = select.select([self.sock, *link_socks], [], [], wait)
             except InterruptedError:
                 continue
-            if link_sock in ready:
-                self._read_link(link_sock)
+            for network, link_sock in enumerate(link_socks):
+                if link_sock in ready:
+                    self._read_link(link_sock, network)
             if self.sock in ready:
                 self._read_world()
 
@@ -144,7 +150,7 @@ class LockstepStation:
         grant = self._grant
         if grant is None:
             return False
-        missing = {s.sysid: s.sent - self._received.get(s.sysid, 0) for s in self._states.values()}
+        missing = {name: s.sent - self._received.get(name, 0) for name, s in self._states.items()}
         missing = {i: n for i, n in missing.items() if n > 0}
         if not missing:
             return True
@@ -169,14 +175,14 @@ class LockstepStation:
             station.real_time_factor = grant.real_time_factor
         link, model, c = station.link, station.model, station.coordinator
         self._inbox.sort(key=lambda item: (item[0], item[1]))
-        for _, _, address, data in self._inbox:
-            for sysid, msg in link.receive(data, address, t):
+        for _, _, address, data, network in self._inbox:
+            for sysid, msg in link.receive(data, address, t, network):
                 model.update(sysid, msg, t)
                 if c is not None:
                     c.handle(sysid, msg, t)
         self._inbox.clear()
-        for state in sorted(self._states.values(), key=lambda s: s.sysid):
-            model.set_truth(state.sysid, (state.x, state.y, state.z), (state.vx, state.vy), t)
+        for name, state in sorted(self._states.items()):
+            model.set_truth(name, (state.x, state.y, state.z), (state.vx, state.vy), t)
         present = set(self._states)
         if self._present is not None:
             for sysid in sorted(self._present - present):
@@ -194,10 +200,10 @@ class LockstepStation:
         assert self.now_s is not None, "report() after act()"
         grant_us = round(self.now_s * 1e6)
         stats = self.station.link.stats
-        for sysid, st in sorted(stats.items()):
-            if st.tx_frames != self._flows.get(sysid):
-                self._flows[sysid] = st.tx_frames
-                self._send(self.codec.pack(Flow(self.sysid, sysid, st.tx_frames)))
+        for name, st in sorted(stats.items()):
+            if st.tx_frames != self._flows.get(name):
+                self._flows[name] = st.tx_frames
+                self._send(self.codec.pack(Flow(self.sysid, st.system_id, st.tx_frames, st.network)))
         self._report = Reached(self.sysid, grant_us, self._next_us(grant_us))
         self._send(self.codec.pack(self._report))
         self._resend_at = self._wall() + RESEND_S
@@ -227,15 +233,18 @@ class LockstepStation:
         except OSError:
             pass
 
-    def take_datagram(self, address: tuple[str, int], data: bytes) -> None:
-        """A datagram a vehicle sent the station's link (from ``address``), if the link admits it."""
-        if not self.station.link.trust.screen(data, address, self.now_s or 0.0):
+    def take_datagram(self, address: tuple[str, int], data: bytes, network: int = 0) -> None:
+        """A datagram a vehicle sent the station's link on ``network`` (from ``address``), if the link admits it."""
+        link = self.station.link
+        if not link.trust.screen(data, address, self.now_s or 0.0, network):
             return
         sysid = _source(data)
-        if sysid is not None:
-            self._received[sysid] = self._received.get(sysid, 0) + 1
+        name = link.named(network, sysid) if sysid is not None else None
+        if name is not None:
+            self._received[name] = self._received.get(name, 0) + 1
         self._arrivals += 1
-        self._inbox.append((sysid if sysid is not None else 256, self._arrivals, address, data))
+        unframed = 1 << 30  # what is not a frame sorts last
+        self._inbox.append((name if name is not None else unframed, self._arrivals, address, data, network))
 
     def take_world(self, data: bytes, source: tuple[str, int] | None = None) -> None:
         """A datagram from the world (from ``source``: the world's address, or a stranger's)."""
@@ -244,12 +253,14 @@ class LockstepStation:
             return
         for item in self.codec.parse(data, source):
             if isinstance(item, WorldState) and item.target == self.sysid:
-                self._states[item.sysid] = item
+                name = self.station.link.named(item.network, item.sysid)
+                if name is not None:
+                    self._states[name] = item
             elif isinstance(item, Grant) and item.target == self.sysid and item.acting:
                 self._grant = item
                 self.last_grant_wall = self._wall()
 
-    def _read_link(self, sock: DatagramSocket) -> None:
+    def _read_link(self, sock: DatagramSocket, network: int) -> None:
         while True:
             try:
                 received = sock.receive()
@@ -257,7 +268,7 @@ class LockstepStation:
                 continue
             if received is None:
                 return
-            self.take_datagram(received[1], received[0])
+            self.take_datagram(received[1], received[0], network)
 
     def _read_world(self) -> None:
         assert self.sock is not None  # wait() reads the world only from its socket

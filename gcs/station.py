@@ -123,6 +123,7 @@ class _LinkFields(TypedDict, total=False):
     loss_pct: float
     rate_hz: float
     lost: bool
+    address: tuple[int, int]
 
 
 class Station:
@@ -231,7 +232,7 @@ class Station:
             if rest > 0:
                 select.select([], [], [], rest / pace)
                 timeout -= rest
-            select.select([self.link.fileno()], [], [], max(0.0, timeout) / pace)
+            select.select(self.link.filenos(), [], [], max(0.0, timeout) / pace)
         except InterruptedError:
             pass
         self._last_wait = now + max(0.0, rest)
@@ -248,6 +249,8 @@ class Station:
         st = self.link.stats.get(sysid)
         link: _LinkFields = {} if st is None else {"link_age_s": st.last_heartbeat_age_s, "loss_pct": st.loss_pct,
                                                    "rate_hz": st.rate_hz, "lost": st.lost}
+        if st is not None and (st.network, st.system_id) != (0, sysid):
+            link["address"] = (st.network, st.system_id)
         agent = self.agents.get(sysid) if self.agents is not None else None
         kind = (v.kind if v is not None else None) or (agent.kind if agent is not None else None)
         diameter = ROBOT_DIAMETER_M if kind == Kind.ROVER else None

@@ -24,6 +24,7 @@ from mission.dialect import by_id
 from mission.dialect import concord as mavlink
 from mission.dialect.signing import advance
 from mission.vocabulary import ApiAccess
+from mission.wire.networks import signing_link_id
 from sitl.autopilot_types import Event, ItemReached, MissionChanged, StatusText, Telemetry
 from sitl.face_access import AccessGate
 from sitl.face_commands import CommandProtocol
@@ -108,7 +109,7 @@ class Face:
     def __init__(self, autopilot: Autopilot, sysid: int, links: Sequence[Transport], *,
                  names: Sequence[str] | None = None, signing_key: bytes | None = None,
                  wall_time: Callable[[], float] = time.time, gcs_link: int = 0, speedup: float = 1.0,
-                 api_access: ApiAccess | None = None) -> None:
+                 api_access: ApiAccess | None = None, network: int = 0) -> None:
         self.autopilot, self.sysid, self.wall_time = autopilot, sysid, wall_time
         names = list(names) if names else ["GCS", "API"][: len(links)]
         names += [f"link{i}" for i in range(len(names), len(links))]
@@ -135,7 +136,8 @@ class Face:
         for link in self.links:
             if signing_key is not None:
                 s = link.codec.signing
-                s.secret_key, s.link_id, s.sign_outgoing = bytes(signing_key), link.index, True
+                s.secret_key, s.sign_outgoing = bytes(signing_key), True
+                s.link_id = signing_link_id(network, link.index)  # (a stream apart from its namesakes')
                 guarded = link is self.gcs or api_access is ApiAccess.SIGNED
                 s.allow_unsigned_callback = _allow_unsigned if guarded else _allow_any
         self._refresh_signing()

@@ -38,7 +38,7 @@ from mission.vocabulary import ApiAccess, Controller
 from mission.wire import ports
 from mission.wire.hosts import HOST_SPACING_M, count, hosted
 from mission.wire.keys import KeyFileError, read_key
-from mission.wire.networks import system_name
+from mission.wire.networks import signing_link_id, system_name
 from mission.wire.ports import LinkError
 from mission.wire.vehicle_args import Refused, VehicleArgs, add_vehicle_arguments, argument_type, gcs_source
 from mission.wire.vehicle_args import read_signing_key as _read_signing_key
@@ -184,7 +184,7 @@ class SitlInstance:
 
         names = ["GCS", "API"][: len(self.links)]
         self.face = Face(self.autopilot, self.sysid, self.links, names=names, signing_key=key, api_access=access,
-                         speedup=self.speedup)
+                         speedup=self.speedup, network=self.network)
         for problem in getattr(self.autopilot.params, "load_problems", []):
             print(f"{PROG} {self.kind}: {problem}", file=sys.stderr, flush=True)
             self.face.notice(4, f"params: {problem}"[:200])  # MAV_SEVERITY_WARNING
@@ -220,7 +220,7 @@ class SitlInstance:
         from sitl.clock import GrantedClock
 
         assert self.world_key is not None, "a vehicle with a world has its key (checked at start)"
-        self.codec = WorldCodec(self.sysid, key=self.world_key)
+        self.codec = WorldCodec(self.sysid, key=self.world_key, link_id=signing_link_id(self.network))
         clock = self.clock = GrantedClock(dt_us=round(self.autopilot.dt_s * 1e6))
         self.station_taken = 0  #: the ground station's datagrams taken in (or given up on as lost)
         x, y, _ = self.autopilot.vehicle.pos_enu_m

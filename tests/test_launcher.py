@@ -34,7 +34,9 @@ from gcs.launcher import (
 )
 from mission.files.missionfile import load_mission, parse_mission
 from mission.wire import ports
+from mission.wire.ports import parse_link_url
 from mission.wire.vehicle_args import PARENT_PID_ENV, parse_param, process_ended
+from tests.missions import ring_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = [sys.executable, str(ROOT / "tests" / "fake_vehicle.py")]
@@ -185,6 +187,8 @@ def test_a_fleet_beyond_250_is_planned_on_networks_of_250():
     first = free.vehicles[0].gcs_port
     assert {v.gcs_port for v in free.vehicles} == {first, first + 1} and all(_bindable(p) for p in (first, first + 1))
     assert {v.network for v in free.vehicles[250:]} == {1} and free.vehicles[250].sysid == 1
+    world = FleetSpec.from_counts(0, 251, gcs_port="free").in_lockstep(port="free").world
+    assert world is not None and world.port not in {first, first + 1} | {v.api_port for v in free.vehicles}
     assert "vehicle-1-1" in FleetSpec.from_counts(0, 251, state_dir="/s").vehicles[250].state_dir
     twice = [vehicle(), vehicle(instance=1, network=1, api_url="udpout:127.0.0.1:14541")]
     assert plan_problems(twice) == []  # one system id on two networks
@@ -285,6 +289,21 @@ def test_mission_with_a_reserved_id_is_refused_naming_the_agent():
     mission = dataclasses.replace(mission, agents=agents)
     with pytest.raises(FleetError, match=r"m\.toml: agents\[3\]\.id: 245 is MAVSDK's own system id"):
         FleetSpec.from_mission(mission)
+
+
+def test_a_mission_of_more_than_250_agents_is_planned_on_networks_and_named_by_agent_ids():
+    """Issue 32: agent n of the file is (n div 250, its default system id there); the station
+    names each by its agent id, which need not be a system id."""
+    mission = parse_mission(ring_mission(260, first_id=1001), "ring.toml")
+    spec = FleetSpec.from_mission(mission, gcs_port="free", api_ports="free").in_lockstep(port="free")
+    assert [v.network for v in spec.vehicles] == [0] * 250 + [1] * 10 and spec.vehicles[250].sysid == 1
+    names = spec.names()
+    assert names[(0, 1)] == 1001 and names[(1, 1)] == 1251 and sorted(names.values()) == list(mission.ids)
+    first = spec.vehicles[0].gcs_port
+    assert [parse_link_url(u)[2] for u in spec.gcs_urls] == [first, first + 1]
+    small = parse_mission(ring_mission(4, first_id=300), "small.toml")
+    with pytest.raises(FleetError, match=r"small\.toml: agents\[0\]\.id: .*a fleet of 250 or fewer uses agent ids"):
+        FleetSpec.from_mission(small)
 
 
 # --- command lines ------------------------------------------------------------------

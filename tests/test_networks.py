@@ -5,19 +5,24 @@ told apart by (network, system id)."""
 from __future__ import annotations
 
 import math
+import socket
+import time
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from gcs.link import GcsLink
 from mission.dialect import concord as M
 from mission.dialect.consensus import NEIGHBOUR, ROUND, ConsensusMessageError, MissionSetup, StateVector, decode
 from mission.dialect.world import GROUND_STATION, ROVER, Flow, Grant, Join, Reached, WorldState
 from mission.dialect.world import decode as decode_world
+from mission.files.missionfile import parse_mission
 from mission.wire import ports
 from mission.wire.lockstep import Lockstep
 from mission.wire.networks import MAX_AGENT_ID, NETWORK_SIZE, address, named_system, network_count, system_name
 from mission.wire.vehicle_args import VehicleArgs
+from tests.missions import ring_mission
 
 SENDER = M.MAVLink(None, srcSystem=255, srcComponent=190)
 
@@ -114,3 +119,66 @@ def test_a_vehicle_is_put_on_a_network_by_its_command_line():
     assert "--network" not in " ".join(VehicleArgs.from_argv(["rover"]).argv())
     with pytest.raises(ValueError, match="network from 0 to 39"):
         VehicleArgs.from_argv(["rover", "--network=40"])
+
+
+def _vehicle_socket(port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.connect(("127.0.0.1", port))
+    sock.settimeout(2.0)
+    return sock
+
+
+def test_the_station_hears_one_system_id_on_two_networks_as_two_vehicles(tmp_path):
+    """The link on two ports names (network, system id) by the fleet's ids, answers each on
+    its own network with the system id it has there, and refuses a system no vehicle has."""
+    link = GcsLink(["udpin:127.0.0.1:0", "udpin:127.0.0.1:0"], clock=lambda: 0.0, tlog=tmp_path / "traffic.tlog",
+                   ids={(0, 1): 7, (1, 1): 300})
+    try:
+        first, second = (_vehicle_socket(sock.address[1]) for sock in link.socks)
+        codec = M.MAVLink(None, srcSystem=1, srcComponent=1)
+        heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GROUND_ROVER, M.MAV_AUTOPILOT_PX4, 0, 0, 3, 3)
+        first.send(heartbeat.pack(codec))
+        second.send(heartbeat.pack(codec))
+        second.send(M.MAVLink(None, srcSystem=2, srcComponent=1).heartbeat_encode(2, 12, 0, 0, 3).pack(
+            M.MAVLink(None, srcSystem=2, srcComponent=1)))
+        heard = []
+        for _ in range(100):
+            heard += [name for name, _ in link.poll(0.0)]
+            if len(heard) >= 2 and link.counters["unnamed"]:
+                break
+            time.sleep(0.01)
+        assert sorted(heard) == [7, 300] and link.counters["unnamed"] == 1
+        assert "system 2 of network 1 is no vehicle of this fleet" in str(link.trust.refusals())
+        st = link.stats[300]
+        assert (st.network, st.system_id, link.address_of(300), link.named(1, 1)) == (1, 1, (1, 1), 300)
+        assert link.command(300, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        msg = M.MAVLink(None).parse_char(second.recv(300))
+        assert msg.get_type() == "COMMAND_LONG" and msg.target_system == 1  # its system id on network 1
+        assert len(link.filenos()) == 2
+    finally:
+        link.close()
+        for s in (first, second):
+            s.close()
+    assert (tmp_path / "traffic.tlog").stat().st_size and (tmp_path / "traffic-network-1.tlog").stat().st_size
+
+
+def test_a_mission_of_251_agents_runs_with_its_last_on_network_1():
+    """Issue 32: the station, the world and the vehicles of a 251-agent mission, in one
+    process (concord.simulate): agent 1251 is system 1 of network 1 beside system 1 of
+    network 0, is set up, samples and is sampled, and nothing either sends is refused
+    (each signs on a stream of its own)."""
+    from concord.simulate import FleetInOneProcess
+
+    mission = parse_mission(ring_mission(251, first_id=1001, duration_s=2.0), "ring.toml")
+    fleet = FleetInOneProcess(mission).run()
+    summary = fleet.summary()
+    assert summary["samples"] == 2 and set(summary["broadcasts"].values()) == {2}
+    assert len(summary["broadcasts"]) == 251 and summary["refused"]["datagrams"] == 0
+    assert summary["world"]["datagrams"] == 0 and summary["vehicles"]["datagrams"] == 0
+    link = fleet.station.link
+    assert link.counters["bad_signature"] == link.counters["unnamed"] == link.counters["foreign"] == 0
+    st = link.stats[1251]
+    assert (st.network, st.system_id) == (1, 1) and (link.stats[1001].network, link.stats[1001].system_id) == (0, 1)
+    start = next(a for a in mission.agents if a.id == 1251)
+    assert math.dist(summary["final"]["1251"], (start.x, start.y)) > 0.05  # it ran to its sample

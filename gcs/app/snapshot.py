@@ -48,6 +48,9 @@ class VehicleRow:
     params: tuple[tuple[str, float], ...] = ()  #: (name, value) received so far, sorted by name
     in_air: bool | None = None
     failsafe: bool = False
+    #: (MAVLink network, system id) of a vehicle beyond network 0, or named otherwise than
+    #: by its system id (a mission's agent id: mission.wire.networks); None: ``sysid`` is its system id
+    address: tuple[int, int] | None = None
 
     @property
     def xy(self) -> tuple[float, float]:

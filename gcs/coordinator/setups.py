@@ -31,7 +31,8 @@ class Setups:
             v.sysid, self.mission_id, protocol_id(protocol.name), len(m.agents),
             start_offset_s=float(m.agent(v.sysid).start_s), rotate_speed_mps=float(protocol.rotate_speed()),
             safety_height_m=float(protocol.safety_height_m),
-            parameters=tuple(float(c) for c in protocol.agent_parameters(m, v.index))).message()
+            parameters=tuple(float(c) for c in protocol.agent_parameters(m, v.index)),
+            agent=v.sysid).message()  # (the station names a vehicle by its agent id: mission.wire.networks)
 
     def loaded(self, v: Agent) -> bool:
         """Its last status is for this mission and says READY (or later)."""

@@ -240,10 +240,10 @@ class Fleet:
                              signing_key=signing or v.spec.signing_key)
 
     def roster(self) -> dict[int, tuple[str, int] | None]:
-        """System id → the address each vehicle's GCS link sends from, as its ready line says
-        (None for one that did not say: a vehicle command of one's own), for
-        :meth:`gcs.link.trust.Trust.pin`."""
-        return {v.sysid: v.gcs_source for v in self.vehicles}
+        """The station's name for each vehicle (:meth:`FleetSpec.names`) → the address its GCS
+        link sends from, as its ready line says (None if it did not say), for :meth:`gcs.link.trust.Trust.pin`."""
+        names = self.spec.names()
+        return {names[(v.spec.network, v.sysid)]: v.gcs_source for v in self.vehicles}
 
     def _spawn_all(self, env: dict[str, str]) -> None:
         """Fork every vehicle (on the spawner thread) and register its pipes."""

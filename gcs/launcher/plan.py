@@ -8,19 +8,28 @@ UDP ports nobody holds, :func:`free_udp_ports`); the problems that refuse a plan
 
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import shlex
-import socket
 import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Final, Literal
+from typing import TYPE_CHECKING
 
+from gcs.launcher.portplan import (  # noqa: F401 (FleetError, PortChoice, ... are the plan's words too)
+    FREE,
+    FREE_PORT_RANGE,
+    FleetError,
+    FleetStartError,
+    PortChoice,
+    PortTaken,
+    check_port_free,
+    free_udp_ports,
+    plan_ports,
+)
 from mission.vocabulary import ApiAccess, Controller, Kind
 from mission.wire import ports
-from mission.wire.networks import MAX_FLEET, NETWORK_SIZE, address, network_count
+from mission.wire.networks import MAX_FLEET, NETWORK_SIZE, address
 from mission.wire.vehicle_args import VehicleArgs, format_number
 
 if TYPE_CHECKING:  # only for annotations: importing mission files pulls in numpy
@@ -35,26 +44,8 @@ READY_PREFIX = "concord sitl "
 #: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
 COMMAND_ENV = "CONCORD_SITL_COMMAND"
 DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
-FREE: Final = "free"  #: a port choice: pick loopback UDP ports that are free now (:func:`free_udp_ports`)
-#: A port choice for :meth:`FleetSpec.from_counts` / :meth:`FleetSpec.from_mission`: a port
-#: number (the GCS port, or the first API port), or :data:`FREE`.
-PortChoice = int | Literal["free"]
-#: Where :func:`free_udp_ports` looks: above PX4's and QGroundControl's ports (14540..14560)
-#: and below the ephemeral ports the kernel hands out to clients (Linux 32768..,
-#: macOS and Windows 49152..), so a port picked here is not taken a moment later by
-#: some client's socket.
-FREE_PORT_RANGE = (20000, 32768)
 _TAIL_LINES = 40  # lines of each vehicle's stdout and stderr kept for error messages
 _MAX_PARTIAL = 1 << 16  # longest unterminated output kept, bytes
-
-
-class FleetError(Exception):
-    """A fleet that cannot be planned or started; ``str()`` says why, in one line
-    (a start failure adds the vehicle's stderr tail on the following lines)."""
-
-
-class FleetStartError(FleetError):
-    """A vehicle exited or did not get ready in time; every other vehicle was stopped."""
 
 
 def default_command() -> list[str]:
@@ -96,78 +87,6 @@ def client_url(vehicle_url: str, style: str = "mavsdk") -> str:
     if style == "mavutil":
         return f"{peer}:{host}:{port}"
     raise ValueError(f"style must be 'mavsdk' or 'mavutil', got {style!r}")
-
-
-_free_port_counter = itertools.count()
-
-
-def _udp_port_free(host: str, port: int) -> bool:
-    """Whether a UDP socket can bind ``host:port`` now."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.bind((host, port))
-        except OSError:
-            return False
-    return True
-
-
-def free_udp_ports(n: int, host: str = ports.LOOPBACK) -> list[int]:
-    """``n`` distinct UDP ports on ``host`` that nobody holds right now.
-
-    They come from :data:`FREE_PORT_RANGE`, walked from a start derived from this
-    process's pid, and each call goes on where the last one stopped, so two fleets of one
-    process never get the same port (until the range wraps) and two processes are
-    unlikely to; every port is checked free by binding it. Nothing is held afterwards
-    (a vehicle's link sends to a port, its client binds it), so a port is free when
-    picked, not reserved. :class:`FleetError` if the range has fewer than ``n`` free ports.
-    """
-    if n <= 0:
-        return []
-    low, high = FREE_PORT_RANGE
-    span = high - low
-    start = (os.getpid() * 7919) % span
-    found: list[int] = []
-    for _ in range(span):
-        port = low + (start + next(_free_port_counter)) % span
-        if port not in found and _udp_port_free(host, port):
-            found.append(port)
-            if len(found) == n:
-                return found
-    raise FleetError(f"fewer than {n} free UDP ports on {host} in {low}..{high - 1}")
-
-
-def _free_run(count: int) -> int:
-    """The first of ``count`` consecutive UDP ports on loopback that nobody holds now."""
-    for _ in range(64):
-        first = free_udp_ports(1)[0]
-        if all(_udp_port_free(ports.LOOPBACK, first + k) for k in range(1, count)) and first + count <= 65536:
-            return first
-    raise FleetError(f"found no {count} consecutive free UDP ports on {ports.LOOPBACK} for the GCS links")
-
-
-def _plan_ports(n: int, gcs_port: PortChoice, api_ports: PortChoice | None) -> tuple[list[str], list[str]]:
-    """The vehicle side of a fleet's links for :class:`FleetSpec`: a GCS URL per MAVLink
-    network (P + k for network k, :mod:`mission.wire.networks`), and ``n`` API URLs by
-    instance, clear of every GCS port (see :meth:`FleetSpec.from_counts` for the choices)."""
-    for what, choice in (("gcs_port", gcs_port), ("api_ports", api_ports)):
-        ok = choice == FREE or (isinstance(choice, int) and not isinstance(choice, bool) and 0 < choice < 65536)
-        if not (ok or (what == "api_ports" and choice is None)):
-            raise FleetError(f"{what} must be a UDP port number or {FREE!r}, got {choice!r}")
-    span = network_count(n)
-    gcs = (free_udp_ports(1)[0] if span == 1 else _free_run(span)) if gcs_port == FREE else int(gcs_port)
-    if gcs + span > 65536:
-        raise FleetError(f"{span} GCS ports from {gcs} (one per network of 250 vehicles) do not fit below 65536")
-    taken = set(range(gcs, gcs + span))
-    if api_ports == FREE:
-        api: list[int] = []
-        while len(api) < n:  # (the GCS ports given may be among those picked)
-            api += [p for p in free_udp_ports(n - len(api)) if p not in taken and p not in api]
-    else:
-        base = ports.API_BASE_PORT if api_ports is None else int(api_ports)
-        api = [ports.api_port(i, base, gcs, span) for i in range(n)]
-        if api and api[-1] > 65535:
-            raise FleetError(f"{n} API ports from {base} do not fit below 65536")
-    return [ports.gcs_url(port=gcs + k) for k in range(span)], [f"udpout:{ports.LOOPBACK}:{p}" for p in api]
 
 
 #: One vehicle process of a fleet plan: everything its command line says
@@ -237,18 +156,6 @@ def grid_layout(n: int, spacing_m: float = DEFAULT_SPACING_M) -> list[tuple[floa
     ][:n]
 
 
-class PortTaken(FleetError):
-    """A port the plan needs to bind is held by another process (a bad input: exit 2)."""
-
-
-def check_port_free(port: int, what: str, flag: str) -> None:
-    """:class:`PortTaken` unless a UDP socket can bind loopback ``port`` now (``what`` and
-    ``flag`` name it in the message)."""
-    if not _udp_port_free(ports.LOOPBACK, port):
-        raise PortTaken(f"{what} port {port} on {ports.LOOPBACK} is taken (another fleet or ground station "
-                        f"holds it): try {flag} free")
-
-
 @dataclass(frozen=True)
 class WorldSpec:
     """The world of a lockstepped fleet (``concord world``): where it listens, its pace
@@ -292,20 +199,36 @@ class FleetSpec:
 
     vehicles: tuple[VehicleSpec, ...]
     world: WorldSpec | None = None
+    #: the ground station's name for each vehicle, in vehicle order: a mission's agent ids.
+    #: Empty: each one's system id in a fleet of one network, its instance + 1 in a larger one.
+    agents: tuple[int, ...] = ()
+
+    def names(self) -> dict[tuple[int, int], int]:
+        """(network, system id) → the station's name for that vehicle (``ids`` of :class:`gcs.link.GcsLink`)."""
+        split = any(v.network for v in self.vehicles)
+        names = self.agents or tuple(v.instance + 1 if split else v.sysid for v in self.vehicles)
+        return {(v.network, v.sysid): name for v, name in zip(self.vehicles, names)}
+
+    @property
+    def gcs_urls(self) -> list[str]:
+        """Where the station listens: network k's vehicles' GCS URL k-th."""
+        by_network = {v.network: v.gcs_url for v in self.vehicles}
+        return [by_network[k] for k in sorted(by_network)]
 
     def in_lockstep(self, *, speedup: float | None = 1.0, port: PortChoice = ports.WORLD_PORT,
                     extra_participants: int = 0, timeout_s: float | None = None) -> FleetSpec:
         """This plan with a world (``port`` a number or ``"free"``) that every vehicle joins;
         time starts once they and ``extra_participants`` more (a ground station) have joined.
         :class:`PortTaken` if the port is held by another process now."""
-        if port == FREE:
-            chosen = free_udp_ports(1)[0]
+        if port == FREE:  # (not a port of the plan's, which nobody binds until its vehicles start)
+            planned = {v.gcs_port for v in self.vehicles} | {v.api_port for v in self.vehicles}
+            chosen = next(p for p in iter(lambda: free_udp_ports(1)[0], None) if p not in planned)
         else:
             chosen = int(port)
             check_port_free(chosen, "the world's", "--world-port")
         world = WorldSpec(chosen, speedup, len(self.vehicles) + extra_participants, timeout_s)
         vehicles = [replace(v, world_url=world.url) for v in self.vehicles]
-        return FleetSpec(tuple(vehicles), world)
+        return FleetSpec(tuple(vehicles), world, self.agents)
 
     def reached_at(self, host: str) -> FleetSpec:
         """This plan for vehicles on other machines, which reach this one at ``host``: the
@@ -314,11 +237,14 @@ class FleetSpec:
         world = replace(self.world, host=host) if self.world is not None else None
         vehicles = [replace(v, gcs_url=ports.gcs_url(host, v.gcs_port),
                             world_url=world.url if world is not None else v.world_url) for v in self.vehicles]
-        return FleetSpec(tuple(vehicles), world)
+        return FleetSpec(tuple(vehicles), world, self.agents)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "vehicles", tuple(self.vehicles))
+        object.__setattr__(self, "agents", tuple(self.agents))
         problems = plan_problems(self.vehicles)
+        if self.agents and (len(self.agents) != len(self.vehicles) or len(set(self.agents)) != len(self.agents)):
+            problems.append(f"{len(self.agents)} agent ids for {len(self.vehicles)} vehicles, or some the same")
         if problems:
             raise FleetError("; ".join(problems))
 
@@ -370,7 +296,7 @@ class FleetSpec:
         n = quads + rovers
         if n > MAX_FLEET:
             raise FleetError(f"{n} vehicles: a fleet holds at most {MAX_FLEET}")
-        gcs_urls, api_urls = _plan_ports(n, gcs_port, api_ports)
+        gcs_urls, api_urls = plan_ports(n, gcs_port, api_ports)
         by_kind = kind_params(params, params_by_kind)
         kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
         vehicles = []
@@ -413,44 +339,48 @@ class FleetSpec:
         api_ports: PortChoice | None = None,
         api_access: ApiAccess | None = None,
     ) -> FleetSpec:
-        """One vehicle per ``[[agents]]`` entry: system id = agent id, instance = the
+        """One vehicle per ``[[agents]]`` entry: system id = agent id (for more than 250
+        agents: the network and system id :func:`~mission.wire.networks.address` gives its
+        index, and the ground station names it by its agent id), instance = the
         agent's index in the file, kind, start position and heading from the file; quads
         fly the protocol's flight controller if it names one (its ``controller``; the
         vehicle's own default is ISMC), and every vehicle loads the protocol's code if it
         is not a built-in one (``--protocol``). ``gcs_port`` and
         ``api_ports`` choose the ports as for :meth:`from_counts` (API ports by instance),
         ``params``, ``params_by_kind`` the parameters and ``api_access`` the API links' access."""
-        if len(mission.agents) > NETWORK_SIZE:  # the ground station's side of several networks is still to come
-            raise FleetError(
-                f"{mission.source}: {len(mission.agents)} agents: a mission's fleet holds at most {NETWORK_SIZE} "
-                "vehicle processes (one MAVLink network)"
-            )
+        n = len(mission.agents)
+        if n > MAX_FLEET:
+            raise FleetError(f"{mission.source}: {n} agents: a fleet holds at most {MAX_FLEET}")
+        split = n > NETWORK_SIZE
         for index, agent in enumerate(mission.agents):
             why = ports.sysid_problem(agent.id)
-            if why:
-                raise FleetError(f"{mission.source}: agents[{index}].id: {why}")
+            if why and not split:
+                raise FleetError(f"{mission.source}: agents[{index}].id: {why} (a fleet of {NETWORK_SIZE} or fewer "
+                                 "uses agent ids as system ids)")
+        addresses = [address(i) if split else (0, agent.id) for i, agent in enumerate(mission.agents)]
         from mission import protocols
 
         controller = mission.protocol.controller
         where = protocols.source(type(mission.protocol))
         loads = () if where.origin == "built in" else (where.spec,)
-        (gcs_url,), api_urls = _plan_ports(len(mission.agents), gcs_port, api_ports)
+        gcs_urls, api_urls = plan_ports(n, gcs_port, api_ports)
         by_kind = kind_params(params, params_by_kind)
         vehicles = [
             VehicleSpec(
                 kind=agent.kind,
                 instance=index,
-                sysid=agent.id,
+                sysid=addresses[index][1],
+                network=addresses[index][0],
                 x_m=agent.x,
                 y_m=agent.y,
                 heading_rad=agent.heading_rad,
                 controller=controller if agent.kind == Kind.QUAD else None,
-                gcs_url=gcs_url,
+                gcs_url=gcs_urls[addresses[index][0]],
                 api_url=api_urls[index],
                 speedup=speedup,
                 home=home,
                 params=dict(by_kind[agent.kind]),
-                state_dir=_vehicle_dir(state_dir, agent.id),
+                state_dir=_vehicle_dir(state_dir, addresses[index][1], addresses[index][0]),
                 signing_key=os.fspath(signing_key) if signing_key is not None else None,
                 api_access=api_access,
                 payload_kg=agent.payload_kg,
@@ -459,7 +389,7 @@ class FleetSpec:
             )
             for index, agent in enumerate(mission.agents)
         ]
-        return cls(tuple(vehicles))
+        return cls(tuple(vehicles), agents=mission.ids)
 
 
 def kind_params(params: Mapping[str, float] | None,

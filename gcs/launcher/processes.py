@@ -201,8 +201,10 @@ class VehicleProcess(ChildProcess):
         return read_gcs_source(self.ready_line) if self.ready_line else None
 
     def describe(self) -> str:
-        """``system id 3 (rover, instance 2, pid 1234)``, for messages."""
-        return f"system id {self.sysid} ({self.kind}, instance {self.instance}, pid {self.pid})"
+        """``system id 3 (rover, instance 2, pid 1234)`` (``system id 3 of network 1 (...)``
+        beyond network 0), for messages."""
+        network = f" of network {self.spec.network}" if self.spec.network else ""
+        return f"system id {self.sysid}{network} ({self.kind}, instance {self.instance}, pid {self.pid})"
 
 
 class HostProcess(ChildProcess):
@@ -225,9 +227,12 @@ class HostProcess(ChildProcess):
         return [a for v in self.vehicles for a in ("--vehicle", shlex.join(v.spec.argv()))]
 
     def describe(self) -> str:
-        """``the host of system ids 1-4 (pid 1234)``, for messages."""
-        ids = [v.sysid for v in self.vehicles]
-        return f"the host of system ids {ids[0]}-{ids[-1]} (pid {self.pid})"
+        """``the host of system ids 1-4 (pid 1234)`` (``246-251 of network 0 and 1-4 of network 1``), for messages."""
+        by: dict[int, list[int]] = {}
+        for v in self.vehicles:
+            by.setdefault(v.spec.network, []).append(v.sysid)
+        ids = " and ".join(f"{s[0]}-{s[-1]}" + (f" of network {k}" if len(by) > 1 or k else "") for k, s in by.items())
+        return f"the host of system ids {ids} (pid {self.pid})"
 
     def route(self, line: str, stdout: bool) -> bool:
         """Pass one line of its ``stdout`` (else stderr) on; whether it was a vehicle's

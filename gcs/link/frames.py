@@ -24,12 +24,14 @@ Accept = Callable[["Peer", bytearray, mavlink.MAVLink_message, float, list], Non
 
 
 class Peer:
-    """A source address: its parser (codec, the start of a split frame) and send sequence."""
+    """A source address: its parser (codec, the start of a split frame), send sequence,
+    and the MAVLink network whose socket it was first heard on (the one replies leave from)."""
 
-    __slots__ = ("address", "codec", "pending", "last_heard")
+    __slots__ = ("address", "codec", "pending", "last_heard", "network")
 
-    def __init__(self, address: tuple[str, int], codec: SigningCodec, now: float) -> None:
+    def __init__(self, address: tuple[str, int], codec: SigningCodec, now: float, network: int = 0) -> None:
         self.address = address
+        self.network = network
         self.codec = codec
         self.pending = b""
         self.last_heard = now
@@ -60,9 +62,9 @@ class Intake:
         self._accept = accept
         self.peers: dict[tuple[str, int], Peer] = {}  #: source address → its parser
 
-    def peer(self, address: tuple[str, int], now: float) -> Peer:
-        """The parser of ``address``, made if there is none (dropping the least recently
-        heard one that no vehicle sends from when there are :data:`MAX_PEERS`)."""
+    def peer(self, address: tuple[str, int], now: float, network: int = 0) -> Peer:
+        """The parser of ``address``, made if there is none, as heard on ``network`` (dropping
+        the least recently heard one that no vehicle sends from when there are :data:`MAX_PEERS`)."""
         peer = self.peers.get(address)
         if peer is not None:
             return peer
@@ -75,13 +77,13 @@ class Intake:
             self.counters["peers_evicted"] += 1
         codec = SigningCodec(None, self.system_id, self.component_id)
         codec.signing = self.trust.signing
-        peer = peers[address] = Peer(address, codec, now)
+        peer = peers[address] = Peer(address, codec, now, network)
         return peer
 
-    def datagram(self, address: tuple[str, int], data: bytes, now: float, out: list) -> None:
-        """Take one datagram from ``address`` (after the kept start of a split frame): cut
-        it into frames and hand the good ones to ``accept``."""
-        peer = self.peer(address, now)
+    def datagram(self, address: tuple[str, int], data: bytes, now: float, out: list, network: int = 0) -> None:
+        """Take one datagram from ``address`` on ``network`` (after the kept start of a split
+        frame): cut it into frames and hand the good ones to ``accept``."""
+        peer = self.peer(address, now, network)
         peer.last_heard = now
         c = self.counters
         if peer.pending:

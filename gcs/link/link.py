@@ -9,12 +9,13 @@ constructor. Not thread-safe: use a link from one thread.
 
 from __future__ import annotations
 
-import math
 import os
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import BinaryIO, cast
 
+from gcs.link.commands import AUTOPILOT_COMPONENT, Commands
 from gcs.link.frames import Intake, Peer
 from gcs.link.tlog import TrafficLog
 from gcs.link.trust import Trust
@@ -22,8 +23,7 @@ from gcs.link.vehicles import FleetRate, LinkEvent, LinkStats, Vehicle, where
 from gcs.runlog import TlogWriter
 from mission.dialect import concord as mavlink
 from mission.wire import ports
-from mission.wire.modes import Mode
-from mission.wire.param_encoding import PARAM_NAME_CHARS, ParamSet, param_bytes
+from mission.wire.networks import system_name
 from mission.wire.ports import LinkError, parse_link_url
 from mission.wire.udp import DatagramSocket
 
@@ -31,7 +31,6 @@ M = mavlink
 DEFAULT_LISTEN = f"udpin:{ports.LOOPBACK}:{ports.GCS_PORT}"  #: where QGroundControl listens
 GCS_SYSTEM_ID = 255  #: ground stations' system id (QGroundControl, MAVProxy)
 GCS_COMPONENT_ID = 190  #: MAV_COMP_ID_MISSIONPLANNER
-AUTOPILOT_COMPONENT = 1  #: MAV_COMP_ID_AUTOPILOT1: where commands go
 LOST_AFTER_S = 3.0  #: default: a vehicle without a HEARTBEAT for this long is lost
 HEARTBEAT_PERIOD_S = 1.0  #: default: our HEARTBEAT's period
 MAX_DATAGRAMS = 2048  #: default bound on the datagrams one poll() reads
@@ -59,11 +58,12 @@ COUNTERS = (
     "tx_frames",
     "tx_errors",  # sends that failed or would have blocked (dropped)
     "unroutable",  # sends to a system id never heard from
+    "unnamed",  # frames from a network's system id that names no vehicle of the fleet (see ``ids``)
     "pack_errors",  # messages that could not be packed
 )
 
 
-class GcsLink:
+class GcsLink(Commands):
     """The ground station's UDP link to many vehicles (see :mod:`gcs.link`).
 
     Parameters
@@ -72,7 +72,17 @@ class GcsLink:
         ``udpin:HOST:PORT`` (default ``udpin:127.0.0.1:14550``; port 0 picks a free one,
         see :attr:`address`) or ``udpout:HOST:PORT``; None for a link without a socket,
         for recorded traffic: frames come only through :meth:`receive`, :meth:`tick`
-        keeps the statistics, and nothing is ever sent.
+        keeps the statistics, and nothing is ever sent. A list of ``udpin`` URLs serves a
+        fleet on several MAVLink networks (:mod:`mission.wire.networks`): network k's
+        vehicles send to the k-th.
+    ids
+        The station's name for each vehicle: (network, system id) → the number
+        :meth:`poll` returns and :meth:`send` takes for it (a mission's agent id). None:
+        a vehicle of network 0 is named by its system id, and nothing is heard beyond it.
+        A frame from a (network, system id) that names no vehicle is counted (``unnamed``)
+        and refused. A message sent to one vehicle that names it as ``target_system`` goes
+        out with its system id on its network there. :class:`LinkStats`'s ``sysid`` is
+        this name, its ``network`` and ``system_id`` the address.
     signing_key
         The fleet's 32-byte MAVLink 2 signing secret, or None (no signing: signed and
         unsigned frames are accepted alike).
@@ -83,7 +93,10 @@ class GcsLink:
     tlog
         Where to record the traffic: None, a path, a binary file object or a
         :class:`gcs.runlog.TlogWriter`; a path is opened (and closed by :meth:`close`)
-        here, a file or writer given is flushed but left open.
+        here, a file or writer given is flushed but left open. With several networks,
+        network k > 0 has its own log (its system ids repeat network 0's) beside the path
+        given (or the writer's): ``traffic.tlog`` → ``traffic-network-1.tlog``; with a file
+        object, network 0 alone is recorded.
     clock
         The station's clock, simulated seconds (:mod:`mission.clock`): the ``now`` of the
         methods that are not given one (:meth:`send` and the helpers built on it).
@@ -110,20 +123,24 @@ class GcsLink:
         None (the default): any vehicle that speaks, as QGroundControl does.
     """
 
-    def __init__(self, listen: str | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
+    def __init__(self, listen: str | Sequence[str] | None = DEFAULT_LISTEN, *, signing_key: bytes | None = None,
                  system_id: int = GCS_SYSTEM_ID, component_id: int = GCS_COMPONENT_ID,
                  lost_after_s: float = LOST_AFTER_S, tlog: str | os.PathLike | BinaryIO | TlogWriter | None = None,
                  clock: Callable[[], float] = time.monotonic, wall_floor: Callable[[], float] | None = None,
                  unix_time: Callable[[], float] = time.time,
                  heartbeat_period_s: float = HEARTBEAT_PERIOD_S, max_datagrams: int = MAX_DATAGRAMS,
                  send_datagram: Callable[[bytes, tuple[str, int]], None] | None = None,
-                 roster: dict[int, tuple[str, int] | None] | None = None) -> None:
+                 roster: dict[int, tuple[str, int] | None] | None = None,
+                 ids: Mapping[tuple[int, int], int] | None = None) -> None:
         if signing_key is not None and len(bytes(signing_key)) != 32:
             raise ValueError(f"a MAVLink 2 signing key is 32 bytes, got {len(bytes(signing_key))}")
         if not (lost_after_s > 0 and heartbeat_period_s > 0 and max_datagrams >= 1):
             raise ValueError("lost_after_s and heartbeat_period_s must be > 0 and max_datagrams ≥ 1")
-        self.listen = listen
-        self.mode = parse_link_url(listen)[0] if listen is not None else None
+        urls = [listen] if isinstance(listen, str) else list(listen) if listen is not None else []
+        if len(urls) > 1 and any(parse_link_url(u)[0] != "udpin" for u in urls):
+            raise LinkError("a link on several networks listens (udpin) on each")
+        self.listen = urls[0] if urls else None  #: network 0's URL
+        self.mode = parse_link_url(urls[0])[0] if urls else None
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.lost_after_s = float(lost_after_s)
         self.heartbeat_period_s = float(heartbeat_period_s)
@@ -131,13 +148,23 @@ class GcsLink:
         self._clock, self._wall_floor = clock, wall_floor
         self._send_datagram = send_datagram
         unix_offset_s = unix_time() - clock()  #: Unix time − the station's time
-        #: the UDP socket (None for a link without one: frames come by receive(), nothing is sent)
-        self.sock = (DatagramSocket(listen, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20)
-                     if listen is not None else None)
+        #: network k's UDP socket is the k-th (none for a link for recorded traffic)
+        self.socks: list[DatagramSocket] = []
+        try:
+            for url in urls:
+                self.socks.append(DatagramSocket(url, receive_bytes=RECEIVE_BUFFER_BYTES, send_bytes=1 << 20))
+        except LinkError:
+            for sock in self.socks:
+                sock.close()
+            raise
+        #: network 0's socket (None for a link without one: frames come by receive(), nothing is sent)
+        self.sock = self.socks[0] if self.socks else None
+        self._ids = dict(ids) if ids is not None else None
+        self._addresses = {name: address for address, name in self._ids.items()} if self._ids is not None else {}
         self.counters: dict[str, int] = dict.fromkeys(COUNTERS, 0)  #: everything counted (COUNTERS)
         #: signing, the roster and what was refused
         self.trust = Trust(bytes(signing_key) if signing_key is not None else None, unix_time, self.counters,
-                           roster)
+                           roster, self.named)
         self._vehicles: dict[int, Vehicle] = {}
         #: each source's parser: datagrams to frames, good frames to _accept
         self.intake = Intake(self.system_id, self.component_id, self.trust, self.counters, self._vehicles,
@@ -147,8 +174,12 @@ class GcsLink:
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
         self._rate = FleetRate()
         self._next_heartbeat: float | None = None
-        #: where the traffic is recorded (None: nowhere)
+        #: where the traffic is recorded (None: nowhere), and network k's beyond network 0
         self.traffic = TrafficLog(tlog, unix_offset_s) if tlog is not None else None
+        where = tlog.path if isinstance(tlog, TlogWriter) else tlog if isinstance(tlog, (str, os.PathLike)) else None
+        self._traffic = [self.traffic] + [
+            TrafficLog(_network_log(where, k), unix_offset_s) if where is not None else None
+            for k in range(1, max(len(self.socks), 1 + max((k for k, _ in self._ids or ()), default=0)))]
         self._heartbeat = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
                                                       M.MAV_STATE_ACTIVE, 3)
         self.closed = False
@@ -161,8 +192,25 @@ class GcsLink:
         return self._socket().address
 
     def fileno(self) -> int:
-        """The socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
+        """Network 0's socket's file descriptor (for ``select``, or an event loop's ``add_reader``)."""
         return self._socket().fileno()
+
+    def filenos(self) -> list[int]:
+        """Every network's socket's file descriptor, network 0's first (for ``select``)."""
+        self._socket()
+        return [sock.fileno() for sock in self.socks]
+
+    # --- names ------------------------------------------------------------------------------
+
+    def named(self, network: int, sysid: int) -> int | None:
+        """The station's name for system ``sysid`` of ``network`` (see ``ids``), None if it names no vehicle."""
+        if self._ids is None:
+            return sysid if network == 0 else None
+        return self._ids.get((network, sysid))
+
+    def address_of(self, name: int) -> tuple[int, int]:
+        """(network, system id) of the vehicle the station names ``name``."""
+        return self._addresses.get(name, (0, name))
 
     @property
     def receive_buffer_bytes(self) -> int:
@@ -179,10 +227,11 @@ class GcsLink:
         if self.closed:
             return
         self.closed = True
-        if self.sock is not None:
-            self.sock.close()
-        if self.traffic is not None:
-            self.traffic.close()
+        for sock in self.socks:
+            sock.close()
+        for traffic in self._traffic:
+            if traffic is not None:
+                traffic.close()
 
     def __enter__(self) -> GcsLink:
         return self
@@ -200,37 +249,39 @@ class GcsLink:
         if self.closed or self.sock is None:
             return out
         self.trust.refresh()
-        sock, c, intake = self.sock, self.counters, self.intake
+        c, intake = self.counters, self.intake
         self.more = False
-        for _ in range(self.max_datagrams):
-            try:
-                received = sock.receive()
-            except OSError:  # ECONNREFUSED and the like from an earlier send: keep reading
-                c["recv_errors"] += 1
-                continue
-            if received is None:
-                break
-            data, address = received
-            c["rx_datagrams"] += 1
-            c["rx_bytes"] += len(data)
-            if not self.trust.screen(data, address, now):
-                continue
-            intake.datagram(address, data, now, out)
-        else:
-            self.more = True
-            c["full_polls"] += 1
-        c["kernel_dropped"] = sock.kernel_dropped
+        for network, sock in enumerate(self.socks):
+            for _ in range(self.max_datagrams):
+                try:
+                    received = sock.receive()
+                except OSError:  # ECONNREFUSED and the like from an earlier send: keep reading
+                    c["recv_errors"] += 1
+                    continue
+                if received is None:
+                    break
+                data, address = received
+                c["rx_datagrams"] += 1
+                c["rx_bytes"] += len(data)
+                if not self.trust.screen(data, address, now, network):
+                    continue
+                intake.datagram(address, data, now, out, network)
+            else:
+                self.more = True
+                c["full_polls"] += 1
+        c["kernel_dropped"] = sum(sock.kernel_dropped for sock in self.socks)
         return out
 
-    def receive(self, data: bytes, address: tuple[str, int], now: float) -> list[tuple[int, M.MAVLink_message]]:
-        """Handle one datagram as if it had come from ``address`` (what :meth:`poll`
-        does with each one after ``trust.screen``, which is the caller's here: for tests,
-        recorded traffic and a caller that reads the socket itself)."""
+    def receive(self, data: bytes, address: tuple[str, int], now: float,
+                network: int = 0) -> list[tuple[int, M.MAVLink_message]]:
+        """Handle one datagram as if it had come from ``address`` on ``network``'s socket
+        (what :meth:`poll` does with each one after ``trust.screen``, which is the caller's
+        here: for tests, recorded traffic and a caller that reads the sockets itself)."""
         out: list[tuple[int, M.MAVLink_message]] = []
         c = self.counters
         c["rx_datagrams"] += 1
         c["rx_bytes"] += len(data)
-        self.intake.datagram(address, bytes(data), now, out)
+        self.intake.datagram(address, bytes(data), now, out, network)
         return out
 
     def _accept(self, peer: Peer, frame: bytearray, msg: M.MAVLink_message, now: float, out: list) -> None:
@@ -245,11 +296,17 @@ class GcsLink:
         if sysid == 0:
             c["bad_frame"] += 1
             return
-        v = self._vehicles.get(sysid)
-        if not self.trust.claim(peer, sysid, v, mid, header.seq, now, self.lost_after_s):
+        name = self.named(peer.network, sysid)
+        if name is None:
+            c["unnamed"] += 1
+            self.trust.refuse(peer.address, sysid, f"{system_name(sysid, peer.network)} is no vehicle of this fleet",
+                              now)
+            return
+        v = self._vehicles.get(name)
+        if not self.trust.claim(peer, name, v, mid, header.seq, now, self.lost_after_s):
             return
         if v is None:
-            v = self._new_vehicle(sysid, peer, now)
+            v = self._new_vehicle(name, peer, now, sysid)
         c["rx_frames"] += 1
         st = v.stats
         v.count(header.srcComponent, header.seq)
@@ -261,13 +318,14 @@ class GcsLink:
             heartbeat = cast(mavlink.MAVLink_heartbeat_message, msg)  # message id 0
             if heartbeat.autopilot != M.MAV_AUTOPILOT_INVALID:
                 st.mav_type, st.base_mode = heartbeat.type, heartbeat.base_mode
-        if self.traffic is not None:
-            self.traffic.write(frame, now)
-        out.append((sysid, msg))
+        traffic = self._traffic[peer.network]
+        if traffic is not None:
+            traffic.write(frame, now)
+        out.append((name, msg))
 
-    def _new_vehicle(self, sysid: int, peer: Peer, now: float) -> Vehicle:
-        v = self._vehicles[sysid] = Vehicle.heard(sysid, peer, now)
-        self.stats[sysid] = v.stats
+    def _new_vehicle(self, name: int, peer: Peer, now: float, sysid: int) -> Vehicle:
+        v = self._vehicles[name] = Vehicle.heard(name, peer, now, sysid)
+        self.stats[name] = v.stats
         return v
 
     # --- the clock: heartbeats, lost links, rates -------------------------------------------
@@ -296,8 +354,9 @@ class GcsLink:
             self._send_heartbeats(now)
             due = (now if due is None else due) + self.heartbeat_period_s
             self._next_heartbeat = due if due > now else now + self.heartbeat_period_s
-        if self.traffic is not None:
-            self.traffic.tick(now)
+        for traffic in self._traffic:
+            if traffic is not None:
+                traffic.tick(now)
         return events
 
     def _send_heartbeats(self, now: float) -> None:
@@ -311,30 +370,42 @@ class GcsLink:
 
     # --- sending ---------------------------------------------------------------------------
 
-    def _send_peer(self, peer: Peer, msg: M.MAVLink_message, now: float, vehicles: Iterable[Vehicle]) -> bool:
+    def _send_peer(self, peer: Peer, msg: M.MAVLink_message, now: float, vehicles: Iterable[Vehicle],
+                   to: Vehicle | None = None) -> bool:
+        """Send ``msg`` to ``peer`` (for ``vehicles``' statistics); to one vehicle ``to``
+        that it names as its target by the station's name, with its system id there."""
         if self.sock is None and self._send_datagram is None:  # a link for recorded traffic never sends
             return False
         codec = peer.codec
+        named = getattr(msg, "target_system", None) if to is not None else None
+        renamed = to is not None and named == to.stats.sysid != to.stats.system_id
         try:
+            if renamed:
+                assert to is not None  # (renamed says so)
+                setattr(msg, "target_system", to.stats.system_id)  # noqa: B010 (not every message has one)
             frame = msg.pack(codec)
         except Exception:
             self.counters["pack_errors"] += 1
             return False
+        finally:
+            if renamed:
+                setattr(msg, "target_system", named)  # noqa: B010
         codec.seq = (codec.seq + 1) & 0xFF
         try:
             if self.sock is None:
                 assert self._send_datagram is not None  # checked above
                 self._send_datagram(frame, peer.address)
             else:
-                self.sock.send(frame, peer.address)
+                self.socks[peer.network].send(frame, peer.address)
         except OSError:  # would block (send buffer full), no route, closed: dropped
             self.counters["tx_errors"] += 1
             return False
         self.counters["tx_frames"] += 1
         for v in vehicles:
             v.stats.tx_frames += 1
-        if self.traffic is not None:
-            self.traffic.write(frame, now)
+        traffic = self._traffic[peer.network]
+        if traffic is not None:
+            traffic.write(frame, now)
         return True
 
     def send(self, sysid: int, msg: M.MAVLink_message, *, now: float | None = None) -> bool:
@@ -348,7 +419,7 @@ class GcsLink:
         if v is None:
             self.counters["unroutable"] += 1
             return False
-        return self._send_peer(v.peer, msg, self._clock() if now is None else now, (v,))
+        return self._send_peer(v.peer, msg, self._clock() if now is None else now, (v,), v)
 
     def send_all(self, msg: M.MAVLink_message, *, now: float | None = None) -> int:
         """Send ``msg`` to every known vehicle, lost ones included (once per address, when
@@ -360,63 +431,6 @@ class GcsLink:
         for v in self._vehicles.values():
             by_peer.setdefault(id(v.peer), (v.peer, []))[1].append(v)
         return sum(self._send_peer(peer, msg, now, vs) for peer, vs in by_peer.values())
-
-    def command(self, sysid: int, command_id: int, *params: float, confirmation: int = 0,
-                component: int = AUTOPILOT_COMPONENT) -> bool:
-        """COMMAND_LONG ``command_id`` with ``params`` (up to 7; the rest 0) to vehicle
-        ``sysid``'s component 1. The COMMAND_ACK comes back through :meth:`poll`;
-        resending with ``confirmation`` + 1 when none comes is the caller's (MAVLink's
-        command protocol). False if not sent (see :meth:`send`)."""
-        if len(params) > 7:
-            raise ValueError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
-        p = [float(x) for x in params] + [0.0] * (7 - len(params))
-        msg = M.MAVLink_command_long_message(sysid, component, int(command_id), int(confirmation) & 0xFF, *p)
-        return self.send(sysid, msg)
-
-    def set_mode(self, sysid: int, mode: Mode) -> bool:
-        """DO_SET_MODE to PX4 mode ``mode`` (p1 = custom mode enabled, plus the armed flag
-        when its last HEARTBEAT said armed, as MAVSDK sends it; p2 = main, p3 = sub)."""
-        main, sub = mode.value
-        st = self.stats.get(sysid)
-        base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if st is not None and st.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED:
-            base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        return self.command(sysid, M.MAV_CMD_DO_SET_MODE, base, main, sub)
-
-    def arm(self, sysid: int) -> bool:
-        """COMPONENT_ARM_DISARM with p1 = 1."""
-        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-
-    def disarm(self, sysid: int, force: bool = False) -> bool:
-        """COMPONENT_ARM_DISARM with p1 = 0 (p2 = 21196 to force it in the air)."""
-        return self.command(sysid, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
-
-    def takeoff(self, sysid: int, altitude_amsl_m: float = math.nan) -> bool:
-        """NAV_TAKEOFF as MAVSDK sends it: every parameter NaN, so the vehicle climbs to its
-        ``MIS_TAKEOFF_ALT``, unless ``altitude_amsl_m`` is given (p7)."""
-        nan = math.nan
-        return self.command(sysid, M.MAV_CMD_NAV_TAKEOFF, nan, nan, nan, nan, nan, nan, altitude_amsl_m)
-
-    def land(self, sysid: int) -> bool:
-        """NAV_LAND where it is."""
-        nan = math.nan
-        return self.command(sysid, M.MAV_CMD_NAV_LAND, 0, 0, 0, nan, nan, nan, nan)
-
-    def request_params(self, sysid: int) -> bool:
-        """PARAM_REQUEST_LIST to vehicle ``sysid``'s autopilot: it answers with every
-        PARAM_VALUE (through :meth:`poll`); asking again for any that do not come is the
-        caller's. False if not sent (see :meth:`send`)."""
-        return self.send(sysid, M.MAVLink_param_request_list_message(sysid, AUTOPILOT_COMPONENT))
-
-    def set_param(self, sysid: int, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> bool:
-        """PARAM_SET ``name`` = ``value`` on vehicle ``sysid``'s autopilot, an integer
-        ``param_type`` (INT32, ...) encoded bytewise as PX4 expects (:mod:`mission.wire.param_encoding`).
-        The vehicle answers with a PARAM_VALUE of the value it kept. ValueError for a name
-        longer than 16 ASCII characters or a value the type cannot hold; False if not sent
-        (see :meth:`send`)."""
-        if not 0 < len(name) <= PARAM_NAME_CHARS or not name.isascii():
-            raise ValueError(f"a parameter name is 1–{PARAM_NAME_CHARS} ASCII characters, got {name!r}")
-        return self.send(sysid, ParamSet(sysid, AUTOPILOT_COMPONENT, name, param_bytes(value, param_type), param_type))
 
     # --- views -------------------------------------------------------------------------------
 
@@ -430,6 +444,12 @@ class GcsLink:
         sends anything."""
         self._vehicles.pop(sysid, None)
         self.stats.pop(sysid, None)
+
+
+def _network_log(tlog: str | os.PathLike, network: int) -> Path:
+    """Where network ``network``'s traffic goes beside ``tlog``: ``traffic.tlog`` → ``traffic-network-1.tlog``."""
+    path = Path(tlog)
+    return path.with_name(f"{path.stem}-network-{network}{path.suffix}")
 
 
 __all__ = ["AUTOPILOT_COMPONENT", "COUNTERS", "DEFAULT_LISTEN", "GCS_SYSTEM_ID", "LOST_AFTER_S", "GcsLink"]

@@ -63,10 +63,13 @@ class Trust:
     """
 
     def __init__(self, signing_key: bytes | None, unix_time: Callable[[], float], counters: dict[str, int],
-                 roster: dict[int, tuple[str, int] | None] | None = None) -> None:
+                 roster: dict[int, tuple[str, int] | None] | None = None,
+                 named: Callable[[int, int], int | None] | None = None) -> None:
         self.signing_key = signing_key
         self._unix = unix_time
         self.counters = counters
+        #: (network, system id) → the station's name for that vehicle (None: no vehicle of ours)
+        self.named = named if named is not None else (lambda network, sysid: sysid if network == 0 else None)
         self.signing = mavlink.MAVLinkSigning()  #: shared by every peer's codec
         if signing_key is not None:
             self.signing.secret_key = signing_key
@@ -109,15 +112,17 @@ class Trust:
         self._owners = {(a[0], a[1]): i for i, a in roster.items() if a is not None}  # an address as a list, too
         self._unplaced = {i for i, a in roster.items() if a is None}
 
-    def screen(self, data: bytes | bytearray, address: tuple[str, int], now: float) -> bool:
-        """Whether a datagram from ``address`` may be read: always, unless the link is
-        pinned and the address is no vehicle's (then it is counted as refused, unread)."""
+    def screen(self, data: bytes | bytearray, address: tuple[str, int], now: float, network: int = 0) -> bool:
+        """Whether a datagram from ``address`` (on ``network``'s socket) may be read: always,
+        unless the link is pinned and the address is no vehicle's (then it is counted as
+        refused, unread)."""
         if not self.pinned or address in self._owners:
             return True
         sysid = claimed(data)
-        if sysid in self._unplaced:
-            self._unplaced.discard(sysid)
-            self._owners[address] = sysid
+        name = self.named(network, sysid) if sysid else None
+        if name is not None and name in self._unplaced:
+            self._unplaced.discard(name)
+            self._owners[address] = name
             return True
         self.refuse(address, sysid, NOT_OURS, now)
         return False

@@ -68,6 +68,8 @@ class LinkStats:
     lost_count: int = 0  #: times it was flagged lost
     mav_type: int | None = None  #: HEARTBEAT.type of its autopilot
     base_mode: int = 0  #: its last HEARTBEAT's base_mode (set_mode keeps the armed bit)
+    network: int = 0  #: the MAVLink network it is on (:mod:`mission.wire.networks`)
+    system_id: int = 0  #: its MAVLink system id there (``sysid``: the station's name for it, the same on network 0)
 
     @property
     def total_loss_pct(self) -> float:
@@ -95,9 +97,11 @@ class Vehicle:
         self.beat: tuple[float, float | None] | None = None
 
     @classmethod
-    def heard(cls, sysid: int, peer: Peer, now: float) -> Vehicle:
-        """A vehicle first heard at ``now``, from ``peer``."""
-        v = cls(LinkStats(sysid=sysid, address=peer.address, first_seen=now, last_heard=now), peer)
+    def heard(cls, name: int, peer: Peer, now: float, system_id: int | None = None) -> Vehicle:
+        """A vehicle the station names ``name`` first heard at ``now``, from ``peer``, with
+        MAVLink system id ``system_id`` on ``peer``'s network (default: ``name``)."""
+        v = cls(LinkStats(sysid=name, address=peer.address, first_seen=now, last_heard=now, network=peer.network,
+                          system_id=name if system_id is None else system_id), peer)
         v.snaps.append((now, 0, 0))
         return v
 

@@ -5,6 +5,7 @@ the periodic status line while the mission prepares or runs, and the verdict at 
 from __future__ import annotations
 
 import math
+from collections import Counter
 from typing import TYPE_CHECKING
 
 from mission.maths.agreement import agreement_line
@@ -14,6 +15,8 @@ if TYPE_CHECKING:
     from gcs.app.snapshot import EventRow
     from gcs.coordinator import Coordinator
     from gcs.fleet_model import FleetModel
+
+LISTED_VEHICLES = 20  #: a status line names each vehicle up to this many, and counts them beyond
 
 
 def progress_line(row: EventRow) -> str:
@@ -42,6 +45,9 @@ def status_line(coordinator: Coordinator, model: FleetModel, now: float) -> str 
                 parts.append(f"{sysid}: {z:.2f} m" if math.isfinite(z) else f"{sysid}: armed")
             else:
                 parts.append(f"{sysid}: armed")
+        if len(parts) > LISTED_VEHICLES:  # a count of each, not a line of hundreds
+            states = Counter("armed" if p.endswith(" m") else p.split(": ")[1] for p in parts)
+            return f"preparing {len(parts)} vehicles: " + ", ".join(f"{n} {what}" for what, n in states.items())
         return "preparing: " + ", ".join(parts)
     if state == MissionState.STARTING:
         return "starting: loading the mission on every vehicle"

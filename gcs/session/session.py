@@ -20,8 +20,9 @@ from mission import protocols
 from mission.clock import PacedClock
 from mission.command_line import Record, emit, fail
 from mission.files.summary import RunSummary
-from mission.vocabulary import MissionState
+from mission.vocabulary import Kind, MissionState
 from mission.wire import ports
+from mission.wire.ports import parse_link_url
 
 if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
     from gcs.coordinator import Coordinator
@@ -219,11 +220,16 @@ class Session:
             if spec.world is not None:
                 self.world_url = spec.world.url
             gcs_port = spec.vehicles[0].gcs_port
-            listen = f"udpin:{self.fleet.station_host}:{gcs_port}"
+            listens = [f"udpin:{self.fleet.station_host}:{parse_link_url(url)[2]}" for url in spec.gcs_urls]
+            names = spec.names()
             info.update(default_mission=self.default, gcs_port=gcs_port, api_access=access, vehicles=[
-                {"sysid": v.sysid, "kind": v.kind, "api_port": v.api_port} for v in spec.vehicles])
+                {"sysid": names[(v.network, v.sysid)], "kind": v.kind, "api_port": v.api_port,
+                 **({"network": v.network, "system_id": v.sysid} if len(listens) > 1 else {})}
+                for v in spec.vehicles])
+            listen = listens[0]
         else:
             listen = info["listen"] = self.listen
+            listens, names = [listen], None
         info["signing"] = ("off" if self.signing_key is None else
                            "the key file given" if self.signing_key_file is not None else "a fresh key for this run")
         self.model = FleetModel()
@@ -237,7 +243,7 @@ class Session:
             self.output.stderr("--no-signing: nothing is signed; the ground station admits its vehicles by their "
                                "addresses alone")
         try:
-            self.link = GcsLink(listen, signing_key=self.signing_key, tlog=self.output.folder.tlog,
+            self.link = GcsLink(listens, ids=names, signing_key=self.signing_key, tlog=self.output.folder.tlog,
                                 clock=self.station_now, unix_time=self.unix_now, wall_floor=self.wall_floor,
                                 roster={} if self.listen is None else None)  # pinned once the fleet is up
         except LinkError as error:
@@ -278,14 +284,19 @@ class Session:
         link only what comes from the addresses they send from."""
         spec = self.spec
         assert spec is not None and self.fleet is not None and self.link is not None, "open() planned the fleet"
-        kinds = ", ".join(f"{v.sysid} {v.kind}" for v in spec.vehicles)
+        names = spec.names()
+        kinds = (", ".join(f"{names[(v.network, v.sysid)]} {v.kind}" for v in spec.vehicles) if len(spec) <= 20 else
+                 ", ".join(f"{sum(v.kind == kind for v in spec.vehicles)} {kind}s" for kind in Kind))
+        networks = len(spec.gcs_urls)
+        port = spec.vehicles[0].gcs_port
+        ports_used = f"{port}" if networks == 1 else f"{port}-{port + networks - 1} (a port per MAVLink network of 250)"
         if spec.world is not None:
             pace = "as fast as possible" if self.speedup is None else f"at most {self.speedup:g}x"
             pace = f"in lockstep with the world at {spec.world.listen_url}, {pace}"
         else:
             pace = f"at {self.speedup:g}x"
         self.output.say(f"starting {len(spec)} vehicle processes ({kinds}) {pace}; "
-                        f"ground station on udp {self.fleet.station_host}:{spec.vehicles[0].gcs_port}")
+                        f"ground station on udp {self.fleet.station_host}:{ports_used}")
         self.fleet.start()
         self.link.trust.pin(self.fleet.roster())
         self.output.say(f"{len(self.fleet)} vehicles ready in {self.fleet.start_s:.1f} s")

@@ -322,10 +322,10 @@ class WorldCodec:
     and in :attr:`refused_from` by source address."""
 
     def __init__(self, system_id: int, component_id: int = M.MAV_COMP_ID_AUTOPILOT1, *, key: bytes,
-                 unix_time: Callable[[], float] = time.time) -> None:
+                 unix_time: Callable[[], float] = time.time, link_id: int = 0) -> None:
         self._packer = M.MAVLink(None, system_id, component_id)
         signing = self._packer.signing
-        signing.secret_key, signing.link_id, signing.sign_outgoing = bytes(key), 0, True
+        signing.secret_key, signing.link_id, signing.sign_outgoing = bytes(key), link_id, True
         self._decoder = M.MAVLink(None, 0, 0)  #: no key: the guard has checked every signature
         self._decoder.robust_parsing = True
         self.guard = DatagramGuard(key, MAX_WORLD_DATAGRAM)

@@ -17,6 +17,8 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from mission.wire.networks import MAX_AGENT_ID
+
 if TYPE_CHECKING:
     from mission.protocols.base import Protocol
 
@@ -85,7 +87,8 @@ MISSION: dict[str, Bound] = {
     "seed": Bound(0, MAX_SEED, integer=True, why="a 64-bit seed"),
     "tolerance_m": Bound(0.0, MAX_COORDINATE_M, "m", low_open=True, why="the arena's size"),
     "network.loss_probability": Bound(0.0, 1.0, high_open=True, why="a probability below 1"),
-    "agents[].id": Bound(1, 255, integer=True, why="a MAVLink system id"),
+    # a fleet of 250 or fewer uses them as MAVLink system ids (mission.wire.networks)
+    "agents[].id": Bound(1, MAX_AGENT_ID, integer=True, why="an agent's id"),
     "agents[].x": COORDINATE,
     "agents[].y": COORDINATE,
     "agents[].heading_deg": Bound(-360.0, 360.0, "°", why="one turn either way"),

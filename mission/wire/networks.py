@@ -13,6 +13,10 @@ What names a vehicle depends on who reads it. The world and the links name it by
 a MAVLink 2 extension field that is 0 — and so absent from the frame — on network 0.
 The consensus messages name agents by their mission id (up to :data:`MAX_AGENT_ID`,
 above 255 in an extension field), and a vehicle learns its own from its CONCORD_SETUP.
+
+MAVLink 2 signing keeps a timestamp per stream (link id, system, component) to refuse
+replays, so two vehicles with one system id on two networks, heard by one receiver (the
+world, the ground station), must sign on different link ids: :func:`signing_link_id`.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ NETWORK_SIZE = 250  #: vehicles per MAVLink network
 MAX_NETWORKS = 40  #: networks a fleet may span
 MAX_FLEET = NETWORK_SIZE * MAX_NETWORKS  #: 10,000 vehicles
 MAX_AGENT_ID = MAX_FLEET  #: a mission's agent ids are 1 … this
+LINKS_PER_NETWORK = 4  #: signing link ids each network has for a vehicle's links (GCS, API, its world's)
 
 
 def address(position: int) -> tuple[int, int]:
@@ -34,6 +39,12 @@ def address(position: int) -> tuple[int, int]:
         raise ValueError(f"position {position} is not in a fleet (at most {MAX_FLEET} vehicles)")
     network, index = divmod(position, NETWORK_SIZE)
     return network, default_sysid(index)
+
+
+def signing_link_id(network: int, link: int = 0) -> int:
+    """The MAVLink 2 signing link id of a vehicle's ``link`` (its index: 0 GCS, 1 API) on
+    ``network``: the link's index on network 0, as before networks were."""
+    return network * LINKS_PER_NETWORK + link
 
 
 def network_count(fleet: int) -> int:
@@ -55,5 +66,5 @@ def named_system(line: str) -> tuple[int, int] | None:
     return None if found is None else (int(found.group(2) or 0), int(found.group(1)))
 
 
-__all__ = ["MAX_AGENT_ID", "MAX_FLEET", "MAX_NETWORKS", "NETWORK_SIZE", "address", "named_system", "network_count",
-           "system_name"]
+__all__ = ["LINKS_PER_NETWORK", "MAX_AGENT_ID", "MAX_FLEET", "MAX_NETWORKS", "NETWORK_SIZE", "address", "named_system",
+           "network_count", "signing_link_id", "system_name"]

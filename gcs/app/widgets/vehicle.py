@@ -43,7 +43,8 @@ def details_text(v: VehicleRow) -> Text:
     consensus = v.consensus_state or "-"
     if v.consensus_k is not None:
         consensus += f" k{v.consensus_k}"
-    rows = (("vehicle", f"{v.sysid} · {v.kind or 'kind unknown'}"), ("mode", v.mode), ("armed", _yes(v.armed)),
+    where = "" if v.address is None else f" · system {v.address[1]} of network {v.address[0]}"
+    rows = (("vehicle", f"{v.sysid} · {v.kind or 'kind unknown'}{where}"), ("mode", v.mode), ("armed", _yes(v.armed)),
             ("in air", _yes(v.in_air)), ("failsafe", "YES" if v.failsafe else "no"),
             ("battery", f"{number(v.battery_pct, '.0f', '%')} · {number(v.battery_v, '.2f', ' V')}"),
             ("position", _xyz(v.pos_enu_m, "m")), ("velocity", _xyz(v.vel_enu_mps, "m/s")),
