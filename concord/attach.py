@@ -45,6 +45,18 @@ def _world_url(text: str) -> str:
     return text
 
 
+def _networks(text: str) -> int:
+    from mission.wire.networks import MAX_NETWORKS
+
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= MAX_NETWORKS:
+        raise argparse.ArgumentTypeError(f"expected a whole number from 1 to {MAX_NETWORKS}, got {text!r}")
+    return value
+
+
 def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``concord gcs`` to the ``concord`` subcommands; its errors are one line, exit 2."""
     from gcs.link import DEFAULT_LISTEN
@@ -58,6 +70,9 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
     )
     gcs.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ADDR",
                      help=f"where to listen, udpin:HOST:PORT (default {DEFAULT_LISTEN})")
+    gcs.add_argument("--networks", type=_networks, default=1, metavar="K",
+                     help="listen for K MAVLink networks of 250 vehicles, network k on the --listen port + k, as "
+                     "concord fleet up splits a fleet of more than 250 (default 1)")
     gcs.add_argument("--mission", metavar="FILE.toml", help="a consensus mission to run on the vehicles")
     gcs.add_argument("--world", type=_world_url, metavar="udpout:HOST:PORT",
                      help="join the vehicles' world (concord fleet up's, 4560 by default): the ground station "
@@ -74,12 +89,16 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
 def gcs_command(args: argparse.Namespace) -> int:
     """Run ``concord gcs``; the exit status: 2 for bad arguments, 1 if it could not listen or
     a mission was loaded and did not reach consensus, else 0."""
+    from mission.wire.networks import NETWORK_SIZE, network_count
     from mission.wire.ports import LinkError, parse_link_url
 
     try:
-        parse_link_url(args.listen)
+        mode, _, port = parse_link_url(args.listen)
     except LinkError as error:
         return fail(_PROG, f"--listen: {error}")
+    if args.networks > 1 and (mode != "udpin" or port == 0 or port + args.networks > 65536):
+        return fail(_PROG, f"--networks {args.networks}: needs --listen udpin:HOST:PORT with ports PORT … "
+                    f"PORT + {args.networks - 1} below 65536")
     if args.speedup is None and args.world is None:
         return fail(_PROG, "--speedup max: the vehicles' own pace is a number here (their --speedup); "
                     "in a world (--world) the world sets it")
@@ -103,10 +122,14 @@ def gcs_command(args: argparse.Namespace) -> int:
         mission, key, runs_dir = session_inputs(args, path)
     except ValueError as error:
         return fail(_PROG, str(error))
+    if mission is not None and len(mission.agents) > NETWORK_SIZE * args.networks:
+        return fail(_PROG, f"{path}: {len(mission.agents)} agents are on {network_count(len(mission.agents))} MAVLink "
+                    f"networks of {NETWORK_SIZE}: give --networks {network_count(len(mission.agents))}")
     if not on_terminal():
         return fail(_PROG, "the terminal app needs a terminal (stdin and stdout); "
                      "for a headless run use concord up --headless")
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
-                      signing_key=key, app=True, listen=args.listen, command=_PROG, world_url=args.world,
+                      signing_key=key, app=True, listen=args.listen, networks=args.networks, command=_PROG,
+                      world_url=args.world,
                       world_key=world_key, figures=draw_figures)
     return run_app(session)

@@ -32,6 +32,7 @@ from gcs.link import LOST_AFTER_S
 from gcs.live import LiveService
 from gcs.session import Session
 from mission.files.missionfile import load_mission
+from tests.missions import ring_mission
 from tests.terminal import terminal_app
 from tests.test_gcs_app import screen_text
 
@@ -243,9 +244,15 @@ def test_concord_gcs_attaches_and_killing_it_puts_the_vehicle_in_failsafe(sitl_f
         (["--mission", "/no/such/mission.toml"], "invalid mission"),
         (["--speedup", "0"], "--speedup"),
         ([], "needs a terminal"),  # stdin is not a tty under pytest's capture
+        (["--networks", "0"], "--networks: expected a whole number from 1 to 40"),
+        (["--networks", "2", "--listen", "udpin:127.0.0.1:65535"], "--networks 2: needs --listen udpin:HOST:PORT"),
+        (["--mission", "{ring_260}"], "260 agents are on 2 MAVLink networks of 250: give --networks 2"),
     ],
 )
 def test_concord_gcs_refuses_bad_arguments_in_one_line(argv, says, tmp_path):
+    ring = tmp_path.parent / f"{tmp_path.name}-ring.toml"
+    ring.write_text(ring_mission(260))
+    argv = [str(ring) if a == "{ring_260}" else a for a in argv]
     done = subprocess.run([sys.executable, "-m", "concord", "gcs", *argv, "--runs-dir", str(tmp_path)],
                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
     assert done.returncode == 2 and done.stdout == ""

@@ -22,6 +22,7 @@ from mission.command_line import Record, emit, fail
 from mission.files.summary import RunSummary
 from mission.vocabulary import Kind, MissionState
 from mission.wire import ports
+from mission.wire.networks import fleet_names
 from mission.wire.ports import parse_link_url
 
 if TYPE_CHECKING:  # only for annotations: a session imports its parts when it makes them
@@ -76,6 +77,10 @@ class Session:
     listen
         Attach to vehicles already running (``concord gcs``): listen there and start no
         fleet; ``mission`` may then be None (no coordinator).
+    networks
+        Attached: listen for this many MAVLink networks, network k on ``listen``'s port + k
+        (a fleet of more than 250, as ``concord fleet up`` splits it), and name vehicles by
+        :func:`mission.wire.networks.fleet_names` (the mission's agent ids in file order).
     command
         The command, for ``run.json``.
     figures
@@ -94,12 +99,12 @@ class Session:
                  gcs_port: PortChoice = ports.GCS_PORT, api_ports: PortChoice | None = None,
                  signing_key_file: str | None = None, signing_key: bytes | None = None, sign: bool = False,
                  open_api: bool = False, default: bool = False, out: TextIO | None = None, app: bool = False,
-                 listen: str | None = None, command: str = "concord up", lockstep: bool = False,
+                 listen: str | None = None, networks: int = 1, command: str = "concord up", lockstep: bool = False,
                  world_url: str | None = None, world_key: bytes | None = None,
                  figures: Figures | None = None, hosts: int | None = None, scheduler: str | None = None) -> None:
         self.mission, self.figures = mission, figures
         self.mission_path = Path(mission_path) if mission_path is not None else None
-        self.listen, self.command = listen, command
+        self.listen, self.networks, self.command = listen, networks, command
         #: run the fleet in a world, the station taking part (``--lockstep``)
         self.lockstep_wanted = bool(lockstep)
         #: the world the station takes part in: the fleet's own (``concord up``) or one given
@@ -230,6 +235,11 @@ class Session:
         else:
             listen = info["listen"] = self.listen
             listens, names = [listen], None
+            if self.networks > 1:
+                mode, host, port = parse_link_url(listen)
+                listens = [f"{mode}:{host}:{port + k}" for k in range(self.networks)]
+                names = fleet_names(self.networks, m.ids if m is not None else ())
+                info["networks"] = self.networks
         info["signing"] = ("off" if self.signing_key is None else
                            "the key file given" if self.signing_key_file is not None else "a fresh key for this run")
         self.model = FleetModel()

@@ -22,6 +22,7 @@ world, the ground station), must sign on different link ids: :func:`signing_link
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 
 from mission.wire.ports import default_sysid
 
@@ -39,6 +40,13 @@ def address(position: int) -> tuple[int, int]:
         raise ValueError(f"position {position} is not in a fleet (at most {MAX_FLEET} vehicles)")
     network, index = divmod(position, NETWORK_SIZE)
     return network, default_sysid(index)
+
+
+def fleet_names(networks: int, agents: Sequence[int] = ()) -> dict[tuple[int, int], int]:
+    """How a ground station attached to ``networks`` networks names what it hears:
+    (network, system id) of the vehicle at position n → ``agents[n]`` (a mission's agent
+    ids, in file order), or n + 1 (its place in the fleet) beyond the agents."""
+    return {address(n): agents[n] if n < len(agents) else n + 1 for n in range(networks * NETWORK_SIZE)}
 
 
 def signing_link_id(network: int, link: int = 0) -> int:
@@ -66,5 +74,5 @@ def named_system(line: str) -> tuple[int, int] | None:
     return None if found is None else (int(found.group(2) or 0), int(found.group(1)))
 
 
-__all__ = ["LINKS_PER_NETWORK", "MAX_AGENT_ID", "MAX_FLEET", "MAX_NETWORKS", "NETWORK_SIZE", "address", "named_system",
-           "network_count", "signing_link_id", "system_name"]
+__all__ = ["LINKS_PER_NETWORK", "MAX_AGENT_ID", "MAX_FLEET", "MAX_NETWORKS", "NETWORK_SIZE", "address", "fleet_names",
+           "named_system", "network_count", "signing_link_id", "system_name"]

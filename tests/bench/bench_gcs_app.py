@@ -60,8 +60,10 @@ from bench_gcs_link import sender  # noqa: E402
 from gcs.app import make_app  # noqa: E402
 from gcs.app.app import FREEZE_AFTER_S, TABS, VIEWS, freeze_survivors  # noqa: E402  # noqa: E402
 from gcs.launcher import FREE, Fleet, FleetSpec  # noqa: E402
+from gcs.launcher.portplan import free_run  # noqa: E402
 from gcs.live import LiveService  # noqa: E402
 from gcs.session import Session  # noqa: E402
+from mission.wire.networks import network_count  # noqa: E402
 
 VIEW_KEYS = [(key, tab) for tab, _, key in VIEWS]  #: each view's key and tab id, pressed in turn
 PRESS_EVERY_S = 0.25
@@ -185,13 +187,8 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
             port = spec.vehicles[0].gcs_port
             fleet = Fleet(spec, ready_timeout_s=180)
         else:
-            import socket
-
-            probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            probe.bind(("127.0.0.1", 0))
-            port = probe.getsockname()[1]
-            probe.close()
-        session = Session(None, None, speedup=speedup, runs_dir=Path(runs), app=True,
+            port = free_run(network_count(n))  # beyond 250 vehicles, network k's port is the k-th
+        session = Session(None, None, speedup=speedup, runs_dir=Path(runs), app=True, networks=network_count(n),
                           listen=f"udpin:127.0.0.1:{port}", command="bench_gcs_app")
         assert session.open() is None
         if real:

@@ -48,6 +48,7 @@ from gcs.link import GcsLink  # noqa: E402
 from mission.dialect import concord as M  # noqa: E402
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector  # noqa: E402
 from mission.dialect.signing import signing_timestamp  # noqa: E402
+from mission.wire import networks  # noqa: E402
 from mission.wire.modes import Mode  # noqa: E402
 
 KEY = bytes(range(32))
@@ -117,7 +118,7 @@ def prepacked(n: int) -> list[list[bytes]]:
     length = 256 * math.ceil(len(cycle) / 256)
     out = []
     for i in range(n):
-        codec = _codec(i + 1, False)
+        codec = _codec(networks.address(i)[1], False)
         frames = []
         while len(frames) < length:
             msg = _own(cycle[len(frames) % len(cycle)], i, n, len(frames) / length)
@@ -131,7 +132,9 @@ LIVE_TURN_S = 5.0  #: a live sender's vehicles go round their circles this often
 
 
 def sender(address, n: int, rate: float, seconds: float, signed: bool, conn, live: bool = False) -> None:
-    """The sender process: ``n`` sockets, ``rate`` frames/s in total, round robin, for ``seconds``.
+    """The sender process: ``n`` sockets, ``rate`` frames/s in total, round robin, for ``seconds``;
+    vehicle i is system :func:`~mission.wire.networks.address` (i) and sends to ``address``'s port
+    + its network (a fleet of more than 250 on networks of 250, as ``concord fleet up`` splits it).
     Frames are prepacked unless ``signed``, or ``live``: then each is packed as it is sent,
     its time_boot_ms the sender's clock and its position where its circle has got to."""
     socks = []
@@ -142,7 +145,8 @@ def sender(address, n: int, rate: float, seconds: float, signed: bool, conn, liv
         socks.append(s)
     cycle = telemetry_cycle()
     frames = None if signed or live else prepacked(n)
-    codecs = [_codec(i + 1, signed) for i in range(n)] if signed or live else None
+    codecs = [_codec(networks.address(i)[1], signed) for i in range(n)] if signed or live else None
+    targets = [(address[0], address[1] + networks.address(i)[0]) for i in range(n)]
     index = [0] * n
     sent = [0] * n
     conn.send("ready")
@@ -169,7 +173,7 @@ def sender(address, n: int, rate: float, seconds: float, signed: bool, conn, liv
             else:
                 buf = frames[v][k % len(frames[v])]
             try:
-                socks[v].sendto(buf, address)
+                socks[v].sendto(buf, targets[v])
                 sent[v] += 1
             except OSError:
                 errors += 1

@@ -5,8 +5,10 @@
 
 Each vehicle is its own UDP socket sending the telemetry mix of
 ``bench_gcs_link.telemetry_cycle`` (odd ids quadrotors, even ids rovers), on its own point
-of a 0.6 m grid going round a 0.15 m circle every 5 s, its clock (time_boot_ms) running. Start the ground station
-first, e.g. ``concord gcs`` in a tmux window of the size to look at, then this; it stops
+of a 0.6 m grid going round a 0.15 m circle every 5 s, its clock (time_boot_ms) running. Beyond 250
+vehicles they are on MAVLink networks of 250, network k sending to PORT + k, as ``concord fleet up``
+splits a fleet. Start the ground station first, e.g. ``concord gcs`` (``--networks 4`` for 1000
+vehicles) in a tmux window of the size to look at, then this; it stops
 after ``--seconds`` (or Ctrl-C). The senders do not answer commands: they are for looking
 at the app at fleet scale, not for flying.
 """
