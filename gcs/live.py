@@ -9,6 +9,9 @@ service is closed (stop the processes it started, write the run folder). ``drive
 is the station. Between ticks the worker runs the operator's actions in the order they
 came and, every :data:`SNAPSHOT_EVERY_S`, copies a snapshot for the app under a lock; the
 plots' series only while the app has asked for them in the last :data:`SERIES_WANTED_S`.
+Making them takes at most :data:`COPY_SHARE` of the worker's wall time: a fleet whose
+snapshot takes longer to make (40 ms at 1000 vehicles) gets them less often, so that the
+link is still read and the app's thread still gets the interpreter.
 
 An action is handed to the worker and waited for up to :data:`ACTION_WAIT_S`: a refusal
 (:class:`~gcs.station.StationError`) comes back to the app as a
@@ -34,6 +37,7 @@ from gcs.station import Station, StationError
 SNAPSHOT_EVERY_S = 0.1  #: wall seconds between snapshots
 SERIES_EVERY_S = 0.5  #: wall seconds between series, while they are wanted
 SERIES_WANTED_S = 2.0  #: series are made for this long after the app last asked
+COPY_SHARE = 0.2  #: the most of the worker's wall time that making snapshots and series may take
 ACTION_WAIT_S = 0.3  #: how long an action call waits for the worker's verdict
 ERROR_QUIET_S = 5.0  #: a repeated tick error is logged at most this often
 
@@ -104,12 +108,13 @@ class LiveService:
                     series = station.series(now)
                     with self._lock:
                         self._series = series
-                    next_series = wall + SERIES_EVERY_S
+                    next_series = wall + max(SERIES_EVERY_S, (self.wall() - wall) / COPY_SHARE)
+                    wall = self.wall()
                 if wall >= next_snapshot:
                     snapshot = station.snapshot(now)
                     with self._lock:
                         self._snapshot = snapshot
-                    next_snapshot = wall + SNAPSHOT_EVERY_S
+                    next_snapshot = wall + max(SNAPSHOT_EVERY_S, (self.wall() - wall) / COPY_SHARE)
         finally:
             self._run_actions(cancel=True)
             self._guarded(self.driver.end)

@@ -46,6 +46,7 @@ from mission.wire.modes import Mode
 if TYPE_CHECKING:  # only for annotations
     from gcs.coordinator import Coordinator
     from gcs.fleet_model import FleetModel, VehicleState
+    from gcs.fleet_model.series import Series
     from gcs.link import GcsLink
     from mission.files.missionfile import AgentSpec, Mission
     from mission.maths.graphs import Graph
@@ -141,6 +142,7 @@ class Station:
         self._repeats: dict[tuple, float] = {}  #: a vehicle's warning without its numbers → when last logged
         self.quieted = 0  #: vehicles' warnings left out as repeats
         self._disagreement: deque[float] = deque(maxlen=DISAGREEMENT_LEN)
+        self._trails: dict[int, tuple[int, tuple[tuple[float, float], ...]]] = {}  #: (rows appended, trail)
         self._next_disagreement = -math.inf
         self._next_tick = -math.inf
         self._last_wait = -math.inf  #: when the last pass began waiting
@@ -256,9 +258,7 @@ class Station:
         diameter = ROBOT_DIAMETER_M if kind == Kind.ROVER else None
         if v is None:
             return VehicleRow(sysid, kind, diameter_m=diameter, **link)
-        h = v.history
-        xy = np.column_stack((h.column("x"), h.column("y")))[-TRAIL_ROWS:] if len(h) else np.empty((0, 2))
-        trail = tuple(map(tuple, _thin(xy[np.isfinite(xy).all(axis=1)], TRAIL_POINTS).tolist()))
+        trail = self._trail(sysid, v.history)
         c = v.consensus
         target = None
         if c is not None and all(math.isfinite(t) for t in c.target_enu_m):
@@ -272,6 +272,17 @@ class Station:
             diameter_m=diameter, attitude_rad=_xyz(v.attitude),
             vel_enu_mps=_xyz(v.vel_enu_mps), texts=texts, params_total=v.params_total,
             params=tuple(sorted(v.params.items())), in_air=v.in_air, failsafe=v.failsafe, **link)
+
+    def _trail(self, sysid: int, h: Series) -> tuple[tuple[float, float], ...]:
+        """A vehicle's trail for the map: made again only when its history has changed (of
+        a thousand vehicles, a few each snapshot)."""
+        kept = self._trails.get(sysid)
+        if kept is not None and kept[0] == h.appended:
+            return kept[1]
+        xy = np.column_stack((h.column("x"), h.column("y")))[-TRAIL_ROWS:] if len(h) else np.empty((0, 2))
+        trail = tuple(map(tuple, _thin(xy[np.isfinite(xy).all(axis=1)], TRAIL_POINTS).tolist()))
+        self._trails[sysid] = (h.appended, trail)
+        return trail
 
     def _mission(self, now: float) -> MissionSnapshot:
         c, m = self.coordinator, self.mission

@@ -38,6 +38,13 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
         ParamDef("NAV_ACC_RAD", 0.2, minimum=0.02, maximum=200.0, description="Waypoint acceptance radius, m"),
         ParamDef("COM_DL_LOSS_T", 5.0, minimum=1.0, maximum=3600.0, description="GCS link loss timeout, s"),
         ParamDef("COM_OF_LOSS_T", 1.0, minimum=0.1, maximum=60.0, description="Offboard setpoint loss timeout, s"),
+        # PX4's mavlink -r / MAV_0_RATE: a swarm's launcher gives each vehicle its share of what
+        # one ground station can take in (gcs.launcher.plan.FLEET_GCS_BYTES_S)
+        ParamDef("MAV_0_RATE", 0.0, minimum=0.0, maximum=4_000_000.0,
+                 description="GCS link data rate, B/s of simulated time (0: unlimited): streams but HEARTBEAT "
+                 "slowed in proportion when they need more"),
+        ParamDef("MAV_1_RATE", 0.0, minimum=0.0, maximum=4_000_000.0,
+                 description="API link data rate, B/s of simulated time (0: unlimited), as MAV_0_RATE"),
         ParamDef("BAT1_CAPACITY", pack.capacity_mah, minimum=1.0, maximum=100000.0,
                  description="Battery capacity, mAh"),
         ParamDef("BAT1_N_CELLS", pack.cells, kind=INT32, minimum=1, maximum=14,

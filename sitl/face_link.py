@@ -56,6 +56,8 @@ class FaceLink:
         self.codec = SigningCodec(self.outbox, sysid, COMPONENT)
         self.codec.robust_parsing = True
         self.intervals: dict[int, float | None] = {}  #: msg id → interval s (None: off)
+        #: every stream's interval but HEARTBEAT's is this many times its own (its MAV_<index>_RATE)
+        self.slow = 1.0
         self.due: dict[int, float] = {}  #: msg id → next sim time (enabled streams only)
 
 

@@ -1,6 +1,13 @@
 """When a vehicle's MAVLink face sends its streams: each link's message intervals and when
 each message is next due, PX4's onboard rates on the API link once a client is heard on
-it, an extra HEARTBEAT after a change and HOME_POSITION at once when home moves."""
+it, an extra HEARTBEAT after a change and HOME_POSITION at once when home moves.
+
+Link i keeps within ``MAV_<i>_RATE`` bytes a second (of simulated time; 0: no limit; the
+GCS link is 0, the API link 1), as PX4's mavlink instance keeps within its ``-r`` rate:
+when its streams would need more, every stream but HEARTBEAT is slowed by one factor
+(their frames counted at full length, signed if the face signs), so a ground station of
+a thousand vehicles hears each at a rate it can take in, and still hears every HEARTBEAT
+of the lost-link clock."""
 
 from __future__ import annotations
 
@@ -20,6 +27,16 @@ M = mavlink
 EPS_S = 1e-9
 
 
+FRAME_BYTES = 12  #: a MAVLink 2 frame's header and checksum
+SIGNATURE_BYTES = 13
+
+
+def _payload_bytes(msg_id: int) -> int:
+    """A message's payload at full length (extensions included), bytes."""
+    cls = M.mavlink_map.get(msg_id)
+    return cls.unpacker.size if cls is not None else 0
+
+
 def _interval(rate_hz: float | None) -> float | None:
     """A stream's interval, s, for a rate (None or ≤ 0: off)."""
     return None if not rate_hz or rate_hz <= 0 else 1.0 / rate_hz
@@ -35,6 +52,7 @@ class StreamSchedule:
         self.heartbeat_check = False  #: at the next tick, a HEARTBEAT if what it says changed
         self.last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
         self._last_home: np.ndarray | None = None
+        self._budgets: list[float | None] = [None] * len(face.links)  #: each link's MAV_<i>_RATE its slow is for
         for link in face.links:
             for mid in face.builders.ids():
                 self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
@@ -47,6 +65,7 @@ class StreamSchedule:
         """Stream ``msg_id`` on ``link`` at ``rate_hz`` from ``t_s`` on (None or ≤ 0: off)."""
         interval = _interval(rate_hz)
         link.intervals[msg_id] = interval
+        self._budgets[link.index] = None  # (its slow-down is worked out again)
         if interval is None:
             link.due.pop(msg_id, None)
         else:
@@ -64,10 +83,11 @@ class StreamSchedule:
         """Send every stream due at ``t_s`` on its link (each message built once for all
         links), and HOME_POSITION on every link if home moved."""
         face = self.face
+        self._keep_budgets()
         built: dict[int, mavlink.MAVLink_message | None] = {}
         soonest = math.inf
         for link in face.links:
-            due = link.due
+            due, slow = link.due, link.slow
             for mid, when in due.items():
                 if when <= t_s + EPS_S:
                     if mid in built:
@@ -83,6 +103,8 @@ class StreamSchedule:
                     interval = link.intervals[mid]
                     if interval is None:  # only enabled streams are due
                         continue
+                    if slow != 1.0 and mid != M.MAVLINK_MSG_ID_HEARTBEAT:
+                        interval *= slow
                     when += interval
                     if when <= t_s + EPS_S:
                         when = t_s + interval
@@ -91,6 +113,19 @@ class StreamSchedule:
                     soonest = when
         self.next_due = soonest
         self._home_changed(t_s)
+
+    def _keep_budgets(self) -> None:
+        """Set each link's slow-down for its ``MAV_<i>_RATE`` when it or the link's streams changed."""
+        values = self.face.autopilot.params.values
+        for link in self.face.links:
+            rate = float(values.get(f"MAV_{link.index}_RATE", 0.0))  # (an autopilot may have none)
+            if rate == self._budgets[link.index]:
+                continue
+            self._budgets[link.index] = rate
+            overhead = FRAME_BYTES + (SIGNATURE_BYTES if self.face.signing_key is not None else 0)
+            need = sum((overhead + _payload_bytes(mid)) / interval for mid, interval in link.intervals.items()
+                       if interval is not None and mid != M.MAVLINK_MSG_ID_HEARTBEAT)
+            link.slow = max(1.0, need / rate) if rate > 0 else 1.0
 
     def _home_changed(self, t_s: float) -> None:
         home = self.face.telemetry(t_s).home_enu_m

@@ -1249,3 +1249,20 @@ def test_a_quadrotor_streams_its_attitude_target_in_frd_and_a_robot_does_not():
     rover = Rig("rover")
     rover.run(1.0)
     assert rover.received(0, "ATTITUDE_TARGET") == []
+
+
+def test_the_gcs_link_keeps_within_mav_0_rate_and_every_heartbeat_still_goes():
+    """PX4's data-rate budget (MAV_0_RATE, B/s of simulated time): every stream but HEARTBEAT
+    slowed by one factor; none by default, and the API link never."""
+    full, capped = Rig("rover"), Rig("rover")
+    capped.ap.params = ParamStore([*capped.ap.params.definitions.values(), ParamDef("MAV_0_RATE", 300.0, minimum=0.0,
+                                                                     maximum=4e6, description="B/s")])
+    for rig in (full, capped):
+        rig.run(20.0)
+    sent = {id(rig): sum(len(d) for d in rig.links[0].out) for rig in (full, capped)}
+    a, b = (Counter(m.get_type() for m in rig.received(0)) for rig in (full, capped))
+    assert sent[id(capped)] <= 300 * 20 * 1.05 < sent[id(full)] / 4
+    assert a["HEARTBEAT"] == b["HEARTBEAT"] == 20
+    slow = capped.face.gcs.slow
+    assert slow > 4 and abs(b["ATTITUDE"] - a["ATTITUDE"] / slow) <= 1 and b["LOCAL_POSITION_NED"] > 0
+    assert full.face.gcs.slow == 1.0 and capped.face.links[1].slow == 1.0

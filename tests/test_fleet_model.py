@@ -317,6 +317,20 @@ def test_series_is_a_bounded_ring_in_time_order():
         Series(0)
 
 
+@given(st.integers(1, 300), st.integers(0, 700))
+def test_a_series_grows_as_it_fills_and_is_the_same_ring(capacity, rows):
+    """It holds room for 64 rows at first and doubles up to its capacity (a vehicle heard
+    rarely holds little: issue 32, 1000 vehicles), the same rows in the same order."""
+    s = Series(capacity=capacity)
+    width = len(Series.COLUMNS)
+    for k in range(rows):
+        s.append((k,) * width)
+    kept = list(range(max(0, rows - capacity), rows))
+    assert list(s.column("t")) == kept and s.appended == rows and len(s) == len(kept)
+    assert (s.last() or {}).get("t") == (kept[-1] if kept else None)
+    assert s._data.shape[0] <= max(64, 2 * rows, 1) and s._data.shape[0] <= max(capacity, 1)
+
+
 def test_a_restarted_vehicle_counts_a_reboot(model):
     v = Vehicle(model)
     v.pose([0, 0, 0], [0, 0, 0], (0, 0, 0), t_s=50.0)

@@ -32,6 +32,7 @@ from gcs.launcher import (
     grid_layout,
     plan_problems,
 )
+from gcs.launcher.plan import FLEET_GCS_BYTES_S
 from mission.files.missionfile import load_mission, parse_mission
 from mission.wire import ports
 from mission.wire.ports import parse_link_url
@@ -194,6 +195,16 @@ def test_a_fleet_beyond_250_is_planned_on_networks_of_250():
     assert plan_problems(twice) == []  # one system id on two networks
     assert "duplicate system id 1 on network 1" in plan_problems(twice + [
         vehicle(instance=2, network=1, api_url="udpout:127.0.0.1:14542")])[0]
+
+
+def test_a_large_fleet_shares_one_telemetry_budget_unless_told_otherwise():
+    """Issue 32 item 5: beyond 50 vehicles each gets its share of FLEET_GCS_BYTES_S as MAV_0_RATE."""
+    assert all("MAV_0_RATE" not in v.params for v in FleetSpec.from_counts(25, 25).vehicles)
+    shares = {(v.params["MAV_0_RATE"], v.params["MAV_1_RATE"]) for v in FleetSpec.from_counts(50, 50).vehicles}
+    assert shares == {(FLEET_GCS_BYTES_S // 100,) * 2}
+    assert {v.params["MAV_0_RATE"] for v in FleetSpec.from_counts(0, 100, params={"MAV_0_RATE": 0}).vehicles} == {0}
+    mission = parse_mission(ring_mission(60), "ring.toml")
+    assert {v.params["MAV_0_RATE"] for v in FleetSpec.from_mission(mission).vehicles} == {FLEET_GCS_BYTES_S // 60}
 
 
 def test_more_vehicles_than_networks_hold_are_refused():

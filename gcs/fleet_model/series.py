@@ -7,13 +7,15 @@ from __future__ import annotations
 import numpy as np
 
 HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
+FIRST_ROWS = 64  #: rows a history holds room for at first (it grows as it fills)
 
 
 class Series:
     """A bounded ring buffer of rows of floats, one column per name in :attr:`COLUMNS`.
 
-    Appending is O(1) and, once full, drops the oldest row; :meth:`column` and
-    :meth:`arrays` return copies in time order (oldest first).
+    Appending is O(1) (amortised: the buffer starts at :data:`FIRST_ROWS` rows and doubles
+    up to ``capacity``, so a vehicle heard rarely holds little) and, once full, drops the
+    oldest row; :meth:`column` and :meth:`arrays` return copies in time order (oldest first).
     """
 
     #: t: the ``now`` of the update; boot_s: the vehicle's clock; x, y, z: arena ENU, m;
@@ -26,9 +28,10 @@ class Series:
         if capacity < 1:
             raise ValueError(f"capacity must be ≥ 1, got {capacity}")
         self.capacity = int(capacity)
-        self._data = np.full((self.capacity, len(self.COLUMNS)), np.nan)
+        self._data = np.full((min(self.capacity, FIRST_ROWS), len(self.COLUMNS)), np.nan)
         self._next = 0
         self._count = 0
+        self.appended = 0  #: rows appended in all (what changes when the history does)
         self._index = {name: j for j, name in enumerate(self.COLUMNS)}
 
     def __len__(self) -> int:
@@ -36,8 +39,14 @@ class Series:
 
     def append(self, row: tuple[float, ...]) -> None:
         """Add one row (a value per column, in :attr:`COLUMNS` order)."""
+        size = len(self._data)
+        if self._next == size < self.capacity:  # full before its capacity: room for twice as many
+            grown = np.full((min(2 * size, self.capacity), len(self.COLUMNS)), np.nan)
+            grown[:size] = self._data
+            self._data = grown
         self._data[self._next] = row
-        self._next = (self._next + 1) % self.capacity
+        self._next = (self._next + 1) % self.capacity  # (it wraps only once grown to its capacity)
+        self.appended += 1
         if self._count < self.capacity:
             self._count += 1
 
@@ -59,10 +68,11 @@ class Series:
         """The newest row by column name, or None when empty."""
         if not self._count:
             return None
-        row = self._data[(self._next - 1) % self.capacity]
+        row = self._data[(self._next - 1) % len(self._data)]
         return {name: float(row[j]) for name, j in self._index.items()}
 
     def clear(self) -> None:
         """Forget every row."""
-        self._data[:] = np.nan
+        self._data = np.full((min(self.capacity, FIRST_ROWS), len(self.COLUMNS)), np.nan)
         self._next = self._count = 0
+        self.appended += 1  # (changed)

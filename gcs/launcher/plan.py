@@ -44,6 +44,12 @@ READY_PREFIX = "concord sitl "
 #: line), e.g. ``CONCORD_SITL_COMMAND="python -X importtime -m concord sitl"``.
 COMMAND_ENV = "CONCORD_SITL_COMMAND"
 DEFAULT_SPACING_M = 1.5  #: distance between neighbours of a :meth:`FleetSpec.from_counts` grid
+#: What a fleet's GCS links send the ground station in all at most, bytes a simulated second
+#: (each vehicle's ``MAV_0_RATE``, PX4's data-rate limit): what one station takes in beside
+#: its app in about half a core at 1x, some 5 frames/s a vehicle at 1000 (a vehicle's default
+#: streams are 2.6 kB/s, about 55 frames). A fleet of up to 77 runs at full rates.
+FLEET_GCS_BYTES_S = 200_000
+FULL_TELEMETRY_FLEET = 50  #: a fleet of this many or fewer is planned with no MAV_0_RATE at all
 _TAIL_LINES = 40  # lines of each vehicle's stdout and stderr kept for error messages
 _MAX_PARTIAL = 1 << 16  # longest unterminated output kept, bytes
 
@@ -287,7 +293,8 @@ class FleetSpec:
           (14540 + N), a number B for B + N, both stepping over the GCS port, or
           ``"free"`` for ports :func:`free_udp_ports` picks (in instance order).
 
-        ``gcs_port="free", api_ports="free"`` keeps clear of a QGroundControl, a PX4
+        A fleet of more than 50 shares :data:`FLEET_GCS_BYTES_S` of telemetry
+        (:func:`telemetry_budget`). ``gcs_port="free", api_ports="free"`` keeps clear of a QGroundControl, a PX4
         SITL or another fleet on this machine. ``api_access``: what the API links take
         unsigned (:class:`~mission.vocabulary.ApiAccess`; None: the vehicle's default).
         """
@@ -297,7 +304,7 @@ class FleetSpec:
         if n > MAX_FLEET:
             raise FleetError(f"{n} vehicles: a fleet holds at most {MAX_FLEET}")
         gcs_urls, api_urls = plan_ports(n, gcs_port, api_ports)
-        by_kind = kind_params(params, params_by_kind)
+        by_kind = kind_params(telemetry_budget(n, params), params_by_kind)
         kinds = [Kind.QUAD] * quads + [Kind.ROVER] * rovers
         vehicles = []
         for instance, (kind, (x, y)) in enumerate(zip(kinds, grid_layout(n, spacing_m))):
@@ -364,7 +371,7 @@ class FleetSpec:
         where = protocols.source(type(mission.protocol))
         loads = () if where.origin == "built in" else (where.spec,)
         gcs_urls, api_urls = plan_ports(n, gcs_port, api_ports)
-        by_kind = kind_params(params, params_by_kind)
+        by_kind = kind_params(telemetry_budget(n, params), params_by_kind)
         vehicles = [
             VehicleSpec(
                 kind=agent.kind,
@@ -390,6 +397,18 @@ class FleetSpec:
             for index, agent in enumerate(mission.agents)
         ]
         return cls(tuple(vehicles), agents=mission.ids)
+
+
+def telemetry_budget(n: int, params: Mapping[str, float] | None) -> dict[str, float]:
+    """``params`` with, for a fleet of more than :data:`FULL_TELEMETRY_FLEET`, each vehicle's
+    share of :data:`FLEET_GCS_BYTES_S` as the data rate of its GCS link (``MAV_0_RATE``) and
+    of its API link (``MAV_1_RATE``: what it streams there costs its host as much) unless
+    ``params`` sets them (0: every stream at its full rate)."""
+    chosen = dict(params or {})
+    if n > FULL_TELEMETRY_FLEET:
+        for name in ("MAV_0_RATE", "MAV_1_RATE"):
+            chosen.setdefault(name, float(FLEET_GCS_BYTES_S // n))
+    return chosen
 
 
 def kind_params(params: Mapping[str, float] | None,

@@ -17,6 +17,8 @@ them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hos
   server), GB, at the end of the window;
 - the CPU shares (per cent of one core) of the vehicles' processes and of the world over the window.
 
+A fleet of more than 50 shares one telemetry budget (each vehicle's ``MAV_0_RATE``,
+:func:`gcs.launcher.plan.telemetry_budget`); ``--full-telemetry`` measures it without.
 Compare the lines of one size with each other (same machine, same minute).
 """
 
@@ -43,9 +45,11 @@ def _hosts(placement: str, n: int) -> int | None:
     return k if k < n else None
 
 
-def run(n: int, placement: str, seconds: float) -> dict:
-    """One fleet: launch, wait until all are heard, measure over ``seconds``."""
-    spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free").in_lockstep(
+def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) -> dict:
+    """One fleet: launch, wait until all are heard, measure over ``seconds`` (with every
+    vehicle's GCS streams at their full rates if ``full_telemetry``)."""
+    params = {"MAV_0_RATE": 0.0} if full_telemetry else None
+    spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free", params=params).in_lockstep(
         speedup=None, port="free")
     t0 = time.monotonic()
     with Fleet(spec, hosts=_hosts(placement, n), ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
@@ -90,13 +94,15 @@ def main() -> None:
     parser.add_argument("--sizes", default="50,200", help="comma-separated fleet sizes (half quads)")
     parser.add_argument("--hosts", default="auto,each", help="placements: each, auto, or a number of hosts")
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
+    parser.add_argument("--full-telemetry", action="store_true",
+                        help="every vehicle's GCS streams at full rate (MAV_0_RATE=0), not the fleet's budget")
     args = parser.parse_args()
     print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
     print("    n  placement      processes  ready s  heard within s     RTF  (of n)  fleet PSS GB  "
           "CPU % vehicles, world")
     for n in (int(s) for s in args.sizes.split(",")):
         for placement in args.hosts.split(","):
-            r = run(n, placement, args.seconds)
+            r = run(n, placement, args.seconds, args.full_telemetry)
             print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
                   f"{r['rtf']:6.2f}x  {r['measured']:6d}  "
                   f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f}", flush=True)

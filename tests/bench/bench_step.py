@@ -2,10 +2,11 @@
 controllers, modes) and the MAVLink face (telemetry built, packed and sent) — the cost
 that bounds a fleet's real-time factor whatever the processes (prints numbers).
 
-    .venv/bin/python -m tests.bench.bench_step [--seconds 10]
+    .venv/bin/python -m tests.bench.bench_step [--seconds 10] [--mav-0-rate B]
 
 Each kind steps on the ground, disarmed, with the face's default streams on two links
-(as the vehicles of tests/bench/bench_hosts.py do), over ``--seconds`` simulated seconds.
+(as the vehicles of tests/bench/bench_hosts.py do), over ``--seconds`` simulated seconds;
+``--mav-0-rate`` gives both links a data-rate budget (B/s; a fleet of 1000's share is 200).
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ from sitl.face import Face
 from sitl.link import MemoryLink
 
 
-def measure(kind: Kind, seconds: float) -> dict[str, float]:
+def measure(kind: Kind, seconds: float, mav_0_rate: float = 0.0) -> dict[str, float]:
     """µs per step of the autopilot and of the face, and CPU ms per simulated second."""
     autopilot = Autopilot(kind)
+    for name in ("MAV_0_RATE", "MAV_1_RATE"):  # (as a fleet's launcher sets both)
+        autopilot.params.set(name, mav_0_rate)
     install(autopilot, 1)
     face = Face(autopilot, 1, [MemoryLink("GCS", lambda data: None), MemoryLink("API", lambda data: None)],
                 names=["GCS", "API"])
@@ -47,10 +50,12 @@ def main() -> None:
     """Print one line per kind."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per kind")
+    parser.add_argument("--mav-0-rate", type=float, default=0.0,
+                        help="both links' MAV_0_RATE and MAV_1_RATE, B/s (0: none)")
     args = parser.parse_args()
     print("kind   step ms  autopilot µs/step  face µs/step  CPU ms per simulated s")
     for kind in Kind:
-        r = measure(kind, args.seconds)
+        r = measure(kind, args.seconds, args.mav_0_rate)
         print(f"{kind:5}  {r['dt_ms']:7.0f}  {r['autopilot_us']:17.0f}  {r['face_us']:12.0f}  "
               f"{r['ms_per_sim_s']:22.1f}")
 
