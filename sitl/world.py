@@ -41,6 +41,7 @@ from mission.dialect.world import WORLD_COMPONENT_ID, WORLD_SYSTEM_ID, Flow, Joi
 from mission.wire import ports
 from mission.wire.keys import WORLD_KEY_NAME, KeyFileError, KeyFolder, fresh_key, read_key
 from mission.wire.lockstep import DEFAULT_MAX_STEP_US, DEFAULT_STEP_US, DEFAULT_TIMEOUT_S, Lockstep
+from mission.wire.networks import MAX_FLEET, MAX_NETWORKS
 from mission.wire.ports import LinkError, parse_link_url
 from mission.wire.udp import DatagramSocket
 from mission.wire.vehicle_args import Refused, counts_line, parse_pace
@@ -93,7 +94,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         "signs with it (default: a fresh one, in a file the ready line names)")
     parser.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
                         help="at most X simulated seconds per wall second, or max (default 1)")
-    parser.add_argument("--participants", type=_bounded(0, 1000, int), default=0, metavar="N",
+    # a fleet and its ground stations (one a network at most)
+    parser.add_argument("--participants", type=_bounded(0, MAX_FLEET + MAX_NETWORKS, int), default=0, metavar="N",
                         help="hold the clock at 0 until N participants have joined (default 0: the first)")
     parser.add_argument("--step-ms", type=_bounded(1, 1000), default=DEFAULT_STEP_US / 1000, metavar="MS",
                         help="the grant of simulated time while robots may touch: how often contacts are "

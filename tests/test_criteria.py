@@ -3,6 +3,7 @@
 import numpy as np
 
 from mission.maths.criteria import in_consensus
+from mission.maths.linear_agents import Qbot
 from mission.protocols import load
 
 
@@ -34,3 +35,21 @@ def test_max_pairwise_distance_is_the_widest_pair():
     assert max_pairwise_distance(np.array([[0.0, 0.0], [3.0, 4.0], [1.0, 1.0]])) == 5.0
     assert np.isnan(max_pairwise_distance(np.array([[1.0, 2.0]])))
     assert np.isnan(max_pairwise_distance(np.empty((0, 2))))
+
+
+def test_the_criterion_at_a_thousand_robots_needs_no_n_by_n_matrix():
+    """Issue 32: a row of 1000 robots in a touching chain is one group, broken once it is not;
+    the whole run is judged an instant at a time (a T × N × N array was 3 GB at the end of a
+    6 s, 1000-robot run)."""
+    import tracemalloc
+
+    d = Qbot().diameter_m
+    chain = np.column_stack((np.arange(1000) * (d + 0.01), np.zeros(1000)))
+    broken = chain.copy()
+    broken[500:, 0] += 0.2
+    tracemalloc.start()
+    ok = in_consensus(["rover"] * 1000, np.stack([chain] * 30 + [broken]), 0.05)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert ok[:30].all() and not ok[30] and peak < 50e6
+    assert not in_consensus(["rover"] * 2, np.array([[0.0, 0.0], [np.nan, 0.0]]), 0.05)

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
 from mission.maths.linear_agents import QballX4, Qbot
-from mission.wire.lockstep import FLOOR_CONTACT_M, Lockstep
+from mission.wire.lockstep import FLOOR_CONTACT_M, Lockstep, closest_gap
 from sitl.robot import separate
 
 
@@ -293,3 +293,12 @@ def test_once_every_participant_is_dropped_time_holds_until_one_speaks_again():
         assert ls.poll(wall) == [] and ls.time_us == held
     ls.reached(Reached(1, ls.participants[(0, 1)].time_us), 11.0)  # it speaks again: it rejoins
     assert [g.target for g in ls.poll(11.0)] == [1]
+
+
+@given(st.lists(st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.sampled_from([0.34, 0.7])), min_size=2, max_size=60))
+def test_the_closest_gap_from_a_k_d_tree_is_the_dense_one(discs):
+    """Issue 32 item 3: the world's next grant from an O(N log N) search, the same as the
+    N × N matrix it replaced (28 ms a grant at 1000 robots; the tree's 0.6 ms)."""
+    xy, sizes = np.array([d[:2] for d in discs]), np.array([d[2] for d in discs])
+    dense = np.linalg.norm(xy[:, None] - xy[None], axis=-1) - 0.5 * (sizes[:, None] + sizes[None])
+    assert closest_gap(xy, sizes) == pytest.approx(dense[np.triu_indices(len(discs), 1)].min(), abs=1e-12)

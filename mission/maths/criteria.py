@@ -17,10 +17,13 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
 
 from mission.files.summary import RunSummary
-from mission.maths.graphs import Graph
-from mission.maths.ideal import IdealRun
+from mission.maths.ideal import IdealRun, spreads
 from mission.maths.linear_agents import Qbot
 from mission.vocabulary import Kind
 
@@ -36,7 +39,18 @@ def max_pairwise_distance(xy: np.ndarray) -> float:
     xy = np.asarray(xy, dtype=float)
     if len(xy) < 2:
         return float("nan")
-    return float(np.linalg.norm(xy[:, None] - xy[None], axis=-1).max())
+    return float(pdist(xy).max())  # (N²/2 distances, not an N × N × d array: 1000 agents are 4 MB)
+
+
+def _touching_as_one(robots: np.ndarray, reach_m: float) -> bool:
+    """Whether robots at ``robots`` (N, 2) form one group of neighbours within ``reach_m``
+    (their pairs from a k-d tree: O(N log N), not an N × N matrix)."""
+    n = len(robots)
+    if not np.isfinite(robots).all():  # a robot not placed yet touches nobody
+        return False
+    pairs = cKDTree(robots).query_pairs(reach_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    return bool(connected_components(graph, directed=False, return_labels=False) == 1)
 
 
 def relative(mission: Mission, xy: np.ndarray, ids: Sequence[int] | None = None) -> np.ndarray:
@@ -57,8 +71,9 @@ def reached(mission: Mission, kinds: Sequence[str], xy: np.ndarray, ids: Sequenc
     if mission.protocol.shape(mission) is None:
         return in_consensus(kinds, xy, mission.tolerance_m)
     rel = relative(mission, xy, ids)
-    spread = np.linalg.norm(rel[..., :, None, :] - rel[..., None, :, :], axis=-1).max(axis=(-1, -2))
-    return np.asarray(spread < mission.tolerance_m)
+    single = rel.ndim == 2
+    spread = spreads(rel[None] if single else rel)
+    return np.asarray(spread[0] if single else spread) < mission.tolerance_m
 
 
 def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float) -> np.ndarray:
@@ -72,19 +87,14 @@ def in_consensus(kinds: Sequence[str], positions: np.ndarray, tolerance_m: float
     d = Qbot().diameter_m
     ok = np.ones(len(xy), dtype=bool)
     if robots.sum() > 1:
-        r = xy[:, robots]
-        dist = np.linalg.norm(r[:, :, None] - r[:, None, :], axis=-1)
-        touching = (dist <= d + TOUCH_SLACK_M) & ~np.eye(r.shape[1], dtype=bool)
-        ids = tuple(range(r.shape[1]))
-        ok &= np.array([Graph(ids, t.astype(float)).is_connected() for t in touching])
+        ok &= np.array([_touching_as_one(row, d + TOUCH_SLACK_M) for row in xy[:, robots]])
     if quads.any():
         if robots.any():
             centre = xy[:, robots].mean(axis=1)
             reach = np.linalg.norm(xy[:, robots] - centre[:, None], axis=-1).max(axis=1) + tolerance_m
             ok &= (np.linalg.norm(xy[:, quads] - centre[:, None], axis=-1) <= reach[:, None]).all(axis=1)
         else:
-            q = xy[:, quads]
-            ok &= np.linalg.norm(q[:, :, None] - q[:, None, :], axis=-1).max(axis=(1, 2)) < tolerance_m
+            ok &= spreads(xy[:, quads]) < tolerance_m
     return ok[0] if single else ok
 
 

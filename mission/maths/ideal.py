@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, cast
 
 import numpy as np
+from scipy.spatial.distance import pdist
 
 from mission.files.missionfile import Mission
 from mission.files.summary import RunSummary, with_protocol_keys
@@ -29,6 +30,14 @@ if TYPE_CHECKING:
 
 #: Spacing of the recorded time series, seconds (intervals are split evenly).
 RECORD_STEP_S = 0.1
+
+
+
+def spreads(xy: np.ndarray) -> np.ndarray:
+    """max_ij ‖x_i − x_j‖ at each instant of ``xy`` (T, N, d), m (0 for fewer than two;
+    NaN where a position is): an instant at a time, N²/2 distances each, never a T × N × N
+    array (1000 agents over a minute would be gigabytes)."""
+    return np.array([pdist(row).max() if len(row) > 1 else 0.0 for row in np.asarray(xy, dtype=float)])
 
 
 @dataclass
@@ -50,14 +59,8 @@ class IdealRun:
         that holds a shape, :meth:`~mission.protocols.base.Protocol.shape`)."""
         if self._spread is None:
             shape = self.mission.protocol.shape(self.mission)
-            chunks = []
-            for start in range(0, len(self.times), 256):
-                p = self.positions[start : start + 256, :, :2]
-                if shape is not None:
-                    p = p - np.asarray(shape, dtype=float)
-                diff = p[:, :, None, :] - p[:, None, :, :]
-                chunks.append(np.sqrt(np.square(diff).sum(axis=-1)).max(axis=(1, 2)))
-            self._spread = np.concatenate(chunks)
+            p = self.positions[:, :, :2]
+            self._spread = spreads(p if shape is None else p - np.asarray(shape, dtype=float))
         return self._spread
 
     def time_to_consensus(self) -> float | None:

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROLES, ROVER, Grant, Join, Reached, WorldState
 from mission.maths.linear_agents import QballX4, Qbot
@@ -32,6 +33,24 @@ RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
 
 FLOOR_CONTACT_M = 0.1  #: a quadrotor lower than this is on the floor: its cage meets the robots
 Resolve = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def closest_gap(xy: np.ndarray, sizes: np.ndarray) -> float:
+    """The least edge-to-edge gap between any two of the discs centred at ``xy`` (N, 2) with
+    diameters ``sizes``, m (negative where two overlap): O(N log N) with a k-d tree, exact.
+    Each disc's nearest centre bounds the least gap from above (g); the pair that has it is
+    no farther apart than g plus the largest diameter, so those pairs alone are measured."""
+    tree = cKDTree(xy)
+    dist, nearest = tree.query(xy, k=2)
+    # (a disc's nearest other one: with two centres at one point, the tree may list itself second)
+    other = np.where(nearest[:, 1] == np.arange(len(xy)), nearest[:, 0], nearest[:, 1])
+    bound = float((dist[:, 1] - 0.5 * (sizes + sizes[other])).min())
+    pairs = tree.query_pairs(max(0.0, bound + float(sizes.max())), output_type="ndarray")
+    if not len(pairs):
+        return bound
+    i, j = pairs[:, 0], pairs[:, 1]
+    gaps = np.linalg.norm(xy[i] - xy[j], axis=1) - 0.5 * (sizes[i] + sizes[j])
+    return min(bound, float(gaps.min()))
 
 
 @dataclass(frozen=True)
@@ -313,9 +332,7 @@ class Lockstep:
         discs, sizes = self._discs(p for p in self.participants.values() if p.active)
         if len(discs) < 2:
             return longest
-        xy = np.array([[p.x, p.y] for p in discs])
-        d = np.linalg.norm(xy[:, None] - xy[None], axis=-1) - 0.5 * (sizes[:, None] + sizes[None])
-        gap = float(d[np.triu_indices(len(discs), 1)].min())
+        gap = closest_gap(np.array([[p.x, p.y] for p in discs]), sizes)
         closing_us = gap / (2.0 * self.robot.max_wheel_speed_mps) * 1e6
         whole = int(closing_us // self.step_us) * self.step_us
         return max(self.step_us, min(longest, whole))
