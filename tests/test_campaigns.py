@@ -115,6 +115,21 @@ def test_gcs_campaign_short_ten_vehicles():
     assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
 
 
+# --- networks ---
+
+
+@pytest.mark.timeout(180)
+def test_networks_campaign_short_a_ring_of_251_robots():
+    """The networks campaign at 251 robots for 2 s (the last on network 1): every agent
+    in, nothing refused, two traffic logs. About 12 s wall."""
+    from tests.campaign import networks
+
+    results = networks.run(campaign_args(networks, "--agents", "251", "--seconds", "2"))
+    results.print()
+    assert any(r.check.endswith("traffic logs") for r in results.rows)
+    assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
+
+
 # --- px4 ---
 
 PX4_CONFTEST = '''

@@ -12,6 +12,8 @@ CAMPAIGNS = {
                 "with mavsdk 3.x and mavsdk-grpc 4.0.x",
     "faults": "the six fault injections of issue 11, each with its detection measured",
     "gcs": "the ground station's app at 50, 100 and 200 vehicles: key→redraw, CPU and loss against issue 16's targets",
+    "networks": "missions of 260 and 1000 robots end to end, beyond one MAVLink network: every agent in, "
+                "nothing refused, a traffic log a network",
     "px4": "PX4's own mavsdk_tests (a copy given as SUITE_DIR) against a fresh concord sitl quad per test",
     "repeat": "every example mission end to end, N times, without a flake",
     "soak": "20 vehicles at 10x for 30 minutes, the memory of every process sampled",
