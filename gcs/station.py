@@ -55,6 +55,9 @@ M = mavlink
 STEP_S = 0.02  #: the longest wait for the socket: the coordinator steps at ≥ 50 Hz
 MIN_PASS_S = 0.005  #: the shortest loop pass, simulated s: what comes in sooner waits for the next batch
 TICK_S = 0.02  #: the link is ticked (statistics, lost links, our heartbeat) at most this often
+#: and walks at most this many vehicles' statistics a second: beyond 100 vehicles it is ticked
+#: less often (1000: every 0.2 s, 7 % of the 3 s lost-link bound; a tick of 1000 takes 0.7 ms)
+TICK_VEHICLES_PER_S = 5000
 SNAPSHOT_EVENTS = 200  #: the most recent events a snapshot carries
 TRAIL_POINTS = 100  #: points of a trail on the map, at most
 TRAIL_ROWS = 600  #: history rows a trail covers (a minute of vehicle time at 10 Hz)
@@ -194,13 +197,14 @@ class Station:
         self.tick_link(now)
 
     def tick_link(self, now: float) -> None:
-        """At most every :data:`TICK_S`, tick the link (statistics, lost links, our
-        heartbeat) and log its events; :meth:`pump` does it after taking in, and a caller
-        that feeds the link itself (:class:`gcs.lockstep.LockstepStation`) calls it alone."""
+        """At most every :data:`TICK_S` (and :data:`TICK_VEHICLES_PER_S`), tick the link
+        (statistics, lost links, our heartbeat) and log its events; :meth:`pump` does it
+        after taking in, and a caller that feeds the link itself
+        (:class:`gcs.lockstep.LockstepStation`) calls it alone."""
         link = self.link
         if now < self._next_tick:
             return
-        self._next_tick = now + TICK_S
+        self._next_tick = now + max(TICK_S, len(link.stats) / TICK_VEHICLES_PER_S)
         for event in link.tick(now):
             level = "warning" if event.kind in ("lost", "conflict", "refused") else "info"
             self.note(now, link_event_text(event.kind, event.sysid, event.detail, self.agents),
