@@ -169,7 +169,7 @@ class GcsLink(Commands):
         #: each source's parser: datagrams to frames, good frames to _accept
         self.intake = Intake(self.system_id, self.component_id, self.trust, self.counters, self._vehicles,
                              self._accept)
-        self.stats: dict[int, LinkStats] = {}  #: system id → its link's statistics
+        self.stats: dict[int, LinkStats] = {}  #: the station's name for a vehicle (see ``ids``) → its statistics
         self.more = False  #: the last poll stopped at max_datagrams: more may be waiting
         self.rate_hz = 0.0  #: accepted frames per second over all vehicles (at the last tick)
         self._rate = FleetRate()
@@ -436,7 +436,7 @@ class GcsLink(Commands):
 
     @property
     def sysids(self) -> list[int]:
-        """The known system ids, in the order first heard."""
+        """The known vehicles (the station's names: system ids on network 0, see ``ids``), in the order first heard."""
         return list(self._vehicles)
 
     def forget(self, sysid: int) -> None:
