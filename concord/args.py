@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 
 from gcs.launcher import FREE
 from mission.wire.vehicle_args import parse_pace
@@ -61,6 +62,21 @@ AUTO, EACH = "auto", "each"  #: --hosts: HOSTS_PER_CORE hosts per CPU core; one 
 #: with one per core the cores idle a third of the time (130 % of 2 cores busy at 200
 #: vehicles); four per core keep them 80 % busy for a few MB each (tests/bench/bench_hosts.py)
 HOSTS_PER_CORE = 4
+
+
+def whole_number_in(low: int, high: int) -> Callable[[str], int]:
+    """A flag's type: a whole number from ``low`` to ``high`` (else argparse's one-line error)."""
+
+    def whole_number(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = low - 1
+        if not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected a whole number from {low} to {high}, got {text!r}")
+        return value
+
+    return whole_number
 
 
 def counting_number(text: str) -> int | None:

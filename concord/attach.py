@@ -25,10 +25,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from concord.args import whole_number_in
 from concord.up import add_session_arguments, draw_figures, on_terminal, run_app, session_inputs
 from gcs.session import Session
 from mission.command_line import fail
 from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFileError, folder_keys, read_key
+from mission.wire.networks import MAX_NETWORKS
 
 _PROG = "concord gcs"
 
@@ -45,18 +47,6 @@ def _world_url(text: str) -> str:
     return text
 
 
-def _networks(text: str) -> int:
-    from mission.wire.networks import MAX_NETWORKS
-
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if not 1 <= value <= MAX_NETWORKS:
-        raise argparse.ArgumentTypeError(f"expected a whole number from 1 to {MAX_NETWORKS}, got {text!r}")
-    return value
-
-
 def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add ``concord gcs`` to the ``concord`` subcommands; its errors are one line, exit 2."""
     from gcs.link import DEFAULT_LISTEN
@@ -70,7 +60,7 @@ def add_gcs_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPar
     )
     gcs.add_argument("--listen", default=DEFAULT_LISTEN, metavar="ADDR",
                      help=f"where to listen, udpin:HOST:PORT (default {DEFAULT_LISTEN})")
-    gcs.add_argument("--networks", type=_networks, default=1, metavar="K",
+    gcs.add_argument("--networks", type=whole_number_in(1, MAX_NETWORKS), default=1, metavar="K",
                      help="listen for K MAVLink networks of 250 vehicles, network k on the --listen port + k, as "
                      "concord fleet up splits a fleet of more than 250 (default 1)")
     gcs.add_argument("--mission", metavar="FILE.toml", help="a consensus mission to run on the vehicles")

@@ -19,7 +19,7 @@ import signal
 import sys
 import time
 
-from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg
+from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg, whole_number_in
 from gcs.launcher import Fleet, FleetError, FleetSpec, FleetStartError, VehicleProcess, WorldProcess, endpoint_table
 from gcs.launcher.plan import PortTaken
 from mission.command_line import OneLineParser, emit, fail
@@ -31,17 +31,6 @@ from mission.wire.vehicle_args import parse_param
 
 _PROG = "concord fleet up"
 _WATCH_S = 0.1  # how often the launcher looks for a stop signal or an empty fleet, s
-
-
-def _count(text: str) -> int:
-    """A vehicle count for --quads / --rovers."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if not 0 <= value <= MAX_FLEET:
-        raise argparse.ArgumentTypeError(f"expected a whole number from 0 to {MAX_FLEET}, got {text!r}")
-    return value
 
 
 def _param(text: str) -> tuple[str, float]:
@@ -67,8 +56,9 @@ def add_fleet_parser(commands: argparse._SubParsersAction) -> None:
         "and ports, print the endpoint table, and run until Ctrl-C, SIGTERM or SIGHUP, which stop "
         "every vehicle. A vehicle that dies meanwhile is reported and the others keep running.",
     )
-    up.add_argument("--quads", type=_count, default=0, metavar="N", help="number of quadrotors")
-    up.add_argument("--rovers", type=_count, default=0, metavar="M", help="number of ground robots")
+    count = whole_number_in(0, MAX_FLEET)
+    up.add_argument("--quads", type=count, default=0, metavar="N", help="number of quadrotors")
+    up.add_argument("--rovers", type=count, default=0, metavar="M", help="number of ground robots")
     up.add_argument(
         "--mission", metavar="FILE", help="one vehicle per [[agents]] entry (system id = agent id), instead of counts"
     )
