@@ -53,6 +53,7 @@ class StreamSchedule:
         self.last_heartbeat: tuple[int, int, int] | None = None  #: (base_mode, custom_mode, system_status)
         self._last_home: np.ndarray | None = None
         self._budgets: list[float | None] = [None] * len(face.links)  #: each link's MAV_<i>_RATE its slow is for
+        self._rate_params = [f"MAV_{link.index}_RATE" for link in face.links]  #: each link's parameter
         for link in face.links:
             for mid in face.builders.ids():
                 self.set_rate(link, mid, DEFAULT_RATES_HZ.get(mid, 0.0), 0.0)
@@ -117,8 +118,8 @@ class StreamSchedule:
     def _keep_budgets(self) -> None:
         """Set each link's slow-down for its ``MAV_<i>_RATE`` when it or the link's streams changed."""
         values = self.face.autopilot.params.values
-        for link in self.face.links:
-            rate = float(values.get(f"MAV_{link.index}_RATE", 0.0))  # (an autopilot may have none)
+        for link, name in zip(self.face.links, self._rate_params):
+            rate = float(values.get(name, 0.0))  # (an autopilot may have none)
             if rate == self._budgets[link.index]:
                 continue
             self._budgets[link.index] = rate
