@@ -336,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_replay_parser(commands)
 
+    from concord.export import add_export_parser  # `concord export`: a run folder's tables as parquet or csv
+
+    add_export_parser(commands)
+
     mission = commands.add_parser(
         "mission", help="check and simulate consensus mission files", description="Consensus mission files."
     )

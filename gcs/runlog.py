@@ -13,6 +13,8 @@ It holds:
 - ``conditions.json``, ``summary.json``: written by the caller with
   :meth:`RunFolder.write_json`, atomically (a temporary file in the folder, flushed,
   fsynced and renamed over the name), so a reader or a crash never sees half a file;
+- ``run.mcap``: the run for Foxglove, PlotJuggler and the ``mcap`` library, written as it goes
+  (:mod:`gcs.record.writer`; :attr:`RunFolder.mcap`);
 - ``events.log``: one line per event, ``<UTC ISO time>  <text>``, appended and flushed
   line by line (:meth:`RunFolder.log_event`), so it survives a crash up to the last line.
 
@@ -34,6 +36,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO
 
+from gcs.record.writer import MCAP_NAME, RunMcap
 from mission.command_line import Record, json_ready, json_text, printable
 from mission.files.summary import RefusalTotals
 
@@ -216,6 +219,7 @@ class RunFolder:
         self.path = Path(path)
         self._clock = clock
         self.tlog = TlogWriter(self.path / TLOG_NAME)
+        self.mcap = RunMcap(self.path / MCAP_NAME)
         self._failures: dict[str, str] = {}  #: file name → why its first failed write failed
         self._events: io.TextIOWrapper | None = open(  # noqa: SIM115 (closed by close())
             self.path / EVENTS_NAME, "a", encoding="utf-8", buffering=1
@@ -259,6 +263,7 @@ class RunFolder:
             "mission_source": os.fspath(Path(mission_path).resolve()) if mission_path is not None else None,
             "mission_file": MISSION_NAME if (mission_path is not None or mission_text is not None) else None,
             "tlog": TLOG_NAME,
+            "mcap": MCAP_NAME,
         }
         folder.write_json(RUN_NAME, {**meta, **(info or {})})
         return folder
@@ -321,12 +326,14 @@ class RunFolder:
     def failures(self) -> list[str]:
         """``<file>: <why>`` for each file that could not be (wholly) written."""
         tlog = [f"{TLOG_NAME}: {self.tlog.errors} writes failed, the first: {self.tlog.first_error}"]
-        return [f"{name}: {why}" for name, why in self._failures.items()] + (tlog if self.tlog.errors else [])
+        mcap = [f"{MCAP_NAME}: written up to its last chunk, then a write failed: {self.mcap.first_error}"]
+        return ([f"{name}: {why}" for name, why in self._failures.items()] + (tlog if self.tlog.errors else [])
+                + (mcap if self.mcap.errors else []))
 
     @property
     def incomplete(self) -> bool:
         """Whether some write into the folder failed."""
-        return bool(self._failures) or self.tlog.errors > 0
+        return bool(self._failures) or self.tlog.errors > 0 or self.mcap.errors > 0
 
     def log_event(self, text: str, unix_time_s: float | None = None) -> None:
         """Append ``<UTC ISO time>  <text>`` to ``events.log`` (one line: newlines in
@@ -343,8 +350,9 @@ class RunFolder:
             self._failures.setdefault(EVENTS_NAME, _why(error))
 
     def close(self) -> None:
-        """Close the tlog and the events log. Safe to call twice."""
+        """Close the tlog, the MCAP file and the events log. Safe to call twice."""
         self.tlog.close()
+        self.mcap.close()
         if self._events is not None:
             try:
                 self._events.close()

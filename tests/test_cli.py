@@ -144,7 +144,7 @@ def test_bare_concord_greets_with_every_command_in_one_line_each(capsys):
     code, out, err = run(capsys)
     assert code == 0 and err == ""
     listed = [line.split()[0] for line in out.splitlines() if line.startswith("  ")]
-    assert listed == ["up", "gcs", "replay", "mission", "sweep", "flight-test", "fleet", "sitl", "world"]
+    assert listed == ["up", "gcs", "replay", "export", "mission", "sweep", "flight-test", "fleet", "sitl", "world"]
     assert "concord up" in out
 
 

@@ -649,7 +649,7 @@ def test_run_folder_json_is_atomic_and_strict(tmp_path):
         run.write_json("conditions.json", [{"holds": True}])
         assert json.loads(run.conditions_path.read_text()) == [{"holds": True}]
         assert sorted(p.name for p in run.path.iterdir()) == [
-            "conditions.json", "events.log", "mission.toml", "run.json", "summary.json", "traffic.tlog"]
+            "conditions.json", "events.log", "mission.toml", "run.json", "run.mcap", "summary.json", "traffic.tlog"]
         with pytest.raises(ValueError):
             run.write_json("../escape.json", {})
         with pytest.raises(TypeError):

@@ -23,6 +23,7 @@ import pytest
 from concord.cli import main
 from concord.up import DEFAULT_MISSION, NO_APP_LINE, default_mission_path
 from tests.recorded import HELD_BY_UP, recorded, same
+from tests.run_mcap import check_run_mcap
 from tests.terminal import terminal_app
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,6 +135,7 @@ def test_default_mission_headless_reaches_consensus_like_the_simulator(tmp_path)
     for name in ("trajectories.png", "positions.png", "wheels.png", "pwm.png", "attitude.png", "summary.md"):
         assert (folder / name).stat().st_size > 1000, name
     assert summary["lockstep"] and summary["min_robot_separation_m"] >= 0.32
+    check_run_mcap(folder)
 
     # the simulator: the same run, and its series ends where the run's final positions are
     reference = simulated(default_mission_path(), tmp_path / "simulated")
@@ -171,6 +173,10 @@ def test_every_example_mission_headless_reaches_consensus_where_the_simulator_do
     reference = recorded(name, "vehicles")
     assert reference["model"] == "vehicles" and summary["model"] == "mavlink"
     assert same(without(summary, HOW_IT_RAN), without(reference, HOW_IT_RAN)) == []
+    topics = check_run_mcap(run_folder(done.stdout))  # run.mcap: poses, schemas, the final positions
+    rounds = topics.get("/coordinator/rounds", [])
+    assert len(rounds) == summary.get("samples", 0)
+    assert len(topics.get("/topology", [])) == len(rounds) + (name == "ch4-event-triggered")
 
 
 @pytest.mark.timeout(90)

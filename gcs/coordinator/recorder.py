@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Callable
 
 import numpy as np
 
@@ -78,6 +79,8 @@ class Recorder:
         self._rows = 0
         self._last_t = -math.inf
         self.next_s = 0.0  #: mission time of the next row
+        #: called with (mission time, the row's fields (N, fields)) after each row is kept
+        self.on_row: Callable[[float, np.ndarray], None] | None = None
 
     @property
     def recorded(self) -> bool:
@@ -104,6 +107,8 @@ class Recorder:
         duty[:] = pwm_us_to_duty_pct(duty)
         self._keep(np.array([tau]).tobytes() + per.tobytes())
         self._rows += 1
+        if self.on_row is not None:
+            self.on_row(tau, per)
 
     def _keep(self, data: bytes) -> None:
         """One row to the file or, once the disk has refused one (full, or a file-size

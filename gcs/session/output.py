@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
+from gcs.record.messages import log as log_message
 from gcs.session.lines import progress_line, status_line
 from mission import protocols
 from mission.command_line import Record, emit
@@ -22,6 +23,7 @@ if TYPE_CHECKING:
     from gcs.fleet_model import FleetModel
     from gcs.link import GcsLink
     from gcs.lockstep import LockstepStation
+    from gcs.record.follow import RunFollower
     from mission.maths.conditions import Condition
     from mission.maths.ideal import IdealRun
 
@@ -67,6 +69,7 @@ class Output:
         self.app = app  #: under the app: nothing is printed (the app shows the event log)
         self.folder: RunFolder | None = None  #: the run folder, once made (None again if discarded)
         self.station: Station | None = None  #: whose event log the lines go to, once made
+        self.follower: RunFollower | None = None  #: what writes the coordinator's run into run.mcap
         self._shown_events = 0
         self._next_status = 0.0
         self._last_status = -math.inf
@@ -107,11 +110,15 @@ class Output:
             self.folder.log_event(line)
 
     def emit_events(self) -> None:
-        """Append the station's new events to events.log and, headless, print them."""
+        """Append the station's new events to events.log and run.mcap's ``/log`` and, headless, print them."""
         station = self.station
         assert station is not None, "the session is open"
         for row in station.events[self._shown_events:]:
             self.line(progress_line(row))
+            if self.folder is not None:
+                when = row.wall_s if row.wall_s is not None else self.now()
+                name = "concord" if row.sysid is None else f"vehicle {row.sysid}"
+                self.folder.mcap.write("/log", "foxglove.Log", when, log_message(when, row.level, row.text, name))
         self._shown_events = len(station.events)
 
     def status(self, coordinator: Coordinator, model: FleetModel, now: float, wall: float, pace: float) -> None:
@@ -132,6 +139,27 @@ class Output:
                 self.line(line)
 
     # --- the run folder ------------------------------------------------------------------------
+
+    def describe(self, info: Record) -> None:
+        """run.mcap's metadata: the run's facts (run.json's ``info``) and the mission file's text."""
+        assert self.folder is not None, "a run folder is made before it is described"
+        self.folder.mcap.metadata("run", info)
+        mission = self.folder.mission_path
+        if mission.is_file():
+            self.folder.mcap.metadata("mission", {"toml": mission.read_text(encoding="utf-8", errors="replace")})
+
+    def follow(self, coordinator: Coordinator, now: Callable[[], float]) -> None:
+        """Write ``coordinator``'s run into run.mcap as it goes (``now``: the station's time)."""
+        from gcs.record.follow import RunFollower
+
+        assert self.folder is not None, "a run folder is made before the coordinator"
+        self.follower = RunFollower(self.folder.mcap, coordinator, now)
+
+    def keep_conditions(self, conditions: list[Record]) -> None:
+        """conditions.json, and the same in run.mcap's metadata."""
+        assert self.folder is not None, "a run folder is made before the mission's conditions are kept"
+        self.keep("conditions.json", conditions)
+        self.folder.mcap.metadata("conditions", {"json": conditions})
 
     def keep(self, name: str, data: object, *, tries: int = 1) -> bool:
         """Write ``name`` into the run folder; if that fails, one line on stderr. Whether written."""
@@ -185,11 +213,14 @@ class Output:
 
         c, folder = coordinator, self.folder
         assert folder is not None  # the results of a mission run are written in its folder
+        if self.follower is not None:
+            self.follower.finish()
         summary = c.outcome.summary(interrupted)
         summary["reached_at_s"] = c.outcome.reached_at
         summary.update(facts)
         if not self.keep("summary.json", summary, tries=2):
             emit(json_text(json_ready(summary)), sys.stderr)
+        folder.mcap.metadata("summary", {"json": json_text(json_ready(summary))})
         record = c.outcome.record()
         # the times above are the station's now: this pair, read together, puts them on the tlog's clock
         record["clock"] = {"monotonic_s": self.now(), "unix_s": self.unix()}

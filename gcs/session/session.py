@@ -262,9 +262,11 @@ class Session:
             self.output.warn(f"cannot listen on {listen}: {error} (another ground station? {hint})")
             self.output.discard()  # nothing ran: no folder is left behind
             return 2
+        self.output.describe(info)
         if m is not None:
             self.coordinator = Coordinator(m, self.link, self.model, override=self.override,
                                            wall=time.monotonic, wall_floor=self.wall_floor)
+            self.output.follow(self.coordinator, self.station_now)
         self.station = self.output.station = Station(self.link, self.model, self.coordinator, mission=m)
         if self.in_lockstep:
             from gcs.lockstep import LockstepStation
@@ -286,7 +288,7 @@ class Session:
         assert self.coordinator is not None  # made above, with the mission
         for condition in self.coordinator.conditions:
             self.output.say(condition.line(), level="info" if condition.holds else "warning")
-        self.output.keep("conditions.json", [c.as_dict() for c in self.coordinator.conditions])
+        self.output.keep_conditions([c.as_dict() for c in self.coordinator.conditions])
         return None
 
     def _start_fleet(self) -> None:

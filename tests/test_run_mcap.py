@@ -1,0 +1,221 @@
+"""run.mcap and ``concord.open_run`` (issue 33): the messages against Foxglove's published
+schemas, a file cut short or corrupt, a folder that is not a run, an older run without
+run.mcap, ``concord export`` and ``concord.open_sweep``; and a run killed mid-mission.
+The whole file of a real run is held to the issue's "done when" in test_up
+(:func:`tests.run_mcap.check_run_mcap`)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import jsonschema
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+import concord
+from concord.cli import main
+from concord.runs import RunError
+from gcs.record import messages
+from gcs.record.reader import McapError, read_mcap
+from gcs.record.writer import RunMcap
+from gcs.runlog import RunFolder
+from mission.frames import quaternion_to_euler
+from tests.test_up import EXAMPLES, FREE
+from tests.test_up import concord as concord_command
+
+angles = st.floats(-math.pi, math.pi) | st.just(math.nan)
+
+
+def valid(name: str, message: dict) -> None:
+    jsonschema.Draft7Validator(messages.schema(name)).validate(json.loads(messages.encode(message)))
+
+
+@given(st.floats(-50, 50), st.floats(-50, 50), st.floats(0, 5) | st.just(math.nan), angles, angles, angles,
+       st.floats(0, 1e6))
+def test_a_pose_is_foxglove_s_pose_in_frame_and_its_quaternion_its_angles(x, y, z, roll, pitch, yaw, t):
+    pose = messages.pose(t, x, y, z, roll, pitch, yaw)
+    valid("foxglove.PoseInFrame", pose)
+    q = pose["pose"]["orientation"]
+    back = quaternion_to_euler((q["w"], q["x"], q["y"], q["z"]))
+    want = [a if math.isfinite(a) else 0.0 for a in (roll, pitch, yaw)]
+    if abs(want[1]) < 1.5:  # (away from the pitch singularity)
+        assert np.allclose(np.cos(back), np.cos(want), atol=1e-6) and np.allclose(np.sin(back), np.sin(want), atol=1e-6)
+    assert pose["timestamp"]["sec"] * 10**9 + pose["timestamp"]["nsec"] == messages.nanoseconds(t)
+
+
+def test_lines_logs_and_concord_s_own_messages_are_valid():
+    valid("foxglove.SceneUpdate", messages.lines(3.0, "topology", [((0, 0, 0), (1, 1, 0.3))]))
+    valid("foxglove.SceneUpdate", messages.lines(3.0, "topology", []))
+    for level in ("info", "warning", "error", "something else"):
+        valid("foxglove.Log", messages.log(1.5, level, "vehicle 3: lost", "vehicle 3"))
+    valid("concord.Setpoint", {"t": 1.0, "id": 3, "k": 2, "state": "RUNNING", "target_x": None, "target_y": 0.5})
+    valid("concord.MissionState", {"session_s": 2.0, "t_s": None, "state": "preparing"})
+    with pytest.raises(jsonschema.ValidationError):
+        valid("foxglove.PoseInFrame", {"timestamp": {"sec": 0, "nsec": 0}, "frame_id": "arena"})
+    with pytest.raises(ValueError):
+        messages.encode({"x": math.nan})  # JSON has no NaN: the builders write null
+
+
+def write_some(path: Path, rows: int, close: bool = True) -> RunMcap:
+    mcap = RunMcap(path)
+    mcap.metadata("mission", {"toml": "name = 'x'\n"})
+    for k in range(rows):
+        t = 0.1 * k
+        mcap.write("/vehicle/1/pose", "foxglove.PoseInFrame", t, messages.pose(t, t, 0.0, 0.0, 0.0, 0.0, 0.0))
+        mcap.write("/vehicle/1/state", "concord.VehicleState", t,
+                   {"t": t, "id": 1, "kind": "rover", "x": t, "y": 0.0, "z": 0.0, "yaw": 0.0})
+    if close:
+        mcap.close()
+    return mcap
+
+
+def test_a_file_cut_short_is_read_up_to_its_last_chunk(tmp_path):
+    """A run killed mid-way: the chunks finished (every CHUNK_EVERY_S of simulated time) are
+    there, the file says it is partial, never a traceback."""
+    whole = tmp_path / "whole.mcap"
+    mcap = write_some(whole, 200, close=False)  # 20 s: three chunks finished, the fourth open
+    cut = tmp_path / "cut.mcap"
+    shutil.copyfile(whole, cut)  # what a SIGKILL leaves
+    mcap.close()
+    full, part = read_mcap(whole), read_mcap(cut)
+    assert full.complete and full.problem is None and len(full.topics["/vehicle/1/pose"]) == 200
+    assert not part.complete and part.problem
+    assert 100 <= len(part.topics["/vehicle/1/pose"]) < 200
+    assert [t for t, _ in part.topics["/vehicle/1/pose"]] == [t for t, _ in full.topics["/vehicle/1/pose"]][
+        :len(part.topics["/vehicle/1/pose"])]
+    for size in (20, 1000, whole.stat().st_size - 7):  # cut anywhere
+        (tmp_path / "short.mcap").write_bytes(whole.read_bytes()[:size])
+        short = read_mcap(tmp_path / "short.mcap")
+        assert not short.complete and short.problem
+
+
+def test_a_corrupt_file_or_no_run_is_a_clear_error(tmp_path, capsys):
+    (tmp_path / "garbage.mcap").write_bytes(b"not an mcap file at all")
+    with pytest.raises(McapError, match="not an MCAP file"):
+        read_mcap(tmp_path / "garbage.mcap")
+    good = tmp_path / "good.mcap"
+    write_some(good, 50)
+    data = bytearray(good.read_bytes())
+    data[200:260] = b"\xff" * 60  # a chunk's bytes overwritten
+    (tmp_path / "bad.mcap").write_bytes(bytes(data))
+    assert read_mcap(tmp_path / "bad.mcap").problem  # what came before stands; no exception
+    run = tmp_path / "run"
+    run.mkdir()
+    shutil.copyfile(tmp_path / "garbage.mcap", run / "run.mcap")
+    with pytest.raises(RunError, match="not an MCAP file"):
+        concord.open_run(run)
+    with pytest.raises(RunError, match="not a run folder"):
+        concord.open_run(tmp_path)
+    with pytest.raises(RunError, match="not a folder"):
+        concord.open_run(tmp_path / "nothing")
+    assert main(["export", str(run), "--to", "csv"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not an MCAP file" in err and "Traceback" not in err
+    with pytest.raises(RunError, match="not a sweep folder"):
+        concord.open_sweep(tmp_path)
+
+
+def test_a_full_disk_ends_the_file_s_writing_and_is_counted(tmp_path):
+    folder = RunFolder.create(tmp_path, mission_text="x = 1\n")
+    folder.mcap._file.close()  # as a write on a full disk fails
+    folder.mcap.write("/log", "foxglove.Log", 1.0, messages.log(1.0, "info", "one"))
+    folder.mcap.write("/log", "foxglove.Log", 6.0, messages.log(6.0, "info", "two"))  # a chunk due: written
+    folder.mcap.write("/log", "foxglove.Log", 12.0, messages.log(12.0, "info", "three"))  # nothing more tried
+    assert folder.incomplete and folder.mcap.errors == 1
+    assert [line for line in folder.failures if line.startswith("run.mcap")]
+    folder.close()
+
+
+@pytest.fixture(scope="module")
+def a_run(tmp_path_factory) -> Path:
+    """Chapter 3's four robots through ``concord up --headless --speedup max``: its run folder."""
+    runs = tmp_path_factory.mktemp("runs")
+    mission = str(EXAMPLES / "ch3-first-order.toml")
+    argv = concord_command("up", "--headless", "--speedup", "max", mission, *FREE, "--runs-dir", str(runs))
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    return Path(done.stdout.strip().splitlines()[-1])
+
+
+def test_export_writes_every_table_as_parquet_and_csv(a_run, tmp_path, capsys):
+    run = concord.open_run(a_run)
+    assert main(["export", str(a_run), "--to", "parquet", "--out", str(tmp_path / "p")]) == 0
+    assert main(["export", str(a_run), "--to", "csv", "--out", str(tmp_path / "c")]) == 0
+    for name in ("positions", "states", "broadcasts", "events"):
+        table = run.table(name)
+        assert len(table) > 0, name
+        parquet = pd.read_parquet(tmp_path / "p" / f"{name}.parquet")
+        csv = pd.read_csv(tmp_path / "c" / f"{name}.csv")
+        assert list(parquet.columns) == list(table.columns) == list(csv.columns)
+        assert len(parquet) == len(csv) == len(table)
+    out = capsys.readouterr().out
+    assert "positions.parquet" in out and "events.csv" in out
+    assert (run.broadcasts["kind"] == "round").all() and set(run.broadcasts["id"]) == {1, 2, 3, 4}
+    started = run.events[run.events["text"].str.contains("started: every vehicle")]
+    assert len(started) == 1 and started["t"].iloc[0] == pytest.approx(0.0, abs=0.2)
+    final = run.positions.groupby("id").last()
+    for agent, xy in run.summary["final"].items():
+        assert final.loc[int(agent), ["x", "y"]].tolist() == pytest.approx(xy, abs=0.01)
+
+
+def test_an_older_run_is_read_from_its_tlog_and_says_what_it_lacks(a_run, tmp_path):
+    older = tmp_path / "older"
+    shutil.copytree(a_run, older)
+    (older / "run.mcap").unlink()
+    run = concord.open_run(older)
+    assert run.source == "traffic.tlog" and any("older run" in line for line in run.partial)
+    assert sorted(run.positions["id"].unique()) == [1, 2, 3, 4]
+    new = concord.open_run(a_run)
+    for agent, xy in run.summary["final"].items():  # the tlog's last positions are the run's last
+        last = run.positions[run.positions["id"] == int(agent)].iloc[-1]
+        assert [last["x"], last["y"]] == pytest.approx(xy, abs=0.05)
+    during = run.positions["t"].dropna()
+    assert during.min() == pytest.approx(0.0, abs=0.5)
+    assert during.max() == pytest.approx(new.positions["t"].max(), abs=0.5)
+    assert len(run.broadcasts) == len(new.broadcasts) and len(run.events) > 0
+
+
+def test_a_sweep_opens_as_a_table(tmp_path):
+    sweep = tmp_path / "sweep"
+    sweep.mkdir()
+    (sweep / "results.csv").write_text("run,period_s,reached\n0,1.0,True\n1,2.0,False\n")
+    (sweep / "summary.json").write_text(json.dumps({"runs": 2}))
+    opened = concord.open_sweep(sweep)
+    assert list(opened.results["period_s"]) == [1.0, 2.0] and opened.summary == {"runs": 2}
+
+
+@pytest.mark.timeout(120)
+def test_a_ground_station_killed_mid_mission_leaves_a_readable_run_mcap(tmp_path):
+    """SIGKILL (nothing closes the file): open_run reads the rows up to the last finished
+    chunk and says the file is partial."""
+    runs = tmp_path / "runs"
+    up = subprocess.Popen(concord_command("up", "--headless", "--speedup", "2", str(EXAMPLES / "ch3-first-order.toml"),
+                                          *FREE, "--runs-dir", str(runs)),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 90
+        for line in up.stdout:
+            if line.startswith("t =") and float(line.split()[2]) >= 8.0 or time.monotonic() > deadline:
+                break
+        up.send_signal(signal.SIGKILL)
+        up.wait(timeout=30)
+    finally:
+        subprocess.run(["pkill", "-9", "-s", str(up.pid)], check=False)  # its vehicles, in its session
+        if up.poll() is None:
+            up.kill()
+            up.wait()
+    (folder,) = runs.iterdir()
+    run = concord.open_run(folder)
+    said = " ".join(run.partial)
+    assert "run.mcap: the file is cut short" in said and "summary.json: missing" in said, run.partial
+    assert sorted(run.positions["id"].unique()) == [1, 2, 3, 4]
+    assert run.positions["t"].max() >= 2.0  # a chunk every 5 s of the session's time: up to 10 s of it
