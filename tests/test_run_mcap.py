@@ -48,7 +48,7 @@ def test_a_pose_is_foxglove_s_pose_in_frame_and_its_quaternion_its_angles(x, y, 
     back = quaternion_to_euler((q["w"], q["x"], q["y"], q["z"]))
     want = [a if math.isfinite(a) else 0.0 for a in (roll, pitch, yaw)]
     if abs(want[1]) < 1.5:  # (away from the pitch singularity)
-        assert np.allclose(np.cos(back), np.cos(want), atol=1e-6) and np.allclose(np.sin(back), np.sin(want), atol=1e-6)
+        assert np.allclose(np.cos(back), np.cos(want), atol=1e-5) and np.allclose(np.sin(back), np.sin(want), atol=1e-5)
     assert pose["timestamp"]["sec"] * 10**9 + pose["timestamp"]["nsec"] == messages.nanoseconds(t)
 
 
@@ -219,3 +219,27 @@ def test_a_ground_station_killed_mid_mission_leaves_a_readable_run_mcap(tmp_path
     assert "run.mcap: the file is cut short" in said and "summary.json: missing" in said, run.partial
     assert sorted(run.positions["id"].unique()) == [1, 2, 3, 4]
     assert run.positions["t"].max() >= 2.0  # a chunk every 5 s of the session's time: up to 10 s of it
+
+
+def test_a_fleet_beyond_fifty_takes_turns_and_every_vehicle_ends_where_the_run_did(tmp_path):
+    """120 vehicles: each written every third record step, in turn, and all at the end."""
+    from gcs.record.follow import RunFollower
+    from tests.bench.bench_mcap import WIDTH, fake_coordinator
+
+    coordinator = fake_coordinator(120)
+    mcap = RunMcap(tmp_path / "run.mcap")
+    follower = RunFollower(mcap, coordinator, lambda: 1.0 + len(written))
+    written: list[np.ndarray] = []
+    for k in range(10):
+        per = np.full((120, WIDTH), float(k))
+        written.append(per)
+        coordinator.recorder.on_row(0.1 * k, per)
+    follower.finish()
+    mcap.close()
+    content = read_mcap(tmp_path / "run.mcap")
+    poses = {topic: rows for topic, rows in content.topics.items() if topic.endswith("/pose")}
+    assert len(poses) == 120
+    assert {len(rows) for rows in poses.values()} <= {4, 5}  # 10 steps / 3, and the last one
+    assert all(rows[-1][1]["pose"]["position"]["x"] == 9.0 for rows in poses.values())
+    per_step = [sum(1 for rows in poses.values() for t, _ in rows if t == 1.0 + k + 1) for k in range(9)]
+    assert per_step == [40] * 9  # an even load: a third of the fleet a step

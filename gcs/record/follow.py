@@ -20,6 +20,7 @@ from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from gcs.coordinator import Coordinator
+    from gcs.coordinator.common import Agent
     from mission.maths.graphs import Graph
 
 #: where each field of a recorder row starts in a vehicle's floats
@@ -29,6 +30,9 @@ for _name, _width in ROW_FIELDS:
     _AT[_name] = _start
     _start += _width
 del _start, _name, _width
+
+
+FULL_RECORD_FLEET = 50  #: vehicles written at every record step; a larger fleet's take turns
 
 
 def vehicle_topic(agent: int, stream: str) -> str:
@@ -51,39 +55,60 @@ class RunFollower:
         self._statuses: dict[int, object] = {}  #: each vehicle's CONCORD_STATUS last written
         self._z = np.zeros(len(self.agents))  #: each vehicle's last known height, for the graph's lines
         self._graph: Graph | None = None
+        self._rows = 0  #: record steps seen
+        self._written = [0] * len(self.agents)  #: the step each vehicle was last written at
+        self._last: tuple[float, float, np.ndarray] | None = None  #: (now, tau, row) of the last step
         coordinator.recorder.on_row = self.row
 
     def row(self, tau: float, per: np.ndarray) -> None:
-        """One record step at mission time ``tau``: ``per`` (N, fields) in ROW_FIELDS order."""
-        now, mcap = self.now(), self.mcap
-        if not mcap.writing:
+        """One record step at mission time ``tau``: ``per`` (N, fields) in ROW_FIELDS order.
+        Beyond :data:`FULL_RECORD_FLEET` vehicles each is written every ``ceil(N / 50)``
+        steps, in turn by its place in the mission, so the file grows as a 50-vehicle fleet's."""
+        now = self.now()
+        if not self.mcap.writing:
             return
-        xy, z, vel, heading = _AT["xy"], _AT["z"], _AT["vel"], _AT["heading"]
-        att, ref, wheels, duty = _AT["att"], _AT["ref"], _AT["wheels"], _AT["duty"]
-        for a in self.agents:
-            f = per[a.index]
-            if not math.isfinite(f[xy]):
-                continue  # not heard yet: nothing to draw
-            quad = a.kind == Kind.QUAD
-            yaw = f[att + 2] if quad and math.isfinite(f[att + 2]) else f[heading]
-            height = f[z] if math.isfinite(f[z]) else 0.0
-            self._z[a.index] = height
-            pose_topic, state_topic, _ = self._topics[a.sysid]
-            mcap.write(pose_topic, "foxglove.PoseInFrame", now,
-                       messages.pose(now, f[xy], f[xy + 1], height, f[att], f[att + 1], yaw))
-            n = messages.number
-            mcap.write(state_topic, "concord.VehicleState", now, {
-                "t": tau, "id": a.sysid, "kind": str(a.kind), "x": n(f[xy]), "y": n(f[xy + 1]), "z": n(f[z]),
-                "vx": n(f[vel]), "vy": n(f[vel + 1]), "yaw": n(yaw), "roll": n(f[att]), "pitch": n(f[att + 1]),
-                "roll_ref": n(f[ref]), "pitch_ref": n(f[ref + 1]), "wheel_left": n(f[wheels]),
-                "wheel_right": n(f[wheels + 1]), "duty": [n(d) for d in f[duty:duty + 4]]})
+        self._rows += 1
+        every = math.ceil(len(self.agents) / FULL_RECORD_FLEET)
+        due = self.agents if every == 1 else [a for a in self.agents if (self._rows + a.index) % every == 0]
+        self._last = (now, tau, per)
+        self._vehicles(now, tau, per, due)
         self._changes(now, tau)
 
+    def _vehicles(self, now: float, tau: float, per: np.ndarray, agents: list[Agent]) -> None:
+        """The poses and states of ``agents`` from the row ``per``."""
+        values = np.round(per, messages.DECIMALS)
+        rows, known = values.tolist(), np.isfinite(values).tolist()
+        xy, z, vel, heading = _AT["xy"], _AT["z"], _AT["vel"], _AT["heading"]
+        att, ref, wheels, duty = _AT["att"], _AT["ref"], _AT["wheels"], _AT["duty"]
+        t = round(tau, messages.DECIMALS)
+        for a in agents:
+            f, ok = rows[a.index], known[a.index]
+            if not ok[xy]:
+                continue  # not heard yet: nothing to draw
+            v = [x if good else None for x, good in zip(f, ok)]
+            yaw = v[att + 2] if a.kind == Kind.QUAD and ok[att + 2] else v[heading]
+            height = f[z] if ok[z] else 0.0
+            self._z[a.index] = height
+            self._written[a.index] = self._rows
+            pose_topic, state_topic, _ = self._topics[a.sysid]
+            self.mcap.write(pose_topic, "foxglove.PoseInFrame", now, messages.pose(
+                now, f[xy], f[xy + 1], height, f[att], f[att + 1], yaw if yaw is not None else math.nan))
+            self.mcap.write(state_topic, "concord.VehicleState", now, {
+                "t": t, "id": a.sysid, "kind": str(a.kind), "x": v[xy], "y": v[xy + 1], "z": v[z], "vx": v[vel],
+                "vy": v[vel + 1], "yaw": yaw, "roll": v[att], "pitch": v[att + 1], "roll_ref": v[ref],
+                "pitch_ref": v[ref + 1], "wheel_left": v[wheels], "wheel_right": v[wheels + 1],
+                "duty": v[duty:duty + 4]})
+
     def finish(self) -> None:
-        """What changed after the last record step (the end's states and setpoints)."""
-        if self.mcap.writing:
-            tau = self.coordinator.clock.t_end
-            self._changes(self.now(), tau if tau is not None else 0.0)
+        """What changed after the last record step (the end's states and setpoints), and the
+        last step of every vehicle it skipped (so each topic ends where the run did)."""
+        if not self.mcap.writing:
+            return
+        if self._last is not None:
+            now, tau, per = self._last
+            self._vehicles(now, tau, per, [a for a in self.agents if self._written[a.index] != self._rows])
+        t_end = self.coordinator.clock.t_end
+        self._changes(self.now(), t_end if t_end is not None else 0.0)
 
     def _changes(self, now: float, tau: float) -> None:
         for change in self.coordinator.log.states[self._states:]:

@@ -18,6 +18,8 @@ from mission.frames import quaternion
 
 ARENA_FRAME = "arena"  #: the frame_id of every pose and line: the arena's ENU frame (docs/frames.md)
 
+DECIMALS = 5  #: places kept of a position (m), velocity (m/s) or angle (rad)
+QUATERNION_DECIMALS = 6  #: places kept of a quaternion's components (about 2 µrad)
 #: Foxglove's log levels (foxglove.LogLevel) for the levels of the station's event log
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4}
 
@@ -99,17 +101,21 @@ def nanoseconds(t_s: float) -> int:
 
 
 def number(v: float) -> float | None:
-    """A float for JSON: None (null) where it is not finite."""
+    """A float for JSON to :data:`DECIMALS` places (10 µm, 10 µrad: below what OptiTrack and the
+    IMU resolve, and digits beyond compress badly); None (null) where it is not finite."""
     v = float(v)
-    return v if math.isfinite(v) else None
+    return round(v, DECIMALS) if math.isfinite(v) else None
 
 
 def pose(t_s: float, x: float, y: float, z: float, roll: float, pitch: float, yaw: float) -> dict:
-    """A ``foxglove.PoseInFrame`` in the arena frame; an angle not known counts as 0."""
+    """A ``foxglove.PoseInFrame`` in the arena frame (to :data:`DECIMALS` places); an angle or
+    height not known counts as 0."""
     w, qx, qy, qz = quaternion(*(a if math.isfinite(a) else 0.0 for a in (roll, pitch, yaw)))
     return {"timestamp": stamp(t_s), "frame_id": ARENA_FRAME,
-            "pose": {"position": {"x": float(x), "y": float(y), "z": float(z) if math.isfinite(z) else 0.0},
-                     "orientation": {"x": qx, "y": qy, "z": qz, "w": w}}}
+            "pose": {"position": {"x": round(float(x), DECIMALS), "y": round(float(y), DECIMALS),
+                                  "z": round(float(z), DECIMALS) if math.isfinite(z) else 0.0},
+                     "orientation": {"x": round(qx, QUATERNION_DECIMALS), "y": round(qy, QUATERNION_DECIMALS),
+                                     "z": round(qz, QUATERNION_DECIMALS), "w": round(w, QUATERNION_DECIMALS)}}}
 
 
 def lines(t_s: float, entity: str, segments: Iterable[tuple[Sequence[float], Sequence[float]]],
