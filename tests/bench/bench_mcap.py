@@ -51,7 +51,7 @@ def measure(n: int, minutes: float, period_s: float) -> dict[str, float]:
         path = Path(folder) / "run.mcap"
         mcap = RunMcap(path)
         clock = {"now": 0.0}
-        follower = RunFollower(mcap, coordinator, lambda: clock["now"])
+        RunFollower(mcap, coordinator, lambda: clock["now"])  # (it hooks itself on the recorder)
         per = np.zeros((n, WIDTH))
         steps = int(minutes * 60 / RECORD_STEP_S)
         cpu = time.process_time()
