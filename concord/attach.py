@@ -26,7 +26,8 @@ import argparse
 from pathlib import Path
 
 from concord.args import whole_number_in
-from concord.up import add_session_arguments, draw_figures, on_terminal, run_app, session_inputs
+from concord.up import add_session_arguments, draw_figures, live_server, on_terminal, run_app, session_inputs
+from gcs.record.live import LiveError
 from gcs.session import Session
 from mission.command_line import fail
 from mission.wire.keys import SIGNING_KEY_NAME, WORLD_KEY_NAME, KeyFileError, folder_keys, read_key
@@ -118,8 +119,15 @@ def gcs_command(args: argparse.Namespace) -> int:
     if not on_terminal():
         return fail(_PROG, "the terminal app needs a terminal (stdin and stdout); "
                      "for a headless run use concord up --headless")
+    try:
+        live = live_server(args, _PROG, mission)
+    except LiveError as error:
+        return fail(_PROG, str(error))
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       signing_key=key, app=True, listen=args.listen, networks=args.networks, command=_PROG,
-                      world_url=args.world,
-                      world_key=world_key, figures=draw_figures)
-    return run_app(session)
+                      world_url=args.world, world_key=world_key, figures=draw_figures, live=live)
+    try:
+        return run_app(session)
+    finally:
+        if live is not None:
+            live.close()

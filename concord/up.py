@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg
+from gcs.record.live import LiveError
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
 from mission.command_line import emit, fail
 from mission.files.missionfile import examples_dir
@@ -27,6 +28,7 @@ from mission.wire.vehicle_args import read_signing_key
 
 if TYPE_CHECKING:
     from gcs.live import LiveService
+    from gcs.record.live import LiveServer
     from mission.files.missionfile import Mission
     from mission.maths.conditions import Condition
     from mission.maths.ideal import IdealRun
@@ -91,6 +93,33 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--signing-key", metavar="FILE",
                         help="MAVLink 2 signing key file (64 hex digits, readable by its owner alone) of the "
                         "vehicles and the ground station")
+    parser.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", type=foxglove_arg, metavar="[HOST:]PORT",
+                        help="also serve the run live over the Foxglove WebSocket protocol (default 127.0.0.1:8765, "
+                        "loopback: another HOST is reachable from other machines)")
+
+
+def foxglove_arg(text: str) -> tuple[str, int]:
+    """``--foxglove``'s address, checked (the server starts with the session)."""
+    from gcs.record.live import parse_address
+
+    try:
+        return parse_address(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+
+
+def live_server(args: argparse.Namespace, prog: str, mission: Mission | None) -> LiveServer | None:
+    """The Foxglove server ``--foxglove`` asks for (None without it), advertising ``mission``'s
+    topics, its address said in one line; LiveError (one line) if it cannot start."""
+    if args.foxglove is None:
+        return None
+    from gcs.record.follow import run_topics
+    from gcs.record.live import LiveServer
+
+    host, port = args.foxglove
+    server = LiveServer(host, port, topics=run_topics(mission.ids if mission is not None else ()))
+    emit(f"{prog}: serving the run live to Foxglove at {server.url} (Open connection → Foxglove WebSocket)")
+    return server
 
 
 def session_inputs(args: argparse.Namespace, path: Path | None) -> tuple[Mission | None, bytes | None, Path]:
@@ -138,13 +167,21 @@ def up_command(args: argparse.Namespace) -> int:
         headless = True
     if args.speedup is None and args.free_run:
         return fail("concord up", "--speedup max needs the world: leave out --free-run")
+    try:
+        live = live_server(args, _PROG, mission)
+    except LiveError as error:
+        return fail(_PROG, str(error))
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       gcs_port=args.gcs_port, api_ports=args.api_ports, signing_key_file=args.signing_key,
                       signing_key=key, sign=not args.no_signing, open_api=args.open_api, default=args.mission is None,
                       app=not headless, lockstep=not args.free_run, figures=draw_figures,
                       hosts=host_count(args.hosts, len(mission.agents) if mission is not None else 0, args.scheduler),
-                      scheduler=args.scheduler)
-    return session.run() if headless else run_app(session)
+                      scheduler=args.scheduler, live=live)
+    try:
+        return session.run() if headless else run_app(session)
+    finally:
+        if live is not None:
+            live.close()
 
 
 def draw_figures(run: IdealRun, folder: Path, summary: RunSummary, conditions: list[Condition]) -> list[Path]:

@@ -243,3 +243,51 @@ def test_a_fleet_beyond_fifty_takes_turns_and_every_vehicle_ends_where_the_run_d
     assert all(rows[-1][1]["pose"]["position"]["x"] == 9.0 for rows in poses.values())
     per_step = [sum(1 for rows in poses.values() for t, _ in rows if t == 1.0 + k + 1) for k in range(9)]
     assert per_step == [40] * 9  # an even load: a third of the fleet a step
+
+
+@pytest.mark.timeout(120)
+def test_concord_up_serves_the_run_live_to_foxglove(tmp_path):
+    """`concord up --foxglove 127.0.0.1:0`: a Foxglove WebSocket client (the protocol as
+    Foxglove speaks it) is advertised run.mcap's topics with their schemas and receives every
+    vehicle's pose while the mission runs."""
+    from tests.foxglove_client import collect
+
+    up = subprocess.Popen(concord_command("up", "--headless", "--speedup", "2", "--foxglove", "127.0.0.1:0",
+                                          str(EXAMPLES / "ch3-first-order.toml"), *FREE,
+                                          "--runs-dir", str(tmp_path / "runs")),
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = up.stdout.readline()
+        assert "serving the run live to Foxglove at ws://127.0.0.1:" in first, first
+        url = first.split(" at ")[1].split()[0]
+        poses = {f"/vehicle/{i}/pose" for i in (1, 2, 3, 4)}
+        got, info = collect(url, 60, poses | {"/log"})
+        up.send_signal(signal.SIGTERM)
+        out, err = up.communicate(timeout=60)
+    finally:
+        if up.poll() is None:
+            up.kill()
+            up.wait()
+    assert poses <= set(got), ({t: len(m) for t, m in got.items()}, out[-2000:], err[-2000:])
+    assert info["name"] == "concord"
+    schemas = {c["topic"]: (c["schemaName"], c["schemaEncoding"], c["encoding"]) for c in info["channels"]}
+    assert all(schemas[t] == ("foxglove.PoseInFrame", "jsonschema", "json") for t in poses)
+    for topic in poses:
+        valid("foxglove.PoseInFrame", got[topic][-1])
+    assert got.get("/log"), (info.get("closed"), {t: len(m) for t, m in got.items()}, out[-3000:], err[-2000:])
+
+
+def test_a_bad_or_busy_foxglove_address_is_one_line(tmp_path, capsys):
+    from gcs.record.live import LiveServer
+
+    with pytest.raises(SystemExit) as exited:
+        main(["up", "--headless", "--foxglove", "nowhere:port", "--runs-dir", str(tmp_path)])
+    assert exited.value.code == 2 and "expected [HOST:]PORT" in capsys.readouterr().err
+    taken = LiveServer("127.0.0.1", 0)
+    try:
+        code = main(["up", "--headless", "--foxglove", f"127.0.0.1:{taken.port}", "--runs-dir", str(tmp_path)])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "cannot serve Foxglove on 127.0.0.1:" in err, err
+        assert not list(tmp_path.iterdir())  # nothing started, no run folder
+    finally:
+        taken.close()

@@ -7,14 +7,14 @@ changed setpoints."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gcs.coordinator.recorder import ROW_FIELDS
 from gcs.record import messages
-from gcs.record.writer import RunMcap
+from gcs.record.writer import Sink
 from mission.command_line import json_ready
 from mission.vocabulary import Kind
 
@@ -32,6 +32,10 @@ for _name, _width in ROW_FIELDS:
 del _start, _name, _width
 
 
+#: the fleet's topics and their schemas (each vehicle's: ``/vehicle/<id>/`` and VEHICLE_SCHEMAS)
+TOPICS = {"/log": "foxglove.Log", "/coordinator/state": "concord.MissionState", "/coordinator/rounds": "concord.Round",
+          "/topology": "foxglove.SceneUpdate", "/network/events": "concord.NetworkEvent"}
+VEHICLE_SCHEMAS = ("foxglove.PoseInFrame", "concord.VehicleState", "concord.Setpoint")  #: pose, state, setpoint
 FULL_RECORD_FLEET = 50  #: vehicles written at every record step; a larger fleet's take turns
 
 
@@ -40,11 +44,20 @@ def vehicle_topic(agent: int, stream: str) -> str:
     return f"/vehicle/{agent}/{stream}"
 
 
-class RunFollower:
-    """Writes ``coordinator``'s run into ``mcap`` (see the module docstring); ``now`` is the
-    station's simulated time, the file's log time."""
+def run_topics(agents: Iterable[int]) -> dict[str, str]:
+    """Every topic a run of ``agents`` (ids) writes, and its schema's name."""
+    topics = dict(TOPICS)
+    for agent in agents:
+        topics.update((vehicle_topic(agent, stream), schema)
+                      for stream, schema in zip(("pose", "state", "setpoint"), VEHICLE_SCHEMAS))
+    return topics
 
-    def __init__(self, mcap: RunMcap, coordinator: Coordinator, now: Callable[[], float]) -> None:
+
+class RunFollower:
+    """Writes ``coordinator``'s run into ``mcap`` (run.mcap, perhaps live too: see the module
+    docstring); ``now`` is the station's simulated time, the file's log time."""
+
+    def __init__(self, mcap: Sink, coordinator: Coordinator, now: Callable[[], float]) -> None:
         self.mcap, self.coordinator, self.now = mcap, coordinator, now
         self.agents = sorted(coordinator.vehicles.values(), key=lambda a: a.index)
         self._topics = {a.sysid: tuple(vehicle_topic(a.sysid, s) for s in ("pose", "state", "setpoint"))
@@ -59,6 +72,8 @@ class RunFollower:
         self._written = [0] * len(self.agents)  #: the step each vehicle was last written at
         self._last: tuple[float, float, np.ndarray] | None = None  #: (now, tau, row) of the last step
         coordinator.recorder.on_row = self.row
+        for topic, schema in run_topics([a.sysid for a in self.agents]).items():
+            mcap.declare(topic, schema)
 
     def row(self, tau: float, per: np.ndarray) -> None:
         """One record step at mission time ``tau``: ``per`` (N, fields) in ROW_FIELDS order.

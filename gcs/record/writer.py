@@ -29,7 +29,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, Protocol
 
 from gcs.record import messages
 from mission.command_line import json_ready, json_text
@@ -38,6 +38,24 @@ MCAP_NAME = "run.mcap"
 CHUNK_EVERY_S = 5.0  #: simulated seconds between finished chunks at most
 CHUNK_BYTES = 1 << 20  #: a chunk is finished once it holds this many bytes (before compression)
 PROFILE = "concord"  #: the MCAP header's profile
+
+
+class Sink(Protocol):
+    """Where a run's messages go: :class:`RunMcap`, or the live server (:mod:`gcs.record.live`)."""
+
+    @property
+    def writing(self) -> bool:
+        """Whether it still takes messages."""
+        ...
+
+    def declare(self, topic: str, schema_name: str) -> None:
+        """``topic`` will carry ``schema_name``'s messages (its channel is made now)."""
+
+    def write(self, topic: str, schema_name: str, t_s: float, message: dict) -> None:
+        """One message on ``topic`` at simulated time ``t_s``."""
+
+    def metadata(self, name: str, values: dict[str, Any]) -> None:
+        """A metadata record ``name``."""
 
 
 class RunMcap:
@@ -81,6 +99,10 @@ class RunMcap:
                 sid = self._schemas[schema_name] = self._writer.register_schema(schema_name, "jsonschema", data)
             channel = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
         return channel
+
+    def declare(self, topic: str, schema_name: str) -> None:
+        """Register ``topic``'s channel now (a reader then lists it before its first message)."""
+        self._guard(lambda: self._channel(topic, schema_name))
 
     def write(self, topic: str, schema_name: str, t_s: float, message: dict) -> None:
         """One message on ``topic`` at simulated time ``t_s``."""

@@ -13,6 +13,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, TextIO
 
+from gcs.record.live import Tee
 from gcs.record.messages import log as log_message
 from gcs.session.lines import progress_line, status_line
 from mission import protocols
@@ -24,6 +25,8 @@ if TYPE_CHECKING:
     from gcs.link import GcsLink
     from gcs.lockstep import LockstepStation
     from gcs.record.follow import RunFollower
+    from gcs.record.live import LiveServer
+    from gcs.record.writer import Sink
     from mission.maths.conditions import Condition
     from mission.maths.ideal import IdealRun
 
@@ -64,8 +67,9 @@ class Output:
     ``out`` unless ``app``; ``now`` is the station's clock and ``unix`` the run folder's."""
 
     def __init__(self, command: str, out: TextIO, app: bool, now: Callable[[], float],
-                 unix: Callable[[], float]) -> None:
+                 unix: Callable[[], float], live: LiveServer | None = None) -> None:
         self.command, self.out, self.now, self.unix = command, out, now, unix
+        self.live = live  #: the Foxglove server the run is also served on (``--foxglove``)
         self.app = app  #: under the app: nothing is printed (the app shows the event log)
         self.folder: RunFolder | None = None  #: the run folder, once made (None again if discarded)
         self.station: Station | None = None  #: whose event log the lines go to, once made
@@ -118,7 +122,7 @@ class Output:
             if self.folder is not None:
                 when = row.wall_s if row.wall_s is not None else self.now()
                 name = "concord" if row.sysid is None else f"vehicle {row.sysid}"
-                self.folder.mcap.write("/log", "foxglove.Log", when, log_message(when, row.level, row.text, name))
+                self.sink.write("/log", "foxglove.Log", when, log_message(when, row.level, row.text, name))
         self._shown_events = len(station.events)
 
     def status(self, coordinator: Coordinator, model: FleetModel, now: float, wall: float, pace: float) -> None:
@@ -140,9 +144,16 @@ class Output:
 
     # --- the run folder ------------------------------------------------------------------------
 
+    @property
+    def sink(self) -> Sink:
+        """Where the run's messages go: run.mcap, and the live server if there is one."""
+        assert self.folder is not None, "a run folder is made before anything is written in it"
+        return self.folder.mcap if self.live is None else Tee(self.folder.mcap, self.live)
+
     def describe(self, info: Record) -> None:
         """run.mcap's metadata: the run's facts (run.json's ``info``) and the mission file's text."""
         assert self.folder is not None, "a run folder is made before it is described"
+        self.sink.declare("/log", "foxglove.Log")
         self.folder.mcap.metadata("run", info)
         mission = self.folder.mission_path
         if mission.is_file():
@@ -153,7 +164,7 @@ class Output:
         from gcs.record.follow import RunFollower
 
         assert self.folder is not None, "a run folder is made before the coordinator"
-        self.follower = RunFollower(self.folder.mcap, coordinator, now)
+        self.follower = RunFollower(self.sink, coordinator, now)
 
     def keep_conditions(self, conditions: list[Record]) -> None:
         """conditions.json, and the same in run.mcap's metadata."""

@@ -31,6 +31,7 @@ if TYPE_CHECKING:  # only for annotations: a session imports its parts when it m
     from gcs.launcher import Fleet, FleetSpec, VehicleProcess, WorldProcess
     from gcs.link import GcsLink
     from gcs.lockstep import LockstepStation
+    from gcs.record.live import LiveServer
     from gcs.station import Station
     from mission.files.missionfile import Mission
 
@@ -70,10 +71,8 @@ class Session:
         the session's own makes its world's key.
     default
         Whether the mission is the embedded default (said in the output and ``run.json``).
-    out
-        Where progress lines go (stdout).
-    app
-        Under the app: nothing is printed (the app shows the event log; events.log has it).
+    out, app
+        Where progress lines go (stdout); under the ``app`` nothing is printed (it shows the event log).
     listen
         Attach to vehicles already running (``concord gcs``): listen there and start no
         fleet; ``mission`` may then be None (no coordinator).
@@ -86,12 +85,11 @@ class Session:
     figures
         Draws the run's figures into the run folder: ``figures(run, folder, summary,
         conditions)`` → the files written (``concord mission report``'s; None: none).
-    hosts
-        The fleet's vehicles in this many processes (:class:`gcs.launcher.Fleet`'s
-        ``hosts``); None: one process per vehicle.
-    scheduler
-        Place those processes on the workers of the running Dask cluster whose scheduler is
-        at this address (:class:`gcs.launcher.Fleet`'s ``scheduler``).
+    hosts, scheduler
+        The fleet's vehicles in this many processes (None: one a vehicle), on the workers of the
+        Dask cluster whose scheduler is at ``scheduler`` if given (:class:`gcs.launcher.Fleet`'s).
+    live
+        Also serve the run on this Foxglove server (``--foxglove``; :mod:`gcs.record.live`).
     """
 
     def __init__(self, mission: Mission | None, mission_path: Path | None, *, speedup: float | None = 1.0,
@@ -101,7 +99,8 @@ class Session:
                  open_api: bool = False, default: bool = False, out: TextIO | None = None, app: bool = False,
                  listen: str | None = None, networks: int = 1, command: str = "concord up", lockstep: bool = False,
                  world_url: str | None = None, world_key: bytes | None = None,
-                 figures: Figures | None = None, hosts: int | None = None, scheduler: str | None = None) -> None:
+                 figures: Figures | None = None, hosts: int | None = None, scheduler: str | None = None,
+                 live: LiveServer | None = None) -> None:
         self.mission, self.figures = mission, figures
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.networks, self.command = listen, networks, command
@@ -118,8 +117,8 @@ class Session:
         self.sign, self.open_api, self.world_key = sign, open_api, world_key
         self.default = default
         self.hosts, self.scheduler = hosts, scheduler
-        #: where its lines and its run folder's files go
-        self.output = Output(command, out if out is not None else sys.stdout, app, self.station_now, self.unix_now)
+        #: where its lines and its run folder's files go (and, with ``live``, a Foxglove server)
+        self.output = Output(command, out or sys.stdout, app, self.station_now, self.unix_now, live)
         self.spec: FleetSpec | None = None
         self.fleet: Fleet | None = None
         self.link: GcsLink | None = None
