@@ -291,3 +291,36 @@ def test_a_bad_or_busy_foxglove_address_is_one_line(tmp_path, capsys):
         assert not list(tmp_path.iterdir())  # nothing started, no run folder
     finally:
         taken.close()
+
+
+def test_the_foxglove_layout_names_only_what_a_run_writes_and_docs_hold_the_default_s(a_run, tmp_path):
+    """Every panel of the layout tree is configured and every configured panel placed; each
+    topic and plotted field is one run.mcap has, in its schema; docs/foxglove-layout.json is
+    the embedded default mission's; ``concord export --foxglove-layout`` writes a run's."""
+    from concord.up import default_mission_path
+    from gcs.record.follow import run_topics
+    from gcs.record.layout import foxglove_layout
+    from mission.files.missionfile import load_mission
+
+    mission = load_mission(default_mission_path())
+    layout = foxglove_layout([(a.id, str(a.kind)) for a in mission.agents])
+    docs = Path(__file__).resolve().parents[1] / "docs" / "foxglove-layout.json"
+    assert json.loads(docs.read_text()) == json.loads(json.dumps(layout))
+
+    def placed(node) -> list[str]:
+        return [node] if isinstance(node, str) else placed(node["first"]) + placed(node["second"])
+
+    assert sorted(placed(layout["layout"])) == sorted(layout["configById"])
+    topics = run_topics(mission.ids)
+    config = layout["configById"]
+    assert set(config["3D!arena"]["topics"]) <= set(topics)
+    paths = [p["value"] for panel in config.values() for p in panel.get("paths", [])]
+    assert paths and config["RosOut!log"]["topicToRender"] in topics
+    for path in paths:
+        topic, field = path.rsplit(".", 1)
+        assert field in messages.schema(topics[topic])["properties"], path
+    assert main(["export", str(a_run), "--foxglove-layout", "--out", str(tmp_path)]) == 0
+    written = json.loads((tmp_path / "foxglove-layout.json").read_text())
+    assert set(written["configById"]["3D!arena"]["topics"]) == {f"/vehicle/{i}/pose" for i in (1, 2, 3, 4)} | {
+        "/topology"}
+    assert "Plot!attitude" not in written["configById"]  # four robots: no quadrotor to plot
