@@ -30,7 +30,9 @@ STATE_COLUMNS = ["t", "session_s", "id", "kind", "x", "y", "z", "vx", "vy", "yaw
                  "pitch_ref", "wheel_left", "wheel_right", "duty1", "duty2", "duty3", "duty4"]
 BROADCAST_COLUMNS = ["t", "session_s", "k", "kind", "id", "from", "x", "y", "vx", "vy", "graph"]
 EVENT_COLUMNS = ["t", "session_s", "level", "source", "text"]
-TABLES = ("positions", "states", "broadcasts", "events")  #: what ``concord export`` writes
+ROUND_COLUMNS = ["t", "session_s", "k", "period_s", "graph", "agents"]  #: then the protocol's own (m, beta, ...)
+TABLES = ("positions", "states", "broadcasts", "events", "rounds")  #: what ``concord export`` writes
+_PER_AGENT = ("positions", "velocities", "agents", "edges", "t_s", "sampled_s")  #: a round's keys not in ``rounds``
 _LEVELS = {1: "debug", 2: "info", 3: "warning", 4: "error", 5: "fatal"}
 
 
@@ -47,6 +49,7 @@ class Run:
     states: pd.DataFrame  #: STATE_COLUMNS: the same steps' telemetry
     broadcasts: pd.DataFrame  #: every round's sampled states (kind "round"), or Ch. 4's broadcasts and deliveries
     events: pd.DataFrame  #: the station's event log
+    rounds: pd.DataFrame  #: every round k of a synchronous protocol: t_k, its period, graph and gains (m_k, β_k, ...)
     summary: dict[str, Any]  #: summary.json ({} if the run wrote none)
     mission: Mission | None  #: mission.toml, parsed (None if missing or no longer valid)
     source: str  #: "run.mcap" or "traffic.tlog"
@@ -144,9 +147,9 @@ def open_run(path: str | os.PathLike) -> Run:
         source = "traffic.tlog"
     else:
         raise RunError(f"{folder}: neither run.mcap nor traffic.tlog: nothing to read")
-    positions, states, broadcasts, events = tables
-    return Run(folder, positions, states, broadcasts, events, summary=summary, mission=mission, source=source,
-               partial=partial)
+    positions, states, broadcasts, events, rounds = tables
+    return Run(folder, positions, states, broadcasts, events, rounds, summary=summary, mission=mission,
+               source=source, partial=partial)
 
 
 def _from_mcap(content: McapContent) -> tuple[pd.DataFrame, ...]:
@@ -174,8 +177,17 @@ def _from_mcap(content: McapContent) -> tuple[pd.DataFrame, ...]:
                            "y": m.get("value_y"), "vx": None, "vy": None, "graph": None})
     events = [{"t": mission_time(session_s), "session_s": session_s, "level": _LEVELS.get(m.get("level"), "unknown"),
                "source": m.get("name"), "text": m.get("message")} for session_s, m in content.topics.get("/log", [])]
+    rounds = _rounds([(session_s, m) for session_s, m in content.topics.get("/coordinator/rounds", [])])
     return (_frame(positions, POSITION_COLUMNS), _frame(states, STATE_COLUMNS),
-            _frame(broadcasts, BROADCAST_COLUMNS), _frame(events, EVENT_COLUMNS))
+            _frame(broadcasts, BROADCAST_COLUMNS), _frame(events, EVENT_COLUMNS), rounds)
+
+
+def _rounds(records: list[tuple[float, dict]]) -> pd.DataFrame:
+    """One row per round: ROUND_COLUMNS, then the protocol's own record's fields."""
+    rows = [{"t": m.get("t_s"), "session_s": session_s, "agents": m.get("agents"),
+             **{k: v for k, v in m.items() if k not in _PER_AGENT}} for session_s, m in records if isinstance(m, dict)]
+    extra = sorted({k for r in rows for k in r} - set(ROUND_COLUMNS))
+    return _frame(rows, ROUND_COLUMNS + extra)
 
 
 def _from_tlog(folder: Path, partial: list[str]) -> tuple[pd.DataFrame, ...]:
@@ -224,8 +236,9 @@ def _from_tlog(folder: Path, partial: list[str]) -> tuple[pd.DataFrame, ...]:
     events = [{"t": e.get("mission_s"), "session_s": e.get("wall_s"), "level": e.get("level"),
                "source": "concord" if e.get("sysid") is None else f"vehicle {e.get('sysid')}", "text": e.get("text")}
               for e in record.get("events", []) if isinstance(e, dict)]
+    rounds = _rounds([(math.nan, s) for s in record.get("samples", []) if isinstance(s, dict)])
     return (_frame(positions, POSITION_COLUMNS), _frame(states, STATE_COLUMNS),
-            _frame(broadcasts, BROADCAST_COLUMNS), _frame(events, EVENT_COLUMNS))
+            _frame(broadcasts, BROADCAST_COLUMNS), _frame(events, EVENT_COLUMNS), rounds)
 
 
 @dataclass

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 
 import concord
 from concord.cli import main
-from concord.runs import RunError
+from concord.runs import TABLES, RunError
 from gcs.record import messages
 from gcs.record.reader import McapError, read_mcap
 from gcs.record.writer import RunMcap
@@ -150,7 +150,7 @@ def test_export_writes_every_table_as_parquet_and_csv(a_run, tmp_path, capsys):
     run = concord.open_run(a_run)
     assert main(["export", str(a_run), "--to", "parquet", "--out", str(tmp_path / "p")]) == 0
     assert main(["export", str(a_run), "--to", "csv", "--out", str(tmp_path / "c")]) == 0
-    for name in ("positions", "states", "broadcasts", "events"):
+    for name in TABLES:
         table = run.table(name)
         assert len(table) > 0, name
         parquet = pd.read_parquet(tmp_path / "p" / f"{name}.parquet")
