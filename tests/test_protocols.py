@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import concord
 from concord.cli import main
 from mission import protocols
 from mission.files.missionfile import MissionError, load_mission, parse_mission
@@ -334,6 +335,9 @@ def test_a_sweep_of_the_formation_gain_draws_its_theorem_line(tmp_path):
     (line,) = summary["boundary"]["lines"]
     assert line["theorem_bound"] == pytest.approx(0.5)  # 1 / (h max_i Σ_j a_ij) on the ring
     assert (tmp_path / "swept" / "sweep.png").stat().st_size > 0
+    swept = concord.open_sweep(tmp_path / "swept")  # a sweep's table opens in pandas with one line
+    assert len(swept.results) == 4 and swept.summary == summary
+    assert sorted(swept.results["formation.beta"]) == pytest.approx([0.1, 0.4666667, 0.8333333, 1.2])
     with pytest.raises(MissionError, match=r"formation.beta.*must be within \(0, 1000000\] 1/s"):
         from mission.files.sweepfile import load_sweep
 

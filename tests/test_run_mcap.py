@@ -184,15 +184,6 @@ def test_an_older_run_is_read_from_its_tlog_and_says_what_it_lacks(a_run, tmp_pa
     assert len(run.broadcasts) == len(new.broadcasts) and len(run.events) > 0
 
 
-def test_a_sweep_opens_as_a_table(tmp_path):
-    sweep = tmp_path / "sweep"
-    sweep.mkdir()
-    (sweep / "results.csv").write_text("run,period_s,reached\n0,1.0,True\n1,2.0,False\n")
-    (sweep / "summary.json").write_text(json.dumps({"runs": 2}))
-    opened = concord.open_sweep(sweep)
-    assert list(opened.results["period_s"]) == [1.0, 2.0] and opened.summary == {"runs": 2}
-
-
 @pytest.mark.timeout(120)
 def test_a_ground_station_killed_mid_mission_leaves_a_readable_run_mcap(tmp_path):
     """SIGKILL (nothing closes the file): open_run reads the rows up to the last finished
