@@ -20,8 +20,7 @@ import numpy as np
 from mission import protocols
 from mission.command_line import OneLineParser, emit, json_ready, json_text
 from mission.files.missionfile import Mission, MissionError, load_mission
-from mission.vocabulary import Controller, Kind
-from mission.wire.vehicle_args import argument_type, payload_mass, payload_offset
+from mission.vocabulary import Kind
 
 if TYPE_CHECKING:
     from mission.files.summary import RunSummary
@@ -272,52 +271,6 @@ def _mission_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _flight_test(args: argparse.Namespace) -> int:
-    from sitl.waypoint_trial import PLANTS, run_flight_test, table
-
-    plant = PLANTS[args.plant]
-    if args.table:
-        rows = table(plant=plant)
-        if args.json:
-            emit(json_text(json_ready([{"plant": args.plant, **row} for row in rows])))
-            return 0
-        emit(f"Table 6.1 (MSE from the move command on), {args.plant} plant: ours / thesis's measured")
-        emit("case  controller  payload    MSE_x            MSE_y            MSE_θ            MSE_φ")
-        for r in rows:
-            cells = "  ".join(f"{ours:.4f} / {thesis:.4f}" for ours, thesis in (
-                (r["mse_x"], r["thesis_mse_x"]), (r["mse_y"], r["thesis_mse_y"]),
-                (r["mse_theta"], r["thesis_mse_theta"]), (r["mse_phi"], r["thesis_mse_phi"])))
-            lost = "" if r["lost_control_s"] is None else f"  lost control at t = {r['lost_control_s']:.1f} s"
-            emit(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:5.2f} kg  {cells}{lost}")
-        return 0
-    offset = args.payload_offset if args.payload_offset is not None else plant.payload_offset_m
-    result = run_flight_test(args.controller, args.payload_kg, offset, plant=plant, series=args.plot is not None)
-    series = result.pop("series", None)
-    if args.plot and series is not None:  # (there is one when a plot is asked for)
-        from concord.report import flight_test_figure
-
-        try:
-            flight_test_figure(series, Path(args.plot), f"{args.controller.upper()}, {args.plant} plant, "
-                               f"payload {args.payload_kg:g} kg", result["lost_control_s"])
-        except OSError as error:
-            emit(f"concord: cannot write {args.plot}: {error}", sys.stderr)
-            return 2
-    if args.json:
-        emit(json_text(json_ready(result)))
-    else:
-        emit(f"flight test, {args.controller.upper()}, {args.plant} plant, "
-             f"payload {args.payload_kg:g} kg at {offset} m")
-        for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
-            emit(f"  {key:10} {result[key]:.5f}")
-        emit(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
-             f"max tilt {np.degrees(result['max_tilt_rad']):.1f}°, hover error {result['hover_error_m']:.4f} m")
-        if result["lost_control_s"] is not None:
-            emit(f"  lost control at t = {result['lost_control_s']:.1f} s (tilted past 90° or down on the floor)")
-        if args.plot:
-            emit(f"  figure: {args.plot}")
-    return 0
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The ``concord`` argument parser with every subcommand, in the order :func:`overview` lists them."""
     parser = OneLineParser(prog="concord", description="Cooperative multi-vehicle missions on a MAVLink SITL fleet.")
@@ -402,26 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_sweep_parser(commands)
 
-    flight = commands.add_parser(
-        "flight-test",
-        help="the Section 6.4.1 single-quadrotor waypoint test (Table 6.1)",
-        description="Hover at (−0.78, −0.65, 0.3), then go to (0.3, 0.3, 0.3); MSEs from the move on.",
-    )
-    flight.add_argument("--controller", choices=(Controller.LQR, Controller.ISMC), default=Controller.ISMC,
-                        help="flight controller")
-    flight.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M",
-                        help="payload mass, kg")
-    flight.add_argument(
-        "--payload-offset", type=argument_type(payload_offset), metavar="X,Y,Z",
-        help="payload position in the body frame (FLU), m (default: the plant's, on the cage for lab)"
-    )
-    flight.add_argument("--json", action="store_true", help="print one JSON object")
-    flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")
-    flight.add_argument("--table", action="store_true", help="run cases a–d beside Table 6.1")
-    flight.add_argument("--plant", choices=("lab", "ideal"), default="lab",
-                        help="lab: OptiTrack frames and latency, motor mismatch, battery sag, payload on the cage; "
-                             "ideal: none of these")
-    flight.set_defaults(run=_flight_test)
+    from concord.flight_test import add_flight_test_parser  # `concord flight-test`: Table 6.1
+
+    add_flight_test_parser(commands)
 
     from concord.fleet import add_fleet_parser  # `concord fleet up`
 

@@ -43,9 +43,10 @@ motors, no sag, the payload on the crossbeam circle between motors 1 and 4.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
-from typing import NotRequired, TypedDict
+from typing import NotRequired, TypedDict, cast
 
 import numpy as np
 
@@ -96,21 +97,28 @@ class FlightTest(TypedDict):
 
 
 class TableRow(TypedDict):
-    """One case of Table 6.1 (:func:`table`), in this order: ours and the thesis's MSEs."""
+    """One case of Table 6.1 over seeded flights (:func:`table`), in this order: ours and
+    the thesis's MSEs."""
 
     case: str  #: "a" … "d"
     controller: Controller
     payload_kg: float
-    hover_error_m: float
-    lost_control_s: float | None
-    mse_x: float  #: m²
+    seeds: list[int]  #: the flights' seeds, one flight each
+    lost: int  #: flights that lost control after the move
+    hover_error_m: float  #: the largest over the flights
+    mse_x: float  #: m², the mean over the flights
+    mse_x_sd: float  #: m², their standard deviation (n − 1)
     thesis_mse_x: float  #: m², measured in the lab
     mse_y: float
+    mse_y_sd: float
     thesis_mse_y: float
     mse_theta: float  #: rad²
+    mse_theta_sd: float
     thesis_mse_theta: float
     mse_phi: float
+    mse_phi_sd: float
     thesis_mse_phi: float
+    runs: dict[str, list[float]]  #: each MSE of every flight, in seed order ("mse_x": [...], ...)
 
 
 @dataclass(frozen=True)
@@ -267,17 +275,68 @@ def run_flight_test(
     return out
 
 
-def table(seed: int = 0, plant: PlantProfile = LAB) -> list[TableRow]:
-    """Cases a–d of Table 6.1 (no payload / 0.17 kg × LQR / ISMC) on ``plant``, each row
-    with our MSEs, the thesis's measured ones (``thesis_*``), our hover error before the
-    move and when control was lost (``lost_control_s``, None if never). Every case flies
-    the same motors and sensor noise (one ``seed``)."""
+TABLE_SEEDS = 20  #: flights per case, as the thesis tried case c twenty times (Section 6.4.1)
+MSES = ("mse_x", "mse_y", "mse_theta", "mse_phi")
+
+
+def _case_flight(job: tuple[str, int, PlantProfile]) -> FlightTest:
+    case, seed, plant = job
+    law, payload = CASES[case]
+    return run_flight_test(law, payload, seed=seed, plant=plant)
+
+
+def table(seeds: Sequence[int] = range(TABLE_SEEDS), plant: PlantProfile = LAB,
+          runner: Callable[..., Iterable[FlightTest]] = map) -> list[TableRow]:
+    """Cases a–d of Table 6.1 (no payload / 0.17 kg × LQR / ISMC) on ``plant``, one flight
+    per seed and case: each row the mean and standard deviation of our MSEs over the
+    flights, the thesis's measured ones (``thesis_*``), how many flights lost control, the
+    largest hover error before the move, and every flight's MSEs. Flight s of every case
+    flies the same motors and sensor noise (seed s), so the cases compare seed by seed.
+    ``runner`` maps the flights (``map``, or an executor's, to fly them in parallel)."""
+    seeds = list(seeds)
+    jobs = [(case, seed, plant) for case in CASES for seed in seeds]
+    flights = dict(zip([(c, s) for c, s, _ in jobs], runner(_case_flight, jobs)))
     rows: list[TableRow] = []
     for case, (law, payload) in CASES.items():
-        result = run_flight_test(law, payload, seed=seed, plant=plant)
-        x, y, theta, phi = THESIS_TABLE_6_1[case]
-        rows.append({"case": case, "controller": law, "payload_kg": payload, "hover_error_m": result["hover_error_m"],
-                     "lost_control_s": result["lost_control_s"], "mse_x": result["mse_x"], "thesis_mse_x": x,
-                     "mse_y": result["mse_y"], "thesis_mse_y": y, "mse_theta": result["mse_theta"],
-                     "thesis_mse_theta": theta, "mse_phi": result["mse_phi"], "thesis_mse_phi": phi})
+        mine = [flights[(case, seed)] for seed in seeds]
+        runs = {key: [float(f[key]) for f in mine] for key in MSES}  # type: ignore[literal-required]
+        thesis = dict(zip(MSES, THESIS_TABLE_6_1[case]))
+        row = {"case": case, "controller": law, "payload_kg": payload, "seeds": seeds,
+               "lost": sum(f["lost_control_s"] is not None for f in mine),
+               "hover_error_m": max(f["hover_error_m"] for f in mine)}
+        for key in MSES:
+            values = np.array(runs[key])
+            row.update({key: float(values.mean()), f"{key}_sd": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
+                        f"thesis_{key}": thesis[key]})
+        rows.append(cast(TableRow, {**row, "runs": runs}))
     return rows
+
+
+class Claim(TypedDict):
+    """One of the thesis's claims on Table 6.1 (``"b < a"``: ISMC beats LQR on MSE_x and
+    MSE_y), judged on the flights seed by seed."""
+
+    claim: str
+    axis: str  #: "x" or "y"
+    mean_difference: float  #: mean over seeds of (ours − theirs), m²: below 0 where the claim holds
+    p_value: float  #: one-sided paired t-test that the difference is below 0
+    holds: bool  #: p < 0.05: the claim holds with 95 % confidence
+
+
+CLAIMS = (("b < a", "b", "a"), ("d < a", "d", "a"))  #: Section 6.4.1's: ISMC beats LQR, even with the payload
+
+
+def claims(rows: Sequence[TableRow]) -> list[Claim]:
+    """The thesis's claims b < a and d < a on MSE_x and MSE_y, each a one-sided paired t-test
+    over the seeds (scipy.stats.ttest_rel) at 95 %."""
+    from scipy.stats import ttest_rel
+
+    by_case = {r["case"]: r for r in rows}
+    out: list[Claim] = []
+    for name, better, worse in CLAIMS:
+        for axis in ("x", "y"):
+            ours, theirs = (np.array(by_case[c]["runs"][f"mse_{axis}"]) for c in (better, worse))
+            p = float(ttest_rel(ours, theirs, alternative="less").pvalue) if len(ours) > 1 else math.nan
+            out.append({"claim": name, "axis": axis, "mean_difference": float(np.mean(ours - theirs)),
+                        "p_value": p, "holds": bool(p < 0.05)})
+    return out

@@ -198,12 +198,18 @@ def test_flight_test_json_and_plot(capsys, tmp_path):
 
 
 def test_flight_test_table_beside_the_thesis(capsys):
-    code, out, _ = run(capsys, "flight-test", "--table", "--json")
+    code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2", "--json")
     assert code == 0
-    rows = json.loads(out)
-    assert [r["case"] for r in rows] == ["a", "b", "c", "d"]
+    table = json.loads(out)
+    rows = table["rows"]
+    assert table["plant"] == "lab" and [r["case"] for r in rows] == ["a", "b", "c", "d"]
     assert rows[0]["thesis_mse_x"] == 0.1855 and rows[3]["thesis_mse_phi"] == 0.0040
-    assert {r["plant"] for r in rows} == {"lab"} and "lost_control_s" in rows[0]
+    assert all(r["seeds"] == [0, 1] and len(r["runs"]["mse_x"]) == 2 and r["mse_x_sd"] >= 0 for r in rows)
+    assert rows[2]["lost"] >= 1  # case c, the LQR with the payload, loses control on the lab plant
+    assert [(c["claim"], c["axis"]) for c in table["claims"]] == [("b < a", "x"), ("b < a", "y"), ("d < a", "x"),
+                                                                  ("d < a", "y")]
+    code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2")
+    assert code == 0 and "2 seeded flights per case" in out and " ± " in out and "b < a on MSE_x" in out
 
 
 def test_flight_test_plant_choice(capsys, tmp_path):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from mission.maths.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
+from mission.vocabulary import Controller
 from sitl.battery import QBALL_X4_PACK, quad_current_a
 from sitl.flight import (
     ALTITUDE_POLE_RPS,
@@ -28,6 +29,7 @@ from sitl.waypoint_trial import (
     IDEAL,
     LAB,
     MOVE_AT_S,
+    PAYLOAD_KG,
     PAYLOAD_OFFSET_M,
     START_ENU_M,
     TARGET_ENU_M,
@@ -51,12 +53,12 @@ def fly(law: str, setpoint, end_s: float, n: int = 1, seed: int = 1, **plant):
 @pytest.fixture(scope="module")
 def rows():
     """Table 6.1 on the ideal plant: the controllers' own differences."""
-    return {row["case"]: row for row in table(plant=IDEAL)}
+    return {row["case"]: row for row in table([0], plant=IDEAL)}
 
 
 @pytest.fixture(scope="module")
 def lab_rows():
-    return {row["case"]: row for row in table()}
+    return {row["case"]: row for row in table([0])}
 
 
 @pytest.mark.parametrize("axis, inertia, sign", [("x", P.iyy_kgm2, 1.0), ("y", P.ixx_kgm2, -1.0)])
@@ -170,7 +172,7 @@ def test_table_rows_carry_the_thesis_values(rows):
         thesis = tuple(row[f"thesis_mse_{k}"] for k in ("x", "y", "theta", "phi"))
         assert thesis == THESIS_TABLE_6_1[case]
         assert 0.0 < row["mse_theta"] < 0.01 and 0.0 < row["mse_x"] < 0.5
-        assert row["lost_control_s"] is None
+        assert row["lost"] == 0 and row["seeds"] == [0] and row["mse_x_sd"] == 0.0
     # without a payload the ISMC differs by its nominal law: slower in x (poles −1.43 ± 0.69j
     # against the cascade's −1.72), with less attitude error
     assert rows["a"]["mse_x"] < rows["b"]["mse_x"] < 1.25 * rows["a"]["mse_x"]
@@ -182,8 +184,9 @@ def test_on_the_lab_plant_lqr_with_the_payload_loses_control_and_ismc_does_not(l
     the ISMC flew case d. On the lab plant (seed 0) the LQR with the payload on the cage
     tips over about a second after the move; every other case flies, with the ISMC
     holding the start point and the LQR hovering off it towards the payload."""
-    assert [case for case, row in lab_rows.items() if row["lost_control_s"] is not None] == ["c"]
-    assert MOVE_AT_S < lab_rows["c"]["lost_control_s"] < MOVE_AT_S + 3.0
+    assert [case for case, row in lab_rows.items() if row["lost"]] == ["c"]
+    lost_at = run_flight_test(Controller.LQR, PAYLOAD_KG, seed=0)["lost_control_s"]
+    assert lost_at is not None and MOVE_AT_S < lost_at < MOVE_AT_S + 3.0
     assert lab_rows["c"]["hover_error_m"] > 0.2 and lab_rows["d"]["hover_error_m"] < 0.01
     assert lab_rows["d"]["mse_x"] < 0.1 and lab_rows["d"]["mse_theta"] < 0.01
 

@@ -1,7 +1,7 @@
 """What a coordinator's run puts into ``run.mcap`` (:mod:`gcs.record.writer`), as it goes:
 each record step's poses and states (the rows :class:`gcs.coordinator.recorder.Recorder`
 takes, handed over as they are taken), and, at the same steps, the rounds broadcast since
-the last one, their graphs, the event-triggered network's exchanges and the vehicles'
+the last one, their graphs, an asynchronous protocol's network exchanges (Ch. 4) and the vehicles'
 changed setpoints."""
 
 from __future__ import annotations

@@ -71,7 +71,7 @@ CONCORD_SCHEMAS: dict[str, dict] = {
     },
     "concord.NetworkEvent": {
         "title": "concord.NetworkEvent",
-        "description": "The event-triggered protocol's network (Ch. 4): a broadcast, a delivery or a loss",
+        "description": "An asynchronous protocol's network (Ch. 4): a broadcast, a delivery or a loss",
         "type": "object",
         "properties": {"t_s": {"type": "number"}},
         "required": ["t_s"],

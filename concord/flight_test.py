@@ -1,0 +1,116 @@
+"""``concord flight-test``: the Section 6.4.1 single-quadrotor waypoint test (Table 6.1).
+
+One flight (``--controller``, ``--payload-kg``, ``--plant``; ``--plot`` its time responses), or
+with ``--table`` cases a–d over ``--seeds`` seeded flights each (20, as the thesis tried case c
+twenty times), flown in parallel on the machine's cores: each MSE's mean ± standard deviation
+beside the thesis's measured value, the flights that lost control, and the thesis's claims
+b < a and d < a judged seed by seed (:func:`sitl.waypoint_trial.claims`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from concord.args import whole_number_in
+from mission.command_line import emit, json_ready, json_text
+from mission.vocabulary import Controller
+from mission.wire.vehicle_args import argument_type, payload_mass, payload_offset
+
+MAX_SEEDS = 1000  #: flights per case at most (four cases: 4000 flights, about an hour on two cores)
+
+
+def add_flight_test_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add ``concord flight-test`` to the ``concord`` subcommands."""
+    flight = commands.add_parser(
+        "flight-test",
+        help="the Section 6.4.1 single-quadrotor waypoint test (Table 6.1)",
+        description="Hover at (−0.78, −0.65, 0.3), then go to (0.3, 0.3, 0.3); MSEs from the move on.",
+    )
+    flight.add_argument("--controller", choices=(Controller.LQR, Controller.ISMC), default=Controller.ISMC,
+                        help="flight controller")
+    flight.add_argument("--payload-kg", type=argument_type(payload_mass), default=0.0, metavar="M",
+                        help="payload mass, kg")
+    flight.add_argument(
+        "--payload-offset", type=argument_type(payload_offset), metavar="X,Y,Z",
+        help="payload position in the body frame (FLU), m (default: the plant's, on the cage for lab)"
+    )
+    flight.add_argument("--json", action="store_true", help="print one JSON object")
+    flight.add_argument("--plot", metavar="FILE.png", help="write the time responses as a PNG")
+    flight.add_argument("--table", action="store_true",
+                        help="run cases a–d beside Table 6.1, --seeds flights each (mean ± standard deviation)")
+    flight.add_argument("--seeds", type=whole_number_in(1, MAX_SEEDS), default=20, metavar="N",
+                        help="with --table: flights per case, seeds 0 … N−1 (default 20)")
+    flight.add_argument("--plant", choices=("lab", "ideal"), default="lab",
+                        help="lab: OptiTrack frames and latency, motor mismatch, battery sag, payload on the cage; "
+                             "ideal: none of these")
+    flight.set_defaults(run=flight_test_command)
+    return flight
+
+
+def print_table(rows: list, verdicts: list, plant: str) -> None:
+    """Table 6.1 as mean ± sd over the flights beside the thesis's, the losses, the claims."""
+    n = len(rows[0]["seeds"])
+    emit(f"Table 6.1 (MSE from the move command on), {plant} plant, {n} seeded flights per case: "
+         "mean ± standard deviation / the thesis's measured")
+    emit("case  controller  payload   MSE_x                     MSE_y                     "
+         "MSE_θ                     MSE_φ                     lost control")
+    for r in rows:
+        cells = "  ".join(f"{r[k]:.4f} ± {r[k + '_sd']:.4f} / {r['thesis_' + k]:.4f}"
+                          for k in ("mse_x", "mse_y", "mse_theta", "mse_phi"))
+        emit(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:4.2f} kg  {cells}  {r['lost']} of {n}")
+    emit("the thesis's claims, paired by seed (one-sided t-test, 95 %):")
+    for c in verdicts:
+        verdict = "holds" if c["holds"] else "does not hold"
+        emit(f"  {c['claim']} on MSE_{c['axis']}: {verdict} (mean difference {c['mean_difference']:+.4f} m², "
+             f"p = {c['p_value']:.3g})")
+
+
+def flight_test_command(args: argparse.Namespace) -> int:
+    """Run ``concord flight-test``; the exit status."""
+    from sitl.waypoint_trial import PLANTS, claims, run_flight_test, table
+
+    plant = PLANTS[args.plant]
+    if args.table:
+        with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+            rows = table(range(args.seeds), plant, runner=pool.map)
+        verdicts = claims(rows)
+        if args.json:
+            emit(json_text(json_ready({"plant": args.plant, "rows": rows, "claims": verdicts})))
+        else:
+            print_table(rows, verdicts, args.plant)
+        return 0
+    offset = args.payload_offset if args.payload_offset is not None else plant.payload_offset_m
+    result = run_flight_test(args.controller, args.payload_kg, offset, plant=plant, series=args.plot is not None)
+    series = result.pop("series", None)
+    if args.plot and series is not None:  # (there is one when a plot is asked for)
+        from concord.report import flight_test_figure
+
+        try:
+            flight_test_figure(series, Path(args.plot), f"{args.controller.upper()}, {args.plant} plant, "
+                               f"payload {args.payload_kg:g} kg", result["lost_control_s"])
+        except OSError as error:
+            emit(f"concord: cannot write {args.plot}: {error}", sys.stderr)
+            return 2
+    if args.json:
+        emit(json_text(json_ready(result)))
+    else:
+        emit(f"flight test, {args.controller.upper()}, {args.plant} plant, "
+             f"payload {args.payload_kg:g} kg at {offset} m")
+        for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
+            emit(f"  {key:10} {result[key]:.5f}")
+        emit(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
+             f"max tilt {np.degrees(result['max_tilt_rad']):.1f}°, hover error {result['hover_error_m']:.4f} m")
+        if result["lost_control_s"] is not None:
+            emit(f"  lost control at t = {result['lost_control_s']:.1f} s (tilted past 90° or down on the floor)")
+        if args.plot:
+            emit(f"  figure: {args.plot}")
+    return 0
+
+
+__all__ = ["add_flight_test_parser", "flight_test_command", "print_table"]
