@@ -134,6 +134,30 @@ def test_turning_time_against_hand_worked_numbers():
     assert turn(0.2, "[3, 4]").holds  # 1.34 s ≤ 1.5 s
 
 
+def test_an_auto_rotate_speed_is_the_least_that_turns_in_time_and_the_check_names_its_limit():
+    """rotate_speed_mps left out or "auto" (issue 34): v̄ = max(0.2, π d / (4 min(Γ) h)) up to the
+    Qbot's 0.5 m/s, so the mission passes ΔT ≤ m_k h whenever a Qbot can; an explicit value overrides."""
+    def turn(speed: str | None, multiples: str) -> object:
+        line = "" if speed is None else f"rotate_speed_mps = {speed}"
+        text = example("ch3-first-order", ("rotate_speed_mps = 0.4", line),
+                       ("multiples = [2, 3, 4]", f"multiples = {multiples}"))
+        mission = parse_mission(text)
+        return mission, next(c for c in check_mission(mission) if c.source == "Section 3.3.1")
+
+    mission, fits = turn(None, "[2, 3, 4]")  # h = 0.5 s: the shortest period is 1 s
+    assert mission.protocol.rotate_speed_mps is None
+    assert mission.protocol.rotate_speed() == pytest.approx(np.pi * 0.34 / 4.0)  # 0.267 m/s: a turn in 1 s
+    assert fits.holds and "(auto: the least from 0.2 m/s up that fits, at most the Qbot's 0.5 m/s)" in fits.detail
+    assert turn('"auto"', "[2, 3, 4]")[0].protocol == mission.protocol
+    roomy, slow_enough = turn(None, "[4, 5]")  # 2 s: the Qbot's usual 0.2 m/s turns in 1.34 s
+    assert roomy.protocol.rotate_speed() == 0.2 and slow_enough.holds
+    too_short, fails = turn(None, "[1, 2]")  # 0.5 s: even 0.5 m/s takes 0.53 s
+    assert too_short.protocol.rotate_speed() == 0.5
+    assert not fails.holds and "(auto: the Qbot's limit 0.5 m/s, and still too slow)" in fails.detail
+    explicit, refused = turn("0.2", "[2, 3, 4]")
+    assert explicit.protocol.rotate_speed() == 0.2 and not refused.holds and "auto" not in refused.detail
+
+
 def test_turning_time_needs_robots():
     text = example("ch3-first-order").replace('kind = "rover"', 'kind = "quad"')
     condition = next(c for c in check_mission(parse_mission(text)) if c.source == "Section 3.3.1")

@@ -302,7 +302,8 @@ def test_heterogeneous_lqr_values():
 
 def test_heterogeneous_ismc_values():
     m = parse_mission(HETEROGENEOUS_ISMC)
-    assert m.protocol == IsmcAveraging(period_s=2.5, rotate_speed_mps=0.2)
+    assert m.protocol == IsmcAveraging(period_s=2.5)  # rotate_speed_mps left out: "auto"
+    assert m.protocol.rotate_speed_mps is None and m.protocol.rotate_speed() == 0.2  # a 90° turn fits 2.5 s at 0.2
     assert m.topology.transition == ((0.0, 1.0), (0.3, 0.7))
     assert m.topology.initial == 1
     schedule = m.schedule()

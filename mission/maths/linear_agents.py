@@ -54,6 +54,10 @@ class Qbot:
         """
         return np.pi * self.diameter_m / (4.0 * rotate_speed_mps)
 
+    def rotate_speed_to_turn_within(self, window_s: float) -> float:
+        """The wheel speed v̄ at which a 90° turn in place takes ``window_s``: π d / (4 T)."""
+        return float(np.pi * self.diameter_m / (4.0 * window_s))
+
 
 @dataclass(frozen=True)
 class AxisModel:

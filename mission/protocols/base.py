@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
+from mission.protocols import parts
 from mission.protocols.parts import AsynchronousAgent, AsynchronousFleet, Motion, Parameter, Tick
 from mission.vocabulary import Controller, RobotScheme
 
@@ -37,9 +38,6 @@ if TYPE_CHECKING:
     from mission.maths.graphs import Graph
     from mission.maths.ideal import IdealRun
     from mission.maths.network import NetworkModel
-
-DEFAULT_ROTATE_SPEED_MPS = 0.2  #: v̄ of a protocol without a ``rotate_speed_mps``: the Qbot's RR_ROT_SPEED
-
 
 @dataclasses.dataclass(frozen=True)
 class Protocol(abc.ABC):
@@ -81,8 +79,17 @@ class Protocol(abc.ABC):
         """The longest time between two exchanges: how long consensus must hold to be declared."""
 
     def rotate_speed(self) -> float:
-        """v̄, the robots' wheel speed turning in place: its ``rotate_speed_mps`` parameter, if any."""
-        return float(getattr(self, "rotate_speed_mps", DEFAULT_ROTATE_SPEED_MPS))
+        """v̄, the robots' wheel speed turning in place: its ``rotate_speed_mps`` parameter;
+        for ``"auto"`` (None) :func:`auto_rotate_speed` over :attr:`turn_window_s`; a
+        protocol without the parameter turns at :data:`~mission.protocols.parts.DEFAULT_ROTATE_SPEED_MPS`."""
+        given = getattr(self, "rotate_speed_mps", parts.DEFAULT_ROTATE_SPEED_MPS)
+        return float(given) if given is not None else parts.auto_rotate_speed(self.turn_window_s)
+
+    @property
+    def turn_window_s(self) -> float:
+        """The least time a robot has to turn in place between two exchanges (Section 3.3.1's
+        m_k h): by default the longest period."""
+        return self.longest_period_s
 
     def agent_parameters(self, mission: Mission, index: int) -> tuple[float, ...]:
         """What agent ``index`` (in ``[[agents]]`` order) needs of the parameters on board:

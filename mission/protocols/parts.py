@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 import numpy as np
 
 from mission.files.bounds import Bound
+from mission.maths.linear_agents import Qbot
 
 if TYPE_CHECKING:
     from mission.command_line import Record
@@ -63,6 +64,21 @@ def _field(kind: str, bound: Bound, doc: str, default: Any, **options: Any) -> A
     if isinstance(default, (list, dict)):
         raise TypeError("a parameter's default must be immutable (a tuple)")
     return dataclasses.field(default=default, metadata=meta)
+
+
+DEFAULT_ROTATE_SPEED_MPS = 0.2  #: v̄ of a protocol without a ``rotate_speed_mps``: the Qbot's RR_ROT_SPEED
+#: what a protocol's ``rotate_speed_mps`` parameter says of itself (``concord mission protocols``)
+ROTATE_SPEED_DOC = ("robots' wheel speed turning in place; auto: the least from 0.2 m/s that turns 90° within the "
+                    "shortest period, at most 0.5 m/s")
+
+
+def auto_rotate_speed(window_s: float) -> float:
+    """v̄ of ``rotate_speed_mps = "auto"``: the least speed from :data:`DEFAULT_ROTATE_SPEED_MPS`
+    up at which a robot's 90° turn in place, π d / (4 v̄) (Section 3.3.1), ends within
+    ``window_s``, at most the Qbot's wheel limit (where even that is too slow, the turning
+    condition then says so)."""
+    robot = Qbot()
+    return min(robot.max_wheel_speed_mps, max(DEFAULT_ROTATE_SPEED_MPS, robot.rotate_speed_to_turn_within(window_s)))
 
 
 def number(

@@ -20,10 +20,10 @@ from mission.maths.conditions import Condition, spanning_tree_always
 from mission.maths.ideal import IdealRun, Recorder, initial_positions
 from mission.maths.linear_agents import AxisModel, Qbot, axis_models
 from mission.maths.rounds import Rounds
-from mission.protocols.base import DEFAULT_ROTATE_SPEED_MPS, SynchronousProtocol
+from mission.protocols.base import SynchronousProtocol
 from mission.protocols.heterogeneous import conditions as C
 from mission.protocols.heterogeneous.dwell import fleet_dwell_bound, neighbour_averages
-from mission.protocols.parts import Motion, Tick, number
+from mission.protocols.parts import ROTATE_SPEED_DOC, Motion, Tick, number
 from mission.vocabulary import Controller, Kind, RobotScheme
 
 if TYPE_CHECKING:
@@ -38,8 +38,7 @@ class _Averaging(SynchronousProtocol):
     table: ClassVar[str] = "dwell"
 
     period_s: float = number(B.PERIOD, "dwell time between interaction instants", symbol="τ_d")
-    rotate_speed_mps: float = number(B.ROTATE_SPEED, "robots' wheel speed turning in place",
-                                     default=DEFAULT_ROTATE_SPEED_MPS, symbol="v̄")
+    rotate_speed_mps: float | None = number(B.ROTATE_SPEED, ROTATE_SPEED_DOC, symbol="v̄", auto=True)
 
     @property
     def longest_period_s(self) -> float:
@@ -74,7 +73,7 @@ class LqrAveraging(_Averaging):
         x = initial_positions(mission)
         models = [axis_models(a.kind) for a in mission.agents]
         states = [[np.eye(m.order)[0] * x[n, ax] for ax, m in enumerate(pair)] for n, pair in enumerate(models)]
-        rotation = (Qbot().max_rotation_time_s(self.rotate_speed_mps)
+        rotation = (Qbot().max_rotation_time_s(self.rotate_speed())
                     if any(a.kind == Kind.ROVER for a in mission.agents) else 0.0)
         offsets = Recorder.offsets(period)
         propagators: dict[int, tuple[np.ndarray, np.ndarray]] = {}

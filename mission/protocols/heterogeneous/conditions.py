@@ -28,7 +28,7 @@ def initial_dwell_bound(mission: Mission, schedule: TopologySchedule) -> Conditi
     positions = np.array([[a.x, a.y] for a in mission.agents])
     models = [axis_models(a.kind) for a in mission.agents]
     rotation = (
-        Qbot().max_rotation_time_s(protocol.rotate_speed_mps)
+        Qbot().max_rotation_time_s(protocol.rotate_speed())
         if any(a.kind == Kind.ROVER for a in mission.agents)
         else 0.0
     )
@@ -64,7 +64,7 @@ def robots_reach_targets(mission: Mission, schedule: TopologySchedule) -> Condit
     protocol = cast("_Averaging", mission.protocol)  # a dwell-time averaging mission's
     positions = np.array([[a.x, a.y] for a in mission.agents])
     robots = [n for n, a in enumerate(mission.agents) if a.kind == Kind.ROVER]
-    speed = protocol.rotate_speed_mps
+    speed = protocol.rotate_speed()
     rotation = Qbot().max_rotation_time_s(speed)
     need = 0.0
     for _, g in possible_graphs(schedule):

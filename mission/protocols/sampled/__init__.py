@@ -20,8 +20,8 @@ from mission.files import bounds as B
 from mission.files.bounds import Bound
 from mission.maths.conditions import Condition, spanning_tree_always
 from mission.maths.linear_agents import Qbot
-from mission.protocols.base import DEFAULT_ROTATE_SPEED_MPS, SynchronousProtocol
-from mission.protocols.parts import Motion, ParameterError, Tick, integers, number
+from mission.protocols.base import SynchronousProtocol
+from mission.protocols.parts import ROTATE_SPEED_DOC, Motion, ParameterError, Tick, integers, number
 from mission.protocols.sampled import conditions as C
 from mission.protocols.sampled.gains import GainPolicy
 from mission.vocabulary import Kind, RobotScheme
@@ -47,8 +47,7 @@ class FirstOrder(SynchronousProtocol):
     h_s: float = number(B.PERIOD, "base sampling period", symbol="h")
     multiples: tuple[int, ...] = integers(_MULTIPLE, "Γ, the multiples m_k of h drawn for each period", symbol="m_k")
     beta: float | None = number(_PER_S, "common gain of (3.2); auto: half Lemma 3.1's bound", symbol="β", auto=True)
-    rotate_speed_mps: float = number(B.ROTATE_SPEED, "robots' wheel speed turning in place",
-                                     default=DEFAULT_ROTATE_SPEED_MPS, symbol="v̄")
+    rotate_speed_mps: float | None = number(B.ROTATE_SPEED, ROTATE_SPEED_DOC, symbol="v̄", auto=True)
 
     def check(self, agents: tuple[AgentSpec, ...]) -> None:
         for n, m in enumerate(self.multiples):
@@ -63,6 +62,11 @@ class FirstOrder(SynchronousProtocol):
     @property
     def longest_period_s(self) -> float:
         return max(self.multiples) * self.h_s
+
+    @property
+    def turn_window_s(self) -> float:
+        """The shortest period min(Γ) h: Section 3.3.1's ΔT ≤ t_{k+1} − t_k at its tightest."""
+        return min(self.multiples) * self.h_s
 
     def conditions(self, mission: Mission) -> list[Condition]:
         schedule = mission.schedule()
@@ -111,8 +115,8 @@ class SecondOrder(FirstOrder):
     def conditions(self, mission: Mission) -> list[Condition]:
         schedule, policy = mission.schedule(), self.policy
         robots = any(a.kind == Kind.ROVER for a in mission.agents)
-        turning = [C.second_order_gains_turning(policy, schedule, Qbot().max_rotation_time_s(self.rotate_speed_mps),
-                                                self.rotate_speed_mps)] if robots else []
+        turning = [C.second_order_gains_turning(policy, schedule, Qbot().max_rotation_time_s(self.rotate_speed()),
+                                                self.rotate_speed())] if robots else []
         return [spanning_tree_always(schedule, self.theorem), C.held_for_two_samples(schedule),
                 C.second_order_gains(policy, schedule), *turning, C.turning_time(mission, self, "Section 3.3.2")]
 

@@ -11,6 +11,7 @@ import numpy as np
 from mission.maths.conditions import Condition, possible_graphs
 from mission.maths.linear_agents import Qbot
 from mission.maths.schedules import TopologySchedule
+from mission.protocols.parts import DEFAULT_ROTATE_SPEED_MPS
 from mission.protocols.sampled.gains import (
     GainPolicy,
     Gains,
@@ -198,15 +199,21 @@ def turning_time(mission: Mission, s: FirstOrder, source: str) -> Condition:
     (Theorem 3.1's |θ − θ_d| π d / (360 v̄) at 90°) at the v̄ of ``s`` (a sampled protocol)."""
     robots = [a for a in mission.agents if a.kind == Kind.ROVER]
     shortest = min(s.multiples) * s.h_s
-    turn = Qbot().max_rotation_time_s(s.rotate_speed_mps)
+    speed = s.rotate_speed()
+    turn = Qbot().max_rotation_time_s(speed)
     holds = not robots or turn <= shortest
+    limit = Qbot().max_wheel_speed_mps
+    floor = DEFAULT_ROTATE_SPEED_MPS
+    chosen = ("" if s.rotate_speed_mps is not None else
+              f" (auto: the Qbot's limit {limit:g} m/s, and still too slow)" if not holds else
+              f" (auto: the least from {floor:g} m/s up that fits, at most the Qbot's {limit:g} m/s)")
     detail = ("no robots" if not robots else
-              f"a 90° turn at v̄ = {s.rotate_speed_mps:g} m/s takes {turn:.3g} s "
+              f"a 90° turn at v̄ = {speed:.3g} m/s{chosen} takes {turn:.3g} s "
               f"{'≤' if turn <= shortest else '>'} shortest period m_k h = {shortest:g} s")
     return Condition(
         source,
         "a robot's turn in place ends within every sampling period (ΔT ≤ t_{k+1} − t_k)",
         holds,
         detail,
-        {"turn_s": turn, "shortest_period_s": shortest, "rotate_speed_mps": s.rotate_speed_mps},
+        {"turn_s": turn, "shortest_period_s": shortest, "rotate_speed_mps": speed},
     )
