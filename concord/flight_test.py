@@ -53,9 +53,15 @@ def add_flight_test_parser(commands: argparse._SubParsersAction) -> argparse.Arg
     return flight
 
 
-def print_table(rows: list, verdicts: list, plant: str) -> None:
-    """Table 6.1 as mean ± sd over the flights beside the thesis's, the losses, the claims."""
+def print_table(rows: list, verdicts: list, plant: str, laws: dict) -> None:
+    """What the two laws are, then Table 6.1 as mean ± sd over the flights beside the
+    thesis's, the losses and the claims."""
     n = len(rows[0]["seeds"])
+    emit(f"both at {laws['rate_hz']:g} Hz on the same plant: LQR u = u_o = −F X_e (6.7); ISMC u = u_o + u_n (6.3), "
+         f"u_n = −ρ (G B)⁻¹ σ / (‖σ‖ + δ), ρ = {laws['rho']:g}, δ = {laws['delta']:g}")
+    for axis in ("x", "y"):
+        emit(f"  F_{axis} = [{', '.join(f'{v:.4g}' for v in laws['F_' + axis])}]  on X_e = "
+             f"[{axis} − {axis}_d, {axis}̇, {'θ − θ_d, θ̇' if axis == 'x' else 'φ − φ_d, φ̇'}, p]")
     emit(f"Table 6.1 (MSE from the move command on), {plant} plant, {n} seeded flights per case: "
          "mean ± standard deviation / the thesis's measured")
     emit("case  controller  payload   MSE_x                     MSE_y                     "
@@ -73,17 +79,17 @@ def print_table(rows: list, verdicts: list, plant: str) -> None:
 
 def flight_test_command(args: argparse.Namespace) -> int:
     """Run ``concord flight-test``; the exit status."""
-    from sitl.waypoint_trial import PLANTS, claims, run_flight_test, table
+    from sitl.waypoint_trial import PLANTS, claims, comparison, run_flight_test, table
 
     plant = PLANTS[args.plant]
     if args.table:
         with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
             rows = table(range(args.seeds), plant, runner=pool.map)
-        verdicts = claims(rows)
+        verdicts, laws = claims(rows), comparison()
         if args.json:
-            emit(json_text(json_ready({"plant": args.plant, "rows": rows, "claims": verdicts})))
+            emit(json_text(json_ready({"plant": args.plant, "laws": laws, "rows": rows, "claims": verdicts})))
         else:
-            print_table(rows, verdicts, args.plant)
+            print_table(rows, verdicts, args.plant, laws)
         return 0
     offset = args.payload_offset if args.payload_offset is not None else plant.payload_offset_m
     result = run_flight_test(args.controller, args.payload_kg, offset, plant=plant, series=args.plot is not None)

@@ -221,6 +221,24 @@ def simulate(
     return log
 
 
+def flight_law(controller: Controller, params: QballX4 = QballX4()) -> FlightController:
+    """The flight test's controller: the ISMC of (6.2)–(6.7), or, for ``"lqr"``, its nominal law
+    alone, u = u_o = −F X_e with the same F of (6.7) (ρ = 0: u_n ≡ 0), so that the two cases
+    differ by the integral sliding term and nothing else (Section 6.4.1's comparison)."""
+    if controller == Controller.LQR:
+        return FlightController(1, Controller.ISMC, params, rho=0.0)
+    return FlightController(1, controller, params)
+
+
+def comparison(params: QballX4 = QballX4()) -> dict:
+    """What the two cases fly, for the report: F (6.7) of each axis on X_e = X − [x_d, 0, θ_d,
+    0, 0] (pitch pair for x, roll pair for y), ρ and δ of u_n (6.3), and the control rate."""
+    law = flight_law(Controller.ISMC, params)
+    return {"F_x": [float(v) for v in law.gains[0].feedback(Controller.ISMC)],
+            "F_y": [float(v) for v in law.gains[1].feedback(Controller.ISMC)],
+            "rho": law.rho, "delta": law.delta, "rate_hz": CONTROL_RATE_HZ}
+
+
 def run_flight_test(
     controller: Controller = Controller.LQR,
     payload_kg: float = 0.0,
@@ -246,7 +264,7 @@ def run_flight_test(
     ox, oy, oz = (float(v) for v in offset)
     quad = Quadrotors(1, params, Payload(payload_kg, (ox, oy, oz)),
                       pos_enu_m=(START_ENU_M[0], START_ENU_M[1], 0.0), thrust_gain=motors)
-    fc = FlightController(1, controller, params)
+    fc = flight_law(controller, params)
     sensors = Sensors(1, plant.noise, seed=seed, capture=plant.capture)
     hover, move = Setpoint(np.array(START_ENU_M), 0.0, FLY), Setpoint(np.array(TARGET_ENU_M), 0.0, FLY)
     log = simulate(quad, sensors, fc, lambda t: move if t >= MOVE_AT_S else hover, END_S,

@@ -205,18 +205,21 @@ def test_flight_test_table_beside_the_thesis(capsys):
     assert table["plant"] == "lab" and [r["case"] for r in rows] == ["a", "b", "c", "d"]
     assert rows[0]["thesis_mse_x"] == 0.1855 and rows[3]["thesis_mse_phi"] == 0.0040
     assert all(r["seeds"] == [0, 1] and len(r["runs"]["mse_x"]) == 2 and r["mse_x_sd"] >= 0 for r in rows)
-    assert rows[2]["lost"] >= 1  # case c, the LQR with the payload, loses control on the lab plant
+    assert rows[2]["mse_y"] > 1.8 * rows[3]["mse_y"]  # case c: the payload throws the LQR off; d: the ISMC not
     assert [(c["claim"], c["axis"]) for c in table["claims"]] == [("b < a", "x"), ("b < a", "y"), ("d < a", "x"),
                                                                   ("d < a", "y")]
+    laws = table["laws"]  # the LQR case flies the ISMC's nominal F alone: one F printed for both
+    assert len(laws["F_x"]) == len(laws["F_y"]) == 5 and laws["rate_hz"] == 200.0 and laws["rho"] > 0
     code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2")
     assert code == 0 and "2 seeded flights per case" in out and " ± " in out and "b < a on MSE_x" in out
+    assert "LQR u = u_o = −F X_e (6.7)" in out and "F_x = [" in out
 
 
 def test_flight_test_plant_choice(capsys, tmp_path):
-    """The lab plant by default (case c loses control, and the figure marks where); --plant
-    ideal flies the clean one and says so."""
+    """The lab plant by default (0.3 kg on the cage tips the LQR over, and the figure marks
+    where); --plant ideal flies the clean one and says so."""
     png = tmp_path / "c.png"
-    code, out, _ = run(capsys, "flight-test", "--controller", "lqr", "--payload-kg", "0.17", "--plot", str(png))
+    code, out, _ = run(capsys, "flight-test", "--controller", "lqr", "--payload-kg", "0.3", "--plot", str(png))
     assert code == 0 and "lab plant" in out and "at (0.2313, -0.2313, 0.0) m" in out and "lost control" in out
     assert png.stat().st_size > 10000
     code, out, _ = run(capsys, "flight-test", "--controller", "lqr", "--payload-kg", "0.17", "--plant", "ideal")
