@@ -294,3 +294,28 @@ def test_the_consensus_analysis_uses_the_cascade_that_flies():
         np.testing.assert_allclose(model.k[0], gains.composite())
         np.testing.assert_allclose(model.closed_loop, gains.closed_loop())
         assert abs(gains.outer[0]) == pytest.approx(0.25) and abs(gains.outer[0]) < MAX_TILT_RAD  # y: B = −g
+
+
+@pytest.mark.timeout(300)
+def test_docs_thesis_md_states_the_verdicts_the_20_seed_table_gives():
+    """Issue 34's "done when": the verdict docs/thesis.md writes on Table 6.1 is what the
+    20-seed table measures, and its table's means are the table's to the fourth place."""
+    from concurrent.futures import ProcessPoolExecutor
+    from pathlib import Path
+
+    from sitl.waypoint_trial import claims
+
+    with ProcessPoolExecutor(max_workers=2) as pool:
+        measured = table(range(20), runner=pool.map)
+    verdicts = {(c["claim"], c["axis"]): c["holds"] for c in claims(measured)}
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
+    assert verdicts == {("b < a", "x"): False, ("b < a", "y"): False, ("d < a", "x"): True, ("d < a", "y"): False}
+    assert "**b < a does not hold**" in doc and "**d < a holds on MSE_x**" in doc and "**and not on MSE_y**" in doc
+    for row in measured:
+        cells = f"| {row['case']} |"
+        line = next(line for line in doc.splitlines() if line.startswith(cells))
+        for key in ("mse_x", "mse_y"):
+            assert f"{row[key]:.4f} ± {row[key + '_sd']:.4f} / {row['thesis_' + key]:.4f}" in line, (row["case"], key)
+        assert f"{row['lost']} of 20" in line
+    by_case = {r["case"]: r for r in measured}
+    assert by_case["c"]["mse_y"] > 1.8 * by_case["d"]["mse_y"]  # d < c: the payload rejected
