@@ -1,6 +1,6 @@
 """``concord export RUN_DIR [--to parquet|csv] [--foxglove-layout] [--out DIR]``: a run
 folder's tables as files pandas, R, DuckDB or a spreadsheet open: positions, states,
-broadcasts and events (:mod:`concord.runs`), one file each, into ``DIR`` (default:
+broadcasts, events and rounds (:mod:`concord.runs`), one file each, into ``DIR`` (default:
 ``RUN_DIR/export``); with ``--foxglove-layout``, ``DIR/foxglove-layout.json``, the layout
 Foxglove opens the run's run.mcap with (:mod:`gcs.record.layout`). Exit 0; 2 with one line on
 stderr for a folder that is not a run, or a file that cannot be written.
@@ -24,9 +24,9 @@ def add_export_parser(commands: argparse._SubParsersAction) -> argparse.Argument
     """Add ``concord export`` to the ``concord`` subcommands."""
     export = commands.add_parser(
         "export",
-        help="write a run folder's positions, states, broadcasts and events as parquet or csv",
+        help="write a run folder's positions, states, broadcasts, events and rounds as parquet or csv",
         description="Read a run folder (its run.mcap, or an older run's traffic.tlog) and write its tables "
-        "(positions, states, broadcasts, events) as parquet or csv files.",
+        "(positions, states, broadcasts, events, rounds) as parquet or csv files.",
     )
     export.add_argument("run_dir", metavar="RUN_DIR", help="the run folder")
     export.add_argument("--to", choices=("parquet", "csv"), help="the tables' file format")

@@ -93,3 +93,33 @@ def test_an_event_triggered_report_says_where_savings_begin(tmp_path):
     assert lines[1] == "the trigger never let a check pass without a broadcast"
     assert lines[2].startswith("before the vehicles met at t = 264.8 s, ")
     assert "savings begin at σ ≈ 4.95 (ratio 0.74), 2× the largest σ (4.11) admits, 2.48" in lines[3]
+
+
+@pytest.mark.timeout(120)
+def test_figs_6_9_and_6_10_numbers_in_docs_thesis_md_are_the_flown_run_s(tmp_path):
+    """docs/thesis.md's account of Figs. 6.9–6.10 is ch6-ismc-payload's run: motors 1 and 4,
+    beside the payload, work hardest (as in the lab), none saturates, and the figures are drawn."""
+    import csv
+    from pathlib import Path
+
+    from concord.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    mission = root / "mission" / "examples" / "ch6-ismc-payload.toml"
+    assert main(["mission", "simulate", str(mission), "--out", str(tmp_path / "series")]) == 0
+    with open(tmp_path / "series" / "vehicles.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    duty = np.array([[float(r[f"duty{m}_4_pct"]) for m in (1, 2, 3, 4)] for r in rows])
+    mean, top = duty.mean(axis=0), duty.max()
+    assert min(mean[0], mean[3]) > max(mean[1], mean[2]) + 1.0 and top < 10.0
+    def words(text: str) -> str:
+        return " ".join(text.split())
+
+    doc = words((root / "docs" / "thesis.md").read_text())
+    assert (f"motors 1 and 4 at {mean[0]:.2f} % and {mean[3]:.2f} %, motors 2 and 3 at {mean[1]:.2f} % and "
+            f"{mean[2]:.2f} %; the highest duty {top:.2f} %") in doc
+    assert (f"at {mean[0]:.1f} % duty against {mean[1]:.1f} % for motors 2 and 3, at most {top:.1f} %"
+            in words(load_mission(mission).description))
+    assert main(["mission", "report", str(mission), "--out", str(tmp_path / "report")]) == 0
+    for name in ("attitude.png", "pwm.png"):
+        assert (tmp_path / "report" / name).stat().st_size > 10000
