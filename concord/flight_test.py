@@ -4,12 +4,14 @@ One flight (``--controller``, ``--payload-kg``, ``--plant``; ``--plot`` its time
 with ``--table`` cases a–d over ``--seeds`` seeded flights each (20, as the thesis tried case c
 twenty times), flown in parallel on the machine's cores: each MSE's mean ± standard deviation
 beside the thesis's measured value, the flights that lost control, and the thesis's claims
-b < a and d < a judged seed by seed (:func:`sitl.waypoint_trial.claims`).
+b < a, d < a and d < c judged seed by seed (:func:`sitl.waypoint_trial.claims`); ``--payload-kg``
+then sets cases c and d's payload and ``--latency-ms`` OptiTrack's latency.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -45,12 +47,23 @@ def add_flight_test_parser(commands: argparse._SubParsersAction) -> argparse.Arg
     flight.add_argument("--table", action="store_true",
                         help="run cases a–d beside Table 6.1, --seeds flights each (mean ± standard deviation)")
     flight.add_argument("--seeds", type=whole_number_in(1, MAX_SEEDS), default=20, metavar="N",
-                        help="with --table: flights per case, seeds 0 … N−1 (default 20)")
+                        help="with --table: flights per case, seeds 0 … N−1 (default 20); --payload-kg then sets "
+                        "cases c and d's payload (default 0.17 kg)")
     flight.add_argument("--plant", choices=("lab", "ideal"), default="lab",
                         help="lab: OptiTrack frames and latency, motor mismatch, battery sag, payload on the cage; "
                              "ideal: none of these")
+    flight.add_argument("--latency-ms", type=argument_type(latency_ms), metavar="MS",
+                        help="OptiTrack's latency instead of the plant's (lab: 20 ms; ideal: 0), ms")
     flight.set_defaults(run=flight_test_command)
     return flight
+
+
+def latency_ms(text: str) -> float:
+    """``--latency-ms``: a latency from 0 to 1000 ms (ValueError with the reason)."""
+    value = float(text)
+    if not 0.0 <= value <= 1000.0:
+        raise ValueError(f"the latency is 0–1000 ms, got {text}")
+    return value
 
 
 def print_table(rows: list, verdicts: list, plant: str, laws: dict) -> None:
@@ -79,12 +92,15 @@ def print_table(rows: list, verdicts: list, plant: str, laws: dict) -> None:
 
 def flight_test_command(args: argparse.Namespace) -> int:
     """Run ``concord flight-test``; the exit status."""
-    from sitl.waypoint_trial import PLANTS, claims, comparison, run_flight_test, table
+    from sitl.waypoint_trial import PAYLOAD_KG, PLANTS, claims, comparison, run_flight_test, table
 
     plant = PLANTS[args.plant]
+    if args.latency_ms is not None:
+        plant = dataclasses.replace(plant, capture=dataclasses.replace(plant.capture, latency_s=args.latency_ms / 1e3))
     if args.table:
+        payload = args.payload_kg if args.payload_kg > 0.0 else PAYLOAD_KG
         with ProcessPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-            rows = table(range(args.seeds), plant, runner=pool.map)
+            rows = table(range(args.seeds), plant, runner=pool.map, payload_kg=payload)
         verdicts, laws = claims(rows), comparison()
         if args.json:
             emit(json_text(json_ready({"plant": args.plant, "laws": laws, "rows": rows, "claims": verdicts})))

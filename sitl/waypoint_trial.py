@@ -297,25 +297,26 @@ TABLE_SEEDS = 20  #: flights per case, as the thesis tried case c twenty times (
 MSES = ("mse_x", "mse_y", "mse_theta", "mse_phi")
 
 
-def _case_flight(job: tuple[str, int, PlantProfile]) -> FlightTest:
-    case, seed, plant = job
+def _case_flight(job: tuple[str, int, PlantProfile, float]) -> FlightTest:
+    case, seed, plant, payload_kg = job
     law, payload = CASES[case]
-    return run_flight_test(law, payload, seed=seed, plant=plant)
+    return run_flight_test(law, payload_kg if payload else 0.0, seed=seed, plant=plant)
 
 
 def table(seeds: Sequence[int] = range(TABLE_SEEDS), plant: PlantProfile = LAB,
-          runner: Callable[..., Iterable[FlightTest]] = map) -> list[TableRow]:
-    """Cases a–d of Table 6.1 (no payload / 0.17 kg × LQR / ISMC) on ``plant``, one flight
-    per seed and case: each row the mean and standard deviation of our MSEs over the
+          runner: Callable[..., Iterable[FlightTest]] = map, payload_kg: float = PAYLOAD_KG) -> list[TableRow]:
+    """Cases a–d of Table 6.1 (no payload / ``payload_kg`` × LQR / ISMC) on ``plant``, one
+    flight per seed and case: each row the mean and standard deviation of our MSEs over the
     flights, the thesis's measured ones (``thesis_*``), how many flights lost control, the
     largest hover error before the move, and every flight's MSEs. Flight s of every case
     flies the same motors and sensor noise (seed s), so the cases compare seed by seed.
     ``runner`` maps the flights (``map``, or an executor's, to fly them in parallel)."""
     seeds = list(seeds)
-    jobs = [(case, seed, plant) for case in CASES for seed in seeds]
-    flights = dict(zip([(c, s) for c, s, _ in jobs], runner(_case_flight, jobs)))
+    jobs = [(case, seed, plant, payload_kg) for case in CASES for seed in seeds]
+    flights = dict(zip([(c, s) for c, s, _, _ in jobs], runner(_case_flight, jobs)))
     rows: list[TableRow] = []
-    for case, (law, payload) in CASES.items():
+    for case, (law, carried) in CASES.items():
+        payload = payload_kg if carried else 0.0
         mine = [flights[(case, seed)] for seed in seeds]
         runs = {key: [float(f[key]) for f in mine] for key in MSES}  # type: ignore[literal-required]
         thesis = dict(zip(MSES, THESIS_TABLE_6_1[case]))
@@ -341,11 +342,12 @@ class Claim(TypedDict):
     holds: bool  #: p < 0.05: the claim holds with 95 % confidence
 
 
-CLAIMS = (("b < a", "b", "a"), ("d < a", "d", "a"))  #: Section 6.4.1's: ISMC beats LQR, even with the payload
+#: Section 6.4.1's: ISMC beats LQR, even with the payload, and with the payload the most
+CLAIMS = (("b < a", "b", "a"), ("d < a", "d", "a"), ("d < c", "d", "c"))
 
 
 def claims(rows: Sequence[TableRow]) -> list[Claim]:
-    """The thesis's claims b < a and d < a on MSE_x and MSE_y, each a one-sided paired t-test
+    """The thesis's claims b < a, d < a and d < c on MSE_x and MSE_y, each a one-sided paired t-test
     over the seeds (scipy.stats.ttest_rel) at 95 %."""
     from scipy.stats import ttest_rel
 

@@ -206,13 +206,17 @@ def test_flight_test_table_beside_the_thesis(capsys):
     assert rows[0]["thesis_mse_x"] == 0.1855 and rows[3]["thesis_mse_phi"] == 0.0040
     assert all(r["seeds"] == [0, 1] and len(r["runs"]["mse_x"]) == 2 and r["mse_x_sd"] >= 0 for r in rows)
     assert rows[2]["mse_y"] > 1.8 * rows[3]["mse_y"]  # case c: the payload throws the LQR off; d: the ISMC not
-    assert [(c["claim"], c["axis"]) for c in table["claims"]] == [("b < a", "x"), ("b < a", "y"), ("d < a", "x"),
-                                                                  ("d < a", "y")]
+    assert [(c["claim"], c["axis"]) for c in table["claims"]] == [
+        (claim, axis) for claim in ("b < a", "d < a", "d < c") for axis in ("x", "y")]
     laws = table["laws"]  # the LQR case flies the ISMC's nominal F alone: one F printed for both
     assert len(laws["F_x"]) == len(laws["F_y"]) == 5 and laws["rate_hz"] == 200.0 and laws["rho"] > 0
     code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2")
     assert code == 0 and "2 seeded flights per case" in out and " ± " in out and "b < a on MSE_x" in out
     assert "LQR u = u_o = −F X_e (6.7)" in out and "F_x = [" in out
+    code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2", "--payload-kg", "0.05", "--latency-ms", "60",
+                       "--json")
+    rows = json.loads(out)["rows"]
+    assert code == 0 and [r["payload_kg"] for r in rows] == [0.0, 0.0, 0.05, 0.05]
 
 
 def test_flight_test_plant_choice(capsys, tmp_path):
@@ -229,7 +233,7 @@ def test_flight_test_plant_choice(capsys, tmp_path):
 @pytest.mark.parametrize(
     "argv",
     [["--payload-offset", "1,2"], ["--payload-offset", "a,b,c"], ["--payload-kg", "-1"], ["--controller", "pid"],
-     ["--plant", "real"]],
+     ["--plant", "real"], ["--latency-ms", "-5"], ["--latency-ms", "soon"]],
 )
 def test_flight_test_bad_flags(capsys, argv):
     with pytest.raises(SystemExit) as exit_info:

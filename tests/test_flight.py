@@ -309,7 +309,8 @@ def test_docs_thesis_md_states_the_verdicts_the_20_seed_table_gives():
         measured = table(range(20), runner=pool.map)
     verdicts = {(c["claim"], c["axis"]): c["holds"] for c in claims(measured)}
     doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
-    assert verdicts == {("b < a", "x"): False, ("b < a", "y"): False, ("d < a", "x"): True, ("d < a", "y"): False}
+    assert verdicts == {("b < a", "x"): False, ("b < a", "y"): False, ("d < a", "x"): True, ("d < a", "y"): False,
+                        ("d < c", "x"): True, ("d < c", "y"): True}
     assert "**b < a does not hold**" in doc and "**d < a holds on MSE_x**" in doc and "**and not on MSE_y**" in doc
     for row in measured:
         cells = f"| {row['case']} |"
