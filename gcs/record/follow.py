@@ -140,7 +140,7 @@ class RunFollower:
                 continue
             self._statuses[a.sysid] = status
             self.mcap.write(self._topics[a.sysid][2], "concord.Setpoint", now, {
-                "t": tau, "id": a.sysid, "k": int(status.k), "state": status.state_name,
+                "t": round(tau, messages.DECIMALS), "id": a.sysid, "k": int(status.k), "state": status.state_name,
                 "target_x": messages.number(status.target_x), "target_y": messages.number(status.target_y)})
 
     def _protocol(self, now: float) -> None:
