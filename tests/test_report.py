@@ -123,3 +123,24 @@ def test_figs_6_9_and_6_10_numbers_in_docs_thesis_md_are_the_flown_run_s(tmp_pat
     assert main(["mission", "report", str(mission), "--out", str(tmp_path / "report")]) == 0
     for name in ("attitude.png", "pwm.png"):
         assert (tmp_path / "report" / name).stat().st_size > 10000
+
+
+@pytest.mark.parametrize("name, samples", [("ch3-first-order", True), ("ch3-second-order", True),
+                                           ("ch4-event-triggered", False), ("ch5-lqr", True),
+                                           ("ch5-lqr-large", True), ("ch6-ismc", False)])
+def test_docs_thesis_md_gives_each_example_s_recorded_numbers(name, samples):
+    """docs/thesis.md's table of the consensus experiments is the examples' summaries as
+    recorded (tests/data/before-protocols; test_protocols holds every run to them)."""
+    from pathlib import Path
+
+    from tests.recorded import recorded
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
+    (row,) = [line for line in doc.splitlines() if line.startswith(f"| `{name}`:")]
+    summary = recorded(name, "vehicles")
+    assert summary["reached"] and f"from t = {summary['time_to_consensus_s']:.1f} s" in row
+    assert f"{summary['protocol_contraction']:.3f}" in row
+    if samples:
+        assert f"({summary['samples']} samples)" in row
+    if "broadcast_ratio" in summary:
+        assert f"(ratio {summary['broadcast_ratio']:.3f})" in row
