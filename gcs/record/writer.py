@@ -86,8 +86,11 @@ class RunMcap:
         try:
             write()
         except (OSError, ValueError) as error:
-            self.errors += 1
-            self.first_error = f"{type(error).__name__}: {error}"
+            self._failed(error)
+
+    def _failed(self, error: Exception) -> None:
+        self.errors += 1
+        self.first_error = f"{type(error).__name__}: {error}"
 
     def _channel(self, topic: str, schema_name: str) -> int:
         """The id of ``topic``'s channel (registered, with its schema, on first use)."""
@@ -105,15 +108,19 @@ class RunMcap:
         self._guard(lambda: self._channel(topic, schema_name))
 
     def write(self, topic: str, schema_name: str, t_s: float, message: dict) -> None:
-        """One message on ``topic`` at simulated time ``t_s``."""
-        def add() -> None:
-            ns = messages.nanoseconds(t_s)
+        """One message on ``topic`` at simulated time ``t_s`` (called for every pose and state:
+        no closure a message, unlike the rarer records that go through ``_guard``)."""
+        if not self.writing:
+            return
+        ns = messages.nanoseconds(t_s)
+        try:
             self._writer.add_message(self._channel(topic, schema_name), ns, messages.encode(message), ns)
             self.messages += 1
             if t_s - self._last_flush_s >= CHUNK_EVERY_S:
                 self._last_flush_s = t_s
                 self._writer.flush()
-        self._guard(add)
+        except (OSError, ValueError) as error:
+            self._failed(error)
 
     def metadata(self, name: str, values: dict[str, Any]) -> None:
         """A metadata record ``name``: each value as text (JSON where it is not text)."""

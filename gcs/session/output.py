@@ -117,12 +117,13 @@ class Output:
         """Append the station's new events to events.log and run.mcap's ``/log`` and, headless, print them."""
         station = self.station
         assert station is not None, "the session is open"
+        sink = self.sink if self.folder is not None else None
         for row in station.events[self._shown_events:]:
             self.line(progress_line(row))
-            if self.folder is not None:
+            if sink is not None:
                 when = row.wall_s if row.wall_s is not None else self.now()
                 name = "concord" if row.sysid is None else f"vehicle {row.sysid}"
-                self.sink.write("/log", "foxglove.Log", when, log_message(when, row.level, row.text, name))
+                sink.write("/log", "foxglove.Log", when, log_message(when, row.level, row.text, name))
         self._shown_events = len(station.events)
 
     def status(self, coordinator: Coordinator, model: FleetModel, now: float, wall: float, pace: float) -> None:
