@@ -78,11 +78,14 @@ def print_table(rows: list, verdicts: list, plant: str, laws: dict) -> None:
     emit(f"Table 6.1 (MSE from the move command on), {plant} plant, {n} seeded flights per case: "
          "mean ± standard deviation / the thesis's measured")
     emit("case  controller  payload   MSE_x                     MSE_y                     "
-         "MSE_θ                     MSE_φ                     lost control")
+         "MSE_θ                     MSE_φ                     lost control  saturated")
     for r in rows:
         cells = "  ".join(f"{r[k]:.4f} ± {r[k + '_sd']:.4f} / {r['thesis_' + k]:.4f}"
                           for k in ("mse_x", "mse_y", "mse_theta", "mse_phi"))
-        emit(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:4.2f} kg  {cells}  {r['lost']} of {n}")
+        emit(f"{r['case']:>4}  {r['controller']:>10}  {r['payload_kg']:4.2f} kg  {cells}  {r['lost']:>4} of {n:<4}"
+             f"  {100 * r['saturated']:.2f} %")
+    emit("saturated: the share of 200 Hz samples in the air with a motor at 5 % or 10 % duty (the mixer "
+         "then keeps the pitch and roll pairs, PX4's order)")
     emit("the thesis's claims, paired by seed (one-sided t-test, 95 %):")
     for c in verdicts:
         verdict = "holds" if c["holds"] else "does not hold"
@@ -127,6 +130,7 @@ def flight_test_command(args: argparse.Namespace) -> int:
         for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
             emit(f"  {key:10} {result[key]:.5f}")
         emit(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
+             f"a motor saturated in {100 * result['saturated']:.2f} % of the samples in the air, "
              f"max tilt {np.degrees(result['max_tilt_rad']):.1f}°, hover error {result['hover_error_m']:.4f} m")
         if result["lost_control_s"] is not None:
             emit(f"  lost control at t = {result['lost_control_s']:.1f} s (tilted past 90° or down on the floor)")

@@ -422,7 +422,7 @@ class Autopilot:
             self.modes[self.mode].step(t_s)
         self.guidance.command(t_s, self.armed)
         self.vehicle.step(t_s)
-        self.battery.step(self.dt_s, self.vehicle.current_a(self.armed))
+        self.vehicle.draw(self.battery, self.dt_s, self.armed)
         if self.armed and self.airframe.flies:
             self.land_detector.after_step(t_s)
 

@@ -51,6 +51,7 @@ class Envelope:
     thrust_min: float  #: MPC_THR_MIN, a fraction of the motors' range
     thrust_max: float  #: MPC_THR_MAX (most)
     attitude_first: bool  #: its mixer serves the tilt before the thrust (sitl.flight.Limits)
+    tilt_in_norm: bool  #: its tilt is limited in whichever direction, not θ_d and φ_d each (sitl.flight.Limits)
     takeoff_alt_m: float  #: MIS_TAKEOFF_ALT
     return_alt_m: float  #: RTL_RETURN_ALT
 
@@ -85,8 +86,8 @@ class Airframe:
 #: 1 m/s cruise and 0.3 m/s climb as flown in the lab, each move at full speed to its end.
 QBALL_X4 = Airframe(Kind.QUAD, AirframeName.QBALL_X4, "MPC_XY_CRUISE", 2.0, Mode.LAND, (Mode.LAND,), Envelope(
     QballX4(), cruise_mps=1.0, tilt_deg=math.degrees(0.3), climb_mps=0.3, descent_mps=0.3, land_speed_mps=0.3,
-    land_slow_m=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0, thrust_min=0.0, thrust_max=1.0, attitude_first=False,
-    takeoff_alt_m=1.0, return_alt_m=1.0))
+    land_slow_m=0.0, accel_mps2=0.0, vertical_accel_mps2=0.0, thrust_min=0.0, thrust_max=1.0, attitude_first=True,
+    tilt_in_norm=False, takeoff_alt_m=1.0, return_alt_m=1.0))
 #: Holybro's X500, PX4's default simulated quadrotor, with PX4's defaults for it: 2 kg on a
 #: 0.5 m frame, 5 m/s cruise, 12 m/s at most, 45° of tilt, 3 m/s up and 1.5 m/s down, landing at
 #: 0.7 m/s below 10 m, braking to a target at 3 m/s² (4 vertically). Its motors give 8.5 N
@@ -96,13 +97,14 @@ QBALL_X4 = Airframe(Kind.QUAD, AirframeName.QBALL_X4, "MPC_XY_CRUISE", 2.0, Mode
 #: drag is PX4's SIH's, 1 N per m/s (so a steady tilt flies at a steady speed). It
 #: returns at 30 m, PX4's RTL_DESCEND_ALT: Concord's return has one altitude and no cone. Its
 #: collective thrust stays within 12 % (PX4's MPC_THR_MIN) and 90 % of the motors' range, and
-#: its mixer serves the tilt before the thrust, as PX4's desaturates for attitude: the
-#: Qball-X4's (5.13) serves thrust first, and at PX4's tilts that loses the attitude.
+#: its tilt is limited in norm, as PX4's is (the Qball-X4's θ_d and φ_d each). Both mixers
+#: serve the tilt before the thrust, as PX4's desaturates for attitude.
 X500 = Airframe(Kind.QUAD, AirframeName.X500, "MPC_XY_CRUISE", 12.0, Mode.LAND, (Mode.LAND,), Envelope(
     QballX4(mass_kg=2.0, arm_m=0.25, ixx_kgm2=0.0217, iyy_kgm2=0.0217, izz_kgm2=0.040, thrust_gain_n=170.0,
             yaw_gain_nm=2.7, actuator_bandwidth_rps=25.0, cage_diameter_m=0.85, linear_drag_kg_per_s=1.0),
     cruise_mps=5.0, tilt_deg=45.0, climb_mps=3.0, descent_mps=1.5, land_speed_mps=0.7, land_slow_m=10.0,
-    accel_mps2=3.0, vertical_accel_mps2=4.0, thrust_min=0.12, thrust_max=0.9, attitude_first=True, takeoff_alt_m=2.5,
+    accel_mps2=3.0, vertical_accel_mps2=4.0, thrust_min=0.12, thrust_max=0.9, attitude_first=True, tilt_in_norm=True,
+    takeoff_alt_m=2.5,
     return_alt_m=30.0))
 #: Quanser's Qbot (the only ground robot).
 QBOT = Airframe(Kind.ROVER, AirframeName.QBOT, "GND_SPEED_TRIM", 0.5, Mode.HOLD, (Mode.LAND, Mode.HOLD))

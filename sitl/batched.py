@@ -11,6 +11,8 @@ no sockets, no sleeps.
 
 Clock: quadrotors' physics at 1 kHz with their controller at 200 Hz; robots are
 controlled and stepped at 50 Hz (exact arcs). A mission with no quadrotor ticks at 50 Hz.
+Each quadrotor draws on a pack of its own and its motors follow its voltage, as a vehicle
+process's do (:meth:`sitl.vehicle_quad.QuadVehicle.draw`).
 
 Quadrotors first take off to their protocol's safety height (0.5 m; 0.3 m in Section
 6.4.2's); the mission clock t = 0 starts once all are there. A quadrotor follows its
@@ -31,12 +33,14 @@ from mission.maths.rounds import Rounds, agent_parameters
 from mission.protocols.base import AsynchronousProtocol, SynchronousProtocol
 from mission.protocols.parts import Motion
 from mission.vocabulary import Controller, Kind
+from sitl.battery import QBALL_X4_PACK, Battery, quad_current_a, thrust_sag
 from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
 from sitl.protocol_schemes import plan_robots, robot_scheme
-from sitl.quadrotor import PHYSICS_DT_S, Payload, Quadrotors
+from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors
 from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 from sitl.robot import DiffDrive, separate
 from sitl.rotate_run import RotateRunConfig
+from sitl.vehicle_quad import SAG_EVERY_TICKS
 
 if TYPE_CHECKING:
     from mission.command_line import Record
@@ -80,6 +84,8 @@ class _Fleet:
             self.quad_yaw = np.array([a.heading_rad for a in quad_agents])
             self.meas = self.sensors.measure(0.0, self.quad)
             self.duty = np.full((nq, 4), 0.05)
+            self.packs = [Battery(QBALL_X4_PACK) for _ in range(nq)]
+            self._ticks = 0
         self.limits = {"max_wheel": 0.0, "separation": np.inf}
 
     def positions(self) -> np.ndarray:
@@ -103,6 +109,11 @@ class _Fleet:
         self.meas = self.sensors.measure(t, self.quad)
         self.duty = self.flight.update(t, self.meas, Setpoint(self.quad_sp, self.quad_yaw, FLY))
         self.quad.step(t, self.duty, substeps=round(QUAD_DT_S / PHYSICS_DT_S))
+        for pack, inputs in zip(self.packs, np.clip(self.duty - DUTY_MIN, 0.0, INPUT_MAX).tolist()):
+            pack.step(QUAD_DT_S, quad_current_a(inputs))
+        if self._ticks % SAG_EVERY_TICKS == 0:
+            self.quad.set_thrust_gain(np.repeat([[thrust_sag(pack)] for pack in self.packs], 4, axis=1))
+        self._ticks += 1
 
     def drive_robots(self, t: float) -> None:
         """One 50 Hz robot control tick, the arc it drives, and the bumpers."""

@@ -182,6 +182,30 @@ def quad_current_a(
     return avionics_a + hover_motor_a * total
 
 
+#: the current a quadrotor's sag is taken at: the bare Qball-X4's in hover, A (:func:`thrust_sag`)
+QUAD_HOVER_A = QUAD_AVIONICS_A + 4.0 * QUAD_HOVER_MOTOR_A
+
+
+def thrust_sag(battery: Battery, hover_a: float = QUAD_HOVER_A) -> float:
+    """What the pack's discharge leaves of every motor's thrust, (V / V_0)², a gain on K_m.
+
+    The ESC's PWM chops the pack voltage, the motor's speed follows Kv × voltage and a
+    propeller's thrust its speed squared. V is the terminal voltage of ``battery`` at the
+    bare vehicle's hover current ``hover_a`` at its present charge, V_0 that of the same pack
+    full, where K_m holds. The voltage is taken at the hover current, not at the
+    instantaneous one, because K_m is a line through hover of a thrust curve measured on a
+    loaded pack: the pack's extra drop at full throttle is part of that curve's top, which
+    the line already under-states (a propeller's thrust grows faster than linearly with
+    throttle). What the line lacks is the slow fall of the open-circuit voltage over a
+    flight: on a full pack 3.5 % of thrust in the first minute of hover (the top of the LiPo
+    curve is steep), 19 % by the warning (10.8 V, after 7.6 min).
+    """
+    pack = battery.pack
+    drop = hover_a * pack.resistance_ohm
+    full = pack.cells * pack.chemistry.open_circuit_cell_v(1.0) - drop
+    return max(0.0, (battery.open_circuit_v - drop) / full) ** 2
+
+
 def rover_current_a(
     wheel_abs_mps: float,
     idle_a: float = ROBOT_IDLE_A,

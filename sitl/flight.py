@@ -7,7 +7,7 @@ Each horizontal axis is the five-state chain X = [x, ẋ, θ, θ̇, p] of (5.15)
 φ̇, q]; the thesis's p, q are the actuator states of the pitch and roll motor pairs, not
 the body rates). The outer loop, LQR on [x, ẋ] with input θ (B_x = [0, g]ᵀ; B_y = [0, −g]ᵀ),
 gives θ_d = −K_o [x − x_d, ẋ], limited to ±``MAX_TILT_RAD`` (an airframe's
-``Limits.tilt_rad``, in norm with ``Limits.attitude_first``); the inner loop, LQR on
+``Limits.tilt_rad``, in norm with ``Limits.tilt_in_norm``); the inner loop, LQR on
 [θ, θ̇, p] with input u_θ (B_θ = [0, 0, ω]ᵀ), gives u_o = −K_i [θ − θ_d, θ̇, p] (5.14a).
 Horizontal errors are taken in the heading frame (yaw ψ), which is the arena frame at
 ψ = 0 as in the thesis.
@@ -114,17 +114,15 @@ class Limits:
     descent_mps: float = DESCENT_RATE_MPS  #: ...and fall
     land_speed_mps: float = DESCENT_RATE_MPS  #: a landing's descent below ``land_slow_m``
     land_slow_m: float = 0.0  #: above home, m
-    #: the collective thrust's range in flight, fractions of the motors' (MPC_THR_MIN,
-    #: MPC_THR_MAX): what is left outside it is the attitude loops' even when the altitude
-    #: loop saturates, since the mixer (5.13) serves thrust first
-    thrust_min: float = 0.0
-    thrust_max: float = 1.0
-    #: PX4's way with the tilt, instead of the Qball-X4's: the tilt is limited in whichever
-    #: direction (not θ_d and φ_d each), the ISMC's x − x_d and ẋ terms are scaled with it,
-    #: and the mixer serves the pitch and roll pairs before the collective thrust (as PX4's
-    #: desaturation does, not (5.13)'s thrust first), so that a tilt that saturates the
-    #: motors is still corrected, at the cost of height
-    attitude_first: bool = False
+    thrust_min: float = 0.0  #: the collective thrust's range in flight, fractions of the motors' (MPC_THR_MIN)
+    thrust_max: float = 1.0  #: ... (MPC_THR_MAX)
+    #: the mixer serves the pitch and roll pairs before the collective thrust, yaw gets what is
+    #: left (as PX4's desaturation does): a tilt that would saturate a motor is still corrected,
+    #: at the cost of height; False: thrust, yaw, then the pairs (which loses the attitude)
+    attitude_first: bool = True
+    #: PX4's way with the tilt, not the Qball-X4's: limited in whichever direction (not θ_d and
+    #: φ_d each), the ISMC's x − x_d and ẋ terms scaled with it
+    tilt_in_norm: bool = False
 
 
 @dataclass(frozen=True)
@@ -255,8 +253,9 @@ _OUTER_X, _OUTER_Y = 6, 8  #: K_o (2) of each axis
 _FEEDBACK_X, _FEEDBACK_Y = 10, 15  #: the law's gain (5) on X_e of each axis (AxisGains.feedback)
 _P_PER_ACCEL = 20  #: p̂ per θ̈ and q̂ per φ̈ (2)
 _OMEGA, _RHO, _DELTA, _ISMC = 22, 23, 24, 25  #: ω, ρ, δ, 1 for the ISMC law (else 0)
-_TILT, _CLIMB, _DESCENT, _LAND_SPEED, _LAND_SLOW, _THR_MIN, _THR_MAX, _ATTITUDE_FIRST = range(26, 34)  #: Limits
-_GAINS_SIZE = 34
+#: Limits
+_TILT, _CLIMB, _DESCENT, _LAND_SPEED, _LAND_SLOW, _THR_MIN, _THR_MAX, _ATTITUDE_FIRST, _TILT_NORM = range(26, 35)
+_GAINS_SIZE = 35
 
 
 @numba.njit(cache=True)
@@ -322,13 +321,12 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
             a_left = (c_psi * acc_d[i, 1] - s_psi * acc_d[i, 0]) / G_MPS2
             theta_d = a_fwd - (c[_OUTER_X] * e_fwd + c[_OUTER_X + 1] * v_fwd)
             phi_d = -a_left - (c[_OUTER_Y] * e_left + c[_OUTER_Y + 1] * v_left)
-            # attitude first (PX4's way) limits the tilt in whichever direction, else (the
-            # Qball-X4's) each of θ_d, φ_d alone
-            tilt = math.hypot(theta_d, phi_d) if c[_ATTITUDE_FIRST] != 0.0 else max(abs(theta_d), abs(phi_d))
+            # PX4's way limits the tilt in whichever direction, the Qball-X4's each of θ_d, φ_d alone
+            tilt = math.hypot(theta_d, phi_d) if c[_TILT_NORM] != 0.0 else max(abs(theta_d), abs(phi_d))
             if tilt > c[_TILT]:
                 # the ISMC's nominal law also feeds x − x_d and ẋ to the inner loop (Fig. 6.1):
                 # they are scaled with θ_d, φ_d, so that it asks for no more tilt than the limit
-                if c[_ATTITUDE_FIRST] != 0.0:
+                if c[_TILT_NORM] != 0.0:
                     scale = c[_TILT] / tilt
                     theta_d, phi_d = theta_d * scale, phi_d * scale
                     e_fwd, e_left, v_fwd, v_left = e_fwd * scale, e_left * scale, v_fwd * scale, v_left * scale
@@ -343,8 +341,8 @@ def _update(pos, vel, euler, rates, target, yaw_d, mode, att, vel_d, acc_d, yaw_
         accel_phi = prev[_ACCEL + 1, i] * a + (1.0 - a) * (dphi - last_phi) / dt
         ph_th, ph_phi = c[_P_PER_ACCEL] * accel_th, c[_P_PER_ACCEL + 1] * accel_phi
 
-        # the mixer's room (5.13): thrust first, then yaw, then the pitch and roll pairs; or,
-        # attitude first, the pairs, then thrust, then yaw with what is left
+        # the mixer's room (5.13): attitude first, the pairs, then thrust, then yaw with what
+        # is left; or thrust first, then yaw, then the pitch and roll pairs
         restart = idle or z < TOUCHDOWN_Z_M or first
         u_th = _clip_float(u_th, c[_THR_MIN] * INPUT_MAX, c[_THR_MAX] * INPUT_MAX)
         e_yaw = (yaw_d[i] - psi + math.pi) % (2.0 * math.pi) - math.pi
@@ -420,9 +418,10 @@ class FlightController:
 
     The mixer of (5.13) puts u_th on every motor, ±u_θ on motors 3/1, ±u_φ on 2/4 and
     ±u_ψ/2 by spin (+ on the clockwise 1 and 3). When the motors' 0–0.05 range runs short
-    the collective thrust keeps priority, then yaw, and u_θ, u_φ get what is left; the
-    integral of σ then takes u_o as applied (the applied pair input less u_n), so that
-    saturation is not mistaken for a disturbance.
+    the pitch and roll pairs keep priority, the collective thrust moves to make room for
+    them and yaw gets what is left (``Limits.attitude_first``, PX4's order; the thesis does
+    not say what its mixer did at the limits); the integral of σ takes u_o as applied (the
+    applied pair input less u_n), so that saturation is not mistaken for a disturbance.
 
     The update is one numba kernel over the vehicles (compiled on first use, cached in
     ``__pycache__``); :attr:`state` holds floats for one vehicle and (n,) arrays for a
@@ -474,7 +473,8 @@ class FlightController:
             c[_ISMC] = 1.0 if self.law == Controller.ISMC else 0.0
             lim = self.limits
             c[_TILT:_GAINS_SIZE] = (lim.tilt_rad, lim.climb_mps, lim.descent_mps, lim.land_speed_mps, lim.land_slow_m,
-                                    lim.thrust_min, lim.thrust_max, 1.0 if lim.attitude_first else 0.0)
+                                    lim.thrust_min, lim.thrust_max, 1.0 if lim.attitude_first else 0.0,
+                                    1.0 if lim.tilt_in_norm else 0.0)
             self._key, self._c = key, c
         return self._c
 

@@ -18,6 +18,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from mission.vocabulary import Kind
+from sitl.battery import Battery
 from sitl.rotate_run import RotateRunConfig
 from sitl.vehicle_quad import QuadVehicle
 from sitl.vehicle_rover import RoverVehicle
@@ -90,8 +91,8 @@ class VehicleBackend(Protocol):
     def stop(self) -> None:
         """End any plan of its own."""
 
-    def current_a(self, armed: bool) -> float:
-        """The battery current it draws now, A."""
+    def draw(self, battery: Battery, dt_s: float, armed: bool) -> None:
+        """Draw its present current from ``battery`` for ``dt_s`` (its motors feel the pack)."""
 
     def fail(self, position: int, motors: tuple[int, ...]) -> None:
         """Apply injected failures (:mod:`sitl.failures`)."""

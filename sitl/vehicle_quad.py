@@ -12,9 +12,12 @@ import numpy as np
 from mission.vocabulary import Controller, Kind
 from mission.wire.actuators import PWM_PERIOD_US
 from sitl.autopilot_types import NO_PAYLOAD, QBALL_X4, Airframe, Truth
-from sitl.battery import quad_current_a
+from sitl.battery import Battery, quad_current_a, thrust_sag
 
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
+#: control ticks between updates of the motors' thrust from the pack (0.1 s: the sag moves
+#: about 0.001 % of thrust in that time, and a thrust gain set at 200 Hz would cost a third of a step)
+SAG_EVERY_TICKS = 20
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 
@@ -26,7 +29,12 @@ class QuadVehicle:
     ``step(t_s)`` runs one 200 Hz control update and the
     physics up to the next one. Positions are the measured frame centre (ENU, m).
     ``head_for`` flies to a target through a *carrot*, a setpoint that moves towards it at
-    the speed asked and climbs at most ``MPC_Z_VEL_MAX_UP``.
+    the speed asked and climbs at most ``MPC_Z_VEL_MAX_UP``. ``draw`` takes the motors'
+    current from the pack, and their thrust follows its voltage (:func:`sitl.battery.thrust_sag`).
+
+    The flight test (:mod:`sitl.waypoint_trial`) flies this same vehicle on its own
+    ``sensors`` (the lab's capture), ``flight`` controller and ``motor_gains`` (each motor's
+    thrust gain about K_m, before the sag); a vehicle process takes the defaults.
     """
 
     kind = Kind.QUAD
@@ -51,7 +59,8 @@ class QuadVehicle:
 
     def __init__(self, pos_enu_m=(0.0, 0.0, 0.0), heading_rad: float = 0.0, law: Controller = Controller.ISMC,
                  tuning=None, seed: int = 0, payload: tuple[float, tuple[float, float, float]] = NO_PAYLOAD,
-                 airframe: Airframe = QBALL_X4) -> None:
+                 airframe: Airframe = QBALL_X4, *, sensors=None, flight=None,
+                 motor_gains=(1.0, 1.0, 1.0, 1.0)) -> None:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
@@ -63,12 +72,17 @@ class QuadVehicle:
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
         ox, oy, oz = (float(v) for v in payload[1])
+        self.motor_gains = np.array(motor_gains, float).reshape(4)
         self.plant = Quadrotors(1, body, payload=Payload(float(payload[0]), (ox, oy, oz)),
-                                pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad)
-        self.sensors = Sensors(1, LAB_NOISE, seed=seed)
+                                pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad,
+                                thrust_gain=self.motor_gains)
+        self._sag_in = 0  #: draws until the thrust next follows the pack
+        self.sensors = Sensors(1, LAB_NOISE, seed=seed) if sensors is None else sensors
         self._lab_noise = LAB_NOISE
         self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
-        self.flight = FlightController(1, law, body, tuning=Tuning() if tuning is None else tuning)
+        if flight is None:
+            flight = FlightController(1, law, body, tuning=Tuning() if tuning is None else tuning)
+        self.flight = flight
         self.meas = self.sensors.measure(0.0, self.plant)
         self.duty = np.full((1, 4), DUTY_MIN)
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
@@ -99,7 +113,8 @@ class QuadVehicle:
         self.accel_mps2, self.vertical_accel_mps2 = params["MPC_ACC_HOR"], params["MPC_ACC_UP_MAX"]
         self.flight.limits = Limits(math.radians(params["MPC_TILTMAX_AIR"]), self.climb_mps, self.descent_mps,
                                     params["MPC_LAND_SPEED"], params["MPC_LAND_ALT1"], params["MPC_THR_MIN"],
-                                    params["MPC_THR_MAX"], self.airframe.flight_envelope.attitude_first)
+                                    params["MPC_THR_MAX"], self.airframe.flight_envelope.attitude_first,
+                                    self.airframe.flight_envelope.tilt_in_norm)
 
     def head_from_here(self) -> None:
         """The next ``head_for`` starts its carrot where the vehicle is (on the floor if it sits there)."""
@@ -137,9 +152,15 @@ class QuadVehicle:
     def stop(self) -> None:
         """Nothing to end: a quadrotor has no plan of its own, its setpoint is set every tick."""
 
-    def current_a(self, armed: bool) -> float:
-        """The battery current, A (:func:`sitl.battery.quad_current_a`)."""
-        return quad_current_a(self.motor_inputs if armed else _MOTORS_OFF)
+    def draw(self, battery: Battery, dt_s: float, armed: bool) -> None:
+        """Draw the motors' current (:func:`sitl.battery.quad_current_a`) from ``battery`` for
+        ``dt_s``; every :data:`SAG_EVERY_TICKS` draws (the first at once) the motors' thrust
+        gains become ``motor_gains`` × :func:`sitl.battery.thrust_sag` of the pack."""
+        battery.step(dt_s, quad_current_a(self.motor_inputs if armed else _MOTORS_OFF))
+        self._sag_in -= 1
+        if self._sag_in <= 0:
+            self._sag_in = SAG_EVERY_TICKS
+            self.plant.set_thrust_gain(self.motor_gains * thrust_sag(battery))
 
     def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
         """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its

@@ -13,7 +13,7 @@ import numpy as np
 from mission.vocabulary import Kind
 from mission.wire.actuators import wheel_speed_to_pwm_us
 from sitl.autopilot_types import NO_PAYLOAD, QBOT, Airframe
-from sitl.battery import rover_current_a
+from sitl.battery import Battery, rover_current_a
 from sitl.robot import DiffDrive
 from sitl.rotate_run import RotateMoveStop, RotateRun, RotateRunConfig
 
@@ -116,9 +116,9 @@ class RoverVehicle:
         """A robot passes no point without stopping there: :meth:`reached`, within 5 cm."""
         return self.reached(target_enu_m, 0.05)
 
-    def current_a(self, armed: bool) -> float:
-        """The battery current, A (:func:`sitl.battery.rover_current_a`)."""
-        return rover_current_a(self.wheel_abs_mps)
+    def draw(self, battery: Battery, dt_s: float, armed: bool) -> None:
+        """Draw the wheels' current (:func:`sitl.battery.rover_current_a`) from ``battery`` for ``dt_s``."""
+        battery.step(dt_s, rover_current_a(self.wheel_abs_mps))
 
     def step(self, t_s: float) -> None:
         """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick (nothing

@@ -21,24 +21,24 @@ else marked *assumed* with its reason; nothing is fitted to Table 6.1:
   from the seed (*assumed*: four E-Flite Park 480s with APC 10x4.7 propellers on their
   own ESCs, Section 2.2.2, identified as one K_m [1]; 2 % is a spread of one batch of
   hobby motors and propellers, not a measurement).
-- Battery: the thrust of every motor scales with (V / V_0)²: the ESC's PWM chops the
-  pack voltage, the motor's speed follows Kv × voltage and a propeller's thrust its speed
-  squared. V is the terminal voltage of the pack model (:mod:`sitl.battery`, the two 3S
-  2500 mAh LiPos of Section 2.2.3) at the bare vehicle's hover current, as it discharges
-  under the current the motors really draw; V_0 is that voltage at the start, on a full
-  pack, where K_m holds. The voltage is taken at the hover current, not at the
-  instantaneous one, because K_m is a line through hover of a thrust curve measured on a
-  loaded pack: the pack's extra drop at full throttle is part of that curve's top, which
-  the line already under-states (a propeller's thrust grows faster than linearly with
-  throttle). What the line lacks is the slow fall of the open-circuit voltage over a
-  flight.
-- PWM: the duty limited to 5–10 % (Section 2.2.2), as in every plant here.
+- Battery: the thrust of every motor scales with (V / V_0)² as the pack model (:mod:`sitl.battery`,
+  the two 3S 2500 mAh LiPos of Section 2.2.3) discharges under the current the motors
+  really draw (:func:`sitl.battery.thrust_sag`: V at the hover current, V_0 on the full pack).
+- PWM: the duty limited to 5–10 % (Section 2.2.2), as in every plant here; the mixer keeps
+  the pitch and roll pairs' inputs when a motor would saturate, at the cost of the
+  collective thrust, then of yaw (:class:`sitl.flight.Limits`), as PX4's does.
 - The payload on the protective cage beside motors 1 and 4 (Section 6.4.2): the cage
   encloses the 10-inch propellers on 0.2 m arms (Section 2.2.1), so at 0.2 + 0.127 m from
   the centre, between motor 1 (front) and motor 4 (right), at the crossbeam's height.
 
 :data:`IDEAL` is the plant without these: positions fresh at every sample, identical
 motors, no sag, the payload on the crossbeam circle between motors 1 and 4.
+
+The vehicle flown is a vehicle process's own (:class:`sitl.vehicle_quad.QuadVehicle`: the
+plant, its pack and its sag, the payload), ticked as its autopilot ticks it
+(:meth:`sitl.autopilot.Autopilot.tick`: control step, then the draw from the pack), with the
+profile's sensors and motors and the case's flight law; only the setpoint's schedule is the
+test's. ``tests/test_flight.py`` flies a ``concord sitl`` process beside it.
 """
 
 from __future__ import annotations
@@ -52,10 +52,11 @@ import numpy as np
 
 from mission.maths.linear_agents import QballX4
 from mission.vocabulary import Controller
-from sitl.battery import QBALL_X4_PACK, Battery, quad_current_a
-from sitl.flight import CONTROL_RATE_HZ, FLY, FlightController, Setpoint
-from sitl.quadrotor import DUTY_MIN, PHYSICS_DT_S, Payload, Quadrotors, hover_duty
+from sitl.battery import QBALL_X4_PACK, Battery
+from sitl.flight import CONTROL_RATE_HZ, FlightController, Setpoint
+from sitl.quadrotor import DUTY_MAX, DUTY_MIN, PHYSICS_DT_S, Quadrotors
 from sitl.quadrotor_sensors import LAB_NOISE, MotionCapture, SensorNoise, Sensors
+from sitl.vehicle_quad import QuadVehicle
 
 START_ENU_M = (-0.78, -0.65, 0.3)
 TARGET_ENU_M = (0.3, 0.3, 0.3)
@@ -88,6 +89,7 @@ class FlightTest(TypedDict):
     mse_phi: float  #: rad², of φ against φ_d
     duty_min: float  #: the least PWM duty over the flight (a fraction)
     duty_max: float  #: the greatest
+    saturated: float  #: the share of 200 Hz samples in the air with a motor at 5 % or 10 % duty
     max_tilt_rad: float  #: the largest |θ| or |φ| after the move
     hover_error_m: float  #: distance from the start point just before the move
     final_pos_enu_m: tuple[float, ...]  #: (3,)
@@ -105,6 +107,7 @@ class TableRow(TypedDict):
     payload_kg: float
     seeds: list[int]  #: the flights' seeds, one flight each
     lost: int  #: flights that lost control after the move
+    saturated: float  #: the mean over the flights of their :func:`saturated_share`
     hover_error_m: float  #: the largest over the flights
     mse_x: float  #: m², the mean over the flights
     mse_x_sd: float  #: m², their standard deviation (n − 1)
@@ -128,7 +131,7 @@ class PlantProfile:
     noise: SensorNoise = LAB_NOISE
     capture: MotionCapture = MotionCapture()
     motor_spread: float = 0.0  #: standard deviation of each motor's thrust gain about 1
-    battery_sag: bool = False  #: thrust × (V / V_0)² as the pack discharges (:class:`PackSag`)
+    battery_sag: bool = False  #: thrust × (V / V_0)² as the pack discharges (:func:`sitl.battery.thrust_sag`)
     payload_offset_m: tuple[float, float, float] = PAYLOAD_OFFSET_M  #: body frame (FLU), m
 
     def motor_gains(self, seed: int) -> np.ndarray:
@@ -144,28 +147,30 @@ LAB = PlantProfile(LAB_NOISE, MotionCapture(rate_hz=100.0, latency_s=0.02), 0.02
 PLANTS = {"lab": LAB, "ideal": IDEAL}  #: by the name ``flight-test --plant`` takes
 
 
-class PackSag:
-    """The thrust gain (V / V_0)² of one vehicle's pack as it discharges (module
-    docstring): V the pack model's terminal voltage at the bare vehicle's hover current,
-    V_0 that of the full pack."""
+class _Log:
+    """The per-sample series of a flight (:func:`simulate`, :func:`fly`)."""
 
-    def __init__(self, params: QballX4 = QballX4()) -> None:
-        self.battery = Battery(QBALL_X4_PACK)
-        hover = hover_duty(params.mass_kg, params) - DUTY_MIN
-        self._hover_drop_v = quad_current_a([hover] * 4) * QBALL_X4_PACK.resistance_ohm
-        self.reference_v = self.hover_v
-        self.gain = 1.0
+    def __init__(self) -> None:
+        self.rows: dict[str, list] = {key: [] for key in ("t", "pos", "euler", "attitude_ref", "sigma", "duty")}
 
-    @property
-    def hover_v(self) -> float:
-        """The pack's terminal voltage at the hover current, at its present charge, V."""
-        return self.battery.open_circuit_v - self._hover_drop_v
+    def add(self, t: float, meas, controller: FlightController, duty: np.ndarray) -> None:
+        """The sample at ``t``: what was measured, the controller's references and σ, the duties."""
+        for key, value in zip(self.rows, (t, meas.pos_enu_m, meas.euler_rad, controller.state.attitude_ref,
+                                          controller.state.sigma, duty)):
+            self.rows[key].append(value)
 
-    def step(self, dt_s: float, inputs) -> float:
-        """Draw the current of the motor inputs ``inputs`` (4,) for dt_s; the new gain."""
-        self.battery.step(dt_s, quad_current_a(inputs))
-        self.gain = (self.hover_v / self.reference_v) ** 2
-        return self.gain
+    def arrays(self, n: int) -> dict[str, np.ndarray]:
+        """``t`` (T,), ``pos`` and ``euler`` ((T, n, 3)), ``attitude_ref`` and ``sigma`` ((T, n, 2)),
+        ``duty`` ((T, n, 4))."""
+        def per_vehicle(rows: list) -> np.ndarray:
+            a = np.array(rows, dtype=float)
+            return a[:, None, :] if a.ndim == 2 else a.transpose(0, 2, 1)
+
+        steps = len(self.rows["t"])
+        return {"t": np.array(self.rows["t"]), "pos": np.array(self.rows["pos"]).reshape(steps, n, 3),
+                "euler": np.array(self.rows["euler"]).reshape(steps, n, 3),
+                "attitude_ref": per_vehicle(self.rows["attitude_ref"]), "sigma": per_vehicle(self.rows["sigma"]),
+                "duty": np.array(self.rows["duty"]).reshape(steps, n, 4)}
 
 
 def simulate(
@@ -175,50 +180,41 @@ def simulate(
     setpoint: Callable[[float], Setpoint],
     end_s: float,
     substeps: int = round(1.0 / (CONTROL_RATE_HZ * PHYSICS_DT_S)),
-    sag: PackSag | None = None,
 ) -> dict[str, np.ndarray]:
-    """Fly from t = 0 to ``end_s``: at each 200 Hz sample measure, update the controller
-    and hold its duties over ``substeps`` physics steps; with ``sag`` (one vehicle) the
-    motors' thrust follows its pack, on top of ``quad``'s thrust gains at the start.
-    Returns the per-sample series ``t`` (T,), ``pos`` and ``euler`` (measured, (T, n, 3)),
-    ``attitude_ref`` (θ_d, φ_d), ``sigma`` ((T, n, 2)), ``duty`` ((T, n, 4)) and, with
-    ``sag``, ``voltage`` (T,, the pack's at hover current); the vehicles are left at ``end_s``."""
+    """Fly n bare vehicles (no pack) from t = 0 to ``end_s``: at each 200 Hz sample measure,
+    update the controller and hold its duties over ``substeps`` physics steps. Returns the
+    per-sample series of :meth:`_Log.arrays` (measured positions and angles); the vehicles
+    are left at ``end_s``."""
     dt = substeps * PHYSICS_DT_S
-    steps = round(end_s / dt)
-    n = quad.n
-    motors = quad.thrust_gain.copy()
-    t_s, pos, euler, duty_log, refs, sigma, volts = [], [], [], [], [], [], []
-    for k in range(steps):
+    log = _Log()
+    for k in range(round(end_s / dt)):
         t = k * dt
         meas = sensors.measure(t, quad)
         duty = controller.update(t, meas, setpoint(t))
-        if sag is not None:
-            quad.set_thrust_gain(motors * sag.gain)
-            sag.step(dt, quad.inputs(duty))
-            volts.append(sag.hover_v)
         quad.step(t, duty, substeps=substeps)
-        t_s.append(t)
-        pos.append(meas.pos_enu_m)
-        euler.append(meas.euler_rad)
-        duty_log.append(duty)
-        refs.append(controller.state.attitude_ref)
-        sigma.append(controller.state.sigma)
+        log.add(t, meas, controller, duty)
+    return log.arrays(quad.n)
 
-    def per_vehicle(rows: list) -> np.ndarray:
-        a = np.array(rows, dtype=float)
-        return a[:, None, :] if a.ndim == 2 else a.transpose(0, 2, 1)
 
-    log = {
-        "t": np.array(t_s),
-        "pos": np.array(pos).reshape(steps, n, 3),
-        "euler": np.array(euler).reshape(steps, n, 3),
-        "attitude_ref": per_vehicle(refs),
-        "sigma": per_vehicle(sigma),
-        "duty": np.array(duty_log).reshape(steps, n, 4),
-    }
-    if sag is not None:
-        log["voltage"] = np.array(volts)
-    return log
+def fly(vehicle: QuadVehicle, setpoint: Callable[[float], np.ndarray], end_s: float,
+        battery: Battery | None = None) -> dict[str, np.ndarray]:
+    """Fly a vehicle process's quadrotor from t = 0 to ``end_s`` towards ``setpoint(t)``
+    (ENU, m, yaw 0), ticked as its autopilot ticks it: the control step, then the draw from
+    ``battery`` (None: no pack, the motors' thrust stays theirs). The series of :func:`simulate`
+    and, with a pack, ``voltage`` (T,, its terminal voltage after each tick)."""
+    log, volts = _Log(), []
+    for k in range(round(end_s / vehicle.dt_s)):
+        t = k * vehicle.dt_s
+        vehicle.fly(setpoint(t), 0.0)
+        vehicle.step(t)
+        log.add(t, vehicle.meas, vehicle.flight, vehicle.duty[0])
+        if battery is not None:
+            vehicle.draw(battery, vehicle.dt_s, armed=True)
+            volts.append(battery.voltage_v)
+    out = log.arrays(1)
+    if battery is not None:
+        out["voltage"] = np.array(volts)
+    return out
 
 
 def flight_law(controller: Controller, params: QballX4 = QballX4()) -> FlightController:
@@ -246,29 +242,29 @@ def run_flight_test(
     seed: int = 0,
     plant: PlantProfile = LAB,
     series: bool = False,
-    params: QballX4 = QballX4(),
 ) -> FlightTest:
     """The waypoint test of Section 6.4.1 with ``controller`` ("lqr" or "ismc") on ``plant``
-    and a payload unknown to it (at the plant's offset unless ``payload_offset_m`` says).
-    ``seed`` draws the sensor noise and the motors.
+    and a payload unknown to it (at the plant's offset unless ``payload_offset_m`` says),
+    flown by a Qball-X4 vehicle (:func:`fly`). ``seed`` draws the sensor noise and the motors.
 
     Returns ``mse_x``, ``mse_y``, ``mse_theta``, ``mse_phi`` (m², rad²), ``duty_min`` and
-    ``duty_max`` over the flight, ``max_tilt_rad`` (largest |θ| or |φ| after the move),
+    ``duty_max`` over the flight, ``saturated`` (:func:`saturated_share`), ``max_tilt_rad``
+    (largest |θ| or |φ| after the move),
     ``hover_error_m`` (distance from the start point just before the move),
     ``final_pos_enu_m``, ``motor_gains`` (each motor's thrust gain at the start),
     ``lost_control_s`` (the first time after the move at which the vehicle was tilted past
-    90° or down on the floor, else None), and with ``series`` the time series of :func:`simulate`.
+    90° or down on the floor, else None), and with ``series`` the time series of :func:`fly`.
     """
     offset = plant.payload_offset_m if payload_offset_m is None else payload_offset_m
     motors = plant.motor_gains(seed)
     ox, oy, oz = (float(v) for v in offset)
-    quad = Quadrotors(1, params, Payload(payload_kg, (ox, oy, oz)),
-                      pos_enu_m=(START_ENU_M[0], START_ENU_M[1], 0.0), thrust_gain=motors)
-    fc = flight_law(controller, params)
-    sensors = Sensors(1, plant.noise, seed=seed, capture=plant.capture)
-    hover, move = Setpoint(np.array(START_ENU_M), 0.0, FLY), Setpoint(np.array(TARGET_ENU_M), 0.0, FLY)
-    log = simulate(quad, sensors, fc, lambda t: move if t >= MOVE_AT_S else hover, END_S,
-                   sag=PackSag(params) if plant.battery_sag else None)
+    vehicle = QuadVehicle((START_ENU_M[0], START_ENU_M[1], 0.0), 0.0, seed=seed,
+                          payload=(payload_kg, (ox, oy, oz)),
+                          sensors=Sensors(1, plant.noise, seed=seed, capture=plant.capture),
+                          flight=flight_law(controller), motor_gains=motors)
+    hover, move = np.array(START_ENU_M), np.array(TARGET_ENU_M)
+    log = fly(vehicle, lambda t: move if t >= MOVE_AT_S else hover, END_S,
+              Battery(QBALL_X4_PACK) if plant.battery_sag else None)
     after = log["t"] >= MOVE_AT_S
     pos, euler, ref = log["pos"][after, 0], log["euler"][after, 0], log["attitude_ref"][after, 0]
     err = pos - np.array(TARGET_ENU_M)
@@ -282,6 +278,7 @@ def run_flight_test(
         "mse_phi": float(np.mean((euler[:, 0] - ref[:, 1]) ** 2)),
         "duty_min": float(log["duty"].min()),
         "duty_max": float(log["duty"].max()),
+        "saturated": saturated_share(log["duty"][:, 0], log["pos"][:, 0, 2]),
         "max_tilt_rad": float(tilt.max()),
         "hover_error_m": float(np.linalg.norm(log["pos"][before, 0] - np.array(START_ENU_M))),
         "final_pos_enu_m": tuple(float(v) for v in log["pos"][-1, 0]),
@@ -291,6 +288,14 @@ def run_flight_test(
     if series:
         out["series"] = log
     return out
+
+
+def saturated_share(duty: np.ndarray, z_m: np.ndarray) -> float:
+    """The share of samples (duties (T, 4), heights (T,)) in the air (above 5 cm) with a
+    motor at either end of its 5–10 % range."""
+    air = np.asarray(z_m > LOST_ALTITUDE_M)
+    at_limit = np.asarray(((duty <= DUTY_MIN + 1e-9) | (duty >= DUTY_MAX - 1e-9)).any(axis=1))
+    return float(at_limit[air].mean()) if air.any() else 0.0
 
 
 TABLE_SEEDS = 20  #: flights per case, as the thesis tried case c twenty times (Section 6.4.1)
@@ -322,6 +327,7 @@ def table(seeds: Sequence[int] = range(TABLE_SEEDS), plant: PlantProfile = LAB,
         thesis = dict(zip(MSES, THESIS_TABLE_6_1[case]))
         row = {"case": case, "controller": law, "payload_kg": payload, "seeds": seeds,
                "lost": sum(f["lost_control_s"] is not None for f in mine),
+               "saturated": float(np.mean([f["saturated"] for f in mine])),
                "hover_error_m": max(f["hover_error_m"] for f in mine)}
         for key in MSES:
             values = np.array(runs[key])

@@ -1,14 +1,18 @@
 """Flight controllers on the nonlinear plant: gains, hover, waypoints, landing, ISMC vs LQR."""
 
+import math
+
 import control
 import numpy as np
 import pytest
 
 from mission.maths.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
-from mission.vocabulary import Controller
-from sitl.battery import QBALL_X4_PACK, quad_current_a
+from mission.vocabulary import Controller, Kind
+from mission.wire.actuators import PWM_PERIOD_US
+from sitl.battery import QBALL_X4_PACK, QUAD_HOVER_A, Battery, quad_current_a, thrust_sag
 from sitl.flight import (
     ALTITUDE_POLE_RPS,
+    ATTITUDE,
     FLY,
     IDLE,
     INNER_Q,
@@ -19,12 +23,14 @@ from sitl.flight import (
     OUTER_R,
     YAW_POLE_RPS,
     FlightController,
+    Limits,
     Setpoint,
     axis_gains,
     pid_gains,
 )
 from sitl.quadrotor import DUTY_MAX, DUTY_MIN, Payload, Quadrotors, hover_duty
-from sitl.quadrotor_sensors import LAB_NOISE, SensorNoise, Sensors
+from sitl.quadrotor_sensors import LAB_NOISE, Measurement, SensorNoise, Sensors
+from sitl.vehicle_quad import SAG_EVERY_TICKS, QuadVehicle
 from sitl.waypoint_trial import (
     IDEAL,
     LAB,
@@ -33,12 +39,12 @@ from sitl.waypoint_trial import (
     START_ENU_M,
     TARGET_ENU_M,
     THESIS_TABLE_6_1,
-    PackSag,
     PlantProfile,
     run_flight_test,
     simulate,
     table,
 )
+from tests.sitl_process import sitl_vehicle  # noqa: F401  (the fixture)
 
 P = QballX4()
 
@@ -210,7 +216,8 @@ def test_ismc_nominal_law_is_the_lqr_of_the_error_coordinates():
 
 def test_ismc_flies_its_nominal_loop_when_nothing_disturbs_it():
     """On the clean plant without noise σ stays ≈ 0, so the move follows the linear nominal
-    loop A − B F: x − x_d within 2 cm of e^{(A − BF) t} X_e(0) all the way."""
+    loop A − B F: x − x_d within 2.5 cm of e^{(A − BF) t} X_e(0) all the way (the step's first
+    0.1 s saturates a motor, where the mixer trades height for the pairs: 1.3 cm of it)."""
     from scipy.linalg import expm
 
     clean = PlantProfile(noise=SensorNoise())
@@ -220,7 +227,7 @@ def test_ismc_flies_its_nominal_loop_when_nothing_disturbs_it():
     closed = axis_gains("x").closed_loop("ismc")
     x0 = np.array([START_ENU_M[0] - TARGET_ENU_M[0], 0.0, 0.0, 0.0, 0.0])
     predicted = np.array([(expm(closed * tt) @ x0)[0] for tt in t[::20]])
-    assert np.abs(x[::20] - predicted).max() < 0.02
+    assert np.abs(x[::20] - predicted).max() < 0.025
     assert np.abs(log["sigma"][after]).max() < 1e-3
 
 
@@ -231,15 +238,34 @@ def test_lab_plant_parts():
     np.testing.assert_array_equal(LAB.motor_gains(3), LAB.motor_gains(3))
     assert not np.allclose(LAB.motor_gains(3), LAB.motor_gains(4))
     assert 0.9 < LAB.motor_gains(0).min() < 1.0 < LAB.motor_gains(0).max() < 1.1
-    sag = PackSag()
-    hover = hover_duty(P.mass_kg) - DUTY_MIN
-    drop = quad_current_a([hover] * 4) * QBALL_X4_PACK.resistance_ohm
-    v0 = 3 * 4.2 - drop
-    assert sag.reference_v == pytest.approx(v0) and sag.gain == 1.0
+    battery = Battery(QBALL_X4_PACK)
+    drop = QUAD_HOVER_A * QBALL_X4_PACK.resistance_ohm
+    assert QUAD_HOVER_A == pytest.approx(quad_current_a([hover_duty(P.mass_kg) - DUTY_MIN] * 4))
+    assert thrust_sag(battery) == pytest.approx(1.0)
     for _ in range(6000):  # 60 s of hover
-        gain = sag.step(0.01, [hover] * 4)
-    assert gain == pytest.approx(((sag.battery.open_circuit_v - drop) / v0) ** 2)
-    assert 0.95 < gain < 0.995
+        battery.step(0.01, QUAD_HOVER_A)
+    gain = thrust_sag(battery)
+    assert gain == pytest.approx(((battery.open_circuit_v - drop) / (3 * 4.2 - drop)) ** 2)
+    assert 0.95 < gain < 0.97  # thrust_sag's docstring: 3.5 % in the first minute
+
+
+def test_a_vehicle_s_motors_follow_its_pack_every_tenth_of_a_second():
+    """QuadVehicle.draw loads the pack with the motors' current and sets each motor's thrust
+    gain to its own gain × the sag, at once and then every SAG_EVERY_TICKS draws."""
+    motors = (1.02, 0.99, 1.0, 0.97)
+    vehicle = QuadVehicle((0.0, 0.0, 0.0), motor_gains=motors)
+    battery = Battery(QBALL_X4_PACK, soc=0.5)
+    vehicle.draw(battery, 0.005, armed=False)
+    np.testing.assert_allclose(vehicle.plant.thrust_gain[0], np.array(motors) * thrust_sag(battery))
+    assert thrust_sag(battery) < 0.9
+    first = vehicle.plant.thrust_gain.copy()
+    battery.step(60.0, 100.0)  # the pack drained: the gain waits for the next update
+    for _ in range(SAG_EVERY_TICKS - 1):
+        vehicle.draw(battery, 0.005, armed=False)
+    np.testing.assert_array_equal(vehicle.plant.thrust_gain, first)
+    vehicle.draw(battery, 0.005, armed=False)
+    np.testing.assert_allclose(vehicle.plant.thrust_gain[0], np.array(motors) * thrust_sag(battery))
+    assert battery.current_a == pytest.approx(quad_current_a([0.0] * 4))  # disarmed: the avionics only
 
 
 # After 5 s of test_controller_reproduces_the_reference (columns: vehicles). Recorded from
@@ -267,11 +293,13 @@ REF_CONTROL = np.array([
 def test_controller_reproduces_the_reference():
     """Three vehicles from the floor with lab noise and an actuator bias: one flies to a
     yaw near π, one flies and then lands (and idles), one idles and then takes off. The
-    kernel's duties and state are the recorded ones."""
+    kernel's duties and state are the recorded ones (recorded with the thrust-first mixer:
+    the attitude-first one differs only where a motor saturates, as the test after this shows)."""
     quad = Quadrotors(3, payload=[Payload(), Payload(0.17, PAYLOAD_OFFSET_M), Payload()],
                       input_bias=(0.002, -0.001, 0.0, 0.001),
                       pos_enu_m=[(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)])
-    sensors, fc = Sensors(3, LAB_NOISE, seed=2), FlightController(3, "ismc")
+    sensors = Sensors(3, LAB_NOISE, seed=2)
+    fc = FlightController(3, "ismc", limits=Limits(attitude_first=False))
     target = np.array([[0.3, 0.2, 0.5], [1.2, -0.2, 0.6], [0.0, 1.0, 0.4]])
     for k in range(1000):
         t = k * 5e-3
@@ -281,6 +309,26 @@ def test_controller_reproduces_the_reference():
     st = fc.state
     got = np.vstack([duty.T, st.z_ref, st.alt_integral, *st.sigma, *st.integral, *st.attitude_ref, st.landed])
     np.testing.assert_allclose(got, REF_CONTROL, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("thrust", [0.5, 1.0, 0.0])
+def test_the_mixer_keeps_the_pitch_pair_when_a_motor_saturates(thrust):
+    """At full (or no) collective thrust a pitch error leaves the thrust-first mixer no room:
+    motors 1 and 3 get the same duty, and the tilt is lost. The attitude-first mixer (the
+    default, PX4's order) moves the thrust to give the pair its whole input. Away from the
+    limits (half thrust) the two are the same."""
+    level, pitched = np.zeros((1, 3)), np.array([[0.0, 0.1, 0.0]])
+    meas = Measurement(0.0, np.array([[0.0, 0.0, 1.0]]), level, pitched, level)
+    asked = Setpoint(np.zeros(3), 0.0, ATTITUDE, (0.0, 0.0, thrust))
+    duties = {first: FlightController(1, "lqr", limits=Limits(attitude_first=first)).update(0.0, meas, asked)[0]
+              for first in (True, False)}
+    pair = {first: duty[2] - duty[0] for first, duty in duties.items()}  # motor 3 − motor 1: −2 u_θ
+    assert pair[True] < -0.005
+    if thrust == 0.5:
+        np.testing.assert_allclose(duties[True], duties[False], atol=1e-15)
+    else:
+        assert pair[False] == pytest.approx(0.0, abs=1e-15)
+        assert DUTY_MIN <= duties[True].min() and duties[True].max() <= DUTY_MAX
 
 
 def test_the_consensus_analysis_uses_the_cascade_that_flies():
@@ -310,13 +358,65 @@ def test_docs_thesis_md_states_the_verdicts_the_20_seed_table_gives():
     verdicts = {(c["claim"], c["axis"]): c["holds"] for c in claims(measured)}
     doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
     assert verdicts == {("b < a", "x"): False, ("b < a", "y"): False, ("d < a", "x"): True, ("d < a", "y"): False,
-                        ("d < c", "x"): True, ("d < c", "y"): True}
+                        ("d < c", "x"): False, ("d < c", "y"): True}
     assert "**b < a does not hold**" in doc and "**d < a holds on MSE_x**" in doc and "**and not on MSE_y**" in doc
+    assert "**d < c on MSE_y**" in doc and "On MSE_x d < c does\nnot hold" in doc
     for row in measured:
         cells = f"| {row['case']} |"
         line = next(line for line in doc.splitlines() if line.startswith(cells))
         for key in ("mse_x", "mse_y"):
             assert f"{row[key]:.4f} ± {row[key + '_sd']:.4f} / {row['thesis_' + key]:.4f}" in line, (row["case"], key)
-        assert f"{row['lost']} of 20" in line
+        assert f"{row['lost']} of 20" in line and line.endswith(f"| {100 * row['saturated']:.2f} % |")
     by_case = {r["case"]: r for r in measured}
     assert by_case["c"]["mse_y"] > 1.8 * by_case["d"]["mse_y"]  # d < c: the payload rejected
+
+
+@pytest.mark.timeout(120)
+def test_a_vehicle_process_and_the_flight_test_s_quad_end_a_30_s_flight_within_1_cm(sitl_vehicle):
+    """Issue 34's "one plant everywhere": a ``concord sitl`` quadrotor carrying 0.17 kg beside
+    motors 1 and 4, its pack sagging, flown over MAVLink (arm, take off, 30 s), ends within 1 cm
+    of the flight test's quadrotor (:func:`sitl.waypoint_trial.fly`: the same vehicle model on a
+    pack of its own) flown for 30 s to where the process took off. The cascade LQR, which the
+    payload's torque pushes 0.12 m off its setpoint, makes the position a test of the payload;
+    the motors' duty in the last second (the sum of the four, 55 µs higher after 30 s of sag)
+    one of the pack."""
+    from pymavlink import mavutil
+
+    from sitl.autopilot import Autopilot
+    from sitl.autopilot_params import ParamWatch
+    from sitl.waypoint_trial import fly
+    from tests.sitl_process import command, connect, wait_for
+
+    payload, start = (0.17, PAYLOAD_OFFSET_M), (-0.5, 0.4)
+    vehicle = sitl_vehicle("quad", speedup=8.0, controller=Controller.LQR, x_m=start[0], y_m=start[1],
+                           payload_kg=payload[0], payload_offset_m=payload[1])
+    conn = connect(vehicle.gcs_client_url)
+    M = mavutil.mavlink
+    assert command(conn, M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0).result == M.MAV_RESULT_ACCEPTED
+    armed_ms = wait_for(conn, "ATTITUDE").time_boot_ms
+    assert command(conn, M.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7).result == M.MAV_RESULT_ACCEPTED
+    servos = []
+    while (msg := wait_for(conn, ["SERVO_OUTPUT_RAW", "LOCAL_POSITION_NED"], timeout_s=30.0)) is not None:
+        if msg.get_type() == "SERVO_OUTPUT_RAW" and msg.time_usec >= (armed_ms + 29_000) * 1000:
+            servos.append(msg.servo1_raw + msg.servo2_raw + msg.servo3_raw + msg.servo4_raw)
+        if msg.get_type() == "LOCAL_POSITION_NED" and msg.time_boot_ms >= armed_ms + 30_000:
+            break
+    assert msg is not None and len(servos) >= 5
+    flown, flown_us = np.array([msg.y, msg.x, -msg.z]), float(np.mean(servos))  # NED → ENU
+
+    params = Autopilot(Kind.QUAD, controller=Controller.LQR).params.values
+
+    def simulated(carried, sag: bool = True) -> tuple[np.ndarray, float]:
+        quad = QuadVehicle.from_params((*start, 0.0), 0.0, params, payload=carried)
+        here = np.array(quad.pos_enu_m)  # where TAKEOFF climbs from: the markers, off the CoM with a payload
+        target = np.array([here[0], here[1], params["MIS_TAKEOFF_ALT"]])
+        log = fly(quad, lambda t: target, 30.0, ParamWatch.new_battery(Kind.QUAD, params) if sag else None)
+        last = log["t"] >= 29.0
+        return np.array(quad.pos_enu_m), float(log["duty"][last, 0].sum(axis=1).mean() * PWM_PERIOD_US)
+
+    (same, same_us), (bare, _), (_, fresh_us) = (simulated(payload), simulated((0.0, (0.0, 0.0, 0.0))),
+                                                 simulated(payload, sag=False))
+    print(f"flown {flown} {flown_us:.1f} µs; simulated {same} {same_us:.1f} µs; bare {bare}; no sag {fresh_us:.1f} µs")
+    assert np.linalg.norm(flown - same) < 0.01
+    assert np.linalg.norm(flown - bare) > 0.05
+    assert abs(flown_us - same_us) < 20.0 < abs(flown_us - fresh_us)
