@@ -86,10 +86,15 @@ def print_table(rows: list, verdicts: list, plant: str, laws: dict) -> None:
              f"  {100 * r['saturated']:.2f} %")
     emit("saturated: the share of 200 Hz samples in the air with a motor at 5 % or 10 % duty (the mixer "
          "then keeps the pitch and roll pairs, PX4's order)")
+    emit("overshoot past x_d, y_d (Fig. 6.3), mean ± standard deviation: " + ";  ".join(
+        f"{r['case']} {1e3 * r['overshoot_x_m']:.1f} ± {1e3 * r['overshoot_x_m_sd']:.1f} / "
+        f"{1e3 * r['overshoot_y_m']:.1f} ± {1e3 * r['overshoot_y_m_sd']:.1f} mm" for r in rows))
     emit("the thesis's claims, paired by seed (one-sided t-test, 95 %):")
     for c in verdicts:
         verdict = "holds" if c["holds"] else "does not hold"
-        emit(f"  {c['claim']} on MSE_{c['axis']}: {verdict} (mean difference {c['mean_difference']:+.4f} m², "
+        what, unit, scale = (f"MSE_{c['axis']}", "m²", 1.0) if c["measure"] == "mse" else \
+            (f"the overshoot in {c['axis']}", "mm", 1e3)
+        emit(f"  {c['claim']} on {what}: {verdict} (mean difference {scale * c['mean_difference']:+.4f} {unit}, "
              f"p = {c['p_value']:.3g})")
 
 
@@ -129,6 +134,10 @@ def flight_test_command(args: argparse.Namespace) -> int:
              f"payload {args.payload_kg:g} kg at {offset} m")
         for key in ("mse_x", "mse_y", "mse_theta", "mse_phi"):
             emit(f"  {key:10} {result[key]:.5f}")
+        sigma = f"; |σ| (6.2) at most {result['sigma_max']:.2g} (0 at lift-off)" \
+            if args.controller == Controller.ISMC else ""
+        emit(f"  overshoot past x_d {1e3 * result['overshoot_x_m']:.1f} mm, "
+             f"past y_d {1e3 * result['overshoot_y_m']:.1f} mm{sigma}")
         emit(f"  PWM duty {100 * result['duty_min']:.2f}–{100 * result['duty_max']:.2f} %, "
              f"a motor saturated in {100 * result['saturated']:.2f} % of the samples in the air, "
              f"max tilt {np.degrees(result['max_tilt_rad']):.1f}°, hover error {result['hover_error_m']:.4f} m")

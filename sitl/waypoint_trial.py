@@ -91,6 +91,10 @@ class FlightTest(TypedDict):
     duty_max: float  #: the greatest
     saturated: float  #: the share of 200 Hz samples in the air with a motor at 5 % or 10 % duty
     max_tilt_rad: float  #: the largest |θ| or |φ| after the move
+    overshoot_x_m: float  #: how far past x_d the move went (:func:`overshoot`), m
+    overshoot_y_m: float  #: ... past y_d, m
+    #: the largest |σ| of (6.2) over the flight, on either axis (u units; the LQR case's is computed, not used)
+    sigma_max: float
     hover_error_m: float  #: distance from the start point just before the move
     final_pos_enu_m: tuple[float, ...]  #: (3,)
     motor_gains: list[float]  #: each motor's thrust gain at the start
@@ -121,7 +125,12 @@ class TableRow(TypedDict):
     mse_phi: float
     mse_phi_sd: float
     thesis_mse_phi: float
-    runs: dict[str, list[float]]  #: each MSE of every flight, in seed order ("mse_x": [...], ...)
+    overshoot_x_m: float  #: m, the mean over the flights
+    overshoot_x_m_sd: float
+    overshoot_y_m: float
+    overshoot_y_m_sd: float
+    #: each MSE and overshoot of every flight, in seed order ("mse_x": [...], ...)
+    runs: dict[str, list[float]]
 
 
 @dataclass(frozen=True)
@@ -280,6 +289,9 @@ def run_flight_test(
         "duty_max": float(log["duty"].max()),
         "saturated": saturated_share(log["duty"][:, 0], log["pos"][:, 0, 2]),
         "max_tilt_rad": float(tilt.max()),
+        "overshoot_x_m": overshoot(pos[:, 0], START_ENU_M[0], TARGET_ENU_M[0]),
+        "overshoot_y_m": overshoot(pos[:, 1], START_ENU_M[1], TARGET_ENU_M[1]),
+        "sigma_max": float(np.abs(log["sigma"]).max()),
         "hover_error_m": float(np.linalg.norm(log["pos"][before, 0] - np.array(START_ENU_M))),
         "final_pos_enu_m": tuple(float(v) for v in log["pos"][-1, 0]),
         "motor_gains": [float(g) for g in motors],
@@ -288,6 +300,12 @@ def run_flight_test(
     if series:
         out["series"] = log
     return out
+
+
+def overshoot(positions: np.ndarray, start: float, target: float) -> float:
+    """How far past ``target`` a move from ``start`` along one axis went (positions (T,)), m;
+    0 if it never passed it (Fig. 6.3's "overshoots")."""
+    return max(0.0, float(np.max((positions - target) * np.sign(target - start))))
 
 
 def saturated_share(duty: np.ndarray, z_m: np.ndarray) -> float:
@@ -300,6 +318,7 @@ def saturated_share(duty: np.ndarray, z_m: np.ndarray) -> float:
 
 TABLE_SEEDS = 20  #: flights per case, as the thesis tried case c twenty times (Section 6.4.1)
 MSES = ("mse_x", "mse_y", "mse_theta", "mse_phi")
+MEASURES = (*MSES, "overshoot_x_m", "overshoot_y_m")  #: what a table row gives the mean and sd of
 
 
 def _case_flight(job: tuple[str, int, PlantProfile, float]) -> FlightTest:
@@ -323,46 +342,51 @@ def table(seeds: Sequence[int] = range(TABLE_SEEDS), plant: PlantProfile = LAB,
     for case, (law, carried) in CASES.items():
         payload = payload_kg if carried else 0.0
         mine = [flights[(case, seed)] for seed in seeds]
-        runs = {key: [float(f[key]) for f in mine] for key in MSES}  # type: ignore[literal-required]
+        runs = {key: [float(f[key]) for f in mine] for key in MEASURES}  # type: ignore[literal-required]
         thesis = dict(zip(MSES, THESIS_TABLE_6_1[case]))
         row = {"case": case, "controller": law, "payload_kg": payload, "seeds": seeds,
                "lost": sum(f["lost_control_s"] is not None for f in mine),
                "saturated": float(np.mean([f["saturated"] for f in mine])),
                "hover_error_m": max(f["hover_error_m"] for f in mine)}
-        for key in MSES:
+        for key in MEASURES:
             values = np.array(runs[key])
-            row.update({key: float(values.mean()), f"{key}_sd": float(values.std(ddof=1)) if len(values) > 1 else 0.0,
-                        f"thesis_{key}": thesis[key]})
+            row.update({key: float(values.mean()), f"{key}_sd": float(values.std(ddof=1)) if len(values) > 1 else 0.0})
+            if key in thesis:
+                row[f"thesis_{key}"] = thesis[key]
         rows.append(cast(TableRow, {**row, "runs": runs}))
     return rows
 
 
 class Claim(TypedDict):
     """One of the thesis's claims on Table 6.1 (``"b < a"``: ISMC beats LQR on MSE_x and
-    MSE_y), judged on the flights seed by seed."""
+    MSE_y) or Fig. 6.3 (smaller overshoots), judged on the flights seed by seed."""
 
     claim: str
+    measure: str  #: "mse" or "overshoot"
     axis: str  #: "x" or "y"
-    mean_difference: float  #: mean over seeds of (ours − theirs), m²: below 0 where the claim holds
+    mean_difference: float  #: mean over seeds of (ours − theirs), m² or m: below 0 where the claim holds
     p_value: float  #: one-sided paired t-test that the difference is below 0
     holds: bool  #: p < 0.05: the claim holds with 95 % confidence
 
 
-#: Section 6.4.1's: ISMC beats LQR, even with the payload, and with the payload the most
-CLAIMS = (("b < a", "b", "a"), ("d < a", "d", "a"), ("d < c", "d", "c"))
+#: Section 6.4.1's: ISMC beats LQR, even with the payload, and with the payload the most;
+#: and Fig. 6.3's "smaller overshoots are obtained" by the ISMC
+CLAIMS = (("b < a", "b", "a", "mse"), ("d < a", "d", "a", "mse"), ("d < c", "d", "c", "mse"),
+          ("b < a", "b", "a", "overshoot"))
 
 
 def claims(rows: Sequence[TableRow]) -> list[Claim]:
-    """The thesis's claims b < a, d < a and d < c on MSE_x and MSE_y, each a one-sided paired t-test
-    over the seeds (scipy.stats.ttest_rel) at 95 %."""
+    """The thesis's claims b < a, d < a and d < c on MSE_x and MSE_y, and b < a on the
+    overshoots, each a one-sided paired t-test over the seeds (scipy.stats.ttest_rel) at 95 %."""
     from scipy.stats import ttest_rel
 
     by_case = {r["case"]: r for r in rows}
     out: list[Claim] = []
-    for name, better, worse in CLAIMS:
+    for name, better, worse, measure in CLAIMS:
         for axis in ("x", "y"):
-            ours, theirs = (np.array(by_case[c]["runs"][f"mse_{axis}"]) for c in (better, worse))
+            key = f"mse_{axis}" if measure == "mse" else f"overshoot_{axis}_m"
+            ours, theirs = (np.array(by_case[c]["runs"][key]) for c in (better, worse))
             p = float(ttest_rel(ours, theirs, alternative="less").pvalue) if len(ours) > 1 else math.nan
-            out.append({"claim": name, "axis": axis, "mean_difference": float(np.mean(ours - theirs)),
-                        "p_value": p, "holds": bool(p < 0.05)})
+            out.append({"claim": name, "measure": measure, "axis": axis,
+                        "mean_difference": float(np.mean(ours - theirs)), "p_value": p, "holds": bool(p < 0.05)})
     return out

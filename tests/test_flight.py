@@ -355,7 +355,7 @@ def test_docs_thesis_md_states_the_verdicts_the_20_seed_table_gives():
 
     with ProcessPoolExecutor(max_workers=2) as pool:
         measured = table(range(20), runner=pool.map)
-    verdicts = {(c["claim"], c["axis"]): c["holds"] for c in claims(measured)}
+    verdicts = {(c["claim"], c["axis"]): c["holds"] for c in claims(measured) if c["measure"] == "mse"}
     doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
     assert verdicts == {("b < a", "x"): False, ("b < a", "y"): False, ("d < a", "x"): True, ("d < a", "y"): False,
                         ("d < c", "x"): False, ("d < c", "y"): True}
@@ -369,6 +369,20 @@ def test_docs_thesis_md_states_the_verdicts_the_20_seed_table_gives():
         assert f"{row['lost']} of 20" in line and line.endswith(f"| {100 * row['saturated']:.2f} % |")
     by_case = {r["case"]: r for r in measured}
     assert by_case["c"]["mse_y"] > 1.8 * by_case["d"]["mse_y"]  # d < c: the payload rejected
+    # the figure-by-figure table: Fig. 6.3's overshoots and Figs. 6.4–6.6's attitude errors
+    figures = doc[doc.index("## Every figure and claim of Chapters 3–6"):]
+    (fig_6_3,) = [line for line in figures.splitlines() if line.startswith("| Fig. 6.3 (a, b) |")]
+    for case, law in (("a", "LQR"), ("b", "ISMC")):
+        r = by_case[case]
+        assert (f"{law} {1e3 * r['overshoot_x_m']:.1f} ± {1e3 * r['overshoot_x_m_sd']:.1f} / "
+                f"{1e3 * r['overshoot_y_m']:.1f} ± {1e3 * r['overshoot_y_m_sd']:.1f} mm") in fig_6_3
+    overshoots = [c for c in claims(measured) if c["measure"] == "overshoot"]
+    assert not any(c["holds"] for c in overshoots)
+    assert f"(b < a: p = {overshoots[0]['p_value']:.2f}, {overshoots[1]['p_value']:.2f})" in fig_6_3
+    (fig_6_4,) = [line for line in figures.splitlines() if line.startswith("| Figs. 6.4–6.6 (c, d) |")]
+    c, d = by_case["c"], by_case["d"]
+    assert (f"LQR {c['mse_theta']:.4f}, {c['mse_phi']:.4f}, ISMC {d['mse_theta']:.4f}, {d['mse_phi']:.4f}"
+            in fig_6_4) and d["mse_theta"] < c["mse_theta"] and d["mse_phi"] < c["mse_phi"]
 
 
 @pytest.mark.timeout(120)
@@ -420,3 +434,19 @@ def test_a_vehicle_process_and_the_flight_test_s_quad_end_a_30_s_flight_within_1
     assert np.linalg.norm(flown - same) < 0.01
     assert np.linalg.norm(flown - bare) > 0.05
     assert abs(flown_us - same_us) < 20.0 < abs(flown_us - fresh_us)
+
+
+def test_the_sliding_variable_starts_at_zero_and_stays_in_its_boundary_layer():
+    """Section 6.2's claims in numbers (docs/thesis.md's row for (6.4)): σ of (6.2) is 0 until
+    the vehicle leaves the floor (−G X_e(0) leaves no reaching phase) and then stays within
+    the layer u_n's δ sets, larger with the payload's matched torque to hold off."""
+    from pathlib import Path
+
+    bare = run_flight_test(Controller.ISMC, series=True)
+    laden = run_flight_test(Controller.ISMC, 0.17)
+    sigma, z = np.abs(bare["series"]["sigma"][:, 0]).max(axis=1), bare["series"]["pos"][:, 0, 2]
+    assert sigma[0] == 0.0 and np.all(sigma[z < 0.001] == 0.0) and sigma.max() == bare["sigma_max"]
+    assert 0.0 < bare["sigma_max"] < laden["sigma_max"] < 0.002
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
+    assert (f"at most {bare['sigma_max']:.2g} without the payload, {laden['sigma_max']:.2g} with it"
+            in doc.replace("\\|", "|"))

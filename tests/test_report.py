@@ -144,3 +144,45 @@ def test_docs_thesis_md_gives_each_example_s_recorded_numbers(name, samples):
         assert f"({summary['samples']} samples)" in row
     if "broadcast_ratio" in summary:
         assert f"(ratio {summary['broadcast_ratio']:.3f})" in row
+
+
+def test_docs_thesis_md_figure_rows_are_the_examples_recorded_numbers():
+    """The figure-by-figure table of docs/thesis.md quotes the examples' recorded summaries
+    (flown, and ``--ideal`` for Section 5.6's simulations): each row's numbers, as written."""
+    from pathlib import Path
+
+    from tests.recorded import recorded
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
+    figures = doc[doc.index("## Every figure and claim of Chapters 3–6"):]
+
+    def row(start: str) -> str:
+        (line,) = [line for line in figures.splitlines() if line.startswith(f"| {start} |")]
+        return line
+
+    def flown(name: str) -> dict:
+        return recorded(name, "vehicles")
+
+    for name, figure in (("ch3-first-order", "Figs. 3.4, 3.5 (Alg. 3.1)"), ("ch4-event-triggered", "Figs. 4.6, 4.7")):
+        assert f"from t = {flown(name)['time_to_consensus_s']:.1f} s" in row(figure)
+        assert f"closest centres {flown(name)['min_robot_separation_m']:.3f} m" in row(figure)
+    assert f"at most {flown('ch3-first-order')['max_wheel_speed_mps']:.3f} m/s" in row("Fig. 3.6")
+    assert f"at most {flown('ch4-event-triggered')['max_wheel_speed_mps']:.3f} m/s" in row("Fig. 4.5")
+    second, first = (flown(n)["time_to_consensus_s"] for n in ("ch3-second-order", "ch3-first-order"))
+    assert f"from t = {second:.1f} s, against {first:.1f} s" in row("Figs. 3.7, 3.8 (Alg. 3.2)") and second > first
+    ideal, large = recorded("ch5-lqr", "ideal"), recorded("ch5-lqr-large", "ideal")
+    assert (f"within {1e3 * ideal['max_pairwise_distance_m']:.2f} mm by t = {ideal['time_to_consensus_s']:.1f} s"
+            in row("Figs. 5.4, 5.5 (simulation)"))
+    assert (f"within {1e3 * large['max_pairwise_distance_m']:.1f} mm by t = {large['time_to_consensus_s']:.1f} s"
+            in row("Figs. 5.6, 5.7 (larger workspace, dwell 10 s)"))
+    assert f"at their {flown('ch5-lqr-large')['max_wheel_speed_mps']:.3f} m/s limit" in row(
+        "Figs. 5.6, 5.7 (larger workspace, dwell 10 s)")
+    lqr = flown("ch5-lqr")
+    assert f"from t = {lqr['time_to_consensus_s']:.1f} s; at most {lqr['max_wheel_speed_mps']:.3f} m/s" in row(
+        "Figs. 5.9, 5.10")
+    assert (f"{lqr['max_pairwise_distance_m']:.3f} m apart at most, against "
+            f"{1e3 * ideal['max_pairwise_distance_m']:.2f} mm") in row("Remark 5.2")
+    assert f"at most {lqr['max_tilt_deg']:.2f}°" in row("Fig. 5.11") and lqr["max_tilt_deg"] < 6.0
+    low, high = lqr["pwm_duty_range"]
+    assert f"{low:.2f}–{high:.2f} %" in row("Fig. 5.12") and 5.0 <= low < high <= 10.0
+    assert f"from t = {flown('ch6-ismc-payload')['time_to_consensus_s']:.1f} s" in row("Figs. 6.7, 6.8")
