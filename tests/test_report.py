@@ -186,3 +186,21 @@ def test_docs_thesis_md_figure_rows_are_the_examples_recorded_numbers():
     low, high = lqr["pwm_duty_range"]
     assert f"{low:.2f}–{high:.2f} %" in row("Fig. 5.12") and 5.0 <= low < high <= 10.0
     assert f"from t = {flown('ch6-ismc-payload')['time_to_consensus_s']:.1f} s" in row("Figs. 6.7, 6.8")
+
+
+@pytest.mark.parametrize("name, start, quoted", [
+    ("ch4-event-triggered", "Section 4.5, (4.11)", "2·4 + 1.5·2.4 = 11.6 < 1/0.08536 = 11.72"),
+    ("ch5-lqr", "Remark 5.1, (5.32)", "dwell 5 s ≥ T_0 = 3.56 s"),
+])
+def test_docs_thesis_md_quotes_the_conditions_mission_check_prints(capsys, name, start, quoted):
+    """The figure table's rows on (4.11) and (5.32) quote ``concord mission check``'s lines."""
+    from pathlib import Path
+
+    from concord.cli import main
+
+    root = Path(__file__).resolve().parents[1]
+    assert main(["mission", "check", str(root / "mission" / "examples" / f"{name}.toml")]) == 0
+    assert quoted in capsys.readouterr().out
+    lines = (root / "docs" / "thesis.md").read_text().splitlines()
+    (row,) = [line for line in lines if line.startswith(f"| {start} |")]
+    assert quoted in row
