@@ -187,6 +187,11 @@ class Autopilot:
         return np.array(self.vehicle.vel_enu_mps, float)
 
     @property
+    def hover_thrust(self) -> float:
+        """The collective thrust fraction that hovers (a quadrotor's estimate; 0 for a robot)."""
+        return self.vehicle.hover_thrust
+
+    @property
     def euler_flu_rad(self) -> np.ndarray:
         """Roll, pitch, yaw of the body (FLU) in the arena (ENU), rad."""
         return np.array(self.vehicle.euler_flu_rad, float)

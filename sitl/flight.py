@@ -196,22 +196,6 @@ class Setpoint:
     yaw_rate: npt.ArrayLike = 0.0  #: ψ̇_d, rad/s, a float or (n,): the yaw PD damps ψ̇ − ψ̇_d
 
 
-def attitude_for_acceleration(accel_enu_mps2, heading_rad: float,
-                              params: QballX4 = QballX4()) -> tuple[float, float, float]:
-    """Roll φ_d, pitch θ_d (FLU, rad) and thrust fraction that give the acceleration
-    ``accel_enu_mps2`` (3,) at heading ψ: the thrust vector is m (a + g e_z), tilted in the
-    heading frame (ẍ_fwd = g θ, ÿ_left = −g φ of (5.15) at small angles, exactly here),
-    its size over the motors' full collective 4 K_m × 0.05. Tilts beyond
-    ``MAX_ATTITUDE_TILT_RAD`` are limited by the controller."""
-    ax, ay, az = (float(a) for a in accel_enu_mps2)
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
-    fwd, left, up = c * ax + s * ay, c * ay - s * ax, max(G_MPS2 + az, 0.0)
-    pitch = math.atan2(fwd, up)
-    roll = -math.atan2(left, math.hypot(fwd, up))
-    full = 4.0 * params.thrust_gain_n * INPUT_MAX
-    return roll, pitch, params.mass_kg * math.sqrt(fwd * fwd + left * left + up * up) / full
-
-
 #: one component of the flight state: a float for one vehicle, an (n,) array for a fleet
 PerVehicle = float | np.ndarray
 

@@ -18,6 +18,7 @@ QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 #: control ticks between updates of the motors' thrust from the pack (0.1 s: the sag moves
 #: about 0.001 % of thrust in that time, and a thrust gain set at 200 Hz would cost a third of a step)
 SAG_EVERY_TICKS = 20
+HOVER_THRUST_TAU_S = 2.0  #: time constant of the hover thrust estimate's low-pass
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
 _MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
 
@@ -64,7 +65,7 @@ class QuadVehicle:
         # Imported here so that a robot's process never loads numba and python-control
         # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
-        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors
+        from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors, hover_duty
         from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 
         self.airframe = airframe
@@ -77,6 +78,9 @@ class QuadVehicle:
                                 pos_enu_m=np.asarray(pos_enu_m, float), yaw_rad=heading_rad,
                                 thrust_gain=self.motor_gains)
         self._sag_in = 0  #: draws until the thrust next follows the pack
+        #: the collective thrust fraction that hovers, as flown (:attr:`hover_thrust`)
+        self.hover_thrust = (hover_duty(body.mass_kg, body) - DUTY_MIN) / INPUT_MAX
+        self._hover_keep = math.exp(-SAG_EVERY_TICKS * self.dt_s / HOVER_THRUST_TAU_S)
         self.sensors = Sensors(1, LAB_NOISE, seed=seed) if sensors is None else sensors
         self._lab_noise = LAB_NOISE
         self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
@@ -155,12 +159,15 @@ class QuadVehicle:
     def draw(self, battery: Battery, dt_s: float, armed: bool) -> None:
         """Draw the motors' current (:func:`sitl.battery.quad_current_a`) from ``battery`` for
         ``dt_s``; every :data:`SAG_EVERY_TICKS` draws (the first at once) the motors' thrust
-        gains become ``motor_gains`` × :func:`sitl.battery.thrust_sag` of the pack."""
+        gains become ``motor_gains`` × :func:`sitl.battery.thrust_sag` of the pack, and the
+        hover thrust estimate takes the collective flown (:meth:`_learn_hover_thrust`)."""
         battery.step(dt_s, quad_current_a(self.motor_inputs if armed else _MOTORS_OFF))
         self._sag_in -= 1
         if self._sag_in <= 0:
             self._sag_in = SAG_EVERY_TICKS
             self.plant.set_thrust_gain(self.motor_gains * thrust_sag(battery))
+            if self.setpoint.mode == self._modes[0] and not self.on_ground:
+                self._learn_hover_thrust()
 
     def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
         """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
@@ -216,6 +223,15 @@ class QuadVehicle:
             self.meas.vel_enu_mps[0, :2] = 0.0
         self.duty = self.flight.update(t_s, self.meas, self.setpoint)
         self.plant.step(t_s, self.duty, substeps=self._substeps)
+
+    def _learn_hover_thrust(self) -> None:
+        """PX4's hover thrust estimate, as a low-pass (:data:`HOVER_THRUST_TAU_S`, sampled every
+        0.1 s) of the collective thrust the altitude loop flies (tilt taken out) while it flies
+        to a point: what hovering takes on this pack with this payload, which an acceleration
+        setpoint's thrust is scaled by (:mod:`sitl.modes.offboard`)."""
+        roll, pitch = (float(a) for a in self.meas.euler_rad[0, :2])
+        flown = sum(self.motor_inputs) / (4.0 * self._input_max) * math.cos(roll) * math.cos(pitch)
+        self.hover_thrust = flown + (self.hover_thrust - flown) * self._hover_keep
 
     @property
     def pos_enu_m(self) -> np.ndarray:

@@ -185,6 +185,8 @@ class RoverVehicle:
         """|v_l| + |v_r|, m/s: what the battery model loads."""
         return sum(abs(float(w[0])) for w in self.wheel_speeds)
 
+    hover_thrust = 0.0  #: a robot does not fly
+
     @property
     def throttle(self) -> float:
         """Mean wheel speed over its limit, 0..1."""

@@ -450,3 +450,40 @@ def test_the_sliding_variable_starts_at_zero_and_stays_in_its_boundary_layer():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "thesis.md").read_text()
     assert (f"at most {bare['sigma_max']:.2g} without the payload, {laden['sigma_max']:.2g} with it"
             in doc.replace("\\|", "|"))
+
+
+def test_an_acceleration_setpoint_flies_on_the_learnt_hover_thrust():
+    """A quadrotor with a payload on a sagging pack hovers by its altitude integral; an
+    the collective it flies is learnt as its ``hover_thrust``, and an acceleration of zero
+    flown on it (sitl.modes.offboard.attitude_for_acceleration) holds the height for 2 s
+    within 10 cm, where the model's m g / (4 K_m) alone drops it to the floor (as PX4's hover thrust
+    estimator keeps an acceleration setpoint right for the vehicle it has). Open loop, the
+    pack's sag goes on: 3.5 % of thrust a minute."""
+    from sitl.autopilot import Autopilot
+    from sitl.autopilot_params import ParamWatch
+    from sitl.modes.offboard import attitude_for_acceleration
+
+    params = Autopilot(Kind.QUAD).params.values
+    model = P.mass_kg * G_MPS2 / (4 * P.thrust_gain_n * 0.05)
+    drops = {}
+    for learnt in (True, False):
+        quad = QuadVehicle.from_params((0.0, 0.0, 0.0), 0.0, params, payload=(0.17, PAYLOAD_OFFSET_M))
+        battery = ParamWatch.new_battery(Kind.QUAD, params)
+        t = 0.0
+        for _ in range(2000):  # 10 s: take off to 1 m, hover
+            quad.fly((0.0, 0.0, 1.0), 0.0)
+            quad.step(t)
+            quad.draw(battery, quad.dt_s, True)
+            t += quad.dt_s
+        estimate = quad.hover_thrust
+        assert estimate > 1.1 * model  # 12 % heavier, and the pack's sag
+        z0 = float(quad.pos_enu_m[2])
+        for _ in range(400):
+            roll, pitch, thrust = attitude_for_acceleration((0.0, 0.0, 0.0), 0.0, estimate if learnt else model)
+            quad.attitude(roll, pitch, 0.0, thrust)
+            quad.step(t)
+            quad.draw(battery, quad.dt_s, True)
+            t += quad.dt_s
+        assert quad.hover_thrust == estimate  # held while the attitude flies
+        drops[learnt] = z0 - float(quad.pos_enu_m[2])
+    assert abs(drops[True]) < 0.1 < 0.5 < drops[False]  # measured: 5.5 cm, and 1 m (to the floor)

@@ -18,6 +18,7 @@ import numpy as np
 from mission.clock import lost
 from mission.dialect import concord as mav
 from mission.frames import enu_to_ned, euler_frd_to_flu, heading_to_yaw, wrap_pi
+from mission.maths.linear_agents import G_MPS2
 from mission.wire.modes import Mode
 from sitl.autopilot_types import (
     MAX_ACCEL_MPS2,
@@ -139,10 +140,10 @@ class OffboardMode(FlightMode):
 
     def _direct_attitude(self, sp: OffboardSetpoint) -> tuple[float, float, float]:
         """Roll, pitch and thrust for this tick of an attitude, rate or acceleration setpoint."""
-        from sitl.flight import MAX_ATTITUDE_TILT_RAD, attitude_for_acceleration
+        from sitl.flight import MAX_ATTITUDE_TILT_RAD
 
         if sp.acceleration is not None:
-            return attitude_for_acceleration(sp.acceleration, float(self.host.euler_flu_rad[2]))
+            return attitude_for_acceleration(sp.acceleration, float(self.host.euler_flu_rad[2]), self.host.hover_thrust)
         thrust = 0.0 if sp.thrust is None else sp.thrust  # an acceleration's is its own (above)
         if sp.tilt is not None:
             return sp.tilt[0], sp.tilt[1], thrust
@@ -161,3 +162,18 @@ class OffboardMode(FlightMode):
         sp = self.sp
         return sp is not None and not lost(self.host.param("COM_OF_LOSS_T"), sp.t_s, self.heard_wall_s, t_s,
                                            self.host.wall_s)
+
+
+def attitude_for_acceleration(accel_enu_mps2, heading_rad: float, hover_thrust: float) -> tuple[float, float, float]:
+    """Roll φ_d, pitch θ_d (FLU, rad) and thrust fraction that give the acceleration
+    ``accel_enu_mps2`` (3,) at heading ψ: the thrust vector is m (a + g e_z), tilted in the
+    heading frame (ẍ_fwd = g θ, ÿ_left = −g φ of (5.15) at small angles, exactly here),
+    its size ``hover_thrust`` (the fraction of the full collective that hovers:
+    :meth:`sitl.flight.FlightController.hover_thrust`) × ‖a + g e_z‖ / g. Tilts beyond
+    ``MAX_ATTITUDE_TILT_RAD`` are limited by the controller."""
+    ax, ay, az = (float(a) for a in accel_enu_mps2)
+    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    fwd, left, up = c * ax + s * ay, c * ay - s * ax, max(G_MPS2 + az, 0.0)
+    pitch = math.atan2(fwd, up)
+    roll = -math.atan2(left, math.hypot(fwd, up))
+    return roll, pitch, hover_thrust * math.sqrt(fwd * fwd + left * left + up * up) / G_MPS2
