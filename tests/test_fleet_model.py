@@ -435,3 +435,27 @@ def test_an_attitude_target_comes_back_in_the_arena_frame(model):
     assert model.vehicles[1].attitude_target == pytest.approx((0.1, 0.2, 0.5))
     v.send(M.MAVLink_attitude_target_message(0, 7, (0.0, 0.0, 0.0, 0.0), 0, 0, 0, 0.5))  # no attitude: kept
     assert model.vehicles[1].attitude_target == pytest.approx((0.1, 0.2, 0.5))
+
+
+def test_a_large_fleet_shares_a_bounded_history():
+    """Up to 100 vehicles each keeps HISTORY_LEN rows; beyond, each keeps its share of
+    FLEET_HISTORY_ROWS (never under MIN_HISTORY_LEN), the newest rows of a history cut down."""
+    from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN, Series
+
+    series = Series(10)
+    for k in range(7):
+        series.append((float(k),) + (0.0,) * (len(Series.COLUMNS) - 1))
+    series.limit(4)
+    assert series.column("t").tolist() == [3.0, 4.0, 5.0, 6.0] and series.capacity == 4
+    series.append((7.0,) + (0.0,) * (len(Series.COLUMNS) - 1))
+    assert series.column("t").tolist() == [4.0, 5.0, 6.0, 7.0]
+
+    model = FleetModel()
+    hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, 0, 0, 0, 3)
+    for sysid in range(1, 101):
+        model.update(sysid, hb, 0.0)
+    assert {v.history.capacity for v in model.vehicles.values()} == {HISTORY_LEN}
+    for sysid in range(101, 1001):
+        model.update(sysid, hb, 0.0)
+    capacities = {v.history.capacity for v in model.vehicles.values()}
+    assert capacities == {max(MIN_HISTORY_LEN, FLEET_HISTORY_ROWS // 1000)} == {600}

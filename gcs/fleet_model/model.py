@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from gcs.fleet_model.series import HISTORY_LEN, Series
+from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN, Series
 from gcs.fleet_model.state import STATUSTEXT_LEN, CommandAck, ConsensusStatus, StatusText, VehicleState
 from gcs.link import AUTOPILOT_COMPONENT
 from mission.dialect import by_id, frame_payload
@@ -77,7 +77,9 @@ class FleetModel:
         The arena origin on Earth, to place a vehicle from GLOBAL_POSITION_INT until it
         sends LOCAL_POSITION_NED (None: positions only from LOCAL_POSITION_NED).
     history_len
-        Rows of history per vehicle.
+        Rows of history per vehicle, while the fleet's rows fit in :data:`FLEET_HISTORY_ROWS`;
+        beyond that every vehicle keeps its share (at least :data:`MIN_HISTORY_LEN`), so that
+        a fleet of 1000 holds 600 rows a vehicle and the station's memory stays bounded.
     history_period_s
         Least vehicle time between two history rows.
     statustext_len
@@ -88,6 +90,7 @@ class FleetModel:
                  history_period_s: float = HISTORY_PERIOD_S, statustext_len: int = STATUSTEXT_LEN) -> None:
         self.origin = origin
         self.history_len = int(history_len)
+        self._shared = self.history_len  #: the rows each vehicle's history holds at most now
         self.history_period_s = float(history_period_s)
         self.statustext_len = int(statustext_len)
         self.vehicles: dict[int, VehicleState] = {}  #: system id → its state
@@ -117,13 +120,22 @@ class FleetModel:
             by_id(M.MAVLink_param_value_message, self._param_value),
         ))
 
+    def _share_out(self) -> None:
+        """A vehicle has joined: when the share has gone down, every history to at most it."""
+        share = min(self.history_len, max(MIN_HISTORY_LEN, FLEET_HISTORY_ROWS // len(self.vehicles)))
+        if share < self._shared:
+            self._shared = share
+            for vehicle in self.vehicles.values():
+                vehicle.history.limit(share)
+
     def update(self, sysid: int, msg: M.MAVLink_message, now: float) -> None:
         """Take one message from vehicle ``sysid``, received at ``now``."""
         v = self.vehicles.get(sysid)
         if v is None:
             v = self.vehicles[sysid] = VehicleState(
-                sysid=sysid, first_update=now, last_update=now, history=Series(self.history_len),
+                sysid=sysid, first_update=now, last_update=now, history=Series(self._shared),
                 statustexts=deque(maxlen=self.statustext_len))
+            self._share_out()
         v.last_update = now
         v.messages += 1
         try:

@@ -7,6 +7,9 @@ from __future__ import annotations
 import numpy as np
 
 HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
+#: rows of history a whole fleet keeps at most (67 MB): beyond 100 vehicles each keeps its share
+FLEET_HISTORY_ROWS = 600_000
+MIN_HISTORY_LEN = 600  #: ...but never less than a minute at 10 Hz
 FIRST_ROWS = 64  #: rows a history holds room for at first (it grows as it fills)
 
 
@@ -70,6 +73,18 @@ class Series:
             return None
         row = self._data[(self._next - 1) % len(self._data)]
         return {name: float(row[j]) for name, j in self._index.items()}
+
+    def limit(self, capacity: int) -> None:
+        """Hold at most ``capacity`` rows from now on, the newest if it holds more."""
+        if capacity >= self.capacity:
+            return
+        rows = self._ordered(self._data)[-capacity:]
+        self.capacity = int(capacity)
+        self._data = np.full((max(len(rows), min(self.capacity, FIRST_ROWS)), len(self.COLUMNS)), np.nan)
+        self._data[: len(rows)] = rows
+        self._count = len(rows)
+        self._next = self._count % self.capacity
+        self.appended += 1  # (changed)
 
     def clear(self) -> None:
         """Forget every row."""
