@@ -6,7 +6,7 @@ whole)."""
 from __future__ import annotations
 
 import secrets
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from gcs.coordinator.bringup import BringUp
 from gcs.coordinator.clock import MissionClock
@@ -152,12 +152,12 @@ class Coordinator:
         return self.protocol.broadcasts
 
     @property
-    def samples(self) -> list[Record]:
+    def samples(self) -> Sequence[Record]:
         """Every round sent (synchronous): k, t_k, when sampled, graph, the common values, who took part."""
         return self.protocol.samples
 
     @property
-    def protocol_events(self) -> list[Record]:
+    def protocol_events(self) -> Sequence[Record]:
         """Broadcasts and deliveries (asynchronous)."""
         return self.protocol.protocol_events
 

@@ -19,6 +19,7 @@ from typing import cast
 
 from gcs.coordinator.common import EPS_S, Agent, Link, Log
 from gcs.coordinator.graphs import GraphState
+from gcs.coordinator.recordlog import RecordLog
 from mission.command_line import Record
 from mission.dialect.consensus import BROADCAST, StateVector
 from mission.files.missionfile import Mission
@@ -36,7 +37,7 @@ class EventNetwork:
         self.network = protocol.network(mission)
         self.h_s = protocol.check_period_s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: broadcasts heard, per agent
-        self.protocol_events: list[Record] = []  #: broadcasts and deliveries
+        self.protocol_events = RecordLog()  #: broadcasts and deliveries (on disk: gcs.coordinator.recordlog)
         self.samples: list[Record] = []  #: none: an asynchronous protocol's exchanges are its events
         self.lost_deliveries = 0
         self._queue: list[tuple[float, int, StateVector]] = []  #: (due, order, delivery)

@@ -19,6 +19,7 @@ import numpy as np
 
 from gcs.coordinator.common import EPS_S, Agent, Link, Log
 from gcs.coordinator.graphs import GraphState
+from gcs.coordinator.recordlog import RecordLog
 from gcs.coordinator.view import FleetView
 from mission.command_line import Record
 from mission.dialect.consensus import NEIGHBOUR, OWN, ROUND, StateVector
@@ -42,7 +43,7 @@ class SampledRounds:
         self.t_k: float | None = None  #: its t_k, mission s
         self.next_t: float = 0.0  #: t_{k+1}, mission s
         self.broadcasts: dict[int, int] = dict.fromkeys(mission.ids, 0)  #: rounds sent, per agent
-        self.samples: list[Record] = []  #: every round sent
+        self.samples = RecordLog()  #: every round sent (on disk: gcs.coordinator.recordlog)
         self.protocol_events: list[Record] = []  #: none: a synchronous protocol's exchanges are its samples
 
     def step(self, now: float, tau: float, present: list[Agent]) -> None:
