@@ -206,12 +206,15 @@ def test_flight_test_table_beside_the_thesis(capsys):
     assert rows[0]["thesis_mse_x"] == 0.1855 and rows[3]["thesis_mse_phi"] == 0.0040
     assert all(r["seeds"] == [0, 1] and len(r["runs"]["mse_x"]) == 2 and r["mse_x_sd"] >= 0 for r in rows)
     assert rows[2]["mse_y"] > 1.8 * rows[3]["mse_y"]  # case c: the payload throws the LQR off; d: the ISMC not
-    assert [(c["claim"], c["axis"]) for c in table["claims"]] == [
-        (claim, axis) for claim in ("b < a", "d < a", "d < c") for axis in ("x", "y")]
+    assert [(c["claim"], c["measure"], c["axis"]) for c in table["claims"]] == [
+        (claim, measure, axis) for claim, measure in (("b < a", "mse"), ("d < a", "mse"), ("d < c", "mse"),
+                                                      ("b < a", "overshoot")) for axis in ("x", "y")]
+    assert all(r["overshoot_x_m"] >= 0 and len(r["runs"]["overshoot_y_m"]) == 2 for r in rows)
     laws = table["laws"]  # the LQR case flies the ISMC's nominal F alone: one F printed for both
     assert len(laws["F_x"]) == len(laws["F_y"]) == 5 and laws["rate_hz"] == 200.0 and laws["rho"] > 0
     code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2")
     assert code == 0 and "2 seeded flights per case" in out and " ± " in out and "b < a on MSE_x" in out
+    assert "b < a on the overshoot in x" in out and "overshoot past x_d, y_d (Fig. 6.3)" in out and "saturated" in out
     assert "LQR u = u_o = −F X_e (6.7)" in out and "F_x = [" in out
     code, out, _ = run(capsys, "flight-test", "--table", "--seeds", "2", "--payload-kg", "0.05", "--latency-ms", "60",
                        "--json")
