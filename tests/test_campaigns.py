@@ -35,6 +35,22 @@ def test_fuzz_campaign_short_signed_rover_and_ground_station():
     assert not results.failed, [(r.check, r.value, r.must) for r in results.failed]
 
 
+# --- station ---
+
+
+@pytest.mark.timeout(180)
+def test_station_campaign_short_forty_robots():
+    """The station campaign for 24 s wall on a ring of 40 robots, sampled every second: the run
+    ends with a summary when interrupted, nothing refused, the memory's rows reported (25 %
+    allowed for a run this short)."""
+    from tests.campaign import station
+
+    args = campaign_args(station, "--agents", "40", "--minutes", "0.4", "--sample-s", "1")
+    results = station.run(args, max_growth=0.25)
+    assert not results.failed, [(r.check, r.value) for r in results.failed]
+    assert any(r.check.startswith("mission time reached") for r in results.rows)
+
+
 # --- soak ---
 
 

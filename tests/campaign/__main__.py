@@ -17,6 +17,7 @@ CAMPAIGNS = {
     "px4": "PX4's own mavsdk_tests (a copy given as SUITE_DIR) against a fresh concord sitl quad per test",
     "repeat": "every example mission end to end, N times, without a flake",
     "soak": "20 vehicles at 10x for 30 minutes, the memory of every process sampled",
+    "station": "the ground station's memory over a long run of a 1000-robot ring (concord up, --speedup max)",
     "sweep": "every example sweep end to end: from the cache the second time, the same on 1 worker as on 2",
 }
 

@@ -1,0 +1,94 @@
+"""The ground station's memory over a long run of a large fleet: ``concord up`` on a ring of N
+robots (``tests/missions.py``), headless, in lockstep at ``--speedup max``, for ``--minutes``
+wall minutes, then stopped as Ctrl-C stops it.
+
+    python -m tests.campaign station [--agents 1000] [--minutes 12] [--sample-s 20]
+
+Every ``--sample-s`` wall seconds it reads the resident set of the ``concord up`` process (the
+ground station: coordinator, fleet model, recorder, run.mcap; the vehicles and the world are
+its children and not counted) and the size of the run folder. Checked: the resident set of
+the last quarter of the samples against that of the third quarter (after the vehicles'
+histories have filled to their share: :data:`gcs.fleet_model.series.FLEET_HISTORY_ROWS`)
+grows by at most 5 %, the run ends with a summary when interrupted, and nothing was refused.
+Reported: the resident set at each quarter, the mission time reached, and run.mcap's size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import statistics
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from tests.campaign.results import Results
+from tests.missions import ring_mission
+from tests.test_up import FREE, concord
+
+MAX_GROWTH = 0.05  #: the last quarter's median resident set against the third quarter's
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The station campaign's options."""
+    parser.add_argument("--agents", type=int, default=1000, help="robots in the ring (default 1000)")
+    parser.add_argument("--minutes", type=float, default=12.0, help="wall minutes before Ctrl-C (default 12)")
+    parser.add_argument("--sample-s", type=float, default=20.0, help="wall seconds between samples (default 20)")
+
+
+def rss_mb(pid: int) -> float | None:
+    """VmRSS of a process, MB (None once it has gone)."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        return None
+    return None
+
+
+def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
+    """Run the station campaign (the growth allowed: ``max_growth``); its results table."""
+    n = args.agents
+    results = Results(f"station: a ring of {n} robots, concord up --speedup max, {args.minutes:g} wall minutes")
+    with tempfile.TemporaryDirectory(prefix="concord-station-") as tmp:
+        where = Path(tmp)
+        mission = where / "ring.toml"
+        mission.write_text(ring_mission(n, first_id=1001 if n > 250 else 1, duration_s=3600.0))
+        up = subprocess.Popen(concord("up", str(mission), "--headless", "--speedup", "max", "--runs-dir", str(where),
+                                      *FREE), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        samples: list[float] = []
+        end = time.monotonic() + 60.0 * args.minutes
+        while time.monotonic() < end and up.poll() is None:
+            time.sleep(args.sample_s)
+            mb = rss_mb(up.pid)
+            if mb is not None:
+                samples.append(mb)
+        up.send_signal(signal.SIGINT)
+        out, err = up.communicate(timeout=600)
+        quarters = [samples[k * len(samples) // 4:(k + 1) * len(samples) // 4] for k in range(4)]
+        if len(samples) < 8:
+            last = (err.strip().splitlines() or ["(nothing on stderr)"])[-1]
+            results.add("samples", f"{len(samples)} (exit {up.returncode}: {last})", "≥ 8", False)
+            return results
+        medians = [statistics.median(q) for q in quarters]
+        results.add("resident set by quarter of the run, MB", ", ".join(f"{m:.0f}" for m in medians))
+        growth = medians[3] / medians[2] - 1.0
+        results.add("growth, last quarter against the third", f"{100 * growth:+.1f} %", f"≤ {100 * max_growth:g} %",
+                    growth <= max_growth)
+        results.add("no traceback", "Traceback" not in err, "True", "Traceback" not in err)
+        try:
+            folder = Path(out.strip().splitlines()[-1])
+            summary = json.loads((folder / "summary.json").read_text())
+        except (IndexError, OSError, ValueError) as error:
+            results.add("a summary", f"none ({error}; exit {up.returncode})", "summary.json", False)
+            return results
+        results.add("mission time reached, s; real-time factor", f"{summary.get('t_end')}, "
+                    f"{summary.get('real_time_factor')}x")
+        refused = summary["refused"]["datagrams"] + summary["world"]["datagrams"] + summary["vehicles"]["datagrams"]
+        results.add("datagrams refused (station, world, vehicles)", refused, "0", refused == 0)
+        mcap = folder / "run.mcap"
+        results.add("run.mcap, MB", f"{mcap.stat().st_size / 1e6:.1f}" if mcap.exists() else "none")
+    return results
