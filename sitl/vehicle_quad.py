@@ -16,7 +16,7 @@ from sitl.battery import Battery, quad_current_a, thrust_sag
 
 QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 #: control ticks between updates of the motors' thrust from the pack (0.1 s: the sag moves
-#: about 0.001 % of thrust in that time, and a thrust gain set at 200 Hz would cost a third of a step)
+#: about 0.006 % of thrust in that time, and a thrust gain set at 200 Hz would cost a third of a step)
 SAG_EVERY_TICKS = 20
 HOVER_THRUST_TAU_S = 2.0  #: time constant of the hover thrust estimate's low-pass
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it

@@ -57,8 +57,11 @@ def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
         where = Path(tmp)
         mission = where / "ring.toml"
         mission.write_text(ring_mission(n, first_id=1001 if n > 250 else 1, duration_s=3600.0))
-        up = subprocess.Popen(concord("up", str(mission), "--headless", "--speedup", "max", "--runs-dir", str(where),
-                                      *FREE), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        # to files, not pipes: a pipe nobody reads fills, and the station would stop on a write
+        out_path, err_path = where / "stdout.txt", where / "stderr.txt"
+        with out_path.open("w") as out_file, err_path.open("w") as err_file:
+            up = subprocess.Popen(concord("up", str(mission), "--headless", "--speedup", "max", "--runs-dir",
+                                          str(where), *FREE), stdout=out_file, stderr=err_file, text=True)
         samples: list[float] = []
         end = time.monotonic() + 60.0 * args.minutes
         while time.monotonic() < end and up.poll() is None:
@@ -67,7 +70,8 @@ def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
             if mb is not None:
                 samples.append(mb)
         up.send_signal(signal.SIGINT)
-        out, err = up.communicate(timeout=600)
+        up.wait(timeout=600)
+        out, err = out_path.read_text(), err_path.read_text()
         quarters = [samples[k * len(samples) // 4:(k + 1) * len(samples) // 4] for k in range(4)]
         if len(samples) < 8:
             last = (err.strip().splitlines() or ["(nothing on stderr)"])[-1]
@@ -85,8 +89,9 @@ def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
         except (IndexError, OSError, ValueError) as error:
             results.add("a summary", f"none ({error}; exit {up.returncode})", "summary.json", False)
             return results
-        results.add("mission time reached, s; real-time factor", f"{summary.get('t_end')}, "
-                    f"{summary.get('real_time_factor')}x")
+        t_end = summary.get("t_end") or 0.0
+        results.add("mission time reached, s; real-time factor", f"{t_end:.1f}, {summary.get('real_time_factor')}x",
+                    "> 0 s (the mission ran)", t_end > 0.0)
         refused = summary["refused"]["datagrams"] + summary["world"]["datagrams"] + summary["vehicles"]["datagrams"]
         results.add("datagrams refused (station, world, vehicles)", refused, "0", refused == 0)
         mcap = folder / "run.mcap"
