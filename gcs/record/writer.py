@@ -62,11 +62,15 @@ class RunMcap:
     """The ``run.mcap`` of one run folder (see the module docstring)."""
 
     def __init__(self, path: str | os.PathLike) -> None:
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType, IndexType, Writer
 
         self.path = Path(path)
         self._file: BinaryIO | None = open(self.path, "wb")  # noqa: SIM115 (closed by close())
-        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD)
+        # No message indexes: the writer keeps one offset per channel per chunk until the end
+        # (6 MB a simulated minute at 1000 vehicles, 3000 channels); readers, Foxglove's too,
+        # find a time through the chunk indexes and read the chunk.
+        self._writer = Writer(self._file, chunk_size=CHUNK_BYTES, compression=CompressionType.ZSTD,
+                              index_types=IndexType.ALL & ~IndexType.MESSAGE)
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._last_flush_s = 0.0
