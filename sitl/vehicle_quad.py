@@ -9,6 +9,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from mission.maths.linear_agents import G_MPS2
 from mission.vocabulary import Controller, Kind
 from mission.wire.actuators import PWM_PERIOD_US
 from sitl.autopilot_types import NO_PAYLOAD, QBALL_X4, Airframe, Truth
@@ -81,6 +82,7 @@ class QuadVehicle:
         #: the collective thrust fraction that hovers, as flown (:attr:`hover_thrust`)
         self.hover_thrust = (hover_duty(body.mass_kg, body) - DUTY_MIN) / INPUT_MAX
         self._hover_keep = math.exp(-SAG_EVERY_TICKS * self.dt_s / HOVER_THRUST_TAU_S)
+        self._last_vz: float | None = None  #: the vertical velocity at the estimate's last sample
         self.sensors = Sensors(1, LAB_NOISE, seed=seed) if sensors is None else sensors
         self._lab_noise = LAB_NOISE
         self._lost_xy: tuple[float, float] | None = None  #: where the estimate froze when the fix was lost
@@ -168,6 +170,8 @@ class QuadVehicle:
             self.plant.set_thrust_gain(self.motor_gains * thrust_sag(battery))
             if self.setpoint.mode == self._modes[0] and not self.on_ground:
                 self._learn_hover_thrust()
+            else:
+                self._last_vz = None
 
     def fly(self, pos_enu_m, yaw_rad: float, motion=None) -> None:
         """Fly to ``pos_enu_m`` (m) facing ``yaw_rad``; a setpoint that moves gives its
@@ -228,10 +232,17 @@ class QuadVehicle:
         """PX4's hover thrust estimate, as a low-pass (:data:`HOVER_THRUST_TAU_S`, sampled every
         0.1 s) of the collective thrust the altitude loop flies (tilt taken out) while it flies
         to a point: what hovering takes on this pack with this payload, which an acceleration
-        setpoint's thrust is scaled by (:mod:`sitl.modes.offboard`)."""
+        setpoint's thrust is scaled by (:mod:`sitl.modes.offboard`). As PX4's, each sample is
+        taken back to zero vertical acceleration, × g / (g + a_z), a_z from the velocity
+        estimate since the last sample, so a climb's start or a stop is not mistaken for hover."""
         roll, pitch = (float(a) for a in self.meas.euler_rad[0, :2])
         flown = sum(self.motor_inputs) / (4.0 * self._input_max) * math.cos(roll) * math.cos(pitch)
-        self.hover_thrust = flown + (self.hover_thrust - flown) * self._hover_keep
+        vz = float(self.meas.vel_enu_mps[0, 2])
+        if self._last_vz is not None:
+            a_z = (vz - self._last_vz) / (SAG_EVERY_TICKS * self.dt_s)
+            flown *= G_MPS2 / max(G_MPS2 + a_z, 0.5 * G_MPS2)
+            self.hover_thrust = flown + (self.hover_thrust - flown) * self._hover_keep
+        self._last_vz = vz
 
     @property
     def pos_enu_m(self) -> np.ndarray:
