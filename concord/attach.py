@@ -125,7 +125,8 @@ def gcs_command(args: argparse.Namespace) -> int:
         return fail(_PROG, str(error))
     session = Session(mission, path, speedup=args.speedup, runs_dir=runs_dir, override=args.override,
                       signing_key=key, app=True, listen=args.listen, networks=args.networks, command=_PROG,
-                      world_url=args.world, world_key=world_key, figures=draw_figures, live=live)
+                      world_url=args.world, world_key=world_key, figures=draw_figures, live=live,
+                      history_len=args.history_len)
     try:
         return run_app(session)
     finally:

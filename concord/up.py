@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from concord.args import add_hosts_option, add_signing_switch, host_count, pace_arg, port_choice_arg
+from concord.args import add_hosts_option, add_signing_switch, counting_number, host_count, pace_arg, port_choice_arg
+from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN
 from gcs.record.live import LiveError
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
 from mission.command_line import emit, fail
@@ -82,7 +83,8 @@ def add_up_parser(commands: argparse._SubParsersAction) -> argparse.ArgumentPars
 
 def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     """The flags every ground-station session takes (``concord up``, ``concord gcs``):
-    --speedup, --runs-dir, --override, --signing-key; :func:`session_inputs` reads them."""
+    --speedup, --runs-dir, --override, --signing-key, --foxglove, --history-len;
+    :func:`session_inputs` reads them."""
     parser.add_argument("--speedup", type=pace_arg, default=1.0, metavar="X|max",
                         help="at most X simulated seconds per wall second, or max: as fast as the slowest "
                         "participant allows (default 1)")
@@ -96,6 +98,18 @@ def add_session_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foxglove", nargs="?", const="127.0.0.1:8765", type=foxglove_arg, metavar="[HOST:]PORT",
                         help="also serve the run live over the Foxglove WebSocket protocol (default 127.0.0.1:8765, "
                         "loopback: another HOST is reachable from other machines)")
+    parser.add_argument("--history-len", type=history_len_arg, default=HISTORY_LEN, metavar="ROWS",
+                        help=f"rows of history each vehicle keeps for the plots and trails (default {HISTORY_LEN}, "
+                        f"10 min at 10 Hz); a fleet past {FLEET_HISTORY_ROWS // HISTORY_LEN} keeps less, its share of "
+                        f"{FLEET_HISTORY_ROWS:,} rows, but no fewer than {MIN_HISTORY_LEN} or ROWS")
+
+
+def history_len_arg(text: str) -> int:
+    """``--history-len``: a number of rows from 1."""
+    value = counting_number(text)
+    if value is None:
+        raise argparse.ArgumentTypeError(f"expected a number of rows from 1, got {text!r}")
+    return value
 
 
 def foxglove_arg(text: str) -> tuple[str, int]:
@@ -176,7 +190,7 @@ def up_command(args: argparse.Namespace) -> int:
                       signing_key=key, sign=not args.no_signing, open_api=args.open_api, default=args.mission is None,
                       app=not headless, lockstep=not args.free_run, figures=draw_figures,
                       hosts=host_count(args.hosts, len(mission.agents) if mission is not None else 0, args.scheduler),
-                      scheduler=args.scheduler, live=live)
+                      scheduler=args.scheduler, live=live, history_len=args.history_len)
     try:
         return session.run() if headless else run_app(session)
     finally:

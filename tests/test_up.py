@@ -9,6 +9,7 @@ summary, SIGTERM stops every process, and bad flags are one line with exit statu
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import signal
@@ -298,3 +299,24 @@ def test_the_embedded_default_is_the_chapter_6_fleet():
     assert mission.topology.schedule == "random"
     assert all(g.has_spanning_tree() for g in mission.schedule().graphs)
     assert os.path.isfile(default_mission_path())
+
+
+def test_history_len_bounds_every_vehicle_s_history(tmp_path, capsys):
+    """``--history-len`` reaches the station's fleet model: an attached session's model keeps
+    that many rows a vehicle, and a bad value is one line, exit 2."""
+    from gcs.session import Session
+
+    session = Session(None, None, listen="udpin:127.0.0.1:0", runs_dir=tmp_path, command="concord gcs",
+                      history_len=7, out=io.StringIO())
+    assert session.open() is None
+    try:
+        assert session.model is not None and session.model.history_len == 7
+    finally:
+        session.end()
+    for bad in ("0", "ten"):
+        try:
+            code = main(["up", "--headless", "--history-len", bad])
+        except SystemExit as exit_info:
+            code = exit_info.code
+        out, err = capsys.readouterr()
+        assert code == 2 and out == "" and len(err.strip().splitlines()) == 1 and "--history-len" in err, err

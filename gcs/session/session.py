@@ -100,8 +100,10 @@ class Session:
                  listen: str | None = None, networks: int = 1, command: str = "concord up", lockstep: bool = False,
                  world_url: str | None = None, world_key: bytes | None = None,
                  figures: Figures | None = None, hosts: int | None = None, scheduler: str | None = None,
-                 live: LiveServer | None = None) -> None:
+                 live: LiveServer | None = None, history_len: int | None = None) -> None:
         self.mission, self.figures = mission, figures
+        #: rows of history a vehicle keeps at most (``--history-len``; None: the model's default)
+        self.history_len = history_len
         self.mission_path = Path(mission_path) if mission_path is not None else None
         self.listen, self.networks, self.command = listen, networks, command
         #: run the fleet in a world, the station taking part (``--lockstep``)
@@ -241,7 +243,7 @@ class Session:
                 info["networks"] = self.networks
         info["signing"] = ("off" if self.signing_key is None else
                            "the key file given" if self.signing_key_file is not None else "a fresh key for this run")
-        self.model = FleetModel()
+        self.model = FleetModel() if self.history_len is None else FleetModel(history_len=self.history_len)
         try:
             self.output.folder = RunFolder.create(self.runs_dir, self.mission_path, info=info, clock=self.unix_now)
             if m is not None:

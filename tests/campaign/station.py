@@ -2,7 +2,7 @@
 robots (``tests/missions.py``), headless, in lockstep at ``--speedup max``, for ``--minutes``
 wall minutes, then stopped as Ctrl-C stops it.
 
-    python -m tests.campaign station [--agents 1000] [--minutes 12] [--sample-s 20]
+    python -m tests.campaign station [--agents 1000] [--minutes 12] [--sample-s 20] [--history-len ROWS]
 
 Every ``--sample-s`` wall seconds it reads the resident set of the ``concord up`` process (the
 ground station: coordinator, fleet model, recorder, run.mcap; the vehicles and the world are
@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--agents", type=int, default=1000, help="robots in the ring (default 1000)")
     parser.add_argument("--minutes", type=float, default=12.0, help="wall minutes before Ctrl-C (default 12)")
     parser.add_argument("--sample-s", type=float, default=20.0, help="wall seconds between samples (default 20)")
+    parser.add_argument("--history-len", type=int, default=None,
+                        help="concord up's --history-len: rows each vehicle's history keeps (default: its own); "
+                        "a small one fills early, so that what grows besides the histories shows in a short run")
 
 
 def rss_mb(pid: int) -> float | None:
@@ -57,11 +60,12 @@ def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
         where = Path(tmp)
         mission = where / "ring.toml"
         mission.write_text(ring_mission(n, first_id=1001 if n > 250 else 1, duration_s=3600.0))
+        history = () if args.history_len is None else ("--history-len", str(args.history_len))
         # to files, not pipes: a pipe nobody reads fills, and the station would stop on a write
         out_path, err_path = where / "stdout.txt", where / "stderr.txt"
         with out_path.open("w") as out_file, err_path.open("w") as err_file:
             up = subprocess.Popen(concord("up", str(mission), "--headless", "--speedup", "max", "--runs-dir",
-                                          str(where), *FREE), stdout=out_file, stderr=err_file, text=True)
+                                          str(where), *FREE, *history), stdout=out_file, stderr=err_file, text=True)
         samples: list[float] = []
         end = time.monotonic() + 60.0 * args.minutes
         while time.monotonic() < end and up.poll() is None:
