@@ -342,14 +342,16 @@ class Quadrotors:
 
     def set_thrust_gain(self, thrust_gain: npt.ArrayLike) -> None:
         """Every motor's thrust gain from the next step on ((4,) or (n, 4), 1 = the model's K_m)."""
-        gain = np.broadcast_to(np.asarray(thrust_gain, dtype=float), (self.n, 4))
-        if not (np.all(np.isfinite(gain)) and np.all(gain >= 0.0)):
+        gain = np.array(np.broadcast_to(np.asarray(thrust_gain, dtype=float), (self.n, 4)), order="C")
+        if not gain.min() >= 0.0 or not math.isfinite(gain.max()):  # (a NaN fails the first)
             raise ValueError(f"thrust gains are finite and ≥ 0, got {thrust_gain!r}")
-        self.thrust_gain = np.array(gain, order="C")
-        self._gain = [_shared(g) for g in self.thrust_gain.T]
+        self.thrust_gain = gain
+        self._gain: list | None = None  #: its columns for :meth:`inputs`, made when first needed (it is set at 10 Hz)
 
     def inputs(self, duty: np.ndarray) -> list:
         """The motor inputs u_i (5.12) for duties (n, 4), with the bias and the thrust gain, as components."""
+        if self._gain is None:
+            self._gain = [_shared(g) for g in self.thrust_gain.T]
         return [g * motor_input(d, b, self.ops)
                 for d, b, g in zip(columns(np.asarray(duty, float)), self._bias, self._gain)]
 
