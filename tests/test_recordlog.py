@@ -19,7 +19,7 @@ def rounds(n: int) -> list[dict]:
 def test_a_record_log_is_a_list_of_what_its_json_lines_read_back_as(monkeypatch):
     """Append, len, iteration, indexing and slicing as a list's, beyond the in-memory tail;
     tuples read back as lists, numpy numbers as plain ones, NaN as NaN."""
-    monkeypatch.setattr(recordlog, "TAIL", 4)
+    monkeypatch.setattr(recordlog, "TAIL_BYTES", 4 * 95)  # about four of these records' lines
     log, plain = RecordLog(), []
     for r in rounds(10):
         log.append(r)
@@ -51,7 +51,21 @@ def test_a_record_log_the_disk_refuses_keeps_the_rest_in_memory(monkeypatch):
     monkeypatch.setattr(log._file, "write", full)
     for r in rounds(6)[3:]:
         log.append(r)
-    assert [r["k"] for r in log] == list(range(6)) and log._on_disk == 3 and len(log) == 6
+    assert [r["k"] for r in log] == list(range(6)) and len(log._ends) == 3 and len(log) == 6
+    assert [r["k"] for r in log[1:5]] == [1, 2, 3, 4] and log[4]["k"] == 4  # the file's, then memory's
+
+
+def test_a_record_log_s_tail_is_bounded_by_its_lines_length(monkeypatch):
+    """The tail holds the newest records whose lines fit in TAIL_BYTES, never fewer than
+    one: a run of large rounds holds few in memory, whatever its length."""
+    monkeypatch.setattr(recordlog, "TAIL_BYTES", 1000)
+    log = RecordLog()
+    for k in range(200):
+        log.append({"k": k, "positions": [float(k)] * 20})
+    assert len(log._tail) == 1000 // 144 and log._tail_bytes <= 1000  # lines of 144 bytes
+    assert [r["k"] for r in log[150:153]] == [150, 151, 152] and log[-1]["k"] == 199 and log[0]["k"] == 0
+    log.append({"k": 200, "positions": [0.0] * 500})  # one line longer than the whole tail's
+    assert len(log._tail) == 1 and log[-1]["k"] == 200 and log[-2]["k"] == 199
 
 
 def test_a_record_log_names_what_json_cannot_carry():
