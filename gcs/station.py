@@ -116,7 +116,7 @@ def _floats(values: np.ndarray) -> tuple[float, ...]:
 
 def _xyz(values: Iterable[float]) -> tuple[float, float, float]:
     """A 3-vector (an array, a tuple) as three floats."""
-    x, y, z = values
+    x, y, z = values.tolist() if isinstance(values, np.ndarray) else values  # (a thousand vehicles, ten times a second)
     return (float(x), float(y), float(z))
 
 
