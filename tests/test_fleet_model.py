@@ -459,3 +459,24 @@ def test_a_large_fleet_shares_a_bounded_history():
         model.update(sysid, hb, 0.0)
     capacities = {v.history.capacity for v in model.vehicles.values()}
     assert capacities == {max(MIN_HISTORY_LEN, FLEET_HISTORY_ROWS // 1000)} == {600}
+
+
+@given(st.lists(st.one_of(st.integers(0, 150).map(lambda k: ("append", k)),
+                          st.integers(1, 80).map(lambda c: ("limit", c))), max_size=60),
+       st.integers(1, 200))
+def test_a_history_limited_at_any_point_holds_the_newest_rows(steps, capacity):
+    """Series against a list: appends and limits in any order (with the buffer still
+    growing, full, or wrapped) keep the newest rows up to the capacity, oldest first."""
+    from gcs.fleet_model.series import Series
+
+    series, rows, cap, t = Series(capacity), [], capacity, 0.0
+    for op, k in steps:
+        if op == "append":
+            for _ in range(k):
+                series.append((t,) + (0.0,) * (len(Series.COLUMNS) - 1))
+                rows, t = (rows + [t])[-cap:], t + 1.0
+        else:
+            series.limit(k)
+            cap = min(cap, k)
+            rows = rows[-cap:]
+        assert series.column("t").tolist() == rows and len(series) == len(rows) and series.capacity == cap

@@ -78,6 +78,10 @@ class Series:
         """Hold at most ``capacity`` rows from now on, the newest if it holds more."""
         if capacity >= self.capacity:
             return
+        if self._count < self.capacity and self._count <= capacity and len(self._data) <= capacity:
+            self.capacity = int(capacity)  # the rows and their buffer fit: nothing to move (a fleet joining)
+            self._next = self._count % self.capacity
+            return
         rows = self._ordered(self._data)[-capacity:]
         self.capacity = int(capacity)
         self._data = np.full((max(len(rows), min(self.capacity, FIRST_ROWS)), len(self.COLUMNS)), np.nan)
