@@ -7,9 +7,10 @@ wall minutes, then stopped as Ctrl-C stops it.
 Every ``--sample-s`` wall seconds it reads the resident set of the ``concord up`` process (the
 ground station: coordinator, fleet model, recorder, run.mcap; the vehicles and the world are
 its children and not counted) and the size of the run folder. Checked: the resident set of
-the last quarter of the samples against that of the third quarter (after the vehicles'
-histories have filled to their share: :data:`gcs.fleet_model.series.FLEET_HISTORY_ROWS`)
-grows by at most 5 %, the run ends with a summary when interrupted, and nothing was refused.
+the last quarter of the samples against that of the third quarter grows by at most 5 %,
+the run ends with a summary when interrupted, and nothing was refused. The vehicles'
+histories, which grow until they hold their rows (``--history-len``), are kept short by
+default, so that they are full long before the third quarter.
 Reported: the resident set at each quarter, the mission time reached, and run.mcap's size.
 """
 
@@ -29,6 +30,7 @@ from tests.missions import ring_mission
 from tests.test_up import FREE, concord
 
 MAX_GROWTH = 0.05  #: the last quarter's median resident set against the third quarter's
+HISTORY_ROWS = 60  #: rows of history a vehicle keeps in the campaign, unless told
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -36,9 +38,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--agents", type=int, default=1000, help="robots in the ring (default 1000)")
     parser.add_argument("--minutes", type=float, default=12.0, help="wall minutes before Ctrl-C (default 12)")
     parser.add_argument("--sample-s", type=float, default=20.0, help="wall seconds between samples (default 20)")
-    parser.add_argument("--history-len", type=int, default=None,
-                        help="concord up's --history-len: rows each vehicle's history keeps (default: its own); "
-                        "a small one fills early, so that what grows besides the histories shows in a short run")
+    parser.add_argument("--history-len", type=int, default=HISTORY_ROWS,
+                        help=f"concord up's --history-len: rows each vehicle's history keeps (default {HISTORY_ROWS}: "
+                        "full within a simulated minute, so that what grows besides the histories shows in a short "
+                        "run; 0: concord up's own, which at 1000 vehicles fills in about ten simulated minutes)")
+
+
+def _interruptible() -> None:
+    """In the child before it runs: Ctrl-C stops it even if this campaign was started in the
+    background of a shell, which ignores SIGINT for it (and a ground station keeps a signal
+    ignored that it was given ignored, as under nohup)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def rss_mb(pid: int) -> float | None:
@@ -60,12 +70,13 @@ def run(args: argparse.Namespace, max_growth: float = MAX_GROWTH) -> Results:
         where = Path(tmp)
         mission = where / "ring.toml"
         mission.write_text(ring_mission(n, first_id=1001 if n > 250 else 1, duration_s=3600.0))
-        history = () if args.history_len is None else ("--history-len", str(args.history_len))
+        history = ("--history-len", str(args.history_len)) if args.history_len else ()
         # to files, not pipes: a pipe nobody reads fills, and the station would stop on a write
         out_path, err_path = where / "stdout.txt", where / "stderr.txt"
         with out_path.open("w") as out_file, err_path.open("w") as err_file:
             up = subprocess.Popen(concord("up", str(mission), "--headless", "--speedup", "max", "--runs-dir",
-                                          str(where), *FREE, *history), stdout=out_file, stderr=err_file, text=True)
+                                          str(where), *FREE, *history), stdout=out_file, stderr=err_file, text=True,
+                                  preexec_fn=_interruptible)
         samples: list[float] = []
         end = time.monotonic() + 60.0 * args.minutes
         while time.monotonic() < end and up.poll() is None:
