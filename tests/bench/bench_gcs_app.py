@@ -1,7 +1,7 @@
 """Benchmark: the ground station with its app, as ``concord gcs`` runs it, over 10, 30 and 50 vehicles.
 
     .venv/bin/python tests/bench/bench_gcs_app.py [--vehicles 10,30,50] [--seconds 10]
-        [--rate-per-vehicle 50] [--real] [--speedup 1] [--no-app] [--no-freeze]
+        [--rate-per-vehicle 50] [--real] [--speedup 1] [--no-app] [--no-freeze] [--keys-every S]
 
 It prints numbers; it asserts nothing. For each fleet size, the whole ground station of
 ``concord gcs`` runs in this process: :class:`gcs.session.Session` attached to a UDP port
@@ -69,11 +69,12 @@ VIEW_KEYS = [(key, tab) for tab, _, key in VIEWS]  #: each view's key and tab id
 PRESS_EVERY_S = 0.25
 
 
-async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]]:
-    """Wait until ``n`` vehicles show, then press a view's key every PRESS_EVERY_S for
+async def _drive(app, service, seconds: float, n: int, press_every_s: float = PRESS_EVERY_S) -> list[tuple[str, float]]:
+    """Wait until ``n`` vehicles show, then press a view's key every ``press_every_s`` for
     ``seconds``; (view, press-to-redraw time in s) of each press: from posting the key to
     the first frame the app hands its driver (``App._display``) that draws the new view,
-    that is, composed from a layout in which the view's widget is on the screen."""
+    that is, composed from a layout in which the view's widget is on the screen. With
+    ``press_every_s`` 0 no key is pressed: the fleet view stays on the screen."""
     frames: list[tuple[float, frozenset]] = []  #: (when, the views on the screen) of each frame
     display = app._display
 
@@ -90,7 +91,9 @@ async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]
             await pilot.pause(0.1)
         end = time.monotonic() + seconds
         i = 0
-        while time.monotonic() < end:
+        if not press_every_s:
+            await pilot.pause(seconds)
+        while press_every_s and time.monotonic() < end:
             key, tab = VIEW_KEYS[i % len(VIEW_KEYS)]
             t0, first = time.perf_counter(), len(frames)
             app.simulate_key(key)
@@ -99,7 +102,7 @@ async def _drive(app, service, seconds: float, n: int) -> list[tuple[str, float]
                 await asyncio.sleep(0.0005)
             latencies.append((tab, (drawn or time.perf_counter()) - t0))
             i += 1
-            await asyncio.sleep(PRESS_EVERY_S)
+            await asyncio.sleep(press_every_s)
         await pilot.press("q")
     return latencies
 
@@ -177,7 +180,7 @@ class Measurement:
 
 
 def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup: float,
-            app: bool = True, freeze: bool = True) -> Measurement:
+            app: bool = True, freeze: bool = True, press_every_s: float = PRESS_EVERY_S) -> Measurement:
     """One fleet size: start the vehicles, run the ground station and its app, measure."""
     with tempfile.TemporaryDirectory() as runs:
         fleet = proc = ours = None
@@ -211,7 +214,8 @@ def measure(n: int, seconds: float, rate_per_vehicle: float, real: bool, speedup
         try:
             if app:
                 freeze_after_s = FREEZE_AFTER_S if freeze else None
-                latencies = asyncio.run(_drive(make_app(service, freeze_after_s=freeze_after_s), service, seconds, n))
+                app_under_test = make_app(service, freeze_after_s=freeze_after_s)
+                latencies = asyncio.run(_drive(app_under_test, service, seconds, n, press_every_s))
             else:
                 latencies = _without_app(service, seconds, n)
             counters, cpu, wall = dict(link.counters), time.process_time(), time.perf_counter()
@@ -250,16 +254,19 @@ def main() -> None:
                         help="the session and its LiveService worker alone: what the worker costs")
     parser.add_argument("--no-freeze", action="store_true",
                         help="leave the objects alive at the start in the garbage collector's sight")
+    parser.add_argument("--keys-every", type=float, default=PRESS_EVERY_S, metavar="S",
+                        help=f"seconds between key presses (default {PRESS_EVERY_S}); 0: none, the fleet view "
+                        "shown throughout (the app's CPU at rest)")
     args = parser.parse_args()
-    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs; app at 200x50, a key every "
-          f"{PRESS_EVERY_S} s for {args.seconds:g} s")
+    keys = f"a key every {args.keys_every:g} s" if args.keys_every else "no keys, the fleet view"
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs; app at 200x50, {keys} for {args.seconds:g} s")
     print(f"{'n':>4} {'vehicles':9} {'frames/s':>10} {'seq lost':>8} {'kernel':>7} {'GCS CPU':>8} "
           f"{'key→draw':>9} {'worst':>8} {'keys':>6} {'snap ms':>9} {'gen2 pauses':>19}")
     print(f"{'':4} {'':9} {'':>10} {'':>8} {'':>7} {'':>8} {'ms med':>9} {'ms':>8} {'':>6} {'':>9} "
           f"{'n':>4} {'ms med':>7} {'max':>6}")
     for n in (int(x) for x in args.vehicles.split(",")):
         print(measure(n, args.seconds, args.rate_per_vehicle, args.real, args.speedup, app=not args.no_app,
-                      freeze=not args.no_freeze).line(), flush=True)
+                      freeze=not args.no_freeze, press_every_s=args.keys_every).line(), flush=True)
 
 
 if __name__ == "__main__":
