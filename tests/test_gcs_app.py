@@ -179,6 +179,27 @@ def test_event_log_keeps_every_event_while_hidden_and_says_what_a_burst_left_out
     drive(service, (200, 50), script)
 
 
+def test_event_log_keeps_its_newest_lines_only(monkeypatch):
+    """A long run's events: the log holds the newest EVENT_LINES lines (its memory, and what
+    a full garbage collection scans, stay bounded), the oldest dropped."""
+    from gcs.app.widgets import events
+
+    monkeypatch.setattr(events, "EVENT_LINES", 50)
+    service = FakeService()
+
+    async def script(app, pilot):
+        log = app.query_one(EventLog)
+        for chunk in range(3):
+            rows = tuple(EventRow(100 * chunk + n, "info", f"event {100 * chunk + n}", mission_s=1.0)
+                         for n in range(100))
+            service.current = replace(service.current, events=rows)
+            await pilot.pause(0.3)
+        await view(app, pilot, "4")
+        text = "\n".join(strip.text for strip in log.lines)
+        assert len(log.lines) == 50 and "event 299" in text and "event 250" in text and "event 249" not in text
+    drive(service, (200, 50), script)
+
+
 def test_the_map_redraws_only_when_what_it_shows_changes():
     """A new snapshot of a fleet standing still (a new object, a new link age) draws
     nothing; a vehicle that moves draws the map again, and so does a change of theme."""

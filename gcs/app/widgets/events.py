@@ -11,14 +11,21 @@ from gcs.app.snapshot import EventRow, FleetSnapshot
 LEVEL_STYLES = {"info": "", "warning": "yellow", "error": "bold red"}
 
 
+#: lines the log keeps, the newest: a line is a few dozen objects the garbage collector
+#: scans at every full collection (at 1000 vehicles, thousands of lines stalled the app
+#: for 50-130 ms each time), and a long run's events are in the run folder's events.log
+EVENT_LINES = 500
+
+
 class EventLog(RichLog):
-    """Every event since the app started, newest last: it appends the snapshot's events it
-    has not shown yet (by their ``seq``). It is handed every snapshot, shown or hidden; a
-    burst of more events between two snapshots than a snapshot carries leaves a line that
-    says how many are not shown (the run folder's events.log has every one)."""
+    """The events since the app started, newest last, the last :data:`EVENT_LINES` lines of
+    them: it appends the snapshot's events it has not shown yet (by their ``seq``). It is
+    handed every snapshot, shown or hidden; a burst of more events between two snapshots
+    than a snapshot carries leaves a line that says how many are not shown (the run
+    folder's events.log has every one)."""
 
     def __init__(self, **kwargs) -> None:
-        super().__init__(wrap=True, markup=False, **kwargs)
+        super().__init__(wrap=True, markup=False, max_lines=EVENT_LINES, **kwargs)
         self.last_seq = -1  #: the newest event written
 
     def show(self, snapshot: FleetSnapshot) -> None:
