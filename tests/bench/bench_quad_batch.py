@@ -8,8 +8,8 @@ for n (sensors, flight controller, plant: :class:`sitl.quadrotor_sensors.Sensors
 :class:`sitl.flight.FlightController`, :class:`sitl.quadrotor.Quadrotors`) is stepped for
 n hovering vehicles as n rigs of one, each with its own arrays, and as one rig of n. CPU
 µs per vehicle and tick of each, and their ratio: how much of issue 32's real-time factor a
-host that batches its quadrotors' kernels would win (a quad's whole tick in a host at 1000
-vehicles is about 35 µs, tests/bench/bench_hosts.py with py-spy). One at a time the cost
+host that batches its quadrotors' kernels would win (a quad's whole tick in a fleet of 1000
+is about 50 µs, half of it these kernels: docs/operator.md). One at a time the cost
 per vehicle grows with n: the rigs' arrays and objects stop fitting the caches.
 """
 
