@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from concord.args import add_hosts_option, add_signing_switch, counting_number, host_count, pace_arg, port_choice_arg
-from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN
+from gcs.history_budget import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN
 from gcs.record.live import LiveError
 from gcs.session import DEFAULT_RUNS_DIR, Session, handling_signals, verdict_line
 from mission.command_line import emit, fail

@@ -440,7 +440,8 @@ def test_an_attitude_target_comes_back_in_the_arena_frame(model):
 def test_a_large_fleet_shares_a_bounded_history():
     """Up to 100 vehicles each keeps HISTORY_LEN rows; beyond, each keeps its share of
     FLEET_HISTORY_ROWS (never under MIN_HISTORY_LEN), the newest rows of a history cut down."""
-    from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN, Series
+    from gcs.fleet_model.series import Series
+    from gcs.history_budget import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN
 
     series = Series(10)
     for k in range(7):

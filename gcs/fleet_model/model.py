@@ -11,8 +11,9 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from gcs.fleet_model.series import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN, Series
+from gcs.fleet_model.series import Series
 from gcs.fleet_model.state import STATUSTEXT_LEN, CommandAck, ConsensusStatus, StatusText, VehicleState
+from gcs.history_budget import FLEET_HISTORY_ROWS, HISTORY_LEN, MIN_HISTORY_LEN
 from gcs.link import AUTOPILOT_COMPONENT
 from mission.dialect import by_id, frame_payload
 from mission.dialect import concord as mavlink

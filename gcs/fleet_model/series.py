@@ -6,10 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 
-HISTORY_LEN = 6000  #: default rows of history a vehicle keeps (10 min at 10 Hz)
-#: rows of history a whole fleet keeps at most (67 MB): beyond 100 vehicles each keeps its share
-FLEET_HISTORY_ROWS = 600_000
-MIN_HISTORY_LEN = 600  #: ...but never less than a minute at 10 Hz
+from gcs.history_budget import HISTORY_LEN
+
 FIRST_ROWS = 64  #: rows a history holds room for at first (it grows as it fills)
 
 
