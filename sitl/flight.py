@@ -28,6 +28,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
+from operator import is_
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -172,9 +174,9 @@ def pid_gains(params: QballX4 = QballX4(), tuning: Tuning = Tuning()) -> PidGain
     return PidGains(3.0 * lz**2 / bz, lz**3 / bz, 3.0 * lz / bz, ly**2 / by, 2.0 * ly / by)
 
 
-@dataclass(frozen=True)
-class Setpoint:
-    """What each vehicle is asked to do: a position (ENU, m), a yaw (rad) and a mode.
+class Setpoint(NamedTuple):
+    """What each vehicle is asked to do: a position (ENU, m), a yaw (rad) and a mode (a
+    named tuple: a vehicle makes one at every control tick).
 
     FLY goes to the position (the altitude reference moving at most at the climb and
     descent rates, so taking off is FLY from the ground); LAND holds x, y and descends
@@ -380,8 +382,11 @@ def _pack(st: FlightState, n: int) -> np.ndarray:
 def _per_vehicle(v: npt.ArrayLike, n: int, cols: int = 0) -> np.ndarray:
     """A setpoint's value for every vehicle as (n,) or (n, cols): for one vehicle the
     first value (or row) given, for a fleet broadcast."""
-    if n == 1 and not cols and isinstance(v, (float, int)):  # the common case, at every tick
-        return np.array((v,), dtype=np.float64)
+    if n == 1:  # the common cases, at every tick: a float, or a vehicle's (3,) position
+        if not cols and isinstance(v, (float, int)):
+            return np.array((v,), dtype=np.float64)
+        if type(v) is np.ndarray and v.shape == (cols,):
+            return _kernel_array(v.reshape(1, cols), (1, cols))
     a = np.asarray(v, dtype=np.float64)
     if n == 1:
         a = a.reshape(1, cols) if cols else a.reshape(-1)[:1]
@@ -409,7 +414,9 @@ class FlightController:
 
     The update is one numba kernel over the vehicles (compiled on first use, cached in
     ``__pycache__``); :attr:`state` holds floats for one vehicle and (n,) arrays for a
-    fleet, fresh objects after every update.
+    fleet, fresh objects after every update (made when it is read: the kernel's packed
+    state is what the next update starts from). A :attr:`state` set starts the
+    controllers again from it.
     """
 
     def __init__(self, n: int = 1, law: Controller = Controller.LQR, params: QballX4 = QballX4(),
@@ -421,13 +428,38 @@ class FlightController:
         self.limits = limits
         self.ops = ops_for(n)
         self.retune(tuning)
-        self.state = FlightState()
-        #: the state the last update packed, and the FlightState it was written to: the next
-        #: update starts from it unless :attr:`state` was replaced (a fresh FlightState: a restart)
-        self._packed: tuple[np.ndarray, FlightState] | None = None
+        self._state = FlightState()
+        #: the state the last update packed, and its time: the next update starts from it
+        #: unless :attr:`state` was set (a fresh FlightState: a restart)
+        self._packed: np.ndarray | None = None
+        self._t_s: float | None = None
+        self._unpacked: np.ndarray | None = None  #: the packed state :attr:`_state` was last written from
         self._key: tuple | None = None
         self._c = np.empty(_GAINS_SIZE)
         self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
+
+    @property
+    def state(self) -> FlightState:
+        """What the controllers keep between updates (see the class docstring)."""
+        packed, st = self._packed, self._state
+        if packed is not None and packed is not self._unpacked:
+            v = packed[:, 0].tolist() if self.n == 1 else list(packed)  # floats for one vehicle, else (n,)
+            st.t_s, st.landed, st.z_ref, st.alt_integral = self._t_s, v[0] != 0.0, v[1], v[2]
+            for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):
+                setattr(st, name, tuple(v[k:k + 2]) if name in _TUPLES else v[k:k + 2])
+            self._unpacked = packed
+        return st
+
+    @state.setter
+    def state(self, state: FlightState) -> None:
+        self._state, self._packed, self._unpacked = state, None, None
+
+    @property
+    def landed(self) -> bool | np.ndarray:
+        """``state.landed`` without making the rest of the state: a LAND has touched down."""
+        if self._packed is None:
+            return self._state.landed
+        return bool(self._packed[0, 0]) if self.n == 1 else self._packed[0] != 0.0
 
     def _vector(self, v: npt.ArrayLike) -> np.ndarray:
         """A setpoint's (3,) or (n, 3) field for the kernel; the shared zeros when unused."""
@@ -442,7 +474,7 @@ class FlightController:
     def _constants(self) -> np.ndarray:
         """The gains and constants of :func:`_update` (rebuilt if an attribute was replaced)."""
         key = (self.law, self.params, self.rho, self.delta, self.gains, self.pid, self.limits)
-        if self._key is None or any(a is not b for a, b in zip(key, self._key)):
+        if self._key is None or not all(map(is_, key, self._key)):
             gx, gy, pid = self.gains[0], self.gains[1], self.pid
             two_kml = 2.0 * self.params.thrust_gain_n * self.params.arm_m
             c = np.empty(_GAINS_SIZE)
@@ -464,8 +496,8 @@ class FlightController:
 
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
         """The duties (n, 4) for the measurement at time t and the setpoint."""
-        st, n = self.state, self.n
-        last = st.t_s
+        n, prev = self.n, self._packed
+        last = self._state.t_s if prev is None else self._t_s
         first = last is None
         dt = 1.0 / CONTROL_RATE_HZ if last is None or t <= last else float(t - last)
         state, duty = np.empty((_STATE_ROWS, n)), np.empty((n, 4))
@@ -474,11 +506,6 @@ class FlightController:
                 _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
                 self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
                 self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n),
-                self._packed[0] if self._packed is not None and self._packed[1] is st else _pack(st, n),
-                first, dt, self._constants(), state, duty)
-        self._packed = (state, st)
-        v = state[:, 0].tolist() if n == 1 else list(state)  # floats for one vehicle, else (n,)
-        st.t_s, st.landed, st.z_ref, st.alt_integral = t, v[0] != 0.0, v[1], v[2]
-        for name, k in zip(_PAIRED, range(3, _STATE_ROWS, 2)):
-            setattr(st, name, tuple(v[k:k + 2]) if name in _TUPLES else v[k:k + 2])
+                _pack(self._state, n) if prev is None else prev, first, dt, self._constants(), state, duty)
+        self._packed, self._t_s = state, t
         return duty

@@ -277,9 +277,14 @@ def _derivative(x, duty, bias, gain, mp, plant, ext, out):
             out[i, 12 + j] = w * (u[j] - x[i, 12 + j])
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _kernel_array(values: npt.ArrayLike, shape: tuple[int, ...]) -> np.ndarray:
     """``values`` as a writable C-contiguous float64 array of ``shape`` (copied only if
     needed), so that the kernels see one array type and compile once."""
+    if type(values) is np.ndarray and values.dtype is _FLOAT64 and values.shape == shape and values.flags.carray:
+        return values  # what the kernels made (several a tick): no conversion to look for
     a = np.asarray(values, dtype=np.float64)
     if a.shape != shape:
         a = np.broadcast_to(a, shape)

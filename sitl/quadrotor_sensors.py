@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -33,9 +34,9 @@ class SensorNoise:
 LAB_NOISE = SensorNoise(position_m=5e-4, angle_rad=2e-3, rate_rps=2e-3)
 
 
-@dataclass(frozen=True)
-class Measurement:
-    """What a flight controller sees of each vehicle at time t (arrays (n, 3))."""
+class Measurement(NamedTuple):
+    """What a flight controller sees of each vehicle at time t (arrays (n, 3)); a named
+    tuple, as it is made at every control tick of every vehicle."""
 
     t_s: float
     pos_enu_m: np.ndarray  #: the frame centre (where the markers are), not the CoM

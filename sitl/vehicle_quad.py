@@ -291,7 +291,7 @@ class QuadVehicle:
     @property
     def touched_down(self) -> bool:
         """A LAND command has put it down (its motors idle)."""
-        return bool(self.flight.state.landed)
+        return bool(self.flight.landed)
 
     @property
     def motor_inputs(self) -> list[float]:

@@ -23,6 +23,7 @@ from sitl.flight import (
     OUTER_R,
     YAW_POLE_RPS,
     FlightController,
+    FlightState,
     Limits,
     Setpoint,
     axis_gains,
@@ -309,6 +310,35 @@ def test_controller_reproduces_the_reference():
     st = fc.state
     got = np.vstack([duty.T, st.z_ref, st.alt_integral, *st.sigma, *st.integral, *st.attitude_ref, st.landed])
     np.testing.assert_allclose(got, REF_CONTROL, rtol=0, atol=1e-12)
+
+
+def test_the_state_read_or_not_and_a_state_set_restarts():
+    """The controller's state is made when read: reading it at every tick changes no duty,
+    ``landed`` agrees with it, and a fresh FlightState set halfway starts the controller
+    again as a new one started there would."""
+    def fly(read_every_tick: bool, restart_at: int | None = None) -> tuple[np.ndarray, FlightController]:
+        quad, sensors = Quadrotors(1), Sensors(1, LAB_NOISE, seed=4)
+        fc = FlightController(1, "ismc")
+        duties = []
+        for k in range(1200):
+            t = k * 5e-3
+            if k == restart_at:
+                fc.state = FlightState()
+            mode = LAND if t >= 2.0 else FLY
+            duty = fc.update(t, sensors.measure(t, quad), Setpoint(np.array([0.2, 0.1, 0.5]), 0.3, mode))
+            if read_every_tick:
+                assert fc.landed == fc.state.landed and fc.state.t_s == t
+            quad.step(t, duty, substeps=5)
+            duties.append(duty[0].copy())
+        return np.array(duties), fc
+
+    quiet, fc = fly(False)
+    read, _ = fly(True)
+    np.testing.assert_array_equal(quiet, read)
+    assert fc.landed and fc.state.landed  # the LAND at 2 s is down by 6 s
+    restarted, _ = fly(False, restart_at=300)
+    np.testing.assert_array_equal(restarted[:300], quiet[:300])
+    assert not np.array_equal(restarted[300:], quiet[300:])  # σ, the integrals and the filters start again
 
 
 @pytest.mark.parametrize("thrust", [0.5, 1.0, 0.0])
