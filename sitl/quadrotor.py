@@ -347,8 +347,10 @@ class Quadrotors:
 
     def set_thrust_gain(self, thrust_gain: npt.ArrayLike) -> None:
         """Every motor's thrust gain from the next step on ((4,) or (n, 4), 1 = the model's K_m)."""
-        gain = np.array(np.broadcast_to(np.asarray(thrust_gain, dtype=float), (self.n, 4)), order="C")
-        if not gain.min() >= 0.0 or not math.isfinite(gain.max()):  # (a NaN fails the first)
+        gain = np.empty((self.n, 4))
+        gain[...] = thrust_gain  # (broadcast; np.broadcast_to would be ten times slower, and this is at 10 Hz)
+        low, high = gain.min(), gain.max()
+        if not low >= 0.0 or not math.isfinite(high):  # (a NaN fails the first)
             raise ValueError(f"thrust gains are finite and ≥ 0, got {thrust_gain!r}")
         self.thrust_gain = gain
         self._gain: list | None = None  #: its columns for :meth:`inputs`, made when first needed (it is set at 10 Hz)
