@@ -82,7 +82,8 @@ def build_params(kind: Kind, controller: Controller = Controller.ISMC,
                      description="Wheel speed turning in place (v-bar), m/s"),
             ParamDef("RR_HEAD_TOL", 2.0, minimum=1.0, maximum=30.0, description="Heading tolerance (epsilon), deg"),
         ]
-    from sitl.flight import ISMC_DELTA, ISMC_RHO, Tuning
+    from sitl.flight import ISMC_DELTA, ISMC_RHO
+    from sitl.flight_gains import Tuning
 
     t, e = Tuning(), airframe.flight_envelope
     return common + [

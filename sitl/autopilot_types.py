@@ -50,8 +50,8 @@ class Envelope:
     vertical_accel_mps2: float  #: MPC_ACC_UP_MAX: a climb or descent brakes at this (0: it does not)
     thrust_min: float  #: MPC_THR_MIN, a fraction of the motors' range
     thrust_max: float  #: MPC_THR_MAX (most)
-    attitude_first: bool  #: its mixer serves the tilt before the thrust (sitl.flight.Limits)
-    tilt_in_norm: bool  #: its tilt is limited in whichever direction, not θ_d and φ_d each (sitl.flight.Limits)
+    attitude_first: bool  #: its mixer serves the tilt before the thrust (sitl.flight_gains.Limits)
+    tilt_in_norm: bool  #: its tilt is limited in whichever direction, not θ_d and φ_d each (sitl.flight_gains.Limits)
     takeoff_alt_m: float  #: MIS_TAKEOFF_ALT
     return_alt_m: float  #: RTL_RETURN_ALT
 

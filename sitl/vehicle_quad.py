@@ -64,8 +64,9 @@ class QuadVehicle:
                  airframe: Airframe = QBALL_X4, *, sensors=None, flight=None,
                  motor_gains=(1.0, 1.0, 1.0, 1.0)) -> None:
         # Imported here so that a robot's process never loads numba and python-control
-        # (≈ 150 MB); ``tuning`` is a sitl.flight.Tuning (None: the defaults).
-        from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint, Tuning
+        # (≈ 150 MB); ``tuning`` is a sitl.flight_gains.Tuning (None: the defaults).
+        from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint
+        from sitl.flight_gains import Tuning
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors, hover_duty
         from sitl.quadrotor_sensors import LAB_NOISE, Sensors
 
@@ -112,7 +113,7 @@ class QuadVehicle:
 
     def _take_gains(self, params: Mapping[str, float]) -> None:
         """The ISMC's ρ and δ (6.7) and the limits, which need no redesign."""
-        from sitl.flight import Limits
+        from sitl.flight_gains import Limits
 
         self.flight.rho, self.flight.delta = params["ISMC_RHO"], params["ISMC_DELTA"]
         self.climb_mps, self.descent_mps = params["MPC_Z_VEL_MAX_UP"], params["MPC_Z_VEL_MAX_DN"]
@@ -329,8 +330,8 @@ def _law(params: Mapping[str, float]) -> Controller:
 
 
 def _tuning(params: Mapping[str, float]):
-    """The flight controller's :class:`sitl.flight.Tuning` from the LQR and pole parameters."""
-    from sitl.flight import Tuning
+    """The flight controller's :class:`sitl.flight_gains.Tuning` from the LQR and pole parameters."""
+    from sitl.flight_gains import Tuning
 
     return Tuning(*(params[name] for name in ("LQR_OUT_Q_POS", "LQR_OUT_Q_VEL", "LQR_OUT_R", "LQR_IN_Q_ANG",
                                               "LQR_IN_R", "ALT_POLE", "YAW_POLE")))

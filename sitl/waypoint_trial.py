@@ -26,7 +26,7 @@ else marked *assumed* with its reason; nothing is fitted to Table 6.1:
   really draw (:func:`sitl.battery.thrust_sag`: V at the hover current, V_0 on the full pack).
 - PWM: the duty limited to 5–10 % (Section 2.2.2), as in every plant here; the mixer keeps
   the pitch and roll pairs' inputs when a motor would saturate, at the cost of the
-  collective thrust, then of yaw (:class:`sitl.flight.Limits`), as PX4's does.
+  collective thrust, then of yaw (:class:`sitl.flight_gains.Limits`), as PX4's does.
 - The payload on the protective cage beside motors 1 and 4 (Section 6.4.2): the cage
   encloses the 10-inch propellers on 0.2 m arms (Section 2.2.1), so at 0.2 + 0.127 m from
   the centre, between motor 1 (front) and motor 4 (right), at the crossbeam's height.

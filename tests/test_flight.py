@@ -6,29 +6,21 @@ import control
 import numpy as np
 import pytest
 
-from mission.maths.linear_agents import G_MPS2, QballX4, ismc_nominal_gain, quad_axis
+from mission.maths.linear_agents import (
+    G_MPS2,
+    INNER_Q,
+    INNER_R,
+    OUTER_Q,
+    OUTER_R,
+    QballX4,
+    ismc_nominal_gain,
+    quad_axis,
+)
 from mission.vocabulary import Controller, Kind
 from mission.wire.actuators import PWM_PERIOD_US
 from sitl.battery import QBALL_X4_PACK, QUAD_HOVER_A, Battery, quad_current_a, thrust_sag
-from sitl.flight import (
-    ALTITUDE_POLE_RPS,
-    ATTITUDE,
-    FLY,
-    IDLE,
-    INNER_Q,
-    INNER_R,
-    LAND,
-    MAX_TILT_RAD,
-    OUTER_Q,
-    OUTER_R,
-    YAW_POLE_RPS,
-    FlightController,
-    FlightState,
-    Limits,
-    Setpoint,
-    axis_gains,
-    pid_gains,
-)
+from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, FlightState, Setpoint
+from sitl.flight_gains import ALTITUDE_POLE_RPS, MAX_TILT_RAD, YAW_POLE_RPS, Limits, axis_gains, pid_gains
 from sitl.quadrotor import DUTY_MAX, DUTY_MIN, Payload, Quadrotors, hover_duty
 from sitl.quadrotor_sensors import LAB_NOISE, Measurement, SensorNoise, Sensors
 from sitl.vehicle_quad import SAG_EVERY_TICKS, QuadVehicle
