@@ -415,18 +415,24 @@ class Autopilot:
         return Onboard(self.position_enu_m, v.pose, float(self.params.values.get("MPC_XY_CRUISE", 1.0)), v.config,
                        v.dt_s)
 
-    # --- the tick ---------------------------------------------------------------------
-
     def tick(self, t_s: float, wall_s: float | None = None) -> None:
-        """One control tick at simulated time ``t_s`` (and wall time ``wall_s``, which only
-        the losses of outside clients' inputs look at)."""
+        """One control tick at ``t_s`` (wall time ``wall_s``: only outside clients' input losses look at it);
+        a host in lockstep steps its quadrotors together between the two halves (sitl.process.step_together)."""
+        self.tick_start(t_s, wall_s)
+        self.vehicle.step(t_s)
+        self.tick_end(t_s)
+
+    def tick_start(self, t_s: float, wall_s: float | None = None) -> None:
+        """A tick up to the vehicle's step: parameters, failsafes, the mode, guidance."""
         self.t_s, self.wall_s = t_s, wall_s
         self.param_watch.tick()
         self.watch.tick(t_s, wall_s)
         if self.armed:
             self.modes[self.mode].step(t_s)
         self.guidance.command(t_s, self.armed)
-        self.vehicle.step(t_s)
+
+    def tick_end(self, t_s: float) -> None:
+        """A tick after the vehicle's step: the battery's draw, the land detector."""
         self.vehicle.draw(self.battery, self.dt_s, self.armed)
         if self.armed and self.airframe.flies:
             self.land_detector.after_step(t_s)

@@ -324,7 +324,7 @@ class FlightController:
         self._t_s: float | None = None
         self._unpacked: np.ndarray | None = None  #: the packed state :attr:`_state` was last written from
         self._key: tuple | None = None
-        self._c = np.empty(_GAINS_SIZE)
+        self._c, self._c_key = np.empty(_GAINS_SIZE), b""  #: the constants and their bytes (:meth:`batch_key`)
         self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
 
     @property
@@ -380,21 +380,85 @@ class FlightController:
             c[_TILT:_GAINS_SIZE] = (lim.tilt_rad, lim.climb_mps, lim.descent_mps, lim.land_speed_mps, lim.land_slow_m,
                                     lim.thrust_min, lim.thrust_max, 1.0 if lim.attitude_first else 0.0,
                                     1.0 if lim.tilt_in_norm else 0.0)
-            self._key, self._c = key, c
+            self._key, self._c, self._c_key = key, c, c.tobytes()
         return self._c
 
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
         """The duties (n, 4) for the measurement at time t and the setpoint."""
-        n, prev = self.n, self._packed
-        last = self._state.t_s if prev is None else self._t_s
-        first = last is None
-        dt = 1.0 / CONTROL_RATE_HZ if last is None or t <= last else float(t - last)
-        state, duty = np.empty((_STATE_ROWS, n)), np.empty((n, 4))
-        _update(_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
-                _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
-                _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
-                self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
-                self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n),
-                _pack(self._state, n) if prev is None else prev, first, dt, self._constants(), state, duty)
-        self._packed, self._t_s = state, t
+        first, dt = self._step_of(t)
+        self._packed, duty = _run(_measured(meas, self.n) + self._setpoint_arrays(sp), self._previous(), first, dt,
+                                  self._constants())
+        self._t_s = t
         return duty
+
+    def batch_key(self, t: float) -> tuple[bool, float, bytes] | None:
+        """What controllers updated together at t share (:func:`update_rows`): the step and
+        the gains and limits; None for a fleet's, which updates alone."""
+        if self.n != 1:
+            return None
+        self._constants()
+        return (*self._step_of(t), self._c_key)
+
+    def _step_of(self, t: float) -> tuple[bool, float]:
+        """Whether an update at t is the first (or the first since a :attr:`state` was set), and its dt."""
+        last = self._state.t_s if self._packed is None else self._t_s
+        return last is None, 1.0 / CONTROL_RATE_HZ if last is None or t <= last else float(t - last)
+
+    def _previous(self) -> np.ndarray:
+        """The packed state the next update starts from."""
+        return _pack(self._state, self.n) if self._packed is None else self._packed
+
+    def _setpoint_arrays(self, sp: Setpoint) -> tuple[np.ndarray, ...]:
+        """The kernel's seven setpoint arguments: positions, yaws, modes, attitudes, velocities,
+        accelerations and yaw rates."""
+        n = self.n
+        return (_per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
+                self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
+                self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n))
+
+
+def _run(inputs: Sequence[np.ndarray], prev: np.ndarray, first: bool, dt: float,
+         c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The kernel on ``inputs`` (the measurement's four and the setpoint's seven arrays) from
+    the packed state ``prev``: the new packed state and the duties."""
+    pos, vel, euler, rates, target, yaw, mode, att, vel_d, acc_d, yaw_rate = inputs
+    n = pos.shape[0]
+    state, duty = np.empty((_STATE_ROWS, n)), np.empty((n, 4))
+    _update(pos, vel, euler, rates, target, yaw, mode, att, vel_d, acc_d, yaw_rate, prev, first, dt, c, state, duty)
+    return state, duty
+
+
+def _measured(meas: Measurement, n: int) -> tuple[np.ndarray, ...]:
+    """The kernel's four measurement arguments: positions, velocities, Euler angles, body rates."""
+    return (_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
+            _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)))
+
+
+def _stacked(values: Sequence, cols: int = 0) -> np.ndarray:
+    """One-vehicle setpoint fields (floats, or (cols,) vectors) as one (k,) or (k, cols)
+    array, as :func:`_per_vehicle` makes each (other shapes go through it one by one)."""
+    try:
+        a = np.array(values, dtype=np.float64)
+        if a.shape == ((len(values), cols) if cols else (len(values),)):
+            return a
+    except (TypeError, ValueError):  # ragged: vectors and rows mixed
+        pass
+    return np.concatenate([_per_vehicle(v, 1, cols) for v in values])
+
+
+def update_rows(t: float, controllers: Sequence[FlightController], meas: np.ndarray,
+                setpoints: Sequence[Setpoint]) -> np.ndarray:
+    """``controllers[i].update`` at t of the measurement rows ``meas`` (4, k, 3: positions,
+    velocities, Euler angles, body rates, as :func:`sitl.quadrotor_sensors.measure_rows`
+    makes them) and ``setpoints[i]``: the duties (k, 4) of one kernel call, for controllers
+    of one :meth:`FlightController.batch_key` (a host's quadrotors in a world's lockstep:
+    :func:`sitl.vehicle_quad.step_each`); each keeps its own state."""
+    first, dt = controllers[0]._step_of(t)
+    fields = list(zip(*setpoints))  # a Setpoint's fields, each over the controllers
+    inputs = (meas[0], meas[1], meas[2], meas[3], _stacked(fields[0], 3), _stacked(fields[1]), _stacked(fields[2]),
+              _stacked(fields[3], 3), _stacked(fields[4], 3), _stacked(fields[5], 3), _stacked(fields[6]))
+    state, duty = _run(inputs, np.concatenate([fc._previous() for fc in controllers], axis=1), first, dt,
+                       controllers[0]._constants())
+    for row, fc in enumerate(controllers):
+        fc._packed, fc._t_s = state[:, row:row + 1].copy(), t
+    return duty

@@ -12,7 +12,10 @@ vehicle is a host of one: the loops here are the only vehicle loops there are
 Free-running, every vehicle steps its own :class:`sitl.clock.SimClock`, all made at the
 same instant, so a host of N paces them as N processes would. In a world's lockstep each
 vehicle keeps its own seat (its JOIN, GRANT and REACHED, signed as its own); the host runs
-each grant as it comes and sends a pass's reports together.
+the grants ready in a pass together, the vehicles on one clock stepped tick by tick side by
+side so that its quadrotors' sensors, controllers and plants run as one kernel call each
+(:func:`sitl.process.run_grants`; each vehicle's numbers are those it would have alone), and
+sends the pass's reports together.
 """
 
 from __future__ import annotations
@@ -183,6 +186,7 @@ class VehicleHost:
         Vehicles that share a world socket hear their grants in one datagram, parsed once,
         and send their reports of one pass together."""
         from mission.dialect.world import EVERY_DATAGRAM, Grant
+        from sitl.process import run_grants
 
         self._register(selector)
         seats = {(v.network, v.sysid): _Seat(v) for v in self.vehicles}
@@ -237,6 +241,7 @@ class VehicleHost:
                 if os.getppid() != parent:
                     self.stop("parent exited")
             for key, (_, on_link) in worlds.items():
+                ready: list[tuple[_Seat, Grant]] = []
                 for seat in on_link:
                     grant, v = seat.grant, seat.vehicle
                     if grant is None:
@@ -245,7 +250,10 @@ class VehicleHost:
                     missing = grant.expect != EVERY_DATAGRAM and grant.expect - v.station_taken > arrived
                     if missing and now - seat.granted_at < FLOW_WAIT_S:
                         continue
-                    outbox[key].append(v.run_grant(grant, seat.inbox))
+                    ready.append((seat, grant))
+                if ready:  # the vehicles on one clock step together (their quadrotors' kernels batched)
+                    outbox[key].extend(run_grants([(seat.vehicle, grant, seat.inbox) for seat, grant in ready]))
+                for seat, grant in ready:
                     seat.reached_us, seat.grant, seat.resend_at = grant.until_us, None, wall() + RESEND_S
 
     @staticmethod

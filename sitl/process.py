@@ -208,11 +208,7 @@ class SitlInstance:
 
     def step(self, t: float) -> None:
         """One control step at simulated time ``t``: the autopilot, then the face."""
-        try:
-            self.autopilot.tick(t, self.face.wall_time())
-        except Exception as error:
-            self._autopilot_error(t, error)
-        self.face.tick(t)
+        step_together((self,), t)
 
     def start_lockstep(self) -> bytes:
         """Make the granted clock; the JOIN to send the world (again until a grant comes)."""
@@ -238,8 +234,14 @@ class SitlInstance:
         boundary never depends on when a datagram arrived. Any the grant counts that are
         missing are taken as lost (once). A grant of :data:`EVERY_DATAGRAM` takes all and
         starts the count again. Then the contact correction, everything taken
-        handled at the grant's start, and every step before its end."""
-        from mission.dialect.world import EVERY_DATAGRAM, Reached, to_s
+        handled at the grant's start, and every step before its end (several vehicles'
+        grants together: :func:`run_grants`)."""
+        return run_grants([(self, grant, inbox)])[0]
+
+    def start_grant(self, grant: Grant, inbox: list[tuple[int, bytes, bool]]) -> None:
+        """A grant's start (:meth:`run_grant`): the datagrams it takes, the clock caught up,
+        the contact correction, what was taken handled."""
+        from mission.dialect.world import EVERY_DATAGRAM, to_s
         from sitl.clock import GrantedClock
 
         ap, clock = self.autopilot, self.clock
@@ -265,8 +267,12 @@ class SitlInstance:
         t_start = to_s(grant.time_us)
         for index, data, _ in taken:
             self.face.receive(index, data, t_start)
-        while clock.due_before(grant.until_us):
-            self.step(clock.tick())
+
+    def end_grant(self, grant: Grant) -> bytes:
+        """A grant's end (:meth:`run_grant`): the REACHED to send back."""
+        from mission.dialect.world import Reached
+
+        ap = self.autopilot
         (x, y, z), (vx, vy, _) = ap.vehicle.pos_enu_m, ap.vehicle.vel_enu_mps
         self.report = Reached(self.sysid, grant.until_us, self._next_boundary_us(grant.until_us), float(x), float(y),
                               float(z), self._heading(), float(vx), float(vy), self.links[0].sent_to_target,
@@ -345,6 +351,82 @@ class SitlInstance:
             link.close()
         if self.world is not None and self.owns_world:
             self.world.close()
+
+
+def step_together(vehicles: Sequence[SitlInstance], t: float) -> None:
+    """One control step at ``t`` of each of ``vehicles`` (a host's, on one clock): each
+    autopilot's tick with the quadrotors' steps taken together in it
+    (:func:`sitl.vehicle_quad.step_each`: the same numbers as one by one), then each face.
+    An error in an autopilot's tick is that vehicle's, reported as its own, and ends its tick."""
+    if len(vehicles) == 1:
+        v = vehicles[0]
+        try:
+            v.autopilot.tick(t, v.face.wall_time())
+        except Exception as error:
+            v._autopilot_error(t, error)
+        v.face.tick(t)
+        return
+    from sitl.vehicle_quad import QuadVehicle, step_each
+
+    started: list[SitlInstance] = []
+    for v in vehicles:
+        try:
+            v.autopilot.tick_start(t, v.face.wall_time())
+            started.append(v)
+        except Exception as error:
+            v._autopilot_error(t, error)
+    quads: list[SitlInstance] = []
+    stepped: list[SitlInstance] = []
+    backends: list[QuadVehicle] = []
+    for v in started:
+        backend = v.autopilot.vehicle
+        if isinstance(backend, QuadVehicle):
+            quads.append(v)
+            backends.append(backend)
+            continue
+        try:
+            backend.step(t)
+            stepped.append(v)
+        except Exception as error:
+            v._autopilot_error(t, error)
+    try:
+        step_each(t, backends)
+        stepped.extend(quads)
+    except Exception as error:
+        for v in quads:
+            v._autopilot_error(t, error)
+    for v in stepped:
+        try:
+            v.autopilot.tick_end(t)
+        except Exception as error:
+            v._autopilot_error(t, error)
+    for v in vehicles:
+        v.face.tick(t)
+
+
+def run_grants(grants: Sequence[tuple[SitlInstance, Grant, list[tuple[int, bytes, bool]]]]) -> list[bytes]:
+    """:meth:`SitlInstance.run_grant` of each (vehicle, grant, inbox), the REACHEDs in their
+    order: each grant started, then the vehicles whose clocks and grants agree stepped tick
+    by tick together (:func:`step_together`), then each ended. What a vehicle does is what it
+    would do alone (tests/test_lockstep_process.py runs a mission both ways)."""
+    from sitl.clock import GrantedClock
+
+    for v, grant, inbox in grants:
+        v.start_grant(grant, inbox)
+    together: dict[tuple[int, int, int], tuple[list[SitlInstance], list[GrantedClock]]] = {}
+    for v, grant, _ in grants:
+        clock = v.clock
+        assert isinstance(clock, GrantedClock), "a grant is run on the granted clock (start_lockstep)"
+        members, clocks = together.setdefault((clock.now_us, clock.dt_us, grant.until_us), ([], []))
+        members.append(v)
+        clocks.append(clock)
+    for (_, _, until_us), (members, clocks) in together.items():
+        while clocks[0].due_before(until_us):
+            t = clocks[0].tick()
+            for clock in clocks[1:]:
+                clock.tick()
+            step_together(members, t)
+    return [v.end_grant(grant) for v, grant, _ in grants]
 
 
 def run(args: argparse.Namespace) -> int:

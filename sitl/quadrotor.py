@@ -335,6 +335,7 @@ class Quadrotors:
         self.x[self.landed, 2] = 0.0
         self._table = _mass_table(self.mass)
         self._plant = _plant_constants(params)
+        self._plant_key = self._plant.tobytes()  #: (:meth:`batch_key`)
         self._com = [_shared(c) for c in self.mass.com_m.T]
         self._calm: dict[int, np.ndarray] = {}  #: zero wrenches (steps, n, 6) by steps
 
@@ -396,13 +397,22 @@ class Quadrotors:
         landed = np.array(self.landed, dtype=np.bool_, order="C")
         if x.shape != (n, STATE_SIZE) or landed.shape != (n,):
             raise ValueError(f"state {x.shape} and landed {landed.shape} for {n} vehicles")
-        ext = self._external_steps(t, dt, int(substeps))
-        if self.params.linear_drag_kg_per_s:  # air drag of the velocity at the call's start, held over it
+        _advance(x, landed, _kernel_array(duty, (n, 4)), self._bias_table, self.thrust_gain, self._table, self._plant,
+                 self._external_with_drag(t, dt, int(substeps), x), float(dt))
+        self.x, self.landed = x, landed
+
+    def batch_key(self) -> bytes | None:
+        """What plants stepped together share (:func:`step_rows`): the airframe's constants;
+        None for a fleet's, which steps alone."""
+        return self._plant_key if self.n == 1 else None
+
+    def _external_with_drag(self, t: float, dt: float, substeps: int, x: np.ndarray) -> np.ndarray:
+        """:meth:`_external_steps` and the air drag of the velocity in ``x`` at the call's start, held over it."""
+        ext = self._external_steps(t, dt, substeps)
+        if self.params.linear_drag_kg_per_s:
             ext = ext.copy()
             ext[:, :, :3] -= self.params.linear_drag_kg_per_s * x[:, VEL]
-        _advance(x, landed, _kernel_array(duty, (n, 4)), self._bias_table, self.thrust_gain, self._table, self._plant,
-                 ext, float(dt))
-        self.x, self.landed = x, landed
+        return ext
 
     def derivative(self, t: float, x: np.ndarray, duty: np.ndarray) -> np.ndarray:
         """ẋ = f(t, x, u) of the 16-state model (5.9)–(5.12) for states (n, 16), no floor."""
@@ -419,3 +429,19 @@ class Quadrotors:
         trig = euler_trig(phi, theta, psi, self.ops)
         ox, oy, oz = _body_to_world(*trig, *self._com)
         return [x - ox, y - oy, z - oz]
+
+
+def step_rows(t: float, plants: Sequence[Quadrotors], x: np.ndarray, duty: np.ndarray, dt: float = PHYSICS_DT_S,
+              substeps: int = 1) -> None:
+    """``plants[i].step(t, duty[i], dt, substeps)`` of every i from the states ``x`` (k, 16)
+    (the plants' own, stacked), in one kernel call, for plants of one :meth:`Quadrotors.batch_key`
+    (a host's quadrotors in a world's lockstep: :func:`sitl.vehicle_quad.step_each`); each
+    plant's ``x`` and ``landed`` become its rows of the result."""
+    landed = np.concatenate([np.asarray(p.landed, dtype=np.bool_).reshape(1) for p in plants])
+    ext = np.concatenate([p._external_with_drag(t, dt, int(substeps), x[row:row + 1])
+                          for row, p in enumerate(plants)], axis=1)
+    _advance(x, landed, duty, np.concatenate([p._bias_table for p in plants]),
+             np.concatenate([p.thrust_gain for p in plants]), np.concatenate([p._table for p in plants]),
+             plants[0]._plant, ext, float(dt))
+    for row, p in enumerate(plants):
+        p.x, p.landed = x[row:row + 1], landed[row:row + 1]

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -141,15 +142,25 @@ class Sensors:
             frames.popleft()
         return frames[0][1]
 
+    def batch_key(self, t: float) -> tuple[float, float] | None:
+        """What sensors measured together at t share (:func:`measure_rows`): their filters'
+        step; None for sensors that are measured alone (of several vehicles, or a capture
+        with frames and latency)."""
+        return self._filter_step(t) if self.n == 1 and self.capture.immediate else None
+
+    def _filter_step(self, t: float) -> tuple[float, float]:
+        """The velocity filter's step to a measurement at t: its T and a (the filter holds at T = 0)."""
+        last = self._t
+        hold = last is None or t <= last
+        dt = 0.0 if last is None or hold else float(t - last)
+        return dt, 0.0 if hold else math.exp(-self.cutoff * dt)
+
     def measure(self, t: float, quad: Quadrotors) -> Measurement:
         """The measurement of every vehicle of ``quad`` at time t."""
         n = self.n
         x = _kernel_array(quad.x, (n, STATE_SIZE))
         e = self._noise()
-        last = self._t
-        hold = last is None or t <= last
-        dt = 0.0 if last is None or hold else float(t - last)
-        a = 0.0 if hold else math.exp(-self.cutoff * dt)
+        dt, a = self._filter_step(t)
         out = np.empty((4, n, 3))
         _measure(x, _kernel_array(quad.mass.com_m, (n, 3)), e, out)
         if not self.capture.immediate:
@@ -157,3 +168,18 @@ class Sensors:
         _velocity(self._last, self._vel, a, dt, out)
         self._t = t
         return Measurement(t_s=t, pos_enu_m=out[0], vel_enu_mps=out[1], euler_rad=out[2], rates_rps=out[3])
+
+
+def measure_rows(t: float, sensors: Sequence[Sensors], x: np.ndarray, com: np.ndarray) -> np.ndarray:
+    """What ``sensors[i].measure`` would see at t of a vehicle of state ``x[i]`` and centre
+    of mass ``com[i]``, as the measurement rows (4, k, 3) of one kernel call, for sensors of
+    one :meth:`Sensors.batch_key` (a host's quadrotors in a world's lockstep:
+    :func:`sitl.vehicle_quad.step_each`); each draws its own noise and keeps its own filter."""
+    dt, a = sensors[0]._filter_step(t)
+    last, vel = np.concatenate([s._last for s in sensors]), np.concatenate([s._vel for s in sensors])
+    out = np.empty((4, len(sensors), 3))
+    _measure(x, com, np.concatenate([s._noise() for s in sensors]), out)
+    _velocity(last, vel, a, dt, out)
+    for row, s in enumerate(sensors):
+        s._last, s._vel, s._t = last[row:row + 1], vel[row:row + 1], t
+    return out

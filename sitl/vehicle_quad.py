@@ -5,7 +5,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -221,13 +221,18 @@ class QuadVehicle:
         self.plant.set_input_bias([bias.get(m, 0.0) for m in motors])
 
     def step(self, t_s: float) -> None:
-        """One control update at ``t_s`` and the physics to ``t_s + dt_s``."""
-        self.meas = self.sensors.measure(t_s, self.plant)
-        if self._lost_xy is not None:  # no fix: the estimate stays where it was, not moving
-            self.meas.pos_enu_m[0, :2] = self._lost_xy
-            self.meas.vel_enu_mps[0, :2] = 0.0
+        """One control update at ``t_s`` and the physics to ``t_s + dt_s`` (several
+        vehicles' at once: :func:`step_each`)."""
+        self._measured(self.sensors.measure(t_s, self.plant))
         self.duty = self.flight.update(t_s, self.meas, self.setpoint)
         self.plant.step(t_s, self.duty, substeps=self._substeps)
+
+    def _measured(self, meas) -> None:
+        """Take ``meas`` as the estimate (held where it was, not moving, with no position fix)."""
+        self.meas = meas
+        if self._lost_xy is not None:
+            meas.pos_enu_m[0, :2] = self._lost_xy
+            meas.vel_enu_mps[0, :2] = 0.0
 
     def _learn_hover_thrust(self) -> None:
         """PX4's hover thrust estimate, as a low-pass (:data:`HOVER_THRUST_TAU_S`, sampled every
@@ -315,6 +320,40 @@ class QuadVehicle:
         the position loops (Fig. 5.2) or an ATTITUDE setpoint, and the setpoint's yaw."""
         theta_d, phi_d = (float(np.ravel(r)[0]) for r in self.flight.state.attitude_ref)
         return np.array([phi_d, theta_d, float(np.ravel(self.setpoint.yaw_rad)[0])])
+
+def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
+    """``vehicle.step(t_s)`` of each of ``vehicles``, the same numbers, with the sensors',
+    flight controllers' and plants' kernels run once for each group of them that can share
+    them (one airframe, one tuning, alike filters: the components' ``batch_key``;
+    :func:`sitl.quadrotor_sensors.measure_rows`, :func:`sitl.flight.update_rows`,
+    :func:`sitl.quadrotor.step_rows`): a host's quadrotors in a world's lockstep, whose steps
+    one at a time are mostly the Python around the kernels. The others step alone."""
+    from sitl.flight import update_rows
+    from sitl.quadrotor import STATE_SIZE, step_rows
+    from sitl.quadrotor_sensors import Measurement, measure_rows
+
+    groups: dict[tuple, list[QuadVehicle]] = {}
+    for v in vehicles:
+        keys = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key())
+        if None in keys or np.shape(v.plant.x) != (1, STATE_SIZE):
+            v.step(t_s)
+        else:
+            groups.setdefault((*keys, v._substeps), []).append(v)
+    for group in groups.values():
+        if len(group) == 1:
+            group[0].step(t_s)
+            continue
+        plants = [v.plant for v in group]
+        x = np.concatenate([p.x for p in plants]).astype(np.float64, copy=False)
+        meas = measure_rows(t_s, [v.sensors for v in group], x, np.concatenate([p.mass.com_m for p in plants]))
+        for row, v in enumerate(group):
+            v._measured(Measurement(t_s, meas[0, row:row + 1], meas[1, row:row + 1], meas[2, row:row + 1],
+                                    meas[3, row:row + 1]))
+        duty = update_rows(t_s, [v.flight for v in group], meas, [v.setpoint for v in group])
+        for row, v in enumerate(group):
+            v.duty = duty[row:row + 1]
+        step_rows(t_s, plants, x, duty, substeps=group[0]._substeps)
+
 
 def _braking(speed_mps: float, distance_m: float, accel_mps2: float, end_speed_mps: float = 0.0) -> float:
     """How fast a carrot ``distance_m`` from its target moves so that it could be down to

@@ -24,13 +24,13 @@ MISSION = ROOT / "mission" / "examples" / "ch6-ismc.toml"
 WALL_FIELDS = {"mission_id", "real_time_factor", "speedup"}
 
 
-def start(tmp_path, name, speedup="max", prefix=(), hosts="2", extra=()):
+def start(tmp_path, name, speedup="max", prefix=(), hosts="2", extra=(), mission=MISSION):
     """``concord up`` (in lockstep, its default) headless on its own ports, its four vehicles
     in ``hosts`` (``--hosts``: by default two hosts of two), after the command ``prefix``
     (such as taskset's); (process, GCS port)."""
     gcs_port, api_base = free_udp_ports(2)
     proc = subprocess.Popen(
-        [*prefix, sys.executable, "-m", "concord", "up", str(MISSION), "--headless", "--speedup", speedup,
+        [*prefix, sys.executable, "-m", "concord", "up", str(mission), "--headless", "--speedup", speedup,
          "--runs-dir", str(tmp_path / name), "--gcs-port", str(gcs_port), "--api-ports", "free", "--hosts", hosts,
          *extra],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=child_environment(),
@@ -127,6 +127,23 @@ def test_the_same_summary_from_a_fleet_split_across_two_machines(reference, tmp_
     assert all(f"vehicle {n} (rover): {heard} {machines.here}:" in out for n in (1, 2, 3))
     assert f"vehicle 4 (quad): {heard} {machines.there}:" in out
     assert same(summary, reference), machines
+
+
+@pytest.mark.timeout(300)
+def test_four_quadrotors_in_one_host_fly_as_four_processes(tmp_path):
+    """The reference's fleet made all quadrotors (15 s of it): in one host, where their
+    sensors, controllers and plants run as one kernel call each tick
+    (sitl.vehicle_quad.step_each), the summary is that of one process each."""
+    quads = tmp_path / "quads.toml"
+    text = MISSION.read_text().replace('kind = "rover"', 'kind = "quad"').replace("duration_s = 120.0", "duration_s = 15.0")
+    quads.write_text(text)
+    summaries = []
+    for hosts in ("1", "each"):
+        code, out, err, summary, _ = finish(start(tmp_path, f"quads-{hosts}", hosts=hosts, mission=quads)[0])
+        assert code == 1 and "consensus not reached within" in out, out[-2000:] + err[-2000:]  # (in 15 s)
+        summaries.append(summary)
+    assert len(summaries[0]["final_altitude_m"]) == 4 and summaries[0]["pwm_duty_range"]
+    assert same(*summaries)
 
 
 def _hog(seconds):

@@ -1,16 +1,17 @@
-"""Benchmark: what a vehicle host's quadrotors cost one at a time, as a host runs them now,
-against one batch of n (prints numbers).
+"""Benchmark: what a vehicle host's quadrotors cost one at a time, stepped together as a
+host in lockstep steps them, and as one batch of n (prints numbers).
 
     .venv/bin/python -m tests.bench.bench_quad_batch [--sizes 25,78,125] [--ticks 400]
 
-The part of a quadrotor's control tick that is the same numba kernels for one vehicle and
-for n (sensors, flight controller, plant: :class:`sitl.quadrotor_sensors.Sensors`,
+The part of a quadrotor's control tick that is numba kernels for one vehicle and for n
+(sensors, flight controller, plant: :class:`sitl.quadrotor_sensors.Sensors`,
 :class:`sitl.flight.FlightController`, :class:`sitl.quadrotor.Quadrotors`) is stepped for
-n hovering vehicles as n rigs of one, each with its own arrays, and as one rig of n. CPU
-µs per vehicle and tick of each, and their ratio: how much of issue 32's real-time factor a
-host that batches its quadrotors' kernels would win (a quad's whole tick in a fleet of 1000
-is about 50 µs, half of it these kernels: docs/operator.md). One at a time the cost
-per vehicle grows with n: the rigs' arrays and objects stop fitting the caches.
+n hovering vehicles three ways: each :class:`sitl.vehicle_quad.QuadVehicle` alone (a host
+out of lockstep), all of them by :func:`sitl.vehicle_quad.step_each` (a host in lockstep:
+each vehicle keeps its own arrays, gathered into one kernel call and back), and one rig
+of n (the kernels' own cost, the floor). CPU µs per vehicle and tick of each. One at a
+time the cost per vehicle grows with n: the vehicles' arrays and objects stop fitting
+the caches.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ from mission.vocabulary import Controller
 from sitl.flight import FLY, FlightController, Setpoint
 from sitl.quadrotor import Quadrotors
 from sitl.quadrotor_sensors import LAB_NOISE, Sensors
+from sitl.vehicle_quad import QuadVehicle, step_each
 
 DT_S = 0.005  #: the control tick
 SUBSTEPS = 5  #: physics steps of 1 ms a tick
 WARM_TICKS = 50
+HOVER = np.array([0.0, 0.0, 0.5])
 
 
 class Rig:
@@ -43,22 +46,31 @@ class Rig:
         self.plant.step(t_s, self.flight.update(t_s, meas, self.setpoint), substeps=SUBSTEPS)
 
 
-def measure(n: int, ticks: int) -> tuple[float, float]:
-    """CPU µs per vehicle and tick: n rigs of one, one rig of n."""
-    singles, batch = [Rig(1) for _ in range(n)], Rig(n)
-    for k in range(WARM_TICKS):
-        for rig in singles:
-            rig.tick(k * DT_S)
-        batch.tick(k * DT_S)
-    t0 = time.process_time()
-    for k in range(WARM_TICKS, WARM_TICKS + ticks):
-        for rig in singles:
-            rig.tick(k * DT_S)
-    t1 = time.process_time()
-    for k in range(WARM_TICKS, WARM_TICKS + ticks):
-        batch.tick(k * DT_S)
-    t2 = time.process_time()
-    return 1e6 * (t1 - t0) / (ticks * n), 1e6 * (t2 - t1) / (ticks * n)
+def measure(n: int, ticks: int) -> tuple[float, float, float]:
+    """CPU µs per vehicle and tick: n vehicles one at a time, n stepped together, one rig of n."""
+    vehicles = [QuadVehicle(seed=k, law=Controller.LQR) for k in range(n)]
+    together = [QuadVehicle(seed=k, law=Controller.LQR) for k in range(n)]
+    batch = Rig(n)
+
+    def alone(t_s: float) -> None:
+        for v in vehicles:
+            v.fly(HOVER, 0.0)
+            v.step(t_s)
+
+    def stepped_together(t_s: float) -> None:
+        for v in together:
+            v.fly(HOVER, 0.0)
+        step_each(t_s, together)
+
+    spent = []
+    for run in (alone, stepped_together, batch.tick):
+        for k in range(WARM_TICKS):
+            run(k * DT_S)
+        t0 = time.process_time()
+        for k in range(WARM_TICKS, WARM_TICKS + ticks):
+            run(k * DT_S)
+        spent.append(1e6 * (time.process_time() - t0) / (ticks * n))
+    return spent[0], spent[1], spent[2]
 
 
 def main() -> None:
@@ -67,10 +79,10 @@ def main() -> None:
     parser.add_argument("--sizes", default="25,78,125", help="quadrotors in a host, comma-separated")
     parser.add_argument("--ticks", type=int, default=400, help="control ticks measured")
     args = parser.parse_args()
-    print("    n  one at a time µs/vehicle-tick  batched  ratio")
+    print("    n  one at a time µs/vehicle-tick  together  one batch  one at a time / together")
     for n in (int(s) for s in args.sizes.split(",")):
-        alone, batched = measure(n, args.ticks)
-        print(f"{n:5d}  {alone:29.1f}  {batched:7.2f}  {alone / batched:5.1f}x", flush=True)
+        alone, together, batch = measure(n, args.ticks)
+        print(f"{n:5d}  {alone:29.1f}  {together:8.2f}  {batch:9.2f}  {alone / together:5.1f}x", flush=True)
 
 
 if __name__ == "__main__":
