@@ -403,8 +403,8 @@ class Quadrotors:
 
     def batch_key(self) -> bytes | None:
         """What plants stepped together share (:func:`step_rows`): the airframe's constants;
-        None for a fleet's, which steps alone."""
-        return self._plant_key if self.n == 1 else None
+        None for a fleet's (or a state of another shape), which steps alone."""
+        return self._plant_key if self.n == 1 and getattr(self.x, "shape", None) == (1, STATE_SIZE) else None
 
     def _external_with_drag(self, t: float, dt: float, substeps: int, x: np.ndarray) -> np.ndarray:
         """:meth:`_external_steps` and the air drag of the velocity in ``x`` at the call's start, held over it."""
@@ -437,9 +437,12 @@ def step_rows(t: float, plants: Sequence[Quadrotors], x: np.ndarray, duty: np.nd
     (the plants' own, stacked), in one kernel call, for plants of one :meth:`Quadrotors.batch_key`
     (a host's quadrotors in a world's lockstep: :func:`sitl.vehicle_quad.step_each`); each
     plant's ``x`` and ``landed`` become its rows of the result."""
-    landed = np.concatenate([np.asarray(p.landed, dtype=np.bool_).reshape(1) for p in plants])
-    ext = np.concatenate([p._external_with_drag(t, dt, int(substeps), x[row:row + 1])
-                          for row, p in enumerate(plants)], axis=1)
+    landed = np.concatenate([p.landed for p in plants]).astype(np.bool_, copy=False)
+    if any(p.wrenches or p.params.linear_drag_kg_per_s for p in plants):
+        ext = np.concatenate([p._external_with_drag(t, dt, int(substeps), x[row:row + 1])
+                              for row, p in enumerate(plants)], axis=1)
+    else:  # (the common case: calm air, no drag)
+        ext = np.zeros((int(substeps), len(plants), 6))
     _advance(x, landed, duty, np.concatenate([p._bias_table for p in plants]),
              np.concatenate([p.thrust_gain for p in plants]), np.concatenate([p._table for p in plants]),
              plants[0]._plant, ext, float(dt))

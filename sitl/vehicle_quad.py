@@ -329,13 +329,13 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
     :func:`sitl.quadrotor.step_rows`): a host's quadrotors in a world's lockstep, whose steps
     one at a time are mostly the Python around the kernels. The others step alone."""
     from sitl.flight import update_rows
-    from sitl.quadrotor import STATE_SIZE, step_rows
+    from sitl.quadrotor import step_rows
     from sitl.quadrotor_sensors import Measurement, measure_rows
 
     groups: dict[tuple, list[QuadVehicle]] = {}
     for v in vehicles:
         keys = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key())
-        if None in keys or np.shape(v.plant.x) != (1, STATE_SIZE):
+        if None in keys:
             v.step(t_s)
         else:
             groups.setdefault((*keys, v._substeps), []).append(v)
@@ -347,8 +347,7 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
         x = np.concatenate([p.x for p in plants]).astype(np.float64, copy=False)
         meas = measure_rows(t_s, [v.sensors for v in group], x, np.concatenate([p.mass.com_m for p in plants]))
         for row, v in enumerate(group):
-            v._measured(Measurement(t_s, meas[0, row:row + 1], meas[1, row:row + 1], meas[2, row:row + 1],
-                                    meas[3, row:row + 1]))
+            v._measured(Measurement(t_s, *meas[:, row:row + 1]))  # (its rows of the four: (1, 3) each)
         duty = update_rows(t_s, [v.flight for v in group], meas, [v.setpoint for v in group])
         for row, v in enumerate(group):
             v.duty = duty[row:row + 1]
