@@ -357,8 +357,10 @@ def step_together(vehicles: Sequence[SitlInstance], t: float) -> None:
     """One control step at ``t`` of each of ``vehicles`` (a host's, on one clock): each
     autopilot's tick with the quadrotors' steps taken together in it
     (:func:`sitl.vehicle_quad.step_each`: the same numbers as one by one), then each face.
-    An error in an autopilot's tick is that vehicle's, reported as its own, and ends its tick."""
-    if len(vehicles) == 1:
+    An error in an autopilot's tick is that vehicle's, reported as its own, and ends its tick
+    (one in the quadrotors' steps taken together, each quadrotor's)."""
+    if len(vehicles) == 1:  # a lone vehicle's whole tick: what a vehicle out of a host runs
+
         v = vehicles[0]
         try:
             v.autopilot.tick(t, v.face.wall_time())

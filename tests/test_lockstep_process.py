@@ -135,8 +135,8 @@ def test_four_quadrotors_in_one_host_fly_as_four_processes(tmp_path):
     sensors, controllers and plants run as one kernel call each tick
     (sitl.vehicle_quad.step_each), the summary is that of one process each."""
     quads = tmp_path / "quads.toml"
-    text = MISSION.read_text().replace('kind = "rover"', 'kind = "quad"').replace("duration_s = 120.0", "duration_s = 15.0")
-    quads.write_text(text)
+    quads.write_text(MISSION.read_text().replace('kind = "rover"', 'kind = "quad"')
+                     .replace("duration_s = 120.0", "duration_s = 15.0"))
     summaries = []
     for hosts in ("1", "each"):
         code, out, err, summary, _ = finish(start(tmp_path, f"quads-{hosts}", hosts=hosts, mission=quads)[0])

@@ -56,7 +56,7 @@ def test_quadrotors_stepped_together_fly_as_each_alone():
     packs = [Battery() for _ in together], [Battery() for _ in alone]
     for k in range(500):
         t = k * QUAD_DT_S
-        for vehicles, batteries in ((together, packs[0]), (alone, packs[1])):
+        for vehicles in (together, alone):
             ask(vehicles, k, t)
         step_each(t, together)
         for v in alone:
