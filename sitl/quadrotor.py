@@ -431,20 +431,38 @@ class Quadrotors:
         return [x - ox, y - oy, z - oz]
 
 
-def step_rows(t: float, plants: Sequence[Quadrotors], x: np.ndarray, duty: np.ndarray, dt: float = PHYSICS_DT_S,
-              substeps: int = 1) -> None:
-    """``plants[i].step(t, duty[i], dt, substeps)`` of every i from the states ``x`` (k, 16)
-    (the plants' own, stacked), in one kernel call, for plants of one :meth:`Quadrotors.batch_key`
-    (a host's quadrotors in a world's lockstep: :func:`sitl.vehicle_quad.step_each`); each
-    plant's ``x`` and ``landed`` become its rows of the result."""
-    landed = np.concatenate([p.landed for p in plants]).astype(np.bool_, copy=False)
-    if any(p.wrenches or p.params.linear_drag_kg_per_s for p in plants):
-        ext = np.concatenate([p._external_with_drag(t, dt, int(substeps), x[row:row + 1])
-                              for row, p in enumerate(plants)], axis=1)
-    else:  # (the common case: calm air, no drag)
-        ext = np.zeros((int(substeps), len(plants), 6))
-    _advance(x, landed, duty, np.concatenate([p._bias_table for p in plants]),
-             np.concatenate([p.thrust_gain for p in plants]), np.concatenate([p._table for p in plants]),
-             plants[0]._plant, ext, float(dt))
-    for row, p in enumerate(plants):
-        p.x, p.landed = x[row:row + 1], landed[row:row + 1]
+class PlantRows:
+    """One-vehicle plants of one :meth:`Quadrotors.batch_key` stepped together, tick after
+    tick (a host's quadrotors in a world's lockstep: :func:`sitl.vehicle_quad.step_each`):
+    each plant's ``x`` and ``landed`` are its rows of two arrays that one kernel call
+    advances in place (not fresh arrays each step, as a plant alone has). The same numbers
+    as each stepping alone."""
+
+    def __init__(self, plants: Sequence[Quadrotors]) -> None:
+        self.plants = list(plants)
+        self.x = np.concatenate([p.x for p in self.plants]).astype(np.float64, copy=False)
+        self.landed = np.concatenate([p.landed for p in self.plants]).astype(np.bool_, copy=False)
+        for row, p in enumerate(self.plants):
+            p.x, p.landed = self.x[row:row + 1], self.landed[row:row + 1]
+        self._rows = [(p.x, p.landed) for p in self.plants]
+        self.bias = np.concatenate([p._bias_table for p in self.plants])
+        self.gain = np.concatenate([p.thrust_gain for p in self.plants])
+        self._tables = [(p._bias_table, p.thrust_gain) for p in self.plants]  #: what ``bias`` and ``gain`` hold
+        self.mass = np.concatenate([p._table for p in self.plants])
+
+    def intact(self) -> bool:
+        """Every plant's state is still its rows here (none was stepped alone or set)."""
+        return all(p.x is x and p.landed is landed for p, (x, landed) in zip(self.plants, self._rows))
+
+    def step(self, t: float, duty: np.ndarray, dt: float = PHYSICS_DT_S, substeps: int = 1) -> None:
+        """Every plant's ``step(t, duty[i], dt, substeps)``, duties (k, 4)."""
+        for row, p in enumerate(self.plants):
+            if p._bias_table is not self._tables[row][0] or p.thrust_gain is not self._tables[row][1]:
+                self.bias[row], self.gain[row] = p._bias_table[0], p.thrust_gain[0]  # (a failure, the pack's sag)
+                self._tables[row] = (p._bias_table, p.thrust_gain)
+        if any(p.wrenches or p.params.linear_drag_kg_per_s for p in self.plants):
+            ext = np.concatenate([p._external_with_drag(t, dt, int(substeps), self.x[row:row + 1])
+                                  for row, p in enumerate(self.plants)], axis=1)
+        else:  # (the common case: calm air, no drag)
+            ext = np.zeros((int(substeps), len(self.plants), 6))
+        _advance(self.x, self.landed, duty, self.bias, self.gain, self.mass, self.plants[0]._plant, ext, float(dt))

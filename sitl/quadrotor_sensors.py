@@ -170,16 +170,32 @@ class Sensors:
         return Measurement(t_s=t, pos_enu_m=out[0], vel_enu_mps=out[1], euler_rad=out[2], rates_rps=out[3])
 
 
-def measure_rows(t: float, sensors: Sequence[Sensors], x: np.ndarray, com: np.ndarray) -> np.ndarray:
-    """What ``sensors[i].measure`` would see at t of a vehicle of state ``x[i]`` and centre
-    of mass ``com[i]``, as the measurement rows (4, k, 3) of one kernel call, for sensors of
-    one :meth:`Sensors.batch_key` (a host's quadrotors in a world's lockstep:
-    :func:`sitl.vehicle_quad.step_each`); each draws its own noise and keeps its own filter."""
-    dt, a = sensors[0]._filter_step(t)
-    last, vel = np.concatenate([s._last for s in sensors]), np.concatenate([s._vel for s in sensors])
-    out = np.empty((4, len(sensors), 3))
-    _measure(x, com, np.concatenate([s._noise() for s in sensors]), out)
-    _velocity(last, vel, a, dt, out)
-    for row, s in enumerate(sensors):
-        s._last, s._vel, s._t = last[row:row + 1], vel[row:row + 1], t
-    return out
+class SensorRows:
+    """One-vehicle sensors of one :meth:`Sensors.batch_key` measured together, tick after
+    tick (a host's quadrotors in a world's lockstep: :func:`sitl.vehicle_quad.step_each`):
+    their velocity filters are rows of two arrays that one kernel call updates in place;
+    each keeps its own noise stream. The same numbers as each measuring alone."""
+
+    def __init__(self, sensors: Sequence[Sensors]) -> None:
+        self.sensors = list(sensors)
+        self.last = np.concatenate([s._last for s in self.sensors])
+        self.vel = np.concatenate([s._vel for s in self.sensors])
+        for row, s in enumerate(self.sensors):
+            s._last, s._vel = self.last[row:row + 1], self.vel[row:row + 1]
+        self._rows = [(s._last, s._vel) for s in self.sensors]
+
+    def intact(self) -> bool:
+        """Every sensor's filter is still its row here (none has been taken into other rows)."""
+        return all(s._last is last and s._vel is vel for s, (last, vel) in zip(self.sensors, self._rows))
+
+    def measure(self, t: float, x: np.ndarray, com: np.ndarray) -> np.ndarray:
+        """What each sensor sees at t of a vehicle of state ``x[i]`` (k, 16) and centre of
+        mass ``com[i]`` (k, 3): the measurement rows (4, k, 3), positions, velocities, Euler
+        angles, body rates."""
+        dt, a = self.sensors[0]._filter_step(t)
+        out = np.empty((4, len(self.sensors), 3))
+        _measure(x, com, np.concatenate([s._noise() for s in self.sensors]), out)
+        _velocity(self.last, self.vel, a, dt, out)
+        for s in self.sensors:
+            s._t = t
+        return out

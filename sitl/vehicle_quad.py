@@ -97,6 +97,7 @@ class QuadVehicle:
         self.carrot = np.asarray(pos_enu_m, float).copy()  #: where ``head_for`` has the controller fly now
         self.climb_mps = self.descent_mps = 1.0  #: ``MPC_Z_VEL_MAX_UP`` and ``_DN``, set by ``retune``
         self.accel_mps2 = self.vertical_accel_mps2 = 0.0  #: ``MPC_ACC_HOR``, ``MPC_ACC_UP_MAX`` (0: none)
+        self._together: _Together | None = None  #: the quadrotors it was last stepped with (:func:`step_each`)
 
     def retune(self, params: Mapping[str, float]) -> str | None:
         """Take the flight parameters of ``params``; a warning to say if one must wait."""
@@ -324,14 +325,10 @@ class QuadVehicle:
 def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
     """``vehicle.step(t_s)`` of each of ``vehicles``, the same numbers, with the sensors',
     flight controllers' and plants' kernels run once for each group of them that can share
-    them (one airframe, one tuning, alike filters: the components' ``batch_key``;
-    :func:`sitl.quadrotor_sensors.measure_rows`, :func:`sitl.flight.update_rows`,
-    :func:`sitl.quadrotor.step_rows`): a host's quadrotors in a world's lockstep, whose steps
-    one at a time are mostly the Python around the kernels. The others step alone."""
-    from sitl.flight import update_rows
-    from sitl.quadrotor import step_rows
-    from sitl.quadrotor_sensors import Measurement, measure_rows
-
+    them (one airframe, one tuning, alike filters: the components' ``batch_key``): a host's
+    quadrotors in a world's lockstep, whose steps one at a time are mostly the Python around
+    the kernels. A group keeps its rows (:class:`_Together`) from tick to tick while it stays
+    the same; the others step alone."""
     groups: dict[tuple, list[QuadVehicle]] = {}
     for v in vehicles:
         keys = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key())
@@ -343,15 +340,46 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
         if len(group) == 1:
             group[0].step(t_s)
             continue
-        plants = [v.plant for v in group]
-        x = np.concatenate([p.x for p in plants]).astype(np.float64, copy=False)
-        meas = measure_rows(t_s, [v.sensors for v in group], x, np.concatenate([p.mass.com_m for p in plants]))
-        for row, v in enumerate(group):
+        together = group[0]._together
+        if together is None or together.vehicles != group or not together.intact():
+            together = _Together(group)
+        together.step(t_s)
+
+
+class _Together:
+    """Quadrotors stepped together (:func:`step_each`): their sensors', controllers' and
+    plants' states as rows of arrays (:class:`sitl.quadrotor_sensors.SensorRows`,
+    :class:`sitl.flight.FlightRows`, :class:`sitl.quadrotor.PlantRows`), one kernel call
+    each a tick."""
+
+    def __init__(self, vehicles: list[QuadVehicle]) -> None:
+        from sitl.flight import FlightRows
+        from sitl.quadrotor import PlantRows
+        from sitl.quadrotor_sensors import SensorRows
+
+        self.vehicles = vehicles
+        self.sensors = SensorRows([v.sensors for v in vehicles])
+        self.flight = FlightRows([v.flight for v in vehicles])
+        self.plants = PlantRows([v.plant for v in vehicles])
+        self.com = np.concatenate([v.plant.mass.com_m for v in vehicles])
+        for v in vehicles:
+            v._together = self
+
+    def intact(self) -> bool:
+        """No vehicle's state has left its rows (stepped alone, or set) since the last step."""
+        return self.plants.intact() and self.sensors.intact() and self.flight.intact()
+
+    def step(self, t_s: float) -> None:
+        """Every vehicle's :meth:`QuadVehicle.step`."""
+        from sitl.quadrotor_sensors import Measurement
+
+        meas = self.sensors.measure(t_s, self.plants.x, self.com)
+        for row, v in enumerate(self.vehicles):
             v._measured(Measurement(t_s, *meas[:, row:row + 1]))  # (its rows of the four: (1, 3) each)
-        duty = update_rows(t_s, [v.flight for v in group], meas, [v.setpoint for v in group])
-        for row, v in enumerate(group):
+        duty = self.flight.update(t_s, meas, [v.setpoint for v in self.vehicles])
+        for row, v in enumerate(self.vehicles):
             v.duty = duty[row:row + 1]
-        step_rows(t_s, plants, x, duty, substeps=group[0]._substeps)
+        self.plants.step(t_s, duty, substeps=self.vehicles[0]._substeps)
 
 
 def _braking(speed_mps: float, distance_m: float, accel_mps2: float, end_speed_mps: float = 0.0) -> float:

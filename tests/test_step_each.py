@@ -1,7 +1,8 @@
 """Quadrotors stepped together (sitl.vehicle_quad.step_each: one kernel call of the
-sensors, flight controllers and plants for a host's quadrotors) fly exactly as each
-stepped alone: the same floats, whatever mixes of airframes, laws, payloads, failures,
-setpoint modes and capture a host holds."""
+sensors, flight controllers and plants for a host's quadrotors, their states rows of
+arrays kept from tick to tick) fly exactly as each stepped alone: the same floats, whatever
+mixes of airframes, laws, payloads, failures, setpoint modes and capture a host holds, and
+when a vehicle is bumped, restarted or changes its law (leaving its group) on the way."""
 
 import numpy as np
 
@@ -47,8 +48,16 @@ def ask(vehicles: list[QuadVehicle], k: int, t: float) -> None:
             v.fail(OFF if i == 0 else GARBAGE if i == 8 else OK, (WRONG, OK, OK, OK) if i == 4 else (OK,) * 4)
         if k == 350 and i == 0:
             v.fail(OK, (OK,) * 4)
-        if k == 320 and i == 9:
-            v.flight.state = FlightState()  # a restart mid-flight
+        if k == 320 and i in (3, 9):
+            v.flight.state = FlightState()  # a restart mid-flight (in a group, and alone)
+        if k == 340 and i == 8:  # a state set that keeps its step: the same group, its own state
+            v.flight.state = FlightState(t_s=t - QUAD_DT_S, z_ref=0.8)
+        if k == 360 and i == 1:  # its state set from outside (a test harness's teleport)
+            v.plant.x = v.plant.x + np.eye(1, 16, 2) * 0.01
+        if k == 120 and i == 6:
+            v.pushed_to(2.5, -1.0)  # on the floor, bumped by a robot
+        if k == 200 and i == 5:
+            v.flight.law = Controller.LQR  # it leaves its group for the other law's
 
 
 def test_quadrotors_stepped_together_fly_as_each_alone():
@@ -64,7 +73,7 @@ def test_quadrotors_stepped_together_fly_as_each_alone():
         for vehicles, batteries in ((together, packs[0]), (alone, packs[1])):
             for v, battery in zip(vehicles, batteries):
                 v.draw(battery, QUAD_DT_S, True)
-        if k % 50 == 49 or k in (251, 321, 351):
+        if k % 50 == 49 or k in (121, 201, 251, 321, 341, 351, 361):
             for a, b in zip(together, alone):
                 np.testing.assert_array_equal(a.plant.x, b.plant.x)
                 np.testing.assert_array_equal(a.plant.landed, b.plant.landed)
@@ -78,7 +87,8 @@ def test_quadrotors_stepped_together_fly_as_each_alone():
     v = together
     assert batched(v[1].plant.x, v[4].plant.x) and batched(v[0].plant.x, v[3].plant.x)
     assert batched(v[2].plant.x, v[7].plant.x) and not batched(v[0].plant.x, v[1].plant.x)
-    assert batched(v[1].meas.pos_enu_m, v[8].meas.pos_enu_m) and batched(v[1].duty, v[5].duty)
+    assert batched(v[1].meas.pos_enu_m, v[8].meas.pos_enu_m) and batched(v[1].duty, v[8].duty)
+    assert batched(v[0].duty, v[5].duty)  # (5 flies the LQR since tick 200)
     assert v[9].plant.x.base is None and not batched(v[9].meas.pos_enu_m, v[1].meas.pos_enu_m)
 
 def batched(a: np.ndarray, b: np.ndarray) -> bool:
