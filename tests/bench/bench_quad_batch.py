@@ -8,8 +8,8 @@ The part of a quadrotor's control tick that is numba kernels for one vehicle and
 :class:`sitl.flight.FlightController`, :class:`sitl.quadrotor.Quadrotors`) is stepped for
 n hovering vehicles three ways: each :class:`sitl.vehicle_quad.QuadVehicle` alone (a host
 out of lockstep), all of them by :func:`sitl.vehicle_quad.step_each` (a host in lockstep:
-each vehicle keeps its own arrays, gathered into one kernel call and back), and one rig
-of n (the kernels' own cost, the floor). CPU µs per vehicle and tick of each. One at a
+their states rows of arrays kept from tick to tick, one kernel call each), and one rig of
+n (the kernels' own cost, the floor). CPU µs per vehicle and tick of each. One at a
 time the cost per vehicle grows with n: the vehicles' arrays and objects stop fitting
 the caches.
 """
