@@ -76,12 +76,13 @@ class FailsafeWatch:
         """Where the altitude comes from (the estimator's fallback): ``EKF2_HGT_REF``'s source (0 the barometer, 1 GNSS,
         the position fix) while it is healthy, else the other one, as PX4's estimator falls
         back; None with neither (a robot: "floor")."""
-        if not self.ap.airframe.flies:
+        ap = self.ap
+        if not ap.airframe.flies:
             return "floor"
-        healthy = {"barometer": self.ap.failures.baro == OK, "GNSS": self.ap.failures.position == OK}
-        first = "barometer" if self.ap.param("EKF2_HGT_REF") == 0 else "GNSS"
-        second = "GNSS" if first == "barometer" else "barometer"
-        return first if healthy[first] else second if healthy[second] else None
+        baro, gnss = ap.failures.baro == OK, ap.failures.position == OK  # (at every control tick)
+        if ap.param("EKF2_HGT_REF") == 0:
+            return "barometer" if baro else "GNSS" if gnss else None
+        return "GNSS" if gnss else "barometer" if baro else None
 
     def _height(self, ap: Autopilot) -> None:
         source = self.height_source()

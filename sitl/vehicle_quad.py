@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from itertools import repeat
 
 import numpy as np
 
@@ -21,7 +22,7 @@ QUAD_DT_S = 0.005  #: sitl.flight.CONTROL_RATE_HZ = 200 (checked by a test)
 SAG_EVERY_TICKS = 20
 HOVER_THRUST_TAU_S = 2.0  #: time constant of the hover thrust estimate's low-pass
 ARRIVE_Z_M = 0.15  #: a quadrotor within this of its target altitude has reached it
-_MOTORS_OFF = (0.0, 0.0, 0.0, 0.0)  #: motor inputs of a disarmed quadrotor
+_IDLE_CURRENT_A = quad_current_a((0.0, 0.0, 0.0, 0.0))  #: what a disarmed quadrotor draws: its avionics
 
 
 class QuadVehicle:
@@ -165,7 +166,7 @@ class QuadVehicle:
         ``dt_s``; every :data:`SAG_EVERY_TICKS` draws (the first at once) the motors' thrust
         gains become ``motor_gains`` × :func:`sitl.battery.thrust_sag` of the pack, and the
         hover thrust estimate takes the collective flown (:meth:`_learn_hover_thrust`)."""
-        battery.step(dt_s, quad_current_a(self.motor_inputs if armed else _MOTORS_OFF))
+        battery.step(dt_s, quad_current_a(self.motor_inputs) if armed else _IDLE_CURRENT_A)
         self._sag_in -= 1
         if self._sag_in <= 0:
             self._sag_in = SAG_EVERY_TICKS
@@ -374,8 +375,9 @@ class _Together:
         from sitl.quadrotor_sensors import Measurement
 
         meas = self.sensors.measure(t_s, self.plants.x, self.com)
-        for row, v in enumerate(self.vehicles):
-            v._measured(Measurement(t_s, *meas[:, row:row + 1]))  # (its rows of the four: (1, 3) each)
+        rows = (meas[j].reshape(-1, 1, 3) for j in range(4))  # each vehicle's (1, 3) row of the four
+        for v, measured in zip(self.vehicles, map(Measurement, repeat(t_s), *rows)):
+            v._measured(measured)
         duty = self.flight.update(t_s, meas, [v.setpoint for v in self.vehicles])
         for row, v in enumerate(self.vehicles):
             v.duty = duty[row:row + 1]
