@@ -392,7 +392,7 @@ class FlightController:
         return duty
 
     def batch_key(self, t: float) -> tuple[bool, float, bytes] | None:
-        """What controllers updated together at t share (:func:`update_rows`): the step and
+        """What controllers updated together at t share (:class:`FlightRows`): the step and
         the gains and limits; None for a fleet's, which updates alone."""
         if self.n != 1:
             return None

@@ -402,7 +402,7 @@ class Quadrotors:
         self.x, self.landed = x, landed
 
     def batch_key(self) -> bytes | None:
-        """What plants stepped together share (:func:`step_rows`): the airframe's constants;
+        """What plants stepped together share (:class:`PlantRows`): the airframe's constants;
         None for a fleet's (or a state of another shape), which steps alone."""
         return self._plant_key if self.n == 1 and getattr(self.x, "shape", None) == (1, STATE_SIZE) else None
 

@@ -143,7 +143,7 @@ class Sensors:
         return frames[0][1]
 
     def batch_key(self, t: float) -> tuple[float, float] | None:
-        """What sensors measured together at t share (:func:`measure_rows`): their filters'
+        """What sensors measured together at t share (:class:`SensorRows`): their filters'
         step; None for sensors that are measured alone (of several vehicles, or a capture
         with frames and latency)."""
         return self._filter_step(t) if self.n == 1 and self.capture.immediate else None
@@ -182,11 +182,6 @@ class SensorRows:
         self.vel = np.concatenate([s._vel for s in self.sensors])
         for row, s in enumerate(self.sensors):
             s._last, s._vel = self.last[row:row + 1], self.vel[row:row + 1]
-        self._rows = [(s._last, s._vel) for s in self.sensors]
-
-    def intact(self) -> bool:
-        """Every sensor's filter is still its row here (none has been taken into other rows)."""
-        return all(s._last is last and s._vel is vel for s, (last, vel) in zip(self.sensors, self._rows))
 
     def measure(self, t: float, x: np.ndarray, com: np.ndarray) -> np.ndarray:
         """What each sensor sees at t of a vehicle of state ``x[i]`` (k, 16) and centre of

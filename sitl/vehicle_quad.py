@@ -356,9 +356,9 @@ class _Together:
     def __init__(self, vehicles: list[QuadVehicle]) -> None:
         from sitl.flight import FlightRows
         from sitl.quadrotor import PlantRows
-        from sitl.quadrotor_sensors import SensorRows
+        from sitl.quadrotor_sensors import Measurement, SensorRows
 
-        self.vehicles = vehicles
+        self.vehicles, self._measurement = vehicles, Measurement
         self.sensors = SensorRows([v.sensors for v in vehicles])
         self.flight = FlightRows([v.flight for v in vehicles])
         self.plants = PlantRows([v.plant for v in vehicles])
@@ -367,16 +367,16 @@ class _Together:
             v._together = self
 
     def intact(self) -> bool:
-        """No vehicle's state has left its rows (stepped alone, or set) since the last step."""
-        return self.plants.intact() and self.sensors.intact() and self.flight.intact()
+        """No vehicle's state has left its rows (stepped alone, or set) since the last step.
+        (A sensor's filter leaves its rows only for another group's, whose plant rows its
+        plant then takes too: the plants' check covers the sensors.)"""
+        return self.plants.intact() and self.flight.intact()
 
     def step(self, t_s: float) -> None:
         """Every vehicle's :meth:`QuadVehicle.step`."""
-        from sitl.quadrotor_sensors import Measurement
-
         meas = self.sensors.measure(t_s, self.plants.x, self.com)
         rows = (meas[j].reshape(-1, 1, 3) for j in range(4))  # each vehicle's (1, 3) row of the four
-        for v, measured in zip(self.vehicles, map(Measurement, repeat(t_s), *rows)):
+        for v, measured in zip(self.vehicles, map(self._measurement, repeat(t_s), *rows)):
             v._measured(measured)
         duty = self.flight.update(t_s, meas, [v.setpoint for v in self.vehicles])
         for row, v in enumerate(self.vehicles):
