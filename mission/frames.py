@@ -7,7 +7,11 @@
   global positions from an arena origin (latitude, longitude, altitude AMSL) by the
   azimuthal equidistant projection PX4 uses for its local frame.
 
-Arrays may carry leading batch axes; the last axis holds the components.
+Arrays may carry leading batch axes; the last axis holds the components. A vehicle's
+MAVLink face converts one vector at a time into the floats a message is packed from: the
+``*_floats`` forms and the float paths of :func:`wrap_pi` and :func:`heading_to_yaw` do
+that in plain floats (a numpy call on a 3-vector costs more than its arithmetic), with the
+array forms' operations, so their numbers; :meth:`GeoOrigin.to_global` takes one point.
 """
 
 from __future__ import annotations
@@ -32,6 +36,12 @@ def enu_to_ned(v: np.ndarray) -> np.ndarray:
 ned_to_enu = enu_to_ned
 
 
+def enu_to_ned_floats(v: npt.ArrayLike) -> tuple[float, float, float]:
+    """:func:`enu_to_ned` of one vector, as floats."""
+    e, n, u = np.asarray(v, dtype=float).tolist()
+    return n, e, -u
+
+
 def flu_to_frd(v: np.ndarray) -> np.ndarray:
     """A body vector in FLU as FRD: (f, l, u) → (f, −l, −u). Its own inverse."""
     v = np.asarray(v, dtype=float)
@@ -39,6 +49,12 @@ def flu_to_frd(v: np.ndarray) -> np.ndarray:
 
 
 frd_to_flu = flu_to_frd
+
+
+def flu_to_frd_floats(v: npt.ArrayLike) -> tuple[float, float, float]:
+    """:func:`flu_to_frd` of one vector, as floats."""
+    f, left, u = np.asarray(v, dtype=float).tolist()
+    return f, -left, -u
 
 
 def yawed_frd_to_ned(v: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -51,13 +67,17 @@ def yawed_frd_to_ned(v: np.ndarray, yaw_rad: float) -> np.ndarray:
 
 
 def wrap_pi(angle: np.ndarray | float) -> np.ndarray | float:
-    """An angle in [−π, π)."""
+    """An angle in [−π, π) (a float for a float: Python's float ``%`` floors as numpy's does)."""
+    if isinstance(angle, float):
+        return (float(angle) + math.pi) % (2 * math.pi) - math.pi
     wrapped: np.ndarray | float = (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
     return wrapped
 
 
 def heading_to_yaw(heading_rad: np.ndarray | float) -> np.ndarray | float:
     """Arena heading (anticlockwise from East) → MAVLink yaw (clockwise from North): π/2 − θ."""
+    if isinstance(heading_rad, float):
+        return wrap_pi(math.pi / 2 - float(heading_rad))
     return wrap_pi(np.pi / 2 - np.asarray(heading_rad))
 
 
@@ -122,16 +142,17 @@ class GeoOrigin:
     lon_deg: float = 8.545594
     alt_m: float = 488.0
 
-    def to_global(self, enu_m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Arena ENU metres → latitude, longitude (degrees) and altitude AMSL (metres)."""
-        enu = np.asarray(enu_m, dtype=float)
-        x_n, y_e = enu[..., 1] / EARTH_RADIUS_M, enu[..., 0] / EARTH_RADIUS_M
-        lat0, lon0 = np.radians(self.lat_deg), np.radians(self.lon_deg)
-        c = np.hypot(x_n, y_e)
-        sinc = np.sinc(c / np.pi)  # sin(c)/c, 1 at the origin
-        lat = np.arcsin(np.cos(c) * np.sin(lat0) + x_n * sinc * np.cos(lat0))
-        lon = lon0 + np.arctan2(y_e * sinc, np.cos(lat0) * np.cos(c) - x_n * sinc * np.sin(lat0))
-        return np.degrees(lat), np.degrees(lon), self.alt_m + enu[..., 2]
+    def to_global(self, enu_m: npt.ArrayLike) -> tuple[float, float, float]:
+        """One point's arena ENU metres → latitude, longitude (degrees) and altitude AMSL
+        (metres). In floats: every position message of every vehicle makes one."""
+        east, north, up = np.asarray(enu_m, dtype=float).tolist()
+        x_n, y_e = north / EARTH_RADIUS_M, east / EARTH_RADIUS_M
+        lat0, lon0 = math.radians(self.lat_deg), math.radians(self.lon_deg)
+        c = math.hypot(x_n, y_e)
+        sinc = math.sin(c) / c if c > 0.0 else 1.0
+        lat = math.asin(math.cos(c) * math.sin(lat0) + x_n * sinc * math.cos(lat0))
+        lon = lon0 + math.atan2(y_e * sinc, math.cos(lat0) * math.cos(c) - x_n * sinc * math.sin(lat0))
+        return math.degrees(lat), math.degrees(lon), self.alt_m + up
 
     def to_arena(self, lat_deg: npt.ArrayLike, lon_deg: npt.ArrayLike, alt_m: npt.ArrayLike) -> np.ndarray:
         """Latitude, longitude (degrees) and altitude AMSL (metres) → arena ENU metres."""

@@ -220,8 +220,8 @@ class Autopilot:
         """Why arming would be refused now, or None."""
         if not self.sensors_ok():
             return "sensors not healthy"
-        if self.battery.failsafe or self.battery.state.voltage_v < self.param("BAT_WARN_V"):
-            return f"battery low ({self.battery.state.voltage_v:.1f} V)"
+        if self.battery.failsafe or self.battery.voltage_v < self.param("BAT_WARN_V"):
+            return f"battery low ({self.battery.voltage_v:.1f} V)"
         if self.flying:
             return "not on the ground"
         return self.modes[self.mode].problem(self.mode)
@@ -230,13 +230,13 @@ class Autopilot:
         """A snapshot of everything the face streams."""
         v = self.vehicle
         items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
+        servo = v.servo_pwm_us
         return Telemetry(
             time_s=self.t_s, pos_enu_m=np.array(v.pos_enu_m, float), vel_enu_mps=np.array(v.vel_enu_mps, float),
             euler_flu_rad=np.array(v.euler_flu_rad, float), rates_flu_rps=np.array(v.rates_flu_rps, float),
             specific_force_flu_mps2=v.specific_force_flu_mps2, armed=self.armed, mode=self.mode,
             landed_state=self.landed_state(), home_enu_m=self.home_enu_m.copy(), battery=self.battery.state,
-            servo_pwm_us=v.servo_pwm_us,
-            outputs_us=tuple(self.actuators.pulses(v.servo_pwm_us, self.params.values, self.armed)),
+            servo_pwm_us=servo, outputs_us=tuple(self.actuators.pulses(servo, self.params.values, self.armed)),
             throttle_pct=100.0 * v.throttle, mission_seq=self.mission_seq, mission_total=len(items),
             mission_state=self.mission_state, prearm_ok=self.armed or self.prearm_problem() is None,
             failsafe=self.failsafe, orbit=self.orbit.circle if self.mode is Mode.ORBIT else None,

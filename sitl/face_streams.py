@@ -18,7 +18,16 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from mission.dialect import concord as mavlink
-from mission.frames import GeoOrigin, enu_to_ned, euler_flu_to_frd, flu_to_frd, ned_to_frd, quaternion
+from mission.frames import (
+    GeoOrigin,
+    enu_to_ned,
+    enu_to_ned_floats,
+    euler_flu_to_frd,
+    flu_to_frd,
+    flu_to_frd_floats,
+    ned_to_frd,
+    quaternion,
+)
 from mission.vocabulary import Kind
 from mission.wire.modes import Mode
 from sitl.autopilot_types import Telemetry
@@ -249,14 +258,11 @@ class Builders:
         return value
 
     def _make_attitude(self, tel: Telemetry) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        e = tel.euler_flu_rad
-        euler = euler_flu_to_frd(e[0], e[1], e[2])
-        rates = flu_to_frd(tel.rates_flu_rps)
-        return euler, (float(rates[0]), float(rates[1]), float(rates[2]))
+        roll, pitch, yaw = tel.euler_flu_rad.tolist()
+        return euler_flu_to_frd(roll, pitch, yaw), flu_to_frd_floats(tel.rates_flu_rps)
 
     def _make_ned(self, tel: Telemetry) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        pos, vel = enu_to_ned(tel.pos_enu_m), enu_to_ned(tel.vel_enu_mps)
-        return tuple(float(v) for v in pos), tuple(float(v) for v in vel)
+        return enu_to_ned_floats(tel.pos_enu_m), enu_to_ned_floats(tel.vel_enu_mps)
 
     def _make_global(self, tel: Telemetry) -> tuple[int, int, int]:
         return self._global(tel.pos_enu_m)
@@ -346,8 +352,8 @@ class Builders:
 
     def _global(self, enu) -> tuple[int, int, int]:
         lat, lon, alt = self.origin.to_global(enu)
-        return (clip_int(float(lat) * 1e7, -900000000, 900000000), clip_int(float(lon) * 1e7, -1800000000, 1800000000),
-                clip_int(float(alt) * 1000, -(2**31), 2**31 - 1))
+        return (clip_int(lat * 1e7, -900000000, 900000000), clip_int(lon * 1e7, -1800000000, 1800000000),
+                clip_int(alt * 1000, -(2**31), 2**31 - 1))
 
     def _yaw_ned(self, tel: Telemetry) -> float:
         return self._attitude_ned(tel)[0][2]

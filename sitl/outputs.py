@@ -20,14 +20,15 @@ ACTUATOR_SET_1 = 301  #: PX4's "peripheral via actuator set 1" (set n is 300 + n
 ACTUATORS = 6  #: DO_SET_ACTUATOR's actuators (params 1–6) of the one set index, 0
 PWM_MIN_US, PWM_MAX_US = 1000.0, 2000.0  #: an actuator's −1 and +1
 DISARMED_US = 900.0  #: a spare output's pulse when disarmed or never set (PX4's PWM_MAIN_DISn)
+FUNCTION_PARAMS = [f"PWM_MAIN_FUNC{n}" for n in range(1, OUTPUTS + 1)]  #: output n's is item n - 1
 
 
 def output_params(motors: int) -> list[ParamDef]:
     """``PWM_MAIN_FUNC1``…``8``: the motors' fixed to theirs, the spare ones free (0: off)."""
-    defs = [ParamDef(f"PWM_MAIN_FUNC{n}", MOTOR_1 + n - 1, kind=INT32, minimum=MOTOR_1 + n - 1,
+    defs = [ParamDef(FUNCTION_PARAMS[n - 1], MOTOR_1 + n - 1, kind=INT32, minimum=MOTOR_1 + n - 1,
                      maximum=MOTOR_1 + n - 1, description=f"Output {n}: motor {n} (fixed)")
             for n in range(1, motors + 1)]
-    defs += [ParamDef(f"PWM_MAIN_FUNC{n}", 0, kind=INT32, minimum=0, maximum=ACTUATOR_SET_1 + ACTUATORS - 1,
+    defs += [ParamDef(FUNCTION_PARAMS[n - 1], 0, kind=INT32, minimum=0, maximum=ACTUATOR_SET_1 + ACTUATORS - 1,
                       description=f"Output {n}: 0 off, 301-306 actuator set 1-6 (DO_SET_ACTUATOR)")
              for n in range(motors + 1, OUTPUTS + 1)]
     return defs
@@ -50,7 +51,7 @@ class ActuatorSet:
         """The eight outputs, µs: the motors' pulses, then each spare one's by its function."""
         out = [float(v) for v in motors_us]
         for n in range(len(out) + 1, OUTPUTS + 1):
-            actuator = int(params.get(f"PWM_MAIN_FUNC{n}", 0)) - ACTUATOR_SET_1
+            actuator = int(params.get(FUNCTION_PARAMS[n - 1], 0)) - ACTUATOR_SET_1
             if not 0 <= actuator < ACTUATORS:
                 out.append(0.0)
                 continue

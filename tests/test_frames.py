@@ -8,9 +8,11 @@ from hypothesis import strategies as st
 from mission.frames import (
     GeoOrigin,
     enu_to_ned,
+    enu_to_ned_floats,
     euler_flu_to_frd,
     euler_frd_to_flu,
     flu_to_frd,
+    flu_to_frd_floats,
     heading_to_yaw,
     ned_to_enu,
     ned_to_frd,
@@ -43,6 +45,16 @@ def test_vector_round_trips(a, b, c):
     v = np.array([a, b, c])
     np.testing.assert_allclose(ned_to_enu(enu_to_ned(v)), v)
     np.testing.assert_allclose(flu_to_frd(flu_to_frd(v)), v)
+
+
+@given(finite, finite, finite, st.floats(-1e3, 1e3))
+def test_the_float_forms_give_the_array_forms_numbers(a, b, c, heading):
+    """What a face packs, in floats, is what the array forms give, to the last bit."""
+    assert enu_to_ned_floats(np.array([a, b, c])) == tuple(enu_to_ned(np.array([a, b, c])).tolist())
+    assert flu_to_frd_floats([a, b, c]) == tuple(flu_to_frd(np.array([a, b, c])).tolist())
+    assert wrap_pi(heading) == float(wrap_pi(np.array([heading]))[0])
+    assert heading_to_yaw(heading) == float(heading_to_yaw(np.array([heading]))[0])
+    assert isinstance(heading_to_yaw(np.float64(heading)), float)
 
 
 @given(angle, angle, angle)
