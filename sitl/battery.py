@@ -317,7 +317,7 @@ class Battery:
         self.temperature_c = self.ambient_c
         self._level = CHARGE_OK
         self.filtered_v = self.voltage_v
-        self._judge()
+        self._judge(self.remaining)
 
     @property
     def remaining(self) -> float:
@@ -332,21 +332,28 @@ class Battery:
     @property
     def voltage_v(self) -> float:
         """Terminal voltage under the present current, OCV − I R (not below 0), V."""
-        return max(0.0, self.open_circuit_v - self.current_a * self.pack.resistance_ohm)
+        return self._terminal_v(self.remaining)
+
+    def _terminal_v(self, remaining: float) -> float:
+        """:attr:`voltage_v` at state of charge ``remaining`` (what :meth:`step` has at hand)."""
+        pack = self.pack
+        open_circuit_v = pack.cells * pack.chemistry.open_circuit_cell_v(remaining)
+        return max(0.0, open_circuit_v - self.current_a * pack.resistance_ohm)
 
     def step(self, dt_s: float, current_a: float) -> None:
         """Draw ``current_a`` (A, negative clipped to 0: no charger here) for ``dt_s`` seconds."""
         if not (math.isfinite(dt_s) and dt_s >= 0.0) or not math.isfinite(current_a):
             raise ValueError(f"battery step needs a finite dt_s ≥ 0 and current, got {dt_s!r}, {current_a!r}")
-        self.current_a = max(0.0, float(current_a))
-        self.consumed_mah += self.current_a * dt_s / 3.6
-        r, pack = self.pack.resistance_ohm, self.pack
-        t_inf = self.ambient_c + self.current_a**2 * r * pack.thermal_resistance_k_per_w
+        current = self.current_a = max(0.0, float(current_a))
+        self.consumed_mah += current * dt_s / 3.6
+        pack = self.pack
+        t_inf = self.ambient_c + current**2 * pack.resistance_ohm * pack.thermal_resistance_k_per_w
         heat_keep, filter_keep = self._decays(dt_s)
         self.temperature_c = t_inf + (self.temperature_c - t_inf) * heat_keep
-        v = self.voltage_v
+        remaining = self.remaining  # (once a tick: the voltage and the judgement both need it)
+        v = self._terminal_v(remaining)
         self.filtered_v = v + (self.filtered_v - v) * filter_keep
-        self._judge()
+        self._judge(remaining)
 
     def _decays(self, dt_s: float) -> tuple[float, float]:
         """exp(−dt/τ) of the thermal model and of the voltage filter (cached: dt is the tick)."""
@@ -356,9 +363,10 @@ class Battery:
             self._decay_dt, self._decay = dt_s, (math.exp(-dt_s / tau), keep)
         return self._decay
 
-    def _judge(self) -> None:
+    def _judge(self, remaining: float) -> None:
+        """Latch the charge state the filtered voltage and the charge ``remaining`` say."""
         v = self.filtered_v
-        if v < self.pack.cells * self.pack.chemistry.empty_cell_v or self.remaining <= 0.0:
+        if v < self.pack.cells * self.pack.chemistry.empty_cell_v or remaining <= 0.0:
             level = CHARGE_EMERGENCY
         elif v < self.failsafe_v:
             level = CHARGE_CRITICAL
