@@ -102,7 +102,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
                         f"resolved (default {DEFAULT_STEP_US / 1000:g} ms)")
     parser.add_argument("--max-step-ms", type=_bounded(1, 10000), default=DEFAULT_MAX_STEP_US / 1000, metavar="MS",
                         help="the longest grant, while no two robots can meet within it, the vehicles times "
-                        "it stay within one vehicle-second and, at a pace, it lasts at most 0.1 s of wall time "
+                        "it stay within 100 vehicle-seconds and, at a pace, it lasts at most 0.1 s of wall time "
                         f"(default {DEFAULT_MAX_STEP_US / 1000:g} ms)")
     parser.add_argument("--timeout", type=_bounded(0.05, 600), default=DEFAULT_TIMEOUT_S, metavar="S",
                         help=f"wall seconds before a silent participant is dropped (default {DEFAULT_TIMEOUT_S:g})")

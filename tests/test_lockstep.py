@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from mission.dialect.world import EVERY_DATAGRAM, GROUND_STATION, QUAD, ROVER, Grant, Join, Reached, WorldState
 from mission.maths.linear_agents import QballX4, Qbot
-from mission.wire.lockstep import FLOOR_CONTACT_M, Lockstep, closest_gap
+from mission.wire.lockstep import FLOOR_CONTACT_M, GRANT_BUDGET_US, Lockstep, closest_gap
 from sitl.robot import separate
 
 
@@ -239,7 +239,7 @@ def test_grants_grow_only_while_no_two_robots_can_meet_within_them(distance, max
     (grant, *_) = ls.poll(0.0)
     step = grant.until_us - grant.time_us
     longest = ls.longest_us()
-    assert longest == max(1, min(max_step, 1_000_000 // 3) // 20_000) * 20_000  # a whole number of contact steps
+    assert longest == max(1, min(max_step, GRANT_BUDGET_US // 3) // 20_000) * 20_000  # a whole number of contact steps
     assert 20_000 <= step <= longest and step % 20_000 == 0
     closing = 2 * 0.5 * step / 1e6  # both at the wheel limit, head on
     assert step == 20_000 or distance - 0.34 >= closing - 1e-9  # no contact can happen inside a long grant
@@ -248,9 +248,9 @@ def test_grants_grow_only_while_no_two_robots_can_meet_within_them(distance, max
 
 
 @pytest.mark.parametrize("vehicles, speedup, longest_ms", [
-    (1, None, 1000), (2, None, 500), (4, None, 240), (10, None, 100), (200, None, 100),
-    (1, 1.0, 100), (1, 0.1, 100), (1, 5.0, 500), (1, 20.0, 1000), (4, 20.0, 240)])
-def test_a_long_grant_stays_within_one_vehicle_second_and_a_tenth_of_a_second_of_wall_time(
+    (1, None, 1000), (10, None, 1000), (100, None, 1000), (200, None, 500), (300, None, 320), (1000, None, 100),
+    (2000, None, 100), (1, 1.0, 100), (1, 0.1, 100), (1, 5.0, 500), (1, 20.0, 1000), (400, 20.0, 240)])
+def test_a_long_grant_stays_within_a_hundred_vehicle_seconds_and_a_tenth_of_a_second_of_wall_time(
         vehicles, speedup, longest_ms):
     ls = Lockstep(expected=vehicles, speedup=speedup)
     for sysid in range(1, vehicles + 1):

@@ -26,7 +26,9 @@ from mission.maths.linear_agents import QballX4, Qbot
 DEFAULT_STEP_US = 20_000  #: the grant while robots may touch, us of simulated time: their control tick
 DEFAULT_MAX_STEP_US = 1_000_000  #: the longest grant, us, when no two robots can meet within it
 SHORT_LONG_STEP_US = 100_000  #: a long grant's length whatever the pace and the fleet's size, us
-GRANT_BUDGET_US = 1_000_000  #: a longer grant: vehicles × its length at most this, us
+#: a longer grant: vehicles × its length at most this, us: the work the 100 ms grant already
+#: gives a fleet of 1000, so no smaller fleet's grant is more work than that one's
+GRANT_BUDGET_US = 100_000_000
 GRANT_WALL_S = 0.1  #: a longer grant at a pace: at most this long in wall time
 DEFAULT_TIMEOUT_S = 2.0  #: wall seconds a participant may take to report before it is dropped
 RTF_WINDOW_S = 2.0  #: wall seconds over which the real-time factor is measured
