@@ -15,7 +15,8 @@ them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hos
   vehicles heard twice in the window (*of n*: how many);
 - *PSS*: the fleet's proportional set size (vehicles or hosts, the world, the fork
   server), GB, at the end of the window;
-- the CPU shares (per cent of one core) of the vehicles' processes and of the world over the window.
+- the CPU shares (per cent of one core) of the vehicles' processes, of the world and of the
+  listener (this process: the outside ground station's parsing, sharing the cores) over the window.
 
 A fleet of more than 50 shares one telemetry budget (each vehicle's ``MAV_0_RATE``,
 :func:`gcs.launcher.plan.telemetry_budget`); ``--full-telemetry`` measures it without.
@@ -61,7 +62,7 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) ->
         heard_s, end = math.nan, time.monotonic() + 60.0
         pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
         assert fleet.world is not None and fleet.world.pid is not None  # in lockstep
-        world, cpu0, window0 = fleet.world.pid, {}, time.monotonic()
+        world, cpu0, window0, listener0 = fleet.world.pid, {}, time.monotonic(), time.process_time()
         while (now := time.monotonic()) < end:
             select.select([link.fileno() for link in links], [], [], 0.02)
             for network, link in enumerate(links):
@@ -75,9 +76,10 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) ->
                 first.clear()  # the window starts now, every vehicle running
                 end = now + seconds
                 cpu0 = {pid: _cpu_s(pid) for pid in pids + [world]}
-                window0 = now
+                window0, listener0 = now, time.process_time()
         window = time.monotonic() - window0
         cpu = {pid: (_cpu_s(pid) - cpu0[pid]) / window for pid in cpu0}
+        listener = (time.process_time() - listener0) / window
         others = [p.pid for p in (fleet.world, fleet.fork_server) if p is not None and p.pid is not None]
         pss = sum(memory_mb(p)["Pss"] for p in pids + others) / 1024
         for link in links:
@@ -85,7 +87,7 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) ->
         rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
     return {"rtf": min(rates) if rates else math.nan, "measured": len(rates), "heard_s": heard_s, "ready_s": ready_s,
             "pss_gb": pss, "processes": len(pids), "world_cpu": 100 * cpu.pop(world, math.nan),
-            "vehicles_cpu": 100 * sum(cpu.values())}
+            "vehicles_cpu": 100 * sum(cpu.values()), "listener_cpu": 100 * listener}
 
 
 def main() -> None:
@@ -99,13 +101,14 @@ def main() -> None:
     args = parser.parse_args()
     print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
     print("    n  placement      processes  ready s  heard within s     RTF  (of n)  fleet PSS GB  "
-          "CPU % vehicles, world")
+          "CPU % vehicles, world, listener")
     for n in (int(s) for s in args.sizes.split(",")):
         for placement in args.hosts.split(","):
             r = run(n, placement, args.seconds, args.full_telemetry)
             print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
                   f"{r['rtf']:6.2f}x  {r['measured']:6d}  "
-                  f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f}", flush=True)
+                  f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f} {r['listener_cpu']:6.0f}",
+                  flush=True)
 
 
 if __name__ == "__main__":
