@@ -1,7 +1,7 @@
 """Benchmark: a large fleet in a world's lockstep as one process per vehicle and in hosts
 (issue 32's table; prints numbers).
 
-    .venv/bin/python -m tests.bench.bench_hosts [--sizes 50,200] [--hosts auto,each] [--seconds 10]
+    .venv/bin/python -m tests.bench.bench_hosts [--sizes 50,200] [--hosts auto,each] [--seconds 10] [--listener gcs]
 
 For each size (half quadrotors, half robots, on the ground and disarmed) and each
 placement (``each``: one process per vehicle; ``auto``: as ``concord fleet up`` places
@@ -18,6 +18,12 @@ them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hos
 - the CPU shares (per cent of one core) of the vehicles' processes, of the world and of the
   listener (this process: the outside ground station's parsing, sharing the cores) over the window.
 
+The listener shares the fleet's cores, so by default it reads as little as hearing a vehicle
+takes: each datagram's MAVLink 2 frames walked for ATTITUDE, its CRC checked and its
+``time_boot_ms`` read (:func:`attitude_stamps`); ``--listener gcs`` listens with the ground
+station's own link instead (:class:`gcs.link.GcsLink`, every frame decoded and counted: at
+50 vehicles at full telemetry a fifth to a third of a core, taken from the fleet).
+
 A fleet of more than 50 shares one telemetry budget (each vehicle's ``MAV_0_RATE``,
 :func:`gcs.launcher.plan.telemetry_budget`); ``--full-telemetry`` measures it without.
 Compare the lines of one size with each other (same machine, same minute).
@@ -29,11 +35,15 @@ import argparse
 import math
 import os
 import select
+import socket
+import struct
 import time
+from collections.abc import Iterator
 
 from concord.args import HOSTS_PER_CORE
 from gcs.launcher import Fleet, FleetSpec
 from gcs.link import GcsLink
+from mission.dialect import concord as M
 from tests.bench.bench_launcher import memory_mb
 from tests.bench.bench_lockstep import _cpu_s
 
@@ -46,9 +56,78 @@ def _hosts(placement: str, n: int) -> int | None:
     return k if k < n else None
 
 
-def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) -> dict:
+def attitude_stamps(data: bytes) -> Iterator[tuple[int, int]]:
+    """(system id, ``time_boot_ms``) of each intact ATTITUDE frame of a datagram of MAVLink 2 frames."""
+    i, n = 0, len(data)
+    while i + 12 <= n:
+        if data[i] != M.PROTOCOL_MARKER_V2:  # not at a frame: on to the next start marker
+            i = data.find(bytes([M.PROTOCOL_MARKER_V2]), i + 1)
+            if i < 0:
+                return
+            continue
+        length = data[i + 1]
+        end = i + 12 + length + (M.MAVLINK_SIGNATURE_BLOCK_LEN if data[i + 2] & M.MAVLINK_IFLAG_SIGNED else 0)
+        if end > n:
+            return
+        if data[i + 7] | data[i + 8] << 8 | data[i + 9] << 16 == M.MAVLINK_MSG_ID_ATTITUDE:
+            crc = M.x25crc(data[i + 1:i + 10 + length])
+            crc.accumulate(bytes([M.MAVLink_attitude_message.crc_extra]))
+            if crc.crc == data[i + 10 + length] | data[i + 11 + length] << 8:
+                yield data[i + 5], struct.unpack_from("<I", data[i + 10:i + 10 + length].ljust(4, b"\0"))[0]
+        i = end
+
+
+class AttitudeListener:
+    """A GCS port heard by :func:`attitude_stamps` (the default listener)."""
+
+    def __init__(self, port: int) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+        self.sock.bind(("127.0.0.1", port))
+        self.sock.setblocking(False)
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def stamps(self, now: float) -> Iterator[tuple[int, int]]:
+        """Every (system id, time_boot_ms) heard since the last call."""
+        while True:
+            try:
+                data = self.sock.recv(65535)
+            except BlockingIOError:
+                return
+            yield from attitude_stamps(data)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class GcsListener:
+    """A GCS port heard by the ground station's link (``--listener gcs``)."""
+
+    def __init__(self, port: int) -> None:
+        self.link = GcsLink(f"udpin:127.0.0.1:{port}")
+
+    def fileno(self) -> int:
+        return self.link.fileno()
+
+    def stamps(self, now: float) -> Iterator[tuple[int, int]]:
+        """Every (system id, time_boot_ms) of the ATTITUDEs the link took since the last call."""
+        for sysid, msg in self.link.poll(now):
+            if msg.get_type() == "ATTITUDE":
+                yield sysid, msg.time_boot_ms
+
+    def close(self) -> None:
+        self.link.close()
+
+
+LISTENERS = {"attitude": AttitudeListener, "gcs": GcsListener}
+
+
+def run(n: int, placement: str, seconds: float, full_telemetry: bool = False, listener: str = "attitude") -> dict:
     """One fleet: launch, wait until all are heard, measure over ``seconds`` (with every
-    vehicle's GCS streams at their full rates if ``full_telemetry``)."""
+    vehicle's GCS streams at their full rates if ``full_telemetry``; heard by ``listener``,
+    a key of :data:`LISTENERS`)."""
     params = {"MAV_0_RATE": 0.0} if full_telemetry else None
     spec = FleetSpec.from_counts(n - n // 2, n // 2, gcs_port="free", api_ports="free", params=params).in_lockstep(
         speedup=None, port="free")
@@ -56,7 +135,7 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) ->
     with Fleet(spec, hosts=_hosts(placement, n), ready_timeout_s=max(120.0, 2.0 * n)) as fleet:
         ready_s = fleet.start_s
         # one listener per MAVLink network (a fleet beyond 250 sends network k to GCS port P + k)
-        links = [GcsLink(f"udpin:127.0.0.1:{port}") for port in sorted({v.gcs_port for v in fleet.vehicles})]
+        links = [LISTENERS[listener](port) for port in sorted({v.gcs_port for v in fleet.vehicles})]
         first: dict[tuple[int, int], tuple[float, float]] = {}
         last: dict[tuple[int, int], tuple[float, float]] = {}
         heard_s, end = math.nan, time.monotonic() + 60.0
@@ -66,11 +145,10 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False) ->
         while (now := time.monotonic()) < end:
             select.select([link.fileno() for link in links], [], [], 0.02)
             for network, link in enumerate(links):
-                for sysid, msg in link.poll(now):
-                    if msg.get_type() == "ATTITUDE":
-                        stamp = (now, msg.time_boot_ms / 1000.0)
-                        first.setdefault((network, sysid), stamp)
-                        last[(network, sysid)] = stamp
+                for sysid, time_boot_ms in link.stamps(now):
+                    stamp = (now, time_boot_ms / 1000.0)
+                    first.setdefault((network, sysid), stamp)
+                    last[(network, sysid)] = stamp
             if math.isnan(heard_s) and len(first) == n:
                 heard_s = now - t0
                 first.clear()  # the window starts now, every vehicle running
@@ -98,13 +176,16 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
     parser.add_argument("--full-telemetry", action="store_true",
                         help="every vehicle's GCS streams at full rate (MAV_0_RATE=0), not the fleet's budget")
+    parser.add_argument("--listener", choices=sorted(LISTENERS), default="attitude",
+                        help="how the GCS ports are heard: ATTITUDE frames alone (default), or the GCS link")
     args = parser.parse_args()
-    print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s")
+    print(f"{os.cpu_count()} cores; lockstep --speedup max; RTF of the slowest vehicle over {args.seconds:g} s; "
+          f"listener: {args.listener}")
     print("    n  placement      processes  ready s  heard within s     RTF  (of n)  fleet PSS GB  "
           "CPU % vehicles, world, listener")
     for n in (int(s) for s in args.sizes.split(",")):
         for placement in args.hosts.split(","):
-            r = run(n, placement, args.seconds, args.full_telemetry)
+            r = run(n, placement, args.seconds, args.full_telemetry, args.listener)
             print(f"{n:5d}  {placement:12}  {r['processes']:9d}  {r['ready_s']:7.1f}  {r['heard_s']:14.1f}  "
                   f"{r['rtf']:6.2f}x  {r['measured']:6d}  "
                   f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f} {r['listener_cpu']:6.0f}",
