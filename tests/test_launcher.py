@@ -640,7 +640,7 @@ def test_a_fleet_in_two_hosts_is_eight_vehicles_and_a_dead_host_reports_each_of_
 
 
 def test_hosts_are_cut_from_the_plan_by_work_not_by_count():
-    """In lockstep every host waits for the busiest: a quadrotor's 200 Hz is about four robots."""
+    """In lockstep every host waits for the busiest: a quadrotor in a host is about 2.7 robots."""
     from types import SimpleNamespace
 
     from gcs.launcher.placement import cut_into_hosts
@@ -650,7 +650,7 @@ def test_hosts_are_cut_from_the_plan_by_work_not_by_count():
         return ["".join(v.k for v in run) for run in cut_into_hosts(fleet, hosts)]
 
     assert cut("rrrrr", 2) == ["rrr", "rr"]  # even work: as even in count, the longer first
-    assert cut("q" * 25 + "r" * 25, 2) == ["q" * 16, "q" * 9 + "r" * 25]
+    assert cut("q" * 25 + "r" * 25, 2) == ["q" * 17, "q" * 8 + "r" * 25]
     assert cut("qqrrrrrr", 2) == ["qq", "rrrrrr"]
     assert cut("qqq", 5) == ["q", "q", "q"]  # no empty host
 

@@ -8,9 +8,11 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from gcs.launcher.processes import VehicleProcess
 
-#: a vehicle's CPU per simulated second, a robot's taken as 1, for cutting a fleet into hosts
-#: of even work (``tests/bench/bench_step.py``: a quadrotor at 200 Hz 18 ms, a robot at 50 Hz 4.7 ms)
-HOST_WORK = {"quad": 4.0, "rover": 1.0}
+#: a vehicle's CPU per simulated second in a host, a robot's taken as 1, for cutting a fleet
+#: into hosts of even work: measured in fleets of 50, 200 and 1000 in a world's lockstep, each
+#: host's CPU over the simulated time it ran (a quadrotor, its steps taken with its host's
+#: others, 4.3-7.3 ms, a robot 1.6-2.6 ms: 2.6-2.8 robots, whatever the fleet's size)
+HOST_WORK = {"quad": 2.7, "rover": 1.0}
 
 
 def cut_into_hosts(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehicleProcess]]:
