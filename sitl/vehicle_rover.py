@@ -88,7 +88,7 @@ class RoverVehicle:
 
     def stop(self) -> None:
         """Stand still until the next plan."""
-        if self._goal is None and isinstance(self.scheme, RotateMoveStop) and self.scheme.done.all():
+        if self._goal is None and isinstance(self.scheme, RotateMoveStop) and all(self.scheme.done.tolist()):
             return
         self.scheme, self._goal = RotateMoveStop(1, self.config), None
 
@@ -123,7 +123,7 @@ class RoverVehicle:
     def step(self, t_s: float) -> None:
         """The scheme's wheel speeds at ``t_s`` and the arc they drive over one tick (nothing
         to compute for a robot standing still with no plan: the common case, kept cheap)."""
-        if self.scheme.done.all() and not self.moving:
+        if all(self.scheme.done.tolist()) and not self.moving:  # (a list: numpy's all() costs 1.5 us, twice a tick)
             return
         command = self.scheme.wheels(t_s, self.pose)
         if self.traction != (1.0, 1.0):  # an injected wheel failure: the wheel turns, the robot moves less
