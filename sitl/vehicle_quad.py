@@ -309,7 +309,7 @@ class QuadVehicle:
     @property
     def servo_pwm_us(self) -> tuple[int, ...]:
         """The four motors' PWM pulse widths, µs (1000–2000)."""
-        return tuple(int(round(d * PWM_PERIOD_US)) for d in self.duty[0])
+        return tuple(int(round(d * PWM_PERIOD_US)) for d in self.duty[0].tolist())
 
     @property
     def throttle(self) -> float:
