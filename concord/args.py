@@ -58,10 +58,11 @@ def add_signing_switch(parser: argparse.ArgumentParser) -> None:
 
 
 AUTO, EACH = "auto", "each"  #: --hosts: HOSTS_PER_CORE hosts per CPU core; one process per vehicle
-#: auto's hosts per core: in lockstep every host waits at each boundary for the slowest, and
-#: with one per core the cores idle a third of the time (130 % of 2 cores busy at 200
-#: vehicles); four per core keep them 80 % busy for a few MB each (tests/bench/bench_hosts.py)
-HOSTS_PER_CORE = 4
+#: auto's hosts per core: in lockstep every host waits at each boundary for the slowest; with
+#: one per core a core idles while its host waits (at 200 vehicles 2.8-2.9x, 170 % of 2 cores
+#: busy), with four per core the hosts share the cores' caches (2.6-2.8x); two per core gave
+#: 3.3-3.5x (tests/bench/bench_hosts.py, the fleets of 50, 200 and 1000 run in turn)
+HOSTS_PER_CORE = 2
 
 
 def whole_number_in(low: int, high: int) -> Callable[[str], int]:
