@@ -10,8 +10,9 @@ if TYPE_CHECKING:
 
 #: a vehicle's CPU per simulated second in a host, a robot's taken as 1, for cutting a fleet
 #: into hosts of even work: measured in fleets of 50, 200 and 1000 in a world's lockstep, each
-#: host's CPU over the simulated time it ran (a quadrotor, its steps taken with its host's
-#: others, 4.3-7.3 ms, a robot 1.6-2.6 ms: 2.6-2.8 robots, whatever the fleet's size)
+#: host's CPU over the simulated time it ran (``tests/bench/bench_hosts.py --per-host``: a
+#: quadrotor, its steps taken with its host's others, 3.3-7.3 ms, a robot 1.3-2.6 ms, from one
+#: run to the next; 2.2-2.8 robots in the same run, whatever the fleet's size)
 HOST_WORK = {"quad": 2.7, "rover": 1.0}
 
 

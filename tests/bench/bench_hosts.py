@@ -16,7 +16,10 @@ them, :data:`concord.args.HOSTS_PER_CORE` hosts per CPU core; or a number of hos
 - *PSS*: the fleet's proportional set size (vehicles or hosts, the world, the fork
   server), GB, at the end of the window;
 - the CPU shares (per cent of one core) of the vehicles' processes, of the world and of the
-  listener (this process: the outside ground station's parsing, sharing the cores) over the window.
+  listener (this process: the outside ground station's parsing, sharing the cores) over the window;
+- with ``--per-host``, each process's quadrotors and robots and its CPU per simulated second
+  (its CPU over the window over the simulated time the window ran, RTF × window): what
+  :data:`gcs.launcher.placement.HOST_WORK` weighs the kinds by.
 
 The listener shares the fleet's cores, so by default it reads as little as hearing a vehicle
 takes: each datagram's MAVLink 2 frames walked for ATTITUDE, its CRC checked and its
@@ -140,6 +143,7 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False, li
         last: dict[tuple[int, int], tuple[float, float]] = {}
         heard_s, end = math.nan, time.monotonic() + 60.0
         pids = sorted({v.pid for v in fleet.vehicles if v.pid is not None})
+        kinds = {pid: [str(v.kind) for v in fleet.vehicles if v.pid == pid] for pid in pids}
         assert fleet.world is not None and fleet.world.pid is not None  # in lockstep
         world, cpu0, window0, listener0 = fleet.world.pid, {}, time.monotonic(), time.process_time()
         while (now := time.monotonic()) < end:
@@ -165,7 +169,8 @@ def run(n: int, placement: str, seconds: float, full_telemetry: bool = False, li
         rates = [(last[i][1] - first[i][1]) / (last[i][0] - first[i][0]) for i in first if last[i][0] > first[i][0]]
     return {"rtf": min(rates) if rates else math.nan, "measured": len(rates), "heard_s": heard_s, "ready_s": ready_s,
             "pss_gb": pss, "processes": len(pids), "world_cpu": 100 * cpu.pop(world, math.nan),
-            "vehicles_cpu": 100 * sum(cpu.values()), "listener_cpu": 100 * listener}
+            "vehicles_cpu": 100 * sum(cpu.values()), "listener_cpu": 100 * listener,
+            "hosts": [(kinds[pid].count("quad"), kinds[pid].count("rover"), cpu[pid]) for pid in pids]}
 
 
 def main() -> None:
@@ -176,6 +181,8 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=10.0, help="wall seconds measured per fleet")
     parser.add_argument("--full-telemetry", action="store_true",
                         help="every vehicle's GCS streams at full rate (MAV_0_RATE=0), not the fleet's budget")
+    parser.add_argument("--per-host", action="store_true",
+                        help="each process's vehicles and CPU per simulated second, after its fleet's line")
     parser.add_argument("--listener", choices=sorted(LISTENERS), default="attitude",
                         help="how the GCS ports are heard: ATTITUDE frames alone (default), or the GCS link")
     args = parser.parse_args()
@@ -190,6 +197,9 @@ def main() -> None:
                   f"{r['rtf']:6.2f}x  {r['measured']:6d}  "
                   f"{r['pss_gb']:12.2f}  {r['vehicles_cpu']:6.0f} {r['world_cpu']:6.0f} {r['listener_cpu']:6.0f}",
                   flush=True)
+            for quads, robots, share in r["hosts"] if args.per_host else ():
+                print(f"       {quads:4d} quadrotors {robots:4d} robots: {1000 * share / r['rtf']:6.0f} ms CPU "
+                      "a simulated second", flush=True)
 
 
 if __name__ == "__main__":
