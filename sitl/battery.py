@@ -327,7 +327,11 @@ class Battery:
     @property
     def open_circuit_v(self) -> float:
         """OCV(soc): the pack's rest voltage at its present charge, V."""
-        return self.pack.cells * self.pack.chemistry.open_circuit_cell_v(self.remaining)
+        return self._open_circuit_v(self.remaining)
+
+    def _open_circuit_v(self, remaining: float) -> float:
+        """OCV at state of charge ``remaining``, V."""
+        return self.pack.cells * self.pack.chemistry.open_circuit_cell_v(remaining)
 
     @property
     def voltage_v(self) -> float:
@@ -336,9 +340,7 @@ class Battery:
 
     def _terminal_v(self, remaining: float) -> float:
         """:attr:`voltage_v` at state of charge ``remaining`` (what :meth:`step` has at hand)."""
-        pack = self.pack
-        open_circuit_v = pack.cells * pack.chemistry.open_circuit_cell_v(remaining)
-        return max(0.0, open_circuit_v - self.current_a * pack.resistance_ohm)
+        return max(0.0, self._open_circuit_v(remaining) - self.current_a * self.pack.resistance_ohm)
 
     def step(self, dt_s: float, current_a: float) -> None:
         """Draw ``current_a`` (A, negative clipped to 0: no charger here) for ``dt_s`` seconds."""

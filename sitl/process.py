@@ -360,7 +360,6 @@ def step_together(vehicles: Sequence[SitlInstance], t: float) -> None:
     An error in an autopilot's tick is that vehicle's, reported as its own, and ends its tick
     (one in the quadrotors' steps taken together, each quadrotor's)."""
     if len(vehicles) == 1:  # a lone vehicle's whole tick: what a vehicle out of a host runs
-
         v = vehicles[0]
         try:
             v.autopilot.tick(t, v.face.wall_time())
