@@ -222,6 +222,11 @@ def rover_current_a(
 # --- the battery -----------------------------------------------------------------------
 
 
+def _clip01(x: float) -> float:
+    """``x`` clipped to 0..1 (NaN to 0), as ``min(1, max(0, x))`` without the calls."""
+    return (x if x < 1.0 else 1.0) if x > 0.0 else 0.0
+
+
 @dataclass(frozen=True)
 class BatteryState:
     """A battery snapshot in SI units; ``charge_state`` is a MAV_BATTERY_CHARGE_STATE."""
@@ -271,9 +276,8 @@ class Battery:
             raise ValueError(f"state of charge must be in [0, 1], got {soc!r}")
         if not filter_s >= 0.0:
             raise ValueError(f"filter_s must not be negative, got {filter_s!r}")
-        self.pack = pack
         self.filter_s = float(filter_s)
-        self._decay_dt: float | None = None
+        self.pack = pack
         self._decay = (1.0, 1.0)
         self.ambient_c = float(ambient_c)
         self.reconfigure(capacity_mah=capacity_mah, cells=cells, warn_v=warn_v, failsafe_v=failsafe_v)
@@ -307,7 +311,6 @@ class Battery:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"battery {what} voltage must be a number ≥ 0 V, got {v!r}")
         self.pack, self.warn_v, self.failsafe_v = pack, float(warn), float(fs)
-        self._decay_dt = None  # the thermal constants may have changed with the pack
 
     def reset(self, soc: float = 1.0) -> None:
         """A freshly charged (or ``soc``-charged) pack at ambient temperature; latches cleared."""
@@ -320,9 +323,23 @@ class Battery:
         self._judge(self.remaining)
 
     @property
+    def pack(self) -> BatteryPack:
+        """The hardware (setting it takes the new pack's constants from the next step on)."""
+        return self._pack
+
+    @pack.setter
+    def pack(self, pack: BatteryPack) -> None:
+        self._pack = pack
+        #: what a step takes of the pack, read once (it runs at every control tick): cells,
+        #: the cell's OCV curve, R, R_th, capacity and the empty voltage of the pack
+        self._terms = (pack.cells, pack.chemistry.open_circuit_cell_v, pack.resistance_ohm,
+                       pack.thermal_resistance_k_per_w, pack.capacity_mah, pack.cells * pack.chemistry.empty_cell_v)
+        self._decay_dt: float | None = None  # (the thermal constants come with the pack)
+
+    @property
     def remaining(self) -> float:
         """State of charge by coulomb counting, 0..1."""
-        return min(1.0, max(0.0, self._soc0 - self.consumed_mah / self.pack.capacity_mah))
+        return _clip01(self._soc0 - self.consumed_mah / self._terms[4])
 
     @property
     def open_circuit_v(self) -> float:
@@ -331,7 +348,8 @@ class Battery:
 
     def _open_circuit_v(self, remaining: float) -> float:
         """OCV at state of charge ``remaining``, V."""
-        return self.pack.cells * self.pack.chemistry.open_circuit_cell_v(remaining)
+        terms = self._terms
+        return terms[0] * terms[1](remaining)
 
     @property
     def voltage_v(self) -> float:
@@ -340,35 +358,37 @@ class Battery:
 
     def _terminal_v(self, remaining: float) -> float:
         """:attr:`voltage_v` at state of charge ``remaining`` (what :meth:`step` has at hand)."""
-        return max(0.0, self._open_circuit_v(remaining) - self.current_a * self.pack.resistance_ohm)
+        terms = self._terms
+        v = terms[0] * terms[1](remaining) - self.current_a * terms[2]
+        return v if v > 0.0 else 0.0
 
     def step(self, dt_s: float, current_a: float) -> None:
         """Draw ``current_a`` (A, negative clipped to 0: no charger here) for ``dt_s`` seconds."""
-        if not (math.isfinite(dt_s) and dt_s >= 0.0) or not math.isfinite(current_a):
+        current = float(current_a)
+        if not (0.0 <= dt_s < math.inf and -math.inf < current < math.inf):  # (NaN fails both)
             raise ValueError(f"battery step needs a finite dt_s ≥ 0 and current, got {dt_s!r}, {current_a!r}")
-        current = self.current_a = max(0.0, float(current_a))
-        self.consumed_mah += current * dt_s / 3.6
-        pack = self.pack
-        t_inf = self.ambient_c + current**2 * pack.resistance_ohm * pack.thermal_resistance_k_per_w
-        heat_keep, filter_keep = self._decays(dt_s)
+        current = self.current_a = current if current > 0.0 else 0.0
+        consumed = self.consumed_mah = self.consumed_mah + current * dt_s / 3.6
+        _, _, r, r_th, capacity, _ = self._terms
+        t_inf = self.ambient_c + current**2 * r * r_th
+        heat_keep, filter_keep = self._decay if self._decay_dt == dt_s else self._decays(dt_s)
         self.temperature_c = t_inf + (self.temperature_c - t_inf) * heat_keep
-        remaining = self.remaining  # (once a tick: the voltage and the judgement both need it)
+        remaining = _clip01(self._soc0 - consumed / capacity)  # (once a tick: the voltage and the judgement need it)
         v = self._terminal_v(remaining)
         self.filtered_v = v + (self.filtered_v - v) * filter_keep
         self._judge(remaining)
 
     def _decays(self, dt_s: float) -> tuple[float, float]:
-        """exp(−dt/τ) of the thermal model and of the voltage filter (cached: dt is the tick)."""
-        if self._decay_dt != dt_s:
-            tau = self.pack.thermal_resistance_k_per_w * self.pack.heat_capacity_j_per_k
-            keep = math.exp(-dt_s / self.filter_s) if self.filter_s > 0.0 else 0.0
-            self._decay_dt, self._decay = dt_s, (math.exp(-dt_s / tau), keep)
+        """exp(−dt/τ) of the thermal model and of the voltage filter (kept for the next steps: dt is the tick)."""
+        tau = self.pack.thermal_resistance_k_per_w * self.pack.heat_capacity_j_per_k
+        keep = math.exp(-dt_s / self.filter_s) if self.filter_s > 0.0 else 0.0
+        self._decay_dt, self._decay = dt_s, (math.exp(-dt_s / tau), keep)
         return self._decay
 
     def _judge(self, remaining: float) -> None:
         """Latch the charge state the filtered voltage and the charge ``remaining`` say."""
         v = self.filtered_v
-        if v < self.pack.cells * self.pack.chemistry.empty_cell_v or remaining <= 0.0:
+        if v < self._terms[5] or remaining <= 0.0:
             level = CHARGE_EMERGENCY
         elif v < self.failsafe_v:
             level = CHARGE_CRITICAL
@@ -376,7 +396,8 @@ class Battery:
             level = CHARGE_LOW
         else:
             level = CHARGE_OK
-        self._level = max(self._level, level)
+        if level > self._level:
+            self._level = level
 
     @property
     def charge_state(self) -> int:
