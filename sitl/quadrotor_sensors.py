@@ -178,6 +178,8 @@ class SensorRows:
 
     def __init__(self, sensors: Sequence[Sensors]) -> None:
         self.sensors = list(sensors)
+        self._stacked: np.ndarray | None = None  #: the sensors' noise blocks side by side (BLOCK, k, 9)...
+        self._blocks: list[np.ndarray] = []  #: ...stacked from these (:meth:`_noise`)
         self.last = np.concatenate([s._last for s in self.sensors])
         self.vel = np.concatenate([s._vel for s in self.sensors])
         for row, s in enumerate(self.sensors):
@@ -189,8 +191,28 @@ class SensorRows:
         angles, body rates."""
         dt, a = self.sensors[0]._filter_step(t)
         out = np.empty((4, len(self.sensors), 3))
-        _measure(x, com, np.concatenate([s._noise() for s in self.sensors]), out)
+        _measure(x, com, self._noise(), out)
         _velocity(self.last, self.vel, a, dt, out)
         for s in self.sensors:
             s._t = t
         return out
+
+    def _noise(self) -> np.ndarray:
+        """Each sensor's next noise sample (:meth:`Sensors._noise`), rows (k, 9): while their
+        blocks are as far used (sensors measured together since the last draw), a row of the
+        blocks stacked side by side once a draw, not k rows joined every tick."""
+        sensors, stacked = self.sensors, self._stacked
+        at = sensors[0]._next
+        if stacked is not None and at < len(stacked) and all(
+                s._block is block and s._next == at for s, block in zip(sensors, self._blocks)):
+            for s in sensors:
+                s._next = at + 1
+            return stacked[at]
+        rows = np.concatenate([s._noise() for s in sensors])  # (each drawing its next block when it needs one)
+        lead = sensors[0]
+        if all(s._rngs and s._next == lead._next and len(s._block) == len(lead._block) for s in sensors):
+            self._blocks = [s._block for s in sensors]
+            self._stacked = np.concatenate(self._blocks, axis=1)
+        else:
+            self._stacked = None
+        return rows

@@ -106,3 +106,25 @@ def test_one_vehicle_or_none_steps_alone():
         same[0].step(t)
         step_each(t, [])
     np.testing.assert_array_equal(one[0].plant.x, same[0].plant.x)
+
+
+def test_sensors_measured_together_draw_each_its_own_noise():
+    """A host's sensors' noise rows (drawn a block at a time from each sensor's stream and
+    stacked side by side) are each sensor's own, across block boundaries and when every
+    sensor's noise is set anew at once (their samples all as far used: a fresh block)."""
+    from sitl.quadrotor import Quadrotors
+    from sitl.quadrotor_sensors import SensorNoise, SensorRows
+
+    plants = [Quadrotors(1) for _ in range(3)]
+    together, alone = ([Sensors(1, LAB_NOISE, seed=k) for k in range(3)] for _ in range(2))
+    rows = SensorRows(together)
+    x, com = np.concatenate([p.x for p in plants]), np.concatenate([p.mass.com_m for p in plants])
+    for k in range(2 * Sensors.BLOCK + 10):
+        if k == Sensors.BLOCK + 5:
+            for s in together + alone:
+                s.set_noise(SensorNoise(position_m=0.1))
+        got = rows.measure(k * QUAD_DT_S, x, com)
+        for i, (s, p) in enumerate(zip(alone, plants)):
+            want = s.measure(k * QUAD_DT_S, p)
+            for j in range(4):
+                np.testing.assert_array_equal(got[j, i:i + 1], want[j + 1], err_msg=f"tick {k}, sensor {i}")
