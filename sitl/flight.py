@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from operator import is_
 from typing import NamedTuple
 
 import numba
@@ -36,7 +35,7 @@ import numpy.typing as npt
 
 from mission.maths.linear_agents import G_MPS2, QballX4
 from mission.vocabulary import Controller
-from sitl.flight_gains import Limits, Tuning, axis_gains, pid_gains
+from sitl.flight_gains import AxisGains, Constant, Limits, PidGains, Tuning, axis_gains, pid_gains
 from sitl.quadrotor import DUTY_MIN, INPUT_MAX, _kernel_array
 from sitl.quadrotor_frames import _clip_float, euler_rates, ops_for
 from sitl.quadrotor_sensors import Measurement
@@ -308,6 +307,14 @@ class FlightController:
     controllers again from it.
     """
 
+    law: Constant[Controller] = Constant()
+    params: Constant[QballX4] = Constant()
+    rho: Constant[float] = Constant()
+    delta: Constant[float] = Constant()
+    limits: Constant[Limits] = Constant()
+    gains: Constant[tuple[AxisGains, AxisGains]] = Constant()  #: the x and y axes'
+    pid: Constant[PidGains] = Constant()
+
     def __init__(self, n: int = 1, law: Controller = Controller.LQR, params: QballX4 = QballX4(),
                  rho: float = ISMC_RHO, delta: float = ISMC_DELTA, tuning: Tuning = Tuning(),
                  limits: Limits = Limits()) -> None:
@@ -323,8 +330,8 @@ class FlightController:
         self._packed: np.ndarray | None = None
         self._t_s: float | None = None
         self._unpacked: np.ndarray | None = None  #: the packed state :attr:`_state` was last written from
-        self._key: tuple | None = None
-        self._c, self._c_key = np.empty(_GAINS_SIZE), b""  #: the constants and their bytes (:meth:`batch_key`)
+        self._c = np.empty(_GAINS_SIZE)  #: the constants, made from the attributes above...
+        self._c_key: bytes | None = None  #: ...and their bytes (:meth:`batch_key`); None: to be made again
         self._zeros, self._zeros3 = np.zeros(n), np.zeros((n, 3))  #: what an unused setpoint field reads
 
     @property
@@ -361,9 +368,8 @@ class FlightController:
         self.pid = pid_gains(self.params, tuning)
 
     def _constants(self) -> np.ndarray:
-        """The gains and constants of :func:`_update` (rebuilt if an attribute was replaced)."""
-        key = (self.law, self.params, self.rho, self.delta, self.gains, self.pid, self.limits)
-        if self._key is None or not all(map(is_, key, self._key)):
+        """The gains and constants of :func:`_update` (made again once an attribute they come from was set)."""
+        if self._c_key is None:
             gx, gy, pid = self.gains[0], self.gains[1], self.pid
             two_kml = 2.0 * self.params.thrust_gain_n * self.params.arm_m
             c = np.empty(_GAINS_SIZE)
@@ -380,7 +386,7 @@ class FlightController:
             c[_TILT:_GAINS_SIZE] = (lim.tilt_rad, lim.climb_mps, lim.descent_mps, lim.land_speed_mps, lim.land_slow_m,
                                     lim.thrust_min, lim.thrust_max, 1.0 if lim.attitude_first else 0.0,
                                     1.0 if lim.tilt_in_norm else 0.0)
-            self._key, self._c, self._c_key = key, c, c.tobytes()
+            self._c, self._c_key = c, c.tobytes()
         return self._c
 
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
@@ -396,8 +402,11 @@ class FlightController:
         the gains and limits; None for a fleet's, which updates alone."""
         if self.n != 1:
             return None
-        self._constants()
-        return (*self._step_of(t), self._c_key)
+        if self._c_key is None:
+            self._constants()
+        key = self._c_key
+        assert key is not None
+        return (*self._step_of(t), key)
 
     def _step_of(self, t: float) -> tuple[bool, float]:
         """Whether an update at t is the first (or the first since a :attr:`state` was set), and its dt."""

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cache
+from typing import Generic, TypeVar
 
 import numpy as np
 
@@ -124,3 +125,21 @@ def pid_gains(params: QballX4 = QballX4(), tuning: Tuning = Tuning()) -> PidGain
     by = 2.0 * params.yaw_gain_nm / params.izz_kgm2
     lz, ly = tuning.altitude_pole_rps, tuning.yaw_pole_rps
     return PidGains(3.0 * lz**2 / bz, lz**3 / bz, 3.0 * lz / bz, ly**2 / by, 2.0 * ly / by)
+
+
+T = TypeVar("T")
+
+
+class Constant(Generic[T]):
+    """An attribute of a :class:`sitl.flight.FlightController` that its kernel's constants
+    are made of: setting it has them made again (``_c_key`` None), so that a tick need not
+    look whether one was replaced."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.slot = "_" + name
+
+    def __get__(self, fc: object, owner: object = None) -> T:
+        return self if fc is None else fc.__dict__[self.slot]  # type: ignore[return-value]
+
+    def __set__(self, fc: object, value: T) -> None:
+        fc.__dict__[self.slot], fc.__dict__["_c_key"] = value, None
