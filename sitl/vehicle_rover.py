@@ -176,14 +176,26 @@ class RoverVehicle:
         return np.array([0.0, v * float(self.rates_flu_rps[2]), 9.80665])
 
     @property
+    def wheel_speeds(self) -> tuple[np.ndarray, np.ndarray]:
+        """The wheels' speeds (left, right), each (1,), m/s."""
+        return self._wheel_speeds
+
+    @wheel_speeds.setter
+    def wheel_speeds(self, speeds: tuple[np.ndarray, np.ndarray]) -> None:
+        self._wheel_speeds = speeds
+        self._wheels_abs = (abs(float(speeds[0][0])), abs(float(speeds[1][0])))  # (what every tick asks of them)
+
+    @property
     def moving(self) -> bool:
         """Whether either wheel turns."""
-        return any(abs(float(w[0])) > 1e-9 for w in self.wheel_speeds)
+        left, right = self._wheels_abs
+        return left > 1e-9 or right > 1e-9
 
     @property
     def wheel_abs_mps(self) -> float:
         """|v_l| + |v_r|, m/s: what the battery model loads."""
-        return sum(abs(float(w[0])) for w in self.wheel_speeds)
+        left, right = self._wheels_abs
+        return left + right
 
     hover_thrust = 0.0  #: a robot does not fly
 
