@@ -36,6 +36,7 @@ class FailsafeWatch:
     def __init__(self, ap: Autopilot) -> None:
         self.ap = ap
         self.source_said: str | None = ""  #: the height source last said (:meth:`height_source`; "": not yet)
+        self._source_of: tuple = (None, None)  #: the failures and parameters it was worked out from
         self.battery_warned = False
         self.breached = False  #: out of the fence, GF_ACTION done
         self.gcs_seen_s: float | None = None  #: simulated time of the last GCS heartbeat
@@ -85,6 +86,10 @@ class FailsafeWatch:
         return "GNSS" if gnss else "barometer" if baro else None
 
     def _height(self, ap: Autopilot) -> None:
+        failures, values = ap.failures, ap.params.values  # (each replaced, not changed, when it changes)
+        if failures is self._source_of[0] and values is self._source_of[1]:
+            return
+        self._source_of = (failures, values)
         source = self.height_source()
         if source != self.source_said:
             said, self.source_said = self.source_said, source

@@ -117,6 +117,17 @@ def test_a_lost_barometer_is_said_and_the_height_comes_from_the_other_source(ref
     assert ap.mode is Mode.HOLD and ap.failsafe is None and abs(ap.vehicle.pos_enu_m[2] - 2.0) < 0.1
 
 
+def test_the_height_source_follows_its_parameter_as_the_parameter_changes():
+    """EKF2_HGT_REF set in flight, both sources healthy: the source changes with it, and is said."""
+    ap = enabled("quad")
+    airborne(ap, 2.0)
+    texts(ap)
+    for reference, source in ((0, "barometer"), (1, "GNSS")):
+        ap.params.set("EKF2_HGT_REF", reference)
+        run(ap, 0.1)
+        assert f"Height source: {source}" in texts(ap)
+
+
 def test_a_stuck_magnetometer_holds_its_reading_and_a_robot_has_neither():
     from sitl.face_streams import Builders
 
