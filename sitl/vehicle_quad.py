@@ -193,7 +193,10 @@ class QuadVehicle:
 
     def idle(self, pos_enu_m, yaw_rad: float) -> None:
         """Motors at 5 % duty (disarmed, or sitting on the floor)."""
-        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), self._modes[2])
+        sp, idle = self.setpoint, self._modes[2]
+        if sp.mode is idle and sp.pos_enu_m is pos_enu_m and sp.yaw_rad is yaw_rad:
+            return  # (asked the same as at the last tick, by the same objects: a disarmed vehicle's every tick)
+        self.setpoint = self._setpoint_type(np.asarray(pos_enu_m, float), float(yaw_rad), idle)
 
     def attitude(self, roll_rad: float, pitch_rad: float, yaw_rad: float, thrust: float) -> None:
         """Hold roll and pitch (FLU, rad) and ``yaw_rad`` with the collective ``thrust`` (a

@@ -128,3 +128,21 @@ def test_sensors_measured_together_draw_each_its_own_noise():
             want = s.measure(k * QUAD_DT_S, p)
             for j in range(4):
                 np.testing.assert_array_equal(got[j, i:i + 1], want[j + 1], err_msg=f"tick {k}, sensor {i}")
+
+
+def test_an_idle_asked_again_keeps_its_setpoint_and_a_new_one_is_taken():
+    """A disarmed quadrotor is asked to idle at every tick by the same objects: it keeps the
+    setpoint it has; a new target or yaw is a new setpoint."""
+    from sitl.flight import IDLE
+
+    v = QuadVehicle((0.0, 0.0, 0.0), 0.0)
+    here, there = np.zeros(3), np.array([1.0, 2.0, 0.0])
+    yaw = 0.25
+    v.idle(here, yaw)
+    kept = v.setpoint
+    v.idle(here, yaw)
+    assert v.setpoint is kept
+    v.idle(there, yaw)
+    assert v.setpoint.pos_enu_m is there and v.setpoint.mode == IDLE
+    v.idle(there, 0.5)
+    assert v.setpoint.yaw_rad == 0.5 and v.setpoint.pos_enu_m is there
