@@ -357,6 +357,16 @@ class FlightController:
             return self._state.landed
         return bool(self._packed[0, 0]) if self.n == 1 else self._packed[0] != 0.0
 
+    @property
+    def attitude_ref(self) -> tuple[PerVehicle, PerVehicle]:
+        """``state.attitude_ref`` (θ_d, φ_d of the last update) without making the rest of
+        the state (floats for one vehicle: the telemetry's ATTITUDE_TARGET)."""
+        packed = self._packed
+        if packed is not None and self.n == 1:
+            return float(packed[_ATT_REF, 0]), float(packed[_ATT_REF + 1, 0])
+        theta_d, phi_d = self.state.attitude_ref
+        return (float(np.ravel(theta_d)[0]), float(np.ravel(phi_d)[0])) if self.n == 1 else (theta_d, phi_d)
+
     def _vector(self, v: npt.ArrayLike) -> np.ndarray:
         """A setpoint's (3,) or (n, 3) field for the kernel; the shared zeros when unused."""
         return self._zeros3 if v is NONE3 else _per_vehicle(v, self.n, 3)
@@ -392,8 +402,7 @@ class FlightController:
     def update(self, t: float, meas: Measurement, sp: Setpoint) -> np.ndarray:
         """The duties (n, 4) for the measurement at time t and the setpoint."""
         first, dt = self._step_of(t)
-        self._packed, duty = _run(_measured(meas, self.n) + self._setpoint_arrays(sp), self._previous(), first, dt,
-                                  self._constants())
+        self._packed, duty = _run(self._inputs(meas, sp), self._previous(), first, dt, self._constants())
         self._t_s = t
         return duty
 
@@ -419,11 +428,14 @@ class FlightController:
         n = self.n
         return _pack(self._state, n) if self._packed is None else _kernel_array(self._packed, (_STATE_ROWS, n))
 
-    def _setpoint_arrays(self, sp: Setpoint) -> tuple[np.ndarray, ...]:
-        """The kernel's seven setpoint arguments: positions, yaws, modes, attitudes, velocities,
-        accelerations and yaw rates."""
+    def _inputs(self, meas: Measurement, sp: Setpoint) -> tuple[np.ndarray, ...]:
+        """The kernel's eleven inputs: the measurement's positions, velocities, Euler angles and
+        body rates, the setpoint's positions, yaws, modes, attitudes, velocities, accelerations
+        and yaw rates."""
         n = self.n
-        return (_per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
+        return (_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
+                _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)),
+                _per_vehicle(sp.pos_enu_m, n, 3), _per_vehicle(sp.yaw_rad, n), _per_vehicle(sp.mode, n),
                 self._vector(sp.attitude), self._vector(sp.velocity), self._vector(sp.acceleration),
                 self._zeros if sp.yaw_rate == 0.0 else _per_vehicle(sp.yaw_rate, n))
 
@@ -438,12 +450,6 @@ def _run(inputs: Sequence[np.ndarray], prev: np.ndarray, first: bool, dt: float,
     state, duty = np.empty((_STATE_ROWS, n)) if state is None else state, np.empty((n, 4))
     _update(pos, vel, euler, rates, target, yaw, mode, att, vel_d, acc_d, yaw_rate, prev, first, dt, c, state, duty)
     return state, duty
-
-
-def _measured(meas: Measurement, n: int) -> tuple[np.ndarray, ...]:
-    """The kernel's four measurement arguments: positions, velocities, Euler angles, body rates."""
-    return (_kernel_array(meas.pos_enu_m, (n, 3)), _kernel_array(meas.vel_enu_mps, (n, 3)),
-            _kernel_array(meas.euler_rad, (n, 3)), _kernel_array(meas.rates_rps, (n, 3)))
 
 
 def _stacked(values: Sequence, cols: int = 0) -> np.ndarray:

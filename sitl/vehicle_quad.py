@@ -286,7 +286,7 @@ class QuadVehicle:
         velocity, the attitude and body rates."""
         from sitl.quadrotor import EULER, POS, RATES, VEL
 
-        x = self.plant.x[0]
+        x = self.plant.x[0].tolist()  # (floats: the frame centre's trigonometry is of scalars)
         return Truth(np.array(self.plant.frame_centre(*x[POS], *x[EULER]), float), np.array(x[VEL], float),
                      np.array(x[EULER], float), np.array(x[RATES], float))
 
@@ -323,8 +323,9 @@ class QuadVehicle:
     def attitude_target_flu_rad(self) -> np.ndarray:
         """Roll, pitch and yaw the attitude loop was last asked for (3,), rad: φ_d, θ_d from
         the position loops (Fig. 5.2) or an ATTITUDE setpoint, and the setpoint's yaw."""
-        theta_d, phi_d = (float(np.ravel(r)[0]) for r in self.flight.state.attitude_ref)
-        return np.array([phi_d, theta_d, float(np.ravel(self.setpoint.yaw_rad)[0])])
+        theta_d, phi_d = self.flight.attitude_ref
+        yaw = self.setpoint.yaw_rad
+        return np.array([phi_d, theta_d, yaw if type(yaw) is float else float(np.ravel(yaw)[0])])
 
 def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
     """``vehicle.step(t_s)`` of each of ``vehicles``, the same numbers, with the sensors',

@@ -509,3 +509,17 @@ def test_an_acceleration_setpoint_flies_on_the_learnt_hover_thrust():
         assert quad.hover_thrust == estimate  # held while the attitude flies
         drops[learnt] = z0 - float(quad.pos_enu_m[2])
     assert abs(drops[True]) < 0.1 < 0.5 < drops[False]  # measured: 5.5 cm, and 1 m (to the floor)
+
+
+def test_the_attitude_target_streamed_is_the_last_updates_reference():
+    """ATTITUDE_TARGET's roll and pitch (FLU) are φ_d and θ_d of the flight state, read from
+    the controller's packed state without making the rest of it, and the setpoint's yaw."""
+    v = QuadVehicle((0.0, 0.0, 0.0), 0.3)
+    for k in range(300):
+        v.fly(np.array([1.0, -0.5, 1.0]), 0.3)
+        v.step(k * v.dt_s)
+    theta_d, phi_d = v.flight.state.attitude_ref
+    assert abs(theta_d) > 1e-3 and abs(phi_d) > 1e-3 and theta_d != phi_d
+    assert v.attitude_target_flu_rad.tolist() == [phi_d, theta_d, 0.3]
+    v.flight.state = FlightState(attitude_ref=(np.array([0.02]), np.array([-0.01])))  # a state set, not yet updated
+    assert v.attitude_target_flu_rad.tolist() == [-0.01, 0.02, 0.3]
