@@ -603,7 +603,7 @@ def test_real_vehicles_are_forked_from_one_server_and_their_ends_are_reported():
 @pytest.mark.timeout(60)
 def test_a_fleet_in_two_hosts_is_eight_vehicles_and_a_dead_host_reports_each_of_its_own():
     """hosts=2: eight vehicles in two processes forked from the server, cut by work (the two
-    quadrotors, the six robots), each its own system with its own ready line and GCS socket
+    quadrotors and a robot, the five other robots), each its own system with its own ready line and GCS socket
     (the roster has eight addresses) and
     heard on the GCS port; a host killed is each of its vehicles reported ended, the other
     host's run on; stopping ends the rest, each vehicle with its own counts line."""
@@ -612,7 +612,7 @@ def test_a_fleet_in_two_hosts_is_eight_vehicles_and_a_dead_host_reports_each_of_
     died = []
     spec = FleetSpec.from_counts(2, 6, speedup=5.0, gcs_port="free", api_ports="free")
     with Fleet(spec, on_exit=died.append, hosts=2) as fleet:
-        assert [[v.sysid for v in h.vehicles] for h in fleet.hosts] == [[1, 2], [3, 4, 5, 6, 7, 8]]
+        assert [[v.sysid for v in h.vehicles] for h in fleet.hosts] == [[1, 2, 3], [4, 5, 6, 7, 8]]
         assert [len({v.pid for v in h.vehicles}) for h in fleet.hosts] == [1, 1]
         assert len({v.pid for v in fleet.vehicles}) == 2 and _parent(fleet.vehicles[0].pid) == fleet.fork_server.pid
         assert [int(v.ready_line.split("system ")[1].split(",")[0]) for v in fleet.vehicles] == list(range(1, 9))
@@ -629,18 +629,18 @@ def test_a_fleet_in_two_hosts_is_eight_vehicles_and_a_dead_host_reports_each_of_
         assert heard == set(range(1, 9))
         os.kill(fleet.hosts[1].pid, signal.SIGKILL)
         deadline = time.monotonic() + 5
-        while len(died) < 6 and time.monotonic() < deadline:
+        while len(died) < 5 and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert sorted(v.sysid for v in died) == list(range(3, 9)) and all(v.returncode == -signal.SIGKILL for v in died)
-        assert [v.sysid for v in fleet.running] == [1, 2]
-    assert [v.returncode for v in fleet.vehicles] == [0, 0] + [-signal.SIGKILL] * 6
-    assert all(v.counts() is not None for v in fleet.vehicles[:2])  # each read its own counts line
+        assert sorted(v.sysid for v in died) == list(range(4, 9)) and all(v.returncode == -signal.SIGKILL for v in died)
+        assert [v.sysid for v in fleet.running] == [1, 2, 3]
+    assert [v.returncode for v in fleet.vehicles] == [0, 0, 0] + [-signal.SIGKILL] * 5
+    assert all(v.counts() is not None for v in fleet.vehicles[:3])  # each read its own counts line
     assert all(any(line.startswith(f"concord sitl system {v.sysid}: counts ") for line in v.stdout)
-               for v in fleet.vehicles[:2])
+               for v in fleet.vehicles[:3])
 
 
 def test_hosts_are_cut_from_the_plan_by_work_not_by_count():
-    """In lockstep every host waits for the busiest: a quadrotor in a host is about 2.7 robots."""
+    """In lockstep every host waits for the busiest: a quadrotor in a host is about 2.4 robots."""
     from types import SimpleNamespace
 
     from gcs.launcher.placement import cut_into_hosts
@@ -650,8 +650,9 @@ def test_hosts_are_cut_from_the_plan_by_work_not_by_count():
         return ["".join(v.k for v in run) for run in cut_into_hosts(fleet, hosts)]
 
     assert cut("rrrrr", 2) == ["rrr", "rr"]  # even work: as even in count, the longer first
-    assert cut("q" * 25 + "r" * 25, 2) == ["q" * 17, "q" * 8 + "r" * 25]
-    assert cut("qqrrrrrr", 2) == ["qq", "rrrrrr"]
+    assert cut("q" * 25 + "r" * 25, 2) == ["q" * 18, "q" * 7 + "r" * 25]
+    assert cut("qqrrrrrr", 2) == ["qqr", "rrrrr"]
+    assert cut("qqrrrrr", 2) == ["qq", "rrrrr"]
     assert cut("qqq", 5) == ["q", "q", "q"]  # no empty host
 
 

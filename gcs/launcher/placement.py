@@ -11,9 +11,10 @@ if TYPE_CHECKING:
 #: a vehicle's CPU per simulated second in a host, a robot's taken as 1, for cutting a fleet
 #: into hosts of even work: measured in fleets of 50, 200 and 1000 in a world's lockstep, each
 #: host's CPU over the simulated time it ran (``tests/bench/bench_hosts.py --per-host``: a
-#: quadrotor, its steps taken with its host's others, 3.3-7.3 ms, a robot 1.3-2.6 ms, from one
-#: run to the next; 2.2-2.8 robots in the same run, whatever the fleet's size)
-HOST_WORK = {"quad": 2.7, "rover": 1.0}
+#: quadrotor, its steps taken with its host's others, 3.6-5.2 ms, a robot 1.3-2.5 ms; in one
+#: run after another 2.1, 2.4 and 2.7 robots at 50, 200 and 1000, a quadrotor's steps gaining
+#: more from a larger host). With 2.4 every host came within 10 % of the busiest at all three.
+HOST_WORK = {"quad": 2.4, "rover": 1.0}
 
 
 def cut_into_hosts(vehicles: Sequence[VehicleProcess], hosts: int) -> list[list[VehicleProcess]]:
