@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from itertools import repeat
 
 import numpy as np
 
@@ -69,11 +68,12 @@ class QuadVehicle:
         from sitl.flight import ATTITUDE, FLY, IDLE, LAND, FlightController, Setpoint
         from sitl.flight_gains import Tuning
         from sitl.quadrotor import DUTY_MIN, INPUT_MAX, PHYSICS_DT_S, Payload, Quadrotors, hover_duty
-        from sitl.quadrotor_sensors import LAB_NOISE, Sensors
+        from sitl.quadrotor_sensors import LAB_NOISE, Measurement, Sensors
 
         self.airframe = airframe
         body = airframe.flight_envelope.body
         self._setpoint_type, self._duty_min, self._input_max = Setpoint, DUTY_MIN, INPUT_MAX
+        self._measurement = Measurement
         self._modes = (FLY, LAND, IDLE, ATTITUDE)
         ox, oy, oz = (float(v) for v in payload[1])
         self.motor_gains = np.array(motor_gains, float).reshape(4)
@@ -91,6 +91,8 @@ class QuadVehicle:
         if flight is None:
             flight = FlightController(1, law, body, tuning=Tuning() if tuning is None else tuning)
         self.flight = flight
+        self._meas: Measurement | None = None
+        self._meas_rows: tuple[np.ndarray, int, float] | None = None  #: stepped together: :attr:`meas`'s rows
         self.meas = self.sensors.measure(0.0, self.plant)
         self.duty = np.full((1, 4), DUTY_MIN)
         self._substeps = round(self.dt_s / PHYSICS_DT_S)
@@ -239,6 +241,21 @@ class QuadVehicle:
             meas.pos_enu_m[0, :2] = self._lost_xy
             meas.vel_enu_mps[0, :2] = 0.0
 
+    @property
+    def meas(self):
+        """The last :class:`sitl.quadrotor_sensors.Measurement` (stepped together: made from
+        the group's rows when first asked, which a disarmed vehicle's tick never does)."""
+        meas = self._meas
+        if meas is None:
+            assert self._meas_rows is not None
+            rows, row, t_s = self._meas_rows
+            meas = self._meas = self._measurement(t_s, *(rows[j, row:row + 1] for j in range(4)))
+        return meas
+
+    @meas.setter
+    def meas(self, meas) -> None:
+        self._meas, self._meas_rows = meas, None
+
     def _learn_hover_thrust(self) -> None:
         """PX4's hover thrust estimate, as a low-pass (:data:`HOVER_THRUST_TAU_S`, sampled every
         0.1 s) of the collective thrust the altitude loop flies (tilt taken out) while it flies
@@ -360,9 +377,9 @@ class _Together:
     def __init__(self, vehicles: list[QuadVehicle]) -> None:
         from sitl.flight import FlightRows
         from sitl.quadrotor import PlantRows
-        from sitl.quadrotor_sensors import Measurement, SensorRows
+        from sitl.quadrotor_sensors import SensorRows
 
-        self.vehicles, self._measurement = vehicles, Measurement
+        self.vehicles = vehicles
         self.sensors = SensorRows([v.sensors for v in vehicles])
         self.flight = FlightRows([v.flight for v in vehicles])
         self.plants = PlantRows([v.plant for v in vehicles])
@@ -379,9 +396,10 @@ class _Together:
     def step(self, t_s: float) -> None:
         """Every vehicle's :meth:`QuadVehicle.step`."""
         meas = self.sensors.measure(t_s, self.plants.x, self.com)
-        rows = (meas[j].reshape(-1, 1, 3) for j in range(4))  # each vehicle's (1, 3) row of the four
-        for v, measured in zip(self.vehicles, map(self._measurement, repeat(t_s), *rows)):
-            v._measured(measured)
+        for row, v in enumerate(self.vehicles):  # (each vehicle's Measurement made when it is asked for)
+            v._meas, v._meas_rows = None, (meas, row, t_s)
+            if v._lost_xy is not None:
+                v._measured(v.meas)
         duty = self.flight.update(t_s, meas, [v.setpoint for v in self.vehicles])
         for row, v in enumerate(self.vehicles):
             v.duty = duty[row:row + 1]
