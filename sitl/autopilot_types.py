@@ -295,6 +295,8 @@ class Telemetry:
     sensors_failed: int = 0  #: MAV_SYS_STATUS_SENSOR bits of the sensors that have failed (0: all healthy)
     sensors_stuck: int = 0  #: of those, the bits of the ones holding their last reading
     outputs_us: tuple[float, ...] = ()  #: µs: all eight PWM outputs, the motors' then the spare ones (sitl.outputs)
+    #: whether ``truth`` and ``outputs_us`` were taken (:meth:`sitl.autopilot.Autopilot.telemetry`'s ``full``)
+    full: bool = True
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from sitl.face_params import ParamProtocol
 from sitl.face_reports import Reports
 from sitl.face_schedule import StreamSchedule
 from sitl.face_setpoints import SetpointProtocol
-from sitl.face_streams import Builders
+from sitl.face_streams import FULL, Builders
 from sitl.link import Transport
 
 if TYPE_CHECKING:
@@ -280,13 +280,14 @@ class Face:
 
     # --- streams ------------------------------------------------------------------------
 
-    def telemetry(self, t_s: float) -> Telemetry:
-        """The autopilot's telemetry, fetched at most once per tick (and per message handled).
+    def telemetry(self, t_s: float, full: bool = False) -> Telemetry:
+        """The autopilot's telemetry, fetched at most once per tick (and per message handled;
+        again if a ``full`` one is wanted and the first was not: :data:`sitl.face_streams.FULL`).
         If the autopilot fails to give one, the last good snapshot stands in (counted as
         ``telemetry_error`` and reported), so HEARTBEAT and the streams keep going."""
-        if self._tel is None:
+        if self._tel is None or (full and not self._tel.full):
             try:
-                self._tel = self._good_tel = self.autopilot.telemetry()
+                self._tel = self._good_tel = self.autopilot.telemetry(full)
             except Exception as error:
                 self.counters["telemetry_error"] += 1
                 if self._good_tel is None:
@@ -299,7 +300,7 @@ class Face:
         """Message ``msg_id`` now (None when there is nothing to say, e.g. no home yet)."""
         if msg_id == M.MAVLINK_MSG_ID_SYS_STATUS:
             self.reports.update_health()
-        msg = self.builders.build(msg_id, self.telemetry(t_s), t_s)
+        msg = self.builders.build(msg_id, self.telemetry(t_s, msg_id in FULL), t_s)
         if isinstance(msg, M.MAVLink_heartbeat_message):  # (what HEARTBEAT's builder gives, and no other)
             self.schedule.last_heartbeat = (msg.base_mode, msg.custom_mode, msg.system_status)
         return msg

@@ -74,6 +74,9 @@ ONBOARD_RATES_HZ: dict[int, float] = {
     M.MAVLINK_MSG_ID_HIGHRES_IMU: 50.0,
     M.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 10.0,
 }
+#: the messages built from a full snapshot (:meth:`sitl.autopilot.Autopilot.telemetry`): the
+#: true state's and every PWM output's
+FULL = frozenset({M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS})
 #: Earth's magnetic field where PX4 SITL's default home is (Zürich), NED, gauss; the
 #: heading comes with the position fix, this only gives HIGHRES_IMU a magnetometer
 EARTH_FIELD_NED_GAUSS = (0.216, 0.017, 0.423)

@@ -131,7 +131,7 @@ class FakeAutopilot:
     def gcs_heartbeat(self, t_s: float, wall_s: float | None = None) -> None:
         self.gcs_beats.append(t_s)
 
-    def telemetry(self) -> Telemetry:
+    def telemetry(self, full: bool = True) -> Telemetry:
         self.telemetry_calls += 1
         items = self.missions[M.MAV_MISSION_TYPE_MISSION]
         return Telemetry(
@@ -1008,7 +1008,7 @@ def test_heartbeats_go_on_when_the_autopilot_cannot_give_telemetry():
     rig.run(1.0)
     rig.received(0)
 
-    def broken():
+    def broken(full: bool = True):
         raise ValueError("cannot convert float NaN to integer")
 
     rig.ap.telemetry = broken
@@ -1266,3 +1266,36 @@ def test_the_gcs_link_keeps_within_mav_0_rate_and_every_heartbeat_still_goes():
     slow = capped.face.gcs.slow
     assert slow > 4 and abs(b["ATTITUDE"] - a["ATTITUDE"] / slow) <= 1 and b["LOCAL_POSITION_NED"] > 0
     assert full.face.gcs.slow == 1.0 and capped.face.links[1].slow == 1.0
+
+
+def test_the_true_state_is_taken_only_for_the_messages_that_carry_it():
+    """The snapshot a tick's streams are built from leaves out the true state and the eight
+    PWM outputs (their two messages are off by default); a stream of HIL_STATE_QUATERNION
+    gets a full one at each tick it is due."""
+    from sitl.link import MemoryLink
+
+    ap = Autopilot("quad")
+    frames: list[bytes] = []
+    face = Face(ap, 1, [MemoryLink("GCS", frames.append), MemoryLink("API", lambda d: None)], names=["GCS", "API"])
+    taken: list[bool] = []
+    snapshot = ap.telemetry
+
+    def telemetry(full: bool = True) -> Telemetry:
+        tel = snapshot(full)
+        taken.append(tel.truth is not None and len(tel.outputs_us) == 8)
+        return tel
+
+    ap.telemetry = telemetry  # type: ignore[method-assign]
+    t = 0.0
+    for ticks in (400, 200):
+        for _ in range(ticks):
+            ap.tick(t)
+            face.tick(t)
+            t += ap.dt_s
+        if ticks == 400:
+            assert taken and not any(taken)
+            face.schedule.set_rate(face.links[0], M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION, 10.0, t)
+            frames.clear()
+    assert sum(taken) == 10
+    codec = M.MAVLink(None)
+    assert [m.get_type() for data in frames for m in codec.parse_buffer(data) or ()].count("HIL_STATE_QUATERNION") == 10
