@@ -47,6 +47,13 @@ def test_speed_to_pwm_and_back(v):
     assert abs(pwm_us_to_wheel_speed(round(pwm)) - v) <= 0.5 * WHEEL_FULL_SCALE_MPS / 500 + 1e-12
 
 
+@given(st.one_of(st.floats(-1e6, 1e6), st.sampled_from([math.nan, math.inf, -math.inf])))
+def test_a_float_is_carried_as_an_array_of_it_would_be(v):
+    """The float path (a robot's telemetry) gives the array path's numbers to the bit."""
+    got, want = wheel_speed_to_pwm_us(v), float(wheel_speed_to_pwm_us(np.array([v]))[0])
+    assert type(got) is float and (got == want or (math.isnan(got) and math.isnan(want)))
+
+
 @given(st.floats(1000.0, 2000.0))
 def test_pwm_to_speed_and_back(pwm):
     assert wheel_speed_to_pwm_us(pwm_us_to_wheel_speed(pwm)) == pytest.approx(pwm, abs=1e-9)

@@ -34,7 +34,10 @@ def pwm_us_to_duty_pct(pwm_us: npt.ArrayLike) -> np.ndarray:
 
 def wheel_speed_to_pwm_us(v_mps: npt.ArrayLike) -> np.ndarray | float:
     """The PWM width, µs, that carries wheel speed ``v_mps`` (m/s, forward positive):
-    1500 + 500 v / :data:`WHEEL_FULL_SCALE_MPS`, clipped to 1000..2000 (NaN stays NaN)."""
+    1500 + 500 v / :data:`WHEEL_FULL_SCALE_MPS`, clipped to 1000..2000 (NaN stays NaN); a
+    float for a float, in floats (a robot's telemetry asks for two at every report)."""
+    if type(v_mps) is float:
+        return min(max(PWM_NEUTRAL_US + PWM_HALF_RANGE_US * v_mps / WHEEL_FULL_SCALE_MPS, PWM_MIN_US), PWM_MAX_US)
     pwm: np.ndarray | float = np.clip(PWM_NEUTRAL_US + PWM_HALF_RANGE_US * np.asarray(v_mps, dtype=float)
                                       / WHEEL_FULL_SCALE_MPS, PWM_MIN_US, PWM_MAX_US)
     return pwm
