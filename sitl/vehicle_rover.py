@@ -160,7 +160,7 @@ class RoverVehicle:
     def servo_pwm_us(self) -> tuple[int, ...]:
         """The wheels' PWM pulse widths (left, right), µs: 1500 stands still, 1000 and 2000
         are full speed back and forth (:func:`mission.wire.actuators.wheel_speed_to_pwm_us`)."""
-        return tuple(int(round(wheel_speed_to_pwm_us(float(w[0])))) for w in self.wheel_speeds)
+        return tuple(int(round(float(wheel_speed_to_pwm_us(float(w[0]))))) for w in self.wheel_speeds)
 
     @property
     def heading_rad(self) -> float:
