@@ -227,20 +227,16 @@ class Autopilot:
         return self.modes[self.mode].problem(self.mode)
 
     def telemetry(self, full: bool = True) -> Telemetry:
-        """A snapshot of everything the face streams; not ``full``, without the true state and
-        the eight PWM outputs (what only HIL_STATE_QUATERNION and ACTUATOR_OUTPUT_STATUS read,
-        both off by default, and a third of the snapshot's cost)."""
-        v = self.vehicle
-        items = self.missions[mav.MAV_MISSION_TYPE_MISSION]
-        servo = v.servo_pwm_us
+        """A snapshot of what the face streams; not ``full``: without sitl.face_streams.FULL's truth and outputs."""
+        v, items, servo = self.vehicle, self.missions[mav.MAV_MISSION_TYPE_MISSION], self.vehicle.servo_pwm_us
+        outputs = self.actuators.pulses(servo, self.params.values, self.armed) if full else ()
         return Telemetry(
             time_s=self.t_s, pos_enu_m=np.array(v.pos_enu_m, float), vel_enu_mps=np.array(v.vel_enu_mps, float),
             euler_flu_rad=np.array(v.euler_flu_rad, float), rates_flu_rps=np.array(v.rates_flu_rps, float),
             specific_force_flu_mps2=v.specific_force_flu_mps2, armed=self.armed, mode=self.mode,
             landed_state=self.landed_state(), home_enu_m=self.home_enu_m.copy(), battery=self.battery.state,
-            servo_pwm_us=servo,
-            outputs_us=tuple(self.actuators.pulses(servo, self.params.values, self.armed)) if full else (),
-            throttle_pct=100.0 * v.throttle, mission_seq=self.mission_seq, mission_total=len(items),
+            servo_pwm_us=servo, outputs_us=tuple(outputs), throttle_pct=100.0 * v.throttle,
+            mission_seq=self.mission_seq, mission_total=len(items),
             mission_state=self.mission_state, prearm_ok=self.armed or self.prearm_problem() is None,
             failsafe=self.failsafe, orbit=self.orbit.circle if self.mode is Mode.ORBIT else None,
             attitude_target_flu_rad=v.attitude_target_flu_rad, truth=getattr(v, "truth", None) if full else None,
