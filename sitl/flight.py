@@ -407,7 +407,7 @@ class FlightController:
         return duty
 
     def batch_key(self, t: float) -> tuple[bool, float, bytes] | None:
-        """What controllers updated together at t share (:class:`FlightRows`): the step and
+        """What controllers updated together at t share (:class:`sitl.flight_rows.FlightRows`): the step and
         the gains and limits; None for a fleet's, which updates alone."""
         if self.n != 1:
             return None
@@ -424,7 +424,7 @@ class FlightController:
 
     def _previous(self) -> np.ndarray:
         """The packed state the next update starts from (a copy of a column of
-        :class:`FlightRows`' array: the kernel takes C-contiguous arrays)."""
+        :class:`sitl.flight_rows.FlightRows`' array: the kernel takes C-contiguous arrays)."""
         n = self.n
         return _pack(self._state, n) if self._packed is None else _kernel_array(self._packed, (_STATE_ROWS, n))
 
@@ -450,51 +450,3 @@ def _run(inputs: Sequence[np.ndarray], prev: np.ndarray, first: bool, dt: float,
     state, duty = np.empty((_STATE_ROWS, n)) if state is None else state, np.empty((n, 4))
     _update(pos, vel, euler, rates, target, yaw, mode, att, vel_d, acc_d, yaw_rate, prev, first, dt, c, state, duty)
     return state, duty
-
-
-def _stacked(values: Sequence, cols: int = 0) -> np.ndarray:
-    """One-vehicle setpoint fields (floats, or (cols,) vectors) as one (k,) or (k, cols)
-    array, as :func:`_per_vehicle` makes each (other shapes go through it one by one)."""
-    shape = (len(values), cols) if cols else (len(values),)
-    first = values[0]
-    if type(first) in ((tuple,) if cols else (float, int)) and values.count(first) == len(values):
-        return np.full(shape, first, dtype=np.float64)  # one value for all: NONE3, no yaw rate, one mode
-    try:
-        a = np.array(values, dtype=np.float64)
-        if a.shape == shape:
-            return a
-    except (TypeError, ValueError):  # ragged: vectors and rows mixed
-        pass
-    return np.concatenate([_per_vehicle(v, 1, cols) for v in values])
-
-
-class FlightRows:
-    """One-vehicle controllers of one :meth:`FlightController.batch_key` updated together,
-    tick after tick (a host's quadrotors in a world's lockstep:
-    :func:`sitl.vehicle_quad.step_each`): their packed states are the columns of one array
-    that one kernel call updates in place (each vehicle's column is read whole before it is
-    written). The same duties as each updating alone."""
-
-    def __init__(self, controllers: Sequence[FlightController]) -> None:
-        self.controllers = list(controllers)
-        self.packed = np.concatenate([fc._previous() for fc in self.controllers], axis=1)
-        for row, fc in enumerate(self.controllers):
-            fc._packed, fc._unpacked = self.packed[:, row:row + 1], None
-        self._columns = [fc._packed for fc in self.controllers]
-
-    def intact(self) -> bool:
-        """Every controller's state is still its column here (none was updated alone or set)."""
-        return all(fc._packed is column for fc, column in zip(self.controllers, self._columns))
-
-    def update(self, t: float, meas: np.ndarray, setpoints: Sequence[Setpoint]) -> np.ndarray:
-        """The duties (k, 4) at t of the measurement rows ``meas`` (4, k, 3: positions,
-        velocities, Euler angles, body rates) and each controller's setpoint."""
-        lead = self.controllers[0]
-        first, dt = lead._step_of(t)
-        fields = list(zip(*setpoints))  # a Setpoint's fields, each over the controllers
-        inputs = (meas[0], meas[1], meas[2], meas[3], _stacked(fields[0], 3), _stacked(fields[1]), _stacked(fields[2]),
-                  _stacked(fields[3], 3), _stacked(fields[4], 3), _stacked(fields[5], 3), _stacked(fields[6]))
-        _, duty = _run(inputs, self.packed, first, dt, lead._constants(), self.packed)
-        for fc in self.controllers:
-            fc._t_s, fc._unpacked = t, None
-        return duty

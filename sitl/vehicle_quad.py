@@ -371,11 +371,11 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
 class _Together:
     """Quadrotors stepped together (:func:`step_each`): their sensors', controllers' and
     plants' states as rows of arrays (:class:`sitl.quadrotor_sensors.SensorRows`,
-    :class:`sitl.flight.FlightRows`, :class:`sitl.quadrotor.PlantRows`), one kernel call
+    :class:`sitl.flight_rows.FlightRows`, :class:`sitl.quadrotor.PlantRows`), one kernel call
     each a tick."""
 
     def __init__(self, vehicles: list[QuadVehicle]) -> None:
-        from sitl.flight import FlightRows
+        from sitl.flight_rows import FlightRows
         from sitl.quadrotor import PlantRows
         from sitl.quadrotor_sensors import SensorRows
 
