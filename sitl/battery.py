@@ -222,11 +222,6 @@ def rover_current_a(
 # --- the battery -----------------------------------------------------------------------
 
 
-def _clip01(x: float) -> float:
-    """``x`` clipped to 0..1 (NaN to 0), as ``min(1, max(0, x))`` without the calls."""
-    return (x if x < 1.0 else 1.0) if x > 0.0 else 0.0
-
-
 @dataclass(frozen=True)
 class BatteryState:
     """A battery snapshot in SI units; ``charge_state`` is a MAV_BATTERY_CHARGE_STATE."""
@@ -339,7 +334,12 @@ class Battery:
     @property
     def remaining(self) -> float:
         """State of charge by coulomb counting, 0..1."""
-        return _clip01(self._soc0 - self.consumed_mah / self._terms[4])
+        return self._charge_after(self.consumed_mah)
+
+    def _charge_after(self, consumed_mah: float) -> float:
+        """The state of charge once ``consumed_mah`` is drawn, 0..1."""
+        x = self._soc0 - consumed_mah / self._terms[4]
+        return (x if x < 1.0 else 1.0) if x > 0.0 else 0.0  # (min(1, max(0, x)) without the calls; NaN: 0)
 
     @property
     def open_circuit_v(self) -> float:
@@ -369,11 +369,11 @@ class Battery:
             raise ValueError(f"battery step needs a finite dt_s ≥ 0 and current, got {dt_s!r}, {current_a!r}")
         current = self.current_a = current if current > 0.0 else 0.0
         consumed = self.consumed_mah = self.consumed_mah + current * dt_s / 3.6
-        _, _, r, r_th, capacity, _ = self._terms
+        _, _, r, r_th, _, _ = self._terms
         t_inf = self.ambient_c + current**2 * r * r_th
         heat_keep, filter_keep = self._decay if self._decay_dt == dt_s else self._decays(dt_s)
         self.temperature_c = t_inf + (self.temperature_c - t_inf) * heat_keep
-        remaining = _clip01(self._soc0 - consumed / capacity)  # (once a tick: the voltage and the judgement need it)
+        remaining = self._charge_after(consumed)  # (once a tick: the voltage and the judgement need it)
         v = self._terminal_v(remaining)
         self.filtered_v = v + (self.filtered_v - v) * filter_keep
         self._judge(remaining)
