@@ -352,12 +352,17 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
     the kernels. A group keeps its rows (:class:`_Together`) from tick to tick while it stays
     the same; the others step alone."""
     groups: dict[tuple, list[QuadVehicle]] = {}
+    last: tuple | None = None  #: the key of ``group``, the last vehicle's group
+    group: list[QuadVehicle] = []
     for v in vehicles:
-        keys = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key())
-        if None in keys:
+        key = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key(), v._substeps)
+        if key == last:  # (the common case, a host's quadrotors one after another in one group)
+            group.append(v)
+        elif None in key:
             v.step(t_s)
         else:
-            groups.setdefault((*keys, v._substeps), []).append(v)
+            group, last = groups.setdefault(key, []), key
+            group.append(v)
     for group in groups.values():
         if len(group) == 1:
             group[0].step(t_s)
