@@ -352,7 +352,7 @@ def step_each(t_s: float, vehicles: Sequence[QuadVehicle]) -> None:
     the kernels. A group keeps its rows (:class:`_Together`) from tick to tick while it stays
     the same; the others step alone."""
     groups: dict[tuple, list[QuadVehicle]] = {}
-    last: tuple | None = None  #: the key of ``group``, the last vehicle's group
+    last: tuple | None = None  # the key of the last vehicle's group, ``group``
     group: list[QuadVehicle] = []
     for v in vehicles:
         key = (v.sensors.batch_key(t_s), v.flight.batch_key(t_s), v.plant.batch_key(), v._substeps)
